@@ -1,0 +1,32 @@
+# Two entry points for a fresh clone: `make demo` and `make test`.
+PY ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test venv bench clean samples
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[test]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/baroins inspect sample_logs/copter_short.bin
+	$(BIN)/baroins fuse sample_logs/copter_short.bin -o out/demo
+	@echo "demo outputs in out/demo/ (fused.csv, covariance.csv, gains.csv, summary.json, *.png)"
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/run.py
+
+samples: $(STAMP)
+	$(BIN)/python -m baroins_cli.sim.samples
+
+clean:
+	rm -rf $(VENV) out .pytest_cache

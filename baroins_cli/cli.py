@@ -1,0 +1,67 @@
+"""Command-line interface: click only.  Parse, load config, call the library, report.
+
+Each subcommand lives in ``baroins_cli/commands/<name>.py`` and is imported only when it is
+run, so ``baroins --help`` stays fast (no numpy/scipy/matplotlib import).
+A :class:`~baroins_cli.errors.BaroinsError` becomes one line ``Error: ...`` and its exit code.
+"""
+from __future__ import annotations
+
+import importlib
+
+import click
+
+from . import __version__
+
+COMMANDS = {
+    "inspect": "What is in a log and what fit/fuse can use from it.",
+    "fit": "Estimate the barometer error model (sigma2, beta, omega, white noise) and accelerometer noise.",
+    "fuse": "Run the baro-inertial Kalman filter over a log and write fused altitude and reports.",
+    "batch": "Run fuse (and fit) over many logs in parallel, with checks for CI.",
+    "simulate": "Simulate a flight with known truth in any supported format.",
+}
+
+
+class LazyGroup(click.Group):
+    def list_commands(self, ctx):
+        return list(COMMANDS)
+
+    def get_command(self, ctx, name):
+        if name not in COMMANDS:
+            return None
+        mod = importlib.import_module(f"baroins_cli.commands.{name}")
+        return mod.command
+
+    def invoke(self, ctx):
+        from .errors import BaroinsError
+
+        try:
+            return super().invoke(ctx)
+        except BaroinsError as e:
+            err = click.ClickException(e.message)
+            err.exit_code = e.exit_code
+            raise err from None
+
+    def format_commands(self, ctx, formatter):
+        rows = [(n, h) for n, h in COMMANDS.items()]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="baroins")
+def cli():
+    """baroins: a better altitude from your barometer and your IMU, after the flight.
+
+    \b
+    Examples:
+      baroins inspect flight.bin
+      baroins fit flight.bin -o configs/mine.toml
+      baroins fuse flight.bin -c configs/mine.toml -o out/
+      baroins batch logs/ -o results/ --junit results/junit.xml
+      baroins simulate -o sim.bin --profile copter --seed 1
+    """
+
+
+def main(argv=None):
+    """Console-script entry point (``baroins``)."""
+    cli.main(args=argv, prog_name="baroins")

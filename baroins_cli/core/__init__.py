@@ -1,0 +1,1 @@
+"""Numerical core: arrays and dataclasses in, dataclasses out.  No I/O, no click, no matplotlib."""

@@ -1,0 +1,114 @@
+"""Second-order Gauss-Markov baro error: shaping filter, exact discretisation, autocorrelation.
+
+phi(tau) = sigma2 * exp(-beta |tau|) * cos(omega tau)
+
+Shaping filter (paper eq. 3-4; Gelb):
+    x1' = x2 + w
+    x2' = -alpha^2 x1 - 2 beta x2 + (alpha - 2 beta) w,   alpha = sqrt(beta^2 + omega^2)
+    w white, PSD q = 2 beta sigma2.
+x1 is the baro error (m), x2 its "rate-like" second state (m/s).  The stationary covariance
+P_inf (continuous Lyapunov) has P_inf[0,0] = sigma2 and expm(F tau) P_inf [0,0] = phi(tau)
+exactly.
+
+Discretisation (DESIGN.md errata): Phi = expm(F dt) and Q by Van Loan's method, not the
+paper's first-order Phi (whose (4,4) element lacks the 1) or its W/Q (which drop the
+(alpha - 2 beta) factor on the cross term).
+
+References: C. F. Van Loan, "Computing integrals involving the matrix exponential",
+IEEE TAC 23(3), 1978; Brown & Hwang, Introduction to Random Signals and Applied Kalman
+Filtering, 3rd ed., sec. 3.9 and 5.3.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class GaussMarkov2:
+    """Parameters of the baro error model (units in names)."""
+
+    sigma2_m2: float
+    beta_per_s: float
+    omega_rad_per_s: float
+
+    @property
+    def alpha_per_s(self) -> float:
+        return float(np.hypot(self.beta_per_s, self.omega_rad_per_s))
+
+    @property
+    def q_psd(self) -> float:
+        """PSD of the driving white noise w, m^2/s."""
+        return 2.0 * self.beta_per_s * self.sigma2_m2
+
+    def F(self) -> np.ndarray:
+        a = self.alpha_per_s
+        return np.array([[0.0, 1.0], [-a * a, -2.0 * self.beta_per_s]])
+
+    def G(self) -> np.ndarray:
+        return np.array([[1.0], [self.alpha_per_s - 2.0 * self.beta_per_s]])
+
+    def acf(self, tau_s) -> np.ndarray:
+        tau = np.abs(np.asarray(tau_s, dtype=float))
+        return self.sigma2_m2 * np.exp(-self.beta_per_s * tau) * np.cos(self.omega_rad_per_s * tau)
+
+    def stationary_cov(self) -> np.ndarray:
+        """P_inf solving F P + P F^T + G q G^T = 0 (closed form of the 2x2 Lyapunov solve)."""
+        from scipy.linalg import solve_continuous_lyapunov
+
+        G = self.G()
+        return solve_continuous_lyapunov(self.F(), -(G @ G.T) * self.q_psd)
+
+    def discretize(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Exact (Phi, Q) over dt_s seconds."""
+        return van_loan(self.F(), self.G() * np.sqrt(self.q_psd), dt_s)
+
+
+def van_loan(F: np.ndarray, L: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact discretisation of x' = F x + L w, w unit-PSD white noise, over dt_s.
+
+    Returns Phi = expm(F dt) and Q = int_0^dt expm(F s) L L^T expm(F s)^T ds.
+
+    Parameters
+    ----------
+    F : (n, n) array
+    L : (n, m) array -- noise input matrix scaled so that w has unit PSD (L = G sqrt(Qc))
+    dt_s : float, seconds, > 0
+    """
+    from scipy.linalg import expm
+
+    n = F.shape[0]
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = -F
+    M[:n, n:] = L @ L.T
+    M[n:, n:] = F.T
+    E = expm(M * dt_s)
+    Phi = E[n:, n:].T
+    Q = Phi @ E[:n, n:]
+    Q = 0.5 * (Q + Q.T)
+    return Phi, Q
+
+
+def simulate(model: GaussMarkov2, n: int, dt_s: float, rng: np.random.Generator) -> np.ndarray:
+    """n samples of the stationary process x1 at spacing dt_s (exact discretisation).
+
+    Returns an (n, 2) array of both states; column 0 is the baro error in metres.
+    """
+    Phi, Q = model.discretize(dt_s)
+    P = model.stationary_cov()
+    Lq = np.linalg.cholesky(Q + 1e-300 * np.eye(2))
+    Lp = np.linalg.cholesky(P)
+    w = rng.standard_normal((n, 2)) @ Lq.T
+    x = np.empty((n, 2))
+    x[0] = Lp @ rng.standard_normal(2)
+    # a linear recurrence x[k] = Phi x[k-1] + w[k]; a plain loop (baro rates are low)
+    p00, p01, p10, p11 = Phi.ravel()
+    x0, x1 = x[0]
+    out0 = x[:, 0]
+    out1 = x[:, 1]
+    for k in range(1, n):
+        x0, x1 = p00 * x0 + p01 * x1 + w[k, 0], p10 * x0 + p11 * x1 + w[k, 1]
+        out0[k] = x0
+        out1[k] = x1
+    return x

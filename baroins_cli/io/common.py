@@ -1,0 +1,92 @@
+"""Helpers shared by the readers: read options, the ISA pressure altitude, file opening."""
+from __future__ import annotations
+
+import io
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import BinaryIO
+
+import numpy as np
+
+from ..errors import InputError
+
+# ISA troposphere constants
+ISA_T0_K = 288.15
+ISA_LAPSE_K_PER_M = 0.0065
+ISA_EXP = 0.190263  # R*L/(g*M)
+ISA_P0_PA = 101325.0
+
+
+@dataclass
+class ReadOptions:
+    """What the caller wants from a reader.
+
+    ``kinds``: the stream kinds needed (None: all).  Readers may skip decoding messages that
+    feed no wanted kind (the fast path).  ``sysid``/``compid`` select one MAVLink vehicle.
+    ``csv_columns`` maps canonical CSV names to the file's names; ``csv_time_scale`` converts
+    the time column to seconds.
+    """
+
+    kinds: tuple[str, ...] | None = None
+    sysid: int | None = None
+    compid: int | None = None
+    csv_columns: dict = field(default_factory=dict)
+    csv_time_scale: float = 1.0
+
+    def wants(self, kind: str) -> bool:
+        return self.kinds is None or kind in self.kinds
+
+
+def pressure_to_alt_m(pressure_pa, ground_pressure_pa: float | None = None,
+                      ground_temp_k: float = ISA_T0_K) -> np.ndarray:
+    """Altitude above the ground-pressure level by the ISA formula, metres up.
+
+    h = T0/L * (1 - (p/p0)^(R L / g M)), with p0 the ground pressure.  ``ground_pressure_pa``
+    None: the median of the first 10 finite samples (a log starts on the ground).
+    """
+    p = np.asarray(pressure_pa, dtype=float)
+    if ground_pressure_pa is None:
+        fin = p[np.isfinite(p) & (p > 0)]
+        if len(fin) == 0:
+            return np.full_like(p, np.nan)
+        ground_pressure_pa = float(np.median(fin[:10]))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return ground_temp_k / ISA_LAPSE_K_PER_M * (1.0 - (p / ground_pressure_pa) ** ISA_EXP)
+
+
+def read_head(source, n: int = 65536) -> bytes:
+    """First n bytes of a path or binary file object (the file position is restored)."""
+    if isinstance(source, (str, os.PathLike)):
+        try:
+            with open(source, "rb") as f:
+                return f.read(n)
+        except FileNotFoundError:
+            raise InputError(f"log file {source} does not exist; check the path") from None
+        except IsADirectoryError:
+            raise InputError(f"{source} is a folder, not a log file; give a file "
+                             f"(batch takes folders)") from None
+        except OSError as e:
+            raise InputError(f"cannot read log file {source}: {e.strerror}") from None
+    pos = source.tell()
+    data = source.read(n)
+    source.seek(pos)
+    return data
+
+
+def read_all_bytes(source) -> bytes:
+    """Whole content of a path or binary file object."""
+    if isinstance(source, (str, os.PathLike)):
+        read_head(source, 0)  # raises the InputError messages
+        with open(source, "rb") as f:
+            return f.read()
+    pos = source.tell()
+    data = source.read()
+    source.seek(pos)
+    return data
+
+
+def source_name(source) -> str:
+    if isinstance(source, (str, os.PathLike)):
+        return str(source)
+    return getattr(source, "name", "<stream>")

@@ -1,0 +1,192 @@
+"""FlightSeries: what every reader returns and everything after the readers consumes.
+
+A FlightSeries is a list of :class:`Stream` objects, each one sensor source (one instance of
+one message/topic) as a pandas DataFrame in SI units on the log's own clock in seconds
+(``t_s``: seconds since boot for DataFlash/tlog/ULog, the CSV's own ``time_s`` for CSV),
+sorted by time.  Raw log field names never leave ``io/``.
+
+Stream kinds and their columns (``t_s`` always first; optional columns may be absent):
+
+=========== =========================================================================
+kind        columns (units in names)
+=========== =========================================================================
+imu         acc_x_mps2, acc_y_mps2, acc_z_mps2 -- body FRD specific force (about
+            -9.8 on z at rest); optional gyr_x_radps, gyr_y_radps, gyr_z_radps
+attitude    roll_rad, pitch_rad, yaw_rad -- ZYX Euler, body to NED; optional
+            q_w, q_x, q_y, q_z (body to NED) when the log gives a quaternion
+acc_down    acc_down_mps2 -- specific force along NED down (about -9.8 at rest)
+ins         ins_alt_m (up), optional ins_vz_mps (up) -- external free-inertial INS
+baro        alt_m (up; NaN where only pressure is known and no conversion possible),
+            optional pressure_pa, temperature_c
+ref         alt_m (up, AMSL or as logged) -- GPS/RTK reference; optional vz_mps (up),
+            fix (int), n_sats
+truth       alt_m (up), optional vz_mps (up) -- simulator truth (SIM/SIM2, PX4
+            groundtruth, sim truth CSV)
+onboard     alt_m (up), optional vz_mps (up) -- the vehicle's own estimate (EKF)
+=========== =========================================================================
+
+Vertical speed is always up-positive; readers convert NED ``VD``/``vz`` by negation.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterable
+
+import numpy as np
+import pandas as pd
+
+KINDS = ("imu", "attitude", "acc_down", "ins", "baro", "ref", "truth", "onboard")
+
+REQUIRED_COLUMNS = {
+    "imu": ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2"),
+    "attitude": ("roll_rad", "pitch_rad", "yaw_rad"),
+    "acc_down": ("acc_down_mps2",),
+    "ins": ("ins_alt_m",),
+    "baro": ("alt_m",),
+    "ref": ("alt_m",),
+    "truth": ("alt_m",),
+    "onboard": ("alt_m",),
+}
+
+
+@dataclass
+class Stream:
+    """One sensor source.
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`KINDS`.
+    instance : int
+        Instance number of this source in the log (0 for the first; BAR2 is baro 1).
+    origin : str
+        Where it came from in the log, for people: ``"BARO[0]"``, ``"SCALED_PRESSURE2"``,
+        ``"vehicle_air_data[0]"``, ``"GPS.Alt"``.
+    data : pandas.DataFrame
+        ``t_s`` (float64 seconds, non-decreasing) then the SI columns of the kind.
+    notes : list of str
+        What the reader noticed about this source (stuck values, time jumps dropped...).
+    """
+
+    kind: str
+    instance: int
+    origin: str
+    data: pd.DataFrame
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def t_s(self) -> np.ndarray:
+        return self.data["t_s"].to_numpy(dtype=float)
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    @property
+    def rate_hz(self) -> float:
+        """1 / median sample interval (NaN with fewer than 2 samples)."""
+        t = self.t_s
+        if len(t) < 2:
+            return float("nan")
+        dt = np.diff(t)
+        dt = dt[dt > 0]
+        return float(1.0 / np.median(dt)) if len(dt) else float("nan")
+
+
+@dataclass
+class Damage:
+    """What a reader had to skip or reject.  All zeros and no notes: a clean read."""
+
+    bytes_skipped: int = 0          # junk bytes between valid records
+    records_bad: int = 0            # records failing CRC / framing (tlog BAD_DATA)
+    records_rejected: int = 0       # records decoded but rejected (impossible values, time jumps)
+    tail_bytes: int = 0             # a partial record at the end of the file
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def clean(self) -> bool:
+        return not (self.bytes_skipped or self.records_bad or self.records_rejected or self.notes)
+
+    def summary(self) -> str:
+        if self.clean and not self.tail_bytes:
+            return "no damage"
+        parts = []
+        if self.bytes_skipped:
+            parts.append(f"{self.bytes_skipped} junk bytes skipped")
+        if self.records_bad:
+            parts.append(f"{self.records_bad} corrupt records skipped")
+        if self.records_rejected:
+            parts.append(f"{self.records_rejected} records rejected")
+        if self.tail_bytes:
+            parts.append(f"{self.tail_bytes}-byte partial record at end")
+        parts.extend(self.notes)
+        return "; ".join(parts)
+
+
+@dataclass
+class FlightSeries:
+    """Everything a reader found in one log.
+
+    ``meta`` keys (all optional): ``vehicle``, ``firmware``, ``lat_deg``, ``lon_deg``,
+    ``sysid``, ``compid``, ``header_duration_s`` and anything else worth showing.
+    ``primary`` maps kind -> instance chosen as primary (by the reader or by options).
+    """
+
+    format: str
+    streams: list[Stream] = field(default_factory=list)
+    meta: dict = field(default_factory=dict)
+    damage: Damage = field(default_factory=Damage)
+    primary: dict = field(default_factory=dict)
+    path: str | None = None
+
+    def all(self, kind: str) -> list[Stream]:
+        return [s for s in self.streams if s.kind == kind]
+
+    def get(self, kind: str, instance: int | None = None) -> Stream | None:
+        """The stream of ``kind``: the given instance, else the primary, else the first usable."""
+        cands = self.all(kind)
+        if not cands:
+            return None
+        if instance is None:
+            instance = self.primary.get(kind)
+        if instance is not None:
+            for s in cands:
+                if s.instance == instance:
+                    return s
+            return None
+        return choose_primary(cands)
+
+    def add(self, stream: Stream) -> None:
+        self.streams.append(stream)
+
+    def kinds(self) -> list[str]:
+        return [k for k in KINDS if self.all(k)]
+
+
+def _usable(s: Stream) -> bool:
+    cols = REQUIRED_COLUMNS.get(s.kind, ())
+    if len(s.data) < 2:
+        return False
+    for c in cols:
+        if c not in s.data:
+            return False
+        v = s.data[c].to_numpy(dtype=float)
+        fin = np.isfinite(v)
+        if fin.sum() < 2:
+            return False
+        if np.nanmax(v) == np.nanmin(v) and len(v) > 10:   # stuck
+            return False
+    return True
+
+
+def choose_primary(cands: Iterable[Stream]) -> Stream | None:
+    """Pick a sensible primary: present, not stuck, plausible; lowest instance among equals.
+
+    Preference: usable streams first, then most samples, then the lowest instance.
+    """
+    cands = list(cands)
+    if not cands:
+        return None
+    usable = [s for s in cands if _usable(s)]
+    pool = usable or cands
+    return sorted(pool, key=lambda s: (-len(s), s.instance))[0] if not usable else \
+        sorted(pool, key=lambda s: (s.instance, -len(s)))[0]
