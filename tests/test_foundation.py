@@ -85,3 +85,19 @@ def test_van_loan_against_quadrature():
     # stationarity: Phi P Phi^T + Q = P
     P = gm.stationary_cov()
     np.testing.assert_allclose(Phi @ P @ Phi.T + Q, P, rtol=1e-10, atol=1e-10)
+
+
+def test_free_inertial_cosh_law():
+    """A constant specific-force error dA grows as dA R/(2g) (cosh(t sqrt(2g/R)) - 1)."""
+    from baroins_cli.core.ins import free_inertial
+
+    lat = 45.0
+    t = np.arange(0.0, 1500.0 + 1e-9, 0.5)
+    g0 = gravity.gravity_mps2(lat, 0.0)
+    dA = 1e-4 * 9.80665  # 100 micro-g
+    h_true, _ = free_inertial(t, np.full_like(t, -g0), 0.0, 0.0, lat)
+    h_err, _ = free_inertial(t, np.full_like(t, -g0 - dA), 0.0, 0.0, lat)
+    dh = h_err - h_true
+    expected = gravity.free_inertial_error_m(dA, t, lat)
+    sel = t > 100
+    np.testing.assert_allclose(dh[sel], expected[sel], rtol=0.01)
