@@ -1,0 +1,407 @@
+"""The fast path: INS mechanisation at the IMU rate + the feedback Kalman filter at the baro rate.
+
+One numba loop walks the IMU samples and the filter epochs (baro times - baro delay) in
+time order.  Between epochs it integrates the corrected INS (and, alongside, the free INS)
+with the trapezoid rule of :mod:`baroins_cli.core.ins`, splitting IMU steps at the epochs
+(specific force interpolated linearly).  At each epoch it predicts the error state over the
+whole interval with the exact closed-form (Phi, Q) -- the error model is time invariant, so one
+step over the interval equals the product of the IMU-rate steps -- then updates (gated,
+de-weighted, Joseph form) and resets (feedback).  See kalman.py for symbols and timing, and
+:func:`baroins_cli.core.reference.reference_filter` for the plain implementation this one
+matches to 1e-9 m.
+
+Outputs are *total-state* estimates (what the smoother works on, see smoother.py):
+X = [h_m, vz_mps, (bias_mps2,) dh_baro_m, dhdot_baro_mps] where h, vz are the estimated true
+altitude and speed and bias is the total estimate of the acceleration bias.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .gravity import A_M, E2, F as FLAT, GE_MPS2, K as KSOM, M as MSOM
+from .kalman import FilterModel, baro_stationary_cov
+from .loop3 import loop3_gains
+
+try:  # numba is a hard dependency, but keep the module importable without it for tooling
+    from numba import njit
+except ImportError:  # pragma: no cover
+    def njit(*a, **k):
+        return (lambda f: f) if not (a and callable(a[0])) else a[0]
+
+# status codes per epoch
+ST_INIT, ST_UPDATE, ST_REJECTED, ST_GROUND_SKIP, ST_NO_UPDATE = 0, 1, 2, 3, 4
+ST_DEWEIGHTED = 5  # updated with R * ground_effect_scale
+
+
+def gravity_coeffs(lat_deg: float) -> tuple[float, float, float]:
+    """(g0, c1, c2) with g(h) = g0 (1 - c1 h + c2 h^2), the same formula as gravity.py."""
+    s2 = np.sin(np.radians(lat_deg)) ** 2
+    g0 = GE_MPS2 * (1.0 + KSOM * s2) / np.sqrt(1.0 - E2 * s2)
+    c1 = 2.0 / A_M * (1.0 + FLAT + MSOM - 2.0 * FLAT * s2)
+    c2 = 3.0 / (A_M * A_M)
+    return float(g0), float(c1), float(c2)
+
+
+@njit(cache=True)
+def _phi_q(dt, nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q):
+    for r in range(nx):
+        for c in range(nx):
+            Phi[r, c] = 0.0
+            Q[r, c] = 0.0
+    Phi[0, 0] = 1.0
+    Phi[1, 1] = 1.0
+    Phi[0, 1] = dt
+    dt2 = dt * dt
+    dt3 = dt2 * dt
+    Q[0, 0] = A * dt3 / 3.0
+    Q[0, 1] = A * dt2 / 2.0
+    Q[1, 1] = A * dt
+    if ni == 3:
+        Phi[2, 2] = 1.0
+        Phi[0, 2] = -dt2 / 2.0
+        Phi[1, 2] = -dt
+        Q[0, 0] += Sb * dt3 * dt2 / 20.0
+        Q[0, 1] += Sb * dt2 * dt2 / 8.0
+        Q[1, 1] += Sb * dt3 / 3.0
+        Q[0, 2] = -Sb * dt3 / 6.0
+        Q[1, 2] = -Sb * dt2 / 2.0
+        Q[2, 2] = Sb * dt
+        Q[2, 0] = Q[0, 2]
+        Q[2, 1] = Q[1, 2]
+    Q[1, 0] = Q[0, 1]
+    e = np.exp(-beta * dt)
+    c = np.cos(omega * dt)
+    s = np.sin(omega * dt) / omega if omega > 0 else dt
+    p00 = e * (c + beta * s)
+    p01 = e * s
+    p10 = -a2 * e * s
+    p11 = e * (c - beta * s)
+    Phi[ni, ni] = p00
+    Phi[ni, ni + 1] = p01
+    Phi[ni + 1, ni] = p10
+    Phi[ni + 1, ni + 1] = p11
+    # Q = Pinf - Pb Pinf Pb^T (stationary process)
+    m00 = p00 * Pinf[0, 0] + p01 * Pinf[1, 0]
+    m01 = p00 * Pinf[0, 1] + p01 * Pinf[1, 1]
+    m10 = p10 * Pinf[0, 0] + p11 * Pinf[1, 0]
+    m11 = p10 * Pinf[0, 1] + p11 * Pinf[1, 1]
+    Q[ni, ni] = Pinf[0, 0] - (m00 * p00 + m01 * p01)
+    q01 = Pinf[0, 1] - (m00 * p10 + m01 * p11)
+    Q[ni, ni + 1] = q01
+    Q[ni + 1, ni] = q01
+    Q[ni + 1, ni + 1] = Pinf[1, 1] - (m10 * p10 + m11 * p11)
+
+
+@njit(cache=True)
+def _ins_step(h, v, fa, fb, dt, bhat, g0, c1, c2, gconst):
+    hm = h + 0.5 * v * dt
+    if gconst > 0.0:
+        g = gconst
+    else:
+        g = g0 * (1.0 - c1 * hm + c2 * hm * hm)
+    a = -0.5 * (fa + fb) - g - bhat
+    vn = v + a * dt
+    hn = h + 0.5 * (v + vn) * dt
+    return hn, vn
+
+
+@njit(cache=True)
+def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, A, Sb, beta, omega, alpha2, Pinf, R,
+            g0, c1, c2, gconst, gate_thr, ge_band, ge_ground, ge_skip, ge_scale, fixed,
+            k1, k2, k3, P0, v0,
+            Xp, Xf, Pp, Pf, Kout, nu_out, S_out, status, h_free, R_out):
+    n = t_imu.shape[0]
+    m = tau.shape[0]
+    Phi = np.zeros((nx, nx))
+    Q = np.zeros((nx, nx))
+    P = P0.copy()
+    Pm = np.zeros((nx, nx))
+    T = np.zeros((nx, nx))
+    x = np.zeros(nx)
+    xm = np.zeros(nx)
+    K = np.zeros(nx)
+    HP = np.zeros(nx)
+    MH = np.zeros(nx)
+    # locate tau[0] in the IMU clock: t_imu[i] <= tau[0] <= t_imu[i+1]
+    i = 0
+    while i + 2 < n and t_imu[i + 1] <= tau[0]:
+        i += 1
+    t_cur = tau[0]
+    w = (t_cur - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
+    f_cur = a1[i] + (a1[i + 1] - a1[i]) * w
+    bhat = 0.0
+    if ext == 0:
+        h = zb[0]
+        v = v0
+        hfr = h
+        vfr = v
+        ch = 0.0
+        cv = 0.0
+    else:
+        # external INS: nominal = ext - c; start the nominal at the first baro altitude
+        ch = f_cur - zb[0]
+        cv = 0.0
+        h = zb[0]
+        v = a2[i] + (a2[i + 1] - a2[i]) * w
+        hfr = f_cur
+        vfr = v
+    for r in range(nx):
+        for c in range(nx):
+            Pf[0, r, c] = P[r, c]
+            Pp[0, r, c] = P[r, c]
+    Xf[0, 0] = h
+    Xf[0, 1] = v
+    Xp[0, 0] = h
+    Xp[0, 1] = v
+    h_free[0] = hfr
+    status[0] = 0
+    nu_out[0] = np.nan
+    S_out[0] = np.nan
+    R_out[0] = np.nan
+    for r in range(nx):
+        Kout[0, r] = np.nan
+    for j in range(1, m):
+        tj = tau[j]
+        dtj = tj - tau[j - 1]
+        # ---- INS from t_cur to tj
+        if ext == 0:
+            while True:
+                while i + 2 < n and t_imu[i + 1] <= t_cur:
+                    i += 1
+                if t_imu[i + 1] < tj and i + 2 < n:
+                    tn = t_imu[i + 1]
+                    fn = a1[i + 1]
+                    dt = tn - t_cur
+                    h, v = _ins_step(h, v, f_cur, fn, dt, bhat, g0, c1, c2, gconst)
+                    hfr, vfr = _ins_step(hfr, vfr, f_cur, fn, dt, 0.0, g0, c1, c2, gconst)
+                    t_cur = tn
+                    f_cur = fn
+                    i += 1
+                else:
+                    w = (tj - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
+                    fn = a1[i] + (a1[i + 1] - a1[i]) * w
+                    dt = tj - t_cur
+                    h, v = _ins_step(h, v, f_cur, fn, dt, bhat, g0, c1, c2, gconst)
+                    hfr, vfr = _ins_step(hfr, vfr, f_cur, fn, dt, 0.0, g0, c1, c2, gconst)
+                    t_cur = tj
+                    f_cur = fn
+                    break
+        else:
+            while i + 2 < n and t_imu[i + 1] < tj:
+                i += 1
+            w = (tj - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
+            he = a1[i] + (a1[i + 1] - a1[i]) * w
+            ve = a2[i] + (a2[i + 1] - a2[i]) * w
+            ch += cv * dtj + 0.5 * bhat * dtj * dtj
+            cv += bhat * dtj
+            h = he - ch
+            v = ve - cv
+            hfr = he
+            t_cur = tj
+        h_free[j] = hfr
+        # ---- predict
+        _phi_q(dtj, nx, ni, A, Sb, beta, omega, alpha2, Pinf, Phi, Q)
+        for r in range(nx):
+            s = 0.0
+            for c in range(nx):
+                s += Phi[r, c] * x[c]
+            xm[r] = s
+        for r in range(nx):
+            for c in range(nx):
+                s = 0.0
+                for k in range(nx):
+                    s += Phi[r, k] * P[k, c]
+                T[r, c] = s
+        for r in range(nx):
+            for c in range(r, nx):
+                s = Q[r, c]
+                for k in range(nx):
+                    s += T[r, k] * Phi[c, k]
+                Pm[r, c] = s
+                Pm[c, r] = s
+        Xp[j, 0] = h - xm[0]
+        Xp[j, 1] = v - xm[1]
+        if ni == 3:
+            Xp[j, 2] = bhat - xm[2]
+        for r in range(ni, nx):
+            Xp[j, r] = xm[r]
+        for r in range(nx):
+            for c in range(nx):
+                Pp[j, r, c] = Pm[r, c]
+        # ---- update
+        z = h - zb[j]
+        nu = z - (xm[0] - xm[ni])
+        for c in range(nx):
+            HP[c] = Pm[0, c] - Pm[ni, c]
+        Rj = R
+        st = 1
+        if ge_band > 0.0 and (h - xm[0]) - ge_ground < ge_band and fixed == 0:
+            if ge_skip:
+                st = 3
+            else:
+                Rj = R * ge_scale
+                st = 5
+        S = HP[0] - HP[ni] + Rj
+        nis = nu * nu / S
+        nu_out[j] = nu
+        S_out[j] = S
+        R_out[j] = Rj
+        if not allow[j]:
+            st = 4
+        elif st != 3 and fixed == 0 and nis > gate_thr:
+            st = 2
+        status[j] = st
+        if st == 1 or st == 5:
+            if fixed == 0:
+                for r in range(nx):
+                    K[r] = HP[r] / S
+            else:
+                for r in range(nx):
+                    K[r] = 0.0
+                K[0] = k1 * dtj
+                K[1] = k2 * dtj
+                K[2] = -k3 * dtj
+            for r in range(nx):
+                x[r] = xm[r] + K[r] * nu
+                Kout[j, r] = K[r]
+            # Joseph form: M = (I - K H) Pm ; P = M (I - K H)^T + R K K^T
+            for r in range(nx):
+                for c in range(nx):
+                    T[r, c] = Pm[r, c] - K[r] * HP[c]
+            for r in range(nx):
+                MH[r] = T[r, 0] - T[r, ni]
+            for r in range(nx):
+                for c in range(r, nx):
+                    a = T[r, c] - MH[r] * K[c] + Rj * K[r] * K[c]
+                    b = T[c, r] - MH[c] * K[r] + Rj * K[c] * K[r]
+                    P[r, c] = 0.5 * (a + b)
+                    P[c, r] = P[r, c]
+        else:
+            for r in range(nx):
+                x[r] = xm[r]
+                Kout[j, r] = np.nan
+            for r in range(nx):
+                for c in range(nx):
+                    P[r, c] = Pm[r, c]
+        # ---- reset (feedback): move the INS-group estimates into the nominal
+        h -= x[0]
+        v -= x[1]
+        if ext == 1:
+            ch += x[0]
+            cv += x[1]
+        if ni == 3:
+            bhat -= x[2]
+        for r in range(ni):
+            x[r] = 0.0
+        Xf[j, 0] = h
+        Xf[j, 1] = v
+        if ni == 3:
+            Xf[j, 2] = bhat
+        for r in range(ni, nx):
+            Xf[j, r] = x[r]
+        for r in range(nx):
+            for c in range(nx):
+                Pf[j, r, c] = P[r, c]
+
+
+@dataclass(frozen=True)
+class FilterOptions:
+    """Run options of the filter (from the [filter] config section; units in names).
+
+    gate_threshold : chi-square threshold on the NIS (np.inf: no gating)
+    ground_band_m, ground_alt_m, ground_skip, ground_scale : ground-effect handling; band 0 off
+    g_const_mps2 : hold gravity constant (tests of the open-loop equivalence); None: WGS-84
+    lat_deg : latitude of the gravity model
+    v0_mps : initial INS vertical speed (internal INS)
+    """
+
+    gate_threshold: float = np.inf
+    ground_band_m: float = 0.0
+    ground_alt_m: float = 0.0
+    ground_skip: bool = False
+    ground_scale: float = 10.0
+    g_const_mps2: float | None = None
+    lat_deg: float = 45.0
+    v0_mps: float = 0.0
+
+
+@dataclass(frozen=True)
+class FilterTrack:
+    """Per-epoch filter output (m epochs, n states).  Total-state X (see module doc)."""
+
+    t_s: np.ndarray          # (m,) epoch times, s
+    alt_baro_m: np.ndarray   # (m,) the baro samples used
+    Xp: np.ndarray           # (m, n) predicted total state (before the update)
+    Xf: np.ndarray           # (m, n) filtered total state (after update and reset)
+    Pp: np.ndarray           # (m, n, n) predicted error covariance
+    Pf: np.ndarray           # (m, n, n) filtered error covariance
+    K: np.ndarray            # (m, n) gain (NaN where no update)
+    innovation_m: np.ndarray  # (m,) nu (NaN at the first epoch)
+    S_m2: np.ndarray         # (m,) innovation variance
+    R_m2: np.ndarray         # (m,) R used
+    status: np.ndarray       # (m,) int8 ST_* codes
+    alt_ins_free_m: np.ndarray  # (m,) free INS altitude at the epochs
+    model: FilterModel = field(repr=False, default=None)
+
+    @property
+    def nis(self) -> np.ndarray:
+        return self.innovation_m ** 2 / self.S_m2
+
+
+def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps2=None,
+               ins_alt_m=None, ins_vz_mps=None, options: FilterOptions = FilterOptions(),
+               allow_update=None) -> FilterTrack:
+    """Run the feedback filter (fast path).
+
+    Parameters
+    ----------
+    model : FilterModel
+    t_imu_s : (n,) array, s, strictly increasing, n >= 2
+        The IMU clock (or the external INS clock).
+    t_epoch_s : (m,) array, s, strictly increasing, inside [t_imu_s[0], t_imu_s[-1]]
+        Filter epochs: baro sample times minus the baro delay.
+    alt_baro_m : (m,) array, m (up) -- the baro altitude at each epoch.
+    f_down_mps2 : (n,) array, specific force along NED down (about -9.8 at rest), or None
+    ins_alt_m, ins_vz_mps : (n,) arrays, external INS (used when f_down_mps2 is None);
+        ins_vz_mps None: differentiated from ins_alt_m.
+    options : FilterOptions
+    allow_update : (m,) bool array or None -- False switches the update off at that epoch.
+
+    Returns
+    -------
+    FilterTrack
+    """
+    t_imu = np.ascontiguousarray(t_imu_s, dtype=float)
+    tau = np.ascontiguousarray(t_epoch_s, dtype=float)
+    zb = np.ascontiguousarray(alt_baro_m, dtype=float)
+    m, nx, ni = len(tau), model.n_states, model.n_ins
+    if f_down_mps2 is not None:
+        ext, a1, a2 = 0, np.ascontiguousarray(f_down_mps2, dtype=float), np.zeros(1)
+    else:
+        ext = 1
+        a1 = np.ascontiguousarray(ins_alt_m, dtype=float)
+        a2 = (np.gradient(a1, t_imu) if ins_vz_mps is None
+              else np.ascontiguousarray(ins_vz_mps, dtype=float))
+    allow = (np.ones(m, dtype=np.bool_) if allow_update is None
+             else np.ascontiguousarray(allow_update, dtype=np.bool_))
+    g0, c1, c2 = gravity_coeffs(options.lat_deg)
+    gm = model.baro
+    fixed = 1 if model.name == "loop3" else 0
+    k1, k2, k3 = loop3_gains(model.loop3_tau_s) if fixed else (0.0, 0.0, 0.0)
+    out = dict(Xp=np.zeros((m, nx)), Xf=np.zeros((m, nx)), Pp=np.empty((m, nx, nx)),
+               Pf=np.empty((m, nx, nx)), K=np.empty((m, nx)), nu=np.empty(m), S=np.empty(m),
+               status=np.zeros(m, dtype=np.int8), h_free=np.empty(m), R=np.empty(m))
+    _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, model.accel_psd_m2_per_s3,
+            model.bias_psd_m2_per_s5, gm.beta_per_s, gm.omega_rad_per_s, gm.alpha_per_s ** 2,
+            baro_stationary_cov(gm), model.R_m2, g0, c1, c2,
+            float(options.g_const_mps2 or 0.0), float(options.gate_threshold),
+            float(options.ground_band_m), float(options.ground_alt_m), bool(options.ground_skip),
+            float(options.ground_scale), fixed, k1, k2, k3, model.P0(), float(options.v0_mps),
+            out["Xp"], out["Xf"], out["Pp"], out["Pf"], out["K"], out["nu"], out["S"],
+            out["status"], out["h_free"], out["R"])
+    return FilterTrack(t_s=tau, alt_baro_m=zb, Xp=out["Xp"], Xf=out["Xf"], Pp=out["Pp"],
+                       Pf=out["Pf"], K=out["K"], innovation_m=out["nu"], S_m2=out["S"],
+                       R_m2=out["R"], status=out["status"], alt_ins_free_m=out["h_free"],
+                       model=model)

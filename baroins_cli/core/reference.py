@@ -1,0 +1,103 @@
+"""Plain reference implementation of the feedback filter (dense matrices, Van Loan (Phi, Q) per
+step, one Python loop).  Slow; kept so the tests can hold the fast path
+(:func:`baroins_cli.core.fusion.run_filter`) to it at 1e-9 m.  Same semantics, built
+differently: the INS runs on a merged time grid (IMU samples and epochs, f by np.interp)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .fusion import (ST_DEWEIGHTED, ST_GROUND_SKIP, ST_NO_UPDATE, ST_REJECTED, ST_UPDATE,
+                     FilterOptions, FilterTrack)
+from .gravity import gravity_mps2
+from .kalman import FilterModel, joseph_update
+from .loop3 import loop3_gains
+
+
+def reference_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps2,
+                     options: FilterOptions = FilterOptions(), allow_update=None) -> FilterTrack:
+    """Same contract as run_filter (internal INS only)."""
+    t_imu = np.asarray(t_imu_s, float)
+    tau = np.asarray(t_epoch_s, float)
+    zb = np.asarray(alt_baro_m, float)
+    m, nx, ni = len(tau), model.n_states, model.n_ins
+    inside = t_imu[(t_imu > tau[0]) & (t_imu < tau[-1])]
+    grid = np.union1d(inside, tau)
+    f = np.interp(grid, t_imu, np.asarray(f_down_mps2, float))
+    epoch_idx = np.searchsorted(grid, tau)
+    H = model.H()
+    R = model.R_m2
+    Xp = np.zeros((m, nx)); Xf = np.zeros((m, nx))
+    Pp = np.zeros((m, nx, nx)); Pf = np.zeros((m, nx, nx))
+    K_all = np.full((m, nx), np.nan); nu_all = np.full(m, np.nan); S_all = np.full(m, np.nan)
+    R_all = np.full(m, np.nan); status = np.zeros(m, np.int8); h_free = np.zeros(m)
+    allow = np.ones(m, bool) if allow_update is None else np.asarray(allow_update, bool)
+    k1, k2, k3 = loop3_gains(model.loop3_tau_s)
+
+    def g_of(h):
+        return options.g_const_mps2 if options.g_const_mps2 else gravity_mps2(options.lat_deg, h)
+
+    def step(h, v, fa, fb, dt, b):
+        hm = h + 0.5 * v * dt
+        vn = v + (-0.5 * (fa + fb) - g_of(hm) - b) * dt
+        return h + 0.5 * (v + vn) * dt, vn
+
+    h = hf = zb[0]
+    v = vf = options.v0_mps
+    bhat = 0.0
+    x = np.zeros(nx)
+    P = model.P0()
+    Xp[0, :2] = Xf[0, :2] = h, v
+    Pp[0] = Pf[0] = P
+    h_free[0] = h
+    g = 0  # grid index of the current time
+    for j in range(1, m):
+        while g < epoch_idx[j]:
+            dt = grid[g + 1] - grid[g]
+            h, v = step(h, v, f[g], f[g + 1], dt, bhat)
+            hf, vf = step(hf, vf, f[g], f[g + 1], dt, 0.0)
+            g += 1
+        h_free[j] = hf
+        dt = tau[j] - tau[j - 1]
+        Phi, Q = model.discretize(dt)
+        xm = Phi @ x
+        Pm = Phi @ P @ Phi.T + Q
+        sign = np.r_[-np.ones(ni), np.ones(nx - ni)]
+        nominal = np.r_[h, v, bhat][:ni]
+        Xp[j] = np.r_[nominal, np.zeros(nx - ni)] + sign * xm
+        Pp[j] = Pm
+        nu = (h - zb[j]) - H @ xm
+        Rj, st = R, ST_UPDATE
+        loop3 = model.name == "loop3"
+        if options.ground_band_m > 0 and (h - xm[0]) - options.ground_alt_m < options.ground_band_m \
+                and not loop3:
+            if options.ground_skip:
+                st = ST_GROUND_SKIP
+            else:
+                Rj, st = R * options.ground_scale, ST_DEWEIGHTED
+        S = H @ Pm @ H + Rj
+        nu_all[j], S_all[j], R_all[j] = nu, S, Rj
+        if not allow[j]:
+            st = ST_NO_UPDATE
+        elif st != ST_GROUND_SKIP and not loop3 and nu * nu / S > options.gate_threshold:
+            st = ST_REJECTED
+        status[j] = st
+        if st in (ST_UPDATE, ST_DEWEIGHTED):
+            Kfix = None
+            if loop3:
+                Kfix = np.zeros(nx)
+                Kfix[:3] = k1 * dt, k2 * dt, -k3 * dt
+            x, P, K, _ = joseph_update(xm, Pm, H, Rj, nu, K=Kfix)
+            K_all[j] = K
+        else:
+            x, P = xm, Pm
+        h -= x[0]
+        v -= x[1]
+        if ni == 3:
+            bhat -= x[2]
+        x = x.copy()
+        x[:ni] = 0.0
+        Xf[j] = np.r_[np.r_[h, v, bhat][:ni], x[ni:]]
+        Pf[j] = P
+    return FilterTrack(t_s=tau, alt_baro_m=zb, Xp=Xp, Xf=Xf, Pp=Pp, Pf=Pf, K=K_all,
+                       innovation_m=nu_all, S_m2=S_all, R_m2=R_all, status=status,
+                       alt_ins_free_m=h_free, model=model)

@@ -1,0 +1,117 @@
+"""Rauch-Tung-Striebel fixed-interval smoothing of the feedback filter.
+
+Why it is correct with the resets.  The feedback filter keeps a nominal INS trajectory and an
+error state whose INS part is zeroed after every update.  The reset moves the *mean* of the
+estimate into the nominal trajectory; the estimation *error* is unchanged, so P is unchanged.
+Work therefore on total-state estimates,
+
+    X = [h, v, (b,) dh_baro, dhdot_baro],   h = h_nom - dh_ins,  v = v_nom - dv_ins,
+                                              b = b_nom - b_acc,
+
+whose errors are e_X = S e_x with S = diag(-1, -1, (-1,) 1, 1) (the INS group flips sign,
+e.g. h_hat - h = -(dh_hat - dh)).  Their covariance is S P S.  With the true system linear
+(constant gravity), X_pred(k+1) = Phi X_filt(k) + u_k (u: the IMU input) and RTS applies to X
+with the gain C_X = (S P_k S) Phi^T (S P_{k+1|k} S)^{-1} = S C S, because S commutes with the
+block-diagonal Phi (INS block, baro block).  Hence
+
+    C_k     = P_{k|k} Phi_{k+1}^T P_{k+1|k}^{-1}
+    X_s(k)  = X_f(k) + S C_k S (X_s(k+1) - X_p(k+1))
+    P_s(k)  = P_{k|k} + C_k (P_s(k+1) - P_{k+1|k}) C_k^T
+
+where X_f is the nominal after reset (filtered), X_p the nominal propagated to the next epoch
+before its update (predicted).  With WGS-84 gravity the INS is weakly nonlinear and this is
+the usual extended RTS.  The tests check it against an open-loop RTS smoother (no resets) on
+the same inputs with constant gravity, where the two are exactly equivalent.
+
+Reference: Rauch, Tung, Striebel, AIAA J. 3(8), 1965; Brown & Hwang, 3rd ed., sec. 6.3.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .fusion import FilterTrack, _phi_q, njit
+from .kalman import baro_stationary_cov
+
+
+@njit(cache=True)
+def _rts_kernel(t, Xf, Xp, Pf, Pp, nx, ni, A, Sb, beta, omega, a2, Pinf, Xs, Ps):
+    m = t.shape[0]
+    Phi = np.zeros((nx, nx))
+    Q = np.zeros((nx, nx))
+    sgn = np.ones(nx)
+    for r in range(ni):
+        sgn[r] = -1.0
+    Xs[m - 1] = Xf[m - 1]
+    Ps[m - 1] = Pf[m - 1]
+    B = np.zeros((nx, nx))
+    C = np.zeros((nx, nx))
+    d = np.zeros(nx)
+    D = np.zeros((nx, nx))
+    for k in range(m - 2, -1, -1):
+        _phi_q(t[k + 1] - t[k], nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q)
+        # B = Phi Pf_k ; C^T = Pp_{k+1}^{-1} B
+        for r in range(nx):
+            for c in range(nx):
+                s = 0.0
+                for q in range(nx):
+                    s += Phi[r, q] * Pf[k, q, c]
+                B[r, c] = s
+        Ct = np.linalg.solve(Pp[k + 1], B)
+        for r in range(nx):
+            for c in range(nx):
+                C[r, c] = Ct[c, r]
+        for r in range(nx):
+            d[r] = sgn[r] * (Xs[k + 1, r] - Xp[k + 1, r])
+        for r in range(nx):
+            s = 0.0
+            for c in range(nx):
+                s += C[r, c] * d[c]
+            Xs[k, r] = Xf[k, r] + sgn[r] * s
+        for r in range(nx):
+            for c in range(nx):
+                D[r, c] = Ps[k + 1, r, c] - Pp[k + 1, r, c]
+        for r in range(nx):
+            for c in range(nx):
+                s = 0.0
+                for q in range(nx):
+                    s += C[r, q] * D[q, c]
+                B[r, c] = s
+        for r in range(nx):
+            for c in range(r, nx):
+                s = 0.0
+                for q in range(nx):
+                    s += B[r, q] * C[c, q]
+                v = Pf[k, r, c] + s
+                Ps[k, r, c] = v
+                Ps[k, c, r] = v
+    return Xs, Ps
+
+
+def rts_smooth(track: FilterTrack) -> tuple[np.ndarray, np.ndarray]:
+    """Smoothed total states Xs (m, n) and covariances Ps (m, n, n) of a FilterTrack (fast)."""
+    mdl = track.model
+    gm = mdl.baro
+    m, nx = track.Xf.shape
+    Xs = np.empty_like(track.Xf)
+    Ps = np.empty_like(track.Pf)
+    if m == 0:
+        return Xs, Ps
+    _rts_kernel(track.t_s, track.Xf, track.Xp, track.Pf, track.Pp, nx, mdl.n_ins,
+                mdl.accel_psd_m2_per_s3, mdl.bias_psd_m2_per_s5, gm.beta_per_s,
+                gm.omega_rad_per_s, gm.alpha_per_s ** 2, baro_stationary_cov(gm), Xs, Ps)
+    return Xs, Ps
+
+
+def rts_smooth_reference(track: FilterTrack) -> tuple[np.ndarray, np.ndarray]:
+    """Plain dense-matrix version of :func:`rts_smooth` (Van Loan Phi), for the tests."""
+    mdl = track.model
+    m, nx = track.Xf.shape
+    S = np.diag([-1.0] * mdl.n_ins + [1.0] * (nx - mdl.n_ins))
+    Xs = track.Xf.copy()
+    Ps = track.Pf.copy()
+    for k in range(m - 2, -1, -1):
+        Phi, _ = mdl.discretize(track.t_s[k + 1] - track.t_s[k])
+        C = track.Pf[k] @ Phi.T @ np.linalg.inv(track.Pp[k + 1])
+        Xs[k] = track.Xf[k] + S @ C @ S @ (Xs[k + 1] - track.Xp[k + 1])
+        Ps[k] = track.Pf[k] + C @ (Ps[k + 1] - track.Pp[k + 1]) @ C.T
+    return Xs, Ps
