@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import pandas as pd
 
 
 @dataclass
@@ -67,3 +68,282 @@ class AlignedInputs:
     gaps: list[Gap] = field(default_factory=list)
     sources: dict = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+
+
+# --------------------------------------------------------------------------------------------
+# implementation
+
+from .errors import InputError  # noqa: E402
+from .series import FlightSeries, Stream  # noqa: E402
+
+_MISSING = {
+    "imu": ("inertial data", "an IMU with attitude, acc_down_mps2, or an external INS altitude "
+            "(ins_alt_m); check the log was recorded with IMU logging on"),
+    "baro": ("barometer", "a baro altitude or pressure: use a log recorded with a barometer, or a "
+             "CSV with baro_alt_m or pressure_pa"),
+    "ref": ("reference altitude", "a reference altitude (GPS with a 3D fix, RTK, or simulator "
+            "truth; ref_alt_m in a CSV)"),
+}
+
+
+def down_vector_body(att: pd.DataFrame) -> np.ndarray:
+    """(n, 3) unit vectors: NED down expressed in the body frame, from an attitude table.
+
+    This is the third row of the body-to-NED rotation matrix, so that
+    f_down = d . f_body.  With ZYX Euler angles: d = [-sin(pitch), sin(roll) cos(pitch),
+    cos(roll) cos(pitch)]; yaw does not enter.  From a quaternion (q_w, q_x, q_y, q_z, body
+    to NED): d = [2(xz - wy), 2(yz + wx), w^2 - x^2 - y^2 + z^2].
+    """
+    if all(c in att for c in ("q_w", "q_x", "q_y", "q_z")):
+        w, x, y, z = (att[c].to_numpy(dtype=float) for c in ("q_w", "q_x", "q_y", "q_z"))
+        n = np.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / n, x / n, y / n, z / n
+        d = np.column_stack([2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z])
+        if np.isfinite(d).all() or "roll_rad" not in att:
+            return d
+    r = att["roll_rad"].to_numpy(dtype=float)
+    p = att["pitch_rad"].to_numpy(dtype=float)
+    return np.column_stack([-np.sin(p), np.sin(r) * np.cos(p), np.cos(r) * np.cos(p)])
+
+
+def _clean_times(t: np.ndarray, *cols: np.ndarray):
+    """Keep finite rows with strictly increasing time (drops duplicates and back-steps)."""
+    ok = np.isfinite(t)
+    for c in cols:
+        ok &= np.isfinite(c) if c.ndim == 1 else np.isfinite(c).all(axis=1)
+    t = t[ok]
+    cols = [c[ok] for c in cols]
+    if len(t) > 1:
+        keep = np.ones(len(t), bool)
+        keep[1:] = np.diff(t) > 0
+        if not keep.all():
+            # a back-step drops every sample until time exceeds the running maximum
+            runmax = np.maximum.accumulate(t)
+            keep = np.ones(len(t), bool)
+            keep[1:] = t[1:] > runmax[:-1]
+        t = t[keep]
+        cols = [c[keep] for c in cols]
+    return (t, *cols)
+
+
+def find_gaps(sensor: str, t: np.ndarray, max_gap_s: float) -> list[Gap]:
+    """Intervals between consecutive samples longer than max_gap_s."""
+    if len(t) < 2:
+        return []
+    dt = np.diff(t)
+    idx = np.nonzero(dt > max_gap_s)[0]
+    return [Gap(sensor, float(t[i]), float(t[i + 1])) for i in idx]
+
+
+def _in_gap(t: np.ndarray, gaps: list[Gap]) -> np.ndarray:
+    mask = np.zeros(len(t), bool)
+    for g in gaps:
+        mask |= (t > g.start_s) & (t < g.end_s)
+    return mask
+
+
+def interp_no_bridge(t_new, t, v, max_gap_s: float) -> np.ndarray:
+    """Linear interpolation of v(t) at t_new; NaN outside [t0, t_end] and inside gaps > max_gap_s."""
+    t_new = np.asarray(t_new, float)
+    out = np.full(len(t_new), np.nan)
+    if len(t) == 0:
+        return out
+    if len(t) == 1:
+        out[np.abs(t_new - t[0]) <= max_gap_s / 2] = v[0]
+        return out
+    inside = (t_new >= t[0]) & (t_new <= t[-1])
+    out[inside] = np.interp(t_new[inside], t, v)
+    j = np.searchsorted(t, t_new[inside], side="right")
+    j = np.clip(j, 1, len(t) - 1)
+    span = t[j] - t[j - 1]
+    # strictly inside a long interval: exact samples at either end are kept
+    bad = (span > max_gap_s) & (t_new[inside] > t[j - 1])
+    sub = out[inside]
+    sub[bad] = np.nan
+    out[inside] = sub
+    return out
+
+
+def _pick(fs: FlightSeries, kind: str, instance) -> Stream | None:
+    s = fs.get(kind, instance)
+    if instance is not None and s is None:
+        have = sorted(x.instance for x in fs.all(kind))
+        if have:
+            raise InputError(f"{kind} instance {instance} is not in the log (instances: "
+                             f"{', '.join(map(str, have))}); choose one of those")
+    return s
+
+
+def _series(s: Stream | None, col: str):
+    if s is None or col not in s.data:
+        return None, None
+    t = s.t_s
+    v = s.data[col].to_numpy(dtype=float)
+    t, v = _clean_times(t, v)
+    if len(t) == 0:
+        return None, None
+    return t, v
+
+
+def _describe_found(fs: FlightSeries) -> str:
+    k = fs.kinds()
+    return ", ".join(k) if k else "no sensor data"
+
+
+def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
+          start_s: float | None = None, end_s: float | None = None) -> AlignedInputs:
+    """Turn a FlightSeries into AlignedInputs (see its docstring).
+
+    Parameters
+    ----------
+    fs : FlightSeries from a reader
+    cfg : full config dict (config.load_config); uses [input] and filter.max_gap_s
+    need : which of "imu", "baro", "ref" must be present; InputError (exit 3) otherwise
+    start_s, end_s : optional window on the log's clock, seconds
+    """
+    from .config import defaults
+
+    cfg = cfg or defaults()
+    inp = cfg.get("input", {})
+    max_gap_s = float(cfg.get("filter", {}).get("max_gap_s", 1.0))
+    name = fs.path or "the log"
+    notes: list[str] = []
+    sources: dict = {}
+
+    def missing(what):
+        noun, fix = _MISSING[what]
+        raise InputError(f"no {noun} found in {name} (found: {_describe_found(fs)}); this needs {fix}")
+
+    # ---- inertial source
+    t_imu = f_down = ins_alt = ins_vz = None
+    gaps: list[Gap] = []
+    acc_down = fs.get("acc_down")
+    ins = fs.get("ins")
+    imu = _pick(fs, "imu", inp.get("imu_instance"))
+    if imu is not None and len(imu) >= 2:
+        t = imu.t_s
+        fb = imu.data[["acc_x_mps2", "acc_y_mps2", "acc_z_mps2"]].to_numpy(dtype=float)
+        t, fb = _clean_times(t, fb)
+        att = fs.get("attitude")
+        if att is not None and len(att) >= 2:
+            ta = att.t_s
+            d = down_vector_body(att.data)
+            ta, d = _clean_times(ta, d)
+            di = np.column_stack([interp_no_bridge(t, ta, d[:, i], max_gap_s) for i in range(3)])
+            nrm = np.linalg.norm(di, axis=1)
+            ok = np.isfinite(nrm) & (nrm > 0.5)
+            if (~ok).any():
+                notes.append(f"{int((~ok).sum())} IMU samples outside the attitude coverage or in "
+                             f"attitude gaps were not used")
+            di = di[ok] / nrm[ok, None]
+            t, fb = t[ok], fb[ok]
+            f_down = np.einsum("ij,ij->i", di, fb)
+            sources["attitude"] = att.origin
+        else:
+            f_down = fb[:, 2].copy()
+            notes.append("the log has no attitude: specific force along down taken as the body z axis "
+                         "(level assumption); expect errors in manoeuvres")
+        t_imu = t
+        sources["imu"] = imu.origin
+    elif acc_down is not None and len(acc_down) >= 2:
+        t_imu, f_down = _series(acc_down, "acc_down_mps2")
+        sources["imu"] = acc_down.origin
+    elif ins is not None and len(ins) >= 2:
+        t0 = ins.t_s
+        t, a = _clean_times(t0, ins.data["ins_alt_m"].to_numpy(dtype=float))
+        v = (np.interp(t, t0, ins.data["ins_vz_mps"].to_numpy(dtype=float))
+             if "ins_vz_mps" in ins.data else None)
+        t_imu, ins_alt, ins_vz = t, a, v
+        sources["ins"] = ins.origin
+    if t_imu is None or len(t_imu) < 2:
+        if "imu" in need:
+            missing("imu")
+        t_imu = np.zeros(0)
+
+    # ---- baro
+    baro = _pick(fs, "baro", inp.get("baro_instance"))
+    t_b, alt_b = _series(baro, "alt_m")
+    if t_b is None or len(t_b) < 2:
+        if "baro" in need:
+            missing("baro")
+        t_b, alt_b = np.zeros(0), np.zeros(0)
+    else:
+        sources["baro"] = baro.origin
+
+    # ---- reference, truth, onboard
+    ref_src = inp.get("ref_source", "auto")
+    ref = fs.get("ref")
+    truth = fs.get("truth")
+    # prefer an absolute (AMSL) truth source: the lowest instance is by convention the AMSL one
+    if truth is not None:
+        truth = sorted(fs.all("truth"), key=lambda s: s.instance)[0]
+    t_r, alt_r = _series(ref, "alt_m")
+    if ref_src == "truth" or (ref_src == "auto" and t_r is None and truth is not None):
+        t_r, alt_r = _series(truth, "alt_m")
+        if t_r is not None:
+            sources["ref"] = truth.origin + " (truth)"
+    elif t_r is not None:
+        sources["ref"] = ref.origin
+    if (t_r is None or len(t_r) < 2) and "ref" in need:
+        missing("ref")
+    t_t, alt_t = _series(truth, "alt_m")
+    vz_t = None
+    if t_t is not None:
+        sources["truth"] = truth.origin
+        if "vz_mps" in truth.data:
+            vz_t = interp_no_bridge(t_t, truth.t_s, truth.data["vz_mps"].to_numpy(dtype=float), max_gap_s)
+    ob = fs.get("onboard")
+    t_o, alt_o = _series(ob, "alt_m")
+    if t_o is not None:
+        sources["onboard"] = ob.origin
+
+    # ---- window
+    def win(t, *vals):
+        if t is None:
+            return (None,) * (1 + len(vals))
+        m = np.ones(len(t), bool)
+        if start_s is not None:
+            m &= t >= start_s
+        if end_s is not None:
+            m &= t <= end_s
+        return (t[m], *[None if v is None else v[m] for v in vals])
+
+    if start_s is not None or end_s is not None:
+        if start_s is not None and end_s is not None and end_s <= start_s:
+            raise InputError(f"--end {end_s} is not after --start {start_s}; give a window with end > start")
+        t_imu, f_down, ins_alt, ins_vz = win(t_imu, f_down, ins_alt, ins_vz)
+        t_b, alt_b = win(t_b, alt_b)
+        t_r, alt_r = win(t_r, alt_r)
+        t_t, alt_t, vz_t = win(t_t, alt_t, vz_t)
+        t_o, alt_o = win(t_o, alt_o)
+        if "imu" in need and len(t_imu) < 2 or "baro" in need and len(t_b) < 2:
+            lo = min([t[0] for t in (t_imu, t_b) if t is not None and len(t)] or [0])
+            raise InputError(f"the window --start {start_s} --end {end_s} holds no data; "
+                             f"the log's clock starts at {lo:.1f} s")
+
+    gaps = find_gaps("imu", t_imu, max_gap_s) + find_gaps("baro", t_b, max(max_gap_s, 5.0 * _median_dt(t_b)))
+    if "imu" in need and len(t_imu) and len(t_b):
+        ov = min(t_imu[-1], t_b[-1]) - max(t_imu[0], t_b[0])
+        if ov <= 0:
+            raise InputError(f"baro series has 0 samples overlapping the inertial data in {name} "
+                             f"(overlap {max(ov, 0):.1f} s); check the log's time base")
+
+    lat = fs.meta.get("lat_deg")
+    if inp.get("lat_deg") is not None:
+        lat = inp["lat_deg"]
+    if lat is None or not np.isfinite(lat):
+        lat = 45.0
+        notes.append("no latitude in the log: gravity computed at 45 deg (set input.lat_deg)")
+
+    return AlignedInputs(
+        t_s=t_imu, f_down_mps2=f_down, t_baro_s=t_b, alt_baro_m=alt_b, lat_deg=float(lat),
+        ins_alt_m=ins_alt, ins_vz_mps=ins_vz, t_ref_s=t_r, alt_ref_m=alt_r,
+        t_truth_s=t_t, alt_truth_m=alt_t, vz_truth_mps=vz_t, t_onboard_s=t_o, alt_onboard_m=alt_o,
+        gaps=gaps, sources=sources, notes=notes,
+    )
+
+
+def _median_dt(t) -> float:
+    if t is None or len(t) < 2:
+        return 0.0
+    return float(np.median(np.diff(t)))

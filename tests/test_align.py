@@ -1,0 +1,124 @@
+"""Alignment: specific force along down from body force and attitude; gaps; missing sensors."""
+import numpy as np
+import pandas as pd
+import pytest
+
+from baroins_cli.align import align, down_vector_body, interp_no_bridge
+from baroins_cli.errors import InputError
+from baroins_cli.series import FlightSeries, Stream
+
+
+def _rot_body_to_ned(roll, pitch, yaw):
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_euler("ZYX", np.column_stack([yaw, pitch, roll])).as_matrix()
+
+
+def _series(t_imu, roll, pitch, yaw, f_ned, t_baro, alt_baro, t_att=None):
+    """Body specific force from a known NED specific force and attitude (second implementation)."""
+    R = _rot_body_to_ned(roll, pitch, yaw)
+    f_body = np.einsum("nji,nj->ni", R, f_ned)  # R^T f_ned
+    imu = pd.DataFrame({"t_s": t_imu, "acc_x_mps2": f_body[:, 0], "acc_y_mps2": f_body[:, 1],
+                        "acc_z_mps2": f_body[:, 2]})
+    # attitude logged at a subset of the IMU times (every k-th sample)
+    k = 1 if t_att is None else int(round((t_att[1] - t_att[0]) / (t_imu[1] - t_imu[0])))
+    att = pd.DataFrame({"t_s": t_imu[::k], "roll_rad": roll[::k], "pitch_rad": pitch[::k],
+                        "yaw_rad": yaw[::k]})
+    baro = pd.DataFrame({"t_s": t_baro, "alt_m": alt_baro})
+    fs = FlightSeries("csv", [Stream("imu", 0, "IMU", imu), Stream("attitude", 0, "ATT", att),
+                              Stream("baro", 0, "BARO", baro)], meta={"lat_deg": 47.0})
+    return fs
+
+
+def test_f_down_recovered_through_attitude_and_wraps():
+    t = np.arange(0, 60, 0.01)
+    roll = 0.3 * np.sin(0.5 * t)
+    pitch = 0.2 * np.cos(0.3 * t)
+    yaw = np.angle(np.exp(1j * (0.8 * t)))  # wraps at +-pi many times
+    f_ned = np.column_stack([0.5 * np.sin(t), 0.2 * np.cos(t), -9.8 + 0.3 * np.sin(0.7 * t)])
+    fs = _series(t, roll, pitch, yaw, f_ned, np.arange(0, 60, 0.1), np.zeros(600))
+    a = align(fs)
+    np.testing.assert_allclose(a.f_down_mps2, f_ned[:, 2], atol=1e-9)
+    assert a.lat_deg == 47.0
+    assert a.sources == {"imu": "IMU", "attitude": "ATT", "baro": "BARO"}
+
+
+def test_attitude_at_lower_rate_interpolated_on_sphere():
+    # inverted flight: roll passing through +-pi between attitude samples
+    t = np.arange(0, 10, 0.0025)
+    roll = np.angle(np.exp(1j * (np.pi - 0.2 + 0.04 * t)))
+    pitch = 0.1 * np.ones_like(t)
+    yaw = np.zeros_like(t)
+    f_ned = np.column_stack([np.zeros_like(t), np.zeros_like(t), np.full_like(t, -9.8)])
+    t_att = np.arange(0, 10, 0.1)
+    fs = _series(t, roll, pitch, yaw, f_ned, np.arange(0, 10, 0.1), np.zeros(100), t_att=t_att)
+    a = align(fs)
+    # between 10 Hz samples the linear-then-normalise interpolation errs by O(dtheta^2)
+    np.testing.assert_allclose(a.f_down_mps2, -9.8, atol=1e-4)
+
+
+def test_gaps_detected_not_bridged():
+    t = np.concatenate([np.arange(0, 10, 0.01), np.arange(30, 40, 0.01)])
+    z = np.zeros_like(t)
+    f_ned = np.column_stack([z, z, z - 9.8])
+    tb = np.concatenate([np.arange(0, 10, 0.1), np.arange(30, 40, 0.1)])
+    fs = _series(t, z, z, z, f_ned, tb, np.zeros(len(tb)))
+    a = align(fs)
+    kinds = {(g.sensor, round(g.start_s, 2), round(g.end_s, 2)) for g in a.gaps}
+    assert ("imu", 9.99, 30.0) in kinds and ("baro", 9.9, 30.0) in kinds
+    # an attitude gap removes the IMU samples inside it rather than interpolating across it
+    att = fs.get("attitude").data
+    fs.get("attitude").data = att[(att.t_s < 3) | (att.t_s > 6)].reset_index(drop=True)
+    a = align(fs)
+    assert not ((a.t_s > 3.01) & (a.t_s < 5.99)).any()
+    assert ((a.t_s > 6) & (a.t_s < 9)).sum() > 250
+
+
+def test_interp_no_bridge():
+    t = np.array([0.0, 1.0, 2.0, 10.0, 11.0])
+    v = np.array([0.0, 1.0, 2.0, 10.0, 11.0])
+    out = interp_no_bridge(np.array([-1, 0.5, 1.5, 5.0, 10.5, 12]), t, v, 2.0)
+    assert np.isnan(out[0]) and np.isnan(out[3]) and np.isnan(out[5])
+    np.testing.assert_allclose(out[[1, 2, 4]], [0.5, 1.5, 10.5])
+
+
+def test_quaternion_and_euler_agree():
+    rng = np.random.default_rng(0)
+    roll, pitch, yaw = rng.uniform(-3, 3, 50), rng.uniform(-1.5, 1.5, 50), rng.uniform(-3, 3, 50)
+    from scipy.spatial.transform import Rotation
+
+    q = Rotation.from_euler("ZYX", np.column_stack([yaw, pitch, roll])).as_quat()  # x, y, z, w
+    df_e = pd.DataFrame({"roll_rad": roll, "pitch_rad": pitch, "yaw_rad": yaw})
+    df_q = pd.DataFrame({"q_w": q[:, 3], "q_x": q[:, 0], "q_y": q[:, 1], "q_z": q[:, 2]})
+    np.testing.assert_allclose(down_vector_body(df_e), down_vector_body(df_q), atol=1e-12)
+    R = _rot_body_to_ned(roll, pitch, yaw)
+    np.testing.assert_allclose(down_vector_body(df_e), R[:, 2, :], atol=1e-12)
+
+
+def test_missing_baro_is_input_error():
+    t = np.arange(0, 10, 0.01)
+    z = np.zeros_like(t)
+    fs = _series(t, z, z, z, np.column_stack([z, z, z - 9.8]), np.arange(0, 10, 0.1), np.zeros(100))
+    fs.streams = [s for s in fs.streams if s.kind != "baro"]
+    fs.path = "plane.bin"
+    with pytest.raises(InputError, match=r"no barometer found in plane.bin \(found: imu, attitude\); this needs a baro"):
+        align(fs)
+    with pytest.raises(InputError, match="reference altitude"):
+        align(_series(t, z, z, z, np.column_stack([z, z, z - 9.8]), t[::10], z[::10]), need=("baro", "ref"))
+
+
+def test_window_and_instance_selection():
+    t = np.arange(0, 20, 0.01)
+    z = np.zeros_like(t)
+    fs = _series(t, z, z, z, np.column_stack([z, z, z - 9.8]), np.arange(0, 20, 0.1), np.zeros(200))
+    fs.add(Stream("baro", 1, "BAR2", pd.DataFrame({"t_s": np.arange(0, 20, 0.1), "alt_m": np.ones(200)})))
+    from baroins_cli.config import defaults
+
+    cfg = defaults()
+    cfg["input"]["baro_instance"] = 1
+    a = align(fs, cfg, start_s=5, end_s=15)
+    assert a.sources["baro"] == "BAR2" and a.alt_baro_m[0] == 1.0
+    assert a.t_s[0] >= 5 and a.t_s[-1] <= 15 and a.t_baro_s[0] >= 5
+    cfg["input"]["baro_instance"] = 4
+    with pytest.raises(InputError, match="baro instance 4 is not in the log"):
+        align(fs, cfg)
