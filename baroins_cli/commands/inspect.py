@@ -1,15 +1,35 @@
-"""``baroins inspect LOG`` -- placeholder until the readers land (issue 2)."""
+"""``baroins inspect LOG``: what is in a log and what fit and fuse can use from it."""
+from __future__ import annotations
+
+import json
+
 import click
 
 
 @click.command("inspect")
 @click.argument("log", type=click.Path(dir_okay=False))
-@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
-def command(log, as_json):
-    """What is in LOG and what fit/fuse can use from it.
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable JSON on stdout.")
+@click.option("--sysid", type=int, default=None, help="MAVLink system id to select (tlog).")
+@click.option("--compid", type=int, default=None, help="MAVLink component id to select (tlog).")
+def command(log, as_json, sysid, compid):
+    """What is in LOG (format, vehicle, each sensor source with instance, samples, rate, gaps and
+    value ranges) and what fit and fuse can use from it.
+
+    Exits 0 when fuse or fit can use the log, 3 with the reason when neither can.
 
     \b
-    Example:
-      baroins inspect flight.bin --json
+    Examples:
+      baroins inspect flight.bin
+      baroins inspect telemetry.tlog --json | jq .uses
     """
-    raise click.ClickException("inspect is not built yet")
+    from ..inspect import describe, render_text, require_usable_for_something
+    from ..io import read_log
+    from ..io.common import ReadOptions
+
+    fs = read_log(log, ReadOptions(sysid=sysid, compid=compid))
+    d = describe(fs)
+    if as_json:
+        click.echo(json.dumps(d, indent=2, default=float))
+    else:
+        click.echo(render_text(d))
+    require_usable_for_something(d)

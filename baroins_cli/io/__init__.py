@@ -83,4 +83,41 @@ def read_log(source, options: ReadOptions | None = None, fmt: str | None = None)
     fs = reader(source, options)
     if isinstance(source, (str, os.PathLike)):
         fs.path = str(source)
+        if not fs.all("truth") and options.wants("truth"):
+            _add_sidecar_truth(fs, Path(source))
     return fs
+
+
+def sidecar_truth_path(path: Path) -> Path | None:
+    """``flight.truth.csv`` beside ``flight.bin`` (or ``flight.bin.truth.csv``), if present."""
+    for cand in (path.with_name(path.stem + ".truth.csv"), path.with_name(path.name + ".truth.csv")):
+        if cand != path and cand.is_file():
+            return cand
+    return None
+
+
+def _add_sidecar_truth(fs: FlightSeries, path: Path) -> None:
+    """Load a simulator's truth CSV (time_s, alt_m[, vz_mps]) as the truth stream."""
+    import numpy as np
+    import pandas as pd
+
+    from ..series import Stream
+
+    side = sidecar_truth_path(path)
+    if side is None or path.name.endswith(".truth.csv"):
+        return
+    try:
+        df = pd.read_csv(side)
+    except Exception as e:  # a broken sidecar must not stop the main read
+        fs.damage.notes.append(f"truth file {side.name} unreadable ({type(e).__name__}); ignored")
+        return
+    if "time_s" not in df or "alt_m" not in df:
+        fs.damage.notes.append(f"truth file {side.name} lacks time_s/alt_m columns; ignored")
+        return
+    out = pd.DataFrame({"t_s": pd.to_numeric(df["time_s"], errors="coerce").to_numpy(float),
+                        "alt_m": pd.to_numeric(df["alt_m"], errors="coerce").to_numpy(float)})
+    if "vz_mps" in df:
+        out["vz_mps"] = pd.to_numeric(df["vz_mps"], errors="coerce").to_numpy(float)
+    out = out[np.isfinite(out["t_s"]) & np.isfinite(out["alt_m"])].reset_index(drop=True)
+    if len(out):
+        fs.add(Stream("truth", 0, f"{side.name}", out, notes=["truth from the simulator's sidecar file"]))

@@ -1,0 +1,132 @@
+"""What is in a log, and what fit and fuse can use from it (library side of ``baroins inspect``)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .align import find_gaps
+from .errors import InputError
+from .series import REQUIRED_COLUMNS, FlightSeries
+
+KIND_WORDS = {
+    "imu": "IMU (body specific force)",
+    "attitude": "attitude",
+    "acc_down": "specific force along down",
+    "ins": "external INS altitude",
+    "baro": "barometer",
+    "ref": "reference altitude (GPS)",
+    "truth": "simulator truth",
+    "onboard": "onboard estimate (EKF)",
+}
+
+
+def _range(v: np.ndarray):
+    v = v[np.isfinite(v)]
+    if len(v) == 0:
+        return None
+    return [float(v.min()), float(v.max())]
+
+
+def describe(fs: FlightSeries, max_gap_s: float = 1.0) -> dict:
+    """A JSON-able description of a FlightSeries: sources, counts, rates, gaps, ranges, usability."""
+    sources = []
+    t0, t1 = np.inf, -np.inf
+    for s in fs.streams:
+        t = s.t_s
+        if len(t):
+            t0, t1 = min(t0, float(np.nanmin(t))), max(t1, float(np.nanmax(t)))
+        rate = s.rate_hz
+        gap_thr = max(max_gap_s, 5.0 / rate) if np.isfinite(rate) and rate > 0 else max_gap_s
+        gaps = find_gaps(s.kind, t, gap_thr)
+        ranges = {c: _range(s.data[c].to_numpy(dtype=float)) for c in s.data.columns
+                  if c != "t_s" and s.data[c].dtype.kind in "fiu"}
+        primary = fs.get(s.kind)
+        sources.append({
+            "kind": s.kind, "instance": s.instance, "origin": s.origin, "samples": len(s),
+            "rate_hz": None if not np.isfinite(rate) else round(rate, 3),
+            "t_start_s": float(t[0]) if len(t) else None, "t_end_s": float(t[-1]) if len(t) else None,
+            "gaps": [{"start_s": g.start_s, "end_s": g.end_s, "length_s": round(g.length_s, 3)} for g in gaps],
+            "ranges": ranges, "primary": primary is s, "notes": list(s.notes),
+        })
+    has = {k: bool(fs.all(k)) for k in KIND_WORDS}
+    inertial = (has["imu"] and has["attitude"]) or has["acc_down"] or has["ins"]
+    fuse_missing, fit_missing = [], []
+    if not inertial:
+        fuse_missing.append("IMU specific force with attitude (or acc_down_mps2 / ins_alt_m in a CSV)"
+                            if not has["imu"] else "attitude (without it specific force is taken as level)")
+    if not has["baro"]:
+        fuse_missing.append("a barometer (baro altitude or pressure)")
+        fit_missing.append("a barometer (baro altitude or pressure)")
+    if not (has["ref"] or has["truth"]):
+        fit_missing.append("a reference altitude (GPS 3D fix, RTK or truth)")
+    can_fuse = has["baro"] and (inertial or has["imu"])
+    can_fit = has["baro"] and (has["ref"] or has["truth"])
+    uses = {
+        "fuse": {"usable": bool(can_fuse), "missing": fuse_missing,
+                 "scored_against": "truth" if has["truth"] else ("reference" if has["ref"] else None)},
+        "fit": {"usable": bool(can_fit), "missing": fit_missing,
+                "accelerometer_noise": bool(has["imu"] or has["acc_down"])},
+    }
+    dmg = fs.damage
+    return {
+        "path": fs.path, "format": fs.format,
+        "vehicle": fs.meta.get("vehicle"), "firmware": fs.meta.get("firmware"),
+        "duration_s": (t1 - t0) if np.isfinite(t0) and t1 >= t0 else 0.0,
+        "t_start_s": t0 if np.isfinite(t0) else None, "t_end_s": t1 if np.isfinite(t1) else None,
+        "meta": {k: v for k, v in fs.meta.items() if isinstance(v, (str, int, float, bool, type(None)))},
+        "sources": sources,
+        "damage": {"bytes_skipped": dmg.bytes_skipped, "records_bad": dmg.records_bad,
+                   "records_rejected": dmg.records_rejected, "tail_bytes": dmg.tail_bytes,
+                   "notes": list(dmg.notes), "summary": dmg.summary()},
+        "uses": uses,
+    }
+
+
+def _fmt_range(r):
+    if r is None:
+        return "-"
+    return f"{r[0]:.4g} .. {r[1]:.4g}"
+
+
+def render_text(d: dict) -> str:
+    """The human table of ``baroins inspect``."""
+    out = []
+    out.append(f"{d['path'] or '<stream>'}: {d['format']}"
+               + (f", {d['vehicle']}" if d.get("vehicle") else "")
+               + (f", firmware {d['firmware']}" if d.get("firmware") else ""))
+    if d["t_start_s"] is not None:
+        out.append(f"duration {d['duration_s']:.1f} s (clock {d['t_start_s']:.2f} .. {d['t_end_s']:.2f} s)")
+    out.append("")
+    out.append(f"{'source':<34}{'samples':>9}{'rate Hz':>10}  {'gaps':<14}main range")
+    for s in d["sources"]:
+        name = f"{s['kind']}[{s['instance']}] {s['origin']}" + (" *" if s["primary"] else "")
+        main_col = REQUIRED_COLUMNS.get(s["kind"], ("",))[0]
+        rng = s["ranges"].get(main_col)
+        gaps = s["gaps"]
+        gtxt = "-" if not gaps else f"{len(gaps)} ({max(g['length_s'] for g in gaps):.1f} s max)"
+        rate = "-" if s["rate_hz"] is None else f"{s['rate_hz']:.1f}"
+        out.append(f"{name:<34}{s['samples']:>9}{rate:>10}  {gtxt:<14}{main_col} {_fmt_range(rng)}")
+        for n in s["notes"]:
+            out.append(f"    note: {n}")
+    out.append("(* = primary instance)")
+    out.append("")
+    out.append(f"damage: {d['damage']['summary']}")
+    for cmd in ("fuse", "fit"):
+        u = d["uses"][cmd]
+        if u["usable"]:
+            extra = ""
+            if cmd == "fuse" and u["scored_against"]:
+                extra = f" (scored against {u['scored_against']})"
+            if cmd == "fuse" and u["missing"]:
+                extra += f"; degraded: no {u['missing'][0]}"
+            out.append(f"{cmd}: usable{extra}")
+        else:
+            out.append(f"{cmd}: NOT usable, missing {' and '.join(u['missing'])}")
+    return "\n".join(out)
+
+
+def require_usable_for_something(d: dict) -> None:
+    """InputError (exit 3) when neither fuse nor fit can use the log."""
+    if not d["uses"]["fuse"]["usable"] and not d["uses"]["fit"]["usable"]:
+        miss = d["uses"]["fuse"]["missing"] or d["uses"]["fit"]["missing"]
+        raise InputError(f"{d['path']}: neither fuse nor fit can use this log: missing "
+                         f"{' and '.join(miss)}")
