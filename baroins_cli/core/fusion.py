@@ -110,7 +110,7 @@ def _ins_step(h, v, fa, fb, dt, bhat, g0, c1, c2, gconst):
 @njit(cache=True)
 def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, A, Sb, beta, omega, alpha2, Pinf, R,
             g0, c1, c2, gconst, gate_thr, ge_band, ge_ground, ge_skip, ge_scale, fixed,
-            k1, k2, k3, P0, v0,
+            k1, k2, k3, P0, v0, qx,
             Xp, Xf, Pp, Pf, Kout, nu_out, S_out, status, h_free, R_out):
     n = t_imu.shape[0]
     m = tau.shape[0]
@@ -221,6 +221,11 @@ def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, A, Sb, beta, omega, alph
                     s += T[r, k] * Phi[c, k]
                 Pm[r, c] = s
                 Pm[c, r] = s
+        # extra INS process noise (IMU gaps: unknown acceleration over the missing time)
+        Pm[0, 0] += qx[j, 0]
+        Pm[0, 1] += qx[j, 1]
+        Pm[1, 0] += qx[j, 1]
+        Pm[1, 1] += qx[j, 2]
         Xp[j, 0] = h - xm[0]
         Xp[j, 1] = v - xm[1]
         if ni == 3:
@@ -352,7 +357,7 @@ class FilterTrack:
 
 def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps2=None,
                ins_alt_m=None, ins_vz_mps=None, options: FilterOptions = FilterOptions(),
-               allow_update=None) -> FilterTrack:
+               allow_update=None, q_extra=None) -> FilterTrack:
     """Run the feedback filter (fast path).
 
     Parameters
@@ -368,6 +373,8 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
         ins_vz_mps None: differentiated from ins_alt_m.
     options : FilterOptions
     allow_update : (m,) bool array or None -- False switches the update off at that epoch.
+    q_extra : (m, 3) array or None -- extra INS process noise [q_hh m^2, q_hv m^2/s,
+        q_vv m^2/s^2] added to P^- at each epoch (IMU gaps).
 
     Returns
     -------
@@ -386,6 +393,8 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
               else np.ascontiguousarray(ins_vz_mps, dtype=float))
     allow = (np.ones(m, dtype=np.bool_) if allow_update is None
              else np.ascontiguousarray(allow_update, dtype=np.bool_))
+    qx = (np.zeros((m, 3)) if q_extra is None
+          else np.ascontiguousarray(q_extra, dtype=float).reshape(m, 3))
     g0, c1, c2 = gravity_coeffs(options.lat_deg)
     gm = model.baro
     fixed = 1 if model.name == "loop3" else 0
@@ -398,7 +407,7 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
             baro_stationary_cov(gm), model.R_m2, g0, c1, c2,
             float(options.g_const_mps2 or 0.0), float(options.gate_threshold),
             float(options.ground_band_m), float(options.ground_alt_m), bool(options.ground_skip),
-            float(options.ground_scale), fixed, k1, k2, k3, model.P0(), float(options.v0_mps),
+            float(options.ground_scale), fixed, k1, k2, k3, model.P0(), float(options.v0_mps), qx,
             out["Xp"], out["Xf"], out["Pp"], out["Pf"], out["K"], out["nu"], out["S"],
             out["status"], out["h_free"], out["R"])
     return FilterTrack(t_s=tau, alt_baro_m=zb, Xp=out["Xp"], Xf=out["Xf"], Pp=out["Pp"],

@@ -14,7 +14,8 @@ from .loop3 import loop3_gains
 
 
 def reference_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps2,
-                     options: FilterOptions = FilterOptions(), allow_update=None) -> FilterTrack:
+                     options: FilterOptions = FilterOptions(), allow_update=None,
+                     q_extra=None) -> FilterTrack:
     """Same contract as run_filter (internal INS only)."""
     t_imu = np.asarray(t_imu_s, float)
     tau = np.asarray(t_epoch_s, float)
@@ -32,6 +33,7 @@ def reference_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_do
     R_all = np.full(m, np.nan); status = np.zeros(m, np.int8); h_free = np.zeros(m)
     allow = np.ones(m, bool) if allow_update is None else np.asarray(allow_update, bool)
     k1, k2, k3 = loop3_gains(model.loop3_tau_s)
+    disc = _cached_discretize(model)
 
     def g_of(h):
         return options.g_const_mps2 if options.g_const_mps2 else gravity_mps2(options.lat_deg, h)
@@ -58,9 +60,11 @@ def reference_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_do
             g += 1
         h_free[j] = hf
         dt = tau[j] - tau[j - 1]
-        Phi, Q = model.discretize(dt)
+        Phi, Q = disc(dt)
         xm = Phi @ x
         Pm = Phi @ P @ Phi.T + Q
+        if q_extra is not None:
+            Pm[:2, :2] += np.array([[q_extra[j, 0], q_extra[j, 1]], [q_extra[j, 1], q_extra[j, 2]]])
         sign = np.r_[-np.ones(ni), np.ones(nx - ni)]
         nominal = np.r_[h, v, bhat][:ni]
         Xp[j] = np.r_[nominal, np.zeros(nx - ni)] + sign * xm
@@ -101,3 +105,16 @@ def reference_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_do
     return FilterTrack(t_s=tau, alt_baro_m=zb, Xp=Xp, Xf=Xf, Pp=Pp, Pf=Pf, K=K_all,
                        innovation_m=nu_all, S_m2=S_all, R_m2=R_all, status=status,
                        alt_ins_free_m=h_free, model=model)
+
+
+def _cached_discretize(model: FilterModel):
+    """model.discretize cached by dt rounded to 1 ns (logs have few distinct intervals; the
+    rounding changes Phi, Q by ~1e-9 relative at most, far below the tests' tolerances)."""
+    cache = {}
+
+    def disc(dt):
+        key = round(dt * 1e9)
+        if key not in cache:
+            cache[key] = model.discretize(dt)
+        return cache[key]
+    return disc

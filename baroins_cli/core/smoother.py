@@ -106,11 +106,14 @@ def rts_smooth_reference(track: FilterTrack) -> tuple[np.ndarray, np.ndarray]:
     """Plain dense-matrix version of :func:`rts_smooth` (Van Loan Phi), for the tests."""
     mdl = track.model
     m, nx = track.Xf.shape
+    from .reference import _cached_discretize
+
+    disc = _cached_discretize(mdl)
     S = np.diag([-1.0] * mdl.n_ins + [1.0] * (nx - mdl.n_ins))
     Xs = track.Xf.copy()
     Ps = track.Pf.copy()
     for k in range(m - 2, -1, -1):
-        Phi, _ = mdl.discretize(track.t_s[k + 1] - track.t_s[k])
+        Phi, _ = disc(track.t_s[k + 1] - track.t_s[k])
         C = track.Pf[k] @ Phi.T @ np.linalg.inv(track.Pp[k + 1])
         Xs[k] = track.Xf[k] + S @ C @ S @ (Xs[k + 1] - track.Xp[k + 1])
         Ps[k] = track.Pf[k] + C @ (Ps[k + 1] - track.Pp[k + 1]) @ C.T
