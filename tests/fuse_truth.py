@@ -59,11 +59,11 @@ def make_flight(profile="copter", duration_s=600.0, seed=0, acc_bias_mps2=0.0, l
     return Flight(inputs, t, h, v, p)
 
 
-def config_for(profile="copter", **filter_over) -> dict:
-    """A full config matching the profile's true error model."""
+def config_for(profile="copter", params=None, **filter_over) -> dict:
+    """A full config matching the profile's (or a Flight's params') true error model."""
     from baroins_cli.config import load_config
 
-    p = PROFILES[profile]
+    p = params or PROFILES[profile]
     over = {"baro_error": {"sigma2_m2": p["sigma2"], "beta_per_s": p["beta"],
                            "omega_rad_per_s": p["omega"], "white_noise_std_m": p["white"]},
             "accelerometer": {"psd_m2_per_s3": p["A"]},

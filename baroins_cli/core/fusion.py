@@ -242,7 +242,7 @@ def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, A, Sb, beta, omega, alph
             HP[c] = Pm[0, c] - Pm[ni, c]
         Rj = R
         st = 1
-        if ge_band > 0.0 and (h - xm[0]) - ge_ground < ge_band and fixed == 0:
+        if ge_band > 0.0 and zb[j] - ge_ground < ge_band and fixed == 0:
             if ge_skip:
                 st = 3
             else:
@@ -316,7 +316,10 @@ class FilterOptions:
     """Run options of the filter (from the [filter] config section; units in names).
 
     gate_threshold : chi-square threshold on the NIS (np.inf: no gating)
-    ground_band_m, ground_alt_m, ground_skip, ground_scale : ground-effect handling; band 0 off
+    ground_band_m, ground_alt_m, ground_skip, ground_scale : ground-effect handling; band 0 off.
+        A baro sample less than ground_band_m above ground_alt_m is de-weighted (R times
+        ground_scale) or skipped.  The test uses the baro sample itself, not the INS: a
+        skipped INS drifts, and testing its altitude could lock the updates out for good.
     g_const_mps2 : hold gravity constant (tests of the open-loop equivalence); None: WGS-84
     lat_deg : latitude of the gravity model
     v0_mps : initial INS vertical speed (internal INS)

@@ -1,0 +1,133 @@
+"""Writing fuse's outputs: fused.csv|parquet, covariance, gains, summary.json, plots.
+
+Everything is written into a hidden staging folder inside OUTDIR and renamed into place only
+when all files are complete (summary.json last), so a failed run never leaves half files nor
+a summary that points at missing ones.
+"""
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError, UsageError
+
+FORMATS = ("csv", "parquet")
+
+
+def check_format(fmt: str) -> None:
+    if fmt not in FORMATS:
+        raise UsageError(f"--format {fmt!r} is not supported; use csv or parquet")
+    if fmt == "parquet":
+        try:
+            import pyarrow  # noqa: F401
+            import pyarrow.parquet  # noqa: F401
+        except ImportError:
+            raise UsageError("--format parquet needs pyarrow, which is not installed; "
+                             "pip install 'baroins_cli[parquet]' or use --format csv") from None
+
+
+def _write_table(cols: dict, path: Path, fmt: str) -> None:
+    names = list(cols)
+    arrays = [np.asarray(cols[n], dtype=float) for n in names]
+    try:
+        import pyarrow as pa
+    except ImportError:
+        pa = None
+    if fmt == "parquet":
+        import pyarrow.parquet as pq
+        pq.write_table(pa.table(dict(zip(names, arrays))), path)
+        return
+    if pa is not None:
+        import pyarrow.csv as pcsv
+        # pyarrow writes NaN as "nan"; DESIGN's CSV uses empty cells for missing values
+        tab = pa.table({n: pa.array(a, from_pandas=True) for n, a in zip(names, arrays)})
+        try:
+            opts = pcsv.WriteOptions(quoting_style="none", quoting_header="none")
+        except TypeError:  # pyarrow < 17: header quoting not configurable
+            opts = pcsv.WriteOptions(quoting_style="none")
+        pcsv.write_csv(tab, path, opts)
+        return
+    import pandas as pd  # pragma: no cover - pyarrow is normally present
+    pd.DataFrame(dict(zip(names, arrays))).to_csv(path, index=False, na_rep="")
+
+
+def _jsonable(o):
+    if isinstance(o, dict):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, (np.floating, float)):
+        f = float(o)
+        return f if math.isfinite(f) else None
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    return o
+
+
+def summary_text(summary: dict) -> str:
+    return json.dumps(_jsonable(summary), indent=2, allow_nan=False) + "\n"
+
+
+@contextlib.contextmanager
+def staging(outdir):
+    """A staging folder in outdir; on success its files are renamed into outdir."""
+    out = Path(outdir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"cannot create output folder {out}: {e.strerror}; choose a writable -o") from None
+    if not out.is_dir():
+        raise InputError(f"output path {out} exists and is not a folder; choose another -o")
+    stage = Path(tempfile.mkdtemp(prefix=".fuse-tmp-", dir=out))
+    try:
+        yield stage
+        names = sorted(p.name for p in stage.iterdir())
+        if "summary.json" in names:   # last: its presence means the run is complete
+            names.remove("summary.json")
+            names.append("summary.json")
+        for n in names:
+            os.replace(stage / n, out / n)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def write_data_files(run, stage: Path, fmt: str = "csv", plots: bool = True) -> list[str]:
+    """fused, covariance, gains tables and the PNG plots into the staging folder."""
+    res = run.result
+    ext = "csv" if fmt == "csv" else "parquet"
+    written = []
+    _write_table(res.columns(), stage / f"fused.{ext}", fmt)
+    cov = {"time_s": res.t_s}
+    gains = {"time_s": res.t_s}
+    for i, (pc, kc) in enumerate(zip(res.cov_columns, res.gain_columns)):
+        cov[pc] = res.P_diag[:, i]
+        gains[kc] = res.K[:, i]
+    _write_table(cov, stage / f"covariance.{ext}", fmt)
+    _write_table(gains, stage / f"gains.{ext}", fmt)
+    written += [f"fused.{ext}", f"covariance.{ext}", f"gains.{ext}"]
+    if plots:
+        from . import plots_fuse
+        written += plots_fuse.draw_all(run, stage)
+    return written
+
+
+def write_outputs(run, outdir, *, fmt="csv", plots=True, summary_hook=None) -> list[str]:
+    """Write all outputs atomically; ``summary_hook(summary)`` may update the summary (timing)
+    just before summary.json is written."""
+    with staging(outdir) as stage:
+        names = write_data_files(run, stage, fmt, plots)
+        summ = run.summary
+        if summary_hook is not None:
+            summary_hook(summ)
+        (stage / "summary.json").write_text(summary_text(summ), encoding="utf-8")
+        names.append("summary.json")
+    return names

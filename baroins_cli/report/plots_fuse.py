@@ -1,0 +1,137 @@
+"""fuse's PNG plots: altitude (paper Fig. 6 a-c), covariance (Fig. 7), gains (Fig. 8), and the
+model comparison.  matplotlib is imported here only (Agg backend)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+MAX_POINTS = 4000
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _dec(n: int) -> slice:
+    return slice(None, None, max(1, n // MAX_POINTS))
+
+
+def altitude(res, path: Path) -> None:
+    """Fig. 6: (a) baro and free INS, (b) baro, INS and fused, (c) magnified view of (b)."""
+    plt = _plt()
+    t = res.t_s
+    s = _dec(len(t))
+    fig, ax = plt.subplots(3, 1, figsize=(10, 11))
+    ax[0].plot(t[s], res.alt_baro_m[s], lw=0.6, label="baro")
+    ax[0].plot(t[s], res.alt_ins_free_m[s], lw=1.0, label="free INS")
+    ax[0].set_title("(a) Baro, free INS")
+    ax[1].plot(t[s], res.alt_baro_m[s], lw=0.6, label="baro")
+    ax[1].plot(t[s], res.alt_ins_free_m[s], lw=1.0, label="free INS")
+    ax[1].plot(t[s], res.alt_fused_m[s], lw=1.0, label="baro-INS fused")
+    fin = np.isfinite(res.alt_baro_m)
+    if fin.any():
+        lo, hi = np.nanpercentile(res.alt_baro_m, [0.5, 99.5])
+        pad = 0.2 * (hi - lo) + 1.0
+        ax[1].set_ylim(lo - pad, hi + pad)
+    ax[1].set_title("(b) Baro, INS, Baro-INS")
+    # (c) magnified: the middle tenth of the flight
+    n = len(t)
+    a, b = int(0.45 * n), max(int(0.55 * n), int(0.45 * n) + 2)
+    w = slice(a, b)
+    ax[2].plot(t[w], res.alt_baro_m[w], ".", ms=2, label="baro")
+    ax[2].plot(t[w], res.alt_fused_m[w], lw=1.2, label="fused")
+    sd = res.alt_fused_std_m[w]
+    ax[2].fill_between(t[w], res.alt_fused_m[w] - 2 * sd, res.alt_fused_m[w] + 2 * sd, alpha=0.25,
+                       label="fused +/- 2 std")
+    ax[2].plot(t[w], res.alt_filtered_m[w], lw=0.8, label="filtered (causal)")
+    for name, y in (("reference", res.alt_ref_m), ("truth", res.alt_truth_m)):
+        if y is not None:
+            ax[2].plot(t[w], y[w], lw=0.8, label=name)
+    ax[2].set_title("(c) Magnified view of (b)")
+    for x in ax:
+        x.set_xlabel("time, s")
+        x.set_ylabel("altitude, m")
+        x.legend(loc="best", fontsize=8)
+        x.grid(alpha=0.3)
+    fig.suptitle(f"Altitude ({res.model}{', smoothed' if res.smoothed else ''})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def covariance(res, path: Path) -> None:
+    """Fig. 7: diagonal elements of P (filtered)."""
+    plt = _plt()
+    t = res.t_s
+    s = _dec(len(t))
+    n = len(res.cov_columns)
+    fig, ax = plt.subplots(n, 1, figsize=(9, 2.2 * n), sharex=True)
+    for i, c in enumerate(res.cov_columns):
+        ax[i].semilogy(t[s], res.P_diag[s, i], lw=1.0)
+        ax[i].set_ylabel(c, fontsize=8)
+        ax[i].grid(alpha=0.3, which="both")
+    ax[-1].set_xlabel("time, s")
+    fig.suptitle("Diagonal elements of the error covariance matrix")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def gains(res, path: Path) -> None:
+    """Fig. 8: Kalman gains."""
+    plt = _plt()
+    t = res.t_s
+    s = _dec(len(t))
+    n = len(res.gain_columns)
+    fig, ax = plt.subplots(n, 1, figsize=(9, 2.2 * n), sharex=True)
+    for i, c in enumerate(res.gain_columns):
+        ax[i].plot(t[s], res.K[s, i], lw=1.0)
+        ax[i].set_ylabel(c, fontsize=8)
+        ax[i].grid(alpha=0.3)
+    ax[-1].set_xlabel("time, s")
+    fig.suptitle("Filter gains")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def compare(results: dict, path: Path) -> None:
+    """Altitude error of each model against truth/reference (or the altitudes if neither)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    for m, r in results.items():
+        tgt = r.alt_truth_m if r.alt_truth_m is not None else r.alt_ref_m
+        s = _dec(len(r.t_s))
+        if tgt is not None:
+            e = r.alt_fused_m - tgt
+            e = e - np.nanmean(e)
+            ax.plot(r.t_s[s], e[s], lw=0.8, label=m)
+            ax.set_ylabel("fused - " + ("truth" if r.alt_truth_m is not None else "reference")
+                          + " (mean removed), m")
+        else:
+            ax.plot(r.t_s[s], r.alt_fused_m[s], lw=0.8, label=m)
+            ax.set_ylabel("fused altitude, m")
+    ax.set_xlabel("time, s")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    ax.set_title("Model comparison")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def draw_all(run, outdir: Path) -> list[str]:
+    res = run.result
+    outdir = Path(outdir)
+    altitude(res, outdir / "altitude.png")
+    covariance(res, outdir / "covariance.png")
+    gains(res, outdir / "gains.png")
+    names = ["altitude.png", "covariance.png", "gains.png"]
+    if run.compare:
+        compare(run.compare, outdir / "compare.png")
+        names.append("compare.png")
+    return names

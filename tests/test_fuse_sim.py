@@ -1,0 +1,181 @@
+"""fuse against simulated truth (tests/fuse_truth.py: an independent generator), copter and
+paper profiles, several seeds.  Errors are raw (truth and baro share the datum here)."""
+import numpy as np
+import pytest
+
+from baroins_cli.align import Gap
+from baroins_cli.fuse_pipeline import consistency, fuse_inputs
+from fuse_truth import config_for, make_flight
+
+DUR = {"copter": 600.0, "paper": 1200.0}
+SEEDS = (0, 1, 2)
+# consistency pools more flights for the paper profile: its errors decorrelate slowly
+CONSISTENCY_SEEDS = {"copter": (0, 1, 2, 3), "paper": tuple(range(8))}
+
+
+def rms(e):
+    e = np.asarray(e)
+    return float(np.sqrt(np.mean(e[np.isfinite(e)] ** 2)))
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """(profile, seed) -> {model: FusionResult} on unbiased flights; the config matches the
+    simulation exactly (consistency is testable)."""
+    out = {}
+    for prof in ("copter", "paper"):
+        for seed in CONSISTENCY_SEEDS[prof]:
+            # different seeds per profile: equal lengths would give identical noise draws
+            fl = make_flight(prof, DUR[prof], seed=seed + (100 if prof == "paper" else 0))
+            cfg = config_for(prof)
+            if prof == "paper":
+                cfg["accelerometer"]["bias_init_std_mps2"] = 1e-3
+                cfg["accelerometer"]["bias_psd_m2_per_s5"] = 1e-12
+            out[prof, seed] = {m: fuse_inputs(fl.inputs, cfg, model=m)
+                               for m in ("paper", "paper+bias", "loop3")}
+    return out
+
+
+@pytest.mark.parametrize("prof,limit", [("copter", 0.5), ("paper", 0.1)])
+@pytest.mark.parametrize("seed", SEEDS)
+def test_fused_far_below_baro_and_smoothed_below_filtered(runs, prof, limit, seed):
+    r = runs[prof, seed]["paper"]
+    e_baro = rms(r.alt_baro_m - r.alt_truth_m)
+    e_fused = rms(r.alt_fused_m - r.alt_truth_m)
+    e_filt = rms(r.alt_filtered_m - r.alt_truth_m)
+    assert r.smoothed
+    assert e_fused < limit * e_baro, (e_fused, e_baro)
+    assert e_fused < 0.8 * e_filt, (e_fused, e_filt)
+    assert e_filt < e_baro
+    # the free INS drifts away (the unstable channel) while the fused one does not
+    assert abs(r.alt_ins_free_m[-1] - r.alt_truth_m[-1]) > 10 * e_fused
+
+
+@pytest.mark.parametrize("prof", ["copter", "paper"])
+@pytest.mark.parametrize("seed", SEEDS)
+def test_paper_beats_loop3(runs, prof, seed):
+    r = runs[prof, seed]
+    loop3 = rms(r["loop3"].alt_fused_m - r["loop3"].alt_truth_m)
+    assert not r["loop3"].smoothed
+    # causal against causal, and the smoothed best estimate
+    assert rms(r["paper"].alt_filtered_m - r["paper"].alt_truth_m) < loop3
+    assert rms(r["paper"].alt_fused_m - r["paper"].alt_truth_m) < 0.6 * loop3
+
+
+@pytest.mark.parametrize("prof", ["copter", "paper"])
+@pytest.mark.parametrize("model", ["paper", "paper+bias"])
+def test_consistency_when_the_model_matches(runs, prof, model):
+    """Error RMS / predicted-std RMS within 0.8-1.25 and the mean NIS inside its 95 % band,
+    pooled over the seeds (one flight holds only ~flight/correlation-time independent
+    errors; under a correct model the NIS band test passes with probability 0.95)."""
+    from scipy.stats import chi2
+
+    e2f = s2f = e2s = s2s = 0.0
+    nis = []
+    for seed in CONSISTENCY_SEEDS[prof]:
+        r = runs[prof, seed][model]
+        e2f += np.mean((r.alt_filtered_m - r.alt_truth_m) ** 2)
+        s2f += np.mean(r.alt_filtered_std_m ** 2)
+        e2s += np.mean((r.alt_fused_m - r.alt_truth_m) ** 2)
+        s2s += np.mean(r.alt_fused_std_m ** 2)
+        c = consistency(r)
+        assert 0.9 < c["mean_nis"] < 1.1, (seed, c)
+        assert 0.93 < c["share_nis_inside_95"] < 0.97
+        st = r.epoch["status"]
+        nis.append(r.epoch["nis"][st == 1])
+    nis = np.concatenate(nis)
+    N = len(nis)
+    assert chi2.ppf(0.025, N) / N <= nis.mean() <= chi2.ppf(0.975, N) / N, nis.mean()
+    assert 0.8 < np.sqrt(e2f / s2f) < 1.25, np.sqrt(e2f / s2f)
+    assert 0.8 < np.sqrt(e2s / s2s) < 1.25, np.sqrt(e2s / s2s)
+
+
+@pytest.mark.parametrize("prof,bias,init", [("copter", 0.1, 0.2), ("paper", 5e-4, 1e-3)])
+def test_bias_model_wins_when_the_accelerometer_is_biased(prof, bias, init):
+    for seed in (0, 1):
+        fl = make_flight(prof, DUR[prof], seed=seed, acc_bias_mps2=bias)
+        cfg = config_for(prof)
+        cfg["accelerometer"]["bias_init_std_mps2"] = init
+        cfg["accelerometer"]["bias_psd_m2_per_s5"] = 1e-12 if prof == "paper" else 1e-8
+        p = fuse_inputs(fl.inputs, cfg, model="paper")
+        b = fuse_inputs(fl.inputs, cfg, model="paper+bias")
+        ef = rms(p.alt_filtered_m - p.alt_truth_m), rms(b.alt_filtered_m - b.alt_truth_m)
+        es = rms(p.alt_fused_m - p.alt_truth_m), rms(b.alt_fused_m - b.alt_truth_m)
+        assert ef[1] < 0.5 * ef[0], ef
+        assert es[1] < es[0], es
+        # the bias is estimated: f carries -bias, so the INS acceleration -f - g is off by +bias
+        assert b.epoch["bias_mps2"][-1] == pytest.approx(bias, abs=0.2 * bias)
+        # the unmodelled bias shows in the paper model's NIS
+        assert consistency(p)["mean_nis"] > consistency(b)["mean_nis"]
+
+
+def test_baro_delay_is_compensated():
+    fl = make_flight("copter", 600.0, seed=4, amps=(15.0, 3.0), periods=(60.0, 7.0),
+                     sigma2=0.04, white=0.1)
+    inp = fl.inputs
+    d = 0.3
+    # the baro stamped t measures the altitude at t - d
+    inp.t_baro_s = inp.t_baro_s + d
+    cfg0 = config_for(params=fl.params)
+    cfg1 = config_for(params=fl.params, baro_delay_s=d)
+    r0, r1 = fuse_inputs(inp, cfg0), fuse_inputs(inp, cfg1)
+    np.testing.assert_allclose(r1.t_s, inp.t_baro_s[: len(r1.t_s)] - d)
+    truth0 = np.interp(r0.t_s, fl.t_s, fl.alt_true_m)
+    truth1 = np.interp(r1.t_s, fl.t_s, fl.alt_true_m)
+    assert rms(r1.alt_fused_m - truth1) < 0.5 * rms(r0.alt_fused_m - truth0)
+    assert rms(r1.alt_filtered_m - truth1) < 0.7 * rms(r0.alt_filtered_m - truth0)
+
+
+@pytest.mark.parametrize("mode", ["deweight", "skip"])
+def test_ground_effect_near_takeoff_and_landing(mode):
+    """Propwash near the ground pulls the baro down by 3 m below 2 m height: de-weighting or
+    skipping inside the band lowers the error there.  Hops of 60 s: a few s near the ground."""
+    fl = make_flight("copter", 300.0, seed=5, h0=10.0, amps=(10.0, 0.0), periods=(60.0, 10.0),
+                     sigma2=0.25, white=0.2)
+    inp = fl.inputs
+    hb_true = np.interp(inp.t_baro_s, fl.t_s, fl.alt_true_m)
+    near = hb_true - 10.0 < 2.0
+    inp.alt_baro_m = inp.alt_baro_m - 3.0 * near
+    cfg_off = config_for(params=fl.params)
+    cfg_on = config_for(params=fl.params, ground_effect_band_m=2.5, ground_effect_mode=mode,
+                        ground_effect_scale=1e4)
+    off, on = fuse_inputs(inp, cfg_off), fuse_inputs(inp, cfg_on)
+    st = on.epoch["status"]
+    assert (st == (3 if mode == "skip" else 5)).sum() > 100
+    sel = near & (np.arange(len(near)) > 20)
+    e_off = rms((off.alt_filtered_m - off.alt_truth_m)[sel])
+    e_on = rms((on.alt_filtered_m - on.alt_truth_m)[sel])
+    assert e_on < 0.7 * e_off, (e_on, e_off)
+
+
+def test_gaps_predict_without_invented_updates():
+    fl = make_flight("copter", 300.0, seed=6)
+    inp = fl.inputs
+    # a 10 s baro gap and a 3 s IMU gap
+    tb = inp.t_baro_s
+    keep_b = (tb < 100) | (tb > 110)
+    inp.t_baro_s, inp.alt_baro_m = tb[keep_b], inp.alt_baro_m[keep_b]
+    t = inp.t_s
+    keep_i = (t < 200) | (t > 203)
+    inp.t_s, inp.f_down_mps2 = t[keep_i], inp.f_down_mps2[keep_i]
+    inp.gaps = [Gap("baro", float(tb[~keep_b][0] - 0.05), float(tb[~keep_b][-1] + 0.05)),
+                Gap("imu", float(t[~keep_i][0] - 0.01), float(t[~keep_i][-1] + 0.01))]
+    cfg = config_for("copter", smooth=False)
+    r = fuse_inputs(inp, cfg)
+    # no rows (no invented updates) inside the baro gap; the std grows across it
+    assert not ((r.t_s > 100.01) & (r.t_s < 109.99)).any()
+    i = np.searchsorted(r.t_s, 110.0)
+    assert r.alt_filtered_std_m[i] > r.alt_filtered_std_m[i - 10]
+    assert r.track.Pp[i, 1, 1] > 1.5 * r.track.Pp[i - 10, 1, 1]
+    # the IMU gap inflates the covariance (unknown acceleration), then updates recover it
+    in_gap = (r.t_s > 200.0) & (r.t_s < 203.5)
+    before = np.searchsorted(r.t_s, 199.0)
+    assert r.track.Pp[in_gap, 1, 1].max() > 3 * r.track.Pp[before, 1, 1]
+    assert rms((r.alt_filtered_m - r.alt_truth_m)[r.t_s > 220]) < 2.5
+    assert consistency(r)["mean_nis"] < 1.5
+    # resampled output: NaN inside the baro gap
+    cfg2 = config_for("copter", smooth=False, output_rate_hz=5.0)
+    r2 = fuse_inputs(inp, cfg2)
+    inside = (r2.t_s > 101) & (r2.t_s < 109)
+    assert inside.any() and np.isnan(r2.alt_fused_m[inside]).all()
+    assert np.isfinite(r2.alt_fused_m[~inside & (r2.t_s < 99)]).all()
