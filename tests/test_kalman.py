@@ -226,14 +226,20 @@ def _textbook_open_loop(m, t, f, tb, hb, g):
     H = np.zeros(n)
     H[0], H[i] = 1.0, -1.0
 
-    def disc(dt):  # Van Loan, written out again
+    cache = {}
+
+    def disc(dt):  # Van Loan, written out again (cached: the baro interval is constant here)
+        key = round(dt * 1e9)
+        if key in cache:
+            return cache[key]
         M = np.zeros((2 * n, 2 * n))
         M[:n, :n] = -F
         M[:n, n:] = L @ L.T
         M[n:, n:] = F.T
         E = expm(M * dt)
         Phi = E[n:, n:].T
-        return Phi, Phi @ E[:n, n:]
+        cache[key] = Phi, Phi @ E[:n, n:]
+        return cache[key]
 
     # free INS at the baro times (on IMU samples), constant gravity, trapezoid
     v = np.zeros(len(t))
