@@ -101,7 +101,8 @@ def read_dataflash(source, options: ReadOptions | None = None) -> FlightSeries:
         raise InputError(f"{name} holds no DataFlash records (no valid FMT header found in "
                          f"{len(data)} bytes); check it is an ArduPilot .bin log and not "
                          f"truncated or another format")
-    return _Builder(log, options, name).build()
+    with np.errstate(all="ignore"):       # damaged values must not print warnings
+        return _Builder(log, options, name).build()
 
 
 def _load(source) -> np.ndarray:

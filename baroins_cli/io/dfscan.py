@@ -394,7 +394,8 @@ class DataFlashLog:
             common = cs if common is None else [c for c in common if c in cs]
         if columns is not None:
             common = [c for c in common if c in columns]
-        tables = [_decode_part(self.data, d, offs, common) for d, offs in parts]
+        with np.errstate(all="ignore"):        # signalling NaNs in damaged floats
+            tables = [_decode_part(self.data, d, offs, common) for d, offs in parts]
         if len(tables) == 1:
             return tables[0]
         out = {}

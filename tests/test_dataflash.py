@@ -1,0 +1,615 @@
+"""DataFlash reader: pymavlink-identical decoding, streams per firmware era, damage, fuzz.
+
+The second implementation every number is checked against is pymavlink's
+``DFReader_binary`` read sequentially with ``recv_msg`` (what MANIFEST.md measured).
+"""
+from __future__ import annotations
+
+import io
+import math
+import os
+import struct
+from contextlib import contextmanager
+
+import numpy as np
+import pytest
+
+from baroins_cli.errors import InputError
+from baroins_cli.io import read_log
+from baroins_cli.io.common import ReadOptions, pressure_to_alt_m
+from baroins_cli.io.dataflash import read_dataflash, time_ok
+from baroins_cli.io.dfscan import DataFlashLog
+
+CLEAN = {
+    "ap_copter33dev_2014_pxf_gpsflight_218.BIN",
+    "ap_copter344rc1_pixhawk_nkf1_log0036.bin",
+    "ap_copter367_chibios_dualbaro_log0041.bin",
+    "ap_plane312beta_2014_pxf_nobaro_329.BIN",
+    "sitl_plane47dev_simtruth_climb70m_00000012.BIN",
+    "sitl_copter47dev_simtruth_climb9m_00000009.BIN",
+}
+DAMAGED = "damaged_sitl_copter463_junkblocks_00000001.BIN"
+ALL_BIN = sorted(CLEAN) + [DAMAGED]
+
+# message types the reader decodes (compared field by field with pymavlink)
+USED = ["IMU", "IMU2", "IMU3", "ACC", "ATT", "BARO", "BAR2", "BAR3", "GPS", "GPS2", "SIM",
+        "SIM2", "EKF1", "XKF1", "XKF6", "NKF1", "NKF6", "XKF4", "NKF4", "CTUN", "MSG", "VER",
+        "PARM", "FMTU"]
+
+# kind -> instances expected, per log (MANIFEST.md; log0041 also logs a third baro BAR3)
+EXPECTED_SOURCES = {
+    "ap_copter33dev_2014_pxf_gpsflight_218.BIN":
+        {"imu": [0], "attitude": [0], "baro": [0], "ref": [0], "onboard": [0]},
+    "ap_copter344rc1_pixhawk_nkf1_log0036.bin":
+        {"imu": [0, 1], "attitude": [0], "baro": [0], "ref": [0], "onboard": [0, 1]},
+    "ap_copter367_chibios_dualbaro_log0041.bin":
+        {"imu": [0, 1, 2], "attitude": [0], "baro": [0, 1, 2], "ref": [0], "onboard": [0, 1]},
+    "ap_plane312beta_2014_pxf_nobaro_329.BIN":
+        {"imu": [0], "attitude": [0], "ref": [0], "onboard": [0]},
+    "sitl_plane47dev_simtruth_climb70m_00000012.BIN":
+        {"imu": [0, 1], "attitude": [0], "baro": [0, 1], "ref": [0], "truth": [0, 1],
+         "onboard": [0, 1, 10, 11]},
+    "sitl_copter47dev_simtruth_climb9m_00000009.BIN":
+        {"imu": [0, 1], "attitude": [0], "baro": [0, 1], "ref": [0], "truth": [0, 1],
+         "onboard": [0, 1]},
+    DAMAGED:
+        {"imu": [0, 1], "attitude": [0], "baro": [0, 1], "ref": [0], "truth": [0, 1],
+         "onboard": [0, 1]},
+}
+# (IMU rate Hz, BARO rate Hz or None, baro alt range from MANIFEST)
+RATES = {
+    "ap_copter33dev_2014_pxf_gpsflight_218.BIN": (50, 10, (-0.4, 14.6)),
+    "ap_copter344rc1_pixhawk_nkf1_log0036.bin": (25, 10, (0.9, 14.6)),
+    "ap_copter367_chibios_dualbaro_log0041.bin": (25, 10, (0.0, 30.0)),
+    "ap_plane312beta_2014_pxf_nobaro_329.BIN": (10, None, None),
+    "sitl_plane47dev_simtruth_climb70m_00000012.BIN": (50, 10, (0.0, 70.0)),
+    "sitl_copter47dev_simtruth_climb9m_00000009.BIN": (25, 10, (0.0, 8.7)),
+}
+
+
+@contextmanager
+def quiet_fd2():
+    """pymavlink's Cython indexer writes to the C-level stderr: silence fd 2 itself."""
+    saved = os.dup(2)
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(null)
+
+
+_PYM_CACHE: dict = {}
+
+
+def pymavlink_read(path):
+    """Sequential pymavlink read: (count per type, {type: list of element dicts})."""
+    key = str(path)
+    if key in _PYM_CACHE:
+        return _PYM_CACHE[key]
+    from pymavlink import DFReader
+    import contextlib
+    counts: dict = {}
+    rows: dict = {}
+    with quiet_fd2(), contextlib.redirect_stdout(io.StringIO()):
+        r = DFReader.DFReader_binary(str(path))
+        while True:
+            m = r.recv_msg()
+            if m is None:
+                break
+            t = m.get_type()
+            counts[t] = counts.get(t, 0) + 1
+            if t in USED:
+                rows.setdefault(t, []).append(
+                    {c: getattr(m, c) for c in m.fmt.columns if c})
+        r.close()
+    _PYM_CACHE[key] = (counts, rows)
+    return counts, rows
+
+
+_OURS: dict = {}
+
+
+def ours(path):
+    key = str(path)
+    if key not in _OURS:
+        _OURS[key] = read_dataflash(path)
+    return _OURS[key]
+
+
+def _bin(real_logs, name):
+    p = real_logs / "bin" / name
+    if not p.exists():
+        pytest.skip(f"{name} not in the dev set")
+    return p
+
+
+# ----------------------------------------------------------------------------------------
+# decoding identical to pymavlink
+# ----------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", sorted(CLEAN))
+def test_record_counts_equal_pymavlink(real_logs, name):
+    path = _bin(real_logs, name)
+    counts, _ = pymavlink_read(path)
+    log = DataFlashLog(np.fromfile(path, np.uint8))
+    mine = {n: log.count(n) for n in log.names() if log.count(n)}
+    assert mine == counts
+    assert log.bytes_skipped == 0
+
+
+@pytest.mark.parametrize("name", sorted(CLEAN))
+def test_fields_identical_to_pymavlink(real_logs, name):
+    path = _bin(real_logs, name)
+    _, rows = pymavlink_read(path)
+    log = DataFlashLog(np.fromfile(path, np.uint8))
+    checked = 0
+    for t, recs in rows.items():
+        tab = log.decode(t)
+        assert len(tab["_offset"]) == len(recs), t
+        for col in recs[0]:
+            theirs = [r[col] for r in recs]
+            mine = tab[col]
+            if isinstance(theirs[0], str):
+                assert list(mine) == theirs, (t, col)
+            elif hasattr(theirs[0], "tolist"):          # 'a' arrays
+                assert np.array_equal(np.asarray(mine), np.array([list(x) for x in theirs]))
+            else:
+                a = np.asarray(theirs, dtype=np.float64 if isinstance(theirs[0], float)
+                               else np.int64)
+                b = np.asarray(mine).astype(a.dtype)
+                # bit-equal floats (NaN == NaN), exact ints
+                assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), (t, col)
+            checked += 1
+    assert checked > 30
+
+
+def test_scaling_chars_like_pymavlink():
+    """c/C/e/E/L are divided by 1/mult like pymavlink (L: by 9999999.999999998)."""
+    fmts = "QcCeELMh"
+    body = struct.pack("<QhHiIibh", 5, -12345, 54321, -7654321, 4000000000, -353632621, -3, 7)
+    data = (_fmt(0x81, "TST", fmts, "TimeUS,A,B,C,D,E,F,G") + _rec(0x81, fmts, body=body))
+    log = DataFlashLog(np.frombuffer(data, np.uint8))
+    tab = log.decode("TST")
+    assert tab["A"][0] == -12345 / 100.0 and tab["B"][0] == 54321 / 100.0
+    assert tab["C"][0] == -7654321 / 100.0 and tab["D"][0] == 4000000000 / 100.0
+    assert tab["E"][0] == -353632621 / (1 / 1e-7)
+    assert tab["F"][0] == -3 and tab["G"][0] == 7
+
+
+# ----------------------------------------------------------------------------------------
+# streams
+# ----------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ALL_BIN)
+def test_sources_found(real_logs, name):
+    fs = ours(_bin(real_logs, name))
+    found = {k: sorted(s.instance for s in fs.all(k)) for k in fs.kinds()}
+    assert found == EXPECTED_SOURCES[name]
+    for s in fs.streams:
+        t = s.t_s
+        assert np.all(np.diff(t) >= 0), s.origin
+        assert list(s.data.columns)[0] == "t_s"
+    assert set(fs.primary) == set(found)
+
+
+def _pym_stream_count(rows, counts, msg, inst_col=None, inst=None, gps=False):
+    recs = rows.get(msg, [])
+    if inst_col is not None:
+        recs = [r for r in recs if r[inst_col] == inst]
+    if gps:
+        recs = [r for r in recs if r["Status"] >= 3]
+    return len(recs)
+
+
+@pytest.mark.parametrize("name", sorted(CLEAN))
+def test_sample_counts_equal_pymavlink(real_logs, name):
+    path = _bin(real_logs, name)
+    counts, rows = pymavlink_read(path)
+    fs = ours(path)
+    assert fs.damage.bytes_skipped == 0 and fs.damage.records_rejected == 0
+    for s in fs.streams:
+        msg, _, rest = s.origin.partition("[")
+        inst = int(rest[:-1]) if rest else None
+        col = None
+        if inst is not None:
+            col = "C" if msg.endswith("KF1") else "I"
+        want = _pym_stream_count(rows, counts, msg, col, inst, gps=(s.kind == "ref"))
+        assert len(s) == want, s.origin
+
+
+@pytest.mark.parametrize("name", sorted(CLEAN))
+def test_rates_and_ranges(real_logs, name):
+    fs = ours(_bin(real_logs, name))
+    imu_hz, baro_hz, baro_range = RATES[name]
+    for s in fs.all("imu"):
+        assert s.rate_hz == pytest.approx(imu_hz, rel=0.03), s.origin
+        d = s.data
+        n0 = max(5, min(50, len(d) // 50))
+        f = np.sqrt(d.acc_x_mps2[:n0] ** 2 + d.acc_y_mps2[:n0] ** 2 + d.acc_z_mps2[:n0] ** 2)
+        # 329.BIN: the PXF's accelerometer reads 10.37 m/s^2 at rest (uncalibrated scale)
+        tol = 0.65 if "329" in name else 0.3
+        assert float(np.median(f)) == pytest.approx(9.8, abs=tol), s.origin
+        assert float(np.median(d.acc_z_mps2[:n0])) < -9.0      # FRD: -g on z at rest
+    if baro_hz is None:
+        assert fs.all("baro") == []
+    for s in fs.all("baro"):
+        assert s.rate_hz == pytest.approx(baro_hz, rel=0.03)
+        lo, hi = baro_range
+        a = s.data.alt_m
+        assert lo - 1.5 < a.min() < lo + 1.5 and hi - 1.5 < a.max() < hi + 1.5, s.origin
+        p = s.data.pressure_pa
+        assert 85_000 < p.median() < 102_000
+        # the logged altitude and the ISA altitude from the logged pressure agree (< 1.5 m)
+        isa = pressure_to_alt_m(p.to_numpy(), float(p.iloc[:10].median()))
+        drift = (a.to_numpy() - a.iloc[:10].median()) - isa
+        # (ArduPilot's altitude is temperature-corrected: allow 8 % of the climb)
+        assert np.nanmax(np.abs(drift)) < 0.5 + 0.08 * (hi - lo)
+    att = fs.get("attitude")
+    assert np.abs(att.data[["roll_rad", "pitch_rad"]].to_numpy()).max() < np.pi
+    for s in fs.all("ref"):
+        assert s.rate_hz == pytest.approx(5, rel=0.15)
+        assert (s.data.fix >= 3).all()
+        # vz_mps is up-positive: it follows the GPS altitude change
+        t, a, v = s.t_s, s.data.alt_m.to_numpy(), s.data.vz_mps.to_numpy()
+        assert np.corrcoef(np.gradient(a, t), v)[0, 1] > 0.7
+
+
+def test_gps_clock_2014(real_logs):
+    """2014 logs: GPS.TimeMS is GPS time of week (~4.7e8 ms); the reader uses GPS.T."""
+    for name in ("ap_copter33dev_2014_pxf_gpsflight_218.BIN",
+                 "ap_plane312beta_2014_pxf_nobaro_329.BIN"):
+        fs = ours(_bin(real_logs, name))
+        g, imu = fs.get("ref").t_s, fs.get("imu").t_s
+        assert g[0] < 1000 and g[-1] < 1000
+        overlap = min(g[-1], imu[-1]) - max(g[0], imu[0])
+        assert overlap > 0.95 * (g[-1] - g[0])
+        assert any("GPS.T" in n for n in fs.get("ref").notes)
+    _, rows = pymavlink_read(_bin(real_logs, "ap_copter33dev_2014_pxf_gpsflight_218.BIN"))
+    assert rows["GPS"][0]["TimeMS"] > 1e8          # the pitfall is real
+
+
+def test_truth_streams_sitl(real_logs):
+    fs = ours(_bin(real_logs, "sitl_plane47dev_simtruth_climb70m_00000012.BIN"))
+    sim, sim2 = fs.get("truth", 0), fs.get("truth", 1)
+    assert sim.origin == "SIM" and sim2.origin == "SIM2"
+    assert sim.data.alt_m.iloc[0] == pytest.approx(584.1, abs=0.05)
+    assert sim.data.alt_m.max() == pytest.approx(654.0, abs=0.05)
+    assert sim.rate_hz == pytest.approx(25, rel=0.03) and sim2.rate_hz == pytest.approx(50, rel=0.03)
+    assert -sim2.data.alt_m.min() == pytest.approx(-0.1, abs=0.05)
+    assert sim2.data.alt_m.max() == pytest.approx(70.0, abs=0.1)
+    # SIM (AMSL) and SIM2 (relative) differ by a constant datum
+    d = np.interp(sim2.t_s, sim.t_s, sim.data.alt_m) - sim2.data.alt_m
+    assert np.ptp(d[10:-10]) < 0.5
+    assert np.abs(sim.data.roll_rad).max() < np.pi
+    # vz from SIM2.VD is up-positive (climb)
+    assert np.corrcoef(np.gradient(sim2.data.alt_m, sim2.t_s), sim2.data.vz_mps)[0, 1] > 0.9
+    assert fs.meta["sitl"] and fs.meta["vehicle"] == "plane"
+    assert fs.meta["firmware"] == "ArduPlane V4.7.0-dev (1a102416)"
+    assert fs.meta["ekf"] == "EKF3"
+    fs2 = ours(_bin(real_logs, "sitl_copter47dev_simtruth_climb9m_00000009.BIN"))
+    sim = fs2.get("truth", 0)
+    assert sim.data.alt_m.iloc[0] == pytest.approx(584.2, abs=0.05)
+    assert sim.data.alt_m.max() == pytest.approx(592.7, abs=0.05)
+    assert fs2.get("truth", 1).rate_hz == pytest.approx(333, rel=0.03)
+
+
+def test_gap_log0041(real_logs):
+    fs = ours(_bin(real_logs, "ap_copter367_chibios_dualbaro_log0041.bin"))
+    for kind in ("imu", "baro"):
+        for s in fs.all(kind):
+            dt = np.diff(s.t_s)
+            assert dt.max() == pytest.approx(21.3, abs=0.2), s.origin
+            assert (dt > 1.0).sum() == 1
+    assert fs.damage.tail_bytes == 23 and fs.damage.bytes_skipped == 0
+    assert fs.meta["board"] == "fmuv3"
+
+
+def test_no_baro_plane(real_logs):
+    fs = ours(_bin(real_logs, "ap_plane312beta_2014_pxf_nobaro_329.BIN"))
+    assert fs.get("baro") is None
+    assert fs.meta["vehicle"] == "plane" and fs.damage.tail_bytes == 7
+    ref = fs.get("ref")
+    assert 505 < ref.data.alt_m.min() and ref.data.alt_m.max() < 545    # no-fix zeros gone
+    assert fs.get("onboard").data.alt_m.max() == pytest.approx(34, abs=1.0)
+
+
+def test_meta_and_latlon(real_logs):
+    fs = ours(_bin(real_logs, "ap_copter33dev_2014_pxf_gpsflight_218.BIN"))
+    assert fs.meta["firmware"] == "ArduCopter V3.3-dev (834f90e8)"
+    assert fs.meta["vehicle"] == "copter"
+    assert 42 < fs.meta["lat_deg"] < 43.5
+    fs = ours(_bin(real_logs, "ap_copter344rc1_pixhawk_nkf1_log0036.bin"))
+    assert fs.meta["board"] == "PX4v2" and fs.meta["params"]["AHRS_EKF_TYPE"] == 2
+
+
+def test_kinds_option_and_read_log(real_logs):
+    path = _bin(real_logs, "sitl_copter47dev_simtruth_climb9m_00000009.BIN")
+    fs = read_log(path, ReadOptions(kinds=("imu", "baro")))
+    assert fs.kinds() == ["imu", "baro"] and fs.path == str(path)
+    assert "lat_deg" in fs.meta
+    full = ours(path)
+    assert fs.get("baro", 1).data.equals(full.get("baro", 1).data)
+    with open(path, "rb") as f:                       # binary file object
+        fs3 = read_dataflash(io.BytesIO(f.read()))
+    assert fs3.get("imu", 1).data.equals(full.get("imu", 1).data)
+
+
+# ----------------------------------------------------------------------------------------
+# the damaged log
+# ----------------------------------------------------------------------------------------
+
+def test_damaged_log_read_in_part(real_logs, capfd):
+    path = _bin(real_logs, DAMAGED)
+    fs = read_dataflash(path)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""                 # the reader never prints
+    d = fs.damage
+    # 64 leading junk bytes + 30 116 inserted (MANIFEST); split records are skipped too
+    assert 30_180 <= d.bytes_skipped < 3 * 30_180
+    assert not d.clean
+    counts, rows = pymavlink_read(path)
+    # pymavlink reads 497 BARO, 1250 IMU, 125 GPS (garbage included); we keep most of them
+    for kind, msg, lo in (("baro", "BARO", 0.95), ("imu", "IMU", 0.95), ("ref", "GPS", 0.95)):
+        n = sum(len(s) for s in fs.all(kind))
+        assert lo * counts[msg] <= n <= counts[msg], kind
+    # pymavlink passes garbage (IMU AccZ 5e14, phantom instances); we do not
+    assert max(abs(r["AccZ"]) for r in rows["IMU"]) > 1e6
+    assert {r["I"] for r in rows["BARO"]} - {0, 1}
+    for s in fs.all("imu"):
+        a = s.data[["acc_x_mps2", "acc_y_mps2", "acc_z_mps2"]].to_numpy()
+        assert np.abs(a).max() < 20 and np.median(a[:, 2]) == pytest.approx(-9.8, abs=0.2)
+    for s in fs.all("baro"):
+        assert np.abs(s.data.alt_m).max() < 5
+    assert np.ptp(fs.get("ref").data.alt_m) < 5
+    assert np.abs(fs.get("truth", 1).data.alt_m).max() < 5
+    for s in fs.streams:
+        assert 35 < s.t_s[0] and s.t_s[-1] < 70, s.origin          # no 5e12 s jumps
+    assert fs.meta["firmware"].startswith("ArduCopter V4.6.3")
+
+
+def test_detect_and_read_log_damaged(real_logs):
+    fs = read_log(_bin(real_logs, DAMAGED))
+    assert fs.format == "dataflash" and fs.get("baro") is not None
+
+
+# ----------------------------------------------------------------------------------------
+# a tiny writer for synthetic logs
+# ----------------------------------------------------------------------------------------
+
+def _struct(fmt: str) -> str:
+    from pymavlink.DFReader import FORMAT_TO_STRUCT
+    return "<" + "".join(FORMAT_TO_STRUCT[c][0] for c in fmt)
+
+
+def _fmt(tid: int, name: str, fmt: str, cols: str, length: int | None = None) -> bytes:
+    if length is None:
+        length = 3 + struct.calcsize(_struct(fmt))
+    return struct.pack("<BBBBB4s16s64s", 0xA3, 0x95, 0x80, tid, length, name.encode(),
+                       fmt.encode(), cols.encode())
+
+
+def _rec(tid: int, fmt: str, *values, body: bytes | None = None) -> bytes:
+    if body is None:
+        body = struct.pack(_struct(fmt), *values)
+    return bytes([0xA3, 0x95, tid]) + body
+
+
+IMU_F = "QBffffff"
+BARO_F = "QBffc"
+GPS_F = "QBBBLLff"
+ATT_F = "Qccc"
+
+
+def small_log(seconds: float = 4.0, seed: int = 0, *, imu=True, baro=True,
+              baro_fields="Alt,Press") -> bytes:
+    """FMT + FMTU + IMU (I, 50 Hz x2) + BARO (I, 10 Hz) + ATT 10 Hz + GPS 5 Hz + MSG."""
+    rng = np.random.default_rng(seed)
+    out = [_fmt(0x80, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns"),
+           _fmt(0x81, "FMTU", "QBNN", "TimeUS,FmtType,UnitIds,MultIds"),
+           _fmt(0x82, "MSG", "QZ", "TimeUS,Message")]
+    if imu:
+        out.append(_fmt(0x83, "IMU", IMU_F, "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ"))
+        out.append(_rec(0x81, "QBNN", 0, 0x83, b"s#EEEooo", b"F-------"))
+    if baro:
+        cols = "TimeUS,I," + baro_fields + ",Temp"
+        out.append(_fmt(0x84, "BARO", BARO_F, cols))
+        out.append(_rec(0x81, "QBNN", 0, 0x84, b"s#mPO", b"F----"))
+    out.append(_fmt(0x85, "ATT", ATT_F, "TimeUS,Roll,Pitch,Yaw"))
+    out.append(_fmt(0x86, "GPS", GPS_F, "TimeUS,I,Status,NSats,Lat,Lng,Alt,VZ"))
+    out.append(_rec(0x81, "QBNN", 0, 0x86, b"s#---DUmn", b"F---GG--"))
+    out.append(_rec(0x82, "QZ", 1000, b"ArduCopter V4.5.0 (deadbeef)"))
+    t0 = 1_000_000
+    for k in range(int(seconds * 50)):
+        t = t0 + k * 20_000
+        if imu:
+            for i in (0, 1):
+                out.append(_rec(0x83, IMU_F, t + i, i, *rng.normal(0, 0.01, 3),
+                                *(np.array([0, 0, -9.80665]) + rng.normal(0, 0.05, 3))))
+        if k % 5 == 0:
+            alt = 0.01 * k + rng.normal(0, 0.1)
+            if baro:
+                out.append(_rec(0x84, BARO_F, t + 5, 0, alt, 101325.0 - 12.0 * alt, 2500))
+            out.append(_rec(0x85, ATT_F, t + 7, 100, -50, 9000))
+        if k % 10 == 0:
+            out.append(_rec(0x86, GPS_F, t + 9, 0, 3 if k else 1, 12, -353632621, 1491652374,
+                            584.0 + 0.01 * k, -0.5))
+    return b"".join(out)
+
+
+def test_small_log_roundtrip():
+    data = small_log()
+    fs = read_dataflash(io.BytesIO(data))
+    assert fs.damage.clean and fs.damage.tail_bytes == 0
+    assert [(s.kind, s.instance) for s in fs.streams] == [
+        ("imu", 0), ("imu", 1), ("attitude", 0), ("baro", 0), ("ref", 0)]
+    imu = fs.get("imu", 1)
+    assert len(imu) == 200 and imu.t_s[0] == pytest.approx(1.000001)
+    assert imu.rate_hz == pytest.approx(50)
+    assert fs.get("attitude").data.yaw_rad.iloc[0] == pytest.approx(math.radians(90))
+    assert fs.get("attitude").data.roll_rad.iloc[0] == pytest.approx(math.radians(1))
+    ref = fs.get("ref")
+    assert len(ref) == 19 and (ref.data.fix == 3).all()          # the no-fix sample dropped
+    assert ref.data.vz_mps.iloc[0] == pytest.approx(0.5)        # down-positive VZ negated
+    assert fs.meta["lat_deg"] == pytest.approx(-35.3632621)
+    assert fs.meta["firmware"] == "ArduCopter V4.5.0 (deadbeef)"
+    assert fs.get("baro").data.temperature_c.iloc[0] == pytest.approx(25.0)
+
+
+def test_pressure_only_baro_uses_isa():
+    fs = read_dataflash(io.BytesIO(small_log(baro_fields="Foo,Press")))
+    b = fs.get("baro")
+    p = b.data.pressure_pa.to_numpy()
+    assert np.allclose(b.data.alt_m, pressure_to_alt_m(p), equal_nan=False)
+    assert any("ISA" in n for n in b.notes)
+
+
+def test_no_imu_no_baro():
+    fs = read_dataflash(io.BytesIO(small_log(imu=False, baro=False)))
+    assert fs.kinds() == ["attitude", "ref"]
+
+
+def test_fmt_only_and_empty_inputs():
+    fmt_only = _fmt(0x80, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns") + \
+        _fmt(0x83, "IMU", IMU_F, "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ")
+    fs = read_dataflash(io.BytesIO(fmt_only))
+    assert fs.streams == [] and fs.damage.clean
+    for bad in (b"", b"\xa3\x95", b"\xa3\x95\x80\x80", b"hello world" * 100,
+                bytes(range(256)) * 40):
+        with pytest.raises(InputError) as e:
+            read_dataflash(io.BytesIO(bad))
+        assert "\n" not in e.value.message
+    with pytest.raises(InputError, match="does not exist"):
+        read_dataflash("/nonexistent/file.bin")
+
+
+def test_unsupported_format_char_is_skipped_and_noted():
+    data = small_log(seconds=1)
+    bad = _fmt(0x90, "RRNH", "h1B", "A,B,C", length=3 + 2 + 1 + 1) + \
+        _rec(0x90, "", body=b"\x01\x02\x03\x04") * 3
+    i = data.find(bytes([0xA3, 0x95, 0x83]), 2000)        # a record boundary
+    fs = read_dataflash(io.BytesIO(data[:i] + bad + data[i:]))
+    assert fs.get("imu") is not None
+    assert any("RRNH" in p for p in fs.meta["undecodable"])
+    # the unknown type was framed by its FMT length: nothing skipped
+    assert fs.damage.bytes_skipped == 0
+
+
+def test_phantom_instances_rejected():
+    data = small_log(seconds=2)
+    phantom = _rec(0x84, BARO_F, 1_500_000, 212, 1.0, 101000.0, 2500)
+    i = data.find(bytes([0xA3, 0x95, 0x84]), 3000)
+    fs = read_dataflash(io.BytesIO(data[:i] + phantom + data[i:]))
+    assert [s.instance for s in fs.all("baro")] == [0]
+    assert fs.damage.records_rejected == 1
+    assert any("BARO[212]" in n for n in fs.damage.notes)
+
+
+def test_redefined_format_mid_log():
+    """A type id redefined by a later FMT is decoded with each definition in its range."""
+    a = _fmt(0x80, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns") + \
+        _fmt(0x84, "BARO", "Qf", "TimeUS,Alt")
+    a += b"".join(_rec(0x84, "Qf", 1_000_000 + k * 100_000, float(k)) for k in range(5))
+    a += _fmt(0x84, "BARO", "Qff", "TimeUS,Alt,Press")
+    a += b"".join(_rec(0x84, "Qff", 2_000_000 + k * 100_000, 10.0 + k, 9e4) for k in range(5))
+    fs = read_dataflash(io.BytesIO(a))
+    b = fs.get("baro")
+    assert list(b.data.alt_m) == [0, 1, 2, 3, 4, 10, 11, 12, 13, 14]
+    assert "pressure_pa" not in b.data
+
+
+def test_junk_resync_synthetic():
+    data = small_log(seconds=3)
+    rng = np.random.default_rng(1)
+    out, pos, junk = [], 0, 0
+    for cut in range(700, len(data), 4096):
+        out.append(data[pos:cut])
+        j = rng.integers(0, 256, rng.integers(44, 134), dtype=np.uint8).tobytes()
+        out.append(j)
+        junk += len(j)
+        pos = cut
+    out.append(data[pos:])
+    damaged = bytes(rng.integers(0, 256, 64, dtype=np.uint8)) + b"".join(out)
+    fs = read_dataflash(io.BytesIO(damaged))
+    clean = read_dataflash(io.BytesIO(data))
+    assert fs.damage.bytes_skipped >= junk + 64
+    n, n0 = len(fs.get("imu", 0)), len(clean.get("imu", 0))
+    assert 0.95 * n0 <= n < n0
+    # every record kept is one of the clean log's records, unchanged
+    m = fs.get("imu", 0).data.merge(clean.get("imu", 0).data, on="t_s", suffixes=("", "_c"))
+    assert len(m) == n and np.array_equal(m.acc_z_mps2, m.acc_z_mps2_c)
+
+
+def test_time_ok():
+    t = np.r_[np.arange(0, 10, 0.1), 5e6, np.arange(10, 20, 0.1), 3.0, np.arange(20, 30, 0.1)]
+    ok = time_ok(t)
+    assert not ok[100] and not ok[201] and ok.sum() == len(t) - 2
+    gap = np.r_[np.arange(0, 1, 0.1), np.arange(100, 101, 0.1)]
+    assert time_ok(gap).all()                               # a logging pause is kept
+    jump = np.r_[np.arange(0, 100.0), np.arange(1e5, 1e5 + 10)]
+    assert time_ok(jump).sum() == 100                       # > 1 h forward: longest kept
+
+
+# ----------------------------------------------------------------------------------------
+# fuzz
+# ----------------------------------------------------------------------------------------
+
+def _mutate(data: bytes, rng) -> bytes:
+    b = bytearray(data)
+    for _ in range(int(rng.integers(1, 6))):
+        op = int(rng.integers(0, 4))
+        i = int(rng.integers(0, max(1, len(b))))
+        if op == 0:                                  # truncate
+            b = b[:i]
+        elif op == 1 and len(b):                     # flip bytes
+            for j in rng.integers(0, len(b), int(rng.integers(1, 20))):
+                b[int(j)] ^= int(rng.integers(1, 256))
+        elif op == 2:                                # insert junk
+            b[i:i] = rng.integers(0, 256, int(rng.integers(1, 200)), dtype=np.uint8).tobytes()
+        else:                                        # delete a run
+            del b[i:i + int(rng.integers(1, 200))]
+    return bytes(b)
+
+
+def test_fuzz_mutated_logs(capfd):
+    rng = np.random.default_rng(20261213)
+    base = small_log(seconds=6, seed=3)
+    n_read = n_err = 0
+    for k in range(300):
+        data = _mutate(base, rng)
+        try:
+            fs = read_dataflash(io.BytesIO(data))
+        except InputError as e:
+            assert "\n" not in e.message
+            n_err += 1
+            continue
+        n_read += 1
+        log = DataFlashLog(np.frombuffer(data, np.uint8))
+        # every byte is accounted for: records + junk + tail
+        assert log.record_lengths().sum() + log.bytes_skipped + log.tail_bytes == len(data)
+        assert fs.damage.bytes_skipped == log.bytes_skipped
+        if log.bytes_skipped:
+            assert not fs.damage.clean
+        for s in fs.streams:
+            assert np.all(np.diff(s.t_s) >= 0)
+            vals = s.data.drop(columns="t_s").to_numpy(dtype=float)
+            if s.kind == "imu":
+                assert np.all(np.abs(vals) <= 1000)
+            if "alt_m" in s.data:
+                assert np.all(np.abs(s.data.alt_m.dropna()) <= 50_000)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+    assert n_read > 150 and n_err > 0
+
+
+def test_fuzz_real_log_head(real_logs):
+    head = _bin(real_logs, "sitl_copter47dev_simtruth_climb9m_00000009.BIN").read_bytes()
+    rng = np.random.default_rng(7)
+    for k in range(60):
+        data = _mutate(head[:200_000], rng)
+        try:
+            read_dataflash(io.BytesIO(data))
+        except InputError:
+            pass
