@@ -1,0 +1,384 @@
+"""CSV reader and writer: the canonical wide form of DESIGN.md, and the PX4-ECL replay long form.
+
+Canonical wide form
+-------------------
+One header row, one ``time_s`` column (seconds, any origin, non-decreasing), then the sensor
+columns; a sensor's cells are empty on rows where it has no sample.  Columns (DESIGN.md, then
+the extensions this module also reads and writes):
+
+================================= ============ =============================================
+columns                           stream kind  notes
+================================= ============ =============================================
+acc_x_mps2, acc_y_mps2, acc_z_mps2 imu         body FRD specific force (z about -9.8 at rest)
+gyr_x_radps, gyr_y_radps,          imu         extension: body rates, rad/s
+gyr_z_radps
+roll_rad, pitch_rad, yaw_rad       attitude    ZYX Euler, body to NED
+q_w, q_x, q_y, q_z                 attitude    extension: quaternion body to NED
+acc_down_mps2                      acc_down    specific force along NED down
+ins_alt_m, ins_vz_mps              ins         external free-inertial INS (up)
+baro_alt_m, pressure_pa,           baro        ``baro_alt_m`` or ``pressure_pa`` (then the
+temperature_c                                  altitude is the ISA altitude above the first
+                                               samples' pressure)
+ref_alt_m, ref_vz_mps              ref         reference altitude; ``ref_vz_mps`` extension
+truth_alt_m, truth_vz_mps          truth       extension: simulator truth (up)
+onboard_alt_m, onboard_vz_mps      onboard     extension: the vehicle's own estimate (up)
+lat_deg                            meta        first finite value -> ``meta["lat_deg"]``
+================================= ============ =============================================
+
+An empty cell is "no sample"; the text ``nan`` is a sample whose value is not a number (the
+writer uses it only when every column of a sample is NaN, so that the sample survives a round
+trip).  Other columns are ignored with a note in ``meta["notes"]``.
+``ReadOptions.csv_columns`` maps canonical names to the file's names (``{"time_s": "t"}``);
+``ReadOptions.csv_time_scale`` multiplies the time column (``1e-6`` for microseconds).
+
+PX4-ECL replay long form
+------------------------
+No header; rows ``timestamp_us,type,values...`` of different lengths (PX4-ECL
+``test/sensor_simulator``): ``imu`` ax,ay,az [m/s^2, FRD specific force], gx,gy,gz [rad/s];
+``baro`` height [m]; ``gps`` alt [mm], lat, lon [1e-7 deg], vN, vE, vD [m/s]; ``mag``,
+``airspeed``, ``landed`` (ignored).  Detected from the content.
+
+The writer, :func:`write_csv`, writes one stream per kind (the primary) in the wide form with
+shortest round-trip float text, so ``read_csv(write_csv(fs))`` gives the same numbers.
+"""
+from __future__ import annotations
+
+import io
+import os
+import re
+
+import numpy as np
+import pandas as pd
+
+from ..errors import InputError
+from ..series import Damage, FlightSeries, Stream
+from .common import ReadOptions, pressure_to_alt_m, read_all_bytes, source_name
+
+#: kind -> [(csv column, stream column)], first entries are the required ones.
+WIDE_COLUMNS: dict[str, list[tuple[str, str]]] = {
+    "imu": [("acc_x_mps2", "acc_x_mps2"), ("acc_y_mps2", "acc_y_mps2"),
+            ("acc_z_mps2", "acc_z_mps2"), ("gyr_x_radps", "gyr_x_radps"),
+            ("gyr_y_radps", "gyr_y_radps"), ("gyr_z_radps", "gyr_z_radps")],
+    "attitude": [("roll_rad", "roll_rad"), ("pitch_rad", "pitch_rad"), ("yaw_rad", "yaw_rad"),
+                 ("q_w", "q_w"), ("q_x", "q_x"), ("q_y", "q_y"), ("q_z", "q_z")],
+    "acc_down": [("acc_down_mps2", "acc_down_mps2")],
+    "ins": [("ins_alt_m", "ins_alt_m"), ("ins_vz_mps", "ins_vz_mps")],
+    "baro": [("baro_alt_m", "alt_m"), ("pressure_pa", "pressure_pa"),
+             ("temperature_c", "temperature_c")],
+    "ref": [("ref_alt_m", "alt_m"), ("ref_vz_mps", "vz_mps")],
+    "truth": [("truth_alt_m", "alt_m"), ("truth_vz_mps", "vz_mps")],
+    "onboard": [("onboard_alt_m", "alt_m"), ("onboard_vz_mps", "vz_mps")],
+}
+#: columns without which a group is not a usable stream of its kind
+_GROUP_NEEDS = {
+    "imu": ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2"),
+    "attitude": ("roll_rad", "pitch_rad", "yaw_rad"),
+    "acc_down": ("acc_down_mps2",),
+    "ins": ("ins_alt_m",),
+    "baro": (),            # baro_alt_m or pressure_pa, checked below
+    "ref": ("ref_alt_m",),
+    "truth": ("truth_alt_m",),
+    "onboard": ("onboard_alt_m",),
+}
+CANONICAL = ("time_s", "lat_deg") + tuple(c for cols in WIDE_COLUMNS.values() for c, _ in cols)
+ECL_TYPES = ("imu", "baro", "gps", "mag", "airspeed", "landed", "range", "flow", "vio")
+
+
+# --------------------------------------------------------------------------------------------
+# writer
+# --------------------------------------------------------------------------------------------
+
+def wide_frame(fs: FlightSeries) -> pd.DataFrame:
+    """The canonical wide table of a FlightSeries (the primary stream of each kind).
+
+    Rows are the union of every stream's sample times, sorted; samples of different streams at
+    the same time share a row, repeated times within one stream get rows of their own.  Cells
+    are NaN where a stream has no sample; a sample whose values are all NaN is kept with the
+    string ``"nan"`` so that it is written as a sample.
+    """
+    parts = []
+    for kind, cols in WIDE_COLUMNS.items():
+        s = fs.get(kind)
+        if s is None or len(s) == 0:
+            continue
+        present = [(c, sc) for c, sc in cols if sc in s.data]
+        if not present:
+            continue
+        d = pd.DataFrame({"time_s": s.data["t_s"].to_numpy(dtype=float)})
+        for c, sc in present:
+            d[c] = s.data[sc].to_numpy(dtype=float)
+        d["_occ"] = d.groupby("time_s", sort=False).cumcount()
+        vals = d[[c for c, _ in present]]
+        allnan = vals.isna().all(axis=1).to_numpy()
+        if allnan.any():
+            first = present[0][0]
+            d[first] = d[first].astype(object)
+            d.loc[allnan, first] = "nan"
+        parts.append(d.set_index(["time_s", "_occ"]))
+    if not parts:
+        out = pd.DataFrame({"time_s": pd.Series([], dtype=float)})
+    else:
+        out = pd.concat(parts, axis=1, sort=False)
+        out = out.sort_index(level=[0, 1], kind="stable").reset_index()
+        out = out.drop(columns="_occ")
+    lat = fs.meta.get("lat_deg")
+    if lat is not None and np.isfinite(float(lat)) and len(out):
+        col = np.full(len(out), np.nan)
+        col[0] = float(lat)
+        out["lat_deg"] = col
+    return out
+
+
+def write_csv(fs: FlightSeries, dest) -> None:
+    """Write ``fs`` as the canonical wide CSV (see the module docstring).
+
+    Parameters
+    ----------
+    fs : FlightSeries
+        What to write; for each kind the primary stream (``fs.get(kind)``) is written, other
+        instances and columns outside :data:`WIDE_COLUMNS` are not.
+    dest : str, os.PathLike or file object
+        A path (written atomically: temporary name, then rename) or an open text or binary
+        file object.
+
+    Floats are written as the shortest text that reads back to the same double.
+    """
+    df = wide_frame(fs)
+    text = df.to_csv(index=False, na_rep="", lineterminator="\n")
+    if isinstance(dest, (str, os.PathLike)):
+        from .atomic import write_text
+        write_text(dest, text)
+    elif isinstance(dest, (io.RawIOBase, io.BufferedIOBase)) or "b" in getattr(dest, "mode", ""):
+        dest.write(text.encode("utf-8"))
+    else:
+        dest.write(text)
+
+
+# --------------------------------------------------------------------------------------------
+# reader
+# --------------------------------------------------------------------------------------------
+
+def _first_line(data: bytes) -> str:
+    end = data.find(b"\n")
+    line = data[: end if end >= 0 else min(len(data), 4096)]
+    return line.decode("utf-8", errors="replace").strip().lstrip("\ufeff")
+
+
+def _is_ecl_long(first: str) -> bool:
+    parts = [p.strip() for p in first.split(",")]
+    if len(parts) < 2 or parts[1] not in ECL_TYPES:
+        return False
+    return re.fullmatch(r"[0-9]+(\.[0-9]*)?", parts[0]) is not None
+
+
+def read_csv(source, options: ReadOptions | None = None) -> FlightSeries:
+    """Read a CSV log (canonical wide form, or the PX4-ECL replay long form) into a FlightSeries.
+
+    Parameters
+    ----------
+    source : str, os.PathLike or binary file object
+    options : ReadOptions, optional
+        ``csv_columns`` (canonical name -> the file's column name), ``csv_time_scale``
+        (multiplies the time column to give seconds), ``kinds`` (streams wanted).
+
+    Raises
+    ------
+    InputError
+        No header / no time column, a non-numeric cell, a time that is missing or goes
+        backwards (the message gives the line), or nothing usable in the file.
+    """
+    options = options or ReadOptions()
+    name = source_name(source)
+    data = read_all_bytes(source)
+    if not data.strip():
+        raise InputError(f"{name} is empty; give a CSV with a header row and a time_s column")
+    first = _first_line(data)
+    if _is_ecl_long(first):
+        return _read_ecl_long(data, name, options)
+    return _read_wide(data, name, options)
+
+
+def _numeric(col: pd.Series, colname: str, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """(values float64, present bool) of one column read as text/float with '' -> NaN."""
+    present = col.notna().to_numpy()
+    if col.dtype.kind in "fiu":
+        return col.to_numpy(dtype=float), present
+    s = col.astype(str).str.strip()
+    present = present & (s != "").to_numpy()
+    vals = pd.to_numeric(s.where(present, None), errors="coerce").to_numpy(dtype=float)
+    bad = present & ~np.isfinite(vals) & ~s.str.lower().isin(["nan", "inf", "-inf", "+inf"]).to_numpy()
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InputError(f"{name}: column {colname!r} has a non-numeric value {s.iloc[i]!r} on "
+                         f"line {i + 2}; fix the cell or leave it empty")
+    return vals, present
+
+
+def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
+    try:
+        raw = pd.read_csv(io.BytesIO(data), keep_default_na=False, na_values=[""],
+                          skipinitialspace=True, encoding="utf-8-sig", engine="c",
+                          low_memory=False)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError) as e:
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise InputError(f"{name} is not a readable CSV ({msg}); give one header row and "
+                         f"comma-separated numeric columns") from None
+    raw.columns = [str(c).strip() for c in raw.columns]
+    # canonical name -> file column
+    mapping = {}
+    for canon, filecol in (options.csv_columns or {}).items():
+        if canon not in CANONICAL:
+            raise InputError(f"csv.columns maps unknown canonical name {canon!r}; valid names: "
+                             f"{', '.join(CANONICAL)}")
+        if filecol not in raw.columns:
+            raise InputError(f"csv.columns maps {canon!r} to column {filecol!r}, which {name} "
+                             f"does not have (columns: {', '.join(raw.columns[:20])})")
+        mapping[canon] = filecol
+    used_file_cols = set(mapping.values())
+    for c in raw.columns:
+        if c in CANONICAL and c not in mapping and c not in used_file_cols:
+            mapping[c] = c
+    if "time_s" not in mapping:
+        raise InputError(f"{name} has no time_s column (columns: {', '.join(raw.columns[:20])}); "
+                         f"name the time column time_s or map it with [csv] columns = "
+                         f"{{time_s = \"...\"}} and set csv.time_scale for its unit")
+    notes = []
+    unknown = [c for c in raw.columns if c not in set(mapping.values())]
+    if unknown:
+        notes.append(f"ignored {len(unknown)} unknown column(s): {', '.join(unknown[:10])}"
+                     + (" ..." if len(unknown) > 10 else ""))
+
+    tcol = mapping["time_s"]
+    t, tpresent = _numeric(raw[tcol], tcol, name)
+    if not tpresent.all() or not np.isfinite(t).all():
+        i = int(np.flatnonzero(~(tpresent & np.isfinite(t)))[0])
+        raise InputError(f"{name}: time column {tcol!r} is empty or not finite on line {i + 2}; "
+                         f"every row needs a time")
+    t = t * float(options.csv_time_scale)
+    back = np.flatnonzero(np.diff(t) < 0)
+    if len(back):
+        i = int(back[0]) + 1
+        raise InputError(f"{name}: time goes backwards on line {i + 2} ({t[i]:.6g} s after "
+                         f"{t[i - 1]:.6g} s); time_s must be non-decreasing: sort the rows "
+                         f"by time")
+
+    cols: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for canon, filecol in mapping.items():
+        if canon == "time_s":
+            continue
+        cols[canon] = _numeric(raw[filecol], filecol, name)
+
+    fs = FlightSeries(format="csv", damage=Damage())
+    if "lat_deg" in cols:
+        v, p = cols["lat_deg"]
+        fin = v[p & np.isfinite(v)]
+        if len(fin):
+            fs.meta["lat_deg"] = float(fin[0])
+    for kind, table in WIDE_COLUMNS.items():
+        if not options.wants(kind):
+            continue
+        have = [(c, sc) for c, sc in table if c in cols]
+        if not have:
+            continue
+        needs = _GROUP_NEEDS[kind]
+        names = {c for c, _ in have}
+        if kind == "baro":
+            if "baro_alt_m" not in names and "pressure_pa" not in names:
+                notes.append("temperature_c without baro_alt_m or pressure_pa: no baro stream")
+                continue
+        elif not all(n in names for n in needs):
+            missing = [n for n in needs if n not in names]
+            notes.append(f"{kind} columns incomplete (missing {', '.join(missing)}): ignored")
+            continue
+        present = np.zeros(len(t), dtype=bool)
+        for c, _ in have:
+            present |= cols[c][1]
+        if not present.any():
+            continue
+        d = {"t_s": t[present]}
+        for c, sc in have:
+            d[sc] = cols[c][0][present]
+        origin = "CSV " + ",".join(c for c, _ in have)
+        snotes = []
+        if kind == "baro" and "alt_m" not in d:
+            d["alt_m"] = pressure_to_alt_m(d["pressure_pa"])
+            snotes.append("alt_m is the ISA altitude of pressure_pa above the first samples")
+        df = pd.DataFrame(d)
+        first_cols = ["t_s"] + [sc for _, sc in table if sc in df]
+        fs.add(Stream(kind=kind, instance=0, origin=origin, data=df[first_cols], notes=snotes))
+    if not fs.streams:
+        raise InputError(f"{name} has no usable sensor columns (columns: "
+                         f"{', '.join(raw.columns[:20])}); see the canonical CSV columns in "
+                         f"DESIGN.md or map yours with [csv] columns")
+    fs.meta["notes"] = notes
+    fs.meta["csv_form"] = "wide"
+    return fs
+
+
+def _read_ecl_long(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
+    """PX4-ECL sensor-replay CSV: ``timestamp_us,type,values...`` rows of varying length."""
+    try:
+        raw = pd.read_csv(io.BytesIO(data), header=None, names=range(10), engine="c",
+                          skipinitialspace=True, on_bad_lines="skip", low_memory=False)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError) as e:
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise InputError(f"{name} looks like a PX4-ECL replay CSV but cannot be parsed ({msg})") \
+            from None
+    fs = FlightSeries(format="csv", damage=Damage())
+    notes = []
+    ts = pd.to_numeric(raw[0], errors="coerce").to_numpy(dtype=float)
+    typ = raw[1].astype(str).str.strip()
+    good = np.isfinite(ts) & typ.isin(ECL_TYPES).to_numpy()
+    nbad = int((~good).sum())
+    if nbad:
+        fs.damage.records_bad += nbad
+        fs.damage.notes.append(f"{nbad} unreadable ECL replay row(s) skipped")
+    vals = raw.loc[:, 2:].apply(pd.to_numeric, errors="coerce").to_numpy(dtype=float)
+    t_s = ts * 1e-6
+
+    def rows(kind: str, nval: int):
+        m = good & (typ == kind).to_numpy()
+        v = vals[m, :nval]
+        t = t_s[m]
+        ok = np.isfinite(v).all(axis=1)
+        bad = int((~ok).sum())
+        if bad:
+            fs.damage.records_rejected += bad
+            fs.damage.notes.append(f"{bad} {kind} row(s) with missing values rejected")
+        t, v = t[ok], v[ok]
+        # out-of-order samples per stream are dropped (the file is sorted by time)
+        keep = np.ones(len(t), dtype=bool)
+        if len(t) > 1:
+            runmax = np.maximum.accumulate(t)
+            keep[1:] = t[1:] >= runmax[:-1]
+        nb = int((~keep).sum())
+        if nb:
+            fs.damage.records_rejected += nb
+            fs.damage.notes.append(f"{nb} {kind} row(s) out of time order rejected")
+        return t[keep], v[keep]
+
+    if options.wants("imu"):
+        t, v = rows("imu", 6)
+        if len(t):
+            fs.add(Stream("imu", 0, "ECL imu", pd.DataFrame({
+                "t_s": t, "acc_x_mps2": v[:, 0], "acc_y_mps2": v[:, 1], "acc_z_mps2": v[:, 2],
+                "gyr_x_radps": v[:, 3], "gyr_y_radps": v[:, 4], "gyr_z_radps": v[:, 5]})))
+    if options.wants("baro"):
+        t, v = rows("baro", 1)
+        if len(t):
+            fs.add(Stream("baro", 0, "ECL baro", pd.DataFrame({"t_s": t, "alt_m": v[:, 0]})))
+    t, v = rows("gps", 6)
+    if len(t):
+        if options.wants("ref"):
+            fs.add(Stream("ref", 0, "ECL gps", pd.DataFrame({
+                "t_s": t, "alt_m": v[:, 0] * 1e-3, "vz_mps": -v[:, 5]})))
+        lat = v[:, 1] * 1e-7
+        lon = v[:, 2] * 1e-7
+        fs.meta["lat_deg"] = float(np.median(lat))
+        fs.meta["lon_deg"] = float(np.median(lon))
+        notes.append("gps lat/lon taken in the PX4-ECL loader's order (alt, lat, lon)")
+    if not fs.streams:
+        raise InputError(f"{name}: PX4-ECL replay CSV without imu, baro or gps rows")
+    fs.meta["notes"] = notes
+    fs.meta["csv_form"] = "px4_ecl_replay"
+    return fs
