@@ -1,0 +1,370 @@
+"""``simulate()``: a flight with known truth as an in-memory FlightSeries plus truth arrays.
+
+Signal path (all vectorised; an hour at 400 Hz takes seconds):
+
+1. Truth trajectory (``trajectory.py``): NED position/velocity/acceleration in closed form,
+   attitude from the vehicle model, WGS-84 normal gravity g(lat, h_true).
+2. IMU: body specific force f_b = C_nb^T (a - g_ned) at each IMU time, plus a constant body
+   bias b, plus ``const_acc_error_mps2`` along NED down (rotated into the body with the true
+   attitude), plus white noise of density ``acc_noise_density`` (std = density sqrt(rate)).
+   So the true down specific-force error is (C_nb b)_z + const_acc_error (+ noise); truth
+   column ``acc_bias_down_mps2``.  Gyros: body rates from the Euler rates, plus white noise.
+3. Attitude: the true ZYX Euler angles at the attitude rate plus white noise ``att_noise_rad``.
+4. Baro: indicated altitude (AMSL) = true altitude + second-order Gauss-Markov error (exact
+   discretisation, ``sensors.gauss_markov2_fast``) + white noise.  Pressure by ISA with the
+   ground pressure (that of the standard atmosphere at the home altitude):
+   p = p_g (1 - L h_rel / T0)^(1/0.190263), h_rel = indicated altitude - home altitude, so
+   ``io.common.pressure_to_alt_m(p, p_g)`` returns h_rel exactly.
+5. Reference (GPS-like): true altitude + white noise + random walk, at its own rate.
+6. Truth stream (SIM-like): true altitude and vertical speed at the truth rate.
+
+Clock: log time in seconds since boot; the profile starts at ``t0_s`` (default 1 s).  Sample
+times are whole microseconds, so they survive every format exactly.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from ..core.gauss_markov import GaussMarkov2
+from ..errors import UsageError
+from ..series import FlightSeries, Stream
+from . import trajectory as tj
+from .sensors import (gauss_markov2_fast, isa_pressure_pa, isa_standard_pressure_pa,
+                      isa_temperature_c, random_walk)
+
+SIM_VERSION = "V0.1"
+PROFILES = ("copter", "paper")
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Everything that defines a simulated flight (units in names).
+
+    Rates in Hz; ``acc_bias_mps2`` body FRD; ``acc_noise_density`` m/s^2/sqrt(Hz) per axis
+    (PSD A = density^2, m^2/s^3); ``baro_sigma_m`` std of the correlated baro error
+    (sigma2 = baro_sigma_m^2); ``gps_noise_m`` white std of the reference altitude,
+    ``gps_rw_m_per_sqrt_s`` its random-walk intensity.
+    """
+
+    profile: str = "copter"
+    duration_s: float = 300.0
+    seed: int = 0
+    imu_rate_hz: float = 200.0
+    att_rate_hz: float = 50.0
+    baro_rate_hz: float = 20.0
+    gps_rate_hz: float = 5.0
+    truth_rate_hz: float = 50.0
+    lat_deg: float = 45.0
+    lon_deg: float = 8.55
+    home_alt_m: float = 488.0
+    t0_s: float = 1.0
+    acc_bias_mps2: tuple = (0.02, -0.015, 0.04)
+    acc_noise_density: float = 0.05
+    gyro_noise_density: float = 0.005
+    const_acc_error_mps2: float = 0.0
+    att_noise_rad: float = 0.002
+    baro_sigma_m: float = 2.0
+    baro_beta_per_s: float = 0.04
+    baro_omega_rad_per_s: float = 0.17
+    baro_white_m: float = 0.5
+    gps_noise_m: float = 0.8
+    gps_rw_m_per_sqrt_s: float = 0.02
+
+
+PROFILE_DEFAULTS = {
+    # small UAV: MEMS IMU (matches configs/uav.toml: sigma2 = 4, white 0.5 m, A = 2.5e-3)
+    "copter": {},
+    # aircraft of the paper: beta 0.04, omega 0.17, sigma 10 m, 10 m white; navigation-grade
+    # accelerometer (A = 2.5e-7 m^2/s^3, i.e. 5e-4 m/s^2/sqrt(Hz)) with a 50 ug bias.
+    "paper": dict(duration_s=3600.0, imu_rate_hz=100.0, att_rate_hz=25.0, baro_rate_hz=10.0,
+                  gps_rate_hz=1.0, truth_rate_hz=10.0, lat_deg=13.0, lon_deg=77.6,
+                  home_alt_m=300.0, acc_bias_mps2=(3e-4, -2e-4, 5e-4), acc_noise_density=5e-4,
+                  gyro_noise_density=1e-4, att_noise_rad=2e-4, baro_sigma_m=10.0,
+                  baro_white_m=10.0, gps_noise_m=5.0, gps_rw_m_per_sqrt_s=0.05),
+}
+
+
+def default_params(profile: str = "copter", **overrides) -> SimParams:
+    """SimParams of a profile with ``overrides`` (None values are ignored)."""
+    if profile not in PROFILES:
+        raise UsageError(f"unknown profile {profile!r}; use one of {', '.join(PROFILES)}")
+    kw = dict(PROFILE_DEFAULTS[profile])
+    kw.update({k: v for k, v in overrides.items() if v is not None})
+    kw["profile"] = profile
+    names = {f.name for f in dataclasses.fields(SimParams)}
+    bad = sorted(set(kw) - names)
+    if bad:
+        import difflib
+        hint = difflib.get_close_matches(bad[0], names, n=1)
+        raise UsageError(f"unknown simulator parameter {bad[0]!r}"
+                         + (f"; did you mean {hint[0]!r}?" if hint else ""))
+    if "acc_bias_mps2" in kw:
+        kw["acc_bias_mps2"] = tuple(float(x) for x in kw["acc_bias_mps2"])
+    p = SimParams(**kw)
+    _validate(p)
+    return p
+
+
+def _validate(p: SimParams) -> None:
+    mind = tj.COPTER_MIN_DURATION_S if p.profile == "copter" else tj.PAPER_MIN_DURATION_S
+    if not (p.duration_s >= mind):
+        raise UsageError(f"--duration {p.duration_s:g} s is too short for the {p.profile} "
+                         f"profile; give at least {mind:g} s")
+    for name in ("imu_rate_hz", "att_rate_hz", "baro_rate_hz", "gps_rate_hz", "truth_rate_hz"):
+        v = getattr(p, name)
+        if not (np.isfinite(v) and 0.1 <= v <= 2000.0):
+            raise UsageError(f"{name} = {v:g} is out of range; give a rate between 0.1 and 2000 Hz")
+    if len(p.acc_bias_mps2) != 3:
+        raise UsageError("--acc-bias needs three values X,Y,Z in m/s^2, e.g. 0.02,-0.01,0.05")
+    for name in ("acc_noise_density", "gyro_noise_density", "att_noise_rad", "baro_sigma_m",
+                 "baro_white_m", "gps_noise_m", "gps_rw_m_per_sqrt_s"):
+        v = getattr(p, name)
+        if not (np.isfinite(v) and v >= 0):
+            raise UsageError(f"{name} = {v:g} must be a finite number >= 0")
+    if not (p.baro_beta_per_s > 0 and np.isfinite(p.baro_beta_per_s)):
+        raise UsageError(f"--baro-beta {p.baro_beta_per_s:g} must be > 0 (1/s)")
+    if not (p.baro_omega_rad_per_s >= 0 and np.isfinite(p.baro_omega_rad_per_s)):
+        raise UsageError(f"--baro-omega {p.baro_omega_rad_per_s:g} must be >= 0 (rad/s)")
+    if not (-90.0 < p.lat_deg < 90.0):
+        raise UsageError(f"--lat {p.lat_deg:g} must be between -90 and 90 degrees")
+
+
+@dataclass(frozen=True)
+class SimTruth:
+    """Truth arrays of a simulated flight (log clock, seconds; altitudes AMSL, up).
+
+    IMU clock: ``t_imu_s``, ``alt_imu_m``, ``vz_imu_mps``, ``f_down_true_mps2`` (error-free
+    specific force along NED down), ``acc_error_down_mps2`` (the constant part of the down
+    specific-force error: (C_nb b)_z + const error; noise excluded), ``acc_noise_body_mps2``
+    (n, 3) the white noise added, ``roll_rad``/``pitch_rad``/``yaw_rad`` (true attitude),
+    ``f_body_true_mps2`` (n, 3).
+    Baro clock: ``t_baro_s``, ``alt_baro_true_m``, ``vz_baro_mps``, ``baro_error_m`` (total:
+    indicated - true), ``baro_gm_m`` (correlated part), ``baro_white_m`` (white part).
+    Reference clock: ``t_ref_s``, ``ref_error_m``.
+    """
+
+    t_imu_s: np.ndarray
+    alt_imu_m: np.ndarray
+    vz_imu_mps: np.ndarray
+    f_down_true_mps2: np.ndarray
+    f_body_true_mps2: np.ndarray
+    acc_error_down_mps2: np.ndarray
+    acc_noise_body_mps2: np.ndarray
+    roll_rad: np.ndarray
+    pitch_rad: np.ndarray
+    yaw_rad: np.ndarray
+    t_baro_s: np.ndarray
+    alt_baro_true_m: np.ndarray
+    vz_baro_mps: np.ndarray
+    baro_error_m: np.ndarray
+    baro_gm_m: np.ndarray
+    baro_white_m: np.ndarray
+    t_ref_s: np.ndarray
+    ref_error_m: np.ndarray
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """A simulated flight: the sensor data (``series``), the truth, and what made them."""
+
+    series: FlightSeries
+    truth: SimTruth
+    params: SimParams
+    trajectory: tj.Trajectory = field(repr=False)
+    ground_pressure_pa: float = 0.0
+
+    @property
+    def firmware(self) -> str:
+        return f"baroins-sim {SIM_VERSION} {self.params.profile}"
+
+    def truth_frame(self) -> pd.DataFrame:
+        """The truth table written beside a log (``<name>.truth.csv``), on the baro clock."""
+        tr = self.truth
+        p = self.params
+        C = tj.euler_to_dcm(*_interp_att(tr, tr.t_baro_s))
+        bias_down = C[:, 2, :] @ np.asarray(p.acc_bias_mps2) + p.const_acc_error_mps2
+        return pd.DataFrame({
+            "time_s": tr.t_baro_s,
+            "alt_m": tr.alt_baro_true_m,
+            "vz_mps": tr.vz_baro_mps + 0.0,
+            "baro_error_m": tr.baro_error_m,
+            "baro_gm_error_m": tr.baro_gm_m,
+            "baro_white_error_m": tr.baro_white_m,
+            "acc_bias_down_mps2": bias_down,
+            "acc_bias_x_mps2": np.full(len(tr.t_baro_s), p.acc_bias_mps2[0]),
+            "acc_bias_y_mps2": np.full(len(tr.t_baro_s), p.acc_bias_mps2[1]),
+            "acc_bias_z_mps2": np.full(len(tr.t_baro_s), p.acc_bias_mps2[2]),
+            "const_acc_error_down_mps2": np.full(len(tr.t_baro_s), p.const_acc_error_mps2),
+        })
+
+
+def _interp_att(tr: SimTruth, t_s):
+    yaw_u = np.unwrap(tr.yaw_rad)
+    return (np.interp(t_s, tr.t_imu_s, tr.roll_rad), np.interp(t_s, tr.t_imu_s, tr.pitch_rad),
+            np.interp(t_s, tr.t_imu_s, yaw_u))
+
+
+def sample_times_s(t0_s: float, duration_s: float, rate_hz: float) -> np.ndarray:
+    """Sample times t0 + k/rate over [t0, t0 + duration), rounded to whole microseconds."""
+    n = int(np.floor(duration_s * rate_hz + 1e-9))
+    t_us = np.round((t0_s + np.arange(n) / rate_hz) * 1e6)
+    return t_us / 1e6
+
+
+def simulate(profile: str = "copter", duration_s: float | None = None, seed: int = 0,
+             params: SimParams | None = None, **errors) -> SimResult:
+    """Simulate a flight with known truth.
+
+    Parameters
+    ----------
+    profile : {"copter", "paper"}
+    duration_s : float, optional
+        Flight length, seconds (default: the profile's, 300 s copter, 3600 s paper).
+    seed : int
+        Seed of every random draw (``np.random.default_rng(seed)``).
+    params : SimParams, optional
+        A complete parameter set (then ``profile``/``duration_s``/``errors`` are ignored).
+    **errors
+        Any :class:`SimParams` field: rates (``imu_rate_hz``...), ``lat_deg``,
+        ``acc_bias_mps2`` (x, y, z), ``acc_noise_density``, ``att_noise_rad``,
+        ``baro_sigma_m``, ``baro_beta_per_s``, ``baro_omega_rad_per_s``, ``baro_white_m``,
+        ``gps_noise_m``, ``gps_rw_m_per_sqrt_s``, ``const_acc_error_mps2``...
+
+    Returns
+    -------
+    SimResult
+
+    Examples
+    --------
+    >>> r = simulate("copter", duration_s=120, seed=1)
+    >>> r.series.get("imu").data.columns[:4].tolist()
+    ['t_s', 'acc_x_mps2', 'acc_y_mps2', 'acc_z_mps2']
+    """
+    if params is None:
+        params = default_params(profile, duration_s=duration_s, seed=seed, **errors)
+    else:
+        _validate(params)
+    p = params
+    rng = np.random.default_rng(p.seed)
+    # independent, reproducible streams per sensor (adding a sensor never changes the others)
+    r_acc, r_gyr, r_att, r_gm, r_bw, r_ref, r_rw = rng.spawn(7)
+    if p.profile == "copter":
+        traj = tj.copter_profile(p.duration_s, p.lat_deg, p.lon_deg, p.home_alt_m, p.t0_s)
+    else:
+        traj = tj.paper_profile(p.duration_s, p.lat_deg, p.lon_deg, p.home_alt_m, p.t0_s)
+
+    # --- IMU -------------------------------------------------------------------------------
+    t_imu = sample_times_s(p.t0_s, p.duration_s, p.imu_rate_hz)
+    ev = traj.evaluate(t_imu)
+    C = ev["C_nb"]
+    f_ned = ev["f_ned_mps2"]
+    f_body = np.einsum("nji,nj->ni", C, f_ned)                     # C^T f
+    bias = np.asarray(p.acc_bias_mps2, dtype=float)
+    const_body = C[:, 2, :] * p.const_acc_error_mps2              # C^T [0, 0, dA]
+    noise = r_acc.standard_normal((len(t_imu), 3)) * (p.acc_noise_density * np.sqrt(p.imu_rate_hz))
+    acc = f_body + bias + const_body + noise
+    acc_err_down = C[:, 2, :] @ bias + p.const_acc_error_mps2
+    yaw_u = np.unwrap(ev["yaw_rad"])
+    gyr = tj.body_rates_radps(t_imu, ev["roll_rad"], ev["pitch_rad"], yaw_u)
+    gyr = gyr + r_gyr.standard_normal(gyr.shape) * (p.gyro_noise_density * np.sqrt(p.imu_rate_hz))
+
+    # --- attitude --------------------------------------------------------------------------
+    t_att = sample_times_s(p.t0_s, p.duration_s, p.att_rate_hz)
+    ea = traj.evaluate(t_att)
+    att_noise = r_att.standard_normal((len(t_att), 3)) * p.att_noise_rad
+    roll = ea["roll_rad"] + att_noise[:, 0]
+    pitch = ea["pitch_rad"] + att_noise[:, 1]
+    yaw = _wrap_pi(ea["yaw_rad"] + att_noise[:, 2])
+
+    # --- baro ------------------------------------------------------------------------------
+    t_baro = sample_times_s(p.t0_s, p.duration_s, p.baro_rate_hz)
+    eb = traj.evaluate(t_baro)
+    gm = GaussMarkov2(p.baro_sigma_m ** 2, p.baro_beta_per_s, p.baro_omega_rad_per_s)
+    if p.baro_sigma_m > 0:
+        baro_gm = gauss_markov2_fast(gm, len(t_baro), 1.0 / p.baro_rate_hz, r_gm)[:, 0]
+    else:
+        baro_gm = np.zeros(len(t_baro))
+    baro_wn = r_bw.standard_normal(len(t_baro)) * p.baro_white_m
+    baro_err = baro_gm + baro_wn
+    baro_alt = eb["alt_m"] + baro_err
+    p_ground = float(isa_standard_pressure_pa(p.home_alt_m))
+    pressure = isa_pressure_pa(baro_alt - p.home_alt_m, p_ground)
+    temp_c = isa_temperature_c(eb["alt_m"] - p.home_alt_m)
+
+    # --- reference (GPS-like) ---------------------------------------------------------------
+    t_ref = sample_times_s(p.t0_s, p.duration_s, p.gps_rate_hz)
+    er = traj.evaluate(t_ref)
+    ref_err = (r_ref.standard_normal(len(t_ref)) * p.gps_noise_m
+               + random_walk(len(t_ref), 1.0 / p.gps_rate_hz, p.gps_rw_m_per_sqrt_s, r_rw))
+    ref_alt = er["alt_m"] + ref_err
+    lat, lon = ned_to_latlon(er["pos_ned_m"][:, 0], er["pos_ned_m"][:, 1], p.lat_deg, p.lon_deg)
+
+    # --- truth (SIM-like) -------------------------------------------------------------------
+    t_tr = sample_times_s(p.t0_s, p.duration_s, p.truth_rate_hz)
+    et = traj.evaluate(t_tr)
+    tlat, tlon = ned_to_latlon(et["pos_ned_m"][:, 0], et["pos_ned_m"][:, 1], p.lat_deg, p.lon_deg)
+
+    fw = f"baroins-sim {SIM_VERSION} {p.profile}"
+    fs = FlightSeries(format="sim", meta={
+        "vehicle": "copter" if p.profile == "copter" else "plane",
+        "firmware": fw, "lat_deg": p.lat_deg, "lon_deg": p.lon_deg,
+        "home_alt_m": p.home_alt_m, "ground_pressure_pa": p_ground, "profile": p.profile,
+        "seed": p.seed,
+    })
+    fs.add(Stream("imu", 0, "sim:IMU", pd.DataFrame({
+        "t_s": t_imu, "acc_x_mps2": acc[:, 0], "acc_y_mps2": acc[:, 1], "acc_z_mps2": acc[:, 2],
+        "gyr_x_radps": gyr[:, 0], "gyr_y_radps": gyr[:, 1], "gyr_z_radps": gyr[:, 2]})))
+    fs.add(Stream("attitude", 0, "sim:ATT", pd.DataFrame({
+        "t_s": t_att, "roll_rad": roll, "pitch_rad": pitch, "yaw_rad": yaw})))
+    fs.add(Stream("baro", 0, "sim:BARO", pd.DataFrame({
+        "t_s": t_baro, "alt_m": baro_alt, "pressure_pa": pressure, "temperature_c": temp_c})))
+    fs.add(Stream("ref", 0, "sim:GPS", pd.DataFrame({
+        "t_s": t_ref, "alt_m": ref_alt, "vz_mps": er["vz_mps"],
+        "fix": np.full(len(t_ref), 3, dtype=np.int64),
+        "n_sats": np.full(len(t_ref), 14, dtype=np.int64),
+        "lat_deg": lat, "lon_deg": lon,
+        "vn_mps": er["vel_ned_mps"][:, 0], "ve_mps": er["vel_ned_mps"][:, 1]})))
+    fs.add(Stream("truth", 0, "sim:SIM", pd.DataFrame({
+        "t_s": t_tr, "alt_m": et["alt_m"], "vz_mps": et["vz_mps"],
+        "roll_rad": et["roll_rad"], "pitch_rad": et["pitch_rad"], "yaw_rad": et["yaw_rad"],
+        "lat_deg": tlat, "lon_deg": tlon,
+        "pn_m": et["pos_ned_m"][:, 0], "pe_m": et["pos_ned_m"][:, 1], "pd_m": et["pos_ned_m"][:, 2],
+        "vn_mps": et["vel_ned_mps"][:, 0], "ve_mps": et["vel_ned_mps"][:, 1],
+        "vd_mps": et["vel_ned_mps"][:, 2],
+        "an_mps2": et["acc_ned_mps2"][:, 0], "ae_mps2": et["acc_ned_mps2"][:, 1],
+        "ad_mps2": et["acc_ned_mps2"][:, 2]})))
+    fs.primary = {k: 0 for k in ("imu", "attitude", "baro", "ref", "truth")}
+
+    truth = SimTruth(
+        t_imu_s=t_imu, alt_imu_m=ev["alt_m"], vz_imu_mps=ev["vz_mps"],
+        f_down_true_mps2=f_ned[:, 2], f_body_true_mps2=f_body,
+        acc_error_down_mps2=acc_err_down, acc_noise_body_mps2=noise,
+        roll_rad=ev["roll_rad"], pitch_rad=ev["pitch_rad"], yaw_rad=ev["yaw_rad"],
+        t_baro_s=t_baro, alt_baro_true_m=eb["alt_m"], vz_baro_mps=eb["vz_mps"],
+        baro_error_m=baro_err, baro_gm_m=baro_gm, baro_white_m=baro_wn,
+        t_ref_s=t_ref, ref_error_m=ref_err,
+    )
+    return SimResult(fs, truth, p, traj, p_ground)
+
+
+def _wrap_pi(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+EARTH_A_M = 6378137.0
+EARTH_E2 = 0.00669437999013
+
+
+def ned_to_latlon(n_m, e_m, lat0_deg: float, lon0_deg: float):
+    """Flat-earth NED offsets to geodetic lat/lon (deg) with WGS-84 radii of curvature."""
+    phi = np.radians(lat0_deg)
+    s2 = np.sin(phi) ** 2
+    rn = EARTH_A_M / np.sqrt(1 - EARTH_E2 * s2)                   # prime vertical
+    rm = EARTH_A_M * (1 - EARTH_E2) / (1 - EARTH_E2 * s2) ** 1.5   # meridian
+    lat = lat0_deg + np.degrees(np.asarray(n_m) / rm)
+    lon = lon0_deg + np.degrees(np.asarray(e_m) / (rn * np.cos(phi)))
+    return lat, lon

@@ -1,0 +1,76 @@
+"""Serialise a SimResult: the log chosen by extension, plus ``<name>.truth.csv`` beside it.
+
+=========== ============================================================================
+extension   format
+=========== ============================================================================
+``.bin``    ArduPilot DataFlash (``dataflash.py``, vectorised)
+``.tlog``   MAVLink 2 telemetry log (``tlog.py``, per-message pymavlink packing)
+``.ulg``    PX4 ULog (``ulog.py``, vectorised)
+``.csv``    canonical wide CSV (DESIGN.md), by ``baroins_cli.io.csv.write_csv``
+=========== ============================================================================
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ...errors import UsageError
+from ...io.atomic import atomic_open, write_bytes
+
+EXTENSIONS = (".bin", ".tlog", ".ulg", ".csv")
+
+
+def truth_path(path) -> Path:
+    """``flight.bin`` -> ``flight.truth.csv`` (same folder)."""
+    path = Path(path)
+    return path.with_name(path.stem + ".truth.csv")
+
+
+def write_truth_csv(result, path) -> Path:
+    """Write the truth table (``SimResult.truth_frame``) atomically; returns the path."""
+    path = Path(path)
+    df = result.truth_frame()
+    with atomic_open(path, "w", encoding="utf-8", newline="") as f:
+        df.to_csv(f, index=False, float_format="%.10g")
+    return path
+
+
+def log_bytes(result, fmt: str) -> bytes:
+    """The log of ``result`` in ``fmt`` (``bin``, ``tlog``, ``ulg``) as bytes."""
+    if fmt == "bin":
+        from .dataflash import dataflash_bytes
+        return dataflash_bytes(result)
+    if fmt == "tlog":
+        from .tlog import tlog_bytes
+        return tlog_bytes(result)
+    if fmt == "ulg":
+        from .ulog import ulog_bytes
+        return ulog_bytes(result)
+    raise UsageError(f"unknown binary format {fmt!r}")
+
+
+def write_sim(result, path, truth: bool = True) -> list[Path]:
+    """Write ``result`` to ``path`` in the format of its extension, and its truth CSV.
+
+    Returns the paths written (the log first).  Raises UsageError for an unknown extension.
+    """
+    path = Path(path)
+    ext = path.suffix.lower()
+    if ext not in EXTENSIONS:
+        raise UsageError(f"cannot tell the format from {path.name!r}: give -o a name ending in "
+                         f"{', '.join(EXTENSIONS)}")
+    if path.name.endswith(".truth.csv"):
+        raise UsageError(f"{path.name!r} ends in .truth.csv, the name of the truth file; "
+                         f"choose another output name")
+    if ext == ".csv":
+        try:
+            from ...io.csv import write_csv
+        except ImportError:  # pragma: no cover - until the readers branch lands
+            raise UsageError("the canonical CSV writer (baroins_cli.io.csv) is not available "
+                             "in this build; write .bin, .tlog or .ulg instead") from None
+        write_csv(result.series, path)
+    else:
+        write_bytes(path, log_bytes(result, ext[1:]))
+    written = [path]
+    if truth:
+        written.append(write_truth_csv(result, truth_path(path)))
+    return written

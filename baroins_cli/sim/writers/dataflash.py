@@ -1,0 +1,202 @@
+"""ArduPilot DataFlash ``.bin`` writer for simulated flights (vectorised).
+
+Layout like a modern ArduPilot log: FMT (first the FMT of FMT itself), UNIT and MULT tables,
+FMTU per message, PARM, MSG with the firmware string, then IMU, ATT, BARO, GPS, SIM, SIM2
+interleaved by TimeUS.  Records are ``0xA3 0x95 <id>`` + packed little-endian payload.
+
+Field conventions (ArduPilot's): IMU Acc* m/s^2 body FRD (about -9.8 on AccZ at rest),
+Gyr* rad/s; ATT angles in centidegrees ('c'/'C' types, yaw 0..360); BARO.Alt metres above the
+ground (home) level, BARO.AltAMSL the indicated AMSL altitude, Press Pa, Temp centidegrees C;
+GPS.Alt centimetres AMSL ('e'), VZ m/s *down*; SIM.Alt true AMSL metres, SIM2.PD true NED down
+(m, relative to home).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ._pack import as_rows, interleave
+
+HEAD = (0xA3, 0x95)
+
+_NP = {"b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4", "f": "<f4",
+       "d": "<f8", "n": "S4", "N": "S16", "Z": "S64", "c": "<i2", "C": "<u2", "e": "<i4",
+       "E": "<u4", "L": "<i4", "M": "u1", "q": "<i8", "Q": "<u8"}
+_SCALE = {"c": 100.0, "C": 100.0, "e": 100.0, "E": 100.0, "L": 1e7}
+
+# name: (id, format, columns, units, mults)
+MESSAGES = {
+    "FMT": (128, "BBnNZ", "Type,Length,Name,Format,Columns", None, None),
+    "UNIT": (177, "QbZ", "TimeUS,Id,Label", "s--", "F--"),
+    "MULT": (178, "Qbd", "TimeUS,Id,Mult", "s--", "F--"),
+    "FMTU": (179, "QBNN", "TimeUS,FmtType,UnitIds,MultIds", "s---", "F---"),
+    "PARM": (64, "QNff", "TimeUS,Name,Value,Default", "s---", "F---"),
+    "MSG": (91, "QZ", "TimeUS,Message", "s-", "F-"),
+    "IMU": (65, "QBffffffIIfBBHH",
+            "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz",
+            "s#EEEooo--O--zz", "F-000000-----00"),
+    "ATT": (66, "QccccCCCCB", "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw,AEKF",
+            "sddddhhdh-", "FBBBBBBBB-"),
+    "BARO": (67, "QBfffcfIffB", "TimeUS,I,Alt,AltAMSL,Press,Temp,CRt,SMS,Offset,GndTemp,Health",
+             "s#mmPOnsmO-", "F-00-B0C?0-"),
+    "GPS": (68, "QBBIHBcLLeffffB", "TimeUS,I,Status,GMS,GWk,NSats,HDop,Lat,Lng,Alt,Spd,GCrs,VZ,Yaw,U",
+            "s#-s-S-DUmnhnh-", "F--C-0BGGB000--"),
+    "SIM": (69, "QccCfLLffff", "TimeUS,Roll,Pitch,Yaw,Alt,Lat,Lng,Q1,Q2,Q3,Q4",
+            "sddhmDU????", "FBBB0GG????"),
+    "SIM2": (70, "Qfffffffff", "TimeUS,PN,PE,PD,VN,VE,VD,AN,AE,AD", "smmmnnnooo", "F000000000"),
+}
+
+UNITS = {"-": "", "#": "instance", "s": "s", "m": "m", "n": "m/s", "o": "m/s/s", "E": "rad/s",
+         "d": "deg", "h": "degheading", "D": "deglatitude", "U": "deglongitude", "P": "Pa",
+         "O": "degC", "S": "satellites", "z": "Hz", "?": "UNKNOWN"}
+MULTS = {"-": 0.0, "?": 1.0, "0": 1.0, "B": 1e-2, "C": 1e-3, "F": 1e-6, "G": 1e-7}
+
+# GPS time of the simulated boot: 2026-01-01T00:00:00Z (GPS = UTC + 18 s)
+BOOT_UNIX_S = 1767225600.0
+GPS_EPOCH_UNIX_S = 315964800.0
+GPS_LEAP_S = 18.0
+
+
+def _dtype(fmt: str, cols: str) -> np.dtype:
+    names = cols.split(",")
+    return np.dtype([("h1", "u1"), ("h2", "u1"), ("id", "u1")]
+                    + [(n, _NP[c]) for n, c in zip(names, fmt)])
+
+
+def record_length(name: str) -> int:
+    mid, fmt, cols, _, _ = MESSAGES[name]
+    return _dtype(fmt, cols).itemsize
+
+
+def pack(name: str, n: int, **values) -> np.ndarray:
+    """A structured array of n ``name`` records; values are physical (scaled types are
+    converted: centidegrees, centimetres, 1e-7 degrees); missing fields are zero."""
+    mid, fmt, cols, _, _ = MESSAGES[name]
+    dt = _dtype(fmt, cols)
+    arr = np.zeros(n, dtype=dt)
+    arr["h1"], arr["h2"], arr["id"] = HEAD[0], HEAD[1], mid
+    for col, c in zip(cols.split(","), fmt):
+        if col not in values:
+            continue
+        v = values[col]
+        if c in _SCALE:
+            v = np.round(np.asarray(v, dtype=float) * _SCALE[c])
+        elif c in "bBhHiIqQM" and not isinstance(v, (bytes, str)):
+            v = np.round(np.asarray(v, dtype=float)) if np.asarray(v).dtype.kind == "f" else v
+        if isinstance(v, str):
+            v = v.encode("ascii")
+        arr[col] = v
+    return arr
+
+
+def _header_bytes(firmware: str, params: dict) -> bytes:
+    parts = []
+    names = list(MESSAGES)
+    # FMT of FMT first, then the others
+    for name in names:
+        mid, fmt, cols, _, _ = MESSAGES[name]
+        parts.append(pack("FMT", 1, Type=mid, Length=record_length(name), Name=name,
+                          Format=fmt, Columns=cols).tobytes())
+    for uid, label in UNITS.items():
+        parts.append(pack("UNIT", 1, TimeUS=0, Id=ord(uid), Label=label).tobytes())
+    for mid_, mult in MULTS.items():
+        parts.append(pack("MULT", 1, TimeUS=0, Id=ord(mid_), Mult=mult).tobytes())
+    for name in names:
+        mid, fmt, cols, units, mults = MESSAGES[name]
+        if units is None:
+            continue
+        parts.append(pack("FMTU", 1, TimeUS=0, FmtType=mid, UnitIds=units,
+                          MultIds=mults).tobytes())
+    parts.append(pack("MSG", 1, TimeUS=0, Message=firmware).tobytes())
+    for k, v in params.items():
+        parts.append(pack("PARM", 1, TimeUS=0, Name=k, Value=v, Default=v).tobytes())
+    return b"".join(parts)
+
+
+def _us(t_s) -> np.ndarray:
+    return np.round(np.asarray(t_s, dtype=float) * 1e6).astype(np.int64)
+
+
+def _climb_rate(t_s, alt_m, half: int = 3) -> np.ndarray:
+    """Least-squares slope over 2*half+1 samples (like ArduPilot's DerivativeFilter)."""
+    n = len(alt_m)
+    if n < 2 * half + 1:
+        return np.gradient(alt_m, t_s) if n > 1 else np.zeros(n)
+    k = np.arange(-half, half + 1, dtype=float)
+    dt = float(np.median(np.diff(t_s)))
+    w = k / (np.sum(k * k) * dt)
+    slope = np.convolve(alt_m, w[::-1], mode="same")
+    slope[:half] = slope[half]
+    slope[-half:] = slope[-half - 1]
+    return slope
+
+
+def dataflash_bytes(result) -> bytes:
+    """The DataFlash log of a :class:`~baroins_cli.sim.simulator.SimResult` as bytes."""
+    fs = result.series
+    p = result.params
+    home = p.home_alt_m
+    blocks = []
+
+    imu = fs.get("imu").data
+    t = _us(imu["t_s"])
+    blocks.append((t, as_rows(pack(
+        "IMU", len(t), TimeUS=t, I=0,
+        GyrX=imu["gyr_x_radps"].to_numpy(), GyrY=imu["gyr_y_radps"].to_numpy(),
+        GyrZ=imu["gyr_z_radps"].to_numpy(), AccX=imu["acc_x_mps2"].to_numpy(),
+        AccY=imu["acc_y_mps2"].to_numpy(), AccZ=imu["acc_z_mps2"].to_numpy(),
+        EG=0, EA=0, T=35.0, GH=1, AH=1, GHz=round(p.imu_rate_hz), AHz=round(p.imu_rate_hz)))))
+
+    att = fs.get("attitude").data
+    t = _us(att["t_s"])
+    r = np.degrees(att["roll_rad"].to_numpy())
+    pt = np.degrees(att["pitch_rad"].to_numpy())
+    y = np.degrees(att["yaw_rad"].to_numpy()) % 360.0
+    y = np.where(np.round(y * 100) >= 36000, 0.0, y)
+    blocks.append((t, as_rows(pack("ATT", len(t), TimeUS=t, DesRoll=r, Roll=r, DesPitch=pt,
+                                   Pitch=pt, DesYaw=y, Yaw=y, ErrRP=0, ErrYaw=0, AEKF=3))))
+
+    baro = fs.get("baro").data
+    t = _us(baro["t_s"])
+    ts = baro["t_s"].to_numpy()
+    alt_rel = baro["alt_m"].to_numpy() - home
+    blocks.append((t, as_rows(pack(
+        "BARO", len(t), TimeUS=t, I=0, Alt=alt_rel, AltAMSL=baro["alt_m"].to_numpy(),
+        Press=baro["pressure_pa"].to_numpy(), Temp=baro["temperature_c"].to_numpy(),
+        CRt=_climb_rate(ts, alt_rel), SMS=np.round(ts * 1e3), Offset=0.0, GndTemp=15.0,
+        Health=1))))
+
+    ref = fs.get("ref").data
+    t = _us(ref["t_s"])
+    gps_s = BOOT_UNIX_S - GPS_EPOCH_UNIX_S + GPS_LEAP_S + ref["t_s"].to_numpy()
+    week = np.floor(gps_s / 604800.0)
+    gms = np.round((gps_s - week * 604800.0) * 1e3)
+    vn, ve = ref["vn_mps"].to_numpy(), ref["ve_mps"].to_numpy()
+    blocks.append((t, as_rows(pack(
+        "GPS", len(t), TimeUS=t, I=0, Status=ref["fix"].to_numpy(), GMS=gms, GWk=week,
+        NSats=ref["n_sats"].to_numpy(), HDop=0.8, Lat=ref["lat_deg"].to_numpy(),
+        Lng=ref["lon_deg"].to_numpy(), Alt=ref["alt_m"].to_numpy(), Spd=np.hypot(vn, ve),
+        GCrs=np.degrees(np.arctan2(ve, vn)) % 360.0, VZ=-ref["vz_mps"].to_numpy(), Yaw=0.0,
+        U=1))))
+
+    tr = fs.get("truth").data
+    t = _us(tr["t_s"])
+    from ..trajectory import euler_to_quat
+    q = euler_to_quat(tr["roll_rad"].to_numpy(), tr["pitch_rad"].to_numpy(),
+                      tr["yaw_rad"].to_numpy())
+    ty = np.degrees(tr["yaw_rad"].to_numpy()) % 360.0
+    ty = np.where(np.round(ty * 100) >= 36000, 0.0, ty)
+    blocks.append((t, as_rows(pack(
+        "SIM", len(t), TimeUS=t, Roll=np.degrees(tr["roll_rad"].to_numpy()),
+        Pitch=np.degrees(tr["pitch_rad"].to_numpy()), Yaw=ty, Alt=tr["alt_m"].to_numpy(),
+        Lat=tr["lat_deg"].to_numpy(), Lng=tr["lon_deg"].to_numpy(),
+        Q1=q[:, 0], Q2=q[:, 1], Q3=q[:, 2], Q4=q[:, 3]))))
+    blocks.append((t, as_rows(pack(
+        "SIM2", len(t), TimeUS=t, PN=tr["pn_m"].to_numpy(), PE=tr["pe_m"].to_numpy(),
+        PD=tr["pd_m"].to_numpy(), VN=tr["vn_mps"].to_numpy(), VE=tr["ve_mps"].to_numpy(),
+        VD=tr["vd_mps"].to_numpy(), AN=tr["an_mps2"].to_numpy(), AE=tr["ae_mps2"].to_numpy(),
+        AD=tr["ad_mps2"].to_numpy()))))
+
+    params = {"SIM_BARO_RND": p.baro_white_m, "SIM_ACC1_BIAS_X": p.acc_bias_mps2[0],
+              "SIM_ACC1_BIAS_Y": p.acc_bias_mps2[1], "SIM_ACC1_BIAS_Z": p.acc_bias_mps2[2],
+              "SIM_ACC1_RND": p.acc_noise_density * np.sqrt(p.imu_rate_hz)}
+    return _header_bytes(result.firmware, params) + interleave(blocks)

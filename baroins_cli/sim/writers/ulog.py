@@ -1,0 +1,181 @@
+"""PX4 ULog ``.ulg`` writer for simulated flights (pyulog has no writer).
+
+Format (PX4 docs, "ULog File Format"): a 16-byte header ('ULog' 0x01 0x12 0x35, version 1,
+uint64 start timestamp in us), then messages of a 3-byte header (uint16 payload size, uint8
+type): 'B' flag bits (first), 'F' format definitions, 'I' info (sys_name, ver_sw, ...),
+'A' add_logged_msg (topic subscription: multi_id, msg_id, name), 'L' logged strings and 'D'
+data (uint16 msg_id + packed fields, timestamp first).  All little-endian, packed.
+
+Topics and conventions (PX4's): sensor_combined (accelerometer_m_s2[3] body FRD, gyro_rad[3]);
+vehicle_attitude (q[4] body->NED, [w, x, y, z]); vehicle_air_data (baro_alt_meter = indicated
+AMSL altitude, baro_pressure_pa, baro_temp_celcius); vehicle_gps_position (lat/lon 1e-7 deg,
+alt int32 mm AMSL as in older PX4, vel_d_m_s down, fix_type 3); vehicle_local_position_groundtruth
+(x, y, z NED from home, vx, vy, vz down; ref_alt = home AMSL, so true altitude = ref_alt - z).
+"""
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+from ._pack import as_rows, interleave
+
+MAGIC = b"ULog\x01\x12\x35"
+
+_NP = {"int8_t": "i1", "uint8_t": "u1", "int16_t": "<i2", "uint16_t": "<u2",
+       "int32_t": "<i4", "uint32_t": "<u4", "int64_t": "<i8", "uint64_t": "<u8",
+       "float": "<f4", "double": "<f8", "bool": "u1", "char": "S1"}
+
+TOPICS = {
+    "sensor_combined": [
+        ("uint64_t", "timestamp"), ("float[3]", "gyro_rad"), ("uint32_t", "gyro_integral_dt"),
+        ("int32_t", "accelerometer_timestamp_relative"), ("float[3]", "accelerometer_m_s2"),
+        ("uint32_t", "accelerometer_integral_dt"), ("uint8_t", "accelerometer_clipping"),
+        ("uint8_t", "gyro_clipping"), ("uint8_t", "accel_calibration_count"),
+        ("uint8_t", "gyro_calibration_count")],
+    "vehicle_attitude": [
+        ("uint64_t", "timestamp"), ("uint64_t", "timestamp_sample"), ("float[4]", "q"),
+        ("float[4]", "delta_q_reset"), ("uint8_t", "quat_reset_counter")],
+    "vehicle_air_data": [
+        ("uint64_t", "timestamp"), ("uint64_t", "timestamp_sample"), ("uint32_t", "baro_device_id"),
+        ("float", "baro_alt_meter"), ("float", "baro_temp_celcius"), ("float", "baro_pressure_pa"),
+        ("float", "rho"), ("uint8_t", "calibration_count")],
+    "vehicle_gps_position": [
+        ("uint64_t", "timestamp"), ("uint64_t", "time_utc_usec"), ("int32_t", "lat"),
+        ("int32_t", "lon"), ("int32_t", "alt"), ("int32_t", "alt_ellipsoid"),
+        ("float", "s_variance_m_s"), ("float", "c_variance_rad"), ("float", "eph"),
+        ("float", "epv"), ("float", "hdop"), ("float", "vdop"), ("int32_t", "noise_per_ms"),
+        ("int32_t", "jamming_indicator"), ("float", "vel_m_s"), ("float", "vel_n_m_s"),
+        ("float", "vel_e_m_s"), ("float", "vel_d_m_s"), ("float", "cog_rad"),
+        ("int32_t", "timestamp_time_relative"), ("float", "heading"), ("float", "heading_offset"),
+        ("uint8_t", "fix_type"), ("uint8_t", "jamming_state"), ("bool", "vel_ned_valid"),
+        ("uint8_t", "satellites_used")],
+    "vehicle_local_position_groundtruth": [
+        ("uint64_t", "timestamp"), ("uint64_t", "timestamp_sample"), ("bool", "xy_valid"),
+        ("bool", "z_valid"), ("bool", "v_xy_valid"), ("bool", "v_z_valid"), ("float", "x"),
+        ("float", "y"), ("float", "z"), ("float", "vx"), ("float", "vy"), ("float", "vz"),
+        ("float", "ax"), ("float", "ay"), ("float", "az"), ("float", "heading"),
+        ("bool", "xy_global"), ("bool", "z_global"), ("uint64_t", "ref_timestamp"),
+        ("double", "ref_lat"), ("double", "ref_lon"), ("float", "ref_alt")],
+}
+
+
+def _field_dtype(typ: str, name: str):
+    if "[" in typ:
+        base, k = typ[:-1].split("[")
+        return (name, _NP[base], (int(k),))
+    return (name, _NP[typ])
+
+
+def _data_dtype(topic: str) -> np.dtype:
+    return np.dtype([("size", "<u2"), ("type", "u1"), ("msg_id", "<u2")]
+                    + [_field_dtype(t, n) for t, n in TOPICS[topic]])
+
+
+def _msg(mtype: bytes, payload: bytes) -> bytes:
+    return struct.pack("<HB", len(payload), mtype[0]) + payload
+
+
+def _info(key_type: str, key: str, value) -> bytes:
+    if isinstance(value, str):
+        v = value.encode()
+        k = f"char[{len(v)}] {key}".encode()
+    elif key_type == "int32_t":
+        v = struct.pack("<i", int(value))
+        k = f"int32_t {key}".encode()
+    else:
+        v = struct.pack("<f", float(value))
+        k = f"float {key}".encode()
+    return struct.pack("<B", len(k)) + k + v
+
+
+def _data(topic: str, msg_id: int, n: int, **values) -> np.ndarray:
+    dt = _data_dtype(topic)
+    arr = np.zeros(n, dtype=dt)
+    arr["size"] = dt.itemsize - 3
+    arr["type"] = ord("D")
+    arr["msg_id"] = msg_id
+    for k, v in values.items():
+        arr[k] = v
+    return arr
+
+
+def _us(t_s) -> np.ndarray:
+    return np.round(np.asarray(t_s, dtype=float) * 1e6).astype(np.int64)
+
+
+def ulog_bytes(result) -> bytes:
+    """The ULog file of a :class:`~baroins_cli.sim.simulator.SimResult` as bytes."""
+    from ..trajectory import euler_to_quat
+    from .dataflash import BOOT_UNIX_S
+
+    fs = result.series
+    p = result.params
+    imu = fs.get("imu").data
+    att = fs.get("attitude").data
+    baro = fs.get("baro").data
+    ref = fs.get("ref").data
+    tr = fs.get("truth").data
+    t_start = int(min(_us(s.data["t_s"].iloc[:1])[0] for s in fs.streams))
+
+    out = [MAGIC, b"\x01", struct.pack("<Q", t_start)]
+    out.append(_msg(b"B", bytes(8) + bytes(8) + bytes(24)))
+    for topic, fields in TOPICS.items():
+        spec = topic + ":" + "".join(f"{t} {n};" for t, n in fields)
+        out.append(_msg(b"F", spec.encode()))
+    out.append(_msg(b"I", _info("", "sys_name", "baroins-sim")))
+    out.append(_msg(b"I", _info("", "ver_sw", "V0.1")))
+    out.append(_msg(b"I", _info("", "ver_hw", "SITL")))
+    out.append(_msg(b"I", _info("", "sim_profile", p.profile)))
+    out.append(_msg(b"I", _info("", "sys_uuid", f"baroins-sim-{p.profile}-{p.seed}")))
+    out.append(_msg(b"P", _info("int32_t", "SYS_AUTOSTART", 4001 if p.profile == "copter" else 2100)))
+    out.append(_msg(b"P", _info("float", "SIM_BARO_NOISE", p.baro_white_m)))
+    ids = {}
+    for i, topic in enumerate(TOPICS):
+        ids[topic] = i
+        out.append(_msg(b"A", struct.pack("<BH", 0, i) + topic.encode()))
+    fw = result.firmware
+    out.append(_msg(b"L", struct.pack("<BQ", ord("6"), t_start) + fw.encode()))
+
+    blocks = []
+    t = _us(imu["t_s"])
+    blocks.append((t, as_rows(_data(
+        "sensor_combined", ids["sensor_combined"], len(t), timestamp=t,
+        gyro_rad=imu[["gyr_x_radps", "gyr_y_radps", "gyr_z_radps"]].to_numpy(),
+        gyro_integral_dt=round(1e6 / p.imu_rate_hz),
+        accelerometer_m_s2=imu[["acc_x_mps2", "acc_y_mps2", "acc_z_mps2"]].to_numpy(),
+        accelerometer_integral_dt=round(1e6 / p.imu_rate_hz)))))
+    t = _us(att["t_s"])
+    q = euler_to_quat(att["roll_rad"].to_numpy(), att["pitch_rad"].to_numpy(),
+                      att["yaw_rad"].to_numpy())
+    blocks.append((t, as_rows(_data("vehicle_attitude", ids["vehicle_attitude"], len(t),
+                                    timestamp=t, timestamp_sample=t, q=q))))
+    t = _us(baro["t_s"])
+    rho = baro["pressure_pa"].to_numpy() / (287.05 * (baro["temperature_c"].to_numpy() + 273.15))
+    blocks.append((t, as_rows(_data(
+        "vehicle_air_data", ids["vehicle_air_data"], len(t), timestamp=t, timestamp_sample=t,
+        baro_device_id=6620172, baro_alt_meter=baro["alt_m"].to_numpy(),
+        baro_temp_celcius=baro["temperature_c"].to_numpy(),
+        baro_pressure_pa=baro["pressure_pa"].to_numpy(), rho=rho))))
+    t = _us(ref["t_s"])
+    vn, ve = ref["vn_mps"].to_numpy(), ref["ve_mps"].to_numpy()
+    alt_mm = np.round(ref["alt_m"].to_numpy() * 1e3).astype(np.int64)
+    blocks.append((t, as_rows(_data(
+        "vehicle_gps_position", ids["vehicle_gps_position"], len(t), timestamp=t,
+        time_utc_usec=np.round((BOOT_UNIX_S + ref["t_s"].to_numpy()) * 1e6).astype(np.uint64),
+        lat=np.round(ref["lat_deg"].to_numpy() * 1e7), lon=np.round(ref["lon_deg"].to_numpy() * 1e7),
+        alt=alt_mm, alt_ellipsoid=alt_mm, s_variance_m_s=0.3, c_variance_rad=0.1,
+        eph=max(p.gps_noise_m * 0.7, 0.3), epv=max(p.gps_noise_m, 0.3), hdop=0.8, vdop=1.2,
+        vel_m_s=np.hypot(vn, ve), vel_n_m_s=vn, vel_e_m_s=ve, vel_d_m_s=-ref["vz_mps"].to_numpy(),
+        cog_rad=np.arctan2(ve, vn), heading=np.nan, fix_type=ref["fix"].to_numpy(),
+        vel_ned_valid=1, satellites_used=ref["n_sats"].to_numpy()))))
+    t = _us(tr["t_s"])
+    blocks.append((t, as_rows(_data(
+        "vehicle_local_position_groundtruth", ids["vehicle_local_position_groundtruth"], len(t),
+        timestamp=t, timestamp_sample=t, xy_valid=1, z_valid=1, v_xy_valid=1, v_z_valid=1,
+        x=tr["pn_m"].to_numpy(), y=tr["pe_m"].to_numpy(), z=tr["pd_m"].to_numpy(),
+        vx=tr["vn_mps"].to_numpy(), vy=tr["ve_mps"].to_numpy(), vz=tr["vd_mps"].to_numpy(),
+        ax=tr["an_mps2"].to_numpy(), ay=tr["ae_mps2"].to_numpy(), az=tr["ad_mps2"].to_numpy(),
+        heading=tr["yaw_rad"].to_numpy(), xy_global=1, z_global=1, ref_timestamp=t_start,
+        ref_lat=p.lat_deg, ref_lon=p.lon_deg, ref_alt=p.home_alt_m))))
+    return b"".join(out) + interleave(blocks)
