@@ -10,6 +10,8 @@
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ..core.gauss_markov import GaussMarkov2
@@ -34,10 +36,7 @@ def gauss_markov2_fast(model: GaussMarkov2, n: int, dt_s: float,
 
     if n <= 0:
         return np.zeros((0, 2))
-    Phi, Q = model.discretize(dt_s)
-    P = model.stationary_cov()
-    Lq = np.linalg.cholesky(Q + 1e-300 * np.eye(2))
-    Lp = np.linalg.cholesky(P)
+    Phi, Lq, Lp = _discretized(model, float(dt_s))
     w = rng.standard_normal((n, 2)) @ Lq.T
     w[0] = Lp @ rng.standard_normal(2)
     a = np.array([1.0, -np.trace(Phi), np.linalg.det(Phi)])
@@ -46,6 +45,17 @@ def gauss_markov2_fast(model: GaussMarkov2, n: int, dt_s: float,
     x[:, 0] = lfilter([1.0, -p11], a, w[:, 0]) + lfilter([0.0, p01], a, w[:, 1])
     x[:, 1] = lfilter([0.0, p10], a, w[:, 0]) + lfilter([1.0, -p00], a, w[:, 1])
     return x
+
+
+@functools.lru_cache(maxsize=64)
+def _discretized(model: GaussMarkov2, dt_s: float):
+    """(Phi, chol(Q), chol(P_inf)) of the model over dt_s (cached: expm and Lyapunov solves)."""
+    Phi, Q = model.discretize(dt_s)
+    Lq = np.linalg.cholesky(Q + 1e-300 * np.eye(2))
+    Lp = np.linalg.cholesky(model.stationary_cov())
+    for a in (Phi, Lq, Lp):
+        a.setflags(write=False)
+    return Phi, Lq, Lp
 
 
 def isa_pressure_pa(alt_rel_m, ground_pressure_pa: float) -> np.ndarray:
