@@ -239,10 +239,22 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
             t, fb = t[ok], fb[ok]
             f_down = np.einsum("ij,ij->i", di, fb)
             sources["attitude"] = att.origin
+        elif all(c in imu.data for c in ("gyr_x_radps", "gyr_y_radps", "gyr_z_radps")):
+            from .core.tilt import down_from_gyro
+
+            tg = imu.t_s
+            w = imu.data[["gyr_x_radps", "gyr_y_radps", "gyr_z_radps"]].to_numpy(dtype=float)
+            w = np.column_stack([np.interp(t, tg[np.isfinite(w[:, i])], w[np.isfinite(w[:, i]), i])
+                                 for i in range(3)])
+            d = down_from_gyro(t, fb, w)
+            f_down = np.einsum("ij,ij->i", d, fb)
+            sources["attitude"] = f"{imu.origin} gyro (tilt estimated: the log has no attitude)"
+            notes.append("the log has no attitude: tilt estimated from gyro and accelerometer "
+                         "(complementary filter, 2 s)")
         else:
             f_down = fb[:, 2].copy()
-            notes.append("the log has no attitude: specific force along down taken as the body z axis "
-                         "(level assumption); expect errors in manoeuvres")
+            notes.append("the log has no attitude and no gyro: specific force along down taken as "
+                         "the body z axis (level assumption); expect errors in manoeuvres")
         t_imu = t
         sources["imu"] = imu.origin
     elif acc_down is not None and len(acc_down) >= 2:

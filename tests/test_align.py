@@ -122,3 +122,29 @@ def test_window_and_instance_selection():
     cfg["input"]["baro_instance"] = 4
     with pytest.raises(InputError, match="baro instance 4 is not in the log"):
         align(fs, cfg)
+
+
+def test_tilt_from_gyro_when_no_attitude():
+    """Without attitude, tilt from gyro + accelerometer recovers f_down far better than 'level'."""
+    dt = 0.004
+    t = np.arange(0, 60, dt)
+    roll = 0.35 * np.sin(0.4 * t)
+    pitch = 0.25 * np.sin(0.23 * t + 1.0)
+    yaw = 0.5 * t
+    rd, pd_, yd = np.gradient(roll, dt), np.gradient(pitch, dt), np.full_like(t, 0.5)
+    # ZYX Euler rates to body rates (second implementation, textbook)
+    p = rd - yd * np.sin(pitch)
+    q = pd_ * np.cos(roll) + yd * np.sin(roll) * np.cos(pitch)
+    r = -pd_ * np.sin(roll) + yd * np.cos(roll) * np.cos(pitch)
+    a_ned = np.column_stack([0.3 * np.sin(0.5 * t), 0.2 * np.cos(0.3 * t), 0.4 * np.sin(0.9 * t)])
+    f_ned = a_ned - np.array([0, 0, 9.80665])
+    fs = _series(t, roll, pitch, yaw, f_ned, np.arange(0, 60, 0.1), np.zeros(600))
+    imu = fs.get("imu").data
+    imu["gyr_x_radps"], imu["gyr_y_radps"], imu["gyr_z_radps"] = p, q, r
+    fs.streams = [s for s in fs.streams if s.kind != "attitude"]
+    a = align(fs)
+    err = a.f_down_mps2 - f_ned[:, 2]
+    level_err = imu["acc_z_mps2"].to_numpy() - f_ned[:, 2]
+    rms, rms_level = np.sqrt(np.mean(err[t > 5] ** 2)), np.sqrt(np.mean(level_err[t > 5] ** 2))
+    assert rms < 0.02 and rms < rms_level / 20, (rms, rms_level)
+    assert "tilt estimated" in a.sources["attitude"]

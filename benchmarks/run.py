@@ -1,0 +1,176 @@
+#!/usr/bin/env python3
+"""baroins benchmarks: one command, peers measured side by side in one run, ratios printed.
+
+    python benchmarks/run.py            # the hour-long 400 Hz log (generated once, ~85 MB)
+    python benchmarks/run.py --quick    # a 10-minute log, fewer repeats (a smoke run)
+
+Measured (whole process unless said otherwise, median of repeats):
+  read      our DataFlash reader (needed types) vs pymavlink reading the same types
+  filter    our filter + RTS smoother over the whole log (in process) vs FilterPy's
+            predict/update + rts_smoother (on a subset, extrapolated) and statsmodels'
+            KalmanSmoother on the same data
+  fuse      `baroins fuse --no-plots` end to end vs pymavlink merely reading every message;
+            peak memory (max RSS of the child); with plots too
+  help      `baroins --help` vs pymavlink reading every message
+Results go to benchmarks/results/latest.json.  This machine is shared and noisy: read ratios,
+not absolute times, and re-run when in doubt.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+DATA = REPO / "benchmarks" / "data"
+RESULTS = REPO / "benchmarks" / "results"
+PY = sys.executable
+NEEDED = ["IMU", "BARO", "ATT", "GPS"]
+
+TARGETS = {  # issue 7's goals, as ratios (peer time / our time)
+    "read_vs_pymavlink_types": 20.0,
+    "filter_vs_filterpy": 100.0,
+    "fuse_vs_pymavlink_all": 4.0,
+    "fuse_plots_vs_pymavlink_all": 2.0,
+    "help_vs_pymavlink_all": 10.0,
+}
+
+
+def sh(code: str) -> tuple[float, int]:
+    """Run python code in a fresh process; (wall seconds, max RSS of the child in kB)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    t0 = time.perf_counter()
+    subprocess.run([PY, "-c", code], cwd=REPO, check=True, stdout=subprocess.DEVNULL)
+    dt = time.perf_counter() - t0
+    return dt, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss or before
+
+
+def cmd(args: list[str]) -> tuple[float, int]:
+    """Run a command in a fresh process; (wall seconds, max RSS in kB via /usr/bin/time)."""
+    t0 = time.perf_counter()
+    r = subprocess.run(["/usr/bin/time", "-f", "%M", *args], cwd=REPO, check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    dt = time.perf_counter() - t0
+    rss = int(r.stderr.strip().splitlines()[-1])
+    return dt, rss
+
+
+def median_of(fn, n: int):
+    runs = [fn() for _ in range(n)]
+    return statistics.median(r[0] for r in runs), max(r[1] for r in runs), [r[0] for r in runs]
+
+
+def ensure_log(duration_s: int) -> Path:
+    DATA.mkdir(parents=True, exist_ok=True)
+    p = DATA / f"copter_{duration_s}s_400hz.bin"
+    if not p.exists():
+        print(f"generating {p.name} (once) ...", flush=True)
+        subprocess.run([PY, "-m", "baroins_cli", "simulate", "-o", str(p), "--profile", "copter",
+                        "--duration", str(duration_s), "--imu-rate", "400", "--baro-rate", "50",
+                        "--seed", "7"], cwd=REPO, check=True)
+    return p
+
+
+PYMAVLINK_ALL = """
+from pymavlink import DFReader
+r = DFReader.DFReader_binary({p!r}, zero_time_base=False)
+n = 0
+while r.recv_msg() is not None:
+    n += 1
+"""
+
+PYMAVLINK_TYPES = """
+from pymavlink import DFReader
+r = DFReader.DFReader_binary({p!r}, zero_time_base=False)
+n = 0
+while r.recv_match(type={types!r}) is not None:
+    n += 1
+"""
+
+OURS_READ = """
+from baroins_cli.io import read_log
+from baroins_cli.io.common import ReadOptions
+fs = read_log({p!r}, ReadOptions(kinds=("imu", "attitude", "baro", "ref", "truth", "onboard")))
+"""
+
+
+def bench_filter(log: Path, quick: bool) -> dict:
+    """In-process: our filter+smoother vs FilterPy (subset, extrapolated) and statsmodels."""
+    from benchmarks.filter_peers import compare_filters  # noqa: WPS433
+
+    return compare_filters(log, quick=quick)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="10-minute log, fewer repeats")
+    ap.add_argument("--out", default=str(RESULTS / "latest.json"))
+    a = ap.parse_args(argv)
+    dur = 600 if a.quick else 3600
+    reps = 1 if a.quick else 3
+    log = ensure_log(dur)
+    size_mb = log.stat().st_size / 1e6
+    res: dict = {"log": log.name, "log_mb": round(size_mb, 1), "duration_s": dur,
+                 "machine": {"cpus": os.cpu_count(), "python": platform.python_version()}, "times_s": {}}
+    T = res["times_s"]
+    print(f"log {log.name}: {size_mb:.1f} MB", flush=True)
+
+    T["pymavlink_all"], _, _ = median_of(lambda: sh(PYMAVLINK_ALL.format(p=str(log))), reps)
+    print(f"  pymavlink, every message        {T['pymavlink_all']:8.2f} s", flush=True)
+    T["pymavlink_types"], _, _ = median_of(lambda: sh(PYMAVLINK_TYPES.format(p=str(log), types=NEEDED)), reps)
+    print(f"  pymavlink, {'/'.join(NEEDED)}        {T['pymavlink_types']:8.2f} s", flush=True)
+    T["ours_read"], rss_read, _ = median_of(lambda: sh(OURS_READ.format(p=str(log))), reps + 2)
+    print(f"  baroins read, needed types      {T['ours_read']:8.2f} s", flush=True)
+
+    bin_ = str(Path(PY).with_name("baroins")) if Path(PY).with_name("baroins").exists() else None
+    base = [bin_] if bin_ else [PY, "-m", "baroins_cli"]
+    out = DATA / "fuse_out"
+    T["fuse_no_plots"], rss_fuse, _ = median_of(
+        lambda: cmd(base + ["fuse", str(log), "-o", str(out), "--no-plots"]), reps)
+    print(f"  baroins fuse --no-plots         {T['fuse_no_plots']:8.2f} s  (peak {rss_fuse/1e3:.0f} MB)", flush=True)
+    T["fuse_plots"], rss_plots, _ = median_of(lambda: cmd(base + ["fuse", str(log), "-o", str(out)]), reps)
+    print(f"  baroins fuse (with plots)       {T['fuse_plots']:8.2f} s  (peak {rss_plots/1e3:.0f} MB)", flush=True)
+    T["help"], _, _ = median_of(lambda: cmd(base + ["--help"]), 5)
+    print(f"  baroins --help                  {T['help']:8.2f} s", flush=True)
+    res["peak_rss_mb"] = {"read": rss_read / 1e3, "fuse_no_plots": rss_fuse / 1e3, "fuse_plots": rss_plots / 1e3}
+
+    f = bench_filter(log, a.quick)
+    res["filter"] = f
+    print(f"  filter+smoother: ours {f['ours_s']:.3f} s; FilterPy {f['filterpy_s']:.1f} s "
+          f"(extrapolated from {f['filterpy_subset_steps']} steps); statsmodels {f['statsmodels_s']:.2f} s",
+          flush=True)
+
+    ratios = {
+        "read_vs_pymavlink_types": T["pymavlink_types"] / T["ours_read"],
+        "filter_vs_filterpy": f["filterpy_s"] / f["ours_s"],
+        "filter_vs_statsmodels": f["statsmodels_s"] / f["ours_s"],
+        "fuse_vs_pymavlink_all": T["pymavlink_all"] / T["fuse_no_plots"],
+        "fuse_plots_vs_pymavlink_all": T["pymavlink_all"] / T["fuse_plots"],
+        "help_vs_pymavlink_all": T["pymavlink_all"] / T["help"],
+    }
+    res["ratios"] = {k: round(v, 2) for k, v in ratios.items()}
+    res["targets"] = TARGETS
+    print("\nratio (peer / baroins)            measured   goal")
+    ok = True
+    for k, v in ratios.items():
+        goal = TARGETS.get(k)
+        flag = "" if goal is None else ("  ok" if v >= goal else "  BELOW GOAL")
+        ok &= goal is None or v >= goal
+        print(f"  {k:<32}{v:9.1f}x {'' if goal is None else f'{goal:5.0f}x'}{flag}")
+    mem_ok = rss_fuse / 1e3 < 1500
+    print(f"  peak memory of fuse --no-plots  {rss_fuse/1e3:7.0f} MB  (goal < 1500 MB){'  ok' if mem_ok else '  ABOVE GOAL'}")
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(json.dumps(res, indent=2))
+    print(f"\nwritten {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
