@@ -117,8 +117,13 @@ def gate_threshold(p: float) -> float:
     """Chi-square (1 dof) NIS threshold for gate probability p; 0 or >= 1: no gate."""
     if not (0.0 < p < 1.0):
         return math.inf
-    from scipy.stats import chi2
-    return float(chi2.ppf(p, 1))
+    return chi2_ppf(p, 1)
+
+
+def chi2_ppf(p: float, dof: float) -> float:
+    """Chi-square quantile via scipy.special (scipy.stats costs ~1 s to import)."""
+    from scipy.special import gammaincinv
+    return float(2.0 * gammaincinv(0.5 * dof, p))
 
 
 def _check_filter_cfg(fl: dict):
@@ -300,8 +305,6 @@ def scores(res: FusionResult) -> dict | None:
 
 
 def consistency(res: FusionResult) -> dict:
-    from scipy.stats import chi2
-
     ep = res.epoch
     st = ep["status"]
     nis = ep["nis"][(st == 1) | (st == 5)]
@@ -310,9 +313,9 @@ def consistency(res: FusionResult) -> dict:
     if N == 0:
         return {"mean_nis": None, "nis_95_band": None, "mean_nis_in_band": False,
                 "share_nis_inside_95": None, "n": 0}
-    lo, hi = chi2.ppf(0.025, N) / N, chi2.ppf(0.975, N) / N
+    lo, hi = chi2_ppf(0.025, N) / N, chi2_ppf(0.975, N) / N
     m = float(np.mean(nis))
-    a, b = chi2.ppf(0.025, 1), chi2.ppf(0.975, 1)
+    a, b = chi2_ppf(0.025, 1), chi2_ppf(0.975, 1)
     return {"mean_nis": m, "nis_95_band": [float(lo), float(hi)],
             "mean_nis_in_band": bool(lo <= m <= hi),
             "share_nis_inside_95": float(np.mean((nis >= a) & (nis <= b))), "n": N}

@@ -47,6 +47,8 @@ def _rts_kernel(t, Xf, Xp, Pf, Pp, nx, ni, A, Sb, beta, omega, a2, Pinf, Xs, Ps)
     C = np.zeros((nx, nx))
     d = np.zeros(nx)
     D = np.zeros((nx, nx))
+    Lc = np.zeros((nx, nx))
+    Y = np.zeros(nx)
     for k in range(m - 2, -1, -1):
         _phi_q(t[k + 1] - t[k], nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q)
         # B = Phi Pf_k ; C^T = Pp_{k+1}^{-1} B
@@ -56,10 +58,27 @@ def _rts_kernel(t, Xf, Xp, Pf, Pp, nx, ni, A, Sb, beta, omega, a2, Pinf, Xs, Ps)
                 for q in range(nx):
                     s += Phi[r, q] * Pf[k, q, c]
                 B[r, c] = s
-        Ct = np.linalg.solve(Pp[k + 1], B)
+        # C^T = Pp^{-1} B by Cholesky (Pp symmetric positive definite): Pp = L L^T
         for r in range(nx):
-            for c in range(nx):
-                C[r, c] = Ct[c, r]
+            for c in range(r + 1):
+                s = Pp[k + 1, r, c]
+                for q in range(c):
+                    s -= Lc[r, q] * Lc[c, q]
+                if r == c:
+                    Lc[r, r] = np.sqrt(s)
+                else:
+                    Lc[r, c] = s / Lc[c, c]
+        for c in range(nx):
+            for r in range(nx):          # forward: L y = B[:, c]
+                s = B[r, c]
+                for q in range(r):
+                    s -= Lc[r, q] * Y[q]
+                Y[r] = s / Lc[r, r]
+            for r in range(nx - 1, -1, -1):  # back: L^T x = y ; C[c, :] = x
+                s = Y[r]
+                for q in range(r + 1, nx):
+                    s -= Lc[q, r] * C[c, q]
+                C[c, r] = s / Lc[r, r]
         for r in range(nx):
             d[r] = sgn[r] * (Xs[k + 1, r] - Xp[k + 1, r])
         for r in range(nx):
