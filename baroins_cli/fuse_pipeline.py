@@ -165,6 +165,41 @@ def _gap_process_noise(tau, gaps, sigma_a):
     return q
 
 
+def initial_vz_from_baro(tau, zb, mdl, t_imu=None, f_down=None, lat_deg=45.0,
+                         window_s: float = 2.0) -> tuple[float, float]:
+    """Initial vertical speed for the INS from the first window_s seconds of baro, when it is
+    significant (> 3 std: a log starting in motion, e.g. --start mid-flight), else 0 (a start
+    at rest).  Returns (v0 m/s, its error variance m^2/s^2).
+
+    The baro minus the INS integrated from rest (the IMU's own accelerations) is fitted with
+    a line in time; its slope is v0.  Its error variance is the white part R / sum (t - tbar)^2
+    plus the correlated baro error's, ~2 (sigma2 - phi(T)) / T^2 over the window T."""
+    sel = tau - tau[0] <= window_s
+    if sel.sum() < 3:
+        return 0.0, 0.0
+    tb = tau[sel]
+    y = zb[sel].astype(float)
+    if t_imu is not None and f_down is not None:
+        from .core.ins import free_inertial
+
+        k = (t_imu >= tb[0] - 1.0) & (t_imu <= tb[-1] + 1.0)
+        if k.sum() >= 2:
+            ti = np.r_[tb[0], t_imu[k & (t_imu > tb[0])]]
+            fi = np.interp(ti, t_imu, f_down)
+            h_rest, _ = free_inertial(ti, fi, 0.0, 0.0, lat_deg)
+            y = y - np.interp(tb, ti, h_rest)
+    t = tb - tb.mean()
+    T = float(t[-1] - t[0])
+    if T <= 0:
+        return 0.0, 0.0
+    slope = float(np.sum(t * (y - y.mean())) / np.sum(t * t))
+    gm = mdl.baro
+    var = mdl.R_m2 / float(np.sum(t * t)) + 2.0 * (gm.sigma2_m2 - float(gm.acf(T))) / T ** 2
+    if abs(slope) <= 3.0 * math.sqrt(var):
+        return 0.0, 0.0
+    return slope, var
+
+
 def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
                 smooth: bool | None = None, allow_update=None) -> FusionResult:
     """Run the filter (and smoother) on AlignedInputs with a full config."""
@@ -198,7 +233,12 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
         raise InputError("no specific force and no external INS altitude; fuse needs one of them")
     sigma_a = max(0.5, float(np.std(f))) if f is not None else 1.0
     qgap = _gap_process_noise(tau, inp.gaps, sigma_a)
-    opts = FilterOptions(gate_threshold=gate_threshold(fl["gate_probability"]),
+    v0 = 0.0
+    if f is not None:
+        v0, v0_var = initial_vz_from_baro(tau, zb, mdl, t_imu, f, float(inp.lat_deg))
+        if v0 != 0.0:
+            mdl = replace(mdl, init_vz_std_mps=math.sqrt(mdl.init_vz_std_mps ** 2 + v0_var))
+    opts = FilterOptions(gate_threshold=gate_threshold(fl["gate_probability"]), v0_mps=v0,
                          ground_band_m=fl["ground_effect_band_m"], ground_alt_m=float(zb[0]),
                          ground_skip=fl["ground_effect_mode"] == "skip",
                          ground_scale=fl["ground_effect_scale"], lat_deg=float(inp.lat_deg))
@@ -347,7 +387,8 @@ def counts(res: FusionResult, inp: AlignedInputs) -> dict:
     st = res.epoch["status"]
     return {"imu_samples": int(len(inp.t_s)), "baro_samples": int(len(inp.t_baro_s)),
             "epochs": int(len(st)),
-            "updates": int(np.sum((st == 1) | (st == 5))), "rejected_outliers": int(np.sum(st == 2)),
+            "updates": int(np.sum((st == 1) | (st == 5) | (st == 6))),
+            "rejected_outliers": int(np.sum(st == 2)), "gate_resets": int(np.sum(st == 6)),
             "skipped_ground_effect": int(np.sum(st == 3)),
             "deweighted_ground_effect": int(np.sum(st == 5)), "gaps": int(len(inp.gaps)),
             "gaps_imu": int(sum(g.sensor == "imu" for g in inp.gaps)),
@@ -473,7 +514,7 @@ def compare_table(results: dict) -> dict:
         out[m] = {"smooth": bool(r.smoothed),
                   "against": sc["against"] if sc else None,
                   "rms_m": ({k: sc["rms_m"][k] for k in ("fused", "filtered", "baro")} if sc else None),
-                  "mean_nis": c["mean_nis"], "updates": int(np.sum((st == 1) | (st == 5))),
+                  "mean_nis": c["mean_nis"], "updates": int(np.sum((st == 1) | (st == 5) | (st == 6))),
                   "rejected_outliers": int(np.sum(st == 2))}
     return out
 

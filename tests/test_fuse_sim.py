@@ -179,3 +179,48 @@ def test_gaps_predict_without_invented_updates():
     inside = (r2.t_s > 101) & (r2.t_s < 109)
     assert inside.any() and np.isnan(r2.alt_fused_m[inside]).all()
     assert np.isfinite(r2.alt_fused_m[~inside & (r2.t_s < 99)]).all()
+
+
+def _window(inp, t0):
+    from baroins_cli.align import AlignedInputs
+
+    a = inp.t_s >= t0
+    b = inp.t_baro_s >= t0
+    c = inp.t_truth_s >= t0
+    return AlignedInputs(t_s=inp.t_s[a], f_down_mps2=inp.f_down_mps2[a], t_baro_s=inp.t_baro_s[b],
+                         alt_baro_m=inp.alt_baro_m[b], lat_deg=inp.lat_deg,
+                         t_truth_s=inp.t_truth_s[c], alt_truth_m=inp.alt_truth_m[c])
+
+
+def test_start_in_motion_does_not_lock_the_gate_out():
+    """A window starting in a 4 m/s climb: the INS starts from the baro slope, and even from
+    a wrong start (v0 forced to 0) the gate timeout recovers instead of rejecting forever."""
+    from baroins_cli.core.fusion import FilterOptions, run_filter
+    from baroins_cli.fuse_pipeline import filter_model, initial_vz_from_baro
+
+    fl = make_flight("copter", 400.0, seed=8, amps=(75.0, 0.0), periods=(120.0, 10.0))
+    inp = _window(fl.inputs, 30.0)
+    cfg = config_for("copter", init_vz_std_mps=0.5)
+    v_true = np.interp(inp.t_baro_s[0], fl.t_s, fl.vz_true_mps)
+    assert v_true > 3.5
+    v0, v0_var = initial_vz_from_baro(inp.t_baro_s, inp.alt_baro_m, filter_model(cfg),
+                                      inp.t_s, inp.f_down_mps2, inp.lat_deg)
+    assert abs(v0 - v_true) < 3 * np.sqrt(v0_var) and v0_var < 1.0
+    r = fuse_inputs(inp, cfg)
+    late = r.t_s > 60
+    assert rms((r.alt_fused_m - r.alt_truth_m)[late]) < 1.2
+    assert (r.epoch["status"] == 2).mean() < 0.01
+    # forced wrong start (v0 = -10 m/s, 14 m/s off, 0.05 m/s prior): a gate reset recovers it
+    m = filter_model(config_for("copter", init_vz_std_mps=0.05))
+    opts = FilterOptions(gate_threshold=15.1, lat_deg=inp.lat_deg, v0_mps=-10.0)
+    tr = run_filter(m, inp.t_s, inp.t_baro_s, inp.alt_baro_m, f_down_mps2=inp.f_down_mps2,
+                    options=opts)
+    assert 1 <= (tr.status == 6).sum() <= 3
+    assert (tr.status == 2).sum() < 300
+    h_true = np.interp(tr.t_s, fl.t_s, fl.alt_true_m)
+    assert rms((tr.Xf[:, 0] - h_true)[tr.t_s > 100]) < 2.5
+    opts_no = FilterOptions(gate_threshold=15.1, lat_deg=inp.lat_deg, v0_mps=-10.0,
+                            gate_timeout_s=np.inf)
+    tr_no = run_filter(m, inp.t_s, inp.t_baro_s, inp.alt_baro_m, f_down_mps2=inp.f_down_mps2,
+                       options=opts_no)
+    assert (tr_no.status == 2).mean() > 0.5   # without the timeout: locked out

@@ -33,6 +33,7 @@ except ImportError:  # pragma: no cover
 # status codes per epoch
 ST_INIT, ST_UPDATE, ST_REJECTED, ST_GROUND_SKIP, ST_NO_UPDATE = 0, 1, 2, 3, 4
 ST_DEWEIGHTED = 5  # updated with R * ground_effect_scale
+ST_GATE_RESET = 6  # gate timed out: INS covariance re-inflated, then updated
 
 
 def gravity_coeffs(lat_deg: float) -> tuple[float, float, float]:
@@ -110,7 +111,7 @@ def _ins_step(h, v, fa, fb, dt, bhat, g0, c1, c2, gconst):
 @njit(cache=True)
 def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, A, Sb, beta, omega, alpha2, Pinf, R,
             g0, c1, c2, gconst, gate_thr, ge_band, ge_ground, ge_skip, ge_scale, fixed,
-            k1, k2, k3, P0, v0, qx,
+            k1, k2, k3, P0, v0, qx, gate_timeout,
             Xp, Xf, Pp, Pf, Kout, nu_out, S_out, status, h_free, R_out):
     n = t_imu.shape[0]
     m = tau.shape[0]
@@ -132,6 +133,7 @@ def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, A, Sb, beta, omega, alph
     w = (t_cur - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
     f_cur = a1[i] + (a1[i + 1] - a1[i]) * w
     bhat = 0.0
+    t_acc = tau[0]
     if ext == 0:
         h = zb[0]
         v = v0
@@ -203,21 +205,25 @@ def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, A, Sb, beta, omega, alph
         h_free[j] = hfr
         # ---- predict
         _phi_q(dtj, nx, ni, A, Sb, beta, omega, alpha2, Pinf, Phi, Q)
+        # Phi and Q are block diagonal (INS block 0..ni, baro block ni..nx): skip the zeros
         for r in range(nx):
+            lo = 0 if r < ni else ni
+            hi = ni if r < ni else nx
             s = 0.0
-            for c in range(nx):
+            for c in range(lo, hi):
                 s += Phi[r, c] * x[c]
             xm[r] = s
-        for r in range(nx):
             for c in range(nx):
                 s = 0.0
-                for k in range(nx):
+                for k in range(lo, hi):
                     s += Phi[r, k] * P[k, c]
                 T[r, c] = s
         for r in range(nx):
             for c in range(r, nx):
+                lo = 0 if c < ni else ni
+                hi = ni if c < ni else nx
                 s = Q[r, c]
-                for k in range(nx):
+                for k in range(lo, hi):
                     s += T[r, k] * Phi[c, k]
                 Pm[r, c] = s
                 Pm[c, r] = s
@@ -257,8 +263,26 @@ def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, A, Sb, beta, omega, alph
             st = 4
         elif st != 3 and fixed == 0 and nis > gate_thr:
             st = 2
+            if tj - t_acc > gate_timeout:
+                # every update rejected for gate_timeout s: the INS has left its covariance
+                # (e.g. a start in motion).  Add the prior INS variances plus the errors that
+                # would explain the innovation (nu in altitude, nu / dt in speed) -- a valid
+                # extra process noise, so the smoother stays exact -- and take this update.
+                dtr = tj - t_acc
+                Pm[0, 0] += P0[0, 0] + nu * nu
+                Pm[1, 1] += P0[1, 1] + (nu / dtr) ** 2
+                for r in range(nx):
+                    Pp[j, r, r] = Pm[r, r]
+                for c in range(nx):
+                    HP[c] = Pm[0, c] - Pm[ni, c]
+                S = HP[0] - HP[ni] + Rj
+                nis = nu * nu / S
+                S_out[j] = S
+                st = 6
+        if st == 1 or st == 5 or st == 6:
+            t_acc = tj
         status[j] = st
-        if st == 1 or st == 5:
+        if st == 1 or st == 5 or st == 6:
             if fixed == 0:
                 for r in range(nx):
                     K[r] = HP[r] / S
@@ -323,6 +347,9 @@ class FilterOptions:
     g_const_mps2 : hold gravity constant (tests of the open-loop equivalence); None: WGS-84
     lat_deg : latitude of the gravity model
     v0_mps : initial INS vertical speed (internal INS)
+    gate_timeout_s : after this long with every update rejected by the gate, the INS
+        variances are re-inflated by their prior values and the update is taken (a reset;
+        status ST_GATE_RESET), so a wrong start or a long disturbance cannot lock the filter out
     """
 
     gate_threshold: float = np.inf
@@ -333,6 +360,7 @@ class FilterOptions:
     g_const_mps2: float | None = None
     lat_deg: float = 45.0
     v0_mps: float = 0.0
+    gate_timeout_s: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -410,7 +438,7 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
             baro_stationary_cov(gm), model.R_m2, g0, c1, c2,
             float(options.g_const_mps2 or 0.0), float(options.gate_threshold),
             float(options.ground_band_m), float(options.ground_alt_m), bool(options.ground_skip),
-            float(options.ground_scale), fixed, k1, k2, k3, model.P0(), float(options.v0_mps), qx,
+            float(options.ground_scale), fixed, k1, k2, k3, model.P0(), float(options.v0_mps), qx, float(options.gate_timeout_s),
             out["Xp"], out["Xf"], out["Pp"], out["Pf"], out["K"], out["nu"], out["S"],
             out["status"], out["h_free"], out["R"])
     return FilterTrack(t_s=tau, alt_baro_m=zb, Xp=out["Xp"], Xf=out["Xf"], Pp=out["Pp"],

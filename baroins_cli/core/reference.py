@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .fusion import (ST_DEWEIGHTED, ST_GROUND_SKIP, ST_NO_UPDATE, ST_REJECTED, ST_UPDATE,
-                     FilterOptions, FilterTrack)
+from .fusion import (ST_DEWEIGHTED, ST_GATE_RESET, ST_GROUND_SKIP, ST_NO_UPDATE, ST_REJECTED,
+                     ST_UPDATE, FilterOptions, FilterTrack)
 from .gravity import gravity_mps2
 from .kalman import FilterModel, joseph_update
 from .loop3 import loop3_gains
@@ -43,6 +43,8 @@ def reference_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_do
         vn = v + (-0.5 * (fa + fb) - g_of(hm) - b) * dt
         return h + 0.5 * (v + vn) * dt, vn
 
+    P0 = model.P0()
+    t_acc = tau[0]
     h = hf = zb[0]
     v = vf = options.v0_mps
     bhat = 0.0
@@ -84,8 +86,18 @@ def reference_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_do
             st = ST_NO_UPDATE
         elif st != ST_GROUND_SKIP and not loop3 and nu * nu / S > options.gate_threshold:
             st = ST_REJECTED
+            if tau[j] - t_acc > options.gate_timeout_s:
+                dtr = tau[j] - t_acc
+                Pm = Pm + np.diag(np.r_[P0[0, 0] + nu ** 2, P0[1, 1] + (nu / dtr) ** 2,
+                                        np.zeros(nx - 2)])
+                Pp[j] = Pm
+                S = H @ Pm @ H + Rj
+                S_all[j] = S
+                st = ST_GATE_RESET
+        if st in (ST_UPDATE, ST_DEWEIGHTED, ST_GATE_RESET):
+            t_acc = tau[j]
         status[j] = st
-        if st in (ST_UPDATE, ST_DEWEIGHTED):
+        if st in (ST_UPDATE, ST_DEWEIGHTED, ST_GATE_RESET):
             Kfix = None
             if loop3:
                 Kfix = np.zeros(nx)

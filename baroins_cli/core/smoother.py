@@ -52,10 +52,12 @@ def _rts_kernel(t, Xf, Xp, Pf, Pp, nx, ni, A, Sb, beta, omega, a2, Pinf, Xs, Ps)
     for k in range(m - 2, -1, -1):
         _phi_q(t[k + 1] - t[k], nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q)
         # B = Phi Pf_k ; C^T = Pp_{k+1}^{-1} B
-        for r in range(nx):
+        for r in range(nx):   # Phi is block diagonal (INS | baro)
+            lo = 0 if r < ni else ni
+            hi = ni if r < ni else nx
             for c in range(nx):
                 s = 0.0
-                for q in range(nx):
+                for q in range(lo, hi):
                     s += Phi[r, q] * Pf[k, q, c]
                 B[r, c] = s
         # C^T = Pp^{-1} B by Cholesky (Pp symmetric positive definite): Pp = L L^T
