@@ -105,14 +105,18 @@ def write_data_files(run, stage: Path, fmt: str = "csv", plots: bool = True) -> 
     res = run.result
     ext = "csv" if fmt == "csv" else "parquet"
     written = []
-    _write_table(res.columns(), stage / f"fused.{ext}", fmt)
     cov = {"time_s": res.t_s}
     gains = {"time_s": res.t_s}
     for i, (pc, kc) in enumerate(zip(res.cov_columns, res.gain_columns)):
         cov[pc] = res.P_diag[:, i]
         gains[kc] = res.K[:, i]
-    _write_table(cov, stage / f"covariance.{ext}", fmt)
-    _write_table(gains, stage / f"gains.{ext}", fmt)
+    jobs = [(res.columns(), stage / f"fused.{ext}"), (cov, stage / f"covariance.{ext}"),
+            (gains, stage / f"gains.{ext}")]
+    # pyarrow formats and writes without the GIL: the three tables in parallel
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(max_workers=3) as ex:
+        for fut in [ex.submit(_write_table, cols, path, fmt) for cols, path in jobs]:
+            fut.result()
     written += [f"fused.{ext}", f"covariance.{ext}", f"gains.{ext}"]
     if plots:
         from . import plots_fuse
