@@ -166,6 +166,32 @@ def test_fields_identical_to_pymavlink(real_logs, name):
     assert checked > 30
 
 
+@pytest.mark.parametrize("name", ALL_BIN)
+def test_fast_blocks_equal_exact_decode(real_logs, name):
+    """The compiled float path the streams use gives the exact decoder's values."""
+    log = DataFlashLog(np.fromfile(_bin(real_logs, name), np.uint8))
+    n = 0
+    for t in USED:
+        cols = log.numeric_columns(t)
+        if not cols:
+            continue
+        exact = log.decode(t, cols)
+        (key, blk, offs), = log.blocks(t, cols)
+        assert key is None and np.array_equal(offs, exact["_offset"])
+        for j, c in enumerate(cols):
+            assert np.array_equal(blk[j], np.asarray(exact[c], dtype=np.float64),
+                                  equal_nan=True), (t, c)
+            n += 1
+        inst = log.format(t).instance_field
+        if inst:
+            parts = log.blocks(t, cols, split=inst)
+            iv = np.asarray(exact[inst])
+            assert sorted(k for k, _, _ in parts) == sorted(set(iv.tolist()))
+            for k, b, o in parts:
+                assert np.array_equal(o, exact["_offset"][iv == k])
+    assert n > 20
+
+
 def test_scaling_chars_like_pymavlink():
     """c/C/e/E/L are divided by 1/mult like pymavlink (L: by 9999999.999999998)."""
     fmts = "QcCeELMh"

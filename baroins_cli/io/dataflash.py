@@ -108,7 +108,10 @@ def read_dataflash(source, options: ReadOptions | None = None) -> FlightSeries:
 def _load(source) -> np.ndarray:
     if isinstance(source, (str, os.PathLike)):
         try:
-            return np.fromfile(source, dtype=np.uint8)
+            if os.path.getsize(source) == 0:
+                return np.empty(0, np.uint8)
+            # memory-mapped: no copy of the file, pages come from the OS cache as scanned
+            return np.asarray(np.memmap(source, dtype=np.uint8, mode="r"))
         except FileNotFoundError:
             raise InputError(f"log file {source} does not exist; check the path") from None
         except IsADirectoryError:
@@ -134,54 +137,25 @@ def time_ok(t_s: np.ndarray) -> np.ndarray:
     A sample is a spike when it is far (more than max(2 s, 20 median intervals)) from both
     neighbours *and* from the median of the 11 samples around it: a logging pause (a step)
     passes, one garbage time value does not.  Then samples earlier than a previous kept one
-    are dropped, and at a forward jump > 1 h only the longest side is kept.
+    are dropped, and at a forward jump > 1 h only the longest piece is kept.
     """
+    from .dfscan import time_ok_kernel
+
     t = np.asarray(t_s, dtype=float)
-    n = len(t)
     ok = np.isfinite(t)
-    if n == 0 or not ok.any():
+    if len(t) == 0 or not ok.any():
         return ok
-    idx = np.flatnonzero(ok)
-    tt = t[idx]
-    if len(tt) >= 3:
-        d = np.diff(tt)
-        pos = d[d > 0]
-        thr = max(2.0, 20.0 * float(np.median(pos))) if len(pos) else 2.0
-        far_prev = np.r_[True, np.abs(d) > thr]
-        far_next = np.r_[np.abs(d) > thr, True]
-        sus = np.flatnonzero(far_prev & far_next)
-        if len(sus) < len(tt):
-            bad = []
-            for i in sus.tolist():
-                lo, hi = max(0, i - 5), min(len(tt), i + 6)
-                if abs(tt[i] - np.median(tt[lo:hi])) > thr:
-                    bad.append(i)
-            if bad:
-                keep = np.ones(len(tt), bool)
-                keep[bad] = False
-                idx, tt = idx[keep], tt[keep]
-    # non-decreasing
-    mono = tt >= np.maximum.accumulate(tt)
-    idx, tt = idx[mono], tt[mono]
-    # forward jumps > 1 h: keep the longest piece
-    if len(tt) > 1:
-        cut = np.flatnonzero(np.diff(tt) > TIME_JUMP_S) + 1
-        if len(cut):
-            bounds = np.r_[0, cut, len(tt)]
-            k = int(np.argmax(np.diff(bounds)))
-            idx = idx[bounds[k]:bounds[k + 1]]
-    out = np.zeros(n, bool)
-    out[idx] = True
-    return out
-
-
-def _finite_within(mask: np.ndarray, arr, limit: float | None = None) -> np.ndarray:
-    a = np.asarray(arr, dtype=float)
-    m = np.isfinite(a)
-    if limit is not None:
-        with np.errstate(invalid="ignore"):
-            m &= np.abs(a) <= limit
-    return mask & m
+    allfin = bool(ok.all())
+    tt = t if allfin else t[ok]
+    d = np.diff(tt[:: max(1, len(tt) // 20000)]) if len(tt) > 40000 else np.diff(tt)
+    pos = d[d > 0]
+    step = max(1, len(tt) // 20000) if len(tt) > 40000 else 1
+    thr = max(2.0, 20.0 * float(np.median(pos)) / step) if len(pos) else 2.0
+    keep = time_ok_kernel(tt, thr, TIME_JUMP_S)
+    if allfin:
+        return keep
+    ok[ok] = keep
+    return ok
 
 
 # ----------------------------------------------------------------------------------------
@@ -201,279 +175,299 @@ class _Builder:
 
     # -- helpers -------------------------------------------------------------------------
     def _decode(self, msg: str, cols: list[str]) -> dict:
-        fmt = self.log.format(msg)
-        if fmt is None:
-            for d in self.log.definitions(msg):
-                if d.problem and self.log.count(msg):
-                    note = f"{msg} not decoded: {d.problem}"
-                    if note not in self.damage.notes:
-                        self.damage.notes.append(note)
+        """Exact decode (strings too) of a small message type; {} when absent."""
+        if self.log.format(msg) is None:
+            self._note_undecodable(msg)
             return {}
         return self.log.decode(msg, cols)
 
-    @staticmethod
-    def _time(tab: dict, msg: str) -> tuple[np.ndarray | None, str]:
-        if msg.startswith("GPS") and "T" in tab:
-            return tab["T"].astype(float) / 1e3, "T"
-        if "TimeUS" in tab:
-            return tab["TimeUS"].astype(float) / 1e6, "TimeUS"
-        if "TimeMS" in tab:
-            return tab["TimeMS"].astype(float) / 1e3, "TimeMS"
-        return None, ""
+    def _note_undecodable(self, msg: str) -> None:
+        for d in self.log.definitions(msg):
+            if d.problem and self.log.count(msg):
+                note = f"{msg} not decoded: {d.problem}"
+                if note not in self.damage.notes:
+                    self.damage.notes.append(note)
 
-    def _instances(self, msg: str, tab: dict, base: int, inst_cols=("I",)) -> list:
-        """[(instance, row mask, origin)] splitting by the instance field if there is one."""
-        n = len(tab["_offset"])
+    def _blocks(self, msg: str, want: list[str], need: list[str], inst_cols=("I",),
+                extra_rows: int = 0):
+        """Fast numeric read of ``msg``: ``(parts, names, clock)``.
+
+        ``parts``: [(instance value or None, block, n_records)] with ``block`` rows =
+        ``names`` = [time column] + the columns of ``want`` present, the time row already
+        in seconds.  Empty when the message is absent or lacks a ``need`` column.
+        """
+        cols = self.log.numeric_columns(msg)
+        if not cols:
+            self._note_undecodable(msg)
+            return [], [], ""
+        if any(c not in cols for c in need):
+            return [], [], ""
+        if msg.startswith("GPS") and "T" in cols:
+            tcol, scale = "T", 1e3           # 2014: GPS.TimeMS is GPS time of week
+        elif "TimeUS" in cols:
+            tcol, scale = "TimeUS", 1e6
+        elif "TimeMS" in cols:
+            tcol, scale = "TimeMS", 1e3
+        else:
+            return [], [], ""
+        names = [tcol] + [c for c in want if c in cols and c != tcol]
         fmt = self.log.format(msg)
-        icol = fmt.instance_field if fmt is not None else None
-        if icol is None:
-            icol = next((c for c in inst_cols if c in tab), None)
-        if icol is None or icol not in tab or isinstance(tab[icol], list):
-            return [(base, np.ones(n, bool), msg)]
-        iv = np.asarray(tab[icol]).astype(np.int64)
-        vals, counts = np.unique(iv, return_counts=True)
-        top = counts.max() if len(counts) else 0
+        split = fmt.instance_field if fmt is not None else None
+        if split is None:
+            split = next((c for c in inst_cols if c in cols), None)
+        if split is not None and split not in cols:
+            split = None
+        parts = self.log.blocks(msg, names, split=split, extra_rows=extra_rows)
+        for _, blk, _ in parts:
+            blk[0] /= scale
+        if split is not None:
+            parts = self._real_instances(msg, parts)
+        return [(k, b, b.shape[1]) for k, b, _ in parts], names, tcol
+
+    def _real_instances(self, msg: str, parts: list) -> list:
+        """Drop phantom instances: >= MAX_INSTANCE, or a tiny share of the records."""
+        top = max((b.shape[1] for _, b, _ in parts), default=0)
         out = []
-        for v, c in zip(vals.tolist(), counts.tolist()):
-            if v < 0 or v >= MAX_INSTANCE or c < max(2, 0.01 * top):
-                self.phantoms.append(f"{msg}[{v}]")
-                self.damage.records_rejected += c
+        for k, b, o in parts:
+            n = b.shape[1]
+            if k is None or k < 0 or k >= MAX_INSTANCE or n < max(2, 0.01 * top):
+                self.phantoms.append(f"{msg}[{k}]")
+                self.damage.records_rejected += n
                 continue
-            out.append((base + v, iv == v, f"{msg}[{v}]"))
+            out.append((k, b, o))
         return out
 
-    def _add(self, kind: str, instance: int, origin: str, t: np.ndarray, cols: dict,
-             ok: np.ndarray, notes: list[str] | None = None, count_reject: bool = True) -> None:
-        """Reject bad rows (counted), check the clock, and add the stream."""
-        bad_values = int((~ok).sum())
-        tm = np.zeros(len(t), bool)
-        tm[ok] = time_ok(t[ok])
-        bad_time = int(ok.sum() - tm.sum())
-        if count_reject:
-            self.damage.records_rejected += bad_values + bad_time
+    @staticmethod
+    def _origin(msg: str, key) -> str:
+        return msg if key is None else f"{msg}[{key}]"
+
+    def _emit(self, kind: str, instance: int, origin: str, blk: np.ndarray, out: list[str],
+              ok: np.ndarray, member: np.ndarray | None = None, notes: list[str] | None = None,
+              ints: dict | None = None) -> None:
+        """Add ``blk[:len(out)]`` (row 0 the time, s) as a stream named ``out``.
+
+        Rows not ``ok`` and rows with implausible times are dropped and counted as rejected;
+        rows outside ``member`` (None: all) are dropped without counting.
+        """
+        n = blk.shape[1]
+        t = blk[0]
+        keep = ok if member is None else ok & member
+        n_member = n if member is None else int(member.sum())
+        n_keep = int(keep.sum())
+        bad_values = n_member - n_keep
+        if n_keep == n:
+            tm = time_ok(t)
+        else:
+            tm = keep.copy()
+            tm[keep] = time_ok(t[keep])
+        m = int(tm.sum())
+        bad_time = n_keep - m
+        self.damage.records_rejected += bad_values + bad_time
         notes = list(notes or [])
-        if bad_values and count_reject:
+        if bad_values:
             notes.append(f"{bad_values} records with impossible values dropped")
         if bad_time:
             notes.append(f"{bad_time} records with implausible times dropped")
-        data = {"t_s": t[tm]}
-        for k, v in cols.items():
-            data[k] = np.asarray(v, dtype=float)[tm] if k not in ("fix", "n_sats") \
-                else np.asarray(v)[tm].astype(np.int64)
-        df = pd.DataFrame(data)
-        if len(df) and not np.all(np.diff(df["t_s"].to_numpy()) >= 0):  # pragma: no cover
-            df = df.sort_values("t_s", kind="stable").reset_index(drop=True)
-        if len(df) == 0:
+        if m == 0:
             return
+        sel = None if m == n else np.flatnonzero(tm)
+        rows = blk[:len(out)]
+        data = rows.T if sel is None else rows[:, sel].T
+        df = pd.DataFrame(data, columns=["t_s"] + out[1:], copy=False)
+        for k, v in (ints or {}).items():
+            df[k] = (v if sel is None else v[sel]).astype(np.int64)
         self.fs.add(Stream(kind=kind, instance=int(instance), origin=origin, data=df,
                            notes=notes))
 
+    @staticmethod
+    def _check(ok: np.ndarray, row: np.ndarray, limit: float | None = None) -> None:
+        """ok &= finite(row) [& |row| <= limit], in place."""
+        if limit is None:
+            ok &= np.isfinite(row)
+        else:
+            ok &= np.abs(row) <= limit           # False for NaN; inf > limit
+
     # -- kinds ---------------------------------------------------------------------------
     def imu(self) -> None:
-        cols = ["TimeUS", "TimeMS", "I", "AccX", "AccY", "AccZ", "GyrX", "GyrY", "GyrZ"]
         found = False
         for msg, base in _IMU:
-            tab = self._decode(msg, cols)
-            if not tab or not all(c in tab for c in ("AccX", "AccY", "AccZ")):
-                continue
-            found = True
-            self._imu_streams(msg, tab, base)
+            found |= self._imu(msg, base)
         if not found:
-            tab = self._decode("ACC", cols)
-            if tab and all(c in tab for c in ("AccX", "AccY", "AccZ")):
-                self._imu_streams("ACC", tab, 0)
+            self._imu("ACC", 0)
 
-    def _imu_streams(self, msg: str, tab: dict, base: int) -> None:
-        t, _ = self._time(tab, msg)
-        if t is None:
-            return
-        for inst, m, origin in self._instances(msg, tab, base):
-            ok = m.copy()
-            out = {}
-            for ax in "xyz":
-                a = tab["Acc" + ax.upper()]
-                ok = _finite_within(ok, a, MAX_ACC_MPS2)
-                out[f"acc_{ax}_mps2"] = a
-            if all("Gyr" + ax.upper() in tab for ax in "xyz"):
-                for ax in "xyz":
-                    g = tab["Gyr" + ax.upper()]
-                    ok = _finite_within(ok, g, MAX_GYR_RADPS)
-                    out[f"gyr_{ax}_radps"] = g
-            self._add_split("imu", inst, origin, t, out, ok, m)
-
-    def _add_split(self, kind, inst, origin, t, cols, ok, member, notes=None):
-        """_add on the rows of one instance (``member``); ok already includes member."""
-        sel = np.flatnonzero(member)
-        self._add(kind, inst, origin, t[sel], {k: np.asarray(v)[sel] for k, v in cols.items()},
-                  ok[sel], notes)
+    def _imu(self, msg: str, base: int) -> bool:
+        acc = ["AccX", "AccY", "AccZ"]
+        gyr = ["GyrX", "GyrY", "GyrZ"]
+        parts, names, _ = self._blocks(msg, acc + gyr, acc)
+        if not parts:
+            return False
+        has_gyr = all(g in names for g in gyr)
+        out = ["t", "acc_x_mps2", "acc_y_mps2", "acc_z_mps2"]
+        if has_gyr:
+            out += ["gyr_x_radps", "gyr_y_radps", "gyr_z_radps"]
+        for key, blk, n in parts:
+            ok = np.ones(n, bool)
+            for j in range(1, 4):
+                self._check(ok, blk[j], MAX_ACC_MPS2)
+            if has_gyr:
+                for j in range(4, 7):
+                    self._check(ok, blk[j], MAX_GYR_RADPS)
+            self._emit("imu", base + (key or 0), self._origin(msg, key), blk, out, ok)
+        return True
 
     def attitude(self) -> None:
-        cols = ["TimeUS", "TimeMS", "Roll", "Pitch", "Yaw"]
         for msg in ("ATT", "AHR2"):
-            tab = self._decode(msg, cols)
-            if not tab or not all(c in tab for c in ("Roll", "Pitch", "Yaw")):
+            parts, names, _ = self._blocks(msg, ["Roll", "Pitch", "Yaw"],
+                                           ["Roll", "Pitch", "Yaw"], inst_cols=())
+            if not parts:
                 continue
-            t, _ = self._time(tab, msg)
-            if t is None:
-                continue
-            ok = np.ones(len(t), bool)
-            out = {}
-            for c, lim in (("Roll", 360.0), ("Pitch", 360.0), ("Yaw", 720.0)):
-                ok = _finite_within(ok, tab[c], lim)
-                out[f"{c.lower()}_rad"] = tab[c] * DEG
-            self._add("attitude", 0, msg, t, out, ok, ["degrees converted to radians"])
+            for key, blk, n in parts:
+                ok = np.ones(n, bool)
+                for j, lim in ((1, 360.0), (2, 360.0), (3, 720.0)):
+                    self._check(ok, blk[j], lim)
+                    blk[j] *= DEG
+                self._emit("attitude", key or 0, self._origin(msg, key), blk,
+                           ["t", "roll_rad", "pitch_rad", "yaw_rad"], ok,
+                           notes=["degrees converted to radians"])
             return
 
     def baro(self) -> None:
-        cols = ["TimeUS", "TimeMS", "I", "Alt", "Press", "Temp"]
         for msg, base in _BARO:
-            tab = self._decode(msg, cols)
-            if not tab or ("Alt" not in tab and "Press" not in tab):
+            cols = self.log.numeric_columns(msg)
+            if "Alt" in cols:
+                parts, names, _ = self._blocks(msg, ["Alt", "Press", "Temp"], ["Alt"])
+                extra = False
+            else:
+                parts, names, _ = self._blocks(msg, ["Press", "Temp"], ["Press"], extra_rows=1)
+                extra = True
+            if not parts:
                 continue
-            t, _ = self._time(tab, msg)
-            if t is None:
-                continue
-            for inst, m, origin in self._instances(msg, tab, base):
-                ok = m.copy()
-                out = {}
+            label = {"Alt": "alt_m", "Press": "pressure_pa", "Temp": "temperature_c"}
+            out = ["t"] + [label[c] for c in names[1:]]
+            for key, blk, n in parts:
+                ok = np.ones(n, bool)
                 notes = []
-                if "Press" in tab:
-                    p = tab["Press"]
-                    ok = _finite_within(ok, p)
-                    with np.errstate(invalid="ignore"):
+                for j, c in enumerate(names[1:], start=1):
+                    if c == "Alt":
+                        self._check(ok, blk[j], MAX_ALT_M)
+                    elif c == "Temp":
+                        self._check(ok, blk[j], 200.0)
+                    else:
+                        p = blk[j]
                         ok &= (p > 0) & (p < 2.0e5)
-                    out["pressure_pa"] = p
-                if "Temp" in tab:
-                    ok = _finite_within(ok, tab["Temp"], 200.0)
-                    out["temperature_c"] = tab["Temp"]
-                if "Alt" in tab:
-                    ok = _finite_within(ok, tab["Alt"], MAX_ALT_M)
-                    out = {"alt_m": tab["Alt"], **out}
-                else:
-                    sel = ok & m
-                    alt = np.full(len(t), np.nan)
-                    alt[sel] = pressure_to_alt_m(tab["Press"][sel])
-                    out = {"alt_m": alt, **out}
+                if extra:
+                    alt = blk[len(names)]
+                    alt[:] = np.nan
+                    alt[ok] = pressure_to_alt_m(blk[1][ok])
                     notes.append("alt_m from pressure (ISA, relative to the first samples)")
-                self._add_split("baro", inst, origin, t, out, ok, m, notes)
+                self._emit("baro", base + (key or 0), self._origin(msg, key), blk,
+                           out + (["alt_m"] if extra else []), ok, notes=notes)
 
     def ref(self) -> None:
-        cols = ["TimeUS", "TimeMS", "T", "I", "Status", "NSats", "Alt", "VZ", "Lat", "Lng"]
         for msg, base in _GPS:
-            tab = self._decode(msg, cols)
-            if not tab or "Alt" not in tab or "Status" not in tab:
+            parts, names, clock = self._blocks(
+                msg, ["Alt", "VZ", "Status", "NSats", "Lat", "Lng"], ["Alt", "Status"])
+            if not parts:
                 continue
-            t, clock = self._time(tab, msg)
-            if t is None:
-                continue
+            r = {c: j for j, c in enumerate(names)}
+            has_vz = "VZ" in r and r["VZ"] == 2
+            out = ["t", "alt_m"] + (["vz_mps"] if has_vz else [])
             notes = ["alt_m is GPS altitude AMSL"]
             if clock == "T":
                 notes.append(f"clock is {msg}.T (boot ms); {msg}.TimeMS is GPS time of week")
-            for inst, m, origin in self._instances(msg, tab, base):
-                ok = m.copy()
-                ok = _finite_within(ok, tab["Alt"], MAX_ALT_M)
-                out = {"alt_m": tab["Alt"]}
-                if "VZ" in tab:
-                    ok = _finite_within(ok, tab["VZ"], MAX_VZ_MPS)
-                    out["vz_mps"] = -tab["VZ"]       # logged NED down-positive
-                status = np.asarray(tab["Status"]).astype(np.int64)
+            for key, blk, n in parts:
+                ok = np.ones(n, bool)
+                self._check(ok, blk[r["Alt"]], MAX_ALT_M)
+                if has_vz:
+                    self._check(ok, blk[2], MAX_VZ_MPS)
+                    np.negative(blk[2], out=blk[2])       # logged NED down-positive
+                status = blk[r["Status"]]
                 ok &= (status >= 0) & (status <= 10)
-                out["fix"] = status
-                if "NSats" in tab:
-                    ok &= np.asarray(tab["NSats"]) <= 100
-                    out["n_sats"] = tab["NSats"]
-                if "Lat" in tab and "Lng" in tab:
-                    ok = _finite_within(ok, tab["Lat"], 90.0)
-                    ok = _finite_within(ok, tab["Lng"], 180.0)
-                    self._gps_latlon(tab, ok & (status >= 3))
-                nofix = m & ok & (status < 3)
+                ints = {"fix": status}
+                if "NSats" in r:
+                    ok &= blk[r["NSats"]] <= 100
+                    ints["n_sats"] = blk[r["NSats"]]
+                if "Lat" in r and "Lng" in r:
+                    self._check(ok, blk[r["Lat"]], 90.0)
+                    self._check(ok, blk[r["Lng"]], 180.0)
+                    self._latlon(blk[r["Lat"]], blk[r["Lng"]], ok & (status >= 3), "GPS")
+                nofix = ok & (status < 3)
                 n_nofix = int(nofix.sum())
-                sel = np.flatnonzero(m & ~nofix)
-                ok_sel = ok[sel]
                 nts = list(notes)
                 if n_nofix:
                     nts.append(f"{n_nofix} samples without a 3D fix (Status < 3) dropped")
-                self._add("ref", inst, origin, t[sel],
-                          {k: np.asarray(v)[sel] for k, v in out.items()}, ok_sel, nts)
+                self._emit("ref", base + (key or 0), self._origin(msg, key), blk, out, ok,
+                           member=~nofix, notes=nts, ints=ints)
 
-    def _gps_latlon(self, tab, good) -> None:
+    def _latlon(self, lat, lon, good, source: str) -> None:
         if "lat_deg" in self.fs.meta:
             return
-        i = np.flatnonzero(good)
-        for j in i[:50].tolist():
-            lat, lon = float(tab["Lat"][j]), float(tab["Lng"][j])
-            if lat != 0.0 or lon != 0.0:
-                self.fs.meta["lat_deg"], self.fs.meta["lon_deg"] = lat, lon
-                self.fs.meta["latlon_source"] = "GPS"
-                return
+        i = np.flatnonzero(good & ((lat != 0) | (lon != 0)))
+        if len(i):
+            self.fs.meta["lat_deg"] = float(lat[i[0]])
+            self.fs.meta["lon_deg"] = float(lon[i[0]])
+            self.fs.meta["latlon_source"] = source
 
     def truth(self) -> None:
-        tab = self._decode("SIM", ["TimeUS", "TimeMS", "Alt", "Roll", "Pitch", "Yaw",
-                                   "Lat", "Lng"])
-        if tab and "Alt" in tab:
-            t, _ = self._time(tab, "SIM")
-            if t is not None:
-                ok = _finite_within(np.ones(len(t), bool), tab["Alt"], MAX_ALT_M)
-                out = {"alt_m": tab["Alt"]}
-                for c in ("Roll", "Pitch", "Yaw"):
-                    if c in tab:
-                        ok = _finite_within(ok, tab[c], 720.0)
-                        out[f"{c.lower()}_rad"] = tab[c] * DEG
-                self._add("truth", 0, "SIM", t, out, ok,
-                          ["alt_m is true altitude AMSL (SIM.Alt)"])
-                if "Lat" in tab and "lat_deg" not in self.fs.meta and len(t):
-                    good = np.flatnonzero(ok & ((tab["Lat"] != 0) | (tab["Lng"] != 0)))
-                    if len(good):
-                        self.fs.meta["lat_deg"] = float(tab["Lat"][good[0]])
-                        self.fs.meta["lon_deg"] = float(tab["Lng"][good[0]])
-                        self.fs.meta["latlon_source"] = "SIM"
-        tab = self._decode("SIM2", ["TimeUS", "TimeMS", "PD", "VD"])
-        if tab and "PD" in tab:
-            t, _ = self._time(tab, "SIM2")
-            if t is not None:
-                ok = _finite_within(np.ones(len(t), bool), tab["PD"], MAX_ALT_M)
-                out = {"alt_m": -tab["PD"]}
-                if "VD" in tab:
-                    ok = _finite_within(ok, tab["VD"], MAX_VZ_MPS)
-                    out["vz_mps"] = -tab["VD"]
-                self._add("truth", 1, "SIM2", t, out, ok,
-                          ["alt_m = -SIM2.PD: true height above the simulation origin "
-                           "(home), not AMSL; vz_mps = -VD"])
+        parts, names, _ = self._blocks("SIM", ["Alt", "Roll", "Pitch", "Yaw", "Lat", "Lng"],
+                                       ["Alt"], inst_cols=())
+        for key, blk, n in parts[:1]:
+            r = {c: j for j, c in enumerate(names)}
+            ok = np.ones(n, bool)
+            self._check(ok, blk[1], MAX_ALT_M)
+            out = ["t", "alt_m"]
+            for c in ("Roll", "Pitch", "Yaw"):
+                if r.get(c) == len(out):
+                    self._check(ok, blk[len(out)], 720.0)
+                    blk[len(out)] *= DEG
+                    out.append(f"{c.lower()}_rad")
+            if "Lat" in r and "Lng" in r:
+                self._latlon(blk[r["Lat"]], blk[r["Lng"]], ok, "SIM")
+            self._emit("truth", 0, "SIM", blk, out, ok,
+                       notes=["alt_m is true altitude AMSL (SIM.Alt)"])
+        parts, names, _ = self._blocks("SIM2", ["PD", "VD"], ["PD"], inst_cols=())
+        for key, blk, n in parts[:1]:
+            ok = np.ones(n, bool)
+            out = ["t", "alt_m"]
+            self._check(ok, blk[1], MAX_ALT_M)
+            np.negative(blk[1], out=blk[1])
+            if "VD" in names:
+                self._check(ok, blk[2], MAX_VZ_MPS)
+                np.negative(blk[2], out=blk[2])
+                out.append("vz_mps")
+            self._emit("truth", 1, "SIM2", blk, out, ok,
+                       notes=["alt_m = -SIM2.PD: true height above the simulation origin "
+                              "(home), not AMSL; vz_mps = -VD"])
 
     def onboard(self) -> None:
-        cols = ["TimeUS", "TimeMS", "C", "PD", "VD"]
         active = self._active_ekf()
         found = []
         for msg, gen, core in _EKF:
-            tab = self._decode(msg, cols)
-            if tab and "PD" in tab and len(tab["PD"]):
-                found.append((msg, gen, core, tab))
+            parts, names, _ = self._blocks(msg, ["PD", "VD"], ["PD"], inst_cols=("C",))
+            if parts:
+                found.append((msg, gen, core, parts, names))
         if not found:
             self._ctun()
             return
-        gens = sorted({g for _, g, _, _ in found}, key=lambda g: (g != active, -g))
+        gens = sorted({g for _, g, _, _, _ in found}, key=lambda g: (g != active, -g))
         active = gens[0]
         rank = {g: k for k, g in enumerate(gens)}
-        for msg, gen, core, tab in found:
-            t, _ = self._time(tab, msg)
-            if t is None:
-                continue
-            base = 10 * rank[gen]
+        for msg, gen, core, parts, names in found:
             label = {3: "EKF3", 2: "EKF2", 1: "EKF1"}[gen]
-            if "C" in tab:
-                parts = self._instances(msg, tab, base, inst_cols=("C",))
-            else:
-                parts = [(base + core, np.ones(len(t), bool), msg)]
-            for inst, m, origin in parts:
-                ok = _finite_within(m.copy(), tab["PD"], MAX_ALT_M)
-                out = {"alt_m": -tab["PD"]}
-                if "VD" in tab:
-                    ok = _finite_within(ok, tab["VD"], MAX_VZ_MPS)
-                    out["vz_mps"] = -tab["VD"]
+            for key, blk, n in parts:
+                inst = 10 * rank[gen] + (core if key is None else key)
+                ok = np.ones(n, bool)
+                out = ["t", "alt_m"]
+                self._check(ok, blk[1], MAX_ALT_M)
+                np.negative(blk[1], out=blk[1])
+                if "VD" in names:
+                    self._check(ok, blk[2], MAX_VZ_MPS)
+                    np.negative(blk[2], out=blk[2])
+                    out.append("vz_mps")
                 notes = [f"{label} estimate: alt_m = -PD, height above the EKF origin"]
                 if gen == active:
                     notes.append("active EKF")
-                self._add_split("onboard", inst, origin, t, out, ok, m, notes)
+                self._emit("onboard", inst, self._origin(msg, key), blk, out, ok, notes=notes)
         self.fs.meta["ekf"] = {3: "EKF3", 2: "EKF2", 1: "EKF1"}[active]
         pi = self._primary_core(active)
         onb = {s.instance for s in self.fs.all("onboard")}
@@ -488,28 +482,22 @@ class _Builder:
 
     def _primary_core(self, gen: int) -> int | None:
         msg = _EKF_STATUS.get(gen)
-        if msg is None:
+        if msg is None or "PI" not in self.log.numeric_columns(msg):
             return None
-        tab = self._decode(msg, ["PI"])
-        if not tab or "PI" not in tab or len(tab["PI"]) == 0:
-            return None
-        pi = np.asarray(tab["PI"]).astype(np.int64)
-        pi = pi[(pi >= 0) & (pi < MAX_INSTANCE)]
+        pi = np.concatenate([b[0] for _, b, _ in self.log.blocks(msg, ["PI"])])
+        pi = pi[(pi >= 0) & (pi < MAX_INSTANCE)].astype(np.int64)
         if len(pi) == 0:
             return None
-        vals, counts = np.unique(pi, return_counts=True)
-        return int(vals[np.argmax(counts)])
+        return int(np.argmax(np.bincount(pi)))
 
     def _ctun(self) -> None:
-        tab = self._decode("CTUN", ["TimeUS", "TimeMS", "Alt"])
-        if not tab or "Alt" not in tab:
-            return
-        t, _ = self._time(tab, "CTUN")
-        if t is None:
-            return
-        ok = _finite_within(np.ones(len(t), bool), tab["Alt"], MAX_ALT_M)
-        self._add("onboard", 0, "CTUN.Alt", t, {"alt_m": tab["Alt"]}, ok,
-                  ["CTUN.Alt: the controller's altitude above home (no EKF in this log)"])
+        parts, names, _ = self._blocks("CTUN", ["Alt"], ["Alt"], inst_cols=())
+        for key, blk, n in parts[:1]:
+            ok = np.ones(n, bool)
+            self._check(ok, blk[1], MAX_ALT_M)
+            self._emit("onboard", 0, "CTUN.Alt", blk, ["t", "alt_m"], ok,
+                       notes=["CTUN.Alt: the controller's altitude above home "
+                              "(no EKF in this log)"])
 
     # -- metadata ------------------------------------------------------------------------
     def meta(self) -> None:

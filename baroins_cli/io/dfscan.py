@@ -67,14 +67,14 @@ STRING_CHARS = "nNZ"
 
 def _kernels():
     """Compile (or load from numba's cache) the scan and gather kernels, once."""
-    global _SCAN, _GATHER
-    if _SCAN is not None:
-        return _SCAN, _GATHER
+    if _K:
+        return _K["scan"], _K["gather"]
     from numba import njit
 
     @njit(cache=True, nogil=True)
     def scan(data, store, out_off, out_type):
         n = data.shape[0]
+        cap = out_off.shape[0]
         lengths = np.zeros(256, np.int64)
         lengths[0x80] = 89
         counts = np.zeros(256, np.int64)
@@ -109,7 +109,7 @@ def _kernels():
                             skipped += pos - run_start
                             run_start = -1
                             run_cand = -1
-                        if store:
+                        if store and nrec < cap:
                             out_off[nrec] = pos
                             out_type[nrec] = t
                         nrec += 1
@@ -133,7 +133,7 @@ def _kernels():
             if run_cand >= 0 and run_cand == run_start:
                 # a complete record, then nothing but junk/padding to the end of the file
                 t = data[run_cand + 2]
-                if store:
+                if store and nrec < cap:
                     out_off[nrec] = run_cand
                     out_type[nrec] = t
                 nrec += 1
@@ -152,12 +152,142 @@ def _kernels():
                 out[i, j] = data[o + j]
         return out
 
-    _SCAN, _GATHER = scan, gather
+    @njit(cache=True, nogil=True)
+    def extract(data, offs, field_offs, kinds, out):
+        """out[j, i] = field j of record i (as float64), read at offs[i] + 3 + field_offs[j]."""
+        n = offs.shape[0]
+        k = field_offs.shape[0]
+        b4 = np.zeros(1, np.uint32)
+        f4 = b4.view(np.float32)
+        b8 = np.zeros(1, np.uint64)
+        f8 = b8.view(np.float64)
+        i8 = b8.view(np.int64)
+        for i in range(n):
+            base = offs[i] + 3
+            for j in range(k):
+                o = base + field_offs[j]
+                kd = kinds[j]
+                if kd == 0 or kd == 6 or kd == 7:          # f4, i4, u4
+                    b4[0] = (np.uint32(data[o]) | (np.uint32(data[o + 1]) << 8)
+                             | (np.uint32(data[o + 2]) << 16) | (np.uint32(data[o + 3]) << 24))
+                    if kd == 0:
+                        out[j, i] = f4[0]
+                    elif kd == 7:
+                        out[j, i] = b4[0]
+                    else:
+                        out[j, i] = np.int32(b4[0])
+                elif kd == 1 or kd == 8 or kd == 9:        # f8, i8, u8
+                    x = np.uint64(0)
+                    for q in range(8):
+                        x |= np.uint64(data[o + q]) << np.uint64(8 * q)
+                    b8[0] = x
+                    if kd == 1:
+                        out[j, i] = f8[0]
+                    elif kd == 8:
+                        out[j, i] = i8[0]
+                    else:
+                        out[j, i] = b8[0]
+                elif kd == 2:                              # u1
+                    out[j, i] = data[o]
+                elif kd == 3:                              # i1
+                    out[j, i] = np.int8(data[o])
+                else:                                      # 4: i2, 5: u2
+                    u = np.uint16(data[o]) | (np.uint16(data[o + 1]) << 8)
+                    out[j, i] = np.int16(u) if kd == 4 else u
+
+    @njit(cache=True, nogil=True)
+    def read_u8(data, offs, fo):
+        out = np.empty(offs.shape[0], np.uint8)
+        for i in range(offs.shape[0]):
+            out[i] = data[offs[i] + 3 + fo]
+        return out
+
+    @njit(cache=True, nogil=True)
+    def time_ok(t, thr, jump):
+        n = t.shape[0]
+        keep = np.ones(n, np.bool_)
+        win = np.empty(11, np.float64)
+        for i in range(n):
+            far_prev = i == 0 or abs(t[i] - t[i - 1]) > thr
+            far_next = i == n - 1 or abs(t[i + 1] - t[i]) > thr
+            if far_prev and far_next and n >= 3:
+                lo = max(0, i - 5)
+                hi = min(n, i + 6)
+                m = hi - lo
+                for q in range(m):
+                    win[q] = t[lo + q]
+                w = np.sort(win[:m])
+                med = w[m // 2] if m % 2 == 1 else 0.5 * (w[m // 2 - 1] + w[m // 2])
+                if abs(t[i] - med) > thr:
+                    keep[i] = False
+        # non-decreasing
+        have = False
+        last = 0.0
+        for i in range(n):
+            if not keep[i]:
+                continue
+            if have and t[i] < last:
+                keep[i] = False
+            else:
+                last = t[i]
+                have = True
+        # forward jumps > jump: keep the longest piece
+        best_lo = 0
+        best_n = -1
+        lo = 0
+        cnt = 0
+        prev = 0.0
+        have = False
+        for i in range(n):
+            if not keep[i]:
+                continue
+            if have and t[i] - prev > jump:
+                if cnt > best_n:
+                    best_lo, best_n = lo, cnt
+                lo = i
+                cnt = 0
+            cnt += 1
+            prev = t[i]
+            have = True
+        if cnt > best_n:
+            best_lo, best_n = lo, cnt
+        if best_n > 0:
+            c = 0
+            for i in range(best_lo, n):
+                if keep[i]:
+                    if c >= best_n:
+                        keep[i] = False
+                    c += 1
+            for i in range(best_lo):
+                keep[i] = False
+        return keep
+
+    @njit(cache=True, nogil=True)
+    def group(types, offs, counts):
+        """Offsets grouped by type (counting sort, file order kept within a type)."""
+        start = np.zeros(257, np.int64)
+        for t in range(256):
+            start[t + 1] = start[t] + counts[t]
+        fill = start[:256].copy()
+        out = np.empty(offs.shape[0], np.int64)
+        for i in range(offs.shape[0]):
+            t = types[i]
+            out[fill[t]] = offs[i]
+            fill[t] += 1
+        return out, start
+
+    _K.update(group=group, scan=scan, gather=gather, extract=extract, time_ok=time_ok, read_u8=read_u8)
     return scan, gather
 
 
-_SCAN = None
-_GATHER = None
+_K: dict = {}
+_KIND_CODE = {"f": 0, "d": 1, "B": 2, "b": 3, "M": 3, "h": 4, "c": 4, "H": 5, "C": 5,
+              "i": 6, "e": 6, "L": 6, "I": 7, "E": 7, "q": 8, "Q": 9}
+
+
+def time_ok_kernel(t: np.ndarray, thr: float, jump: float) -> np.ndarray:
+    _kernels()
+    return _K["time_ok"](np.ascontiguousarray(t, dtype=np.float64), float(thr), float(jump))
 
 
 @dataclass
@@ -175,14 +305,17 @@ class ScanResult:
 def scan_records(data: np.ndarray) -> ScanResult:
     """Find every record of a DataFlash byte array (uint8), see the module docstring."""
     scan, _ = _kernels()
-    dummy_o = np.empty(0, np.int64)
-    dummy_t = np.empty(0, np.uint8)
-    nrec, _, _, _ = scan(data, False, dummy_o, dummy_t)
-    offs = np.empty(nrec, np.int64)
-    types = np.empty(nrec, np.uint8)
-    nrec2, skipped, tail, counts = scan(data, True, offs, types)
-    assert nrec2 == nrec
-    return ScanResult(offs, types, int(skipped), int(tail), counts)
+    # one pass into buffers sized for records of >= 12 bytes on average (only the pages
+    # written are ever touched); a second pass only if the log has more records than that
+    cap = len(data) // 12 + 1024
+    offs = np.empty(cap, np.int64)
+    types = np.empty(cap, np.uint8)
+    nrec, skipped, tail, counts = scan(data, True, offs, types)
+    if nrec > cap:
+        offs = np.empty(nrec, np.int64)
+        types = np.empty(nrec, np.uint8)
+        nrec, skipped, tail, counts = scan(data, True, offs, types)
+    return ScanResult(offs[:nrec], types[:nrec], int(skipped), int(tail), counts)
 
 
 def gather_bodies(data: np.ndarray, offsets: np.ndarray, width: int) -> np.ndarray:
@@ -275,12 +408,12 @@ class DataFlashLog:
         self.type_counts = sr.counts
         self.problems: list[str] = []
         self._defs: dict[int, list[MsgFormat]] = {}     # type id -> definitions in file order
-        self._by_type: dict[int, np.ndarray] = {}
+        self._grouped = None
         self._read_formats()
 
     # -- formats -------------------------------------------------------------------------
     def _read_formats(self) -> None:
-        fmt_offs = self.offsets[self.types == FMT_TYPE]
+        fmt_offs = self._type_offsets(FMT_TYPE)
         if len(fmt_offs) == 0:
             return
         b = gather_bodies(self.data, fmt_offs, FMT_LEN - 3)
@@ -329,12 +462,11 @@ class DataFlashLog:
         return sorted({d.name for defs in self._defs.values() for d in defs})
 
     def _type_offsets(self, tid: int) -> np.ndarray:
-        o = self._by_type.get(tid)
-        if o is None:
-            o = self.offsets[self.types == tid] if self.type_counts[tid] else \
-                np.empty(0, np.int64)
-            self._by_type[tid] = o
-        return o
+        if self._grouped is None:
+            self._grouped = _K["group"](self.types, self.offsets,
+                                        self.type_counts.astype(np.int64))
+        g, start = self._grouped
+        return g[start[tid]:start[tid + 1]]
 
     def record_offsets(self, name: str) -> list[tuple[MsgFormat, np.ndarray]]:
         """(definition, record offsets) for each definition of ``name``."""
@@ -372,6 +504,80 @@ class DataFlashLog:
         return int(sum(len(o) for _, o in self.record_offsets(name)))
 
     # -- decoding ------------------------------------------------------------------------
+    def numeric_columns(self, name: str) -> list[str]:
+        """Columns of ``name`` that :meth:`blocks` can read (numeric, in every definition)."""
+        common = None
+        for d, o in self.record_offsets(name):
+            if not d.decodable or len(o) == 0:
+                continue
+            cs = [c for c in d.columns if c and d.format[d.columns.index(c)] in _KIND_CODE]
+            common = cs if common is None else [c for c in common if c in cs]
+        return common or []
+
+    def blocks(self, name: str, columns: list[str], split: str | None = None,
+               extra_rows: int = 0) -> list[tuple[int | None, np.ndarray, np.ndarray]]:
+        """The fast path: numeric columns as one float64 block per instance.
+
+        Returns ``[(instance, block, offsets)]``: ``block[j]`` is ``columns[j]`` for the
+        records at ``offsets`` (file order), values identical to :meth:`decode` as float64
+        (pymavlink scaling applied), read straight from the bytes by one compiled pass; then
+        ``extra_rows`` uninitialised rows for the caller.  ``split``: an integer column to
+        group the records by (instance None when absent).  All ``columns`` must be in
+        :meth:`numeric_columns`.
+        """
+        _kernels()
+        parts = [(d, o) for d, o in self.record_offsets(name) if d.decodable and len(o)]
+        if not parts:
+            return []
+        groups: dict = {}
+        for d, offs in parts:
+            sizes = np.cumsum([0] + [_FORMATS[ch][1] for ch in d.format])
+            if split is not None and split in d.columns:
+                si = d.columns.index(split)
+                if d.format[si] in "BbM":
+                    v = _K["read_u8"](self.data, offs, int(sizes[si]))
+                    keys = np.flatnonzero(np.bincount(v)).tolist()
+                    for key in keys:
+                        sel = offs if len(keys) == 1 else offs[v == key]
+                        val = key if d.format[si] == "B" or key < 128 else key - 256
+                        groups.setdefault(int(val), []).append((d, sel))
+                else:
+                    tab = self._extract(d, offs, [split], 0, sizes)[0]
+                    iv = tab.astype(np.int64)
+                    for key in np.unique(iv).tolist():
+                        groups.setdefault(int(key), []).append((d, offs[iv == key]))
+            else:
+                groups.setdefault(None, []).append((d, offs))
+        out = []
+        for key, items in groups.items():
+            if len(items) == 1:
+                d, offs = items[0]
+                blk = self._extract(d, offs, columns, extra_rows)
+            else:
+                blks = [self._extract(d, o, columns, extra_rows) for d, o in items]
+                offs = np.concatenate([o for _, o in items])
+                order = np.argsort(offs, kind="stable")
+                blk = np.concatenate(blks, axis=1)[:, order]
+                offs = offs[order]
+            out.append((key, blk, offs))
+        out.sort(key=lambda x: (x[0] is not None, x[0] if x[0] is not None else 0))
+        return out
+
+    def _extract(self, d: MsgFormat, offs: np.ndarray, columns: list[str], extra_rows: int,
+                 sizes=None) -> np.ndarray:
+        if sizes is None:
+            sizes = np.cumsum([0] + [_FORMATS[ch][1] for ch in d.format])
+        idx = [d.columns.index(c) for c in columns]
+        fo = np.array([sizes[i] for i in idx], np.int64)
+        kd = np.array([_KIND_CODE[d.format[i]] for i in idx], np.int64)
+        blk = np.empty((len(idx) + extra_rows, len(offs)), np.float64)
+        _K["extract"](self.data, np.ascontiguousarray(offs, np.int64), fo, kd, blk)
+        for j, i in enumerate(idx):
+            mult = _FORMATS[d.format[i]][2]
+            if mult is not None:
+                blk[j] /= (1.0 / mult)        # as pymavlink: v /= 1/mult
+        return blk
+
     def decode(self, name: str, columns: list[str] | None = None) -> dict:
         """Decode every record of message ``name``, pymavlink-identical values.
 
