@@ -192,6 +192,29 @@ def test_fast_blocks_equal_exact_decode(real_logs, name):
     assert n > 20
 
 
+@pytest.mark.parametrize("name", ALL_BIN)
+def test_compiled_and_numpy_paths_agree(real_logs, name):
+    """numba kernels (big logs) and the numpy/pure-Python path (small logs) are identical."""
+    data = np.fromfile(_bin(real_logs, name), np.uint8)
+    a, b = DataFlashLog(data, fast=False), DataFlashLog(data, fast=True)
+    assert not a.fast and b.fast
+    assert np.array_equal(a.offsets, b.offsets) and np.array_equal(a.types, b.types)
+    assert (a.bytes_skipped, a.tail_bytes) == (b.bytes_skipped, b.tail_bytes)
+    for t in ("IMU", "IMU2", "BARO", "GPS", "ATT", "XKF1", "NKF1", "SIM2"):
+        cols = a.numeric_columns(t)
+        if not cols:
+            continue
+        split = a.format(t).instance_field
+        pa, pb = a.blocks(t, cols, split=split), b.blocks(t, cols, split=split)
+        assert [k for k, _, _ in pa] == [k for k, _, _ in pb]
+        for (_, x, ox), (_, y, oy) in zip(pa, pb):
+            assert np.array_equal(x, y, equal_nan=True) and np.array_equal(ox, oy)
+    t = np.sort(np.random.default_rng(0).uniform(0, 100, 500))
+    t[[10, 200]] = [1e7, -5.0]
+    from baroins_cli.io.dfscan import _time_ok_np, numba_kernels
+    assert np.array_equal(_time_ok_np(t, 2.0, 3600.0), numba_kernels()["time_ok"](t, 2.0, 3600.0))
+
+
 def test_scaling_chars_like_pymavlink():
     """c/C/e/E/L are divided by 1/mult like pymavlink (L: by 9999999.999999998)."""
     fmts = "QcCeELMh"
@@ -484,6 +507,30 @@ def test_small_log_roundtrip():
     assert fs.get("baro").data.temperature_c.iloc[0] == pytest.approx(25.0)
 
 
+def test_acc_only_and_old_era_names():
+    """ACC feeds the imu kind when there is no IMU; IMU2/BAR2/GPS2 are instance 1."""
+    out = [_fmt(0x80, "FMT", "BBnNZ", "Type,Length,Name,Format,Columns"),
+           _fmt(0x90, "ACC", "QBQfff", "TimeUS,I,SampleUS,AccX,AccY,AccZ"),
+           _fmt(0x91, "BAR2", "Iffcf", "TimeMS,Alt,Press,Temp,CRt"),
+           _fmt(0x92, "GPS2", "BIHBcLLeEefI", "Status,TimeMS,Week,NSats,HDop,Lat,Lng,Alt,"
+                                              "Spd,GCrs,VZ,T")]
+    for k in range(50):
+        out.append(_rec(0x90, "QBQfff", 2_000_000 + 10_000 * k, 0, 0, 0.1, 0.0, -9.8))
+        if k % 5 == 0:
+            out.append(_rec(0x91, "Iffcf", 2000 + 10 * k, 1.5, 95000.0, 2000, 0.0))
+            out.append(_rec(0x92, "BIHBcLLeEefI", 3, 470_000_000 + k, 1800, 9, 150,
+                            428537722, -26449970, 52000 + k, 0, 0, 0.25, 2000 + 10 * k))
+    fs = read_dataflash(io.BytesIO(b"".join(out)))
+    assert [(s.kind, s.instance, s.origin) for s in fs.streams] == [
+        ("imu", 0, "ACC[0]"), ("baro", 1, "BAR2"), ("ref", 1, "GPS2")]
+    assert fs.get("imu").rate_hz == pytest.approx(100)
+    g = fs.get("ref")
+    assert g.t_s[0] == pytest.approx(2.0) and g.data.alt_m.iloc[0] == pytest.approx(520.0)
+    assert g.data.vz_mps.iloc[0] == pytest.approx(-0.25)
+    assert fs.get("baro").data.temperature_c.iloc[0] == pytest.approx(20.0)
+    assert fs.meta["lat_deg"] == pytest.approx(42.8537722)
+
+
 def test_pressure_only_baro_uses_isa():
     fs = read_dataflash(io.BytesIO(small_log(baro_fields="Foo,Press")))
     b = fs.get("baro")
@@ -601,7 +648,7 @@ def _mutate(data: bytes, rng) -> bytes:
 
 def test_fuzz_mutated_logs(capfd):
     rng = np.random.default_rng(20261213)
-    base = small_log(seconds=6, seed=3)
+    base = small_log(seconds=4, seed=3)
     n_read = n_err = 0
     for k in range(300):
         data = _mutate(base, rng)
@@ -612,7 +659,10 @@ def test_fuzz_mutated_logs(capfd):
             n_err += 1
             continue
         n_read += 1
-        log = DataFlashLog(np.frombuffer(data, np.uint8))
+        # the compiled scan frames the bytes exactly as the pure-Python one read_dataflash
+        # used for this small file
+        log = DataFlashLog(np.frombuffer(data, np.uint8), fast=True)
+        assert fs.meta["records"] == len(log.offsets)
         # every byte is accounted for: records + junk + tail
         assert log.record_lengths().sum() + log.bytes_skipped + log.tail_bytes == len(data)
         assert fs.damage.bytes_skipped == log.bytes_skipped

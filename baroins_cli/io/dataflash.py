@@ -57,7 +57,7 @@ _EKF_STATUS = {3: "XKF4", 2: "NKF4"}
 _VEHICLES = (("ArduCopter", "copter"), ("APM:Copter", "copter"), ("ArduPlane", "plane"),
              ("APM:Plane", "plane"), ("ArduRover", "rover"), ("APMrover2", "rover"),
              ("ArduSub", "sub"), ("AntennaTracker", "tracker"), ("Blimp", "blimp"),
-             ("ArduHeli", "heli"))
+             ("ArduHeli", "heli"), ("baroins-sim", None))
 _BUILD_TYPES = {1: "rover", 2: "copter", 3: "plane", 4: "tracker", 7: "sub", 12: "blimp",
                 13: "heli"}
 _BOARD_RE = re.compile(r"^(\S+) [0-9A-F]{8} [0-9A-F]{8} [0-9A-F]{8}$")
@@ -514,7 +514,10 @@ class _Builder:
                 for key, veh in _VEHICLES:
                     if s.startswith(key):
                         meta["firmware"] = s.strip()
-                        meta["vehicle"] = veh
+                        if veh is None:          # our simulator: "baroins-sim 1 copter"
+                            veh = s.split()[-1] if len(s.split()) >= 3 else None
+                        if veh:
+                            meta["vehicle"] = veh
                         break
             mb = _BOARD_RE.match(s.strip())
             if mb and "board" not in meta:

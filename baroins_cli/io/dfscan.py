@@ -65,229 +65,311 @@ STRING_CHARS = "nNZ"
 # compiled kernels
 # ----------------------------------------------------------------------------------------
 
-def _kernels():
-    """Compile (or load from numba's cache) the scan and gather kernels, once."""
-    if _K:
-        return _K["scan"], _K["gather"]
-    from numba import njit
+# Kernels are plain functions written in the numba subset.  Big logs use them compiled
+# (numba, cached on disk); small logs use numpy versions and the pure-Python scan, which
+# is faster than importing numba and loading its cache (~1-2 s per process).
+NUMBA_MIN_BYTES = 16 * 2**20
 
-    @njit(cache=True, nogil=True)
-    def scan(data, store, out_off, out_type):
-        n = data.shape[0]
-        cap = out_off.shape[0]
-        lengths = np.zeros(256, np.int64)
-        lengths[0x80] = 89
-        counts = np.zeros(256, np.int64)
-        pos = 0
-        nrec = 0
-        skipped = 0
-        run_start = -1      # first byte of the current junk run, -1: in sync
-        run_cand = -1       # complete record right after the last accepted one, unconfirmed
-        last_end = 0
-        tail_pos = -1
-        while pos + 3 <= n:
-            if data[pos] == 0xA3 and data[pos + 1] == 0x95:
-                t = data[pos + 2]
-                ln = lengths[t]
-                if ln >= 3:
-                    end = pos + ln
-                    if end > n:
-                        tail_pos = pos
-                        break
-                    nt = -1
-                    nl = 0
-                    if t == 0x80:
-                        nt = data[pos + 3]
-                        nl = data[pos + 4]
-                        if nl < 3 or (nt == 0x80 and nl != 89):
-                            nt = -1
-                    ok = end >= n - 1
-                    if not ok:
-                        ok = data[end] == 0xA3 and data[end + 1] == 0x95
-                    if ok:
-                        if run_start >= 0:
-                            skipped += pos - run_start
-                            run_start = -1
-                            run_cand = -1
-                        if store and nrec < cap:
-                            out_off[nrec] = pos
-                            out_type[nrec] = t
-                        nrec += 1
-                        counts[t] += 1
-                        if nt >= 0:
-                            lengths[nt] = nl
-                        pos = end
-                        last_end = end
-                        continue
-                    if run_start < 0:
-                        run_start = pos
-                        if pos == last_end:
-                            run_cand = pos
-            if run_start < 0:
-                run_start = pos
-            pos += 1
-        if tail_pos < 0:
-            tail_pos = pos
-        tail = n - tail_pos
-        if run_start >= 0:
-            if run_cand >= 0 and run_cand == run_start:
-                # a complete record, then nothing but junk/padding to the end of the file
-                t = data[run_cand + 2]
-                if store and nrec < cap:
-                    out_off[nrec] = run_cand
-                    out_type[nrec] = t
-                nrec += 1
-                counts[t] += 1
-                tail = n - (run_cand + lengths[t])
-            else:
-                skipped += tail_pos - run_start
-        return nrec, skipped, tail, counts
+def _scan(data, store, out_off, out_type):
+    n = len(data)
+    cap = len(out_off)
+    lengths = np.zeros(256, np.int64)
+    lengths[0x80] = 89
+    counts = np.zeros(256, np.int64)
+    pos = 0
+    nrec = 0
+    skipped = 0
+    run_start = -1      # first byte of the current junk run, -1: in sync
+    run_cand = -1       # complete record right after the last accepted one, unconfirmed
+    last_end = 0
+    tail_pos = -1
+    while pos + 3 <= n:
+        if data[pos] == 0xA3 and data[pos + 1] == 0x95:
+            t = data[pos + 2]
+            ln = lengths[t]
+            if ln >= 3:
+                end = pos + ln
+                if end > n:
+                    tail_pos = pos
+                    break
+                nt = -1
+                nl = 0
+                if t == 0x80:
+                    nt = data[pos + 3]
+                    nl = data[pos + 4]
+                    if nl < 3 or (nt == 0x80 and nl != 89):
+                        nt = -1
+                ok = end >= n - 1
+                if not ok:
+                    ok = data[end] == 0xA3 and data[end + 1] == 0x95
+                if ok:
+                    if run_start >= 0:
+                        skipped += pos - run_start
+                        run_start = -1
+                        run_cand = -1
+                    if store and nrec < cap:
+                        out_off[nrec] = pos
+                        out_type[nrec] = t
+                    nrec += 1
+                    counts[t] += 1
+                    if nt >= 0:
+                        lengths[nt] = nl
+                    pos = end
+                    last_end = end
+                    continue
+                if run_start < 0:
+                    run_start = pos
+                    if pos == last_end:
+                        run_cand = pos
+        if run_start < 0:
+            run_start = pos
+        pos += 1
+    if tail_pos < 0:
+        tail_pos = pos
+    tail = n - tail_pos
+    if run_start >= 0:
+        if run_cand >= 0 and run_cand == run_start:
+            # a complete record, then nothing but junk/padding to the end of the file
+            t = data[run_cand + 2]
+            if store and nrec < cap:
+                out_off[nrec] = run_cand
+                out_type[nrec] = t
+            nrec += 1
+            counts[t] += 1
+            tail = n - (run_cand + lengths[t])
+        else:
+            skipped += tail_pos - run_start
+    return nrec, skipped, tail, counts
 
-    @njit(cache=True, nogil=True)
-    def gather(data, offs, skip, width):
-        out = np.empty((offs.shape[0], width), np.uint8)
-        for i in range(offs.shape[0]):
-            o = offs[i] + skip
-            for j in range(width):
-                out[i, j] = data[o + j]
-        return out
 
-    @njit(cache=True, nogil=True)
-    def extract(data, offs, field_offs, kinds, out):
-        """out[j, i] = field j of record i (as float64), read at offs[i] + 3 + field_offs[j]."""
-        n = offs.shape[0]
-        k = field_offs.shape[0]
-        b4 = np.zeros(1, np.uint32)
-        f4 = b4.view(np.float32)
-        b8 = np.zeros(1, np.uint64)
-        f8 = b8.view(np.float64)
-        i8 = b8.view(np.int64)
-        for i in range(n):
-            base = offs[i] + 3
-            for j in range(k):
-                o = base + field_offs[j]
-                kd = kinds[j]
-                if kd == 0 or kd == 6 or kd == 7:          # f4, i4, u4
-                    b4[0] = (np.uint32(data[o]) | (np.uint32(data[o + 1]) << 8)
-                             | (np.uint32(data[o + 2]) << 16) | (np.uint32(data[o + 3]) << 24))
-                    if kd == 0:
-                        out[j, i] = f4[0]
-                    elif kd == 7:
-                        out[j, i] = b4[0]
-                    else:
-                        out[j, i] = np.int32(b4[0])
-                elif kd == 1 or kd == 8 or kd == 9:        # f8, i8, u8
-                    x = np.uint64(0)
-                    for q in range(8):
-                        x |= np.uint64(data[o + q]) << np.uint64(8 * q)
-                    b8[0] = x
-                    if kd == 1:
-                        out[j, i] = f8[0]
-                    elif kd == 8:
-                        out[j, i] = i8[0]
-                    else:
-                        out[j, i] = b8[0]
-                elif kd == 2:                              # u1
-                    out[j, i] = data[o]
-                elif kd == 3:                              # i1
-                    out[j, i] = np.int8(data[o])
-                else:                                      # 4: i2, 5: u2
-                    u = np.uint16(data[o]) | (np.uint16(data[o + 1]) << 8)
-                    out[j, i] = np.int16(u) if kd == 4 else u
+def _gather(data, offs, skip, width):
+    out = np.empty((offs.shape[0], width), np.uint8)
+    for i in range(offs.shape[0]):
+        o = offs[i] + skip
+        for j in range(width):
+            out[i, j] = data[o + j]
+    return out
 
-    @njit(cache=True, nogil=True)
-    def read_u8(data, offs, fo):
-        out = np.empty(offs.shape[0], np.uint8)
-        for i in range(offs.shape[0]):
-            out[i] = data[offs[i] + 3 + fo]
-        return out
 
-    @njit(cache=True, nogil=True)
-    def time_ok(t, thr, jump):
-        n = t.shape[0]
-        keep = np.ones(n, np.bool_)
-        win = np.empty(11, np.float64)
-        for i in range(n):
-            far_prev = i == 0 or abs(t[i] - t[i - 1]) > thr
-            far_next = i == n - 1 or abs(t[i + 1] - t[i]) > thr
-            if far_prev and far_next and n >= 3:
-                lo = max(0, i - 5)
-                hi = min(n, i + 6)
-                m = hi - lo
-                for q in range(m):
-                    win[q] = t[lo + q]
-                w = np.sort(win[:m])
-                med = w[m // 2] if m % 2 == 1 else 0.5 * (w[m // 2 - 1] + w[m // 2])
-                if abs(t[i] - med) > thr:
-                    keep[i] = False
-        # non-decreasing
-        have = False
-        last = 0.0
-        for i in range(n):
-            if not keep[i]:
-                continue
-            if have and t[i] < last:
+def _extract(data, offs, field_offs, kinds, out):
+    """out[j, i] = field j of record i (as float64), read at offs[i] + 3 + field_offs[j]."""
+    n = offs.shape[0]
+    k = field_offs.shape[0]
+    b4 = np.zeros(1, np.uint32)
+    f4 = b4.view(np.float32)
+    b8 = np.zeros(1, np.uint64)
+    f8 = b8.view(np.float64)
+    i8 = b8.view(np.int64)
+    for i in range(n):
+        base = offs[i] + 3
+        for j in range(k):
+            o = base + field_offs[j]
+            kd = kinds[j]
+            if kd == 0 or kd == 6 or kd == 7:          # f4, i4, u4
+                b4[0] = (np.uint32(data[o]) | (np.uint32(data[o + 1]) << 8)
+                         | (np.uint32(data[o + 2]) << 16) | (np.uint32(data[o + 3]) << 24))
+                if kd == 0:
+                    out[j, i] = f4[0]
+                elif kd == 7:
+                    out[j, i] = b4[0]
+                else:
+                    out[j, i] = np.int32(b4[0])
+            elif kd == 1 or kd == 8 or kd == 9:        # f8, i8, u8
+                x = np.uint64(0)
+                for q in range(8):
+                    x |= np.uint64(data[o + q]) << np.uint64(8 * q)
+                b8[0] = x
+                if kd == 1:
+                    out[j, i] = f8[0]
+                elif kd == 8:
+                    out[j, i] = i8[0]
+                else:
+                    out[j, i] = b8[0]
+            elif kd == 2:                              # u1
+                out[j, i] = data[o]
+            elif kd == 3:                              # i1
+                out[j, i] = np.int8(data[o])
+            else:                                      # 4: i2, 5: u2
+                u = np.uint16(data[o]) | (np.uint16(data[o + 1]) << 8)
+                out[j, i] = np.int16(u) if kd == 4 else u
+
+
+def _read_u8(data, offs, fo):
+    out = np.empty(offs.shape[0], np.uint8)
+    for i in range(offs.shape[0]):
+        out[i] = data[offs[i] + 3 + fo]
+    return out
+
+
+def _time_ok(t, thr, jump):
+    n = t.shape[0]
+    keep = np.ones(n, np.bool_)
+    win = np.empty(11, np.float64)
+    for i in range(n):
+        far_prev = i == 0 or abs(t[i] - t[i - 1]) > thr
+        far_next = i == n - 1 or abs(t[i + 1] - t[i]) > thr
+        if far_prev and far_next and n >= 3:
+            lo = max(0, i - 5)
+            hi = min(n, i + 6)
+            m = hi - lo
+            for q in range(m):
+                win[q] = t[lo + q]
+            w = np.sort(win[:m])
+            med = w[m // 2] if m % 2 == 1 else 0.5 * (w[m // 2 - 1] + w[m // 2])
+            if abs(t[i] - med) > thr:
                 keep[i] = False
-            else:
-                last = t[i]
-                have = True
-        # forward jumps > jump: keep the longest piece
-        best_lo = 0
-        best_n = -1
-        lo = 0
-        cnt = 0
-        prev = 0.0
-        have = False
-        for i in range(n):
-            if not keep[i]:
-                continue
-            if have and t[i] - prev > jump:
-                if cnt > best_n:
-                    best_lo, best_n = lo, cnt
-                lo = i
-                cnt = 0
-            cnt += 1
-            prev = t[i]
+    # non-decreasing
+    have = False
+    last = 0.0
+    for i in range(n):
+        if not keep[i]:
+            continue
+        if have and t[i] < last:
+            keep[i] = False
+        else:
+            last = t[i]
             have = True
-        if cnt > best_n:
-            best_lo, best_n = lo, cnt
-        if best_n > 0:
-            c = 0
-            for i in range(best_lo, n):
-                if keep[i]:
-                    if c >= best_n:
-                        keep[i] = False
-                    c += 1
-            for i in range(best_lo):
-                keep[i] = False
-        return keep
+    # forward jumps > jump: keep the longest piece
+    best_lo = 0
+    best_n = -1
+    lo = 0
+    cnt = 0
+    prev = 0.0
+    have = False
+    for i in range(n):
+        if not keep[i]:
+            continue
+        if have and t[i] - prev > jump:
+            if cnt > best_n:
+                best_lo, best_n = lo, cnt
+            lo = i
+            cnt = 0
+        cnt += 1
+        prev = t[i]
+        have = True
+    if cnt > best_n:
+        best_lo, best_n = lo, cnt
+    if best_n > 0:
+        c = 0
+        for i in range(best_lo, n):
+            if keep[i]:
+                if c >= best_n:
+                    keep[i] = False
+                c += 1
+        for i in range(best_lo):
+            keep[i] = False
+    return keep
 
-    @njit(cache=True, nogil=True)
-    def group(types, offs, counts):
-        """Offsets grouped by type (counting sort, file order kept within a type)."""
-        start = np.zeros(257, np.int64)
-        for t in range(256):
-            start[t + 1] = start[t] + counts[t]
-        fill = start[:256].copy()
-        out = np.empty(offs.shape[0], np.int64)
-        for i in range(offs.shape[0]):
-            t = types[i]
-            out[fill[t]] = offs[i]
-            fill[t] += 1
-        return out, start
 
-    _K.update(group=group, scan=scan, gather=gather, extract=extract, time_ok=time_ok, read_u8=read_u8)
-    return scan, gather
+def _group(types, offs, counts):
+    """Offsets grouped by type (counting sort, file order kept within a type)."""
+    start = np.zeros(257, np.int64)
+    for t in range(256):
+        start[t + 1] = start[t] + counts[t]
+    fill = start[:256].copy()
+    out = np.empty(offs.shape[0], np.int64)
+    for i in range(offs.shape[0]):
+        t = types[i]
+        out[fill[t]] = offs[i]
+        fill[t] += 1
+    return out, start
 
 
 _K: dict = {}
 _KIND_CODE = {"f": 0, "d": 1, "B": 2, "b": 3, "M": 3, "h": 4, "c": 4, "H": 5, "C": 5,
               "i": 6, "e": 6, "L": 6, "I": 7, "E": 7, "q": 8, "Q": 9}
+_KIND_NP = {0: "<f4", 1: "<f8", 2: "u1", 3: "i1", 4: "<i2", 5: "<u2", 6: "<i4", 7: "<u4",
+            8: "<i8", 9: "<u8"}
+
+
+def numba_kernels() -> dict | None:
+    """The compiled kernels (compiled or loaded from numba's cache once); None without numba."""
+    if not _K:
+        try:
+            from numba import njit
+        except ImportError:                     # pragma: no cover - numba is a dependency
+            return None
+        for name, f in (("scan", _scan), ("gather", _gather), ("extract", _extract),
+                        ("read_u8", _read_u8), ("time_ok", _time_ok), ("group", _group)):
+            _K[name] = njit(cache=True, nogil=True)(f)
+    return _K
+
+
+def _np_scan(data, store, out_off, out_type):
+    # the kernel's own Python source, on bytes (fast indexing) with list outputs
+    lo, lt = [0] * len(out_off), [0] * len(out_type)
+    r = _scan(bytes(data), store, lo, lt)
+    n = min(r[0], len(out_off))
+    out_off[:n] = lo[:n]
+    out_type[:n] = lt[:n]
+    return r
+
+
+def _np_gather(data, offs, skip, width):
+    return np.asarray(data)[offs[:, None] + (skip + np.arange(width))]
+
+
+def _np_extract(data, offs, field_offs, kinds, out):
+    d = np.asarray(data)
+    for j in range(len(field_offs)):
+        dt = np.dtype(_KIND_NP[int(kinds[j])])
+        raw = d[offs[:, None] + (3 + int(field_offs[j]) + np.arange(dt.itemsize))]
+        out[j] = raw.view(dt)[:, 0]
+
+
+def _np_read_u8(data, offs, fo):
+    return np.asarray(data)[offs + 3 + fo]
+
+
+def _np_group(types, offs, counts):
+    order = np.argsort(types, kind="stable")
+    start = np.zeros(257, np.int64)
+    np.cumsum(counts, out=start[1:])
+    return offs[order], start
+
+
+_NP_K = {"scan": _np_scan, "gather": _np_gather, "extract": _np_extract,
+         "read_u8": _np_read_u8, "group": _np_group}
+
+
+def kernels(fast: bool) -> dict:
+    """Compiled kernels when ``fast`` (and numba is there), else the numpy versions."""
+    k = numba_kernels() if fast else None
+    return k if k is not None else _NP_K
 
 
 def time_ok_kernel(t: np.ndarray, thr: float, jump: float) -> np.ndarray:
-    _kernels()
-    return _K["time_ok"](np.ascontiguousarray(t, dtype=np.float64), float(thr), float(jump))
+    """Compiled when the kernels are loaded already or the series is long."""
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    k = numba_kernels() if (_K or len(t) > 200_000) else None
+    f = k["time_ok"] if k else _time_ok_np
+    return f(t, float(thr), float(jump))
+
+
+def _time_ok_np(t, thr, jump):
+    n = len(t)
+    keep = np.ones(n, bool)
+    if n >= 3:
+        d = np.diff(t)
+        far_prev = np.r_[True, np.abs(d) > thr]
+        far_next = np.r_[np.abs(d) > thr, True]
+        for i in np.flatnonzero(far_prev & far_next).tolist():
+            lo, hi = max(0, i - 5), min(n, i + 6)
+            if abs(t[i] - np.median(t[lo:hi])) > thr:
+                keep[i] = False
+    idx = np.flatnonzero(keep)
+    tt = t[idx]
+    mono = tt >= np.maximum.accumulate(tt) if len(tt) else np.zeros(0, bool)
+    idx, tt = idx[mono], tt[mono]
+    if len(tt) > 1:
+        cut = np.flatnonzero(np.diff(tt) > jump) + 1
+        if len(cut):
+            bounds = np.r_[0, cut, len(tt)]
+            k = int(np.argmax(np.diff(bounds)))
+            idx = idx[bounds[k]:bounds[k + 1]]
+    out = np.zeros(n, bool)
+    out[idx] = True
+    return out
 
 
 @dataclass
@@ -302,9 +384,12 @@ class ScanResult:
     counts: np.ndarray
 
 
-def scan_records(data: np.ndarray) -> ScanResult:
-    """Find every record of a DataFlash byte array (uint8), see the module docstring."""
-    scan, _ = _kernels()
+def scan_records(data: np.ndarray, k: dict | None = None) -> ScanResult:
+    """Find every record of a DataFlash byte array (uint8), see the module docstring.
+
+    ``k``: the kernels to use (:func:`kernels`); default by the size of ``data``."""
+    k = k or kernels(len(data) >= NUMBA_MIN_BYTES)
+    scan = k["scan"]
     # one pass into buffers sized for records of >= 12 bytes on average (only the pages
     # written are ever touched); a second pass only if the log has more records than that
     cap = len(data) // 12 + 1024
@@ -318,9 +403,10 @@ def scan_records(data: np.ndarray) -> ScanResult:
     return ScanResult(offs[:nrec], types[:nrec], int(skipped), int(tail), counts)
 
 
-def gather_bodies(data: np.ndarray, offsets: np.ndarray, width: int) -> np.ndarray:
+def gather_bodies(data: np.ndarray, offsets: np.ndarray, width: int,
+                  k: dict | None = None) -> np.ndarray:
     """(n, width) uint8 copy of the record bodies (header skipped) at ``offsets``."""
-    _, gather = _kernels()
+    gather = (k or kernels(False))["gather"]
     return gather(data, np.ascontiguousarray(offsets, dtype=np.int64), 3, int(width))
 
 
@@ -396,11 +482,18 @@ class DataFlashLog:
     ----------
     data : numpy.ndarray
         The whole file as uint8.
+    fast : bool, optional
+        Use the compiled (numba) kernels; default: for files of NUMBA_MIN_BYTES or more.
+        Both paths give identical results.
     """
 
-    def __init__(self, data: np.ndarray):
+    def __init__(self, data: np.ndarray, fast: bool | None = None):
         self.data = data
-        sr = scan_records(data)
+        if fast is None:
+            fast = len(data) >= NUMBA_MIN_BYTES
+        self._k = kernels(fast)
+        self.fast = self._k is _K
+        sr = scan_records(data, self._k)
         self.offsets = sr.offsets
         self.types = sr.types
         self.bytes_skipped = sr.bytes_skipped
@@ -416,7 +509,7 @@ class DataFlashLog:
         fmt_offs = self._type_offsets(FMT_TYPE)
         if len(fmt_offs) == 0:
             return
-        b = gather_bodies(self.data, fmt_offs, FMT_LEN - 3)
+        b = gather_bodies(self.data, fmt_offs, FMT_LEN - 3, self._k)
         for off, row in zip(fmt_offs.tolist(), b):
             tid, ln = int(row[0]), int(row[1])
             # the same rule the scanner applied to its length table
@@ -463,7 +556,7 @@ class DataFlashLog:
 
     def _type_offsets(self, tid: int) -> np.ndarray:
         if self._grouped is None:
-            self._grouped = _K["group"](self.types, self.offsets,
+            self._grouped = self._k["group"](self.types, self.offsets,
                                         self.type_counts.astype(np.int64))
         g, start = self._grouped
         return g[start[tid]:start[tid + 1]]
@@ -525,7 +618,6 @@ class DataFlashLog:
         group the records by (instance None when absent).  All ``columns`` must be in
         :meth:`numeric_columns`.
         """
-        _kernels()
         parts = [(d, o) for d, o in self.record_offsets(name) if d.decodable and len(o)]
         if not parts:
             return []
@@ -535,7 +627,7 @@ class DataFlashLog:
             if split is not None and split in d.columns:
                 si = d.columns.index(split)
                 if d.format[si] in "BbM":
-                    v = _K["read_u8"](self.data, offs, int(sizes[si]))
+                    v = self._k["read_u8"](self.data, offs, int(sizes[si]))
                     keys = np.flatnonzero(np.bincount(v)).tolist()
                     for key in keys:
                         sel = offs if len(keys) == 1 else offs[v == key]
@@ -571,7 +663,7 @@ class DataFlashLog:
         fo = np.array([sizes[i] for i in idx], np.int64)
         kd = np.array([_KIND_CODE[d.format[i]] for i in idx], np.int64)
         blk = np.empty((len(idx) + extra_rows, len(offs)), np.float64)
-        _K["extract"](self.data, np.ascontiguousarray(offs, np.int64), fo, kd, blk)
+        self._k["extract"](self.data, np.ascontiguousarray(offs, np.int64), fo, kd, blk)
         for j, i in enumerate(idx):
             mult = _FORMATS[d.format[i]][2]
             if mult is not None:
@@ -601,7 +693,7 @@ class DataFlashLog:
         if columns is not None:
             common = [c for c in common if c in columns]
         with np.errstate(all="ignore"):        # signalling NaNs in damaged floats
-            tables = [_decode_part(self.data, d, offs, common) for d, offs in parts]
+            tables = [_decode_part(self.data, d, offs, common, self._k) for d, offs in parts]
         if len(tables) == 1:
             return tables[0]
         out = {}
@@ -616,9 +708,10 @@ class DataFlashLog:
         return out
 
 
-def _decode_part(data: np.ndarray, d: MsgFormat, offs: np.ndarray, columns: list[str]) -> dict:
+def _decode_part(data: np.ndarray, d: MsgFormat, offs: np.ndarray, columns: list[str],
+                 k: dict) -> dict:
     width = d.length - 3
-    raw = gather_bodies(data, offs, width)
+    raw = gather_bodies(data, offs, width, k)
     rec = raw.view(d.dtype()).reshape(-1)
     out: dict = {"_offset": offs}
     for c in columns:
