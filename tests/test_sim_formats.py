@@ -273,3 +273,47 @@ def test_an_hour_at_400_hz_writes(tmp_path):
     from baroins_cli.sim.writers.dataflash import MESSAGES
     hits = np.flatnonzero((raw[:-2] == 0xA3) & (raw[1:-1] == 0x95) & (raw[2:] == MESSAGES["IMU"][0]))
     assert len(hits) >= n["IMU"]
+
+
+SAMPLE_DIR = REPO / "sample_logs"
+
+
+def test_sample_logs_are_shipped_small_and_documented():
+    from baroins_cli.sim.samples import SAMPLES, command_line
+    readme = (SAMPLE_DIR / "README.md").read_text()
+    total = 0
+    for name in SAMPLES:
+        log = SAMPLE_DIR / name
+        assert log.exists(), f"{name} missing: run python -m baroins_cli.sim.samples"
+        assert truth_path(log).exists()
+        assert log.stat().st_size <= 2_000_000
+        total += log.stat().st_size + truth_path(log).stat().st_size
+        assert f"`{command_line(name)}`" in readme
+    assert total <= 9_000_000
+    assert "copter_short.bin" in SAMPLES
+
+
+def test_sample_log_matches_a_fresh_simulation():
+    """sample_logs/copter_short.bin is what its seeded command produces today (decoded values,
+    so the check does not depend on byte-identical floating point across machines)."""
+    from baroins_cli.sim.samples import SAMPLES
+    kw = dict(SAMPLES["copter_short.bin"])
+    r = simulate(kw.pop("profile"), **kw)
+    m = _read_df(SAMPLE_DIR / "copter_short.bin")
+    np.testing.assert_allclose(m["IMU"]["AccZ"], _f32(_col(r.series, "imu", "acc_z_mps2")), rtol=1e-6)
+    np.testing.assert_allclose(m["BARO"]["AltAMSL"], _f32(_col(r.series, "baro", "alt_m")), rtol=1e-7)
+    np.testing.assert_allclose(m["SIM"]["Alt"], _f32(_col(r.series, "truth", "alt_m")), rtol=1e-7)
+    t = pd.read_csv(SAMPLE_DIR / "copter_short.truth.csv")
+    np.testing.assert_allclose(t["baro_error_m"], r.truth.baro_error_m, atol=1e-6)
+
+
+def test_cli_and_samples_module_give_the_same_bytes(tmp_path):
+    from baroins_cli.sim.samples import command_line, generate
+    name = "copter_mavlink.tlog"
+    generate(tmp_path / "a", names=[name])
+    args = command_line(name, str(tmp_path / "b")).split()[1:]
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    assert (truth_path(tmp_path / "a" / name).read_bytes()
+            == truth_path(tmp_path / "b" / name).read_bytes())

@@ -241,7 +241,7 @@ def body_rates_radps(t_s, roll, pitch, yaw_unwrapped):
 # profiles
 # --------------------------------------------------------------------------------------------
 COPTER_MIN_DURATION_S = 80.0
-PAPER_MIN_DURATION_S = 600.0
+PAPER_MIN_DURATION_S = 500.0
 
 
 def copter_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,

@@ -30,7 +30,7 @@ def write_truth_csv(result, path) -> Path:
     path = Path(path)
     df = result.truth_frame()
     with atomic_open(path, "w", encoding="utf-8", newline="") as f:
-        df.to_csv(f, index=False, float_format="%.10g")
+        df.to_csv(f, index=False, float_format="%.9g")
     return path
 
 
