@@ -221,9 +221,9 @@ def test_truth_csv(sim, tmp_path):
     assert "acc_bias_down_mps2" in t and "acc_bias_x_mps2" in t
     baro = sim.series.get("baro").data
     np.testing.assert_allclose(t["time_s"], baro["t_s"], atol=1e-9)
-    # the truth CSV keeps 9 significant digits: 1e-5 m at altitudes below 10 km
-    np.testing.assert_allclose(baro["alt_m"] - t["alt_m"], t["baro_error_m"], atol=2e-5)
-    np.testing.assert_allclose(t["baro_gm_error_m"] + t["baro_white_error_m"], t["baro_error_m"], atol=2e-5)
+    # the truth CSV keeps 7 decimals (rounding <= 5e-8 per value)
+    np.testing.assert_allclose(baro["alt_m"] - t["alt_m"], t["baro_error_m"], atol=2e-7)
+    np.testing.assert_allclose(t["baro_gm_error_m"] + t["baro_white_error_m"], t["baro_error_m"], atol=2e-7)
     # on the ground (level), the down bias is the body z bias
     assert t["acc_bias_down_mps2"].iloc[0] == pytest.approx(sim.params.acc_bias_mps2[2], abs=1e-12)
 

@@ -28,9 +28,10 @@ def truth_path(path) -> Path:
 def write_truth_csv(result, path) -> Path:
     """Write the truth table (``SimResult.truth_frame``) atomically; returns the path."""
     path = Path(path)
-    df = result.truth_frame()
+    # 7 decimals (0.1 um, 1e-7 m/s^2); rounding first is much faster than a float_format
+    df = result.truth_frame().round(7) + 0.0          # + 0.0: no "-0.0" cells
     with atomic_open(path, "w", encoding="utf-8", newline="") as f:
-        df.to_csv(f, index=False, float_format="%.9g")
+        df.to_csv(f, index=False, lineterminator="\n")
     return path
 
 
