@@ -269,3 +269,14 @@ def test_bad_parameters_say_what_to_do():
         simulate("copter", duration_s=90.0, imu_rate_hz=0.0)
     with pytest.raises(UsageError, match="must be > 0"):
         simulate("copter", duration_s=90.0, baro_beta_per_s=-1.0)
+
+
+def test_true_latitude_gravity_option():
+    """Default gravity is at the home latitude (the mechanisation's model); the option uses
+    each sample's latitude, and the difference is exactly g(lat_true, h) - g(lat0, h)."""
+    a = simulate("paper", duration_s=900.0, seed=0, imu_rate_hz=10.0, **QUIET)
+    b = simulate("paper", duration_s=900.0, seed=0, imu_rate_hz=10.0, true_lat_gravity=True, **QUIET)
+    ev = b.trajectory.evaluate(b.truth.t_imu_s)
+    expected = -(gravity_mps2(ev["lat_deg"], ev["alt_m"]) - gravity_mps2(a.params.lat_deg, ev["alt_m"]))
+    np.testing.assert_allclose(b.truth.f_down_true_mps2 - a.truth.f_down_true_mps2, expected, atol=1e-12)
+    assert np.abs(expected).max() > 1e-5                      # the aircraft does travel north

@@ -53,6 +53,9 @@ def _floats3(ctx, param, value):
               help="White noise of the reference altitude, m [copter 0.8, paper 5].")
 @click.option("--gps-rw", "gps_rw_m_per_sqrt_s", type=float, default=None,
               help="Random walk of the reference altitude, m/sqrt(s) [copter 0.02, paper 0.05].")
+@click.option("--true-lat-gravity", "true_lat_gravity", is_flag=True, default=None,
+              help="Gravity at each sample's true latitude (default: at the home latitude, "
+                   "the vertical mechanisation's model).")
 @click.option("--no-truth", is_flag=True, help="Do not write <name>.truth.csv.")
 def command(output, profile, duration_s, seed, no_truth, **opts):
     """Simulate a flight with known truth and write it as a log plus its truth CSV.

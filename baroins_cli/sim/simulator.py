@@ -3,7 +3,9 @@
 Signal path (all vectorised; an hour at 400 Hz takes seconds):
 
 1. Truth trajectory (``trajectory.py``): NED position/velocity/acceleration in closed form,
-   attitude from the vehicle model, WGS-84 normal gravity g(lat, h_true).
+   attitude from the vehicle model, WGS-84 normal gravity g(lat, h_true) at the home latitude
+   (or each sample's true latitude with ``true_lat_gravity``).  Earth rotation
+   (Coriolis, Eotvos) and transport rate are not modelled, as in ``core.ins``.
 2. IMU: body specific force f_b = C_nb^T (a - g_ned) at each IMU time, plus a constant body
    bias b, plus ``const_acc_error_mps2`` along NED down (rotated into the body with the true
    attitude), plus white noise of density ``acc_noise_density`` (std = density sqrt(rate)).
@@ -73,6 +75,7 @@ class SimParams:
     baro_white_m: float = 0.5
     gps_noise_m: float = 0.8
     gps_rw_m_per_sqrt_s: float = 0.02
+    true_lat_gravity: bool = False
 
 
 PROFILE_DEFAULTS = {
@@ -256,6 +259,8 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
         traj = tj.copter_profile(p.duration_s, p.lat_deg, p.lon_deg, p.home_alt_m, p.t0_s)
     else:
         traj = tj.paper_profile(p.duration_s, p.lat_deg, p.lon_deg, p.home_alt_m, p.t0_s)
+    if p.true_lat_gravity:
+        traj = dataclasses.replace(traj, true_lat_gravity=True)
 
     # --- IMU -------------------------------------------------------------------------------
     t_imu = sample_times_s(p.t0_s, p.duration_s, p.imu_rate_hz)
@@ -301,12 +306,12 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
     ref_err = (r_ref.standard_normal(len(t_ref)) * p.gps_noise_m
                + random_walk(len(t_ref), 1.0 / p.gps_rate_hz, p.gps_rw_m_per_sqrt_s, r_rw))
     ref_alt = er["alt_m"] + ref_err
-    lat, lon = ned_to_latlon(er["pos_ned_m"][:, 0], er["pos_ned_m"][:, 1], p.lat_deg, p.lon_deg)
+    lat, lon = er["lat_deg"], er["lon_deg"]
 
     # --- truth (SIM-like) -------------------------------------------------------------------
     t_tr = sample_times_s(p.t0_s, p.duration_s, p.truth_rate_hz)
     et = traj.evaluate(t_tr)
-    tlat, tlon = ned_to_latlon(et["pos_ned_m"][:, 0], et["pos_ned_m"][:, 1], p.lat_deg, p.lon_deg)
+    tlat, tlon = et["lat_deg"], et["lon_deg"]
 
     fw = f"baroins-sim {SIM_VERSION} {p.profile}"
     fs = FlightSeries(format="sim", meta={
@@ -355,16 +360,4 @@ def _wrap_pi(a):
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
-EARTH_A_M = 6378137.0
-EARTH_E2 = 0.00669437999013
-
-
-def ned_to_latlon(n_m, e_m, lat0_deg: float, lon0_deg: float):
-    """Flat-earth NED offsets to geodetic lat/lon (deg) with WGS-84 radii of curvature."""
-    phi = np.radians(lat0_deg)
-    s2 = np.sin(phi) ** 2
-    rn = EARTH_A_M / np.sqrt(1 - EARTH_E2 * s2)                   # prime vertical
-    rm = EARTH_A_M * (1 - EARTH_E2) / (1 - EARTH_E2 * s2) ** 1.5   # meridian
-    lat = lat0_deg + np.degrees(np.asarray(n_m) / rm)
-    lon = lon0_deg + np.degrees(np.asarray(e_m) / (rn * np.cos(phi)))
-    return lat, lon
+ned_to_latlon = tj.ned_to_latlon

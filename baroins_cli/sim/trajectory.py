@@ -15,7 +15,11 @@ Attitude (ZYX Euler, body FRD to NED) follows from the motion:
   flight-path angle plus a small angle of attack once airborne, and roll banks so that the
   lateral specific force is zero (``f_body_y = 0``, no sideslip).
 
-Gravity is WGS-84 normal gravity at the true altitude and latitude (``core.gravity``).
+Gravity is WGS-84 normal gravity at the true altitude (``core.gravity``) and, by default, at
+the home latitude -- the model of the vertical mechanisation, which holds one latitude, so the
+truth is exactly consistent with it.  ``true_lat_gravity=True`` uses the true latitude of each
+sample instead: the paper flight's north-south travel (~0.7 deg) then changes g by up to
+~3e-4 m/s^2, which an INS holding one latitude sees as a slowly varying specific-force error.
 Earth rotation and transport rate are neglected, as in the vertical mechanisation of
 ``core.ins`` (v' = -f_down - g(h)), so the truth is exactly consistent with it.
 """
@@ -99,6 +103,7 @@ class Trajectory:
     """A truth flight: NED position chains relative to home, a yaw chain, an attitude model.
 
     ``home_alt_m`` is the AMSL altitude of the NED origin; altitude = home_alt_m - down.
+    ``true_lat_gravity``: gravity at each sample's latitude instead of the home latitude.
     ``t0_s`` is the log-clock time (seconds since boot) of profile time 0.
     """
 
@@ -112,12 +117,13 @@ class Trajectory:
     lat_deg: float
     lon_deg: float
     t0_s: float = 0.0
+    true_lat_gravity: bool = False
 
     def evaluate(self, t_s) -> dict:
         """Truth at log times ``t_s``.
 
         Returns a dict of arrays: ``pos_ned_m``, ``vel_ned_mps``, ``acc_ned_mps2`` (n, 3);
-        ``alt_m`` (AMSL, up), ``vz_mps`` (up), ``g_mps2``; ``f_ned_mps2`` (n, 3) the specific
+        ``alt_m`` (AMSL, up), ``vz_mps`` (up), ``lat_deg``, ``lon_deg``, ``g_mps2``; ``f_ned_mps2`` (n, 3) the specific
         force a - g; ``C_nb`` (n, 3, 3) body-to-NED rotation; ``roll_rad``, ``pitch_rad``,
         ``yaw_rad`` (yaw wrapped to (-pi, pi]).
         """
@@ -129,7 +135,8 @@ class Trajectory:
         vel = np.stack([vn, ve, vd], axis=-1)
         acc = np.stack([an, ae, ad], axis=-1)
         alt = self.home_alt_m - pd
-        g = gravity_mps2(self.lat_deg, alt)
+        lat, lon = ned_to_latlon(pn, pe, self.lat_deg, self.lon_deg)
+        g = gravity_mps2(lat if self.true_lat_gravity else self.lat_deg, alt)
         f = acc.copy()
         f[:, 2] -= g
         if self.attitude_model == "copter":
@@ -142,9 +149,25 @@ class Trajectory:
         roll, pitch, yaw = dcm_to_euler(C)
         return {
             "pos_ned_m": pos, "vel_ned_mps": vel, "acc_ned_mps2": acc,
-            "alt_m": alt, "vz_mps": -vd, "g_mps2": g, "f_ned_mps2": f, "C_nb": C,
+            "alt_m": alt, "vz_mps": -vd, "g_mps2": g, "lat_deg": lat, "lon_deg": lon, "f_ned_mps2": f, "C_nb": C,
             "roll_rad": roll, "pitch_rad": pitch, "yaw_rad": yaw,
         }
+
+
+EARTH_A_M = 6378137.0
+EARTH_E2 = 0.00669437999013
+
+
+def ned_to_latlon(n_m, e_m, lat0_deg: float, lon0_deg: float):
+    """Flat-earth NED offsets to geodetic lat/lon (deg) with WGS-84 radii of curvature at the
+    origin (metre-level over tens of km; what matters here is that it is consistent)."""
+    phi = np.radians(lat0_deg)
+    s2 = np.sin(phi) ** 2
+    rn = EARTH_A_M / np.sqrt(1 - EARTH_E2 * s2)                   # prime vertical
+    rm = EARTH_A_M * (1 - EARTH_E2) / (1 - EARTH_E2 * s2) ** 1.5   # meridian
+    lat = lat0_deg + np.degrees(np.asarray(n_m) / rm)
+    lon = lon0_deg + np.degrees(np.asarray(e_m) / (rn * np.cos(phi)))
+    return lat, lon
 
 
 def euler_to_dcm(roll, pitch, yaw) -> np.ndarray:
