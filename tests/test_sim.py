@@ -77,13 +77,15 @@ def test_at_rest_specific_force_is_minus_gravity(profile, duration):
     assert 9.7 < g < 9.9
 
 
-def test_copter_profile_shape():
-    r = simulate("copter", duration_s=300.0, seed=0)
+@pytest.mark.parametrize("duration", [100.0, 300.0])
+def test_copter_profile_shape(duration):
+    r = simulate("copter", duration_s=duration, seed=0)
     tr = r.truth
     h = tr.alt_imu_m - r.params.home_alt_m
     t = tr.t_imu_s - r.params.t0_s
+    assert t[-1] == pytest.approx(duration, abs=0.01)
     assert np.all(np.abs(h[t < 25.0]) < 1e-12)              # >= 20 s on the ground first
-    assert np.all(np.abs(h[t > 296.0]) < 1e-9)              # landed at the end
+    assert np.all(np.abs(h[t > duration - 4.0]) < 1e-9)     # landed at the end
     assert h.max() > 20.0
     assert np.degrees(np.abs(tr.roll_rad)).max() > 10.0     # manoeuvres with roll and pitch
     assert np.degrees(np.abs(tr.pitch_rad)).max() > 10.0
@@ -249,9 +251,9 @@ def test_reference_noise():
 
 
 def test_deterministic_and_seed_dependent():
-    a = simulate("copter", duration_s=90.0, seed=4)
-    b = simulate("copter", duration_s=90.0, seed=4)
-    c = simulate("copter", duration_s=90.0, seed=5)
+    a = simulate("copter", duration_s=100.0, seed=4)
+    b = simulate("copter", duration_s=100.0, seed=4)
+    c = simulate("copter", duration_s=100.0, seed=5)
     for kind in ("imu", "attitude", "baro", "ref", "truth"):
         assert a.series.get(kind).data.equals(b.series.get(kind).data)
     assert not np.allclose(a.truth.baro_error_m, c.truth.baro_error_m)
@@ -259,16 +261,16 @@ def test_deterministic_and_seed_dependent():
 
 
 def test_bad_parameters_say_what_to_do():
-    with pytest.raises(UsageError, match="at least 80 s"):
+    with pytest.raises(UsageError, match="at least 100 s"):
         simulate("copter", duration_s=30.0)
     with pytest.raises(UsageError, match="unknown profile 'glider'"):
         simulate("glider")
     with pytest.raises(UsageError, match="did you mean 'baro_sigma_m'"):
-        simulate("copter", duration_s=90.0, baro_sigma=3.0)
+        simulate("copter", duration_s=100.0, baro_sigma=3.0)
     with pytest.raises(UsageError, match="between 0.1 and 2000 Hz"):
-        simulate("copter", duration_s=90.0, imu_rate_hz=0.0)
+        simulate("copter", duration_s=100.0, imu_rate_hz=0.0)
     with pytest.raises(UsageError, match="must be > 0"):
-        simulate("copter", duration_s=90.0, baro_beta_per_s=-1.0)
+        simulate("copter", duration_s=100.0, baro_beta_per_s=-1.0)
 
 
 def test_true_latitude_gravity_option():

@@ -24,7 +24,7 @@ F32 = np.float32
 
 @pytest.fixture(scope="module")
 def sim():
-    return simulate("copter", duration_s=90.0, seed=21, imu_rate_hz=100.0, att_rate_hz=25.0,
+    return simulate("copter", duration_s=100.0, seed=21, imu_rate_hz=100.0, att_rate_hz=25.0,
                     baro_rate_hz=20.0, truth_rate_hz=25.0)
 
 
@@ -230,16 +230,16 @@ def test_truth_csv(sim, tmp_path):
 
 def test_cli_simulate_writes_log_and_truth(tmp_path):
     out = tmp_path / "a.bin"
-    r = CliRunner().invoke(cli, ["simulate", "-o", str(out), "--duration", "85", "--seed", "3",
+    r = CliRunner().invoke(cli, ["simulate", "-o", str(out), "--duration", "100", "--seed", "3",
                                  "--imu-rate", "100", "--acc-bias", "0.1,0,0.2", "--baro-sigma", "1.5"])
     assert r.exit_code == 0, r.output
     assert out.exists() and (tmp_path / "a.truth.csv").exists()
     t = pd.read_csv(tmp_path / "a.truth.csv")
     assert t["acc_bias_z_mps2"].iloc[0] == 0.2
     m = _read_df(out)
-    assert len(m["IMU"]) == 8500
+    assert len(m["IMU"]) == 10000
     # same seed through the API gives the same numbers
-    api = simulate("copter", duration_s=85, seed=3, imu_rate_hz=100, acc_bias_mps2=(0.1, 0, 0.2),
+    api = simulate("copter", duration_s=100, seed=3, imu_rate_hz=100, acc_bias_mps2=(0.1, 0, 0.2),
                    baro_sigma_m=1.5)
     np.testing.assert_array_equal(m["IMU"]["AccZ"], _f32(_col(api.series, "imu", "acc_z_mps2")))
 
@@ -249,7 +249,7 @@ def test_cli_simulate_errors(tmp_path):
     assert r.exit_code == 2
     assert "Error: cannot tell the format from 'a.txt'" in r.output
     r = CliRunner().invoke(cli, ["simulate", "-o", str(tmp_path / "a.bin"), "--duration", "10"])
-    assert r.exit_code == 2 and "give at least 80 s" in r.output
+    assert r.exit_code == 2 and "give at least 100 s" in r.output
     r = CliRunner().invoke(cli, ["simulate", "-o", str(tmp_path / "a.bin"), "--acc-bias", "1,2"])
     assert r.exit_code == 2 and "three numbers X,Y,Z" in r.output
     assert not list(tmp_path.iterdir())                       # nothing half-written
@@ -290,7 +290,7 @@ def test_sample_logs_are_shipped_small_and_documented():
         assert log.stat().st_size <= 2_000_000
         total += log.stat().st_size + truth_path(log).stat().st_size
         assert f"`{command_line(name)}`" in readme
-    assert total <= 9_000_000
+    assert total <= 8_500_000
     assert "copter_short.bin" in SAMPLES
 
 

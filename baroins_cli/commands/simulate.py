@@ -68,7 +68,7 @@ def command(output, profile, duration_s, seed, no_truth, **opts):
     Examples:
       baroins simulate -o sim.bin --profile copter --seed 1
       baroins simulate -o paper.ulg --profile paper --duration 1800 --baro-sigma 20
-      baroins simulate -o flight.tlog --duration 90 --acc-bias 0.05,0,0.1
+      baroins simulate -o flight.tlog --duration 120 --acc-bias 0.05,0,0.1
     """
     import time
 

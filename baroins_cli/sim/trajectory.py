@@ -263,7 +263,7 @@ def body_rates_radps(t_s, roll, pitch, yaw_unwrapped):
 # --------------------------------------------------------------------------------------------
 # profiles
 # --------------------------------------------------------------------------------------------
-COPTER_MIN_DURATION_S = 80.0
+COPTER_MIN_DURATION_S = 100.0
 PAPER_MIN_DURATION_S = 500.0
 
 
@@ -313,8 +313,8 @@ def copter_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
     while True:
         b = block[i % len(block)]
         need = b["T"] + b.get("hold", 0.0)
-        # keep room to fly home (8 s) and land
-        if t + need + 8.0 + land_T + end_rest > D:
+        # keep room to fly home (8 s) and land; the first two legs (pitch, then roll) always fly
+        if i >= 2 and t + need + 8.0 + land_T + end_rest > D:
             break
         leg(**b)
         i += 1
