@@ -77,7 +77,7 @@ def test_at_rest_specific_force_is_minus_gravity(profile, duration):
     assert 9.7 < g < 9.9
 
 
-@pytest.mark.parametrize("duration", [100.0, 300.0])
+@pytest.mark.parametrize("duration", [80.0, 100.0, 300.0])
 def test_copter_profile_shape(duration):
     r = simulate("copter", duration_s=duration, seed=0)
     tr = r.truth
@@ -261,7 +261,7 @@ def test_deterministic_and_seed_dependent():
 
 
 def test_bad_parameters_say_what_to_do():
-    with pytest.raises(UsageError, match="at least 100 s"):
+    with pytest.raises(UsageError, match="at least 80 s"):
         simulate("copter", duration_s=30.0)
     with pytest.raises(UsageError, match="unknown profile 'glider'"):
         simulate("glider")

@@ -249,7 +249,7 @@ def test_cli_simulate_errors(tmp_path):
     assert r.exit_code == 2
     assert "Error: cannot tell the format from 'a.txt'" in r.output
     r = CliRunner().invoke(cli, ["simulate", "-o", str(tmp_path / "a.bin"), "--duration", "10"])
-    assert r.exit_code == 2 and "give at least 100 s" in r.output
+    assert r.exit_code == 2 and "give at least 80 s" in r.output
     r = CliRunner().invoke(cli, ["simulate", "-o", str(tmp_path / "a.bin"), "--acc-bias", "1,2"])
     assert r.exit_code == 2 and "three numbers X,Y,Z" in r.output
     assert not list(tmp_path.iterdir())                       # nothing half-written

@@ -263,7 +263,7 @@ def body_rates_radps(t_s, roll, pitch, yaw_unwrapped):
 # --------------------------------------------------------------------------------------------
 # profiles
 # --------------------------------------------------------------------------------------------
-COPTER_MIN_DURATION_S = 100.0
+COPTER_MIN_DURATION_S = 80.0
 PAPER_MIN_DURATION_S = 500.0
 
 
@@ -297,8 +297,11 @@ def copter_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
         if hold > 0:
             leg(hold)
 
-    leg(6.0, dh=10.0, hold=2.0)
-    leg(8.0, dh=15.0, hold=4.0)
+    if D >= 100.0:
+        leg(6.0, dh=10.0, hold=2.0)
+        leg(8.0, dh=15.0, hold=4.0)
+    else:                                     # short flights: one climb to 15 m
+        leg(7.0, dh=15.0, hold=2.0)
     # the manoeuvre block: ~70 s of box legs with simultaneous climbs/descents and yaw turns
     block = [
         dict(T=7.0, dn=25.0, hold=2.0),                       # pitch forward/back
