@@ -24,7 +24,7 @@ F32 = np.float32
 
 @pytest.fixture(scope="module")
 def sim():
-    return simulate("copter", duration_s=90.0, seed=21, imu_rate_hz=100.0, att_rate_hz=25.0,
+    return simulate("copter", duration_s=100.0, seed=21, imu_rate_hz=100.0, att_rate_hz=25.0,
                     baro_rate_hz=20.0, truth_rate_hz=25.0)
 
 
@@ -221,24 +221,25 @@ def test_truth_csv(sim, tmp_path):
     assert "acc_bias_down_mps2" in t and "acc_bias_x_mps2" in t
     baro = sim.series.get("baro").data
     np.testing.assert_allclose(t["time_s"], baro["t_s"], atol=1e-9)
-    np.testing.assert_allclose(baro["alt_m"] - t["alt_m"], t["baro_error_m"], atol=1e-7)
-    np.testing.assert_allclose(t["baro_gm_error_m"] + t["baro_white_error_m"], t["baro_error_m"], atol=1e-7)
+    # the truth CSV keeps 7 decimals (rounding <= 5e-8 per value)
+    np.testing.assert_allclose(baro["alt_m"] - t["alt_m"], t["baro_error_m"], atol=2e-7)
+    np.testing.assert_allclose(t["baro_gm_error_m"] + t["baro_white_error_m"], t["baro_error_m"], atol=2e-7)
     # on the ground (level), the down bias is the body z bias
     assert t["acc_bias_down_mps2"].iloc[0] == pytest.approx(sim.params.acc_bias_mps2[2], abs=1e-12)
 
 
 def test_cli_simulate_writes_log_and_truth(tmp_path):
     out = tmp_path / "a.bin"
-    r = CliRunner().invoke(cli, ["simulate", "-o", str(out), "--duration", "85", "--seed", "3",
+    r = CliRunner().invoke(cli, ["simulate", "-o", str(out), "--duration", "100", "--seed", "3",
                                  "--imu-rate", "100", "--acc-bias", "0.1,0,0.2", "--baro-sigma", "1.5"])
     assert r.exit_code == 0, r.output
     assert out.exists() and (tmp_path / "a.truth.csv").exists()
     t = pd.read_csv(tmp_path / "a.truth.csv")
     assert t["acc_bias_z_mps2"].iloc[0] == 0.2
     m = _read_df(out)
-    assert len(m["IMU"]) == 8500
+    assert len(m["IMU"]) == 10000
     # same seed through the API gives the same numbers
-    api = simulate("copter", duration_s=85, seed=3, imu_rate_hz=100, acc_bias_mps2=(0.1, 0, 0.2),
+    api = simulate("copter", duration_s=100, seed=3, imu_rate_hz=100, acc_bias_mps2=(0.1, 0, 0.2),
                    baro_sigma_m=1.5)
     np.testing.assert_array_equal(m["IMU"]["AccZ"], _f32(_col(api.series, "imu", "acc_z_mps2")))
 
@@ -273,3 +274,47 @@ def test_an_hour_at_400_hz_writes(tmp_path):
     from baroins_cli.sim.writers.dataflash import MESSAGES
     hits = np.flatnonzero((raw[:-2] == 0xA3) & (raw[1:-1] == 0x95) & (raw[2:] == MESSAGES["IMU"][0]))
     assert len(hits) >= n["IMU"]
+
+
+SAMPLE_DIR = REPO / "sample_logs"
+
+
+def test_sample_logs_are_shipped_small_and_documented():
+    from baroins_cli.sim.samples import SAMPLES, command_line
+    readme = (SAMPLE_DIR / "README.md").read_text()
+    total = 0
+    for name in SAMPLES:
+        log = SAMPLE_DIR / name
+        assert log.exists(), f"{name} missing: run python -m baroins_cli.sim.samples"
+        assert truth_path(log).exists()
+        assert log.stat().st_size <= 2_000_000
+        total += log.stat().st_size + truth_path(log).stat().st_size
+        assert f"`{command_line(name)}`" in readme
+    assert total <= 8_500_000
+    assert "copter_short.bin" in SAMPLES
+
+
+def test_sample_log_matches_a_fresh_simulation():
+    """sample_logs/copter_short.bin is what its seeded command produces today (decoded values,
+    so the check does not depend on byte-identical floating point across machines)."""
+    from baroins_cli.sim.samples import SAMPLES
+    kw = dict(SAMPLES["copter_short.bin"])
+    r = simulate(kw.pop("profile"), **kw)
+    m = _read_df(SAMPLE_DIR / "copter_short.bin")
+    np.testing.assert_allclose(m["IMU"]["AccZ"], _f32(_col(r.series, "imu", "acc_z_mps2")), rtol=1e-6)
+    np.testing.assert_allclose(m["BARO"]["AltAMSL"], _f32(_col(r.series, "baro", "alt_m")), rtol=1e-7)
+    np.testing.assert_allclose(m["SIM"]["Alt"], _f32(_col(r.series, "truth", "alt_m")), rtol=1e-7)
+    t = pd.read_csv(SAMPLE_DIR / "copter_short.truth.csv")
+    np.testing.assert_allclose(t["baro_error_m"], r.truth.baro_error_m, atol=1e-6)
+
+
+def test_cli_and_samples_module_give_the_same_bytes(tmp_path):
+    from baroins_cli.sim.samples import command_line, generate
+    name = "copter_mavlink.tlog"
+    generate(tmp_path / "a", names=[name])
+    args = command_line(name, str(tmp_path / "b")).split()[1:]
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    assert (truth_path(tmp_path / "a" / name).read_bytes()
+            == truth_path(tmp_path / "b" / name).read_bytes())
