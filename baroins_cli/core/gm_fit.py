@@ -1,0 +1,542 @@
+"""Baro error series from a log's arrays, flight/ground segmentation, and the Gauss-Markov fit.
+
+The pieces of ``baroins fit`` that are pure numerics (no files, no config parsing):
+
+* :func:`baro_error` -- baro minus reference on the baro clock (reference interpolated, never
+  across its gaps), the constant datum offset (or a linear trend) removed, split into
+  gap-free, regularly sampled segments.
+* :func:`motion_mask` / :func:`initial_stationary` -- flying/stationary from the specific-force
+  variability and the altitude change; the pre-take-off stationary period for the Allan
+  deviation.
+* :func:`fit_error_model` -- the ACF fit (:mod:`.acf`) and/or the maximum-likelihood fit
+  (:mod:`.mle`) of both model orders, with the warnings a user needs.
+
+Sample spacing: lags are counted in samples inside a segment and converted with the median
+spacing dt.  Segments are cut wherever a spacing is outside [0.5, 1.5] dt, so timing jitter of
+a few per cent is tolerated, never resampled (interpolating between noisy samples would
+average away part of the white noise and bias its estimate low).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .acf import Z95, AcfFit, Autocovariance, autocovariance, fit_acf
+from .mle import MleFit, fit_mle
+
+
+class RecordTooShort(ValueError):
+    """The usable error record is too short to fit the model."""
+
+
+# ----------------------------------------------------------------------------- error series
+@dataclass(frozen=True)
+class ErrorSeries:
+    """The baro error on the baro clock, split into gap-free segments.
+
+    t_s : (n,) times of the usable baro samples, s
+    err_m : (n,) baro - reference, datum offset (and trend, when asked) removed, m
+    seg_id : (n,) int, segment of each sample (0, 1, ...), segments in time order
+    dt_s : median sample spacing, s
+    datum_offset_m : the mean baro - reference removed, m
+    trend_m_per_s : slope removed by detrending (0.0 when not asked)
+    notes : what was dropped and why
+    """
+
+    t_s: np.ndarray
+    err_m: np.ndarray
+    seg_id: np.ndarray
+    dt_s: float
+    datum_offset_m: float
+    trend_m_per_s: float = 0.0
+    notes: list = field(default_factory=list)
+
+    def segments(self) -> list[np.ndarray]:
+        if len(self.err_m) == 0:
+            return []
+        cuts = np.flatnonzero(np.diff(self.seg_id)) + 1
+        return np.split(self.err_m, cuts)
+
+    def segment_spans(self) -> list[tuple[float, float]]:
+        if len(self.t_s) == 0:
+            return []
+        cuts = np.flatnonzero(np.diff(self.seg_id)) + 1
+        return [(float(t[0]), float(t[-1])) for t in np.split(self.t_s, cuts)]
+
+    @property
+    def duration_s(self) -> float:
+        """Total covered time: samples x dt."""
+        return float(len(self.err_m) * self.dt_s)
+
+    @property
+    def longest_segment_s(self) -> float:
+        return float(max((len(s) for s in self.segments()), default=0) * self.dt_s)
+
+
+def _gap_threshold(t: np.ndarray, max_gap_s: float) -> float:
+    dt = np.diff(t)
+    dt = dt[dt > 0]
+    med = float(np.median(dt)) if len(dt) else max_gap_s
+    return max(max_gap_s, 3.0 * med)
+
+
+def interp_no_gaps(t_query, t_ref, v_ref, max_gap_s: float):
+    """Linear interpolation of (t_ref, v_ref) at t_query, NaN where the bracketing interval
+    is a gap (longer than max(max_gap_s, 3 x median spacing)) or outside the reference."""
+    t_query = np.asarray(t_query, dtype=float)
+    out = np.full(len(t_query), np.nan)
+    if len(t_ref) < 2:
+        return out
+    gap = _gap_threshold(t_ref, max_gap_s)
+    i = np.searchsorted(t_ref, t_query, side="right") - 1
+    inside = (i >= 0) & (i < len(t_ref) - 1)
+    last = t_query == t_ref[-1]
+    ii = np.clip(i, 0, len(t_ref) - 2)
+    span = t_ref[ii + 1] - t_ref[ii]
+    ok = inside & (span <= gap) & (span > 0)
+    w = np.where(ok, (t_query - t_ref[ii]) / np.where(span > 0, span, 1.0), 0.0)
+    out[ok] = (1 - w[ok]) * v_ref[ii[ok]] + w[ok] * v_ref[ii[ok] + 1]
+    out[last] = v_ref[-1]
+    return out
+
+
+def baro_error(t_baro_s, alt_baro_m, t_ref_s, alt_ref_m, *, max_gap_s: float = 1.0,
+               detrend: bool = False, start_s: float | None = None, end_s: float | None = None,
+               keep=None, min_segment: int = 3) -> ErrorSeries:
+    """Baro error = baro altitude - reference altitude, on the baro clock.
+
+    Parameters
+    ----------
+    t_baro_s, alt_baro_m : (n,) arrays, baro samples (s, m up)
+    t_ref_s, alt_ref_m : (m,) arrays, reference samples (s, m up)
+    max_gap_s : float
+        Reference intervals longer than max(max_gap_s, 3 x its median spacing) are gaps:
+        no baro sample inside them is used.
+    detrend : bool
+        Remove a least-squares line (over all usable samples) instead of only the mean.
+    start_s, end_s : float, optional
+        Time window on the log's clock.
+    keep : (n,) bool array, optional
+        Baro samples allowed (the segment choice: flying / stationary).
+    min_segment : int
+        Segments with fewer samples are dropped.
+
+    Returns
+    -------
+    ErrorSeries
+    """
+    tb = np.asarray(t_baro_s, dtype=float)
+    ab = np.asarray(alt_baro_m, dtype=float)
+    tr = np.asarray(t_ref_s, dtype=float)
+    ar = np.asarray(alt_ref_m, dtype=float)
+    notes = []
+    fr = np.isfinite(tr) & np.isfinite(ar)
+    tr, ar = tr[fr], ar[fr]
+    order = np.argsort(tr, kind="stable")
+    tr, ar = tr[order], ar[order]
+    uniq = np.concatenate([[True], np.diff(tr) > 0]) if len(tr) else np.zeros(0, bool)
+    tr, ar = tr[uniq], ar[uniq]
+    ok = np.isfinite(tb) & np.isfinite(ab)
+    if keep is not None:
+        ok &= np.asarray(keep, dtype=bool)
+    if start_s is not None:
+        ok &= tb >= start_s
+    if end_s is not None:
+        ok &= tb <= end_s
+    ref_on_baro = interp_no_gaps(tb, tr, ar, max_gap_s)
+    in_ref = np.isfinite(ref_on_baro)
+    n_gap = int(np.sum(ok & ~in_ref))
+    if n_gap:
+        notes.append(f"{n_gap} baro samples outside the reference or in its gaps were not used")
+    ok &= in_ref
+    e = ab - ref_on_baro
+    # baro spacing: cut wherever it is irregular
+    dtb = np.diff(tb)
+    pos = dtb[dtb > 0]
+    dt = float(np.median(pos)) if len(pos) else float("nan")
+    brk = np.ones(len(tb), dtype=bool)            # True: a new segment starts at this sample
+    if len(tb) > 1:
+        brk[1:] = ~((dtb >= 0.5 * dt) & (dtb <= 1.5 * dt))
+    # a new segment also starts after every unusable sample
+    prev_bad = np.concatenate([[True], ~ok[:-1]]) if len(ok) else np.zeros(0, bool)
+    start_here = ok & (brk | prev_bad)
+    seg = np.cumsum(start_here) - 1
+    idx = np.flatnonzero(ok)
+    seg = seg[idx]
+    if len(idx):
+        counts = np.bincount(seg)
+        good = counts[seg] >= min_segment
+        short = int(np.sum(~good))
+        if short:
+            notes.append(f"{short} baro samples in segments shorter than {min_segment} samples dropped")
+        idx, seg = idx[good], seg[good]
+        # renumber 0..k-1
+        _, seg = np.unique(seg, return_inverse=True)
+    t = tb[idx]
+    err = e[idx]
+    offset = float(err.mean()) if len(err) else 0.0
+    slope = 0.0
+    if detrend and len(err) >= 2:
+        slope, icpt = np.polyfit(t - t.mean(), err, 1)
+        err = err - (icpt + slope * (t - t.mean()))
+        offset = float(icpt)
+        slope = float(slope)
+    else:
+        err = err - offset
+    return ErrorSeries(t_s=t, err_m=err, seg_id=np.asarray(seg, dtype=int), dt_s=dt,
+                       datum_offset_m=offset, trend_m_per_s=slope, notes=notes)
+
+
+# ----------------------------------------------------------------------------- segmentation
+def rolling_std(y, window: int) -> np.ndarray:
+    """Centered rolling standard deviation over ``window`` samples (shrinking at the ends)."""
+    y = np.asarray(y, dtype=float)
+    n = len(y)
+    window = max(int(window), 2)
+    c1 = np.concatenate([[0.0], np.cumsum(y - y.mean())])
+    c2 = np.concatenate([[0.0], np.cumsum((y - y.mean()) ** 2)])
+    h = window // 2
+    lo = np.clip(np.arange(n) - h, 0, n)
+    hi = np.clip(np.arange(n) - h + window, 0, n)
+    cnt = hi - lo
+    m1 = (c1[hi] - c1[lo]) / cnt
+    m2 = (c2[hi] - c2[lo]) / cnt
+    return np.sqrt(np.clip(m2 - m1 * m1, 0.0, None))
+
+
+@dataclass(frozen=True)
+class MotionMask:
+    """Flying/stationary classification on the baro clock.
+
+    flying : (n_baro,) bool
+    takeoff_s : first flying time (None when never flying)
+    f_std_threshold_mps2 : specific-force rolling-std threshold used (None without IMU)
+    alt_threshold_m : altitude-change threshold used
+    """
+
+    flying: np.ndarray
+    takeoff_s: float | None
+    f_std_threshold_mps2: float | None
+    alt_threshold_m: float
+
+
+def motion_mask(t_baro_s, alt_baro_m, t_imu_s=None, f_down_mps2=None, *, window_s: float = 1.0,
+                margin_s: float = 2.0, alt_threshold_m: float = 1.5) -> MotionMask:
+    """Flying where the specific force varies (vibration, manoeuvres) or the altitude has left
+    the ground level; dilated by ``margin_s`` on both sides.
+
+    Specific force: rolling std over ``window_s`` above max(0.2 m/s^2, 3 x its 5th percentile).
+    Altitude: the baro, smoothed over ``window_s``, more than max(alt_threshold_m, 4 x its
+    short-term noise) away from the ground level (its median over the first 5 s).
+    """
+    tb = np.asarray(t_baro_s, dtype=float)
+    ab = np.asarray(alt_baro_m, dtype=float)
+    n = len(tb)
+    flying = np.zeros(n, dtype=bool)
+    thr_f = None
+    if t_imu_s is not None and f_down_mps2 is not None and len(t_imu_s) > 4:
+        ti = np.asarray(t_imu_s, dtype=float)
+        f = np.asarray(f_down_mps2, dtype=float)
+        fin = np.isfinite(f)
+        ti, f = ti[fin], f[fin]
+        dti = float(np.median(np.diff(ti))) if len(ti) > 1 else 1.0
+        rs = rolling_std(f, max(int(round(window_s / dti)), 3))
+        thr_f = float(max(0.2, 3.0 * np.percentile(rs, 5)))
+        moving_i = rs > thr_f
+        j = np.clip(np.searchsorted(ti, tb), 0, len(ti) - 1)
+        flying |= moving_i[j] & (np.abs(ti[j] - tb) <= 1.0)
+    thr_a = alt_threshold_m
+    if n > 4:
+        dtb = float(np.median(np.diff(tb)))
+        w = max(int(round(window_s / dtb)), 1)
+        fin = np.isfinite(ab)
+        a = np.where(fin, ab, np.nanmedian(ab) if fin.any() else 0.0)
+        kern = np.ones(w) / w
+        a_s = np.convolve(np.pad(a, (w // 2, w - 1 - w // 2), mode="edge"), kern, mode="valid")
+        first = tb <= tb[0] + 5.0
+        ground = float(np.median(a_s[first]))
+        noise = float(np.std(a[first] - a_s[first])) if first.sum() > 2 else 0.0
+        thr_a = max(alt_threshold_m, 4.0 * noise)
+        flying |= np.abs(a_s - ground) > thr_a
+    # dilate
+    if flying.any() and margin_s > 0:
+        fl_t = tb[flying]
+        k = np.searchsorted(fl_t, tb)
+        d_next = np.abs(fl_t[np.clip(k, 0, len(fl_t) - 1)] - tb)
+        d_prev = np.abs(tb - fl_t[np.clip(k - 1, 0, len(fl_t) - 1)])
+        flying = np.minimum(d_next, d_prev) <= margin_s
+    takeoff = float(tb[np.argmax(flying)]) if flying.any() else None
+    return MotionMask(flying=flying, takeoff_s=takeoff, f_std_threshold_mps2=thr_f,
+                      alt_threshold_m=float(thr_a))
+
+
+def initial_stationary(t_imu_s, f_down_mps2, t_baro_s=None, alt_baro_m=None, *,
+                       window_s: float = 1.0, margin_s: float = 2.0) -> tuple[float, float] | None:
+    """The initial period before take-off where the specific force is steady (and the baro
+    flat): (start_s, end_s) on the IMU clock, or None when there is none.
+
+    It ends ``margin_s`` before the first sample classified as moving (see :func:`motion_mask`;
+    without a baro the specific force alone decides).
+    """
+    ti = np.asarray(t_imu_s, dtype=float)
+    f = np.asarray(f_down_mps2, dtype=float)
+    if len(ti) < 8:
+        return None
+    dti = float(np.median(np.diff(ti)))
+    rs = rolling_std(f, max(int(round(window_s / dti)), 3))
+    thr = max(0.2, 3.0 * float(np.percentile(rs, 5)))
+    moving = (rs > thr) | ~np.isfinite(f)
+    end = float(ti[np.argmax(moving)]) if moving.any() else float(ti[-1])
+    if t_baro_s is not None and alt_baro_m is not None and len(t_baro_s) > 4:
+        mm = motion_mask(t_baro_s, alt_baro_m, None, None, window_s=window_s, margin_s=0.0)
+        if mm.takeoff_s is not None:
+            end = min(end, mm.takeoff_s)
+    if moving.any() or end < ti[-1]:
+        end -= margin_s
+    start = float(ti[0])
+    if end <= start:
+        return None
+    return (start, end)
+
+
+# ----------------------------------------------------------------------------- the fit
+@dataclass(frozen=True)
+class GaussMarkovFit:
+    """A fitted baro error model, whichever estimator produced it.
+
+    phi(tau) = sigma2 exp(-beta |tau|) cos(omega tau), plus white noise of variance
+    white_var_m2 (white_noise_std_m = sqrt).  ``ci`` maps each parameter name (including
+    white_noise_std_m) to its 95 % interval (lo, hi); ``se`` to its standard error.
+    ``quality``: estimator-specific fit-quality figures (aic always present).
+    """
+
+    method: str                    # "acf" | "mle"
+    order: int                     # 2 (second order) | 1 (omega = 0)
+    sigma2_m2: float
+    beta_per_s: float
+    omega_rad_per_s: float
+    white_var_m2: float
+    white_noise_std_m: float
+    ci: dict
+    se: dict
+    quality: dict
+    n_samples: int
+    duration_s: float
+    dt_s: float
+
+    @property
+    def correlation_time_s(self) -> float:
+        return 1.0 / self.beta_per_s
+
+    def as_dict(self) -> dict:
+        return {
+            "method": self.method, "order": self.order,
+            "sigma2_m2": self.sigma2_m2, "beta_per_s": self.beta_per_s,
+            "omega_rad_per_s": self.omega_rad_per_s, "white_var_m2": self.white_var_m2,
+            "white_noise_std_m": self.white_noise_std_m,
+            "ci95": {k: [float(v[0]), float(v[1])] for k, v in self.ci.items()},
+            "se": {k: float(v) for k, v in self.se.items()},
+            "quality": dict(self.quality),
+            "n_samples": self.n_samples, "duration_s": self.duration_s, "dt_s": self.dt_s,
+        }
+
+
+def _white_std(var: float, lo: float, hi: float, floor: float):
+    std = float(np.sqrt(max(var, floor)))
+    return std, (float(np.sqrt(max(lo, 0.0))), float(np.sqrt(max(hi, floor))))
+
+
+def from_acf(f: AcfFit, n: int, duration_s: float, dt_s: float, floor_var: float) -> GaussMarkovFit:
+    """GaussMarkovFit from an AcfFit; intervals log-normal for sigma2 and beta (positive),
+    normal (clipped at 0) for omega and the white variance."""
+    se = np.sqrt(np.clip(np.diag(f.cov), 0.0, None))
+    ci, ses = {}, {}
+    for i, (nm, v) in enumerate((("sigma2_m2", f.sigma2_m2), ("beta_per_s", f.beta_per_s))):
+        sl = se[i] / v if v > 0 else np.inf
+        ci[nm] = (float(v * np.exp(-Z95 * sl)), float(v * np.exp(Z95 * sl)))
+        ses[nm] = float(se[i])
+    if f.first_order:
+        ci["omega_rad_per_s"], ses["omega_rad_per_s"] = (0.0, 0.0), 0.0
+    else:
+        ci["omega_rad_per_s"] = (float(max(f.omega_rad_per_s - Z95 * se[2], 0.0)),
+                                 float(f.omega_rad_per_s + Z95 * se[2]))
+        ses["omega_rad_per_s"] = float(se[2])
+    r, rse = f.white_var_m2, f.white_var_se_m2
+    ci["white_var_m2"] = (float(max(r - Z95 * rse, 0.0)), float(r + Z95 * rse))
+    ses["white_var_m2"] = float(rse)
+    std, ci["white_noise_std_m"] = _white_std(r, *ci["white_var_m2"], floor_var)
+    ses["white_noise_std_m"] = float(rse / (2 * std)) if std > 0 else float("nan")
+    return GaussMarkovFit(method="acf", order=1 if f.first_order else 2, sigma2_m2=f.sigma2_m2,
+                          beta_per_s=f.beta_per_s, omega_rad_per_s=f.omega_rad_per_s,
+                          white_var_m2=r, white_noise_std_m=std, ci=ci, se=ses,
+                          quality=dict(f.quality), n_samples=n, duration_s=duration_s, dt_s=dt_s)
+
+
+def from_mle(g: MleFit, duration_s: float, dt_s: float, floor_var: float) -> GaussMarkovFit:
+    ci = dict(g.ci)
+    se = dict(g.se)
+    std, ci["white_noise_std_m"] = _white_std(g.white_var_m2, *ci["white_var_m2"], floor_var)
+    se["white_noise_std_m"] = float(se["white_var_m2"] / (2 * std)) if std > 0 else float("nan")
+    quality = {"loglik": g.loglik, "aic": g.aic, "converged": g.converged,
+               "n_evals": g.n_evals}
+    return GaussMarkovFit(method="mle", order=1 if g.first_order else 2, sigma2_m2=g.sigma2_m2,
+                          beta_per_s=g.beta_per_s, omega_rad_per_s=g.omega_rad_per_s,
+                          white_var_m2=g.white_var_m2, white_noise_std_m=std, ci=ci, se=se,
+                          quality=quality, n_samples=g.n_samples, duration_s=duration_s,
+                          dt_s=dt_s)
+
+
+@dataclass(frozen=True)
+class ErrorModelFit:
+    """Everything :func:`fit_error_model` found.
+
+    chosen : the fit to use (method asked, order asked)
+    second, first : fits of both orders with the chosen method (one of them is ``chosen``)
+    other : the other method's fit of the chosen order (when ``both``), else None
+    first_order_fits_as_well : AIC of the first order within 2 of the second order's
+    delta_aic : AIC(first) - AIC(second)
+    acv : the empirical autocovariance (up to the fitted lags)
+    acf_band : (2, L+1) 95 % band of the chosen ACF curve (ACF method fit of the chosen order)
+    max_lag_s : the lag range actually fitted
+    warnings : list of str
+    """
+
+    chosen: GaussMarkovFit
+    second: GaussMarkovFit
+    first: GaussMarkovFit
+    other: GaussMarkovFit | None
+    first_order_fits_as_well: bool
+    delta_aic: float
+    acv: Autocovariance
+    acf_band: np.ndarray | None
+    max_lag_s: float
+    warnings: list
+
+
+def mle_band(g: MleFit, lag_s) -> np.ndarray:
+    """(2, L) 95 % band of phi(lag) for an MLE fit (delta method in the log-parameters)."""
+    from .acf import _jac, gm_acf
+
+    lag_s = np.asarray(lag_s, dtype=float)
+    J = _jac(lag_s, g.sigma2_m2, g.beta_per_s, g.omega_rad_per_s)
+    if g.first_order:
+        J = J[:, :2] * np.array([g.sigma2_m2, g.beta_per_s])[None, :]
+    else:
+        J = J * np.array([g.sigma2_m2, g.beta_per_s, g.omega_rad_per_s])[None, :]
+    k = J.shape[1]
+    C = g.cov_log[:k, :k]
+    sd = np.sqrt(np.clip(np.einsum("ij,jk,ik->i", J, C, J), 0.0, None))
+    mid = gm_acf(lag_s, g.sigma2_m2, g.beta_per_s, g.omega_rad_per_s)
+    return np.vstack([mid - Z95 * sd, mid + Z95 * sd])
+
+
+MIN_SAMPLES = 100
+MIN_LAGS = 10
+
+
+def fit_error_model(segments, dt_s: float, *, method: str = "acf", max_lag_s: float = 60.0,
+                    first_order: bool = False, both: bool = False,
+                    estimator: str = "unbiased") -> ErrorModelFit:
+    """Fit the Gauss-Markov baro error model to a segmented error series.
+
+    Parameters
+    ----------
+    segments : list of 1-D arrays, gap-free regularly sampled baro error pieces, m
+    dt_s : float, sample spacing, s
+    method : "acf" | "mle"
+    max_lag_s : float, longest ACF lag fitted, s (clipped to half the longest segment)
+    first_order : bool, use the first-order model (omega = 0) as the chosen fit
+    both : bool, also run the other method (reported as ``other``)
+    estimator : "unbiased" | "biased" ACF estimator
+
+    Raises
+    ------
+    RecordTooShort
+        Fewer than 100 samples, or fewer than 10 lags to fit.
+    ValueError
+        Bad method name.
+    """
+    if method not in ("acf", "mle"):
+        raise ValueError(f"method must be 'acf' or 'mle', got {method!r}")
+    segs = [np.asarray(s, dtype=float) for s in segments if len(s) > 0]
+    n = int(sum(len(s) for s in segs))
+    warnings = []
+    if n < MIN_SAMPLES:
+        raise RecordTooShort(f"only {n} usable baro-error samples (need >= {MIN_SAMPLES})")
+    longest = max(len(s) for s in segs)
+    duration = n * dt_s
+    lag_cap_s = 0.5 * longest * dt_s
+    use_lag_s = float(max_lag_s)
+    if use_lag_s > lag_cap_s:
+        use_lag_s = lag_cap_s
+        warnings.append(f"fit.max_lag_s {max_lag_s:g} s reduced to {use_lag_s:.1f} s "
+                        f"(half the longest gap-free segment, {longest * dt_s:.1f} s)")
+    kmax = int(np.floor(use_lag_s / dt_s + 1e-9))
+    if kmax < MIN_LAGS:
+        raise RecordTooShort(f"the longest gap-free segment is {longest * dt_s:.1f} s: only "
+                             f"{kmax} lags to fit (need >= {MIN_LAGS})")
+    acv = autocovariance(segs, dt_s, kmax, estimator=estimator)
+    floor_var = 1e-6 * max(float(acv.acov_m2[0]), 1e-12)
+
+    def acf_fit(order1: bool):
+        try:
+            f = fit_acf(acv, max_lag_s=use_lag_s, first_order=order1)
+        except (ValueError, np.linalg.LinAlgError) as e:
+            raise RecordTooShort(f"the autocorrelation fit failed ({e})") from None
+        return f
+
+    fa2 = acf_fit(False)
+    fa1 = acf_fit(True)
+    g_a2 = from_acf(fa2, n, duration, dt_s, floor_var)
+    g_a1 = from_acf(fa1, n, duration, dt_s, floor_var)
+
+    def mle_fit(order1: bool, fa: AcfFit):
+        start = (fa.sigma2_m2, fa.beta_per_s, fa.omega_rad_per_s, max(fa.white_var_m2, floor_var))
+        g = fit_mle(segs, dt_s, start, first_order=order1)
+        out = from_mle(g, duration, dt_s, floor_var)
+        return out, g
+
+    mle2 = mle1 = None
+    m2raw = m1raw = None
+    if method == "mle" or both:
+        mle2, m2raw = mle_fit(False, fa2)
+        mle1, m1raw = mle_fit(True, fa1)
+        for raw in (m2raw, m1raw):
+            for note in raw.notes:
+                warnings.append(f"mle: {note}")
+        if not m2raw.converged:
+            warnings.append(f"mle: the optimiser did not report convergence ({m2raw.message})")
+    if method == "acf":
+        second, first = g_a2, g_a1
+        other = (mle1 if first_order else mle2) if both else None
+        band = (fa1 if first_order else fa2).model_band_m2
+    else:
+        second, first = mle2, mle1
+        other = (g_a1 if first_order else g_a2) if both else None
+        band = mle_band(m1raw if first_order else m2raw, acv.lag_s)
+    chosen = first if first_order else second
+    d_aic = float(first.quality["aic"] - second.quality["aic"])
+    as_well = bool(d_aic < 2.0)
+
+    # warnings a user needs
+    if chosen.white_var_m2 <= floor_var:
+        warnings.append(f"white noise not resolved (zero-lag excess {chosen.white_var_m2:.3g} m^2); "
+                        f"white_noise_std_m set to {chosen.white_noise_std_m:.3g} m -- set it by hand "
+                        f"from the sensor's datasheet")
+    b = chosen.beta_per_s
+    if duration * b < 20.0:
+        warnings.append(f"record too short for the correlation time: {duration:.0f} s is "
+                        f"{duration * b:.1f} x 1/beta ({1 / b:.1f} s); expect beta and sigma2 off by "
+                        f"tens of per cent -- a record of >= {50 / b:.0f} s is better")
+    if use_lag_s * b < 1.0:
+        warnings.append(f"the fitted lags (<= {use_lag_s:.0f} s) cover less than one correlation "
+                        f"time (1/beta = {1 / b:.0f} s); raise fit.max_lag_s or use a longer record")
+    if not first_order and as_well:
+        warnings.append(f"the first-order model (omega = 0) fits as well (AIC difference "
+                        f"{d_aic:.1f} < 2); consider fit.first_order = true")
+    if method == "acf" and chosen.quality.get("estimator") == "wls":
+        warnings.append("acf: generalised least squares failed; weighted least squares used")
+    return ErrorModelFit(chosen=chosen, second=second, first=first, other=other,
+                         first_order_fits_as_well=as_well, delta_aic=d_aic, acv=acv,
+                         acf_band=band, max_lag_s=use_lag_s, warnings=warnings)
