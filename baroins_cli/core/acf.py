@@ -207,6 +207,23 @@ def _grid_start(tau, y, w, first_order: bool):
     return best[1]
 
 
+def gls_chi2(acv: Autocovariance, lag_fit_s, ref: tuple, params: tuple) -> float:
+    """chi2 of the curve ``params`` = (sigma2, beta, omega) against the empirical ACF at the lags
+    ``lag_fit_s``, whitened by Bartlett's covariance at ``ref`` = (sigma2, beta, omega, r).
+
+    One common covariance for two fitted curves makes their chi2 comparable (an AIC-style
+    comparison of the model orders, chi2 + 2k): each fit's own Bartlett covariance differs.
+    """
+    from scipy.linalg import solve_triangular
+
+    lags = np.round(np.asarray(lag_fit_s) / acv.dt_s).astype(int)
+    C = bartlett_cov(ref[0], ref[1], ref[2], max(ref[3], 0.0), acv.dt_s, lags, acv.pairs,
+                     acv.n_samples, acv.estimator)
+    Lc = _chol(C)
+    r = solve_triangular(Lc, gm_acf(lags * acv.dt_s, *params) - acv.acov_m2[lags], lower=True)
+    return float(r @ r)
+
+
 def _chol(C):
     """Lower Cholesky factor of a Bartlett covariance, with a tiny ridge for conditioning."""
     from scipy.linalg import cholesky

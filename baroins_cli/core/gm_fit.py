@@ -324,6 +324,7 @@ class GaussMarkovFit:
     n_samples: int
     duration_s: float
     dt_s: float
+    white_resolved: bool = True
 
     @property
     def correlation_time_s(self) -> float:
@@ -338,6 +339,7 @@ class GaussMarkovFit:
             "ci95": {k: [float(v[0]), float(v[1])] for k, v in self.ci.items()},
             "se": {k: float(v) for k, v in self.se.items()},
             "quality": dict(self.quality),
+            "white_resolved": self.white_resolved,
             "n_samples": self.n_samples, "duration_s": self.duration_s, "dt_s": self.dt_s,
         }
 
@@ -358,6 +360,9 @@ def from_acf(f: AcfFit, n: int, duration_s: float, dt_s: float, floor_var: float
         ses[nm] = float(se[i])
     if f.first_order:
         ci["omega_rad_per_s"], ses["omega_rad_per_s"] = (0.0, 0.0), 0.0
+    elif f.omega_rad_per_s < 1e-6 * f.beta_per_s:
+        # omega collapsed onto its bound 0: d phi / d omega vanishes there, so no interval
+        ci["omega_rad_per_s"], ses["omega_rad_per_s"] = (0.0, float("nan")), float("nan")
     else:
         ci["omega_rad_per_s"] = (float(max(f.omega_rad_per_s - Z95 * se[2], 0.0)),
                                  float(f.omega_rad_per_s + Z95 * se[2]))
@@ -370,7 +375,8 @@ def from_acf(f: AcfFit, n: int, duration_s: float, dt_s: float, floor_var: float
     return GaussMarkovFit(method="acf", order=1 if f.first_order else 2, sigma2_m2=f.sigma2_m2,
                           beta_per_s=f.beta_per_s, omega_rad_per_s=f.omega_rad_per_s,
                           white_var_m2=r, white_noise_std_m=std, ci=ci, se=ses,
-                          quality=dict(f.quality), n_samples=n, duration_s=duration_s, dt_s=dt_s)
+                          quality=dict(f.quality), n_samples=n, duration_s=duration_s, dt_s=dt_s,
+                          white_resolved=bool(r > 1e3 * floor_var))
 
 
 def from_mle(g: MleFit, duration_s: float, dt_s: float, floor_var: float) -> GaussMarkovFit:
@@ -384,7 +390,8 @@ def from_mle(g: MleFit, duration_s: float, dt_s: float, floor_var: float) -> Gau
                           beta_per_s=g.beta_per_s, omega_rad_per_s=g.omega_rad_per_s,
                           white_var_m2=g.white_var_m2, white_noise_std_m=std, ci=ci, se=se,
                           quality=quality, n_samples=g.n_samples, duration_s=duration_s,
-                          dt_s=dt_s)
+                          dt_s=dt_s, white_resolved=bool(g.white_var_m2 > 1e3 * floor_var
+                                                         and "white_var_m2" not in g.at_bound))
 
 
 @dataclass(frozen=True)
@@ -502,9 +509,11 @@ def fit_error_model(segments, dt_s: float, *, method: str = "acf", max_lag_s: fl
     if method == "mle" or both:
         mle2, m2raw = mle_fit(False, fa2)
         mle1, m1raw = mle_fit(True, fa1)
-        for raw in (m2raw, m1raw):
+        for tag, raw in (("second order", m2raw), ("first order", m1raw)):
+            if tag == "first order" and not first_order:
+                continue
             for note in raw.notes:
-                warnings.append(f"mle: {note}")
+                warnings.append(f"mle ({tag}): {note}")
         if not m2raw.converged:
             warnings.append(f"mle: the optimiser did not report convergence ({m2raw.message})")
     if method == "acf":
@@ -516,14 +525,26 @@ def fit_error_model(segments, dt_s: float, *, method: str = "acf", max_lag_s: fl
         other = (g_a1 if first_order else g_a2) if both else None
         band = mle_band(m1raw if first_order else m2raw, acv.lag_s)
     chosen = first if first_order else second
-    d_aic = float(first.quality["aic"] - second.quality["aic"])
+    if method == "acf":
+        # compare the orders under one lag covariance (the second-order fit's)
+        from .acf import gls_chi2
+
+        ref = (fa2.sigma2_m2, fa2.beta_per_s, fa2.omega_rad_per_s, fa2.white_var_m2)
+        try:
+            c2 = gls_chi2(acv, fa2.lag_fit_s, ref, ref[:3])
+            c1 = gls_chi2(acv, fa2.lag_fit_s, ref, (fa1.sigma2_m2, fa1.beta_per_s, 0.0))
+            d_aic = float((c1 + 4.0) - (c2 + 6.0))
+        except np.linalg.LinAlgError:
+            d_aic = float(first.quality["aic"] - second.quality["aic"])
+    else:
+        d_aic = float(first.quality["aic"] - second.quality["aic"])
     as_well = bool(d_aic < 2.0)
 
     # warnings a user needs
-    if chosen.white_var_m2 <= floor_var:
-        warnings.append(f"white noise not resolved (zero-lag excess {chosen.white_var_m2:.3g} m^2); "
-                        f"white_noise_std_m set to {chosen.white_noise_std_m:.3g} m -- set it by hand "
-                        f"from the sensor's datasheet")
+    if not chosen.white_resolved:
+        warnings.append(f"white noise not resolved (zero-lag excess {chosen.white_var_m2:.3g} m^2, "
+                        f"95 % upper bound {chosen.ci['white_noise_std_m'][1]:.3g} m std): the "
+                        f"reference is probably as noisy as the baro at short lags")
     b = chosen.beta_per_s
     if duration * b < 20.0:
         warnings.append(f"record too short for the correlation time: {duration:.0f} s is "
@@ -532,7 +553,10 @@ def fit_error_model(segments, dt_s: float, *, method: str = "acf", max_lag_s: fl
     if use_lag_s * b < 1.0:
         warnings.append(f"the fitted lags (<= {use_lag_s:.0f} s) cover less than one correlation "
                         f"time (1/beta = {1 / b:.0f} s); raise fit.max_lag_s or use a longer record")
-    if not first_order and as_well:
+    if not first_order and chosen.omega_rad_per_s < 1e-6 * chosen.beta_per_s:
+        warnings.append("omega collapsed to 0 (no oscillation in the autocorrelation): the "
+                        "first-order model applies; use fit.first_order = true (--first-order)")
+    elif not first_order and as_well:
         warnings.append(f"the first-order model (omega = 0) fits as well (AIC difference "
                         f"{d_aic:.1f} < 2); consider fit.first_order = true")
     if method == "acf" and chosen.quality.get("estimator") == "wls":

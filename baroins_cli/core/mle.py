@@ -142,6 +142,7 @@ class MleFit:
     converged: bool
     message: str = ""
     notes: list = field(default_factory=list)
+    at_bound: tuple = ()
 
 
 def _hessian(f, x, h):
@@ -249,11 +250,21 @@ def fit_mle(segments, dt_s: float, start: tuple[float, float, float, float], *,
                      "intervals are unreliable")
     se_log = np.sqrt(np.clip(np.diag(cov_log), 0.0, None))
     p = unpack(x)
+    names_all = ["sigma2_m2", "beta_per_s"] + ([] if first_order else ["omega_rad_per_s"]) + ["white_var_m2"]
+    at_bound = [nm for i, nm in enumerate(names_all)
+                if min(x[i] - bounds[i][0], bounds[i][1] - x[i]) < 1e-3]
+    if at_bound:
+        notes.append(f"{', '.join(at_bound)} at the edge of the search range (not identified "
+                     f"by this record): no interval for it")
     names = ["sigma2_m2", "beta_per_s"] + ([] if first_order else ["omega_rad_per_s"]) + ["white_var_m2"]
     vals = {"sigma2_m2": p[0], "beta_per_s": p[1], "omega_rad_per_s": p[2], "white_var_m2": p[3]}
     ci, se = {}, {}
     for i, nm in enumerate(names):
         v = vals[nm]
+        if nm in at_bound or not np.isfinite(se_log[i]) or se_log[i] > 50:
+            ci[nm] = (0.0, float("nan")) if nm != "beta_per_s" else (float("nan"), float("nan"))
+            se[nm] = float("nan")
+            continue
         ci[nm] = (float(v * np.exp(-Z95 * se_log[i])), float(v * np.exp(Z95 * se_log[i])))
         se[nm] = float(v * se_log[i])
     if first_order:
@@ -264,4 +275,4 @@ def fit_mle(segments, dt_s: float, start: tuple[float, float, float, float], *,
                   white_var_m2=float(p[3]), loglik=-f_opt, aic=2 * f_opt + 2 * k,
                   first_order=first_order, cov_log=cov_log, ci=ci, se=se, n_samples=n,
                   n_evals=evals[0], converged=bool(sol.success), message=str(sol.message),
-                  notes=notes)
+                  notes=notes, at_bound=tuple(at_bound))
