@@ -1,3 +1,4 @@
 from .cli import main
 
-main()
+if __name__ == "__main__":  # guard: batch's spawn/forkserver workers re-import the main module
+    main()

@@ -1,0 +1,160 @@
+"""Per-log manifests: what makes a batch resumable and re-runs cheap.
+
+Each log's outputs are produced in a temporary sibling folder (``.NAME.tmp-PID``), renamed
+onto ``NAME`` when complete, and only then is ``NAME/manifest.json`` written (atomically).
+A folder with a valid manifest is complete; anything else (no manifest, a stale temporary
+folder left by a killed run) is redone.
+
+A log is *current*, and skipped on a re-run, when its manifest records the same input
+content (sha256), the same effective config (sha256 of the canonical JSON of every config
+section except ``[check]``, plus the batch options that change outputs), the same baroins
+version, and every file it lists still exists with the recorded size.  Check thresholds are
+not part of the key: they are re-evaluated from the recorded numbers on every run.
+"""
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import shutil
+from pathlib import Path
+
+from .discovery import MANIFEST_NAME
+
+MANIFEST_SCHEMA = 1
+TMP_MARK = ".tmp-"
+OLD_MARK = ".old-"
+
+
+def write_text(path, text: str) -> None:
+    """Atomic text write (temporary name in the same folder, then ``os.replace``).
+
+    The same approach as :mod:`baroins_cli.io.atomic`, kept here so the batch parent process
+    does not import ``baroins_cli.io`` (whose package init pulls in pandas, ~1.5 s).
+    """
+    import tempfile
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+            f.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def write_bytes(path, data: bytes) -> None:
+    """Atomic binary write (see :func:`write_text`)."""
+    import tempfile
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def file_sha256(path, chunk: int = 1 << 20) -> str:
+    """Hex sha256 of a file's content."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(chunk), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def config_key(cfg: dict, options: dict | None = None) -> str:
+    """sha256 of the effective config (without ``[check]``) and output-changing options."""
+    body = {k: v for k, v in cfg.items() if k != "check"}
+    doc = {"config": body, "options": options or {}}
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def tmp_dir_for(final: Path, pid: int | None = None) -> Path:
+    """The temporary sibling folder a worker builds ``final`` in."""
+    return final.parent / f".{final.name}{TMP_MARK}{os.getpid() if pid is None else pid}"
+
+
+def stale_tmp_dirs(final: Path) -> list[Path]:
+    """Temporary (and set-aside old) folders of ``final`` left by interrupted attempts."""
+    prefixes = (f".{final.name}{TMP_MARK}", f".{final.name}{OLD_MARK}")
+    if not final.parent.is_dir():
+        return []
+    return sorted(p for p in final.parent.iterdir() if p.name.startswith(prefixes))
+
+
+def remove_tree(p: Path) -> None:
+    with contextlib.suppress(FileNotFoundError):
+        shutil.rmtree(p)
+
+
+def list_files(folder: Path) -> dict[str, dict]:
+    """{relative posix name: {"bytes": n, "sha256": hex}} of every file under folder."""
+    out = {}
+    for p in sorted(folder.rglob("*")):
+        if p.is_file() and p.name != MANIFEST_NAME:
+            out[p.relative_to(folder).as_posix()] = {"bytes": p.stat().st_size,
+                                                     "sha256": file_sha256(p)}
+    return out
+
+
+def read_manifest(folder: Path) -> dict | None:
+    """The manifest in folder, or None when missing or unreadable."""
+    try:
+        m = json.loads((Path(folder) / MANIFEST_NAME).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return m if isinstance(m, dict) and m.get("schema") == MANIFEST_SCHEMA else None
+
+
+def write_manifest(folder: Path, manifest: dict) -> None:
+    write_text(Path(folder) / MANIFEST_NAME, json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+
+
+def is_current(folder: Path, *, input_sha256: str, config_sha256: str, version: str) -> dict | None:
+    """The manifest when folder holds complete, current outputs for this input; else None."""
+    m = read_manifest(folder)
+    if m is None:
+        return None
+    if (m.get("input_sha256"), m.get("config_sha256"), m.get("baroins_version")) != \
+            (input_sha256, config_sha256, version):
+        return None
+    for name, info in (m.get("files") or {}).items():
+        p = Path(folder) / name
+        try:
+            if p.stat().st_size != info.get("bytes"):
+                return None
+        except OSError:
+            return None
+    return m
+
+
+def install(tmp: Path, final: Path) -> None:
+    """Move a completed temporary folder onto ``final``, replacing an older one.
+
+    The old folder (if any) is first renamed aside, so at every moment ``final`` is either
+    absent, the complete old outputs, or the complete new outputs (without manifest until
+    the caller writes it).
+    """
+    old = None
+    if final.exists():
+        old = final.parent / f".{final.name}{OLD_MARK}{os.getpid()}"
+        remove_tree(old)
+        os.replace(final, old)
+    os.replace(tmp, final)
+    if old is not None:
+        remove_tree(old)

@@ -1,0 +1,463 @@
+"""Running a batch: per-log work in worker processes, crash isolation, clean interruption.
+
+The per-log unit is :func:`execute_task`, run in a worker process (a local
+``ProcessPoolExecutor`` with the forkserver/spawn context, or a Dask worker).  It builds the
+log's outputs in a temporary sibling folder, renames it into place, then writes the
+manifest (see :mod:`.cache`).  It never raises for a bad log: the outcome dict says
+``done`` or ``error`` with the reason and the exit-code class.
+
+The pipeline it calls is a parameter (default :func:`default_pipeline`: ``run_fuse``, and
+``run_fit`` with ``--fit``), so the runner can be exercised with any picklable module-level
+function ``pipeline(log_path, cfg, outdir, *, fit, plots) -> {"fuse": summary, "fit": ...}``.
+
+Worker crashes: a segfault or kill breaks a ``ProcessPoolExecutor`` and every unfinished
+log with it.  The runner then tells the logs that had started (their temporary folder
+exists) from those still queued: queued ones go back into a fresh pool; started ones are
+re-run one at a time in their own process, so the log that kills its worker is identified
+for certain and reported as that log's error while every other log completes.
+
+Interruption: SIGINT (Ctrl-C) and SIGTERM are handled alike in the parent; workers ignore
+SIGINT (a terminal sends it to the whole process group) and are terminated by the parent,
+their temporary folders removed; finished logs keep their complete outputs and manifests,
+so the next run resumes.  The caller writes the partial summary and exits 130 / 143.
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import signal
+import time
+import traceback
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from .progress import Progress
+from .cache import (file_sha256, install, list_files, remove_tree, stale_tmp_dirs, tmp_dir_for,
+                    write_manifest, MANIFEST_SCHEMA)
+
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+@dataclass(frozen=True)
+class LogTask:
+    """Everything a worker needs to process one log (picklable).
+
+    Parameters
+    ----------
+    path : str
+        The log as the user named it (for messages).
+    abs_path : str
+        Absolute path the worker opens.
+    final_dir : str
+        The log's output folder (OUTDIR/NAME).
+    cfg : dict
+        The full effective config (config.load_config output).
+    config_sha256 : str
+        Cache key of cfg and the output-changing options (cache.config_key).
+    input_sha256 : str
+        sha256 of the log's content, computed by the parent.
+    version : str
+        baroins version recorded in the manifest.
+    fit : bool
+        Also run ``fit`` (``--fit``).
+    plots : bool
+        Let ``fuse`` draw its PNGs.
+    """
+
+    path: str
+    abs_path: str
+    final_dir: str
+    cfg: dict
+    config_sha256: str
+    input_sha256: str
+    version: str
+    fit: bool = False
+    plots: bool = False
+
+
+class BatchInterrupted(BaseException):
+    """SIGINT/SIGTERM during a batch; ``exit_code`` is 128 + the signal number."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+        self.exit_code = 128 + signum
+
+
+def default_pipeline(log_path: str, cfg: dict, outdir: Path, *, fit: bool = False,
+                     plots: bool = False) -> dict:
+    """``run_fuse`` (and ``run_fit``) into outdir; returns ``{"fuse": summary, "fit": dict|None}``."""
+    import json
+
+    from ..fuse_pipeline import run_fuse
+    from ..io.atomic import write_text
+
+    summary = run_fuse(log_path, cfg, outdir, plots=plots, fmt="csv")
+    fit_out = None
+    if fit:
+        from ..fit_pipeline import run_fit
+
+        fit_out = run_fit(log_path, cfg, Path(outdir) / "fit.toml",
+                          plot=(Path(outdir) / "fit_acf.png") if plots else None)
+        write_text(Path(outdir) / "fit.json", json.dumps(fit_out, indent=2, default=str) + "\n")
+    return {"fuse": summary, "fit": fit_out}
+
+
+def worker_init() -> None:
+    """Worker process set-up: ignore SIGINT (the parent decides), one BLAS thread, Agg."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    for k in THREAD_ENV:
+        os.environ.setdefault(k, "1")
+    os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def _error(task: LogTask, exit_code: int, message: str, t0: float) -> dict:
+    return {"status": "error", "exit_code": exit_code, "error": message,
+            "duration_s": time.perf_counter() - t0, "input_sha256": task.input_sha256}
+
+
+def execute_task(task: LogTask, pipeline: Callable | None = None) -> dict:
+    """Process one log in this (worker) process; never raises for a bad log.
+
+    Returns
+    -------
+    dict
+        ``{"status": "done", "result": ..., "duration_s": s, "input_sha256": hex}`` or
+        ``{"status": "error", "exit_code": 2|3, "error": one line, ...}``.
+    """
+    from ..errors import BaroinsError
+
+    t0 = time.perf_counter()
+    pipeline = pipeline or default_pipeline
+    final = Path(task.final_dir)
+    tmp = tmp_dir_for(final)
+    remove_tree(tmp)
+    tmp.mkdir(parents=True)            # first thing: marks this log as started
+    try:
+        result = pipeline(task.abs_path, task.cfg, tmp, fit=task.fit, plots=task.plots)
+        files = list_files(tmp)
+        duration = time.perf_counter() - t0
+        install(tmp, final)
+        write_manifest(final, {
+            "schema": MANIFEST_SCHEMA,
+            "baroins_version": task.version,
+            "input_path": task.path,
+            "input_sha256": task.input_sha256,
+            "config_sha256": task.config_sha256,
+            "fit": task.fit,
+            "duration_s": duration,
+            "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "files": files,
+            "result": result,
+        })
+        return {"status": "done", "result": result, "duration_s": duration,
+                "input_sha256": task.input_sha256}
+    except BaroinsError as e:
+        remove_tree(tmp)
+        return _error(task, e.exit_code, e.message, t0)
+    except MemoryError:
+        remove_tree(tmp)
+        return _error(task, 3, "out of memory while processing this log; run it alone or on a "
+                               "machine with more memory", t0)
+    except Exception as e:  # a bug or an unexpected reader failure: this log only
+        remove_tree(tmp)
+        where = traceback.extract_tb(e.__traceback__)[-1]
+        return _error(task, 3, f"internal error {type(e).__name__}: {e} (at "
+                               f"{Path(where.filename).name}:{where.lineno}); please report it "
+                               f"with this log", t0)
+
+
+#: imported once by the forkserver, so forked workers start with them loaded (a fresh
+#: interpreter importing pandas/scipy costs seconds per worker on a small machine)
+PRELOAD = ["baroins_cli.batch._preload"]
+
+
+def mp_context():
+    """forkserver where available (POSIX), else spawn: never plain fork (threads, numba).
+
+    The forkserver preloads :mod:`._preload` (numpy, pandas, scipy, the pipelines).
+    """
+    methods = mp.get_all_start_methods()
+    if "forkserver" in methods:
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(PRELOAD)
+        return ctx
+    return mp.get_context("spawn")
+
+
+def _isolated_entry(task, pipeline, conn):
+    worker_init()
+    try:
+        conn.send(execute_task(task, pipeline))
+    finally:
+        conn.close()
+
+
+def _death_message(exitcode) -> str:
+    if exitcode is not None and exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = f"signal {-exitcode}"
+        how = f"was killed by {name}"
+    else:
+        how = f"exited with code {exitcode}"
+    return (f"the worker process {how} while processing this log (a crash in a reader or "
+            f"the filter, or out of memory); the other logs were processed")
+
+
+def run_isolated(task: LogTask, pipeline=None, ctx=None) -> dict:
+    """Run one log in its own process; a crash of that process becomes the log's error."""
+    ctx = ctx or mp_context()
+    t0 = time.perf_counter()
+    recv, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_isolated_entry, args=(task, pipeline, send), daemon=True)
+    proc.start()
+    send.close()
+    try:
+        try:
+            out = recv.recv()
+        except EOFError:
+            out = None
+        proc.join()
+    except BaseException:
+        proc.terminate()
+        proc.join()
+        for d in stale_tmp_dirs(Path(task.final_dir)):
+            remove_tree(d)
+        raise
+    finally:
+        recv.close()
+    if out is None:
+        for d in stale_tmp_dirs(Path(task.final_dir)):
+            remove_tree(d)
+        return _error(task, 3, _death_message(proc.exitcode), t0)
+    return out
+
+
+def _terminate_pool(ex: ProcessPoolExecutor) -> None:
+    procs = list((getattr(ex, "_processes", None) or {}).values())
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        p.join(timeout=5)
+        if p.is_alive():
+            p.kill()
+            p.join(timeout=5)
+
+
+def run_local(tasks: list[LogTask], jobs: int, on_outcome: Callable[[LogTask, dict], None],
+              pipeline=None) -> None:
+    """Run tasks in a local process pool; ``on_outcome(task, outcome)`` as each finishes.
+
+    Raises whatever interrupts the parent (KeyboardInterrupt, BatchInterrupted) after
+    terminating the workers and removing their temporary folders.
+    """
+    ctx = mp_context()
+    queue = list(tasks)
+    while queue:
+        ex = ProcessPoolExecutor(max_workers=max(1, min(jobs, len(queue))), mp_context=ctx,
+                                 initializer=worker_init)
+        futs = {ex.submit(execute_task, t, pipeline): t for t in queue}
+        queue = []
+        unfinished: list[LogTask] = []
+        try:
+            pending = set(futs)
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    t = futs[f]
+                    try:
+                        out = f.result()
+                    except BrokenProcessPool:
+                        unfinished.append(t)
+                        continue
+                    on_outcome(t, out)
+        except BaseException:
+            _terminate_pool(ex)
+            for t in futs.values():
+                for d in stale_tmp_dirs(Path(t.final_dir)):
+                    remove_tree(d)
+            raise
+        ex.shutdown(wait=True)
+        if not unfinished:
+            break
+        # A worker died.  Started logs are suspects: re-run each alone; queued ones go on.
+        suspects = []
+        for t in unfinished:
+            final = Path(t.final_dir)
+            started = bool(stale_tmp_dirs(final))
+            for d in stale_tmp_dirs(final):
+                remove_tree(d)
+            (suspects if started else queue).append(t)
+        try:
+            for t in suspects:
+                on_outcome(t, run_isolated(t, pipeline, ctx))
+        except BaseException:
+            for t in queue:
+                for d in stale_tmp_dirs(Path(t.final_dir)):
+                    remove_tree(d)
+            raise
+
+
+@dataclass
+class BatchResult:
+    """What a batch did: rows in log order, the exit code, and whether it was interrupted."""
+
+    rows: list[dict]
+    exit_code: int
+    interrupted: str | None
+    outdir: Path
+
+
+def default_jobs() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def _raise_interrupted(signum, frame):
+    raise BatchInterrupted(signum)
+
+
+def run_batch(paths, outdir, cfg: dict | None = None, *, jobs: int | None = None,
+              fit: bool = False, force: bool = False, plots: bool = False, junit=None,
+              scheduler: str | None = None, checks=None, pipeline=None,
+              progress: bool = True, stream=None, tty: bool | None = None) -> BatchResult:
+    """Run fuse (and fit) over every log found in paths; write the summary (and JUnit).
+
+    Parameters
+    ----------
+    paths : list of str or Path
+        Files, folders (recursive) and glob patterns (see :func:`.discovery.discover_logs`).
+    outdir : str or Path
+        Batch output folder: one sub-folder per log, summary.csv, summary.json.
+    cfg : dict, optional
+        Full config (``config.load_config``); None: the defaults.
+    jobs : int, optional
+        Worker processes (default: the usable cores).  Ignored with ``scheduler``.
+    fit, force, plots : bool
+        Also run ``fit``; redo logs whose outputs are current; let fuse draw PNGs.
+    junit : path, optional
+        Write JUnit XML there.
+    scheduler : str, optional
+        Dask scheduler address: run on that cluster instead of local processes.
+    checks : summary.Checks, optional
+        Thresholds (default: from cfg's [check] section).
+    pipeline : callable, optional
+        Per-log function (default :func:`default_pipeline`); must be picklable.
+    progress, stream, tty
+        Progress reporting on stream (default stderr); tty None: ask the stream.
+
+    Returns
+    -------
+    BatchResult
+        exit_code: 0 / 1 / 3 (see :mod:`.summary`), or 130 / 143 when interrupted.
+    """
+    import threading
+
+    from .. import __version__
+    from ..config import load_config
+    from ..errors import UsageError
+    from .cache import config_key, is_current
+    from .discovery import discover_logs
+    from .junit import write_junit
+    from .summary import Checks, batch_exit_code, make_row, write_summary
+
+    cfg = cfg if cfg is not None else load_config()
+    checks = checks if checks is not None else Checks.from_config(cfg)
+    outdir = Path(outdir)
+    if outdir.exists() and not outdir.is_dir():
+        raise UsageError(f"output {outdir} exists and is not a folder; give a folder to -o")
+    entries = discover_logs(paths, outdir=outdir)
+    if not entries:
+        raise UsageError("no logs found in " + ", ".join(map(str, paths)) +
+                         " (looked for .bin, .tlog, .ulg, .csv); check the paths")
+    if jobs is not None and jobs < 1:
+        raise UsageError(f"--jobs must be at least 1, got {jobs}")
+    jobs = jobs or default_jobs()
+    outdir.mkdir(parents=True, exist_ok=True)
+    cfg_sha = config_key(cfg, {"fit": bool(fit), "plots": bool(plots), "format": "csv"})
+
+    outcomes: dict[str, dict] = {}
+    prog = Progress(len(entries), stream=stream, tty=tty, enabled=progress)
+    index = {str(outdir / e.name): e for e in entries}
+
+    def on_outcome(task_or_entry, outcome):
+        e = index[task_or_entry.final_dir] if isinstance(task_or_entry, LogTask) else task_or_entry
+        outcomes[e.abs_path] = outcome
+        prog.update(make_row(e, outcome, checks))
+
+    tasks: list[LogTask] = []
+    current: list = []
+    for e in entries:
+        final = outdir / e.name
+        for d in stale_tmp_dirs(final):   # left by an interrupted or killed run
+            remove_tree(d)
+        try:
+            sha = file_sha256(e.abs_path)
+        except OSError as err:
+            current.append((e, {"status": "error", "exit_code": 3, "duration_s": 0.0,
+                                "error": f"cannot read {e.path}: {err.strerror}; check the file "
+                                         f"and its permissions"}))
+            continue
+        m = None if force else is_current(final, input_sha256=sha, config_sha256=cfg_sha,
+                                          version=__version__)
+        if m is not None:
+            current.append((e, {"status": "done", "result": m.get("result") or {},
+                                "duration_s": m.get("duration_s"), "cached": True,
+                                "input_sha256": sha}))
+            continue
+        tasks.append(LogTask(path=e.path, abs_path=e.abs_path, final_dir=str(final), cfg=cfg,
+                             config_sha256=cfg_sha, input_sha256=sha, version=__version__,
+                             fit=bool(fit), plots=bool(plots)))
+
+    client = None
+    if scheduler and tasks:          # fail fast, before any work, when the cluster is unusable
+        from .dask_backend import connect
+        client = connect(scheduler)
+
+    in_main = threading.current_thread() is threading.main_thread()
+    old_int = signal.getsignal(signal.SIGINT) if in_main else None
+    old_term = signal.signal(signal.SIGTERM, _raise_interrupted) if in_main else None
+    interrupted = None
+    prog.start(skipped=sum(1 for _, o in current if o.get("cached")))
+    try:
+        for e, o in current:
+            on_outcome(e, o)
+        if tasks:
+            if scheduler:
+                from .dask_backend import run_dask
+                run_dask(tasks, client, on_outcome, pipeline)
+            else:
+                run_local(tasks, jobs, on_outcome, pipeline)
+    except KeyboardInterrupt:
+        interrupted = "SIGINT"
+    except BatchInterrupted as bi:
+        interrupted = signal.Signals(bi.signum).name
+    finally:
+        if in_main:   # no second interruption while the summary is written
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        prog.close()
+    try:
+        rows = [make_row(e, outcomes.get(e.abs_path), checks) for e in entries]
+        code = batch_exit_code(rows)
+        if interrupted:
+            code = 128 + int(getattr(signal, interrupted))
+        write_summary(outdir, rows, checks=checks, version=__version__, exit_code=code,
+                      interrupted=interrupted)
+        if junit:
+            write_junit(junit, rows, [e.rel for e in entries])
+    finally:
+        if in_main:
+            signal.signal(signal.SIGINT, old_int if old_int is not None else signal.default_int_handler)
+            signal.signal(signal.SIGTERM, old_term if old_term is not None else signal.SIG_DFL)
+    return BatchResult(rows=rows, exit_code=code, interrupted=interrupted, outdir=outdir)

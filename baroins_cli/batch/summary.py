@@ -1,0 +1,217 @@
+"""The batch summary: one row per log, checks, summary.csv / summary.json, the exit code.
+
+Statuses: ``ok`` (processed, every check passed), ``failed-check`` (processed, a threshold
+was exceeded), ``error`` (the log could not be processed: unreadable, missing sensors, a
+worker crash), ``not-run`` (only in the partial summary of an interrupted batch).
+
+Exit code of the batch (DESIGN.md classes): 3 when any log is an error, else 1 when any log
+failed a check, else 0.  3 takes precedence over 1: a log that could not be used at all is
+the more serious finding for CI (its numbers were never checked), and a run with both
+must not look like a mere regression.  An interrupted batch exits 130 (SIGINT) or 143
+(SIGTERM) whatever the rows say.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from .cache import write_text
+
+STATUSES = ("ok", "failed-check", "error", "not-run")
+
+ROW_FIELDS = (
+    "path", "output", "format", "status", "exit_code", "error", "failed_checks", "cached",
+    "duration_s",
+    "scored_against", "rms_fused_m", "rms_filtered_m", "rms_baro_m", "datum_offset_m",
+    "mean_nis", "nis_95_lo", "nis_95_hi", "nis_in_band", "share_nis_inside_95",
+    "updates", "rejected_outliers", "rejected_share",
+    "fit_sigma2_m2", "fit_beta_per_s", "fit_omega_rad_per_s", "fit_white_noise_std_m",
+    "fit_psd_m2_per_s3",
+    "time_read_s", "time_filter_s", "time_write_s", "time_total_s",
+    "input_sha256",
+)
+#: fields that depend on the machine's speed, not on the results (ignored in comparisons)
+TIMING_FIELDS = ("duration_s", "time_read_s", "time_filter_s", "time_write_s", "time_total_s",
+                 "cached")
+
+
+@dataclass(frozen=True)
+class Checks:
+    """Batch thresholds ([check] section of the config, or the command-line options).
+
+    Parameters
+    ----------
+    max_rms_m : float or None
+        Fail a log whose fused altitude RMS against truth/reference exceeds this, metres.
+        Logs without a reference are not checked on RMS (noted in the row).
+    max_rejected_share : float or None
+        Fail above this share of rejected baro updates, rejected / (accepted + rejected).
+    nis_band : bool
+        Fail a log whose mean NIS lies outside its 95 % band.
+    """
+
+    max_rms_m: float | None = None
+    max_rejected_share: float | None = None
+    nis_band: bool = False
+
+    @classmethod
+    def from_config(cls, cfg: dict) -> "Checks":
+        c = cfg.get("check", {})
+        return cls(c.get("max_rms_m"), c.get("max_rejected_share"), bool(c.get("nis_band", False)))
+
+    def as_dict(self) -> dict:
+        return {"max_rms_m": self.max_rms_m, "max_rejected_share": self.max_rejected_share,
+                "nis_band": self.nis_band}
+
+
+def _num(x):
+    if x is None or isinstance(x, bool):
+        return x
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _find_section(d, name):
+    """d[name], or d[...][name] one level down (fit's JSON nests its config sections)."""
+    if not isinstance(d, dict):
+        return {}
+    if isinstance(d.get(name), dict):
+        return d[name]
+    for v in d.values():
+        if isinstance(v, dict) and isinstance(v.get(name), dict):
+            return v[name]
+    return {}
+
+
+def numbers_from_result(result: dict) -> dict:
+    """Row fields from a pipeline result ``{"fuse": summary.json dict, "fit": dict | None}``."""
+    s = result.get("fuse") or {}
+    row: dict = {}
+    row["format"] = (s.get("input") or {}).get("format")
+    scores = s.get("scores") or {}
+    rms = scores.get("rms_m") or {}
+    row["scored_against"] = scores.get("against")
+    row["rms_fused_m"] = _num(rms.get("fused"))
+    row["rms_filtered_m"] = _num(rms.get("filtered"))
+    row["rms_baro_m"] = _num(rms.get("baro"))
+    row["datum_offset_m"] = _num(scores.get("datum_offset_m"))
+    cons = s.get("consistency") or {}
+    row["mean_nis"] = _num(cons.get("mean_nis"))
+    band = cons.get("nis_95_band") or [None, None]
+    row["nis_95_lo"], row["nis_95_hi"] = _num(band[0]), _num(band[1])
+    row["nis_in_band"] = cons.get("mean_nis_in_band")
+    row["share_nis_inside_95"] = _num(cons.get("share_nis_inside_95"))
+    counts = s.get("counts") or {}
+    upd, rej = counts.get("updates"), counts.get("rejected_outliers")
+    row["updates"], row["rejected_outliers"] = upd, rej
+    if isinstance(upd, int) and isinstance(rej, int) and upd + rej > 0:
+        row["rejected_share"] = rej / (upd + rej)
+    else:
+        row["rejected_share"] = None
+    t = s.get("timing_s") or {}
+    for k in ("read", "filter", "write", "total"):
+        row[f"time_{k}_s"] = _num(t.get(k))
+    fit = result.get("fit")
+    if fit:
+        be = _find_section(fit, "baro_error")
+        acc = _find_section(fit, "accelerometer")
+        row["fit_sigma2_m2"] = _num(be.get("sigma2_m2"))
+        row["fit_beta_per_s"] = _num(be.get("beta_per_s"))
+        row["fit_omega_rad_per_s"] = _num(be.get("omega_rad_per_s"))
+        row["fit_white_noise_std_m"] = _num(be.get("white_noise_std_m"))
+        row["fit_psd_m2_per_s3"] = _num(acc.get("psd_m2_per_s3"))
+    return row
+
+
+def evaluate_checks(row: dict, checks: Checks) -> list[str]:
+    """Failure messages of the checks for a processed log (empty: all passed)."""
+    fails = []
+    if checks.max_rms_m is not None and row.get("rms_fused_m") is not None:
+        if row["rms_fused_m"] > checks.max_rms_m:
+            fails.append(f"fused RMS {row['rms_fused_m']:.3f} m vs {row.get('scored_against')} "
+                         f"exceeds max_rms_m {checks.max_rms_m:g} m")
+    if checks.max_rejected_share is not None and row.get("rejected_share") is not None:
+        if row["rejected_share"] > checks.max_rejected_share:
+            fails.append(f"rejected-update share {row['rejected_share']:.4f} exceeds "
+                         f"max_rejected_share {checks.max_rejected_share:g}")
+    if checks.nis_band and row.get("nis_in_band") is False:
+        fails.append(f"mean NIS {row['mean_nis']:.3f} outside its 95 % band "
+                     f"[{row['nis_95_lo']:.3f}, {row['nis_95_hi']:.3f}]")
+    return fails
+
+
+def make_row(entry, outcome: dict | None, checks: Checks) -> dict:
+    """A summary row for one log from its worker outcome (None: not run)."""
+    row = {k: None for k in ROW_FIELDS}
+    row["path"] = entry.path
+    row["output"] = entry.name
+    if outcome is None:
+        row.update(status="not-run", exit_code=None, error="batch interrupted before this log ran",
+                   cached=False)
+        return row
+    row["cached"] = bool(outcome.get("cached", False))
+    row["duration_s"] = _num(outcome.get("duration_s"))
+    row["input_sha256"] = outcome.get("input_sha256")
+    if outcome["status"] == "error":
+        row.update(status="error", exit_code=int(outcome.get("exit_code", 3)),
+                   error=outcome.get("error"))
+        row["format"] = outcome.get("format")
+        return row
+    row.update(numbers_from_result(outcome["result"]))
+    fails = evaluate_checks(row, checks)
+    row["failed_checks"] = "; ".join(fails) if fails else None
+    row["status"] = "failed-check" if fails else "ok"
+    row["exit_code"] = 1 if fails else 0
+    return row
+
+
+def batch_exit_code(rows) -> int:
+    """3 if any error, else 1 if any failed check, else 0 (see module doc)."""
+    st = {r["status"] for r in rows}
+    if "error" in st:
+        return 3
+    if "failed-check" in st:
+        return 1
+    return 0
+
+
+def status_counts(rows) -> dict:
+    return {s: sum(1 for r in rows if r["status"] == s) for s in STATUSES}
+
+
+def _csv_cell(v):
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def write_summary(outdir: Path, rows: list[dict], *, checks: Checks, version: str,
+                  exit_code: int, interrupted: str | None = None) -> None:
+    """Write OUTDIR/summary.csv and OUTDIR/summary.json (atomically)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(ROW_FIELDS)
+    for r in rows:
+        w.writerow([_csv_cell(r.get(k)) for k in ROW_FIELDS])
+    write_text(Path(outdir) / "summary.csv", buf.getvalue())
+    doc = {
+        "baroins_version": version,
+        "exit_code": exit_code,
+        "interrupted": interrupted,
+        "counts": {"logs": len(rows), **status_counts(rows),
+                   "cached": sum(1 for r in rows if r.get("cached"))},
+        "checks": checks.as_dict(),
+        "logs": rows,
+    }
+    write_text(Path(outdir) / "summary.json", json.dumps(doc, indent=2) + "\n")
