@@ -55,7 +55,7 @@ def run_dask(tasks, client, on_outcome: Callable, pipeline=None) -> None:
             f = client.submit(execute_task, t, pipeline, key=f"baroins-batch-{run_id}-{i}",
                               pure=False)
             futs[f] = t
-        for f in as_completed(list(futs)):
+        for f in as_completed(list(futs), loop=client.loop):
             t = futs[f]
             try:
                 out = f.result()
@@ -71,6 +71,8 @@ def run_dask(tasks, client, on_outcome: Callable, pipeline=None) -> None:
                 out = {"status": "error", "exit_code": 3, "error": msg, "duration_s": None,
                        "input_sha256": t.input_sha256}
             on_outcome(t, out)
+            # forget the result on the cluster: a later worker death must not recompute it
+            f.release()
     except BaseException:
         client.cancel(list(futs), force=True)
         raise
