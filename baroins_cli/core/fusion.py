@@ -30,6 +30,10 @@ except ImportError:  # pragma: no cover
     def njit(*a, **k):
         return (lambda f: f) if not (a and callable(a[0])) else a[0]
 
+# LLVM fast-math *without* nnan/ninf: NaN (no-gain markers) and inf (gate off) stay exact;
+# reassociation and fused multiply-add let the small matrix loops vectorise.
+_FASTMATH = {"reassoc", "contract", "arcp", "nsz", "afn"}
+
 # status codes per epoch
 ST_INIT, ST_UPDATE, ST_REJECTED, ST_GROUND_SKIP, ST_NO_UPDATE = 0, 1, 2, 3, 4
 ST_DEWEIGHTED = 5  # updated with R * ground_effect_scale
@@ -45,7 +49,7 @@ def gravity_coeffs(lat_deg: float) -> tuple[float, float, float]:
     return float(g0), float(c1), float(c2)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FASTMATH)
 def _phi_q(dt, nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q):
     for r in range(nx):
         for c in range(nx):
@@ -95,7 +99,7 @@ def _phi_q(dt, nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q):
     Q[ni + 1, ni + 1] = Pinf[1, 1] - (m10 * p10 + m11 * p11)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FASTMATH)
 def _ins_step(h, v, fa, fb, dt, bhat, g0, c1, c2, gconst):
     hm = h + 0.5 * v * dt
     if gconst > 0.0:
@@ -108,7 +112,7 @@ def _ins_step(h, v, fa, fb, dt, bhat, g0, c1, c2, gconst):
     return hn, vn
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FASTMATH)
 def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, A, Sb, beta, omega, alpha2, Pinf, R,
             g0, c1, c2, gconst, gate_thr, ge_band, ge_ground, ge_skip, ge_scale, fixed,
             k1, k2, k3, P0, v0, qx, gate_timeout,

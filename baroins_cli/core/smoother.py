@@ -29,11 +29,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .fusion import FilterTrack, _phi_q, njit
+from .fusion import _FASTMATH, FilterTrack, _phi_q, njit
 from .kalman import baro_stationary_cov
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FASTMATH)
 def _rts_kernel(t, Xf, Xp, Pf, Pp, nx, ni, A, Sb, beta, omega, a2, Pinf, Xs, Ps):
     m = t.shape[0]
     Phi = np.zeros((nx, nx))
