@@ -45,7 +45,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
         "ground_effect_mode": (str, "deweight", "deweight | skip"),
         "ground_effect_scale": (float, 10.0, "R multiplier inside the ground-effect band"),
         "loop3_tau_s": (float, 10.0, "time constant of the third-order loop, s"),
-        "init_alt_std_m": (float, 1.0, "initial INS altitude error std, m"),
+        "init_alt_std_m": (float, 1.0, "initial INS altitude std beyond the first baro sample it starts from, m"),
         "init_vz_std_mps": (float, 0.5, "initial INS vertical speed error std, m/s"),
         "max_gap_s": (float, 1.0, "IMU/baro interval treated as a logging gap, s"),
         "output_rate_hz": (float, 0.0, "fused.csv rate, Hz (0: the baro rate)"),

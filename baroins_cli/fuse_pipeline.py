@@ -345,6 +345,11 @@ def scores(res: FusionResult) -> dict | None:
 
 
 def consistency(res: FusionResult) -> dict:
+    """NIS statistics over the accepted updates (not gated-out, skipped or reset ones).
+
+    mean_nis and its two-sided 95 % band for the mean of N chi-square(1) values,
+    [chi2(0.025, N)/N, chi2(0.975, N)/N]; share_nis_inside_95: the share of single NIS values
+    inside [chi2(0.025, 1), chi2(0.975, 1)] (0.95 for a consistent filter)."""
     ep = res.epoch
     st = ep["status"]
     nis = ep["nis"][(st == 1) | (st == 5)]
@@ -424,6 +429,11 @@ def build_summary(res: FusionResult, inp: AlignedInputs, cfg: dict, *, path=None
     }
     summ["parameters"]["filter"]["model"] = res.model
     summ["parameters"]["filter"]["smooth"] = bool(res.smoothed)
+    if res.model == "loop3":
+        from .core.loop3 import loop3_gains
+        k1, k2, k3 = loop3_gains(cfg["filter"]["loop3_tau_s"])
+        summ["loop3_gains"] = {"k1_per_s": k1, "k2_per_s2": k2, "k3_per_s3": k3,
+                               "tau_s": cfg["filter"]["loop3_tau_s"]}
     if res.bias_mps2 is not None:
         b = res.epoch["bias_mps2"]
         summ["accelerometer_bias_mps2"] = {"final": float(b[-1]), "mean": float(np.mean(b))}
