@@ -26,17 +26,18 @@ def main(argv=None):
 
     out = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="bench_sim_"))
     for profile in ("paper", "copter"):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = simulate(profile, duration_s=a.duration, seed=0, imu_rate_hz=a.imu_rate,
                      baro_rate_hz=a.baro_rate)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         print(f"{profile}: simulate {a.duration:g} s at IMU {a.imu_rate:g} Hz, baro "
-              f"{a.baro_rate:g} Hz: {t1 - t0:.2f} s ({len(r.series.get('imu'))} IMU samples)")
+              f"{a.baro_rate:g} Hz: {t1 - t0:.2f} s wall, {c1 - c0:.2f} s CPU "
+              f"({len(r.series.get('imu'))} IMU samples)")
         for ext in ("bin", "ulg"):
-            t1 = time.perf_counter()
+            t1, c1 = time.perf_counter(), time.process_time()
             paths = write_sim(r, out / f"{profile}.{ext}")
-            t2 = time.perf_counter()
-            print(f"  write .{ext} (+ truth csv): {t2 - t1:.2f} s, "
+            t2, c2 = time.perf_counter(), time.process_time()
+            print(f"  write .{ext} (+ truth csv): {t2 - t1:.2f} s wall, {c2 - c1:.2f} s CPU, "
                   f"{paths[0].stat().st_size / 1e6:.1f} MB")
     r = simulate("copter", duration_s=120.0, seed=0)
     t1 = time.perf_counter()
