@@ -157,11 +157,11 @@ def test_ulog_read_by_pyulog(sim, tmp_path):
 
 READER_MODULE = {"bin": "baroins_cli.io.dataflash", "tlog": "baroins_cli.io.mavlink",
                  "ulg": "baroins_cli.io.ulog", "csv": "baroins_cli.io.csv"}
-# (atol, kind) per format for the checks below: body acc / attitude / baro / ref / truth
+# atol per format: float32 fields ~1e-6 relative, ATT centidegrees, GPS cm (bin) or mm
 TOL = {
-    "bin": dict(acc=1e-5, att=np.radians(0.00501), baro=1e-3, ref=0.00501, truth=1e-3),
-    "tlog": dict(acc=1e-5, att=1e-6, baro=2e-3, ref=0.00051, truth=1e-3),
-    "ulg": dict(acc=1e-5, att=1e-5, baro=1e-3, ref=0.00051, truth=1e-3),
+    "bin": dict(acc=1e-5, att=np.radians(0.00501), baro=1e-4, ref=0.00501, truth=1e-4),
+    "tlog": dict(acc=1e-5, att=1e-6, baro=2e-3, ref=0.00051, truth=1e-4),   # hPa float32
+    "ulg": dict(acc=1e-5, att=1e-5, baro=1e-4, ref=0.00051, truth=1e-4),
     "csv": dict(acc=0.0, att=0.0, baro=0.0, ref=0.0, truth=0.0),
 }
 
