@@ -220,7 +220,7 @@ def test_simulated_baro_is_truth_plus_gauss_markov_plus_white():
     np.testing.assert_allclose(baro["alt_m"] - tr.alt_baro_true_m, tr.baro_error_m, atol=1e-9)
     np.testing.assert_allclose(tr.baro_error_m, tr.baro_gm_m + tr.baro_white_m, atol=1e-12)
     # the correlated part is the exact-discretisation process, from its own seeded stream
-    rng_gm = np.random.default_rng(p.seed).spawn(7)[3]
+    rng_gm = np.random.default_rng(p.seed).spawn(8)[3]
     gm = GaussMarkov2(p.baro_sigma_m ** 2, p.baro_beta_per_s, p.baro_omega_rad_per_s)
     ref = gauss_markov2_fast(gm, len(tr.t_baro_s), 1.0 / p.baro_rate_hz, rng_gm)[:, 0]
     np.testing.assert_allclose(tr.baro_gm_m, ref, atol=1e-12)
@@ -242,6 +242,8 @@ def test_reference_noise():
                                e, atol=1e-9)
     assert e.std() == pytest.approx(1.5, rel=5 / np.sqrt(2 * len(e)))
     assert r.series.get("ref").rate_hz == pytest.approx(5.0)
+    dv = ref["vz_mps"] - np.interp(ref["t_s"], r.truth.t_imu_s, r.truth.vz_imu_mps)
+    assert dv.std() == pytest.approx(0.1, rel=5 / np.sqrt(2 * len(dv)))   # default velocity noise
     # random walk: the variance of k-step increments grows as rw^2 k dt (white part removed)
     r = simulate("copter", duration_s=3000.0, seed=1, gps_noise_m=0.0, gps_rw_m_per_sqrt_s=0.1,
                  gps_rate_hz=1.0, imu_rate_hz=10.0, att_rate_hz=1.0, truth_rate_hz=1.0)

@@ -53,6 +53,8 @@ def _floats3(ctx, param, value):
               help="White noise of the reference altitude, m [copter 0.8, paper 5].")
 @click.option("--gps-rw", "gps_rw_m_per_sqrt_s", type=float, default=None,
               help="Random walk of the reference altitude, m/sqrt(s) [copter 0.02, paper 0.05].")
+@click.option("--gps-vel-noise", "gps_vel_noise_mps", type=float, default=None,
+              help="White noise of the GPS velocity, m/s per axis [0.1].")
 @click.option("--true-lat-gravity", "true_lat_gravity", is_flag=True, default=None,
               help="Gravity at each sample's true latitude (default: at the home latitude, "
                    "the vertical mechanisation's model).")

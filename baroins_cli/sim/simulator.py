@@ -17,7 +17,8 @@ Signal path (all vectorised; an hour at 400 Hz takes seconds):
    ground pressure (that of the standard atmosphere at the home altitude):
    p = p_g (1 - L h_rel / T0)^(1/0.190263), h_rel = indicated altitude - home altitude, so
    ``io.common.pressure_to_alt_m(p, p_g)`` returns h_rel exactly.
-5. Reference (GPS-like): true altitude + white noise + random walk, at its own rate.
+5. Reference (GPS-like): true altitude + white noise + random walk, at its own rate; GPS
+   velocity = true velocity + white noise ``gps_vel_noise_mps``.
 6. Truth stream (SIM-like): true altitude and vertical speed at the truth rate.
 
 Clock: log time in seconds since boot; the profile starts at ``t0_s`` (default 1 s).  Sample
@@ -75,6 +76,7 @@ class SimParams:
     baro_white_m: float = 0.5
     gps_noise_m: float = 0.8
     gps_rw_m_per_sqrt_s: float = 0.02
+    gps_vel_noise_mps: float = 0.1
     true_lat_gravity: bool = False
 
 
@@ -124,7 +126,7 @@ def _validate(p: SimParams) -> None:
     if len(p.acc_bias_mps2) != 3:
         raise UsageError("--acc-bias needs three values X,Y,Z in m/s^2, e.g. 0.02,-0.01,0.05")
     for name in ("acc_noise_density", "gyro_noise_density", "att_noise_rad", "baro_sigma_m",
-                 "baro_white_m", "gps_noise_m", "gps_rw_m_per_sqrt_s"):
+                 "baro_white_m", "gps_noise_m", "gps_rw_m_per_sqrt_s", "gps_vel_noise_mps"):
         v = getattr(p, name)
         if not (np.isfinite(v) and v >= 0):
             raise UsageError(f"{name} = {v:g} must be a finite number >= 0")
@@ -254,7 +256,7 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
     p = params
     rng = np.random.default_rng(p.seed)
     # independent, reproducible streams per sensor (adding a sensor never changes the others)
-    r_acc, r_gyr, r_att, r_gm, r_bw, r_ref, r_rw = rng.spawn(7)
+    r_acc, r_gyr, r_att, r_gm, r_bw, r_ref, r_rw, r_gv = rng.spawn(8)
     if p.profile == "copter":
         traj = tj.copter_profile(p.duration_s, p.lat_deg, p.lon_deg, p.home_alt_m, p.t0_s)
     else:
@@ -306,6 +308,7 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
     ref_err = (r_ref.standard_normal(len(t_ref)) * p.gps_noise_m
                + random_walk(len(t_ref), 1.0 / p.gps_rate_hz, p.gps_rw_m_per_sqrt_s, r_rw))
     ref_alt = er["alt_m"] + ref_err
+    ref_vel = er["vel_ned_mps"] + r_gv.standard_normal((len(t_ref), 3)) * p.gps_vel_noise_mps
     lat, lon = er["lat_deg"], er["lon_deg"]
 
     # --- truth (SIM-like) -------------------------------------------------------------------
@@ -328,11 +331,11 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
     fs.add(Stream("baro", 0, "sim:BARO", pd.DataFrame({
         "t_s": t_baro, "alt_m": baro_alt, "pressure_pa": pressure, "temperature_c": temp_c})))
     fs.add(Stream("ref", 0, "sim:GPS", pd.DataFrame({
-        "t_s": t_ref, "alt_m": ref_alt, "vz_mps": er["vz_mps"],
+        "t_s": t_ref, "alt_m": ref_alt, "vz_mps": -ref_vel[:, 2],
         "fix": np.full(len(t_ref), 3, dtype=np.int64),
         "n_sats": np.full(len(t_ref), 14, dtype=np.int64),
         "lat_deg": lat, "lon_deg": lon,
-        "vn_mps": er["vel_ned_mps"][:, 0], "ve_mps": er["vel_ned_mps"][:, 1]})))
+        "vn_mps": ref_vel[:, 0], "ve_mps": ref_vel[:, 1]})))
     fs.add(Stream("truth", 0, "sim:SIM", pd.DataFrame({
         "t_s": t_tr, "alt_m": et["alt_m"], "vz_mps": et["vz_mps"],
         "roll_rad": et["roll_rad"], "pitch_rad": et["pitch_rad"], "yaw_rad": et["yaw_rad"],
