@@ -142,7 +142,7 @@ def test_constant_specific_force_error_follows_cosh_law(profile):
     by the true attitude, rotated back by the true attitude), makes the free-inertial altitude
     drift by -dA R/(2g) (cosh(t sqrt(2g/R)) - 1) (DESIGN.md, corrected erratum), within 1 %
     over 1500 s.  The closed form linearises gravity about one height (the home altitude);
-    the aircraft climbing to ~3.8 km changes sqrt(2g/R) by ~0.1 %, which costs ~0.04 % here."""
+    the aircraft climbing to ~3 km changes sqrt(2g/R) by ~0.1 %, which costs ~0.04 % here."""
     dA = 1e-4                                                 # ~10 ug
     r = simulate(profile, duration_s=1500.0, seed=0, imu_rate_hz=50.0, const_acc_error_mps2=dA,
                  **QUIET)
