@@ -398,6 +398,9 @@ def test_damaged_log_read_in_part(real_logs, capfd):
     d = fs.damage
     # 64 leading junk bytes + 30 116 inserted (MANIFEST); split records are skipped too
     assert 30_180 <= d.bytes_skipped < 3 * 30_180
+    # at most about one split record per junk insertion (739); 467 in this file (a split
+    # record is only counted when its header is one of a type with a known length)
+    assert 300 <= d.records_bad <= 800
     assert not d.clean
     counts, rows = pymavlink_read(path)
     # pymavlink reads 497 BARO, 1250 IMU, 125 GPS (garbage included); we keep most of them
@@ -578,6 +581,22 @@ def test_phantom_instances_rejected():
     assert [s.instance for s in fs.all("baro")] == [0]
     assert fs.damage.records_rejected == 1
     assert any("BARO[212]" in n for n in fs.damage.notes)
+
+
+def test_framed_garbage_values_rejected_and_counted():
+    """Records framed correctly but holding impossible values are dropped and counted."""
+    data = small_log(seconds=2)
+    clean = read_dataflash(io.BytesIO(data))
+    i = data.find(bytes([0xA3, 0x95, 0x83]), 3000)
+    bad = (_rec(0x83, IMU_F, 1_500_000, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 5e14) +      # |acc|
+           _rec(0x83, IMU_F, 1_500_000, 1, 0.0, 0.0, 0.0, 0.0, float("nan"), -9.8) +
+           _rec(0x83, IMU_F, 9_000_000_000_000, 0, 0.0, 0.0, 0.0, 0.0, 0.0, -9.8))  # time
+    fs = read_dataflash(io.BytesIO(data[:i] + bad + data[i:]))
+    assert fs.damage.records_rejected == 3 and fs.damage.bytes_skipped == 0
+    for k in (0, 1):
+        assert fs.get("imu", k).data.equals(clean.get("imu", k).data)
+    assert any("impossible" in n for n in fs.get("imu", 0).notes)
+    assert any("times" in n for n in fs.get("imu", 0).notes)
 
 
 def test_redefined_format_mid_log():

@@ -168,7 +168,8 @@ class _Builder:
         self.opt = options
         self.name = name
         self.fs = FlightSeries(format="dataflash")
-        self.damage = Damage(bytes_skipped=log.bytes_skipped, tail_bytes=log.tail_bytes)
+        self.damage = Damage(bytes_skipped=log.bytes_skipped, tail_bytes=log.tail_bytes,
+                             records_bad=log.records_bad)
         self.damaged = log.bytes_skipped > 0
         self.phantoms: list[str] = []
         self.params: dict[str, float] = {}

@@ -68,7 +68,7 @@ STRING_CHARS = "nNZ"
 # Kernels are plain functions written in the numba subset.  Big logs use them compiled
 # (numba, cached on disk); small logs use numpy versions and the pure-Python scan, which
 # is faster than importing numba and loading its cache (~1-2 s per process).
-NUMBA_MIN_BYTES = 16 * 2**20
+NUMBA_MIN_BYTES = 8 * 2**20     # measured crossover: numba start-up vs the Python scan
 
 def _scan(data, store, out_off, out_type):
     n = len(data)
@@ -79,6 +79,7 @@ def _scan(data, store, out_off, out_type):
     pos = 0
     nrec = 0
     skipped = 0
+    bad = 0
     run_start = -1      # first byte of the current junk run, -1: in sync
     run_cand = -1       # complete record right after the last accepted one, unconfirmed
     last_end = 0
@@ -117,6 +118,7 @@ def _scan(data, store, out_off, out_type):
                     pos = end
                     last_end = end
                     continue
+                bad += 1                # a header not followed by the next record's sync
                 if run_start < 0:
                     run_start = pos
                     if pos == last_end:
@@ -136,10 +138,11 @@ def _scan(data, store, out_off, out_type):
                 out_type[nrec] = t
             nrec += 1
             counts[t] += 1
+            bad -= 1
             tail = n - (run_cand + lengths[t])
         else:
             skipped += tail_pos - run_start
-    return nrec, skipped, tail, counts
+    return nrec, skipped, tail, counts, bad
 
 
 def _gather(data, offs, skip, width):
@@ -382,6 +385,7 @@ class ScanResult:
     bytes_skipped: int
     tail_bytes: int
     counts: np.ndarray
+    records_bad: int = 0       # record headers whose record did not end at a next header
 
 
 def scan_records(data: np.ndarray, k: dict | None = None) -> ScanResult:
@@ -395,12 +399,12 @@ def scan_records(data: np.ndarray, k: dict | None = None) -> ScanResult:
     cap = len(data) // 12 + 1024
     offs = np.empty(cap, np.int64)
     types = np.empty(cap, np.uint8)
-    nrec, skipped, tail, counts = scan(data, True, offs, types)
+    nrec, skipped, tail, counts, bad = scan(data, True, offs, types)
     if nrec > cap:
         offs = np.empty(nrec, np.int64)
         types = np.empty(nrec, np.uint8)
-        nrec, skipped, tail, counts = scan(data, True, offs, types)
-    return ScanResult(offs[:nrec], types[:nrec], int(skipped), int(tail), counts)
+        nrec, skipped, tail, counts, bad = scan(data, True, offs, types)
+    return ScanResult(offs[:nrec], types[:nrec], int(skipped), int(tail), counts, int(bad))
 
 
 def gather_bodies(data: np.ndarray, offsets: np.ndarray, width: int,
@@ -498,6 +502,7 @@ class DataFlashLog:
         self.types = sr.types
         self.bytes_skipped = sr.bytes_skipped
         self.tail_bytes = sr.tail_bytes
+        self.records_bad = sr.records_bad
         self.type_counts = sr.counts
         self.problems: list[str] = []
         self._defs: dict[int, list[MsgFormat]] = {}     # type id -> definitions in file order
