@@ -22,8 +22,9 @@ onboard    XKF1 (EKF3) / NKF1 (EKF2) / EKF1: -PD, -VD, cores from the ``C`` fiel
 
 Time: ``t_s = TimeUS / 1e6`` or ``TimeMS / 1e3`` (seconds since boot).
 
-Damage handling: the byte scan resynchronises on junk (dfscan); decoded records with
-impossible values (non-finite, |acc| > 1000 m/s^2, |alt| > 50 km, ...), time spikes,
+Damage handling: the byte scan resynchronises on junk (dfscan: junk bytes in
+``Damage.bytes_skipped``, records cut by junk in ``records_bad``, a partial record or padding
+at the end in ``tail_bytes``); decoded records with impossible values (non-finite, |acc| > 1000 m/s^2, |alt| > 50 km, ...), time spikes,
 backward times and jumps > 1 h, and phantom instances (instance >= 8 or a tiny share of the
 records) are dropped and counted in ``Damage.records_rejected``.
 """
@@ -147,9 +148,10 @@ def time_ok(t_s: np.ndarray) -> np.ndarray:
         return ok
     allfin = bool(ok.all())
     tt = t if allfin else t[ok]
-    d = np.diff(tt[:: max(1, len(tt) // 20000)]) if len(tt) > 40000 else np.diff(tt)
+    # the typical interval from every step-th sample (a median over 20 000 is plenty)
+    step = max(1, len(tt) // 20000)
+    d = np.diff(tt[::step])
     pos = d[d > 0]
-    step = max(1, len(tt) // 20000) if len(tt) > 40000 else 1
     thr = max(2.0, 20.0 * float(np.median(pos)) / step) if len(pos) else 2.0
     keep = time_ok_kernel(tt, thr, TIME_JUMP_S)
     if allfin:
