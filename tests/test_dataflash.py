@@ -102,8 +102,9 @@ def pymavlink_read(path):
             t = m.get_type()
             counts[t] = counts.get(t, 0) + 1
             if t in USED:
-                rows.setdefault(t, []).append(
-                    {c: getattr(m, c) for c in m.fmt.columns if c})
+                row = {c: getattr(m, c) for c in m.fmt.columns if c}
+                row["_offset"] = r.offset - m.fmt.len        # where the record started
+                rows.setdefault(t, []).append(row)
         r.close()
     _PYM_CACHE[key] = (counts, rows)
     return counts, rows
@@ -149,7 +150,10 @@ def test_fields_identical_to_pymavlink(real_logs, name):
     for t, recs in rows.items():
         tab = log.decode(t)
         assert len(tab["_offset"]) == len(recs), t
+        assert np.array_equal(tab["_offset"], [r["_offset"] for r in recs]), t
         for col in recs[0]:
+            if col == "_offset":
+                continue
             theirs = [r[col] for r in recs]
             mine = tab[col]
             if isinstance(theirs[0], str):
@@ -420,6 +424,23 @@ def test_damaged_log_read_in_part(real_logs, capfd):
     for s in fs.streams:
         assert 35 < s.t_s[0] and s.t_s[-1] < 70, s.origin          # no 5e12 s jumps
     assert fs.meta["firmware"].startswith("ArduCopter V4.6.3")
+
+
+def test_damaged_log_records_identical_to_pymavlink_where_both_read(real_logs):
+    """Every record we kept is one pymavlink also read at that offset, with equal values."""
+    path = _bin(real_logs, DAMAGED)
+    _, rows = pymavlink_read(path)
+    log = DataFlashLog(np.fromfile(path, np.uint8))
+    for t in ("IMU", "BARO", "GPS", "ATT", "SIM", "SIM2", "XKF1"):
+        cols = log.numeric_columns(t)
+        mine = log.decode(t, cols)
+        theirs = {r["_offset"]: r for r in rows[t]}
+        common = [i for i, o in enumerate(mine["_offset"].tolist()) if o in theirs]
+        assert len(common) == len(mine["_offset"]), t          # a subset of pymavlink's
+        for c in cols:
+            a = np.asarray(mine[c], dtype=float)[common]
+            b = np.array([theirs[o][c] for o in mine["_offset"][common].tolist()], dtype=float)
+            assert np.array_equal(a, b, equal_nan=True), (t, c)
 
 
 def test_detect_and_read_log_damaged(real_logs):
