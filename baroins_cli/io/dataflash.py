@@ -358,6 +358,9 @@ class _Builder:
                     else:
                         p = blk[j]
                         ok &= (p > 0) & (p < 2.0e5)
+                if not extra:
+                    notes.append(f"alt_m = {msg}.Alt: height above the baro's ground "
+                                 f"calibration")
                 if extra:
                     alt = blk[len(names)]
                     alt[:] = np.nan

@@ -279,6 +279,7 @@ def _group(types, offs, counts):
 
 
 _K: dict = {}
+_NUMBA_BROKEN = False
 _KIND_CODE = {"f": 0, "d": 1, "B": 2, "b": 3, "M": 3, "h": 4, "c": 4, "H": 5, "C": 5,
               "i": 6, "e": 6, "L": 6, "I": 7, "E": 7, "q": 8, "Q": 9}
 _KIND_NP = {0: "<f4", 1: "<f8", 2: "u1", 3: "i1", 4: "<i2", 5: "<u2", 6: "<i4", 7: "<u4",
@@ -287,15 +288,29 @@ _KIND_NP = {0: "<f4", 1: "<f8", 2: "u1", 3: "i1", 4: "<i2", 5: "<u2", 6: "<i4", 
 
 def numba_kernels() -> dict | None:
     """The compiled kernels (compiled or loaded from numba's cache once); None without numba."""
-    if not _K:
+    global _NUMBA_BROKEN
+    if not _K and not _NUMBA_BROKEN:
         try:
             from numba import njit
-        except ImportError:                     # pragma: no cover - numba is a dependency
+            k = {name: njit(cache=True, nogil=True)(f) for name, f in (
+                ("scan", _scan), ("gather", _gather), ("extract", _extract),
+                ("read_u8", _read_u8), ("time_ok", _time_ok), ("group", _group))}
+            # compile (or load from the cache) now, on a tiny log: FMT + one record
+            tiny = np.frombuffer(bytes([0xA3, 0x95, 0x80, 0x81, 4]) + b"\0" * 84
+                                 + bytes([0xA3, 0x95, 0x81, 7]), np.uint8)
+            o, ty = np.empty(4, np.int64), np.empty(4, np.uint8)
+            nrec = k["scan"](tiny, True, o, ty)[0]
+            k["gather"](tiny, o[:nrec], 3, 1)
+            k["extract"](tiny, o[1:2], np.zeros(1, np.int64), np.full(1, 2, np.int64),
+                         np.empty((1, 1)))
+            k["read_u8"](tiny, o[1:2], 0)
+            k["group"](ty[:nrec], o[:nrec], np.bincount(ty[:nrec], minlength=256))
+            k["time_ok"](np.arange(5.0), 2.0, 3600.0)
+        except Exception:          # noqa: BLE001 - no numba, or it cannot compile here
+            _NUMBA_BROKEN = True
             return None
-        for name, f in (("scan", _scan), ("gather", _gather), ("extract", _extract),
-                        ("read_u8", _read_u8), ("time_ok", _time_ok), ("group", _group)):
-            _K[name] = njit(cache=True, nogil=True)(f)
-    return _K
+        _K.update(k)
+    return _K or None
 
 
 def _np_scan(data, store, out_off, out_type):
