@@ -102,8 +102,9 @@ def pymavlink_read(path):
             t = m.get_type()
             counts[t] = counts.get(t, 0) + 1
             if t in USED:
-                rows.setdefault(t, []).append(
-                    {c: getattr(m, c) for c in m.fmt.columns if c})
+                row = {c: getattr(m, c) for c in m.fmt.columns if c}
+                row["_offset"] = r.offset - m.fmt.len        # where the record started
+                rows.setdefault(t, []).append(row)
         r.close()
     _PYM_CACHE[key] = (counts, rows)
     return counts, rows
@@ -149,7 +150,10 @@ def test_fields_identical_to_pymavlink(real_logs, name):
     for t, recs in rows.items():
         tab = log.decode(t)
         assert len(tab["_offset"]) == len(recs), t
+        assert np.array_equal(tab["_offset"], [r["_offset"] for r in recs]), t
         for col in recs[0]:
+            if col == "_offset":
+                continue
             theirs = [r[col] for r in recs]
             mine = tab[col]
             if isinstance(theirs[0], str):
@@ -398,6 +402,9 @@ def test_damaged_log_read_in_part(real_logs, capfd):
     d = fs.damage
     # 64 leading junk bytes + 30 116 inserted (MANIFEST); split records are skipped too
     assert 30_180 <= d.bytes_skipped < 3 * 30_180
+    # at most about one split record per junk insertion (739); 467 in this file (a split
+    # record is only counted when its header is one of a type with a known length)
+    assert 300 <= d.records_bad <= 800
     assert not d.clean
     counts, rows = pymavlink_read(path)
     # pymavlink reads 497 BARO, 1250 IMU, 125 GPS (garbage included); we keep most of them
@@ -417,6 +424,23 @@ def test_damaged_log_read_in_part(real_logs, capfd):
     for s in fs.streams:
         assert 35 < s.t_s[0] and s.t_s[-1] < 70, s.origin          # no 5e12 s jumps
     assert fs.meta["firmware"].startswith("ArduCopter V4.6.3")
+
+
+def test_damaged_log_records_identical_to_pymavlink_where_both_read(real_logs):
+    """Every record we kept is one pymavlink also read at that offset, with equal values."""
+    path = _bin(real_logs, DAMAGED)
+    _, rows = pymavlink_read(path)
+    log = DataFlashLog(np.fromfile(path, np.uint8))
+    for t in ("IMU", "BARO", "GPS", "ATT", "SIM", "SIM2", "XKF1"):
+        cols = log.numeric_columns(t)
+        mine = log.decode(t, cols)
+        theirs = {r["_offset"]: r for r in rows[t]}
+        common = [i for i, o in enumerate(mine["_offset"].tolist()) if o in theirs]
+        assert len(common) == len(mine["_offset"]), t          # a subset of pymavlink's
+        for c in cols:
+            a = np.asarray(mine[c], dtype=float)[common]
+            b = np.array([theirs[o][c] for o in mine["_offset"][common].tolist()], dtype=float)
+            assert np.array_equal(a, b, equal_nan=True), (t, c)
 
 
 def test_detect_and_read_log_damaged(real_logs):
@@ -578,6 +602,22 @@ def test_phantom_instances_rejected():
     assert [s.instance for s in fs.all("baro")] == [0]
     assert fs.damage.records_rejected == 1
     assert any("BARO[212]" in n for n in fs.damage.notes)
+
+
+def test_framed_garbage_values_rejected_and_counted():
+    """Records framed correctly but holding impossible values are dropped and counted."""
+    data = small_log(seconds=2)
+    clean = read_dataflash(io.BytesIO(data))
+    i = data.find(bytes([0xA3, 0x95, 0x83]), 3000)
+    bad = (_rec(0x83, IMU_F, 1_500_000, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 5e14) +      # |acc|
+           _rec(0x83, IMU_F, 1_500_000, 1, 0.0, 0.0, 0.0, 0.0, float("nan"), -9.8) +
+           _rec(0x83, IMU_F, 9_000_000_000_000, 0, 0.0, 0.0, 0.0, 0.0, 0.0, -9.8))  # time
+    fs = read_dataflash(io.BytesIO(data[:i] + bad + data[i:]))
+    assert fs.damage.records_rejected == 3 and fs.damage.bytes_skipped == 0
+    for k in (0, 1):
+        assert fs.get("imu", k).data.equals(clean.get("imu", k).data)
+    assert any("impossible" in n for n in fs.get("imu", 0).notes)
+    assert any("times" in n for n in fs.get("imu", 0).notes)
 
 
 def test_redefined_format_mid_log():
