@@ -1,0 +1,404 @@
+"""PX4 ULog (``.ulg``) reader, on pyulog with a topic filter (only the topics below are parsed).
+
+Topics -> streams (``timestamp`` us since boot -> ``t_s``; multi-instance topics give one
+stream per ``multi_id``):
+
+==================================== ======== ===============================================
+topic                                kind     conversion
+==================================== ======== ===============================================
+sensor_combined                      imu      accelerometer_m_s2[0..2] (FRD specific force),
+                                              gyro_rad[0..2]; time = timestamp +
+                                              accelerometer_timestamp_relative
+vehicle_attitude                     attitude q[0..3] (body->NED w,x,y,z) -> ZYX Euler + q
+vehicle_air_data[i]                  baro i   baro_alt_meter (AMSL, PX4's own conversion),
+                                              baro_pressure_pa, baro_temp_celcius
+sensor_baro[j]                       baro n+j pressure: Pa in current PX4, mbar in older logs
+                                              (median below 2000 -> x100); ISA altitude
+vehicle_gps_position[i] / sensor_gps ref      alt int32 mm (older) or altitude_msl_m;
+                                              fix_type >= 3 only; vz = -vel_d_m_s
+vehicle_local_position               onboard  alt = ref_alt - z when the reference altitude
+                                              is valid for the whole log, else -z; vz = -vz
+vehicle_local_position_groundtruth   truth 0  as vehicle_local_position
+vehicle_global_position_groundtruth  truth 1  alt (AMSL)
+==================================== ======== ===============================================
+
+``meta`` carries ``header_duration_s`` (the ULog header's span: first to last timestamp of the
+file) beside ``data_start_s``/``data_end_s``/``data_span_s`` (the span of the streams read),
+which can be far shorter (logging profiles that record only a short window).
+pyulog's dropouts and file-corruption flag become ``Damage`` notes; a file pyulog cannot parse
+at all is an ``InputError``.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+
+import numpy as np
+import pandas as pd
+
+from ..errors import InputError
+from ..series import Damage, FlightSeries, Stream
+from .common import ReadOptions, pressure_to_alt_m, source_name
+
+TOPICS = ("sensor_combined", "vehicle_attitude", "vehicle_air_data", "sensor_baro",
+          "vehicle_gps_position", "sensor_gps", "vehicle_local_position",
+          "vehicle_local_position_groundtruth", "vehicle_global_position_groundtruth",
+          "vehicle_global_position")
+RELATIVE_TIMESTAMP_INVALID = 0x7FFFFFFF
+_RELEASE_TYPE = {0: "dev", 64: "alpha", 128: "beta", 192: "rc", 255: ""}
+
+
+def _quat_to_euler(qw, qx, qy, qz):
+    roll = np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
+    pitch = np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1.0, 1.0))
+    yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    return roll, pitch, yaw
+
+
+_MSG_TYPES = frozenset(b"BFIMPQARDLCSO")
+
+
+def _last_data_timestamp_us(buf: bytes) -> int | None:
+    """Largest timestamp of any data message ('D') in the file, all topics, by walking the
+    message headers (pyulog skips filtered topics without looking at their timestamps).
+    None when the walk meets something that is not a ULog message (damage)."""
+    if len(buf) < 16:
+        return None
+    i, n, last = 16, len(buf), None
+    frm = int.from_bytes
+    while i + 3 <= n:
+        size = buf[i] | (buf[i + 1] << 8)
+        typ = buf[i + 2]
+        if typ not in _MSG_TYPES:
+            return last
+        if typ == 68 and size >= 10 and i + 13 <= n:          # 'D': msg_id u16, timestamp u64
+            ts = frm(buf[i + 5:i + 13], "little")
+            if last is None or ts > last:
+                last = ts
+        i += 3 + size
+    return last
+
+
+class _NoProgress(RuntimeError):
+    """pyulog kept re-reading the same bytes (it can loop forever on some corrupt files)."""
+
+
+class _BudgetFile(io.BytesIO):
+    """In-memory file that stops a parser which reads far more than the file holds.
+
+    pyulog's definitions parser seeks back after a corrupt header and, on some damaged files,
+    never reaches the end.  A complete parse reads each byte about once (sync searches a bit
+    more), so more than 10x the file size or 4 read calls per byte means it is not progressing.
+    """
+
+    def __init__(self, data: bytes):
+        super().__init__(data)
+        self._bytes_left = 10 * len(data) + (1 << 20)
+        self._calls_left = 4 * len(data) + 10000
+
+    def read(self, n=-1):
+        out = super().read(n)
+        self._bytes_left -= len(out)
+        self._calls_left -= 1
+        if self._bytes_left < 0 or self._calls_left < 0:
+            raise _NoProgress("the parser made no progress through the file")
+        return out
+
+
+def _open(buf: bytes, name):
+    """pyulog.ULog of the needed topics; InputError when pyulog cannot parse the file."""
+    import pyulog
+    handle = _BudgetFile(buf)
+    sink = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(sink):
+            return pyulog.ULog(handle, message_name_filter_list=list(TOPICS)), sink.getvalue()
+    except Exception as e:   # pyulog raises ULogException, TypeError, struct.error, ValueError...
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise InputError(f"{name} is not a readable ULog ({msg}); the file is damaged or not a "
+                         f"PX4 log") from None
+
+
+def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
+    """Read a PX4 ULog into a FlightSeries (see the module docstring).
+
+    Parameters
+    ----------
+    source : str, os.PathLike or binary file object
+    options : ReadOptions, optional
+        ``kinds`` limits the streams built.
+
+    Raises
+    ------
+    InputError
+        pyulog cannot parse the file at all.
+    """
+    options = options or ReadOptions()
+    name = source_name(source)
+    from .common import read_all_bytes
+    buf = read_all_bytes(source)           # raises InputError for a missing file
+    if not buf:
+        raise InputError(f"{name} is empty (0 bytes); give a PX4 .ulg log")
+    # pyulog closes the handle it is given: it gets an in-memory copy, never the caller's
+    ulog, printed = _open(buf, name)
+    damage = Damage()
+    meta: dict = {}
+    fs = FlightSeries(format="ulog", meta=meta, damage=damage)
+
+    # metadata
+    t0, t1 = ulog.start_timestamp, ulog.last_timestamp
+    t_last = _last_data_timestamp_us(buf)
+    if t_last is not None and t_last > t1 and not ulog.file_corruption:
+        t1 = t_last
+    meta["header_start_s"] = float(t0) * 1e-6
+    meta["header_end_s"] = float(t1) * 1e-6
+    meta["header_duration_s"] = float(t1 - t0) * 1e-6
+    info = ulog.msg_info_dict
+    rel = info.get("ver_sw_release")
+    fw = info.get("sys_name", "PX4")
+    if isinstance(rel, (int, np.integer)) and rel:
+        rel = int(rel)
+        fw += (f" v{(rel >> 24) & 0xFF}.{(rel >> 16) & 0xFF}.{(rel >> 8) & 0xFF}"
+               + (f"-{_RELEASE_TYPE.get(rel & 0xFF, '')}" if _RELEASE_TYPE.get(rel & 0xFF) else ""))
+    if info.get("ver_sw"):
+        fw += f" ({str(info['ver_sw'])[:8]})"
+    meta["firmware"] = fw
+    if info.get("ver_hw"):
+        meta["hardware"] = str(info["ver_hw"])
+    mav_type = ulog.initial_parameters.get("MAV_TYPE")
+    if mav_type is not None:
+        try:
+            from pymavlink.dialects.v20 import ardupilotmega as mav
+            nm = mav.enums["MAV_TYPE"][int(mav_type)].name
+            meta["vehicle"] = nm[len("MAV_TYPE_"):].lower()
+        except (KeyError, ImportError, ValueError):
+            meta["vehicle"] = f"MAV_TYPE {mav_type}"
+    if ulog.dropouts:
+        total_ms = sum(int(d.duration) for d in ulog.dropouts)
+        damage.notes.append(f"{len(ulog.dropouts)} logging dropout(s), {total_ms} ms in total")
+        # (pyulog stamps a dropout with the last timestamp of the topics it parsed, which
+        # with a topic filter is not the true time: only the durations are kept)
+        meta["dropout_durations_s"] = [int(d.duration) * 1e-3 for d in ulog.dropouts]
+    if ulog.file_corruption:
+        damage.notes.append("file corruption detected by pyulog: read up to the damage / "
+                            "resynchronised after it")
+        damage.records_bad += 1
+
+    topics: dict[str, list] = {}
+    for d in ulog.data_list:
+        topics.setdefault(d.name, []).append(d)
+    for v in topics.values():
+        v.sort(key=lambda d: d.multi_id)
+
+    def add(kind, instance, origin, t_us, cols: dict, notes=None):
+        notes = list(notes or [])
+        t = np.asarray(t_us, dtype=np.float64) * 1e-6
+        cols = {k: np.asarray(v, dtype=np.float64) for k, v in cols.items()}
+        ok = np.isfinite(t) & (t > 0)
+        keep = ok.copy()
+        if ok.any():
+            idx = np.flatnonzero(ok)
+            tt = t[idx]
+            mono = np.ones(len(tt), dtype=bool)
+            mono[1:] = tt[1:] >= np.maximum.accumulate(tt)[:-1]
+            keep[idx[~mono]] = False
+        nb = int((~keep).sum())
+        if nb:
+            damage.records_rejected += nb
+            notes.append(f"{nb} sample(s) with a zero or backward timestamp dropped")
+            damage.notes.append(f"{origin}: {nb} sample(s) with a zero or backward timestamp dropped")
+        if not keep.any():
+            return None
+        data = {"t_s": t[keep]}
+        data.update({k: v[keep] for k, v in cols.items()})
+        s = Stream(kind=kind, instance=instance, origin=origin, data=pd.DataFrame(data),
+                   notes=notes)
+        fs.add(s)
+        return s
+
+    def field(d, nm):
+        return d.data[nm] if nm in d.data else None
+
+    # imu
+    if options.wants("imu"):
+        for d in topics.get("sensor_combined", []):
+            acc = [field(d, f"accelerometer_m_s2[{i}]") for i in range(3)]
+            if any(a is None for a in acc):
+                continue
+            t = d.data["timestamp"].astype(np.float64)
+            rel_t = field(d, "accelerometer_timestamp_relative")
+            notes = []
+            if rel_t is not None:
+                rel_t = rel_t.astype(np.int64)
+                bad = rel_t == RELATIVE_TIMESTAMP_INVALID
+                t = np.where(bad, np.nan, t + rel_t)
+                if bad.any():
+                    notes.append(f"{int(bad.sum())} sample(s) without an accelerometer time")
+            cols = {"acc_x_mps2": acc[0], "acc_y_mps2": acc[1], "acc_z_mps2": acc[2]}
+            for i, ax in enumerate("xyz"):
+                g = field(d, f"gyro_rad[{i}]")
+                if g is not None:
+                    cols[f"gyr_{ax}_radps"] = g
+            add("imu", d.multi_id, f"sensor_combined[{d.multi_id}]", t, cols, notes)
+
+    # attitude
+    if options.wants("attitude"):
+        for d in topics.get("vehicle_attitude", []):
+            q = [field(d, f"q[{i}]") for i in range(4)]
+            if any(x is None for x in q):
+                continue
+            qw, qx, qy, qz = (x.astype(np.float64) for x in q)
+            r, p, y = _quat_to_euler(qw, qx, qy, qz)
+            add("attitude", d.multi_id, f"vehicle_attitude[{d.multi_id}]", d.data["timestamp"],
+                {"roll_rad": r, "pitch_rad": p, "yaw_rad": y, "q_w": qw, "q_x": qx,
+                 "q_y": qy, "q_z": qz})
+
+    # baro
+    if options.wants("baro"):
+        vad = topics.get("vehicle_air_data", [])
+        for d in vad:
+            alt = field(d, "baro_alt_meter")
+            if alt is None:
+                continue
+            cols = {"alt_m": alt}
+            if field(d, "baro_pressure_pa") is not None:
+                cols["pressure_pa"] = d.data["baro_pressure_pa"]
+            if field(d, "baro_temp_celcius") is not None:
+                cols["temperature_c"] = d.data["baro_temp_celcius"]
+            add("baro", d.multi_id, f"vehicle_air_data[{d.multi_id}]", d.data["timestamp"], cols,
+                ["alt_m: PX4's baro_alt_meter (AMSL with its QNH)"])
+        base = 1 + max([d.multi_id for d in vad], default=-1)
+        for d in topics.get("sensor_baro", []):
+            p = field(d, "pressure")
+            if p is None:
+                continue
+            p = p.astype(np.float64)
+            notes = []
+            fin = p[np.isfinite(p) & (p > 0)]
+            if len(fin) and np.median(fin) < 2000.0:
+                p = p * 100.0
+                notes.append("pressure in mbar (older PX4) converted to Pa")
+            notes.append("alt_m: ISA altitude above the first samples' pressure")
+            cols = {"alt_m": pressure_to_alt_m(p), "pressure_pa": p}
+            if field(d, "temperature") is not None:
+                cols["temperature_c"] = d.data["temperature"]
+            add("baro", base + d.multi_id, f"sensor_baro[{d.multi_id}]", d.data["timestamp"],
+                cols, notes)
+        if vad and fs.all("baro"):
+            fs.primary["baro"] = min(s.instance for s in fs.all("baro")
+                                     if s.origin.startswith("vehicle_air_data"))
+
+    # reference: GPS
+    gps_inst = 0
+    lat_vals = []
+    for topic in ("vehicle_gps_position", "sensor_gps"):
+        for d in topics.get(topic, []):
+            if field(d, "altitude_msl_m") is not None:
+                alt_m = d.data["altitude_msl_m"].astype(np.float64)
+                unit = "altitude_msl_m"
+            elif field(d, "alt") is not None:
+                alt_m = d.data["alt"].astype(np.float64) * 1e-3
+                unit = "alt (int32 mm)"
+            else:
+                continue
+            fix = field(d, "fix_type")
+            m = (fix >= 3) if fix is not None else np.ones(len(alt_m), dtype=bool)
+            notes = [f"alt_m from {unit}"]
+            if (~m).any():
+                notes.append(f"{int((~m).sum())} sample(s) without a 3D fix dropped")
+            if field(d, "latitude_deg") is not None:
+                lat = d.data["latitude_deg"].astype(np.float64)
+            elif field(d, "lat") is not None:
+                lat = d.data["lat"].astype(np.float64) * 1e-7
+            else:
+                lat = None
+            if lat is not None and m.any():
+                lv = lat[m]
+                lat_vals.extend(lv[(lv != 0) & (np.abs(lv) <= 90)].tolist()[:1000])
+            if not m.any() or not options.wants("ref"):
+                gps_inst += 1
+                continue
+            cols = {"alt_m": alt_m[m], "fix": fix[m] if fix is not None else np.full(m.sum(), 3)}
+            vd = field(d, "vel_d_m_s")
+            if vd is not None:
+                cols["vz_mps"] = -vd[m].astype(np.float64)
+            ns = field(d, "satellites_used")
+            if ns is not None:
+                cols["n_sats"] = ns[m]
+            add("ref", gps_inst, f"{topic}[{d.multi_id}]", d.data["timestamp"][m], cols, notes)
+            gps_inst += 1
+    if lat_vals:
+        meta["lat_deg"] = float(np.median(lat_vals))
+
+    # onboard estimate and truth
+    def local_alt(d, label):
+        z = d.data["z"].astype(np.float64)
+        ref_alt = field(d, "ref_alt")
+        zg = field(d, "z_global")
+        if ref_alt is not None:
+            ra = ref_alt.astype(np.float64)
+            valid = np.isfinite(ra) & ((zg.astype(bool)) if zg is not None else (ra != 0))
+            if len(valid) and valid.all():
+                return ra - z, f"alt_m = ref_alt - z ({label})"
+        return -z, f"alt_m = -z ({label}: no valid reference altitude for the whole log)"
+
+    if options.wants("onboard"):
+        for d in topics.get("vehicle_local_position", []):
+            if field(d, "z") is None:
+                continue
+            alt, note = local_alt(d, "vehicle_local_position")
+            cols = {"alt_m": alt}
+            if field(d, "vz") is not None:
+                cols["vz_mps"] = -d.data["vz"].astype(np.float64)
+            add("onboard", d.multi_id, f"vehicle_local_position[{d.multi_id}]",
+                d.data["timestamp"], cols, [note])
+        if "lat_deg" not in meta:
+            for d in topics.get("vehicle_global_position", []):
+                lat = field(d, "lat")
+                if lat is not None:
+                    lv = lat[(lat != 0) & (np.abs(lat) <= 90)]
+                    if len(lv):
+                        meta["lat_deg"] = float(np.median(lv))
+                        break
+    if options.wants("truth"):
+        for d in topics.get("vehicle_local_position_groundtruth", []):
+            if field(d, "z") is None:
+                continue
+            alt, note = local_alt(d, "vehicle_local_position_groundtruth")
+            cols = {"alt_m": alt}
+            if field(d, "vz") is not None:
+                cols["vz_mps"] = -d.data["vz"].astype(np.float64)
+            add("truth", 0, "vehicle_local_position_groundtruth", d.data["timestamp"], cols, [note])
+        for d in topics.get("vehicle_global_position_groundtruth", []):
+            if field(d, "alt") is None:
+                continue
+            add("truth", 1, "vehicle_global_position_groundtruth", d.data["timestamp"],
+                {"alt_m": d.data["alt"]})
+        if fs.all("truth"):
+            fs.primary["truth"] = min(s.instance for s in fs.all("truth"))
+    if "lat_deg" not in meta:
+        for d in topics.get("vehicle_local_position", []):
+            lat = field(d, "ref_lat")
+            if lat is not None:
+                lv = lat[np.isfinite(lat) & (lat != 0) & (np.abs(lat) <= 90)]
+                if len(lv):
+                    meta["lat_deg"] = float(np.median(lv))
+                    break
+
+    # data span vs header span
+    if fs.streams:
+        starts = [s.t_s[0] for s in fs.streams]
+        ends = [s.t_s[-1] for s in fs.streams]
+        meta["data_start_s"] = float(min(starts))
+        meta["data_end_s"] = float(max(ends))
+        meta["data_span_s"] = meta["data_end_s"] - meta["data_start_s"]
+        if meta["header_duration_s"] > 2 * meta["data_span_s"] + 10:
+            meta.setdefault("notes", []).append(
+                f"the data covers {meta['data_span_s']:.1f} s "
+                f"({meta['data_start_s']:.1f}-{meta['data_end_s']:.1f} s) of a header span of "
+                f"{meta['header_duration_s']:.1f} s")
+    if printed.strip() and not ulog.file_corruption:
+        lines = [ln for ln in printed.splitlines() if ln.strip()]
+        meta.setdefault("notes", []).append(f"pyulog: {lines[0][:200]}")
+    return fs
