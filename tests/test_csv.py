@@ -221,3 +221,15 @@ def test_fuzz_mutated_csv_reads_or_input_error(form):
             t = s.t_s
             assert np.all(np.diff(t) >= 0)
     assert outcomes["ok"] > 0 and outcomes["input_error"] > 0
+
+
+def test_round_trip_without_pyarrow(monkeypatch):
+    import baroins_cli.io.csv as mod
+    fs = _series(np.random.default_rng(5), dup=True)
+    buf_arrow = io.BytesIO()
+    write_csv(fs, buf_arrow)
+    monkeypatch.setattr(mod, "_USE_ARROW", False)             # the pandas fallback
+    buf = io.BytesIO()
+    write_csv(fs, buf)
+    _assert_same(fs, read_csv(io.BytesIO(buf.getvalue())))
+    _assert_same(fs, read_csv(io.BytesIO(buf_arrow.getvalue())))

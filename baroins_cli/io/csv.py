@@ -81,6 +81,7 @@ _GROUP_NEEDS = {
     "onboard": ("onboard_alt_m",),
 }
 CANONICAL = ("time_s", "lat_deg") + tuple(c for cols in WIDE_COLUMNS.values() for c, _ in cols)
+_USE_ARROW = True      # write with pyarrow's CSV writer when importable (tests switch it off)
 ECL_TYPES = ("imu", "baro", "gps", "mag", "airspeed", "landed", "range", "flow", "vio")
 
 
@@ -88,45 +89,105 @@ ECL_TYPES = ("imu", "baro", "gps", "mag", "airspeed", "landed", "range", "flow",
 # writer
 # --------------------------------------------------------------------------------------------
 
-def wide_frame(fs: FlightSeries) -> pd.DataFrame:
-    """The canonical wide table of a FlightSeries (the primary stream of each kind).
+def _wide_columns(fs: FlightSeries) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Canonical column name -> (float64 values, present mask) on the union of sample times.
 
-    Rows are the union of every stream's sample times, sorted; samples of different streams at
-    the same time share a row, repeated times within one stream get rows of their own.  Cells
-    are NaN where a stream has no sample; a sample whose values are all NaN is kept with the
-    string ``"nan"`` so that it is written as a sample.
+    Rows are the union of every written stream's sample times, sorted; samples of different
+    streams at the same time share a row; repeated times within one stream get rows of their
+    own (the k-th repeat goes with the k-th repeat of the other streams).
     """
-    parts = []
-    for kind, cols in WIDE_COLUMNS.items():
+    picked = []
+    for kind, table in WIDE_COLUMNS.items():
         s = fs.get(kind)
         if s is None or len(s) == 0:
             continue
-        present = [(c, sc) for c, sc in cols if sc in s.data]
-        if not present:
-            continue
-        d = pd.DataFrame({"time_s": s.data["t_s"].to_numpy(dtype=float)})
+        present = [(c, sc) for c, sc in table if sc in s.data]
+        if present:
+            picked.append((s, present))
+    if not picked:
+        return {"time_s": (np.zeros(0), np.zeros(0, dtype=bool))}
+    ts, occs = [], []
+    for s, _ in picked:
+        t = s.data["t_s"].to_numpy(dtype=float)
+        ts.append(t)
+        # k-th repeat of a time within the stream (t is non-decreasing)
+        occs.append(np.arange(len(t)) - np.searchsorted(t, t, side="left"))
+    all_t = np.concatenate(ts)
+    all_occ = np.concatenate(occs)
+    order = np.lexsort((all_occ, all_t))
+    st, so = all_t[order], all_occ[order]
+    new_row = np.ones(len(st), dtype=bool)
+    new_row[1:] = (st[1:] != st[:-1]) | (so[1:] != so[:-1])
+    row_sorted = np.cumsum(new_row) - 1
+    row = np.empty(len(st), dtype=np.int64)
+    row[order] = row_sorted
+    n_rows = int(row_sorted[-1]) + 1 if len(st) else 0
+    out = {"time_s": (st[new_row], np.ones(n_rows, dtype=bool))}
+    pos = 0
+    for (s, present), t in zip(picked, ts):
+        r = row[pos:pos + len(t)]
+        pos += len(t)
         for c, sc in present:
-            d[c] = s.data[sc].to_numpy(dtype=float)
-        d["_occ"] = d.groupby("time_s", sort=False).cumcount()
-        vals = d[[c for c, _ in present]]
-        allnan = vals.isna().all(axis=1).to_numpy()
-        if allnan.any():
-            first = present[0][0]
-            d[first] = d[first].astype(object)
-            d.loc[allnan, first] = "nan"
-        parts.append(d.set_index(["time_s", "_occ"]))
-    if not parts:
-        out = pd.DataFrame({"time_s": pd.Series([], dtype=float)})
-    else:
-        out = pd.concat(parts, axis=1, sort=False)
-        out = out.sort_index(level=[0, 1], kind="stable").reset_index()
-        out = out.drop(columns="_occ")
+            v = np.full(n_rows, np.nan)
+            m = np.zeros(n_rows, dtype=bool)
+            v[r] = s.data[sc].to_numpy(dtype=float)
+            m[r] = True
+            out[c] = (v, m)
+        # a sample whose values are all NaN stays a sample ("nan" in its first column);
+        # any other NaN of a sample is written as an empty cell
+        vals = np.stack([out[c][0][r] for c, _ in present], axis=1)
+        allnan = np.isnan(vals).all(axis=1)
+        for j, (c, _) in enumerate(present):
+            v, m = out[c]
+            keep_nan = np.zeros(n_rows, dtype=bool)
+            if j == 0:
+                keep_nan[r[allnan]] = True
+            m[r] = ~np.isnan(v[r]) | keep_nan[r]
     lat = fs.meta.get("lat_deg")
-    if lat is not None and np.isfinite(float(lat)) and len(out):
-        col = np.full(len(out), np.nan)
-        col[0] = float(lat)
-        out["lat_deg"] = col
+    if lat is not None and np.isfinite(float(lat)) and n_rows:
+        v = np.full(n_rows, np.nan)
+        m = np.zeros(n_rows, dtype=bool)
+        v[0], m[0] = float(lat), True
+        out["lat_deg"] = (v, m)
     return out
+
+
+def wide_frame(fs: FlightSeries) -> pd.DataFrame:
+    """The canonical wide table of a FlightSeries as a DataFrame (NaN where no sample).
+
+    See :func:`write_csv` for which streams are written.
+    """
+    cols = _wide_columns(fs)
+    return pd.DataFrame({c: np.where(m, v, np.nan) for c, (v, m) in cols.items()})
+
+
+def _wide_text(cols: dict) -> bytes:
+    names = list(cols)
+    header = (",".join(names) + "\n").encode()
+    pa = None
+    if _USE_ARROW:
+        try:
+            import pyarrow as pa
+            import pyarrow.csv as pacsv
+        except ImportError:                                   # pragma: no cover
+            pa = None
+    if pa is not None:
+        table = pa.table({c: pa.array(v, mask=~m) for c, (v, m) in cols.items()})
+        sink = io.BytesIO()
+        # arrow writes doubles as the shortest text that round-trips, nulls as ""
+        # and NaN as "nan"; written without its (quoted) header
+        pacsv.write_csv(table, sink, pacsv.WriteOptions(include_header=False,
+                                                         quoting_style="none"))
+        return header + sink.getvalue()
+    data = {}
+    for c, (v, m) in cols.items():
+        col = pd.Series(np.where(m, v, np.nan))
+        nan_kept = m & np.isnan(v)
+        if nan_kept.any():
+            col = col.astype(object)
+            col[nan_kept] = "nan"
+        data[c] = col
+    return pd.DataFrame(data).to_csv(index=False, na_rep="", lineterminator="\n").encode()
 
 
 def write_csv(fs: FlightSeries, dest) -> None:
@@ -136,22 +197,23 @@ def write_csv(fs: FlightSeries, dest) -> None:
     ----------
     fs : FlightSeries
         What to write; for each kind the primary stream (``fs.get(kind)``) is written, other
-        instances and columns outside :data:`WIDE_COLUMNS` are not.
+        instances and columns outside :data:`WIDE_COLUMNS` are not.  ``meta["lat_deg"]``
+        goes in the first row of ``lat_deg``.
     dest : str, os.PathLike or file object
         A path (written atomically: temporary name, then rename) or an open text or binary
         file object.
 
-    Floats are written as the shortest text that reads back to the same double.
+    Floats are written as the shortest text that reads back to the same double (pyarrow's
+    CSV writer when available -- about 10x faster than pandas -- else pandas' repr).
     """
-    df = wide_frame(fs)
-    text = df.to_csv(index=False, na_rep="", lineterminator="\n")
+    data = _wide_text(_wide_columns(fs))
     if isinstance(dest, (str, os.PathLike)):
-        from .atomic import write_text
-        write_text(dest, text)
+        from .atomic import write_bytes
+        write_bytes(dest, data)
     elif isinstance(dest, (io.RawIOBase, io.BufferedIOBase)) or "b" in getattr(dest, "mode", ""):
-        dest.write(text.encode("utf-8"))
+        dest.write(data)
     else:
-        dest.write(text)
+        dest.write(data.decode("utf-8"))
 
 
 # --------------------------------------------------------------------------------------------
