@@ -1,0 +1,584 @@
+"""ArduPilot DataFlash ``.bin`` reader: every firmware era, damaged files, fast.
+
+Messages -> streams (see series.py for the kinds and columns):
+
+========== ===========================================================================
+imu        IMU / IMU2 / IMU3 (old eras: one message per sensor) or IMU with an ``I``
+           instance field; ACC only when there is no IMU.  AccX..Z, GyrX..Z (SI already).
+attitude   ATT Roll/Pitch/Yaw (degrees -> rad); AHR2 only when there is no ATT.
+baro       BARO (with or without ``I``), BAR2 -> instance 1, BAR3 -> 2.  Alt, Press, Temp;
+           pressure only -> ISA altitude (io.common.pressure_to_alt_m).
+ref        GPS (+ GPS2 / ``I``): Alt (AMSL), VZ (down-positive in every era, checked
+           against the altitude change -> negated), Status, NSats.  Samples without a 3D
+           fix (Status < 3) are dropped.  2014 logs: GPS.TimeMS is GPS time of week, the
+           boot clock is GPS.T (ms) -- used when present.
+truth      SIM (instance 0: Alt AMSL, plus roll/pitch/yaw) and SIM2 (instance 1: -PD, -VD,
+           relative to the simulation origin, not AMSL).
+onboard    XKF1 (EKF3) / NKF1 (EKF2) / EKF1: -PD, -VD, cores from the ``C`` field (or
+           XKF6/NKF6 as core 1 in older logs).  The active EKF (AHRS_EKF_TYPE) keeps its
+           core numbers as instances, the other EKF gets 10+core; the primary is the core
+           XKF4/NKF4.PI names.  CTUN.Alt only when there is no EKF at all.
+========== ===========================================================================
+
+Time: ``t_s = TimeUS / 1e6`` or ``TimeMS / 1e3`` (seconds since boot).
+
+Damage handling: the byte scan resynchronises on junk (dfscan); decoded records with
+impossible values (non-finite, |acc| > 1000 m/s^2, |alt| > 50 km, ...), time spikes,
+backward times and jumps > 1 h, and phantom instances (instance >= 8 or a tiny share of the
+records) are dropped and counted in ``Damage.records_rejected``.
+"""
+from __future__ import annotations
+
+import os
+import re
+
+import numpy as np
+import pandas as pd
+
+from ..errors import InputError
+from ..series import Damage, FlightSeries, Stream, choose_primary
+from .common import ReadOptions, pressure_to_alt_m, source_name
+
+DEG = np.pi / 180.0
+MAX_INSTANCE = 8
+MAX_ALT_M = 50_000.0
+MAX_ACC_MPS2 = 1000.0
+MAX_GYR_RADPS = 100.0
+MAX_VZ_MPS = 1000.0
+TIME_JUMP_S = 3600.0
+
+_IMU = (("IMU", 0), ("IMU2", 1), ("IMU3", 2))
+_BARO = (("BARO", 0), ("BAR2", 1), ("BAR3", 2))
+_GPS = (("GPS", 0), ("GPS2", 1))
+# (message, EKF generation, core when the message has no C field)
+_EKF = (("XKF1", 3, 0), ("XKF6", 3, 1), ("NKF1", 2, 0), ("NKF6", 2, 1), ("EKF1", 1, 0))
+_EKF_STATUS = {3: "XKF4", 2: "NKF4"}
+
+_VEHICLES = (("ArduCopter", "copter"), ("APM:Copter", "copter"), ("ArduPlane", "plane"),
+             ("APM:Plane", "plane"), ("ArduRover", "rover"), ("APMrover2", "rover"),
+             ("ArduSub", "sub"), ("AntennaTracker", "tracker"), ("Blimp", "blimp"),
+             ("ArduHeli", "heli"), ("baroins-sim", None))
+_BUILD_TYPES = {1: "rover", 2: "copter", 3: "plane", 4: "tracker", 7: "sub", 12: "blimp",
+                13: "heli"}
+_BOARD_RE = re.compile(r"^(\S+) [0-9A-F]{8} [0-9A-F]{8} [0-9A-F]{8}$")
+
+
+# ----------------------------------------------------------------------------------------
+# entry point
+# ----------------------------------------------------------------------------------------
+
+def read_dataflash(source, options: ReadOptions | None = None) -> FlightSeries:
+    """Read an ArduPilot DataFlash log into a FlightSeries.
+
+    Parameters
+    ----------
+    source : str, os.PathLike or binary file object
+        The ``.bin`` file (e.g. ``io.BytesIO``; read from its current position).
+    options : ReadOptions, optional
+        ``options.kinds`` limits which message types are decoded (the fast path).
+
+    Returns
+    -------
+    FlightSeries
+        ``format="dataflash"``; every instance of every kind found; ``damage`` says what
+        was skipped or rejected.  A log with valid records but no sensor messages gives an
+        empty stream list.
+
+    Raises
+    ------
+    InputError
+        The file cannot be opened, or holds no DataFlash record at all.
+    """
+    from .dfscan import DataFlashLog
+
+    options = options or ReadOptions()
+    name = source_name(source)
+    data = _load(source)
+    if len(data) == 0:
+        raise InputError(f"{name} is empty (0 bytes); give a complete DataFlash .bin log")
+    log = DataFlashLog(data)
+    if len(log.offsets) == 0 or not log.names():
+        raise InputError(f"{name} holds no DataFlash records (no valid FMT header found in "
+                         f"{len(data)} bytes); check it is an ArduPilot .bin log and not "
+                         f"truncated or another format")
+    with np.errstate(all="ignore"):       # damaged values must not print warnings
+        return _Builder(log, options, name).build()
+
+
+def _load(source) -> np.ndarray:
+    if isinstance(source, (str, os.PathLike)):
+        try:
+            if os.path.getsize(source) == 0:
+                return np.empty(0, np.uint8)
+            # memory-mapped: no copy of the file, pages come from the OS cache as scanned
+            return np.asarray(np.memmap(source, dtype=np.uint8, mode="r"))
+        except FileNotFoundError:
+            raise InputError(f"log file {source} does not exist; check the path") from None
+        except IsADirectoryError:
+            raise InputError(f"{source} is a folder, not a log file; give a .bin file") from None
+        except OSError as e:
+            raise InputError(f"cannot read log file {source}: {e.strerror or e}") from None
+    try:
+        raw = source.read()
+    except Exception as e:  # noqa: BLE001 - any file-like failure is an input problem
+        raise InputError(f"cannot read {source_name(source)}: {e}") from None
+    if isinstance(raw, str):
+        raise InputError(f"{source_name(source)} was opened in text mode; open it with 'rb'")
+    return np.frombuffer(raw, dtype=np.uint8)
+
+
+# ----------------------------------------------------------------------------------------
+# record checks
+# ----------------------------------------------------------------------------------------
+
+def time_ok(t_s: np.ndarray) -> np.ndarray:
+    """Mask of plausible times: no isolated spikes, non-decreasing, no jump > 1 h.
+
+    A sample is a spike when it is far (more than max(2 s, 20 median intervals)) from both
+    neighbours *and* from the median of the 11 samples around it: a logging pause (a step)
+    passes, one garbage time value does not.  Then samples earlier than a previous kept one
+    are dropped, and at a forward jump > 1 h only the longest piece is kept.
+    """
+    from .dfscan import time_ok_kernel
+
+    t = np.asarray(t_s, dtype=float)
+    ok = np.isfinite(t)
+    if len(t) == 0 or not ok.any():
+        return ok
+    allfin = bool(ok.all())
+    tt = t if allfin else t[ok]
+    d = np.diff(tt[:: max(1, len(tt) // 20000)]) if len(tt) > 40000 else np.diff(tt)
+    pos = d[d > 0]
+    step = max(1, len(tt) // 20000) if len(tt) > 40000 else 1
+    thr = max(2.0, 20.0 * float(np.median(pos)) / step) if len(pos) else 2.0
+    keep = time_ok_kernel(tt, thr, TIME_JUMP_S)
+    if allfin:
+        return keep
+    ok[ok] = keep
+    return ok
+
+
+# ----------------------------------------------------------------------------------------
+# the builder
+# ----------------------------------------------------------------------------------------
+
+class _Builder:
+    def __init__(self, log, options: ReadOptions, name: str):
+        self.log = log
+        self.opt = options
+        self.name = name
+        self.fs = FlightSeries(format="dataflash")
+        self.damage = Damage(bytes_skipped=log.bytes_skipped, tail_bytes=log.tail_bytes)
+        self.damaged = log.bytes_skipped > 0
+        self.phantoms: list[str] = []
+        self.params: dict[str, float] = {}
+
+    # -- helpers -------------------------------------------------------------------------
+    def _decode(self, msg: str, cols: list[str]) -> dict:
+        """Exact decode (strings too) of a small message type; {} when absent."""
+        if self.log.format(msg) is None:
+            self._note_undecodable(msg)
+            return {}
+        return self.log.decode(msg, cols)
+
+    def _note_undecodable(self, msg: str) -> None:
+        for d in self.log.definitions(msg):
+            if d.problem and self.log.count(msg):
+                note = f"{msg} not decoded: {d.problem}"
+                if note not in self.damage.notes:
+                    self.damage.notes.append(note)
+
+    def _blocks(self, msg: str, want: list[str], need: list[str], inst_cols=("I",),
+                extra_rows: int = 0):
+        """Fast numeric read of ``msg``: ``(parts, names, clock)``.
+
+        ``parts``: [(instance value or None, block, n_records)] with ``block`` rows =
+        ``names`` = [time column] + the columns of ``want`` present, the time row already
+        in seconds.  Empty when the message is absent or lacks a ``need`` column.
+        """
+        cols = self.log.numeric_columns(msg)
+        if not cols:
+            self._note_undecodable(msg)
+            return [], [], ""
+        if any(c not in cols for c in need):
+            return [], [], ""
+        if msg.startswith("GPS") and "T" in cols:
+            tcol, scale = "T", 1e3           # 2014: GPS.TimeMS is GPS time of week
+        elif "TimeUS" in cols:
+            tcol, scale = "TimeUS", 1e6
+        elif "TimeMS" in cols:
+            tcol, scale = "TimeMS", 1e3
+        else:
+            return [], [], ""
+        names = [tcol] + [c for c in want if c in cols and c != tcol]
+        fmt = self.log.format(msg)
+        split = fmt.instance_field if fmt is not None else None
+        if split is None:
+            split = next((c for c in inst_cols if c in cols), None)
+        if split is not None and split not in cols:
+            split = None
+        parts = self.log.blocks(msg, names, split=split, extra_rows=extra_rows)
+        for _, blk, _ in parts:
+            blk[0] /= scale
+        if split is not None:
+            parts = self._real_instances(msg, parts)
+        return [(k, b, b.shape[1]) for k, b, _ in parts], names, tcol
+
+    def _real_instances(self, msg: str, parts: list) -> list:
+        """Drop phantom instances: >= MAX_INSTANCE, or a tiny share of the records."""
+        top = max((b.shape[1] for _, b, _ in parts), default=0)
+        out = []
+        for k, b, o in parts:
+            n = b.shape[1]
+            if k is None or k < 0 or k >= MAX_INSTANCE or n < max(2, 0.01 * top):
+                self.phantoms.append(f"{msg}[{k}]")
+                self.damage.records_rejected += n
+                continue
+            out.append((k, b, o))
+        return out
+
+    @staticmethod
+    def _origin(msg: str, key) -> str:
+        return msg if key is None else f"{msg}[{key}]"
+
+    def _emit(self, kind: str, instance: int, origin: str, blk: np.ndarray, out: list[str],
+              ok: np.ndarray, member: np.ndarray | None = None, notes: list[str] | None = None,
+              ints: dict | None = None) -> None:
+        """Add ``blk[:len(out)]`` (row 0 the time, s) as a stream named ``out``.
+
+        Rows not ``ok`` and rows with implausible times are dropped and counted as rejected;
+        rows outside ``member`` (None: all) are dropped without counting.
+        """
+        n = blk.shape[1]
+        t = blk[0]
+        keep = ok if member is None else ok & member
+        n_member = n if member is None else int(member.sum())
+        n_keep = int(keep.sum())
+        bad_values = n_member - n_keep
+        if n_keep == n:
+            tm = time_ok(t)
+        else:
+            tm = keep.copy()
+            tm[keep] = time_ok(t[keep])
+        m = int(tm.sum())
+        bad_time = n_keep - m
+        self.damage.records_rejected += bad_values + bad_time
+        notes = list(notes or [])
+        if bad_values:
+            notes.append(f"{bad_values} records with impossible values dropped")
+        if bad_time:
+            notes.append(f"{bad_time} records with implausible times dropped")
+        if m == 0:
+            return
+        sel = None if m == n else np.flatnonzero(tm)
+        rows = blk[:len(out)]
+        data = rows.T if sel is None else rows[:, sel].T
+        df = pd.DataFrame(data, columns=["t_s"] + out[1:], copy=False)
+        for k, v in (ints or {}).items():
+            df[k] = (v if sel is None else v[sel]).astype(np.int64)
+        self.fs.add(Stream(kind=kind, instance=int(instance), origin=origin, data=df,
+                           notes=notes))
+
+    @staticmethod
+    def _check(ok: np.ndarray, row: np.ndarray, limit: float | None = None) -> None:
+        """ok &= finite(row) [& |row| <= limit], in place."""
+        if limit is None:
+            ok &= np.isfinite(row)
+        else:
+            ok &= np.abs(row) <= limit           # False for NaN; inf > limit
+
+    # -- kinds ---------------------------------------------------------------------------
+    def imu(self) -> None:
+        found = False
+        for msg, base in _IMU:
+            found |= self._imu(msg, base)
+        if not found:
+            self._imu("ACC", 0)
+
+    def _imu(self, msg: str, base: int) -> bool:
+        acc = ["AccX", "AccY", "AccZ"]
+        gyr = ["GyrX", "GyrY", "GyrZ"]
+        parts, names, _ = self._blocks(msg, acc + gyr, acc)
+        if not parts:
+            return False
+        has_gyr = all(g in names for g in gyr)
+        out = ["t", "acc_x_mps2", "acc_y_mps2", "acc_z_mps2"]
+        if has_gyr:
+            out += ["gyr_x_radps", "gyr_y_radps", "gyr_z_radps"]
+        for key, blk, n in parts:
+            ok = np.ones(n, bool)
+            for j in range(1, 4):
+                self._check(ok, blk[j], MAX_ACC_MPS2)
+            if has_gyr:
+                for j in range(4, 7):
+                    self._check(ok, blk[j], MAX_GYR_RADPS)
+            self._emit("imu", base + (key or 0), self._origin(msg, key), blk, out, ok)
+        return True
+
+    def attitude(self) -> None:
+        for msg in ("ATT", "AHR2"):
+            parts, names, _ = self._blocks(msg, ["Roll", "Pitch", "Yaw"],
+                                           ["Roll", "Pitch", "Yaw"], inst_cols=())
+            if not parts:
+                continue
+            for key, blk, n in parts:
+                ok = np.ones(n, bool)
+                for j, lim in ((1, 360.0), (2, 360.0), (3, 720.0)):
+                    self._check(ok, blk[j], lim)
+                    blk[j] *= DEG
+                self._emit("attitude", key or 0, self._origin(msg, key), blk,
+                           ["t", "roll_rad", "pitch_rad", "yaw_rad"], ok,
+                           notes=["degrees converted to radians"])
+            return
+
+    def baro(self) -> None:
+        for msg, base in _BARO:
+            cols = self.log.numeric_columns(msg)
+            if "Alt" in cols:
+                parts, names, _ = self._blocks(msg, ["Alt", "Press", "Temp"], ["Alt"])
+                extra = False
+            else:
+                parts, names, _ = self._blocks(msg, ["Press", "Temp"], ["Press"], extra_rows=1)
+                extra = True
+            if not parts:
+                continue
+            label = {"Alt": "alt_m", "Press": "pressure_pa", "Temp": "temperature_c"}
+            out = ["t"] + [label[c] for c in names[1:]]
+            for key, blk, n in parts:
+                ok = np.ones(n, bool)
+                notes = []
+                for j, c in enumerate(names[1:], start=1):
+                    if c == "Alt":
+                        self._check(ok, blk[j], MAX_ALT_M)
+                    elif c == "Temp":
+                        self._check(ok, blk[j], 200.0)
+                    else:
+                        p = blk[j]
+                        ok &= (p > 0) & (p < 2.0e5)
+                if extra:
+                    alt = blk[len(names)]
+                    alt[:] = np.nan
+                    alt[ok] = pressure_to_alt_m(blk[1][ok])
+                    notes.append("alt_m from pressure (ISA, relative to the first samples)")
+                self._emit("baro", base + (key or 0), self._origin(msg, key), blk,
+                           out + (["alt_m"] if extra else []), ok, notes=notes)
+
+    def ref(self) -> None:
+        for msg, base in _GPS:
+            parts, names, clock = self._blocks(
+                msg, ["Alt", "VZ", "Status", "NSats", "Lat", "Lng"], ["Alt", "Status"])
+            if not parts:
+                continue
+            r = {c: j for j, c in enumerate(names)}
+            has_vz = "VZ" in r and r["VZ"] == 2
+            out = ["t", "alt_m"] + (["vz_mps"] if has_vz else [])
+            notes = ["alt_m is GPS altitude AMSL"]
+            if clock == "T":
+                notes.append(f"clock is {msg}.T (boot ms); {msg}.TimeMS is GPS time of week")
+            for key, blk, n in parts:
+                ok = np.ones(n, bool)
+                self._check(ok, blk[r["Alt"]], MAX_ALT_M)
+                if has_vz:
+                    self._check(ok, blk[2], MAX_VZ_MPS)
+                    np.negative(blk[2], out=blk[2])       # logged NED down-positive
+                status = blk[r["Status"]]
+                ok &= (status >= 0) & (status <= 10)
+                ints = {"fix": status}
+                if "NSats" in r:
+                    ok &= blk[r["NSats"]] <= 100
+                    ints["n_sats"] = blk[r["NSats"]]
+                if "Lat" in r and "Lng" in r:
+                    self._check(ok, blk[r["Lat"]], 90.0)
+                    self._check(ok, blk[r["Lng"]], 180.0)
+                    self._latlon(blk[r["Lat"]], blk[r["Lng"]], ok & (status >= 3), "GPS")
+                nofix = ok & (status < 3)
+                n_nofix = int(nofix.sum())
+                nts = list(notes)
+                if n_nofix:
+                    nts.append(f"{n_nofix} samples without a 3D fix (Status < 3) dropped")
+                self._emit("ref", base + (key or 0), self._origin(msg, key), blk, out, ok,
+                           member=~nofix, notes=nts, ints=ints)
+
+    def _latlon(self, lat, lon, good, source: str) -> None:
+        if "lat_deg" in self.fs.meta:
+            return
+        i = np.flatnonzero(good & ((lat != 0) | (lon != 0)))
+        if len(i):
+            self.fs.meta["lat_deg"] = float(lat[i[0]])
+            self.fs.meta["lon_deg"] = float(lon[i[0]])
+            self.fs.meta["latlon_source"] = source
+
+    def truth(self) -> None:
+        parts, names, _ = self._blocks("SIM", ["Alt", "Roll", "Pitch", "Yaw", "Lat", "Lng"],
+                                       ["Alt"], inst_cols=())
+        for key, blk, n in parts[:1]:
+            r = {c: j for j, c in enumerate(names)}
+            ok = np.ones(n, bool)
+            self._check(ok, blk[1], MAX_ALT_M)
+            out = ["t", "alt_m"]
+            for c in ("Roll", "Pitch", "Yaw"):
+                if r.get(c) == len(out):
+                    self._check(ok, blk[len(out)], 720.0)
+                    blk[len(out)] *= DEG
+                    out.append(f"{c.lower()}_rad")
+            if "Lat" in r and "Lng" in r:
+                self._latlon(blk[r["Lat"]], blk[r["Lng"]], ok, "SIM")
+            self._emit("truth", 0, "SIM", blk, out, ok,
+                       notes=["alt_m is true altitude AMSL (SIM.Alt)"])
+        parts, names, _ = self._blocks("SIM2", ["PD", "VD"], ["PD"], inst_cols=())
+        for key, blk, n in parts[:1]:
+            ok = np.ones(n, bool)
+            out = ["t", "alt_m"]
+            self._check(ok, blk[1], MAX_ALT_M)
+            np.negative(blk[1], out=blk[1])
+            if "VD" in names:
+                self._check(ok, blk[2], MAX_VZ_MPS)
+                np.negative(blk[2], out=blk[2])
+                out.append("vz_mps")
+            self._emit("truth", 1, "SIM2", blk, out, ok,
+                       notes=["alt_m = -SIM2.PD: true height above the simulation origin "
+                              "(home), not AMSL; vz_mps = -VD"])
+
+    def onboard(self) -> None:
+        active = self._active_ekf()
+        found = []
+        for msg, gen, core in _EKF:
+            parts, names, _ = self._blocks(msg, ["PD", "VD"], ["PD"], inst_cols=("C",))
+            if parts:
+                found.append((msg, gen, core, parts, names))
+        if not found:
+            self._ctun()
+            return
+        gens = sorted({g for _, g, _, _, _ in found}, key=lambda g: (g != active, -g))
+        active = gens[0]
+        rank = {g: k for k, g in enumerate(gens)}
+        for msg, gen, core, parts, names in found:
+            label = {3: "EKF3", 2: "EKF2", 1: "EKF1"}[gen]
+            for key, blk, n in parts:
+                inst = 10 * rank[gen] + (core if key is None else key)
+                ok = np.ones(n, bool)
+                out = ["t", "alt_m"]
+                self._check(ok, blk[1], MAX_ALT_M)
+                np.negative(blk[1], out=blk[1])
+                if "VD" in names:
+                    self._check(ok, blk[2], MAX_VZ_MPS)
+                    np.negative(blk[2], out=blk[2])
+                    out.append("vz_mps")
+                notes = [f"{label} estimate: alt_m = -PD, height above the EKF origin"]
+                if gen == active:
+                    notes.append("active EKF")
+                self._emit("onboard", inst, self._origin(msg, key), blk, out, ok, notes=notes)
+        self.fs.meta["ekf"] = {3: "EKF3", 2: "EKF2", 1: "EKF1"}[active]
+        pi = self._primary_core(active)
+        onb = {s.instance for s in self.fs.all("onboard")}
+        if pi is not None and pi in onb:
+            self.fs.primary["onboard"] = pi
+
+    def _active_ekf(self) -> int | None:
+        v = self.params.get("AHRS_EKF_TYPE")
+        if v is None:
+            return None
+        return {3: 3, 2: 2, 1: 1}.get(int(round(v)))
+
+    def _primary_core(self, gen: int) -> int | None:
+        msg = _EKF_STATUS.get(gen)
+        if msg is None or "PI" not in self.log.numeric_columns(msg):
+            return None
+        pi = np.concatenate([b[0] for _, b, _ in self.log.blocks(msg, ["PI"])])
+        pi = pi[(pi >= 0) & (pi < MAX_INSTANCE)].astype(np.int64)
+        if len(pi) == 0:
+            return None
+        return int(np.argmax(np.bincount(pi)))
+
+    def _ctun(self) -> None:
+        parts, names, _ = self._blocks("CTUN", ["Alt"], ["Alt"], inst_cols=())
+        for key, blk, n in parts[:1]:
+            ok = np.ones(n, bool)
+            self._check(ok, blk[1], MAX_ALT_M)
+            self._emit("onboard", 0, "CTUN.Alt", blk, ["t", "alt_m"], ok,
+                       notes=["CTUN.Alt: the controller's altitude above home "
+                              "(no EKF in this log)"])
+
+    # -- metadata ------------------------------------------------------------------------
+    def meta(self) -> None:
+        meta = self.fs.meta
+        tab = self._decode("PARM", ["Name", "Value"])
+        if tab and "Name" in tab and "Value" in tab:
+            for k, v in zip(tab["Name"], tab["Value"].tolist()):
+                if k and np.isfinite(v):
+                    self.params[k] = float(v)
+        tab = self._decode("MSG", ["Message"])
+        msgs = tab.get("Message", []) if tab else []
+        for s in msgs:
+            if "firmware" not in meta:
+                for key, veh in _VEHICLES:
+                    if s.startswith(key):
+                        meta["firmware"] = s.strip()
+                        if veh is None:          # our simulator: "baroins-sim 1 copter"
+                            veh = s.split()[-1] if len(s.split()) >= 3 else None
+                        if veh:
+                            meta["vehicle"] = veh
+                        break
+            mb = _BOARD_RE.match(s.strip())
+            if mb and "board" not in meta:
+                meta["board"] = mb.group(1)
+            if s.startswith("Frame: ") and "frame" not in meta:
+                meta["frame"] = s[7:].strip()
+        tab = self._decode("VER", ["FWS", "BU"])
+        if tab:
+            if "FWS" in tab and tab["FWS"] and tab["FWS"][0] and "firmware" not in meta:
+                meta["firmware"] = tab["FWS"][0].strip()
+            if "BU" in tab and len(tab["BU"]):
+                veh = _BUILD_TYPES.get(int(tab["BU"][0]))
+                if veh:
+                    meta["vehicle"] = veh
+        if self.log.count("SIM") or self.log.count("SIM2"):
+            meta["sitl"] = True
+            meta.setdefault("board", "SITL")
+        if self.params:
+            meta["params"] = dict(self.params)
+
+    # -- all -----------------------------------------------------------------------------
+    def build(self) -> FlightSeries:
+        self.meta()
+        opt = self.opt
+        if opt.wants("imu"):
+            self.imu()
+        if opt.wants("attitude"):
+            self.attitude()
+        if opt.wants("baro"):
+            self.baro()
+        # GPS also gives lat/lon for the gravity model: always read (5 Hz, cheap)
+        n_before = len(self.fs.streams)
+        self.ref()
+        if not opt.wants("ref"):
+            self.fs.streams = self.fs.streams[:n_before]
+        if opt.wants("truth") or "lat_deg" not in self.fs.meta:
+            n_before = len(self.fs.streams)
+            self.truth()
+            if not opt.wants("truth"):
+                self.fs.streams = self.fs.streams[:n_before]
+        if opt.wants("onboard"):
+            self.onboard()
+        if self.phantoms:
+            self.damage.notes.append("phantom instances rejected: " + ", ".join(self.phantoms))
+        undecodable = sorted({d.problem for nm in self.log.names()
+                              for d in self.log.definitions(nm)
+                              if d.problem and self.log.count(nm)})
+        if undecodable:
+            self.fs.meta["undecodable"] = undecodable
+        self.meta_records()
+        for kind in {s.kind for s in self.fs.streams}:
+            if kind in self.fs.primary:
+                continue
+            best = choose_primary(self.fs.all(kind))
+            if best is not None:
+                self.fs.primary[kind] = best.instance
+        self.fs.damage = self.damage
+        return self.fs
+
+    def meta_records(self) -> None:
+        self.fs.meta["records"] = int(len(self.log.offsets))
+        if not self.fs.streams:
+            self.fs.meta["note"] = ("no sensor messages (IMU, BARO, GPS, ATT, SIM, EKF) "
+                                    "in this log")

@@ -1,0 +1,734 @@
+"""Low-level ArduPilot DataFlash (``.bin``) decoding: record scan, FMT table, bulk decode.
+
+A DataFlash log is a sequence of records ``0xA3 0x95 <type> <body>``; the body layout and
+length of each type come from FMT records (type 0x80, 89 bytes) in the log itself, optional
+FMTU records give per-field units and the instance field (``#`` unit).
+
+This module knows the byte format and nothing about sensors:
+
+* :func:`scan_records` -- one compiled (numba) pass over the bytes following the length table
+  that the FMT records build as they go; it also resynchronises on damaged data;
+* :class:`DataFlashLog` -- the FMT/FMTU tables and :meth:`DataFlashLog.decode`, which decodes
+  every record of one message type at once through a numpy structured dtype.
+
+Decoded values are identical to pymavlink's ``DFReader_binary`` + ``recv_msg`` (its
+``FORMAT_TO_STRUCT`` table): ``c C e E`` are ints divided by 100, ``L`` is an int divided by
+1e7 (pymavlink divides by ``1/mult``, so do we, to be bit-identical), ``M`` is a *signed*
+byte, ``a`` is 32 int16, ``n N Z`` are strings (utf-8, else latin-1, cut at the first NUL).
+Like pymavlink, FMTU multipliers are *not* applied to values (they only name units).
+
+Framing rule (stricter than pymavlink, identical on clean logs): a record is accepted when
+its header is valid (``A3 95`` and a type defined by an FMT seen so far), it fits in the file,
+and the next record's sync bytes ``A3 95`` follow it (or the file ends).  Anything else is
+skipped byte by byte until the next accepted record and counted as junk.  The last complete
+record before junk-only bytes at the end of the file is accepted (logs often end in padding).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+HEAD1 = 0xA3
+HEAD2 = 0x95
+FMT_TYPE = 0x80
+FMT_LEN = 89
+
+# format char -> (numpy dtype, struct size, pymavlink multiplier); pymavlink FORMAT_TO_STRUCT
+_FORMATS: dict[str, tuple[object, int, float | None]] = {
+    "a": (("<i2", (32,)), 64, None),
+    "b": ("i1", 1, None),
+    "B": ("u1", 1, None),
+    "g": ("<f2", 2, None),
+    "h": ("<i2", 2, None),
+    "H": ("<u2", 2, None),
+    "i": ("<i4", 4, None),
+    "I": ("<u4", 4, None),
+    "f": ("<f4", 4, None),
+    "n": ("S4", 4, None),
+    "N": ("S16", 16, None),
+    "Z": ("S64", 64, None),
+    "c": ("<i2", 2, 0.01),
+    "C": ("<u2", 2, 0.01),
+    "e": ("<i4", 4, 0.01),
+    "E": ("<u4", 4, 0.01),
+    "L": ("<i4", 4, 1.0e-7),
+    "d": ("<f8", 8, None),
+    "M": ("i1", 1, None),     # pymavlink unpacks 'M' with struct 'b' (signed)
+    "q": ("<i8", 8, None),
+    "Q": ("<u8", 8, None),
+}
+STRING_CHARS = "nNZ"
+
+
+# ----------------------------------------------------------------------------------------
+# compiled kernels
+# ----------------------------------------------------------------------------------------
+
+# Kernels are plain functions written in the numba subset.  Big logs use them compiled
+# (numba, cached on disk); small logs use numpy versions and the pure-Python scan, which
+# is faster than importing numba and loading its cache (~1-2 s per process).
+NUMBA_MIN_BYTES = 16 * 2**20
+
+def _scan(data, store, out_off, out_type):
+    n = len(data)
+    cap = len(out_off)
+    lengths = np.zeros(256, np.int64)
+    lengths[0x80] = 89
+    counts = np.zeros(256, np.int64)
+    pos = 0
+    nrec = 0
+    skipped = 0
+    run_start = -1      # first byte of the current junk run, -1: in sync
+    run_cand = -1       # complete record right after the last accepted one, unconfirmed
+    last_end = 0
+    tail_pos = -1
+    while pos + 3 <= n:
+        if data[pos] == 0xA3 and data[pos + 1] == 0x95:
+            t = data[pos + 2]
+            ln = lengths[t]
+            if ln >= 3:
+                end = pos + ln
+                if end > n:
+                    tail_pos = pos
+                    break
+                nt = -1
+                nl = 0
+                if t == 0x80:
+                    nt = data[pos + 3]
+                    nl = data[pos + 4]
+                    if nl < 3 or (nt == 0x80 and nl != 89):
+                        nt = -1
+                ok = end >= n - 1
+                if not ok:
+                    ok = data[end] == 0xA3 and data[end + 1] == 0x95
+                if ok:
+                    if run_start >= 0:
+                        skipped += pos - run_start
+                        run_start = -1
+                        run_cand = -1
+                    if store and nrec < cap:
+                        out_off[nrec] = pos
+                        out_type[nrec] = t
+                    nrec += 1
+                    counts[t] += 1
+                    if nt >= 0:
+                        lengths[nt] = nl
+                    pos = end
+                    last_end = end
+                    continue
+                if run_start < 0:
+                    run_start = pos
+                    if pos == last_end:
+                        run_cand = pos
+        if run_start < 0:
+            run_start = pos
+        pos += 1
+    if tail_pos < 0:
+        tail_pos = pos
+    tail = n - tail_pos
+    if run_start >= 0:
+        if run_cand >= 0 and run_cand == run_start:
+            # a complete record, then nothing but junk/padding to the end of the file
+            t = data[run_cand + 2]
+            if store and nrec < cap:
+                out_off[nrec] = run_cand
+                out_type[nrec] = t
+            nrec += 1
+            counts[t] += 1
+            tail = n - (run_cand + lengths[t])
+        else:
+            skipped += tail_pos - run_start
+    return nrec, skipped, tail, counts
+
+
+def _gather(data, offs, skip, width):
+    out = np.empty((offs.shape[0], width), np.uint8)
+    for i in range(offs.shape[0]):
+        o = offs[i] + skip
+        for j in range(width):
+            out[i, j] = data[o + j]
+    return out
+
+
+def _extract(data, offs, field_offs, kinds, out):
+    """out[j, i] = field j of record i (as float64), read at offs[i] + 3 + field_offs[j]."""
+    n = offs.shape[0]
+    k = field_offs.shape[0]
+    b4 = np.zeros(1, np.uint32)
+    f4 = b4.view(np.float32)
+    b8 = np.zeros(1, np.uint64)
+    f8 = b8.view(np.float64)
+    i8 = b8.view(np.int64)
+    for i in range(n):
+        base = offs[i] + 3
+        for j in range(k):
+            o = base + field_offs[j]
+            kd = kinds[j]
+            if kd == 0 or kd == 6 or kd == 7:          # f4, i4, u4
+                b4[0] = (np.uint32(data[o]) | (np.uint32(data[o + 1]) << 8)
+                         | (np.uint32(data[o + 2]) << 16) | (np.uint32(data[o + 3]) << 24))
+                if kd == 0:
+                    out[j, i] = f4[0]
+                elif kd == 7:
+                    out[j, i] = b4[0]
+                else:
+                    out[j, i] = np.int32(b4[0])
+            elif kd == 1 or kd == 8 or kd == 9:        # f8, i8, u8
+                x = np.uint64(0)
+                for q in range(8):
+                    x |= np.uint64(data[o + q]) << np.uint64(8 * q)
+                b8[0] = x
+                if kd == 1:
+                    out[j, i] = f8[0]
+                elif kd == 8:
+                    out[j, i] = i8[0]
+                else:
+                    out[j, i] = b8[0]
+            elif kd == 2:                              # u1
+                out[j, i] = data[o]
+            elif kd == 3:                              # i1
+                out[j, i] = np.int8(data[o])
+            else:                                      # 4: i2, 5: u2
+                u = np.uint16(data[o]) | (np.uint16(data[o + 1]) << 8)
+                out[j, i] = np.int16(u) if kd == 4 else u
+
+
+def _read_u8(data, offs, fo):
+    out = np.empty(offs.shape[0], np.uint8)
+    for i in range(offs.shape[0]):
+        out[i] = data[offs[i] + 3 + fo]
+    return out
+
+
+def _time_ok(t, thr, jump):
+    n = t.shape[0]
+    keep = np.ones(n, np.bool_)
+    win = np.empty(11, np.float64)
+    for i in range(n):
+        far_prev = i == 0 or abs(t[i] - t[i - 1]) > thr
+        far_next = i == n - 1 or abs(t[i + 1] - t[i]) > thr
+        if far_prev and far_next and n >= 3:
+            lo = max(0, i - 5)
+            hi = min(n, i + 6)
+            m = hi - lo
+            for q in range(m):
+                win[q] = t[lo + q]
+            w = np.sort(win[:m])
+            med = w[m // 2] if m % 2 == 1 else 0.5 * (w[m // 2 - 1] + w[m // 2])
+            if abs(t[i] - med) > thr:
+                keep[i] = False
+    # non-decreasing
+    have = False
+    last = 0.0
+    for i in range(n):
+        if not keep[i]:
+            continue
+        if have and t[i] < last:
+            keep[i] = False
+        else:
+            last = t[i]
+            have = True
+    # forward jumps > jump: keep the longest piece
+    best_lo = 0
+    best_n = -1
+    lo = 0
+    cnt = 0
+    prev = 0.0
+    have = False
+    for i in range(n):
+        if not keep[i]:
+            continue
+        if have and t[i] - prev > jump:
+            if cnt > best_n:
+                best_lo, best_n = lo, cnt
+            lo = i
+            cnt = 0
+        cnt += 1
+        prev = t[i]
+        have = True
+    if cnt > best_n:
+        best_lo, best_n = lo, cnt
+    if best_n > 0:
+        c = 0
+        for i in range(best_lo, n):
+            if keep[i]:
+                if c >= best_n:
+                    keep[i] = False
+                c += 1
+        for i in range(best_lo):
+            keep[i] = False
+    return keep
+
+
+def _group(types, offs, counts):
+    """Offsets grouped by type (counting sort, file order kept within a type)."""
+    start = np.zeros(257, np.int64)
+    for t in range(256):
+        start[t + 1] = start[t] + counts[t]
+    fill = start[:256].copy()
+    out = np.empty(offs.shape[0], np.int64)
+    for i in range(offs.shape[0]):
+        t = types[i]
+        out[fill[t]] = offs[i]
+        fill[t] += 1
+    return out, start
+
+
+_K: dict = {}
+_KIND_CODE = {"f": 0, "d": 1, "B": 2, "b": 3, "M": 3, "h": 4, "c": 4, "H": 5, "C": 5,
+              "i": 6, "e": 6, "L": 6, "I": 7, "E": 7, "q": 8, "Q": 9}
+_KIND_NP = {0: "<f4", 1: "<f8", 2: "u1", 3: "i1", 4: "<i2", 5: "<u2", 6: "<i4", 7: "<u4",
+            8: "<i8", 9: "<u8"}
+
+
+def numba_kernels() -> dict | None:
+    """The compiled kernels (compiled or loaded from numba's cache once); None without numba."""
+    if not _K:
+        try:
+            from numba import njit
+        except ImportError:                     # pragma: no cover - numba is a dependency
+            return None
+        for name, f in (("scan", _scan), ("gather", _gather), ("extract", _extract),
+                        ("read_u8", _read_u8), ("time_ok", _time_ok), ("group", _group)):
+            _K[name] = njit(cache=True, nogil=True)(f)
+    return _K
+
+
+def _np_scan(data, store, out_off, out_type):
+    # the kernel's own Python source, on bytes (fast indexing) with list outputs
+    lo, lt = [0] * len(out_off), [0] * len(out_type)
+    r = _scan(bytes(data), store, lo, lt)
+    n = min(r[0], len(out_off))
+    out_off[:n] = lo[:n]
+    out_type[:n] = lt[:n]
+    return r
+
+
+def _np_gather(data, offs, skip, width):
+    return np.asarray(data)[offs[:, None] + (skip + np.arange(width))]
+
+
+def _np_extract(data, offs, field_offs, kinds, out):
+    d = np.asarray(data)
+    for j in range(len(field_offs)):
+        dt = np.dtype(_KIND_NP[int(kinds[j])])
+        raw = d[offs[:, None] + (3 + int(field_offs[j]) + np.arange(dt.itemsize))]
+        out[j] = raw.view(dt)[:, 0]
+
+
+def _np_read_u8(data, offs, fo):
+    return np.asarray(data)[offs + 3 + fo]
+
+
+def _np_group(types, offs, counts):
+    order = np.argsort(types, kind="stable")
+    start = np.zeros(257, np.int64)
+    np.cumsum(counts, out=start[1:])
+    return offs[order], start
+
+
+_NP_K = {"scan": _np_scan, "gather": _np_gather, "extract": _np_extract,
+         "read_u8": _np_read_u8, "group": _np_group}
+
+
+def kernels(fast: bool) -> dict:
+    """Compiled kernels when ``fast`` (and numba is there), else the numpy versions."""
+    k = numba_kernels() if fast else None
+    return k if k is not None else _NP_K
+
+
+def time_ok_kernel(t: np.ndarray, thr: float, jump: float) -> np.ndarray:
+    """Compiled when the kernels are loaded already or the series is long."""
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    k = numba_kernels() if (_K or len(t) > 200_000) else None
+    f = k["time_ok"] if k else _time_ok_np
+    return f(t, float(thr), float(jump))
+
+
+def _time_ok_np(t, thr, jump):
+    n = len(t)
+    keep = np.ones(n, bool)
+    if n >= 3:
+        d = np.diff(t)
+        far_prev = np.r_[True, np.abs(d) > thr]
+        far_next = np.r_[np.abs(d) > thr, True]
+        for i in np.flatnonzero(far_prev & far_next).tolist():
+            lo, hi = max(0, i - 5), min(n, i + 6)
+            if abs(t[i] - np.median(t[lo:hi])) > thr:
+                keep[i] = False
+    idx = np.flatnonzero(keep)
+    tt = t[idx]
+    mono = tt >= np.maximum.accumulate(tt) if len(tt) else np.zeros(0, bool)
+    idx, tt = idx[mono], tt[mono]
+    if len(tt) > 1:
+        cut = np.flatnonzero(np.diff(tt) > jump) + 1
+        if len(cut):
+            bounds = np.r_[0, cut, len(tt)]
+            k = int(np.argmax(np.diff(bounds)))
+            idx = idx[bounds[k]:bounds[k + 1]]
+    out = np.zeros(n, bool)
+    out[idx] = True
+    return out
+
+
+@dataclass
+class ScanResult:
+    """Where the records are.  ``offsets[i]`` is the file offset of record i (its header),
+    ``types[i]`` its message type id; in file order."""
+
+    offsets: np.ndarray
+    types: np.ndarray
+    bytes_skipped: int
+    tail_bytes: int
+    counts: np.ndarray
+
+
+def scan_records(data: np.ndarray, k: dict | None = None) -> ScanResult:
+    """Find every record of a DataFlash byte array (uint8), see the module docstring.
+
+    ``k``: the kernels to use (:func:`kernels`); default by the size of ``data``."""
+    k = k or kernels(len(data) >= NUMBA_MIN_BYTES)
+    scan = k["scan"]
+    # one pass into buffers sized for records of >= 12 bytes on average (only the pages
+    # written are ever touched); a second pass only if the log has more records than that
+    cap = len(data) // 12 + 1024
+    offs = np.empty(cap, np.int64)
+    types = np.empty(cap, np.uint8)
+    nrec, skipped, tail, counts = scan(data, True, offs, types)
+    if nrec > cap:
+        offs = np.empty(nrec, np.int64)
+        types = np.empty(nrec, np.uint8)
+        nrec, skipped, tail, counts = scan(data, True, offs, types)
+    return ScanResult(offs[:nrec], types[:nrec], int(skipped), int(tail), counts)
+
+
+def gather_bodies(data: np.ndarray, offsets: np.ndarray, width: int,
+                  k: dict | None = None) -> np.ndarray:
+    """(n, width) uint8 copy of the record bodies (header skipped) at ``offsets``."""
+    gather = (k or kernels(False))["gather"]
+    return gather(data, np.ascontiguousarray(offsets, dtype=np.int64), 3, int(width))
+
+
+# ----------------------------------------------------------------------------------------
+# FMT table
+# ----------------------------------------------------------------------------------------
+
+def _to_str(b: bytes) -> str:
+    """pymavlink's string rule: decode utf-8 (else latin-1), then cut at the first NUL."""
+    try:
+        s = b.decode("utf-8")
+    except UnicodeDecodeError:
+        s = b.decode("ISO-8859-1")
+    i = s.find("\0")
+    return s if i < 0 else s[:i]
+
+
+@dataclass
+class MsgFormat:
+    """One FMT definition of a message type.
+
+    ``problem`` is None when the records can be decoded, else why not (unsupported format
+    char, length disagreeing with the format).  ``start``: file offset of the FMT record;
+    the definition holds for records of ``type_id`` from there to the next redefinition.
+    """
+
+    type_id: int
+    name: str
+    length: int
+    format: str
+    columns: tuple[str, ...]
+    start: int
+    problem: str | None = None
+    instance_field: str | None = None
+    units: str | None = None
+
+    @property
+    def decodable(self) -> bool:
+        return self.problem is None
+
+    def dtype(self) -> np.dtype:
+        names, formats = [], []
+        for i, ch in enumerate(self.format):
+            names.append(f"f{i}")
+            formats.append(_FORMATS[ch][0])
+        return np.dtype({"names": names, "formats": formats})
+
+
+def parse_format(type_id: int, length: int, name: bytes, fmt: bytes, cols: bytes,
+                 start: int) -> MsgFormat:
+    """A :class:`MsgFormat` from the raw FMT fields, checking it can be decoded."""
+    sname = _to_str(name)
+    sfmt = _to_str(fmt)
+    scols = _to_str(cols)
+    columns = tuple(scols.split(",")) if scols else ()
+    mf = MsgFormat(type_id, sname, int(length), sfmt, columns, int(start))
+    bad = [c for c in sfmt if c not in _FORMATS]
+    if bad:
+        mf.problem = f"unsupported format char {bad[0]!r} in {sname or type_id}"
+    else:
+        size = sum(_FORMATS[c][1] for c in sfmt) + 3
+        if size != length:
+            mf.problem = (f"{sname} format {sfmt!r} is {size} bytes but FMT says {length}")
+        elif len(columns) > len(sfmt):
+            mf.problem = f"{sname} has more columns than format chars"
+    return mf
+
+
+class DataFlashLog:
+    """A scanned DataFlash log: its records, formats and a bulk decoder.
+
+    Parameters
+    ----------
+    data : numpy.ndarray
+        The whole file as uint8.
+    fast : bool, optional
+        Use the compiled (numba) kernels; default: for files of NUMBA_MIN_BYTES or more.
+        Both paths give identical results.
+    """
+
+    def __init__(self, data: np.ndarray, fast: bool | None = None):
+        self.data = data
+        if fast is None:
+            fast = len(data) >= NUMBA_MIN_BYTES
+        self._k = kernels(fast)
+        self.fast = self._k is _K
+        sr = scan_records(data, self._k)
+        self.offsets = sr.offsets
+        self.types = sr.types
+        self.bytes_skipped = sr.bytes_skipped
+        self.tail_bytes = sr.tail_bytes
+        self.type_counts = sr.counts
+        self.problems: list[str] = []
+        self._defs: dict[int, list[MsgFormat]] = {}     # type id -> definitions in file order
+        self._grouped = None
+        self._read_formats()
+
+    # -- formats -------------------------------------------------------------------------
+    def _read_formats(self) -> None:
+        fmt_offs = self._type_offsets(FMT_TYPE)
+        if len(fmt_offs) == 0:
+            return
+        b = gather_bodies(self.data, fmt_offs, FMT_LEN - 3, self._k)
+        for off, row in zip(fmt_offs.tolist(), b):
+            tid, ln = int(row[0]), int(row[1])
+            # the same rule the scanner applied to its length table
+            if ln < 3 or (tid == FMT_TYPE and ln != FMT_LEN):
+                continue
+            mf = parse_format(tid, ln, row[2:6].tobytes(), row[6:22].tobytes(),
+                              row[22:86].tobytes(), off)
+            defs = self._defs.setdefault(tid, [])
+            if defs:
+                prev = defs[-1]
+                if (prev.name, prev.length, prev.format, prev.columns) == \
+                        (mf.name, mf.length, mf.format, mf.columns):
+                    continue        # the same definition repeated
+                mf.instance_field, mf.units = prev.instance_field, prev.units
+            defs.append(mf)
+        for defs in self._defs.values():
+            for d in defs:
+                if d.problem and d.problem not in self.problems:
+                    self.problems.append(d.problem)
+        self._read_fmtu()
+
+    def _read_fmtu(self) -> None:
+        tab = self.decode("FMTU", ["FmtType", "UnitIds"])
+        if not tab or "FmtType" not in tab or "UnitIds" not in tab:
+            return
+        for tid, units in zip(tab["FmtType"].tolist(), tab["UnitIds"]):
+            for d in self._defs.get(int(tid), []):
+                d.units = units
+                i = units.find("#")
+                if 0 <= i < len(d.columns):
+                    d.instance_field = d.columns[i]
+
+    def definitions(self, name: str) -> list[MsgFormat]:
+        """Every FMT definition named ``name`` (usually one)."""
+        return [d for defs in self._defs.values() for d in defs if d.name == name]
+
+    def format(self, name: str) -> MsgFormat | None:
+        """The (last) decodable definition of ``name``, or None."""
+        ds = [d for d in self.definitions(name) if d.decodable]
+        return ds[-1] if ds else None
+
+    def names(self) -> list[str]:
+        return sorted({d.name for defs in self._defs.values() for d in defs})
+
+    def _type_offsets(self, tid: int) -> np.ndarray:
+        if self._grouped is None:
+            self._grouped = self._k["group"](self.types, self.offsets,
+                                        self.type_counts.astype(np.int64))
+        g, start = self._grouped
+        return g[start[tid]:start[tid + 1]]
+
+    def record_offsets(self, name: str) -> list[tuple[MsgFormat, np.ndarray]]:
+        """(definition, record offsets) for each definition of ``name``."""
+        out = []
+        for tid, defs in self._defs.items():
+            offs = None
+            for k, d in enumerate(defs):
+                if d.name != name:
+                    continue
+                if offs is None:
+                    offs = self._type_offsets(tid)
+                lo = 0 if k == 0 else np.searchsorted(offs, d.start)
+                hi = len(offs) if k + 1 == len(defs) else np.searchsorted(offs, defs[k + 1].start)
+                out.append((d, offs[lo:hi]))
+        return out
+
+    def record_lengths(self) -> np.ndarray:
+        """Length in bytes of every accepted record (header included), as the scan framed it.
+
+        ``record_lengths().sum() + bytes_skipped + tail_bytes == len(data)`` always.
+        """
+        out = np.zeros(len(self.offsets), np.int64)
+        out[self.types == FMT_TYPE] = FMT_LEN
+        for tid, defs in self._defs.items():
+            if tid == FMT_TYPE:
+                continue
+            idx = np.flatnonzero(self.types == tid)
+            starts = np.array([d.start for d in defs])
+            k = np.searchsorted(starts, self.offsets[idx], side="right") - 1
+            lens = np.array([d.length for d in defs])
+            out[idx] = lens[np.clip(k, 0, None)]
+        return out
+
+    def count(self, name: str) -> int:
+        return int(sum(len(o) for _, o in self.record_offsets(name)))
+
+    # -- decoding ------------------------------------------------------------------------
+    def numeric_columns(self, name: str) -> list[str]:
+        """Columns of ``name`` that :meth:`blocks` can read (numeric, in every definition)."""
+        common = None
+        for d, o in self.record_offsets(name):
+            if not d.decodable or len(o) == 0:
+                continue
+            cs = [c for c in d.columns if c and d.format[d.columns.index(c)] in _KIND_CODE]
+            common = cs if common is None else [c for c in common if c in cs]
+        return common or []
+
+    def blocks(self, name: str, columns: list[str], split: str | None = None,
+               extra_rows: int = 0) -> list[tuple[int | None, np.ndarray, np.ndarray]]:
+        """The fast path: numeric columns as one float64 block per instance.
+
+        Returns ``[(instance, block, offsets)]``: ``block[j]`` is ``columns[j]`` for the
+        records at ``offsets`` (file order), values identical to :meth:`decode` as float64
+        (pymavlink scaling applied), read straight from the bytes by one compiled pass; then
+        ``extra_rows`` uninitialised rows for the caller.  ``split``: an integer column to
+        group the records by (instance None when absent).  All ``columns`` must be in
+        :meth:`numeric_columns`.
+        """
+        parts = [(d, o) for d, o in self.record_offsets(name) if d.decodable and len(o)]
+        if not parts:
+            return []
+        groups: dict = {}
+        for d, offs in parts:
+            sizes = np.cumsum([0] + [_FORMATS[ch][1] for ch in d.format])
+            if split is not None and split in d.columns:
+                si = d.columns.index(split)
+                if d.format[si] in "BbM":
+                    v = self._k["read_u8"](self.data, offs, int(sizes[si]))
+                    keys = np.flatnonzero(np.bincount(v)).tolist()
+                    for key in keys:
+                        sel = offs if len(keys) == 1 else offs[v == key]
+                        val = key if d.format[si] == "B" or key < 128 else key - 256
+                        groups.setdefault(int(val), []).append((d, sel))
+                else:
+                    tab = self._extract(d, offs, [split], 0, sizes)[0]
+                    iv = tab.astype(np.int64)
+                    for key in np.unique(iv).tolist():
+                        groups.setdefault(int(key), []).append((d, offs[iv == key]))
+            else:
+                groups.setdefault(None, []).append((d, offs))
+        out = []
+        for key, items in groups.items():
+            if len(items) == 1:
+                d, offs = items[0]
+                blk = self._extract(d, offs, columns, extra_rows)
+            else:
+                blks = [self._extract(d, o, columns, extra_rows) for d, o in items]
+                offs = np.concatenate([o for _, o in items])
+                order = np.argsort(offs, kind="stable")
+                blk = np.concatenate(blks, axis=1)[:, order]
+                offs = offs[order]
+            out.append((key, blk, offs))
+        out.sort(key=lambda x: (x[0] is not None, x[0] if x[0] is not None else 0))
+        return out
+
+    def _extract(self, d: MsgFormat, offs: np.ndarray, columns: list[str], extra_rows: int,
+                 sizes=None) -> np.ndarray:
+        if sizes is None:
+            sizes = np.cumsum([0] + [_FORMATS[ch][1] for ch in d.format])
+        idx = [d.columns.index(c) for c in columns]
+        fo = np.array([sizes[i] for i in idx], np.int64)
+        kd = np.array([_KIND_CODE[d.format[i]] for i in idx], np.int64)
+        blk = np.empty((len(idx) + extra_rows, len(offs)), np.float64)
+        self._k["extract"](self.data, np.ascontiguousarray(offs, np.int64), fo, kd, blk)
+        for j, i in enumerate(idx):
+            mult = _FORMATS[d.format[i]][2]
+            if mult is not None:
+                blk[j] /= (1.0 / mult)        # as pymavlink: v /= 1/mult
+        return blk
+
+    def decode(self, name: str, columns: list[str] | None = None) -> dict:
+        """Decode every record of message ``name``, pymavlink-identical values.
+
+        Returns a dict column -> array (numeric columns: numpy arrays, float64 for floats and
+        scaled chars, integer dtypes otherwise; strings: lists of str; ``a``: (n, 32) int16)
+        plus ``"_offset"`` (file offsets of the records), in file order.  Only the columns
+        present in every decodable definition are returned.  Empty dict when there is no
+        decodable record.  ``columns``: only these (those absent are left out).
+        """
+        parts = []
+        for d, offs in self.record_offsets(name):
+            if not d.decodable or len(offs) == 0:
+                continue
+            parts.append((d, offs))
+        if not parts:
+            return {}
+        common = None
+        for d, _ in parts:
+            cs = [c for c in d.columns if c]
+            common = cs if common is None else [c for c in common if c in cs]
+        if columns is not None:
+            common = [c for c in common if c in columns]
+        with np.errstate(all="ignore"):        # signalling NaNs in damaged floats
+            tables = [_decode_part(self.data, d, offs, common, self._k) for d, offs in parts]
+        if len(tables) == 1:
+            return tables[0]
+        out = {}
+        order = np.argsort(np.concatenate([t["_offset"] for t in tables]), kind="stable")
+        for k in tables[0]:
+            vals = [t[k] for t in tables]
+            if isinstance(vals[0], list):
+                flat = [x for v in vals for x in v]
+                out[k] = [flat[i] for i in order]
+            else:
+                out[k] = np.concatenate(vals)[order]
+        return out
+
+
+def _decode_part(data: np.ndarray, d: MsgFormat, offs: np.ndarray, columns: list[str],
+                 k: dict) -> dict:
+    width = d.length - 3
+    raw = gather_bodies(data, offs, width, k)
+    rec = raw.view(d.dtype()).reshape(-1)
+    out: dict = {"_offset": offs}
+    for c in columns:
+        i = d.columns.index(c)
+        ch = d.format[i]
+        v = rec[f"f{i}"]
+        mult = _FORMATS[ch][2]
+        if ch in STRING_CHARS:
+            out[c] = [_to_str(x) for x in v.tolist()] if v.dtype.itemsize else []
+            # numpy 'S' drops trailing NULs only; _to_str cuts at the first NUL like pymavlink
+        elif ch == "a":
+            out[c] = np.array(v, dtype=np.int16)
+        elif mult is not None:
+            # pymavlink: v /= (1/mult) for 0 < mult < 1 (more accurate than v*mult)
+            out[c] = v.astype(np.float64) / (1.0 / mult)
+        elif ch in "fdg":
+            out[c] = v.astype(np.float64)
+        else:
+            out[c] = v.astype(v.dtype.newbyteorder("="))
+    return out
