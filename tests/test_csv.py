@@ -233,3 +233,22 @@ def test_round_trip_without_pyarrow(monkeypatch):
     write_csv(fs, buf)
     _assert_same(fs, read_csv(io.BytesIO(buf.getvalue())))
     _assert_same(fs, read_csv(io.BytesIO(buf_arrow.getvalue())))
+
+
+@pytest.mark.parametrize("cut_text", ["22", "22.6", "22.66,-9.", "22.66,-9.8,48"])
+def test_file_cut_mid_last_line(cut_text):
+    head = "time_s,acc_down_mps2,baro_alt_m\n22.5,-9.8,487.1\n22.66,-9.8,487.2\n"
+    fs = read_csv(io.BytesIO((head + cut_text).encode()))
+    b = fs.get("baro")
+    if cut_text.count(",") < 2:             # fewer fields than the header: a partial record
+        assert len(b) == 2 and fs.damage.tail_bytes == len(cut_text)
+    else:                                   # all fields there, value possibly cut: kept
+        assert len(b) == 3 and b.data["alt_m"].iloc[-1] == 48.0
+    with pytest.raises(InputError, match="line 3"):   # with a newline it is not a cut line
+        read_csv(io.BytesIO((head.replace("22.66", "22.0") + "23,1,1\n").encode()))
+
+
+def test_cut_time_that_goes_back_on_last_line_dropped():
+    text = "time_s,baro_alt_m\n22.5,487.1\n22.66,487.2\n2,487.3"    # cut from "22.7,487.3"?
+    fs = read_csv(io.BytesIO(text.encode()))
+    assert len(fs.get("baro")) == 2 and fs.damage.tail_bytes == len("2,487.3")

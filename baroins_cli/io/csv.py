@@ -276,7 +276,29 @@ def _numeric(col: pd.Series, colname: str, name: str) -> tuple[np.ndarray, np.nd
     return vals, present
 
 
+def _cut_partial_tail(data: bytes) -> tuple[bytes, int]:
+    """Drop a last line that is cut short (no newline at the end and fewer fields than the
+    header): a file truncated mid-record.  Returns (data, number of bytes dropped)."""
+    stripped = data.rstrip(b" \t")
+    if not stripped or stripped.endswith((b"\n", b"\r")):
+        return data, 0
+    cut = stripped.rfind(b"\n")
+    if cut < 0:
+        return data, 0
+    header_end = data.find(b"\n")
+    n_header = data[:header_end].count(b",")
+    last = stripped[cut + 1:]
+    if cut > header_end and last.count(b",") < n_header:
+        return data[:cut + 1], len(data) - cut - 1
+    return data, 0
+
+
 def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
+    damage = Damage()
+    data, tail = _cut_partial_tail(data)
+    if tail:
+        damage.tail_bytes = tail
+    no_final_newline = not data.rstrip(b" \t").endswith((b"\n", b"\r"))
     try:
         raw = pd.read_csv(io.BytesIO(data), keep_default_na=False, na_values=[""],
                           skipinitialspace=True, encoding="utf-8-sig", engine="c",
@@ -318,6 +340,12 @@ def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
                          f"every row needs a time")
     t = t * float(options.csv_time_scale)
     back = np.flatnonzero(np.diff(t) < 0)
+    if no_final_newline and len(back) and back[-1] == len(t) - 2 and len(t) > 2:
+        # the last line, without a newline, goes back in time: a value cut short
+        damage.tail_bytes = len(data) - data.rstrip(b" \t").rfind(b"\n") - 1
+        raw = raw.iloc[:-1]
+        t = t[:-1]
+        back = back[:-1]
     if len(back):
         i = int(back[0]) + 1
         raise InputError(f"{name}: time goes backwards on line {i + 2} ({t[i]:.6g} s after "
@@ -330,7 +358,9 @@ def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
             continue
         cols[canon] = _numeric(raw[filecol], filecol, name)
 
-    fs = FlightSeries(format="csv", damage=Damage())
+    fs = FlightSeries(format="csv", damage=damage)
+    if damage.tail_bytes:
+        notes.append(f"last line cut short ({damage.tail_bytes} bytes, no newline): dropped")
     if "lat_deg" in cols:
         v, p = cols["lat_deg"]
         fin = v[p & np.isfinite(v)]
