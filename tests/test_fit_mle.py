@@ -54,3 +54,31 @@ def test_mle_recovers_simulated_parameters():
         assert lo < est < hi
     assert g.beta_per_s == pytest.approx(0.2, rel=0.25)
     assert g.white_var_m2 == pytest.approx(1.0, rel=0.05)
+
+
+@pytest.mark.parametrize("beta,omega,dt", [(0.04, 0.17, 0.1), (0.5, 3.0, 0.4), (0.2, 0.0, 1.0), (2.0, 30.0, 0.01)])
+def test_numba_van_loan_equals_gauss_markov_discretize(beta, omega, dt):
+    from baroins_cli.core._nb import gm2_discretize
+
+    m = GaussMarkov2(3.0, beta, omega)
+    phi, q = gm2_discretize(m.beta_per_s, m.alpha_per_s, m.q_psd, dt)
+    phi_ref, q_ref = m.discretize(dt)
+    np.testing.assert_allclose(phi, phi_ref, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(q, q_ref, rtol=1e-10, atol=1e-14 * 3.0)
+
+
+def test_numba_cholesky_and_solves_equal_scipy():
+    from scipy.linalg import cholesky, solve_triangular
+
+    from baroins_cli.core._nb import cholesky_lower, solve_lower, solve_upper_t
+
+    rng = np.random.default_rng(2)
+    X = rng.standard_normal((60, 40))
+    A = X @ X.T + 0.5 * np.eye(60)
+    L = cholesky_lower(A)
+    np.testing.assert_allclose(L, cholesky(A, lower=True), rtol=1e-10, atol=1e-12)
+    B = rng.standard_normal((60, 3))
+    np.testing.assert_allclose(solve_lower(L, B), solve_triangular(L, B, lower=True), rtol=1e-9)
+    np.testing.assert_allclose(solve_upper_t(L, B), solve_triangular(L.T, B, lower=False), rtol=1e-9)
+    with pytest.raises(ValueError):
+        cholesky_lower(-A)

@@ -214,8 +214,6 @@ def gls_chi2(acv: Autocovariance, lag_fit_s, ref: tuple, params: tuple) -> float
     One common covariance for two fitted curves makes their chi2 comparable (an AIC-style
     comparison of the model orders, chi2 + 2k): each fit's own Bartlett covariance differs.
     """
-    from scipy.linalg import solve_triangular
-
     lags = np.round(np.asarray(lag_fit_s) / acv.dt_s).astype(int)
     C = bartlett_cov(ref[0], ref[1], ref[2], max(ref[3], 0.0), acv.dt_s, lags, acv.pairs,
                      acv.n_samples, acv.estimator)
@@ -225,16 +223,30 @@ def gls_chi2(acv: Autocovariance, lag_fit_s, ref: tuple, params: tuple) -> float
 
 
 def _chol(C):
-    """Lower Cholesky factor of a Bartlett covariance, with a tiny ridge for conditioning."""
-    from scipy.linalg import cholesky
+    """Lower Cholesky factor of a Bartlett covariance, with a tiny ridge for conditioning.
+
+    Raises numpy.linalg.LinAlgError when C is not positive definite."""
+    from ._nb import cholesky_lower
 
     ridge = 1e-10 * np.trace(C) / len(C)
-    return cholesky(C + ridge * np.eye(len(C)), lower=True)
+    try:
+        return cholesky_lower(np.ascontiguousarray(C + ridge * np.eye(len(C))))
+    except ValueError:
+        raise np.linalg.LinAlgError("Bartlett covariance is not positive definite") from None
+
+
+def solve_triangular(L, b, lower=True):
+    """L x = b (lower=True) or L' x = b (lower=False) for the lower factor L (numba kernels)."""
+    from ._nb import solve_lower, solve_upper_t
+
+    b = np.asarray(b, dtype=float)
+    B = b.reshape(len(b), -1)
+    X = solve_lower(L, np.ascontiguousarray(B)) if lower else solve_upper_t(L, np.ascontiguousarray(B))
+    return X.reshape(b.shape)
 
 
 def _gls_solve(Lc, tau, y, theta, first_order, dt):
     """One GLS solve: minimise |Lc^-1 (phi(theta) - y)|^2 from theta; None on failure."""
-    from scipy.linalg import solve_triangular
     from scipy.optimize import least_squares
 
     k = 2 if first_order else 3
@@ -386,13 +398,11 @@ def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool =
     fitted = gm_acf(tau, s2, b, om)
     resid = y - fitted
     if method == "gls":
-        from scipy.linalg import solve_triangular
-
         Jw = solve_triangular(Lc, Jf, lower=True)
         rw = solve_triangular(Lc, resid, lower=True)
         Minv = np.linalg.pinv(Jw.T @ Jw)
         # theta = A y with A = (J' C^-1 J)^-1 J' C^-1
-        A = Minv @ solve_triangular(Lc.T, Jw, lower=False).T
+        A = Minv @ solve_triangular(Lc, Jw, lower=False).T
         cov_p = Minv
         chi2 = float(rw @ rw)
         logdet = float(2.0 * np.sum(np.log(np.diag(Lc))))

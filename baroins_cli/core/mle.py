@@ -31,6 +31,7 @@ except ImportError:  # pragma: no cover
             return f
         return deco if not (a and callable(a[0])) else a[0]
 
+from ._nb import gm2_discretize
 from .gauss_markov import GaussMarkov2
 
 Z95 = 1.959963984540054
@@ -38,7 +39,12 @@ Z95 = 1.959963984540054
 
 @njit(cache=True)
 def _kf_loglik(y, starts, ends, phi, q, p0, r):
-    """Sum of the innovations log-likelihood over segments y[starts[i]:ends[i]]."""
+    """Sum of the innovations log-likelihood over segments y[starts[i]:ends[i]].
+
+    Once the predicted covariance stops changing (relative change < 1e-12: the Riccati
+    recursion has converged to rounding), the gain and innovation variance are frozen; the
+    remaining steps are the same filter without the covariance arithmetic.
+    """
     ll = 0.0
     p00_, p01_, p10_, p11_ = phi[0, 0], phi[0, 1], phi[1, 0], phi[1, 1]
     q00, q01, q11 = q[0, 0], q[0, 1], q[1, 1]
@@ -49,37 +55,49 @@ def _kf_loglik(y, starts, ends, phi, q, p0, r):
         P00 = p0[0, 0]
         P01 = p0[0, 1]
         P11 = p0[1, 1]
+        steady = False
+        S = 1.0
+        k0 = 0.0
+        k1 = 0.0
+        logS = 0.0
         for k in range(starts[s], ends[s]):
             if k > starts[s]:
-                # predict: x = Phi x ; P = Phi P Phi' + Q
                 nx0 = p00_ * x0 + p01_ * x1
                 nx1 = p10_ * x0 + p11_ * x1
                 x0 = nx0
                 x1 = nx1
-                a00 = p00_ * P00 + p01_ * P01
-                a01 = p00_ * P01 + p01_ * P11
-                a10 = p10_ * P00 + p11_ * P01
-                a11 = p10_ * P01 + p11_ * P11
-                n00 = a00 * p00_ + a01 * p01_ + q00
-                n01 = a00 * p10_ + a01 * p11_ + q01
-                n11 = a10 * p10_ + a11 * p11_ + q11
+                if not steady:
+                    # P = Phi P Phi' + Q
+                    a00 = p00_ * P00 + p01_ * P01
+                    a01 = p00_ * P01 + p01_ * P11
+                    a10 = p10_ * P00 + p11_ * P01
+                    a11 = p10_ * P01 + p11_ * P11
+                    n00 = a00 * p00_ + a01 * p01_ + q00
+                    n01 = a00 * p10_ + a01 * p11_ + q01
+                    n11 = a10 * p10_ + a11 * p11_ + q11
+                    if (abs(n00 - P00) <= 1e-12 * abs(n00) and abs(n01 - P01) <= 1e-12 * (abs(n01) + abs(n00))
+                            and abs(n11 - P11) <= 1e-12 * (abs(n11) + abs(n00))):
+                        steady = True
+                    P00 = n00
+                    P01 = n01
+                    P11 = n11
+            if not steady:
+                S = P00 + r
+                logS = np.log(S)
+                k0 = P00 / S
+                k1 = P01 / S
+            nu = y[k] - x0
+            ll -= 0.5 * (log2pi + logS + nu * nu / S)
+            x0 = x0 + k0 * nu
+            x1 = x1 + k1 * nu
+            if not steady:
+                # P = P - K S K'  (symmetric form)
+                n00 = P00 - k0 * P00
+                n01 = P01 - k0 * P01
+                n11 = P11 - k1 * P01
                 P00 = n00
                 P01 = n01
                 P11 = n11
-            S = P00 + r
-            nu = y[k] - x0
-            ll -= 0.5 * (log2pi + np.log(S) + nu * nu / S)
-            k0 = P00 / S
-            k1 = P01 / S
-            x0 = x0 + k0 * nu
-            x1 = x1 + k1 * nu
-            # P = P - K S K'  (symmetric form)
-            n00 = P00 - k0 * P00
-            n01 = P01 - k0 * P01
-            n11 = P11 - k1 * P01
-            P00 = n00
-            P01 = n01
-            P11 = n11
     return ll
 
 
@@ -96,7 +114,8 @@ def loglik(segments_y, starts, ends, sigma2_m2: float, beta_per_s: float,
     dt_s : float, sample spacing inside segments, s
     """
     m = GaussMarkov2(sigma2_m2, beta_per_s, omega_rad_per_s)
-    phi, q = m.discretize(dt_s)
+    # the exact Van Loan discretisation of GaussMarkov2.discretize, in numba (no BLAS)
+    phi, q = gm2_discretize(m.beta_per_s, m.alpha_per_s, m.q_psd, float(dt_s))
     p0 = _stationary_cov(m)
     return float(_kf_loglik(segments_y, starts, ends, phi, q, p0, float(white_var_m2)))
 
