@@ -222,17 +222,23 @@ class MotionMask:
 
 
 def motion_mask(t_baro_s, alt_baro_m, t_imu_s=None, f_down_mps2=None, *, window_s: float = 1.0,
-                margin_s: float = 2.0, alt_threshold_m: float = 1.5) -> MotionMask:
+                margin_s: float = 2.0, alt_threshold_m: float = 3.0, t_alt_s=None,
+                alt_m=None) -> MotionMask:
     """Flying where the specific force varies (vibration, manoeuvres) or the altitude has left
-    the ground level; dilated by ``margin_s`` on both sides.
+    the ground level; dilated by ``margin_s`` on both sides.  Evaluated on the baro clock.
 
     Specific force: rolling std over ``window_s`` above max(0.2 m/s^2, 3 x its 5th percentile).
-    Altitude: the baro, smoothed over ``window_s``, more than max(alt_threshold_m, 4 x its
-    short-term noise) away from the ground level (its median over the first 5 s).
+    Altitude: ``alt_m`` on ``t_alt_s`` (e.g. the reference; default the baro itself),
+    smoothed over 2 x ``window_s``, more than max(alt_threshold_m, 4 x its short-term noise)
+    away from the ground level (its median over the first 5 s).
     """
     tb = np.asarray(t_baro_s, dtype=float)
-    ab = np.asarray(alt_baro_m, dtype=float)
     n = len(tb)
+    if t_alt_s is not None and alt_m is not None and len(t_alt_s) > 4:
+        ta = np.asarray(t_alt_s, dtype=float)
+        ab = np.interp(tb, ta, np.asarray(alt_m, dtype=float))
+    else:
+        ab = np.asarray(alt_baro_m, dtype=float)
     flying = np.zeros(n, dtype=bool)
     thr_f = None
     if t_imu_s is not None and f_down_mps2 is not None and len(t_imu_s) > 4:
@@ -249,7 +255,7 @@ def motion_mask(t_baro_s, alt_baro_m, t_imu_s=None, f_down_mps2=None, *, window_
     thr_a = alt_threshold_m
     if n > 4:
         dtb = float(np.median(np.diff(tb)))
-        w = max(int(round(window_s / dtb)), 1)
+        w = max(int(round(2 * window_s / dtb)), 1)
         fin = np.isfinite(ab)
         a = np.where(fin, ab, np.nanmedian(ab) if fin.any() else 0.0)
         kern = np.ones(w) / w
@@ -272,12 +278,14 @@ def motion_mask(t_baro_s, alt_baro_m, t_imu_s=None, f_down_mps2=None, *, window_
 
 
 def initial_stationary(t_imu_s, f_down_mps2, t_baro_s=None, alt_baro_m=None, *,
-                       window_s: float = 1.0, margin_s: float = 2.0) -> tuple[float, float] | None:
-    """The initial period before take-off where the specific force is steady (and the baro
-    flat): (start_s, end_s) on the IMU clock, or None when there is none.
+                       window_s: float = 1.0, margin_s: float = 2.0, t_alt_s=None,
+                       alt_m=None) -> tuple[float, float] | None:
+    """The initial period before take-off where the specific force is steady (and the
+    altitude flat): (start_s, end_s) on the IMU clock, or None when there is none.
 
     It ends ``margin_s`` before the first sample classified as moving (see :func:`motion_mask`;
-    without a baro the specific force alone decides).
+    the altitude is ``alt_m`` on ``t_alt_s`` when given -- the reference -- else the baro;
+    without either the specific force alone decides).
     """
     ti = np.asarray(t_imu_s, dtype=float)
     f = np.asarray(f_down_mps2, dtype=float)
@@ -289,7 +297,8 @@ def initial_stationary(t_imu_s, f_down_mps2, t_baro_s=None, alt_baro_m=None, *,
     moving = (rs > thr) | ~np.isfinite(f)
     end = float(ti[np.argmax(moving)]) if moving.any() else float(ti[-1])
     if t_baro_s is not None and alt_baro_m is not None and len(t_baro_s) > 4:
-        mm = motion_mask(t_baro_s, alt_baro_m, None, None, window_s=window_s, margin_s=0.0)
+        mm = motion_mask(t_baro_s, alt_baro_m, None, None, window_s=window_s, margin_s=0.0,
+                         t_alt_s=t_alt_s, alt_m=alt_m)
         if mm.takeoff_s is not None:
             end = min(end, mm.takeoff_s)
     if moving.any() or end < ti[-1]:

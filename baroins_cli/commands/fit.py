@@ -1,0 +1,69 @@
+"""``baroins fit LOG``: estimate the baro error model and the accelerometer noise for ``fuse``."""
+from __future__ import annotations
+
+import click
+
+
+def _parse_window(value):
+    if value is None:
+        return None
+    try:
+        a, b = value.split(":")
+        return (float(a), float(b))
+    except ValueError:
+        raise click.BadParameter(f"{value!r} is not START:END in seconds, e.g. 0:30") from None
+
+
+@click.command("fit")
+@click.argument("log", type=click.Path(dir_okay=False))
+@click.option("-c", "--config", "config_path", type=click.Path(dir_okay=False), default=None,
+              help="Config TOML to start from (defaults otherwise).")
+@click.option("-o", "--output", "out_toml", type=click.Path(dir_okay=False), default=None,
+              help="Write the fitted config TOML here (fuse reads it with -c).")
+@click.option("--method", type=click.Choice(["acf", "mle", "both"]), default=None,
+              help="acf: GLS fit of the autocorrelation; mle: Kalman-filter maximum likelihood; "
+                   "both: use fit.method (default acf) and report the other too.")
+@click.option("--start", "start_s", type=float, default=None, help="Window start, s (log clock).")
+@click.option("--end", "end_s", type=float, default=None, help="Window end, s (log clock).")
+@click.option("--segment", type=click.Choice(["all", "flying", "stationary"]), default=None,
+              help="Which part of the log to fit (fit.segment).")
+@click.option("--first-order", "first_order", is_flag=True, default=None,
+              help="Fit the first-order Gauss-Markov model (omega = 0).")
+@click.option("--detrend", is_flag=True, default=None, help="Remove a linear trend from the error.")
+@click.option("--max-lag", "max_lag_s", type=float, default=None,
+              help="Longest ACF lag fitted, s (fit.max_lag_s, default 60).")
+@click.option("--stationary", "stationary", default=None, metavar="START:END",
+              help="Stationary segment for the accelerometer noise, s (default: detected before take-off).")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable JSON on stdout.")
+@click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None,
+              help="Write a PNG: error series, autocorrelation with fit and band, Allan deviation.")
+def command(log, config_path, out_toml, method, start_s, end_s, segment, first_order, detrend,
+            max_lag_s, stationary, as_json, plot):
+    """Estimate the barometer error model (sigma2, beta, omega of the autocorrelation
+    phi(tau) = sigma2 exp(-beta|tau|) cos(omega tau), plus white noise) and the accelerometer
+    noise PSD from LOG, which must carry a reference altitude (GPS, RTK, simulator truth).
+
+    Writes a config for `baroins fuse` with -o.  Exits 3 when the log has no reference
+    altitude or is too short.
+
+    \b
+    Examples:
+      baroins fit flight.bin -o configs/mine.toml --plot fit.png
+      baroins fit flight.bin --method both --json
+      baroins fit flight.bin --start 120 --end 900 --first-order
+    """
+    import json
+
+    from ..config import load_config
+    from ..fit_pipeline import render_table, run_fit
+
+    both = method == "both"
+    cfg = load_config(config_path)
+    kw = dict(segment=segment, first_order=first_order, detrend=detrend, max_lag_s=max_lag_s,
+              stationary_s=_parse_window(stationary))
+    d = run_fit(log, cfg, out_toml, method=None if both else method, plot=plot,
+                start_s=start_s, end_s=end_s, both=both, **kw)
+    if as_json:
+        click.echo(json.dumps(d, indent=2))
+    else:
+        click.echo(render_table(d))
