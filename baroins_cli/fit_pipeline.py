@@ -150,7 +150,9 @@ class FitRun:
              else f"  white_noise_std_m not resolved (fit {f.white_noise_std_m:.3g}, 95 % upper bound "
                   f"{f.ci['white_noise_std_m'][1]:.3g}): kept the input config's "
                   f"{self.config['baro_error']['white_noise_std_m']:.4g} m."),
-            f"First order (omega = 0): AIC difference {self.model.delta_aic:.1f}"
+            "First order (omega = 0): "
+            + (f"AIC difference {self.model.delta_aic:.1f}" if math.isfinite(self.model.delta_aic)
+               else f"omega interval {_ci_text(self.model.second.ci['omega_rad_per_s'])[8:]}")
             + (" -> fits as well." if self.model.first_order_fits_as_well else " -> worse."),
         ]
         o = self.other
@@ -444,8 +446,10 @@ def render_table(d: dict) -> str:
             lo, hi = f["ci95"].get(k, [None, None])
             rows.append(f"  {k + tag:<22}{fmt(f[k]):>12}{'[' + fmt(lo) + ', ' + fmt(hi) + ']':>28}")
     mo = d["model_order"]
-    rows.append(f"  first order (omega = 0): delta AIC {mo['delta_aic_first_minus_second']:.1f} -> "
-                f"{'fits as well' if mo['first_order_fits_as_well'] else 'worse'}")
+    da = mo["delta_aic_first_minus_second"]
+    rows.append(f"  first order (omega = 0): "
+                + (f"delta AIC {da:.1f}" if da is not None else "no AIC for a WLS fit, omega interval test")
+                + f" -> {'fits as well' if mo['first_order_fits_as_well'] else 'worse'}")
     a = d["accelerometer"]
     if a["estimated"]:
         rows.append(f"accelerometer ({a['segment_source']} stationary segment "

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 Z95 = 1.959963984540054
+GLS_MIN_SPAN = 20.0     # record length in correlation times (n dt beta) for the GLS stage
 
 
 @dataclass(frozen=True)
@@ -278,7 +279,8 @@ def _gls_solve(Lc, tau, y, theta, first_order, dt):
 
 
 def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool = False,
-            min_lag_s: float | None = None, max_points: int = 300) -> AcfFit:
+            min_lag_s: float | None = None, max_points: int = 300,
+            start: tuple | None = None, gls="auto") -> AcfFit:
     """Fit phi(tau) = sigma2 exp(-beta tau) cos(omega tau) for 0 < tau <= max_lag_s.
 
     A coarse grid and an unweighted fit give the start; weighted least squares (weights
@@ -297,6 +299,13 @@ def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool =
         Fit omega = 0 (first-order Gauss-Markov, phi = sigma2 exp(-beta tau)).
     min_lag_s : float, optional
         Shortest lag used (default: one sample).
+    start : (sigma2_m2, beta_per_s, omega_rad_per_s), optional
+        Starting point instead of the coarse grid (e.g. to try a second start).
+    gls : "auto" | bool
+        Use the GLS stage: auto when the record spans >= 20 correlation times (n dt beta),
+        where Bartlett's covariance is trustworthy; otherwise the WLS fit with the sandwich
+        covariance is returned.  GLS is also dropped when its curve fits the ACF visibly worse
+        (R^2 lower by 0.05) than the WLS curve.
     max_points : int
         Most lags fitted; a longer range is fitted on every s-th lag (s the smallest stride
         that fits).  Bartlett's covariance accounts for the lags used, so the intervals stay
@@ -354,7 +363,8 @@ def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool =
         return s2, b, om
 
     w = np.ones_like(y)
-    start = _grid_start(tau, y, w, first_order)
+    if start is None:
+        start = _grid_start(tau, y, w, first_order)
     s2, b, om = solve(w, start)
     # reweight with Bartlett variances at the unweighted fit (a robust start for the GLS)
     for _ in range(2):
@@ -365,9 +375,15 @@ def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool =
     # generalised least squares with Bartlett's full lag covariance at the current fit,
     # iterated: far more efficient than WLS because neighbouring lags are nearly collinear
     nparam = 2 if first_order else 3
-    method = "gls"
+    wls_theta = (s2, b, om)
+    # GLS needs Bartlett's covariance to be right, i.e. a record many correlation times long;
+    # on short records its near-singular covariance rewards curves with large smooth residuals
+    # (an offset is "cheap" when all lags look perfectly correlated): keep WLS there
+    span_betas = acv.n_samples * dt * b
+    use_gls = gls is True or (gls == "auto" and span_betas >= GLS_MIN_SPAN)
+    method = "gls" if use_gls else "wls"
     theta = np.array([s2, b, om])
-    for _ in range(4):
+    for _ in range(4 if use_gls else 0):
         C = bartlett_cov(theta[0], theta[1], theta[2], max(g0 - theta[0], 0.0), dt, lags,
                          acv.pairs, acv.n_samples, acv.estimator)
         try:
@@ -384,10 +400,17 @@ def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool =
         if np.all(step[:nparam] < 1e-5):
             break
     if method == "gls":
-        s2, b, om = (float(v) for v in theta)
-        C = bartlett_cov(s2, b, om, max(g0 - s2, 0.0), dt, lags, acv.pairs, acv.n_samples,
-                         acv.estimator)
-        Lc = _chol(C)
+        tss0 = float(np.sum((y - y.mean()) ** 2)) or 1.0
+
+        def r2(p):
+            return 1.0 - float(np.sum((y - gm_acf(tau, *p)) ** 2)) / tss0
+        if r2(theta) < r2(wls_theta) - 0.05:       # visibly worse than WLS: distrust it
+            method = "wls"
+        else:
+            s2, b, om = (float(v) for v in theta)
+            C = bartlett_cov(s2, b, om, max(g0 - s2, 0.0), dt, lags, acv.pairs, acv.n_samples,
+                             acv.estimator)
+            Lc = _chol(C)
 
     r_w = g0 - s2
     all_lags = np.concatenate([[0], lags])

@@ -410,8 +410,9 @@ class ErrorModelFit:
     chosen : the fit to use (method asked, order asked)
     second, first : fits of both orders with the chosen method (one of them is ``chosen``)
     other : the other method's fit of the chosen order (when ``both``), else None
-    first_order_fits_as_well : AIC of the first order within 2 of the second order's
-    delta_aic : AIC(first) - AIC(second)
+    first_order_fits_as_well : AIC of the first order within 2 of the second order's (for the
+        ACF fit also when the omega interval reaches 0)
+    delta_aic : AIC(first) - AIC(second); NaN for a WLS ACF fit (no likelihood to compare)
     acv : the empirical autocovariance (up to the fitted lags)
     acf_band : (2, L+1) 95 % band of the chosen ACF curve (ACF method fit of the chosen order)
     max_lag_s : the lag range actually fitted
@@ -535,19 +536,25 @@ def fit_error_model(segments, dt_s: float, *, method: str = "acf", max_lag_s: fl
         band = mle_band(m1raw if first_order else m2raw, acv.lag_s)
     chosen = first if first_order else second
     if method == "acf":
-        # compare the orders under one lag covariance (the second-order fit's)
-        from .acf import gls_chi2
+        if fa2.quality["estimator"] == "gls":
+            # compare the orders under one lag covariance (the second-order fit's)
+            from .acf import gls_chi2
 
-        ref = (fa2.sigma2_m2, fa2.beta_per_s, fa2.omega_rad_per_s, fa2.white_var_m2)
-        try:
-            c2 = gls_chi2(acv, fa2.lag_fit_s, ref, ref[:3])
-            c1 = gls_chi2(acv, fa2.lag_fit_s, ref, (fa1.sigma2_m2, fa1.beta_per_s, 0.0))
-            d_aic = float((c1 + 4.0) - (c2 + 6.0))
-        except np.linalg.LinAlgError:
-            d_aic = float(first.quality["aic"] - second.quality["aic"])
+            ref = (fa2.sigma2_m2, fa2.beta_per_s, fa2.omega_rad_per_s, fa2.white_var_m2)
+            try:
+                c2 = gls_chi2(acv, fa2.lag_fit_s, ref, ref[:3])
+                c1 = gls_chi2(acv, fa2.lag_fit_s, ref, (fa1.sigma2_m2, fa1.beta_per_s, 0.0))
+                d_aic = float((c1 + 4.0) - (c2 + 6.0))
+            except np.linalg.LinAlgError:
+                d_aic = float("nan")
+        else:
+            d_aic = float("nan")     # WLS residuals are correlated: no likelihood to compare
+        # the omega interval reaching 0 says the same without a likelihood
+        lo_om = second.ci["omega_rad_per_s"][0]
+        as_well = bool((np.isfinite(d_aic) and d_aic < 2.0) or lo_om <= 0.0)
     else:
         d_aic = float(first.quality["aic"] - second.quality["aic"])
-    as_well = bool(d_aic < 2.0)
+        as_well = bool(d_aic < 2.0)
 
     # warnings a user needs
     if not chosen.white_resolved:
@@ -566,10 +573,17 @@ def fit_error_model(segments, dt_s: float, *, method: str = "acf", max_lag_s: fl
         warnings.append("omega collapsed to 0 (no oscillation in the autocorrelation): the "
                         "first-order model applies; use fit.first_order = true (--first-order)")
     elif not first_order and as_well:
-        warnings.append(f"the first-order model (omega = 0) fits as well (AIC difference "
-                        f"{d_aic:.1f} < 2); consider fit.first_order = true")
-    if method == "acf" and chosen.quality.get("estimator") == "wls":
-        warnings.append("acf: generalised least squares failed; weighted least squares used")
+        why = (f"AIC difference {d_aic:.1f} < 2" if np.isfinite(d_aic) and d_aic < 2.0
+               else "the omega interval reaches 0")
+        warnings.append(f"the first-order model (omega = 0) fits as well ({why}); consider "
+                        f"fit.first_order = true")
+    if method == "acf" and chosen.quality.get("estimator") == "wls" and duration * b < 20.0:
+        warnings.append("acf: record shorter than 20 correlation times: weighted least squares "
+                        "with sandwich intervals used instead of the Bartlett GLS")
+    if (method == "acf" and chosen.quality.get("estimator") == "wls"
+            and duration * chosen.beta_per_s >= 20.0):
+        warnings.append("acf: generalised least squares failed or fitted worse; weighted least "
+                        "squares used")
     return ErrorModelFit(chosen=chosen, second=second, first=first, other=other,
                          first_order_fits_as_well=as_well, delta_aic=d_aic, acv=acv,
                          acf_band=band, max_lag_s=use_lag_s, warnings=warnings)
