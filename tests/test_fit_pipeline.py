@@ -180,3 +180,41 @@ def test_run_fit_returns_the_json_dict(tmp_path):
     assert d["baro_error"]["method"] == "mle"
     assert d["outputs"]["toml"].endswith("o.toml")
     json.dumps(d)   # JSON-able
+
+
+def test_given_stationary_segment_is_used_and_reported():
+    ai, _ = synthetic(duration_s=600.0, ref_gap=None, seed=6)
+    r = fit(ai, None, stationary_s=(110.0, 140.0))
+    a = r.accel
+    assert a.segment_source == "given"
+    assert 110.0 <= a.segment_s[0] < a.segment_s[1] <= 140.0
+    assert a.psd_m2_per_s3 == pytest.approx(A_PSD, rel=0.25)
+    assert r.to_json()["accelerometer"]["segment_s"] == list(a.segment_s)
+    # too short a given segment: not estimated, the reason says what to do, config value kept
+    r = fit(ai, None, stationary_s=(110.0, 113.0))
+    assert r.accel.allan is None and "--stationary" in r.accel.reason
+    assert r.config_dict()["accelerometer"]["psd_m2_per_s3"] == load_config()["accelerometer"]["psd_m2_per_s3"]
+
+
+def test_config_file_settings_apply_and_command_line_overrides(tmp_path):
+    ai, _ = synthetic(duration_s=600.0, ref_gap=None, seed=7)
+    c = tmp_path / "c.toml"
+    c.write_text('[fit]\nfirst_order = true\nmax_lag_s = 30.0\n[filter]\nmodel = "paper+bias"\n')
+    r = fit(ai, c)
+    assert r.fit.order == 1 and r.model.max_lag_s == 30.0
+    cd = r.config_dict()
+    assert cd["filter"]["model"] == "paper+bias"          # carried over from -c
+    assert cd["fit"]["first_order"] is True
+    r = fit(ai, c, first_order=False, method="mle")
+    assert r.fit.order == 2 and r.fit.method == "mle"
+
+
+def test_cli_too_short_exits_3(tmp_path):
+    _, d = synthetic(duration_s=8.0, ref_gap=None, seed=8)
+    log = tmp_path / "short.csv"
+    _write_csv(log, d)
+    res = CliRunner().invoke(cli, ["fit", str(log)])
+    assert res.exit_code == 3, res.output
+    assert res.output.startswith("Error: ") and "too short" in res.output
+    res = CliRunner().invoke(cli, ["fit", str(log), "--stationary", "abc"])
+    assert res.exit_code == 2 and "START:END" in res.output
