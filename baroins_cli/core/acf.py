@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 Z95 = 1.959963984540054
+GLS_MIN_SPAN = 20.0     # record length in correlation times (n dt beta) for the GLS stage
 
 
 @dataclass(frozen=True)
@@ -214,8 +215,6 @@ def gls_chi2(acv: Autocovariance, lag_fit_s, ref: tuple, params: tuple) -> float
     One common covariance for two fitted curves makes their chi2 comparable (an AIC-style
     comparison of the model orders, chi2 + 2k): each fit's own Bartlett covariance differs.
     """
-    from scipy.linalg import solve_triangular
-
     lags = np.round(np.asarray(lag_fit_s) / acv.dt_s).astype(int)
     C = bartlett_cov(ref[0], ref[1], ref[2], max(ref[3], 0.0), acv.dt_s, lags, acv.pairs,
                      acv.n_samples, acv.estimator)
@@ -225,16 +224,30 @@ def gls_chi2(acv: Autocovariance, lag_fit_s, ref: tuple, params: tuple) -> float
 
 
 def _chol(C):
-    """Lower Cholesky factor of a Bartlett covariance, with a tiny ridge for conditioning."""
-    from scipy.linalg import cholesky
+    """Lower Cholesky factor of a Bartlett covariance, with a tiny ridge for conditioning.
+
+    Raises numpy.linalg.LinAlgError when C is not positive definite."""
+    from ._nb import cholesky_lower
 
     ridge = 1e-10 * np.trace(C) / len(C)
-    return cholesky(C + ridge * np.eye(len(C)), lower=True)
+    try:
+        return cholesky_lower(np.ascontiguousarray(C + ridge * np.eye(len(C))))
+    except ValueError:
+        raise np.linalg.LinAlgError("Bartlett covariance is not positive definite") from None
+
+
+def solve_triangular(L, b, lower=True):
+    """L x = b (lower=True) or L' x = b (lower=False) for the lower factor L (numba kernels)."""
+    from ._nb import solve_lower, solve_upper_t
+
+    b = np.asarray(b, dtype=float)
+    B = b.reshape(len(b), -1)
+    X = solve_lower(L, np.ascontiguousarray(B)) if lower else solve_upper_t(L, np.ascontiguousarray(B))
+    return X.reshape(b.shape)
 
 
 def _gls_solve(Lc, tau, y, theta, first_order, dt):
     """One GLS solve: minimise |Lc^-1 (phi(theta) - y)|^2 from theta; None on failure."""
-    from scipy.linalg import solve_triangular
     from scipy.optimize import least_squares
 
     k = 2 if first_order else 3
@@ -266,7 +279,8 @@ def _gls_solve(Lc, tau, y, theta, first_order, dt):
 
 
 def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool = False,
-            min_lag_s: float | None = None, max_points: int = 300) -> AcfFit:
+            min_lag_s: float | None = None, max_points: int = 300,
+            start: tuple | None = None, gls="auto") -> AcfFit:
     """Fit phi(tau) = sigma2 exp(-beta tau) cos(omega tau) for 0 < tau <= max_lag_s.
 
     A coarse grid and an unweighted fit give the start; weighted least squares (weights
@@ -285,6 +299,13 @@ def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool =
         Fit omega = 0 (first-order Gauss-Markov, phi = sigma2 exp(-beta tau)).
     min_lag_s : float, optional
         Shortest lag used (default: one sample).
+    start : (sigma2_m2, beta_per_s, omega_rad_per_s), optional
+        Starting point instead of the coarse grid (e.g. to try a second start).
+    gls : "auto" | bool
+        Use the GLS stage: auto when the record spans >= 20 correlation times (n dt beta),
+        where Bartlett's covariance is trustworthy; otherwise the WLS fit with the sandwich
+        covariance is returned.  GLS is also dropped when its curve fits the ACF visibly worse
+        (R^2 lower by 0.05) than the WLS curve.
     max_points : int
         Most lags fitted; a longer range is fitted on every s-th lag (s the smallest stride
         that fits).  Bartlett's covariance accounts for the lags used, so the intervals stay
@@ -342,7 +363,8 @@ def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool =
         return s2, b, om
 
     w = np.ones_like(y)
-    start = _grid_start(tau, y, w, first_order)
+    if start is None:
+        start = _grid_start(tau, y, w, first_order)
     s2, b, om = solve(w, start)
     # reweight with Bartlett variances at the unweighted fit (a robust start for the GLS)
     for _ in range(2):
@@ -353,9 +375,15 @@ def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool =
     # generalised least squares with Bartlett's full lag covariance at the current fit,
     # iterated: far more efficient than WLS because neighbouring lags are nearly collinear
     nparam = 2 if first_order else 3
-    method = "gls"
+    wls_theta = (s2, b, om)
+    # GLS needs Bartlett's covariance to be right, i.e. a record many correlation times long;
+    # on short records its near-singular covariance rewards curves with large smooth residuals
+    # (an offset is "cheap" when all lags look perfectly correlated): keep WLS there
+    span_betas = acv.n_samples * dt * b
+    use_gls = gls is True or (gls == "auto" and span_betas >= GLS_MIN_SPAN)
+    method = "gls" if use_gls else "wls"
     theta = np.array([s2, b, om])
-    for _ in range(4):
+    for _ in range(4 if use_gls else 0):
         C = bartlett_cov(theta[0], theta[1], theta[2], max(g0 - theta[0], 0.0), dt, lags,
                          acv.pairs, acv.n_samples, acv.estimator)
         try:
@@ -372,10 +400,17 @@ def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool =
         if np.all(step[:nparam] < 1e-5):
             break
     if method == "gls":
-        s2, b, om = (float(v) for v in theta)
-        C = bartlett_cov(s2, b, om, max(g0 - s2, 0.0), dt, lags, acv.pairs, acv.n_samples,
-                         acv.estimator)
-        Lc = _chol(C)
+        tss0 = float(np.sum((y - y.mean()) ** 2)) or 1.0
+
+        def r2(p):
+            return 1.0 - float(np.sum((y - gm_acf(tau, *p)) ** 2)) / tss0
+        if r2(theta) < r2(wls_theta) - 0.05:       # visibly worse than WLS: distrust it
+            method = "wls"
+        else:
+            s2, b, om = (float(v) for v in theta)
+            C = bartlett_cov(s2, b, om, max(g0 - s2, 0.0), dt, lags, acv.pairs, acv.n_samples,
+                             acv.estimator)
+            Lc = _chol(C)
 
     r_w = g0 - s2
     all_lags = np.concatenate([[0], lags])
@@ -386,13 +421,11 @@ def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool =
     fitted = gm_acf(tau, s2, b, om)
     resid = y - fitted
     if method == "gls":
-        from scipy.linalg import solve_triangular
-
         Jw = solve_triangular(Lc, Jf, lower=True)
         rw = solve_triangular(Lc, resid, lower=True)
         Minv = np.linalg.pinv(Jw.T @ Jw)
         # theta = A y with A = (J' C^-1 J)^-1 J' C^-1
-        A = Minv @ solve_triangular(Lc.T, Jw, lower=False).T
+        A = Minv @ solve_triangular(Lc, Jw, lower=False).T
         cov_p = Minv
         chi2 = float(rw @ rw)
         logdet = float(2.0 * np.sum(np.log(np.diag(Lc))))
