@@ -19,9 +19,16 @@ from baroins_cli.cli import cli  # noqa: E402
 
 from test_batch_helpers import make_csv_log  # noqa: E402
 
-SIM_FORMATS = ("bin", "tlog", "ulg", "csv")
-SIM_SEEDS = range(1, 7)                       # 6 flights x 4 formats = 24 logs
-N_OWN_CSV = 18
+def _have(mod: str) -> bool:
+    import importlib.util
+    return importlib.util.find_spec(mod) is not None
+
+
+# ULog joins once its reader is on main (baroins_cli.io.ulog); until then .ulg files are
+# expected to be reported as errors, not processed.
+SIM_FORMATS = ("bin", "tlog", "csv") + (("ulg",) if _have("baroins_cli.io.ulog") else ())
+SIM_SEEDS = range(1, 7)                       # 6 flights x 3-4 formats = 18-24 logs
+N_OWN_CSV = 24 - 6 * (len(SIM_FORMATS) - 3)   # 50 logs without the real dev set
 
 
 def _sim_tree(root: Path) -> dict[str, str]:
@@ -46,7 +53,9 @@ def _sim_tree(root: Path) -> dict[str, str]:
     (dmg / "cut_tail.bin").write_bytes(b[: int(len(b) * 0.7) + 3])   # cut mid-record
     (dmg / "junk_inside.bin").write_bytes(b[:len(b) // 2] + os.urandom(300) + b[len(b) // 2:])
     c = (root / "csv" / "own00.csv").read_bytes()
-    (dmg / "cut_line.csv").write_bytes(c[: len(c) * 3 // 4 + 7])
+    cut = c.index(b"\n", len(c) * 3 // 4) + 1
+    cut = c.index(b",", cut) + 4                 # cut mid-row, after its time and 3 more bytes
+    (dmg / "cut_line.csv").write_bytes(c[:cut])
     expect.update({"cut_tail.bin": "ok", "junk_inside.bin": "ok", "cut_line.csv": "ok"})
     bad = root / "unusable"
     bad.mkdir()
@@ -88,7 +97,7 @@ def _rows(e2e):
 
 def test_every_usable_log_processed_every_unusable_reported(e2e):
     rows = _rows(e2e)
-    assert len(rows) >= 50 if e2e["real"] is None else len(rows) >= 60
+    assert len(rows) >= (50 if e2e["real"] is None else 62)
     for name, want in e2e["expect"].items():
         r = rows[name]
         assert r["status"] == want, (name, r["error"])
@@ -114,6 +123,9 @@ def test_real_dev_set(e2e):
     assert len(real_names) == 12
     for n in real_names:
         r = rows[n]
+        if n.endswith(".ulg") and not _have("baroins_cli.io.ulog"):
+            assert r["status"] == "error" and "baroins_cli.io.ulog" in r["error"]   # reader not landed
+            continue
         assert r["status"] in ("ok", "error"), r
         if r["status"] == "error":        # a reason a user can act on, not a crash
             assert r["error"] and "\n" not in r["error"] and "internal error" not in r["error"], r
