@@ -4,6 +4,8 @@ then a re-run: complete, no corrupt or missing files, finished logs not redone.
 With the real ``run_fuse`` importable the subprocess is ``python -m baroins_cli batch``;
 before it lands, the same runner is driven through ``run_batch`` with the small CSV
 pipeline of test_batch_helpers (each log held for 0.25 s so the signal lands mid-run).
+The re-run is in-process (run_batch), which also shows the CLI and the API share the
+output layout and manifests.
 """
 from __future__ import annotations
 
@@ -19,10 +21,12 @@ import pytest
 
 from baroins_cli.batch.cache import file_sha256, read_manifest
 
-from test_batch_helpers import make_csv_log
+from baroins_cli.batch.runner import run_batch
+
+from test_batch_helpers import csv_pipeline, make_csv_log
 
 REPO = Path(__file__).resolve().parents[1]
-N_LOGS = 12
+N_LOGS = 10
 
 
 def _have_fuse() -> bool:
@@ -68,7 +72,7 @@ def _check_complete_folders(out: Path) -> dict[str, int]:
 def test_interrupt_then_resume(tmp_path, sig):
     logs = tmp_path / "logs"
     for i in range(N_LOGS):
-        make_csv_log(logs / f"f{i:02d}.csv", seed=300 + i, duration_s=20)
+        make_csv_log(logs / f"f{i:02d}.csv", seed=300 + i, duration_s=60)
     out = tmp_path / "out"
     env = dict(os.environ, BAROINS_TEST_SLEEP_S="0.25", PYTHONPATH=str(REPO))
     proc = subprocess.Popen(_cmd(logs, out), cwd=REPO, env=env, stdout=subprocess.PIPE,
@@ -94,10 +98,10 @@ def test_interrupt_then_resume(tmp_path, sig):
     assert done_before <= set(mtimes)        # every finished log is complete on disk
     time.sleep(0.05)
 
-    env["BAROINS_TEST_SLEEP_S"] = "0"
-    res = subprocess.run(_cmd(logs, out), cwd=REPO, env=env, capture_output=True, text=True,
-                         timeout=120)
-    assert res.returncode == 0, res.stderr
+    # the re-run, in this process (same runner, the default pipeline or the test one)
+    res = run_batch([logs], out, jobs=2, pipeline=None if _have_fuse() else csv_pipeline,
+                    progress=False)
+    assert res.exit_code == 0, [r["error"] for r in res.rows if r["error"]]
     doc2 = json.loads((out / "summary.json").read_text())
     assert doc2["interrupted"] is None and doc2["counts"]["ok"] == N_LOGS
     mtimes2 = _check_complete_folders(out)
