@@ -91,7 +91,7 @@ def test_mixed_batch_statuses_exit_code_junit(tmp_path):
         assert by[n]["status"] == "error" and by[n]["exit_code"] == 3
         assert not (out / by[n]["output"]).exists()
     assert res.exit_code == 3
-    assert not [p for p in out.iterdir() if p.name.startswith(".")]          # no temp folders
+    assert not [p for p in out.iterdir() if p.is_dir() and p.name.startswith(".")]          # no temp folders
     # summary files agree with the returned rows
     doc = json.loads((out / "summary.json").read_text())
     assert doc["counts"] == {"logs": 10, "ok": 5, "failed-check": 1, "error": 4, "not-run": 0,
@@ -174,7 +174,7 @@ def test_stale_temp_folder_and_missing_manifest_are_redone(tmp_path):
     (out / f".{name}.tmp-12345" / "fused.csv").write_text("half")
     r2 = run_batch([logs], out, jobs=1, pipeline=csv_pipeline, progress=False)
     assert r2.rows[0]["cached"] is False and r2.rows[0]["status"] == "ok"
-    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+    assert not [p for p in out.iterdir() if p.is_dir() and p.name.startswith(".")]
     assert (out / name / "fused.csv").read_bytes() == \
         (out / name / "fused.csv").read_bytes() and read_manifest(out / name) is not None
 
@@ -230,3 +230,28 @@ def test_unreachable_scheduler_is_one_line_usage_error():
     msg = ei.value.message
     assert msg.startswith("cannot reach the Dask scheduler at tcp://127.0.0.1:9 (")
     assert "dask scheduler" in msg and "\n" not in msg
+
+
+def test_second_batch_on_same_outdir_refused(tmp_path):
+    from baroins_cli.batch.cache import OutdirLock
+
+    make_csv_log(tmp_path / "l" / "a.csv", seed=1, duration_s=5)
+    out = tmp_path / "o"
+    out.mkdir()
+    with OutdirLock(out):                       # as if another batch were running there
+        with pytest.raises(UsageError, match="another baroins batch .* is writing to"):
+            run_batch([tmp_path / "l"], out, jobs=1, pipeline=csv_pipeline, progress=False)
+    assert run_batch([tmp_path / "l"], out, jobs=1, pipeline=csv_pipeline,
+                     progress=False).exit_code == 0
+
+
+def test_changed_truth_side_file_redoes_the_log(tmp_path):
+    logs = tmp_path / "l"
+    make_csv_log(logs / "a.csv", seed=1, duration_s=5)
+    make_csv_log(logs / "b.csv", seed=2, duration_s=5)
+    (logs / "a.truth.csv").write_text("time_s,alt_m\n0,1\n")
+    out = tmp_path / "o"
+    run_batch([logs], out, jobs=1, pipeline=csv_pipeline, progress=False)
+    (logs / "a.truth.csv").write_text("time_s,alt_m\n0,2\n")
+    r = run_batch([logs], out, jobs=1, pipeline=csv_pipeline, progress=False)
+    assert [x["cached"] for x in r.rows] == [False, True]

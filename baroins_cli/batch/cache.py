@@ -6,7 +6,7 @@ A folder with a valid manifest is complete; anything else (no manifest, a stale 
 folder left by a killed run) is redone.
 
 A log is *current*, and skipped on a re-run, when its manifest records the same input
-content (sha256), the same effective config (sha256 of the canonical JSON of every config
+content (sha256, and that of its ``.truth.csv`` side file if any), the same effective config (sha256 of the canonical JSON of every config
 section except ``[check]``, plus the batch options that change outputs), the same baroins
 version, and every file it lists still exists with the recorded size.  Check thresholds are
 not part of the key: they are re-evaluated from the recorded numbers on every run.
@@ -125,13 +125,30 @@ def write_manifest(folder: Path, manifest: dict) -> None:
     write_text(Path(folder) / MANIFEST_NAME, json.dumps(manifest, indent=2, sort_keys=True) + "\n")
 
 
-def is_current(folder: Path, *, input_sha256: str, config_sha256: str, version: str) -> dict | None:
+def sidecar_path(log_path) -> Path | None:
+    """The simulator truth file read with a log (``flight.truth.csv`` or
+    ``flight.bin.truth.csv`` beside ``flight.bin``), as baroins_cli.io looks for it."""
+    p = Path(log_path)
+    for cand in (p.with_name(p.stem + ".truth.csv"), p.with_name(p.name + ".truth.csv")):
+        if cand != p and cand.is_file():
+            return cand
+    return None
+
+
+def sidecar_sha256(log_path) -> str | None:
+    """sha256 of the log's truth side file, None when it has none."""
+    side = sidecar_path(log_path)
+    return file_sha256(side) if side is not None else None
+
+
+def is_current(folder: Path, *, input_sha256: str, config_sha256: str, version: str,
+               sidecar: str | None = None) -> dict | None:
     """The manifest when folder holds complete, current outputs for this input; else None."""
     m = read_manifest(folder)
     if m is None:
         return None
-    if (m.get("input_sha256"), m.get("config_sha256"), m.get("baroins_version")) != \
-            (input_sha256, config_sha256, version):
+    if (m.get("input_sha256"), m.get("config_sha256"), m.get("baroins_version"),
+            m.get("sidecar_sha256")) != (input_sha256, config_sha256, version, sidecar):
         return None
     for name, info in (m.get("files") or {}).items():
         p = Path(folder) / name
@@ -158,3 +175,43 @@ def install(tmp: Path, final: Path) -> None:
     os.replace(tmp, final)
     if old is not None:
         remove_tree(old)
+
+
+class OutdirLock:
+    """An exclusive lock on OUTDIR (``OUTDIR/.baroins-batch.lock``, ``flock``) so two batches
+    never write, or clean up after, each other in the same folder.  No-op without fcntl."""
+
+    def __init__(self, outdir: Path):
+        self.path = Path(outdir) / ".baroins-batch.lock"
+        self.fd = None
+
+    def __enter__(self):
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - Windows
+            return self
+        from ..errors import UsageError
+
+        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            try:
+                other = os.read(self.fd, 32).decode("ascii", "replace").strip()
+            except OSError:
+                other = "?"
+            os.close(self.fd)
+            self.fd = None
+            raise UsageError(f"another baroins batch (pid {other or '?'}) is writing to "
+                             f"{self.path.parent}; wait for it to finish or give another -o") from None
+        os.ftruncate(self.fd, 0)
+        os.write(self.fd, str(os.getpid()).encode())
+        return self
+
+    def __exit__(self, *exc):
+        if self.fd is not None:
+            import fcntl
+            fcntl.flock(self.fd, fcntl.LOCK_UN)
+            os.close(self.fd)
+            self.fd = None
+        return False

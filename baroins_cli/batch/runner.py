@@ -35,8 +35,8 @@ from pathlib import Path
 from typing import Callable
 
 from .progress import Progress
-from .cache import (file_sha256, install, list_files, remove_tree, stale_tmp_dirs, tmp_dir_for,
-                    write_manifest, MANIFEST_SCHEMA)
+from .cache import (MANIFEST_SCHEMA, OutdirLock, file_sha256, install, list_files, remove_tree,
+                    stale_tmp_dirs, tmp_dir_for, write_manifest)
 
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
@@ -59,6 +59,8 @@ class LogTask:
         Cache key of cfg and the output-changing options (cache.config_key).
     input_sha256 : str
         sha256 of the log's content, computed by the parent.
+    sidecar_sha256 : str or None
+        sha256 of its ``.truth.csv`` side file (None: none).
     version : str
         baroins version recorded in the manifest.
     fit : bool
@@ -75,6 +77,7 @@ class LogTask:
     input_sha256: str
     version: str
     fit: bool = False
+    sidecar_sha256: str | None = None
     plots: bool = False
 
 
@@ -147,6 +150,7 @@ def execute_task(task: LogTask, pipeline: Callable | None = None) -> dict:
             "baroins_version": task.version,
             "input_path": task.path,
             "input_sha256": task.input_sha256,
+            "sidecar_sha256": task.sidecar_sha256,
             "config_sha256": task.config_sha256,
             "fit": task.fit,
             "duration_s": duration,
@@ -361,15 +365,10 @@ def run_batch(paths, outdir, cfg: dict | None = None, *, jobs: int | None = None
     BatchResult
         exit_code: 0 / 1 / 3 (see :mod:`.summary`), or 130 / 143 when interrupted.
     """
-    import threading
-
-    from .. import __version__
     from ..config import load_config
     from ..errors import UsageError
-    from .cache import config_key, is_current
     from .discovery import discover_logs
-    from .junit import write_junit
-    from .summary import Checks, batch_exit_code, make_row, write_summary
+    from .summary import Checks
 
     cfg = cfg if cfg is not None else load_config()
     checks = checks if checks is not None else Checks.from_config(cfg)
@@ -384,6 +383,21 @@ def run_batch(paths, outdir, cfg: dict | None = None, *, jobs: int | None = None
         raise UsageError(f"--jobs must be at least 1, got {jobs}")
     jobs = jobs or default_jobs()
     outdir.mkdir(parents=True, exist_ok=True)
+    with OutdirLock(outdir):
+        return _run_locked(entries, outdir, cfg, checks, jobs=jobs, fit=fit, force=force,
+                           plots=plots, junit=junit, scheduler=scheduler, pipeline=pipeline,
+                           progress=progress, stream=stream, tty=tty)
+
+
+def _run_locked(entries, outdir, cfg, checks, *, jobs, fit, force, plots, junit, scheduler,
+                pipeline, progress, stream, tty) -> BatchResult:
+    import threading
+
+    from .. import __version__
+    from .cache import config_key, is_current, sidecar_sha256
+    from .junit import write_junit
+    from .summary import batch_exit_code, make_row, write_summary
+
     cfg_sha = config_key(cfg, {"fit": bool(fit), "plots": bool(plots), "format": "csv"})
 
     outcomes: dict[str, dict] = {}
@@ -403,13 +417,14 @@ def run_batch(paths, outdir, cfg: dict | None = None, *, jobs: int | None = None
             remove_tree(d)
         try:
             sha = file_sha256(e.abs_path)
+            side = sidecar_sha256(e.abs_path)
         except OSError as err:
             current.append((e, {"status": "error", "exit_code": 3, "duration_s": 0.0,
                                 "error": f"cannot read {e.path}: {err.strerror}; check the file "
                                          f"and its permissions"}))
             continue
         m = None if force else is_current(final, input_sha256=sha, config_sha256=cfg_sha,
-                                          version=__version__)
+                                          version=__version__, sidecar=side)
         if m is not None:
             current.append((e, {"status": "done", "result": m.get("result") or {},
                                 "duration_s": m.get("duration_s"), "cached": True,
@@ -417,7 +432,7 @@ def run_batch(paths, outdir, cfg: dict | None = None, *, jobs: int | None = None
             continue
         tasks.append(LogTask(path=e.path, abs_path=e.abs_path, final_dir=str(final), cfg=cfg,
                              config_sha256=cfg_sha, input_sha256=sha, version=__version__,
-                             fit=bool(fit), plots=bool(plots)))
+                             fit=bool(fit), plots=bool(plots), sidecar_sha256=side))
 
     client = None
     if scheduler and tasks:          # fail fast, before any work, when the cluster is unusable
