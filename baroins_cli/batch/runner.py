@@ -103,8 +103,13 @@ def default_pipeline(log_path: str, cfg: dict, outdir: Path, *, fit: bool = Fals
     if fit:
         from ..fit_pipeline import run_fit
 
-        fit_out = run_fit(log_path, cfg, Path(outdir) / "fit.toml",
-                          plot=(Path(outdir) / "fit_acf.png") if plots else None)
+        from ..errors import BaroinsError
+
+        try:
+            fit_out = run_fit(log_path, cfg, Path(outdir) / "fit.toml",
+                              plot=(Path(outdir) / "fit_acf.png") if plots else None)
+        except BaroinsError as e:      # say which step could not use the log
+            raise type(e)(f"fit: {e.message}") from None
         write_text(Path(outdir) / "fit.json", json.dumps(fit_out, indent=2, default=str) + "\n")
     return {"fuse": summary, "fit": fit_out}
 

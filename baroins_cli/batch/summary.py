@@ -79,9 +79,12 @@ def _num(x):
 
 
 def _find_section(d, name):
-    """d[name], or d[...][name] one level down (fit's JSON nests its config sections)."""
+    """The config section ``name`` of fit's JSON: d["config"][name] (the TOML sections fit
+    writes), else d[name], else d[...][name] one level down."""
     if not isinstance(d, dict):
         return {}
+    if isinstance(d.get("config"), dict) and isinstance(d["config"].get(name), dict):
+        return d["config"][name]
     if isinstance(d.get(name), dict):
         return d[name]
     for v in d.values():
