@@ -55,6 +55,8 @@ def main(argv=None) -> int:
 
     from baroins_cli.batch.runner import run_batch
 
+    load_before = os.getloadavg()      # other work on the machine skews the ratio: recorded
+
     pipeline = None
     if a.pipeline == "csv":
         from test_batch_helpers import csv_pipeline as pipeline
@@ -75,6 +77,7 @@ def main(argv=None) -> int:
                 bad = [r for r in res.rows if r["status"] != "ok"]
                 assert not bad, bad[:1]
                 print(f"repeat {rep}: --jobs {jobs}: {times[jobs][-1]:.2f} s", flush=True)
+    load_after = os.getloadavg()
     t1, t2 = min(times[1]), min(times[2])
     ratio = t1 / t2
     rec = {
@@ -82,12 +85,13 @@ def main(argv=None) -> int:
         "format": a.format, "pipeline": a.pipeline, "bytes_total": bytes_total,
         "wall_s_jobs1": times[1], "wall_s_jobs2": times[2], "best_s_jobs1": t1,
         "best_s_jobs2": t2, "speedup_jobs2_over_jobs1": ratio,
-        "cpu_count": os.cpu_count(), "python": platform.python_version(),
+        "cpu_count": os.cpu_count(), "loadavg_before": load_before, "loadavg_after": load_after, "python": platform.python_version(),
         "machine": platform.machine(), "when_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
     Path(a.json).write_text(json.dumps(rec, indent=2) + "\n")
     print(f"speed-up --jobs 2 / --jobs 1: {ratio:.2f}x  ({t1:.2f} s -> {t2:.2f} s, {a.logs} logs "
-          f"of {a.duration:g} s, {a.format}); written {a.json}")
+          f"of {a.duration:g} s, {a.format}; load average {load_before[0]:.1f} before, "
+          f"{load_after[0]:.1f} after on {os.cpu_count()} cores); written {a.json}")
     return 0
 
 
