@@ -173,3 +173,29 @@ def test_rerun_with_threshold_reevaluates_without_redoing(e2e):
             assert (r["status"] == "failed-check") == (r["rms_fused_m"] is not None
                                                        and r["rms_fused_m"] > m), r
     assert doc["counts"]["failed-check"] >= 1
+
+
+def test_fit_option_with_real_fit(tmp_path):
+    """--fit runs the real run_fit next to run_fuse: fit.toml that load_config accepts, the
+    fitted numbers in the summary, and a log fit cannot use reported as 'fit: ...'."""
+    pytest.importorskip("baroins_cli.fit_pipeline", reason="run_fit not on this branch yet")
+    from baroins_cli.config import load_config
+    from baroins_cli.sim.simulator import simulate
+    from baroins_cli.sim.writers import write_sim
+
+    logs = tmp_path / "logs"
+    write_sim(simulate("copter", duration_s=120, seed=11, baro_sigma_m=2.0, baro_white_m=0.5),
+              logs / "fit_me.bin")
+    make_csv_log(logs / "noref.csv", seed=12, duration_s=30, with_ref=False)
+    out = tmp_path / "out"
+    res = CliRunner().invoke(cli, ["batch", str(logs), "-o", str(out), "--fit", "--jobs", "2"])
+    doc = json.loads((out / "summary.json").read_text())
+    rows = {Path(r["path"]).name: r for r in doc["logs"]}
+    ok = rows["fit_me.bin"]
+    assert ok["status"] == "ok", ok["error"]
+    assert ok["fit_sigma2_m2"] > 0 and ok["fit_beta_per_s"] > 0 and ok["fit_white_noise_std_m"] > 0
+    cfg = load_config(out / ok["output"] / "fit.toml")          # the written config is valid
+    assert cfg["baro_error"]["sigma2_m2"] == pytest.approx(ok["fit_sigma2_m2"])
+    bad = rows["noref.csv"]
+    assert bad["status"] == "error" and bad["error"].startswith("fit: "), bad
+    assert res.exit_code == 3
