@@ -276,6 +276,7 @@ def run_local(tasks: list[LogTask], jobs: int, on_outcome: Callable[[LogTask, di
         futs = {ex.submit(execute_task, t, pipeline): t for t in queue}
         queue = []
         unfinished: list[LogTask] = []
+        n_done = 0
         try:
             pending = set(futs)
             while pending:
@@ -287,6 +288,7 @@ def run_local(tasks: list[LogTask], jobs: int, on_outcome: Callable[[LogTask, di
                     except BrokenProcessPool:
                         unfinished.append(t)
                         continue
+                    n_done += 1
                     on_outcome(t, out)
         except BaseException:
             _terminate_pool(ex)
@@ -305,6 +307,10 @@ def run_local(tasks: list[LogTask], jobs: int, on_outcome: Callable[[LogTask, di
             for d in stale_tmp_dirs(final):
                 remove_tree(d)
             (suspects if started else queue).append(t)
+        if not suspects and not n_done and queue:
+            # the pool broke before any log started (a worker dying at start-up): run one
+            # log alone so the batch always progresses and the cause gets reported
+            suspects.append(queue.pop(0))
         try:
             for t in suspects:
                 on_outcome(t, run_isolated(t, pipeline, ctx))
