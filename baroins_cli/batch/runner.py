@@ -190,6 +190,8 @@ def mp_context():
 
     The forkserver preloads :mod:`._preload` (numpy, pandas, scipy, the pipelines).
     """
+    for k in THREAD_ENV:               # inherited by the forkserver before it imports numpy:
+        os.environ.setdefault(k, "1")  # one thread per worker, the pool is the parallelism
     methods = mp.get_all_start_methods()
     if "forkserver" in methods:
         ctx = mp.get_context("forkserver")
