@@ -288,8 +288,9 @@ def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, A, Sb, beta, omega, alph
         status[j] = st
         if st == 1 or st == 5 or st == 6:
             if fixed == 0:
+                iS = 1.0 / S
                 for r in range(nx):
-                    K[r] = HP[r] / S
+                    K[r] = HP[r] * iS
             else:
                 for r in range(nx):
                     K[r] = 0.0

@@ -48,6 +48,7 @@ def _rts_kernel(t, Xf, Xp, Pf, Pp, nx, ni, A, Sb, beta, omega, a2, Pinf, Xs, Ps)
     d = np.zeros(nx)
     D = np.zeros((nx, nx))
     Lc = np.zeros((nx, nx))
+    Li = np.zeros(nx)
     Y = np.zeros(nx)
     for k in range(m - 2, -1, -1):
         _phi_q(t[k + 1] - t[k], nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q)
@@ -68,19 +69,20 @@ def _rts_kernel(t, Xf, Xp, Pf, Pp, nx, ni, A, Sb, beta, omega, a2, Pinf, Xs, Ps)
                     s -= Lc[r, q] * Lc[c, q]
                 if r == c:
                     Lc[r, r] = np.sqrt(s)
+                    Li[r] = 1.0 / Lc[r, r]
                 else:
-                    Lc[r, c] = s / Lc[c, c]
+                    Lc[r, c] = s * Li[c]
         for c in range(nx):
             for r in range(nx):          # forward: L y = B[:, c]
                 s = B[r, c]
                 for q in range(r):
                     s -= Lc[r, q] * Y[q]
-                Y[r] = s / Lc[r, r]
+                Y[r] = s * Li[r]
             for r in range(nx - 1, -1, -1):  # back: L^T x = y ; C[c, :] = x
                 s = Y[r]
                 for q in range(r + 1, nx):
                     s -= Lc[q, r] * C[c, q]
-                C[c, r] = s / Lc[r, r]
+                C[c, r] = s * Li[r]
         for r in range(nx):
             d[r] = sgn[r] * (Xs[k + 1, r] - Xp[k + 1, r])
         for r in range(nx):
