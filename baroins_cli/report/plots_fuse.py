@@ -49,8 +49,11 @@ def altitude(res, path: Path) -> None:
                        label="fused +/- 2 std")
     ax[2].plot(t[w], res.alt_filtered_m[w], lw=0.8, label="filtered (causal)")
     for name, y in (("reference", res.alt_ref_m), ("truth", res.alt_truth_m)):
-        if y is not None:
-            ax[2].plot(t[w], y[w], lw=0.8, label=name)
+        if y is not None and np.isfinite(y[w]).any():
+            # other datum (e.g. AMSL vs above ground): shift by the mean offset, and say so
+            off = float(np.nanmean(y - res.alt_fused_m))
+            lab = name if abs(off) < 0.5 else f"{name} {-off:+.1f} m (datum)"
+            ax[2].plot(t[w], y[w] - (off if abs(off) >= 0.5 else 0.0), lw=0.8, label=lab)
     ax[2].set_title("(c) Magnified view of (b)")
     for x in ax:
         x.set_xlabel("time, s")
