@@ -113,10 +113,14 @@ def _ins_step(h, v, fa, fb, dt, bhat, g0, c1, c2, gconst):
 
 
 @njit(cache=True, fastmath=_FASTMATH)
-def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, A, Sb, beta, omega, alpha2, Pinf, R,
+def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nxt, nit, A, Sb, beta, omega, alpha2, Pinf, R,
             g0, c1, c2, gconst, gate_thr, ge_band, ge_ground, ge_skip, ge_scale, fixed,
             k1, k2, k3, P0, v0, qx, gate_timeout,
             Xp, Xf, Pp, Pf, Kout, nu_out, S_out, status, h_free, R_out):
+    # nx, ni from the *lengths* of tuples: compile-time constants, so that numba compiles
+    # one kernel per model with fully unrollable small-matrix loops
+    nx = len(nxt)
+    ni = len(nit)
     n = t_imu.shape[0]
     m = tau.shape[0]
     Phi = np.zeros((nx, nx))
@@ -438,7 +442,7 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
     out = dict(Xp=np.zeros((m, nx)), Xf=np.zeros((m, nx)), Pp=np.empty((m, nx, nx)),
                Pf=np.empty((m, nx, nx)), K=np.empty((m, nx)), nu=np.empty(m), S=np.empty(m),
                status=np.zeros(m, dtype=np.int8), h_free=np.empty(m), R=np.empty(m))
-    _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, model.accel_psd_m2_per_s3,
+    _kernel(ext, t_imu, a1, a2, tau, zb, allow, (0,) * nx, (0,) * ni, model.accel_psd_m2_per_s3,
             model.bias_psd_m2_per_s5, gm.beta_per_s, gm.omega_rad_per_s, gm.alpha_per_s ** 2,
             baro_stationary_cov(gm), model.R_m2, g0, c1, c2,
             float(options.g_const_mps2 or 0.0), float(options.gate_threshold),

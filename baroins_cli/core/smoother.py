@@ -34,7 +34,9 @@ from .kalman import baro_stationary_cov
 
 
 @njit(cache=True, fastmath=_FASTMATH)
-def _rts_kernel(t, Xf, Xp, Pf, Pp, nx, ni, A, Sb, beta, omega, a2, Pinf, Xs, Ps):
+def _rts_kernel(t, Xf, Xp, Pf, Pp, nxt, nit, A, Sb, beta, omega, a2, Pinf, Xs, Ps):
+    nx = len(nxt)   # compile-time constants (tuple lengths), see fusion._kernel
+    ni = len(nit)
     m = t.shape[0]
     Phi = np.zeros((nx, nx))
     Q = np.zeros((nx, nx))
@@ -119,7 +121,7 @@ def rts_smooth(track: FilterTrack) -> tuple[np.ndarray, np.ndarray]:
     Ps = np.empty_like(track.Pf)
     if m == 0:
         return Xs, Ps
-    _rts_kernel(track.t_s, track.Xf, track.Xp, track.Pf, track.Pp, nx, mdl.n_ins,
+    _rts_kernel(track.t_s, track.Xf, track.Xp, track.Pf, track.Pp, (0,) * nx, (0,) * mdl.n_ins,
                 mdl.accel_psd_m2_per_s3, mdl.bias_psd_m2_per_s5, gm.beta_per_s,
                 gm.omega_rad_per_s, gm.alpha_per_s ** 2, baro_stationary_cov(gm), Xs, Ps)
     return Xs, Ps
