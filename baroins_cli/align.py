@@ -68,6 +68,14 @@ class AlignedInputs:
     gaps: list[Gap] = field(default_factory=list)
     sources: dict = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    baro_to_amsl_m: float = 0.0
+    baro_to_amsl_source: str = "none"
+
+    # baro_to_amsl_m: add it to a baro altitude to get altitude above mean sea level, for the
+    # gravity model only (ArduPilot's BARO.Alt is relative to home; gravity falls by about
+    # 3.1e-6 m/s^2 per metre, so a 300 m error is a 9e-4 m/s^2 specific-force error).
+    # Estimated from the reference (GPS, AMSL) or truth, else from the absolute pressure by
+    # the ISA, else 0; baro_to_amsl_source says which.
 
 
 # --------------------------------------------------------------------------------------------
@@ -340,6 +348,12 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
             raise InputError(f"baro series has 0 samples overlapping the inertial data in {name} "
                              f"(overlap {max(ov, 0):.1f} s); check the log's time base")
 
+    off, off_src = _baro_to_amsl(t_b, alt_b, t_r, alt_r, sources.get("ref", ""), t_t, alt_t,
+                                 sources.get("truth", ""), baro, max_gap_s)
+    if off_src == "none" and len(t_b):
+        notes.append("no absolute altitude (GPS, truth or pressure) to place the baro above sea level: "
+                     "gravity computed with the baro altitude as if it were AMSL")
+
     lat = fs.meta.get("lat_deg")
     if inp.get("lat_deg") is not None:
         lat = inp["lat_deg"]
@@ -351,8 +365,32 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
         t_s=t_imu, f_down_mps2=f_down, t_baro_s=t_b, alt_baro_m=alt_b, lat_deg=float(lat),
         ins_alt_m=ins_alt, ins_vz_mps=ins_vz, t_ref_s=t_r, alt_ref_m=alt_r,
         t_truth_s=t_t, alt_truth_m=alt_t, vz_truth_mps=vz_t, t_onboard_s=t_o, alt_onboard_m=alt_o,
-        gaps=gaps, sources=sources, notes=notes,
+        gaps=gaps, sources=sources, notes=notes, baro_to_amsl_m=off, baro_to_amsl_source=off_src,
     )
+
+
+def _baro_to_amsl(t_b, alt_b, t_r, alt_r, ref_origin, t_t, alt_t, truth_origin, baro, max_gap_s):
+    """(offset, source): baro altitude + offset = altitude above mean sea level (see AlignedInputs)."""
+    if t_b is None or len(t_b) < 2:
+        return 0.0, "none"
+    for t, a, origin in ((t_r, alt_r, ref_origin), (t_t, alt_t, truth_origin)):
+        if t is None or len(t) < 2 or "SIM2" in origin:   # SIM2 is relative to home
+            continue
+        ai = interp_no_bridge(t_b, t, a, max(max_gap_s, 5.0 * _median_dt(t)))
+        d = ai - alt_b
+        d = d[np.isfinite(d)]
+        if len(d) >= 3:
+            return float(np.median(d)), origin.split(" ")[0]
+    if baro is not None and "pressure_pa" in baro.data:
+        p = baro.data["pressure_pa"].to_numpy(dtype=float)
+        a = baro.data["alt_m"].to_numpy(dtype=float)
+        ok = np.isfinite(p) & np.isfinite(a) & (p > 1e4) & (p < 1.2e5)
+        if ok.sum() >= 3:
+            from .io.common import pressure_to_alt_m
+
+            isa = pressure_to_alt_m(p[ok], 101325.0)
+            return float(np.median(isa - a[ok])), "pressure (ISA, standard sea-level pressure)"
+    return 0.0, "none"
 
 
 def _median_dt(t) -> float:

@@ -148,3 +148,25 @@ def test_tilt_from_gyro_when_no_attitude():
     rms, rms_level = np.sqrt(np.mean(err[t > 5] ** 2)), np.sqrt(np.mean(level_err[t > 5] ** 2))
     assert rms < 0.02 and rms < rms_level / 20, (rms, rms_level)
     assert "tilt estimated" in a.sources["attitude"]
+
+
+def test_baro_to_amsl_offset_from_reference_or_pressure():
+    t = np.arange(0, 20, 0.01)
+    z = np.zeros_like(t)
+    tb = np.arange(0, 20, 0.1)
+    fs = _series(t, z, z, z, np.column_stack([z, z, z - 9.8]), tb, 0.5 * tb)
+    fs.add(Stream("ref", 0, "GPS", pd.DataFrame({"t_s": tb[::2], "alt_m": 512.0 + 0.5 * tb[::2]})))
+    a = align(fs)
+    assert a.baro_to_amsl_m == pytest.approx(512.0, abs=1e-9) and a.baro_to_amsl_source == "GPS"
+    # without a reference: from the absolute pressure (ISA with 101325 Pa at sea level)
+    fs.streams = [s for s in fs.streams if s.kind != "ref"]
+    from baroins_cli.io.common import pressure_to_alt_m
+
+    p = 101325.0 * (1 - 0.0065 * (300.0 + 0.5 * tb) / 288.15) ** (1 / 0.190263)
+    fs.get("baro").data["pressure_pa"] = p
+    a = align(fs)
+    assert a.baro_to_amsl_m == pytest.approx(300.0, abs=1e-6)
+    np.testing.assert_allclose(pressure_to_alt_m(p, 101325.0), 300.0 + 0.5 * tb, atol=1e-6)
+    fs.get("baro").data = fs.get("baro").data.drop(columns="pressure_pa")
+    a = align(fs)
+    assert a.baro_to_amsl_m == 0.0 and a.baro_to_amsl_source == "none"
