@@ -267,3 +267,56 @@ def test_fuzz_mutated_tlog_reads_or_input_error(real_logs):
             assert np.all(np.diff(s.t_s) >= 0)
     assert n_ok > 250 and n_damaged > 200
     assert clean.damage.records_bad == 0
+
+
+def test_synthetic_px4_style_messages_in_si():
+    """HIGHRES_IMU, ATTITUDE_QUATERNION, SCALED_PRESSURE3, SIM_STATE written with pymavlink's
+    packer (MAVLink 2, truncated payloads) come back in SI with known values."""
+    from scipy.spatial.transform import Rotation
+    mav = _writer()
+    rng = np.random.default_rng(1)
+    eul = rng.uniform([-0.5, -0.5, -3.0], [0.5, 0.5, 3.0], (30, 3))     # roll, pitch, yaw
+    q_xyzw = Rotation.from_euler("ZYX", eul[:, ::-1]).as_quat()
+    msgs = []
+    for k in range(30):
+        tb = 2.0 + 0.1 * k
+        recv = 1e9 + tb
+        msgs.append((recv, 1, 1, _hb(mav, mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4)))
+        msgs.append((recv, 1, 1, mav.MAVLink_highres_imu_message(
+            round(tb * 1e6), 0.1, -0.2, -9.81, 0.01, 0.02, 0.03, 0, 0, 0, 1001.5, 0, 100.0,
+            25.0, 0xFFFF, 0)))
+        x, y, z, w = q_xyzw[k]
+        msgs.append((recv, 1, 1, mav.MAVLink_attitude_quaternion_message(
+            round(tb * 1000), w, x, y, z, 0, 0, 0, [0, 0, 0, 0])))
+        msgs.append((recv, 1, 1, mav.MAVLink_scaled_pressure3_message(
+            round(tb * 1000), 1000.0 - k, 0.0, 1234, 0)))
+        msgs.append((recv + 0.01, 1, 1, mav.MAVLink_sim_state_message(
+            w, x, y, z, 0, 0, 0, 0, 0, 0, 0, 0, 0, 47.5, 8.5, 500.0 + k, 0, 0, 0, 0, -1.0,
+            int(47.5e7), int(8.5e7))))
+    fs = read_tlog(io.BytesIO(_tlog(msgs)))
+    assert fs.meta["vehicle"] == "quadrotor" and fs.meta["autopilot"] == "px4"
+    imu = fs.get("imu")
+    assert imu.origin == "HIGHRES_IMU" and len(imu) == 30
+    np.testing.assert_allclose(imu.t_s, 2.0 + 0.1 * np.arange(30), atol=1e-9)
+    np.testing.assert_allclose(imu.data[["acc_x_mps2", "acc_y_mps2", "acc_z_mps2"]].iloc[0],
+                               [0.1, -0.2, -9.81], rtol=1e-6)
+    att = fs.get("attitude")
+    assert att.origin == "ATTITUDE_QUATERNION"
+    np.testing.assert_allclose(att.data[["roll_rad", "pitch_rad", "yaw_rad"]], eul, atol=1e-5)
+    b3 = fs.get("baro", 2)
+    assert b3.origin == "SCALED_PRESSURE3"
+    np.testing.assert_allclose(b3.data["pressure_pa"], (1000.0 - np.arange(30)) * 100, rtol=1e-7)
+    np.testing.assert_allclose(b3.data["temperature_c"], 12.34)
+    hb = fs.get("baro", 3)
+    assert hb.origin == "HIGHRES_IMU.abs_pressure"
+    np.testing.assert_allclose(hb.data["pressure_pa"], 100150.0, rtol=1e-7)
+    truth = fs.get("truth")
+    np.testing.assert_allclose(truth.data["alt_m"], 500.0 + np.arange(30))
+    np.testing.assert_allclose(truth.data["vz_mps"], 1.0)
+    np.testing.assert_allclose(truth.t_s, 2.01 + 0.1 * np.arange(30), atol=1e-6)   # recv -> boot
+    assert fs.damage.clean and fs.damage.tail_bytes == 0
+
+
+def test_kinds_option_decodes_only_what_is_asked(real_logs):
+    fs = read_tlog(real_logs / VTOL, ReadOptions(kinds=("baro",)))
+    assert fs.kinds() == ["baro"] and len(fs.get("baro")) == 793
