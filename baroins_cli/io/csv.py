@@ -468,7 +468,10 @@ def _read_ecl_long(data: bytes, name: str, options: ReadOptions) -> FlightSeries
         lon = v[:, 2] * 1e-7
         fs.meta["lat_deg"] = float(np.median(lat))
         fs.meta["lon_deg"] = float(np.median(lon))
-        notes.append("gps lat/lon taken in the PX4-ECL loader's order (alt, lat, lon)")
+        notes.append(f"gps lat/lon taken in the PX4-ECL loader's order (alt, lat, lon): "
+                     f"lat {fs.meta['lat_deg']:.4f}, lon {fs.meta['lon_deg']:.4f}; if these look "
+                     f"swapped (PX4 SITL's default origin is 47.3977 N 8.5456 E) the gravity "
+                     f"model's latitude is wrong: give the latitude in the config")
     if not fs.streams:
         raise InputError(f"{name}: PX4-ECL replay CSV without imu, baro or gps rows")
     fs.meta["notes"] = notes
