@@ -153,3 +153,14 @@ def test_fuzz_mutated_ulog_reads_or_input_error(real_logs):
         for s in fs.streams:
             assert np.all(np.diff(s.t_s) >= 0)
     assert n_ok > 100
+
+
+def test_truncated_ulog_reads_the_part_before_the_cut(real_logs):
+    data = (real_logs / TAGGED).read_bytes()
+    full = read_ulog(io.BytesIO(data))
+    cut = read_ulog(io.BytesIO(data[: len(data) * 6 // 10 + 20]))
+    assert cut.damage.tail_bytes > 0 and "cut short" in cut.damage.summary()
+    assert full.damage.tail_bytes == 0
+    a, b = full.get("imu"), cut.get("imu")
+    assert 0 < len(b) < len(a)
+    np.testing.assert_array_equal(b.t_s, a.t_s[: len(b)])     # the same samples, up to the cut

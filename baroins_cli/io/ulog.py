@@ -59,25 +59,28 @@ def _quat_to_euler(qw, qx, qy, qz):
 _MSG_TYPES = frozenset(b"BFIMPQARDLCSO")
 
 
-def _last_data_timestamp_us(buf: bytes) -> int | None:
-    """Largest timestamp of any data message ('D') in the file, all topics, by walking the
-    message headers (pyulog skips filtered topics without looking at their timestamps).
-    None when the walk meets something that is not a ULog message (damage)."""
+def _walk_messages(buf: bytes) -> tuple[int | None, int]:
+    """(largest timestamp of any data message 'D', all topics; bytes of a message cut short
+    at the end of the file) by walking the message headers.  pyulog skips filtered topics
+    without looking at their timestamps and stops silently at a cut message.  The walk stops
+    at the first thing that is not a ULog message (damage: pyulog resynchronises there)."""
     if len(buf) < 16:
-        return None
+        return None, 0
     i, n, last = 16, len(buf), None
     frm = int.from_bytes
     while i + 3 <= n:
         size = buf[i] | (buf[i + 1] << 8)
         typ = buf[i + 2]
         if typ not in _MSG_TYPES:
-            return last
-        if typ == 68 and size >= 10 and i + 13 <= n:          # 'D': msg_id u16, timestamp u64
+            return last, 0
+        if i + 3 + size > n:
+            return last, n - i
+        if typ == 68 and size >= 10:                 # 'D': msg_id u16, timestamp u64
             ts = frm(buf[i + 5:i + 13], "little")
             if last is None or ts > last:
                 last = ts
         i += 3 + size
-    return last
+    return last, n - i
 
 
 class _NoProgress(RuntimeError):
@@ -148,7 +151,10 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
 
     # metadata
     t0, t1 = ulog.start_timestamp, ulog.last_timestamp
-    t_last = _last_data_timestamp_us(buf)
+    t_last, tail = _walk_messages(buf)
+    if tail and not ulog.file_corruption:
+        damage.tail_bytes = tail
+        damage.notes.append(f"the file ends inside a message ({tail} bytes): cut short")
     if t_last is not None and t_last > t1 and not ulog.file_corruption:
         t1 = t_last
     meta["header_start_s"] = float(t0) * 1e-6
