@@ -222,17 +222,23 @@ class MotionMask:
 
 
 def motion_mask(t_baro_s, alt_baro_m, t_imu_s=None, f_down_mps2=None, *, window_s: float = 1.0,
-                margin_s: float = 2.0, alt_threshold_m: float = 1.5) -> MotionMask:
+                margin_s: float = 2.0, alt_threshold_m: float = 3.0, t_alt_s=None,
+                alt_m=None) -> MotionMask:
     """Flying where the specific force varies (vibration, manoeuvres) or the altitude has left
-    the ground level; dilated by ``margin_s`` on both sides.
+    the ground level; dilated by ``margin_s`` on both sides.  Evaluated on the baro clock.
 
     Specific force: rolling std over ``window_s`` above max(0.2 m/s^2, 3 x its 5th percentile).
-    Altitude: the baro, smoothed over ``window_s``, more than max(alt_threshold_m, 4 x its
-    short-term noise) away from the ground level (its median over the first 5 s).
+    Altitude: ``alt_m`` on ``t_alt_s`` (e.g. the reference; default the baro itself),
+    smoothed over 2 x ``window_s``, more than max(alt_threshold_m, 4 x its short-term noise)
+    away from the ground level (its median over the first 5 s).
     """
     tb = np.asarray(t_baro_s, dtype=float)
-    ab = np.asarray(alt_baro_m, dtype=float)
     n = len(tb)
+    if t_alt_s is not None and alt_m is not None and len(t_alt_s) > 4:
+        ta = np.asarray(t_alt_s, dtype=float)
+        ab = np.interp(tb, ta, np.asarray(alt_m, dtype=float))
+    else:
+        ab = np.asarray(alt_baro_m, dtype=float)
     flying = np.zeros(n, dtype=bool)
     thr_f = None
     if t_imu_s is not None and f_down_mps2 is not None and len(t_imu_s) > 4:
@@ -249,7 +255,7 @@ def motion_mask(t_baro_s, alt_baro_m, t_imu_s=None, f_down_mps2=None, *, window_
     thr_a = alt_threshold_m
     if n > 4:
         dtb = float(np.median(np.diff(tb)))
-        w = max(int(round(window_s / dtb)), 1)
+        w = max(int(round(2 * window_s / dtb)), 1)
         fin = np.isfinite(ab)
         a = np.where(fin, ab, np.nanmedian(ab) if fin.any() else 0.0)
         kern = np.ones(w) / w
@@ -272,12 +278,14 @@ def motion_mask(t_baro_s, alt_baro_m, t_imu_s=None, f_down_mps2=None, *, window_
 
 
 def initial_stationary(t_imu_s, f_down_mps2, t_baro_s=None, alt_baro_m=None, *,
-                       window_s: float = 1.0, margin_s: float = 2.0) -> tuple[float, float] | None:
-    """The initial period before take-off where the specific force is steady (and the baro
-    flat): (start_s, end_s) on the IMU clock, or None when there is none.
+                       window_s: float = 1.0, margin_s: float = 2.0, t_alt_s=None,
+                       alt_m=None) -> tuple[float, float] | None:
+    """The initial period before take-off where the specific force is steady (and the
+    altitude flat): (start_s, end_s) on the IMU clock, or None when there is none.
 
     It ends ``margin_s`` before the first sample classified as moving (see :func:`motion_mask`;
-    without a baro the specific force alone decides).
+    the altitude is ``alt_m`` on ``t_alt_s`` when given -- the reference -- else the baro;
+    without either the specific force alone decides).
     """
     ti = np.asarray(t_imu_s, dtype=float)
     f = np.asarray(f_down_mps2, dtype=float)
@@ -289,7 +297,8 @@ def initial_stationary(t_imu_s, f_down_mps2, t_baro_s=None, alt_baro_m=None, *,
     moving = (rs > thr) | ~np.isfinite(f)
     end = float(ti[np.argmax(moving)]) if moving.any() else float(ti[-1])
     if t_baro_s is not None and alt_baro_m is not None and len(t_baro_s) > 4:
-        mm = motion_mask(t_baro_s, alt_baro_m, None, None, window_s=window_s, margin_s=0.0)
+        mm = motion_mask(t_baro_s, alt_baro_m, None, None, window_s=window_s, margin_s=0.0,
+                         t_alt_s=t_alt_s, alt_m=alt_m)
         if mm.takeoff_s is not None:
             end = min(end, mm.takeoff_s)
     if moving.any() or end < ti[-1]:
@@ -401,8 +410,9 @@ class ErrorModelFit:
     chosen : the fit to use (method asked, order asked)
     second, first : fits of both orders with the chosen method (one of them is ``chosen``)
     other : the other method's fit of the chosen order (when ``both``), else None
-    first_order_fits_as_well : AIC of the first order within 2 of the second order's
-    delta_aic : AIC(first) - AIC(second)
+    first_order_fits_as_well : AIC of the first order within 2 of the second order's (for the
+        ACF fit also when the omega interval reaches 0)
+    delta_aic : AIC(first) - AIC(second); NaN for a WLS ACF fit (no likelihood to compare)
     acv : the empirical autocovariance (up to the fitted lags)
     acf_band : (2, L+1) 95 % band of the chosen ACF curve (ACF method fit of the chosen order)
     max_lag_s : the lag range actually fitted
@@ -526,19 +536,25 @@ def fit_error_model(segments, dt_s: float, *, method: str = "acf", max_lag_s: fl
         band = mle_band(m1raw if first_order else m2raw, acv.lag_s)
     chosen = first if first_order else second
     if method == "acf":
-        # compare the orders under one lag covariance (the second-order fit's)
-        from .acf import gls_chi2
+        if fa2.quality["estimator"] == "gls":
+            # compare the orders under one lag covariance (the second-order fit's)
+            from .acf import gls_chi2
 
-        ref = (fa2.sigma2_m2, fa2.beta_per_s, fa2.omega_rad_per_s, fa2.white_var_m2)
-        try:
-            c2 = gls_chi2(acv, fa2.lag_fit_s, ref, ref[:3])
-            c1 = gls_chi2(acv, fa2.lag_fit_s, ref, (fa1.sigma2_m2, fa1.beta_per_s, 0.0))
-            d_aic = float((c1 + 4.0) - (c2 + 6.0))
-        except np.linalg.LinAlgError:
-            d_aic = float(first.quality["aic"] - second.quality["aic"])
+            ref = (fa2.sigma2_m2, fa2.beta_per_s, fa2.omega_rad_per_s, fa2.white_var_m2)
+            try:
+                c2 = gls_chi2(acv, fa2.lag_fit_s, ref, ref[:3])
+                c1 = gls_chi2(acv, fa2.lag_fit_s, ref, (fa1.sigma2_m2, fa1.beta_per_s, 0.0))
+                d_aic = float((c1 + 4.0) - (c2 + 6.0))
+            except np.linalg.LinAlgError:
+                d_aic = float("nan")
+        else:
+            d_aic = float("nan")     # WLS residuals are correlated: no likelihood to compare
+        # the omega interval reaching 0 says the same without a likelihood
+        lo_om = second.ci["omega_rad_per_s"][0]
+        as_well = bool((np.isfinite(d_aic) and d_aic < 2.0) or lo_om <= 0.0)
     else:
         d_aic = float(first.quality["aic"] - second.quality["aic"])
-    as_well = bool(d_aic < 2.0)
+        as_well = bool(d_aic < 2.0)
 
     # warnings a user needs
     if not chosen.white_resolved:
@@ -557,10 +573,17 @@ def fit_error_model(segments, dt_s: float, *, method: str = "acf", max_lag_s: fl
         warnings.append("omega collapsed to 0 (no oscillation in the autocorrelation): the "
                         "first-order model applies; use fit.first_order = true (--first-order)")
     elif not first_order and as_well:
-        warnings.append(f"the first-order model (omega = 0) fits as well (AIC difference "
-                        f"{d_aic:.1f} < 2); consider fit.first_order = true")
-    if method == "acf" and chosen.quality.get("estimator") == "wls":
-        warnings.append("acf: generalised least squares failed; weighted least squares used")
+        why = (f"AIC difference {d_aic:.1f} < 2" if np.isfinite(d_aic) and d_aic < 2.0
+               else "the omega interval reaches 0")
+        warnings.append(f"the first-order model (omega = 0) fits as well ({why}); consider "
+                        f"fit.first_order = true")
+    if method == "acf" and chosen.quality.get("estimator") == "wls" and duration * b < 20.0:
+        warnings.append("acf: record shorter than 20 correlation times: weighted least squares "
+                        "with sandwich intervals used instead of the Bartlett GLS")
+    if (method == "acf" and chosen.quality.get("estimator") == "wls"
+            and duration * chosen.beta_per_s >= 20.0):
+        warnings.append("acf: generalised least squares failed or fitted worse; weighted least "
+                        "squares used")
     return ErrorModelFit(chosen=chosen, second=second, first=first, other=other,
                          first_order_fits_as_well=as_well, delta_aic=d_aic, acv=acv,
                          acf_band=band, max_lag_s=use_lag_s, warnings=warnings)
