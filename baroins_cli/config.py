@@ -56,7 +56,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
         "ref_source": (str, "auto", "auto | gps | truth | csv"),
         "sysid": (int, None, "MAVLink system id to select in a tlog"),
         "compid": (int, None, "MAVLink component id to select in a tlog"),
-        "lat_deg": (float, None, "latitude for the gravity model when the log has none"),
+        "lat_deg": (float, None, "latitude for the gravity model (overrides the log's)"),
     },
     "fit": {
         "method": (str, "acf", "acf | mle"),
