@@ -7,9 +7,13 @@ accurate (median and worst relative error) and honest (95 % intervals cover the 
 least 17 of 20 records); and they must agree within their intervals.
 
 For scale: a plain least-squares fit of the FFT autocorrelation over lags 0-60 s scatters by
-about 11 % (beta), 2 % (omega), 7 % (sigma2) on such records; the GLS fit measured 8.4 %,
-1.3 %, 6.1 % on these seeds (7.5 %, -, 6.1 % over 100 other seeds, with 95 % coverage) and the
-MLE the same to within a few tenths of a per cent -- both are close to efficient.
+about 11 % (beta), 2 % (omega), 7 % (sigma2) on such records.  Measured on these 20 seeds
+(relative error std / median |error| / worst; coverage of the 95 % intervals):
+  ACF GLS: beta 8.5 / 6.1 / 20 %, omega 1.3 / 0.8 / 2.5 %, sigma2 6.2 / 5.4 / 12 %; 17, 20, 19 of 20
+  MLE:     beta 8.2 / 4.9 / 19 %, omega 1.3 / 0.8 / 2.6 %, sigma2 6.1 / 5.4 / 12 %; 17, 20, 19 of 20
+Over 100 other seeds (100-199) the intervals covered beta 95 (ACF) and 94 (MLE) times, sigma2
+95 times each, with mean standard errors (7.1 %, 6.1 %) matching the scatter (7.5 %, 6.1 %).
+The GLS fit with Bartlett's covariance is close to efficient: the MLE is barely better.
 """
 import numpy as np
 import pytest
