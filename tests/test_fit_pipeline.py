@@ -218,3 +218,13 @@ def test_cli_too_short_exits_3(tmp_path):
     assert res.output.startswith("Error: ") and "too short" in res.output
     res = CliRunner().invoke(cli, ["fit", str(log), "--stationary", "abc"])
     assert res.exit_code == 2 and "START:END" in res.output
+
+
+def test_segment_stationary_uses_only_ground_samples():
+    ai, _ = synthetic(duration_s=600.0, ref_gap=None, seed=9)
+    r = fit(ai, None, segment="stationary")
+    t = r.errors.t_s - 100.0
+    # on the ground before take-off (60 s) and after landing (last 120 s, margin 2 s)
+    assert np.all((t < T_STILL + 1.0) | (t > 600.0 - 120.0 - 1.0))
+    assert len(r.errors.segments()) == 2
+    assert r.settings["segment"] == "stationary"
