@@ -101,3 +101,16 @@ def test_free_inertial_cosh_law():
     expected = gravity.free_inertial_error_m(dA, t, lat)
     sel = t > 100
     np.testing.assert_allclose(dh[sel], expected[sel], rtol=0.01)
+
+
+def test_simulate_first_order_limit():
+    """omega = 0: the process is first-order Gauss-Markov, ACF sigma2 exp(-beta tau); P_inf singular."""
+    from baroins_cli.core.gauss_markov import simulate
+
+    gm = GaussMarkov2(4.0, 0.5, 0.0)
+    x = simulate(gm, 200_000, 0.1, np.random.default_rng(0))[:, 0]
+    assert np.isfinite(x).all()
+    # lag-1 s autocorrelation of a first-order process: exp(-0.5); std error ~ 1/sqrt(n dt beta)
+    r = np.mean(x[:-10] * x[10:]) / np.var(x)
+    assert r == pytest.approx(np.exp(-0.5), abs=0.03)
+    assert np.var(x) == pytest.approx(4.0, rel=0.08)

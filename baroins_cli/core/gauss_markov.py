@@ -97,8 +97,8 @@ def simulate(model: GaussMarkov2, n: int, dt_s: float, rng: np.random.Generator)
     """
     Phi, Q = model.discretize(dt_s)
     P = model.stationary_cov()
-    Lq = np.linalg.cholesky(Q + 1e-300 * np.eye(2))
-    Lp = np.linalg.cholesky(P)
+    Lq = _psd_sqrt(Q)
+    Lp = _psd_sqrt(P)
     w = rng.standard_normal((n, 2)) @ Lq.T
     x = np.empty((n, 2))
     x[0] = Lp @ rng.standard_normal(2)
@@ -112,3 +112,10 @@ def simulate(model: GaussMarkov2, n: int, dt_s: float, rng: np.random.Generator)
         out0[k] = x0
         out1[k] = x1
     return x
+
+
+def _psd_sqrt(A: np.ndarray) -> np.ndarray:
+    """L with L L^T = A for a symmetric positive *semi*-definite A (omega = 0 makes P_inf and Q
+    singular: the two-state form of the first-order process is not minimal)."""
+    w, V = np.linalg.eigh(0.5 * (A + A.T))
+    return V * np.sqrt(np.clip(w, 0.0, None))
