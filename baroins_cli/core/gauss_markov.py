@@ -115,7 +115,12 @@ def simulate(model: GaussMarkov2, n: int, dt_s: float, rng: np.random.Generator)
 
 
 def _psd_sqrt(A: np.ndarray) -> np.ndarray:
-    """L with L L^T = A for a symmetric positive *semi*-definite A (omega = 0 makes P_inf and Q
+    """L with L L^T = A for a symmetric positive *semi*-definite A: the Cholesky factor when A is
+    positive definite, else an eigen-decomposition square root (omega = 0 makes P_inf and Q
     singular: the two-state form of the first-order process is not minimal)."""
+    try:
+        return np.linalg.cholesky(A + 1e-300 * np.eye(len(A)))
+    except np.linalg.LinAlgError:
+        pass
     w, V = np.linalg.eigh(0.5 * (A + A.T))
     return V * np.sqrt(np.clip(w, 0.0, None))

@@ -14,7 +14,7 @@ import functools
 
 import numpy as np
 
-from ..core.gauss_markov import GaussMarkov2
+from ..core.gauss_markov import GaussMarkov2, _psd_sqrt
 from ..io.common import ISA_EXP, ISA_LAPSE_K_PER_M, ISA_P0_PA, ISA_T0_K
 
 
@@ -51,8 +51,8 @@ def gauss_markov2_fast(model: GaussMarkov2, n: int, dt_s: float,
 def _discretized(model: GaussMarkov2, dt_s: float):
     """(Phi, chol(Q), chol(P_inf)) of the model over dt_s (cached: expm and Lyapunov solves)."""
     Phi, Q = model.discretize(dt_s)
-    Lq = np.linalg.cholesky(Q + 1e-300 * np.eye(2))
-    Lp = np.linalg.cholesky(model.stationary_cov())
+    Lq = _psd_sqrt(Q)
+    Lp = _psd_sqrt(model.stationary_cov())
     for a in (Phi, Lq, Lp):
         a.setflags(write=False)
     return Phi, Lq, Lp
