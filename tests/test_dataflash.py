@@ -655,6 +655,26 @@ def test_junk_resync_synthetic():
     assert len(m) == n and np.array_equal(m.acc_z_mps2, m.acc_z_mps2_c)
 
 
+def test_fmt_cut_by_junk_is_salvaged():
+    """Junk inside the IMU's FMT record: its length (and columns, when intact) still count."""
+    data = small_log(seconds=2)
+    clean = read_dataflash(io.BytesIO(data))
+    i = data.find(_fmt(0x83, "IMU", IMU_F, "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ"))
+    junk = np.random.default_rng(5).integers(0, 256, 60, dtype=np.uint8).tobytes()
+    # in the zero padding after the column names: fully recovered
+    j = i + 3 + 2 + 4 + 16 + len("TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ") + 5
+    fs = read_dataflash(io.BytesIO(data[:j] + junk + data[j:]))
+    assert fs.damage.bytes_skipped == 89 + 60 and fs.damage.records_bad == 1
+    for k in (0, 1):
+        assert fs.get("imu", k).data.equals(clean.get("imu", k).data)
+    # inside the column names: framed (nothing else skipped) but not decodable
+    j = i + 3 + 2 + 4 + 16 + 10
+    fs = read_dataflash(io.BytesIO(data[:j] + junk + data[j:]))
+    assert fs.damage.bytes_skipped == 89 + 60
+    assert fs.get("imu") is None and fs.get("baro") is not None
+    assert any("IMU" in n and "damaged" in n for n in fs.damage.notes)
+
+
 def test_time_ok():
     t = np.r_[np.arange(0, 10, 0.1), 5e6, np.arange(10, 20, 0.1), 3.0, np.arange(20, 30, 0.1)]
     ok = time_ok(t)

@@ -22,6 +22,9 @@ its header is valid (``A3 95`` and a type defined by an FMT seen so far), it fit
 and the next record's sync bytes ``A3 95`` follow it (or the file ends).  Anything else is
 skipped byte by byte until the next accepted record and counted as junk.  The last complete
 record before junk-only bytes at the end of the file is accepted (logs often end in padding).
+An FMT record cut by junk still defines its type's length when its name and format are
+intact and agree with the length (the type is decoded too when its column names are intact):
+one junk block in the IMU's FMT must not cost every IMU record.
 """
 from __future__ import annotations
 
@@ -59,6 +62,9 @@ _FORMATS: dict[str, tuple[object, int, float | None]] = {
     "Q": ("<u8", 8, None),
 }
 STRING_CHARS = "nNZ"
+_SIZES = np.zeros(256, np.int64)          # struct size by format char code, 0: unknown
+for _c, (_dt, _size, _m) in _FORMATS.items():
+    _SIZES[ord(_c)] = _size
 
 
 # ----------------------------------------------------------------------------------------
@@ -70,7 +76,7 @@ STRING_CHARS = "nNZ"
 # is faster than importing numba and loading its cache (~1-2 s per process).
 NUMBA_MIN_BYTES = 8 * 2**20     # measured crossover: numba start-up vs the Python scan
 
-def _scan(data, store, out_off, out_type):
+def _scan(data, store, out_off, out_type, out_salv):
     n = len(data)
     cap = len(out_off)
     lengths = np.zeros(256, np.int64)
@@ -80,6 +86,7 @@ def _scan(data, store, out_off, out_type):
     nrec = 0
     skipped = 0
     bad = 0
+    nsalv = 0
     run_start = -1      # first byte of the current junk run, -1: in sync
     run_cand = -1       # complete record right after the last accepted one, unconfirmed
     last_end = 0
@@ -119,6 +126,36 @@ def _scan(data, store, out_off, out_type):
                     last_end = end
                     continue
                 bad += 1                # a header not followed by the next record's sync
+                if nt >= 0 and lengths[nt] == 0 and nsalv < len(out_salv):
+                    # an FMT cut by junk: keep the length it defines when its name and
+                    # format are intact (the format's size must match the length)
+                    good = True
+                    c = data[pos + 5]
+                    if not ((65 <= c <= 90) or (48 <= c <= 57)):
+                        good = False
+                    ended = False
+                    for q in range(1, 4):
+                        c = data[pos + 5 + q]
+                        if c == 0:
+                            ended = True
+                        elif ended or not ((65 <= c <= 90) or (48 <= c <= 57)
+                                           or (97 <= c <= 122) or c == 95):
+                            good = False
+                    size = 3
+                    nchar = 0
+                    for q in range(16):
+                        c = data[pos + 9 + q]
+                        if c == 0:
+                            break
+                        if _SIZES[c] == 0:
+                            good = False
+                            break
+                        size += _SIZES[c]
+                        nchar += 1
+                    if good and nchar > 0 and size == nl:
+                        lengths[nt] = nl
+                        out_salv[nsalv] = pos
+                        nsalv += 1
                 if run_start < 0:
                     run_start = pos
                     if pos == last_end:
@@ -142,7 +179,7 @@ def _scan(data, store, out_off, out_type):
             tail = n - (run_cand + lengths[t])
         else:
             skipped += tail_pos - run_start
-    return nrec, skipped, tail, counts, bad
+    return nrec, skipped, tail, counts, bad, nsalv
 
 
 def _gather(data, offs, skip, width):
@@ -299,7 +336,7 @@ def numba_kernels() -> dict | None:
             tiny = np.frombuffer(bytes([0xA3, 0x95, 0x80, 0x81, 4]) + b"\0" * 84
                                  + bytes([0xA3, 0x95, 0x81, 7]), np.uint8)
             o, ty = np.empty(4, np.int64), np.empty(4, np.uint8)
-            nrec = k["scan"](tiny, True, o, ty)[0]
+            nrec = k["scan"](tiny, True, o, ty, np.empty(4, np.int64))[0]
             k["gather"](tiny, o[:nrec], 3, 1)
             k["extract"](tiny, o[1:2], np.zeros(1, np.int64), np.full(1, 2, np.int64),
                          np.empty((1, 1)))
@@ -313,13 +350,14 @@ def numba_kernels() -> dict | None:
     return _K or None
 
 
-def _np_scan(data, store, out_off, out_type):
+def _np_scan(data, store, out_off, out_type, out_salv):
     # the kernel's own Python source, on bytes (fast indexing) with list outputs
-    lo, lt = [0] * len(out_off), [0] * len(out_type)
-    r = _scan(bytes(data), store, lo, lt)
+    lo, lt, ls = [0] * len(out_off), [0] * len(out_type), [0] * len(out_salv)
+    r = _scan(bytes(data), store, lo, lt, ls)
     n = min(r[0], len(out_off))
     out_off[:n] = lo[:n]
     out_type[:n] = lt[:n]
+    out_salv[:r[5]] = ls[:r[5]]
     return r
 
 
@@ -401,6 +439,7 @@ class ScanResult:
     tail_bytes: int
     counts: np.ndarray
     records_bad: int = 0       # record headers whose record did not end at a next header
+    salvaged_fmt: np.ndarray | None = None   # offsets of FMT records cut by junk, length kept
 
 
 def scan_records(data: np.ndarray, k: dict | None = None) -> ScanResult:
@@ -414,12 +453,14 @@ def scan_records(data: np.ndarray, k: dict | None = None) -> ScanResult:
     cap = len(data) // 12 + 1024
     offs = np.empty(cap, np.int64)
     types = np.empty(cap, np.uint8)
-    nrec, skipped, tail, counts, bad = scan(data, True, offs, types)
+    salv = np.empty(256, np.int64)
+    nrec, skipped, tail, counts, bad, nsalv = scan(data, True, offs, types, salv)
     if nrec > cap:
         offs = np.empty(nrec, np.int64)
         types = np.empty(nrec, np.uint8)
-        nrec, skipped, tail, counts, bad = scan(data, True, offs, types)
-    return ScanResult(offs[:nrec], types[:nrec], int(skipped), int(tail), counts, int(bad))
+        nrec, skipped, tail, counts, bad, nsalv = scan(data, True, offs, types, salv)
+    return ScanResult(offs[:nrec], types[:nrec], int(skipped), int(tail), counts, int(bad),
+                      salv[:nsalv].copy())
 
 
 def gather_bodies(data: np.ndarray, offsets: np.ndarray, width: int,
@@ -518,6 +559,8 @@ class DataFlashLog:
         self.bytes_skipped = sr.bytes_skipped
         self.tail_bytes = sr.tail_bytes
         self.records_bad = sr.records_bad
+        self.salvaged_fmt = sr.salvaged_fmt if sr.salvaged_fmt is not None else \
+            np.empty(0, np.int64)
         self.type_counts = sr.counts
         self.problems: list[str] = []
         self._defs: dict[int, list[MsgFormat]] = {}     # type id -> definitions in file order
@@ -527,16 +570,27 @@ class DataFlashLog:
     # -- formats -------------------------------------------------------------------------
     def _read_formats(self) -> None:
         fmt_offs = self._type_offsets(FMT_TYPE)
-        if len(fmt_offs) == 0:
+        salv = self.salvaged_fmt
+        if len(fmt_offs) == 0 and len(salv) == 0:
             return
-        b = gather_bodies(self.data, fmt_offs, FMT_LEN - 3, self._k)
-        for off, row in zip(fmt_offs.tolist(), b):
+        offs = np.concatenate([fmt_offs, salv])
+        is_salv = np.r_[np.zeros(len(fmt_offs), bool), np.ones(len(salv), bool)]
+        order = np.argsort(offs, kind="stable")
+        offs, is_salv = offs[order], is_salv[order]
+        b = gather_bodies(self.data, offs, FMT_LEN - 3, self._k)
+        for off, row, sv in zip(offs.tolist(), b, is_salv.tolist()):
             tid, ln = int(row[0]), int(row[1])
             # the same rule the scanner applied to its length table
             if ln < 3 or (tid == FMT_TYPE and ln != FMT_LEN):
                 continue
             mf = parse_format(tid, ln, row[2:6].tobytes(), row[6:22].tobytes(),
                               row[22:86].tobytes(), off)
+            if sv:
+                cols = row[22:86].tobytes().split(b"\0", 1)[0]
+                if not cols or any(c < 32 or c > 126 for c in cols) or \
+                        len(cols.split(b",")) != len(mf.format):
+                    mf.problem = f"FMT of {mf.name} damaged (columns unreadable)"
+                    mf.columns = ()
             defs = self._defs.setdefault(tid, [])
             if defs:
                 prev = defs[-1]
