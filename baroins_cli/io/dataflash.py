@@ -172,7 +172,6 @@ class _Builder:
         self.fs = FlightSeries(format="dataflash")
         self.damage = Damage(bytes_skipped=log.bytes_skipped, tail_bytes=log.tail_bytes,
                              records_bad=log.records_bad)
-        self.damaged = log.bytes_skipped > 0
         self.phantoms: list[str] = []
         self.params: dict[str, float] = {}
 
@@ -554,16 +553,18 @@ class _Builder:
             self.attitude()
         if opt.wants("baro"):
             self.baro()
-        # GPS also gives lat/lon for the gravity model: always read (5 Hz, cheap)
-        n_before = len(self.fs.streams)
-        self.ref()
-        if not opt.wants("ref"):
-            self.fs.streams = self.fs.streams[:n_before]
-        if opt.wants("truth") or "lat_deg" not in self.fs.meta:
-            n_before = len(self.fs.streams)
-            self.truth()
-            if not opt.wants("truth"):
+        # GPS (else SIM) also gives lat/lon for the gravity model: read it even when the
+        # stream itself is not wanted (5-25 Hz, cheap); then drop it and its counts
+        for kind, read in (("ref", self.ref), ("truth", self.truth)):
+            if opt.wants(kind):
+                read()
+            elif "lat_deg" not in self.fs.meta:
+                n_before, rej = len(self.fs.streams), self.damage.records_rejected
+                notes, phantoms = list(self.damage.notes), list(self.phantoms)
+                read()
                 self.fs.streams = self.fs.streams[:n_before]
+                self.damage.records_rejected, self.damage.notes = rej, notes
+                self.phantoms = phantoms
         if opt.wants("onboard"):
             self.onboard()
         if self.phantoms:
