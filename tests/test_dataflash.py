@@ -330,7 +330,8 @@ def test_truth_streams_sitl(real_logs):
     assert sim.origin == "SIM" and sim2.origin == "SIM2"
     assert sim.data.alt_m.iloc[0] == pytest.approx(584.1, abs=0.05)
     assert sim.data.alt_m.max() == pytest.approx(654.0, abs=0.05)
-    assert sim.rate_hz == pytest.approx(25, rel=0.03) and sim2.rate_hz == pytest.approx(50, rel=0.03)
+    assert sim.rate_hz == pytest.approx(25, rel=0.03)
+    assert sim2.rate_hz == pytest.approx(50, rel=0.03)
     assert -sim2.data.alt_m.min() == pytest.approx(-0.1, abs=0.05)
     assert sim2.data.alt_m.max() == pytest.approx(70.0, abs=0.1)
     # SIM (AMSL) and SIM2 (relative) differ by a constant datum

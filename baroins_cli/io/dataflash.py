@@ -24,9 +24,10 @@ Time: ``t_s = TimeUS / 1e6`` or ``TimeMS / 1e3`` (seconds since boot).
 
 Damage handling: the byte scan resynchronises on junk (dfscan: junk bytes in
 ``Damage.bytes_skipped``, records cut by junk in ``records_bad``, a partial record or padding
-at the end in ``tail_bytes``); decoded records with impossible values (non-finite, |acc| > 1000 m/s^2, |alt| > 50 km, ...), time spikes,
-backward times and jumps > 1 h, and phantom instances (instance >= 8 or a tiny share of the
-records) are dropped and counted in ``Damage.records_rejected``.
+at the end in ``tail_bytes``); decoded records with impossible values (non-finite,
+|acc| > 1000 m/s^2, |alt| > 50 km, ...), time spikes, backward times and jumps > 1 h,
+and phantom instances (instance >= 8 or a tiny share of the records) are dropped and
+counted in ``Damage.records_rejected``.
 """
 from __future__ import annotations
 

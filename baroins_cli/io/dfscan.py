@@ -28,7 +28,7 @@ one junk block in the IMU's FMT must not cost every IMU record.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
