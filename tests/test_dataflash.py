@@ -530,6 +530,8 @@ def test_small_log_roundtrip():
     assert fs.meta["lat_deg"] == pytest.approx(-35.3632621)
     assert fs.meta["firmware"] == "ArduCopter V4.5.0 (deadbeef)"
     assert fs.get("baro").data.temperature_c.iloc[0] == pytest.approx(25.0)
+    fs2 = read_log(io.BytesIO(data))                   # format detection on a file object
+    assert fs2.format == "dataflash" and fs2.get("imu", 1).data.equals(imu.data)
 
 
 def test_acc_only_and_old_era_names():
