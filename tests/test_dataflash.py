@@ -330,7 +330,8 @@ def test_truth_streams_sitl(real_logs):
     assert sim.origin == "SIM" and sim2.origin == "SIM2"
     assert sim.data.alt_m.iloc[0] == pytest.approx(584.1, abs=0.05)
     assert sim.data.alt_m.max() == pytest.approx(654.0, abs=0.05)
-    assert sim.rate_hz == pytest.approx(25, rel=0.03) and sim2.rate_hz == pytest.approx(50, rel=0.03)
+    assert sim.rate_hz == pytest.approx(25, rel=0.03)
+    assert sim2.rate_hz == pytest.approx(50, rel=0.03)
     assert -sim2.data.alt_m.min() == pytest.approx(-0.1, abs=0.05)
     assert sim2.data.alt_m.max() == pytest.approx(70.0, abs=0.1)
     # SIM (AMSL) and SIM2 (relative) differ by a constant datum
@@ -529,6 +530,8 @@ def test_small_log_roundtrip():
     assert fs.meta["lat_deg"] == pytest.approx(-35.3632621)
     assert fs.meta["firmware"] == "ArduCopter V4.5.0 (deadbeef)"
     assert fs.get("baro").data.temperature_c.iloc[0] == pytest.approx(25.0)
+    fs2 = read_log(io.BytesIO(data))                   # format detection on a file object
+    assert fs2.format == "dataflash" and fs2.get("imu", 1).data.equals(imu.data)
 
 
 def test_acc_only_and_old_era_names():
@@ -653,6 +656,26 @@ def test_junk_resync_synthetic():
     # every record kept is one of the clean log's records, unchanged
     m = fs.get("imu", 0).data.merge(clean.get("imu", 0).data, on="t_s", suffixes=("", "_c"))
     assert len(m) == n and np.array_equal(m.acc_z_mps2, m.acc_z_mps2_c)
+
+
+def test_fmt_cut_by_junk_is_salvaged():
+    """Junk inside the IMU's FMT record: its length (and columns, when intact) still count."""
+    data = small_log(seconds=2)
+    clean = read_dataflash(io.BytesIO(data))
+    i = data.find(_fmt(0x83, "IMU", IMU_F, "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ"))
+    junk = np.random.default_rng(5).integers(0, 256, 60, dtype=np.uint8).tobytes()
+    # in the zero padding after the column names: fully recovered
+    j = i + 3 + 2 + 4 + 16 + len("TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ") + 5
+    fs = read_dataflash(io.BytesIO(data[:j] + junk + data[j:]))
+    assert fs.damage.bytes_skipped == 89 + 60 and fs.damage.records_bad == 1
+    for k in (0, 1):
+        assert fs.get("imu", k).data.equals(clean.get("imu", k).data)
+    # inside the column names: framed (nothing else skipped) but not decodable
+    j = i + 3 + 2 + 4 + 16 + 10
+    fs = read_dataflash(io.BytesIO(data[:j] + junk + data[j:]))
+    assert fs.damage.bytes_skipped == 89 + 60
+    assert fs.get("imu") is None and fs.get("baro") is not None
+    assert any("IMU" in n and "damaged" in n for n in fs.damage.notes)
 
 
 def test_time_ok():
