@@ -241,7 +241,8 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
     opts = FilterOptions(gate_threshold=gate_threshold(fl["gate_probability"]), v0_mps=v0,
                          ground_band_m=fl["ground_effect_band_m"], ground_alt_m=float(zb[0]),
                          ground_skip=fl["ground_effect_mode"] == "skip",
-                         ground_scale=fl["ground_effect_scale"], lat_deg=float(inp.lat_deg))
+                         ground_scale=fl["ground_effect_scale"], lat_deg=float(inp.lat_deg),
+                         gravity_alt_offset_m=float(inp.baro_to_amsl_m))
     tr = run_filter(mdl, t_imu, tau, zb, f_down_mps2=f, ins_alt_m=inp.ins_alt_m,
                     ins_vz_mps=inp.ins_vz_mps, options=opts, allow_update=allow_update,
                     q_extra=qgap)

@@ -40,12 +40,18 @@ ST_DEWEIGHTED = 5  # updated with R * ground_effect_scale
 ST_GATE_RESET = 6  # gate timed out: INS covariance re-inflated, then updated
 
 
-def gravity_coeffs(lat_deg: float) -> tuple[float, float, float]:
-    """(g0, c1, c2) with g(h) = g0 (1 - c1 h + c2 h^2), the same formula as gravity.py."""
+def gravity_coeffs(lat_deg: float, alt_offset_m: float = 0.0) -> tuple[float, float, float]:
+    """(g0, c1, c2) with g(h) = g0 (1 - c1 h + c2 h^2), the same formula as gravity.py, for an
+    altitude h measured from a datum alt_offset_m above sea level: g(h) = g_wgs84(h + offset)."""
     s2 = np.sin(np.radians(lat_deg)) ** 2
     g0 = GE_MPS2 * (1.0 + KSOM * s2) / np.sqrt(1.0 - E2 * s2)
     c1 = 2.0 / A_M * (1.0 + FLAT + MSOM - 2.0 * FLAT * s2)
     c2 = 3.0 / (A_M * A_M)
+    if alt_offset_m:
+        # expand g0 (1 - c1 (h + o) + c2 (h + o)^2) in powers of h
+        o = float(alt_offset_m)
+        k = 1.0 - c1 * o + c2 * o * o
+        g0, c1, c2 = g0 * k, (c1 - 2.0 * c2 * o) / k, c2 / k
     return float(g0), float(c1), float(c2)
 
 
@@ -356,6 +362,8 @@ class FilterOptions:
     g_const_mps2 : hold gravity constant (tests of the open-loop equivalence); None: WGS-84
     lat_deg : latitude of the gravity model
     v0_mps : initial INS vertical speed (internal INS)
+    gravity_alt_offset_m : the INS altitude (the baro's datum, e.g. ArduPilot's height above
+        home) plus this is the altitude above sea level at which normal gravity is evaluated
     gate_timeout_s : after this long with every update rejected by the gate, the INS
         variances are re-inflated by their prior values and the update is taken (a reset;
         status ST_GATE_RESET), so a wrong start or a long disturbance cannot lock the filter out
@@ -370,6 +378,7 @@ class FilterOptions:
     lat_deg: float = 45.0
     v0_mps: float = 0.0
     gate_timeout_s: float = 5.0
+    gravity_alt_offset_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -435,7 +444,7 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
              else np.ascontiguousarray(allow_update, dtype=np.bool_))
     qx = (np.zeros((m, 3)) if q_extra is None
           else np.ascontiguousarray(q_extra, dtype=float).reshape(m, 3))
-    g0, c1, c2 = gravity_coeffs(options.lat_deg)
+    g0, c1, c2 = gravity_coeffs(options.lat_deg, options.gravity_alt_offset_m)
     gm = model.baro
     fixed = 1 if model.name == "loop3" else 0
     k1, k2, k3 = loop3_gains(model.loop3_tau_s) if fixed else (0.0, 0.0, 0.0)
