@@ -32,12 +32,12 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
         "white_noise_std_m": (float, 0.5, "white baro noise std, m (the measurement noise R)"),
     },
     "accelerometer": {
-        "psd_m2_per_s3": (float, 2.5e-3, "PSD A of the vertical specific-force noise, m^2/s^3"),
+        "psd_m2_per_s3": (float, 1e-2, "PSD A of the vertical specific-force noise, m^2/s^3"),
         "bias_psd_m2_per_s5": (float, 1e-8, "random-walk PSD of the accelerometer bias, m^2/s^5"),
         "bias_init_std_mps2": (float, 0.2, "initial std of the accelerometer bias, m/s^2"),
     },
     "filter": {
-        "model": (str, "paper", "paper | paper+bias | loop3"),
+        "model": (str, "paper+bias", "paper | paper+bias | loop3 (small-UAV default: paper+bias)"),
         "smooth": (bool, True, "fixed-interval RTS smoothing over the whole log"),
         "gate_probability": (float, 0.9999, "chi-square gate on the innovation (0 or 1: off)"),
         "baro_delay_s": (float, 0.0, "baro measurement delay, s"),

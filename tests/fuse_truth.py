@@ -64,6 +64,7 @@ def config_for(profile="copter", params=None, **filter_over) -> dict:
     from baroins_cli.config import load_config
 
     p = params or PROFILES[profile]
+    filter_over.setdefault("model", "paper")   # these tests are about the paper's model
     over = {"baro_error": {"sigma2_m2": p["sigma2"], "beta_per_s": p["beta"],
                            "omega_rad_per_s": p["omega"], "white_noise_std_m": p["white"]},
             "accelerometer": {"psd_m2_per_s3": p["A"]},

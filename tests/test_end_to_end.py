@@ -64,7 +64,7 @@ def test_simulate_inspect_fuse_against_truth(sims, tmp_path, ext):
     rms_b = np.sqrt(np.mean((err_b - err_b.mean()) ** 2))
     assert rms_f < 0.8 * rms_b, (rms_f, rms_b)
     s = json.loads((out / "summary.json").read_text())
-    assert s["model"] == "paper" and s["smooth"] is True
+    assert s["model"] == "paper+bias" and s["smooth"] is True  # the small-UAV default
     assert s["counts"]["updates"] > 0
 
 

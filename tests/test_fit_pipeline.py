@@ -87,7 +87,8 @@ def test_written_toml_round_trips_exactly(run, tmp_path):
     assert be["omega_rad_per_s"] == run.fit.omega_rad_per_s
     assert be["white_noise_std_m"] == run.fit.white_noise_std_m
     assert cfg["accelerometer"]["psd_m2_per_s3"] == run.accel.psd_m2_per_s3
-    assert cfg["filter"]["model"] == "paper" and cfg["filter"]["smooth"] is True
+    # the filter section is carried over from the input config (here the defaults)
+    assert cfg["filter"]["model"] == "paper+bias" and cfg["filter"]["smooth"] is True
     text = p.read_text()
     assert text.startswith("# Written by baroins")
     assert "95 % CI" in text
