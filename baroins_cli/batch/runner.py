@@ -38,7 +38,7 @@ from .progress import Progress
 from .cache import (MANIFEST_SCHEMA, OutdirLock, file_sha256, install, list_files, remove_tree,
                     stale_tmp_dirs, tmp_dir_for, write_manifest)
 
-THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @dataclass(frozen=True)
