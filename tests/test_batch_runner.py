@@ -89,7 +89,10 @@ def test_mixed_batch_statuses_exit_code_junit(tmp_path):
     assert "killed by SIGKILL" in by["killme.csv"]["error"]
     for n in ("empty.BIN", "junk.ulg", "nobaro.csv", "killme.csv"):
         assert by[n]["status"] == "error" and by[n]["exit_code"] == 3
-        assert not (out / by[n]["output"]).exists()
+    for n in ("empty.BIN", "junk.ulg", "nobaro.csv"):   # input errors: recorded, no outputs
+        assert [p.name for p in (out / by[n]["output"]).iterdir()] == ["manifest.json"]
+        assert read_manifest(out / by[n]["output"])["error"]["message"] == by[n]["error"]
+    assert not (out / by["killme.csv"]["output"]).exists()   # a crash: nothing recorded
     assert res.exit_code == 3
     assert not [p for p in out.iterdir() if p.is_dir() and p.name.startswith(".")]          # no temp folders
     # summary files agree with the returned rows
@@ -97,6 +100,10 @@ def test_mixed_batch_statuses_exit_code_junit(tmp_path):
     assert doc["counts"] == {"logs": 10, "ok": 5, "failed-check": 1, "error": 4, "not-run": 0,
                              "cached": 0}
     assert doc["exit_code"] == 3
+    # a re-run retries only the crashed log; the input errors are remembered
+    again = run_batch([root], out, jobs=2, pipeline=csv_pipeline, checks=checks, progress=False)
+    assert [r["status"] for r in again.rows] == [r["status"] for r in res.rows]
+    assert {Path(r["path"]).name for r in again.rows if not r["cached"]} == {"killme.csv"}
     import csv
     rows = list(csv.DictReader((out / "summary.csv").open()))
     assert [r["status"] for r in rows] == [r["status"] for r in res.rows]

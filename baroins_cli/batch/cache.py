@@ -10,6 +10,9 @@ content (sha256, and that of its ``.truth.csv`` side file if any), the same effe
 section except ``[check]``, plus the batch options that change outputs), the same baroins
 version, and every file it lists still exists with the recorded size.  Check thresholds are
 not part of the key: they are re-evaluated from the recorded numbers on every run.
+A log that could not be used (an input error) has a manifest too, with ``error`` and no
+files, so it is not retried until its content, the config or the version changes; crashes
+and internal errors leave no manifest and are retried.
 """
 from __future__ import annotations
 

@@ -10,6 +10,10 @@ The pipeline it calls is a parameter (default :func:`default_pipeline`: ``run_fu
 ``run_fit`` with ``--fit``), so the runner can be exercised with any picklable module-level
 function ``pipeline(log_path, cfg, outdir, *, fit, plots) -> {"fuse": summary, "fit": ...}``.
 
+A log that cannot be used (a :class:`~baroins_cli.errors.BaroinsError`: unreadable, missing
+sensors) gets a folder holding only its manifest with the reason, so re-runs do not retry it;
+internal errors and crashes are not recorded and are retried.
+
 Worker crashes: a segfault or kill breaks a ``ProcessPoolExecutor`` and every unfinished
 log with it.  The runner then tells the logs that had started (their temporary folder
 exists) from those still queued: queued ones go back into a fresh pool; started ones are
@@ -166,8 +170,22 @@ def execute_task(task: LogTask, pipeline: Callable | None = None) -> dict:
         return {"status": "done", "result": result, "duration_s": duration,
                 "input_sha256": task.input_sha256}
     except BaroinsError as e:
+        # The log cannot be used (unreadable, missing sensors...): deterministic for this
+        # content, config and version, so it is recorded like a result -- a folder holding
+        # only a manifest with the reason -- and not retried by a re-run (--force does).
         remove_tree(tmp)
-        return _error(task, e.exit_code, e.message, t0)
+        out = _error(task, e.exit_code, e.message, t0)
+        tmp.mkdir(parents=True)
+        install(tmp, final)
+        write_manifest(final, {
+            "schema": MANIFEST_SCHEMA, "baroins_version": task.version, "input_path": task.path,
+            "input_sha256": task.input_sha256, "sidecar_sha256": task.sidecar_sha256,
+            "config_sha256": task.config_sha256, "fit": task.fit,
+            "duration_s": out["duration_s"],
+            "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "files": {}, "error": {"exit_code": e.exit_code, "message": e.message},
+        })
+        return out
     except MemoryError:
         remove_tree(tmp)
         return _error(task, 3, "out of memory while processing this log; run it alone or on a "
@@ -438,6 +456,11 @@ def _run_locked(entries, outdir, cfg, checks, *, jobs, fit, force, plots, junit,
             continue
         m = None if force else is_current(final, input_sha256=sha, config_sha256=cfg_sha,
                                           version=__version__, sidecar=side)
+        if m is not None and m.get("error"):
+            current.append((e, {"status": "error", "exit_code": m["error"].get("exit_code", 3),
+                                "error": m["error"].get("message"), "cached": True,
+                                "duration_s": m.get("duration_s"), "input_sha256": sha}))
+            continue
         if m is not None:
             current.append((e, {"status": "done", "result": m.get("result") or {},
                                 "duration_s": m.get("duration_s"), "cached": True,
