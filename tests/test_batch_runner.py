@@ -262,3 +262,19 @@ def test_changed_truth_side_file_redoes_the_log(tmp_path):
     (logs / "a.truth.csv").write_text("time_s,alt_m\n0,2\n")
     r = run_batch([logs], out, jobs=1, pipeline=csv_pipeline, progress=False)
     assert [x["cached"] for x in r.rows] == [False, True]
+
+
+def test_missing_dask_is_one_line_usage_error(tmp_path, monkeypatch):
+    import sys
+    from click.testing import CliRunner
+    from baroins_cli.cli import cli
+
+    monkeypatch.setitem(sys.modules, "distributed", None)      # as if not installed
+    make_csv_log(tmp_path / "l" / "a.csv", seed=1, duration_s=5)
+    r = CliRunner().invoke(cli, ["batch", str(tmp_path / "l"), "-o", str(tmp_path / "o"),
+                                 "--scheduler", "tcp://127.0.0.1:8786"])
+    assert r.exit_code == 2
+    assert r.output.strip().splitlines() == [(
+        "Error: --scheduler needs Dask distributed, which is not installed; install it with: "
+        "pip install 'baroins_cli[dask]'")]
+    assert "Traceback" not in r.output
