@@ -114,6 +114,8 @@ def default_pipeline(log_path: str, cfg: dict, outdir: Path, *, fit: bool = Fals
                               plot=(Path(outdir) / "fit_acf.png") if plots else None)
         except BaroinsError as e:      # say which step could not use the log
             raise type(e)(f"fit: {e.message}") from None
+        if isinstance(fit_out.get("outputs"), dict):   # paths inside the (temporary) folder:
+            fit_out["outputs"] = {k: Path(v).name for k, v in fit_out["outputs"].items()}
         write_text(Path(outdir) / "fit.json", json.dumps(fit_out, indent=2, default=str) + "\n")
     return {"fuse": summary, "fit": fit_out}
 
