@@ -68,7 +68,7 @@ STRING_CHARS = "nNZ"
 # Kernels are plain functions written in the numba subset.  Big logs use them compiled
 # (numba, cached on disk); small logs use numpy versions and the pure-Python scan, which
 # is faster than importing numba and loading its cache (~1-2 s per process).
-NUMBA_MIN_BYTES = 16 * 2**20
+NUMBA_MIN_BYTES = 8 * 2**20     # measured crossover: numba start-up vs the Python scan
 
 def _scan(data, store, out_off, out_type):
     n = len(data)
@@ -79,6 +79,7 @@ def _scan(data, store, out_off, out_type):
     pos = 0
     nrec = 0
     skipped = 0
+    bad = 0
     run_start = -1      # first byte of the current junk run, -1: in sync
     run_cand = -1       # complete record right after the last accepted one, unconfirmed
     last_end = 0
@@ -117,6 +118,7 @@ def _scan(data, store, out_off, out_type):
                     pos = end
                     last_end = end
                     continue
+                bad += 1                # a header not followed by the next record's sync
                 if run_start < 0:
                     run_start = pos
                     if pos == last_end:
@@ -136,10 +138,11 @@ def _scan(data, store, out_off, out_type):
                 out_type[nrec] = t
             nrec += 1
             counts[t] += 1
+            bad -= 1
             tail = n - (run_cand + lengths[t])
         else:
             skipped += tail_pos - run_start
-    return nrec, skipped, tail, counts
+    return nrec, skipped, tail, counts, bad
 
 
 def _gather(data, offs, skip, width):
@@ -276,6 +279,7 @@ def _group(types, offs, counts):
 
 
 _K: dict = {}
+_NUMBA_BROKEN = False
 _KIND_CODE = {"f": 0, "d": 1, "B": 2, "b": 3, "M": 3, "h": 4, "c": 4, "H": 5, "C": 5,
               "i": 6, "e": 6, "L": 6, "I": 7, "E": 7, "q": 8, "Q": 9}
 _KIND_NP = {0: "<f4", 1: "<f8", 2: "u1", 3: "i1", 4: "<i2", 5: "<u2", 6: "<i4", 7: "<u4",
@@ -284,15 +288,29 @@ _KIND_NP = {0: "<f4", 1: "<f8", 2: "u1", 3: "i1", 4: "<i2", 5: "<u2", 6: "<i4", 
 
 def numba_kernels() -> dict | None:
     """The compiled kernels (compiled or loaded from numba's cache once); None without numba."""
-    if not _K:
+    global _NUMBA_BROKEN
+    if not _K and not _NUMBA_BROKEN:
         try:
             from numba import njit
-        except ImportError:                     # pragma: no cover - numba is a dependency
+            k = {name: njit(cache=True, nogil=True)(f) for name, f in (
+                ("scan", _scan), ("gather", _gather), ("extract", _extract),
+                ("read_u8", _read_u8), ("time_ok", _time_ok), ("group", _group))}
+            # compile (or load from the cache) now, on a tiny log: FMT + one record
+            tiny = np.frombuffer(bytes([0xA3, 0x95, 0x80, 0x81, 4]) + b"\0" * 84
+                                 + bytes([0xA3, 0x95, 0x81, 7]), np.uint8)
+            o, ty = np.empty(4, np.int64), np.empty(4, np.uint8)
+            nrec = k["scan"](tiny, True, o, ty)[0]
+            k["gather"](tiny, o[:nrec], 3, 1)
+            k["extract"](tiny, o[1:2], np.zeros(1, np.int64), np.full(1, 2, np.int64),
+                         np.empty((1, 1)))
+            k["read_u8"](tiny, o[1:2], 0)
+            k["group"](ty[:nrec], o[:nrec], np.bincount(ty[:nrec], minlength=256))
+            k["time_ok"](np.arange(5.0), 2.0, 3600.0)
+        except Exception:          # noqa: BLE001 - no numba, or it cannot compile here
+            _NUMBA_BROKEN = True
             return None
-        for name, f in (("scan", _scan), ("gather", _gather), ("extract", _extract),
-                        ("read_u8", _read_u8), ("time_ok", _time_ok), ("group", _group)):
-            _K[name] = njit(cache=True, nogil=True)(f)
-    return _K
+        _K.update(k)
+    return _K or None
 
 
 def _np_scan(data, store, out_off, out_type):
@@ -382,6 +400,7 @@ class ScanResult:
     bytes_skipped: int
     tail_bytes: int
     counts: np.ndarray
+    records_bad: int = 0       # record headers whose record did not end at a next header
 
 
 def scan_records(data: np.ndarray, k: dict | None = None) -> ScanResult:
@@ -395,12 +414,12 @@ def scan_records(data: np.ndarray, k: dict | None = None) -> ScanResult:
     cap = len(data) // 12 + 1024
     offs = np.empty(cap, np.int64)
     types = np.empty(cap, np.uint8)
-    nrec, skipped, tail, counts = scan(data, True, offs, types)
+    nrec, skipped, tail, counts, bad = scan(data, True, offs, types)
     if nrec > cap:
         offs = np.empty(nrec, np.int64)
         types = np.empty(nrec, np.uint8)
-        nrec, skipped, tail, counts = scan(data, True, offs, types)
-    return ScanResult(offs[:nrec], types[:nrec], int(skipped), int(tail), counts)
+        nrec, skipped, tail, counts, bad = scan(data, True, offs, types)
+    return ScanResult(offs[:nrec], types[:nrec], int(skipped), int(tail), counts, int(bad))
 
 
 def gather_bodies(data: np.ndarray, offsets: np.ndarray, width: int,
@@ -498,6 +517,7 @@ class DataFlashLog:
         self.types = sr.types
         self.bytes_skipped = sr.bytes_skipped
         self.tail_bytes = sr.tail_bytes
+        self.records_bad = sr.records_bad
         self.type_counts = sr.counts
         self.problems: list[str] = []
         self._defs: dict[int, list[MsgFormat]] = {}     # type id -> definitions in file order
