@@ -30,6 +30,10 @@ except ImportError:  # pragma: no cover
     def njit(*a, **k):
         return (lambda f: f) if not (a and callable(a[0])) else a[0]
 
+# LLVM fast-math *without* nnan/ninf: NaN (no-gain markers) and inf (gate off) stay exact;
+# reassociation and fused multiply-add let the small matrix loops vectorise.
+_FASTMATH = {"reassoc", "contract", "arcp", "nsz", "afn"}
+
 # status codes per epoch
 ST_INIT, ST_UPDATE, ST_REJECTED, ST_GROUND_SKIP, ST_NO_UPDATE = 0, 1, 2, 3, 4
 ST_DEWEIGHTED = 5  # updated with R * ground_effect_scale
@@ -45,7 +49,7 @@ def gravity_coeffs(lat_deg: float) -> tuple[float, float, float]:
     return float(g0), float(c1), float(c2)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FASTMATH)
 def _phi_q(dt, nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q):
     for r in range(nx):
         for c in range(nx):
@@ -95,7 +99,7 @@ def _phi_q(dt, nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q):
     Q[ni + 1, ni + 1] = Pinf[1, 1] - (m10 * p10 + m11 * p11)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FASTMATH)
 def _ins_step(h, v, fa, fb, dt, bhat, g0, c1, c2, gconst):
     hm = h + 0.5 * v * dt
     if gconst > 0.0:
@@ -108,11 +112,15 @@ def _ins_step(h, v, fa, fb, dt, bhat, g0, c1, c2, gconst):
     return hn, vn
 
 
-@njit(cache=True)
-def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, A, Sb, beta, omega, alpha2, Pinf, R,
+@njit(cache=True, fastmath=_FASTMATH)
+def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nxt, nit, A, Sb, beta, omega, alpha2, Pinf, R,
             g0, c1, c2, gconst, gate_thr, ge_band, ge_ground, ge_skip, ge_scale, fixed,
             k1, k2, k3, P0, v0, qx, gate_timeout,
             Xp, Xf, Pp, Pf, Kout, nu_out, S_out, status, h_free, R_out):
+    # nx, ni from the *lengths* of tuples: compile-time constants, so that numba compiles
+    # one kernel per model with fully unrollable small-matrix loops
+    nx = len(nxt)
+    ni = len(nit)
     n = t_imu.shape[0]
     m = tau.shape[0]
     Phi = np.zeros((nx, nx))
@@ -284,8 +292,9 @@ def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, A, Sb, beta, omega, alph
         status[j] = st
         if st == 1 or st == 5 or st == 6:
             if fixed == 0:
+                iS = 1.0 / S
                 for r in range(nx):
-                    K[r] = HP[r] / S
+                    K[r] = HP[r] * iS
             else:
                 for r in range(nx):
                     K[r] = 0.0
@@ -433,7 +442,7 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
     out = dict(Xp=np.zeros((m, nx)), Xf=np.zeros((m, nx)), Pp=np.empty((m, nx, nx)),
                Pf=np.empty((m, nx, nx)), K=np.empty((m, nx)), nu=np.empty(m), S=np.empty(m),
                status=np.zeros(m, dtype=np.int8), h_free=np.empty(m), R=np.empty(m))
-    _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, model.accel_psd_m2_per_s3,
+    _kernel(ext, t_imu, a1, a2, tau, zb, allow, (0,) * nx, (0,) * ni, model.accel_psd_m2_per_s3,
             model.bias_psd_m2_per_s5, gm.beta_per_s, gm.omega_rad_per_s, gm.alpha_per_s ** 2,
             baro_stationary_cov(gm), model.R_m2, g0, c1, c2,
             float(options.g_const_mps2 or 0.0), float(options.gate_threshold),
