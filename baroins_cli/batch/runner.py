@@ -310,6 +310,11 @@ def run_local(tasks: list[LogTask], jobs: int, on_outcome: Callable[[LogTask, di
                     except BrokenProcessPool:
                         unfinished.append(t)
                         continue
+                    except (Exception, SystemExit) as e:   # escaped execute_task: this log only
+                        out = {"status": "error", "exit_code": 3, "duration_s": None,
+                               "input_sha256": t.input_sha256,
+                               "error": f"internal error {type(e).__name__}: {e}; please "
+                                        f"report it with this log"}
                     n_done += 1
                     on_outcome(t, out)
         except BaseException:
