@@ -9,7 +9,9 @@ of R repeats each.  Prints the ratio and writes a JSON record.
                                        [--format csv|bin|tlog|ulg] [--json FILE]
 
 The pipeline is the real ``run_fuse`` (``--pipeline csv`` selects the small test pipeline,
-which is too light to show a speed-up: its cost is process overhead).
+which is too light to show a speed-up: its cost is process overhead).  A control, a pure-CPU
+loop in 2 processes vs 1, is measured right after and recorded: on a shared machine it tells
+whether a second core was available at all.
 """
 from __future__ import annotations
 
@@ -41,6 +43,33 @@ def make_logs(folder: Path, n: int, duration_s: float, fmt: str) -> list[Path]:
         out.append(make_csv_log(folder / f"flight{i:03d}.csv", seed=i, duration_s=duration_s,
                                 imu_hz=100.0, baro_hz=20.0))
     return out
+
+
+def _burn(n: int) -> float:
+    t = time.perf_counter()
+    s = 0
+    for i in range(n):
+        s += i * i
+    return time.perf_counter() - t
+
+
+def control_ratio(n: int = 4_000_000) -> float:
+    """Speed-up of 2 processes over 1 on a pure-CPU Python loop, measured now: what the
+    machine can give at this moment (about 2.0 when idle; less when others use the cores)."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(1) as p:
+        p.map(_burn, [1000])
+        t = time.perf_counter()
+        p.map(_burn, [n] * 4)
+        w1 = time.perf_counter() - t
+    with ctx.Pool(2) as p:
+        p.map(_burn, [1000, 1000])
+        t = time.perf_counter()
+        p.map(_burn, [n] * 4)
+        w2 = time.perf_counter() - t
+    return w1 / w2
 
 
 def main(argv=None) -> int:
@@ -78,6 +107,7 @@ def main(argv=None) -> int:
                 assert not bad, bad[:1]
                 print(f"repeat {rep}: --jobs {jobs}: {times[jobs][-1]:.2f} s", flush=True)
     load_after = os.getloadavg()
+    control = control_ratio()
     t1, t2 = min(times[1]), min(times[2])
     ratio = t1 / t2
     rec = {
@@ -85,6 +115,7 @@ def main(argv=None) -> int:
         "format": a.format, "pipeline": a.pipeline, "bytes_total": bytes_total,
         "wall_s_jobs1": times[1], "wall_s_jobs2": times[2], "best_s_jobs1": t1,
         "best_s_jobs2": t2, "speedup_jobs2_over_jobs1": ratio,
+        "control_pure_cpu_speedup_2_over_1": control,
         "cpu_count": os.cpu_count(), "loadavg_before": load_before, "loadavg_after": load_after, "python": platform.python_version(),
         "machine": platform.machine(), "when_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
@@ -92,6 +123,8 @@ def main(argv=None) -> int:
     print(f"speed-up --jobs 2 / --jobs 1: {ratio:.2f}x  ({t1:.2f} s -> {t2:.2f} s, {a.logs} logs "
           f"of {a.duration:g} s, {a.format}; load average {load_before[0]:.1f} before, "
           f"{load_after[0]:.1f} after on {os.cpu_count()} cores); written {a.json}")
+    print(f"control: a pure-CPU loop in 2 processes vs 1 ran {control:.2f}x faster just after "
+          f"(about 2.0 on an idle 2-core machine)")
     return 0
 
 
