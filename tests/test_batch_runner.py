@@ -89,7 +89,10 @@ def test_mixed_batch_statuses_exit_code_junit(tmp_path):
     assert "killed by SIGKILL" in by["killme.csv"]["error"]
     for n in ("empty.BIN", "junk.ulg", "nobaro.csv", "killme.csv"):
         assert by[n]["status"] == "error" and by[n]["exit_code"] == 3
-        assert not (out / by[n]["output"]).exists()
+    for n in ("empty.BIN", "junk.ulg", "nobaro.csv"):   # input errors: recorded, no outputs
+        assert [p.name for p in (out / by[n]["output"]).iterdir()] == ["manifest.json"]
+        assert read_manifest(out / by[n]["output"])["error"]["message"] == by[n]["error"]
+    assert not (out / by["killme.csv"]["output"]).exists()   # a crash: nothing recorded
     assert res.exit_code == 3
     assert not [p for p in out.iterdir() if p.is_dir() and p.name.startswith(".")]          # no temp folders
     # summary files agree with the returned rows
@@ -97,6 +100,10 @@ def test_mixed_batch_statuses_exit_code_junit(tmp_path):
     assert doc["counts"] == {"logs": 10, "ok": 5, "failed-check": 1, "error": 4, "not-run": 0,
                              "cached": 0}
     assert doc["exit_code"] == 3
+    # a re-run retries only the crashed log; the input errors are remembered
+    again = run_batch([root], out, jobs=2, pipeline=csv_pipeline, checks=checks, progress=False)
+    assert [r["status"] for r in again.rows] == [r["status"] for r in res.rows]
+    assert {Path(r["path"]).name for r in again.rows if not r["cached"]} == {"killme.csv"}
     import csv
     rows = list(csv.DictReader((out / "summary.csv").open()))
     assert [r["status"] for r in rows] == [r["status"] for r in res.rows]
@@ -255,3 +262,19 @@ def test_changed_truth_side_file_redoes_the_log(tmp_path):
     (logs / "a.truth.csv").write_text("time_s,alt_m\n0,2\n")
     r = run_batch([logs], out, jobs=1, pipeline=csv_pipeline, progress=False)
     assert [x["cached"] for x in r.rows] == [False, True]
+
+
+def test_missing_dask_is_one_line_usage_error(tmp_path, monkeypatch):
+    import sys
+    from click.testing import CliRunner
+    from baroins_cli.cli import cli
+
+    monkeypatch.setitem(sys.modules, "distributed", None)      # as if not installed
+    make_csv_log(tmp_path / "l" / "a.csv", seed=1, duration_s=5)
+    r = CliRunner().invoke(cli, ["batch", str(tmp_path / "l"), "-o", str(tmp_path / "o"),
+                                 "--scheduler", "tcp://127.0.0.1:8786"])
+    assert r.exit_code == 2
+    assert r.output.strip().splitlines() == [(
+        "Error: --scheduler needs Dask distributed, which is not installed; install it with: "
+        "pip install 'baroins_cli[dask]'")]
+    assert "Traceback" not in r.output
