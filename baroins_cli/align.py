@@ -81,7 +81,7 @@ class AlignedInputs:
 # --------------------------------------------------------------------------------------------
 # implementation
 
-from .errors import InputError  # noqa: E402
+from .errors import InputError, UsageError  # noqa: E402
 from .series import FlightSeries, Stream  # noqa: E402
 
 _MISSING = {
@@ -191,6 +191,17 @@ def _series(s: Stream | None, col: str):
     if len(t) == 0:
         return None, None
     return t, v
+
+
+#: fewest baro samples overlapping the inertial data that fuse accepts (a few seconds of a log)
+MIN_BARO_SAMPLES = 10
+
+
+def _clock_span(*series) -> str:
+    ts = [t for t in series if t is not None and len(t)]
+    if not ts:
+        return "over no samples"
+    return f"from {min(float(t[0]) for t in ts):.1f} to {max(float(t[-1]) for t in ts):.1f} s"
 
 
 def _describe_found(fs: FlightSeries) -> str:
@@ -330,16 +341,19 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
 
     if start_s is not None or end_s is not None:
         if start_s is not None and end_s is not None and end_s <= start_s:
-            raise InputError(f"--end {end_s} is not after --start {start_s}; give a window with end > start")
+            raise UsageError(f"--end {end_s:g} is not after --start {start_s:g}; "
+                             f"give a window with end > start")
+        span = _clock_span(t_imu, t_b)
         t_imu, f_down, ins_alt, ins_vz = win(t_imu, f_down, ins_alt, ins_vz)
         t_b, alt_b = win(t_b, alt_b)
         t_r, alt_r = win(t_r, alt_r)
         t_t, alt_t, vz_t = win(t_t, alt_t, vz_t)
         t_o, alt_o = win(t_o, alt_o)
         if "imu" in need and len(t_imu) < 2 or "baro" in need and len(t_b) < 2:
-            lo = min([t[0] for t in (t_imu, t_b) if t is not None and len(t)] or [0])
-            raise InputError(f"the window --start {start_s} --end {end_s} holds no data; "
-                             f"the log's clock starts at {lo:.1f} s")
+            window = " ".join(f"--{n} {v:g}" for n, v in (("start", start_s), ("end", end_s))
+                              if v is not None)
+            raise InputError(f"the window {window} holds no data of {name}; the log's clock runs "
+                             f"{span}: give --start/--end inside it (see baroins inspect)")
 
     gaps = find_gaps("imu", t_imu, max_gap_s) + find_gaps("baro", t_b, max(max_gap_s, 5.0 * _median_dt(t_b)))
     if "imu" in need and len(t_imu) and len(t_b):
@@ -347,6 +361,11 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
         if ov <= 0:
             raise InputError(f"baro series has 0 samples overlapping the inertial data in {name} "
                              f"(overlap {max(ov, 0):.1f} s); check the log's time base")
+        n_ov = int(np.count_nonzero((t_b >= t_imu[0]) & (t_b <= t_imu[-1])))
+        if n_ov < MIN_BARO_SAMPLES:
+            raise InputError(f"{name} is too short to fuse: only {n_ov} baro samples overlap the "
+                             f"inertial data (need >= {MIN_BARO_SAMPLES}); check it is the complete "
+                             f"log, not a file cut short (or widen --start/--end)")
 
     off, off_src = _baro_to_amsl(t_b, alt_b, t_r, alt_r, sources.get("ref", ""), t_t, alt_t,
                                  sources.get("truth", ""), baro, max_gap_s)

@@ -40,6 +40,14 @@ class LazyGroup(click.Group):
             err = click.ClickException(e.message)
             err.exit_code = e.exit_code
             raise err from None
+        except OSError as e:
+            # a file the user named cannot be read or written (a path under a file, a full
+            # disk, no permission): one line, not a traceback
+            where = e.filename or "a file"
+            err = click.ClickException(f"cannot access {where}: {e.strerror or e}; check the path "
+                                       f"exists, is the right kind (file or folder) and is writable")
+            err.exit_code = 2
+            raise err from None
 
     def format_commands(self, ctx, formatter):
         rows = [(n, h) for n, h in COMMANDS.items()]

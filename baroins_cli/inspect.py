@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .align import find_gaps
+from .align import MIN_BARO_SAMPLES, find_gaps
 from .errors import InputError
 from .series import REQUIRED_COLUMNS, FlightSeries
 
@@ -17,6 +17,21 @@ KIND_WORDS = {
     "truth": "simulator truth",
     "onboard": "onboard estimate (EKF)",
 }
+
+
+#: column shown in the "main range" of the text table (the one a flight-test engineer checks:
+#: the vertical specific force, about -9.8 m/s^2 at rest, rather than acc_x)
+MAIN_COLUMN = {"imu": "acc_z_mps2", "attitude": "pitch_rad", "acc_down": "acc_down_mps2",
+               "ins": "ins_alt_m", "baro": "alt_m", "ref": "alt_m", "truth": "alt_m",
+               "onboard": "alt_m"}
+#: below this IMU rate the inertial channel is too coarse for fusion (a warning, not an error)
+LOW_IMU_RATE_HZ = 10.0
+#: fewest baro-error samples fit accepts (core.gm_fit.MIN_SAMPLES)
+MIN_FIT_SAMPLES = 100
+
+
+def _overlap_count(t: np.ndarray, lo: float, hi: float) -> int:
+    return int(np.count_nonzero((t >= lo) & (t <= hi)))
 
 
 def _range(v: np.ndarray):
@@ -60,10 +75,40 @@ def describe(fs: FlightSeries, max_gap_s: float = 1.0) -> dict:
         fit_missing.append("a reference altitude (GPS 3D fix, RTK or truth)")
     can_fuse = has["baro"] and (inertial or has["imu"])
     can_fit = has["baro"] and (has["ref"] or has["truth"])
+    warnings, fuse_problems, fit_problems = [], [], []
+    baro = fs.get("baro")
+    inert = next((fs.get(k) for k in ("imu", "acc_down", "ins") if fs.get(k) is not None
+                  and len(fs.get(k))), None)
+    if can_fuse and baro is not None and inert is not None:
+        ti = inert.t_s
+        n_ov = _overlap_count(baro.t_s, float(ti[0]), float(ti[-1])) if len(ti) else 0
+        if n_ov < MIN_BARO_SAMPLES:
+            can_fuse = False
+            fuse_problems.append(f"too short: only {n_ov} baro samples overlap the inertial "
+                                 f"data, need >= {MIN_BARO_SAMPLES} (is the file cut short?)")
+        rate = inert.rate_hz
+        if np.isfinite(rate) and rate < LOW_IMU_RATE_HZ:
+            warnings.append(f"the {KIND_WORDS[inert.kind]} runs at {rate:.1f} Hz: too slow for "
+                            f"inertial fusion (>= {LOW_IMU_RATE_HZ:g} Hz wanted); expect the fused "
+                            f"altitude to follow the baro")
+    refs = fs.get("truth") if fs.get("truth") is not None else fs.get("ref")
+    if can_fit and baro is not None and refs is not None and len(refs):
+        tr = refs.t_s
+        n_ov = _overlap_count(baro.t_s, float(tr[0]), float(tr[-1]))
+        if n_ov < MIN_FIT_SAMPLES:
+            can_fit = False
+            fit_problems.append(f"too short: only {n_ov} baro samples overlap the reference, "
+                                f"need >= {MIN_FIT_SAMPLES} (fit wants minutes of flight)")
+    for s in fs.streams:
+        if s.kind == "imu" and len(s) and all(
+                np.nanmax(np.abs(s.data[c].to_numpy(dtype=float)), initial=0.0) == 0.0
+                for c in ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2") if c in s.data):
+            warnings.append(f"imu[{s.instance}] {s.origin} reads all zeros (not logged or not "
+                            f"fitted); it is not used")
     uses = {
-        "fuse": {"usable": bool(can_fuse), "missing": fuse_missing,
+        "fuse": {"usable": bool(can_fuse), "missing": fuse_missing, "problems": fuse_problems,
                  "scored_against": "truth" if has["truth"] else ("reference" if has["ref"] else None)},
-        "fit": {"usable": bool(can_fit), "missing": fit_missing,
+        "fit": {"usable": bool(can_fit), "missing": fit_missing, "problems": fit_problems,
                 "accelerometer_noise": bool(has["imu"] or has["acc_down"])},
     }
     dmg = fs.damage
@@ -78,6 +123,7 @@ def describe(fs: FlightSeries, max_gap_s: float = 1.0) -> dict:
                    "records_rejected": dmg.records_rejected, "tail_bytes": dmg.tail_bytes,
                    "notes": list(dmg.notes), "summary": dmg.summary()},
         "uses": uses,
+        "warnings": warnings,
     }
 
 
@@ -96,37 +142,55 @@ def render_text(d: dict) -> str:
     if d["t_start_s"] is not None:
         out.append(f"duration {d['duration_s']:.1f} s (clock {d['t_start_s']:.2f} .. {d['t_end_s']:.2f} s)")
     out.append("")
-    out.append(f"{'source':<34}{'samples':>9}{'rate Hz':>10}  {'gaps':<14}main range")
+    rows = []
     for s in d["sources"]:
         name = f"{s['kind']}[{s['instance']}] {s['origin']}" + (" *" if s["primary"] else "")
-        main_col = REQUIRED_COLUMNS.get(s["kind"], ("",))[0]
+        main_col = MAIN_COLUMN.get(s["kind"]) or REQUIRED_COLUMNS.get(s["kind"], ("",))[0]
+        if main_col not in s["ranges"]:
+            main_col = REQUIRED_COLUMNS.get(s["kind"], ("",))[0]
         rng = s["ranges"].get(main_col)
         gaps = s["gaps"]
         gtxt = "-" if not gaps else f"{len(gaps)} ({max(g['length_s'] for g in gaps):.1f} s max)"
         rate = "-" if s["rate_hz"] is None else f"{s['rate_hz']:.1f}"
-        out.append(f"{name:<34}{s['samples']:>9}{rate:>10}  {gtxt:<14}{main_col} {_fmt_range(rng)}")
-        for n in s["notes"]:
-            out.append(f"    note: {n}")
+        rows.append((name, str(s["samples"]), rate, gtxt, f"{main_col} {_fmt_range(rng)}", s["notes"]))
+    wn = max([len("source")] + [len(r[0]) for r in rows]) + 2
+    wg = max([len("gaps")] + [len(r[3]) for r in rows]) + 2
+    out.append(f"{'source':<{wn}}{'samples':>9}{'rate Hz':>10}  {'gaps':<{wg}}main range")
+    for name, n, rate, gtxt, rng, notes in rows:
+        out.append(f"{name:<{wn}}{n:>9}{rate:>10}  {gtxt:<{wg}}{rng}")
+        for note in notes:
+            out.append(f"    note: {note}")
     out.append("(* = primary instance)")
     out.append("")
     out.append(f"damage: {d['damage']['summary']}")
+    for w in d.get("warnings", []):
+        out.append(f"warning: {w}")
     for cmd in ("fuse", "fit"):
         u = d["uses"][cmd]
         if u["usable"]:
             extra = ""
-            if cmd == "fuse" and u["scored_against"]:
-                extra = f" (scored against {u['scored_against']})"
+            if cmd == "fuse":
+                extra = (f" (scored against {u['scored_against']})" if u["scored_against"]
+                         else " (no reference altitude: not scored)")
             if cmd == "fuse" and u["missing"]:
                 extra += f"; degraded: no {u['missing'][0]}"
             out.append(f"{cmd}: usable{extra}")
         else:
-            out.append(f"{cmd}: NOT usable, missing {' and '.join(u['missing'])}")
+            out.append(f"{cmd}: NOT usable, {_why_not(u)}")
     return "\n".join(out)
+
+
+def _why_not(u: dict) -> str:
+    parts = []
+    if u["missing"]:
+        parts.append(f"missing {' and '.join(u['missing'])}")
+    parts += u.get("problems", [])
+    return "; ".join(parts) or "no usable data"
 
 
 def require_usable_for_something(d: dict) -> None:
     """InputError (exit 3) when neither fuse nor fit can use the log."""
     if not d["uses"]["fuse"]["usable"] and not d["uses"]["fit"]["usable"]:
-        miss = d["uses"]["fuse"]["missing"] or d["uses"]["fit"]["missing"]
-        raise InputError(f"{d['path']}: neither fuse nor fit can use this log: missing "
-                         f"{' and '.join(miss)}")
+        raise InputError(f"{d['path']}: neither fuse nor fit can use this log: "
+                         f"{_why_not(d['uses']['fuse'])}; use a complete log with a barometer "
+                         f"and an IMU (see the table above)")

@@ -7,7 +7,7 @@ import click
 
 
 @click.command("inspect")
-@click.argument("log", type=click.Path(dir_okay=False))
+@click.argument("log", type=click.Path())
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable JSON on stdout.")
 @click.option("--sysid", type=int, default=None, help="MAVLink system id to select (tlog).")
 @click.option("--compid", type=int, default=None, help="MAVLink component id to select (tlog).")

@@ -10,13 +10,24 @@ import os
 import tempfile
 from pathlib import Path
 
+from ..errors import UsageError
+
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path):
     """Yield a temporary path beside ``path``; on success rename it onto ``path``."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    if path.is_dir():
+        raise UsageError(f"cannot write {path}: it is a folder; give a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except (FileExistsError, NotADirectoryError):
+        raise UsageError(f"cannot write {path}: a parent of it is a file, not a folder; "
+                         f"choose another output path") from None
+    except OSError as e:
+        raise UsageError(f"cannot write {path}: {e.strerror or e} ({e.filename or path.parent}); "
+                         f"choose an output path in a writable folder") from None
     os.close(fd)
     try:
         yield Path(tmp)
