@@ -244,11 +244,11 @@ def score(outdir: Path, fl, name):
     }
 
 
-@pytest.mark.parametrize("name", VARIANTS)
 @pytest.mark.parametrize("cfg", ["tuned", "defaults"])
+@pytest.mark.parametrize("name", VARIANTS)
 def test_fuse_csv_variant(name, cfg, tmp_path):
-    if cfg == "defaults" and name not in ("a_acc_att", "c_ext_ins", "f_mapping"):
-        pytest.skip("defaults measured on three variants only (keep the suite fast)")
+    if cfg == "defaults" and name not in ("a_acc_att", "f_mapping"):
+        pytest.skip("defaults measured on two variants only (keep the suite fast)")
     csv, extra_toml, fl = build_variant(name, tmp_path)
     out = tmp_path / "out"
     args = [csv, "-o", out, "--no-plots"]

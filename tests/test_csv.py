@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from baroins_cli.errors import InputError
+from baroins_cli.errors import ConfigError, InputError
 from baroins_cli.io import detect_format, read_log
 from baroins_cli.io.common import ReadOptions, pressure_to_alt_m
 from baroins_cli.io.csv import read_csv, write_csv
@@ -141,7 +141,7 @@ def test_bad_mapping_names_the_column():
     with pytest.raises(InputError, match="'tt'"):
         read_csv(io.BytesIO(b"time_s,baro_alt_m\n0,1\n"),
                  ReadOptions(csv_columns={"time_s": "tt"}))
-    with pytest.raises(InputError, match="unknown canonical name 'baro_m'"):
+    with pytest.raises(ConfigError, match="unknown canonical name 'baro_m'; did you mean 'baro_alt_m'"):
         read_csv(io.BytesIO(b"time_s,baro_alt_m\n0,1\n"),
                  ReadOptions(csv_columns={"baro_m": "baro_alt_m"}))
 

@@ -50,7 +50,7 @@ import re
 import numpy as np
 import pandas as pd
 
-from ..errors import InputError
+from ..errors import ConfigError, InputError
 from ..series import Damage, FlightSeries, Stream
 from .common import ReadOptions, pressure_to_alt_m, read_all_bytes, source_name
 
@@ -312,8 +312,11 @@ def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
     mapping = {}
     for canon, filecol in (options.csv_columns or {}).items():
         if canon not in CANONICAL:
-            raise InputError(f"csv.columns maps unknown canonical name {canon!r}; valid names: "
-                             f"{', '.join(CANONICAL)}")
+            import difflib
+
+            near = difflib.get_close_matches(str(canon), CANONICAL, n=1, cutoff=0.0)
+            raise ConfigError(f"config key csv.columns maps unknown canonical name {canon!r}; did "
+                              f"you mean {near[0]!r}? (valid names: {', '.join(CANONICAL)})")
         if filecol not in raw.columns:
             raise InputError(f"csv.columns maps {canon!r} to column {filecol!r}, which {name} "
                              f"does not have (columns: {', '.join(raw.columns[:20])})")
