@@ -241,7 +241,8 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
     opts = FilterOptions(gate_threshold=gate_threshold(fl["gate_probability"]), v0_mps=v0,
                          ground_band_m=fl["ground_effect_band_m"], ground_alt_m=float(zb[0]),
                          ground_skip=fl["ground_effect_mode"] == "skip",
-                         ground_scale=fl["ground_effect_scale"], lat_deg=float(inp.lat_deg))
+                         ground_scale=fl["ground_effect_scale"], lat_deg=float(inp.lat_deg),
+                         gravity_alt_offset_m=float(inp.baro_to_amsl_m))
     tr = run_filter(mdl, t_imu, tau, zb, f_down_mps2=f, ins_alt_m=inp.ins_alt_m,
                     ins_vz_mps=inp.ins_vz_mps, options=opts, allow_update=allow_update,
                     q_extra=qgap)
@@ -345,6 +346,11 @@ def scores(res: FusionResult) -> dict | None:
 
 
 def consistency(res: FusionResult) -> dict:
+    """NIS statistics over the accepted updates (not gated-out, skipped or reset ones).
+
+    mean_nis and its two-sided 95 % band for the mean of N chi-square(1) values,
+    [chi2(0.025, N)/N, chi2(0.975, N)/N]; share_nis_inside_95: the share of single NIS values
+    inside [chi2(0.025, 1), chi2(0.975, 1)] (0.95 for a consistent filter)."""
     ep = res.epoch
     st = ep["status"]
     nis = ep["nis"][(st == 1) | (st == 5)]
@@ -424,6 +430,11 @@ def build_summary(res: FusionResult, inp: AlignedInputs, cfg: dict, *, path=None
     }
     summ["parameters"]["filter"]["model"] = res.model
     summ["parameters"]["filter"]["smooth"] = bool(res.smoothed)
+    if res.model == "loop3":
+        from .core.loop3 import loop3_gains
+        k1, k2, k3 = loop3_gains(cfg["filter"]["loop3_tau_s"])
+        summ["loop3_gains"] = {"k1_per_s": k1, "k2_per_s2": k2, "k3_per_s3": k3,
+                               "tau_s": cfg["filter"]["loop3_tau_s"]}
     if res.bias_mps2 is not None:
         b = res.epoch["bias_mps2"]
         summ["accelerometer_bias_mps2"] = {"final": float(b[-1]), "mean": float(np.mean(b))}

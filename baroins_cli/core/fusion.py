@@ -30,22 +30,32 @@ except ImportError:  # pragma: no cover
     def njit(*a, **k):
         return (lambda f: f) if not (a and callable(a[0])) else a[0]
 
+# LLVM fast-math *without* nnan/ninf: NaN (no-gain markers) and inf (gate off) stay exact;
+# reassociation and fused multiply-add let the small matrix loops vectorise.
+_FASTMATH = {"reassoc", "contract", "arcp", "nsz", "afn"}
+
 # status codes per epoch
 ST_INIT, ST_UPDATE, ST_REJECTED, ST_GROUND_SKIP, ST_NO_UPDATE = 0, 1, 2, 3, 4
 ST_DEWEIGHTED = 5  # updated with R * ground_effect_scale
 ST_GATE_RESET = 6  # gate timed out: INS covariance re-inflated, then updated
 
 
-def gravity_coeffs(lat_deg: float) -> tuple[float, float, float]:
-    """(g0, c1, c2) with g(h) = g0 (1 - c1 h + c2 h^2), the same formula as gravity.py."""
+def gravity_coeffs(lat_deg: float, alt_offset_m: float = 0.0) -> tuple[float, float, float]:
+    """(g0, c1, c2) with g(h) = g0 (1 - c1 h + c2 h^2), the same formula as gravity.py, for an
+    altitude h measured from a datum alt_offset_m above sea level: g(h) = g_wgs84(h + offset)."""
     s2 = np.sin(np.radians(lat_deg)) ** 2
     g0 = GE_MPS2 * (1.0 + KSOM * s2) / np.sqrt(1.0 - E2 * s2)
     c1 = 2.0 / A_M * (1.0 + FLAT + MSOM - 2.0 * FLAT * s2)
     c2 = 3.0 / (A_M * A_M)
+    if alt_offset_m:
+        # expand g0 (1 - c1 (h + o) + c2 (h + o)^2) in powers of h
+        o = float(alt_offset_m)
+        k = 1.0 - c1 * o + c2 * o * o
+        g0, c1, c2 = g0 * k, (c1 - 2.0 * c2 * o) / k, c2 / k
     return float(g0), float(c1), float(c2)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FASTMATH)
 def _phi_q(dt, nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q):
     for r in range(nx):
         for c in range(nx):
@@ -95,7 +105,7 @@ def _phi_q(dt, nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q):
     Q[ni + 1, ni + 1] = Pinf[1, 1] - (m10 * p10 + m11 * p11)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FASTMATH)
 def _ins_step(h, v, fa, fb, dt, bhat, g0, c1, c2, gconst):
     hm = h + 0.5 * v * dt
     if gconst > 0.0:
@@ -108,11 +118,15 @@ def _ins_step(h, v, fa, fb, dt, bhat, g0, c1, c2, gconst):
     return hn, vn
 
 
-@njit(cache=True)
-def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, A, Sb, beta, omega, alpha2, Pinf, R,
+@njit(cache=True, fastmath=_FASTMATH)
+def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nxt, nit, A, Sb, beta, omega, alpha2, Pinf, R,
             g0, c1, c2, gconst, gate_thr, ge_band, ge_ground, ge_skip, ge_scale, fixed,
             k1, k2, k3, P0, v0, qx, gate_timeout,
             Xp, Xf, Pp, Pf, Kout, nu_out, S_out, status, h_free, R_out):
+    # nx, ni from the *lengths* of tuples: compile-time constants, so that numba compiles
+    # one kernel per model with fully unrollable small-matrix loops
+    nx = len(nxt)
+    ni = len(nit)
     n = t_imu.shape[0]
     m = tau.shape[0]
     Phi = np.zeros((nx, nx))
@@ -284,8 +298,9 @@ def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, A, Sb, beta, omega, alph
         status[j] = st
         if st == 1 or st == 5 or st == 6:
             if fixed == 0:
+                iS = 1.0 / S
                 for r in range(nx):
-                    K[r] = HP[r] / S
+                    K[r] = HP[r] * iS
             else:
                 for r in range(nx):
                     K[r] = 0.0
@@ -347,6 +362,8 @@ class FilterOptions:
     g_const_mps2 : hold gravity constant (tests of the open-loop equivalence); None: WGS-84
     lat_deg : latitude of the gravity model
     v0_mps : initial INS vertical speed (internal INS)
+    gravity_alt_offset_m : the INS altitude (the baro's datum, e.g. ArduPilot's height above
+        home) plus this is the altitude above sea level at which normal gravity is evaluated
     gate_timeout_s : after this long with every update rejected by the gate, the INS
         variances are re-inflated by their prior values and the update is taken (a reset;
         status ST_GATE_RESET), so a wrong start or a long disturbance cannot lock the filter out
@@ -361,6 +378,7 @@ class FilterOptions:
     lat_deg: float = 45.0
     v0_mps: float = 0.0
     gate_timeout_s: float = 5.0
+    gravity_alt_offset_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -426,14 +444,14 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
              else np.ascontiguousarray(allow_update, dtype=np.bool_))
     qx = (np.zeros((m, 3)) if q_extra is None
           else np.ascontiguousarray(q_extra, dtype=float).reshape(m, 3))
-    g0, c1, c2 = gravity_coeffs(options.lat_deg)
+    g0, c1, c2 = gravity_coeffs(options.lat_deg, options.gravity_alt_offset_m)
     gm = model.baro
     fixed = 1 if model.name == "loop3" else 0
     k1, k2, k3 = loop3_gains(model.loop3_tau_s) if fixed else (0.0, 0.0, 0.0)
     out = dict(Xp=np.zeros((m, nx)), Xf=np.zeros((m, nx)), Pp=np.empty((m, nx, nx)),
                Pf=np.empty((m, nx, nx)), K=np.empty((m, nx)), nu=np.empty(m), S=np.empty(m),
                status=np.zeros(m, dtype=np.int8), h_free=np.empty(m), R=np.empty(m))
-    _kernel(ext, t_imu, a1, a2, tau, zb, allow, nx, ni, model.accel_psd_m2_per_s3,
+    _kernel(ext, t_imu, a1, a2, tau, zb, allow, (0,) * nx, (0,) * ni, model.accel_psd_m2_per_s3,
             model.bias_psd_m2_per_s5, gm.beta_per_s, gm.omega_rad_per_s, gm.alpha_per_s ** 2,
             baro_stationary_cov(gm), model.R_m2, g0, c1, c2,
             float(options.g_const_mps2 or 0.0), float(options.gate_threshold),

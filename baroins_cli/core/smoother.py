@@ -29,12 +29,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .fusion import FilterTrack, _phi_q, njit
+from .fusion import _FASTMATH, FilterTrack, _phi_q, njit
 from .kalman import baro_stationary_cov
 
 
-@njit(cache=True)
-def _rts_kernel(t, Xf, Xp, Pf, Pp, nx, ni, A, Sb, beta, omega, a2, Pinf, Xs, Ps):
+@njit(cache=True, fastmath=_FASTMATH)
+def _rts_kernel(t, Xf, Xp, Pf, Pp, nxt, nit, A, Sb, beta, omega, a2, Pinf, Xs, Ps):
+    nx = len(nxt)   # compile-time constants (tuple lengths), see fusion._kernel
+    ni = len(nit)
     m = t.shape[0]
     Phi = np.zeros((nx, nx))
     Q = np.zeros((nx, nx))
@@ -48,6 +50,7 @@ def _rts_kernel(t, Xf, Xp, Pf, Pp, nx, ni, A, Sb, beta, omega, a2, Pinf, Xs, Ps)
     d = np.zeros(nx)
     D = np.zeros((nx, nx))
     Lc = np.zeros((nx, nx))
+    Li = np.zeros(nx)
     Y = np.zeros(nx)
     for k in range(m - 2, -1, -1):
         _phi_q(t[k + 1] - t[k], nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q)
@@ -68,19 +71,20 @@ def _rts_kernel(t, Xf, Xp, Pf, Pp, nx, ni, A, Sb, beta, omega, a2, Pinf, Xs, Ps)
                     s -= Lc[r, q] * Lc[c, q]
                 if r == c:
                     Lc[r, r] = np.sqrt(s)
+                    Li[r] = 1.0 / Lc[r, r]
                 else:
-                    Lc[r, c] = s / Lc[c, c]
+                    Lc[r, c] = s * Li[c]
         for c in range(nx):
             for r in range(nx):          # forward: L y = B[:, c]
                 s = B[r, c]
                 for q in range(r):
                     s -= Lc[r, q] * Y[q]
-                Y[r] = s / Lc[r, r]
+                Y[r] = s * Li[r]
             for r in range(nx - 1, -1, -1):  # back: L^T x = y ; C[c, :] = x
                 s = Y[r]
                 for q in range(r + 1, nx):
                     s -= Lc[q, r] * C[c, q]
-                C[c, r] = s / Lc[r, r]
+                C[c, r] = s * Li[r]
         for r in range(nx):
             d[r] = sgn[r] * (Xs[k + 1, r] - Xp[k + 1, r])
         for r in range(nx):
@@ -117,7 +121,7 @@ def rts_smooth(track: FilterTrack) -> tuple[np.ndarray, np.ndarray]:
     Ps = np.empty_like(track.Pf)
     if m == 0:
         return Xs, Ps
-    _rts_kernel(track.t_s, track.Xf, track.Xp, track.Pf, track.Pp, nx, mdl.n_ins,
+    _rts_kernel(track.t_s, track.Xf, track.Xp, track.Pf, track.Pp, (0,) * nx, (0,) * mdl.n_ins,
                 mdl.accel_psd_m2_per_s3, mdl.bias_psd_m2_per_s5, gm.beta_per_s,
                 gm.omega_rad_per_s, gm.alpha_per_s ** 2, baro_stationary_cov(gm), Xs, Ps)
     return Xs, Ps
