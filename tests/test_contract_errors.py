@@ -274,7 +274,10 @@ def test_cli_overrides_config_and_c_optional(tmp_path):
     r = invoke("fuse", SHORT_BIN, "-o", tmp_path / "d", "--no-plots")
     assert r.exit_code == 0, r.output
     s = json.loads((tmp_path / "d" / "summary.json").read_text())
-    assert s["model"] == "paper" and s["smooth"] is True          # the documented defaults
+    from baroins_cli.config import defaults
+
+    d = defaults()["filter"]
+    assert s["model"] == d["model"] and s["smooth"] is d["smooth"]   # -c omitted: the defaults
 
 
 def _baro_clock_dataflash(path):
