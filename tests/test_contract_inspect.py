@@ -15,6 +15,10 @@ REPO = Path(__file__).resolve().parents[1]
 UNUSABLE = {"ap_plane312beta_2014_pxf_nobaro_329.BIN": "barometer"}
 
 
+def _no_nan(x):
+    raise ValueError(f"--json output holds {x}: not strict JSON")
+
+
 def _inspect(path, *extra):
     return CliRunner().invoke(cli, ["inspect", str(path), *extra])
 
@@ -32,7 +36,7 @@ def test_inspect_every_real_log(real_logs):
             assert len(err) == 1 and UNUSABLE[p.name] in err[0]
             continue
         assert r.exit_code == 0, (p, r.output[-500:])
-        seen[p.name] = json.loads(r.output)
+        seen[p.name] = json.loads(r.output, parse_constant=_no_nan)      # strict JSON
     d = seen["ap_copter367_chibios_dualbaro_log0041.bin"]
     baro = [s for s in d["sources"] if s["kind"] == "baro"]
     assert len(baro) >= 2 and all(abs(s["rate_hz"] - 10) < 0.5 for s in baro)
@@ -71,3 +75,13 @@ def test_inspect_cut_log_is_not_called_usable(tmp_path):
     assert "fuse: NOT usable, too short" in r.output
     err = [ln for ln in r.output.splitlines() if ln.startswith("Error:")]
     assert len(err) == 1 and "too short" in err[0]
+
+
+def test_json_has_no_nan():
+    import numpy as np
+
+    from baroins_cli.commands.inspect import _finite
+
+    d = _finite({"a": float("nan"), "b": [1.0, np.float64("inf"), np.int64(3)], "c": "x"})
+    assert d == {"a": None, "b": [1.0, None, 3], "c": "x"}
+    json.dumps(d, allow_nan=False)

@@ -6,6 +6,24 @@ import json
 import click
 
 
+def _finite(x):
+    """NaN/inf -> None, so --json is strict JSON (jq, JavaScript)."""
+    import math
+
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if hasattr(x, "item") and not isinstance(x, (str, bytes)):
+        try:
+            return _finite(x.item())
+        except (TypeError, ValueError):
+            return x
+    return x
+
+
 @click.command("inspect")
 @click.argument("log", type=click.Path())
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable JSON on stdout.")
@@ -29,7 +47,7 @@ def command(log, as_json, sysid, compid):
     fs = read_log(log, ReadOptions(sysid=sysid, compid=compid))
     d = describe(fs)
     if as_json:
-        click.echo(json.dumps(d, indent=2, default=float))
+        click.echo(json.dumps(_finite(d), indent=2, default=float, allow_nan=False))
     else:
         click.echo(render_text(d))
     require_usable_for_something(d)
