@@ -172,6 +172,8 @@ def write_wide(path: Path, tables, lat=True, rename=None, time_scale=1.0):
     return path
 
 
+# the baro keys are the generator's exactly; A is 4x the white-noise PSD sigma^2/rate (4e-6) to
+# leave room for the unmodelled horizontal bias leaking through the attitude
 TUNED_TOML = f"""\
 [baro_error]
 sigma2_m2 = {BARO_GM.sigma2_m2}

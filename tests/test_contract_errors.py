@@ -287,7 +287,7 @@ def _baro_clock_dataflash(path):
     ts = []
     while (x := m.recv_match(type="BARO")) is not None:
         if getattr(x, "I", 0) == 0:
-            ts.append(x.TimeUS / 1e6)
+            ts.append(x.TimeUS / 1e6 if hasattr(x, "TimeUS") else x.TimeMS / 1e3)
     return ts
 
 
@@ -310,6 +310,7 @@ def _baro_clock_ulog(path):
 
 @pytest.mark.parametrize("rel, clock", [
     ("bin/sitl_plane47dev_simtruth_climb70m_00000012.BIN", _baro_clock_dataflash),
+    ("bin/ap_copter33dev_2014_pxf_gpsflight_218.BIN", _baro_clock_dataflash),     # TimeMS era
     ("tlog/sitl_quadplane310dev_vtol.tlog", _baro_clock_tlog),
     ("ulg/px4_sitl_groundtruth_sample_logging_tagged.ulg", _baro_clock_ulog),
 ])
