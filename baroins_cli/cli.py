@@ -44,8 +44,12 @@ class LazyGroup(click.Group):
             # a file the user named cannot be read or written (a path under a file, a full
             # disk, no permission): one line, not a traceback
             where = e.filename or "a file"
-            err = click.ClickException(f"cannot access {where}: {e.strerror or e}; check the path "
-                                       f"exists, is the right kind (file or folder) and is writable")
+            if isinstance(e, (FileExistsError, NotADirectoryError)):
+                why = "a file is in the way where a folder is needed"
+            else:
+                why = e.strerror or str(e)
+            err = click.ClickException(f"cannot access {where}: {why}; check the path exists, is "
+                                       f"the right kind (file or folder) and is writable")
             err.exit_code = 2
             raise err from None
 
