@@ -40,6 +40,18 @@ class LazyGroup(click.Group):
             err = click.ClickException(e.message)
             err.exit_code = e.exit_code
             raise err from None
+        except OSError as e:
+            # a file the user named cannot be read or written (a path under a file, a full
+            # disk, no permission): one line, not a traceback
+            where = e.filename or "a file"
+            if isinstance(e, (FileExistsError, NotADirectoryError)):
+                why = "a file is in the way where a folder is needed"
+            else:
+                why = e.strerror or str(e)
+            err = click.ClickException(f"cannot access {where}: {why}; check the path exists, is "
+                                       f"the right kind (file or folder) and is writable")
+            err.exit_code = 2
+            raise err from None
 
     def format_commands(self, ctx, formatter):
         rows = [(n, h) for n, h in COMMANDS.items()]
