@@ -281,11 +281,6 @@ def test_fuse_csv_variant(name, cfg, tmp_path):
     assert s["scores"] is not None and s["scores"]["against"] in ("truth", "reference")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "io.common.pressure_to_alt_m uses T0 = 288.15 K at the *ground* level instead of the ISA "
-    "difference h(p) - h(p_ground): at 420 m AMSL height changes come out ~1 % too large "
-    "(0.4 m on a 40 m climb); sim/sensors.isa_pressure_pa has the same model, so the fix spans "
-    "io/common.py and sim/ (lead)"))
 def test_pressure_altitude_is_the_isa_difference(tmp_path):
     """pressure_pa of the standard atmosphere at 420..460 m AMSL -> baro alt_m changes equal the
     true height changes (a constant datum apart) to 1 cm."""

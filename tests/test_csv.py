@@ -119,9 +119,10 @@ def test_pressure_only_baro_gets_isa_altitude():
     fs = read_csv(io.BytesIO(text.encode()))
     b = fs.get("baro")
     np.testing.assert_allclose(b.data["alt_m"], pressure_to_alt_m(p), rtol=0, atol=1e-9)
-    # closed form: ground pressure = median of the first samples = 100500 Pa;
-    # h = 288.15/0.0065 * (1 - (95000/100500)**0.190263) = 472.17 m (hand-computed)
-    assert b.data["alt_m"].iloc[-1] == pytest.approx(472.17, abs=0.01)
+    # closed form: ground pressure = median of the first samples = 100500 Pa; the height is the
+    # ISA difference h(95000) - h(100500), h(p) = 288.15/0.0065 (1 - (p/101325)^0.190263)
+    # = 471.44 m (hand-computed; 472.17 m if T0 were taken at the ground level: 1 % too much)
+    assert b.data["alt_m"].iloc[-1] == pytest.approx(471.44, abs=0.01)
 
 
 @pytest.mark.parametrize("text, words", [

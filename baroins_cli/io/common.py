@@ -39,11 +39,15 @@ class ReadOptions:
 
 
 def pressure_to_alt_m(pressure_pa, ground_pressure_pa: float | None = None,
-                      ground_temp_k: float = ISA_T0_K) -> np.ndarray:
-    """Altitude above the ground-pressure level by the ISA formula, metres up.
+                      ground_temp_k: float | None = None) -> np.ndarray:
+    """Height above the ground-pressure level in the ISA troposphere, metres up.
 
-    h = T0/L * (1 - (p/p0)^(R L / g M)), with p0 the ground pressure.  ``ground_pressure_pa``
-    None: the median of the first 10 finite samples (a log starts on the ground).
+    h = T_g/L * (1 - (p/p_g)^(R L / g M)), with p_g the ground pressure and T_g the ISA
+    temperature at that level, T_g = T0 (p_g/p0)^(R L / g M).  This is exactly the ISA
+    height difference h_ISA(p) - h_ISA(p_g) = T0/L ((p_g/p0)^e - (p/p0)^e); taking T0 at the
+    ground instead would make every height change (T0/T_g) too large (~1 % at 420 m AMSL).
+    ``ground_pressure_pa`` None: the median of the first 10 finite samples (a log starts on
+    the ground).  ``ground_temp_k`` overrides T_g (e.g. a measured ground temperature).
     """
     p = np.asarray(pressure_pa, dtype=float)
     if ground_pressure_pa is None:
@@ -51,6 +55,8 @@ def pressure_to_alt_m(pressure_pa, ground_pressure_pa: float | None = None,
         if len(fin) == 0:
             return np.full_like(p, np.nan)
         ground_pressure_pa = float(np.median(fin[:10]))
+    if ground_temp_k is None:
+        ground_temp_k = ISA_T0_K * (ground_pressure_pa / ISA_P0_PA) ** ISA_EXP
     with np.errstate(invalid="ignore", divide="ignore"):
         return ground_temp_k / ISA_LAPSE_K_PER_M * (1.0 - (p / ground_pressure_pa) ** ISA_EXP)
 

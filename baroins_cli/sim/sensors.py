@@ -59,11 +59,17 @@ def _discretized(model: GaussMarkov2, dt_s: float):
 
 
 def isa_pressure_pa(alt_rel_m, ground_pressure_pa: float) -> np.ndarray:
-    """ISA pressure at ``alt_rel_m`` above the ground-pressure level (inverse of
-    :func:`baroins_cli.io.common.pressure_to_alt_m` with the same ground pressure and the
-    default ground temperature T0 = 288.15 K)."""
+    """ISA pressure at ``alt_rel_m`` above the ground-pressure level: the exact inverse of
+    :func:`baroins_cli.io.common.pressure_to_alt_m` with the same ground pressure, i.e.
+    p = p_g (1 - L h / T_g)^(1/e) with T_g = T0 (p_g/p0)^e the ISA temperature there."""
     h = np.asarray(alt_rel_m, dtype=float)
-    return ground_pressure_pa * (1.0 - ISA_LAPSE_K_PER_M * h / ISA_T0_K) ** (1.0 / ISA_EXP)
+    t_g = isa_ground_temp_k(ground_pressure_pa)
+    return ground_pressure_pa * (1.0 - ISA_LAPSE_K_PER_M * h / t_g) ** (1.0 / ISA_EXP)
+
+
+def isa_ground_temp_k(ground_pressure_pa: float) -> float:
+    """ISA temperature at the level of the given pressure, K."""
+    return ISA_T0_K * (ground_pressure_pa / ISA_P0_PA) ** ISA_EXP
 
 
 def isa_standard_pressure_pa(alt_amsl_m) -> np.ndarray:
@@ -71,9 +77,10 @@ def isa_standard_pressure_pa(alt_amsl_m) -> np.ndarray:
     return isa_pressure_pa(alt_amsl_m, ISA_P0_PA)
 
 
-def isa_temperature_c(alt_rel_m) -> np.ndarray:
-    """ISA temperature (deg C) at ``alt_rel_m`` above the ground-pressure level (T0 there)."""
-    return ISA_T0_K - ISA_LAPSE_K_PER_M * np.asarray(alt_rel_m, dtype=float) - 273.15
+def isa_temperature_c(alt_rel_m, ground_pressure_pa: float = ISA_P0_PA) -> np.ndarray:
+    """ISA temperature (deg C) at ``alt_rel_m`` above the ground-pressure level."""
+    t_g = isa_ground_temp_k(ground_pressure_pa)
+    return t_g - ISA_LAPSE_K_PER_M * np.asarray(alt_rel_m, dtype=float) - 273.15
 
 
 def random_walk(n: int, dt_s: float, std_per_sqrt_s: float, rng: np.random.Generator) -> np.ndarray:

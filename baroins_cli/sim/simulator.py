@@ -300,7 +300,7 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
     baro_alt = eb["alt_m"] + baro_err
     p_ground = float(isa_standard_pressure_pa(p.home_alt_m))
     pressure = isa_pressure_pa(baro_alt - p.home_alt_m, p_ground)
-    temp_c = isa_temperature_c(eb["alt_m"] - p.home_alt_m)
+    temp_c = isa_temperature_c(eb["alt_m"] - p.home_alt_m, p_ground)
 
     # --- reference (GPS-like) ---------------------------------------------------------------
     t_ref = sample_times_s(p.t0_s, p.duration_s, p.gps_rate_hz)
