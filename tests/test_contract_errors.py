@@ -67,11 +67,7 @@ def test_bad_log_exit3(cmd, name, bad_files, tmp_path):
         assert not (tmp_path / "out" / "fused.csv").exists()
 
 
-@pytest.mark.parametrize("cmd", [
-    "inspect", "fuse",
-    pytest.param("fit", marks=pytest.mark.xfail(strict=True, reason=(
-        "commands/fit.py declares LOG click.Path(dir_okay=False): click's usage error (exit 2, "
-        "'File ... is a directory.') instead of the readers' InputError 'is a folder' (exit 3)")))])
+@pytest.mark.parametrize("cmd", ["inspect", "fuse", "fit"])
 def test_folder_instead_of_file(cmd, bad_files, tmp_path):
     args = [cmd, bad_files / "folder"] + (["-o", tmp_path / "o"] if cmd == "fuse" else [])
     assert_one_error(invoke(*args), 3, "folder")
@@ -331,3 +327,23 @@ def test_fused_time_is_the_logs_own_clock(rel, clock, real_logs, tmp_path):
     idx = np.searchsorted(tb, t).clip(1, len(tb) - 1)
     d = np.minimum(np.abs(tb[idx] - t), np.abs(tb[idx - 1] - t))
     assert d.max() < 1e-6
+
+
+def test_fuse_replaces_an_earlier_runs_outputs_without_leaving_stale_files(tmp_path):
+    """A second fuse into the same folder with other options leaves only its own outputs."""
+    out = tmp_path / "o"
+    r = invoke("fuse", "sample_logs/copter_short.bin", "-o", out, "--compare")
+    assert r.exit_code == 0, r.output
+    assert {"fused.csv", "altitude.png", "compare.png"} <= {p.name for p in out.iterdir()}
+    r = invoke("fuse", "sample_logs/copter_short.bin", "-o", out, "--no-plots", "--format", "parquet",
+               "--model", "loop3")
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in out.iterdir()) == ["covariance.parquet", "fused.parquet",
+                                                     "gains.parquet", "summary.json"]
+
+
+def test_fuse_output_path_blocked_by_a_file_is_usage_error(tmp_path):
+    f = tmp_path / "afile"
+    f.write_text("keep me")
+    assert_one_error(invoke("fuse", "sample_logs/copter_short.bin", "-o", f / "sub"), 2)
+    assert f.read_text() == "keep me"

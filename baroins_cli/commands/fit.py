@@ -15,7 +15,7 @@ def _parse_window(value):
 
 
 @click.command("fit")
-@click.argument("log", type=click.Path(dir_okay=False))
+@click.argument("log", type=click.Path())
 @click.option("-c", "--config", "config_path", type=click.Path(dir_okay=False), default=None,
               help="Config TOML to start from (defaults otherwise).")
 @click.option("-o", "--output", "out_toml", type=click.Path(dir_okay=False), default=None,

@@ -77,6 +77,11 @@ def summary_text(summary: dict) -> str:
     return json.dumps(_jsonable(summary), indent=2, allow_nan=False) + "\n"
 
 
+#: every file name fuse may write into its output folder
+OUTPUT_NAMES = tuple(f"{b}.{e}" for b in ("fused", "covariance", "gains") for e in ("csv", "parquet")) + (
+    "altitude.png", "covariance.png", "gains.png", "compare.png", "summary.json")
+
+
 @contextlib.contextmanager
 def staging(outdir):
     """A staging folder in outdir; on success its files are renamed into outdir."""
@@ -84,9 +89,9 @@ def staging(outdir):
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise InputError(f"cannot create output folder {out}: {e.strerror}; choose a writable -o") from None
+        raise UsageError(f"cannot create output folder {out}: {e.strerror}; choose a writable -o") from None
     if not out.is_dir():
-        raise InputError(f"output path {out} exists and is not a folder; choose another -o")
+        raise UsageError(f"output path {out} exists and is not a folder; choose another -o")
     stage = Path(tempfile.mkdtemp(prefix=".fuse-tmp-", dir=out))
     try:
         yield stage
@@ -94,6 +99,13 @@ def staging(outdir):
         if "summary.json" in names:   # last: its presence means the run is complete
             names.remove("summary.json")
             names.append("summary.json")
+        # outputs of an earlier run that this run does not write (other format, no plots,
+        # no --compare) would sit beside the new ones as if they belonged to them: remove
+        # them, the old summary.json first (an interrupted replace then looks incomplete)
+        stale = [n for n in OUTPUT_NAMES if n not in names and (out / n).is_file()]
+        for n in (["summary.json"] if (out / "summary.json").is_file() else []) + stale:
+            with contextlib.suppress(OSError):
+                os.unlink(out / n)
         for n in names:
             os.replace(stage / n, out / n)
     finally:
