@@ -5,8 +5,8 @@ flights from tests/test_batch_helpers), warms the worker forkserver up once, the
 complete batches (``run_batch(..., force=True)``) with 1 and 2 workers, alternating, best
 of R repeats each.  Prints the ratio and writes a JSON record.
 
-    python benchmarks/batch_speedup.py [--logs 16] [--duration 120] [--repeats 2]
-                                       [--format csv|bin|tlog|ulg] [--json FILE]
+    python benchmarks/batch_speedup.py [--logs 12] [--duration 300] [--repeats 3]
+                                       [--format bin|tlog|ulg|csv] [--json FILE]
 
 The pipeline is the real ``run_fuse`` (``--pipeline csv`` selects the small test pipeline,
 which is too light to show a speed-up: its cost is process overhead).  A control, a pure-CPU
@@ -74,10 +74,10 @@ def control_ratio(n: int = 4_000_000) -> float:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--logs", type=int, default=16)
-    ap.add_argument("--duration", type=float, default=120.0, help="flight length, s")
-    ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--format", default="csv", choices=["csv", "bin", "tlog", "ulg"])
+    ap.add_argument("--logs", type=int, default=12)
+    ap.add_argument("--duration", type=float, default=300.0, help="flight length, s")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--format", default="bin", choices=["csv", "bin", "tlog", "ulg"])
     ap.add_argument("--pipeline", default="fuse", choices=["fuse", "csv"])
     ap.add_argument("--json", default=str(REPO / "benchmarks" / "batch_speedup.json"))
     a = ap.parse_args(argv)
