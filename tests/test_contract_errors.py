@@ -347,3 +347,11 @@ def test_fuse_output_path_blocked_by_a_file_is_usage_error(tmp_path):
     f.write_text("keep me")
     assert_one_error(invoke("fuse", "sample_logs/copter_short.bin", "-o", f / "sub"), 2)
     assert f.read_text() == "keep me"
+
+
+def test_batch_checks_the_junit_path_before_running(tmp_path):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    r = invoke("batch", "sample_logs/copter_short.bin", "-o", tmp_path / "res", "--junit", f / "j.xml")
+    assert_one_error(r, 2, "is a file")
+    assert not (tmp_path / "res").exists()      # nothing was run

@@ -420,6 +420,14 @@ def run_batch(paths, outdir, cfg: dict | None = None, *, jobs: int | None = None
     if jobs is not None and jobs < 1:
         raise UsageError(f"--jobs must be at least 1, got {jobs}")
     jobs = jobs or default_jobs()
+    if junit:
+        # check the JUnit destination before doing the work, not after
+        jp = Path(junit)
+        if jp.is_dir():
+            raise UsageError(f"--junit {jp} is a folder; give a file name, e.g. {jp / 'junit.xml'}")
+        blocker = next((a for a in jp.parents if a.exists() and not a.is_dir()), None)
+        if blocker is not None:
+            raise UsageError(f"--junit {jp}: {blocker} is a file, not a folder; choose another path")
     outdir.mkdir(parents=True, exist_ok=True)
     with OutdirLock(outdir):
         return _run_locked(entries, outdir, cfg, checks, jobs=jobs, fit=fit, force=force,
