@@ -355,3 +355,16 @@ def test_batch_checks_the_junit_path_before_running(tmp_path):
     r = invoke("batch", "sample_logs/copter_short.bin", "-o", tmp_path / "res", "--junit", f / "j.xml")
     assert_one_error(r, 2, "is a file")
     assert not (tmp_path / "res").exists()      # nothing was run
+
+
+def test_atomic_writes_have_ordinary_permissions(tmp_path):
+    import os
+    import stat
+
+    from baroins_cli.io.atomic import write_text
+
+    p = tmp_path / "x.txt"
+    write_text(p, "hello")
+    old = os.umask(0o022)
+    os.umask(old)
+    assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~old
