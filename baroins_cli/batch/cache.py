@@ -31,43 +31,18 @@ OLD_MARK = ".old-"
 
 
 def write_text(path, text: str) -> None:
-    """Atomic text write (temporary name in the same folder, then ``os.replace``).
+    """Atomic text write (:mod:`baroins_cli.io.atomic`; importing it does not pull in pandas)."""
+    from ..io.atomic import atomic_open
 
-    The same approach as :mod:`baroins_cli.io.atomic`, kept here so the batch parent process
-    does not import ``baroins_cli.io`` (whose package init pulls in pandas, ~1.5 s).
-    """
-    import tempfile
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path, "w", encoding="utf-8", newline="") as f:
+        f.write(text)
 
 
 def write_bytes(path, data: bytes) -> None:
     """Atomic binary write (see :func:`write_text`)."""
-    import tempfile
+    from ..io.atomic import write_bytes as _wb
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    _wb(path, data)
 
 
 def file_sha256(path, chunk: int = 1 << 20) -> str:

@@ -5,9 +5,13 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 from ..errors import InputError
-from ..series import FlightSeries
 from .common import ReadOptions, read_head, source_name
+
+if TYPE_CHECKING:  # pandas is imported only when a log is read
+    from ..series import FlightSeries
 
 FORMATS = ("dataflash", "tlog", "ulog", "csv")
 
