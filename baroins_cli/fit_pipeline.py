@@ -20,7 +20,7 @@ import numpy as np
 
 from . import __version__
 from .align import AlignedInputs
-from .config import SCHEMA, defaults, dump_config, load_config
+from .config import defaults, dump_config, load_config
 from .errors import ConfigError, InputError, UsageError
 
 SEGMENTS = ("all", "flying", "stationary")

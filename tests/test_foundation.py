@@ -6,7 +6,7 @@ from click.testing import CliRunner
 from baroins_cli.cli import cli
 from baroins_cli.config import ConfigError, dump_config, load_config
 from baroins_cli.core import gravity
-from baroins_cli.core.gauss_markov import GaussMarkov2, van_loan
+from baroins_cli.core.gauss_markov import GaussMarkov2
 
 
 def test_help_and_version():

@@ -5,7 +5,6 @@ evaluating it at the home-relative altitude is a specific-force error of 6e-3 m/
 2000 m home -- the INS then drifts by ~0.5 * 6e-3 * t^2 and the filter's consistency breaks.
 align() estimates the datum (GPS - baro) and fuse evaluates g at h + offset: the same flight
 flown from a sea-level home and from a 2000 m home must fuse identically well."""
-import numpy as np
 import pytest
 
 from baroins_cli.config import load_config

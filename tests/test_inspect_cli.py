@@ -1,5 +1,4 @@
 """inspect on synthetic series (readers' own tests cover the real logs); format detection errors."""
-import json
 
 import numpy as np
 import pandas as pd

@@ -1,11 +1,8 @@
 """Helpers shared by the readers: read options, the ISA pressure altitude, file opening."""
 from __future__ import annotations
 
-import io
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import BinaryIO
 
 import numpy as np
 
