@@ -111,8 +111,9 @@ def _clean_times(t: np.ndarray, *cols: np.ndarray):
     ok = np.isfinite(t)
     for c in cols:
         ok &= np.isfinite(c) if c.ndim == 1 else np.isfinite(c).all(axis=1)
-    t = t[ok]
-    cols = [c[ok] for c in cols]
+    if not ok.all():          # (copies only when something is dropped: hour logs are big)
+        t = t[ok]
+        cols = [c[ok] for c in cols]
     if len(t) > 1:
         keep = np.ones(len(t), bool)
         keep[1:] = np.diff(t) > 0
@@ -121,8 +122,8 @@ def _clean_times(t: np.ndarray, *cols: np.ndarray):
             runmax = np.maximum.accumulate(t)
             keep = np.ones(len(t), bool)
             keep[1:] = t[1:] > runmax[:-1]
-        t = t[keep]
-        cols = [c[keep] for c in cols]
+            t = t[keep]
+            cols = [c[keep] for c in cols]
     return (t, *cols)
 
 
@@ -143,23 +144,37 @@ def _in_gap(t: np.ndarray, gaps: list[Gap]) -> np.ndarray:
 
 
 def interp_no_bridge(t_new, t, v, max_gap_s: float) -> np.ndarray:
-    """Linear interpolation of v(t) at t_new; NaN outside [t0, t_end] and inside gaps > max_gap_s."""
+    """Linear interpolation of v(t) at t_new; NaN outside [t0, t_end] and inside gaps > max_gap_s.
+
+    ``v`` is (n,) or (n, k) (k columns interpolated with one search, the result (m, k))."""
     t_new = np.asarray(t_new, float)
-    out = np.full(len(t_new), np.nan)
+    t = np.asarray(t, float)
+    v = np.asarray(v, float)
+    out = np.full((len(t_new),) + v.shape[1:], np.nan)
     if len(t) == 0:
         return out
     if len(t) == 1:
         out[np.abs(t_new - t[0]) <= max_gap_s / 2] = v[0]
         return out
     inside = (t_new >= t[0]) & (t_new <= t[-1])
-    out[inside] = np.interp(t_new[inside], t, v)
-    j = np.searchsorted(t, t_new[inside], side="right")
-    j = np.clip(j, 1, len(t) - 1)
-    span = t[j] - t[j - 1]
+    all_in = bool(inside.all())
+    tn = t_new if all_in else t_new[inside]
+    j = np.searchsorted(t, tn, side="right")
+    np.clip(j, 1, len(t) - 1, out=j)
+    t0 = t[j - 1]
+    span = t[j] - t0
+    if v.ndim == 1:
+        sub = np.interp(tn, t, v)
+    else:
+        w = (tn - t0) / span
+        v0 = v[j - 1]
+        sub = v0 + w[:, None] * (v[j] - v0)
     # strictly inside a long interval: exact samples at either end are kept
-    bad = (span > max_gap_s) & (t_new[inside] > t[j - 1])
-    sub = out[inside]
-    sub[bad] = np.nan
+    bad = (span > max_gap_s) & (tn > t0)
+    if bad.any():
+        sub[bad] = np.nan
+    if all_in:
+        return sub
     out[inside] = sub
     return out
 
@@ -229,15 +244,15 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
             ta = att.t_s
             d = down_vector_body(att.data)
             ta, d = _clean_times(ta, d)
-            di = np.column_stack([interp_no_bridge(t, ta, d[:, i], max_gap_s) for i in range(3)])
-            nrm = np.linalg.norm(di, axis=1)
+            di = interp_no_bridge(t, ta, d, max_gap_s)
+            nrm = np.sqrt(np.einsum("ij,ij->i", di, di))
             ok = np.isfinite(nrm) & (nrm > 0.5)
-            if (~ok).any():
+            if not ok.all():
                 notes.append(f"{int((~ok).sum())} IMU samples outside the attitude coverage or in "
                              f"attitude gaps were not used")
-            di = di[ok] / nrm[ok, None]
-            t, fb = t[ok], fb[ok]
-            f_down = np.einsum("ij,ij->i", di, fb)
+                di, nrm = di[ok], nrm[ok]
+                t, fb = t[ok], fb[ok]
+            f_down = np.einsum("ij,ij->i", di, fb) / nrm
             sources["attitude"] = att.origin
         elif all(c in imu.data for c in ("gyr_x_radps", "gyr_y_radps", "gyr_z_radps")):
             from .core.tilt import down_from_gyro

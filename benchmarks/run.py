@@ -21,7 +21,6 @@ import argparse
 import json
 import os
 import platform
-import resource
 import statistics
 import subprocess
 import sys
@@ -32,6 +31,8 @@ REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "benchmarks" / "data"
 RESULTS = REPO / "benchmarks" / "results"
 PY = sys.executable
+if str(REPO) not in sys.path:       # run as a script: make `benchmarks` and the package importable
+    sys.path.insert(0, str(REPO))
 NEEDED = ["IMU", "BARO", "ATT", "GPS"]
 
 TARGETS = {  # issue 7's goals, as ratios (peer time / our time)
@@ -44,12 +45,8 @@ TARGETS = {  # issue 7's goals, as ratios (peer time / our time)
 
 
 def sh(code: str) -> tuple[float, int]:
-    """Run python code in a fresh process; (wall seconds, max RSS of the child in kB)."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    t0 = time.perf_counter()
-    subprocess.run([PY, "-c", code], cwd=REPO, check=True, stdout=subprocess.DEVNULL)
-    dt = time.perf_counter() - t0
-    return dt, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss or before
+    """Run python code in a fresh process; (wall seconds, max RSS of that child in kB)."""
+    return cmd([PY, "-c", code])
 
 
 def cmd(args: list[str]) -> tuple[float, int]:
@@ -97,7 +94,7 @@ while r.recv_match(type={types!r}) is not None:
 OURS_READ = """
 from baroins_cli.io import read_log
 from baroins_cli.io.common import ReadOptions
-fs = read_log({p!r}, ReadOptions(kinds=("imu", "attitude", "baro", "ref", "truth", "onboard")))
+fs = read_log({p!r}, ReadOptions(kinds=("imu", "attitude", "baro", "ref")))  # IMU ATT BARO GPS
 """
 
 
@@ -120,6 +117,8 @@ def main(argv=None) -> int:
     res: dict = {"log": log.name, "log_mb": round(size_mb, 1), "duration_s": dur,
                  "machine": {"cpus": os.cpu_count(), "python": platform.python_version()}, "times_s": {}}
     T = res["times_s"]
+    res["loadavg_before"] = list(os.getloadavg())
+    res["when_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     print(f"log {log.name}: {size_mb:.1f} MB", flush=True)
 
     T["pymavlink_all"], _, _ = median_of(lambda: sh(PYMAVLINK_ALL.format(p=str(log))), reps)
@@ -156,6 +155,7 @@ def main(argv=None) -> int:
         "help_vs_pymavlink_all": T["pymavlink_all"] / T["help"],
     }
     res["ratios"] = {k: round(v, 2) for k, v in ratios.items()}
+    res["loadavg_after"] = list(os.getloadavg())
     res["targets"] = TARGETS
     print("\nratio (peer / baroins)            measured   goal")
     ok = True

@@ -148,3 +148,17 @@ def test_tilt_from_gyro_when_no_attitude():
     rms, rms_level = np.sqrt(np.mean(err[t > 5] ** 2)), np.sqrt(np.mean(level_err[t > 5] ** 2))
     assert rms < 0.02 and rms < rms_level / 20, (rms, rms_level)
     assert "tilt estimated" in a.sources["attitude"]
+
+
+def test_interp_no_bridge_columns_equal_one_by_one():
+    rng = np.random.default_rng(3)
+    t = np.r_[np.sort(rng.uniform(0, 10, 200)), np.sort(rng.uniform(14, 20, 100))]
+    v = rng.normal(size=(len(t), 3))
+    tn = np.linspace(-1, 21, 1001)
+    out = interp_no_bridge(tn, t, v, 2.0)
+    assert out.shape == (len(tn), 3)
+    for i in range(3):
+        np.testing.assert_allclose(out[:, i], interp_no_bridge(tn, t, v[:, i], 2.0),
+                                   rtol=0, atol=1e-12)
+    gap = (tn > t[199]) & (tn < t[200]) | (tn < t[0]) | (tn > t[-1])
+    assert np.isnan(out[gap]).all() and np.isfinite(out[~gap]).all()

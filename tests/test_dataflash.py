@@ -729,3 +729,63 @@ def test_fuzz_real_log_head(real_logs):
             read_dataflash(io.BytesIO(data))
         except InputError:
             pass
+
+
+# ---------------------------------------------------------------- numpy scan of intact logs
+def _same_as_scanner(data: bytes | np.ndarray):
+    """vector_scan equals the sequential scanner whenever it answers; returns its answer."""
+    from baroins_cli.io.dfscan import _NP_K, scan_records, vector_scan
+
+    arr = np.frombuffer(bytes(data), np.uint8) if not isinstance(data, np.ndarray) else data
+    vs = vector_scan(arr)
+    sr = scan_records(arr, _NP_K if len(arr) < 4_000_000 else None)
+    if vs is not None:
+        assert np.array_equal(vs[0], sr.offsets) and np.array_equal(vs[1], sr.types)
+        assert np.array_equal(vs[2], sr.counts) and vs[3] == sr.tail_bytes
+        assert sr.bytes_skipped == 0 and sr.records_bad == 0
+    return vs
+
+
+@pytest.mark.parametrize("name", ALL_BIN)
+def test_vector_scan_equals_the_scanner_on_real_logs(real_logs, name):
+    vs = _same_as_scanner(np.fromfile(_bin(real_logs, name), np.uint8))
+    if name == DAMAGED:
+        assert vs is None          # junk blocks: the sequential scan decides
+    if name == "ap_copter367_chibios_dualbaro_log0041.bin":
+        assert vs is not None and vs[3] > 0      # intact, with a partial last record
+
+
+def test_vector_scan_cases():
+    f = IMU_F
+    head = _fmt(0x81, "IMU", f, "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ")
+    # a false header A3 95 81 inside a float body, and one A3 95 80 (a false FMT)
+    fake = struct.unpack("<f", bytes([0xA3, 0x95, 0x81, 0x00]))[0]
+    fake_fmt = struct.unpack("<f", bytes([0x00, 0xA3, 0x95, 0x80]))[0]
+    recs = b"".join(_rec(0x81, f, k, 0, fake if k % 3 else 0.0, fake_fmt, 0, 0, 0, -9.8)
+                    for k in range(50))
+    clean = head + recs
+    vs = _same_as_scanner(clean)
+    assert vs is not None and vs[2][0x81] == 50
+    assert vs[3] == 0
+    cut = clean[:-7]                       # the last record cut short: tail
+    vs = _same_as_scanner(cut)
+    assert vs is not None and vs[3] == len(cut) - (len(clean) - len(_rec(0x81, f, 0, 0, 0, 0, 0, 0, 0, 0)))
+    junk = clean[:len(head) + 100] + b"\x01\x02\x03" + clean[len(head) + 100:]
+    assert _same_as_scanner(junk) is None
+    early = _rec(0x81, f, 1, 0, 0, 0, 0, 0, 0, 0) + clean   # a record before any FMT
+    assert _same_as_scanner(early) is None
+    redef = clean + _fmt(0x81, "IMU", "QB", "TimeUS,I") + _rec(0x81, "QB", 5, 0)
+    assert _same_as_scanner(redef) is None                   # a type given two lengths
+
+
+def test_auto_numpy_path_equals_compiled(real_logs):
+    data = np.fromfile(_bin(real_logs, "ap_copter344rc1_pixhawk_nkf1_log0036.bin"), np.uint8)
+    a, b = DataFlashLog(data), DataFlashLog(data, fast=True)
+    assert not a.fast and b.fast
+    for t in ("IMU", "BARO", "GPS", "ATT", "NKF1"):
+        cols = a.numeric_columns(t)
+        split = a.format(t).instance_field
+        pa, pb = a.blocks(t, cols, split=split), b.blocks(t, cols, split=split)
+        assert [k for k, _, _ in pa] == [k for k, _, _ in pb]
+        for (_, x, ox), (_, y, oy) in zip(pa, pb):
+            assert np.array_equal(x, y, equal_nan=True) and np.array_equal(ox, oy)

@@ -328,11 +328,138 @@ def _np_gather(data, offs, skip, width):
 
 
 def _np_extract(data, offs, field_offs, kinds, out):
-    d = np.asarray(data)
-    for j in range(len(field_offs)):
-        dt = np.dtype(_KIND_NP[int(kinds[j])])
-        raw = d[offs[:, None] + (3 + int(field_offs[j]) + np.arange(dt.itemsize))]
-        out[j] = raw.view(dt)[:, 0]
+    # the bytes seen as fixed-width items *starting at every byte* (stride 1): one 1-D
+    # gather copies the span of every record that holds the fields, then a structured view
+    # of the copy reads the fields (unaligned) -- no byte assembly, no (n, width) indexing
+    k = len(field_offs)
+    if k == 0 or len(offs) == 0:
+        return
+    d = np.ascontiguousarray(data, dtype=np.uint8)
+    dts = [np.dtype(_KIND_NP[int(kd)]) for kd in kinds]
+    lo = int(min(field_offs))
+    hi = int(max(int(fo) + dt.itemsize for fo, dt in zip(field_offs, dts)))
+    width = hi - lo
+    span = np.ndarray((len(d) - width + 1,), dtype=np.dtype((np.void, width)), buffer=d,
+                      strides=(1,))
+    rec = span[offs + (3 + lo)]
+    for j in range(k):
+        f = np.ndarray((len(offs),), dtype=dts[j], buffer=rec, offset=int(field_offs[j]) - lo,
+                       strides=(width,))
+        out[j] = f
+
+
+def vector_scan(data: np.ndarray):
+    """The record scan of a *clean* log in numpy, or None when the log is not that clean.
+
+    Clean: the first record at byte 0, every record followed by the next one's header up to
+    the end of the file (no junk), every message type defined by one FMT
+    length before its first record.  Then the sequential scan (:func:`_scan`) accepts exactly
+    these records, so the results are identical (the tests check it on the real logs); on
+    anything else None is returned and the sequential scan decides.  This avoids loading
+    numba (about 1 s per process) for the common case of an intact log.
+
+    A last record cut short by the end of the file is the tail, as for the scanner.
+    Returns ``(offsets, types, counts, tail_bytes)`` like :func:`scan_records` (nothing
+    skipped).
+    """
+    data = np.asarray(data)
+    n = len(data)
+    if n < 3 or data[0] != HEAD1 or data[1] != HEAD2:
+        return None
+    c = _candidates(data)                            # candidate headers (some inside bodies)
+    ty = data[c + 2]
+    fm = c[(ty == FMT_TYPE) & (c + FMT_LEN <= n)]
+    fm, nt, nl = _fmt_defs(data, fm)
+    lengths = np.zeros(256, np.int64)
+    lengths[nt] = nl
+    # a type given two lengths (possibly by a false candidate inside a body): let the
+    # sequential scan decide
+    if np.any(lengths[nt] != nl):
+        return None
+    lengths[FMT_TYPE] = FMT_LEN
+    ln = lengths[ty]
+    nxt = c + ln
+    # index of the candidate at nxt: mostly the next one; a search only for the others
+    j = np.arange(1, len(c) + 1)
+    j[-1] = len(c) - 1
+    miss = np.flatnonzero(c[j] != nxt)
+    j[miss] = np.minimum(np.searchsorted(c, nxt[miss]), len(c) - 1)
+    hit = (c[j] == nxt) & (ln >= 3)
+    # keep the candidates reached from record 0: drop, until none is left, those that no
+    # kept candidate points to (false headers point on but are not pointed to)
+    valid = np.ones(len(c), bool)
+    for _ in range(64):
+        inb = np.zeros(len(c), bool)
+        inb[0] = True
+        inb[j[valid & hit]] = True
+        nv = valid & inb
+        if np.array_equal(nv, valid):
+            break
+        valid = nv
+    else:
+        return None
+    v = np.flatnonzero(valid)
+    if not (np.all(hit[v[:-1]]) and np.array_equal(j[v[:-1]], v[1:]) and ln[v[-1]] >= 3):
+        return None
+    tail = 0
+    tail_t, tail_off = -1, n
+    if nxt[v[-1]] > n:
+        tail_t, tail_off = int(ty[v[-1]]), int(c[v[-1]])
+        # the last record is cut short (a truncated log): the scanner stops there, as tail
+        tail = n - int(c[v[-1]])
+        v = v[:-1]
+        if len(v) == 0:
+            return None
+    elif nxt[v[-1]] != n:
+        return None
+    offs = c[v]
+    types = ty[v]
+    # every type defined before its first record, by an FMT of the chain, with that length
+    fm_ok, ntc, nlc = _fmt_defs(data, offs[types == FMT_TYPE])
+    if len(fm_ok) != len(fm) or not np.array_equal(fm_ok, fm):
+        # a false FMT candidate set a length: only fine if it agrees with the chain's FMTs
+        lc = np.zeros(256, np.int64)
+        lc[ntc] = nlc
+        lc[FMT_TYPE] = FMT_LEN
+        used = np.unique(np.r_[types, max(tail_t, 0)])
+        if np.any(lc[used] != lengths[used]):
+            return None
+        nt = ntc
+        fm = fm_ok
+    counts = np.bincount(types, minlength=256).astype(np.int64)
+    first_fmt = np.full(256, n, np.int64)
+    uf, fi = np.unique(nt, return_index=True)
+    first_fmt[uf] = fm[fi]
+    for t in np.flatnonzero(counts).tolist():
+        if t != FMT_TYPE and first_fmt[t] >= offs[int(np.argmax(types == t))]:
+            return None                 # a record before its FMT: the scanner skips it
+    if tail_t >= 0 and tail_t != FMT_TYPE and first_fmt[tail_t] >= tail_off:
+        return None
+    return offs.astype(np.int64), types.astype(np.uint8), counts, tail
+
+
+def _fmt_defs(data, fm):
+    """(offsets, type, length) of the FMT records at fm that define a length (the rule of
+    the scanner's length table: length >= 3, and FMT itself only as 89)."""
+    nt = data[fm + 3].astype(np.int64)
+    nl = data[fm + 4].astype(np.int64)
+    ok = (nl >= 3) & ((nt != FMT_TYPE) | (nl == FMT_LEN))
+    return fm[ok], nt[ok], nl[ok]
+
+
+def _candidates(data: np.ndarray, chunk: int = 1 << 22) -> np.ndarray:
+    """Offsets p <= len - 3 with data[p:p+2] == A3 95, in chunks (no file-sized temporaries)."""
+    n = len(data) - 2
+    buf = np.empty(min(chunk, max(n, 0)), bool)
+    parts = []
+    for lo in range(0, n, chunk):
+        hi = min(n, lo + chunk)
+        b = buf[:hi - lo]
+        np.equal(data[lo:hi], HEAD1, out=b)
+        idx = np.flatnonzero(b)
+        idx += lo
+        parts.append(idx[data[idx + 1] == HEAD2])
+    return np.concatenate(parts) if parts else np.zeros(0, np.int64)
 
 
 def _np_read_u8(data, offs, fo):
@@ -357,9 +484,10 @@ def kernels(fast: bool) -> dict:
 
 
 def time_ok_kernel(t: np.ndarray, thr: float, jump: float) -> np.ndarray:
-    """Compiled when the kernels are loaded already or the series is long."""
+    """Compiled when the kernels are loaded already (the numpy version is vectorised and
+    not slower than loading numba for it)."""
     t = np.ascontiguousarray(t, dtype=np.float64)
-    k = numba_kernels() if (_K or len(t) > 200_000) else None
+    k = _K if _K else None
     f = k["time_ok"] if k else _time_ok_np
     return f(t, float(thr), float(jump))
 
@@ -508,11 +636,19 @@ class DataFlashLog:
 
     def __init__(self, data: np.ndarray, fast: bool | None = None):
         self.data = data
+        sr = None
         if fast is None:
-            fast = len(data) >= NUMBA_MIN_BYTES
+            # an intact log is scanned and decoded in numpy, without loading numba at all
+            vs = vector_scan(data)
+            if vs is not None:
+                sr = ScanResult(vs[0], vs[1], 0, vs[3], vs[2], 0)
+                fast = False
+            else:
+                fast = len(data) >= NUMBA_MIN_BYTES
         self._k = kernels(fast)
         self.fast = self._k is _K
-        sr = scan_records(data, self._k)
+        if sr is None:
+            sr = scan_records(data, self._k)
         self.offsets = sr.offsets
         self.types = sr.types
         self.bytes_skipped = sr.bytes_skipped

@@ -1,0 +1,277 @@
+"""Our filter + RTS smoother against FilterPy and statsmodels on the same data (in process).
+
+    python benchmarks/filter_peers.py LOG [--quick]
+
+The log is read and aligned once (``baroins_cli.io.read_log``, ``baroins_cli.align.align``)
+with the default config; then, on those AlignedInputs:
+
+ours
+    ``core.fusion.run_filter`` (INS mechanisation at the IMU rate + the feedback Kalman filter
+    at the baro rate, the 4-state ``paper`` model, the default gate) and
+    ``core.smoother.rts_smooth`` over the whole log: one warm-up call (numba cache load /
+    compile, reported as ``ours_first_call_s``), then the median of a few runs.  Our time
+    includes the 400 Hz INS integration and the per-step (Phi, Q); the peers get those for free.
+FilterPy
+    ``filterpy.kalman.KalmanFilter`` predict/update (4 states, Phi and Q from
+    ``core.gauss_markov.van_loan`` for the actual dt, precomputed and not timed), one
+    measurement per baro sample, then ``KalmanFilter.rts_smoother``: timed on the first
+    ``subset_share`` of the epochs and extrapolated linearly to the whole log.
+statsmodels
+    ``statsmodels.tsa.statespace.kalman_smoother.KalmanSmoother`` at the baro rate (the epochs;
+    time-invariant matrices when every baro interval is the same, as in the simulated logs,
+    else time-varying per epoch), the same model, NaN for the first epoch (no update there):
+    the whole log, median of a few runs (and the subset, for the check).
+
+Like for like.  The peers run the *open-loop* linear filter on z_k = h_free(t_k) - h_baro_k
+(the free INS at the epochs, constant gravity), which is exactly equivalent to our feedback
+filter with constant gravity and no gate (tests/test_kalman.py proves the equivalence).  The
+check runs ours that way on the subset and compares the smoothed altitude
+h_free - dh_ins_smoothed with both peers'; the maximum differences are returned and printed.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+G_CONST = 9.80665
+
+
+def _inputs(log_path):
+    """(AlignedInputs, full config) of a log, defaults."""
+    from baroins_cli.align import align
+    from baroins_cli.config import load_config
+    from baroins_cli.io import read_log
+    from baroins_cli.io.common import ReadOptions
+
+    cfg = load_config(None)
+    fs = read_log(Path(log_path), ReadOptions())
+    return align(fs, cfg, need=("imu", "baro")), cfg
+
+
+def _epochs(inp, cfg):
+    """Filter epochs and baro altitudes as fuse_inputs builds them (default baro delay)."""
+    t_imu = np.asarray(inp.t_s, float)
+    tau = np.asarray(inp.t_baro_s, float) - cfg["filter"]["baro_delay_s"]
+    zb = np.asarray(inp.alt_baro_m, float)
+    keep = (tau >= t_imu[0]) & (tau <= t_imu[-1]) & np.isfinite(zb)
+    return t_imu, tau[keep], zb[keep]
+
+
+def _ours(mdl, t_imu, tau, zb, f, opts):
+    from baroins_cli.core.fusion import run_filter
+    from baroins_cli.core.smoother import rts_smooth
+
+    tr = run_filter(mdl, t_imu, tau, zb, f_down_mps2=f, options=opts)
+    Xs, Ps = rts_smooth(tr)
+    return tr, Xs, Ps
+
+
+def _discretizer(mdl):
+    from baroins_cli.core.gauss_markov import van_loan
+
+    F, L = mdl.F(), mdl.L()
+    cache = {}
+
+    def disc(dt):
+        key = round(float(dt) * 1e9)
+        if key not in cache:
+            cache[key] = van_loan(F, L, dt)
+        return cache[key]
+    return disc
+
+
+def filterpy_smooth(mdl, tau, z, Phis, Qs):
+    """FilterPy KalmanFilter predict/update at each epoch (no update at the first) + rts_smoother.
+    Returns (smoothed error states (m, n), seconds of predict/update + rts)."""
+    from filterpy.kalman import KalmanFilter
+
+    n = mdl.n_states
+    kf = KalmanFilter(dim_x=n, dim_z=1)
+    kf.x = np.zeros((n, 1))
+    kf.P = mdl.P0()
+    kf.H = mdl.H().reshape(1, n)
+    kf.R = np.array([[mdl.R_m2]])
+    m = len(tau)
+    xs = np.zeros((m, n))
+    Ps = np.zeros((m, n, n))
+    t0 = time.perf_counter()
+    xs[0] = kf.x[:, 0]
+    Ps[0] = kf.P
+    for k in range(1, m):
+        kf.predict(F=Phis[k], Q=Qs[k])
+        kf.update(z[k])
+        xs[k] = kf.x[:, 0]
+        Ps[k] = kf.P
+    # the method's convention: Fs[k+1], Qs[k+1] take step k to k+1 (the module-level
+    # filterpy.kalman.rts_smoother uses Fs[k] for that step instead)
+    xsm, _, _, _ = kf.rts_smoother(xs, Ps, Phis, Qs)
+    return xsm, time.perf_counter() - t0
+
+
+def statsmodels_smooth(mdl, tau, z, Phis=None, Qs=None, time_invariant=True):
+    """statsmodels KalmanSmoother on the epochs.  Returns (smoothed states (m, n), seconds).
+
+    statsmodels' timing: a_{t+1} = T_t a_t + eta_t, y_t = Z a_t + eps_t, a_0 ~ N(0, P0); so
+    T_t = Phi(tau[t+1] - tau[t]).  y_0 = NaN (our filter does not update at the first epoch)."""
+    from statsmodels.tsa.statespace.kalman_smoother import (SMOOTHER_STATE, SMOOTHER_STATE_COV,
+                                                            KalmanSmoother)
+
+    n = mdl.n_states
+    m = len(tau)
+    y = np.asarray(z, float).copy()
+    y[0] = np.nan
+    t0 = time.perf_counter()
+    ks = KalmanSmoother(k_endog=1, k_states=n, k_posdef=n,
+                        smoother_output=SMOOTHER_STATE | SMOOTHER_STATE_COV)
+    ks.bind(y.reshape(1, m))
+    ks["design"] = mdl.H().reshape(1, n)
+    ks["obs_cov"] = np.array([[mdl.R_m2]])
+    ks["selection"] = np.eye(n)
+    if time_invariant:
+        ks["transition"] = Phis[1]
+        ks["state_cov"] = Qs[1]
+    else:
+        T = np.empty((n, n, m))
+        Q = np.empty((n, n, m))
+        T[:, :, :-1] = np.moveaxis(Phis[1:], 0, -1)
+        Q[:, :, :-1] = np.moveaxis(Qs[1:], 0, -1)
+        T[:, :, -1] = Phis[-1]
+        Q[:, :, -1] = Qs[-1]
+        ks["transition"] = T
+        ks["state_cov"] = Q
+    ks.initialize_known(np.zeros(n), mdl.P0())
+    res = ks.smooth()
+    xs = np.asarray(res.smoothed_state).T.copy()
+    return xs, time.perf_counter() - t0
+
+
+def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
+                    repeats: int | None = None, verbose: bool = True) -> dict:
+    """Time our filter + smoother over the whole log against FilterPy (subset, extrapolated)
+    and statsmodels (whole log) on the same data; check all three agree on the subset.
+
+    Returns a dict of seconds and the check's differences (see the module doc); keys
+    ours_s, ours_first_call_s, ours_runs_s, filterpy_s (extrapolated), filterpy_subset_s,
+    filterpy_subset_steps, statsmodels_s, statsmodels_subset_s, epochs, imu_samples,
+    check_max_abs_diff_m (filterpy, statsmodels), statsmodels_mode.
+    """
+    from baroins_cli.core.fusion import FilterOptions
+    from baroins_cli.fuse_pipeline import filter_model, gate_threshold
+
+    say = print if verbose else (lambda *a, **k: None)
+    reps = repeats or (3 if quick else 5)
+    t0 = time.perf_counter()
+    inp, cfg = _inputs(log_path)
+    say(f"    read + align: {time.perf_counter() - t0:.2f} s", flush=True)
+    mdl = filter_model(cfg, "paper")
+    t_imu, tau, zb = _epochs(inp, cfg)
+    f = np.asarray(inp.f_down_mps2, float)
+    m = len(tau)
+    lat = float(inp.lat_deg)
+    opts = FilterOptions(gate_threshold=gate_threshold(cfg["filter"]["gate_probability"]),
+                         lat_deg=lat, ground_alt_m=float(zb[0]))
+
+    # ---- ours, whole log: first call (numba cache load or compile), then the median
+    c0 = time.perf_counter()
+    _ours(mdl, t_imu, tau, zb, f, opts)
+    first = time.perf_counter() - c0
+    runs = []
+    for _ in range(reps):
+        c0 = time.perf_counter()
+        _ours(mdl, t_imu, tau, zb, f, opts)
+        runs.append(time.perf_counter() - c0)
+    ours_s = statistics.median(runs)
+    say(f"    ours: first call {first:.3f} s, then median {ours_s * 1e3:.1f} ms over "
+        f"{m} epochs / {len(t_imu)} IMU samples", flush=True)
+
+    # ---- the like-for-like subset: constant gravity, no gate (the open-loop equivalence)
+    ms = max(50, int(round(subset_share * m)))
+    sel_imu = t_imu <= tau[ms - 1] + 1.0
+    ti, fi = t_imu[sel_imu], f[sel_imu]
+    ts, zs = tau[:ms], zb[:ms]
+    opts_lin = FilterOptions(g_const_mps2=G_CONST, lat_deg=lat)
+    tr, Xs, _ = _ours(mdl, ti, ts, zs, fi, opts_lin)
+    h_free = tr.alt_ins_free_m            # free INS (constant gravity) at the epochs
+    z = h_free - zs                       # open-loop measurement h_ins - h_baro
+    disc = _discretizer(mdl)
+    n = mdl.n_states
+
+    def mats(taus):
+        Phis = np.empty((len(taus), n, n))
+        Qs = np.empty((len(taus), n, n))
+        Phis[0], Qs[0] = np.eye(n), np.zeros((n, n))
+        for k in range(1, len(taus)):
+            Phis[k], Qs[k] = disc(taus[k] - taus[k - 1])
+        return Phis, Qs
+
+    Phis, Qs = mats(ts)
+    xs_fp, fp_sub = filterpy_smooth(mdl, ts, z, Phis, Qs)
+    dts = np.diff(tau)
+    ti_ok = bool(np.ptp(dts) < 1e-9)
+    xs_sm, sm_sub = statsmodels_smooth(mdl, ts, z, Phis, Qs, time_invariant=ti_ok)
+    h_ours = Xs[:, 0]
+    d_fp = float(np.max(np.abs((h_free - xs_fp[:, 0]) - h_ours)))
+    d_sm = float(np.max(np.abs((h_free - xs_sm[:, 0]) - h_ours)))
+    # smoothed baro error estimates too (state dh_baro, same sign in both)
+    d_fp_b = float(np.max(np.abs(xs_fp[:, 2] - Xs[:, 2])))
+    d_sm_b = float(np.max(np.abs(xs_sm[:, 2] - Xs[:, 2])))
+    say(f"    check on {ms} epochs (constant g, no gate): max |smoothed alt ours - FilterPy| "
+        f"{d_fp:.2e} m, - statsmodels {d_sm:.2e} m; smoothed baro error "
+        f"{d_fp_b:.2e} m, {d_sm_b:.2e} m", flush=True)
+
+    # ---- FilterPy extrapolated to the whole log
+    fp_s = fp_sub * (m - 1) / (ms - 1)
+    say(f"    FilterPy: {fp_sub:.3f} s on {ms} epochs -> {fp_s:.1f} s extrapolated to {m}",
+        flush=True)
+
+    # ---- statsmodels, whole log (same data: z from our free INS needs the whole-log INS run)
+    tr_all = _ours(mdl, t_imu, tau, zb, f, FilterOptions(g_const_mps2=G_CONST, lat_deg=lat))[0]
+    z_all = tr_all.alt_ins_free_m - zb
+    if ti_ok:
+        Pa, Qa = Phis[:2], Qs[:2]
+    else:
+        Pa, Qa = mats(tau)
+    sm_runs = []
+    for _ in range(1 if quick else 3):
+        _, s = statsmodels_smooth(mdl, tau, z_all, Pa, Qa, time_invariant=ti_ok)
+        sm_runs.append(s)
+    sm_s = statistics.median(sm_runs)
+    mode = "time-invariant at the baro rate" if ti_ok else "time-varying at the baro epochs"
+    say(f"    statsmodels KalmanSmoother ({mode}): {sm_s:.3f} s over {m} epochs", flush=True)
+
+    return {"ours_s": ours_s, "ours_first_call_s": first, "ours_runs_s": runs,
+            "filterpy_s": fp_s, "filterpy_subset_s": fp_sub, "filterpy_subset_steps": ms,
+            "statsmodels_s": sm_s, "statsmodels_runs_s": sm_runs,
+            "statsmodels_subset_s": sm_sub, "statsmodels_mode": mode,
+            "epochs": m, "imu_samples": int(len(t_imu)), "model": mdl.name,
+            "check_subset_epochs": ms,
+            "check_max_abs_diff_m": {"filterpy": d_fp, "statsmodels": d_sm},
+            "check_max_abs_diff_baro_err_m": {"filterpy": d_fp_b, "statsmodels": d_sm_b},
+            "per_epoch_us": {"ours": ours_s / m * 1e6, "filterpy": fp_sub / (ms - 1) * 1e6,
+                             "statsmodels": sm_s / m * 1e6}}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("log")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--subset", type=float, default=0.03, help="share of epochs for FilterPy")
+    a = ap.parse_args(argv)
+    r = compare_filters(a.log, quick=a.quick, subset_share=a.subset)
+    print(f"filter+smoother: ours {r['ours_s'] * 1e3:.1f} ms, FilterPy {r['filterpy_s']:.1f} s "
+          f"({r['filterpy_s'] / r['ours_s']:.0f}x), statsmodels {r['statsmodels_s']:.2f} s "
+          f"({r['statsmodels_s'] / r['ours_s']:.1f}x)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
