@@ -119,7 +119,8 @@ def main(argv=None) -> int:
     T = res["times_s"]
     res["loadavg_before"] = list(os.getloadavg())
     res["when_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-    print(f"log {log.name}: {size_mb:.1f} MB", flush=True)
+    print(f"log {log.name}: {size_mb:.1f} MB; load average {os.getloadavg()[0]:.1f} on "
+          f"{os.cpu_count()} cores", flush=True)
 
     T["pymavlink_all"], _, _ = median_of(lambda: sh(PYMAVLINK_ALL.format(p=str(log))), reps)
     print(f"  pymavlink, every message        {T['pymavlink_all']:8.2f} s", flush=True)
@@ -142,9 +143,10 @@ def main(argv=None) -> int:
 
     f = bench_filter(log, a.quick)
     res["filter"] = f
-    print(f"  filter+smoother: ours {f['ours_s']:.3f} s; FilterPy {f['filterpy_s']:.1f} s "
-          f"(extrapolated from {f['filterpy_subset_steps']} steps); statsmodels {f['statsmodels_s']:.2f} s",
-          flush=True)
+    print(f"  filter+smoother: ours {f['ours_s']:.3f} s (first call {f['ours_first_call_s']:.2f} s); "
+          f"FilterPy {f['filterpy_s']:.1f} s (extrapolated from {f['filterpy_subset_steps']} steps); "
+          f"statsmodels {f['statsmodels_s']:.2f} s; same smoothed altitude to "
+          f"{max(f['check_max_abs_diff_m'].values()):.1e} m", flush=True)
 
     ratios = {
         "read_vs_pymavlink_types": T["pymavlink_types"] / T["ours_read"],
@@ -168,7 +170,7 @@ def main(argv=None) -> int:
     print(f"  peak memory of fuse --no-plots  {rss_fuse/1e3:7.0f} MB  (goal < 1500 MB){'  ok' if mem_ok else '  ABOVE GOAL'}")
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=2))
-    print(f"\nwritten {a.out}")
+    print(f"  load average now {os.getloadavg()[0]:.1f}\nwritten {a.out}")
     return 0
 
 
