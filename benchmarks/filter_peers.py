@@ -9,8 +9,10 @@ ours
     ``core.fusion.run_filter`` (INS mechanisation at the IMU rate + the feedback Kalman filter
     at the baro rate, the 4-state ``paper`` model, the default gate) and
     ``core.smoother.rts_smooth`` over the whole log: one warm-up call (numba cache load /
-    compile, reported as ``ours_first_call_s``), then the median of a few runs.  Our time
-    includes the 400 Hz INS integration and the per-step (Phi, Q); the peers get those for free.
+    compile, reported as ``ours_first_call_s``), then the median of a few runs.  ``ours_s``
+    includes the 400 Hz INS integration and the per-step (Phi, Q); the peers get those for
+    free.  ``ours_filter_only_s`` is the peers' problem exactly: run_filter's external-INS
+    path with the free INS altitude given at the epochs (no IMU work) + rts_smooth.
 FilterPy
     ``filterpy.kalman.KalmanFilter`` predict/update (4 states, Phi and Q from
     ``core.gauss_markov.van_loan`` for the actual dt, precomputed and not timed), one
@@ -71,6 +73,17 @@ def _ours(mdl, t_imu, tau, zb, f, opts):
     from baroins_cli.core.smoother import rts_smooth
 
     tr = run_filter(mdl, t_imu, tau, zb, f_down_mps2=f, options=opts)
+    Xs, Ps = rts_smooth(tr)
+    return tr, Xs, Ps
+
+
+def _ours_ext(mdl, tau, zb, ins_alt_at_epochs, opts):
+    """Our filter + smoother with the INS altitude given at the epochs (no IMU work)."""
+    from baroins_cli.core.fusion import run_filter
+    from baroins_cli.core.smoother import rts_smooth
+
+    tr = run_filter(mdl, tau, tau, zb, ins_alt_m=ins_alt_at_epochs,
+                    ins_vz_mps=np.zeros(len(tau)), options=opts)
     Xs, Ps = rts_smooth(tr)
     return tr, Xs, Ps
 
@@ -193,6 +206,21 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
     say(f"    ours: first call {first:.3f} s, then median {ours_s * 1e3:.1f} ms over "
         f"{m} epochs / {len(t_imu)} IMU samples", flush=True)
 
+    # ---- ours, filter + smoother only: the INS given at the epochs (the external-INS path of
+    # run_filter), i.e. exactly the peers' problem -- 4-state KF on z = h_ins - h_baro + RTS
+    ins_all = _ours(mdl, t_imu, tau, zb, f, opts)[0].alt_ins_free_m
+    ext_opts = FilterOptions(gate_threshold=opts.gate_threshold, lat_deg=lat,
+                             ground_alt_m=float(zb[0]))
+    _ours_ext(mdl, tau, zb, ins_all, ext_opts)
+    runs_ext = []
+    for _ in range(reps):
+        c0 = time.perf_counter()
+        _ours_ext(mdl, tau, zb, ins_all, ext_opts)
+        runs_ext.append(time.perf_counter() - c0)
+    ours_ext_s = statistics.median(runs_ext)
+    say(f"    ours, filter + smoother only (INS given at the epochs): median "
+        f"{ours_ext_s * 1e3:.1f} ms", flush=True)
+
     # ---- the like-for-like subset: constant gravity, no gate (the open-loop equivalence)
     ms = max(50, int(round(subset_share * m)))
     sel_imu = t_imu <= tau[ms - 1] + 1.0
@@ -219,6 +247,8 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
     ti_ok = bool(np.ptp(dts) < 1e-9)
     xs_sm, sm_sub = statsmodels_smooth(mdl, ts, z, Phis, Qs, time_invariant=ti_ok)
     h_ours = Xs[:, 0]
+    _, Xs_ext, _ = _ours_ext(mdl, ts, zs, h_free, FilterOptions(lat_deg=lat))
+    d_ext = float(np.max(np.abs(Xs_ext[:, 0] - h_ours)))
     d_fp = float(np.max(np.abs((h_free - xs_fp[:, 0]) - h_ours)))
     d_sm = float(np.max(np.abs((h_free - xs_sm[:, 0]) - h_ours)))
     # smoothed baro error estimates too (state dh_baro, same sign in both)
@@ -226,7 +256,8 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
     d_sm_b = float(np.max(np.abs(xs_sm[:, 2] - Xs[:, 2])))
     say(f"    check on {ms} epochs (constant g, no gate): max |smoothed alt ours - FilterPy| "
         f"{d_fp:.2e} m, - statsmodels {d_sm:.2e} m; smoothed baro error "
-        f"{d_fp_b:.2e} m, {d_sm_b:.2e} m", flush=True)
+        f"{d_fp_b:.2e} m, {d_sm_b:.2e} m; ours INS-at-epochs path vs ours {d_ext:.2e} m",
+        flush=True)
 
     # ---- FilterPy extrapolated to the whole log
     fp_s = fp_sub * (m - 1) / (ms - 1)
@@ -249,6 +280,8 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
     say(f"    statsmodels KalmanSmoother ({mode}): {sm_s:.3f} s over {m} epochs", flush=True)
 
     return {"ours_s": ours_s, "ours_first_call_s": first, "ours_runs_s": runs,
+            "ours_filter_only_s": ours_ext_s, "ours_filter_only_runs_s": runs_ext,
+            "check_filter_only_vs_ours_m": d_ext,
             "filterpy_s": fp_s, "filterpy_subset_s": fp_sub, "filterpy_subset_steps": ms,
             "statsmodels_s": sm_s, "statsmodels_runs_s": sm_runs,
             "statsmodels_subset_s": sm_sub, "statsmodels_mode": mode,

@@ -37,7 +37,8 @@ NEEDED = ["IMU", "BARO", "ATT", "GPS"]
 
 TARGETS = {  # issue 7's goals, as ratios (peer time / our time)
     "read_vs_pymavlink_types": 20.0,
-    "filter_vs_filterpy": 100.0,
+    "filter_vs_filterpy": 100.0,          # ours incl. the 400 Hz INS mechanisation
+    "filter_only_vs_filterpy": 100.0,     # like for like: the INS given, KF + RTS only
     "fuse_vs_pymavlink_all": 4.0,
     "fuse_plots_vs_pymavlink_all": 2.0,
     "help_vs_pymavlink_all": 10.0,
@@ -143,7 +144,8 @@ def main(argv=None) -> int:
 
     f = bench_filter(log, a.quick)
     res["filter"] = f
-    print(f"  filter+smoother: ours {f['ours_s']:.3f} s (first call {f['ours_first_call_s']:.2f} s); "
+    print(f"  filter+smoother: ours {f['ours_s']:.3f} s with the INS at 400 Hz, "
+          f"{f['ours_filter_only_s']:.3f} s KF + RTS only (first call {f['ours_first_call_s']:.2f} s); "
           f"FilterPy {f['filterpy_s']:.1f} s (extrapolated from {f['filterpy_subset_steps']} steps); "
           f"statsmodels {f['statsmodels_s']:.2f} s; same smoothed altitude to "
           f"{max(f['check_max_abs_diff_m'].values()):.1e} m", flush=True)
@@ -151,6 +153,7 @@ def main(argv=None) -> int:
     ratios = {
         "read_vs_pymavlink_types": T["pymavlink_types"] / T["ours_read"],
         "filter_vs_filterpy": f["filterpy_s"] / f["ours_s"],
+        "filter_only_vs_filterpy": f["filterpy_s"] / f["ours_filter_only_s"],
         "filter_vs_statsmodels": f["statsmodels_s"] / f["ours_s"],
         "fuse_vs_pymavlink_all": T["pymavlink_all"] / T["fuse_no_plots"],
         "fuse_plots_vs_pymavlink_all": T["pymavlink_all"] / T["fuse_plots"],
