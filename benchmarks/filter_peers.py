@@ -77,6 +77,13 @@ def _ours(mdl, t_imu, tau, zb, f, opts):
     return tr, Xs, Ps
 
 
+def _timed(fn, wall: list, cpu: list):
+    w0, c0 = time.perf_counter(), time.process_time()
+    fn()
+    wall.append(time.perf_counter() - w0)
+    cpu.append(time.process_time() - c0)
+
+
 def _ours_ext(mdl, tau, zb, ins_alt_at_epochs, opts):
     """Our filter + smoother with the INS altitude given at the epochs (no IMU work)."""
     from baroins_cli.core.fusion import run_filter
@@ -104,7 +111,7 @@ def _discretizer(mdl):
 
 def filterpy_smooth(mdl, tau, z, Phis, Qs):
     """FilterPy KalmanFilter predict/update at each epoch (no update at the first) + rts_smoother.
-    Returns (smoothed error states (m, n), seconds of predict/update + rts)."""
+    Returns (smoothed error states (m, n), wall and CPU seconds of predict/update + rts)."""
     from filterpy.kalman import KalmanFilter
 
     n = mdl.n_states
@@ -116,7 +123,7 @@ def filterpy_smooth(mdl, tau, z, Phis, Qs):
     m = len(tau)
     xs = np.zeros((m, n))
     Ps = np.zeros((m, n, n))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     xs[0] = kf.x[:, 0]
     Ps[0] = kf.P
     for k in range(1, m):
@@ -127,7 +134,7 @@ def filterpy_smooth(mdl, tau, z, Phis, Qs):
     # the method's convention: Fs[k+1], Qs[k+1] take step k to k+1 (the module-level
     # filterpy.kalman.rts_smoother uses Fs[k] for that step instead)
     xsm, _, _, _ = kf.rts_smoother(xs, Ps, Phis, Qs)
-    return xsm, time.perf_counter() - t0
+    return xsm, time.perf_counter() - t0, time.process_time() - c0
 
 
 def statsmodels_smooth(mdl, tau, z, Phis=None, Qs=None, time_invariant=True):
@@ -197,11 +204,9 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
     c0 = time.perf_counter()
     _ours(mdl, t_imu, tau, zb, f, opts)
     first = time.perf_counter() - c0
-    runs = []
+    runs, cpu = [], []
     for _ in range(reps):
-        c0 = time.perf_counter()
-        _ours(mdl, t_imu, tau, zb, f, opts)
-        runs.append(time.perf_counter() - c0)
+        _timed(lambda: _ours(mdl, t_imu, tau, zb, f, opts), runs, cpu)
     ours_s = statistics.median(runs)
     say(f"    ours: first call {first:.3f} s, then median {ours_s * 1e3:.1f} ms over "
         f"{m} epochs / {len(t_imu)} IMU samples", flush=True)
@@ -212,11 +217,9 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
     ext_opts = FilterOptions(gate_threshold=opts.gate_threshold, lat_deg=lat,
                              ground_alt_m=float(zb[0]))
     _ours_ext(mdl, tau, zb, ins_all, ext_opts)
-    runs_ext = []
+    runs_ext, cpu_ext = [], []
     for _ in range(reps):
-        c0 = time.perf_counter()
-        _ours_ext(mdl, tau, zb, ins_all, ext_opts)
-        runs_ext.append(time.perf_counter() - c0)
+        _timed(lambda: _ours_ext(mdl, tau, zb, ins_all, ext_opts), runs_ext, cpu_ext)
     ours_ext_s = statistics.median(runs_ext)
     say(f"    ours, filter + smoother only (INS given at the epochs): median "
         f"{ours_ext_s * 1e3:.1f} ms", flush=True)
@@ -242,7 +245,19 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
         return Phis, Qs
 
     Phis, Qs = mats(ts)
-    xs_fp, fp_sub = filterpy_smooth(mdl, ts, z, Phis, Qs)
+    xs_fp, fp_sub, fp_cpu0 = filterpy_smooth(mdl, ts, z, Phis, Qs)
+    # the machine is shared: interleave further runs of ours and FilterPy so both see the
+    # same load; report the median and the best (least disturbed) of each, wall and CPU time
+    fp_runs, fp_cpu = [fp_sub], [fp_cpu0]
+    for _ in range(reps - 1):
+        _, w, c = filterpy_smooth(mdl, ts, z, Phis, Qs)
+        fp_runs.append(w)
+        fp_cpu.append(c)
+        _timed(lambda: _ours(mdl, t_imu, tau, zb, f, opts), runs, cpu)
+        _timed(lambda: _ours_ext(mdl, tau, zb, ins_all, ext_opts), runs_ext, cpu_ext)
+    fp_sub = statistics.median(fp_runs)
+    ours_s = statistics.median(runs)
+    ours_ext_s = statistics.median(runs_ext)
     dts = np.diff(tau)
     ti_ok = bool(np.ptp(dts) < 1e-9)
     xs_sm, sm_sub = statsmodels_smooth(mdl, ts, z, Phis, Qs, time_invariant=ti_ok)
@@ -261,8 +276,17 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
 
     # ---- FilterPy extrapolated to the whole log
     fp_s = fp_sub * (m - 1) / (ms - 1)
-    say(f"    FilterPy: {fp_sub:.3f} s on {ms} epochs -> {fp_s:.1f} s extrapolated to {m}",
-        flush=True)
+    fp_best_s = min(fp_runs) * (m - 1) / (ms - 1)
+    scale = (m - 1) / (ms - 1)
+    cpu_s = {"ours": statistics.median(cpu), "ours_filter_only": statistics.median(cpu_ext),
+             "filterpy": statistics.median(fp_cpu) * scale}
+    say(f"    CPU time (median): ours {cpu_s['ours'] * 1e3:.1f} ms, KF + RTS only "
+        f"{cpu_s['ours_filter_only'] * 1e3:.1f} ms, FilterPy {cpu_s['filterpy']:.1f} s "
+        f"(extrapolated): {cpu_s['filterpy'] / cpu_s['ours']:.0f}x, "
+        f"{cpu_s['filterpy'] / cpu_s['ours_filter_only']:.0f}x", flush=True)
+    say(f"    FilterPy: median {fp_sub:.3f} s on {ms} epochs -> {fp_s:.1f} s extrapolated to {m} "
+        f"(best {fp_best_s:.1f} s); ours median {ours_s * 1e3:.1f} ms (best {min(runs) * 1e3:.1f}), "
+        f"KF + RTS only {ours_ext_s * 1e3:.1f} ms (best {min(runs_ext) * 1e3:.1f})", flush=True)
 
     # ---- statsmodels, whole log (same data: z from our free INS needs the whole-log INS run)
     tr_all = _ours(mdl, t_imu, tau, zb, f, FilterOptions(g_const_mps2=G_CONST, lat_deg=lat))[0]
@@ -281,6 +305,8 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
 
     return {"ours_s": ours_s, "ours_first_call_s": first, "ours_runs_s": runs,
             "ours_filter_only_s": ours_ext_s, "ours_filter_only_runs_s": runs_ext,
+            "ours_best_s": min(runs), "ours_filter_only_best_s": min(runs_ext),
+            "filterpy_best_s": fp_best_s, "filterpy_subset_runs_s": fp_runs, "cpu_s": cpu_s,
             "check_filter_only_vs_ours_m": d_ext,
             "filterpy_s": fp_s, "filterpy_subset_s": fp_sub, "filterpy_subset_steps": ms,
             "statsmodels_s": sm_s, "statsmodels_runs_s": sm_runs,
