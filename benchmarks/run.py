@@ -21,7 +21,6 @@ import argparse
 import json
 import os
 import platform
-import resource
 import statistics
 import subprocess
 import sys
@@ -32,11 +31,14 @@ REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "benchmarks" / "data"
 RESULTS = REPO / "benchmarks" / "results"
 PY = sys.executable
+if str(REPO) not in sys.path:       # run as a script: make `benchmarks` and the package importable
+    sys.path.insert(0, str(REPO))
 NEEDED = ["IMU", "BARO", "ATT", "GPS"]
 
 TARGETS = {  # issue 7's goals, as ratios (peer time / our time)
     "read_vs_pymavlink_types": 20.0,
-    "filter_vs_filterpy": 100.0,
+    "filter_vs_filterpy": 100.0,          # ours incl. the 400 Hz INS mechanisation
+    "filter_only_vs_filterpy": 100.0,     # like for like: the INS given, KF + RTS only
     "fuse_vs_pymavlink_all": 4.0,
     "fuse_plots_vs_pymavlink_all": 2.0,
     "help_vs_pymavlink_all": 10.0,
@@ -44,12 +46,8 @@ TARGETS = {  # issue 7's goals, as ratios (peer time / our time)
 
 
 def sh(code: str) -> tuple[float, int]:
-    """Run python code in a fresh process; (wall seconds, max RSS of the child in kB)."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    t0 = time.perf_counter()
-    subprocess.run([PY, "-c", code], cwd=REPO, check=True, stdout=subprocess.DEVNULL)
-    dt = time.perf_counter() - t0
-    return dt, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss or before
+    """Run python code in a fresh process; (wall seconds, max RSS of that child in kB)."""
+    return cmd([PY, "-c", code])
 
 
 def cmd(args: list[str]) -> tuple[float, int]:
@@ -97,7 +95,7 @@ while r.recv_match(type={types!r}) is not None:
 OURS_READ = """
 from baroins_cli.io import read_log
 from baroins_cli.io.common import ReadOptions
-fs = read_log({p!r}, ReadOptions(kinds=("imu", "attitude", "baro", "ref", "truth", "onboard")))
+fs = read_log({p!r}, ReadOptions(kinds=("imu", "attitude", "baro", "ref")))  # IMU ATT BARO GPS
 """
 
 
@@ -120,7 +118,10 @@ def main(argv=None) -> int:
     res: dict = {"log": log.name, "log_mb": round(size_mb, 1), "duration_s": dur,
                  "machine": {"cpus": os.cpu_count(), "python": platform.python_version()}, "times_s": {}}
     T = res["times_s"]
-    print(f"log {log.name}: {size_mb:.1f} MB", flush=True)
+    res["loadavg_before"] = list(os.getloadavg())
+    res["when_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    print(f"log {log.name}: {size_mb:.1f} MB; load average {os.getloadavg()[0]:.1f} on "
+          f"{os.cpu_count()} cores", flush=True)
 
     T["pymavlink_all"], _, _ = median_of(lambda: sh(PYMAVLINK_ALL.format(p=str(log))), reps)
     print(f"  pymavlink, every message        {T['pymavlink_all']:8.2f} s", flush=True)
@@ -143,19 +144,27 @@ def main(argv=None) -> int:
 
     f = bench_filter(log, a.quick)
     res["filter"] = f
-    print(f"  filter+smoother: ours {f['ours_s']:.3f} s; FilterPy {f['filterpy_s']:.1f} s "
-          f"(extrapolated from {f['filterpy_subset_steps']} steps); statsmodels {f['statsmodels_s']:.2f} s",
-          flush=True)
+    print(f"  filter+smoother: ours {f['ours_s']:.3f} s with the INS at 400 Hz, "
+          f"{f['ours_filter_only_s']:.3f} s KF + RTS only (first call {f['ours_first_call_s']:.2f} s); "
+          f"FilterPy {f['filterpy_s']:.1f} s (extrapolated from {f['filterpy_subset_steps']} steps); "
+          f"statsmodels {f['statsmodels_s']:.2f} s; same smoothed altitude to "
+          f"{max(f['check_max_abs_diff_m'].values()):.1e} m", flush=True)
 
     ratios = {
         "read_vs_pymavlink_types": T["pymavlink_types"] / T["ours_read"],
         "filter_vs_filterpy": f["filterpy_s"] / f["ours_s"],
+        "filter_only_vs_filterpy": f["filterpy_s"] / f["ours_filter_only_s"],
+        "filter_vs_filterpy_best_of": f["filterpy_best_s"] / f["ours_best_s"],
+        "filter_only_vs_filterpy_best_of": f["filterpy_best_s"] / f["ours_filter_only_best_s"],
+        "filter_vs_filterpy_cpu": f["cpu_s"]["filterpy"] / f["cpu_s"]["ours"],
+        "filter_only_vs_filterpy_cpu": f["cpu_s"]["filterpy"] / f["cpu_s"]["ours_filter_only"],
         "filter_vs_statsmodels": f["statsmodels_s"] / f["ours_s"],
         "fuse_vs_pymavlink_all": T["pymavlink_all"] / T["fuse_no_plots"],
         "fuse_plots_vs_pymavlink_all": T["pymavlink_all"] / T["fuse_plots"],
         "help_vs_pymavlink_all": T["pymavlink_all"] / T["help"],
     }
     res["ratios"] = {k: round(v, 2) for k, v in ratios.items()}
+    res["loadavg_after"] = list(os.getloadavg())
     res["targets"] = TARGETS
     print("\nratio (peer / baroins)            measured   goal")
     ok = True
@@ -168,7 +177,7 @@ def main(argv=None) -> int:
     print(f"  peak memory of fuse --no-plots  {rss_fuse/1e3:7.0f} MB  (goal < 1500 MB){'  ok' if mem_ok else '  ABOVE GOAL'}")
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=2))
-    print(f"\nwritten {a.out}")
+    print(f"  load average now {os.getloadavg()[0]:.1f}\nwritten {a.out}")
     return 0
 
 

@@ -170,3 +170,17 @@ def test_baro_to_amsl_offset_from_reference_or_pressure():
     fs.get("baro").data = fs.get("baro").data.drop(columns="pressure_pa")
     a = align(fs)
     assert a.baro_to_amsl_m == 0.0 and a.baro_to_amsl_source == "none"
+
+
+def test_interp_no_bridge_columns_equal_one_by_one():
+    rng = np.random.default_rng(3)
+    t = np.r_[np.sort(rng.uniform(0, 10, 200)), np.sort(rng.uniform(14, 20, 100))]
+    v = rng.normal(size=(len(t), 3))
+    tn = np.linspace(-1, 21, 1001)
+    out = interp_no_bridge(tn, t, v, 2.0)
+    assert out.shape == (len(tn), 3)
+    for i in range(3):
+        np.testing.assert_allclose(out[:, i], interp_no_bridge(tn, t, v[:, i], 2.0),
+                                   rtol=0, atol=1e-12)
+    gap = (tn > t[199]) & (tn < t[200]) | (tn < t[0]) | (tn > t[-1])
+    assert np.isnan(out[gap]).all() and np.isfinite(out[~gap]).all()
