@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -101,11 +102,14 @@ class FitRun:
         input config that differs from the defaults (so -c settings are carried over)."""
         f = self.fit
         base = defaults()
+        und = set(undetermined_parameters(f))
+        be_in = self.config["baro_error"]
         out = {
             "baro_error": {
                 "sigma2_m2": float(f.sigma2_m2),
-                "beta_per_s": float(f.beta_per_s),
-                "omega_rad_per_s": float(f.omega_rad_per_s),
+                "beta_per_s": float(be_in["beta_per_s"] if "beta_per_s" in und else f.beta_per_s),
+                "omega_rad_per_s": float(be_in["omega_rad_per_s"] if "omega_rad_per_s" in und
+                                         else f.omega_rad_per_s),
                 "white_noise_std_m": float(f.white_noise_std_m if f.white_resolved
                                            else self.config["baro_error"]["white_noise_std_m"]),
             },
@@ -174,10 +178,13 @@ class FitRun:
 
     def to_toml(self) -> str:
         f = self.fit
+        und = set(undetermined_parameters(f))
+        nd = "not determined by the fit (95 % interval unbounded or > 4 decades): from the input config"
         comments = {
             "baro_error.sigma2_m2": f"95 % CI [{f.ci['sigma2_m2'][0]:.4g}, {f.ci['sigma2_m2'][1]:.4g}]",
-            "baro_error.beta_per_s": f"95 % CI [{f.ci['beta_per_s'][0]:.4g}, {f.ci['beta_per_s'][1]:.4g}]",
-            "baro_error.omega_rad_per_s": _ci_text(f.ci["omega_rad_per_s"]),
+            "baro_error.beta_per_s": (nd if "beta_per_s" in und else
+                                      f"95 % CI [{f.ci['beta_per_s'][0]:.4g}, {f.ci['beta_per_s'][1]:.4g}]"),
+            "baro_error.omega_rad_per_s": nd if "omega_rad_per_s" in und else _ci_text(f.ci["omega_rad_per_s"]),
             "baro_error.white_noise_std_m": (_ci_text(f.ci["white_noise_std_m"]) if f.white_resolved
                                              else "not resolved by the fit: from the input config"),
             "accelerometer.psd_m2_per_s3": ("A from the Allan deviation at 1 s (white-noise line)"
@@ -391,12 +398,38 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
                 accel = AccelFit(allan_noise(y, dt), (float(t[0]), float(t[-1])), src)
     if accel.allan is None:
         warnings.append(f"accelerometer PSD not estimated: {accel.reason}")
+    for k in undetermined_parameters(mf.chosen):
+        if k != "sigma2_m2":
+            warnings.append(f"{k} not determined by this record (95 % interval unbounded or over 4 "
+                            f"decades): the written config keeps the input config's value")
     settings = {"method": fc["method"], "both": bool(both), "segment": fc["segment"],
                 "detrend": bool(fc["detrend"]), "max_lag_s": float(fc["max_lag_s"]),
                 "first_order": bool(fc["first_order"]), "start_s": start_s, "end_s": end_s,
                 "stationary_s": list(stationary_s) if stationary_s else None}
     return FitRun(model=mf, accel=accel, errors=es, inputs=ai, config=cfg, settings=settings,
                   info=info, warnings=warnings)
+
+
+def undetermined_parameters(f) -> list[str]:
+    """Names of sigma2/beta/omega whose 95 % interval is unbounded or spans > 4 decades.
+
+    Such a value is an artefact of the optimiser's bounds, not an estimate: writing it into a
+    config would make fuse trust a meaningless model.  (omega's interval may reach 0: that is
+    the first-order model, a legitimate answer.)"""
+    bad = []
+    for k in ("sigma2_m2", "beta_per_s", "omega_rad_per_s"):
+        if k == "omega_rad_per_s" and f.order == 1:
+            continue
+        lo, hi = f.ci.get(k, (math.nan, math.nan))
+        lo = math.nan if lo is None else float(lo)
+        hi = math.nan if hi is None else float(hi)
+        if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= 0:
+            bad.append(k)
+        elif k != "omega_rad_per_s" and (lo <= 0 or hi / lo > 1e4):
+            bad.append(k)
+        elif k == "omega_rad_per_s" and lo > 0 and hi / lo > 1e4:
+            bad.append(k)
+    return bad
 
 
 def run_fit(log_path, cfg: dict | None, out_toml=None, *, method: str | None = None, plot=None,
@@ -411,6 +444,13 @@ def run_fit(log_path, cfg: dict | None, out_toml=None, *, method: str | None = N
     from .io.atomic import write_text
 
     run = fit(log_path, cfg, method=method, start_s=start_s, end_s=end_s, both=both, **kw)
+    if "sigma2_m2" in undetermined_parameters(run.fit):
+        name = log_path if isinstance(log_path, (str, os.PathLike)) else "the log"
+        raise InputError(
+            f"{name}: the baro error record is too short or too flat to determine the error "
+            f"variance sigma2_m2 (its 95 % interval is unbounded or spans more than 4 decades; "
+            f"{run.fit.duration_s:.0f} s of error); nothing written -- fit a longer flight with "
+            f"altitude changes, or keep your config's values")
     d = run.to_json()
     outputs = {}
     if out_toml is not None:

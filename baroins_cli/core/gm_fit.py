@@ -365,7 +365,8 @@ def from_acf(f: AcfFit, n: int, duration_s: float, dt_s: float, floor_var: float
     ci, ses = {}, {}
     for i, (nm, v) in enumerate((("sigma2_m2", f.sigma2_m2), ("beta_per_s", f.beta_per_s))):
         sl = se[i] / v if v > 0 else np.inf
-        ci[nm] = (float(v * np.exp(-Z95 * sl)), float(v * np.exp(Z95 * sl)))
+        with np.errstate(over="ignore", invalid="ignore"):   # an unbounded interval is inf
+            ci[nm] = (float(v * np.exp(-Z95 * sl)), float(v * np.exp(Z95 * sl)))
         ses[nm] = float(se[i])
     if f.first_order:
         ci["omega_rad_per_s"], ses["omega_rad_per_s"] = (0.0, 0.0), 0.0
