@@ -180,6 +180,19 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
     return validate(cfg)
 
 
+def resolve_config(config=None, overrides: dict | None = None) -> dict:
+    """A full, validated config from a TOML path, a (partial or full) nested dict, or None
+    (the defaults); ``overrides`` (command-line options) are applied last."""
+    if config is None or isinstance(config, (str, Path)):
+        return load_config(config, overrides)
+    if isinstance(config, dict):
+        cfg = merge(defaults(), config, origin="config dict")
+        if overrides:
+            cfg = merge(cfg, overrides, origin="overrides")
+        return validate(cfg)
+    raise ConfigError(f"config must be a path, a dict or None, got {type(config).__name__}")
+
+
 def _toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"

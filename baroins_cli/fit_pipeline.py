@@ -21,7 +21,7 @@ import numpy as np
 
 from . import __version__
 from .align import AlignedInputs
-from .config import defaults, dump_config, load_config
+from .config import defaults, dump_config
 from .errors import ConfigError, InputError, UsageError
 
 SEGMENTS = ("all", "flying", "stationary")
@@ -261,12 +261,7 @@ def _load(log, cfg: dict, start_s, end_s):
         p = Path(log)
         if not p.exists():
             raise InputError(f"{p} does not exist; give the path of a flight log")
-        inp = cfg.get("input", {})
-        csvc = cfg.get("csv", {})
-        opts = ReadOptions(sysid=inp.get("sysid"), compid=inp.get("compid"),
-                           csv_columns=dict(csvc.get("columns") or {}),
-                           csv_time_scale=float(csvc.get("time_scale", 1.0)))
-        fs = read_log(str(p), opts)
+        fs = read_log(str(p), ReadOptions.from_config(cfg))
     ai = align(fs, cfg, need=("baro",), start_s=start_s, end_s=end_s)
     info = {"path": fs.path, "format": fs.format, "sources": dict(ai.sources),
             "damage": fs.damage.summary()}
@@ -274,16 +269,9 @@ def _load(log, cfg: dict, start_s, end_s):
 
 
 def _cfg(config, overrides) -> dict:
-    if config is None or isinstance(config, (str, Path)):
-        return load_config(config, overrides)
-    if isinstance(config, dict):
-        from .config import merge, validate
+    from .config import resolve_config
 
-        cfg = merge(defaults(), config, origin="config dict")
-        if overrides:
-            cfg = merge(cfg, overrides, origin="overrides")
-        return validate(cfg)
-    raise UsageError(f"config must be a path, a dict or None, got {type(config).__name__}")
+    return resolve_config(config, overrides)
 
 
 def fit(log, config=None, *, method: str | None = None, start_s: float | None = None,

@@ -81,17 +81,9 @@ class FuseRun:
 
 # --------------------------------------------------------------------------- config helpers
 def _load_cfg(config, overrides=None) -> dict:
-    from .config import load_config, merge, validate
+    from .config import resolve_config
 
-    if config is None or isinstance(config, (str, Path)):
-        return load_config(config, overrides)
-    if isinstance(config, dict):
-        from .config import defaults
-        cfg = merge(defaults(), config, origin="config dict")
-        if overrides:
-            cfg = merge(cfg, overrides, origin="overrides")
-        return validate(cfg)
-    raise ConfigError(f"config must be a path, a dict or None, got {type(config).__name__}")
+    return resolve_config(config, overrides)
 
 
 def filter_model(cfg: dict, model: str | None = None):
@@ -454,10 +446,7 @@ def _read(log, cfg):
         raise InputError(f"log file {p} does not exist; give the path of a flight log")
     if p.is_dir():
         raise InputError(f"{p} is a folder; give the path of one flight log (batch takes folders)")
-    inp = cfg["input"]
-    opts = ReadOptions(sysid=inp["sysid"], compid=inp["compid"],
-                       csv_columns=cfg["csv"]["columns"], csv_time_scale=cfg["csv"]["time_scale"])
-    fs = read_log(p, opts)
+    fs = read_log(p, ReadOptions.from_config(cfg))
     return fs, str(p), fs.format
 
 

@@ -34,6 +34,14 @@ class ReadOptions:
     def wants(self, kind: str) -> bool:
         return self.kinds is None or kind in self.kinds
 
+    @classmethod
+    def from_config(cls, cfg: dict, **kw) -> "ReadOptions":
+        """The reader options a full config asks for ([input] sysid/compid, [csv])."""
+        inp, csvc = cfg.get("input", {}), cfg.get("csv", {})
+        return cls(sysid=inp.get("sysid"), compid=inp.get("compid"),
+                   csv_columns=dict(csvc.get("columns") or {}),
+                   csv_time_scale=float(csvc.get("time_scale", 1.0)), **kw)
+
 
 def pressure_to_alt_m(pressure_pa, ground_pressure_pa: float | None = None,
                       ground_temp_k: float | None = None) -> np.ndarray:
