@@ -388,6 +388,13 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
         notes.append("no absolute altitude (GPS, truth or pressure) to place the baro above sea level: "
                      "gravity computed with the baro altitude as if it were AMSL")
 
+    if t_imu is not None and len(t_imu) > 2 and f_down is not None:
+        rate = 1.0 / max(_median_dt(t_imu), 1e-9)
+        if rate < 10.0:
+            notes.append(f"IMU at {rate:.1f} Hz: too slow for inertial fusion (want >= 10 Hz, "
+                         f"ideally >= 50); manoeuvres between samples are missed and the fused "
+                         f"altitude may be no better than the baro")
+
     lat = fs.meta.get("lat_deg")
     if inp.get("lat_deg") is not None:
         lat = inp["lat_deg"]

@@ -184,3 +184,14 @@ def test_interp_no_bridge_columns_equal_one_by_one():
                                    rtol=0, atol=1e-12)
     gap = (tn > t[199]) & (tn < t[200]) | (tn < t[0]) | (tn > t[-1])
     assert np.isnan(out[gap]).all() and np.isfinite(out[~gap]).all()
+
+
+def test_low_rate_imu_is_noted():
+    t = np.arange(0, 60, 0.25)          # 4 Hz, like a telemetry-rate tlog
+    z = np.zeros_like(t)
+    fs = _series(t, z, z, z, np.column_stack([z, z, z - 9.8]), t, z)
+    assert any("IMU at 4.0 Hz: too slow" in n for n in align(fs).notes)
+    t = np.arange(0, 60, 0.02)
+    z = np.zeros_like(t)
+    fs = _series(t, z, z, z, np.column_stack([z, z, z - 9.8]), t[::5], z[::5])
+    assert not any("too slow" in n for n in align(fs).notes)

@@ -52,5 +52,10 @@ def command(log, config, outdir, model, no_smooth, no_plots, fmt, start_s, end_s
     if sc:
         r = sc["rms_m"]
         line += (f"; RMS vs {sc['against']}: fused {r['fused']:.3f} m, baro {r['baro']:.3f} m")
+    for n in s["input"].get("notes") or []:
+        click.echo(f"note: {n}", err=True)
+    dmg = s["input"].get("damage")
+    if dmg and dmg != "no damage":
+        click.echo(f"note: log damage: {dmg}", err=True)
     click.echo(line)
     click.echo(f"wrote {outdir}")
