@@ -225,21 +225,7 @@ def _ci_text(ci) -> str:
     return f"95 % CI [{f(lo)}, {f(hi)}]"
 
 
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        v = float(x)
-        return v if math.isfinite(v) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    return x
+from .jsonable import jsonable as _jsonable  # noqa: E402
 
 
 # ----------------------------------------------------------------------------------------------

@@ -433,17 +433,23 @@ class _Builder:
                        notes=["alt_m is true altitude AMSL (SIM.Alt)"])
         parts, names, _ = self._blocks("SIM2", ["PD", "VD"], ["PD"], inst_cols=())
         for key, blk, n in parts[:1]:
-            ok = np.ones(n, bool)
-            out = ["t", "alt_m"]
-            self._check(ok, blk[1], MAX_ALT_M)
-            np.negative(blk[1], out=blk[1])
-            if "VD" in names:
-                self._check(ok, blk[2], MAX_VZ_MPS)
-                np.negative(blk[2], out=blk[2])
-                out.append("vz_mps")
+            ok, out = self._down_to_up(blk, names, n)
             self._emit("truth", 1, "SIM2", blk, out, ok,
                        notes=["alt_m = -SIM2.PD: true height above the simulation origin "
                               "(home), not AMSL; vz_mps = -VD"])
+
+    def _down_to_up(self, blk, names, n):
+        """PD (and VD) columns 1 (and 2) of a block, NED down, checked and negated in place to
+        alt_m (and vz_mps) up.  Returns (rows ok, output column names)."""
+        ok = np.ones(n, bool)
+        out = ["t", "alt_m"]
+        self._check(ok, blk[1], MAX_ALT_M)
+        np.negative(blk[1], out=blk[1])
+        if "VD" in names:
+            self._check(ok, blk[2], MAX_VZ_MPS)
+            np.negative(blk[2], out=blk[2])
+            out.append("vz_mps")
+        return ok, out
 
     def onboard(self) -> None:
         active = self._active_ekf()
@@ -462,14 +468,7 @@ class _Builder:
             label = {3: "EKF3", 2: "EKF2", 1: "EKF1"}[gen]
             for key, blk, n in parts:
                 inst = 10 * rank[gen] + (core if key is None else key)
-                ok = np.ones(n, bool)
-                out = ["t", "alt_m"]
-                self._check(ok, blk[1], MAX_ALT_M)
-                np.negative(blk[1], out=blk[1])
-                if "VD" in names:
-                    self._check(ok, blk[2], MAX_VZ_MPS)
-                    np.negative(blk[2], out=blk[2])
-                    out.append("vz_mps")
+                ok, out = self._down_to_up(blk, names, n)
                 notes = [f"{label} estimate: alt_m = -PD, height above the EKF origin"]
                 if gen == active:
                     notes.append("active EKF")

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 import shutil
 import tempfile
@@ -16,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, UsageError
+from ..errors import UsageError
 
 FORMATS = ("csv", "parquet")
 
@@ -58,19 +57,7 @@ def _write_table(cols: dict, path: Path, fmt: str) -> None:
     pd.DataFrame(dict(zip(names, arrays))).to_csv(path, index=False, na_rep="")
 
 
-def _jsonable(o):
-    if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, (np.floating, float)):
-        f = float(o)
-        return f if math.isfinite(f) else None
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, np.bool_):
-        return bool(o)
-    return o
+from ..jsonable import jsonable as _jsonable  # noqa: E402
 
 
 def summary_text(summary: dict) -> str:
