@@ -30,10 +30,12 @@ Vertical speed is always up-positive; readers convert NED ``VD``/``vz`` by negat
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Iterable
+from typing import TYPE_CHECKING, Iterable, Mapping
 
 import numpy as np
-import pandas as pd
+
+if TYPE_CHECKING:  # pandas is imported only when a DataFrame is first asked for
+    import pandas as pd
 
 KINDS = ("imu", "attitude", "acc_down", "ins", "baro", "ref", "truth", "onboard")
 
@@ -49,7 +51,6 @@ REQUIRED_COLUMNS = {
 }
 
 
-@dataclass
 class Stream:
     """One sensor source.
 
@@ -62,24 +63,66 @@ class Stream:
     origin : str
         Where it came from in the log, for people: ``"BARO[0]"``, ``"SCALED_PRESSURE2"``,
         ``"vehicle_air_data[0]"``, ``"GPS.Alt"``.
-    data : pandas.DataFrame
-        ``t_s`` (float64 seconds, non-decreasing) then the SI columns of the kind.
+    data : pandas.DataFrame or mapping of str to 1-D numpy array
+        ``t_s`` (float64 seconds, non-decreasing) then the SI columns of the kind.  A mapping
+        of equal-length numpy columns (in column order) is kept as is and turned into the
+        DataFrame only when :attr:`data` is first read, so a reader need not import pandas;
+        :attr:`t_s`, ``len()``, :attr:`rate_hz`, :meth:`column` and :meth:`has` work on the
+        columns without building it.
     notes : list of str
         What the reader noticed about this source (stuck values, time jumps dropped...).
     """
 
-    kind: str
-    instance: int
-    origin: str
-    data: pd.DataFrame
-    notes: list[str] = field(default_factory=list)
+    __slots__ = ("kind", "instance", "origin", "notes", "_frame", "_cols")
+
+    def __init__(self, kind: str, instance: int, origin: str,
+                 data: "pd.DataFrame | Mapping[str, np.ndarray]",
+                 notes: list[str] | None = None) -> None:
+        self.kind = kind
+        self.instance = instance
+        self.origin = origin
+        self.notes = [] if notes is None else notes
+        self.data = data
+
+    @property
+    def data(self) -> "pd.DataFrame":
+        """The samples as a DataFrame (built from the columns on first access)."""
+        if self._frame is None:
+            import pandas as pd
+
+            self._frame = pd.DataFrame(self._cols, copy=False)
+            self._cols = None
+        return self._frame
+
+    @data.setter
+    def data(self, value) -> None:
+        if isinstance(value, Mapping):
+            self._frame, self._cols = None, dict(value)
+        else:
+            self._frame, self._cols = value, None
+
+    def has(self, name: str) -> bool:
+        """True when the stream has column ``name``."""
+        return name in self._cols if self._frame is None else name in self._frame
+
+    def column(self, name: str) -> np.ndarray:
+        """Column ``name`` as a float numpy array (KeyError when absent)."""
+        if self._frame is None:
+            return np.asarray(self._cols[name], dtype=float)
+        return self._frame[name].to_numpy(dtype=float)
 
     @property
     def t_s(self) -> np.ndarray:
-        return self.data["t_s"].to_numpy(dtype=float)
+        return self.column("t_s")
 
     def __len__(self) -> int:
-        return len(self.data)
+        if self._frame is None:
+            return len(next(iter(self._cols.values()))) if self._cols else 0
+        return len(self._frame)
+
+    def __repr__(self) -> str:
+        return (f"Stream(kind={self.kind!r}, instance={self.instance!r}, origin={self.origin!r}, "
+                f"n={len(self)}, notes={self.notes!r})")
 
     @property
     def rate_hz(self) -> float:
@@ -164,12 +207,12 @@ class FlightSeries:
 
 def _usable(s: Stream) -> bool:
     cols = REQUIRED_COLUMNS.get(s.kind, ())
-    if len(s.data) < 2:
+    if len(s) < 2:
         return False
     for c in cols:
-        if c not in s.data:
+        if not s.has(c):
             return False
-        v = s.data[c].to_numpy(dtype=float)
+        v = s.column(c)
         fin = np.isfinite(v)
         if fin.sum() < 2:
             return False

@@ -35,7 +35,6 @@ import os
 import re
 
 import numpy as np
-import pandas as pd
 
 from ..errors import InputError
 from ..series import Damage, FlightSeries, Stream, choose_primary
@@ -276,10 +275,10 @@ class _Builder:
         sel = None if m == n else np.flatnonzero(tm)
         rows = blk[:len(out)]
         data = rows.T if sel is None else rows[:, sel].T
-        df = pd.DataFrame(data, columns=["t_s"] + out[1:], copy=False)
+        cols = {name: data[:, j] for j, name in enumerate(["t_s"] + out[1:])}
         for k, v in (ints or {}).items():
-            df[k] = (v if sel is None else v[sel]).astype(np.int64)
-        self.fs.add(Stream(kind=kind, instance=int(instance), origin=origin, data=df,
+            cols[k] = (v if sel is None else v[sel]).astype(np.int64)
+        self.fs.add(Stream(kind=kind, instance=int(instance), origin=origin, data=cols,
                            notes=notes))
 
     @staticmethod
