@@ -365,7 +365,37 @@ def _np_gather(data, offs, skip, width):
     return np.asarray(data)[offs[:, None] + (skip + np.arange(width))]
 
 
+_SPLIT_RECORDS = 200_000     # _np_extract: from this many records, two threads
+
+
 def _np_extract(data, offs, field_offs, kinds, out):
+    # many records: two halves in two threads (the gathers release the GIL); the same values
+    n = len(offs)
+    if n >= _SPLIT_RECORDS and len(field_offs):
+        import threading
+
+        h = n // 2
+        err: list[BaseException] = []
+
+        def second_half():
+            try:
+                _np_extract1(data, offs[h:], field_offs, kinds, out[:, h:])
+            except BaseException as e:  # re-raised below, in the caller's thread
+                err.append(e)
+
+        th = threading.Thread(target=second_half)
+        th.start()
+        try:
+            _np_extract1(data, offs[:h], field_offs, kinds, out[:, :h])
+        finally:
+            th.join()
+        if err:
+            raise err[0]
+        return
+    _np_extract1(data, offs, field_offs, kinds, out)
+
+
+def _np_extract1(data, offs, field_offs, kinds, out):
     # the bytes seen as fixed-width items *starting at every byte* (stride 1): one 1-D
     # gather copies the span of every record that holds the fields, then a structured view
     # of the copy reads the fields (unaligned) -- no byte assembly, no (n, width) indexing
@@ -486,12 +516,40 @@ def _fmt_defs(data, fm):
 
 
 def _candidates(data: np.ndarray, chunk: int = 1 << 22) -> np.ndarray:
-    """Offsets p <= len - 3 with data[p:p+2] == A3 95, in chunks (no file-sized temporaries)."""
+    """Offsets p <= len - 3 with data[p:p+2] == A3 95, in chunks (no file-sized temporaries).
+
+    A large file is searched as two halves in two threads (numpy releases the GIL here)."""
     n = len(data) - 2
-    buf = np.empty(min(chunk, max(n, 0)), bool)
+    if n < 4 * chunk:
+        return _candidates_in(data, 0, n, chunk)
+    import threading
+
+    mid = n // 2
+    res: list = [None]
+
+    def upper():
+        try:
+            res[0] = _candidates_in(data, mid, n, chunk)
+        except BaseException as e:  # re-raised below, in the caller's thread
+            res[0] = e
+
+    th = threading.Thread(target=upper)
+    th.start()
+    try:
+        lower = _candidates_in(data, 0, mid, chunk)
+    finally:
+        th.join()
+    if isinstance(res[0], BaseException):
+        raise res[0]
+    return np.concatenate([lower, res[0]])
+
+
+def _candidates_in(data: np.ndarray, start: int, stop: int, chunk: int) -> np.ndarray:
+    """:func:`_candidates` for p in [start, stop)."""
+    buf = np.empty(min(chunk, max(stop - start, 0)), bool)
     parts = []
-    for lo in range(0, n, chunk):
-        hi = min(n, lo + chunk)
+    for lo in range(start, stop, chunk):
+        hi = min(stop, lo + chunk)
         b = buf[:hi - lo]
         np.equal(data[lo:hi], HEAD1, out=b)
         idx = np.flatnonzero(b)
