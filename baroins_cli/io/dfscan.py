@@ -593,12 +593,16 @@ def _time_ok_np(t, thr, jump):
     keep = np.ones(n, bool)
     if n >= 3:
         d = np.diff(t)
-        far_prev = np.r_[True, np.abs(d) > thr]
-        far_next = np.r_[np.abs(d) > thr, True]
-        for i in np.flatnonzero(far_prev & far_next).tolist():
+        far = np.abs(d) > thr
+        far_prev = np.r_[True, far]
+        far_next = np.r_[far, True]
+        spikes = np.flatnonzero(far_prev & far_next).tolist()
+        for i in spikes:
             lo, hi = max(0, i - 5), min(n, i + 6)
             if abs(t[i] - np.median(t[lo:hi])) > thr:
                 keep[i] = False
+        if not spikes and not (d < 0).any() and not (d > jump).any() and not np.isnan(d).any():
+            return keep     # no spike, non-decreasing, no jump: what the steps below give
     idx = np.flatnonzero(keep)
     tt = t[idx]
     mono = tt >= np.maximum.accumulate(tt) if len(tt) else np.zeros(0, bool)
