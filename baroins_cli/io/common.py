@@ -66,6 +66,30 @@ def pressure_to_alt_m(pressure_pa, ground_pressure_pa: float | None = None,
         return ground_temp_k / ISA_LAPSE_K_PER_M * (1.0 - (p / ground_pressure_pa) ** ISA_EXP)
 
 
+def emit_stream(fs, kind: str, instance: int, origin: str, t_s, cols: dict, keep, notes: list,
+                note_text: str, damage_text: str):
+    """Add the kept samples of one source to fs as a Stream; count the dropped ones.
+
+    ``keep`` marks the samples to keep; the others are counted in fs.damage.records_rejected
+    and described by ``"{n} " + note_text`` in the stream's notes and ``"{origin}: {n} " +
+    damage_text`` in the damage notes.  Returns the Stream, or None when nothing is kept.
+    """
+    from ..series import Stream
+
+    nb = int((~keep).sum())
+    if nb:
+        fs.damage.records_rejected += nb
+        notes.append(f"{nb} {note_text}")
+        fs.damage.notes.append(f"{origin}: {nb} {damage_text}")
+    if not keep.any():
+        return None
+    data = {"t_s": t_s[keep]}
+    data.update({k: v[keep] for k, v in cols.items()})
+    s = Stream(kind=kind, instance=instance, origin=origin, data=data, notes=notes)
+    fs.add(s)
+    return s
+
+
 def read_head(source, n: int = 65536) -> bytes:
     """First n bytes of a path or binary file object (the file position is restored)."""
     if isinstance(source, (str, os.PathLike)):

@@ -52,11 +52,10 @@ import re
 from collections import Counter
 
 import numpy as np
-import pandas as pd
 
 from ..errors import InputError
-from ..series import Damage, FlightSeries, Stream
-from .common import ReadOptions, pressure_to_alt_m, read_all_bytes, source_name
+from ..series import Damage, FlightSeries
+from .common import ReadOptions, emit_stream, pressure_to_alt_m, read_all_bytes, source_name
 
 G0_MPS2 = 9.80665
 MG_TO_MPS2 = G0_MPS2 * 1e-3
@@ -462,21 +461,9 @@ def read_tlog(source, options: ReadOptions | None = None) -> FlightSeries:
         sel = in_session(idx)
         t = t[sel]
         cols = {k: np.asarray(v, dtype=np.float64)[sel] for k, v in cols.items()}
-        keep = _monotone(t)
-        nb = int((~keep).sum())
-        if nb:
-            damage.records_rejected += nb
-            notes.append(f"{nb} sample(s) earlier than an already-seen sample dropped "
-                         f"(vehicle clock went back)")
-            damage.notes.append(f"{origin}: {nb} out-of-order sample(s) dropped")
-        if keep.sum() == 0:
-            return None
-        data = {"t_s": t[keep]}
-        data.update({k: v[keep] for k, v in cols.items()})
-        s = Stream(kind=kind, instance=instance, origin=origin, data=pd.DataFrame(data),
-                   notes=notes)
-        fs.add(s)
-        return s
+        return emit_stream(fs, kind, instance, origin, t, cols, _monotone(t), notes,
+                           "sample(s) earlier than an already-seen sample dropped (vehicle "
+                           "clock went back)", "out-of-order sample(s) dropped")
 
     def get(mid):
         return dec.get(mid, (np.zeros(0), np.zeros(0, dtype=np.int64)))

@@ -32,14 +32,12 @@ from __future__ import annotations
 
 import contextlib
 import io
-import os
 
 import numpy as np
-import pandas as pd
 
 from ..errors import InputError
-from ..series import Damage, FlightSeries, Stream
-from .common import ReadOptions, pressure_to_alt_m, source_name
+from ..series import Damage, FlightSeries
+from .common import ReadOptions, emit_stream, pressure_to_alt_m, source_name
 
 TOPICS = ("sensor_combined", "vehicle_attitude", "vehicle_air_data", "sensor_baro",
           "vehicle_gps_position", "sensor_gps", "vehicle_local_position",
@@ -209,19 +207,9 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
             mono = np.ones(len(tt), dtype=bool)
             mono[1:] = tt[1:] >= np.maximum.accumulate(tt)[:-1]
             keep[idx[~mono]] = False
-        nb = int((~keep).sum())
-        if nb:
-            damage.records_rejected += nb
-            notes.append(f"{nb} sample(s) with a zero or backward timestamp dropped")
-            damage.notes.append(f"{origin}: {nb} sample(s) with a zero or backward timestamp dropped")
-        if not keep.any():
-            return None
-        data = {"t_s": t[keep]}
-        data.update({k: v[keep] for k, v in cols.items()})
-        s = Stream(kind=kind, instance=instance, origin=origin, data=pd.DataFrame(data),
-                   notes=notes)
-        fs.add(s)
-        return s
+        return emit_stream(fs, kind, instance, origin, t, cols, keep, notes,
+                           "sample(s) with a zero or backward timestamp dropped",
+                           "sample(s) with a zero or backward timestamp dropped")
 
     def field(d, nm):
         return d.data[nm] if nm in d.data else None
