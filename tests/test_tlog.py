@@ -12,6 +12,7 @@ from baroins_cli.errors import InputError
 from baroins_cli.io import detect_format, read_log
 from baroins_cli.io.common import ReadOptions
 from baroins_cli.io.mavlink import read_tlog
+from fuzzing import mutate_bytes
 
 VTOL = "tlog/sitl_quadplane310dev_vtol.tlog"
 CRCBUG = "tlog/damaged_ardusub410_crcbug_2023-04-18.tlog"
@@ -229,22 +230,6 @@ def test_no_packets_is_input_error():
 
 # ------------------------------------------------------------------------- fuzz -------------
 
-def _mutate(data: bytes, rng) -> bytes:
-    b = bytearray(data)
-    op = int(rng.integers(5))
-    if op == 0:
-        return bytes(b[: int(rng.integers(len(b) + 1))])
-    for _ in range(int(rng.integers(1, 20))):
-        i = int(rng.integers(len(b)))
-        if op == 1:
-            b[i] ^= 1 << int(rng.integers(8))
-        elif op == 2:
-            b.insert(i, int(rng.integers(256)))
-        elif op == 3:
-            del b[i]
-        else:
-            b[i:i] = bytes(rng.integers(0, 256, int(rng.integers(1, 40)), dtype=np.uint8))
-    return bytes(b)
 
 
 def test_fuzz_mutated_tlog_reads_or_input_error(real_logs):
@@ -253,7 +238,7 @@ def test_fuzz_mutated_tlog_reads_or_input_error(real_logs):
     rng = np.random.default_rng(7)
     n_ok = n_err = n_damaged = 0
     for _ in range(300):
-        mutated = _mutate(data, rng)
+        mutated = mutate_bytes(data, rng)
         try:
             fs = read_tlog(io.BytesIO(mutated))
         except InputError:

@@ -8,6 +8,7 @@ import pytest
 from baroins_cli.errors import InputError
 from baroins_cli.io import detect_format, read_log
 from baroins_cli.io.ulog import read_ulog
+from fuzzing import mutate_bytes
 
 SMALL = "ulg/px4_cubeorange_vtol_sample_log_small.ulg"
 TAGGED = "ulg/px4_sitl_groundtruth_sample_logging_tagged.ulg"
@@ -120,22 +121,6 @@ def test_not_a_ulog_is_input_error():
         read_ulog(io.BytesIO(b"ULog\x01\x12\x35\x01" + b"\x00" * 3))
 
 
-def _mutate(data: bytes, rng) -> bytes:
-    b = bytearray(data)
-    op = int(rng.integers(5))
-    if op == 0:
-        return bytes(b[: int(rng.integers(len(b) + 1))])
-    for _ in range(int(rng.integers(1, 20))):
-        i = int(rng.integers(len(b)))
-        if op == 1:
-            b[i] ^= 1 << int(rng.integers(8))
-        elif op == 2:
-            b.insert(i, int(rng.integers(256)))
-        elif op == 3:
-            del b[i]
-        else:
-            b[i:i] = bytes(rng.integers(0, 256, int(rng.integers(1, 40)), dtype=np.uint8))
-    return bytes(b)
 
 
 def test_fuzz_mutated_ulog_reads_or_input_error(real_logs):
@@ -143,7 +128,7 @@ def test_fuzz_mutated_ulog_reads_or_input_error(real_logs):
     rng = np.random.default_rng(11)
     n_ok = n_err = 0
     for _ in range(200):
-        mutated = _mutate(data, rng)
+        mutated = mutate_bytes(data, rng)
         try:
             fs = read_ulog(io.BytesIO(mutated))
         except InputError:
