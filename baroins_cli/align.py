@@ -9,7 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import pandas as pd
 
 
 @dataclass
@@ -94,8 +93,9 @@ _MISSING = {
 }
 
 
-def down_vector_body(att: pd.DataFrame) -> np.ndarray:
-    """(n, 3) unit vectors: NED down expressed in the body frame, from an attitude table.
+def down_vector_body(att) -> np.ndarray:
+    """(n, 3) unit vectors: NED down expressed in the body frame, from an attitude table
+    (a DataFrame or a mapping of column name -> array).
 
     This is the third row of the body-to-NED rotation matrix, so that
     f_down = d . f_body.  With ZYX Euler angles: d = [-sin(pitch), sin(roll) cos(pitch),
@@ -103,14 +103,14 @@ def down_vector_body(att: pd.DataFrame) -> np.ndarray:
     to NED): d = [2(xz - wy), 2(yz + wx), w^2 - x^2 - y^2 + z^2].
     """
     if all(c in att for c in ("q_w", "q_x", "q_y", "q_z")):
-        w, x, y, z = (att[c].to_numpy(dtype=float) for c in ("q_w", "q_x", "q_y", "q_z"))
+        w, x, y, z = (np.asarray(att[c], dtype=float) for c in ("q_w", "q_x", "q_y", "q_z"))
         n = np.sqrt(w * w + x * x + y * y + z * z)
         w, x, y, z = w / n, x / n, y / n, z / n
         d = np.column_stack([2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z])
         if np.isfinite(d).all() or "roll_rad" not in att:
             return d
-    r = att["roll_rad"].to_numpy(dtype=float)
-    p = att["pitch_rad"].to_numpy(dtype=float)
+    r = np.asarray(att["roll_rad"], dtype=float)
+    p = np.asarray(att["pitch_rad"], dtype=float)
     return np.column_stack([-np.sin(p), np.sin(r) * np.cos(p), np.cos(r) * np.cos(p)])
 
 
@@ -154,37 +154,61 @@ def _in_gap(t: np.ndarray, gaps: list[Gap]) -> np.ndarray:
 def interp_no_bridge(t_new, t, v, max_gap_s: float) -> np.ndarray:
     """Linear interpolation of v(t) at t_new; NaN outside [t0, t_end] and inside gaps > max_gap_s.
 
-    ``v`` is (n,) or (n, k) (k columns interpolated with one search, the result (m, k))."""
+    ``v`` is (n,) or (n, k) (k columns, each by ``np.interp``; the result (m, k)).  ``t`` must
+    increase.  Strictly inside an interval longer than ``max_gap_s`` the result is NaN; exact
+    samples at its ends are kept, except the last sample when the last interval is such a gap.
+    """
     t_new = np.asarray(t_new, float)
     t = np.asarray(t, float)
     v = np.asarray(v, float)
-    out = np.full((len(t_new),) + v.shape[1:], np.nan)
     if len(t) == 0:
-        return out
+        return np.full((len(t_new),) + v.shape[1:], np.nan)
     if len(t) == 1:
+        out = np.full((len(t_new),) + v.shape[1:], np.nan)
         out[np.abs(t_new - t[0]) <= max_gap_s / 2] = v[0]
         return out
-    inside = (t_new >= t[0]) & (t_new <= t[-1])
-    all_in = bool(inside.all())
-    tn = t_new if all_in else t_new[inside]
-    j = np.searchsorted(t, tn, side="right")
-    np.clip(j, 1, len(t) - 1, out=j)
-    t0 = t[j - 1]
-    span = t[j] - t0
     if v.ndim == 1:
-        sub = np.interp(tn, t, v)
+        out = np.interp(t_new, t, v, left=np.nan, right=np.nan)
     else:
-        w = (tn - t0) / span
-        v0 = v[j - 1]
-        sub = v0 + w[:, None] * (v[j] - v0)
-    # strictly inside a long interval: exact samples at either end are kept
-    bad = (span > max_gap_s) & (tn > t0)
-    if bad.any():
-        sub[bad] = np.nan
-    if all_in:
-        return sub
-    out[inside] = sub
+        out = np.empty((len(t_new), v.shape[1]))
+        for i in range(v.shape[1]):
+            out[:, i] = np.interp(t_new, t, v[:, i], left=np.nan, right=np.nan)
+    gi = np.flatnonzero(np.diff(t) > max_gap_s)        # intervals (t[i], t[i+1]) too long
+    if len(gi):
+        out[_in_intervals(t_new, t[gi], t[gi + 1], last=gi[-1] == len(t) - 2)] = np.nan
     return out
+
+
+def _in_intervals(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, last: bool) -> np.ndarray:
+    """Mask of x strictly inside any (lo[i], hi[i]) (sorted, disjoint); with ``last`` also
+    x == hi[-1].  One pass over x when x is sorted (the usual case: a sensor clock)."""
+    if len(x) > 1 and not (x[1:] >= x[:-1]).all():
+        j = np.searchsorted(lo, x, side="left") - 1      # the interval starting before x
+        ok = j >= 0
+        jj = np.clip(j, 0, None)
+        m = ok & (x > lo[jj]) & (x < hi[jj])
+        if last:
+            m |= x == hi[-1]
+        return m
+    a = np.searchsorted(x, lo, side="right")            # first x > lo
+    b = np.searchsorted(x, hi, side="left")             # first x >= hi
+    if last:
+        b[-1] = np.searchsorted(x, hi[-1], side="right")
+    d = np.zeros(len(x) + 1, np.int32)
+    np.add.at(d, a, 1)
+    np.add.at(d, b, -1)
+    return np.cumsum(d[:-1]) > 0
+
+
+def _stack(s: Stream, names) -> np.ndarray:
+    """(n, k) float array of the stream's columns ``names``."""
+    return np.column_stack([s.column(c) for c in names])
+
+
+def _att_columns(att: Stream) -> dict:
+    """The attitude columns down_vector_body reads (quaternion and/or Euler angles)."""
+    return {c: att.column(c) for c in ("q_w", "q_x", "q_y", "q_z", "roll_rad", "pitch_rad")
+            if att.has(c)}
 
 
 def _pick(fs: FlightSeries, kind: str, instance) -> Stream | None:
@@ -198,10 +222,10 @@ def _pick(fs: FlightSeries, kind: str, instance) -> Stream | None:
 
 
 def _series(s: Stream | None, col: str):
-    if s is None or col not in s.data:
+    if s is None or not s.has(col):
         return None, None
     t = s.t_s
-    v = s.data[col].to_numpy(dtype=float)
+    v = s.column(col)
     t, v = _clean_times(t, v)
     if len(t) == 0:
         return None, None
@@ -256,28 +280,29 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
     imu = _pick(fs, "imu", inp.get("imu_instance"))
     if imu is not None and len(imu) >= 2:
         t = imu.t_s
-        fb = imu.data[["acc_x_mps2", "acc_y_mps2", "acc_z_mps2"]].to_numpy(dtype=float)
-        t, fb = _clean_times(t, fb)
+        # 1-D columns throughout: (n, 3) temporaries of an hour at 400 Hz cost more than the maths
+        t, fx, fy, fz = _clean_times(t, *(imu.column(c) for c in ("acc_x_mps2", "acc_y_mps2",
+                                                                    "acc_z_mps2")))
         att = fs.get("attitude")
         if att is not None and len(att) >= 2:
             ta = att.t_s
-            d = down_vector_body(att.data)
-            ta, d = _clean_times(ta, d)
-            di = interp_no_bridge(t, ta, d, max_gap_s)
-            nrm = np.sqrt(np.einsum("ij,ij->i", di, di))
-            ok = np.isfinite(nrm) & (nrm > 0.5)
+            d = down_vector_body(_att_columns(att))
+            ta, dx, dy, dz = _clean_times(ta, d[:, 0], d[:, 1], d[:, 2])
+            dx, dy, dz = (interp_no_bridge(t, ta, c, max_gap_s) for c in (dx, dy, dz))
+            nrm = np.sqrt(dx * dx + dy * dy + dz * dz)
+            f_down = (dx * fx + dy * fy + dz * fz) / nrm
+            ok = nrm > 0.5                   # False for NaN too
             if not ok.all():
                 notes.append(f"{int((~ok).sum())} IMU samples outside the attitude coverage or in "
                              f"attitude gaps were not used")
-                di, nrm = di[ok], nrm[ok]
-                t, fb = t[ok], fb[ok]
-            f_down = np.einsum("ij,ij->i", di, fb) / nrm
+                t, f_down = t[ok], f_down[ok]
             sources["attitude"] = att.origin
-        elif all(c in imu.data for c in ("gyr_x_radps", "gyr_y_radps", "gyr_z_radps")):
+        elif all(imu.has(c) for c in ("gyr_x_radps", "gyr_y_radps", "gyr_z_radps")):
             from .core.tilt import down_from_gyro
 
             tg = imu.t_s
-            w = imu.data[["gyr_x_radps", "gyr_y_radps", "gyr_z_radps"]].to_numpy(dtype=float)
+            fb = np.column_stack([fx, fy, fz])
+            w = _stack(imu, ("gyr_x_radps", "gyr_y_radps", "gyr_z_radps"))
             w = np.column_stack([np.interp(t, tg[np.isfinite(w[:, i])], w[np.isfinite(w[:, i]), i])
                                  for i in range(3)])
             d = down_from_gyro(t, fb, w)
@@ -286,7 +311,7 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
             notes.append("the log has no attitude: tilt estimated from gyro and accelerometer "
                          "(complementary filter, 2 s)")
         else:
-            f_down = fb[:, 2].copy()
+            f_down = fz.copy()
             notes.append("the log has no attitude and no gyro: specific force along down taken as "
                          "the body z axis (level assumption); expect errors in manoeuvres")
         t_imu = t
@@ -296,9 +321,8 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
         sources["imu"] = acc_down.origin
     elif ins is not None and len(ins) >= 2:
         t0 = ins.t_s
-        t, a = _clean_times(t0, ins.data["ins_alt_m"].to_numpy(dtype=float))
-        v = (np.interp(t, t0, ins.data["ins_vz_mps"].to_numpy(dtype=float))
-             if "ins_vz_mps" in ins.data else None)
+        t, a = _clean_times(t0, ins.column("ins_alt_m"))
+        v = np.interp(t, t0, ins.column("ins_vz_mps")) if ins.has("ins_vz_mps") else None
         t_imu, ins_alt, ins_vz = t, a, v
         sources["ins"] = ins.origin
     if t_imu is None or len(t_imu) < 2:
@@ -336,8 +360,8 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
     vz_t = None
     if t_t is not None:
         sources["truth"] = truth.origin
-        if "vz_mps" in truth.data:
-            vz_t = interp_no_bridge(t_t, truth.t_s, truth.data["vz_mps"].to_numpy(dtype=float), max_gap_s)
+        if truth.has("vz_mps"):
+            vz_t = interp_no_bridge(t_t, truth.t_s, truth.column("vz_mps"), max_gap_s)
     ob = fs.get("onboard")
     t_o, alt_o = _series(ob, "alt_m")
     if t_o is not None:
@@ -422,9 +446,9 @@ def _baro_to_amsl(t_b, alt_b, t_r, alt_r, ref_origin, t_t, alt_t, truth_origin, 
         d = d[np.isfinite(d)]
         if len(d) >= 3:
             return float(np.median(d)), origin.split(" ")[0]
-    if baro is not None and "pressure_pa" in baro.data:
-        p = baro.data["pressure_pa"].to_numpy(dtype=float)
-        a = baro.data["alt_m"].to_numpy(dtype=float)
+    if baro is not None and baro.has("pressure_pa"):
+        p = baro.column("pressure_pa")
+        a = baro.column("alt_m")
         ok = np.isfinite(p) & np.isfinite(a) & (p > 1e4) & (p < 1.2e5)
         if ok.sum() >= 3:
             from .io.common import pressure_to_alt_m

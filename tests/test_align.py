@@ -195,3 +195,36 @@ def test_low_rate_imu_is_noted():
     z = np.zeros_like(t)
     fs = _series(t, z, z, z, np.column_stack([z, z, z - 9.8]), t[::5], z[::5])
     assert not any("too slow" in n for n in align(fs).notes)
+
+
+def _interp_no_bridge_loop(tn, t, v, max_gap_s):
+    """Plain per-point reference of interp_no_bridge's contract."""
+    out = np.full(len(tn), np.nan)
+    for k, x in enumerate(tn):
+        if not (t[0] <= x <= t[-1]):
+            continue
+        i = min(max(np.searchsorted(t, x, side="right"), 1), len(t) - 1)
+        t0, t1 = t[i - 1], t[i]
+        if t1 - t0 > max_gap_s and x > t0:
+            continue                     # strictly inside a long interval (or its last end)
+        out[k] = v[i - 1] + (x - t0) / (t1 - t0) * (v[i] - v[i - 1])
+    return out
+
+
+@pytest.mark.parametrize("sort", [True, False])
+def test_interp_no_bridge_equals_loop_reference(sort):
+    rng = np.random.default_rng(11)
+    t = np.r_[np.sort(rng.uniform(0, 10, 80)), 13.0, np.sort(rng.uniform(13.5, 20, 60)), 25.0]
+    v = rng.normal(size=len(t))
+    tn = np.r_[np.linspace(-1, 26, 700), t, t[[0, 80, 81, -2, -1]]]   # exact samples, gap ends
+    if sort:
+        tn = np.sort(tn)
+    else:
+        rng.shuffle(tn)
+    got = interp_no_bridge(tn, t, v, 2.0)
+    ref = _interp_no_bridge_loop(tn, t, v, 2.0)
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))
+    ok = np.isfinite(ref)
+    np.testing.assert_allclose(got[ok], ref[ok], rtol=0, atol=1e-12)
+    assert np.isnan(got[tn == 25.0]).all()         # the last sample ends a gap: NaN
+    assert np.isfinite(got[tn == 13.0]).all()      # an exact sample at a gap's end: kept
