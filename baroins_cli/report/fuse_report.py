@@ -33,28 +33,16 @@ def check_format(fmt: str) -> None:
 
 
 def _write_table(cols: dict, path: Path, fmt: str) -> None:
-    names = list(cols)
-    arrays = [np.asarray(cols[n], dtype=float) for n in names]
-    try:
-        import pyarrow as pa
-    except ImportError:
-        pa = None
     if fmt == "parquet":
+        import pyarrow as pa
         import pyarrow.parquet as pq
-        pq.write_table(pa.table(dict(zip(names, arrays))), path)
+
+        names = list(cols)
+        pq.write_table(pa.table({n: np.asarray(cols[n], dtype=float) for n in names}), path)
         return
-    if pa is not None:
-        import pyarrow.csv as pcsv
-        # pyarrow writes NaN as "nan"; DESIGN's CSV uses empty cells for missing values
-        tab = pa.table({n: pa.array(a, from_pandas=True) for n, a in zip(names, arrays)})
-        try:
-            opts = pcsv.WriteOptions(quoting_style="none", quoting_header="none")
-        except TypeError:  # pyarrow < 17: header quoting not configurable
-            opts = pcsv.WriteOptions(quoting_style="none")
-        pcsv.write_csv(tab, path, opts)
-        return
-    import pandas as pd  # pragma: no cover - pyarrow is normally present
-    pd.DataFrame(dict(zip(names, arrays))).to_csv(path, index=False, na_rep="")
+    from .csvfast import write_csv_table
+
+    write_csv_table(cols, path)
 
 
 from ..jsonable import jsonable as _jsonable  # noqa: E402
@@ -111,7 +99,7 @@ def write_data_files(run, stage: Path, fmt: str = "csv", plots: bool = True) -> 
         gains[kc] = res.K[:, i]
     jobs = [(res.columns(), stage / f"fused.{ext}"), (cov, stage / f"covariance.{ext}"),
             (gains, stage / f"gains.{ext}")]
-    # pyarrow formats and writes without the GIL: the three tables in parallel
+    # the CSV formatter (and pyarrow) run without the GIL: the three tables in parallel
     from concurrent.futures import ThreadPoolExecutor
     with ThreadPoolExecutor(max_workers=3) as ex:
         for fut in [ex.submit(_write_table, cols, path, fmt) for cols, path in jobs]:

@@ -1,0 +1,226 @@
+"""Fast CSV writing of float tables (fuse's outputs: hundreds of thousands of rows).
+
+A compiled formatter (numba, ``nogil`` so several tables are written in parallel threads)
+prints every value like Python's ``'%.12g' % x`` (12 significant digits: relative rounding
+below 5e-12, i.e. 5e-9 m at 1000 m) and time columns like ``'%.9f' % x`` with trailing zeros
+removed (nanoseconds: the log's own clock, TimeUS / time_boot_ms / timestamp, survives
+exactly).  NaN is an empty cell, as DESIGN.md's CSV has it; infinities are ``inf``/``-inf``.
+
+The value is scaled by a power of ten and rounded to an integer mantissa, so the digits
+equal the correctly rounded ones except when the scaled value lands within an ulp of a
+rounding tie (about 3 in 100 000 random values): the last digit is then one off (relative
+error still below 1e-11).  The tests check this against Python's formatting
+(:func:`format_value`).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+#: significant digits of value columns, decimals of time columns
+SIG_DIGITS = 12
+TIME_DECIMALS = 9
+#: columns printed with fixed decimals (times on the log's clock)
+TIME_COLUMNS = ("time_s", "t_s")
+
+try:
+    from numba import njit
+except ImportError:  # pragma: no cover - numba is a dependency; then plain (slow) Python
+    def njit(*a, **k):
+        return lambda f: f
+
+_P10 = np.array([10.0 ** k for k in range(23)])    # exact in binary64 up to 1e22
+
+
+_P10U = np.array([10 ** k for k in range(20)], dtype=np.uint64)
+_LUT = np.frombuffer("".join(f"{i:02d}" for i in range(100)).encode(), np.uint8).copy()
+
+
+@njit(cache=True, nogil=True)
+def _digits(dig, m, nd, lut):
+    """The nd decimal digits of the uint64 m (leading zeros kept) into dig[0:nd], as ASCII;
+    two digits per division by the constant 100."""
+    hundred = np.uint64(100)
+    i = nd
+    while i >= 2:
+        q = m // hundred
+        r = np.intp(m - q * hundred)
+        dig[i - 2] = lut[2 * r]
+        dig[i - 1] = lut[2 * r + 1]
+        m = q
+        i -= 2
+    if i == 1:
+        dig[0] = 48 + np.intp(m % np.uint64(10))
+
+
+@njit(cache=True, nogil=True)
+def _format_table(cols, is_time, sig, dec, p10, p10u, lut, buf):
+    """Rows of the (k, n) float array ``cols`` as CSV lines into buf; returns the length.
+
+    One function on purpose: calls between compiled functions pass every array argument as
+    a struct, which here cost more than the formatting."""
+    k, n = cols.shape
+    dig = np.empty(24, np.uint8)
+    pos = 0
+    for r in range(n):
+        for j in range(k):
+            if j:
+                buf[pos] = 44                   # ,
+                pos += 1
+            x = cols[j, r]
+            if x != x:                          # NaN: an empty cell
+                continue
+            if x < 0 or (x == 0.0 and math.copysign(1.0, x) < 0):
+                buf[pos] = 45                   # -
+                pos += 1
+                x = -x
+            if x == math.inf:
+                buf[pos] = 105
+                buf[pos + 1] = 110
+                buf[pos + 2] = 102
+                pos += 3
+                continue
+            if is_time[j] and x < 9.0e15:
+                # '%.{dec}f' without trailing zeros; x - floor(x) is exact
+                ip = math.floor(x)
+                fr = np.uint64(np.rint((x - ip) * p10[dec]))
+                ipi = np.uint64(ip)
+                if fr >= p10u[dec]:
+                    fr = fr - p10u[dec]
+                    ipi = ipi + np.uint64(1)
+                nd = 1
+                while nd < 19 and ipi >= p10u[nd]:
+                    nd += 1
+                _digits(dig, ipi, nd, lut)
+                for i in range(nd):
+                    buf[pos + i] = dig[i]
+                pos += nd
+                if fr > np.uint64(0):
+                    _digits(dig, fr, dec, lut)
+                    nf = dec
+                    while dig[nf - 1] == 48:
+                        nf -= 1
+                    buf[pos] = 46
+                    for i in range(nf):
+                        buf[pos + 1 + i] = dig[i]
+                    pos += 1 + nf
+                continue
+            if x == 0.0:
+                buf[pos] = 48
+                pos += 1
+                continue
+            s = sig if not is_time[j] else 17   # %.17g: a time beyond 9e15
+            # m = round(x * 10^(s-1-e)) with s digits; log10 may be off by one: correct
+            e = int(math.floor(math.log10(x)))
+            m = np.uint64(0)
+            for _ in range(3):
+                kk = s - 1 - e
+                if 0 <= kk <= 22:
+                    y = x * p10[kk]
+                elif -22 <= kk < 0:
+                    y = x / p10[-kk]
+                elif kk > 300:                  # subnormal x: 10^kk alone would overflow
+                    y = (x * 1e300) * 10.0 ** (kk - 300)
+                else:
+                    y = x * 10.0 ** kk
+                m = np.uint64(np.rint(y))
+                if m >= p10u[s]:
+                    e += 1
+                elif m < p10u[s - 1]:
+                    e -= 1
+                else:
+                    break
+            if m >= p10u[s]:                    # rounding carried into a new digit
+                m = m // np.uint64(10)
+                e += 1
+            _digits(dig, m, s, lut)
+            nd = s
+            while nd > 1 and dig[nd - 1] == 48:  # %g strips trailing zeros
+                nd -= 1
+            if 0 <= e < s:                      # fixed, point after e + 1 digits
+                ni = e + 1
+                for i in range(ni):
+                    buf[pos + i] = dig[i] if i < nd else 48
+                pos += ni
+                if nd > ni:
+                    buf[pos] = 46
+                    for i in range(ni, nd):
+                        buf[pos + 1 + i - ni] = dig[i]
+                    pos += 1 + nd - ni
+            elif -4 <= e < 0:                   # fixed, 0.000ddd
+                buf[pos] = 48
+                buf[pos + 1] = 46
+                pos += 2
+                for i in range(-e - 1):
+                    buf[pos + i] = 48
+                pos += -e - 1
+                for i in range(nd):
+                    buf[pos + i] = dig[i]
+                pos += nd
+            else:                               # d.ddde+XX
+                buf[pos] = dig[0]
+                pos += 1
+                if nd > 1:
+                    buf[pos] = 46
+                    for i in range(1, nd):
+                        buf[pos + i] = dig[i]
+                    pos += nd
+                buf[pos] = 101
+                buf[pos + 1] = 45 if e < 0 else 43
+                pos += 2
+                ae = -e if e < 0 else e
+                ne = 3 if ae >= 100 else 2
+                _digits(dig, np.uint64(ae), ne, lut)
+                for i in range(ne):
+                    buf[pos + i] = dig[i]
+                pos += ne
+        buf[pos] = 10
+        pos += 1
+    return pos
+
+
+#: bytes per value that always suffice: sign, 17 digits, point, exponent e-308, comma
+_MAX_CELL = 28
+
+
+def _format(cols: dict) -> tuple[bytes, np.ndarray]:
+    """(header line, uint8 array of the rows) of a dict of equal-length 1-D float arrays."""
+    names = list(cols)
+    n = len(next(iter(cols.values()))) if names else 0
+    arr = np.empty((len(names), n), np.float64)
+    for j, c in enumerate(names):
+        arr[j] = np.asarray(cols[c], dtype=np.float64)
+    is_time = np.array([c in TIME_COLUMNS for c in names], np.bool_)
+    head = (",".join(names) + "\n").encode()
+    buf = np.empty(max(n * (len(names) * _MAX_CELL + 1), 1), np.uint8)
+    used = _format_table(arr, is_time, SIG_DIGITS, TIME_DECIMALS, _P10, _P10U, _LUT, buf)
+    return head, buf[:used]
+
+
+def format_csv(cols: dict) -> bytes:
+    """The CSV text (header and rows) of a dict of equal-length 1-D float arrays."""
+    head, rows = _format(cols)
+    return head + rows.tobytes()
+
+
+def format_value(x: float, time: bool = False) -> str:
+    """One value as :func:`format_csv` prints it, by Python's formatting (the reference)."""
+    if x != x:
+        return ""
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    if time and abs(x) < 9.0e15:
+        s = f"{x:.{TIME_DECIMALS}f}"
+        s = s.rstrip("0").rstrip(".") if "." in s else s
+        return "-0" if s == "-0" else s
+    return f"{x:.{17 if time else SIG_DIGITS}g}"
+
+
+def write_csv_table(cols: dict, path: Path) -> None:
+    """Write a dict of float columns as CSV to ``path`` (the caller makes it atomic)."""
+    head, rows = _format(cols)
+    with open(path, "wb") as f:
+        f.write(head)
+        f.write(memoryview(rows))
