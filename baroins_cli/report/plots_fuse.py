@@ -16,8 +16,23 @@ def _plt():
     return plt
 
 
-def _dec(n: int) -> slice:
-    return slice(None, None, max(1, n // MAX_POINTS))
+def _dec(n: int, most: int = MAX_POINTS) -> slice:
+    return slice(None, None, max(1, n // most))
+
+
+# Fixed margins instead of fig.tight_layout(): tight_layout draws every text of the figure
+# to measure it and was half the plotting time of an hour-long log.  The ylabels are short
+# (fontsize 8) and the tick labels at most "-0.025" wide, so these margins hold them.
+_STACK = dict(left=0.11, right=0.98, bottom=0.06, top=0.93, hspace=0.12)
+
+
+def _log_labels(ax) -> None:
+    """Plain tick labels ('3', '1e-05') on a log axis: the default mathtext labels cost a
+    TeX-like layout each and were most of the covariance plot's time."""
+    from matplotlib.ticker import LogFormatter
+
+    ax.yaxis.set_major_formatter(LogFormatter(labelOnlyBase=False))
+    ax.yaxis.set_minor_formatter(LogFormatter(labelOnlyBase=False))
 
 
 def altitude(res, path: Path) -> None:
@@ -41,7 +56,7 @@ def altitude(res, path: Path) -> None:
     # (c) magnified: the middle tenth of the flight
     n = len(t)
     a, b = int(0.45 * n), max(int(0.55 * n), int(0.45 * n) + 2)
-    w = slice(a, b)
+    w = slice(a, b, _dec(b - a, MAX_POINTS // 2).step)
     ax[2].plot(t[w], res.alt_baro_m[w], ".", ms=2, label="baro")
     ax[2].plot(t[w], res.alt_fused_m[w], lw=1.2, label="fused")
     sd = res.alt_fused_std_m[w]
@@ -58,10 +73,10 @@ def altitude(res, path: Path) -> None:
     for x in ax:
         x.set_xlabel("time, s")
         x.set_ylabel("altitude, m")
-        x.legend(loc="best", fontsize=8)
+        x.legend(loc="upper right", fontsize=8)     # "best" scans every point: slow
         x.grid(alpha=0.3)
     fig.suptitle(f"Altitude ({res.model}{', smoothed' if res.smoothed else ''})")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.05, top=0.94, hspace=0.32)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
@@ -75,11 +90,12 @@ def covariance(res, path: Path) -> None:
     fig, ax = plt.subplots(n, 1, figsize=(9, 2.2 * n), sharex=True)
     for i, c in enumerate(res.cov_columns):
         ax[i].semilogy(t[s], res.P_diag[s, i], lw=1.0)
+        _log_labels(ax[i])
         ax[i].set_ylabel(c, fontsize=8)
         ax[i].grid(alpha=0.3, which="both")
     ax[-1].set_xlabel("time, s")
     fig.suptitle("Diagonal elements of the error covariance matrix")
-    fig.tight_layout()
+    fig.subplots_adjust(**_STACK)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
@@ -97,7 +113,7 @@ def gains(res, path: Path) -> None:
         ax[i].grid(alpha=0.3)
     ax[-1].set_xlabel("time, s")
     fig.suptitle("Filter gains")
-    fig.tight_layout()
+    fig.subplots_adjust(**_STACK)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
@@ -122,7 +138,7 @@ def compare(results: dict, path: Path) -> None:
     ax.legend()
     ax.grid(alpha=0.3)
     ax.set_title("Model comparison")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.12, top=0.92)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
