@@ -75,5 +75,46 @@ def cli():
 
 
 def main(argv=None):
-    """Console-script entry point (``baroins``)."""
-    cli.main(args=argv, prog_name="baroins")
+    """Console-script entry point (``baroins``).
+
+    After a command that loaded numba, the interpreter's own shutdown (tearing down the
+    compiled-code machinery module by module) took 0.3-1 s, longer than some whole runs.
+    Such a run therefore ends with the atexit handlers, flushed streams and ``os._exit``
+    (unless a non-daemon thread still runs): every output is already complete and renamed
+    into place by then.
+    """
+    import sys
+
+    try:
+        cli.main(args=argv, prog_name="baroins")
+        code = 0
+    except SystemExit as e:
+        code = e.code
+    import threading
+
+    busy = [t for t in threading.enumerate()
+            if t is not threading.main_thread() and not t.daemon and t.is_alive()]
+    if "numba" not in sys.modules or busy:   # threads left: the normal shutdown joins them
+        sys.exit(code)
+    _fast_exit(code)
+
+
+def _fast_exit(code) -> None:
+    import atexit
+    import os
+    import sys
+
+    if code is None:
+        code = 0
+    elif not isinstance(code, int):
+        print(code, file=sys.stderr)
+        code = 1
+    try:
+        atexit._run_exitfuncs()
+    finally:
+        for f in (sys.stdout, sys.stderr):
+            try:
+                f.flush()
+            except Exception:  # a closed or broken pipe: nothing left to say
+                pass
+        os._exit(code)

@@ -4,7 +4,11 @@
     python benchmarks/run.py            # the hour-long 400 Hz log (generated once, ~85 MB)
     python benchmarks/run.py --quick    # a 10-minute log, fewer repeats (a smoke run)
 
-Measured (whole process unless said otherwise, median of repeats):
+Measured (whole process unless said otherwise).  Side by side: each round runs every peer
+next to the runs of ours it is compared with (pymavlink's type filter beside three reads of
+ours, pymavlink reading everything beside two fuse runs, one with plots, and two --help), so
+a load swing on this shared 2-core machine hits both; a ratio is the median over the rounds
+(--rounds, default 3) of the per-round ratios of medians.  CPU-time ratios are printed too.
   read      our DataFlash reader (needed types) vs pymavlink reading the same types
   filter    our filter + RTS smoother over the whole log (in process) vs FilterPy's
             predict/update + rts_smoother (on a subset, extrapolated) and statsmodels'
@@ -12,8 +16,8 @@ Measured (whole process unless said otherwise, median of repeats):
   fuse      `baroins fuse --no-plots` end to end vs pymavlink merely reading every message;
             peak memory (max RSS of the child); with plots too
   help      `baroins --help` vs pymavlink reading every message
-Results go to benchmarks/results/latest.json.  This machine is shared and noisy: read ratios,
-not absolute times, and re-run when in doubt.
+Results go to benchmarks/results/latest.json (times, CPU times, every run, per-round
+ratios).  This machine is shared and noisy: read ratios, not absolute times.
 """
 from __future__ import annotations
 
@@ -45,24 +49,20 @@ TARGETS = {  # issue 7's goals, as ratios (peer time / our time)
 }
 
 
-def sh(code: str) -> tuple[float, int]:
-    """Run python code in a fresh process; (wall seconds, max RSS of that child in kB)."""
+def sh(code: str) -> dict:
+    """Run python code in a fresh process; see :func:`cmd`."""
     return cmd([PY, "-c", code])
 
 
-def cmd(args: list[str]) -> tuple[float, int]:
-    """Run a command in a fresh process; (wall seconds, max RSS in kB via /usr/bin/time)."""
+def cmd(args: list[str]) -> dict:
+    """Run a command in a fresh process: wall seconds, CPU seconds (user + sys) and max RSS
+    (kB) of that child, via /usr/bin/time."""
     t0 = time.perf_counter()
-    r = subprocess.run(["/usr/bin/time", "-f", "%M", *args], cwd=REPO, check=True,
+    r = subprocess.run(["/usr/bin/time", "-f", "%U %S %M", *args], cwd=REPO, check=True,
                        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     dt = time.perf_counter() - t0
-    rss = int(r.stderr.strip().splitlines()[-1])
-    return dt, rss
-
-
-def median_of(fn, n: int):
-    runs = [fn() for _ in range(n)]
-    return statistics.median(r[0] for r in runs), max(r[1] for r in runs), [r[0] for r in runs]
+    u, s_, m = r.stderr.strip().splitlines()[-1].split()
+    return {"wall": dt, "cpu": float(u) + float(s_), "rss_kb": int(m)}
 
 
 def ensure_log(duration_s: int) -> Path:
@@ -110,9 +110,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="10-minute log, fewer repeats")
     ap.add_argument("--out", default=str(RESULTS / "latest.json"))
+    ap.add_argument("--rounds", type=int, default=None,
+                    help="side-by-side rounds (default 3; 1 with --quick)")
     a = ap.parse_args(argv)
     dur = 600 if a.quick else 3600
-    reps = 1 if a.quick else 3
+    reps = a.rounds or (1 if a.quick else 3)
     log = ensure_log(dur)
     size_mb = log.stat().st_size / 1e6
     res: dict = {"log": log.name, "log_mb": round(size_mb, 1), "duration_s": dur,
@@ -123,22 +125,52 @@ def main(argv=None) -> int:
     print(f"log {log.name}: {size_mb:.1f} MB; load average {os.getloadavg()[0]:.1f} on "
           f"{os.cpu_count()} cores", flush=True)
 
-    T["pymavlink_all"], _, _ = median_of(lambda: sh(PYMAVLINK_ALL.format(p=str(log))), reps)
-    print(f"  pymavlink, every message        {T['pymavlink_all']:8.2f} s", flush=True)
-    T["pymavlink_types"], _, _ = median_of(lambda: sh(PYMAVLINK_TYPES.format(p=str(log), types=NEEDED)), reps)
-    print(f"  pymavlink, {'/'.join(NEEDED)}        {T['pymavlink_types']:8.2f} s", flush=True)
-    T["ours_read"], rss_read, _ = median_of(lambda: sh(OURS_READ.format(p=str(log))), reps + 2)
-    print(f"  baroins read, needed types      {T['ours_read']:8.2f} s", flush=True)
-
     bin_ = str(Path(PY).with_name("baroins")) if Path(PY).with_name("baroins").exists() else None
     base = [bin_] if bin_ else [PY, "-m", "baroins_cli"]
     out = DATA / "fuse_out"
-    T["fuse_no_plots"], rss_fuse, _ = median_of(
-        lambda: cmd(base + ["fuse", str(log), "-o", str(out), "--no-plots"]), reps)
+    jobs = {
+        "pymavlink_all": lambda: sh(PYMAVLINK_ALL.format(p=str(log))),
+        "pymavlink_types": lambda: sh(PYMAVLINK_TYPES.format(p=str(log), types=NEEDED)),
+        "ours_read": lambda: sh(OURS_READ.format(p=str(log))),
+        "fuse_no_plots": lambda: cmd(base + ["fuse", str(log), "-o", str(out), "--no-plots"]),
+        "fuse_plots": lambda: cmd(base + ["fuse", str(log), "-o", str(out)]),
+        "help": lambda: cmd(base + ["--help"]),
+    }
+    # side by side: every round runs each peer next to the runs of ours it is compared with,
+    # so a load swing on this shared machine hits both; the ratios are per round, then the
+    # median over the rounds
+    pairs = {"read_vs_pymavlink_types": ("pymavlink_types", "ours_read"),
+             "fuse_vs_pymavlink_all": ("pymavlink_all", "fuse_no_plots"),
+             "fuse_plots_vs_pymavlink_all": ("pymavlink_all", "fuse_plots"),
+             "help_vs_pymavlink_all": ("pymavlink_all", "help")}
+    order = ["pymavlink_types", "ours_read", "ours_read", "pymavlink_all", "fuse_no_plots",
+             "fuse_plots", "help", "help", "fuse_no_plots", "ours_read"]
+    runs: dict = {k: [] for k in jobs}
+    per_round: dict = {k: [] for k in pairs}
+    for rnd in range(reps):
+        got: dict = {k: [] for k in jobs}
+        for k in order:
+            got[k].append(jobs[k]())
+        for k, v in got.items():
+            runs[k] += v
+        for name, (peer, ours) in pairs.items():
+            per_round[name].append(statistics.median(r["wall"] for r in got[peer]) /
+                                   statistics.median(r["wall"] for r in got[ours]))
+        print(f"  round {rnd + 1}/{reps}: " + ", ".join(
+            f"{k} {statistics.median(r['wall'] for r in v):.2f} s" for k, v in got.items()) +
+            f"; load {os.getloadavg()[0]:.1f}", flush=True)
+    for k, v in runs.items():
+        T[k] = statistics.median(r["wall"] for r in v)
+        res.setdefault("cpu_s", {})[k] = statistics.median(r["cpu"] for r in v)
+        res.setdefault("runs_s", {})[k] = [round(r["wall"], 3) for r in v]
+    rss_read = max(r["rss_kb"] for r in runs["ours_read"])
+    rss_fuse = max(r["rss_kb"] for r in runs["fuse_no_plots"])
+    rss_plots = max(r["rss_kb"] for r in runs["fuse_plots"])
+    print(f"  pymavlink, every message        {T['pymavlink_all']:8.2f} s", flush=True)
+    print(f"  pymavlink, {'/'.join(NEEDED)}        {T['pymavlink_types']:8.2f} s", flush=True)
+    print(f"  baroins read, needed types      {T['ours_read']:8.2f} s", flush=True)
     print(f"  baroins fuse --no-plots         {T['fuse_no_plots']:8.2f} s  (peak {rss_fuse/1e3:.0f} MB)", flush=True)
-    T["fuse_plots"], rss_plots, _ = median_of(lambda: cmd(base + ["fuse", str(log), "-o", str(out)]), reps)
     print(f"  baroins fuse (with plots)       {T['fuse_plots']:8.2f} s  (peak {rss_plots/1e3:.0f} MB)", flush=True)
-    T["help"], _, _ = median_of(lambda: cmd(base + ["--help"]), 5)
     print(f"  baroins --help                  {T['help']:8.2f} s", flush=True)
     res["peak_rss_mb"] = {"read": rss_read / 1e3, "fuse_no_plots": rss_fuse / 1e3, "fuse_plots": rss_plots / 1e3}
 
@@ -151,7 +183,7 @@ def main(argv=None) -> int:
           f"{max(f['check_max_abs_diff_m'].values()):.1e} m", flush=True)
 
     ratios = {
-        "read_vs_pymavlink_types": T["pymavlink_types"] / T["ours_read"],
+        "read_vs_pymavlink_types": statistics.median(per_round["read_vs_pymavlink_types"]),
         "filter_vs_filterpy": f["filterpy_s"] / f["ours_s"],
         "filter_only_vs_filterpy": f["filterpy_s"] / f["ours_filter_only_s"],
         "filter_vs_filterpy_best_of": f["filterpy_best_s"] / f["ours_best_s"],
@@ -159,10 +191,13 @@ def main(argv=None) -> int:
         "filter_vs_filterpy_cpu": f["cpu_s"]["filterpy"] / f["cpu_s"]["ours"],
         "filter_only_vs_filterpy_cpu": f["cpu_s"]["filterpy"] / f["cpu_s"]["ours_filter_only"],
         "filter_vs_statsmodels": f["statsmodels_s"] / f["ours_s"],
-        "fuse_vs_pymavlink_all": T["pymavlink_all"] / T["fuse_no_plots"],
-        "fuse_plots_vs_pymavlink_all": T["pymavlink_all"] / T["fuse_plots"],
-        "help_vs_pymavlink_all": T["pymavlink_all"] / T["help"],
+        "fuse_vs_pymavlink_all": statistics.median(per_round["fuse_vs_pymavlink_all"]),
+        "fuse_plots_vs_pymavlink_all": statistics.median(per_round["fuse_plots_vs_pymavlink_all"]),
+        "help_vs_pymavlink_all": statistics.median(per_round["help_vs_pymavlink_all"]),
+        "read_vs_pymavlink_types_cpu": res["cpu_s"]["pymavlink_types"] / res["cpu_s"]["ours_read"],
+        "fuse_vs_pymavlink_all_cpu": res["cpu_s"]["pymavlink_all"] / res["cpu_s"]["fuse_no_plots"],
     }
+    res["ratios_per_round"] = {k: [round(x, 2) for x in v] for k, v in per_round.items()}
     res["ratios"] = {k: round(v, 2) for k, v in ratios.items()}
     res["loadavg_after"] = list(os.getloadavg())
     res["targets"] = TARGETS
