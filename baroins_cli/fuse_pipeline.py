@@ -460,6 +460,31 @@ def _read(log, cfg):
     return fs, str(p), fs.format
 
 
+def _warm_up(cfg: dict):
+    """Start loading the compiled kernels this run needs, in a background thread.
+
+    numba's import and its first cache load cost 0.5-1 s per process; run on a 3-second
+    synthetic flight (same model, options and array types, so the same cached kernels) while
+    the log is read and aligned, they overlap that work instead of following it.  Any
+    problem is left for the real run to report."""
+    import threading
+
+    def work():
+        try:
+            t = np.arange(0.0, 3.0, 0.01)
+            tb = np.arange(0.0, 3.0, 0.05) + 0.005
+            fuse_inputs(AlignedInputs(t_s=t, f_down_mps2=np.full(len(t), -9.80665), t_baro_s=tb,
+                                      alt_baro_m=np.zeros(len(tb))), cfg)
+            from .report.csvfast import format_csv
+            format_csv({"time_s": tb[:2], "alt_m": tb[:2]})
+        except Exception:  # noqa: BLE001 - the real run reports it
+            pass
+
+    th = threading.Thread(target=work, name="baroins-warm-up", daemon=True)
+    th.start()
+    return th
+
+
 def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=None,
          smooth=None, compare=False) -> FuseRun:
     """Fuse one log (pure compute, no files written).
@@ -497,9 +522,11 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     if isinstance(log, AlignedInputs):
         inp, path, fmt, damage = log, None, None, ""
     else:
+        warm = _warm_up(cfg)
         fs, path, fmt = _read(log, cfg)
         damage = fs.damage.summary()
         inp = align(fs, cfg, need=("imu", "baro"), start_s=start_s, end_s=end_s)
+        warm.join()
     t1 = time.perf_counter()
     res = fuse_inputs(inp, cfg)
     t2 = time.perf_counter()
