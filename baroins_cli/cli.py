@@ -94,7 +94,9 @@ def main(argv=None):
 
     busy = [t for t in threading.enumerate()
             if t is not threading.main_thread() and not t.daemon and t.is_alive()]
-    if "numba" not in sys.modules or busy:   # threads left: the normal shutdown joins them
+    # threads left: the normal shutdown joins them; a profiler, coverage or debugger: it
+    # writes its data at shutdown
+    if "numba" not in sys.modules or busy or sys.gettrace() or sys.getprofile():
         sys.exit(code)
     _fast_exit(code)
 

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
+import threading
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -414,13 +416,38 @@ def _sha256(path) -> str | None:
         return None
 
 
+class _InBackground:
+    """``fn(*args)`` in a daemon thread; :meth:`result` waits for it (and re-raises)."""
+
+    def __init__(self, fn, *args):
+        self._out = self._err = None
+        self._th = threading.Thread(target=self._run, args=(fn, args), daemon=True)
+        self._th.start()
+
+    def _run(self, fn, args):
+        try:
+            self._out = fn(*args)
+        except BaseException as e:  # noqa: BLE001 - handed to the caller in result()
+            self._err = e
+
+    def result(self):
+        self._th.join()
+        if self._err is not None:
+            raise self._err
+        return self._out
+
+
 def build_summary(res: FusionResult, inp: AlignedInputs, cfg: dict, *, path=None, fmt=None,
-                  damage="", timing=None) -> dict:
+                  damage="", timing=None, sha256=None) -> dict:
+    """summary.json's content.  ``sha256``: the log's digest if already known (fuse hashes
+    the file in the background while it reads it: 0.1-0.3 s for an hour at 400 Hz)."""
     sc = scores(res)
+    if sha256 is None and path is not None:
+        sha256 = _sha256(path)
     summ = {
         "baroins_version": __version__,
         "input": {"path": None if path is None else str(path), "format": fmt,
-                  "sha256": _sha256(path) if path is not None else None,
+                  "sha256": sha256,
                   "sources": dict(inp.sources), "damage": damage, "notes": list(inp.notes)},
         "model": res.model, "smooth": bool(res.smoothed),
         "parameters": {s: dict(cfg[s]) for s in SUMMARY_SECTIONS if s in cfg},
@@ -467,8 +494,6 @@ def _warm_up(cfg: dict):
     synthetic flight (same model, options and array types, so the same cached kernels) while
     the log is read and aligned, they overlap that work instead of following it.  Any
     problem is left for the real run to report."""
-    import threading
-
     def work():
         try:
             t = np.arange(0.0, 3.0, 0.01)
@@ -519,10 +544,12 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
         ov.setdefault("filter", {})["smooth"] = bool(smooth)
     cfg = _load_cfg(config, ov)
     _check_filter_cfg(cfg["filter"])
+    digest = None
     if isinstance(log, AlignedInputs):
         inp, path, fmt, damage = log, None, None, ""
     else:
         warm = _warm_up(cfg)
+        digest = _InBackground(_sha256, log) if isinstance(log, (str, os.PathLike)) else None
         fs, path, fmt = _read(log, cfg)
         damage = fs.damage.summary()
         inp = align(fs, cfg, need=("imu", "baro"), start_s=start_s, end_s=end_s)
@@ -531,7 +558,8 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     res = fuse_inputs(inp, cfg)
     t2 = time.perf_counter()
     summ = build_summary(res, inp, cfg, path=path, fmt=fmt, damage=damage,
-                         timing={"read": t1 - t0, "filter": t2 - t1})
+                         timing={"read": t1 - t0, "filter": t2 - t1},
+                         sha256=None if digest is None else digest.result())
     cmp = None
     if compare:
         cmp = {}
@@ -556,6 +584,14 @@ def compare_table(results: dict) -> dict:
     return out
 
 
+def _import_plotting() -> None:
+    try:
+        from .report import plots_fuse
+        plots_fuse._plt()
+    except Exception:  # noqa: BLE001 - the plots themselves report it
+        pass
+
+
 def run_fuse(log_path, cfg: dict, outdir, *, plots=True, fmt="csv", start_s=None, end_s=None,
              compare=False) -> dict:
     """Fuse and write fused.csv (or .parquet), covariance, gains, summary.json and plots into
@@ -565,6 +601,8 @@ def run_fuse(log_path, cfg: dict, outdir, *, plots=True, fmt="csv", start_s=None
 
     t0 = time.perf_counter()
     check_format(fmt)
+    if plots:   # matplotlib's import (0.3-0.5 s) in the background, like the kernels
+        threading.Thread(target=_import_plotting, name="baroins-matplotlib", daemon=True).start()
     run = fuse(log_path, cfg, start_s=start_s, end_s=end_s, compare=compare)
     t1 = time.perf_counter()
 
