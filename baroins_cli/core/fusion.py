@@ -451,7 +451,10 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
     out = dict(Xp=np.zeros((m, nx)), Xf=np.zeros((m, nx)), Pp=np.empty((m, nx, nx)),
                Pf=np.empty((m, nx, nx)), K=np.empty((m, nx)), nu=np.empty(m), S=np.empty(m),
                status=np.zeros(m, dtype=np.int8), h_free=np.empty(m), R=np.empty(m))
-    _kernel(ext, t_imu, a1, a2, tau, zb, allow, (0,) * nx, (0,) * ni, model.accel_psd_m2_per_s3,
+    from . import _kf_unrolled
+
+    kern = _kf_unrolled.kf5 if nx == 5 else _kf_unrolled.kf4
+    kern(ext, t_imu, a1, a2, tau, zb, allow, model.accel_psd_m2_per_s3,
             model.bias_psd_m2_per_s5, gm.beta_per_s, gm.omega_rad_per_s, gm.alpha_per_s ** 2,
             baro_stationary_cov(gm), model.R_m2, g0, c1, c2,
             float(options.g_const_mps2 or 0.0), float(options.gate_threshold),

@@ -121,8 +121,10 @@ def rts_smooth(track: FilterTrack) -> tuple[np.ndarray, np.ndarray]:
     Ps = np.empty_like(track.Pf)
     if m == 0:
         return Xs, Ps
-    _rts_kernel(track.t_s, track.Xf, track.Xp, track.Pf, track.Pp, (0,) * nx, (0,) * mdl.n_ins,
-                mdl.accel_psd_m2_per_s3, mdl.bias_psd_m2_per_s5, gm.beta_per_s,
+    from . import _kf_unrolled
+
+    kern = _kf_unrolled.rts5 if nx == 5 else _kf_unrolled.rts4
+    kern(track.t_s, track.Xf, track.Xp, track.Pf, track.Pp, mdl.accel_psd_m2_per_s3, mdl.bias_psd_m2_per_s5, gm.beta_per_s,
                 gm.omega_rad_per_s, gm.alpha_per_s ** 2, baro_stationary_cov(gm), Xs, Ps)
     return Xs, Ps
 

@@ -1,0 +1,510 @@
+"""Generate baroins_cli/core/_kf_unrolled.py: the filter and RTS kernels with every small
+matrix product written out in scalars, one kernel per state layout (4 states / 2 INS, 5 / 3).
+
+    python tools/gen_kf_kernels.py > baroins_cli/core/_kf_unrolled.py
+
+Why: the generic loops of fusion._kernel / smoother._rts_kernel keep P, Phi, Q, T in small heap
+arrays that LLVM cannot keep in registers (they may alias the outputs), and the loops over the
+block-diagonal structure do not unroll.  Written out, P lives in registers, the zeros and ones
+of Phi vanish, symmetric products are formed once, and Phi/Q come from a small table keyed by
+dt (bitwise: the same dt gives the same (Phi, Q) as computing it again).  The arithmetic is
+that of the loops (same formulas, same order of the terms of each sum), so the results match
+the plain reference (core/reference.py) as before; tests/test_kalman.py checks it, and
+tests/test_kf_codegen.py that the committed module is this generator's output.
+"""
+from __future__ import annotations
+
+import sys
+
+LAYOUTS = ((4, 2), (5, 3))   # (n states, n INS states)
+NSLOT = 16                   # (Phi, Q) table entries (distinct dt values kept)
+
+
+def phi(nx, ni, r, c):
+    """Symbolic Phi entry: None for a structural zero, '1' for a one, else a variable name."""
+    if (r < ni) != (c < ni):
+        return None
+    if r < ni:
+        if r == c:
+            return "1"
+        if c < r:
+            return None
+        return f"f{r}{c}"
+    return f"b{r - ni}{c - ni}"
+
+
+def q(nx, ni, r, c):
+    if (r < ni) != (c < ni):
+        return None
+    r, c = min(r, c), max(r, c)
+    if r < ni:
+        return f"qi{r}{c}"
+    return f"qb{r - ni}{c - ni}"
+
+
+def sym(prefix, r, c):
+    r, c = min(r, c), max(r, c)
+    return f"{prefix}{r}{c}"
+
+
+def mul(a, b):
+    if a == "1":
+        return b
+    if b == "1":
+        return a
+    return f"{a} * {b}"
+
+
+def lines_phi_load(nx, ni, ind):
+    """Load the scalars of slot s of the (Phi, Q) table."""
+    out = []
+    for r in range(nx):
+        for c in range(nx):
+            p = phi(nx, ni, r, c)
+            if p not in (None, "1"):
+                out.append(f"{p} = PhiT[s, {r}, {c}]")
+    return [ind + x for x in out]
+
+
+def lines_q_load(nx, ni, ind):
+    out = []
+    for r in range(nx):
+        for c in range(r, nx):
+            x = q(nx, ni, r, c)
+            if x is not None:
+                out.append(f"{x} = QT[s, {r}, {c}]")
+    return [ind + x for x in out]
+
+
+def lines_predict(nx, ni, ind):
+    """T = Phi P (P symmetric, names p..), Pm = T Phi^T + Q (upper triangle, names m..)."""
+    out = []
+    for r in range(nx):
+        for c in range(nx):
+            terms = [mul(phi(nx, ni, r, k), sym("p", k, c)) for k in range(nx)
+                     if phi(nx, ni, r, k) is not None]
+            out.append(f"t{r}{c} = " + " + ".join(terms))
+    for r in range(nx):
+        for c in range(r, nx):
+            terms = [mul(f"t{r}{k}", phi(nx, ni, c, k)) for k in range(nx)
+                     if phi(nx, ni, c, k) is not None]
+            qq = q(nx, ni, r, c)
+            s = " + ".join(terms)
+            out.append(f"m{r}{c} = " + (f"{qq} + ({s})" if qq else s))
+    return [ind + x for x in out]
+
+
+def lines_hp(nx, ni, ind):
+    return [ind + f"hp{c} = {sym('m', 0, c)} - {sym('m', ni, c)}" for c in range(nx)]
+
+
+def lines_joseph(nx, ni, ind):
+    """Joseph form with gain k.., M = (I - K H) Pm; P = M (I - K H)^T + R K K^T, symmetrised."""
+    out = []
+    for r in range(nx):
+        for c in range(nx):
+            out.append(f"t{r}{c} = {sym('m', r, c)} - kg{r} * hp{c}")
+    for r in range(nx):
+        out.append(f"mh{r} = t{r}0 - t{r}{ni}")
+    for r in range(nx):
+        for c in range(r, nx):
+            if r == c:   # the two halves are the same number: 0.5 (a + a) == a exactly
+                out.append(f"p{r}{r} = t{r}{r} - mh{r} * kg{r} + Rj * kg{r} * kg{r}")
+                continue
+            out.append(f"p{r}{c} = 0.5 * ((t{r}{c} - mh{r} * kg{c} + Rj * kg{r} * kg{c}) + "
+                       f"(t{c}{r} - mh{c} * kg{r} + Rj * kg{c} * kg{r}))")
+    return [ind + x for x in out]
+
+
+def lines_store_sym(prefix, arr, idx, nx, ind):
+    out = []
+    for r in range(nx):
+        for c in range(nx):
+            out.append(f"{arr}[{idx}, {r}, {c}] = {sym(prefix, r, c)}")
+    return [ind + x for x in out]
+
+
+def lines_load_sym(prefix, arr, idx, nx, ind):
+    return [ind + f"{prefix}{r}{c} = {arr}[{idx}, {r}, {c}]"
+            for r in range(nx) for c in range(r, nx)]
+
+
+def lines_table(nx, ni, ind, dtname, with_q):
+    """Look dt up in the (Phi, Q) table (compute and store on a miss), load the scalars."""
+    body = [
+        f"if {dtname} != dt_last:",
+        "    s = -1",
+        "    for u in range(nfill):",
+        f"        if dts[u] == {dtname}:",
+        "            s = u",
+        "            break",
+        "    if s < 0:",
+        "        s = nxt_slot",
+        f"        nxt_slot = (nxt_slot + 1) % {NSLOT}",
+        f"        if nfill < {NSLOT}:",
+        "            nfill += 1",
+        f"        _phi_q({dtname}, NX, NI, A, Sb, beta, omega, alpha2, Pinf, PhiT[s], QT[s])",
+        f"        dts[s] = {dtname}",
+    ]
+    body += lines_phi_load(nx, ni, "    ")
+    if with_q:
+        body += lines_q_load(nx, ni, "    ")
+    body.append(f"    dt_last = {dtname}")
+    return [ind + x for x in body]
+
+
+FILTER_TEMPLATE = '''
+@njit(cache=True, fastmath=_FASTMATH)
+def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf, R,
+        g0, c1, c2, gconst, gate_thr, ge_band, ge_ground, ge_skip, ge_scale, fixed,
+        k1, k2, k3, P0, v0, qx, gate_timeout,
+        Xp, Xf, Pp, Pf, Kout, nu_out, S_out, status, h_free, R_out):
+    """Feedback filter, {nx} states ({ni} INS): see fusion._kernel (same arguments, same outputs)."""
+    NX = {nx}
+    NI = {ni}
+    n = t_imu.shape[0]
+    m = tau.shape[0]
+    PhiT = np.zeros(({nslot}, NX, NX))
+    QT = np.zeros(({nslot}, NX, NX))
+    dts = np.zeros({nslot})
+    nfill = 0
+    nxt_slot = 0
+    dt_last = np.nan
+{init_zero}
+    # locate tau[0] in the IMU clock: t_imu[i] <= tau[0] <= t_imu[i+1]
+    i = 0
+    while i + 2 < n and t_imu[i + 1] <= tau[0]:
+        i += 1
+    t_cur = tau[0]
+    w = (t_cur - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
+    f_cur = a1[i] + (a1[i + 1] - a1[i]) * w
+    bhat = 0.0
+    t_acc = tau[0]
+    if ext == 0:
+        h = zb[0]
+        v = v0
+        hfr = h
+        vfr = v
+        ch = 0.0
+        cv = 0.0
+    else:
+        ch = f_cur - zb[0]
+        cv = 0.0
+        h = zb[0]
+        v = a2[i] + (a2[i + 1] - a2[i]) * w
+        hfr = f_cur
+        vfr = v
+{load_p0}
+{store_p0}
+    Xf[0, 0] = h
+    Xf[0, 1] = v
+    Xp[0, 0] = h
+    Xp[0, 1] = v
+    h_free[0] = hfr
+    status[0] = 0
+    nu_out[0] = np.nan
+    S_out[0] = np.nan
+    R_out[0] = np.nan
+    for r in range(NX):
+        Kout[0, r] = np.nan
+    # the baro part of the error state (the INS part is zero after every reset)
+    xb0 = 0.0
+    xb1 = 0.0
+    for j in range(1, m):
+        tj = tau[j]
+        dtj = tj - tau[j - 1]
+        # ---- INS from t_cur to tj
+        if ext == 0:
+            while True:
+                while i + 2 < n and t_imu[i + 1] <= t_cur:
+                    i += 1
+                if t_imu[i + 1] < tj and i + 2 < n:
+                    tn = t_imu[i + 1]
+                    fn = a1[i + 1]
+                    dt = tn - t_cur
+                    h, v = _ins_step(h, v, f_cur, fn, dt, bhat, g0, c1, c2, gconst)
+                    hfr, vfr = _ins_step(hfr, vfr, f_cur, fn, dt, 0.0, g0, c1, c2, gconst)
+                    t_cur = tn
+                    f_cur = fn
+                    i += 1
+                else:
+                    w = (tj - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
+                    fn = a1[i] + (a1[i + 1] - a1[i]) * w
+                    dt = tj - t_cur
+                    h, v = _ins_step(h, v, f_cur, fn, dt, bhat, g0, c1, c2, gconst)
+                    hfr, vfr = _ins_step(hfr, vfr, f_cur, fn, dt, 0.0, g0, c1, c2, gconst)
+                    t_cur = tj
+                    f_cur = fn
+                    break
+        else:
+            while i + 2 < n and t_imu[i + 1] < tj:
+                i += 1
+            w = (tj - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
+            he = a1[i] + (a1[i + 1] - a1[i]) * w
+            ve = a2[i] + (a2[i + 1] - a2[i]) * w
+            ch += cv * dtj + 0.5 * bhat * dtj * dtj
+            cv += bhat * dtj
+            h = he - ch
+            v = ve - cv
+            hfr = he
+            t_cur = tj
+        h_free[j] = hfr
+        # ---- predict: (Phi, Q) for dtj from the table
+{table}
+{predict}
+        # extra INS process noise (IMU gaps: unknown acceleration over the missing time)
+        m00 += qx[j, 0]
+        m01 += qx[j, 1]
+        m11 += qx[j, 2]
+        # baro part of x^- (its INS part is zero)
+        xm0 = b00 * xb0 + b01 * xb1
+        xm1 = b10 * xb0 + b11 * xb1
+        Xp[j, 0] = h
+        Xp[j, 1] = v
+{xp_bias}
+        Xp[j, NI] = xm0
+        Xp[j, NI + 1] = xm1
+        # ---- update
+        z = h - zb[j]
+        nu = z + xm0
+{hp}
+        Rj = R
+        st = 1
+        if ge_band > 0.0 and zb[j] - ge_ground < ge_band and fixed == 0:
+            if ge_skip:
+                st = 3
+            else:
+                Rj = R * ge_scale
+                st = 5
+        S = hp0 - hp{ni} + Rj
+        nis = nu * nu / S
+        nu_out[j] = nu
+        S_out[j] = S
+        R_out[j] = Rj
+        if not allow[j]:
+            st = 4
+        elif st != 3 and fixed == 0 and nis > gate_thr:
+            st = 2
+            if tj - t_acc > gate_timeout:
+                # every update rejected for gate_timeout s: re-inflate the INS variances
+                # (see fusion._kernel) and take this update
+                dtr = tj - t_acc
+                m00 += P0[0, 0] + nu * nu
+                m11 += P0[1, 1] + (nu / dtr) ** 2
+{hp2}
+                S = hp0 - hp{ni} + Rj
+                nis = nu * nu / S
+                S_out[j] = S
+                st = 6
+{store_pm}
+        status[j] = st
+        if st == 1 or st == 5 or st == 6:
+            t_acc = tj
+{gain}
+{kout}
+            # ---- reset (feedback): the INS-group estimates move into the nominal
+            h -= kg0 * nu
+            v -= kg1 * nu
+            if ext == 1:
+                ch += kg0 * nu
+                cv += kg1 * nu
+{bias_reset}
+            xb0 = xm0 + kg{ni} * nu
+            xb1 = xm1 + kg{ni1} * nu
+{joseph}
+        else:
+            for r in range(NX):
+                Kout[j, r] = np.nan
+            xb0 = xm0
+            xb1 = xm1
+{p_eq_m}
+        Xf[j, 0] = h
+        Xf[j, 1] = v
+{xf_bias}
+        Xf[j, NI] = xb0
+        Xf[j, NI + 1] = xb1
+{store_pf}
+'''
+
+RTS_TEMPLATE = '''
+@njit(cache=True, fastmath=_FASTMATH)
+def rts{nx}(t, Xf, Xp, Pf, Pp, A, Sb, beta, omega, alpha2, Pinf, Xs, Ps):
+    """RTS smoother, {nx} states ({ni} INS): see smoother._rts_kernel (same arguments)."""
+    NX = {nx}
+    NI = {ni}
+    m = t.shape[0]
+    PhiT = np.zeros(({nslot}, NX, NX))
+    QT = np.zeros(({nslot}, NX, NX))
+    dts = np.zeros({nslot})
+    nfill = 0
+    nxt_slot = 0
+    dt_last = np.nan
+{init_zero}
+    for r in range(NX):
+        Xs[m - 1, r] = Xf[m - 1, r]
+        for c in range(NX):
+            Ps[m - 1, r, c] = Pf[m - 1, r, c]
+{load_s}
+{load_xs}
+    for k in range(m - 2, -1, -1):
+        dtk = t[k + 1] - t[k]
+{table}
+        # B = Phi Pf_k (Phi block diagonal)
+{load_f}
+{b}
+        # Cholesky of Pp_{{k+1}} = L L^T
+{load_a}
+{chol}
+        # C^T = Pp^-1 B: C[c, :] solves L L^T x = B[:, c]
+{solve}
+        # X_s(k) = X_f(k) + S C S (X_s(k+1) - X_p(k+1)), S = diag(-1 (INS), 1 (baro))
+{xs}
+        # P_s(k) = P_f(k) + C (P_s(k+1) - P_p(k+1)) C^T
+{ps}
+'''
+
+
+def _ind(lines, n):
+    return "\n".join(" " * n + x for x in lines) if lines else " " * n + "pass"
+
+
+def gen_filter(nx, ni):
+    ins = range(ni)
+    init_zero = []
+    # every scalar assigned in a branch must exist before the loop (numba typing)
+    for r in range(nx):
+        for c in range(nx):
+            p = phi(nx, ni, r, c)
+            if p not in (None, "1"):
+                init_zero.append(f"{p} = 0.0")
+    for r in range(nx):
+        for c in range(r, nx):
+            x = q(nx, ni, r, c)
+            if x is not None:
+                init_zero.append(f"{x} = 0.0")
+    init_zero.append("s = 0")
+    if ni == 2:   # no fixed-gain model with 4 states
+        gain = ["iS = 1.0 / S"] + [f"kg{r} = hp{r} * iS" for r in range(nx)]
+    else:
+        gain = ["if fixed == 0:", "    iS = 1.0 / S"]
+        gain += [f"    kg{r} = hp{r} * iS" for r in range(nx)]
+        gain += ["else:", "    kg0 = k1 * dtj", "    kg1 = k2 * dtj", "    kg2 = -k3 * dtj"]
+        gain += [f"    kg{r} = 0.0" for r in range(3, nx)]
+    joseph = lines_joseph(nx, ni, "")
+    kout = [f"Kout[j, {r}] = kg{r}" for r in range(nx)]
+    bias_reset = ["bhat -= kg2 * nu"] if ni == 3 else []
+    p_eq_m = [f"p{r}{c} = m{r}{c}" for r in range(nx) for c in range(r, nx)]
+    src = FILTER_TEMPLATE.format(
+        nx=nx, ni=ni, ni1=ni + 1, nslot=NSLOT,
+        init_zero=_ind(init_zero, 4),
+        load_p0=_ind([f"p{r}{c} = P0[{r}, {c}]" for r in range(nx) for c in range(r, nx)], 4),
+        store_p0=_ind(lines_store_sym("p", "Pf", 0, nx, "") + lines_store_sym("p", "Pp", 0, nx, ""), 4),
+        table=_ind(lines_table(nx, ni, "", "dtj", True), 8),
+        predict=_ind(lines_predict(nx, ni, ""), 8),
+        xp_bias=_ind(["Xp[j, 2] = bhat"] if ni == 3 else [], 8),
+        hp=_ind(lines_hp(nx, ni, ""), 8),
+        hp2=_ind(lines_hp(nx, ni, ""), 16),
+        store_pm=_ind(lines_store_sym("m", "Pp", "j", nx, ""), 8),
+        gain=_ind(gain, 12),
+        kout=_ind(kout, 12),
+        bias_reset=_ind(bias_reset, 12),
+        joseph=_ind(joseph, 12),
+        p_eq_m=_ind(p_eq_m, 12),
+        xf_bias=_ind(["Xf[j, 2] = bhat"] if ni == 3 else [], 8),
+        store_pf=_ind(lines_store_sym("p", "Pf", "j", nx, ""), 8),
+    )
+    return src
+
+
+def gen_rts(nx, ni):
+    init_zero = []
+    for r in range(nx):
+        for c in range(nx):
+            p = phi(nx, ni, r, c)
+            if p not in (None, "1"):
+                init_zero.append(f"{p} = 0.0")
+    init_zero.append("s = 0")
+    b = []
+    for r in range(nx):
+        for c in range(nx):
+            terms = [mul(phi(nx, ni, r, k), sym("pf", k, c)) for k in range(nx)
+                     if phi(nx, ni, r, k) is not None]
+            b.append(f"pb{r}{c} = " + " + ".join(terms))
+    chol = []
+    for r in range(nx):
+        for c in range(r + 1):
+            s = sym("a", r, c)
+            terms = "".join(f" - l{r}{k} * l{c}{k}" for k in range(c))
+            if r == c:
+                chol.append(f"l{r}{r} = np.sqrt({s}{terms})")
+                chol.append(f"li{r} = 1.0 / l{r}{r}")
+            else:
+                chol.append(f"l{r}{c} = ({s}{terms}) * li{c}")
+    solve = []
+    for c in range(nx):
+        for r in range(nx):
+            terms = "".join(f" - l{r}{k} * y{c}{k}" for k in range(r))
+            solve.append(f"y{c}{r} = (pb{r}{c}{terms}) * li{r}")
+        for r in range(nx - 1, -1, -1):
+            terms = "".join(f" - l{k}{r} * c{c}{k}" for k in range(r + 1, nx))
+            solve.append(f"c{c}{r} = (y{c}{r}{terms}) * li{r}")
+    xs = []
+    for r in range(nx):
+        d = f"(xs{r} - Xp[k + 1, {r}])"
+        xs.append(f"d{r} = -{d}" if r < ni else f"d{r} = {d}")
+    for r in range(nx):
+        sm = " + ".join(f"c{r}{c} * d{c}" for c in range(nx))
+        xs.append(f"xs{r} = Xf[k, {r}] - ({sm})" if r < ni else f"xs{r} = Xf[k, {r}] + ({sm})")
+        xs.append(f"Xs[k, {r}] = xs{r}")
+    ps = []
+    for r in range(nx):
+        for c in range(r, nx):
+            ps.append(f"dd{r}{c} = s{r}{c} - a{r}{c}")
+    for r in range(nx):
+        for c in range(nx):
+            ps.append(f"e{r}{c} = " + " + ".join(f"c{r}{k} * {sym('dd', k, c)}" for k in range(nx)))
+    for r in range(nx):
+        for c in range(r, nx):
+            ps.append(f"s{r}{c} = pf{r}{c} + (" + " + ".join(f"e{r}{k} * c{c}{k}" for k in range(nx)) + ")")
+    ps += lines_store_sym("s", "Ps", "k", nx, "")
+    return RTS_TEMPLATE.format(
+        nx=nx, ni=ni, nslot=NSLOT,
+        init_zero=_ind(init_zero, 4),
+        load_s=_ind([f"s{r}{c} = Pf[m - 1, {r}, {c}]" for r in range(nx) for c in range(r, nx)], 4),
+        load_xs=_ind([f"xs{r} = Xf[m - 1, {r}]" for r in range(nx)], 4),
+        table=_ind(lines_table(nx, ni, "", "dtk", False), 8),
+        load_f=_ind(lines_load_sym("pf", "Pf", "k", nx, ""), 8),
+        b=_ind(b, 8),
+        load_a=_ind(lines_load_sym("a", "Pp", "k + 1", nx, ""), 8),
+        chol=_ind(chol, 8),
+        solve=_ind(solve, 8),
+        xs=_ind(xs, 8),
+        ps=_ind(ps, 8),
+    )
+
+
+HEADER = '''"""GENERATED by tools/gen_kf_kernels.py -- do not edit; edit the generator and rerun it.
+
+The filter and RTS kernels with the small matrix products written out in scalars, one kernel
+per state layout: kf4/rts4 (4 states, 2 INS: ``paper``), kf5/rts5 (5 states, 3 INS:
+``paper+bias``, ``loop3``).  Same arguments and outputs as the generic loops they replace
+(see fusion.py, smoother.py and the generator's docstring).
+"""
+# flake8: noqa
+import numpy as np
+
+from .fusion import _FASTMATH, _ins_step, _phi_q, njit
+'''
+
+
+def generate() -> str:
+    parts = [HEADER]
+    for nx, ni in LAYOUTS:
+        parts.append(gen_filter(nx, ni))
+    for nx, ni in LAYOUTS:
+        parts.append(gen_rts(nx, ni))
+    return "\n".join(parts)
+
+
+if __name__ == "__main__":
+    sys.stdout.write(generate())
