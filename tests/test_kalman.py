@@ -118,7 +118,8 @@ def test_ground_skip_mode_matches_reference_and_skips():
     np.testing.assert_allclose(fast.Xf, ref.Xf, rtol=0, atol=1e-9)
     skipped = fast.status == 3
     assert np.isnan(fast.K[skipped]).all()
-    np.testing.assert_array_equal(fast.Pf[skipped], fast.Pp[skipped])
+    # no update: P^+ = P^-  (Pp is recomputed from Pf by another kernel: to rounding)
+    np.testing.assert_allclose(fast.Pf[skipped], fast.Pp[skipped], rtol=1e-14, atol=0)
 
 
 def test_epochs_on_imu_samples_free_ins_equals_core_ins():

@@ -3,7 +3,7 @@ matrix product written out in scalars, one kernel per state layout (4 states / 2
 
     python tools/gen_kf_kernels.py > baroins_cli/core/_kf_unrolled.py
 
-Why: the generic loops of fusion._kernel / smoother._rts_kernel keep P, Phi, Q, T in small heap
+Why: generic loops over (nx, nx) arrays (the kernels before these) keep P, Phi, Q, T in small heap
 arrays that LLVM cannot keep in registers (they may alias the outputs), and the loops over the
 block-diagonal structure do not unroll.  Written out, P lives in registers, the zeros and ones
 of Phi vanish, symmetric products are formed once, and Phi/Q come from a small table keyed by
@@ -94,6 +94,26 @@ def lines_predict(nx, ni, ind):
     return [ind + x for x in out]
 
 
+def lines_pm_from_b(nx, ni, out, idx):
+    """P^- = B Phi^T + Q (+ qx, + Preset) with B = Phi P^+ (names pb..), as the filter forms it."""
+    res = []
+    for r in range(nx):
+        for c in range(r, nx):
+            terms = [mul(f"pb{r}{k}", phi(nx, ni, c, k)) for k in range(nx)
+                     if phi(nx, ni, c, k) is not None]
+            qq = q(nx, ni, r, c)
+            sm = " + ".join(terms)
+            res.append(f"{out}{r}{c} = " + (f"{qq} + ({sm})" if qq else sm))
+    res += ["if has_qx:",
+            f"    {out}00 += qx[{idx}, 0]",
+            f"    {out}01 += qx[{idx}, 1]",
+            f"    {out}11 += qx[{idx}, 2]",
+            f"if status[{idx}] == 6:",
+            f"    {out}00 += Preset[{idx}, 0]",
+            f"    {out}11 += Preset[{idx}, 1]"]
+    return res
+
+
 def lines_hp(nx, ni, ind):
     return [ind + f"hp{c} = {sym('m', 0, c)} - {sym('m', ni, c)}" for c in range(nx)]
 
@@ -157,9 +177,11 @@ FILTER_TEMPLATE = '''
 @njit(cache=True, fastmath=_FASTMATH)
 def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf, R,
         g0, c1, c2, gconst, gate_thr, ge_band, ge_ground, ge_skip, ge_scale, fixed,
-        k1, k2, k3, P0, v0, qx, gate_timeout,
-        Xp, Xf, Pp, Pf, Kout, nu_out, S_out, status, h_free, R_out):
-    """Feedback filter, {nx} states ({ni} INS): see fusion._kernel (same arguments, same outputs)."""
+        k1, k2, k3, P0, v0, qx, has_qx, gate_timeout,
+        Xp, Xf, Preset, Pf, Kout, nu_out, S_out, status, h_free, R_out):
+    """Feedback filter, {nx} states ({ni} INS): see fusion.py and run_filter.  P^- is not stored (the
+    smoother and FilterTrack.Pp recompute it from P^+ of the epoch before); Preset[j] gets the
+    INS variance inflation of a gate reset (status 6), zeros elsewhere (untouched)."""
     NX = {nx}
     NI = {ni}
     n = t_imu.shape[0]
@@ -200,6 +222,9 @@ def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf,
     Xf[0, 1] = v
     Xp[0, 0] = h
     Xp[0, 1] = v
+    for r in range(2, NX):
+        Xf[0, r] = 0.0
+        Xp[0, r] = 0.0
     h_free[0] = hfr
     status[0] = 0
     nu_out[0] = np.nan
@@ -253,9 +278,10 @@ def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf,
 {table}
 {predict}
         # extra INS process noise (IMU gaps: unknown acceleration over the missing time)
-        m00 += qx[j, 0]
-        m01 += qx[j, 1]
-        m11 += qx[j, 2]
+        if has_qx:
+            m00 += qx[j, 0]
+            m01 += qx[j, 1]
+            m11 += qx[j, 2]
         # baro part of x^- (its INS part is zero)
         xm0 = b00 * xb0 + b01 * xb1
         xm1 = b10 * xb0 + b11 * xb1
@@ -287,16 +313,19 @@ def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf,
             st = 2
             if tj - t_acc > gate_timeout:
                 # every update rejected for gate_timeout s: re-inflate the INS variances
-                # (see fusion._kernel) and take this update
+                # (a valid extra process noise, so the smoother stays exact) and take it
                 dtr = tj - t_acc
-                m00 += P0[0, 0] + nu * nu
-                m11 += P0[1, 1] + (nu / dtr) ** 2
+                r0 = P0[0, 0] + nu * nu
+                r1 = P0[1, 1] + (nu / dtr) ** 2
+                Preset[j, 0] = r0
+                Preset[j, 1] = r1
+                m00 += r0
+                m11 += r1
 {hp2}
                 S = hp0 - hp{ni} + Rj
                 nis = nu * nu / S
                 S_out[j] = S
                 st = 6
-{store_pm}
         status[j] = st
         if st == 1 or st == 5 or st == 6:
             t_acc = tj
@@ -328,8 +357,11 @@ def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf,
 
 RTS_TEMPLATE = '''
 @njit(cache=True, fastmath=_FASTMATH)
-def rts{nx}(t, Xf, Xp, Pf, Pp, A, Sb, beta, omega, alpha2, Pinf, Xs, Ps):
-    """RTS smoother, {nx} states ({ni} INS): see smoother._rts_kernel (same arguments)."""
+def rts{nx}(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, omega, alpha2,
+         Pinf, Xs, Ps):
+    """RTS smoother, {nx} states ({ni} INS): see smoother.py.  P^-_{{k+1}} is Pp[k + 1] when
+    use_pp, else recomputed as the filter did: Phi P^+_k Phi^T + Q (+ qx, + Preset at gate
+    resets)."""
     NX = {nx}
     NI = {ni}
     m = t.shape[0]
@@ -352,8 +384,12 @@ def rts{nx}(t, Xf, Xp, Pf, Pp, A, Sb, beta, omega, alpha2, Pinf, Xs, Ps):
         # B = Phi Pf_k (Phi block diagonal)
 {load_f}
 {b}
-        # Cholesky of Pp_{{k+1}} = L L^T
+        # P^-_{{k+1}}
+        if use_pp:
 {load_a}
+        else:
+{recompute_a}
+        # Cholesky of P^-_{{k+1}} = L L^T
 {chol}
         # C^T = Pp^-1 B: C[c, :] solves L L^T x = B[:, c]
 {solve}
@@ -398,13 +434,12 @@ def gen_filter(nx, ni):
         nx=nx, ni=ni, ni1=ni + 1, nslot=NSLOT,
         init_zero=_ind(init_zero, 4),
         load_p0=_ind([f"p{r}{c} = P0[{r}, {c}]" for r in range(nx) for c in range(r, nx)], 4),
-        store_p0=_ind(lines_store_sym("p", "Pf", 0, nx, "") + lines_store_sym("p", "Pp", 0, nx, ""), 4),
+        store_p0=_ind(lines_store_sym("p", "Pf", 0, nx, ""), 4),
         table=_ind(lines_table(nx, ni, "", "dtj", True), 8),
         predict=_ind(lines_predict(nx, ni, ""), 8),
         xp_bias=_ind(["Xp[j, 2] = bhat"] if ni == 3 else [], 8),
         hp=_ind(lines_hp(nx, ni, ""), 8),
         hp2=_ind(lines_hp(nx, ni, ""), 16),
-        store_pm=_ind(lines_store_sym("m", "Pp", "j", nx, ""), 8),
         gain=_ind(gain, 12),
         kout=_ind(kout, 12),
         bias_reset=_ind(bias_reset, 12),
@@ -423,6 +458,11 @@ def gen_rts(nx, ni):
             p = phi(nx, ni, r, c)
             if p not in (None, "1"):
                 init_zero.append(f"{p} = 0.0")
+    for r in range(nx):
+        for c in range(r, nx):
+            x = q(nx, ni, r, c)
+            if x is not None:
+                init_zero.append(f"{x} = 0.0")
     init_zero.append("s = 0")
     b = []
     for r in range(nx):
@@ -472,10 +512,11 @@ def gen_rts(nx, ni):
         init_zero=_ind(init_zero, 4),
         load_s=_ind([f"s{r}{c} = Pf[m - 1, {r}, {c}]" for r in range(nx) for c in range(r, nx)], 4),
         load_xs=_ind([f"xs{r} = Xf[m - 1, {r}]" for r in range(nx)], 4),
-        table=_ind(lines_table(nx, ni, "", "dtk", False), 8),
+        table=_ind(lines_table(nx, ni, "", "dtk", True), 8),
         load_f=_ind(lines_load_sym("pf", "Pf", "k", nx, ""), 8),
         b=_ind(b, 8),
-        load_a=_ind(lines_load_sym("a", "Pp", "k + 1", nx, ""), 8),
+        load_a=_ind(lines_load_sym("a", "Pp", "k + 1", nx, ""), 12),
+        recompute_a=_ind(lines_pm_from_b(nx, ni, "a", "k + 1"), 12),
         chol=_ind(chol, 8),
         solve=_ind(solve, 8),
         xs=_ind(xs, 8),
@@ -483,12 +524,72 @@ def gen_rts(nx, ni):
     )
 
 
+PP_TEMPLATE = '''
+@njit(cache=True, fastmath=_FASTMATH)
+def pp{nx}(t, Pf, qx, has_qx, status, Preset, A, Sb, beta, omega, alpha2, Pinf, Pp):
+    """P^- of every epoch from P^+ of the one before, as kf{nx} formed it (FilterTrack.Pp)."""
+    NX = {nx}
+    NI = {ni}
+    m = t.shape[0]
+    PhiT = np.zeros(({nslot}, NX, NX))
+    QT = np.zeros(({nslot}, NX, NX))
+    dts = np.zeros({nslot})
+    nfill = 0
+    nxt_slot = 0
+    dt_last = np.nan
+{init_zero}
+    for r in range(NX):
+        for c in range(NX):
+            Pp[0, r, c] = Pf[0, r, c]
+    for j in range(1, m):
+        k = j - 1
+        dtk = t[j] - t[k]
+{table}
+{load_f}
+{b}
+{recompute_a}
+{store}
+'''
+
+
+def gen_pp(nx, ni):
+    init_zero = []
+    for r in range(nx):
+        for c in range(nx):
+            p = phi(nx, ni, r, c)
+            if p not in (None, "1"):
+                init_zero.append(f"{p} = 0.0")
+    for r in range(nx):
+        for c in range(r, nx):
+            x = q(nx, ni, r, c)
+            if x is not None:
+                init_zero.append(f"{x} = 0.0")
+    init_zero.append("s = 0")
+    return PP_TEMPLATE.format(
+        nx=nx, ni=ni, nslot=NSLOT, init_zero=_ind(init_zero, 4),
+        table=_ind(lines_table(nx, ni, "", "dtk", True), 8),
+        load_f=_ind(lines_load_sym("pf", "Pf", "k", nx, ""), 8),
+        b=_ind(lines_b(nx, ni), 8),
+        recompute_a=_ind(lines_pm_from_b(nx, ni, "a", "j"), 8),
+        store=_ind(lines_store_sym("a", "Pp", "j", nx, ""), 8))
+
+
+def lines_b(nx, ni):
+    b = []
+    for r in range(nx):
+        for c in range(nx):
+            terms = [mul(phi(nx, ni, r, k), sym("pf", k, c)) for k in range(nx)
+                     if phi(nx, ni, r, k) is not None]
+            b.append(f"pb{r}{c} = " + " + ".join(terms))
+    return b
+
+
 HEADER = '''"""GENERATED by tools/gen_kf_kernels.py -- do not edit; edit the generator and rerun it.
 
 The filter and RTS kernels with the small matrix products written out in scalars, one kernel
-per state layout: kf4/rts4 (4 states, 2 INS: ``paper``), kf5/rts5 (5 states, 3 INS:
-``paper+bias``, ``loop3``).  Same arguments and outputs as the generic loops they replace
-(see fusion.py, smoother.py and the generator's docstring).
+per state layout: kf4/rts4/pp4 (4 states, 2 INS: ``paper``), kf5/rts5/pp5 (5 states, 3 INS:
+``paper+bias``, ``loop3``).  Called by fusion.run_filter, smoother.rts_smooth and
+fusion.predicted_cov (see those and the generator's docstring).
 """
 # flake8: noqa
 import numpy as np
@@ -503,6 +604,8 @@ def generate() -> str:
         parts.append(gen_filter(nx, ni))
     for nx, ni in LAYOUTS:
         parts.append(gen_rts(nx, ni))
+    for nx, ni in LAYOUTS:
+        parts.append(gen_pp(nx, ni))
     return "\n".join(parts)
 
 

@@ -118,238 +118,6 @@ def _ins_step(h, v, fa, fb, dt, bhat, g0, c1, c2, gconst):
     return hn, vn
 
 
-@njit(cache=True, fastmath=_FASTMATH)
-def _kernel(ext, t_imu, a1, a2, tau, zb, allow, nxt, nit, A, Sb, beta, omega, alpha2, Pinf, R,
-            g0, c1, c2, gconst, gate_thr, ge_band, ge_ground, ge_skip, ge_scale, fixed,
-            k1, k2, k3, P0, v0, qx, gate_timeout,
-            Xp, Xf, Pp, Pf, Kout, nu_out, S_out, status, h_free, R_out):
-    # nx, ni from the *lengths* of tuples: compile-time constants, so that numba compiles
-    # one kernel per model with fully unrollable small-matrix loops
-    nx = len(nxt)
-    ni = len(nit)
-    n = t_imu.shape[0]
-    m = tau.shape[0]
-    Phi = np.zeros((nx, nx))
-    Q = np.zeros((nx, nx))
-    P = P0.copy()
-    Pm = np.zeros((nx, nx))
-    T = np.zeros((nx, nx))
-    x = np.zeros(nx)
-    xm = np.zeros(nx)
-    K = np.zeros(nx)
-    HP = np.zeros(nx)
-    MH = np.zeros(nx)
-    # locate tau[0] in the IMU clock: t_imu[i] <= tau[0] <= t_imu[i+1]
-    i = 0
-    while i + 2 < n and t_imu[i + 1] <= tau[0]:
-        i += 1
-    t_cur = tau[0]
-    w = (t_cur - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
-    f_cur = a1[i] + (a1[i + 1] - a1[i]) * w
-    bhat = 0.0
-    t_acc = tau[0]
-    if ext == 0:
-        h = zb[0]
-        v = v0
-        hfr = h
-        vfr = v
-        ch = 0.0
-        cv = 0.0
-    else:
-        # external INS: nominal = ext - c; start the nominal at the first baro altitude
-        ch = f_cur - zb[0]
-        cv = 0.0
-        h = zb[0]
-        v = a2[i] + (a2[i + 1] - a2[i]) * w
-        hfr = f_cur
-        vfr = v
-    for r in range(nx):
-        for c in range(nx):
-            Pf[0, r, c] = P[r, c]
-            Pp[0, r, c] = P[r, c]
-    Xf[0, 0] = h
-    Xf[0, 1] = v
-    Xp[0, 0] = h
-    Xp[0, 1] = v
-    h_free[0] = hfr
-    status[0] = 0
-    nu_out[0] = np.nan
-    S_out[0] = np.nan
-    R_out[0] = np.nan
-    for r in range(nx):
-        Kout[0, r] = np.nan
-    for j in range(1, m):
-        tj = tau[j]
-        dtj = tj - tau[j - 1]
-        # ---- INS from t_cur to tj
-        if ext == 0:
-            while True:
-                while i + 2 < n and t_imu[i + 1] <= t_cur:
-                    i += 1
-                if t_imu[i + 1] < tj and i + 2 < n:
-                    tn = t_imu[i + 1]
-                    fn = a1[i + 1]
-                    dt = tn - t_cur
-                    h, v = _ins_step(h, v, f_cur, fn, dt, bhat, g0, c1, c2, gconst)
-                    hfr, vfr = _ins_step(hfr, vfr, f_cur, fn, dt, 0.0, g0, c1, c2, gconst)
-                    t_cur = tn
-                    f_cur = fn
-                    i += 1
-                else:
-                    w = (tj - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
-                    fn = a1[i] + (a1[i + 1] - a1[i]) * w
-                    dt = tj - t_cur
-                    h, v = _ins_step(h, v, f_cur, fn, dt, bhat, g0, c1, c2, gconst)
-                    hfr, vfr = _ins_step(hfr, vfr, f_cur, fn, dt, 0.0, g0, c1, c2, gconst)
-                    t_cur = tj
-                    f_cur = fn
-                    break
-        else:
-            while i + 2 < n and t_imu[i + 1] < tj:
-                i += 1
-            w = (tj - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
-            he = a1[i] + (a1[i + 1] - a1[i]) * w
-            ve = a2[i] + (a2[i + 1] - a2[i]) * w
-            ch += cv * dtj + 0.5 * bhat * dtj * dtj
-            cv += bhat * dtj
-            h = he - ch
-            v = ve - cv
-            hfr = he
-            t_cur = tj
-        h_free[j] = hfr
-        # ---- predict
-        _phi_q(dtj, nx, ni, A, Sb, beta, omega, alpha2, Pinf, Phi, Q)
-        # Phi and Q are block diagonal (INS block 0..ni, baro block ni..nx): skip the zeros
-        for r in range(nx):
-            lo = 0 if r < ni else ni
-            hi = ni if r < ni else nx
-            s = 0.0
-            for c in range(lo, hi):
-                s += Phi[r, c] * x[c]
-            xm[r] = s
-            for c in range(nx):
-                s = 0.0
-                for k in range(lo, hi):
-                    s += Phi[r, k] * P[k, c]
-                T[r, c] = s
-        for r in range(nx):
-            for c in range(r, nx):
-                lo = 0 if c < ni else ni
-                hi = ni if c < ni else nx
-                s = Q[r, c]
-                for k in range(lo, hi):
-                    s += T[r, k] * Phi[c, k]
-                Pm[r, c] = s
-                Pm[c, r] = s
-        # extra INS process noise (IMU gaps: unknown acceleration over the missing time)
-        Pm[0, 0] += qx[j, 0]
-        Pm[0, 1] += qx[j, 1]
-        Pm[1, 0] += qx[j, 1]
-        Pm[1, 1] += qx[j, 2]
-        Xp[j, 0] = h - xm[0]
-        Xp[j, 1] = v - xm[1]
-        if ni == 3:
-            Xp[j, 2] = bhat - xm[2]
-        for r in range(ni, nx):
-            Xp[j, r] = xm[r]
-        for r in range(nx):
-            for c in range(nx):
-                Pp[j, r, c] = Pm[r, c]
-        # ---- update
-        z = h - zb[j]
-        nu = z - (xm[0] - xm[ni])
-        for c in range(nx):
-            HP[c] = Pm[0, c] - Pm[ni, c]
-        Rj = R
-        st = 1
-        if ge_band > 0.0 and zb[j] - ge_ground < ge_band and fixed == 0:
-            if ge_skip:
-                st = 3
-            else:
-                Rj = R * ge_scale
-                st = 5
-        S = HP[0] - HP[ni] + Rj
-        nis = nu * nu / S
-        nu_out[j] = nu
-        S_out[j] = S
-        R_out[j] = Rj
-        if not allow[j]:
-            st = 4
-        elif st != 3 and fixed == 0 and nis > gate_thr:
-            st = 2
-            if tj - t_acc > gate_timeout:
-                # every update rejected for gate_timeout s: the INS has left its covariance
-                # (e.g. a start in motion).  Add the prior INS variances plus the errors that
-                # would explain the innovation (nu in altitude, nu / dt in speed) -- a valid
-                # extra process noise, so the smoother stays exact -- and take this update.
-                dtr = tj - t_acc
-                Pm[0, 0] += P0[0, 0] + nu * nu
-                Pm[1, 1] += P0[1, 1] + (nu / dtr) ** 2
-                for r in range(nx):
-                    Pp[j, r, r] = Pm[r, r]
-                for c in range(nx):
-                    HP[c] = Pm[0, c] - Pm[ni, c]
-                S = HP[0] - HP[ni] + Rj
-                nis = nu * nu / S
-                S_out[j] = S
-                st = 6
-        if st == 1 or st == 5 or st == 6:
-            t_acc = tj
-        status[j] = st
-        if st == 1 or st == 5 or st == 6:
-            if fixed == 0:
-                iS = 1.0 / S
-                for r in range(nx):
-                    K[r] = HP[r] * iS
-            else:
-                for r in range(nx):
-                    K[r] = 0.0
-                K[0] = k1 * dtj
-                K[1] = k2 * dtj
-                K[2] = -k3 * dtj
-            for r in range(nx):
-                x[r] = xm[r] + K[r] * nu
-                Kout[j, r] = K[r]
-            # Joseph form: M = (I - K H) Pm ; P = M (I - K H)^T + R K K^T
-            for r in range(nx):
-                for c in range(nx):
-                    T[r, c] = Pm[r, c] - K[r] * HP[c]
-            for r in range(nx):
-                MH[r] = T[r, 0] - T[r, ni]
-            for r in range(nx):
-                for c in range(r, nx):
-                    a = T[r, c] - MH[r] * K[c] + Rj * K[r] * K[c]
-                    b = T[c, r] - MH[c] * K[r] + Rj * K[c] * K[r]
-                    P[r, c] = 0.5 * (a + b)
-                    P[c, r] = P[r, c]
-        else:
-            for r in range(nx):
-                x[r] = xm[r]
-                Kout[j, r] = np.nan
-            for r in range(nx):
-                for c in range(nx):
-                    P[r, c] = Pm[r, c]
-        # ---- reset (feedback): move the INS-group estimates into the nominal
-        h -= x[0]
-        v -= x[1]
-        if ext == 1:
-            ch += x[0]
-            cv += x[1]
-        if ni == 3:
-            bhat -= x[2]
-        for r in range(ni):
-            x[r] = 0.0
-        Xf[j, 0] = h
-        Xf[j, 1] = v
-        if ni == 3:
-            Xf[j, 2] = bhat
-        for r in range(ni, nx):
-            Xf[j, r] = x[r]
-        for r in range(nx):
-            for c in range(nx):
-                Pf[j, r, c] = P[r, c]
-
-
 @dataclass(frozen=True)
 class FilterOptions:
     """Run options of the filter (from the [filter] config section; units in names).
@@ -381,7 +149,29 @@ class FilterOptions:
     gravity_alt_offset_m: float = 0.0
 
 
-@dataclass(frozen=True)
+class _PredictedCov:
+    """FilterTrack.Pp: the array given to the constructor (the reference filter), or, when
+    None (the fast path, which does not store it), recomputed on first access from Pf as the
+    filter formed it (Phi P^+ Phi^T + Q, + q_extra, + P_reset) -- 2 x 23 MB less memory
+    traffic per run on an hour at 50 Hz, and the smoother recomputes it in passing anyway."""
+
+    def __set_name__(self, owner, name):
+        self.key = "_" + name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return None                       # the dataclass default
+        P = obj.__dict__.get(self.key)
+        if P is None:
+            P = predicted_cov(obj)
+            obj.__dict__[self.key] = P
+        return P
+
+    def __set__(self, obj, value):
+        obj.__dict__[self.key] = value
+
+
+@dataclass(frozen=True, kw_only=True)
 class FilterTrack:
     """Per-epoch filter output (m epochs, n states).  Total-state X (see module doc)."""
 
@@ -389,7 +179,7 @@ class FilterTrack:
     alt_baro_m: np.ndarray   # (m,) the baro samples used
     Xp: np.ndarray           # (m, n) predicted total state (before the update)
     Xf: np.ndarray           # (m, n) filtered total state (after update and reset)
-    Pp: np.ndarray           # (m, n, n) predicted error covariance
+    Pp: np.ndarray = _PredictedCov()  # (m, n, n) predicted error covariance (see _PredictedCov)
     Pf: np.ndarray           # (m, n, n) filtered error covariance
     K: np.ndarray            # (m, n) gain (NaN where no update)
     innovation_m: np.ndarray  # (m,) nu (NaN at the first epoch)
@@ -398,6 +188,14 @@ class FilterTrack:
     status: np.ndarray       # (m,) int8 ST_* codes
     alt_ins_free_m: np.ndarray  # (m,) free INS altitude at the epochs
     model: FilterModel = field(repr=False, default=None)
+    q_extra: np.ndarray | None = field(repr=False, default=None)  # (m, 3) or None, run_filter's
+    P_reset: np.ndarray | None = field(repr=False, default=None)  # (m, 2) INS variance added
+    # at gate resets (status ST_GATE_RESET; zero elsewhere); None: no resets recorded
+
+    @property
+    def Pp_stored(self) -> bool:
+        """True when Pp is at hand (given, or computed by an earlier access)."""
+        return self.__dict__.get("_Pp") is not None
 
     @property
     def nis(self) -> np.ndarray:
@@ -432,7 +230,7 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
     t_imu = np.ascontiguousarray(t_imu_s, dtype=float)
     tau = np.ascontiguousarray(t_epoch_s, dtype=float)
     zb = np.ascontiguousarray(alt_baro_m, dtype=float)
-    m, nx, ni = len(tau), model.n_states, model.n_ins
+    m, nx = len(tau), model.n_states
     if f_down_mps2 is not None:
         ext, a1, a2 = 0, np.ascontiguousarray(f_down_mps2, dtype=float), np.zeros(1)
     else:
@@ -442,13 +240,14 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
               else np.ascontiguousarray(ins_vz_mps, dtype=float))
     allow = (np.ones(m, dtype=np.bool_) if allow_update is None
              else np.ascontiguousarray(allow_update, dtype=np.bool_))
-    qx = (np.zeros((m, 3)) if q_extra is None
+    has_qx = q_extra is not None
+    qx = (np.zeros((1, 3)) if q_extra is None
           else np.ascontiguousarray(q_extra, dtype=float).reshape(m, 3))
     g0, c1, c2 = gravity_coeffs(options.lat_deg, options.gravity_alt_offset_m)
     gm = model.baro
     fixed = 1 if model.name == "loop3" else 0
     k1, k2, k3 = loop3_gains(model.loop3_tau_s) if fixed else (0.0, 0.0, 0.0)
-    out = dict(Xp=np.zeros((m, nx)), Xf=np.zeros((m, nx)), Pp=np.empty((m, nx, nx)),
+    out = dict(Xp=np.empty((m, nx)), Xf=np.empty((m, nx)), P_reset=np.zeros((m, 2)),
                Pf=np.empty((m, nx, nx)), K=np.empty((m, nx)), nu=np.empty(m), S=np.empty(m),
                status=np.zeros(m, dtype=np.int8), h_free=np.empty(m), R=np.empty(m))
     from . import _kf_unrolled
@@ -459,10 +258,32 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
             baro_stationary_cov(gm), model.R_m2, g0, c1, c2,
             float(options.g_const_mps2 or 0.0), float(options.gate_threshold),
             float(options.ground_band_m), float(options.ground_alt_m), bool(options.ground_skip),
-            float(options.ground_scale), fixed, k1, k2, k3, model.P0(), float(options.v0_mps), qx, float(options.gate_timeout_s),
-            out["Xp"], out["Xf"], out["Pp"], out["Pf"], out["K"], out["nu"], out["S"],
+            float(options.ground_scale), fixed, k1, k2, k3, model.P0(), float(options.v0_mps), qx,
+            has_qx, float(options.gate_timeout_s),
+            out["Xp"], out["Xf"], out["P_reset"], out["Pf"], out["K"], out["nu"], out["S"],
             out["status"], out["h_free"], out["R"])
-    return FilterTrack(t_s=tau, alt_baro_m=zb, Xp=out["Xp"], Xf=out["Xf"], Pp=out["Pp"],
-                       Pf=out["Pf"], K=out["K"], innovation_m=out["nu"], S_m2=out["S"],
+    return FilterTrack(t_s=tau, alt_baro_m=zb, Xp=out["Xp"], Xf=out["Xf"], Pp=None,
+                       Pf=out["Pf"], q_extra=qx if has_qx else None, P_reset=out["P_reset"], K=out["K"], innovation_m=out["nu"], S_m2=out["S"],
                        R_m2=out["R"], status=out["status"], alt_ins_free_m=out["h_free"],
                        model=model)
+
+
+def predicted_cov(track: FilterTrack) -> np.ndarray:
+    """(m, n, n) predicted covariances P^- of a fast-path track, recomputed from its Pf exactly
+    as the filter formed them (what FilterTrack.Pp returns when the filter did not store it)."""
+    from . import _kf_unrolled
+
+    mdl = track.model
+    gm = mdl.baro
+    m, nx = track.Xf.shape
+    Pp = np.empty((m, nx, nx))
+    if m == 0:
+        return Pp
+    has_qx = track.q_extra is not None
+    qx = track.q_extra if has_qx else np.zeros((1, 3))
+    reset = track.P_reset if track.P_reset is not None else np.zeros((m, 2))
+    kern = _kf_unrolled.pp5 if nx == 5 else _kf_unrolled.pp4
+    kern(track.t_s, track.Pf, qx, has_qx, track.status, reset, mdl.accel_psd_m2_per_s3,
+         mdl.bias_psd_m2_per_s5, gm.beta_per_s, gm.omega_rad_per_s, gm.alpha_per_s ** 2,
+         baro_stationary_cov(gm), Pp)
+    return Pp

@@ -29,87 +29,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .fusion import _FASTMATH, FilterTrack, _phi_q, njit
+from .fusion import FilterTrack
 from .kalman import baro_stationary_cov
-
-
-@njit(cache=True, fastmath=_FASTMATH)
-def _rts_kernel(t, Xf, Xp, Pf, Pp, nxt, nit, A, Sb, beta, omega, a2, Pinf, Xs, Ps):
-    nx = len(nxt)   # compile-time constants (tuple lengths), see fusion._kernel
-    ni = len(nit)
-    m = t.shape[0]
-    Phi = np.zeros((nx, nx))
-    Q = np.zeros((nx, nx))
-    sgn = np.ones(nx)
-    for r in range(ni):
-        sgn[r] = -1.0
-    Xs[m - 1] = Xf[m - 1]
-    Ps[m - 1] = Pf[m - 1]
-    B = np.zeros((nx, nx))
-    C = np.zeros((nx, nx))
-    d = np.zeros(nx)
-    D = np.zeros((nx, nx))
-    Lc = np.zeros((nx, nx))
-    Li = np.zeros(nx)
-    Y = np.zeros(nx)
-    for k in range(m - 2, -1, -1):
-        _phi_q(t[k + 1] - t[k], nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q)
-        # B = Phi Pf_k ; C^T = Pp_{k+1}^{-1} B
-        for r in range(nx):   # Phi is block diagonal (INS | baro)
-            lo = 0 if r < ni else ni
-            hi = ni if r < ni else nx
-            for c in range(nx):
-                s = 0.0
-                for q in range(lo, hi):
-                    s += Phi[r, q] * Pf[k, q, c]
-                B[r, c] = s
-        # C^T = Pp^{-1} B by Cholesky (Pp symmetric positive definite): Pp = L L^T
-        for r in range(nx):
-            for c in range(r + 1):
-                s = Pp[k + 1, r, c]
-                for q in range(c):
-                    s -= Lc[r, q] * Lc[c, q]
-                if r == c:
-                    Lc[r, r] = np.sqrt(s)
-                    Li[r] = 1.0 / Lc[r, r]
-                else:
-                    Lc[r, c] = s * Li[c]
-        for c in range(nx):
-            for r in range(nx):          # forward: L y = B[:, c]
-                s = B[r, c]
-                for q in range(r):
-                    s -= Lc[r, q] * Y[q]
-                Y[r] = s * Li[r]
-            for r in range(nx - 1, -1, -1):  # back: L^T x = y ; C[c, :] = x
-                s = Y[r]
-                for q in range(r + 1, nx):
-                    s -= Lc[q, r] * C[c, q]
-                C[c, r] = s * Li[r]
-        for r in range(nx):
-            d[r] = sgn[r] * (Xs[k + 1, r] - Xp[k + 1, r])
-        for r in range(nx):
-            s = 0.0
-            for c in range(nx):
-                s += C[r, c] * d[c]
-            Xs[k, r] = Xf[k, r] + sgn[r] * s
-        for r in range(nx):
-            for c in range(nx):
-                D[r, c] = Ps[k + 1, r, c] - Pp[k + 1, r, c]
-        for r in range(nx):
-            for c in range(nx):
-                s = 0.0
-                for q in range(nx):
-                    s += C[r, q] * D[q, c]
-                B[r, c] = s
-        for r in range(nx):
-            for c in range(r, nx):
-                s = 0.0
-                for q in range(nx):
-                    s += B[r, q] * C[c, q]
-                v = Pf[k, r, c] + s
-                Ps[k, r, c] = v
-                Ps[k, c, r] = v
-    return Xs, Ps
 
 
 def rts_smooth(track: FilterTrack) -> tuple[np.ndarray, np.ndarray]:
@@ -124,8 +45,15 @@ def rts_smooth(track: FilterTrack) -> tuple[np.ndarray, np.ndarray]:
     from . import _kf_unrolled
 
     kern = _kf_unrolled.rts5 if nx == 5 else _kf_unrolled.rts4
-    kern(track.t_s, track.Xf, track.Xp, track.Pf, track.Pp, mdl.accel_psd_m2_per_s3, mdl.bias_psd_m2_per_s5, gm.beta_per_s,
-                gm.omega_rad_per_s, gm.alpha_per_s ** 2, baro_stationary_cov(gm), Xs, Ps)
+    use_pp = track.Pp_stored
+    Pp = track.Pp if use_pp else np.zeros((1, nx, nx))
+    has_qx = track.q_extra is not None
+    qx = track.q_extra if has_qx else np.zeros((1, 3))
+    reset = track.P_reset if track.P_reset is not None else np.zeros((1, 2))
+    kern(track.t_s, track.Xf, track.Xp, track.Pf, Pp, use_pp, qx, has_qx,
+         np.ascontiguousarray(track.status), reset, mdl.accel_psd_m2_per_s3,
+         mdl.bias_psd_m2_per_s5, gm.beta_per_s, gm.omega_rad_per_s, gm.alpha_per_s ** 2,
+         baro_stationary_cov(gm), Xs, Ps)
     return Xs, Ps
 
 
