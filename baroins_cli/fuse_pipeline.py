@@ -157,6 +157,27 @@ def _gap_process_noise(tau, gaps, sigma_a):
     return q
 
 
+def _interp_sorted_no_bridge(t_new, t, v, max_gap_s, dt=None):
+    """align.interp_no_bridge for 1-D v and increasing t_new (the output rows), bit for bit,
+    without its per-row interval search: np.interp with NaN outside [t0, t_end], then NaN
+    over the (usually no) intervals longer than max_gap_s.  dt: np.diff(t) if at hand."""
+    d = np.diff(t) if dt is None else dt
+    if v.ndim != 1 or len(t) < 2 or (d < 0).any() or (np.diff(t_new) < 0).any():
+        return interp_no_bridge(t_new, t, v, max_gap_s)
+    out = np.interp(t_new, t, v, left=np.nan, right=np.nan)
+    big = np.flatnonzero(d > max_gap_s)
+    if len(big):
+        # interp_no_bridge: NaN strictly inside a long interval, the samples at its ends kept
+        # -- except the last sample when the last interval is long (its search clips there)
+        lo = np.searchsorted(t_new, t[big], side="right")
+        last = big == len(t) - 2
+        hi = np.where(last, np.searchsorted(t_new, t[big + 1], side="right"),
+                      np.searchsorted(t_new, t[big + 1], side="left"))
+        for a, b in zip(lo, hi):
+            out[a:b] = np.nan
+    return out
+
+
 def initial_vz_from_baro(tau, zb, mdl, t_imu=None, f_down=None, lat_deg=45.0,
                          window_s: float = 2.0) -> tuple[float, float]:
     """Initial vertical speed for the INS from the first window_s seconds of baro, when it is
@@ -166,17 +187,25 @@ def initial_vz_from_baro(tau, zb, mdl, t_imu=None, f_down=None, lat_deg=45.0,
     The baro minus the INS integrated from rest (the IMU's own accelerations) is fitted with
     a line in time; its slope is v0.  Its error variance is the white part R / sum (t - tbar)^2
     plus the correlated baro error's, ~2 (sigma2 - phi(T)) / T^2 over the window T."""
-    sel = tau - tau[0] <= window_s
-    if sel.sum() < 3:
+    # tau and t_imu are increasing: the windows are index ranges
+    # (tau - tau[0] <= window_s is a prefix: fix the search's rounding at its edge)
+    nsel = int(np.searchsorted(tau, tau[0] + window_s, side="right"))
+    while nsel < len(tau) and tau[nsel] - tau[0] <= window_s:
+        nsel += 1
+    while nsel > 0 and tau[nsel - 1] - tau[0] > window_s:
+        nsel -= 1
+    if nsel < 3:
         return 0.0, 0.0
-    tb = tau[sel]
-    y = zb[sel].astype(float)
+    tb = tau[:nsel]
+    y = zb[:nsel].astype(float)
     if t_imu is not None and f_down is not None:
         from .core.ins import free_inertial
 
-        k = (t_imu >= tb[0] - 1.0) & (t_imu <= tb[-1] + 1.0)
-        if k.sum() >= 2:
-            ti = np.r_[tb[0], t_imu[k & (t_imu > tb[0])]]
+        lo = int(np.searchsorted(t_imu, tb[0] - 1.0, side="left"))
+        hi = int(np.searchsorted(t_imu, tb[-1] + 1.0, side="right"))
+        if hi - lo >= 2:
+            tk = t_imu[lo:hi]
+            ti = np.r_[tb[0], tk[tk > tb[0]]]
             fi = np.interp(ti, t_imu, f_down)
             h_rest, _ = free_inertial(ti, fi, 0.0, 0.0, lat_deg)
             y = y - np.interp(tb, ti, h_rest)
@@ -223,8 +252,10 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
     f = None if inp.f_down_mps2 is None else np.asarray(inp.f_down_mps2, float)
     if f is None and inp.ins_alt_m is None:
         raise InputError("no specific force and no external INS altitude; fuse needs one of them")
-    sigma_a = max(0.5, float(np.std(f))) if f is not None else 1.0
-    qgap = _gap_process_noise(tau, inp.gaps, sigma_a)
+    qgap = None   # no IMU gap: no extra process noise (and no std of the whole IMU record)
+    if any(g.sensor == "imu" for g in inp.gaps):
+        sigma_a = max(0.5, float(np.std(f))) if f is not None else 1.0
+        qgap = _gap_process_noise(tau, inp.gaps, sigma_a)
     v0 = 0.0
     if f is not None:
         v0, v0_var = initial_vz_from_baro(tau, zb, mdl, t_imu, f, float(inp.lat_deg))
@@ -238,14 +269,14 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
     tr = run_filter(mdl, t_imu, tau, zb, f_down_mps2=f, ins_alt_m=inp.ins_alt_m,
                     ins_vz_mps=inp.ins_vz_mps, options=opts, allow_update=allow_update,
                     q_extra=qgap)
-    if smoothed:
-        Xs, Ps = rts_smooth(tr)
-    else:
-        Xs, Ps = tr.Xf, tr.Pf
     n = mdl.n_states
     pdiag = tr.Pf[:, np.arange(n), np.arange(n)]
+    if smoothed:
+        Xs, Ps_diag = rts_smooth(tr, cov="diag")
+    else:
+        Xs, Ps_diag = tr.Xf, pdiag
     pc, kc = mdl.column_names()
-    ep = dict(t_s=tau, alt_fused_m=Xs[:, 0], alt_fused_std_m=np.sqrt(Ps[:, 0, 0]),
+    ep = dict(t_s=tau, alt_fused_m=Xs[:, 0], alt_fused_std_m=np.sqrt(Ps_diag[:, 0]),
               alt_filtered_m=tr.Xf[:, 0], alt_filtered_std_m=np.sqrt(tr.Pf[:, 0, 0]),
               vz_fused_mps=Xs[:, 1], alt_baro_m=zb, alt_ins_free_m=tr.alt_ins_free_m,
               innovation_m=tr.innovation_m, nis=tr.nis, status=tr.status.astype(np.int16),
@@ -284,8 +315,9 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
             return None
         t = np.asarray(t, float)
         y = np.asarray(y, float)
-        gap = max(fl["max_gap_s"], 5.0 * float(np.median(np.diff(t))))
-        return interp_no_bridge(t_out, t, y, gap)
+        d = np.diff(t)
+        gap = max(fl["max_gap_s"], 5.0 * float(np.median(d)))
+        return _interp_sorted_no_bridge(t_out, t, y, gap, d)
 
     return FusionResult(
         model=mdl.name, smoothed=smoothed, state_names=mdl.state_names, t_s=t_out,

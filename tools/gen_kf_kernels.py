@@ -358,10 +358,10 @@ def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf,
 RTS_TEMPLATE = '''
 @njit(cache=True, fastmath=_FASTMATH)
 def rts{nx}(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, omega, alpha2,
-         Pinf, Xs, Ps):
+         Pinf, Xs, Ps, full):
     """RTS smoother, {nx} states ({ni} INS): see smoother.py.  P^-_{{k+1}} is Pp[k + 1] when
     use_pp, else recomputed as the filter did: Phi P^+_k Phi^T + Q (+ qx, + Preset at gate
-    resets)."""
+    resets).  full: Ps is (m, n, n); else (m, n), the diagonal only."""
     NX = {nx}
     NI = {ni}
     m = t.shape[0]
@@ -375,7 +375,10 @@ def rts{nx}(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, 
     for r in range(NX):
         Xs[m - 1, r] = Xf[m - 1, r]
         for c in range(NX):
-            Ps[m - 1, r, c] = Pf[m - 1, r, c]
+            if full:
+                Ps[m - 1, r, c] = Pf[m - 1, r, c]
+            elif r == c:
+                Ps[m - 1, r, 0] = Pf[m - 1, r, r]
 {load_s}
 {load_xs}
     for k in range(m - 2, -1, -1):
@@ -506,7 +509,10 @@ def gen_rts(nx, ni):
     for r in range(nx):
         for c in range(r, nx):
             ps.append(f"s{r}{c} = pf{r}{c} + (" + " + ".join(f"e{r}{k} * c{c}{k}" for k in range(nx)) + ")")
-    ps += lines_store_sym("s", "Ps", "k", nx, "")
+    ps.append("if full:")
+    ps += lines_store_sym("s", "Ps", "k", nx, "    ")
+    ps.append("else:")
+    ps += [f"    Ps[k, {r}, 0] = s{r}{r}" for r in range(nx)]
     return RTS_TEMPLATE.format(
         nx=nx, ni=ni, nslot=NSLOT,
         init_zero=_ind(init_zero, 4),

@@ -753,10 +753,10 @@ def kf5(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf, R,
 
 @njit(cache=True, fastmath=_FASTMATH)
 def rts4(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, omega, alpha2,
-         Pinf, Xs, Ps):
+         Pinf, Xs, Ps, full):
     """RTS smoother, 4 states (2 INS): see smoother.py.  P^-_{k+1} is Pp[k + 1] when
     use_pp, else recomputed as the filter did: Phi P^+_k Phi^T + Q (+ qx, + Preset at gate
-    resets)."""
+    resets).  full: Ps is (m, n, n); else (m, n), the diagonal only."""
     NX = 4
     NI = 2
     m = t.shape[0]
@@ -781,7 +781,10 @@ def rts4(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
     for r in range(NX):
         Xs[m - 1, r] = Xf[m - 1, r]
         for c in range(NX):
-            Ps[m - 1, r, c] = Pf[m - 1, r, c]
+            if full:
+                Ps[m - 1, r, c] = Pf[m - 1, r, c]
+            elif r == c:
+                Ps[m - 1, r, 0] = Pf[m - 1, r, r]
     s00 = Pf[m - 1, 0, 0]
     s01 = Pf[m - 1, 0, 1]
     s02 = Pf[m - 1, 0, 2]
@@ -978,30 +981,36 @@ def rts4(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
         s22 = pf22 + (e20 * c20 + e21 * c21 + e22 * c22 + e23 * c23)
         s23 = pf23 + (e20 * c30 + e21 * c31 + e22 * c32 + e23 * c33)
         s33 = pf33 + (e30 * c30 + e31 * c31 + e32 * c32 + e33 * c33)
-        Ps[k, 0, 0] = s00
-        Ps[k, 0, 1] = s01
-        Ps[k, 0, 2] = s02
-        Ps[k, 0, 3] = s03
-        Ps[k, 1, 0] = s01
-        Ps[k, 1, 1] = s11
-        Ps[k, 1, 2] = s12
-        Ps[k, 1, 3] = s13
-        Ps[k, 2, 0] = s02
-        Ps[k, 2, 1] = s12
-        Ps[k, 2, 2] = s22
-        Ps[k, 2, 3] = s23
-        Ps[k, 3, 0] = s03
-        Ps[k, 3, 1] = s13
-        Ps[k, 3, 2] = s23
-        Ps[k, 3, 3] = s33
+        if full:
+            Ps[k, 0, 0] = s00
+            Ps[k, 0, 1] = s01
+            Ps[k, 0, 2] = s02
+            Ps[k, 0, 3] = s03
+            Ps[k, 1, 0] = s01
+            Ps[k, 1, 1] = s11
+            Ps[k, 1, 2] = s12
+            Ps[k, 1, 3] = s13
+            Ps[k, 2, 0] = s02
+            Ps[k, 2, 1] = s12
+            Ps[k, 2, 2] = s22
+            Ps[k, 2, 3] = s23
+            Ps[k, 3, 0] = s03
+            Ps[k, 3, 1] = s13
+            Ps[k, 3, 2] = s23
+            Ps[k, 3, 3] = s33
+        else:
+            Ps[k, 0, 0] = s00
+            Ps[k, 1, 0] = s11
+            Ps[k, 2, 0] = s22
+            Ps[k, 3, 0] = s33
 
 
 @njit(cache=True, fastmath=_FASTMATH)
 def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, omega, alpha2,
-         Pinf, Xs, Ps):
+         Pinf, Xs, Ps, full):
     """RTS smoother, 5 states (3 INS): see smoother.py.  P^-_{k+1} is Pp[k + 1] when
     use_pp, else recomputed as the filter did: Phi P^+_k Phi^T + Q (+ qx, + Preset at gate
-    resets)."""
+    resets).  full: Ps is (m, n, n); else (m, n), the diagonal only."""
     NX = 5
     NI = 3
     m = t.shape[0]
@@ -1031,7 +1040,10 @@ def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
     for r in range(NX):
         Xs[m - 1, r] = Xf[m - 1, r]
         for c in range(NX):
-            Ps[m - 1, r, c] = Pf[m - 1, r, c]
+            if full:
+                Ps[m - 1, r, c] = Pf[m - 1, r, c]
+            elif r == c:
+                Ps[m - 1, r, 0] = Pf[m - 1, r, r]
     s00 = Pf[m - 1, 0, 0]
     s01 = Pf[m - 1, 0, 1]
     s02 = Pf[m - 1, 0, 2]
@@ -1309,31 +1321,38 @@ def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
         s33 = pf33 + (e30 * c30 + e31 * c31 + e32 * c32 + e33 * c33 + e34 * c34)
         s34 = pf34 + (e30 * c40 + e31 * c41 + e32 * c42 + e33 * c43 + e34 * c44)
         s44 = pf44 + (e40 * c40 + e41 * c41 + e42 * c42 + e43 * c43 + e44 * c44)
-        Ps[k, 0, 0] = s00
-        Ps[k, 0, 1] = s01
-        Ps[k, 0, 2] = s02
-        Ps[k, 0, 3] = s03
-        Ps[k, 0, 4] = s04
-        Ps[k, 1, 0] = s01
-        Ps[k, 1, 1] = s11
-        Ps[k, 1, 2] = s12
-        Ps[k, 1, 3] = s13
-        Ps[k, 1, 4] = s14
-        Ps[k, 2, 0] = s02
-        Ps[k, 2, 1] = s12
-        Ps[k, 2, 2] = s22
-        Ps[k, 2, 3] = s23
-        Ps[k, 2, 4] = s24
-        Ps[k, 3, 0] = s03
-        Ps[k, 3, 1] = s13
-        Ps[k, 3, 2] = s23
-        Ps[k, 3, 3] = s33
-        Ps[k, 3, 4] = s34
-        Ps[k, 4, 0] = s04
-        Ps[k, 4, 1] = s14
-        Ps[k, 4, 2] = s24
-        Ps[k, 4, 3] = s34
-        Ps[k, 4, 4] = s44
+        if full:
+            Ps[k, 0, 0] = s00
+            Ps[k, 0, 1] = s01
+            Ps[k, 0, 2] = s02
+            Ps[k, 0, 3] = s03
+            Ps[k, 0, 4] = s04
+            Ps[k, 1, 0] = s01
+            Ps[k, 1, 1] = s11
+            Ps[k, 1, 2] = s12
+            Ps[k, 1, 3] = s13
+            Ps[k, 1, 4] = s14
+            Ps[k, 2, 0] = s02
+            Ps[k, 2, 1] = s12
+            Ps[k, 2, 2] = s22
+            Ps[k, 2, 3] = s23
+            Ps[k, 2, 4] = s24
+            Ps[k, 3, 0] = s03
+            Ps[k, 3, 1] = s13
+            Ps[k, 3, 2] = s23
+            Ps[k, 3, 3] = s33
+            Ps[k, 3, 4] = s34
+            Ps[k, 4, 0] = s04
+            Ps[k, 4, 1] = s14
+            Ps[k, 4, 2] = s24
+            Ps[k, 4, 3] = s34
+            Ps[k, 4, 4] = s44
+        else:
+            Ps[k, 0, 0] = s00
+            Ps[k, 1, 0] = s11
+            Ps[k, 2, 0] = s22
+            Ps[k, 3, 0] = s33
+            Ps[k, 4, 0] = s44
 
 
 @njit(cache=True, fastmath=_FASTMATH)
