@@ -270,14 +270,15 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
                     ins_vz_mps=inp.ins_vz_mps, options=opts, allow_update=allow_update,
                     q_extra=qgap)
     n = mdl.n_states
-    pdiag = tr.Pf[:, np.arange(n), np.arange(n)]
+    pu = tr.upper()     # P^+ packed: the diagonal is columns 0, n, n + (n - 1), ...
+    pdiag = pu[:, np.cumsum(np.r_[0, np.arange(n, 1, -1)])]
     if smoothed:
         Xs, Ps_diag = rts_smooth(tr, cov="diag")
     else:
         Xs, Ps_diag = tr.Xf, pdiag
     pc, kc = mdl.column_names()
     ep = dict(t_s=tau, alt_fused_m=Xs[:, 0], alt_fused_std_m=np.sqrt(Ps_diag[:, 0]),
-              alt_filtered_m=tr.Xf[:, 0], alt_filtered_std_m=np.sqrt(tr.Pf[:, 0, 0]),
+              alt_filtered_m=tr.Xf[:, 0], alt_filtered_std_m=np.sqrt(pu[:, 0]),
               vz_fused_mps=Xs[:, 1], alt_baro_m=zb, alt_ins_free_m=tr.alt_ins_free_m,
               innovation_m=tr.innovation_m, nis=tr.nis, status=tr.status.astype(np.int16),
               P_diag=pdiag, K=tr.K, bias_mps2=Xs[:, 2] if mdl.with_bias else None)

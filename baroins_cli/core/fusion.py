@@ -149,11 +149,30 @@ class FilterOptions:
     gravity_alt_offset_m: float = 0.0
 
 
-class _PredictedCov:
-    """FilterTrack.Pp: the array given to the constructor (the reference filter), or, when
-    None (the fast path, which does not store it), recomputed on first access from Pf as the
-    filter formed it (Phi P^+ Phi^T + Q, + q_extra, + P_reset) -- 2 x 23 MB less memory
-    traffic per run on an hour at 50 Hz, and the smoother recomputes it in passing anyway."""
+def pack_upper(P: np.ndarray) -> np.ndarray:
+    """(m, n, n) symmetric -> (m, n (n + 1) / 2): the upper triangle, row by row."""
+    n = P.shape[-1]
+    r, c = np.triu_indices(n)
+    return np.ascontiguousarray(P[:, r, c])
+
+
+def unpack_upper(U: np.ndarray, n: int) -> np.ndarray:
+    """Inverse of :func:`pack_upper`."""
+    r, c = np.triu_indices(n)
+    P = np.empty((U.shape[0], n, n))
+    P[:, r, c] = U
+    P[:, c, r] = U
+    return P
+
+
+class _LazyArray:
+    """A FilterTrack field that is either given to the constructor (the reference filter gives
+    all) or, when None, computed on first access by ``compute(track)`` and kept.  The fast
+    path does not store P^- (the smoother recomputes it in passing) and stores P^+ packed
+    (Pf_upper): an hour at 50 Hz moves 2-3 x 23 MB less memory per run."""
+
+    def __init__(self, compute):
+        self.compute = compute
 
     def __set_name__(self, owner, name):
         self.key = "_" + name
@@ -163,7 +182,7 @@ class _PredictedCov:
             return None                       # the dataclass default
         P = obj.__dict__.get(self.key)
         if P is None:
-            P = predicted_cov(obj)
+            P = self.compute(obj)
             obj.__dict__[self.key] = P
         return P
 
@@ -179,8 +198,10 @@ class FilterTrack:
     alt_baro_m: np.ndarray   # (m,) the baro samples used
     Xp: np.ndarray           # (m, n) predicted total state (before the update)
     Xf: np.ndarray           # (m, n) filtered total state (after update and reset)
-    Pp: np.ndarray = _PredictedCov()  # (m, n, n) predicted error covariance (see _PredictedCov)
-    Pf: np.ndarray           # (m, n, n) filtered error covariance
+    Pp: np.ndarray = _LazyArray(lambda tr: predicted_cov(tr))  # (m, n, n) predicted error
+    # covariance; None: recomputed from Pf on first access (see _LazyArray)
+    Pf: np.ndarray = _LazyArray(lambda tr: unpack_upper(tr.Pf_upper, tr.Xf.shape[1]))
+    # (m, n, n) filtered error covariance; None: unpacked from Pf_upper on first access
     K: np.ndarray            # (m, n) gain (NaN where no update)
     innovation_m: np.ndarray  # (m,) nu (NaN at the first epoch)
     S_m2: np.ndarray         # (m,) innovation variance
@@ -190,7 +211,15 @@ class FilterTrack:
     model: FilterModel = field(repr=False, default=None)
     q_extra: np.ndarray | None = field(repr=False, default=None)  # (m, 3) or None, run_filter's
     P_reset: np.ndarray | None = field(repr=False, default=None)  # (m, 2) INS variance added
-    # at gate resets (status ST_GATE_RESET; zero elsewhere); None: no resets recorded
+    # at gate resets: valid where status == ST_GATE_RESET only; None: no resets recorded
+    Pf_upper: np.ndarray | None = field(repr=False, default=None)  # (m, n (n + 1) / 2) P^+
+    # packed (pack_upper); None: packed from Pf on demand (see upper())
+
+    def upper(self) -> np.ndarray:
+        """P^+ packed, (m, n (n + 1) / 2) (pack_upper): what the kernels read."""
+        if self.Pf_upper is not None:
+            return self.Pf_upper
+        return pack_upper(np.asarray(self.Pf, float))
 
     @property
     def Pp_stored(self) -> bool:
@@ -247,8 +276,8 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
     gm = model.baro
     fixed = 1 if model.name == "loop3" else 0
     k1, k2, k3 = loop3_gains(model.loop3_tau_s) if fixed else (0.0, 0.0, 0.0)
-    out = dict(Xp=np.empty((m, nx)), Xf=np.empty((m, nx)), P_reset=np.zeros((m, 2)),
-               Pf=np.empty((m, nx, nx)), K=np.empty((m, nx)), nu=np.empty(m), S=np.empty(m),
+    out = dict(Xp=np.empty((m, nx)), Xf=np.empty((m, nx)), P_reset=np.empty((m, 2)),
+               Pf=np.empty((m, nx * (nx + 1) // 2)), K=np.empty((m, nx)), nu=np.empty(m), S=np.empty(m),
                status=np.zeros(m, dtype=np.int8), h_free=np.empty(m), R=np.empty(m))
     from . import _kf_unrolled
 
@@ -263,7 +292,7 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
             out["Xp"], out["Xf"], out["P_reset"], out["Pf"], out["K"], out["nu"], out["S"],
             out["status"], out["h_free"], out["R"])
     return FilterTrack(t_s=tau, alt_baro_m=zb, Xp=out["Xp"], Xf=out["Xf"], Pp=None,
-                       Pf=out["Pf"], q_extra=qx if has_qx else None, P_reset=out["P_reset"], K=out["K"], innovation_m=out["nu"], S_m2=out["S"],
+                       Pf=None, Pf_upper=out["Pf"], q_extra=qx if has_qx else None, P_reset=out["P_reset"], K=out["K"], innovation_m=out["nu"], S_m2=out["S"],
                        R_m2=out["R"], status=out["status"], alt_ins_free_m=out["h_free"],
                        model=model)
 
@@ -283,7 +312,7 @@ def predicted_cov(track: FilterTrack) -> np.ndarray:
     qx = track.q_extra if has_qx else np.zeros((1, 3))
     reset = track.P_reset if track.P_reset is not None else np.zeros((m, 2))
     kern = _kf_unrolled.pp5 if nx == 5 else _kf_unrolled.pp4
-    kern(track.t_s, track.Pf, qx, has_qx, track.status, reset, mdl.accel_psd_m2_per_s3,
+    kern(track.t_s, track.upper(), qx, has_qx, track.status, reset, mdl.accel_psd_m2_per_s3,
          mdl.bias_psd_m2_per_s5, gm.beta_per_s, gm.omega_rad_per_s, gm.alpha_per_s ** 2,
          baro_stationary_cov(gm), Pp)
     return Pp

@@ -55,8 +55,8 @@ def rts_smooth(track: FilterTrack, cov: str = "full") -> tuple[np.ndarray, np.nd
     Pp = track.Pp if use_pp else np.zeros((1, nx, nx))
     has_qx = track.q_extra is not None
     qx = track.q_extra if has_qx else np.zeros((1, 3))
-    reset = track.P_reset if track.P_reset is not None else np.zeros((1, 2))
-    kern(track.t_s, track.Xf, track.Xp, track.Pf, Pp, use_pp, qx, has_qx,
+    reset = track.P_reset if track.P_reset is not None else np.zeros((m, 2))
+    kern(track.t_s, track.Xf, track.Xp, track.upper(), Pp, use_pp, qx, has_qx,
          np.ascontiguousarray(track.status), reset, mdl.accel_psd_m2_per_s3,
          mdl.bias_psd_m2_per_s5, gm.beta_per_s, gm.omega_rad_per_s, gm.alpha_per_s ** 2,
          baro_stationary_cov(gm), Xs, Ps, full)
