@@ -404,9 +404,9 @@ def rts{nx}(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, 
 {load_a}
         else:
 {recompute_a}
-        # Cholesky of P^-_{{k+1}} = L L^T
+        # P^-_{{k+1}} = L D L^T
 {chol}
-        # C^T = Pp^-1 B: C[c, :] solves L L^T x = B[:, c]
+        # C^T = Pp^-1 B: C[c, :] solves L D L^T x = B[:, c]
 {solve}
         # X_s(k) = X_f(k) + S C S (X_s(k+1) - X_p(k+1)), S = diag(-1 (INS), 1 (baro))
 {xs}
@@ -485,24 +485,26 @@ def gen_rts(nx, ni):
             terms = [mul(phi(nx, ni, r, k), sym("pf", k, c)) for k in range(nx)
                      if phi(nx, ni, r, k) is not None]
             b.append(f"pb{r}{c} = " + " + ".join(terms))
+    # LDL^T of P^- (L unit lower, D diagonal): no square roots, one division per pivot --
+    # as stable as Cholesky for a symmetric positive definite matrix, a shorter serial chain
+    # (w_rc = l_rc d_c is kept as the numerator of l_rc)
     chol = []
-    for r in range(nx):
-        for c in range(r + 1):
-            s = sym("a", r, c)
-            terms = "".join(f" - l{r}{k} * l{c}{k}" for k in range(c))
-            if r == c:
-                chol.append(f"l{r}{r} = np.sqrt({s}{terms})")
-                chol.append(f"li{r} = 1.0 / l{r}{r}")
-            else:
-                chol.append(f"l{r}{c} = ({s}{terms}) * li{c}")
+    for c in range(nx):
+        terms = "".join(f" - l{c}{k} * w{c}{k}" for k in range(c))
+        chol.append(f"dg{c} = {sym('a', c, c)}{terms}")
+        chol.append(f"di{c} = 1.0 / dg{c}")
+        for r in range(c + 1, nx):
+            terms = "".join(f" - l{r}{k} * w{c}{k}" for k in range(c))
+            chol.append(f"w{r}{c} = {sym('a', r, c)}{terms}")
+            chol.append(f"l{r}{c} = w{r}{c} * di{c}")
     solve = []
     for c in range(nx):
         for r in range(nx):
             terms = "".join(f" - l{r}{k} * y{c}{k}" for k in range(r))
-            solve.append(f"y{c}{r} = (pb{r}{c}{terms}) * li{r}")
+            solve.append(f"y{c}{r} = pb{r}{c}{terms}" if terms else f"y{c}{r} = pb{r}{c}")
         for r in range(nx - 1, -1, -1):
             terms = "".join(f" - l{k}{r} * c{c}{k}" for k in range(r + 1, nx))
-            solve.append(f"c{c}{r} = (y{c}{r}{terms}) * li{r}")
+            solve.append(f"c{c}{r} = y{c}{r} * di{r}{terms}")
     xs = []
     for r in range(nx):
         d = f"(xs{r} - Xp[k + 1, {r}])"
