@@ -81,6 +81,11 @@ def test_smoother_with_stored_pp_equals_recomputed_and_diag_equals_full(name):
     np.testing.assert_array_equal(Xd, Xs)
     n = m.n_states
     np.testing.assert_array_equal(Pd, Ps[:, np.arange(n), np.arange(n)])
+    from baroins_cli.core.fusion import unpack_upper
+
+    Xq, Pq = rts_smooth(fast, cov="packed")
+    np.testing.assert_array_equal(Xq, Xs)
+    np.testing.assert_array_equal(unpack_upper(Pq, n), Ps)
     with pytest.raises(ValueError, match="cov"):
         rts_smooth(fast, cov="upper")
 

@@ -160,6 +160,15 @@ def lines_load_packed(prefix, arr, idx, nx, ind):
             for r in range(nx) for c in range(r, nx)]
 
 
+def lines_store_modes(prefix, arr, idx, nx):
+    """Store a symmetric matrix by the smoother's output mode (full / diagonal / packed)."""
+    out = ["if mode == 0:"] + lines_store_sym(prefix, arr, idx, nx, "    ")
+    out += ["elif mode == 1:"] + [f"    {arr}[{idx}, {r}, 0] = {prefix}{r}{r}" for r in range(nx)]
+    out += ["else:"] + [f"    {arr}[{idx}, {ui(r, c, nx)}, 0] = {prefix}{r}{c}"
+                        for r in range(nx) for c in range(r, nx)]
+    return out
+
+
 def lines_load_sym(prefix, arr, idx, nx, ind):
     return [ind + f"{prefix}{r}{c} = {arr}[{idx}, {r}, {c}]"
             for r in range(nx) for c in range(r, nx)]
@@ -374,10 +383,11 @@ def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf,
 RTS_TEMPLATE = '''
 @njit(cache=True, fastmath=_FASTMATH)
 def rts{nx}(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, omega, alpha2,
-         Pinf, Xs, Ps, full):
+         Pinf, Xs, Ps, mode):
     """RTS smoother, {nx} states ({ni} INS): see smoother.py.  P^-_{{k+1}} is Pp[k + 1] when
     use_pp, else recomputed as the filter did: Phi P^+_k Phi^T + Q (+ qx, + Preset at gate
-    resets).  full: Ps is (m, n, n); else (m, n), the diagonal only."""
+    resets).  mode 0: Ps is (m, n, n); 1: (m, n, 1), the diagonal; 2: (m, n (n + 1) / 2, 1),
+    the upper triangle row by row."""
     NX = {nx}
     NI = {ni}
     m = t.shape[0]
@@ -523,16 +533,12 @@ def gen_rts(nx, ni):
     for r in range(nx):
         for c in range(r, nx):
             ps.append(f"s{r}{c} = pf{r}{c} + (" + " + ".join(f"e{r}{k} * c{c}{k}" for k in range(nx)) + ")")
-    ps.append("if full:")
-    ps += lines_store_sym("s", "Ps", "k", nx, "    ")
-    ps.append("else:")
-    ps += [f"    Ps[k, {r}, 0] = s{r}{r}" for r in range(nx)]
+    ps += lines_store_modes("s", "Ps", "k", nx)
     return RTS_TEMPLATE.format(
         nx=nx, ni=ni, nslot=NSLOT,
         init_zero=_ind(init_zero, 4),
         load_s=_ind(lines_load_packed("s", "Pf", "m - 1", nx, ""), 4),
-        store_s=_ind(["if full:"] + lines_store_sym("s", "Ps", "m - 1", nx, "    ") + ["else:"]
-                     + [f"    Ps[m - 1, {r}, 0] = s{r}{r}" for r in range(nx)], 4),
+        store_s=_ind(lines_store_modes("s", "Ps", "m - 1", nx), 4),
         load_xs=_ind([f"xs{r} = Xf[m - 1, {r}]" for r in range(nx)], 4),
         table=_ind(lines_table(nx, ni, "", "dtk", True), 8),
         load_f=_ind(lines_load_packed("pf", "Pf", "k", nx, ""), 8),

@@ -722,10 +722,11 @@ def kf5(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf, R,
 
 @njit(cache=True, fastmath=_FASTMATH)
 def rts4(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, omega, alpha2,
-         Pinf, Xs, Ps, full):
+         Pinf, Xs, Ps, mode):
     """RTS smoother, 4 states (2 INS): see smoother.py.  P^-_{k+1} is Pp[k + 1] when
     use_pp, else recomputed as the filter did: Phi P^+_k Phi^T + Q (+ qx, + Preset at gate
-    resets).  full: Ps is (m, n, n); else (m, n), the diagonal only."""
+    resets).  mode 0: Ps is (m, n, n); 1: (m, n, 1), the diagonal; 2: (m, n (n + 1) / 2, 1),
+    the upper triangle row by row."""
     NX = 4
     NI = 2
     m = t.shape[0]
@@ -759,7 +760,7 @@ def rts4(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
     s22 = Pf[m - 1, 7]
     s23 = Pf[m - 1, 8]
     s33 = Pf[m - 1, 9]
-    if full:
+    if mode == 0:
         Ps[m - 1, 0, 0] = s00
         Ps[m - 1, 0, 1] = s01
         Ps[m - 1, 0, 2] = s02
@@ -776,11 +777,22 @@ def rts4(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
         Ps[m - 1, 3, 1] = s13
         Ps[m - 1, 3, 2] = s23
         Ps[m - 1, 3, 3] = s33
-    else:
+    elif mode == 1:
         Ps[m - 1, 0, 0] = s00
         Ps[m - 1, 1, 0] = s11
         Ps[m - 1, 2, 0] = s22
         Ps[m - 1, 3, 0] = s33
+    else:
+        Ps[m - 1, 0, 0] = s00
+        Ps[m - 1, 1, 0] = s01
+        Ps[m - 1, 2, 0] = s02
+        Ps[m - 1, 3, 0] = s03
+        Ps[m - 1, 4, 0] = s11
+        Ps[m - 1, 5, 0] = s12
+        Ps[m - 1, 6, 0] = s13
+        Ps[m - 1, 7, 0] = s22
+        Ps[m - 1, 8, 0] = s23
+        Ps[m - 1, 9, 0] = s33
     xs0 = Xf[m - 1, 0]
     xs1 = Xf[m - 1, 1]
     xs2 = Xf[m - 1, 2]
@@ -973,7 +985,7 @@ def rts4(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
         s22 = pf22 + (e20 * c20 + e21 * c21 + e22 * c22 + e23 * c23)
         s23 = pf23 + (e20 * c30 + e21 * c31 + e22 * c32 + e23 * c33)
         s33 = pf33 + (e30 * c30 + e31 * c31 + e32 * c32 + e33 * c33)
-        if full:
+        if mode == 0:
             Ps[k, 0, 0] = s00
             Ps[k, 0, 1] = s01
             Ps[k, 0, 2] = s02
@@ -990,19 +1002,31 @@ def rts4(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
             Ps[k, 3, 1] = s13
             Ps[k, 3, 2] = s23
             Ps[k, 3, 3] = s33
-        else:
+        elif mode == 1:
             Ps[k, 0, 0] = s00
             Ps[k, 1, 0] = s11
             Ps[k, 2, 0] = s22
             Ps[k, 3, 0] = s33
+        else:
+            Ps[k, 0, 0] = s00
+            Ps[k, 1, 0] = s01
+            Ps[k, 2, 0] = s02
+            Ps[k, 3, 0] = s03
+            Ps[k, 4, 0] = s11
+            Ps[k, 5, 0] = s12
+            Ps[k, 6, 0] = s13
+            Ps[k, 7, 0] = s22
+            Ps[k, 8, 0] = s23
+            Ps[k, 9, 0] = s33
 
 
 @njit(cache=True, fastmath=_FASTMATH)
 def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, omega, alpha2,
-         Pinf, Xs, Ps, full):
+         Pinf, Xs, Ps, mode):
     """RTS smoother, 5 states (3 INS): see smoother.py.  P^-_{k+1} is Pp[k + 1] when
     use_pp, else recomputed as the filter did: Phi P^+_k Phi^T + Q (+ qx, + Preset at gate
-    resets).  full: Ps is (m, n, n); else (m, n), the diagonal only."""
+    resets).  mode 0: Ps is (m, n, n); 1: (m, n, 1), the diagonal; 2: (m, n (n + 1) / 2, 1),
+    the upper triangle row by row."""
     NX = 5
     NI = 3
     m = t.shape[0]
@@ -1046,7 +1070,7 @@ def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
     s33 = Pf[m - 1, 12]
     s34 = Pf[m - 1, 13]
     s44 = Pf[m - 1, 14]
-    if full:
+    if mode == 0:
         Ps[m - 1, 0, 0] = s00
         Ps[m - 1, 0, 1] = s01
         Ps[m - 1, 0, 2] = s02
@@ -1072,12 +1096,28 @@ def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
         Ps[m - 1, 4, 2] = s24
         Ps[m - 1, 4, 3] = s34
         Ps[m - 1, 4, 4] = s44
-    else:
+    elif mode == 1:
         Ps[m - 1, 0, 0] = s00
         Ps[m - 1, 1, 0] = s11
         Ps[m - 1, 2, 0] = s22
         Ps[m - 1, 3, 0] = s33
         Ps[m - 1, 4, 0] = s44
+    else:
+        Ps[m - 1, 0, 0] = s00
+        Ps[m - 1, 1, 0] = s01
+        Ps[m - 1, 2, 0] = s02
+        Ps[m - 1, 3, 0] = s03
+        Ps[m - 1, 4, 0] = s04
+        Ps[m - 1, 5, 0] = s11
+        Ps[m - 1, 6, 0] = s12
+        Ps[m - 1, 7, 0] = s13
+        Ps[m - 1, 8, 0] = s14
+        Ps[m - 1, 9, 0] = s22
+        Ps[m - 1, 10, 0] = s23
+        Ps[m - 1, 11, 0] = s24
+        Ps[m - 1, 12, 0] = s33
+        Ps[m - 1, 13, 0] = s34
+        Ps[m - 1, 14, 0] = s44
     xs0 = Xf[m - 1, 0]
     xs1 = Xf[m - 1, 1]
     xs2 = Xf[m - 1, 2]
@@ -1350,7 +1390,7 @@ def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
         s33 = pf33 + (e30 * c30 + e31 * c31 + e32 * c32 + e33 * c33 + e34 * c34)
         s34 = pf34 + (e30 * c40 + e31 * c41 + e32 * c42 + e33 * c43 + e34 * c44)
         s44 = pf44 + (e40 * c40 + e41 * c41 + e42 * c42 + e43 * c43 + e44 * c44)
-        if full:
+        if mode == 0:
             Ps[k, 0, 0] = s00
             Ps[k, 0, 1] = s01
             Ps[k, 0, 2] = s02
@@ -1376,12 +1416,28 @@ def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
             Ps[k, 4, 2] = s24
             Ps[k, 4, 3] = s34
             Ps[k, 4, 4] = s44
-        else:
+        elif mode == 1:
             Ps[k, 0, 0] = s00
             Ps[k, 1, 0] = s11
             Ps[k, 2, 0] = s22
             Ps[k, 3, 0] = s33
             Ps[k, 4, 0] = s44
+        else:
+            Ps[k, 0, 0] = s00
+            Ps[k, 1, 0] = s01
+            Ps[k, 2, 0] = s02
+            Ps[k, 3, 0] = s03
+            Ps[k, 4, 0] = s04
+            Ps[k, 5, 0] = s11
+            Ps[k, 6, 0] = s12
+            Ps[k, 7, 0] = s13
+            Ps[k, 8, 0] = s14
+            Ps[k, 9, 0] = s22
+            Ps[k, 10, 0] = s23
+            Ps[k, 11, 0] = s24
+            Ps[k, 12, 0] = s33
+            Ps[k, 13, 0] = s34
+            Ps[k, 14, 0] = s44
 
 
 @njit(cache=True, fastmath=_FASTMATH)

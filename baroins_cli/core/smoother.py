@@ -36,18 +36,21 @@ from .kalman import baro_stationary_cov
 def rts_smooth(track: FilterTrack, cov: str = "full") -> tuple[np.ndarray, np.ndarray]:
     """Smoothed total states Xs (m, n) and covariances Ps of a FilterTrack (fast).
 
-    cov : "full" -- Ps (m, n, n); "diag" -- Ps (m, n), the variances only (the same numbers,
-        less memory: fuse needs no more)."""
-    if cov not in ("full", "diag"):
-        raise ValueError(f"cov must be 'full' or 'diag', got {cov!r}")
-    full = cov == "full"
+    cov : "full" -- Ps (m, n, n); "packed" -- Ps (m, n (n + 1) / 2), the same full covariances
+        as upper triangles row by row (fusion.pack_upper; unpack with fusion.unpack_upper);
+        "diag" -- Ps (m, n), the variances only (fuse needs no more).  The numbers are the
+        same in all three; only what is stored differs."""
+    modes = {"full": 0, "diag": 1, "packed": 2}
+    if cov not in modes:
+        raise ValueError(f"cov must be 'full', 'packed' or 'diag', got {cov!r}")
+    mode = modes[cov]
     mdl = track.model
     gm = mdl.baro
     m, nx = track.Xf.shape
     Xs = np.empty_like(track.Xf)
-    Ps = np.empty((m, nx, nx if full else 1))
+    Ps = np.empty((m, (nx, nx, nx * (nx + 1) // 2)[mode], nx if mode == 0 else 1))
     if m == 0:
-        return Xs, (Ps if full else Ps[:, :, 0])
+        return Xs, (Ps if mode == 0 else Ps[:, :, 0])
     from . import _kf_unrolled
 
     kern = _kf_unrolled.rts5 if nx == 5 else _kf_unrolled.rts4
@@ -59,8 +62,8 @@ def rts_smooth(track: FilterTrack, cov: str = "full") -> tuple[np.ndarray, np.nd
     kern(track.t_s, track.Xf, track.Xp, track.upper(), Pp, use_pp, qx, has_qx,
          np.ascontiguousarray(track.status), reset, mdl.accel_psd_m2_per_s3,
          mdl.bias_psd_m2_per_s5, gm.beta_per_s, gm.omega_rad_per_s, gm.alpha_per_s ** 2,
-         baro_stationary_cov(gm), Xs, Ps, full)
-    return Xs, (Ps if full else Ps[:, :, 0])
+         baro_stationary_cov(gm), Xs, Ps, mode)
+    return Xs, (Ps if mode == 0 else Ps[:, :, 0])
 
 
 def rts_smooth_reference(track: FilterTrack) -> tuple[np.ndarray, np.ndarray]:
