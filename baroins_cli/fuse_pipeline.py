@@ -271,7 +271,9 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
                     q_extra=qgap)
     n = mdl.n_states
     pu = tr.upper()     # P^+ packed: the diagonal is columns 0, n, n + (n - 1), ...
-    pdiag = pu[:, np.cumsum(np.r_[0, np.arange(n, 1, -1)])]
+    pdiag = np.empty((len(tau), n))
+    for i, c in enumerate(np.cumsum(np.r_[0, np.arange(n, 1, -1)])):
+        pdiag[:, i] = pu[:, c]      # column copies: much cheaper than a fancy-index gather
     if smoothed:
         Xs, Ps_diag = rts_smooth(tr, cov="diag")
     else:
