@@ -10,6 +10,10 @@ de-weighted, Joseph form) and resets (feedback).  See kalman.py for symbols and 
 :func:`baroins_cli.core.reference.reference_filter` for the plain implementation this one
 matches to 1e-9 m.
 
+The loop itself is generated code (core/_kf_unrolled.py, from tools/gen_kf_kernels.py): the
+small matrix products written out in scalars per state layout, (Phi, Q) from a small table
+keyed by dt; P^- is not stored (FilterTrack.Pp recomputes it), P^+ is stored packed.
+
 Outputs are *total-state* estimates (what the smoother works on, see smoother.py):
 X = [h_m, vz_mps, (bias_mps2,) dh_baro_m, dhdot_baro_mps] where h, vz are the estimated true
 altitude and speed and bias is the total estimate of the acceleration bias.
