@@ -7,10 +7,12 @@ Why: generic loops over (nx, nx) arrays (the kernels before these) keep P, Phi, 
 arrays that LLVM cannot keep in registers (they may alias the outputs), and the loops over the
 block-diagonal structure do not unroll.  Written out, P lives in registers, the zeros and ones
 of Phi vanish, symmetric products are formed once, and Phi/Q come from a small table keyed by
-dt (bitwise: the same dt gives the same (Phi, Q) as computing it again).  The arithmetic is
-that of the loops (same formulas, same order of the terms of each sum), so the results match
-the plain reference (core/reference.py) as before; tests/test_kalman.py checks it, and
-tests/test_kf_codegen.py that the committed module is this generator's output.
+dt (bitwise: the same dt gives the same (Phi, Q) as computing it again).  The filter's
+arithmetic is that of the loops (same formulas: Joseph form, symmetrised P); the smoother
+factors P^- by LDL^T (no square roots) where the loops used Cholesky, and both recompute P^-
+from P^+ instead of storing it.  The results match the plain reference (core/reference.py) to
+1e-9 m as before: tests/test_kalman.py and tests/test_kf_kernels.py check it, and the latter
+that the committed module is this generator's output.
 """
 from __future__ import annotations
 
