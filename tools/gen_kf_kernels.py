@@ -536,22 +536,40 @@ def gen_rts(nx, ni):
         for c in range(r, nx):
             ps.append(f"s{r}{c} = pf{r}{c} + (" + " + ".join(f"e{r}{k} * c{c}{k}" for k in range(nx)) + ")")
     ps += lines_store_modes("s", "Ps", "k", nx)
-    return RTS_TEMPLATE.format(
-        nx=nx, ni=ni, nslot=NSLOT,
-        init_zero=_ind(init_zero, 4),
-        load_s=_ind(lines_load_packed("s", "Pf", "m - 1", nx, ""), 4),
-        store_s=_ind(lines_store_modes("s", "Ps", "m - 1", nx), 4),
-        load_xs=_ind([f"xs{r} = Xf[m - 1, {r}]" for r in range(nx)], 4),
-        table=_ind(lines_table(nx, ni, "", "dtk", True), 8),
-        load_f=_ind(lines_load_packed("pf", "Pf", "k", nx, ""), 8),
-        b=_ind(b, 8),
-        load_a=_ind(lines_load_sym("a", "Pp", "k + 1", nx, ""), 12),
-        recompute_a=_ind(lines_pm_from_b(nx, ni, "a", "k + 1"), 12),
-        chol=_ind(chol, 8),
-        solve=_ind(solve, 8),
-        xs=_ind(xs, 8),
-        ps=_ind(ps, 8),
-    )
+    import re
+
+    # the smoother gain C_k depends on the filter's output only, not on the backward recursion:
+    # compute it one step ahead (software pipelining), so the serial LDL^T / solve chain of
+    # step k - 1 overlaps the update of step k in the processor instead of waiting for it
+    compute = ["dtk = t[k + 1] - t[k]"] + lines_table(nx, ni, "", "dtk", True)
+    compute += ["# B = Phi Pf_k (Phi block diagonal)"] + lines_load_packed("pf", "Pf", "k", nx, "")
+    compute += b + ["# P^-_{k+1}", "if use_pp:"]
+    compute += lines_load_sym("a", "Pp", "k + 1", nx, "    ")
+    compute += ["else:"] + ["    " + x for x in lines_pm_from_b(nx, ni, "a", "k + 1")]
+    compute += ["# P^-_{k+1} = L D L^T"] + chol
+    compute += ["# C^T = Pp^-1 B: C[c, :] solves L D L^T x = B[:, c]"] + solve
+    carried = ([f"c{r}{c}" for r in range(nx) for c in range(nx)]
+               + [f"a{r}{c}" for r in range(nx) for c in range(r, nx)]
+               + [f"pf{r}{c}" for r in range(nx) for c in range(r, nx)])
+    rotate = [f"k{x} = {x}" for x in carried]
+    update = ["# X_s(k) = X_f(k) + S C S (X_s(k+1) - X_p(k+1)), S = diag(-1 (INS), 1 (baro))"]
+    update += xs + ["# P_s(k) = P_f(k) + C (P_s(k+1) - P_p(k+1)) C^T"] + ps
+    update = [re.sub(r"\b(c|a|pf)(\d\d)\b", r"k\1\2", x) for x in update]
+    compute_next = [re.sub(r"\bk\b", "kn", x) for x in compute]
+    init_zero += [f"k{x} = 0.0" for x in carried]
+    body = [f"    {x}" for x in init_zero]
+    body += ["    for r in range(NX):", "        Xs[m - 1, r] = Xf[m - 1, r]"]
+    body += ["    " + x for x in lines_load_packed("s", "Pf", "m - 1", nx, "")]
+    body += ["    " + x for x in lines_store_modes("s", "Ps", "m - 1", nx)]
+    body += ["    " + x for x in [f"xs{r} = Xf[m - 1, {r}]" for r in range(nx)]]
+    body += ["    if m < 2:", "        return", "    k = m - 2"]
+    body += ["    " + x for x in compute + rotate]
+    body += ["    for k in range(m - 2, -1, -1):", "        if k > 0:", "            kn = k - 1"]
+    body += ["            " + x for x in compute_next]
+    body += ["        " + x for x in update]
+    body += ["        if k > 0:"] + ["            " + x for x in rotate]
+    head = RTS_TEMPLATE[:RTS_TEMPLATE.index("{init_zero}")].format(nx=nx, ni=ni, nslot=NSLOT)
+    return head + "\n".join(body) + "\n"
 
 
 PP_TEMPLATE = '''
