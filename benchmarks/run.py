@@ -116,6 +116,9 @@ def main(argv=None) -> int:
     dur = 600 if a.quick else 3600
     reps = a.rounds or (1 if a.quick else 3)
     log = ensure_log(dur)
+    # byte-compile the package as an install does (pymavlink's .pyc came with its install;
+    # with PYTHONDONTWRITEBYTECODE set, as on this VM, ours would be recompiled every process)
+    subprocess.run([PY, "-m", "compileall", "-q", str(REPO / "baroins_cli")], check=True)
     size_mb = log.stat().st_size / 1e6
     res: dict = {"log": log.name, "log_mb": round(size_mb, 1), "duration_s": dur,
                  "machine": {"cpus": os.cpu_count(), "python": platform.python_version()}, "times_s": {}}
