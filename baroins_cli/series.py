@@ -227,8 +227,8 @@ def choose_primary(cands: Iterable[Stream]) -> Stream | None:
     Preference: usable streams first, then most samples, then the lowest instance.
     """
     cands = list(cands)
-    if not cands:
-        return None
+    if len(cands) <= 1:
+        return cands[0] if cands else None     # usable or not, the only one
     usable = [s for s in cands if _usable(s)]
     pool = usable or cands
     return sorted(pool, key=lambda s: (-len(s), s.instance))[0] if not usable else \

@@ -36,7 +36,9 @@ def test_threaded_header_search_equals_plain():
     data[pos], data[pos + 1] = 0xA3, 0x95
     want = np.flatnonzero((data[:-2] == 0xA3) & (data[1:-1] == 0x95))
     for chunk in (1 << 22, 4096, 777):       # one thread, and two threads over many chunks
-        assert np.array_equal(dfscan._candidates(data, chunk=chunk), want)
+        offs, types, counts = dfscan._candidates(data, chunk=chunk)
+        assert np.array_equal(offs, want) and np.array_equal(types, data[want + 2])
+        assert np.array_equal(counts, np.bincount(data[want + 2], minlength=256))
 
 
 def test_stream_from_columns_acts_like_dataframe():

@@ -284,6 +284,11 @@ class _Builder:
     @staticmethod
     def _check(ok: np.ndarray, row: np.ndarray, limit: float | None = None) -> None:
         """ok &= finite(row) [& |row| <= limit], in place."""
+        if len(row):
+            lo, hi = row.min(), row.max()        # NaN when any value is: no shortcut then
+            if np.isfinite(lo) and np.isfinite(hi) and \
+                    (limit is None or (-limit <= lo and hi <= limit)):
+                return                           # every value passes
         if limit is None:
             ok &= np.isfinite(row)
         else:

@@ -234,13 +234,6 @@ def _extract(data, offs, field_offs, kinds, out):
                 out[j, i] = np.int16(u) if kd == 4 else u
 
 
-def _read_u8(data, offs, fo):
-    out = np.empty(offs.shape[0], np.uint8)
-    for i in range(offs.shape[0]):
-        out[i] = data[offs[i] + 3 + fo]
-    return out
-
-
 def _time_ok(t, thr, jump):
     n = t.shape[0]
     keep = np.ones(n, np.bool_)
@@ -331,7 +324,7 @@ def numba_kernels() -> dict | None:
             from numba import njit
             k = {name: njit(cache=True, nogil=True)(f) for name, f in (
                 ("scan", _scan), ("gather", _gather), ("extract", _extract),
-                ("read_u8", _read_u8), ("time_ok", _time_ok), ("group", _group))}
+                ("time_ok", _time_ok), ("group", _group))}
             # compile (or load from the cache) now, on a tiny log: FMT + one record
             tiny = np.frombuffer(bytes([0xA3, 0x95, 0x80, 0x81, 4]) + b"\0" * 84
                                  + bytes([0xA3, 0x95, 0x81, 7]), np.uint8)
@@ -340,7 +333,6 @@ def numba_kernels() -> dict | None:
             k["gather"](tiny, o[:nrec], 3, 1)
             k["extract"](tiny, o[1:2], np.zeros(1, np.int64), np.full(1, 2, np.int64),
                          np.empty((1, 1)))
-            k["read_u8"](tiny, o[1:2], 0)
             k["group"](ty[:nrec], o[:nrec], np.bincount(ty[:nrec], minlength=256))
             k["time_ok"](np.arange(5.0), 2.0, 3600.0)
         except Exception:          # noqa: BLE001 - no numba, or it cannot compile here
@@ -395,10 +387,14 @@ def _np_extract(data, offs, field_offs, kinds, out):
     _np_extract1(data, offs, field_offs, kinds, out)
 
 
+_GATHER_RECORDS = 16384     # _np_extract1: records copied at a time (the copy stays in cache)
+
+
 def _np_extract1(data, offs, field_offs, kinds, out):
     # the bytes seen as fixed-width items *starting at every byte* (stride 1): one 1-D
-    # gather copies the span of every record that holds the fields, then a structured view
-    # of the copy reads the fields (unaligned) -- no byte assembly, no (n, width) indexing
+    # gather copies the span of every record that holds the fields, then a strided view
+    # of the copy reads each field (unaligned) -- no byte assembly, no (n, width) indexing;
+    # a block of records at a time, so the fields are read from a copy still in the cache
     k = len(field_offs)
     if k == 0 or len(offs) == 0:
         return
@@ -409,11 +405,15 @@ def _np_extract1(data, offs, field_offs, kinds, out):
     width = hi - lo
     span = np.ndarray((len(d) - width + 1,), dtype=np.dtype((np.void, width)), buffer=d,
                       strides=(1,))
-    rec = span[offs + (3 + lo)]
-    for j in range(k):
-        f = np.ndarray((len(offs),), dtype=dts[j], buffer=rec, offset=int(field_offs[j]) - lo,
-                       strides=(width,))
-        out[j] = f
+    for i in range(0, len(offs), _GATHER_RECORDS):
+        rec = span[offs[i:i + _GATHER_RECORDS] + (3 + lo)]
+        m = len(rec)
+        for j in range(k):
+            out[j, i:i + m] = np.ndarray((m,), dtype=dts[j], buffer=rec,
+                                         offset=int(field_offs[j]) - lo, strides=(width,))
+
+
+_MAX_WALK = 20_000      # vector_scan: at most this many chain breaks are walked one by one
 
 
 def vector_scan(data: np.ndarray):
@@ -434,10 +434,9 @@ def vector_scan(data: np.ndarray):
     n = len(data)
     if n < 3 or data[0] != HEAD1 or data[1] != HEAD2:
         return None
-    c = _candidates(data)                            # candidate headers (some inside bodies)
-    ty = data[c + 2]
-    fm = c[(ty == FMT_TYPE) & (c + FMT_LEN <= n)]
-    fm, nt, nl = _fmt_defs(data, fm)
+    c, ty, cand_counts = _candidates(data)          # candidate headers (some inside bodies)
+    fm = c[np.flatnonzero(ty == FMT_TYPE)]
+    fm, nt, nl = _fmt_defs(data, fm[fm + FMT_LEN <= n])
     lengths = np.zeros(256, np.int64)
     lengths[nt] = nl
     # a type given two lengths (possibly by a false candidate inside a body): let the
@@ -446,6 +445,94 @@ def vector_scan(data: np.ndarray):
         return None
     lengths[FMT_TYPE] = FMT_LEN
     ln = lengths[ty]
+    # the records from byte 0 on: candidate i+1 follows candidate i nearly always; the
+    # breaks are false candidates inside bodies, junk and the end of the file
+    breaks = np.flatnonzero(c[1:] - c[:-1] != ln[:-1])
+    if len(breaks) <= _MAX_WALK:
+        chain = _walk_chain(c, ln, breaks, n)
+    else:
+        chain = _reach_chain(c, ln, n)
+    if chain is None:
+        return None
+    runs, cut = chain
+    if not runs:
+        return None
+    if runs == [(0, len(c))]:
+        offs, types, counts = c, ty, cand_counts
+    else:
+        offs = np.concatenate([c[a:b] for a, b in runs])
+        types = np.concatenate([ty[a:b] for a, b in runs])
+        gaps = [(b, a2) for (_, b), (a2, _) in zip(runs, runs[1:] + [(len(c), 0)])]
+        left_out = np.concatenate([np.arange(a, b) for a, b in gaps])
+        counts = cand_counts - np.bincount(ty[left_out], minlength=256)
+    tail = 0
+    tail_t, tail_off = -1, n
+    if cut >= 0:
+        # the last record is cut short (a truncated log): the scanner stops there, as tail
+        tail_t, tail_off = int(ty[cut]), int(c[cut])
+        tail = n - tail_off
+    # every type defined before its first record, by an FMT of the chain, with that length
+    fm_ok, ntc, nlc = _fmt_defs(data, offs[np.flatnonzero(types == FMT_TYPE)])
+    if len(fm_ok) != len(fm) or not np.array_equal(fm_ok, fm):
+        # a false FMT candidate set a length: only fine if it agrees with the chain's FMTs
+        lc = np.zeros(256, np.int64)
+        lc[ntc] = nlc
+        lc[FMT_TYPE] = FMT_LEN
+        used = np.r_[np.flatnonzero(counts), max(tail_t, 0)]
+        if np.any(lc[used] != lengths[used]):
+            return None
+        nt = ntc
+        fm = fm_ok
+    first_fmt = np.full(256, n, np.int64)
+    uf, fi = np.unique(nt, return_index=True)
+    first_fmt[uf] = fm[fi]
+    first_fmt[FMT_TYPE] = -1
+    # a record before its FMT (the scanner skips it); only records up to the last first
+    # definition of a present type can be that early
+    last_def = int(first_fmt[np.flatnonzero(counts)].max())
+    k = int(np.searchsorted(offs, last_def, side="right"))
+    if np.any(first_fmt[types[:k]] >= offs[:k]):
+        return None
+    if tail_t >= 0 and first_fmt[tail_t] >= tail_off:
+        return None
+    return offs, types, counts, tail
+
+
+def _walk_chain(c, ln, breaks, n):
+    """The records among the candidates ``c`` (lengths ``ln``), for a chain with few breaks.
+
+    Between two breaks the candidates follow each other (``c[i + 1] == c[i] + ln[i]``); at
+    a break the next record is looked up.  Returns ``(runs, cut)``: the records are the
+    candidates of the index ranges ``runs`` [(start, stop)], ``cut`` is the index of a last
+    record cut short by the end of the file (-1: none).  None when the records do not
+    reach the end of the file (junk, or a type without a length).
+    """
+    runs = []
+    stops = breaks.tolist() + [len(c) - 1]
+    i = b = 0
+    while True:
+        while stops[b] < i:
+            b += 1
+        p = stops[b]                 # records i..p follow each other; what comes after p?
+        if ln[p] < 3:
+            return None              # a type no FMT has defined (yet)
+        end = int(c[p] + ln[p])
+        if end >= n:
+            if end == n:
+                return runs + [(i, p + 1)], -1
+            return runs + ([(i, p)] if p > i else []), p
+        j = int(np.searchsorted(c, end))
+        if j == len(c) or c[j] != end:
+            return None              # junk after record p
+        runs.append((i, p + 1))
+        i = j
+
+
+def _reach_chain(c, ln, n):
+    """:func:`_walk_chain` for a chain with many breaks, vectorised.
+
+    Keeps the candidates reached from candidate 0: drops, until none is left, those that
+    no kept candidate points to (false headers point on but are not pointed to)."""
     nxt = c + ln
     # index of the candidate at nxt: mostly the next one; a search only for the others
     j = np.arange(1, len(c) + 1)
@@ -453,8 +540,6 @@ def vector_scan(data: np.ndarray):
     miss = np.flatnonzero(c[j] != nxt)
     j[miss] = np.minimum(np.searchsorted(c, nxt[miss]), len(c) - 1)
     hit = (c[j] == nxt) & (ln >= 3)
-    # keep the candidates reached from record 0: drop, until none is left, those that no
-    # kept candidate points to (false headers point on but are not pointed to)
     valid = np.ones(len(c), bool)
     for _ in range(64):
         inb = np.zeros(len(c), bool)
@@ -469,41 +554,19 @@ def vector_scan(data: np.ndarray):
     v = np.flatnonzero(valid)
     if not (np.all(hit[v[:-1]]) and np.array_equal(j[v[:-1]], v[1:]) and ln[v[-1]] >= 3):
         return None
-    tail = 0
-    tail_t, tail_off = -1, n
+    cut = -1
     if nxt[v[-1]] > n:
-        tail_t, tail_off = int(ty[v[-1]]), int(c[v[-1]])
-        # the last record is cut short (a truncated log): the scanner stops there, as tail
-        tail = n - int(c[v[-1]])
+        cut = int(v[-1])
         v = v[:-1]
-        if len(v) == 0:
-            return None
     elif nxt[v[-1]] != n:
         return None
-    offs = c[v]
-    types = ty[v]
-    # every type defined before its first record, by an FMT of the chain, with that length
-    fm_ok, ntc, nlc = _fmt_defs(data, offs[types == FMT_TYPE])
-    if len(fm_ok) != len(fm) or not np.array_equal(fm_ok, fm):
-        # a false FMT candidate set a length: only fine if it agrees with the chain's FMTs
-        lc = np.zeros(256, np.int64)
-        lc[ntc] = nlc
-        lc[FMT_TYPE] = FMT_LEN
-        used = np.unique(np.r_[types, max(tail_t, 0)])
-        if np.any(lc[used] != lengths[used]):
-            return None
-        nt = ntc
-        fm = fm_ok
-    counts = np.bincount(types, minlength=256).astype(np.int64)
-    first_fmt = np.full(256, n, np.int64)
-    uf, fi = np.unique(nt, return_index=True)
-    first_fmt[uf] = fm[fi]
-    for t in np.flatnonzero(counts).tolist():
-        if t != FMT_TYPE and first_fmt[t] >= offs[int(np.argmax(types == t))]:
-            return None                 # a record before its FMT: the scanner skips it
-    if tail_t >= 0 and tail_t != FMT_TYPE and first_fmt[tail_t] >= tail_off:
-        return None
-    return offs.astype(np.int64), types.astype(np.uint8), counts, tail
+    # v as runs of consecutive indices
+    if len(v) == 0:
+        return [], cut
+    cuts = np.flatnonzero(np.diff(v) != 1) + 1
+    starts = v[np.r_[0, cuts]].tolist()
+    stops = (v[np.r_[cuts - 1, len(v) - 1]] + 1).tolist()
+    return list(zip(starts, stops)), cut
 
 
 def _fmt_defs(data, fm):
@@ -515,16 +578,24 @@ def _fmt_defs(data, fm):
     return fm[ok], nt[ok], nl[ok]
 
 
-def _candidates(data: np.ndarray, chunk: int = 1 << 22) -> np.ndarray:
-    """Offsets p <= len - 3 with data[p:p+2] == A3 95, in chunks (no file-sized temporaries).
+_SPLIT_BYTES = 4 << 20       # _candidates: from this many bytes, two threads
+_SYNC = HEAD1 | (HEAD2 << 8)          # the two sync bytes read as one little-endian uint16
 
-    A large file is searched as two halves in two threads (numpy releases the GIL here)."""
+
+def _candidates(data: np.ndarray, chunk: int = 1 << 18):
+    """Candidate record headers: ``(offsets, types, counts)`` of the p <= len - 3 with
+    data[p:p+2] == A3 95, their type byte data[p+2], and how many of each type.
+
+    The bytes are read as uint16 at even and at odd offsets (each pair compared at once)
+    in cache-sized chunks; a large file is searched as two halves in two threads (numpy
+    releases the GIL here)."""
+    chunk += chunk & 1                   # chunks start at even offsets
     n = len(data) - 2
-    if n < 4 * chunk:
+    if n < max(4 * chunk, _SPLIT_BYTES):
         return _candidates_in(data, 0, n, chunk)
     import threading
 
-    mid = n // 2
+    mid = n // 2 & ~1
     res: list = [None]
 
     def upper():
@@ -541,36 +612,41 @@ def _candidates(data: np.ndarray, chunk: int = 1 << 22) -> np.ndarray:
         th.join()
     if isinstance(res[0], BaseException):
         raise res[0]
-    return np.concatenate([lower, res[0]])
+    upper_ = res[0]
+    return (np.concatenate([lower[0], upper_[0]]), np.concatenate([lower[1], upper_[1]]),
+            lower[2] + upper_[2])
 
 
-def _candidates_in(data: np.ndarray, start: int, stop: int, chunk: int) -> np.ndarray:
-    """:func:`_candidates` for p in [start, stop)."""
-    buf = np.empty(min(chunk, max(stop - start, 0)), bool)
-    parts = []
+def _candidates_in(data: np.ndarray, start: int, stop: int, chunk: int):
+    """:func:`_candidates` for p in [start, stop); ``start`` and ``chunk`` even."""
+    data = np.ascontiguousarray(data)
+    even = np.empty(chunk // 2, bool)
+    odd = np.empty(chunk // 2, bool)
+    offs, types = [], []
+    counts = np.zeros(256, np.int64)
     for lo in range(start, stop, chunk):
         hi = min(stop, lo + chunk)
-        b = buf[:hi - lo]
-        np.equal(data[lo:hi], HEAD1, out=b)
-        idx = np.flatnonzero(b)
-        idx += lo
-        parts.append(idx[data[idx + 1] == HEAD2])
-    return np.concatenate(parts) if parts else np.zeros(0, np.int64)
+        m = (hi - lo + 1) // 2                 # pairs q: p = lo + 2q and p = lo + 2q + 1
+        e, o = even[:m], odd[:m]
+        np.equal(np.ndarray((m,), "<u2", data, lo), _SYNC, out=e)
+        np.equal(np.ndarray((m,), "<u2", data, lo + 1), _SYNC, out=o)
+        if lo + 2 * m > hi:
+            o[m - 1] = False                   # p = hi is the next chunk's
+        np.logical_or(e, o, out=o)             # never both: A3 95 cannot start at p and p+1
+        q = np.flatnonzero(o)
+        p = q * 2
+        p += lo + 1
+        p -= e[q]
+        t = data[p + 2]
+        counts += np.bincount(t, minlength=256)
+        offs.append(p)
+        types.append(t)
+    if not offs:
+        return np.zeros(0, np.int64), np.zeros(0, np.uint8), counts
+    return np.concatenate(offs), np.concatenate(types), counts
 
 
-def _np_read_u8(data, offs, fo):
-    return np.asarray(data)[offs + 3 + fo]
-
-
-def _np_group(types, offs, counts):
-    order = np.argsort(types, kind="stable")
-    start = np.zeros(257, np.int64)
-    np.cumsum(counts, out=start[1:])
-    return offs[order], start
-
-
-_NP_K = {"scan": _np_scan, "gather": _np_gather, "extract": _np_extract,
-         "read_u8": _np_read_u8, "group": _np_group}
+_NP_K = {"scan": _np_scan, "gather": _np_gather, "extract": _np_extract}
 
 
 def kernels(fast: bool) -> dict:
@@ -593,6 +669,8 @@ def _time_ok_np(t, thr, jump):
     keep = np.ones(n, bool)
     if n >= 3:
         d = np.diff(t)
+        if d.min() >= 0 and d.max() <= min(thr, jump):
+            return keep     # non-decreasing, no step far enough for a spike, no jump
         far = np.abs(d) > thr
         far_prev = np.r_[True, far]
         far_next = np.r_[far, True]
@@ -762,7 +840,8 @@ class DataFlashLog:
         self.type_counts = sr.counts
         self.problems: list[str] = []
         self._defs: dict[int, list[MsgFormat]] = {}     # type id -> definitions in file order
-        self._grouped = None
+        self._grouped = None        # compiled: every type's offsets by one counting sort
+        self._by_type: dict[int, np.ndarray] = {}     # numpy: the types asked for so far
         self._read_formats()
 
     # -- formats -------------------------------------------------------------------------
@@ -827,11 +906,18 @@ class DataFlashLog:
         return sorted({d.name for defs in self._defs.values() for d in defs})
 
     def _type_offsets(self, tid: int) -> np.ndarray:
-        if self._grouped is None:
-            self._grouped = self._k["group"](self.types, self.offsets,
-                                        self.type_counts.astype(np.int64))
-        g, start = self._grouped
-        return g[start[tid]:start[tid + 1]]
+        """Offsets of the records of type ``tid``, in file order."""
+        if self.fast:
+            if self._grouped is None:
+                self._grouped = self._k["group"](self.types, self.offsets,
+                                                 self.type_counts.astype(np.int64))
+            g, start = self._grouped
+            return g[start[tid]:start[tid + 1]]
+        # numpy: only the few types a reader asks for, not a sort of all the records
+        if tid not in self._by_type:
+            self._by_type[tid] = self.offsets[self.types == tid] if self.type_counts[tid] \
+                else np.empty(0, np.int64)
+        return self._by_type[tid]
 
     def record_offsets(self, name: str) -> list[tuple[MsgFormat, np.ndarray]]:
         """(definition, record offsets) for each definition of ``name``."""
@@ -895,31 +981,28 @@ class DataFlashLog:
             return []
         groups: dict = {}
         for d, offs in parts:
-            sizes = np.cumsum([0] + [_FORMATS[ch][1] for ch in d.format])
-            if split is not None and split in d.columns:
-                si = d.columns.index(split)
-                if d.format[si] in "BbM":
-                    v = self._k["read_u8"](self.data, offs, int(sizes[si]))
-                    keys = np.flatnonzero(np.bincount(v)).tolist()
-                    for key in keys:
-                        sel = offs if len(keys) == 1 else offs[v == key]
-                        val = key if d.format[si] == "B" or key < 128 else key - 256
-                        groups.setdefault(int(val), []).append((d, sel))
-                else:
-                    tab = self._extract(d, offs, [split], 0, sizes)[0]
-                    iv = tab.astype(np.int64)
-                    for key in np.unique(iv).tolist():
-                        groups.setdefault(int(key), []).append((d, offs[iv == key]))
-            else:
-                groups.setdefault(None, []).append((d, offs))
+            if split is None or split not in d.columns:
+                groups.setdefault(None, []).append((d, offs, None))
+                continue
+            # the split column is read with the others (one gather), as row 0
+            blk = self._extract(d, offs, [split] + columns, extra_rows)
+            v = blk[0]
+            lo, hi = v.min(), v.max()
+            if lo == hi:                      # one instance (the usual case): no copies
+                groups.setdefault(int(lo), []).append((d, offs, blk[1:]))
+                continue
+            iv = v.astype(np.int64)
+            for key in np.unique(iv).tolist():
+                sel = iv == key
+                groups.setdefault(int(key), []).append((d, offs[sel], blk[1:, sel]))
         out = []
         for key, items in groups.items():
+            blks = [self._extract(d, o, columns, extra_rows) if b is None else b
+                    for d, o, b in items]
             if len(items) == 1:
-                d, offs = items[0]
-                blk = self._extract(d, offs, columns, extra_rows)
+                blk, offs = blks[0], items[0][1]
             else:
-                blks = [self._extract(d, o, columns, extra_rows) for d, o in items]
-                offs = np.concatenate([o for _, o in items])
+                offs = np.concatenate([o for _, o, _ in items])
                 order = np.argsort(offs, kind="stable")
                 blk = np.concatenate(blks, axis=1)[:, order]
                 offs = offs[order]
