@@ -449,12 +449,12 @@ def vector_scan(data: np.ndarray):
     # breaks are false candidates inside bodies, junk and the end of the file
     breaks = np.flatnonzero(c[1:] - c[:-1] != ln[:-1])
     if len(breaks) <= _MAX_WALK:
-        chain = _walk_chain(c, ln, breaks, n)
+        chain = _walk_chain(data, c, ln, breaks)
     else:
-        chain = _reach_chain(c, ln, n)
+        chain = _reach_chain(data, c, ln)
     if chain is None:
         return None
-    runs, cut = chain
+    runs, cut, tail = chain
     if not runs:
         return None
     if runs == [(0, len(c))]:
@@ -465,12 +465,7 @@ def vector_scan(data: np.ndarray):
         gaps = [(b, a2) for (_, b), (a2, _) in zip(runs, runs[1:] + [(len(c), 0)])]
         left_out = np.concatenate([np.arange(a, b) for a, b in gaps])
         counts = cand_counts - np.bincount(ty[left_out], minlength=256)
-    tail = 0
-    tail_t, tail_off = -1, n
-    if cut >= 0:
-        # the last record is cut short (a truncated log): the scanner stops there, as tail
-        tail_t, tail_off = int(ty[cut]), int(c[cut])
-        tail = n - tail_off
+    tail_t, tail_off = (int(ty[cut]), int(c[cut])) if cut >= 0 else (-1, n)
     # every type defined before its first record, by an FMT of the chain, with that length
     fm_ok, ntc, nlc = _fmt_defs(data, offs[np.flatnonzero(types == FMT_TYPE)])
     if len(fm_ok) != len(fm) or not np.array_equal(fm_ok, fm):
@@ -498,15 +493,29 @@ def vector_scan(data: np.ndarray):
     return offs, types, counts, tail
 
 
-def _walk_chain(c, ln, breaks, n):
+def _clean_end(data, end: int) -> int | None:
+    """The tail after a last record ending at ``end`` when the scanner accepts that record
+    and stops there: 0 at the end of the file, 1 or 2 bytes of the next header (a log cut
+    short); None otherwise (junk)."""
+    n = len(data)
+    if end == n or end == n - 1:
+        return n - end
+    if end == n - 2 and data[end] == HEAD1 and data[end + 1] == HEAD2:
+        return 2
+    return None
+
+
+def _walk_chain(data, c, ln, breaks):
     """The records among the candidates ``c`` (lengths ``ln``), for a chain with few breaks.
 
     Between two breaks the candidates follow each other (``c[i + 1] == c[i] + ln[i]``); at
-    a break the next record is looked up.  Returns ``(runs, cut)``: the records are the
-    candidates of the index ranges ``runs`` [(start, stop)], ``cut`` is the index of a last
-    record cut short by the end of the file (-1: none).  None when the records do not
-    reach the end of the file (junk, or a type without a length).
+    a break the next record is looked up.  Returns ``(runs, cut, tail)``: the records are
+    the candidates of the index ranges ``runs`` [(start, stop)]; ``cut`` is the index of a
+    last record cut short by the end of the file (-1: none), ``tail`` the bytes the scanner
+    leaves at the end.  None when the records do not reach the end of the file (junk, or
+    a type without a length).
     """
+    n = len(data)
     runs = []
     stops = breaks.tolist() + [len(c) - 1]
     i = b = 0
@@ -517,10 +526,11 @@ def _walk_chain(c, ln, breaks, n):
         if ln[p] < 3:
             return None              # a type no FMT has defined (yet)
         end = int(c[p] + ln[p])
-        if end >= n:
-            if end == n:
-                return runs + [(i, p + 1)], -1
-            return runs + ([(i, p)] if p > i else []), p
+        if end > n:                  # record p is cut short
+            return runs + ([(i, p)] if p > i else []), p, n - int(c[p])
+        if end >= n - 2:             # no header can start there
+            tail = _clean_end(data, end)
+            return None if tail is None else (runs + [(i, p + 1)], -1, tail)
         j = int(np.searchsorted(c, end))
         if j == len(c) or c[j] != end:
             return None              # junk after record p
@@ -528,11 +538,12 @@ def _walk_chain(c, ln, breaks, n):
         i = j
 
 
-def _reach_chain(c, ln, n):
+def _reach_chain(data, c, ln):
     """:func:`_walk_chain` for a chain with many breaks, vectorised.
 
     Keeps the candidates reached from candidate 0: drops, until none is left, those that
     no kept candidate points to (false headers point on but are not pointed to)."""
+    n = len(data)
     nxt = c + ln
     # index of the candidate at nxt: mostly the next one; a search only for the others
     j = np.arange(1, len(c) + 1)
@@ -557,16 +568,19 @@ def _reach_chain(c, ln, n):
     cut = -1
     if nxt[v[-1]] > n:
         cut = int(v[-1])
+        tail = n - int(c[cut])
         v = v[:-1]
-    elif nxt[v[-1]] != n:
-        return None
+    else:
+        tail = _clean_end(data, int(nxt[v[-1]]))
+        if tail is None:
+            return None
     # v as runs of consecutive indices
     if len(v) == 0:
-        return [], cut
+        return [], cut, tail
     cuts = np.flatnonzero(np.diff(v) != 1) + 1
     starts = v[np.r_[0, cuts]].tolist()
     stops = (v[np.r_[cuts - 1, len(v) - 1]] + 1).tolist()
-    return list(zip(starts, stops)), cut
+    return list(zip(starts, stops)), cut, tail
 
 
 def _fmt_defs(data, fm):
