@@ -1,5 +1,6 @@
-"""The read path's shortcuts give the same answers as the plain code: the two-thread field
-extraction and header search of dfscan, and Stream's lazily built DataFrame."""
+"""The read path's shortcuts give the same answers as the plain code: dfscan's two-thread,
+block-wise field extraction, chunked header search and numpy scan of clean logs (against the
+sequential scanner), and Stream's lazily built DataFrame."""
 from __future__ import annotations
 
 import struct
@@ -32,13 +33,13 @@ def test_threaded_extract_bit_identical(monkeypatch):
     assert got[2, 0] == float(np.frombuffer(data[offs[0] + 12:offs[0] + 16].tobytes(), "<f4")[0])
 
 
-def test_threaded_header_search_equals_plain():
+def test_chunked_header_search_equals_plain():
     rng = np.random.default_rng(4)
     data = rng.integers(0, 256, 100_003, dtype=np.uint8)
     pos = rng.choice(len(data) - 2, 3000, replace=False)
     data[pos], data[pos + 1] = 0xA3, 0x95
     want = np.flatnonzero((data[:-2] == 0xA3) & (data[1:-1] == 0x95))
-    for chunk in (1 << 22, 4096, 777):       # one thread, and two threads over many chunks
+    for chunk in (1 << 22, 4096, 777, 2):     # one chunk, many, odd sizes
         offs, types, counts = dfscan._candidates(data, chunk=chunk)
         assert np.array_equal(offs, want) and np.array_equal(types, data[want + 2])
         assert np.array_equal(counts, np.bincount(data[want + 2], minlength=256))
@@ -218,3 +219,29 @@ def test_blocks_split_by_instance(fmt):
             assert np.array_equal(offs, tab["_offset"][sel])
             for j, c in enumerate(["TimeUS", "AccX", "AccY"]):
                 assert np.array_equal(blk[j], np.asarray(tab[c], float)[sel])
+
+
+def test_sparse_flatnonzero():
+    rng = np.random.default_rng(8)
+    for n in (0, 5, 8, 1001, 40_000):
+        for p in (0.0, 0.001, 0.05, 1.0):
+            mask = rng.random(n) < p
+            assert np.array_equal(dfscan._sparse_flatnonzero(mask), np.flatnonzero(mask))
+
+
+def test_count_and_offsets_by_type_with_a_renamed_type():
+    # type 0x90 is "IMU" for 3 records, then redefined as "IMX" (same length) for 2
+    log = _instance_log([0, 0, 0])
+    fmt2 = bytearray(log[89:178])
+    fmt2[5:9] = b"IMX\0"
+    recs = _instance_log([1, 1])[178:]
+    data = np.frombuffer(log + bytes(fmt2) + recs + _fmt_record(0x91, "B")
+                         + b"\xa3\x95\x91\x07" * 200, np.uint8)
+    log = DataFlashLog(data)
+    assert log.count("IMU") == 3 and log.count("IMX") == 2 and log.count("T145") == 200
+    assert log.count("T128") == 4 and log.count("NONE") == 0      # T128: our FMT of FMT
+    for name, n in (("IMU", 3), ("IMX", 2)):
+        (d, offs), = log.record_offsets(name)
+        assert len(offs) == n and np.all(data[offs + 2] == 0x90)
+    (d, offs), = log.record_offsets("T145")       # a frequent type: the plain search
+    assert np.array_equal(offs, np.flatnonzero(data == 0x91)[1:] - 2)

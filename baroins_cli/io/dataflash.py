@@ -143,11 +143,14 @@ def time_ok(t_s: np.ndarray) -> np.ndarray:
     from .dfscan import time_ok_kernel
 
     t = np.asarray(t_s, dtype=float)
-    ok = np.isfinite(t)
-    if len(t) == 0 or not ok.any():
-        return ok
-    allfin = bool(ok.all())
-    tt = t if allfin else t[ok]
+    allfin = len(t) > 0 and bool(np.isfinite(t.min()) and np.isfinite(t.max()))
+    if allfin:
+        tt = t                       # the usual case: no mask to build
+    else:
+        ok = np.isfinite(t)
+        if not ok.any():
+            return ok
+        tt = t[ok]
     # the typical interval from every step-th sample (a median over 20 000 is plenty)
     step = max(1, len(tt) // 20000)
     d = np.diff(tt[::step])

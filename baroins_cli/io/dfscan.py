@@ -361,6 +361,7 @@ _SPLIT_RECORDS = 200_000     # _np_extract: from this many records, two threads
 
 
 def _np_extract(data, offs, field_offs, kinds, out):
+    # ``out``: a 2-D array, or a list of rows of any numeric dtypes (a byte column as bytes)
     # many records: two halves in two threads (the gathers release the GIL); the same values
     n = len(offs)
     if n >= _SPLIT_RECORDS and len(field_offs):
@@ -371,14 +372,14 @@ def _np_extract(data, offs, field_offs, kinds, out):
 
         def second_half():
             try:
-                _np_extract1(data, offs[h:], field_offs, kinds, out[:, h:])
+                _np_extract1(data, offs[h:], field_offs, kinds, [r[h:] for r in out])
             except BaseException as e:  # re-raised below, in the caller's thread
                 err.append(e)
 
         th = threading.Thread(target=second_half)
         th.start()
         try:
-            _np_extract1(data, offs[:h], field_offs, kinds, out[:, :h])
+            _np_extract1(data, offs[:h], field_offs, kinds, [r[:h] for r in out])
         finally:
             th.join()
         if err:
@@ -409,7 +410,7 @@ def _np_extract1(data, offs, field_offs, kinds, out):
         rec = span[offs[i:i + _GATHER_RECORDS] + (3 + lo)]
         m = len(rec)
         for j in range(k):
-            out[j, i:i + m] = np.ndarray((m,), dtype=dts[j], buffer=rec,
+            out[j][i:i + m] = np.ndarray((m,), dtype=dts[j], buffer=rec,
                                          offset=int(field_offs[j]) - lo, strides=(width,))
 
 
@@ -435,7 +436,7 @@ def vector_scan(data: np.ndarray):
     if n < 3 or data[0] != HEAD1 or data[1] != HEAD2:
         return None
     c, ty, cand_counts = _candidates(data)          # candidate headers (some inside bodies)
-    fm = c[np.flatnonzero(ty == FMT_TYPE)]
+    fm = c[_sparse_flatnonzero(ty == FMT_TYPE)]
     fm, nt, nl = _fmt_defs(data, fm[fm + FMT_LEN <= n])
     lengths = np.zeros(256, np.int64)
     lengths[nt] = nl
@@ -444,28 +445,26 @@ def vector_scan(data: np.ndarray):
     if np.any(lengths[nt] != nl):
         return None
     lengths[FMT_TYPE] = FMT_LEN
-    ln = lengths[ty]
     # the records from byte 0 on: candidate i+1 follows candidate i nearly always; the
     # breaks are false candidates inside bodies, junk and the end of the file
-    breaks = np.flatnonzero(c[1:] - c[:-1] != ln[:-1])
+    breaks = _breaks(c, ty, lengths)
     if len(breaks) <= _MAX_WALK:
-        chain = _walk_chain(data, c, ln, breaks)
+        chain = _walk_chain(data, c, ty, lengths, breaks)
     else:
-        chain = _reach_chain(data, c, ln)
+        chain = _reach_chain(data, c, lengths[ty])
     if chain is None:
         return None
     runs, cut, tail = chain
     if not runs:
         return None
+    tail_t, tail_off = (int(ty[cut]), int(c[cut])) if cut >= 0 else (-1, n)
     if runs == [(0, len(c))]:
         offs, types, counts = c, ty, cand_counts
     else:
-        offs = np.concatenate([c[a:b] for a, b in runs])
-        types = np.concatenate([ty[a:b] for a, b in runs])
         gaps = [(b, a2) for (_, b), (a2, _) in zip(runs, runs[1:] + [(len(c), 0)])]
         left_out = np.concatenate([np.arange(a, b) for a, b in gaps])
         counts = cand_counts - np.bincount(ty[left_out], minlength=256)
-    tail_t, tail_off = (int(ty[cut]), int(c[cut])) if cut >= 0 else (-1, n)
+        offs, types = _compact(c, runs), _compact(ty, runs)     # c and ty are ours
     # every type defined before its first record, by an FMT of the chain, with that length
     fm_ok, ntc, nlc = _fmt_defs(data, offs[np.flatnonzero(types == FMT_TYPE)])
     if len(fm_ok) != len(fm) or not np.array_equal(fm_ok, fm):
@@ -505,8 +504,32 @@ def _clean_end(data, end: int) -> int | None:
     return None
 
 
-def _walk_chain(data, c, ln, breaks):
-    """The records among the candidates ``c`` (lengths ``ln``), for a chain with few breaks.
+def _breaks(c, ty, lengths, block: int = 1 << 16) -> np.ndarray:
+    """The i where candidate i+1 does not follow candidate i: c[i+1] != c[i] + the length
+    of type ty[i] (a block at a time: no temporaries the size of the log)."""
+    out = [np.zeros(0, np.int64)]
+    for a in range(0, len(c) - 1, block):
+        b = min(len(c) - 1, a + block)
+        follows = np.diff(c[a:b + 1]) == lengths[ty[a:b]]
+        out.append(np.flatnonzero(~follows) + a)
+    return np.concatenate(out)
+
+
+def _compact(a: np.ndarray, runs) -> np.ndarray:
+    """``np.concatenate([a[i:j] for i, j in runs])`` moved to the front of ``a`` itself, in
+    blocks (no copy the size of the log); ``runs`` ascending."""
+    w = 0
+    for i, j in runs:
+        if i != w:
+            for k in range(i, j, 1 << 16):
+                kk = min(j, k + (1 << 16))
+                a[w + k - i:w + kk - i] = a[k:kk]
+        w += j - i
+    return a[:w]
+
+
+def _walk_chain(data, c, ty, lengths, breaks):
+    """The records among the candidates ``c`` (types ``ty``), for a chain with few breaks.
 
     Between two breaks the candidates follow each other (``c[i + 1] == c[i] + ln[i]``); at
     a break the next record is looked up.  Returns ``(runs, cut, tail)``: the records are
@@ -523,9 +546,10 @@ def _walk_chain(data, c, ln, breaks):
         while stops[b] < i:
             b += 1
         p = stops[b]                 # records i..p follow each other; what comes after p?
-        if ln[p] < 3:
+        lp = int(lengths[ty[p]])
+        if lp < 3:
             return None              # a type no FMT has defined (yet)
-        end = int(c[p] + ln[p])
+        end = int(c[p]) + lp
         if end > n:                  # record p is cut short
             return runs + ([(i, p)] if p > i else []), p, n - int(c[p])
         if end >= n - 2:             # no header can start there
@@ -583,6 +607,15 @@ def _reach_chain(data, c, ln):
     return list(zip(starts, stops)), cut, tail
 
 
+def _sparse_flatnonzero(mask: np.ndarray) -> np.ndarray:
+    """np.flatnonzero(mask) for a mask with few True: the mask read 8 bytes at a time
+    first, then only the words with a True are looked at."""
+    m8 = len(mask) // 8 * 8
+    words = np.flatnonzero(mask[:m8].view(np.uint64))
+    idx = (words[:, None] * 8 + np.arange(8)).ravel()
+    return np.r_[idx[mask[idx]], m8 + np.flatnonzero(mask[m8:])]
+
+
 def _fmt_defs(data, fm):
     """(offsets, type, length) of the FMT records at fm that define a length (the rule of
     the scanner's length table: length >= 3, and FMT itself only as 89)."""
@@ -592,7 +625,6 @@ def _fmt_defs(data, fm):
     return fm[ok], nt[ok], nl[ok]
 
 
-_SPLIT_BYTES = 4 << 20       # _candidates: from this many bytes, two threads
 _SYNC = HEAD1 | (HEAD2 << 8)          # the two sync bytes read as one little-endian uint16
 
 
@@ -601,44 +633,20 @@ def _candidates(data: np.ndarray, chunk: int = 1 << 18):
     data[p:p+2] == A3 95, their type byte data[p+2], and how many of each type.
 
     The bytes are read as uint16 at even and at odd offsets (each pair compared at once)
-    in cache-sized chunks; a large file is searched as two halves in two threads (numpy
-    releases the GIL here)."""
-    chunk += chunk & 1                   # chunks start at even offsets
-    n = len(data) - 2
-    if n < max(4 * chunk, _SPLIT_BYTES):
-        return _candidates_in(data, 0, n, chunk)
-    import threading
-
-    mid = n // 2 & ~1
-    res: list = [None]
-
-    def upper():
-        try:
-            res[0] = _candidates_in(data, mid, n, chunk)
-        except BaseException as e:  # re-raised below, in the caller's thread
-            res[0] = e
-
-    th = threading.Thread(target=upper)
-    th.start()
-    try:
-        lower = _candidates_in(data, 0, mid, chunk)
-    finally:
-        th.join()
-    if isinstance(res[0], BaseException):
-        raise res[0]
-    upper_ = res[0]
-    return (np.concatenate([lower[0], upper_[0]]), np.concatenate([lower[1], upper_[1]]),
-            lower[2] + upper_[2])
-
-
-def _candidates_in(data: np.ndarray, start: int, stop: int, chunk: int):
-    """:func:`_candidates` for p in [start, stop); ``start`` and ``chunk`` even."""
+    in cache-sized chunks, and the candidates written straight into their final arrays.
+    Those are allocated for the worst case (a header every 2 bytes) but only the pages
+    written are ever touched: fresh memory, not arithmetic, is what costs most here."""
     data = np.ascontiguousarray(data)
+    chunk += chunk & 1                         # chunks start at even offsets
+    stop = len(data) - 2                       # candidates p < stop
+    cap = max(stop, 0) // 2 + 1
+    offs = np.empty(cap, np.int64)
+    types = np.empty(cap, np.uint8)
+    counts = np.zeros(256, np.int64)
     even = np.empty(chunk // 2, bool)
     odd = np.empty(chunk // 2, bool)
-    offs, types = [], []
-    counts = np.zeros(256, np.int64)
-    for lo in range(start, stop, chunk):
+    k = 0
+    for lo in range(0, stop, chunk):
         hi = min(stop, lo + chunk)
         m = (hi - lo + 1) // 2                 # pairs q: p = lo + 2q and p = lo + 2q + 1
         e, o = even[:m], odd[:m]
@@ -648,16 +656,15 @@ def _candidates_in(data: np.ndarray, start: int, stop: int, chunk: int):
             o[m - 1] = False                   # p = hi is the next chunk's
         np.logical_or(e, o, out=o)             # never both: A3 95 cannot start at p and p+1
         q = np.flatnonzero(o)
-        p = q * 2
+        p = offs[k:k + len(q)]
+        np.multiply(q, 2, out=p)
         p += lo + 1
         p -= e[q]
-        t = data[p + 2]
+        t = types[k:k + len(q)]
+        t[:] = data[p + 2]
         counts += np.bincount(t, minlength=256)
-        offs.append(p)
-        types.append(t)
-    if not offs:
-        return np.zeros(0, np.int64), np.zeros(0, np.uint8), counts
-    return np.concatenate(offs), np.concatenate(types), counts
+        k += len(q)
+    return offs[:k], types[:k], counts
 
 
 _NP_K = {"scan": _np_scan, "gather": _np_gather, "extract": _np_extract}
@@ -678,13 +685,22 @@ def time_ok_kernel(t: np.ndarray, thr: float, jump: float) -> np.ndarray:
     return f(t, float(thr), float(jump))
 
 
+def _steps_within(t, lo: float, hi: float, block: int = 1 << 16) -> bool:
+    """lo <= t[i+1] - t[i] <= hi for every i (False with a NaN), a block at a time."""
+    for a in range(0, len(t) - 1, block):
+        d = np.diff(t[a:a + block + 1])
+        if not (d.min() >= lo and d.max() <= hi):
+            return False
+    return True
+
+
 def _time_ok_np(t, thr, jump):
     n = len(t)
     keep = np.ones(n, bool)
     if n >= 3:
-        d = np.diff(t)
-        if d.min() >= 0 and d.max() <= min(thr, jump):
+        if _steps_within(t, 0.0, min(thr, jump)):
             return keep     # non-decreasing, no step far enough for a spike, no jump
+        d = np.diff(t)
         far = np.abs(d) > thr
         far_prev = np.r_[True, far]
         far_next = np.r_[far, True]
@@ -929,8 +945,14 @@ class DataFlashLog:
             return g[start[tid]:start[tid + 1]]
         # numpy: only the few types a reader asks for, not a sort of all the records
         if tid not in self._by_type:
-            self._by_type[tid] = self.offsets[self.types == tid] if self.type_counts[tid] \
-                else np.empty(0, np.int64)
+            count = int(self.type_counts[tid])
+            if count == 0:
+                offs = np.empty(0, np.int64)
+            elif 16 * count < len(self.types):      # a rare type: a sparse search
+                offs = self.offsets[_sparse_flatnonzero(self.types == tid)]
+            else:
+                offs = self.offsets[self.types == tid]
+            self._by_type[tid] = offs
         return self._by_type[tid]
 
     def record_offsets(self, name: str) -> list[tuple[MsgFormat, np.ndarray]]:
@@ -966,7 +988,14 @@ class DataFlashLog:
         return out
 
     def count(self, name: str) -> int:
-        return int(sum(len(o) for _, o in self.record_offsets(name)))
+        """How many records of message ``name``."""
+        n = 0
+        for tid, defs in self._defs.items():
+            if all(d.name == name for d in defs):
+                n += int(self.type_counts[tid])      # no need to find the records
+            elif any(d.name == name for d in defs):
+                n += sum(len(o) for d, o in self.record_offsets(name) if d.type_id == tid)
+        return n
 
     # -- decoding ------------------------------------------------------------------------
     def numeric_columns(self, name: str) -> list[str]:
@@ -998,17 +1027,15 @@ class DataFlashLog:
             if split is None or split not in d.columns:
                 groups.setdefault(None, []).append((d, offs, None))
                 continue
-            # the split column is read with the others (one gather), as row 0
-            blk = self._extract(d, offs, [split] + columns, extra_rows)
-            v = blk[0]
+            blk, v = self._extract(d, offs, columns, extra_rows, split=split)   # one gather
             lo, hi = v.min(), v.max()
             if lo == hi:                      # one instance (the usual case): no copies
-                groups.setdefault(int(lo), []).append((d, offs, blk[1:]))
+                groups.setdefault(int(lo), []).append((d, offs, blk))
                 continue
             iv = v.astype(np.int64)
             for key in np.unique(iv).tolist():
                 sel = iv == key
-                groups.setdefault(int(key), []).append((d, offs[sel], blk[1:, sel]))
+                groups.setdefault(int(key), []).append((d, offs[sel], blk[:, sel]))
         out = []
         for key, items in groups.items():
             blks = [self._extract(d, o, columns, extra_rows) if b is None else b
@@ -1025,19 +1052,29 @@ class DataFlashLog:
         return out
 
     def _extract(self, d: MsgFormat, offs: np.ndarray, columns: list[str], extra_rows: int,
-                 sizes=None) -> np.ndarray:
-        if sizes is None:
-            sizes = np.cumsum([0] + [_FORMATS[ch][1] for ch in d.format])
-        idx = [d.columns.index(c) for c in columns]
+                 split: str | None = None):
+        """The float64 block of ``columns`` (then ``extra_rows`` rows) at ``offs``; with
+        ``split``, ``(block, values of split)`` read in the same pass (as bytes for a byte
+        column on the numpy path: a float64 row of 1.4 M IMU records is 11 MB of fresh
+        memory, which costs more than reading it)."""
+        sizes = np.cumsum([0] + [_FORMATS[ch][1] for ch in d.format])
+        names = columns if split is None else [split] + columns
+        idx = [d.columns.index(c) for c in names]
         fo = np.array([sizes[i] for i in idx], np.int64)
         kd = np.array([_KIND_CODE[d.format[i]] for i in idx], np.int64)
-        blk = np.empty((len(idx) + extra_rows, len(offs)), np.float64)
-        self._k["extract"](self.data, np.ascontiguousarray(offs, np.int64), fo, kd, blk)
+        n = len(offs)
+        if split is not None and not self.fast and d.format[idx[0]] in "BbM":
+            blk = np.empty((len(columns) + extra_rows, n), np.float64)
+            rows = [np.empty(n, _KIND_NP[int(kd[0])])] + list(blk)
+        else:
+            rows = np.empty((len(names) + extra_rows, n), np.float64)
+            blk = rows if split is None else rows[1:]
+        self._k["extract"](self.data, np.ascontiguousarray(offs, np.int64), fo, kd, rows)
         for j, i in enumerate(idx):
             mult = _FORMATS[d.format[i]][2]
             if mult is not None:
-                blk[j] /= (1.0 / mult)        # as pymavlink: v /= 1/mult
-        return blk
+                rows[j] /= (1.0 / mult)       # as pymavlink: v /= 1/mult
+        return blk if split is None else (blk, rows[0])
 
     def decode(self, name: str, columns: list[str] | None = None) -> dict:
         """Decode every record of message ``name``, pymavlink-identical values.
