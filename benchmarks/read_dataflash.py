@@ -9,12 +9,18 @@ synthetic ArduPilot-style log (FMT/FMTU + IMU x1 at 400 Hz, ATT 50 Hz, BARO 50 H
   (what one would write to get the same messages with pymavlink),
 
 and checks both read the same number of records of each type.  The file is not committed.
+
+``--log FILE --processes N`` instead times N whole processes of each (imports included, as
+a user runs them), interleaved ours / pymavlink so that the load of a shared machine hits
+both alike, and prints the medians of wall time and of CPU time (user + sys of the child).
 """
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import struct
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -130,13 +136,13 @@ def write_benchmark_log(path, minutes: float = 60.0, imu_hz: int = 400, att_hz: 
 
 
 def time_ours(path, repeat: int = 5) -> tuple[float, float, dict]:
-    """Best of ``repeat`` (wall, CPU) times of read_dataflash for the fusion kinds
-    (numba kernels already loaded from their cache)."""
+    """Best of ``repeat`` (wall, CPU) times of read_dataflash for the fusion kinds, in this
+    process after a first read (no imports, warm memory: see ``--processes`` for users')."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from baroins_cli.io.common import ReadOptions
     from baroins_cli.io.dataflash import read_dataflash
     opt = ReadOptions(kinds=("imu", "attitude", "baro", "ref"))
-    read_dataflash(path, opt)                     # compile / load the numba cache
+    read_dataflash(path, opt)                     # imports; numba too on a damaged log
     best = cpu = float("inf")
     for _ in range(repeat):
         t0, c0 = time.perf_counter(), time.process_time()
@@ -163,12 +169,67 @@ def time_pymavlink(path, types=("IMU", "ATT", "BARO", "GPS")) -> tuple[float, fl
     return time.perf_counter() - t0, time.process_time() - c0, n
 
 
+OURS_PROCESS = """
+import sys
+sys.path.insert(0, {repo!r})
+from baroins_cli.io import read_log
+from baroins_cli.io.common import ReadOptions
+read_log({p!r}, ReadOptions(kinds=("imu", "attitude", "baro", "ref")))
+"""
+
+PYMAVLINK_PROCESS = """
+from pymavlink import DFReader
+r = DFReader.DFReader_binary({p!r}, zero_time_base=False)
+while r.recv_match(type=["IMU", "ATT", "BARO", "GPS"]) is not None:
+    pass
+"""
+
+
+def time_process(code: str) -> tuple[float, float]:
+    """(wall, CPU = user + sys) seconds of ``python -c code`` in a fresh process."""
+    t0 = time.perf_counter()
+    child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(child.pid, 0)
+    wall = time.perf_counter() - t0
+    if status != 0:
+        raise RuntimeError(f"benchmark process failed ({status}): {code}")
+    return wall, usage.ru_utime + usage.ru_stime
+
+
+def compare_processes(path, n: int, pymavlink: bool = True) -> dict:
+    """Medians over ``n`` interleaved whole-process runs: {name: (wall_s, cpu_s)}."""
+    repo = str(Path(__file__).resolve().parents[1])
+    codes = {"ours": OURS_PROCESS.format(repo=repo, p=str(path))}
+    if pymavlink:
+        codes["pymavlink"] = PYMAVLINK_PROCESS.format(p=str(path))
+    runs: dict = {k: [] for k in codes}
+    for _ in range(n):
+        for k, code in codes.items():
+            runs[k].append(time_process(code))
+    return {k: (statistics.median(w for w, _ in r), statistics.median(c for _, c in r))
+            for k, r in runs.items()}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=60.0)
     ap.add_argument("--out", default="/tmp/baroins_bench_dataflash.bin")
     ap.add_argument("--no-pymavlink", action="store_true")
+    ap.add_argument("--log", help="time this log instead of writing one")
+    ap.add_argument("--processes", type=int, default=0,
+                    help="time N whole processes of each, interleaved (medians)")
     a = ap.parse_args(argv)
+    if a.processes:
+        path = a.log or a.out
+        if not a.log:
+            write_benchmark_log(path, a.minutes)
+        res = compare_processes(path, a.processes, not a.no_pymavlink)
+        for k, (w, c) in res.items():
+            print(f"{k:10s} whole process, median of {a.processes}: wall {w:.3f} s, CPU {c:.3f} s")
+        if "pymavlink" in res:
+            (wo, co), (wp, cp) = res["ours"], res["pymavlink"]
+            print(f"speed-up: wall {wp / wo:.1f}x, CPU {cp / co:.1f}x")
+        return 0
     t0 = time.perf_counter()
     counts = write_benchmark_log(a.out, a.minutes)
     print(f"wrote {a.out}: {os.path.getsize(a.out) / 1e6:.1f} MB, {counts} "

@@ -8,6 +8,8 @@ This module knows the byte format and nothing about sensors:
 
 * :func:`scan_records` -- one compiled (numba) pass over the bytes following the length table
   that the FMT records build as they go; it also resynchronises on damaged data;
+* :func:`vector_scan` -- the same answer for an intact log in numpy (header candidates, then
+  the chain of records from byte 0), or None to leave a damaged log to the scanner;
 * :class:`DataFlashLog` -- the FMT/FMTU tables and :meth:`DataFlashLog.decode`, which decodes
   every record of one message type at once through a numpy structured dtype.
 
@@ -466,7 +468,7 @@ def vector_scan(data: np.ndarray):
         counts = cand_counts - np.bincount(ty[left_out], minlength=256)
         offs, types = _compact(c, runs), _compact(ty, runs)     # c and ty are ours
     # every type defined before its first record, by an FMT of the chain, with that length
-    fm_ok, ntc, nlc = _fmt_defs(data, offs[np.flatnonzero(types == FMT_TYPE)])
+    fm_ok, ntc, nlc = _fmt_defs(data, offs[_sparse_flatnonzero(types == FMT_TYPE)])
     if len(fm_ok) != len(fm) or not np.array_equal(fm_ok, fm):
         # a false FMT candidate set a length: only fine if it agrees with the chain's FMTs
         lc = np.zeros(256, np.int64)
@@ -531,8 +533,8 @@ def _compact(a: np.ndarray, runs) -> np.ndarray:
 def _walk_chain(data, c, ty, lengths, breaks):
     """The records among the candidates ``c`` (types ``ty``), for a chain with few breaks.
 
-    Between two breaks the candidates follow each other (``c[i + 1] == c[i] + ln[i]``); at
-    a break the next record is looked up.  Returns ``(runs, cut, tail)``: the records are
+    Between two breaks the candidates follow each other (``c[i + 1]`` is ``c[i]`` plus the
+    length of type ``ty[i]``); at a break the next record is looked up.  Returns ``(runs, cut, tail)``: the records are
     the candidates of the index ranges ``runs`` [(start, stop)]; ``cut`` is the index of a
     last record cut short by the end of the file (-1: none), ``tail`` the bytes the scanner
     leaves at the end.  None when the records do not reach the end of the file (junk, or
