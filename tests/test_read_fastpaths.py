@@ -245,3 +245,13 @@ def test_count_and_offsets_by_type_with_a_renamed_type():
         assert len(offs) == n and np.all(data[offs + 2] == 0x90)
     (d, offs), = log.record_offsets("T145")       # a frequent type: the plain search
     assert np.array_equal(offs, np.flatnonzero(data == 0x91)[1:] - 2)
+
+
+def test_median_equals_numpy():
+    from baroins_cli.io.dataflash import _median
+
+    rng = np.random.default_rng(9)
+    for n in (1, 2, 3, 10, 11, 1000, 1001):
+        x = rng.exponential(0.0025, n) * rng.choice([1.0, 1e-9, 1e9], n)
+        assert _median(x) == float(np.median(x))
+    assert _median(np.array([0.1, 0.2])) == float(np.median([0.1, 0.2]))

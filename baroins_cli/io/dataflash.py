@@ -155,12 +155,22 @@ def time_ok(t_s: np.ndarray) -> np.ndarray:
     step = max(1, len(tt) // 20000)
     d = np.diff(tt[::step])
     pos = d[d > 0]
-    thr = max(2.0, 20.0 * float(np.median(pos)) / step) if len(pos) else 2.0
+    thr = max(2.0, 20.0 * _median(pos) / step) if len(pos) else 2.0
     keep = time_ok_kernel(tt, thr, TIME_JUMP_S)
     if allfin:
         return keep
     ok[ok] = keep
     return ok
+
+
+def _median(x: np.ndarray) -> float:
+    """``np.median(x)`` of a 1-D float array without NaN, bit for bit (``np.median``
+    imports ``numpy.ma``: ~20 ms of a process that only reads a log)."""
+    k = len(x) // 2
+    if len(x) % 2:
+        return float(np.partition(x, k)[k])
+    part = np.partition(x, [k - 1, k])
+    return float((part[k - 1] + part[k]) / 2.0)
 
 
 # ----------------------------------------------------------------------------------------
