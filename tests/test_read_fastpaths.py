@@ -109,7 +109,7 @@ def _scan_both(monkeypatch, data: bytes):
     for vs in (walk, reach):
         if vs is not None:
             assert np.array_equal(vs[0], sr.offsets) and np.array_equal(vs[1], sr.types)
-            assert vs[0].dtype == np.int64 and vs[1].dtype == np.uint8
+            assert vs[0].dtype == np.int32 and vs[1].dtype == np.uint8     # a small file
             assert np.array_equal(vs[2], sr.counts) and vs[3] == sr.tail_bytes
             assert sr.bytes_skipped == 0 and sr.records_bad == 0
     return walk

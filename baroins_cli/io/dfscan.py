@@ -431,7 +431,7 @@ def vector_scan(data: np.ndarray):
 
     A last record cut short by the end of the file is the tail, as for the scanner.
     Returns ``(offsets, types, counts, tail_bytes)`` like :func:`scan_records` (nothing
-    skipped).
+    skipped), but the offsets are int32 in a file under 2 GiB.
     """
     data = np.asarray(data)
     n = len(data)
@@ -486,7 +486,7 @@ def vector_scan(data: np.ndarray):
     # a record before its FMT (the scanner skips it); only records up to the last first
     # definition of a present type can be that early
     last_def = int(first_fmt[np.flatnonzero(counts)].max())
-    k = int(np.searchsorted(offs, last_def, side="right"))
+    k = int(np.searchsorted(offs, offs.dtype.type(last_def), side="right"))
     if np.any(first_fmt[types[:k]] >= offs[:k]):
         return None
     if tail_t >= 0 and first_fmt[tail_t] >= tail_off:
@@ -534,11 +534,11 @@ def _walk_chain(data, c, ty, lengths, breaks):
     """The records among the candidates ``c`` (types ``ty``), for a chain with few breaks.
 
     Between two breaks the candidates follow each other (``c[i + 1]`` is ``c[i]`` plus the
-    length of type ``ty[i]``); at a break the next record is looked up.  Returns ``(runs, cut, tail)``: the records are
-    the candidates of the index ranges ``runs`` [(start, stop)]; ``cut`` is the index of a
-    last record cut short by the end of the file (-1: none), ``tail`` the bytes the scanner
-    leaves at the end.  None when the records do not reach the end of the file (junk, or
-    a type without a length).
+    length of type ``ty[i]``); at a break the next record is looked up.  Returns
+    ``(runs, cut, tail)``: the records are the candidates of the index ranges ``runs``
+    [(start, stop)]; ``cut`` is the index of a last record cut short by the end of the file
+    (-1: none), ``tail`` the bytes the scanner leaves at the end.  None when the records do
+    not reach the end of the file (junk, or a type without a length).
     """
     n = len(data)
     runs = []
@@ -557,7 +557,7 @@ def _walk_chain(data, c, ty, lengths, breaks):
         if end >= n - 2:             # no header can start there
             tail = _clean_end(data, end)
             return None if tail is None else (runs + [(i, p + 1)], -1, tail)
-        j = int(np.searchsorted(c, end))
+        j = int(np.searchsorted(c, c.dtype.type(end)))    # typed: else c is converted
         if j == len(c) or c[j] != end:
             return None              # junk after record p
         runs.append((i, p + 1))
@@ -637,12 +637,13 @@ def _candidates(data: np.ndarray, chunk: int = 1 << 18):
     The bytes are read as uint16 at even and at odd offsets (each pair compared at once)
     in cache-sized chunks, and the candidates written straight into their final arrays.
     Those are allocated for the worst case (a header every 2 bytes) but only the pages
-    written are ever touched: fresh memory, not arithmetic, is what costs most here."""
+    written are ever touched: fresh memory, not arithmetic, is what costs most here (so
+    the offsets are int32 in a file under 2 GiB)."""
     data = np.ascontiguousarray(data)
     chunk += chunk & 1                         # chunks start at even offsets
     stop = len(data) - 2                       # candidates p < stop
     cap = max(stop, 0) // 2 + 1
-    offs = np.empty(cap, np.int64)
+    offs = np.empty(cap, np.int32 if len(data) < 2**31 - 2**16 else np.int64)
     types = np.empty(cap, np.uint8)
     counts = np.zeros(256, np.int64)
     even = np.empty(chunk // 2, bool)
@@ -845,6 +846,12 @@ class DataFlashLog:
     fast : bool, optional
         Use the compiled (numba) kernels; default: for files of NUMBA_MIN_BYTES or more.
         Both paths give identical results.
+
+    Attributes
+    ----------
+    offsets, types : numpy.ndarray
+        File offset and type id of every record, in file order (the offsets are int32 when
+        an intact file under 2 GiB was scanned in numpy, else int64).
     """
 
     def __init__(self, data: np.ndarray, fast: bool | None = None):
@@ -949,7 +956,7 @@ class DataFlashLog:
         if tid not in self._by_type:
             count = int(self.type_counts[tid])
             if count == 0:
-                offs = np.empty(0, np.int64)
+                offs = np.empty(0, self.offsets.dtype)
             elif 16 * count < len(self.types):      # a rare type: a sparse search
                 offs = self.offsets[_sparse_flatnonzero(self.types == tid)]
             else:
@@ -967,8 +974,10 @@ class DataFlashLog:
                     continue
                 if offs is None:
                     offs = self._type_offsets(tid)
-                lo = 0 if k == 0 else np.searchsorted(offs, d.start)
-                hi = len(offs) if k + 1 == len(defs) else np.searchsorted(offs, defs[k + 1].start)
+                # the keys in the offsets' type (an int key would convert int32 offsets)
+                lo = 0 if k == 0 else np.searchsorted(offs, offs.dtype.type(d.start))
+                hi = len(offs) if k + 1 == len(defs) else \
+                    np.searchsorted(offs, offs.dtype.type(defs[k + 1].start))
                 out.append((d, offs[lo:hi]))
         return out
 
@@ -1071,7 +1080,9 @@ class DataFlashLog:
         else:
             rows = np.empty((len(names) + extra_rows, n), np.float64)
             blk = rows if split is None else rows[1:]
-        self._k["extract"](self.data, np.ascontiguousarray(offs, np.int64), fo, kd, rows)
+        if self.fast:
+            offs = np.ascontiguousarray(offs, np.int64)     # the compiled kernel's type
+        self._k["extract"](self.data, offs, fo, kd, rows)
         for j, i in enumerate(idx):
             mult = _FORMATS[d.format[i]][2]
             if mult is not None:
