@@ -13,6 +13,9 @@ and checks both read the same number of records of each type.  The file is not c
 ``--log FILE --processes N`` instead times N whole processes of each (imports included, as
 a user runs them), interleaved ours / pymavlink so that the load of a shared machine hits
 both alike, and prints the medians of wall time and of CPU time (user + sys of the child).
+It byte-compiles baroins_cli first, as pip does when installing: with
+PYTHONDONTWRITEBYTECODE=1 (set on our shared machine) every process would otherwise compile
+the reader's modules again (~0.05-0.1 s here).
 """
 from __future__ import annotations
 
@@ -198,7 +201,10 @@ def time_process(code: str) -> tuple[float, float]:
 
 def compare_processes(path, n: int, pymavlink: bool = True) -> dict:
     """Medians over ``n`` interleaved whole-process runs: {name: (wall_s, cpu_s)}."""
+    import compileall
+
     repo = str(Path(__file__).resolve().parents[1])
+    compileall.compile_dir(str(Path(repo) / "baroins_cli"), quiet=1)
     codes = {"ours": OURS_PROCESS.format(repo=repo, p=str(path))}
     if pymavlink:
         codes["pymavlink"] = PYMAVLINK_PROCESS.format(p=str(path))
