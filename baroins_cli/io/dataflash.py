@@ -143,21 +143,34 @@ def time_ok(t_s: np.ndarray) -> np.ndarray:
     from .dfscan import time_ok_kernel
 
     t = np.asarray(t_s, dtype=float)
-    ok = np.isfinite(t)
-    if len(t) == 0 or not ok.any():
-        return ok
-    allfin = bool(ok.all())
-    tt = t if allfin else t[ok]
+    allfin = len(t) > 0 and bool(np.isfinite(t.min()) and np.isfinite(t.max()))
+    if allfin:
+        tt = t                       # the usual case: no mask to build
+    else:
+        ok = np.isfinite(t)
+        if not ok.any():
+            return ok
+        tt = t[ok]
     # the typical interval from every step-th sample (a median over 20 000 is plenty)
     step = max(1, len(tt) // 20000)
     d = np.diff(tt[::step])
     pos = d[d > 0]
-    thr = max(2.0, 20.0 * float(np.median(pos)) / step) if len(pos) else 2.0
+    thr = max(2.0, 20.0 * _median(pos) / step) if len(pos) else 2.0
     keep = time_ok_kernel(tt, thr, TIME_JUMP_S)
     if allfin:
         return keep
     ok[ok] = keep
     return ok
+
+
+def _median(x: np.ndarray) -> float:
+    """``np.median(x)`` of a 1-D float array without NaN, bit for bit (``np.median``
+    imports ``numpy.ma``: ~20 ms of a process that only reads a log)."""
+    k = len(x) // 2
+    if len(x) % 2:
+        return float(np.partition(x, k)[k])
+    part = np.partition(x, [k - 1, k])
+    return float((part[k - 1] + part[k]) / 2.0)
 
 
 # ----------------------------------------------------------------------------------------
@@ -284,6 +297,11 @@ class _Builder:
     @staticmethod
     def _check(ok: np.ndarray, row: np.ndarray, limit: float | None = None) -> None:
         """ok &= finite(row) [& |row| <= limit], in place."""
+        if len(row):
+            lo, hi = row.min(), row.max()        # NaN when any value is: no shortcut then
+            if np.isfinite(lo) and np.isfinite(hi) and \
+                    (limit is None or (-limit <= lo and hi <= limit)):
+                return                           # every value passes
         if limit is None:
             ok &= np.isfinite(row)
         else:

@@ -8,6 +8,8 @@ This module knows the byte format and nothing about sensors:
 
 * :func:`scan_records` -- one compiled (numba) pass over the bytes following the length table
   that the FMT records build as they go; it also resynchronises on damaged data;
+* :func:`vector_scan` -- the same answer for an intact log in numpy (header candidates, then
+  the chain of records from byte 0), or None to leave a damaged log to the scanner;
 * :class:`DataFlashLog` -- the FMT/FMTU tables and :meth:`DataFlashLog.decode`, which decodes
   every record of one message type at once through a numpy structured dtype.
 
@@ -234,13 +236,6 @@ def _extract(data, offs, field_offs, kinds, out):
                 out[j, i] = np.int16(u) if kd == 4 else u
 
 
-def _read_u8(data, offs, fo):
-    out = np.empty(offs.shape[0], np.uint8)
-    for i in range(offs.shape[0]):
-        out[i] = data[offs[i] + 3 + fo]
-    return out
-
-
 def _time_ok(t, thr, jump):
     n = t.shape[0]
     keep = np.ones(n, np.bool_)
@@ -331,7 +326,7 @@ def numba_kernels() -> dict | None:
             from numba import njit
             k = {name: njit(cache=True, nogil=True)(f) for name, f in (
                 ("scan", _scan), ("gather", _gather), ("extract", _extract),
-                ("read_u8", _read_u8), ("time_ok", _time_ok), ("group", _group))}
+                ("time_ok", _time_ok), ("group", _group))}
             # compile (or load from the cache) now, on a tiny log: FMT + one record
             tiny = np.frombuffer(bytes([0xA3, 0x95, 0x80, 0x81, 4]) + b"\0" * 84
                                  + bytes([0xA3, 0x95, 0x81, 7]), np.uint8)
@@ -340,7 +335,6 @@ def numba_kernels() -> dict | None:
             k["gather"](tiny, o[:nrec], 3, 1)
             k["extract"](tiny, o[1:2], np.zeros(1, np.int64), np.full(1, 2, np.int64),
                          np.empty((1, 1)))
-            k["read_u8"](tiny, o[1:2], 0)
             k["group"](ty[:nrec], o[:nrec], np.bincount(ty[:nrec], minlength=256))
             k["time_ok"](np.arange(5.0), 2.0, 3600.0)
         except Exception:          # noqa: BLE001 - no numba, or it cannot compile here
@@ -369,6 +363,7 @@ _SPLIT_RECORDS = 200_000     # _np_extract: from this many records, two threads
 
 
 def _np_extract(data, offs, field_offs, kinds, out):
+    # ``out``: a 2-D array, or a list of rows of any numeric dtypes (a byte column as bytes)
     # many records: two halves in two threads (the gathers release the GIL); the same values
     n = len(offs)
     if n >= _SPLIT_RECORDS and len(field_offs):
@@ -379,14 +374,14 @@ def _np_extract(data, offs, field_offs, kinds, out):
 
         def second_half():
             try:
-                _np_extract1(data, offs[h:], field_offs, kinds, out[:, h:])
+                _np_extract1(data, offs[h:], field_offs, kinds, [r[h:] for r in out])
             except BaseException as e:  # re-raised below, in the caller's thread
                 err.append(e)
 
         th = threading.Thread(target=second_half)
         th.start()
         try:
-            _np_extract1(data, offs[:h], field_offs, kinds, out[:, :h])
+            _np_extract1(data, offs[:h], field_offs, kinds, [r[:h] for r in out])
         finally:
             th.join()
         if err:
@@ -395,10 +390,14 @@ def _np_extract(data, offs, field_offs, kinds, out):
     _np_extract1(data, offs, field_offs, kinds, out)
 
 
+_GATHER_RECORDS = 16384     # _np_extract1: records copied at a time (the copy stays in cache)
+
+
 def _np_extract1(data, offs, field_offs, kinds, out):
     # the bytes seen as fixed-width items *starting at every byte* (stride 1): one 1-D
-    # gather copies the span of every record that holds the fields, then a structured view
-    # of the copy reads the fields (unaligned) -- no byte assembly, no (n, width) indexing
+    # gather copies the span of every record that holds the fields, then a strided view
+    # of the copy reads each field (unaligned) -- no byte assembly, no (n, width) indexing;
+    # a block of records at a time, so the fields are read from a copy still in the cache
     k = len(field_offs)
     if k == 0 or len(offs) == 0:
         return
@@ -409,11 +408,15 @@ def _np_extract1(data, offs, field_offs, kinds, out):
     width = hi - lo
     span = np.ndarray((len(d) - width + 1,), dtype=np.dtype((np.void, width)), buffer=d,
                       strides=(1,))
-    rec = span[offs + (3 + lo)]
-    for j in range(k):
-        f = np.ndarray((len(offs),), dtype=dts[j], buffer=rec, offset=int(field_offs[j]) - lo,
-                       strides=(width,))
-        out[j] = f
+    for i in range(0, len(offs), _GATHER_RECORDS):
+        rec = span[offs[i:i + _GATHER_RECORDS] + (3 + lo)]
+        m = len(rec)
+        for j in range(k):
+            out[j][i:i + m] = np.ndarray((m,), dtype=dts[j], buffer=rec,
+                                         offset=int(field_offs[j]) - lo, strides=(width,))
+
+
+_MAX_WALK = 20_000      # vector_scan: at most this many chain breaks are walked one by one
 
 
 def vector_scan(data: np.ndarray):
@@ -428,16 +431,15 @@ def vector_scan(data: np.ndarray):
 
     A last record cut short by the end of the file is the tail, as for the scanner.
     Returns ``(offsets, types, counts, tail_bytes)`` like :func:`scan_records` (nothing
-    skipped).
+    skipped), but the offsets are int32 in a file under 2 GiB.
     """
     data = np.asarray(data)
     n = len(data)
     if n < 3 or data[0] != HEAD1 or data[1] != HEAD2:
         return None
-    c = _candidates(data)                            # candidate headers (some inside bodies)
-    ty = data[c + 2]
-    fm = c[(ty == FMT_TYPE) & (c + FMT_LEN <= n)]
-    fm, nt, nl = _fmt_defs(data, fm)
+    c, ty, cand_counts = _candidates(data)          # candidate headers (some inside bodies)
+    fm = c[_sparse_flatnonzero(ty == FMT_TYPE)]
+    fm, nt, nl = _fmt_defs(data, fm[fm + FMT_LEN <= n])
     lengths = np.zeros(256, np.int64)
     lengths[nt] = nl
     # a type given two lengths (possibly by a false candidate inside a body): let the
@@ -445,7 +447,129 @@ def vector_scan(data: np.ndarray):
     if np.any(lengths[nt] != nl):
         return None
     lengths[FMT_TYPE] = FMT_LEN
-    ln = lengths[ty]
+    # the records from byte 0 on: candidate i+1 follows candidate i nearly always; the
+    # breaks are false candidates inside bodies, junk and the end of the file
+    breaks = _breaks(c, ty, lengths)
+    if len(breaks) <= _MAX_WALK:
+        chain = _walk_chain(data, c, ty, lengths, breaks)
+    else:
+        chain = _reach_chain(data, c, lengths[ty])
+    if chain is None:
+        return None
+    runs, cut, tail = chain
+    if not runs:
+        return None
+    tail_t, tail_off = (int(ty[cut]), int(c[cut])) if cut >= 0 else (-1, n)
+    if runs == [(0, len(c))]:
+        offs, types, counts = c, ty, cand_counts
+    else:
+        gaps = [(b, a2) for (_, b), (a2, _) in zip(runs, runs[1:] + [(len(c), 0)])]
+        left_out = np.concatenate([np.arange(a, b) for a, b in gaps])
+        counts = cand_counts - np.bincount(ty[left_out], minlength=256)
+        offs, types = _compact(c, runs), _compact(ty, runs)     # c and ty are ours
+    # every type defined before its first record, by an FMT of the chain, with that length
+    fm_ok, ntc, nlc = _fmt_defs(data, offs[_sparse_flatnonzero(types == FMT_TYPE)])
+    if len(fm_ok) != len(fm) or not np.array_equal(fm_ok, fm):
+        # a false FMT candidate set a length: only fine if it agrees with the chain's FMTs
+        lc = np.zeros(256, np.int64)
+        lc[ntc] = nlc
+        lc[FMT_TYPE] = FMT_LEN
+        used = np.r_[np.flatnonzero(counts), max(tail_t, 0)]
+        if np.any(lc[used] != lengths[used]):
+            return None
+        nt = ntc
+        fm = fm_ok
+    first_fmt = np.full(256, n, np.int64)
+    uf, fi = np.unique(nt, return_index=True)
+    first_fmt[uf] = fm[fi]
+    first_fmt[FMT_TYPE] = -1
+    # a record before its FMT (the scanner skips it); only records up to the last first
+    # definition of a present type can be that early
+    last_def = int(first_fmt[np.flatnonzero(counts)].max())
+    k = int(np.searchsorted(offs, offs.dtype.type(last_def), side="right"))
+    if np.any(first_fmt[types[:k]] >= offs[:k]):
+        return None
+    if tail_t >= 0 and first_fmt[tail_t] >= tail_off:
+        return None
+    return offs, types, counts, tail
+
+
+def _clean_end(data, end: int) -> int | None:
+    """The tail after a last record ending at ``end`` when the scanner accepts that record
+    and stops there: 0 at the end of the file, 1 or 2 bytes of the next header (a log cut
+    short); None otherwise (junk)."""
+    n = len(data)
+    if end == n or end == n - 1:
+        return n - end
+    if end == n - 2 and data[end] == HEAD1 and data[end + 1] == HEAD2:
+        return 2
+    return None
+
+
+def _breaks(c, ty, lengths, block: int = 1 << 16) -> np.ndarray:
+    """The i where candidate i+1 does not follow candidate i: c[i+1] != c[i] + the length
+    of type ty[i] (a block at a time: no temporaries the size of the log)."""
+    out = [np.zeros(0, np.int64)]
+    for a in range(0, len(c) - 1, block):
+        b = min(len(c) - 1, a + block)
+        follows = np.diff(c[a:b + 1]) == lengths[ty[a:b]]
+        out.append(np.flatnonzero(~follows) + a)
+    return np.concatenate(out)
+
+
+def _compact(a: np.ndarray, runs) -> np.ndarray:
+    """``np.concatenate([a[i:j] for i, j in runs])`` moved to the front of ``a`` itself, in
+    blocks (no copy the size of the log); ``runs`` ascending."""
+    w = 0
+    for i, j in runs:
+        if i != w:
+            for k in range(i, j, 1 << 16):
+                kk = min(j, k + (1 << 16))
+                a[w + k - i:w + kk - i] = a[k:kk]
+        w += j - i
+    return a[:w]
+
+
+def _walk_chain(data, c, ty, lengths, breaks):
+    """The records among the candidates ``c`` (types ``ty``), for a chain with few breaks.
+
+    Between two breaks the candidates follow each other (``c[i + 1]`` is ``c[i]`` plus the
+    length of type ``ty[i]``); at a break the next record is looked up.  Returns
+    ``(runs, cut, tail)``: the records are the candidates of the index ranges ``runs``
+    [(start, stop)]; ``cut`` is the index of a last record cut short by the end of the file
+    (-1: none), ``tail`` the bytes the scanner leaves at the end.  None when the records do
+    not reach the end of the file (junk, or a type without a length).
+    """
+    n = len(data)
+    runs = []
+    stops = breaks.tolist() + [len(c) - 1]
+    i = b = 0
+    while True:
+        while stops[b] < i:
+            b += 1
+        p = stops[b]                 # records i..p follow each other; what comes after p?
+        lp = int(lengths[ty[p]])
+        if lp < 3:
+            return None              # a type no FMT has defined (yet)
+        end = int(c[p]) + lp
+        if end > n:                  # record p is cut short
+            return runs + ([(i, p)] if p > i else []), p, n - int(c[p])
+        if end >= n - 2:             # no header can start there
+            tail = _clean_end(data, end)
+            return None if tail is None else (runs + [(i, p + 1)], -1, tail)
+        j = int(np.searchsorted(c, c.dtype.type(end)))    # typed: else c is converted
+        if j == len(c) or c[j] != end:
+            return None              # junk after record p
+        runs.append((i, p + 1))
+        i = j
+
+
+def _reach_chain(data, c, ln):
+    """:func:`_walk_chain` for a chain with many breaks, vectorised.
+
+    Keeps the candidates reached from candidate 0: drops, until none is left, those that
+    no kept candidate points to (false headers point on but are not pointed to)."""
+    n = len(data)
     nxt = c + ln
     # index of the candidate at nxt: mostly the next one; a search only for the others
     j = np.arange(1, len(c) + 1)
@@ -453,8 +577,6 @@ def vector_scan(data: np.ndarray):
     miss = np.flatnonzero(c[j] != nxt)
     j[miss] = np.minimum(np.searchsorted(c, nxt[miss]), len(c) - 1)
     hit = (c[j] == nxt) & (ln >= 3)
-    # keep the candidates reached from record 0: drop, until none is left, those that no
-    # kept candidate points to (false headers point on but are not pointed to)
     valid = np.ones(len(c), bool)
     for _ in range(64):
         inb = np.zeros(len(c), bool)
@@ -469,41 +591,31 @@ def vector_scan(data: np.ndarray):
     v = np.flatnonzero(valid)
     if not (np.all(hit[v[:-1]]) and np.array_equal(j[v[:-1]], v[1:]) and ln[v[-1]] >= 3):
         return None
-    tail = 0
-    tail_t, tail_off = -1, n
+    cut = -1
     if nxt[v[-1]] > n:
-        tail_t, tail_off = int(ty[v[-1]]), int(c[v[-1]])
-        # the last record is cut short (a truncated log): the scanner stops there, as tail
-        tail = n - int(c[v[-1]])
+        cut = int(v[-1])
+        tail = n - int(c[cut])
         v = v[:-1]
-        if len(v) == 0:
+    else:
+        tail = _clean_end(data, int(nxt[v[-1]]))
+        if tail is None:
             return None
-    elif nxt[v[-1]] != n:
-        return None
-    offs = c[v]
-    types = ty[v]
-    # every type defined before its first record, by an FMT of the chain, with that length
-    fm_ok, ntc, nlc = _fmt_defs(data, offs[types == FMT_TYPE])
-    if len(fm_ok) != len(fm) or not np.array_equal(fm_ok, fm):
-        # a false FMT candidate set a length: only fine if it agrees with the chain's FMTs
-        lc = np.zeros(256, np.int64)
-        lc[ntc] = nlc
-        lc[FMT_TYPE] = FMT_LEN
-        used = np.unique(np.r_[types, max(tail_t, 0)])
-        if np.any(lc[used] != lengths[used]):
-            return None
-        nt = ntc
-        fm = fm_ok
-    counts = np.bincount(types, minlength=256).astype(np.int64)
-    first_fmt = np.full(256, n, np.int64)
-    uf, fi = np.unique(nt, return_index=True)
-    first_fmt[uf] = fm[fi]
-    for t in np.flatnonzero(counts).tolist():
-        if t != FMT_TYPE and first_fmt[t] >= offs[int(np.argmax(types == t))]:
-            return None                 # a record before its FMT: the scanner skips it
-    if tail_t >= 0 and tail_t != FMT_TYPE and first_fmt[tail_t] >= tail_off:
-        return None
-    return offs.astype(np.int64), types.astype(np.uint8), counts, tail
+    # v as runs of consecutive indices
+    if len(v) == 0:
+        return [], cut, tail
+    cuts = np.flatnonzero(np.diff(v) != 1) + 1
+    starts = v[np.r_[0, cuts]].tolist()
+    stops = (v[np.r_[cuts - 1, len(v) - 1]] + 1).tolist()
+    return list(zip(starts, stops)), cut, tail
+
+
+def _sparse_flatnonzero(mask: np.ndarray) -> np.ndarray:
+    """np.flatnonzero(mask) for a mask with few True: the mask read 8 bytes at a time
+    first, then only the words with a True are looked at."""
+    m8 = len(mask) // 8 * 8
+    words = np.flatnonzero(mask[:m8].view(np.uint64))
+    idx = (words[:, None] * 8 + np.arange(8)).ravel()
+    return np.r_[idx[mask[idx]], m8 + np.flatnonzero(mask[m8:])]
 
 
 def _fmt_defs(data, fm):
@@ -515,62 +627,50 @@ def _fmt_defs(data, fm):
     return fm[ok], nt[ok], nl[ok]
 
 
-def _candidates(data: np.ndarray, chunk: int = 1 << 22) -> np.ndarray:
-    """Offsets p <= len - 3 with data[p:p+2] == A3 95, in chunks (no file-sized temporaries).
-
-    A large file is searched as two halves in two threads (numpy releases the GIL here)."""
-    n = len(data) - 2
-    if n < 4 * chunk:
-        return _candidates_in(data, 0, n, chunk)
-    import threading
-
-    mid = n // 2
-    res: list = [None]
-
-    def upper():
-        try:
-            res[0] = _candidates_in(data, mid, n, chunk)
-        except BaseException as e:  # re-raised below, in the caller's thread
-            res[0] = e
-
-    th = threading.Thread(target=upper)
-    th.start()
-    try:
-        lower = _candidates_in(data, 0, mid, chunk)
-    finally:
-        th.join()
-    if isinstance(res[0], BaseException):
-        raise res[0]
-    return np.concatenate([lower, res[0]])
+_SYNC = HEAD1 | (HEAD2 << 8)          # the two sync bytes read as one little-endian uint16
 
 
-def _candidates_in(data: np.ndarray, start: int, stop: int, chunk: int) -> np.ndarray:
-    """:func:`_candidates` for p in [start, stop)."""
-    buf = np.empty(min(chunk, max(stop - start, 0)), bool)
-    parts = []
-    for lo in range(start, stop, chunk):
+def _candidates(data: np.ndarray, chunk: int = 1 << 18):
+    """Candidate record headers: ``(offsets, types, counts)`` of the p <= len - 3 with
+    data[p:p+2] == A3 95, their type byte data[p+2], and how many of each type.
+
+    The bytes are read as uint16 at even and at odd offsets (each pair compared at once)
+    in cache-sized chunks, and the candidates written straight into their final arrays.
+    Those are allocated for the worst case (a header every 2 bytes) but only the pages
+    written are ever touched: fresh memory, not arithmetic, is what costs most here (so
+    the offsets are int32 in a file under 2 GiB)."""
+    data = np.ascontiguousarray(data)
+    chunk += chunk & 1                         # chunks start at even offsets
+    stop = len(data) - 2                       # candidates p < stop
+    cap = max(stop, 0) // 2 + 1
+    offs = np.empty(cap, np.int32 if len(data) < 2**31 - 2**16 else np.int64)
+    types = np.empty(cap, np.uint8)
+    counts = np.zeros(256, np.int64)
+    even = np.empty(chunk // 2, bool)
+    odd = np.empty(chunk // 2, bool)
+    k = 0
+    for lo in range(0, stop, chunk):
         hi = min(stop, lo + chunk)
-        b = buf[:hi - lo]
-        np.equal(data[lo:hi], HEAD1, out=b)
-        idx = np.flatnonzero(b)
-        idx += lo
-        parts.append(idx[data[idx + 1] == HEAD2])
-    return np.concatenate(parts) if parts else np.zeros(0, np.int64)
+        m = (hi - lo + 1) // 2                 # pairs q: p = lo + 2q and p = lo + 2q + 1
+        e, o = even[:m], odd[:m]
+        np.equal(np.ndarray((m,), "<u2", data, lo), _SYNC, out=e)
+        np.equal(np.ndarray((m,), "<u2", data, lo + 1), _SYNC, out=o)
+        if lo + 2 * m > hi:
+            o[m - 1] = False                   # p = hi is the next chunk's
+        np.logical_or(e, o, out=o)             # never both: A3 95 cannot start at p and p+1
+        q = np.flatnonzero(o)
+        p = offs[k:k + len(q)]
+        np.multiply(q, 2, out=p)
+        p += lo + 1
+        p -= e[q]
+        t = types[k:k + len(q)]
+        t[:] = data[p + 2]
+        counts += np.bincount(t, minlength=256)
+        k += len(q)
+    return offs[:k], types[:k], counts
 
 
-def _np_read_u8(data, offs, fo):
-    return np.asarray(data)[offs + 3 + fo]
-
-
-def _np_group(types, offs, counts):
-    order = np.argsort(types, kind="stable")
-    start = np.zeros(257, np.int64)
-    np.cumsum(counts, out=start[1:])
-    return offs[order], start
-
-
-_NP_K = {"scan": _np_scan, "gather": _np_gather, "extract": _np_extract,
-         "read_u8": _np_read_u8, "group": _np_group}
+_NP_K = {"scan": _np_scan, "gather": _np_gather, "extract": _np_extract}
 
 
 def kernels(fast: bool) -> dict:
@@ -588,10 +688,21 @@ def time_ok_kernel(t: np.ndarray, thr: float, jump: float) -> np.ndarray:
     return f(t, float(thr), float(jump))
 
 
+def _steps_within(t, lo: float, hi: float, block: int = 1 << 16) -> bool:
+    """lo <= t[i+1] - t[i] <= hi for every i (False with a NaN), a block at a time."""
+    for a in range(0, len(t) - 1, block):
+        d = np.diff(t[a:a + block + 1])
+        if not (d.min() >= lo and d.max() <= hi):
+            return False
+    return True
+
+
 def _time_ok_np(t, thr, jump):
     n = len(t)
     keep = np.ones(n, bool)
     if n >= 3:
+        if _steps_within(t, 0.0, min(thr, jump)):
+            return keep     # non-decreasing, no step far enough for a spike, no jump
         d = np.diff(t)
         far = np.abs(d) > thr
         far_prev = np.r_[True, far]
@@ -735,6 +846,12 @@ class DataFlashLog:
     fast : bool, optional
         Use the compiled (numba) kernels; default: for files of NUMBA_MIN_BYTES or more.
         Both paths give identical results.
+
+    Attributes
+    ----------
+    offsets, types : numpy.ndarray
+        File offset and type id of every record, in file order (the offsets are int32 when
+        an intact file under 2 GiB was scanned in numpy, else int64).
     """
 
     def __init__(self, data: np.ndarray, fast: bool | None = None):
@@ -762,7 +879,8 @@ class DataFlashLog:
         self.type_counts = sr.counts
         self.problems: list[str] = []
         self._defs: dict[int, list[MsgFormat]] = {}     # type id -> definitions in file order
-        self._grouped = None
+        self._grouped = None        # compiled: every type's offsets by one counting sort
+        self._by_type: dict[int, np.ndarray] = {}     # numpy: the types asked for so far
         self._read_formats()
 
     # -- formats -------------------------------------------------------------------------
@@ -827,11 +945,24 @@ class DataFlashLog:
         return sorted({d.name for defs in self._defs.values() for d in defs})
 
     def _type_offsets(self, tid: int) -> np.ndarray:
-        if self._grouped is None:
-            self._grouped = self._k["group"](self.types, self.offsets,
-                                        self.type_counts.astype(np.int64))
-        g, start = self._grouped
-        return g[start[tid]:start[tid + 1]]
+        """Offsets of the records of type ``tid``, in file order."""
+        if self.fast:
+            if self._grouped is None:
+                self._grouped = self._k["group"](self.types, self.offsets,
+                                                 self.type_counts.astype(np.int64))
+            g, start = self._grouped
+            return g[start[tid]:start[tid + 1]]
+        # numpy: only the few types a reader asks for, not a sort of all the records
+        if tid not in self._by_type:
+            count = int(self.type_counts[tid])
+            if count == 0:
+                offs = np.empty(0, self.offsets.dtype)
+            elif 16 * count < len(self.types):      # a rare type: a sparse search
+                offs = self.offsets[_sparse_flatnonzero(self.types == tid)]
+            else:
+                offs = self.offsets[self.types == tid]
+            self._by_type[tid] = offs
+        return self._by_type[tid]
 
     def record_offsets(self, name: str) -> list[tuple[MsgFormat, np.ndarray]]:
         """(definition, record offsets) for each definition of ``name``."""
@@ -843,8 +974,10 @@ class DataFlashLog:
                     continue
                 if offs is None:
                     offs = self._type_offsets(tid)
-                lo = 0 if k == 0 else np.searchsorted(offs, d.start)
-                hi = len(offs) if k + 1 == len(defs) else np.searchsorted(offs, defs[k + 1].start)
+                # the keys in the offsets' type (an int key would convert int32 offsets)
+                lo = 0 if k == 0 else np.searchsorted(offs, offs.dtype.type(d.start))
+                hi = len(offs) if k + 1 == len(defs) else \
+                    np.searchsorted(offs, offs.dtype.type(defs[k + 1].start))
                 out.append((d, offs[lo:hi]))
         return out
 
@@ -866,7 +999,14 @@ class DataFlashLog:
         return out
 
     def count(self, name: str) -> int:
-        return int(sum(len(o) for _, o in self.record_offsets(name)))
+        """How many records of message ``name``."""
+        n = 0
+        for tid, defs in self._defs.items():
+            if all(d.name == name for d in defs):
+                n += int(self.type_counts[tid])      # no need to find the records
+            elif any(d.name == name for d in defs):
+                n += sum(len(o) for d, o in self.record_offsets(name) if d.type_id == tid)
+        return n
 
     # -- decoding ------------------------------------------------------------------------
     def numeric_columns(self, name: str) -> list[str]:
@@ -895,31 +1035,26 @@ class DataFlashLog:
             return []
         groups: dict = {}
         for d, offs in parts:
-            sizes = np.cumsum([0] + [_FORMATS[ch][1] for ch in d.format])
-            if split is not None and split in d.columns:
-                si = d.columns.index(split)
-                if d.format[si] in "BbM":
-                    v = self._k["read_u8"](self.data, offs, int(sizes[si]))
-                    keys = np.flatnonzero(np.bincount(v)).tolist()
-                    for key in keys:
-                        sel = offs if len(keys) == 1 else offs[v == key]
-                        val = key if d.format[si] == "B" or key < 128 else key - 256
-                        groups.setdefault(int(val), []).append((d, sel))
-                else:
-                    tab = self._extract(d, offs, [split], 0, sizes)[0]
-                    iv = tab.astype(np.int64)
-                    for key in np.unique(iv).tolist():
-                        groups.setdefault(int(key), []).append((d, offs[iv == key]))
-            else:
-                groups.setdefault(None, []).append((d, offs))
+            if split is None or split not in d.columns:
+                groups.setdefault(None, []).append((d, offs, None))
+                continue
+            blk, v = self._extract(d, offs, columns, extra_rows, split=split)   # one gather
+            lo, hi = v.min(), v.max()
+            if lo == hi:                      # one instance (the usual case): no copies
+                groups.setdefault(int(lo), []).append((d, offs, blk))
+                continue
+            iv = v.astype(np.int64)
+            for key in np.unique(iv).tolist():
+                sel = iv == key
+                groups.setdefault(int(key), []).append((d, offs[sel], blk[:, sel]))
         out = []
         for key, items in groups.items():
+            blks = [self._extract(d, o, columns, extra_rows) if b is None else b
+                    for d, o, b in items]
             if len(items) == 1:
-                d, offs = items[0]
-                blk = self._extract(d, offs, columns, extra_rows)
+                blk, offs = blks[0], items[0][1]
             else:
-                blks = [self._extract(d, o, columns, extra_rows) for d, o in items]
-                offs = np.concatenate([o for _, o in items])
+                offs = np.concatenate([o for _, o, _ in items])
                 order = np.argsort(offs, kind="stable")
                 blk = np.concatenate(blks, axis=1)[:, order]
                 offs = offs[order]
@@ -928,19 +1063,31 @@ class DataFlashLog:
         return out
 
     def _extract(self, d: MsgFormat, offs: np.ndarray, columns: list[str], extra_rows: int,
-                 sizes=None) -> np.ndarray:
-        if sizes is None:
-            sizes = np.cumsum([0] + [_FORMATS[ch][1] for ch in d.format])
-        idx = [d.columns.index(c) for c in columns]
+                 split: str | None = None):
+        """The float64 block of ``columns`` (then ``extra_rows`` rows) at ``offs``; with
+        ``split``, ``(block, values of split)`` read in the same pass (as bytes for a byte
+        column on the numpy path: a float64 row of 1.4 M IMU records is 11 MB of fresh
+        memory, which costs more than reading it)."""
+        sizes = np.cumsum([0] + [_FORMATS[ch][1] for ch in d.format])
+        names = columns if split is None else [split] + columns
+        idx = [d.columns.index(c) for c in names]
         fo = np.array([sizes[i] for i in idx], np.int64)
         kd = np.array([_KIND_CODE[d.format[i]] for i in idx], np.int64)
-        blk = np.empty((len(idx) + extra_rows, len(offs)), np.float64)
-        self._k["extract"](self.data, np.ascontiguousarray(offs, np.int64), fo, kd, blk)
+        n = len(offs)
+        if split is not None and not self.fast and d.format[idx[0]] in "BbM":
+            blk = np.empty((len(columns) + extra_rows, n), np.float64)
+            rows = [np.empty(n, _KIND_NP[int(kd[0])])] + list(blk)
+        else:
+            rows = np.empty((len(names) + extra_rows, n), np.float64)
+            blk = rows if split is None else rows[1:]
+        if self.fast:
+            offs = np.ascontiguousarray(offs, np.int64)     # the compiled kernel's type
+        self._k["extract"](self.data, offs, fo, kd, rows)
         for j, i in enumerate(idx):
             mult = _FORMATS[d.format[i]][2]
             if mult is not None:
-                blk[j] /= (1.0 / mult)        # as pymavlink: v /= 1/mult
-        return blk
+                rows[j] /= (1.0 / mult)       # as pymavlink: v /= 1/mult
+        return blk if split is None else (blk, rows[0])
 
     def decode(self, name: str, columns: list[str] | None = None) -> dict:
         """Decode every record of message ``name``, pymavlink-identical values.
