@@ -52,8 +52,7 @@ def describe(fs: FlightSeries, max_gap_s: float = 1.0) -> dict:
         rate = s.rate_hz
         gap_thr = max(max_gap_s, 5.0 / rate) if np.isfinite(rate) and rate > 0 else max_gap_s
         gaps = find_gaps(s.kind, t, gap_thr)
-        ranges = {c: _range(s.data[c].to_numpy(dtype=float)) for c in s.data.columns
-                  if c != "t_s" and s.data[c].dtype.kind in "fiu"}
+        ranges = {c: _range(s.column(c)) for c in s.columns if c != "t_s" and s.is_numeric(c)}
         primary = fs.get(s.kind)
         sources.append({
             "kind": s.kind, "instance": s.instance, "origin": s.origin, "samples": len(s),
@@ -101,8 +100,8 @@ def describe(fs: FlightSeries, max_gap_s: float = 1.0) -> dict:
                                 f"need >= {MIN_FIT_SAMPLES} (fit wants minutes of flight)")
     for s in fs.streams:
         if s.kind == "imu" and len(s) and all(
-                np.nanmax(np.abs(s.data[c].to_numpy(dtype=float)), initial=0.0) == 0.0
-                for c in ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2") if c in s.data):
+                np.nanmax(np.abs(s.column(c)), initial=0.0) == 0.0
+                for c in ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2") if s.has(c)):
             warnings.append(f"imu[{s.instance}] {s.origin} reads all zeros (not logged or not "
                             f"fitted); it is not used")
     uses = {

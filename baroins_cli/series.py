@@ -101,6 +101,16 @@ class Stream:
         else:
             self._frame, self._cols = value, None
 
+    @property
+    def columns(self) -> list[str]:
+        """Column names in order (``t_s`` first), without building the DataFrame."""
+        return list(self._cols) if self._frame is None else list(self._frame.columns)
+
+    def is_numeric(self, name: str) -> bool:
+        """True when column ``name`` holds numbers (float, int, unsigned)."""
+        c = self._cols[name] if self._frame is None else self._frame[name]
+        return np.asarray(c).dtype.kind in "fiu" if self._frame is None else c.dtype.kind in "fiu"
+
     def has(self, name: str) -> bool:
         """True when the stream has column ``name``."""
         return name in self._cols if self._frame is None else name in self._frame
