@@ -522,29 +522,6 @@ def _read(log, cfg):
     return fs, str(p), fs.format
 
 
-def _warm_up(cfg: dict):
-    """Start loading the compiled kernels this run needs, in a background thread.
-
-    numba's import and its first cache load cost 0.5-1 s per process; run on a 3-second
-    synthetic flight (same model, options and array types, so the same cached kernels) while
-    the log is read and aligned, they overlap that work instead of following it.  Any
-    problem is left for the real run to report."""
-    def work():
-        try:
-            t = np.arange(0.0, 3.0, 0.01)
-            tb = np.arange(0.0, 3.0, 0.05) + 0.005
-            fuse_inputs(AlignedInputs(t_s=t, f_down_mps2=np.full(len(t), -9.80665), t_baro_s=tb,
-                                      alt_baro_m=np.zeros(len(tb))), cfg)
-            from .report.csvfast import format_csv
-            format_csv({"time_s": tb[:2], "alt_m": tb[:2]})
-        except Exception:  # noqa: BLE001 - the real run reports it
-            pass
-
-    th = threading.Thread(target=work, name="baroins-warm-up", daemon=True)
-    th.start()
-    return th
-
-
 def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=None,
          smooth=None, compare=False) -> FuseRun:
     """Fuse one log (pure compute, no files written).
@@ -583,12 +560,10 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     if isinstance(log, AlignedInputs):
         inp, path, fmt, damage = log, None, None, ""
     else:
-        warm = _warm_up(cfg)
         digest = _InBackground(_sha256, log) if isinstance(log, (str, os.PathLike)) else None
         fs, path, fmt = _read(log, cfg)
         damage = fs.damage.summary()
         inp = align(fs, cfg, need=("imu", "baro"), start_s=start_s, end_s=end_s)
-        warm.join()
     t1 = time.perf_counter()
     res = fuse_inputs(inp, cfg)
     t2 = time.perf_counter()
@@ -619,14 +594,6 @@ def compare_table(results: dict) -> dict:
     return out
 
 
-def _import_plotting() -> None:
-    try:
-        from .report import plots_fuse
-        plots_fuse._plt()
-    except Exception:  # noqa: BLE001 - the plots themselves report it
-        pass
-
-
 def run_fuse(log_path, cfg: dict, outdir, *, plots=True, fmt="csv", start_s=None, end_s=None,
              compare=False) -> dict:
     """Fuse and write fused.csv (or .parquet), covariance, gains, summary.json and plots into
@@ -636,8 +603,6 @@ def run_fuse(log_path, cfg: dict, outdir, *, plots=True, fmt="csv", start_s=None
 
     t0 = time.perf_counter()
     check_format(fmt)
-    if plots:   # matplotlib's import (0.3-0.5 s) in the background, like the kernels
-        threading.Thread(target=_import_plotting, name="baroins-matplotlib", daemon=True).start()
     run = fuse(log_path, cfg, start_s=start_s, end_s=end_s, compare=compare)
     t1 = time.perf_counter()
 
