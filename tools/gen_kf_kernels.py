@@ -431,21 +431,27 @@ def _ind(lines, n):
     return "\n".join(" " * n + x for x in lines) if lines else " " * n + "pass"
 
 
-def gen_filter(nx, ni):
-    ins = range(ni)
-    init_zero = []
-    # every scalar assigned in a branch must exist before the loop (numba typing)
+def _zero_phi_q(nx, ni):
+    """Every Phi/Q scalar the table lookup assigns (in a branch), set to 0.0 before the loop:
+    numba types a variable by its first assignment."""
+    out = []
     for r in range(nx):
         for c in range(nx):
             p = phi(nx, ni, r, c)
             if p not in (None, "1"):
-                init_zero.append(f"{p} = 0.0")
+                out.append(f"{p} = 0.0")
     for r in range(nx):
         for c in range(r, nx):
             x = q(nx, ni, r, c)
             if x is not None:
-                init_zero.append(f"{x} = 0.0")
-    init_zero.append("s = 0")
+                out.append(f"{x} = 0.0")
+    out.append("s = 0")
+    return out
+
+
+def gen_filter(nx, ni):
+    ins = range(ni)
+    init_zero = _zero_phi_q(nx, ni)
     if ni == 2:   # no fixed-gain model with 4 states
         gain = ["iS = 1.0 / S"] + [f"kg{r} = hp{r} * iS" for r in range(nx)]
     else:
@@ -479,18 +485,7 @@ def gen_filter(nx, ni):
 
 
 def gen_rts(nx, ni):
-    init_zero = []
-    for r in range(nx):
-        for c in range(nx):
-            p = phi(nx, ni, r, c)
-            if p not in (None, "1"):
-                init_zero.append(f"{p} = 0.0")
-    for r in range(nx):
-        for c in range(r, nx):
-            x = q(nx, ni, r, c)
-            if x is not None:
-                init_zero.append(f"{x} = 0.0")
-    init_zero.append("s = 0")
+    init_zero = _zero_phi_q(nx, ni)
     b = []
     for r in range(nx):
         for c in range(nx):
@@ -599,18 +594,7 @@ def pp{nx}(t, Pf, qx, has_qx, status, Preset, A, Sb, beta, omega, alpha2, Pinf, 
 
 
 def gen_pp(nx, ni):
-    init_zero = []
-    for r in range(nx):
-        for c in range(nx):
-            p = phi(nx, ni, r, c)
-            if p not in (None, "1"):
-                init_zero.append(f"{p} = 0.0")
-    for r in range(nx):
-        for c in range(r, nx):
-            x = q(nx, ni, r, c)
-            if x is not None:
-                init_zero.append(f"{x} = 0.0")
-    init_zero.append("s = 0")
+    init_zero = _zero_phi_q(nx, ni)
     return PP_TEMPLATE.format(
         nx=nx, ni=ni, nslot=NSLOT, init_zero=_ind(init_zero, 4),
         pp0=_ind([f"Pp[0, {r}, {c}] = Pf[0, {ui(r, c, nx)}]" for r in range(nx)
