@@ -8,7 +8,7 @@ Measured (whole process unless said otherwise).  Side by side: each round runs e
 next to the runs of ours it is compared with (pymavlink's type filter beside three reads of
 ours, pymavlink reading everything beside two fuse runs, one with plots, and two --help), so
 a load swing on this shared 2-core machine hits both; a ratio is the median over the rounds
-(--rounds, default 3) of the per-round ratios of medians.  CPU-time ratios are printed too.
+(--rounds, default 5) of the per-round ratios of medians.  CPU-time ratios are printed too.
   read      our DataFlash reader (needed types) vs pymavlink reading the same types
   filter    our filter + RTS smoother over the whole log (in process) vs FilterPy's
             predict/update + rts_smoother (on a subset, extrapolated) and statsmodels'
@@ -111,10 +111,10 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="10-minute log, fewer repeats")
     ap.add_argument("--out", default=str(RESULTS / "latest.json"))
     ap.add_argument("--rounds", type=int, default=None,
-                    help="side-by-side rounds (default 3; 1 with --quick)")
+                    help="side-by-side rounds (default 5; 1 with --quick)")
     a = ap.parse_args(argv)
     dur = 600 if a.quick else 3600
-    reps = a.rounds or (1 if a.quick else 3)
+    reps = a.rounds or (1 if a.quick else 5)
     log = ensure_log(dur)
     # byte-compile the package as an install does (pymavlink's .pyc came with its install;
     # with PYTHONDONTWRITEBYTECODE set, as on this VM, ours would be recompiled every process)
