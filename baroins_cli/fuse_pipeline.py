@@ -169,27 +169,6 @@ def _gap_process_noise(tau, gaps, sigma_a):
     return q
 
 
-def _interp_sorted_no_bridge(t_new, t, v, max_gap_s, dt=None):
-    """align.interp_no_bridge for 1-D v and increasing t_new (the output rows), bit for bit,
-    without its per-row interval search: np.interp with NaN outside [t0, t_end], then NaN
-    over the (usually no) intervals longer than max_gap_s.  dt: np.diff(t) if at hand."""
-    d = np.diff(t) if dt is None else dt
-    if v.ndim != 1 or len(t) < 2 or (d < 0).any() or (np.diff(t_new) < 0).any():
-        return interp_no_bridge(t_new, t, v, max_gap_s)
-    out = np.interp(t_new, t, v, left=np.nan, right=np.nan)
-    big = np.flatnonzero(d > max_gap_s)
-    if len(big):
-        # interp_no_bridge: NaN strictly inside a long interval, the samples at its ends kept
-        # -- except the last sample when the last interval is long (its search clips there)
-        lo = np.searchsorted(t_new, t[big], side="right")
-        last = big == len(t) - 2
-        hi = np.where(last, np.searchsorted(t_new, t[big + 1], side="right"),
-                      np.searchsorted(t_new, t[big + 1], side="left"))
-        for a, b in zip(lo, hi):
-            out[a:b] = np.nan
-    return out
-
-
 def initial_vz_from_baro(tau, zb, mdl, t_imu=None, f_down=None, lat_deg=45.0,
                          window_s: float = 2.0) -> tuple[float, float]:
     """Initial vertical speed for the INS from the first window_s seconds of baro, when it is
@@ -330,9 +309,8 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
             return None
         t = np.asarray(t, float)
         y = np.asarray(y, float)
-        d = np.diff(t)
-        gap = max(fl["max_gap_s"], 5.0 * float(np.median(d)))
-        return _interp_sorted_no_bridge(t_out, t, y, gap, d)
+        gap = max(fl["max_gap_s"], 5.0 * float(np.median(np.diff(t))))
+        return interp_no_bridge(t_out, t, y, gap)
 
     return FusionResult(
         model=mdl.name, smoothed=smoothed, state_names=mdl.state_names, t_s=t_out,

@@ -228,3 +228,25 @@ def test_interp_no_bridge_equals_loop_reference(sort):
     np.testing.assert_allclose(got[ok], ref[ok], rtol=0, atol=1e-12)
     assert np.isnan(got[tn == 25.0]).all()         # the last sample ends a gap: NaN
     assert np.isfinite(got[tn == 13.0]).all()      # an exact sample at a gap's end: kept
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_interp_no_bridge_random_gaps_equal_loop_reference(seed):
+    """Several long intervals, some first and last, a repeated time; three gap limits."""
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(0.01, 0.05, 400))
+    for k in rng.choice(np.arange(1, 399), 4, replace=False):
+        t[k:] += rng.uniform(1.5, 4.0)
+    if seed % 2:
+        t[1:] += 2.0
+        t[-1] += 3.0
+    if seed == 4:
+        t[200] = t[199]                      # a repeated time
+    v = rng.standard_normal(len(t))
+    t_new = np.sort(np.r_[rng.uniform(t[0] - 1, t[-1] + 1, 3000), t[::7], t[0], t[-1]])
+    for gap in (1.0, 0.04, 100.0):
+        got = interp_no_bridge(t_new, t, v, gap)
+        ref = _interp_no_bridge_loop(t_new, t, v, gap)
+        np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))
+        ok = np.isfinite(ref)
+        np.testing.assert_allclose(got[ok], ref[ok], rtol=0, atol=1e-12)

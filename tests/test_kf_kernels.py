@@ -10,11 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from baroins_cli.align import interp_no_bridge
 from baroins_cli.core.fusion import FilterOptions, run_filter
 from baroins_cli.core.reference import reference_filter
 from baroins_cli.core.smoother import rts_smooth, rts_smooth_reference
-from baroins_cli.fuse_pipeline import _interp_sorted_no_bridge, initial_vz_from_baro
+from baroins_cli.fuse_pipeline import initial_vz_from_baro
 
 from test_kalman import _flight, model
 
@@ -123,30 +122,6 @@ def test_external_ins_path_equals_the_internal_ins_with_constant_gravity(name):
     np.testing.assert_allclose(te.Xf[:, 0], tr.Xf[:, 0], rtol=0, atol=1e-6)
     np.testing.assert_allclose(te.Pf, tr.Pf, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(rts_smooth(te)[0][:, 0], rts_smooth(tr)[0][:, 0], rtol=0, atol=1e-6)
-
-
-@pytest.mark.parametrize("seed", range(6))
-def test_sorted_interpolation_equals_interp_no_bridge_bit_for_bit(seed):
-    rng = np.random.default_rng(seed)
-    t = np.cumsum(rng.uniform(0.01, 0.05, 400))
-    # long intervals in the middle, and (some seeds) first and last
-    for k in rng.choice(np.arange(1, 399), 4, replace=False):
-        t[k:] += rng.uniform(1.5, 4.0)
-    if seed % 2:
-        t[1:] += 2.0
-        t[-1] += 3.0
-    if seed == 4:
-        t[200] = t[199]                      # a repeated time
-    v = rng.standard_normal(len(t))
-    t_new = np.sort(np.r_[rng.uniform(t[0] - 1, t[-1] + 1, 3000), t[::7], t[0], t[-1]])
-    for gap in (1.0, 0.04, 100.0):
-        a = interp_no_bridge(t_new, t, v, gap)
-        b = _interp_sorted_no_bridge(t_new, t, v, gap)
-        np.testing.assert_array_equal(a, b)
-    # unsorted rows: falls back to interp_no_bridge
-    tn = rng.permutation(t_new)
-    np.testing.assert_array_equal(_interp_sorted_no_bridge(tn, t, v, 1.0),
-                                  interp_no_bridge(tn, t, v, 1.0))
 
 
 def _initial_vz_masks(tau, zb, mdl, t_imu, f_down, lat_deg=45.0, window_s=2.0):
