@@ -179,12 +179,7 @@ def initial_vz_from_baro(tau, zb, mdl, t_imu=None, f_down=None, lat_deg=45.0,
     a line in time; its slope is v0.  Its error variance is the white part R / sum (t - tbar)^2
     plus the correlated baro error's, ~2 (sigma2 - phi(T)) / T^2 over the window T."""
     # tau and t_imu are increasing: the windows are index ranges
-    # (tau - tau[0] <= window_s is a prefix: fix the search's rounding at its edge)
-    nsel = int(np.searchsorted(tau, tau[0] + window_s, side="right"))
-    while nsel < len(tau) and tau[nsel] - tau[0] <= window_s:
-        nsel += 1
-    while nsel > 0 and tau[nsel - 1] - tau[0] > window_s:
-        nsel -= 1
+    nsel = int(np.count_nonzero(tau - tau[0] <= window_s))     # a prefix of tau
     if nsel < 3:
         return 0.0, 0.0
     tb = tau[:nsel]
