@@ -81,41 +81,35 @@ def altitude(res, path: Path) -> None:
     plt.close(fig)
 
 
-def covariance(res, path: Path) -> None:
-    """Fig. 7: diagonal elements of P (filtered)."""
+def _stacked(t, Y, names, title: str, path: Path, log: bool) -> None:
+    """One panel per column of Y (n, k) against t, shared time axis; log scale if ``log``."""
     plt = _plt()
-    t = res.t_s
     s = _dec(len(t))
-    n = len(res.cov_columns)
-    fig, ax = plt.subplots(n, 1, figsize=(9, 2.2 * n), sharex=True)
-    for i, c in enumerate(res.cov_columns):
-        ax[i].semilogy(t[s], res.P_diag[s, i], lw=1.0)
-        _log_labels(ax[i])
+    fig, ax = plt.subplots(len(names), 1, figsize=(9, 2.2 * len(names)), sharex=True)
+    for i, c in enumerate(names):
+        if log:
+            ax[i].semilogy(t[s], Y[s, i], lw=1.0)
+            _log_labels(ax[i])
+        else:
+            ax[i].plot(t[s], Y[s, i], lw=1.0)
         ax[i].set_ylabel(c, fontsize=8)
-        ax[i].grid(alpha=0.3, which="both")
+        ax[i].grid(alpha=0.3, which="both" if log else "major")
     ax[-1].set_xlabel("time, s")
-    fig.suptitle("Diagonal elements of the error covariance matrix")
+    fig.suptitle(title)
     fig.subplots_adjust(**_STACK)
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def covariance(res, path: Path) -> None:
+    """Fig. 7: diagonal elements of P (filtered)."""
+    _stacked(res.t_s, res.P_diag, res.cov_columns,
+             "Diagonal elements of the error covariance matrix", path, log=True)
 
 
 def gains(res, path: Path) -> None:
     """Fig. 8: Kalman gains."""
-    plt = _plt()
-    t = res.t_s
-    s = _dec(len(t))
-    n = len(res.gain_columns)
-    fig, ax = plt.subplots(n, 1, figsize=(9, 2.2 * n), sharex=True)
-    for i, c in enumerate(res.gain_columns):
-        ax[i].plot(t[s], res.K[s, i], lw=1.0)
-        ax[i].set_ylabel(c, fontsize=8)
-        ax[i].grid(alpha=0.3)
-    ax[-1].set_xlabel("time, s")
-    fig.suptitle("Filter gains")
-    fig.subplots_adjust(**_STACK)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _stacked(res.t_s, res.K, res.gain_columns, "Filter gains", path, log=False)
 
 
 def compare(results: dict, path: Path) -> None:
