@@ -213,12 +213,6 @@ def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf,
     NI = {ni}
     n = t_imu.shape[0]
     m = tau.shape[0]
-    PhiT = np.zeros(({nslot}, NX, NX))
-    QT = np.zeros(({nslot}, NX, NX))
-    dts = np.zeros({nslot})
-    nfill = 0
-    nxt_slot = 0
-    dt_last = np.nan
 {init_zero}
     # locate tau[0] in the IMU clock: t_imu[i] <= tau[0] <= t_imu[i+1]
     i = 0
@@ -393,12 +387,6 @@ def rts{nx}(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, 
     NX = {nx}
     NI = {ni}
     m = t.shape[0]
-    PhiT = np.zeros(({nslot}, NX, NX))
-    QT = np.zeros(({nslot}, NX, NX))
-    dts = np.zeros({nslot})
-    nfill = 0
-    nxt_slot = 0
-    dt_last = np.nan
 {init_zero}
     for r in range(NX):
         Xs[m - 1, r] = Xf[m - 1, r]
@@ -432,9 +420,10 @@ def _ind(lines, n):
 
 
 def _zero_phi_q(nx, ni):
-    """Every Phi/Q scalar the table lookup assigns (in a branch), set to 0.0 before the loop:
-    numba types a variable by its first assignment."""
-    out = []
+    """The (Phi, Q) table's state, and every Phi/Q scalar the table lookup assigns (in a
+    branch) set to 0.0 before the loop: numba types a variable by its first assignment."""
+    out = [f"PhiT = np.zeros(({NSLOT}, NX, NX))", f"QT = np.zeros(({NSLOT}, NX, NX))",
+           f"dts = np.zeros({NSLOT})", "nfill = 0", "nxt_slot = 0", "dt_last = np.nan"]
     for r in range(nx):
         for c in range(nx):
             p = phi(nx, ni, r, c)
@@ -574,12 +563,6 @@ def pp{nx}(t, Pf, qx, has_qx, status, Preset, A, Sb, beta, omega, alpha2, Pinf, 
     NX = {nx}
     NI = {ni}
     m = t.shape[0]
-    PhiT = np.zeros(({nslot}, NX, NX))
-    QT = np.zeros(({nslot}, NX, NX))
-    dts = np.zeros({nslot})
-    nfill = 0
-    nxt_slot = 0
-    dt_last = np.nan
 {init_zero}
 {pp0}
     for j in range(1, m):
