@@ -439,7 +439,6 @@ def _zero_phi_q(nx, ni):
 
 
 def gen_filter(nx, ni):
-    ins = range(ni)
     init_zero = _zero_phi_q(nx, ni)
     if ni == 2:   # no fixed-gain model with 4 states
         gain = ["iS = 1.0 / S"] + [f"kg{r} = hp{r} * iS" for r in range(nx)]
@@ -453,7 +452,7 @@ def gen_filter(nx, ni):
     bias_reset = ["bhat -= kg2 * nu"] if ni == 3 else []
     p_eq_m = [f"p{r}{c} = m{r}{c}" for r in range(nx) for c in range(r, nx)]
     src = FILTER_TEMPLATE.format(
-        nx=nx, ni=ni, ni1=ni + 1, nslot=NSLOT,
+        nx=nx, ni=ni, ni1=ni + 1,
         init_zero=_ind(init_zero, 4),
         load_p0=_ind([f"p{r}{c} = P0[{r}, {c}]" for r in range(nx) for c in range(r, nx)], 4),
         store_p0=_ind(lines_store_packed("p", "Pf", 0, nx, ""), 4),
@@ -552,7 +551,7 @@ def gen_rts(nx, ni):
     body += ["            " + x for x in compute_next]
     body += ["        " + x for x in update]
     body += ["        if k > 0:"] + ["            " + x for x in rotate]
-    head = RTS_TEMPLATE[:RTS_TEMPLATE.index("{init_zero}")].format(nx=nx, ni=ni, nslot=NSLOT)
+    head = RTS_TEMPLATE[:RTS_TEMPLATE.index("{init_zero}")].format(nx=nx, ni=ni)
     return head + "\n".join(body) + "\n"
 
 
@@ -579,7 +578,7 @@ def pp{nx}(t, Pf, qx, has_qx, status, Preset, A, Sb, beta, omega, alpha2, Pinf, 
 def gen_pp(nx, ni):
     init_zero = _zero_phi_q(nx, ni)
     return PP_TEMPLATE.format(
-        nx=nx, ni=ni, nslot=NSLOT, init_zero=_ind(init_zero, 4),
+        nx=nx, ni=ni, init_zero=_ind(init_zero, 4),
         pp0=_ind([f"Pp[0, {r}, {c}] = Pf[0, {ui(r, c, nx)}]" for r in range(nx)
                   for c in range(nx)], 4),
         table=_ind(lines_table(nx, ni, "", "dtk", True), 8),
