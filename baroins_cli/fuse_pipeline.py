@@ -117,8 +117,8 @@ def gate_threshold(p: float) -> float:
 def chi2_ppf(p: float, dof: float) -> float:
     """Chi-square quantile.  One degree of freedom: the square of the normal quantile (exact,
     stdlib); 10 000 or more (the NIS band of a long log): Wilson-Hilferty, relative error
-    below 1e-7 for 0.01 <= p <= 0.99 (2e-6 in the far tails); otherwise scipy.special (importing it costs 0.1-0.3 s, scipy.stats ~1 s).
-    """
+    below 1e-7 for 0.01 <= p <= 0.99 (2e-6 in the far tails); otherwise scipy.special
+    (importing it costs 0.1-0.3 s, scipy.stats ~1 s)."""
     from statistics import NormalDist
 
     if dof == 1:
