@@ -8,7 +8,6 @@ from __future__ import annotations
 import hashlib
 import math
 import os
-import threading
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -17,6 +16,7 @@ import numpy as np
 
 from . import __version__
 from .align import AlignedInputs, interp_no_bridge
+from .background import InBackground
 from .errors import ConfigError, InputError
 
 SUMMARY_SECTIONS = ("baro_error", "accelerometer", "filter", "input")
@@ -424,27 +424,6 @@ def _sha256(path) -> str | None:
         return None
 
 
-class _InBackground:
-    """``fn(*args)`` in a daemon thread; :meth:`result` waits for it (and re-raises)."""
-
-    def __init__(self, fn, *args):
-        self._out = self._err = None
-        self._th = threading.Thread(target=self._run, args=(fn, args), daemon=True)
-        self._th.start()
-
-    def _run(self, fn, args):
-        try:
-            self._out = fn(*args)
-        except BaseException as e:  # noqa: BLE001 - handed to the caller in result()
-            self._err = e
-
-    def result(self):
-        self._th.join()
-        if self._err is not None:
-            raise self._err
-        return self._out
-
-
 def build_summary(res: FusionResult, inp: AlignedInputs, cfg: dict, *, path=None, fmt=None,
                   damage="", timing=None, sha256=None) -> dict:
     """summary.json's content.  ``sha256``: the log's digest if already known (fuse hashes
@@ -533,7 +512,7 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     if isinstance(log, AlignedInputs):
         inp, path, fmt, damage = log, None, None, ""
     else:
-        digest = _InBackground(_sha256, log) if isinstance(log, (str, os.PathLike)) else None
+        digest = InBackground(_sha256, log) if isinstance(log, (str, os.PathLike)) else None
         fs, path, fmt = _read(log, cfg)
         damage = fs.damage.summary()
         inp = align(fs, cfg, need=("imu", "baro"), start_s=start_s, end_s=end_s)

@@ -367,25 +367,16 @@ def _np_extract(data, offs, field_offs, kinds, out):
     # many records: two halves in two threads (the gathers release the GIL); the same values
     n = len(offs)
     if n >= _SPLIT_RECORDS and len(field_offs):
-        import threading
+        from ..background import InBackground
 
         h = n // 2
-        err: list[BaseException] = []
-
-        def second_half():
-            try:
-                _np_extract1(data, offs[h:], field_offs, kinds, [r[h:] for r in out])
-            except BaseException as e:  # re-raised below, in the caller's thread
-                err.append(e)
-
-        th = threading.Thread(target=second_half)
-        th.start()
+        second = InBackground(_np_extract1, data, offs[h:], field_offs, kinds,
+                              [r[h:] for r in out])
         try:
             _np_extract1(data, offs[:h], field_offs, kinds, [r[:h] for r in out])
         finally:
-            th.join()
-        if err:
-            raise err[0]
+            second.join()           # it writes into out: never leave it running
+        second.result()             # its error, if any, in this thread
         return
     _np_extract1(data, offs, field_offs, kinds, out)
 

@@ -1,0 +1,30 @@
+"""Work in a background thread whose result or error the caller collects (numpy gathers and
+hashlib release the GIL, so such work overlaps the caller's on a second core)."""
+from __future__ import annotations
+
+import threading
+
+
+class InBackground:
+    """``fn(*args)`` in a daemon thread; :meth:`result` waits for it and returns its value or
+    re-raises its exception in the caller's thread."""
+
+    def __init__(self, fn, *args):
+        self._out = self._err = None
+        self._th = threading.Thread(target=self._run, args=(fn, args), daemon=True)
+        self._th.start()
+
+    def _run(self, fn, args):
+        try:
+            self._out = fn(*args)
+        except BaseException as e:  # noqa: BLE001 - handed to the caller in result()
+            self._err = e
+
+    def join(self) -> None:
+        self._th.join()
+
+    def result(self):
+        self._th.join()
+        if self._err is not None:
+            raise self._err
+        return self._out
