@@ -108,8 +108,9 @@ class Stream:
 
     def is_numeric(self, name: str) -> bool:
         """True when column ``name`` holds numbers (float, int, unsigned)."""
-        c = self._cols[name] if self._frame is None else self._frame[name]
-        return np.asarray(c).dtype.kind in "fiu" if self._frame is None else c.dtype.kind in "fiu"
+        if self._frame is None:
+            return np.asarray(self._cols[name]).dtype.kind in "fiu"
+        return self._frame[name].dtype.kind in "fiu"
 
     def has(self, name: str) -> bool:
         """True when the stream has column ``name``."""
