@@ -30,6 +30,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
         "beta_per_s": (float, 0.04, "decay rate beta of phi(tau), 1/s"),
         "omega_rad_per_s": (float, 0.17, "oscillation omega of phi(tau), rad/s (0: first order)"),
         "white_noise_std_m": (float, 0.5, "white baro noise std, m (the measurement noise R)"),
+        "scale": (float, 1.0, "baro height change / true height change (air warmer or colder than ISA)"),
     },
     "accelerometer": {
         "psd_m2_per_s3": (float, 1e-2, "PSD A of the vertical specific-force noise, m^2/s^3"),
@@ -39,6 +40,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
     "filter": {
         "model": (str, "paper+bias", "paper | paper+bias | loop3 (small-UAV default: paper+bias)"),
         "smooth": (bool, True, "fixed-interval RTS smoothing over the whole log"),
+        "calibrate": (str, "auto", "auto: identify from the log every noise parameter the config leaves out | off"),
         "gate_probability": (float, 0.9999, "chi-square gate on the innovation (0 or 1: off)"),
         "baro_delay_s": (float, 0.0, "baro measurement delay, s"),
         "ground_effect_band_m": (float, 0.0, "height band above ground where baro is de-weighted, m"),
