@@ -141,9 +141,23 @@ def validate(cfg: dict) -> dict:
     return cfg
 
 
+class Config(dict):
+    """A full config (section -> key -> value) that remembers which keys a file, a dict or the
+    command line set (``user_set``: {(section, key)}), as opposed to the defaults: the
+    self-calibration identifies exactly the noise parameters nobody set."""
+
+    user_set: frozenset = frozenset()
+
+
+def user_set(cfg: dict) -> frozenset:
+    """The (section, key) pairs of cfg that were given, not defaulted."""
+    return getattr(cfg, "user_set", frozenset())
+
+
 def merge(base: dict, overrides: dict, origin: str = "config") -> dict:
     """Merge a nested dict of overrides into base, checking every key against the schema."""
-    out = copy.deepcopy(base)
+    out = Config(copy.deepcopy(dict(base)))
+    given = set(user_set(base))
     for sec, body in overrides.items():
         if sec not in SCHEMA:
             raise ConfigError(f"unknown config section [{sec}] in {origin}; did you mean "
@@ -157,6 +171,8 @@ def merge(base: dict, overrides: dict, origin: str = "config") -> dict:
             if value is None:
                 continue
             out[sec][key] = _coerce(sec, key, value)
+            given.add((sec, key))
+    out.user_set = frozenset(given)
     return out
 
 
@@ -187,6 +203,9 @@ def resolve_config(config=None, overrides: dict | None = None) -> dict:
     (the defaults); ``overrides`` (command-line options) are applied last."""
     if config is None or isinstance(config, (str, Path)):
         return load_config(config, overrides)
+    if isinstance(config, Config):        # already resolved: keep what it says was given
+        cfg = merge(config, overrides, origin="overrides") if overrides else config
+        return validate(cfg)
     if isinstance(config, dict):
         cfg = merge(defaults(), config, origin="config dict")
         if overrides:

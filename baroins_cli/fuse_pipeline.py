@@ -44,7 +44,7 @@ class FusionResult:
     alt_ins_free_m: np.ndarray
     innovation_m: np.ndarray
     nis: np.ndarray
-    status: np.ndarray             # per row: fusion.ST_* (resampled rows: -1)
+    status: np.ndarray             # per row: core.vertical.Status codes
     P_diag: np.ndarray             # (m, n) filtered covariance diagonal
     K: np.ndarray                  # (m, n) gains (NaN where no update)
     cov_columns: tuple = ()
@@ -54,7 +54,13 @@ class FusionResult:
     alt_onboard_m: np.ndarray | None = None
     bias_mps2: np.ndarray | None = None   # total accelerometer-bias estimate (bias models)
     epoch: dict = field(default_factory=dict, repr=False)  # epoch-rate arrays when resampled
-    track: object = field(default=None, repr=False)          # core FilterTrack
+    track: object = field(default=None, repr=False)          # core FilterTrack / FuseOutcome
+    calibration: object = field(default=None, repr=False)    # core.calibrate.Calibration
+
+    def status_names(self) -> np.ndarray:
+        """fused.csv's status column: ok / rejected / reanchored / gap per row."""
+        from .core.vertical import Status
+        return np.asarray(Status.names(), dtype=object)[np.asarray(self.status, np.int64)]
 
     def columns(self) -> dict:
         """fused.csv columns in DESIGN.md order."""
@@ -67,6 +73,7 @@ class FusionResult:
             cols["alt_ref_m"] = self.alt_ref_m
         if self.alt_truth_m is not None:
             cols["alt_truth_m"] = self.alt_truth_m
+        cols["status"] = self.status_names()
         return cols
 
 
@@ -207,12 +214,129 @@ def initial_vz_from_baro(tau, zb, mdl, t_imu=None, f_down=None, lat_deg=45.0,
     return slope, var
 
 
+def _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update):
+    """The classic third-order loop (fixed gains) on the feedback kernels of core/fusion.py."""
+    from .core.fusion import FilterOptions, run_filter
+    from .core.vertical import Status
+
+    qgap = None   # no IMU gap: no extra process noise (and no std of the whole IMU record)
+    if any(g.sensor == "imu" for g in inp.gaps):
+        sigma_a = max(0.5, float(np.std(f))) if f is not None else 1.0
+        qgap = _gap_process_noise(tau, inp.gaps, sigma_a)
+    v0 = 0.0
+    if f is not None:
+        v0, v0_var = initial_vz_from_baro(tau, zb, mdl, t_imu, f, float(inp.lat_deg))
+        if v0 != 0.0:
+            mdl = replace(mdl, init_vz_std_mps=math.sqrt(mdl.init_vz_std_mps ** 2 + v0_var))
+    opts = FilterOptions(gate_threshold=gate_threshold(fl["gate_probability"]), v0_mps=v0,
+                         ground_band_m=fl["ground_effect_band_m"], ground_alt_m=float(zb[0]),
+                         ground_skip=fl["ground_effect_mode"] == "skip",
+                         ground_scale=fl["ground_effect_scale"], lat_deg=float(inp.lat_deg),
+                         gravity_alt_offset_m=float(inp.baro_to_amsl_m))
+    tr = run_filter(mdl, t_imu, tau, zb, f_down_mps2=f, ins_alt_m=inp.ins_alt_m,
+                    ins_vz_mps=inp.ins_vz_mps, options=opts, allow_update=allow_update,
+                    q_extra=qgap)
+    n = mdl.n_states
+    pu = tr.upper()     # P^+ packed: the diagonal is columns 0, n, n + (n - 1), ...
+    pdiag = np.empty((len(tau), n))
+    for i, c in enumerate(np.cumsum(np.r_[0, np.arange(n, 1, -1)])):
+        pdiag[:, i] = pu[:, c]      # column copies: much cheaper than a fancy-index gather
+    # old kernel codes -> Status: rejected / ground skip / no update -> rejected; gate reset ->
+    # reanchored; init, update, de-weighted -> ok
+    st = np.array([0, 0, 1, 1, 1, 0, 2], np.int16)[tr.status.astype(np.int64)]
+    ep = dict(t_s=tau, alt_fused_m=tr.Xf[:, 0], alt_fused_std_m=np.sqrt(pu[:, 0]),
+              alt_filtered_m=tr.Xf[:, 0], alt_filtered_std_m=np.sqrt(pu[:, 0]),
+              vz_fused_mps=tr.Xf[:, 1], alt_baro_m=zb, alt_ins_free_m=tr.alt_ins_free_m,
+              innovation_m=tr.innovation_m, nis=tr.nis, status=st,
+              P_diag=pdiag, K=tr.K, bias_mps2=tr.Xf[:, 2] if mdl.with_bias else None)
+    return ep, tr
+
+
+def noise_params(cfg: dict):
+    """core.vertical.NoiseParams from a full config."""
+    from .core.vertical import NoiseParams
+
+    be, acc = cfg["baro_error"], cfg["accelerometer"]
+    return NoiseParams(accel_psd_m2_per_s3=acc["psd_m2_per_s3"],
+                       bias_psd_m2_per_s5=acc["bias_psd_m2_per_s5"], sigma2_m2=be["sigma2_m2"],
+                       beta_per_s=be["beta_per_s"], omega_rad_per_s=be["omega_rad_per_s"],
+                       white_noise_std_m=be["white_noise_std_m"], scale=be.get("scale", 1.0))
+
+
+def free_parameters(cfg: dict, with_bias: bool) -> list[str]:
+    """The noise parameters that self-calibration identifies: those the config leaves out."""
+    from .config import user_set
+    from .core.calibrate import CONFIG_KEY
+
+    if cfg["filter"].get("calibrate", "auto") != "auto":
+        return []
+    given = user_set(cfg)
+    return [p for p, key in CONFIG_KEY.items() if key not in given
+            and (with_bias or p != "bias_psd_m2_per_s5")]
+
+
+def _fuse_selfcal(inp, cfg, mdl, fl, t_imu, tau, zb, f, smoothed):
+    """The paper's filter (and +bias) on the linear vertical channel of core/vertical.py, the
+    noise model identified from the log where the config leaves it out (core/calibrate.py)."""
+    from .config import defaults as cfg_defaults
+    from .core.runs import RunInputs, fuse_runs
+    from .core.vertical import Policy, Prior
+
+    params = noise_params(cfg)
+    free = free_parameters(cfg, mdl.with_bias)
+    m = len(tau)
+    rmul = np.ones(m)
+    band = fl["ground_effect_band_m"]
+    if band > 0:
+        near = (zb - zb[0]) < band
+        rmul[near] = -1.0 if fl["ground_effect_mode"] == "skip" else fl["ground_effect_scale"]
+        rmul[0] = 1.0
+    ri = RunInputs(tau=tau, z=zb, t_imu=t_imu, f_down=f, ins_alt=inp.ins_alt_m,
+                   ins_vz=inp.ins_vz_mps, lat_deg=float(inp.lat_deg),
+                   alt_offset_m=float(inp.baro_to_amsl_m),
+                   imu_gaps=[(g.start_s, g.end_s) for g in inp.gaps if g.sensor == "imu"],
+                   baro_gap_s=max(fl["max_gap_s"], 5.0 * float(np.median(np.diff(tau)))),
+                   r_mult=rmul, saturated=_saturation_mask(inp, t_imu))
+    prior = Prior(init_alt_std_m=fl["init_alt_std_m"], init_vz_std_mps=fl["init_vz_std_mps"],
+                  bias_init_std_mps2=cfg["accelerometer"]["bias_init_std_mps2"])
+    policy = Policy(gate_nis=gate_threshold(fl["gate_probability"]), max_reject=2)
+    out = fuse_runs(ri, params, prior, with_bias=mdl.with_bias, policy=policy, smooth=smoothed,
+                    free=free, defaults=noise_params(cfg_defaults()),
+                    t_ref=inp.t_ref_s, alt_ref=inp.alt_ref_m)
+    ep = dict(t_s=tau, alt_fused_m=out.alt_fused_m, alt_fused_std_m=out.alt_fused_std_m,
+              alt_filtered_m=out.alt_filtered_m, alt_filtered_std_m=out.alt_filtered_std_m,
+              vz_fused_mps=out.vz_fused_mps, alt_baro_m=zb,
+              alt_ins_free_m=_free_ins(inp, t_imu, f, tau, zb, out),
+              innovation_m=out.innovation_m, nis=out.nis, status=out.status.astype(np.int16),
+              P_diag=out.P_diag, K=out.K, bias_mps2=out.bias_mps2, _outcome=out)
+    return ep, out.calibration
+
+
+def _saturation_mask(inp, t_imu):
+    """The reader's saturated-sample flags on the IMU clock, if it gives any."""
+    sat = getattr(inp, "acc_saturated", None)
+    if sat is None:
+        return None
+    sat = np.asarray(sat, bool)
+    return sat if len(sat) == len(t_imu) else None
+
+
+def _free_ins(inp, t_imu, f, tau, zb, out):
+    """The uncorrected inertial altitude from the first epoch (the one that diverges), at the
+    epochs; NaN once it has left any physical range (|h| > 1e7 m)."""
+    if f is None:
+        h = np.interp(tau, t_imu, inp.ins_alt_m)
+        return h - h[0] + zb[0]
+    from .core.vertical import free_ins_at
+    v0 = float(out.vz_fused_mps[0]) if np.isfinite(out.vz_fused_mps[0]) else 0.0
+    h = free_ins_at(t_imu, f, tau, float(zb[0]), v0, float(inp.lat_deg), float(inp.baro_to_amsl_m))
+    h[~(np.abs(h) < 1e7)] = np.nan
+    return h
+
+
 def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
                 smooth: bool | None = None, allow_update=None) -> FusionResult:
     """Run the filter (and smoother) on AlignedInputs with a full config."""
-    from .core.fusion import FilterOptions, run_filter
-    from .core.smoother import rts_smooth
-
     fl = cfg["filter"]
     _check_filter_cfg(fl)
     mdl = filter_model(cfg, model)
@@ -238,38 +362,13 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
     f = None if inp.f_down_mps2 is None else np.asarray(inp.f_down_mps2, float)
     if f is None and inp.ins_alt_m is None:
         raise InputError("no specific force and no external INS altitude; fuse needs one of them")
-    qgap = None   # no IMU gap: no extra process noise (and no std of the whole IMU record)
-    if any(g.sensor == "imu" for g in inp.gaps):
-        sigma_a = max(0.5, float(np.std(f))) if f is not None else 1.0
-        qgap = _gap_process_noise(tau, inp.gaps, sigma_a)
-    v0 = 0.0
-    if f is not None:
-        v0, v0_var = initial_vz_from_baro(tau, zb, mdl, t_imu, f, float(inp.lat_deg))
-        if v0 != 0.0:
-            mdl = replace(mdl, init_vz_std_mps=math.sqrt(mdl.init_vz_std_mps ** 2 + v0_var))
-    opts = FilterOptions(gate_threshold=gate_threshold(fl["gate_probability"]), v0_mps=v0,
-                         ground_band_m=fl["ground_effect_band_m"], ground_alt_m=float(zb[0]),
-                         ground_skip=fl["ground_effect_mode"] == "skip",
-                         ground_scale=fl["ground_effect_scale"], lat_deg=float(inp.lat_deg),
-                         gravity_alt_offset_m=float(inp.baro_to_amsl_m))
-    tr = run_filter(mdl, t_imu, tau, zb, f_down_mps2=f, ins_alt_m=inp.ins_alt_m,
-                    ins_vz_mps=inp.ins_vz_mps, options=opts, allow_update=allow_update,
-                    q_extra=qgap)
-    n = mdl.n_states
-    pu = tr.upper()     # P^+ packed: the diagonal is columns 0, n, n + (n - 1), ...
-    pdiag = np.empty((len(tau), n))
-    for i, c in enumerate(np.cumsum(np.r_[0, np.arange(n, 1, -1)])):
-        pdiag[:, i] = pu[:, c]      # column copies: much cheaper than a fancy-index gather
-    if smoothed:
-        Xs, Ps_diag = rts_smooth(tr, cov="diag")
+    calib = None
+    if mdl.name == "loop3":
+        ep, tr = _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update)
     else:
-        Xs, Ps_diag = tr.Xf, pdiag
+        ep, calib = _fuse_selfcal(inp, cfg, mdl, fl, t_imu, tau, zb, f, smoothed)
+        tr = ep.pop("_outcome")
     pc, kc = mdl.column_names()
-    ep = dict(t_s=tau, alt_fused_m=Xs[:, 0], alt_fused_std_m=np.sqrt(Ps_diag[:, 0]),
-              alt_filtered_m=tr.Xf[:, 0], alt_filtered_std_m=np.sqrt(pu[:, 0]),
-              vz_fused_mps=Xs[:, 1], alt_baro_m=zb, alt_ins_free_m=tr.alt_ins_free_m,
-              innovation_m=tr.innovation_m, nis=tr.nis, status=tr.status.astype(np.int16),
-              P_diag=pdiag, K=tr.K, bias_mps2=Xs[:, 2] if mdl.with_bias else None)
     rows = dict(ep)
     rate = fl["output_rate_hz"]
     bgap = max(fl["max_gap_s"], 5.0 * float(np.median(np.diff(tau))))
@@ -290,8 +389,9 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
                 out = np.full((len(t_out),) + v.shape[1:], np.nan)
                 out[hit] = v[idx[hit]]
                 rows[k] = out
-            elif k == "status":
-                rows[k] = np.full(len(t_out), -1, np.int16)
+            elif k == "status":       # the status of the epoch at or before the row
+                idx = np.clip(np.searchsorted(tau, t_out + 1e-9, side="right") - 1, 0, len(tau) - 1)
+                rows[k] = v[idx]
             elif v.ndim == 1:
                 rows[k] = interp_no_bridge(t_out, tau, v, bgap)
             else:
@@ -317,7 +417,7 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
         cov_columns=tuple(pc), gain_columns=tuple(kc),
         alt_ref_m=side(inp.t_ref_s, inp.alt_ref_m), alt_truth_m=side(inp.t_truth_s, inp.alt_truth_m),
         alt_onboard_m=side(inp.t_onboard_s, inp.alt_onboard_m), bias_mps2=rows["bias_mps2"],
-        epoch=ep, track=tr)
+        epoch=ep, track=tr, calibration=calib)
 
 
 # --------------------------------------------------------------------------- summary
@@ -364,8 +464,7 @@ def consistency(res: FusionResult) -> dict:
     [chi2(0.025, N)/N, chi2(0.975, N)/N]; share_nis_inside_95: the share of single NIS values
     inside [chi2(0.025, 1), chi2(0.975, 1)] (0.95 for a consistent filter)."""
     ep = res.epoch
-    st = ep["status"]
-    nis = ep["nis"][(st == 1) | (st == 5)]
+    nis = ep["nis"][_updated(ep)]
     nis = nis[np.isfinite(nis)]
     N = len(nis)
     if N == 0:
@@ -401,16 +500,51 @@ def steady_state(res: FusionResult, rel_tol: float = 0.05) -> dict:
             "tolerance": rel_tol}
 
 
+def _updated(ep) -> np.ndarray:
+    """Epochs whose baro update was taken normally (status ok, with an innovation)."""
+    from .core.vertical import Status
+    return (ep["status"] == Status.OK) & np.isfinite(ep["K"][:, 0])
+
+
+def uncertainty_check(res: FusionResult) -> dict | None:
+    """RMS error against truth (else the reference) over the RMS of alt_fused_std_m: about 1
+    when the reported std is honest (mean removed: datums differ)."""
+    target = res.alt_truth_m if res.alt_truth_m is not None else res.alt_ref_m
+    if target is None:
+        return None
+    e = res.alt_fused_m - target
+    s = res.alt_fused_std_m
+    ok = np.isfinite(e) & np.isfinite(s)
+    if ok.sum() < 10:
+        return None
+    e = e[ok] - np.mean(e[ok])
+    r = float(np.sqrt(np.mean(e ** 2)) / max(np.sqrt(np.mean(s[ok] ** 2)), 1e-12))
+    return {"against": "truth" if res.alt_truth_m is not None else "reference",
+            "rms_error_over_rms_std": r}
+
+
 def counts(res: FusionResult, inp: AlignedInputs) -> dict:
-    st = res.epoch["status"]
+    from .core.vertical import Status
+
+    ep = res.epoch
+    st = ep["status"]
+    upd = np.isfinite(ep["K"][:, 0])
+    out = res.track if hasattr(res.track, "n_runs") else None
     return {"imu_samples": int(len(inp.t_s)), "baro_samples": int(len(inp.t_baro_s)),
             "epochs": int(len(st)),
-            "updates": int(np.sum((st == 1) | (st == 5) | (st == 6))),
-            "rejected_outliers": int(np.sum(st == 2)), "gate_resets": int(np.sum(st == 6)),
-            "skipped_ground_effect": int(np.sum(st == 3)),
-            "deweighted_ground_effect": int(np.sum(st == 5)), "gaps": int(len(inp.gaps)),
+            "updates": int(np.sum(upd)),
+            "rejected_outliers": int(np.sum(st == Status.REJECTED)),
+            "reanchored": int(np.sum(st == Status.REANCHORED)),
+            "gate_resets": int(np.sum(st == Status.REANCHORED)),
+            "gap_epochs": int(np.sum(st == Status.GAP)),
+            "runs": int(out.n_runs) if out is not None else 1,
+            "skipped_ground_effect": int(np.sum(st == Status.SKIPPED)),
+            "deweighted_ground_effect": 0, "gaps": int(len(inp.gaps)),
             "gaps_imu": int(sum(g.sensor == "imu" for g in inp.gaps)),
-            "gaps_baro": int(sum(g.sensor == "baro" for g in inp.gaps))}
+            "gaps_baro": int(sum(g.sensor == "baro" for g in inp.gaps)),
+            "status": {n: int(np.sum(st == c)) for c, n in
+                       ((Status.OK, "ok"), (Status.REJECTED, "rejected"),
+                        (Status.REANCHORED, "reanchored"), (Status.GAP, "gap"))}}
 
 
 def _sha256(path) -> str | None:
@@ -424,6 +558,85 @@ def _sha256(path) -> str | None:
         return None
 
 
+def effective_config(cfg: dict, calib) -> dict:
+    """cfg with the identified (or defaulted) noise parameters in place: what the filter used."""
+    from .config import Config
+    from .core.calibrate import CONFIG_KEY
+
+    out = Config({k: dict(v) for k, v in cfg.items()})
+    out.user_set = getattr(cfg, "user_set", frozenset())
+    if calib is not None:
+        for name, e in calib.estimates.items():
+            if name in CONFIG_KEY and e.source != "config":
+                sec, key = CONFIG_KEY[name]
+                out[sec][key] = float(e.value)
+    return out
+
+
+def calibration_section(calib, cfg: dict) -> dict:
+    """summary.json's calibration: every noise parameter, its value, 95 % interval, source."""
+    from .core.calibrate import CONFIG_KEY
+
+    mode = cfg["filter"].get("calibrate", "auto")
+    if calib is None:
+        return {"mode": mode, "identified": [], "parameters": {}}
+    params = {}
+    for name, e in calib.estimates.items():
+        sec, key = CONFIG_KEY.get(name, ("reference", name))
+        params[f"{sec}.{key}"] = {"value": e.value, "ci95": list(e.ci95) if e.ci95 else None,
+                                  "source": e.source, "determined": bool(e.determined),
+                                  "note": e.note}
+    return {"mode": mode, "identified": [f"{CONFIG_KEY[k][0]}.{CONFIG_KEY[k][1]}"
+                                         for k in calib.identified() if k in CONFIG_KEY],
+            "parameters": params, "log_likelihood": calib.loglik, "epochs": calib.n_epochs,
+            "decimation": calib.decimation, "reference_samples": calib.n_ref,
+            "evaluations": calib.evaluations, "converged": calib.converged,
+            "message": calib.message}
+
+
+def warnings_for(res: FusionResult, cons: dict, cnt: dict, calib) -> list[str]:
+    """One line per problem a user must know of: what is wrong and what to try."""
+    w = []
+    n_upd = max(cnt["updates"] + cnt["rejected_outliers"], 1)
+    share = cnt["rejected_outliers"] / n_upd
+    if share > 0.02:
+        w.append(f"the gate rejected {100 * share:.1f} % of the baro updates: the noise model does "
+                 f"not fit this log; check the IMU and attitude data (baroins inspect), or set "
+                 f"[filter] calibrate = \"auto\" and leave the noise keys out of the config")
+    if cnt.get("reanchored", 0) > max(5, 0.02 * n_upd):
+        w.append(f"the INS was re-anchored to the baro {cnt['reanchored']} times: its specific "
+                 f"force disagrees with the baro (impacts, clipping, vibration, a wrong attitude); "
+                 f"the fused altitude follows the baro there")
+    m = cons.get("mean_nis")
+    band = cons.get("nis_95_band")
+    if m is not None and band is not None and not (band[0] <= m <= band[1]):
+        w.append(f"mean NIS {m:.2f} is outside its 95 % band [{band[0]:.2f}, {band[1]:.2f}]: the "
+                 f"reported std is {'too small' if m > band[1] else 'too large'} for this log's "
+                 f"errors" + ("; the self-calibration could not find a model that fits: check "
+                              "the log for faults (baroins inspect)" if calib is not None and calib.identified()
+                              else "; try [filter] calibrate = \"auto\" without the noise keys"))
+    ep = res.epoch
+    d = np.abs(ep["alt_fused_m"] - ep["alt_baro_m"])
+    if res.track is not None and hasattr(res.track, "params"):
+        p = res.track.params
+        lim = 5.0 * math.sqrt(p.sigma2_m2 + p.white_noise_std_m ** 2) + 5.0 * np.nan_to_num(
+            ep["alt_fused_std_m"], nan=0.0)
+        far = d > lim
+        if far.any():
+            t = ep["t_s"]
+            # longest stretch of consecutive far epochs
+            idx = np.flatnonzero(far)
+            brk = np.flatnonzero(np.diff(idx) > 1)
+            starts = np.r_[idx[0], idx[brk + 1]]
+            ends = np.r_[idx[brk], idx[-1]]
+            longest = float(np.max(t[ends] - t[starts]))
+            if longest > 10.0:
+                w.append(f"the fused altitude leaves the baro by more than 5 baro sigmas for "
+                         f"{longest:.0f} s: the inertial data cannot be trusted there; compare "
+                         f"with --model loop3 and check the IMU (baroins inspect)")
+    return w
+
+
 def build_summary(res: FusionResult, inp: AlignedInputs, cfg: dict, *, path=None, fmt=None,
                   damage="", timing=None, sha256=None) -> dict:
     """summary.json's content.  ``sha256``: the log's digest if already known (fuse hashes
@@ -431,15 +644,21 @@ def build_summary(res: FusionResult, inp: AlignedInputs, cfg: dict, *, path=None
     sc = scores(res)
     if sha256 is None and path is not None:
         sha256 = _sha256(path)
+    used = effective_config(cfg, res.calibration)
+    cons = consistency(res)
+    cnt = counts(res, inp)
     summ = {
         "baroins_version": __version__,
         "input": {"path": None if path is None else str(path), "format": fmt,
                   "sha256": sha256,
                   "sources": dict(inp.sources), "damage": damage, "notes": list(inp.notes)},
         "model": res.model, "smooth": bool(res.smoothed),
-        "parameters": {s: dict(cfg[s]) for s in SUMMARY_SECTIONS if s in cfg},
-        "counts": counts(res, inp),
-        "consistency": consistency(res),
+        "parameters": {s: dict(used[s]) for s in SUMMARY_SECTIONS if s in used},
+        "calibration": calibration_section(res.calibration, cfg),
+        "counts": cnt,
+        "consistency": cons,
+        "uncertainty": uncertainty_check(res),
+        "warnings": warnings_for(res, cons, cnt, res.calibration),
         "steady_state": steady_state(res),
         "scores": sc,
         "timing_s": dict(timing or {}),
@@ -541,8 +760,8 @@ def compare_table(results: dict) -> dict:
         out[m] = {"smooth": bool(r.smoothed),
                   "against": sc["against"] if sc else None,
                   "rms_m": ({k: sc["rms_m"][k] for k in ("fused", "filtered", "baro")} if sc else None),
-                  "mean_nis": c["mean_nis"], "updates": int(np.sum((st == 1) | (st == 5) | (st == 6))),
-                  "rejected_outliers": int(np.sum(st == 2))}
+                  "mean_nis": c["mean_nis"], "updates": int(np.sum(np.isfinite(r.epoch["K"][:, 0]))),
+                  "rejected_outliers": int(np.sum(st == 1))}
     return out
 
 

@@ -57,5 +57,11 @@ def command(log, config, outdir, model, no_smooth, no_plots, fmt, start_s, end_s
     dmg = s["input"].get("damage")
     if dmg and dmg != "no damage":
         click.echo(f"note: log damage: {dmg}", err=True)
+    cal = s.get("calibration") or {}
+    if cal.get("identified"):
+        click.echo(f"calibrated from the log: {', '.join(k.split('.')[-1] for k in cal['identified'])} "
+                   f"(see summary.json; freeze with -c {Path(outdir) / 'calibrated.toml'})", err=True)
+    for w in s.get("warnings") or []:
+        click.echo(f"warning: {w}", err=True)
     click.echo(line)
     click.echo(f"wrote {outdir}")

@@ -38,7 +38,10 @@ def _write_table(cols: dict, path: Path, fmt: str) -> None:
         import pyarrow.parquet as pq
 
         names = list(cols)
-        pq.write_table(pa.table({n: np.asarray(cols[n], dtype=float) for n in names}), path)
+        pq.write_table(pa.table({n: (np.asarray(cols[n], dtype=float)
+                                     if np.asarray(cols[n]).dtype.kind not in "OUS"
+                                     else pa.array([str(x) for x in cols[n]]))
+                                 for n in names}), path)
         return
     from .csvfast import write_csv_table
 
@@ -54,7 +57,30 @@ def summary_text(summary: dict) -> str:
 
 #: every file name fuse may write into its output folder
 OUTPUT_NAMES = tuple(f"{b}.{e}" for b in ("fused", "covariance", "gains") for e in ("csv", "parquet")) + (
-    "altitude.png", "covariance.png", "gains.png", "compare.png", "summary.json")
+    "altitude.png", "covariance.png", "gains.png", "compare.png", "calibrated.toml", "summary.json")
+
+
+def calibrated_toml(run) -> str:
+    """calibrated.toml: the config the run used, identified parameters marked; ``-c`` reads it
+    back unchanged (every noise key set: nothing is identified again)."""
+    from ..config import dump_config
+    from ..fuse_pipeline import effective_config
+
+    cfg = effective_config(run.config, run.result.calibration)
+    cal = (run.summary.get("calibration") or {}).get("parameters", {})
+    comments = {}
+    for k, e in cal.items():
+        if e["source"] == "config":
+            continue
+        ci = e.get("ci95")
+        txt = e["source"] + (f", 95 % [{ci[0]:.4g}, {ci[1]:.4g}]" if ci else "")
+        if e.get("note"):
+            txt += f"; {e['note']}"
+        comments[k] = txt
+    cfg["filter"]["model"] = run.result.model
+    body = {s: v for s, v in cfg.items() if s in ("baro_error", "accelerometer", "filter", "input", "csv")}
+    return dump_config(body, comments, header="written by baroins fuse: the parameters it used "
+                                              "(identified ones marked). Freeze them with -c this file.")
 
 
 @contextlib.contextmanager
@@ -105,6 +131,8 @@ def write_data_files(run, stage: Path, fmt: str = "csv", plots: bool = True) -> 
         for fut in [ex.submit(_write_table, cols, path, fmt) for cols, path in jobs]:
             fut.result()
     written += [f"fused.{ext}", f"covariance.{ext}", f"gains.{ext}"]
+    (stage / "calibrated.toml").write_text(calibrated_toml(run), encoding="utf-8")
+    written.append("calibrated.toml")
     if plots:
         from . import plots_fuse
         written += plots_fuse.draw_all(run, stage)

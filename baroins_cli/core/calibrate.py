@@ -1,0 +1,275 @@
+"""Self-calibration: the noise model identified from the log itself by maximum likelihood of the
+filter's own innovations (baro against the INS prediction; a reference, when there is one,
+enters as an extra measurement with its own noise and datum, but is not needed).
+
+The likelihood is that of core/vertical.py's linear system (one filter pass at the baro rate
+per evaluation).  Parameters the config sets are held as given; the others are maximised in
+natural-log coordinates (the scale factor linearly) with bounds, by L-BFGS-B from a few
+starting points.  Intervals come from the observed information (a numerical Hessian of the
+log-likelihood in those coordinates); a parameter whose interval spans more than a factor
+``FLAT_FACTOR`` (a flat likelihood) is *undetermined*: it falls back to its default, and the
+result says so.  A parameter at a bound is determined (the log shows it is at most / at least
+that), with a one-sided interval.
+
+Long logs are decimated for the identification (at most ``MAX_EPOCHS`` epochs): the
+likelihood of every d-th baro sample, with the INS increments integrated between them, is a
+likelihood of the same model; the final filter then runs on every sample.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .vertical import Epochs, NoiseParams, Policy, Prior, Reference, loglik
+
+# parameter -> (lower, upper, log coordinates?)
+BOUNDS = {
+    "accel_psd_m2_per_s3": (1e-7, 1e2, True),
+    "bias_psd_m2_per_s5": (1e-12, 1e-2, True),
+    "sigma2_m2": (1e-4, 1e3, True),
+    "beta_per_s": (1e-3, 2.0, True),
+    "omega_rad_per_s": (1e-3, 3.0, True),
+    "white_noise_std_m": (2e-3, 30.0, True),
+    "scale": (0.8, 1.25, False),
+    "ref_white_std_m": (5e-3, 50.0, True),
+    "ref_rw_psd_m2_per_s": (1e-8, 1.0, True),
+}
+CONFIG_KEY = {   # parameter -> (config section, key)
+    "accel_psd_m2_per_s3": ("accelerometer", "psd_m2_per_s3"),
+    "bias_psd_m2_per_s5": ("accelerometer", "bias_psd_m2_per_s5"),
+    "sigma2_m2": ("baro_error", "sigma2_m2"),
+    "beta_per_s": ("baro_error", "beta_per_s"),
+    "omega_rad_per_s": ("baro_error", "omega_rad_per_s"),
+    "white_noise_std_m": ("baro_error", "white_noise_std_m"),
+    "scale": ("baro_error", "scale"),
+}
+MAX_EPOCHS = 12000
+FLAT_FACTOR = 30.0          # 95 % interval wider than this factor: undetermined
+HUBER_NIS = 9.0             # likelihood: innovations beyond 3 sigma count in |nu|, not nu^2
+
+
+@dataclass(frozen=True)
+class ParamEstimate:
+    """One parameter: the value used, its 95 % interval, and where the value comes from."""
+
+    value: float
+    ci95: tuple | None
+    source: str               # "config" | "identified" | "default (undetermined)"
+    determined: bool
+    note: str = ""
+
+
+@dataclass
+class Calibration:
+    """The result of :func:`calibrate`: the parameters used and how they were found."""
+
+    params: NoiseParams
+    estimates: dict = field(default_factory=dict)     # name -> ParamEstimate
+    loglik: float | None = None
+    n_epochs: int = 0
+    decimation: int = 1
+    n_ref: int = 0
+    evaluations: int = 0
+    converged: bool = True
+    message: str = ""
+
+    def identified(self) -> list[str]:
+        return [k for k, e in self.estimates.items() if e.source == "identified"]
+
+
+def _to_u(name, v):
+    lo, hi, lg = BOUNDS[name]
+    v = min(max(v, lo), hi)
+    return math.log(v) if lg else v
+
+
+def _from_u(name, u):
+    lo, hi, lg = BOUNDS[name]
+    v = math.exp(u) if lg else u
+    return min(max(v, lo), hi)
+
+
+def _u_bounds(name):
+    lo, hi, lg = BOUNDS[name]
+    return (math.log(lo), math.log(hi)) if lg else (lo, hi)
+
+
+def decimate(runs: list[Epochs], factor: int, rebuild) -> list[Epochs]:
+    """Every factor-th epoch of each run, increments rebuilt by ``rebuild(t_s, z_m, run)``."""
+    if factor <= 1:
+        return runs
+    out = []
+    for r in runs:
+        idx = np.arange(0, len(r), factor)
+        if len(idx) >= 5:
+            out.append(rebuild(idx, r))
+    return out
+
+
+def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_bias: bool,
+              prior: Prior = Prior(), refs: list[Reference] | None = None,
+              defaults: NoiseParams | None = None, starts: int = 3) -> Calibration:
+    """Maximum-likelihood estimates of the ``free`` parameters of ``start`` from the runs.
+
+    Parameters
+    ----------
+    runs : the epochs (already decimated for speed if need be), one Epochs per gap-free run
+    start : NoiseParams with every parameter set (the held ones at their given values, the
+        free ones at a starting guess)
+    free : names of NoiseParams fields to identify
+    with_bias : the bias state is in the model
+    refs : per run, the reference samples mapped to its epochs (or None: no reference)
+    defaults : the fallback for undetermined parameters (default: ``start``)
+    """
+    from scipy.optimize import minimize
+
+    defaults = defaults or start
+    has_ref = refs is not None and any(len(r) for r in refs)
+    free = [f for f in free if f in BOUNDS]
+    if not has_ref:
+        free = [f for f in free if f not in ("scale", "ref_white_std_m", "ref_rw_psd_m2_per_s")]
+    if not with_bias:
+        free = [f for f in free if f != "bias_psd_m2_per_s5"]
+    policy = Policy(huber_nis=HUBER_NIS)
+    n_ep = int(sum(len(r) for r in runs))
+    n_ref = int(sum(len(r) for r in refs)) if has_ref else 0
+    runs_ok = [(i, r) for i, r in enumerate(runs) if len(r) >= 5]
+    cal = Calibration(params=start, n_epochs=n_ep, n_ref=n_ref)
+    held = {k: ParamEstimate(getattr(start, k), None, "config", True) for k in CONFIG_KEY
+            if k not in free and not (k == "bias_psd_m2_per_s5" and not with_bias)}
+    if not free or not runs_ok or n_ep < 20:
+        cal.estimates = held
+        if free:
+            cal.message = "too few baro epochs to identify the noise model: defaults used"
+            for k in free:
+                cal.estimates[k] = ParamEstimate(getattr(defaults, k), None,
+                                                 "default (undetermined)", False,
+                                                 "the log is too short")
+            cal.params = replace(start, **{k: getattr(defaults, k) for k in free})
+        return cal
+
+    nevals = [0]
+
+    def params_of(u):
+        return replace(start, **{k: _from_u(k, ui) for k, ui in zip(free, u)})
+
+    def nll(u):
+        nevals[0] += 1
+        p = params_of(u)
+        tot = 0.0
+        for i, r in runs_ok:
+            ref = refs[i] if has_ref else None
+            tot += loglik(r, p, prior, with_bias, policy, ref)
+        if not math.isfinite(tot):
+            return 1e30
+        return -tot
+
+    bnds = [_u_bounds(k) for k in free]
+    u0 = np.array([_to_u(k, getattr(start, k)) for k in free])
+    cands = [u0]
+    # a few other starting points: noisier and quieter INS, white-only baro
+    for a_mult, s2_mult in ((100.0, 0.01), (0.01, 1.0), (1.0, 0.0001))[:max(0, starts - 1)]:
+        u = u0.copy()
+        for j, k in enumerate(free):
+            if k == "accel_psd_m2_per_s3":
+                u[j] = _to_u(k, getattr(start, k) * a_mult)
+            if k == "sigma2_m2":
+                u[j] = _to_u(k, getattr(start, k) * s2_mult)
+        cands.append(u)
+    best = None
+    scale_n = max(n_ep + n_ref, 1)
+
+    def fit(u, maxiter):
+        return minimize(lambda x: nll(x) / scale_n, u, method="L-BFGS-B", bounds=bnds,
+                        options={"maxiter": maxiter, "ftol": 1e-9, "gtol": 1e-6, "eps": 1e-4})
+
+    # a short climb from every start, then the best one to convergence
+    trial = []
+    for u in cands:
+        try:
+            trial.append(fit(u, 6 if len(cands) > 1 else 200))
+        except (ValueError, FloatingPointError):   # pragma: no cover - defensive
+            continue
+    best = min(trial, key=lambda r: r.fun)
+    if len(cands) > 1:
+        best = fit(best.x, 200)
+    u_hat = np.clip(best.x, [b[0] for b in bnds], [b[1] for b in bnds])
+    f_hat = nll(u_hat)
+    cal.converged = bool(best.success)
+    # observed information in u (central differences), step 0.05 (log: 5 %)
+    n = len(free)
+    h = np.array([0.05 if BOUNDS[k][2] else 0.005 for k in free])
+    Hs = np.zeros((n, n))
+    at_lo = [u_hat[j] <= bnds[j][0] + 1e-6 for j in range(n)]
+    at_hi = [u_hat[j] >= bnds[j][1] - 1e-6 for j in range(n)]
+    base = u_hat.copy()
+    for j in range(n):   # keep the stencil inside the bounds
+        base[j] = min(max(base[j], bnds[j][0] + h[j]), bnds[j][1] - h[j])
+    f0 = nll(base)
+    fp = np.zeros(n)
+    fm = np.zeros(n)
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = h[j]
+        fp[j], fm[j] = nll(base + e), nll(base - e)
+        Hs[j, j] = (fp[j] - 2 * f0 + fm[j]) / h[j] ** 2
+    for j in range(n):
+        for i in range(j):
+            ei = np.zeros(n)
+            ej = np.zeros(n)
+            ei[i] = h[i]
+            ej[j] = h[j]
+            Hs[i, j] = Hs[j, i] = (nll(base + ei + ej) - nll(base + ei - ej)
+                                   - nll(base - ei + ej) + nll(base - ei - ej)) / (4 * h[i] * h[j])
+    try:
+        w, V = np.linalg.eigh(Hs)
+        w = np.maximum(w, 1e-12)
+        cov = (V / w) @ V.T
+        sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    except np.linalg.LinAlgError:   # pragma: no cover
+        sd = np.full(n, np.inf)
+    est = dict(held)
+    used = {}
+    for j, k in enumerate(free):
+        lo, hi, lg = BOUNDS[k]
+        v = _from_u(k, u_hat[j])
+        if lg:
+            hw = min(1.96 * sd[j], 700.0)
+            ci = (math.exp(u_hat[j] - hw), math.exp(u_hat[j] + hw))
+            width = math.exp(2 * 1.96 * sd[j]) if sd[j] < 50 else math.inf
+        else:
+            ci = (u_hat[j] - 1.96 * sd[j], u_hat[j] + 1.96 * sd[j])
+            width = 1.0 if 1.96 * sd[j] < 0.1 else math.inf      # +-10 %: undetermined
+        ci = (max(ci[0], lo), min(ci[1], hi))
+        if at_lo[j] or at_hi[j]:
+            side = "lower" if at_lo[j] else "upper"
+            # one-sided: how far the log-likelihood lets it move away from the bound
+            ci = (lo, ci[1]) if at_lo[j] else (ci[0], hi)
+            est[k] = ParamEstimate(v, ci, "identified", True, f"at its {side} bound")
+            used[k] = v
+        elif width > FLAT_FACTOR and k != "scale":
+            dv = getattr(defaults, k)
+            est[k] = ParamEstimate(dv, ci, "default (undetermined)", False,
+                                   f"the likelihood is flat (95 % interval {ci[0]:.3g}-{ci[1]:.3g}); "
+                                   f"the default {dv:.3g} is used")
+            used[k] = dv
+        else:
+            est[k] = ParamEstimate(v, ci, "identified", True)
+            used[k] = v
+    # with no correlated baro error to speak of, its time constants mean nothing
+    s2 = est.get("sigma2_m2")
+    if s2 is not None and s2.source == "identified" and s2.note.startswith("at its lower"):
+        for k in ("beta_per_s", "omega_rad_per_s"):
+            if k in free:
+                dv = getattr(defaults, k)
+                est[k] = ParamEstimate(dv, None, "default (undetermined)", False,
+                                       "no correlated baro error in this log (sigma2 at its lower "
+                                       "bound): the default is used")
+                used[k] = dv
+    cal.params = replace(start, **used)
+    cal.estimates = est
+    cal.loglik = -f_hat
+    cal.evaluations = nevals[0]
+    return cal

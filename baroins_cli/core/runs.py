@@ -1,0 +1,281 @@
+"""From aligned arrays to the runs of the vertical channel: logging gaps split the log into
+independent runs, each with its INS increments, its initial speed and the extra INS noise of
+the epochs whose IMU data cannot be trusted (saturation, impacts, IMU gaps).  Then the whole
+fuse over the runs: identification, filter, smoother, and the per-epoch result.
+
+Policy, in one place:
+* a gap longer than ``max_gap_s`` in the IMU, or in the baro (or 5x its median interval),
+  ends a run; the filter restarts from the baro after it and the smoother never crosses it;
+  baro epochs with no INS around them (inside an IMU gap, or a run too short to filter) get the
+  baro itself, status ``gap``;
+* an IMU sample beyond ``SPIKE_MPS2`` of vertical acceleration, or flagged saturated by the
+  reader, makes the velocity increment of its interval uncertain by the whole of its part;
+* the gate and the re-anchoring are the filter's (core/vertical.py).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .gravity import gravity_mps2
+from .vertical import (Epochs, NoiseParams, Policy, Prior, Reference, RunTrack, Status,
+                       preintegrate, ins_increments_from_external, run as run_filter_pass)
+
+SPIKE_MPS2 = 3.0 * 9.80665     # |vertical acceleration| above this: an impact, a launch, a clip
+MIN_RUN_EPOCHS = 3
+
+
+@dataclass
+class Segmentation:
+    """Epoch index ranges [start, stop) of the runs, and the epochs left to the baro alone."""
+
+    runs: list = field(default_factory=list)
+    baro_only: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+
+def segment(tau, imu_gaps, t_imu0, t_imu1, baro_gap_s: float) -> Segmentation:
+    """Split epochs at baro gaps (> baro_gap_s) and at IMU gaps [(start, end), ...]."""
+    m = len(tau)
+    has_ins = (tau >= t_imu0) & (tau <= t_imu1)
+    brk = np.zeros(m, bool)           # brk[k]: a run cannot continue from k-1 to k
+    if m > 1:
+        brk[1:] = np.diff(tau) > baro_gap_s
+    for a, b in imu_gaps:
+        has_ins &= ~((tau > a) & (tau < b))
+        if m > 1:
+            brk[1:] |= (tau[:-1] < b) & (tau[1:] > a)
+    seg = Segmentation()
+    lone = []
+    k = 0
+    while k < m:
+        if not has_ins[k]:
+            lone.append(k)
+            k += 1
+            continue
+        j = k + 1
+        while j < m and has_ins[j] and not brk[j]:
+            j += 1
+        if j - k >= MIN_RUN_EPOCHS:
+            seg.runs.append((k, j))
+        else:
+            lone.extend(range(k, j))
+        k = j
+    seg.baro_only = np.asarray(lone, np.int64)
+    return seg
+
+
+def spike_noise(t_imu, f_down, tau, g, saturated=None):
+    """(m, 3) extra INS process noise per epoch: the velocity increment of the IMU samples that
+    cannot be trusted (|f_down + g| > SPIKE_MPS2, or saturated) counts as unknown."""
+    m = len(tau)
+    q = np.zeros((m, 3))
+    if f_down is None or len(t_imu) < 2:
+        return q
+    bad = np.abs(f_down + g) > SPIKE_MPS2
+    if saturated is not None:
+        bad |= np.asarray(saturated, bool)
+    if not bad.any():
+        return q
+    idx = np.nonzero(bad)[0]
+    dti = np.gradient(t_imu)[idx]
+    gg = np.broadcast_to(g, f_down.shape)[idx]
+    dv = (np.abs(f_down[idx] + gg) + 9.80665) * dti     # the whole increment, and a g more
+    k = np.clip(np.searchsorted(tau, t_imu[idx], side="left"), 0, m - 1)
+    acc = np.zeros(m)
+    np.add.at(acc, k, dv)
+    vv = acc ** 2
+    q[:, 2] = vv
+    dt = np.diff(tau, prepend=tau[0])
+    q[:, 1] = vv * dt / 2.0
+    q[:, 0] = vv * dt * dt / 3.0
+    return q
+
+
+def gap_noise(tau, imu_gaps, sigma_a):
+    """Extra INS noise for epoch intervals that overlap short IMU gaps (interpolated force)."""
+    q = np.zeros((len(tau), 3))
+    for a, b in imu_gaps:
+        L = b - a
+        lo = np.maximum(tau[:-1], a)
+        hi = np.minimum(tau[1:], b)
+        T = np.clip(hi - lo, 0.0, None)
+        qa = sigma_a ** 2 * L
+        q[1:, 0] += qa * T ** 3 / 3
+        q[1:, 1] += qa * T ** 2 / 2
+        q[1:, 2] += qa * T
+    return q
+
+
+def initial_speed(ep_t, ep_z, dt, dh, dv, p: NoiseParams, window_s: float = 2.0):
+    """(v0, extra variance): slope of baro minus the INS integrated from rest over the first
+    window_s seconds, when significant (> 3 std); else (0, 0): a start at rest."""
+    n = int(np.count_nonzero(ep_t - ep_t[0] <= window_s))
+    if n < 3:
+        return 0.0, 0.0
+    h = np.zeros(n)
+    v = 0.0
+    for k in range(1, n):
+        h[k] = h[k - 1] + v * dt[k] + dh[k]
+        v += dv[k]
+    y = ep_z[:n] - h
+    t = ep_t[:n] - ep_t[:n].mean()
+    T = float(t[-1] - t[0])
+    if T <= 0:
+        return 0.0, 0.0
+    slope = float(np.sum(t * (y - y.mean())) / np.sum(t * t))
+    acf_T = p.sigma2_m2 * math.exp(-p.beta_per_s * T) * math.cos(p.omega_rad_per_s * T)
+    var = p.white_noise_std_m ** 2 / float(np.sum(t * t)) + 2.0 * (p.sigma2_m2 - acf_T) / T ** 2
+    if abs(slope) <= 3.0 * math.sqrt(var):
+        return 0.0, 0.0
+    return slope, var
+
+
+@dataclass
+class RunInputs:
+    """Everything the runs need, as arrays (SI)."""
+
+    tau: np.ndarray
+    z: np.ndarray
+    t_imu: np.ndarray
+    f_down: np.ndarray | None
+    ins_alt: np.ndarray | None
+    ins_vz: np.ndarray | None
+    lat_deg: float
+    alt_offset_m: float
+    imu_gaps: list
+    baro_gap_s: float
+    r_mult: np.ndarray
+    saturated: np.ndarray | None = None
+
+
+def build_epochs(ri: RunInputs, idx: np.ndarray, p: NoiseParams) -> Epochs:
+    """The Epochs of the epoch indices idx (increasing, one run)."""
+    t = ri.tau[idx]
+    z = ri.z[idx]
+    g = gravity_mps2(ri.lat_deg, z + ri.alt_offset_m)
+    gk = np.empty(len(idx))
+    gk[0] = g[0]
+    gk[1:] = 0.5 * (g[1:] + g[:-1])
+    if ri.f_down is not None:
+        dh, dv = preintegrate(ri.t_imu, ri.f_down, t, gk)
+    else:
+        vz = ri.ins_vz if ri.ins_vz is not None else np.gradient(ri.ins_alt, ri.t_imu)
+        dh, dv = ins_increments_from_external(ri.t_imu, ri.ins_alt, vz, t)
+    dt = np.diff(t, prepend=t[0])
+    q = np.zeros((len(t), 3))
+    if ri.f_down is not None:
+        lo = int(np.searchsorted(ri.t_imu, t[0], side="left"))
+        hi = int(np.searchsorted(ri.t_imu, t[-1], side="right"))
+        sl = slice(max(lo - 1, 0), hi + 1)
+        ti = ri.t_imu[sl]
+        gi = np.interp(ti, t, g)
+        sat = None if ri.saturated is None else ri.saturated[sl]
+        q += spike_noise(ti, ri.f_down[sl], t, gi, sat)
+        short = [(a, b) for a, b in ri.imu_gaps if b > t[0] and a < t[-1]]
+        if short:
+            q += gap_noise(t, short, max(0.5, float(np.std(ri.f_down[sl] + gi))))
+    v0, v0_var = initial_speed(t, z, dt, dh, dv, p)
+    return Epochs(t_s=t, z_m=z, dt_s=dt, dh_m=dh, dv_mps=dv, q_extra=q,
+                  r_mult=np.ascontiguousarray(ri.r_mult[idx]), v0_mps=v0, v0_var=v0_var)
+
+
+@dataclass
+class FuseOutcome:
+    """Per-epoch results over the whole log (m epochs, n states) and how they were made."""
+
+    t_s: np.ndarray
+    alt_baro_m: np.ndarray
+    alt_fused_m: np.ndarray
+    alt_fused_std_m: np.ndarray
+    alt_filtered_m: np.ndarray
+    alt_filtered_std_m: np.ndarray
+    vz_fused_mps: np.ndarray
+    bias_mps2: np.ndarray | None
+    innovation_m: np.ndarray
+    S_m2: np.ndarray
+    status: np.ndarray            # Status codes
+    P_diag: np.ndarray            # filtered covariance diagonal
+    K: np.ndarray
+    params: NoiseParams
+    calibration: object = None    # core.calibrate.Calibration or None
+    n_runs: int = 0
+    tracks: list = field(default_factory=list)
+
+    @property
+    def nis(self) -> np.ndarray:
+        return self.innovation_m ** 2 / self.S_m2
+
+
+def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bool,
+              policy: Policy, smooth: bool, free=(), defaults: NoiseParams | None = None,
+              t_ref=None, alt_ref=None, max_cal_epochs: int | None = None) -> FuseOutcome:
+    """Identify the free parameters (if any), then filter and smooth every run."""
+    from . import calibrate as C
+
+    m = len(ri.tau)
+    seg = segment(ri.tau, ri.imu_gaps, ri.t_imu[0], ri.t_imu[-1], ri.baro_gap_s)
+    pivot = float(ri.z[0])
+
+    def mk(idx):
+        ep = build_epochs(ri, idx, params)
+        return Epochs(**{**ep.__dict__, "pivot_m": pivot})
+
+    runs = [mk(np.arange(a, b)) for a, b in seg.runs]
+    cal = None
+    if free and runs:
+        total = sum(len(r) for r in runs)
+        cap = max_cal_epochs or C.MAX_EPOCHS
+        d = int(math.ceil(total / cap))
+        cal_runs = runs if d <= 1 else [mk(np.arange(a, b, d)) for a, b in seg.runs
+                                        if len(range(a, b, d)) >= 5]
+        refs = None
+        if t_ref is not None and alt_ref is not None and len(t_ref) >= 10:
+            refs = [Reference.map_to(r.t_s, t_ref, alt_ref) for r in cal_runs]
+        cal = C.calibrate(cal_runs, params, list(free), with_bias=with_bias, prior=prior,
+                          refs=refs, defaults=defaults)
+        cal.decimation = d
+        params = cal.params
+    ni = 3 if with_bias else 2
+    nx = ni + 2
+    out = dict(fused=np.array(ri.z, float), fstd=np.full(m, np.nan), filt=np.array(ri.z, float),
+               filtstd=np.full(m, np.nan), vz=np.full(m, np.nan), bias=np.full(m, np.nan),
+               nu=np.full(m, np.nan), S=np.full(m, np.nan),
+               st=np.full(m, int(Status.GAP), np.int8), P=np.full((m, nx), np.nan),
+               K=np.full((m, nx), np.nan))
+    s = params.scale
+    # baro alone: the scale undone, its whole error as the std
+    bstd = math.sqrt(params.sigma2_m2 + params.white_noise_std_m ** 2) / s
+    out["fused"] = pivot + (out["fused"] - pivot) / s
+    out["filt"] = out["fused"].copy()
+    out["fstd"][:] = bstd
+    out["filtstd"][:] = bstd
+    tracks = []
+    for (a, b), ep in zip(seg.runs, runs):
+        tr = run_filter_pass(ep, params, prior, with_bias, policy, smooth)
+        tracks.append(tr)
+        sl = slice(a, b)
+        Xs = tr.Xs if tr.Xs is not None else tr.Xf
+        Ps = tr.Ps if tr.Ps is not None else tr.Pf
+        out["fused"][sl] = Xs[:, 0]
+        out["fstd"][sl] = np.sqrt(np.maximum(Ps[:, 0, 0], 0.0))
+        out["filt"][sl] = tr.Xf[:, 0]
+        out["filtstd"][sl] = np.sqrt(np.maximum(tr.Pf[:, 0, 0], 0.0))
+        out["vz"][sl] = Xs[:, 1]
+        if with_bias:
+            out["bias"][sl] = Xs[:, 2]
+        out["nu"][sl] = tr.innovation_m
+        out["S"][sl] = tr.S_m2
+        st = tr.status.copy()
+        if a > 0:
+            st[0] = int(Status.GAP)       # the filter restarts here
+        out["st"][sl] = st
+        out["P"][sl] = np.diagonal(tr.Pf, axis1=1, axis2=2)
+        out["K"][sl] = tr.K
+    return FuseOutcome(t_s=ri.tau, alt_baro_m=ri.z, alt_fused_m=out["fused"],
+                       alt_fused_std_m=out["fstd"], alt_filtered_m=out["filt"],
+                       alt_filtered_std_m=out["filtstd"], vz_fused_mps=out["vz"],
+                       bias_mps2=out["bias"] if with_bias else None, innovation_m=out["nu"],
+                       S_m2=out["S"], status=out["st"], P_diag=out["P"], K=out["K"],
+                       params=params, calibration=cal, n_runs=len(runs), tracks=tracks)
