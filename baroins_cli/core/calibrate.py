@@ -18,6 +18,7 @@ likelihood of the same model; the final filter then runs on every sample.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -198,38 +199,76 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     u_hat = np.clip(best.x, [b[0] for b in bnds], [b[1] for b in bnds])
     f_hat = nll(u_hat)
     cal.converged = bool(best.success)
-    # observed information in u (central differences), step 0.05 (log: 5 %)
+    if os.environ.get("BAROINS_DEBUG_CAL"):
+        print("CAL", free, [round(_from_u(k, x), 6) for k, x in zip(free, best.x)], best.fun, best.message, best.nit)
+    # observed information (central differences) over the parameters inside their bounds,
+    # the ones at a bound held there; step 0.05 in log coordinates (5 %)
     n = len(free)
-    h = np.array([0.05 if BOUNDS[k][2] else 0.005 for k in free])
-    Hs = np.zeros((n, n))
-    at_lo = [u_hat[j] <= bnds[j][0] + 1e-6 for j in range(n)]
-    at_hi = [u_hat[j] >= bnds[j][1] - 1e-6 for j in range(n)]
-    base = u_hat.copy()
-    for j in range(n):   # keep the stencil inside the bounds
-        base[j] = min(max(base[j], bnds[j][0] + h[j]), bnds[j][1] - h[j])
-    f0 = nll(base)
-    fp = np.zeros(n)
-    fm = np.zeros(n)
+    lo_u = np.array([b[0] for b in bnds])
+    hi_u = np.array([b[1] for b in bnds])
+    at_lo = u_hat <= lo_u + 1e-3
+    at_hi = u_hat >= hi_u - 1e-3
+    inner = [j for j in range(n) if not (at_lo[j] or at_hi[j])]
+    if "sigma2_m2" in free and at_lo[free.index("sigma2_m2")]:
+        inner = [j for j in inner if free[j] not in ("beta_per_s", "omega_rad_per_s")]
+    sd = np.full(n, np.inf)
+    if inner:
+        h = np.array([0.05 if BOUNDS[free[j]][2] else 0.002 for j in inner])
+        for i, j in enumerate(inner):       # keep the stencil inside the bounds
+            h[i] = max(min(h[i], 0.5 * (u_hat[j] - lo_u[j]), 0.5 * (hi_u[j] - u_hat[j])), 1e-6)
+        ni_ = len(inner)
+        Hs = np.zeros((ni_, ni_))
+
+        def at(*steps):
+            u = u_hat.copy()
+            for i, st in steps:
+                u[inner[i]] += st
+            return nll(u)
+
+        fp = [at((i, h[i])) for i in range(ni_)]
+        fm = [at((i, -h[i])) for i in range(ni_)]
+        for i in range(ni_):
+            Hs[i, i] = (fp[i] - 2 * f_hat + fm[i]) / h[i] ** 2
+        for i in range(ni_):
+            for k2 in range(i):
+                Hs[i, k2] = Hs[k2, i] = (at((i, h[i]), (k2, h[k2])) - at((i, h[i]), (k2, -h[k2]))
+                                         - at((i, -h[i]), (k2, h[k2])) + at((i, -h[i]), (k2, -h[k2]))
+                                         ) / (4 * h[i] * h[k2])
+        # directions of (near) zero or negative curvature: the parameter that carries most of
+        # each is flat; drop it and invert the information of the others (conditional on it)
+        keep = list(range(len(inner)))
+        while keep:
+            Hk = Hs[np.ix_(keep, keep)]
+            w, V = np.linalg.eigh(Hk)
+            if os.environ.get("BAROINS_DEBUG_CAL"):
+                print("HESS eig", w, [free[inner[i]] for i in keep])
+            bad = np.flatnonzero(w <= 0.05)   # sd > 4.5 in log units: flat beyond doubt
+            if not len(bad):
+                cov = (V / w) @ V.T
+                for i, kk in enumerate(keep):
+                    sd[inner[kk]] = math.sqrt(max(cov[i, i], 0.0))
+                break
+            worst = int(np.argmax(np.abs(V[:, bad[0]])))
+            keep.pop(worst)
+    # a parameter at a bound: how far the likelihood lets it move away (chi2(1) 95 %: 1.92)
+    edge = {}
     for j in range(n):
-        e = np.zeros(n)
-        e[j] = h[j]
-        fp[j], fm[j] = nll(base + e), nll(base - e)
-        Hs[j, j] = (fp[j] - 2 * f0 + fm[j]) / h[j] ** 2
-    for j in range(n):
-        for i in range(j):
-            ei = np.zeros(n)
-            ej = np.zeros(n)
-            ei[i] = h[i]
-            ej[j] = h[j]
-            Hs[i, j] = Hs[j, i] = (nll(base + ei + ej) - nll(base + ei - ej)
-                                   - nll(base - ei + ej) + nll(base - ei - ej)) / (4 * h[i] * h[j])
-    try:
-        w, V = np.linalg.eigh(Hs)
-        w = np.maximum(w, 1e-12)
-        cov = (V / w) @ V.T
-        sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    except np.linalg.LinAlgError:   # pragma: no cover
-        sd = np.full(n, np.inf)
+        if not (at_lo[j] or at_hi[j]):
+            continue
+        step = (0.5 if BOUNDS[free[j]][2] else 0.01) * (1 if at_lo[j] else -1)
+        u = u_hat.copy()
+        reach = hi_u[j] if at_lo[j] else lo_u[j]
+        for _ in range(40):
+            u[j] += step
+            if (at_lo[j] and u[j] >= hi_u[j]) or (at_hi[j] and u[j] <= lo_u[j]):
+                u[j] = hi_u[j] if at_lo[j] else lo_u[j]
+                break
+            if nll(u) - f_hat > 1.92:
+                reach = u[j]
+                break
+        else:
+            reach = u[j]
+        edge[j] = _from_u(free[j], reach)
     est = dict(held)
     used = {}
     for j, k in enumerate(free):
@@ -243,17 +282,25 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
             ci = (u_hat[j] - 1.96 * sd[j], u_hat[j] + 1.96 * sd[j])
             width = 1.0 if 1.96 * sd[j] < 0.1 else math.inf      # +-10 %: undetermined
         ci = (max(ci[0], lo), min(ci[1], hi))
-        if at_lo[j] or at_hi[j]:
+        if (at_lo[j] or at_hi[j]) and edge[j] in (lo, hi):
+            dv = getattr(defaults, k)
+            est[k] = ParamEstimate(dv, (lo, hi), "default (undetermined)", False,
+                                   f"the likelihood is flat over its whole range; the default "
+                                   f"{dv:.3g} is used")
+            used[k] = dv
+        elif at_lo[j] or at_hi[j]:
             side = "lower" if at_lo[j] else "upper"
-            # one-sided: how far the log-likelihood lets it move away from the bound
-            ci = (lo, ci[1]) if at_lo[j] else (ci[0], hi)
+            ci = (lo, edge[j]) if at_lo[j] else (edge[j], hi)
             est[k] = ParamEstimate(v, ci, "identified", True, f"at its {side} bound")
             used[k] = v
-        elif width > FLAT_FACTOR and k != "scale":
-            dv = getattr(defaults, k)
+        elif width > FLAT_FACTOR:
+            # the log bounds it only loosely: the default if the log allows it, else the
+            # nearest value it allows
+            dv = min(max(getattr(defaults, k), ci[0]), ci[1])
             est[k] = ParamEstimate(dv, ci, "default (undetermined)", False,
                                    f"the likelihood is flat (95 % interval {ci[0]:.3g}-{ci[1]:.3g}); "
-                                   f"the default {dv:.3g} is used")
+                                   f"{dv:.3g} is used" + ("" if dv == getattr(defaults, k)
+                                                          else " (the default clipped into it)"))
             used[k] = dv
         else:
             est[k] = ParamEstimate(v, ci, "identified", True)
