@@ -296,7 +296,12 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
         elif width > FLAT_FACTOR:
             # the log bounds it only loosely: the default if the log allows it, else the
             # nearest value it allows
-            dv = min(max(getattr(defaults, k), ci[0]), ci[1])
+            dv = getattr(defaults, k)
+            if k == "sigma2_m2":
+                # the safe side: a correlated baro error the log cannot see is taken no larger
+                # than the likelihood's best (fused then follows the baro at low frequency)
+                dv = min(dv, v)
+            dv = min(max(dv, ci[0]), ci[1])
             est[k] = ParamEstimate(dv, ci, "default (undetermined)", False,
                                    f"the likelihood is flat (95 % interval {ci[0]:.3g}-{ci[1]:.3g}); "
                                    f"{dv:.3g} is used" + ("" if dv == getattr(defaults, k)
@@ -315,6 +320,24 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
                                        "no correlated baro error in this log (sigma2 at its lower "
                                        "bound): the default is used")
                 used[k] = dv
+    # an undetermined parameter takes its fallback only where the log does not reject it: the
+    # likelihood may be flat along one side only (a variance the log bounds from above)
+    for j, k in enumerate(free):
+        e = est[k]
+        if e.determined or e.ci95 is None:
+            continue
+        trial = dict(used)
+        trial[k] = e.value
+        keep_ml = dict(used)
+        keep_ml[k] = _from_u(k, u_hat[j])
+        f_def = nll(np.array([_to_u(q, trial[q]) for q in free]))
+        f_ml = nll(np.array([_to_u(q, keep_ml[q]) for q in free]))
+        if f_def - f_ml > 1.92:
+            used[k] = keep_ml[k]
+            est[k] = ParamEstimate(keep_ml[k], e.ci95, "identified", False,
+                                   f"loosely determined (95 % interval {e.ci95[0]:.3g}-"
+                                   f"{e.ci95[1]:.3g}): the maximum-likelihood value is kept, the "
+                                   f"default fits the log worse")
     cal.params = replace(start, **used)
     cal.estimates = est
     cal.loglik = -f_hat
