@@ -46,7 +46,7 @@ CONFIG_KEY = {   # parameter -> (config section, key)
     "white_noise_std_m": ("baro_error", "white_noise_std_m"),
     "scale": ("baro_error", "scale"),
 }
-MAX_EPOCHS = 12000
+MAX_EPOCHS = 6000
 FLAT_FACTOR = 30.0          # 95 % interval wider than this factor: undetermined
 HUBER_NIS = 9.0             # likelihood: innovations beyond 3 sigma count in |nu|, not nu^2
 
@@ -184,18 +184,12 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
 
     def fit(u, maxiter):
         return minimize(lambda x: nll(x) / scale_n, u, method="L-BFGS-B", bounds=bnds,
-                        options={"maxiter": maxiter, "ftol": 1e-9, "gtol": 1e-6, "eps": 1e-4})
+                        options={"maxiter": maxiter, "ftol": 1e-8, "gtol": 1e-5, "eps": 1e-4})
 
-    # a short climb from every start, then the best one to convergence
-    trial = []
-    for u in cands:
-        try:
-            trial.append(fit(u, 6 if len(cands) > 1 else 200))
-        except (ValueError, FloatingPointError):   # pragma: no cover - defensive
-            continue
+    # the two best of the starting points, each to convergence
+    f_starts = [nll(u) for u in cands]
+    trial = [fit(cands[i], 200) for i in np.argsort(f_starts)[:2]]
     best = min(trial, key=lambda r: r.fun)
-    if len(cands) > 1:
-        best = fit(best.x, 200)
     u_hat = np.clip(best.x, [b[0] for b in bnds], [b[1] for b in bnds])
     f_hat = nll(u_hat)
     cal.converged = bool(best.success)
