@@ -80,21 +80,24 @@ class Calibration:
         return [k for k, e in self.estimates.items() if e.source == "identified"]
 
 
+LIN_SCALE = 50.0     # linear coordinates (the scale factor) in units of 2 %: curvatures alike
+
+
 def _to_u(name, v):
     lo, hi, lg = BOUNDS[name]
     v = min(max(v, lo), hi)
-    return math.log(v) if lg else v
+    return math.log(v) if lg else v * LIN_SCALE
 
 
 def _from_u(name, u):
     lo, hi, lg = BOUNDS[name]
-    v = math.exp(u) if lg else u
+    v = math.exp(u) if lg else u / LIN_SCALE
     return min(max(v, lo), hi)
 
 
 def _u_bounds(name):
     lo, hi, lg = BOUNDS[name]
-    return (math.log(lo), math.log(hi)) if lg else (lo, hi)
+    return (math.log(lo), math.log(hi)) if lg else (lo * LIN_SCALE, hi * LIN_SCALE)
 
 
 def decimate(runs: list[Epochs], factor: int, rebuild) -> list[Epochs]:
@@ -186,10 +189,19 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
         return minimize(lambda x: nll(x) / scale_n, u, method="L-BFGS-B", bounds=bnds,
                         options={"maxiter": maxiter, "ftol": 1e-8, "gtol": 1e-5, "eps": 1e-4})
 
-    # the two best of the starting points, each to convergence
+    # the best starting point to convergence; the second best a few steps, and on only if it
+    # got below the first (another basin)
     f_starts = [nll(u) for u in cands]
-    trial = [fit(cands[i], 200) for i in np.argsort(f_starts)[:2]]
+    order = np.argsort(f_starts)
+    trial = [fit(cands[order[0]], 200)]
+    if len(cands) > 1:
+        alt = fit(cands[order[1]], 6)
+        if alt.fun < trial[0].fun - 1e-6:
+            alt = fit(alt.x, 200)
+        trial.append(alt)
     best = min(trial, key=lambda r: r.fun)
+    if os.environ.get("BAROINS_DEBUG_CAL"):
+        print("FITS", [(r.nit, r.nfev, r.fun) for r in trial])
     u_hat = np.clip(best.x, [b[0] for b in bnds], [b[1] for b in bnds])
     f_hat = nll(u_hat)
     cal.converged = bool(best.success)
@@ -207,7 +219,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
         inner = [j for j in inner if free[j] not in ("beta_per_s", "omega_rad_per_s")]
     sd = np.full(n, np.inf)
     if inner:
-        h = np.array([0.05 if BOUNDS[free[j]][2] else 0.002 for j in inner])
+        h = np.array([0.05 if BOUNDS[free[j]][2] else 0.1 for j in inner])
         for i, j in enumerate(inner):       # keep the stencil inside the bounds
             h[i] = max(min(h[i], 0.5 * (u_hat[j] - lo_u[j]), 0.5 * (hi_u[j] - u_hat[j])), 1e-6)
         ni_ = len(inner)
@@ -249,7 +261,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     for j in range(n):
         if not (at_lo[j] or at_hi[j]):
             continue
-        step = (0.5 if BOUNDS[free[j]][2] else 0.01) * (1 if at_lo[j] else -1)
+        step = 0.5 * (1 if at_lo[j] else -1)
         u = u_hat.copy()
         reach = hi_u[j] if at_lo[j] else lo_u[j]
         for _ in range(40):
@@ -273,8 +285,8 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
             ci = (math.exp(u_hat[j] - hw), math.exp(u_hat[j] + hw))
             width = math.exp(2 * 1.96 * sd[j]) if sd[j] < 50 else math.inf
         else:
-            ci = (u_hat[j] - 1.96 * sd[j], u_hat[j] + 1.96 * sd[j])
-            width = 1.0 if 1.96 * sd[j] < 0.1 else math.inf      # +-10 %: undetermined
+            ci = ((u_hat[j] - 1.96 * sd[j]) / LIN_SCALE, (u_hat[j] + 1.96 * sd[j]) / LIN_SCALE)
+            width = 1.0 if 1.96 * sd[j] / LIN_SCALE < 0.1 else math.inf   # +-10 %: undetermined
         ci = (max(ci[0], lo), min(ci[1], hi))
         if (at_lo[j] or at_hi[j]) and edge[j] in (lo, hi):
             dv = getattr(defaults, k)

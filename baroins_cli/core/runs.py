@@ -233,7 +233,8 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         refs = None
         free = list(free)
         if t_ref is not None and alt_ref is not None and len(t_ref) >= 10:
-            refs = [Reference.map_to(r.t_s, t_ref, alt_ref) for r in cal_runs]
+            refs = [Reference.map_to(r.t_s, t_ref, alt_ref, max_per_epoch=1 if d > 1 else None)
+                    for r in cal_runs]
             free += ["ref_white_std_m", "ref_rw_psd_m2_per_s"]
         cal = C.calibrate(cal_runs, params, list(free), with_bias=with_bias, prior=prior,
                           refs=refs, defaults=defaults)

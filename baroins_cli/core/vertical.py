@@ -646,7 +646,7 @@ class Reference:
         return cls(np.zeros(0, np.int64), np.zeros(0), np.zeros(0))
 
     @classmethod
-    def map_to(cls, t_epoch_s, t_ref_s, alt_ref_m):
+    def map_to(cls, t_epoch_s, t_ref_s, alt_ref_m, max_per_epoch=None):
         """Each reference sample inside the run goes to the epoch nearest before it."""
         t_ref = np.asarray(t_ref_s, float)
         z = np.asarray(alt_ref_m, float)
@@ -655,7 +655,11 @@ class Reference:
         k = np.searchsorted(t_epoch_s, t_ref, side="right") - 1
         k = np.clip(k, 0, len(t_epoch_s) - 1)
         o = np.argsort(k, kind="stable")
-        return cls(k[o].astype(np.int64), (t_ref - t_epoch_s[k])[o], z[o])
+        k, d, z = k[o].astype(np.int64), (t_ref - t_epoch_s[k])[o], z[o]
+        if max_per_epoch is not None and len(k):
+            first = np.r_[True, k[1:] != k[:-1]]      # one sample per epoch (decimated runs)
+            k, d, z = k[first], d[first], z[first]
+        return cls(k, d, z)
 
     def __len__(self):
         return len(self.k)
