@@ -33,7 +33,7 @@ BOUNDS = {
     "beta_per_s": (1e-3, 2.0, True),
     "omega_rad_per_s": (1e-3, 3.0, True),
     "white_noise_std_m": (2e-3, 30.0, True),
-    "scale": (0.8, 1.25, False),
+    "scale": (0.9, 1.1, False),          # air 30 degC colder .. warmer than ISA
     "ref_white_std_m": (5e-3, 50.0, True),
     "ref_rw_psd_m2_per_s": (1e-8, 1.0, True),
 }
@@ -286,9 +286,12 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
             width = math.exp(2 * 1.96 * sd[j]) if sd[j] < 50 else math.inf
         else:
             ci = ((u_hat[j] - 1.96 * sd[j]) / LIN_SCALE, (u_hat[j] + 1.96 * sd[j]) / LIN_SCALE)
-            width = 1.0 if 1.96 * sd[j] / LIN_SCALE < 0.1 else math.inf   # +-10 %: undetermined
+            # a scale known to worse than +-2 % would only add the reference's errors
+            width = 1.0 if 1.96 * sd[j] / LIN_SCALE < 0.02 else math.inf
         ci = (max(ci[0], lo), min(ci[1], hi))
-        if (at_lo[j] or at_hi[j]) and edge[j] in (lo, hi):
+        if (at_lo[j] or at_hi[j]) and (edge[j] in (lo, hi) or k == "scale"):
+            # (a scale at its bound: the reference and the baro disagree beyond any weather;
+            # the reference is not to be trusted for it)
             dv = getattr(defaults, k)
             est[k] = ParamEstimate(dv, (lo, hi), "default (undetermined)", False,
                                    f"the likelihood is flat over its whole range; the default "
@@ -330,7 +333,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     # likelihood may be flat along one side only (a variance the log bounds from above)
     for j, k in enumerate(free):
         e = est[k]
-        if e.determined or e.ci95 is None:
+        if e.determined or e.ci95 is None or k == "scale":   # no scale the reference cannot vouch for
             continue
         trial = dict(used)
         trial[k] = e.value
