@@ -40,7 +40,10 @@ from .sensors import (gauss_markov2_fast, isa_pressure_pa, isa_standard_pressure
                       isa_temperature_c, random_walk)
 
 SIM_VERSION = "V0.1"
-PROFILES = ("copter", "paper")
+PROFILES = ("copter", "paper", "plane", "quadplane")
+#: accepted spellings of a profile
+PROFILE_ALIASES = {"aircraft": "plane", "fixedwing": "plane", "fixed-wing": "plane"}
+IMU_MODES = ("direct", "instant", "average")
 
 
 @dataclass(frozen=True)
@@ -78,6 +81,36 @@ class SimParams:
     gps_rw_m_per_sqrt_s: float = 0.02
     gps_vel_noise_mps: float = 0.1
     true_lat_gravity: bool = False
+    # --- realism options (all off by default: the flights above are unchanged) -------------
+    # IMU logging: "direct" (samples at the log rate, noise at the log rate), "instant"
+    # (a sensor at imu_internal_rate_hz, every m-th sample logged: aliasing), "average"
+    # (the mean over each logging interval of the internal samples: delta-velocity / dt)
+    imu_mode: str = "direct"
+    imu_internal_rate_hz: float = 1000.0
+    # motor vibration (body frame): RMS on z at throttle 1, x/y ratio, first-harmonic
+    # frequency at throttle 1 and its throttle exponent, relative harmonic amplitudes
+    vib_rms_mps2: float = 0.0
+    vib_xy_ratio: float = 0.5
+    vib_freq_hz: float = 110.0
+    vib_freq_exp: float = 0.5
+    vib_harmonics: tuple = (1.0, 0.5)
+    # accelerometer range (0: no clipping), e.g. 16 for +-16 g
+    acc_range_g: float = 0.0
+    # landing impact (0: soft landing): peak deceleration g, duration s
+    touchdown_g: float = 0.0
+    touchdown_s: float = 0.05
+    # plane profile: catapult peak forward acceleration (g); start mid-flight instead
+    catapult_g: float = 10.0
+    air_start: bool = False
+    # logged attitude: first-order Gauss-Markov error (std rad per axis, time constant s)
+    # on top of att_noise_rad, and a delay (the logged attitude is the truth delay s ago)
+    att_gm_rad: float = 0.0
+    att_gm_tau_s: float = 30.0
+    att_delay_s: float = 0.0
+    # baro scale error: indicated - home = baro_scale (true - home) + errors
+    baro_scale: float = 1.0
+    # GPS horizontal white noise, m (north and east)
+    gps_hnoise_m: float = 0.0
 
 
 PROFILE_DEFAULTS = {
@@ -90,11 +123,15 @@ PROFILE_DEFAULTS = {
                   home_alt_m=300.0, acc_bias_mps2=(3e-4, -2e-4, 5e-4), acc_noise_density=5e-4,
                   gyro_noise_density=1e-4, att_noise_rad=2e-4, baro_sigma_m=10.0,
                   baro_white_m=10.0, gps_noise_m=5.0, gps_rw_m_per_sqrt_s=0.05),
+    # small fixed-wing UAV (catapult, turns) and QuadPlane: the copter's sensors
+    "plane": dict(duration_s=1800.0),
+    "quadplane": dict(duration_s=900.0),
 }
 
 
 def default_params(profile: str = "copter", **overrides) -> SimParams:
     """SimParams of a profile with ``overrides`` (None values are ignored)."""
+    profile = PROFILE_ALIASES.get(profile, profile)
     if profile not in PROFILES:
         raise UsageError(f"unknown profile {profile!r}; use one of {', '.join(PROFILES)}")
     kw = dict(PROFILE_DEFAULTS[profile])
@@ -109,13 +146,17 @@ def default_params(profile: str = "copter", **overrides) -> SimParams:
                          + (f"; did you mean {hint[0]!r}?" if hint else ""))
     if "acc_bias_mps2" in kw:
         kw["acc_bias_mps2"] = tuple(float(x) for x in kw["acc_bias_mps2"])
+    if "vib_harmonics" in kw:
+        kw["vib_harmonics"] = tuple(float(x) for x in kw["vib_harmonics"])
     p = SimParams(**kw)
     _validate(p)
     return p
 
 
 def _validate(p: SimParams) -> None:
-    mind = tj.COPTER_MIN_DURATION_S if p.profile == "copter" else tj.PAPER_MIN_DURATION_S
+    mind = {"copter": tj.COPTER_MIN_DURATION_S, "paper": tj.PAPER_MIN_DURATION_S,
+            "plane": tj.PLANE_MIN_DURATION_S,
+            "quadplane": tj.QUADPLANE_MIN_DURATION_S}.get(p.profile, tj.PAPER_MIN_DURATION_S)
     if not (p.duration_s >= mind):
         raise UsageError(f"--duration {p.duration_s:g} s is too short for the {p.profile} "
                          f"profile; give at least {mind:g} s")
@@ -136,6 +177,36 @@ def _validate(p: SimParams) -> None:
         raise UsageError(f"--baro-omega {p.baro_omega_rad_per_s:g} must be >= 0 (rad/s)")
     if not (-90.0 < p.lat_deg < 90.0):
         raise UsageError(f"--lat {p.lat_deg:g} must be between -90 and 90 degrees")
+    if p.imu_mode not in IMU_MODES:
+        raise UsageError(f"--imu-mode {p.imu_mode!r} is unknown; use one of {', '.join(IMU_MODES)}")
+    if p.imu_mode != "direct" and not (np.isfinite(p.imu_internal_rate_hz)
+                                       and p.imu_rate_hz <= p.imu_internal_rate_hz <= 20000.0):
+        raise UsageError(f"imu_internal_rate_hz = {p.imu_internal_rate_hz:g} must be between "
+                         f"the IMU log rate ({p.imu_rate_hz:g} Hz) and 20000 Hz")
+    for name in ("vib_rms_mps2", "vib_xy_ratio", "vib_freq_hz", "vib_freq_exp", "acc_range_g",
+                 "touchdown_g", "att_gm_rad", "att_delay_s", "gps_hnoise_m"):
+        v = getattr(p, name)
+        if not (np.isfinite(v) and v >= 0):
+            raise UsageError(f"{name} = {v:g} must be a finite number >= 0")
+    if not (len(p.vib_harmonics) >= 1 and all(np.isfinite(x) and x >= 0 for x in p.vib_harmonics)
+            and sum(p.vib_harmonics) > 0):
+        raise UsageError("--vib-harmonics needs relative amplitudes >= 0, e.g. 1,0.5")
+    if not (0.005 <= p.touchdown_s <= 1.0):
+        raise UsageError(f"touchdown_s = {p.touchdown_s:g} s must be between 0.005 and 1 s")
+    if not (0.5 <= p.catapult_g <= 50.0):
+        raise UsageError(f"catapult_g = {p.catapult_g:g} must be between 0.5 and 50 g")
+    if not (p.att_gm_tau_s > 0 and np.isfinite(p.att_gm_tau_s)):
+        raise UsageError(f"att_gm_tau_s = {p.att_gm_tau_s:g} must be > 0 s")
+    if not (np.isfinite(p.baro_scale) and 0.5 <= p.baro_scale <= 1.5):
+        raise UsageError(f"--baro-scale {p.baro_scale:g} must be between 0.5 and 1.5 "
+                         f"(1 = a standard atmosphere)")
+    if p.acc_range_g and p.acc_range_g < 2.0:
+        raise UsageError(f"--acc-range {p.acc_range_g:g} g is below 2 g; give the sensor's "
+                         f"range, e.g. 16 (0 = no clipping)")
+    if p.air_start and p.profile != "plane":
+        raise UsageError(f"--air-start is for the plane profile, not {p.profile!r}")
+    if p.touchdown_g and p.profile == "paper":
+        raise UsageError("--touchdown-g is for the copter, plane and quadplane profiles")
 
 
 @dataclass(frozen=True)
@@ -150,6 +221,14 @@ class SimTruth:
     Baro clock: ``t_baro_s``, ``alt_baro_true_m``, ``vz_baro_mps``, ``baro_error_m`` (total:
     indicated - true), ``baro_gm_m`` (correlated part), ``baro_white_m`` (white part).
     Reference clock: ``t_ref_s``, ``ref_error_m``.
+
+    With the realism options: ``acc_vib_body_mps2`` (n, 3) the logged vibration (window
+    means in ``average`` mode; before clipping), ``acc_clipped`` (n, 3) bool (the logged
+    sample's window held a saturated sample on that axis), ``throttle`` (n,) on the IMU
+    clock; ``t_att_s`` and ``att_error_rad`` (n_att, 3) the logged attitude minus the true
+    attitude (roll, pitch, yaw; noise + Gauss-Markov + delay); ``baro_scale_error_m`` (baro
+    clock) (baro_scale - 1)(true - home).  In ``average`` mode ``f_down_true_mps2`` and
+    ``f_body_true_mps2`` are the window means (what an error-free averaging IMU logs).
     """
 
     t_imu_s: np.ndarray
@@ -170,6 +249,12 @@ class SimTruth:
     baro_white_m: np.ndarray
     t_ref_s: np.ndarray
     ref_error_m: np.ndarray
+    acc_vib_body_mps2: np.ndarray | None = None
+    acc_clipped: np.ndarray | None = None
+    throttle: np.ndarray | None = None
+    t_att_s: np.ndarray | None = None
+    att_error_rad: np.ndarray | None = None
+    baro_scale_error_m: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -192,7 +277,7 @@ class SimResult:
         p = self.params
         C = tj.euler_to_dcm(*_interp_att(tr, tr.t_baro_s))
         bias_down = C[:, 2, :] @ np.asarray(p.acc_bias_mps2) + p.const_acc_error_mps2
-        return pd.DataFrame({
+        df = pd.DataFrame({
             "time_s": tr.t_baro_s,
             "alt_m": tr.alt_baro_true_m,
             "vz_mps": tr.vz_baro_mps + 0.0,
@@ -205,6 +290,14 @@ class SimResult:
             "acc_bias_z_mps2": np.full(len(tr.t_baro_s), p.acc_bias_mps2[2]),
             "const_acc_error_down_mps2": np.full(len(tr.t_baro_s), p.const_acc_error_mps2),
         })
+        if tr.baro_scale_error_m is not None:
+            df["baro_scale_error_m"] = tr.baro_scale_error_m
+        if tr.acc_clipped is not None:
+            # clipped IMU samples (any axis) in (previous baro time, this baro time]
+            c = np.concatenate([[0], np.cumsum(tr.acc_clipped.any(axis=1))])
+            k = np.searchsorted(tr.t_imu_s, tr.t_baro_s, side="right")
+            df["acc_clipped_n"] = np.diff(np.concatenate([[0], c[k]]))
+        return df
 
 
 def _interp_att(tr: SimTruth, t_s):
@@ -257,10 +350,8 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
     rng = np.random.default_rng(p.seed)
     # independent, reproducible streams per sensor (adding a sensor never changes the others)
     r_acc, r_gyr, r_att, r_gm, r_bw, r_ref, r_rw, r_gv = rng.spawn(8)
-    if p.profile == "copter":
-        traj = tj.copter_profile(p.duration_s, p.lat_deg, p.lon_deg, p.home_alt_m, p.t0_s)
-    else:
-        traj = tj.paper_profile(p.duration_s, p.lat_deg, p.lon_deg, p.home_alt_m, p.t0_s)
+    r_vib, r_agm, r_gh = rng.spawn(3)         # the realism options' own streams
+    traj = make_trajectory(p)
     if p.true_lat_gravity:
         traj = dataclasses.replace(traj, true_lat_gravity=True)
 
@@ -269,23 +360,41 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
     ev = traj.evaluate(t_imu)
     C = ev["C_nb"]
     f_ned = ev["f_ned_mps2"]
-    f_body = np.einsum("nji,nj->ni", C, f_ned)                     # C^T f
     bias = np.asarray(p.acc_bias_mps2, dtype=float)
-    const_body = C[:, 2, :] * p.const_acc_error_mps2              # C^T [0, 0, dA]
-    noise = r_acc.standard_normal((len(t_imu), 3)) * (p.acc_noise_density * np.sqrt(p.imu_rate_hz))
-    acc = f_body + bias + const_body + noise
     acc_err_down = C[:, 2, :] @ bias + p.const_acc_error_mps2
-    yaw_u = np.unwrap(ev["yaw_rad"])
-    gyr = tj.body_rates_radps(t_imu, ev["roll_rad"], ev["pitch_rad"], yaw_u)
-    gyr = gyr + r_gyr.standard_normal(gyr.shape) * (p.gyro_noise_density * np.sqrt(p.imu_rate_hz))
+    extra = {}
+    if p.imu_mode == "direct" and p.vib_rms_mps2 == 0 and p.acc_range_g == 0:
+        f_body = np.einsum("nji,nj->ni", C, f_ned)                     # C^T f
+        const_body = C[:, 2, :] * p.const_acc_error_mps2              # C^T [0, 0, dA]
+        noise = r_acc.standard_normal((len(t_imu), 3)) * (p.acc_noise_density * np.sqrt(p.imu_rate_hz))
+        acc = f_body + bias + const_body + noise
+        yaw_u = np.unwrap(ev["yaw_rad"])
+        gyr = tj.body_rates_radps(t_imu, ev["roll_rad"], ev["pitch_rad"], yaw_u)
+        gyr = gyr + r_gyr.standard_normal(gyr.shape) * (p.gyro_noise_density * np.sqrt(p.imu_rate_hz))
+        f_down_true = f_ned[:, 2]
+    else:
+        from .imu import simulate_imu
+        out = simulate_imu(p, traj, t_imu, ev, r_acc, r_gyr, r_vib)
+        acc, gyr, f_body, noise = out["acc"], out["gyr"], out["f_body_true"], out["noise"]
+        f_down_true = out["f_down_true"]
+        extra.update(acc_vib_body_mps2=out["vib"], acc_clipped=out["clipped"],
+                     throttle=out["throttle"])
 
     # --- attitude --------------------------------------------------------------------------
     t_att = sample_times_s(p.t0_s, p.duration_s, p.att_rate_hz)
-    ea = traj.evaluate(t_att)
+    ea = traj.evaluate(t_att - p.att_delay_s if p.att_delay_s else t_att)
     att_noise = r_att.standard_normal((len(t_att), 3)) * p.att_noise_rad
+    if p.att_gm_rad > 0:
+        att_noise = att_noise + _gauss_markov1(len(t_att), 1.0 / p.att_rate_hz, p.att_gm_rad,
+                                               p.att_gm_tau_s, r_agm)
     roll = ea["roll_rad"] + att_noise[:, 0]
     pitch = ea["pitch_rad"] + att_noise[:, 1]
     yaw = _wrap_pi(ea["yaw_rad"] + att_noise[:, 2])
+    if p.att_gm_rad > 0 or p.att_delay_s > 0:
+        et_att = traj.evaluate(t_att) if p.att_delay_s else ea
+        extra.update(t_att_s=t_att, att_error_rad=np.column_stack([
+            roll - et_att["roll_rad"], pitch - et_att["pitch_rad"],
+            _wrap_pi(yaw - et_att["yaw_rad"])]))
 
     # --- baro ------------------------------------------------------------------------------
     t_baro = sample_times_s(p.t0_s, p.duration_s, p.baro_rate_hz)
@@ -297,6 +406,10 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
         baro_gm = np.zeros(len(t_baro))
     baro_wn = r_bw.standard_normal(len(t_baro)) * p.baro_white_m
     baro_err = baro_gm + baro_wn
+    if p.baro_scale != 1.0:
+        scale_err = (p.baro_scale - 1.0) * (eb["alt_m"] - p.home_alt_m)
+        baro_err = baro_err + scale_err
+        extra["baro_scale_error_m"] = scale_err
     baro_alt = eb["alt_m"] + baro_err
     p_ground = float(isa_standard_pressure_pa(p.home_alt_m))
     pressure = isa_pressure_pa(baro_alt - p.home_alt_m, p_ground)
@@ -310,6 +423,10 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
     ref_alt = er["alt_m"] + ref_err
     ref_vel = er["vel_ned_mps"] + r_gv.standard_normal((len(t_ref), 3)) * p.gps_vel_noise_mps
     lat, lon = er["lat_deg"], er["lon_deg"]
+    if p.gps_hnoise_m > 0:
+        dn, de = (r_gh.standard_normal((2, len(t_ref))) * p.gps_hnoise_m)
+        lat, lon = tj.ned_to_latlon(er["pos_ned_m"][:, 0] + dn, er["pos_ned_m"][:, 1] + de,
+                                    p.lat_deg, p.lon_deg)
 
     # --- truth (SIM-like) -------------------------------------------------------------------
     t_tr = sample_times_s(p.t0_s, p.duration_s, p.truth_rate_hz)
@@ -318,7 +435,7 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
 
     fw = f"baroins-sim {SIM_VERSION} {p.profile}"
     fs = FlightSeries(format="sim", meta={
-        "vehicle": "copter" if p.profile == "copter" else "plane",
+        "vehicle": p.profile if p.profile in ("copter", "quadplane") else "plane",
         "firmware": fw, "lat_deg": p.lat_deg, "lon_deg": p.lon_deg,
         "home_alt_m": p.home_alt_m, "ground_pressure_pa": p_ground, "profile": p.profile,
         "seed": p.seed,
@@ -349,14 +466,39 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
 
     truth = SimTruth(
         t_imu_s=t_imu, alt_imu_m=ev["alt_m"], vz_imu_mps=ev["vz_mps"],
-        f_down_true_mps2=f_ned[:, 2], f_body_true_mps2=f_body,
+        f_down_true_mps2=f_down_true, f_body_true_mps2=f_body,
         acc_error_down_mps2=acc_err_down, acc_noise_body_mps2=noise,
         roll_rad=ev["roll_rad"], pitch_rad=ev["pitch_rad"], yaw_rad=ev["yaw_rad"],
         t_baro_s=t_baro, alt_baro_true_m=eb["alt_m"], vz_baro_mps=eb["vz_mps"],
         baro_error_m=baro_err, baro_gm_m=baro_gm, baro_white_m=baro_wn,
-        t_ref_s=t_ref, ref_error_m=ref_err,
+        t_ref_s=t_ref, ref_error_m=ref_err, **extra,
     )
     return SimResult(fs, truth, p, traj, p_ground)
+
+
+def make_trajectory(p: SimParams) -> tj.Trajectory:
+    """The truth trajectory of a parameter set."""
+    if p.profile == "copter":
+        kw = dict(touchdown_g=p.touchdown_g, touchdown_s=p.touchdown_s) if p.touchdown_g else {}
+        return tj.copter_profile(p.duration_s, p.lat_deg, p.lon_deg, p.home_alt_m, p.t0_s, **kw)
+    if p.profile == "plane":
+        return tj.plane_profile(p.duration_s, p.lat_deg, p.lon_deg, p.home_alt_m, p.t0_s,
+                                air_start=p.air_start, catapult_g=p.catapult_g,
+                                touchdown_g=p.touchdown_g, touchdown_s=p.touchdown_s)
+    if p.profile == "quadplane":
+        return tj.quadplane_profile(p.duration_s, p.lat_deg, p.lon_deg, p.home_alt_m, p.t0_s,
+                                    touchdown_g=p.touchdown_g, touchdown_s=p.touchdown_s)
+    return tj.paper_profile(p.duration_s, p.lat_deg, p.lon_deg, p.home_alt_m, p.t0_s)
+
+
+def _gauss_markov1(n: int, dt_s: float, sigma: float, tau_s: float, rng) -> np.ndarray:
+    """(n, 3) stationary first-order Gauss-Markov sequences (exact discretisation)."""
+    from scipy.signal import lfilter
+
+    phi = np.exp(-dt_s / tau_s)
+    w = rng.standard_normal((n, 3)) * sigma * np.sqrt(1.0 - phi * phi)
+    w[0] = rng.standard_normal(3) * sigma
+    return lfilter([1.0], [1.0, -phi], w, axis=0)
 
 
 def _wrap_pi(a):

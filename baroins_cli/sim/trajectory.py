@@ -118,6 +118,18 @@ class Trajectory:
     lon_deg: float
     t0_s: float = 0.0
     true_lat_gravity: bool = False
+    # fixed-wing / QuadPlane profiles: horizontal motion from heading and speed (a
+    # HeadingSpeedPath replaces ``north``/``east``), airborne speed band (m/s) of the "plane"
+    # attitude, angle of attack, and the speed band over which a "quadplane" blends from the
+    # thrust-aligned hover attitude to the plane's
+    horizontal: object = None
+    airborne_mps: tuple = (35.0, 55.0)
+    aoa_rad: float = 0.04363323129985824
+    hover_blend_mps: tuple = (8.0, 16.0)
+    # profile-time events (s): motors on/off, touchdown, catapult; used by the vibration model
+    motors_on_s: float = -1.0
+    motors_off_s: float = 1e12
+    events: tuple = ()
 
     def evaluate(self, t_s) -> dict:
         """Truth at log times ``t_s``.
@@ -128,8 +140,11 @@ class Trajectory:
         ``yaw_rad`` (yaw wrapped to (-pi, pi]).
         """
         t = np.asarray(t_s, dtype=float) - self.t0_s
-        pn, vn, an = self.north(t)
-        pe, ve, ae = self.east(t)
+        if self.horizontal is not None:
+            pn, vn, an, pe, ve, ae, heading = self.horizontal(t)
+        else:
+            pn, vn, an = self.north(t)
+            pe, ve, ae = self.east(t)
         pd, vd, ad = self.down(t)
         pos = np.stack([pn, pe, pd], axis=-1)
         vel = np.stack([vn, ve, vd], axis=-1)
@@ -144,6 +159,13 @@ class Trajectory:
             C = _thrust_aligned(f, yaw)
         elif self.attitude_model == "aircraft":
             C = _coordinated(f, vel, float(self.yaw(np.array([0.0]))[0][0]))
+        elif self.attitude_model == "plane":
+            C = euler_to_dcm(*_plane_euler(f, vel, heading, self.airborne_mps, self.aoa_rad))
+        elif self.attitude_model == "quadplane":
+            # a QuadPlane holds its nose level in hover and transition (the pusher gives the
+            # forward force): pitch = flight path + AoA from the blend band, roll coordinated
+            C = euler_to_dcm(*_plane_euler(f, vel, heading, self.hover_blend_mps, self.aoa_rad,
+                                           roll_always=True))
         else:  # pragma: no cover - profiles are ours
             raise ValueError(self.attitude_model)
         roll, pitch, yaw = dcm_to_euler(C)
@@ -247,6 +269,27 @@ def _coordinated(f_ned, vel_ned, yaw0_rad):
     return euler_to_dcm(roll, pitch, yaw)
 
 
+def _plane_euler(f_ned, vel_ned, heading, airborne_mps, aoa_rad, roll_always=False):
+    """Fixed-wing attitude on a heading/speed path: yaw = heading (= track, no wind), pitch =
+    flight-path angle + angle of attack once airborne, roll for zero lateral specific force
+    (coordinated: f_body_y = 0).  In a steady level turn at bank ``roll`` and pitch ``theta``:
+    tan(roll) = V r / (g cos theta) and f_body_z = -g cos(theta) / cos(roll)."""
+    vh = np.hypot(vel_ned[:, 0], vel_ned[:, 1])
+    gamma = np.arctan2(-vel_ned[:, 2], np.maximum(vh, 1e-9))
+    airborne = _smoothstep(vh, *airborne_mps)
+    pitch = airborne * (gamma + aoa_rad)
+    cy, sy = np.cos(heading), np.sin(heading)
+    fx = cy * f_ned[:, 0] + sy * f_ned[:, 1]
+    fy = -sy * f_ned[:, 0] + cy * f_ned[:, 1]
+    fz = f_ned[:, 2]
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    fz2 = sp * fx + cp * fz
+    roll = np.arctan2(fy, -fz2)
+    if not roll_always:
+        roll = roll * airborne
+    return roll, pitch, heading
+
+
 def body_rates_radps(t_s, roll, pitch, yaw_unwrapped):
     """Body angular rates (p, q, r), rad/s, from Euler angles by numerical differentiation."""
     dr = np.gradient(roll, t_s)
@@ -269,13 +312,16 @@ PAPER_MIN_DURATION_S = 500.0
 
 def copter_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
                    home_alt_m: float = 488.0, t0_s: float = 0.0,
-                   ground_s: float = 25.0) -> Trajectory:
+                   ground_s: float = 25.0, touchdown_g: float = 0.0,
+                   touchdown_s: float = 0.05) -> Trajectory:
     """Small multirotor: on the ground ``ground_s`` s (>= 20, for noise estimation), take-off
     from rest, climbs, hovers, box manoeuvres with roll and pitch and yaw turns, descent,
     landing, a few seconds at rest.
 
     The manoeuvre block repeats until the landing has to start; the flight fills
-    ``duration_s``.
+    ``duration_s``.  ``touchdown_g`` > 0: the descent arrives at the ground with a vertical
+    speed that a quintic brakes to rest in ``touchdown_s`` at a peak deceleration of
+    touchdown_g g (an impact); 0: a soft landing (zero speed at contact).
     """
     D = float(duration_s)
     end_rest = 5.0
@@ -326,13 +372,28 @@ def copter_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
     home_T = max(min(remaining - 1.0, 8.0), 4.0)
     leg(home_T, dn=-n[-1][1], de=-e[-1][1], dh=0.0, hold=max(remaining - home_T, 0.5))
     land = max(D - end_rest - t, 6.0)
-    leg(land, dh=-h[-1][1])
+    vz_knot = {}
+    if touchdown_g > 0:
+        v_td, dh_td = _touchdown_knots(touchdown_g, touchdown_s)
+        leg(land - touchdown_s, dh=dh_td - h[-1][1])
+        vz_knot[len(h) - 1] = -v_td
+        leg(touchdown_s, dh=-h[-1][1])
+    else:
+        leg(land, dh=-h[-1][1])
+    t_td = t
     if t < D:
         leg(D - t + 1.0)
-    down = [(tk, -hk) for tk, hk in h]
+    if vz_knot:
+        down = [(tk, -hk, -vz_knot.get(i, 0.0)) for i, (tk, hk) in enumerate(h)]
+    else:
+        down = [(tk, -hk) for tk, hk in h]
+    extra = {}
+    if touchdown_g > 0:
+        extra["events"] = (("touchdown", t_td - touchdown_s, t_td),)
     return Trajectory(QuinticChain.from_knots(n), QuinticChain.from_knots(e),
                       QuinticChain.from_knots(down), QuinticChain.from_knots(yaw),
-                      "copter", D, home_alt_m, lat_deg, lon_deg, t0_s)
+                      "copter", D, home_alt_m, lat_deg, lon_deg, t0_s,
+                      motors_on_s=ground_s - 3.0, motors_off_s=t_td + 1.0, **extra)
 
 
 def paper_profile(duration_s: float, lat_deg: float, lon_deg: float = 77.6,
@@ -405,3 +466,263 @@ def paper_profile(duration_s: float, lat_deg: float, lon_deg: float = 77.6,
     down = QuinticChain(a[:, 0], -a[:, 1], -a[:, 2])
     yaw = QuinticChain.from_knots([(0.0, heading0_rad), (D + 1.0, heading0_rad)])
     return Trajectory(north, east, down, yaw, "aircraft", D, home_alt_m, lat_deg, lon_deg, t0_s)
+
+
+# --------------------------------------------------------------------------------------------
+# fixed-wing / QuadPlane: heading + speed paths, sustained turns, catapult, touchdown impact
+# --------------------------------------------------------------------------------------------
+G_STD = 9.80665
+PLANE_MIN_DURATION_S = 240.0
+QUADPLANE_MIN_DURATION_S = 240.0
+#: a quintic rest-to-rest move of dy over T (zero rate and zero second derivative at both
+#: knots) peaks in rate at 1.875 dy / T
+MINJERK_PEAK = 1.875
+#: a quintic that changes the velocity by dv over T with displacement (v0 + v1) T / 2 and zero
+#: acceleration at both knots has a(s) = -6 s (1 - s) dv / T: a peak of 1.5 dv / T at s = 1/2
+IMPACT_PEAK = 1.5
+
+
+class HeadingSpeedPath:
+    """Horizontal motion from a heading chain psi(t) (rad, with its rate: the turn rate) and a
+    ground-speed chain V(t) (m/s, with V').  Velocity and acceleration are closed form:
+    v = V (cos psi, sin psi), a = V' (cos psi, sin psi) + V psi' (-sin psi, cos psi), so a
+    steady turn (psi linear between two knots of equal rate) has a constant bank exactly.
+    Position is the integral of v on a ``dt_s`` grid (Euler-Maclaurin, O(h^5) per step) and
+    cubic Hermite in between (sub-millimetre; only lat/lon use it).
+    """
+
+    def __init__(self, heading: QuinticChain, speed: QuinticChain, t_end_s: float,
+                 dt_s: float = 0.02):
+        self.heading, self.speed = heading, speed
+        self.dt_s = float(dt_s)
+        tg = np.arange(0.0, t_end_s + 2 * dt_s, dt_s)
+        vn, ve, an, ae, _ = self._va(tg)
+        h = self.dt_s
+        incr_n = 0.5 * h * (vn[1:] + vn[:-1]) + h * h / 12.0 * (an[:-1] - an[1:])
+        incr_e = 0.5 * h * (ve[1:] + ve[:-1]) + h * h / 12.0 * (ae[:-1] - ae[1:])
+        self._t = tg
+        self._pn = np.concatenate([[0.0], np.cumsum(incr_n)])
+        self._pe = np.concatenate([[0.0], np.cumsum(incr_e)])
+        self._vn, self._ve = vn, ve
+
+    def _va(self, t):
+        psi, r, _ = self.heading(t)
+        V, Vd, _ = self.speed(t)
+        c, s = np.cos(psi), np.sin(psi)
+        return V * c, V * s, Vd * c - V * r * s, Vd * s + V * r * c, psi
+
+    def _pos(self, t, p, v):
+        h = self.dt_s
+        i = np.clip((t / h).astype(np.int64), 0, len(self._t) - 2)
+        s = np.clip((t - self._t[i]) / h, 0.0, 1.0)
+        s2, s3 = s * s, s * s * s
+        return ((2 * s3 - 3 * s2 + 1) * p[i] + (s3 - 2 * s2 + s) * h * v[i]
+                + (-2 * s3 + 3 * s2) * p[i + 1] + (s3 - s2) * h * v[i + 1])
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        vn, ve, an, ae, psi = self._va(t)
+        pn = self._pos(t, self._pn, self._vn)
+        pe = self._pos(t, self._pe, self._ve)
+        return pn, vn, an, pe, ve, ae, psi
+
+
+class _Plan:
+    """Knot lists for a heading/speed/altitude plan, appended leg by leg."""
+
+    def __init__(self, t0, psi0, v0, alt0, vz0=0.0):
+        self.t = t0
+        self.psi = [(t0, psi0, 0.0)]
+        self.V = [(t0, v0, 0.0)]
+        self.h = [(t0, alt0, vz0)]
+        self.turns = []            # (t_start_steady, t_end_steady, bank_rad_target)
+
+    @property
+    def V_now(self):
+        return self.V[-1][1]
+
+    def hold(self, T):
+        self.t += T
+
+    def speed(self, T, v1, t_start=None):
+        t0 = max(self.t if t_start is None else t_start, self.V[-1][0])
+        if self.V[-1][0] < t0:
+            self.V.append((t0, self.V[-1][1], 0.0))
+        self.V.append((t0 + T, v1, 0.0))
+
+    def alt(self, T, h1, vz1=0.0, t_start=None):
+        t0 = max(self.t if t_start is None else t_start, self.h[-1][0])
+        if self.h[-1][0] < t0:
+            self.h.append((t0, self.h[-1][1], self.h[-1][2]))
+        self.h.append((t0 + T, h1, vz1))
+
+    def turn(self, dpsi_rad, bank_rad, entry_s=2.0):
+        """A sustained coordinated turn of ``dpsi_rad`` at constant rate g tan(bank) / V."""
+        V = self.V_now
+        r = G_STD * np.tan(abs(bank_rad)) / V * np.sign(dpsi_rad)
+        steady = abs(dpsi_rad / r) - entry_s
+        if steady < 1.0:
+            steady = 1.0
+            r = dpsi_rad / (steady + entry_s)
+        t0, p0 = self.t, self.psi[-1][1]
+        if self.psi[-1][0] < t0:
+            self.psi.append((t0, p0, 0.0))
+        p1 = p0 + r * entry_s / 2
+        self.psi.append((t0 + entry_s, p1, r))
+        p2 = p1 + r * steady
+        self.psi.append((t0 + entry_s + steady, p2, r))
+        self.psi.append((t0 + 2 * entry_s + steady, p2 + r * entry_s / 2, 0.0))
+        self.turns.append((t0 + entry_s, t0 + entry_s + steady, bank_rad))
+        self.t = t0 + 2 * entry_s + steady
+
+    def end(self, t_end):
+        for k in (self.psi, self.V, self.h):
+            if k[-1][0] < t_end:
+                k.append((t_end, k[-1][1], 0.0))
+
+
+def _touchdown_knots(touchdown_g, touchdown_s):
+    """(v_td, dh): the vertical speed at contact (m/s, down) and the height (m) lost while a
+    quintic brakes it to rest in ``touchdown_s`` with a peak deceleration of touchdown_g g."""
+    v_td = touchdown_g * G_STD * touchdown_s / IMPACT_PEAK
+    return v_td, 0.5 * v_td * touchdown_s
+
+
+#: turn pattern of the fixed-wing profiles: (heading change deg, bank deg, straight s after)
+TURNS = ((180.0, 30.0, 25.0), (-90.0, 25.0, 40.0), (360.0, 40.0, 20.0), (90.0, 20.0, 35.0),
+         (-270.0, 35.0, 25.0), (135.0, 30.0, 30.0))
+#: altitude changes (m) flown during the straight legs, cycling
+ALT_STEPS = (40.0, -30.0, 60.0, -50.0, 20.0, -40.0)
+
+
+def _cruise(plan: _Plan, t_stop: float, v_climb=2.5):
+    """Turns and altitude changes until ``t_stop`` (profile time)."""
+    j = 0
+    while True:
+        dpsi, bank, straight = TURNS[j % len(TURNS)]
+        V = plan.V_now
+        r = G_STD * np.tan(np.radians(bank)) / V
+        need = abs(np.radians(dpsi)) / r + 2.0 + straight
+        if plan.t + need > t_stop:
+            break
+        plan.turn(np.radians(dpsi), np.radians(bank))
+        # straight leg with a climb or descent (min-jerk peak rate ~ v_climb)
+        # a climb or descent from the end of the turn (min-jerk peak rate v_climb), which
+        # may run on into the next turn (a climbing turn)
+        dh = ALT_STEPS[j % len(ALT_STEPS)]
+        T = max(MINJERK_PEAK * abs(dh) / v_climb, 5.0)
+        if max(plan.t, plan.h[-1][0]) + T < t_stop:
+            plan.alt(T, plan.h[-1][1] + dh, t_start=plan.t)
+        plan.hold(straight)
+        j += 1
+    if plan.t < t_stop:
+        plan.hold(t_stop - plan.t)
+
+
+def plane_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
+                  home_alt_m: float = 488.0, t0_s: float = 0.0, air_start: bool = False,
+                  catapult_g: float = 10.0, touchdown_g: float = 0.0, touchdown_s: float = 0.05,
+                  cruise_mps: float = 22.0, heading0_rad: float = 0.3,
+                  ground_s: float = 20.0) -> Trajectory:
+    """Small fixed-wing UAV: sustained coordinated turns (bank 20-40 deg, ``TURNS``) and
+    climbs/descents at ``cruise_mps``, then an approach, a touchdown (an impact of peak
+    ``touchdown_g`` g over ``touchdown_s`` when > 0), a ground slide and rest.
+
+    ``air_start=False``: ``ground_s`` s at rest on the catapult, then a launch to 18 m/s with a
+    peak forward acceleration of ``catapult_g`` g (min-jerk: over 1.875 * 18 / (catapult_g g)
+    s), and a climb to 120 m.  ``air_start=True``: the log begins mid-flight, 150 m above home,
+    at cruise speed and climbing at 1.5 m/s.
+    """
+    D = float(duration_s)
+    V = float(cruise_mps)
+    if air_start:
+        plan = _Plan(0.0, heading0_rad, V, 150.0, 1.5)
+        plan.alt(12.0, 170.0, 0.0)
+        motors_on, events = -1.0, []
+    else:
+        plan = _Plan(0.0, heading0_rad, 0.0, 0.0)
+        plan.hold(ground_s)
+        v_launch = 18.0
+        Tc = MINJERK_PEAK * v_launch / (max(catapult_g, 0.5) * G_STD)
+        plan.speed(Tc, v_launch)
+        plan.hold(Tc)
+        events = [("catapult", ground_s, ground_s + Tc)]
+        motors_on = ground_s - 3.0
+        plan.speed(5.0, V)
+        plan.alt(2.0, 0.0, 0.0, t_start=plan.t)
+        plan.alt(40.0, 120.0, 0.0, t_start=plan.t + 2.0)
+        plan.hold(4.0)
+    # landing budget: approach 60 s, touchdown, slide, rest
+    v_land = 17.0
+    rest_s, slide_s, approach_s = 10.0, 4.0, 120.0
+    t_td = D - rest_s - slide_s
+    _cruise(plan, t_td - approach_s - 10.0)
+    plan.speed(10.0, v_land)
+    plan.hold(10.0)
+    v_td, dh = _touchdown_knots(touchdown_g, touchdown_s) if touchdown_g > 0 else (0.0, 0.0)
+    if touchdown_g > 0:
+        plan.alt(approach_s - touchdown_s, dh, -v_td, t_start=plan.t)
+        plan.alt(touchdown_s, 0.0, 0.0, t_start=t_td - touchdown_s)
+        events.append(("touchdown", t_td - touchdown_s, t_td))
+    else:
+        plan.alt(approach_s, 0.0, 0.0, t_start=plan.t)
+    plan.t = t_td
+    plan.speed(slide_s, 0.0)
+    plan.end(D + 1.0)
+    path = HeadingSpeedPath(QuinticChain.from_knots(plan.psi), QuinticChain.from_knots(plan.V),
+                            D + 1.0)
+    down = QuinticChain.from_knots([(t, -h, -vz) for t, h, vz in plan.h])
+    yaw = QuinticChain.from_knots([(0.0, heading0_rad), (D + 1.0, heading0_rad)])
+    zero = QuinticChain.from_knots([(0.0, 0.0), (D + 1.0, 0.0)])
+    return Trajectory(zero, zero, down, yaw, "plane", D, home_alt_m, lat_deg, lon_deg, t0_s,
+                      horizontal=path, airborne_mps=(11.0, 15.0), aoa_rad=np.radians(3.0),
+                      motors_on_s=motors_on, motors_off_s=t_td + 1.0,
+                      events=tuple(events + [("turn", a, b, bank) for a, b, bank in plan.turns]))
+
+
+def quadplane_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
+                      home_alt_m: float = 488.0, t0_s: float = 0.0, touchdown_g: float = 0.0,
+                      touchdown_s: float = 0.05, cruise_mps: float = 22.0,
+                      heading0_rad: float = 0.3, ground_s: float = 20.0) -> Trajectory:
+    """QuadPlane: ``ground_s`` s at rest, vertical take-off to 30 m, transition (0 -> cruise
+    in 12 s while climbing to 80 m), sustained turns and climbs/descents, back-transition,
+    hover, vertical descent, touchdown (impact of peak ``touchdown_g`` g when > 0), rest.
+    The attitude blends from thrust-aligned (hover) to coordinated flight between 8 and 16 m/s.
+    """
+    D = float(duration_s)
+    V = float(cruise_mps)
+    plan = _Plan(0.0, heading0_rad, 0.0, 0.0)
+    plan.hold(ground_s)
+    plan.alt(8.0, 30.0, 0.0)
+    plan.hold(11.0)
+    plan.speed(12.0, V)
+    plan.alt(25.0, 80.0, 0.0, t_start=plan.t)
+    plan.hold(26.0)
+    rest_s, descent_s = 8.0, 14.0
+    t_td = D - rest_s
+    t_back = t_td - descent_s - 4.0 - 14.0
+    _cruise(plan, t_back - 20.0)
+    plan.alt(20.0, 30.0, 0.0, t_start=plan.t)      # descend to 30 m, then back-transition
+    plan.hold(20.0)
+    plan.speed(12.0, 0.0)
+    plan.hold(14.0 + 4.0)
+    events = []
+    if touchdown_g > 0:
+        v_td, dh = _touchdown_knots(touchdown_g, touchdown_s)
+        plan.alt(descent_s - touchdown_s, dh, -v_td, t_start=plan.t)
+        plan.alt(touchdown_s, 0.0, 0.0, t_start=t_td - touchdown_s)
+        events.append(("touchdown", t_td - touchdown_s, t_td))
+    else:
+        plan.alt(descent_s, 0.0, 0.0, t_start=plan.t)
+    plan.t = t_td
+    plan.end(D + 1.0)
+    path = HeadingSpeedPath(QuinticChain.from_knots(plan.psi), QuinticChain.from_knots(plan.V),
+                            D + 1.0)
+    down = QuinticChain.from_knots([(t, -h, -vz) for t, h, vz in plan.h])
+    yaw = QuinticChain.from_knots([(0.0, heading0_rad), (D + 1.0, heading0_rad)])
+    zero = QuinticChain.from_knots([(0.0, 0.0), (D + 1.0, 0.0)])
+    return Trajectory(zero, zero, down, yaw, "quadplane", D, home_alt_m, lat_deg, lon_deg, t0_s,
+                      horizontal=path, airborne_mps=(11.0, 15.0), aoa_rad=np.radians(3.0),
+                      hover_blend_mps=(8.0, 16.0), motors_on_s=ground_s - 3.0,
+                      motors_off_s=t_td + 1.0,
+                      events=tuple(events + [("turn", a, b, bank) for a, b, bank in plan.turns]))

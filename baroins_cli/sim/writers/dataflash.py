@@ -198,5 +198,6 @@ def dataflash_bytes(result) -> bytes:
 
     params = {"SIM_BARO_RND": p.baro_white_m, "SIM_ACC1_BIAS_X": p.acc_bias_mps2[0],
               "SIM_ACC1_BIAS_Y": p.acc_bias_mps2[1], "SIM_ACC1_BIAS_Z": p.acc_bias_mps2[2],
-              "SIM_ACC1_RND": p.acc_noise_density * np.sqrt(p.imu_rate_hz)}
+              "SIM_ACC1_RND": p.acc_noise_density * np.sqrt(
+                  p.imu_internal_rate_hz if p.imu_mode == "instant" else p.imu_rate_hz)}
     return _header_bytes(result.firmware, params) + interleave(blocks)

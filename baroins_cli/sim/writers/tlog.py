@@ -18,7 +18,7 @@ import struct
 
 import numpy as np
 
-MAV_TYPE = {"copter": 2, "paper": 1}         # QUADROTOR, FIXED_WING
+MAV_TYPE = {"copter": 2, "paper": 1, "plane": 1, "quadplane": 1}   # QUADROTOR, FIXED_WING
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 LINK_DELAY_US = 2000
 

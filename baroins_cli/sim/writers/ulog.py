@@ -128,7 +128,7 @@ def ulog_bytes(result) -> bytes:
     out.append(_msg(b"I", _info("", "ver_hw", "SITL")))
     out.append(_msg(b"I", _info("", "sim_profile", p.profile)))
     out.append(_msg(b"I", _info("", "sys_uuid", f"baroins-sim-{p.profile}-{p.seed}")))
-    out.append(_msg(b"P", _info("int32_t", "SYS_AUTOSTART", 4001 if p.profile == "copter" else 2100)))
+    out.append(_msg(b"P", _info("int32_t", "SYS_AUTOSTART", {"copter": 4001, "quadplane": 13000}.get(p.profile, 2100))))
     out.append(_msg(b"P", _info("float", "SIM_BARO_NOISE", p.baro_white_m)))
     ids = {}
     for i, topic in enumerate(TOPICS):
@@ -139,12 +139,16 @@ def ulog_bytes(result) -> bytes:
 
     blocks = []
     t = _us(imu["t_s"])
+    clip = {}
+    if getattr(result.truth, "acc_clipped", None) is not None:
+        # PX4's bitfield: bit 0 x, 1 y, 2 z saturated in this sample's integration window
+        clip["accelerometer_clipping"] = result.truth.acc_clipped.astype(np.uint8) @ [1, 2, 4]
     blocks.append((t, as_rows(_data(
         "sensor_combined", ids["sensor_combined"], len(t), timestamp=t,
         gyro_rad=imu[["gyr_x_radps", "gyr_y_radps", "gyr_z_radps"]].to_numpy(),
         gyro_integral_dt=round(1e6 / p.imu_rate_hz),
         accelerometer_m_s2=imu[["acc_x_mps2", "acc_y_mps2", "acc_z_mps2"]].to_numpy(),
-        accelerometer_integral_dt=round(1e6 / p.imu_rate_hz)))))
+        accelerometer_integral_dt=round(1e6 / p.imu_rate_hz), **clip))))
     t = _us(att["t_s"])
     q = euler_to_quat(att["roll_rad"].to_numpy(), att["pitch_rad"].to_numpy(),
                       att["yaw_rad"].to_numpy())
