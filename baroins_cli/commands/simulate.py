@@ -17,13 +17,36 @@ def _floats3(ctx, param, value):
     return tuple(parts)
 
 
+def _floats(ctx, param, value):
+    if value is None:
+        return None
+    try:
+        parts = tuple(float(x) for x in value.split(","))
+    except ValueError:
+        parts = ()
+    if not parts:
+        raise click.BadParameter(f"{value!r}: give relative amplitudes A1,A2,..., e.g. 1,0.5")
+    return parts
+
+
+def _preset_names():
+    from ..sim.presets import PRESETS
+    return list(PRESETS)
+
+
 @click.command("simulate")
 @click.option("-o", "--output", "output", required=True, type=click.Path(dir_okay=False),
               help="Log to write: .bin (DataFlash), .tlog (MAVLink), .ulg (ULog) or .csv; "
                    "the truth goes to <name>.truth.csv beside it.")
-@click.option("--profile", type=click.Choice(["copter", "paper"]), default="copter",
-              show_default=True, help="copter: small UAV, ~5 min; paper: aircraft, an hour, "
-                                      "the paper's baro error.")
+@click.option("--profile", type=click.Choice(["copter", "paper", "plane", "aircraft", "quadplane"]),
+              default=None, help="copter: small UAV, ~5 min; paper: aircraft, an hour, the "
+                                 "paper's baro error; plane (= aircraft): small fixed-wing, "
+                                 "catapult or air start, sustained turns, 30 min; quadplane: "
+                                 "vertical take-off, transition, turns, 15 min [copter, or the "
+                                 "preset's].")
+@click.option("--preset", type=click.Choice(_preset_names()), default=None,
+              help="A named unkind flight (vibration, IMU logging, 10 Hz attitude, impacts, "
+                   "clipping, 5 Hz GPS); the other options override it.")
 @click.option("--duration", "duration_s", type=float, default=None,
               help="Flight length, s [copter 300, paper 3600].")
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
@@ -55,11 +78,49 @@ def _floats3(ctx, param, value):
               help="Random walk of the reference altitude, m/sqrt(s) [copter 0.02, paper 0.05].")
 @click.option("--gps-vel-noise", "gps_vel_noise_mps", type=float, default=None,
               help="White noise of the GPS velocity, m/s per axis [0.1].")
+@click.option("--imu-mode", "imu_mode", type=click.Choice(["direct", "instant", "average"]),
+              default=None, help="How the IMU is logged: direct (samples at the log rate), "
+                                 "instant (every m-th sample of a sensor at --imu-internal-rate: "
+                                 "vibration aliases) or average (means over each log interval, "
+                                 "like delta-velocity) [direct].")
+@click.option("--imu-internal-rate", "imu_internal_rate_hz", type=float, default=None,
+              help="Sensor rate behind instant/average logging, Hz [1000].")
+@click.option("--vib-rms", "vib_rms_mps2", type=float, default=None,
+              help="Motor vibration RMS on body z at hover/cruise throttle, m/s^2 [0: none].")
+@click.option("--vib-xy-ratio", "vib_xy_ratio", type=float, default=None,
+              help="Vibration RMS on body x and y relative to z [0.5].")
+@click.option("--vib-freq", "vib_freq_hz", type=float, default=None,
+              help="Motor (first harmonic) frequency at throttle 1, Hz [110].")
+@click.option("--vib-freq-exp", "vib_freq_exp", type=float, default=None,
+              help="Frequency ~ throttle^exp (0: constant) [0.5].")
+@click.option("--vib-harmonics", "vib_harmonics", callback=_floats, default=None,
+              help="Relative amplitudes of harmonics 1, 2, ... [1,0.5].")
+@click.option("--acc-range", "acc_range_g", type=float, default=None,
+              help="Accelerometer range, g: samples clip at +-range [0: no clipping].")
+@click.option("--touchdown-g", "touchdown_g", type=float, default=None,
+              help="Landing impact: peak vertical deceleration, g [0: soft landing].")
+@click.option("--touchdown-s", "touchdown_s", type=float, default=None,
+              help="Landing impact duration, s [0.05].")
+@click.option("--catapult-g", "catapult_g", type=float, default=None,
+              help="Plane: catapult peak forward acceleration, g [10].")
+@click.option("--air-start", "air_start", is_flag=True, default=None,
+              help="Plane: the log begins mid-flight (150 m, climbing).")
+@click.option("--att-gm", "att_gm_rad", type=float, default=None,
+              help="Logged attitude: first-order Gauss-Markov error std, rad per axis [0].")
+@click.option("--att-gm-tau", "att_gm_tau_s", type=float, default=None,
+              help="Time constant of that attitude error, s [30].")
+@click.option("--att-delay", "att_delay_s", type=float, default=None,
+              help="Logged attitude delay, s [0].")
+@click.option("--baro-scale", "baro_scale", type=float, default=None,
+              help="Baro scale error: indicated - home = scale (true - home) + errors, e.g. "
+                   "1.05 in air warmer than ISA [1].")
+@click.option("--gps-hnoise", "gps_hnoise_m", type=float, default=None,
+              help="GPS horizontal white noise, m [0].")
 @click.option("--true-lat-gravity", "true_lat_gravity", is_flag=True, default=None,
               help="Gravity at each sample's true latitude (default: at the home latitude, "
                    "the vertical mechanisation's model).")
 @click.option("--no-truth", is_flag=True, help="Do not write <name>.truth.csv.")
-def command(output, profile, duration_s, seed, no_truth, **opts):
+def command(output, profile, preset, duration_s, seed, no_truth, **opts):
     """Simulate a flight with known truth and write it as a log plus its truth CSV.
 
     The truth CSV (on the baro clock) has time_s, alt_m (true AMSL), vz_mps (up) and the true
@@ -71,6 +132,8 @@ def command(output, profile, duration_s, seed, no_truth, **opts):
       baroins simulate -o sim.bin --profile copter --seed 1
       baroins simulate -o paper.ulg --profile paper --duration 1800 --baro-sigma 20
       baroins simulate -o flight.tlog --duration 120 --acc-bias 0.05,0,0.1
+      baroins simulate -o vibe.bin --preset copter_vibe25 --seed 3
+      baroins simulate -o plane.bin --profile plane --imu-mode average --vib-rms 2
     """
     import time
 
@@ -78,7 +141,15 @@ def command(output, profile, duration_s, seed, no_truth, **opts):
     from ..sim.writers import write_sim
 
     t0 = time.perf_counter()
-    result = simulate(profile, duration_s=duration_s, seed=seed, **opts)
+    if preset is not None:
+        from ..sim.presets import PRESETS, params
+        if profile is not None and profile not in (PRESETS[preset][0], "aircraft"):
+            from ..errors import UsageError
+            raise UsageError(f"--preset {preset} is a {PRESETS[preset][0]} flight; drop "
+                             f"--profile {profile} or choose another preset")
+        result = simulate(params=params(preset, seed=seed, duration_s=duration_s, **opts))
+    else:
+        result = simulate(profile or "copter", duration_s=duration_s, seed=seed, **opts)
     paths = write_sim(result, output, truth=not no_truth)
     p = result.params
     click.echo(f"simulated {p.profile} flight: {p.duration_s:g} s, seed {p.seed}, "
