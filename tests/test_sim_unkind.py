@@ -13,7 +13,6 @@ from click.testing import CliRunner
 from baroins_cli.cli import cli
 from baroins_cli.core.gravity import gravity_mps2
 from baroins_cli.sim import presets, simulate, write_sim
-from baroins_cli.sim.trajectory import euler_to_dcm
 
 G0 = 9.80665
 QUIET = dict(acc_bias_mps2=(0.0, 0.0, 0.0), acc_noise_density=0.0, att_noise_rad=0.0,

@@ -23,6 +23,14 @@ Signal path (all vectorised; an hour at 400 Hz takes seconds):
 
 Clock: log time in seconds since boot; the profile starts at ``t0_s`` (default 1 s).  Sample
 times are whole microseconds, so they survive every format exactly.
+
+Realism options (``SimParams``, all off by default, so the flights above are unchanged byte
+for byte): profiles ``plane`` (catapult or air start, sustained coordinated turns,
+climbs/descents) and ``quadplane``; a touchdown impact (``touchdown_g``); motor vibration,
+a fast internal IMU logged as instantaneous samples or interval means, and clipping
+(``imu.py``); a Gauss-Markov attitude error and delay; a baro scale error
+(indicated - home = baro_scale (true - home) + errors); GPS horizontal noise.  Named
+combinations: ``presets.py``.
 """
 from __future__ import annotations
 
@@ -319,7 +327,7 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
 
     Parameters
     ----------
-    profile : {"copter", "paper"}
+    profile : {"copter", "paper", "plane", "quadplane"} ("aircraft" = "plane")
     duration_s : float, optional
         Flight length, seconds (default: the profile's, 300 s copter, 3600 s paper).
     seed : int
@@ -330,7 +338,9 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
         Any :class:`SimParams` field: rates (``imu_rate_hz``...), ``lat_deg``,
         ``acc_bias_mps2`` (x, y, z), ``acc_noise_density``, ``att_noise_rad``,
         ``baro_sigma_m``, ``baro_beta_per_s``, ``baro_omega_rad_per_s``, ``baro_white_m``,
-        ``gps_noise_m``, ``gps_rw_m_per_sqrt_s``, ``const_acc_error_mps2``...
+        ``gps_noise_m``, ``gps_rw_m_per_sqrt_s``, ``const_acc_error_mps2``, and the realism
+        options ``imu_mode``, ``vib_rms_mps2``, ``acc_range_g``, ``touchdown_g``,
+        ``catapult_g``, ``air_start``, ``att_gm_rad``, ``baro_scale``, ``gps_hnoise_m``...
 
     Returns
     -------
