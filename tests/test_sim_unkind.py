@@ -317,9 +317,14 @@ def test_presets_in_one_line(name):
 def test_presets_override_and_unknown():
     r = presets.params("plane_catapult", baro_scale=1.05, seed=1)
     assert r.baro_scale == 1.05 and r.profile == "plane"
+    assert (r.baro_sigma_m, r.baro_white_m) == (2.0, 0.5)
+    q = presets.params("plane_catapult", baro="sitl", baro_white_m=0.2)
+    assert (q.baro_sigma_m, q.baro_white_m) == (0.3, 0.2)
     from baroins_cli.errors import UsageError
     with pytest.raises(UsageError, match="unknown preset"):
         presets.params("nope")
+    with pytest.raises(UsageError, match="unknown preset baro"):
+        presets.params("quadplane", baro="nope")
 
 
 def test_cli_preset_and_new_options(tmp_path):

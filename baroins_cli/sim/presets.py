@@ -6,9 +6,12 @@
 
 Every preset logs GPS at 5 Hz (0.8 m white + 0.02 m/sqrt(s) random walk on the altitude,
 1 m horizontal white, 0.1 m/s velocity) and attitude at 10 Hz with its own error (2 mrad
-white + a 5 mrad first-order Gauss-Markov error of 30 s per axis); the baro is the copter's
-(sigma 2 m, beta 0.04 1/s, omega 0.17 rad/s, white 0.5 m, scale 1).  Any SimParams field
-can be overridden (``presets.flight("plane_catapult", baro_scale=1.05)``).
+white + a 5 mrad first-order Gauss-Markov error of 30 s per axis); the IMU has the copter's
+constant bias (0.02, -0.015, 0.04) m/s^2 (no bias random walk).  The baro is chosen by
+``baro=``: "uav" (default; the copter's: sigma 2 m, beta 0.04 1/s, omega 0.17 rad/s, white
+0.5 m) or "sitl" (a quiet baro like ArduPilot SITL's, 0.3-0.36 m RMS: sigma 0.3 m, white
+0.1 m), where an INS that is wrong shows at once.  Any SimParams field can be overridden
+(``presets.flight("plane_catapult", baro="sitl", baro_scale=1.05)``).
 """
 from __future__ import annotations
 
@@ -19,6 +22,12 @@ from ..errors import UsageError
 _COMMON = dict(gps_rate_hz=5.0, gps_noise_m=0.8, gps_rw_m_per_sqrt_s=0.02, gps_hnoise_m=1.0,
                gps_vel_noise_mps=0.1, att_rate_hz=10.0, att_noise_rad=0.002, att_gm_rad=0.005,
                att_gm_tau_s=30.0, baro_rate_hz=20.0, truth_rate_hz=10.0, acc_range_g=16.0)
+
+#: baro models of the presets
+BAROS = {"uav": dict(baro_sigma_m=2.0, baro_beta_per_s=0.04, baro_omega_rad_per_s=0.17,
+                     baro_white_m=0.5),
+         "sitl": dict(baro_sigma_m=0.3, baro_beta_per_s=0.04, baro_omega_rad_per_s=0.17,
+                      baro_white_m=0.1)}
 
 #: name -> (profile, SimParams overrides, one-line description)
 PRESETS: dict[str, tuple[str, dict, str]] = {
@@ -55,24 +64,31 @@ PRESETS: dict[str, tuple[str, dict, str]] = {
 }
 
 
-def params(name: str, seed: int = 0, duration_s: float | None = None, **overrides):
-    """The SimParams of preset ``name`` (``overrides``: any SimParams field)."""
+def params(name: str, seed: int = 0, duration_s: float | None = None, baro: str = "uav",
+           **overrides):
+    """The SimParams of preset ``name`` with baro model ``baro`` ("uav" or "sitl");
+    ``overrides``: any SimParams field."""
     from .simulator import default_params
 
     if name not in PRESETS:
         raise UsageError(f"unknown preset {name!r}; use one of {', '.join(PRESETS)}")
+    if baro not in BAROS:
+        raise UsageError(f"unknown preset baro {baro!r}; use one of {', '.join(BAROS)}")
     profile, kw, _ = PRESETS[name]
-    kw = {**_COMMON, **kw, **{k: v for k, v in overrides.items() if v is not None}}
+    kw = {**_COMMON, **BAROS[baro], **kw,
+          **{k: v for k, v in overrides.items() if v is not None}}
     if duration_s is not None:
         kw["duration_s"] = duration_s
     return default_params(profile, seed=seed, **kw)
 
 
-def flight(name: str, seed: int = 0, duration_s: float | None = None, **overrides):
+def flight(name: str, seed: int = 0, duration_s: float | None = None, baro: str = "uav",
+           **overrides):
     """Simulate preset ``name``: the same SimResult that ``simulate()`` returns."""
     from .simulator import simulate
 
-    return simulate(params=params(name, seed=seed, duration_s=duration_s, **overrides))
+    return simulate(params=params(name, seed=seed, duration_s=duration_s, baro=baro,
+                                  **overrides))
 
 
 def boxcar_gain(f_hz, rate_hz: float, n: int) -> np.ndarray:
