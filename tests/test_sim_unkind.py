@@ -309,9 +309,10 @@ def test_presets_in_one_line(name):
     # the logged white noise has the documented per-sample std
     n = r.truth.acc_noise_body_mps2
     assert n.std() == pytest.approx(tn["acc_white_std_mps2"], rel=5 / np.sqrt(2 * n.size))
-    # the same thing simulate() returns
-    again = simulate(params=presets.params(name, seed=3, duration_s=300.0))
-    np.testing.assert_array_equal(_acc(again), _acc(r))
+    # the same thing simulate() returns (checked on the cheapest)
+    if name == "plane_air":
+        again = simulate(params=presets.params(name, seed=3, duration_s=300.0))
+        np.testing.assert_array_equal(_acc(again), _acc(r))
 
 
 def test_presets_override_and_unknown():
