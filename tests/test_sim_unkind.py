@@ -13,6 +13,7 @@ from click.testing import CliRunner
 from baroins_cli.cli import cli
 from baroins_cli.core.gravity import gravity_mps2
 from baroins_cli.sim import presets, simulate, write_sim
+from baroins_cli.sim.trajectory import euler_to_dcm
 
 G0 = 9.80665
 QUIET = dict(acc_bias_mps2=(0.0, 0.0, 0.0), acc_noise_density=0.0, att_noise_rad=0.0,
@@ -118,6 +119,35 @@ def test_touchdown_impact_peak_and_contact_speed():
     # soft landing unchanged when off
     r0 = simulate("copter", duration_s=120.0, seed=0, **QUIET)
     assert r0.trajectory.events == ()
+
+
+@pytest.mark.parametrize("mode,rate,bound", [("instant", 25.0, None), ("average", 25.0, 0.01),
+                                             ("average", 400.0, 0.01)])
+def test_touchdown_through_the_ins(mode, rate, bound):
+    """What real logs do: integrating instantaneous 25 Hz samples across a 50 ms, 8 g impact
+    misses the impulse (the INS vertical speed jumps); interval means carry it whole."""
+    from baroins_cli.core.ins import free_inertial
+    r = simulate("copter", duration_s=120.0, seed=0, imu_mode=mode, imu_rate_hz=rate,
+                 touchdown_g=8.0, **QUIET)
+    tr = r.truth
+    (_, a, b), = r.trajectory.events
+    t = tr.t_imu_s
+    sel = (t > r.params.t0_s + a - 2.0) & (t < r.params.t0_s + b + 2.0)
+    C = euler_to_dcm(tr.roll_rad, tr.pitch_rad, tr.yaw_rad)
+    fd = np.einsum("nj,nj->n", C[:, 2, :], _acc(r))
+    i0 = np.argmax(sel)
+    _, v = free_inertial(t[sel], fd[sel], tr.alt_imu_m[i0], tr.vz_imu_mps[i0],
+                         lat_deg=r.params.lat_deg)
+    err = v[-1] - tr.vz_imu_mps[sel][-1]
+    if bound is None:
+        # the samples see the pulse where they happen to fall: sum a(t_k) dt != v_contact
+        ti = t[sel]
+        a_up = -r.trajectory.evaluate(ti)["acc_ned_mps2"][:, 2]
+        predicted = np.sum(a_up[:-1] * np.diff(ti)) - (tr.vz_imu_mps[sel][-1] - tr.vz_imu_mps[i0])
+        assert abs(err) > 0.3
+        assert err == pytest.approx(predicted, abs=0.02)
+    else:
+        assert abs(err) < bound
 
 
 def test_clipping_is_exact_and_survives_every_format(tmp_path):
