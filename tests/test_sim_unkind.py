@@ -51,6 +51,17 @@ def test_averaged_imu_is_the_window_mean_of_the_true_specific_force():
     assert 0 < d < 1e-2
 
 
+def test_average_mode_does_not_depend_on_the_chunking(monkeypatch):
+    import baroins_cli.sim.imu as imu
+    kw = dict(duration_s=90.0, seed=9, imu_mode="average", imu_rate_hz=200.0,
+              vib_rms_mps2=2.0, acc_range_g=16.0, touchdown_g=20.0)
+    a = simulate("copter", **kw)
+    monkeypatch.setattr(imu, "CHUNK_SAMPLES", 777)
+    b = simulate("copter", **kw)
+    np.testing.assert_array_equal(_acc(a), _acc(b))
+    np.testing.assert_array_equal(a.truth.acc_clipped, b.truth.acc_clipped)
+
+
 def test_instant_25hz_sample_of_180hz_vibration_aliases_to_5hz():
     r = simulate("copter", duration_s=300.0, seed=2, imu_mode="instant", imu_rate_hz=25.0,
                  imu_internal_rate_hz=1000.0, vib_rms_mps2=3.0, vib_freq_hz=180.0,

@@ -37,7 +37,7 @@ import numpy as np
 from .trajectory import G_STD, _smoothstep, body_rates_radps
 
 CONTROL_RATE_HZ = 100.0
-CHUNK_SAMPLES = 300_000
+CHUNK_SAMPLES = 24_000            # internal samples per pass (cache-sized: faster than big)
 IDLE_THROTTLE = 0.3
 
 
