@@ -387,6 +387,12 @@ def test_cli_preset_and_new_options(tmp_path):
     assert res.exit_code == 0, res.output
     t = pd.read_csv(tmp_path / "p.truth.csv")
     assert "baro_scale_error_m" in t and "acc_clipped_n" in t
+    out = tmp_path / "q.csv"
+    res = CliRunner().invoke(cli, ["simulate", "-o", str(out), "--preset", "plane_air",
+                                   "--preset-baro", "sitl", "--duration", "300"])
+    assert res.exit_code == 0, res.output
+    t = pd.read_csv(tmp_path / "q.truth.csv")
+    assert 0.05 < t["baro_white_error_m"].std() < 0.15           # white 0.1 m
 
 
 @pytest.mark.parametrize("args,msg", [
@@ -397,6 +403,7 @@ def test_cli_preset_and_new_options(tmp_path):
     (["--air-start"], "for the plane profile"),
     (["--preset", "quadplane", "--profile", "copter"], "is a quadplane flight"),
     (["--vib-rms", "-1"], "must be a finite number >= 0"),
+    (["--preset-baro", "sitl"], "--preset-baro needs --preset"),
 ])
 def test_cli_bad_new_options(tmp_path, args, msg):
     res = CliRunner().invoke(cli, ["simulate", "-o", str(tmp_path / "a.bin")] + args)

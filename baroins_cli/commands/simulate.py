@@ -47,6 +47,9 @@ def _preset_names():
 @click.option("--preset", type=click.Choice(_preset_names()), default=None,
               help="A named unkind flight (vibration, IMU logging, 10 Hz attitude, impacts, "
                    "clipping, 5 Hz GPS); the other options override it.")
+@click.option("--preset-baro", type=click.Choice(["uav", "sitl"]), default=None,
+              help="Baro of the preset: uav (sigma 2 m, white 0.5 m) or sitl (a quiet baro: "
+                   "sigma 0.3 m, white 0.1 m) [uav].")
 @click.option("--duration", "duration_s", type=float, default=None,
               help="Flight length, s [copter 300, paper 3600].")
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
@@ -120,7 +123,7 @@ def _preset_names():
               help="Gravity at each sample's true latitude (default: at the home latitude, "
                    "the vertical mechanisation's model).")
 @click.option("--no-truth", is_flag=True, help="Do not write <name>.truth.csv.")
-def command(output, profile, preset, duration_s, seed, no_truth, **opts):
+def command(output, profile, preset, preset_baro, duration_s, seed, no_truth, **opts):
     """Simulate a flight with known truth and write it as a log plus its truth CSV.
 
     The truth CSV (on the baro clock) has time_s, alt_m (true AMSL), vz_mps (up) and the true
@@ -147,8 +150,13 @@ def command(output, profile, preset, duration_s, seed, no_truth, **opts):
             from ..errors import UsageError
             raise UsageError(f"--preset {preset} is a {PRESETS[preset][0]} flight; drop "
                              f"--profile {profile} or choose another preset")
-        result = simulate(params=params(preset, seed=seed, duration_s=duration_s, **opts))
+        result = simulate(params=params(preset, seed=seed, duration_s=duration_s,
+                                        baro=preset_baro or "uav", **opts))
     else:
+        if preset_baro is not None:
+            from ..errors import UsageError
+            raise UsageError("--preset-baro needs --preset; without one give --baro-sigma and "
+                             "--baro-white")
         result = simulate(profile or "copter", duration_s=duration_s, seed=seed, **opts)
     paths = write_sim(result, output, truth=not no_truth)
     p = result.params
