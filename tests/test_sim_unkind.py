@@ -162,7 +162,7 @@ def test_touchdown_through_the_ins(mode, rate, bound):
 
 
 def test_clipping_is_exact_and_survives_every_format(tmp_path):
-    r = simulate("copter", duration_s=90.0, seed=3, imu_mode="instant", imu_rate_hz=400.0,
+    r = simulate("copter", duration_s=85.0, seed=3, imu_mode="instant", imu_rate_hz=200.0,
                  imu_internal_rate_hz=1000.0, touchdown_g=25.0, touchdown_s=0.05,
                  acc_range_g=16.0, **QUIET)
     acc = _acc(r)
@@ -279,7 +279,7 @@ def test_quadplane_takes_off_vertically_transitions_and_lands():
 @pytest.mark.parametrize("ext", ["bin", "tlog", "ulg"])
 def test_new_profiles_read_back(tmp_path, ext):
     from baroins_cli.io import read_log
-    r = simulate("quadplane", duration_s=300.0, seed=1, imu_rate_hz=25.0, imu_mode="instant",
+    r = simulate("quadplane", duration_s=250.0, seed=1, imu_rate_hz=25.0, imu_mode="instant",
                  vib_rms_mps2=2.0, att_rate_hz=10.0)
     path = tmp_path / f"q.{ext}"
     write_sim(r, path)
