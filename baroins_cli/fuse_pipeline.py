@@ -243,7 +243,7 @@ def _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update):
         pdiag[:, i] = pu[:, c]      # column copies: much cheaper than a fancy-index gather
     # old kernel codes -> Status: rejected / ground skip / no update -> rejected; gate reset ->
     # reanchored; init, update, de-weighted -> ok
-    st = np.array([0, 0, 1, 1, 1, 0, 2], np.int16)[tr.status.astype(np.int64)]
+    st = np.array([0, 0, 1, 4, 1, 5, 2], np.int16)[tr.status.astype(np.int64)]
     ep = dict(t_s=tau, alt_fused_m=tr.Xf[:, 0], alt_fused_std_m=np.sqrt(pu[:, 0]),
               alt_filtered_m=tr.Xf[:, 0], alt_filtered_std_m=np.sqrt(pu[:, 0]),
               vz_fused_mps=tr.Xf[:, 1], alt_baro_m=zb, alt_ins_free_m=tr.alt_ins_free_m,
@@ -503,7 +503,8 @@ def steady_state(res: FusionResult, rel_tol: float = 0.05) -> dict:
 def _updated(ep) -> np.ndarray:
     """Epochs whose baro update was taken normally (status ok, with an innovation)."""
     from .core.vertical import Status
-    return (ep["status"] == Status.OK) & np.isfinite(ep["K"][:, 0])
+    return (((ep["status"] == Status.OK) | (ep["status"] == Status.DEWEIGHTED))
+            & np.isfinite(ep["K"][:, 0]))
 
 
 def uncertainty_check(res: FusionResult) -> dict | None:
@@ -539,12 +540,15 @@ def counts(res: FusionResult, inp: AlignedInputs) -> dict:
             "gap_epochs": int(np.sum(st == Status.GAP)),
             "runs": int(out.n_runs) if out is not None else 1,
             "skipped_ground_effect": int(np.sum(st == Status.SKIPPED)),
-            "deweighted_ground_effect": 0, "gaps": int(len(inp.gaps)),
+            "deweighted_ground_effect": int(np.sum(st == Status.DEWEIGHTED)),
+            "gaps": int(len(inp.gaps)),
             "gaps_imu": int(sum(g.sensor == "imu" for g in inp.gaps)),
             "gaps_baro": int(sum(g.sensor == "baro" for g in inp.gaps)),
             "status": {n: int(np.sum(st == c)) for c, n in
                        ((Status.OK, "ok"), (Status.REJECTED, "rejected"),
-                        (Status.REANCHORED, "reanchored"), (Status.GAP, "gap"))}}
+                        (Status.REANCHORED, "reanchored"), (Status.GAP, "gap"))}
+            | {"ok": int(np.sum((st == Status.OK) | (st == Status.DEWEIGHTED))),
+               "rejected": int(np.sum((st == Status.REJECTED) | (st == Status.SKIPPED)))}}
 
 
 def _sha256(path) -> str | None:

@@ -338,8 +338,9 @@ def test_fuse_replaces_an_earlier_runs_outputs_without_leaving_stale_files(tmp_p
     r = invoke("fuse", "sample_logs/copter_short.bin", "-o", out, "--no-plots", "--format", "parquet",
                "--model", "loop3")
     assert r.exit_code == 0, r.output
-    assert sorted(p.name for p in out.iterdir()) == ["covariance.parquet", "fused.parquet",
-                                                     "gains.parquet", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["calibrated.toml", "covariance.parquet",
+                                                     "fused.parquet", "gains.parquet",
+                                                     "summary.json"]
 
 
 def test_fuse_output_path_blocked_by_a_file_is_usage_error(tmp_path):

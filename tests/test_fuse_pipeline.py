@@ -69,11 +69,13 @@ def test_run_fuse_writes_the_design_outputs(flight, tmp_path):
     s = run_fuse(flight.inputs, config_for("copter"), out, compare=True)
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted(["fused.csv", "covariance.csv", "gains.csv", "summary.json",
-                            "altitude.png", "covariance.png", "gains.png", "compare.png"])
+                            "calibrated.toml", "altitude.png", "covariance.png", "gains.png",
+                            "compare.png"])
     assert json.loads((out / "summary.json").read_text()) == s
     assert set(s["timing_s"]) >= {"read", "filter", "write", "total"}
     fused = pd.read_csv(out / "fused.csv")
-    assert list(fused.columns) == FUSED + ["alt_truth_m"]
+    assert list(fused.columns) == FUSED + ["alt_truth_m", "status"]
+    assert set(fused.status) <= {"ok", "rejected", "reanchored", "gap"}
     assert len(fused) == len(flight.inputs.t_baro_s)   # one row per baro sample
     np.testing.assert_allclose(fused.time_s, flight.inputs.t_baro_s)
     assert np.isnan(fused.innovation_m[0]) and np.isfinite(fused.innovation_m[1:]).all()
@@ -135,7 +137,9 @@ def test_external_ins_altitude_is_corrected_by_the_estimated_error(flight):
     r = fuse(ext, cfg, smooth=False).result
     # gravity feedback differs slightly (external INS is not corrected inside), so not 1e-9
     assert np.sqrt(np.mean((r.alt_filtered_m - a.Xf[:, 0]) ** 2)) < 0.05
-    np.testing.assert_allclose(r.alt_ins_free_m, np.interp(r.t_s, inp.t_s, h + 7.0), atol=1e-9)
+    # the free INS column is the external INS, on the baro's datum at the first epoch
+    ext_h = np.interp(r.t_s, inp.t_s, h + 7.0)
+    np.testing.assert_allclose(r.alt_ins_free_m, ext_h - ext_h[0] + r.alt_baro_m[0], atol=1e-9)
 
 
 def test_cli_errors_and_help(tmp_path):

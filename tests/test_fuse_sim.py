@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from baroins_cli.align import Gap
+from baroins_cli.core.vertical import Status
 from baroins_cli.fuse_pipeline import consistency, fuse_inputs
 from fuse_truth import config_for, make_flight
 
@@ -82,7 +83,7 @@ def test_consistency_when_the_model_matches(runs, prof, model):
         assert 0.9 < c["mean_nis"] < 1.1, (seed, c)
         assert 0.93 < c["share_nis_inside_95"] < 0.97
         st = r.epoch["status"]
-        nis.append(r.epoch["nis"][st == 1])
+        nis.append(r.epoch["nis"][(st == Status.OK) & np.isfinite(r.epoch["K"][:, 0])])
     nis = np.concatenate(nis)
     N = len(nis)
     assert chi2.ppf(0.025, N) / N <= nis.mean() <= chi2.ppf(0.975, N) / N, nis.mean()
@@ -141,7 +142,7 @@ def test_ground_effect_near_takeoff_and_landing(mode):
                         ground_effect_scale=1e4)
     off, on = fuse_inputs(inp, cfg_off), fuse_inputs(inp, cfg_on)
     st = on.epoch["status"]
-    assert (st == (3 if mode == "skip" else 5)).sum() > 100
+    assert (st == (Status.SKIPPED if mode == "skip" else Status.DEWEIGHTED)).sum() > 100
     sel = near & (np.arange(len(near)) > 20)
     e_off = rms((off.alt_filtered_m - off.alt_truth_m)[sel])
     e_on = rms((on.alt_filtered_m - on.alt_truth_m)[sel])
@@ -162,15 +163,19 @@ def test_gaps_predict_without_invented_updates():
                 Gap("imu", float(t[~keep_i][0] - 0.01), float(t[~keep_i][-1] + 0.01))]
     cfg = config_for("copter", smooth=False)
     r = fuse_inputs(inp, cfg)
-    # no rows (no invented updates) inside the baro gap; the std grows across it
+    # no rows (no invented updates) inside the baro gap; each gap splits the log: the filter
+    # restarts from the baro after it (status gap, the initial std again)
     assert not ((r.t_s > 100.01) & (r.t_s < 109.99)).any()
     i = np.searchsorted(r.t_s, 110.0)
-    assert r.alt_filtered_std_m[i] > r.alt_filtered_std_m[i - 10]
-    assert r.track.Pp[i, 1, 1] > 1.5 * r.track.Pp[i - 10, 1, 1]
-    # the IMU gap inflates the covariance (unknown acceleration), then updates recover it
-    in_gap = (r.t_s > 200.0) & (r.t_s < 203.5)
-    before = np.searchsorted(r.t_s, 199.0)
-    assert r.track.Pp[in_gap, 1, 1].max() > 3 * r.track.Pp[before, 1, 1]
+    st = r.status_names()
+    assert st[i] == "gap" and r.status[i] == Status.GAP
+    assert r.alt_filtered_std_m[i] > 1.2 * r.alt_filtered_std_m[i - 10]
+    assert r.track.n_runs == 3
+    # baro samples inside the IMU gap: the baro itself, never NaN
+    in_gap = (r.t_s > 200.0) & (r.t_s < 203.0)
+    assert in_gap.any() and (st[in_gap] == "gap").all()
+    np.testing.assert_allclose(r.alt_fused_m[in_gap], r.alt_baro_m[in_gap], atol=1e-9)
+    assert np.isfinite(r.alt_fused_m).all() and np.isfinite(r.alt_fused_std_m).all()
     assert rms((r.alt_filtered_m - r.alt_truth_m)[r.t_s > 220]) < 2.5
     assert consistency(r)["mean_nis"] < 1.5
     # resampled output: NaN inside the baro gap

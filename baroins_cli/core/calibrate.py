@@ -352,3 +352,28 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     cal.loglik = -f_hat
     cal.evaluations = nevals[0]
     return cal
+
+
+def scale_bracket(t_s, z_m, t_ref_s, z_ref_m) -> tuple[float, float] | None:
+    """The two least-squares slopes of baro on reference and of reference on baro (errors in
+    both): the scale the log shows lies between them whatever the INS.  None with too little
+    height change.  Used as a guard: a likelihood scale outside it absorbed an INS misfit."""
+    t_ref = np.asarray(t_ref_s, float)
+    z_ref = np.asarray(z_ref_m, float)
+    ok = np.isfinite(t_ref) & np.isfinite(z_ref)
+    t_ref, z_ref = t_ref[ok], z_ref[ok]
+    if len(t_ref) < 10:
+        return None
+    o = np.argsort(t_ref, kind="stable")
+    t_ref, z_ref = t_ref[o], z_ref[o]
+    sel = (t_s >= t_ref[0]) & (t_s <= t_ref[-1])
+    if sel.sum() < 10:
+        return None
+    y = np.asarray(z_m, float)[sel]
+    x = np.interp(np.asarray(t_s, float)[sel], t_ref, z_ref)
+    x = x - x.mean()
+    y = y - y.mean()
+    sxx, syy, sxy = float(x @ x), float(y @ y), float(x @ y)
+    if sxx <= 0 or sxy <= 0:
+        return None
+    return sxy / sxx, syy / sxy

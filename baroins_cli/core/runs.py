@@ -15,7 +15,7 @@ Policy, in one place:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -239,6 +239,16 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         cal = C.calibrate(cal_runs, params, list(free), with_bias=with_bias, prior=prior,
                           refs=refs, defaults=defaults)
         cal.decimation = d
+        e = cal.estimates.get("scale")
+        if e is not None and e.source == "identified":
+            br = C.scale_bracket(ri.tau, ri.z, t_ref, alt_ref)
+            if br is None or not (br[0] - 0.01 <= e.value <= br[1] + 0.01):
+                txt = "no height change" if br is None else f"{br[0]:.3f}-{br[1]:.3f}"
+                cal.estimates["scale"] = C.ParamEstimate(
+                    1.0, e.ci95, "default (undetermined)", False,
+                    f"the likelihood's {e.value:.4f} is outside what baro and reference alone "
+                    f"allow ({txt}): the INS model, not the weather, made it; 1 is used")
+                cal.params = replace(cal.params, scale=1.0)
         params = cal.params
     ni = 3 if with_bias else 2
     nx = ni + 2
@@ -268,14 +278,18 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         out["vz"][sl] = Xs[:, 1]
         if with_bias:
             out["bias"][sl] = Xs[:, 2]
-        out["nu"][sl] = tr.innovation_m
+        # reported in the error-state convention of DESIGN (core/kalman.py): z = h_ins - h_baro,
+        # so the innovation is INS minus baro and the baro states' gains change sign
+        out["nu"][sl] = -tr.innovation_m
         out["S"][sl] = tr.S_m2
         st = tr.status.copy()
         if a > 0:
             st[0] = int(Status.GAP)       # the filter restarts here
         out["st"][sl] = st
         out["P"][sl] = np.diagonal(tr.Pf, axis1=1, axis2=2)
-        out["K"][sl] = tr.K
+        Kr = tr.K.copy()
+        Kr[:, ni:] *= -1.0
+        out["K"][sl] = Kr
     return FuseOutcome(t_s=ri.tau, alt_baro_m=ri.z, alt_fused_m=out["fused"],
                        alt_fused_std_m=out["fstd"], alt_filtered_m=out["filt"],
                        alt_filtered_std_m=out["filtstd"], vz_fused_mps=out["vz"],

@@ -62,10 +62,11 @@ class Status(IntEnum):
     REANCHORED = 2    # INS re-anchored to the baro (variances inflated), then updated
     GAP = 3           # first epoch after a logging gap (the filter restarts) or no INS: baro only
     SKIPPED = 4       # update skipped by request (ground-effect band, mode "skip"); "rejected" in fused.csv
+    DEWEIGHTED = 5    # updated with R times the ground-effect scale; "ok" in fused.csv
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
-        return ("ok", "rejected", "reanchored", "gap", "rejected")
+        return ("ok", "rejected", "reanchored", "gap", "rejected", "ok")
 
 
 # ------------------------------------------------------------------------------ pre-integration
@@ -423,7 +424,7 @@ def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, 
         status = 0
         if rmul[k] < 0:
             status = 4
-        elif k > 0 and nis > gate:
+        elif k > 0 and nis > gate and rmul[k] <= 1.0:
             nrej += 1
             run_nu = nu
             run_t += dt[k]
@@ -446,6 +447,8 @@ def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, 
         else:
             nrej = 0
             run_t = 0.0
+            if rmul[k] > 1.0:
+                status = 5
         if store:
             for r in range(nx):
                 Xp[k, r] = x[r]
@@ -454,7 +457,7 @@ def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, 
             NU[k] = nu if k > 0 else np.nan
             S[k] = Sk
             ST[k] = status
-        if status != 1 and status != 4:
+        if status != 1 and status != 4:     # ok, reanchored, de-weighted: update
             if k > 0:
                 if nis > huber:
                     ll += -0.5 * (LOG2PI + math.log(Sk) + huber * (2.0 * math.sqrt(nis / huber) - 1.0))
