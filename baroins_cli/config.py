@@ -177,8 +177,9 @@ def merge(base: dict, overrides: dict, origin: str = "config") -> dict:
 
 
 def load_config(path: str | Path | None = None, overrides: dict | None = None) -> dict:
-    """Defaults, then the TOML file (if any), then command-line overrides; validated."""
-    cfg = defaults()
+    """Defaults, then the TOML file (if any), then command-line overrides; validated.  The
+    result remembers which keys the file and the overrides set (``user_set``)."""
+    cfg = Config(defaults())
     if path is not None:
         p = Path(path)
         try:

@@ -457,7 +457,8 @@ def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, 
             NU[k] = nu if k > 0 else np.nan
             S[k] = Sk
             ST[k] = status
-        if status != 1 and status != 4:     # ok, reanchored, de-weighted: update
+        if k > 0 and status != 1 and status != 4:   # ok, reanchored, de-weighted: update
+            # (none at k = 0: the prior is that of the first baro sample itself)
             if k > 0:
                 if nis > huber:
                     ll += -0.5 * (LOG2PI + math.log(Sk) + huber * (2.0 * math.sqrt(nis / huber) - 1.0))

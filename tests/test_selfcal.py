@@ -1,0 +1,338 @@
+"""Self-calibration and the fault policy (issue 11): the innovation likelihood against a second,
+dense implementation; the total-state filter against the feedback filter of core/fusion.py;
+identification, gaps, faults, calibrated.toml and the warnings, against simulated truth."""
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from baroins_cli.core import vertical as V
+from baroins_cli.core.kalman import FilterModel
+from baroins_cli.core.gauss_markov import GaussMarkov2
+from baroins_cli.fuse_pipeline import fuse, fuse_inputs
+from fuse_truth import config_for, make_flight
+
+
+def rms(e):
+    e = np.asarray(e, float)
+    return float(np.sqrt(np.mean(e[np.isfinite(e)] ** 2)))
+
+
+# ----------------------------------------------------------------------------- second implementation
+def _dense_loglik(ep, p, prior, with_bias, ref=None, smooth=False):
+    """Plain numpy Kalman filter of the same linear system: Phi and Q by Van Loan on the full
+    matrices (core/kalman.FilterModel), dense H, the likelihood summed over the updates; with
+    smooth, a textbook RTS over the stored moments."""
+    mdl = FilterModel(name="paper+bias" if with_bias else "paper",
+                      baro=GaussMarkov2(p.sigma2_m2, p.beta_per_s, p.omega_rad_per_s),
+                      white_noise_std_m=p.white_noise_std_m,
+                      accel_psd_m2_per_s3=p.accel_psd_m2_per_s3,
+                      bias_psd_m2_per_s5=p.bias_psd_m2_per_s5 if with_bias else 0.0)
+    ni = 3 if with_bias else 2
+    has_ref = ref is not None and len(ref)
+    x, P = V.initial(ep, p, prior, with_bias, float(ref.z_m[0]) if has_ref else None)
+    n = len(x)
+    H = np.zeros(n)
+    H[0], H[ni] = p.scale, 1.0
+    ll = 0.0
+    xs_p, Ps_p, xs_f, Ps_f, Phis = [], [], [], [], []
+    for k in range(len(ep)):
+        if k:
+            Phi4, Q4 = mdl.discretize(ep.dt_s[k])   # error-state model: -b enters dv
+            Phi = np.eye(n)
+            Q = np.zeros((n, n))
+            m = mdl.n_states
+            Phi[:m, :m] = Phi4
+            Q[:m, :m] = Q4
+            if has_ref:
+                Q[-1, -1] = p.ref_rw_psd_m2_per_s * ep.dt_s[k]
+            x = Phi @ x
+            x[0] += ep.dh_m[k]
+            x[1] += ep.dv_mps[k]
+            P = Phi @ P @ Phi.T + Q
+            Phis.append(Phi)
+        xs_p.append(x.copy())
+        Ps_p.append(P.copy())
+        nu = ep.z_m[k] - (ep.pivot + p.scale * (x[0] - ep.pivot) + x[ni])
+        S = H @ P @ H + p.white_noise_std_m ** 2
+        if k:   # (no update at the first epoch: the prior is the first baro sample's)
+            ll += -0.5 * (math.log(2 * math.pi * S) + nu * nu / S)
+            K = P @ H / S
+            x = x + K * nu
+            P = P - np.outer(K, K) * S
+        if has_ref:
+            for j in np.flatnonzero(ref.k == k):
+                Hr = np.zeros(n)
+                Hr[0], Hr[1], Hr[-1] = 1.0, ref.dt_s[j], 1.0
+                nur = ref.z_m[j] - Hr @ x
+                Sr = Hr @ P @ Hr + p.ref_white_std_m ** 2
+                ll += -0.5 * (math.log(2 * math.pi * Sr) + nur * nur / Sr)
+                Kr = P @ Hr / Sr
+                x = x + Kr * nur
+                P = P - np.outer(Kr, Kr) * Sr
+        xs_f.append(x.copy())
+        Ps_f.append(P.copy())
+    if not smooth:
+        return ll
+    xs, Ps = [xs_f[-1]], [Ps_f[-1]]
+    for k in range(len(ep) - 2, -1, -1):
+        C = Ps_f[k] @ Phis[k].T @ np.linalg.inv(Ps_p[k + 1])
+        xs.insert(0, xs_f[k] + C @ (xs[0] - xs_p[k + 1]))
+        Ps.insert(0, Ps_f[k] + C @ (Ps[0] - Ps_p[k + 1]) @ C.T)
+    return np.array(xs), np.array(Ps)
+
+
+def _epochs(m=300, seed=0, dt=0.1):
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(np.r_[0.0, dt * (1 + 0.2 * rng.random(m - 1))])   # uneven intervals
+    z = 5.0 * np.sin(t / 7.0) + rng.normal(0, 0.3, m)
+    dtv = np.diff(t, prepend=t[0])
+    return V.Epochs(t_s=t, z_m=z, dt_s=dtv, dh_m=rng.normal(0, 0.01, m), dv_mps=rng.normal(0, 0.05, m),
+                    q_extra=np.zeros((m, 3)), r_mult=np.ones(m), v0_mps=0.3, v0_var=0.01,
+                    pivot_m=1.5)
+
+
+P_TEST = V.NoiseParams(accel_psd_m2_per_s3=0.02, bias_psd_m2_per_s5=1e-5, sigma2_m2=2.0,
+                       beta_per_s=0.05, omega_rad_per_s=0.2, white_noise_std_m=0.4, scale=1.04,
+                       ref_white_std_m=0.7, ref_rw_psd_m2_per_s=1e-3)
+
+
+@pytest.mark.parametrize("with_bias", [False, True])
+@pytest.mark.parametrize("with_ref", [False, True])
+def test_loglik_equals_the_dense_filter(with_bias, with_ref):
+    ep = _epochs()
+    prior = V.Prior()
+    ref = None
+    if with_ref:
+        rng = np.random.default_rng(3)
+        tr = np.sort(rng.uniform(ep.t_s[0], ep.t_s[-1], 60))
+        ref = V.Reference.map_to(ep.t_s, tr, 100.0 + 5.0 * np.sin(tr / 7.0) + rng.normal(0, 0.7, 60))
+    ours = V.loglik(ep, P_TEST, prior, with_bias, V.Policy(), ref)
+    dense = _dense_loglik(ep, P_TEST, prior, with_bias, ref)
+    assert ours == pytest.approx(dense, rel=1e-9, abs=1e-7)
+
+
+def test_first_order_baro_error_omega_zero():
+    """omega = 0 (first-order Gauss-Markov, as fit writes with first_order): finite, and the
+    limit of small omega."""
+    ep = _epochs()
+    p0 = replace(P_TEST, omega_rad_per_s=0.0)
+    a = V.loglik(ep, p0, V.Prior(), True, V.Policy())
+    b = V.loglik(ep, replace(P_TEST, omega_rad_per_s=1e-7), V.Prior(), True, V.Policy())
+    assert math.isfinite(a) and a == pytest.approx(b, rel=1e-9)
+
+
+@pytest.mark.parametrize("with_bias", [False, True])
+def test_smoother_equals_the_dense_rts(with_bias):
+    ep = _epochs(m=120, seed=1)
+    tr = V.run(ep, P_TEST, V.Prior(), with_bias, V.Policy(), smooth=True)
+    xs, Ps = _dense_loglik(ep, P_TEST, V.Prior(), with_bias, smooth=True)
+    np.testing.assert_allclose(tr.Xs, xs, rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(tr.Ps, Ps, rtol=1e-7, atol=1e-10)
+
+
+@pytest.mark.parametrize("model", ["paper", "paper+bias"])
+def test_total_state_filter_equals_the_feedback_filter(model):
+    """Same noise model, no gate, no calibration: the altitude of the linear total-state filter
+    equals that of the paper's feedback filter (core/fusion.py) up to the gravity linearisation
+    (gravity at the baro altitude instead of the INS's own: micrometres)."""
+    from baroins_cli.core.fusion import run_filter
+    from baroins_cli.fuse_pipeline import filter_model
+
+    fl = make_flight("copter", 200.0, seed=11)
+    cfg = config_for("copter", smooth=False, gate_probability=0.0)
+    cfg["filter"]["calibrate"] = "off"
+    cfg["filter"]["model"] = model
+    r = fuse_inputs(fl.inputs, cfg)
+    inp = fl.inputs
+    from baroins_cli.core.fusion import FilterOptions
+    from baroins_cli.core.runs import initial_speed
+    from baroins_cli.fuse_pipeline import noise_params
+
+    ep = r.track.tracks[0]
+    # the same start: the initial speed the total-state filter took from the baro
+    e = fuse_inputs.__globals__["_fuse_selfcal"]  # noqa: F841  (documented path)
+    mdl = filter_model(cfg)
+    from baroins_cli.core.runs import RunInputs, build_epochs
+    ri = RunInputs(tau=inp.t_baro_s, z=inp.alt_baro_m, t_imu=inp.t_s, f_down=inp.f_down_mps2,
+                   ins_alt=None, ins_vz=None, lat_deg=inp.lat_deg, alt_offset_m=inp.baro_to_amsl_m,
+                   imu_gaps=[], baro_gap_s=1.0, r_mult=np.ones(len(inp.t_baro_s)))
+    eps = build_epochs(ri, np.arange(len(inp.t_baro_s)), noise_params(cfg))
+    mdl = replace(mdl, init_vz_std_mps=math.sqrt(mdl.init_vz_std_mps ** 2 + eps.v0_var))
+    a = run_filter(mdl, inp.t_s, inp.t_baro_s, inp.alt_baro_m, f_down_mps2=inp.f_down_mps2,
+                   options=FilterOptions(v0_mps=eps.v0_mps, lat_deg=inp.lat_deg,
+                                         gravity_alt_offset_m=inp.baro_to_amsl_m))
+    assert len(ep.t_s) == len(a.t_s)
+    # gravity at the baro altitude (2 m baro noise: ~6e-6 m/s^2) instead of the INS's own:
+    # below a millimetre over 200 s; the gains do not depend on the data at all
+    np.testing.assert_allclose(r.alt_filtered_m, a.Xf[:, 0], atol=1e-3)
+    np.testing.assert_allclose(r.epoch["innovation_m"][1:], a.innovation_m[1:], atol=1e-3)
+    np.testing.assert_allclose(r.K[1:], a.K[1:], rtol=1e-6, atol=1e-9)
+
+
+# ----------------------------------------------------------------------------- identification
+def test_no_config_identifies_the_paper_flight():
+    """sample_logs/paper_short.bin with no config: fused RMS below half the baro's (the issue's
+    must-show; the defaults gave 264.7 m against a 14.3 m baro) and the baro model recovered."""
+    run = fuse("sample_logs/paper_short.bin")
+    sc = run.summary["scores"]["rms_m"]
+    assert sc["fused"] < 0.5 * sc["baro"], sc
+    cal = run.summary["calibration"]["parameters"]
+    truth = {"baro_error.sigma2_m2": 100.0, "baro_error.beta_per_s": 0.04,
+             "baro_error.omega_rad_per_s": 0.17, "baro_error.white_noise_std_m": 10.0}
+    for k, v in truth.items():
+        lo, hi = cal[k]["ci95"]
+        assert cal[k]["source"] == "identified" and lo <= v <= hi, (k, cal[k])
+
+
+PRESET_CASES = [("copter_avg400", "uav", 1), ("copter_vibe25", "uav", 2), ("plane_air", "uav", 3),
+                ("quadplane", "sitl", 4)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name,baro,seed", PRESET_CASES)
+def test_unkind_simulated_flights_no_config(name, baro, seed):
+    """The simulator's unkind flights (vibration, aliasing, 10 Hz attitude, touchdown impacts,
+    air start), no config: never worse than the baro; filter and smoother close to the same
+    filter and smoother given the true baro model and the logged samples' effective A."""
+    from baroins_cli.sim import presets
+
+    res = presets.flight(name, seed=seed, duration_s=300.0, baro=baro)
+    run = fuse(res.series)
+    r = run.result
+    h = np.interp(r.t_s, res.truth.t_imu_s, res.truth.alt_imu_m)
+    tn = presets.true_noise(res.params)
+    p = res.params
+    cfg = {"baro_error": {"sigma2_m2": p.baro_sigma_m ** 2, "beta_per_s": p.baro_beta_per_s,
+                          "omega_rad_per_s": p.baro_omega_rad_per_s,
+                          "white_noise_std_m": p.baro_white_m, "scale": 1.0},
+           "accelerometer": {"psd_m2_per_s3": tn["acc_effective_psd_m2ps3"],
+                             "bias_psd_m2_per_s5": 1e-12}}
+    t = fuse(res.series, cfg).result
+    e_b = rms(r.alt_baro_m - h)
+    assert rms(r.alt_fused_m - h) < e_b and rms(r.alt_filtered_m - h) < 1.05 * e_b
+    assert rms(r.alt_filtered_m - h) <= 1.15 * rms(t.alt_filtered_m - h) + 0.01
+    assert rms(r.alt_fused_m - h) <= 1.20 * rms(t.alt_fused_m - h) + 0.01
+    assert np.isfinite(r.alt_fused_m).all()
+    assert 0.85 < run.summary["consistency"]["mean_nis"] < 1.15
+
+
+def test_injected_accelerometer_spike_does_not_move_the_altitude():
+    """A -250 m/s^2 spike for 30 ms (a hard landing logged by a clipping IMU) in the middle of a
+    flight: the fused altitude stays with the baro (spike noise / re-anchoring), not 20x off."""
+    fl = make_flight("copter", 200.0, seed=12)
+    cfg = {"filter": {"model": "paper+bias"}}
+    clean = fuse(fl.inputs, cfg).result
+    inp = fl.inputs
+    f = inp.f_down_mps2.copy()
+    hit = (inp.t_s > 100.0) & (inp.t_s < 100.03)
+    f[hit] -= 250.0
+    bad = fuse(type(inp)(**{**inp.__dict__, "f_down_mps2": f}), cfg).result
+    e_clean = rms(clean.alt_fused_m - clean.alt_truth_m)
+    e_bad = rms(bad.alt_fused_m - bad.alt_truth_m)
+    e_baro = rms(bad.alt_baro_m - bad.alt_truth_m)
+    assert e_bad < 1.5 * e_clean + 0.05 and e_bad < e_baro, (e_bad, e_clean, e_baro)
+    near = (bad.t_s > 99) & (bad.t_s < 105)
+    assert np.max(np.abs(bad.alt_fused_m - bad.alt_truth_m)[near]) < 3 * e_baro
+
+
+def test_calibrated_toml_reads_back_unchanged(tmp_path):
+    from baroins_cli.config import load_config
+    from baroins_cli.fuse_pipeline import run_fuse
+
+    out1, out2 = tmp_path / "a", tmp_path / "b"
+    s1 = run_fuse("sample_logs/copter_short.bin", load_config(None), out1, plots=False)
+    assert s1["calibration"]["identified"]
+    cfg = load_config(out1 / "calibrated.toml")
+    s2 = run_fuse("sample_logs/copter_short.bin", cfg, out2, plots=False)
+    assert s2["calibration"]["identified"] == []
+    assert all(e["source"] == "config" for e in s2["calibration"]["parameters"].values())
+    assert s2["parameters"]["baro_error"] == s1["parameters"]["baro_error"]
+    assert s2["parameters"]["accelerometer"] == s1["parameters"]["accelerometer"]
+    assert (out1 / "fused.csv").read_bytes() == (out2 / "fused.csv").read_bytes()
+
+
+def test_calibrate_off_uses_the_defaults():
+    from baroins_cli.config import defaults
+
+    run = fuse("sample_logs/copter_short.bin", {"filter": {"calibrate": "off"}})
+    assert run.summary["calibration"]["identified"] == []
+    assert run.summary["parameters"]["baro_error"] == defaults()["baro_error"]
+
+
+def test_inconsistent_model_gives_one_warning_line(tmp_path):
+    from click.testing import CliRunner
+    from baroins_cli.cli import cli
+
+    cfg = tmp_path / "wrong.toml"
+    cfg.write_text("[baro_error]\nwhite_noise_std_m = 0.02\nsigma2_m2 = 0.01\n"
+                   "[accelerometer]\npsd_m2_per_s3 = 1e-6\n[filter]\ncalibrate = \"off\"\n")
+    r = CliRunner().invoke(cli, ["fuse", "sample_logs/copter_short.bin", "-c", str(cfg), "-o",
+                                  str(tmp_path / "o"), "--no-plots"])
+    assert r.exit_code == 0, r.output
+    warn = [ln for ln in r.stderr.splitlines() if ln.startswith("warning:")]
+    assert warn and all(len(w) < 400 for w in warn)
+    import json
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["warnings"] and "NIS" in " ".join(s["warnings"])
+
+
+def test_gap_splits_the_log_and_the_fused_altitude_is_never_nan(real_logs):
+    path = real_logs / "bin/ap_copter367_chibios_dualbaro_log0041.bin"
+    r = fuse(path).result
+    names = r.status_names()
+    assert "gap" in set(names)
+    assert r.track.n_runs >= 2
+    has_baro = np.isfinite(r.alt_baro_m)
+    assert np.isfinite(r.alt_fused_m[has_baro]).all()
+    assert np.isfinite(r.alt_fused_std_m[has_baro]).all()
+    # nothing is drawn across the 21 s logging pause: no row inside it
+    dt = np.diff(r.t_s)
+    assert dt.max() > 20.0
+
+
+# ----------------------------------------------------------------------------- the dev set
+TRUTH_LOGS = ["bin/sitl_copter47dev_simtruth_climb9m_00000009.BIN",
+              "bin/sitl_plane47dev_simtruth_climb70m_00000012.BIN",
+              "bin/damaged_sitl_copter463_junkblocks_00000001.BIN",
+              "truth/sitl_copter408_longclimb259m_219s.bin",
+              "truth/sitl_copter410dev_mission_196s_climb48m_land.bin",
+              "truth/sitl_copter410dev_mission_200s_climb44m_land.bin",
+              "truth/sitl_plane460dev_fixedwing_imu200hz_climb32m.bin",
+              "truth/sitl_quadplane460dev_transition_dive_climb46m.bin",
+              "truth/sitl_quadplane460dev_vtol_imu333hz_climb65m.bin",
+              "ulg/px4_sitl_groundtruth_sample_logging_tagged.ulg"]
+
+
+@pytest.mark.slow
+def test_dev_set_with_truth_no_config(real_logs):
+    """Every dev-set log with simulator truth, no config: fused error std (mean removed) below
+    the baro's on every one, below the onboard EKF's on at least 7 of 9 (the issue)."""
+    below_onboard, n = 0, 0
+    for rel in TRUTH_LOGS:
+        sc = fuse(real_logs / rel).summary["scores"]
+        assert sc["against"] == "truth", rel
+        r = sc["rms_m"]
+        assert r["fused"] < r["baro"], (rel, r)
+        if r.get("onboard") is not None:
+            n += 1
+            below_onboard += r["fused"] < r["onboard"]
+    assert n >= 9 and below_onboard >= 7, (below_onboard, n)
+
+
+REF_LOGS = ["bin/ap_copter33dev_2014_pxf_gpsflight_218.BIN",
+            "bin/ap_copter344rc1_pixhawk_nkf1_log0036.bin",
+            "bin/ap_copter367_chibios_dualbaro_log0041.bin",
+            "tlog/sitl_quadplane310dev_vtol.tlog",
+            "ulg/px4_cubeorange_vtol_sample_log_small.ulg",
+            "csv/px4_ecl_replay_iris_gps.csv"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rel", REF_LOGS)
+def test_dev_set_against_reference_no_worse_than_the_baro(real_logs, rel):
+    sc = fuse(real_logs / rel).summary["scores"]
+    assert sc["against"] == "reference"
+    r = sc["rms_m"]
+    assert r["fused"] <= 1.05 * r["baro"], r
