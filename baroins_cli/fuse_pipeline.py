@@ -613,7 +613,9 @@ def warnings_for(res: FusionResult, cons: dict, cnt: dict, calib) -> list[str]:
                  f"the fused altitude follows the baro there")
     m = cons.get("mean_nis")
     band = cons.get("nis_95_band")
-    if m is not None and band is not None and not (band[0] <= m <= band[1]):
+    # outside its band, and off by more than 10 % in variance: on a long log the band is a
+    # per cent wide, and a 3 % misfit of the std's square matters to no one
+    if m is not None and band is not None and not (band[0] <= m <= band[1]) and abs(m - 1) > 0.1:
         w.append(f"mean NIS {m:.2f} is outside its 95 % band [{band[0]:.2f}, {band[1]:.2f}]: the "
                  f"reported std is {'too small' if m > band[1] else 'too large'} for this log's "
                  f"errors" + ("; the self-calibration could not find a model that fits: check "

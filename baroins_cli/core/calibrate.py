@@ -46,7 +46,7 @@ CONFIG_KEY = {   # parameter -> (config section, key)
     "white_noise_std_m": ("baro_error", "white_noise_std_m"),
     "scale": ("baro_error", "scale"),
 }
-MAX_EPOCHS = 6000
+MAX_EPOCHS = 2000
 FLAT_FACTOR = 30.0          # 95 % interval wider than this factor: undetermined
 HUBER_NIS = 9.0             # likelihood: innovations beyond 3 sigma count in |nu|, not nu^2
 
@@ -114,7 +114,8 @@ def decimate(runs: list[Epochs], factor: int, rebuild) -> list[Epochs]:
 
 def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_bias: bool,
               prior: Prior = Prior(), refs: list[Reference] | None = None,
-              defaults: NoiseParams | None = None, starts: int = 3) -> Calibration:
+              defaults: NoiseParams | None = None, starts: int = 3,
+              coarse: tuple | None = None) -> Calibration:
     """Maximum-likelihood estimates of the ``free`` parameters of ``start`` from the runs.
 
     Parameters
@@ -126,6 +127,8 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     with_bias : the bias state is in the model
     refs : per run, the reference samples mapped to its epochs (or None: no reference)
     defaults : the fallback for undetermined parameters (default: ``start``)
+    coarse : (runs, refs) of a sparser subset: the climb starts there (a quarter of the cost
+        per evaluation) and is finished on ``runs``
     """
     from scipy.optimize import minimize
 
@@ -159,16 +162,22 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     def params_of(u):
         return replace(start, **{k: _from_u(k, ui) for k, ui in zip(free, u)})
 
-    def nll(u):
-        nevals[0] += 1
-        p = params_of(u)
-        tot = 0.0
-        for i, r in runs_ok:
-            ref = refs[i] if has_ref else None
-            tot += loglik(r, p, prior, with_bias, policy, ref)
-        if not math.isfinite(tot):
-            return 1e30
-        return -tot
+    def make_nll(rs, rf):
+        ok_ = [(i, r) for i, r in enumerate(rs) if len(r) >= 5]
+
+        def f(u):
+            nevals[0] += 1
+            p = params_of(u)
+            tot = 0.0
+            for i, r in ok_:
+                ref = rf[i] if (has_ref and rf is not None) else None
+                tot += loglik(r, p, prior, with_bias, policy, ref)
+            if not math.isfinite(tot):
+                return 1e30
+            return -tot
+        return f
+
+    nll = make_nll(runs, refs)
 
     bnds = [_u_bounds(k) for k in free]
     u0 = np.array([_to_u(k, getattr(start, k)) for k in free])
@@ -185,16 +194,23 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     best = None
     scale_n = max(n_ep + n_ref, 1)
 
-    def fit(u, maxiter):
-        return minimize(lambda x: nll(x) / scale_n, u, method="L-BFGS-B", bounds=bnds,
+    def fit(u, maxiter, f=None, n=None):
+        f = f or nll
+        n = n or scale_n
+        return minimize(lambda x: f(x) / n, u, method="L-BFGS-B", bounds=bnds,
                         options={"maxiter": maxiter, "ftol": 1e-8, "gtol": 1e-5, "eps": 1e-4})
 
     # the best starting point to convergence; the second best a few steps, and on only if it
     # got below the first (another basin)
     f_starts = [nll(u) for u in cands]
     order = np.argsort(f_starts)
-    trial = [fit(cands[order[0]], 200)]
-    if len(cands) > 1:
+    u_first = cands[order[0]]
+    if coarse is not None:
+        c_runs, c_refs = coarse
+        c_n = max(sum(len(r) for r in c_runs) + (sum(len(r) for r in c_refs) if c_refs else 0), 1)
+        u_first = fit(u_first, 200, make_nll(c_runs, c_refs), c_n).x
+    trial = [fit(u_first, 200)]
+    if len(cands) > 1 and starts > 1:
         alt = fit(cands[order[1]], 6)
         if alt.fun < trial[0].fun - 1e-6:
             alt = fit(alt.x, 200)
@@ -306,6 +322,12 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
             # the log bounds it only loosely: the default if the log allows it, else the
             # nearest value it allows
             dv = getattr(defaults, k)
+            if k == "scale":     # no scale the reference cannot vouch for
+                est[k] = ParamEstimate(1.0, ci, "default (undetermined)", False,
+                                       f"known to no better than +-{100 * 1.96 * sd[j] / LIN_SCALE:.0f} % "
+                                       f"(95 % interval {ci[0]:.3f}-{ci[1]:.3f}): 1 is used")
+                used[k] = 1.0
+                continue
             if k == "sigma2_m2":
                 # the safe side: a correlated baro error the log cannot see is taken no larger
                 # than the likelihood's best (fused then follows the baro at low frequency)

@@ -236,8 +236,16 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
             refs = [Reference.map_to(r.t_s, t_ref, alt_ref, max_per_epoch=1 if d > 1 else None)
                     for r in cal_runs]
             free += ["ref_white_std_m", "ref_rw_psd_m2_per_s"]
+        # a decimated (long) log holds data enough: one start (a second one costs as much
+        # again), climbing first on a quarter of the epochs
+        coarse = None
+        if d > 1:
+            c_runs = [mk(np.arange(a, b, 4 * d)) for a, b in seg.runs if len(range(a, b, 4 * d)) >= 5]
+            c_refs = None if refs is None else [
+                Reference.map_to(r.t_s, t_ref, alt_ref, max_per_epoch=1) for r in c_runs]
+            coarse = (c_runs, c_refs)
         cal = C.calibrate(cal_runs, params, list(free), with_bias=with_bias, prior=prior,
-                          refs=refs, defaults=defaults)
+                          refs=refs, defaults=defaults, starts=1 if d > 1 else 3, coarse=coarse)
         cal.decimation = d
         e = cal.estimates.get("scale")
         if e is not None and e.source == "identified":

@@ -521,6 +521,8 @@ def _rts(dt, ni, nx, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps):
     B = np.zeros((nx, nx))
     dx = np.zeros(nx)
     dP = np.zeros((nx, nx))
+    L = np.zeros((nx, nx))
+    y = np.zeros(nx)
     for r in range(nx):
         Xs[m - 1, r] = Xf[m - 1, r]
         for c in range(nx):
@@ -538,10 +540,27 @@ def _rts(dt, ni, nx, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps):
                 for q in range(nx):
                     acc += Pf[k, r, q] * Phi[c, q]
                 B[r, c] = acc
-        Ct = np.linalg.solve(Pp[k + 1], B.T.copy())
+        # C = B Pp^{-1}: Cholesky of Pp (small, in place of LAPACK's call overhead)
         for r in range(nx):
-            for c in range(nx):
-                C[r, c] = Ct[c, r]
+            for c in range(r + 1):
+                acc = Pp[k + 1, r, c]
+                for q in range(c):
+                    acc -= L[r, q] * L[c, q]
+                if r == c:
+                    L[r, r] = math.sqrt(acc) if acc > 0.0 else 1e-150
+                else:
+                    L[r, c] = acc / L[c, c]
+        for i in range(nx):          # row i of C solves C_i Pp = B_i: L L^T C_i^T = B_i^T
+            for r in range(nx):
+                acc = B[i, r]
+                for q in range(r):
+                    acc -= L[r, q] * y[q]
+                y[r] = acc / L[r, r]
+            for r in range(nx - 1, -1, -1):
+                acc = y[r]
+                for q in range(r + 1, nx):
+                    acc -= L[q, r] * C[i, q]
+                C[i, r] = acc / L[r, r]
         for r in range(nx):
             dx[r] = Xs[k + 1, r] - Xp[k + 1, r]
         for r in range(nx):

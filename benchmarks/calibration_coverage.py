@@ -1,0 +1,99 @@
+"""Coverage of fuse's self-calibration (issue 11): on simulated flights with known truth, how
+often each identified parameter's 95 % interval holds the true value, and the mean relative
+error, over seeds.  No config (as a user starts).
+
+    python benchmarks/calibration_coverage.py [--seeds 20] [--cases copter30,aircraft2h]
+
+Cases (the simulator's own truth; fixed seeds 0..N-1):
+  copter30   the copter profile, 30 min, IMU 200 Hz, baro 20 Hz, GPS 5 Hz (sigma 2 m, beta 0.04,
+             omega 0.17, white 0.5 m; accelerometer white 0.05 m/s^2/sqrt(Hz): A = 2.5e-3)
+  aircraft2h the paper profile, 2 h, IMU 50 Hz, baro 10 Hz (the paper's baro: sigma 10 m,
+             beta 0.04, omega 0.17, white 10 m; A = 2.5e-7)
+A's truth is the accelerometer's white PSD; the effective A of the logged samples is larger
+where the attitude is logged coarsely (it is reported, its coverage is not a goal for it).
+Prints one table; writes benchmarks/results/calibration_coverage.json.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+CASES = {
+    "copter30": dict(profile="copter", duration_s=1800.0, imu_rate_hz=200.0, baro_rate_hz=20.0,
+                     att_rate_hz=50.0),
+    "aircraft2h": dict(profile="paper", duration_s=7200.0, imu_rate_hz=50.0, baro_rate_hz=10.0,
+                       att_rate_hz=10.0),
+}
+KEYS = {"baro_error.sigma2_m2": lambda p: p.baro_sigma_m ** 2,
+        "baro_error.beta_per_s": lambda p: p.baro_beta_per_s,
+        "baro_error.omega_rad_per_s": lambda p: p.baro_omega_rad_per_s,
+        "baro_error.white_noise_std_m": lambda p: p.baro_white_m,
+        "accelerometer.psd_m2_per_s3": lambda p: p.acc_noise_density ** 2}
+
+
+def one(case: str, seed: int) -> dict:
+    from baroins_cli.fuse_pipeline import fuse
+    from baroins_cli.sim.simulator import SimParams, simulate
+
+    kw = dict(CASES[case])
+    prof = kw.pop("profile")
+    res = simulate(prof, kw.pop("duration_s"), seed=seed, **kw)
+    t0 = time.perf_counter()
+    run = fuse(res.series)
+    dt = time.perf_counter() - t0
+    cal = run.summary["calibration"]["parameters"]
+    out = {"seed": seed, "fuse_s": dt, "params": {}}
+    for k, f in KEYS.items():
+        e = cal.get(k)
+        if e is None:
+            continue
+        tv = f(res.params)
+        ci = e["ci95"]
+        out["params"][k] = {"true": tv, "value": e["value"], "ci95": ci, "source": e["source"],
+                            "hit": bool(ci is not None and ci[0] <= tv <= ci[1])}
+    sc = run.summary["scores"]["rms_m"]
+    out["rms_fused_m"], out["rms_baro_m"] = sc["fused"], sc["baro"]
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--cases", default=",".join(CASES))
+    a = ap.parse_args(argv)
+    results = {}
+    for case in a.cases.split(","):
+        rows = []
+        for seed in range(a.seeds):
+            r = one(case, seed)
+            rows.append(r)
+            print(f"{case} seed {seed}: fused {r['rms_fused_m']:.3f} m, baro {r['rms_baro_m']:.3f} m, "
+                  f"{r['fuse_s']:.1f} s; " + ", ".join(
+                      f"{k.split('.')[1]} {v['value']:.3g}{'' if v['hit'] else ' (miss)'}"
+                      for k, v in r["params"].items()), flush=True)
+        results[case] = rows
+        print(f"\n{case}: {a.seeds} seeds")
+        print(f"  {'parameter':32s} {'true':>10s} {'mean rel err':>13s} {'CI holds truth':>15s}")
+        for k in KEYS:
+            v = [r["params"][k] for r in rows if k in r["params"]]
+            if not v:
+                continue
+            rel = np.mean([(x["value"] - x["true"]) / x["true"] for x in v])
+            hits = sum(x["hit"] for x in v)
+            print(f"  {k:32s} {v[0]['true']:10.3g} {100 * rel:+12.1f}% {hits:7d}/{len(v)}")
+        print()
+    out = REPO / "benchmarks" / "results"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "calibration_coverage.json").write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()
