@@ -47,6 +47,7 @@ CONFIG_KEY = {   # parameter -> (config section, key)
     "scale": ("baro_error", "scale"),
 }
 MAX_EPOCHS = 2000
+BRACKET_TIGHT = 0.005      # baro-reference slopes this close: the scale is known from them
 FLAT_FACTOR = 30.0          # 95 % interval wider than this factor: undetermined
 HUBER_NIS = 9.0             # likelihood: innovations beyond 3 sigma count in |nu|, not nu^2
 
@@ -210,11 +211,8 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
         c_n = max(sum(len(r) for r in c_runs) + (sum(len(r) for r in c_refs) if c_refs else 0), 1)
         u_first = fit(u_first, 200, make_nll(c_runs, c_refs), c_n).x
     trial = [fit(u_first, 200)]
-    if len(cands) > 1 and starts > 1:
-        alt = fit(cands[order[1]], 6)
-        if alt.fun < trial[0].fun - 1e-6:
-            alt = fit(alt.x, 200)
-        trial.append(alt)
+    if len(cands) > 1 and starts > 1:       # (short logs: cheap) the second best too
+        trial.append(fit(cands[order[1]], 200))
     best = min(trial, key=lambda r: r.fun)
     if os.environ.get("BAROINS_DEBUG_CAL"):
         print("FITS", [(r.nit, r.nfev, r.fun) for r in trial])

@@ -248,15 +248,23 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
                           refs=refs, defaults=defaults, starts=1 if d > 1 else 3, coarse=coarse)
         cal.decimation = d
         e = cal.estimates.get("scale")
+        br = C.scale_bracket(ri.tau, ri.z, t_ref, alt_ref) if e is not None else None
         if e is not None and e.source == "identified":
-            br = C.scale_bracket(ri.tau, ri.z, t_ref, alt_ref)
             if br is None or not (br[0] - 0.01 <= e.value <= br[1] + 0.01):
                 txt = "no height change" if br is None else f"{br[0]:.3f}-{br[1]:.3f}"
-                cal.estimates["scale"] = C.ParamEstimate(
+                cal.estimates["scale"] = e = C.ParamEstimate(
                     1.0, e.ci95, "default (undetermined)", False,
                     f"the likelihood's {e.value:.4f} is outside what baro and reference alone "
                     f"allow ({txt}): the INS model, not the weather, made it; 1 is used")
                 cal.params = replace(cal.params, scale=1.0)
+        if (e is not None and e.source != "identified" and br is not None
+                and br[1] - br[0] <= C.BRACKET_TIGHT and 0.9 <= br[0] and br[1] <= 1.1):
+            # the likelihood could not pin it, but baro against reference does, whatever the INS
+            mid = 0.5 * (br[0] + br[1])
+            cal.estimates["scale"] = C.ParamEstimate(
+                mid, (br[0] - C.BRACKET_TIGHT, br[1] + C.BRACKET_TIGHT), "identified", True,
+                f"from the slopes of baro on reference and back ({br[0]:.4f}-{br[1]:.4f})")
+            cal.params = replace(cal.params, scale=mid)
         params = cal.params
     ni = 3 if with_bias else 2
     nx = ni + 2
@@ -298,6 +306,14 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         Kr = tr.K.copy()
         Kr[:, ni:] *= -1.0
         out["K"][sl] = Kr
+    # an identified scale is known only to its interval: that uncertainty grows with the height
+    # above the pivot and is in no filter covariance (the filter takes the scale as given)
+    e = cal.estimates.get("scale") if cal is not None else None
+    if e is not None and e.source == "identified" and e.ci95 is not None:
+        sd_s = (e.ci95[1] - e.ci95[0]) / 3.92
+        add = (sd_s * (out["fused"] - pivot) / s) ** 2
+        out["fstd"] = np.sqrt(out["fstd"] ** 2 + add)
+        out["filtstd"] = np.sqrt(out["filtstd"] ** 2 + add)
     return FuseOutcome(t_s=ri.tau, alt_baro_m=ri.z, alt_fused_m=out["fused"],
                        alt_fused_std_m=out["fstd"], alt_filtered_m=out["filt"],
                        alt_filtered_std_m=out["filtstd"], vz_fused_mps=out["vz"],
