@@ -42,6 +42,12 @@ class AlignedInputs:
         Simulator truth, or None (vz may be None alone).
     t_onboard_s, alt_onboard_m
         The vehicle's own estimate (EKF), or None.
+    acc_saturated
+        Boolean mask on t_s (or None when no sample is saturated): True where some
+        accelerometer axis sat at its range limit (io.screen: the axis's repeated extreme
+        beyond 2 g, e.g. a raw int16 stuck at 32767).  Treat these as clipping.  Their
+        f_down_mps2 is already replaced by linear interpolation between the nearest
+        unsaturated samples, so a filter that ignores the mask is not thrown by them.
     lat_deg
         Latitude for the gravity model.
     gaps
@@ -69,6 +75,7 @@ class AlignedInputs:
     notes: list[str] = field(default_factory=list)
     baro_to_amsl_m: float = 0.0
     baro_to_amsl_source: str = "none"
+    acc_saturated: np.ndarray | None = None
 
     # baro_to_amsl_m: add it to a baro altitude to get altitude above mean sea level, for the
     # gravity model only (ArduPilot's BARO.Alt is relative to home; gravity falls by about
@@ -261,7 +268,10 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
     """
     from .config import defaults
 
+    from .io.screen import screen_series
+
     cfg = cfg or defaults()
+    screen_series(fs)
     inp = cfg.get("input", {})
     max_gap_s = float(cfg.get("filter", {}).get("max_gap_s", 1.0))
     name = fs.path or "the log"
@@ -273,16 +283,17 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
         raise InputError(f"no {noun} found in {name} (found: {_describe_found(fs)}); this needs {fix}")
 
     # ---- inertial source
-    t_imu = f_down = ins_alt = ins_vz = None
+    t_imu = f_down = ins_alt = ins_vz = acc_sat = None
     gaps: list[Gap] = []
     acc_down = fs.get("acc_down")
     ins = fs.get("ins")
     imu = _pick(fs, "imu", inp.get("imu_instance"))
     if imu is not None and len(imu) >= 2:
         t = imu.t_s
+        satc = imu.column("acc_saturated") if imu.has("acc_saturated") else np.zeros(len(t))
         # 1-D columns throughout: (n, 3) temporaries of an hour at 400 Hz cost more than the maths
-        t, fx, fy, fz = _clean_times(t, *(imu.column(c) for c in ("acc_x_mps2", "acc_y_mps2",
-                                                                    "acc_z_mps2")))
+        t, fx, fy, fz, satc = _clean_times(t, *(imu.column(c) for c in ("acc_x_mps2", "acc_y_mps2",
+                                                                          "acc_z_mps2")), satc)
         att = fs.get("attitude")
         if att is not None and len(att) >= 2:
             ta = att.t_s
@@ -295,7 +306,7 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
             if not ok.all():
                 notes.append(f"{int((~ok).sum())} IMU samples outside the attitude coverage or in "
                              f"attitude gaps were not used")
-                t, f_down = t[ok], f_down[ok]
+                t, f_down, satc = t[ok], f_down[ok], satc[ok]
             sources["attitude"] = att.origin
         elif all(imu.has(c) for c in ("gyr_x_radps", "gyr_y_radps", "gyr_z_radps")):
             from .core.tilt import down_from_gyro
@@ -316,6 +327,14 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
                          "the body z axis (level assumption); expect errors in manoeuvres")
         t_imu = t
         sources["imu"] = imu.origin
+        acc_sat = satc > 0.5
+        if acc_sat.any():
+            f_down = _bridge_saturated(t, f_down, acc_sat)
+            notes.append(f"{int(acc_sat.sum())} IMU samples at the accelerometer's range limit "
+                         f"(saturated): their specific force is interpolated from the "
+                         f"neighbouring samples")
+        else:
+            acc_sat = None
     elif acc_down is not None and len(acc_down) >= 2:
         t_imu, f_down = _series(acc_down, "acc_down_mps2")
         sources["imu"] = acc_down.origin
@@ -383,7 +402,7 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
             raise UsageError(f"--end {end_s:g} is not after --start {start_s:g}; "
                              f"give a window with end > start")
         span = _clock_span(t_imu, t_b)
-        t_imu, f_down, ins_alt, ins_vz = win(t_imu, f_down, ins_alt, ins_vz)
+        t_imu, f_down, ins_alt, ins_vz, acc_sat = win(t_imu, f_down, ins_alt, ins_vz, acc_sat)
         t_b, alt_b = win(t_b, alt_b)
         t_r, alt_r = win(t_r, alt_r)
         t_t, alt_t, vz_t = win(t_t, alt_t, vz_t)
@@ -431,7 +450,19 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
         ins_alt_m=ins_alt, ins_vz_mps=ins_vz, t_ref_s=t_r, alt_ref_m=alt_r,
         t_truth_s=t_t, alt_truth_m=alt_t, vz_truth_mps=vz_t, t_onboard_s=t_o, alt_onboard_m=alt_o,
         gaps=gaps, sources=sources, notes=notes, baro_to_amsl_m=off, baro_to_amsl_source=off_src,
+        acc_saturated=acc_sat,
     )
+
+
+def _bridge_saturated(t, f, sat):
+    """f with the saturated samples replaced by linear interpolation between the nearest
+    unsaturated ones (held at the ends)."""
+    good = ~sat
+    if not good.any():
+        return f
+    f = f.copy()
+    f[sat] = np.interp(t[sat], t[good], f[good])
+    return f
 
 
 def _baro_to_amsl(t_b, alt_b, t_r, alt_r, ref_origin, t_t, alt_t, truth_origin, baro, max_gap_s):

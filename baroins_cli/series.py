@@ -191,6 +191,8 @@ class FlightSeries:
     damage: Damage = field(default_factory=Damage)
     primary: dict = field(default_factory=dict)
     path: str | None = None
+    #: set once io.screen.screen_series has run over the streams (read_log and align call it)
+    screened: bool = False
 
     def all(self, kind: str) -> list[Stream]:
         return [s for s in self.streams if s.kind == kind]

@@ -85,6 +85,9 @@ def read_log(source, options: ReadOptions | None = None, fmt: str | None = None)
     else:  # pragma: no cover
         raise InputError(f"unknown format {fmt!r}")
     fs = reader(source, options)
+    from .screen import screen_series
+
+    screen_series(fs)
     if isinstance(source, (str, os.PathLike)):
         fs.path = str(source)
         if not fs.all("truth") and options.wants("truth"):

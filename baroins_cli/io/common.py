@@ -51,12 +51,13 @@ def pressure_to_alt_m(pressure_pa, ground_pressure_pa: float | None = None,
     temperature at that level, T_g = T0 (p_g/p0)^(R L / g M).  This is exactly the ISA
     height difference h_ISA(p) - h_ISA(p_g) = T0/L ((p_g/p0)^e - (p/p0)^e); taking T0 at the
     ground instead would make every height change (T0/T_g) too large (~1 % at 420 m AMSL).
-    ``ground_pressure_pa`` None: the median of the first 10 finite samples (a log starts on
-    the ground).  ``ground_temp_k`` overrides T_g (e.g. a measured ground temperature).
+    ``ground_pressure_pa`` None: the median of the first 10 plausible samples (finite,
+    100 Pa .. 200 kPa; a log starts on the ground).  ``ground_temp_k`` overrides T_g (e.g. a measured ground temperature).
     """
     p = np.asarray(pressure_pa, dtype=float)
     if ground_pressure_pa is None:
-        fin = p[np.isfinite(p) & (p > 0)]
+        with np.errstate(invalid="ignore"):
+            fin = p[np.isfinite(p) & (p > 100.0) & (p < 2.0e5)]
         if len(fin) == 0:
             return np.full_like(p, np.nan)
         ground_pressure_pa = float(np.median(fin[:10]))
