@@ -293,6 +293,47 @@ def _cut_partial_tail(data: bytes) -> tuple[bytes, int]:
     return data, 0
 
 
+#: a forward time step longer than this splits the log; the longest piece is kept
+TIME_JUMP_S = 3600.0
+#: a median time step beyond this (seconds) is not a sensor log's: the unit is wrong
+MAX_MEDIAN_STEP_S = 2.0
+
+
+def _check_clock(t: np.ndarray, scale: float, tcol: str, name: str) -> None:
+    """InputError when the time column, times csv.time_scale, is not a clock in seconds."""
+    if not np.isfinite(t).all():
+        raise InputError(f"{name}: time column {tcol!r} times [csv] time_scale = {scale:g} "
+                         f"overflows; set [csv] time_scale so that time_s is in seconds "
+                         f"(1e-6 for microseconds, 1e-3 for milliseconds)")
+    if len(t) < 3:
+        return
+    d = np.diff(t)
+    pos = d[d > 0]
+    if len(pos) == 0:
+        return
+    med = float(np.median(pos))
+    if med > MAX_MEDIAN_STEP_S:
+        unit, fix = ("microseconds", 1e-6) if med >= 1000.0 else ("milliseconds", 1e-3)
+        now = f" (now {scale:g})" if scale != 1.0 else ""
+        raise InputError(f"{name}: time column {tcol!r} steps by a median {med:.6g} per row: "
+                         f"this looks like {unit}, not seconds; set [csv] time_scale = "
+                         f"{fix:g}{now} so that time_s is in seconds")
+
+
+def _longest_piece(t: np.ndarray) -> np.ndarray | None:
+    """Mask of the longest run of rows without a forward jump > TIME_JUMP_S (None: no jump)."""
+    if len(t) < 2:
+        return None
+    cut = np.flatnonzero(np.diff(t) > TIME_JUMP_S)
+    if len(cut) == 0:
+        return None
+    bounds = np.concatenate([[0], cut + 1, [len(t)]])
+    k = int(np.argmax(np.diff(bounds)))
+    keep = np.zeros(len(t), bool)
+    keep[bounds[k]:bounds[k + 1]] = True
+    return keep
+
+
 def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
     damage = Damage()
     data, tail = _cut_partial_tail(data)
@@ -341,7 +382,10 @@ def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
         i = int(np.flatnonzero(~(tpresent & np.isfinite(t)))[0])
         raise InputError(f"{name}: time column {tcol!r} is empty or not finite on line {i + 2}; "
                          f"every row needs a time")
-    t = t * float(options.csv_time_scale)
+    scale = float(options.csv_time_scale)
+    with np.errstate(over="ignore", invalid="ignore"):
+        t = t * scale
+    _check_clock(t, scale, tcol, name)
     back = np.flatnonzero(np.diff(t) < 0)
     if no_final_newline and len(back) and back[-1] == len(t) - 2 and len(t) > 2:
         # the last line, without a newline, goes back in time: a value cut short
@@ -354,6 +398,16 @@ def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
         raise InputError(f"{name}: time goes backwards on line {i + 2} ({t[i]:.6g} s after "
                          f"{t[i - 1]:.6g} s); time_s must be non-decreasing: sort the rows "
                          f"by time")
+
+    keep = _longest_piece(t)
+    if keep is not None:
+        n_drop = int((~keep).sum())
+        damage.records_rejected += n_drop
+        damage.notes.append(f"time jumps by more than {TIME_JUMP_S:g} s: kept the longest "
+                            f"piece ({t[keep][0]:.6g} .. {t[keep][-1]:.6g} s), {n_drop} rows "
+                            f"outside it dropped")
+        raw = raw.iloc[np.flatnonzero(keep)]
+        t = t[keep]
 
     cols: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for canon, filecol in mapping.items():
