@@ -509,6 +509,15 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     cfg = _load_cfg(config, ov)
     _check_filter_cfg(cfg["filter"])
     digest = None
+    if isinstance(log, (str, os.PathLike)):
+        from .io import read_log
+        from .io.common import ReadOptions
+        from .io.source import check_regular_file
+
+        if os.fspath(log) == "-":            # standard input: read (and screened) here
+            log = read_log("-", ReadOptions.from_config(cfg))
+        else:
+            check_regular_file(log)          # before the hash thread opens it (a FIFO hangs)
     if isinstance(log, AlignedInputs):
         inp, path, fmt, damage = log, None, None, ""
     else:

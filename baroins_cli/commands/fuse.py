@@ -22,7 +22,8 @@ import click
 def command(log, config, outdir, model, no_smooth, no_plots, fmt, start_s, end_s, compare):
     """Run the baro-inertial Kalman filter over LOG and write the fused altitude and reports.
 
-    Options given here override the config file.
+    Options given here override the config file.  LOG may be gzip/xz/bzip2 compressed, or -
+    for standard input.
 
     \b
     Examples:
@@ -31,7 +32,6 @@ def command(log, config, outdir, model, no_smooth, no_plots, fmt, start_s, end_s
       baroins fuse flight.ulg -o out/ --compare --start 60 --end 600
     """
     from ..config import load_config
-    from ..errors import InputError
     from ..fuse_pipeline import run_fuse
 
     overrides = {"filter": {}}
@@ -40,9 +40,10 @@ def command(log, config, outdir, model, no_smooth, no_plots, fmt, start_s, end_s
     if no_smooth:
         overrides["filter"]["smooth"] = False
     cfg = load_config(config, overrides)
-    from pathlib import Path
-    if not Path(log).exists():
-        raise InputError(f"log file {log} does not exist; give the path of a flight log")
+    if log != "-":                 # "-": standard input
+        from ..io.source import check_regular_file
+
+        check_regular_file(log)
     s = run_fuse(log, cfg, outdir, plots=not no_plots, fmt=fmt, start_s=start_s, end_s=end_s,
                  compare=compare)
     sc = s.get("scores")

@@ -31,7 +31,8 @@ def _finite(x):
 @click.option("--compid", type=int, default=None, help="MAVLink component id to select (tlog).")
 def command(log, as_json, sysid, compid):
     """What is in LOG (format, vehicle, each sensor source with instance, samples, rate, gaps and
-    value ranges) and what fit and fuse can use from it.
+    value ranges) and what fit and fuse can use from it.  LOG may be gzip/xz/bzip2
+    compressed, or - for standard input.
 
     Exits 0 when fuse or fit can use the log, 3 with the reason when neither can.
 

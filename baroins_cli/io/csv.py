@@ -457,8 +457,10 @@ def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
         fs.add(Stream(kind=kind, instance=0, origin=origin, data=df[first_cols], notes=snotes))
     if not fs.streams:
         raise InputError(f"{name} has no usable sensor columns (columns: "
-                         f"{', '.join(raw.columns[:20])}); see the canonical CSV columns in "
-                         f"DESIGN.md or map yours with [csv] columns")
+                         f"{', '.join(raw.columns[:20])}); give time_s with baro_alt_m or pressure_pa "
+                         f"and acc_x_mps2, acc_y_mps2, acc_z_mps2 with roll_rad, pitch_rad, "
+                         f"yaw_rad (or acc_down_mps2) -- the CSV section of the README -- or map "
+                         f"yours with [csv] columns")
     fs.meta["notes"] = notes
     fs.meta["csv_form"] = "wide"
     return fs
