@@ -487,7 +487,9 @@ def gen_rts(nx, ni):
     for c in range(nx):
         terms = "".join(f" - l{c}{k} * w{c}{k}" for k in range(c))
         chol.append(f"dg{c} = {sym('a', c, c)}{terms}")
-        chol.append(f"di{c} = 1.0 / dg{c}")
+        # a pivot lost to rounding (a singular P^-: the first-order baro model, omega = 0,
+        # has a noise-free direction) is dropped: di = 0, the pseudo-inverse on that direction
+        chol.append(f"di{c} = 1.0 / dg{c} if dg{c} > 1e-12 * {sym('a', c, c)} else 0.0")
         for r in range(c + 1, nx):
             terms = "".join(f" - l{r}{k} * w{c}{k}" for k in range(c))
             chol.append(f"w{r}{c} = {sym('a', r, c)}{terms}")

@@ -921,7 +921,7 @@ def rts4(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
             a11 += Preset[k + 1, 1]
     # P^-_{k+1} = L D L^T
     dg0 = a00
-    di0 = 1.0 / dg0
+    di0 = 1.0 / dg0 if dg0 > 1e-12 * a00 else 0.0
     w10 = a01
     l10 = w10 * di0
     w20 = a02
@@ -929,17 +929,17 @@ def rts4(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
     w30 = a03
     l30 = w30 * di0
     dg1 = a11 - l10 * w10
-    di1 = 1.0 / dg1
+    di1 = 1.0 / dg1 if dg1 > 1e-12 * a11 else 0.0
     w21 = a12 - l20 * w10
     l21 = w21 * di1
     w31 = a13 - l30 * w10
     l31 = w31 * di1
     dg2 = a22 - l20 * w20 - l21 * w21
-    di2 = 1.0 / dg2
+    di2 = 1.0 / dg2 if dg2 > 1e-12 * a22 else 0.0
     w32 = a23 - l30 * w20 - l31 * w21
     l32 = w32 * di2
     dg3 = a33 - l30 * w30 - l31 * w31 - l32 * w32
-    di3 = 1.0 / dg3
+    di3 = 1.0 / dg3 if dg3 > 1e-12 * a33 else 0.0
     # C^T = Pp^-1 B: C[c, :] solves L D L^T x = B[:, c]
     y00 = pb00
     y01 = pb10 - l10 * y00
@@ -1097,7 +1097,7 @@ def rts4(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
                     a11 += Preset[kn + 1, 1]
             # P^-_{kn+1} = L D L^T
             dg0 = a00
-            di0 = 1.0 / dg0
+            di0 = 1.0 / dg0 if dg0 > 1e-12 * a00 else 0.0
             w10 = a01
             l10 = w10 * di0
             w20 = a02
@@ -1105,17 +1105,17 @@ def rts4(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
             w30 = a03
             l30 = w30 * di0
             dg1 = a11 - l10 * w10
-            di1 = 1.0 / dg1
+            di1 = 1.0 / dg1 if dg1 > 1e-12 * a11 else 0.0
             w21 = a12 - l20 * w10
             l21 = w21 * di1
             w31 = a13 - l30 * w10
             l31 = w31 * di1
             dg2 = a22 - l20 * w20 - l21 * w21
-            di2 = 1.0 / dg2
+            di2 = 1.0 / dg2 if dg2 > 1e-12 * a22 else 0.0
             w32 = a23 - l30 * w20 - l31 * w21
             l32 = w32 * di2
             dg3 = a33 - l30 * w30 - l31 * w31 - l32 * w32
-            di3 = 1.0 / dg3
+            di3 = 1.0 / dg3 if dg3 > 1e-12 * a33 else 0.0
             # C^T = Pp^-1 B: C[c, :] solves L D L^T x = B[:, c]
             y00 = pb00
             y01 = pb10 - l10 * y00
@@ -1546,7 +1546,7 @@ def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
             a11 += Preset[k + 1, 1]
     # P^-_{k+1} = L D L^T
     dg0 = a00
-    di0 = 1.0 / dg0
+    di0 = 1.0 / dg0 if dg0 > 1e-12 * a00 else 0.0
     w10 = a01
     l10 = w10 * di0
     w20 = a02
@@ -1556,7 +1556,7 @@ def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
     w40 = a04
     l40 = w40 * di0
     dg1 = a11 - l10 * w10
-    di1 = 1.0 / dg1
+    di1 = 1.0 / dg1 if dg1 > 1e-12 * a11 else 0.0
     w21 = a12 - l20 * w10
     l21 = w21 * di1
     w31 = a13 - l30 * w10
@@ -1564,17 +1564,17 @@ def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
     w41 = a14 - l40 * w10
     l41 = w41 * di1
     dg2 = a22 - l20 * w20 - l21 * w21
-    di2 = 1.0 / dg2
+    di2 = 1.0 / dg2 if dg2 > 1e-12 * a22 else 0.0
     w32 = a23 - l30 * w20 - l31 * w21
     l32 = w32 * di2
     w42 = a24 - l40 * w20 - l41 * w21
     l42 = w42 * di2
     dg3 = a33 - l30 * w30 - l31 * w31 - l32 * w32
-    di3 = 1.0 / dg3
+    di3 = 1.0 / dg3 if dg3 > 1e-12 * a33 else 0.0
     w43 = a34 - l40 * w30 - l41 * w31 - l42 * w32
     l43 = w43 * di3
     dg4 = a44 - l40 * w40 - l41 * w41 - l42 * w42 - l43 * w43
-    di4 = 1.0 / dg4
+    di4 = 1.0 / dg4 if dg4 > 1e-12 * a44 else 0.0
     # C^T = Pp^-1 B: C[c, :] solves L D L^T x = B[:, c]
     y00 = pb00
     y01 = pb10 - l10 * y00
@@ -1798,7 +1798,7 @@ def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
                     a11 += Preset[kn + 1, 1]
             # P^-_{kn+1} = L D L^T
             dg0 = a00
-            di0 = 1.0 / dg0
+            di0 = 1.0 / dg0 if dg0 > 1e-12 * a00 else 0.0
             w10 = a01
             l10 = w10 * di0
             w20 = a02
@@ -1808,7 +1808,7 @@ def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
             w40 = a04
             l40 = w40 * di0
             dg1 = a11 - l10 * w10
-            di1 = 1.0 / dg1
+            di1 = 1.0 / dg1 if dg1 > 1e-12 * a11 else 0.0
             w21 = a12 - l20 * w10
             l21 = w21 * di1
             w31 = a13 - l30 * w10
@@ -1816,17 +1816,17 @@ def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
             w41 = a14 - l40 * w10
             l41 = w41 * di1
             dg2 = a22 - l20 * w20 - l21 * w21
-            di2 = 1.0 / dg2
+            di2 = 1.0 / dg2 if dg2 > 1e-12 * a22 else 0.0
             w32 = a23 - l30 * w20 - l31 * w21
             l32 = w32 * di2
             w42 = a24 - l40 * w20 - l41 * w21
             l42 = w42 * di2
             dg3 = a33 - l30 * w30 - l31 * w31 - l32 * w32
-            di3 = 1.0 / dg3
+            di3 = 1.0 / dg3 if dg3 > 1e-12 * a33 else 0.0
             w43 = a34 - l40 * w30 - l41 * w31 - l42 * w32
             l43 = w43 * di3
             dg4 = a44 - l40 * w40 - l41 * w41 - l42 * w42 - l43 * w43
-            di4 = 1.0 / dg4
+            di4 = 1.0 / dg4 if dg4 > 1e-12 * a44 else 0.0
             # C^T = Pp^-1 B: C[c, :] solves L D L^T x = B[:, c]
             y00 = pb00
             y01 = pb10 - l10 * y00
