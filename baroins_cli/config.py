@@ -80,6 +80,52 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
 
 MODELS = ("paper", "paper+bias", "loop3")
 
+#: section.key -> valid closed interval (lo, hi) of a number key (every float and int key is
+#: here), or the tuple of allowed strings of an enum key.  A value outside is refused in one
+#: line naming the nearest valid value.  The bounds are physical or numerical limits, wide
+#: enough for any real setup: beyond them the filter overflows, divides by zero or
+#: allocates without bound (output_rate_hz).
+RANGES: dict[str, tuple] = {
+    "baro_error.sigma2_m2": (1e-6, 1e6),
+    "baro_error.beta_per_s": (1e-6, 1e3),
+    "baro_error.omega_rad_per_s": (0.0, 1e3),
+    "baro_error.white_noise_std_m": (1e-4, 1e3),
+    "baro_error.scale": (0.5, 2.0),
+    "accelerometer.psd_m2_per_s3": (1e-12, 1e3),
+    "accelerometer.bias_psd_m2_per_s5": (0.0, 1e2),
+    "accelerometer.bias_init_std_mps2": (0.0, 50.0),
+    "filter.model": MODELS,
+    "filter.calibrate": ("auto", "off"),
+    "filter.gate_probability": (0.0, 1.0),
+    "filter.baro_delay_s": (0.0, 10.0),
+    "filter.ground_effect_band_m": (0.0, 1000.0),
+    "filter.ground_effect_mode": ("deweight", "skip"),
+    "filter.ground_effect_scale": (1.0, 1e6),
+    "filter.loop3_tau_s": (0.1, 1e4),
+    "filter.init_alt_std_m": (1e-6, 1e4),
+    "filter.init_vz_std_mps": (1e-6, 1e3),
+    "filter.max_gap_s": (1e-3, 3600.0),
+    "filter.output_rate_hz": (0.0, 1000.0),
+    "input.baro_instance": (0, 15),
+    "input.imu_instance": (0, 15),
+    "input.ref_source": ("auto", "gps", "truth", "csv"),
+    "input.sysid": (0, 255),
+    "input.compid": (0, 255),
+    "input.lat_deg": (-90.0, 90.0),
+    "fit.method": ("acf", "mle"),
+    "fit.max_lag_s": (0.1, 86400.0),
+    "fit.segment": ("all", "flying", "stationary"),
+    "check.max_rms_m": (0.0, 1e5),
+    "check.max_rejected_share": (0.0, 1.0),
+    "csv.time_scale": (1e-12, 3600.0),
+}
+#: a config file larger than this is refused unread
+MAX_CONFIG_BYTES = 1 << 20
+#: longest string accepted in a string key or a csv.columns entry
+MAX_STR_LEN = 200
+#: a value is echoed in an error message cut to this many characters
+ECHO_CHARS = 80
+
 
 def defaults() -> dict[str, dict[str, Any]]:
     """A fresh nested dict of every key's default."""
@@ -91,53 +137,95 @@ def _nearest(name: str, options) -> str:
     return m[0] if m else ""
 
 
+def _show(value: Any) -> str:
+    """repr of a config value for a message: bounded in depth and cut to ECHO_CHARS."""
+    import reprlib
+
+    r = reprlib.Repr()
+    r.maxlevel, r.maxstring, r.maxother, r.maxlong = 2, ECHO_CHARS, ECHO_CHARS, ECHO_CHARS
+    r.maxdict = r.maxlist = 4
+    try:
+        text = r.repr(value)
+    except (RecursionError, ValueError):       # pragma: no cover - reprlib bounds the depth
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= ECHO_CHARS else text[:ECHO_CHARS - 3] + "..."
+
+
+def _num(x: float) -> str:
+    return f"{x:g}" if isinstance(x, float) else str(x)
+
+
+def _check_range(where: str, value: Any, given: Any = None) -> None:
+    rng = RANGES.get(where)
+    if rng is None:
+        return
+    if isinstance(rng[0], str):
+        if value not in rng:
+            near = _nearest(str(value)[:ECHO_CHARS], rng)
+            raise ConfigError(f"config key {where} is {_show(value)}; use one of "
+                              f"{', '.join(rng)} (nearest: {near!r})")
+        return
+    lo, hi = rng
+    if not (lo <= value <= hi):
+        nearest = lo if value < lo else hi
+        raise ConfigError(f"config key {where} = {_show(value if given is None else given)} is "
+                          f"outside its valid range "
+                          f"{_num(lo)} .. {_num(hi)}; the nearest valid value is {_num(nearest)}")
+
+
 def _coerce(section: str, key: str, value: Any) -> Any:
     typ, _, _ = SCHEMA[section][key]
     where = f"{section}.{key}"
     if typ is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"config key {where} must be a number, got {value!r}")
-        value = float(value)
+            raise ConfigError(f"config key {where} must be a number, got {_show(value)}")
+        given = value
+        try:
+            value = float(value)
+        except OverflowError:          # an integer beyond 1.8e308
+            value = math.inf if value > 0 else -math.inf
+        if math.isnan(value):
+            raise ConfigError(f"config key {where} must be a finite number, got nan")
+        _check_range(where, value, given)
         if not math.isfinite(value):
-            raise ConfigError(f"config key {where} must be finite, got {value!r}")
+            raise ConfigError(f"config key {where} must be finite, got {_show(given)}")
         return value
     if typ is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"config key {where} must be a whole number, got {value!r}")
+            raise ConfigError(f"config key {where} must be a whole number, got {_show(value)}")
+        _check_range(where, value)
         return value
     if typ is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"config key {where} must be true or false, got {value!r}")
+            raise ConfigError(f"config key {where} must be true or false, got {_show(value)}")
         return value
     if typ is str:
         if not isinstance(value, str):
-            raise ConfigError(f"config key {where} must be a string, got {value!r}")
+            raise ConfigError(f"config key {where} must be a string, got {_show(value)}")
+        if len(value) > MAX_STR_LEN:
+            raise ConfigError(f"config key {where} is a string of {len(value)} characters "
+                              f"({_show(value)}); give one of at most {MAX_STR_LEN}")
+        _check_range(where, value)
         return value
     if typ is dict:
         if not isinstance(value, dict):
-            raise ConfigError(f"config key {where} must be a table, got {value!r}")
+            raise ConfigError(f"config key {where} must be a table, got {_show(value)}")
+        for k, v in value.items():
+            if not isinstance(v, str) or len(v) > MAX_STR_LEN or len(str(k)) > MAX_STR_LEN:
+                raise ConfigError(f"config key {where} maps names to column names (strings of "
+                                  f"at most {MAX_STR_LEN} characters); entry {_show(k)} is "
+                                  f"{_show(v)}")
         return dict(value)
     return value  # pragma: no cover
 
 
 def validate(cfg: dict) -> dict:
-    """Check value ranges that span keys; return cfg."""
-    be = cfg["baro_error"]
-    for k in ("sigma2_m2", "beta_per_s"):
-        if be[k] <= 0:
-            raise ConfigError(f"config key baro_error.{k} must be > 0, got {be[k]}")
-    if be["omega_rad_per_s"] < 0 or be["white_noise_std_m"] <= 0:
-        raise ConfigError("config keys baro_error.omega_rad_per_s must be >= 0 and "
-                          "baro_error.white_noise_std_m > 0")
-    if cfg["accelerometer"]["psd_m2_per_s3"] <= 0:
-        raise ConfigError("config key accelerometer.psd_m2_per_s3 must be > 0")
-    model = cfg["filter"]["model"]
-    if model not in MODELS:
-        raise ConfigError(f"config key filter.model is {model!r}; use one of {', '.join(MODELS)}")
-    if cfg["filter"]["ground_effect_mode"] not in ("deweight", "skip"):
-        raise ConfigError("config key filter.ground_effect_mode must be 'deweight' or 'skip'")
-    if cfg["fit"]["method"] not in ("acf", "mle"):
-        raise ConfigError("config key fit.method must be 'acf' or 'mle'")
+    """Check each key's range (RANGES; already checked as merged) and what spans keys;
+    return cfg."""
+    for sec, body in cfg.items():
+        for key, value in body.items():
+            if value is not None and not isinstance(value, (bool, dict)):
+                _check_range(f"{sec}.{key}", value)
     return cfg
 
 
@@ -146,14 +234,15 @@ def merge(base: dict, overrides: dict, origin: str = "config") -> dict:
     out = copy.deepcopy(base)
     for sec, body in overrides.items():
         if sec not in SCHEMA:
-            raise ConfigError(f"unknown config section [{sec}] in {origin}; did you mean "
-                              f"[{_nearest(sec, SCHEMA)}]?")
+            raise ConfigError(f"unknown config section [{str(sec)[:ECHO_CHARS]}] in {origin}; "
+                              f"did you mean [{_nearest(str(sec)[:ECHO_CHARS], SCHEMA)}]?")
         if not isinstance(body, dict):
-            raise ConfigError(f"[{sec}] in {origin} must be a table of keys")
+            raise ConfigError(f"[{sec}] in {origin} must be a table of keys, got {_show(body)}")
         for key, value in body.items():
             if key not in SCHEMA[sec]:
-                raise ConfigError(f"unknown config key {sec}.{key} in {origin}; did you mean "
-                                  f"{sec}.{_nearest(key, SCHEMA[sec])}?")
+                k = str(key)[:ECHO_CHARS]
+                raise ConfigError(f"unknown config key {sec}.{k} in {origin}; did you mean "
+                                  f"{sec}.{_nearest(k, SCHEMA[sec])}?")
             if value is None:
                 continue
             out[sec][key] = _coerce(sec, key, value)
@@ -172,10 +261,18 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
                               f"(see configs/)") from None
         except OSError as e:
             raise ConfigError(f"cannot read config file {p}: {e.strerror}") from None
+        if len(raw) > MAX_CONFIG_BYTES:
+            raise ConfigError(f"config file {p} is {len(raw)} bytes; a baroins config is a few "
+                              f"kB (at most {MAX_CONFIG_BYTES >> 20} MiB): check it is the right "
+                              f"file")
         try:
-            data = tomllib.loads(raw.decode("utf-8"))
+            data = tomllib.loads(raw.decode("utf-8-sig"))     # a BOM (Windows editors) is fine
+        except RecursionError:
+            raise ConfigError(f"config file {p} nests tables or arrays too deeply; a baroins "
+                              f"config has one level of [sections] (see configs/)") from None
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-            raise ConfigError(f"config file {p} is not valid TOML ({e}); fix the line it names") from None
+            raise ConfigError(f"config file {p} is not valid TOML "
+                              f"({str(e)[:ECHO_CHARS]}); fix the line it names") from None
         cfg = merge(cfg, data, origin=str(p))
     if overrides:
         cfg = merge(cfg, overrides, origin="command line")
