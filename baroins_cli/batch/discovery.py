@@ -44,12 +44,16 @@ class LogEntry:
         used for the output folder name and the JUnit classname/name.
     name : str
         The output folder name (see :func:`output_name`).
+    skip : str or None
+        Why the batch skips it without reading (``"a named pipe (FIFO)"``, ``"a symbolic
+        link loop"``...): only regular files are read.  None: a regular file.
     """
 
     path: str
     abs_path: str
     rel: str
     name: str
+    skip: str | None = None
 
 
 def is_log_name(name: str) -> bool:
@@ -126,12 +130,23 @@ def discover_logs(paths, outdir=None) -> list[LogEntry]:
     found: dict[str, LogEntry] = {}
 
     def add(p: Path, rel: str):
-        ap = str(p.resolve())
+        from ..io.source import special_file_kind
+
+        try:
+            ap = str(p.resolve())
+        except (RuntimeError, OSError):          # a symbolic link loop
+            ap = os.path.abspath(p)
         if ap in found:
             return
         if any(s == Path(ap) or s in Path(ap).parents for s in skip):
             return
-        found[ap] = LogEntry(path=str(p), abs_path=ap, rel=rel, name=output_name(ap))
+        try:
+            why = special_file_kind(p)
+        except FileNotFoundError:
+            why = "a file that vanished while the batch looked"
+        except OSError as e:
+            why = f"unreadable ({e.strerror or e})"
+        found[ap] = LogEntry(path=str(p), abs_path=ap, rel=rel, name=output_name(ap), skip=why)
 
     for arg in paths:
         s = str(arg)
@@ -147,14 +162,14 @@ def discover_logs(paths, outdir=None) -> list[LogEntry]:
                 if mp.is_dir():
                     for f in _walk(mp, skip):
                         add(f, os.path.relpath(f, base))
-                elif mp.is_file() and is_log_name(mp.name):
+                elif (mp.is_file() or os.path.lexists(mp)) and is_log_name(mp.name):
                     add(mp, os.path.relpath(mp, base))
             continue
         p = Path(s)
         if p.is_dir():
             for f in _walk(p, skip):
                 add(f, os.path.join(p.resolve().name, os.path.relpath(f, p)))
-        elif p.is_file():
+        elif p.is_file() or os.path.lexists(s):       # a FIFO or a broken link: skipped
             add(p, p.name)
         else:
             raise UsageError(f"{s} does not exist; give log files, folders or glob patterns")

@@ -27,7 +27,10 @@ _XML_BAD = re.compile("[^\u0009\u000a\u000d\u0020-\ud7ff\ue000-\ufffd\U00010000-
 
 def _clean(s):
     """Text safe for XML 1.0 (control characters from damaged logs replaced)."""
-    return None if s is None else _XML_BAD.sub("\ufffd", str(s))
+    if s is None:
+        return None
+    s = str(s).encode("utf-8", "backslashreplace").decode("utf-8")   # file-name bytes
+    return _XML_BAD.sub("\ufffd", s)
 
 
 def _fmt(v):
@@ -49,10 +52,10 @@ def junit_xml(rows: list[dict], rels: list[str], suite_name: str = "baroins batc
     total_time = sum((r.get("duration_s") or 0.0) for r in rows)
     root = ET.Element("testsuites", name=suite_name, tests=str(len(rows)),
                       failures=str(counts["failed-check"]), errors=str(counts["error"]),
-                      skipped=str(counts["not-run"]), time=f"{total_time:.3f}")
+                      skipped=str(counts["not-run"] + counts["skipped"]), time=f"{total_time:.3f}")
     suite = ET.SubElement(root, "testsuite", name=suite_name, tests=str(len(rows)),
                           failures=str(counts["failed-check"]), errors=str(counts["error"]),
-                          skipped=str(counts["not-run"]), time=f"{total_time:.3f}")
+                          skipped=str(counts["not-run"] + counts["skipped"]), time=f"{total_time:.3f}")
     for r, rel in zip(rows, rels):
         cls, name = testcase_names(rel)
         tc = ET.SubElement(suite, "testcase", classname=_clean(cls), name=_clean(name),
@@ -65,8 +68,8 @@ def junit_xml(rows: list[dict], rels: list[str], suite_name: str = "baroins batc
             e = ET.SubElement(tc, "error", message=_clean(r["error"]) or "error",
                               type=f"exit{r.get('exit_code')}")
             e.text = _clean(r["error"])
-        elif r["status"] == "not-run":
-            ET.SubElement(tc, "skipped", message=r["error"] or "not run")
+        elif r["status"] in ("not-run", "skipped"):
+            ET.SubElement(tc, "skipped", message=_clean(r["error"]) or "not run")
         out = ET.SubElement(tc, "system-out")
         out.text = "\n".join(f"{k} = {_clean(_fmt(r.get(k)))}" for k in KEY_NUMBERS
                              if r.get(k) is not None) + "\n"

@@ -48,7 +48,7 @@ class Progress:
             self.stream.write(self._bar())
         else:
             extra = ""
-            if row["status"] == "error":
+            if row["status"] in ("error", "skipped"):
                 extra = f"  {row.get('error')}"
             elif row["status"] == "failed-check":
                 extra = f"  {row.get('failed_checks')}"
@@ -57,11 +57,27 @@ class Progress:
             dur = row.get("duration_s")
             d = f"{dur:6.2f} s" if dur is not None else "      "
             cached = " (current)" if row.get("cached") else ""
-            self.stream.write(f"[{self.done}/{self.total}] {row['status']:<12} {d}  "
-                              f"{row['path']}{cached}{extra}\n")
+            self.stream.write(terminal_text(f"[{self.done}/{self.total}] {row['status']:<12} "
+                                            f"{d}  {row['path']}{cached}{extra}") + "\n")
         self.stream.flush()
 
     def close(self) -> None:
         if self.enabled and self.tty:
             self.stream.write("\n")
             self.stream.flush()
+
+
+def terminal_text(s: str) -> str:
+    """s safe to print: control characters (ESC, newline, ...) and undecodable file-name
+    bytes written as escapes (``\\x1b``, ``\\n``, ``\\udcff``), so a file name cannot move
+    the cursor, recolour the terminal or break a line."""
+    out = []
+    for ch in s:
+        o = ord(ch)
+        if o < 32 or 0x7F <= o < 0xA0:
+            out.append({"\n": "\\n", "\t": "\\t", "\r": "\\r"}.get(ch, f"\\x{o:02x}"))
+        elif 0xD800 <= o < 0xE000:
+            out.append(f"\\u{o:04x}")
+        else:
+            out.append(ch)
+    return "".join(out)

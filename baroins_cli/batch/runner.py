@@ -27,9 +27,11 @@ so the next run resumes.  The caller writes the partial summary and exits 130 / 
 """
 from __future__ import annotations
 
+import errno
 import multiprocessing as mp
 import os
 import signal
+import sys
 import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -120,13 +122,82 @@ def default_pipeline(log_path: str, cfg: dict, outdir: Path, *, fit: bool = Fals
     return {"fuse": summary, "fit": fit_out}
 
 
-def worker_init() -> None:
-    """Worker process set-up: ignore SIGINT (the parent decides), one BLAS thread, Agg."""
+def _proc_state(pid: int) -> tuple[str, str] | None:
+    """(state letter, start time) of a process from /proc, None when it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            fields = f.read().rsplit(b")", 1)[1].split()
+    except OSError:
+        return None
+    return fields[0].decode(), fields[19].decode()
+
+
+def die_with(pid: int, interval_s: float = 0.25) -> None:
+    """Exit this process (os._exit) soon after process ``pid`` -- the batch -- is gone.
+
+    A pool worker is a child of the forkserver, not of the batch process, and it holds the
+    forkserver's "alive" pipe open, so after a kill -9 of the batch nothing would ever stop
+    it: it would finish logs nobody collects and hold the caller's stdout open.  A daemon
+    thread polls the batch process (gone, a zombie, or its pid reused: exit).  The
+    forkserver and the resource tracker then see their pipes close and exit too.
+    """
+    import threading
+
+    first = _proc_state(pid)
+    if first is None and not os.path.isdir("/proc"):      # no /proc: poll with signal 0
+        first = ("R", "")
+
+    def alive() -> bool:
+        if os.path.isdir("/proc"):
+            st = _proc_state(pid)
+            return st is not None and st[0] not in "ZX" and st[1] == first[1]
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
+
+    def watch():
+        while True:
+            time.sleep(interval_s)
+            if not alive():
+                os._exit(1)
+
+    if first is None:
+        os._exit(1)
+    threading.Thread(target=watch, name="baroins-batch-watch", daemon=True).start()
+
+
+def worker_init(batch_pid: int | None = None) -> None:
+    """Worker process set-up: die with the batch process ``batch_pid``, ignore SIGINT (the
+    parent decides), one BLAS thread, Agg."""
+    if batch_pid is not None:
+        die_with(batch_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     for k in THREAD_ENV:
         os.environ.setdefault(k, "1")
     os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+#: errno values that are the environment's fault (disk full, quota, permission, read-only,
+#: a folder removed under the run, too many open files)
+ENV_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOENT,
+              errno.ENOTDIR, errno.EMFILE, errno.ENFILE, errno.EIO}
+
+
+def env_error_message(e: OSError, where=None) -> str:
+    """One line for an environment failure, naming the path."""
+    path = e.filename or where or "a file"
+    hint = {errno.ENOSPC: "free some disk space (or choose another -o) and run again",
+            errno.EDQUOT: "free some of your disk quota (or choose another -o) and run again",
+            errno.EROFS: "the file system is read-only: choose another -o",
+            errno.EACCES: "check the permissions of the file and its folder",
+            errno.EPERM: "check the permissions of the file and its folder"}.get(
+        e.errno, "check the path and run again")
+    return f"cannot write or read {path}: {e.strerror or e}; {hint}"
 
 
 def _error(task: LogTask, exit_code: int, message: str, t0: float) -> dict:
@@ -188,6 +259,16 @@ def execute_task(task: LogTask, pipeline: Callable | None = None) -> dict:
             "files": {}, "error": {"exit_code": e.exit_code, "message": e.message},
         })
         return out
+    except OSError as e:
+        # the environment, not the log: a full disk, no permission, a read-only or vanished
+        # folder.  Not recorded (a re-run retries), no "please report".
+        remove_tree(tmp)
+        if e.errno in ENV_ERRNOS:
+            return _error(task, 2, env_error_message(e, tmp), t0)
+        where = traceback.extract_tb(e.__traceback__)[-1]
+        return _error(task, 3, f"internal error {type(e).__name__}: {e} (at "
+                               f"{Path(where.filename).name}:{where.lineno}); please report it "
+                               f"with this log", t0)
     except MemoryError:
         remove_tree(tmp)
         return _error(task, 3, "out of memory while processing this log; run it alone or on a "
@@ -220,8 +301,8 @@ def mp_context():
     return mp.get_context("spawn")
 
 
-def _isolated_entry(task, pipeline, conn):
-    worker_init()
+def _isolated_entry(task, pipeline, conn, batch_pid=None):
+    worker_init(batch_pid)
     try:
         conn.send(execute_task(task, pipeline))
     finally:
@@ -246,7 +327,8 @@ def run_isolated(task: LogTask, pipeline=None, ctx=None) -> dict:
     ctx = ctx or mp_context()
     t0 = time.perf_counter()
     recv, send = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_isolated_entry, args=(task, pipeline, send), daemon=True)
+    proc = ctx.Process(target=_isolated_entry, args=(task, pipeline, send, os.getpid()),
+                       daemon=True)
     proc.start()
     send.close()
     try:
@@ -294,7 +376,7 @@ def run_local(tasks: list[LogTask], jobs: int, on_outcome: Callable[[LogTask, di
     queue = list(tasks)
     while queue:
         ex = ProcessPoolExecutor(max_workers=max(1, min(jobs, len(queue))), mp_context=ctx,
-                                 initializer=worker_init)
+                                 initializer=worker_init, initargs=(os.getpid(),))
         futs = {ex.submit(execute_task, t, pipeline): t for t in queue}
         queue = []
         unfinished: list[LogTask] = []
@@ -461,6 +543,11 @@ def _run_locked(entries, outdir, cfg, checks, *, jobs, fit, force, plots, junit,
         final = outdir / e.name
         for d in stale_tmp_dirs(final):   # left by an interrupted or killed run
             remove_tree(d)
+        if e.skip:                         # not a regular file: never opened (a FIFO hangs)
+            current.append((e, {"status": "skipped", "duration_s": 0.0,
+                                "error": f"skipped: {e.path} is {e.skip}; only regular log "
+                                         f"files are read"}))
+            continue
         try:
             sha = file_sha256(e.abs_path)
             side = sidecar_sha256(e.abs_path)

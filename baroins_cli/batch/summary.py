@@ -21,7 +21,7 @@ from pathlib import Path
 
 from .cache import write_text
 
-STATUSES = ("ok", "failed-check", "error", "not-run")
+STATUSES = ("ok", "failed-check", "error", "not-run", "skipped")
 
 ROW_FIELDS = (
     "path", "output", "format", "status", "exit_code", "error", "failed_checks", "cached",
@@ -162,6 +162,9 @@ def make_row(entry, outcome: dict | None, checks: Checks) -> dict:
     row["cached"] = bool(outcome.get("cached", False))
     row["duration_s"] = _num(outcome.get("duration_s"))
     row["input_sha256"] = outcome.get("input_sha256")
+    if outcome["status"] == "skipped":        # not a regular file (see discovery.LogEntry)
+        row.update(status="skipped", exit_code=None, error=outcome.get("error"))
+        return row
     if outcome["status"] == "error":
         row.update(status="error", exit_code=int(outcome.get("exit_code", 3)),
                    error=outcome.get("error"))
@@ -189,6 +192,12 @@ def status_counts(rows) -> dict:
     return {s: sum(1 for r in rows if r["status"] == s) for s in STATUSES}
 
 
+def safe_text(s: str) -> str:
+    """s with undecodable file-name bytes (surrogate escapes) written as ``\\udcff``: text
+    any UTF-8 writer accepts, naming the byte."""
+    return s.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
 def _csv_cell(v):
     if v is None:
         return ""
@@ -196,7 +205,7 @@ def _csv_cell(v):
         return "true" if v else "false"
     if isinstance(v, float):
         return repr(v)
-    return str(v)
+    return safe_text(str(v))
 
 
 def write_summary(outdir: Path, rows: list[dict], *, checks: Checks, version: str,
