@@ -297,15 +297,19 @@ def _cut_partial_tail(data: bytes) -> tuple[bytes, int]:
 TIME_JUMP_S = 3600.0
 #: a median time step beyond this (seconds) is not a sensor log's: the unit is wrong
 MAX_MEDIAN_STEP_S = 2.0
+#: fewest rows for which the time unit is judged
+MIN_ROWS_UNIT_CHECK = 50
 
 
 def _check_clock(t: np.ndarray, scale: float, tcol: str, name: str) -> None:
-    """InputError when the time column, times csv.time_scale, is not a clock in seconds."""
+    """InputError when the time column, times csv.time_scale, is not a clock in seconds: it
+    overflows, or (MIN_ROWS_UNIT_CHECK rows or more) its median step exceeds
+    MAX_MEDIAN_STEP_S (no sensor log steps that slowly; milliseconds and microseconds do)."""
     if not np.isfinite(t).all():
         raise InputError(f"{name}: time column {tcol!r} times [csv] time_scale = {scale:g} "
                          f"overflows; set [csv] time_scale so that time_s is in seconds "
                          f"(1e-6 for microseconds, 1e-3 for milliseconds)")
-    if len(t) < 3:
+    if len(t) < MIN_ROWS_UNIT_CHECK:      # a few rows: no clock to judge (and no flight)
         return
     d = np.diff(t)
     pos = d[d > 0]
@@ -321,8 +325,9 @@ def _check_clock(t: np.ndarray, scale: float, tcol: str, name: str) -> None:
 
 
 def _longest_piece(t: np.ndarray) -> np.ndarray | None:
-    """Mask of the longest run of rows without a forward jump > TIME_JUMP_S (None: no jump)."""
-    if len(t) < 2:
+    """Mask of the longest run of rows without a forward jump > TIME_JUMP_S (None: no jump,
+    or fewer than MIN_ROWS_UNIT_CHECK rows: no flight to split)."""
+    if len(t) < MIN_ROWS_UNIT_CHECK:
         return None
     cut = np.flatnonzero(np.diff(t) > TIME_JUMP_S)
     if len(cut) == 0:
