@@ -189,3 +189,24 @@ def detect_format_safe(b: bytes):
         return detect_format(f)
     except InputError:
         return None
+
+
+# ------------------------------------------------------------------ leftovers of killed runs
+def test_stale_fuse_stages_removed_running_ones_kept(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "o"
+    out.mkdir()
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (out / f".fuse-tmp-{dead.pid}-abc").mkdir()                 # its process is gone
+    (out / f".fuse-tmp-{dead.pid}-abc" / "fused.csv").write_text("half")
+    (out / ".fuse-tmp-oldform").mkdir()                          # older name form, old
+    os.utime(out / ".fuse-tmp-oldform", (1e9, 1e9))
+    (out / f".fuse-tmp-{os.getppid()}-run").mkdir()              # a live process: kept
+    r = CliRunner().invoke(cli, ["fuse", str(SAMPLES / LOGS["csv"]), "-o", str(out), "--no-plots"])
+    assert r.exit_code == 0, r.output
+    left = sorted(p.name for p in out.iterdir() if p.name.startswith(".fuse-tmp-"))
+    assert left == [f".fuse-tmp-{os.getppid()}-run"]
+    assert (out / "fused.csv").is_file()

@@ -57,6 +57,50 @@ OUTPUT_NAMES = tuple(f"{b}.{e}" for b in ("fused", "covariance", "gains") for e 
     "altitude.png", "covariance.png", "gains.png", "compare.png", "summary.json")
 
 
+STAGE_PREFIX = ".fuse-tmp-"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True
+    return True
+
+
+def remove_stale_stages(out: Path) -> list[Path]:
+    """Remove staging folders a killed fuse left in ``out``: ``.fuse-tmp-PID-*`` whose
+    process is gone, and (older name form, no PID) those older than this process.  A
+    staging folder of a fuse still running is kept.  Returns the folders removed."""
+    import time
+
+    gone = []
+    try:
+        cands = [p for p in out.iterdir() if p.name.startswith(STAGE_PREFIX) and p.is_dir()]
+    except OSError:
+        return gone
+    try:                                             # when this process started
+        t_start = os.stat(f"/proc/{os.getpid()}").st_ctime
+    except OSError:
+        t_start = time.time() - time.process_time()
+    for p in cands:
+        rest = p.name[len(STAGE_PREFIX):]
+        pid = rest.split("-", 1)[0]
+        if pid.isdigit() and "-" in rest:
+            stale = int(pid) != os.getpid() and not _pid_alive(int(pid))
+        else:
+            try:
+                stale = p.stat().st_mtime < t_start
+            except OSError:
+                continue
+        if stale:
+            shutil.rmtree(p, ignore_errors=True)
+            gone.append(p)
+    return gone
+
+
 @contextlib.contextmanager
 def staging(outdir):
     """A staging folder in outdir; on success its files are renamed into outdir."""
@@ -67,7 +111,8 @@ def staging(outdir):
         raise UsageError(f"cannot create output folder {out}: {e.strerror}; choose a writable -o") from None
     if not out.is_dir():
         raise UsageError(f"output path {out} exists and is not a folder; choose another -o")
-    stage = Path(tempfile.mkdtemp(prefix=".fuse-tmp-", dir=out))
+    remove_stale_stages(out)
+    stage = Path(tempfile.mkdtemp(prefix=f"{STAGE_PREFIX}{os.getpid()}-", dir=out))
     try:
         yield stage
         names = sorted(p.name for p in stage.iterdir())
