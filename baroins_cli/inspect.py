@@ -98,6 +98,23 @@ def describe(fs: FlightSeries, max_gap_s: float = 1.0) -> dict:
             can_fit = False
             fit_problems.append(f"too short: only {n_ov} baro samples overlap the reference, "
                                 f"need >= {MIN_FIT_SAMPLES} (fit wants minutes of flight)")
+    # the verdict comes from the checks fuse and fit apply themselves (align), so inspect
+    # can never call a log usable that they then refuse
+    from .align import align
+    from .errors import BaroinsError
+
+    for cmd, need, ok, problems in (("fuse", ("imu", "baro"), can_fuse, fuse_problems),
+                                    ("fit", ("baro",), can_fit, fit_problems)):
+        if not ok:
+            continue
+        try:
+            align(fs, None, need=need)
+        except BaroinsError as e:
+            problems.append(e.message)
+            if cmd == "fuse":
+                can_fuse = False
+            else:
+                can_fit = False
     for s in fs.streams:
         if s.kind == "imu" and len(s) and all(
                 np.nanmax(np.abs(s.column(c)), initial=0.0) == 0.0

@@ -98,7 +98,7 @@ def test_mixed_batch_statuses_exit_code_junit(tmp_path):
     # summary files agree with the returned rows
     doc = json.loads((out / "summary.json").read_text())
     assert doc["counts"] == {"logs": 10, "ok": 5, "failed-check": 1, "error": 4, "not-run": 0,
-                             "cached": 0}
+                             "skipped": 0, "cached": 0}
     assert doc["exit_code"] == 3
     # a re-run retries only the crashed log; the input errors are remembered
     again = run_batch([root], out, jobs=2, pipeline=csv_pipeline, checks=checks, progress=False)

@@ -177,3 +177,25 @@ def test_cli_reports_the_screened_sample(logs, tmp_path):
     assert "pressure_pa outside 100..200000 Pa (1)" in r.output
     r = CliRunner().invoke(cli, ["inspect", str(logs / "p3e38.tlog")])
     assert r.exit_code == 0 and "pressure_pa outside" in r.output
+
+
+def test_inspect_verdict_is_the_fuse_check():
+    """IMU and attitude both present but never at the same time: inspect used to say
+    "fuse: usable" and fuse then refused; now both give fuse's reason."""
+    from baroins_cli.errors import InputError
+    from baroins_cli.fuse_pipeline import fuse
+    from baroins_cli.inspect import describe
+
+    n = 2000
+    t = np.arange(n) * 0.01
+    fs = FlightSeries(format="csv")
+    fs.add(Stream("imu", 0, "I", {"t_s": t + 100.0, "acc_x_mps2": np.zeros(n),
+                                  "acc_y_mps2": np.zeros(n), "acc_z_mps2": np.full(n, -9.8)}))
+    fs.add(Stream("attitude", 0, "A", {"t_s": t, "roll_rad": np.zeros(n), "pitch_rad": np.zeros(n),
+                                       "yaw_rad": np.zeros(n)}))
+    fs.add(Stream("baro", 0, "B", {"t_s": np.arange(0, 120, 0.1), "alt_m": np.zeros(1200)}))
+    d = describe(fs)
+    assert d["uses"]["fuse"]["usable"] is False
+    with pytest.raises(InputError) as e:
+        fuse(fs)
+    assert e.value.message in d["uses"]["fuse"]["problems"]
