@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test venv bench clean samples
+.PHONY: demo test venv bench clean samples fuzz
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -24,6 +24,11 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
+
+# issue 14's must-show fuzz run: 1000 seeded mutants per format through inspect and fuse
+# (about 30 min on 2 cores); FUZZ_ARGS="-n 200 --seed 3" for a shorter or other run
+fuzz: $(STAMP)
+	$(BIN)/python benchmarks/fuzz.py $(FUZZ_ARGS)
 
 samples: $(STAMP)
 	$(BIN)/python -m baroins_cli.sim.samples
