@@ -120,6 +120,10 @@ def main(argv=None) -> int:
               f"{by[(f, 'hang')]:>7}{by[(f, 'alt')]:>9}"
               f"{by[(f, 'exit')] + by[(f, 'lines')] + by[(f, 'other')]:>7}"
               f"{sum(bool(r.get('disagree')) for r in rs):>10}")
+    gaps = Counter(r["fmt"] for r in results if r.get("reader_gaps"))
+    if gaps:
+        print("exit 3 through the readers' catch-all (a damaged case to handle in the reader; "
+              "not a traceback): " + ", ".join(f"{f} {n}" for f, n in gaps.items()))
     print(f"peak worker RSS {rss:.0f} MB (limit {MAX_RSS_MB}); slowest mutant "
           f"{slowest.get('wall_s', 0):.1f} s ({slowest['fmt']}#{slowest['index']}; limit {HANG_S} s)")
     if a.json:

@@ -75,7 +75,8 @@ def mutate_ulog_structure(data: bytes, rng: np.random.Generator, op: str | None 
         if b"[" in typ:
             typ, br, rest = typ.partition(b"[")
             arr = br + rest
-        new = ULOG_TYPES[int(rng.integers(len(ULOG_TYPES)))]
+        others = [x for x in ULOG_TYPES if x != typ]
+        new = others[int(rng.integers(len(others)))]
         fields[j] = new + arr + b" " + fname
     elif op == "drop_topic":
         msgs.pop(k)
@@ -192,6 +193,8 @@ def fuzz_one(data: bytes, fmt: str, seed, index: int, workdir) -> dict:
             res["problems"].append(f"{name}: exit {r['exit']}")
         elif r["exit"] != 0 and len(r["errors"]) != 1:
             res["problems"].append(f"{name}: {len(r['errors'])} Error: lines")
+        elif any("reader could not use this damaged file" in e for e in r["errors"]):
+            res.setdefault("reader_gaps", []).append(r["errors"][0][:200])
     if fu["exit"] == 0:
         try:
             res["problems"] += [f"fuse: {p}" for p in judge_fused(out)]

@@ -156,6 +156,10 @@ def detect_format(source) -> str:
     raise InputError(f"{name} is not a flight log (looks like {kind}); {NOT_A_LOG}")
 
 
+#: exceptions a reader may raise on a damaged file it did not foresee (turned into InputError)
+READER_BUGS = (KeyError, IndexError, ValueError, TypeError, AttributeError, OverflowError,
+               ZeroDivisionError, UnicodeDecodeError, AssertionError, EOFError)
+
 #: read_log's ``fmt`` names (the format, its usual extension, a common name)
 FORMAT_ALIASES = {"dataflash": "dataflash", "bin": "dataflash", "df": "dataflash",
                   "tlog": "tlog", "mavlink": "tlog", "ulog": "ulog", "ulg": "ulog", "px4": "ulog",
@@ -196,7 +200,23 @@ def read_log(source, options: ReadOptions | None = None, fmt: str | None = None)
         from .ulog import read_ulog as reader
     else:
         from .csv import read_csv as reader
-    fs = reader(src, options)
+    import numpy as np
+
+    try:
+        with np.errstate(all="ignore"):       # damaged values must not print warnings
+            fs = reader(src, options)
+    except READER_BUGS as e:
+        # a damaged file the reader did not foresee: one line, not a traceback (the fuzz
+        # tests count these messages: each one is a reader case to handle properly)
+        where = ""
+        tb = e.__traceback__
+        while tb is not None and tb.tb_next is not None:
+            tb = tb.tb_next
+        if tb is not None:
+            where = f" at {Path(tb.tb_frame.f_code.co_filename).name}:{tb.tb_lineno}"
+        raise InputError(f"{source_name(src)}: the {fmt} reader could not use this damaged "
+                         f"file ({type(e).__name__}{where}: {str(e)[:80]}); if other tools "
+                         f"read it, please report it with this log") from None
     fs.damage.notes.extend(notes)
     from .screen import screen_series
 

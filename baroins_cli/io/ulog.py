@@ -161,6 +161,7 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
     info = ulog.msg_info_dict
     rel = info.get("ver_sw_release")
     fw = info.get("sys_name", "PX4")
+    fw = fw if isinstance(fw, str) else "PX4"         # a damaged info message: another type
     if isinstance(rel, (int, np.integer)) and rel:
         rel = int(rel)
         fw += (f" v{(rel >> 24) & 0xFF}.{(rel >> 16) & 0xFF}.{(rel >> 8) & 0xFF}"
@@ -191,6 +192,12 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
 
     topics: dict[str, list] = {}
     for d in ulog.data_list:
+        ts = d.data.get("timestamp") if isinstance(d.data, dict) else None
+        if ts is None or np.asarray(ts).dtype.kind not in "iuf":
+            # a damaged definition (the field renamed or retyped): the topic has no clock
+            damage.notes.append(f"{d.name}[{d.multi_id}] has no numeric timestamp field "
+                                f"(damaged definition): ignored")
+            continue
         topics.setdefault(d.name, []).append(d)
     for v in topics.values():
         v.sort(key=lambda d: d.multi_id)
@@ -212,7 +219,10 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
                            "sample(s) with a zero or backward timestamp dropped")
 
     def field(d, nm):
-        return d.data[nm] if nm in d.data else None
+        v = d.data.get(nm)
+        if v is None or np.asarray(v).dtype.kind not in "iufb":
+            return None            # absent, or a damaged definition gave it another type
+        return v
 
     # imu
     if options.wants("imu"):
@@ -280,8 +290,9 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
             add("baro", base + d.multi_id, f"sensor_baro[{d.multi_id}]", d.data["timestamp"],
                 cols, notes)
         if vad and fs.all("baro"):
-            fs.primary["baro"] = min(s.instance for s in fs.all("baro")
-                                     if s.origin.startswith("vehicle_air_data"))
+            air = [s.instance for s in fs.all("baro") if s.origin.startswith("vehicle_air_data")]
+            if air:
+                fs.primary["baro"] = min(air)
 
     # reference: GPS
     gps_inst = 0
