@@ -102,8 +102,8 @@ RANGES: dict[str, tuple] = {
     "filter.ground_effect_mode": ("deweight", "skip"),
     "filter.ground_effect_scale": (1.0, 1e6),
     "filter.loop3_tau_s": (0.1, 1e4),
-    "filter.init_alt_std_m": (1e-6, 1e4),
-    "filter.init_vz_std_mps": (1e-6, 1e3),
+    "filter.init_alt_std_m": (0.0, 1e4),
+    "filter.init_vz_std_mps": (0.0, 1e3),
     "filter.max_gap_s": (1e-3, 3600.0),
     "filter.output_rate_hz": (0.0, 1000.0),
     "input.baro_instance": (0, 15),
@@ -168,9 +168,10 @@ def _check_range(where: str, value: Any, given: Any = None) -> None:
     lo, hi = rng
     if not (lo <= value <= hi):
         nearest = lo if value < lo else hi
+        sign = " (it must be > 0)" if lo > 0 >= value else ""
         raise ConfigError(f"config key {where} = {_show(value if given is None else given)} is "
-                          f"outside its valid range "
-                          f"{_num(lo)} .. {_num(hi)}; the nearest valid value is {_num(nearest)}")
+                          f"outside its valid range {_num(lo)} .. {_num(hi)}{sign}; the nearest "
+                          f"valid value is {_num(nearest)}")
 
 
 def _coerce(section: str, key: str, value: Any) -> Any:

@@ -47,7 +47,7 @@ def check_regular_file(path) -> None:
     try:
         kind = special_file_kind(path)
     except FileNotFoundError:
-        raise InputError(f"log file {path} does not exist; check the path") from None
+        raise InputError(f"log file {path} does not exist; give the path of a flight log") from None
     except OSError as e:
         raise InputError(f"cannot read log file {path}: {e.strerror or e}") from None
     if kind is None:
