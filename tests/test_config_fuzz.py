@@ -124,3 +124,18 @@ def test_accepted_extremes_fuse_to_finite_altitudes(fs, sec, key):
         a = run.result.alt_fused_m
         assert np.isfinite(a).all(), (sec, key, v)
         assert np.all(np.abs(a) < 1e5), (sec, key, v, np.nanmax(np.abs(a)))
+
+
+@pytest.mark.parametrize("model", ["paper", "paper+bias", "loop3"])
+@pytest.mark.parametrize("smooth", [True, False])
+def test_omega_zero_first_order_everywhere(fs, model, smooth):
+    """omega = 0 (what fit writes with first_order) used to raise ZeroDivisionError in the
+    smoother: the first-order model's P^- is singular."""
+    from baroins_cli.fuse_pipeline import fuse
+
+    run = fuse(fs, {"baro_error": {"omega_rad_per_s": 0.0}}, model=model, smooth=smooth)
+    a = run.result.alt_fused_m
+    assert np.isfinite(a).all() and np.isfinite(run.result.alt_fused_std_m).all()
+    base = run.result.alt_baro_m
+    ok = np.isfinite(base)
+    assert np.sqrt(np.mean((a[ok] - base[ok]) ** 2)) < 5.0         # follows the baro

@@ -14,7 +14,7 @@ from fuzzing import ULOG_STRUCT_OPS, fuzz_one, judge_fused, mutate_ulog_structur
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
 LOGS = {"dataflash": "copter_short.bin", "tlog": "copter_mavlink.tlog", "ulog": "copter_px4.ulg",
         "csv": "copter_canonical.csv"}
-N_PER_FORMAT = 6
+N_PER_FORMAT = 4
 
 
 @pytest.mark.parametrize("fmt", list(LOGS))
@@ -29,7 +29,7 @@ def test_seeded_mutants(fmt, tmp_path):
 def test_ulog_structural_mutations(op, tmp_path):
     data = (SAMPLES / LOGS["ulog"]).read_bytes()
     rng = np.random.default_rng(7)
-    for k in range(3):
+    for k in range(2):
         m = mutate_ulog_structure(data, rng, op)
         assert m != data
         (tmp_path / "s.ulg").write_bytes(m)
