@@ -167,19 +167,24 @@ def _baro_spikes(t, alt, already_bad) -> np.ndarray:
         return out
     a = alt[idx]
     w = 2 * SPIKE_HALF + 1
-    pad = np.concatenate([np.full(SPIKE_HALF, a[0]), a, np.full(SPIKE_HALF, a[-1])])
-    # the median is robust to the padding with the end values unless the end value is a spike
-    # itself: pad with the median of the first/last w samples instead
-    pad[:SPIKE_HALF] = np.median(a[:w])
-    pad[-SPIKE_HALF:] = np.median(a[-w:])
-    med = np.median(np.lib.stride_tricks.sliding_window_view(pad, w), axis=1)
     dt = 0.0
     if t is not None:
         d = np.diff(t[idx])
         d = d[d > 0]
         dt = float(np.median(d)) if len(d) else 0.0
     thr = SPIKE_BASE_M + SPIKE_RATE_MPS * SPIKE_HALF * min(dt, 10.0)
-    out[idx[np.abs(a - med) > thr]] = True
+    # pad with the median of the first/last w samples (an end value may be a spike itself)
+    pad = np.concatenate([np.full(SPIKE_HALF, np.median(a[:w])), a,
+                          np.full(SPIKE_HALF, np.median(a[-w:]))])
+    win = np.lib.stride_tricks.sliding_window_view(pad, w)
+    # a window's median lies within its range: only windows spanning more than thr can hold
+    # a spike (most of a flight: none), so the medians are taken there only
+    cand = np.flatnonzero(win.max(axis=1) - win.min(axis=1) > thr)
+    if len(cand) == 0:
+        return out
+    med = np.median(win[cand], axis=1)
+    far = np.abs(a[cand] - med) > thr
+    out[idx[cand[far]]] = True
     return out
 
 
@@ -191,10 +196,13 @@ def saturated_mask(cols: dict) -> np.ndarray | None:
     sat = np.zeros(n, bool)
     for c in ACC_COLS:
         v = cols[c]
-        fin = np.isfinite(v) & (np.abs(v) <= MAX_ACC_MPS2)
-        if not fin.any():
-            continue
-        for ext in (np.max(v[fin]), np.min(v[fin])):
+        lo, hi = np.min(v), np.max(v)
+        if not (np.isfinite(lo) and np.isfinite(hi) and -MAX_ACC_MPS2 <= lo and hi <= MAX_ACC_MPS2):
+            fin = np.isfinite(v) & (np.abs(v) <= MAX_ACC_MPS2)     # (rows dropped anyway)
+            if not fin.any():
+                continue
+            lo, hi = np.min(v[fin]), np.max(v[fin])
+        for ext in (hi, lo):
             if abs(ext) < SAT_MIN_MPS2:
                 continue
             m = v == ext
