@@ -11,7 +11,8 @@ Stream kinds and their columns (``t_s`` always first; optional columns may be ab
 kind        columns (units in names)
 =========== =========================================================================
 imu         acc_x_mps2, acc_y_mps2, acc_z_mps2 -- body FRD specific force (about
-            -9.8 on z at rest); optional gyr_x_radps, gyr_y_radps, gyr_z_radps
+            -9.8 on z at rest); optional gyr_x_radps, gyr_y_radps, gyr_z_radps;
+            acc_saturated (bool, set by io/screen.py: some axis at its range limit)
 attitude    roll_rad, pitch_rad, yaw_rad -- ZYX Euler, body to NED; optional
             q_w, q_x, q_y, q_z (body to NED) when the log gives a quaternion
 acc_down    acc_down_mps2 -- specific force along NED down (about -9.8 at rest)
