@@ -1,4 +1,6 @@
 """``baroins fuse LOG -o OUTDIR``: the baro-inertial Kalman filter over a log (click only)."""
+from pathlib import Path
+
 import click
 
 
