@@ -522,6 +522,8 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     summ = build_summary(res, inp, cfg, path=path, fmt=fmt, damage=damage,
                          timing={"read": t1 - t0, "filter": t2 - t1},
                          sha256=None if digest is None else digest.result())
+    from .report.datum import summary_sections      # datum and clock (report/datum.py)
+    summ.update(summary_sections(inp, None if isinstance(log, AlignedInputs) else fs.meta))
     cmp = None
     if compare:
         cmp = {}

@@ -389,7 +389,7 @@ class _Builder:
     def ref(self) -> None:
         for msg, base in _GPS:
             parts, names, clock = self._blocks(
-                msg, ["Alt", "VZ", "Status", "NSats", "Lat", "Lng"], ["Alt", "Status"])
+                msg, ["Alt", "VZ", "Status", "NSats", "Lat", "Lng", "GWk", "GMS"], ["Alt", "Status"])
             if not parts:
                 continue
             r = {c: j for j, c in enumerate(names)}
@@ -414,6 +414,8 @@ class _Builder:
                     self._check(ok, blk[r["Lat"]], 90.0)
                     self._check(ok, blk[r["Lng"]], 180.0)
                     self._latlon(blk[r["Lat"]], blk[r["Lng"]], ok & (status >= 3), "GPS")
+                if "GWk" in r and "GMS" in r and "utc_offset_s" not in self.fs.meta:
+                    self._utc(blk[0], blk[r["GWk"]], blk[r["GMS"]], ok & (status >= 3))
                 nofix = ok & (status < 3)
                 n_nofix = int(nofix.sum())
                 nts = list(notes)
@@ -421,6 +423,16 @@ class _Builder:
                     nts.append(f"{n_nofix} samples without a 3D fix (Status < 3) dropped")
                 self._emit("ref", base + (key or 0), self._origin(msg, key), blk, out, ok,
                            member=~nofix, notes=nts, ints=ints)
+
+    def _utc(self, t, week, gms, good) -> None:
+        """meta["utc_offset_s"] from GPS week and ms of week (see io/gpstime.py)."""
+        from .gpstime import clock_offset_s, gps_to_unix_s
+
+        good = good & (week > 0)
+        if good.any():
+            off = clock_offset_s(t[good], gps_to_unix_s(week[good], gms[good]))
+            if off is not None:
+                self.fs.meta["utc_offset_s"] = off
 
     def _latlon(self, lat, lon, good, source: str) -> None:
         if "lat_deg" in self.fs.meta:

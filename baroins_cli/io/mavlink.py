@@ -441,6 +441,7 @@ def read_tlog(source, options: ReadOptions | None = None) -> FlightSeries:
         if m.any():
             unix_offset_s = float(np.median(sy["time_unix_usec"][m] * 1e-6
                                             - sy["time_boot_ms"][m] * 1e-3))
+            meta["utc_offset_s"] = unix_offset_s      # log clock -> UTC (io/gpstime.py)
 
     def usec_time(arr, idx, label, notes):
         tu = arr["time_usec"].astype(np.float64)

@@ -321,6 +321,12 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
             if ns is not None:
                 cols["n_sats"] = ns[m]
             add("ref", gps_inst, f"{topic}[{d.multi_id}]", d.data["timestamp"][m], cols, notes)
+            if field(d, "time_utc_usec") is not None and "utc_offset_s" not in meta:
+                from .gpstime import clock_offset_s    # log clock -> UTC (io/gpstime.py)
+                off = clock_offset_s(d.data["timestamp"][m] * 1e-6,
+                                     d.data["time_utc_usec"][m].astype(np.float64) * 1e-6)
+                if off is not None:
+                    meta["utc_offset_s"] = off
             gps_inst += 1
     if lat_vals:
         meta["lat_deg"] = float(np.median(lat_vals))

@@ -185,8 +185,43 @@ def _format_table(cols, is_time, sig, dec, p10, p10u, lut, buf):
 _MAX_CELL = 28
 
 
+def _append_text(rows: np.ndarray, text) -> np.ndarray:
+    """Append ``,text[k]`` to line k of the formatted rows (text: equal-width strings without
+    commas, quotes or newlines, e.g. ISO times), vectorised."""
+    tb = np.asarray(text).astype("S")
+    w = tb.dtype.itemsize
+    nl = np.flatnonzero(rows == 10)
+    n = len(nl)
+    if n == 0:
+        return rows
+    if n != len(tb) or (len(tb) and int(np.char.str_len(tb).min()) != w):
+        raise ValueError("a text column must hold one string per row, all of one width")
+    out = np.empty(len(rows) + n * (w + 1), np.uint8)
+    before = np.zeros(len(rows), np.int64)          # newlines strictly before each byte
+    before[nl[:-1] + 1] = 1
+    before = np.cumsum(before)
+    dest = np.arange(len(rows)) + before * (w + 1)
+    dest[nl] += w + 1                                # each newline after its inserted text
+    out[dest] = rows
+    start = nl + np.arange(n) * (w + 1)              # where ",text" goes on each line
+    out[start] = 44
+    chars = np.frombuffer(tb.tobytes(), np.uint8).reshape(n, w)
+    out[(start + 1)[:, None] + np.arange(w)] = chars
+    return out
+
+
 def _format(cols: dict) -> tuple[bytes, np.ndarray]:
-    """(header line, uint8 array of the rows) of a dict of equal-length 1-D float arrays."""
+    """(header line, uint8 array of the rows) of a dict of equal-length 1-D float arrays;
+    text columns (numpy strings of one width, e.g. time_utc) may follow the float ones."""
+    text = {c: v for c, v in cols.items() if np.asarray(v).dtype.kind in "USO"}
+    if text:
+        flt = {c: v for c, v in cols.items() if c not in text}
+        if list(cols)[len(flt):] != list(text):
+            raise ValueError("text columns must come after the float columns")
+        head, rows = _format(flt)
+        for v in text.values():
+            rows = _append_text(rows, v)
+        return (",".join(cols) + "\n").encode(), rows
     names = list(cols)
     n = len(next(iter(cols.values()))) if names else 0
     arr = np.empty((len(names), n), np.float64)

@@ -38,11 +38,16 @@ def _write_table(cols: dict, path: Path, fmt: str) -> None:
         import pyarrow.parquet as pq
 
         names = list(cols)
-        pq.write_table(pa.table({n: np.asarray(cols[n], dtype=float) for n in names}), path)
+        pq.write_table(pa.table({n: np.asarray(cols[n], dtype=str if _is_text(cols[n]) else float)
+                                 for n in names}), path)
         return
     from .csvfast import write_csv_table
 
     write_csv_table(cols, path)
+
+
+def _is_text(v) -> bool:
+    return np.asarray(v).dtype.kind in "USO"
 
 
 from ..jsonable import jsonable as _jsonable  # noqa: E402
@@ -97,7 +102,10 @@ def write_data_files(run, stage: Path, fmt: str = "csv", plots: bool = True) -> 
     for i, (pc, kc) in enumerate(zip(res.cov_columns, res.gain_columns)):
         cov[pc] = res.P_diag[:, i]
         gains[kc] = res.K[:, i]
-    jobs = [(res.columns(), stage / f"fused.{ext}"), (cov, stage / f"covariance.{ext}"),
+    from .datum import extra_columns
+
+    fused = {**res.columns(), **extra_columns(res, run.summary)}
+    jobs = [(fused, stage / f"fused.{ext}"), (cov, stage / f"covariance.{ext}"),
             (gains, stage / f"gains.{ext}")]
     # the CSV formatter (and pyarrow) run without the GIL: the three tables in parallel
     from concurrent.futures import ThreadPoolExecutor

@@ -1,5 +1,17 @@
-"""fuse's PNG plots: altitude (paper Fig. 6 a-c), covariance (Fig. 7), gains (Fig. 8), and the
-model comparison.  matplotlib is imported here only (Agg backend)."""
+"""fuse's PNG plots: altitude (paper Fig. 6 a-c, plus an error panel), covariance (Fig. 7),
+gains (Fig. 8), and the model comparison.  matplotlib is imported here only (Agg backend).
+
+Plots that tell the truth:
+
+- lines break at logging gaps (no straight segment drawn across them) and the gaps are
+  shaded;
+- a series that runs away (the free INS) is clipped to the axis the other series set, drawn
+  dotted at the edge where it is off scale and marked with where it left and how far it went,
+  instead of setting the scale itself;
+- every axis and legend entry says in words what it is, with units;
+- where truth or a reference exists, an error panel shows fused - target, baro - target and
+  the fused estimate's +/-2 sigma, with the share of the error the band really covers.
+"""
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,6 +19,18 @@ from pathlib import Path
 import numpy as np
 
 MAX_POINTS = 4000
+
+#: state -> (words, unit of the state, unit of its variance, unit of its gain)
+STATE_WORDS = {
+    "dh_ins": ("INS altitude error", "m", "m²", "per m of innovation"),
+    "dv_ins": ("INS vertical-speed error", "m/s", "(m/s)²", "1/s"),
+    "b_acc": ("accelerometer bias", "m/s²", "(m/s²)²", "1/s²"),
+    "dh_baro": ("baro altitude error", "m", "m²", "per m of innovation"),
+    "dhdot_baro": ("baro error rate", "m/s", "(m/s)²", "1/s"),
+}
+GAP_COLOR = "0.85"
+#: one colour per series in every panel
+C_BARO, C_FREE, C_FUSED, C_TARGET, C_FILT = "C0", "C1", "C2", "C3", "C4"
 
 
 def _plt():
@@ -21,9 +45,8 @@ def _dec(n: int, most: int = MAX_POINTS) -> slice:
 
 
 # Fixed margins instead of fig.tight_layout(): tight_layout draws every text of the figure
-# to measure it and was half the plotting time of an hour-long log.  The ylabels are short
-# (fontsize 8) and the tick labels at most "-0.025" wide, so these margins hold them.
-_STACK = dict(left=0.11, right=0.98, bottom=0.06, top=0.93, hspace=0.12)
+# to measure it and was half the plotting time of an hour-long log.
+_STACK = dict(left=0.13, right=0.98, bottom=0.06, top=0.93, hspace=0.15)
 
 
 def _log_labels(ax) -> None:
@@ -35,101 +58,311 @@ def _log_labels(ax) -> None:
     ax.yaxis.set_minor_formatter(LogFormatter(labelOnlyBase=False))
 
 
-def altitude(res, path: Path) -> None:
-    """Fig. 6: (a) baro and free INS, (b) baro, INS and fused, (c) magnified view of (b)."""
+# --------------------------------------------------------------------------- helpers
+def gap_spans(run_or_res, t=None) -> list[tuple[float, float]]:
+    """Logging gaps to shade: those alignment found (IMU, baro), and any hole in the output
+    rows themselves (more than 5 median intervals and max_gap_s)."""
+    spans = []
+    inputs = getattr(run_or_res, "inputs", None)
+    for g in getattr(inputs, "gaps", None) or []:
+        spans.append((float(g.start_s), float(g.end_s)))
+    if t is not None and len(t) > 2:
+        dt = np.diff(t)
+        thr = max(1.0, 5.0 * float(np.median(dt)))
+        for i in np.flatnonzero(dt > thr):
+            spans.append((float(t[i]), float(t[i + 1])))
+    spans.sort()
+    merged = []
+    for a, b in spans:
+        if merged and a <= merged[-1][1]:
+            merged[-1] = (merged[-1][0], max(b, merged[-1][1]))
+        else:
+            merged.append((a, b))
+    return merged
+
+
+def broken(t, y, spans):
+    """(t, y) with a NaN row inside every gap span, so that a line breaks there."""
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    if not spans or len(t) < 2:
+        return t, y
+    mids = np.array([0.5 * (a + b) for a, b in spans])
+    idx = np.searchsorted(t, mids)
+    inside = (idx > 0) & (idx < len(t))
+    return np.insert(t, idx[inside], mids[inside]), np.insert(y, idx[inside], np.nan)
+
+
+def shade(ax, spans, label=True) -> None:
+    for i, (a, b) in enumerate(spans):
+        ax.axvspan(a, b, color=GAP_COLOR, zorder=0, lw=0,
+                   label=f"logging gap ({len(spans)})" if label and i == 0 else None)
+
+
+def robust_limits(*series, pad_frac=0.15, min_pad=1.0):
+    """y-limits from the 0.5-99.5 percentiles of the finite values of the series."""
+    v = np.concatenate([np.asarray(s, float)[np.isfinite(s)] for s in series if s is not None]
+                       or [np.zeros(0)])
+    if len(v) == 0:
+        return None
+    lo, hi = np.percentile(v, [0.5, 99.5])
+    pad = pad_frac * (hi - lo) + min_pad
+    return float(lo - pad), float(hi + pad)
+
+
+def plot_clipped(ax, t, y, lim, label, spans, **kw):
+    """Plot y, clipped to lim: the off-scale part dotted at the axis edge and marked.
+    Returns the first time it is off scale (None if it never is)."""
+    y = np.asarray(y, float)
+    if lim is None:
+        ax.plot(*broken(t, np.where(np.isfinite(y), y, np.nan), spans), label=label, **kw)
+        return None
+    lo, hi = lim
+    off = (y < lo) | (y > hi)
+    inside = np.where(off, np.nan, y)
+    ln, = ax.plot(*broken(t, inside, spans), label=label, **kw)
+    if not off.any():
+        return None
+    i0 = int(np.argmax(off))
+    edge = np.where(off, np.clip(y, lo, hi), np.nan)
+    ax.plot(*broken(t, edge, spans), ls=":", lw=2.0, color=ln.get_color())
+    fin = y[off][np.isfinite(y[off])]
+    worst = fin[np.argmax(np.maximum(lo - fin, fin - hi))] if len(fin) else \
+        (np.inf if y[i0] > hi else -np.inf)
+    yi = hi if y[i0] > hi else lo
+    ax.plot([t[i0]], [yi], marker="^" if y[i0] > hi else "v", ms=9, color=ln.get_color(),
+            ls="none", label=f"  off scale from t = {t[i0]:.0f} s (reaches {worst:.3g} m)")
+    return float(t[i0])
+
+
+def _target(res):
+    if res.alt_truth_m is not None and np.isfinite(res.alt_truth_m).sum() >= 2:
+        return "truth", res.alt_truth_m
+    if res.alt_ref_m is not None and np.isfinite(res.alt_ref_m).sum() >= 2:
+        return "reference", res.alt_ref_m
+    return None, None
+
+
+def _status_words(res):
+    """Per row status words: the lead's string column when present, else from the codes."""
+    st = getattr(res, "status", None)
+    if st is None:
+        return None
+    st = np.asarray(st)
+    if st.dtype.kind in "USO":
+        return st.astype(str)
+    out = np.full(len(st), "ok", dtype=object)
+    out[st == 2] = "rejected"
+    out[st == 6] = "reanchored"
+    return out
+
+
+def _datum_offset(run):
+    d = (getattr(run, "summary", None) or {}).get("datum") or {}
+    return d.get("baro_to_amsl_m"), d.get("source")
+
+
+# --------------------------------------------------------------------------- figures
+def altitude(res, path: Path, run=None) -> None:
+    """Fig. 6: (a) baro and free INS, (b) baro, INS and fused with the reference or truth on
+    the same datum, (c) magnified view of (b), (d) error against truth/reference."""
     plt = _plt()
-    t = res.t_s
+    run = run if run is not None else res
+    t = np.asarray(res.t_s, float)
     s = _dec(len(t))
-    fig, ax = plt.subplots(3, 1, figsize=(10, 11))
-    ax[0].plot(t[s], res.alt_baro_m[s], lw=0.6, label="baro")
-    ax[0].plot(t[s], res.alt_ins_free_m[s], lw=1.0, label="free INS")
-    ax[0].set_title("(a) Baro, free INS")
-    ax[1].plot(t[s], res.alt_baro_m[s], lw=0.6, label="baro")
-    ax[1].plot(t[s], res.alt_ins_free_m[s], lw=1.0, label="free INS")
-    ax[1].plot(t[s], res.alt_fused_m[s], lw=1.0, label="baro-INS fused")
-    fin = np.isfinite(res.alt_baro_m)
-    if fin.any():
-        lo, hi = np.nanpercentile(res.alt_baro_m, [0.5, 99.5])
-        pad = 0.2 * (hi - lo) + 1.0
-        ax[1].set_ylim(lo - pad, hi + pad)
-    ax[1].set_title("(b) Baro, INS, Baro-INS")
+    ts = t[s]
+    spans = gap_spans(run, ts)
+    tname, target = _target(res)
+    off, off_src = _datum_offset(run)
+    amsl = off is not None
+    shift = float(off) if amsl else 0.0
+    datum_word = "above mean sea level" if amsl else "baro datum"
+    n_panels = 4 if target is not None else 3
+    fig, ax = plt.subplots(n_panels, 1, figsize=(13, 3.4 * n_panels))
+    baro = res.alt_baro_m + shift
+    fused = res.alt_fused_m + shift
+    free = res.alt_ins_free_m + shift
+    lim = robust_limits(baro[s], fused[s], target[s] if target is not None and amsl else None)
+
+    # (a) baro and free INS
+    ax[0].plot(*broken(ts, baro[s], spans), lw=0.6, label="baro altitude", color=C_BARO)
+    plot_clipped(ax[0], ts, free[s], lim, "free (uncorrected) INS altitude", spans, lw=1.0,
+                 color=C_FREE)
+    ax[0].set_title("(a) Baro and free INS")
+
+    # (b) + fused and the target on one datum
+    ax[1].plot(*broken(ts, baro[s], spans), lw=0.6, label="baro altitude", color=C_BARO)
+    plot_clipped(ax[1], ts, free[s], lim, "free INS altitude", spans, lw=0.8, color=C_FREE)
+    ax[1].plot(*broken(ts, fused[s], spans), lw=1.0, label="baro-INS fused altitude",
+               color=C_FUSED)
+    tgt_plot = None
+    if target is not None:
+        # the target is AMSL; without an AMSL offset put it on the baro datum by its mean
+        toff = 0.0 if amsl else float(np.nanmean(target - res.alt_fused_m))
+        tgt_plot = target - toff
+        lab = tname if abs(toff) < 0.5 else f"{tname} shifted {-toff:+.1f} m to the baro datum"
+        ax[1].plot(*broken(ts, tgt_plot[s], spans), lw=0.8, label=lab, color=C_TARGET)
+    words = _status_words(res)
+    if words is not None and len(words) == len(t):
+        for w, mk, col in (("rejected", "x", "red"), ("reanchored", "D", "purple")):
+            sel = np.flatnonzero(words == w)
+            if len(sel):
+                ax[1].plot(t[sel], np.clip(baro[sel], *lim) if lim else baro[sel], mk, ms=4,
+                           color=col, ls="none", label=f"baro update {w} ({len(sel)})")
+    if lim:
+        ax[0].set_ylim(*lim)
+        ax[1].set_ylim(*lim)
+    ax[1].set_title("(b) Baro, INS and baro-INS fused")
+
     # (c) magnified: the middle tenth of the flight
     n = len(t)
     a, b = int(0.45 * n), max(int(0.55 * n), int(0.45 * n) + 2)
     w = slice(a, b, _dec(b - a, MAX_POINTS // 2).step)
-    ax[2].plot(t[w], res.alt_baro_m[w], ".", ms=2, label="baro")
-    ax[2].plot(t[w], res.alt_fused_m[w], lw=1.2, label="fused")
+    tw = t[w]
+    sp_w = [(max(a, tw[0]), min(b, tw[-1])) for a, b in gap_spans(run, tw)
+            if b > tw[0] and a < tw[-1]] if len(tw) else []
+    ax[2].plot(tw, baro[w], ".", ms=2, label="baro altitude (samples)", color=C_BARO)
+    ax[2].plot(*broken(tw, fused[w], sp_w), lw=1.2, label="fused altitude (smoothed)"
+               if res.smoothed else "fused altitude", color=C_FUSED)
     sd = res.alt_fused_std_m[w]
-    ax[2].fill_between(t[w], res.alt_fused_m[w] - 2 * sd, res.alt_fused_m[w] + 2 * sd, alpha=0.25,
-                       label="fused +/- 2 std")
-    ax[2].plot(t[w], res.alt_filtered_m[w], lw=0.8, label="filtered (causal)")
-    for name, y in (("reference", res.alt_ref_m), ("truth", res.alt_truth_m)):
-        if y is not None and np.isfinite(y[w]).any():
-            # other datum (e.g. AMSL vs above ground): shift by the mean offset, and say so
-            off = float(np.nanmean(y - res.alt_fused_m))
-            lab = name if abs(off) < 0.5 else f"{name} {-off:+.1f} m (datum)"
-            ax[2].plot(t[w], y[w] - (off if abs(off) >= 0.5 else 0.0), lw=0.8, label=lab)
-    ax[2].set_title("(c) Magnified view of (b)")
-    for x in ax:
-        x.set_xlabel("time, s")
-        x.set_ylabel("altitude, m")
-        x.legend(loc="upper right", fontsize=8)     # "best" scans every point: slow
+    tb, lo2 = broken(tw, fused[w] - 2 * sd, sp_w)
+    ax[2].fill_between(tb, lo2, broken(tw, fused[w] + 2 * sd, sp_w)[1], alpha=0.2, color=C_FUSED,
+                       label="fused ± 2σ (its own uncertainty)")
+    ax[2].plot(*broken(tw, res.alt_filtered_m[w] + shift, sp_w), lw=0.8,
+               label="filtered altitude (causal)", color=C_FILT)
+    if tgt_plot is not None:
+        ax[2].plot(*broken(tw, tgt_plot[w], sp_w), lw=0.8, label=tname, color=C_TARGET)
+    ax[2].set_title("(c) Magnified view of (b), middle tenth of the log")
+    if len(tw) > 1:
+        ax[2].set_xlim(tw[0], tw[-1])
+
+    # (d) error panel
+    if target is not None:
+        tg = target if tgt_plot is None else tgt_plot
+        e_f = fused - tg
+        e_b = baro - tg
+        of, ob = float(np.nanmean(e_f)), float(np.nanmean(e_b))
+        e_f, e_b = e_f - of, e_b - ob
+        sd_all = res.alt_fused_std_m
+        ok = np.isfinite(e_f) & np.isfinite(sd_all)
+        cover = float(np.mean(np.abs(e_f[ok]) <= 2 * sd_all[ok])) if ok.any() else float("nan")
+        rms_f = float(np.sqrt(np.nanmean(e_f ** 2)))
+        rms_b = float(np.sqrt(np.nanmean(e_b ** 2)))
+        elim = robust_limits(e_f[s], e_b[s], min_pad=0.5)
+        tb, band = broken(ts, 2 * sd_all[s], spans)
+        ax[3].fill_between(tb, -band, band, color=C_FUSED, alpha=0.2,
+                           label=f"fused ± 2σ (covers {100 * cover:.1f} % of the error)")
+        plot_clipped(ax[3], ts, e_b[s], elim, f"baro − {tname} (RMS {rms_b:.2f} m)", spans,
+                     lw=0.6, color=C_BARO)
+        plot_clipped(ax[3], ts, e_f[s], elim, f"fused − {tname} (RMS {rms_f:.2f} m)", spans,
+                     lw=1.0, color=C_FUSED)
+        if elim:
+            ax[3].set_ylim(*elim)
+        ax[3].axhline(0.0, color="0.4", lw=0.5)
+        ax[3].set_title(f"(d) Error against the {tname} (mean offsets removed: fused {of:+.2f} m, "
+                        f"baro {ob:+.2f} m)", fontsize=10)
+        ax[3].set_ylabel("altitude error, m")
+    for i, x in enumerate(ax):
+        shade(x, spans if i != 2 else sp_w)
+        x.set_xlabel("time since boot (log clock), s")
+        if i < 3:
+            x.set_ylabel(f"altitude {datum_word}, m")
+        # outside the axes: never over the data ("best" would scan every point: slow)
+        x.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0)
         x.grid(alpha=0.3)
-    fig.suptitle(f"Altitude ({res.model}{', smoothed' if res.smoothed else ''})")
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.05, top=0.94, hspace=0.32)
+    src = f"; AMSL offset {shift:+.1f} m from {off_src}" if amsl else ""
+    fig.suptitle(f"Altitude ({res.model}{', smoothed' if res.smoothed else ''}{src})")
+    fig.subplots_adjust(left=0.07, right=0.71, bottom=0.04, top=0.95, hspace=0.42)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
-def _stacked(t, Y, names, title: str, path: Path, log: bool) -> None:
+def _stacked(t, Y, names, labels, title: str, path: Path, log: bool, spans) -> None:
     """One panel per column of Y (n, k) against t, shared time axis; log scale if ``log``."""
     plt = _plt()
     s = _dec(len(t))
-    fig, ax = plt.subplots(len(names), 1, figsize=(9, 2.2 * len(names)), sharex=True)
-    for i, c in enumerate(names):
+    ts = np.asarray(t, float)[s]
+    fig, ax = plt.subplots(len(names), 1, figsize=(9, 2.3 * len(names)), sharex=True)
+    for i, (c, lab) in enumerate(zip(names, labels)):
+        y = Y[s, i]
         if log:
-            ax[i].semilogy(t[s], Y[s, i], lw=1.0)
+            y = np.where(y > 0, y, np.nan)
+        tb, yb = broken(ts, y, spans)
+        if log:
+            ax[i].semilogy(tb, yb, lw=1.0)
             _log_labels(ax[i])
         else:
-            ax[i].plot(t[s], Y[s, i], lw=1.0)
-        ax[i].set_ylabel(c, fontsize=8)
+            m = np.isfinite(y)        # gains exist at updates only: draw them joined
+            ax[i].plot(*broken(ts[m], y[m], spans), lw=1.0)
+        shade(ax[i], spans, label=False)
+        ax[i].set_ylabel(lab, fontsize=8)
         ax[i].grid(alpha=0.3, which="both" if log else "major")
-    ax[-1].set_xlabel("time, s")
+    if spans:
+        ax[0].plot([], [], color=GAP_COLOR, lw=6, label=f"logging gap ({len(spans)})")
+        ax[0].legend(loc="upper right", fontsize=7)
+    ax[-1].set_xlabel("time since boot (log clock), s")
     fig.suptitle(title)
     fig.subplots_adjust(**_STACK)
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
-def covariance(res, path: Path) -> None:
+def _state_of(column: str, states) -> str:
+    return next((st for st in sorted(states, key=len, reverse=True) if f"_{st}" in column), "")
+
+
+def covariance_labels(res) -> list[str]:
+    out = []
+    for c in res.cov_columns:
+        w = STATE_WORDS.get(_state_of(c, res.state_names))
+        out.append(f"variance of\n{w[0]}, {w[2]}" if w else c)
+    return out
+
+
+def gain_labels(res) -> list[str]:
+    out = []
+    for c in res.gain_columns:
+        w = STATE_WORDS.get(_state_of(c, res.state_names))
+        out.append(f"gain on\n{w[0]},\n{w[3]}" if w else c)
+    return out
+
+
+def covariance(res, path: Path, run=None) -> None:
     """Fig. 7: diagonal elements of P (filtered)."""
-    _stacked(res.t_s, res.P_diag, res.cov_columns,
-             "Diagonal elements of the error covariance matrix", path, log=True)
+    _stacked(res.t_s, res.P_diag, res.cov_columns, covariance_labels(res),
+             "Diagonal elements of the error covariance matrix (filtered)", path, log=True,
+             spans=gap_spans(run if run is not None else res, np.asarray(res.t_s)[_dec(len(res.t_s))]))
 
 
-def gains(res, path: Path) -> None:
+def gains(res, path: Path, run=None) -> None:
     """Fig. 8: Kalman gains."""
-    _stacked(res.t_s, res.K, res.gain_columns, "Filter gains", path, log=False)
+    _stacked(res.t_s, res.K, res.gain_columns, gain_labels(res),
+             "Kalman filter gains (at each baro update)", path, log=False,
+             spans=gap_spans(run if run is not None else res, np.asarray(res.t_s)[_dec(len(res.t_s))]))
 
 
-def compare(results: dict, path: Path) -> None:
+def compare(results: dict, path: Path, run=None) -> None:
     """Altitude error of each model against truth/reference (or the altitudes if neither)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(10, 4.5))
+    spans = []
     for m, r in results.items():
-        tgt = r.alt_truth_m if r.alt_truth_m is not None else r.alt_ref_m
+        tname, tgt = _target(r)
         s = _dec(len(r.t_s))
+        ts = np.asarray(r.t_s, float)[s]
+        spans = gap_spans(run if run is not None else r, ts)
         if tgt is not None:
             e = r.alt_fused_m - tgt
             e = e - np.nanmean(e)
-            ax.plot(r.t_s[s], e[s], lw=0.8, label=m)
-            ax.set_ylabel("fused - " + ("truth" if r.alt_truth_m is not None else "reference")
-                          + " (mean removed), m")
+            rms = float(np.sqrt(np.nanmean(e ** 2)))
+            ax.plot(*broken(ts, e[s], spans), lw=0.8, label=f"{m} (RMS {rms:.2f} m)")
+            ax.set_ylabel(f"fused − {tname} (mean removed), m")
         else:
-            ax.plot(r.t_s[s], r.alt_fused_m[s], lw=0.8, label=m)
-            ax.set_ylabel("fused altitude, m")
-    ax.set_xlabel("time, s")
-    ax.legend()
+            ax.plot(*broken(ts, r.alt_fused_m[s], spans), lw=0.8, label=m)
+            ax.set_ylabel("fused altitude (baro datum), m")
+    shade(ax, spans)
+    ax.set_xlabel("time since boot (log clock), s")
+    ax.legend(loc="upper right", fontsize=8)
     ax.grid(alpha=0.3)
     ax.set_title("Model comparison")
     fig.subplots_adjust(left=0.09, right=0.98, bottom=0.12, top=0.92)
@@ -140,11 +373,11 @@ def compare(results: dict, path: Path) -> None:
 def draw_all(run, outdir: Path) -> list[str]:
     res = run.result
     outdir = Path(outdir)
-    altitude(res, outdir / "altitude.png")
-    covariance(res, outdir / "covariance.png")
-    gains(res, outdir / "gains.png")
+    altitude(res, outdir / "altitude.png", run)
+    covariance(res, outdir / "covariance.png", run)
+    gains(res, outdir / "gains.png", run)
     names = ["altitude.png", "covariance.png", "gains.png"]
     if run.compare:
-        compare(run.compare, outdir / "compare.png")
+        compare(run.compare, outdir / "compare.png", run)
         names.append("compare.png")
     return names
