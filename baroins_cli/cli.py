@@ -18,6 +18,7 @@ COMMANDS = {
     "fuse": "Run the baro-inertial Kalman filter over a log and write fused altitude and reports.",
     "batch": "Run fuse (and fit) over many logs in parallel, with checks for CI.",
     "simulate": "Simulate a flight with known truth in any supported format.",
+    "config": "Show the effective config (every key, its default, -c FILE applied).",
 }
 
 
@@ -71,6 +72,11 @@ def cli():
       baroins fuse flight.bin -c configs/mine.toml -o out/
       baroins batch logs/ -o results/ --junit results/junit.xml
       baroins simulate -o sim.bin --profile copter --seed 1
+      baroins config show -c configs/mine.toml
+
+    \b
+    Shell completion (bash; zsh and fish alike, see the README):
+      eval "$(_BAROINS_COMPLETE=bash_source baroins)"
     """
 
 

@@ -229,7 +229,7 @@ from .jsonable import jsonable as _jsonable  # noqa: E402
 
 
 # ----------------------------------------------------------------------------------------------
-def _load(log, cfg: dict, start_s, end_s):
+def _load(log, cfg: dict, start_s, end_s, input_format=None):
     """log (path, FlightSeries or AlignedInputs) -> (AlignedInputs, info)."""
     from .align import align
     from .series import FlightSeries
@@ -247,7 +247,7 @@ def _load(log, cfg: dict, start_s, end_s):
         p = Path(log)
         if not p.exists():
             raise InputError(f"{p} does not exist; give the path of a flight log")
-        fs = read_log(str(p), ReadOptions.from_config(cfg))
+        fs = read_log(str(p), ReadOptions.from_config(cfg), fmt=input_format)
     ai = align(fs, cfg, need=("baro",), start_s=start_s, end_s=end_s)
     info = {"path": fs.path, "format": fs.format, "sources": dict(ai.sources),
             "damage": fs.damage.summary()}
@@ -264,7 +264,7 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
         end_s: float | None = None, segment: str | None = None, both: bool = False,
         first_order: bool | None = None, detrend: bool | None = None,
         max_lag_s: float | None = None, stationary_s: tuple | None = None,
-        overrides: dict | None = None) -> FitRun:
+        overrides: dict | None = None, input_format: str | None = None) -> FitRun:
     """Estimate the baro error model and the accelerometer noise from a log with a reference.
 
     Parameters
@@ -279,6 +279,7 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
     stationary_s : (start, end) of the stationary segment for the Allan deviation, s
         (default: detected before take-off)
     overrides : nested dict of further config overrides
+    input_format : force the reader ("dataflash", "tlog", "ulog", "csv"); None: detect
 
     Returns
     -------
@@ -305,7 +306,7 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
         raise ConfigError(f"config key fit.segment is {fc['segment']!r}; use one of {', '.join(SEGMENTS)}")
     if fc["max_lag_s"] <= 0:
         raise ConfigError(f"config key fit.max_lag_s must be > 0, got {fc['max_lag_s']}")
-    ai, info = _load(log, cfg, start_s, end_s)
+    ai, info = _load(log, cfg, start_s, end_s, input_format)
     name = info.get("path") or "the log"
     if ai.t_ref_s is None or ai.alt_ref_m is None or len(ai.t_ref_s) < 2:
         raise InputError(f"{name} has no reference altitude (GPS, RTK, truth): fit needs one; "

@@ -458,7 +458,7 @@ def build_summary(res: FusionResult, inp: AlignedInputs, cfg: dict, *, path=None
 
 
 # --------------------------------------------------------------------------- public API
-def _read(log, cfg):
+def _read(log, cfg, input_format=None):
     from .io import read_log
     from .io.common import ReadOptions
     from .series import FlightSeries
@@ -470,12 +470,12 @@ def _read(log, cfg):
         raise InputError(f"log file {p} does not exist; give the path of a flight log")
     if p.is_dir():
         raise InputError(f"{p} is a folder; give the path of one flight log (batch takes folders)")
-    fs = read_log(p, ReadOptions.from_config(cfg))
+    fs = read_log(p, ReadOptions.from_config(cfg), fmt=input_format)
     return fs, str(p), fs.format
 
 
 def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=None,
-         smooth=None, compare=False) -> FuseRun:
+         smooth=None, compare=False, input_format=None) -> FuseRun:
     """Fuse one log (pure compute, no files written).
 
     Parameters
@@ -487,6 +487,7 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     model : "paper" | "paper+bias" | "loop3" (overrides filter.model)
     smooth : bool (overrides filter.smooth)
     compare : also run all three models (``FuseRun.compare``, summary["compare"])
+    input_format : force the reader ("dataflash", "tlog", "ulog", "csv"); None: detect
 
     Returns
     -------
@@ -513,7 +514,7 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
         inp, path, fmt, damage = log, None, None, ""
     else:
         digest = InBackground(_sha256, log) if isinstance(log, (str, os.PathLike)) else None
-        fs, path, fmt = _read(log, cfg)
+        fs, path, fmt = _read(log, cfg, input_format)
         damage = fs.damage.summary()
         inp = align(fs, cfg, need=("imu", "baro"), start_s=start_s, end_s=end_s)
     t1 = time.perf_counter()
@@ -549,7 +550,7 @@ def compare_table(results: dict) -> dict:
 
 
 def run_fuse(log_path, cfg: dict, outdir, *, plots=True, fmt="csv", start_s=None, end_s=None,
-             compare=False) -> dict:
+             compare=False, report=False, input_format=None) -> dict:
     """Fuse and write fused.csv (or .parquet), covariance, gains, summary.json and plots into
     outdir, atomically (all files staged, then renamed; summary.json last).  Returns the
     summary (identical to summary.json's content)."""
@@ -557,7 +558,8 @@ def run_fuse(log_path, cfg: dict, outdir, *, plots=True, fmt="csv", start_s=None
 
     t0 = time.perf_counter()
     check_format(fmt)
-    run = fuse(log_path, cfg, start_s=start_s, end_s=end_s, compare=compare)
+    run = fuse(log_path, cfg, start_s=start_s, end_s=end_s, compare=compare,
+               input_format=input_format)
     t1 = time.perf_counter()
 
     def hook(summ):
@@ -565,5 +567,5 @@ def run_fuse(log_path, cfg: dict, outdir, *, plots=True, fmt="csv", start_s=None
         summ["timing_s"]["write"] = t2 - t1
         summ["timing_s"]["total"] = t2 - t0
 
-    write_outputs(run, outdir, fmt=fmt, plots=plots, summary_hook=hook)
+    write_outputs(run, outdir, fmt=fmt, plots=plots, summary_hook=hook, report=report)
     return _jsonable(run.summary)

@@ -177,7 +177,8 @@ def test_rerun_with_threshold_reevaluates_without_redoing(e2e):
 
 def test_fit_option_with_real_fit(tmp_path):
     """--fit runs the real run_fit next to run_fuse: fit.toml that load_config accepts, the
-    fitted numbers in the summary, and a log fit cannot use reported as 'fit: ...'."""
+    fitted numbers in the summary, and a log fit cannot use reported as the failed check
+    'fit: ...' with fuse's results kept."""
     pytest.importorskip("baroins_cli.fit_pipeline", reason="run_fit not on this branch yet")
     from baroins_cli.config import load_config
     from baroins_cli.sim.simulator import simulate
@@ -196,6 +197,12 @@ def test_fit_option_with_real_fit(tmp_path):
     assert ok["fit_sigma2_m2"] > 0 and ok["fit_beta_per_s"] > 0 and ok["fit_white_noise_std_m"] > 0
     cfg = load_config(out / ok["output"] / "fit.toml")          # the written config is valid
     assert cfg["baro_error"]["sigma2_m2"] == pytest.approx(ok["fit_sigma2_m2"])
+    # a failed fit never discards fuse's results: its own failed check, fuse's numbers kept
     bad = rows["noref.csv"]
-    assert bad["status"] == "error" and bad["error"].startswith("fit: "), bad
-    assert res.exit_code == 3
+    assert bad["status"] == "failed-check", bad
+    assert bad["failed_checks"].startswith("fit: ") and "no reference altitude" in bad["failed_checks"]
+    assert bad["updates"] > 0 and bad["mean_nis"] is not None
+    assert (out / bad["output"] / "fused.csv").is_file()
+    assert (out / bad["output"] / "summary.json").is_file()
+    assert json.loads((out / bad["output"] / "fit.json").read_text())["error"]["exit_code"] == 3
+    assert res.exit_code == 1

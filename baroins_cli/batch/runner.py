@@ -102,7 +102,7 @@ def default_pipeline(log_path: str, cfg: dict, outdir: Path, *, fit: bool = Fals
     from ..fuse_pipeline import run_fuse
     from ..io.atomic import write_text
 
-    summary = run_fuse(log_path, cfg, outdir, plots=plots, fmt="csv")
+    summary = run_fuse(log_path, cfg, outdir, plots=plots, fmt="csv", report=True)
     fit_out = None
     if fit:
         from ..fit_pipeline import run_fit
@@ -112,8 +112,12 @@ def default_pipeline(log_path: str, cfg: dict, outdir: Path, *, fit: bool = Fals
         try:
             fit_out = run_fit(log_path, cfg, Path(outdir) / "fit.toml",
                               plot=(Path(outdir) / "fit_acf.png") if plots else None)
-        except BaroinsError as e:      # say which step could not use the log
-            raise type(e)(f"fit: {e.message}") from None
+        except BaroinsError as e:
+            # fuse's results stay; the failed fit is its own failed check (batch/summary.py)
+            fit_err = {"message": f"fit: {e.message}", "exit_code": e.exit_code}
+            write_text(Path(outdir) / "fit.json",
+                       json.dumps({"error": fit_err}, indent=2) + "\n")
+            return {"fuse": summary, "fit": None, "fit_error": fit_err}
         if isinstance(fit_out.get("outputs"), dict):   # paths inside the (temporary) folder:
             fit_out["outputs"] = {k: Path(v).name for k, v in fit_out["outputs"].items()}
         write_text(Path(outdir) / "fit.json", json.dumps(fit_out, indent=2, default=str) + "\n")
@@ -520,6 +524,8 @@ def _run_locked(entries, outdir, cfg, checks, *, jobs, fit, force, plots, junit,
             code = 128 + int(getattr(signal, interrupted))
         write_summary(outdir, rows, checks=checks, version=__version__, exit_code=code,
                       interrupted=interrupted)
+        from ..report.html import write_index     # index.html beside summary.csv
+        write_index(outdir, rows)
         if junit:
             write_junit(junit, rows, [e.rel for e in entries])
     finally:

@@ -169,6 +169,9 @@ def make_row(entry, outcome: dict | None, checks: Checks) -> dict:
         return row
     row.update(numbers_from_result(outcome["result"]))
     fails = evaluate_checks(row, checks)
+    fit_err = (outcome["result"] or {}).get("fit_error")
+    if fit_err:       # fuse's numbers stand; the fit that could not be done is a failed check
+        fails.append(fit_err.get("message") or "fit failed")
     row["failed_checks"] = "; ".join(fails) if fails else None
     row["status"] = "failed-check" if fails else "ok"
     row["exit_code"] = 1 if fails else 0

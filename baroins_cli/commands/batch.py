@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import click
 
+from ._common import echo_json, json_option
+
 
 @click.command("batch")
 @click.argument("paths", nargs=-1, required=True)
@@ -27,13 +29,15 @@ import click
 @click.option("--plots/--no-plots", default=False, show_default=True,
               help="Let fuse draw its PNG plots for every log.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress output.")
+@json_option
 def command(paths, outdir, config, jobs, junit, scheduler, force, do_fit, max_rms,
-            max_rejected_share, nis_band, plots, quiet):
+            max_rejected_share, nis_band, plots, quiet, as_json):
     """Run fuse (and fit with --fit) on every log in PATHS, in parallel.
 
     PATHS are log files, folders (searched recursively for .bin .tlog .ulg .csv, skipping
     *.truth.csv and baroins outputs) and glob patterns.  Each log gets its own folder in
-    OUTDIR; OUTDIR/summary.csv and summary.json hold one row per log.  Logs whose outputs
+    OUTDIR (with its report.html); OUTDIR/summary.csv and summary.json hold one row per log
+    and OUTDIR/index.html shows them (sortable, with a thumbnail and a link per log).  Logs whose outputs
     are current (same content, config and version) are skipped; --force redoes them.
 
     Exit code: 0 all passed; 1 a check failed; 3 some log could not be processed (takes
@@ -63,9 +67,14 @@ def command(paths, outdir, config, jobs, junit, scheduler, force, do_fit, max_rm
     counts = {}
     for r in res.rows:
         counts[r["status"]] = counts.get(r["status"], 0) + 1
+    if as_json:
+        import json
+        echo_json(json.loads((res.outdir / "summary.json").read_text(encoding="utf-8")))
     cached = sum(1 for r in res.rows if r.get("cached"))
     parts = ", ".join(f"{n} {s}" for s, n in counts.items())
     head = f"interrupted ({res.interrupted}); rerun to resume. " if res.interrupted else ""
-    click.echo(f"batch: {head}{len(res.rows)} logs: {parts} ({cached} current, not redone); "
-               f"summary in {res.outdir / 'summary.csv'}", err=True)
+    if not quiet:
+        click.echo(f"batch: {head}{len(res.rows)} logs: {parts} ({cached} current, not redone); "
+                   f"summary in {res.outdir / 'summary.csv'}, report {res.outdir / 'index.html'}",
+                   err=True)
     sys.exit(res.exit_code)

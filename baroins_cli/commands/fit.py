@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import click
 
+from ._common import Progress, input_format_option, quiet_option, reader_format
+
 
 def _parse_window(value):
     if value is None:
@@ -37,8 +39,10 @@ def _parse_window(value):
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable JSON on stdout.")
 @click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None,
               help="Write a PNG: error series, autocorrelation with fit and band, Allan deviation.")
+@input_format_option
+@quiet_option
 def command(log, config_path, out_toml, method, start_s, end_s, segment, first_order, detrend,
-            max_lag_s, stationary, as_json, plot):
+            max_lag_s, stationary, as_json, plot, input_format, quiet):
     """Estimate the barometer error model (sigma2, beta, omega of the autocorrelation
     phi(tau) = sigma2 exp(-beta|tau|) cos(omega tau), plus white noise) and the accelerometer
     noise PSD from LOG, which must carry a reference altitude (GPS, RTK, simulator truth).
@@ -60,10 +64,14 @@ def command(log, config_path, out_toml, method, start_s, end_s, segment, first_o
     both = method == "both"
     cfg = load_config(config_path)
     kw = dict(segment=segment, first_order=first_order, detrend=detrend, max_lag_s=max_lag_s,
-              stationary_s=_parse_window(stationary))
-    d = run_fit(log, cfg, out_toml, method=None if both else method, plot=plot,
-                start_s=start_s, end_s=end_s, both=both, **kw)
+              stationary_s=_parse_window(stationary), input_format=reader_format(input_format))
+    with Progress("fit", log, quiet=quiet):
+        d = run_fit(log, cfg, out_toml, method=None if both else method, plot=plot,
+                    start_s=start_s, end_s=end_s, both=both, **kw)
     if as_json:
         click.echo(json.dumps(d, indent=2))
-    else:
+    elif not quiet:
         click.echo(render_table(d))
+    if out_toml is None and not quiet:
+        click.echo("fit: no config written (give -o FILE.toml to write one for `baroins fuse -c`)",
+                   err=True)

@@ -1,35 +1,51 @@
 """``baroins fuse LOG -o OUTDIR``: the baro-inertial Kalman filter over a log (click only)."""
 import click
 
+from ._common import (Progress, echo_json, input_format_option, json_option, print_notes,
+                      quiet_option, reader_format, verbose_option)
+
 
 @click.command("fuse")
 @click.argument("log", type=click.Path(dir_okay=True))
 @click.option("-c", "--config", "config", type=click.Path(dir_okay=False), default=None,
-              help="TOML config (see configs/); default: built-in small-UAV values.")
-@click.option("-o", "--out", "outdir", required=True, type=click.Path(file_okay=False),
-              help="Output folder (created): fused.csv, covariance.csv, gains.csv, summary.json, PNGs.")
+              help="TOML config (see configs/; `baroins config show` prints every key); "
+                   "default: built-in small-UAV values.")
+@click.option("-o", "--output", "--out", "outdir", required=True, type=click.Path(file_okay=False),
+              help="Output folder (created): fused.csv, covariance.csv, gains.csv, summary.json, "
+                   "PNGs (--out is the old spelling).")
 @click.option("--model", type=click.Choice(["paper", "paper+bias", "loop3"]), default=None,
               help="Filter model (overrides filter.model).")
 @click.option("--no-smooth", is_flag=True, default=False,
               help="Causal filter only (no RTS smoothing; overrides filter.smooth).")
 @click.option("--no-plots", is_flag=True, default=False, help="Skip the PNG plots.")
+@click.option("--report", is_flag=True, default=False,
+              help="Also write report.html: figures, summary, calibration, warnings, damage "
+                   "(one self-contained file).")
 @click.option("--format", "fmt", type=click.Choice(["csv", "parquet"]), default="csv",
               help="Table format (parquet needs pyarrow).")
 @click.option("--start", "start_s", type=float, default=None, help="Window start, s (log clock).")
 @click.option("--end", "end_s", type=float, default=None, help="Window end, s (log clock).")
 @click.option("--compare", is_flag=True, default=False,
               help="Also run paper, paper+bias and loop3; scores in summary.json and compare.png.")
-def command(log, config, outdir, model, no_smooth, no_plots, fmt, start_s, end_s, compare):
+@input_format_option
+@json_option
+@quiet_option
+@verbose_option
+def command(log, config, outdir, model, no_smooth, no_plots, report, fmt, start_s, end_s, compare,
+            input_format, as_json, quiet, verbose):
     """Run the baro-inertial Kalman filter over LOG and write the fused altitude and reports.
 
-    Options given here override the config file.
+    Options given here override the config file.  --json prints summary.json on stdout.
 
     \b
     Examples:
       baroins fuse flight.bin -o out/
+      baroins fuse flight.bin -o out/ --report        # then open out/report.html
       baroins fuse flight.bin -c configs/paper.toml -o out/ --model paper+bias --no-smooth
       baroins fuse flight.ulg -o out/ --compare --start 60 --end 600
     """
+    from pathlib import Path
+
     from ..config import load_config
     from ..errors import InputError
     from ..fuse_pipeline import run_fuse
@@ -40,22 +56,45 @@ def command(log, config, outdir, model, no_smooth, no_plots, fmt, start_s, end_s
     if no_smooth:
         overrides["filter"]["smooth"] = False
     cfg = load_config(config, overrides)
-    from pathlib import Path
     if not Path(log).exists():
         raise InputError(f"log file {log} does not exist; give the path of a flight log")
-    s = run_fuse(log, cfg, outdir, plots=not no_plots, fmt=fmt, start_s=start_s, end_s=end_s,
-                 compare=compare)
+    with Progress("fuse", log, quiet=quiet):
+        s = run_fuse(log, cfg, outdir, plots=not no_plots, fmt=fmt, start_s=start_s, end_s=end_s,
+                     compare=compare, report=report, input_format=reader_format(input_format))
+    if as_json:
+        echo_json(s)
+    print_notes(s["input"].get("notes"), verbose=verbose, quiet=quiet, command="fuse")
+    if not quiet:
+        dmg = s["input"].get("damage")
+        if dmg and dmg != "no damage":
+            click.echo(f"warning: log damage: {dmg}", err=True)
+        for w in s.get("warnings") or []:
+            click.echo(f"warning: {w if isinstance(w, str) else w.get('message', w)}", err=True)
+    if quiet or as_json:
+        return
+    for ln in result_lines(s):
+        click.echo(ln)
+    click.echo(f"wrote {outdir}" + (f" (open {Path(outdir) / 'report.html'})" if report else ""))
+
+
+def _line(name, smooth, updates, rejected, mean_nis, sc_rms, against) -> str:
+    nis = "n/a" if mean_nis is None else f"{mean_nis:.3f}"
+    line = (f"{name}{' (smoothed)' if smooth else ''}: {updates} updates, {rejected} rejected, "
+            f"mean NIS {nis}")
+    if sc_rms:
+        line += f"; RMS vs {against}: fused {sc_rms['fused']:.3f} m, baro {sc_rms['baro']:.3f} m"
+    return line
+
+
+def result_lines(s: dict) -> list[str]:
+    """The result lines: the chosen model's, then (--compare) every other model's."""
     sc = s.get("scores")
-    line = (f"{s['model']}{' (smoothed)' if s['smooth'] else ''}: {s['counts']['updates']} updates, "
-            f"{s['counts']['rejected_outliers']} rejected, mean NIS "
-            f"{s['consistency']['mean_nis'] if s['consistency']['mean_nis'] is None else round(s['consistency']['mean_nis'], 3)}")
-    if sc:
-        r = sc["rms_m"]
-        line += (f"; RMS vs {sc['against']}: fused {r['fused']:.3f} m, baro {r['baro']:.3f} m")
-    for n in s["input"].get("notes") or []:
-        click.echo(f"note: {n}", err=True)
-    dmg = s["input"].get("damage")
-    if dmg and dmg != "no damage":
-        click.echo(f"note: log damage: {dmg}", err=True)
-    click.echo(line)
-    click.echo(f"wrote {outdir}")
+    lines = [_line(s["model"], s["smooth"], s["counts"]["updates"], s["counts"]["rejected_outliers"],
+                   s["consistency"]["mean_nis"], sc["rms_m"] if sc else None,
+                   sc["against"] if sc else None)]
+    for m, r in (s.get("compare") or {}).items():
+        if m == s["model"]:
+            continue
+        lines.append("  compare " + _line(m, r["smooth"], r["updates"], r["rejected_outliers"],
+                                          r["mean_nis"], r.get("rms_m"), r.get("against")))
+    return lines

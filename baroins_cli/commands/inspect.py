@@ -5,6 +5,8 @@ import json
 
 import click
 
+from ._common import Progress, input_format_option, quiet_option, reader_format
+
 
 def _finite(x):
     """NaN/inf -> None, so --json is strict JSON (jq, JavaScript)."""
@@ -29,11 +31,14 @@ def _finite(x):
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable JSON on stdout.")
 @click.option("--sysid", type=int, default=None, help="MAVLink system id to select (tlog).")
 @click.option("--compid", type=int, default=None, help="MAVLink component id to select (tlog).")
-def command(log, as_json, sysid, compid):
+@input_format_option
+@quiet_option
+def command(log, as_json, sysid, compid, input_format, quiet):
     """What is in LOG (format, vehicle, each sensor source with instance, samples, rate, gaps and
     value ranges) and what fit and fuse can use from it.
 
     Exits 0 when fuse or fit can use the log, 3 with the reason when neither can.
+    -q: no progress on stderr (the description still goes to stdout).
 
     \b
     Examples:
@@ -44,7 +49,8 @@ def command(log, as_json, sysid, compid):
     from ..io import read_log
     from ..io.common import ReadOptions
 
-    fs = read_log(log, ReadOptions(sysid=sysid, compid=compid))
+    with Progress("inspect", log, quiet=quiet, compile_note=False):
+        fs = read_log(log, ReadOptions(sysid=sysid, compid=compid), fmt=reader_format(input_format))
     d = describe(fs)
     if as_json:
         click.echo(json.dumps(_finite(d), indent=2, default=float, allow_nan=False))

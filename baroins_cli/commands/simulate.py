@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import click
 
+from ._common import echo_json, json_option, quiet_option
+
 
 def _floats3(ctx, param, value):
     if value is None:
@@ -59,7 +61,9 @@ def _floats3(ctx, param, value):
               help="Gravity at each sample's true latitude (default: at the home latitude, "
                    "the vertical mechanisation's model).")
 @click.option("--no-truth", is_flag=True, help="Do not write <name>.truth.csv.")
-def command(output, profile, duration_s, seed, no_truth, **opts):
+@json_option
+@quiet_option
+def command(output, profile, duration_s, seed, no_truth, as_json, quiet, **opts):
     """Simulate a flight with known truth and write it as a log plus its truth CSV.
 
     The truth CSV (on the baro clock) has time_s, alt_m (true AMSL), vz_mps (up) and the true
@@ -81,6 +85,13 @@ def command(output, profile, duration_s, seed, no_truth, **opts):
     result = simulate(profile, duration_s=duration_s, seed=seed, **opts)
     paths = write_sim(result, output, truth=not no_truth)
     p = result.params
+    if as_json:
+        echo_json({"profile": p.profile, "duration_s": p.duration_s, "seed": p.seed,
+                   "imu_rate_hz": p.imu_rate_hz, "baro_rate_hz": p.baro_rate_hz,
+                   "wrote": [str(x) for x in paths]})
+        return
+    if quiet:
+        return
     click.echo(f"simulated {p.profile} flight: {p.duration_s:g} s, seed {p.seed}, "
                f"IMU {p.imu_rate_hz:g} Hz, baro {p.baro_rate_hz:g} Hz "
                f"({time.perf_counter() - t0:.1f} s)")

@@ -59,7 +59,8 @@ def summary_text(summary: dict) -> str:
 
 #: every file name fuse may write into its output folder
 OUTPUT_NAMES = tuple(f"{b}.{e}" for b in ("fused", "covariance", "gains") for e in ("csv", "parquet")) + (
-    "altitude.png", "covariance.png", "gains.png", "compare.png", "summary.json")
+    "altitude.png", "covariance.png", "gains.png", "compare.png", "report.html", "thumbnail.svg",
+    "summary.json")
 
 
 @contextlib.contextmanager
@@ -119,9 +120,10 @@ def write_data_files(run, stage: Path, fmt: str = "csv", plots: bool = True) -> 
     return written
 
 
-def write_outputs(run, outdir, *, fmt="csv", plots=True, summary_hook=None) -> list[str]:
+def write_outputs(run, outdir, *, fmt="csv", plots=True, summary_hook=None,
+                  report=False) -> list[str]:
     """Write all outputs atomically; ``summary_hook(summary)`` may update the summary (timing)
-    just before summary.json is written."""
+    just before summary.json is written; ``report``: also report.html (report/html.py)."""
     with staging(outdir) as stage:
         names = write_data_files(run, stage, fmt, plots)
         summ = run.summary
@@ -129,4 +131,7 @@ def write_outputs(run, outdir, *, fmt="csv", plots=True, summary_hook=None) -> l
             summary_hook(summ)
         (stage / "summary.json").write_text(summary_text(summ), encoding="utf-8")
         names.append("summary.json")
+        if report:
+            from .html import thumbnail_svg, write_report
+            names += write_report(stage, _jsonable(summ), thumbnail_svg(run))
     return names

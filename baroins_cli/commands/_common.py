@@ -1,0 +1,124 @@
+"""Options and helpers every command shares: -q/--quiet, -v/--verbose, --json,
+--input-format, and progress on stderr for anything that takes more than about 2 s."""
+from __future__ import annotations
+
+import os
+
+import threading
+import time
+from pathlib import Path
+
+import click
+
+INPUT_FORMATS = ("auto", "dataflash", "tlog", "ulog", "csv")
+
+
+def quiet_option(f):
+    return click.option("-q", "--quiet", is_flag=True,
+                        help="Print nothing but errors (and the --json document).")(f)
+
+
+def verbose_option(f):
+    return click.option("-v", "--verbose", is_flag=True,
+                        help="Also print the reader's and alignment's notes.")(f)
+
+
+def json_option(f):
+    return click.option("--json", "as_json", is_flag=True,
+                        help="Machine-readable JSON on stdout (strict: no NaN).")(f)
+
+
+def input_format_option(f):
+    return click.option("--input-format", "input_format", type=click.Choice(INPUT_FORMATS),
+                        default="auto", show_default=True,
+                        help="Force the log reader instead of detecting the format from "
+                             "the content.")(f)
+
+
+def reader_format(value: str | None) -> str | None:
+    """--input-format's value for read_log(fmt=...): None means detect."""
+    return None if value in (None, "auto") else value
+
+
+def echo_json(doc) -> None:
+    import json
+
+    from ..jsonable import jsonable
+
+    click.echo(json.dumps(jsonable(doc), indent=2, allow_nan=False))
+
+
+def kernels_compiled() -> bool:
+    """True when numba's on-disk cache holds the filter kernels (no compile on this run)."""
+    core = Path(__file__).resolve().parents[1] / "core"
+    places = [core / "__pycache__"]
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        places.append(Path(os.environ["NUMBA_CACHE_DIR"]))
+    for p in places:
+        if p.is_dir() and any(p.rglob("_kf_unrolled.*.nbi")):
+            return True
+    return False
+
+
+class Progress:
+    """Progress on stderr for work that takes more than ``after_s`` seconds: nothing for a
+    quick run; after 2 s one line saying what is going on, then one every ``every_s``.
+
+    ``with Progress("fuse", "flight.bin", quiet=q):``.  Says "compiling filter kernels,
+    once" first when numba's cache is empty (the first run after install).
+    """
+
+    def __init__(self, command: str, what: str, *, quiet: bool = False, compile_note=True,
+                 after_s: float = 2.0, every_s: float = 10.0, stream=None):
+        self.command, self.what, self.quiet = command, what, quiet
+        self.after_s, self.every_s = after_s, every_s
+        self.stream = stream
+        self.compile_note = compile_note
+        self._stop = threading.Event()
+        self._thread = None
+        self.printed = False
+
+    def _echo(self, msg: str) -> None:
+        click.echo(f"{self.command}: {msg}", err=True)
+        self.printed = True
+
+    def _run(self) -> None:
+        t0 = time.perf_counter()
+        if self._stop.wait(self.after_s):
+            return
+        self._echo(f"working on {self.what} ...")
+        while not self._stop.wait(self.every_s):
+            self._echo(f"still working on {self.what} ({time.perf_counter() - t0:.0f} s)")
+
+    def __enter__(self):
+        self.t0 = time.perf_counter()
+        if self.quiet:
+            return self
+        if self.compile_note and not kernels_compiled():
+            self._echo("compiling filter kernels, once (about 10-40 s; later runs start at once)")
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        if self.printed and exc[0] is None:
+            self._echo(f"done in {time.perf_counter() - self.t0:.1f} s")
+        return False
+
+
+def print_notes(notes, *, verbose: bool, quiet: bool, command: str) -> None:
+    """The reader's and alignment's notes (details a newcomer cannot act on): with -v only."""
+    if quiet or not verbose:
+        return
+    for n in notes or []:
+        if n:
+            click.echo(f"note: {n}", err=True)
+
+
+def is_stdin(path) -> bool:
+    return str(path) == "-"
+
+

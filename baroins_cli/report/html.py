@@ -1,0 +1,335 @@
+"""Static HTML: ``report.html`` per log (``fuse --report``, and every log of ``batch``) and
+``index.html`` for a batch.  Self-contained: the PNG figures are inlined as base64, the
+thumbnails are inline SVG, the sorting script is inline; no server, no network.
+
+The report shows what summary.json holds, for people: the summary numbers, the datum and the
+clock, the calibration (``summary["calibration"]``, when the filter identified parameters),
+the warnings (``summary["warnings"]``), the log's damage and the reader's notes, the counts of
+what the filter did at each epoch, the model comparison and the figures.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import math
+from pathlib import Path
+
+import numpy as np
+
+FIGURES = (("altitude.png", "Altitude: baro, free INS, fused, and the error against the "
+                            "truth/reference"),
+           ("covariance.png", "Diagonal of the error covariance (paper Fig. 7)"),
+           ("gains.png", "Kalman gains (paper Fig. 8)"),
+           ("compare.png", "Model comparison"))
+THUMB_NAME = "thumbnail.svg"
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:1.5em;
+color:#222;background:#fff;max-width:1400px}
+h1{font-size:1.4em}h2{font-size:1.15em;margin-top:1.6em;border-bottom:1px solid #ddd}
+table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;
+text-align:left;font-size:.92em;vertical-align:middle}th{background:#f2f2f2}
+td.num{text-align:right;font-variant-numeric:tabular-nums}
+.ok{color:#176f2c;font-weight:600}.failed-check{color:#b36b00;font-weight:600}
+.error{color:#b00020;font-weight:600}.not-run{color:#666}
+.warn li{color:#8a4b00}img.fig{max-width:100%;border:1px solid #eee;margin:.4em 0}
+th.sortable{cursor:pointer}th.sortable:after{content:" \\2195";color:#999}
+.muted{color:#666}
+"""
+
+_SORT_JS = """
+document.querySelectorAll('table.sortable').forEach(function(tbl){
+  tbl.querySelectorAll('th').forEach(function(th, col){
+    th.classList.add('sortable');
+    th.addEventListener('click', function(){
+      var body = tbl.tBodies[0], rows = Array.prototype.slice.call(body.rows);
+      var asc = th.getAttribute('data-dir') !== 'asc';
+      th.setAttribute('data-dir', asc ? 'asc' : 'desc');
+      rows.sort(function(a, b){
+        var x = a.cells[col].getAttribute('data-value'), y = b.cells[col].getAttribute('data-value');
+        var fx = parseFloat(x), fy = parseFloat(y);
+        var c = (!isNaN(fx) && !isNaN(fy)) ? fx - fy : String(x).localeCompare(String(y));
+        return asc ? c : -c;
+      });
+      rows.forEach(function(r){ body.appendChild(r); });
+    });
+  });
+});
+"""
+
+
+def _e(x) -> str:
+    return html.escape("" if x is None else str(x))
+
+
+def fmt_num(v, digits: int = 3) -> str:
+    """A number for a table cell: fixed decimals for ordinary sizes, else 4 significant."""
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return str(v)
+    if not math.isfinite(f):
+        return ""
+    if f != 0 and (abs(f) < 10 ** -digits or abs(f) >= 1e6):
+        return f"{f:.4g}"
+    return f"{f:.{digits}f}"
+
+
+def _page(title: str, body: str) -> str:
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
+            f"<title>{_e(title)}</title><style>{_CSS}</style></head><body>\n{body}\n"
+            f"<script>{_SORT_JS}</script></body></html>\n")
+
+
+def _kv_table(rows, cls="") -> str:
+    out = [f"<table class=\"{cls}\"><tbody>"]
+    for k, v in rows:
+        num = isinstance(v, (int, float, np.number)) and not isinstance(v, bool)
+        out.append(f"<tr><th>{_e(k)}</th><td class=\"{'num' if num else ''}\">"
+                   f"{_e(fmt_num(v) if num or isinstance(v, bool) else v)}</td></tr>")
+    out.append("</tbody></table>")
+    return "".join(out)
+
+
+def _flat(d, prefix="") -> list:
+    """Nested dicts/lists as (dotted key, value) rows."""
+    rows = []
+    if isinstance(d, dict):
+        for k, v in d.items():
+            key = f"{prefix}.{k}" if prefix else str(k)
+            if isinstance(v, dict):
+                rows += _flat(v, key)
+            elif isinstance(v, (list, tuple)) and all(isinstance(x, (int, float)) for x in v):
+                rows.append((key, "[" + ", ".join(fmt_num(x, 4) for x in v) + "]"))
+            else:
+                rows.append((key, v))
+    return rows
+
+
+# --------------------------------------------------------------------------- SVG
+def svg_lines(t, series: dict, width=320, height=90, points=400, spans=()) -> str:
+    """A small inline SVG of one or more series against t (NaN and gaps break the lines)."""
+    t = np.asarray(t, float)
+    colors = ("#1f77b4", "#2ca02c", "#d62728", "#ff7f0e")
+    if len(t) < 2:
+        return f"<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width}\" height=\"{height}\"></svg>"
+    step = max(1, len(t) // points)
+    ts = t[::step]
+    ys = {k: np.asarray(v, float)[::step] for k, v in series.items() if v is not None}
+    allv = np.concatenate([v[np.isfinite(v)] for v in ys.values()] or [np.zeros(1)])
+    if len(allv) == 0:
+        allv = np.zeros(1)
+    lo, hi = np.percentile(allv, [1, 99]) if len(allv) > 1 else (allv[0] - 1, allv[0] + 1)
+    if hi - lo < 1e-9:
+        lo, hi = lo - 1, hi + 1
+    t0, t1 = ts[0], ts[-1] if ts[-1] > ts[0] else ts[0] + 1
+
+    def x(v):
+        return (v - t0) / (t1 - t0) * (width - 4) + 2
+
+    def y(v):
+        return height - 2 - (np.clip(v, lo, hi) - lo) / (hi - lo) * (height - 4)
+
+    parts = [f"<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{width}\" height=\"{height}\" "
+             f"viewBox=\"0 0 {width} {height}\" role=\"img\"><rect width=\"100%\" height=\"100%\" "
+             f"fill=\"#fafafa\"/>"]
+    for a, b in spans:
+        parts.append(f"<rect x=\"{x(a):.1f}\" y=\"0\" width=\"{max(x(b) - x(a), 1):.1f}\" "
+                     f"height=\"{height}\" fill=\"#d9d9d9\"/>")
+    dt = np.diff(ts)
+    brk = max(5 * float(np.median(dt)), 1.0) if len(dt) else np.inf
+    for (name, v), col in zip(ys.items(), colors):
+        segs, cur = [], []
+        for i in range(len(ts)):
+            if not np.isfinite(v[i]) or (i and ts[i] - ts[i - 1] > brk):
+                if len(cur) > 1:
+                    segs.append(cur)
+                cur = []
+            if np.isfinite(v[i]):
+                cur.append(f"{x(ts[i]):.1f},{y(v[i]):.1f}")
+        if len(cur) > 1:
+            segs.append(cur)
+        for sg in segs:
+            parts.append(f"<polyline fill=\"none\" stroke=\"{col}\" stroke-width=\"1\" "
+                         f"points=\"{' '.join(sg)}\"><title>{_e(name)}</title></polyline>")
+    parts.append("</svg>")
+    return "".join(parts)
+
+
+def thumbnail_svg(run, width=320, height=90) -> str:
+    """Baro (blue), fused (green) and truth/reference (red) altitude of a run, baro datum."""
+    from .plots_fuse import gap_spans
+
+    res = run.result
+    tgt = res.alt_truth_m if res.alt_truth_m is not None else res.alt_ref_m
+    series = {"baro altitude": res.alt_baro_m, "fused altitude": res.alt_fused_m}
+    if tgt is not None and np.isfinite(tgt).sum() > 1:
+        series["truth/reference (mean datum offset removed)"] = \
+            tgt - float(np.nanmean(tgt - res.alt_fused_m))
+    return svg_lines(res.t_s, series, width, height, spans=gap_spans(run, res.t_s))
+
+
+# --------------------------------------------------------------------------- report.html
+def report_html(summary: dict, folder: Path, thumb_svg: str | None = None) -> str:
+    """report.html's text for one log; figures read from ``folder`` and inlined."""
+    s = summary
+    inp = s.get("input") or {}
+    name = Path(inp.get("path") or "log").name
+    sc = s.get("scores") or {}
+    rms = sc.get("rms_m") or {}
+    cons = s.get("consistency") or {}
+    band = cons.get("nis_95_band") or [None, None]
+    body = [f"<h1>baroins report: {_e(name)}</h1>",
+            f"<p class=\"muted\">{_e(inp.get('path'))} &middot; format {_e(inp.get('format'))} "
+            f"&middot; baroins {_e(s.get('baroins_version'))}</p>"]
+    rows = [("model", f"{s.get('model')}{' (smoothed)' if s.get('smooth') else ''}")]
+    if sc:
+        rows += [("scored against", sc.get("against")),
+                 ("RMS fused, m", rms.get("fused")), ("RMS filtered, m", rms.get("filtered")),
+                 ("RMS baro only, m", rms.get("baro"))]
+        if rms.get("onboard") is not None:
+            rows.append(("RMS onboard estimate, m", rms.get("onboard")))
+    else:
+        rows.append(("scored against", "nothing (the log has no truth or reference)"))
+    rows += [("mean NIS", cons.get("mean_nis")),
+             ("NIS 95 % band", "" if band[0] is None else f"[{fmt_num(band[0])}, {fmt_num(band[1])}]"),
+             ("mean NIS in band", cons.get("mean_nis_in_band")),
+             ("share of NIS inside 95 %", cons.get("share_nis_inside_95")),
+             ("settling time, s", (s.get("steady_state") or {}).get("settling_time_s"))]
+    body += ["<h2>Summary</h2>", _kv_table(rows, "summary")]
+    d = s.get("datum") or {}
+    c = s.get("clock") or {}
+    dr = [("baro to AMSL offset, m", d.get("baro_to_amsl_m")), ("offset from", d.get("source")),
+          ("AMSL columns", ", ".join(d.get("columns") or []) or "none")]
+    if c:
+        dr += [("start (UTC)", c.get("start_utc")), ("end (UTC)", c.get("end_utc"))]
+    else:
+        dr.append(("UTC", "the log has no GPS/UTC time"))
+    body += ["<h2>Datum and clock</h2>", _kv_table(dr)]
+    cal = s.get("calibration")
+    body.append("<h2>Calibration</h2>")
+    if cal:
+        body.append(_kv_table(_flat(cal), "calibration"))
+    else:
+        body.append("<p class=\"muted\">No parameters were identified from this log "
+                    "(the config's values were used; see Parameters).</p>")
+    warns = list(s.get("warnings") or [])
+    body.append("<h2>Warnings</h2>")
+    if warns:
+        body.append("<ul class=\"warn\">" + "".join(
+            f"<li>{_e(w if isinstance(w, str) else w.get('message', w) if isinstance(w, dict) else w)}</li>"
+            for w in warns) + "</ul>")
+    else:
+        body.append("<p class=\"muted\">None.</p>")
+    body.append("<h2>Damage and notes</h2>")
+    body.append(_kv_table([("damage", inp.get("damage") or "no damage")]))
+    notes = inp.get("notes") or []
+    if notes:
+        body.append("<ul>" + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>")
+    body += ["<h2>What the filter did</h2>", _kv_table(list((s.get("counts") or {}).items()),
+                                                        "counts")]
+    cmp_ = s.get("compare")
+    if cmp_:
+        body.append("<h2>Model comparison</h2><table class=\"sortable\"><thead><tr><th>model</th>"
+                    "<th>RMS fused, m</th><th>RMS filtered, m</th><th>mean NIS</th>"
+                    "<th>updates</th><th>rejected</th></tr></thead><tbody>")
+        for m, r in cmp_.items():
+            rr = r.get("rms_m") or {}
+            cells = [m, rr.get("fused"), rr.get("filtered"), r.get("mean_nis"), r.get("updates"),
+                     r.get("rejected_outliers")]
+            body.append("<tr>" + "".join(_cell(v) for v in cells) + "</tr>")
+        body.append("</tbody></table>")
+    body.append("<h2>Figures</h2>")
+    figs = [(n, cap) for n, cap in FIGURES if (Path(folder) / n).is_file()]
+    if thumb_svg:
+        body.append(f"<p>{thumb_svg}<br><span class=\"muted\">altitude overview: baro (blue), "
+                    f"fused (green), truth/reference (red); grey: logging gaps</span></p>")
+    for n, cap in figs:
+        b64 = base64.b64encode((Path(folder) / n).read_bytes()).decode("ascii")
+        body.append(f"<figure><img class=\"fig\" alt=\"{_e(cap)}\" "
+                    f"src=\"data:image/png;base64,{b64}\"><figcaption>{_e(cap)}"
+                    f"</figcaption></figure>")
+    if not figs:
+        body.append("<p class=\"muted\">No PNG figures in this run (plots were off).</p>")
+    body += ["<h2>Parameters</h2>", _kv_table(_flat(s.get("parameters") or {}), "parameters")]
+    return _page(f"baroins: {name}", "\n".join(body))
+
+
+def _cell(v, digits=3) -> str:
+    if isinstance(v, (int, float, np.number)) and not isinstance(v, bool):
+        f = float(v)
+        dv = repr(f) if math.isfinite(f) else ""
+        return f"<td class=\"num\" data-value=\"{dv}\">{_e(fmt_num(v, digits))}</td>"
+    return f"<td data-value=\"{_e(fmt_num(v) if isinstance(v, bool) else v)}\">" \
+           f"{_e(fmt_num(v) if isinstance(v, bool) else v)}</td>"
+
+
+def write_report(folder: Path, summary: dict, thumb_svg: str | None = None) -> list[str]:
+    """report.html (and the thumbnail the batch index shows) into folder."""
+    folder = Path(folder)
+    names = []
+    if thumb_svg:
+        (folder / THUMB_NAME).write_text(thumb_svg, encoding="utf-8")
+        names.append(THUMB_NAME)
+    (folder / "report.html").write_text(report_html(summary, folder, thumb_svg), encoding="utf-8")
+    return names + ["report.html"]
+
+
+# --------------------------------------------------------------------------- index.html
+INDEX_COLUMNS = (("status", "status"), ("path", "log"), ("rms_fused_m", "RMS fused, m"),
+                 ("rms_baro_m", "RMS baro, m"), ("scored_against", "against"),
+                 ("mean_nis", "mean NIS"), ("nis_in_band", "NIS in band"),
+                 ("updates", "updates"), ("rejected_outliers", "rejected"),
+                 ("failed_checks", "failed checks / error"))
+
+
+def index_html(outdir: Path, rows: list[dict]) -> str:
+    outdir = Path(outdir)
+    counts = {}
+    for r in rows:
+        counts[r.get("status")] = counts.get(r.get("status"), 0) + 1
+    head = "".join(f"<th>{_e(lab)}</th>" for _, lab in INDEX_COLUMNS) + "<th>altitude</th>"
+    body = [f"<h1>baroins batch: {len(rows)} logs</h1>",
+            "<p>" + ", ".join(f"<span class=\"{_e(k)}\">{n} {_e(k)}</span>"
+                               for k, n in counts.items()) +
+            " &middot; click a column title to sort; click a log for its report.</p>",
+            f"<table class=\"sortable\" id=\"logs\"><thead><tr>{head}</tr></thead><tbody>"]
+    for r in rows:
+        cells = []
+        folder = outdir / (r.get("output") or "")
+        for key, _ in INDEX_COLUMNS:
+            v = r.get(key)
+            if key == "status":
+                cells.append(f"<td class=\"{_e(v)}\" data-value=\"{_e(v)}\">{_e(v)}</td>")
+            elif key == "path":
+                rep = folder / "report.html"
+                link = (f"<a href=\"{_e((Path(r.get('output') or '') / 'report.html').as_posix())}\">"
+                        f"{_e(v)}</a>") if r.get("output") and rep.is_file() else _e(v)
+                cells.append(f"<td data-value=\"{_e(v)}\">{link}</td>")
+            elif key == "failed_checks":
+                msg = r.get("failed_checks") or r.get("error") or ""
+                cells.append(f"<td data-value=\"{_e(msg)}\">{_e(msg)}</td>")
+            else:
+                cells.append(_cell(v))
+        th = folder / THUMB_NAME
+        svg = th.read_text(encoding="utf-8") if r.get("output") and th.is_file() else ""
+        cells.append(f"<td data-value=\"\">{svg}</td>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    body.append("</tbody></table>")
+    return _page("baroins batch", "\n".join(body))
+
+
+def write_index(outdir: Path, rows: list[dict]) -> Path:
+    """OUTDIR/index.html, atomically."""
+    from ..io.atomic import write_text
+
+    p = Path(outdir) / "index.html"
+    write_text(p, index_html(outdir, rows))
+    return p
