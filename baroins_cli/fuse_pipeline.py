@@ -80,6 +80,21 @@ class FuseRun:
     summary: dict
     compare: dict | None = None   # model -> FusionResult when compare=True
 
+    def to_dataframe(self):
+        """fused.csv's columns as a pandas DataFrame (see report/run_api.py)."""
+        from .report.run_api import to_dataframe
+        return to_dataframe(self)
+
+    def write(self, outdir, *, fmt="csv", plots=True, report=False) -> list:
+        """Write fuse's output files into outdir, as ``baroins fuse -o`` does."""
+        from .report.run_api import write
+        return write(self, outdir, fmt=fmt, plots=plots, report=report)
+
+    def plot(self, path=None):
+        """The altitude figure (matplotlib Figure), saved to path if given."""
+        from .report.run_api import plot
+        return plot(self, path)
+
 
 # --------------------------------------------------------------------------- config helpers
 def _load_cfg(config, overrides=None) -> dict:

@@ -167,6 +167,14 @@ def altitude(res, path: Path, run=None) -> None:
     """Fig. 6: (a) baro and free INS, (b) baro, INS and fused with the reference or truth on
     the same datum, (c) magnified view of (b), (d) error against truth/reference."""
     plt = _plt()
+    fig = altitude_figure(res, run)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def altitude_figure(res, run=None):
+    """The matplotlib Figure of :func:`altitude` (``FuseRun.plot()``)."""
+    plt = _plt()
     run = run if run is not None else res
     t = np.asarray(res.t_s, float)
     s = _dec(len(t))
@@ -273,8 +281,7 @@ def altitude(res, path: Path, run=None) -> None:
     src = f"; AMSL offset {shift:+.1f} m from {off_src}" if amsl else ""
     fig.suptitle(f"Altitude ({res.model}{', smoothed' if res.smoothed else ''}{src})")
     fig.subplots_adjust(left=0.07, right=0.71, bottom=0.04, top=0.95, hspace=0.42)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    return fig
 
 
 def _stacked(t, Y, names, labels, title: str, path: Path, log: bool, spans) -> None:

@@ -1,0 +1,41 @@
+"""The analyst's side of a :class:`~baroins_cli.fuse_pipeline.FuseRun`: ``to_dataframe()``,
+``write(outdir)`` and ``plot()`` (the methods delegate here)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def to_dataframe(run):
+    """fused.csv's columns (DESIGN's, then the AMSL altitudes and time_utc when the log has
+    them) as a pandas DataFrame; ``time_utc`` as timezone-aware UTC datetimes."""
+    import pandas as pd
+
+    from .datum import UTC_COLUMN, extra_columns
+
+    res = run.result
+    cols = {**res.columns(), **extra_columns(res, run.summary)}
+    df = pd.DataFrame({k: np.asarray(v) for k, v in cols.items()})
+    if UTC_COLUMN in df:
+        df[UTC_COLUMN] = pd.to_datetime(df[UTC_COLUMN], utc=True)
+    return df
+
+
+def write(run, outdir, *, fmt: str = "csv", plots: bool = True, report: bool = False) -> list[str]:
+    """Write what ``baroins fuse -o OUTDIR`` writes (atomically); returns the file names."""
+    from .fuse_report import check_format, write_outputs
+
+    check_format(fmt)
+    return write_outputs(run, Path(outdir), fmt=fmt, plots=plots, report=report)
+
+
+def plot(run, path=None):
+    """The altitude figure (baro, free INS, fused, error panel); saved to ``path`` if given.
+    Returns the matplotlib Figure."""
+    from .plots_fuse import altitude_figure
+
+    fig = altitude_figure(run.result, run)
+    if path is not None:
+        fig.savefig(path, dpi=100)
+    return fig
