@@ -34,10 +34,10 @@ td.num{text-align:right;font-variant-numeric:tabular-nums}
 .error{color:#b00020;font-weight:600}.not-run{color:#666}
 .warn li{color:#8a4b00}img.fig{max-width:100%;border:1px solid #eee;margin:.4em 0}
 th.sortable{cursor:pointer}th.sortable:after{content:" \\2195";color:#999}
-.muted{color:#666}
+.muted{color:#666}td.msg{max-width:28em;font-size:.85em}
 """
 
-_SORT_JS = """
+_SORT_JS = r"""
 document.querySelectorAll('table.sortable').forEach(function(tbl){
   tbl.querySelectorAll('th').forEach(function(th, col){
     th.classList.add('sortable');
@@ -55,6 +55,16 @@ document.querySelectorAll('table.sortable').forEach(function(tbl){
     });
   });
 });
+// index.html#sort=N (or #sort=-N, descending): open sorted by column N (0-based)
+(function(){
+  var m = /sort=(-?)(\d+)/.exec(window.location.hash || '');
+  var tbl = document.querySelector('table.sortable');
+  if (!m || !tbl) return;
+  var th = tbl.querySelectorAll('th')[parseInt(m[2], 10)];
+  if (!th) return;
+  th.click();
+  if (m[1] === '-') th.click();
+})();
 """
 
 
@@ -163,7 +173,7 @@ def svg_lines(t, series: dict, width=320, height=90, points=400, spans=()) -> st
     return "".join(parts)
 
 
-def thumbnail_svg(run, width=320, height=90) -> str:
+def thumbnail_svg(run, width=240, height=70) -> str:
     """Baro (blue), fused (green) and truth/reference (red) altitude of a run, baro datum."""
     from .plots_fuse import gap_spans
 
@@ -291,36 +301,49 @@ INDEX_COLUMNS = (("status", "status"), ("path", "log"), ("rms_fused_m", "RMS fus
 
 
 def index_html(outdir: Path, rows: list[dict]) -> str:
+    import os
+
     outdir = Path(outdir)
     counts = {}
     for r in rows:
         counts[r.get("status")] = counts.get(r.get("status"), 0) + 1
-    head = "".join(f"<th>{_e(lab)}</th>" for _, lab in INDEX_COLUMNS) + "<th>altitude</th>"
+    paths = [str(r.get("path") or "") for r in rows]
+    try:
+        common = os.path.commonpath([os.path.dirname(p) for p in paths]) if paths else ""
+    except ValueError:              # relative and absolute paths mixed
+        common = ""
+    labels = dict(INDEX_COLUMNS)
+    order = ["status", "path", "thumb"] + [k for k, _ in INDEX_COLUMNS if k not in ("status", "path")]
+    head = "".join(f"<th>{_e('altitude' if k == 'thumb' else labels[k])}</th>" for k in order)
     body = [f"<h1>baroins batch: {len(rows)} logs</h1>",
             "<p>" + ", ".join(f"<span class=\"{_e(k)}\">{n} {_e(k)}</span>"
                                for k, n in counts.items()) +
-            " &middot; click a column title to sort; click a log for its report.</p>",
+            " &middot; click a column title to sort; click a log for its report"
+            + (f" &middot; logs under {_e(common)}" if common else "") + ".</p>",
             f"<table class=\"sortable\" id=\"logs\"><thead><tr>{head}</tr></thead><tbody>"]
-    for r in rows:
+    for r, path in zip(rows, paths):
         cells = []
         folder = outdir / (r.get("output") or "")
-        for key, _ in INDEX_COLUMNS:
+        for key in order:
             v = r.get(key)
             if key == "status":
                 cells.append(f"<td class=\"{_e(v)}\" data-value=\"{_e(v)}\">{_e(v)}</td>")
             elif key == "path":
+                shown = os.path.relpath(path, common) if common else path
                 rep = folder / "report.html"
-                link = (f"<a href=\"{_e((Path(r.get('output') or '') / 'report.html').as_posix())}\">"
-                        f"{_e(v)}</a>") if r.get("output") and rep.is_file() else _e(v)
-                cells.append(f"<td data-value=\"{_e(v)}\">{link}</td>")
+                link = (f"<a href=\"{_e((Path(r.get('output') or '') / 'report.html').as_posix())}\" "
+                        f"title=\"{_e(path)}\">{_e(shown)}</a>") \
+                    if r.get("output") and rep.is_file() else f"<span title=\"{_e(path)}\">{_e(shown)}</span>"
+                cells.append(f"<td data-value=\"{_e(path)}\">{link}</td>")
+            elif key == "thumb":
+                th = folder / THUMB_NAME
+                svg = th.read_text(encoding="utf-8") if r.get("output") and th.is_file() else ""
+                cells.append(f"<td data-value=\"\">{svg}</td>")
             elif key == "failed_checks":
                 msg = r.get("failed_checks") or r.get("error") or ""
-                cells.append(f"<td data-value=\"{_e(msg)}\">{_e(msg)}</td>")
+                cells.append(f"<td class=\"msg\" data-value=\"{_e(msg)}\">{_e(msg)}</td>")
             else:
                 cells.append(_cell(v))
-        th = folder / THUMB_NAME
-        svg = th.read_text(encoding="utf-8") if r.get("output") and th.is_file() else ""
-        cells.append(f"<td data-value=\"\">{svg}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
     body.append("</tbody></table>")
     return _page("baroins batch", "\n".join(body))
