@@ -131,7 +131,8 @@ def plot_clipped(ax, t, y, lim, label, spans, **kw):
         (np.inf if y[i0] > hi else -np.inf)
     yi = hi if y[i0] > hi else lo
     ax.plot([t[i0]], [yi], marker="^" if y[i0] > hi else "v", ms=9, color=ln.get_color(),
-            ls="none", label=f"  off scale from t = {t[i0]:.0f} s (reaches {worst:.3g} m)")
+            ls="none", label=f"  off scale from t = {t[i0]:.0f} s (reaches {worst:.3g} m"
+                             + (", then overflows)" if np.isinf(y[off]).any() and len(fin) else ")"))
     return float(t[i0])
 
 
