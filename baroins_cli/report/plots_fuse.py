@@ -215,9 +215,13 @@ def altitude_figure(res, run=None):
     if words is not None and len(words) == len(t):
         for w, mk, col in (("rejected", "x", "red"), ("reanchored", "D", "purple")):
             sel = np.flatnonzero(words == w)
-            if len(sel):
+            n_sel = len(sel)
+            every = max(1, n_sel // 1500)          # thousands of markers: a sample of them
+            sel = sel[::every]
+            if n_sel:
                 ax[1].plot(t[sel], np.clip(baro[sel], *lim) if lim else baro[sel], mk, ms=4,
-                           color=col, ls="none", label=f"baro update {w} ({len(sel)})")
+                           color=col, ls="none", label=f"baro update {w} ({n_sel}"
+                           + (f", every {every}th shown)" if every > 1 else ")"))
     if lim:
         ax[0].set_ylim(*lim)
         ax[1].set_ylim(*lim)
