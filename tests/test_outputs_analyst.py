@@ -308,3 +308,22 @@ def test_readme_notebook_example_runs(tmp_path, monkeypatch):
     exec(compile(block, "README.md", "exec"), ns)
     assert (tmp_path / "out" / "notebook" / "fused.csv").is_file()
     assert "alt_fused_amsl_m" in ns["df"]
+
+
+def test_batch_json_and_input_format(sim_logs, tmp_path):
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    shutil.copy(sim_logs / "f.csv", logs / "f.csv")
+    r = CliRunner()
+    ok = r.invoke(cli, ["batch", str(logs), "-o", str(tmp_path / "a"), "--json", "-q", "--jobs", "1",
+                        "--input-format", "csv"])
+    assert ok.exit_code == 0, ok.output
+    doc = json.loads(ok.stdout)
+    assert doc == json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert doc["counts"]["ok"] == 1 and doc["logs"][0]["format"] == "csv"
+    assert (tmp_path / "a" / "index.html").is_file()
+    assert (tmp_path / "a" / doc["logs"][0]["output"] / "report.html").is_file()
+    bad = r.invoke(cli, ["batch", str(logs), "-o", str(tmp_path / "b"), "--json", "-q",
+                         "--jobs", "1", "--input-format", "ulog"])
+    assert bad.exit_code == 3
+    assert json.loads(bad.stdout)["counts"]["error"] == 1

@@ -95,14 +95,15 @@ class BatchInterrupted(BaseException):
 
 
 def default_pipeline(log_path: str, cfg: dict, outdir: Path, *, fit: bool = False,
-                     plots: bool = False) -> dict:
+                     plots: bool = False, input_format: str | None = None) -> dict:
     """``run_fuse`` (and ``run_fit``) into outdir; returns ``{"fuse": summary, "fit": dict|None}``."""
     import json
 
     from ..fuse_pipeline import run_fuse
     from ..io.atomic import write_text
 
-    summary = run_fuse(log_path, cfg, outdir, plots=plots, fmt="csv", report=True)
+    summary = run_fuse(log_path, cfg, outdir, plots=plots, fmt="csv", report=True,
+                       input_format=input_format)
     fit_out = None
     if fit:
         from ..fit_pipeline import run_fit
@@ -111,7 +112,8 @@ def default_pipeline(log_path: str, cfg: dict, outdir: Path, *, fit: bool = Fals
 
         try:
             fit_out = run_fit(log_path, cfg, Path(outdir) / "fit.toml",
-                              plot=(Path(outdir) / "fit_acf.png") if plots else None)
+                              plot=(Path(outdir) / "fit_acf.png") if plots else None,
+                              input_format=input_format)
         except BaroinsError as e:
             # fuse's results stay; the failed fit is its own failed check (batch/summary.py)
             fit_err = {"message": f"fit: {e.message}", "exit_code": e.exit_code}

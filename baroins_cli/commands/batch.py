@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import click
 
-from ._common import echo_json, json_option
+from ._common import echo_json, input_format_option, json_option, reader_format
 
 
 @click.command("batch")
@@ -30,8 +30,9 @@ from ._common import echo_json, json_option
               help="Let fuse draw its PNG plots for every log.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress output.")
 @json_option
+@input_format_option
 def command(paths, outdir, config, jobs, junit, scheduler, force, do_fit, max_rms,
-            max_rejected_share, nis_band, plots, quiet, as_json):
+            max_rejected_share, nis_band, plots, quiet, as_json, input_format):
     """Run fuse (and fit with --fit) on every log in PATHS, in parallel.
 
     PATHS are log files, folders (searched recursively for .bin .tlog .ulg .csv, skipping
@@ -62,8 +63,14 @@ def command(paths, outdir, config, jobs, junit, scheduler, force, do_fit, max_rm
     overrides = {"check": {"max_rms_m": max_rms, "max_rejected_share": max_rejected_share,
                            "nis_band": nis_band}}
     cfg = load_config(config, overrides)
+    pipeline = None
+    if reader_format(input_format):       # every log read with that reader (use --force
+        from functools import partial     # when changing it: the cache does not know it)
+
+        from ..batch.runner import default_pipeline
+        pipeline = partial(default_pipeline, input_format=reader_format(input_format))
     res = run_batch(list(paths), outdir, cfg, jobs=jobs, fit=do_fit, force=force, plots=plots,
-                    junit=junit, scheduler=scheduler, progress=not quiet)
+                    junit=junit, scheduler=scheduler, progress=not quiet, pipeline=pipeline)
     counts = {}
     for r in res.rows:
         counts[r["status"]] = counts.get(r["status"], 0) + 1
