@@ -86,8 +86,13 @@ def test_text_column_csv_matches_python_formatting():
     want = "time_s,y_m,time_utc\n" + "".join(
         f"{format_value(a, True)},{format_value(b)},{c}\n" for a, b, c in zip(t, y, txt))
     assert got == want
-    with pytest.raises(ValueError):
-        format_csv({"time_utc": txt, "y_m": y})        # text columns go last
+    # text columns anywhere, of any width (a status word between float columns)
+    st = np.array(["ok", "rejected", "gap", "reanchored", "ok"] * 10)
+    got = format_csv({"time_s": t, "status": st, "y_m": y, "time_utc": txt}).decode()
+    want = "time_s,status,y_m,time_utc\n" + "".join(
+        f"{format_value(a, True)},{w},{format_value(b)},{c}\n" for a, w, b, c in zip(t, st, y, txt))
+    assert got == want
+    assert format_csv({"status": st[:3]}).decode() == "status\nok\nrejected\ngap\n"
 
 
 # --------------------------------------------------------------------------- one datum

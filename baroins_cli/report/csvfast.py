@@ -185,43 +185,77 @@ def _format_table(cols, is_time, sig, dec, p10, p10u, lut, buf):
 _MAX_CELL = 28
 
 
-def _append_text(rows: np.ndarray, text) -> np.ndarray:
-    """Append ``,text[k]`` to line k of the formatted rows (text: equal-width strings without
-    commas, quotes or newlines, e.g. ISO times), vectorised."""
-    tb = np.asarray(text).astype("S")
-    w = tb.dtype.itemsize
-    nl = np.flatnonzero(rows == 10)
-    n = len(nl)
+@njit(cache=True, nogil=True)
+def _join2(a, ea, b, eb, out):
+    """Line k of out = line k of a + ',' + line k of b; ea, eb: the newline positions of the
+    newline-terminated blocks a and b (as many in both).  Returns the length used."""
+    k = 0
+    ia = 0
+    ib = 0
+    for r in range(len(ea)):
+        la = ea[r] - ia
+        out[k:k + la] = a[ia:ia + la]
+        k += la
+        out[k] = 44
+        k += 1
+        lb = eb[r] - ib
+        out[k:k + lb] = b[ib:ib + lb]
+        k += lb
+        out[k] = 10
+        k += 1
+        ia = ea[r] + 1
+        ib = eb[r] + 1
+    return k
+
+
+def _text_block(values) -> np.ndarray:
+    """A text column (strings without commas, quotes or newlines: ISO times, status words)
+    as newline-terminated lines."""
+    tb = np.asarray(values).astype("S")
+    n = len(tb)
     if n == 0:
-        return rows
-    if n != len(tb) or (len(tb) and int(np.char.str_len(tb).min()) != w):
-        raise ValueError("a text column must hold one string per row, all of one width")
-    out = np.empty(len(rows) + n * (w + 1), np.uint8)
-    before = np.zeros(len(rows), np.int64)          # newlines strictly before each byte
-    before[nl[:-1] + 1] = 1
-    before = np.cumsum(before)
-    dest = np.arange(len(rows)) + before * (w + 1)
-    dest[nl] += w + 1                                # each newline after its inserted text
-    out[dest] = rows
-    start = nl + np.arange(n) * (w + 1)              # where ",text" goes on each line
-    out[start] = 44
-    chars = np.frombuffer(tb.tobytes(), np.uint8).reshape(n, w)
-    out[(start + 1)[:, None] + np.arange(w)] = chars
-    return out
+        return np.zeros(0, np.uint8)
+    w = tb.dtype.itemsize
+    lens = np.char.str_len(tb)
+    if w and lens.min() == w:                     # one width (ISO times): vectorised
+        out = np.empty((n, w + 1), np.uint8)
+        out[:, :w] = np.frombuffer(tb.tobytes(), np.uint8).reshape(n, w)
+        out[:, w] = 10
+        return out.reshape(-1)
+    return np.frombuffer((b"\n".join(tb.tolist()) + b"\n"), np.uint8)
+
+
+def _join_parts(parts: list, n: int) -> np.ndarray:
+    """The lines of several newline-terminated blocks side by side, comma-separated."""
+    acc = parts[0]
+    for b in parts[1:]:
+        ea, eb = np.flatnonzero(acc == 10), np.flatnonzero(b == 10)
+        if len(ea) != n or len(eb) != n:
+            raise ValueError("every column must have one value per row")
+        out = np.empty(len(acc) + len(b), np.uint8)
+        acc = out[:_join2(acc, ea, b, eb, out)]
+    return acc
 
 
 def _format(cols: dict) -> tuple[bytes, np.ndarray]:
-    """(header line, uint8 array of the rows) of a dict of equal-length 1-D float arrays;
-    text columns (numpy strings of one width, e.g. time_utc) may follow the float ones."""
-    text = {c: v for c, v in cols.items() if np.asarray(v).dtype.kind in "USO"}
+    """(header line, uint8 array of the rows) of a dict of equal-length 1-D columns: float
+    columns, and text columns (numpy strings, e.g. time_utc or a status word) anywhere."""
+    text = [c for c, v in cols.items() if np.asarray(v).dtype.kind in "USO"]
     if text:
-        flt = {c: v for c, v in cols.items() if c not in text}
-        if list(cols)[len(flt):] != list(text):
-            raise ValueError("text columns must come after the float columns")
-        head, rows = _format(flt)
-        for v in text.values():
-            rows = _append_text(rows, v)
-        return (",".join(cols) + "\n").encode(), rows
+        names = list(cols)
+        n = len(next(iter(cols.values())))
+        parts, run = [], {}
+        for c in names:
+            if c in text:
+                if run:
+                    parts.append(_format(run)[1])
+                    run = {}
+                parts.append(_text_block(cols[c]))
+            else:
+                run[c] = cols[c]
+        if run:
+            parts.append(_format(run)[1])
+        return (",".join(names) + "\n").encode(), _join_parts(parts, n)
     names = list(cols)
     n = len(next(iter(cols.values()))) if names else 0
     arr = np.empty((len(names), n), np.float64)

@@ -145,7 +145,14 @@ def _target(res):
 
 
 def _status_words(res):
-    """Per row status words: the lead's string column when present, else from the codes."""
+    """Per row status words: fused.csv's status column when it holds words (ok, rejected,
+    reanchored, gap), else from the filter's codes."""
+    try:
+        col = res.columns().get("status")
+    except Exception:         # a result without columns() (tests' stand-ins)
+        col = None
+    if col is not None and np.asarray(col).dtype.kind in "USO":
+        return np.asarray(col).astype(str)
     st = getattr(res, "status", None)
     if st is None:
         return None
