@@ -132,6 +132,6 @@ def write_outputs(run, outdir, *, fmt="csv", plots=True, summary_hook=None,
         (stage / "summary.json").write_text(summary_text(summ), encoding="utf-8")
         names.append("summary.json")
         if report:
-            from .html import thumbnail_svg, write_report
-            names += write_report(stage, _jsonable(summ), thumbnail_svg(run))
+            from .html import status_counts, thumbnail_svg, write_report
+            names += write_report(stage, _jsonable(summ), thumbnail_svg(run), status_counts(run))
     return names

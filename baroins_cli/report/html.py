@@ -187,7 +187,19 @@ def thumbnail_svg(run, width=240, height=70) -> str:
 
 
 # --------------------------------------------------------------------------- report.html
-def report_html(summary: dict, folder: Path, thumb_svg: str | None = None) -> str:
+def status_counts(run) -> dict | None:
+    """word -> number of fused.csv rows with that status (None when unknown)."""
+    from .plots_fuse import _status_words
+
+    w = _status_words(run.result)
+    if w is None:
+        return None
+    vals, n = np.unique(np.asarray(w).astype(str), return_counts=True)
+    return {str(v): int(k) for v, k in zip(vals, n)}
+
+
+def report_html(summary: dict, folder: Path, thumb_svg: str | None = None,
+                status: dict | None = None) -> str:
     """report.html's text for one log; figures read from ``folder`` and inlined."""
     s = summary
     inp = s.get("input") or {}
@@ -245,6 +257,9 @@ def report_html(summary: dict, folder: Path, thumb_svg: str | None = None) -> st
         body.append("<ul>" + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>")
     body += ["<h2>What the filter did</h2>", _kv_table(list((s.get("counts") or {}).items()),
                                                         "counts")]
+    if status:
+        body += ["<p>Status of the output rows (fused.csv <code>status</code>):</p>",
+                 _kv_table(list(status.items()), "status")]
     cmp_ = s.get("compare")
     if cmp_:
         body.append("<h2>Model comparison</h2><table class=\"sortable\"><thead><tr><th>model</th>"
@@ -281,14 +296,16 @@ def _cell(v, digits=3) -> str:
            f"{_e(fmt_num(v) if isinstance(v, bool) else v)}</td>"
 
 
-def write_report(folder: Path, summary: dict, thumb_svg: str | None = None) -> list[str]:
+def write_report(folder: Path, summary: dict, thumb_svg: str | None = None,
+                 status: dict | None = None) -> list[str]:
     """report.html (and the thumbnail the batch index shows) into folder."""
     folder = Path(folder)
     names = []
     if thumb_svg:
         (folder / THUMB_NAME).write_text(thumb_svg, encoding="utf-8")
         names.append(THUMB_NAME)
-    (folder / "report.html").write_text(report_html(summary, folder, thumb_svg), encoding="utf-8")
+    (folder / "report.html").write_text(report_html(summary, folder, thumb_svg, status),
+                                        encoding="utf-8")
     return names + ["report.html"]
 
 
