@@ -250,20 +250,28 @@ def test_progress_after_two_seconds_and_compile_note(monkeypatch, capsys):
 
     from baroins_cli.commands import _common
 
-    with _common.Progress("fuse", "x.bin", after_s=0.05, every_s=0.05, compile_note=False):
+    with _common.Progress("fuse", "x.bin", after_s=0.05, every_s=0.05, compile_note=False,
+                          tty=True):
         time.sleep(0.2)
     err = capsys.readouterr().err.splitlines()
     assert err[0] == "fuse: working on x.bin ..."
     assert err[1].startswith("fuse: still working on x.bin (")
     assert err[-1].startswith("fuse: done in ")
-    with _common.Progress("fuse", "x.bin", after_s=5, compile_note=False):
+    with _common.Progress("fuse", "x.bin", after_s=5, compile_note=False, tty=True):
         pass                                   # a quick run says nothing
     assert capsys.readouterr().err == ""
     monkeypatch.setattr(_common, "kernels_compiled", lambda: False)
-    with _common.Progress("fuse", "x.bin", after_s=5):
+    with _common.Progress("fuse", "x.bin", after_s=5, tty=True):
         pass
     assert capsys.readouterr().err.startswith("fuse: compiling filter kernels, once")
-    with _common.Progress("fuse", "x.bin", after_s=0.01, quiet=True):
+    with _common.Progress("fuse", "x.bin", after_s=0.01, tty=False):     # a script's stderr
+        time.sleep(0.05)
+    assert capsys.readouterr().err == ""
+    monkeypatch.setenv("BAROINS_PROGRESS", "1")                          # asked for (CI logs)
+    assert _common.stderr_is_terminal()
+    monkeypatch.setenv("BAROINS_PROGRESS", "0")
+    assert not _common.stderr_is_terminal()
+    with _common.Progress("fuse", "x.bin", after_s=0.01, quiet=True, tty=True):
         time.sleep(0.05)
     assert capsys.readouterr().err == ""
 

@@ -60,16 +60,34 @@ def kernels_compiled() -> bool:
     return False
 
 
+def stderr_is_terminal() -> bool:
+    """Progress goes to a person: stderr is a terminal, or BAROINS_PROGRESS=1 asks for it
+    (CI logs); a script reading stderr (2>&1 | jq, CliRunner) does not get it."""
+    if os.environ.get("BAROINS_PROGRESS", "").strip() in ("1", "true", "yes"):
+        return True
+    if os.environ.get("BAROINS_PROGRESS", "").strip() in ("0", "false", "no"):
+        return False
+    try:
+        return bool(click.get_text_stream("stderr").isatty())
+    except (AttributeError, ValueError, OSError):
+        return False
+
+
 class Progress:
     """Progress on stderr for work that takes more than ``after_s`` seconds: nothing for a
     quick run; after 2 s one line saying what is going on, then one every ``every_s``.
 
     ``with Progress("fuse", "flight.bin", quiet=q):``.  Says "compiling filter kernels,
-    once" first when numba's cache is empty (the first run after install).
+    once" first when numba's cache is empty (the first run after install).  Shown when
+    stderr is a terminal or BAROINS_PROGRESS=1 (``tty``: None detects, True/False force);
+    never with ``quiet``.
     """
 
     def __init__(self, command: str, what: str, *, quiet: bool = False, compile_note=True,
-                 after_s: float = 2.0, every_s: float = 10.0, stream=None):
+                 after_s: float = 2.0, every_s: float = 10.0, stream=None, tty=None):
+        if tty is None:
+            tty = stderr_is_terminal()
+        quiet = quiet or not tty
         self.command, self.what, self.quiet = command, what, quiet
         self.after_s, self.every_s = after_s, every_s
         self.stream = stream
