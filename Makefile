@@ -16,8 +16,8 @@ venv: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/baroins inspect sample_logs/copter_short.bin
-	$(BIN)/baroins fuse sample_logs/copter_short.bin -o out/demo
-	@echo "demo outputs in out/demo/ (fused.csv, covariance.csv, gains.csv, summary.json, *.png)"
+	$(BIN)/baroins fuse sample_logs/copter_short.bin -o out/demo --report
+	@echo "demo outputs in out/demo/ (fused.csv, covariance.csv, gains.csv, summary.json, *.png, report.html)"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile

@@ -180,6 +180,9 @@ def test_inspect_input_format_forces_the_reader(sim_logs, tmp_path):
     res = CliRunner().invoke(cli, ["inspect", str(p), "--input-format", "dataflash", "--json", "-q"])
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["format"] == "dataflash"
+    o = CliRunner().invoke(cli, ["inspect", str(p), "--json", "-o", str(tmp_path / "i.json")])
+    assert o.exit_code == 0 and o.stdout == "" and o.stderr == f"wrote {tmp_path / 'i.json'}\n"
+    assert json.loads((tmp_path / "i.json").read_text()) == json.loads(res.stdout)
 
 
 def test_notes_behind_verbose_and_compare_prints_every_model(tmp_path):

@@ -31,9 +31,12 @@ def _finite(x):
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable JSON on stdout.")
 @click.option("--sysid", type=int, default=None, help="MAVLink system id to select (tlog).")
 @click.option("--compid", type=int, default=None, help="MAVLink component id to select (tlog).")
+@click.option("-o", "--output", "output", type=click.Path(dir_okay=False), default=None,
+              help="Write the description (text, or JSON with --json) to this file instead of "
+                   "stdout.")
 @input_format_option
 @quiet_option
-def command(log, as_json, sysid, compid, input_format, quiet):
+def command(log, as_json, sysid, compid, input_format, quiet, output):
     """What is in LOG (format, vehicle, each sensor source with instance, samples, rate, gaps and
     value ranges) and what fit and fuse can use from it.
 
@@ -52,8 +55,14 @@ def command(log, as_json, sysid, compid, input_format, quiet):
     with Progress("inspect", log, quiet=quiet, compile_note=False):
         fs = read_log(log, ReadOptions(sysid=sysid, compid=compid), fmt=reader_format(input_format))
     d = describe(fs)
-    if as_json:
-        click.echo(json.dumps(_finite(d), indent=2, default=float, allow_nan=False))
+    text = (json.dumps(_finite(d), indent=2, default=float, allow_nan=False) if as_json
+            else render_text(d))
+    if output is not None:
+        from ..io.atomic import write_text
+
+        write_text(output, text + "\n")
+        if not quiet:
+            click.echo(f"wrote {output}", err=True)
     else:
-        click.echo(render_text(d))
+        click.echo(text)
     require_usable_for_something(d)
