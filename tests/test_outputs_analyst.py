@@ -11,7 +11,6 @@ from __future__ import annotations
 import inspect
 import json
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-
+import sys
 import threading
 import time
 from pathlib import Path
@@ -68,7 +68,7 @@ def stderr_is_terminal() -> bool:
     if os.environ.get("BAROINS_PROGRESS", "").strip() in ("0", "false", "no"):
         return False
     try:
-        return bool(click.get_text_stream("stderr").isatty())
+        return bool(sys.stderr.isatty())
     except (AttributeError, ValueError, OSError):
         return False
 
