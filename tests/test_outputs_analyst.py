@@ -342,3 +342,23 @@ def test_batch_json_and_input_format(sim_logs, tmp_path):
                          "--jobs", "1", "--input-format", "ulog"])
     assert bad.exit_code == 3
     assert json.loads(bad.stdout)["counts"]["error"] == 1
+
+
+def test_report_shows_calibration_and_warnings_when_summary_has_them(fused_bin, tmp_path):
+    """The lead's self-calibrating fuse adds summary["calibration"] and ["warnings"]: the
+    report shows them when present (optional keys) and says so when absent."""
+    from baroins_cli.report.html import report_html
+
+    out, _ = fused_bin
+    s = json.loads((out / "summary.json").read_text())
+    plain = report_html(s, tmp_path)
+    assert "No parameters were identified from this log" in plain and "<h2>Warnings</h2>\n<p class=\"muted\">None.</p>" in plain
+    s["calibration"] = {"accelerometer.psd_m2_per_s3": {"value": 0.0123, "ci95": [0.01, 0.015],
+                                                        "determined": True}}
+    s["warnings"] = ["baro updates rejected for 12.0 s after 301 s: accelerometer fault?",
+                     {"message": "the INS was re-anchored to the baro 2 times"}]
+    html = report_html(s, tmp_path)
+    assert "<th>accelerometer.psd_m2_per_s3.value</th><td class=\"num\">0.012</td>" in html
+    assert "<th>accelerometer.psd_m2_per_s3.ci95</th><td class=\"\">[0.0100, 0.0150]</td>" in html
+    assert "<li>baro updates rejected for 12.0 s after 301 s: accelerometer fault?</li>" in html
+    assert "<li>the INS was re-anchored to the baro 2 times</li>" in html
