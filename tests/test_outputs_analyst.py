@@ -362,3 +362,17 @@ def test_report_shows_calibration_and_warnings_when_summary_has_them(fused_bin, 
     assert "<th>accelerometer.psd_m2_per_s3.ci95</th><td class=\"\">[0.0100, 0.0150]</td>" in html
     assert "<li>baro updates rejected for 12.0 s after 301 s: accelerometer fault?</li>" in html
     assert "<li>the INS was re-anchored to the baro 2 times</li>" in html
+
+
+@pytest.mark.parametrize("name, year", [
+    ("bin/ap_copter33dev_2014_pxf_gpsflight_218.BIN", 2014),      # GPS.Week/TimeMS era
+    ("bin/ap_copter344rc1_pixhawk_nkf1_log0036.bin", 2016),       # Copter 3.4.4-rc1: 2016-17
+    ("bin/ap_copter367_chibios_dualbaro_log0041.bin", 2019),      # Copter 3.6.7: 2019
+])
+def test_real_logs_utc_from_gps_time(real_logs, name, year):
+    from baroins_cli.io import read_log
+    from baroins_cli.report.datum import iso_utc
+
+    fs = read_log(real_logs / name)
+    off = fs.meta["utc_offset_s"]
+    assert iso_utc([off])[0].startswith(str(year))

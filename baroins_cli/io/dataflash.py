@@ -389,7 +389,8 @@ class _Builder:
     def ref(self) -> None:
         for msg, base in _GPS:
             parts, names, clock = self._blocks(
-                msg, ["Alt", "VZ", "Status", "NSats", "Lat", "Lng", "GWk", "GMS"], ["Alt", "Status"])
+                msg, ["Alt", "VZ", "Status", "NSats", "Lat", "Lng", "GWk", "GMS", "Week", "TimeMS"],
+                ["Alt", "Status"])
             if not parts:
                 continue
             r = {c: j for j, c in enumerate(names)}
@@ -414,8 +415,9 @@ class _Builder:
                     self._check(ok, blk[r["Lat"]], 90.0)
                     self._check(ok, blk[r["Lng"]], 180.0)
                     self._latlon(blk[r["Lat"]], blk[r["Lng"]], ok & (status >= 3), "GPS")
-                if "GWk" in r and "GMS" in r and "utc_offset_s" not in self.fs.meta:
-                    self._utc(blk[0], blk[r["GWk"]], blk[r["GMS"]], ok & (status >= 3))
+                wk, ms = ("GWk", "GMS") if "GWk" in r else ("Week", "TimeMS")   # 2014: Week
+                if wk in r and ms in r and "utc_offset_s" not in self.fs.meta:
+                    self._utc(blk[0], blk[r[wk]], blk[r[ms]], ok & (status >= 3))
                 nofix = ok & (status < 3)
                 n_nofix = int(nofix.sum())
                 nts = list(notes)
