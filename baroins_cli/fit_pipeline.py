@@ -77,6 +77,9 @@ class FitRun:
     settings : method, both, segment, detrend, max_lag_s, first_order, start_s, end_s
     info : path, format, sources
     warnings : list of str
+    notes : list of str
+        The reader's, alignment's and error series' notes (also in warnings): details
+        ``baroins fit`` shows with -v only.
     """
 
     model: object
@@ -87,6 +90,7 @@ class FitRun:
     settings: dict
     info: dict
     warnings: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
 
     @property
     def fit(self):
@@ -215,6 +219,7 @@ class FitRun:
             "accelerometer": self.accel.as_dict(),
             "config": self.config_dict(),
             "warnings": list(self.warnings),
+            "notes": list(self.notes),
         }
         return _jsonable(d)
 
@@ -382,7 +387,7 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
                 "first_order": bool(fc["first_order"]), "start_s": start_s, "end_s": end_s,
                 "stationary_s": list(stationary_s) if stationary_s else None}
     return FitRun(model=mf, accel=accel, errors=es, inputs=ai, config=cfg, settings=settings,
-                  info=info, warnings=warnings)
+                  info=info, warnings=warnings, notes=list(ai.notes) + list(es.notes))
 
 
 def undetermined_parameters(f) -> list[str]:
@@ -440,8 +445,9 @@ def run_fit(log_path, cfg: dict | None, out_toml=None, *, method: str | None = N
     return d
 
 
-def render_table(d: dict) -> str:
-    """People's view of the run_fit dict."""
+def render_table(d: dict, verbose: bool = True) -> str:
+    """People's view of the run_fit dict; ``verbose`` False leaves out the notes (d["notes"])
+    among the warnings."""
     be = d["baro_error"]
     rows = [f"baro error model ({be['method']}, {'second' if be['order'] == 2 else 'first'} order) "
             f"from {d['error_series']['duration_s']:.0f} s of baro - reference "
@@ -475,8 +481,10 @@ def render_table(d: dict) -> str:
                     f"{('(upper bound)' if a['bias_instability_is_upper_bound'] else ''):>28}")
     else:
         rows.append(f"accelerometer: not estimated ({a['reason']})")
+    hide = set() if verbose else set(d.get("notes") or [])
     for w in d["warnings"]:
-        rows.append(f"warning: {w}")
+        if w not in hide:
+            rows.append(f"warning: {w}")
     for k, v in d.get("outputs", {}).items():
         rows.append(f"wrote {k}: {v}")
     return "\n".join(rows)

@@ -206,6 +206,11 @@ def test_fit_without_output_says_so(sim_logs):
     assert res.exit_code == 0, res.output
     assert ("fit: no config written (give -o FILE.toml to write one for `baroins fuse -c`)"
             in res.stderr)
+    notes = [w for w in json.loads(CliRunner().invoke(cli, ["fit", str(sim_logs / "f.bin"),
+                                                            "--json"]).stdout)["notes"]]
+    assert notes and all(f"warning: {n}" not in res.stdout for n in notes)     # behind -v
+    v = CliRunner().invoke(cli, ["fit", str(sim_logs / "f.bin"), "-v"])
+    assert all(f"warning: {n}" in v.stdout for n in notes)
     q = CliRunner().invoke(cli, ["fit", str(sim_logs / "f.bin"), "-q"])
     assert q.stdout == "" and q.stderr == ""
 

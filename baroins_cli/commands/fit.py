@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import click
 
-from ._common import Progress, input_format_option, quiet_option, reader_format
+from ._common import Progress, input_format_option, quiet_option, reader_format, verbose_option
 
 
 def _parse_window(value):
@@ -41,8 +41,9 @@ def _parse_window(value):
               help="Write a PNG: error series, autocorrelation with fit and band, Allan deviation.")
 @input_format_option
 @quiet_option
+@verbose_option
 def command(log, config_path, out_toml, method, start_s, end_s, segment, first_order, detrend,
-            max_lag_s, stationary, as_json, plot, input_format, quiet):
+            max_lag_s, stationary, as_json, plot, input_format, quiet, verbose):
     """Estimate the barometer error model (sigma2, beta, omega of the autocorrelation
     phi(tau) = sigma2 exp(-beta|tau|) cos(omega tau), plus white noise) and the accelerometer
     noise PSD from LOG, which must carry a reference altitude (GPS, RTK, simulator truth).
@@ -71,7 +72,7 @@ def command(log, config_path, out_toml, method, start_s, end_s, segment, first_o
     if as_json:
         click.echo(json.dumps(d, indent=2))
     elif not quiet:
-        click.echo(render_table(d))
+        click.echo(render_table(d, verbose=verbose))
     if out_toml is None and not quiet:
         click.echo("fit: no config written (give -o FILE.toml to write one for `baroins fuse -c`)",
                    err=True)
