@@ -284,7 +284,26 @@ def report_html(summary: dict, folder: Path, thumb_svg: str | None = None,
     if not figs:
         body.append("<p class=\"muted\">No PNG figures in this run (plots were off).</p>")
     body += ["<h2>Parameters</h2>", _kv_table(_flat(s.get("parameters") or {}), "parameters")]
-    return _page(f"baroins: {name}", "\n".join(body))
+    return _page(f"baroins: {name}", "\n".join(_in_order(body)))
+
+
+#: report.html's sections, top to bottom: what an analyst looks at first comes first
+SECTION_ORDER = ("Summary", "Warnings", "Figures", "Calibration", "Datum and clock",
+                 "Damage and notes", "What the filter did", "Model comparison", "Parameters")
+
+
+def _in_order(body: list) -> list:
+    import re
+
+    head, secs, cur = [], {}, None
+    for item in body:
+        m = re.match(r"<h2>([^<]+)</h2>", item)
+        if m:
+            cur = m.group(1)
+            secs[cur] = []
+        (secs[cur] if cur else head).append(item)
+    keys = [k for k in SECTION_ORDER if k in secs] + [k for k in secs if k not in SECTION_ORDER]
+    return head + [x for k in keys for x in secs[k]]
 
 
 def _cell(v, digits=3) -> str:
