@@ -60,7 +60,9 @@ def test_altitude_figure_truthful():
     e = run.result.alt_fused_m - run.result.alt_truth_m
     e = e - e.mean()
     cover = np.mean(np.abs(e) <= 0.5)
-    assert f"fused ± 2σ (covers {100 * cover:.1f} % of the error)" in texts
+    ratio = 0.25 / np.sqrt(np.mean(e ** 2))            # sigma / RMS error: 0.25 / (1/sqrt 3)
+    assert f"fused ± 2σ (covers {100 * cover:.1f} % of the error; σ = {ratio:.2g} × the RMS error)" in texts
+    assert abs(ratio - 0.25 * np.sqrt(3)) < 0.03
     assert 0.4 < cover < 0.6
     assert "baro update rejected (1)" in texts
     # every line breaks in the gap: no segment joins a point before 40 s to one after 60 s

@@ -267,11 +267,13 @@ def altitude_figure(res, run=None):
         ok = np.isfinite(e_f) & np.isfinite(sd_all)
         cover = float(np.mean(np.abs(e_f[ok]) <= 2 * sd_all[ok])) if ok.any() else float("nan")
         rms_f = float(np.sqrt(np.nanmean(e_f ** 2)))
+        ratio = float(np.median(sd_all[ok])) / rms_f if ok.any() and rms_f > 0 else float("nan")
         rms_b = float(np.sqrt(np.nanmean(e_b ** 2)))
         elim = robust_limits(e_f[s], e_b[s], min_pad=0.5)
         tb, band = broken(ts, 2 * sd_all[s], spans)
         ax[3].fill_between(tb, -band, band, color=C_FUSED, alpha=0.2,
-                           label=f"fused ± 2σ (covers {100 * cover:.1f} % of the error)")
+                           label=f"fused ± 2σ (covers {100 * cover:.1f} % of the error; "
+                                 f"σ = {ratio:.2g} × the RMS error)")
         plot_clipped(ax[3], ts, e_b[s], elim, f"baro − {tname} (RMS {rms_b:.2f} m)", spans,
                      lw=0.6, color=C_BARO)
         plot_clipped(ax[3], ts, e_f[s], elim, f"fused − {tname} (RMS {rms_f:.2f} m)", spans,
