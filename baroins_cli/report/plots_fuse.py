@@ -367,6 +367,7 @@ def compare(results: dict, path: Path, run=None) -> None:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(10, 4.5))
     spans = []
+    curves = []
     for m, r in results.items():
         tname, tgt = _target(r)
         s = _dec(len(r.t_s))
@@ -376,11 +377,17 @@ def compare(results: dict, path: Path, run=None) -> None:
             e = r.alt_fused_m - tgt
             e = e - np.nanmean(e)
             rms = float(np.sqrt(np.nanmean(e ** 2)))
-            ax.plot(*broken(ts, e[s], spans), lw=0.8, label=f"{m} (RMS {rms:.2f} m)")
+            curves.append((ts, e[s], f"{m} (RMS {rms:.2f} m)"))
             ax.set_ylabel(f"fused − {tname} (mean removed), m")
         else:
-            ax.plot(*broken(ts, r.alt_fused_m[s], spans), lw=0.8, label=m)
+            curves.append((ts, r.alt_fused_m[s], m))
             ax.set_ylabel("fused altitude (baro datum), m")
+    # the scale of the models that behave: one that runs away is clipped to it and marked
+    lim = robust_limits(*[c[1] for c in curves], pad_frac=0.3) if curves else None
+    for i, (ts, y, lab) in enumerate(curves):
+        plot_clipped(ax, ts, y, lim, lab, spans, lw=0.8, color=f"C{i}")
+    if lim:
+        ax.set_ylim(*lim)
     shade(ax, spans)
     ax.set_xlabel("time since boot (log clock), s")
     ax.legend(loc="upper right", fontsize=8)
