@@ -92,6 +92,13 @@ def test_text_column_csv_matches_python_formatting():
         f"{format_value(a, True)},{w},{format_value(b)},{c}\n" for a, w, b, c in zip(t, st, y, txt))
     assert got == want
     assert format_csv({"status": st[:3]}).decode() == "status\nok\nrejected\ngap\n"
+    # datetime64 columns are printed as ISO 8601 UTC by the compiled formatter: against
+    # Python's datetime over 1970-2199, leap days and century years included
+    ms = np.r_[rng.integers(0, 7258118400000, 2000), 951782400000, 951868799999, 4107542400000,
+               0, 68169599999]
+    dt = ms.astype("datetime64[ms]")
+    got = format_csv({"time_utc": dt}).decode().splitlines()[1:]
+    assert got == iso(ms / 1e3)
 
 
 # --------------------------------------------------------------------------- one datum
@@ -381,3 +388,16 @@ def test_real_logs_utc_from_gps_time(real_logs, name, year):
     fs = read_log(real_logs / name)
     off = fs.meta["utc_offset_s"]
     assert iso_utc([off])[0].startswith(str(year))
+
+
+def test_parquet_keeps_utc_as_a_timestamp(sim_logs, tmp_path):
+    pytest.importorskip("pyarrow")
+    from baroins_cli.fuse_pipeline import fuse
+
+    run = fuse(sim_logs / "f.bin")
+    run.write(tmp_path / "p", fmt="parquet", plots=False)
+    df = pd.read_parquet(tmp_path / "p" / "fused.parquet")
+    assert str(df.time_utc.dtype).startswith("datetime64") and str(df.time_utc.dt.tz) == "UTC"
+    unix = (df.time_utc - pd.Timestamp("1970-01-01", tz="UTC")).dt.total_seconds()
+    np.testing.assert_allclose(unix - df.time_s, BOOT_UNIX_S, atol=1e-3)
+    assert list(df.columns) == list(run.to_dataframe().columns)

@@ -208,6 +208,71 @@ def _join2(a, ea, b, eb, out):
     return k
 
 
+#: width of a UTC time cell, 2026-01-01T00:00:05.250Z
+ISO_WIDTH = 24
+
+
+@njit(cache=True, nogil=True)
+def _iso_lines(ms, out):
+    """Newline-terminated ISO 8601 UTC times (ISO_WIDTH + 1 bytes each) of milliseconds since
+    1970-01-01T00:00:00Z (proleptic Gregorian, years 0-9999), civil-from-days after
+    H. Hinnant."""
+    w = 25
+    for r in range(len(ms)):
+        v = ms[r]
+        days = v // 86400000
+        rem = v - days * 86400000
+        z = days + 719468
+        era = (z if z >= 0 else z - 146096) // 146097
+        doe = z - era * 146097
+        yoe = (doe - doe // 1460 + doe // 36524 - doe // 146096) // 365
+        y = yoe + era * 400
+        doy = doe - (365 * yoe + yoe // 4 - yoe // 100)
+        mp = (5 * doy + 2) // 153
+        d = doy - (153 * mp + 2) // 5 + 1
+        m = mp + 3 if mp < 10 else mp - 9
+        if m <= 2:
+            y += 1
+        hh = rem // 3600000
+        mi = (rem // 60000) % 60
+        ss = (rem // 1000) % 60
+        mss = rem % 1000
+        o = r * w
+        out[o] = 48 + (y // 1000) % 10
+        out[o + 1] = 48 + (y // 100) % 10
+        out[o + 2] = 48 + (y // 10) % 10
+        out[o + 3] = 48 + y % 10
+        out[o + 4] = 45
+        out[o + 5] = 48 + m // 10
+        out[o + 6] = 48 + m % 10
+        out[o + 7] = 45
+        out[o + 8] = 48 + d // 10
+        out[o + 9] = 48 + d % 10
+        out[o + 10] = 84                          # T
+        out[o + 11] = 48 + hh // 10
+        out[o + 12] = 48 + hh % 10
+        out[o + 13] = 58
+        out[o + 14] = 48 + mi // 10
+        out[o + 15] = 48 + mi % 10
+        out[o + 16] = 58
+        out[o + 17] = 48 + ss // 10
+        out[o + 18] = 48 + ss % 10
+        out[o + 19] = 46
+        out[o + 20] = 48 + mss // 100
+        out[o + 21] = 48 + (mss // 10) % 10
+        out[o + 22] = 48 + mss % 10
+        out[o + 23] = 90                          # Z
+        out[o + 24] = 10
+
+
+def _datetime_block(values) -> np.ndarray:
+    """A datetime64 column (UTC) as newline-terminated ISO 8601 lines, milliseconds, Z."""
+    ms = np.asarray(values).astype("datetime64[ms]").astype(np.int64)
+    out = np.empty(len(ms) * (ISO_WIDTH + 1), np.uint8)
+    _iso_lines(ms, out)
+    return out
+
+
 def _text_block(values) -> np.ndarray:
     """A text column (strings without commas, quotes or newlines: ISO times, status words)
     as newline-terminated lines."""
@@ -239,8 +304,9 @@ def _join_parts(parts: list, n: int) -> np.ndarray:
 
 def _format(cols: dict) -> tuple[bytes, np.ndarray]:
     """(header line, uint8 array of the rows) of a dict of equal-length 1-D columns: float
-    columns, and text columns (numpy strings, e.g. time_utc or a status word) anywhere."""
-    text = [c for c, v in cols.items() if np.asarray(v).dtype.kind in "USO"]
+    columns, text columns (numpy strings, e.g. a status word) and datetime64 columns (UTC,
+    written as ISO 8601 with milliseconds and Z, e.g. time_utc) anywhere."""
+    text = [c for c, v in cols.items() if np.asarray(v).dtype.kind in "USOM"]
     if text:
         names = list(cols)
         n = len(next(iter(cols.values())))
@@ -250,7 +316,8 @@ def _format(cols: dict) -> tuple[bytes, np.ndarray]:
                 if run:
                     parts.append(_format(run)[1])
                     run = {}
-                parts.append(_text_block(cols[c]))
+                v = np.asarray(cols[c])
+                parts.append(_datetime_block(v) if v.dtype.kind == "M" else _text_block(v))
             else:
                 run[c] = cols[c]
         if run:

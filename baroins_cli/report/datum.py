@@ -23,6 +23,11 @@ AMSL_COLUMNS = ("alt_fused_amsl_m", "alt_filtered_amsl_m")
 UTC_COLUMN = "time_utc"
 
 
+def utc_datetime64(unix_s) -> np.ndarray:
+    """UNIX seconds -> numpy datetime64[ms] (UTC), rounded to the millisecond."""
+    return np.round(np.asarray(unix_s, float) * 1e3).astype("int64").astype("datetime64[ms]")
+
+
 def iso_utc(unix_s) -> np.ndarray:
     """ISO 8601 UTC strings with milliseconds, '2026-01-01T00:00:05.250Z' (fixed width 24)."""
     ms = np.round(np.asarray(unix_s, float) * 1e3).astype("int64").astype("datetime64[ms]")
@@ -64,5 +69,7 @@ def extra_columns(res, summary: dict) -> dict:
         cols["alt_filtered_amsl_m"] = res.alt_filtered_m + off
     c = summary.get("clock") or {}
     if c.get("utc_offset_s") is not None:
-        cols[UTC_COLUMN] = iso_utc(np.asarray(res.t_s, float) + c["utc_offset_s"])
+        # datetime64[ms]: the CSV writer prints ISO 8601 (...T00:00:05.250Z), parquet keeps a
+        # UTC timestamp, to_dataframe() a timezone-aware datetime column
+        cols[UTC_COLUMN] = utc_datetime64(np.asarray(res.t_s, float) + c["utc_offset_s"])
     return cols

@@ -37,9 +37,13 @@ def _write_table(cols: dict, path: Path, fmt: str) -> None:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        names = list(cols)
-        pq.write_table(pa.table({n: np.asarray(cols[n], dtype=str if _is_text(cols[n]) else float)
-                                 for n in names}), path)
+        def arrow(v):
+            v = np.asarray(v)
+            if v.dtype.kind == "M":                  # time_utc: a UTC timestamp
+                return pa.array(v.astype("datetime64[ms]"), type=pa.timestamp("ms", tz="UTC"))
+            return pa.array(v.astype(str) if _is_text(v) else v.astype(float))
+
+        pq.write_table(pa.table({n: arrow(cols[n]) for n in cols}), path)
         return
     from .csvfast import write_csv_table
 

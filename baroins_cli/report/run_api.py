@@ -18,7 +18,7 @@ def to_dataframe(run):
     cols = {**res.columns(), **extra_columns(res, run.summary)}
     df = pd.DataFrame({k: np.asarray(v) for k, v in cols.items()})
     if UTC_COLUMN in df:
-        df[UTC_COLUMN] = pd.to_datetime(df[UTC_COLUMN], utc=True)
+        df[UTC_COLUMN] = df[UTC_COLUMN].dt.tz_localize("UTC")
     return df
 
 
