@@ -85,6 +85,21 @@ def test_altitude_figure_truthful():
     plt.close(fig)
 
 
+def test_target_on_another_datum_is_moved_and_said_so():
+    """A truth relative to home beside a baro placed above sea level (PX4 SITL): moved by
+    its mean offset onto the plotted datum, and the legend says by how much."""
+    run = fake_run()
+    run.summary["datum"] = {"baro_to_amsl_m": 488.0, "source": "GPS"}
+    fig = pf.altitude_figure(run.result, run)
+    texts = [tx.get_text() for tx in fig.axes[1].get_legend().get_texts()]
+    off = float(np.mean(run.result.alt_truth_m - (run.result.alt_fused_m + 488.0)))
+    assert f"truth shifted {-off:+.1f} m to this datum" in texts
+    lo, hi = fig.axes[1].get_ylim()
+    assert 470 < lo < hi < 505                      # the AMSL datum's scale, not 0 .. 500
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+
+
 def test_no_target_no_error_panel_and_words_for_states(tmp_path):
     run = fake_run(truth=False)
     fig = pf.altitude_figure(run.result, run)

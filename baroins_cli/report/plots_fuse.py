@@ -29,6 +29,8 @@ STATE_WORDS = {
     "dhdot_baro": ("baro error rate", "m/s", "(m/s)²", "1/s"),
 }
 GAP_COLOR = "0.85"
+#: a target whose mean offset from the plotted fused altitude is below this is on its datum
+DATUM_TOLERANCE_M = 20.0
 #: one colour per series in every panel
 C_BARO, C_FREE, C_FUSED, C_TARGET, C_FILT = "C0", "C1", "C2", "C3", "C4"
 
@@ -198,7 +200,16 @@ def altitude_figure(res, run=None):
     baro = res.alt_baro_m + shift
     fused = res.alt_fused_m + shift
     free = res.alt_ins_free_m + shift
-    lim = robust_limits(baro[s], fused[s], target[s] if target is not None and amsl else None)
+    tgt_plot, toff = None, 0.0
+    if target is not None:
+        # the target on the plotted datum: as logged when it agrees with it (AMSL truth or
+        # GPS beside an AMSL-placed baro), else moved by its mean offset, and said so (a
+        # truth relative to home beside an AMSL baro, a reference beside a baro-datum plot)
+        toff = float(np.nanmean(target - fused))
+        if abs(toff) < DATUM_TOLERANCE_M:
+            toff = 0.0
+        tgt_plot = target - toff
+    lim = robust_limits(baro[s], fused[s], None if tgt_plot is None else tgt_plot[s])
 
     # (a) baro and free INS
     ax[0].plot(*broken(ts, baro[s], spans), lw=0.6, label="baro altitude", color=C_BARO)
@@ -211,12 +222,8 @@ def altitude_figure(res, run=None):
     plot_clipped(ax[1], ts, free[s], lim, "free INS altitude", spans, lw=0.8, color=C_FREE)
     ax[1].plot(*broken(ts, fused[s], spans), lw=1.0, label="baro-INS fused altitude",
                color=C_FUSED)
-    tgt_plot = None
-    if target is not None:
-        # the target is AMSL; without an AMSL offset put it on the baro datum by its mean
-        toff = 0.0 if amsl else float(np.nanmean(target - res.alt_fused_m))
-        tgt_plot = target - toff
-        lab = tname if abs(toff) < 0.5 else f"{tname} shifted {-toff:+.1f} m to the baro datum"
+    if tgt_plot is not None:
+        lab = tname if toff == 0.0 else f"{tname} shifted {-toff:+.1f} m to this datum"
         ax[1].plot(*broken(ts, tgt_plot[s], spans), lw=0.8, label=lab, color=C_TARGET)
     words = _status_words(res)
     if words is not None and len(words) == len(t):
@@ -251,7 +258,7 @@ def altitude_figure(res, run=None):
     ax[2].plot(*broken(tw, res.alt_filtered_m[w] + shift, sp_w), lw=0.8,
                label="filtered altitude (causal)", color=C_FILT)
     if tgt_plot is not None:
-        ax[2].plot(*broken(tw, tgt_plot[w], sp_w), lw=0.8, label=tname, color=C_TARGET)
+        ax[2].plot(*broken(tw, tgt_plot[w], sp_w), lw=0.8, label=lab, color=C_TARGET)
     ax[2].set_title("(c) Magnified view of (b), middle tenth of the log")
     if len(tw) > 1:
         ax[2].set_xlim(tw[0], tw[-1])
