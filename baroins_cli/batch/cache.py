@@ -142,8 +142,8 @@ def install(tmp: Path, final: Path) -> None:
     """Move a completed temporary folder onto ``final``, replacing an older one.
 
     The old folder (if any) is first renamed aside, so at every moment ``final`` is either
-    absent, the complete old outputs, or the complete new outputs (without manifest until
-    the caller writes it).
+    absent, the complete old outputs, or the complete new outputs (the caller writes the
+    manifest into ``tmp`` first).
     """
     old = None
     if final.exists():

@@ -161,8 +161,9 @@ def execute_task(task: LogTask, pipeline: Callable | None = None) -> dict:
         result = pipeline(task.abs_path, task.cfg, tmp, fit=task.fit, plots=task.plots)
         files = list_files(tmp)
         duration = time.perf_counter() - t0
-        install(tmp, final)
-        write_manifest(final, {
+        # the manifest goes in before the rename: the folder appears complete with it, and a
+        # worker killed at any moment never leaves a folder without one
+        write_manifest(tmp, {
             "schema": MANIFEST_SCHEMA,
             "baroins_version": task.version,
             "input_path": task.path,
@@ -175,6 +176,7 @@ def execute_task(task: LogTask, pipeline: Callable | None = None) -> dict:
             "files": files,
             "result": result,
         })
+        install(tmp, final)
         return {"status": "done", "result": result, "duration_s": duration,
                 "input_sha256": task.input_sha256}
     except BaroinsError as e:
@@ -184,8 +186,7 @@ def execute_task(task: LogTask, pipeline: Callable | None = None) -> dict:
         remove_tree(tmp)
         out = _error(task, e.exit_code, e.message, t0)
         tmp.mkdir(parents=True)
-        install(tmp, final)
-        write_manifest(final, {
+        write_manifest(tmp, {
             "schema": MANIFEST_SCHEMA, "baroins_version": task.version, "input_path": task.path,
             "input_sha256": task.input_sha256, "sidecar_sha256": task.sidecar_sha256,
             "config_sha256": task.config_sha256, "fit": task.fit,
@@ -193,6 +194,7 @@ def execute_task(task: LogTask, pipeline: Callable | None = None) -> dict:
             "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "files": {}, "error": {"exit_code": e.exit_code, "message": e.message},
         })
+        install(tmp, final)
         return out
     except MemoryError:
         remove_tree(tmp)
