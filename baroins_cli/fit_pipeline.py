@@ -77,6 +77,9 @@ class FitRun:
     settings : method, both, segment, detrend, max_lag_s, first_order, start_s, end_s
     info : path, format, sources
     warnings : list of str
+    notes : list of str
+        The reader's, alignment's and error series' notes (also in warnings): details
+        ``baroins fit`` shows with -v only.
     """
 
     model: object
@@ -87,6 +90,7 @@ class FitRun:
     settings: dict
     info: dict
     warnings: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
 
     @property
     def fit(self):
@@ -215,6 +219,7 @@ class FitRun:
             "accelerometer": self.accel.as_dict(),
             "config": self.config_dict(),
             "warnings": list(self.warnings),
+            "notes": list(self.notes),
         }
         return _jsonable(d)
 
@@ -229,7 +234,7 @@ from .jsonable import jsonable as _jsonable  # noqa: E402
 
 
 # ----------------------------------------------------------------------------------------------
-def _load(log, cfg: dict, start_s, end_s):
+def _load(log, cfg: dict, start_s, end_s, input_format=None):
     """log (path, FlightSeries or AlignedInputs) -> (AlignedInputs, info)."""
     from .align import align
     from .series import FlightSeries
@@ -247,7 +252,7 @@ def _load(log, cfg: dict, start_s, end_s):
         p = Path(log)
         if not p.exists():
             raise InputError(f"{p} does not exist; give the path of a flight log")
-        fs = read_log(str(p), ReadOptions.from_config(cfg))
+        fs = read_log(str(p), ReadOptions.from_config(cfg), fmt=input_format)
     ai = align(fs, cfg, need=("baro",), start_s=start_s, end_s=end_s)
     info = {"path": fs.path, "format": fs.format, "sources": dict(ai.sources),
             "damage": fs.damage.summary()}
@@ -264,7 +269,7 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
         end_s: float | None = None, segment: str | None = None, both: bool = False,
         first_order: bool | None = None, detrend: bool | None = None,
         max_lag_s: float | None = None, stationary_s: tuple | None = None,
-        overrides: dict | None = None) -> FitRun:
+        overrides: dict | None = None, input_format: str | None = None) -> FitRun:
     """Estimate the baro error model and the accelerometer noise from a log with a reference.
 
     Parameters
@@ -279,6 +284,7 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
     stationary_s : (start, end) of the stationary segment for the Allan deviation, s
         (default: detected before take-off)
     overrides : nested dict of further config overrides
+    input_format : force the reader ("dataflash", "tlog", "ulog", "csv"); None: detect
 
     Returns
     -------
@@ -305,7 +311,7 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
         raise ConfigError(f"config key fit.segment is {fc['segment']!r}; use one of {', '.join(SEGMENTS)}")
     if fc["max_lag_s"] <= 0:
         raise ConfigError(f"config key fit.max_lag_s must be > 0, got {fc['max_lag_s']}")
-    ai, info = _load(log, cfg, start_s, end_s)
+    ai, info = _load(log, cfg, start_s, end_s, input_format)
     name = info.get("path") or "the log"
     if ai.t_ref_s is None or ai.alt_ref_m is None or len(ai.t_ref_s) < 2:
         raise InputError(f"{name} has no reference altitude (GPS, RTK, truth): fit needs one; "
@@ -381,7 +387,7 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
                 "first_order": bool(fc["first_order"]), "start_s": start_s, "end_s": end_s,
                 "stationary_s": list(stationary_s) if stationary_s else None}
     return FitRun(model=mf, accel=accel, errors=es, inputs=ai, config=cfg, settings=settings,
-                  info=info, warnings=warnings)
+                  info=info, warnings=warnings, notes=list(ai.notes) + list(es.notes))
 
 
 def undetermined_parameters(f) -> list[str]:
@@ -439,8 +445,9 @@ def run_fit(log_path, cfg: dict | None, out_toml=None, *, method: str | None = N
     return d
 
 
-def render_table(d: dict) -> str:
-    """People's view of the run_fit dict."""
+def render_table(d: dict, verbose: bool = True) -> str:
+    """People's view of the run_fit dict; ``verbose`` False leaves out the notes (d["notes"])
+    among the warnings."""
     be = d["baro_error"]
     rows = [f"baro error model ({be['method']}, {'second' if be['order'] == 2 else 'first'} order) "
             f"from {d['error_series']['duration_s']:.0f} s of baro - reference "
@@ -474,8 +481,10 @@ def render_table(d: dict) -> str:
                     f"{('(upper bound)' if a['bias_instability_is_upper_bound'] else ''):>28}")
     else:
         rows.append(f"accelerometer: not estimated ({a['reason']})")
+    hide = set() if verbose else set(d.get("notes") or [])
     for w in d["warnings"]:
-        rows.append(f"warning: {w}")
+        if w not in hide:
+            rows.append(f"warning: {w}")
     for k, v in d.get("outputs", {}).items():
         rows.append(f"wrote {k}: {v}")
     return "\n".join(rows)

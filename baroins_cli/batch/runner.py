@@ -97,14 +97,15 @@ class BatchInterrupted(BaseException):
 
 
 def default_pipeline(log_path: str, cfg: dict, outdir: Path, *, fit: bool = False,
-                     plots: bool = False) -> dict:
+                     plots: bool = False, input_format: str | None = None) -> dict:
     """``run_fuse`` (and ``run_fit``) into outdir; returns ``{"fuse": summary, "fit": dict|None}``."""
     import json
 
     from ..fuse_pipeline import run_fuse
     from ..io.atomic import write_text
 
-    summary = run_fuse(log_path, cfg, outdir, plots=plots, fmt="csv")
+    summary = run_fuse(log_path, cfg, outdir, plots=plots, fmt="csv", report=True,
+                       input_format=input_format)
     fit_out = None
     if fit:
         from ..fit_pipeline import run_fit
@@ -113,9 +114,14 @@ def default_pipeline(log_path: str, cfg: dict, outdir: Path, *, fit: bool = Fals
 
         try:
             fit_out = run_fit(log_path, cfg, Path(outdir) / "fit.toml",
-                              plot=(Path(outdir) / "fit_acf.png") if plots else None)
-        except BaroinsError as e:      # say which step could not use the log
-            raise type(e)(f"fit: {e.message}") from None
+                              plot=(Path(outdir) / "fit_acf.png") if plots else None,
+                              input_format=input_format)
+        except BaroinsError as e:
+            # fuse's results stay; the failed fit is its own failed check (batch/summary.py)
+            fit_err = {"message": f"fit: {e.message}", "exit_code": e.exit_code}
+            write_text(Path(outdir) / "fit.json",
+                       json.dumps({"error": fit_err}, indent=2) + "\n")
+            return {"fuse": summary, "fit": None, "fit_error": fit_err}
         if isinstance(fit_out.get("outputs"), dict):   # paths inside the (temporary) folder:
             fit_out["outputs"] = {k: Path(v).name for k, v in fit_out["outputs"].items()}
         write_text(Path(outdir) / "fit.json", json.dumps(fit_out, indent=2, default=str) + "\n")
@@ -226,8 +232,9 @@ def execute_task(task: LogTask, pipeline: Callable | None = None) -> dict:
         result = pipeline(task.abs_path, task.cfg, tmp, fit=task.fit, plots=task.plots)
         files = list_files(tmp)
         duration = time.perf_counter() - t0
-        install(tmp, final)
-        write_manifest(final, {
+        # the manifest goes in before the rename: the folder appears complete with it, and a
+        # worker killed at any moment never leaves a folder without one
+        write_manifest(tmp, {
             "schema": MANIFEST_SCHEMA,
             "baroins_version": task.version,
             "input_path": task.path,
@@ -240,6 +247,7 @@ def execute_task(task: LogTask, pipeline: Callable | None = None) -> dict:
             "files": files,
             "result": result,
         })
+        install(tmp, final)
         return {"status": "done", "result": result, "duration_s": duration,
                 "input_sha256": task.input_sha256}
     except BaroinsError as e:
@@ -249,8 +257,7 @@ def execute_task(task: LogTask, pipeline: Callable | None = None) -> dict:
         remove_tree(tmp)
         out = _error(task, e.exit_code, e.message, t0)
         tmp.mkdir(parents=True)
-        install(tmp, final)
-        write_manifest(final, {
+        write_manifest(tmp, {
             "schema": MANIFEST_SCHEMA, "baroins_version": task.version, "input_path": task.path,
             "input_sha256": task.input_sha256, "sidecar_sha256": task.sidecar_sha256,
             "config_sha256": task.config_sha256, "fit": task.fit,
@@ -258,6 +265,7 @@ def execute_task(task: LogTask, pipeline: Callable | None = None) -> dict:
             "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "files": {}, "error": {"exit_code": e.exit_code, "message": e.message},
         })
+        install(tmp, final)
         return out
     except OSError as e:
         # the environment, not the log: a full disk, no permission, a read-only or vanished
@@ -607,6 +615,8 @@ def _run_locked(entries, outdir, cfg, checks, *, jobs, fit, force, plots, junit,
             code = 128 + int(getattr(signal, interrupted))
         write_summary(outdir, rows, checks=checks, version=__version__, exit_code=code,
                       interrupted=interrupted)
+        from ..report.html import write_index     # index.html beside summary.csv
+        write_index(outdir, rows)
         if junit:
             write_junit(junit, rows, [e.rel for e in entries])
     finally:

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import click
 
+from ._common import echo_json, input_format_option, json_option, reader_format
+
 
 @click.command("batch")
 @click.argument("paths", nargs=-1, required=True)
@@ -27,13 +29,16 @@ import click
 @click.option("--plots/--no-plots", default=False, show_default=True,
               help="Let fuse draw its PNG plots for every log.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress output.")
+@json_option
+@input_format_option
 def command(paths, outdir, config, jobs, junit, scheduler, force, do_fit, max_rms,
-            max_rejected_share, nis_band, plots, quiet):
+            max_rejected_share, nis_band, plots, quiet, as_json, input_format):
     """Run fuse (and fit with --fit) on every log in PATHS, in parallel.
 
     PATHS are log files, folders (searched recursively for .bin .tlog .ulg .csv, skipping
     *.truth.csv and baroins outputs) and glob patterns.  Each log gets its own folder in
-    OUTDIR; OUTDIR/summary.csv and summary.json hold one row per log.  Logs whose outputs
+    OUTDIR (with its report.html); OUTDIR/summary.csv and summary.json hold one row per log
+    and OUTDIR/index.html shows them (sortable, with a thumbnail and a link per log).  Logs whose outputs
     are current (same content, config and version) are skipped; --force redoes them.
 
     Exit code: 0 all passed; 1 a check failed; 3 some log could not be processed (takes
@@ -58,14 +63,25 @@ def command(paths, outdir, config, jobs, junit, scheduler, force, do_fit, max_rm
     overrides = {"check": {"max_rms_m": max_rms, "max_rejected_share": max_rejected_share,
                            "nis_band": nis_band}}
     cfg = load_config(config, overrides)
+    pipeline = None
+    if reader_format(input_format):       # every log read with that reader (use --force
+        from functools import partial     # when changing it: the cache does not know it)
+
+        from ..batch.runner import default_pipeline
+        pipeline = partial(default_pipeline, input_format=reader_format(input_format))
     res = run_batch(list(paths), outdir, cfg, jobs=jobs, fit=do_fit, force=force, plots=plots,
-                    junit=junit, scheduler=scheduler, progress=not quiet)
+                    junit=junit, scheduler=scheduler, progress=not quiet, pipeline=pipeline)
     counts = {}
     for r in res.rows:
         counts[r["status"]] = counts.get(r["status"], 0) + 1
+    if as_json:
+        import json
+        echo_json(json.loads((res.outdir / "summary.json").read_text(encoding="utf-8")))
     cached = sum(1 for r in res.rows if r.get("cached"))
     parts = ", ".join(f"{n} {s}" for s, n in counts.items())
     head = f"interrupted ({res.interrupted}); rerun to resume. " if res.interrupted else ""
-    click.echo(f"batch: {head}{len(res.rows)} logs: {parts} ({cached} current, not redone); "
-               f"summary in {res.outdir / 'summary.csv'}", err=True)
+    if not quiet:
+        click.echo(f"batch: {head}{len(res.rows)} logs: {parts} ({cached} current, not redone); "
+                   f"summary in {res.outdir / 'summary.csv'}, report {res.outdir / 'index.html'}",
+                   err=True)
     sys.exit(res.exit_code)

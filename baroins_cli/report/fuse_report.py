@@ -37,15 +37,21 @@ def _write_table(cols: dict, path: Path, fmt: str) -> None:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        names = list(cols)
-        pq.write_table(pa.table({n: (np.asarray(cols[n], dtype=float)
-                                     if np.asarray(cols[n]).dtype.kind not in "OUS"
-                                     else pa.array([str(x) for x in cols[n]]))
-                                 for n in names}), path)
+        def arrow(v):
+            v = np.asarray(v)
+            if v.dtype.kind == "M":                  # time_utc: a UTC timestamp
+                return pa.array(v.astype("datetime64[ms]"), type=pa.timestamp("ms", tz="UTC"))
+            return pa.array(v.astype(str) if _is_text(v) else v.astype(float))
+
+        pq.write_table(pa.table({n: arrow(cols[n]) for n in cols}), path)
         return
     from .csvfast import write_csv_table
 
     write_csv_table(cols, path)
+
+
+def _is_text(v) -> bool:
+    return np.asarray(v).dtype.kind in "USO"
 
 
 from ..jsonable import jsonable as _jsonable  # noqa: E402
@@ -57,7 +63,8 @@ def summary_text(summary: dict) -> str:
 
 #: every file name fuse may write into its output folder
 OUTPUT_NAMES = tuple(f"{b}.{e}" for b in ("fused", "covariance", "gains") for e in ("csv", "parquet")) + (
-    "altitude.png", "covariance.png", "gains.png", "compare.png", "calibrated.toml", "summary.json")
+    "altitude.png", "covariance.png", "gains.png", "compare.png", "calibrated.toml", "report.html",
+    "thumbnail.svg", "summary.json")
 
 
 def calibrated_toml(run) -> str:
@@ -168,7 +175,10 @@ def write_data_files(run, stage: Path, fmt: str = "csv", plots: bool = True) -> 
     for i, (pc, kc) in enumerate(zip(res.cov_columns, res.gain_columns)):
         cov[pc] = res.P_diag[:, i]
         gains[kc] = res.K[:, i]
-    jobs = [(res.columns(), stage / f"fused.{ext}"), (cov, stage / f"covariance.{ext}"),
+    from .datum import extra_columns
+
+    fused = {**res.columns(), **extra_columns(res, run.summary)}
+    jobs = [(fused, stage / f"fused.{ext}"), (cov, stage / f"covariance.{ext}"),
             (gains, stage / f"gains.{ext}")]
     # the CSV formatter (and pyarrow) run without the GIL: the three tables in parallel
     from concurrent.futures import ThreadPoolExecutor
@@ -184,9 +194,10 @@ def write_data_files(run, stage: Path, fmt: str = "csv", plots: bool = True) -> 
     return written
 
 
-def write_outputs(run, outdir, *, fmt="csv", plots=True, summary_hook=None) -> list[str]:
+def write_outputs(run, outdir, *, fmt="csv", plots=True, summary_hook=None,
+                  report=False) -> list[str]:
     """Write all outputs atomically; ``summary_hook(summary)`` may update the summary (timing)
-    just before summary.json is written."""
+    just before summary.json is written; ``report``: also report.html (report/html.py)."""
     with staging(outdir) as stage:
         names = write_data_files(run, stage, fmt, plots)
         summ = run.summary
@@ -194,4 +205,7 @@ def write_outputs(run, outdir, *, fmt="csv", plots=True, summary_hook=None) -> l
             summary_hook(summ)
         (stage / "summary.json").write_text(summary_text(summ), encoding="utf-8")
         names.append("summary.json")
+        if report:
+            from .html import status_counts, thumbnail_svg, write_report
+            names += write_report(stage, _jsonable(summ), thumbnail_svg(run), status_counts(run))
     return names
