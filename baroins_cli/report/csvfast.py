@@ -335,35 +335,10 @@ def _format(cols: dict) -> tuple[bytes, np.ndarray]:
     return head, buf[:used]
 
 
-def _split_text(cols: dict):
-    """(numeric columns, text columns): text columns (str/object arrays) go last in the file."""
-    num, txt = {}, {}
-    for k, v in cols.items():
-        a = np.asarray(v)
-        (txt if a.dtype.kind in "OUS" else num)[k] = a
-    return num, txt
-
-
-def _with_text(head: bytes, rows: bytes, txt: dict) -> tuple[bytes, bytes]:
-    if not txt:
-        return head, rows
-    names = list(txt)
-    head = head[:-1] + ("," + ",".join(names) + "\n").encode()
-    lines = rows.split(b"\n")[:-1] if rows else []
-    cells = [np.char.encode(np.asarray(txt[k], dtype=str), "ascii") for k in names]
-    suff = [b"," + b",".join(c[i] for c in cells) for i in range(len(lines))] if len(names) > 1 \
-        else [b"," + x for x in cells[0].tolist()]
-    out = b"\n".join(a + b for a, b in zip(lines, suff))
-    return head, out + b"\n" if lines else b""
-
-
 def format_csv(cols: dict) -> bytes:
-    """The CSV text (header and rows) of a dict of equal-length 1-D float arrays (plus text
-    columns, written after the numeric ones)."""
-    num, txt = _split_text(cols)
-    head, rows = _format(num)
-    head, body = _with_text(head, rows.tobytes(), txt)
-    return head + body
+    """The CSV text (header and rows) of a dict of equal-length 1-D columns (see _format)."""
+    head, rows = _format(cols)
+    return head + rows.tobytes()
 
 
 def format_value(x: float, time: bool = False) -> str:
@@ -380,13 +355,8 @@ def format_value(x: float, time: bool = False) -> str:
 
 
 def write_csv_table(cols: dict, path: Path) -> None:
-    """Write a dict of float columns as CSV to ``path`` (the caller makes it atomic); text
-    columns (a status) are written after the numeric ones."""
-    num, txt = _split_text(cols)
-    head, rows = _format(num)
-    if txt:
-        head, body = _with_text(head, rows.tobytes(), txt)
-        rows = np.frombuffer(body, np.uint8)
+    """Write a dict of columns as CSV to ``path`` (the caller makes it atomic)."""
+    head, rows = _format(cols)
     with open(path, "wb") as f:
         f.write(head)
         f.write(memoryview(rows))
