@@ -540,23 +540,36 @@ def _rts(dt, ni, nx, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps):
                 for q in range(nx):
                     acc += Pf[k, r, q] * Phi[c, q]
                 B[r, c] = acc
-        # C = B Pp^{-1}: Cholesky of Pp (small, in place of LAPACK's call overhead)
+        # C = B Pp^{-1}: Cholesky of Pp (small, in place of LAPACK's call overhead).  A pivot
+        # lost to rounding (a state fixed by the others: omega = 0 makes the two baro states
+        # one) is dropped: that direction carries no information back (a pseudo-inverse)
         for r in range(nx):
             for c in range(r + 1):
                 acc = Pp[k + 1, r, c]
                 for q in range(c):
                     acc -= L[r, q] * L[c, q]
                 if r == c:
-                    L[r, r] = math.sqrt(acc) if acc > 0.0 else 1e-150
-                else:
+                    if acc > 1e-12 * Pp[k + 1, r, r] and acc > 0.0:
+                        L[r, r] = math.sqrt(acc)
+                    else:
+                        L[r, r] = 0.0
+                elif L[c, c] > 0.0:
                     L[r, c] = acc / L[c, c]
+                else:
+                    L[r, c] = 0.0
         for i in range(nx):          # row i of C solves C_i Pp = B_i: L L^T C_i^T = B_i^T
             for r in range(nx):
+                if L[r, r] == 0.0:
+                    y[r] = 0.0
+                    continue
                 acc = B[i, r]
                 for q in range(r):
                     acc -= L[r, q] * y[q]
                 y[r] = acc / L[r, r]
             for r in range(nx - 1, -1, -1):
+                if L[r, r] == 0.0:
+                    C[i, r] = 0.0
+                    continue
                 acc = y[r]
                 for q in range(r + 1, nx):
                     acc -= L[q, r] * C[i, q]
