@@ -316,7 +316,9 @@ def test_api_signatures_docstrings_and_run_methods(sim_logs, tmp_path):
     csv = pd.read_csv(tmp_path / "w" / "fused.csv")
     assert list(csv.columns) == list(df.columns)
     for c in csv.columns:
-        if c != "time_utc":
+        if c == "status":
+            assert (csv[c] == df[c]).all()
+        elif c != "time_utc":
             np.testing.assert_allclose(csv[c], df[c], rtol=1e-11, atol=1e-9)
     fig = run.plot(tmp_path / "a.png")
     assert len(fig.axes) == 4 and (tmp_path / "a.png").stat().st_size > 10000
@@ -363,7 +365,13 @@ def test_report_shows_calibration_and_warnings_when_summary_has_them(fused_bin, 
 
     out, _ = fused_bin
     s = json.loads((out / "summary.json").read_text())
-    plain = report_html(s, tmp_path)
+    ident = s["calibration"]["identified"]
+    html0 = report_html(s, tmp_path)
+    assert ident and f"{len(ident)} parameter(s) identified from the log itself" in html0
+    for k in ident:
+        assert f"<tr><th>{k}</th>" in html0 and "identified" in html0
+    plain = report_html({**s, "calibration": {"mode": "off", "identified": [], "parameters": {}},
+                         "warnings": []}, tmp_path)
     assert "No parameters were identified from this log" in plain and "<h2>Warnings</h2>\n<p class=\"muted\">None.</p>" in plain
     s["calibration"] = {"accelerometer.psd_m2_per_s3": {"value": 0.0123, "ci95": [0.01, 0.015],
                                                         "determined": True}}

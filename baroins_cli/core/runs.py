@@ -75,7 +75,14 @@ def spike_noise(t_imu, f_down, tau, g, saturated=None):
         return q
     bad = np.abs(f_down + g) > SPIKE_MPS2
     if saturated is not None:
-        bad |= np.asarray(saturated, bool)
+        # the reader has repaired a lone saturated sample (a stuck value, a glitch) from its
+        # neighbours; a run of them is real clipping, whose true increment is unknown
+        sat = np.asarray(saturated, bool)
+        run = sat.copy()
+        run[1:-1] = sat[1:-1] & (sat[:-2] | sat[2:])
+        run[0] = sat[0] and len(sat) > 1 and sat[1]
+        run[-1] = sat[-1] and len(sat) > 1 and sat[-2]
+        bad |= run
     if not bad.any():
         return q
     idx = np.nonzero(bad)[0]

@@ -108,6 +108,25 @@ def _kv_table(rows, cls="") -> str:
     return "".join(out)
 
 
+def _calibration_table(cal: dict) -> str:
+    """summary["calibration"]: one row per noise parameter: value, 95 % interval, source, note."""
+    rows = ["<table class=\"calibration\"><thead><tr><th>parameter</th><th>value</th>"
+            "<th>95 % interval</th><th>source</th><th>note</th></tr></thead><tbody>"]
+    for k, e in cal["parameters"].items():
+        ci = e.get("ci95")
+        ci_txt = "" if not ci else f"[{fmt_num(ci[0], 4)}, {fmt_num(ci[1], 4)}]"
+        rows.append(f"<tr><th>{_e(k)}</th><td class=\"num\">{fmt_num(e.get('value'), 4)}</td>"
+                    f"<td>{ci_txt}</td><td>{_e(e.get('source', ''))}</td>"
+                    f"<td>{_e(e.get('note', ''))}</td></tr>")
+    rows.append("</tbody></table>")
+    ident = cal.get("identified") or []
+    head = (f"<p>{len(ident)} parameter(s) identified from the log itself "
+            f"(mode {_e(cal.get('mode', 'auto'))}); the others as the config or the defaults give "
+            f"them.</p>" if ident else "<p class=\"muted\">No parameters were identified from "
+            "this log (the config's values were used; see Parameters).</p>")
+    return head + "".join(rows)
+
+
 def _flat(d, prefix="") -> list:
     """Nested dicts/lists as (dotted key, value) rows."""
     rows = []
@@ -237,7 +256,9 @@ def report_html(summary: dict, folder: Path, thumb_svg: str | None = None,
     body += ["<h2>Datum and clock</h2>", _kv_table(dr)]
     cal = s.get("calibration")
     body.append("<h2>Calibration</h2>")
-    if cal:
+    if cal and isinstance(cal.get("parameters"), dict) and cal["parameters"]:
+        body.append(_calibration_table(cal))
+    elif cal and "parameters" not in cal:
         body.append(_kv_table(_flat(cal), "calibration"))
     else:
         body.append("<p class=\"muted\">No parameters were identified from this log "
@@ -390,5 +411,6 @@ def write_index(outdir: Path, rows: list[dict]) -> Path:
     from ..io.atomic import write_text
 
     p = Path(outdir) / "index.html"
-    write_text(p, index_html(outdir, rows))
+    # file names of any bytes: undecodable ones (surrogates) written as \x escapes
+    write_text(p, index_html(outdir, rows).encode("utf-8", "backslashreplace").decode("utf-8"))
     return p
