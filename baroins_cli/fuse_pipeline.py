@@ -176,19 +176,9 @@ def _gap_process_noise(tau, gaps, sigma_a):
     sigma_a^2 L^2 (that of an unknown constant acceleration of std sigma_a).  For an overlap T
     of an epoch interval with the gap: q [[T^3/3, T^2/2], [T^2/2, T]].  Returns (m, 3)
     [q_hh m^2, q_hv m^2/s, q_vv m^2/s^2]."""
-    q = np.zeros((len(tau), 3))
-    for g in gaps:
-        if g.sensor != "imu":
-            continue
-        L = g.end_s - g.start_s
-        lo = np.maximum(tau[:-1], g.start_s)
-        hi = np.minimum(tau[1:], g.end_s)
-        T = np.clip(hi - lo, 0.0, None)
-        qa = sigma_a ** 2 * L
-        q[1:, 0] += qa * T ** 3 / 3
-        q[1:, 1] += qa * T ** 2 / 2
-        q[1:, 2] += qa * T
-    return q
+    from .core.runs import gap_noise
+
+    return gap_noise(tau, [(g.start_s, g.end_s) for g in gaps if g.sensor == "imu"], sigma_a)
 
 
 def initial_vz_from_baro(tau, zb, mdl, t_imu=None, f_down=None, lat_deg=45.0,

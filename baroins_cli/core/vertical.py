@@ -360,6 +360,29 @@ def _phi_right(P, ni, nx, dt, Phi):
         P[r, ni + 1] = p10 * a + p11 * b
 
 
+@njit(cache=True, inline="always")
+def _ll_term(S, nis, huber):
+    """One innovation's log-likelihood; beyond ``huber`` its NIS counts in |nu| (Huber)."""
+    if nis > huber:
+        return -0.5 * (math.log(2.0 * math.pi) + math.log(S)
+                       + huber * (2.0 * math.sqrt(nis / huber) - 1.0))
+    return -0.5 * (math.log(2.0 * math.pi) + math.log(S) + nis)
+
+
+@njit(cache=True, inline="always")
+def _update(x, P, ph, kg, S, nu, nx):
+    """Scalar measurement update: ph = P H^T, S its variance, nu the innovation."""
+    for r in range(nx):
+        kg[r] = ph[r] / S
+    for r in range(nx):
+        x[r] += kg[r] * nu
+    for r in range(nx):
+        for c in range(r, nx):
+            v = P[r, c] - kg[r] * ph[c]
+            P[r, c] = v
+            P[c, r] = v
+
+
 @njit(cache=True)
 def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, s, z0,
         ref_k, ref_dt, ref_z, Rr, qrw, gate, max_reject, huber,
@@ -386,7 +409,6 @@ def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, 
     run_t = 0.0
     ir = 0
     nref = len(ref_k)
-    LOG2PI = math.log(2.0 * math.pi)
     for k in range(m):
         if k > 0:
             d = dt[k]
@@ -459,23 +481,11 @@ def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, 
             ST[k] = status
         if k > 0 and status != 1 and status != 4:   # ok, reanchored, de-weighted: update
             # (none at k = 0: the prior is that of the first baro sample itself)
-            if k > 0:
-                if nis > huber:
-                    ll += -0.5 * (LOG2PI + math.log(Sk) + huber * (2.0 * math.sqrt(nis / huber) - 1.0))
-                else:
-                    ll += -0.5 * (LOG2PI + math.log(Sk) + nis)
-            for r in range(nx):
-                kg[r] = ph[r] / Sk
-            for r in range(nx):
-                x[r] += kg[r] * nu
-            for r in range(nx):
-                for c in range(r, nx):
-                    v = P[r, c] - kg[r] * ph[c]
-                    P[r, c] = v
-                    P[c, r] = v
+            ll += _ll_term(Sk, nis, huber)
+            _update(x, P, ph, kg, Sk, nu, nx)
             if store:
                 for r in range(nx):
-                    K[k, r] = kg[r] if k > 0 else np.nan
+                    K[k, r] = kg[r]
         elif store:
             for r in range(nx):
                 K[k, r] = np.nan
@@ -487,20 +497,8 @@ def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, 
                 ph[r] = P[r, 0] + d * P[r, 1] + P[r, ic]
             Sr = ph[0] + d * ph[1] + ph[ic] + Rr
             nur = ref_z[ir] - (x[0] + d * x[1] + x[ic])
-            nisr = nur * nur / Sr
-            if nisr > huber:
-                ll += -0.5 * (LOG2PI + math.log(Sr) + huber * (2.0 * math.sqrt(nisr / huber) - 1.0))
-            else:
-                ll += -0.5 * (LOG2PI + math.log(Sr) + nisr)
-            for r in range(nx):
-                kg[r] = ph[r] / Sr
-            for r in range(nx):
-                x[r] += kg[r] * nur
-            for r in range(nx):
-                for c in range(r, nx):
-                    v = P[r, c] - kg[r] * ph[c]
-                    P[r, c] = v
-                    P[c, r] = v
+            ll += _ll_term(Sr, nur * nur / Sr, huber)
+            _update(x, P, ph, kg, Sr, nur, nx)
             ir += 1
         if store:
             for r in range(nx):
