@@ -513,8 +513,10 @@ def _updated(ep) -> np.ndarray:
 
 
 def uncertainty_check(res: FusionResult) -> dict | None:
-    """RMS error against truth (else the reference) over the RMS of alt_fused_std_m: about 1
-    when the reported std is honest (mean removed: datums differ)."""
+    """Is alt_fused_std_m what the error really is?  Against truth (else the reference), on
+    another datum: the mean error is removed, and so is its share of the predicted variance
+    (the smoother's variance of the mean error over the log: the baro's slow error and the
+    scale, common to all epochs).  About 1 when the reported std is honest."""
     target = res.alt_truth_m if res.alt_truth_m is not None else res.alt_ref_m
     if target is None:
         return None
@@ -524,9 +526,14 @@ def uncertainty_check(res: FusionResult) -> dict | None:
     if ok.sum() < 10:
         return None
     e = e[ok] - np.mean(e[ok])
-    r = float(np.sqrt(np.mean(e ** 2)) / max(np.sqrt(np.mean(s[ok] ** 2)), 1e-12))
+    var_mean = getattr(res.track, "var_mean_error_m2", math.nan)
+    ms = float(np.mean(s[ok] ** 2))
+    pred = math.sqrt(max(ms - var_mean, 1e-24)) if math.isfinite(var_mean) else math.sqrt(ms)
+    rms_e = float(np.sqrt(np.mean(e ** 2)))
     return {"against": "truth" if res.alt_truth_m is not None else "reference",
-            "rms_error_over_rms_std": r}
+            "rms_error_m": rms_e, "predicted_rms_error_m": pred,
+            "mean_error_std_m": math.sqrt(var_mean) if math.isfinite(var_mean) else None,
+            "rms_error_over_rms_std": rms_e / max(pred, 1e-12)}
 
 
 def counts(res: FusionResult, inp: AlignedInputs) -> dict:

@@ -132,6 +132,41 @@ def test_smoother_equals_the_dense_rts(with_bias):
     np.testing.assert_allclose(tr.Ps, Ps, rtol=1e-7, atol=1e-10)
 
 
+@pytest.mark.parametrize("with_bias", [False, True])
+def test_sum_of_smoothed_altitude_covariances_equals_the_joint_posterior(with_bias):
+    """The smoother's sum over all epoch pairs of the altitude errors' covariance (what the
+    variance of their mean needs) equals the same sum from the joint posterior of all states,
+    the inverse of the batch information matrix (a second method: no recursion at all)."""
+    ep = _epochs(m=60, seed=2)
+    p = P_TEST
+    tr = V.run(ep, p, V.Prior(), with_bias, V.Policy(), smooth=True)
+    mdl = FilterModel(name="paper+bias" if with_bias else "paper",
+                      baro=GaussMarkov2(p.sigma2_m2, p.beta_per_s, p.omega_rad_per_s),
+                      white_noise_std_m=p.white_noise_std_m,
+                      accel_psd_m2_per_s3=p.accel_psd_m2_per_s3,
+                      bias_psd_m2_per_s5=p.bias_psd_m2_per_s5 if with_bias else 0.0)
+    ni = 3 if with_bias else 2
+    _, P0 = V.initial(ep, p, V.Prior(), with_bias, None)
+    n, m = len(P0), len(ep)
+    J = np.zeros((n * m, n * m))
+    J[:n, :n] += np.linalg.inv(P0)
+    H = np.zeros(n)
+    H[0], H[ni] = p.scale, 1.0
+    for k in range(m):
+        if k:
+            Phi, Q = mdl.discretize(ep.dt_s[k])
+            G = np.hstack([-Phi, np.eye(n)])          # x_k - Phi x_{k-1} ~ N(u, Q)
+            sl = slice((k - 1) * n, (k + 1) * n)
+            J[sl, sl] += G.T @ np.linalg.inv(Q) @ G
+        if k:                                         # the filter takes no update at k = 0
+            J[k * n:(k + 1) * n, k * n:(k + 1) * n] += np.outer(H, H) / p.white_noise_std_m ** 2
+    C = np.linalg.inv(J)
+    hh = C[0::n, 0::n]
+    np.testing.assert_allclose(np.diag(hh), tr.Ps[:, 0, 0], rtol=1e-6)
+    assert tr.sum_cov_hh_m2 == pytest.approx(hh.sum(), rel=1e-6)
+    assert tr.sum_cov_hh_m2 > np.trace(hh) * 1.5     # neighbours' errors are correlated
+
+
 @pytest.mark.parametrize("model", ["paper", "paper+bias"])
 def test_total_state_filter_equals_the_feedback_filter(model):
     """Same noise model, no gate, no calibration: the altitude of the linear total-state filter

@@ -11,9 +11,13 @@ log-likelihood in those coordinates); a parameter whose interval spans more than
 result says so.  A parameter at a bound is determined (the log shows it is at most / at least
 that), with a one-sided interval.
 
-Long logs are decimated for the identification (at most ``MAX_EPOCHS`` epochs): the
-likelihood of every d-th baro sample, with the INS increments integrated between them, is a
-likelihood of the same model; the final filter then runs on every sample.
+Long logs are decimated for the identification (about ``MAX_EPOCHS`` epochs, chosen by
+core/runs.py ``cal_subset``: half spread evenly, half in short full-rate bursts, so that white
+noise and a fast-decorrelating error stay distinguishable); the likelihood of a subset of baro
+samples, with the INS increments integrated between them, is a likelihood of the same model;
+the final filter then runs on every sample.  The climbs start from the best few of a set of
+starting points (the given one, noisier and quieter INS, a white-only and a noisier baro, a
+grid over the baro's correlated and white shares).
 """
 from __future__ import annotations
 
@@ -96,6 +100,10 @@ def _from_u(name, u):
     return min(max(v, lo), hi)
 
 
+def _bnds(free):
+    return [_u_bounds(k) for k in free]
+
+
 def _u_bounds(name):
     lo, hi, lg = BOUNDS[name]
     return (math.log(lo), math.log(hi)) if lg else (lo * LIN_SCALE, hi * LIN_SCALE)
@@ -115,8 +123,7 @@ def decimate(runs: list[Epochs], factor: int, rebuild) -> list[Epochs]:
 
 def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_bias: bool,
               prior: Prior = Prior(), refs: list[Reference] | None = None,
-              defaults: NoiseParams | None = None, starts: int = 3,
-              coarse: tuple | None = None) -> Calibration:
+              defaults: NoiseParams | None = None, starts: int = 3) -> Calibration:
     """Maximum-likelihood estimates of the ``free`` parameters of ``start`` from the runs.
 
     Parameters
@@ -128,8 +135,6 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     with_bias : the bias state is in the model
     refs : per run, the reference samples mapped to its epochs (or None: no reference)
     defaults : the fallback for undetermined parameters (default: ``start``)
-    coarse : (runs, refs) of a sparser subset: the climb starts there (a quarter of the cost
-        per evaluation) and is finished on ``runs``
     """
     from scipy.optimize import minimize
 
@@ -184,14 +189,29 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     u0 = np.array([_to_u(k, getattr(start, k)) for k in free])
     cands = [u0]
     # a few other starting points: noisier and quieter INS, white-only baro
-    for a_mult, s2_mult in ((100.0, 0.01), (0.01, 1.0), (1.0, 0.0001))[:max(0, starts - 1)]:
+    # and a baro far noisier than the default (the paper's aircraft: 10 m white)
+    for a_mult, s2_mult, w_mult in ((100.0, 0.01, 1.0), (0.01, 1.0, 1.0), (1.0, 0.0001, 1.0),
+                                    (1.0, 1.0, 20.0))[:max(0, starts - 1)]:
         u = u0.copy()
         for j, k in enumerate(free):
             if k == "accel_psd_m2_per_s3":
                 u[j] = _to_u(k, getattr(start, k) * a_mult)
             if k == "sigma2_m2":
-                u[j] = _to_u(k, getattr(start, k) * s2_mult)
+                u[j] = _to_u(k, getattr(start, k) * s2_mult * w_mult ** 2)
+            if k == "white_noise_std_m":
+                u[j] = _to_u(k, getattr(start, k) * w_mult)
+        u = np.clip(u, [b[0] for b in _bnds(free)], [b[1] for b in _bnds(free)])
         cands.append(u)
+    # a coarse grid over the baro's correlated and white shares (one evaluation each: the
+    # climbs start from the best of all): a GM error taken for white noise, or the reverse,
+    # is a local optimum the climb does not leave
+    if starts > 1 and "sigma2_m2" in free and "white_noise_std_m" in free:
+        js, jw = free.index("sigma2_m2"), free.index("white_noise_std_m")
+        for s2 in (1e-2, 1.0, 1e2):
+            for w in (0.05, 0.5, 5.0):
+                u = u0.copy()
+                u[js], u[jw] = _to_u("sigma2_m2", s2), _to_u("white_noise_std_m", w)
+                cands.append(u)
     best = None
     scale_n = max(n_ep + n_ref, 1)
 
@@ -205,13 +225,8 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     # got below the first (another basin)
     f_starts = [nll(u) for u in cands]
     order = np.argsort(f_starts)
-    u_first = cands[order[0]]
-    if coarse is not None:
-        c_runs, c_refs = coarse
-        c_n = max(sum(len(r) for r in c_runs) + (sum(len(r) for r in c_refs) if c_refs else 0), 1)
-        u_first = fit(u_first, 200, make_nll(c_runs, c_refs), c_n).x
-    trial = [fit(u_first, 200)]
-    if len(cands) > 1 and starts > 1:       # (short logs: cheap) the second best too
+    trial = [fit(cands[order[0]], 200)]
+    if len(cands) > 1 and starts > 1:       # the second best too: another basin?
         trial.append(fit(cands[order[1]], 200))
     best = min(trial, key=lambda r: r.fun)
     if os.environ.get("BAROINS_DEBUG_CAL"):

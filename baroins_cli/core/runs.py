@@ -209,10 +209,24 @@ class FuseOutcome:
     calibration: object = None    # core.calibrate.Calibration or None
     n_runs: int = 0
     tracks: list = field(default_factory=list)
+    var_mean_error_m2: float = math.nan   # variance of the fused altitude error's mean over the log
 
     @property
     def nis(self) -> np.ndarray:
         return self.innovation_m ** 2 / self.S_m2
+
+
+def cal_subset(a: int, b: int, d: int, burst: int = 20) -> np.ndarray:
+    """About every d-th epoch of [a, b), for identifying a long log: half of them every 2d-th
+    (the slow error, over the whole log), half in bursts of ``burst`` consecutive epochs spread
+    over it (the fast part: white noise and a quickly decorrelating error look alike once
+    sampled seconds apart, and are told apart only at the full rate).  One subset, one exact
+    likelihood of the model (the INS increments are integrated between the epochs kept)."""
+    strided = np.arange(a, b, 2 * d)
+    n_burst = max(1, len(strided) // burst)
+    first = np.linspace(a, max(a, b - burst), n_burst).astype(np.int64)
+    bursts = (first[:, None] + np.arange(burst)).ravel()
+    return np.unique(np.concatenate([strided, bursts[bursts < b]]))
 
 
 def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bool,
@@ -235,24 +249,16 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         total = sum(len(r) for r in runs)
         cap = max_cal_epochs or C.MAX_EPOCHS
         d = int(math.ceil(total / cap))
-        cal_runs = runs if d <= 1 else [mk(np.arange(a, b, d)) for a, b in seg.runs
-                                        if len(range(a, b, d)) >= 5]
+        cal_runs = runs if d <= 1 else [mk(i) for i in (cal_subset(a, b, d) for a, b in seg.runs)
+                                        if len(i) >= 5]
         refs = None
         free = list(free)
         if t_ref is not None and alt_ref is not None and len(t_ref) >= 10:
             refs = [Reference.map_to(r.t_s, t_ref, alt_ref, max_per_epoch=1 if d > 1 else None)
                     for r in cal_runs]
             free += ["ref_white_std_m", "ref_rw_psd_m2_per_s"]
-        # a decimated (long) log holds data enough: one start (a second one costs as much
-        # again), climbing first on a quarter of the epochs
-        coarse = None
-        if d > 1:
-            c_runs = [mk(np.arange(a, b, 4 * d)) for a, b in seg.runs if len(range(a, b, 4 * d)) >= 5]
-            c_refs = None if refs is None else [
-                Reference.map_to(r.t_s, t_ref, alt_ref, max_per_epoch=1) for r in c_runs]
-            coarse = (c_runs, c_refs)
         cal = C.calibrate(cal_runs, params, list(free), with_bias=with_bias, prior=prior,
-                          refs=refs, defaults=defaults, starts=1 if d > 1 else 3, coarse=coarse)
+                          refs=refs, defaults=defaults, starts=3)
         cal.decimation = d
         e = cal.estimates.get("scale")
         br = C.scale_bracket(ri.tau, ri.z, t_ref, alt_ref) if e is not None else None
@@ -316,14 +322,21 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
     # an identified scale is known only to its interval: that uncertainty grows with the height
     # above the pivot and is in no filter covariance (the filter takes the scale as given)
     e = cal.estimates.get("scale") if cal is not None else None
+    # the variance of the mean altitude error over the log (what a mean-removed comparison
+    # with a reference on another datum takes out): runs independent, the scale's share common
+    n_all = max(m, 1)
+    var_mean = (sum(t.sum_cov_hh_m2 for t in tracks) + bstd ** 2 * (m - sum(len(t.t_s) for t in tracks))
+                ) / n_all ** 2
     if e is not None and e.source == "identified" and e.ci95 is not None:
         sd_s = (e.ci95[1] - e.ci95[0]) / 3.92
         add = (sd_s * (out["fused"] - pivot) / s) ** 2
         out["fstd"] = np.sqrt(out["fstd"] ** 2 + add)
         out["filtstd"] = np.sqrt(out["filtstd"] ** 2 + add)
+        var_mean += (sd_s * np.mean(out["fused"] - pivot) / s) ** 2
     return FuseOutcome(t_s=ri.tau, alt_baro_m=ri.z, alt_fused_m=out["fused"],
                        alt_fused_std_m=out["fstd"], alt_filtered_m=out["filt"],
                        alt_filtered_std_m=out["filtstd"], vz_fused_mps=out["vz"],
                        bias_mps2=out["bias"] if with_bias else None, innovation_m=out["nu"],
                        S_m2=out["S"], status=out["st"], P_diag=out["P"], K=out["K"],
-                       params=params, calibration=cal, n_runs=len(runs), tracks=tracks)
+                       params=params, calibration=cal, n_runs=len(runs), tracks=tracks,
+                       var_mean_error_m2=float(var_mean) if smooth else math.nan)

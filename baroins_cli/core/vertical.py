@@ -509,8 +509,12 @@ def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, 
 
 
 @njit(cache=True)
-def _rts(dt, ni, nx, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps):
-    """Rauch-Tung-Striebel over one run: Xs, Ps from the filter's stored Xp, Xf, Pp, Pf."""
+def _rts(dt, ni, nx, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh):
+    """Rauch-Tung-Striebel over one run: Xs, Ps from the filter's stored Xp, Xf, Pp, Pf.
+
+    sum_hh[0] receives the sum over every pair of epochs (i, j) of the smoothed altitude
+    errors' covariance (the variance of their mean, times m^2), from P(k, j) = C_k P(k+1, j)
+    for k < j: U_k = sum_{j >= k} P(k, j) e_h = Ps_k e_h + C_k U_{k+1}."""
     m = Xf.shape[0]
     Phi = np.zeros((nx, nx))
     Q = np.zeros((nx, nx))
@@ -521,10 +525,14 @@ def _rts(dt, ni, nx, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps):
     dP = np.zeros((nx, nx))
     L = np.zeros((nx, nx))
     y = np.zeros(nx)
+    U = np.zeros(nx)
+    U1 = np.zeros(nx)
     for r in range(nx):
         Xs[m - 1, r] = Xf[m - 1, r]
         for c in range(nx):
             Ps[m - 1, r, c] = Pf[m - 1, r, c]
+        U[r] = Pf[m - 1, r, 0]
+    tot = U[0]
     dt_last = -1.0
     for k in range(m - 2, -1, -1):
         d = dt[k + 1]
@@ -595,6 +603,15 @@ def _rts(dt, ni, nx, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps):
                     acc += B[r, q] * C[c, q]
                 Ps[k, r, c] = acc
                 Ps[k, c, r] = acc
+        for r in range(nx):
+            acc = Ps[k, r, 0]
+            for c in range(nx):
+                acc += C[r, c] * U[c]
+            U1[r] = acc
+        for r in range(nx):
+            U[r] = U1[r]
+        tot += 2.0 * U[0] - Ps[k, 0, 0]
+    sum_hh[0] = tot
 
 
 # ------------------------------------------------------------------------------ public pieces
@@ -735,6 +752,7 @@ class RunTrack:
     Xs: np.ndarray | None = None
     Ps: np.ndarray | None = None
     R_m2: float = 0.0
+    sum_cov_hh_m2: float = math.nan   # sum over all epoch pairs of the smoothed altitude errors' covariance
 
 
 def run(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Policy,
@@ -758,9 +776,15 @@ def run(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Polic
     Xs = Ps = None
     if smooth and m >= 2:
         Xs, Ps = np.empty((m, nx)), np.empty((m, nx, nx))
+        sum_hh = np.zeros(1)
         _rts(ep.dt_s, ni, nx, p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s,
-             p.sigma2_m2, Xp, Xf, Pp, Pf, Xs, Ps)
+             p.sigma2_m2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh)
+        cov_sum = float(sum_hh[0])
     elif smooth:
         Xs, Ps = Xf.copy(), Pf.copy()
+        cov_sum = float(Pf[0, 0, 0]) if m else math.nan
+    else:
+        cov_sum = math.nan
     return RunTrack(t_s=ep.t_s, z_m=ep.z_m, Xp=Xp, Xf=Xf, Pp=Pp, Pf=Pf, K=K, innovation_m=nu,
-                    S_m2=S, status=st, Xs=Xs, Ps=Ps, R_m2=p.white_noise_std_m ** 2)
+                    S_m2=S, status=st, Xs=Xs, Ps=Ps, R_m2=p.white_noise_std_m ** 2,
+                    sum_cov_hh_m2=cov_sum)
