@@ -321,7 +321,12 @@ def test_inconsistent_model_gives_one_warning_line(tmp_path):
 
 def test_gap_splits_the_log_and_the_fused_altitude_is_never_nan(real_logs):
     path = real_logs / "bin/ap_copter367_chibios_dualbaro_log0041.bin"
-    r = fuse(path).result
+    run = fuse(path)
+    r = run.result
+    # its GPS climbs 10 m where the baro climbs 26: no air temperature explains it, so the GPS
+    # is left out of the identification (it made the model trust itself, fused 1.07x the baro)
+    assert "left out of the identification" in run.summary["calibration"]["message"]
+    assert run.summary["calibration"]["parameters"]["baro_error.scale"]["value"] == 1.0
     names = r.status_names()
     assert "gap" in set(names)
     assert r.track.n_runs >= 2
@@ -364,9 +369,7 @@ def test_dev_set_with_truth_no_config(real_logs):
 
 REF_LOGS = ["bin/ap_copter33dev_2014_pxf_gpsflight_218.BIN",
             "bin/ap_copter344rc1_pixhawk_nkf1_log0036.bin",
-            pytest.param("bin/ap_copter367_chibios_dualbaro_log0041.bin", marks=pytest.mark.xfail(
-                strict=True, reason="known shortfall (issue 11 note): its GPS climbs 10 m where "
-                "the baro climbs 26 m; calibrated against it, fused is 1.07x the baro vs GPS")),
+            "bin/ap_copter367_chibios_dualbaro_log0041.bin",   # its GPS: 10 m of climb for 26
             "tlog/sitl_quadplane310dev_vtol.tlog",
             "ulg/px4_cubeorange_vtol_sample_log_small.ulg",
             "csv/px4_ecl_replay_iris_gps.csv"]

@@ -141,6 +141,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     defaults = defaults or start
     has_ref = refs is not None and any(len(r) for r in refs)
     free = [f for f in free if f in BOUNDS]
+    asked = list(free)
     if not has_ref:
         free = [f for f in free if f not in ("scale", "ref_white_std_m", "ref_rw_psd_m2_per_s")]
     if not with_bias:
@@ -151,7 +152,10 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     runs_ok = [(i, r) for i, r in enumerate(runs) if len(r) >= 5]
     cal = Calibration(params=start, n_epochs=n_ep, n_ref=n_ref)
     held = {k: ParamEstimate(getattr(start, k), None, "config", True) for k in CONFIG_KEY
-            if k not in free and not (k == "bias_psd_m2_per_s5" and not with_bias)}
+            if k not in asked and not (k == "bias_psd_m2_per_s5" and not with_bias)}
+    if "scale" in asked and "scale" not in free:      # only a reference shows the scale
+        held["scale"] = ParamEstimate(getattr(defaults, "scale"), None, "default (undetermined)",
+                                      False, "no usable reference: the scale is not observable")
     if not free or not runs_ok or n_ep < 20:
         cal.estimates = held
         if free:

@@ -253,15 +253,26 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
                                         if len(i) >= 5]
         refs = None
         free = list(free)
-        if t_ref is not None and alt_ref is not None and len(t_ref) >= 10:
+        has_ref = t_ref is not None and alt_ref is not None and len(t_ref) >= 10
+        br = C.scale_bracket(ri.tau, ri.z, t_ref, alt_ref) if has_ref else None
+        ref_note = ""
+        if br is not None and (br[1] < 0.9 or br[0] > 1.1):
+            # no plausible scale maps the reference's height changes onto the baro's: the
+            # reference is wrong (or another quantity); it would teach the model its own errors
+            has_ref = False
+            ref_note = (f"the reference's height changes disagree with the baro's (slopes "
+                        f"{br[0]:.2f}-{br[1]:.2f}, air temperature allows 0.9-1.1): the "
+                        f"reference was left out of the identification")
+        if has_ref:
             refs = [Reference.map_to(r.t_s, t_ref, alt_ref, max_per_epoch=1 if d > 1 else None)
                     for r in cal_runs]
             free += ["ref_white_std_m", "ref_rw_psd_m2_per_s"]
         cal = C.calibrate(cal_runs, params, list(free), with_bias=with_bias, prior=prior,
                           refs=refs, defaults=defaults, starts=3)
         cal.decimation = d
+        if ref_note:
+            cal.message = (cal.message + "; " if cal.message else "") + ref_note
         e = cal.estimates.get("scale")
-        br = C.scale_bracket(ri.tau, ri.z, t_ref, alt_ref) if e is not None else None
         if e is not None and e.source == "identified":
             if br is None or not (br[0] - 0.01 <= e.value <= br[1] + 0.01):
                 txt = "no height change" if br is None else f"{br[0]:.3f}-{br[1]:.3f}"
