@@ -526,8 +526,10 @@ def uncertainty_check(res: FusionResult) -> dict | None:
     if ok.sum() < 10:
         return None
     e = e[ok] - np.mean(e[ok])
-    var_mean = getattr(res.track, "var_mean_error_m2", math.nan)
+    var_mean = float(getattr(res.track, "var_mean_error_m2", math.nan))
     ms = float(np.mean(s[ok] ** 2))
+    if not 0.0 <= var_mean <= ms:
+        var_mean = math.nan
     pred = math.sqrt(max(ms - var_mean, 1e-24)) if math.isfinite(var_mean) else math.sqrt(ms)
     rms_e = float(np.sqrt(np.mean(e ** 2)))
     return {"against": "truth" if res.alt_truth_m is not None else "reference",

@@ -376,7 +376,14 @@ REF_LOGS = ["bin/ap_copter33dev_2014_pxf_gpsflight_218.BIN",
 @pytest.mark.slow
 @pytest.mark.parametrize("rel", REF_LOGS)
 def test_dev_set_against_reference_no_worse_than_the_baro(real_logs, rel):
-    sc = fuse(real_logs / rel).summary["scores"]
+    run = fuse(real_logs / rel)
+    sc = run.summary["scores"]
     assert sc["against"] == "reference"
+    # the smoother never reports more variance than the filter (the tlog's two baro states,
+    # omega at its bound, once made its rounding blow the std up to 1e47)
+    r_ = run.result
+    ok = np.isfinite(r_.alt_filtered_std_m)
+    assert np.isfinite(r_.alt_fused_std_m).all()
+    assert (r_.alt_fused_std_m[ok] <= r_.alt_filtered_std_m[ok] * (1 + 1e-5) + 1e-9).all()
     r = sc["rms_m"]
     assert r["fused"] <= 1.05 * r["baro"], r

@@ -230,8 +230,13 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     f_starts = [nll(u) for u in cands]
     order = np.argsort(f_starts)
     trial = [fit(cands[order[0]], 200)]
-    if len(cands) > 1 and starts > 1:       # the second best too: another basin?
-        trial.append(fit(cands[order[1]], 200))
+    if len(cands) > 1 and starts > 1:
+        # the second best too, a few steps, and on to convergence only if it got below the
+        # first (another, deeper basin)
+        r2 = fit(cands[order[1]], 15)
+        if r2.fun < trial[0].fun - 1e-9:
+            r2 = fit(r2.x, 200)
+        trial.append(r2)
     best = min(trial, key=lambda r: r.fun)
     if os.environ.get("BAROINS_DEBUG_CAL"):
         print("FITS", [(r.nit, r.nfev, r.fun) for r in trial])

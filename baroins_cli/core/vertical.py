@@ -555,7 +555,7 @@ def _rts(dt, ni, nx, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh)
                 for q in range(c):
                     acc -= L[r, q] * L[c, q]
                 if r == c:
-                    if acc > 1e-12 * Pp[k + 1, r, r] and acc > 0.0:
+                    if acc > 1e-9 * Pp[k + 1, r, r] and acc > 0.0:
                         L[r, r] = math.sqrt(acc)
                     else:
                         L[r, r] = 0.0
@@ -603,6 +603,19 @@ def _rts(dt, ni, nx, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh)
                     acc += B[r, q] * C[c, q]
                 Ps[k, r, c] = acc
                 Ps[k, c, r] = acc
+        # smoothing never adds variance: a diagonal below zero or above the filter's is
+        # rounding from a near-singular prediction (two baro states nearly one): keep the
+        # filter's moments there, the safe side
+        bad = False
+        for r in range(nx):
+            if not (-1e-12 <= Ps[k, r, r] <= Pf[k, r, r] * (1.0 + 1e-6) + 1e-12):
+                bad = True
+        if bad:
+            for r in range(nx):
+                Xs[k, r] = Xf[k, r]
+                for c in range(nx):
+                    Ps[k, r, c] = Pf[k, r, c]
+                    C[r, c] = 0.0
         for r in range(nx):
             acc = Ps[k, r, 0]
             for c in range(nx):
