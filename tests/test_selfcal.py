@@ -224,9 +224,7 @@ def test_no_config_identifies_the_paper_flight():
 PRESET_CASES = [("copter_avg400", "uav", 1), ("copter_vibe25", "uav", 2), ("plane_air", "uav", 3),
                 ("quadplane", "uav", 4), ("plane_catapult", "sitl", 5),
                 ("copter_avg400", "sitl", 6),
-                pytest.param("quadplane", "sitl", 1, marks=pytest.mark.xfail(
-                    strict=True, reason="known shortfall (issue 11 note): a 5 mrad 30 s attitude "
-                    "error in turns is no white A; the causal filter is 1.3x the true-A one"))]
+                ("quadplane", "sitl", 1)]
 
 
 @pytest.mark.slow

@@ -281,7 +281,7 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
                     f"the likelihood's {e.value:.4f} is outside what baro and reference alone "
                     f"allow ({txt}): the INS model, not the weather, made it; 1 is used")
                 cal.params = replace(cal.params, scale=1.0)
-        if (e is not None and e.source != "identified" and br is not None
+        if (e is not None and e.source.startswith("default") and br is not None
                 and br[1] - br[0] <= C.BRACKET_TIGHT and 0.9 <= br[0] and br[1] <= 1.1):
             # the likelihood could not pin it, but baro against reference does, whatever the INS
             mid = 0.5 * (br[0] + br[1])
@@ -289,6 +289,16 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
                 mid, (br[0] - C.BRACKET_TIGHT, br[1] + C.BRACKET_TIGHT), "identified", True,
                 f"from the slopes of baro on reference and back ({br[0]:.4f}-{br[1]:.4f})")
             cal.params = replace(cal.params, scale=mid)
+        e = cal.estimates.get("scale")
+        if (e is not None and e.source == "identified" and e.ci95 is not None
+                and e.ci95[0] <= 1.0 <= e.ci95[1] and e.value != 1.0):
+            # a scale the log does not tell from the standard atmosphere's: applying it would
+            # add its error (a reference's slow drift along a climb looks like one) for nothing
+            cal.estimates["scale"] = C.ParamEstimate(
+                1.0, e.ci95, "default", True,
+                f"the log's {e.value:.4f} (95 % {e.ci95[0]:.4f}-{e.ci95[1]:.4f}) is consistent "
+                f"with 1, the standard atmosphere: 1 is used")
+            cal.params = replace(cal.params, scale=1.0)
         params = cal.params
     ni = 3 if with_bias else 2
     nx = ni + 2
