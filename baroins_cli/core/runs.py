@@ -229,6 +229,33 @@ def cal_subset(a: int, b: int, d: int, burst: int = 20) -> np.ndarray:
     return np.unique(np.concatenate([strided, bursts[bursts < b]]))
 
 
+def _scale_with_drifting_reference(cal, runs, refs, with_bias, prior, defaults) -> None:
+    """The scale is learnt from the reference's height changes, so its interval depends on how
+    far the reference may drift; when the log does not determine that drift (a random walk
+    over a few minutes), the scale is identified again with the drift at the top of its
+    interval (the safe side: a GPS drifting along a climb looks like a scale), in place."""
+    from . import calibrate as C
+
+    e, rw = cal.estimates.get("scale"), cal.estimates.get("ref_rw_psd_m2_per_s")
+    if (e is None or rw is None or e.source != "identified" or rw.determined
+            or rw.ci95 is None or not refs):
+        return
+    hi = min(float(rw.ci95[1]), C.BOUNDS["ref_rw_psd_m2_per_s"][1])
+    if hi <= rw.value:
+        return
+    p = replace(cal.params, ref_rw_psd_m2_per_s=hi)
+    c2 = C.calibrate(runs, p, ["scale"], with_bias=with_bias, prior=prior, refs=refs,
+                     defaults=replace(defaults or p, ref_rw_psd_m2_per_s=hi), starts=1)
+    e2 = c2.estimates.get("scale")
+    if e2 is None or e2.ci95 is None:
+        return
+    cal.estimates["scale"] = C.ParamEstimate(
+        e2.value, e2.ci95, e2.source, e2.determined,
+        (e2.note + "; " if e2.note else "") + f"with the reference's drift at the top of its "
+        f"interval ({hi:.2g} m^2/s; the log does not determine it)")
+    cal.params = replace(cal.params, scale=e2.value if e2.source == "identified" else 1.0)
+
+
 def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bool,
               policy: Policy, smooth: bool, free=(), defaults: NoiseParams | None = None,
               t_ref=None, alt_ref=None, max_cal_epochs: int | None = None) -> FuseOutcome:
@@ -270,6 +297,7 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         cal = C.calibrate(cal_runs, params, list(free), with_bias=with_bias, prior=prior,
                           refs=refs, defaults=defaults, starts=3)
         cal.decimation = d
+        _scale_with_drifting_reference(cal, cal_runs, refs, with_bias, prior, defaults)
         if ref_note:
             cal.message = (cal.message + "; " if cal.message else "") + ref_note
         e = cal.estimates.get("scale")
