@@ -385,3 +385,20 @@ def test_dev_set_against_reference_no_worse_than_the_baro(real_logs, rel):
     assert (r_.alt_fused_std_m[ok] <= r_.alt_filtered_std_m[ok] * (1 + 1e-5) + 1e-9).all()
     r = sc["rms_m"]
     assert r["fused"] <= 1.05 * r["baro"], r
+
+
+def test_slow_residual_std_of_baro_against_reference():
+    """Baro = 1.05 x reference + a slow 0.4 m sine (period 200 s) + fast white noise: the std of
+    the 10 s averages of baro - 1.05 x reference is the sine's, 0.4 / sqrt(2), within the
+    window's attenuation sinc(10/200) and the noise left after averaging."""
+    from baroins_cli.core.calibrate import slow_residual_std
+
+    rng = np.random.default_rng(7)
+    t = np.arange(0.0, 2000.0, 0.1)
+    ref = 30.0 * np.sin(t / 150.0)
+    z = 1.05 * ref + 0.4 * np.sin(2 * np.pi * t / 200.0) + rng.normal(0, 0.5, len(t))
+    tr = t[::2]
+    got = slow_residual_std(t, z, tr, ref[::2], 1.05)
+    want = 0.4 / math.sqrt(2) * np.sinc(10.0 / 200.0)
+    assert got == pytest.approx(want, rel=0.03)
+    assert slow_residual_std(t, z, tr[:5], ref[:10:2], 1.05) == math.inf    # too short

@@ -421,3 +421,27 @@ def scale_bracket(t_s, z_m, t_ref_s, z_ref_m) -> tuple[float, float] | None:
     if sxx <= 0 or sxy <= 0:
         return None
     return sxy / sxx, syy / sxy
+
+
+def slow_residual_std(t_s, z_m, t_ref_s, z_ref_m, slope: float, window_s: float = 10.0) -> float:
+    """Std of baro minus ``slope`` x reference (offset removed), averaged over ``window_s``: the
+    slow disagreement (baro error, reference drift) that can tilt the baro-reference slopes."""
+    t_ref = np.asarray(t_ref_s, float)
+    z_ref = np.asarray(z_ref_m, float)
+    ok = np.isfinite(t_ref) & np.isfinite(z_ref)
+    t_ref, z_ref = t_ref[ok], z_ref[ok]
+    o = np.argsort(t_ref, kind="stable")
+    t_ref, z_ref = t_ref[o], z_ref[o]
+    t = np.asarray(t_s, float)
+    sel = (t >= t_ref[0]) & (t <= t_ref[-1])
+    if sel.sum() < 10:
+        return math.inf
+    t = t[sel]
+    r = np.asarray(z_m, float)[sel] - slope * np.interp(t, t_ref, z_ref)
+    r = r - r.mean()
+    # moving average over the window (by time: the baro may be sampled unevenly)
+    c = np.concatenate([[0.0], np.cumsum(r)])
+    lo = np.searchsorted(t, t - 0.5 * window_s)
+    hi = np.searchsorted(t, t + 0.5 * window_s, side="right")
+    avg = (c[hi] - c[lo]) / np.maximum(hi - lo, 1)
+    return float(np.std(avg))

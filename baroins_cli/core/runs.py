@@ -311,10 +311,15 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
                 cal.params = replace(cal.params, scale=1.0)
         if (e is not None and e.source.startswith("default") and br is not None
                 and br[1] - br[0] <= C.BRACKET_TIGHT and 0.9 <= br[0] and br[1] <= 1.1):
-            # the likelihood could not pin it, but baro against reference does, whatever the INS
+            # the likelihood could not pin it, but baro against reference does, whatever the INS;
+            # as far as the slow disagreement of the two (baro error, reference drift: the std
+            # of their 10 s averages) over the height range lets it
             mid = 0.5 * (br[0] + br[1])
+            span = float(np.ptp(ri.z)) if len(ri.z) else 0.0
+            slow = C.slow_residual_std(ri.tau, ri.z, t_ref, alt_ref, mid)
+            hw = C.BRACKET_TIGHT + 2.0 * slow / max(span, 1e-9)
             cal.estimates["scale"] = C.ParamEstimate(
-                mid, (br[0] - C.BRACKET_TIGHT, br[1] + C.BRACKET_TIGHT), "identified", True,
+                mid, (mid - hw, mid + hw), "identified", True,
                 f"from the slopes of baro on reference and back ({br[0]:.4f}-{br[1]:.4f})")
             cal.params = replace(cal.params, scale=mid)
         e = cal.estimates.get("scale")
