@@ -295,9 +295,7 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
     InputError (exit 3): no reference altitude, no baro, record too short, empty segment.
     ConfigError / UsageError (exit 2): bad options.
     """
-    from .core.allan import allan_noise
-    from .core.gm_fit import (RecordTooShort, baro_error, fit_error_model, initial_stationary,
-                              motion_mask)
+    from .core.gm_fit import RecordTooShort, baro_error, fit_error_model, motion_mask
 
     ov = copy.deepcopy(overrides) if overrides else {}
     fo = ov.setdefault("fit", {})
@@ -307,6 +305,9 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
             fo[k] = v
     cfg = _cfg(config, ov)
     fc = cfg["fit"]
+    if fc["method"] == "mle":
+        return _fit_mle(log, cfg, start_s=start_s, end_s=end_s, both=both,
+                        stationary_s=stationary_s, input_format=input_format)
     if fc["segment"] not in SEGMENTS:
         raise ConfigError(f"config key fit.segment is {fc['segment']!r}; use one of {', '.join(SEGMENTS)}")
     if fc["max_lag_s"] <= 0:
@@ -349,7 +350,27 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
                          f"times)") from None
     warnings += mf.warnings
 
-    # ---- accelerometer
+    accel = _allan(ai, have_imu, stationary_s)
+    if accel.allan is None:
+        warnings.append(f"accelerometer PSD not estimated: {accel.reason}")
+    for k in undetermined_parameters(mf.chosen):
+        if k != "sigma2_m2":
+            warnings.append(f"{k} not determined by this record (95 % interval unbounded or over 4 "
+                            f"decades): the written config keeps the input config's value")
+    settings = {"method": fc["method"], "both": bool(both), "segment": fc["segment"],
+                "detrend": bool(fc["detrend"]), "max_lag_s": float(fc["max_lag_s"]),
+                "first_order": bool(fc["first_order"]), "start_s": start_s, "end_s": end_s,
+                "stationary_s": list(stationary_s) if stationary_s else None}
+    return FitRun(model=mf, accel=accel, errors=es, inputs=ai, config=cfg, settings=settings,
+                  info=info, warnings=warnings, notes=list(ai.notes) + list(es.notes))
+
+
+def _allan(ai, have_imu: bool, stationary_s) -> AccelFit:
+    """The Allan deviation of the vertical specific force over a stationary segment (given, or
+    detected before take-off)."""
+    from .core.allan import allan_noise
+    from .core.gm_fit import initial_stationary
+
     accel = AccelFit(None, None, "auto", "no specific force in the log")
     if have_imu:
         if stationary_s is not None:
@@ -376,18 +397,7 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
             else:
                 dt = float(np.median(np.diff(t)))
                 accel = AccelFit(allan_noise(y, dt), (float(t[0]), float(t[-1])), src)
-    if accel.allan is None:
-        warnings.append(f"accelerometer PSD not estimated: {accel.reason}")
-    for k in undetermined_parameters(mf.chosen):
-        if k != "sigma2_m2":
-            warnings.append(f"{k} not determined by this record (95 % interval unbounded or over 4 "
-                            f"decades): the written config keeps the input config's value")
-    settings = {"method": fc["method"], "both": bool(both), "segment": fc["segment"],
-                "detrend": bool(fc["detrend"]), "max_lag_s": float(fc["max_lag_s"]),
-                "first_order": bool(fc["first_order"]), "start_s": start_s, "end_s": end_s,
-                "stationary_s": list(stationary_s) if stationary_s else None}
-    return FitRun(model=mf, accel=accel, errors=es, inputs=ai, config=cfg, settings=settings,
-                  info=info, warnings=warnings, notes=list(ai.notes) + list(es.notes))
+    return accel
 
 
 def undetermined_parameters(f) -> list[str]:
@@ -424,6 +434,8 @@ def run_fit(log_path, cfg: dict | None, out_toml=None, *, method: str | None = N
     from .io.atomic import write_text
 
     run = fit(log_path, cfg, method=method, start_s=start_s, end_s=end_s, both=both, **kw)
+    if isinstance(run, StateSpaceFitRun):
+        return _write_mle(run, out_toml, plot, log_path, cfg, start_s, end_s, kw)
     if "sigma2_m2" in undetermined_parameters(run.fit):
         name = log_path if isinstance(log_path, (str, os.PathLike)) else "the log"
         raise InputError(
@@ -448,6 +460,8 @@ def run_fit(log_path, cfg: dict | None, out_toml=None, *, method: str | None = N
 def render_table(d: dict, verbose: bool = True) -> str:
     """People's view of the run_fit dict; ``verbose`` False leaves out the notes (d["notes"])
     among the warnings."""
+    if d.get("method") == "mle":
+        return render_table_mle(d, verbose)
     be = d["baro_error"]
     rows = [f"baro error model ({be['method']}, {'second' if be['order'] == 2 else 'first'} order) "
             f"from {d['error_series']['duration_s']:.0f} s of baro - reference "
@@ -488,3 +502,258 @@ def render_table(d: dict, verbose: bool = True) -> str:
     for k, v in d.get("outputs", {}).items():
         rows.append(f"wrote {k}: {v}")
     return "\n".join(rows)
+
+
+# ---------------------------------------------------------------------------------------------
+# --method mle: the state-space likelihood with the reference as a measurement (issue 12)
+
+#: the parameters fit writes, in the order shown
+SS_KEYS = ("sigma2_m2", "beta_per_s", "omega_rad_per_s", "white_noise_std_m", "scale",
+           "accel_psd_m2_per_s3", "ref_white_std_m", "ref_rw_psd_m2_per_s")
+SS_UNITS = {"ref_white_std_m": "reference white noise std, m",
+            "ref_rw_psd_m2_per_s": "reference datum random-walk PSD, m^2/s"}
+
+
+@dataclass
+class StateSpaceFitRun:
+    """What ``fit --method mle`` found: the state-space fit (fit_statespace.StateSpaceFit),
+    the Allan figure of a stationary segment beside it, and, with ``both``, the ACF fit."""
+
+    ss: object
+    accel: AccelFit
+    inputs: AlignedInputs
+    config: dict
+    settings: dict
+    info: dict
+    other: object = None            # FitRun of the ACF method (both), or None
+    warnings: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+
+    def written(self) -> dict:
+        """(section, key) -> value of the determined parameters (what the TOML carries)."""
+        from .core.calibrate import CONFIG_KEY
+
+        out = {}
+        for k, e in self.ss.estimates.items():
+            if k in CONFIG_KEY and e.determined and e.source == "identified":
+                out[CONFIG_KEY[k]] = float(e.value)
+        return out
+
+    def config_dict(self) -> dict:
+        """Determined parameters, the filter model, and every input-config key that differs
+        from the defaults; undetermined parameters are left out (fuse's self-calibration, or
+        its defaults, fills them)."""
+        from .core.calibrate import CONFIG_KEY
+
+        base = defaults()
+        out = {"baro_error": {}, "accelerometer": {},
+               "filter": {"model": self.config["filter"]["model"],
+                          "smooth": bool(self.config["filter"]["smooth"])}}
+        for (sec, key), v in self.written().items():
+            out[sec][key] = v
+        skip = {CONFIG_KEY[k] for k in self.ss.undetermined() if k in CONFIG_KEY}
+        from .config import user_set
+        given = user_set(self.config)
+        for sec, body in self.config.items():
+            for k, v in body.items():
+                if sec in out and k in out[sec]:
+                    continue
+                if (sec, k) in skip and (sec, k) not in given:
+                    continue
+                if v != base.get(sec, {}).get(k) and v is not None:
+                    out.setdefault(sec, {})[k] = copy.deepcopy(v)
+        return {s: b for s, b in out.items() if b}
+
+    def header(self) -> str:
+        ss = self.ss
+        lines = [f"Written by baroins {__version__} fit --method mle from "
+                 f"{self.info.get('path') or 'a log'} ({self.info.get('format', '?')}).",
+                 f"Innovation likelihood of the vertical channel (INS + baro"
+                 + (" + reference as a measurement with its own noise" if ss.gate is not None
+                    else ", no reference") + f"): {ss.duration_s:.0f} s, {ss.n_epochs} baro "
+                 f"epochs at {ss.baro_rate_hz:.3g} Hz, {ss.n_ref} reference samples"
+                 + (f" ({ss.gate.n_dropped} dropped by the quality gate)" if ss.gate else "") + ".",
+                 "95 % intervals:"]
+        for k in SS_KEYS:
+            e = ss.estimates.get(k)
+            if e is None:
+                continue
+            lines.append(f"  {k} {_est_text(e)}")
+        sp = ss.white_split()
+        if sp:
+            lines.append(f"White noise of baro - reference {sp['difference_white_std_m']:.4g} m = "
+                         f"baro {sp['baro_white_std_m']:.4g} m (+) reference "
+                         f"{sp['ref_white_std_m']:.4g} m; the baro's own is written.")
+        a = self.accel
+        if a.allan is not None:
+            lines.append(f"Allan figure (stationary {a.segment_s[0]:.1f}-{a.segment_s[1]:.1f} s, "
+                         f"white-noise line, not written): A = {a.allan.psd_m2_per_s3:.4g} m^2/s^3.")
+        und = [k for k in ss.undetermined() if k in SS_KEYS]
+        if und:
+            lines.append("Undetermined by this log, not written (fuse identifies them or uses its "
+                         "defaults): " + ", ".join(und) + ".")
+        for w in self.warnings:
+            lines.append(f"Warning: {w}")
+        return "\n".join(lines)
+
+    def to_toml(self) -> str:
+        from .core.calibrate import CONFIG_KEY
+
+        comments = {}
+        for k, e in self.ss.estimates.items():
+            if k in CONFIG_KEY and e.ci95 is not None:
+                sec, key = CONFIG_KEY[k]
+                comments[f"{sec}.{key}"] = (f"95 % CI [{e.ci95[0]:.4g}, {e.ci95[1]:.4g}]"
+                                            + (f" ({e.note})" if e.note else ""))
+        if "accelerometer.psd_m2_per_s3" in comments:
+            comments["accelerometer.psd_m2_per_s3"] += " effective PSD, innovation likelihood"
+        return dump_config(self.config_dict(), comments=comments, header=self.header())
+
+    def to_json(self) -> dict:
+        from .core.calibrate import CONFIG_KEY
+
+        ss = self.ss
+        params = {}
+        for k in SS_KEYS:
+            e = ss.estimates.get(k)
+            if e is None:
+                continue
+            params[k] = {"value": e.value, "ci95": list(e.ci95) if e.ci95 else None,
+                         "source": e.source, "determined": bool(e.determined and e.source == "identified"),
+                         "note": e.note or None,
+                         "config_key": ".".join(CONFIG_KEY[k]) if k in CONFIG_KEY else None}
+        be = {k: params[k]["value"] for k in ("sigma2_m2", "beta_per_s", "omega_rad_per_s",
+                                              "white_noise_std_m") if k in params}
+        be["method"] = "mle"
+        be["ci95"] = {k: params[k]["ci95"] for k in be if k in params}
+        g = ss.gate
+        d = {
+            "baroins_version": __version__,
+            "input": dict(self.info),
+            "settings": dict(self.settings),
+            "method": "mle",
+            "likelihood": {"loglik": ss.loglik, "n_epochs": ss.n_epochs, "n_ref": ss.n_ref,
+                           "duration_s": ss.duration_s, "baro_rate_hz": ss.baro_rate_hz,
+                           "ref_rate_hz": ss.ref_rate_hz, "bias_state": ss.with_bias,
+                           "evaluations": ss.evaluations},
+            "parameters": params,
+            "baro_error": be,
+            "undetermined": [k for k in ss.undetermined() if k in SS_KEYS],
+            "white_split": ss.white_split(),
+            "reference": None if g is None else {
+                "n_samples": g.n_in, "n_used": len(g.t_s), "n_dropped_jump": g.n_dropped_jump,
+                "n_dropped_invalid": g.n_dropped_invalid,
+                "scale_bracket": list(ss.scale_bracket) if ss.scale_bracket else None},
+            "accelerometer": {
+                "psd_m2_per_s3": params.get("accel_psd_m2_per_s3", {}).get("value"),
+                "source": "innovation likelihood (effective PSD of the logged samples)",
+                "allan": self.accel.as_dict()},
+            "other_method": None if self.other is None else self.other.fit.as_dict(),
+            "config": self.config_dict(),
+            "warnings": list(self.warnings),
+            "notes": list(self.notes),
+        }
+        return _jsonable(d)
+
+
+def _est_text(e) -> str:
+    ci = "" if e.ci95 is None else f" [{e.ci95[0]:.4g}, {e.ci95[1]:.4g}]"
+    if e.determined and e.source == "identified":
+        return f"{e.value:.4g}{ci}" + (f" ({e.note})" if e.note else "")
+    return f"undetermined{ci}" + (f": {e.note}" if e.note else "")
+
+
+def _fit_mle(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> StateSpaceFitRun:
+    from .fit_statespace import fit_state_space
+
+    ai, info = _load(log, cfg, start_s, end_s, input_format)
+    name = info.get("path") or "the log"
+    if ai.t_baro_s is None or len(ai.t_baro_s) < 2:
+        raise InputError(f"{name} has no barometer samples: fit needs a baro altitude or pressure")
+    if ai.t_s is None or len(ai.t_s) < 2 or (ai.f_down_mps2 is None and ai.ins_alt_m is None):
+        raise InputError(f"{name} has no inertial data: fit --method mle needs the IMU (or use "
+                         f"--method acf, which needs only baro and a reference)")
+    ss = fit_state_space(ai, cfg, start_s=start_s, end_s=end_s)
+    warnings = list(ai.notes) + list(ss.warnings)
+    und = [k for k in ss.undetermined() if k in SS_KEYS and not k.startswith("ref_")]
+    if und:
+        warnings.append(f"partial model: {', '.join(und)} not determined by this log "
+                        f"({ss.duration_s:.0f} s); left out of the written config (fuse "
+                        f"identifies them from its own log, or uses its defaults)")
+    have_imu = ai.f_down_mps2 is not None and len(ai.t_s) > 8
+    accel = _allan(ai, have_imu, stationary_s)
+    other = None
+    if both and ai.t_ref_s is not None:
+        try:
+            other = fit(log if not isinstance(log, AlignedInputs) else ai, cfg, method="acf",
+                        start_s=start_s, end_s=end_s, input_format=input_format)
+        except InputError as e:
+            warnings.append(f"ACF fit not possible: {e}")
+    settings = {"method": "mle", "both": bool(both), "start_s": start_s, "end_s": end_s,
+                "stationary_s": list(stationary_s) if stationary_s else None}
+    return StateSpaceFitRun(ss=ss, accel=accel, inputs=ai, config=cfg, settings=settings,
+                            info=info, other=other, warnings=warnings, notes=list(ai.notes))
+
+
+def render_table_mle(d: dict, verbose: bool = True) -> str:
+    lk = d["likelihood"]
+    rows = [f"noise model (mle: innovation likelihood, INS + baro"
+            + (" + reference" if d["reference"] else ", no reference") + f") from "
+            f"{lk['duration_s']:.0f} s, {lk['n_epochs']} baro epochs at {lk['baro_rate_hz']:.3g} Hz, "
+            f"{lk['n_ref']} reference samples"
+            + (f" ({d['reference']['n_dropped_jump']} jumps dropped)" if d["reference"] else "")]
+    rows.append(f"  {'parameter':<22}{'value':>12}{'95 % CI':>28}")
+
+    def fmt(v):
+        return "?" if v is None else f"{v:.4g}"
+
+    for k, e in d["parameters"].items():
+        ci = e["ci95"] or [None, None]
+        val = fmt(e["value"]) if e["determined"] else "undetermined"
+        rows.append(f"  {k:<22}{val:>12}{'[' + fmt(ci[0]) + ', ' + fmt(ci[1]) + ']':>28}")
+    sp = d.get("white_split")
+    if sp:
+        rows.append(f"  white noise of baro - reference {sp['difference_white_std_m']:.4g} m = baro "
+                    f"{sp['baro_white_std_m']:.4g} m (+) reference {sp['ref_white_std_m']:.4g} m")
+    a = d["accelerometer"]["allan"]
+    if a["estimated"]:
+        rows.append(f"  Allan figure beside it (stationary {a['segment_s'][0]:.1f}-"
+                    f"{a['segment_s'][1]:.1f} s): psd {a['psd_m2_per_s3']:.4g} m^2/s^3 (not written)")
+    o = d.get("other_method")
+    if o:
+        rows.append(f"  [acf] sigma2 {fmt(o['sigma2_m2'])}, beta {fmt(o['beta_per_s'])}, omega "
+                    f"{fmt(o['omega_rad_per_s'])}, white (baro - reference) {fmt(o['white_noise_std_m'])}")
+    hide = set() if verbose else set(d.get("notes") or [])
+    for w in d["warnings"]:
+        if w not in hide:
+            rows.append(f"warning: {w}")
+    for k, v in d.get("outputs", {}).items():
+        rows.append(f"wrote {k}: {v}")
+    return "\n".join(rows)
+
+
+def _write_mle(run, out_toml, plot, log_path, cfg, start_s, end_s, kw) -> dict:
+    """run_fit's writing for the state-space fit; the plot is the ACF method's figure of the
+    same log (baro - reference and its autocorrelation), when the log allows one."""
+    from .io.atomic import write_text
+
+    outputs = {}
+    if out_toml is not None:
+        write_text(out_toml, run.to_toml())
+        outputs["toml"] = str(out_toml)
+    if plot is not None:
+        acf_run = run.other
+        if acf_run is None:
+            try:
+                acf_run = fit(log_path, cfg, method="acf", start_s=start_s, end_s=end_s,
+                              input_format=kw.get("input_format"))
+            except InputError as e:
+                run.warnings.append(f"no plot: the ACF figure needs a reference ({e})")
+        if acf_run is not None:
+            from .report.plots_fit import plot_fit
+
+            plot_fit(acf_run, plot)
+            outputs["plot"] = str(plot)
+    d = run.to_json()
+    d["outputs"] = outputs
+    return d

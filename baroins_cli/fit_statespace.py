@@ -1,0 +1,271 @@
+"""``fit --method mle``: the noise model by maximum likelihood of the vertical channel's own
+innovations, the reference altitude a measurement with its own noise (issue 12).
+
+    AlignedInputs --gate_reference--> reference samples kept (jumps dropped, counted)
+        --core.runs.build_epochs--> baro epochs with INS increments (every sample, no
+          decimation unless asked)
+        --core.calibrate.calibrate--> sigma2, beta, omega, baro white, scale, A (the effective
+          accelerometer PSD the filter needs), reference white and datum random walk, with
+          95 % intervals; undetermined ones marked
+
+Why not baro minus reference.  Interpolating the reference to the baro times turns its white
+noise into a correlated error below the reference interval, which a white + Gauss-Markov fit
+of the difference reads as a larger beta and a smaller white noise.  Here the baro is a
+measurement of h + x1 + white (core/vertical.py), the reference a measurement of h + c + its
+own white at its own times (c a slow datum random walk), and the INS increments tie h between
+them: nothing is interpolated, and the baro's white noise comes out with the reference's share
+apart (``white_split``).  A log with no reference runs the same machinery without it (the INS
+alone against the baro: fuse's self-calibration).
+
+This is the same likelihood that ``fuse`` maximises when the config leaves a parameter out, so
+A written here is the one fuse would identify on the same log (the Allan figure of a stationary
+segment is reported beside it, not used: on a vibrating or coarsely logged IMU it is far below
+what the filter sees).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+#: parameters fit identifies (NoiseParams names); the bias random walk is held at the config's
+FREE = ("accel_psd_m2_per_s3", "sigma2_m2", "beta_per_s", "omega_rad_per_s",
+        "white_noise_std_m", "scale", "ref_white_std_m", "ref_rw_psd_m2_per_s")
+#: the coarse climb of a long log runs on about this many epochs, then it is finished on all
+COARSE_EPOCHS = 6000
+#: a reference sample further than this many robust std (and JUMP_MIN_M) from the median of
+#: its neighbours is a jump (multipath, a fix change), dropped
+JUMP_SIGMAS = 8.0
+JUMP_MIN_M = 1.0
+
+
+@dataclass(frozen=True)
+class RefGate:
+    """What the quality gate did to the reference: samples kept, dropped, and why."""
+
+    t_s: np.ndarray
+    alt_m: np.ndarray
+    n_in: int
+    n_dropped_jump: int
+    n_dropped_invalid: int
+
+    @property
+    def n_dropped(self) -> int:
+        return self.n_dropped_jump + self.n_dropped_invalid
+
+
+def gate_reference(t_s, alt_m) -> RefGate:
+    """Drop non-finite and repeated-time reference samples and jumps: a sample further than
+    JUMP_SIGMAS robust std (at least JUMP_MIN_M) from the median of its 5-sample neighbourhood.
+    (Samples without a 3D fix are already dropped by the readers, which say how many.)"""
+    t = np.asarray(t_s, float)
+    z = np.asarray(alt_m, float)
+    n_in = len(t)
+    ok = np.isfinite(t) & np.isfinite(z)
+    t, z = t[ok], z[ok]
+    o = np.argsort(t, kind="stable")
+    t, z = t[o], z[o]
+    if len(t) > 1:
+        keep = np.r_[True, np.diff(t) > 0]
+        t, z = t[keep], z[keep]
+    n_invalid = n_in - len(t)
+    n_jump = 0
+    if len(z) >= 7:
+        pad = np.pad(z, 2, mode="edge")
+        win = np.lib.stride_tricks.sliding_window_view(pad, 5)
+        r = z - np.median(win, axis=1)
+        mad = float(np.median(np.abs(r - np.median(r))))
+        thr = max(JUMP_SIGMAS * 1.4826 * mad, JUMP_MIN_M)
+        bad = np.abs(r) > thr
+        n_jump = int(bad.sum())
+        t, z = t[~bad], z[~bad]
+    return RefGate(t, z, n_in, n_jump, n_invalid)
+
+
+@dataclass
+class StateSpaceFit:
+    """The result of :func:`fit_state_space` (SI units in the names).
+
+    estimates : NoiseParams name -> core.calibrate.ParamEstimate (value, 95 % interval,
+        source, determined)
+    params : the NoiseParams used (undetermined ones at their fallback)
+    gate : RefGate or None (no reference)
+    scale_bracket : the two slopes of baro on reference and back, or None
+    """
+
+    estimates: dict
+    params: object
+    loglik: float | None
+    n_epochs: int
+    n_ref: int
+    duration_s: float
+    baro_rate_hz: float
+    ref_rate_hz: float | None
+    with_bias: bool
+    gate: RefGate | None
+    scale_bracket: tuple | None
+    evaluations: int = 0
+    warnings: list = field(default_factory=list)
+
+    def determined(self) -> list[str]:
+        return [k for k, e in self.estimates.items() if e.determined and e.source == "identified"]
+
+    def undetermined(self) -> list[str]:
+        return [k for k, e in self.estimates.items() if not e.determined]
+
+    def white_split(self) -> dict | None:
+        """The white noise of baro minus reference and the shares of baro and reference."""
+        b = self.estimates.get("white_noise_std_m")
+        r = self.estimates.get("ref_white_std_m")
+        if b is None or r is None:
+            return None
+        tot = math.hypot(b.value, r.value)
+        return {"baro_white_std_m": b.value, "ref_white_std_m": r.value,
+                "difference_white_std_m": tot,
+                "baro_share_of_variance": b.value ** 2 / tot ** 2 if tot > 0 else None}
+
+
+def _start(tau, z, t_imu, f_down, gate: RefGate | None, base):
+    """Data-driven starting values (the climb is local): the baro's high-frequency noise, the
+    variance of baro minus reference (only for a start: interpolation is harmless here), the
+    logged specific force's sample-to-sample variance."""
+    kw = {}
+    dz = np.diff(z)
+    w = float(np.std(np.diff(dz)) / math.sqrt(6.0)) if len(dz) > 3 else base.white_noise_std_m
+    if gate is not None and len(gate.t_s) >= 10:
+        e = z - np.interp(tau, gate.t_s, gate.alt_m)
+        e = e - np.mean(e)
+        v = float(np.var(e))
+        kw["sigma2_m2"] = max(v - w * w, 0.05 * v, 1e-3)
+        dr = np.diff(gate.alt_m, 2)
+        kw["ref_white_std_m"] = max(float(np.std(dr)) / math.sqrt(6.0), 0.02)
+    if w > 0 and math.isfinite(w):
+        kw["white_noise_std_m"] = max(w, 5e-3)
+    if f_down is not None and len(f_down) > 10:
+        dti = float(np.median(np.diff(t_imu)))
+        a = float(np.var(np.diff(f_down)) / 2.0 * dti)
+        if a > 0 and math.isfinite(a):
+            kw["accel_psd_m2_per_s3"] = min(max(a, 1e-7), 10.0)
+    return replace(base, **kw)
+
+
+def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int | None = None,
+                    starts: int | None = None) -> StateSpaceFit:
+    """Identify the noise model from AlignedInputs by the innovation likelihood.
+
+    Parameters
+    ----------
+    ai : AlignedInputs (baro and INS; a reference when the log has one)
+    cfg : full config (its noise values are the fallback of undetermined parameters; its
+        bias random walk is held; filter.model chooses the bias state)
+    start_s, end_s : window on the log's clock, s
+    max_epochs : decimate to at most this many epochs (None: every baro sample)
+    starts : starting points (None: 1 for long logs, which climb first on a sparser subset)
+    """
+    from .core import calibrate as C
+    from .core.runs import RunInputs, build_epochs, segment
+    from .core.vertical import Epochs, Prior, Reference
+    from .errors import InputError
+    from .fuse_pipeline import noise_params
+
+    fl = cfg["filter"]
+    with_bias = fl["model"] != "paper"
+    tb = np.asarray(ai.t_baro_s, float)
+    zb = np.asarray(ai.alt_baro_m, float)
+    t_imu = np.asarray(ai.t_s, float)
+    ok = np.isfinite(tb) & np.isfinite(zb) & (tb >= t_imu[0]) & (tb <= t_imu[-1])
+    if start_s is not None:
+        ok &= tb >= start_s
+    if end_s is not None:
+        ok &= tb <= end_s
+    tau = tb[ok] - fl["baro_delay_s"]
+    z = zb[ok]
+    if len(tau) > 1:
+        keep = np.r_[True, np.diff(tau) > 0]
+        tau, z = tau[keep], z[keep]
+    if len(tau) < 20:
+        raise InputError(f"only {len(tau)} baro samples inside the inertial data; fit needs "
+                         f"baro and IMU together (check --start/--end or the log's time base)")
+    f = None if ai.f_down_mps2 is None else np.asarray(ai.f_down_mps2, float)
+    gate = None
+    if ai.t_ref_s is not None and ai.alt_ref_m is not None and len(ai.t_ref_s) >= 10:
+        gate = gate_reference(ai.t_ref_s, ai.alt_ref_m)
+        if len(gate.t_s) < 10:
+            gate = None
+    base = noise_params(cfg)
+    defaults_p = base
+    start = _start(tau, z, t_imu, f, gate, base)
+    ri = RunInputs(tau=tau, z=z, t_imu=t_imu, f_down=f, ins_alt=ai.ins_alt_m,
+                   ins_vz=ai.ins_vz_mps, lat_deg=float(ai.lat_deg),
+                   alt_offset_m=float(ai.baro_to_amsl_m),
+                   imu_gaps=[(g.start_s, g.end_s) for g in ai.gaps if g.sensor == "imu"],
+                   baro_gap_s=max(fl["max_gap_s"], 5.0 * float(np.median(np.diff(tau)))),
+                   r_mult=np.ones(len(tau)))
+    seg = segment(ri.tau, ri.imu_gaps, t_imu[0], t_imu[-1], ri.baro_gap_s)
+    pivot = float(z[0])
+
+    def mk(idx):
+        ep = build_epochs(ri, idx, start)
+        return Epochs(**{**ep.__dict__, "pivot_m": pivot})
+
+    total = sum(b - a for a, b in seg.runs)
+    d = 1 if not max_epochs else max(1, int(math.ceil(total / max_epochs)))
+    runs = [mk(np.arange(a, b, d)) for a, b in seg.runs if len(range(a, b, d)) >= 5]
+    if not runs:
+        raise InputError("no stretch of baro with the INS around it is long enough to fit "
+                         "(logging gaps everywhere?); check the log")
+
+    def refs_for(rs, one_per_epoch):
+        if gate is None:
+            return None
+        return [Reference.map_to(r.t_s, gate.t_s, gate.alt_m,
+                                 max_per_epoch=1 if one_per_epoch else None) for r in rs]
+
+    refs = refs_for(runs, d > 1)
+    n_ep = sum(len(r) for r in runs)
+    coarse = None
+    dc = int(math.ceil(n_ep / COARSE_EPOCHS))
+    if dc > 1:
+        c_runs = [mk(np.arange(a, b, d * dc)) for a, b in seg.runs if len(range(a, b, d * dc)) >= 5]
+        coarse = (c_runs, refs_for(c_runs, True))
+    prior = Prior(init_alt_std_m=fl["init_alt_std_m"], init_vz_std_mps=fl["init_vz_std_mps"],
+                  bias_init_std_mps2=cfg["accelerometer"]["bias_init_std_mps2"])
+    free = [k for k in FREE if gate is not None or not k.startswith(("ref_", "scale"))]
+    if starts is None:
+        starts = 1 if coarse is not None else 3
+    cal = C.calibrate(runs, start, free, with_bias=with_bias, prior=prior, refs=refs,
+                      defaults=defaults_p, starts=starts, coarse=coarse)
+    est = dict(cal.estimates)
+    params = cal.params
+    br = None
+    if gate is not None:
+        br = C.scale_bracket(tau, z, gate.t_s, gate.alt_m)
+        e = est.get("scale")
+        if e is not None and e.source == "identified" and (
+                br is None or not (br[0] - 0.01 <= e.value <= br[1] + 0.01)):
+            txt = "no height change" if br is None else f"{br[0]:.3f}-{br[1]:.3f}"
+            est["scale"] = C.ParamEstimate(
+                1.0, e.ci95, "default (undetermined)", False,
+                f"the likelihood's {e.value:.4f} is outside what baro and reference alone "
+                f"allow ({txt}): the INS model, not the weather, made it")
+            params = replace(params, scale=1.0)
+    # the parameters that are not noise-model keys of fuse's config are not in CONFIG_KEY's
+    # "held" list; drop the bias walk, which fit does not identify
+    est.pop("bias_psd_m2_per_s5", None)
+    warnings = []
+    if gate is None:
+        warnings.append("the log has no reference altitude: the noise model comes from the INS "
+                        "against the baro alone (the scale factor needs a reference)")
+    elif gate.n_dropped_jump:
+        warnings.append(f"{gate.n_dropped_jump} of {gate.n_in} reference samples dropped as "
+                        f"jumps (> {JUMP_SIGMAS:g} robust std from their neighbours)")
+    dur = float(tau[-1] - tau[0])
+    rr = None
+    if gate is not None and len(gate.t_s) > 1:
+        rr = 1.0 / float(np.median(np.diff(gate.t_s)))
+    return StateSpaceFit(estimates=est, params=params, loglik=cal.loglik, n_epochs=n_ep,
+                         n_ref=cal.n_ref, duration_s=dur,
+                         baro_rate_hz=1.0 / float(np.median(np.diff(tau))), ref_rate_hz=rr,
+                         with_bias=with_bias, gate=gate, scale_bracket=br,
+                         evaluations=cal.evaluations, warnings=warnings)

@@ -1,0 +1,154 @@
+"""Coverage of ``baroins fit`` (issue 12): on simulated flights with known truth, the mean
+relative error of each baro-error parameter and how often its 95 % interval holds the truth,
+over fixed seeds, with no config (as a user starts: ``fit LOG -o m.toml``).
+
+    python benchmarks/fit_coverage.py [--seeds 40] [--cases copter10,copter50,aircraft2h,truthref]
+                                      [--method mle] [--jobs 2] [--duration S]
+
+Cases (the simulator's own truth; seeds 0..N-1):
+  copter10   copter profile, 30 min, IMU 200 Hz, baro 10 Hz (sigma2 4 m^2, beta 0.04 1/s,
+             omega 0.17 rad/s, white 0.5 m), reference 5 Hz with 0.3 m white noise
+  copter50   the same with the baro at 50 Hz
+  aircraft2h paper profile, 2 h, IMU 50 Hz, baro 10 Hz (the paper's baro: sigma2 100, beta 0.04,
+             omega 0.17, white 10 m), reference 5 Hz with 3 m white noise
+  truthref   copter10 with the reference equal to the truth, at the baro rate
+Goal (issue 12): mean relative error of sigma2, beta, omega, baro white within +-5 %, and each
+95 % interval holding the truth in 90-99 % of the seeds.  Prints one table; writes
+benchmarks/results/fit_coverage.json and fit_coverage.txt.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+_COPTER = dict(profile="copter", duration_s=1800.0, imu_rate_hz=200.0, att_rate_hz=50.0,
+               baro_rate_hz=10.0, gps_rate_hz=5.0, gps_noise_m=0.3, gps_rw_m_per_sqrt_s=0.0)
+CASES = {
+    "copter10": dict(_COPTER),
+    "copter50": dict(_COPTER, baro_rate_hz=50.0),
+    "aircraft2h": dict(profile="paper", duration_s=7200.0, imu_rate_hz=50.0, att_rate_hz=10.0,
+                       baro_rate_hz=10.0, gps_rate_hz=5.0, gps_noise_m=3.0,
+                       gps_rw_m_per_sqrt_s=0.0),
+    "truthref": dict(_COPTER, gps_rate_hz=10.0, gps_noise_m=0.0),
+}
+#: parameter -> truth from SimParams; GOAL are those the issue sets goals for
+TRUTH = {"sigma2_m2": lambda p: p.baro_sigma_m ** 2,
+         "beta_per_s": lambda p: p.baro_beta_per_s,
+         "omega_rad_per_s": lambda p: p.baro_omega_rad_per_s,
+         "white_noise_std_m": lambda p: p.baro_white_m,
+         "scale": lambda p: p.baro_scale,
+         "ref_white_std_m": lambda p: p.gps_noise_m,
+         "accel_psd_m2_per_s3": lambda p: p.acc_noise_density ** 2}
+GOAL = ("sigma2_m2", "beta_per_s", "omega_rad_per_s", "white_noise_std_m")
+
+
+def one(case: str, seed: int, method: str = "mle", duration_s: float | None = None) -> dict:
+    """Simulate one flight, fit it, compare with the truth."""
+    from baroins_cli.fit_pipeline import fit
+    from baroins_cli.sim.simulator import simulate
+
+    kw = dict(CASES[case])
+    prof = kw.pop("profile")
+    dur = kw.pop("duration_s") if duration_s is None else (kw.pop("duration_s") and duration_s)
+    res = simulate(prof, dur, seed=seed, **kw)
+    t0 = time.perf_counter()
+    run = fit(res.series, method=method)
+    dt = time.perf_counter() - t0
+    d = run.to_json()
+    out = {"case": case, "seed": seed, "fit_s": dt, "params": {}}
+    for k, f in TRUTH.items():
+        e = d["parameters"].get(k) if "parameters" in d else None
+        if e is None:
+            continue
+        tv = float(f(res.params))
+        ci = e["ci95"]
+        out["params"][k] = {"true": tv, "value": e["value"], "ci95": ci,
+                            "determined": e["determined"],
+                            "hit": bool(ci is not None and ci[0] <= tv <= ci[1])}
+    return out
+
+
+def _job(args):
+    return one(*args)
+
+
+def table(results: dict) -> str:
+    rows = []
+    for case, rs in results.items():
+        rows.append(f"{case}: {len(rs)} seeds, fit {np.mean([r['fit_s'] for r in rs]):.1f} s each")
+        rows.append(f"  {'parameter':22s} {'true':>9s} {'mean rel err':>13s} {'sd':>7s} "
+                    f"{'CI holds truth':>15s}  goal")
+        for k in TRUTH:
+            v = [r["params"][k] for r in rs if k in r["params"]]
+            if not v:
+                continue
+            tv = v[0]["true"]
+            hits = sum(x["hit"] for x in v)
+            if tv > 0:
+                rel = np.array([(x["value"] - tv) / tv for x in v])
+                m, s = f"{100 * rel.mean():+12.1f}%", f"{100 * rel.std():6.1f}%"
+            else:
+                m, s = f"{'(0 true)':>13s}", f"{'':7s}"
+            ok = ""
+            if k in GOAL:
+                share = hits / len(v)
+                ok = "met" if (abs(rel.mean()) <= 0.05 and 0.90 <= share <= 0.99) else "NOT met"
+            rows.append(f"  {k:22s} {tv:9.4g} {m:>13s} {s:>7s} {hits:7d}/{len(v):<7d}  {ok}")
+        rows.append("")
+    return "\n".join(rows)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=40)
+    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--method", default="mle")
+    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--duration", type=float, default=None, help="override every case's duration, s")
+    a = ap.parse_args(argv)
+    jobs = [(c, s, a.method, a.duration) for c in a.cases.split(",") for s in range(a.seeds)]
+    t0 = time.perf_counter()
+    if a.jobs > 1:
+        from multiprocessing import get_context
+        with get_context("spawn").Pool(a.jobs) as pool:
+            out = []
+            for r in pool.imap(_job, jobs):
+                out.append(r)
+                print(_line(r), flush=True)
+    else:
+        out = []
+        for j in jobs:
+            r = _job(j)
+            out.append(r)
+            print(_line(r), flush=True)
+    results = {}
+    for r in out:
+        results.setdefault(r["case"], []).append(r)
+    txt = table(results)
+    print()
+    print(txt)
+    print(f"total {time.perf_counter() - t0:.0f} s")
+    res_dir = REPO / "benchmarks" / "results"
+    res_dir.mkdir(parents=True, exist_ok=True)
+    tag = "" if a.method == "mle" else f"_{a.method}"
+    (res_dir / f"fit_coverage{tag}.json").write_text(json.dumps(results, indent=1))
+    (res_dir / f"fit_coverage{tag}.txt").write_text(
+        f"python benchmarks/fit_coverage.py --seeds {a.seeds} --cases {a.cases} --method "
+        f"{a.method}\n\n" + txt + f"\ntotal {time.perf_counter() - t0:.0f} s\n")
+
+
+def _line(r):
+    return (f"{r['case']} seed {r['seed']}: {r['fit_s']:.1f} s; " + ", ".join(
+        f"{k} {v['value']:.4g}{'' if v['hit'] else ' (miss)'}" for k, v in r["params"].items()))
+
+
+if __name__ == "__main__":
+    main()
