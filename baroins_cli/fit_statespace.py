@@ -34,10 +34,12 @@ FREE = ("accel_psd_m2_per_s3", "sigma2_m2", "beta_per_s", "omega_rad_per_s",
         "white_noise_std_m", "scale", "ref_white_std_m", "ref_rw_psd_m2_per_s")
 #: the coarse climb of a long log runs on about this many epochs, then it is finished on all
 COARSE_EPOCHS = 6000
-#: a reference sample further than this many robust std (and JUMP_MIN_M) from the median of
+#: a reference sample further than this many robust std (and JUMP_MIN_M) from the line through
 #: its neighbours is a jump (multipath, a fix change), dropped
 JUMP_SIGMAS = 8.0
 JUMP_MIN_M = 1.0
+#: the likelihood's Huber threshold (NIS): 5 sigma, no bias on Gaussian data (fuse uses 9)
+HUBER_NIS = 25.0
 
 
 @dataclass(frozen=True)
@@ -57,7 +59,7 @@ class RefGate:
 
 def gate_reference(t_s, alt_m) -> RefGate:
     """Drop non-finite and repeated-time reference samples and jumps: a sample further than
-    JUMP_SIGMAS robust std (at least JUMP_MIN_M) from the median of its 5-sample neighbourhood.
+    JUMP_SIGMAS robust std (at least JUMP_MIN_M) from the line through its two neighbours.
     (Samples without a 3D fix are already dropped by the readers, which say how many.)"""
     t = np.asarray(t_s, float)
     z = np.asarray(alt_m, float)
@@ -72,9 +74,12 @@ def gate_reference(t_s, alt_m) -> RefGate:
     n_invalid = n_in - len(t)
     n_jump = 0
     if len(z) >= 7:
-        pad = np.pad(z, 2, mode="edge")
-        win = np.lib.stride_tricks.sliding_window_view(pad, 5)
-        r = z - np.median(win, axis=1)
+        # distance from the line through the two neighbours (time-weighted): a ramp or a
+        # turn at the reference rate leaves it near the noise, a spike stands out
+        w = (t[1:-1] - t[:-2]) / (t[2:] - t[:-2])
+        r = np.zeros(len(z))
+        r[1:-1] = z[1:-1] - (z[:-2] + w * (z[2:] - z[:-2]))
+        r[0], r[-1] = r[1], r[-2]
         mad = float(np.median(np.abs(r - np.median(r))))
         thr = max(JUMP_SIGMAS * 1.4826 * mad, JUMP_MIN_M)
         bad = np.abs(r) > thr
@@ -235,7 +240,8 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
     if starts is None:
         starts = 1 if coarse is not None else 3
     cal = C.calibrate(runs, start, free, with_bias=with_bias, prior=prior, refs=refs,
-                      defaults=defaults_p, starts=starts, coarse=coarse)
+                      defaults=defaults_p, starts=starts, coarse=coarse,
+                      huber_nis=HUBER_NIS)
     est = dict(cal.estimates)
     params = cal.params
     br = None

@@ -116,7 +116,7 @@ def decimate(runs: list[Epochs], factor: int, rebuild) -> list[Epochs]:
 def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_bias: bool,
               prior: Prior = Prior(), refs: list[Reference] | None = None,
               defaults: NoiseParams | None = None, starts: int = 3,
-              coarse: tuple | None = None) -> Calibration:
+              coarse: tuple | None = None, huber_nis: float = HUBER_NIS) -> Calibration:
     """Maximum-likelihood estimates of the ``free`` parameters of ``start`` from the runs.
 
     Parameters
@@ -130,6 +130,9 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     defaults : the fallback for undetermined parameters (default: ``start``)
     coarse : (runs, refs) of a sparser subset: the climb starts there (a quarter of the cost
         per evaluation) and is finished on ``runs``
+    huber_nis : innovations beyond this NIS count in |nu| (robust to INS faults); at 9 the
+        variances of clean Gaussian data come out about 1 % low, so ``fit``, which wants them
+        unbiased, passes 25 (5 sigma: a bias below 1e-5)
     """
     from scipy.optimize import minimize
 
@@ -140,7 +143,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
         free = [f for f in free if f not in ("scale", "ref_white_std_m", "ref_rw_psd_m2_per_s")]
     if not with_bias:
         free = [f for f in free if f != "bias_psd_m2_per_s5"]
-    policy = Policy(huber_nis=HUBER_NIS)
+    policy = Policy(huber_nis=huber_nis)
     n_ep = int(sum(len(r) for r in runs))
     n_ref = int(sum(len(r) for r in refs)) if has_ref else 0
     runs_ok = [(i, r) for i, r in enumerate(runs) if len(r) >= 5]
