@@ -61,7 +61,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
         "lat_deg": (float, None, "latitude for the gravity model (overrides the log's)"),
     },
     "fit": {
-        "method": (str, "acf", "acf | mle"),
+        "method": (str, "mle", "mle: innovation likelihood, reference a measurement (benchmarks/fit_coverage.py) | acf"),
         "max_lag_s": (float, 60.0, "longest ACF lag fitted, s"),
         "segment": (str, "all", "all | flying | stationary"),
         "detrend": (bool, False, "remove a linear trend from the baro error"),

@@ -1,7 +1,18 @@
-"""``fit``: from a log with a reference altitude, the parameters ``fuse`` needs (paper sec. 2.1).
+"""``fit``: from a log, the parameters ``fuse`` needs (paper sec. 2.1).
+
+``--method mle`` (the default; issue 12, benchmarks/fit_coverage.py):
 
     log --read_log--> FlightSeries --align--> AlignedInputs
-        --baro_error--> ErrorSeries (baro - reference on the baro clock, datum removed, segments)
+        --fit_statespace.fit_state_space--> sigma2, beta, omega, baro white, scale, A, the
+          reference's own noise: maximum likelihood of the vertical channel's innovations,
+          the reference a measurement with its own noise (never interpolated), 95 % intervals,
+          undetermined parameters marked and left out of the TOML (a partial model)
+    IMU (stationary segment) --allan_noise--> the Allan figure, reported beside A
+
+``--method acf`` (and the old error-series MLE it reports beside it with ``both``):
+
+    AlignedInputs --baro_error--> ErrorSeries (baro - reference on the baro clock, datum
+          removed, segments)
         --fit_error_model--> sigma2, beta, omega, white noise (ACF GLS fit and/or MLE) with CIs
     IMU (stationary segment) --allan_noise--> accelerometer PSD A, bias instability
         --> FitRun.config_dict() -> TOML (config.dump_config), JSON, table, plot

@@ -38,6 +38,10 @@ COARSE_EPOCHS = 6000
 #: its neighbours is a jump (multipath, a fix change), dropped
 JUMP_SIGMAS = 8.0
 JUMP_MIN_M = 1.0
+#: a record shorter than this many correlation times 1/beta does not determine the baro's
+#: Gauss-Markov part (sigma2, beta, omega): its likelihood is far from quadratic there, and
+#: intervals from the curvature would not keep their coverage
+MIN_CORR_TIMES = 10.0
 #: the likelihood's Huber threshold (NIS): 5 sigma, no bias on Gaussian data (fuse uses 9)
 HUBER_NIS = 25.0
 
@@ -75,17 +79,32 @@ def gate_reference(t_s, alt_m) -> RefGate:
     n_jump = 0
     if len(z) >= 7:
         # distance from the line through the two neighbours (time-weighted): a ramp or a
-        # turn at the reference rate leaves it near the noise, a spike stands out
-        w = (t[1:-1] - t[:-2]) / (t[2:] - t[:-2])
-        r = np.zeros(len(z))
-        r[1:-1] = z[1:-1] - (z[:-2] + w * (z[2:] - z[:-2]))
-        r[0], r[-1] = r[1], r[-2]
-        mad = float(np.median(np.abs(r - np.median(r))))
-        thr = max(JUMP_SIGMAS * 1.4826 * mad, JUMP_MIN_M)
-        bad = np.abs(r) > thr
-        n_jump = int(bad.sum())
-        t, z = t[~bad], z[~bad]
+        # turn at the reference rate leaves it near the noise, a spike stands out (and half of
+        # it in each neighbour: so the worst is dropped first, one at a time)
+        thr = max(JUMP_SIGMAS * 1.4826 * _mad(_line_residual(t, z)), JUMP_MIN_M)
+        keep = np.ones(len(z), bool)
+        for _ in range(len(z) // 10):
+            idx = np.flatnonzero(keep)
+            r = _line_residual(t[idx], z[idx])
+            j = int(np.argmax(np.abs(r)))
+            if abs(r[j]) <= thr or len(idx) < 7:
+                break
+            keep[idx[j]] = False
+        n_jump = int((~keep).sum())
+        t, z = t[keep], z[keep]
     return RefGate(t, z, n_in, n_jump, n_invalid)
+
+
+def _line_residual(t, z):
+    w = (t[1:-1] - t[:-2]) / (t[2:] - t[:-2])
+    r = np.zeros(len(z))
+    r[1:-1] = z[1:-1] - (z[:-2] + w * (z[2:] - z[:-2]))
+    r[0], r[-1] = r[1], r[-2]      # (an end sample is judged with its neighbour's residual)
+    return r
+
+
+def _mad(r):
+    return float(np.median(np.abs(r - np.median(r))))
 
 
 @dataclass
@@ -256,9 +275,22 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
                 f"the likelihood's {e.value:.4f} is outside what baro and reference alone "
                 f"allow ({txt}): the INS model, not the weather, made it")
             params = replace(params, scale=1.0)
-    # the parameters that are not noise-model keys of fuse's config are not in CONFIG_KEY's
-    # "held" list; drop the bias walk, which fit does not identify
-    est.pop("bias_psd_m2_per_s5", None)
+    b = est.get("beta_per_s")
+    dur = float(tau[-1] - tau[0])
+    if b is not None and b.determined and dur * b.value < MIN_CORR_TIMES:
+        n_ct = dur * b.value
+        for k in ("sigma2_m2", "beta_per_s", "omega_rad_per_s"):
+            e = est.get(k)
+            if e is None or not e.determined:
+                continue
+            dv = getattr(defaults_p, k)
+            est[k] = C.ParamEstimate(dv, e.ci95, "default (undetermined)", False,
+                                     f"the record spans {n_ct:.1f} correlation times 1/beta "
+                                     f"(< {MIN_CORR_TIMES:g}): the correlated baro error is not "
+                                     f"determined (likelihood's value {e.value:.3g})")
+            params = replace(params, **{k: dv})
+    # what calibrate held (the bias walk; the scale with no reference) is not fit's result
+    est = {k: e for k, e in est.items() if e.source != "config"}
     warnings = []
     if gate is None:
         warnings.append("the log has no reference altitude: the noise model comes from the INS "
@@ -266,7 +298,6 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
     elif gate.n_dropped_jump:
         warnings.append(f"{gate.n_dropped_jump} of {gate.n_in} reference samples dropped as "
                         f"jumps (> {JUMP_SIGMAS:g} robust std from their neighbours)")
-    dur = float(tau[-1] - tau[0])
     rr = None
     if gate is not None and len(gate.t_s) > 1:
         rr = 1.0 / float(np.median(np.diff(gate.t_s)))

@@ -23,8 +23,10 @@ def _parse_window(value):
 @click.option("-o", "--output", "out_toml", type=click.Path(dir_okay=False), default=None,
               help="Write the fitted config TOML here (fuse reads it with -c).")
 @click.option("--method", type=click.Choice(["acf", "mle", "both"]), default=None,
-              help="acf: GLS fit of the autocorrelation; mle: Kalman-filter maximum likelihood; "
-                   "both: use fit.method (default acf) and report the other too.")
+              help="mle (default): maximum likelihood of the vertical channel's innovations, "
+                   "INS + baro + the reference as a measurement with its own noise; acf: GLS fit "
+                   "of the autocorrelation of baro - reference; both: fit.method and the ACF "
+                   "fit beside it.")
 @click.option("--start", "start_s", type=float, default=None, help="Window start, s (log clock).")
 @click.option("--end", "end_s", type=float, default=None, help="Window end, s (log clock).")
 @click.option("--segment", type=click.Choice(["all", "flying", "stationary"]), default=None,
@@ -45,11 +47,13 @@ def _parse_window(value):
 def command(log, config_path, out_toml, method, start_s, end_s, segment, first_order, detrend,
             max_lag_s, stationary, as_json, plot, input_format, quiet, verbose):
     """Estimate the barometer error model (sigma2, beta, omega of the autocorrelation
-    phi(tau) = sigma2 exp(-beta|tau|) cos(omega tau), plus white noise) and the accelerometer
-    noise PSD from LOG, which must carry a reference altitude (GPS, RTK, simulator truth).
+    phi(tau) = sigma2 exp(-beta|tau|) cos(omega tau), plus white noise), the baro scale factor
+    and the accelerometer noise PSD A the filter needs from LOG, ideally with a reference
+    altitude (GPS, RTK, simulator truth; without one, the INS against the baro alone).
 
-    Writes a config for `baroins fuse` with -o.  Exits 3 when the log has no reference
-    altitude or is too short.
+    Writes a config for `baroins fuse` with -o: the parameters the log determines; the others
+    are marked undetermined and left out (exit 0 with a warning).  --method acf needs a
+    reference and exits 3 without one or on a record too short.
 
     \b
     Examples:
