@@ -289,6 +289,18 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
                                      f"(< {MIN_CORR_TIMES:g}): the correlated baro error is not "
                                      f"determined (likelihood's value {e.value:.3g})")
             params = replace(params, **{k: dv})
+    # sigma2, beta and omega describe one process: with its variance or its time constant
+    # undetermined, the others mean nothing on their own
+    gm = ("sigma2_m2", "beta_per_s", "omega_rad_per_s")
+    lost = [k for k in gm[:2] if k in est and not est[k].determined]
+    for k in gm:
+        e = est.get(k)
+        if lost and e is not None and e.determined:
+            dv = getattr(defaults_p, k)
+            est[k] = C.ParamEstimate(dv, e.ci95, "default (undetermined)", False,
+                                     f"{' and '.join(lost)} undetermined: the correlated baro "
+                                     f"error is not determined (likelihood's value {e.value:.3g})")
+            params = replace(params, **{k: dv})
     # what calibrate held (the bias walk; the scale with no reference) is not fit's result
     est = {k: e for k, e in est.items() if e.source != "config"}
     warnings = []

@@ -96,17 +96,17 @@ def test_written_toml_round_trips_exactly(run, tmp_path):
 
 def test_segment_choice_flying_and_window():
     ai, _ = synthetic(duration_s=900.0, ref_gap=None, seed=1)
-    r = fit(ai, None, segment="flying")
+    r = fit(ai, None, method="acf", segment="flying")
     t = r.errors.t_s - 100.0
     assert t.min() > T_STILL - 5 and t.max() < 900.0 - 120.0 + 5.0
-    r2 = fit(ai, None, start_s=400.0, end_s=800.0)
+    r2 = fit(ai, None, method="acf", start_s=400.0, end_s=800.0)
     assert r2.errors.t_s.min() >= 400.0 and r2.errors.t_s.max() <= 800.0
     assert r2.settings["start_s"] == 400.0
 
 
 def test_first_order_option_and_detrend():
     ai, _ = synthetic(duration_s=900.0, ref_gap=None, seed=2)
-    r = fit(ai, None, first_order=True, detrend=True)
+    r = fit(ai, None, method="acf", first_order=True, detrend=True)
     assert r.fit.order == 1 and r.fit.omega_rad_per_s == 0.0
     assert r.config_dict()["baro_error"]["omega_rad_per_s"] == 0.0
     assert r.errors.trend_m_per_s != 0.0
@@ -115,10 +115,10 @@ def test_first_order_option_and_detrend():
 def test_no_reference_and_too_short_are_input_errors():
     ai, _ = synthetic(duration_s=300.0, with_ref=False)
     with pytest.raises(InputError, match=r"has no reference altitude \(GPS, RTK, truth\): fit needs one"):
-        fit(ai, None)
+        fit(ai, None, method="acf")
     ai, _ = synthetic(duration_s=6.0, ref_gap=None)
     with pytest.raises(InputError, match="too short"):
-        fit(ai, None)
+        fit(ai, None, method="acf")
 
 
 def _write_csv(path, d, with_ref=True):
@@ -145,14 +145,15 @@ def test_cli_fit_csv_writes_toml_json_and_plot(tmp_path):
                                    "--method", "both"])
     assert res.exit_code == 0, res.output
     j = json.loads(res.output)
-    assert j["other_method"]["method"] == "mle"
+    # both: the default method (mle, the state-space likelihood) and the ACF fit beside it
+    assert j["method"] == "mle" and j["other_method"]["method"] == "acf"
     cfg = load_config(out)
     assert cfg["baro_error"]["beta_per_s"] == j["config"]["baro_error"]["beta_per_s"]
     assert cfg["baro_error"]["sigma2_m2"] == j["baro_error"]["sigma2_m2"]
     assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
-    assert j["accelerometer"]["estimated"] is True
+    assert j["accelerometer"]["allan"]["estimated"] is True
     # the table for people
-    res = CliRunner().invoke(cli, ["fit", str(log), "--method", "mle", "--first-order"])
+    res = CliRunner().invoke(cli, ["fit", str(log), "--method", "acf", "--first-order"])
     assert res.exit_code == 0, res.output
     assert "first order" in res.output and "omega_rad_per_s" in res.output
 
@@ -161,7 +162,7 @@ def test_cli_errors_exit_3_with_one_line(tmp_path):
     _, d = synthetic(duration_s=120.0, ref_gap=None, seed=4)
     log = tmp_path / "noref.csv"
     _write_csv(log, d, with_ref=False)
-    res = CliRunner().invoke(cli, ["fit", str(log)])
+    res = CliRunner().invoke(cli, ["fit", str(log), "--method", "acf"])
     assert res.exit_code == 3
     assert res.output.startswith("Error: ") and "has no reference altitude (GPS, RTK, truth): fit needs one" in res.output
     assert len(res.output.strip().splitlines()) == 1
@@ -185,14 +186,14 @@ def test_run_fit_returns_the_json_dict(tmp_path):
 
 def test_given_stationary_segment_is_used_and_reported():
     ai, _ = synthetic(duration_s=600.0, ref_gap=None, seed=6)
-    r = fit(ai, None, stationary_s=(110.0, 140.0))
+    r = fit(ai, None, method="acf", stationary_s=(110.0, 140.0))
     a = r.accel
     assert a.segment_source == "given"
     assert 110.0 <= a.segment_s[0] < a.segment_s[1] <= 140.0
     assert a.psd_m2_per_s3 == pytest.approx(A_PSD, rel=0.25)
     assert r.to_json()["accelerometer"]["segment_s"] == list(a.segment_s)
     # too short a given segment: not estimated, the reason says what to do, config value kept
-    r = fit(ai, None, stationary_s=(110.0, 113.0))
+    r = fit(ai, None, method="acf", stationary_s=(110.0, 113.0))
     assert r.accel.allan is None and "--stationary" in r.accel.reason
     assert r.config_dict()["accelerometer"]["psd_m2_per_s3"] == load_config()["accelerometer"]["psd_m2_per_s3"]
 
@@ -201,20 +202,20 @@ def test_config_file_settings_apply_and_command_line_overrides(tmp_path):
     ai, _ = synthetic(duration_s=600.0, ref_gap=None, seed=7)
     c = tmp_path / "c.toml"
     c.write_text('[fit]\nfirst_order = true\nmax_lag_s = 30.0\n[filter]\nmodel = "paper+bias"\n')
-    r = fit(ai, c)
+    r = fit(ai, c, method="acf")
     assert r.fit.order == 1 and r.model.max_lag_s == 30.0
     cd = r.config_dict()
     assert cd["filter"]["model"] == "paper+bias"          # carried over from -c
     assert cd["fit"]["first_order"] is True
-    r = fit(ai, c, first_order=False, method="mle")
-    assert r.fit.order == 2 and r.fit.method == "mle"
+    r = fit(ai, c, first_order=False, method="acf")
+    assert r.fit.order == 2 and r.fit.method == "acf"
 
 
 def test_cli_too_short_exits_3(tmp_path):
     _, d = synthetic(duration_s=8.0, ref_gap=None, seed=8)
     log = tmp_path / "short.csv"
     _write_csv(log, d)
-    res = CliRunner().invoke(cli, ["fit", str(log)])
+    res = CliRunner().invoke(cli, ["fit", str(log), "--method", "acf"])
     assert res.exit_code == 3, res.output
     assert res.output.startswith("Error: ") and "too short" in res.output
     res = CliRunner().invoke(cli, ["fit", str(log), "--stationary", "abc"])
@@ -223,7 +224,7 @@ def test_cli_too_short_exits_3(tmp_path):
 
 def test_segment_stationary_uses_only_ground_samples():
     ai, _ = synthetic(duration_s=600.0, ref_gap=None, seed=9)
-    r = fit(ai, None, segment="stationary")
+    r = fit(ai, None, method="acf", segment="stationary")
     t = r.errors.t_s - 100.0
     # on the ground before take-off (60 s) and after landing (last 120 s, margin 2 s)
     assert np.all((t < T_STILL + 1.0) | (t > 600.0 - 120.0 - 1.0))

@@ -19,14 +19,14 @@ GPS_LOGS = [
 def test_real_gps_logs_give_plausible_values_or_say_why_not(real_logs, tmp_path, name):
     log = real_logs / name
     out = tmp_path / "fit.toml"
-    res = CliRunner().invoke(cli, ["fit", str(log), "--json", "-o", str(out), "--method", "both"])
+    res = CliRunner().invoke(cli, ["fit", str(log), "--json", "-o", str(out), "--method", "acf"])
     if res.exit_code == 3:
         assert res.output.startswith("Error: ")
         assert "too short" in res.output or "no reference altitude" in res.output
         return
     assert res.exit_code == 0, res.output
     d = json.loads(res.output)
-    for f in (d["baro_error"], d["other_method"]):
+    for f in (d["baro_error"],):
         assert 1e-4 < f["sigma2_m2"] < 1e4            # a copter's baro error: cm^2 .. 100 m std
         assert 1e-4 < f["beta_per_s"] < 10.0
         assert 0.0 <= f["omega_rad_per_s"] < math.pi / f["dt_s"]
@@ -49,3 +49,28 @@ def test_real_log_without_baro_exits_3(real_logs):
     res = CliRunner().invoke(cli, ["fit", str(real_logs / "bin/ap_plane312beta_2014_pxf_nobaro_329.BIN")])
     assert res.exit_code == 3
     assert res.output.startswith("Error: no barometer")
+
+
+@pytest.mark.parametrize("name", GPS_LOGS)
+def test_real_gps_logs_with_mle_write_what_they_determine(real_logs, tmp_path, name):
+    """The default method on the same logs: exit 0; every determined parameter inside its own
+    interval and plausible for a copter; the written config holds exactly the determined ones."""
+    out = tmp_path / "fit.toml"
+    res = CliRunner().invoke(cli, ["fit", str(real_logs / name), "--json", "-q", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.output)
+    p = d["parameters"]
+    assert p["white_noise_std_m"]["determined"] and p["accel_psd_m2_per_s3"]["determined"]
+    cfg = load_config(out)
+    for k, e in p.items():
+        if e["determined"]:
+            assert e["ci95"][0] <= e["value"] <= e["ci95"][1], (k, e)
+        key = e["config_key"]
+        if key is not None:
+            sec, kk = key.split(".")
+            written = f"{kk} =" in out.read_text()
+            assert written == e["determined"], (k, e)
+            if written:
+                assert cfg[sec][kk] == e["value"]
+    assert 1e-4 < p["accel_psd_m2_per_s3"]["value"] < 10.0
+    assert 0.0 < p["white_noise_std_m"]["value"] < 50.0

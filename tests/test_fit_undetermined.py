@@ -36,7 +36,7 @@ def test_flat_record_is_exit_3_and_writes_nothing(real_logs, tmp_path):
     out = tmp_path / "x.toml"
     out.write_text("# mine\n")
     log = real_logs / "bin/damaged_sitl_copter463_junkblocks_00000001.BIN"   # 25 s on the ground
-    r = CliRunner().invoke(cli, ["fit", str(log), "-o", str(out)])
+    r = CliRunner().invoke(cli, ["fit", str(log), "--method", "acf", "-o", str(out)])
     assert r.exit_code == 3 and "too short or too flat" in r.output and "sigma2_m2" in r.output
     assert out.read_text() == "# mine\n"
 
@@ -46,8 +46,29 @@ def test_undetermined_beta_keeps_the_input_value(real_logs, tmp_path):
     cfg.write_text("[baro_error]\nbeta_per_s = 0.0333\n")
     out = tmp_path / "fit.toml"
     log = real_logs / "bin/ap_copter367_chibios_dualbaro_log0041.bin"        # 59 s of error
-    r = CliRunner().invoke(cli, ["fit", str(log), "-c", str(cfg), "-o", str(out)])
+    r = CliRunner().invoke(cli, ["fit", str(log), "--method", "acf", "-c", str(cfg), "-o", str(out)])
     assert r.exit_code == 0, r.output
     assert "beta_per_s not determined" in r.output
     assert load_config(out)["baro_error"]["beta_per_s"] == 0.0333
     assert "not determined by the fit" in out.read_text()
+
+
+def test_flat_record_with_mle_is_a_partial_model_exit_0(real_logs, tmp_path):
+    """The state-space fit on the same 25 s on the ground: the baro's white noise and A are
+    determined and written, the correlated part (sigma2, beta, omega together) is marked
+    undetermined and left out; exit 0 with a warning."""
+    import json
+
+    out = tmp_path / "x.toml"
+    log = real_logs / "bin/damaged_sitl_copter463_junkblocks_00000001.BIN"
+    r = CliRunner().invoke(cli, ["fit", str(log), "-o", str(out), "--json", "-q"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.output)
+    for k in ("sigma2_m2", "beta_per_s", "omega_rad_per_s"):
+        assert k in d["undetermined"] and not d["parameters"][k]["determined"]
+    w = d["parameters"]["white_noise_std_m"]
+    assert w["determined"] and w["ci95"][0] <= w["value"] <= w["ci95"][1]
+    assert any(x.startswith("partial model: ") for x in d["warnings"])
+    cfg = out.read_text()
+    assert "white_noise_std_m =" in cfg and "sigma2_m2 =" not in cfg
+    assert load_config(out)["baro_error"]["white_noise_std_m"] == w["value"]
