@@ -82,17 +82,19 @@ def fit(log: "str | os.PathLike | FlightSeries", config: "str | os.PathLike | di
         detrend: bool | None = None, max_lag_s: float | None = None,
         stationary_s: tuple[float, float] | None = None, overrides: dict | None = None,
         input_format: str | None = None) -> "FitRun":
-    """Estimate the baro error model and the accelerometer noise from a log with a reference.
+    """Estimate the baro error model, the baro scale and the accelerometer noise A for fuse.
 
     Parameters
     ----------
     log : str, os.PathLike or FlightSeries
-        A flight log carrying a reference altitude (GPS 3D fix, RTK, simulator truth).
+        A flight log, ideally carrying a reference altitude (GPS 3D fix, RTK, simulator
+        truth); ``method="acf"`` needs one.
     config : str, os.PathLike, dict or None
         Config to start from (defaults otherwise).
-    method : {"acf", "mle"}, optional
-        GLS fit of the autocorrelation, or Kalman-filter maximum likelihood (default:
-        ``fit.method``).
+    method : {"mle", "acf"}, optional
+        Maximum likelihood of the vertical channel's innovations with the reference as a
+        measurement with its own noise (``mle``, the default ``fit.method``), or the GLS fit
+        of the autocorrelation of baro - reference (``acf``).
     start_s, end_s : float, optional
         Window on the log's clock, seconds.
     segment : {"all", "flying", "stationary"}, optional
@@ -113,14 +115,14 @@ def fit(log: "str | os.PathLike | FlightSeries", config: "str | os.PathLike | di
 
     Returns
     -------
-    FitRun
-        ``to_toml()`` gives the config for :func:`fuse`; ``to_json()`` the dict of
-        ``baroins fit --json``.
+    StateSpaceFitRun (mle) or FitRun (acf)
+        ``to_toml()`` gives the config for :func:`fuse` (mle: the parameters the log
+        determines); ``to_json()`` the dict of ``baroins fit --json``.
 
     Raises
     ------
     baroins_cli.errors.InputError
-        No reference altitude, no baro, a record too short (exit 3 on the CLI).
+        No baro or no IMU (mle); no reference or a record too short (acf) (exit 3 on the CLI).
 
     Examples
     --------
