@@ -684,6 +684,13 @@ def _fit_mle(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> S
     if ai.t_s is None or len(ai.t_s) < 2 or (ai.f_down_mps2 is None and ai.ins_alt_m is None):
         raise InputError(f"{name} has no inertial data: fit --method mle needs the IMU (or use "
                          f"--method acf, which needs only baro and a reference)")
+    if ai.t_ref_s is None or ai.alt_ref_m is None or len(ai.t_ref_s) < 10:
+        # DESIGN.md: the reference is needed by fit (fit_state_space could run without it, as
+        # fuse's self-calibration does: that is where a log without one goes)
+        raise InputError(f"{name} has no reference altitude (GPS, RTK, truth): fit needs one; "
+                         f"use a log with a GPS 3D fix or simulator truth, or a CSV with "
+                         f"ref_alt_m (without one, `baroins fuse` identifies the noise model "
+                         f"from the INS and baro alone)")
     ss = fit_state_space(ai, cfg, start_s=start_s, end_s=end_s)
     warnings = list(ai.notes) + list(ss.warnings)
     und = [k for k in ss.undetermined() if k in SS_KEYS and not k.startswith("ref_")]

@@ -192,13 +192,7 @@ def test_fit_option_with_real_fit(tmp_path):
               logs / "fit_me.bin")
     make_csv_log(logs / "noref.csv", seed=12, duration_s=30, with_ref=False)
     out = tmp_path / "out"
-    # the ACF method (which needs a reference) so that a log fit cannot use exists; the default
-    # state-space fit (issue 12) runs without a reference too and leaves out what a 120-s log
-    # does not determine (tests/test_fit_statespace.py)
-    acf = tmp_path / "acf.toml"
-    acf.write_text('[fit]\nmethod = "acf"\n')
-    res = CliRunner().invoke(cli, ["batch", str(logs), "-o", str(out), "--fit", "--jobs", "2",
-                                   "-c", str(acf)])
+    res = CliRunner().invoke(cli, ["batch", str(logs), "-o", str(out), "--fit", "--jobs", "2"])
     doc = json.loads((out / "summary.json").read_text())
     rows = {Path(r["path"]).name: r for r in doc["logs"]}
     ok = rows["fit_me.bin"]

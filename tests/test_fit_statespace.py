@@ -115,19 +115,24 @@ def test_scale_against_the_reference_with_its_interval():
     assert run.config_dict()["baro_error"]["scale"] == e.value
 
 
-def test_no_reference_runs_the_same_likelihood_without_it():
+def test_no_reference_is_exit_3_but_the_likelihood_runs_without_it():
+    """DESIGN.md: fit needs a reference (exit 3, one line); the library function runs the same
+    likelihood without one (the INS against the baro, as fuse's self-calibration does)."""
     from baroins_cli.align import align
     from baroins_cli.config import defaults
+    from baroins_cli.errors import InputError
     from baroins_cli.fit_pipeline import fit
+    from baroins_cli.fit_statespace import fit_state_space
     from baroins_cli.sim.simulator import simulate
 
     r = simulate("copter", 300.0, seed=4, baro_rate_hz=10.0)
     ai = dataclasses.replace(align(r.series, defaults(), need=("baro",)), t_ref_s=None,
                              alt_ref_m=None)
-    run = fit(ai, None, method="mle")
-    d = run.to_json()
-    assert d["reference"] is None and "scale" not in d["parameters"]
-    assert "ref_white_std_m" not in d["parameters"]
-    w = d["parameters"]["white_noise_std_m"]
-    assert w["determined"] and w["ci95"][0] <= 0.5 <= w["ci95"][1]
-    assert any("no reference altitude" in x for x in d["warnings"])
+    with pytest.raises(InputError, match=r"has no reference altitude \(GPS, RTK, truth\): fit needs one"):
+        fit(ai, None, method="mle")
+    ss = fit_state_space(ai, defaults())
+    assert ss.gate is None and "scale" not in ss.estimates
+    assert "ref_white_std_m" not in ss.estimates
+    w = ss.estimates["white_noise_std_m"]
+    assert w.determined and w.ci95[0] <= 0.5 <= w.ci95[1]
+    assert any("no reference altitude" in x for x in ss.warnings)
