@@ -64,8 +64,12 @@ def one(case: str, seed: int, method: str = "mle", duration_s: float | None = No
     dt = time.perf_counter() - t0
     d = run.to_json()
     out = {"case": case, "seed": seed, "fit_s": dt, "params": {}}
+    if "parameters" not in d:            # --method acf: baro - reference, one white noise
+        be = d["baro_error"]
+        d["parameters"] = {k: {"value": be[k], "ci95": be["ci95"].get(k), "determined": True}
+                           for k in GOAL}
     for k, f in TRUTH.items():
-        e = d["parameters"].get(k) if "parameters" in d else None
+        e = d["parameters"].get(k)
         if e is None:
             continue
         tv = float(f(res.params))
