@@ -72,8 +72,13 @@ def test_fit_then_fuse_reads_the_written_config(sims, tmp_path):
     cfg = tmp_path / "mine.toml"
     run("fit", sims["bin"], "-o", cfg)
     text = cfg.read_text()
-    for key in ("sigma2_m2", "beta_per_s", "omega_rad_per_s", "white_noise_std_m", "psd_m2_per_s3"):
-        assert key in text
+    for key in ("white_noise_std_m", "psd_m2_per_s3"):       # determined by any flight
+        assert f"\n{key} = " in text
+    # 120 s is about five correlation times of the baro error: written, or marked undetermined
+    # (a partial model, issue 12)
+    und = [ln for ln in text.splitlines() if ln.startswith("# Undetermined by this log")]
+    for key in ("sigma2_m2", "beta_per_s", "omega_rad_per_s"):
+        assert (f"\n{key} = " in text) != bool(und and key in und[0]), key
     out = tmp_path / "o"
     run("fuse", sims["bin"], "-c", cfg, "-o", out, "--no-plots", "--model", "paper+bias")
     s = json.loads((out / "summary.json").read_text())
