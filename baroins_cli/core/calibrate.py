@@ -123,7 +123,8 @@ def decimate(runs: list[Epochs], factor: int, rebuild) -> list[Epochs]:
 
 def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_bias: bool,
               prior: Prior = Prior(), refs: list[Reference] | None = None,
-              defaults: NoiseParams | None = None, starts: int = 3) -> Calibration:
+              defaults: NoiseParams | None = None, starts: int = 3,
+              coarse: tuple | None = None, huber_nis: float = HUBER_NIS) -> Calibration:
     """Maximum-likelihood estimates of the ``free`` parameters of ``start`` from the runs.
 
     Parameters
@@ -135,6 +136,12 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     with_bias : the bias state is in the model
     refs : per run, the reference samples mapped to its epochs (or None: no reference)
     defaults : the fallback for undetermined parameters (default: ``start``)
+    coarse : (runs, refs) of a sparser subset (fit, on every sample of a long log): the best
+        start climbs there first (a fraction of the cost per evaluation), then is finished on
+        ``runs``; fuse identifies long logs on one subset instead (core/runs.cal_subset)
+    huber_nis : innovations beyond this NIS count in |nu| (robust to INS faults); at 9 the
+        variances of clean Gaussian data come out about 1 % low, so ``fit``, which wants them
+        unbiased, passes 25 (5 sigma: a bias below 1e-5)
     """
     from scipy.optimize import minimize
 
@@ -146,7 +153,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
         free = [f for f in free if f not in ("scale", "ref_white_std_m", "ref_rw_psd_m2_per_s")]
     if not with_bias:
         free = [f for f in free if f != "bias_psd_m2_per_s5"]
-    policy = Policy(huber_nis=HUBER_NIS)
+    policy = Policy(huber_nis=huber_nis)
     n_ep = int(sum(len(r) for r in runs))
     n_ref = int(sum(len(r) for r in refs)) if has_ref else 0
     runs_ok = [(i, r) for i, r in enumerate(runs) if len(r) >= 5]
@@ -229,7 +236,12 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     # got below the first (another basin)
     f_starts = [nll(u) for u in cands]
     order = np.argsort(f_starts)
-    trial = [fit(cands[order[0]], 200)]
+    u_first = cands[order[0]]
+    if coarse is not None:
+        c_runs, c_refs = coarse
+        c_n = max(sum(len(r) for r in c_runs) + (sum(len(r) for r in c_refs) if c_refs else 0), 1)
+        u_first = fit(u_first, 200, make_nll(c_runs, c_refs), c_n).x
+    trial = [fit(u_first, 200)]
     if len(cands) > 1 and starts > 1:
         # the second best too, a few steps, and on to convergence only if it got below the
         # first (another, deeper basin)
