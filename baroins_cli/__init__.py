@@ -12,7 +12,7 @@ Python API (for notebooks)::
 """
 from __future__ import annotations
 
-__version__ = "0.1.0"
+from ._version import __version__
 
 __all__ = ["__version__", "fuse", "fit", "read_log", "load_config"]
 

@@ -10,7 +10,7 @@ import importlib
 
 import click
 
-from . import __version__
+from ._version import __version__
 
 COMMANDS = {
     "inspect": "What is in a log and what fit/fuse can use from it.",

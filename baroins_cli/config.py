@@ -343,3 +343,17 @@ def dump_config(cfg: dict, comments: dict[str, str] | None = None, header: str =
             lines.append(f"{k} = {_toml_value(v)}" + (f"  # {c}" if c else ""))
         lines.append("")
     return "\n".join(lines)
+
+
+def effective_config(cfg: dict, calib) -> dict:
+    """cfg with the identified (or defaulted) noise parameters in place: what the filter used."""
+    from .core.calibrate import CONFIG_KEY
+
+    out = Config({k: dict(v) for k, v in cfg.items()})
+    out.user_set = getattr(cfg, "user_set", frozenset())
+    if calib is not None:
+        for name, e in calib.estimates.items():
+            if name in CONFIG_KEY and e.source != "config":
+                sec, key = CONFIG_KEY[name]
+                out[sec][key] = float(e.value)
+    return out

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .align import AlignedInputs
 from .config import defaults, dump_config
 from .errors import ConfigError, InputError, UsageError

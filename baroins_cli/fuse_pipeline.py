@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .align import AlignedInputs, interp_no_bridge
 from .background import InBackground
+from .config import effective_config  # noqa: F401  (lives in config.py; report/ uses it too)
 from .errors import ConfigError, InputError
 
 SUMMARY_SECTIONS = ("baro_error", "accelerometer", "filter", "input")
@@ -565,21 +566,6 @@ def _sha256(path) -> str | None:
         return h.hexdigest()
     except (OSError, TypeError):
         return None
-
-
-def effective_config(cfg: dict, calib) -> dict:
-    """cfg with the identified (or defaulted) noise parameters in place: what the filter used."""
-    from .config import Config
-    from .core.calibrate import CONFIG_KEY
-
-    out = Config({k: dict(v) for k, v in cfg.items()})
-    out.user_set = getattr(cfg, "user_set", frozenset())
-    if calib is not None:
-        for name, e in calib.estimates.items():
-            if name in CONFIG_KEY and e.source != "config":
-                sec, key = CONFIG_KEY[name]
-                out[sec][key] = float(e.value)
-    return out
 
 
 def calibration_section(calib, cfg: dict) -> dict:

@@ -1,6 +1,6 @@
 """Running a batch on a Dask distributed cluster (``--scheduler ADDRESS``).
 
-The same :func:`~.runner.execute_task` runs on the Dask workers, so outputs and summary are
+The same :func:`~.task.execute_task` runs on the Dask workers, so outputs and summary are
 identical to a local run.  The workers must see the logs and OUTDIR under the same paths
 (a shared filesystem, or one machine) and have baroins installed (``pip install
 'baroins_cli[dask]'``).  Dask is imported only here, only when ``--scheduler`` is given.
@@ -45,7 +45,7 @@ def run_dask(tasks, client, on_outcome: Callable, pipeline=None) -> None:
     from pathlib import Path
 
     from .cache import remove_tree, stale_tmp_dirs
-    from .runner import _death_message, execute_task
+    from .task import death_message, execute_task
 
     _, as_completed = _import_distributed()
     run_id = uuid.uuid4().hex[:8]
@@ -62,7 +62,7 @@ def run_dask(tasks, client, on_outcome: Callable, pipeline=None) -> None:
             except Exception as e:  # KilledWorker, lost worker, deserialisation...
                 name = type(e).__name__
                 if name == "KilledWorker":
-                    msg = _death_message(None).replace("exited with code None",
+                    msg = death_message(None).replace("exited with code None",
                                                        "died repeatedly (Dask KilledWorker)")
                 else:
                     msg = f"Dask could not run this log ({name}: {str(e).splitlines()[0] if str(e) else ''})"

@@ -9,7 +9,7 @@ upper triangle row by row, (m, n (n + 1) / 2) -- see fusion.pack_upper.
 # flake8: noqa
 import numpy as np
 
-from .fusion import _FASTMATH, _ins_step, _phi_q, njit
+from ._kf_prims import _FASTMATH, _ins_step, _phi_q, njit
 
 
 @njit(cache=True, fastmath=_FASTMATH)

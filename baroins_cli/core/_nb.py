@@ -8,13 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover
-    def njit(*a, **k):
-        def deco(f):
-            return f
-        return deco if not (a and callable(a[0])) else a[0]
+from ._jit import njit
 
 
 @njit(cache=True)

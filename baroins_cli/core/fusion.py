@@ -28,15 +28,9 @@ from .gravity import A_M, E2, F as FLAT, GE_MPS2, K as KSOM, M as MSOM
 from .kalman import FilterModel, baro_stationary_cov
 from .loop3 import loop3_gains
 
-try:  # numba is a hard dependency, but keep the module importable without it for tooling
-    from numba import njit
-except ImportError:  # pragma: no cover
-    def njit(*a, **k):
-        return (lambda f: f) if not (a and callable(a[0])) else a[0]
-
-# LLVM fast-math *without* nnan/ninf: NaN (no-gain markers) and inf (gate off) stay exact;
-# reassociation and fused multiply-add let the small matrix loops vectorise.
-_FASTMATH = {"reassoc", "contract", "arcp", "nsz", "afn"}
+# the kernels' building blocks (also imported by the generated _kf_unrolled, which must not
+# import this module: that was an import cycle)
+from ._kf_prims import _FASTMATH, _ins_step, _phi_q, njit  # noqa: F401
 
 # status codes per epoch
 ST_INIT, ST_UPDATE, ST_REJECTED, ST_GROUND_SKIP, ST_NO_UPDATE = 0, 1, 2, 3, 4
@@ -57,69 +51,6 @@ def gravity_coeffs(lat_deg: float, alt_offset_m: float = 0.0) -> tuple[float, fl
         k = 1.0 - c1 * o + c2 * o * o
         g0, c1, c2 = g0 * k, (c1 - 2.0 * c2 * o) / k, c2 / k
     return float(g0), float(c1), float(c2)
-
-
-@njit(cache=True, fastmath=_FASTMATH)
-def _phi_q(dt, nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q):
-    for r in range(nx):
-        for c in range(nx):
-            Phi[r, c] = 0.0
-            Q[r, c] = 0.0
-    Phi[0, 0] = 1.0
-    Phi[1, 1] = 1.0
-    Phi[0, 1] = dt
-    dt2 = dt * dt
-    dt3 = dt2 * dt
-    Q[0, 0] = A * dt3 / 3.0
-    Q[0, 1] = A * dt2 / 2.0
-    Q[1, 1] = A * dt
-    if ni == 3:
-        Phi[2, 2] = 1.0
-        Phi[0, 2] = -dt2 / 2.0
-        Phi[1, 2] = -dt
-        Q[0, 0] += Sb * dt3 * dt2 / 20.0
-        Q[0, 1] += Sb * dt2 * dt2 / 8.0
-        Q[1, 1] += Sb * dt3 / 3.0
-        Q[0, 2] = -Sb * dt3 / 6.0
-        Q[1, 2] = -Sb * dt2 / 2.0
-        Q[2, 2] = Sb * dt
-        Q[2, 0] = Q[0, 2]
-        Q[2, 1] = Q[1, 2]
-    Q[1, 0] = Q[0, 1]
-    e = np.exp(-beta * dt)
-    c = np.cos(omega * dt)
-    s = np.sin(omega * dt) / omega if omega > 0 else dt
-    p00 = e * (c + beta * s)
-    p01 = e * s
-    p10 = -a2 * e * s
-    p11 = e * (c - beta * s)
-    Phi[ni, ni] = p00
-    Phi[ni, ni + 1] = p01
-    Phi[ni + 1, ni] = p10
-    Phi[ni + 1, ni + 1] = p11
-    # Q = Pinf - Pb Pinf Pb^T (stationary process)
-    m00 = p00 * Pinf[0, 0] + p01 * Pinf[1, 0]
-    m01 = p00 * Pinf[0, 1] + p01 * Pinf[1, 1]
-    m10 = p10 * Pinf[0, 0] + p11 * Pinf[1, 0]
-    m11 = p10 * Pinf[0, 1] + p11 * Pinf[1, 1]
-    Q[ni, ni] = Pinf[0, 0] - (m00 * p00 + m01 * p01)
-    q01 = Pinf[0, 1] - (m00 * p10 + m01 * p11)
-    Q[ni, ni + 1] = q01
-    Q[ni + 1, ni] = q01
-    Q[ni + 1, ni + 1] = Pinf[1, 1] - (m10 * p10 + m11 * p11)
-
-
-@njit(cache=True, fastmath=_FASTMATH)
-def _ins_step(h, v, fa, fb, dt, bhat, g0, c1, c2, gconst):
-    hm = h + 0.5 * v * dt
-    if gconst > 0.0:
-        g = gconst
-    else:
-        g = g0 * (1.0 - c1 * hm + c2 * hm * hm)
-    a = -0.5 * (fa + fb) - g - bhat
-    vn = v + a * dt
-    hn = h + 0.5 * (v + vn) * dt
-    return hn, vn
 
 
 @dataclass(frozen=True)

@@ -23,13 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-try:  # numba is a declared dependency; the fallback keeps the core importable without it
-    from numba import njit
-except ImportError:  # pragma: no cover
-    def njit(*a, **k):
-        def deco(f):
-            return f
-        return deco if not (a and callable(a[0])) else a[0]
+from ._jit import njit
 
 from ._nb import gm2_discretize
 from .gauss_markov import GaussMarkov2

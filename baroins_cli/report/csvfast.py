@@ -25,11 +25,7 @@ TIME_DECIMALS = 9
 #: columns printed with fixed decimals (times on the log's clock)
 TIME_COLUMNS = ("time_s", "t_s")
 
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a dependency; then plain (slow) Python
-    def njit(*a, **k):
-        return lambda f: f
+from ..core._jit import njit
 
 _P10 = np.array([10.0 ** k for k in range(23)])    # exact in binary64 up to 1e22
 

@@ -70,8 +70,7 @@ OUTPUT_NAMES = tuple(f"{b}.{e}" for b in ("fused", "covariance", "gains") for e 
 def calibrated_toml(run) -> str:
     """calibrated.toml: the config the run used, identified parameters marked; ``-c`` reads it
     back unchanged (every noise key set: nothing is identified again)."""
-    from ..config import dump_config
-    from ..fuse_pipeline import effective_config
+    from ..config import dump_config, effective_config
 
     cfg = effective_config(run.config, run.result.calibration)
     cal = (run.summary.get("calibration") or {}).get("parameters", {})
