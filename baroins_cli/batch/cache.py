@@ -45,13 +45,7 @@ def write_bytes(path, data: bytes) -> None:
     _wb(path, data)
 
 
-def file_sha256(path, chunk: int = 1 << 20) -> str:
-    """Hex sha256 of a file's content."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(chunk), b""):
-            h.update(block)
-    return h.hexdigest()
+from ..io.digest import file_sha256  # noqa: E402,F401  (the one implementation)
 
 
 def config_key(cfg: dict, options: dict | None = None) -> str:
@@ -105,12 +99,10 @@ def write_manifest(folder: Path, manifest: dict) -> None:
 
 def sidecar_path(log_path) -> Path | None:
     """The simulator truth file read with a log (``flight.truth.csv`` or
-    ``flight.bin.truth.csv`` beside ``flight.bin``), as baroins_cli.io looks for it."""
-    p = Path(log_path)
-    for cand in (p.with_name(p.stem + ".truth.csv"), p.with_name(p.name + ".truth.csv")):
-        if cand != p and cand.is_file():
-            return cand
-    return None
+    ``flight.bin.truth.csv`` beside ``flight.bin``): baroins_cli.io's own rule."""
+    from ..io import sidecar_truth_path
+
+    return sidecar_truth_path(Path(log_path))
 
 
 def sidecar_sha256(log_path) -> str | None:

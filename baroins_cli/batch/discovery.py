@@ -23,8 +23,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import UsageError
+from ..io import formats
 
-LOG_EXTENSIONS = (".bin", ".tlog", ".ulg", ".csv")   # compared case-insensitively
+LOG_EXTENSIONS = formats.extensions()   # compared case-insensitively (io/formats.py)
 OUR_OUTPUT_FILES = ("fused.csv", "covariance.csv", "gains.csv", "summary.csv")
 MANIFEST_NAME = "manifest.json"
 

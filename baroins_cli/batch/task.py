@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from ..io.digest import remember
 from .cache import MANIFEST_SCHEMA, install, list_files, remove_tree, tmp_dir_for, write_manifest
 
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -193,6 +194,7 @@ def execute_task(task: LogTask, pipeline: Callable | None = None) -> dict:
     tmp = tmp_dir_for(final)
     remove_tree(tmp)
     tmp.mkdir(parents=True)            # first thing: marks this log as started
+    remember(task.abs_path, task.input_sha256)   # the parent hashed it: fuse need not again
     try:
         result = pipeline(task.abs_path, task.cfg, tmp, fit=task.fit, plots=task.plots)
         files = list_files(tmp)

@@ -10,7 +10,16 @@ from pathlib import Path
 
 import click
 
-INPUT_FORMATS = ("auto", "dataflash", "tlog", "ulog", "csv")
+from ..io import formats as _formats
+
+INPUT_FORMATS = ("auto",) + _formats.NAMES
+
+
+def with_formats(f):
+    """Fill ``{extensions}`` (".bin .tlog .ulg .csv") in a command's docstring from the format
+    table, before click reads it as the help text (apply below ``@click.command``)."""
+    f.__doc__ = f.__doc__.replace("{extensions}", _formats.extension_list(" "))
+    return f
 
 
 def quiet_option(f):

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import click
 
-from ._common import echo_json, input_format_option, json_option, reader_format
+from ._common import echo_json, input_format_option, json_option, reader_format, with_formats
 
 
 @click.command("batch")
@@ -31,11 +31,12 @@ from ._common import echo_json, input_format_option, json_option, reader_format
 @click.option("-q", "--quiet", is_flag=True, help="No progress output.")
 @json_option
 @input_format_option
+@with_formats
 def command(paths, outdir, config, jobs, junit, scheduler, force, do_fit, max_rms,
             max_rejected_share, nis_band, plots, quiet, as_json, input_format):
     """Run fuse (and fit with --fit) on every log in PATHS, in parallel.
 
-    PATHS are log files, folders (searched recursively for .bin .tlog .ulg .csv, skipping
+    PATHS are log files, folders (searched recursively for {extensions}, skipping
     *.truth.csv and baroins outputs) and glob patterns.  Each log gets its own folder in
     OUTDIR (with its report.html); OUTDIR/summary.csv and summary.json hold one row per log
     and OUTDIR/index.html shows them (sortable, with a thumbnail and a link per log).  Logs whose outputs

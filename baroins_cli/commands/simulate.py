@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import click
 
+from ..io import formats as _formats
 from ._common import echo_json, json_option, quiet_option
 
 
@@ -38,7 +39,7 @@ def _preset_names():
 
 @click.command("simulate")
 @click.option("-o", "--output", "output", required=True, type=click.Path(dir_okay=False),
-              help="Log to write: .bin (DataFlash), .tlog (MAVLink), .ulg (ULog) or .csv; "
+              help=f"Log to write: {_formats.described()}; "
                    "the truth goes to <name>.truth.csv beside it.")
 @click.option("--profile", type=click.Choice(["copter", "paper", "plane", "aircraft", "quadplane"]),
               default=None, help="copter: small UAV, ~5 min; paper: aircraft, an hour, the "

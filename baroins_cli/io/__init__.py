@@ -1,5 +1,10 @@
 """Readers: the only code that knows log formats.  ``read_log`` detects the format from the
-content (magic bytes, header), not only from the extension, and returns a FlightSeries."""
+content (magic bytes, header), not only from the extension, and returns a FlightSeries.
+
+The formats, their tests on the content and their readers are one table, :mod:`.formats`.
+Importing this package is cheap (numpy and pandas come with the first read), so the
+command line can build its choices and help texts from that table.
+"""
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,151 +12,40 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import InputError
-from .common import ReadOptions, read_head, source_name
+from . import formats as _formats
+from .sniff import text_kind
 
-if TYPE_CHECKING:  # pandas is imported only when a log is read
+if TYPE_CHECKING:  # numpy and pandas are imported only when a log is read
     from ..series import FlightSeries
+    from .common import ReadOptions
 
-FORMATS = ("dataflash", "tlog", "ulog", "csv")
+FORMATS = _formats.NAMES
 
-ULOG_MAGIC = b"ULog\x01\x12\x35"
-DF_HEAD = b"\xa3\x95\x80"      # DataFlash record header + FMT message id
-
-
-#: records chained from one start that make a tlog (fewer when the file ends first)
-TLOG_RUN = 4
-#: consecutive tlog timestamps (big-endian microseconds) further apart than this break a run
-TLOG_MAX_STEP_US = 3_600_000_000
-
-
-def _tlog_run(head: bytes, i: int, want: int = TLOG_RUN, short_ok: bool = False) -> bool:
-    """True when ``want`` tlog records (8-byte timestamp + MAVLink 1/2 packet) chain from i,
-    or (``short_ok``) the records chained from i reach the end of ``head`` (a short file)."""
-    n = 0
-    last_ts = None
-    while n < want:
-        if i + 10 > len(head):
-            return short_ok and n >= 1 and i >= len(head) - 9
-        stx = head[i + 8]
-        ln = head[i + 9]
-        if stx == 0xFE:
-            size = 8 + ln
-        elif stx == 0xFD:
-            size = 12 + ln + (13 if head[i + 10] & 1 else 0)
-        else:
-            return False
-        ts = int.from_bytes(head[i:i + 8], "big")
-        if last_ts is not None and abs(ts - last_ts) > TLOG_MAX_STEP_US:
-            return False
-        last_ts = ts
-        i += 8 + size
-        n += 1
-    return True
-
-
-def _looks_tlog(head: bytes) -> bool:
-    """A tlog is records of an 8-byte big-endian microsecond timestamp then a MAVLink packet.
-
-    Found like the reader resynchronises: a run of TLOG_RUN chained records (with timestamps
-    less than an hour apart) starting anywhere in ``head`` (a damaged first record, or junk
-    before the first, is skipped).
-    """
-    if _tlog_run(head, 0, 3, short_ok=True):
-        return True
-    for stx in (b"\xfe", b"\xfd"):
-        j = head.find(stx, 8)
-        while j >= 0:
-            if _tlog_run(head, j - 8):
-                return True
-            j = head.find(stx, j + 1)
-    return False
-
-
-def _text_kind(head: bytes) -> str | None:
-    """What a file that is not a log looks like ("HTML", "a Makefile", ...), or None when
-    it could be a CSV log."""
-    magic = {b"%PDF": "a PDF document", b"PK\x03\x04": "a ZIP archive", b"\x89PNG": "a PNG image",
-             b"\xff\xd8\xff": "a JPEG image", b"\x7fELF": "a program (ELF)",
-             b"SQLite format": "an SQLite database", b"7z\xbc\xaf": "a 7-Zip archive",
-             b"Rar!": "a RAR archive", b"\x93NUMPY": "a NumPy array file",
-             b"PAR1": "a Parquet table"}
-    for m, what in magic.items():
-        if head.startswith(m):
-            return what
-    try:
-        text = head[:4096].decode("utf-8")
-    except UnicodeDecodeError as e:
-        if e.start < 3000:       # not a cut multi-byte character at the end of the window
-            return "binary data"
-        text = head[:e.start].decode("utf-8")
-    if "\x00" in text:
-        return "binary data"
-    t = text.lstrip("\ufeff").lstrip()
-    low = t[:200].lower()
-    if low.startswith(("<!doctype html", "<html")) or "<html" in low:
-        return "HTML"
-    if low.startswith("<?xml") or low.startswith("<"):
-        return "XML"
-    import re
-
-    if t.startswith("{") or re.match(r'^\[\s*[\[{"0-9-]', t):
-        return "JSON"
-    if t.startswith("#!"):
-        return "a script"
-    lines = [ln for ln in t.splitlines() if ln.strip()][:20]
-    if not lines:
-        return "an empty text file"
-
-    if any(re.match(r"^[A-Za-z0-9_.%$()/ -]+:([^=]|$)", ln) for ln in lines) and \
-            any(ln.startswith("\t") for ln in lines):
-        return "a Makefile"
-    if re.match(r"^\[[A-Za-z0-9_.\- ]+\]\s*$", lines[0]):
-        return "a TOML/INI config file"
-    if lines[0].startswith(("# ", "## ")) or lines[0].startswith("=="):
-        return "a Markdown/text document"
-    if re.match(r"^\s*[0-9]+(\.[0-9]*)?\s*,\s*[a-z]+\s*,", lines[0]):
-        return None                    # PX4-ECL replay rows (timestamp_us,type,values...)
-    for d in (",", ";", "\t"):
-        n0 = lines[0].count(d)
-        if not n0:
-            continue
-        # a CSV's rows have the header's number of fields; a header alone must name a time
-        if len(lines) == 1 and "time" in lines[0].lower() or \
-                len(lines) > 1 and lines[1].count(d) == n0:
-            return None
-    return "text"
-
-
-NOT_A_LOG = "baroins reads ArduPilot .bin, MAVLink .tlog, PX4 .ulg and CSV logs"
+NOT_A_LOG = _formats.reads_sentence()
 
 
 def detect_format(source) -> str:
     """One of FORMATS, from the content.  Raises InputError when nothing fits."""
+    from .common import read_head, source_name
+
     head = read_head(source, 65536)
     name = source_name(source)
     if len(head) == 0:
-        raise InputError(f"{name} is empty (0 bytes); give a flight log (.bin, .tlog, .ulg or .csv)")
-    if head.startswith(ULOG_MAGIC):
-        return "ulog"
-    if head.startswith(b"ULog"):
-        return "ulog"
-    # DataFlash: FMT records early on (damaged logs may start with junk bytes)
-    idx = head.find(DF_HEAD)
-    if idx >= 0 and head.find(DF_HEAD, idx + 1) >= 0:
-        return "dataflash"
-    if _looks_tlog(head):
-        return "tlog"
-    kind = _text_kind(head)
-    if kind is None:
-        return "csv"
+        raise InputError(f"{name} is empty (0 bytes); give a flight log "
+                         f"({_formats.extension_choice()})")
+    for f in _formats.FORMATS:          # in detection order; the first that fits wins
+        if f.sniff(head):
+            return f.name
+    kind = text_kind(head)
     if kind == "binary data":
         # each binary reader's own signature, as its reader resynchronises
-        if idx >= 0 or head.find(b"\xa3\x95") >= 0 and head.find(b"\xa3\x95\x80") >= 0:
-            return "dataflash"
+        for f in _formats.FORMATS:
+            if f.damaged_sniff is not None and f.damaged_sniff(head):
+                return f.name
         ext = Path(name).suffix.lower()
-        hint = {".bin": "DataFlash", ".tlog": "MAVLink tlog", ".ulg": "ULog"}.get(ext)
-        if hint:
-            raise InputError(f"{name} has a {ext} name but its content is not {hint} "
+        hint = _formats.by_extension(ext) if ext else None
+        if hint is not None and hint.binary:
+            raise InputError(f"{name} has a {ext} name but its content is not {hint.title} "
                              f"(no valid header found); check the file is a complete log")
     raise InputError(f"{name} is not a flight log (looks like {kind}); {NOT_A_LOG}")
 
@@ -161,9 +55,7 @@ READER_BUGS = (KeyError, IndexError, ValueError, TypeError, AttributeError, Over
                ZeroDivisionError, UnicodeDecodeError, AssertionError, EOFError)
 
 #: read_log's ``fmt`` names (the format, its usual extension, a common name)
-FORMAT_ALIASES = {"dataflash": "dataflash", "bin": "dataflash", "df": "dataflash",
-                  "tlog": "tlog", "mavlink": "tlog", "ulog": "ulog", "ulg": "ulog", "px4": "ulog",
-                  "csv": "csv"}
+FORMAT_ALIASES = _formats.aliases()
 
 
 def normalize_format(fmt: str) -> str:
@@ -187,20 +79,15 @@ def read_log(source, options: ReadOptions | None = None, fmt: str | None = None)
     detecting it.  Only regular files are read: a FIFO, device or socket is an InputError.
     Every reader's output is screened for impossible values (io/screen.py).
     """
+    import numpy as np
+
+    from .common import ReadOptions, source_name
     from .source import open_source
 
     options = options or ReadOptions()
     src, path, notes = open_source(source)
     fmt = normalize_format(fmt) if fmt else detect_format(src)
-    if fmt == "dataflash":
-        from .dataflash import read_dataflash as reader
-    elif fmt == "tlog":
-        from .mavlink import read_tlog as reader
-    elif fmt == "ulog":
-        from .ulog import read_ulog as reader
-    else:
-        from .csv import read_csv as reader
-    import numpy as np
+    reader = _formats.by_name(fmt).load_reader()
 
     try:
         with np.errstate(all="ignore"):       # damaged values must not print warnings

@@ -1,5 +1,8 @@
 """Serialise a SimResult: the log chosen by extension, plus ``<name>.truth.csv`` beside it.
 
+The format of an extension, and its writer, come from the format table
+(:data:`baroins_cli.io.formats.FORMATS`, fields ``sim_bytes`` / ``sim_write``):
+
 =========== ============================================================================
 extension   format
 =========== ============================================================================
@@ -14,9 +17,11 @@ from __future__ import annotations
 from pathlib import Path
 
 from ...errors import UsageError
+from ...io import formats as _formats
 from ...io.atomic import atomic_open, write_bytes
 
-EXTENSIONS = (".bin", ".tlog", ".ulg", ".csv")
+#: the extensions simulate can write (every format with a simulator writer)
+EXTENSIONS = tuple(f.extension for f in _formats.ordered() if f.sim_bytes or f.sim_write)
 
 
 def truth_path(path) -> Path:
@@ -37,16 +42,20 @@ def write_truth_csv(result, path) -> Path:
 
 def log_bytes(result, fmt: str) -> bytes:
     """The log of ``result`` in ``fmt`` (``bin``, ``tlog``, ``ulg``) as bytes."""
-    if fmt == "bin":
-        from .dataflash import dataflash_bytes
-        return dataflash_bytes(result)
-    if fmt == "tlog":
-        from .tlog import tlog_bytes
-        return tlog_bytes(result)
-    if fmt == "ulg":
-        from .ulog import ulog_bytes
-        return ulog_bytes(result)
-    raise UsageError(f"unknown binary format {fmt!r}")
+    f = _formats.by_extension(fmt)
+    if f is None or f.sim_bytes is None:
+        raise UsageError(f"unknown binary format {fmt!r}")
+    return _formats.load(f.sim_bytes)(result)
+
+
+def write_csv_log(result, path) -> None:
+    """The canonical CSV log of ``result`` at ``path`` (the CSV entry's ``sim_write``)."""
+    try:
+        from ...io.csv import write_csv
+    except ImportError:  # pragma: no cover - until the readers branch lands
+        raise UsageError("the canonical CSV writer (baroins_cli.io.csv) is not available "
+                         "in this build; write .bin, .tlog or .ulg instead") from None
+    write_csv(result.series, path)
 
 
 def write_sim(result, path, truth: bool = True) -> list[Path]:
@@ -62,15 +71,11 @@ def write_sim(result, path, truth: bool = True) -> list[Path]:
     if path.name.endswith(".truth.csv"):
         raise UsageError(f"{path.name!r} ends in .truth.csv, the name of the truth file; "
                          f"choose another output name")
-    if ext == ".csv":
-        try:
-            from ...io.csv import write_csv
-        except ImportError:  # pragma: no cover - until the readers branch lands
-            raise UsageError("the canonical CSV writer (baroins_cli.io.csv) is not available "
-                             "in this build; write .bin, .tlog or .ulg instead") from None
-        write_csv(result.series, path)
+    fmt = _formats.by_extension(ext)
+    if fmt.sim_write:
+        _formats.load(fmt.sim_write)(result, path)
     else:
-        write_bytes(path, log_bytes(result, ext[1:]))
+        write_bytes(path, _formats.load(fmt.sim_bytes)(result))
     written = [path]
     if truth:
         written.append(write_truth_csv(result, truth_path(path)))
