@@ -21,6 +21,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from .core.models import NAMES as MODEL_NAMES
 from .errors import ConfigError
 
 # section -> key -> (type or tuple of types, default, help).  A default of None means "unset".
@@ -38,7 +39,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
         "bias_init_std_mps2": (float, 0.2, "initial std of the accelerometer bias, m/s^2"),
     },
     "filter": {
-        "model": (str, "paper+bias", "paper | paper+bias | loop3 (small-UAV default: paper+bias)"),
+        "model": (str, "paper+bias", " | ".join(MODEL_NAMES) + " (small-UAV default: paper+bias)"),
         "smooth": (bool, True, "fixed-interval RTS smoothing over the whole log"),
         "calibrate": (str, "auto", "auto: identify from the log every noise parameter the config leaves out | off"),
         "gate_probability": (float, 0.9999, "chi-square gate on the innovation (0 or 1: off)"),
@@ -78,7 +79,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
     },
 }
 
-MODELS = ("paper", "paper+bias", "loop3")
+MODELS = MODEL_NAMES            # the model table's names (core/models.py)
 
 #: section.key -> valid closed interval (lo, hi) of a number key (every float and int key is
 #: here), or the tuple of allowed strings of an enum key.  A value outside is refused in one

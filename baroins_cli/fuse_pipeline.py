@@ -5,7 +5,6 @@ atomically.  Both are the contract of pipeline_contract.md (batch and the CLI ca
 """
 from __future__ import annotations
 
-import hashlib
 import math
 import os
 import time
@@ -19,6 +18,8 @@ from .align import AlignedInputs, interp_no_bridge
 from .background import InBackground
 from .config import effective_config  # noqa: F401  (lives in config.py; report/ uses it too)
 from .errors import ConfigError, InputError
+from .core.models import NAMES as MODEL_NAMES, model_spec
+from .io.digest import sha256_or_none as _sha256
 
 SUMMARY_SECTIONS = ("baro_error", "accelerometer", "filter", "input")
 
@@ -347,7 +348,7 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
     _check_filter_cfg(fl)
     mdl = filter_model(cfg, model)
     smooth = fl["smooth"] if smooth is None else bool(smooth)
-    smoothed = smooth and mdl.name != "loop3"
+    smoothed = smooth and mdl.spec.smoothable
     t_imu = np.asarray(inp.t_s, float)
     if len(t_imu) < 2:
         raise InputError("fewer than 2 inertial samples; fuse needs IMU specific force "
@@ -369,7 +370,7 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
     if f is None and inp.ins_alt_m is None:
         raise InputError("no specific force and no external INS altitude; fuse needs one of them")
     calib = None
-    if mdl.name == "loop3":
+    if mdl.spec.fixed_gains:
         ep, tr = _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update)
     else:
         ep, calib = _fuse_selfcal(inp, cfg, mdl, fl, t_imu, tau, zb, f, smoothed)
@@ -557,17 +558,6 @@ def counts(res: FusionResult, inp: AlignedInputs) -> dict:
                "rejected": int(np.sum((st == Status.REJECTED) | (st == Status.SKIPPED)))}}
 
 
-def _sha256(path) -> str | None:
-    try:
-        h = hashlib.sha256()
-        with open(path, "rb") as f:
-            for blk in iter(lambda: f.read(1 << 20), b""):
-                h.update(blk)
-        return h.hexdigest()
-    except (OSError, TypeError):
-        return None
-
-
 def calibration_section(calib, cfg: dict) -> dict:
     """summary.json's calibration: every noise parameter, its value, 95 % interval, source."""
     from .core.calibrate import CONFIG_KEY
@@ -662,7 +652,7 @@ def build_summary(res: FusionResult, inp: AlignedInputs, cfg: dict, *, path=None
     }
     summ["parameters"]["filter"]["model"] = res.model
     summ["parameters"]["filter"]["smooth"] = bool(res.smoothed)
-    if res.model == "loop3":
+    if model_spec(res.model).fixed_gains:
         from .core.loop3 import loop3_gains
         k1, k2, k3 = loop3_gains(cfg["filter"]["loop3_tau_s"])
         summ["loop3_gains"] = {"k1_per_s": k1, "k2_per_s2": k2, "k3_per_s3": k3,
@@ -753,7 +743,7 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     cmp = None
     if compare:
         cmp = {}
-        for m in ("paper", "paper+bias", "loop3"):
+        for m in MODEL_NAMES:
             cmp[m] = res if m == res.model else fuse_inputs(inp, cfg, model=m)
         summ["compare"] = compare_table(cmp)
     return FuseRun(result=res, inputs=inp, config=cfg, summary=summ, compare=cmp)

@@ -3,6 +3,7 @@ from pathlib import Path
 
 import click
 
+from ..core.models import NAMES as MODEL_NAMES
 from ._common import (Progress, echo_json, input_format_option, json_option, print_notes,
                       quiet_option, reader_format, verbose_option)
 
@@ -15,7 +16,7 @@ from ._common import (Progress, echo_json, input_format_option, json_option, pri
 @click.option("-o", "--output", "--out", "outdir", required=True, type=click.Path(file_okay=False),
               help="Output folder (created): fused.csv, covariance.csv, gains.csv, summary.json, "
                    "PNGs (--out is the old spelling).")
-@click.option("--model", type=click.Choice(["paper", "paper+bias", "loop3"]), default=None,
+@click.option("--model", type=click.Choice(MODEL_NAMES), default=None,
               help="Filter model (overrides filter.model).")
 @click.option("--no-smooth", is_flag=True, default=False,
               help="Causal filter only (no RTS smoothing; overrides filter.smooth).")
@@ -28,7 +29,8 @@ from ._common import (Progress, echo_json, input_format_option, json_option, pri
 @click.option("--start", "start_s", type=float, default=None, help="Window start, s (log clock).")
 @click.option("--end", "end_s", type=float, default=None, help="Window end, s (log clock).")
 @click.option("--compare", is_flag=True, default=False,
-              help="Also run paper, paper+bias and loop3; scores in summary.json and compare.png.")
+              help=f"Also run {', '.join(MODEL_NAMES[:-1])} and {MODEL_NAMES[-1]}; scores in "
+                   f"summary.json and compare.png.")
 @input_format_option
 @json_option
 @quiet_option

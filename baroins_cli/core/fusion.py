@@ -209,7 +209,7 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
           else np.ascontiguousarray(q_extra, dtype=float).reshape(m, 3))
     g0, c1, c2 = gravity_coeffs(options.lat_deg, options.gravity_alt_offset_m)
     gm = model.baro
-    fixed = 1 if model.name == "loop3" else 0
+    fixed = 1 if model.spec.fixed_gains else 0
     k1, k2, k3 = loop3_gains(model.loop3_tau_s) if fixed else (0.0, 0.0, 0.0)
     out = dict(Xp=np.empty((m, nx)), Xf=np.empty((m, nx)), P_reset=np.empty((m, 2)),
                Pf=np.empty((m, nx * (nx + 1) // 2)), K=np.empty((m, nx)), nu=np.empty(m), S=np.empty(m),

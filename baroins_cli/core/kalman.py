@@ -69,9 +69,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .gauss_markov import GaussMarkov2, van_loan
-
-PAPER_STATES = ("dh_ins", "dv_ins", "dh_baro", "dhdot_baro")
-BIAS_STATES = ("dh_ins", "dv_ins", "b_acc", "dh_baro", "dhdot_baro")
+from .models import BIAS_STATES, PAPER_STATES, ModelSpec, model_spec  # noqa: F401
 STATE_UNITS = {"dh_ins": "m", "dv_ins": "mps", "b_acc": "mps2", "dh_baro": "m",
                "dhdot_baro": "mps"}
 # units of P diagonal and of K per state, for column names
@@ -86,8 +84,10 @@ class FilterModel:
     Parameters
     ----------
     name : str
-        ``"paper"`` (4 states), ``"paper+bias"`` (5), ``"loop3"`` (5-state error model,
-        fixed gains of the third-order loop; see :mod:`baroins_cli.core.loop3`).
+        A model of :data:`baroins_cli.core.models.MODELS`: ``"paper"`` (4 states),
+        ``"paper+bias"`` (5), ``"loop3"`` (5-state error model, fixed gains of the
+        third-order loop; see :mod:`baroins_cli.core.loop3`).  Its layout and properties
+        are that table's (``spec``).
     baro : GaussMarkov2
         Correlated baro error (sigma2_m2, beta_per_s, omega_rad_per_s).
     white_noise_std_m : float
@@ -115,21 +115,26 @@ class FilterModel:
     loop3_tau_s: float = 10.0
 
     @property
+    def spec(self) -> ModelSpec:
+        """The model's entry in the model table (core/models.py)."""
+        return model_spec(self.name)
+
+    @property
     def with_bias(self) -> bool:
-        return self.name in ("paper+bias", "loop3")
+        return self.spec.with_bias
 
     @property
     def n_states(self) -> int:
-        return 5 if self.with_bias else 4
+        return self.spec.n_states
 
     @property
     def n_ins(self) -> int:
         """Number of INS-group states (reset into the nominal INS after each update)."""
-        return 3 if self.with_bias else 2
+        return self.spec.n_ins
 
     @property
     def state_names(self) -> tuple[str, ...]:
-        return BIAS_STATES if self.with_bias else PAPER_STATES
+        return self.spec.states
 
     @property
     def R_m2(self) -> float:

@@ -73,7 +73,7 @@ def reference_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_do
         Pp[j] = Pm
         nu = (h - zb[j]) - H @ xm
         Rj, st = R, ST_UPDATE
-        loop3 = model.name == "loop3"
+        loop3 = model.spec.fixed_gains
         if options.ground_band_m > 0 and zb[j] - options.ground_alt_m < options.ground_band_m \
                 and not loop3:
             if options.ground_skip:
