@@ -7,61 +7,54 @@ generated code imports no module that imports it.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from . import gauss_markov as _gm, kalman as _kalman
 from ._jit import FASTMATH as _FASTMATH, njit
 
-__all__ = ["_FASTMATH", "_ins_step", "_phi_q", "njit"]
+__all__ = ["_FASTMATH", "_ins_step", "_phi_q", "njit", "baro_phi", "baro_pinf", "stationary_q",
+           "ins_phi_q", "baro_phi_q"]
+
+# The closed forms of gauss_markov.py and kalman.py, compiled.  inline="always" inlines them
+# into each caller's IR, so a kernel compiled with fast-math (these) and one without
+# (core/vertical.py) each keep their own arithmetic: one source, the callers' bits.
+baro_pinf = njit(inline="always")(_gm.baro_pinf)
+baro_phi = njit(inline="always")(_gm.baro_phi)
+stationary_q = njit(inline="always")(_gm.stationary_q)
+ins_phi_q = njit(inline="always")(_kalman.ins_phi_q)
+
+
+@njit(inline="always")
+def baro_phi_q(dt, beta, omega, sigma2, out):
+    """Exact (Phi, Q) of the shaping filter over dt from sigma2 (alpha^2 = beta^2 + omega^2):
+    out = [p00 p01 p10 p11 q00 q01 q11]."""
+    a2 = beta * beta + omega * omega
+    i00, i01, i11 = baro_pinf(sigma2, beta, math.sqrt(a2), a2)
+    p00, p01, p10, p11 = baro_phi(dt, beta, omega, a2)
+    out[0] = p00
+    out[1] = p01
+    out[2] = p10
+    out[3] = p11
+    out[4], out[5], out[6] = stationary_q(p00, p01, p10, p11, i00, i01, i11)
 
 
 @njit(cache=True, fastmath=_FASTMATH)
 def _phi_q(dt, nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q):
-    for r in range(nx):
-        for c in range(nx):
-            Phi[r, c] = 0.0
-            Q[r, c] = 0.0
-    Phi[0, 0] = 1.0
-    Phi[1, 1] = 1.0
-    Phi[0, 1] = dt
-    dt2 = dt * dt
-    dt3 = dt2 * dt
-    Q[0, 0] = A * dt3 / 3.0
-    Q[0, 1] = A * dt2 / 2.0
-    Q[1, 1] = A * dt
-    if ni == 3:
-        Phi[2, 2] = 1.0
-        Phi[0, 2] = -dt2 / 2.0
-        Phi[1, 2] = -dt
-        Q[0, 0] += Sb * dt3 * dt2 / 20.0
-        Q[0, 1] += Sb * dt2 * dt2 / 8.0
-        Q[1, 1] += Sb * dt3 / 3.0
-        Q[0, 2] = -Sb * dt3 / 6.0
-        Q[1, 2] = -Sb * dt2 / 2.0
-        Q[2, 2] = Sb * dt
-        Q[2, 0] = Q[0, 2]
-        Q[2, 1] = Q[1, 2]
-    Q[1, 0] = Q[0, 1]
-    e = np.exp(-beta * dt)
-    c = np.cos(omega * dt)
-    s = np.sin(omega * dt) / omega if omega > 0 else dt
-    p00 = e * (c + beta * s)
-    p01 = e * s
-    p10 = -a2 * e * s
-    p11 = e * (c - beta * s)
+    """(Phi, Q) of the error state over dt into Phi, Q (nx, nx): the INS block and the baro
+    block, both in closed form; Pinf is the baro P_inf (kalman.baro_stationary_cov)."""
+    ins_phi_q(dt, nx, ni, A, Sb, Phi, Q)
+    p00, p01, p10, p11 = baro_phi(dt, beta, omega, a2)
     Phi[ni, ni] = p00
     Phi[ni, ni + 1] = p01
     Phi[ni + 1, ni] = p10
     Phi[ni + 1, ni + 1] = p11
-    # Q = Pinf - Pb Pinf Pb^T (stationary process)
-    m00 = p00 * Pinf[0, 0] + p01 * Pinf[1, 0]
-    m01 = p00 * Pinf[0, 1] + p01 * Pinf[1, 1]
-    m10 = p10 * Pinf[0, 0] + p11 * Pinf[1, 0]
-    m11 = p10 * Pinf[0, 1] + p11 * Pinf[1, 1]
-    Q[ni, ni] = Pinf[0, 0] - (m00 * p00 + m01 * p01)
-    q01 = Pinf[0, 1] - (m00 * p10 + m01 * p11)
+    q00, q01, q11 = stationary_q(p00, p01, p10, p11, Pinf[0, 0], Pinf[0, 1], Pinf[1, 1])
+    Q[ni, ni] = q00
     Q[ni, ni + 1] = q01
     Q[ni + 1, ni] = q01
-    Q[ni + 1, ni + 1] = Pinf[1, 1] - (m10 * p10 + m11 * p11)
+    Q[ni + 1, ni + 1] = q11
 
 
 @njit(cache=True, fastmath=_FASTMATH)

@@ -20,6 +20,7 @@ Filtering, 3rd ed., sec. 3.9 and 5.3.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,6 +64,41 @@ class GaussMarkov2:
     def discretize(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Exact (Phi, Q) over dt_s seconds."""
         return van_loan(self.F(), self.G() * np.sqrt(self.q_psd), dt_s)
+
+
+# -- the closed forms, once: plain scalar Python, compiled into the filters' kernels by
+# core/_kf_prims.py (inlined there, so each kernel's own floating-point flags apply) and
+# called as they are by kalman.baro_stationary_cov.
+
+def baro_pinf(sigma2, beta, alpha, alpha2):
+    """Closed-form P_inf of the shaping filter: (P00, P01, P11) of
+    sigma2 [[1, -beta], [-beta, (alpha^2 + c^2) / 2]], c = alpha - 2 beta
+    (from F P + P F^T + G q G^T = 0; :meth:`GaussMarkov2.stationary_cov` solves it).
+
+    ``alpha2`` is alpha^2 as the caller computes it (``alpha * alpha``, or beta^2 + omega^2):
+    the two filters round it differently, and their outputs are kept bit for bit.
+    """
+    c = alpha - 2.0 * beta
+    return sigma2, -beta * sigma2, sigma2 * 0.5 * (alpha2 + c * c)
+
+
+def baro_phi(dt, beta, omega, alpha2):
+    """Exact Phi = expm(F dt) of the shaping filter, (p00, p01, p10, p11): the damped
+    oscillator e^{-beta t}[cos(omega t) I + sin(omega t)/omega (F + beta I)]."""
+    e = math.exp(-beta * dt)
+    c = math.cos(omega * dt)
+    s = math.sin(omega * dt) / omega if omega > 0 else dt
+    return e * (c + beta * s), e * s, -alpha2 * e * s, e * (c - beta * s)
+
+
+def stationary_q(p00, p01, p10, p11, i00, i01, i11):
+    """Q = P_inf - Phi P_inf Phi^T, (q00, q01, q11): exact for a stationary process."""
+    m00 = p00 * i00 + p01 * i01
+    m01 = p00 * i01 + p01 * i11
+    m10 = p10 * i00 + p11 * i01
+    m11 = p10 * i01 + p11 * i11
+    return (i00 - (m00 * p00 + m01 * p01), i01 - (m00 * p10 + m01 * p11),
+            i11 - (m10 * p10 + m11 * p11))
 
 
 def van_loan(F: np.ndarray, L: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:

@@ -68,7 +68,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .gauss_markov import GaussMarkov2, van_loan
+from .gauss_markov import GaussMarkov2, baro_pinf, van_loan
 from .models import BIAS_STATES, PAPER_STATES, ModelSpec, model_spec  # noqa: F401
 STATE_UNITS = {"dh_ins": "m", "dv_ins": "mps", "b_acc": "mps2", "dh_baro": "m",
                "dhdot_baro": "mps"}
@@ -193,12 +193,44 @@ class FilterModel:
         return pc, kc
 
 
+def ins_phi_q(dt, nx, ni, A, Sb, Phi, Q):
+    """Zero (nx, nx) Phi and Q, then fill the INS block of (Phi, Q) over dt in closed form
+    (F nilpotent): altitude, speed and, with ni == 3, the accelerometer bias (random walk
+    of PSD Sb); A is the specific-force noise PSD.  Plain scalar Python, compiled into the
+    kernels by core/_kf_prims.py."""
+    for r in range(nx):
+        for c in range(nx):
+            Phi[r, c] = 0.0
+            Q[r, c] = 0.0
+    Phi[0, 0] = 1.0
+    Phi[1, 1] = 1.0
+    Phi[0, 1] = dt
+    dt2 = dt * dt
+    dt3 = dt2 * dt
+    Q[0, 0] = A * dt3 / 3.0
+    Q[0, 1] = A * dt2 / 2.0
+    Q[1, 1] = A * dt
+    if ni == 3:
+        Phi[2, 2] = 1.0
+        Phi[0, 2] = -dt2 / 2.0
+        Phi[1, 2] = -dt
+        Q[0, 0] += Sb * dt3 * dt2 / 20.0
+        Q[0, 1] += Sb * dt2 * dt2 / 8.0
+        Q[1, 1] += Sb * dt3 / 3.0
+        Q[0, 2] = -Sb * dt3 / 6.0
+        Q[1, 2] = -Sb * dt2 / 2.0
+        Q[2, 2] = Sb * dt
+        Q[2, 0] = Q[0, 2]
+        Q[2, 1] = Q[1, 2]
+    Q[1, 0] = Q[0, 1]
+
+
 def baro_stationary_cov(gm: GaussMarkov2) -> np.ndarray:
     """Closed-form P_inf of the shaping filter: sigma2 [[1, -beta], [-beta, (alpha^2 + c^2)/2]],
     c = alpha - 2 beta (from F P + P F^T + G q G^T = 0; checked against scipy in the tests)."""
-    a, b, s2 = gm.alpha_per_s, gm.beta_per_s, gm.sigma2_m2
-    c = a - 2.0 * b
-    return s2 * np.array([[1.0, -b], [-b, 0.5 * (a * a + c * c)]])
+    a = gm.alpha_per_s
+    i00, i01, i11 = baro_pinf(gm.sigma2_m2, gm.beta_per_s, a, a * a)
+    return np.array([[i00, i01], [i01, i11]])
 
 
 def phi_q_closed(model: FilterModel, dt_s: float) -> tuple[np.ndarray, np.ndarray]:

@@ -51,6 +51,7 @@ from enum import IntEnum
 
 import numpy as np
 
+from ._kf_prims import baro_phi_q as _baro_phi_q, ins_phi_q  # the closed forms, once
 from ._nb import njit
 
 
@@ -247,61 +248,8 @@ class Policy:
 
 
 @njit(cache=True)
-def _baro_phi_q(dt, beta, omega, sigma2, out):
-    """Exact (Phi, Q) of the shaping filter over dt: out = [p00 p01 p10 p11 q00 q01 q11]."""
-    a2 = beta * beta + omega * omega
-    e = math.exp(-beta * dt)
-    c = math.cos(omega * dt)
-    s = math.sin(omega * dt) / omega if omega > 0 else dt
-    p00 = e * (c + beta * s)
-    p01 = e * s
-    p10 = -a2 * e * s
-    p11 = e * (c - beta * s)
-    alpha = math.sqrt(a2)
-    cc = alpha - 2.0 * beta
-    i00 = sigma2
-    i01 = -beta * sigma2
-    i11 = sigma2 * 0.5 * (a2 + cc * cc)
-    m00 = p00 * i00 + p01 * i01
-    m01 = p00 * i01 + p01 * i11
-    m10 = p10 * i00 + p11 * i01
-    m11 = p10 * i01 + p11 * i11
-    out[0] = p00
-    out[1] = p01
-    out[2] = p10
-    out[3] = p11
-    out[4] = i00 - (m00 * p00 + m01 * p01)
-    out[5] = i01 - (m00 * p10 + m01 * p11)
-    out[6] = i11 - (m10 * p10 + m11 * p11)
-
-
-@njit(cache=True)
 def _transition(dt, ni, nx, A, Sb, beta, omega, sigma2, qrw, Phi, Q, tmp):
-    for r in range(nx):
-        for c in range(nx):
-            Phi[r, c] = 0.0
-            Q[r, c] = 0.0
-    Phi[0, 0] = 1.0
-    Phi[1, 1] = 1.0
-    Phi[0, 1] = dt
-    dt2 = dt * dt
-    dt3 = dt2 * dt
-    Q[0, 0] = A * dt3 / 3.0
-    Q[0, 1] = A * dt2 / 2.0
-    Q[1, 1] = A * dt
-    if ni == 3:
-        Phi[2, 2] = 1.0
-        Phi[0, 2] = -dt2 / 2.0
-        Phi[1, 2] = -dt
-        Q[0, 0] += Sb * dt3 * dt2 / 20.0
-        Q[0, 1] += Sb * dt2 * dt2 / 8.0
-        Q[1, 1] += Sb * dt3 / 3.0
-        Q[0, 2] = -Sb * dt3 / 6.0
-        Q[1, 2] = -Sb * dt2 / 2.0
-        Q[2, 2] = Sb * dt
-        Q[2, 0] = Q[0, 2]
-        Q[2, 1] = Q[1, 2]
-    Q[1, 0] = Q[0, 1]
+    ins_phi_q(dt, nx, ni, A, Sb, Phi, Q)
     _baro_phi_q(dt, beta, omega, sigma2, tmp)
     Phi[ni, ni] = tmp[0]
     Phi[ni, ni + 1] = tmp[1]
