@@ -89,6 +89,7 @@ class AlignedInputs:
 
 from .errors import InputError, UsageError  # noqa: E402
 from .series import FlightSeries, Stream  # noqa: E402
+from .io.common import home_relative  # noqa: E402
 
 _MISSING = {
     "imu": ("inertial data", "an IMU with attitude, acc_down_mps2, or an external INS altitude "
@@ -470,7 +471,7 @@ def _baro_to_amsl(t_b, alt_b, t_r, alt_r, ref_origin, t_t, alt_t, truth_origin, 
     if t_b is None or len(t_b) < 2:
         return 0.0, "none"
     for t, a, origin in ((t_r, alt_r, ref_origin), (t_t, alt_t, truth_origin)):
-        if t is None or len(t) < 2 or "SIM2" in origin:   # SIM2 is relative to home
+        if t is None or len(t) < 2 or home_relative(origin):   # not AMSL (SITL's SIM2)
             continue
         ai = interp_no_bridge(t_b, t, a, max(max_gap_s, 5.0 * _median_dt(t)))
         d = ai - alt_b

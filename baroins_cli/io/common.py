@@ -126,3 +126,14 @@ def source_name(source) -> str:
     if isinstance(source, (str, os.PathLike)):
         return str(source)
     return getattr(source, "name", "<stream>")
+
+
+#: stream origins (log message names) whose altitude is relative to home, the simulation
+#: origin, not above sea level: they cannot place the baro above sea level.  Raw message
+#: names stay in io/; align asks :func:`home_relative`.
+HOME_RELATIVE_ORIGINS = ("SIM2",)
+
+
+def home_relative(origin: str) -> bool:
+    """True when a stream of this origin has altitudes relative to home (not AMSL)."""
+    return any(o in origin for o in HOME_RELATIVE_ORIGINS)
