@@ -248,9 +248,7 @@ def _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update):
     pdiag = np.empty((len(tau), n))
     for i, c in enumerate(np.cumsum(np.r_[0, np.arange(n, 1, -1)])):
         pdiag[:, i] = pu[:, c]      # column copies: much cheaper than a fancy-index gather
-    # old kernel codes -> Status: rejected / ground skip / no update -> rejected; gate reset ->
-    # reanchored; init, update, de-weighted -> ok
-    st = np.array([0, 0, 1, 4, 1, 5, 2], np.int16)[tr.status.astype(np.int64)]
+    st = tr.status.astype(np.int16)     # the kernels write Status codes (core/status.py)
     ep = dict(t_s=tau, alt_fused_m=tr.Xf[:, 0], alt_fused_std_m=np.sqrt(pu[:, 0]),
               alt_filtered_m=tr.Xf[:, 0], alt_filtered_std_m=np.sqrt(pu[:, 0]),
               vz_fused_mps=tr.Xf[:, 1], alt_baro_m=zb, alt_ins_free_m=tr.alt_ins_free_m,

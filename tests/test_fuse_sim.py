@@ -220,12 +220,12 @@ def test_start_in_motion_does_not_lock_the_gate_out():
     opts = FilterOptions(gate_threshold=15.1, lat_deg=inp.lat_deg, v0_mps=-10.0)
     tr = run_filter(m, inp.t_s, inp.t_baro_s, inp.alt_baro_m, f_down_mps2=inp.f_down_mps2,
                     options=opts)
-    assert 1 <= (tr.status == 6).sum() <= 3
-    assert (tr.status == 2).sum() < 300
+    assert 1 <= (tr.status == Status.REANCHORED).sum() <= 3
+    assert (tr.status == Status.REJECTED).sum() < 300
     h_true = np.interp(tr.t_s, fl.t_s, fl.alt_true_m)
     assert rms((tr.Xf[:, 0] - h_true)[tr.t_s > 100]) < 2.5
     opts_no = FilterOptions(gate_threshold=15.1, lat_deg=inp.lat_deg, v0_mps=-10.0,
                             gate_timeout_s=np.inf)
     tr_no = run_filter(m, inp.t_s, inp.t_baro_s, inp.alt_baro_m, f_down_mps2=inp.f_down_mps2,
                        options=opts_no)
-    assert (tr_no.status == 2).mean() > 0.5   # without the timeout: locked out
+    assert (tr_no.status == Status.REJECTED).mean() > 0.5   # without the timeout: locked out

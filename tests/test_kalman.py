@@ -8,6 +8,7 @@ from scipy.linalg import expm, solve_continuous_lyapunov, solve_discrete_are
 from baroins_cli.core.fusion import FilterOptions, run_filter
 from baroins_cli.core.gauss_markov import GaussMarkov2, van_loan
 from baroins_cli.core.gravity import free_inertial_error_m, gravity_mps2
+from baroins_cli.core.status import Status
 from baroins_cli.core.kalman import FilterModel, baro_stationary_cov, phi_q_closed
 from baroins_cli.core.reference import reference_filter
 from baroins_cli.core.smoother import rts_smooth, rts_smooth_reference
@@ -90,9 +91,9 @@ def test_fast_path_matches_plain_reference(name):
     fast = run_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
     ref = reference_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
     np.testing.assert_array_equal(fast.status, ref.status)
-    assert (fast.status == 2).sum() >= (1 if name != "loop3" else 0)
+    assert (fast.status == Status.REJECTED).sum() >= (1 if name != "loop3" else 0)
     if name != "loop3":
-        assert (fast.status == 5).any()
+        assert (fast.status == Status.DEWEIGHTED).any()
     np.testing.assert_allclose(fast.Xf, ref.Xf, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.Xp, ref.Xp, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.Pf, ref.Pf, rtol=1e-9, atol=1e-13)
@@ -114,9 +115,9 @@ def test_ground_skip_mode_matches_reference_and_skips():
     fast = run_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
     ref = reference_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
     np.testing.assert_array_equal(fast.status, ref.status)
-    assert (fast.status == 3).sum() > 10 and (fast.status == 1).sum() > 10
+    assert (fast.status == Status.SKIPPED).sum() > 10 and (fast.status == Status.OK).sum() > 10
     np.testing.assert_allclose(fast.Xf, ref.Xf, rtol=0, atol=1e-9)
-    skipped = fast.status == 3
+    skipped = fast.status == Status.SKIPPED
     assert np.isnan(fast.K[skipped]).all()
     # no update: P^+ = P^-  (Pp is recomputed from Pf by another kernel: to rounding)
     np.testing.assert_allclose(fast.Pf[skipped], fast.Pp[skipped], rtol=1e-14, atol=0)
@@ -194,7 +195,7 @@ def test_updates_off_the_ins_error_follows_the_cosh_law():
     tb = t[::4]
     tr = run_filter(model("paper"), t, tb, np.zeros(len(tb)), f_down_mps2=f,
                     options=FilterOptions(lat_deg=lat), allow_update=np.zeros(len(tb), bool))
-    assert (tr.status[1:] == 4).all()
+    assert (tr.status[1:] == Status.REJECTED).all()     # updates switched off
     expected = free_inertial_error_m(dA, tb, lat)
     sel = tb > 100
     np.testing.assert_allclose(tr.Xf[sel, 0], expected[sel], rtol=0.01)
@@ -300,7 +301,7 @@ def test_gate_reset_matches_reference_and_keeps_the_smoother_exact():
     opts = FilterOptions(gate_threshold=15.1, v0_mps=40.0, gate_timeout_s=2.0)
     fast = run_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
     ref = reference_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
-    assert (fast.status == 6).any() and (fast.status == 2).any()
+    assert (fast.status == Status.REANCHORED).any() and (fast.status == Status.REJECTED).any()
     np.testing.assert_array_equal(fast.status, ref.status)
     np.testing.assert_allclose(fast.Xf, ref.Xf, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.Pp, ref.Pp, rtol=1e-9, atol=1e-12)

@@ -12,6 +12,7 @@ import pytest
 
 from baroins_cli.core.fusion import FilterOptions, run_filter
 from baroins_cli.core.reference import reference_filter
+from baroins_cli.core.status import Status
 from baroins_cli.core.smoother import rts_smooth, rts_smooth_reference
 from baroins_cli.fuse_pipeline import initial_vz_from_baro
 
@@ -95,7 +96,7 @@ def test_gate_reset_recomputed_pp_matches_the_reference_4_states():
     opts = FilterOptions(gate_threshold=15.1, v0_mps=40.0, gate_timeout_s=2.0)
     fast = run_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
     ref = reference_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
-    assert (fast.status == 6).any()
+    assert (fast.status == Status.REANCHORED).any()
     np.testing.assert_array_equal(fast.status, ref.status)
     np.testing.assert_allclose(fast.Pp, ref.Pp, rtol=1e-9, atol=1e-12)
     Xs, _ = rts_smooth(fast)

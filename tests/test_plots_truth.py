@@ -26,11 +26,11 @@ def fake_run(truth=True, gap=(40.0, 60.0)):
     res = SimpleNamespace(
         t_s=t, alt_baro_m=h + rng.normal(0, 0.5, len(t)), alt_fused_m=h + err,
         alt_fused_std_m=np.full(len(t), 0.25), alt_filtered_m=h + err, alt_ins_free_m=free,
-        alt_truth_m=h if truth else None, alt_ref_m=None, status=np.ones(len(t), np.int16),
+        alt_truth_m=h if truth else None, alt_ref_m=None, status=np.zeros(len(t), np.int16),
         model="paper", smoothed=True, state_names=("dh_ins", "dv_ins", "dh_baro", "dhdot_baro"),
         cov_columns=("P_dh_ins_m2", "P_dv_ins_m2ps2", "P_dh_baro_m2", "P_dhdot_baro_m2ps2"),
         gain_columns=("K_dh_ins", "K_dv_ins_per_s", "K_dh_baro", "K_dhdot_baro_per_s"))
-    res.status[10] = 2
+    res.status[10] = 1                                  # Status.REJECTED
     return SimpleNamespace(result=res, inputs=SimpleNamespace(gaps=[Gap("imu", *gap)]),
                            summary={"datum": {"baro_to_amsl_m": None, "source": "none"}})
 

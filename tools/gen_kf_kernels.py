@@ -17,6 +17,10 @@ that the committed module is this generator's output.
 from __future__ import annotations
 
 import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # run from a checkout
+from baroins_cli.core.status import Status  # noqa: E402
 
 LAYOUTS = ((4, 2), (5, 3))   # (n states, n INS states)
 NSLOT = 16                   # (Phi, Q) table entries (distinct dt values kept)
@@ -110,7 +114,7 @@ def lines_pm_from_b(nx, ni, out, idx):
             f"    {out}00 += qx[{idx}, 0]",
             f"    {out}01 += qx[{idx}, 1]",
             f"    {out}11 += qx[{idx}, 2]",
-            f"if status[{idx}] == 6:",
+            f"if status[{idx}] == REANCHORED:",
             f"    {out}00 += Preset[{idx}, 0]",
             f"    {out}11 += Preset[{idx}, 1]"]
     return res
@@ -208,7 +212,7 @@ def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf,
         Xp, Xf, Preset, Pf, Kout, nu_out, S_out, status, h_free, R_out):
     """Feedback filter, {nx} states ({ni} INS): see fusion.py and run_filter.  P^- is not stored (the
     smoother and FilterTrack.Pp recompute it from P^+ of the epoch before); Preset[j] gets the
-    INS variance inflation of a gate reset (status 6), zeros elsewhere (untouched)."""
+    INS variance inflation of a gate reset (status REANCHORED), zeros elsewhere (untouched)."""
     NX = {nx}
     NI = {ni}
     n = t_imu.shape[0]
@@ -247,7 +251,7 @@ def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf,
         Xf[0, r] = 0.0
         Xp[0, r] = 0.0
     h_free[0] = hfr
-    status[0] = 0
+    status[0] = OK
     nu_out[0] = np.nan
     S_out[0] = np.nan
     R_out[0] = np.nan
@@ -316,22 +320,22 @@ def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf,
         nu = z + xm0
 {hp}
         Rj = R
-        st = 1
+        st = OK
         if ge_band > 0.0 and zb[j] - ge_ground < ge_band and fixed == 0:
             if ge_skip:
-                st = 3
+                st = SKIPPED
             else:
                 Rj = R * ge_scale
-                st = 5
+                st = DEWEIGHTED
         S = hp0 - hp{ni} + Rj
         nis = nu * nu / S
         nu_out[j] = nu
         S_out[j] = S
         R_out[j] = Rj
         if not allow[j]:
-            st = 4
-        elif st != 3 and fixed == 0 and nis > gate_thr:
-            st = 2
+            st = REJECTED
+        elif st != SKIPPED and fixed == 0 and nis > gate_thr:
+            st = REJECTED
             if tj - t_acc > gate_timeout:
                 # every update rejected for gate_timeout s: re-inflate the INS variances
                 # (a valid extra process noise, so the smoother stays exact) and take it
@@ -346,9 +350,9 @@ def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf,
                 S = hp0 - hp{ni} + Rj
                 nis = nu * nu / S
                 S_out[j] = S
-                st = 6
+                st = REANCHORED
         status[j] = st
-        if st == 1 or st == 5 or st == 6:
+        if st == OK or st == DEWEIGHTED or st == REANCHORED:
             t_acc = tj
 {gain}
 {kout}
@@ -612,7 +616,10 @@ upper triangle row by row, (m, n (n + 1) / 2) -- see fusion.pack_upper.
 import numpy as np
 
 from ._kf_prims import _FASTMATH, _ins_step, _phi_q, njit
-'''
+
+# epoch status codes: core/status.py's Status, written in by the generator (numba compiles
+# module-level ints as constants)
+''' + "".join(f"{s.name} = {int(s)}\n" for s in Status)
 
 
 def generate() -> str:

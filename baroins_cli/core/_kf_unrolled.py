@@ -11,6 +11,15 @@ import numpy as np
 
 from ._kf_prims import _FASTMATH, _ins_step, _phi_q, njit
 
+# epoch status codes: core/status.py's Status, written in by the generator (numba compiles
+# module-level ints as constants)
+OK = 0
+REJECTED = 1
+REANCHORED = 2
+GAP = 3
+SKIPPED = 4
+DEWEIGHTED = 5
+
 
 @njit(cache=True, fastmath=_FASTMATH)
 def kf4(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf, R,
@@ -19,7 +28,7 @@ def kf4(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf, R,
         Xp, Xf, Preset, Pf, Kout, nu_out, S_out, status, h_free, R_out):
     """Feedback filter, 4 states (2 INS): see fusion.py and run_filter.  P^- is not stored (the
     smoother and FilterTrack.Pp recompute it from P^+ of the epoch before); Preset[j] gets the
-    INS variance inflation of a gate reset (status 6), zeros elsewhere (untouched)."""
+    INS variance inflation of a gate reset (status REANCHORED), zeros elsewhere (untouched)."""
     NX = 4
     NI = 2
     n = t_imu.shape[0]
@@ -93,7 +102,7 @@ def kf4(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf, R,
         Xf[0, r] = 0.0
         Xp[0, r] = 0.0
     h_free[0] = hfr
-    status[0] = 0
+    status[0] = OK
     nu_out[0] = np.nan
     S_out[0] = np.nan
     R_out[0] = np.nan
@@ -214,22 +223,22 @@ def kf4(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf, R,
         hp2 = m02 - m22
         hp3 = m03 - m23
         Rj = R
-        st = 1
+        st = OK
         if ge_band > 0.0 and zb[j] - ge_ground < ge_band and fixed == 0:
             if ge_skip:
-                st = 3
+                st = SKIPPED
             else:
                 Rj = R * ge_scale
-                st = 5
+                st = DEWEIGHTED
         S = hp0 - hp2 + Rj
         nis = nu * nu / S
         nu_out[j] = nu
         S_out[j] = S
         R_out[j] = Rj
         if not allow[j]:
-            st = 4
-        elif st != 3 and fixed == 0 and nis > gate_thr:
-            st = 2
+            st = REJECTED
+        elif st != SKIPPED and fixed == 0 and nis > gate_thr:
+            st = REJECTED
             if tj - t_acc > gate_timeout:
                 # every update rejected for gate_timeout s: re-inflate the INS variances
                 # (a valid extra process noise, so the smoother stays exact) and take it
@@ -247,9 +256,9 @@ def kf4(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf, R,
                 S = hp0 - hp2 + Rj
                 nis = nu * nu / S
                 S_out[j] = S
-                st = 6
+                st = REANCHORED
         status[j] = st
-        if st == 1 or st == 5 or st == 6:
+        if st == OK or st == DEWEIGHTED or st == REANCHORED:
             t_acc = tj
             iS = 1.0 / S
             kg0 = hp0 * iS
@@ -338,7 +347,7 @@ def kf5(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf, R,
         Xp, Xf, Preset, Pf, Kout, nu_out, S_out, status, h_free, R_out):
     """Feedback filter, 5 states (3 INS): see fusion.py and run_filter.  P^- is not stored (the
     smoother and FilterTrack.Pp recompute it from P^+ of the epoch before); Preset[j] gets the
-    INS variance inflation of a gate reset (status 6), zeros elsewhere (untouched)."""
+    INS variance inflation of a gate reset (status REANCHORED), zeros elsewhere (untouched)."""
     NX = 5
     NI = 3
     n = t_imu.shape[0]
@@ -427,7 +436,7 @@ def kf5(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf, R,
         Xf[0, r] = 0.0
         Xp[0, r] = 0.0
     h_free[0] = hfr
-    status[0] = 0
+    status[0] = OK
     nu_out[0] = np.nan
     S_out[0] = np.nan
     R_out[0] = np.nan
@@ -568,22 +577,22 @@ def kf5(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf, R,
         hp3 = m03 - m33
         hp4 = m04 - m34
         Rj = R
-        st = 1
+        st = OK
         if ge_band > 0.0 and zb[j] - ge_ground < ge_band and fixed == 0:
             if ge_skip:
-                st = 3
+                st = SKIPPED
             else:
                 Rj = R * ge_scale
-                st = 5
+                st = DEWEIGHTED
         S = hp0 - hp3 + Rj
         nis = nu * nu / S
         nu_out[j] = nu
         S_out[j] = S
         R_out[j] = Rj
         if not allow[j]:
-            st = 4
-        elif st != 3 and fixed == 0 and nis > gate_thr:
-            st = 2
+            st = REJECTED
+        elif st != SKIPPED and fixed == 0 and nis > gate_thr:
+            st = REJECTED
             if tj - t_acc > gate_timeout:
                 # every update rejected for gate_timeout s: re-inflate the INS variances
                 # (a valid extra process noise, so the smoother stays exact) and take it
@@ -602,9 +611,9 @@ def kf5(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf, R,
                 S = hp0 - hp3 + Rj
                 nis = nu * nu / S
                 S_out[j] = S
-                st = 6
+                st = REANCHORED
         status[j] = st
-        if st == 1 or st == 5 or st == 6:
+        if st == OK or st == DEWEIGHTED or st == REANCHORED:
             t_acc = tj
             if fixed == 0:
                 iS = 1.0 / S
@@ -916,7 +925,7 @@ def rts4(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
             a00 += qx[k + 1, 0]
             a01 += qx[k + 1, 1]
             a11 += qx[k + 1, 2]
-        if status[k + 1] == 6:
+        if status[k + 1] == REANCHORED:
             a00 += Preset[k + 1, 0]
             a11 += Preset[k + 1, 1]
     # P^-_{k+1} = L D L^T
@@ -1092,7 +1101,7 @@ def rts4(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
                     a00 += qx[kn + 1, 0]
                     a01 += qx[kn + 1, 1]
                     a11 += qx[kn + 1, 2]
-                if status[kn + 1] == 6:
+                if status[kn + 1] == REANCHORED:
                     a00 += Preset[kn + 1, 0]
                     a11 += Preset[kn + 1, 1]
             # P^-_{kn+1} = L D L^T
@@ -1541,7 +1550,7 @@ def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
             a00 += qx[k + 1, 0]
             a01 += qx[k + 1, 1]
             a11 += qx[k + 1, 2]
-        if status[k + 1] == 6:
+        if status[k + 1] == REANCHORED:
             a00 += Preset[k + 1, 0]
             a11 += Preset[k + 1, 1]
     # P^-_{k+1} = L D L^T
@@ -1793,7 +1802,7 @@ def rts5(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, ome
                     a00 += qx[kn + 1, 0]
                     a01 += qx[kn + 1, 1]
                     a11 += qx[kn + 1, 2]
-                if status[kn + 1] == 6:
+                if status[kn + 1] == REANCHORED:
                     a00 += Preset[kn + 1, 0]
                     a11 += Preset[kn + 1, 1]
             # P^-_{kn+1} = L D L^T
@@ -2164,7 +2173,7 @@ def pp4(t, Pf, qx, has_qx, status, Preset, A, Sb, beta, omega, alpha2, Pinf, Pp)
             a00 += qx[j, 0]
             a01 += qx[j, 1]
             a11 += qx[j, 2]
-        if status[j] == 6:
+        if status[j] == REANCHORED:
             a00 += Preset[j, 0]
             a11 += Preset[j, 1]
         Pp[j, 0, 0] = a00
@@ -2331,7 +2340,7 @@ def pp5(t, Pf, qx, has_qx, status, Preset, A, Sb, beta, omega, alpha2, Pinf, Pp)
             a00 += qx[j, 0]
             a01 += qx[j, 1]
             a11 += qx[j, 2]
-        if status[j] == 6:
+        if status[j] == REANCHORED:
             a00 += Preset[j, 0]
             a11 += Preset[j, 1]
         Pp[j, 0, 0] = a00

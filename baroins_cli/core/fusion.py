@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .gravity import A_M, E2, F as FLAT, GE_MPS2, K as KSOM, M as MSOM
+from .gravity import gravity_coeffs  # noqa: F401  (re-exported: vertical, tests)
 from .kalman import FilterModel, baro_stationary_cov
 from .loop3 import loop3_gains
 
@@ -32,25 +32,7 @@ from .loop3 import loop3_gains
 # import this module: that was an import cycle)
 from ._kf_prims import _FASTMATH, _ins_step, _phi_q, njit  # noqa: F401
 
-# status codes per epoch
-ST_INIT, ST_UPDATE, ST_REJECTED, ST_GROUND_SKIP, ST_NO_UPDATE = 0, 1, 2, 3, 4
-ST_DEWEIGHTED = 5  # updated with R * ground_effect_scale
-ST_GATE_RESET = 6  # gate timed out: INS covariance re-inflated, then updated
-
-
-def gravity_coeffs(lat_deg: float, alt_offset_m: float = 0.0) -> tuple[float, float, float]:
-    """(g0, c1, c2) with g(h) = g0 (1 - c1 h + c2 h^2), the same formula as gravity.py, for an
-    altitude h measured from a datum alt_offset_m above sea level: g(h) = g_wgs84(h + offset)."""
-    s2 = np.sin(np.radians(lat_deg)) ** 2
-    g0 = GE_MPS2 * (1.0 + KSOM * s2) / np.sqrt(1.0 - E2 * s2)
-    c1 = 2.0 / A_M * (1.0 + FLAT + MSOM - 2.0 * FLAT * s2)
-    c2 = 3.0 / (A_M * A_M)
-    if alt_offset_m:
-        # expand g0 (1 - c1 (h + o) + c2 (h + o)^2) in powers of h
-        o = float(alt_offset_m)
-        k = 1.0 - c1 * o + c2 * o * o
-        g0, c1, c2 = g0 * k, (c1 - 2.0 * c2 * o) / k, c2 / k
-    return float(g0), float(c1), float(c2)
+# status codes per epoch: core/status.py's Status (the kernels write them)
 
 
 @dataclass(frozen=True)
@@ -69,7 +51,7 @@ class FilterOptions:
         home) plus this is the altitude above sea level at which normal gravity is evaluated
     gate_timeout_s : after this long with every update rejected by the gate, the INS
         variances are re-inflated by their prior values and the update is taken (a reset;
-        status ST_GATE_RESET), so a wrong start or a long disturbance cannot lock the filter out
+        status Status.REANCHORED), so a wrong start or a long disturbance cannot lock the filter out
     """
 
     gate_threshold: float = np.inf
@@ -141,12 +123,12 @@ class FilterTrack:
     innovation_m: np.ndarray  # (m,) nu (NaN at the first epoch)
     S_m2: np.ndarray         # (m,) innovation variance
     R_m2: np.ndarray         # (m,) R used
-    status: np.ndarray       # (m,) int8 ST_* codes
+    status: np.ndarray       # (m,) int8 Status codes (core/status.py)
     alt_ins_free_m: np.ndarray  # (m,) free INS altitude at the epochs
     model: FilterModel = field(repr=False, default=None)
     q_extra: np.ndarray | None = field(repr=False, default=None)  # (m, 3) or None, run_filter's
     P_reset: np.ndarray | None = field(repr=False, default=None)  # (m, 2) INS variance added
-    # at gate resets: valid where status == ST_GATE_RESET only; None: no resets recorded
+    # at gate resets: valid where status == Status.REANCHORED only; None: no resets recorded
     Pf_upper: np.ndarray | None = field(repr=False, default=None)  # (m, n (n + 1) / 2) P^+
     # packed (pack_upper); None: packed from Pf on demand (see upper())
 

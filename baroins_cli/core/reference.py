@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .fusion import (ST_DEWEIGHTED, ST_GATE_RESET, ST_GROUND_SKIP, ST_NO_UPDATE, ST_REJECTED,
-                     ST_UPDATE, FilterOptions, FilterTrack)
+from .fusion import FilterOptions, FilterTrack
 from .gravity import gravity_mps2
 from .kalman import FilterModel, joseph_update
 from .loop3 import loop3_gains
+from .status import Status
 
 
 def reference_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps2,
@@ -72,20 +72,20 @@ def reference_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_do
         Xp[j] = np.r_[nominal, np.zeros(nx - ni)] + sign * xm
         Pp[j] = Pm
         nu = (h - zb[j]) - H @ xm
-        Rj, st = R, ST_UPDATE
+        Rj, st = R, Status.OK
         loop3 = model.spec.fixed_gains
         if options.ground_band_m > 0 and zb[j] - options.ground_alt_m < options.ground_band_m \
                 and not loop3:
             if options.ground_skip:
-                st = ST_GROUND_SKIP
+                st = Status.SKIPPED
             else:
-                Rj, st = R * options.ground_scale, ST_DEWEIGHTED
+                Rj, st = R * options.ground_scale, Status.DEWEIGHTED
         S = H @ Pm @ H + Rj
         nu_all[j], S_all[j], R_all[j] = nu, S, Rj
         if not allow[j]:
-            st = ST_NO_UPDATE
-        elif st != ST_GROUND_SKIP and not loop3 and nu * nu / S > options.gate_threshold:
-            st = ST_REJECTED
+            st = Status.REJECTED
+        elif st != Status.SKIPPED and not loop3 and nu * nu / S > options.gate_threshold:
+            st = Status.REJECTED
             if tau[j] - t_acc > options.gate_timeout_s:
                 dtr = tau[j] - t_acc
                 Pm = Pm + np.diag(np.r_[P0[0, 0] + nu ** 2, P0[1, 1] + (nu / dtr) ** 2,
@@ -93,11 +93,11 @@ def reference_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_do
                 Pp[j] = Pm
                 S = H @ Pm @ H + Rj
                 S_all[j] = S
-                st = ST_GATE_RESET
-        if st in (ST_UPDATE, ST_DEWEIGHTED, ST_GATE_RESET):
+                st = Status.REANCHORED
+        if st in Status.updated():
             t_acc = tau[j]
         status[j] = st
-        if st in (ST_UPDATE, ST_DEWEIGHTED, ST_GATE_RESET):
+        if st in Status.updated():
             Kfix = None
             if loop3:
                 Kfix = np.zeros(nx)

@@ -47,27 +47,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import IntEnum
 
 import numpy as np
 
 from ._kf_prims import baro_phi_q as _baro_phi_q, ins_phi_q  # the closed forms, once
 from ._nb import njit
-
-
-class Status(IntEnum):
-    """What the filter did at an epoch (fused.csv's ``status`` column: the names, lower case)."""
-
-    OK = 0            # measurement update taken
-    REJECTED = 1      # innovation outside the gate: update skipped
-    REANCHORED = 2    # INS re-anchored to the baro (variances inflated), then updated
-    GAP = 3           # first epoch after a logging gap (the filter restarts) or no INS: baro only
-    SKIPPED = 4       # update skipped by request (ground-effect band, mode "skip"); "rejected" in fused.csv
-    DEWEIGHTED = 5    # updated with R times the ground-effect scale; "ok" in fused.csv
-
-    @classmethod
-    def names(cls) -> tuple[str, ...]:
-        return ("ok", "rejected", "reanchored", "gap", "rejected", "ok")
+from .status import Status  # noqa: F401  (the one enum of epoch codes; re-exported)
 
 
 # ------------------------------------------------------------------------------ pre-integration
@@ -197,7 +182,7 @@ def _free_ins(t_imu, f, tau, h0, v0, g0, c1, c2, out):
 def free_ins_at(t_imu_s, f_down_mps2, t_epoch_s, h0_m, v0_mps, lat_deg, alt_offset_m=0.0):
     """The free (uncorrected) inertial altitude at the epochs, from h0_m, v0_mps at the first
     one; gravity at its own altitude (core/ins.py's mechanisation, the unstable channel)."""
-    from .fusion import gravity_coeffs
+    from .gravity import gravity_coeffs
 
     g0, c1, c2 = gravity_coeffs(lat_deg, alt_offset_m)
     out = np.empty(len(t_epoch_s))

@@ -161,10 +161,9 @@ def _status_words(res):
     st = np.asarray(st)
     if st.dtype.kind in "USO":
         return st.astype(str)
-    out = np.full(len(st), "ok", dtype=object)
-    out[st == 2] = "rejected"
-    out[st == 6] = "reanchored"
-    return out
+    from ..core.status import Status
+
+    return np.asarray(Status.names(), dtype=object)[st.astype(np.int64)]
 
 
 def _datum_offset(run):
