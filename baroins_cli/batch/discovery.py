@@ -66,7 +66,7 @@ def is_log_name(name: str) -> bool:
         return False
     if low in OUR_OUTPUT_FILES:
         return False
-    return low.endswith(LOG_EXTENSIONS)
+    return low.endswith(formats.extensions())      # the format table, read now
 
 
 def _is_output_folder(d: Path) -> bool:

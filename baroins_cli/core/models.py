@@ -29,18 +29,17 @@ class ModelSpec:
         the kernels ``kf5``/``rts5``/``pp5``); else 4 states, 2 INS (``kf4``...).
     fixed_gains : bool
         Constant gains (the third-order loop, core/loop3.py) instead of the Kalman gain:
-        no noise identification, no smoothing.
+        no noise identification.
+    smoothable : bool
+        RTS smoothing applies (``filter.smooth`` is honoured); False: always causal (a
+        fixed-gain loop has no covariances to smooth with).
     """
 
     name: str
     summary: str
     with_bias: bool
     fixed_gains: bool = False
-
-    @property
-    def smoothable(self) -> bool:
-        """RTS smoothing applies (a Kalman filter's covariances are there to smooth with)."""
-        return not self.fixed_gains
+    smoothable: bool = True
 
     @property
     def states(self) -> tuple[str, ...]:
@@ -63,7 +62,7 @@ MODELS: tuple[ModelSpec, ...] = (
     ModelSpec("paper+bias", "the paper's states and the accelerometer bias (5 states)",
               with_bias=True),
     ModelSpec("loop3", "the conventional third-order loop: fixed gains on the 5-state model",
-              with_bias=True, fixed_gains=True),
+              with_bias=True, fixed_gains=True, smoothable=False),
 )
 
 NAMES: tuple[str, ...] = tuple(m.name for m in MODELS)

@@ -62,8 +62,9 @@ def normalize_format(fmt: str) -> str:
     """A FORMATS name for ``fmt`` (``bin``, ``ulg``, ``mavlink``... accepted); UsageError when
     it names no format."""
     key = str(fmt).strip().lower().lstrip(".")
-    if key in FORMAT_ALIASES:
-        return FORMAT_ALIASES[key]
+    aliases = _formats.aliases()           # the table, read now
+    if key in aliases:
+        return aliases[key]
     from ..errors import UsageError
 
     raise UsageError(f"unknown log format {str(fmt)[:40]!r}; use one of {', '.join(FORMATS)} "

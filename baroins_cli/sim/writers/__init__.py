@@ -20,8 +20,13 @@ from ...errors import UsageError
 from ...io import formats as _formats
 from ...io.atomic import atomic_open, write_bytes
 
-#: the extensions simulate can write (every format with a simulator writer)
-EXTENSIONS = tuple(f.extension for f in _formats.ordered() if f.sim_bytes or f.sim_write)
+def sim_extensions() -> tuple[str, ...]:
+    """The extensions simulate can write: every format of the table with a simulator writer."""
+    return tuple(f.extension for f in _formats.ordered() if f.sim_bytes or f.sim_write)
+
+
+#: sim_extensions() when this module was imported
+EXTENSIONS = sim_extensions()
 
 
 def truth_path(path) -> Path:
@@ -65,9 +70,9 @@ def write_sim(result, path, truth: bool = True) -> list[Path]:
     """
     path = Path(path)
     ext = path.suffix.lower()
-    if ext not in EXTENSIONS:
+    if ext not in sim_extensions():
         raise UsageError(f"cannot tell the format from {path.name!r}: give -o a name ending in "
-                         f"{', '.join(EXTENSIONS)}")
+                         f"{', '.join(sim_extensions())}")
     if path.name.endswith(".truth.csv"):
         raise UsageError(f"{path.name!r} ends in .truth.csv, the name of the truth file; "
                          f"choose another output name")
