@@ -354,16 +354,23 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
                 return ra - z, f"alt_m = ref_alt - z ({label})"
         return -z, f"alt_m = -z ({label}: no valid reference altitude for the whole log)"
 
+    def local_cols(d, label):
+        """(alt_m[, vz_mps] up, note) of a local-position topic; None without z."""
+        if field(d, "z") is None:
+            return None
+        alt, note = local_alt(d, label)
+        cols = {"alt_m": alt}
+        if field(d, "vz") is not None:
+            cols["vz_mps"] = -d.data["vz"].astype(np.float64)
+        return cols, note
+
     if options.wants("onboard"):
         for d in topics.get("vehicle_local_position", []):
-            if field(d, "z") is None:
+            got = local_cols(d, "vehicle_local_position")
+            if got is None:
                 continue
-            alt, note = local_alt(d, "vehicle_local_position")
-            cols = {"alt_m": alt}
-            if field(d, "vz") is not None:
-                cols["vz_mps"] = -d.data["vz"].astype(np.float64)
             add("onboard", d.multi_id, f"vehicle_local_position[{d.multi_id}]",
-                d.data["timestamp"], cols, [note])
+                d.data["timestamp"], got[0], [got[1]])
         if "lat_deg" not in meta:
             for d in topics.get("vehicle_global_position", []):
                 lat = field(d, "lat")
@@ -374,13 +381,11 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
                         break
     if options.wants("truth"):
         for d in topics.get("vehicle_local_position_groundtruth", []):
-            if field(d, "z") is None:
+            got = local_cols(d, "vehicle_local_position_groundtruth")
+            if got is None:
                 continue
-            alt, note = local_alt(d, "vehicle_local_position_groundtruth")
-            cols = {"alt_m": alt}
-            if field(d, "vz") is not None:
-                cols["vz_mps"] = -d.data["vz"].astype(np.float64)
-            add("truth", 0, "vehicle_local_position_groundtruth", d.data["timestamp"], cols, [note])
+            add("truth", 0, "vehicle_local_position_groundtruth", d.data["timestamp"], got[0],
+                [got[1]])
         for d in topics.get("vehicle_global_position_groundtruth", []):
             if field(d, "alt") is None:
                 continue

@@ -208,6 +208,13 @@ def _join2(a, ea, b, eb, out):
 ISO_WIDTH = 24
 
 
+@njit(cache=True, inline="always")
+def _two_digits(out, o, v):
+    """v (0-99) as two ASCII digits at out[o], out[o + 1]."""
+    out[o] = 48 + v // 10
+    out[o + 1] = 48 + v % 10
+
+
 @njit(cache=True, nogil=True)
 def _iso_lines(ms, out):
     """Newline-terminated ISO 8601 UTC times (ISO_WIDTH + 1 bytes each) of milliseconds since
@@ -239,20 +246,15 @@ def _iso_lines(ms, out):
         out[o + 2] = 48 + (y // 10) % 10
         out[o + 3] = 48 + y % 10
         out[o + 4] = 45
-        out[o + 5] = 48 + m // 10
-        out[o + 6] = 48 + m % 10
+        _two_digits(out, o + 5, m)
         out[o + 7] = 45
-        out[o + 8] = 48 + d // 10
-        out[o + 9] = 48 + d % 10
+        _two_digits(out, o + 8, d)
         out[o + 10] = 84                          # T
-        out[o + 11] = 48 + hh // 10
-        out[o + 12] = 48 + hh % 10
+        _two_digits(out, o + 11, hh)
         out[o + 13] = 58
-        out[o + 14] = 48 + mi // 10
-        out[o + 15] = 48 + mi % 10
+        _two_digits(out, o + 14, mi)
         out[o + 16] = 58
-        out[o + 17] = 48 + ss // 10
-        out[o + 18] = 48 + ss % 10
+        _two_digits(out, o + 17, ss)
         out[o + 19] = 46
         out[o + 20] = 48 + mss // 100
         out[o + 21] = 48 + (mss // 10) % 10

@@ -338,20 +338,21 @@ def _state_of(column: str, states) -> str:
     return next((st for st in sorted(states, key=len, reverse=True) if f"_{st}" in column), "")
 
 
-def covariance_labels(res) -> list[str]:
+def _labels(columns, states, label) -> list[str]:
+    """label(words) for each column of a known state (STATE_WORDS), else the column name."""
     out = []
-    for c in res.cov_columns:
-        w = STATE_WORDS.get(_state_of(c, res.state_names))
-        out.append(f"variance of\n{w[0]}, {w[2]}" if w else c)
+    for c in columns:
+        w = STATE_WORDS.get(_state_of(c, states))
+        out.append(label(w) if w else c)
     return out
+
+
+def covariance_labels(res) -> list[str]:
+    return _labels(res.cov_columns, res.state_names, lambda w: f"variance of\n{w[0]}, {w[2]}")
 
 
 def gain_labels(res) -> list[str]:
-    out = []
-    for c in res.gain_columns:
-        w = STATE_WORDS.get(_state_of(c, res.state_names))
-        out.append(f"gain on\n{w[0]},\n{w[3]}" if w else c)
-    return out
+    return _labels(res.gain_columns, res.state_names, lambda w: f"gain on\n{w[0]},\n{w[3]}")
 
 
 def covariance(res, path: Path, run=None) -> None:

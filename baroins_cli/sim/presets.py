@@ -29,36 +29,37 @@ BAROS = {"uav": dict(baro_sigma_m=2.0, baro_beta_per_s=0.04, baro_omega_rad_per_
          "sitl": dict(baro_sigma_m=0.3, baro_beta_per_s=0.04, baro_omega_rad_per_s=0.17,
                       baro_white_m=0.1)}
 
+#: the unkind flights' vehicle: motor vibration, IMU noise, touchdown
+_COPTER = dict(acc_noise_density=0.01, vib_rms_mps2=3.0, vib_freq_hz=110.0, touchdown_g=8.0,
+               touchdown_s=0.05)
+_PLANE = dict(duration_s=1800.0, acc_noise_density=0.01, vib_rms_mps2=2.0, vib_freq_hz=137.0,
+              vib_harmonics=(1.0, 0.3), touchdown_g=5.0, touchdown_s=0.05)
+
 #: name -> (profile, SimParams overrides, one-line description)
 PRESETS: dict[str, tuple[str, dict, str]] = {
     "copter_vibe25": ("copter", dict(
-        duration_s=600.0, imu_mode="instant", imu_rate_hz=25.0, imu_internal_rate_hz=1000.0,
-        acc_noise_density=0.01, vib_rms_mps2=3.0, vib_freq_hz=110.0, touchdown_g=8.0,
-        touchdown_s=0.05),
+        _COPTER, duration_s=600.0, imu_mode="instant", imu_rate_hz=25.0,
+        imu_internal_rate_hz=1000.0),
         "copter, IMU logged as instantaneous 25 Hz samples of a 1 kHz sensor (vibration "
         "aliases), 3 m/s^2 RMS motor vibration, 8 g touchdown"),
     "copter_avg400": ("copter", dict(
-        duration_s=600.0, imu_mode="average", imu_rate_hz=400.0, imu_internal_rate_hz=1200.0,
-        acc_noise_density=0.01, vib_rms_mps2=3.0, vib_freq_hz=110.0, touchdown_g=8.0,
-        touchdown_s=0.05),
+        _COPTER, duration_s=600.0, imu_mode="average", imu_rate_hz=400.0,
+        imu_internal_rate_hz=1200.0),
         "copter, IMU logged as 400 Hz averages of a 1.2 kHz sensor (delta-velocity), "
         "3 m/s^2 RMS vibration, 8 g touchdown"),
     "plane_catapult": ("plane", dict(
-        duration_s=1800.0, imu_mode="instant", imu_rate_hz=50.0, imu_internal_rate_hz=1000.0,
-        acc_noise_density=0.01, vib_rms_mps2=2.0, vib_freq_hz=137.0, vib_harmonics=(1.0, 0.3),
-        catapult_g=10.0, touchdown_g=5.0, touchdown_s=0.05),
+        _PLANE, imu_mode="instant", imu_rate_hz=50.0, imu_internal_rate_hz=1000.0,
+        catapult_g=10.0),
         "fixed-wing: 10 g catapult launch, sustained turns (bank 20-40 deg), climbs and "
         "descents, 5 g touchdown; IMU instantaneous 50 Hz of 1 kHz; up to hours"),
     "plane_air": ("plane", dict(
-        duration_s=1800.0, air_start=True, imu_mode="instant", imu_rate_hz=25.0,
-        imu_internal_rate_hz=1000.0, acc_noise_density=0.01, vib_rms_mps2=2.0,
-        vib_freq_hz=137.0, vib_harmonics=(1.0, 0.3), touchdown_g=5.0, touchdown_s=0.05),
+        _PLANE, air_start=True, imu_mode="instant", imu_rate_hz=25.0,
+        imu_internal_rate_hz=1000.0),
         "fixed-wing whose log begins mid-flight (150 m, climbing 1.5 m/s), turns, 5 g "
         "touchdown; IMU instantaneous 25 Hz of 1 kHz"),
     "quadplane": ("quadplane", dict(
-        duration_s=900.0, imu_mode="average", imu_rate_hz=200.0, imu_internal_rate_hz=1000.0,
-        acc_noise_density=0.01, vib_rms_mps2=3.0, vib_freq_hz=105.0, touchdown_g=18.0,
-        touchdown_s=0.02),
+        _COPTER, duration_s=900.0, imu_mode="average", imu_rate_hz=200.0,
+        imu_internal_rate_hz=1000.0, vib_freq_hz=105.0, touchdown_g=18.0, touchdown_s=0.02),
         "QuadPlane: vertical take-off, transition, sustained turns, back-transition, a hard "
         "18 g touchdown that clips the +-16 g accelerometer; IMU 200 Hz averages of 1 kHz"),
 }

@@ -619,6 +619,17 @@ def _cruise(plan: _Plan, t_stop: float, v_climb=2.5):
         plan.hold(t_stop - plan.t)
 
 
+def _winged_curves(plan, D, heading0_rad):
+    """(horizontal path, down, yaw, zero) curves of a winged flight's plan over [0, D + 1]:
+    heading and speed along the path, altitude as NED down, constant heading for the body yaw."""
+    path = HeadingSpeedPath(QuinticChain.from_knots(plan.psi), QuinticChain.from_knots(plan.V),
+                            D + 1.0)
+    down = QuinticChain.from_knots([(t, -h, -vz) for t, h, vz in plan.h])
+    yaw = QuinticChain.from_knots([(0.0, heading0_rad), (D + 1.0, heading0_rad)])
+    zero = QuinticChain.from_knots([(0.0, 0.0), (D + 1.0, 0.0)])
+    return path, down, yaw, zero
+
+
 def plane_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
                   home_alt_m: float = 488.0, t0_s: float = 0.0, air_start: bool = False,
                   catapult_g: float = 10.0, touchdown_g: float = 0.0, touchdown_s: float = 0.05,
@@ -669,11 +680,7 @@ def plane_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
     plan.t = t_td
     plan.speed(slide_s, 0.0)
     plan.end(D + 1.0)
-    path = HeadingSpeedPath(QuinticChain.from_knots(plan.psi), QuinticChain.from_knots(plan.V),
-                            D + 1.0)
-    down = QuinticChain.from_knots([(t, -h, -vz) for t, h, vz in plan.h])
-    yaw = QuinticChain.from_knots([(0.0, heading0_rad), (D + 1.0, heading0_rad)])
-    zero = QuinticChain.from_knots([(0.0, 0.0), (D + 1.0, 0.0)])
+    path, down, yaw, zero = _winged_curves(plan, D, heading0_rad)
     return Trajectory(zero, zero, down, yaw, "plane", D, home_alt_m, lat_deg, lon_deg, t0_s,
                       horizontal=path, airborne_mps=(11.0, 15.0), aoa_rad=np.radians(3.0),
                       motors_on_s=motors_on, motors_off_s=t_td + 1.0,
@@ -716,11 +723,7 @@ def quadplane_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
         plan.alt(descent_s, 0.0, 0.0, t_start=plan.t)
     plan.t = t_td
     plan.end(D + 1.0)
-    path = HeadingSpeedPath(QuinticChain.from_knots(plan.psi), QuinticChain.from_knots(plan.V),
-                            D + 1.0)
-    down = QuinticChain.from_knots([(t, -h, -vz) for t, h, vz in plan.h])
-    yaw = QuinticChain.from_knots([(0.0, heading0_rad), (D + 1.0, heading0_rad)])
-    zero = QuinticChain.from_knots([(0.0, 0.0), (D + 1.0, 0.0)])
+    path, down, yaw, zero = _winged_curves(plan, D, heading0_rad)
     return Trajectory(zero, zero, down, yaw, "quadplane", D, home_alt_m, lat_deg, lon_deg, t0_s,
                       horizontal=path, airborne_mps=(11.0, 15.0), aoa_rad=np.radians(3.0),
                       hover_blend_mps=(8.0, 16.0), motors_on_s=ground_s - 3.0,
