@@ -228,6 +228,8 @@ def validate(cfg: dict) -> dict:
         for key, value in body.items():
             if value is not None and not isinstance(value, (bool, dict)):
                 _check_range(f"{sec}.{key}", value)
+    if isinstance(cfg, Config):
+        cfg.validated = True
     return cfg
 
 
@@ -237,6 +239,8 @@ class Config(dict):
     self-calibration identifies exactly the noise parameters nobody set."""
 
     user_set: frozenset = frozenset()
+    #: validate() has passed it (and nothing was merged in since: merge returns a new Config)
+    validated: bool = False
 
 
 def user_set(cfg: dict) -> frozenset:
@@ -304,6 +308,8 @@ def resolve_config(config=None, overrides: dict | None = None) -> dict:
     if config is None or isinstance(config, (str, Path)):
         return load_config(config, overrides)
     if isinstance(config, Config):        # already resolved: keep what it says was given
+        if not overrides and config.validated:
+            return config                 # validated once, where it was loaded
         cfg = merge(config, overrides, origin="overrides") if overrides else config
         return validate(cfg)
     if isinstance(config, dict):

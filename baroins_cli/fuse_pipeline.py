@@ -711,8 +711,7 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
         ov.setdefault("filter", {})["model"] = model
     if smooth is not None:
         ov.setdefault("filter", {})["smooth"] = bool(smooth)
-    cfg = _load_cfg(config, ov)
-    _check_filter_cfg(cfg["filter"])
+    cfg = _load_cfg(config, ov)           # validated (config.RANGES imply _check_filter_cfg)
     digest = None
     if isinstance(log, (str, os.PathLike)):
         from .io import read_log
