@@ -150,7 +150,8 @@ def csv_pipeline(log_path, cfg, outdir, *, fit=False, plots=False):
         if scores is None:
             raise InputError(f"{name} has no reference altitude; fit needs ref_alt_m")
         e = zb - offb - ref_i
-        fit_out = {"baro_error": {"sigma2_m2": float(np.var(e)), "beta_per_s": 0.04,
-                                  "omega_rad_per_s": 0.0, "white_noise_std_m": float(np.std(e))},
-                   "accelerometer": {"psd_m2_per_s3": 2.5e-3}}
+        fit_out = {"config": {   # fit's JSON keeps the config it writes under "config"
+            "baro_error": {"sigma2_m2": float(np.var(e)), "beta_per_s": 0.04,
+                           "omega_rad_per_s": 0.0, "white_noise_std_m": float(np.std(e))},
+            "accelerometer": {"psd_m2_per_s3": 2.5e-3}}}
     return {"fuse": summary, "fit": fit_out}

@@ -78,58 +78,96 @@ def _num(x):
     return v if math.isfinite(v) else None
 
 
-def _find_section(d, name):
-    """The config section ``name`` of fit's JSON: d["config"][name] (the TOML sections fit
-    writes), else d[name], else d[...][name] one level down."""
-    if not isinstance(d, dict):
-        return {}
-    if isinstance(d.get("config"), dict) and isinstance(d["config"].get(name), dict):
-        return d["config"][name]
-    if isinstance(d.get(name), dict):
-        return d[name]
-    for v in d.values():
-        if isinstance(v, dict) and isinstance(v.get(name), dict):
-            return v[name]
-    return {}
+@dataclass(frozen=True)
+class FuseNumbers:
+    """What a batch row takes from fuse's summary.json (DESIGN's keys), read by attribute.
+
+    Built by :meth:`from_summary` from the summary as it comes back from a worker or a
+    manifest (JSON); a key the summary lacks gives None.
+    """
+
+    format: str | None = None
+    scored_against: str | None = None
+    rms_fused_m: float | None = None
+    rms_filtered_m: float | None = None
+    rms_baro_m: float | None = None
+    datum_offset_m: float | None = None
+    mean_nis: float | None = None
+    nis_95_lo: float | None = None
+    nis_95_hi: float | None = None
+    nis_in_band: bool | None = None
+    share_nis_inside_95: float | None = None
+    updates: int | None = None
+    rejected_outliers: int | None = None
+    timing_s: tuple = ()          # ((phase, seconds or None), ...) for read/filter/write/total
+
+    @classmethod
+    def from_summary(cls, s: dict) -> "FuseNumbers":
+        s = s or {}
+        scores = s.get("scores") or {}
+        rms = scores.get("rms_m") or {}
+        cons = s.get("consistency") or {}
+        band = cons.get("nis_95_band") or [None, None]
+        counts = s.get("counts") or {}
+        t = s.get("timing_s") or {}
+        return cls(format=(s.get("input") or {}).get("format"),
+                   scored_against=scores.get("against"), rms_fused_m=_num(rms.get("fused")),
+                   rms_filtered_m=_num(rms.get("filtered")), rms_baro_m=_num(rms.get("baro")),
+                   datum_offset_m=_num(scores.get("datum_offset_m")), mean_nis=_num(cons.get("mean_nis")), nis_95_lo=_num(band[0]),
+                   nis_95_hi=_num(band[1]), nis_in_band=cons.get("mean_nis_in_band"),
+                   share_nis_inside_95=_num(cons.get("share_nis_inside_95")),
+                   updates=counts.get("updates"), rejected_outliers=counts.get("rejected_outliers"),
+                   timing_s=tuple((k, _num(t.get(k))) for k in ("read", "filter", "write", "total")))
+
+    @property
+    def rejected_share(self) -> float | None:
+        upd, rej = self.updates, self.rejected_outliers
+        if isinstance(upd, int) and isinstance(rej, int) and upd + rej > 0:
+            return rej / (upd + rej)
+        return None
+
+
+@dataclass(frozen=True)
+class FitNumbers:
+    """What a batch row takes from fit's JSON: the config it wrote (``config.baro_error``,
+    ``config.accelerometer``: the sections of fit.toml)."""
+
+    sigma2_m2: float | None = None
+    beta_per_s: float | None = None
+    omega_rad_per_s: float | None = None
+    white_noise_std_m: float | None = None
+    psd_m2_per_s3: float | None = None
+
+    @classmethod
+    def from_fit(cls, fit: dict) -> "FitNumbers":
+        cfg = (fit or {}).get("config") or {}
+        be, acc = cfg.get("baro_error") or {}, cfg.get("accelerometer") or {}
+        return cls(sigma2_m2=_num(be.get("sigma2_m2")), beta_per_s=_num(be.get("beta_per_s")),
+                   omega_rad_per_s=_num(be.get("omega_rad_per_s")),
+                   white_noise_std_m=_num(be.get("white_noise_std_m")),
+                   psd_m2_per_s3=_num(acc.get("psd_m2_per_s3")))
 
 
 def numbers_from_result(result: dict) -> dict:
     """Row fields from a pipeline result ``{"fuse": summary.json dict, "fit": dict | None}``."""
-    s = result.get("fuse") or {}
-    row: dict = {}
-    row["format"] = (s.get("input") or {}).get("format")
-    scores = s.get("scores") or {}
-    rms = scores.get("rms_m") or {}
-    row["scored_against"] = scores.get("against")
-    row["rms_fused_m"] = _num(rms.get("fused"))
-    row["rms_filtered_m"] = _num(rms.get("filtered"))
-    row["rms_baro_m"] = _num(rms.get("baro"))
-    row["datum_offset_m"] = _num(scores.get("datum_offset_m"))
-    cons = s.get("consistency") or {}
-    row["mean_nis"] = _num(cons.get("mean_nis"))
-    band = cons.get("nis_95_band") or [None, None]
-    row["nis_95_lo"], row["nis_95_hi"] = _num(band[0]), _num(band[1])
-    row["nis_in_band"] = cons.get("mean_nis_in_band")
-    row["share_nis_inside_95"] = _num(cons.get("share_nis_inside_95"))
-    counts = s.get("counts") or {}
-    upd, rej = counts.get("updates"), counts.get("rejected_outliers")
-    row["updates"], row["rejected_outliers"] = upd, rej
-    if isinstance(upd, int) and isinstance(rej, int) and upd + rej > 0:
-        row["rejected_share"] = rej / (upd + rej)
-    else:
-        row["rejected_share"] = None
-    t = s.get("timing_s") or {}
-    for k in ("read", "filter", "write", "total"):
-        row[f"time_{k}_s"] = _num(t.get(k))
+    f = FuseNumbers.from_summary(result.get("fuse"))
+    row: dict = {"format": f.format, "scored_against": f.scored_against,
+                 "rms_fused_m": f.rms_fused_m, "rms_filtered_m": f.rms_filtered_m,
+                 "rms_baro_m": f.rms_baro_m, "datum_offset_m": f.datum_offset_m,
+                 "mean_nis": f.mean_nis,
+                 "nis_95_lo": f.nis_95_lo, "nis_95_hi": f.nis_95_hi, "nis_in_band": f.nis_in_band,
+                 "share_nis_inside_95": f.share_nis_inside_95, "updates": f.updates,
+                 "rejected_outliers": f.rejected_outliers, "rejected_share": f.rejected_share}
+    for k, v in f.timing_s:
+        row[f"time_{k}_s"] = v
     fit = result.get("fit")
     if fit:
-        be = _find_section(fit, "baro_error")
-        acc = _find_section(fit, "accelerometer")
-        row["fit_sigma2_m2"] = _num(be.get("sigma2_m2"))
-        row["fit_beta_per_s"] = _num(be.get("beta_per_s"))
-        row["fit_omega_rad_per_s"] = _num(be.get("omega_rad_per_s"))
-        row["fit_white_noise_std_m"] = _num(be.get("white_noise_std_m"))
-        row["fit_psd_m2_per_s3"] = _num(acc.get("psd_m2_per_s3"))
+        n = FitNumbers.from_fit(fit)
+        row["fit_sigma2_m2"] = n.sigma2_m2
+        row["fit_beta_per_s"] = n.beta_per_s
+        row["fit_omega_rad_per_s"] = n.omega_rad_per_s
+        row["fit_white_noise_std_m"] = n.white_noise_std_m
+        row["fit_psd_m2_per_s3"] = n.psd_m2_per_s3
     return row
 
 
