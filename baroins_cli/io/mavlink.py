@@ -300,6 +300,37 @@ def read_tlog(source, options: ReadOptions | None = None) -> FlightSeries:
     if rec.n == 0 or not rec.good.any():
         raise InputError(f"{name} has no valid MAVLink packets ({len(buf)} bytes, "
                          f"{rec.n} framed records); check it is a telemetry log (.tlog)")
+    damage = _damage(rec)
+    meta: dict = {"n_records": int(rec.n), "unknown_records": int(rec.unknown.sum())}
+    vmask = _select_vehicle(rec, options, name, damage, meta)
+    _firmware(rec, vmask, meta)
+    want_ids = {SYSTEM_TIME}
+    for kind, ids in KIND_IDS.items():
+        if options.wants(kind) or kind == "ref":       # ref also gives the latitude
+            want_ids.update(ids)
+    dec = {mid: rec.decode(mid, vmask) for mid in sorted(want_ids)}
+    clock = _Clock(rec, dec, damage, meta)
+    fs = FlightSeries(format="tlog", meta=meta, damage=damage)
+    out = _Streams(fs, dec, clock)
+    if options.wants("baro"):
+        _baro(out)
+    if options.wants("imu"):
+        _imu(out)
+    if options.wants("attitude"):
+        _attitude(out)
+    _gps(out, options)
+    _onboard(out, options)
+    if options.wants("truth"):
+        _truth(out)
+    if len(clock.pb):
+        meta["boot_start_s"] = float(clock.pb.min())
+        meta["boot_end_s"] = float(clock.pb.max())
+    meta["receive_start_s"] = float(rec.recv_s[0])
+    return fs
+
+
+def _damage(rec: "_Records") -> Damage:
+    """What framing and the CRCs found: skipped bytes, bad packets (by message), the tail."""
     damage = Damage(bytes_skipped=int(rec.skipped), records_bad=int(rec.bad.sum()),
                     tail_bytes=int(rec.tail))
     if damage.records_bad:
@@ -308,9 +339,13 @@ def read_tlog(source, options: ReadOptions | None = None) -> FlightSeries:
         parts = [f"{mm[k].msgname if k in mm else k} x{v}" for k, v in by_id.most_common(5)]
         damage.notes.append(f"{damage.records_bad} packets failed the CRC (BAD_DATA): "
                             + ", ".join(parts))
-    meta: dict = {"n_records": int(rec.n), "unknown_records": int(rec.unknown.sum())}
+    return damage
 
-    # ---- vehicle selection -----------------------------------------------------------------
+
+def _select_vehicle(rec: "_Records", options: ReadOptions, name: str, damage: Damage,
+                    meta: dict) -> np.ndarray:
+    """The records of the one vehicle read (options' sysid/compid, else the autopilot with
+    the most packets); notes the others in ``meta``.  Returns the record mask."""
     allmask = np.ones(rec.n, dtype=bool)
     hb, hb_idx = rec.decode(HEARTBEAT, allmask)
     src = rec.sysid * 256 + rec.compid
@@ -355,9 +390,11 @@ def read_tlog(source, options: ReadOptions | None = None) -> FlightSeries:
         typ, ap = hb_info[chosen]
         meta["vehicle"] = _enum_name("MAV_TYPE", typ, "MAV_TYPE_")
         meta["autopilot"] = _enum_name("MAV_AUTOPILOT", ap, "MAV_AUTOPILOT_")
-    vmask = src == chosen
+    return src == chosen
 
-    # ---- firmware ----------------------------------------------------------------------------
+
+def _firmware(rec: "_Records", vmask: np.ndarray, meta: dict) -> None:
+    """meta["firmware"] from a STATUSTEXT, else from AUTOPILOT_VERSION."""
     st, _ = rec.decode(STATUSTEXT, vmask)
     for txt in st["text"][:200] if len(st) else []:
         mt = _FW_RE.search(txt.split(b"\x00")[0].decode("ascii", errors="replace"))
@@ -373,172 +410,188 @@ def read_tlog(source, options: ReadOptions | None = None) -> FlightSeries:
                 meta["firmware"] = (f"{v >> 24}.{(v >> 16) & 0xFF}.{(v >> 8) & 0xFF}"
                                     + (f"-{kind}" if kind else ""))
 
-    # ---- decode the sensor messages -------------------------------------------------------
-    want_ids = {SYSTEM_TIME}
-    for kind, ids in KIND_IDS.items():
-        if options.wants(kind) or kind == "ref":       # ref also gives the latitude
-            want_ids.update(ids)
-    dec = {mid: rec.decode(mid, vmask) for mid in sorted(want_ids)}
 
-    # boot clock <-> receive time pairs, in file order
-    pair_idx, pair_boot = [], []
-    for mid in BOOT_MS_IDS:
-        arr, idx = dec.get(mid, (None, np.zeros(0, int)))
-        if arr is not None and len(arr):
-            pair_idx.append(idx)
-            pair_boot.append(arr["time_boot_ms"].astype(np.float64) * 1e-3)
-    for mid in (RAW_IMU, HIGHRES_IMU):
-        arr, idx = dec.get(mid, (None, np.zeros(0, int)))
-        if arr is not None and len(arr):
-            tu = arr["time_usec"].astype(np.float64)
-            m = tu < UNIX_USEC_MIN
-            pair_idx.append(idx[m])
-            pair_boot.append(tu[m] * 1e-6)
-    if pair_idx:
-        pi = np.concatenate(pair_idx)
-        pb = np.concatenate(pair_boot)
-        order = np.argsort(pi, kind="stable")
-        pi, pb = pi[order], pb[order]
-    else:
-        pi, pb = np.zeros(0, dtype=np.int64), np.zeros(0)
+class _Clock:
+    """The vehicle's boot clock: (record, boot time) pairs from the messages that carry it,
+    the boot session kept after a reboot, and the mappings of other times onto it."""
 
-    # reboot sessions on the boot clock
-    session_of = None
-    if len(pb) > 1:
-        starts = _reboot_starts(pb)
-        if starts:
-            bounds = [0] + starts + [len(pb)]
-            spans = [(float(np.ptp(pb[b0:b1])) if b1 > b0 else 0.0, k)
-                     for k, (b0, b1) in enumerate(zip(bounds[:-1], bounds[1:]))]
-            best = max(spans)[1]
-            lo_rec = pi[bounds[best]]
-            hi_rec = pi[bounds[best + 1]] if best + 1 < len(bounds) - 1 else rec.n
-            session_of = (lo_rec, hi_rec)
-            keep_pairs = (pi >= lo_rec) & (pi < hi_rec)
-            pi, pb = pi[keep_pairs], pb[keep_pairs]
-            damage.notes.append(f"{len(starts)} reboot(s) (boot clock restarted): kept boot "
-                                f"session {best + 1} of {len(bounds) - 1} "
-                                f"({spans[best][0]:.1f} s), dropped the others")
-            meta["boot_sessions"] = len(bounds) - 1
+    def __init__(self, rec: "_Records", dec: dict, damage: Damage, meta: dict):
+        self.rec = rec
+        # boot clock <-> receive time pairs, in file order
+        pair_idx, pair_boot = [], []
+        for mid in BOOT_MS_IDS:
+            arr, idx = dec.get(mid, (None, np.zeros(0, int)))
+            if arr is not None and len(arr):
+                pair_idx.append(idx)
+                pair_boot.append(arr["time_boot_ms"].astype(np.float64) * 1e-3)
+        for mid in (RAW_IMU, HIGHRES_IMU):
+            arr, idx = dec.get(mid, (None, np.zeros(0, int)))
+            if arr is not None and len(arr):
+                tu = arr["time_usec"].astype(np.float64)
+                m = tu < UNIX_USEC_MIN
+                pair_idx.append(idx[m])
+                pair_boot.append(tu[m] * 1e-6)
+        if pair_idx:
+            pi = np.concatenate(pair_idx)
+            pb = np.concatenate(pair_boot)
+            order = np.argsort(pi, kind="stable")
+            pi, pb = pi[order], pb[order]
+        else:
+            pi, pb = np.zeros(0, dtype=np.int64), np.zeros(0)
 
-    def in_session(idx: np.ndarray) -> np.ndarray:
-        if session_of is None:
+        # reboot sessions on the boot clock
+        self.session_of = None
+        if len(pb) > 1:
+            starts = _reboot_starts(pb)
+            if starts:
+                bounds = [0] + starts + [len(pb)]
+                spans = [(float(np.ptp(pb[b0:b1])) if b1 > b0 else 0.0, k)
+                         for k, (b0, b1) in enumerate(zip(bounds[:-1], bounds[1:]))]
+                best = max(spans)[1]
+                lo_rec = pi[bounds[best]]
+                hi_rec = pi[bounds[best + 1]] if best + 1 < len(bounds) - 1 else rec.n
+                self.session_of = (lo_rec, hi_rec)
+                keep_pairs = (pi >= lo_rec) & (pi < hi_rec)
+                pi, pb = pi[keep_pairs], pb[keep_pairs]
+                damage.notes.append(f"{len(starts)} reboot(s) (boot clock restarted): kept boot "
+                                    f"session {best + 1} of {len(bounds) - 1} "
+                                    f"({spans[best][0]:.1f} s), dropped the others")
+                meta["boot_sessions"] = len(bounds) - 1
+        self.pi, self.pb = pi, pb
+
+        self.unix_offset_s = None
+        sy, sy_idx = dec.get(SYSTEM_TIME, (np.zeros(0), np.zeros(0, int)))
+        if len(sy):
+            m = (sy["time_unix_usec"] > UNIX_USEC_MIN) & self.in_session(sy_idx)
+            if m.any():
+                self.unix_offset_s = float(np.median(sy["time_unix_usec"][m] * 1e-6
+                                                     - sy["time_boot_ms"][m] * 1e-3))
+                meta["utc_offset_s"] = self.unix_offset_s   # log clock -> UTC (io/gpstime.py)
+
+    def in_session(self, idx: np.ndarray) -> np.ndarray:
+        if self.session_of is None:
             return np.ones(len(idx), dtype=bool)
-        return (idx >= session_of[0]) & (idx < session_of[1])
+        return (idx >= self.session_of[0]) & (idx < self.session_of[1])
 
-    def recv_to_boot(idx: np.ndarray) -> np.ndarray:
+    def recv_to_boot(self, idx: np.ndarray) -> np.ndarray:
         """Receive time of records ``idx`` mapped to the boot clock (latest preceding pair)."""
+        rec, pi, pb = self.rec, self.pi, self.pb
         if len(pi) == 0:
             return rec.recv_s[idx] - rec.recv_s[0]
         off = rec.recv_s[pi] - pb
         k = np.clip(np.searchsorted(pi, idx, side="right") - 1, 0, len(pi) - 1)
         return rec.recv_s[idx] - off[k]
 
-    unix_offset_s = None
-    sy, sy_idx = dec.get(SYSTEM_TIME, (np.zeros(0), np.zeros(0, int)))
-    if len(sy):
-        m = (sy["time_unix_usec"] > UNIX_USEC_MIN) & in_session(sy_idx)
-        if m.any():
-            unix_offset_s = float(np.median(sy["time_unix_usec"][m] * 1e-6
-                                            - sy["time_boot_ms"][m] * 1e-3))
-            meta["utc_offset_s"] = unix_offset_s      # log clock -> UTC (io/gpstime.py)
-
-    def usec_time(arr, idx, label, notes):
+    def usec_time(self, arr, idx, label, notes):
+        """A message's time_usec on the boot clock (UNIX time moved onto it); notes how."""
         tu = arr["time_usec"].astype(np.float64)
         if np.median(tu) >= UNIX_USEC_MIN:
-            if unix_offset_s is not None:
+            if self.unix_offset_s is not None:
                 notes.append(f"{label}.time_usec is UNIX time: moved to the boot clock with "
                              f"SYSTEM_TIME")
-                return tu * 1e-6 - unix_offset_s
+                return tu * 1e-6 - self.unix_offset_s
             notes.append(f"{label}.time_usec is UNIX time and there is no SYSTEM_TIME: "
                          f"used the receive time mapped to the boot clock")
-            return recv_to_boot(idx)
+            return self.recv_to_boot(idx)
         return tu * 1e-6
 
-    fs = FlightSeries(format="tlog", meta=meta, damage=damage)
 
-    def add(kind, instance, origin, idx, t, cols: dict, notes=None):
+class _Streams:
+    """The FlightSeries being filled, the decoded messages and the clock: what the per-kind
+    readers below share."""
+
+    def __init__(self, fs: FlightSeries, dec: dict, clock: _Clock):
+        self.fs, self.dec, self.clock, self.meta = fs, dec, clock, fs.meta
+
+    def add(self, kind, instance, origin, idx, t, cols: dict, notes=None):
         notes = list(notes or [])
-        sel = in_session(idx)
+        sel = self.clock.in_session(idx)
         t = t[sel]
         cols = {k: np.asarray(v, dtype=np.float64)[sel] for k, v in cols.items()}
-        return emit_stream(fs, kind, instance, origin, t, cols, _monotone(t), notes,
+        return emit_stream(self.fs, kind, instance, origin, t, cols, _monotone(t), notes,
                            "sample(s) earlier than an already-seen sample dropped (vehicle "
                            "clock went back)", "out-of-order sample(s) dropped")
 
-    def get(mid):
-        return dec.get(mid, (np.zeros(0), np.zeros(0, dtype=np.int64)))
+    def get(self, mid):
+        return self.dec.get(mid, (np.zeros(0), np.zeros(0, dtype=np.int64)))
 
-    # baro
-    if options.wants("baro"):
-        for inst, (mid, label) in enumerate(((SCALED_PRESSURE, "SCALED_PRESSURE"),
-                                             (SCALED_PRESSURE2, "SCALED_PRESSURE2"),
-                                             (SCALED_PRESSURE3, "SCALED_PRESSURE3"))):
-            arr, idx = get(mid)
-            if len(arr) == 0:
-                continue
-            p_pa = arr["press_abs"].astype(np.float64) * 100.0
-            add("baro", inst, label, idx, arr["time_boot_ms"] * 1e-3,
+
+def _baro(out: _Streams) -> None:
+    """SCALED_PRESSURE1-3 and HIGHRES_IMU's pressure: baro 0-3."""
+    for inst, (mid, label) in enumerate(((SCALED_PRESSURE, "SCALED_PRESSURE"),
+                                         (SCALED_PRESSURE2, "SCALED_PRESSURE2"),
+                                         (SCALED_PRESSURE3, "SCALED_PRESSURE3"))):
+        arr, idx = out.get(mid)
+        if len(arr) == 0:
+            continue
+        p_pa = arr["press_abs"].astype(np.float64) * 100.0
+        out.add("baro", inst, label, idx, arr["time_boot_ms"] * 1e-3,
                 {"alt_m": pressure_to_alt_m(p_pa), "pressure_pa": p_pa,
                  "temperature_c": arr["temperature"] * 0.01},
                 ["alt_m: ISA altitude above the first samples' pressure"])
-        arr, idx = get(HIGHRES_IMU)
-        if len(arr):
-            p_pa = arr["abs_pressure"].astype(np.float64) * 100.0
-            if np.isfinite(p_pa).any() and np.nanmax(p_pa) > 0:
-                notes = ["alt_m: ISA altitude above the first samples' pressure"]
-                t = usec_time(arr, idx, "HIGHRES_IMU", notes)
-                add("baro", 3, "HIGHRES_IMU.abs_pressure", idx, t,
+    arr, idx = out.get(HIGHRES_IMU)
+    if len(arr):
+        p_pa = arr["abs_pressure"].astype(np.float64) * 100.0
+        if np.isfinite(p_pa).any() and np.nanmax(p_pa) > 0:
+            notes = ["alt_m: ISA altitude above the first samples' pressure"]
+            t = out.clock.usec_time(arr, idx, "HIGHRES_IMU", notes)
+            out.add("baro", 3, "HIGHRES_IMU.abs_pressure", idx, t,
                     {"alt_m": pressure_to_alt_m(p_pa), "pressure_pa": p_pa,
                      "temperature_c": arr["temperature"]}, notes)
-        _flag_water_baro(fs)
+    _flag_water_baro(out.fs)
 
-    # imu
-    if options.wants("imu"):
-        for inst, (mid, label) in enumerate(((SCALED_IMU, "SCALED_IMU"),
-                                             (SCALED_IMU2, "SCALED_IMU2"),
-                                             (SCALED_IMU3, "SCALED_IMU3"))):
-            arr, idx = get(mid)
-            if len(arr):
-                add("imu", inst, label, idx, arr["time_boot_ms"] * 1e-3, _imu_cols(arr, MG_TO_MPS2, 1e-3))
-        arr, idx = get(RAW_IMU)
-        if len(arr):
-            a = np.stack([arr["xacc"], arr["yacc"], arr["zacc"]], axis=1).astype(np.float64)
-            mag = float(np.median(np.linalg.norm(a, axis=1)))
-            notes = []
-            t = usec_time(arr, idx, "RAW_IMU", notes)
-            if 500.0 <= mag <= 2000.0:
-                notes.append(f"RAW_IMU taken as mg (median magnitude {mag:.0f})")
-                add("imu", 3, "RAW_IMU", idx, t, _imu_cols(arr, MG_TO_MPS2, 1e-3), notes)
-            else:
-                meta.setdefault("notes", []).append(
-                    f"RAW_IMU ignored: raw sensor units (median magnitude {mag:.0f}, not ~1000 mg)")
-        arr, idx = get(HIGHRES_IMU)
-        if len(arr):
-            notes = []
-            t = usec_time(arr, idx, "HIGHRES_IMU", notes)
-            add("imu", 4, "HIGHRES_IMU", idx, t, _imu_cols(arr, 1.0, 1.0), notes)
-        order = {4: 0, 0: 1, 3: 2, 1: 3, 2: 4}
-        imus = sorted(fs.all("imu"), key=lambda s: order[s.instance])
-        if imus:
-            fs.primary["imu"] = imus[0].instance
 
-    # attitude
-    if options.wants("attitude"):
-        arr, idx = get(ATTITUDE)
+def _imu(out: _Streams) -> None:
+    """SCALED_IMU1-3, RAW_IMU (when in mg), HIGHRES_IMU; the primary by preference."""
+    meta = out.meta
+    for inst, (mid, label) in enumerate(((SCALED_IMU, "SCALED_IMU"),
+                                         (SCALED_IMU2, "SCALED_IMU2"),
+                                         (SCALED_IMU3, "SCALED_IMU3"))):
+        arr, idx = out.get(mid)
         if len(arr):
-            add("attitude", 0, "ATTITUDE", idx, arr["time_boot_ms"] * 1e-3,
+            out.add("imu", inst, label, idx, arr["time_boot_ms"] * 1e-3, _imu_cols(arr, MG_TO_MPS2, 1e-3))
+    arr, idx = out.get(RAW_IMU)
+    if len(arr):
+        a = np.stack([arr["xacc"], arr["yacc"], arr["zacc"]], axis=1).astype(np.float64)
+        mag = float(np.median(np.linalg.norm(a, axis=1)))
+        notes = []
+        t = out.clock.usec_time(arr, idx, "RAW_IMU", notes)
+        if 500.0 <= mag <= 2000.0:
+            notes.append(f"RAW_IMU taken as mg (median magnitude {mag:.0f})")
+            out.add("imu", 3, "RAW_IMU", idx, t, _imu_cols(arr, MG_TO_MPS2, 1e-3), notes)
+        else:
+            meta.setdefault("notes", []).append(
+                f"RAW_IMU ignored: raw sensor units (median magnitude {mag:.0f}, not ~1000 mg)")
+    arr, idx = out.get(HIGHRES_IMU)
+    if len(arr):
+        notes = []
+        t = out.clock.usec_time(arr, idx, "HIGHRES_IMU", notes)
+        out.add("imu", 4, "HIGHRES_IMU", idx, t, _imu_cols(arr, 1.0, 1.0), notes)
+    order = {4: 0, 0: 1, 3: 2, 1: 3, 2: 4}
+    imus = sorted(out.fs.all("imu"), key=lambda s: order[s.instance])
+    if imus:
+        out.fs.primary["imu"] = imus[0].instance
+
+
+def _attitude(out: _Streams) -> None:
+    """ATTITUDE and ATTITUDE_QUATERNION."""
+    arr, idx = out.get(ATTITUDE)
+    if len(arr):
+        out.add("attitude", 0, "ATTITUDE", idx, arr["time_boot_ms"] * 1e-3,
                 {"roll_rad": arr["roll"], "pitch_rad": arr["pitch"], "yaw_rad": arr["yaw"]})
-        arr, idx = get(ATTITUDE_QUATERNION)
-        if len(arr):
-            qw, qx, qy, qz = (arr[k].astype(np.float64) for k in ("q1", "q2", "q3", "q4"))
-            r, p, y = _quat_to_euler(qw, qx, qy, qz)
-            add("attitude", 1, "ATTITUDE_QUATERNION", idx, arr["time_boot_ms"] * 1e-3,
+    arr, idx = out.get(ATTITUDE_QUATERNION)
+    if len(arr):
+        qw, qx, qy, qz = (arr[k].astype(np.float64) for k in ("q1", "q2", "q3", "q4"))
+        r, p, y = _quat_to_euler(qw, qx, qy, qz)
+        out.add("attitude", 1, "ATTITUDE_QUATERNION", idx, arr["time_boot_ms"] * 1e-3,
                 {"roll_rad": r, "pitch_rad": p, "yaw_rad": y, "q_w": qw, "q_x": qx,
                  "q_y": qy, "q_z": qz})
 
-    # reference (GPS) and latitude
-    arr, idx = get(GPS_RAW_INT)
+
+def _gps(out: _Streams, options: ReadOptions) -> None:
+    """GPS_RAW_INT: the reference altitude (3D fixes) and the latitude."""
+    meta = out.meta
+    arr, idx = out.get(GPS_RAW_INT)
     if len(arr):
         fix = arr["fix_type"].astype(np.int64)
         m = fix >= 3
@@ -546,11 +599,11 @@ def read_tlog(source, options: ReadOptions | None = None) -> FlightSeries:
         if (~m).any():
             notes.append(f"{int((~m).sum())} sample(s) without a 3D fix (fix_type < 3) dropped")
         if m.any():
-            t = usec_time(arr[m], idx[m], "GPS_RAW_INT", notes)
+            t = out.clock.usec_time(arr[m], idx[m], "GPS_RAW_INT", notes)
             if options.wants("ref"):
-                add("ref", 0, "GPS_RAW_INT", idx[m], t,
-                    {"alt_m": arr["alt"][m] * 1e-3, "fix": fix[m],
-                     "n_sats": arr["satellites_visible"][m]}, notes)
+                out.add("ref", 0, "GPS_RAW_INT", idx[m], t,
+                        {"alt_m": arr["alt"][m] * 1e-3, "fix": fix[m],
+                         "n_sats": arr["satellites_visible"][m]}, notes)
             lat = arr["lat"][m] * 1e-7
             lat = lat[(lat != 0) & (np.abs(lat) <= 90)]
             if len(lat):
@@ -559,8 +612,11 @@ def read_tlog(source, options: ReadOptions | None = None) -> FlightSeries:
         elif options.wants("ref"):
             meta.setdefault("notes", []).append("GPS_RAW_INT never has a 3D fix: no GPS reference")
 
-    # onboard estimate
-    arr, idx = get(GLOBAL_POSITION_INT)
+
+def _onboard(out: _Streams, options: ReadOptions) -> None:
+    """GLOBAL_POSITION_INT (and the latitude), LOCAL_POSITION_NED, else VFR_HUD."""
+    meta = out.meta
+    arr, idx = out.get(GLOBAL_POSITION_INT)
     if len(arr) and "lat_deg" not in meta:
         lat = arr["lat"] * 1e-7
         lat = lat[(lat != 0) & (np.abs(lat) <= 90)]
@@ -568,38 +624,34 @@ def read_tlog(source, options: ReadOptions | None = None) -> FlightSeries:
             meta["lat_deg"] = float(np.median(lat))
     if options.wants("onboard"):
         if len(arr):
-            add("onboard", 0, "GLOBAL_POSITION_INT", idx, arr["time_boot_ms"] * 1e-3,
-                {"alt_m": arr["alt"] * 1e-3, "vz_mps": -arr["vz"] * 0.01,
-                 "rel_alt_m": arr["relative_alt"] * 1e-3})
-        arr2, idx2 = get(LOCAL_POSITION_NED)
+            out.add("onboard", 0, "GLOBAL_POSITION_INT", idx, arr["time_boot_ms"] * 1e-3,
+                    {"alt_m": arr["alt"] * 1e-3, "vz_mps": -arr["vz"] * 0.01,
+                     "rel_alt_m": arr["relative_alt"] * 1e-3})
+        arr2, idx2 = out.get(LOCAL_POSITION_NED)
         if len(arr2):
-            add("onboard", 1, "LOCAL_POSITION_NED", idx2, arr2["time_boot_ms"] * 1e-3,
-                {"alt_m": -arr2["z"].astype(np.float64), "vz_mps": -arr2["vz"].astype(np.float64)})
-        if not fs.all("onboard"):
-            arr3, idx3 = get(VFR_HUD)
+            out.add("onboard", 1, "LOCAL_POSITION_NED", idx2, arr2["time_boot_ms"] * 1e-3,
+                    {"alt_m": -arr2["z"].astype(np.float64), "vz_mps": -arr2["vz"].astype(np.float64)})
+        if not out.fs.all("onboard"):
+            arr3, idx3 = out.get(VFR_HUD)
             if len(arr3):
-                add("onboard", 2, "VFR_HUD.alt", idx3, recv_to_boot(idx3),
-                    {"alt_m": arr3["alt"], "vz_mps": arr3["climb"]},
-                    ["no vehicle time in VFR_HUD: receive time mapped to the boot clock"])
+                out.add("onboard", 2, "VFR_HUD.alt", idx3, out.clock.recv_to_boot(idx3),
+                        {"alt_m": arr3["alt"], "vz_mps": arr3["climb"]},
+                        ["no vehicle time in VFR_HUD: receive time mapped to the boot clock"])
 
-    # truth
-    if options.wants("truth"):
-        arr, idx = get(SIM_STATE)
-        if len(arr):
-            add("truth", 0, "SIM_STATE", idx, recv_to_boot(idx),
+
+def _truth(out: _Streams) -> None:
+    """SIM_STATE (SITL truth) and, when still missing, the latitude."""
+    meta = out.meta
+    arr, idx = out.get(SIM_STATE)
+    if len(arr):
+        out.add("truth", 0, "SIM_STATE", idx, out.clock.recv_to_boot(idx),
                 {"alt_m": arr["alt"], "vz_mps": -arr["vd"].astype(np.float64)},
                 ["no vehicle time in SIM_STATE: receive time mapped to the boot clock"])
-            if "lat_deg" not in meta:
-                lat = arr["lat"].astype(np.float64)
-                lat = lat[(lat != 0) & (np.abs(lat) <= 90)]
-                if len(lat):
-                    meta["lat_deg"] = float(np.median(lat))
-
-    if len(pb):
-        meta["boot_start_s"] = float(pb.min())
-        meta["boot_end_s"] = float(pb.max())
-    meta["receive_start_s"] = float(rec.recv_s[0])
-    return fs
+        if "lat_deg" not in meta:
+            lat = arr["lat"].astype(np.float64)
+            lat = lat[(lat != 0) & (np.abs(lat) <= 90)]
+            if len(lat):
+                meta["lat_deg"] = float(np.median(lat))
 
 
 def _reboot_starts(pb: np.ndarray, window: int = 20) -> list[int]:
