@@ -256,36 +256,12 @@ def _describe_found(fs: FlightSeries) -> str:
     return ", ".join(k) if k else "no sensor data"
 
 
-def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
-          start_s: float | None = None, end_s: float | None = None) -> AlignedInputs:
-    """Turn a FlightSeries into AlignedInputs (see its docstring).
-
-    Parameters
-    ----------
-    fs : FlightSeries from a reader
-    cfg : full config dict (config.load_config); uses [input] and filter.max_gap_s
-    need : which of "imu", "baro", "ref" must be present; InputError (exit 3) otherwise
-    start_s, end_s : optional window on the log's clock, seconds
-    """
-    from .config import defaults
-
-    from .io.screen import screen_series
-
-    cfg = cfg or defaults()
-    screen_series(fs)
-    inp = cfg.get("input", {})
-    max_gap_s = float(cfg.get("filter", {}).get("max_gap_s", 1.0))
-    name = fs.path or "the log"
-    notes: list[str] = []
-    sources: dict = {}
-
-    def missing(what):
-        noun, fix = _MISSING[what]
-        raise InputError(f"no {noun} found in {name} (found: {_describe_found(fs)}); this needs {fix}")
-
-    # ---- inertial source
+def _inertial(fs: FlightSeries, inp: dict, max_gap_s: float, notes: list, sources: dict):
+    """The inertial source on its own clock: IMU specific force rotated to down (by the
+    attitude, else a tilt from the gyro, else the body z axis), or a logged down component,
+    or an external INS.  Returns (t_imu, f_down, ins_alt, ins_vz, acc_saturated), None for
+    what the log does not give; appends to notes and sources."""
     t_imu = f_down = ins_alt = ins_vz = acc_sat = None
-    gaps: list[Gap] = []
     acc_down = fs.get("acc_down")
     ins = fs.get("ins")
     imu = _pick(fs, "imu", inp.get("imu_instance"))
@@ -345,6 +321,80 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
         v = np.interp(t, t0, ins.column("ins_vz_mps")) if ins.has("ins_vz_mps") else None
         t_imu, ins_alt, ins_vz = t, a, v
         sources["ins"] = ins.origin
+    return t_imu, f_down, ins_alt, ins_vz, acc_sat
+
+
+def _references(fs: FlightSeries, inp: dict, max_gap_s: float, sources: dict):
+    """Reference (input.ref_source: the GPS, or the truth), truth and onboard altitude series.
+    Returns (t_r, alt_r, t_t, alt_t, vz_t, t_o, alt_o), None for what the log lacks."""
+    ref_src = inp.get("ref_source", "auto")
+    ref = fs.get("ref")
+    truth = fs.get("truth")
+    # prefer an absolute (AMSL) truth source: the lowest instance is by convention the AMSL one
+    if truth is not None:
+        truth = sorted(fs.all("truth"), key=lambda s: s.instance)[0]
+    t_r, alt_r = _series(ref, "alt_m")
+    if ref_src == "truth" or (ref_src == "auto" and t_r is None and truth is not None):
+        t_r, alt_r = _series(truth, "alt_m")
+        if t_r is not None:
+            sources["ref"] = truth.origin + " (truth)"
+    elif t_r is not None:
+        sources["ref"] = ref.origin
+    t_t, alt_t = _series(truth, "alt_m")
+    vz_t = None
+    if t_t is not None:
+        sources["truth"] = truth.origin
+        if truth.has("vz_mps"):
+            vz_t = interp_no_bridge(t_t, truth.t_s, truth.column("vz_mps"), max_gap_s)
+    ob = fs.get("onboard")
+    t_o, alt_o = _series(ob, "alt_m")
+    if t_o is not None:
+        sources["onboard"] = ob.origin
+    return t_r, alt_r, t_t, alt_t, vz_t, t_o, alt_o
+
+
+def _check_overlap(t_imu, t_b, name: str) -> None:
+    """InputError unless the baro overlaps the inertial data with enough samples to fuse."""
+    ov = min(t_imu[-1], t_b[-1]) - max(t_imu[0], t_b[0])
+    if ov <= 0:
+        raise InputError(f"baro series has 0 samples overlapping the inertial data in {name} "
+                         f"(overlap {max(ov, 0):.1f} s); check the log's time base")
+    n_ov = int(np.count_nonzero((t_b >= t_imu[0]) & (t_b <= t_imu[-1])))
+    if n_ov < MIN_BARO_SAMPLES:
+        raise InputError(f"{name} is too short to fuse: only {n_ov} baro samples overlap the "
+                         f"inertial data (need >= {MIN_BARO_SAMPLES}); check it is the complete "
+                         f"log, not a file cut short (or widen --start/--end)")
+
+
+def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
+          start_s: float | None = None, end_s: float | None = None) -> AlignedInputs:
+    """Turn a FlightSeries into AlignedInputs (see its docstring).
+
+    Parameters
+    ----------
+    fs : FlightSeries from a reader
+    cfg : full config dict (config.load_config); uses [input] and filter.max_gap_s
+    need : which of "imu", "baro", "ref" must be present; InputError (exit 3) otherwise
+    start_s, end_s : optional window on the log's clock, seconds
+    """
+    from .config import defaults
+
+    from .io.screen import screen_series
+
+    cfg = cfg or defaults()
+    screen_series(fs)
+    inp = cfg.get("input", {})
+    max_gap_s = float(cfg.get("filter", {}).get("max_gap_s", 1.0))
+    name = fs.path or "the log"
+    notes: list[str] = []
+    sources: dict = {}
+
+    def missing(what):
+        noun, fix = _MISSING[what]
+        raise InputError(f"no {noun} found in {name} (found: {_describe_found(fs)}); this needs {fix}")
+
+    # ---- inertial source
+    t_imu, f_down, ins_alt, ins_vz, acc_sat = _inertial(fs, inp, max_gap_s, notes, sources)
     if t_imu is None or len(t_imu) < 2:
         if "imu" in need:
             missing("imu")
@@ -361,31 +411,9 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
         sources["baro"] = baro.origin
 
     # ---- reference, truth, onboard
-    ref_src = inp.get("ref_source", "auto")
-    ref = fs.get("ref")
-    truth = fs.get("truth")
-    # prefer an absolute (AMSL) truth source: the lowest instance is by convention the AMSL one
-    if truth is not None:
-        truth = sorted(fs.all("truth"), key=lambda s: s.instance)[0]
-    t_r, alt_r = _series(ref, "alt_m")
-    if ref_src == "truth" or (ref_src == "auto" and t_r is None and truth is not None):
-        t_r, alt_r = _series(truth, "alt_m")
-        if t_r is not None:
-            sources["ref"] = truth.origin + " (truth)"
-    elif t_r is not None:
-        sources["ref"] = ref.origin
+    t_r, alt_r, t_t, alt_t, vz_t, t_o, alt_o = _references(fs, inp, max_gap_s, sources)
     if (t_r is None or len(t_r) < 2) and "ref" in need:
         missing("ref")
-    t_t, alt_t = _series(truth, "alt_m")
-    vz_t = None
-    if t_t is not None:
-        sources["truth"] = truth.origin
-        if truth.has("vz_mps"):
-            vz_t = interp_no_bridge(t_t, truth.t_s, truth.column("vz_mps"), max_gap_s)
-    ob = fs.get("onboard")
-    t_o, alt_o = _series(ob, "alt_m")
-    if t_o is not None:
-        sources["onboard"] = ob.origin
 
     # ---- window
     def win(t, *vals):
@@ -416,15 +444,7 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
 
     gaps = find_gaps("imu", t_imu, max_gap_s) + find_gaps("baro", t_b, max(max_gap_s, 5.0 * _median_dt(t_b)))
     if "imu" in need and len(t_imu) and len(t_b):
-        ov = min(t_imu[-1], t_b[-1]) - max(t_imu[0], t_b[0])
-        if ov <= 0:
-            raise InputError(f"baro series has 0 samples overlapping the inertial data in {name} "
-                             f"(overlap {max(ov, 0):.1f} s); check the log's time base")
-        n_ov = int(np.count_nonzero((t_b >= t_imu[0]) & (t_b <= t_imu[-1])))
-        if n_ov < MIN_BARO_SAMPLES:
-            raise InputError(f"{name} is too short to fuse: only {n_ov} baro samples overlap the "
-                             f"inertial data (need >= {MIN_BARO_SAMPLES}); check it is the complete "
-                             f"log, not a file cut short (or widen --start/--end)")
+        _check_overlap(t_imu, t_b, name)
 
     off, off_src = _baro_to_amsl(t_b, alt_b, t_r, alt_r, sources.get("ref", ""), t_t, alt_t,
                                  sources.get("truth", ""), baro, max_gap_s)
