@@ -258,15 +258,20 @@ def _coordinated(f_ned, vel_ned, yaw0_rad):
     gamma = np.arctan2(-vel_ned[:, 2], np.maximum(vh, 1e-9))
     airborne = _smoothstep(vh, 35.0, 55.0)           # rotation between 35 and 55 m/s
     pitch = airborne * (gamma + np.radians(2.5))
-    # f' = Ry(pitch)^T Rz(yaw)^T f ; roll = atan2(f'_y, -f'_z)
+    roll = _coordinated_roll(f_ned, yaw, pitch) * airborne
+    return euler_to_dcm(roll, pitch, yaw)
+
+
+def _coordinated_roll(f_ned, yaw, pitch):
+    """The roll that leaves no lateral specific force: f' = Ry(pitch)^T Rz(yaw)^T f,
+    roll = atan2(f'_y, -f'_z)."""
     cy, sy = np.cos(yaw), np.sin(yaw)
     fx = cy * f_ned[:, 0] + sy * f_ned[:, 1]
     fy = -sy * f_ned[:, 0] + cy * f_ned[:, 1]
     fz = f_ned[:, 2]
     cp, sp = np.cos(pitch), np.sin(pitch)
     fz2 = sp * fx + cp * fz
-    roll = np.arctan2(fy, -fz2) * airborne
-    return euler_to_dcm(roll, pitch, yaw)
+    return np.arctan2(fy, -fz2)
 
 
 def _plane_euler(f_ned, vel_ned, heading, airborne_mps, aoa_rad, roll_always=False):
@@ -278,13 +283,7 @@ def _plane_euler(f_ned, vel_ned, heading, airborne_mps, aoa_rad, roll_always=Fal
     gamma = np.arctan2(-vel_ned[:, 2], np.maximum(vh, 1e-9))
     airborne = _smoothstep(vh, *airborne_mps)
     pitch = airborne * (gamma + aoa_rad)
-    cy, sy = np.cos(heading), np.sin(heading)
-    fx = cy * f_ned[:, 0] + sy * f_ned[:, 1]
-    fy = -sy * f_ned[:, 0] + cy * f_ned[:, 1]
-    fz = f_ned[:, 2]
-    cp, sp = np.cos(pitch), np.sin(pitch)
-    fz2 = sp * fx + cp * fz
-    roll = np.arctan2(fy, -fz2)
+    roll = _coordinated_roll(f_ned, heading, pitch)
     if not roll_always:
         roll = roll * airborne
     return roll, pitch, heading
