@@ -618,6 +618,19 @@ def _cruise(plan: _Plan, t_stop: float, v_climb=2.5):
         plan.hold(t_stop - plan.t)
 
 
+def _final_descent(plan, events, descent_s, t_td, touchdown_g, touchdown_s):
+    """The last descent_s before touchdown at t_td: to the ground, or (touchdown_g > 0) to a
+    touchdown of that many g over touchdown_s (an event); the plan's clock moves to t_td."""
+    if touchdown_g > 0:
+        v_td, dh = _touchdown_knots(touchdown_g, touchdown_s)
+        plan.alt(descent_s - touchdown_s, dh, -v_td, t_start=plan.t)
+        plan.alt(touchdown_s, 0.0, 0.0, t_start=t_td - touchdown_s)
+        events.append(("touchdown", t_td - touchdown_s, t_td))
+    else:
+        plan.alt(descent_s, 0.0, 0.0, t_start=plan.t)
+    plan.t = t_td
+
+
 def _winged_curves(plan, D, heading0_rad):
     """(horizontal path, down, yaw, zero) curves of a winged flight's plan over [0, D + 1]:
     heading and speed along the path, altitude as NED down, constant heading for the body yaw."""
@@ -669,14 +682,7 @@ def plane_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
     _cruise(plan, t_td - approach_s - 10.0)
     plan.speed(10.0, v_land)
     plan.hold(10.0)
-    v_td, dh = _touchdown_knots(touchdown_g, touchdown_s) if touchdown_g > 0 else (0.0, 0.0)
-    if touchdown_g > 0:
-        plan.alt(approach_s - touchdown_s, dh, -v_td, t_start=plan.t)
-        plan.alt(touchdown_s, 0.0, 0.0, t_start=t_td - touchdown_s)
-        events.append(("touchdown", t_td - touchdown_s, t_td))
-    else:
-        plan.alt(approach_s, 0.0, 0.0, t_start=plan.t)
-    plan.t = t_td
+    _final_descent(plan, events, approach_s, t_td, touchdown_g, touchdown_s)
     plan.speed(slide_s, 0.0)
     plan.end(D + 1.0)
     path, down, yaw, zero = _winged_curves(plan, D, heading0_rad)
@@ -713,14 +719,7 @@ def quadplane_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
     plan.speed(12.0, 0.0)
     plan.hold(14.0 + 4.0)
     events = []
-    if touchdown_g > 0:
-        v_td, dh = _touchdown_knots(touchdown_g, touchdown_s)
-        plan.alt(descent_s - touchdown_s, dh, -v_td, t_start=plan.t)
-        plan.alt(touchdown_s, 0.0, 0.0, t_start=t_td - touchdown_s)
-        events.append(("touchdown", t_td - touchdown_s, t_td))
-    else:
-        plan.alt(descent_s, 0.0, 0.0, t_start=plan.t)
-    plan.t = t_td
+    _final_descent(plan, events, descent_s, t_td, touchdown_g, touchdown_s)
     plan.end(D + 1.0)
     path, down, yaw, zero = _winged_curves(plan, D, heading0_rad)
     return Trajectory(zero, zero, down, yaw, "quadplane", D, home_alt_m, lat_deg, lon_deg, t0_s,
