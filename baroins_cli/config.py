@@ -21,6 +21,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from .core.models import NAMES as MODEL_NAMES
 from .errors import ConfigError
 
 # section -> key -> (type or tuple of types, default, help).  A default of None means "unset".
@@ -38,7 +39,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
         "bias_init_std_mps2": (float, 0.2, "initial std of the accelerometer bias, m/s^2"),
     },
     "filter": {
-        "model": (str, "paper+bias", "paper | paper+bias | loop3 (small-UAV default: paper+bias)"),
+        "model": (str, "paper+bias", " | ".join(MODEL_NAMES) + " (small-UAV default: paper+bias)"),
         "smooth": (bool, True, "fixed-interval RTS smoothing over the whole log"),
         "calibrate": (str, "auto", "auto: identify from the log every noise parameter the config leaves out | off"),
         "gate_probability": (float, 0.9999, "chi-square gate on the innovation (0 or 1: off)"),
@@ -78,7 +79,7 @@ SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
     },
 }
 
-MODELS = ("paper", "paper+bias", "loop3")
+MODELS = MODEL_NAMES            # the model table's names (core/models.py)
 
 #: section.key -> valid closed interval (lo, hi) of a number key (every float and int key is
 #: here), or the tuple of allowed strings of an enum key.  A value outside is refused in one
@@ -227,6 +228,8 @@ def validate(cfg: dict) -> dict:
         for key, value in body.items():
             if value is not None and not isinstance(value, (bool, dict)):
                 _check_range(f"{sec}.{key}", value)
+    if isinstance(cfg, Config):
+        cfg.validated = True
     return cfg
 
 
@@ -236,6 +239,8 @@ class Config(dict):
     self-calibration identifies exactly the noise parameters nobody set."""
 
     user_set: frozenset = frozenset()
+    #: validate() has passed it (and nothing was merged in since: merge returns a new Config)
+    validated: bool = False
 
 
 def user_set(cfg: dict) -> frozenset:
@@ -303,6 +308,8 @@ def resolve_config(config=None, overrides: dict | None = None) -> dict:
     if config is None or isinstance(config, (str, Path)):
         return load_config(config, overrides)
     if isinstance(config, Config):        # already resolved: keep what it says was given
+        if not overrides and config.validated:
+            return config                 # validated once, where it was loaded
         cfg = merge(config, overrides, origin="overrides") if overrides else config
         return validate(cfg)
     if isinstance(config, dict):
@@ -343,3 +350,17 @@ def dump_config(cfg: dict, comments: dict[str, str] | None = None, header: str =
             lines.append(f"{k} = {_toml_value(v)}" + (f"  # {c}" if c else ""))
         lines.append("")
     return "\n".join(lines)
+
+
+def effective_config(cfg: dict, calib) -> dict:
+    """cfg with the identified (or defaulted) noise parameters in place: what the filter used."""
+    from .core.calibrate import CONFIG_KEY
+
+    out = Config({k: dict(v) for k, v in cfg.items()})
+    out.user_set = getattr(cfg, "user_set", frozenset())
+    if calib is not None:
+        for name, e in calib.estimates.items():
+            if name in CONFIG_KEY and e.source != "config":
+                sec, key = CONFIG_KEY[name]
+                out[sec][key] = float(e.value)
+    return out

@@ -5,7 +5,6 @@ atomically.  Both are the contract of pipeline_contract.md (batch and the CLI ca
 """
 from __future__ import annotations
 
-import hashlib
 import math
 import os
 import time
@@ -14,10 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .align import AlignedInputs, interp_no_bridge
 from .background import InBackground
+from .config import effective_config  # noqa: F401  (lives in config.py; report/ uses it too)
 from .errors import ConfigError, InputError
+from .core.models import NAMES as MODEL_NAMES, model_spec
+from .io.digest import sha256_or_none as _sha256
 
 SUMMARY_SECTIONS = ("baro_error", "accelerometer", "filter", "input")
 
@@ -246,9 +248,7 @@ def _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update):
     pdiag = np.empty((len(tau), n))
     for i, c in enumerate(np.cumsum(np.r_[0, np.arange(n, 1, -1)])):
         pdiag[:, i] = pu[:, c]      # column copies: much cheaper than a fancy-index gather
-    # old kernel codes -> Status: rejected / ground skip / no update -> rejected; gate reset ->
-    # reanchored; init, update, de-weighted -> ok
-    st = np.array([0, 0, 1, 4, 1, 5, 2], np.int16)[tr.status.astype(np.int64)]
+    st = tr.status.astype(np.int16)     # the kernels write Status codes (core/status.py)
     ep = dict(t_s=tau, alt_fused_m=tr.Xf[:, 0], alt_fused_std_m=np.sqrt(pu[:, 0]),
               alt_filtered_m=tr.Xf[:, 0], alt_filtered_std_m=np.sqrt(pu[:, 0]),
               vz_fused_mps=tr.Xf[:, 1], alt_baro_m=zb, alt_ins_free_m=tr.alt_ins_free_m,
@@ -346,7 +346,7 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
     _check_filter_cfg(fl)
     mdl = filter_model(cfg, model)
     smooth = fl["smooth"] if smooth is None else bool(smooth)
-    smoothed = smooth and mdl.name != "loop3"
+    smoothed = smooth and mdl.spec.smoothable
     t_imu = np.asarray(inp.t_s, float)
     if len(t_imu) < 2:
         raise InputError("fewer than 2 inertial samples; fuse needs IMU specific force "
@@ -368,7 +368,7 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
     if f is None and inp.ins_alt_m is None:
         raise InputError("no specific force and no external INS altitude; fuse needs one of them")
     calib = None
-    if mdl.name == "loop3":
+    if mdl.spec.fixed_gains:
         ep, tr = _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update)
     else:
         ep, calib = _fuse_selfcal(inp, cfg, mdl, fl, t_imu, tau, zb, f, smoothed)
@@ -565,32 +565,6 @@ def counts(res: FusionResult, inp: AlignedInputs) -> dict:
                "rejected": int(np.sum((st == Status.REJECTED) | (st == Status.SKIPPED)))}}
 
 
-def _sha256(path) -> str | None:
-    try:
-        h = hashlib.sha256()
-        with open(path, "rb") as f:
-            for blk in iter(lambda: f.read(1 << 20), b""):
-                h.update(blk)
-        return h.hexdigest()
-    except (OSError, TypeError):
-        return None
-
-
-def effective_config(cfg: dict, calib) -> dict:
-    """cfg with the identified (or defaulted) noise parameters in place: what the filter used."""
-    from .config import Config
-    from .core.calibrate import CONFIG_KEY
-
-    out = Config({k: dict(v) for k, v in cfg.items()})
-    out.user_set = getattr(cfg, "user_set", frozenset())
-    if calib is not None:
-        for name, e in calib.estimates.items():
-            if name in CONFIG_KEY and e.source != "config":
-                sec, key = CONFIG_KEY[name]
-                out[sec][key] = float(e.value)
-    return out
-
-
 def calibration_section(calib, cfg: dict) -> dict:
     """summary.json's calibration: every noise parameter, its value, 95 % interval, source."""
     from .core.calibrate import CONFIG_KEY
@@ -685,7 +659,7 @@ def build_summary(res: FusionResult, inp: AlignedInputs, cfg: dict, *, path=None
     }
     summ["parameters"]["filter"]["model"] = res.model
     summ["parameters"]["filter"]["smooth"] = bool(res.smoothed)
-    if res.model == "loop3":
+    if model_spec(res.model).fixed_gains:
         from .core.loop3 import loop3_gains
         k1, k2, k3 = loop3_gains(cfg["filter"]["loop3_tau_s"])
         summ["loop3_gains"] = {"k1_per_s": k1, "k2_per_s2": k2, "k3_per_s3": k3,
@@ -746,8 +720,7 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
         ov.setdefault("filter", {})["model"] = model
     if smooth is not None:
         ov.setdefault("filter", {})["smooth"] = bool(smooth)
-    cfg = _load_cfg(config, ov)
-    _check_filter_cfg(cfg["filter"])
+    cfg = _load_cfg(config, ov)           # validated (config.RANGES imply _check_filter_cfg)
     digest = None
     if isinstance(log, (str, os.PathLike)):
         from .io import read_log
@@ -776,7 +749,7 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     cmp = None
     if compare:
         cmp = {}
-        for m in ("paper", "paper+bias", "loop3"):
+        for m in MODEL_NAMES:
             cmp[m] = res if m == res.model else fuse_inputs(inp, cfg, model=m)
         summ["compare"] = compare_table(cmp)
     return FuseRun(result=res, inputs=inp, config=cfg, summary=summ, compare=cmp)

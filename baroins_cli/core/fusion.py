@@ -24,102 +24,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .gravity import A_M, E2, F as FLAT, GE_MPS2, K as KSOM, M as MSOM
+from .gravity import gravity_coeffs  # noqa: F401  (re-exported: vertical, tests)
 from .kalman import FilterModel, baro_stationary_cov
 from .loop3 import loop3_gains
 
-try:  # numba is a hard dependency, but keep the module importable without it for tooling
-    from numba import njit
-except ImportError:  # pragma: no cover
-    def njit(*a, **k):
-        return (lambda f: f) if not (a and callable(a[0])) else a[0]
+# the kernels' building blocks (also imported by the generated _kf_unrolled, which must not
+# import this module: that was an import cycle)
+from ._kf_prims import _FASTMATH, _ins_step, _phi_q, njit  # noqa: F401
 
-# LLVM fast-math *without* nnan/ninf: NaN (no-gain markers) and inf (gate off) stay exact;
-# reassociation and fused multiply-add let the small matrix loops vectorise.
-_FASTMATH = {"reassoc", "contract", "arcp", "nsz", "afn"}
-
-# status codes per epoch
-ST_INIT, ST_UPDATE, ST_REJECTED, ST_GROUND_SKIP, ST_NO_UPDATE = 0, 1, 2, 3, 4
-ST_DEWEIGHTED = 5  # updated with R * ground_effect_scale
-ST_GATE_RESET = 6  # gate timed out: INS covariance re-inflated, then updated
-
-
-def gravity_coeffs(lat_deg: float, alt_offset_m: float = 0.0) -> tuple[float, float, float]:
-    """(g0, c1, c2) with g(h) = g0 (1 - c1 h + c2 h^2), the same formula as gravity.py, for an
-    altitude h measured from a datum alt_offset_m above sea level: g(h) = g_wgs84(h + offset)."""
-    s2 = np.sin(np.radians(lat_deg)) ** 2
-    g0 = GE_MPS2 * (1.0 + KSOM * s2) / np.sqrt(1.0 - E2 * s2)
-    c1 = 2.0 / A_M * (1.0 + FLAT + MSOM - 2.0 * FLAT * s2)
-    c2 = 3.0 / (A_M * A_M)
-    if alt_offset_m:
-        # expand g0 (1 - c1 (h + o) + c2 (h + o)^2) in powers of h
-        o = float(alt_offset_m)
-        k = 1.0 - c1 * o + c2 * o * o
-        g0, c1, c2 = g0 * k, (c1 - 2.0 * c2 * o) / k, c2 / k
-    return float(g0), float(c1), float(c2)
-
-
-@njit(cache=True, fastmath=_FASTMATH)
-def _phi_q(dt, nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q):
-    for r in range(nx):
-        for c in range(nx):
-            Phi[r, c] = 0.0
-            Q[r, c] = 0.0
-    Phi[0, 0] = 1.0
-    Phi[1, 1] = 1.0
-    Phi[0, 1] = dt
-    dt2 = dt * dt
-    dt3 = dt2 * dt
-    Q[0, 0] = A * dt3 / 3.0
-    Q[0, 1] = A * dt2 / 2.0
-    Q[1, 1] = A * dt
-    if ni == 3:
-        Phi[2, 2] = 1.0
-        Phi[0, 2] = -dt2 / 2.0
-        Phi[1, 2] = -dt
-        Q[0, 0] += Sb * dt3 * dt2 / 20.0
-        Q[0, 1] += Sb * dt2 * dt2 / 8.0
-        Q[1, 1] += Sb * dt3 / 3.0
-        Q[0, 2] = -Sb * dt3 / 6.0
-        Q[1, 2] = -Sb * dt2 / 2.0
-        Q[2, 2] = Sb * dt
-        Q[2, 0] = Q[0, 2]
-        Q[2, 1] = Q[1, 2]
-    Q[1, 0] = Q[0, 1]
-    e = np.exp(-beta * dt)
-    c = np.cos(omega * dt)
-    s = np.sin(omega * dt) / omega if omega > 0 else dt
-    p00 = e * (c + beta * s)
-    p01 = e * s
-    p10 = -a2 * e * s
-    p11 = e * (c - beta * s)
-    Phi[ni, ni] = p00
-    Phi[ni, ni + 1] = p01
-    Phi[ni + 1, ni] = p10
-    Phi[ni + 1, ni + 1] = p11
-    # Q = Pinf - Pb Pinf Pb^T (stationary process)
-    m00 = p00 * Pinf[0, 0] + p01 * Pinf[1, 0]
-    m01 = p00 * Pinf[0, 1] + p01 * Pinf[1, 1]
-    m10 = p10 * Pinf[0, 0] + p11 * Pinf[1, 0]
-    m11 = p10 * Pinf[0, 1] + p11 * Pinf[1, 1]
-    Q[ni, ni] = Pinf[0, 0] - (m00 * p00 + m01 * p01)
-    q01 = Pinf[0, 1] - (m00 * p10 + m01 * p11)
-    Q[ni, ni + 1] = q01
-    Q[ni + 1, ni] = q01
-    Q[ni + 1, ni + 1] = Pinf[1, 1] - (m10 * p10 + m11 * p11)
-
-
-@njit(cache=True, fastmath=_FASTMATH)
-def _ins_step(h, v, fa, fb, dt, bhat, g0, c1, c2, gconst):
-    hm = h + 0.5 * v * dt
-    if gconst > 0.0:
-        g = gconst
-    else:
-        g = g0 * (1.0 - c1 * hm + c2 * hm * hm)
-    a = -0.5 * (fa + fb) - g - bhat
-    vn = v + a * dt
-    hn = h + 0.5 * (v + vn) * dt
-    return hn, vn
+# status codes per epoch: core/status.py's Status (the kernels write them)
 
 
 @dataclass(frozen=True)
@@ -138,7 +51,7 @@ class FilterOptions:
         home) plus this is the altitude above sea level at which normal gravity is evaluated
     gate_timeout_s : after this long with every update rejected by the gate, the INS
         variances are re-inflated by their prior values and the update is taken (a reset;
-        status ST_GATE_RESET), so a wrong start or a long disturbance cannot lock the filter out
+        status Status.REANCHORED), so a wrong start or a long disturbance cannot lock the filter out
     """
 
     gate_threshold: float = np.inf
@@ -210,12 +123,12 @@ class FilterTrack:
     innovation_m: np.ndarray  # (m,) nu (NaN at the first epoch)
     S_m2: np.ndarray         # (m,) innovation variance
     R_m2: np.ndarray         # (m,) R used
-    status: np.ndarray       # (m,) int8 ST_* codes
+    status: np.ndarray       # (m,) int8 Status codes (core/status.py)
     alt_ins_free_m: np.ndarray  # (m,) free INS altitude at the epochs
     model: FilterModel = field(repr=False, default=None)
     q_extra: np.ndarray | None = field(repr=False, default=None)  # (m, 3) or None, run_filter's
     P_reset: np.ndarray | None = field(repr=False, default=None)  # (m, 2) INS variance added
-    # at gate resets: valid where status == ST_GATE_RESET only; None: no resets recorded
+    # at gate resets: valid where status == Status.REANCHORED only; None: no resets recorded
     Pf_upper: np.ndarray | None = field(repr=False, default=None)  # (m, n (n + 1) / 2) P^+
     # packed (pack_upper); None: packed from Pf on demand (see upper())
 
@@ -278,7 +191,7 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
           else np.ascontiguousarray(q_extra, dtype=float).reshape(m, 3))
     g0, c1, c2 = gravity_coeffs(options.lat_deg, options.gravity_alt_offset_m)
     gm = model.baro
-    fixed = 1 if model.name == "loop3" else 0
+    fixed = 1 if model.spec.fixed_gains else 0
     k1, k2, k3 = loop3_gains(model.loop3_tau_s) if fixed else (0.0, 0.0, 0.0)
     out = dict(Xp=np.empty((m, nx)), Xf=np.empty((m, nx)), P_reset=np.empty((m, 2)),
                Pf=np.empty((m, nx * (nx + 1) // 2)), K=np.empty((m, nx)), nu=np.empty(m), S=np.empty(m),

@@ -258,15 +258,20 @@ def _coordinated(f_ned, vel_ned, yaw0_rad):
     gamma = np.arctan2(-vel_ned[:, 2], np.maximum(vh, 1e-9))
     airborne = _smoothstep(vh, 35.0, 55.0)           # rotation between 35 and 55 m/s
     pitch = airborne * (gamma + np.radians(2.5))
-    # f' = Ry(pitch)^T Rz(yaw)^T f ; roll = atan2(f'_y, -f'_z)
+    roll = _coordinated_roll(f_ned, yaw, pitch) * airborne
+    return euler_to_dcm(roll, pitch, yaw)
+
+
+def _coordinated_roll(f_ned, yaw, pitch):
+    """The roll that leaves no lateral specific force: f' = Ry(pitch)^T Rz(yaw)^T f,
+    roll = atan2(f'_y, -f'_z)."""
     cy, sy = np.cos(yaw), np.sin(yaw)
     fx = cy * f_ned[:, 0] + sy * f_ned[:, 1]
     fy = -sy * f_ned[:, 0] + cy * f_ned[:, 1]
     fz = f_ned[:, 2]
     cp, sp = np.cos(pitch), np.sin(pitch)
     fz2 = sp * fx + cp * fz
-    roll = np.arctan2(fy, -fz2) * airborne
-    return euler_to_dcm(roll, pitch, yaw)
+    return np.arctan2(fy, -fz2)
 
 
 def _plane_euler(f_ned, vel_ned, heading, airborne_mps, aoa_rad, roll_always=False):
@@ -278,13 +283,7 @@ def _plane_euler(f_ned, vel_ned, heading, airborne_mps, aoa_rad, roll_always=Fal
     gamma = np.arctan2(-vel_ned[:, 2], np.maximum(vh, 1e-9))
     airborne = _smoothstep(vh, *airborne_mps)
     pitch = airborne * (gamma + aoa_rad)
-    cy, sy = np.cos(heading), np.sin(heading)
-    fx = cy * f_ned[:, 0] + sy * f_ned[:, 1]
-    fy = -sy * f_ned[:, 0] + cy * f_ned[:, 1]
-    fz = f_ned[:, 2]
-    cp, sp = np.cos(pitch), np.sin(pitch)
-    fz2 = sp * fx + cp * fz
-    roll = np.arctan2(fy, -fz2)
+    roll = _coordinated_roll(f_ned, heading, pitch)
     if not roll_always:
         roll = roll * airborne
     return roll, pitch, heading
@@ -619,6 +618,30 @@ def _cruise(plan: _Plan, t_stop: float, v_climb=2.5):
         plan.hold(t_stop - plan.t)
 
 
+def _final_descent(plan, events, descent_s, t_td, touchdown_g, touchdown_s):
+    """The last descent_s before touchdown at t_td: to the ground, or (touchdown_g > 0) to a
+    touchdown of that many g over touchdown_s (an event); the plan's clock moves to t_td."""
+    if touchdown_g > 0:
+        v_td, dh = _touchdown_knots(touchdown_g, touchdown_s)
+        plan.alt(descent_s - touchdown_s, dh, -v_td, t_start=plan.t)
+        plan.alt(touchdown_s, 0.0, 0.0, t_start=t_td - touchdown_s)
+        events.append(("touchdown", t_td - touchdown_s, t_td))
+    else:
+        plan.alt(descent_s, 0.0, 0.0, t_start=plan.t)
+    plan.t = t_td
+
+
+def _winged_curves(plan, D, heading0_rad):
+    """(horizontal path, down, yaw, zero) curves of a winged flight's plan over [0, D + 1]:
+    heading and speed along the path, altitude as NED down, constant heading for the body yaw."""
+    path = HeadingSpeedPath(QuinticChain.from_knots(plan.psi), QuinticChain.from_knots(plan.V),
+                            D + 1.0)
+    down = QuinticChain.from_knots([(t, -h, -vz) for t, h, vz in plan.h])
+    yaw = QuinticChain.from_knots([(0.0, heading0_rad), (D + 1.0, heading0_rad)])
+    zero = QuinticChain.from_knots([(0.0, 0.0), (D + 1.0, 0.0)])
+    return path, down, yaw, zero
+
+
 def plane_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
                   home_alt_m: float = 488.0, t0_s: float = 0.0, air_start: bool = False,
                   catapult_g: float = 10.0, touchdown_g: float = 0.0, touchdown_s: float = 0.05,
@@ -659,21 +682,10 @@ def plane_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
     _cruise(plan, t_td - approach_s - 10.0)
     plan.speed(10.0, v_land)
     plan.hold(10.0)
-    v_td, dh = _touchdown_knots(touchdown_g, touchdown_s) if touchdown_g > 0 else (0.0, 0.0)
-    if touchdown_g > 0:
-        plan.alt(approach_s - touchdown_s, dh, -v_td, t_start=plan.t)
-        plan.alt(touchdown_s, 0.0, 0.0, t_start=t_td - touchdown_s)
-        events.append(("touchdown", t_td - touchdown_s, t_td))
-    else:
-        plan.alt(approach_s, 0.0, 0.0, t_start=plan.t)
-    plan.t = t_td
+    _final_descent(plan, events, approach_s, t_td, touchdown_g, touchdown_s)
     plan.speed(slide_s, 0.0)
     plan.end(D + 1.0)
-    path = HeadingSpeedPath(QuinticChain.from_knots(plan.psi), QuinticChain.from_knots(plan.V),
-                            D + 1.0)
-    down = QuinticChain.from_knots([(t, -h, -vz) for t, h, vz in plan.h])
-    yaw = QuinticChain.from_knots([(0.0, heading0_rad), (D + 1.0, heading0_rad)])
-    zero = QuinticChain.from_knots([(0.0, 0.0), (D + 1.0, 0.0)])
+    path, down, yaw, zero = _winged_curves(plan, D, heading0_rad)
     return Trajectory(zero, zero, down, yaw, "plane", D, home_alt_m, lat_deg, lon_deg, t0_s,
                       horizontal=path, airborne_mps=(11.0, 15.0), aoa_rad=np.radians(3.0),
                       motors_on_s=motors_on, motors_off_s=t_td + 1.0,
@@ -707,20 +719,9 @@ def quadplane_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
     plan.speed(12.0, 0.0)
     plan.hold(14.0 + 4.0)
     events = []
-    if touchdown_g > 0:
-        v_td, dh = _touchdown_knots(touchdown_g, touchdown_s)
-        plan.alt(descent_s - touchdown_s, dh, -v_td, t_start=plan.t)
-        plan.alt(touchdown_s, 0.0, 0.0, t_start=t_td - touchdown_s)
-        events.append(("touchdown", t_td - touchdown_s, t_td))
-    else:
-        plan.alt(descent_s, 0.0, 0.0, t_start=plan.t)
-    plan.t = t_td
+    _final_descent(plan, events, descent_s, t_td, touchdown_g, touchdown_s)
     plan.end(D + 1.0)
-    path = HeadingSpeedPath(QuinticChain.from_knots(plan.psi), QuinticChain.from_knots(plan.V),
-                            D + 1.0)
-    down = QuinticChain.from_knots([(t, -h, -vz) for t, h, vz in plan.h])
-    yaw = QuinticChain.from_knots([(0.0, heading0_rad), (D + 1.0, heading0_rad)])
-    zero = QuinticChain.from_knots([(0.0, 0.0), (D + 1.0, 0.0)])
+    path, down, yaw, zero = _winged_curves(plan, D, heading0_rad)
     return Trajectory(zero, zero, down, yaw, "quadplane", D, home_alt_m, lat_deg, lon_deg, t0_s,
                       horizontal=path, airborne_mps=(11.0, 15.0), aoa_rad=np.radians(3.0),
                       hover_blend_mps=(8.0, 16.0), motors_on_s=ground_s - 3.0,
