@@ -188,7 +188,9 @@ def test_fit_option_with_real_fit(tmp_path):
     from baroins_cli.sim.writers import write_sim
 
     logs = tmp_path / "logs"
-    write_sim(simulate("copter", duration_s=120, seed=11, baro_sigma_m=2.0, baro_white_m=0.5),
+    # 300 s: twelve correlation times of the baro error (beta 0.04), so that fit's default
+    # state-space method determines sigma2, beta and omega (a 120-s log leaves them out)
+    write_sim(simulate("copter", duration_s=300, seed=11, baro_sigma_m=2.0, baro_white_m=0.5),
               logs / "fit_me.bin")
     make_csv_log(logs / "noref.csv", seed=12, duration_s=30, with_ref=False)
     out = tmp_path / "out"
