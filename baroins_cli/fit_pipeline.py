@@ -506,13 +506,7 @@ def render_table(d: dict, verbose: bool = True) -> str:
                     f"{('(upper bound)' if a['bias_instability_is_upper_bound'] else ''):>28}")
     else:
         rows.append(f"accelerometer: not estimated ({a['reason']})")
-    hide = set() if verbose else set(d.get("notes") or [])
-    for w in d["warnings"]:
-        if w not in hide:
-            rows.append(f"warning: {w}")
-    for k, v in d.get("outputs", {}).items():
-        rows.append(f"wrote {k}: {v}")
-    return "\n".join(rows)
+    return _with_warnings_and_outputs(rows, d, verbose)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -741,13 +735,7 @@ def render_table_mle(d: dict, verbose: bool = True) -> str:
     if o:
         rows.append(f"  [acf] sigma2 {fmt(o['sigma2_m2'])}, beta {fmt(o['beta_per_s'])}, omega "
                     f"{fmt(o['omega_rad_per_s'])}, white (baro - reference) {fmt(o['white_noise_std_m'])}")
-    hide = set() if verbose else set(d.get("notes") or [])
-    for w in d["warnings"]:
-        if w not in hide:
-            rows.append(f"warning: {w}")
-    for k, v in d.get("outputs", {}).items():
-        rows.append(f"wrote {k}: {v}")
-    return "\n".join(rows)
+    return _with_warnings_and_outputs(rows, d, verbose)
 
 
 def _write_mle(run, out_toml, plot, log_path, cfg, start_s, end_s, kw) -> dict:
@@ -775,3 +763,14 @@ def _write_mle(run, out_toml, plot, log_path, cfg, start_s, end_s, kw) -> dict:
     d = run.to_json()
     d["outputs"] = outputs
     return d
+
+
+def _with_warnings_and_outputs(rows: list, d: dict, verbose: bool) -> str:
+    """The table's last lines: the warnings (notes too when verbose) and the files written."""
+    hide = set() if verbose else set(d.get("notes") or [])
+    for w in d["warnings"]:
+        if w not in hide:
+            rows.append(f"warning: {w}")
+    for k, v in d.get("outputs", {}).items():
+        rows.append(f"wrote {k}: {v}")
+    return "\n".join(rows)

@@ -31,14 +31,8 @@ def one(name: str, baro: str, seed: int, duration_s: float) -> dict:
     from baroins_cli.sim import presets
 
     res = presets.flight(name, seed=seed, duration_s=duration_s, baro=baro)
-    p = res.params
-    tn = presets.true_noise(p)
     r = fuse(res.series).result
-    cfg = {"baro_error": {"sigma2_m2": p.baro_sigma_m ** 2, "beta_per_s": p.baro_beta_per_s,
-                          "omega_rad_per_s": p.baro_omega_rad_per_s,
-                          "white_noise_std_m": p.baro_white_m, "scale": 1.0},
-           "accelerometer": {"psd_m2_per_s3": tn["acc_effective_psd_m2ps3"],
-                             "bias_psd_m2_per_s5": 1e-12}}
+    cfg = presets.true_config(res.params)
     t = fuse(res.series, cfg).result
     h = np.interp(r.t_s, res.truth.t_imu_s, res.truth.alt_imu_m)
     out = {"preset": name, "baro": baro, "seed": seed,

@@ -20,15 +20,20 @@ def rms(e):
 
 
 # ----------------------------------------------------------------------------- second implementation
+def _model_of(p, with_bias):
+    """The error-state FilterModel of core/kalman.py with NoiseParams p (full matrices)."""
+    return FilterModel(name="paper+bias" if with_bias else "paper",
+                       baro=GaussMarkov2(p.sigma2_m2, p.beta_per_s, p.omega_rad_per_s),
+                       white_noise_std_m=p.white_noise_std_m,
+                       accel_psd_m2_per_s3=p.accel_psd_m2_per_s3,
+                       bias_psd_m2_per_s5=p.bias_psd_m2_per_s5 if with_bias else 0.0)
+
+
 def _dense_loglik(ep, p, prior, with_bias, ref=None, smooth=False):
     """Plain numpy Kalman filter of the same linear system: Phi and Q by Van Loan on the full
     matrices (core/kalman.FilterModel), dense H, the likelihood summed over the updates; with
     smooth, a textbook RTS over the stored moments."""
-    mdl = FilterModel(name="paper+bias" if with_bias else "paper",
-                      baro=GaussMarkov2(p.sigma2_m2, p.beta_per_s, p.omega_rad_per_s),
-                      white_noise_std_m=p.white_noise_std_m,
-                      accel_psd_m2_per_s3=p.accel_psd_m2_per_s3,
-                      bias_psd_m2_per_s5=p.bias_psd_m2_per_s5 if with_bias else 0.0)
+    mdl = _model_of(p, with_bias)
     ni = 3 if with_bias else 2
     has_ref = ref is not None and len(ref)
     x, P = V.initial(ep, p, prior, with_bias, float(ref.z_m[0]) if has_ref else None)
@@ -140,11 +145,7 @@ def test_sum_of_smoothed_altitude_covariances_equals_the_joint_posterior(with_bi
     ep = _epochs(m=60, seed=2)
     p = P_TEST
     tr = V.run(ep, p, V.Prior(), with_bias, V.Policy(), smooth=True)
-    mdl = FilterModel(name="paper+bias" if with_bias else "paper",
-                      baro=GaussMarkov2(p.sigma2_m2, p.beta_per_s, p.omega_rad_per_s),
-                      white_noise_std_m=p.white_noise_std_m,
-                      accel_psd_m2_per_s3=p.accel_psd_m2_per_s3,
-                      bias_psd_m2_per_s5=p.bias_psd_m2_per_s5 if with_bias else 0.0)
+    mdl = _model_of(p, with_bias)
     ni = 3 if with_bias else 2
     _, P0 = V.initial(ep, p, V.Prior(), with_bias, None)
     n, m = len(P0), len(ep)
@@ -239,13 +240,7 @@ def test_unkind_simulated_flights_no_config(name, baro, seed):
     run = fuse(res.series)
     r = run.result
     h = np.interp(r.t_s, res.truth.t_imu_s, res.truth.alt_imu_m)
-    tn = presets.true_noise(res.params)
-    p = res.params
-    cfg = {"baro_error": {"sigma2_m2": p.baro_sigma_m ** 2, "beta_per_s": p.baro_beta_per_s,
-                          "omega_rad_per_s": p.baro_omega_rad_per_s,
-                          "white_noise_std_m": p.baro_white_m, "scale": 1.0},
-           "accelerometer": {"psd_m2_per_s3": tn["acc_effective_psd_m2ps3"],
-                             "bias_psd_m2_per_s5": 1e-12}}
+    cfg = presets.true_config(res.params)
     t = fuse(res.series, cfg).result
     e_b = rms(r.alt_baro_m - h)
     assert rms(r.alt_fused_m - h) < e_b and rms(r.alt_filtered_m - h) < 1.05 * e_b

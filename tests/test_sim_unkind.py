@@ -410,3 +410,19 @@ def test_cli_bad_new_options(tmp_path, args, msg):
     assert res.exit_code == 2, res.output
     assert msg in res.output and "Traceback" not in res.output
     assert not list(tmp_path.iterdir())
+
+
+def test_true_config_holds_the_simulated_truth():
+    """presets.true_config: the parameter set's baro model and effective A, as fuse config keys
+    that resolve_config accepts."""
+    from baroins_cli.config import resolve_config
+    from baroins_cli.sim import presets
+
+    p = presets.params("quadplane", seed=1, duration_s=300.0, baro="sitl")
+    cfg = presets.true_config(p)
+    tn = presets.true_noise(p)
+    assert cfg["baro_error"]["sigma2_m2"] == pytest.approx(0.3 ** 2)
+    assert cfg["baro_error"]["white_noise_std_m"] == 0.1
+    assert cfg["accelerometer"]["psd_m2_per_s3"] == tn["acc_effective_psd_m2ps3"]
+    full = resolve_config(cfg)
+    assert full["baro_error"]["omega_rad_per_s"] == 0.17 and full["baro_error"]["scale"] == 1.0

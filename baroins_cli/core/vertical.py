@@ -56,6 +56,16 @@ from .status import Status  # noqa: F401  (the one enum of epoch codes; re-expor
 
 
 # ------------------------------------------------------------------------------ pre-integration
+@njit(cache=True, inline="always")
+def _f_at(t, t_imu, f, j):
+    """The specific force at t, linear between IMU samples j and j + 1 (held after the last)."""
+    n = len(t_imu)
+    if j < n - 1:
+        w = (t - t_imu[j]) / (t_imu[j + 1] - t_imu[j])
+        return f[j] + w * (f[j + 1] - f[j])
+    return f[n - 1]
+
+
 @njit(cache=True)
 def _preintegrate(t_imu, f, tau, g_tau, dh, dv):
     n = len(t_imu)
@@ -68,11 +78,7 @@ def _preintegrate(t_imu, f, tau, g_tau, dh, dv):
         ta = tau[k - 1]
         tb = tau[k]
         g = g_tau[k]
-        if j < n - 1:
-            w = (ta - t_imu[j]) / (t_imu[j + 1] - t_imu[j])
-            fp = f[j] + w * (f[j + 1] - f[j])
-        else:
-            fp = f[n - 1]
+        fp = _f_at(ta, t_imu, f, j)
         tp = ta
         V = 0.0
         H = 0.0
@@ -143,9 +149,7 @@ def _free_ins(t_imu, f, tau, h0, v0, g0, c1, c2, out):
     j = 0
     while j < n - 1 and t_imu[j + 1] <= tau[0]:
         j += 1
-    # start at tau[0]: f interpolated there
-    w = (tau[0] - t_imu[j]) / (t_imu[j + 1] - t_imu[j]) if j < n - 1 else 0.0
-    fp = f[j] + w * (f[j + 1] - f[j]) if j < n - 1 else f[n - 1]
+    fp = _f_at(tau[0], t_imu, f, j)     # start at tau[0]: f interpolated there
     tp = tau[0]
     h = h0
     v = v0
@@ -160,11 +164,7 @@ def _free_ins(t_imu, f, tau, h0, v0, g0, c1, c2, out):
                 last = False
             else:
                 tn = tb
-                if j < n - 1:
-                    w = (tb - t_imu[j]) / (t_imu[j + 1] - t_imu[j])
-                    fn = f[j] + w * (f[j + 1] - f[j])
-                else:
-                    fn = f[n - 1]
+                fn = _f_at(tb, t_imu, f, j)
                 last = True
             dt = tn - tp
             hm = h + 0.5 * v * dt

@@ -146,3 +146,15 @@ def true_noise(p) -> dict:
         "gps_rate_hz": p.gps_rate_hz, "gps_white_m": p.gps_noise_m,
         "gps_rw_m_per_sqrt_s": p.gps_rw_m_per_sqrt_s,
     }
+
+
+def true_config(p) -> dict:
+    """A fuse config (load_config form, the noise keys only) holding the true baro model of a
+    parameter set and its logged samples' effective accelerometer PSD (``true_noise``), with
+    scale 1 and no bias walk: the reference filter a self-calibrated fuse is compared with."""
+    tn = true_noise(p)
+    return {"baro_error": {"sigma2_m2": tn["baro_sigma2_m2"], "beta_per_s": tn["baro_beta_per_s"],
+                           "omega_rad_per_s": tn["baro_omega_rad_per_s"],
+                           "white_noise_std_m": tn["baro_white_m"], "scale": 1.0},
+            "accelerometer": {"psd_m2_per_s3": tn["acc_effective_psd_m2ps3"],
+                              "bias_psd_m2_per_s5": 1e-12}}
