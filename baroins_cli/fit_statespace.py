@@ -266,14 +266,9 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
     br = None
     if gate is not None:
         br = C.scale_bracket(tau, z, gate.t_s, gate.alt_m)
-        e = est.get("scale")
-        if e is not None and e.source == "identified" and (
-                br is None or not (br[0] - 0.01 <= e.value <= br[1] + 0.01)):
-            txt = "no height change" if br is None else f"{br[0]:.3f}-{br[1]:.3f}"
-            est["scale"] = C.ParamEstimate(
-                1.0, e.ci95, "default (undetermined)", False,
-                f"the likelihood's {e.value:.4f} is outside what baro and reference alone "
-                f"allow ({txt}): the INS model, not the weather, made it")
+        g = C.guard_scale(est.get("scale"), br)
+        if g is not None:
+            est["scale"] = g
             params = replace(params, scale=1.0)
     b = est.get("beta_per_s")
     dur = float(tau[-1] - tau[0])

@@ -15,9 +15,9 @@ Long logs are decimated for the identification (about ``MAX_EPOCHS`` epochs, cho
 core/runs.py ``cal_subset``: half spread evenly, half in short full-rate bursts, so that white
 noise and a fast-decorrelating error stay distinguishable); the likelihood of a subset of baro
 samples, with the INS increments integrated between them, is a likelihood of the same model;
-the final filter then runs on every sample.  The climbs start from the best few of a set of
-starting points (the given one, noisier and quieter INS, a white-only and a noisier baro, a
-grid over the baro's correlated and white shares).
+the final filter then runs on every sample.  The climbs start from the best two of a set of
+starting points (the given one, a noisier and a quieter INS, a grid over the baro's correlated
+and white shares, which holds a nearly white-only and a far noisier baro).
 """
 from __future__ import annotations
 
@@ -100,25 +100,9 @@ def _from_u(name, u):
     return min(max(v, lo), hi)
 
 
-def _bnds(free):
-    return [_u_bounds(k) for k in free]
-
-
 def _u_bounds(name):
     lo, hi, lg = BOUNDS[name]
     return (math.log(lo), math.log(hi)) if lg else (lo * LIN_SCALE, hi * LIN_SCALE)
-
-
-def decimate(runs: list[Epochs], factor: int, rebuild) -> list[Epochs]:
-    """Every factor-th epoch of each run, increments rebuilt by ``rebuild(t_s, z_m, run)``."""
-    if factor <= 1:
-        return runs
-    out = []
-    for r in runs:
-        idx = np.arange(0, len(r), factor)
-        if len(idx) >= 5:
-            out.append(rebuild(idx, r))
-    return out
 
 
 def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_bias: bool,
@@ -200,19 +184,14 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     u0 = np.array([_to_u(k, getattr(start, k)) for k in free])
     cands = [u0]
     # a few other starting points: noisier and quieter INS, white-only baro
-    # and a baro far noisier than the default (the paper's aircraft: 10 m white)
-    for a_mult, s2_mult, w_mult in ((100.0, 0.01, 1.0), (0.01, 1.0, 1.0), (1.0, 0.0001, 1.0),
-                                    (1.0, 1.0, 20.0))[:max(0, starts - 1)]:
+    for a_mult, s2_mult in ((100.0, 0.01), (0.01, 1.0), (1.0, 0.0001))[:max(0, starts - 1)]:
         u = u0.copy()
         for j, k in enumerate(free):
             if k == "accel_psd_m2_per_s3":
                 u[j] = _to_u(k, getattr(start, k) * a_mult)
             if k == "sigma2_m2":
-                u[j] = _to_u(k, getattr(start, k) * s2_mult * w_mult ** 2)
-            if k == "white_noise_std_m":
-                u[j] = _to_u(k, getattr(start, k) * w_mult)
-        u = np.clip(u, [b[0] for b in _bnds(free)], [b[1] for b in _bnds(free)])
-        cands.append(u)
+                u[j] = _to_u(k, getattr(start, k) * s2_mult)
+        cands.append(np.clip(u, [b[0] for b in bnds], [b[1] for b in bnds]))
     # a coarse grid over the baro's correlated and white shares (one evaluation each: the
     # climbs start from the best of all): a GM error taken for white noise, or the reverse,
     # is a local optimum the climb does not leave
@@ -408,6 +387,20 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     cal.loglik = -f_hat
     cal.evaluations = nevals[0]
     return cal
+
+
+def guard_scale(e: ParamEstimate | None, br: tuple | None) -> ParamEstimate | None:
+    """An identified scale outside the baro-reference slopes (``scale_bracket``, +-0.01) was
+    made by the INS model, not the weather: the replacement estimate (1, undetermined), or None
+    when ``e`` stands."""
+    if e is None or e.source != "identified":
+        return None
+    if br is not None and br[0] - 0.01 <= e.value <= br[1] + 0.01:
+        return None
+    txt = "no height change" if br is None else f"{br[0]:.3f}-{br[1]:.3f}"
+    return ParamEstimate(1.0, e.ci95, "default (undetermined)", False,
+                         f"the likelihood's {e.value:.4f} is outside what baro and reference "
+                         f"alone allow ({txt}): the INS model, not the weather, made it; 1 is used")
 
 
 def scale_bracket(t_s, z_m, t_ref_s, z_ref_m) -> tuple[float, float] | None:

@@ -256,6 +256,41 @@ def _scale_with_drifting_reference(cal, runs, refs, with_bias, prior, defaults) 
     cal.params = replace(cal.params, scale=e2.value if e2.source == "identified" else 1.0)
 
 
+def _vet_scale(cal, br, ri: RunInputs, t_ref, alt_ref) -> None:
+    """The scale fuse applies, in place: the likelihood's only inside what baro and reference
+    alone allow (calibrate.guard_scale); where the likelihood cannot pin it but the two slopes
+    agree, their midpoint; and 1 wherever the log cannot tell it from the standard atmosphere."""
+    from . import calibrate as C
+
+    e = cal.estimates.get("scale")
+    g = C.guard_scale(e, br)
+    if g is not None:
+        cal.estimates["scale"] = e = g
+        cal.params = replace(cal.params, scale=1.0)
+    if (e is not None and e.source.startswith("default") and br is not None
+            and br[1] - br[0] <= C.BRACKET_TIGHT and 0.9 <= br[0] and br[1] <= 1.1):
+        # the likelihood could not pin it, but baro against reference does, whatever the INS;
+        # as far as the slow disagreement of the two (baro error, reference drift: the std
+        # of their 10 s averages) over the height range lets it
+        mid = 0.5 * (br[0] + br[1])
+        span = float(np.ptp(ri.z)) if len(ri.z) else 0.0
+        slow = C.slow_residual_std(ri.tau, ri.z, t_ref, alt_ref, mid)
+        hw = C.BRACKET_TIGHT + 2.0 * slow / max(span, 1e-9)
+        cal.estimates["scale"] = e = C.ParamEstimate(
+            mid, (mid - hw, mid + hw), "identified", True,
+            f"from the slopes of baro on reference and back ({br[0]:.4f}-{br[1]:.4f})")
+        cal.params = replace(cal.params, scale=mid)
+    if (e is not None and e.source == "identified" and e.ci95 is not None
+            and e.ci95[0] <= 1.0 <= e.ci95[1] and e.value != 1.0):
+        # a scale the log does not tell from the standard atmosphere's: applying it would
+        # add its error (a reference's slow drift along a climb looks like one) for nothing
+        cal.estimates["scale"] = C.ParamEstimate(
+            1.0, e.ci95, "default", True,
+            f"the log's {e.value:.4f} (95 % {e.ci95[0]:.4f}-{e.ci95[1]:.4f}) is consistent "
+            f"with 1, the standard atmosphere: 1 is used")
+        cal.params = replace(cal.params, scale=1.0)
+
+
 def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bool,
               policy: Policy, smooth: bool, free=(), defaults: NoiseParams | None = None,
               t_ref=None, alt_ref=None, max_cal_epochs: int | None = None) -> FuseOutcome:
@@ -300,38 +335,7 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         _scale_with_drifting_reference(cal, cal_runs, refs, with_bias, prior, defaults)
         if ref_note:
             cal.message = (cal.message + "; " if cal.message else "") + ref_note
-        e = cal.estimates.get("scale")
-        if e is not None and e.source == "identified":
-            if br is None or not (br[0] - 0.01 <= e.value <= br[1] + 0.01):
-                txt = "no height change" if br is None else f"{br[0]:.3f}-{br[1]:.3f}"
-                cal.estimates["scale"] = e = C.ParamEstimate(
-                    1.0, e.ci95, "default (undetermined)", False,
-                    f"the likelihood's {e.value:.4f} is outside what baro and reference alone "
-                    f"allow ({txt}): the INS model, not the weather, made it; 1 is used")
-                cal.params = replace(cal.params, scale=1.0)
-        if (e is not None and e.source.startswith("default") and br is not None
-                and br[1] - br[0] <= C.BRACKET_TIGHT and 0.9 <= br[0] and br[1] <= 1.1):
-            # the likelihood could not pin it, but baro against reference does, whatever the INS;
-            # as far as the slow disagreement of the two (baro error, reference drift: the std
-            # of their 10 s averages) over the height range lets it
-            mid = 0.5 * (br[0] + br[1])
-            span = float(np.ptp(ri.z)) if len(ri.z) else 0.0
-            slow = C.slow_residual_std(ri.tau, ri.z, t_ref, alt_ref, mid)
-            hw = C.BRACKET_TIGHT + 2.0 * slow / max(span, 1e-9)
-            cal.estimates["scale"] = C.ParamEstimate(
-                mid, (mid - hw, mid + hw), "identified", True,
-                f"from the slopes of baro on reference and back ({br[0]:.4f}-{br[1]:.4f})")
-            cal.params = replace(cal.params, scale=mid)
-        e = cal.estimates.get("scale")
-        if (e is not None and e.source == "identified" and e.ci95 is not None
-                and e.ci95[0] <= 1.0 <= e.ci95[1] and e.value != 1.0):
-            # a scale the log does not tell from the standard atmosphere's: applying it would
-            # add its error (a reference's slow drift along a climb looks like one) for nothing
-            cal.estimates["scale"] = C.ParamEstimate(
-                1.0, e.ci95, "default", True,
-                f"the log's {e.value:.4f} (95 % {e.ci95[0]:.4f}-{e.ci95[1]:.4f}) is consistent "
-                f"with 1, the standard atmosphere: 1 is used")
-            cal.params = replace(cal.params, scale=1.0)
+        _vet_scale(cal, br, ri, t_ref, alt_ref)
         params = cal.params
     ni = 3 if with_bias else 2
     nx = ni + 2
