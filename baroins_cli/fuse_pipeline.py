@@ -543,6 +543,7 @@ def counts(res: FusionResult, inp: AlignedInputs) -> dict:
 
     ep = res.epoch
     st = ep["status"]
+    names = np.asarray(Status.names(), dtype=object)[np.asarray(st, np.int64)]   # fused.csv's
     upd = np.isfinite(ep["K"][:, 0])
     out = res.track if hasattr(res.track, "n_runs") else None
     return {"imu_samples": int(len(inp.t_s)), "baro_samples": int(len(inp.t_baro_s)),
@@ -558,11 +559,7 @@ def counts(res: FusionResult, inp: AlignedInputs) -> dict:
             "gaps": int(len(inp.gaps)),
             "gaps_imu": int(sum(g.sensor == "imu" for g in inp.gaps)),
             "gaps_baro": int(sum(g.sensor == "baro" for g in inp.gaps)),
-            "status": {n: int(np.sum(st == c)) for c, n in
-                       ((Status.OK, "ok"), (Status.REJECTED, "rejected"),
-                        (Status.REANCHORED, "reanchored"), (Status.GAP, "gap"))}
-            | {"ok": int(np.sum((st == Status.OK) | (st == Status.DEWEIGHTED))),
-               "rejected": int(np.sum((st == Status.REJECTED) | (st == Status.SKIPPED)))}}
+            "status": {n: int(np.sum(names == n)) for n in ("ok", "rejected", "reanchored", "gap")}}
 
 
 def calibration_section(calib, cfg: dict) -> dict:
