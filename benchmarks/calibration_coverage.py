@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -61,13 +62,28 @@ def one(case: str, seed: int) -> dict:
                             "hit": bool(ci is not None and ci[0] <= tv <= ci[1])}
     sc = run.summary["scores"]["rms_m"]
     out["rms_fused_m"], out["rms_baro_m"] = sc["fused"], sc["baro"]
+    u, c = run.summary["uncertainty"], run.summary["consistency"]
+    out["rms_error_over_rms_std"] = u["rms_error_over_rms_std"]
+    out["mean_nis"], out["nis_95_band"] = c["mean_nis"], c["nis_95_band"]
+    out["z_log"] = {k: _z(v) for k, v in out["params"].items()}
     return out
+
+
+def _z(v: dict) -> float | None:
+    """(log estimate - log truth) / the interval's sd in log units: N(0, 1) for honest
+    intervals (the spread of these says more than a count of 20)."""
+    lo, hi = v["ci95"] or (None, None)
+    if not lo or not hi or hi <= lo or v["value"] <= 0:
+        return None
+    sd = (math.log(hi) - math.log(lo)) / 3.92
+    return (math.log(v["value"]) - math.log(v["true"])) / sd if sd > 0 else None
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--out", default="calibration_coverage.json", help="file in benchmarks/results")
     a = ap.parse_args(argv)
     results = {}
     for case in a.cases.split(","):
@@ -88,11 +104,19 @@ def main(argv=None):
                 continue
             rel = np.mean([(x["value"] - x["true"]) / x["true"] for x in v])
             hits = sum(x["hit"] for x in v)
-            print(f"  {k:32s} {v[0]['true']:10.3g} {100 * rel:+12.1f}% {hits:7d}/{len(v)}")
+            zs = [r["z_log"][k] for r in rows if r["z_log"].get(k) is not None]
+            print(f"  {k:32s} {v[0]['true']:10.3g} {100 * rel:+12.1f}% {hits:7d}/{len(v)}"
+                  f"   z mean {np.mean(zs):+.2f} sd {np.std(zs):.2f}")
+        ratio = [r["rms_error_over_rms_std"] for r in rows]
+        inb = sum(r["nis_95_band"][0] <= r["mean_nis"] <= r["nis_95_band"][1] for r in rows)
+        print(f"  RMS error / RMS std: {min(ratio):.2f}-{max(ratio):.2f} (median "
+              f"{np.median(ratio):.2f}); mean NIS in its 95 % band on {inb}/{len(rows)} "
+              f"(mean NIS {min(r['mean_nis'] for r in rows):.4f}-"
+              f"{max(r['mean_nis'] for r in rows):.4f})")
         print()
     out = REPO / "benchmarks" / "results"
     out.mkdir(parents=True, exist_ok=True)
-    (out / "calibration_coverage.json").write_text(json.dumps(results, indent=1))
+    (out / a.out).write_text(json.dumps(results, indent=1))
 
 
 if __name__ == "__main__":

@@ -40,7 +40,10 @@ BOUNDS = {
     "scale": (0.9, 1.1, False),          # air 30 degC colder .. warmer than ISA
     "ref_white_std_m": (5e-3, 50.0, True),
     "ref_rw_psd_m2_per_s": (1e-8, 1.0, True),
+    "ref_delay_s": (-0.2, 1.0, False),   # the reference's latency
 }
+# linear parameters: undetermined when their 95 % half-width exceeds this
+LIN_FLAT = {"scale": 0.02, "ref_delay_s": 0.05}
 CONFIG_KEY = {   # parameter -> (config section, key)
     "accel_psd_m2_per_s3": ("accelerometer", "psd_m2_per_s3"),
     "bias_psd_m2_per_s5": ("accelerometer", "bias_psd_m2_per_s5"),
@@ -80,11 +83,13 @@ class Calibration:
     evaluations: int = 0
     converged: bool = True
     message: str = ""
+    ml: dict = field(default_factory=dict)    # name -> the likelihood's joint best (free ones)
 
     def identified(self) -> list[str]:
         return [k for k, e in self.estimates.items() if e.source == "identified"]
 
 
+REF_ONLY = ("scale", "ref_white_std_m", "ref_rw_psd_m2_per_s", "ref_delay_s")   # need a reference
 LIN_SCALE = 50.0     # linear coordinates (the scale factor) in units of 2 %: curvatures alike
 
 
@@ -134,7 +139,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     free = [f for f in free if f in BOUNDS]
     asked = list(free)
     if not has_ref:
-        free = [f for f in free if f not in ("scale", "ref_white_std_m", "ref_rw_psd_m2_per_s")]
+        free = [f for f in free if f not in REF_ONLY]
     if not with_bias:
         free = [f for f in free if f != "bias_psd_m2_per_s5"]
     policy = Policy(huber_nis=huber_nis)
@@ -316,7 +321,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
         else:
             ci = ((u_hat[j] - 1.96 * sd[j]) / LIN_SCALE, (u_hat[j] + 1.96 * sd[j]) / LIN_SCALE)
             # a scale known to worse than +-2 % would only add the reference's errors
-            width = 1.0 if 1.96 * sd[j] / LIN_SCALE < 0.02 else math.inf
+            width = 1.0 if 1.96 * sd[j] / LIN_SCALE < LIN_FLAT[k] else math.inf
         ci = (max(ci[0], lo), min(ci[1], hi))
         if (at_lo[j] or at_hi[j]) and (edge[j] in (lo, hi) or k == "scale"):
             # (a scale at its bound: the reference and the baro disagree beyond any weather;
@@ -384,6 +389,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
                                    f"default fits the log worse")
     cal.params = replace(start, **used)
     cal.estimates = est
+    cal.ml = {k: _from_u(k, u_hat[j]) for j, k in enumerate(free)}
     cal.loglik = -f_hat
     cal.evaluations = nevals[0]
     return cal

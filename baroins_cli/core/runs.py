@@ -290,6 +290,155 @@ def _vet_scale(cal, br, ri: RunInputs, t_ref, alt_ref) -> None:
             f"with 1, the standard atmosphere: 1 is used")
         cal.params = replace(cal.params, scale=1.0)
 
+SHAPE = ("beta_per_s", "omega_rad_per_s")
+
+
+def _vet_delay(cal) -> None:
+    """A reference latency the log cannot tell from none is not applied (in place)."""
+    from . import calibrate as C
+
+    e = cal.estimates.get("ref_delay_s")
+    if e is None or e.ci95 is None or e.value == 0.0:
+        return
+    if e.source == "identified" and not (e.ci95[0] <= 0.0 <= e.ci95[1]):
+        return
+    cal.estimates["ref_delay_s"] = C.ParamEstimate(
+        0.0, e.ci95, "default", e.determined,
+        f"the log's {e.value:.3f} s (95 % {e.ci95[0]:.3f}-{e.ci95[1]:.3f}) is consistent with "
+        f"no latency: 0 is used")
+    cal.params = replace(cal.params, ref_delay_s=0.0)
+
+
+def _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml) -> None:
+    """The identification ends with some parameters not at the likelihood's joint best: a
+    time constant the log cannot pin takes its default, the scale is replaced by what the
+    reference vouches for.  The others were found beside the values left behind (a large slow
+    error and a scale trade off along a climb), so they are identified again with those held
+    (in place).  Without it a short log keeps, say, a 4 m^2 correlated error beside the default
+    time constants that the log rejects, and its std is many times its error."""
+    from . import calibrate as C
+
+    est = cal.estimates
+    s2 = est.get("sigma2_m2")
+    gm_gone = s2 is not None and s2.source == "identified" and s2.note.startswith("at its lower")
+    shape_default = [k for k in SHAPE if k in free and k in est and not gm_gone
+                     and est[k].source.startswith("default")]
+    moved = [k for k in ("scale", "ref_delay_s") if k in free and k in est
+             and abs(getattr(cal.params, k) - ml[k]) > 1e-9]
+    if not shape_default and not moved:
+        return
+    free2 = [k for k in free if k not in moved and k not in ("scale", "ref_delay_s")
+             and k not in shape_default and k in est and est[k].source != "config"]
+    if not free2:
+        return
+    c2 = C.calibrate(cal_runs, cal.params, free2, with_bias=with_bias, prior=prior, refs=refs,
+                     defaults=defaults, starts=3)
+    why = " and ".join(([", ".join(shape_default) + " at the default"] if shape_default else [])
+                       + [f"{k} at {getattr(cal.params, k):.4g}" for k in moved])
+    for k in free2:
+        e = c2.estimates.get(k)
+        if e is not None:
+            est[k] = C.ParamEstimate(e.value, e.ci95, e.source, e.determined,
+                                     (e.note + "; " if e.note else "") + f"given {why}")
+    cal.params = replace(c2.params, scale=cal.params.scale)
+    cal.loglik = c2.loglik
+    cal.evaluations += c2.evaluations
+
+
+# the white noise and the accelerometer's set the size of the innovations the fused output
+# rests on; they are refined last, on the baro's innovations at every epoch: a long log's
+# subset leaves them 2 % off (the mean NIS of an hour's 10^5 updates is then far outside its
+# +-0.6 % band), and a reference's own misfit (its lag, its drift) pulls them from the values
+# that make the baro's innovations consistent
+FULL_REFINE = ("white_noise_std_m", "accel_psd_m2_per_s3")
+
+
+def _refine_on_all_epochs(cal, runs, refs, with_bias, prior, names=None) -> None:
+    """Newton steps on every epoch of the log for FULL_REFINE (those identified inside their
+    bounds), the others held; the likelihood of the baro's innovations (with ``refs=None``),
+    their intervals from its curvature (in place).  About 20 passes over the log (~0.5 s on an
+    hour at 50 Hz)."""
+    from . import calibrate as C
+    from .vertical import loglik
+
+    est = cal.estimates
+    def candidate(e):
+        if e.source == "identified":
+            return e.determined and not e.note.startswith("at its")
+        # flat where the reference's share decided, the baro's innovations may pin it
+        return e.source == "default (undetermined)" and e.ci95 is not None
+    names = [k for k in FULL_REFINE if k in est and candidate(est[k])] if names is None else names
+    if not names:
+        return
+    policy = Policy(huber_nis=C.HUBER_NIS)
+    ok = [(i, r) for i, r in enumerate(runs) if len(r) >= 5]
+
+    def nll(u):
+        p = replace(cal.params, **{k: C._from_u(k, x) for k, x in zip(names, u)})
+        tot = 0.0
+        for i, r in ok:
+            tot += loglik(r, p, prior, with_bias, policy, refs[i] if refs is not None else None)
+        return -tot if math.isfinite(tot) else math.inf
+
+    n = len(names)
+    u = np.array([C._to_u(k, getattr(cal.params, k)) for k in names])
+    lo = np.array([C._u_bounds(k)[0] for k in names])
+    hi = np.array([C._u_bounds(k)[1] for k in names])
+    h = 0.01
+    E = np.eye(n) * h
+
+    def grad_hess(u, f0, with_hess):
+        fp = np.array([nll(u + E[i]) for i in range(n)])
+        fm = np.array([nll(u - E[i]) for i in range(n)])
+        g = (fp - fm) / (2 * h)
+        if not with_hess:
+            return g, None
+        H = np.diag((fp - 2 * f0 + fm) / h ** 2)
+        for i in range(n):
+            for j in range(i):
+                H[i, j] = H[j, i] = (nll(u + E[i] + E[j]) - nll(u + E[i] - E[j])
+                                     - nll(u - E[i] + E[j]) + nll(u - E[i] - E[j])) / (4 * h * h)
+        return g, H
+
+    f0 = nll(u)
+    g, H = grad_hess(u, f0, True)
+    if not np.all(np.isfinite(H)) or np.any(np.linalg.eigvalsh(H) <= 0):
+        return
+    for it in range(6):
+        step = np.clip(-np.linalg.solve(H, g), -0.3, 0.3)
+        un = np.clip(u + step, lo, hi)
+        fn = nll(un)
+        while fn > f0 and np.max(np.abs(un - u)) > 1e-4:
+            un = u + 0.5 * (un - u)
+            fn = nll(un)
+        if fn > f0:
+            break
+        u, f0 = un, fn
+        if np.max(np.abs(step)) < 2e-3:
+            break
+        g, _ = grad_hess(u, f0, False)
+    _, H = grad_hess(u, f0, True)
+    if not np.all(np.isfinite(H)) or np.any(np.linalg.eigvalsh(H) <= 0):
+        return
+    sd = np.sqrt(np.diag(np.linalg.inv(H)))
+    wide = [k for k, s in zip(names, sd) if math.exp(3.92 * s) > C.FLAT_FACTOR]
+    if wide:      # still flat: the others alone (and these as they were)
+        rest = [k for k in names if k not in wide]
+        if rest:
+            _refine_on_all_epochs(cal, runs, refs, with_bias, prior, rest)
+        return
+    used = {}
+    for k, x, s in zip(names, u, sd):
+        lo_k, hi_k, _ = C.BOUNDS[k]
+        ci = (max(math.exp(x - 1.96 * s), lo_k), min(math.exp(x + 1.96 * s), hi_k))
+        v = C._from_u(k, x)
+        est[k] = C.ParamEstimate(v, ci, "identified", True,
+                                 (est[k].note + "; " if est[k].note else "")
+                                 + ("refined on every epoch" if refs is not None else
+                                    "refined on the baro's innovations at every epoch"))
+        used[k] = v
+    cal.params = replace(cal.params, **used)
+
 
 def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bool,
               policy: Policy, smooth: bool, free=(), defaults: NoiseParams | None = None,
@@ -328,14 +477,24 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         if has_ref:
             refs = [Reference.map_to(r.t_s, t_ref, alt_ref, max_per_epoch=1 if d > 1 else None)
                     for r in cal_runs]
-            free += ["ref_white_std_m", "ref_rw_psd_m2_per_s"]
+            free += ["ref_white_std_m", "ref_rw_psd_m2_per_s", "ref_delay_s"]
         cal = C.calibrate(cal_runs, params, list(free), with_bias=with_bias, prior=prior,
                           refs=refs, defaults=defaults, starts=3)
         cal.decimation = d
+        ml = {k: cal.ml.get(k, getattr(cal.params, k)) for k in ("scale", "ref_delay_s")}
+        _vet_delay(cal)
         _scale_with_drifting_reference(cal, cal_runs, refs, with_bias, prior, defaults)
         if ref_note:
             cal.message = (cal.message + "; " if cal.message else "") + ref_note
-        _vet_scale(cal, br, ri, t_ref, alt_ref)
+        t_ref_at = t_ref
+        if has_ref and br is not None and cal.params.ref_delay_s != 0.0:
+            # the reference's samples where they belong in time: a lagging GPS along a climb
+            # tilts the baro/reference slopes by the lag times the climb rate
+            t_ref_at = np.asarray(t_ref, float) - cal.params.ref_delay_s
+            br = C.scale_bracket(ri.tau, ri.z, t_ref_at, alt_ref) or br
+        _vet_scale(cal, br, ri, t_ref_at, alt_ref)
+        _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
+        _refine_on_all_epochs(cal, runs, None, with_bias, prior)
         params = cal.params
     ni = 3 if with_bias else 2
     nx = ni + 2

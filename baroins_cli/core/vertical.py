@@ -204,6 +204,8 @@ class NoiseParams:
     white_noise_std_m : white baro noise std (R = its square)
     scale : baro height change / true height change
     ref_white_std_m, ref_rw_psd_m2_per_s : reference noise (calibration with a reference)
+    ref_delay_s : the reference's latency: a sample stamped t measures the altitude at
+        t - ref_delay_s (a GPS's fix is a tenth of a second or more old when it is logged)
     """
 
     accel_psd_m2_per_s3: float
@@ -215,6 +217,7 @@ class NoiseParams:
     scale: float = 1.0
     ref_white_std_m: float = 1.0
     ref_rw_psd_m2_per_s: float = 1e-4
+    ref_delay_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -675,7 +678,7 @@ def loglik(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Po
     return float(_kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0, ni, nx,
                      p.accel_psd_m2_per_s3, p.bias_psd_m2_per_s5 if with_bias else 0.0,
                      p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2, p.white_noise_std_m ** 2,
-                     p.scale, ep.pivot, r.k, r.dt_s, r.z_m, p.ref_white_std_m ** 2,
+                     p.scale, ep.pivot, r.k, r.dt_s - p.ref_delay_s, r.z_m, p.ref_white_std_m ** 2,
                      p.ref_rw_psd_m2_per_s, policy.gate_nis, policy.max_reject,
                      policy.huber_nis, False, e2d, e2d, e2, e2, e1, e3, e3,
                      np.zeros(1, np.int8)))
