@@ -64,6 +64,7 @@ def one(case: str, seed: int) -> dict:
     out["rms_fused_m"], out["rms_baro_m"] = sc["fused"], sc["baro"]
     u, c = run.summary["uncertainty"], run.summary["consistency"]
     out["rms_error_over_rms_std"] = u["rms_error_over_rms_std"]
+    out["rms_error_m"], out["predicted_rms_error_m"] = u["rms_error_m"], u["predicted_rms_error_m"]
     out["mean_nis"], out["nis_95_band"] = c["mean_nis"], c["nis_95_band"]
     out["z_log"] = {k: _z(v) for k, v in out["params"].items()}
     return out
@@ -109,8 +110,10 @@ def main(argv=None):
                   f"   z mean {np.mean(zs):+.2f} sd {np.std(zs):.2f}")
         ratio = [r["rms_error_over_rms_std"] for r in rows]
         inb = sum(r["nis_95_band"][0] <= r["mean_nis"] <= r["nis_95_band"][1] for r in rows)
-        print(f"  RMS error / RMS std: {min(ratio):.2f}-{max(ratio):.2f} (median "
-              f"{np.median(ratio):.2f}); mean NIS in its 95 % band on {inb}/{len(rows)} "
+        pooled = math.sqrt(sum(r["rms_error_m"] ** 2 for r in rows)
+                           / sum(r["predicted_rms_error_m"] ** 2 for r in rows))
+        print(f"  RMS error / RMS std: {min(ratio):.2f}-{max(ratio):.2f} per flight (median "
+              f"{np.median(ratio):.2f}, pooled over the flights {pooled:.2f}); mean NIS in its 95 % band on {inb}/{len(rows)} "
               f"(mean NIS {min(r['mean_nis'] for r in rows):.4f}-"
               f"{max(r['mean_nis'] for r in rows):.4f})")
         print()
