@@ -583,6 +583,13 @@ def calibration_section(calib, cfg: dict) -> dict:
             "message": calib.message}
 
 
+def repeat_share(z) -> float:
+    """Share of baro samples equal to the one before (a quantized or stale baro)."""
+    z = np.asarray(z, float)
+    z = z[np.isfinite(z)]
+    return float(np.mean(z[1:] == z[:-1])) if len(z) > 1 else 0.0
+
+
 def warnings_for(res: FusionResult, cons: dict, cnt: dict, calib) -> list[str]:
     """One line per problem a user must know of: what is wrong and what to try."""
     w = []
@@ -601,15 +608,29 @@ def warnings_for(res: FusionResult, cons: dict, cnt: dict, calib) -> list[str]:
     # outside its band, and off by more than 10 % in variance: on a long log the band is a
     # per cent wide, and a 3 % misfit of the std's square matters to no one
     if m is not None and band is not None and not (band[0] <= m <= band[1]) and abs(m - 1) > 0.1:
+        rep = repeat_share(res.epoch["alt_baro_m"])
+        if rep > 0.3:
+            why = (f"; the baro repeats its previous value on {100 * rep:.0f} % of the samples "
+                   f"(coarsely quantized or stale): its error is then not white noise, which "
+                   f"no model here has; the fused altitude is still usable, its std is not")
+        elif calib is not None and calib.identified():
+            why = ("; the self-calibration could not find a model that fits: check the log for "
+                   "faults (baroins inspect)")
+        else:
+            why = "; try [filter] calibrate = \"auto\" without the noise keys"
         w.append(f"mean NIS {m:.2f} is outside its 95 % band [{band[0]:.2f}, {band[1]:.2f}]: the "
                  f"reported std is {'too small' if m > band[1] else 'too large'} for this log's "
-                 f"errors" + ("; the self-calibration could not find a model that fits: check "
-                              "the log for faults (baroins inspect)" if calib is not None and calib.identified()
-                              else "; try [filter] calibrate = \"auto\" without the noise keys"))
+                 f"errors" + why)
     ep = res.epoch
     d = np.abs(ep["alt_fused_m"] - ep["alt_baro_m"])
     if res.track is not None and hasattr(res.track, "params"):
         p = res.track.params
+        zb = np.asarray(ep["alt_baro_m"], float)
+        fin = np.flatnonzero(np.isfinite(zb))
+        if getattr(p, "scale", 1.0) != 1.0 and len(fin):
+            # against the baro with its scale undone (about its first sample, as the filter)
+            z0 = zb[fin[0]]
+            d = np.abs(ep["alt_fused_m"] - (z0 + (zb - z0) / p.scale))
         lim = 5.0 * math.sqrt(p.sigma2_m2 + p.white_noise_std_m ** 2) + 5.0 * np.nan_to_num(
             ep["alt_fused_std_m"], nan=0.0)
         far = d > lim

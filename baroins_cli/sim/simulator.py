@@ -119,6 +119,8 @@ class SimParams:
     baro_scale: float = 1.0
     # GPS horizontal white noise, m (north and east)
     gps_hnoise_m: float = 0.0
+    # GPS latency: a fix stamped t is the position at t - gps_delay_s (receivers: 0.1-0.3 s)
+    gps_delay_s: float = 0.0
 
 
 PROFILE_DEFAULTS = {
@@ -175,7 +177,8 @@ def _validate(p: SimParams) -> None:
     if len(p.acc_bias_mps2) != 3:
         raise UsageError("--acc-bias needs three values X,Y,Z in m/s^2, e.g. 0.02,-0.01,0.05")
     for name in ("acc_noise_density", "gyro_noise_density", "att_noise_rad", "baro_sigma_m",
-                 "baro_white_m", "gps_noise_m", "gps_rw_m_per_sqrt_s", "gps_vel_noise_mps"):
+                 "baro_white_m", "gps_noise_m", "gps_rw_m_per_sqrt_s", "gps_vel_noise_mps",
+                 "gps_delay_s"):
         v = getattr(p, name)
         if not (np.isfinite(v) and v >= 0):
             raise UsageError(f"{name} = {v:g} must be a finite number >= 0")
@@ -427,7 +430,7 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
 
     # --- reference (GPS-like) ---------------------------------------------------------------
     t_ref = sample_times_s(p.t0_s, p.duration_s, p.gps_rate_hz)
-    er = traj.evaluate(t_ref)
+    er = traj.evaluate(np.maximum(t_ref - p.gps_delay_s, p.t0_s) if p.gps_delay_s else t_ref)
     ref_err = (r_ref.standard_normal(len(t_ref)) * p.gps_noise_m
                + random_walk(len(t_ref), 1.0 / p.gps_rate_hz, p.gps_rw_m_per_sqrt_s, r_rw))
     ref_alt = er["alt_m"] + ref_err
