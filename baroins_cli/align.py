@@ -87,6 +87,7 @@ class AlignedInputs:
 # --------------------------------------------------------------------------------------------
 # implementation
 
+from .config import Config, Input  # noqa: E402
 from .errors import InputError, UsageError  # noqa: E402
 from .series import FlightSeries, Stream  # noqa: E402
 from .io.common import home_relative  # noqa: E402
@@ -256,7 +257,7 @@ def _describe_found(fs: FlightSeries) -> str:
     return ", ".join(k) if k else "no sensor data"
 
 
-def _inertial(fs: FlightSeries, inp: dict, max_gap_s: float, notes: list, sources: dict):
+def _inertial(fs: FlightSeries, inp: Input, max_gap_s: float, notes: list, sources: dict):
     """The inertial source on its own clock: IMU specific force rotated to down (by the
     attitude, else a tilt from the gyro, else the body z axis), or a logged down component,
     or an external INS.  Returns (t_imu, f_down, ins_alt, ins_vz, acc_saturated), None for
@@ -264,7 +265,7 @@ def _inertial(fs: FlightSeries, inp: dict, max_gap_s: float, notes: list, source
     t_imu = f_down = ins_alt = ins_vz = acc_sat = None
     acc_down = fs.get("acc_down")
     ins = fs.get("ins")
-    imu = _pick(fs, "imu", inp.get("imu_instance"))
+    imu = _pick(fs, "imu", inp.imu_instance)
     if imu is not None and len(imu) >= 2:
         t = imu.t_s
         satc = imu.column("acc_saturated") if imu.has("acc_saturated") else np.zeros(len(t))
@@ -324,10 +325,10 @@ def _inertial(fs: FlightSeries, inp: dict, max_gap_s: float, notes: list, source
     return t_imu, f_down, ins_alt, ins_vz, acc_sat
 
 
-def _references(fs: FlightSeries, inp: dict, max_gap_s: float, sources: dict):
+def _references(fs: FlightSeries, inp: Input, max_gap_s: float, sources: dict):
     """Reference (input.ref_source: the GPS, or the truth), truth and onboard altitude series.
     Returns (t_r, alt_r, t_t, alt_t, vz_t, t_o, alt_o), None for what the log lacks."""
-    ref_src = inp.get("ref_source", "auto")
+    ref_src = inp.ref_source
     ref = fs.get("ref")
     truth = fs.get("truth")
     # prefer an absolute (AMSL) truth source: the lowest instance is by convention the AMSL one
@@ -366,25 +367,25 @@ def _check_overlap(t_imu, t_b, name: str) -> None:
                          f"log, not a file cut short (or widen --start/--end)")
 
 
-def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
+def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
           start_s: float | None = None, end_s: float | None = None) -> AlignedInputs:
     """Turn a FlightSeries into AlignedInputs (see its docstring).
 
     Parameters
     ----------
     fs : FlightSeries from a reader
-    cfg : full config dict (config.load_config); uses [input] and filter.max_gap_s
+    cfg : full config (config.Config; a nested dict or None is resolved by
+        config.resolve_config); uses [input] and filter.max_gap_s
     need : which of "imu", "baro", "ref" must be present; InputError (exit 3) otherwise
     start_s, end_s : optional window on the log's clock, seconds
     """
-    from .config import defaults
-
+    from .config import resolve_config
     from .io.screen import screen_series
 
-    cfg = cfg or defaults()
+    cfg = resolve_config(cfg)
     screen_series(fs)
-    inp = cfg.get("input", {})
-    max_gap_s = float(cfg.get("filter", {}).get("max_gap_s", 1.0))
+    inp = cfg.input
+    max_gap_s = float(cfg.filter.max_gap_s)
     name = fs.path or "the log"
     notes: list[str] = []
     sources: dict = {}
@@ -401,7 +402,7 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
         t_imu = np.zeros(0)
 
     # ---- baro
-    baro = _pick(fs, "baro", inp.get("baro_instance"))
+    baro = _pick(fs, "baro", inp.baro_instance)
     t_b, alt_b = _series(baro, "alt_m")
     if t_b is None or len(t_b) < 2:
         if "baro" in need:
@@ -460,8 +461,8 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
                          f"altitude may be no better than the baro")
 
     lat = fs.meta.get("lat_deg")
-    if inp.get("lat_deg") is not None:
-        lat = inp["lat_deg"]
+    if inp.lat_deg is not None:
+        lat = inp.lat_deg
     if lat is None or not np.isfinite(lat):
         lat = 45.0
         notes.append("no latitude in the log: gravity computed at 45 deg (set input.lat_deg)")

@@ -13,8 +13,11 @@ import copy
 import difflib
 import math
 import sys
+from collections.abc import Mapping
+from dataclasses import MISSING, dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from types import MappingProxyType
+from typing import Any, ClassVar, get_args, get_type_hints
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -24,102 +27,166 @@ else:  # pragma: no cover
 from .core.models import NAMES as MODEL_NAMES
 from .errors import ConfigError
 
-# section -> key -> (type or tuple of types, default, help).  A default of None means "unset".
-SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {
-    "baro_error": {
-        "sigma2_m2": (float, 4.0, "variance of the correlated baro error, m^2"),
-        "beta_per_s": (float, 0.04, "decay rate beta of phi(tau), 1/s"),
-        "omega_rad_per_s": (float, 0.17, "oscillation omega of phi(tau), rad/s (0: first order)"),
-        "white_noise_std_m": (float, 0.5, "white baro noise std, m (the measurement noise R)"),
-        "scale": (float, 1.0, "baro height change / true height change (air warmer or colder than ISA)"),
-    },
-    "accelerometer": {
-        "psd_m2_per_s3": (float, 1e-2, "PSD A of the vertical specific-force noise, m^2/s^3"),
-        "bias_psd_m2_per_s5": (float, 1e-8, "random-walk PSD of the accelerometer bias, m^2/s^5"),
-        "bias_init_std_mps2": (float, 0.2, "initial std of the accelerometer bias, m/s^2"),
-    },
-    "filter": {
-        "model": (str, "paper+bias", " | ".join(MODEL_NAMES) + " (small-UAV default: paper+bias)"),
-        "smooth": (bool, True, "fixed-interval RTS smoothing over the whole log"),
-        "calibrate": (str, "auto", "auto: identify from the log every noise parameter the config leaves out | off"),
-        "gate_probability": (float, 0.9999, "chi-square gate on the innovation (0 or 1: off)"),
-        "baro_delay_s": (float, 0.0, "baro measurement delay, s"),
-        "ground_effect_band_m": (float, 0.0, "height band above ground where baro is de-weighted, m"),
-        "ground_effect_mode": (str, "deweight", "deweight | skip"),
-        "ground_effect_scale": (float, 10.0, "R multiplier inside the ground-effect band"),
-        "loop3_tau_s": (float, 10.0, "time constant of the third-order loop, s"),
-        "init_alt_std_m": (float, 1.0, "initial INS altitude std beyond the first baro sample it starts from, m"),
-        "init_vz_std_mps": (float, 0.5, "initial INS vertical speed error std, m/s"),
-        "max_gap_s": (float, 1.0, "IMU/baro interval treated as a logging gap, s"),
-        "output_rate_hz": (float, 0.0, "fused.csv rate, Hz (0: the baro rate)"),
-    },
-    "input": {
-        "baro_instance": (int, None, "baro instance to use (default: the primary)"),
-        "imu_instance": (int, None, "IMU instance to use (default: the primary)"),
-        "ref_source": (str, "auto", "auto | gps | truth | csv"),
-        "sysid": (int, None, "MAVLink system id to select in a tlog"),
-        "compid": (int, None, "MAVLink component id to select in a tlog"),
-        "lat_deg": (float, None, "latitude for the gravity model (overrides the log's)"),
-    },
-    "fit": {
-        "method": (str, "mle", "mle: innovation likelihood, reference a measurement (benchmarks/fit_coverage.py) | acf"),
-        "max_lag_s": (float, 60.0, "longest ACF lag fitted, s"),
-        "segment": (str, "all", "all | flying | stationary"),
-        "detrend": (bool, False, "remove a linear trend from the baro error"),
-        "first_order": (bool, False, "fit the first-order Gauss-Markov model (omega = 0)"),
-    },
-    "check": {
-        "max_rms_m": (float, None, "batch: fail a log whose fused RMS vs reference exceeds this"),
-        "max_rejected_share": (float, None, "batch: fail above this share of rejected updates"),
-        "nis_band": (bool, False, "batch: fail when mean NIS is outside its 95 % band"),
-    },
-    "csv": {
-        "columns": (dict, {}, "mapping canonical name -> column name in the file"),
-        "time_scale": (float, 1.0, "multiply the time column by this to get seconds"),
-    },
-}
+def _key(default: Any, help: str, valid: tuple | None = None):
+    """One config key: its default, its help line (``baroins config show``) and, for a number,
+    its valid closed interval (lo, hi), for an enum the tuple of allowed strings (RANGES)."""
+    meta = {"help": help, "valid": valid}
+    if isinstance(default, dict):
+        return field(default_factory=lambda: dict(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+class _Section:
+    """A config section: a frozen dataclass whose fields are the section's keys.  A section
+    object is valid by construction (``__post_init__`` checks every value's range); build a
+    whole config with :func:`load_config` / :func:`resolve_config`, which also check types."""
+
+    section: ClassVar[str]
+
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if value is not None and not isinstance(value, (bool, dict)):
+                _check_range(f"{self.section}.{f.name}", value)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The section's keys and values, in schema order (a fresh dict)."""
+        return {f.name: copy.copy(getattr(self, f.name)) for f in fields(self)}
+
+
+# The schema: one frozen dataclass a section, one field a key.  The bounds are physical or
+# numerical limits, wide enough for any real setup: beyond them the filter overflows, divides
+# by zero or allocates without bound (output_rate_hz).
+@dataclass(frozen=True)
+class BaroError(_Section):
+    """[baro_error]: phi(tau) = sigma2 * exp(-beta*|tau|) * cos(omega*tau), plus white noise."""
+
+    section: ClassVar[str] = "baro_error"
+    sigma2_m2: float = _key(4.0, "variance of the correlated baro error, m^2", (1e-6, 1e6))
+    beta_per_s: float = _key(0.04, "decay rate beta of phi(tau), 1/s", (1e-6, 1e3))
+    omega_rad_per_s: float = _key(0.17, "oscillation omega of phi(tau), rad/s (0: first order)",
+                                  (0.0, 1e3))
+    white_noise_std_m: float = _key(0.5, "white baro noise std, m (the measurement noise R)",
+                                    (1e-4, 1e3))
+    scale: float = _key(1.0, "baro height change / true height change (air warmer or colder "
+                             "than ISA)", (0.5, 2.0))
+
+
+@dataclass(frozen=True)
+class Accelerometer(_Section):
+    """[accelerometer]: the vertical specific-force noise and the bias random walk."""
+
+    section: ClassVar[str] = "accelerometer"
+    psd_m2_per_s3: float = _key(1e-2, "PSD A of the vertical specific-force noise, m^2/s^3",
+                                (1e-12, 1e3))
+    bias_psd_m2_per_s5: float = _key(1e-8, "random-walk PSD of the accelerometer bias, m^2/s^5",
+                                     (0.0, 1e2))
+    bias_init_std_mps2: float = _key(0.2, "initial std of the accelerometer bias, m/s^2",
+                                     (0.0, 50.0))
+
+
+@dataclass(frozen=True)
+class Filter(_Section):
+    """[filter]: the model (core/models.py's table), smoothing, calibration and policy."""
+
+    section: ClassVar[str] = "filter"
+    model: str = _key("paper+bias", " | ".join(MODEL_NAMES) + " (small-UAV default: paper+bias)",
+                      MODEL_NAMES)
+    smooth: bool = _key(True, "fixed-interval RTS smoothing over the whole log")
+    calibrate: str = _key("auto", "auto: identify from the log every noise parameter the config "
+                                  "leaves out | off", ("auto", "off"))
+    gate_probability: float = _key(0.9999, "chi-square gate on the innovation (0 or 1: off)",
+                                   (0.0, 1.0))
+    baro_delay_s: float = _key(0.0, "baro measurement delay, s", (0.0, 10.0))
+    ground_effect_band_m: float = _key(0.0, "height band above ground where baro is "
+                                            "de-weighted, m", (0.0, 1000.0))
+    ground_effect_mode: str = _key("deweight", "deweight | skip", ("deweight", "skip"))
+    ground_effect_scale: float = _key(10.0, "R multiplier inside the ground-effect band",
+                                      (1.0, 1e6))
+    loop3_tau_s: float = _key(10.0, "time constant of the third-order loop, s", (0.1, 1e4))
+    init_alt_std_m: float = _key(1.0, "initial INS altitude std beyond the first baro sample it "
+                                      "starts from, m", (0.0, 1e4))
+    init_vz_std_mps: float = _key(0.5, "initial INS vertical speed error std, m/s", (0.0, 1e3))
+    max_gap_s: float = _key(1.0, "IMU/baro interval treated as a logging gap, s", (1e-3, 3600.0))
+    output_rate_hz: float = _key(0.0, "fused.csv rate, Hz (0: the baro rate)", (0.0, 1000.0))
+
+
+@dataclass(frozen=True)
+class Input(_Section):
+    """[input]: which sensors of the log to use (None: the reader's choice)."""
+
+    section: ClassVar[str] = "input"
+    baro_instance: int | None = _key(None, "baro instance to use (default: the primary)", (0, 15))
+    imu_instance: int | None = _key(None, "IMU instance to use (default: the primary)", (0, 15))
+    ref_source: str = _key("auto", "auto | gps | truth | csv", ("auto", "gps", "truth", "csv"))
+    sysid: int | None = _key(None, "MAVLink system id to select in a tlog", (0, 255))
+    compid: int | None = _key(None, "MAVLink component id to select in a tlog", (0, 255))
+    lat_deg: float | None = _key(None, "latitude for the gravity model (overrides the log's)",
+                                 (-90.0, 90.0))
+
+
+@dataclass(frozen=True)
+class Fit(_Section):
+    """[fit]: how ``baroins fit`` estimates the baro error model."""
+
+    section: ClassVar[str] = "fit"
+    method: str = _key("mle", "mle: innovation likelihood, reference a measurement "
+                              "(benchmarks/fit_coverage.py) | acf", ("acf", "mle"))
+    max_lag_s: float = _key(60.0, "longest ACF lag fitted, s", (0.1, 86400.0))
+    segment: str = _key("all", "all | flying | stationary", ("all", "flying", "stationary"))
+    detrend: bool = _key(False, "remove a linear trend from the baro error")
+    first_order: bool = _key(False, "fit the first-order Gauss-Markov model (omega = 0)")
+
+
+@dataclass(frozen=True)
+class Check(_Section):
+    """[check]: batch thresholds (None: not checked)."""
+
+    section: ClassVar[str] = "check"
+    max_rms_m: float | None = _key(None, "batch: fail a log whose fused RMS vs reference "
+                                         "exceeds this", (0.0, 1e5))
+    max_rejected_share: float | None = _key(None, "batch: fail above this share of rejected "
+                                                  "updates", (0.0, 1.0))
+    nis_band: bool = _key(False, "batch: fail when mean NIS is outside its 95 % band")
+
+
+@dataclass(frozen=True)
+class Csv(_Section):
+    """[csv]: how to read a CSV log whose columns are not the canonical names."""
+
+    section: ClassVar[str] = "csv"
+    columns: dict = _key({}, "mapping canonical name -> column name in the file")
+    time_scale: float = _key(1.0, "multiply the time column by this to get seconds",
+                             (1e-12, 3600.0))
+
+
+#: section name -> its dataclass, in file order
+SECTIONS: dict[str, type] = {c.section: c for c in (BaroError, Accelerometer, Filter, Input, Fit,
+                                                     Check, Csv)}
+
+
+def _schema_of(cls) -> dict[str, tuple[Any, Any, str]]:
+    hints = get_type_hints(cls)
+    out = {}
+    for f in fields(cls):
+        typ = hints[f.name]
+        typ = next((a for a in get_args(typ) if a is not type(None)), typ)   # X | None -> X
+        default = f.default if f.default is not MISSING else f.default_factory()
+        out[f.name] = (typ, default, f.metadata["help"])
+    return out
+
+
+#: section -> key -> (type, default, help), derived from the dataclasses.  A default of None
+#: means "unset".
+SCHEMA: dict[str, dict[str, tuple[Any, Any, str]]] = {s: _schema_of(c) for s, c in SECTIONS.items()}
 
 MODELS = MODEL_NAMES            # the model table's names (core/models.py)
 
 #: section.key -> valid closed interval (lo, hi) of a number key (every float and int key is
-#: here), or the tuple of allowed strings of an enum key.  A value outside is refused in one
-#: line naming the nearest valid value.  The bounds are physical or numerical limits, wide
-#: enough for any real setup: beyond them the filter overflows, divides by zero or
-#: allocates without bound (output_rate_hz).
-RANGES: dict[str, tuple] = {
-    "baro_error.sigma2_m2": (1e-6, 1e6),
-    "baro_error.beta_per_s": (1e-6, 1e3),
-    "baro_error.omega_rad_per_s": (0.0, 1e3),
-    "baro_error.white_noise_std_m": (1e-4, 1e3),
-    "baro_error.scale": (0.5, 2.0),
-    "accelerometer.psd_m2_per_s3": (1e-12, 1e3),
-    "accelerometer.bias_psd_m2_per_s5": (0.0, 1e2),
-    "accelerometer.bias_init_std_mps2": (0.0, 50.0),
-    "filter.model": MODELS,
-    "filter.calibrate": ("auto", "off"),
-    "filter.gate_probability": (0.0, 1.0),
-    "filter.baro_delay_s": (0.0, 10.0),
-    "filter.ground_effect_band_m": (0.0, 1000.0),
-    "filter.ground_effect_mode": ("deweight", "skip"),
-    "filter.ground_effect_scale": (1.0, 1e6),
-    "filter.loop3_tau_s": (0.1, 1e4),
-    "filter.init_alt_std_m": (0.0, 1e4),
-    "filter.init_vz_std_mps": (0.0, 1e3),
-    "filter.max_gap_s": (1e-3, 3600.0),
-    "filter.output_rate_hz": (0.0, 1000.0),
-    "input.baro_instance": (0, 15),
-    "input.imu_instance": (0, 15),
-    "input.ref_source": ("auto", "gps", "truth", "csv"),
-    "input.sysid": (0, 255),
-    "input.compid": (0, 255),
-    "input.lat_deg": (-90.0, 90.0),
-    "fit.method": ("acf", "mle"),
-    "fit.max_lag_s": (0.1, 86400.0),
-    "fit.segment": ("all", "flying", "stationary"),
-    "check.max_rms_m": (0.0, 1e5),
-    "check.max_rejected_share": (0.0, 1.0),
-    "csv.time_scale": (1e-12, 3600.0),
-}
+#: here), or the tuple of allowed strings of an enum key, from the dataclasses' fields.  A
+#: value outside is refused in one line naming the nearest valid value.
+RANGES: dict[str, tuple] = {f"{s}.{f.name}": f.metadata["valid"] for s, c in SECTIONS.items()
+                            for f in fields(c) if f.metadata["valid"] is not None}
 #: a config file larger than this is refused unread
 MAX_CONFIG_BYTES = 1 << 20
 #: longest string accepted in a string key or a csv.columns entry
@@ -221,42 +288,88 @@ def _coerce(section: str, key: str, value: Any) -> Any:
     return value  # pragma: no cover
 
 
-def validate(cfg: dict) -> dict:
-    """Check each key's range (RANGES; already checked as merged) and what spans keys;
-    return cfg."""
-    for sec, body in cfg.items():
-        for key, value in body.items():
-            if value is not None and not isinstance(value, (bool, dict)):
-                _check_range(f"{sec}.{key}", value)
-    if isinstance(cfg, Config):
-        cfg.validated = True
-    return cfg
+@dataclass(frozen=True, eq=False)
+class Config(Mapping):
+    """A full, validated config: one frozen section object an attribute (``cfg.filter.model``,
+    ``cfg.baro_error.sigma2_m2``), and ``user_set``, the (section, key) pairs that a file, a
+    dict or the command line gave, as opposed to the defaults: the self-calibration identifies
+    exactly the noise parameters nobody set.
 
+    Built (and validated) once, by :func:`load_config` or :func:`resolve_config`, and passed
+    down.  It also reads as a mapping, section name -> a read-only view of that section's keys
+    (``cfg["filter"]["model"]``), for callers that take a plain nested dict too (the readers'
+    ``ReadOptions.from_config``, old scripts); :meth:`to_dict` gives a nested plain dict (JSON,
+    TOML) and :meth:`merged` a new Config with overrides applied.
+    """
 
-class Config(dict):
-    """A full config (section -> key -> value) that remembers which keys a file, a dict or the
-    command line set (``user_set``: {(section, key)}), as opposed to the defaults: the
-    self-calibration identifies exactly the noise parameters nobody set."""
-
+    baro_error: BaroError = field(default_factory=BaroError)
+    accelerometer: Accelerometer = field(default_factory=Accelerometer)
+    filter: Filter = field(default_factory=Filter)
+    input: Input = field(default_factory=Input)
+    fit: Fit = field(default_factory=Fit)
+    check: Check = field(default_factory=Check)
+    csv: Csv = field(default_factory=Csv)
     user_set: frozenset = frozenset()
-    #: validate() has passed it (and nothing was merged in since: merge returns a new Config)
-    validated: bool = False
+
+    def __getitem__(self, section: str):
+        if section not in SECTIONS:
+            raise KeyError(section)
+        return MappingProxyType(getattr(self, section).as_dict())
+
+    def __iter__(self):
+        return iter(SECTIONS)
+
+    def __len__(self) -> int:
+        return len(SECTIONS)
+
+    def __eq__(self, other):
+        """Equal values (as a dict's ``==``); which keys were given does not count."""
+        if isinstance(other, Config):
+            return self.to_dict() == other.to_dict()
+        return Mapping.__eq__(self, other)
+
+    __hash__ = None
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """section -> key -> value, plain (fresh) dicts in schema order."""
+        return {s: getattr(self, s).as_dict() for s in SECTIONS}
+
+    def merged(self, overrides: dict, origin: str = "overrides") -> "Config":
+        """A new Config: this one with a nested dict of overrides applied (checked as a file's
+        keys are); the overridden keys count as given."""
+        return merge(self, overrides, origin=origin)
 
 
-def user_set(cfg: dict) -> frozenset:
+def _build(values: dict, given) -> Config:
+    """A Config from a full nested dict of coerced values (each section checks its ranges)."""
+    return Config(**{s: cls(**values[s]) for s, cls in SECTIONS.items()},
+                  user_set=frozenset(given))
+
+
+def user_set(cfg) -> frozenset:
     """The (section, key) pairs of cfg that were given, not defaulted."""
     return getattr(cfg, "user_set", frozenset())
 
 
-def merge(base: dict, overrides: dict, origin: str = "config") -> dict:
-    """Merge a nested dict of overrides into base, checking every key against the schema."""
-    out = Config(copy.deepcopy(dict(base)))
+def non_default(cfg: Config):
+    """(section, key, value) of every key whose value is set and differs from its default, in
+    schema order: what a config that fit writes carries over from the input one."""
+    for sec in SECTIONS:
+        for key, value in getattr(cfg, sec).as_dict().items():
+            if value is not None and value != SCHEMA[sec][key][1]:
+                yield sec, key, value
+
+
+def merge(base, overrides: dict, origin: str = "config") -> Config:
+    """Merge a nested dict of overrides into base (a Config or a full nested dict), checking
+    every key against the schema; a new Config."""
+    out = base.to_dict() if isinstance(base, Config) else copy.deepcopy(dict(base))
     given = set(user_set(base))
     for sec, body in overrides.items():
         if sec not in SCHEMA:
             raise ConfigError(f"unknown config section [{str(sec)[:ECHO_CHARS]}] in {origin}; "
                               f"did you mean [{_nearest(str(sec)[:ECHO_CHARS], SCHEMA)}]?")
-        if not isinstance(body, dict):
+        if not isinstance(body, Mapping):
             raise ConfigError(f"[{sec}] in {origin} must be a table of keys, got {_show(body)}")
         for key, value in body.items():
             if key not in SCHEMA[sec]:
@@ -267,14 +380,13 @@ def merge(base: dict, overrides: dict, origin: str = "config") -> dict:
                 continue
             out[sec][key] = _coerce(sec, key, value)
             given.add((sec, key))
-    out.user_set = frozenset(given)
-    return out
+    return _build(out, given)
 
 
 def load_config(path: str | Path | None = None, overrides: dict | None = None) -> dict:
     """Defaults, then the TOML file (if any), then command-line overrides; validated.  The
     result remembers which keys the file and the overrides set (``user_set``)."""
-    cfg = Config(defaults())
+    cfg = Config()
     if path is not None:
         p = Path(path)
         try:
@@ -299,24 +411,20 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
         cfg = merge(cfg, data, origin=str(p))
     if overrides:
         cfg = merge(cfg, overrides, origin="command line")
-    return validate(cfg)
+    return cfg
 
 
-def resolve_config(config=None, overrides: dict | None = None) -> dict:
-    """A full, validated config from a TOML path, a (partial or full) nested dict, or None
-    (the defaults); ``overrides`` (command-line options) are applied last."""
+def resolve_config(config=None, overrides: dict | None = None) -> Config:
+    """A full, validated config from a TOML path, a (partial or full) nested dict, a Config or
+    None (the defaults); ``overrides`` (command-line options) are applied last.  A Config
+    without overrides is returned as it is: it was validated where it was built."""
     if config is None or isinstance(config, (str, Path)):
         return load_config(config, overrides)
-    if isinstance(config, Config):        # already resolved: keep what it says was given
-        if not overrides and config.validated:
-            return config                 # validated once, where it was loaded
-        cfg = merge(config, overrides, origin="overrides") if overrides else config
-        return validate(cfg)
+    if isinstance(config, Config):
+        return merge(config, overrides, origin="overrides") if overrides else config
     if isinstance(config, dict):
         cfg = merge(defaults(), config, origin="config dict")
-        if overrides:
-            cfg = merge(cfg, overrides, origin="overrides")
-        return validate(cfg)
+        return merge(cfg, overrides, origin="overrides") if overrides else cfg
     raise ConfigError(f"config must be a path, a dict or None, got {type(config).__name__}")
 
 
@@ -352,15 +460,15 @@ def dump_config(cfg: dict, comments: dict[str, str] | None = None, header: str =
     return "\n".join(lines)
 
 
-def effective_config(cfg: dict, calib) -> dict:
+def effective_config(cfg: Config, calib) -> Config:
     """cfg with the identified (or defaulted) noise parameters in place: what the filter used."""
     from .core.calibrate import CONFIG_KEY
 
-    out = Config({k: dict(v) for k, v in cfg.items()})
-    out.user_set = getattr(cfg, "user_set", frozenset())
-    if calib is not None:
-        for name, e in calib.estimates.items():
-            if name in CONFIG_KEY and e.source != "config":
-                sec, key = CONFIG_KEY[name]
-                out[sec][key] = float(e.value)
-    return out
+    if calib is None:
+        return cfg
+    used: dict[str, dict[str, float]] = {}
+    for name, e in calib.estimates.items():
+        if name in CONFIG_KEY and e.source != "config":
+            sec, key = CONFIG_KEY[name]
+            used.setdefault(sec, {})[key] = float(e.value)
+    return replace(cfg, **{s: replace(getattr(cfg, s), **kv) for s, kv in used.items()})

@@ -32,10 +32,9 @@ import numpy as np
 
 from ._version import __version__
 from .align import AlignedInputs
-from .config import defaults, dump_config
-from .errors import ConfigError, InputError, UsageError
+from .config import Config, dump_config, non_default
+from .errors import InputError, UsageError
 
-SEGMENTS = ("all", "flying", "stationary")
 MIN_ALLAN_S = 8.0
 
 
@@ -97,7 +96,7 @@ class FitRun:
     accel: AccelFit
     errors: object
     inputs: AlignedInputs
-    config: dict
+    config: Config
     settings: dict
     info: dict
     warnings: list = field(default_factory=list)
@@ -116,30 +115,26 @@ class FitRun:
         """The TOML sections for ``fuse``: DESIGN.md's keys from the fit, plus every key of the
         input config that differs from the defaults (so -c settings are carried over)."""
         f = self.fit
-        base = defaults()
         und = set(undetermined_parameters(f))
-        be_in = self.config["baro_error"]
+        be_in = self.config.baro_error
         out = {
             "baro_error": {
                 "sigma2_m2": float(f.sigma2_m2),
-                "beta_per_s": float(be_in["beta_per_s"] if "beta_per_s" in und else f.beta_per_s),
-                "omega_rad_per_s": float(be_in["omega_rad_per_s"] if "omega_rad_per_s" in und
+                "beta_per_s": float(be_in.beta_per_s if "beta_per_s" in und else f.beta_per_s),
+                "omega_rad_per_s": float(be_in.omega_rad_per_s if "omega_rad_per_s" in und
                                          else f.omega_rad_per_s),
                 "white_noise_std_m": float(f.white_noise_std_m if f.white_resolved
-                                           else self.config["baro_error"]["white_noise_std_m"]),
+                                           else be_in.white_noise_std_m),
             },
             "accelerometer": {"psd_m2_per_s3": float(self.accel.psd_m2_per_s3
                                                      if self.accel.psd_m2_per_s3 is not None
-                                                     else self.config["accelerometer"]["psd_m2_per_s3"])},
-            "filter": {"model": self.config["filter"]["model"],
-                       "smooth": bool(self.config["filter"]["smooth"])},
+                                                     else self.config.accelerometer.psd_m2_per_s3)},
+            "filter": {"model": self.config.filter.model,
+                       "smooth": bool(self.config.filter.smooth)},
         }
-        for sec, body in self.config.items():
-            for k, v in body.items():
-                if sec in out and k in out[sec]:
-                    continue
-                if v != base.get(sec, {}).get(k) and v is not None:
-                    out.setdefault(sec, {})[k] = copy.deepcopy(v)
+        for sec, k, v in non_default(self.config):
+            if not (sec in out and k in out[sec]):
+                out.setdefault(sec, {})[k] = v
         return out
 
     def header(self) -> str:
@@ -168,7 +163,7 @@ class FitRun:
             (f"  white_noise_std_m {f.white_noise_std_m:.4g} {iv('white_noise_std_m')}." if f.white_resolved
              else f"  white_noise_std_m not resolved (fit {f.white_noise_std_m:.3g}, 95 % upper bound "
                   f"{f.ci['white_noise_std_m'][1]:.3g}): kept the input config's "
-                  f"{self.config['baro_error']['white_noise_std_m']:.4g} m."),
+                  f"{self.config.baro_error.white_noise_std_m:.4g} m."),
             "First order (omega = 0): "
             + (f"AIC difference {self.model.delta_aic:.1f}" if math.isfinite(self.model.delta_aic)
                else f"omega interval {_ci_text(self.model.second.ci['omega_rad_per_s'])[8:]}")
@@ -245,7 +240,7 @@ from .jsonable import jsonable as _jsonable  # noqa: E402
 
 
 # ----------------------------------------------------------------------------------------------
-def _load(log, cfg: dict, start_s, end_s, input_format=None):
+def _load(log, cfg: Config, start_s, end_s, input_format=None):
     """log (path, FlightSeries or AlignedInputs) -> (AlignedInputs, info)."""
     from .align import align
     from .series import FlightSeries
@@ -270,7 +265,7 @@ def _load(log, cfg: dict, start_s, end_s, input_format=None):
     return ai, info
 
 
-def _cfg(config, overrides) -> dict:
+def _cfg(config, overrides) -> Config:
     from .config import resolve_config
 
     return resolve_config(config, overrides)
@@ -315,14 +310,10 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
         if v is not None:
             fo[k] = v
     cfg = _cfg(config, ov)
-    fc = cfg["fit"]
-    if fc["method"] == "mle":
+    fc = cfg.fit
+    if fc.method == "mle":
         return _fit_mle(log, cfg, start_s=start_s, end_s=end_s, both=both,
                         stationary_s=stationary_s, input_format=input_format)
-    if fc["segment"] not in SEGMENTS:
-        raise ConfigError(f"config key fit.segment is {fc['segment']!r}; use one of {', '.join(SEGMENTS)}")
-    if fc["max_lag_s"] <= 0:
-        raise ConfigError(f"config key fit.max_lag_s must be > 0, got {fc['max_lag_s']}")
     ai, info = _load(log, cfg, start_s, end_s, input_format)
     name = info.get("path") or "the log"
     if ai.t_ref_s is None or ai.alt_ref_m is None or len(ai.t_ref_s) < 2:
@@ -333,27 +324,27 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
     warnings = list(ai.notes)
     have_imu = ai.f_down_mps2 is not None and ai.t_s is not None and len(ai.t_s) > 8
     keep = None
-    if fc["segment"] != "all":
+    if fc.segment != "all":
         mm = motion_mask(ai.t_baro_s, ai.alt_baro_m, ai.t_s if have_imu else None,
                          ai.f_down_mps2 if have_imu else None, t_alt_s=ai.t_ref_s,
                          alt_m=ai.alt_ref_m)
-        keep = mm.flying if fc["segment"] == "flying" else ~mm.flying
+        keep = mm.flying if fc.segment == "flying" else ~mm.flying
         if not have_imu:
             warnings.append("no specific force in the log: flying/stationary decided from the "
                             "altitude change alone")
         if not keep.any():
-            raise InputError(f"no {fc['segment']} baro samples found in {name}; use "
+            raise InputError(f"no {fc.segment} baro samples found in {name}; use "
                              f"--segment all (fit.segment = \"all\")")
     es = baro_error(ai.t_baro_s, ai.alt_baro_m, ai.t_ref_s, ai.alt_ref_m,
-                    max_gap_s=float(cfg["filter"]["max_gap_s"]), detrend=bool(fc["detrend"]),
+                    max_gap_s=float(cfg.filter.max_gap_s), detrend=bool(fc.detrend),
                     start_s=start_s, end_s=end_s, keep=keep)
     warnings += es.notes
     if len(es.err_m) == 0:
         raise InputError(f"{name}: no baro sample overlaps the reference altitude; check the "
                          f"log's time base (--start/--end) or input.ref_source")
     try:
-        mf = fit_error_model(es.segments(), es.dt_s, method=fc["method"],
-                             max_lag_s=float(fc["max_lag_s"]), first_order=bool(fc["first_order"]),
+        mf = fit_error_model(es.segments(), es.dt_s, method=fc.method,
+                             max_lag_s=float(fc.max_lag_s), first_order=bool(fc.first_order),
                              both=both)
     except RecordTooShort as e:
         raise InputError(f"{name} is too short to fit the baro error model: {e}; fit needs "
@@ -368,9 +359,9 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
         if k != "sigma2_m2":
             warnings.append(f"{k} not determined by this record (95 % interval unbounded or over 4 "
                             f"decades): the written config keeps the input config's value")
-    settings = {"method": fc["method"], "both": bool(both), "segment": fc["segment"],
-                "detrend": bool(fc["detrend"]), "max_lag_s": float(fc["max_lag_s"]),
-                "first_order": bool(fc["first_order"]), "start_s": start_s, "end_s": end_s,
+    settings = {"method": fc.method, "both": bool(both), "segment": fc.segment,
+                "detrend": bool(fc.detrend), "max_lag_s": float(fc.max_lag_s),
+                "first_order": bool(fc.first_order), "start_s": start_s, "end_s": end_s,
                 "stationary_s": list(stationary_s) if stationary_s else None}
     return FitRun(model=mf, accel=accel, errors=es, inputs=ai, config=cfg, settings=settings,
                   info=info, warnings=warnings, notes=list(ai.notes) + list(es.notes))
@@ -527,7 +518,7 @@ class StateSpaceFitRun:
     ss: object
     accel: AccelFit
     inputs: AlignedInputs
-    config: dict
+    config: Config
     settings: dict
     info: dict
     other: object = None            # FitRun of the ACF method (both), or None
@@ -550,23 +541,16 @@ class StateSpaceFitRun:
         its defaults, fills them)."""
         from .core.calibrate import CONFIG_KEY
 
-        base = defaults()
         out = {"baro_error": {}, "accelerometer": {},
-               "filter": {"model": self.config["filter"]["model"],
-                          "smooth": bool(self.config["filter"]["smooth"])}}
+               "filter": {"model": self.config.filter.model,
+                          "smooth": bool(self.config.filter.smooth)}}
         for (sec, key), v in self.written().items():
             out[sec][key] = v
         skip = {CONFIG_KEY[k] for k in self.ss.undetermined() if k in CONFIG_KEY}
-        from .config import user_set
-        given = user_set(self.config)
-        for sec, body in self.config.items():
-            for k, v in body.items():
-                if sec in out and k in out[sec]:
-                    continue
-                if (sec, k) in skip and (sec, k) not in given:
-                    continue
-                if v != base.get(sec, {}).get(k) and v is not None:
-                    out.setdefault(sec, {})[k] = copy.deepcopy(v)
+        given = self.config.user_set
+        for sec, k, v in non_default(self.config):
+            if not (sec in out and k in out[sec]) and ((sec, k) not in skip or (sec, k) in given):
+                out.setdefault(sec, {})[k] = v
         return {s: b for s, b in out.items() if b}
 
     def header(self) -> str:

@@ -16,8 +16,8 @@ import numpy as np
 from ._version import __version__
 from .align import AlignedInputs, interp_no_bridge
 from .background import InBackground
-from .config import effective_config  # noqa: F401  (lives in config.py; report/ uses it too)
-from .errors import ConfigError, InputError
+from .config import Config, effective_config
+from .errors import InputError
 from .core.models import NAMES as MODEL_NAMES, model_spec
 from .io.digest import sha256_or_none as _sha256
 
@@ -85,7 +85,7 @@ class FuseRun:
 
     result: FusionResult
     inputs: AlignedInputs
-    config: dict
+    config: Config
     summary: dict
     compare: dict | None = None   # model -> FusionResult when compare=True
 
@@ -106,29 +106,26 @@ class FuseRun:
 
 
 # --------------------------------------------------------------------------- config helpers
-def _load_cfg(config, overrides=None) -> dict:
+def _load_cfg(config, overrides=None) -> Config:
     from .config import resolve_config
 
     return resolve_config(config, overrides)
 
 
-def filter_model(cfg: dict, model: str | None = None):
-    """FilterModel from a full config."""
+def filter_model(cfg: Config, model: str | None = None):
+    """FilterModel from a full config (validated: filter.loop3_tau_s > 0 and the rest)."""
     from .core.gauss_markov import GaussMarkov2
     from .core.kalman import FilterModel
 
-    be, acc, fl = cfg["baro_error"], cfg["accelerometer"], cfg["filter"]
-    name = model or fl["model"]
-    if fl["loop3_tau_s"] <= 0:
-        raise ConfigError("config key filter.loop3_tau_s must be > 0 s")
-    return FilterModel(name=name,
-                       baro=GaussMarkov2(be["sigma2_m2"], be["beta_per_s"], be["omega_rad_per_s"]),
-                       white_noise_std_m=be["white_noise_std_m"],
-                       accel_psd_m2_per_s3=acc["psd_m2_per_s3"],
-                       bias_psd_m2_per_s5=acc["bias_psd_m2_per_s5"],
-                       bias_init_std_mps2=acc["bias_init_std_mps2"],
-                       init_alt_std_m=fl["init_alt_std_m"], init_vz_std_mps=fl["init_vz_std_mps"],
-                       loop3_tau_s=fl["loop3_tau_s"])
+    be, acc, fl = cfg.baro_error, cfg.accelerometer, cfg.filter
+    return FilterModel(name=model or fl.model,
+                       baro=GaussMarkov2(be.sigma2_m2, be.beta_per_s, be.omega_rad_per_s),
+                       white_noise_std_m=be.white_noise_std_m,
+                       accel_psd_m2_per_s3=acc.psd_m2_per_s3,
+                       bias_psd_m2_per_s5=acc.bias_psd_m2_per_s5,
+                       bias_init_std_mps2=acc.bias_init_std_mps2,
+                       init_alt_std_m=fl.init_alt_std_m, init_vz_std_mps=fl.init_vz_std_mps,
+                       loop3_tau_s=fl.loop3_tau_s)
 
 
 def gate_threshold(p: float) -> float:
@@ -152,20 +149,6 @@ def chi2_ppf(p: float, dof: float) -> float:
         return dof * (1.0 - c + NormalDist().inv_cdf(p) * math.sqrt(c)) ** 3
     from scipy.special import gammaincinv
     return float(2.0 * gammaincinv(0.5 * dof, p))
-
-
-def _check_filter_cfg(fl: dict):
-    for k in ("baro_delay_s", "ground_effect_band_m", "output_rate_hz", "init_alt_std_m",
-              "init_vz_std_mps"):
-        if fl[k] < 0:
-            raise ConfigError(f"config key filter.{k} must be >= 0, got {fl[k]}")
-    if fl["ground_effect_scale"] < 1:
-        raise ConfigError(f"config key filter.ground_effect_scale must be >= 1 (it multiplies R), "
-                          f"got {fl['ground_effect_scale']}")
-    if not (0.0 <= fl["gate_probability"] <= 1.0):
-        raise ConfigError("config key filter.gate_probability must be in [0, 1] (0 or 1: no gate)")
-    if fl["max_gap_s"] <= 0:
-        raise ConfigError("config key filter.max_gap_s must be > 0 s")
 
 
 # --------------------------------------------------------------------------- compute
@@ -235,10 +218,10 @@ def _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update):
         v0, v0_var = initial_vz_from_baro(tau, zb, mdl, t_imu, f, float(inp.lat_deg))
         if v0 != 0.0:
             mdl = replace(mdl, init_vz_std_mps=math.sqrt(mdl.init_vz_std_mps ** 2 + v0_var))
-    opts = FilterOptions(gate_threshold=gate_threshold(fl["gate_probability"]), v0_mps=v0,
-                         ground_band_m=fl["ground_effect_band_m"], ground_alt_m=float(zb[0]),
-                         ground_skip=fl["ground_effect_mode"] == "skip",
-                         ground_scale=fl["ground_effect_scale"], lat_deg=float(inp.lat_deg),
+    opts = FilterOptions(gate_threshold=gate_threshold(fl.gate_probability), v0_mps=v0,
+                         ground_band_m=fl.ground_effect_band_m, ground_alt_m=float(zb[0]),
+                         ground_skip=fl.ground_effect_mode == "skip",
+                         ground_scale=fl.ground_effect_scale, lat_deg=float(inp.lat_deg),
                          gravity_alt_offset_m=float(inp.baro_to_amsl_m))
     tr = run_filter(mdl, t_imu, tau, zb, f_down_mps2=f, ins_alt_m=inp.ins_alt_m,
                     ins_vz_mps=inp.ins_vz_mps, options=opts, allow_update=allow_update,
@@ -257,25 +240,25 @@ def _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update):
     return ep, tr
 
 
-def noise_params(cfg: dict):
-    """core.vertical.NoiseParams from a full config."""
+def noise_params(cfg: Config):
+    """core.vertical.NoiseParams from a full config (or what config.resolve_config takes)."""
     from .core.vertical import NoiseParams
 
-    be, acc = cfg["baro_error"], cfg["accelerometer"]
-    return NoiseParams(accel_psd_m2_per_s3=acc["psd_m2_per_s3"],
-                       bias_psd_m2_per_s5=acc["bias_psd_m2_per_s5"], sigma2_m2=be["sigma2_m2"],
-                       beta_per_s=be["beta_per_s"], omega_rad_per_s=be["omega_rad_per_s"],
-                       white_noise_std_m=be["white_noise_std_m"], scale=be.get("scale", 1.0))
+    cfg = _load_cfg(cfg)
+    be, acc = cfg.baro_error, cfg.accelerometer
+    return NoiseParams(accel_psd_m2_per_s3=acc.psd_m2_per_s3,
+                       bias_psd_m2_per_s5=acc.bias_psd_m2_per_s5, sigma2_m2=be.sigma2_m2,
+                       beta_per_s=be.beta_per_s, omega_rad_per_s=be.omega_rad_per_s,
+                       white_noise_std_m=be.white_noise_std_m, scale=be.scale)
 
 
-def free_parameters(cfg: dict, with_bias: bool) -> list[str]:
+def free_parameters(cfg: Config, with_bias: bool) -> list[str]:
     """The noise parameters that self-calibration identifies: those the config leaves out."""
-    from .config import user_set
     from .core.calibrate import CONFIG_KEY
 
-    if cfg["filter"].get("calibrate", "auto") != "auto":
+    if cfg.filter.calibrate != "auto":
         return []
-    given = user_set(cfg)
+    given = cfg.user_set
     return [p for p, key in CONFIG_KEY.items() if key not in given
             and (with_bias or p != "bias_psd_m2_per_s5")]
 
@@ -283,7 +266,6 @@ def free_parameters(cfg: dict, with_bias: bool) -> list[str]:
 def _fuse_selfcal(inp, cfg, mdl, fl, t_imu, tau, zb, f, smoothed):
     """The paper's filter (and +bias) on the linear vertical channel of core/vertical.py, the
     noise model identified from the log where the config leaves it out (core/calibrate.py)."""
-    from .config import defaults as cfg_defaults
     from .core.runs import RunInputs, fuse_runs
     from .core.vertical import Policy, Prior
 
@@ -291,22 +273,22 @@ def _fuse_selfcal(inp, cfg, mdl, fl, t_imu, tau, zb, f, smoothed):
     free = free_parameters(cfg, mdl.with_bias)
     m = len(tau)
     rmul = np.ones(m)
-    band = fl["ground_effect_band_m"]
+    band = fl.ground_effect_band_m
     if band > 0:
         near = (zb - zb[0]) < band
-        rmul[near] = -1.0 if fl["ground_effect_mode"] == "skip" else fl["ground_effect_scale"]
+        rmul[near] = -1.0 if fl.ground_effect_mode == "skip" else fl.ground_effect_scale
         rmul[0] = 1.0
     ri = RunInputs(tau=tau, z=zb, t_imu=t_imu, f_down=f, ins_alt=inp.ins_alt_m,
                    ins_vz=inp.ins_vz_mps, lat_deg=float(inp.lat_deg),
                    alt_offset_m=float(inp.baro_to_amsl_m),
                    imu_gaps=[(g.start_s, g.end_s) for g in inp.gaps if g.sensor == "imu"],
-                   baro_gap_s=max(fl["max_gap_s"], 5.0 * float(np.median(np.diff(tau)))),
+                   baro_gap_s=max(fl.max_gap_s, 5.0 * float(np.median(np.diff(tau)))),
                    r_mult=rmul, saturated=_saturation_mask(inp, t_imu))
-    prior = Prior(init_alt_std_m=fl["init_alt_std_m"], init_vz_std_mps=fl["init_vz_std_mps"],
-                  bias_init_std_mps2=cfg["accelerometer"]["bias_init_std_mps2"])
-    policy = Policy(gate_nis=gate_threshold(fl["gate_probability"]), max_reject=2)
+    prior = Prior(init_alt_std_m=fl.init_alt_std_m, init_vz_std_mps=fl.init_vz_std_mps,
+                  bias_init_std_mps2=cfg.accelerometer.bias_init_std_mps2)
+    policy = Policy(gate_nis=gate_threshold(fl.gate_probability), max_reject=2)
     out = fuse_runs(ri, params, prior, with_bias=mdl.with_bias, policy=policy, smooth=smoothed,
-                    free=free, defaults=noise_params(cfg_defaults()),
+                    free=free, defaults=noise_params(Config()),
                     t_ref=inp.t_ref_s, alt_ref=inp.alt_ref_m)
     ep = dict(t_s=tau, alt_fused_m=out.alt_fused_m, alt_fused_std_m=out.alt_fused_std_m,
               alt_filtered_m=out.alt_filtered_m, alt_filtered_std_m=out.alt_filtered_std_m,
@@ -339,13 +321,14 @@ def _free_ins(inp, t_imu, f, tau, zb, out):
     return h
 
 
-def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
+def fuse_inputs(inp: AlignedInputs, cfg: Config, *, model: str | None = None,
                 smooth: bool | None = None, allow_update=None) -> FusionResult:
-    """Run the filter (and smoother) on AlignedInputs with a full config."""
-    fl = cfg["filter"]
-    _check_filter_cfg(fl)
+    """Run the filter (and smoother) on AlignedInputs with a full config (a Config, or
+    anything :func:`config.resolve_config` takes)."""
+    cfg = _load_cfg(cfg)            # a Config as it is: validated where it was built
+    fl = cfg.filter
     mdl = filter_model(cfg, model)
-    smooth = fl["smooth"] if smooth is None else bool(smooth)
+    smooth = fl.smooth if smooth is None else bool(smooth)
     smoothed = smooth and mdl.spec.smoothable
     t_imu = np.asarray(inp.t_s, float)
     if len(t_imu) < 2:
@@ -354,7 +337,7 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
     tb = np.asarray(inp.t_baro_s, float)
     zb = np.asarray(inp.alt_baro_m, float)
     ok = np.isfinite(tb) & np.isfinite(zb)
-    tau = tb[ok] - fl["baro_delay_s"]
+    tau = tb[ok] - fl.baro_delay_s
     zb = zb[ok]
     keep = (tau >= t_imu[0]) & (tau <= t_imu[-1])
     if len(tau):
@@ -362,7 +345,7 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
     tau, zb = tau[keep], zb[keep]
     if len(tau) < 2:
         raise InputError(f"only {len(tau)} baro samples fall inside the inertial data "
-                         f"({t_imu[0]:.1f}-{t_imu[-1]:.1f} s, baro delay {fl['baro_delay_s']} s); "
+                         f"({t_imu[0]:.1f}-{t_imu[-1]:.1f} s, baro delay {fl.baro_delay_s} s); "
                          f"check the log's time base or --start/--end")
     f = None if inp.f_down_mps2 is None else np.asarray(inp.f_down_mps2, float)
     if f is None and inp.ins_alt_m is None:
@@ -375,8 +358,8 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
         tr = ep.pop("_outcome")
     pc, kc = mdl.column_names()
     rows = dict(ep)
-    rate = fl["output_rate_hz"]
-    bgap = max(fl["max_gap_s"], 5.0 * float(np.median(np.diff(tau))))
+    rate = fl.output_rate_hz
+    bgap = max(fl.max_gap_s, 5.0 * float(np.median(np.diff(tau))))
     if rate > 0:
         t_out = np.arange(tau[0], tau[-1] + 0.5 / rate, 1.0 / rate)
         t_out = t_out[t_out <= tau[-1]]
@@ -409,7 +392,7 @@ def fuse_inputs(inp: AlignedInputs, cfg: dict, *, model: str | None = None,
             return None
         t = np.asarray(t, float)
         y = np.asarray(y, float)
-        gap = max(fl["max_gap_s"], 5.0 * float(np.median(np.diff(t))))
+        gap = max(fl.max_gap_s, 5.0 * float(np.median(np.diff(t))))
         return interp_no_bridge(t_out, t, y, gap)
 
     return FusionResult(
@@ -562,11 +545,11 @@ def counts(res: FusionResult, inp: AlignedInputs) -> dict:
             "status": {n: int(np.sum(names == n)) for n in ("ok", "rejected", "reanchored", "gap")}}
 
 
-def calibration_section(calib, cfg: dict) -> dict:
+def calibration_section(calib, cfg: Config) -> dict:
     """summary.json's calibration: every noise parameter, its value, 95 % interval, source."""
     from .core.calibrate import CONFIG_KEY
 
-    mode = cfg["filter"].get("calibrate", "auto")
+    mode = cfg.filter.calibrate
     if calib is None:
         return {"mode": mode, "identified": [], "parameters": {}}
     params = {}
@@ -644,7 +627,7 @@ def build_summary(res: FusionResult, inp: AlignedInputs, cfg: dict, *, path=None
                   "sha256": sha256,
                   "sources": dict(inp.sources), "damage": damage, "notes": list(inp.notes)},
         "model": res.model, "smooth": bool(res.smoothed),
-        "parameters": {s: dict(used[s]) for s in SUMMARY_SECTIONS if s in used},
+        "parameters": {s: getattr(used, s).as_dict() for s in SUMMARY_SECTIONS},
         "calibration": calibration_section(res.calibration, cfg),
         "counts": cnt,
         "consistency": cons,
@@ -658,9 +641,9 @@ def build_summary(res: FusionResult, inp: AlignedInputs, cfg: dict, *, path=None
     summ["parameters"]["filter"]["smooth"] = bool(res.smoothed)
     if model_spec(res.model).fixed_gains:
         from .core.loop3 import loop3_gains
-        k1, k2, k3 = loop3_gains(cfg["filter"]["loop3_tau_s"])
+        k1, k2, k3 = loop3_gains(cfg.filter.loop3_tau_s)
         summ["loop3_gains"] = {"k1_per_s": k1, "k2_per_s2": k2, "k3_per_s3": k3,
-                               "tau_s": cfg["filter"]["loop3_tau_s"]}
+                               "tau_s": cfg.filter.loop3_tau_s}
     if res.bias_mps2 is not None:
         b = res.epoch["bias_mps2"]
         summ["accelerometer_bias_mps2"] = {"final": float(b[-1]), "mean": float(np.mean(b))}
@@ -717,7 +700,7 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
         ov.setdefault("filter", {})["model"] = model
     if smooth is not None:
         ov.setdefault("filter", {})["smooth"] = bool(smooth)
-    cfg = _load_cfg(config, ov)           # validated (config.RANGES imply _check_filter_cfg)
+    cfg = _load_cfg(config, ov)           # built and validated once, here (or by the caller)
     digest = None
     if isinstance(log, (str, os.PathLike)):
         from .io import read_log

@@ -62,7 +62,7 @@ def _inputs(log_path):
 def _epochs(inp, cfg):
     """Filter epochs and baro altitudes as fuse_inputs builds them (default baro delay)."""
     t_imu = np.asarray(inp.t_s, float)
-    tau = np.asarray(inp.t_baro_s, float) - cfg["filter"]["baro_delay_s"]
+    tau = np.asarray(inp.t_baro_s, float) - cfg.filter.baro_delay_s
     zb = np.asarray(inp.alt_baro_m, float)
     keep = (tau >= t_imu[0]) & (tau <= t_imu[-1]) & np.isfinite(zb)
     return t_imu, tau[keep], zb[keep]
@@ -197,7 +197,7 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
     f = np.asarray(inp.f_down_mps2, float)
     m = len(tau)
     lat = float(inp.lat_deg)
-    opts = FilterOptions(gate_threshold=gate_threshold(cfg["filter"]["gate_probability"]),
+    opts = FilterOptions(gate_threshold=gate_threshold(cfg.filter.gate_probability),
                          lat_deg=lat, ground_alt_m=float(zb[0]))
 
     # ---- ours, whole log: first call (numba cache load or compile), then the median

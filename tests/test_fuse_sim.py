@@ -1,5 +1,7 @@
 """fuse against simulated truth (tests/fuse_truth.py: an independent generator), copter and
 paper profiles, several seeds.  Errors are raw (truth and baro share the datum here)."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -12,6 +14,14 @@ DUR = {"copter": 600.0, "paper": 1200.0}
 SEEDS = (0, 1, 2)
 # consistency pools more flights for the paper profile: its errors decorrelate slowly
 CONSISTENCY_SEEDS = {"copter": (0, 1, 2, 3), "paper": tuple(range(8))}
+
+
+def _with_bias(cfg, init_std_mps2, psd_m2_per_s5):
+    """cfg with other accelerometer-bias values, still not counted as given: the
+    self-calibration identifies the bias PSD from there, as it does for a default."""
+    acc = replace(cfg.accelerometer, bias_init_std_mps2=init_std_mps2,
+                  bias_psd_m2_per_s5=psd_m2_per_s5)
+    return replace(cfg, accelerometer=acc)
 
 
 def rms(e):
@@ -30,8 +40,7 @@ def runs():
             fl = make_flight(prof, DUR[prof], seed=seed + (100 if prof == "paper" else 0))
             cfg = config_for(prof)
             if prof == "paper":
-                cfg["accelerometer"]["bias_init_std_mps2"] = 1e-3
-                cfg["accelerometer"]["bias_psd_m2_per_s5"] = 1e-12
+                cfg = _with_bias(cfg, 1e-3, 1e-12)
             out[prof, seed] = {m: fuse_inputs(fl.inputs, cfg, model=m)
                                for m in ("paper", "paper+bias", "loop3")}
     return out
@@ -96,8 +105,7 @@ def test_bias_model_wins_when_the_accelerometer_is_biased(prof, bias, init):
     for seed in (0, 1):
         fl = make_flight(prof, DUR[prof], seed=seed, acc_bias_mps2=bias)
         cfg = config_for(prof)
-        cfg["accelerometer"]["bias_init_std_mps2"] = init
-        cfg["accelerometer"]["bias_psd_m2_per_s5"] = 1e-12 if prof == "paper" else 1e-8
+        cfg = _with_bias(cfg, init, 1e-12 if prof == "paper" else 1e-8)
         p = fuse_inputs(fl.inputs, cfg, model="paper")
         b = fuse_inputs(fl.inputs, cfg, model="paper+bias")
         ef = rms(p.alt_filtered_m - p.alt_truth_m), rms(b.alt_filtered_m - b.alt_truth_m)

@@ -244,7 +244,7 @@ def test_config_show_every_default_and_file(tmp_path):
     p = r.invoke(cli, ["config", "show", "-c", str(REPO / "configs" / "paper.toml")])
     assert f"sigma2_m2 = 100.0  # variance of the correlated baro error, m^2 (from " in p.stdout
     j = r.invoke(cli, ["config", "show", "-c", str(REPO / "configs" / "paper.toml"), "--json"])
-    assert json.loads(j.stdout) == json.loads(json.dumps(load_config(REPO / "configs" / "paper.toml")))
+    assert json.loads(j.stdout) == json.loads(json.dumps(load_config(REPO / "configs" / "paper.toml").to_dict()))
     bad = r.invoke(cli, ["config", "show", "-c", str(tmp_path / "missing.toml")])
     assert bad.exit_code == 2 and bad.stderr.startswith("Error: ")
 

@@ -177,9 +177,7 @@ def test_total_state_filter_equals_the_feedback_filter(model):
     from baroins_cli.fuse_pipeline import filter_model
 
     fl = make_flight("copter", 200.0, seed=11)
-    cfg = config_for("copter", smooth=False, gate_probability=0.0)
-    cfg["filter"]["calibrate"] = "off"
-    cfg["filter"]["model"] = model
+    cfg = config_for("copter", smooth=False, gate_probability=0.0, calibrate="off", model=model)
     r = fuse_inputs(fl.inputs, cfg)
     inp = fl.inputs
     from baroins_cli.core.fusion import FilterOptions

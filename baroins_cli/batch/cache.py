@@ -48,9 +48,9 @@ def write_bytes(path, data: bytes) -> None:
 from ..io.digest import file_sha256  # noqa: E402,F401  (the one implementation)
 
 
-def config_key(cfg: dict, options: dict | None = None) -> str:
+def config_key(cfg, options: dict | None = None) -> str:
     """sha256 of the effective config (without ``[check]``) and output-changing options."""
-    body = {k: v for k, v in cfg.items() if k != "check"}
+    body = {k: v for k, v in cfg.to_dict().items() if k != "check"}
     doc = {"config": body, "options": options or {}}
     text = json.dumps(doc, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()

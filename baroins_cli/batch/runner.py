@@ -245,13 +245,13 @@ def run_batch(paths, outdir, cfg: dict | None = None, *, jobs: int | None = None
     BatchResult
         exit_code: 0 / 1 / 3 (see :mod:`.summary`), or 130 / 143 when interrupted.
     """
-    from ..config import load_config
+    from ..config import resolve_config
     from ..errors import UsageError
     from ..io.formats import extension_list
     from .discovery import discover_logs
     from .summary import Checks
 
-    cfg = cfg if cfg is not None else load_config()
+    cfg = resolve_config(cfg)           # a Config as it is; a dict or None: built here, once
     checks = checks if checks is not None else Checks.from_config(cfg)
     outdir = Path(outdir)
     if outdir.exists() and not outdir.is_dir():

@@ -59,9 +59,10 @@ class Checks:
     nis_band: bool = False
 
     @classmethod
-    def from_config(cls, cfg: dict) -> "Checks":
-        c = cfg.get("check", {})
-        return cls(c.get("max_rms_m"), c.get("max_rejected_share"), bool(c.get("nis_band", False)))
+    def from_config(cls, cfg) -> "Checks":
+        """From a Config's [check] section (config.Check)."""
+        c = cfg.check
+        return cls(c.max_rms_m, c.max_rejected_share, bool(c.nis_band))
 
     def as_dict(self) -> dict:
         return {"max_rms_m": self.max_rms_m, "max_rejected_share": self.max_rejected_share,

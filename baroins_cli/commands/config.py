@@ -18,7 +18,7 @@ def command():
     """
 
 
-def render(cfg: dict, path=None) -> str:
+def render(cfg, path=None) -> str:
     """TOML of the effective config: every key of the schema, its help as a comment, and
     whether it comes from the file or is the default; unset keys commented out."""
     from ..config import SCHEMA, _toml_value, defaults
@@ -29,7 +29,7 @@ def render(cfg: dict, path=None) -> str:
     for sec, keys in SCHEMA.items():
         lines.append(f"[{sec}]")
         for k, (_, _, help_) in keys.items():
-            v = cfg[sec].get(k)
+            v = getattr(getattr(cfg, sec), k)
             origin = "default" if v == base[sec][k] else f"from {path}"
             if v is None:
                 lines.append(f"# {k} =   # unset: {help_}")
@@ -49,6 +49,6 @@ def show(config, as_json):
 
     cfg = load_config(config)
     if as_json:
-        echo_json(cfg)
+        echo_json(cfg.to_dict())
     else:
         click.echo(render(cfg, config))

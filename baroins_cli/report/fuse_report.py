@@ -11,6 +11,7 @@ import json
 import os
 import shutil
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -83,8 +84,8 @@ def calibrated_toml(run) -> str:
         if e.get("note"):
             txt += f"; {e['note']}"
         comments[k] = txt
-    cfg["filter"]["model"] = run.result.model
-    body = {s: v for s, v in cfg.items() if s in ("baro_error", "accelerometer", "filter", "input", "csv")}
+    cfg = replace(cfg, filter=replace(cfg.filter, model=run.result.model))
+    body = {s: getattr(cfg, s).as_dict() for s in ("baro_error", "accelerometer", "filter", "input", "csv")}
     return dump_config(body, comments, header="written by baroins fuse: the parameters it used "
                                               "(identified ones marked). Freeze them with -c this file.")
 
