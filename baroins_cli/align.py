@@ -88,6 +88,7 @@ class AlignedInputs:
 # implementation
 
 from .config import Config, Input  # noqa: E402
+from .core.interp import gap_threshold, interp_no_bridge, median_dt  # noqa: E402,F401
 from .errors import InputError, UsageError  # noqa: E402
 from .series import FlightSeries, Stream  # noqa: E402
 from .io.common import home_relative  # noqa: E402
@@ -158,55 +159,6 @@ def _in_gap(t: np.ndarray, gaps: list[Gap]) -> np.ndarray:
     for g in gaps:
         mask |= (t > g.start_s) & (t < g.end_s)
     return mask
-
-
-def interp_no_bridge(t_new, t, v, max_gap_s: float) -> np.ndarray:
-    """Linear interpolation of v(t) at t_new; NaN outside [t0, t_end] and inside gaps > max_gap_s.
-
-    ``v`` is (n,) or (n, k) (k columns, each by ``np.interp``; the result (m, k)).  ``t`` must
-    increase.  Strictly inside an interval longer than ``max_gap_s`` the result is NaN; exact
-    samples at its ends are kept, except the last sample when the last interval is such a gap.
-    """
-    t_new = np.asarray(t_new, float)
-    t = np.asarray(t, float)
-    v = np.asarray(v, float)
-    if len(t) == 0:
-        return np.full((len(t_new),) + v.shape[1:], np.nan)
-    if len(t) == 1:
-        out = np.full((len(t_new),) + v.shape[1:], np.nan)
-        out[np.abs(t_new - t[0]) <= max_gap_s / 2] = v[0]
-        return out
-    if v.ndim == 1:
-        out = np.interp(t_new, t, v, left=np.nan, right=np.nan)
-    else:
-        out = np.empty((len(t_new), v.shape[1]))
-        for i in range(v.shape[1]):
-            out[:, i] = np.interp(t_new, t, v[:, i], left=np.nan, right=np.nan)
-    gi = np.flatnonzero(np.diff(t) > max_gap_s)        # intervals (t[i], t[i+1]) too long
-    if len(gi):
-        out[_in_intervals(t_new, t[gi], t[gi + 1], last=gi[-1] == len(t) - 2)] = np.nan
-    return out
-
-
-def _in_intervals(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, last: bool) -> np.ndarray:
-    """Mask of x strictly inside any (lo[i], hi[i]) (sorted, disjoint); with ``last`` also
-    x == hi[-1].  One pass over x when x is sorted (the usual case: a sensor clock)."""
-    if len(x) > 1 and not (x[1:] >= x[:-1]).all():
-        j = np.searchsorted(lo, x, side="left") - 1      # the interval starting before x
-        ok = j >= 0
-        jj = np.clip(j, 0, None)
-        m = ok & (x > lo[jj]) & (x < hi[jj])
-        if last:
-            m |= x == hi[-1]
-        return m
-    a = np.searchsorted(x, lo, side="right")            # first x > lo
-    b = np.searchsorted(x, hi, side="left")             # first x >= hi
-    if last:
-        b[-1] = np.searchsorted(x, hi[-1], side="right")
-    d = np.zeros(len(x) + 1, np.int32)
-    np.add.at(d, a, 1)
-    np.add.at(d, b, -1)
-    return np.cumsum(d[:-1]) > 0
 
 
 def _stack(s: Stream, names) -> np.ndarray:
@@ -443,7 +395,7 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
             raise InputError(f"the window {window} holds no data of {name}; the log's clock runs "
                              f"{span}: give --start/--end inside it (see baroins inspect)")
 
-    gaps = find_gaps("imu", t_imu, max_gap_s) + find_gaps("baro", t_b, max(max_gap_s, 5.0 * _median_dt(t_b)))
+    gaps = find_gaps("imu", t_imu, max_gap_s) + find_gaps("baro", t_b, gap_threshold(t_b, max_gap_s))
     if "imu" in need and len(t_imu) and len(t_b):
         _check_overlap(t_imu, t_b, name)
 
@@ -454,7 +406,7 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
                      "gravity computed with the baro altitude as if it were AMSL")
 
     if t_imu is not None and len(t_imu) > 2 and f_down is not None:
-        rate = 1.0 / max(_median_dt(t_imu), 1e-9)
+        rate = 1.0 / max(median_dt(t_imu), 1e-9)
         if rate < 10.0:
             notes.append(f"IMU at {rate:.1f} Hz: too slow for inertial fusion (want >= 10 Hz, "
                          f"ideally >= 50); manoeuvres between samples are missed and the fused "
@@ -494,7 +446,7 @@ def _baro_to_amsl(t_b, alt_b, t_r, alt_r, ref_origin, t_t, alt_t, truth_origin, 
     for t, a, origin in ((t_r, alt_r, ref_origin), (t_t, alt_t, truth_origin)):
         if t is None or len(t) < 2 or home_relative(origin):   # not AMSL (SITL's SIM2)
             continue
-        ai = interp_no_bridge(t_b, t, a, max(max_gap_s, 5.0 * _median_dt(t)))
+        ai = interp_no_bridge(t_b, t, a, gap_threshold(t, max_gap_s))
         d = ai - alt_b
         d = d[np.isfinite(d)]
         if len(d) >= 3:
@@ -509,9 +461,3 @@ def _baro_to_amsl(t_b, alt_b, t_r, alt_r, ref_origin, t_t, alt_t, truth_origin, 
             isa = pressure_to_alt_m(p[ok], 101325.0)
             return float(np.median(isa - a[ok])), "pressure (ISA, standard sea-level pressure)"
     return 0.0, "none"
-
-
-def _median_dt(t) -> float:
-    if t is None or len(t) < 2:
-        return 0.0
-    return float(np.median(np.diff(t)))

@@ -14,7 +14,7 @@ if TYPE_CHECKING:  # imported only when the functions run: `import baroins_cli` 
     import os
 
     from .fit_pipeline import FitRun
-    from .fuse_pipeline import FuseRun
+    from .pipeline.fuse import FuseRun
     from .io.common import ReadOptions
     from .series import FlightSeries
 
@@ -54,7 +54,9 @@ def fuse(log: "str | os.PathLike | FlightSeries", config: "str | os.PathLike | d
     -------
     FuseRun
         ``result`` (FusionResult arrays), ``inputs`` (aligned inputs), ``config`` (the full
-        config used), ``summary`` (summary.json's content); ``to_dataframe()``,
+        config used, a frozen ``config.Config``: ``run.config.filter.model``), ``summary``
+        (summary.json's sections, typed: ``report.fuse_summary.FuseSummary``, read by
+        attribute or key; ``summary.to_dict()`` is the file's content); ``to_dataframe()``,
         ``write(outdir)``, ``plot()``.
 
     Raises
@@ -67,10 +69,10 @@ def fuse(log: "str | os.PathLike | FlightSeries", config: "str | os.PathLike | d
     Examples
     --------
     >>> run = fuse("sample_logs/copter_short.bin", model="paper")     # doctest: +SKIP
-    >>> run.summary["scores"]["rms_m"]["fused"]                        # doctest: +SKIP
+    >>> run.summary.scores.rms_m["fused"]                              # doctest: +SKIP
     0.75...
     """
-    from .fuse_pipeline import fuse as _fuse
+    from .pipeline.fuse import fuse as _fuse
 
     return _fuse(log, config, overrides=overrides, start_s=start_s, end_s=end_s, model=model,
                  smooth=smooth, compare=compare, input_format=input_format)

@@ -191,7 +191,7 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
     from .core.runs import RunInputs, build_epochs, segment
     from .core.vertical import Epochs, Prior, Reference
     from .errors import InputError
-    from .fuse_pipeline import noise_params
+    from .core.fuse import noise_params
 
     fl = cfg["filter"]
     with_bias = fl["model"] != "paper"

@@ -2,14 +2,15 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
 
 def jsonable(x):
-    """dicts/lists/tuples recursively; numpy scalars and arrays to Python; NaN/inf to None
+    """dicts (any Mapping)/lists/tuples recursively; numpy scalars and arrays to Python; NaN/inf to None
     (strict JSON has no NaN)."""
-    if isinstance(x, dict):
+    if isinstance(x, Mapping):          # dicts, and the typed Config / FuseSummary
         return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
         return [jsonable(v) for v in x]

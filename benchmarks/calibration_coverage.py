@@ -40,7 +40,7 @@ KEYS = {"baro_error.sigma2_m2": lambda p: p.baro_sigma_m ** 2,
 
 
 def one(case: str, seed: int) -> dict:
-    from baroins_cli.fuse_pipeline import fuse
+    from baroins_cli.pipeline.fuse import fuse
     from baroins_cli.sim.simulator import SimParams, simulate
 
     kw = dict(CASES[case])

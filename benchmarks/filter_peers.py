@@ -185,7 +185,7 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
     check_max_abs_diff_m (filterpy, statsmodels), statsmodels_mode.
     """
     from baroins_cli.core.fusion import FilterOptions
-    from baroins_cli.fuse_pipeline import filter_model, gate_threshold
+    from baroins_cli.core.fuse import filter_model, gate_threshold
 
     say = print if verbose else (lambda *a, **k: None)
     reps = repeats or (3 if quick else 5)

@@ -32,7 +32,7 @@ def slope_against_truth(ai) -> float:
 
 def one(path: Path) -> dict:
     from baroins_cli.fit_pipeline import fit
-    from baroins_cli.fuse_pipeline import fuse
+    from baroins_cli.pipeline.fuse import fuse
 
     t0 = time.perf_counter()
     run = fit(str(path), method="mle")

@@ -27,7 +27,7 @@ def rms(e) -> float:
 
 
 def one(name: str, baro: str, seed: int, duration_s: float) -> dict:
-    from baroins_cli.fuse_pipeline import fuse
+    from baroins_cli.pipeline.fuse import fuse
     from baroins_cli.sim import presets
 
     res = presets.flight(name, seed=seed, duration_s=duration_s, baro=baro)

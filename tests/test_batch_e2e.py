@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("baroins_cli.fuse_pipeline", reason="run_fuse not on this branch yet")
+pytest.importorskip("baroins_cli.pipeline.fuse", reason="run_fuse not on this branch yet")
 
 from click.testing import CliRunner  # noqa: E402
 

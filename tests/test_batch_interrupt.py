@@ -31,7 +31,7 @@ N_LOGS = 10
 
 def _have_fuse() -> bool:
     try:
-        import baroins_cli.fuse_pipeline  # noqa: F401
+        import baroins_cli.pipeline.fuse  # noqa: F401
     except ImportError:
         return False
     return True

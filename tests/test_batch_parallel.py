@@ -1,6 +1,6 @@
 """Identical batch results with --jobs 1, --jobs 2 and a real Dask LocalCluster (no mocks).
 
-Runs the real ``run_fuse`` once it is importable (baroins_cli.fuse_pipeline on main), else the
+Runs the real ``run_fuse`` once it is importable (baroins_cli.pipeline.fuse on main), else the
 small real CSV pipeline of test_batch_helpers.  Compared: every output file of every log
 byte for byte (except manifest.json and summary.json, which hold timings), summary.json
 numerically except ``timing_s``, and the batch summary rows except the timing fields.
@@ -20,7 +20,7 @@ from test_batch_helpers import csv_pipeline, make_csv_log
 
 def pipeline_under_test():
     try:
-        import baroins_cli.fuse_pipeline  # noqa: F401
+        import baroins_cli.pipeline.fuse  # noqa: F401
     except ImportError:
         return csv_pipeline
     return None          # run_batch's default: the real run_fuse

@@ -110,7 +110,7 @@ FUSE_SECTIONS = ("baro_error", "accelerometer", "filter")
                                       and SCHEMA[s][k][0] is float])
 def test_accepted_extremes_fuse_to_finite_altitudes(fs, sec, key):
     from baroins_cli.errors import BaroinsError
-    from baroins_cli.fuse_pipeline import fuse
+    from baroins_cli.pipeline.fuse import fuse
 
     lo, hi = RANGES[f"{sec}.{key}"]
     for v in (lo, hi):
@@ -131,7 +131,7 @@ def test_accepted_extremes_fuse_to_finite_altitudes(fs, sec, key):
 def test_omega_zero_first_order_everywhere(fs, model, smooth):
     """omega = 0 (what fit writes with first_order) used to raise ZeroDivisionError in the
     smoother: the first-order model's P^- is singular."""
-    from baroins_cli.fuse_pipeline import fuse
+    from baroins_cli.pipeline.fuse import fuse
 
     run = fuse(fs, {"baro_error": {"omega_rad_per_s": 0.0}}, model=model, smooth=smooth)
     a = run.result.alt_fused_m

@@ -65,7 +65,7 @@ def test_jump_keeps_the_longest_piece(clean_csv, tmp_path):
     t0 = read_log(d / "clean.csv").get("baro").t_s
     assert t[0] > 1e6 and len(t) == np.count_nonzero(t0 > t0[0] + 20.0)
     assert "time jumps by more than 3600 s" in fs.damage.summary()
-    from baroins_cli.fuse_pipeline import fuse
+    from baroins_cli.pipeline.fuse import fuse
 
     run = fuse(p)
     a = run.result.alt_fused_m

@@ -89,7 +89,7 @@ def with_causal_model(monkeypatch):
 
 def test_a_new_model_is_one_table_entry(with_causal_model):
     from baroins_cli.config import load_config
-    from baroins_cli.fuse_pipeline import fuse
+    from baroins_cli.pipeline.fuse import fuse
 
     cfg = load_config()
     run = fuse("sample_logs/copter_short.bin", cfg, model="paper+bias-causal")

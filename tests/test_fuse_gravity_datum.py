@@ -10,7 +10,7 @@ import pytest
 from baroins_cli.config import load_config
 from baroins_cli.core.fusion import gravity_coeffs
 from baroins_cli.core.gravity import gravity_mps2
-from baroins_cli.fuse_pipeline import fuse
+from baroins_cli.pipeline.fuse import fuse
 from baroins_cli.sim.simulator import simulate
 from baroins_cli.sim.writers import write_sim
 

@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from baroins_cli.cli import cli
-from baroins_cli.fuse_pipeline import fuse, run_fuse
+from baroins_cli.pipeline.fuse import fuse, run_fuse
 from fuse_truth import config_for, make_flight
 
 FUSED = ["time_s", "alt_fused_m", "alt_fused_std_m", "alt_filtered_m", "alt_filtered_std_m",
@@ -46,7 +46,7 @@ def test_api_contract_and_summary_schema(flight):
     assert set(sc["rms_m"]) == {"fused", "filtered", "baro", "onboard", "ins_free"}
     assert sc["rms_m"]["fused"] < sc["rms_m"]["baro"]
     assert sc["rms_m"]["onboard"] is None
-    json.dumps(s)  # JSON-able as is
+    json.dumps(s.to_dict())  # typed sections; to_dict() is summary.json, JSON-able as is
     # options override the config
     r2 = fuse(flight.inputs, config_for("copter"), model="paper+bias", smooth=False)
     assert r2.summary["model"] == "paper+bias" and r2.summary["smooth"] is False
@@ -124,7 +124,7 @@ def test_parquet_without_pyarrow_is_a_clear_usage_error(flight, tmp_path, monkey
 def test_external_ins_altitude_is_corrected_by_the_estimated_error(flight):
     """AlignedInputs with ins_alt_m (CSV): same answer as integrating the specific force."""
     from baroins_cli.core.fusion import run_filter
-    from baroins_cli.fuse_pipeline import filter_model
+    from baroins_cli.core.fuse import filter_model
 
     inp = flight.inputs
     cfg = config_for("copter")

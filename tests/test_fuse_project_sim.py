@@ -6,7 +6,7 @@ import pytest
 
 sim = pytest.importorskip("baroins_cli.sim.simulator")
 
-from baroins_cli.fuse_pipeline import fuse  # noqa: E402
+from baroins_cli.pipeline.fuse import fuse  # noqa: E402
 
 CASES = [("copter", 300.0, None, 0.6), ("paper", 1200.0, "configs/paper.toml", 0.15)]
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from baroins_cli.errors import InputError
-from baroins_cli.fuse_pipeline import fuse, run_fuse
+from baroins_cli.pipeline.fuse import fuse, run_fuse
 
 USABLE = [
     "bin/ap_copter33dev_2014_pxf_gpsflight_218.BIN",

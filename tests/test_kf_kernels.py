@@ -14,7 +14,7 @@ from baroins_cli.core.fusion import FilterOptions, run_filter
 from baroins_cli.core.reference import reference_filter
 from baroins_cli.core.status import Status
 from baroins_cli.core.smoother import rts_smooth, rts_smooth_reference
-from baroins_cli.fuse_pipeline import initial_vz_from_baro
+from baroins_cli.core.fuse import initial_vz_from_baro
 
 from test_kalman import _flight, model
 

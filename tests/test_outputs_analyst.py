@@ -132,7 +132,7 @@ def test_json_is_summary_json_and_report_written(fused_bin):
 
 
 def test_ulog_utc_and_csv_without_gps_time(sim_logs, tmp_path):
-    from baroins_cli.fuse_pipeline import fuse
+    from baroins_cli.pipeline.fuse import fuse
 
     run = fuse(sim_logs / "f.ulg")
     assert run.summary["clock"]["utc_offset_s"] == pytest.approx(BOOT_UNIX_S, abs=1e-3)
@@ -148,7 +148,7 @@ def test_ulog_utc_and_csv_without_gps_time(sim_logs, tmp_path):
 
 
 def test_no_absolute_altitude_no_amsl_columns(tmp_path):
-    from baroins_cli.fuse_pipeline import fuse
+    from baroins_cli.pipeline.fuse import fuse
 
     src = pd.read_csv(REPO / "sample_logs" / "copter_canonical.csv")
     src = src.drop(columns=[c for c in ("ref_alt_m", "pressure_pa", "truth_alt_m", "truth_vz_mps") if c in src])
@@ -400,7 +400,7 @@ def test_real_logs_utc_from_gps_time(real_logs, name, year):
 
 def test_parquet_keeps_utc_as_a_timestamp(sim_logs, tmp_path):
     pytest.importorskip("pyarrow")
-    from baroins_cli.fuse_pipeline import fuse
+    from baroins_cli.pipeline.fuse import fuse
 
     run = fuse(sim_logs / "f.bin")
     run.write(tmp_path / "p", fmt="parquet", plots=False)

@@ -120,7 +120,7 @@ def logs(sim, tmp_path_factory):
 
 
 def _fuse(path):
-    from baroins_cli.fuse_pipeline import fuse
+    from baroins_cli.pipeline.fuse import fuse
 
     return fuse(path)
 
@@ -183,7 +183,7 @@ def test_inspect_verdict_is_the_fuse_check():
     """IMU and attitude both present but never at the same time: inspect used to say
     "fuse: usable" and fuse then refused; now both give fuse's reason."""
     from baroins_cli.errors import InputError
-    from baroins_cli.fuse_pipeline import fuse
+    from baroins_cli.pipeline.fuse import fuse
     from baroins_cli.inspect import describe
 
     n = 2000

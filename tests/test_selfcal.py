@@ -10,7 +10,8 @@ import pytest
 from baroins_cli.core import vertical as V
 from baroins_cli.core.kalman import FilterModel
 from baroins_cli.core.gauss_markov import GaussMarkov2
-from baroins_cli.fuse_pipeline import fuse, fuse_inputs
+from baroins_cli.pipeline.fuse import fuse
+from baroins_cli.core.fuse import fuse_inputs
 from fuse_truth import config_for, make_flight
 
 
@@ -174,7 +175,7 @@ def test_total_state_filter_equals_the_feedback_filter(model):
     equals that of the paper's feedback filter (core/fusion.py) up to the gravity linearisation
     (gravity at the baro altitude instead of the INS's own: micrometres)."""
     from baroins_cli.core.fusion import run_filter
-    from baroins_cli.fuse_pipeline import filter_model
+    from baroins_cli.core.fuse import filter_model
 
     fl = make_flight("copter", 200.0, seed=11)
     cfg = config_for("copter", smooth=False, gate_probability=0.0, calibrate="off", model=model)
@@ -182,7 +183,7 @@ def test_total_state_filter_equals_the_feedback_filter(model):
     inp = fl.inputs
     from baroins_cli.core.fusion import FilterOptions
     from baroins_cli.core.runs import initial_speed
-    from baroins_cli.fuse_pipeline import noise_params
+    from baroins_cli.core.fuse import noise_params
 
     ep = r.track.tracks[0]
     # the same start: the initial speed the total-state filter took from the baro
@@ -269,7 +270,7 @@ def test_injected_accelerometer_spike_does_not_move_the_altitude():
 
 def test_calibrated_toml_reads_back_unchanged(tmp_path):
     from baroins_cli.config import load_config
-    from baroins_cli.fuse_pipeline import run_fuse
+    from baroins_cli.pipeline.fuse import run_fuse
 
     out1, out2 = tmp_path / "a", tmp_path / "b"
     s1 = run_fuse("sample_logs/copter_short.bin", load_config(None), out1, plots=False)

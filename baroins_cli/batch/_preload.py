@@ -8,7 +8,7 @@ Any failure is ignored here: a worker then imports (and reports) it itself.
 import importlib
 
 MODULES = ("numpy", "pandas", "scipy.linalg", "scipy.stats", "baroins_cli.config",
-           "baroins_cli.io", "baroins_cli.align", "baroins_cli.fuse_pipeline",
+           "baroins_cli.io", "baroins_cli.align", "baroins_cli.pipeline.fuse",
            "baroins_cli.fit_pipeline", "baroins_cli.batch.runner")
 
 
@@ -18,7 +18,7 @@ def warm_up() -> None:
     import warnings
 
     from baroins_cli.config import load_config
-    from baroins_cli.fuse_pipeline import fuse
+    from baroins_cli.pipeline.fuse import fuse
     from baroins_cli.io import read_log
     from baroins_cli.sim.simulator import simulate
     from baroins_cli.sim.writers import log_bytes

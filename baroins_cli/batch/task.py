@@ -67,7 +67,7 @@ def default_pipeline(log_path: str, cfg: dict, outdir: Path, *, fit: bool = Fals
     """``run_fuse`` (and ``run_fit``) into outdir; returns ``{"fuse": summary, "fit": dict|None}``."""
     import json
 
-    from ..fuse_pipeline import run_fuse
+    from ..pipeline.fuse import run_fuse
     from ..io.atomic import write_text
 
     summary = run_fuse(log_path, cfg, outdir, plots=plots, fmt="csv", report=True,

@@ -52,7 +52,7 @@ def command(log, config, outdir, model, no_smooth, no_plots, report, fmt, start_
     from pathlib import Path
 
     from ..config import load_config
-    from ..fuse_pipeline import run_fuse
+    from ..pipeline.fuse import run_fuse
 
     overrides = {"filter": {}}
     if model is not None:

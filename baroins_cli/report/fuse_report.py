@@ -196,13 +196,14 @@ def write_data_files(run, stage: Path, fmt: str = "csv", plots: bool = True) -> 
 
 def write_outputs(run, outdir, *, fmt="csv", plots=True, summary_hook=None,
                   report=False) -> list[str]:
-    """Write all outputs atomically; ``summary_hook(summary)`` may update the summary (timing)
-    just before summary.json is written; ``report``: also report.html (report/html.py)."""
+    """Write all outputs atomically; ``summary_hook(summary) -> summary`` may give the summary
+    more (timing) just before summary.json is written (``run.summary`` becomes it);
+    ``report``: also report.html (report/html.py)."""
     with staging(outdir) as stage:
         names = write_data_files(run, stage, fmt, plots)
-        summ = run.summary
         if summary_hook is not None:
-            summary_hook(summ)
+            run.summary = summary_hook(run.summary)
+        summ = run.summary
         (stage / "summary.json").write_text(summary_text(summ), encoding="utf-8")
         names.append("summary.json")
         if report:

@@ -1,4 +1,4 @@
-"""The analyst's side of a :class:`~baroins_cli.fuse_pipeline.FuseRun`: ``to_dataframe()``,
+"""The analyst's side of a :class:`~baroins_cli.pipeline.fuse.FuseRun`: ``to_dataframe()``,
 ``write(outdir)`` and ``plot()`` (the methods delegate here)."""
 from __future__ import annotations
 

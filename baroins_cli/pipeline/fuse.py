@@ -1,0 +1,153 @@
+"""fuse's orchestration: read the log, align it, run the filter, build the summary, write.
+
+``fuse(...)`` is pure compute (no files); ``run_fuse(...)`` also writes the DESIGN.md outputs
+atomically.  Both are the contract of pipeline_contract.md (batch and the CLI call them).
+The numerics are core/fuse.py's (``fuse_inputs``), the summary report/fuse_summary.py's,
+the files report/fuse_report.py's.
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from ..align import AlignedInputs
+from ..background import InBackground
+from ..config import Config, resolve_config
+from ..core.fuse import FusionResult, fuse_inputs
+from ..core.models import NAMES as MODEL_NAMES
+from ..errors import InputError
+from ..io.digest import sha256_or_none
+from ..report.fuse_summary import FuseSummary, build_summary, compare_table
+
+
+@dataclass
+class FuseRun:
+    """What :func:`fuse` returns: the result, its inputs, the config used and the summary."""
+
+    result: FusionResult
+    inputs: AlignedInputs
+    config: Config
+    summary: FuseSummary          # summary.json's sections (reads as its dict too)
+    compare: dict | None = None   # model -> FusionResult when compare=True
+
+    def to_dataframe(self):
+        """fused.csv's columns as a pandas DataFrame (see report/run_api.py)."""
+        from ..report.run_api import to_dataframe
+        return to_dataframe(self)
+
+    def write(self, outdir, *, fmt="csv", plots=True, report=False) -> list:
+        """Write fuse's output files into outdir, as ``baroins fuse -o`` does."""
+        from ..report.run_api import write
+        return write(self, outdir, fmt=fmt, plots=plots, report=report)
+
+    def plot(self, path=None):
+        """The altitude figure (matplotlib Figure), saved to path if given."""
+        from ..report.run_api import plot
+        return plot(self, path)
+
+
+
+def _read(log, cfg, input_format=None):
+    from ..io import read_log
+    from ..io.common import ReadOptions
+    from ..series import FlightSeries
+
+    if isinstance(log, FlightSeries):
+        return log, log.path, log.format
+    p = Path(log)
+    if not p.exists():
+        raise InputError(f"log file {p} does not exist; give the path of a flight log")
+    if p.is_dir():
+        raise InputError(f"{p} is a folder; give the path of one flight log (batch takes folders)")
+    fs = read_log(p, ReadOptions.from_config(cfg), fmt=input_format)
+    return fs, str(p), fs.format
+
+
+def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=None,
+         smooth=None, compare=False, input_format=None) -> FuseRun:
+    """Fuse one log (pure compute, no files written).
+
+    Parameters
+    ----------
+    log : path or FlightSeries
+    config : path of a TOML, a (full or partial) config dict, or None (built-in defaults)
+    overrides : nested dict of config overrides (the command line's)
+    start_s, end_s : window on the log's clock, seconds
+    model : "paper" | "paper+bias" | "loop3" (overrides filter.model)
+    smooth : bool (overrides filter.smooth)
+    compare : also run all three models (``FuseRun.compare``, summary["compare"])
+    input_format : force the reader ("dataflash", "tlog", "ulog", "csv"); None: detect
+
+    Returns
+    -------
+    FuseRun
+
+    Examples
+    --------
+    >>> from baroins_cli import fuse
+    >>> run = fuse("flight.bin", "configs/uav.toml")          # doctest: +SKIP
+    >>> run.summary["scores"]["rms_m"]["fused"]               # doctest: +SKIP
+    """
+    from ..align import align
+
+    t0 = time.perf_counter()
+    ov = {k: dict(v) for k, v in (overrides or {}).items()}
+    if model is not None:
+        ov.setdefault("filter", {})["model"] = model
+    if smooth is not None:
+        ov.setdefault("filter", {})["smooth"] = bool(smooth)
+    cfg = resolve_config(config, ov)     # built and validated once, here (or by the caller)
+    digest = None
+    if isinstance(log, (str, os.PathLike)):
+        from ..io import read_log
+        from ..io.common import ReadOptions
+        from ..io.source import check_regular_file
+
+        if os.fspath(log) == "-":            # standard input: read (and screened) here
+            log = read_log("-", ReadOptions.from_config(cfg))
+        else:
+            check_regular_file(log)          # before the hash thread opens it (a FIFO hangs)
+    if isinstance(log, AlignedInputs):
+        inp, path, fmt, damage = log, None, None, ""
+    else:
+        digest = InBackground(sha256_or_none, log) if isinstance(log, (str, os.PathLike)) else None
+        fs, path, fmt = _read(log, cfg, input_format)
+        damage = fs.damage.summary()
+        inp = align(fs, cfg, need=("imu", "baro"), start_s=start_s, end_s=end_s)
+    t1 = time.perf_counter()
+    res = fuse_inputs(inp, cfg)
+    t2 = time.perf_counter()
+    summ = build_summary(res, inp, cfg, path=path, fmt=fmt, damage=damage,
+                         timing={"read": t1 - t0, "filter": t2 - t1},
+                         sha256=None if digest is None else digest.result())
+    from ..report.datum import summary_sections      # datum and clock (report/datum.py)
+    summ = replace(summ, **summary_sections(inp, None if isinstance(log, AlignedInputs) else fs.meta))
+    cmp = None
+    if compare:
+        cmp = {}
+        for m in MODEL_NAMES:
+            cmp[m] = res if m == res.model else fuse_inputs(inp, cfg, model=m)
+        summ = replace(summ, compare=compare_table(cmp))
+    return FuseRun(result=res, inputs=inp, config=cfg, summary=summ, compare=cmp)
+
+def run_fuse(log_path, cfg, outdir, *, plots=True, fmt="csv", start_s=None, end_s=None,
+             compare=False, report=False, input_format=None) -> dict:
+    """Fuse and write fused.csv (or .parquet), covariance, gains, summary.json and plots into
+    outdir, atomically (all files staged, then renamed; summary.json last).  Returns the
+    summary (identical to summary.json's content)."""
+    from ..report.fuse_report import _jsonable, check_format, write_outputs
+
+    t0 = time.perf_counter()
+    check_format(fmt)
+    run = fuse(log_path, cfg, start_s=start_s, end_s=end_s, compare=compare,
+               input_format=input_format)
+    t1 = time.perf_counter()
+
+    def hook(summ: FuseSummary) -> FuseSummary:
+        t2 = time.perf_counter()
+        return summ.with_timing(write=t2 - t1, total=t2 - t0)
+
+    write_outputs(run, outdir, fmt=fmt, plots=plots, summary_hook=hook, report=report)
+    return _jsonable(run.summary.to_dict())

@@ -1,0 +1,472 @@
+"""fuse's summary as typed objects: one frozen dataclass a summary.json section, one field a key.
+
+:func:`build_summary` computes it from a FusionResult; ``FuseSummary.to_dict()`` is
+summary.json's content (``summary_text`` writes it), with DESIGN.md's schema: the field
+order is the key order, and a field holding :data:`ABSENT` is a key the file leaves out
+(``loop3_gains`` of a filter with computed gains, ``clock`` of a log without UTC, ...).
+Every section also reads as a mapping of its JSON keys (``run.summary["scores"]["rms_m"]``),
+as the summary dict did.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+import numpy as np
+
+from .._version import __version__
+from ..core.fuse import FusionResult, chi2_ppf
+from ..core.models import model_spec
+from ..core.status import Status
+
+#: the config sections summary.json's ``parameters`` holds (what the filter used)
+SUMMARY_SECTIONS = ("baro_error", "accelerometer", "filter", "input")
+
+
+class _Absent:
+    """The value of a field whose key summary.json leaves out."""
+
+    def __repr__(self) -> str:
+        return "ABSENT"
+
+
+ABSENT: Any = _Absent()
+
+
+def _plain(v):
+    """A section's JSON form: sections to dicts (absent keys left out), containers copied."""
+    if isinstance(v, _Section):
+        return v.to_dict()
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_plain(x) for x in v]
+    return v
+
+
+class _Section(Mapping):
+    """A summary section: a frozen dataclass whose fields are its JSON keys, in order; read
+    by attribute, or as a mapping of its keys (the JSON form of each value)."""
+
+    def to_dict(self) -> dict:
+        return {f.name: _plain(getattr(self, f.name)) for f in fields(self)
+                if getattr(self, f.name) is not ABSENT}
+
+    def __getitem__(self, key: str):
+        v = getattr(self, key, ABSENT) if isinstance(key, str) else ABSENT
+        if v is ABSENT or key not in self._keys():
+            raise KeyError(key)
+        return _plain(v)
+
+    def _keys(self) -> list[str]:
+        return [f.name for f in fields(self) if getattr(self, f.name) is not ABSENT]
+
+    def __iter__(self):
+        return iter(self._keys())
+
+    def __len__(self) -> int:
+        return len(self._keys())
+
+    __hash__ = None
+
+
+@dataclass(frozen=True, eq=False)
+class InputInfo(_Section):
+    """``input``: the log read (path, reader, sha256, which streams, damage, notes)."""
+
+    path: str | None
+    format: str | None
+    sha256: str | None
+    sources: dict
+    damage: str
+    notes: list
+
+
+@dataclass(frozen=True, eq=False)
+class CalibratedParam(_Section):
+    """One noise parameter of ``calibration.parameters``."""
+
+    value: float
+    ci95: list | None
+    source: str                  # "config" | "identified" | "default (undetermined)"
+    determined: bool
+    note: str | None
+
+
+@dataclass(frozen=True, eq=False)
+class Calibration(_Section):
+    """``calibration``: the mode, what was identified, each parameter; the optimiser's
+    figures (absent when nothing was calibrated)."""
+
+    mode: str
+    identified: list
+    parameters: dict             # "section.key" -> CalibratedParam
+    log_likelihood: float = ABSENT
+    epochs: int = ABSENT
+    decimation: int = ABSENT
+    reference_samples: int = ABSENT
+    evaluations: int = ABSENT
+    converged: bool = ABSENT
+    message: str = ABSENT
+
+
+@dataclass(frozen=True, eq=False)
+class Counts(_Section):
+    """``counts``: samples, epochs and what the filter did at them (core/status.py)."""
+
+    imu_samples: int
+    baro_samples: int
+    epochs: int
+    updates: int
+    rejected_outliers: int
+    reanchored: int
+    gate_resets: int
+    gap_epochs: int
+    runs: int
+    skipped_ground_effect: int
+    deweighted_ground_effect: int
+    gaps: int
+    gaps_imu: int
+    gaps_baro: int
+    status: dict                 # fused.csv's status name -> rows
+
+
+@dataclass(frozen=True, eq=False)
+class Consistency(_Section):
+    """``consistency``: NIS statistics over the accepted updates."""
+
+    mean_nis: float | None
+    nis_95_band: list | None     # [lo, hi] for the mean of n chi-square(1) values
+    mean_nis_in_band: bool
+    share_nis_inside_95: float | None
+    n: int
+
+
+@dataclass(frozen=True, eq=False)
+class Uncertainty(_Section):
+    """``uncertainty``: is alt_fused_std_m the size of the real error?"""
+
+    against: str
+    rms_error_m: float
+    predicted_rms_error_m: float
+    mean_error_std_m: float | None
+    rms_error_over_rms_std: float
+
+
+@dataclass(frozen=True, eq=False)
+class SteadyState(_Section):
+    """``steady_state``: the gains at the last update and the settling time."""
+
+    gains: dict                  # state name -> gain (None: no update)
+    settling_time_s: float | None
+    tolerance: float = ABSENT
+
+
+@dataclass(frozen=True, eq=False)
+class Scores(_Section):
+    """``scores``: RMS of each series against truth or the reference, datum offsets removed."""
+
+    against: str
+    rms_m: dict                  # series -> m or None
+    datum_offset_m: float | None
+    datum_offsets_m: dict
+    n_scored: int
+    datum_note: str
+
+
+@dataclass(frozen=True, eq=False)
+class CompareRow(_Section):
+    """One model of ``compare`` (``--compare``)."""
+
+    smooth: bool
+    against: str | None
+    rms_m: dict | None
+    mean_nis: float | None
+    updates: int
+    rejected_outliers: int
+
+
+@dataclass(frozen=True, eq=False)
+class FuseSummary(_Section):
+    """summary.json: every section, in the file's key order."""
+
+    baroins_version: str
+    input: InputInfo
+    model: str
+    smooth: bool
+    parameters: dict             # config section -> key -> value used
+    calibration: Calibration
+    counts: Counts
+    consistency: Consistency
+    uncertainty: Uncertainty | None
+    warnings: list
+    steady_state: SteadyState
+    scores: Scores | None
+    timing_s: dict = field(default_factory=dict)
+    loop3_gains: dict = ABSENT                 # fixed-gain models
+    accelerometer_bias_mps2: dict = ABSENT     # bias models: final and mean
+    datum: dict = ABSENT                       # report/datum.py
+    clock: dict = ABSENT                       # report/datum.py, logs with UTC
+    compare: dict = ABSENT                     # model -> CompareRow (--compare)
+
+    def with_timing(self, **seconds: float) -> "FuseSummary":
+        """The same summary with more ``timing_s`` phases (write, total)."""
+        return replace(self, timing_s={**self.timing_s, **seconds})
+
+
+# --------------------------------------------------------------------------- the sections
+def _rms(x):
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x ** 2))) if len(x) else None
+
+
+def scores(res: FusionResult) -> Scores | None:
+    """RMS against truth (preferred) or reference, each series' mean (datum) offset removed."""
+    against, target = (("truth", res.alt_truth_m) if res.alt_truth_m is not None
+                       else ("reference", res.alt_ref_m))
+    if target is None:
+        return None
+    series = {"fused": res.alt_fused_m, "filtered": res.alt_filtered_m, "baro": res.alt_baro_m,
+              "onboard": res.alt_onboard_m, "ins_free": res.alt_ins_free_m}
+    base = np.isfinite(target) & np.isfinite(res.alt_fused_m) & np.isfinite(res.alt_baro_m)
+    if base.sum() < 2:
+        return None
+    rms, offs = {}, {}
+    for k, s in series.items():
+        if s is None:
+            rms[k] = None
+            offs[k] = None
+            continue
+        sel = base & np.isfinite(s)
+        if sel.sum() < 2:
+            rms[k] = offs[k] = None
+            continue
+        e = s[sel] - target[sel]
+        offs[k] = float(np.mean(e))
+        rms[k] = _rms(e - offs[k])
+    return Scores(against=against, rms_m=rms, datum_offset_m=offs["fused"], datum_offsets_m=offs,
+                  n_scored=int(base.sum()),
+                  datum_note="each series' mean offset against the " + against
+                             + " over the scored rows is removed before the RMS (datum offsets)")
+
+
+def _updated(ep) -> np.ndarray:
+    """Epochs whose baro update was taken normally (status ok, with an innovation)."""
+    return (((ep["status"] == Status.OK) | (ep["status"] == Status.DEWEIGHTED))
+            & np.isfinite(ep["K"][:, 0]))
+
+
+def consistency(res: FusionResult) -> Consistency:
+    """NIS statistics over the accepted updates (not gated-out, skipped or reset ones).
+
+    mean_nis and its two-sided 95 % band for the mean of N chi-square(1) values,
+    [chi2(0.025, N)/N, chi2(0.975, N)/N]; share_nis_inside_95: the share of single NIS values
+    inside [chi2(0.025, 1), chi2(0.975, 1)] (0.95 for a consistent filter)."""
+    ep = res.epoch
+    nis = ep["nis"][_updated(ep)]
+    nis = nis[np.isfinite(nis)]
+    N = len(nis)
+    if N == 0:
+        return Consistency(mean_nis=None, nis_95_band=None, mean_nis_in_band=False,
+                           share_nis_inside_95=None, n=0)
+    lo, hi = chi2_ppf(0.025, N) / N, chi2_ppf(0.975, N) / N
+    m = float(np.mean(nis))
+    a, b = chi2_ppf(0.025, 1), chi2_ppf(0.975, 1)
+    return Consistency(mean_nis=m, nis_95_band=[float(lo), float(hi)],
+                       mean_nis_in_band=bool(lo <= m <= hi),
+                       share_nis_inside_95=float(np.mean((nis >= a) & (nis <= b))), n=N)
+
+
+def steady_state(res: FusionResult, rel_tol: float = 0.05) -> SteadyState:
+    """Gains at the last update and the time after which every gain stays within rel_tol
+    (5 %) of it (seconds from the first epoch)."""
+    ep = res.epoch
+    K = ep["K"]
+    t = ep["t_s"]
+    upd = np.isfinite(K).all(axis=1)
+    if not upd.any():
+        return SteadyState(gains={s: None for s in res.state_names}, settling_time_s=None)
+    Ku, tu = K[upd], t[upd]
+    kss = Ku[-1]
+    big = np.abs(kss) > 1e-12
+    if not big.any():
+        return SteadyState(gains=dict(zip(res.state_names, map(float, kss))), settling_time_s=0.0)
+    dev = np.abs(Ku[:, big] - kss[big]) > rel_tol * np.abs(kss[big])
+    out_idx = np.nonzero(dev.any(axis=1))[0]
+    ts = float(tu[out_idx[-1] + 1] - t[0]) if len(out_idx) and out_idx[-1] + 1 < len(tu) else \
+        (0.0 if not len(out_idx) else float(tu[-1] - t[0]))
+    return SteadyState(gains=dict(zip(res.state_names, map(float, kss))), settling_time_s=ts,
+                       tolerance=rel_tol)
+
+
+def uncertainty_check(res: FusionResult) -> Uncertainty | None:
+    """Is alt_fused_std_m what the error really is?  Against truth (else the reference), on
+    another datum: the mean error is removed, and so is its share of the predicted variance
+    (the smoother's variance of the mean error over the log: the baro's slow error and the
+    scale, common to all epochs).  About 1 when the reported std is honest."""
+    target = res.alt_truth_m if res.alt_truth_m is not None else res.alt_ref_m
+    if target is None:
+        return None
+    e = res.alt_fused_m - target
+    s = res.alt_fused_std_m
+    ok = np.isfinite(e) & np.isfinite(s)
+    if ok.sum() < 10:
+        return None
+    e = e[ok] - np.mean(e[ok])
+    var_mean = float(getattr(res.track, "var_mean_error_m2", math.nan))
+    ms = float(np.mean(s[ok] ** 2))
+    if not 0.0 <= var_mean <= ms:
+        var_mean = math.nan
+    pred = math.sqrt(max(ms - var_mean, 1e-24)) if math.isfinite(var_mean) else math.sqrt(ms)
+    rms_e = float(np.sqrt(np.mean(e ** 2)))
+    return Uncertainty(against="truth" if res.alt_truth_m is not None else "reference",
+                       rms_error_m=rms_e, predicted_rms_error_m=pred,
+                       mean_error_std_m=math.sqrt(var_mean) if math.isfinite(var_mean) else None,
+                       rms_error_over_rms_std=rms_e / max(pred, 1e-12))
+
+
+def counts(res: FusionResult, inp) -> Counts:
+    """What the filter did: updates, rejections, re-anchorings, gaps (inp: AlignedInputs)."""
+    ep = res.epoch
+    st = ep["status"]
+    names = np.asarray(Status.names(), dtype=object)[np.asarray(st, np.int64)]   # fused.csv's
+    upd = np.isfinite(ep["K"][:, 0])
+    out = res.track if hasattr(res.track, "n_runs") else None
+    return Counts(imu_samples=int(len(inp.t_s)), baro_samples=int(len(inp.t_baro_s)),
+                  epochs=int(len(st)),
+                  updates=int(np.sum(upd)),
+                  rejected_outliers=int(np.sum(st == Status.REJECTED)),
+                  reanchored=int(np.sum(st == Status.REANCHORED)),
+                  gate_resets=int(np.sum(st == Status.REANCHORED)),
+                  gap_epochs=int(np.sum(st == Status.GAP)),
+                  runs=int(out.n_runs) if out is not None else 1,
+                  skipped_ground_effect=int(np.sum(st == Status.SKIPPED)),
+                  deweighted_ground_effect=int(np.sum(st == Status.DEWEIGHTED)),
+                  gaps=int(len(inp.gaps)),
+                  gaps_imu=int(sum(g.sensor == "imu" for g in inp.gaps)),
+                  gaps_baro=int(sum(g.sensor == "baro" for g in inp.gaps)),
+                  status={n: int(np.sum(names == n))
+                          for n in ("ok", "rejected", "reanchored", "gap")})
+
+
+def calibration_section(calib, cfg) -> Calibration:
+    """summary.json's calibration: every noise parameter, its value, 95 % interval, source."""
+    from ..core.calibrate import CONFIG_KEY
+
+    mode = cfg.filter.calibrate
+    if calib is None:
+        return Calibration(mode=mode, identified=[], parameters={})
+    params = {}
+    for name, e in calib.estimates.items():
+        sec, key = CONFIG_KEY.get(name, ("reference", name))
+        params[f"{sec}.{key}"] = CalibratedParam(value=e.value,
+                                                 ci95=list(e.ci95) if e.ci95 else None,
+                                                 source=e.source, determined=bool(e.determined),
+                                                 note=e.note)
+    return Calibration(mode=mode, identified=[f"{CONFIG_KEY[k][0]}.{CONFIG_KEY[k][1]}"
+                                              for k in calib.identified() if k in CONFIG_KEY],
+                       parameters=params, log_likelihood=calib.loglik, epochs=calib.n_epochs,
+                       decimation=calib.decimation, reference_samples=calib.n_ref,
+                       evaluations=calib.evaluations, converged=calib.converged,
+                       message=calib.message)
+
+
+def warnings_for(res: FusionResult, cons: Consistency, cnt: Counts, calib) -> list[str]:
+    """One line per problem a user must know of: what is wrong and what to try."""
+    w = []
+    n_upd = max(cnt.updates + cnt.rejected_outliers, 1)
+    share = cnt.rejected_outliers / n_upd
+    if share > 0.02:
+        w.append(f"the gate rejected {100 * share:.1f} % of the baro updates: the noise model does "
+                 f"not fit this log; check the IMU and attitude data (baroins inspect), or set "
+                 f"[filter] calibrate = \"auto\" and leave the noise keys out of the config")
+    if cnt.reanchored > max(5, 0.02 * n_upd):
+        w.append(f"the INS was re-anchored to the baro {cnt.reanchored} times: its specific "
+                 f"force disagrees with the baro (impacts, clipping, vibration, a wrong attitude); "
+                 f"the fused altitude follows the baro there")
+    m = cons.mean_nis
+    band = cons.nis_95_band
+    # outside its band, and off by more than 10 % in variance: on a long log the band is a
+    # per cent wide, and a 3 % misfit of the std's square matters to no one
+    if m is not None and band is not None and not (band[0] <= m <= band[1]) and abs(m - 1) > 0.1:
+        w.append(f"mean NIS {m:.2f} is outside its 95 % band [{band[0]:.2f}, {band[1]:.2f}]: the "
+                 f"reported std is {'too small' if m > band[1] else 'too large'} for this log's "
+                 f"errors" + ("; the self-calibration could not find a model that fits: check "
+                              "the log for faults (baroins inspect)" if calib is not None and calib.identified()
+                              else "; try [filter] calibrate = \"auto\" without the noise keys"))
+    ep = res.epoch
+    d = np.abs(ep["alt_fused_m"] - ep["alt_baro_m"])
+    if res.track is not None and hasattr(res.track, "params"):
+        p = res.track.params
+        lim = 5.0 * math.sqrt(p.sigma2_m2 + p.white_noise_std_m ** 2) + 5.0 * np.nan_to_num(
+            ep["alt_fused_std_m"], nan=0.0)
+        far = d > lim
+        if far.any():
+            t = ep["t_s"]
+            # longest stretch of consecutive far epochs
+            idx = np.flatnonzero(far)
+            brk = np.flatnonzero(np.diff(idx) > 1)
+            starts = np.r_[idx[0], idx[brk + 1]]
+            ends = np.r_[idx[brk], idx[-1]]
+            longest = float(np.max(t[ends] - t[starts]))
+            if longest > 10.0:
+                w.append(f"the fused altitude leaves the baro by more than 5 baro sigmas for "
+                         f"{longest:.0f} s: the inertial data cannot be trusted there; compare "
+                         f"with --model loop3 and check the IMU (baroins inspect)")
+    return w
+
+
+def build_summary(res: FusionResult, inp, cfg, *, path=None, fmt=None, damage="", timing=None,
+                  sha256=None) -> FuseSummary:
+    """summary.json's content (inp: AlignedInputs, cfg: config.Config).  ``sha256``: the
+    log's digest if already known (fuse hashes the file in the background while it reads it:
+    0.1-0.3 s for an hour at 400 Hz)."""
+    from ..config import effective_config
+    from ..io.digest import sha256_or_none
+
+    sc = scores(res)
+    if sha256 is None and path is not None:
+        sha256 = sha256_or_none(path)
+    used = effective_config(cfg, res.calibration)
+    cons = consistency(res)
+    cnt = counts(res, inp)
+    params = {s: getattr(used, s).as_dict() for s in SUMMARY_SECTIONS}
+    params["filter"]["model"] = res.model
+    params["filter"]["smooth"] = bool(res.smoothed)
+    extra = {}
+    if model_spec(res.model).fixed_gains:
+        from ..core.loop3 import loop3_gains
+        k1, k2, k3 = loop3_gains(cfg.filter.loop3_tau_s)
+        extra["loop3_gains"] = {"k1_per_s": k1, "k2_per_s2": k2, "k3_per_s3": k3,
+                                "tau_s": cfg.filter.loop3_tau_s}
+    if res.bias_mps2 is not None:
+        b = res.epoch["bias_mps2"]
+        extra["accelerometer_bias_mps2"] = {"final": float(b[-1]), "mean": float(np.mean(b))}
+    return FuseSummary(
+        baroins_version=__version__,
+        input=InputInfo(path=None if path is None else str(path), format=fmt, sha256=sha256,
+                        sources=dict(inp.sources), damage=damage, notes=list(inp.notes)),
+        model=res.model, smooth=bool(res.smoothed), parameters=params,
+        calibration=calibration_section(res.calibration, cfg),
+        counts=cnt, consistency=cons, uncertainty=uncertainty_check(res),
+        warnings=warnings_for(res, cons, cnt, res.calibration),
+        steady_state=steady_state(res), scores=sc, timing_s=dict(timing or {}), **extra)
+
+
+def compare_table(results: dict) -> dict:
+    """model -> CompareRow (smooth, rms_m (fused, filtered, baro) or None, mean_nis,
+    updates, rejected)."""
+    out = {}
+    for m, r in results.items():
+        sc = scores(r)
+        st = r.epoch["status"]
+        out[m] = CompareRow(smooth=bool(r.smoothed), against=sc.against if sc else None,
+                            rms_m=({k: sc.rms_m[k] for k in ("fused", "filtered", "baro")}
+                                   if sc else None),
+                            mean_nis=consistency(r).mean_nis,
+                            updates=int(np.sum(np.isfinite(r.epoch["K"][:, 0]))),
+                            rejected_outliers=int(np.sum(st == Status.REJECTED)))
+    return out
