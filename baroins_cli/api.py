@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # imported only when the functions run: `import baroins_cli` stays cheap
     import os
 
-    from .fit_pipeline import FitRun
+    from .report.fit_report import FitRun
     from .pipeline.fuse import FuseRun
     from .io.common import ReadOptions
     from .series import FlightSeries
@@ -131,7 +131,7 @@ def fit(log: "str | os.PathLike | FlightSeries", config: "str | os.PathLike | di
     >>> fr = fit("sample_logs/copter_short.bin")                      # doctest: +SKIP
     >>> open("mine.toml", "w").write(fr.to_toml())                    # doctest: +SKIP
     """
-    from .fit_pipeline import fit as _fit
+    from .pipeline.fit import fit as _fit
 
     return _fit(log, config, method=method, start_s=start_s, end_s=end_s, segment=segment,
                 both=both, first_order=first_order, detrend=detrend, max_lag_s=max_lag_s,

@@ -52,7 +52,7 @@ GOAL = ("sigma2_m2", "beta_per_s", "omega_rad_per_s", "white_noise_std_m")
 
 def one(case: str, seed: int, method: str = "mle", duration_s: float | None = None) -> dict:
     """Simulate one flight, fit it, compare with the truth."""
-    from baroins_cli.fit_pipeline import fit
+    from baroins_cli.pipeline.fit import fit
     from baroins_cli.sim.simulator import simulate
 
     kw = dict(CASES[case])

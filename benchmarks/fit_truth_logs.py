@@ -31,7 +31,7 @@ def slope_against_truth(ai) -> float:
 
 
 def one(path: Path) -> dict:
-    from baroins_cli.fit_pipeline import fit
+    from baroins_cli.pipeline.fit import fit
     from baroins_cli.pipeline.fuse import fuse
 
     t0 = time.perf_counter()

@@ -182,7 +182,7 @@ def test_fit_option_with_real_fit(tmp_path):
     """--fit runs the real run_fit next to run_fuse: fit.toml that load_config accepts, the
     fitted numbers in the summary, and a log fit cannot use reported as the failed check
     'fit: ...' with fuse's results kept."""
-    pytest.importorskip("baroins_cli.fit_pipeline", reason="run_fit not on this branch yet")
+    pytest.importorskip("baroins_cli.pipeline.fit", reason="run_fit not on this branch yet")
     from baroins_cli.config import load_config
     from baroins_cli.sim.simulator import simulate
     from baroins_cli.sim.writers import write_sim

@@ -10,7 +10,7 @@ from baroins_cli.cli import cli
 from baroins_cli.config import load_config
 from baroins_cli.core.gauss_markov import GaussMarkov2, simulate
 from baroins_cli.errors import InputError
-from baroins_cli.fit_pipeline import fit, run_fit
+from baroins_cli.pipeline.fit import fit, run_fit
 
 G = 9.80665
 MODEL = GaussMarkov2(4.0, 0.1, 0.3)

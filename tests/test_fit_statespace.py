@@ -103,7 +103,7 @@ def test_90_s_flight_gives_a_partial_model_exit_0(tmp_path):
 
 def test_scale_against_the_reference_with_its_interval():
     """An aircraft climbing to ~1 km with a baro 3 % over-reading height changes."""
-    from baroins_cli.fit_pipeline import fit
+    from baroins_cli.pipeline.fit import fit
     from baroins_cli.sim.simulator import simulate
 
     r = simulate("paper", 600.0, seed=3, baro_scale=1.03, gps_rate_hz=5.0, gps_noise_m=3.0,
@@ -121,7 +121,7 @@ def test_no_reference_is_exit_3_but_the_likelihood_runs_without_it():
     from baroins_cli.align import align
     from baroins_cli.config import defaults
     from baroins_cli.errors import InputError
-    from baroins_cli.fit_pipeline import fit
+    from baroins_cli.pipeline.fit import fit
     from baroins_cli.fit_statespace import fit_state_space
     from baroins_cli.sim.simulator import simulate
 

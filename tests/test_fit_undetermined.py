@@ -10,7 +10,7 @@ from click.testing import CliRunner
 from baroins_cli.cli import cli
 from baroins_cli.config import load_config
 from baroins_cli.core.gm_fit import GaussMarkovFit
-from baroins_cli.fit_pipeline import undetermined_parameters
+from baroins_cli.core.gm_fit import undetermined_parameters
 
 
 def _fit(**ci):

@@ -9,7 +9,7 @@ import importlib
 
 MODULES = ("numpy", "pandas", "scipy.linalg", "scipy.stats", "baroins_cli.config",
            "baroins_cli.io", "baroins_cli.align", "baroins_cli.pipeline.fuse",
-           "baroins_cli.fit_pipeline", "baroins_cli.batch.runner")
+           "baroins_cli.pipeline.fit", "baroins_cli.batch.runner")
 
 
 def warm_up() -> None:

@@ -74,7 +74,7 @@ def default_pipeline(log_path: str, cfg: dict, outdir: Path, *, fit: bool = Fals
                        input_format=input_format)
     fit_out = None
     if fit:
-        from ..fit_pipeline import run_fit
+        from ..pipeline.fit import run_fit
 
         from ..errors import BaroinsError
 

@@ -64,7 +64,8 @@ def command(log, config_path, out_toml, method, start_s, end_s, segment, first_o
     import json
 
     from ..config import load_config
-    from ..fit_pipeline import render_table, run_fit
+    from ..pipeline.fit import run_fit
+    from ..report.fit_report import render_table
 
     both = method == "both"
     cfg = load_config(config_path)

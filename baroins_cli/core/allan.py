@@ -144,3 +144,80 @@ def allan_noise(y, dt_s: float) -> AllanResult:
         bias_instability_tau_s=float(tau[imin]), bias_rw_psd_m2_per_s5=float(K2),
         min_at_end=bool(imin == len(adev) - 1), tau_s=tau, adev_mps2=adev, duration_s=float(T),
         dt_s=float(dt_s), n_samples=int(len(y)))
+
+
+# --------------------------------------------------------------------------- fit's use of it
+#: shortest stationary IMU record fit takes the Allan deviation of, s
+MIN_ALLAN_S = 8.0
+
+
+@dataclass(frozen=True)
+class AccelFit:
+    """Accelerometer noise result.
+
+    allan : AllanResult or None (not estimated: see ``reason``)
+    segment_s : (start, end) on the log's clock of the stationary segment used, or None
+    segment_source : "auto" (detected before take-off) | "given" (--stationary)
+    reason : why it was not estimated ("" when it was)
+    """
+
+    allan: object | None
+    segment_s: tuple | None
+    segment_source: str
+    reason: str = ""
+
+    @property
+    def psd_m2_per_s3(self) -> float | None:
+        return None if self.allan is None else self.allan.psd_m2_per_s3
+
+    def as_dict(self) -> dict:
+        d = {"estimated": self.allan is not None, "segment_s": list(self.segment_s) if self.segment_s else None,
+             "segment_source": self.segment_source, "reason": self.reason or None}
+        a = self.allan
+        if a is not None:
+            d.update({
+                "psd_m2_per_s3": a.psd_m2_per_s3, "psd_ci95": list(a.psd_ci),
+                "white_noise_coeff_mps2_per_rthz": a.n_mps2_per_rthz,
+                "adev_at_1s_mps2": a.adev_at_1s_mps2,
+                "bias_instability_mps2": a.bias_instability_mps2,
+                "bias_instability_tau_s": a.bias_instability_tau_s,
+                "bias_instability_is_upper_bound": a.min_at_end,
+                "bias_rw_psd_m2_per_s5": a.bias_rw_psd_m2_per_s5,
+                "duration_s": a.duration_s, "dt_s": a.dt_s, "n_samples": a.n_samples,
+            })
+        return d
+
+
+def accel_noise(ai, have_imu: bool, stationary_s) -> AccelFit:
+    """The Allan deviation of the vertical specific force over a stationary segment (given, or
+    detected before take-off); ``ai``: AlignedInputs."""
+    from ..errors import UsageError
+    from .gm_fit import initial_stationary
+
+    accel = AccelFit(None, None, "auto", "no specific force in the log")
+    if have_imu:
+        if stationary_s is not None:
+            s0, s1 = float(stationary_s[0]), float(stationary_s[1])
+            if not s1 > s0:
+                raise UsageError(f"--stationary {s0}:{s1}: the end must be after the start")
+            src = "given"
+            seg = (s0, s1)
+        else:
+            src = "auto"
+            seg = initial_stationary(ai.t_s, ai.f_down_mps2, ai.t_baro_s, ai.alt_baro_m,
+                                     t_alt_s=ai.t_ref_s, alt_m=ai.alt_ref_m)
+        if seg is None:
+            accel = AccelFit(None, None, src, "no stationary period before take-off found; give "
+                                              "one with --stationary START:END")
+        else:
+            m = (ai.t_s >= seg[0]) & (ai.t_s <= seg[1]) & np.isfinite(ai.f_down_mps2)
+            y, t = ai.f_down_mps2[m], ai.t_s[m]
+            dur = float(t[-1] - t[0]) if len(t) > 1 else 0.0
+            if dur < MIN_ALLAN_S or len(y) < 16:
+                accel = AccelFit(None, seg, src, f"stationary segment {seg[0]:.1f}-{seg[1]:.1f} s "
+                                 f"holds {dur:.1f} s of IMU data, need >= {MIN_ALLAN_S:.0f} s; "
+                                 f"give a longer one with --stationary START:END")
+            else:
+                dt = float(np.median(np.diff(t)))
+                accel = AccelFit(allan_noise(y, dt), (float(t[0]), float(t[-1])), src)
+    return accel

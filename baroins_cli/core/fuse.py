@@ -173,7 +173,6 @@ def initial_vz_from_baro(tau, zb, mdl, t_imu=None, f_down=None, lat_deg=45.0,
 def _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update):
     """The classic third-order loop (fixed gains) on the feedback kernels of core/fusion.py."""
     from .fusion import FilterOptions, run_filter
-    from .vertical import Status
 
     qgap = None   # no IMU gap: no extra process noise (and no std of the whole IMU record)
     if any(g.sensor == "imu" for g in inp.gaps):

@@ -18,6 +18,7 @@ average away part of the white noise and bias its estimate low).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -588,3 +589,25 @@ def fit_error_model(segments, dt_s: float, *, method: str = "acf", max_lag_s: fl
     return ErrorModelFit(chosen=chosen, second=second, first=first, other=other,
                          first_order_fits_as_well=as_well, delta_aic=d_aic, acv=acv,
                          acf_band=band, max_lag_s=use_lag_s, warnings=warnings)
+
+
+def undetermined_parameters(f) -> list[str]:
+    """Names of sigma2/beta/omega whose 95 % interval is unbounded or spans > 4 decades.
+
+    Such a value is an artefact of the optimiser's bounds, not an estimate: writing it into a
+    config would make fuse trust a meaningless model.  (omega's interval may reach 0: that is
+    the first-order model, a legitimate answer.)"""
+    bad = []
+    for k in ("sigma2_m2", "beta_per_s", "omega_rad_per_s"):
+        if k == "omega_rad_per_s" and f.order == 1:
+            continue
+        lo, hi = f.ci.get(k, (math.nan, math.nan))
+        lo = math.nan if lo is None else float(lo)
+        hi = math.nan if hi is None else float(hi)
+        if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= 0:
+            bad.append(k)
+        elif k != "omega_rad_per_s" and (lo <= 0 or hi / lo > 1e4):
+            bad.append(k)
+        elif k == "omega_rad_per_s" and lo > 0 and hi / lo > 1e4:
+            bad.append(k)
+    return bad

@@ -1,78 +1,25 @@
-"""``fit``: from a log, the parameters ``fuse`` needs (paper sec. 2.1).
+"""fit's results and everything written from them: the TOML for ``fuse`` (``to_toml``), the
+``--json`` document (``to_json``) and the table people read (``render_table``).
 
-``--method mle`` (the default; issue 12, benchmarks/fit_coverage.py):
-
-    log --read_log--> FlightSeries --align--> AlignedInputs
-        --fit_statespace.fit_state_space--> sigma2, beta, omega, baro white, scale, A, the
-          reference's own noise: maximum likelihood of the vertical channel's innovations,
-          the reference a measurement with its own noise (never interpolated), 95 % intervals,
-          undetermined parameters marked and left out of the TOML (a partial model)
-    IMU (stationary segment) --allan_noise--> the Allan figure, reported beside A
-
-``--method acf`` (and the old error-series MLE it reports beside it with ``both``):
-
-    AlignedInputs --baro_error--> ErrorSeries (baro - reference on the baro clock, datum
-          removed, segments)
-        --fit_error_model--> sigma2, beta, omega, white noise (ACF GLS fit and/or MLE) with CIs
-    IMU (stationary segment) --allan_noise--> accelerometer PSD A, bias instability
-        --> FitRun.config_dict() -> TOML (config.dump_config), JSON, table, plot
-
-:func:`fit` is pure compute; :func:`run_fit` writes the TOML (atomically) and the plot.
-Errors are :mod:`baroins_cli.errors` classes (InputError: exit 3).
+``FitRun`` is the ACF method's result, ``StateSpaceFitRun`` the state-space (mle) one;
+pipeline/fit.py builds them, core/ computes what they hold.
 """
 from __future__ import annotations
 
-import copy
 import math
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ._version import __version__
-from .align import AlignedInputs
-from .config import Config, dump_config, non_default
-from .errors import InputError, UsageError
+from .._version import __version__
+from ..config import Config, dump_config, non_default
+from ..core.allan import AccelFit
+from ..core.gm_fit import undetermined_parameters
+from ..jsonable import jsonable as _jsonable
 
-MIN_ALLAN_S = 8.0
-
-
-@dataclass(frozen=True)
-class AccelFit:
-    """Accelerometer noise result.
-
-    allan : AllanResult or None (not estimated: see ``reason``)
-    segment_s : (start, end) on the log's clock of the stationary segment used, or None
-    segment_source : "auto" (detected before take-off) | "given" (--stationary)
-    reason : why it was not estimated ("" when it was)
-    """
-
-    allan: object | None
-    segment_s: tuple | None
-    segment_source: str
-    reason: str = ""
-
-    @property
-    def psd_m2_per_s3(self) -> float | None:
-        return None if self.allan is None else self.allan.psd_m2_per_s3
-
-    def as_dict(self) -> dict:
-        d = {"estimated": self.allan is not None, "segment_s": list(self.segment_s) if self.segment_s else None,
-             "segment_source": self.segment_source, "reason": self.reason or None}
-        a = self.allan
-        if a is not None:
-            d.update({
-                "psd_m2_per_s3": a.psd_m2_per_s3, "psd_ci95": list(a.psd_ci),
-                "white_noise_coeff_mps2_per_rthz": a.n_mps2_per_rthz,
-                "adev_at_1s_mps2": a.adev_at_1s_mps2,
-                "bias_instability_mps2": a.bias_instability_mps2,
-                "bias_instability_tau_s": a.bias_instability_tau_s,
-                "bias_instability_is_upper_bound": a.min_at_end,
-                "bias_rw_psd_m2_per_s5": a.bias_rw_psd_m2_per_s5,
-                "duration_s": a.duration_s, "dt_s": a.dt_s, "n_samples": a.n_samples,
-            })
-        return d
+if TYPE_CHECKING:
+    from ..align import AlignedInputs
 
 
 @dataclass
@@ -236,229 +183,6 @@ def _ci_text(ci) -> str:
     return f"95 % CI [{f(lo)}, {f(hi)}]"
 
 
-from .jsonable import jsonable as _jsonable  # noqa: E402
-
-
-# ----------------------------------------------------------------------------------------------
-def _load(log, cfg: Config, start_s, end_s, input_format=None):
-    """log (path, FlightSeries or AlignedInputs) -> (AlignedInputs, info)."""
-    from .align import align
-    from .series import FlightSeries
-
-    if isinstance(log, AlignedInputs):
-        ai = log
-        info = {"path": None, "format": "arrays", "sources": dict(ai.sources)}
-        return ai, info
-    if isinstance(log, FlightSeries):
-        fs = log
-    else:
-        from .io import read_log
-        from .io.common import ReadOptions
-
-        p = Path(log)
-        if not p.exists():
-            raise InputError(f"{p} does not exist; give the path of a flight log")
-        fs = read_log(str(p), ReadOptions.from_config(cfg), fmt=input_format)
-    ai = align(fs, cfg, need=("baro",), start_s=start_s, end_s=end_s)
-    info = {"path": fs.path, "format": fs.format, "sources": dict(ai.sources),
-            "damage": fs.damage.summary()}
-    return ai, info
-
-
-def _cfg(config, overrides) -> Config:
-    from .config import resolve_config
-
-    return resolve_config(config, overrides)
-
-
-def fit(log, config=None, *, method: str | None = None, start_s: float | None = None,
-        end_s: float | None = None, segment: str | None = None, both: bool = False,
-        first_order: bool | None = None, detrend: bool | None = None,
-        max_lag_s: float | None = None, stationary_s: tuple | None = None,
-        overrides: dict | None = None, input_format: str | None = None) -> FitRun:
-    """Estimate the baro error model and the accelerometer noise from a log with a reference.
-
-    Parameters
-    ----------
-    log : path, FlightSeries or AlignedInputs
-    config : path, full config dict, or None (defaults)
-    method : "acf" | "mle" (default: fit.method of the config)
-    start_s, end_s : time window on the log's clock, s
-    segment : "all" | "flying" | "stationary" (default: fit.segment)
-    both : also run the other method (reported as ``FitRun.other``)
-    first_order, detrend, max_lag_s : override fit.first_order, fit.detrend, fit.max_lag_s
-    stationary_s : (start, end) of the stationary segment for the Allan deviation, s
-        (default: detected before take-off)
-    overrides : nested dict of further config overrides
-    input_format : force the reader ("dataflash", "tlog", "ulog", "csv"); None: detect
-
-    Returns
-    -------
-    FitRun
-
-    Raises
-    ------
-    InputError (exit 3): no reference altitude, no baro, record too short, empty segment.
-    ConfigError / UsageError (exit 2): bad options.
-    """
-    from .core.gm_fit import RecordTooShort, baro_error, fit_error_model, motion_mask
-
-    ov = copy.deepcopy(overrides) if overrides else {}
-    fo = ov.setdefault("fit", {})
-    for k, v in (("method", method), ("segment", segment), ("first_order", first_order),
-                 ("detrend", detrend), ("max_lag_s", max_lag_s)):
-        if v is not None:
-            fo[k] = v
-    cfg = _cfg(config, ov)
-    fc = cfg.fit
-    if fc.method == "mle":
-        return _fit_mle(log, cfg, start_s=start_s, end_s=end_s, both=both,
-                        stationary_s=stationary_s, input_format=input_format)
-    ai, info = _load(log, cfg, start_s, end_s, input_format)
-    name = info.get("path") or "the log"
-    if ai.t_ref_s is None or ai.alt_ref_m is None or len(ai.t_ref_s) < 2:
-        raise InputError(f"{name} has no reference altitude (GPS, RTK, truth): fit needs one; "
-                         f"use a log with a GPS 3D fix or simulator truth, or a CSV with ref_alt_m")
-    if ai.t_baro_s is None or len(ai.t_baro_s) < 2:
-        raise InputError(f"{name} has no barometer samples: fit needs a baro altitude or pressure")
-    warnings = list(ai.notes)
-    have_imu = ai.f_down_mps2 is not None and ai.t_s is not None and len(ai.t_s) > 8
-    keep = None
-    if fc.segment != "all":
-        mm = motion_mask(ai.t_baro_s, ai.alt_baro_m, ai.t_s if have_imu else None,
-                         ai.f_down_mps2 if have_imu else None, t_alt_s=ai.t_ref_s,
-                         alt_m=ai.alt_ref_m)
-        keep = mm.flying if fc.segment == "flying" else ~mm.flying
-        if not have_imu:
-            warnings.append("no specific force in the log: flying/stationary decided from the "
-                            "altitude change alone")
-        if not keep.any():
-            raise InputError(f"no {fc.segment} baro samples found in {name}; use "
-                             f"--segment all (fit.segment = \"all\")")
-    es = baro_error(ai.t_baro_s, ai.alt_baro_m, ai.t_ref_s, ai.alt_ref_m,
-                    max_gap_s=float(cfg.filter.max_gap_s), detrend=bool(fc.detrend),
-                    start_s=start_s, end_s=end_s, keep=keep)
-    warnings += es.notes
-    if len(es.err_m) == 0:
-        raise InputError(f"{name}: no baro sample overlaps the reference altitude; check the "
-                         f"log's time base (--start/--end) or input.ref_source")
-    try:
-        mf = fit_error_model(es.segments(), es.dt_s, method=fc.method,
-                             max_lag_s=float(fc.max_lag_s), first_order=bool(fc.first_order),
-                             both=both)
-    except RecordTooShort as e:
-        raise InputError(f"{name} is too short to fit the baro error model: {e}; fit needs "
-                         f"minutes of baro and reference together (ideally >= 20 correlation "
-                         f"times)") from None
-    warnings += mf.warnings
-
-    accel = _allan(ai, have_imu, stationary_s)
-    if accel.allan is None:
-        warnings.append(f"accelerometer PSD not estimated: {accel.reason}")
-    for k in undetermined_parameters(mf.chosen):
-        if k != "sigma2_m2":
-            warnings.append(f"{k} not determined by this record (95 % interval unbounded or over 4 "
-                            f"decades): the written config keeps the input config's value")
-    settings = {"method": fc.method, "both": bool(both), "segment": fc.segment,
-                "detrend": bool(fc.detrend), "max_lag_s": float(fc.max_lag_s),
-                "first_order": bool(fc.first_order), "start_s": start_s, "end_s": end_s,
-                "stationary_s": list(stationary_s) if stationary_s else None}
-    return FitRun(model=mf, accel=accel, errors=es, inputs=ai, config=cfg, settings=settings,
-                  info=info, warnings=warnings, notes=list(ai.notes) + list(es.notes))
-
-
-def _allan(ai, have_imu: bool, stationary_s) -> AccelFit:
-    """The Allan deviation of the vertical specific force over a stationary segment (given, or
-    detected before take-off)."""
-    from .core.allan import allan_noise
-    from .core.gm_fit import initial_stationary
-
-    accel = AccelFit(None, None, "auto", "no specific force in the log")
-    if have_imu:
-        if stationary_s is not None:
-            s0, s1 = float(stationary_s[0]), float(stationary_s[1])
-            if not s1 > s0:
-                raise UsageError(f"--stationary {s0}:{s1}: the end must be after the start")
-            src = "given"
-            seg = (s0, s1)
-        else:
-            src = "auto"
-            seg = initial_stationary(ai.t_s, ai.f_down_mps2, ai.t_baro_s, ai.alt_baro_m,
-                                     t_alt_s=ai.t_ref_s, alt_m=ai.alt_ref_m)
-        if seg is None:
-            accel = AccelFit(None, None, src, "no stationary period before take-off found; give "
-                                              "one with --stationary START:END")
-        else:
-            m = (ai.t_s >= seg[0]) & (ai.t_s <= seg[1]) & np.isfinite(ai.f_down_mps2)
-            y, t = ai.f_down_mps2[m], ai.t_s[m]
-            dur = float(t[-1] - t[0]) if len(t) > 1 else 0.0
-            if dur < MIN_ALLAN_S or len(y) < 16:
-                accel = AccelFit(None, seg, src, f"stationary segment {seg[0]:.1f}-{seg[1]:.1f} s "
-                                 f"holds {dur:.1f} s of IMU data, need >= {MIN_ALLAN_S:.0f} s; "
-                                 f"give a longer one with --stationary START:END")
-            else:
-                dt = float(np.median(np.diff(t)))
-                accel = AccelFit(allan_noise(y, dt), (float(t[0]), float(t[-1])), src)
-    return accel
-
-
-def undetermined_parameters(f) -> list[str]:
-    """Names of sigma2/beta/omega whose 95 % interval is unbounded or spans > 4 decades.
-
-    Such a value is an artefact of the optimiser's bounds, not an estimate: writing it into a
-    config would make fuse trust a meaningless model.  (omega's interval may reach 0: that is
-    the first-order model, a legitimate answer.)"""
-    bad = []
-    for k in ("sigma2_m2", "beta_per_s", "omega_rad_per_s"):
-        if k == "omega_rad_per_s" and f.order == 1:
-            continue
-        lo, hi = f.ci.get(k, (math.nan, math.nan))
-        lo = math.nan if lo is None else float(lo)
-        hi = math.nan if hi is None else float(hi)
-        if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= 0:
-            bad.append(k)
-        elif k != "omega_rad_per_s" and (lo <= 0 or hi / lo > 1e4):
-            bad.append(k)
-        elif k == "omega_rad_per_s" and lo > 0 and hi / lo > 1e4:
-            bad.append(k)
-    return bad
-
-
-def run_fit(log_path, cfg: dict | None, out_toml=None, *, method: str | None = None, plot=None,
-            start_s: float | None = None, end_s: float | None = None, both: bool = False,
-            **kw) -> dict:
-    """fit(), then write the TOML (atomically) and the plot when asked.
-
-    Returns the JSON-able dict of ``baroins fit --json`` (with ``outputs``).
-    Extra keyword arguments go to :func:`fit` (segment, first_order, detrend, max_lag_s,
-    stationary_s, overrides).
-    """
-    from .io.atomic import write_text
-
-    run = fit(log_path, cfg, method=method, start_s=start_s, end_s=end_s, both=both, **kw)
-    if isinstance(run, StateSpaceFitRun):
-        return _write_mle(run, out_toml, plot, log_path, cfg, start_s, end_s, kw)
-    if "sigma2_m2" in undetermined_parameters(run.fit):
-        name = log_path if isinstance(log_path, (str, os.PathLike)) else "the log"
-        raise InputError(
-            f"{name}: the baro error record is too short or too flat to determine the error "
-            f"variance sigma2_m2 (its 95 % interval is unbounded or spans more than 4 decades; "
-            f"{run.fit.duration_s:.0f} s of error); nothing written -- fit a longer flight with "
-            f"altitude changes, or keep your config's values")
-    d = run.to_json()
-    outputs = {}
-    if out_toml is not None:
-        write_text(out_toml, run.to_toml())
-        outputs["toml"] = str(out_toml)
-    if plot is not None:
-        from .report.plots_fit import plot_fit
-
-        plot_fit(run, plot)
-        outputs["plot"] = str(plot)
-    d["outputs"] = outputs
-    return d
-
-
 def render_table(d: dict, verbose: bool = True) -> str:
     """People's view of the run_fit dict; ``verbose`` False leaves out the notes (d["notes"])
     among the warnings."""
@@ -527,7 +251,7 @@ class StateSpaceFitRun:
 
     def written(self) -> dict:
         """(section, key) -> value of the determined parameters (what the TOML carries)."""
-        from .core.calibrate import CONFIG_KEY
+        from ..core.calibrate import CONFIG_KEY
 
         out = {}
         for k, e in self.ss.estimates.items():
@@ -539,7 +263,7 @@ class StateSpaceFitRun:
         """Determined parameters, the filter model, and every input-config key that differs
         from the defaults; undetermined parameters are left out (fuse's self-calibration, or
         its defaults, fills them)."""
-        from .core.calibrate import CONFIG_KEY
+        from ..core.calibrate import CONFIG_KEY
 
         out = {"baro_error": {}, "accelerometer": {},
                "filter": {"model": self.config.filter.model,
@@ -586,7 +310,7 @@ class StateSpaceFitRun:
         return "\n".join(lines)
 
     def to_toml(self) -> str:
-        from .core.calibrate import CONFIG_KEY
+        from ..core.calibrate import CONFIG_KEY
 
         comments = {}
         for k, e in self.ss.estimates.items():
@@ -599,7 +323,7 @@ class StateSpaceFitRun:
         return dump_config(self.config_dict(), comments=comments, header=self.header())
 
     def to_json(self) -> dict:
-        from .core.calibrate import CONFIG_KEY
+        from ..core.calibrate import CONFIG_KEY
 
         ss = self.ss
         params = {}
@@ -652,45 +376,6 @@ def _est_text(e) -> str:
     return f"undetermined{ci}" + (f": {e.note}" if e.note else "")
 
 
-def _fit_mle(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> StateSpaceFitRun:
-    from .fit_statespace import fit_state_space
-
-    ai, info = _load(log, cfg, start_s, end_s, input_format)
-    name = info.get("path") or "the log"
-    if ai.t_baro_s is None or len(ai.t_baro_s) < 2:
-        raise InputError(f"{name} has no barometer samples: fit needs a baro altitude or pressure")
-    if ai.t_s is None or len(ai.t_s) < 2 or (ai.f_down_mps2 is None and ai.ins_alt_m is None):
-        raise InputError(f"{name} has no inertial data: fit --method mle needs the IMU (or use "
-                         f"--method acf, which needs only baro and a reference)")
-    if ai.t_ref_s is None or ai.alt_ref_m is None or len(ai.t_ref_s) < 10:
-        # DESIGN.md: the reference is needed by fit (fit_state_space could run without it, as
-        # fuse's self-calibration does: that is where a log without one goes)
-        raise InputError(f"{name} has no reference altitude (GPS, RTK, truth): fit needs one; "
-                         f"use a log with a GPS 3D fix or simulator truth, or a CSV with "
-                         f"ref_alt_m (without one, `baroins fuse` identifies the noise model "
-                         f"from the INS and baro alone)")
-    ss = fit_state_space(ai, cfg, start_s=start_s, end_s=end_s)
-    warnings = list(ai.notes) + list(ss.warnings)
-    und = [k for k in ss.undetermined() if k in SS_KEYS and not k.startswith("ref_")]
-    if und:
-        warnings.append(f"partial model: {', '.join(und)} not determined by this log "
-                        f"({ss.duration_s:.0f} s); left out of the written config (fuse "
-                        f"identifies them from its own log, or uses its defaults)")
-    have_imu = ai.f_down_mps2 is not None and len(ai.t_s) > 8
-    accel = _allan(ai, have_imu, stationary_s)
-    other = None
-    if both and ai.t_ref_s is not None:
-        try:
-            other = fit(log if not isinstance(log, AlignedInputs) else ai, cfg, method="acf",
-                        start_s=start_s, end_s=end_s, input_format=input_format)
-        except InputError as e:
-            warnings.append(f"ACF fit not possible: {e}")
-    settings = {"method": "mle", "both": bool(both), "start_s": start_s, "end_s": end_s,
-                "stationary_s": list(stationary_s) if stationary_s else None}
-    return StateSpaceFitRun(ss=ss, accel=accel, inputs=ai, config=cfg, settings=settings,
-                            info=info, other=other, warnings=warnings, notes=list(ai.notes))
-
-
 def render_table_mle(d: dict, verbose: bool = True) -> str:
     lk = d["likelihood"]
     rows = [f"noise model (mle: innovation likelihood, INS + baro"
@@ -720,33 +405,6 @@ def render_table_mle(d: dict, verbose: bool = True) -> str:
         rows.append(f"  [acf] sigma2 {fmt(o['sigma2_m2'])}, beta {fmt(o['beta_per_s'])}, omega "
                     f"{fmt(o['omega_rad_per_s'])}, white (baro - reference) {fmt(o['white_noise_std_m'])}")
     return _with_warnings_and_outputs(rows, d, verbose)
-
-
-def _write_mle(run, out_toml, plot, log_path, cfg, start_s, end_s, kw) -> dict:
-    """run_fit's writing for the state-space fit; the plot is the ACF method's figure of the
-    same log (baro - reference and its autocorrelation), when the log allows one."""
-    from .io.atomic import write_text
-
-    outputs = {}
-    if out_toml is not None:
-        write_text(out_toml, run.to_toml())
-        outputs["toml"] = str(out_toml)
-    if plot is not None:
-        acf_run = run.other
-        if acf_run is None:
-            try:
-                acf_run = fit(log_path, cfg, method="acf", start_s=start_s, end_s=end_s,
-                              input_format=kw.get("input_format"))
-            except InputError as e:
-                run.warnings.append(f"no plot: the ACF figure needs a reference ({e})")
-        if acf_run is not None:
-            from .report.plots_fit import plot_fit
-
-            plot_fit(acf_run, plot)
-            outputs["plot"] = str(plot)
-    d = run.to_json()
-    d["outputs"] = outputs
-    return d
 
 
 def _with_warnings_and_outputs(rows: list, d: dict, verbose: bool) -> str:

@@ -1,0 +1,264 @@
+"""``fit``: from a log, the parameters ``fuse`` needs (paper sec. 2.1).
+
+``--method mle`` (the default; issue 12, benchmarks/fit_coverage.py):
+
+    log --read_log--> FlightSeries --align--> AlignedInputs
+        --fit_statespace.fit_state_space--> sigma2, beta, omega, baro white, scale, A, the
+          reference's own noise: maximum likelihood of the vertical channel's innovations,
+          the reference a measurement with its own noise (never interpolated), 95 % intervals,
+          undetermined parameters marked and left out of the TOML (a partial model)
+    IMU (stationary segment) --allan_noise--> the Allan figure, reported beside A
+
+``--method acf`` (and the old error-series MLE it reports beside it with ``both``):
+
+    AlignedInputs --baro_error--> ErrorSeries (baro - reference on the baro clock, datum
+          removed, segments)
+        --fit_error_model--> sigma2, beta, omega, white noise (ACF GLS fit and/or MLE) with CIs
+    IMU (stationary segment) --allan_noise--> accelerometer PSD A, bias instability
+        --> FitRun.config_dict() -> TOML (config.dump_config), JSON, table, plot
+
+:func:`fit` is pure compute; :func:`run_fit` writes the TOML (atomically) and the plot.
+This module is the orchestration only: the numerics are core/'s (gm_fit, allan) and
+fit_statespace.py's, the results and their TOML, JSON and table report/fit_report.py's.
+Errors are :mod:`baroins_cli.errors` classes (InputError: exit 3).
+"""
+from __future__ import annotations
+
+import copy
+import os
+from pathlib import Path
+
+from ..align import AlignedInputs
+from ..config import Config
+from ..core.allan import accel_noise
+from ..core.gm_fit import undetermined_parameters
+from ..errors import InputError
+from ..report.fit_report import SS_KEYS, FitRun, StateSpaceFitRun
+
+
+def _load(log, cfg: Config, start_s, end_s, input_format=None):
+    """log (path, FlightSeries or AlignedInputs) -> (AlignedInputs, info)."""
+    from ..align import align
+    from ..series import FlightSeries
+
+    if isinstance(log, AlignedInputs):
+        ai = log
+        info = {"path": None, "format": "arrays", "sources": dict(ai.sources)}
+        return ai, info
+    if isinstance(log, FlightSeries):
+        fs = log
+    else:
+        from ..io import read_log
+        from ..io.common import ReadOptions
+
+        p = Path(log)
+        if not p.exists():
+            raise InputError(f"{p} does not exist; give the path of a flight log")
+        fs = read_log(str(p), ReadOptions.from_config(cfg), fmt=input_format)
+    ai = align(fs, cfg, need=("baro",), start_s=start_s, end_s=end_s)
+    info = {"path": fs.path, "format": fs.format, "sources": dict(ai.sources),
+            "damage": fs.damage.summary()}
+    return ai, info
+
+
+def _cfg(config, overrides) -> Config:
+    from ..config import resolve_config
+
+    return resolve_config(config, overrides)
+
+
+def fit(log, config=None, *, method: str | None = None, start_s: float | None = None,
+        end_s: float | None = None, segment: str | None = None, both: bool = False,
+        first_order: bool | None = None, detrend: bool | None = None,
+        max_lag_s: float | None = None, stationary_s: tuple | None = None,
+        overrides: dict | None = None, input_format: str | None = None) -> FitRun:
+    """Estimate the baro error model and the accelerometer noise from a log with a reference.
+
+    Parameters
+    ----------
+    log : path, FlightSeries or AlignedInputs
+    config : path, full config dict, or None (defaults)
+    method : "acf" | "mle" (default: fit.method of the config)
+    start_s, end_s : time window on the log's clock, s
+    segment : "all" | "flying" | "stationary" (default: fit.segment)
+    both : also run the other method (reported as ``FitRun.other``)
+    first_order, detrend, max_lag_s : override fit.first_order, fit.detrend, fit.max_lag_s
+    stationary_s : (start, end) of the stationary segment for the Allan deviation, s
+        (default: detected before take-off)
+    overrides : nested dict of further config overrides
+    input_format : force the reader ("dataflash", "tlog", "ulog", "csv"); None: detect
+
+    Returns
+    -------
+    FitRun
+
+    Raises
+    ------
+    InputError (exit 3): no reference altitude, no baro, record too short, empty segment.
+    ConfigError / UsageError (exit 2): bad options.
+    """
+    from ..core.gm_fit import RecordTooShort, baro_error, fit_error_model, motion_mask
+
+    ov = copy.deepcopy(overrides) if overrides else {}
+    fo = ov.setdefault("fit", {})
+    for k, v in (("method", method), ("segment", segment), ("first_order", first_order),
+                 ("detrend", detrend), ("max_lag_s", max_lag_s)):
+        if v is not None:
+            fo[k] = v
+    cfg = _cfg(config, ov)
+    fc = cfg.fit
+    if fc.method == "mle":
+        return _fit_mle(log, cfg, start_s=start_s, end_s=end_s, both=both,
+                        stationary_s=stationary_s, input_format=input_format)
+    ai, info = _load(log, cfg, start_s, end_s, input_format)
+    name = info.get("path") or "the log"
+    if ai.t_ref_s is None or ai.alt_ref_m is None or len(ai.t_ref_s) < 2:
+        raise InputError(f"{name} has no reference altitude (GPS, RTK, truth): fit needs one; "
+                         f"use a log with a GPS 3D fix or simulator truth, or a CSV with ref_alt_m")
+    if ai.t_baro_s is None or len(ai.t_baro_s) < 2:
+        raise InputError(f"{name} has no barometer samples: fit needs a baro altitude or pressure")
+    warnings = list(ai.notes)
+    have_imu = ai.f_down_mps2 is not None and ai.t_s is not None and len(ai.t_s) > 8
+    keep = None
+    if fc.segment != "all":
+        mm = motion_mask(ai.t_baro_s, ai.alt_baro_m, ai.t_s if have_imu else None,
+                         ai.f_down_mps2 if have_imu else None, t_alt_s=ai.t_ref_s,
+                         alt_m=ai.alt_ref_m)
+        keep = mm.flying if fc.segment == "flying" else ~mm.flying
+        if not have_imu:
+            warnings.append("no specific force in the log: flying/stationary decided from the "
+                            "altitude change alone")
+        if not keep.any():
+            raise InputError(f"no {fc.segment} baro samples found in {name}; use "
+                             f"--segment all (fit.segment = \"all\")")
+    es = baro_error(ai.t_baro_s, ai.alt_baro_m, ai.t_ref_s, ai.alt_ref_m,
+                    max_gap_s=float(cfg.filter.max_gap_s), detrend=bool(fc.detrend),
+                    start_s=start_s, end_s=end_s, keep=keep)
+    warnings += es.notes
+    if len(es.err_m) == 0:
+        raise InputError(f"{name}: no baro sample overlaps the reference altitude; check the "
+                         f"log's time base (--start/--end) or input.ref_source")
+    try:
+        mf = fit_error_model(es.segments(), es.dt_s, method=fc.method,
+                             max_lag_s=float(fc.max_lag_s), first_order=bool(fc.first_order),
+                             both=both)
+    except RecordTooShort as e:
+        raise InputError(f"{name} is too short to fit the baro error model: {e}; fit needs "
+                         f"minutes of baro and reference together (ideally >= 20 correlation "
+                         f"times)") from None
+    warnings += mf.warnings
+
+    accel = accel_noise(ai, have_imu, stationary_s)
+    if accel.allan is None:
+        warnings.append(f"accelerometer PSD not estimated: {accel.reason}")
+    for k in undetermined_parameters(mf.chosen):
+        if k != "sigma2_m2":
+            warnings.append(f"{k} not determined by this record (95 % interval unbounded or over 4 "
+                            f"decades): the written config keeps the input config's value")
+    settings = {"method": fc.method, "both": bool(both), "segment": fc.segment,
+                "detrend": bool(fc.detrend), "max_lag_s": float(fc.max_lag_s),
+                "first_order": bool(fc.first_order), "start_s": start_s, "end_s": end_s,
+                "stationary_s": list(stationary_s) if stationary_s else None}
+    return FitRun(model=mf, accel=accel, errors=es, inputs=ai, config=cfg, settings=settings,
+                  info=info, warnings=warnings, notes=list(ai.notes) + list(es.notes))
+
+
+def run_fit(log_path, cfg: dict | None, out_toml=None, *, method: str | None = None, plot=None,
+            start_s: float | None = None, end_s: float | None = None, both: bool = False,
+            **kw) -> dict:
+    """fit(), then write the TOML (atomically) and the plot when asked.
+
+    Returns the JSON-able dict of ``baroins fit --json`` (with ``outputs``).
+    Extra keyword arguments go to :func:`fit` (segment, first_order, detrend, max_lag_s,
+    stationary_s, overrides).
+    """
+    from ..io.atomic import write_text
+
+    run = fit(log_path, cfg, method=method, start_s=start_s, end_s=end_s, both=both, **kw)
+    if isinstance(run, StateSpaceFitRun):
+        return _write_mle(run, out_toml, plot, log_path, cfg, start_s, end_s, kw)
+    if "sigma2_m2" in undetermined_parameters(run.fit):
+        name = log_path if isinstance(log_path, (str, os.PathLike)) else "the log"
+        raise InputError(
+            f"{name}: the baro error record is too short or too flat to determine the error "
+            f"variance sigma2_m2 (its 95 % interval is unbounded or spans more than 4 decades; "
+            f"{run.fit.duration_s:.0f} s of error); nothing written -- fit a longer flight with "
+            f"altitude changes, or keep your config's values")
+    d = run.to_json()
+    outputs = {}
+    if out_toml is not None:
+        write_text(out_toml, run.to_toml())
+        outputs["toml"] = str(out_toml)
+    if plot is not None:
+        from ..report.plots_fit import plot_fit
+
+        plot_fit(run, plot)
+        outputs["plot"] = str(plot)
+    d["outputs"] = outputs
+    return d
+
+
+def _fit_mle(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> StateSpaceFitRun:
+    from ..fit_statespace import fit_state_space
+
+    ai, info = _load(log, cfg, start_s, end_s, input_format)
+    name = info.get("path") or "the log"
+    if ai.t_baro_s is None or len(ai.t_baro_s) < 2:
+        raise InputError(f"{name} has no barometer samples: fit needs a baro altitude or pressure")
+    if ai.t_s is None or len(ai.t_s) < 2 or (ai.f_down_mps2 is None and ai.ins_alt_m is None):
+        raise InputError(f"{name} has no inertial data: fit --method mle needs the IMU (or use "
+                         f"--method acf, which needs only baro and a reference)")
+    if ai.t_ref_s is None or ai.alt_ref_m is None or len(ai.t_ref_s) < 10:
+        # DESIGN.md: the reference is needed by fit (fit_state_space could run without it, as
+        # fuse's self-calibration does: that is where a log without one goes)
+        raise InputError(f"{name} has no reference altitude (GPS, RTK, truth): fit needs one; "
+                         f"use a log with a GPS 3D fix or simulator truth, or a CSV with "
+                         f"ref_alt_m (without one, `baroins fuse` identifies the noise model "
+                         f"from the INS and baro alone)")
+    ss = fit_state_space(ai, cfg, start_s=start_s, end_s=end_s)
+    warnings = list(ai.notes) + list(ss.warnings)
+    und = [k for k in ss.undetermined() if k in SS_KEYS and not k.startswith("ref_")]
+    if und:
+        warnings.append(f"partial model: {', '.join(und)} not determined by this log "
+                        f"({ss.duration_s:.0f} s); left out of the written config (fuse "
+                        f"identifies them from its own log, or uses its defaults)")
+    have_imu = ai.f_down_mps2 is not None and len(ai.t_s) > 8
+    accel = accel_noise(ai, have_imu, stationary_s)
+    other = None
+    if both and ai.t_ref_s is not None:
+        try:
+            other = fit(log if not isinstance(log, AlignedInputs) else ai, cfg, method="acf",
+                        start_s=start_s, end_s=end_s, input_format=input_format)
+        except InputError as e:
+            warnings.append(f"ACF fit not possible: {e}")
+    settings = {"method": "mle", "both": bool(both), "start_s": start_s, "end_s": end_s,
+                "stationary_s": list(stationary_s) if stationary_s else None}
+    return StateSpaceFitRun(ss=ss, accel=accel, inputs=ai, config=cfg, settings=settings,
+                            info=info, other=other, warnings=warnings, notes=list(ai.notes))
+
+
+def _write_mle(run, out_toml, plot, log_path, cfg, start_s, end_s, kw) -> dict:
+    """run_fit's writing for the state-space fit; the plot is the ACF method's figure of the
+    same log (baro - reference and its autocorrelation), when the log allows one."""
+    from ..io.atomic import write_text
+
+    outputs = {}
+    if out_toml is not None:
+        write_text(out_toml, run.to_toml())
+        outputs["toml"] = str(out_toml)
+    if plot is not None:
+        acf_run = run.other
+        if acf_run is None:
+            try:
+                acf_run = fit(log_path, cfg, method="acf", start_s=start_s, end_s=end_s,
+                              input_format=kw.get("input_format"))
+            except InputError as e:
+                run.warnings.append(f"no plot: the ACF figure needs a reference ({e})")
+        if acf_run is not None:
+            from ..report.plots_fit import plot_fit
+
+            plot_fit(acf_run, plot)
+            outputs["plot"] = str(plot)
+    d = run.to_json()
+    d["outputs"] = outputs
+    return d
