@@ -26,6 +26,7 @@ import numpy as np
 
 from .gravity import gravity_coeffs  # noqa: F401  (re-exported: vertical, tests)
 from .kalman import FilterModel, baro_stationary_cov
+from .interp import float_arrays
 from .loop3 import loop3_gains
 
 # the kernels' building blocks (also imported by the generated _kf_unrolled, which must not
@@ -173,9 +174,7 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
     -------
     FilterTrack
     """
-    t_imu = np.ascontiguousarray(t_imu_s, dtype=float)
-    tau = np.ascontiguousarray(t_epoch_s, dtype=float)
-    zb = np.ascontiguousarray(alt_baro_m, dtype=float)
+    t_imu, tau, zb = float_arrays(t_imu_s, t_epoch_s, alt_baro_m, contiguous=True)
     m, nx = len(tau), model.n_states
     if f_down_mps2 is not None:
         ext, a1, a2 = 0, np.ascontiguousarray(f_down_mps2, dtype=float), np.zeros(1)

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .acf import Z95, AcfFit, Autocovariance, autocovariance, fit_acf
+from .interp import float_arrays
 from .mle import MleFit, fit_mle
 
 
@@ -127,10 +128,7 @@ def baro_error(t_baro_s, alt_baro_m, t_ref_s, alt_ref_m, *, max_gap_s: float = 1
     -------
     ErrorSeries
     """
-    tb = np.asarray(t_baro_s, dtype=float)
-    ab = np.asarray(alt_baro_m, dtype=float)
-    tr = np.asarray(t_ref_s, dtype=float)
-    ar = np.asarray(alt_ref_m, dtype=float)
+    tb, ab, tr, ar = float_arrays(t_baro_s, alt_baro_m, t_ref_s, alt_ref_m)
     notes = []
     fr = np.isfinite(tr) & np.isfinite(ar)
     tr, ar = tr[fr], ar[fr]

@@ -1,5 +1,5 @@
-"""Gap-aware interpolation on a sensor's clock, once: align, fuse's output rows and its
-reference columns use it.
+"""Arrays on a sensor's clock: float conversion and gap-aware interpolation, once (align,
+fuse's output rows and its reference columns, the filter's and fit's inputs use them).
 
 A sensor's *gap* is an interval between consecutive samples longer than
 :func:`gap_threshold`: the config's ``filter.max_gap_s`` or ``GAP_INTERVALS`` typical sample
@@ -13,6 +13,13 @@ import numpy as np
 
 #: a gap is longer than this many median sample intervals (and than filter.max_gap_s)
 GAP_INTERVALS = 5.0
+
+
+def float_arrays(*arrays, contiguous: bool = False) -> tuple:
+    """Each argument as a float64 array (C-contiguous with ``contiguous``: what the compiled
+    kernels take), in order."""
+    conv = np.ascontiguousarray if contiguous else np.asarray
+    return tuple(conv(a, dtype=float) for a in arrays)
 
 
 def median_dt(t) -> float:
