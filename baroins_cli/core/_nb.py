@@ -33,31 +33,35 @@ def cholesky_lower(A):
 
 
 @njit(cache=True)
-def solve_lower(L, B):
-    """X with L X = B, L lower triangular (n, n), B (n, m)."""
+def _solve_triangular(L, B, transposed):
+    """X with L X = B (forward substitution) or, ``transposed``, L' X = B (back substitution);
+    L lower triangular (n, n), B (n, m).  Each row sums in the textbook order."""
     n, m = B.shape
     X = np.empty((n, m))
     for c in range(m):
-        for i in range(n):
+        for j in range(n):
+            i = n - 1 - j if transposed else j
             t = B[i, c]
-            for k in range(i):
-                t -= L[i, k] * X[k, c]
+            if transposed:
+                for k in range(i + 1, n):
+                    t -= L[k, i] * X[k, c]
+            else:
+                for k in range(i):
+                    t -= L[i, k] * X[k, c]
             X[i, c] = t / L[i, i]
     return X
 
 
 @njit(cache=True)
+def solve_lower(L, B):
+    """X with L X = B, L lower triangular (n, n), B (n, m)."""
+    return _solve_triangular(L, B, False)
+
+
+@njit(cache=True)
 def solve_upper_t(L, B):
     """X with L' X = B, L lower triangular (n, n), B (n, m)."""
-    n, m = B.shape
-    X = np.empty((n, m))
-    for c in range(m):
-        for i in range(n - 1, -1, -1):
-            t = B[i, c]
-            for k in range(i + 1, n):
-                t -= L[k, i] * X[k, c]
-            X[i, c] = t / L[i, i]
-    return X
+    return _solve_triangular(L, B, True)
 
 
 @njit(cache=True)
