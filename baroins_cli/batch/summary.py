@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..report.fuse_summary import Consistency, Counts, FuseSummary, InputInfo, Scores
 from .cache import write_text
 
 STATUSES = ("ok", "failed-check", "error", "not-run", "skipped")
@@ -80,55 +81,6 @@ def _num(x):
 
 
 @dataclass(frozen=True)
-class FuseNumbers:
-    """What a batch row takes from fuse's summary.json (DESIGN's keys), read by attribute.
-
-    Built by :meth:`from_summary` from the summary as it comes back from a worker or a
-    manifest (JSON); a key the summary lacks gives None.
-    """
-
-    format: str | None = None
-    scored_against: str | None = None
-    rms_fused_m: float | None = None
-    rms_filtered_m: float | None = None
-    rms_baro_m: float | None = None
-    datum_offset_m: float | None = None
-    mean_nis: float | None = None
-    nis_95_lo: float | None = None
-    nis_95_hi: float | None = None
-    nis_in_band: bool | None = None
-    share_nis_inside_95: float | None = None
-    updates: int | None = None
-    rejected_outliers: int | None = None
-    timing_s: tuple = ()          # ((phase, seconds or None), ...) for read/filter/write/total
-
-    @classmethod
-    def from_summary(cls, s: dict) -> "FuseNumbers":
-        s = s or {}
-        scores = s.get("scores") or {}
-        rms = scores.get("rms_m") or {}
-        cons = s.get("consistency") or {}
-        band = cons.get("nis_95_band") or [None, None]
-        counts = s.get("counts") or {}
-        t = s.get("timing_s") or {}
-        return cls(format=(s.get("input") or {}).get("format"),
-                   scored_against=scores.get("against"), rms_fused_m=_num(rms.get("fused")),
-                   rms_filtered_m=_num(rms.get("filtered")), rms_baro_m=_num(rms.get("baro")),
-                   datum_offset_m=_num(scores.get("datum_offset_m")), mean_nis=_num(cons.get("mean_nis")), nis_95_lo=_num(band[0]),
-                   nis_95_hi=_num(band[1]), nis_in_band=cons.get("mean_nis_in_band"),
-                   share_nis_inside_95=_num(cons.get("share_nis_inside_95")),
-                   updates=counts.get("updates"), rejected_outliers=counts.get("rejected_outliers"),
-                   timing_s=tuple((k, _num(t.get(k))) for k in ("read", "filter", "write", "total")))
-
-    @property
-    def rejected_share(self) -> float | None:
-        upd, rej = self.updates, self.rejected_outliers
-        if isinstance(upd, int) and isinstance(rej, int) and upd + rej > 0:
-            return rej / (upd + rej)
-        return None
-
-
-@dataclass(frozen=True)
 class FitNumbers:
     """What a batch row takes from fit's JSON: the config it wrote (``config.baro_error``,
     ``config.accelerometer``: the sections of fit.toml)."""
@@ -149,18 +101,33 @@ class FitNumbers:
                    psd_m2_per_s3=_num(acc.get("psd_m2_per_s3")))
 
 
+def _rejected_share(cnt) -> float | None:
+    upd, rej = cnt.updates, cnt.rejected_outliers
+    if isinstance(upd, int) and isinstance(rej, int) and upd + rej > 0:
+        return rej / (upd + rej)
+    return None
+
+
 def numbers_from_result(result: dict) -> dict:
-    """Row fields from a pipeline result ``{"fuse": summary.json dict, "fit": dict | None}``."""
-    f = FuseNumbers.from_summary(result.get("fuse"))
-    row: dict = {"format": f.format, "scored_against": f.scored_against,
-                 "rms_fused_m": f.rms_fused_m, "rms_filtered_m": f.rms_filtered_m,
-                 "rms_baro_m": f.rms_baro_m, "datum_offset_m": f.datum_offset_m,
-                 "mean_nis": f.mean_nis,
-                 "nis_95_lo": f.nis_95_lo, "nis_95_hi": f.nis_95_hi, "nis_in_band": f.nis_in_band,
-                 "share_nis_inside_95": f.share_nis_inside_95, "updates": f.updates,
-                 "rejected_outliers": f.rejected_outliers, "rejected_share": f.rejected_share}
-    for k, v in f.timing_s:
-        row[f"time_{k}_s"] = v
+    """Row fields from a pipeline result ``{"fuse": summary.json dict, "fit": dict | None}``:
+    fuse's read by attribute from the summary's typed sections (report/fuse_summary.py),
+    rebuilt from the JSON a worker or a manifest gives; a key the summary lacks gives None."""
+    s = FuseSummary.from_json(result.get("fuse"))
+    inp, sc, cons, cnt = (v if v is not None else c.from_json(None) for v, c in (
+        (s.input, InputInfo), (s.scores, Scores), (s.consistency, Consistency), (s.counts, Counts)))
+    rms = sc.rms_m if isinstance(sc.rms_m, dict) else {}
+    band = cons.nis_95_band or [None, None]
+    timing = s.timing_s if isinstance(s.timing_s, dict) else {}
+    row: dict = {"format": inp.format, "scored_against": sc.against,
+                 "rms_fused_m": _num(rms.get("fused")), "rms_filtered_m": _num(rms.get("filtered")),
+                 "rms_baro_m": _num(rms.get("baro")), "datum_offset_m": _num(sc.datum_offset_m),
+                 "mean_nis": _num(cons.mean_nis),
+                 "nis_95_lo": _num(band[0]), "nis_95_hi": _num(band[1]),
+                 "nis_in_band": cons.mean_nis_in_band,
+                 "share_nis_inside_95": _num(cons.share_nis_inside_95), "updates": cnt.updates,
+                 "rejected_outliers": cnt.rejected_outliers, "rejected_share": _rejected_share(cnt)}
+    for k in ("read", "filter", "write", "total"):
+        row[f"time_{k}_s"] = _num(timing.get(k))
     fit = result.get("fit")
     if fit:
         n = FitNumbers.from_fit(fit)

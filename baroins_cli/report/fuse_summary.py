@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, replace
-from typing import Any
+from dataclasses import MISSING, dataclass, field, fields, replace
+from typing import Any, ClassVar, get_args, get_type_hints
 
 import numpy as np
 
@@ -49,6 +49,32 @@ def _plain(v):
 class _Section(Mapping):
     """A summary section: a frozen dataclass whose fields are its JSON keys, in order; read
     by attribute, or as a mapping of its keys (the JSON form of each value)."""
+
+    #: field -> section class of the values of a dict field (``calibration.parameters``)
+    _values_of: ClassVar[dict] = {}
+
+    @classmethod
+    def from_json(cls, d):
+        """The section from its JSON form (summary.json read back: a worker's result, a
+        batch manifest), tolerantly: a key it lacks gives None (or stays absent), a value
+        that is not a table gives an empty section."""
+        d = d if isinstance(d, Mapping) else {}
+        hints = get_type_hints(cls)
+        kw = {}
+        for f in fields(cls):
+            if f.name not in d:
+                kw[f.name] = f.default if f.default is not MISSING else (
+                    f.default_factory() if f.default_factory is not MISSING else None)
+                continue
+            v = d[f.name]
+            sub = next((t for t in (hints[f.name], *get_args(hints[f.name]))
+                        if isinstance(t, type) and issubclass(t, _Section)), None)
+            if sub is not None and v is not None:
+                v = sub.from_json(v)
+            elif f.name in cls._values_of and isinstance(v, Mapping):
+                v = {k: cls._values_of[f.name].from_json(x) for k, x in v.items()}
+            kw[f.name] = v
+        return cls(**kw)
 
     def to_dict(self) -> dict:
         return {f.name: _plain(getattr(self, f.name)) for f in fields(self)
@@ -100,6 +126,7 @@ class Calibration(_Section):
     """``calibration``: the mode, what was identified, each parameter; the optimiser's
     figures (absent when nothing was calibrated)."""
 
+    _values_of: ClassVar[dict] = {"parameters": CalibratedParam}
     mode: str
     identified: list
     parameters: dict             # "section.key" -> CalibratedParam
@@ -192,6 +219,7 @@ class CompareRow(_Section):
 class FuseSummary(_Section):
     """summary.json: every section, in the file's key order."""
 
+    _values_of: ClassVar[dict] = {"compare": CompareRow}
     baroins_version: str
     input: InputInfo
     model: str

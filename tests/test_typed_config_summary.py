@@ -1,0 +1,87 @@
+"""Issue 13: the config and fuse's summary are typed, frozen objects, built once.
+
+- ``config.Config``: one frozen dataclass a section, validated where it is built; the
+  schema (SCHEMA, RANGES) is derived from the dataclasses; read by attribute.
+- ``report.fuse_summary.FuseSummary``: summary.json's sections; ``to_dict()`` is the file
+  (key order = field order), ``from_json`` reads it back (batch does, for its rows).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from baroins_cli import config as C
+from baroins_cli.errors import ConfigError
+
+
+def test_config_is_typed_frozen_and_built_once():
+    cfg = C.load_config("configs/paper.toml", {"filter": {"model": "loop3"}})
+    assert isinstance(cfg.filter, C.Filter) and cfg.filter.model == "loop3"
+    assert cfg.baro_error.sigma2_m2 == 100.0 and cfg.input.baro_instance is None
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.filter.model = "paper"
+    with pytest.raises(TypeError):
+        cfg["filter"]["model"] = "paper"         # the mapping view is read-only
+    assert cfg["filter"]["model"] == "loop3"     # ... and reads as the old nested dict did
+    assert C.resolve_config(cfg) is cfg          # validated once: passed on as it is
+    assert ("filter", "model") in cfg.user_set and ("filter", "output_rate_hz") not in cfg.user_set
+    m = cfg.merged({"filter": {"output_rate_hz": 5}})
+    assert m.filter.output_rate_hz == 5.0 and ("filter", "output_rate_hz") in m.user_set
+    assert cfg.filter.output_rate_hz == 0.0
+    assert json.loads(json.dumps(cfg.to_dict()))["filter"]["model"] == "loop3"
+
+
+def test_a_section_is_valid_by_construction():
+    with pytest.raises(ConfigError, match=r"filter.max_gap_s = 0 is outside its valid range"):
+        C.Filter(max_gap_s=0)
+    with pytest.raises(ConfigError, match="filter.ground_effect_mode"):
+        C.Filter(ground_effect_mode="sideways")
+
+
+def test_the_schema_is_the_dataclasses():
+    for sec, cls in C.SECTIONS.items():
+        names = [f.name for f in dataclasses.fields(cls)]
+        assert list(C.SCHEMA[sec]) == names
+        default = cls()
+        for k in names:
+            assert C.SCHEMA[sec][k][1] == getattr(default, k)
+    assert C.RANGES["filter.model"] == C.MODELS
+    assert C.defaults() == C.Config().to_dict()
+
+
+@pytest.fixture(scope="module")
+def compare_run():
+    from baroins_cli.pipeline.fuse import fuse
+
+    return fuse("sample_logs/copter_short.bin", compare=True)
+
+
+def test_summary_json_is_the_typed_summary(compare_run):
+    from baroins_cli.report.fuse_report import summary_text
+    from baroins_cli.report.fuse_summary import ABSENT, FuseSummary
+
+    s = compare_run.summary
+    assert isinstance(s, FuseSummary)
+    d = json.loads(summary_text(s))
+    assert list(d) == [f.name for f in dataclasses.fields(s) if getattr(s, f.name) is not ABSENT]
+    assert list(d["counts"]) == [f.name for f in dataclasses.fields(s.counts)]
+    assert s.scores.rms_m["fused"] == s["scores"]["rms_m"]["fused"] == d["scores"]["rms_m"]["fused"]
+    assert set(d["compare"]) == {"paper", "paper+bias", "loop3"} and "loop3_gains" not in d
+    back = FuseSummary.from_json(d)
+    assert type(back.compare["loop3"]).__name__ == "CompareRow"
+    assert json.loads(summary_text(back)) == d           # read back: the same file
+
+
+def test_batch_rows_read_the_typed_sections_and_tolerate_gaps(compare_run):
+    from baroins_cli.batch.summary import numbers_from_result
+    from baroins_cli.report.fuse_report import summary_text
+
+    d = json.loads(summary_text(compare_run.summary))
+    row = numbers_from_result({"fuse": d, "fit": None})
+    assert row["rms_fused_m"] == d["scores"]["rms_m"]["fused"]
+    assert row["updates"] == d["counts"]["updates"] and row["format"] == "dataflash"
+    for broken in ({}, {"scores": None, "counts": {"updates": 3}}, {"scores": "junk"}, None):
+        r = numbers_from_result({"fuse": broken})
+        assert r["rms_fused_m"] is None and r["rejected_share"] is None
