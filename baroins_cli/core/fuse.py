@@ -322,34 +322,8 @@ def fuse_inputs(inp: AlignedInputs, cfg: Config, *, model: str | None = None,
         ep, calib = _fuse_selfcal(inp, cfg, mdl, fl, t_imu, tau, zb, f, smoothed)
         tr = ep.pop("_outcome")
     pc, kc = mdl.column_names()
-    rows = dict(ep)
-    rate = fl.output_rate_hz
-    bgap = gap_threshold(tau, fl.max_gap_s)
-    if rate > 0:
-        t_out = np.arange(tau[0], tau[-1] + 0.5 / rate, 1.0 / rate)
-        t_out = t_out[t_out <= tau[-1]]
-        rows = {"t_s": t_out}
-        for k, v in ep.items():
-            if k == "t_s":
-                continue
-            if v is None:
-                rows[k] = v
-            elif k in ("innovation_m", "nis", "K"):
-                # defined at updates only: on the rows that coincide with an epoch
-                idx = np.searchsorted(tau, t_out)
-                idx = np.clip(idx, 0, len(tau) - 1)
-                hit = np.abs(tau[idx] - t_out) < 1e-9
-                out = np.full((len(t_out),) + v.shape[1:], np.nan)
-                out[hit] = v[idx[hit]]
-                rows[k] = out
-            elif k == "status":       # the status of the epoch at or before the row
-                idx = np.clip(np.searchsorted(tau, t_out + 1e-9, side="right") - 1, 0, len(tau) - 1)
-                rows[k] = v[idx]
-            elif v.ndim == 1:
-                rows[k] = interp_no_bridge(t_out, tau, v, bgap)
-            else:
-                rows[k] = np.column_stack([interp_no_bridge(t_out, tau, v[:, i], bgap)
-                                           for i in range(v.shape[1])])
+    rows = dict(ep) if fl.output_rate_hz <= 0 else _resampled(
+        ep, tau, fl.output_rate_hz, gap_threshold(tau, fl.max_gap_s))
     t_out = rows["t_s"]
 
     def side(t, y):
@@ -371,3 +345,32 @@ def fuse_inputs(inp: AlignedInputs, cfg: Config, *, model: str | None = None,
         alt_ref_m=side(inp.t_ref_s, inp.alt_ref_m), alt_truth_m=side(inp.t_truth_s, inp.alt_truth_m),
         alt_onboard_m=side(inp.t_onboard_s, inp.alt_onboard_m), bias_mps2=rows["bias_mps2"],
         epoch=ep, track=tr, calibration=calib)
+
+
+def _resampled(ep: dict, tau, rate_hz: float, gap_s: float) -> dict:
+    """The epoch-rate arrays ``ep`` (keyed by FusionResult field) on a regular clock of
+    rate_hz over [tau[0], tau[-1]] (filter.output_rate_hz): states and variances interpolated
+    (not across baro gaps longer than gap_s), the innovation, NIS and gain only on rows that
+    coincide with an epoch, the status of the epoch at or before each row."""
+    t_out = np.arange(tau[0], tau[-1] + 0.5 / rate_hz, 1.0 / rate_hz)
+    t_out = t_out[t_out <= tau[-1]]
+    rows = {"t_s": t_out}
+    for k, v in ep.items():
+        if k == "t_s":
+            continue
+        if v is None:
+            rows[k] = v
+        elif k in ("innovation_m", "nis", "K"):
+            # defined at updates only: on the rows that coincide with an epoch
+            idx = np.searchsorted(tau, t_out)
+            idx = np.clip(idx, 0, len(tau) - 1)
+            hit = np.abs(tau[idx] - t_out) < 1e-9
+            out = np.full((len(t_out),) + v.shape[1:], np.nan)
+            out[hit] = v[idx[hit]]
+            rows[k] = out
+        elif k == "status":       # the status of the epoch at or before the row
+            idx = np.clip(np.searchsorted(tau, t_out + 1e-9, side="right") - 1, 0, len(tau) - 1)
+            rows[k] = v[idx]
+        else:                     # (m,) or (m, n): interp_no_bridge takes columns
+            rows[k] = interp_no_bridge(t_out, tau, v, gap_s)
+    return rows
