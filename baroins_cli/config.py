@@ -140,7 +140,13 @@ class Fit(_Section):
 
 @dataclass(frozen=True)
 class Check(_Section):
-    """[check]: batch thresholds (None: not checked)."""
+    """[check]: batch thresholds (None: not checked), ``batch.summary.Checks``.
+
+    ``max_rms_m``: fail a log whose fused altitude RMS against truth/reference exceeds this,
+    metres (logs without a reference are not checked on RMS); ``max_rejected_share``: fail
+    above this share of rejected baro updates, rejected / (accepted + rejected);
+    ``nis_band``: fail a log whose mean NIS lies outside its 95 % band.
+    """
 
     section: ClassVar[str] = "check"
     max_rms_m: float | None = _key(None, "batch: fail a log whose fused RMS vs reference "

@@ -233,7 +233,7 @@ def run_batch(paths, outdir, cfg: dict | None = None, *, jobs: int | None = None
         Write JUnit XML there.
     scheduler : str, optional
         Dask scheduler address: run on that cluster instead of local processes.
-    checks : summary.Checks, optional
+    checks : config.Check (summary.Checks), optional
         Thresholds (default: from cfg's [check] section).
     pipeline : callable, optional
         Per-log function (default :func:`default_pipeline`); must be picklable.
@@ -249,10 +249,9 @@ def run_batch(paths, outdir, cfg: dict | None = None, *, jobs: int | None = None
     from ..errors import UsageError
     from ..io.formats import extension_list
     from .discovery import discover_logs
-    from .summary import Checks
 
     cfg = resolve_config(cfg)           # a Config as it is; a dict or None: built here, once
-    checks = checks if checks is not None else Checks.from_config(cfg)
+    checks = checks if checks is not None else cfg.check
     outdir = Path(outdir)
     if outdir.exists() and not outdir.is_dir():
         raise UsageError(f"output {outdir} exists and is not a folder; give a folder to -o")

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..report.fuse_summary import Consistency, Counts, FuseSummary, InputInfo, Scores
+from ..config import Check
 from .cache import write_text
 
 STATUSES = ("ok", "failed-check", "error", "not-run", "skipped")
@@ -40,34 +41,9 @@ TIMING_FIELDS = ("duration_s", "time_read_s", "time_filter_s", "time_write_s", "
                  "cached")
 
 
-@dataclass(frozen=True)
-class Checks:
-    """Batch thresholds ([check] section of the config, or the command-line options).
-
-    Parameters
-    ----------
-    max_rms_m : float or None
-        Fail a log whose fused altitude RMS against truth/reference exceeds this, metres.
-        Logs without a reference are not checked on RMS (noted in the row).
-    max_rejected_share : float or None
-        Fail above this share of rejected baro updates, rejected / (accepted + rejected).
-    nis_band : bool
-        Fail a log whose mean NIS lies outside its 95 % band.
-    """
-
-    max_rms_m: float | None = None
-    max_rejected_share: float | None = None
-    nis_band: bool = False
-
-    @classmethod
-    def from_config(cls, cfg) -> "Checks":
-        """From a Config's [check] section (config.Check)."""
-        c = cfg.check
-        return cls(c.max_rms_m, c.max_rejected_share, bool(c.nis_band))
-
-    def as_dict(self) -> dict:
-        return {"max_rms_m": self.max_rms_m, "max_rejected_share": self.max_rejected_share,
-                "nis_band": self.nis_band}
+#: the batch thresholds are the config's [check] section (config.Check, frozen, each value
+#: range-checked): a Config's ``cfg.check``, or ``Checks(max_rms_m=...)`` built directly
+Checks = Check
 
 
 def _num(x):
