@@ -87,6 +87,8 @@ class AlignedInputs:
 # --------------------------------------------------------------------------------------------
 # implementation
 
+from .config import Config, Input  # noqa: E402
+from .core.interp import gap_threshold, interp_no_bridge, median_dt  # noqa: E402,F401
 from .errors import InputError, UsageError  # noqa: E402
 from .series import FlightSeries, Stream  # noqa: E402
 from .io.common import home_relative  # noqa: E402
@@ -159,55 +161,6 @@ def _in_gap(t: np.ndarray, gaps: list[Gap]) -> np.ndarray:
     return mask
 
 
-def interp_no_bridge(t_new, t, v, max_gap_s: float) -> np.ndarray:
-    """Linear interpolation of v(t) at t_new; NaN outside [t0, t_end] and inside gaps > max_gap_s.
-
-    ``v`` is (n,) or (n, k) (k columns, each by ``np.interp``; the result (m, k)).  ``t`` must
-    increase.  Strictly inside an interval longer than ``max_gap_s`` the result is NaN; exact
-    samples at its ends are kept, except the last sample when the last interval is such a gap.
-    """
-    t_new = np.asarray(t_new, float)
-    t = np.asarray(t, float)
-    v = np.asarray(v, float)
-    if len(t) == 0:
-        return np.full((len(t_new),) + v.shape[1:], np.nan)
-    if len(t) == 1:
-        out = np.full((len(t_new),) + v.shape[1:], np.nan)
-        out[np.abs(t_new - t[0]) <= max_gap_s / 2] = v[0]
-        return out
-    if v.ndim == 1:
-        out = np.interp(t_new, t, v, left=np.nan, right=np.nan)
-    else:
-        out = np.empty((len(t_new), v.shape[1]))
-        for i in range(v.shape[1]):
-            out[:, i] = np.interp(t_new, t, v[:, i], left=np.nan, right=np.nan)
-    gi = np.flatnonzero(np.diff(t) > max_gap_s)        # intervals (t[i], t[i+1]) too long
-    if len(gi):
-        out[_in_intervals(t_new, t[gi], t[gi + 1], last=gi[-1] == len(t) - 2)] = np.nan
-    return out
-
-
-def _in_intervals(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, last: bool) -> np.ndarray:
-    """Mask of x strictly inside any (lo[i], hi[i]) (sorted, disjoint); with ``last`` also
-    x == hi[-1].  One pass over x when x is sorted (the usual case: a sensor clock)."""
-    if len(x) > 1 and not (x[1:] >= x[:-1]).all():
-        j = np.searchsorted(lo, x, side="left") - 1      # the interval starting before x
-        ok = j >= 0
-        jj = np.clip(j, 0, None)
-        m = ok & (x > lo[jj]) & (x < hi[jj])
-        if last:
-            m |= x == hi[-1]
-        return m
-    a = np.searchsorted(x, lo, side="right")            # first x > lo
-    b = np.searchsorted(x, hi, side="left")             # first x >= hi
-    if last:
-        b[-1] = np.searchsorted(x, hi[-1], side="right")
-    d = np.zeros(len(x) + 1, np.int32)
-    np.add.at(d, a, 1)
-    np.add.at(d, b, -1)
-    return np.cumsum(d[:-1]) > 0
-
-
 def _stack(s: Stream, names) -> np.ndarray:
     """(n, k) float array of the stream's columns ``names``."""
     return np.column_stack([s.column(c) for c in names])
@@ -256,7 +209,7 @@ def _describe_found(fs: FlightSeries) -> str:
     return ", ".join(k) if k else "no sensor data"
 
 
-def _inertial(fs: FlightSeries, inp: dict, max_gap_s: float, notes: list, sources: dict):
+def _inertial(fs: FlightSeries, inp: Input, max_gap_s: float, notes: list, sources: dict):
     """The inertial source on its own clock: IMU specific force rotated to down (by the
     attitude, else a tilt from the gyro, else the body z axis), or a logged down component,
     or an external INS.  Returns (t_imu, f_down, ins_alt, ins_vz, acc_saturated), None for
@@ -264,7 +217,7 @@ def _inertial(fs: FlightSeries, inp: dict, max_gap_s: float, notes: list, source
     t_imu = f_down = ins_alt = ins_vz = acc_sat = None
     acc_down = fs.get("acc_down")
     ins = fs.get("ins")
-    imu = _pick(fs, "imu", inp.get("imu_instance"))
+    imu = _pick(fs, "imu", inp.imu_instance)
     if imu is not None and len(imu) >= 2:
         t = imu.t_s
         satc = imu.column("acc_saturated") if imu.has("acc_saturated") else np.zeros(len(t))
@@ -324,10 +277,10 @@ def _inertial(fs: FlightSeries, inp: dict, max_gap_s: float, notes: list, source
     return t_imu, f_down, ins_alt, ins_vz, acc_sat
 
 
-def _references(fs: FlightSeries, inp: dict, max_gap_s: float, sources: dict):
+def _references(fs: FlightSeries, inp: Input, max_gap_s: float, sources: dict):
     """Reference (input.ref_source: the GPS, or the truth), truth and onboard altitude series.
     Returns (t_r, alt_r, t_t, alt_t, vz_t, t_o, alt_o), None for what the log lacks."""
-    ref_src = inp.get("ref_source", "auto")
+    ref_src = inp.ref_source
     ref = fs.get("ref")
     truth = fs.get("truth")
     # prefer an absolute (AMSL) truth source: the lowest instance is by convention the AMSL one
@@ -366,25 +319,25 @@ def _check_overlap(t_imu, t_b, name: str) -> None:
                          f"log, not a file cut short (or widen --start/--end)")
 
 
-def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
+def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
           start_s: float | None = None, end_s: float | None = None) -> AlignedInputs:
     """Turn a FlightSeries into AlignedInputs (see its docstring).
 
     Parameters
     ----------
     fs : FlightSeries from a reader
-    cfg : full config dict (config.load_config); uses [input] and filter.max_gap_s
+    cfg : full config (config.Config; a nested dict or None is resolved by
+        config.resolve_config); uses [input] and filter.max_gap_s
     need : which of "imu", "baro", "ref" must be present; InputError (exit 3) otherwise
     start_s, end_s : optional window on the log's clock, seconds
     """
-    from .config import defaults
-
+    from .config import resolve_config
     from .io.screen import screen_series
 
-    cfg = cfg or defaults()
+    cfg = resolve_config(cfg)
     screen_series(fs)
-    inp = cfg.get("input", {})
-    max_gap_s = float(cfg.get("filter", {}).get("max_gap_s", 1.0))
+    inp = cfg.input
+    max_gap_s = float(cfg.filter.max_gap_s)
     name = fs.path or "the log"
     notes: list[str] = []
     sources: dict = {}
@@ -401,7 +354,7 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
         t_imu = np.zeros(0)
 
     # ---- baro
-    baro = _pick(fs, "baro", inp.get("baro_instance"))
+    baro = _pick(fs, "baro", inp.baro_instance)
     t_b, alt_b = _series(baro, "alt_m")
     if t_b is None or len(t_b) < 2:
         if "baro" in need:
@@ -442,7 +395,7 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
             raise InputError(f"the window {window} holds no data of {name}; the log's clock runs "
                              f"{span}: give --start/--end inside it (see baroins inspect)")
 
-    gaps = find_gaps("imu", t_imu, max_gap_s) + find_gaps("baro", t_b, max(max_gap_s, 5.0 * _median_dt(t_b)))
+    gaps = find_gaps("imu", t_imu, max_gap_s) + find_gaps("baro", t_b, gap_threshold(t_b, max_gap_s))
     if "imu" in need and len(t_imu) and len(t_b):
         _check_overlap(t_imu, t_b, name)
 
@@ -453,15 +406,15 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
                      "gravity computed with the baro altitude as if it were AMSL")
 
     if t_imu is not None and len(t_imu) > 2 and f_down is not None:
-        rate = 1.0 / max(_median_dt(t_imu), 1e-9)
+        rate = 1.0 / max(median_dt(t_imu), 1e-9)
         if rate < 10.0:
             notes.append(f"IMU at {rate:.1f} Hz: too slow for inertial fusion (want >= 10 Hz, "
                          f"ideally >= 50); manoeuvres between samples are missed and the fused "
                          f"altitude may be no better than the baro")
 
     lat = fs.meta.get("lat_deg")
-    if inp.get("lat_deg") is not None:
-        lat = inp["lat_deg"]
+    if inp.lat_deg is not None:
+        lat = inp.lat_deg
     if lat is None or not np.isfinite(lat):
         lat = 45.0
         notes.append("no latitude in the log: gravity computed at 45 deg (set input.lat_deg)")
@@ -493,7 +446,7 @@ def _baro_to_amsl(t_b, alt_b, t_r, alt_r, ref_origin, t_t, alt_t, truth_origin, 
     for t, a, origin in ((t_r, alt_r, ref_origin), (t_t, alt_t, truth_origin)):
         if t is None or len(t) < 2 or home_relative(origin):   # not AMSL (SITL's SIM2)
             continue
-        ai = interp_no_bridge(t_b, t, a, max(max_gap_s, 5.0 * _median_dt(t)))
+        ai = interp_no_bridge(t_b, t, a, gap_threshold(t, max_gap_s))
         d = ai - alt_b
         d = d[np.isfinite(d)]
         if len(d) >= 3:
@@ -508,9 +461,3 @@ def _baro_to_amsl(t_b, alt_b, t_r, alt_r, ref_origin, t_t, alt_t, truth_origin, 
             isa = pressure_to_alt_m(p[ok], 101325.0)
             return float(np.median(isa - a[ok])), "pressure (ISA, standard sea-level pressure)"
     return 0.0, "none"
-
-
-def _median_dt(t) -> float:
-    if t is None or len(t) < 2:
-        return 0.0
-    return float(np.median(np.diff(t)))

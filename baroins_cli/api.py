@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # imported only when the functions run: `import baroins_cli` stays cheap
     import os
 
-    from .fit_pipeline import FitRun
-    from .fuse_pipeline import FuseRun
+    from .report.fit_report import FitRun
+    from .pipeline.fuse import FuseRun
     from .io.common import ReadOptions
     from .series import FlightSeries
 
@@ -54,7 +54,9 @@ def fuse(log: "str | os.PathLike | FlightSeries", config: "str | os.PathLike | d
     -------
     FuseRun
         ``result`` (FusionResult arrays), ``inputs`` (aligned inputs), ``config`` (the full
-        config used), ``summary`` (summary.json's content); ``to_dataframe()``,
+        config used, a frozen ``config.Config``: ``run.config.filter.model``), ``summary``
+        (summary.json's sections, typed: ``report.fuse_summary.FuseSummary``, read by
+        attribute or key; ``summary.to_dict()`` is the file's content); ``to_dataframe()``,
         ``write(outdir)``, ``plot()``.
 
     Raises
@@ -67,10 +69,10 @@ def fuse(log: "str | os.PathLike | FlightSeries", config: "str | os.PathLike | d
     Examples
     --------
     >>> run = fuse("sample_logs/copter_short.bin", model="paper")     # doctest: +SKIP
-    >>> run.summary["scores"]["rms_m"]["fused"]                        # doctest: +SKIP
+    >>> run.summary.scores.rms_m["fused"]                              # doctest: +SKIP
     0.75...
     """
-    from .fuse_pipeline import fuse as _fuse
+    from .pipeline.fuse import fuse as _fuse
 
     return _fuse(log, config, overrides=overrides, start_s=start_s, end_s=end_s, model=model,
                  smooth=smooth, compare=compare, input_format=input_format)
@@ -129,7 +131,7 @@ def fit(log: "str | os.PathLike | FlightSeries", config: "str | os.PathLike | di
     >>> fr = fit("sample_logs/copter_short.bin")                      # doctest: +SKIP
     >>> open("mine.toml", "w").write(fr.to_toml())                    # doctest: +SKIP
     """
-    from .fit_pipeline import fit as _fit
+    from .pipeline.fit import fit as _fit
 
     return _fit(log, config, method=method, start_s=start_s, end_s=end_s, segment=segment,
                 both=both, first_order=first_order, detrend=detrend, max_lag_s=max_lag_s,

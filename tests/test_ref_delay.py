@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baroins_cli.fuse_pipeline import fuse, repeat_share
+from baroins_cli.pipeline.fuse import fuse
+from baroins_cli.report.fuse_summary import repeat_share
 from baroins_cli.sim.simulator import simulate
 
 

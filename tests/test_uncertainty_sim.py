@@ -9,7 +9,7 @@ import math
 
 import pytest
 
-from baroins_cli.fuse_pipeline import fuse
+from baroins_cli.pipeline.fuse import fuse
 from baroins_cli.sim.simulator import simulate
 
 

@@ -67,14 +67,14 @@ def default_pipeline(log_path: str, cfg: dict, outdir: Path, *, fit: bool = Fals
     """``run_fuse`` (and ``run_fit``) into outdir; returns ``{"fuse": summary, "fit": dict|None}``."""
     import json
 
-    from ..fuse_pipeline import run_fuse
+    from ..pipeline.fuse import run_fuse
     from ..io.atomic import write_text
 
     summary = run_fuse(log_path, cfg, outdir, plots=plots, fmt="csv", report=True,
                        input_format=input_format)
     fit_out = None
     if fit:
-        from ..fit_pipeline import run_fit
+        from ..pipeline.fit import run_fit
 
         from ..errors import BaroinsError
 

@@ -11,6 +11,7 @@ import json
 import os
 import shutil
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -83,8 +84,8 @@ def calibrated_toml(run) -> str:
         if e.get("note"):
             txt += f"; {e['note']}"
         comments[k] = txt
-    cfg["filter"]["model"] = run.result.model
-    body = {s: v for s, v in cfg.items() if s in ("baro_error", "accelerometer", "filter", "input", "csv")}
+    cfg = replace(cfg, filter=replace(cfg.filter, model=run.result.model))
+    body = {s: getattr(cfg, s).as_dict() for s in ("baro_error", "accelerometer", "filter", "input", "csv")}
     return dump_config(body, comments, header="written by baroins fuse: the parameters it used "
                                               "(identified ones marked). Freeze them with -c this file.")
 
@@ -195,13 +196,14 @@ def write_data_files(run, stage: Path, fmt: str = "csv", plots: bool = True) -> 
 
 def write_outputs(run, outdir, *, fmt="csv", plots=True, summary_hook=None,
                   report=False) -> list[str]:
-    """Write all outputs atomically; ``summary_hook(summary)`` may update the summary (timing)
-    just before summary.json is written; ``report``: also report.html (report/html.py)."""
+    """Write all outputs atomically; ``summary_hook(summary) -> summary`` may give the summary
+    more (timing) just before summary.json is written (``run.summary`` becomes it);
+    ``report``: also report.html (report/html.py)."""
     with staging(outdir) as stage:
         names = write_data_files(run, stage, fmt, plots)
-        summ = run.summary
         if summary_hook is not None:
-            summary_hook(summ)
+            run.summary = summary_hook(run.summary)
+        summ = run.summary
         (stage / "summary.json").write_text(summary_text(summ), encoding="utf-8")
         names.append("summary.json")
         if report:
