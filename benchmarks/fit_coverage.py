@@ -84,12 +84,32 @@ def _job(args):
     return one(*args)
 
 
+def zscores(k: str, v: list) -> np.ndarray:
+    """(log estimate - log truth) / the interval's sd ((log hi - log lo) / 3.92; linear for the
+    scale): with intervals that are right these have sd ~1, the real evidence beside the counts
+    (a count of 40 seeds lands in 36..39 with probability 0.82 only, 40/40 with 0.13).  Seeds
+    with a one-sided or no interval, or a zero truth, are left out."""
+    z = []
+    for x in v:
+        ci, tv, val = x["ci95"], x["true"], x["value"]
+        if ci is None or not x["determined"]:
+            continue
+        lo, hi = ci
+        if k == "scale":
+            sd = (hi - lo) / 3.92
+            if sd > 0:
+                z.append((val - tv) / sd)
+        elif tv > 0 and lo > 0 and hi > lo and val > 0:
+            z.append((np.log(val) - np.log(tv)) / ((np.log(hi) - np.log(lo)) / 3.92))
+    return np.array(z)
+
+
 def table(results: dict) -> str:
     rows = []
     for case, rs in results.items():
         rows.append(f"{case}: {len(rs)} seeds, fit {np.mean([r['fit_s'] for r in rs]):.1f} s each")
         rows.append(f"  {'parameter':22s} {'true':>9s} {'mean rel err':>13s} {'sd':>7s} "
-                    f"{'CI holds truth':>15s}  goal")
+                    f"{'CI holds truth':>15s} {'z mean':>7s} {'z sd':>6s}  goal")
         for k in TRUTH:
             v = [r["params"][k] for r in rs if k in r["params"]]
             if not v:
@@ -105,7 +125,10 @@ def table(results: dict) -> str:
             if k in GOAL:
                 share = hits / len(v)
                 ok = "met" if (abs(rel.mean()) <= 0.05 and 0.90 <= share <= 0.99) else "NOT met"
-            rows.append(f"  {k:22s} {tv:9.4g} {m:>13s} {s:>7s} {hits:7d}/{len(v):<7d}  {ok}")
+            z = zscores(k, v)
+            zm, zs = ((f"{np.mean(z):+7.2f}", f"{np.std(z, ddof=1):6.2f}") if len(z) > 1
+                      else (f"{'':7s}", f"{'':6s}"))
+            rows.append(f"  {k:22s} {tv:9.4g} {m:>13s} {s:>7s} {hits:7d}/{len(v):<7d} {zm} {zs}  {ok}")
         rows.append("")
     return "\n".join(rows)
 

@@ -88,27 +88,28 @@ class Calibration:
 LIN_SCALE = 50.0     # linear coordinates (the scale factor) in units of 2 %: curvatures alike
 
 
-def _to_u(name, v):
-    lo, hi, lg = BOUNDS[name]
+def _to_u(name, v, B=BOUNDS):
+    lo, hi, lg = B[name]
     v = min(max(v, lo), hi)
     return math.log(v) if lg else v * LIN_SCALE
 
 
-def _from_u(name, u):
-    lo, hi, lg = BOUNDS[name]
+def _from_u(name, u, B=BOUNDS):
+    lo, hi, lg = B[name]
     v = math.exp(u) if lg else u / LIN_SCALE
     return min(max(v, lo), hi)
 
 
-def _u_bounds(name):
-    lo, hi, lg = BOUNDS[name]
+def _u_bounds(name, B=BOUNDS):
+    lo, hi, lg = B[name]
     return (math.log(lo), math.log(hi)) if lg else (lo * LIN_SCALE, hi * LIN_SCALE)
 
 
 def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_bias: bool,
               prior: Prior = Prior(), refs: list[Reference] | None = None,
               defaults: NoiseParams | None = None, starts: int = 3,
-              coarse: tuple | None = None, huber_nis: float = HUBER_NIS) -> Calibration:
+              coarse: tuple | None = None, huber_nis: float = HUBER_NIS,
+              bounds: dict | None = None, profile: tuple = ()) -> Calibration:
     """Maximum-likelihood estimates of the ``free`` parameters of ``start`` from the runs.
 
     Parameters
@@ -126,12 +127,19 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     huber_nis : innovations beyond this NIS count in |nu| (robust to INS faults); at 9 the
         variances of clean Gaussian data come out about 1 % low, so ``fit``, which wants them
         unbiased, passes 25 (5 sigma: a bias below 1e-5)
+    bounds : parameter -> (lower, upper, log?) replacing BOUNDS' entry (fit lowers the
+        reference's white noise floor: a near-perfect reference held at 5 mm absorbs the INS's
+        short-term error and pulls A ~25 % low)
+    profile : parameters whose 95 % interval is the profile likelihood's (the others
+        re-optimised at each trial value; the 1.92 drop of chi2(1)) instead of the curvature's;
+        fit asks for it, fuse does not (the few dozen extra evaluations are fit's alone)
     """
     from scipy.optimize import minimize
 
     defaults = defaults or start
     has_ref = refs is not None and any(len(r) for r in refs)
-    free = [f for f in free if f in BOUNDS]
+    B = {**BOUNDS, **(bounds or {})}
+    free = [f for f in free if f in B]
     asked = list(free)
     if not has_ref:
         free = [f for f in free if f not in ("scale", "ref_white_std_m", "ref_rw_psd_m2_per_s")]
@@ -161,7 +169,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     nevals = [0]
 
     def params_of(u):
-        return replace(start, **{k: _from_u(k, ui) for k, ui in zip(free, u)})
+        return replace(start, **{k: _from_u(k, ui, B) for k, ui in zip(free, u)})
 
     def make_nll(rs, rf):
         ok_ = [(i, r) for i, r in enumerate(rs) if len(r) >= 5]
@@ -180,17 +188,17 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
 
     nll = make_nll(runs, refs)
 
-    bnds = [_u_bounds(k) for k in free]
-    u0 = np.array([_to_u(k, getattr(start, k)) for k in free])
+    bnds = [_u_bounds(k, B) for k in free]
+    u0 = np.array([_to_u(k, getattr(start, k), B) for k in free])
     cands = [u0]
     # a few other starting points: noisier and quieter INS, white-only baro
     for a_mult, s2_mult in ((100.0, 0.01), (0.01, 1.0), (1.0, 0.0001))[:max(0, starts - 1)]:
         u = u0.copy()
         for j, k in enumerate(free):
             if k == "accel_psd_m2_per_s3":
-                u[j] = _to_u(k, getattr(start, k) * a_mult)
+                u[j] = _to_u(k, getattr(start, k) * a_mult, B)
             if k == "sigma2_m2":
-                u[j] = _to_u(k, getattr(start, k) * s2_mult)
+                u[j] = _to_u(k, getattr(start, k) * s2_mult, B)
         cands.append(np.clip(u, [b[0] for b in bnds], [b[1] for b in bnds]))
     # a coarse grid over the baro's correlated and white shares (one evaluation each: the
     # climbs start from the best of all): a GM error taken for white noise, or the reverse,
@@ -200,7 +208,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
         for s2 in (1e-2, 1.0, 1e2):
             for w in (0.05, 0.5, 5.0):
                 u = u0.copy()
-                u[js], u[jw] = _to_u("sigma2_m2", s2), _to_u("white_noise_std_m", w)
+                u[js], u[jw] = _to_u("sigma2_m2", s2, B), _to_u("white_noise_std_m", w, B)
                 cands.append(u)
     best = None
     scale_n = max(n_ep + n_ref, 1)
@@ -235,7 +243,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     f_hat = nll(u_hat)
     cal.converged = bool(best.success)
     if os.environ.get("BAROINS_DEBUG_CAL"):
-        print("CAL", free, [round(_from_u(k, x), 6) for k, x in zip(free, best.x)], best.fun, best.message, best.nit)
+        print("CAL", free, [round(_from_u(k, x, B), 6) for k, x in zip(free, best.x)], best.fun, best.message, best.nit)
     # observed information (central differences) over the parameters inside their bounds,
     # the ones at a bound held there; step 0.05 in log coordinates (5 %)
     n = len(free)
@@ -247,8 +255,9 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     if "sigma2_m2" in free and at_lo[free.index("sigma2_m2")]:
         inner = [j for j in inner if free[j] not in ("beta_per_s", "omega_rad_per_s")]
     sd = np.full(n, np.inf)
+    info = None        # (free indices, their information) of the parameters with a finite sd
     if inner:
-        h = np.array([0.05 if BOUNDS[free[j]][2] else 0.1 for j in inner])
+        h = np.array([0.05 if B[free[j]][2] else 0.1 for j in inner])
         for i, j in enumerate(inner):       # keep the stencil inside the bounds
             h[i] = max(min(h[i], 0.5 * (u_hat[j] - lo_u[j]), 0.5 * (hi_u[j] - u_hat[j])), 1e-6)
         ni_ = len(inner)
@@ -282,6 +291,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
                 cov = (V / w) @ V.T
                 for i, kk in enumerate(keep):
                     sd[inner[kk]] = math.sqrt(max(cov[i, i], 0.0))
+                info = ([inner[kk] for kk in keep], Hk)
                 break
             worst = int(np.argmax(np.abs(V[:, bad[0]])))
             keep.pop(worst)
@@ -303,12 +313,16 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
                 break
         else:
             reach = u[j]
-        edge[j] = _from_u(free[j], reach)
+        edge[j] = _from_u(free[j], reach, B)
+    prof = {}
+    if profile and info is not None:
+        prof = _profile_intervals(nll, f_hat, u_hat, lo_u, hi_u, info, sd,
+                                  [free.index(k) for k in profile if k in free])
     est = dict(held)
     used = {}
     for j, k in enumerate(free):
-        lo, hi, lg = BOUNDS[k]
-        v = _from_u(k, u_hat[j])
+        lo, hi, lg = B[k]
+        v = _from_u(k, u_hat[j], B)
         if lg:
             hw = min(1.96 * sd[j], 700.0)
             ci = (math.exp(u_hat[j] - hw), math.exp(u_hat[j] + hw))
@@ -351,6 +365,11 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
                                    f"{dv:.3g} is used" + ("" if dv == getattr(defaults, k)
                                                           else " (the default clipped into it)"))
             used[k] = dv
+        elif j in prof:
+            a, b = prof[j]
+            ci = (max(_from_u(k, a, B), lo), min(_from_u(k, b, B), hi))
+            est[k] = ParamEstimate(v, ci, "identified", True, "profile-likelihood interval")
+            used[k] = v
         else:
             est[k] = ParamEstimate(v, ci, "identified", True)
             used[k] = v
@@ -373,9 +392,9 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
         trial = dict(used)
         trial[k] = e.value
         keep_ml = dict(used)
-        keep_ml[k] = _from_u(k, u_hat[j])
-        f_def = nll(np.array([_to_u(q, trial[q]) for q in free]))
-        f_ml = nll(np.array([_to_u(q, keep_ml[q]) for q in free]))
+        keep_ml[k] = _from_u(k, u_hat[j], B)
+        f_def = nll(np.array([_to_u(q, trial[q], B) for q in free]))
+        f_ml = nll(np.array([_to_u(q, keep_ml[q], B) for q in free]))
         if f_def - f_ml > 1.92:
             used[k] = keep_ml[k]
             est[k] = ParamEstimate(keep_ml[k], e.ci95, "identified", False,
@@ -387,6 +406,102 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     cal.loglik = -f_hat
     cal.evaluations = nevals[0]
     return cal
+
+
+#: profile likelihood: the other parameters this correlated with the profiled one (in the
+#: curvature's covariance) are re-optimised at each trial value; the rest follow the quadratic
+#: prediction (their re-optimisation would move the likelihood by far less than its 0.01 tolerance)
+PROFILE_CORR = 0.05
+CHI2_95 = 1.959964        # sqrt of chi2(1)'s 95 % point (3.841)
+
+
+def _profile_intervals(nll, f_hat, u_hat, lo_u, hi_u, info, sd, which):
+    """Profile-likelihood 95 % intervals (in the parameters' u coordinates) of the free
+    indices ``which``: the end where the log-likelihood, maximised over the other parameters,
+    has dropped by 1.92.  The others start from the curvature's conditional prediction and
+    take Newton steps on their curvature block with central-difference gradients; the end is
+    found by the secant rule on the signed root r(t) = sqrt(2 drop), which is linear in t when
+    the likelihood is quadratic in some monotone reparametrisation.  An end beyond the bound is
+    the bound.  Returns {index: (lo_u, hi_u)}; a parameter whose profile misbehaves (r not
+    increasing) keeps its curvature interval (left out)."""
+    idx, H = info
+    idx = list(idx)
+    cov = np.linalg.inv(H)
+    sdk = np.sqrt(np.maximum(np.diag(cov), 1e-300))
+    corr = cov / np.outer(sdk, sdk)
+    out = {}
+    for j in which:
+        if j not in idx:
+            continue
+        a = idx.index(j)
+        s = [i for i in range(len(idx)) if i != a]
+        Hss = H[np.ix_(s, s)]
+        slope = -np.linalg.solve(Hss, H[s, a]) if s else np.zeros(0)
+        r_set = [q for q in range(len(s)) if abs(corr[a, s[q]]) >= PROFILE_CORR]
+        Hrr = Hss[np.ix_(r_set, r_set)] if r_set else None
+        hr = np.array([0.2 / math.sqrt(max(Hss[q, q], 1e-12)) for q in r_set])
+
+        def drop(t):
+            u = u_hat.copy()
+            u[j] = u_hat[j] + t
+            for q, i in enumerate(s):
+                u[idx[i]] = u_hat[idx[i]] + slope[q] * t
+            u = np.clip(u, lo_u, hi_u)
+            f = nll(u)
+            for _ in range(3):          # Newton on the correlated nuisance block
+                if not r_set:
+                    break
+                g = np.zeros(len(r_set))
+                for q, rq in enumerate(r_set):
+                    ii = idx[s[rq]]
+                    up, um = u.copy(), u.copy()
+                    up[ii] += hr[q]
+                    um[ii] -= hr[q]
+                    g[q] = (nll(up) - nll(um)) / (2 * hr[q])
+                un = u.copy()
+                step = -np.linalg.solve(Hrr, g)
+                for q, rq in enumerate(r_set):
+                    un[idx[s[rq]]] += step[q]
+                un = np.clip(un, lo_u, hi_u)
+                fn = nll(un)
+                if not fn < f:
+                    break
+                gain = f - fn
+                u, f = un, fn
+                if gain < 0.01:
+                    break
+            return max(f - f_hat, 0.0)
+
+        ends = []
+        for sign in (-1.0, 1.0):
+            lim = (lo_u[j] - u_hat[j]) if sign < 0 else (hi_u[j] - u_hat[j])
+            t0 = sign * min(CHI2_95 * sd[j], abs(lim))
+            r0 = math.sqrt(2 * drop(t0))
+            if r0 <= 0.1 * CHI2_95:
+                ends = None
+                break
+            t1 = t0 * CHI2_95 / r0
+            if abs(t1) >= abs(lim):
+                t1 = sign * abs(lim)
+                r1 = math.sqrt(2 * drop(t1))
+                if r1 < CHI2_95:          # within the bound the likelihood allows it
+                    ends.append(t1)
+                    continue
+            else:
+                r1 = math.sqrt(2 * drop(t1))
+            if abs(r1 - CHI2_95) < 0.02:
+                ends.append(t1)
+                continue
+            if not r1 > r0 if abs(t1) > abs(t0) else not r1 < r0:
+                ends = None
+                break
+            t2 = t0 + (CHI2_95 - r0) * (t1 - t0) / (r1 - r0)
+            if abs(t2) >= abs(lim):
+                t2 = sign * abs(lim)
+            ends.append(t2)
+        if ends:
+            out[j] = (u_hat[j] + ends[0], u_hat[j] + ends[1])
+    return out
 
 
 def guard_scale(e: ParamEstimate | None, br: tuple | None) -> ParamEstimate | None:
