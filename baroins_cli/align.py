@@ -38,6 +38,9 @@ class AlignedInputs:
         Baro samples of the chosen instance (strictly increasing times, finite values).
     t_ref_s, alt_ref_m
         Reference altitude (GPS/RTK/CSV ref), or None.
+    ref_std_m
+        The reference's own reported vertical accuracy on t_ref_s (GPS VAcc / v_acc / epv,
+        CSV ref_alt_std_m; NaN where a sample has none), or None when the log reports none.
     t_truth_s, alt_truth_m, vz_truth_mps
         Simulator truth, or None (vz may be None alone).
     t_onboard_s, alt_onboard_m
@@ -65,6 +68,7 @@ class AlignedInputs:
     ins_vz_mps: np.ndarray | None = None
     t_ref_s: np.ndarray | None = None
     alt_ref_m: np.ndarray | None = None
+    ref_std_m: np.ndarray | None = None
     t_truth_s: np.ndarray | None = None
     alt_truth_m: np.ndarray | None = None
     vz_truth_mps: np.ndarray | None = None
@@ -353,6 +357,21 @@ def _references(fs: FlightSeries, inp: dict, max_gap_s: float, sources: dict):
     return t_r, alt_r, t_t, alt_t, vz_t, t_o, alt_o
 
 
+def _ref_std(ref: Stream | None, t_r: np.ndarray) -> np.ndarray | None:
+    """The reference stream's reported accuracy (alt_std_m) at the kept reference times t_r
+    (the same samples: matched by time), NaN where none; None when the stream has none."""
+    if ref is None or not ref.has("alt_std_m") or len(t_r) == 0:
+        return None
+    t = np.asarray(ref.t_s, float)
+    v = np.asarray(ref.column("alt_std_m"), float)
+    o = np.argsort(t, kind="stable")
+    t, v = t[o], v[o]
+    i = np.clip(np.searchsorted(t, t_r), 0, len(t) - 1)
+    out = np.where(np.abs(t[i] - t_r) <= 1e-9 * np.maximum(1.0, np.abs(t_r)), v[i], np.nan)
+    out[~(out > 0)] = np.nan
+    return out if np.isfinite(out).any() else None
+
+
 def _check_overlap(t_imu, t_b, name: str) -> None:
     """InputError unless the baro overlaps the inertial data with enough samples to fuse."""
     ov = min(t_imu[-1], t_b[-1]) - max(t_imu[0], t_b[0])
@@ -459,6 +478,10 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
                          f"ideally >= 50); manoeuvres between samples are missed and the fused "
                          f"altitude may be no better than the baro")
 
+    ref_std = None
+    if t_r is not None and not sources.get("ref", "").endswith("(truth)"):
+        ref_std = _ref_std(fs.get("ref"), t_r)
+
     lat = fs.meta.get("lat_deg")
     if inp.get("lat_deg") is not None:
         lat = inp["lat_deg"]
@@ -468,7 +491,7 @@ def align(fs: FlightSeries, cfg: dict | None = None, *, need=("imu", "baro"),
 
     return AlignedInputs(
         t_s=t_imu, f_down_mps2=f_down, t_baro_s=t_b, alt_baro_m=alt_b, lat_deg=float(lat),
-        ins_alt_m=ins_alt, ins_vz_mps=ins_vz, t_ref_s=t_r, alt_ref_m=alt_r,
+        ins_alt_m=ins_alt, ins_vz_mps=ins_vz, t_ref_s=t_r, alt_ref_m=alt_r, ref_std_m=ref_std,
         t_truth_s=t_t, alt_truth_m=alt_t, vz_truth_mps=vz_t, t_onboard_s=t_o, alt_onboard_m=alt_o,
         gaps=gaps, sources=sources, notes=notes, baro_to_amsl_m=off, baro_to_amsl_source=off_src,
         acc_saturated=acc_sat,

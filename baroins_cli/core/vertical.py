@@ -318,13 +318,14 @@ def _update(x, P, ph, kg, S, nu, nx):
 
 @njit(cache=True)
 def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, s, z0,
-        ref_k, ref_dt, ref_z, Rr, qrw, gate, max_reject, huber,
+        ref_k, ref_dt, ref_z, ref_w, Rr, qrw, gate, max_reject, huber,
         store, Xp, Xf, Pp, Pf, K, NU, S, ST):
     """One pass; returns the innovation log-likelihood (baro and reference updates).
 
     rmul: (m,) multiplier of R per epoch (ground effect); a negative value skips the update
     (status SKIPPED).  store: write per-epoch outputs (Xp, Xf, Pp, Pf, K, NU, S, ST); else
-    only the likelihood.
+    only the likelihood.  ref_w: (len(ref_k),) multiplier of Rr per reference sample (its
+    reported accuracy relative to the others; ones when the log reports none).
     """
     m = len(z)
     x = x0.copy()
@@ -428,7 +429,7 @@ def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, 
             ic = nx - 1
             for r in range(nx):
                 ph[r] = P[r, 0] + d * P[r, 1] + P[r, ic]
-            Sr = ph[0] + d * ph[1] + ph[ic] + Rr
+            Sr = ph[0] + d * ph[1] + ph[ic] + Rr * ref_w[ir]
             nur = ref_z[ir] - (x[0] + d * x[1] + x[ic])
             ll += _ll_term(Sr, nur * nur / Sr, huber)
             _update(x, P, ph, kg, Sr, nur, nx)
@@ -632,31 +633,37 @@ def initial(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, ref_z0: f
 
 @dataclass
 class Reference:
-    """Reference samples mapped to epochs of a run: epoch index, time after it (s), value (m)."""
+    """Reference samples mapped to epochs of a run: epoch index, time after it (s), value (m),
+    and optionally each one's variance weight (w: R of the sample / R; None: all 1)."""
 
     k: np.ndarray
     dt_s: np.ndarray
     z_m: np.ndarray
+    w: np.ndarray | None = None
 
     @classmethod
     def empty(cls):
         return cls(np.zeros(0, np.int64), np.zeros(0), np.zeros(0))
 
     @classmethod
-    def map_to(cls, t_epoch_s, t_ref_s, alt_ref_m, max_per_epoch=None):
-        """Each reference sample inside the run goes to the epoch nearest before it."""
+    def map_to(cls, t_epoch_s, t_ref_s, alt_ref_m, max_per_epoch=None, w=None):
+        """Each reference sample inside the run goes to the epoch nearest before it (w: its
+        variance weight, carried along)."""
         t_ref = np.asarray(t_ref_s, float)
         z = np.asarray(alt_ref_m, float)
         ok = np.isfinite(t_ref) & np.isfinite(z) & (t_ref >= t_epoch_s[0]) & (t_ref <= t_epoch_s[-1])
         t_ref, z = t_ref[ok], z[ok]
+        w = None if w is None else np.asarray(w, float)[ok]
         k = np.searchsorted(t_epoch_s, t_ref, side="right") - 1
         k = np.clip(k, 0, len(t_epoch_s) - 1)
         o = np.argsort(k, kind="stable")
         k, d, z = k[o].astype(np.int64), (t_ref - t_epoch_s[k])[o], z[o]
+        w = None if w is None else w[o]
         if max_per_epoch is not None and len(k):
             first = np.r_[True, k[1:] != k[:-1]]      # one sample per epoch (decimated runs)
             k, d, z = k[first], d[first], z[first]
-        return cls(k, d, z)
+            w = None if w is None else w[first]
+        return cls(k, d, z, w)
 
     def __len__(self):
         return len(self.k)
@@ -675,7 +682,8 @@ def loglik(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Po
     return float(_kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0, ni, nx,
                      p.accel_psd_m2_per_s3, p.bias_psd_m2_per_s5 if with_bias else 0.0,
                      p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2, p.white_noise_std_m ** 2,
-                     p.scale, ep.pivot, r.k, r.dt_s, r.z_m, p.ref_white_std_m ** 2,
+                     p.scale, ep.pivot, r.k, r.dt_s, r.z_m,
+                     np.ones(len(r.k)) if r.w is None else r.w, p.ref_white_std_m ** 2,
                      p.ref_rw_psd_m2_per_s, policy.gate_nis, policy.max_reject,
                      policy.huber_nis, False, e2d, e2d, e2, e2, e1, e3, e3,
                      np.zeros(1, np.int8)))
@@ -717,7 +725,7 @@ def run(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Polic
     Sb = p.bias_psd_m2_per_s5 if with_bias else 0.0
     _kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0, ni, nx,
         p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2,
-        p.white_noise_std_m ** 2, p.scale, ep.pivot, r.k, r.dt_s, r.z_m, 1.0, 0.0,
+        p.white_noise_std_m ** 2, p.scale, ep.pivot, r.k, r.dt_s, r.z_m, np.zeros(0), 1.0, 0.0,
         policy.gate_nis, policy.max_reject, policy.huber_nis, True, Xp, Xf, Pp, Pf, K, nu, S, st)
     Xs = Ps = None
     if smooth and m >= 2:

@@ -65,7 +65,8 @@ WIDE_COLUMNS: dict[str, list[tuple[str, str]]] = {
     "ins": [("ins_alt_m", "ins_alt_m"), ("ins_vz_mps", "ins_vz_mps")],
     "baro": [("baro_alt_m", "alt_m"), ("pressure_pa", "pressure_pa"),
              ("temperature_c", "temperature_c")],
-    "ref": [("ref_alt_m", "alt_m"), ("ref_vz_mps", "vz_mps")],
+    "ref": [("ref_alt_m", "alt_m"), ("ref_vz_mps", "vz_mps"),
+            ("ref_alt_std_m", "alt_std_m")],     # optional: reported vertical accuracy, m
     "truth": [("truth_alt_m", "alt_m"), ("truth_vz_mps", "vz_mps")],
     "onboard": [("onboard_alt_m", "alt_m"), ("onboard_vz_mps", "vz_mps")],
 }

@@ -258,7 +258,7 @@ class _Builder:
 
     def _emit(self, kind: str, instance: int, origin: str, blk: np.ndarray, out: list[str],
               ok: np.ndarray, member: np.ndarray | None = None, notes: list[str] | None = None,
-              ints: dict | None = None) -> None:
+              ints: dict | None = None, floats: dict | None = None) -> None:
         """Add ``blk[:len(out)]`` (row 0 the time, s) as a stream named ``out``.
 
         Rows not ``ok`` and rows with implausible times are dropped and counted as rejected;
@@ -291,6 +291,8 @@ class _Builder:
         cols = {name: data[:, j] for j, name in enumerate(["t_s"] + out[1:])}
         for k, v in (ints or {}).items():
             cols[k] = (v if sel is None else v[sel]).astype(np.int64)
+        for k, v in (floats or {}).items():
+            cols[k] = np.asarray(v if sel is None else v[sel], dtype=np.float64)
         self.fs.add(Stream(kind=kind, instance=int(instance), origin=origin, data=cols,
                            notes=notes))
 
@@ -423,8 +425,33 @@ class _Builder:
                 nts = list(notes)
                 if n_nofix:
                     nts.append(f"{n_nofix} samples without a 3D fix (Status < 3) dropped")
+                vacc = self._gps_vacc(msg, key, blk[0])
+                if vacc is not None:
+                    nts.append(f"alt_std_m from {'GPA' if msg == 'GPS' else 'GPA2'}.VAcc "
+                               f"(reported vertical accuracy, m)")
                 self._emit("ref", base + (key or 0), self._origin(msg, key), blk, out, ok,
-                           member=~nofix, notes=nts, ints=ints)
+                           member=~nofix, notes=nts, ints=ints,
+                           floats=None if vacc is None else {"alt_std_m": vacc})
+
+    def _gps_vacc(self, msg: str, key, t: np.ndarray) -> np.ndarray | None:
+        """The receiver's vertical accuracy (GPA.VAcc, m; GPA2 for GPS2, or GPA's instance)
+        at the GPS records' times ``t`` (the same TimeUS; NaN where none or <= 0), or None."""
+        parts, _, _ = self._blocks("GPA" if msg == "GPS" else "GPA2", ["VAcc"], ["VAcc"])
+        for k, b, _ in parts:
+            if k != key and not (k is None and not key):
+                continue
+            tg, va = b[0], b[1]
+            o = np.argsort(tg, kind="stable")
+            tg, va = tg[o], va[o]
+            if len(tg) == 0:
+                return None
+            i = np.clip(np.searchsorted(tg, t), 0, len(tg) - 1)
+            j = np.clip(i - 1, 0, len(tg) - 1)
+            i = np.where(np.abs(tg[j] - t) < np.abs(tg[i] - t), j, i)
+            out = np.where(np.abs(tg[i] - t) <= 1e-3, va[i], np.nan)
+            out[~(out > 0)] = np.nan
+            return out if np.isfinite(out).any() else None
+        return None
 
     def _utc(self, t, week, gms, good) -> None:
         """meta["utc_offset_s"] from GPS week and ms of week (see io/gpstime.py)."""

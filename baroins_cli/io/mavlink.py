@@ -601,9 +601,15 @@ def _gps(out: _Streams, options: ReadOptions) -> None:
         if m.any():
             t = out.clock.usec_time(arr[m], idx[m], "GPS_RAW_INT", notes)
             if options.wants("ref"):
-                out.add("ref", 0, "GPS_RAW_INT", idx[m], t,
-                        {"alt_m": arr["alt"][m] * 1e-3, "fix": fix[m],
-                         "n_sats": arr["satellites_visible"][m]}, notes)
+                cols = {"alt_m": arr["alt"][m] * 1e-3, "fix": fix[m],
+                        "n_sats": arr["satellites_visible"][m]}
+                if "v_acc" in arr.dtype.names:      # MAVLink 2 extension, mm; 0: not reported
+                    va = arr["v_acc"][m].astype(np.float64) * 1e-3
+                    va[~(va > 0)] = np.nan
+                    if np.isfinite(va).any():
+                        cols["alt_std_m"] = va
+                        notes.append("alt_std_m from v_acc (reported vertical accuracy, mm)")
+                out.add("ref", 0, "GPS_RAW_INT", idx[m], t, cols, notes)
             lat = arr["lat"][m] * 1e-7
             lat = lat[(lat != 0) & (np.abs(lat) <= 90)]
             if len(lat):

@@ -331,6 +331,13 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
             ns = field(d, "satellites_used")
             if ns is not None:
                 cols["n_sats"] = ns[m]
+            epv = field(d, "epv")          # vertical position accuracy, m (0: not reported)
+            if epv is not None:
+                ev = epv[m].astype(np.float64)
+                ev[~(ev > 0)] = np.nan
+                if np.isfinite(ev).any():
+                    cols["alt_std_m"] = ev
+                    notes.append("alt_std_m from epv (reported vertical accuracy, m)")
             add("ref", gps_inst, f"{topic}[{d.multi_id}]", d.data["timestamp"][m], cols, notes)
             if field(d, "time_utc_usec") is not None and "utc_offset_s" not in meta:
                 from .gpstime import clock_offset_s    # log clock -> UTC (io/gpstime.py)
