@@ -648,6 +648,8 @@ class StateSpaceFitRun:
             "reference": None if g is None else {
                 "n_samples": g.n_in, "n_used": len(g.t_s), "n_dropped_jump": g.n_dropped_jump,
                 "n_dropped_invalid": g.n_dropped_invalid,
+                "n_dropped_accuracy": g.n_dropped_accuracy,
+                "reported_accuracy_median_m": g.std_median_m,
                 "scale_bracket": list(ss.scale_bracket) if ss.scale_bracket else None},
             "accelerometer": {
                 "psd_m2_per_s3": params.get("accel_psd_m2_per_s3", {}).get("value"),
@@ -713,7 +715,10 @@ def render_table_mle(d: dict, verbose: bool = True) -> str:
             + (" + reference" if d["reference"] else ", no reference") + f") from "
             f"{lk['duration_s']:.0f} s, {lk['n_epochs']} baro epochs at {lk['baro_rate_hz']:.3g} Hz, "
             f"{lk['n_ref']} reference samples"
-            + (f" ({d['reference']['n_dropped_jump']} jumps dropped)" if d["reference"] else "")]
+            + (f" ({d['reference']['n_dropped_jump']} jumps dropped"
+               + (f", {d['reference']['n_dropped_accuracy']} by reported accuracy"
+                  if d["reference"].get("reported_accuracy_median_m") else "") + ")"
+               if d["reference"] else "")]
     rows.append(f"  {'parameter':<22}{'value':>12}{'95 % CI':>28}")
 
     def fmt(v):

@@ -42,8 +42,19 @@ JUMP_MIN_M = 1.0
 #: Gauss-Markov part (sigma2, beta, omega): its likelihood is far from quadratic there, and
 #: intervals from the curvature would not keep their coverage
 MIN_CORR_TIMES = 10.0
+#: a reference sample reporting a vertical accuracy worse than this many times the log's
+#: median (a receiver saying it is degraded: few satellites, multipath) is dropped
+ACC_GATE = 3.0
 #: the likelihood's Huber threshold (NIS): 5 sigma, no bias on Gaussian data (fuse uses 9)
 HUBER_NIS = 25.0
+#: parameters whose 95 % intervals come from the profile likelihood (the others re-optimised at
+#: each trial value), not the curvature: it follows a skewed likelihood (short records, a
+#: correlated error of few correlation times) and costs fit a few dozen evaluations
+PROFILED = ("sigma2_m2", "beta_per_s", "omega_rad_per_s", "white_noise_std_m")
+#: the reference's white noise may go down to 0.1 mm (fuse's floor is 5 mm): a reference that
+#: is the truth held at 5 mm made the model explain the INS's own short-term error by it and
+#: brought A out 25 % low (-4 % with this floor, one seed of the benchmark's truthref case)
+REF_WHITE_FLOOR_M = 1e-4
 
 
 @dataclass(frozen=True)
@@ -55,27 +66,58 @@ class RefGate:
     n_in: int
     n_dropped_jump: int
     n_dropped_invalid: int
+    n_dropped_accuracy: int = 0
+    #: the kept samples' reported vertical accuracy (m; NaN where a sample has none), or None
+    std_m: np.ndarray | None = None
+    #: median reported accuracy of the samples that report one (m), or None
+    std_median_m: float | None = None
 
     @property
     def n_dropped(self) -> int:
-        return self.n_dropped_jump + self.n_dropped_invalid
+        return self.n_dropped_jump + self.n_dropped_invalid + self.n_dropped_accuracy
+
+    @property
+    def weights(self) -> np.ndarray | None:
+        """Each kept sample's variance relative to a sample at the median reported accuracy,
+        (acc / median)^2 (1 where a sample reports none), or None (no accuracy in the log)."""
+        if self.std_m is None or not self.std_median_m:
+            return None
+        w = (self.std_m / self.std_median_m) ** 2
+        return np.where(np.isfinite(w), w, 1.0)
 
 
-def gate_reference(t_s, alt_m) -> RefGate:
-    """Drop non-finite and repeated-time reference samples and jumps: a sample further than
-    JUMP_SIGMAS robust std (at least JUMP_MIN_M) from the line through its two neighbours.
-    (Samples without a 3D fix are already dropped by the readers, which say how many.)"""
+def gate_reference(t_s, alt_m, std_m=None) -> RefGate:
+    """Drop non-finite and repeated-time reference samples, samples whose reported vertical
+    accuracy ``std_m`` (when the log has it) is worse than ACC_GATE x its median, and jumps: a
+    sample further than JUMP_SIGMAS robust std (at least JUMP_MIN_M) from the line through its
+    two neighbours.  (Samples without a 3D fix are already dropped by the readers, which say
+    how many.)"""
     t = np.asarray(t_s, float)
     z = np.asarray(alt_m, float)
+    a = None if std_m is None else np.asarray(std_m, float)
+    if a is not None and not (a > 0).any():
+        a = None
     n_in = len(t)
     ok = np.isfinite(t) & np.isfinite(z)
     t, z = t[ok], z[ok]
+    a = None if a is None else a[ok]
     o = np.argsort(t, kind="stable")
     t, z = t[o], z[o]
+    a = None if a is None else a[o]
     if len(t) > 1:
         keep = np.r_[True, np.diff(t) > 0]
         t, z = t[keep], z[keep]
+        a = None if a is None else a[keep]
     n_invalid = n_in - len(t)
+    n_acc = 0
+    med = None
+    if a is not None:
+        a = np.where(a > 0, a, np.nan)
+        med = float(np.nanmedian(a))
+        bad = a > ACC_GATE * med            # (NaN: no report, kept)
+        n_acc = int(bad.sum())
+        t, z, a = t[~bad], z[~bad], a[~bad]
+        med = float(np.nanmedian(a))
     n_jump = 0
     if len(z) >= 7:
         # distance from the line through the two neighbours (time-weighted): a ramp or a
@@ -92,7 +134,8 @@ def gate_reference(t_s, alt_m) -> RefGate:
             keep[idx[j]] = False
         n_jump = int((~keep).sum())
         t, z = t[keep], z[keep]
-    return RefGate(t, z, n_in, n_jump, n_invalid)
+        a = None if a is None else a[keep]
+    return RefGate(t, z, n_in, n_jump, n_invalid, n_acc, a, med)
 
 
 def _line_residual(t, z):
@@ -214,7 +257,7 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
     f = None if ai.f_down_mps2 is None else np.asarray(ai.f_down_mps2, float)
     gate = None
     if ai.t_ref_s is not None and ai.alt_ref_m is not None and len(ai.t_ref_s) >= 10:
-        gate = gate_reference(ai.t_ref_s, ai.alt_ref_m)
+        gate = gate_reference(ai.t_ref_s, ai.alt_ref_m, getattr(ai, "ref_std_m", None))
         if len(gate.t_s) < 10:
             gate = None
     base = noise_params(cfg)
@@ -244,7 +287,8 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
         if gate is None:
             return None
         return [Reference.map_to(r.t_s, gate.t_s, gate.alt_m,
-                                 max_per_epoch=1 if one_per_epoch else None) for r in rs]
+                                 max_per_epoch=1 if one_per_epoch else None, w=gate.weights)
+                for r in rs]
 
     refs = refs_for(runs, d > 1)
     n_ep = sum(len(r) for r in runs)
@@ -260,7 +304,9 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
         starts = 1 if coarse is not None else 3
     cal = C.calibrate(runs, start, free, with_bias=with_bias, prior=prior, refs=refs,
                       defaults=defaults_p, starts=starts, coarse=coarse,
-                      huber_nis=HUBER_NIS)
+                      huber_nis=HUBER_NIS, profile=PROFILED,
+                      bounds={"ref_white_std_m": (REF_WHITE_FLOOR_M,
+                                                  C.BOUNDS["ref_white_std_m"][1], True)})
     est = dict(cal.estimates)
     params = cal.params
     br = None
@@ -302,9 +348,21 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
     if gate is None:
         warnings.append("the log has no reference altitude: the noise model comes from the INS "
                         "against the baro alone (the scale factor needs a reference)")
-    elif gate.n_dropped_jump:
-        warnings.append(f"{gate.n_dropped_jump} of {gate.n_in} reference samples dropped as "
-                        f"jumps (> {JUMP_SIGMAS:g} robust std from their neighbours)")
+    else:
+        if gate.n_dropped_accuracy:
+            warnings.append(f"{gate.n_dropped_accuracy} of {gate.n_in} reference samples dropped: "
+                            f"their reported vertical accuracy is worse than {ACC_GATE:g} x the "
+                            f"median {gate.std_median_m:.3g} m")
+        if gate.n_dropped_jump:
+            warnings.append(f"{gate.n_dropped_jump} of {gate.n_in} reference samples dropped as "
+                            f"jumps (> {JUMP_SIGMAS:g} robust std from their neighbours)")
+        rw = est.get("ref_white_std_m")
+        if gate.std_median_m and rw is not None and rw.determined:
+            # the receiver's accuracy weights the samples; their scale is the likelihood's
+            est["ref_white_std_m"] = replace(rw, note=(
+                (rw.note + "; " if rw.note else "") + f"at the median reported vertical accuracy "
+                f"{gate.std_median_m:.3g} m (the receiver's figure x {rw.value / gate.std_median_m:.2f}); "
+                f"each sample weighted by its reported accuracy"))
     rr = None
     if gate is not None and len(gate.t_s) > 1:
         rr = 1.0 / float(np.median(np.diff(gate.t_s)))
