@@ -136,3 +136,49 @@ def test_no_reference_is_exit_3_but_the_likelihood_runs_without_it():
     w = ss.estimates["white_noise_std_m"]
     assert w.determined and w.ci95[0] <= 0.5 <= w.ci95[1]
     assert any("no reference altitude" in x for x in ss.warnings)
+
+
+def test_perfect_reference_gives_the_accelerometer_psd_within_10_percent():
+    """The benchmark's truthref case (the reference is the truth, at the baro rate) on two
+    10-min seeds.  With the reference's white noise held at fuse's 5 mm floor A came out 25 %
+    low (the phantom 5 mm took the INS's own short-term error); fit's 0.1 mm floor gives -4.6 %
+    and -2.6 % (truth 0.0025 m^2/s^3) and the reference's white noise at that floor."""
+    import sys
+    sys.path.insert(0, str(REPO))
+    from benchmarks.fit_coverage import one
+
+    for s, want in ((0, -0.046), (2, -0.026)):
+        p = one("truthref", s, "mle", duration_s=600.0)["params"]
+        a = p["accel_psd_m2_per_s3"]
+        rel = (a["value"] - a["true"]) / a["true"]
+        assert rel == pytest.approx(want, abs=0.01), (s, rel)
+        assert p["ref_white_std_m"]["value"] <= 2e-4
+        w = p["white_noise_std_m"]
+        assert w["hit"] and abs(w["value"] / 0.5 - 1) < 0.02
+
+
+def test_profile_intervals_follow_the_skewed_likelihood_of_a_short_record():
+    """10 min of the copter10 case, seed 0: sigma2 3.56 with beta 0.0476 (corr -0.95); the
+    curvature's interval for sigma2 in log coordinates is symmetric about the estimate
+    ([2.44, 5.20]), the profile's reaches further up than down ([2.57, 5.67]); both hold the
+    truth 4."""
+    from baroins_cli.fit_pipeline import fit
+    from baroins_cli.sim.simulator import simulate
+    import sys
+    sys.path.insert(0, str(REPO))
+    from benchmarks.fit_coverage import CASES
+
+    kw = dict(CASES["copter10"])
+    prof = kw.pop("profile")
+    kw.pop("duration_s")
+    r = simulate(prof, 600.0, seed=0, **kw)
+    e = fit(r.series, method="mle").ss.estimates
+    s2 = e["sigma2_m2"]
+    assert s2.note == "profile-likelihood interval"
+    assert s2.value == pytest.approx(3.559, rel=0.01)
+    assert s2.ci95[0] == pytest.approx(2.567, rel=0.02) and s2.ci95[1] == pytest.approx(5.667, rel=0.02)
+    up, down = np.log(s2.ci95[1] / s2.value), np.log(s2.value / s2.ci95[0])
+    assert up > 1.15 * down
+    for k in ("beta_per_s", "omega_rad_per_s", "white_noise_std_m"):
+        assert e[k].note == "profile-likelihood interval", k
+    assert e["accel_psd_m2_per_s3"].note == ""            # the curvature's (not profiled)
