@@ -136,12 +136,15 @@ def table(results: dict) -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=40)
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="seeds FIRST..FIRST+N-1 (an independent set; results get a _fromFIRST tag)")
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--method", default="mle")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--duration", type=float, default=None, help="override every case's duration, s")
     a = ap.parse_args(argv)
-    jobs = [(c, s, a.method, a.duration) for c in a.cases.split(",") for s in range(a.seeds)]
+    jobs = [(c, s, a.method, a.duration) for c in a.cases.split(",")
+            for s in range(a.first_seed, a.first_seed + a.seeds)]
     t0 = time.perf_counter()
     if a.jobs > 1:
         from multiprocessing import get_context
@@ -165,11 +168,13 @@ def main(argv=None):
     print(f"total {time.perf_counter() - t0:.0f} s")
     res_dir = REPO / "benchmarks" / "results"
     res_dir.mkdir(parents=True, exist_ok=True)
-    tag = "" if a.method == "mle" else f"_{a.method}"
+    tag = (("" if a.method == "mle" else f"_{a.method}")
+           + (f"_from{a.first_seed}" if a.first_seed else ""))
     (res_dir / f"fit_coverage{tag}.json").write_text(json.dumps(results, indent=1))
     (res_dir / f"fit_coverage{tag}.txt").write_text(
         f"python benchmarks/fit_coverage.py --seeds {a.seeds} --cases {a.cases} --method "
-        f"{a.method}\n\n" + txt + f"\ntotal {time.perf_counter() - t0:.0f} s\n")
+        f"{a.method}" + (f" --first-seed {a.first_seed}" if a.first_seed else "") + "\n\n"
+        + txt + f"\ntotal {time.perf_counter() - t0:.0f} s\n")
 
 
 def _line(r):
