@@ -84,12 +84,32 @@ def _job(args):
     return one(*args)
 
 
+def zscores(k: str, v: list) -> np.ndarray:
+    """(log estimate - log truth) / the interval's sd ((log hi - log lo) / 3.92; linear for the
+    scale): with intervals that are right these have sd ~1, the real evidence beside the counts
+    (a count of 40 seeds lands in 36..39 with probability 0.82 only, 40/40 with 0.13).  Seeds
+    with a one-sided or no interval, or a zero truth, are left out."""
+    z = []
+    for x in v:
+        ci, tv, val = x["ci95"], x["true"], x["value"]
+        if ci is None or not x["determined"]:
+            continue
+        lo, hi = ci
+        if k == "scale":
+            sd = (hi - lo) / 3.92
+            if sd > 0:
+                z.append((val - tv) / sd)
+        elif tv > 0 and lo > 0 and hi > lo and val > 0:
+            z.append((np.log(val) - np.log(tv)) / ((np.log(hi) - np.log(lo)) / 3.92))
+    return np.array(z)
+
+
 def table(results: dict) -> str:
     rows = []
     for case, rs in results.items():
         rows.append(f"{case}: {len(rs)} seeds, fit {np.mean([r['fit_s'] for r in rs]):.1f} s each")
         rows.append(f"  {'parameter':22s} {'true':>9s} {'mean rel err':>13s} {'sd':>7s} "
-                    f"{'CI holds truth':>15s}  goal")
+                    f"{'CI holds truth':>15s} {'z mean':>7s} {'z sd':>6s}  goal")
         for k in TRUTH:
             v = [r["params"][k] for r in rs if k in r["params"]]
             if not v:
@@ -105,7 +125,10 @@ def table(results: dict) -> str:
             if k in GOAL:
                 share = hits / len(v)
                 ok = "met" if (abs(rel.mean()) <= 0.05 and 0.90 <= share <= 0.99) else "NOT met"
-            rows.append(f"  {k:22s} {tv:9.4g} {m:>13s} {s:>7s} {hits:7d}/{len(v):<7d}  {ok}")
+            z = zscores(k, v)
+            zm, zs = ((f"{np.mean(z):+7.2f}", f"{np.std(z, ddof=1):6.2f}") if len(z) > 1
+                      else (f"{'':7s}", f"{'':6s}"))
+            rows.append(f"  {k:22s} {tv:9.4g} {m:>13s} {s:>7s} {hits:7d}/{len(v):<7d} {zm} {zs}  {ok}")
         rows.append("")
     return "\n".join(rows)
 
@@ -113,12 +136,15 @@ def table(results: dict) -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=40)
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="seeds FIRST..FIRST+N-1 (an independent set; results get a _fromFIRST tag)")
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--method", default="mle")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--duration", type=float, default=None, help="override every case's duration, s")
     a = ap.parse_args(argv)
-    jobs = [(c, s, a.method, a.duration) for c in a.cases.split(",") for s in range(a.seeds)]
+    jobs = [(c, s, a.method, a.duration) for c in a.cases.split(",")
+            for s in range(a.first_seed, a.first_seed + a.seeds)]
     t0 = time.perf_counter()
     if a.jobs > 1:
         from multiprocessing import get_context
@@ -142,11 +168,13 @@ def main(argv=None):
     print(f"total {time.perf_counter() - t0:.0f} s")
     res_dir = REPO / "benchmarks" / "results"
     res_dir.mkdir(parents=True, exist_ok=True)
-    tag = "" if a.method == "mle" else f"_{a.method}"
+    tag = (("" if a.method == "mle" else f"_{a.method}")
+           + (f"_from{a.first_seed}" if a.first_seed else ""))
     (res_dir / f"fit_coverage{tag}.json").write_text(json.dumps(results, indent=1))
     (res_dir / f"fit_coverage{tag}.txt").write_text(
         f"python benchmarks/fit_coverage.py --seeds {a.seeds} --cases {a.cases} --method "
-        f"{a.method}\n\n" + txt + f"\ntotal {time.perf_counter() - t0:.0f} s\n")
+        f"{a.method}" + (f" --first-seed {a.first_seed}" if a.first_seed else "") + "\n\n"
+        + txt + f"\ntotal {time.perf_counter() - t0:.0f} s\n")
 
 
 def _line(r):
