@@ -31,7 +31,7 @@ from .vertical import Epochs, NoiseParams, Policy, Prior, Reference, loglik
 
 # parameter -> (lower, upper, log coordinates?)
 BOUNDS = {
-    "accel_psd_m2_per_s3": (1e-9, 1e2, True),
+    "accel_psd_m2_per_s3": (1e-7, 1e2, True),
     "bias_psd_m2_per_s5": (1e-12, 1e-2, True),
     "sigma2_m2": (1e-4, 1e3, True),
     "beta_per_s": (1e-3, 2.0, True),
