@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .acf import Z95, AcfFit, Autocovariance, autocovariance, fit_acf
-from .interp import float_arrays
+from .interp import float_arrays, gap_threshold, interp_no_bridge
 from .mle import MleFit, fit_mle
 
 
@@ -76,31 +76,11 @@ class ErrorSeries:
         return float(max((len(s) for s in self.segments()), default=0) * self.dt_s)
 
 
-def _gap_threshold(t: np.ndarray, max_gap_s: float) -> float:
-    dt = np.diff(t)
-    dt = dt[dt > 0]
-    med = float(np.median(dt)) if len(dt) else max_gap_s
-    return max(max_gap_s, 3.0 * med)
-
-
 def interp_no_gaps(t_query, t_ref, v_ref, max_gap_s: float):
-    """Linear interpolation of (t_ref, v_ref) at t_query, NaN where the bracketing interval
-    is a gap (longer than max(max_gap_s, 3 x median spacing)) or outside the reference."""
-    t_query = np.asarray(t_query, dtype=float)
-    out = np.full(len(t_query), np.nan)
-    if len(t_ref) < 2:
-        return out
-    gap = _gap_threshold(t_ref, max_gap_s)
-    i = np.searchsorted(t_ref, t_query, side="right") - 1
-    inside = (i >= 0) & (i < len(t_ref) - 1)
-    last = t_query == t_ref[-1]
-    ii = np.clip(i, 0, len(t_ref) - 2)
-    span = t_ref[ii + 1] - t_ref[ii]
-    ok = inside & (span <= gap) & (span > 0)
-    w = np.where(ok, (t_query - t_ref[ii]) / np.where(span > 0, span, 1.0), 0.0)
-    out[ok] = (1 - w[ok]) * v_ref[ii[ok]] + w[ok] * v_ref[ii[ok] + 1]
-    out[last] = v_ref[-1]
-    return out
+    """Linear interpolation of (t_ref, v_ref) at t_query, NaN inside the reference's gaps and
+    outside it: core/interp's one rule (an interval longer than max(max_gap_s, 5 x the median
+    spacing) is a gap), as align and fuse use it."""
+    return interp_no_bridge(t_query, t_ref, v_ref, gap_threshold(t_ref, max_gap_s))
 
 
 def baro_error(t_baro_s, alt_baro_m, t_ref_s, alt_ref_m, *, max_gap_s: float = 1.0,
@@ -113,7 +93,7 @@ def baro_error(t_baro_s, alt_baro_m, t_ref_s, alt_ref_m, *, max_gap_s: float = 1
     t_baro_s, alt_baro_m : (n,) arrays, baro samples (s, m up)
     t_ref_s, alt_ref_m : (m,) arrays, reference samples (s, m up)
     max_gap_s : float
-        Reference intervals longer than max(max_gap_s, 3 x its median spacing) are gaps:
+        Reference intervals longer than max(max_gap_s, 5 x its median spacing) are gaps:
         no baro sample inside them is used.
     detrend : bool
         Remove a least-squares line (over all usable samples) instead of only the mean.

@@ -4,8 +4,8 @@ fuse's output rows and its reference columns, the filter's and fit's inputs use 
 A sensor's *gap* is an interval between consecutive samples longer than
 :func:`gap_threshold`: the config's ``filter.max_gap_s`` or ``GAP_INTERVALS`` typical sample
 intervals, whichever is longer (a 1 Hz GPS is not gapped at 1 s).  Nothing is interpolated
-across a gap.  (core/gm_fit.py's baro-error resampling keeps its own 3 intervals: changing it
-changes fit's numbers.)
+across a gap.  core/gm_fit.py's baro error uses the same rule (it had its own, 3 intervals, until
+2026-12-17: fit's ACF numbers moved in their last digits).
 """
 from __future__ import annotations
 

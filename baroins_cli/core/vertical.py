@@ -276,24 +276,8 @@ def _phi_left(P, ni, nx, dt, Phi):
 
 @njit(cache=True, inline="always")
 def _phi_right(P, ni, nx, dt, Phi):
-    """P <- P Phi^T in place (columns)."""
-    if ni == 3:
-        h2 = -0.5 * dt * dt
-        for r in range(nx):
-            P[r, 0] += dt * P[r, 1] + h2 * P[r, 2]
-            P[r, 1] += -dt * P[r, 2]
-    else:
-        for r in range(nx):
-            P[r, 0] += dt * P[r, 1]
-    p00 = Phi[ni, ni]
-    p01 = Phi[ni, ni + 1]
-    p10 = Phi[ni + 1, ni]
-    p11 = Phi[ni + 1, ni + 1]
-    for r in range(nx):
-        a = P[r, ni]
-        b = P[r, ni + 1]
-        P[r, ni] = p00 * a + p01 * b
-        P[r, ni + 1] = p10 * a + p11 * b
+    """P <- P Phi^T in place (columns): Phi applied to the rows of P^T, the same arithmetic."""
+    _phi_left(P.T, ni, nx, dt, Phi)
 
 
 @njit(cache=True, inline="always")
