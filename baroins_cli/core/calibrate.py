@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -57,6 +58,36 @@ MAX_EPOCHS = 2000
 BRACKET_TIGHT = 0.005      # baro-reference slopes this close: the scale is known from them
 FLAT_FACTOR = 30.0          # 95 % interval wider than this factor: undetermined
 HUBER_NIS = 9.0             # likelihood: innovations beyond 3 sigma count in |nu|, not nu^2
+
+
+_POOL = None
+_POOL_LOCK = threading.Lock()
+
+
+def pmap(f, points) -> list:
+    """[f(x) for x in points], two at a time on a machine with two cores or more: the
+    likelihood pass releases the GIL (vertical._kf is nogil), so a gradient's or a Hessian's
+    stencil costs about half.  Results are those of the serial loop, in order."""
+    global _POOL
+    points = list(points)
+    if len(points) < 2 or (os.cpu_count() or 1) < 2:
+        return [f(x) for x in points]
+    with _POOL_LOCK:
+        if _POOL is None:
+            from concurrent.futures import ThreadPoolExecutor
+            _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="baroins-ll")
+    return list(_POOL.map(f, points))
+
+
+def forward_gradient(f, x, lo, hi, eps: float = 1e-4):
+    """(f(x), forward-difference gradient) with absolute step ``eps``, backward where x + eps
+    leaves the upper bound (scipy's 2-point scheme for L-BFGS-B), the n + 1 evaluations by
+    :func:`pmap`."""
+    x = np.asarray(x, float)
+    h = np.where(x + eps <= hi, eps, -eps)
+    pts = [x] + [x + h[i] * np.eye(len(x))[i] for i in range(len(x))]
+    fs = pmap(f, pts)
+    return fs[0], (np.array(fs[1:]) - fs[0]) / h
 
 
 @dataclass(frozen=True)
@@ -172,6 +203,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
         return cal
 
     nevals = [0]
+    count_lock = threading.Lock()
 
     def params_of(u):
         return replace(start, **{k: _from_u(k, ui, B) for k, ui in zip(free, u)})
@@ -180,7 +212,8 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
         ok_ = [(i, r) for i, r in enumerate(rs) if len(r) >= 5]
 
         def f(u):
-            nevals[0] += 1
+            with count_lock:
+                nevals[0] += 1
             p = params_of(u)
             tot = 0.0
             for i, r in ok_:
@@ -221,12 +254,18 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     def fit(u, maxiter, f=None, n=None):
         f = f or nll
         n = n or scale_n
-        return minimize(lambda x: f(x) / n, u, method="L-BFGS-B", bounds=bnds,
-                        options={"maxiter": maxiter, "ftol": 1e-8, "gtol": 1e-5, "eps": 1e-4})
+        lo_b = np.array([b[0] for b in bnds])
+        hi_b = np.array([b[1] for b in bnds])
+
+        def fg(x):
+            v, g = forward_gradient(f, x, lo_b, hi_b)
+            return v / n, g / n
+        return minimize(fg, u, jac=True, method="L-BFGS-B", bounds=bnds,
+                        options={"maxiter": maxiter, "ftol": 1e-8, "gtol": 1e-5})
 
     # the best starting point to convergence; the second best a few steps, and on only if it
     # got below the first (another basin)
-    f_starts = [nll(u) for u in cands]
+    f_starts = pmap(nll, cands)
     order = np.argsort(f_starts)
     u_first = cands[order[0]]
     if coarse is not None:
@@ -268,21 +307,25 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
         ni_ = len(inner)
         Hs = np.zeros((ni_, ni_))
 
-        def at(*steps):
+        def pt(*steps):
             u = u_hat.copy()
             for i, st in steps:
                 u[inner[i]] += st
-            return nll(u)
+            return u
 
-        fp = [at((i, h[i])) for i in range(ni_)]
-        fm = [at((i, -h[i])) for i in range(ni_)]
+        # the whole stencil at once (pmap): +-h on each axis, then the four corners of each pair
+        stencil = ([pt((i, h[i])) for i in range(ni_)] + [pt((i, -h[i])) for i in range(ni_)])
+        pairs = [(i, k2) for i in range(ni_) for k2 in range(i)]
+        for i, k2 in pairs:
+            stencil += [pt((i, h[i]), (k2, h[k2])), pt((i, h[i]), (k2, -h[k2])),
+                        pt((i, -h[i]), (k2, h[k2])), pt((i, -h[i]), (k2, -h[k2]))]
+        fv = pmap(nll, stencil)
+        fp, fm = fv[:ni_], fv[ni_:2 * ni_]
         for i in range(ni_):
             Hs[i, i] = (fp[i] - 2 * f_hat + fm[i]) / h[i] ** 2
-        for i in range(ni_):
-            for k2 in range(i):
-                Hs[i, k2] = Hs[k2, i] = (at((i, h[i]), (k2, h[k2])) - at((i, h[i]), (k2, -h[k2]))
-                                         - at((i, -h[i]), (k2, h[k2])) + at((i, -h[i]), (k2, -h[k2]))
-                                         ) / (4 * h[i] * h[k2])
+        for q, (i, k2) in enumerate(pairs):
+            a, b, c, d = fv[2 * ni_ + 4 * q: 2 * ni_ + 4 * q + 4]
+            Hs[i, k2] = Hs[k2, i] = (a - b - c + d) / (4 * h[i] * h[k2])
         # directions of (near) zero or negative curvature: the parameter that carries most of
         # each is flat; drop it and invert the information of the others (conditional on it)
         keep = list(range(len(inner)))

@@ -232,12 +232,14 @@ def cal_subset(a: int, b: int, d: int, burst: int = 20) -> np.ndarray:
 def _scale_with_drifting_reference(cal, runs, refs, with_bias, prior, defaults) -> None:
     """The scale is learnt from the reference's height changes, so its interval depends on how
     far the reference may drift; when the log does not determine that drift (a random walk
-    over a few minutes), the scale is identified again with the drift at the top of its
-    interval (the safe side: a GPS drifting along a climb looks like a scale), in place."""
+    over a few minutes) or bounds it from above only (at its floor), the scale is identified
+    again with the drift at the top of its interval (the safe side: a GPS drifting along a
+    climb looks like a scale), in place."""
     from . import calibrate as C
 
     e, rw = cal.estimates.get("scale"), cal.estimates.get("ref_rw_psd_m2_per_s")
-    if (e is None or rw is None or e.source != "identified" or rw.determined
+    at_floor = rw is not None and rw.note.startswith("at its lower")
+    if (e is None or rw is None or e.source != "identified" or (rw.determined and not at_floor)
             or rw.ci95 is None or not refs):
         return
     hi = min(float(rw.ci95[1]), C.BOUNDS["ref_rw_psd_m2_per_s"][1])
@@ -323,8 +325,13 @@ def _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
     gm_gone = s2 is not None and s2.source == "identified" and s2.note.startswith("at its lower")
     shape_default = [k for k in SHAPE if k in free and k in est and not gm_gone
                      and est[k].source.startswith("default")]
-    moved = [k for k in ("scale", "ref_delay_s") if k in free and k in est
-             and abs(getattr(cal.params, k) - ml[k]) > 1e-9]
+    def far(k):
+        # moved by more than half its own sd: the others were found beside another value
+        d = abs(getattr(cal.params, k) - ml[k])
+        ci = est[k].ci95
+        sd = (ci[1] - ci[0]) / 3.92 if ci is not None and math.isfinite(ci[1] - ci[0]) else 0.0
+        return d > 1e-9 and d > 0.5 * sd
+    moved = [k for k in ("scale", "ref_delay_s") if k in free and k in est and far(k)]
     if not shape_default and not moved:
         return
     free2 = [k for k in free if k not in moved and k not in ("scale", "ref_delay_s")
@@ -388,19 +395,23 @@ def _refine_on_all_epochs(cal, runs, refs, with_bias, prior, names=None) -> None
     E = np.eye(n) * h
 
     def grad_hess(u, f0, with_hess):
-        fp = np.array([nll(u + E[i]) for i in range(n)])
-        fm = np.array([nll(u - E[i]) for i in range(n)])
+        pairs = [(i, j) for i in range(n) for j in range(i)] if with_hess else []
+        pts = ([u + E[i] for i in range(n)] + [u - E[i] for i in range(n)]
+               + [u + sa * E[i] + sb * E[j] for i, j in pairs
+                  for sa, sb in ((1, 1), (1, -1), (-1, 1), (-1, -1))])
+        fv = np.array(C.pmap(nll, pts))        # the stencil two at a time
+        fp, fm = fv[:n], fv[n:2 * n]
         g = (fp - fm) / (2 * h)
         if not with_hess:
             return g, None
         H = np.diag((fp - 2 * f0 + fm) / h ** 2)
-        for i in range(n):
-            for j in range(i):
-                H[i, j] = H[j, i] = (nll(u + E[i] + E[j]) - nll(u + E[i] - E[j])
-                                     - nll(u - E[i] + E[j]) + nll(u - E[i] - E[j])) / (4 * h * h)
+        for q, (i, j) in enumerate(pairs):
+            a, b, c, d = fv[2 * n + 4 * q: 2 * n + 4 * q + 4]
+            H[i, j] = H[j, i] = (a - b - c + d) / (4 * h * h)
         return g, H
 
     f0 = nll(u)
+    u_start = u.copy()
     g, H = grad_hess(u, f0, True)
     if not np.all(np.isfinite(H)) or np.any(np.linalg.eigvalsh(H) <= 0):
         return
@@ -417,9 +428,10 @@ def _refine_on_all_epochs(cal, runs, refs, with_bias, prior, names=None) -> None
         if np.max(np.abs(step)) < 2e-3:
             break
         g, _ = grad_hess(u, f0, False)
-    _, H = grad_hess(u, f0, True)
-    if not np.all(np.isfinite(H)) or np.any(np.linalg.eigvalsh(H) <= 0):
-        return
+    if np.max(np.abs(u - u_start)) > 0.05:     # moved far: the curvature where it ended
+        _, H = grad_hess(u, f0, True)
+        if not np.all(np.isfinite(H)) or np.any(np.linalg.eigvalsh(H) <= 0):
+            return
     sd = np.sqrt(np.diag(np.linalg.inv(H)))
     wide = [k for k, s in zip(names, sd) if math.exp(3.92 * s) > C.FLAT_FACTOR]
     if wide:      # still flat: the others alone (and these as they were)

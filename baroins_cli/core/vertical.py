@@ -303,7 +303,7 @@ def _update(x, P, ph, kg, S, nu, nx):
             P[c, r] = v
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, s, z0,
         ref_k, ref_dt, ref_z, ref_w, Rr, qrw, gate, max_reject, huber,
         store, Xp, Xf, Pp, Pf, K, NU, S, ST):
