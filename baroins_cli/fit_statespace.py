@@ -53,7 +53,8 @@ HUBER_NIS = 25.0
 PROFILED = ("sigma2_m2", "beta_per_s", "omega_rad_per_s", "white_noise_std_m")
 #: the reference's white noise may go down to 0.1 mm (fuse's floor is 5 mm): a reference that
 #: is the truth held at 5 mm made the model explain the INS's own short-term error by it and
-#: brought A out 25 % low (-4 % with this floor, one seed of the benchmark's truthref case)
+#: brought A out 25 % low (-5.5 % with this floor on the benchmark's truthref case, 40 seeds;
+#: the rest is the trapezoid integration of white IMU samples: README)
 REF_WHITE_FLOOR_M = 1e-4
 
 
@@ -111,6 +112,8 @@ def gate_reference(t_s, alt_m, std_m=None) -> RefGate:
     n_invalid = n_in - len(t)
     n_acc = 0
     med = None
+    if a is not None and not (a > 0).any():      # (the reporting samples were all invalid)
+        a = None
     if a is not None:
         a = np.where(a > 0, a, np.nan)
         med = float(np.nanmedian(a))
