@@ -31,7 +31,7 @@ import numpy as np
 
 #: parameters fit identifies (NoiseParams names); the bias random walk is held at the config's
 FREE = ("accel_psd_m2_per_s3", "sigma2_m2", "beta_per_s", "omega_rad_per_s",
-        "white_noise_std_m", "scale", "ref_white_std_m", "ref_rw_psd_m2_per_s")
+        "white_noise_std_m", "scale", "ref_white_std_m", "ref_rw_psd_m2_per_s", "ref_delay_s")
 #: the coarse climb of a long log runs on about this many epochs, then it is finished on all
 COARSE_EPOCHS = 6000
 #: a reference sample further than this many robust std (and JUMP_MIN_M) from the line through
@@ -314,7 +314,14 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
     params = cal.params
     br = None
     if gate is not None:
-        br = C.scale_bracket(tau, z, gate.t_s, gate.alt_m)
+        from .core.runs import _vet_delay
+        _vet_delay(cal)          # a latency the log cannot tell from none is not applied
+        if "ref_delay_s" in cal.estimates:
+            est["ref_delay_s"] = cal.estimates["ref_delay_s"]
+            params = replace(params, ref_delay_s=cal.params.ref_delay_s)
+        # the reference where it belongs in time (a lagging GPS tilts the slopes on a climb)
+        br = C.scale_bracket(tau, z, np.asarray(gate.t_s, float) - cal.params.ref_delay_s,
+                             gate.alt_m)
         g = C.guard_scale(est.get("scale"), br)
         if g is not None:
             est["scale"] = g

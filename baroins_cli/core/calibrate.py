@@ -64,6 +64,18 @@ _POOL = None
 _POOL_LOCK = threading.Lock()
 
 
+def _forget_pool() -> None:
+    """In a forked child the pool's threads do not exist: a new pool is made on first use
+    (batch's forkserver warms up with a fuse, then forks its workers)."""
+    global _POOL, _POOL_LOCK
+    _POOL = None
+    _POOL_LOCK = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
+
+
 def pmap(f, points) -> list:
     """[f(x) for x in points], two at a time on a machine with two cores or more: the
     likelihood pass releases the GIL (vertical._kf is nogil), so a gradient's or a Hessian's
