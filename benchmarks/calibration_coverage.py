@@ -119,7 +119,7 @@ def main(argv=None):
         print()
     out = REPO / "benchmarks" / "results"
     out.mkdir(parents=True, exist_ok=True)
-    (out / a.out).write_text(json.dumps(results, indent=1))
+    (out / a.out if not a.out.startswith("/") else Path(a.out)).write_text(json.dumps(results, indent=1))
 
 
 if __name__ == "__main__":
