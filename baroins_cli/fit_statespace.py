@@ -314,8 +314,8 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
     params = cal.params
     br = None
     if gate is not None:
-        from .core.runs import _vet_delay
-        _vet_delay(cal)          # a latency the log cannot tell from none is not applied
+        from .core.runs import vet_delay
+        vet_delay(cal)          # a latency the log cannot tell from none is not applied
         if "ref_delay_s" in cal.estimates:
             est["ref_delay_s"] = cal.estimates["ref_delay_s"]
             params = replace(params, ref_delay_s=cal.params.ref_delay_s)

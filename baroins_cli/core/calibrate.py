@@ -97,9 +97,41 @@ def forward_gradient(f, x, lo, hi, eps: float = 1e-4):
     :func:`pmap`."""
     x = np.asarray(x, float)
     h = np.where(x + eps <= hi, eps, -eps)
-    pts = [x] + [x + h[i] * np.eye(len(x))[i] for i in range(len(x))]
-    fs = pmap(f, pts)
+    steps = np.diag(h)
+    fs = pmap(f, [x] + [x + steps[i] for i in range(len(x))])
     return fs[0], (np.array(fs[1:]) - fs[0]) / h
+
+
+def central_grad_hess(f, u, f0, h, with_hess: bool = True):
+    """Central-difference gradient and (with ``with_hess``) Hessian of f at u (f0 = f(u)),
+    step h[i] on axis i: the stencil +-h on each axis, then the four corners of each pair,
+    evaluated at once by :func:`pmap`.  Returns (g, H or None)."""
+    u = np.asarray(u, float)
+    n = len(u)
+
+    def pt(*steps):
+        x = u.copy()
+        for i, st in steps:
+            x[i] += st
+        return x
+
+    pairs = [(i, k) for i in range(n) for k in range(i)] if with_hess else []
+    stencil = [pt((i, h[i])) for i in range(n)] + [pt((i, -h[i])) for i in range(n)]
+    for i, k in pairs:
+        stencil += [pt((i, h[i]), (k, h[k])), pt((i, h[i]), (k, -h[k])),
+                    pt((i, -h[i]), (k, h[k])), pt((i, -h[i]), (k, -h[k]))]
+    fv = pmap(f, stencil)
+    fp, fm = np.array(fv[:n]), np.array(fv[n:2 * n])
+    g = (fp - fm) / (2 * np.asarray(h))
+    if not with_hess:
+        return g, None
+    H = np.zeros((n, n))
+    for i in range(n):
+        H[i, i] = (fp[i] - 2 * f0 + fm[i]) / h[i] ** 2
+    for q, (i, k) in enumerate(pairs):
+        a, b, c, d = fv[2 * n + 4 * q: 2 * n + 4 * q + 4]
+        H[i, k] = H[k, i] = (a - b - c + d) / (4 * h[i] * h[k])
+    return g, H
 
 
 @dataclass(frozen=True)
@@ -316,28 +348,13 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
         h = np.array([0.05 if B[free[j]][2] else 0.1 for j in inner])
         for i, j in enumerate(inner):       # keep the stencil inside the bounds
             h[i] = max(min(h[i], 0.5 * (u_hat[j] - lo_u[j]), 0.5 * (hi_u[j] - u_hat[j])), 1e-6)
-        ni_ = len(inner)
-        Hs = np.zeros((ni_, ni_))
 
-        def pt(*steps):
+        def nll_inner(v):
             u = u_hat.copy()
-            for i, st in steps:
-                u[inner[i]] += st
-            return u
+            u[inner] = v
+            return nll(u)
 
-        # the whole stencil at once (pmap): +-h on each axis, then the four corners of each pair
-        stencil = ([pt((i, h[i])) for i in range(ni_)] + [pt((i, -h[i])) for i in range(ni_)])
-        pairs = [(i, k2) for i in range(ni_) for k2 in range(i)]
-        for i, k2 in pairs:
-            stencil += [pt((i, h[i]), (k2, h[k2])), pt((i, h[i]), (k2, -h[k2])),
-                        pt((i, -h[i]), (k2, h[k2])), pt((i, -h[i]), (k2, -h[k2]))]
-        fv = pmap(nll, stencil)
-        fp, fm = fv[:ni_], fv[ni_:2 * ni_]
-        for i in range(ni_):
-            Hs[i, i] = (fp[i] - 2 * f_hat + fm[i]) / h[i] ** 2
-        for q, (i, k2) in enumerate(pairs):
-            a, b, c, d = fv[2 * ni_ + 4 * q: 2 * ni_ + 4 * q + 4]
-            Hs[i, k2] = Hs[k2, i] = (a - b - c + d) / (4 * h[i] * h[k2])
+        _, Hs = central_grad_hess(nll_inner, u_hat[inner], f_hat, h)
         # directions of (near) zero or negative curvature: the parameter that carries most of
         # each is flat; drop it and invert the information of the others (conditional on it)
         keep = list(range(len(inner)))
@@ -463,7 +480,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
                                    f"default fits the log worse")
     cal.params = replace(start, **used)
     cal.estimates = est
-    cal.ml = {k: _from_u(k, u_hat[j]) for j, k in enumerate(free)}
+    cal.ml = {k: _from_u(k, u_hat[j], B) for j, k in enumerate(free)}
     cal.loglik = -f_hat
     cal.evaluations = nevals[0]
     return cal

@@ -295,7 +295,7 @@ def _vet_scale(cal, br, ri: RunInputs, t_ref, alt_ref) -> None:
 SHAPE = ("beta_per_s", "omega_rad_per_s")
 
 
-def _vet_delay(cal) -> None:
+def vet_delay(cal) -> None:
     """A reference latency the log cannot tell from none is not applied (in place)."""
     from . import calibrate as C
 
@@ -347,7 +347,7 @@ def _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
         if e is not None:
             est[k] = C.ParamEstimate(e.value, e.ci95, e.source, e.determined,
                                      (e.note + "; " if e.note else "") + f"given {why}")
-    cal.params = replace(c2.params, scale=cal.params.scale)
+    cal.params = c2.params            # the held ones (not in free2) as they were given
     cal.loglik = c2.loglik
     cal.evaluations += c2.evaluations
 
@@ -360,15 +360,15 @@ def _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
 FULL_REFINE = ("white_noise_std_m", "accel_psd_m2_per_s3")
 
 
-def _refine_on_all_epochs(cal, runs, refs, with_bias, prior, names=None) -> None:
+def _refine_on_all_epochs(cal, runs, with_bias, prior, names=None) -> None:
     """Newton steps on every epoch of the log for FULL_REFINE (those identified inside their
-    bounds), the others held; the likelihood of the baro's innovations (with ``refs=None``),
-    their intervals from its curvature (in place).  About 20 passes over the log (~0.5 s on an
-    hour at 50 Hz)."""
+    bounds), the others held; the likelihood of the baro's innovations alone, their intervals
+    from its curvature (in place).  About 20 passes over the log (~0.5 s on an hour at 50 Hz)."""
     from . import calibrate as C
     from .vertical import loglik
 
     est = cal.estimates
+
     def candidate(e):
         if e.source == "identified":
             return e.determined and not e.note.startswith("at its")
@@ -378,41 +378,24 @@ def _refine_on_all_epochs(cal, runs, refs, with_bias, prior, names=None) -> None
     if not names:
         return
     policy = Policy(huber_nis=C.HUBER_NIS)
-    ok = [(i, r) for i, r in enumerate(runs) if len(r) >= 5]
+    ok = [r for r in runs if len(r) >= 5]
 
     def nll(u):
         p = replace(cal.params, **{k: C._from_u(k, x) for k, x in zip(names, u)})
         tot = 0.0
-        for i, r in ok:
-            tot += loglik(r, p, prior, with_bias, policy, refs[i] if refs is not None else None)
+        for r in ok:
+            tot += loglik(r, p, prior, with_bias, policy, None)
         return -tot if math.isfinite(tot) else math.inf
 
     n = len(names)
     u = np.array([C._to_u(k, getattr(cal.params, k)) for k in names])
     lo = np.array([C._u_bounds(k)[0] for k in names])
     hi = np.array([C._u_bounds(k)[1] for k in names])
-    h = 0.01
-    E = np.eye(n) * h
-
-    def grad_hess(u, f0, with_hess):
-        pairs = [(i, j) for i in range(n) for j in range(i)] if with_hess else []
-        pts = ([u + E[i] for i in range(n)] + [u - E[i] for i in range(n)]
-               + [u + sa * E[i] + sb * E[j] for i, j in pairs
-                  for sa, sb in ((1, 1), (1, -1), (-1, 1), (-1, -1))])
-        fv = np.array(C.pmap(nll, pts))        # the stencil two at a time
-        fp, fm = fv[:n], fv[n:2 * n]
-        g = (fp - fm) / (2 * h)
-        if not with_hess:
-            return g, None
-        H = np.diag((fp - 2 * f0 + fm) / h ** 2)
-        for q, (i, j) in enumerate(pairs):
-            a, b, c, d = fv[2 * n + 4 * q: 2 * n + 4 * q + 4]
-            H[i, j] = H[j, i] = (a - b - c + d) / (4 * h * h)
-        return g, H
+    h = np.full(n, 0.01)
 
     f0 = nll(u)
     u_start = u.copy()
-    g, H = grad_hess(u, f0, True)
+    g, H = C.central_grad_hess(nll, u, f0, h)
     if not np.all(np.isfinite(H)) or np.any(np.linalg.eigvalsh(H) <= 0):
         return
     for it in range(6):
@@ -427,9 +410,9 @@ def _refine_on_all_epochs(cal, runs, refs, with_bias, prior, names=None) -> None
         u, f0 = un, fn
         if np.max(np.abs(step)) < 2e-3:
             break
-        g, _ = grad_hess(u, f0, False)
+        g, _ = C.central_grad_hess(nll, u, f0, h, with_hess=False)
     if np.max(np.abs(u - u_start)) > 0.05:     # moved far: the curvature where it ended
-        _, H = grad_hess(u, f0, True)
+        _, H = C.central_grad_hess(nll, u, f0, h)
         if not np.all(np.isfinite(H)) or np.any(np.linalg.eigvalsh(H) <= 0):
             return
     sd = np.sqrt(np.diag(np.linalg.inv(H)))
@@ -437,7 +420,7 @@ def _refine_on_all_epochs(cal, runs, refs, with_bias, prior, names=None) -> None
     if wide:      # still flat: the others alone (and these as they were)
         rest = [k for k in names if k not in wide]
         if rest:
-            _refine_on_all_epochs(cal, runs, refs, with_bias, prior, rest)
+            _refine_on_all_epochs(cal, runs, with_bias, prior, rest)
         return
     used = {}
     for k, x, s in zip(names, u, sd):
@@ -446,8 +429,7 @@ def _refine_on_all_epochs(cal, runs, refs, with_bias, prior, names=None) -> None
         v = C._from_u(k, x)
         est[k] = C.ParamEstimate(v, ci, "identified", True,
                                  (est[k].note + "; " if est[k].note else "")
-                                 + ("refined on every epoch" if refs is not None else
-                                    "refined on the baro's innovations at every epoch"))
+                                 + "refined on the baro's innovations at every epoch")
         used[k] = v
     cal.params = replace(cal.params, **used)
 
@@ -494,7 +476,7 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
                           refs=refs, defaults=defaults, starts=3)
         cal.decimation = d
         ml = {k: cal.ml.get(k, getattr(cal.params, k)) for k in ("scale", "ref_delay_s")}
-        _vet_delay(cal)
+        vet_delay(cal)
         _scale_with_drifting_reference(cal, cal_runs, refs, with_bias, prior, defaults)
         if ref_note:
             cal.message = (cal.message + "; " if cal.message else "") + ref_note
@@ -506,7 +488,7 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
             br = C.scale_bracket(ri.tau, ri.z, t_ref_at, alt_ref) or br
         _vet_scale(cal, br, ri, t_ref_at, alt_ref)
         _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
-        _refine_on_all_epochs(cal, runs, None, with_bias, prior)
+        _refine_on_all_epochs(cal, runs, with_bias, prior)
         params = cal.params
     ni = 3 if with_bias else 2
     nx = ni + 2

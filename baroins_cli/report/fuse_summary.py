@@ -441,15 +441,14 @@ def warnings_for(res: FusionResult, cons: Consistency, cnt: Counts, calib) -> li
                  f"reported std is {'too small' if m > band[1] else 'too large'} for this log's "
                  f"errors" + why)
     ep = res.epoch
-    d = np.abs(ep["alt_fused_m"] - ep["alt_baro_m"])
     if res.track is not None and hasattr(res.track, "params"):
         p = res.track.params
         zb = np.asarray(ep["alt_baro_m"], float)
         fin = np.flatnonzero(np.isfinite(zb))
         if getattr(p, "scale", 1.0) != 1.0 and len(fin):
             # against the baro with its scale undone (about its first sample, as the filter)
-            z0 = zb[fin[0]]
-            d = np.abs(ep["alt_fused_m"] - (z0 + (zb - z0) / p.scale))
+            zb = zb[fin[0]] + (zb - zb[fin[0]]) / p.scale
+        d = np.abs(ep["alt_fused_m"] - zb)
         lim = 5.0 * math.sqrt(p.sigma2_m2 + p.white_noise_std_m ** 2) + 5.0 * np.nan_to_num(
             ep["alt_fused_std_m"], nan=0.0)
         far = d > lim
