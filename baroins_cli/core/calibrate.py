@@ -204,9 +204,10 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
     coarse : (runs, refs) of a sparser subset (fit, on every sample of a long log): the best
         start climbs there first (a fraction of the cost per evaluation), then is finished on
         ``runs``; fuse identifies long logs on one subset instead (core/runs.cal_subset)
-    huber_nis : innovations beyond this NIS count in |nu| (robust to INS faults); at 9 the
-        variances of clean Gaussian data come out about 1 % low, so ``fit``, which wants them
-        unbiased, passes 25 (5 sigma: a bias below 1e-5)
+    huber_nis : innovations beyond this NIS count in |nu| (robust to INS faults); log S is
+        weighed so that clean Gaussian data give unbiased variances at any threshold
+        (vertical._ll_term); ``fit`` passes 25 (5 sigma), which leaves its likelihood that of
+        Gaussian data on all but one sample in 10^6
     bounds : parameter -> (lower, upper, log?) replacing BOUNDS' entry (fit lowers the
         reference's white noise floor: a near-perfect reference held at 5 mm absorbs the INS's
         short-term error and pulls A ~25 % low)

@@ -281,12 +281,17 @@ def _phi_right(P, ni, nx, dt, Phi):
 
 
 @njit(cache=True, inline="always")
-def _ll_term(S, nis, huber):
-    """One innovation's log-likelihood; beyond ``huber`` its NIS counts in |nu| (Huber)."""
+def _ll_term(S, nis, huber, kappa):
+    """One innovation's log-likelihood; beyond ``huber`` its NIS counts in |nu| (Huber).
+
+    ``kappa`` = erf(sqrt(huber / 2)) = E[rho'(x) x] for x ~ chi2(1) weighs log S, so that the
+    estimating equations are unbiased for Gaussian innovations (Fisher-consistent: Huber's
+    Proposal 2).  Without it the variances came out low by 1 - kappa (0.27 % at huber 9: the
+    white noise 0.14 %, half its sd on a 2-h log, every seed on the same side)."""
     if nis > huber:
-        return -0.5 * (math.log(2.0 * math.pi) + math.log(S)
+        return -0.5 * (math.log(2.0 * math.pi) + kappa * math.log(S)
                        + huber * (2.0 * math.sqrt(nis / huber) - 1.0))
-    return -0.5 * (math.log(2.0 * math.pi) + math.log(S) + nis)
+    return -0.5 * (math.log(2.0 * math.pi) + kappa * math.log(S) + nis)
 
 
 @njit(cache=True, inline="always")
@@ -324,6 +329,7 @@ def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, 
     ph = np.zeros(nx)
     kg = np.zeros(nx)
     ll = 0.0
+    kappa = math.erf(math.sqrt(0.5 * huber))      # 1 with no Huber (huber = inf)
     dt_last = -1.0
     nrej = 0
     run_nu = 0.0
@@ -402,7 +408,7 @@ def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, 
             ST[k] = status
         if k > 0 and status != 1 and status != 4:   # ok, reanchored, de-weighted: update
             # (none at k = 0: the prior is that of the first baro sample itself)
-            ll += _ll_term(Sk, nis, huber)
+            ll += _ll_term(Sk, nis, huber, kappa)
             _update(x, P, ph, kg, Sk, nu, nx)
             if store:
                 for r in range(nx):
@@ -418,7 +424,7 @@ def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, 
                 ph[r] = P[r, 0] + d * P[r, 1] + P[r, ic]
             Sr = ph[0] + d * ph[1] + ph[ic] + Rr * ref_w[ir]
             nur = ref_z[ir] - (x[0] + d * x[1] + x[ic])
-            ll += _ll_term(Sr, nur * nur / Sr, huber)
+            ll += _ll_term(Sr, nur * nur / Sr, huber, kappa)
             _update(x, P, ph, kg, Sr, nur, nx)
             ir += 1
         if store:
