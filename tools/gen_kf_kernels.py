@@ -61,63 +61,67 @@ def mul(a, b):
     return f"{a} * {b}"
 
 
+def phi_vars(nx, ni):
+    """(r, c, name) of every Phi entry that is a variable (not a structural zero or one)."""
+    return [(r, c, phi(nx, ni, r, c)) for r in range(nx) for c in range(nx)
+            if phi(nx, ni, r, c) not in (None, "1")]
+
+
+def q_vars(nx, ni):
+    """(r, c, name) of every nonzero Q entry of the upper triangle."""
+    return [(r, c, q(nx, ni, r, c)) for r in range(nx) for c in range(r, nx)
+            if q(nx, ni, r, c) is not None]
+
+
 def lines_phi_load(nx, ni, ind):
     """Load the scalars of slot s of the (Phi, Q) table."""
-    out = []
-    for r in range(nx):
-        for c in range(nx):
-            p = phi(nx, ni, r, c)
-            if p not in (None, "1"):
-                out.append(f"{p} = PhiT[s, {r}, {c}]")
-    return [ind + x for x in out]
+    return [ind + f"{p} = PhiT[s, {r}, {c}]" for r, c, p in phi_vars(nx, ni)]
 
 
 def lines_q_load(nx, ni, ind):
-    out = []
-    for r in range(nx):
-        for c in range(r, nx):
-            x = q(nx, ni, r, c)
-            if x is not None:
-                out.append(f"{x} = QT[s, {r}, {c}]")
-    return [ind + x for x in out]
+    return [ind + f"{x} = QT[s, {r}, {c}]" for r, c, x in q_vars(nx, ni)]
 
 
-def lines_predict(nx, ni, ind):
-    """T = Phi P (P symmetric, names p..), Pm = T Phi^T + Q (upper triangle, names m..)."""
-    out = []
+def lines_phi_times(nx, ni, src, out):
+    """out = Phi S, all n x n entries (S symmetric, names src..)."""
+    res = []
     for r in range(nx):
         for c in range(nx):
-            terms = [mul(phi(nx, ni, r, k), sym("p", k, c)) for k in range(nx)
+            terms = [mul(phi(nx, ni, r, k), sym(src, k, c)) for k in range(nx)
                      if phi(nx, ni, r, k) is not None]
-            out.append(f"t{r}{c} = " + " + ".join(terms))
-    for r in range(nx):
-        for c in range(r, nx):
-            terms = [mul(f"t{r}{k}", phi(nx, ni, c, k)) for k in range(nx)
-                     if phi(nx, ni, c, k) is not None]
-            qq = q(nx, ni, r, c)
-            s = " + ".join(terms)
-            out.append(f"m{r}{c} = " + (f"{qq} + ({s})" if qq else s))
-    return [ind + x for x in out]
+            res.append(f"{out}{r}{c} = " + " + ".join(terms))
+    return res
 
 
-def lines_pm_from_b(nx, ni, out, idx):
-    """P^- = B Phi^T + Q (+ qx, + Preset) with B = Phi P^+ (names pb..), as the filter forms it."""
+def lines_times_phit_plus_q(nx, ni, src, out):
+    """out = T Phi^T + Q, the upper triangle (T full, names src..)."""
     res = []
     for r in range(nx):
         for c in range(r, nx):
-            terms = [mul(f"pb{r}{k}", phi(nx, ni, c, k)) for k in range(nx)
+            terms = [mul(f"{src}{r}{k}", phi(nx, ni, c, k)) for k in range(nx)
                      if phi(nx, ni, c, k) is not None]
             qq = q(nx, ni, r, c)
             sm = " + ".join(terms)
             res.append(f"{out}{r}{c} = " + (f"{qq} + ({sm})" if qq else sm))
-    res += ["if has_qx:",
-            f"    {out}00 += qx[{idx}, 0]",
-            f"    {out}01 += qx[{idx}, 1]",
-            f"    {out}11 += qx[{idx}, 2]",
-            f"if status[{idx}] == REANCHORED:",
-            f"    {out}00 += Preset[{idx}, 0]",
-            f"    {out}11 += Preset[{idx}, 1]"]
     return res
+
+
+def lines_predict(nx, ni, ind):
+    """T = Phi P (P symmetric, names p..), Pm = T Phi^T + Q (upper triangle, names m..)."""
+    return [ind + x for x in lines_phi_times(nx, ni, "p", "t")
+            + lines_times_phit_plus_q(nx, ni, "t", "m")]
+
+
+def lines_pm_from_b(nx, ni, out, idx):
+    """P^- = B Phi^T + Q (+ qx, + Preset) with B = Phi P^+ (names pb..), as the filter forms it."""
+    return lines_times_phit_plus_q(nx, ni, "pb", out) + [
+        "if has_qx:",
+        f"    {out}00 += qx[{idx}, 0]",
+        f"    {out}01 += qx[{idx}, 1]",
+        f"    {out}11 += qx[{idx}, 2]",
+        f"if status[{idx}] == REANCHORED:",
+        f"    {out}00 += Preset[{idx}, 0]",
+        f"    {out}11 += Preset[{idx}, 1]"]
 
 
 def lines_hp(nx, ni, ind):
@@ -391,31 +395,6 @@ def rts{nx}(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, 
     NX = {nx}
     NI = {ni}
     m = t.shape[0]
-{init_zero}
-    for r in range(NX):
-        Xs[m - 1, r] = Xf[m - 1, r]
-{load_s}
-{store_s}
-{load_xs}
-    for k in range(m - 2, -1, -1):
-        dtk = t[k + 1] - t[k]
-{table}
-        # B = Phi Pf_k (Phi block diagonal)
-{load_f}
-{b}
-        # P^-_{{k+1}}
-        if use_pp:
-{load_a}
-        else:
-{recompute_a}
-        # P^-_{{k+1}} = L D L^T
-{chol}
-        # C^T = Pp^-1 B: C[c, :] solves L D L^T x = B[:, c]
-{solve}
-        # X_s(k) = X_f(k) + S C S (X_s(k+1) - X_p(k+1)), S = diag(-1 (INS), 1 (baro))
-{xs}
-        # P_s(k) = P_f(k) + C (P_s(k+1) - P_p(k+1)) C^T
-{ps}
 '''
 
 
@@ -428,16 +407,7 @@ def _zero_phi_q(nx, ni):
     branch) set to 0.0 before the loop: numba types a variable by its first assignment."""
     out = [f"PhiT = np.zeros(({NSLOT}, NX, NX))", f"QT = np.zeros(({NSLOT}, NX, NX))",
            f"dts = np.zeros({NSLOT})", "nfill = 0", "nxt_slot = 0", "dt_last = np.nan"]
-    for r in range(nx):
-        for c in range(nx):
-            p = phi(nx, ni, r, c)
-            if p not in (None, "1"):
-                out.append(f"{p} = 0.0")
-    for r in range(nx):
-        for c in range(r, nx):
-            x = q(nx, ni, r, c)
-            if x is not None:
-                out.append(f"{x} = 0.0")
+    out += [f"{x} = 0.0" for _, _, x in phi_vars(nx, ni) + q_vars(nx, ni)]
     out.append("s = 0")
     return out
 
@@ -478,12 +448,7 @@ def gen_filter(nx, ni):
 
 def gen_rts(nx, ni):
     init_zero = _zero_phi_q(nx, ni)
-    b = []
-    for r in range(nx):
-        for c in range(nx):
-            terms = [mul(phi(nx, ni, r, k), sym("pf", k, c)) for k in range(nx)
-                     if phi(nx, ni, r, k) is not None]
-            b.append(f"pb{r}{c} = " + " + ".join(terms))
+    b = lines_b(nx, ni)
     # LDL^T of P^- (L unit lower, D diagonal): no square roots, one division per pivot --
     # as stable as Cholesky for a symmetric positive definite matrix, a shorter serial chain
     # (w_rc = l_rc d_c is kept as the numerator of l_rc)
@@ -557,7 +522,7 @@ def gen_rts(nx, ni):
     body += ["            " + x for x in compute_next]
     body += ["        " + x for x in update]
     body += ["        if k > 0:"] + ["            " + x for x in rotate]
-    head = RTS_TEMPLATE[:RTS_TEMPLATE.index("{init_zero}")].format(nx=nx, ni=ni)
+    head = RTS_TEMPLATE.format(nx=nx, ni=ni)   # the body: below (pipelined)
     return head + "\n".join(body) + "\n"
 
 
@@ -595,13 +560,8 @@ def gen_pp(nx, ni):
 
 
 def lines_b(nx, ni):
-    b = []
-    for r in range(nx):
-        for c in range(nx):
-            terms = [mul(phi(nx, ni, r, k), sym("pf", k, c)) for k in range(nx)
-                     if phi(nx, ni, r, k) is not None]
-            b.append(f"pb{r}{c} = " + " + ".join(terms))
-    return b
+    """B = Phi P^+ (P^+ names pf.., B names pb..)."""
+    return lines_phi_times(nx, ni, "pf", "pb")
 
 
 HEADER = '''"""GENERATED by tools/gen_kf_kernels.py -- do not edit; edit the generator and rerun it.
