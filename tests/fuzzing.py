@@ -1,5 +1,9 @@
 """Seeded byte-level mutations for the readers' fuzz tests (a helper, not a test file)."""
+import io
+
 import numpy as np
+
+from baroins_cli.errors import InputError
 
 
 def mutate_bytes(data: bytes, rng: np.random.Generator) -> bytes:
@@ -19,6 +23,22 @@ def mutate_bytes(data: bytes, rng: np.random.Generator) -> bytes:
         else:
             b[i:i] = bytes(rng.integers(0, 256, int(rng.integers(1, 40)), dtype=np.uint8))
     return bytes(b)
+
+
+def mutated_reads(read, data: bytes, rng: np.random.Generator, n: int, mutate=mutate_bytes):
+    """Read n mutated copies of data (``read``: a reader taking a binary file): yields
+    (mutated bytes, the FlightSeries read or the InputError raised).  Any other exception
+    propagates (the test fails); every stream of a series read has increasing times."""
+    for _ in range(n):
+        mutated = mutate(data, rng)
+        try:
+            fs = read(io.BytesIO(mutated))
+        except InputError as e:
+            yield mutated, e
+            continue
+        for s in fs.streams:
+            assert np.all(np.diff(s.t_s) >= 0)
+        yield mutated, fs
 
 
 # ---------------------------------------------------------------------------- ULog structure

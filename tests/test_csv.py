@@ -12,6 +12,7 @@ from baroins_cli.io import detect_format, read_log
 from baroins_cli.io.common import ReadOptions, pressure_to_alt_m
 from baroins_cli.io.csv import read_csv, write_csv
 from baroins_cli.series import FlightSeries, Stream
+from fuzzing import mutated_reads
 
 
 def _series(rng, n_imu=50, n_baro=12, n_ref=5, dup=False):
@@ -209,19 +210,9 @@ def test_fuzz_mutated_csv_reads_or_input_error(form):
                  b"4000,baro,487.76007", b"200000,gps,488103.0,85456073.0,473977508.0,-0.01,0,0",
                  b"8000,airspeed,1.63,1.59", b"600000,landed,1.0"]
         seed_file = b"\n".join(lines * 8) + b"\n"
-    outcomes = {"ok": 0, "input_error": 0}
-    for _ in range(300):
-        data = _mutate(seed_file, rng)
-        try:
-            fs = read_csv(io.BytesIO(data))
-        except InputError:
-            outcomes["input_error"] += 1
-            continue
-        outcomes["ok"] += 1
-        for s in fs.streams:
-            t = s.t_s
-            assert np.all(np.diff(t) >= 0)
-    assert outcomes["ok"] > 0 and outcomes["input_error"] > 0
+    got = [r for _, r in mutated_reads(read_csv, seed_file, rng, 300, mutate=_mutate)]
+    n_err = sum(isinstance(r, InputError) for r in got)
+    assert 0 < n_err < len(got)
 
 
 def test_round_trip_without_pyarrow(monkeypatch):

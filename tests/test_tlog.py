@@ -12,7 +12,7 @@ from baroins_cli.errors import InputError
 from baroins_cli.io import detect_format, read_log
 from baroins_cli.io.common import ReadOptions
 from baroins_cli.io.mavlink import read_tlog
-from fuzzing import mutate_bytes
+from fuzzing import mutated_reads
 
 VTOL = "tlog/sitl_quadplane310dev_vtol.tlog"
 CRCBUG = "tlog/damaged_ardusub410_crcbug_2023-04-18.tlog"
@@ -235,22 +235,11 @@ def test_no_packets_is_input_error():
 def test_fuzz_mutated_tlog_reads_or_input_error(real_logs):
     data = (real_logs / VTOL).read_bytes()[:30000]        # ~750 records
     clean = read_tlog(io.BytesIO(data))
-    rng = np.random.default_rng(7)
-    n_ok = n_err = n_damaged = 0
-    for _ in range(300):
-        mutated = mutate_bytes(data, rng)
-        try:
-            fs = read_tlog(io.BytesIO(mutated))
-        except InputError:
-            n_err += 1
-            continue
-        n_ok += 1
-        d = fs.damage
-        if d.records_bad or d.bytes_skipped or d.tail_bytes or d.records_rejected:
-            n_damaged += 1
-        for s in fs.streams:
-            assert np.all(np.diff(s.t_s) >= 0)
-    assert n_ok > 250 and n_damaged > 200
+    got = [r for _, r in mutated_reads(read_tlog, data, np.random.default_rng(7), 300)]
+    read = [fs.damage for fs in got if not isinstance(fs, InputError)]
+    n_damaged = sum(1 for d in read
+                    if d.records_bad or d.bytes_skipped or d.tail_bytes or d.records_rejected)
+    assert len(read) > 250 and n_damaged > 200
     assert clean.damage.records_bad == 0
 
 
