@@ -230,17 +230,11 @@ def _textbook_open_loop(m, t, f, tb, hb, g):
 
     cache = {}
 
-    def disc(dt):  # Van Loan, written out again (cached: the baro interval is constant here)
+    def disc(dt):  # Van Loan on this F, L (cached: the baro interval is constant here); the
+        # kernels use closed forms, van_loan is checked against quadrature (test_foundation)
         key = round(dt * 1e9)
-        if key in cache:
-            return cache[key]
-        M = np.zeros((2 * n, 2 * n))
-        M[:n, :n] = -F
-        M[:n, n:] = L @ L.T
-        M[n:, n:] = F.T
-        E = expm(M * dt)
-        Phi = E[n:, n:].T
-        cache[key] = Phi, Phi @ E[:n, n:]
+        if key not in cache:
+            cache[key] = van_loan(F, L, dt)
         return cache[key]
 
     # free INS at the baro times (on IMU samples), constant gravity, trapezoid
@@ -292,19 +286,3 @@ def test_feedback_equals_open_loop_textbook_with_constant_gravity(name):
     np.testing.assert_allclose(tr.Xf[:, 1], vf, rtol=0, atol=1e-9)
     np.testing.assert_allclose(Xs[:, 0], hs, rtol=0, atol=1e-9)
     np.testing.assert_allclose(Xs[:, 1], vs, rtol=0, atol=1e-9)
-
-
-def test_gate_reset_matches_reference_and_keeps_the_smoother_exact():
-    """A wrong start (v0 = 40 m/s at rest, tight prior): the gate rejects, times out, resets."""
-    t, f, tb, hb = _flight(n_imu=8001, seed=9)
-    m = model("paper+bias", init_vz_std_mps=0.01)
-    opts = FilterOptions(gate_threshold=15.1, v0_mps=40.0, gate_timeout_s=2.0)
-    fast = run_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
-    ref = reference_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
-    assert (fast.status == Status.REANCHORED).any() and (fast.status == Status.REJECTED).any()
-    np.testing.assert_array_equal(fast.status, ref.status)
-    np.testing.assert_allclose(fast.Xf, ref.Xf, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(fast.Pp, ref.Pp, rtol=1e-9, atol=1e-12)
-    Xs, _ = rts_smooth(fast)
-    Xr, _ = rts_smooth_reference(fast)
-    np.testing.assert_allclose(Xs, Xr, rtol=0, atol=1e-9)

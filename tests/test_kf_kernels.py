@@ -14,7 +14,7 @@ from baroins_cli.core.fusion import FilterOptions, run_filter
 from baroins_cli.core.reference import reference_filter
 from baroins_cli.core.status import Status
 from baroins_cli.core.smoother import rts_smooth, rts_smooth_reference
-from baroins_cli.core.fuse import initial_vz_from_baro
+from baroins_cli.core.fuse import baro_start_window, initial_vz_from_baro, start_slope
 
 from test_kalman import _flight, model
 
@@ -90,18 +90,23 @@ def test_smoother_with_stored_pp_equals_recomputed_and_diag_equals_full(name):
         rts_smooth(fast, cov="upper")
 
 
-def test_gate_reset_recomputed_pp_matches_the_reference_4_states():
+@pytest.mark.parametrize("name", ["paper", "paper+bias"])
+def test_gate_reset_matches_reference_and_keeps_the_smoother_exact(name):
+    """A wrong start (v0 = 40 m/s at rest, tight prior): the gate rejects, times out, resets;
+    the recomputed P^- (both layouts) and the smoother across the resets stay exact."""
     t, f, tb, hb = _flight(n_imu=8001, seed=9)
-    m = model("paper", init_vz_std_mps=0.01)
+    m = model(name, init_vz_std_mps=0.01)
     opts = FilterOptions(gate_threshold=15.1, v0_mps=40.0, gate_timeout_s=2.0)
     fast = run_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
     ref = reference_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
-    assert (fast.status == Status.REANCHORED).any()
+    assert (fast.status == Status.REANCHORED).any() and (fast.status == Status.REJECTED).any()
     np.testing.assert_array_equal(fast.status, ref.status)
+    np.testing.assert_allclose(fast.Xf, ref.Xf, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.Pp, ref.Pp, rtol=1e-9, atol=1e-12)
     Xs, _ = rts_smooth(fast)
-    Xr, _ = rts_smooth_reference(ref)
-    np.testing.assert_allclose(Xs, Xr, rtol=0, atol=1e-9)
+    for track in (fast, ref):     # the reference smoother on either track (P^- recomputed, stored)
+        Xr, _ = rts_smooth_reference(track)
+        np.testing.assert_allclose(Xs, Xr, rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("name", ["paper", "paper+bias"])
@@ -125,15 +130,13 @@ def test_external_ins_path_equals_the_internal_ins_with_constant_gravity(name):
     np.testing.assert_allclose(rts_smooth(te)[0][:, 0], rts_smooth(tr)[0][:, 0], rtol=0, atol=1e-6)
 
 
-def _initial_vz_masks(tau, zb, mdl, t_imu, f_down, lat_deg=45.0, window_s=2.0):
-    """initial_vz_from_baro as it was, with boolean masks over the whole clocks."""
-    import math
-
+def _start_window_masks(tau, zb, t_imu, f_down, lat_deg=45.0, window_s=2.0):
+    """baro_start_window as it was, with boolean masks over the whole clocks."""
     from baroins_cli.core.ins import free_inertial
 
     sel = tau - tau[0] <= window_s
     if sel.sum() < 3:
-        return 0.0, 0.0
+        return None
     tb = tau[sel]
     y = zb[sel].astype(float)
     k = (t_imu >= tb[0] - 1.0) & (t_imu <= tb[-1] + 1.0)
@@ -142,14 +145,7 @@ def _initial_vz_masks(tau, zb, mdl, t_imu, f_down, lat_deg=45.0, window_s=2.0):
         fi = np.interp(ti, t_imu, f_down)
         h_rest, _ = free_inertial(ti, fi, 0.0, 0.0, lat_deg)
         y = y - np.interp(tb, ti, h_rest)
-    t = tb - tb.mean()
-    T = float(t[-1] - t[0])
-    slope = float(np.sum(t * (y - y.mean())) / np.sum(t * t))
-    gm = mdl.baro
-    var = mdl.R_m2 / float(np.sum(t * t)) + 2.0 * (gm.sigma2_m2 - float(gm.acf(T))) / T ** 2
-    if abs(slope) <= 3.0 * math.sqrt(var):
-        return 0.0, 0.0
-    return slope, var
+    return tb, y
 
 
 @pytest.mark.parametrize("start", [0.0, 0.1, 7.3])
@@ -160,8 +156,12 @@ def test_initial_vz_window_search_equals_the_masks(start):
     tau = np.r_[tau[:5], tau[0] + 2.0, tau[6:]] if start == 0.1 else tau   # an epoch on the edge
     tau = np.unique(tau)
     zb = zb[: len(tau)]
-    m = model("paper")
-    got = initial_vz_from_baro(tau, zb, m, t, f, 45.0)
-    want = _initial_vz_masks(tau, zb, m, t, f, 45.0)
-    assert got == want
+    tw, yw = baro_start_window(tau, zb, t, f, 45.0)
+    tm, ym = _start_window_masks(tau, zb, t, f, 45.0)
+    np.testing.assert_array_equal(tw, tm)
+    np.testing.assert_array_equal(yw, ym)
+    got = initial_vz_from_baro(tau, zb, model("paper"), t, f, 45.0)
+    assert got == start_slope(tm, ym, model("paper"))
     assert got[0] != 0.0
+    assert baro_start_window(tau[:2], zb[:2], t, f) is None
+    assert initial_vz_from_baro(tau[:2], zb[:2], model("paper"), t, f) == (0.0, 0.0)

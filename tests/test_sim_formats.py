@@ -36,16 +36,18 @@ def _f32(x):
     return np.asarray(x, dtype=float).astype(F32).astype(float)
 
 
+def _by_type(reader) -> dict:
+    """Every message a pymavlink reader (DFReader, mavlink_connection) gives: type -> list."""
+    out = {}
+    for m in iter(reader.recv_msg, None):
+        out.setdefault(m.get_type(), []).append(m)
+    return out
+
+
 def _read_df(path):
     from pymavlink import DFReader
-    d = DFReader.DFReader_binary(str(path))
-    out = {}
-    while True:
-        m = d.recv_msg()
-        if m is None:
-            break
-        out.setdefault(m.get_type(), []).append(m.to_dict())
-    return {k: pd.DataFrame(v) for k, v in out.items()}
+    msgs = _by_type(DFReader.DFReader_binary(str(path)))
+    return {k: pd.DataFrame([m.to_dict() for m in v]) for k, v in msgs.items()}
 
 
 def test_dataflash_read_by_pymavlink(sim, tmp_path):
@@ -93,14 +95,8 @@ def test_tlog_read_by_pymavlink(sim, tmp_path):
     from pymavlink import mavutil
     path = tmp_path / "s.tlog"
     write_sim(sim, path)
-    c = mavutil.mavlink_connection(str(path))
-    msgs = {}
-    while True:
-        m = c.recv_msg()
-        if m is None:
-            break
-        assert m.get_type() != "BAD_DATA"
-        msgs.setdefault(m.get_type(), []).append(m)
+    msgs = _by_type(mavutil.mavlink_connection(str(path)))
+    assert "BAD_DATA" not in msgs
     fs = sim.series
     hb = msgs["HEARTBEAT"][0]
     assert hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA and hb.type == 2

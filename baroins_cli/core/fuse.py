@@ -141,10 +141,19 @@ def initial_vz_from_baro(tau, zb, mdl, t_imu=None, f_down=None, lat_deg=45.0,
     The baro minus the INS integrated from rest (the IMU's own accelerations) is fitted with
     a line in time; its slope is v0.  Its error variance is the white part R / sum (t - tbar)^2
     plus the correlated baro error's, ~2 (sigma2 - phi(T)) / T^2 over the window T."""
+    win = baro_start_window(tau, zb, t_imu, f_down, lat_deg, window_s)
+    if win is None:
+        return 0.0, 0.0
+    return start_slope(*win, mdl)
+
+
+def baro_start_window(tau, zb, t_imu=None, f_down=None, lat_deg=45.0, window_s: float = 2.0):
+    """(times, baro minus the INS integrated from rest) over the first window_s seconds of
+    baro, or None when it holds fewer than 3 samples (initial_vz_from_baro's data)."""
     # tau and t_imu are increasing: the windows are index ranges
     nsel = int(np.count_nonzero(tau - tau[0] <= window_s))     # a prefix of tau
     if nsel < 3:
-        return 0.0, 0.0
+        return None
     tb = tau[:nsel]
     y = zb[:nsel].astype(float)
     if t_imu is not None and f_down is not None:
@@ -158,6 +167,12 @@ def initial_vz_from_baro(tau, zb, mdl, t_imu=None, f_down=None, lat_deg=45.0,
             fi = np.interp(ti, t_imu, f_down)
             h_rest, _ = free_inertial(ti, fi, 0.0, 0.0, lat_deg)
             y = y - np.interp(tb, ti, h_rest)
+    return tb, y
+
+
+def start_slope(tb, y, mdl) -> tuple[float, float]:
+    """The line fitted to (tb, y): (its slope, the slope's error variance) when the slope is
+    significant (> 3 std), else (0, 0) (initial_vz_from_baro)."""
     t = tb - tb.mean()
     T = float(t[-1] - t[0])
     if T <= 0:
