@@ -85,3 +85,66 @@ def test_batch_rows_read_the_typed_sections_and_tolerate_gaps(compare_run):
     for broken in ({}, {"scores": None, "counts": {"updates": 3}}, {"scores": "junk"}, None):
         r = numbers_from_result({"fuse": broken})
         assert r["rms_fused_m"] is None and r["rejected_share"] is None
+
+
+# ------------------------------------------------------------------------------ fit's result
+@pytest.fixture(scope="module", params=["mle", "acf"])
+def fit_doc(request, tmp_path_factory):
+    """(run, the dict run_fit returned, the TOML it wrote) for each method, with both."""
+    from baroins_cli.pipeline.fit import fit, run_fit
+    from test_fit_pipeline import synthetic
+
+    ai, _ = synthetic(duration_s=600.0, ref_gap=None, seed=5)
+    out = tmp_path_factory.mktemp("fit") / "fit.toml"
+    d = run_fit(ai, None, out, method=request.param, both=True)
+    return fit(ai, None, method=request.param, both=True), d, out.read_text()
+
+
+def test_fit_result_is_a_typed_frozen_summary_whose_dict_is_the_json(fit_doc):
+    from baroins_cli.report.fit_summary import (ABSENT, FitSummary, GaussMarkovInfo,
+                                                MleFitSummary, fit_summary_from_json)
+
+    run, d, toml_text = fit_doc
+    s = run.summary()
+    mle = d["settings"]["method"] == "mle"
+    assert isinstance(s, MleFitSummary if mle else FitSummary)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.warnings = []
+    # to_dict() is the document run_fit returned (its outputs aside), key for key in order
+    assert json.dumps(s.to_dict()) == json.dumps({k: v for k, v in d.items() if k != "outputs"})
+    assert list(d) == [f.name for f in dataclasses.fields(s) if f.name != "outputs"] + ["outputs"]
+    assert s.outputs is ABSENT and "damage" not in d["input"]      # arrays given: no reader
+    back = fit_summary_from_json(json.loads(json.dumps(d)))
+    assert type(back) is type(s)
+    assert json.dumps(back.to_dict()) == json.dumps(d)               # read back: the same file
+    assert isinstance(back.other_method, GaussMarkovInfo)
+    assert back.other_method.method == ("acf" if mle else "mle")
+    assert back.settings.both is True and back.input.sources["baro"] == "sim baro"
+    if mle:
+        assert type(back.parameters["sigma2_m2"]).__name__ == "FitParam"
+        assert back.parameters["sigma2_m2"].value == d["parameters"]["sigma2_m2"]["value"]
+        assert back.likelihood.n_epochs == d["likelihood"]["n_epochs"] > 0
+    else:
+        assert back.model_order.first.order == 1 and back.model_order.second.order == 2
+        assert back.baro_error.sigma2_m2 == d["baro_error"]["sigma2_m2"]
+        assert back.error_series.n_segments == d["error_series"]["n_segments"] >= 1
+    # the TOML is written from the summary: its sections are the document's config
+    assert run.to_toml(s) == run.to_toml() == toml_text
+    import tomllib
+    assert tomllib.loads(toml_text) == d["config"]
+
+
+def test_batch_rows_read_the_fit_written_config_by_attribute(fit_doc):
+    from baroins_cli.batch.summary import numbers_from_result
+
+    _, d, _ = fit_doc
+    row = numbers_from_result({"fuse": None, "fit": d})
+    be = d["config"].get("baro_error", {})
+    for k in ("sigma2_m2", "beta_per_s", "omega_rad_per_s", "white_noise_std_m"):
+        assert row[f"fit_{k}"] == be.get(k)
+    assert row["fit_sigma2_m2"] is not None
+    assert row["fit_psd_m2_per_s3"] == d["config"].get("accelerometer", {}).get("psd_m2_per_s3")
+    for broken in ({"config": "junk"}, {"config": {"baro_error": None}}, {"method": "mle"},
+                   {"config": {"baro_error": {"sigma2_m2": "x"}}}):
+        r = numbers_from_result({"fuse": None, "fit": broken})
+        assert r["fit_sigma2_m2"] is None and r["fit_psd_m2_per_s3"] is None

@@ -16,9 +16,9 @@ import csv
 import io
 import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
+from ..report.fit_summary import fit_summary_from_json
 from ..report.fuse_summary import Consistency, Counts, FuseSummary, InputInfo, Scores
 from ..config import Check
 from .cache import write_text
@@ -56,27 +56,6 @@ def _num(x):
     return v if math.isfinite(v) else None
 
 
-@dataclass(frozen=True)
-class FitNumbers:
-    """What a batch row takes from fit's JSON: the config it wrote (``config.baro_error``,
-    ``config.accelerometer``: the sections of fit.toml)."""
-
-    sigma2_m2: float | None = None
-    beta_per_s: float | None = None
-    omega_rad_per_s: float | None = None
-    white_noise_std_m: float | None = None
-    psd_m2_per_s3: float | None = None
-
-    @classmethod
-    def from_fit(cls, fit: dict) -> "FitNumbers":
-        cfg = (fit or {}).get("config") or {}
-        be, acc = cfg.get("baro_error") or {}, cfg.get("accelerometer") or {}
-        return cls(sigma2_m2=_num(be.get("sigma2_m2")), beta_per_s=_num(be.get("beta_per_s")),
-                   omega_rad_per_s=_num(be.get("omega_rad_per_s")),
-                   white_noise_std_m=_num(be.get("white_noise_std_m")),
-                   psd_m2_per_s3=_num(acc.get("psd_m2_per_s3")))
-
-
 def _rejected_share(cnt) -> float | None:
     upd, rej = cnt.updates, cnt.rejected_outliers
     if isinstance(upd, int) and isinstance(rej, int) and upd + rej > 0:
@@ -86,7 +65,7 @@ def _rejected_share(cnt) -> float | None:
 
 def numbers_from_result(result: dict) -> dict:
     """Row fields from a pipeline result ``{"fuse": summary.json dict, "fit": dict | None}``:
-    fuse's read by attribute from the summary's typed sections (report/fuse_summary.py),
+    read by attribute from the typed summaries (report/fuse_summary.py, report/fit_summary.py),
     rebuilt from the JSON a worker or a manifest gives; a key the summary lacks gives None."""
     s = FuseSummary.from_json(result.get("fuse"))
     inp, sc, cons, cnt = (v if v is not None else c.from_json(None) for v, c in (
@@ -106,12 +85,12 @@ def numbers_from_result(result: dict) -> dict:
         row[f"time_{k}_s"] = _num(timing.get(k))
     fit = result.get("fit")
     if fit:
-        n = FitNumbers.from_fit(fit)
-        row["fit_sigma2_m2"] = n.sigma2_m2
-        row["fit_beta_per_s"] = n.beta_per_s
-        row["fit_omega_rad_per_s"] = n.omega_rad_per_s
-        row["fit_white_noise_std_m"] = n.white_noise_std_m
-        row["fit_psd_m2_per_s3"] = n.psd_m2_per_s3
+        n = fit_summary_from_json(fit).written_noise
+        row["fit_sigma2_m2"] = _num(n.sigma2_m2)
+        row["fit_beta_per_s"] = _num(n.beta_per_s)
+        row["fit_omega_rad_per_s"] = _num(n.omega_rad_per_s)
+        row["fit_white_noise_std_m"] = _num(n.white_noise_std_m)
+        row["fit_psd_m2_per_s3"] = _num(n.psd_m2_per_s3)
     return row
 
 

@@ -170,23 +170,6 @@ class AccelFit:
     def psd_m2_per_s3(self) -> float | None:
         return None if self.allan is None else self.allan.psd_m2_per_s3
 
-    def as_dict(self) -> dict:
-        d = {"estimated": self.allan is not None, "segment_s": list(self.segment_s) if self.segment_s else None,
-             "segment_source": self.segment_source, "reason": self.reason or None}
-        a = self.allan
-        if a is not None:
-            d.update({
-                "psd_m2_per_s3": a.psd_m2_per_s3, "psd_ci95": list(a.psd_ci),
-                "white_noise_coeff_mps2_per_rthz": a.n_mps2_per_rthz,
-                "adev_at_1s_mps2": a.adev_at_1s_mps2,
-                "bias_instability_mps2": a.bias_instability_mps2,
-                "bias_instability_tau_s": a.bias_instability_tau_s,
-                "bias_instability_is_upper_bound": a.min_at_end,
-                "bias_rw_psd_m2_per_s5": a.bias_rw_psd_m2_per_s5,
-                "duration_s": a.duration_s, "dt_s": a.dt_s, "n_samples": a.n_samples,
-            })
-        return d
-
 
 def accel_noise(ai, have_imu: bool, stationary_s) -> AccelFit:
     """The Allan deviation of the vertical specific force over a stationary segment (given, or

@@ -318,19 +318,6 @@ class GaussMarkovFit:
     def correlation_time_s(self) -> float:
         return 1.0 / self.beta_per_s
 
-    def as_dict(self) -> dict:
-        return {
-            "method": self.method, "order": self.order,
-            "sigma2_m2": self.sigma2_m2, "beta_per_s": self.beta_per_s,
-            "omega_rad_per_s": self.omega_rad_per_s, "white_var_m2": self.white_var_m2,
-            "white_noise_std_m": self.white_noise_std_m,
-            "ci95": {k: [float(v[0]), float(v[1])] for k, v in self.ci.items()},
-            "se": {k: float(v) for k, v in self.se.items()},
-            "quality": dict(self.quality),
-            "white_resolved": self.white_resolved,
-            "n_samples": self.n_samples, "duration_s": self.duration_s, "dt_s": self.dt_s,
-        }
-
 
 def _white_std(var: float, lo: float, hi: float, floor: float):
     std = float(np.sqrt(max(var, floor)))

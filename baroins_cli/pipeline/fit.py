@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import copy
 import os
+from dataclasses import replace
 from pathlib import Path
 
 from ..align import AlignedInputs
@@ -34,17 +35,17 @@ from ..core.allan import accel_noise
 from ..core.gm_fit import undetermined_parameters
 from ..errors import InputError
 from ..report.fit_report import SS_KEYS, FitRun, StateSpaceFitRun
+from ..report.fit_summary import AcfSettings, FitInput, MleSettings
 
 
 def _load(log, cfg: Config, start_s, end_s, input_format=None):
-    """log (path, FlightSeries or AlignedInputs) -> (AlignedInputs, info)."""
+    """log (path, FlightSeries or AlignedInputs) -> (AlignedInputs, FitInput)."""
     from ..align import align
     from ..series import FlightSeries
 
     if isinstance(log, AlignedInputs):
         ai = log
-        info = {"path": None, "format": "arrays", "sources": dict(ai.sources)}
-        return ai, info
+        return ai, FitInput(path=None, format="arrays", sources=dict(ai.sources))
     if isinstance(log, FlightSeries):
         fs = log
     else:
@@ -56,9 +57,8 @@ def _load(log, cfg: Config, start_s, end_s, input_format=None):
             raise InputError(f"{p} does not exist; give the path of a flight log")
         fs = read_log(str(p), ReadOptions.from_config(cfg), fmt=input_format)
     ai = align(fs, cfg, need=("baro",), start_s=start_s, end_s=end_s)
-    info = {"path": fs.path, "format": fs.format, "sources": dict(ai.sources),
-            "damage": fs.damage.summary()}
-    return ai, info
+    return ai, FitInput(path=fs.path, format=fs.format, sources=dict(ai.sources),
+                        damage=fs.damage.summary())
 
 
 def _cfg(config, overrides) -> Config:
@@ -111,7 +111,7 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
         return _fit_mle(log, cfg, start_s=start_s, end_s=end_s, both=both,
                         stationary_s=stationary_s, input_format=input_format)
     ai, info = _load(log, cfg, start_s, end_s, input_format)
-    name = info.get("path") or "the log"
+    name = info.path or "the log"
     if ai.t_ref_s is None or ai.alt_ref_m is None or len(ai.t_ref_s) < 2:
         raise InputError(f"{name} has no reference altitude (GPS, RTK, truth): fit needs one; "
                          f"use a log with a GPS 3D fix or simulator truth, or a CSV with ref_alt_m")
@@ -155,10 +155,10 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
         if k != "sigma2_m2":
             warnings.append(f"{k} not determined by this record (95 % interval unbounded or over 4 "
                             f"decades): the written config keeps the input config's value")
-    settings = {"method": fc.method, "both": bool(both), "segment": fc.segment,
-                "detrend": bool(fc.detrend), "max_lag_s": float(fc.max_lag_s),
-                "first_order": bool(fc.first_order), "start_s": start_s, "end_s": end_s,
-                "stationary_s": list(stationary_s) if stationary_s else None}
+    settings = AcfSettings(method=fc.method, both=bool(both), segment=fc.segment,
+                           detrend=bool(fc.detrend), max_lag_s=float(fc.max_lag_s),
+                           first_order=bool(fc.first_order), start_s=start_s, end_s=end_s,
+                           stationary_s=list(stationary_s) if stationary_s else None)
     return FitRun(model=mf, accel=accel, errors=es, inputs=ai, config=cfg, settings=settings,
                   info=info, warnings=warnings, notes=list(ai.notes) + list(es.notes))
 
@@ -168,7 +168,8 @@ def run_fit(log_path, cfg: dict | None, out_toml=None, *, method: str | None = N
             **kw) -> dict:
     """fit(), then write the TOML (atomically) and the plot when asked.
 
-    Returns the JSON-able dict of ``baroins fit --json`` (with ``outputs``).
+    Returns the JSON-able dict of ``baroins fit --json`` (with ``outputs``): the run's typed
+    summary (report/fit_summary.py) as a document.
     Extra keyword arguments go to :func:`fit` (segment, first_order, detrend, max_lag_s,
     stationary_s, overrides).
     """
@@ -184,25 +185,24 @@ def run_fit(log_path, cfg: dict | None, out_toml=None, *, method: str | None = N
             f"variance sigma2_m2 (its 95 % interval is unbounded or spans more than 4 decades; "
             f"{run.fit.duration_s:.0f} s of error); nothing written -- fit a longer flight with "
             f"altitude changes, or keep your config's values")
-    d = run.to_json()
+    summary = run.summary()
     outputs = {}
     if out_toml is not None:
-        write_text(out_toml, run.to_toml())
+        write_text(out_toml, run.to_toml(summary))
         outputs["toml"] = str(out_toml)
     if plot is not None:
         from ..report.plots_fit import plot_fit
 
         plot_fit(run, plot)
         outputs["plot"] = str(plot)
-    d["outputs"] = outputs
-    return d
+    return replace(summary, outputs=outputs).to_dict()
 
 
 def _fit_mle(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> StateSpaceFitRun:
     from ..fit_statespace import fit_state_space
 
     ai, info = _load(log, cfg, start_s, end_s, input_format)
-    name = info.get("path") or "the log"
+    name = info.path or "the log"
     if ai.t_baro_s is None or len(ai.t_baro_s) < 2:
         raise InputError(f"{name} has no barometer samples: fit needs a baro altitude or pressure")
     if ai.t_s is None or len(ai.t_s) < 2 or (ai.f_down_mps2 is None and ai.ins_alt_m is None):
@@ -231,8 +231,8 @@ def _fit_mle(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> S
                         start_s=start_s, end_s=end_s, input_format=input_format)
         except InputError as e:
             warnings.append(f"ACF fit not possible: {e}")
-    settings = {"method": "mle", "both": bool(both), "start_s": start_s, "end_s": end_s,
-                "stationary_s": list(stationary_s) if stationary_s else None}
+    settings = MleSettings(method="mle", both=bool(both), start_s=start_s, end_s=end_s,
+                           stationary_s=list(stationary_s) if stationary_s else None)
     return StateSpaceFitRun(ss=ss, accel=accel, inputs=ai, config=cfg, settings=settings,
                             info=info, other=other, warnings=warnings, notes=list(ai.notes))
 
@@ -242,9 +242,10 @@ def _write_mle(run, out_toml, plot, log_path, cfg, start_s, end_s, kw) -> dict:
     same log (baro - reference and its autocorrelation), when the log allows one."""
     from ..io.atomic import write_text
 
+    summary = run.summary()
     outputs = {}
     if out_toml is not None:
-        write_text(out_toml, run.to_toml())
+        write_text(out_toml, run.to_toml(summary))
         outputs["toml"] = str(out_toml)
     if plot is not None:
         acf_run = run.other
@@ -259,6 +260,5 @@ def _write_mle(run, out_toml, plot, log_path, cfg, start_s, end_s, kw) -> dict:
 
             plot_fit(acf_run, plot)
             outputs["plot"] = str(plot)
-    d = run.to_json()
-    d["outputs"] = outputs
-    return d
+    # the summary again: the plot's failure is one of its warnings
+    return replace(run.summary(), outputs=outputs).to_dict()

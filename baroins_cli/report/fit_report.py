@@ -1,5 +1,7 @@
-"""fit's results and everything written from them: the TOML for ``fuse`` (``to_toml``), the
-``--json`` document (``to_json``) and the table people read (``render_table``).
+"""fit's results and everything written from them: the typed summary (``summary()``,
+report/fit_summary.py: the ``--json`` document, ``to_json()`` its dict), the TOML for
+``fuse`` (``to_toml``, from the summary's attributes) and the table people read
+(``render_table``).
 
 ``FitRun`` is the ACF method's result, ``StateSpaceFitRun`` the state-space (mle) one;
 pipeline/fit.py builds them, core/ computes what they hold.
@@ -10,13 +12,13 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from .._version import __version__
 from ..config import Config, dump_config, non_default
 from ..core.allan import AccelFit
 from ..core.gm_fit import undetermined_parameters
-from ..jsonable import jsonable as _jsonable
+from .fit_summary import (AccelInfo, AcfSettings, ErrorSeriesInfo, FitInput, FitParam,
+                          FitSummary, GaussMarkovInfo, Likelihood, MleAccel, MleBaroError,
+                          MleFitSummary, MleSettings, ModelOrder, ReferenceGate)
 
 if TYPE_CHECKING:
     from ..align import AlignedInputs
@@ -31,8 +33,8 @@ class FitRun:
     errors : core.gm_fit.ErrorSeries
     inputs : AlignedInputs
     config : the full config used (load_config form)
-    settings : method, both, segment, detrend, max_lag_s, first_order, start_s, end_s
-    info : path, format, sources
+    settings : AcfSettings (method, both, segment, detrend, max_lag_s, first_order, ...)
+    info : FitInput (path, format, sources, damage)
     warnings : list of str
     notes : list of str
         The reader's, alignment's and error series' notes (also in warnings): details
@@ -44,8 +46,8 @@ class FitRun:
     errors: object
     inputs: AlignedInputs
     config: Config
-    settings: dict
-    info: dict
+    settings: AcfSettings
+    info: FitInput
     warnings: list = field(default_factory=list)
     notes: list = field(default_factory=list)
 
@@ -96,13 +98,13 @@ class FitRun:
                                    for v in (lo, hi)) + "]"
 
         lines = [
-            f"Written by baroins {__version__} fit from {self.info.get('path') or 'a log'}"
-            f" ({self.info.get('format', '?')}).",
-            f"Baro error = {self.info['sources'].get('baro', 'baro')} - "
-            f"{self.info['sources'].get('ref', 'reference')}: {es.duration_s:.0f} s in "
+            f"Written by baroins {__version__} fit from {self.info.path or 'a log'}"
+            f" ({self.info.format or '?'}).",
+            f"Baro error = {self.info.sources.get('baro', 'baro')} - "
+            f"{self.info.sources.get('ref', 'reference')}: {es.duration_s:.0f} s in "
             f"{len(es.segments())} segment(s) at {1 / es.dt_s:.3g} Hz, segment choice "
-            f"'{self.settings['segment']}', datum offset {es.datum_offset_m:.3f} m removed"
-            + (f", trend {es.trend_m_per_s:.3g} m/s removed" if self.settings["detrend"] else "") + ".",
+            f"'{self.settings.segment}', datum offset {es.datum_offset_m:.3f} m removed"
+            + (f", trend {es.trend_m_per_s:.3g} m/s removed" if self.settings.detrend else "") + ".",
             f"Method {f.method} ({'first' if f.order == 1 else 'second'}-order Gauss-Markov), "
             f"lags <= {self.model.max_lag_s:.0f} s; 95 % intervals:",
             f"  sigma2_m2 {f.sigma2_m2:.4g} {iv('sigma2_m2')}, beta_per_s {f.beta_per_s:.4g} "
@@ -133,48 +135,41 @@ class FitRun:
             lines.append(f"Warning: {w}")
         return "\n".join(lines)
 
-    def to_toml(self) -> str:
-        f = self.fit
-        und = set(undetermined_parameters(f))
+    def summary(self) -> FitSummary:
+        """The typed ``--json`` document (report/fit_summary.py)."""
+        m = self.model
+        return FitSummary(
+            baroins_version=__version__, input=self.info, settings=self.settings,
+            error_series=ErrorSeriesInfo.of(self.errors), baro_error=GaussMarkovInfo.of(m.chosen),
+            model_order=ModelOrder(second=GaussMarkovInfo.of(m.second),
+                                   first=GaussMarkovInfo.of(m.first),
+                                   delta_aic_first_minus_second=m.delta_aic,
+                                   first_order_fits_as_well=m.first_order_fits_as_well),
+            other_method=None if m.other is None else GaussMarkovInfo.of(m.other),
+            accelerometer=AccelInfo.of(self.accel), config=self.config_dict(),
+            warnings=list(self.warnings), notes=list(self.notes))
+
+    def to_toml(self, summary: FitSummary | None = None) -> str:
+        """fit.toml: the summary's config with each value's interval (or origin) beside it."""
+        s = summary or self.summary()
+        be = s.baro_error
+        und = set(undetermined_parameters(self.fit))
         nd = "not determined by the fit (95 % interval unbounded or > 4 decades): from the input config"
         comments = {
-            "baro_error.sigma2_m2": f"95 % CI [{f.ci['sigma2_m2'][0]:.4g}, {f.ci['sigma2_m2'][1]:.4g}]",
+            "baro_error.sigma2_m2": f"95 % CI [{be.ci95['sigma2_m2'][0]:.4g}, {be.ci95['sigma2_m2'][1]:.4g}]",
             "baro_error.beta_per_s": (nd if "beta_per_s" in und else
-                                      f"95 % CI [{f.ci['beta_per_s'][0]:.4g}, {f.ci['beta_per_s'][1]:.4g}]"),
-            "baro_error.omega_rad_per_s": nd if "omega_rad_per_s" in und else _ci_text(f.ci["omega_rad_per_s"]),
-            "baro_error.white_noise_std_m": (_ci_text(f.ci["white_noise_std_m"]) if f.white_resolved
+                                      f"95 % CI [{be.ci95['beta_per_s'][0]:.4g}, {be.ci95['beta_per_s'][1]:.4g}]"),
+            "baro_error.omega_rad_per_s": nd if "omega_rad_per_s" in und else _ci_text(be.ci95["omega_rad_per_s"]),
+            "baro_error.white_noise_std_m": (_ci_text(be.ci95["white_noise_std_m"]) if be.white_resolved
                                              else "not resolved by the fit: from the input config"),
             "accelerometer.psd_m2_per_s3": ("A from the Allan deviation at 1 s (white-noise line)"
-                                            if self.accel.allan is not None else "not estimated: from the input config"),
+                                            if s.accelerometer.estimated else "not estimated: from the input config"),
         }
-        return dump_config(self.config_dict(), comments=comments, header=self.header())
+        return dump_config(s.config, comments=comments, header=self.header())
 
     def to_json(self) -> dict:
-        es = self.errors
-        m = self.model
-        d = {
-            "baroins_version": __version__,
-            "input": dict(self.info),
-            "settings": dict(self.settings),
-            "error_series": {
-                "n_samples": int(len(es.err_m)), "duration_s": es.duration_s, "dt_s": es.dt_s,
-                "n_segments": len(es.segments()), "segments_s": [list(s) for s in es.segment_spans()],
-                "datum_offset_m": es.datum_offset_m, "trend_m_per_s": es.trend_m_per_s,
-                "std_m": float(np.std(es.err_m)) if len(es.err_m) else None,
-            },
-            "baro_error": m.chosen.as_dict(),
-            "model_order": {
-                "second": m.second.as_dict(), "first": m.first.as_dict(),
-                "delta_aic_first_minus_second": m.delta_aic,
-                "first_order_fits_as_well": m.first_order_fits_as_well,
-            },
-            "other_method": None if m.other is None else m.other.as_dict(),
-            "accelerometer": self.accel.as_dict(),
-            "config": self.config_dict(),
-            "warnings": list(self.warnings),
-            "notes": list(self.notes),
-        }
-        return _jsonable(d)
+        """``baroins fit --json``'s document (without ``outputs``)."""
+        return self.summary().to_dict()
 
 
 def _ci_text(ci) -> str:
@@ -243,8 +238,8 @@ class StateSpaceFitRun:
     accel: AccelFit
     inputs: AlignedInputs
     config: Config
-    settings: dict
-    info: dict
+    settings: MleSettings
+    info: FitInput
     other: object = None            # FitRun of the ACF method (both), or None
     warnings: list = field(default_factory=list)
     notes: list = field(default_factory=list)
@@ -280,7 +275,7 @@ class StateSpaceFitRun:
     def header(self) -> str:
         ss = self.ss
         lines = [f"Written by baroins {__version__} fit --method mle from "
-                 f"{self.info.get('path') or 'a log'} ({self.info.get('format', '?')}).",
+                 f"{self.info.path or 'a log'} ({self.info.format or '?'}).",
                  f"Innovation likelihood of the vertical channel (INS + baro"
                  + (" + reference as a measurement with its own noise" if ss.gate is not None
                     else ", no reference") + f"): {ss.duration_s:.0f} s, {ss.n_epochs} baro "
@@ -309,20 +304,8 @@ class StateSpaceFitRun:
             lines.append(f"Warning: {w}")
         return "\n".join(lines)
 
-    def to_toml(self) -> str:
-        from ..core.calibrate import CONFIG_KEY
-
-        comments = {}
-        for k, e in self.ss.estimates.items():
-            if k in CONFIG_KEY and e.ci95 is not None:
-                sec, key = CONFIG_KEY[k]
-                comments[f"{sec}.{key}"] = (f"95 % CI [{e.ci95[0]:.4g}, {e.ci95[1]:.4g}]"
-                                            + (f" ({e.note})" if e.note else ""))
-        if "accelerometer.psd_m2_per_s3" in comments:
-            comments["accelerometer.psd_m2_per_s3"] += " effective PSD, innovation likelihood"
-        return dump_config(self.config_dict(), comments=comments, header=self.header())
-
-    def to_json(self) -> dict:
+    def summary(self) -> MleFitSummary:
+        """The typed ``--json`` document (report/fit_summary.py)."""
         from ..core.calibrate import CONFIG_KEY
 
         ss = self.ss
@@ -331,44 +314,57 @@ class StateSpaceFitRun:
             e = ss.estimates.get(k)
             if e is None:
                 continue
-            params[k] = {"value": e.value, "ci95": list(e.ci95) if e.ci95 else None,
-                         "source": e.source, "determined": bool(e.determined and e.source == "identified"),
-                         "note": e.note or None,
-                         "config_key": ".".join(CONFIG_KEY[k]) if k in CONFIG_KEY else None}
-        be = {k: params[k]["value"] for k in ("sigma2_m2", "beta_per_s", "omega_rad_per_s",
-                                              "white_noise_std_m") if k in params}
-        be["method"] = "mle"
-        be["ci95"] = {k: params[k]["ci95"] for k in be if k in params}
+            params[k] = FitParam(value=e.value, ci95=list(e.ci95) if e.ci95 else None,
+                                 source=e.source,
+                                 determined=bool(e.determined and e.source == "identified"),
+                                 note=e.note or None,
+                                 config_key=".".join(CONFIG_KEY[k]) if k in CONFIG_KEY else None)
+        baro = [k for k in ("sigma2_m2", "beta_per_s", "omega_rad_per_s", "white_noise_std_m")
+                if k in params]
         g = ss.gate
-        d = {
-            "baroins_version": __version__,
-            "input": dict(self.info),
-            "settings": dict(self.settings),
-            "method": "mle",
-            "likelihood": {"loglik": ss.loglik, "n_epochs": ss.n_epochs, "n_ref": ss.n_ref,
-                           "duration_s": ss.duration_s, "baro_rate_hz": ss.baro_rate_hz,
-                           "ref_rate_hz": ss.ref_rate_hz, "bias_state": ss.with_bias,
-                           "evaluations": ss.evaluations},
-            "parameters": params,
-            "baro_error": be,
-            "undetermined": [k for k in ss.undetermined() if k in SS_KEYS],
-            "white_split": ss.white_split(),
-            "reference": None if g is None else {
-                "n_samples": g.n_in, "n_used": len(g.t_s), "n_dropped_jump": g.n_dropped_jump,
-                "n_dropped_invalid": g.n_dropped_invalid,
-                "n_dropped_accuracy": g.n_dropped_accuracy,
-                "reported_accuracy_median_m": g.std_median_m,
-                "scale_bracket": list(ss.scale_bracket) if ss.scale_bracket else None},
-            "accelerometer": {
-                "psd_m2_per_s3": params.get("accel_psd_m2_per_s3", {}).get("value"),
-                "source": "innovation likelihood (effective PSD of the logged samples)",
-                "allan": self.accel.as_dict()},
-            "other_method": None if self.other is None else self.other.fit.as_dict(),
-            "config": self.config_dict(),
-            "warnings": list(self.warnings),
-            "notes": list(self.notes),
-        }
-        return _jsonable(d)
+        psd = params.get("accel_psd_m2_per_s3")
+        return MleFitSummary(
+            baroins_version=__version__, input=self.info, settings=self.settings, method="mle",
+            likelihood=Likelihood(loglik=ss.loglik, n_epochs=ss.n_epochs, n_ref=ss.n_ref,
+                                  duration_s=ss.duration_s, baro_rate_hz=ss.baro_rate_hz,
+                                  ref_rate_hz=ss.ref_rate_hz, bias_state=ss.with_bias,
+                                  evaluations=ss.evaluations),
+            parameters=params,
+            baro_error=MleBaroError(**{k: params[k].value for k in baro},
+                                    ci95={k: params[k].ci95 for k in baro}),
+            undetermined=[k for k in ss.undetermined() if k in SS_KEYS],
+            white_split=ss.white_split(),
+            reference=None if g is None else ReferenceGate(
+                n_samples=g.n_in, n_used=len(g.t_s), n_dropped_jump=g.n_dropped_jump,
+                n_dropped_invalid=g.n_dropped_invalid, n_dropped_accuracy=g.n_dropped_accuracy,
+                reported_accuracy_median_m=g.std_median_m,
+                scale_bracket=list(ss.scale_bracket) if ss.scale_bracket else None),
+            accelerometer=MleAccel(
+                psd_m2_per_s3=None if psd is None else psd.value,
+                source="innovation likelihood (effective PSD of the logged samples)",
+                allan=AccelInfo.of(self.accel)),
+            other_method=None if self.other is None else GaussMarkovInfo.of(self.other.fit),
+            config=self.config_dict(), warnings=list(self.warnings), notes=list(self.notes))
+
+    def to_toml(self, summary: MleFitSummary | None = None) -> str:
+        """fit.toml: the summary's config with each written value's interval beside it (every
+        estimate's: the bias PSD, which the document's parameters leave out, too)."""
+        from ..core.calibrate import CONFIG_KEY
+
+        s = summary or self.summary()
+        comments = {}
+        for k, e in self.ss.estimates.items():
+            if k in CONFIG_KEY and e.ci95 is not None:
+                sec, key = CONFIG_KEY[k]
+                comments[f"{sec}.{key}"] = (f"95 % CI [{e.ci95[0]:.4g}, {e.ci95[1]:.4g}]"
+                                            + (f" ({e.note})" if e.note else ""))
+        if "accelerometer.psd_m2_per_s3" in comments:
+            comments["accelerometer.psd_m2_per_s3"] += " effective PSD, innovation likelihood"
+        return dump_config(s.config, comments=comments, header=self.header())
+
+    def to_json(self) -> dict:
+        """``baroins fit --json``'s document (without ``outputs``)."""
+        return self.summary().to_dict()
 
 
 def _est_text(e) -> str:
