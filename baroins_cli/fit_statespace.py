@@ -29,6 +29,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .report.sections import _Section
+
 #: parameters fit identifies (NoiseParams names); the bias random walk is held at the config's
 FREE = ("accel_psd_m2_per_s3", "sigma2_m2", "beta_per_s", "omega_rad_per_s",
         "white_noise_std_m", "scale", "ref_white_std_m", "ref_rw_psd_m2_per_s", "ref_delay_s")
@@ -153,6 +155,20 @@ def _mad(r):
     return float(np.median(np.abs(r - np.median(r))))
 
 
+@dataclass(frozen=True, eq=False)
+class Likelihood(_Section):
+    """The innovation likelihood's figures (``fit --json``'s ``likelihood`` section)."""
+
+    loglik: float | None
+    n_epochs: int
+    n_ref: int
+    duration_s: float
+    baro_rate_hz: float
+    ref_rate_hz: float | None
+    bias_state: bool             # the model has the accelerometer-bias state
+    evaluations: int = 0
+
+
 @dataclass
 class StateSpaceFit:
     """The result of :func:`fit_state_space` (SI units in the names).
@@ -160,22 +176,16 @@ class StateSpaceFit:
     estimates : NoiseParams name -> core.calibrate.ParamEstimate (value, 95 % interval,
         source, determined)
     params : the NoiseParams used (undetermined ones at their fallback)
+    likelihood : Likelihood (its value, epochs, reference samples, span, rates, evaluations)
     gate : RefGate or None (no reference)
     scale_bracket : the two slopes of baro on reference and back, or None
     """
 
     estimates: dict
     params: object
-    loglik: float | None
-    n_epochs: int
-    n_ref: int
-    duration_s: float
-    baro_rate_hz: float
-    ref_rate_hz: float | None
-    with_bias: bool
+    likelihood: Likelihood
     gate: RefGate | None
     scale_bracket: tuple | None
-    evaluations: int = 0
     warnings: list = field(default_factory=list)
 
     def determined(self) -> list[str]:
@@ -376,8 +386,8 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
     rr = None
     if gate is not None and len(gate.t_s) > 1:
         rr = 1.0 / float(np.median(np.diff(gate.t_s)))
-    return StateSpaceFit(estimates=est, params=params, loglik=cal.loglik, n_epochs=n_ep,
-                         n_ref=cal.n_ref, duration_s=dur,
-                         baro_rate_hz=1.0 / float(np.median(np.diff(tau))), ref_rate_hz=rr,
-                         with_bias=with_bias, gate=gate, scale_bracket=br,
-                         evaluations=cal.evaluations, warnings=warnings)
+    lk = Likelihood(loglik=cal.loglik, n_epochs=n_ep, n_ref=cal.n_ref, duration_s=dur,
+                    baro_rate_hz=1.0 / float(np.median(np.diff(tau))), ref_rate_hz=rr,
+                    bias_state=with_bias, evaluations=cal.evaluations)
+    return StateSpaceFit(estimates=est, params=params, likelihood=lk, gate=gate,
+                         scale_bracket=br, warnings=warnings)

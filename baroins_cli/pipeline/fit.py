@@ -173,8 +173,6 @@ def run_fit(log_path, cfg: dict | None, out_toml=None, *, method: str | None = N
     Extra keyword arguments go to :func:`fit` (segment, first_order, detrend, max_lag_s,
     stationary_s, overrides).
     """
-    from ..io.atomic import write_text
-
     run = fit(log_path, cfg, method=method, start_s=start_s, end_s=end_s, both=both, **kw)
     if isinstance(run, StateSpaceFitRun):
         return _write_mle(run, out_toml, plot, log_path, cfg, start_s, end_s, kw)
@@ -185,17 +183,26 @@ def run_fit(log_path, cfg: dict | None, out_toml=None, *, method: str | None = N
             f"variance sigma2_m2 (its 95 % interval is unbounded or spans more than 4 decades; "
             f"{run.fit.duration_s:.0f} s of error); nothing written -- fit a longer flight with "
             f"altitude changes, or keep your config's values")
-    summary = run.summary()
-    outputs = {}
-    if out_toml is not None:
-        write_text(out_toml, run.to_toml(summary))
-        outputs["toml"] = str(out_toml)
+    summary, outputs = _write_toml(run, out_toml)
     if plot is not None:
         from ..report.plots_fit import plot_fit
 
         plot_fit(run, plot)
         outputs["plot"] = str(plot)
     return replace(summary, outputs=outputs).to_dict()
+
+
+def _write_toml(run, out_toml):
+    """The run's summary, and fit.toml written from it (atomically) when out_toml is given:
+    (summary, outputs so far)."""
+    from ..io.atomic import write_text
+
+    summary = run.summary()
+    outputs = {}
+    if out_toml is not None:
+        write_text(out_toml, run.to_toml(summary))
+        outputs["toml"] = str(out_toml)
+    return summary, outputs
 
 
 def _fit_mle(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> StateSpaceFitRun:
@@ -220,7 +227,7 @@ def _fit_mle(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> S
     und = [k for k in ss.undetermined() if k in SS_KEYS and not k.startswith("ref_")]
     if und:
         warnings.append(f"partial model: {', '.join(und)} not determined by this log "
-                        f"({ss.duration_s:.0f} s); left out of the written config (fuse "
+                        f"({ss.likelihood.duration_s:.0f} s); left out of the written config (fuse "
                         f"identifies them from its own log, or uses its defaults)")
     have_imu = ai.f_down_mps2 is not None and len(ai.t_s) > 8
     accel = accel_noise(ai, have_imu, stationary_s)
@@ -240,13 +247,7 @@ def _fit_mle(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> S
 def _write_mle(run, out_toml, plot, log_path, cfg, start_s, end_s, kw) -> dict:
     """run_fit's writing for the state-space fit; the plot is the ACF method's figure of the
     same log (baro - reference and its autocorrelation), when the log allows one."""
-    from ..io.atomic import write_text
-
-    summary = run.summary()
-    outputs = {}
-    if out_toml is not None:
-        write_text(out_toml, run.to_toml(summary))
-        outputs["toml"] = str(out_toml)
+    _, outputs = _write_toml(run, out_toml)
     if plot is not None:
         acf_run = run.other
         if acf_run is None:

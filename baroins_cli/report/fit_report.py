@@ -17,7 +17,7 @@ from ..config import Config, dump_config, non_default
 from ..core.allan import AccelFit
 from ..core.gm_fit import undetermined_parameters
 from .fit_summary import (AccelInfo, AcfSettings, ErrorSeriesInfo, FitInput, FitParam,
-                          FitSummary, GaussMarkovInfo, Likelihood, MleAccel, MleBaroError,
+                          FitSummary, GaussMarkovInfo, MleAccel, MleBaroError,
                           MleFitSummary, MleSettings, ModelOrder, ReferenceGate)
 
 if TYPE_CHECKING:
@@ -274,12 +274,13 @@ class StateSpaceFitRun:
 
     def header(self) -> str:
         ss = self.ss
+        lk = ss.likelihood
         lines = [f"Written by baroins {__version__} fit --method mle from "
                  f"{self.info.path or 'a log'} ({self.info.format or '?'}).",
                  f"Innovation likelihood of the vertical channel (INS + baro"
                  + (" + reference as a measurement with its own noise" if ss.gate is not None
-                    else ", no reference") + f"): {ss.duration_s:.0f} s, {ss.n_epochs} baro "
-                 f"epochs at {ss.baro_rate_hz:.3g} Hz, {ss.n_ref} reference samples"
+                    else ", no reference") + f"): {lk.duration_s:.0f} s, {lk.n_epochs} baro "
+                 f"epochs at {lk.baro_rate_hz:.3g} Hz, {lk.n_ref} reference samples"
                  + (f" ({ss.gate.n_dropped} dropped by the quality gate)" if ss.gate else "") + ".",
                  "95 % intervals:"]
         for k in SS_KEYS:
@@ -325,10 +326,7 @@ class StateSpaceFitRun:
         psd = params.get("accel_psd_m2_per_s3")
         return MleFitSummary(
             baroins_version=__version__, input=self.info, settings=self.settings, method="mle",
-            likelihood=Likelihood(loglik=ss.loglik, n_epochs=ss.n_epochs, n_ref=ss.n_ref,
-                                  duration_s=ss.duration_s, baro_rate_hz=ss.baro_rate_hz,
-                                  ref_rate_hz=ss.ref_rate_hz, bias_state=ss.with_bias,
-                                  evaluations=ss.evaluations),
+            likelihood=ss.likelihood,
             parameters=params,
             baro_error=MleBaroError(**{k: params[k].value for k in baro},
                                     ci95={k: params[k].ci95 for k in baro}),

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+from ..fit_statespace import Likelihood
 from ..jsonable import jsonable
 from .sections import ABSENT, _Section
 
@@ -206,20 +207,6 @@ class FitSummary(_Written, _Section):
 
 # ------------------------------------------------------------------------------ --method mle
 @dataclass(frozen=True, eq=False)
-class Likelihood(_Section):
-    """``likelihood``: the innovation likelihood's figures."""
-
-    loglik: float | None
-    n_epochs: int
-    n_ref: int
-    duration_s: float
-    baro_rate_hz: float
-    ref_rate_hz: float | None
-    bias_state: bool
-    evaluations: int
-
-
-@dataclass(frozen=True, eq=False)
 class FitParam(_Section):
     """One parameter of ``parameters``."""
 
@@ -275,7 +262,7 @@ class MleFitSummary(_Written, _Section):
     input: FitInput
     settings: MleSettings
     method: str
-    likelihood: Likelihood
+    likelihood: Likelihood               # fit_statespace.StateSpaceFit's, as it is
     parameters: dict                     # name -> FitParam, in SS_KEYS order
     baro_error: MleBaroError
     undetermined: list
