@@ -18,7 +18,8 @@ from ..core.allan import AccelFit
 from ..core.gm_fit import undetermined_parameters
 from .fit_summary import (AccelInfo, AcfSettings, ErrorSeriesInfo, FitInput, FitParam,
                           FitSummary, GaussMarkovInfo, MleAccel, MleBaroError,
-                          MleFitSummary, MleSettings, ModelOrder, ReferenceGate)
+                          MleFitSummary, MleSettings, ModelOrder, ReferenceGate,
+                          fit_summary_from_json)
 
 if TYPE_CHECKING:
     from ..align import AlignedInputs
@@ -179,44 +180,46 @@ def _ci_text(ci) -> str:
 
 
 def render_table(d: dict, verbose: bool = True) -> str:
-    """People's view of the run_fit dict; ``verbose`` False leaves out the notes (d["notes"])
-    among the warnings."""
-    if d.get("method") == "mle":
-        return render_table_mle(d, verbose)
-    be = d["baro_error"]
-    rows = [f"baro error model ({be['method']}, {'second' if be['order'] == 2 else 'first'} order) "
-            f"from {d['error_series']['duration_s']:.0f} s of baro - reference "
-            f"({d['error_series']['n_segments']} segment(s), {1 / d['error_series']['dt_s']:.3g} Hz, "
-            f"datum offset {d['error_series']['datum_offset_m']:.2f} m)"]
+    """People's view of the run_fit dict, read through its typed summary (fit_summary);
+    ``verbose`` False leaves out the notes among the warnings."""
+    s = fit_summary_from_json(d)
+    if isinstance(s, MleFitSummary):
+        return render_table_mle(s, verbose)
+    be, es = s.baro_error, s.error_series
+    rows = [f"baro error model ({be.method}, {'second' if be.order == 2 else 'first'} order) "
+            f"from {es.duration_s:.0f} s of baro - reference "
+            f"({es.n_segments} segment(s), {1 / es.dt_s:.3g} Hz, "
+            f"datum offset {es.datum_offset_m:.2f} m)"]
     hdr = f"  {'parameter':<22}{'value':>12}{'95 % CI':>28}"
     rows.append(hdr)
-
-    def fmt(v):
-        return "?" if v is None else f"{v:.4g}"
-
     fits = [("", be)]
-    if d.get("other_method"):
-        fits.append((f" [{d['other_method']['method']}]", d["other_method"]))
+    if s.other_method:
+        fits.append((f" [{s.other_method.method}]", s.other_method))
     for tag, f in fits:
         for k in ("sigma2_m2", "beta_per_s", "omega_rad_per_s", "white_noise_std_m"):
-            lo, hi = f["ci95"].get(k, [None, None])
-            rows.append(f"  {k + tag:<22}{fmt(f[k]):>12}{'[' + fmt(lo) + ', ' + fmt(hi) + ']':>28}")
-    mo = d["model_order"]
-    da = mo["delta_aic_first_minus_second"]
+            lo, hi = f.ci95.get(k, [None, None])
+            rows.append(f"  {k + tag:<22}{_fmt(getattr(f, k)):>12}"
+                        f"{'[' + _fmt(lo) + ', ' + _fmt(hi) + ']':>28}")
+    mo = s.model_order
+    da = mo.delta_aic_first_minus_second
     rows.append(f"  first order (omega = 0): "
                 + (f"delta AIC {da:.1f}" if da is not None else "no AIC for a WLS fit, omega interval test")
-                + f" -> {'fits as well' if mo['first_order_fits_as_well'] else 'worse'}")
-    a = d["accelerometer"]
-    if a["estimated"]:
-        rows.append(f"accelerometer ({a['segment_source']} stationary segment "
-                    f"{a['segment_s'][0]:.1f}-{a['segment_s'][1]:.1f} s, Allan deviation):")
-        rows.append(f"  {'psd_m2_per_s3':<22}{a['psd_m2_per_s3']:>12.4g}"
-                    f"{'[' + fmt(a['psd_ci95'][0]) + ', ' + fmt(a['psd_ci95'][1]) + ']':>28}")
-        rows.append(f"  {'bias instability m/s2':<22}{a['bias_instability_mps2']:>12.4g}"
-                    f"{('(upper bound)' if a['bias_instability_is_upper_bound'] else ''):>28}")
+                + f" -> {'fits as well' if mo.first_order_fits_as_well else 'worse'}")
+    a = s.accelerometer
+    if a.estimated:
+        rows.append(f"accelerometer ({a.segment_source} stationary segment "
+                    f"{a.segment_s[0]:.1f}-{a.segment_s[1]:.1f} s, Allan deviation):")
+        rows.append(f"  {'psd_m2_per_s3':<22}{a.psd_m2_per_s3:>12.4g}"
+                    f"{'[' + _fmt(a.psd_ci95[0]) + ', ' + _fmt(a.psd_ci95[1]) + ']':>28}")
+        rows.append(f"  {'bias instability m/s2':<22}{a.bias_instability_mps2:>12.4g}"
+                    f"{('(upper bound)' if a.bias_instability_is_upper_bound else ''):>28}")
     else:
-        rows.append(f"accelerometer: not estimated ({a['reason']})")
-    return _with_warnings_and_outputs(rows, d, verbose)
+        rows.append(f"accelerometer: not estimated ({a.reason})")
+    return _with_warnings_and_outputs(rows, s, verbose)
+
+
+def _fmt(v) -> str:
+    return "?" if v is None else f"{v:.4g}"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -372,46 +375,42 @@ def _est_text(e) -> str:
     return f"undetermined{ci}" + (f": {e.note}" if e.note else "")
 
 
-def render_table_mle(d: dict, verbose: bool = True) -> str:
-    lk = d["likelihood"]
+def render_table_mle(s: MleFitSummary, verbose: bool = True) -> str:
+    lk, g = s.likelihood, s.reference
     rows = [f"noise model (mle: innovation likelihood, INS + baro"
-            + (" + reference" if d["reference"] else ", no reference") + f") from "
-            f"{lk['duration_s']:.0f} s, {lk['n_epochs']} baro epochs at {lk['baro_rate_hz']:.3g} Hz, "
-            f"{lk['n_ref']} reference samples"
-            + (f" ({d['reference']['n_dropped_jump']} jumps dropped"
-               + (f", {d['reference']['n_dropped_accuracy']} by reported accuracy"
-                  if d["reference"].get("reported_accuracy_median_m") else "") + ")"
-               if d["reference"] else "")]
+            + (" + reference" if g else ", no reference") + f") from "
+            f"{lk.duration_s:.0f} s, {lk.n_epochs} baro epochs at {lk.baro_rate_hz:.3g} Hz, "
+            f"{lk.n_ref} reference samples"
+            + (f" ({g.n_dropped_jump} jumps dropped"
+               + (f", {g.n_dropped_accuracy} by reported accuracy"
+                  if g.reported_accuracy_median_m else "") + ")"
+               if g else "")]
     rows.append(f"  {'parameter':<22}{'value':>12}{'95 % CI':>28}")
-
-    def fmt(v):
-        return "?" if v is None else f"{v:.4g}"
-
-    for k, e in d["parameters"].items():
-        ci = e["ci95"] or [None, None]
-        val = fmt(e["value"]) if e["determined"] else "undetermined"
-        rows.append(f"  {k:<22}{val:>12}{'[' + fmt(ci[0]) + ', ' + fmt(ci[1]) + ']':>28}")
-    sp = d.get("white_split")
+    for k, e in s.parameters.items():
+        ci = e.ci95 or [None, None]
+        val = _fmt(e.value) if e.determined else "undetermined"
+        rows.append(f"  {k:<22}{val:>12}{'[' + _fmt(ci[0]) + ', ' + _fmt(ci[1]) + ']':>28}")
+    sp = s.white_split
     if sp:
         rows.append(f"  white noise of baro - reference {sp['difference_white_std_m']:.4g} m = baro "
                     f"{sp['baro_white_std_m']:.4g} m (+) reference {sp['ref_white_std_m']:.4g} m")
-    a = d["accelerometer"]["allan"]
-    if a["estimated"]:
-        rows.append(f"  Allan figure beside it (stationary {a['segment_s'][0]:.1f}-"
-                    f"{a['segment_s'][1]:.1f} s): psd {a['psd_m2_per_s3']:.4g} m^2/s^3 (not written)")
-    o = d.get("other_method")
+    a = s.accelerometer.allan
+    if a.estimated:
+        rows.append(f"  Allan figure beside it (stationary {a.segment_s[0]:.1f}-"
+                    f"{a.segment_s[1]:.1f} s): psd {a.psd_m2_per_s3:.4g} m^2/s^3 (not written)")
+    o = s.other_method
     if o:
-        rows.append(f"  [acf] sigma2 {fmt(o['sigma2_m2'])}, beta {fmt(o['beta_per_s'])}, omega "
-                    f"{fmt(o['omega_rad_per_s'])}, white (baro - reference) {fmt(o['white_noise_std_m'])}")
-    return _with_warnings_and_outputs(rows, d, verbose)
+        rows.append(f"  [acf] sigma2 {_fmt(o.sigma2_m2)}, beta {_fmt(o.beta_per_s)}, omega "
+                    f"{_fmt(o.omega_rad_per_s)}, white (baro - reference) {_fmt(o.white_noise_std_m)}")
+    return _with_warnings_and_outputs(rows, s, verbose)
 
 
-def _with_warnings_and_outputs(rows: list, d: dict, verbose: bool) -> str:
+def _with_warnings_and_outputs(rows: list, s, verbose: bool) -> str:
     """The table's last lines: the warnings (notes too when verbose) and the files written."""
-    hide = set() if verbose else set(d.get("notes") or [])
-    for w in d["warnings"]:
+    hide = set() if verbose else set(s.notes or [])
+    for w in s.warnings:
         if w not in hide:
             rows.append(f"warning: {w}")
-    for k, v in d.get("outputs", {}).items():
+    for k, v in (s.outputs if isinstance(s.outputs, dict) else {}).items():
         rows.append(f"wrote {k}: {v}")
     return "\n".join(rows)
