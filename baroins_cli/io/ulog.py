@@ -146,8 +146,37 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
     damage = Damage()
     meta: dict = {}
     fs = FlightSeries(format="ulog", meta=meta, damage=damage)
+    _header(ulog, buf, meta, damage)
+    topics = _topics(ulog, damage)
+    if options.wants("imu"):
+        _imu(fs, topics)
+    if options.wants("attitude"):
+        _attitude(fs, topics)
+    if options.wants("baro"):
+        _baro(fs, topics)
+    _gps(fs, topics, options)
+    if options.wants("onboard"):
+        _onboard(fs, topics)
+    if options.wants("truth"):
+        _truth(fs, topics)
+    if "lat_deg" not in meta:
+        for d in topics.get("vehicle_local_position", []):
+            lat = _field(d, "ref_lat")
+            if lat is not None:
+                lv = lat[np.isfinite(lat) & (lat != 0) & (np.abs(lat) <= 90)]
+                if len(lv):
+                    meta["lat_deg"] = float(np.median(lv))
+                    break
+    _data_span(fs)
+    if printed.strip() and not ulog.file_corruption:
+        lines = [ln for ln in printed.splitlines() if ln.strip()]
+        meta.setdefault("notes", []).append(f"pyulog: {lines[0][:200]}")
+    return fs
 
-    # metadata
+
+def _header(ulog, buf: bytes, meta: dict, damage: Damage) -> None:
+    """The header's span (extended to the last message when the file is cut short),
+    firmware, hardware and vehicle, and what pyulog found damaged (dropouts, corruption)."""
     t0, t1 = ulog.start_timestamp, ulog.last_timestamp
     t_last, tail = _walk_messages(buf)
     if tail and not ulog.file_corruption:
@@ -190,6 +219,9 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
                             "resynchronised after it")
         damage.records_bad += 1
 
+
+def _topics(ulog, damage: Damage) -> dict[str, list]:
+    """topic name -> its instances (by multi_id) that have a numeric timestamp."""
     topics: dict[str, list] = {}
     for d in ulog.data_list:
         ts = d.data.get("timestamp") if isinstance(d.data, dict) else None
@@ -201,120 +233,131 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
         topics.setdefault(d.name, []).append(d)
     for v in topics.values():
         v.sort(key=lambda d: d.multi_id)
+    return topics
 
-    def add(kind, instance, origin, t_us, cols: dict, notes=None):
-        notes = list(notes or [])
-        t = np.asarray(t_us, dtype=np.float64) * 1e-6
-        cols = {k: np.asarray(v, dtype=np.float64) for k, v in cols.items()}
-        ok = np.isfinite(t) & (t > 0)
-        keep = ok.copy()
-        if ok.any():
-            idx = np.flatnonzero(ok)
-            tt = t[idx]
-            mono = np.ones(len(tt), dtype=bool)
-            mono[1:] = tt[1:] >= np.maximum.accumulate(tt)[:-1]
-            keep[idx[~mono]] = False
-        return emit_stream(fs, kind, instance, origin, t, cols, keep, notes,
-                           "sample(s) with a zero or backward timestamp dropped",
-                           "sample(s) with a zero or backward timestamp dropped")
 
-    def field(d, nm):
-        v = d.data.get(nm)
-        if v is None or np.asarray(v).dtype.kind not in "iufb":
-            return None            # absent, or a damaged definition gave it another type
-        return v
+def _add(fs: FlightSeries, kind, instance, origin, t_us, cols: dict, notes=None):
+    """One stream from a topic's columns (times in us); zero or backward times dropped."""
+    notes = list(notes or [])
+    t = np.asarray(t_us, dtype=np.float64) * 1e-6
+    cols = {k: np.asarray(v, dtype=np.float64) for k, v in cols.items()}
+    ok = np.isfinite(t) & (t > 0)
+    keep = ok.copy()
+    if ok.any():
+        idx = np.flatnonzero(ok)
+        tt = t[idx]
+        mono = np.ones(len(tt), dtype=bool)
+        mono[1:] = tt[1:] >= np.maximum.accumulate(tt)[:-1]
+        keep[idx[~mono]] = False
+    return emit_stream(fs, kind, instance, origin, t, cols, keep, notes,
+                       "sample(s) with a zero or backward timestamp dropped",
+                       "sample(s) with a zero or backward timestamp dropped")
 
-    # imu
-    if options.wants("imu"):
-        for d in topics.get("sensor_combined", []):
-            acc = [field(d, f"accelerometer_m_s2[{i}]") for i in range(3)]
-            if any(a is None for a in acc):
-                continue
-            t = d.data["timestamp"].astype(np.float64)
-            rel_t = field(d, "accelerometer_timestamp_relative")
-            notes = []
-            if rel_t is not None:
-                rel_t = rel_t.astype(np.int64)
-                bad = rel_t == RELATIVE_TIMESTAMP_INVALID
-                t = np.where(bad, np.nan, t + rel_t)
-                if bad.any():
-                    notes.append(f"{int(bad.sum())} sample(s) without an accelerometer time")
-            cols = {"acc_x_mps2": acc[0], "acc_y_mps2": acc[1], "acc_z_mps2": acc[2]}
-            for i, ax in enumerate("xyz"):
-                g = field(d, f"gyro_rad[{i}]")
-                if g is not None:
-                    cols[f"gyr_{ax}_radps"] = g
-            add("imu", d.multi_id, f"sensor_combined[{d.multi_id}]", t, cols, notes)
 
-    # attitude
-    if options.wants("attitude"):
-        for d in topics.get("vehicle_attitude", []):
-            q = [field(d, f"q[{i}]") for i in range(4)]
-            if any(x is None for x in q):
-                continue
-            qw, qx, qy, qz = (x.astype(np.float64) for x in q)
-            r, p, y = _quat_to_euler(qw, qx, qy, qz)
-            add("attitude", d.multi_id, f"vehicle_attitude[{d.multi_id}]", d.data["timestamp"],
-                {"roll_rad": r, "pitch_rad": p, "yaw_rad": y, "q_w": qw, "q_x": qx,
-                 "q_y": qy, "q_z": qz})
+def _field(d, nm):
+    """A topic's numeric field, or None (absent, or a damaged definition gave it another type)."""
+    v = d.data.get(nm)
+    if v is None or np.asarray(v).dtype.kind not in "iufb":
+        return None
+    return v
 
-    # baro
-    if options.wants("baro"):
-        vad = topics.get("vehicle_air_data", [])
-        for d in vad:
-            alt = field(d, "baro_alt_meter")
-            if alt is None:
-                continue
-            cols = {"alt_m": alt}
-            if field(d, "baro_pressure_pa") is not None:
-                cols["pressure_pa"] = d.data["baro_pressure_pa"]
-            if field(d, "baro_temp_celcius") is not None:
-                cols["temperature_c"] = d.data["baro_temp_celcius"]
-            add("baro", d.multi_id, f"vehicle_air_data[{d.multi_id}]", d.data["timestamp"], cols,
-                ["alt_m: PX4's baro_alt_meter (AMSL with its QNH)"])
-        base = 1 + max([d.multi_id for d in vad], default=-1)
-        for d in topics.get("sensor_baro", []):
-            p = field(d, "pressure")
-            if p is None:
-                continue
-            p = p.astype(np.float64)
-            notes = []
-            fin = p[np.isfinite(p) & (p > 0)]
-            if len(fin) and np.median(fin) < 2000.0:
-                p = p * 100.0
-                notes.append("pressure in mbar (older PX4) converted to Pa")
-            notes.append("alt_m: ISA altitude above the first samples' pressure")
-            cols = {"alt_m": pressure_to_alt_m(p), "pressure_pa": p}
-            if field(d, "temperature") is not None:
-                cols["temperature_c"] = d.data["temperature"]
-            add("baro", base + d.multi_id, f"sensor_baro[{d.multi_id}]", d.data["timestamp"],
-                cols, notes)
-        if vad and fs.all("baro"):
-            air = [s.instance for s in fs.all("baro") if s.origin.startswith("vehicle_air_data")]
-            if air:
-                fs.primary["baro"] = min(air)
 
-    # reference: GPS
+def _imu(fs: FlightSeries, topics: dict) -> None:
+    for d in topics.get("sensor_combined", []):
+        acc = [_field(d, f"accelerometer_m_s2[{i}]") for i in range(3)]
+        if any(a is None for a in acc):
+            continue
+        t = d.data["timestamp"].astype(np.float64)
+        rel_t = _field(d, "accelerometer_timestamp_relative")
+        notes = []
+        if rel_t is not None:
+            rel_t = rel_t.astype(np.int64)
+            bad = rel_t == RELATIVE_TIMESTAMP_INVALID
+            t = np.where(bad, np.nan, t + rel_t)
+            if bad.any():
+                notes.append(f"{int(bad.sum())} sample(s) without an accelerometer time")
+        cols = {"acc_x_mps2": acc[0], "acc_y_mps2": acc[1], "acc_z_mps2": acc[2]}
+        for i, ax in enumerate("xyz"):
+            g = _field(d, f"gyro_rad[{i}]")
+            if g is not None:
+                cols[f"gyr_{ax}_radps"] = g
+        _add(fs, "imu", d.multi_id, f"sensor_combined[{d.multi_id}]", t, cols, notes)
+
+
+def _attitude(fs: FlightSeries, topics: dict) -> None:
+    for d in topics.get("vehicle_attitude", []):
+        q = [_field(d, f"q[{i}]") for i in range(4)]
+        if any(x is None for x in q):
+            continue
+        qw, qx, qy, qz = (x.astype(np.float64) for x in q)
+        r, p, y = _quat_to_euler(qw, qx, qy, qz)
+        _add(fs, "attitude", d.multi_id, f"vehicle_attitude[{d.multi_id}]", d.data["timestamp"],
+             {"roll_rad": r, "pitch_rad": p, "yaw_rad": y, "q_w": qw, "q_x": qx,
+              "q_y": qy, "q_z": qz})
+
+
+def _baro(fs: FlightSeries, topics: dict) -> None:
+    """vehicle_air_data (PX4's altitude) first, then sensor_baro (ISA altitude of the
+    pressure); the primary is the first air-data instance."""
+    vad = topics.get("vehicle_air_data", [])
+    for d in vad:
+        alt = _field(d, "baro_alt_meter")
+        if alt is None:
+            continue
+        cols = {"alt_m": alt}
+        if _field(d, "baro_pressure_pa") is not None:
+            cols["pressure_pa"] = d.data["baro_pressure_pa"]
+        if _field(d, "baro_temp_celcius") is not None:
+            cols["temperature_c"] = d.data["baro_temp_celcius"]
+        _add(fs, "baro", d.multi_id, f"vehicle_air_data[{d.multi_id}]", d.data["timestamp"], cols,
+             ["alt_m: PX4's baro_alt_meter (AMSL with its QNH)"])
+    base = 1 + max([d.multi_id for d in vad], default=-1)
+    for d in topics.get("sensor_baro", []):
+        p = _field(d, "pressure")
+        if p is None:
+            continue
+        p = p.astype(np.float64)
+        notes = []
+        fin = p[np.isfinite(p) & (p > 0)]
+        if len(fin) and np.median(fin) < 2000.0:
+            p = p * 100.0
+            notes.append("pressure in mbar (older PX4) converted to Pa")
+        notes.append("alt_m: ISA altitude above the first samples' pressure")
+        cols = {"alt_m": pressure_to_alt_m(p), "pressure_pa": p}
+        if _field(d, "temperature") is not None:
+            cols["temperature_c"] = d.data["temperature"]
+        _add(fs, "baro", base + d.multi_id, f"sensor_baro[{d.multi_id}]", d.data["timestamp"],
+             cols, notes)
+    if vad and fs.all("baro"):
+        air = [s.instance for s in fs.all("baro") if s.origin.startswith("vehicle_air_data")]
+        if air:
+            fs.primary["baro"] = min(air)
+
+
+def _gps(fs: FlightSeries, topics: dict, options: ReadOptions) -> None:
+    """The reference (GPS, 3D fixes) when asked, and always the latitude and the log
+    clock's UTC offset."""
+    meta = fs.meta
     gps_inst = 0
     lat_vals = []
     for topic in ("vehicle_gps_position", "sensor_gps"):
         for d in topics.get(topic, []):
-            if field(d, "altitude_msl_m") is not None:
+            if _field(d, "altitude_msl_m") is not None:
                 alt_m = d.data["altitude_msl_m"].astype(np.float64)
                 unit = "altitude_msl_m"
-            elif field(d, "alt") is not None:
+            elif _field(d, "alt") is not None:
                 alt_m = d.data["alt"].astype(np.float64) * 1e-3
                 unit = "alt (int32 mm)"
             else:
                 continue
-            fix = field(d, "fix_type")
+            fix = _field(d, "fix_type")
             m = (fix >= 3) if fix is not None else np.ones(len(alt_m), dtype=bool)
             notes = [f"alt_m from {unit}"]
             if (~m).any():
                 notes.append(f"{int((~m).sum())} sample(s) without a 3D fix dropped")
-            if field(d, "latitude_deg") is not None:
+            if _field(d, "latitude_deg") is not None:
                 lat = d.data["latitude_deg"].astype(np.float64)
-            elif field(d, "lat") is not None:
+            elif _field(d, "lat") is not None:
                 lat = d.data["lat"].astype(np.float64) * 1e-7
             else:
                 lat = None
@@ -325,21 +368,21 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
                 gps_inst += 1
                 continue
             cols = {"alt_m": alt_m[m], "fix": fix[m] if fix is not None else np.full(m.sum(), 3)}
-            vd = field(d, "vel_d_m_s")
+            vd = _field(d, "vel_d_m_s")
             if vd is not None:
                 cols["vz_mps"] = -vd[m].astype(np.float64)
-            ns = field(d, "satellites_used")
+            ns = _field(d, "satellites_used")
             if ns is not None:
                 cols["n_sats"] = ns[m]
-            epv = field(d, "epv")          # vertical position accuracy, m (0: not reported)
+            epv = _field(d, "epv")          # vertical position accuracy, m (0: not reported)
             if epv is not None:
                 ev = epv[m].astype(np.float64)
                 ev[~(ev > 0)] = np.nan
                 if np.isfinite(ev).any():
                     cols["alt_std_m"] = ev
                     notes.append("alt_std_m from epv (reported vertical accuracy, m)")
-            add("ref", gps_inst, f"{topic}[{d.multi_id}]", d.data["timestamp"][m], cols, notes)
-            if field(d, "time_utc_usec") is not None and "utc_offset_s" not in meta:
+            _add(fs, "ref", gps_inst, f"{topic}[{d.multi_id}]", d.data["timestamp"][m], cols, notes)
+            if _field(d, "time_utc_usec") is not None and "utc_offset_s" not in meta:
                 from .gpstime import clock_offset_s    # log clock -> UTC (io/gpstime.py)
                 off = clock_offset_s(d.data["timestamp"][m] * 1e-6,
                                      d.data["time_utc_usec"][m].astype(np.float64) * 1e-6)
@@ -349,79 +392,78 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
     if lat_vals:
         meta["lat_deg"] = float(np.median(lat_vals))
 
-    # onboard estimate and truth
-    def local_alt(d, label):
-        z = d.data["z"].astype(np.float64)
-        ref_alt = field(d, "ref_alt")
-        zg = field(d, "z_global")
-        if ref_alt is not None:
-            ra = ref_alt.astype(np.float64)
-            valid = np.isfinite(ra) & ((zg.astype(bool)) if zg is not None else (ra != 0))
-            if len(valid) and valid.all():
-                return ra - z, f"alt_m = ref_alt - z ({label})"
-        return -z, f"alt_m = -z ({label}: no valid reference altitude for the whole log)"
 
-    def local_cols(d, label):
-        """(alt_m[, vz_mps] up, note) of a local-position topic; None without z."""
-        if field(d, "z") is None:
-            return None
-        alt, note = local_alt(d, label)
-        cols = {"alt_m": alt}
-        if field(d, "vz") is not None:
-            cols["vz_mps"] = -d.data["vz"].astype(np.float64)
-        return cols, note
+def _local_alt(d, label):
+    z = d.data["z"].astype(np.float64)
+    ref_alt = _field(d, "ref_alt")
+    zg = _field(d, "z_global")
+    if ref_alt is not None:
+        ra = ref_alt.astype(np.float64)
+        valid = np.isfinite(ra) & ((zg.astype(bool)) if zg is not None else (ra != 0))
+        if len(valid) and valid.all():
+            return ra - z, f"alt_m = ref_alt - z ({label})"
+    return -z, f"alt_m = -z ({label}: no valid reference altitude for the whole log)"
 
-    if options.wants("onboard"):
-        for d in topics.get("vehicle_local_position", []):
-            got = local_cols(d, "vehicle_local_position")
-            if got is None:
-                continue
-            add("onboard", d.multi_id, f"vehicle_local_position[{d.multi_id}]",
-                d.data["timestamp"], got[0], [got[1]])
-        if "lat_deg" not in meta:
-            for d in topics.get("vehicle_global_position", []):
-                lat = field(d, "lat")
-                if lat is not None:
-                    lv = lat[(lat != 0) & (np.abs(lat) <= 90)]
-                    if len(lv):
-                        meta["lat_deg"] = float(np.median(lv))
-                        break
-    if options.wants("truth"):
-        for d in topics.get("vehicle_local_position_groundtruth", []):
-            got = local_cols(d, "vehicle_local_position_groundtruth")
-            if got is None:
-                continue
-            add("truth", 0, "vehicle_local_position_groundtruth", d.data["timestamp"], got[0],
-                [got[1]])
-        for d in topics.get("vehicle_global_position_groundtruth", []):
-            if field(d, "alt") is None:
-                continue
-            add("truth", 1, "vehicle_global_position_groundtruth", d.data["timestamp"],
-                {"alt_m": d.data["alt"]})
-        if fs.all("truth"):
-            fs.primary["truth"] = min(s.instance for s in fs.all("truth"))
-    if "lat_deg" not in meta:
-        for d in topics.get("vehicle_local_position", []):
-            lat = field(d, "ref_lat")
+
+def _local_cols(d, label):
+    """(alt_m[, vz_mps] up, note) of a local-position topic; None without z."""
+    if _field(d, "z") is None:
+        return None
+    alt, note = _local_alt(d, label)
+    cols = {"alt_m": alt}
+    if _field(d, "vz") is not None:
+        cols["vz_mps"] = -d.data["vz"].astype(np.float64)
+    return cols, note
+
+
+def _onboard(fs: FlightSeries, topics: dict) -> None:
+    """The vehicle's own estimate (vehicle_local_position), and the latitude from its global
+    position when the GPS gave none."""
+    for d in topics.get("vehicle_local_position", []):
+        got = _local_cols(d, "vehicle_local_position")
+        if got is None:
+            continue
+        _add(fs, "onboard", d.multi_id, f"vehicle_local_position[{d.multi_id}]",
+             d.data["timestamp"], got[0], [got[1]])
+    if "lat_deg" not in fs.meta:
+        for d in topics.get("vehicle_global_position", []):
+            lat = _field(d, "lat")
             if lat is not None:
-                lv = lat[np.isfinite(lat) & (lat != 0) & (np.abs(lat) <= 90)]
+                lv = lat[(lat != 0) & (np.abs(lat) <= 90)]
                 if len(lv):
-                    meta["lat_deg"] = float(np.median(lv))
+                    fs.meta["lat_deg"] = float(np.median(lv))
                     break
 
-    # data span vs header span
-    if fs.streams:
-        starts = [s.t_s[0] for s in fs.streams]
-        ends = [s.t_s[-1] for s in fs.streams]
-        meta["data_start_s"] = float(min(starts))
-        meta["data_end_s"] = float(max(ends))
-        meta["data_span_s"] = meta["data_end_s"] - meta["data_start_s"]
-        if meta["header_duration_s"] > 2 * meta["data_span_s"] + 10:
-            meta.setdefault("notes", []).append(
-                f"the data covers {meta['data_span_s']:.1f} s "
-                f"({meta['data_start_s']:.1f}-{meta['data_end_s']:.1f} s) of a header span of "
-                f"{meta['header_duration_s']:.1f} s")
-    if printed.strip() and not ulog.file_corruption:
-        lines = [ln for ln in printed.splitlines() if ln.strip()]
-        meta.setdefault("notes", []).append(f"pyulog: {lines[0][:200]}")
-    return fs
+
+def _truth(fs: FlightSeries, topics: dict) -> None:
+    """The simulator's ground truth (local, then global position)."""
+    for d in topics.get("vehicle_local_position_groundtruth", []):
+        got = _local_cols(d, "vehicle_local_position_groundtruth")
+        if got is None:
+            continue
+        _add(fs, "truth", 0, "vehicle_local_position_groundtruth", d.data["timestamp"], got[0],
+             [got[1]])
+    for d in topics.get("vehicle_global_position_groundtruth", []):
+        if _field(d, "alt") is None:
+            continue
+        _add(fs, "truth", 1, "vehicle_global_position_groundtruth", d.data["timestamp"],
+             {"alt_m": d.data["alt"]})
+    if fs.all("truth"):
+        fs.primary["truth"] = min(s.instance for s in fs.all("truth"))
+
+
+def _data_span(fs: FlightSeries) -> None:
+    """The span the streams cover, noted when it is much shorter than the header's."""
+    meta = fs.meta
+    if not fs.streams:
+        return
+    starts = [s.t_s[0] for s in fs.streams]
+    ends = [s.t_s[-1] for s in fs.streams]
+    meta["data_start_s"] = float(min(starts))
+    meta["data_end_s"] = float(max(ends))
+    meta["data_span_s"] = meta["data_end_s"] - meta["data_start_s"]
+    if meta["header_duration_s"] > 2 * meta["data_span_s"] + 10:
+        meta.setdefault("notes", []).append(
+            f"the data covers {meta['data_span_s']:.1f} s "
+            f"({meta['data_start_s']:.1f}-{meta['data_end_s']:.1f} s) of a header span of "
+            f"{meta['header_duration_s']:.1f} s")
