@@ -15,7 +15,7 @@ from typing import ClassVar
 
 from ..fit_statespace import Likelihood
 from ..jsonable import jsonable
-from .sections import ABSENT, _Section
+from .sections import ABSENT, CalibratedParam, _Section
 
 
 @dataclass(frozen=True, eq=False)
@@ -207,14 +207,10 @@ class FitSummary(_Written, _Section):
 
 # ------------------------------------------------------------------------------ --method mle
 @dataclass(frozen=True, eq=False)
-class FitParam(_Section):
-    """One parameter of ``parameters``."""
+class FitParam(CalibratedParam):
+    """One parameter of ``parameters``: a parameter estimate as fuse's summary gives it
+    (``determined`` here: determined and identified, i.e. written), and where it goes."""
 
-    value: float
-    ci95: list | None
-    source: str                  # "identified" | "default (undetermined)"
-    determined: bool
-    note: str | None
     config_key: str | None       # "section.key" it is written to, if any
 
 

@@ -19,7 +19,7 @@ from .._version import __version__
 from ..core.fuse import FusionResult, chi2_ppf
 from ..core.models import model_spec
 from ..core.status import Status
-from .sections import ABSENT, _Section
+from .sections import ABSENT, CalibratedParam, _Section
 
 #: the config sections summary.json's ``parameters`` holds (what the filter used)
 SUMMARY_SECTIONS = ("baro_error", "accelerometer", "filter", "input")
@@ -35,17 +35,6 @@ class InputInfo(_Section):
     sources: dict
     damage: str
     notes: list
-
-
-@dataclass(frozen=True, eq=False)
-class CalibratedParam(_Section):
-    """One noise parameter of ``calibration.parameters``."""
-
-    value: float
-    ci95: list | None
-    source: str                  # "config" | "identified" | "default (undetermined)"
-    determined: bool
-    note: str | None
 
 
 @dataclass(frozen=True, eq=False)

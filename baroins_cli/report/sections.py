@@ -1,5 +1,6 @@
 """Typed result sections: frozen dataclasses whose fields are the keys of a JSON document, in
-order (fuse's summary.json, report/fuse_summary.py; fit's ``--json``, report/fit_summary.py).
+order (fuse's summary.json, report/fuse_summary.py; fit's ``--json``, report/fit_summary.py),
+and the one section both documents have (a parameter estimate).
 
 A field holding :data:`ABSENT` is a key the document leaves out; every section also reads
 as a mapping of its JSON keys, and ``from_json`` reads a document back (tolerantly).
@@ -7,7 +8,7 @@ as a mapping of its JSON keys, and ``from_json`` reads a document back (tolerant
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import MISSING, fields
+from dataclasses import MISSING, dataclass, fields
 from typing import Any, ClassVar, get_args, get_type_hints
 
 
@@ -82,3 +83,15 @@ class _Section(Mapping):
         return len(self._keys())
 
     __hash__ = None
+
+
+@dataclass(frozen=True, eq=False)
+class CalibratedParam(_Section):
+    """One noise parameter estimate (core.calibrate.ParamEstimate): fuse's
+    ``calibration.parameters``, and with the key it is written to fit's ``parameters``."""
+
+    value: float
+    ci95: list | None
+    source: str                  # "config" | "identified" | "default (undetermined)"
+    determined: bool
+    note: str | None
