@@ -1,5 +1,7 @@
-"""fit's results and everything written from them: the TOML for ``fuse`` (``to_toml``), the
-``--json`` document (``to_json``) and the table people read (``render_table``).
+"""fit's results and everything written from them: the typed summary (``summary()``,
+report/fit_summary.py: the ``--json`` document, ``to_json()`` its dict), the TOML for
+``fuse`` (``to_toml``, from the summary's attributes) and the table people read
+(``render_table``).
 
 ``FitRun`` is the ACF method's result, ``StateSpaceFitRun`` the state-space (mle) one;
 pipeline/fit.py builds them, core/ computes what they hold.
@@ -10,13 +12,14 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from .._version import __version__
 from ..config import Config, dump_config, non_default
 from ..core.allan import AccelFit
 from ..core.gm_fit import undetermined_parameters
-from ..jsonable import jsonable as _jsonable
+from .fit_summary import (AccelInfo, AcfSettings, ErrorSeriesInfo, FitInput, FitParam,
+                          FitSummary, GaussMarkovInfo, MleAccel, MleBaroError,
+                          MleFitSummary, MleSettings, ModelOrder, ReferenceGate,
+                          fit_summary_from_json)
 
 if TYPE_CHECKING:
     from ..align import AlignedInputs
@@ -31,8 +34,8 @@ class FitRun:
     errors : core.gm_fit.ErrorSeries
     inputs : AlignedInputs
     config : the full config used (load_config form)
-    settings : method, both, segment, detrend, max_lag_s, first_order, start_s, end_s
-    info : path, format, sources
+    settings : AcfSettings (method, both, segment, detrend, max_lag_s, first_order, ...)
+    info : FitInput (path, format, sources, damage)
     warnings : list of str
     notes : list of str
         The reader's, alignment's and error series' notes (also in warnings): details
@@ -44,8 +47,8 @@ class FitRun:
     errors: object
     inputs: AlignedInputs
     config: Config
-    settings: dict
-    info: dict
+    settings: AcfSettings
+    info: FitInput
     warnings: list = field(default_factory=list)
     notes: list = field(default_factory=list)
 
@@ -96,13 +99,13 @@ class FitRun:
                                    for v in (lo, hi)) + "]"
 
         lines = [
-            f"Written by baroins {__version__} fit from {self.info.get('path') or 'a log'}"
-            f" ({self.info.get('format', '?')}).",
-            f"Baro error = {self.info['sources'].get('baro', 'baro')} - "
-            f"{self.info['sources'].get('ref', 'reference')}: {es.duration_s:.0f} s in "
+            f"Written by baroins {__version__} fit from {self.info.path or 'a log'}"
+            f" ({self.info.format or '?'}).",
+            f"Baro error = {self.info.sources.get('baro', 'baro')} - "
+            f"{self.info.sources.get('ref', 'reference')}: {es.duration_s:.0f} s in "
             f"{len(es.segments())} segment(s) at {1 / es.dt_s:.3g} Hz, segment choice "
-            f"'{self.settings['segment']}', datum offset {es.datum_offset_m:.3f} m removed"
-            + (f", trend {es.trend_m_per_s:.3g} m/s removed" if self.settings["detrend"] else "") + ".",
+            f"'{self.settings.segment}', datum offset {es.datum_offset_m:.3f} m removed"
+            + (f", trend {es.trend_m_per_s:.3g} m/s removed" if self.settings.detrend else "") + ".",
             f"Method {f.method} ({'first' if f.order == 1 else 'second'}-order Gauss-Markov), "
             f"lags <= {self.model.max_lag_s:.0f} s; 95 % intervals:",
             f"  sigma2_m2 {f.sigma2_m2:.4g} {iv('sigma2_m2')}, beta_per_s {f.beta_per_s:.4g} "
@@ -133,48 +136,41 @@ class FitRun:
             lines.append(f"Warning: {w}")
         return "\n".join(lines)
 
-    def to_toml(self) -> str:
-        f = self.fit
-        und = set(undetermined_parameters(f))
+    def summary(self) -> FitSummary:
+        """The typed ``--json`` document (report/fit_summary.py)."""
+        m = self.model
+        return FitSummary(
+            baroins_version=__version__, input=self.info, settings=self.settings,
+            error_series=ErrorSeriesInfo.of(self.errors), baro_error=GaussMarkovInfo.of(m.chosen),
+            model_order=ModelOrder(second=GaussMarkovInfo.of(m.second),
+                                   first=GaussMarkovInfo.of(m.first),
+                                   delta_aic_first_minus_second=m.delta_aic,
+                                   first_order_fits_as_well=m.first_order_fits_as_well),
+            other_method=None if m.other is None else GaussMarkovInfo.of(m.other),
+            accelerometer=AccelInfo.of(self.accel), config=self.config_dict(),
+            warnings=list(self.warnings), notes=list(self.notes))
+
+    def to_toml(self, summary: FitSummary | None = None) -> str:
+        """fit.toml: the summary's config with each value's interval (or origin) beside it."""
+        s = summary or self.summary()
+        be = s.baro_error
+        und = set(undetermined_parameters(self.fit))
         nd = "not determined by the fit (95 % interval unbounded or > 4 decades): from the input config"
         comments = {
-            "baro_error.sigma2_m2": f"95 % CI [{f.ci['sigma2_m2'][0]:.4g}, {f.ci['sigma2_m2'][1]:.4g}]",
+            "baro_error.sigma2_m2": f"95 % CI [{be.ci95['sigma2_m2'][0]:.4g}, {be.ci95['sigma2_m2'][1]:.4g}]",
             "baro_error.beta_per_s": (nd if "beta_per_s" in und else
-                                      f"95 % CI [{f.ci['beta_per_s'][0]:.4g}, {f.ci['beta_per_s'][1]:.4g}]"),
-            "baro_error.omega_rad_per_s": nd if "omega_rad_per_s" in und else _ci_text(f.ci["omega_rad_per_s"]),
-            "baro_error.white_noise_std_m": (_ci_text(f.ci["white_noise_std_m"]) if f.white_resolved
+                                      f"95 % CI [{be.ci95['beta_per_s'][0]:.4g}, {be.ci95['beta_per_s'][1]:.4g}]"),
+            "baro_error.omega_rad_per_s": nd if "omega_rad_per_s" in und else _ci_text(be.ci95["omega_rad_per_s"]),
+            "baro_error.white_noise_std_m": (_ci_text(be.ci95["white_noise_std_m"]) if be.white_resolved
                                              else "not resolved by the fit: from the input config"),
             "accelerometer.psd_m2_per_s3": ("A from the Allan deviation at 1 s (white-noise line)"
-                                            if self.accel.allan is not None else "not estimated: from the input config"),
+                                            if s.accelerometer.estimated else "not estimated: from the input config"),
         }
-        return dump_config(self.config_dict(), comments=comments, header=self.header())
+        return dump_config(s.config, comments=comments, header=self.header())
 
     def to_json(self) -> dict:
-        es = self.errors
-        m = self.model
-        d = {
-            "baroins_version": __version__,
-            "input": dict(self.info),
-            "settings": dict(self.settings),
-            "error_series": {
-                "n_samples": int(len(es.err_m)), "duration_s": es.duration_s, "dt_s": es.dt_s,
-                "n_segments": len(es.segments()), "segments_s": [list(s) for s in es.segment_spans()],
-                "datum_offset_m": es.datum_offset_m, "trend_m_per_s": es.trend_m_per_s,
-                "std_m": float(np.std(es.err_m)) if len(es.err_m) else None,
-            },
-            "baro_error": m.chosen.as_dict(),
-            "model_order": {
-                "second": m.second.as_dict(), "first": m.first.as_dict(),
-                "delta_aic_first_minus_second": m.delta_aic,
-                "first_order_fits_as_well": m.first_order_fits_as_well,
-            },
-            "other_method": None if m.other is None else m.other.as_dict(),
-            "accelerometer": self.accel.as_dict(),
-            "config": self.config_dict(),
-            "warnings": list(self.warnings),
-            "notes": list(self.notes),
-        }
-        return _jsonable(d)
+        """``baroins fit --json``'s document (without ``outputs``)."""
+        return self.summary().to_dict()
 
 
 def _ci_text(ci) -> str:
@@ -184,44 +180,46 @@ def _ci_text(ci) -> str:
 
 
 def render_table(d: dict, verbose: bool = True) -> str:
-    """People's view of the run_fit dict; ``verbose`` False leaves out the notes (d["notes"])
-    among the warnings."""
-    if d.get("method") == "mle":
-        return render_table_mle(d, verbose)
-    be = d["baro_error"]
-    rows = [f"baro error model ({be['method']}, {'second' if be['order'] == 2 else 'first'} order) "
-            f"from {d['error_series']['duration_s']:.0f} s of baro - reference "
-            f"({d['error_series']['n_segments']} segment(s), {1 / d['error_series']['dt_s']:.3g} Hz, "
-            f"datum offset {d['error_series']['datum_offset_m']:.2f} m)"]
+    """People's view of the run_fit dict, read through its typed summary (fit_summary);
+    ``verbose`` False leaves out the notes among the warnings."""
+    s = fit_summary_from_json(d)
+    if isinstance(s, MleFitSummary):
+        return render_table_mle(s, verbose)
+    be, es = s.baro_error, s.error_series
+    rows = [f"baro error model ({be.method}, {'second' if be.order == 2 else 'first'} order) "
+            f"from {es.duration_s:.0f} s of baro - reference "
+            f"({es.n_segments} segment(s), {1 / es.dt_s:.3g} Hz, "
+            f"datum offset {es.datum_offset_m:.2f} m)"]
     hdr = f"  {'parameter':<22}{'value':>12}{'95 % CI':>28}"
     rows.append(hdr)
-
-    def fmt(v):
-        return "?" if v is None else f"{v:.4g}"
-
     fits = [("", be)]
-    if d.get("other_method"):
-        fits.append((f" [{d['other_method']['method']}]", d["other_method"]))
+    if s.other_method:
+        fits.append((f" [{s.other_method.method}]", s.other_method))
     for tag, f in fits:
         for k in ("sigma2_m2", "beta_per_s", "omega_rad_per_s", "white_noise_std_m"):
-            lo, hi = f["ci95"].get(k, [None, None])
-            rows.append(f"  {k + tag:<22}{fmt(f[k]):>12}{'[' + fmt(lo) + ', ' + fmt(hi) + ']':>28}")
-    mo = d["model_order"]
-    da = mo["delta_aic_first_minus_second"]
+            lo, hi = f.ci95.get(k, [None, None])
+            rows.append(f"  {k + tag:<22}{_fmt(getattr(f, k)):>12}"
+                        f"{'[' + _fmt(lo) + ', ' + _fmt(hi) + ']':>28}")
+    mo = s.model_order
+    da = mo.delta_aic_first_minus_second
     rows.append(f"  first order (omega = 0): "
                 + (f"delta AIC {da:.1f}" if da is not None else "no AIC for a WLS fit, omega interval test")
-                + f" -> {'fits as well' if mo['first_order_fits_as_well'] else 'worse'}")
-    a = d["accelerometer"]
-    if a["estimated"]:
-        rows.append(f"accelerometer ({a['segment_source']} stationary segment "
-                    f"{a['segment_s'][0]:.1f}-{a['segment_s'][1]:.1f} s, Allan deviation):")
-        rows.append(f"  {'psd_m2_per_s3':<22}{a['psd_m2_per_s3']:>12.4g}"
-                    f"{'[' + fmt(a['psd_ci95'][0]) + ', ' + fmt(a['psd_ci95'][1]) + ']':>28}")
-        rows.append(f"  {'bias instability m/s2':<22}{a['bias_instability_mps2']:>12.4g}"
-                    f"{('(upper bound)' if a['bias_instability_is_upper_bound'] else ''):>28}")
+                + f" -> {'fits as well' if mo.first_order_fits_as_well else 'worse'}")
+    a = s.accelerometer
+    if a.estimated:
+        rows.append(f"accelerometer ({a.segment_source} stationary segment "
+                    f"{a.segment_s[0]:.1f}-{a.segment_s[1]:.1f} s, Allan deviation):")
+        rows.append(f"  {'psd_m2_per_s3':<22}{a.psd_m2_per_s3:>12.4g}"
+                    f"{'[' + _fmt(a.psd_ci95[0]) + ', ' + _fmt(a.psd_ci95[1]) + ']':>28}")
+        rows.append(f"  {'bias instability m/s2':<22}{a.bias_instability_mps2:>12.4g}"
+                    f"{('(upper bound)' if a.bias_instability_is_upper_bound else ''):>28}")
     else:
-        rows.append(f"accelerometer: not estimated ({a['reason']})")
-    return _with_warnings_and_outputs(rows, d, verbose)
+        rows.append(f"accelerometer: not estimated ({a.reason})")
+    return _with_warnings_and_outputs(rows, s, verbose)
+
+
+def _fmt(v) -> str:
+    return "?" if v is None else f"{v:.4g}"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -243,8 +241,8 @@ class StateSpaceFitRun:
     accel: AccelFit
     inputs: AlignedInputs
     config: Config
-    settings: dict
-    info: dict
+    settings: MleSettings
+    info: FitInput
     other: object = None            # FitRun of the ACF method (both), or None
     warnings: list = field(default_factory=list)
     notes: list = field(default_factory=list)
@@ -279,12 +277,13 @@ class StateSpaceFitRun:
 
     def header(self) -> str:
         ss = self.ss
+        lk = ss.likelihood
         lines = [f"Written by baroins {__version__} fit --method mle from "
-                 f"{self.info.get('path') or 'a log'} ({self.info.get('format', '?')}).",
+                 f"{self.info.path or 'a log'} ({self.info.format or '?'}).",
                  f"Innovation likelihood of the vertical channel (INS + baro"
                  + (" + reference as a measurement with its own noise" if ss.gate is not None
-                    else ", no reference") + f"): {ss.duration_s:.0f} s, {ss.n_epochs} baro "
-                 f"epochs at {ss.baro_rate_hz:.3g} Hz, {ss.n_ref} reference samples"
+                    else ", no reference") + f"): {lk.duration_s:.0f} s, {lk.n_epochs} baro "
+                 f"epochs at {lk.baro_rate_hz:.3g} Hz, {lk.n_ref} reference samples"
                  + (f" ({ss.gate.n_dropped} dropped by the quality gate)" if ss.gate else "") + ".",
                  "95 % intervals:"]
         for k in SS_KEYS:
@@ -309,20 +308,8 @@ class StateSpaceFitRun:
             lines.append(f"Warning: {w}")
         return "\n".join(lines)
 
-    def to_toml(self) -> str:
-        from ..core.calibrate import CONFIG_KEY
-
-        comments = {}
-        for k, e in self.ss.estimates.items():
-            if k in CONFIG_KEY and e.ci95 is not None:
-                sec, key = CONFIG_KEY[k]
-                comments[f"{sec}.{key}"] = (f"95 % CI [{e.ci95[0]:.4g}, {e.ci95[1]:.4g}]"
-                                            + (f" ({e.note})" if e.note else ""))
-        if "accelerometer.psd_m2_per_s3" in comments:
-            comments["accelerometer.psd_m2_per_s3"] += " effective PSD, innovation likelihood"
-        return dump_config(self.config_dict(), comments=comments, header=self.header())
-
-    def to_json(self) -> dict:
+    def summary(self) -> MleFitSummary:
+        """The typed ``--json`` document (report/fit_summary.py)."""
         from ..core.calibrate import CONFIG_KEY
 
         ss = self.ss
@@ -331,44 +318,54 @@ class StateSpaceFitRun:
             e = ss.estimates.get(k)
             if e is None:
                 continue
-            params[k] = {"value": e.value, "ci95": list(e.ci95) if e.ci95 else None,
-                         "source": e.source, "determined": bool(e.determined and e.source == "identified"),
-                         "note": e.note or None,
-                         "config_key": ".".join(CONFIG_KEY[k]) if k in CONFIG_KEY else None}
-        be = {k: params[k]["value"] for k in ("sigma2_m2", "beta_per_s", "omega_rad_per_s",
-                                              "white_noise_std_m") if k in params}
-        be["method"] = "mle"
-        be["ci95"] = {k: params[k]["ci95"] for k in be if k in params}
+            params[k] = FitParam(value=e.value, ci95=list(e.ci95) if e.ci95 else None,
+                                 source=e.source,
+                                 determined=bool(e.determined and e.source == "identified"),
+                                 note=e.note or None,
+                                 config_key=".".join(CONFIG_KEY[k]) if k in CONFIG_KEY else None)
+        baro = [k for k in ("sigma2_m2", "beta_per_s", "omega_rad_per_s", "white_noise_std_m")
+                if k in params]
         g = ss.gate
-        d = {
-            "baroins_version": __version__,
-            "input": dict(self.info),
-            "settings": dict(self.settings),
-            "method": "mle",
-            "likelihood": {"loglik": ss.loglik, "n_epochs": ss.n_epochs, "n_ref": ss.n_ref,
-                           "duration_s": ss.duration_s, "baro_rate_hz": ss.baro_rate_hz,
-                           "ref_rate_hz": ss.ref_rate_hz, "bias_state": ss.with_bias,
-                           "evaluations": ss.evaluations},
-            "parameters": params,
-            "baro_error": be,
-            "undetermined": [k for k in ss.undetermined() if k in SS_KEYS],
-            "white_split": ss.white_split(),
-            "reference": None if g is None else {
-                "n_samples": g.n_in, "n_used": len(g.t_s), "n_dropped_jump": g.n_dropped_jump,
-                "n_dropped_invalid": g.n_dropped_invalid,
-                "n_dropped_accuracy": g.n_dropped_accuracy,
-                "reported_accuracy_median_m": g.std_median_m,
-                "scale_bracket": list(ss.scale_bracket) if ss.scale_bracket else None},
-            "accelerometer": {
-                "psd_m2_per_s3": params.get("accel_psd_m2_per_s3", {}).get("value"),
-                "source": "innovation likelihood (effective PSD of the logged samples)",
-                "allan": self.accel.as_dict()},
-            "other_method": None if self.other is None else self.other.fit.as_dict(),
-            "config": self.config_dict(),
-            "warnings": list(self.warnings),
-            "notes": list(self.notes),
-        }
-        return _jsonable(d)
+        psd = params.get("accel_psd_m2_per_s3")
+        return MleFitSummary(
+            baroins_version=__version__, input=self.info, settings=self.settings, method="mle",
+            likelihood=ss.likelihood,
+            parameters=params,
+            baro_error=MleBaroError(**{k: params[k].value for k in baro},
+                                    ci95={k: params[k].ci95 for k in baro}),
+            undetermined=[k for k in ss.undetermined() if k in SS_KEYS],
+            white_split=ss.white_split(),
+            reference=None if g is None else ReferenceGate(
+                n_samples=g.n_in, n_used=len(g.t_s), n_dropped_jump=g.n_dropped_jump,
+                n_dropped_invalid=g.n_dropped_invalid, n_dropped_accuracy=g.n_dropped_accuracy,
+                reported_accuracy_median_m=g.std_median_m,
+                scale_bracket=list(ss.scale_bracket) if ss.scale_bracket else None),
+            accelerometer=MleAccel(
+                psd_m2_per_s3=None if psd is None else psd.value,
+                source="innovation likelihood (effective PSD of the logged samples)",
+                allan=AccelInfo.of(self.accel)),
+            other_method=None if self.other is None else GaussMarkovInfo.of(self.other.fit),
+            config=self.config_dict(), warnings=list(self.warnings), notes=list(self.notes))
+
+    def to_toml(self, summary: MleFitSummary | None = None) -> str:
+        """fit.toml: the summary's config with each written value's interval beside it (every
+        estimate's: the bias PSD, which the document's parameters leave out, too)."""
+        from ..core.calibrate import CONFIG_KEY
+
+        s = summary or self.summary()
+        comments = {}
+        for k, e in self.ss.estimates.items():
+            if k in CONFIG_KEY and e.ci95 is not None:
+                sec, key = CONFIG_KEY[k]
+                comments[f"{sec}.{key}"] = (f"95 % CI [{e.ci95[0]:.4g}, {e.ci95[1]:.4g}]"
+                                            + (f" ({e.note})" if e.note else ""))
+        if "accelerometer.psd_m2_per_s3" in comments:
+            comments["accelerometer.psd_m2_per_s3"] += " effective PSD, innovation likelihood"
+        return dump_config(s.config, comments=comments, header=self.header())
+
+    def to_json(self) -> dict:
+        """``baroins fit --json``'s document (without ``outputs``)."""
+        return self.summary().to_dict()
 
 
 def _est_text(e) -> str:
@@ -378,46 +375,42 @@ def _est_text(e) -> str:
     return f"undetermined{ci}" + (f": {e.note}" if e.note else "")
 
 
-def render_table_mle(d: dict, verbose: bool = True) -> str:
-    lk = d["likelihood"]
+def render_table_mle(s: MleFitSummary, verbose: bool = True) -> str:
+    lk, g = s.likelihood, s.reference
     rows = [f"noise model (mle: innovation likelihood, INS + baro"
-            + (" + reference" if d["reference"] else ", no reference") + f") from "
-            f"{lk['duration_s']:.0f} s, {lk['n_epochs']} baro epochs at {lk['baro_rate_hz']:.3g} Hz, "
-            f"{lk['n_ref']} reference samples"
-            + (f" ({d['reference']['n_dropped_jump']} jumps dropped"
-               + (f", {d['reference']['n_dropped_accuracy']} by reported accuracy"
-                  if d["reference"].get("reported_accuracy_median_m") else "") + ")"
-               if d["reference"] else "")]
+            + (" + reference" if g else ", no reference") + f") from "
+            f"{lk.duration_s:.0f} s, {lk.n_epochs} baro epochs at {lk.baro_rate_hz:.3g} Hz, "
+            f"{lk.n_ref} reference samples"
+            + (f" ({g.n_dropped_jump} jumps dropped"
+               + (f", {g.n_dropped_accuracy} by reported accuracy"
+                  if g.reported_accuracy_median_m else "") + ")"
+               if g else "")]
     rows.append(f"  {'parameter':<22}{'value':>12}{'95 % CI':>28}")
-
-    def fmt(v):
-        return "?" if v is None else f"{v:.4g}"
-
-    for k, e in d["parameters"].items():
-        ci = e["ci95"] or [None, None]
-        val = fmt(e["value"]) if e["determined"] else "undetermined"
-        rows.append(f"  {k:<22}{val:>12}{'[' + fmt(ci[0]) + ', ' + fmt(ci[1]) + ']':>28}")
-    sp = d.get("white_split")
+    for k, e in s.parameters.items():
+        ci = e.ci95 or [None, None]
+        val = _fmt(e.value) if e.determined else "undetermined"
+        rows.append(f"  {k:<22}{val:>12}{'[' + _fmt(ci[0]) + ', ' + _fmt(ci[1]) + ']':>28}")
+    sp = s.white_split
     if sp:
         rows.append(f"  white noise of baro - reference {sp['difference_white_std_m']:.4g} m = baro "
                     f"{sp['baro_white_std_m']:.4g} m (+) reference {sp['ref_white_std_m']:.4g} m")
-    a = d["accelerometer"]["allan"]
-    if a["estimated"]:
-        rows.append(f"  Allan figure beside it (stationary {a['segment_s'][0]:.1f}-"
-                    f"{a['segment_s'][1]:.1f} s): psd {a['psd_m2_per_s3']:.4g} m^2/s^3 (not written)")
-    o = d.get("other_method")
+    a = s.accelerometer.allan
+    if a.estimated:
+        rows.append(f"  Allan figure beside it (stationary {a.segment_s[0]:.1f}-"
+                    f"{a.segment_s[1]:.1f} s): psd {a.psd_m2_per_s3:.4g} m^2/s^3 (not written)")
+    o = s.other_method
     if o:
-        rows.append(f"  [acf] sigma2 {fmt(o['sigma2_m2'])}, beta {fmt(o['beta_per_s'])}, omega "
-                    f"{fmt(o['omega_rad_per_s'])}, white (baro - reference) {fmt(o['white_noise_std_m'])}")
-    return _with_warnings_and_outputs(rows, d, verbose)
+        rows.append(f"  [acf] sigma2 {_fmt(o.sigma2_m2)}, beta {_fmt(o.beta_per_s)}, omega "
+                    f"{_fmt(o.omega_rad_per_s)}, white (baro - reference) {_fmt(o.white_noise_std_m)}")
+    return _with_warnings_and_outputs(rows, s, verbose)
 
 
-def _with_warnings_and_outputs(rows: list, d: dict, verbose: bool) -> str:
+def _with_warnings_and_outputs(rows: list, s, verbose: bool) -> str:
     """The table's last lines: the warnings (notes too when verbose) and the files written."""
-    hide = set() if verbose else set(d.get("notes") or [])
-    for w in d["warnings"]:
+    hide = set() if verbose else set(s.notes or [])
+    for w in s.warnings:
         if w not in hide:
             rows.append(f"warning: {w}")
-    for k, v in d.get("outputs", {}).items():
+    for k, v in (s.outputs if isinstance(s.outputs, dict) else {}).items():
         rows.append(f"wrote {k}: {v}")
     return "\n".join(rows)
