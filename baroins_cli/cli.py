@@ -98,6 +98,9 @@ def main(argv=None):
         code = e.code
     import threading
 
+    cal = sys.modules.get("baroins_cli.core.calibrate")
+    if cal is not None:
+        cal.release_pool()        # its idle workers are not daemons: they would count as busy
     busy = [t for t in threading.enumerate()
             if t is not threading.main_thread() and not t.daemon and t.is_alive()]
     # threads left: the normal shutdown joins them; a profiler, coverage or debugger: it

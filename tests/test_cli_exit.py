@@ -28,3 +28,43 @@ def test_error_exit_codes_survive(tmp_path):
     assert r.returncode == 3 and r.stderr.startswith("Error: ") and "Traceback" not in r.stderr
     r = _run("fuse", "sample_logs/copter_short.bin", "-o", tmp_path / "o", "--model", "nope")
     assert r.returncode == 2
+
+
+_PROBE = """
+import sys
+from baroins_cli import cli
+real = cli._fast_exit
+def probe(code):
+    from baroins_cli.core import calibrate
+    print("fast exit, pool", calibrate._POOL, file=sys.stderr, flush=True)
+    real(code)
+cli._fast_exit = probe
+cli.main(sys.argv[1:])
+"""
+
+
+def test_fast_exit_taken_after_a_calibrating_fuse(tmp_path):
+    # calibrate.pmap's worker threads are not daemons; main releases them first, else the
+    # run would take the slow interpreter shutdown (0.5 s on the hour log)
+    out = tmp_path / "o"
+    r = subprocess.run([sys.executable, "-c", _PROBE, "fuse", "sample_logs/copter_short.bin",
+                        "-o", str(out), "--no-plots"], cwd=REPO, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert "fast exit, pool None" in r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["calibration"]["identified"]                       # pmap was used
+    assert r.stdout.strip().endswith(f"wrote {out}")
+
+
+def test_no_fast_exit_under_clirunner(tmp_path, monkeypatch):
+    from click.testing import CliRunner
+
+    from baroins_cli import cli as cli_mod
+
+    called = []
+    monkeypatch.setattr(cli_mod, "_fast_exit", lambda code: called.append(code))
+    r = CliRunner().invoke(cli_mod.cli, ["fuse", str(REPO / "sample_logs/copter_short.bin"),
+                                         "-o", str(tmp_path / "o"), "--no-plots"])
+    assert r.exit_code == 0, r.output
+    assert not called and (tmp_path / "o" / "summary.json").exists()

@@ -76,6 +76,17 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_forget_pool)
 
 
+def release_pool() -> None:
+    """Stop pmap's two worker threads (idle between calls; the next pmap makes new ones).
+    The console entry calls it before deciding how to exit: the pool's threads are not
+    daemons, and a live non-daemon thread sends it down the slow interpreter shutdown."""
+    global _POOL
+    with _POOL_LOCK:
+        pool, _POOL = _POOL, None
+    if pool is not None:
+        pool.shutdown(wait=True)
+
+
 def pmap(f, points) -> list:
     """[f(x) for x in points], two at a time on a machine with two cores or more: the
     likelihood pass releases the GIL (vertical._kf is nogil), so a gradient's or a Hessian's
