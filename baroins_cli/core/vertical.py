@@ -303,6 +303,10 @@ def _update(x, P, ph, kg, S, nu, nx):
             P[c, r] = v
 
 
+_NSLOT = 256      # _kf's table of transitions (a power of 2), probed linearly _NPROBE deep
+_NPROBE = 4
+
+
 @njit(cache=True, nogil=True)
 def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, s, z0,
         ref_k, ref_dt, ref_z, ref_w, Rr, qrw, gate, max_reject, huber,
@@ -319,6 +323,14 @@ def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, 
     P = P0.copy()
     Phi = np.zeros((nx, nx))
     Q = np.zeros((nx, nx))
+    # (Phi, Q) of each interval dt met so far, in a small hash table keyed by dt's bits: a
+    # log's baro intervals take a few distinct values (a subset's a few hundred) but change
+    # at every other epoch, and the closed forms cost more than the rest of the step
+    keys = np.full(_NSLOT, np.nan)
+    PhiT = np.empty((_NSLOT, nx, nx))
+    QT = np.empty((_NSLOT, nx, nx))
+    dbits = np.empty(1)
+    ibits = dbits.view(np.int64)
     T = np.zeros((nx, nx))
     tmp = np.zeros(7)
     ph = np.zeros(nx)
@@ -334,7 +346,24 @@ def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, 
         if k > 0:
             d = dt[k]
             if d != dt_last:
-                _transition(d, ni, nx, A, Sb, beta, omega, sigma2, qrw, Phi, Q, tmp)
+                dbits[0] = d
+                b = ibits[0]
+                b ^= b >> 29                # fold every bit of dt into the slot
+                b ^= b >> 13
+                b ^= b >> 7
+                slot = b & (_NSLOT - 1)
+                for _probe in range(_NPROBE):
+                    if keys[slot] == d:
+                        break
+                    if _probe < _NPROBE - 1 and keys[slot] == keys[slot]:   # taken: next
+                        slot = (slot + 1) & (_NSLOT - 1)
+                        continue
+                    _transition(d, ni, nx, A, Sb, beta, omega, sigma2, qrw, PhiT[slot],
+                                QT[slot], tmp)
+                    keys[slot] = d
+                    break
+                Phi = PhiT[slot]
+                Q = QT[slot]
                 dt_last = d
             # x = Phi x + u
             for r in range(nx):
