@@ -69,3 +69,25 @@ def test_write_csv_table_and_empty_table(tmp_path):
     assert p.read_text() == "time_s,a\n1,\n2,3.25\n"
     write_csv_table({"time_s": np.zeros(0), "a": np.zeros(0)}, p)
     assert p.read_text() == "time_s,a\n"
+
+
+def test_write_csv_tables_in_row_blocks_equals_one_piece(tmp_path, monkeypatch):
+    # fuse writes its tables formatted in parallel row blocks: the same bytes as one piece,
+    # text and UTC columns anywhere, NaN cells, a table too short to split, an empty one
+    from baroins_cli.report import csvfast
+
+    monkeypatch.setattr(csvfast, "SPLIT_ROWS", 10)
+    rng = np.random.default_rng(3)
+    n = 1001
+    status = np.asarray(["ok", "rejected", "reanchored", "gap"], dtype=object)[rng.integers(0, 4, n)]
+    v = rng.normal(size=n) * 10.0 ** rng.integers(-6, 9, n)
+    v[::17] = np.nan
+    wide = {"time_s": np.arange(n) * 0.02, "a": v, "status": status, "b": -v,
+            "time_utc": np.datetime64("2026-01-01T00:00:00", "ms") + np.arange(n) * 20}
+    narrow = {"time_s": np.arange(n) * 0.02, "k": v[::-1].copy()}
+    short = {"time_s": np.arange(5.0), "s": status[:5]}
+    empty = {"time_s": np.zeros(0), "s": np.array([], dtype=object)}
+    tables = [(t, tmp_path / f"{i}.csv") for i, t in enumerate((wide, narrow, short, empty))]
+    csvfast.write_csv_tables(tables)
+    for cols, path in tables:
+        assert path.read_bytes() == format_csv(cols)

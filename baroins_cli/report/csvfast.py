@@ -52,8 +52,9 @@ def _digits(dig, m, nd, lut):
 
 
 @njit(cache=True, nogil=True)
-def _format_table(cols, is_time, sig, dec, p10, p10u, lut, buf):
-    """Rows of the (k, n) float array ``cols`` as CSV lines into buf; returns the length.
+def _format_table(cols, is_time, sig, dec, p10, p10u, lut, buf, ends):
+    """Rows of the (k, n) float array ``cols`` as CSV lines into buf; returns the length;
+    ends[r] gets the position of row r's newline.
 
     One function on purpose: calls between compiled functions pass every array argument as
     a struct, which here cost more than the formatting."""
@@ -172,6 +173,7 @@ def _format_table(cols, is_time, sig, dec, p10, p10u, lut, buf):
                 for i in range(ne):
                     buf[pos + i] = dig[i]
                 pos += ne
+        ends[r] = pos
         buf[pos] = 10
         pos += 1
     return pos
@@ -179,29 +181,6 @@ def _format_table(cols, is_time, sig, dec, p10, p10u, lut, buf):
 
 #: bytes per value that always suffice: sign, 17 digits, point, exponent e-308, comma
 _MAX_CELL = 28
-
-
-@njit(cache=True, nogil=True)
-def _join2(a, ea, b, eb, out):
-    """Line k of out = line k of a + ',' + line k of b; ea, eb: the newline positions of the
-    newline-terminated blocks a and b (as many in both).  Returns the length used."""
-    k = 0
-    ia = 0
-    ib = 0
-    for r in range(len(ea)):
-        la = ea[r] - ia
-        out[k:k + la] = a[ia:ia + la]
-        k += la
-        out[k] = 44
-        k += 1
-        lb = eb[r] - ib
-        out[k:k + lb] = b[ib:ib + lb]
-        k += lb
-        out[k] = 10
-        k += 1
-        ia = ea[r] + 1
-        ib = eb[r] + 1
-    return k
 
 
 #: width of a UTC time cell, 2026-01-01T00:00:05.250Z
@@ -263,41 +242,71 @@ def _iso_lines(ms, out):
         out[o + 24] = 10
 
 
-def _datetime_block(values) -> np.ndarray:
-    """A datetime64 column (UTC) as newline-terminated ISO 8601 lines, milliseconds, Z."""
+def _datetime_block(values) -> tuple[np.ndarray, np.ndarray]:
+    """A datetime64 column (UTC) as newline-terminated ISO 8601 lines, milliseconds, Z; and
+    the positions of the newlines."""
     ms = np.asarray(values).astype("datetime64[ms]").astype(np.int64)
     out = np.empty(len(ms) * (ISO_WIDTH + 1), np.uint8)
     _iso_lines(ms, out)
-    return out
+    return out, np.arange(1, len(ms) + 1, dtype=np.int64) * (ISO_WIDTH + 1) - 1
 
 
-def _text_block(values) -> np.ndarray:
+def _text_block(values) -> tuple[np.ndarray, np.ndarray]:
     """A text column (strings without commas, quotes or newlines: ISO times, status words)
-    as newline-terminated lines."""
+    as newline-terminated lines; and the positions of the newlines."""
     tb = np.asarray(values).astype("S")
     n = len(tb)
     if n == 0:
-        return np.zeros(0, np.uint8)
+        return np.zeros(0, np.uint8), np.zeros(0, np.int64)
     w = tb.dtype.itemsize
     lens = np.char.str_len(tb)
     if w and lens.min() == w:                     # one width (ISO times): vectorised
         out = np.empty((n, w + 1), np.uint8)
         out[:, :w] = np.frombuffer(tb.tobytes(), np.uint8).reshape(n, w)
         out[:, w] = 10
-        return out.reshape(-1)
-    return np.frombuffer((b"\n".join(tb.tolist()) + b"\n"), np.uint8)
+        return out.reshape(-1), np.arange(1, n + 1, dtype=np.int64) * (w + 1) - 1
+    ends = np.cumsum(lens.astype(np.int64) + 1) - 1
+    return np.frombuffer((b"\n".join(tb.tolist()) + b"\n"), np.uint8), ends
+
+
+@njit(cache=True, nogil=True)
+def _join_rows(data, starts, ends, out):
+    """Line r of out = line r of every block, side by side and comma-separated: block p's
+    line r is data[starts[p, r]:ends[p, r]] (without its newline).  Returns the length."""
+    nb, n = starts.shape
+    k = 0
+    for r in range(n):
+        for p in range(nb):
+            a = starts[p, r]
+            ln = ends[p, r] - a
+            out[k:k + ln] = data[a:a + ln]
+            k += ln
+            out[k] = 44 if p < nb - 1 else 10
+            k += 1
+    return k
 
 
 def _join_parts(parts: list, n: int) -> np.ndarray:
-    """The lines of several newline-terminated blocks side by side, comma-separated."""
-    acc = parts[0]
-    for b in parts[1:]:
-        ea, eb = np.flatnonzero(acc == 10), np.flatnonzero(b == 10)
-        if len(ea) != n or len(eb) != n:
+    """The lines of several newline-terminated blocks (each with the positions of its
+    newlines) side by side, comma-separated, all in one pass (joining them two at a time
+    rescanned the growing text for its newlines: 0.3 s of fused.csv's 0.5 s on an hour)."""
+    if len(parts) == 1:
+        return parts[0][0]
+    ends = np.empty((len(parts), n), np.int64)
+    off = 0
+    for p, (b, e) in enumerate(parts):
+        if len(e) != n:
             raise ValueError("every column must have one value per row")
-        out = np.empty(len(acc) + len(b), np.uint8)
-        acc = out[:_join2(acc, ea, b, eb, out)]
-    return acc
+        ends[p] = e + off
+        off += len(b)
+    if n == 0:
+        return np.zeros(0, np.uint8)
+    starts = np.empty_like(ends)
+    starts[:, 1:] = ends[:, :-1] + 1
+    starts[:, 0] = np.cumsum([0] + [len(b) for b, _ in parts[:-1]])
+    data = np.concatenate([b for b, _ in parts])
+    out = np.empty(len(data), np.uint8)
+    return out[:_join_rows(data, starts, ends, out)]
 
 
 def _format(cols: dict) -> tuple[bytes, np.ndarray]:
@@ -312,25 +321,31 @@ def _format(cols: dict) -> tuple[bytes, np.ndarray]:
         for c in names:
             if c in text:
                 if run:
-                    parts.append(_format(run)[1])
+                    parts.append(_float_lines(run))
                     run = {}
                 v = np.asarray(cols[c])
                 parts.append(_datetime_block(v) if v.dtype.kind == "M" else _text_block(v))
             else:
                 run[c] = cols[c]
         if run:
-            parts.append(_format(run)[1])
+            parts.append(_float_lines(run))
         return (",".join(names) + "\n").encode(), _join_parts(parts, n)
+    names = list(cols)
+    return (",".join(names) + "\n").encode(), _float_lines(cols)[0]
+
+
+def _float_lines(cols: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of float columns as newline-terminated CSV lines, and the newlines' places."""
     names = list(cols)
     n = len(next(iter(cols.values()))) if names else 0
     arr = np.empty((len(names), n), np.float64)
     for j, c in enumerate(names):
         arr[j] = np.asarray(cols[c], dtype=np.float64)
     is_time = np.array([c in TIME_COLUMNS for c in names], np.bool_)
-    head = (",".join(names) + "\n").encode()
     buf = np.empty(max(n * (len(names) * _MAX_CELL + 1), 1), np.uint8)
-    used = _format_table(arr, is_time, SIG_DIGITS, TIME_DECIMALS, _P10, _P10U, _LUT, buf)
-    return head, buf[:used]
+    ends = np.empty(n, np.int64)
+    used = _format_table(arr, is_time, SIG_DIGITS, TIME_DECIMALS, _P10, _P10U, _LUT, buf, ends)
+    return buf[:used], ends
 
 
 def format_csv(cols: dict) -> bytes:
@@ -350,6 +365,44 @@ def format_value(x: float, time: bool = False) -> str:
         s = s.rstrip("0").rstrip(".") if "." in s else s
         return "-0" if s == "-0" else s
     return f"{x:.{17 if time else SIG_DIGITS}g}"
+
+
+#: rows below which a table is formatted in one piece
+SPLIT_ROWS = 50_000
+
+
+def write_csv_tables(tables: list, workers: int = 3) -> None:
+    """Write several (cols, path) tables as CSV, formatted in parallel threads (the formatter
+    releases the GIL): a long table in blocks of rows, so that the pieces are about equal
+    (fuse's fused.csv has three times the columns of the others); each file's blocks are
+    written in order, so the bytes are those of :func:`write_csv_table`."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    sizes = [len(next(iter(c.values()))) if c else 0 for c, _ in tables]
+    work = [n * max(len(c), 1) for (c, _), n in zip(tables, sizes)]
+    piece = max(sum(work) / max(2 * workers, 1), 1.0)
+
+    def rows(cols, lo, hi):
+        return _format({k: v[lo:hi] for k, v in cols.items()})[1]
+
+    with ThreadPoolExecutor(max_workers=workers) as ex:
+        futs = []
+        for (cols, path), n, w in zip(tables, sizes, work):
+            even = all(np.ndim(v) == 1 and len(v) == n for v in cols.values())
+            k = 1 if n < SPLIT_ROWS or not even else max(1, min(int(round(w / piece)), 8))
+            cuts = [n * i // k for i in range(k + 1)]
+            head = (",".join(cols) + "\n").encode()
+            if k == 1:
+                futs.append((path, head, [ex.submit(_format, cols)]))
+            else:
+                futs.append((path, head, [ex.submit(rows, cols, a, b)
+                                          for a, b in zip(cuts[:-1], cuts[1:])]))
+        for path, head, parts in futs:
+            with open(path, "wb") as f:
+                f.write(head)
+                for fu in parts:
+                    r = fu.result()
+                    f.write(memoryview(r[1] if isinstance(r, tuple) else r))
 
 
 def write_csv_table(cols: dict, path: Path) -> None:

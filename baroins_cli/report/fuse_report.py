@@ -181,10 +181,14 @@ def write_data_files(run, stage: Path, fmt: str = "csv", plots: bool = True) -> 
     jobs = [(fused, stage / f"fused.{ext}"), (cov, stage / f"covariance.{ext}"),
             (gains, stage / f"gains.{ext}")]
     # the CSV formatter (and pyarrow) run without the GIL: the three tables in parallel
-    from concurrent.futures import ThreadPoolExecutor
-    with ThreadPoolExecutor(max_workers=3) as ex:
-        for fut in [ex.submit(_write_table, cols, path, fmt) for cols, path in jobs]:
-            fut.result()
+    if fmt == "csv":
+        from .csvfast import write_csv_tables
+        write_csv_tables(jobs)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+        with ThreadPoolExecutor(max_workers=3) as ex:
+            for fut in [ex.submit(_write_table, cols, path, fmt) for cols, path in jobs]:
+                fut.result()
     written += [f"fused.{ext}", f"covariance.{ext}", f"gains.{ext}"]
     (stage / "calibrated.toml").write_text(calibrated_toml(run), encoding="utf-8")
     written.append("calibrated.toml")
