@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import threading
 
+#: the thread-count variables of the BLAS/OpenMP libraries numpy and scipy load (read once,
+#: when the library loads): batch's workers and the fuse command set them to 1
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
 
 class InBackground:
     """``fn(*args)`` in a daemon thread; :meth:`result` waits for it and returns its value or

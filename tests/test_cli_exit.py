@@ -4,6 +4,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from baroins_cli.background import THREAD_ENV
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -36,22 +38,31 @@ from baroins_cli import cli
 real = cli._fast_exit
 def probe(code):
     from baroins_cli.core import calibrate
+    import os
     print("fast exit, pool", calibrate._POOL, file=sys.stderr, flush=True)
+    print("blas threads", os.environ.get("OPENBLAS_NUM_THREADS"), file=sys.stderr, flush=True)
     real(code)
 cli._fast_exit = probe
 cli.main(sys.argv[1:])
 """
 
 
+def _probe(args, **env):
+    import os
+
+    e = {k: v for k, v in os.environ.items() if k not in THREAD_ENV}
+    return subprocess.run([sys.executable, "-c", _PROBE, *map(str, args)], cwd=REPO,
+                          capture_output=True, text=True, timeout=600, env={**e, **env})
+
+
 def test_fast_exit_taken_after_a_calibrating_fuse(tmp_path):
     # calibrate.pmap's worker threads are not daemons; main releases them first, else the
     # run would take the slow interpreter shutdown (0.5 s on the hour log)
     out = tmp_path / "o"
-    r = subprocess.run([sys.executable, "-c", _PROBE, "fuse", "sample_logs/copter_short.bin",
-                        "-o", str(out), "--no-plots"], cwd=REPO, capture_output=True, text=True,
-                       timeout=600)
+    r = _probe(["fuse", "sample_logs/copter_short.bin", "-o", out, "--no-plots"])
     assert r.returncode == 0, r.stderr
     assert "fast exit, pool None" in r.stderr
+    assert "blas threads 1" in r.stderr       # fuse set it before numpy loaded OpenBLAS
     s = json.loads((out / "summary.json").read_text())
     assert s["calibration"]["identified"]                       # pmap was used
     assert r.stdout.strip().endswith(f"wrote {out}")
@@ -68,3 +79,23 @@ def test_no_fast_exit_under_clirunner(tmp_path, monkeypatch):
                                          "-o", str(tmp_path / "o"), "--no-plots"])
     assert r.exit_code == 0, r.output
     assert not called and (tmp_path / "o" / "summary.json").exists()
+
+
+def test_fuse_keeps_the_users_blas_threads(tmp_path):
+    r = _probe(["fuse", "sample_logs/copter_short.bin", "-o", tmp_path / "o", "--no-plots"],
+               OPENBLAS_NUM_THREADS="2")
+    assert r.returncode == 0, r.stderr
+    assert "blas threads 2" in r.stderr
+
+
+def test_single_threaded_blas_leaves_a_loaded_numpy_alone(monkeypatch):
+    import os
+
+    import numpy  # noqa: F401  (loaded, as under CliRunner and the API)
+
+    from baroins_cli.commands.fuse import single_threaded_blas
+
+    for k in THREAD_ENV:
+        monkeypatch.delenv(k, raising=False)
+    single_threaded_blas()
+    assert not any(k in os.environ for k in THREAD_ENV)

@@ -16,10 +16,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from ..background import THREAD_ENV  # the variables a worker sets to 1
 from ..io.digest import remember
 from .cache import MANIFEST_SCHEMA, install, list_files, remove_tree, tmp_dir_for, write_manifest
-
-THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @dataclass(frozen=True)

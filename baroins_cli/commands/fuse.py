@@ -49,6 +49,7 @@ def command(log, config, outdir, model, no_smooth, no_plots, report, fmt, start_
       baroins fuse flight.bin -c configs/paper.toml -o out/ --model paper+bias --no-smooth
       baroins fuse flight.ulg -o out/ --compare --start 60 --end 600
     """
+    single_threaded_blas()
     from pathlib import Path
 
     from ..config import load_config
@@ -86,6 +87,23 @@ def command(log, config, outdir, model, no_smooth, no_plots, report, fmt, start_
     for ln in result_lines(s):
         click.echo(ln)
     click.echo(f"wrote {outdir}" + (f" (open {Path(outdir) / 'report.html'})" if report else ""))
+
+
+def single_threaded_blas() -> None:
+    """In a fresh process (numpy not loaded yet), BLAS runs in the calling thread: fuse's
+    matrices are tiny (10 x 10 at most), and OpenBLAS's pool keeps a thread spinning per core
+    after each call, which took a core from the two likelihood threads (on 2 cores the hour
+    log's L-BFGS-B steps cost 0.74 s instead of 3 ms, the passes beside them twice their
+    time).  Batch's workers do the same (batch/task.py); a value the user set is kept."""
+    import os
+    import sys
+
+    if "numpy" in sys.modules:       # too late to matter (the tests' CliRunner, the API)
+        return
+    from ..background import THREAD_ENV
+
+    for k in THREAD_ENV:
+        os.environ.setdefault(k, "1")
 
 
 def _line(name, smooth, updates, rejected, mean_nis, sc_rms, against) -> str:
