@@ -40,7 +40,9 @@ def probe(code):
     from baroins_cli.core import calibrate
     import os
     print("fast exit, pool", calibrate._POOL, file=sys.stderr, flush=True)
+    import numpy
     print("blas threads", os.environ.get("OPENBLAS_NUM_THREADS"), file=sys.stderr, flush=True)
+    print("huge pages", numpy._core.multiarray._get_madvise_hugepage(), file=sys.stderr, flush=True)
     real(code)
 cli._fast_exit = probe
 cli.main(sys.argv[1:])
@@ -50,7 +52,8 @@ cli.main(sys.argv[1:])
 def _probe(args, **env):
     import os
 
-    e = {k: v for k, v in os.environ.items() if k not in THREAD_ENV}
+    e = {k: v for k, v in os.environ.items()
+         if k not in THREAD_ENV and k != "NUMPY_MADVISE_HUGEPAGE"}
     return subprocess.run([sys.executable, "-c", _PROBE, *map(str, args)], cwd=REPO,
                           capture_output=True, text=True, timeout=600, env={**e, **env})
 
@@ -63,6 +66,7 @@ def test_fast_exit_taken_after_a_calibrating_fuse(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "fast exit, pool None" in r.stderr
     assert "blas threads 1" in r.stderr       # fuse set it before numpy loaded OpenBLAS
+    assert "huge pages False" in r.stderr
     s = json.loads((out / "summary.json").read_text())
     assert s["calibration"]["identified"]                       # pmap was used
     assert r.stdout.strip().endswith(f"wrote {out}")
@@ -81,21 +85,21 @@ def test_no_fast_exit_under_clirunner(tmp_path, monkeypatch):
     assert not called and (tmp_path / "o" / "summary.json").exists()
 
 
-def test_fuse_keeps_the_users_blas_threads(tmp_path):
+def test_fuse_keeps_the_users_blas_threads_and_huge_pages(tmp_path):
     r = _probe(["fuse", "sample_logs/copter_short.bin", "-o", tmp_path / "o", "--no-plots"],
-               OPENBLAS_NUM_THREADS="2")
+               OPENBLAS_NUM_THREADS="2", NUMPY_MADVISE_HUGEPAGE="1")
     assert r.returncode == 0, r.stderr
-    assert "blas threads 2" in r.stderr
+    assert "blas threads 2" in r.stderr and "huge pages True" in r.stderr
 
 
-def test_single_threaded_blas_leaves_a_loaded_numpy_alone(monkeypatch):
+def test_process_env_leaves_a_loaded_numpy_alone(monkeypatch):
     import os
 
     import numpy  # noqa: F401  (loaded, as under CliRunner and the API)
 
-    from baroins_cli.commands.fuse import single_threaded_blas
+    from baroins_cli.commands.fuse import process_env
 
-    for k in THREAD_ENV:
+    for k in THREAD_ENV + ("NUMPY_MADVISE_HUGEPAGE",):
         monkeypatch.delenv(k, raising=False)
-    single_threaded_blas()
-    assert not any(k in os.environ for k in THREAD_ENV)
+    process_env()
+    assert not any(k in os.environ for k in THREAD_ENV + ("NUMPY_MADVISE_HUGEPAGE",))

@@ -49,7 +49,7 @@ def command(log, config, outdir, model, no_smooth, no_plots, report, fmt, start_
       baroins fuse flight.bin -c configs/paper.toml -o out/ --model paper+bias --no-smooth
       baroins fuse flight.ulg -o out/ --compare --start 60 --end 600
     """
-    single_threaded_blas()
+    process_env()
     from pathlib import Path
 
     from ..config import load_config
@@ -89,12 +89,15 @@ def command(log, config, outdir, model, no_smooth, no_plots, report, fmt, start_
     click.echo(f"wrote {outdir}" + (f" (open {Path(outdir) / 'report.html'})" if report else ""))
 
 
-def single_threaded_blas() -> None:
-    """In a fresh process (numpy not loaded yet), BLAS runs in the calling thread: fuse's
-    matrices are tiny (10 x 10 at most), and OpenBLAS's pool keeps a thread spinning per core
-    after each call, which took a core from the two likelihood threads (on 2 cores the hour
-    log's L-BFGS-B steps cost 0.74 s instead of 3 ms, the passes beside them twice their
-    time).  Batch's workers do the same (batch/task.py); a value the user set is kept."""
+def process_env() -> None:
+    """In a fresh process (numpy not loaded yet): BLAS runs in the calling thread, and numpy
+    asks for no transparent huge pages.  fuse's matrices are tiny (10 x 10 at most), and
+    OpenBLAS's pool keeps a thread spinning per core after each call, which took a core from
+    the two likelihood threads (on 2 cores the hour log's L-BFGS-B steps cost 0.74 s instead
+    of 3 ms, the passes beside them twice their time); batch's workers do the same
+    (batch/task.py).  Huge pages (numpy madvises them for arrays from 4 MB, the kernel then
+    compacts memory at the first touch) made the hour log's first touches of fresh memory
+    cost ~1 s of system time instead of ~0.6 s.  Values the user set are kept."""
     import os
     import sys
 
@@ -104,6 +107,7 @@ def single_threaded_blas() -> None:
 
     for k in THREAD_ENV:
         os.environ.setdefault(k, "1")
+    os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
 
 
 def _line(name, smooth, updates, rejected, mean_nis, sc_rms, against) -> str:
