@@ -7,7 +7,6 @@ on the Pixhawk copter, 0.3 m constant in SITL, epv 1.79-3.07 m on the PX4 SITL U
 seeded simulations whose reference noise and reported accuracy are set here.
 """
 import io
-import os
 from pathlib import Path
 
 import numpy as np
@@ -16,13 +15,13 @@ import pytest
 
 from baroins_cli.fit_statespace import ACC_GATE, gate_reference
 
-REAL = Path(os.environ.get("BAROINS_REAL_LOGS",
-                           Path(__file__).resolve().parents[2] / "shared" / "real_logs"))
+from conftest import real_logs_dir
 
 
 def _real(rel):
-    p = REAL / rel
-    if not p.exists():
+    d = real_logs_dir()          # the one lookup of the dev set (tests/conftest.py)
+    p = (d or Path("../shared/real_logs")) / rel
+    if d is None or not p.exists():
         pytest.skip(f"{p} not available")
     return p
 
