@@ -382,8 +382,10 @@ def write_csv_tables(tables: list, workers: int = 3) -> None:
     work = [n * max(len(c), 1) for (c, _), n in zip(tables, sizes)]
     piece = max(sum(work) / max(2 * workers, 1), 1.0)
 
-    def rows(cols, lo, hi):
-        return _format({k: v[lo:hi] for k, v in cols.items()})[1]
+    def rows(cols, lo=None, hi=None):
+        if lo is not None:
+            cols = {k: v[lo:hi] for k, v in cols.items()}
+        return _format(cols)[1]
 
     with ThreadPoolExecutor(max_workers=workers) as ex:
         futs = []
@@ -393,7 +395,7 @@ def write_csv_tables(tables: list, workers: int = 3) -> None:
             cuts = [n * i // k for i in range(k + 1)]
             head = (",".join(cols) + "\n").encode()
             if k == 1:
-                futs.append((path, head, [ex.submit(_format, cols)]))
+                futs.append((path, head, [ex.submit(rows, cols)]))
             else:
                 futs.append((path, head, [ex.submit(rows, cols, a, b)
                                           for a, b in zip(cuts[:-1], cuts[1:])]))
@@ -401,8 +403,7 @@ def write_csv_tables(tables: list, workers: int = 3) -> None:
             with open(path, "wb") as f:
                 f.write(head)
                 for fu in parts:
-                    r = fu.result()
-                    f.write(memoryview(r[1] if isinstance(r, tuple) else r))
+                    f.write(memoryview(fu.result()))
 
 
 def write_csv_table(cols: dict, path: Path) -> None:

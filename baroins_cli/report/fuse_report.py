@@ -33,22 +33,17 @@ def check_format(fmt: str) -> None:
                              "pip install 'baroins_cli[parquet]' or use --format csv") from None
 
 
-def _write_table(cols: dict, path: Path, fmt: str) -> None:
-    if fmt == "parquet":
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+def _write_parquet(cols: dict, path: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
 
-        def arrow(v):
-            v = np.asarray(v)
-            if v.dtype.kind == "M":                  # time_utc: a UTC timestamp
-                return pa.array(v.astype("datetime64[ms]"), type=pa.timestamp("ms", tz="UTC"))
-            return pa.array(v.astype(str) if _is_text(v) else v.astype(float))
+    def arrow(v):
+        v = np.asarray(v)
+        if v.dtype.kind == "M":                  # time_utc: a UTC timestamp
+            return pa.array(v.astype("datetime64[ms]"), type=pa.timestamp("ms", tz="UTC"))
+        return pa.array(v.astype(str) if _is_text(v) else v.astype(float))
 
-        pq.write_table(pa.table({n: arrow(cols[n]) for n in cols}), path)
-        return
-    from .csvfast import write_csv_table
-
-    write_csv_table(cols, path)
+    pq.write_table(pa.table({n: arrow(cols[n]) for n in cols}), path)
 
 
 def _is_text(v) -> bool:
@@ -187,7 +182,7 @@ def write_data_files(run, stage: Path, fmt: str = "csv", plots: bool = True) -> 
     else:
         from concurrent.futures import ThreadPoolExecutor
         with ThreadPoolExecutor(max_workers=3) as ex:
-            for fut in [ex.submit(_write_table, cols, path, fmt) for cols, path in jobs]:
+            for fut in [ex.submit(_write_parquet, cols, path) for cols, path in jobs]:
                 fut.result()
     written += [f"fused.{ext}", f"covariance.{ext}", f"gains.{ext}"]
     (stage / "calibrated.toml").write_text(calibrated_toml(run), encoding="utf-8")
