@@ -9,6 +9,15 @@ import threading
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
+def single_threaded_blas() -> None:
+    """One BLAS/OpenMP thread for the libraries loaded from now on (a value the user set is
+    kept); a no-op for a library already loaded."""
+    import os
+
+    for k in THREAD_ENV:
+        os.environ.setdefault(k, "1")
+
+
 class InBackground:
     """``fn(*args)`` in a daemon thread; :meth:`result` waits for it and returns its value or
     re-raises its exception in the caller's thread."""

@@ -38,10 +38,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from ..background import single_threaded_blas
 from .progress import Progress
 from .cache import OutdirLock, file_sha256, remove_tree, stale_tmp_dirs
 # the worker side lives in .task (shared with .dask_backend); re-exported for callers
-from .task import (ENV_ERRNOS, THREAD_ENV, LogTask, _error, death_message,  # noqa: F401
+from .task import (ENV_ERRNOS, LogTask, _error, death_message,  # noqa: F401
                    default_pipeline, die_with, env_error_message, execute_task, worker_init)
 
 
@@ -64,8 +65,9 @@ def mp_context():
 
     The forkserver preloads :mod:`._preload` (numpy, pandas, scipy, the pipelines).
     """
-    for k in THREAD_ENV:               # inherited by the forkserver before it imports numpy:
-        os.environ.setdefault(k, "1")  # one thread per worker, the pool is the parallelism
+    # inherited by the forkserver before it imports numpy: one thread per worker, the pool is
+    # the parallelism
+    single_threaded_blas()
     methods = mp.get_all_start_methods()
     if "forkserver" in methods:
         ctx = mp.get_context("forkserver")

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from ..background import THREAD_ENV  # the variables a worker sets to 1
+from ..background import single_threaded_blas
 from ..io.digest import remember
 from .cache import MANIFEST_SCHEMA, install, list_files, remove_tree, tmp_dir_for, write_manifest
 
@@ -148,8 +148,7 @@ def worker_init(batch_pid: int | None = None) -> None:
         die_with(batch_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    for k in THREAD_ENV:
-        os.environ.setdefault(k, "1")
+    single_threaded_blas()
     os.environ.setdefault("MPLBACKEND", "Agg")
 
 

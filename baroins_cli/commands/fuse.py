@@ -103,10 +103,9 @@ def process_env() -> None:
 
     if "numpy" in sys.modules:       # too late to matter (the tests' CliRunner, the API)
         return
-    from ..background import THREAD_ENV
+    from ..background import single_threaded_blas
 
-    for k in THREAD_ENV:
-        os.environ.setdefault(k, "1")
+    single_threaded_blas()
     os.environ.setdefault("NUMPY_MADVISE_HUGEPAGE", "0")
 
 
