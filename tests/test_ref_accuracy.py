@@ -7,7 +7,6 @@ on the Pixhawk copter, 0.3 m constant in SITL, epv 1.79-3.07 m on the PX4 SITL U
 seeded simulations whose reference noise and reported accuracy are set here.
 """
 import io
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -20,10 +19,9 @@ from conftest import real_logs_dir
 
 def _real(rel):
     d = real_logs_dir()          # the one lookup of the dev set (tests/conftest.py)
-    p = (d or Path("../shared/real_logs")) / rel
-    if d is None or not p.exists():
-        pytest.skip(f"{p} not available")
-    return p
+    if d is None or not (d / rel).exists():
+        pytest.skip(f"dev-set log {rel} not available")
+    return d / rel
 
 
 def test_dataflash_gpa_vacc_reaches_the_aligned_inputs():
