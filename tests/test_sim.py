@@ -104,6 +104,25 @@ def test_paper_profile_shape():
     assert r.series.get("baro").rate_hz == pytest.approx(10.0)
 
 
+def test_aircraft_heading_holds_at_standstill(tmp_path):
+    """After the roll-out the nose keeps the roll-out's track: it used to swing back to the
+    runway heading in one sample when the ground speed fell below 0.5 m/s (a yaw-rate spike of
+    262 rad/s on this flight, which the reader rightly dropped as impossible: 'log damage: 2
+    records rejected' on a log of our own)."""
+    from baroins_cli.io import read_log
+    from baroins_cli.sim.writers import write_sim
+
+    r = simulate("paper", duration_s=1608.0, seed=5081, imu_rate_hz=50.0, att_rate_hz=10.0)
+    tr = r.truth
+    yaw_rate = np.diff(np.unwrap(tr.yaw_rad)) / np.diff(tr.t_imu_s)
+    assert np.max(np.abs(yaw_rate)) < 0.1            # the profile turns at ~0.03 rad/s
+    gyr = np.column_stack([r.series.get("imu").data[f"gyr_{a}_radps"] for a in "xyz"])
+    assert np.max(np.abs(gyr)) < 0.5
+    path = tmp_path / "paper.bin"
+    write_sim(r, path, truth=False)
+    assert read_log(path).damage.records_rejected == 0
+
+
 def test_imu_errors_are_what_was_asked():
     bias = (0.05, -0.02, 0.1)
     r = simulate("copter", duration_s=120.0, seed=5, acc_bias_mps2=bias, acc_noise_density=0.0,

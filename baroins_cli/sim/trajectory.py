@@ -110,7 +110,7 @@ class Trajectory:
     north: QuinticChain
     east: QuinticChain
     down: QuinticChain
-    yaw: QuinticChain           # used by the copter model; the aircraft model's initial heading
+    yaw: QuinticChain           # the copter model's yaw; the aircraft model's heading at standstill
     attitude_model: str         # "copter" | "aircraft"
     duration_s: float
     home_alt_m: float
@@ -158,7 +158,7 @@ class Trajectory:
             yaw = self.yaw(t)[0]
             C = _thrust_aligned(f, yaw)
         elif self.attitude_model == "aircraft":
-            C = _coordinated(f, vel, float(self.yaw(np.array([0.0]))[0][0]))
+            C = _coordinated(f, vel, self.yaw(t)[0])
         elif self.attitude_model == "plane":
             C = euler_to_dcm(*_plane_euler(f, vel, heading, self.airborne_mps, self.aoa_rad))
         elif self.attitude_model == "quadplane":
@@ -249,11 +249,14 @@ def _smoothstep(x, lo, hi):
     return s * s * s * (10 - 15 * s + 6 * s * s)
 
 
-def _coordinated(f_ned, vel_ned, yaw0_rad):
-    """Aircraft attitude: yaw = track, pitch = flight path + AoA, roll for zero sideslip."""
+def _coordinated(f_ned, vel_ned, yaw_rest_rad):
+    """Aircraft attitude: yaw = track, pitch = flight path + AoA, roll for zero sideslip.
+    Standing still (ground speed < 0.5 m/s) the nose points along ``yaw_rest_rad`` (the
+    profile's yaw chain: the runway heading before the take-off roll, the roll-out's track
+    after it), not wherever an undefined track would put it."""
     vh = np.hypot(vel_ned[:, 0], vel_ned[:, 1])
     moving = vh > 0.5
-    track = np.where(moving, np.arctan2(vel_ned[:, 1], vel_ned[:, 0]), yaw0_rad)
+    track = np.where(moving, np.arctan2(vel_ned[:, 1], vel_ned[:, 0]), yaw_rest_rad)
     yaw = np.unwrap(track)
     gamma = np.arctan2(-vel_ned[:, 2], np.maximum(vh, 1e-9))
     airborne = _smoothstep(vh, 35.0, 55.0)           # rotation between 35 and 55 m/s
@@ -463,7 +466,12 @@ def paper_profile(duration_s: float, lat_deg: float, lon_deg: float = 77.6,
     east = QuinticChain(kt, pe, ve)
     a = np.array(alt)
     down = QuinticChain(a[:, 0], -a[:, 1], -a[:, 2])
-    yaw = QuinticChain.from_knots([(0.0, heading0_rad), (D + 1.0, heading0_rad)])
+    # the heading at rest: the runway's until the take-off roll is under way, the roll-out's
+    # track once it has begun (the track is the heading while moving; the chain only fills the
+    # standstills, so the nose does not swing back to the runway heading after landing)
+    h_end = float(np.angle(np.exp(1j * trk[-1])))
+    yaw = QuinticChain.from_knots([(0.0, heading0_rad), (ground_s + 35.0, heading0_rad),
+                                   (td, h_end), (D + 1.0, h_end)])
     return Trajectory(north, east, down, yaw, "aircraft", D, home_alt_m, lat_deg, lon_deg, t0_s)
 
 
