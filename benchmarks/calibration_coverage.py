@@ -11,6 +11,8 @@ Cases (the simulator's own truth; fixed seeds 0..N-1):
              beta 0.04, omega 0.17, white 10 m; A = 2.5e-7)
 A's truth is the accelerometer's white PSD; the effective A of the logged samples is larger
 where the attitude is logged coarsely (it is reported, its coverage is not a goal for it).
+Beside each baro parameter, the oracle (benchmarks/fit_coverage.oracle: the exact MLE of the
+simulator's own baro error over the whole log), whose misses are the seeds' realisations.
 Prints one table; writes benchmarks/results/calibration_coverage.json.
 """
 from __future__ import annotations
@@ -67,6 +69,10 @@ def one(case: str, seed: int) -> dict:
     out["rms_error_m"], out["predicted_rms_error_m"] = u["rms_error_m"], u["predicted_rms_error_m"]
     out["mean_nis"], out["nis_95_band"] = c["mean_nis"], c["nis_95_band"]
     out["z_log"] = {k: _z(v) for k, v in out["params"].items()}
+    # the exact MLE of the simulator's own baro error over the whole log: where it misses too,
+    # the miss is the seed's realisation (fuse identifies sigma2, beta, omega on a subset)
+    from benchmarks.fit_coverage import oracle
+    out["oracle"] = {f"baro_error.{k}": v for k, v in oracle(res).items()}
     return out
 
 
@@ -106,8 +112,11 @@ def main(argv=None):
             rel = np.mean([(x["value"] - x["true"]) / x["true"] for x in v])
             hits = sum(x["hit"] for x in v)
             zs = [r["z_log"][k] for r in rows if r["z_log"].get(k) is not None]
+            ov = [r["oracle"][k] for r in rows if k in r.get("oracle", {})]
+            orc = (f"   oracle {sum(x['hit'] for x in ov)}/{len(ov)}, z sd "
+                   f"{np.std([_z(x) for x in ov]):.2f}" if ov else "")
             print(f"  {k:32s} {v[0]['true']:10.3g} {100 * rel:+12.1f}% {hits:7d}/{len(v)}"
-                  f"   z mean {np.mean(zs):+.2f} sd {np.std(zs):.2f}")
+                  f"   z mean {np.mean(zs):+.2f} sd {np.std(zs):.2f}{orc}")
         ratio = [r["rms_error_over_rms_std"] for r in rows]
         inb = sum(r["nis_95_band"][0] <= r["mean_nis"] <= r["nis_95_band"][1] for r in rows)
         pooled = math.sqrt(sum(r["rms_error_m"] ** 2 for r in rows)

@@ -13,7 +13,9 @@ Cases (the simulator's own truth; seeds 0..N-1):
              omega 0.17, white 10 m), reference 5 Hz with 3 m white noise
   truthref   copter10 with the reference equal to the truth, at the baro rate
 Goal (issue 12): mean relative error of sigma2, beta, omega, baro white within +-5 %, and each
-95 % interval holding the truth in 90-99 % of the seeds.  Prints one table; writes
+95 % interval holding the truth in 90-99 % of the seeds.  Beside each row, the oracle: the
+exact MLE of the simulator's own baro error (``oracle``), which says how many of these seeds'
+realisations any efficient estimator with honest intervals would miss.  Prints one table; writes
 benchmarks/results/fit_coverage.json and fit_coverage.txt.
 """
 from __future__ import annotations
@@ -50,6 +52,31 @@ TRUTH = {"sigma2_m2": lambda p: p.baro_sigma_m ** 2,
 GOAL = ("sigma2_m2", "beta_per_s", "omega_rad_per_s", "white_noise_std_m")
 
 
+def oracle(res) -> dict:
+    """The exact-likelihood MLE (core.mle, Kalman innovations of GM2 + white) of the
+    simulator's own baro error at the baro epochs (truth.baro_gm_m + baro_white_m: what any
+    estimator could know at best, with no reference noise, INS or scale in the way), with its
+    curvature intervals.  Where it misses too, a miss is the seed's realisation, not fit's."""
+    from baroins_cli.core.mle import fit_mle
+
+    tr, p = res.truth, res.params
+    e = np.asarray(tr.baro_gm_m, float) + np.asarray(tr.baro_white_m, float)
+    f = fit_mle([e], 1.0 / p.baro_rate_hz, (p.baro_sigma_m ** 2, p.baro_beta_per_s,
+                                            p.baro_omega_rad_per_s, p.baro_white_m ** 2))
+    lo, hi = f.ci["white_var_m2"]
+    vals = {"sigma2_m2": (f.sigma2_m2, f.ci["sigma2_m2"]),
+            "beta_per_s": (f.beta_per_s, f.ci["beta_per_s"]),
+            "omega_rad_per_s": (f.omega_rad_per_s, f.ci["omega_rad_per_s"]),
+            "white_noise_std_m": (float(np.sqrt(f.white_var_m2)),
+                                  (float(np.sqrt(lo)), float(np.sqrt(hi))))}
+    out = {}
+    for k, (v, ci) in vals.items():
+        tv = float(TRUTH[k](p))
+        out[k] = {"true": tv, "value": float(v), "ci95": [float(ci[0]), float(ci[1])],
+                  "determined": True, "hit": bool(ci[0] <= tv <= ci[1])}
+    return out
+
+
 def one(case: str, seed: int, method: str = "mle", duration_s: float | None = None) -> dict:
     """Simulate one flight, fit it, compare with the truth."""
     from baroins_cli.pipeline.fit import fit
@@ -77,6 +104,7 @@ def one(case: str, seed: int, method: str = "mle", duration_s: float | None = No
         out["params"][k] = {"true": tv, "value": e["value"], "ci95": ci,
                             "determined": e["determined"],
                             "hit": bool(ci is not None and ci[0] <= tv <= ci[1])}
+    out["oracle"] = oracle(res)
     return out
 
 
@@ -109,7 +137,7 @@ def table(results: dict) -> str:
     for case, rs in results.items():
         rows.append(f"{case}: {len(rs)} seeds, fit {np.mean([r['fit_s'] for r in rs]):.1f} s each")
         rows.append(f"  {'parameter':22s} {'true':>9s} {'mean rel err':>13s} {'sd':>7s} "
-                    f"{'CI holds truth':>15s} {'z mean':>7s} {'z sd':>6s}  goal")
+                    f"{'CI holds truth':>15s} {'z mean':>7s} {'z sd':>6s}  goal     oracle: holds   z sd")
         for k in TRUTH:
             v = [r["params"][k] for r in rs if k in r["params"]]
             if not v:
@@ -128,7 +156,14 @@ def table(results: dict) -> str:
             z = zscores(k, v)
             zm, zs = ((f"{np.mean(z):+7.2f}", f"{np.std(z, ddof=1):6.2f}") if len(z) > 1
                       else (f"{'':7s}", f"{'':6s}"))
-            rows.append(f"  {k:22s} {tv:9.4g} {m:>13s} {s:>7s} {hits:7d}/{len(v):<7d} {zm} {zs}  {ok}")
+            orc = ""
+            ov = [r["oracle"][k] for r in rs if k in r.get("oracle", {})]
+            if ov:
+                oz = zscores(k, ov)
+                orc = (f"{sum(x['hit'] for x in ov):6d}/{len(ov):<4d}"
+                       + (f" {np.std(oz, ddof=1):6.2f}" if len(oz) > 1 else ""))
+            rows.append(f"  {k:22s} {tv:9.4g} {m:>13s} {s:>7s} {hits:7d}/{len(v):<7d} {zm} {zs}"
+                        f"  {ok:8s} {orc}".rstrip())
         rows.append("")
     return "\n".join(rows)
 
