@@ -284,3 +284,21 @@ def test_true_latitude_gravity_option():
     expected = -(gravity_mps2(ev["lat_deg"], ev["alt_m"]) - gravity_mps2(a.params.lat_deg, ev["alt_m"]))
     np.testing.assert_allclose(b.truth.f_down_true_mps2 - a.truth.f_down_true_mps2, expected, atol=1e-12)
     assert np.abs(expected).max() > 1e-5                      # the aircraft does travel north
+
+
+def test_params_grouped_and_flat_keywords():
+    """SimParams groups its parameters; the flat keywords build and read the same values."""
+    from baroins_cli.sim.simulator import FLAT_KEYWORDS, SimParams, default_params
+
+    p = default_params("plane", baro_sigma_m=3.0, gps_delay_s=0.2, vib_harmonics=[1, 0.3],
+                       touchdown_g=5.0)
+    assert p.baro.sigma_m == p.baro_sigma_m == 3.0
+    assert p.log.gps_delay_s == 0.2 and p.vib.harmonics == (1.0, 0.3)
+    assert p.events.touchdown_g == 5.0 and p.site.lat_deg == 45.0
+    assert SimParams.from_flat(**p.flat()) == p
+    assert set(p.flat()) == set(FLAT_KEYWORDS) and len(FLAT_KEYWORDS) == 43
+    assert SimParams.from_flat() == SimParams()
+    with pytest.raises(TypeError, match="baro_sigma"):
+        SimParams.from_flat(baro_sigma=1.0)
+    with pytest.raises(AttributeError):
+        p.baro_sigma

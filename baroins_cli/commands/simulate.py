@@ -168,13 +168,13 @@ def command(output, profile, preset, preset_baro, duration_s, seed, no_truth, as
     p = result.params
     if as_json:
         echo_json({"profile": p.profile, "duration_s": p.duration_s, "seed": p.seed,
-                   "imu_rate_hz": p.imu_rate_hz, "baro_rate_hz": p.baro_rate_hz,
+                   "imu_rate_hz": p.log.imu_rate_hz, "baro_rate_hz": p.log.baro_rate_hz,
                    "wrote": [str(x) for x in paths]})
         return
     if quiet:
         return
     click.echo(f"simulated {p.profile} flight: {p.duration_s:g} s, seed {p.seed}, "
-               f"IMU {p.imu_rate_hz:g} Hz, baro {p.baro_rate_hz:g} Hz "
+               f"IMU {p.log.imu_rate_hz:g} Hz, baro {p.log.baro_rate_hz:g} Hz "
                f"({time.perf_counter() - t0:.1f} s)")
     for path in paths:
         click.echo(f"wrote {path}")

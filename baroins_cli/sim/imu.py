@@ -75,8 +75,8 @@ class Vibration:
     """Motor vibration as a continuous function of time (see the module docstring)."""
 
     def __init__(self, p, traj, rng: np.random.Generator):
-        self.rms = float(p.vib_rms_mps2) * np.array([p.vib_xy_ratio, p.vib_xy_ratio, 1.0])
-        r = np.asarray(p.vib_harmonics, dtype=float)
+        self.rms = float(p.vib.rms_mps2) * np.array([p.vib.xy_ratio, p.vib.xy_ratio, 1.0])
+        r = np.asarray(p.vib.harmonics, dtype=float)
         self.r = r * np.sqrt(2.0) / np.sqrt(np.sum(r * r))
         self.theta = rng.uniform(0.0, 2 * np.pi, (3, len(r)))
         self.h = np.arange(1, len(r) + 1, dtype=float)
@@ -87,7 +87,7 @@ class Vibration:
                               for i in range(0, len(tg), CHUNK_SAMPLES)])
         self.t, self.dt = tg, dt
         self.amp = thr
-        self.freq = p.vib_freq_hz * np.maximum(thr, 0.0) ** p.vib_freq_exp
+        self.freq = p.vib.freq_hz * np.maximum(thr, 0.0) ** p.vib.freq_exp
         self.phase = np.concatenate([[0.0], np.cumsum(0.5 * dt * (self.freq[1:] + self.freq[:-1]))])
 
     def __call__(self, t_s) -> np.ndarray:
@@ -109,9 +109,9 @@ class Vibration:
 
 def internal_factor(p) -> int:
     """N internal samples per logged sample (1 for ``direct``/``instant``)."""
-    if p.imu_mode != "average":
+    if p.log.imu_mode != "average":
         return 1
-    return max(int(np.ceil(p.imu_internal_rate_hz / p.imu_rate_hz - 1e-9)), 1)
+    return max(int(np.ceil(p.log.imu_internal_rate_hz / p.log.imu_rate_hz - 1e-9)), 1)
 
 
 def simulate_imu(p, traj, t_imu, ev, r_acc, r_gyr, r_vib) -> dict:
@@ -123,19 +123,19 @@ def simulate_imu(p, traj, t_imu, ev, r_acc, r_gyr, r_vib) -> dict:
     noise; ``vib`` (n, 3) the logged vibration (before clipping); ``clipped`` (n, 3) bool or
     None; ``throttle`` (n,) at t_k.
     """
-    bias = np.asarray(p.acc_bias_mps2, dtype=float)
-    vib = Vibration(p, traj, r_vib) if p.vib_rms_mps2 > 0 else None
-    rng_range = p.acc_range_g * G_STD if p.acc_range_g > 0 else None
+    bias = np.asarray(p.imu.acc_bias_mps2, dtype=float)
+    vib = Vibration(p, traj, r_vib) if p.vib.rms_mps2 > 0 else None
+    rng_range = p.imu.acc_range_g * G_STD if p.imu.acc_range_g > 0 else None
     n = len(t_imu)
     N = internal_factor(p)
-    sensor_rate = p.imu_rate_hz * N if p.imu_mode == "average" else (
-        p.imu_internal_rate_hz if p.imu_mode == "instant" else p.imu_rate_hz)
-    sd = p.acc_noise_density * np.sqrt(sensor_rate)
+    sensor_rate = p.log.imu_rate_hz * N if p.log.imu_mode == "average" else (
+        p.log.imu_internal_rate_hz if p.log.imu_mode == "instant" else p.log.imu_rate_hz)
+    sd = p.imu.acc_noise_density * np.sqrt(sensor_rate)
     if N == 1:
         C = ev["C_nb"]
         f_body = np.einsum("nji,nj->ni", C, ev["f_ned_mps2"])
         noise = r_acc.standard_normal((n, 3)) * sd
-        acc = f_body + bias + C[:, 2, :] * p.const_acc_error_mps2 + noise
+        acc = f_body + bias + C[:, 2, :] * p.imu.const_acc_error_mps2 + noise
         v = vib(t_imu) if vib is not None else np.zeros((n, 3))
         if vib is not None:
             acc = acc + v
@@ -151,7 +151,7 @@ def simulate_imu(p, traj, t_imu, ev, r_acc, r_gyr, r_vib) -> dict:
         noise = np.empty((n, 3))
         v = np.zeros((n, 3))
         clipped = np.zeros((n, 3), dtype=bool) if rng_range is not None else None
-        offs = (np.arange(N) - (N - 1)) / (N * p.imu_rate_hz)        # window (t_k - T, t_k]
+        offs = (np.arange(N) - (N - 1)) / (N * p.log.imu_rate_hz)    # window (t_k - T, t_k]
         step = max(CHUNK_SAMPLES // N, 1)
         for a in range(0, n, step):
             b = min(a + step, n)
@@ -160,7 +160,7 @@ def simulate_imu(p, traj, t_imu, ev, r_acc, r_gyr, r_vib) -> dict:
             C = e["C_nb"]
             fb = np.einsum("nji,nj->ni", C, e["f_ned_mps2"])
             w = r_acc.standard_normal((len(ti), 3)) * sd
-            x = fb + bias + C[:, 2, :] * p.const_acc_error_mps2 + w
+            x = fb + bias + C[:, 2, :] * p.imu.const_acc_error_mps2 + w
             if vib is not None:
                 vi = vib(ti)
                 x = x + vi
@@ -174,7 +174,8 @@ def simulate_imu(p, traj, t_imu, ev, r_acc, r_gyr, r_vib) -> dict:
             noise[a:b] = w.reshape(b - a, N, 3).mean(axis=1)
     yaw_u = np.unwrap(ev["yaw_rad"])
     gyr = body_rates_radps(t_imu, ev["roll_rad"], ev["pitch_rad"], yaw_u)
-    gyr = gyr + r_gyr.standard_normal(gyr.shape) * (p.gyro_noise_density * np.sqrt(sensor_rate / N))
+    sd_gyr = p.imu.gyro_noise_density * np.sqrt(sensor_rate / N)
+    gyr = gyr + r_gyr.standard_normal(gyr.shape) * sd_gyr
     thr = throttle(traj, t_imu, ev) if vib is not None else None
     return dict(acc=acc, gyr=gyr, f_body_true=f_body, f_down_true=f_down, noise=noise, vib=v,
                 clipped=clipped, throttle=thr)

@@ -10,7 +10,7 @@ white + a 5 mrad first-order Gauss-Markov error of 30 s per axis); the IMU has t
 constant bias (0.02, -0.015, 0.04) m/s^2 (no bias random walk).  The baro is chosen by
 ``baro=``: "uav" (default; the copter's: sigma 2 m, beta 0.04 1/s, omega 0.17 rad/s, white
 0.5 m) or "sitl" (a quiet baro like ArduPilot SITL's, 0.3-0.36 m RMS: sigma 0.3 m, white
-0.1 m), where an INS that is wrong shows at once.  Any SimParams field can be overridden
+0.1 m), where an INS that is wrong shows at once.  Any flat SimParams keyword can be overridden
 (``presets.flight("plane_catapult", baro="sitl", baro_scale=1.05)``).
 """
 from __future__ import annotations
@@ -35,7 +35,7 @@ _COPTER = dict(acc_noise_density=0.01, vib_rms_mps2=3.0, vib_freq_hz=110.0, touc
 _PLANE = dict(duration_s=1800.0, acc_noise_density=0.01, vib_rms_mps2=2.0, vib_freq_hz=137.0,
               vib_harmonics=(1.0, 0.3), touchdown_g=5.0, touchdown_s=0.05)
 
-#: name -> (profile, SimParams overrides, one-line description)
+#: name -> (profile, SimParams overrides (flat keywords), one-line description)
 PRESETS: dict[str, tuple[str, dict, str]] = {
     "copter_vibe25": ("copter", dict(
         _COPTER, duration_s=600.0, imu_mode="instant", imu_rate_hz=25.0,
@@ -68,7 +68,7 @@ PRESETS: dict[str, tuple[str, dict, str]] = {
 def params(name: str, seed: int = 0, duration_s: float | None = None, baro: str = "uav",
            **overrides):
     """The SimParams of preset ``name`` with baro model ``baro`` ("uav" or "sitl");
-    ``overrides``: any SimParams field."""
+    ``overrides``: any flat SimParams keyword."""
     from .simulator import default_params
 
     if name not in PRESETS:
@@ -119,32 +119,32 @@ def true_noise(p) -> dict:
     throttle 1), ``acc_effective_psd_m2ps3`` = (white var + vibration var) / log rate (a white
     stand-in for the vibration, defined only as such), ``acc_bias_body_mps2``.
     """
-    fs = p.imu_rate_hz
-    if p.imu_mode == "instant":
-        std = p.acc_noise_density * np.sqrt(p.imu_internal_rate_hz)
+    fs = p.log.imu_rate_hz
+    if p.log.imu_mode == "instant":
+        std = p.imu.acc_noise_density * np.sqrt(p.log.imu_internal_rate_hz)
         n = 1
     else:
-        std = p.acc_noise_density * np.sqrt(fs)
+        std = p.imu.acc_noise_density * np.sqrt(fs)
         from .imu import internal_factor
         n = internal_factor(p)
-    r = np.asarray(p.vib_harmonics, dtype=float)
-    f_h = p.vib_freq_hz * np.arange(1, len(r) + 1)
-    gain = boxcar_gain(f_h, fs, n) if p.imu_mode == "average" else np.ones(len(r))
-    vib_rms = p.vib_rms_mps2 * np.sqrt(np.sum((r * gain) ** 2) / np.sum(r * r))
+    r = np.asarray(p.vib.harmonics, dtype=float)
+    f_h = p.vib.freq_hz * np.arange(1, len(r) + 1)
+    gain = boxcar_gain(f_h, fs, n) if p.log.imu_mode == "average" else np.ones(len(r))
+    vib_rms = p.vib.rms_mps2 * np.sqrt(np.sum((r * gain) ** 2) / np.sum(r * r))
     return {
-        "baro_sigma2_m2": p.baro_sigma_m ** 2, "baro_beta_per_s": p.baro_beta_per_s,
-        "baro_omega_rad_per_s": p.baro_omega_rad_per_s, "baro_white_m": p.baro_white_m,
-        "baro_white_var_m2": p.baro_white_m ** 2, "baro_scale": p.baro_scale,
-        "imu_mode": p.imu_mode, "imu_rate_hz": fs,
+        "baro_sigma2_m2": p.baro.sigma_m ** 2, "baro_beta_per_s": p.baro.beta_per_s,
+        "baro_omega_rad_per_s": p.baro.omega_rad_per_s, "baro_white_m": p.baro.white_m,
+        "baro_white_var_m2": p.baro.white_m ** 2, "baro_scale": p.baro.scale,
+        "imu_mode": p.log.imu_mode, "imu_rate_hz": fs,
         "acc_white_std_mps2": float(std), "acc_white_psd_m2ps3": float(std * std / fs),
         "acc_vib_rms_z_mps2": float(vib_rms),
-        "vib_alias_hz": [float(x) for x in alias_hz(f_h, fs)] if p.vib_rms_mps2 > 0 else [],
+        "vib_alias_hz": [float(x) for x in alias_hz(f_h, fs)] if p.vib.rms_mps2 > 0 else [],
         "acc_effective_psd_m2ps3": float((std * std + vib_rms * vib_rms) / fs),
-        "acc_bias_body_mps2": tuple(p.acc_bias_mps2),
-        "att_white_rad": p.att_noise_rad, "att_gm_rad": p.att_gm_rad,
-        "att_gm_tau_s": p.att_gm_tau_s,
-        "gps_rate_hz": p.gps_rate_hz, "gps_white_m": p.gps_noise_m,
-        "gps_rw_m_per_sqrt_s": p.gps_rw_m_per_sqrt_s,
+        "acc_bias_body_mps2": tuple(p.imu.acc_bias_mps2),
+        "att_white_rad": p.att.noise_rad, "att_gm_rad": p.att.gm_rad,
+        "att_gm_tau_s": p.att.gm_tau_s,
+        "gps_rate_hz": p.log.gps_rate_hz, "gps_white_m": p.gps.noise_m,
+        "gps_rw_m_per_sqrt_s": p.gps.rw_m_per_sqrt_s,
     }
 
 

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 import pandas as pd
@@ -54,73 +55,273 @@ PROFILE_ALIASES = {"aircraft": "plane", "fixedwing": "plane", "fixed-wing": "pla
 IMU_MODES = ("direct", "instant", "average")
 
 
-@dataclass(frozen=True)
-class SimParams:
-    """Everything that defines a simulated flight (units in names).
+def _group(cls, prefix: str = ""):
+    """A SimParams field holding one group of parameters (default: the group's defaults);
+    ``prefix`` + a group field's name is that parameter's flat keyword."""
+    return field(default_factory=cls, metadata={"prefix": prefix})
 
-    Rates in Hz; ``acc_bias_mps2`` body FRD; ``acc_noise_density`` m/s^2/sqrt(Hz) per axis
-    (PSD A = density^2, m^2/s^3); ``baro_sigma_m`` std of the correlated baro error
-    (sigma2 = baro_sigma_m^2); ``gps_noise_m`` white std of the reference altitude,
-    ``gps_rw_m_per_sqrt_s`` its random-walk intensity.
+
+class _Group:
+    """A group of SimParams: ``check(prefix)`` raises UsageError for a value out of its range,
+    naming the flat keyword (``prefix`` + the field's name) or the simulate option."""
+
+    #: the fields that must be finite and >= 0
+    NON_NEGATIVE: ClassVar[tuple] = ()
+
+    def check(self, prefix: str) -> None:
+        for name in self.NON_NEGATIVE:
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise UsageError(f"{prefix}{name} = {v:g} must be a finite number >= 0")
+        self.check_rules(prefix)
+
+    def check_rules(self, prefix: str) -> None:
+        """The group's other rules (none)."""
+
+
+def _check_positive(v: float, message: str) -> None:
+    if not (v > 0 and np.isfinite(v)):
+        raise UsageError(message)
+
+
+@dataclass(frozen=True)
+class Site(_Group):
+    """Where the flight starts: home latitude/longitude (WGS-84) and altitude AMSL."""
+
+    lat_deg: float = 45.0
+    lon_deg: float = 8.55
+    home_alt_m: float = 488.0
+
+    def check_rules(self, prefix: str) -> None:
+        if not (-90.0 < self.lat_deg < 90.0):
+            raise UsageError(f"--lat {self.lat_deg:g} must be between -90 and 90 degrees")
+
+
+@dataclass(frozen=True)
+class LogSampling(_Group):
+    """How each stream is logged: its rate, Hz, how the IMU's samples are made, and the
+    delays of the time stamps, s.
+
+    ``imu_mode``: "direct" (samples at the log rate, noise at the log rate), "instant" (a
+    sensor at ``imu_internal_rate_hz``, every m-th sample logged: aliasing), "average" (the
+    mean over each logging interval of the internal samples: delta-velocity / dt).
+    ``att_delay_s``: the logged attitude is the truth that long ago; ``gps_delay_s``: a fix
+    stamped t is the position at t - gps_delay_s (receivers: 0.1-0.3 s).
     """
 
-    profile: str = "copter"
-    duration_s: float = 300.0
-    seed: int = 0
+    NON_NEGATIVE = ("att_delay_s", "gps_delay_s")
+    RATES = ("imu_rate_hz", "att_rate_hz", "baro_rate_hz", "gps_rate_hz", "truth_rate_hz")
     imu_rate_hz: float = 200.0
     att_rate_hz: float = 50.0
     baro_rate_hz: float = 20.0
     gps_rate_hz: float = 5.0
     truth_rate_hz: float = 50.0
-    lat_deg: float = 45.0
-    lon_deg: float = 8.55
-    home_alt_m: float = 488.0
-    t0_s: float = 1.0
+    imu_mode: str = "direct"
+    imu_internal_rate_hz: float = 1000.0
+    att_delay_s: float = 0.0
+    gps_delay_s: float = 0.0
+
+    def check_rules(self, prefix: str) -> None:
+        for name in self.RATES:
+            v = getattr(self, name)
+            if not (np.isfinite(v) and 0.1 <= v <= 2000.0):
+                raise UsageError(f"{prefix}{name} = {v:g} is out of range; give a rate between "
+                                 f"0.1 and 2000 Hz")
+        if self.imu_mode not in IMU_MODES:
+            raise UsageError(f"--imu-mode {self.imu_mode!r} is unknown; use one of "
+                             f"{', '.join(IMU_MODES)}")
+        if self.imu_mode != "direct" and not (
+                np.isfinite(self.imu_internal_rate_hz)
+                and self.imu_rate_hz <= self.imu_internal_rate_hz <= 20000.0):
+            raise UsageError(f"{prefix}imu_internal_rate_hz = {self.imu_internal_rate_hz:g} must "
+                             f"be between the IMU log rate ({self.imu_rate_hz:g} Hz) and 20000 Hz")
+
+
+@dataclass(frozen=True)
+class ImuErrors(_Group):
+    """The accelerometer's and gyro's errors.
+
+    ``acc_bias_mps2`` constant, body FRD; ``acc_noise_density`` m/s^2/sqrt(Hz) per axis (PSD
+    A = density^2, m^2/s^3); ``const_acc_error_mps2`` along NED down; ``acc_range_g`` the
+    range it clips at (0: no clipping), e.g. 16 for +-16 g.
+    """
+
+    NON_NEGATIVE = ("acc_noise_density", "gyro_noise_density", "acc_range_g")
     acc_bias_mps2: tuple = (0.02, -0.015, 0.04)
     acc_noise_density: float = 0.05
     gyro_noise_density: float = 0.005
     const_acc_error_mps2: float = 0.0
-    att_noise_rad: float = 0.002
-    baro_sigma_m: float = 2.0
-    baro_beta_per_s: float = 0.04
-    baro_omega_rad_per_s: float = 0.17
-    baro_white_m: float = 0.5
-    gps_noise_m: float = 0.8
-    gps_rw_m_per_sqrt_s: float = 0.02
-    gps_vel_noise_mps: float = 0.1
-    true_lat_gravity: bool = False
-    # --- realism options (all off by default: the flights above are unchanged) -------------
-    # IMU logging: "direct" (samples at the log rate, noise at the log rate), "instant"
-    # (a sensor at imu_internal_rate_hz, every m-th sample logged: aliasing), "average"
-    # (the mean over each logging interval of the internal samples: delta-velocity / dt)
-    imu_mode: str = "direct"
-    imu_internal_rate_hz: float = 1000.0
-    # motor vibration (body frame): RMS on z at throttle 1, x/y ratio, first-harmonic
-    # frequency at throttle 1 and its throttle exponent, relative harmonic amplitudes
-    vib_rms_mps2: float = 0.0
-    vib_xy_ratio: float = 0.5
-    vib_freq_hz: float = 110.0
-    vib_freq_exp: float = 0.5
-    vib_harmonics: tuple = (1.0, 0.5)
-    # accelerometer range (0: no clipping), e.g. 16 for +-16 g
     acc_range_g: float = 0.0
-    # landing impact (0: soft landing): peak deceleration g, duration s
+
+    def check_rules(self, prefix: str) -> None:
+        if len(self.acc_bias_mps2) != 3:
+            raise UsageError("--acc-bias needs three values X,Y,Z in m/s^2, e.g. 0.02,-0.01,0.05")
+        if self.acc_range_g and self.acc_range_g < 2.0:
+            raise UsageError(f"--acc-range {self.acc_range_g:g} g is below 2 g; give the "
+                             f"sensor's range, e.g. 16 (0 = no clipping)")
+
+
+@dataclass(frozen=True)
+class Vibration(_Group):
+    """Motor vibration (body frame): RMS on z at throttle 1 (0: none), the x/y ratio, the
+    first harmonic's frequency at throttle 1 and its throttle exponent, the harmonics'
+    relative amplitudes."""
+
+    NON_NEGATIVE = ("rms_mps2", "xy_ratio", "freq_hz", "freq_exp")
+    rms_mps2: float = 0.0
+    xy_ratio: float = 0.5
+    freq_hz: float = 110.0
+    freq_exp: float = 0.5
+    harmonics: tuple = (1.0, 0.5)
+
+    def check_rules(self, prefix: str) -> None:
+        h = self.harmonics
+        if not (len(h) >= 1 and all(np.isfinite(x) and x >= 0 for x in h) and sum(h) > 0):
+            raise UsageError("--vib-harmonics needs relative amplitudes >= 0, e.g. 1,0.5")
+
+
+@dataclass(frozen=True)
+class AttitudeErrors(_Group):
+    """The logged attitude's errors: white noise and a first-order Gauss-Markov error (std
+    rad per axis, time constant s)."""
+
+    NON_NEGATIVE = ("noise_rad", "gm_rad")
+    noise_rad: float = 0.002
+    gm_rad: float = 0.0
+    gm_tau_s: float = 30.0
+
+    def check_rules(self, prefix: str) -> None:
+        _check_positive(self.gm_tau_s, f"{prefix}gm_tau_s = {self.gm_tau_s:g} must be > 0 s")
+
+
+@dataclass(frozen=True)
+class BaroErrors(_Group):
+    """The baro's errors: a second-order Gauss-Markov error (std ``sigma_m``, so sigma2 =
+    sigma_m^2; beta, omega), white noise (std) and a scale error (indicated - home = scale
+    (true - home) + errors)."""
+
+    NON_NEGATIVE = ("sigma_m", "white_m")
+    sigma_m: float = 2.0
+    beta_per_s: float = 0.04
+    omega_rad_per_s: float = 0.17
+    white_m: float = 0.5
+    scale: float = 1.0
+
+    def check_rules(self, prefix: str) -> None:
+        _check_positive(self.beta_per_s, f"--baro-beta {self.beta_per_s:g} must be > 0 (1/s)")
+        if not (self.omega_rad_per_s >= 0 and np.isfinite(self.omega_rad_per_s)):
+            raise UsageError(f"--baro-omega {self.omega_rad_per_s:g} must be >= 0 (rad/s)")
+        if not (np.isfinite(self.scale) and 0.5 <= self.scale <= 1.5):
+            raise UsageError(f"--baro-scale {self.scale:g} must be between 0.5 and 1.5 "
+                             f"(1 = a standard atmosphere)")
+
+
+@dataclass(frozen=True)
+class GpsErrors(_Group):
+    """The reference's (GPS-like) errors: white noise and random-walk intensity of the
+    altitude, velocity and horizontal (north, east) white noise."""
+
+    NON_NEGATIVE = ("noise_m", "rw_m_per_sqrt_s", "vel_noise_mps", "hnoise_m")
+    noise_m: float = 0.8
+    rw_m_per_sqrt_s: float = 0.02
+    vel_noise_mps: float = 0.1
+    hnoise_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class Events(_Group):
+    """What happens at the ends of a flight: the landing impact (peak deceleration g, 0: a
+    soft landing; duration s); the plane profile's catapult (peak forward acceleration, g),
+    or a start mid-flight instead."""
+
+    NON_NEGATIVE = ("touchdown_g",)
     touchdown_g: float = 0.0
     touchdown_s: float = 0.05
-    # plane profile: catapult peak forward acceleration (g); start mid-flight instead
     catapult_g: float = 10.0
     air_start: bool = False
-    # logged attitude: first-order Gauss-Markov error (std rad per axis, time constant s)
-    # on top of att_noise_rad, and a delay (the logged attitude is the truth delay s ago)
-    att_gm_rad: float = 0.0
-    att_gm_tau_s: float = 30.0
-    att_delay_s: float = 0.0
-    # baro scale error: indicated - home = baro_scale (true - home) + errors
-    baro_scale: float = 1.0
-    # GPS horizontal white noise, m (north and east)
-    gps_hnoise_m: float = 0.0
-    # GPS latency: a fix stamped t is the position at t - gps_delay_s (receivers: 0.1-0.3 s)
-    gps_delay_s: float = 0.0
+
+    def check_rules(self, prefix: str) -> None:
+        if not (0.005 <= self.touchdown_s <= 1.0):
+            raise UsageError(f"{prefix}touchdown_s = {self.touchdown_s:g} s must be between "
+                             f"0.005 and 1 s")
+        if not (0.5 <= self.catapult_g <= 50.0):
+            raise UsageError(f"{prefix}catapult_g = {self.catapult_g:g} must be between 0.5 "
+                             f"and 50 g")
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Everything that defines a simulated flight (units in names), by what it describes.
+
+    The flat keywords of :func:`simulate` (``baro_sigma_m``, ``imu_rate_hz``...) are each
+    group's prefix plus its field's name (``baro.sigma_m``; :data:`FLAT_KEYWORDS`);
+    :meth:`from_flat` builds a SimParams from them, and they read as attributes too
+    (``p.baro_sigma_m`` is ``p.baro.sigma_m``).  Every realism option (the vibration, clipping,
+    touchdown, attitude error and delay, baro scale, GPS horizontal noise and latency) is off
+    by default, so the flights without them are unchanged byte for byte.
+    """
+
+    profile: str = "copter"
+    duration_s: float = 300.0
+    seed: int = 0
+    t0_s: float = 1.0
+    true_lat_gravity: bool = False
+    site: Site = _group(Site)
+    log: LogSampling = _group(LogSampling)
+    imu: ImuErrors = _group(ImuErrors)
+    vib: Vibration = _group(Vibration, "vib_")
+    att: AttitudeErrors = _group(AttitudeErrors, "att_")
+    baro: BaroErrors = _group(BaroErrors, "baro_")
+    gps: GpsErrors = _group(GpsErrors, "gps_")
+    events: Events = _group(Events)
+
+    @classmethod
+    def from_flat(cls, **kw) -> "SimParams":
+        """The SimParams of flat keywords (``baro_sigma_m=10.0``); the others at defaults."""
+        top, groups = {}, {}
+        for k, v in kw.items():
+            if k not in FLAT_KEYWORDS:
+                raise TypeError(f"SimParams has no parameter {k!r}")
+            group, name = FLAT_KEYWORDS[k]
+            (groups.setdefault(group, {}) if group else top)[name] = v
+        return cls(**top, **{g: _GROUPS[g][0](**f) for g, f in groups.items()})
+
+    def flat(self) -> dict:
+        """Every parameter by its flat keyword (what :meth:`from_flat` takes back)."""
+        return {k: getattr(self, k) for k in FLAT_KEYWORDS}
+
+    def __getattr__(self, name):
+        # only reached when normal lookup fails: the flat keywords of the groups' fields
+        group, field_name = FLAT_KEYWORDS.get(name, ("", name))
+        if not group:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        return getattr(getattr(self, group), field_name)
+
+    def check(self) -> None:
+        """Raise UsageError, saying what to give, for a parameter out of its range."""
+        mind = {"copter": tj.COPTER_MIN_DURATION_S, "paper": tj.PAPER_MIN_DURATION_S,
+                "plane": tj.PLANE_MIN_DURATION_S,
+                "quadplane": tj.QUADPLANE_MIN_DURATION_S}.get(self.profile,
+                                                              tj.PAPER_MIN_DURATION_S)
+        if not (self.duration_s >= mind):
+            raise UsageError(f"--duration {self.duration_s:g} s is too short for the "
+                             f"{self.profile} profile; give at least {mind:g} s")
+        for name, (_, prefix) in _GROUPS.items():
+            getattr(self, name).check(prefix)
+        if self.events.air_start and self.profile != "plane":
+            raise UsageError(f"--air-start is for the plane profile, not {self.profile!r}")
+        if self.events.touchdown_g and self.profile == "paper":
+            raise UsageError("--touchdown-g is for the copter, plane and quadplane profiles")
+
+
+#: SimParams' groups: attribute -> (class, prefix of its flat keywords)
+_GROUPS = {f.name: (f.default_factory, f.metadata["prefix"])
+           for f in dataclasses.fields(SimParams) if "prefix" in f.metadata}
+#: flat keyword -> (group attribute, or "" for SimParams' own fields; field name)
+FLAT_KEYWORDS = {f.name: ("", f.name) for f in dataclasses.fields(SimParams)
+                 if f.name not in _GROUPS}
+for _group_name, (_cls, _prefix) in _GROUPS.items():
+    FLAT_KEYWORDS.update({_prefix + f.name: (_group_name, f.name) for f in dataclasses.fields(_cls)})
 
 
 PROFILE_DEFAULTS = {
@@ -140,84 +341,26 @@ PROFILE_DEFAULTS = {
 
 
 def default_params(profile: str = "copter", **overrides) -> SimParams:
-    """SimParams of a profile with ``overrides`` (None values are ignored)."""
+    """SimParams of a profile with ``overrides``, flat keywords (None values are ignored)."""
     profile = PROFILE_ALIASES.get(profile, profile)
     if profile not in PROFILES:
         raise UsageError(f"unknown profile {profile!r}; use one of {', '.join(PROFILES)}")
     kw = dict(PROFILE_DEFAULTS[profile])
     kw.update({k: v for k, v in overrides.items() if v is not None})
     kw["profile"] = profile
-    names = {f.name for f in dataclasses.fields(SimParams)}
-    bad = sorted(set(kw) - names)
+    bad = sorted(set(kw) - set(FLAT_KEYWORDS))
     if bad:
         import difflib
-        hint = difflib.get_close_matches(bad[0], names, n=1)
+        hint = difflib.get_close_matches(bad[0], FLAT_KEYWORDS, n=1)
         raise UsageError(f"unknown simulator parameter {bad[0]!r}"
                          + (f"; did you mean {hint[0]!r}?" if hint else ""))
     if "acc_bias_mps2" in kw:
         kw["acc_bias_mps2"] = tuple(float(x) for x in kw["acc_bias_mps2"])
     if "vib_harmonics" in kw:
         kw["vib_harmonics"] = tuple(float(x) for x in kw["vib_harmonics"])
-    p = SimParams(**kw)
-    _validate(p)
+    p = SimParams.from_flat(**kw)
+    p.check()
     return p
-
-
-def _validate(p: SimParams) -> None:
-    mind = {"copter": tj.COPTER_MIN_DURATION_S, "paper": tj.PAPER_MIN_DURATION_S,
-            "plane": tj.PLANE_MIN_DURATION_S,
-            "quadplane": tj.QUADPLANE_MIN_DURATION_S}.get(p.profile, tj.PAPER_MIN_DURATION_S)
-    if not (p.duration_s >= mind):
-        raise UsageError(f"--duration {p.duration_s:g} s is too short for the {p.profile} "
-                         f"profile; give at least {mind:g} s")
-    for name in ("imu_rate_hz", "att_rate_hz", "baro_rate_hz", "gps_rate_hz", "truth_rate_hz"):
-        v = getattr(p, name)
-        if not (np.isfinite(v) and 0.1 <= v <= 2000.0):
-            raise UsageError(f"{name} = {v:g} is out of range; give a rate between 0.1 and 2000 Hz")
-    if len(p.acc_bias_mps2) != 3:
-        raise UsageError("--acc-bias needs three values X,Y,Z in m/s^2, e.g. 0.02,-0.01,0.05")
-    for name in ("acc_noise_density", "gyro_noise_density", "att_noise_rad", "baro_sigma_m",
-                 "baro_white_m", "gps_noise_m", "gps_rw_m_per_sqrt_s", "gps_vel_noise_mps",
-                 "gps_delay_s"):
-        v = getattr(p, name)
-        if not (np.isfinite(v) and v >= 0):
-            raise UsageError(f"{name} = {v:g} must be a finite number >= 0")
-    if not (p.baro_beta_per_s > 0 and np.isfinite(p.baro_beta_per_s)):
-        raise UsageError(f"--baro-beta {p.baro_beta_per_s:g} must be > 0 (1/s)")
-    if not (p.baro_omega_rad_per_s >= 0 and np.isfinite(p.baro_omega_rad_per_s)):
-        raise UsageError(f"--baro-omega {p.baro_omega_rad_per_s:g} must be >= 0 (rad/s)")
-    if not (-90.0 < p.lat_deg < 90.0):
-        raise UsageError(f"--lat {p.lat_deg:g} must be between -90 and 90 degrees")
-    if p.imu_mode not in IMU_MODES:
-        raise UsageError(f"--imu-mode {p.imu_mode!r} is unknown; use one of {', '.join(IMU_MODES)}")
-    if p.imu_mode != "direct" and not (np.isfinite(p.imu_internal_rate_hz)
-                                       and p.imu_rate_hz <= p.imu_internal_rate_hz <= 20000.0):
-        raise UsageError(f"imu_internal_rate_hz = {p.imu_internal_rate_hz:g} must be between "
-                         f"the IMU log rate ({p.imu_rate_hz:g} Hz) and 20000 Hz")
-    for name in ("vib_rms_mps2", "vib_xy_ratio", "vib_freq_hz", "vib_freq_exp", "acc_range_g",
-                 "touchdown_g", "att_gm_rad", "att_delay_s", "gps_hnoise_m"):
-        v = getattr(p, name)
-        if not (np.isfinite(v) and v >= 0):
-            raise UsageError(f"{name} = {v:g} must be a finite number >= 0")
-    if not (len(p.vib_harmonics) >= 1 and all(np.isfinite(x) and x >= 0 for x in p.vib_harmonics)
-            and sum(p.vib_harmonics) > 0):
-        raise UsageError("--vib-harmonics needs relative amplitudes >= 0, e.g. 1,0.5")
-    if not (0.005 <= p.touchdown_s <= 1.0):
-        raise UsageError(f"touchdown_s = {p.touchdown_s:g} s must be between 0.005 and 1 s")
-    if not (0.5 <= p.catapult_g <= 50.0):
-        raise UsageError(f"catapult_g = {p.catapult_g:g} must be between 0.5 and 50 g")
-    if not (p.att_gm_tau_s > 0 and np.isfinite(p.att_gm_tau_s)):
-        raise UsageError(f"att_gm_tau_s = {p.att_gm_tau_s:g} must be > 0 s")
-    if not (np.isfinite(p.baro_scale) and 0.5 <= p.baro_scale <= 1.5):
-        raise UsageError(f"--baro-scale {p.baro_scale:g} must be between 0.5 and 1.5 "
-                         f"(1 = a standard atmosphere)")
-    if p.acc_range_g and p.acc_range_g < 2.0:
-        raise UsageError(f"--acc-range {p.acc_range_g:g} g is below 2 g; give the sensor's "
-                         f"range, e.g. 16 (0 = no clipping)")
-    if p.air_start and p.profile != "plane":
-        raise UsageError(f"--air-start is for the plane profile, not {p.profile!r}")
-    if p.touchdown_g and p.profile == "paper":
-        raise UsageError("--touchdown-g is for the copter, plane and quadplane profiles")
 
 
 @dataclass(frozen=True)
@@ -287,7 +430,7 @@ class SimResult:
         tr = self.truth
         p = self.params
         C = tj.euler_to_dcm(*_interp_att(tr, tr.t_baro_s))
-        bias_down = C[:, 2, :] @ np.asarray(p.acc_bias_mps2) + p.const_acc_error_mps2
+        bias_down = C[:, 2, :] @ np.asarray(p.imu.acc_bias_mps2) + p.imu.const_acc_error_mps2
         df = pd.DataFrame({
             "time_s": tr.t_baro_s,
             "alt_m": tr.alt_baro_true_m,
@@ -296,10 +439,10 @@ class SimResult:
             "baro_gm_error_m": tr.baro_gm_m,
             "baro_white_error_m": tr.baro_white_m,
             "acc_bias_down_mps2": bias_down,
-            "acc_bias_x_mps2": np.full(len(tr.t_baro_s), p.acc_bias_mps2[0]),
-            "acc_bias_y_mps2": np.full(len(tr.t_baro_s), p.acc_bias_mps2[1]),
-            "acc_bias_z_mps2": np.full(len(tr.t_baro_s), p.acc_bias_mps2[2]),
-            "const_acc_error_down_mps2": np.full(len(tr.t_baro_s), p.const_acc_error_mps2),
+            "acc_bias_x_mps2": np.full(len(tr.t_baro_s), p.imu.acc_bias_mps2[0]),
+            "acc_bias_y_mps2": np.full(len(tr.t_baro_s), p.imu.acc_bias_mps2[1]),
+            "acc_bias_z_mps2": np.full(len(tr.t_baro_s), p.imu.acc_bias_mps2[2]),
+            "const_acc_error_down_mps2": np.full(len(tr.t_baro_s), p.imu.const_acc_error_mps2),
         })
         if tr.baro_scale_error_m is not None:
             df["baro_scale_error_m"] = tr.baro_scale_error_m
@@ -338,8 +481,9 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
     params : SimParams, optional
         A complete parameter set (then ``profile``/``duration_s``/``errors`` are ignored).
     **errors
-        Any :class:`SimParams` field: rates (``imu_rate_hz``...), ``lat_deg``,
-        ``acc_bias_mps2`` (x, y, z), ``acc_noise_density``, ``att_noise_rad``,
+        Any flat keyword of :class:`SimParams` (:data:`FLAT_KEYWORDS`): rates
+        (``imu_rate_hz``...), ``lat_deg``, ``acc_bias_mps2`` (x, y, z), ``acc_noise_density``,
+        ``att_noise_rad``,
         ``baro_sigma_m``, ``baro_beta_per_s``, ``baro_omega_rad_per_s``, ``baro_white_m``,
         ``gps_noise_m``, ``gps_rw_m_per_sqrt_s``, ``const_acc_error_mps2``, and the realism
         options ``imu_mode``, ``vib_rms_mps2``, ``acc_range_g``, ``touchdown_g``,
@@ -358,7 +502,7 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
     if params is None:
         params = default_params(profile, duration_s=duration_s, seed=seed, **errors)
     else:
-        _validate(params)
+        params.check()
     p = params
     rng = np.random.default_rng(p.seed)
     # independent, reproducible streams per sensor (adding a sensor never changes the others)
@@ -369,21 +513,23 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
         traj = dataclasses.replace(traj, true_lat_gravity=True)
 
     # --- IMU -------------------------------------------------------------------------------
-    t_imu = sample_times_s(p.t0_s, p.duration_s, p.imu_rate_hz)
+    t_imu = sample_times_s(p.t0_s, p.duration_s, p.log.imu_rate_hz)
     ev = traj.evaluate(t_imu)
     C = ev["C_nb"]
     f_ned = ev["f_ned_mps2"]
-    bias = np.asarray(p.acc_bias_mps2, dtype=float)
-    acc_err_down = C[:, 2, :] @ bias + p.const_acc_error_mps2
+    bias = np.asarray(p.imu.acc_bias_mps2, dtype=float)
+    acc_err_down = C[:, 2, :] @ bias + p.imu.const_acc_error_mps2
     extra = {}
-    if p.imu_mode == "direct" and p.vib_rms_mps2 == 0 and p.acc_range_g == 0:
+    if p.log.imu_mode == "direct" and p.vib.rms_mps2 == 0 and p.imu.acc_range_g == 0:
         f_body = np.einsum("nji,nj->ni", C, f_ned)                     # C^T f
-        const_body = C[:, 2, :] * p.const_acc_error_mps2              # C^T [0, 0, dA]
-        noise = r_acc.standard_normal((len(t_imu), 3)) * (p.acc_noise_density * np.sqrt(p.imu_rate_hz))
+        const_body = C[:, 2, :] * p.imu.const_acc_error_mps2          # C^T [0, 0, dA]
+        sd_acc = p.imu.acc_noise_density * np.sqrt(p.log.imu_rate_hz)
+        noise = r_acc.standard_normal((len(t_imu), 3)) * sd_acc
         acc = f_body + bias + const_body + noise
         yaw_u = np.unwrap(ev["yaw_rad"])
         gyr = tj.body_rates_radps(t_imu, ev["roll_rad"], ev["pitch_rad"], yaw_u)
-        gyr = gyr + r_gyr.standard_normal(gyr.shape) * (p.gyro_noise_density * np.sqrt(p.imu_rate_hz))
+        sd_gyr = p.imu.gyro_noise_density * np.sqrt(p.log.imu_rate_hz)
+        gyr = gyr + r_gyr.standard_normal(gyr.shape) * sd_gyr
         f_down_true = f_ned[:, 2]
     else:
         from .imu import simulate_imu
@@ -394,63 +540,63 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
                      throttle=out["throttle"])
 
     # --- attitude --------------------------------------------------------------------------
-    t_att = sample_times_s(p.t0_s, p.duration_s, p.att_rate_hz)
-    ea = traj.evaluate(t_att - p.att_delay_s if p.att_delay_s else t_att)
-    att_noise = r_att.standard_normal((len(t_att), 3)) * p.att_noise_rad
-    if p.att_gm_rad > 0:
-        att_noise = att_noise + _gauss_markov1(len(t_att), 1.0 / p.att_rate_hz, p.att_gm_rad,
-                                               p.att_gm_tau_s, r_agm)
+    t_att = sample_times_s(p.t0_s, p.duration_s, p.log.att_rate_hz)
+    ea = traj.evaluate(t_att - p.log.att_delay_s if p.log.att_delay_s else t_att)
+    att_noise = r_att.standard_normal((len(t_att), 3)) * p.att.noise_rad
+    if p.att.gm_rad > 0:
+        att_noise = att_noise + _gauss_markov1(len(t_att), 1.0 / p.log.att_rate_hz, p.att.gm_rad,
+                                               p.att.gm_tau_s, r_agm)
     roll = ea["roll_rad"] + att_noise[:, 0]
     pitch = ea["pitch_rad"] + att_noise[:, 1]
     yaw = _wrap_pi(ea["yaw_rad"] + att_noise[:, 2])
-    if p.att_gm_rad > 0 or p.att_delay_s > 0:
-        et_att = traj.evaluate(t_att) if p.att_delay_s else ea
+    if p.att.gm_rad > 0 or p.log.att_delay_s > 0:
+        et_att = traj.evaluate(t_att) if p.log.att_delay_s else ea
         extra.update(t_att_s=t_att, att_error_rad=np.column_stack([
             roll - et_att["roll_rad"], pitch - et_att["pitch_rad"],
             _wrap_pi(yaw - et_att["yaw_rad"])]))
 
     # --- baro ------------------------------------------------------------------------------
-    t_baro = sample_times_s(p.t0_s, p.duration_s, p.baro_rate_hz)
+    t_baro = sample_times_s(p.t0_s, p.duration_s, p.log.baro_rate_hz)
     eb = traj.evaluate(t_baro)
-    gm = GaussMarkov2(p.baro_sigma_m ** 2, p.baro_beta_per_s, p.baro_omega_rad_per_s)
-    if p.baro_sigma_m > 0:
-        baro_gm = gauss_markov2_fast(gm, len(t_baro), 1.0 / p.baro_rate_hz, r_gm)[:, 0]
+    gm = GaussMarkov2(p.baro.sigma_m ** 2, p.baro.beta_per_s, p.baro.omega_rad_per_s)
+    if p.baro.sigma_m > 0:
+        baro_gm = gauss_markov2_fast(gm, len(t_baro), 1.0 / p.log.baro_rate_hz, r_gm)[:, 0]
     else:
         baro_gm = np.zeros(len(t_baro))
-    baro_wn = r_bw.standard_normal(len(t_baro)) * p.baro_white_m
+    baro_wn = r_bw.standard_normal(len(t_baro)) * p.baro.white_m
     baro_err = baro_gm + baro_wn
-    if p.baro_scale != 1.0:
-        scale_err = (p.baro_scale - 1.0) * (eb["alt_m"] - p.home_alt_m)
+    if p.baro.scale != 1.0:
+        scale_err = (p.baro.scale - 1.0) * (eb["alt_m"] - p.site.home_alt_m)
         baro_err = baro_err + scale_err
         extra["baro_scale_error_m"] = scale_err
     baro_alt = eb["alt_m"] + baro_err
-    p_ground = float(isa_standard_pressure_pa(p.home_alt_m))
-    pressure = isa_pressure_pa(baro_alt - p.home_alt_m, p_ground)
-    temp_c = isa_temperature_c(eb["alt_m"] - p.home_alt_m, p_ground)
+    p_ground = float(isa_standard_pressure_pa(p.site.home_alt_m))
+    pressure = isa_pressure_pa(baro_alt - p.site.home_alt_m, p_ground)
+    temp_c = isa_temperature_c(eb["alt_m"] - p.site.home_alt_m, p_ground)
 
     # --- reference (GPS-like) ---------------------------------------------------------------
-    t_ref = sample_times_s(p.t0_s, p.duration_s, p.gps_rate_hz)
-    er = traj.evaluate(np.maximum(t_ref - p.gps_delay_s, p.t0_s) if p.gps_delay_s else t_ref)
-    ref_err = (r_ref.standard_normal(len(t_ref)) * p.gps_noise_m
-               + random_walk(len(t_ref), 1.0 / p.gps_rate_hz, p.gps_rw_m_per_sqrt_s, r_rw))
+    t_ref = sample_times_s(p.t0_s, p.duration_s, p.log.gps_rate_hz)
+    er = traj.evaluate(np.maximum(t_ref - p.log.gps_delay_s, p.t0_s) if p.log.gps_delay_s else t_ref)
+    ref_err = (r_ref.standard_normal(len(t_ref)) * p.gps.noise_m
+               + random_walk(len(t_ref), 1.0 / p.log.gps_rate_hz, p.gps.rw_m_per_sqrt_s, r_rw))
     ref_alt = er["alt_m"] + ref_err
-    ref_vel = er["vel_ned_mps"] + r_gv.standard_normal((len(t_ref), 3)) * p.gps_vel_noise_mps
+    ref_vel = er["vel_ned_mps"] + r_gv.standard_normal((len(t_ref), 3)) * p.gps.vel_noise_mps
     lat, lon = er["lat_deg"], er["lon_deg"]
-    if p.gps_hnoise_m > 0:
-        dn, de = (r_gh.standard_normal((2, len(t_ref))) * p.gps_hnoise_m)
+    if p.gps.hnoise_m > 0:
+        dn, de = (r_gh.standard_normal((2, len(t_ref))) * p.gps.hnoise_m)
         lat, lon = tj.ned_to_latlon(er["pos_ned_m"][:, 0] + dn, er["pos_ned_m"][:, 1] + de,
-                                    p.lat_deg, p.lon_deg)
+                                    p.site.lat_deg, p.site.lon_deg)
 
     # --- truth (SIM-like) -------------------------------------------------------------------
-    t_tr = sample_times_s(p.t0_s, p.duration_s, p.truth_rate_hz)
+    t_tr = sample_times_s(p.t0_s, p.duration_s, p.log.truth_rate_hz)
     et = traj.evaluate(t_tr)
     tlat, tlon = et["lat_deg"], et["lon_deg"]
 
     fw = f"baroins-sim {SIM_VERSION} {p.profile}"
     fs = FlightSeries(format="sim", meta={
         "vehicle": p.profile if p.profile in ("copter", "quadplane") else "plane",
-        "firmware": fw, "lat_deg": p.lat_deg, "lon_deg": p.lon_deg,
-        "home_alt_m": p.home_alt_m, "ground_pressure_pa": p_ground, "profile": p.profile,
+        "firmware": fw, "lat_deg": p.site.lat_deg, "lon_deg": p.site.lon_deg,
+        "home_alt_m": p.site.home_alt_m, "ground_pressure_pa": p_ground, "profile": p.profile,
         "seed": p.seed,
     })
     fs.add(Stream("imu", 0, "sim:IMU", pd.DataFrame({
@@ -491,17 +637,17 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
 
 def make_trajectory(p: SimParams) -> tj.Trajectory:
     """The truth trajectory of a parameter set."""
+    s, ev = p.site, p.events
+    where = (p.duration_s, s.lat_deg, s.lon_deg, s.home_alt_m, p.t0_s)
+    landing = dict(touchdown_g=ev.touchdown_g, touchdown_s=ev.touchdown_s)
     if p.profile == "copter":
-        kw = dict(touchdown_g=p.touchdown_g, touchdown_s=p.touchdown_s) if p.touchdown_g else {}
-        return tj.copter_profile(p.duration_s, p.lat_deg, p.lon_deg, p.home_alt_m, p.t0_s, **kw)
+        return tj.copter_profile(*where, **(landing if ev.touchdown_g else {}))
     if p.profile == "plane":
-        return tj.plane_profile(p.duration_s, p.lat_deg, p.lon_deg, p.home_alt_m, p.t0_s,
-                                air_start=p.air_start, catapult_g=p.catapult_g,
-                                touchdown_g=p.touchdown_g, touchdown_s=p.touchdown_s)
+        return tj.plane_profile(*where, air_start=ev.air_start, catapult_g=ev.catapult_g,
+                                **landing)
     if p.profile == "quadplane":
-        return tj.quadplane_profile(p.duration_s, p.lat_deg, p.lon_deg, p.home_alt_m, p.t0_s,
-                                    touchdown_g=p.touchdown_g, touchdown_s=p.touchdown_s)
-    return tj.paper_profile(p.duration_s, p.lat_deg, p.lon_deg, p.home_alt_m, p.t0_s)
+        return tj.quadplane_profile(*where, **landing)
+    return tj.paper_profile(*where)
 
 
 def _gauss_markov1(n: int, dt_s: float, sigma: float, tau_s: float, rng) -> np.ndarray:

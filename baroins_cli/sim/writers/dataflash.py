@@ -134,7 +134,7 @@ def dataflash_bytes(result) -> bytes:
     """The DataFlash log of a :class:`~baroins_cli.sim.simulator.SimResult` as bytes."""
     fs = result.series
     p = result.params
-    home = p.home_alt_m
+    home = p.site.home_alt_m
     blocks = []
 
     imu = fs.get("imu").data
@@ -144,7 +144,8 @@ def dataflash_bytes(result) -> bytes:
         GyrX=imu["gyr_x_radps"].to_numpy(), GyrY=imu["gyr_y_radps"].to_numpy(),
         GyrZ=imu["gyr_z_radps"].to_numpy(), AccX=imu["acc_x_mps2"].to_numpy(),
         AccY=imu["acc_y_mps2"].to_numpy(), AccZ=imu["acc_z_mps2"].to_numpy(),
-        EG=0, EA=0, T=35.0, GH=1, AH=1, GHz=round(p.imu_rate_hz), AHz=round(p.imu_rate_hz)))))
+        EG=0, EA=0, T=35.0, GH=1, AH=1, GHz=round(p.log.imu_rate_hz),
+        AHz=round(p.log.imu_rate_hz)))))
 
     att = fs.get("attitude").data
     t = _us(att["t_s"])
@@ -196,8 +197,9 @@ def dataflash_bytes(result) -> bytes:
         VD=tr["vd_mps"].to_numpy(), AN=tr["an_mps2"].to_numpy(), AE=tr["ae_mps2"].to_numpy(),
         AD=tr["ad_mps2"].to_numpy()))))
 
-    params = {"SIM_BARO_RND": p.baro_white_m, "SIM_ACC1_BIAS_X": p.acc_bias_mps2[0],
-              "SIM_ACC1_BIAS_Y": p.acc_bias_mps2[1], "SIM_ACC1_BIAS_Z": p.acc_bias_mps2[2],
-              "SIM_ACC1_RND": p.acc_noise_density * np.sqrt(
-                  p.imu_internal_rate_hz if p.imu_mode == "instant" else p.imu_rate_hz)}
+    bias = p.imu.acc_bias_mps2
+    sensor_rate = p.log.imu_internal_rate_hz if p.log.imu_mode == "instant" else p.log.imu_rate_hz
+    params = {"SIM_BARO_RND": p.baro.white_m, "SIM_ACC1_BIAS_X": bias[0],
+              "SIM_ACC1_BIAS_Y": bias[1], "SIM_ACC1_BIAS_Z": bias[2],
+              "SIM_ACC1_RND": p.imu.acc_noise_density * np.sqrt(sensor_rate)}
     return _header_bytes(result.firmware, params) + interleave(blocks)

@@ -73,7 +73,7 @@ def tlog_bytes(result) -> bytes:
     fix = ref["fix"].to_numpy()
     nsat = ref["n_sats"].to_numpy()
     mav_type = MAV_TYPE.get(p.profile, 2)
-    home = p.home_alt_m
+    home = p.site.home_alt_m
     boot_us = int(BOOT_UNIX_S * 1e6)
 
     out = []
@@ -110,7 +110,7 @@ def tlog_bytes(result) -> bytes:
             emit(t, mavlink.MAVLink_gps_raw_int_message(
                 int(t), int(fix[i]), int(lat7[i]), int(lon7[i]), int(round(ref_alt[i] * 1e3)),
                 80, 120, int(round(spd[i] * 100)), int(round(cog[i] * 100)) % 36000, int(nsat[i]),
-                int(round(ref_alt[i] * 1e3)), int(p.gps_noise_m * 700), int(p.gps_noise_m * 1000),
+                int(round(ref_alt[i] * 1e3)), int(p.gps.noise_m * 700), int(p.gps.noise_m * 1000),
                 300, 0, 0))
         elif k == 2:
             emit(t, mavlink.MAVLink_global_position_int_message(

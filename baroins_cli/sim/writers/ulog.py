@@ -129,7 +129,7 @@ def ulog_bytes(result) -> bytes:
     out.append(_msg(b"I", _info("", "sim_profile", p.profile)))
     out.append(_msg(b"I", _info("", "sys_uuid", f"baroins-sim-{p.profile}-{p.seed}")))
     out.append(_msg(b"P", _info("int32_t", "SYS_AUTOSTART", {"copter": 4001, "quadplane": 13000}.get(p.profile, 2100))))
-    out.append(_msg(b"P", _info("float", "SIM_BARO_NOISE", p.baro_white_m)))
+    out.append(_msg(b"P", _info("float", "SIM_BARO_NOISE", p.baro.white_m)))
     ids = {}
     for i, topic in enumerate(TOPICS):
         ids[topic] = i
@@ -146,9 +146,9 @@ def ulog_bytes(result) -> bytes:
     blocks.append((t, as_rows(_data(
         "sensor_combined", ids["sensor_combined"], len(t), timestamp=t,
         gyro_rad=imu[["gyr_x_radps", "gyr_y_radps", "gyr_z_radps"]].to_numpy(),
-        gyro_integral_dt=round(1e6 / p.imu_rate_hz),
+        gyro_integral_dt=round(1e6 / p.log.imu_rate_hz),
         accelerometer_m_s2=imu[["acc_x_mps2", "acc_y_mps2", "acc_z_mps2"]].to_numpy(),
-        accelerometer_integral_dt=round(1e6 / p.imu_rate_hz), **clip))))
+        accelerometer_integral_dt=round(1e6 / p.log.imu_rate_hz), **clip))))
     t = _us(att["t_s"])
     q = euler_to_quat(att["roll_rad"].to_numpy(), att["pitch_rad"].to_numpy(),
                       att["yaw_rad"].to_numpy())
@@ -169,7 +169,7 @@ def ulog_bytes(result) -> bytes:
         time_utc_usec=np.round((BOOT_UNIX_S + ref["t_s"].to_numpy()) * 1e6).astype(np.uint64),
         lat=np.round(ref["lat_deg"].to_numpy() * 1e7), lon=np.round(ref["lon_deg"].to_numpy() * 1e7),
         alt=alt_mm, alt_ellipsoid=alt_mm, s_variance_m_s=0.3, c_variance_rad=0.1,
-        eph=max(p.gps_noise_m * 0.7, 0.3), epv=max(p.gps_noise_m, 0.3), hdop=0.8, vdop=1.2,
+        eph=max(p.gps.noise_m * 0.7, 0.3), epv=max(p.gps.noise_m, 0.3), hdop=0.8, vdop=1.2,
         vel_m_s=np.hypot(vn, ve), vel_n_m_s=vn, vel_e_m_s=ve, vel_d_m_s=-ref["vz_mps"].to_numpy(),
         cog_rad=np.arctan2(ve, vn), heading=np.nan, fix_type=ref["fix"].to_numpy(),
         vel_ned_valid=1, satellites_used=ref["n_sats"].to_numpy()))))
@@ -181,5 +181,5 @@ def ulog_bytes(result) -> bytes:
         vx=tr["vn_mps"].to_numpy(), vy=tr["ve_mps"].to_numpy(), vz=tr["vd_mps"].to_numpy(),
         ax=tr["an_mps2"].to_numpy(), ay=tr["ae_mps2"].to_numpy(), az=tr["ad_mps2"].to_numpy(),
         heading=tr["yaw_rad"].to_numpy(), xy_global=1, z_global=1, ref_timestamp=t_start,
-        ref_lat=p.lat_deg, ref_lon=p.lon_deg, ref_alt=p.home_alt_m))))
+        ref_lat=p.site.lat_deg, ref_lon=p.site.lon_deg, ref_alt=p.site.home_alt_m))))
     return b"".join(out) + interleave(blocks)
