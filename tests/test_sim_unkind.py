@@ -59,7 +59,7 @@ def test_average_mode_does_not_depend_on_the_chunking(monkeypatch):
     monkeypatch.setattr(imu, "CHUNK_SAMPLES", 777)
     b = simulate("copter", **kw)
     np.testing.assert_array_equal(_acc(a), _acc(b))
-    np.testing.assert_array_equal(a.truth.acc_clipped, b.truth.acc_clipped)
+    np.testing.assert_array_equal(a.truth.imu_effects.clipped, b.truth.imu_effects.clipped)
 
 
 def test_instant_25hz_sample_of_180hz_vibration_aliases_to_5hz():
@@ -67,7 +67,7 @@ def test_instant_25hz_sample_of_180hz_vibration_aliases_to_5hz():
                  imu_internal_rate_hz=1000.0, vib_rms_mps2=3.0, vib_freq_hz=180.0,
                  vib_freq_exp=0.0, vib_harmonics=(1.0,), vib_xy_ratio=0.0, **QUIET)
     vib = _acc(r) - r.truth.f_body_true_mps2
-    np.testing.assert_allclose(vib, r.truth.acc_vib_body_mps2, atol=1e-12)
+    np.testing.assert_allclose(vib, r.truth.imu_effects.vib_body_mps2, atol=1e-12)
     assert np.all(vib[:, :2] == 0.0)
     t = r.truth.t_imu_s
     on = (t > r.params.t0_s + 30.0) & (t < r.params.t0_s + 280.0)     # motors running
@@ -90,8 +90,8 @@ def test_averaging_attenuates_vibration_by_the_boxcar_gain():
     avg = simulate("copter", imu_mode="average", **kw)
     t = inst.truth.t_imu_s
     on = (t > inst.params.t0_s + 30.0) & (t < inst.params.t0_s + 70.0)
-    ratio = (np.sqrt(np.mean(avg.truth.acc_vib_body_mps2[on] ** 2, axis=0))
-             / np.sqrt(np.mean(inst.truth.acc_vib_body_mps2[on] ** 2, axis=0)))
+    ratio = (np.sqrt(np.mean(avg.truth.imu_effects.vib_body_mps2[on] ** 2, axis=0))
+             / np.sqrt(np.mean(inst.truth.imu_effects.vib_body_mps2[on] ** 2, axis=0)))
     N, fs, f = 5, 400.0, 180.0
     gain = abs(np.sin(np.pi * f / fs) / (N * np.sin(np.pi * f / (N * fs))))
     np.testing.assert_allclose(ratio, gain, rtol=2e-3)
@@ -169,20 +169,20 @@ def test_clipping_is_exact_and_survives_every_format(tmp_path):
     lim = 16.0 * G0
     assert acc.min() == -lim and np.abs(acc).max() == lim
     raw = r.truth.f_body_true_mps2                       # no noise/vibration: the unclipped value
-    np.testing.assert_array_equal(r.truth.acc_clipped, np.abs(raw) >= lim)
-    assert r.truth.acc_clipped[:, 2].sum() >= 5
+    np.testing.assert_array_equal(r.truth.imu_effects.clipped, np.abs(raw) >= lim)
+    assert r.truth.imu_effects.clipped[:, 2].sum() >= 5
     np.testing.assert_array_equal(acc, np.clip(raw, -lim, lim))
     tf = r.truth_frame()
-    assert tf["acc_clipped_n"].sum() == r.truth.acc_clipped.any(axis=1).sum()
+    assert tf["acc_clipped_n"].sum() == r.truth.imu_effects.clipped.any(axis=1).sum()
     from baroins_cli.io import read_log
     for ext in ("bin", "tlog", "ulg", "csv"):
         path = tmp_path / f"c.{ext}"
         write_sim(r, path)
         got = read_log(path).get("imu").data["acc_z_mps2"].to_numpy()
         assert got.min() == pytest.approx(-lim, abs=2e-5), ext            # float32 fields
-        assert (got <= -lim + 2e-5).sum() == r.truth.acc_clipped[:, 2].sum(), ext
+        assert (got <= -lim + 2e-5).sum() == r.truth.imu_effects.clipped[:, 2].sum(), ext
     t = pd.read_csv(tmp_path / "c.truth.csv")
-    assert t["acc_clipped_n"].sum() == r.truth.acc_clipped.any(axis=1).sum()
+    assert t["acc_clipped_n"].sum() == r.truth.imu_effects.clipped.any(axis=1).sum()
 
 
 def test_averaged_clipping_saturates_the_internal_samples():
@@ -198,8 +198,8 @@ def test_averaged_clipping_saturates_the_internal_samples():
     assert fb[:, 2].min() < -lim                       # the impact exceeds the range
     assert _acc(r)[:, 2].min() == pytest.approx(-lim, abs=1e-9)
     # windows partly saturated: flagged, and their mean lies inside the range
-    part = r.truth.acc_clipped[:, 2] & (_acc(r)[:, 2] > -lim + 1.0)
-    assert part.sum() >= 1 and r.truth.acc_clipped[:, 2].sum() >= 2
+    part = r.truth.imu_effects.clipped[:, 2] & (_acc(r)[:, 2] > -lim + 1.0)
+    assert part.sum() >= 1 and r.truth.imu_effects.clipped[:, 2].sum() >= 2
 
 
 # ------------------------------------------------------------------------------------------
@@ -311,7 +311,7 @@ def test_baro_scale_error():
 def test_attitude_error_and_rate():
     r = simulate("copter", duration_s=1200.0, seed=7, att_rate_hz=10.0, att_noise_rad=0.002,
                  att_gm_rad=0.01, att_gm_tau_s=20.0)
-    err = r.truth.att_error_rad
+    err = r.truth.att_error.error_rad
     assert r.series.get("attitude").rate_hz == pytest.approx(10.0)
     # GM std 0.01 over 1200 s / 20 s = 60 correlation times: std within ~ 25 %
     assert err[:, :2].std(axis=0) == pytest.approx(np.full(2, np.hypot(0.01, 0.002)), rel=0.3)

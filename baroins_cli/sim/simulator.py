@@ -364,6 +364,28 @@ def default_params(profile: str = "copter", **overrides) -> SimParams:
 
 
 @dataclass(frozen=True)
+class ImuEffects:
+    """What vibration and the sensor's range did to the logged IMU samples (IMU clock):
+    ``vib_body_mps2`` (n, 3) the logged vibration (window means in ``average`` mode; before
+    clipping; zeros without vibration); ``clipped`` (n, 3) bool, the logged sample's window
+    held a saturated sample on that axis (None: no range); ``throttle`` (n,) the throttle
+    the vibration follows (None: no vibration)."""
+
+    vib_body_mps2: np.ndarray
+    clipped: np.ndarray | None
+    throttle: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class AttitudeError:
+    """The logged attitude minus the true attitude (roll, pitch, yaw; noise + Gauss-Markov +
+    delay), rad, (n_att, 3), at the attitude log times ``t_s``."""
+
+    t_s: np.ndarray
+    error_rad: np.ndarray
+
+
+@dataclass(frozen=True)
 class SimTruth:
     """Truth arrays of a simulated flight (log clock, seconds; altitudes AMSL, up).
 
@@ -376,13 +398,12 @@ class SimTruth:
     indicated - true), ``baro_gm_m`` (correlated part), ``baro_white_m`` (white part).
     Reference clock: ``t_ref_s``, ``ref_error_m``.
 
-    With the realism options: ``acc_vib_body_mps2`` (n, 3) the logged vibration (window
-    means in ``average`` mode; before clipping), ``acc_clipped`` (n, 3) bool (the logged
-    sample's window held a saturated sample on that axis), ``throttle`` (n,) on the IMU
-    clock; ``t_att_s`` and ``att_error_rad`` (n_att, 3) the logged attitude minus the true
-    attitude (roll, pitch, yaw; noise + Gauss-Markov + delay); ``baro_scale_error_m`` (baro
-    clock) (baro_scale - 1)(true - home).  In ``average`` mode ``f_down_true_mps2`` and
-    ``f_body_true_mps2`` are the window means (what an error-free averaging IMU logs).
+    With the realism options: ``imu_effects`` (:class:`ImuEffects`: vibration, clipping,
+    throttle) when the IMU is not logged directly or vibrates or clips; ``att_error``
+    (:class:`AttitudeError`) with an attitude Gauss-Markov error or delay;
+    ``baro_scale_error_m`` (baro clock) (baro_scale - 1)(true - home) with a baro scale
+    error.  In ``average`` mode ``f_down_true_mps2`` and ``f_body_true_mps2`` are the window
+    means (what an error-free averaging IMU logs).
     """
 
     t_imu_s: np.ndarray
@@ -403,11 +424,8 @@ class SimTruth:
     baro_white_m: np.ndarray
     t_ref_s: np.ndarray
     ref_error_m: np.ndarray
-    acc_vib_body_mps2: np.ndarray | None = None
-    acc_clipped: np.ndarray | None = None
-    throttle: np.ndarray | None = None
-    t_att_s: np.ndarray | None = None
-    att_error_rad: np.ndarray | None = None
+    imu_effects: ImuEffects | None = None
+    att_error: AttitudeError | None = None
     baro_scale_error_m: np.ndarray | None = None
 
 
@@ -446,9 +464,10 @@ class SimResult:
         })
         if tr.baro_scale_error_m is not None:
             df["baro_scale_error_m"] = tr.baro_scale_error_m
-        if tr.acc_clipped is not None:
+        clipped = tr.imu_effects.clipped if tr.imu_effects is not None else None
+        if clipped is not None:
             # clipped IMU samples (any axis) in (previous baro time, this baro time]
-            c = np.concatenate([[0], np.cumsum(tr.acc_clipped.any(axis=1))])
+            c = np.concatenate([[0], np.cumsum(clipped.any(axis=1))])
             k = np.searchsorted(tr.t_imu_s, tr.t_baro_s, side="right")
             df["acc_clipped_n"] = np.diff(np.concatenate([[0], c[k]]))
         return df
@@ -536,8 +555,7 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
         out = simulate_imu(p, traj, t_imu, ev, r_acc, r_gyr, r_vib)
         acc, gyr, f_body, noise = out["acc"], out["gyr"], out["f_body_true"], out["noise"]
         f_down_true = out["f_down_true"]
-        extra.update(acc_vib_body_mps2=out["vib"], acc_clipped=out["clipped"],
-                     throttle=out["throttle"])
+        extra["imu_effects"] = ImuEffects(out["vib"], out["clipped"], out["throttle"])
 
     # --- attitude --------------------------------------------------------------------------
     t_att = sample_times_s(p.t0_s, p.duration_s, p.log.att_rate_hz)
@@ -551,7 +569,7 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
     yaw = _wrap_pi(ea["yaw_rad"] + att_noise[:, 2])
     if p.att.gm_rad > 0 or p.log.att_delay_s > 0:
         et_att = traj.evaluate(t_att) if p.log.att_delay_s else ea
-        extra.update(t_att_s=t_att, att_error_rad=np.column_stack([
+        extra["att_error"] = AttitudeError(t_att, np.column_stack([
             roll - et_att["roll_rad"], pitch - et_att["pitch_rad"],
             _wrap_pi(yaw - et_att["yaw_rad"])]))
 

@@ -140,9 +140,10 @@ def ulog_bytes(result) -> bytes:
     blocks = []
     t = _us(imu["t_s"])
     clip = {}
-    if getattr(result.truth, "acc_clipped", None) is not None:
+    effects = result.truth.imu_effects
+    if effects is not None and effects.clipped is not None:
         # PX4's bitfield: bit 0 x, 1 y, 2 z saturated in this sample's integration window
-        clip["accelerometer_clipping"] = result.truth.acc_clipped.astype(np.uint8) @ [1, 2, 4]
+        clip["accelerometer_clipping"] = effects.clipped.astype(np.uint8) @ [1, 2, 4]
     blocks.append((t, as_rows(_data(
         "sensor_combined", ids["sensor_combined"], len(t), timestamp=t,
         gyro_rad=imu[["gyr_x_radps", "gyr_y_radps", "gyr_z_radps"]].to_numpy(),
