@@ -72,6 +72,27 @@ def test_summary_json_is_the_typed_summary(compare_run):
     back = FuseSummary.from_json(d)
     assert type(back.compare["loop3"]).__name__ == "CompareRow"
     assert json.loads(summary_text(back)) == d           # read back: the same file
+    # the optimiser's figures: one record, written into calibration's table (not nested)
+    cal = s.calibration
+    assert list(d["calibration"]) == ["mode", "identified", "parameters",
+                                      *(f.name for f in dataclasses.fields(cal.optimiser))]
+    assert cal["log_likelihood"] == cal.optimiser.log_likelihood == d["calibration"]["log_likelihood"]
+    assert back.calibration.optimiser.epochs == cal.optimiser.epochs > 0
+
+
+def test_an_inline_section_stands_in_its_parents_table():
+    from baroins_cli.report.fuse_summary import ABSENT, Calibration, Optimiser
+
+    opt = Optimiser(log_likelihood=-1.5, epochs=10, decimation=1, reference_samples=3,
+                    evaluations=7, converged=True, message="")
+    c = Calibration(mode="auto", identified=[], parameters={}, optimiser=opt)
+    d = c.to_dict()
+    assert list(d) == ["mode", "identified", "parameters", "log_likelihood", "epochs",
+                       "decimation", "reference_samples", "evaluations", "converged", "message"]
+    assert list(c) == list(d) and c["evaluations"] == 7 and "optimiser" not in c
+    assert Calibration.from_json(d).optimiser.to_dict() == opt.to_dict()
+    bare = Calibration.from_json({"mode": "off", "identified": [], "parameters": {}})
+    assert bare.optimiser is ABSENT and list(bare.to_dict()) == ["mode", "identified", "parameters"]
 
 
 def test_batch_rows_read_the_typed_sections_and_tolerate_gaps(compare_run):

@@ -38,21 +38,38 @@ class InputInfo(_Section):
 
 
 @dataclass(frozen=True, eq=False)
+class Optimiser(_Section):
+    """The self-calibration's optimiser figures (core.calibrate.Calibration's bookkeeping),
+    written into ``calibration``'s table."""
+
+    log_likelihood: float
+    epochs: int
+    decimation: int
+    reference_samples: int
+    evaluations: int
+    converged: bool
+    message: str
+
+    @classmethod
+    def of(cls, calib) -> "Optimiser":
+        """The figures of a core.calibrate.Calibration."""
+        return cls(log_likelihood=calib.loglik, epochs=calib.n_epochs,
+                   decimation=calib.decimation, reference_samples=calib.n_ref,
+                   evaluations=calib.evaluations, converged=calib.converged,
+                   message=calib.message)
+
+
+@dataclass(frozen=True, eq=False)
 class Calibration(_Section):
     """``calibration``: the mode, what was identified, each parameter; the optimiser's
     figures (absent when nothing was calibrated)."""
 
     _values_of: ClassVar[dict] = {"parameters": CalibratedParam}
+    _inline: ClassVar[tuple] = ("optimiser",)
     mode: str
     identified: list
     parameters: dict             # "section.key" -> CalibratedParam
-    log_likelihood: float = ABSENT
-    epochs: int = ABSENT
-    decimation: int = ABSENT
-    reference_samples: int = ABSENT
-    evaluations: int = ABSENT
-    converged: bool = ABSENT
-    message: str = ABSENT
+    optimiser: Optimiser = ABSENT
 
 
 @dataclass(frozen=True, eq=False)
@@ -312,10 +329,7 @@ def calibration_section(calib, cfg) -> Calibration:
                                                  note=e.note)
     return Calibration(mode=mode, identified=[f"{CONFIG_KEY[k][0]}.{CONFIG_KEY[k][1]}"
                                               for k in calib.identified() if k in CONFIG_KEY],
-                       parameters=params, log_likelihood=calib.loglik, epochs=calib.n_epochs,
-                       decimation=calib.decimation, reference_samples=calib.n_ref,
-                       evaluations=calib.evaluations, converged=calib.converged,
-                       message=calib.message)
+                       parameters=params, optimiser=Optimiser.of(calib))
 
 
 def repeat_share(z) -> float:

@@ -2,8 +2,11 @@
 order (fuse's summary.json, report/fuse_summary.py; fit's ``--json``, report/fit_summary.py),
 and the one section both documents have (a parameter estimate).
 
-A field holding :data:`ABSENT` is a key the document leaves out; every section also reads
-as a mapping of its JSON keys, and ``from_json`` reads a document back (tolerantly).
+A field holding :data:`ABSENT` is a key the document leaves out; a field named in
+``_inline`` holds a section whose keys stand in this section's table, in its place (a
+sub-record the document does not nest: ``calibration``'s optimiser figures).  Every section
+also reads as a mapping of its JSON keys, and ``from_json`` reads a document back
+(tolerantly).
 """
 from __future__ import annotations
 
@@ -39,6 +42,8 @@ class _Section(Mapping):
 
     #: field -> section class of the values of a dict field (``calibration.parameters``)
     _values_of: ClassVar[dict] = {}
+    #: fields holding a section whose keys are written into this section's table
+    _inline: ClassVar[tuple] = ()
 
     @classmethod
     def from_json(cls, d):
@@ -49,6 +54,11 @@ class _Section(Mapping):
         hints = get_type_hints(cls)
         kw = {}
         for f in fields(cls):
+            if f.name in cls._inline:
+                sub = hints[f.name]
+                kw[f.name] = (sub.from_json(d) if any(g.name in d for g in fields(sub))
+                              else f.default)
+                continue
             if f.name not in d:
                 kw[f.name] = f.default if f.default is not MISSING else (
                     f.default_factory() if f.default_factory is not MISSING else None)
@@ -63,18 +73,28 @@ class _Section(Mapping):
             kw[f.name] = v
         return cls(**kw)
 
+    def _items(self):
+        """(key, value) of the JSON table, in order: an inline section's keys in its place."""
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if v is ABSENT:
+                continue
+            if f.name in self._inline:
+                yield from v._items()
+            else:
+                yield f.name, v
+
     def to_dict(self) -> dict:
-        return {f.name: _plain(getattr(self, f.name)) for f in fields(self)
-                if getattr(self, f.name) is not ABSENT}
+        return {k: _plain(v) for k, v in self._items()}
 
     def __getitem__(self, key: str):
-        v = getattr(self, key, ABSENT) if isinstance(key, str) else ABSENT
-        if v is ABSENT or key not in self._keys():
-            raise KeyError(key)
-        return _plain(v)
+        for k, v in self._items():
+            if k == key:
+                return _plain(v)
+        raise KeyError(key)
 
     def _keys(self) -> list[str]:
-        return [f.name for f in fields(self) if getattr(self, f.name) is not ABSENT]
+        return [k for k, _ in self._items()]
 
     def __iter__(self):
         return iter(self._keys())
