@@ -209,10 +209,11 @@ def render_table(d: dict, verbose: bool = True) -> str:
     if a.estimated:
         rows.append(f"accelerometer ({a.segment_source} stationary segment "
                     f"{a.segment_s[0]:.1f}-{a.segment_s[1]:.1f} s, Allan deviation):")
-        rows.append(f"  {'psd_m2_per_s3':<22}{a.psd_m2_per_s3:>12.4g}"
-                    f"{'[' + _fmt(a.psd_ci95[0]) + ', ' + _fmt(a.psd_ci95[1]) + ']':>28}")
-        rows.append(f"  {'bias instability m/s2':<22}{a.bias_instability_mps2:>12.4g}"
-                    f"{('(upper bound)' if a.bias_instability_is_upper_bound else ''):>28}")
+        n = a.noise
+        rows.append(f"  {'psd_m2_per_s3':<22}{n.psd_m2_per_s3:>12.4g}"
+                    f"{'[' + _fmt(n.psd_ci95[0]) + ', ' + _fmt(n.psd_ci95[1]) + ']':>28}")
+        rows.append(f"  {'bias instability m/s2':<22}{n.bias_instability_mps2:>12.4g}"
+                    f"{('(upper bound)' if n.bias_instability_is_upper_bound else ''):>28}")
     else:
         rows.append(f"accelerometer: not estimated ({a.reason})")
     return _with_warnings_and_outputs(rows, s, verbose)
@@ -397,7 +398,7 @@ def render_table_mle(s: MleFitSummary, verbose: bool = True) -> str:
     a = s.accelerometer.allan
     if a.estimated:
         rows.append(f"  Allan figure beside it (stationary {a.segment_s[0]:.1f}-"
-                    f"{a.segment_s[1]:.1f} s): psd {a.psd_m2_per_s3:.4g} m^2/s^3 (not written)")
+                    f"{a.segment_s[1]:.1f} s): psd {a.noise.psd_m2_per_s3:.4g} m^2/s^3 (not written)")
     o = s.other_method
     if o:
         rows.append(f"  [acf] sigma2 {_fmt(o.sigma2_m2)}, beta {_fmt(o.beta_per_s)}, omega "

@@ -120,41 +120,52 @@ class ModelOrder(_Section):
 
 
 @dataclass(frozen=True, eq=False)
+class AllanFigures(_Section):
+    """The accelerometer noise of an Allan deviation (core.allan.AllanResult, without the
+    curve), written into its AccelInfo's table."""
+
+    psd_m2_per_s3: float
+    psd_ci95: list
+    white_noise_coeff_mps2_per_rthz: float
+    adev_at_1s_mps2: float
+    bias_instability_mps2: float
+    bias_instability_tau_s: float
+    bias_instability_is_upper_bound: bool
+    bias_rw_psd_m2_per_s5: float
+    duration_s: float
+    dt_s: float
+    n_samples: int
+
+    @classmethod
+    def of(cls, r) -> "AllanFigures":
+        return cls(psd_m2_per_s3=r.psd_m2_per_s3, psd_ci95=list(r.psd_ci),
+                   white_noise_coeff_mps2_per_rthz=r.n_mps2_per_rthz,
+                   adev_at_1s_mps2=r.adev_at_1s_mps2,
+                   bias_instability_mps2=r.bias_instability_mps2,
+                   bias_instability_tau_s=r.bias_instability_tau_s,
+                   bias_instability_is_upper_bound=r.min_at_end,
+                   bias_rw_psd_m2_per_s5=r.bias_rw_psd_m2_per_s5,
+                   duration_s=r.duration_s, dt_s=r.dt_s, n_samples=r.n_samples)
+
+
+@dataclass(frozen=True, eq=False)
 class AccelInfo(_Section):
     """The Allan deviation of a stationary segment (core.allan.AccelFit); the figures are
     absent when it was not estimated (``reason`` says why)."""
 
+    _inline: ClassVar[tuple] = ("noise",)
     estimated: bool
     segment_s: list | None
     segment_source: str
     reason: str | None
-    psd_m2_per_s3: float = ABSENT
-    psd_ci95: list = ABSENT
-    white_noise_coeff_mps2_per_rthz: float = ABSENT
-    adev_at_1s_mps2: float = ABSENT
-    bias_instability_mps2: float = ABSENT
-    bias_instability_tau_s: float = ABSENT
-    bias_instability_is_upper_bound: bool = ABSENT
-    bias_rw_psd_m2_per_s5: float = ABSENT
-    duration_s: float = ABSENT
-    dt_s: float = ABSENT
-    n_samples: int = ABSENT
+    noise: AllanFigures = ABSENT
 
     @classmethod
     def of(cls, a) -> "AccelInfo":
-        kw = {}
         r = a.allan
-        if r is not None:
-            kw = dict(psd_m2_per_s3=r.psd_m2_per_s3, psd_ci95=list(r.psd_ci),
-                      white_noise_coeff_mps2_per_rthz=r.n_mps2_per_rthz,
-                      adev_at_1s_mps2=r.adev_at_1s_mps2,
-                      bias_instability_mps2=r.bias_instability_mps2,
-                      bias_instability_tau_s=r.bias_instability_tau_s,
-                      bias_instability_is_upper_bound=r.min_at_end,
-                      bias_rw_psd_m2_per_s5=r.bias_rw_psd_m2_per_s5,
-                      duration_s=r.duration_s, dt_s=r.dt_s, n_samples=r.n_samples)
         return cls(estimated=r is not None, segment_s=list(a.segment_s) if a.segment_s else None,
-                   segment_source=a.segment_source, reason=a.reason or None, **kw)
+                   segment_source=a.segment_source, reason=a.reason or None,
+                   noise=AllanFigures.of(r) if r is not None else ABSENT)
 
 
 @dataclass(frozen=True, eq=False)
