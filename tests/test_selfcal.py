@@ -206,6 +206,30 @@ def test_total_state_filter_equals_the_feedback_filter(model):
     np.testing.assert_allclose(r.K[1:], a.K[1:], rtol=1e-6, atol=1e-9)
 
 
+def test_initial_speed_is_not_read_from_a_noisy_baro_at_rest():
+    """The 2-s start slope is taken only when it stands out of the window's own scatter, not
+    just out of the guessed model: a parked aircraft's 10 m baro read with a UAV's 0.5 m start
+    guess gave a 'significant' 6.3 m/s (the filter then 20 m off for two minutes)."""
+    from baroins_cli.core.runs import initial_speed
+
+    guess = V.NoiseParams(accel_psd_m2_per_s3=2.5e-3, bias_psd_m2_per_s5=1e-8, sigma2_m2=4.0,
+                          beta_per_s=0.04, omega_rad_per_s=0.17, white_noise_std_m=0.5)
+    t = np.arange(0.0, 2.05, 0.1)
+    dt = np.diff(t, prepend=t[0])
+    zero = np.zeros_like(t)
+    rng = np.random.default_rng(3)
+    taken = 0
+    for _ in range(200):
+        z = 300.0 + 10.0 * rng.standard_normal(len(t))        # at rest, 10 m white noise
+        v0, var = initial_speed(t, z, dt, zero, zero, guess)
+        taken += v0 != 0.0
+    assert taken <= 4                  # a 3-sigma test: ~0.3 % false starts (was most of them)
+    # a log that starts climbing at 5 m/s with a quiet baro still starts at its speed
+    z = 300.0 + 5.0 * t + 0.3 * rng.standard_normal(len(t))
+    v0, var = initial_speed(t, z, dt, zero, zero, guess)
+    assert abs(v0 - 5.0) < 3.0 * math.sqrt(var) and math.sqrt(var) < 1.0
+
+
 # ----------------------------------------------------------------------------- identification
 def test_no_config_identifies_the_paper_flight():
     """sample_logs/paper_short.bin with no config: fused RMS below half the baro's (the issue's
@@ -219,6 +243,28 @@ def test_no_config_identifies_the_paper_flight():
     for k, v in truth.items():
         lo, hi = cal[k]["ci95"]
         assert cal[k]["source"] == "identified" and lo <= v <= hi, (k, cal[k])
+
+
+def test_scale_is_not_taught_by_the_ins_when_the_reference_drift_is_unknown():
+    """A 30-min paper flight whose GPS drift the log does not determine: the scale identified
+    again with the drift at the top of its interval (3 km of climb taught by the INS alone)
+    said 0.9956 [0.9915, 0.9992], at a lower likelihood than the joint optimum's 1.0005, where
+    baro against GPS allows 1.0007-1.0009: applied, it put 14 m of error at 3 km (smoothed
+    7.9 m RMS against the true-parameter smoother's 0.99 m).  Its interval is now the hull of
+    both, the estimate the joint one's, and 1 (inside it) is used."""
+    from baroins_cli.sim import presets
+    from baroins_cli.sim.simulator import simulate
+
+    res = simulate("paper", 1800.0, seed=1, imu_rate_hz=50.0, att_rate_hz=50.0,
+                   acc_bias_mps2=(0.0, 0.0, 0.0))
+    run = fuse(res.series)
+    true = fuse(res.series, presets.true_config(res.params))
+    h = np.interp(run.result.t_s, res.truth.t_imu_s, res.truth.alt_imu_m)
+    rms = lambda e: float(np.sqrt(np.nanmean(np.asarray(e) ** 2)))
+    sc = run.summary["calibration"]["parameters"]["baro_error.scale"]
+    assert sc["value"] == 1.0 and sc["ci95"][0] < 0.996, sc
+    assert rms(run.result.alt_fused_m - h) < 1.2 * rms(true.result.alt_fused_m - h)
+    assert rms(run.result.alt_filtered_m - h) < 1.15 * rms(true.result.alt_filtered_m - h)
 
 
 PRESET_CASES = [("copter_avg400", "uav", 1), ("copter_vibe25", "uav", 2), ("plane_air", "uav", 3),

@@ -117,7 +117,13 @@ def gap_noise(tau, imu_gaps, sigma_a):
 
 def initial_speed(ep_t, ep_z, dt, dh, dv, p: NoiseParams, window_s: float = 2.0):
     """(v0, extra variance): slope of baro minus the INS integrated from rest over the first
-    window_s seconds, when significant (> 3 std); else (0, 0): a start at rest."""
+    window_s seconds, when significant (> 3 std); else (0, 0): a start at rest.
+
+    The slope's variance is the model's (``p``: white noise over the window, the correlated
+    error's change across it) but never below what the window's own scatter about the line
+    says: ``p`` is often the identification's starting guess (a UAV's 0.5 m baro), and a
+    10 m baro's 2-s slope taken as 0.5 m/s-sure started a parked aircraft climbing at 6 m/s
+    (its filter 20 m off for two minutes, its identification pulled to a larger sigma2)."""
     n = int(np.count_nonzero(ep_t - ep_t[0] <= window_s))
     if n < 3:
         return 0.0, 0.0
@@ -131,9 +137,13 @@ def initial_speed(ep_t, ep_z, dt, dh, dv, p: NoiseParams, window_s: float = 2.0)
     T = float(t[-1] - t[0])
     if T <= 0:
         return 0.0, 0.0
-    slope = float(np.sum(t * (y - y.mean())) / np.sum(t * t))
+    stt = float(np.sum(t * t))
+    slope = float(np.sum(t * (y - y.mean())) / stt)
     acf_T = p.sigma2_m2 * math.exp(-p.beta_per_s * T) * math.cos(p.omega_rad_per_s * T)
-    var = p.white_noise_std_m ** 2 / float(np.sum(t * t)) + 2.0 * (p.sigma2_m2 - acf_T) / T ** 2
+    var = p.white_noise_std_m ** 2 / stt + 2.0 * (p.sigma2_m2 - acf_T) / T ** 2
+    if n > 3:
+        resid = y - y.mean() - slope * t
+        var = max(var, float(resid @ resid) / (n - 2) / stt)
     if abs(slope) <= 3.0 * math.sqrt(var):
         return 0.0, 0.0
     return slope, var
@@ -234,7 +244,12 @@ def _scale_with_drifting_reference(cal, runs, refs, with_bias, prior, defaults) 
     far the reference may drift; when the log does not determine that drift (a random walk
     over a few minutes) or bounds it from above only (at its floor), the scale is identified
     again with the drift at the top of its interval (the safe side: a GPS drifting along a
-    climb looks like a scale), in place."""
+    climb looks like a scale), in place.  The estimate stays the joint optimum's; its interval
+    becomes the hull of both: with the reference drifting that much the scale is taught by the
+    INS alone, whose model (A, bias walk) is surest of itself exactly where the log says least,
+    so that fit's value is a bound on the assumption, not a better estimate (on a simulated
+    30-min paper flight it moved the scale from 1.0005 to 0.9956, 0.5 % outside what baro and
+    GPS allow, at a lower likelihood: 14 m at 3 km, fused 8 m where 1 gives 0.9 m)."""
     from . import calibrate as C
 
     e, rw = cal.estimates.get("scale"), cal.estimates.get("ref_rw_psd_m2_per_s")
@@ -249,13 +264,14 @@ def _scale_with_drifting_reference(cal, runs, refs, with_bias, prior, defaults) 
     c2 = C.calibrate(runs, p, ["scale"], with_bias=with_bias, prior=prior, refs=refs,
                      defaults=replace(defaults or p, ref_rw_psd_m2_per_s=hi), starts=1)
     e2 = c2.estimates.get("scale")
-    if e2 is None or e2.ci95 is None:
+    if e2 is None or e2.ci95 is None or e2.source != "identified":
         return
+    lo_hi = (min(e.ci95[0], e2.ci95[0]), max(e.ci95[1], e2.ci95[1])) if e.ci95 else e2.ci95
     cal.estimates["scale"] = C.ParamEstimate(
-        e2.value, e2.ci95, e2.source, e2.determined,
-        (e2.note + "; " if e2.note else "") + f"with the reference's drift at the top of its "
-        f"interval ({hi:.2g} m^2/s; the log does not determine it)")
-    cal.params = replace(cal.params, scale=e2.value if e2.source == "identified" else 1.0)
+        e.value, lo_hi, e.source, e.determined,
+        (e.note + "; " if e.note else "") + f"interval widened to take in the scale with the "
+        f"reference's drift at the top of its interval ({hi:.2g} m^2/s, the log does not "
+        f"determine it: {e2.value:.4f})")
 
 
 def _vet_scale(cal, br, ri: RunInputs, t_ref, alt_ref) -> None:
