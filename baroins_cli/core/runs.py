@@ -244,7 +244,8 @@ def _scale_with_drifting_reference(cal, runs, refs, with_bias, prior, defaults) 
     far the reference may drift; when the log does not determine that drift (a random walk
     over a few minutes) or bounds it from above only (at its floor), the scale is identified
     again with the drift at the top of its interval (the safe side: a GPS drifting along a
-    climb looks like a scale), in place.  The estimate stays the joint optimum's; its interval
+    climb looks like a scale), in place.  Where that fit cannot pin the scale, it is
+    undetermined; where it can, the estimate stays the joint optimum's and its interval
     becomes the hull of both: with the reference drifting that much the scale is taught by the
     INS alone, whose model (A, bias walk) is surest of itself exactly where the log says least,
     so that fit's value is a bound on the assumption, not a better estimate (on a simulated
@@ -264,7 +265,16 @@ def _scale_with_drifting_reference(cal, runs, refs, with_bias, prior, defaults) 
     c2 = C.calibrate(runs, p, ["scale"], with_bias=with_bias, prior=prior, refs=refs,
                      defaults=replace(defaults or p, ref_rw_psd_m2_per_s=hi), starts=1)
     e2 = c2.estimates.get("scale")
-    if e2 is None or e2.ci95 is None or e2.source != "identified":
+    if e2 is None or e2.ci95 is None:
+        return
+    if e2.source != "identified":
+        # with that drift the log does not determine the scale at all: it is undetermined
+        # (the baro/reference slopes may still give it, _vet_scale)
+        cal.estimates["scale"] = C.ParamEstimate(
+            e2.value, e2.ci95, e2.source, e2.determined,
+            (e2.note + "; " if e2.note else "") + f"with the reference's drift at the top of "
+            f"its interval ({hi:.2g} m^2/s; the log does not determine it)")
+        cal.params = replace(cal.params, scale=1.0)
         return
     lo_hi = (min(e.ci95[0], e2.ci95[0]), max(e.ci95[1], e2.ci95[1])) if e.ci95 else e2.ci95
     cal.estimates["scale"] = C.ParamEstimate(
