@@ -312,156 +312,168 @@ _NSLOT = 256      # _kf's table of transitions (a power of 2), probed linearly _
 _NPROBE = 4
 
 
-@njit(cache=True, nogil=True)
-def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, s, z0,
-        ref_k, ref_dt, ref_z, ref_w, Rr, qrw, gate, max_reject, huber,
-        store, Xp, Xf, Pp, Pf, K, NU, S, ST):
-    """One pass; returns the innovation log-likelihood (baro and reference updates).
+def _kf_kernel(ni: int, nx: int):
+    """The filter pass compiled for one state layout: ni INS states, nx in all (closure
+    constants).  With the sizes known numba unrolls the small matrix loops, ~2x faster than
+    one kernel taking them as arguments; the arithmetic is that of the generic loops,
+    operation for operation (no fast-math), so the results are the same to the bit."""
 
-    rmul: (m,) multiplier of R per epoch (ground effect); a negative value skips the update
-    (status SKIPPED).  store: write per-epoch outputs (Xp, Xf, Pp, Pf, K, NU, S, ST); else
-    only the likelihood.  ref_w: (len(ref_k),) multiplier of Rr per reference sample (its
-    reported accuracy relative to the others; ones when the log reports none).
-    """
-    m = len(z)
-    x = x0.copy()
-    P = P0.copy()
-    Phi = np.zeros((nx, nx))
-    Q = np.zeros((nx, nx))
-    # (Phi, Q) of each interval dt met so far, in a small hash table keyed by dt's bits: a
-    # log's baro intervals take a few distinct values (a subset's a few hundred) but change
-    # at every other epoch, and the closed forms cost more than the rest of the step
-    keys = np.full(_NSLOT, np.nan)
-    PhiT = np.empty((_NSLOT, nx, nx))
-    QT = np.empty((_NSLOT, nx, nx))
-    dbits = np.empty(1)
-    ibits = dbits.view(np.int64)
-    T = np.zeros((nx, nx))
-    tmp = np.zeros(7)
-    ph = np.zeros(nx)
-    kg = np.zeros(nx)
-    ll = 0.0
-    kappa = math.erf(math.sqrt(0.5 * huber))      # 1 with no Huber (huber = inf)
-    dt_last = -1.0
-    nrej = 0
-    run_nu = 0.0
-    run_t = 0.0
-    ir = 0
-    nref = len(ref_k)
-    for k in range(m):
-        if k > 0:
-            d = dt[k]
-            if d != dt_last:
-                dbits[0] = d
-                b = ibits[0]
-                b ^= b >> 29                # fold every bit of dt into the slot
-                b ^= b >> 13
-                b ^= b >> 7
-                slot = b & (_NSLOT - 1)
-                for _probe in range(_NPROBE):
-                    if keys[slot] == d:
+    @njit(cache=True, nogil=True)
+    def _kf(dt, dh, dv, z, qx, rmul, x0, P0, A, Sb, beta, omega, sigma2, R, s, z0,
+            ref_k, ref_dt, ref_z, ref_w, Rr, qrw, gate, max_reject, huber,
+            store, Xp, Xf, Pp, Pf, K, NU, S, ST):
+        """One pass; returns the innovation log-likelihood (baro and reference updates).
+
+        rmul: (m,) multiplier of R per epoch (ground effect); a negative value skips the update
+        (status SKIPPED).  store: write per-epoch outputs (Xp, Xf, Pp, Pf, K, NU, S, ST); else
+        only the likelihood.  ref_w: (len(ref_k),) multiplier of Rr per reference sample (its
+        reported accuracy relative to the others; ones when the log reports none).
+        """
+        m = len(z)
+        x = x0.copy()
+        P = P0.copy()
+        Phi = np.zeros((nx, nx))
+        Q = np.zeros((nx, nx))
+        # (Phi, Q) of each interval dt met so far, in a small hash table keyed by dt's bits: a
+        # log's baro intervals take a few distinct values (a subset's a few hundred) but change
+        # at every other epoch, and the closed forms cost more than the rest of the step
+        keys = np.full(_NSLOT, np.nan)
+        PhiT = np.empty((_NSLOT, nx, nx))
+        QT = np.empty((_NSLOT, nx, nx))
+        dbits = np.empty(1)
+        ibits = dbits.view(np.int64)
+        T = np.zeros((nx, nx))
+        tmp = np.zeros(7)
+        ph = np.zeros(nx)
+        kg = np.zeros(nx)
+        ll = 0.0
+        kappa = math.erf(math.sqrt(0.5 * huber))      # 1 with no Huber (huber = inf)
+        dt_last = -1.0
+        nrej = 0
+        run_nu = 0.0
+        run_t = 0.0
+        ir = 0
+        nref = len(ref_k)
+        for k in range(m):
+            if k > 0:
+                d = dt[k]
+                if d != dt_last:
+                    dbits[0] = d
+                    b = ibits[0]
+                    b ^= b >> 29                # fold every bit of dt into the slot
+                    b ^= b >> 13
+                    b ^= b >> 7
+                    slot = b & (_NSLOT - 1)
+                    for _probe in range(_NPROBE):
+                        if keys[slot] == d:
+                            break
+                        if _probe < _NPROBE - 1 and keys[slot] == keys[slot]:   # taken: next
+                            slot = (slot + 1) & (_NSLOT - 1)
+                            continue
+                        _transition(d, ni, nx, A, Sb, beta, omega, sigma2, qrw, PhiT[slot],
+                                    QT[slot], tmp)
+                        keys[slot] = d
                         break
-                    if _probe < _NPROBE - 1 and keys[slot] == keys[slot]:   # taken: next
-                        slot = (slot + 1) & (_NSLOT - 1)
-                        continue
-                    _transition(d, ni, nx, A, Sb, beta, omega, sigma2, qrw, PhiT[slot],
-                                QT[slot], tmp)
-                    keys[slot] = d
-                    break
-                Phi = PhiT[slot]
-                Q = QT[slot]
-                dt_last = d
-            # x = Phi x + u
-            for r in range(nx):
-                acc = 0.0
-                for c in range(nx):
-                    acc += Phi[r, c] * x[c]
-                kg[r] = acc
-            for r in range(nx):
-                x[r] = kg[r]
-            x[0] += dh[k]
-            x[1] += dv[k]
-            # P = Phi P Phi^T + Q (+ extra INS noise), Phi's structure written out
-            _phi_left(P, ni, nx, d, Phi)
-            _phi_right(P, ni, nx, d, Phi)
-            for r in range(nx):
-                for c in range(nx):
-                    P[r, c] += Q[r, c]
-            P[0, 0] += qx[k, 0]
-            P[0, 1] += qx[k, 1]
-            P[1, 0] += qx[k, 1]
-            P[1, 1] += qx[k, 2]
-        # ---- baro update: H = [s, 0, (0), 1, 0, (0)]
-        pred = z0 + s * (x[0] - z0) + x[ni]
-        nu = z[k] - pred
-        for r in range(nx):
-            ph[r] = s * P[r, 0] + P[r, ni]
-        Rk = R * rmul[k] if rmul[k] > 0 else R
-        Sk = s * ph[0] + ph[ni] + Rk
-        nis = nu * nu / Sk
-        status = 0
-        if rmul[k] < 0:
-            status = 4
-        elif k > 0 and nis > gate and rmul[k] <= 1.0:
-            nrej += 1
-            run_nu = nu
-            run_t += dt[k]
-            if nrej > max_reject:
-                # re-anchor: the INS is wrong, not the baro; inflate its variances by what the
-                # run of innovations says, then take the update
-                infl_h = nu * nu
-                vr = nu / max(run_t, dt[k])
-                P[0, 0] += infl_h
-                P[1, 1] += vr * vr
+                    Phi = PhiT[slot]
+                    Q = QT[slot]
+                    dt_last = d
+                # x = Phi x + u
                 for r in range(nx):
-                    ph[r] = s * P[r, 0] + P[r, ni]
-                Sk = s * ph[0] + ph[ni] + Rk
-                nis = nu * nu / Sk
-                status = 2
+                    acc = 0.0
+                    for c in range(nx):
+                        acc += Phi[r, c] * x[c]
+                    kg[r] = acc
+                for r in range(nx):
+                    x[r] = kg[r]
+                x[0] += dh[k]
+                x[1] += dv[k]
+                # P = Phi P Phi^T + Q (+ extra INS noise), Phi's structure written out
+                _phi_left(P, ni, nx, d, Phi)
+                _phi_right(P, ni, nx, d, Phi)
+                for r in range(nx):
+                    for c in range(nx):
+                        P[r, c] += Q[r, c]
+                P[0, 0] += qx[k, 0]
+                P[0, 1] += qx[k, 1]
+                P[1, 0] += qx[k, 1]
+                P[1, 1] += qx[k, 2]
+            # ---- baro update: H = [s, 0, (0), 1, 0, (0)]
+            pred = z0 + s * (x[0] - z0) + x[ni]
+            nu = z[k] - pred
+            for r in range(nx):
+                ph[r] = s * P[r, 0] + P[r, ni]
+            Rk = R * rmul[k] if rmul[k] > 0 else R
+            Sk = s * ph[0] + ph[ni] + Rk
+            nis = nu * nu / Sk
+            status = 0
+            if rmul[k] < 0:
+                status = 4
+            elif k > 0 and nis > gate and rmul[k] <= 1.0:
+                nrej += 1
+                run_nu = nu
+                run_t += dt[k]
+                if nrej > max_reject:
+                    # re-anchor: the INS is wrong, not the baro; inflate its variances by what the
+                    # run of innovations says, then take the update
+                    infl_h = nu * nu
+                    vr = nu / max(run_t, dt[k])
+                    P[0, 0] += infl_h
+                    P[1, 1] += vr * vr
+                    for r in range(nx):
+                        ph[r] = s * P[r, 0] + P[r, ni]
+                    Sk = s * ph[0] + ph[ni] + Rk
+                    nis = nu * nu / Sk
+                    status = 2
+                    nrej = 0
+                    run_t = 0.0
+                else:
+                    status = 1
+            else:
                 nrej = 0
                 run_t = 0.0
-            else:
-                status = 1
-        else:
-            nrej = 0
-            run_t = 0.0
-            if rmul[k] > 1.0:
-                status = 5
-        if store:
-            for r in range(nx):
-                Xp[k, r] = x[r]
-                for c in range(nx):
-                    Pp[k, r, c] = P[r, c]
-            NU[k] = nu if k > 0 else np.nan
-            S[k] = Sk
-            ST[k] = status
-        if k > 0 and status != 1 and status != 4:   # ok, reanchored, de-weighted: update
-            # (none at k = 0: the prior is that of the first baro sample itself)
-            ll += _ll_term(Sk, nis, huber, kappa)
-            _update(x, P, ph, kg, Sk, nu, nx)
+                if rmul[k] > 1.0:
+                    status = 5
             if store:
                 for r in range(nx):
-                    K[k, r] = kg[r]
-        elif store:
-            for r in range(nx):
-                K[k, r] = np.nan
-        # ---- reference updates mapped to this epoch: H = [1, d, 0.., 1]
-        while ir < nref and ref_k[ir] == k:
-            d = ref_dt[ir]
-            ic = nx - 1
-            for r in range(nx):
-                ph[r] = P[r, 0] + d * P[r, 1] + P[r, ic]
-            Sr = ph[0] + d * ph[1] + ph[ic] + Rr * ref_w[ir]
-            nur = ref_z[ir] - (x[0] + d * x[1] + x[ic])
-            ll += _ll_term(Sr, nur * nur / Sr, huber, kappa)
-            _update(x, P, ph, kg, Sr, nur, nx)
-            ir += 1
-        if store:
-            for r in range(nx):
-                Xf[k, r] = x[r]
-                for c in range(nx):
-                    Pf[k, r, c] = P[r, c]
-    return ll
+                    Xp[k, r] = x[r]
+                    for c in range(nx):
+                        Pp[k, r, c] = P[r, c]
+                NU[k] = nu if k > 0 else np.nan
+                S[k] = Sk
+                ST[k] = status
+            if k > 0 and status != 1 and status != 4:   # ok, reanchored, de-weighted: update
+                # (none at k = 0: the prior is that of the first baro sample itself)
+                ll += _ll_term(Sk, nis, huber, kappa)
+                _update(x, P, ph, kg, Sk, nu, nx)
+                if store:
+                    for r in range(nx):
+                        K[k, r] = kg[r]
+            elif store:
+                for r in range(nx):
+                    K[k, r] = np.nan
+            # ---- reference updates mapped to this epoch: H = [1, d, 0.., 1]
+            while ir < nref and ref_k[ir] == k:
+                d = ref_dt[ir]
+                ic = nx - 1
+                for r in range(nx):
+                    ph[r] = P[r, 0] + d * P[r, 1] + P[r, ic]
+                Sr = ph[0] + d * ph[1] + ph[ic] + Rr * ref_w[ir]
+                nur = ref_z[ir] - (x[0] + d * x[1] + x[ic])
+                ll += _ll_term(Sr, nur * nur / Sr, huber, kappa)
+                _update(x, P, ph, kg, Sr, nur, nx)
+                ir += 1
+            if store:
+                for r in range(nx):
+                    Xf[k, r] = x[r]
+                    for c in range(nx):
+                        Pf[k, r, c] = P[r, c]
+        return ll
+
+    return _kf
+
+
+#: (ni, nx) -> the pass for that layout: no bias / bias, no reference / reference
+_KF = {(ni, nx): _kf_kernel(ni, nx) for ni in (2, 3) for nx in (ni + 2, ni + 3)}
 
 
 @njit(cache=True)
@@ -701,7 +713,7 @@ def loglik(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Po
     r = ref if has_ref else Reference.empty()
     e1, e2, e3 = np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1)
     e2d = np.zeros((1, 1))
-    return float(_kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0, ni, nx,
+    return float(_KF[(ni, nx)](ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0,
                      p.accel_psd_m2_per_s3, p.bias_psd_m2_per_s5 if with_bias else 0.0,
                      p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2, p.white_noise_std_m ** 2,
                      p.scale, ep.pivot, r.k, r.dt_s - p.ref_delay_s, r.z_m,
@@ -745,8 +757,8 @@ def run(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Polic
     st = np.zeros(m, np.int8)
     r = Reference.empty()
     Sb = p.bias_psd_m2_per_s5 if with_bias else 0.0
-    _kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0, ni, nx,
-        p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2,
+    _KF[(ni, nx)](ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0,
+                p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2,
         p.white_noise_std_m ** 2, p.scale, ep.pivot, r.k, r.dt_s, r.z_m, np.zeros(0), 1.0, 0.0,
         policy.gate_nis, policy.max_reject, policy.huber_nis, True, Xp, Xf, Pp, Pf, K, nu, S, st)
     Xs = Ps = None
