@@ -476,123 +476,138 @@ def _kf_kernel(ni: int, nx: int):
 _KF = {(ni, nx): _kf_kernel(ni, nx) for ni in (2, 3) for nx in (ni + 2, ni + 3)}
 
 
-@njit(cache=True)
-def _rts(dt, ni, nx, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh):
-    """Rauch-Tung-Striebel over one run: Xs, Ps from the filter's stored Xp, Xf, Pp, Pf.
+def _rts_kernel(ni: int, nx: int):
+    """The RTS smoother compiled for one state layout, as :func:`_kf_kernel`."""
 
-    sum_hh[0] receives the sum over every pair of epochs (i, j) of the smoothed altitude
-    errors' covariance (the variance of their mean, times m^2), from P(k, j) = C_k P(k+1, j)
-    for k < j: U_k = sum_{j >= k} P(k, j) e_h = Ps_k e_h + C_k U_{k+1}."""
-    m = Xf.shape[0]
-    Phi = np.zeros((nx, nx))
-    Q = np.zeros((nx, nx))
-    tmp = np.zeros(7)
-    C = np.zeros((nx, nx))
-    B = np.zeros((nx, nx))
-    dx = np.zeros(nx)
-    dP = np.zeros((nx, nx))
-    L = np.zeros((nx, nx))
-    y = np.zeros(nx)
-    U = np.zeros(nx)
-    U1 = np.zeros(nx)
-    for r in range(nx):
-        Xs[m - 1, r] = Xf[m - 1, r]
-        for c in range(nx):
-            Ps[m - 1, r, c] = Pf[m - 1, r, c]
-        U[r] = Pf[m - 1, r, 0]
-    tot = U[0]
-    dt_last = -1.0
-    for k in range(m - 2, -1, -1):
-        d = dt[k + 1]
-        if d != dt_last:
-            _transition(d, ni, nx, A, Sb, beta, omega, sigma2, 0.0, Phi, Q, tmp)
-            dt_last = d
-        # B = Pf Phi^T  (n x n);  C = B Pp^{-1}  ->  C^T = Pp^{-1} B^T (Pp symmetric)
+    @njit(cache=True)
+    def _rts(dt, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh):
+        """Rauch-Tung-Striebel over one run: Xs, Ps from the filter's stored Xp, Xf, Pp, Pf.
+
+        sum_hh[0] receives the sum over every pair of epochs (i, j) of the smoothed altitude
+        errors' covariance (the variance of their mean, times m^2), from P(k, j) = C_k P(k+1, j)
+        for k < j: U_k = sum_{j >= k} P(k, j) e_h = Ps_k e_h + C_k U_{k+1}."""
+        m = Xf.shape[0]
+        Phi = np.zeros((nx, nx))
+        tmp = np.zeros(7)
+        C = np.zeros((nx, nx))
+        B = np.zeros((nx, nx))
+        dx = np.zeros(nx)
+        dP = np.zeros((nx, nx))
+        L = np.zeros((nx, nx))
+        y = np.zeros(nx)
+        U = np.zeros(nx)
+        U1 = np.zeros(nx)
         for r in range(nx):
+            Xs[m - 1, r] = Xf[m - 1, r]
             for c in range(nx):
-                acc = 0.0
-                for q in range(nx):
-                    acc += Pf[k, r, q] * Phi[c, q]
-                B[r, c] = acc
-        # C = B Pp^{-1}: Cholesky of Pp (small, in place of LAPACK's call overhead).  A pivot
-        # lost to rounding (a state fixed by the others: omega = 0 makes the two baro states
-        # one) is dropped: that direction carries no information back (a pseudo-inverse)
-        for r in range(nx):
-            for c in range(r + 1):
-                acc = Pp[k + 1, r, c]
-                for q in range(c):
-                    acc -= L[r, q] * L[c, q]
-                if r == c:
-                    if acc > 1e-9 * Pp[k + 1, r, r] and acc > 0.0:
-                        L[r, r] = math.sqrt(acc)
-                    else:
-                        L[r, r] = 0.0
-                elif L[c, c] > 0.0:
-                    L[r, c] = acc / L[c, c]
-                else:
-                    L[r, c] = 0.0
-        for i in range(nx):          # row i of C solves C_i Pp = B_i: L L^T C_i^T = B_i^T
+                Ps[m - 1, r, c] = Pf[m - 1, r, c]
+            U[r] = Pf[m - 1, r, 0]
+        tot = U[0]
+        # the transitions of the last two intervals met: a log's baro intervals mostly
+        # alternate between two values (the hour log: 13 computed instead of 39 000)
+        Phi2 = np.zeros((2, nx, nx))
+        Q = np.zeros((nx, nx))
+        d2 = np.full(2, -1.0)
+        last = 0
+        for k in range(m - 2, -1, -1):
+            d = dt[k + 1]
+            if d != d2[last]:
+                last = 1 - last
+                if d != d2[last]:
+                    _transition(d, ni, nx, A, Sb, beta, omega, sigma2, 0.0, Phi2[last], Q, tmp)
+                    d2[last] = d
+                Phi = Phi2[last]
+            # B = Pf Phi^T  (n x n);  C = B Pp^{-1}  ->  C^T = Pp^{-1} B^T (Pp symmetric)
             for r in range(nx):
-                if L[r, r] == 0.0:
-                    y[r] = 0.0
-                    continue
-                acc = B[i, r]
-                for q in range(r):
-                    acc -= L[r, q] * y[q]
-                y[r] = acc / L[r, r]
-            for r in range(nx - 1, -1, -1):
-                if L[r, r] == 0.0:
-                    C[i, r] = 0.0
-                    continue
-                acc = y[r]
-                for q in range(r + 1, nx):
-                    acc -= L[q, r] * C[i, q]
-                C[i, r] = acc / L[r, r]
-        for r in range(nx):
-            dx[r] = Xs[k + 1, r] - Xp[k + 1, r]
-        for r in range(nx):
-            acc = Xf[k, r]
-            for c in range(nx):
-                acc += C[r, c] * dx[c]
-            Xs[k, r] = acc
-        for r in range(nx):
-            for c in range(nx):
-                dP[r, c] = Ps[k + 1, r, c] - Pp[k + 1, r, c]
-        for r in range(nx):
-            for c in range(nx):
-                acc = 0.0
-                for q in range(nx):
-                    acc += C[r, q] * dP[q, c]
-                B[r, c] = acc
-        for r in range(nx):
-            for c in range(r, nx):
-                acc = Pf[k, r, c]
-                for q in range(nx):
-                    acc += B[r, q] * C[c, q]
-                Ps[k, r, c] = acc
-                Ps[k, c, r] = acc
-        # smoothing never adds variance: a diagonal below zero or above the filter's is
-        # rounding from a near-singular prediction (two baro states nearly one): keep the
-        # filter's moments there, the safe side
-        bad = False
-        for r in range(nx):
-            if not (-1e-12 <= Ps[k, r, r] <= Pf[k, r, r] * (1.0 + 1e-6) + 1e-12):
-                bad = True
-        if bad:
-            for r in range(nx):
-                Xs[k, r] = Xf[k, r]
                 for c in range(nx):
-                    Ps[k, r, c] = Pf[k, r, c]
-                    C[r, c] = 0.0
-        for r in range(nx):
-            acc = Ps[k, r, 0]
-            for c in range(nx):
-                acc += C[r, c] * U[c]
-            U1[r] = acc
-        for r in range(nx):
-            U[r] = U1[r]
-        tot += 2.0 * U[0] - Ps[k, 0, 0]
-    sum_hh[0] = tot
+                    acc = 0.0
+                    for q in range(nx):
+                        acc += Pf[k, r, q] * Phi[c, q]
+                    B[r, c] = acc
+            # C = B Pp^{-1}: Cholesky of Pp (small, in place of LAPACK's call overhead).  A pivot
+            # lost to rounding (a state fixed by the others: omega = 0 makes the two baro states
+            # one) is dropped: that direction carries no information back (a pseudo-inverse)
+            for r in range(nx):
+                for c in range(r + 1):
+                    acc = Pp[k + 1, r, c]
+                    for q in range(c):
+                        acc -= L[r, q] * L[c, q]
+                    if r == c:
+                        if acc > 1e-9 * Pp[k + 1, r, r] and acc > 0.0:
+                            L[r, r] = math.sqrt(acc)
+                        else:
+                            L[r, r] = 0.0
+                    elif L[c, c] > 0.0:
+                        L[r, c] = acc / L[c, c]
+                    else:
+                        L[r, c] = 0.0
+            for i in range(nx):          # row i of C solves C_i Pp = B_i: L L^T C_i^T = B_i^T
+                for r in range(nx):
+                    if L[r, r] == 0.0:
+                        y[r] = 0.0
+                        continue
+                    acc = B[i, r]
+                    for q in range(r):
+                        acc -= L[r, q] * y[q]
+                    y[r] = acc / L[r, r]
+                for r in range(nx - 1, -1, -1):
+                    if L[r, r] == 0.0:
+                        C[i, r] = 0.0
+                        continue
+                    acc = y[r]
+                    for q in range(r + 1, nx):
+                        acc -= L[q, r] * C[i, q]
+                    C[i, r] = acc / L[r, r]
+            for r in range(nx):
+                dx[r] = Xs[k + 1, r] - Xp[k + 1, r]
+            for r in range(nx):
+                acc = Xf[k, r]
+                for c in range(nx):
+                    acc += C[r, c] * dx[c]
+                Xs[k, r] = acc
+            for r in range(nx):
+                for c in range(nx):
+                    dP[r, c] = Ps[k + 1, r, c] - Pp[k + 1, r, c]
+            for r in range(nx):
+                for c in range(nx):
+                    acc = 0.0
+                    for q in range(nx):
+                        acc += C[r, q] * dP[q, c]
+                    B[r, c] = acc
+            for r in range(nx):
+                for c in range(r, nx):
+                    acc = Pf[k, r, c]
+                    for q in range(nx):
+                        acc += B[r, q] * C[c, q]
+                    Ps[k, r, c] = acc
+                    Ps[k, c, r] = acc
+            # smoothing never adds variance: a diagonal below zero or above the filter's is
+            # rounding from a near-singular prediction (two baro states nearly one): keep the
+            # filter's moments there, the safe side
+            bad = False
+            for r in range(nx):
+                if not (-1e-12 <= Ps[k, r, r] <= Pf[k, r, r] * (1.0 + 1e-6) + 1e-12):
+                    bad = True
+            if bad:
+                for r in range(nx):
+                    Xs[k, r] = Xf[k, r]
+                    for c in range(nx):
+                        Ps[k, r, c] = Pf[k, r, c]
+                        C[r, c] = 0.0
+            for r in range(nx):
+                acc = Ps[k, r, 0]
+                for c in range(nx):
+                    acc += C[r, c] * U[c]
+                U1[r] = acc
+            for r in range(nx):
+                U[r] = U1[r]
+            tot += 2.0 * U[0] - Ps[k, 0, 0]
+        sum_hh[0] = tot
+
+    return _rts
+
+
+_RTS = {(ni, nx): _rts_kernel(ni, nx) for ni, nx in _KF}
 
 
 # ------------------------------------------------------------------------------ public pieces
@@ -765,7 +780,7 @@ def run(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Polic
     if smooth and m >= 2:
         Xs, Ps = np.empty((m, nx)), np.empty((m, nx, nx))
         sum_hh = np.zeros(1)
-        _rts(ep.dt_s, ni, nx, p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s,
+        _RTS[(ni, nx)](ep.dt_s, p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s,
              p.sigma2_m2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh)
         cov_sum = float(sum_hh[0])
     elif smooth:
