@@ -77,9 +77,9 @@ if hasattr(os, "register_at_fork"):
 
 
 def release_pool() -> None:
-    """Stop pmap's two worker threads (idle between calls; the next pmap makes new ones).
-    The console entry calls it before deciding how to exit: the pool's threads are not
-    daemons, and a live non-daemon thread sends it down the slow interpreter shutdown."""
+    """Stop pmap's worker thread (idle between calls; the next pmap makes a new one).
+    The console entry calls it before deciding how to exit: the pool's thread is not a
+    daemon, and a live non-daemon thread sends it down the slow interpreter shutdown."""
     global _POOL
     with _POOL_LOCK:
         pool, _POOL = _POOL, None
@@ -88,9 +88,12 @@ def release_pool() -> None:
 
 
 def pmap(f, points) -> list:
-    """[f(x) for x in points], two at a time on a machine with two cores or more: the
+    """[f(x) for x in points], in two halves at once on a machine with two cores or more: the
     likelihood pass releases the GIL (vertical._kf is nogil), so a gradient's or a Hessian's
-    stencil costs about half.  Results are those of the serial loop, in order."""
+    stencil costs about half.  The second half goes to one worker thread, the first is the
+    caller's: one hand-over per call instead of one per point (the hour log's identification
+    5-8 % less CPU than two workers taking the points one by one).  Results are those of the
+    serial loop, in order; an error is the first the serial loop would meet."""
     global _POOL
     points = list(points)
     if len(points) < 2 or (os.cpu_count() or 1) < 2:
@@ -98,8 +101,17 @@ def pmap(f, points) -> list:
     with _POOL_LOCK:
         if _POOL is None:
             from concurrent.futures import ThreadPoolExecutor
-            _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="baroins-ll")
-    return list(_POOL.map(f, points))
+            _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="baroins-ll")
+        pool = _POOL
+    half = (len(points) + 1) // 2
+    tail = pool.submit(lambda: [f(x) for x in points[half:]])
+    try:
+        head = [f(x) for x in points[:half]]
+    except BaseException:
+        from concurrent.futures import wait
+        wait([tail])                # it may still be running f: never leave it behind
+        raise
+    return head + tail.result()
 
 
 def forward_gradient(f, x, lo, hi, eps: float = 1e-4):
