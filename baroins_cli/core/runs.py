@@ -46,23 +46,21 @@ def segment(tau, imu_gaps, t_imu0, t_imu1, baro_gap_s: float) -> Segmentation:
         has_ins &= ~((tau > a) & (tau < b))
         if m > 1:
             brk[1:] |= (tau[:-1] < b) & (tau[1:] > a)
+    # a run starts at an epoch with INS after one without, or at a break; it ends at the next
+    # start or the next epoch without INS
+    start = has_ins.copy()
+    start[1:] &= ~has_ins[:-1] | brk[1:]
+    first = np.flatnonzero(start)
+    bounds = np.append(np.flatnonzero(start | ~has_ins), m)
+    stop = bounds[np.searchsorted(bounds, first, side="right")]
     seg = Segmentation()
-    lone = []
-    k = 0
-    while k < m:
-        if not has_ins[k]:
-            lone.append(k)
-            k += 1
-            continue
-        j = k + 1
-        while j < m and has_ins[j] and not brk[j]:
-            j += 1
+    lone = ~has_ins
+    for k, j in zip(first.tolist(), stop.tolist()):
         if j - k >= MIN_RUN_EPOCHS:
             seg.runs.append((k, j))
         else:
-            lone.extend(range(k, j))
-        k = j
-    seg.baro_only = np.asarray(lone, np.int64)
+            lone[k:j] = True
+    seg.baro_only = np.flatnonzero(lone).astype(np.int64)
     return seg
 
 
