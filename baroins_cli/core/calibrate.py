@@ -89,8 +89,8 @@ def release_pool() -> None:
 
 def pmap(f, points) -> list:
     """[f(x) for x in points], in two halves at once on a machine with two cores or more: the
-    likelihood pass releases the GIL (vertical._kf is nogil), so a gradient's or a Hessian's
-    stencil costs about half.  The second half goes to one worker thread, the first is the
+    likelihood pass releases the GIL (the kernels of vertical._KF are nogil), so a gradient's
+    or a Hessian's stencil costs about half.  The second half goes to one worker thread, the first is the
     caller's: one hand-over per call instead of one per point (the hour log's identification
     5-8 % less CPU than two workers taking the points one by one).  Results are those of the
     serial loop, in order; an error is the first the serial loop would meet."""
