@@ -312,275 +312,302 @@ _NSLOT = 256      # _kf's table of transitions (a power of 2), probed linearly _
 _NPROBE = 4
 
 
-@njit(cache=True, nogil=True)
-def _kf(dt, dh, dv, z, qx, rmul, x0, P0, ni, nx, A, Sb, beta, omega, sigma2, R, s, z0,
-        ref_k, ref_dt, ref_z, ref_w, Rr, qrw, gate, max_reject, huber,
-        store, Xp, Xf, Pp, Pf, K, NU, S, ST):
-    """One pass; returns the innovation log-likelihood (baro and reference updates).
+def _kf_kernel(ni: int, nx: int):
+    """The filter pass compiled for one state layout: ni INS states, nx in all (closure
+    constants).  With the sizes known numba unrolls the small matrix loops, ~2x faster than
+    one kernel taking them as arguments; the arithmetic is that of the generic loops,
+    operation for operation (no fast-math), so the results are the same to the bit."""
 
-    rmul: (m,) multiplier of R per epoch (ground effect); a negative value skips the update
-    (status SKIPPED).  store: write per-epoch outputs (Xp, Xf, Pp, Pf, K, NU, S, ST); else
-    only the likelihood.  ref_w: (len(ref_k),) multiplier of Rr per reference sample (its
-    reported accuracy relative to the others; ones when the log reports none).
-    """
-    m = len(z)
-    x = x0.copy()
-    P = P0.copy()
-    Phi = np.zeros((nx, nx))
-    Q = np.zeros((nx, nx))
-    # (Phi, Q) of each interval dt met so far, in a small hash table keyed by dt's bits: a
-    # log's baro intervals take a few distinct values (a subset's a few hundred) but change
-    # at every other epoch, and the closed forms cost more than the rest of the step
-    keys = np.full(_NSLOT, np.nan)
-    PhiT = np.empty((_NSLOT, nx, nx))
-    QT = np.empty((_NSLOT, nx, nx))
-    dbits = np.empty(1)
-    ibits = dbits.view(np.int64)
-    T = np.zeros((nx, nx))
-    tmp = np.zeros(7)
-    ph = np.zeros(nx)
-    kg = np.zeros(nx)
-    ll = 0.0
-    kappa = math.erf(math.sqrt(0.5 * huber))      # 1 with no Huber (huber = inf)
-    dt_last = -1.0
-    nrej = 0
-    run_nu = 0.0
-    run_t = 0.0
-    ir = 0
-    nref = len(ref_k)
-    for k in range(m):
-        if k > 0:
-            d = dt[k]
-            if d != dt_last:
-                dbits[0] = d
-                b = ibits[0]
-                b ^= b >> 29                # fold every bit of dt into the slot
-                b ^= b >> 13
-                b ^= b >> 7
-                slot = b & (_NSLOT - 1)
-                for _probe in range(_NPROBE):
-                    if keys[slot] == d:
+    @njit(cache=True, nogil=True)
+    def _kf(dt, dh, dv, z, qx, rmul, x0, P0, A, Sb, beta, omega, sigma2, R, s, z0,
+            ref_k, ref_dt, ref_z, ref_w, Rr, qrw, gate, max_reject, huber,
+            store, Xp, Xf, Pp, Pf, K, NU, S, ST):
+        """One pass; returns the innovation log-likelihood (baro and reference updates).
+
+        rmul: (m,) multiplier of R per epoch (ground effect); a negative value skips the update
+        (status SKIPPED).  store: write per-epoch outputs (Xp, Xf, Pp, Pf, K, NU, S, ST); else
+        only the likelihood.  ref_w: (len(ref_k),) multiplier of Rr per reference sample (its
+        reported accuracy relative to the others; ones when the log reports none).
+        """
+        m = len(z)
+        x = x0.copy()
+        P = P0.copy()
+        Phi = np.zeros((nx, nx))
+        Q = np.zeros((nx, nx))
+        # (Phi, Q) of each interval dt met so far, in a small hash table keyed by dt's bits: a
+        # log's baro intervals take a few distinct values (a subset's a few hundred) but change
+        # at every other epoch, and the closed forms cost more than the rest of the step
+        keys = np.full(_NSLOT, np.nan)
+        PhiT = np.empty((_NSLOT, nx, nx))
+        QT = np.empty((_NSLOT, nx, nx))
+        dbits = np.empty(1)
+        ibits = dbits.view(np.int64)
+        T = np.zeros((nx, nx))
+        tmp = np.zeros(7)
+        ph = np.zeros(nx)
+        kg = np.zeros(nx)
+        ll = 0.0
+        kappa = math.erf(math.sqrt(0.5 * huber))      # 1 with no Huber (huber = inf)
+        dt_last = -1.0
+        nrej = 0
+        run_nu = 0.0
+        run_t = 0.0
+        ir = 0
+        nref = len(ref_k)
+        for k in range(m):
+            if k > 0:
+                d = dt[k]
+                if d != dt_last:
+                    dbits[0] = d
+                    b = ibits[0]
+                    b ^= b >> 29                # fold every bit of dt into the slot
+                    b ^= b >> 13
+                    b ^= b >> 7
+                    slot = b & (_NSLOT - 1)
+                    for _probe in range(_NPROBE):
+                        if keys[slot] == d:
+                            break
+                        if _probe < _NPROBE - 1 and keys[slot] == keys[slot]:   # taken: next
+                            slot = (slot + 1) & (_NSLOT - 1)
+                            continue
+                        _transition(d, ni, nx, A, Sb, beta, omega, sigma2, qrw, PhiT[slot],
+                                    QT[slot], tmp)
+                        keys[slot] = d
                         break
-                    if _probe < _NPROBE - 1 and keys[slot] == keys[slot]:   # taken: next
-                        slot = (slot + 1) & (_NSLOT - 1)
-                        continue
-                    _transition(d, ni, nx, A, Sb, beta, omega, sigma2, qrw, PhiT[slot],
-                                QT[slot], tmp)
-                    keys[slot] = d
-                    break
-                Phi = PhiT[slot]
-                Q = QT[slot]
-                dt_last = d
-            # x = Phi x + u
-            for r in range(nx):
-                acc = 0.0
-                for c in range(nx):
-                    acc += Phi[r, c] * x[c]
-                kg[r] = acc
-            for r in range(nx):
-                x[r] = kg[r]
-            x[0] += dh[k]
-            x[1] += dv[k]
-            # P = Phi P Phi^T + Q (+ extra INS noise), Phi's structure written out
-            _phi_left(P, ni, nx, d, Phi)
-            _phi_right(P, ni, nx, d, Phi)
-            for r in range(nx):
-                for c in range(nx):
-                    P[r, c] += Q[r, c]
-            P[0, 0] += qx[k, 0]
-            P[0, 1] += qx[k, 1]
-            P[1, 0] += qx[k, 1]
-            P[1, 1] += qx[k, 2]
-        # ---- baro update: H = [s, 0, (0), 1, 0, (0)]
-        pred = z0 + s * (x[0] - z0) + x[ni]
-        nu = z[k] - pred
-        for r in range(nx):
-            ph[r] = s * P[r, 0] + P[r, ni]
-        Rk = R * rmul[k] if rmul[k] > 0 else R
-        Sk = s * ph[0] + ph[ni] + Rk
-        nis = nu * nu / Sk
-        status = 0
-        if rmul[k] < 0:
-            status = 4
-        elif k > 0 and nis > gate and rmul[k] <= 1.0:
-            nrej += 1
-            run_nu = nu
-            run_t += dt[k]
-            if nrej > max_reject:
-                # re-anchor: the INS is wrong, not the baro; inflate its variances by what the
-                # run of innovations says, then take the update
-                infl_h = nu * nu
-                vr = nu / max(run_t, dt[k])
-                P[0, 0] += infl_h
-                P[1, 1] += vr * vr
+                    Phi = PhiT[slot]
+                    Q = QT[slot]
+                    dt_last = d
+                # x = Phi x + u
                 for r in range(nx):
-                    ph[r] = s * P[r, 0] + P[r, ni]
-                Sk = s * ph[0] + ph[ni] + Rk
-                nis = nu * nu / Sk
-                status = 2
+                    acc = 0.0
+                    for c in range(nx):
+                        acc += Phi[r, c] * x[c]
+                    kg[r] = acc
+                for r in range(nx):
+                    x[r] = kg[r]
+                x[0] += dh[k]
+                x[1] += dv[k]
+                # P = Phi P Phi^T + Q (+ extra INS noise), Phi's structure written out
+                _phi_left(P, ni, nx, d, Phi)
+                _phi_right(P, ni, nx, d, Phi)
+                for r in range(nx):
+                    for c in range(nx):
+                        P[r, c] += Q[r, c]
+                P[0, 0] += qx[k, 0]
+                P[0, 1] += qx[k, 1]
+                P[1, 0] += qx[k, 1]
+                P[1, 1] += qx[k, 2]
+            # ---- baro update: H = [s, 0, (0), 1, 0, (0)]
+            pred = z0 + s * (x[0] - z0) + x[ni]
+            nu = z[k] - pred
+            for r in range(nx):
+                ph[r] = s * P[r, 0] + P[r, ni]
+            Rk = R * rmul[k] if rmul[k] > 0 else R
+            Sk = s * ph[0] + ph[ni] + Rk
+            nis = nu * nu / Sk
+            status = 0
+            if rmul[k] < 0:
+                status = 4
+            elif k > 0 and nis > gate and rmul[k] <= 1.0:
+                nrej += 1
+                run_nu = nu
+                run_t += dt[k]
+                if nrej > max_reject:
+                    # re-anchor: the INS is wrong, not the baro; inflate its variances by what the
+                    # run of innovations says, then take the update
+                    infl_h = nu * nu
+                    vr = nu / max(run_t, dt[k])
+                    P[0, 0] += infl_h
+                    P[1, 1] += vr * vr
+                    for r in range(nx):
+                        ph[r] = s * P[r, 0] + P[r, ni]
+                    Sk = s * ph[0] + ph[ni] + Rk
+                    nis = nu * nu / Sk
+                    status = 2
+                    nrej = 0
+                    run_t = 0.0
+                else:
+                    status = 1
+            else:
                 nrej = 0
                 run_t = 0.0
-            else:
-                status = 1
-        else:
-            nrej = 0
-            run_t = 0.0
-            if rmul[k] > 1.0:
-                status = 5
-        if store:
-            for r in range(nx):
-                Xp[k, r] = x[r]
-                for c in range(nx):
-                    Pp[k, r, c] = P[r, c]
-            NU[k] = nu if k > 0 else np.nan
-            S[k] = Sk
-            ST[k] = status
-        if k > 0 and status != 1 and status != 4:   # ok, reanchored, de-weighted: update
-            # (none at k = 0: the prior is that of the first baro sample itself)
-            ll += _ll_term(Sk, nis, huber, kappa)
-            _update(x, P, ph, kg, Sk, nu, nx)
+                if rmul[k] > 1.0:
+                    status = 5
             if store:
                 for r in range(nx):
-                    K[k, r] = kg[r]
-        elif store:
-            for r in range(nx):
-                K[k, r] = np.nan
-        # ---- reference updates mapped to this epoch: H = [1, d, 0.., 1]
-        while ir < nref and ref_k[ir] == k:
-            d = ref_dt[ir]
-            ic = nx - 1
-            for r in range(nx):
-                ph[r] = P[r, 0] + d * P[r, 1] + P[r, ic]
-            Sr = ph[0] + d * ph[1] + ph[ic] + Rr * ref_w[ir]
-            nur = ref_z[ir] - (x[0] + d * x[1] + x[ic])
-            ll += _ll_term(Sr, nur * nur / Sr, huber, kappa)
-            _update(x, P, ph, kg, Sr, nur, nx)
-            ir += 1
-        if store:
-            for r in range(nx):
-                Xf[k, r] = x[r]
-                for c in range(nx):
-                    Pf[k, r, c] = P[r, c]
-    return ll
+                    Xp[k, r] = x[r]
+                    for c in range(nx):
+                        Pp[k, r, c] = P[r, c]
+                NU[k] = nu if k > 0 else np.nan
+                S[k] = Sk
+                ST[k] = status
+            if k > 0 and status != 1 and status != 4:   # ok, reanchored, de-weighted: update
+                # (none at k = 0: the prior is that of the first baro sample itself)
+                ll += _ll_term(Sk, nis, huber, kappa)
+                _update(x, P, ph, kg, Sk, nu, nx)
+                if store:
+                    for r in range(nx):
+                        K[k, r] = kg[r]
+            elif store:
+                for r in range(nx):
+                    K[k, r] = np.nan
+            # ---- reference updates mapped to this epoch: H = [1, d, 0.., 1]
+            while ir < nref and ref_k[ir] == k:
+                d = ref_dt[ir]
+                ic = nx - 1
+                for r in range(nx):
+                    ph[r] = P[r, 0] + d * P[r, 1] + P[r, ic]
+                Sr = ph[0] + d * ph[1] + ph[ic] + Rr * ref_w[ir]
+                nur = ref_z[ir] - (x[0] + d * x[1] + x[ic])
+                ll += _ll_term(Sr, nur * nur / Sr, huber, kappa)
+                _update(x, P, ph, kg, Sr, nur, nx)
+                ir += 1
+            if store:
+                for r in range(nx):
+                    Xf[k, r] = x[r]
+                    for c in range(nx):
+                        Pf[k, r, c] = P[r, c]
+        return ll
+
+    return _kf
 
 
-@njit(cache=True)
-def _rts(dt, ni, nx, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh):
-    """Rauch-Tung-Striebel over one run: Xs, Ps from the filter's stored Xp, Xf, Pp, Pf.
+#: (ni, nx) -> the pass for that layout: no bias / bias, no reference / reference
+_KF = {(ni, nx): _kf_kernel(ni, nx) for ni in (2, 3) for nx in (ni + 2, ni + 3)}
 
-    sum_hh[0] receives the sum over every pair of epochs (i, j) of the smoothed altitude
-    errors' covariance (the variance of their mean, times m^2), from P(k, j) = C_k P(k+1, j)
-    for k < j: U_k = sum_{j >= k} P(k, j) e_h = Ps_k e_h + C_k U_{k+1}."""
-    m = Xf.shape[0]
-    Phi = np.zeros((nx, nx))
-    Q = np.zeros((nx, nx))
-    tmp = np.zeros(7)
-    C = np.zeros((nx, nx))
-    B = np.zeros((nx, nx))
-    dx = np.zeros(nx)
-    dP = np.zeros((nx, nx))
-    L = np.zeros((nx, nx))
-    y = np.zeros(nx)
-    U = np.zeros(nx)
-    U1 = np.zeros(nx)
-    for r in range(nx):
-        Xs[m - 1, r] = Xf[m - 1, r]
-        for c in range(nx):
-            Ps[m - 1, r, c] = Pf[m - 1, r, c]
-        U[r] = Pf[m - 1, r, 0]
-    tot = U[0]
-    dt_last = -1.0
-    for k in range(m - 2, -1, -1):
-        d = dt[k + 1]
-        if d != dt_last:
-            _transition(d, ni, nx, A, Sb, beta, omega, sigma2, 0.0, Phi, Q, tmp)
-            dt_last = d
-        # B = Pf Phi^T  (n x n);  C = B Pp^{-1}  ->  C^T = Pp^{-1} B^T (Pp symmetric)
+
+def _rts_kernel(ni: int, nx: int):
+    """The RTS smoother compiled for one state layout, as :func:`_kf_kernel`."""
+
+    @njit(cache=True)
+    def _rts(dt, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh):
+        """Rauch-Tung-Striebel over one run: Xs, Ps from the filter's stored Xp, Xf, Pp, Pf.
+
+        sum_hh[0] receives the sum over every pair of epochs (i, j) of the smoothed altitude
+        errors' covariance (the variance of their mean, times m^2), from P(k, j) = C_k P(k+1, j)
+        for k < j: U_k = sum_{j >= k} P(k, j) e_h = Ps_k e_h + C_k U_{k+1}."""
+        m = Xf.shape[0]
+        Phi = np.zeros((nx, nx))
+        tmp = np.zeros(7)
+        C = np.zeros((nx, nx))
+        B = np.zeros((nx, nx))
+        dx = np.zeros(nx)
+        dP = np.zeros((nx, nx))
+        L = np.zeros((nx, nx))
+        y = np.zeros(nx)
+        U = np.zeros(nx)
+        U1 = np.zeros(nx)
         for r in range(nx):
+            Xs[m - 1, r] = Xf[m - 1, r]
             for c in range(nx):
-                acc = 0.0
-                for q in range(nx):
-                    acc += Pf[k, r, q] * Phi[c, q]
-                B[r, c] = acc
-        # C = B Pp^{-1}: Cholesky of Pp (small, in place of LAPACK's call overhead).  A pivot
-        # lost to rounding (a state fixed by the others: omega = 0 makes the two baro states
-        # one) is dropped: that direction carries no information back (a pseudo-inverse)
-        for r in range(nx):
-            for c in range(r + 1):
-                acc = Pp[k + 1, r, c]
-                for q in range(c):
-                    acc -= L[r, q] * L[c, q]
-                if r == c:
-                    if acc > 1e-9 * Pp[k + 1, r, r] and acc > 0.0:
-                        L[r, r] = math.sqrt(acc)
+                Ps[m - 1, r, c] = Pf[m - 1, r, c]
+            U[r] = Pf[m - 1, r, 0]
+        tot = U[0]
+        # the transitions of the last two intervals met: a log's baro intervals mostly
+        # alternate between two values (the hour log: 13 computed instead of 39 000)
+        Phi2 = np.zeros((2, nx, nx))
+        Q = np.zeros((nx, nx))
+        d2 = np.full(2, -1.0)
+        last = 0
+        for k in range(m - 2, -1, -1):
+            d = dt[k + 1]
+            if d != d2[last]:
+                last = 1 - last
+                if d != d2[last]:
+                    _transition(d, ni, nx, A, Sb, beta, omega, sigma2, 0.0, Phi2[last], Q, tmp)
+                    d2[last] = d
+                Phi = Phi2[last]
+            # B = Pf Phi^T  (n x n);  C = B Pp^{-1}  ->  C^T = Pp^{-1} B^T (Pp symmetric)
+            for r in range(nx):
+                for c in range(nx):
+                    acc = 0.0
+                    for q in range(nx):
+                        acc += Pf[k, r, q] * Phi[c, q]
+                    B[r, c] = acc
+            # C = B Pp^{-1}: Cholesky of Pp (small, in place of LAPACK's call overhead).  A pivot
+            # lost to rounding (a state fixed by the others: omega = 0 makes the two baro states
+            # one) is dropped: that direction carries no information back (a pseudo-inverse)
+            for r in range(nx):
+                for c in range(r + 1):
+                    acc = Pp[k + 1, r, c]
+                    for q in range(c):
+                        acc -= L[r, q] * L[c, q]
+                    if r == c:
+                        if acc > 1e-9 * Pp[k + 1, r, r] and acc > 0.0:
+                            L[r, r] = math.sqrt(acc)
+                        else:
+                            L[r, r] = 0.0
+                    elif L[c, c] > 0.0:
+                        L[r, c] = acc / L[c, c]
                     else:
-                        L[r, r] = 0.0
-                elif L[c, c] > 0.0:
-                    L[r, c] = acc / L[c, c]
-                else:
-                    L[r, c] = 0.0
-        for i in range(nx):          # row i of C solves C_i Pp = B_i: L L^T C_i^T = B_i^T
+                        L[r, c] = 0.0
+            for i in range(nx):          # row i of C solves C_i Pp = B_i: L L^T C_i^T = B_i^T
+                for r in range(nx):
+                    if L[r, r] == 0.0:
+                        y[r] = 0.0
+                        continue
+                    acc = B[i, r]
+                    for q in range(r):
+                        acc -= L[r, q] * y[q]
+                    y[r] = acc / L[r, r]
+                for r in range(nx - 1, -1, -1):
+                    if L[r, r] == 0.0:
+                        C[i, r] = 0.0
+                        continue
+                    acc = y[r]
+                    for q in range(r + 1, nx):
+                        acc -= L[q, r] * C[i, q]
+                    C[i, r] = acc / L[r, r]
             for r in range(nx):
-                if L[r, r] == 0.0:
-                    y[r] = 0.0
-                    continue
-                acc = B[i, r]
-                for q in range(r):
-                    acc -= L[r, q] * y[q]
-                y[r] = acc / L[r, r]
-            for r in range(nx - 1, -1, -1):
-                if L[r, r] == 0.0:
-                    C[i, r] = 0.0
-                    continue
-                acc = y[r]
-                for q in range(r + 1, nx):
-                    acc -= L[q, r] * C[i, q]
-                C[i, r] = acc / L[r, r]
-        for r in range(nx):
-            dx[r] = Xs[k + 1, r] - Xp[k + 1, r]
-        for r in range(nx):
-            acc = Xf[k, r]
-            for c in range(nx):
-                acc += C[r, c] * dx[c]
-            Xs[k, r] = acc
-        for r in range(nx):
-            for c in range(nx):
-                dP[r, c] = Ps[k + 1, r, c] - Pp[k + 1, r, c]
-        for r in range(nx):
-            for c in range(nx):
-                acc = 0.0
-                for q in range(nx):
-                    acc += C[r, q] * dP[q, c]
-                B[r, c] = acc
-        for r in range(nx):
-            for c in range(r, nx):
-                acc = Pf[k, r, c]
-                for q in range(nx):
-                    acc += B[r, q] * C[c, q]
-                Ps[k, r, c] = acc
-                Ps[k, c, r] = acc
-        # smoothing never adds variance: a diagonal below zero or above the filter's is
-        # rounding from a near-singular prediction (two baro states nearly one): keep the
-        # filter's moments there, the safe side
-        bad = False
-        for r in range(nx):
-            if not (-1e-12 <= Ps[k, r, r] <= Pf[k, r, r] * (1.0 + 1e-6) + 1e-12):
-                bad = True
-        if bad:
+                dx[r] = Xs[k + 1, r] - Xp[k + 1, r]
             for r in range(nx):
-                Xs[k, r] = Xf[k, r]
+                acc = Xf[k, r]
                 for c in range(nx):
-                    Ps[k, r, c] = Pf[k, r, c]
-                    C[r, c] = 0.0
-        for r in range(nx):
-            acc = Ps[k, r, 0]
-            for c in range(nx):
-                acc += C[r, c] * U[c]
-            U1[r] = acc
-        for r in range(nx):
-            U[r] = U1[r]
-        tot += 2.0 * U[0] - Ps[k, 0, 0]
-    sum_hh[0] = tot
+                    acc += C[r, c] * dx[c]
+                Xs[k, r] = acc
+            for r in range(nx):
+                for c in range(nx):
+                    dP[r, c] = Ps[k + 1, r, c] - Pp[k + 1, r, c]
+            for r in range(nx):
+                for c in range(nx):
+                    acc = 0.0
+                    for q in range(nx):
+                        acc += C[r, q] * dP[q, c]
+                    B[r, c] = acc
+            for r in range(nx):
+                for c in range(r, nx):
+                    acc = Pf[k, r, c]
+                    for q in range(nx):
+                        acc += B[r, q] * C[c, q]
+                    Ps[k, r, c] = acc
+                    Ps[k, c, r] = acc
+            # smoothing never adds variance: a diagonal below zero or above the filter's is
+            # rounding from a near-singular prediction (two baro states nearly one): keep the
+            # filter's moments there, the safe side
+            bad = False
+            for r in range(nx):
+                if not (-1e-12 <= Ps[k, r, r] <= Pf[k, r, r] * (1.0 + 1e-6) + 1e-12):
+                    bad = True
+            if bad:
+                for r in range(nx):
+                    Xs[k, r] = Xf[k, r]
+                    for c in range(nx):
+                        Ps[k, r, c] = Pf[k, r, c]
+                        C[r, c] = 0.0
+            for r in range(nx):
+                acc = Ps[k, r, 0]
+                for c in range(nx):
+                    acc += C[r, c] * U[c]
+                U1[r] = acc
+            for r in range(nx):
+                U[r] = U1[r]
+            tot += 2.0 * U[0] - Ps[k, 0, 0]
+        sum_hh[0] = tot
+
+    return _rts
+
+
+_RTS = {(ni, nx): _rts_kernel(ni, nx) for ni, nx in _KF}
 
 
 # ------------------------------------------------------------------------------ public pieces
@@ -701,7 +728,7 @@ def loglik(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Po
     r = ref if has_ref else Reference.empty()
     e1, e2, e3 = np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1)
     e2d = np.zeros((1, 1))
-    return float(_kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0, ni, nx,
+    return float(_KF[(ni, nx)](ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0,
                      p.accel_psd_m2_per_s3, p.bias_psd_m2_per_s5 if with_bias else 0.0,
                      p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2, p.white_noise_std_m ** 2,
                      p.scale, ep.pivot, r.k, r.dt_s - p.ref_delay_s, r.z_m,
@@ -745,15 +772,15 @@ def run(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Polic
     st = np.zeros(m, np.int8)
     r = Reference.empty()
     Sb = p.bias_psd_m2_per_s5 if with_bias else 0.0
-    _kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0, ni, nx,
-        p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2,
+    _KF[(ni, nx)](ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0,
+                p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2,
         p.white_noise_std_m ** 2, p.scale, ep.pivot, r.k, r.dt_s, r.z_m, np.zeros(0), 1.0, 0.0,
         policy.gate_nis, policy.max_reject, policy.huber_nis, True, Xp, Xf, Pp, Pf, K, nu, S, st)
     Xs = Ps = None
     if smooth and m >= 2:
         Xs, Ps = np.empty((m, nx)), np.empty((m, nx, nx))
         sum_hh = np.zeros(1)
-        _rts(ep.dt_s, ni, nx, p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s,
+        _RTS[(ni, nx)](ep.dt_s, p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s,
              p.sigma2_m2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh)
         cov_sum = float(sum_hh[0])
     elif smooth:
