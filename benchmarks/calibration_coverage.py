@@ -89,13 +89,15 @@ def _z(v: dict) -> float | None:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="seeds FIRST..FIRST+N-1 (an independent set, beside the fixed 0..19)")
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--out", default="calibration_coverage.json", help="file in benchmarks/results")
     a = ap.parse_args(argv)
     results = {}
     for case in a.cases.split(","):
         rows = []
-        for seed in range(a.seeds):
+        for seed in range(a.first_seed, a.first_seed + a.seeds):
             r = one(case, seed)
             rows.append(r)
             print(f"{case} seed {seed}: fused {r['rms_fused_m']:.3f} m, baro {r['rms_baro_m']:.3f} m, "
