@@ -486,6 +486,98 @@ def sample_times_s(t0_s: float, duration_s: float, rate_hz: float) -> np.ndarray
     return t_us / 1e6
 
 
+@dataclass(frozen=True)
+class ImuSamples:
+    """The logged IMU samples and their truth (IMU clock ``t_s``).
+
+    ``acc_mps2``/``gyr_radps`` (n, 3) logged; ``true`` the trajectory at ``t_s``
+    (``Trajectory.evaluate``); ``f_body_true_mps2`` (n, 3) and ``f_down_true_mps2`` (n,) the
+    error-free specific force (window means in ``average`` mode); ``acc_error_down_mps2`` the
+    constant part of the down specific-force error; ``noise_body_mps2`` (n, 3) the white noise
+    logged; ``effects`` what vibration and clipping did (None when logged directly without
+    them).
+    """
+
+    t_s: np.ndarray
+    true: dict
+    acc_mps2: np.ndarray
+    gyr_radps: np.ndarray
+    f_body_true_mps2: np.ndarray
+    f_down_true_mps2: np.ndarray
+    acc_error_down_mps2: np.ndarray
+    noise_body_mps2: np.ndarray
+    effects: ImuEffects | None
+
+    def stream(self) -> Stream:
+        acc, gyr = self.acc_mps2, self.gyr_radps
+        return Stream("imu", 0, "sim:IMU", pd.DataFrame({
+            "t_s": self.t_s, "acc_x_mps2": acc[:, 0], "acc_y_mps2": acc[:, 1],
+            "acc_z_mps2": acc[:, 2], "gyr_x_radps": gyr[:, 0], "gyr_y_radps": gyr[:, 1],
+            "gyr_z_radps": gyr[:, 2]}))
+
+
+@dataclass(frozen=True)
+class AttitudeSamples:
+    """The logged attitude (ZYX Euler, rad, yaw wrapped to [-pi, pi)) at ``t_s``, and its
+    error when it has more than white noise (None otherwise)."""
+
+    t_s: np.ndarray
+    roll_rad: np.ndarray
+    pitch_rad: np.ndarray
+    yaw_rad: np.ndarray
+    error: AttitudeError | None
+
+    def stream(self) -> Stream:
+        return Stream("attitude", 0, "sim:ATT", pd.DataFrame({
+            "t_s": self.t_s, "roll_rad": self.roll_rad, "pitch_rad": self.pitch_rad,
+            "yaw_rad": self.yaw_rad}))
+
+
+@dataclass(frozen=True)
+class BaroSamples:
+    """The logged baro at ``t_s`` (indicated altitude AMSL, ISA pressure and temperature),
+    its truth ``true`` (``Trajectory.evaluate``) and errors, m: ``gm_m`` (correlated),
+    ``white_m``, ``error_m`` (total, indicated - true), ``scale_error_m`` (None without a
+    scale error); ``ground_pressure_pa`` the ISA pressure at the home altitude."""
+
+    t_s: np.ndarray
+    true: dict
+    alt_m: np.ndarray
+    pressure_pa: np.ndarray
+    temperature_c: np.ndarray
+    gm_m: np.ndarray
+    white_m: np.ndarray
+    error_m: np.ndarray
+    scale_error_m: np.ndarray | None
+    ground_pressure_pa: float
+
+    def stream(self) -> Stream:
+        return Stream("baro", 0, "sim:BARO", pd.DataFrame({
+            "t_s": self.t_s, "alt_m": self.alt_m, "pressure_pa": self.pressure_pa,
+            "temperature_c": self.temperature_c}))
+
+
+@dataclass(frozen=True)
+class RefSamples:
+    """The logged reference (GPS-like) at ``t_s``: altitude AMSL and its error, m, NED
+    velocity (n, 3), m/s, and latitude/longitude, deg."""
+
+    t_s: np.ndarray
+    alt_m: np.ndarray
+    error_m: np.ndarray
+    vel_ned_mps: np.ndarray
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
+
+    def stream(self) -> Stream:
+        n, vel = len(self.t_s), self.vel_ned_mps
+        return Stream("ref", 0, "sim:GPS", pd.DataFrame({
+            "t_s": self.t_s, "alt_m": self.alt_m, "vz_mps": -vel[:, 2],
+            "fix": np.full(n, 3, dtype=np.int64), "n_sats": np.full(n, 14, dtype=np.int64),
+            "lat_deg": self.lat_deg, "lon_deg": self.lon_deg,
+            "vn_mps": vel[:, 0], "ve_mps": vel[:, 1]}))
+
+
 def simulate(profile: str = "copter", duration_s: float | None = None, seed: int = 0,
              params: SimParams | None = None, **errors) -> SimResult:
     """Simulate a flight with known truth.
@@ -530,15 +622,36 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
     traj = make_trajectory(p)
     if p.true_lat_gravity:
         traj = dataclasses.replace(traj, true_lat_gravity=True)
+    imu = _simulate_imu(p, traj, r_acc, r_gyr, r_vib)
+    att = _simulate_attitude(p, traj, r_att, r_agm)
+    baro = _simulate_baro(p, traj, r_gm, r_bw)
+    ref = _simulate_reference(p, traj, r_ref, r_rw, r_gv, r_gh)
+    fs = _flight_series(p, [imu.stream(), att.stream(), baro.stream(), ref.stream(),
+                            _truth_stream(p, traj)], baro.ground_pressure_pa)
+    ev, eb = imu.true, baro.true
+    truth = SimTruth(
+        t_imu_s=imu.t_s, alt_imu_m=ev["alt_m"], vz_imu_mps=ev["vz_mps"],
+        f_down_true_mps2=imu.f_down_true_mps2, f_body_true_mps2=imu.f_body_true_mps2,
+        acc_error_down_mps2=imu.acc_error_down_mps2, acc_noise_body_mps2=imu.noise_body_mps2,
+        roll_rad=ev["roll_rad"], pitch_rad=ev["pitch_rad"], yaw_rad=ev["yaw_rad"],
+        t_baro_s=baro.t_s, alt_baro_true_m=eb["alt_m"], vz_baro_mps=eb["vz_mps"],
+        baro_error_m=baro.error_m, baro_gm_m=baro.gm_m, baro_white_m=baro.white_m,
+        t_ref_s=ref.t_s, ref_error_m=ref.error_m, imu_effects=imu.effects,
+        att_error=att.error, baro_scale_error_m=baro.scale_error_m,
+    )
+    return SimResult(fs, truth, p, traj, baro.ground_pressure_pa)
 
-    # --- IMU -------------------------------------------------------------------------------
+
+def _simulate_imu(p: SimParams, traj: tj.Trajectory, r_acc, r_gyr, r_vib) -> ImuSamples:
+    """Step 2 of the signal path: the IMU at its log rate.  Logged directly without vibration
+    or clipping, here (C^T f + bias + the constant down error + white noise); otherwise by
+    ``imu.simulate_imu``."""
     t_imu = sample_times_s(p.t0_s, p.duration_s, p.log.imu_rate_hz)
     ev = traj.evaluate(t_imu)
     C = ev["C_nb"]
     f_ned = ev["f_ned_mps2"]
     bias = np.asarray(p.imu.acc_bias_mps2, dtype=float)
     acc_err_down = C[:, 2, :] @ bias + p.imu.const_acc_error_mps2
-    extra = {}
     if p.log.imu_mode == "direct" and p.vib.rms_mps2 == 0 and p.imu.acc_range_g == 0:
         f_body = np.einsum("nji,nj->ni", C, f_ned)                     # C^T f
         const_body = C[:, 2, :] * p.imu.const_acc_error_mps2          # C^T [0, 0, dA]
@@ -549,15 +662,17 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
         gyr = tj.body_rates_radps(t_imu, ev["roll_rad"], ev["pitch_rad"], yaw_u)
         sd_gyr = p.imu.gyro_noise_density * np.sqrt(p.log.imu_rate_hz)
         gyr = gyr + r_gyr.standard_normal(gyr.shape) * sd_gyr
-        f_down_true = f_ned[:, 2]
-    else:
-        from .imu import simulate_imu
-        out = simulate_imu(p, traj, t_imu, ev, r_acc, r_gyr, r_vib)
-        acc, gyr, f_body, noise = out["acc"], out["gyr"], out["f_body_true"], out["noise"]
-        f_down_true = out["f_down_true"]
-        extra["imu_effects"] = ImuEffects(out["vib"], out["clipped"], out["throttle"])
+        return ImuSamples(t_imu, ev, acc, gyr, f_body, f_ned[:, 2], acc_err_down, noise, None)
+    from .imu import simulate_imu
+    out = simulate_imu(p, traj, t_imu, ev, r_acc, r_gyr, r_vib)
+    return ImuSamples(t_imu, ev, out["acc"], out["gyr"], out["f_body_true"], out["f_down_true"],
+                      acc_err_down, out["noise"],
+                      ImuEffects(out["vib"], out["clipped"], out["throttle"]))
 
-    # --- attitude --------------------------------------------------------------------------
+
+def _simulate_attitude(p: SimParams, traj: tj.Trajectory, r_att, r_agm) -> AttitudeSamples:
+    """Step 3: the true attitude (``att_delay_s`` ago) plus white noise and the optional
+    first-order Gauss-Markov error, at the attitude rate."""
     t_att = sample_times_s(p.t0_s, p.duration_s, p.log.att_rate_hz)
     ea = traj.evaluate(t_att - p.log.att_delay_s if p.log.att_delay_s else t_att)
     att_noise = r_att.standard_normal((len(t_att), 3)) * p.att.noise_rad
@@ -567,13 +682,18 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
     roll = ea["roll_rad"] + att_noise[:, 0]
     pitch = ea["pitch_rad"] + att_noise[:, 1]
     yaw = _wrap_pi(ea["yaw_rad"] + att_noise[:, 2])
+    error = None
     if p.att.gm_rad > 0 or p.log.att_delay_s > 0:
         et_att = traj.evaluate(t_att) if p.log.att_delay_s else ea
-        extra["att_error"] = AttitudeError(t_att, np.column_stack([
+        error = AttitudeError(t_att, np.column_stack([
             roll - et_att["roll_rad"], pitch - et_att["pitch_rad"],
             _wrap_pi(yaw - et_att["yaw_rad"])]))
+    return AttitudeSamples(t_att, roll, pitch, yaw, error)
 
-    # --- baro ------------------------------------------------------------------------------
+
+def _simulate_baro(p: SimParams, traj: tj.Trajectory, r_gm, r_bw) -> BaroSamples:
+    """Step 4: the indicated altitude (true + Gauss-Markov + white + scale error) and its ISA
+    pressure and temperature at the baro rate."""
     t_baro = sample_times_s(p.t0_s, p.duration_s, p.log.baro_rate_hz)
     eb = traj.evaluate(t_baro)
     gm = GaussMarkov2(p.baro.sigma_m ** 2, p.baro.beta_per_s, p.baro.omega_rad_per_s)
@@ -583,16 +703,22 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
         baro_gm = np.zeros(len(t_baro))
     baro_wn = r_bw.standard_normal(len(t_baro)) * p.baro.white_m
     baro_err = baro_gm + baro_wn
+    scale_err = None
     if p.baro.scale != 1.0:
         scale_err = (p.baro.scale - 1.0) * (eb["alt_m"] - p.site.home_alt_m)
         baro_err = baro_err + scale_err
-        extra["baro_scale_error_m"] = scale_err
     baro_alt = eb["alt_m"] + baro_err
     p_ground = float(isa_standard_pressure_pa(p.site.home_alt_m))
     pressure = isa_pressure_pa(baro_alt - p.site.home_alt_m, p_ground)
     temp_c = isa_temperature_c(eb["alt_m"] - p.site.home_alt_m, p_ground)
+    return BaroSamples(t_baro, eb, baro_alt, pressure, temp_c, baro_gm, baro_wn, baro_err,
+                       scale_err, p_ground)
 
-    # --- reference (GPS-like) ---------------------------------------------------------------
+
+def _simulate_reference(p: SimParams, traj: tj.Trajectory, r_ref, r_rw, r_gv,
+                        r_gh) -> RefSamples:
+    """Step 5: the reference altitude (true ``gps_delay_s`` ago + white noise + random
+    walk), velocity (+ white noise) and position (+ the optional horizontal noise)."""
     t_ref = sample_times_s(p.t0_s, p.duration_s, p.log.gps_rate_hz)
     er = traj.evaluate(np.maximum(t_ref - p.log.gps_delay_s, p.t0_s) if p.log.gps_delay_s else t_ref)
     ref_err = (r_ref.standard_normal(len(t_ref)) * p.gps.noise_m
@@ -604,53 +730,37 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
         dn, de = (r_gh.standard_normal((2, len(t_ref))) * p.gps.hnoise_m)
         lat, lon = tj.ned_to_latlon(er["pos_ned_m"][:, 0] + dn, er["pos_ned_m"][:, 1] + de,
                                     p.site.lat_deg, p.site.lon_deg)
+    return RefSamples(t_ref, ref_alt, ref_err, ref_vel, lat, lon)
 
-    # --- truth (SIM-like) -------------------------------------------------------------------
+
+def _truth_stream(p: SimParams, traj: tj.Trajectory) -> Stream:
+    """Step 6: the SIM-like truth stream (altitude, attitude, NED position, velocity and
+    acceleration) at the truth rate."""
     t_tr = sample_times_s(p.t0_s, p.duration_s, p.log.truth_rate_hz)
     et = traj.evaluate(t_tr)
-    tlat, tlon = et["lat_deg"], et["lon_deg"]
-
-    fw = f"baroins-sim {SIM_VERSION} {p.profile}"
-    fs = FlightSeries(format="sim", meta={
-        "vehicle": p.profile if p.profile in ("copter", "quadplane") else "plane",
-        "firmware": fw, "lat_deg": p.site.lat_deg, "lon_deg": p.site.lon_deg,
-        "home_alt_m": p.site.home_alt_m, "ground_pressure_pa": p_ground, "profile": p.profile,
-        "seed": p.seed,
-    })
-    fs.add(Stream("imu", 0, "sim:IMU", pd.DataFrame({
-        "t_s": t_imu, "acc_x_mps2": acc[:, 0], "acc_y_mps2": acc[:, 1], "acc_z_mps2": acc[:, 2],
-        "gyr_x_radps": gyr[:, 0], "gyr_y_radps": gyr[:, 1], "gyr_z_radps": gyr[:, 2]})))
-    fs.add(Stream("attitude", 0, "sim:ATT", pd.DataFrame({
-        "t_s": t_att, "roll_rad": roll, "pitch_rad": pitch, "yaw_rad": yaw})))
-    fs.add(Stream("baro", 0, "sim:BARO", pd.DataFrame({
-        "t_s": t_baro, "alt_m": baro_alt, "pressure_pa": pressure, "temperature_c": temp_c})))
-    fs.add(Stream("ref", 0, "sim:GPS", pd.DataFrame({
-        "t_s": t_ref, "alt_m": ref_alt, "vz_mps": -ref_vel[:, 2],
-        "fix": np.full(len(t_ref), 3, dtype=np.int64),
-        "n_sats": np.full(len(t_ref), 14, dtype=np.int64),
-        "lat_deg": lat, "lon_deg": lon,
-        "vn_mps": ref_vel[:, 0], "ve_mps": ref_vel[:, 1]})))
-    fs.add(Stream("truth", 0, "sim:SIM", pd.DataFrame({
+    pos, vel, acc = et["pos_ned_m"], et["vel_ned_mps"], et["acc_ned_mps2"]
+    return Stream("truth", 0, "sim:SIM", pd.DataFrame({
         "t_s": t_tr, "alt_m": et["alt_m"], "vz_mps": et["vz_mps"],
         "roll_rad": et["roll_rad"], "pitch_rad": et["pitch_rad"], "yaw_rad": et["yaw_rad"],
-        "lat_deg": tlat, "lon_deg": tlon,
-        "pn_m": et["pos_ned_m"][:, 0], "pe_m": et["pos_ned_m"][:, 1], "pd_m": et["pos_ned_m"][:, 2],
-        "vn_mps": et["vel_ned_mps"][:, 0], "ve_mps": et["vel_ned_mps"][:, 1],
-        "vd_mps": et["vel_ned_mps"][:, 2],
-        "an_mps2": et["acc_ned_mps2"][:, 0], "ae_mps2": et["acc_ned_mps2"][:, 1],
-        "ad_mps2": et["acc_ned_mps2"][:, 2]})))
-    fs.primary = {k: 0 for k in ("imu", "attitude", "baro", "ref", "truth")}
+        "lat_deg": et["lat_deg"], "lon_deg": et["lon_deg"],
+        "pn_m": pos[:, 0], "pe_m": pos[:, 1], "pd_m": pos[:, 2],
+        "vn_mps": vel[:, 0], "ve_mps": vel[:, 1], "vd_mps": vel[:, 2],
+        "an_mps2": acc[:, 0], "ae_mps2": acc[:, 1], "ad_mps2": acc[:, 2]}))
 
-    truth = SimTruth(
-        t_imu_s=t_imu, alt_imu_m=ev["alt_m"], vz_imu_mps=ev["vz_mps"],
-        f_down_true_mps2=f_down_true, f_body_true_mps2=f_body,
-        acc_error_down_mps2=acc_err_down, acc_noise_body_mps2=noise,
-        roll_rad=ev["roll_rad"], pitch_rad=ev["pitch_rad"], yaw_rad=ev["yaw_rad"],
-        t_baro_s=t_baro, alt_baro_true_m=eb["alt_m"], vz_baro_mps=eb["vz_mps"],
-        baro_error_m=baro_err, baro_gm_m=baro_gm, baro_white_m=baro_wn,
-        t_ref_s=t_ref, ref_error_m=ref_err, **extra,
-    )
-    return SimResult(fs, truth, p, traj, p_ground)
+
+def _flight_series(p: SimParams, streams: list[Stream], ground_pressure_pa: float) -> FlightSeries:
+    """The simulated log: its meta (vehicle, firmware, site, ground pressure, profile, seed)
+    and ``streams``, each the primary of its kind."""
+    fs = FlightSeries(format="sim", meta={
+        "vehicle": p.profile if p.profile in ("copter", "quadplane") else "plane",
+        "firmware": f"baroins-sim {SIM_VERSION} {p.profile}", "lat_deg": p.site.lat_deg,
+        "lon_deg": p.site.lon_deg, "home_alt_m": p.site.home_alt_m,
+        "ground_pressure_pa": ground_pressure_pa, "profile": p.profile, "seed": p.seed,
+    })
+    for s in streams:
+        fs.add(s)
+    fs.primary = {s.kind: 0 for s in streams}
+    return fs
 
 
 def make_trajectory(p: SimParams) -> tj.Trajectory:
