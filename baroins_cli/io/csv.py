@@ -46,6 +46,7 @@ from __future__ import annotations
 import io
 import os
 import re
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -341,11 +342,55 @@ def _longest_piece(t: np.ndarray) -> np.ndarray | None:
 
 
 def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
+    """The canonical wide form (the module's docstring): parse, map the columns, read and
+    check the clock, then one stream per kind whose columns are there."""
     damage = Damage()
     data, tail = _cut_partial_tail(data)
     if tail:
         damage.tail_bytes = tail
     no_final_newline = not data.rstrip(b" \t").endswith((b"\n", b"\r"))
+    raw = _parse_wide(data, name)
+    mapping = _column_mapping(raw.columns, name, options)
+    notes = []
+    unknown = [c for c in raw.columns if c not in set(mapping.values())]
+    if unknown:
+        notes.append(f"ignored {len(unknown)} unknown column(s): {', '.join(unknown[:10])}"
+                     + (" ..." if len(unknown) > 10 else ""))
+    tcol = mapping["time_s"]
+    rows = _Rows(raw, _time_s(raw[tcol], tcol, name, float(options.csv_time_scale)))
+    rows = _check_time_order(rows, tcol, data, no_final_newline, damage, name)
+    rows = _keep_longest_piece(rows, damage)
+    raw, t = rows.raw, rows.t_s
+    cols = {canon: _numeric(raw[filecol], filecol, name)
+            for canon, filecol in mapping.items() if canon != "time_s"}
+
+    fs = FlightSeries(format="csv", damage=damage)
+    if damage.tail_bytes:
+        notes.append(f"last line cut short ({damage.tail_bytes} bytes, no newline): dropped")
+    if "lat_deg" in cols:
+        v, p = cols["lat_deg"]
+        fin = v[p & np.isfinite(v)]
+        if len(fin):
+            fs.meta["lat_deg"] = float(fin[0])
+    for kind, table in WIDE_COLUMNS.items():
+        if options.wants(kind):
+            stream = _wide_stream(kind, table, cols, t, notes)
+            if stream is not None:
+                fs.add(stream)
+    if not fs.streams:
+        raise InputError(f"{name} has no usable sensor columns (columns: "
+                         f"{', '.join(raw.columns[:20])}); give time_s with baro_alt_m or pressure_pa "
+                         f"and acc_x_mps2, acc_y_mps2, acc_z_mps2 with roll_rad, pitch_rad, "
+                         f"yaw_rad (or acc_down_mps2) -- the CSV section of the README -- or map "
+                         f"yours with [csv] columns")
+    fs.meta["notes"] = notes
+    fs.meta["csv_form"] = "wide"
+    return fs
+
+
+def _parse_wide(data: bytes, name: str) -> pd.DataFrame:
+    """The file's table, every cell as read (empty cells NaN), column names stripped;
+    InputError when pandas cannot parse it."""
     try:
         raw = pd.read_csv(io.BytesIO(data), keep_default_na=False, na_values=[""],
                           skipinitialspace=True, encoding="utf-8-sig", engine="c",
@@ -355,7 +400,13 @@ def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
         raise InputError(f"{name} is not a readable CSV ({msg}); give one header row and "
                          f"comma-separated numeric columns") from None
     raw.columns = [str(c).strip() for c in raw.columns]
-    # canonical name -> file column
+    return raw
+
+
+def _column_mapping(columns, name: str, options: ReadOptions) -> dict[str, str]:
+    """Canonical name -> file column: ``options.csv_columns`` first (ConfigError for an unknown
+    canonical name, InputError for a column the file lacks), then the file's columns that are
+    canonical names themselves; InputError without a time column."""
     mapping = {}
     for canon, filecol in (options.csv_columns or {}).items():
         if canon not in CANONICAL:
@@ -364,34 +415,48 @@ def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
             near = difflib.get_close_matches(str(canon), CANONICAL, n=1, cutoff=0.0)
             raise ConfigError(f"config key csv.columns maps unknown canonical name {canon!r}; did "
                               f"you mean {near[0]!r}? (valid names: {', '.join(CANONICAL)})")
-        if filecol not in raw.columns:
+        if filecol not in columns:
             raise InputError(f"csv.columns maps {canon!r} to column {filecol!r}, which {name} "
-                             f"does not have (columns: {', '.join(raw.columns[:20])})")
+                             f"does not have (columns: {', '.join(columns[:20])})")
         mapping[canon] = filecol
     used_file_cols = set(mapping.values())
-    for c in raw.columns:
+    for c in columns:
         if c in CANONICAL and c not in mapping and c not in used_file_cols:
             mapping[c] = c
     if "time_s" not in mapping:
-        raise InputError(f"{name} has no time_s column (columns: {', '.join(raw.columns[:20])}); "
+        raise InputError(f"{name} has no time_s column (columns: {', '.join(columns[:20])}); "
                          f"name the time column time_s or map it with [csv] columns = "
                          f"{{time_s = \"...\"}} and set csv.time_scale for its unit")
-    notes = []
-    unknown = [c for c in raw.columns if c not in set(mapping.values())]
-    if unknown:
-        notes.append(f"ignored {len(unknown)} unknown column(s): {', '.join(unknown[:10])}"
-                     + (" ..." if len(unknown) > 10 else ""))
+    return mapping
 
-    tcol = mapping["time_s"]
-    t, tpresent = _numeric(raw[tcol], tcol, name)
+
+def _time_s(col: pd.Series, tcol: str, name: str, scale: float) -> np.ndarray:
+    """The time column in seconds (times ``scale``, csv.time_scale); InputError for a row
+    without a finite time or a column that is not a clock in seconds."""
+    t, tpresent = _numeric(col, tcol, name)
     if not tpresent.all() or not np.isfinite(t).all():
         i = int(np.flatnonzero(~(tpresent & np.isfinite(t)))[0])
         raise InputError(f"{name}: time column {tcol!r} is empty or not finite on line {i + 2}; "
                          f"every row needs a time")
-    scale = float(options.csv_time_scale)
     with np.errstate(over="ignore", invalid="ignore"):
         t = t * scale
     _check_clock(t, scale, tcol, name)
+    return t
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """The rows kept so far: the file's table and its time column, s."""
+
+    raw: pd.DataFrame
+    t_s: np.ndarray
+
+
+def _check_time_order(rows: _Rows, tcol: str, data: bytes, no_final_newline: bool,
+                      damage: Damage, name: str) -> _Rows:
+    """InputError where time goes backwards, except on a last line without a newline (a value
+    cut short): that line is dropped and counted in ``damage`` (in place)."""
+    raw, t = rows.raw, rows.t_s
     back = np.flatnonzero(np.diff(t) < 0)
     if no_final_newline and len(back) and back[-1] == len(t) - 2 and len(t) > 2:
         # the last line, without a newline, goes back in time: a value cut short
@@ -404,72 +469,57 @@ def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
         raise InputError(f"{name}: time goes backwards on line {i + 2} ({t[i]:.6g} s after "
                          f"{t[i - 1]:.6g} s); time_s must be non-decreasing: sort the rows "
                          f"by time")
+    return _Rows(raw, t)
 
+
+def _keep_longest_piece(rows: _Rows, damage: Damage) -> _Rows:
+    """The longest piece between forward time jumps > TIME_JUMP_S; the rows outside it are
+    counted in ``damage`` (in place)."""
+    t = rows.t_s
     keep = _longest_piece(t)
-    if keep is not None:
-        n_drop = int((~keep).sum())
-        damage.records_rejected += n_drop
-        damage.notes.append(f"time jumps by more than {TIME_JUMP_S:g} s: kept the longest "
-                            f"piece ({t[keep][0]:.6g} .. {t[keep][-1]:.6g} s), {n_drop} rows "
-                            f"outside it dropped")
-        raw = raw.iloc[np.flatnonzero(keep)]
-        t = t[keep]
+    if keep is None:
+        return rows
+    n_drop = int((~keep).sum())
+    damage.records_rejected += n_drop
+    damage.notes.append(f"time jumps by more than {TIME_JUMP_S:g} s: kept the longest "
+                        f"piece ({t[keep][0]:.6g} .. {t[keep][-1]:.6g} s), {n_drop} rows "
+                        f"outside it dropped")
+    return _Rows(rows.raw.iloc[np.flatnonzero(keep)], t[keep])
 
-    cols: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    for canon, filecol in mapping.items():
-        if canon == "time_s":
-            continue
-        cols[canon] = _numeric(raw[filecol], filecol, name)
 
-    fs = FlightSeries(format="csv", damage=damage)
-    if damage.tail_bytes:
-        notes.append(f"last line cut short ({damage.tail_bytes} bytes, no newline): dropped")
-    if "lat_deg" in cols:
-        v, p = cols["lat_deg"]
-        fin = v[p & np.isfinite(v)]
-        if len(fin):
-            fs.meta["lat_deg"] = float(fin[0])
-    for kind, table in WIDE_COLUMNS.items():
-        if not options.wants(kind):
-            continue
-        have = [(c, sc) for c, sc in table if c in cols]
-        if not have:
-            continue
-        needs = _GROUP_NEEDS[kind]
-        names = {c for c, _ in have}
-        if kind == "baro":
-            if "baro_alt_m" not in names and "pressure_pa" not in names:
-                notes.append("temperature_c without baro_alt_m or pressure_pa: no baro stream")
-                continue
-        elif not all(n in names for n in needs):
-            missing = [n for n in needs if n not in names]
-            notes.append(f"{kind} columns incomplete (missing {', '.join(missing)}): ignored")
-            continue
-        present = np.zeros(len(t), dtype=bool)
-        for c, _ in have:
-            present |= cols[c][1]
-        if not present.any():
-            continue
-        d = {"t_s": t[present]}
-        for c, sc in have:
-            d[sc] = cols[c][0][present]
-        origin = "CSV " + ",".join(c for c, _ in have)
-        snotes = []
-        if kind == "baro" and "alt_m" not in d:
-            d["alt_m"] = pressure_to_alt_m(d["pressure_pa"])
-            snotes.append("alt_m is the ISA altitude of pressure_pa above the first samples")
-        df = pd.DataFrame(d)
-        first_cols = ["t_s"] + [sc for _, sc in table if sc in df]
-        fs.add(Stream(kind=kind, instance=0, origin=origin, data=df[first_cols], notes=snotes))
-    if not fs.streams:
-        raise InputError(f"{name} has no usable sensor columns (columns: "
-                         f"{', '.join(raw.columns[:20])}); give time_s with baro_alt_m or pressure_pa "
-                         f"and acc_x_mps2, acc_y_mps2, acc_z_mps2 with roll_rad, pitch_rad, "
-                         f"yaw_rad (or acc_down_mps2) -- the CSV section of the README -- or map "
-                         f"yours with [csv] columns")
-    fs.meta["notes"] = notes
-    fs.meta["csv_form"] = "wide"
-    return fs
+def _wide_stream(kind: str, table: list, cols: dict, t: np.ndarray, notes: list) -> Stream | None:
+    """The stream of ``kind`` from the file's columns of it (``table``: WIDE_COLUMNS[kind]) on
+    the rows where any of them has a sample, or None (no columns, or not enough: a note is
+    added to ``notes``, or no sample)."""
+    have = [(c, sc) for c, sc in table if c in cols]
+    if not have:
+        return None
+    needs = _GROUP_NEEDS[kind]
+    names = {c for c, _ in have}
+    if kind == "baro":
+        if "baro_alt_m" not in names and "pressure_pa" not in names:
+            notes.append("temperature_c without baro_alt_m or pressure_pa: no baro stream")
+            return None
+    elif not all(n in names for n in needs):
+        missing = [n for n in needs if n not in names]
+        notes.append(f"{kind} columns incomplete (missing {', '.join(missing)}): ignored")
+        return None
+    present = np.zeros(len(t), dtype=bool)
+    for c, _ in have:
+        present |= cols[c][1]
+    if not present.any():
+        return None
+    d = {"t_s": t[present]}
+    for c, sc in have:
+        d[sc] = cols[c][0][present]
+    origin = "CSV " + ",".join(c for c, _ in have)
+    snotes = []
+    if kind == "baro" and "alt_m" not in d:
+        d["alt_m"] = pressure_to_alt_m(d["pressure_pa"])
+        snotes.append("alt_m is the ISA altitude of pressure_pa above the first samples")
+    df = pd.DataFrame(d)
+    first_cols = ["t_s"] + [sc for _, sc in table if sc in df]
+    return Stream(kind=kind, instance=0, origin=origin, data=df[first_cols], notes=snotes)
 
 
 def _read_ecl_long(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
