@@ -230,27 +230,31 @@ def _start(tau, z, t_imu, f_down, gate: RefGate | None, base):
     return replace(base, **kw)
 
 
-def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int | None = None,
-                    starts: int | None = None) -> StateSpaceFit:
-    """Identify the noise model from AlignedInputs by the innovation likelihood.
+@dataclass(frozen=True)
+class BaroWindow:
+    """The baro samples fit uses: finite, inside the IMU's span and the window, at strictly
+    increasing times.
 
-    Parameters
-    ----------
-    ai : AlignedInputs (baro and INS; a reference when the log has one)
-    cfg : full config (its noise values are the fallback of undetermined parameters; its
-        bias random walk is held; filter.model chooses the bias state)
-    start_s, end_s : window on the log's clock, s
-    max_epochs : decimate to at most this many epochs (None: every baro sample)
-    starts : starting points (None: 1 for long logs, which climb first on a sparser subset)
+    tau_s : baro times minus filter.baro_delay_s (log clock), s
+    alt_m : baro altitude, m
+    t_imu_s : the IMU's times, s
     """
-    from .core import calibrate as C
-    from .core.runs import RunInputs, build_epochs, segment
-    from .core.vertical import Epochs, Prior, Reference
-    from .errors import InputError
-    from .core.fuse import noise_params
 
-    fl = cfg["filter"]
-    with_bias = fl["model"] != "paper"
+    tau_s: np.ndarray
+    alt_m: np.ndarray
+    t_imu_s: np.ndarray
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.tau_s[-1] - self.tau_s[0])
+
+
+def _select_baro_window(ai, fl: dict, start_s=None, end_s=None) -> BaroWindow:
+    """The baro samples of AlignedInputs ``ai`` inside the IMU's span and [start_s, end_s],
+    shifted by the config's baro delay (``fl``: its filter section); InputError with fewer
+    than 20."""
+    from .errors import InputError
+
     tb = np.asarray(ai.t_baro_s, float)
     zb = np.asarray(ai.alt_baro_m, float)
     t_imu = np.asarray(ai.t_s, float)
@@ -267,16 +271,45 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
     if len(tau) < 20:
         raise InputError(f"only {len(tau)} baro samples inside the inertial data; fit needs "
                          f"baro and IMU together (check --start/--end or the log's time base)")
-    f = None if ai.f_down_mps2 is None else np.asarray(ai.f_down_mps2, float)
-    gate = None
-    if ai.t_ref_s is not None and ai.alt_ref_m is not None and len(ai.t_ref_s) >= 10:
-        gate = gate_reference(ai.t_ref_s, ai.alt_ref_m, getattr(ai, "ref_std_m", None))
-        if len(gate.t_s) < 10:
-            gate = None
-    base = noise_params(cfg)
-    defaults_p = base
-    start = _start(tau, z, t_imu, f, gate, base)
-    ri = RunInputs(tau=tau, z=z, t_imu=t_imu, f_down=f, ins_alt=ai.ins_alt_m,
+    return BaroWindow(tau, z, t_imu)
+
+
+def _gated_reference(ai) -> RefGate | None:
+    """The reference of ``ai`` through :func:`gate_reference`, or None when the log has none
+    or fewer than 10 samples are left."""
+    if ai.t_ref_s is None or ai.alt_ref_m is None or len(ai.t_ref_s) < 10:
+        return None
+    gate = gate_reference(ai.t_ref_s, ai.alt_ref_m, getattr(ai, "ref_std_m", None))
+    return gate if len(gate.t_s) >= 10 else None
+
+
+@dataclass(frozen=True)
+class FitRuns:
+    """The likelihood's data: the gap-free runs of baro epochs and their reference samples.
+
+    runs : list of core.vertical.Epochs (every d-th baro sample, d from max_epochs)
+    refs : list of core.vertical.Reference, one per run, or None (no reference)
+    coarse : (runs, refs) of a sparser subset for the first climb of a long log, or None
+    n_epochs : epochs in ``runs``
+    """
+
+    runs: list
+    refs: list | None
+    coarse: tuple | None
+    n_epochs: int
+
+
+def _build_runs(ai, fl: dict, win: BaroWindow, f_down, gate: RefGate | None, start,
+               max_epochs: int | None) -> FitRuns:
+    """Cut the baro window into runs between the logging gaps, build each run's epochs with
+    its INS increments (at the starting values ``start``) and map the reference samples to
+    them; InputError when no run is long enough."""
+    from .core.runs import RunInputs, build_epochs, segment
+    from .core.vertical import Epochs, Reference
+    from .errors import InputError
+
+    tau, z, t_imu = win.tau_s, win.alt_m, win.t_imu_s
+    ri = RunInputs(tau=tau, z=z, t_imu=t_imu, f_down=f_down, ins_alt=ai.ins_alt_m,
                    ins_vz=ai.ins_vz_mps, lat_deg=float(ai.lat_deg),
                    alt_offset_m=float(ai.baro_to_amsl_m),
                    imu_gaps=[(g.start_s, g.end_s) for g in ai.gaps if g.sensor == "imu"],
@@ -310,46 +343,91 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
     if dc > 1:
         c_runs = [mk(np.arange(a, b, d * dc)) for a, b in seg.runs if len(range(a, b, d * dc)) >= 5]
         coarse = (c_runs, refs_for(c_runs, True))
+    return FitRuns(runs, refs, coarse, n_ep)
+
+
+def _calibrate(fr: FitRuns, start, defaults, cfg: dict, with_bias: bool,
+               has_reference: bool, starts: int | None):
+    """core.calibrate.calibrate on the runs from ``start``: the FREE parameters (without the
+    reference's and the scale when there is no reference), fit's Huber threshold, profiled
+    intervals and reference white-noise floor; the undetermined ones fall back to
+    ``defaults``."""
+    from .core import calibrate as C
+    from .core.vertical import Prior
+
+    fl = cfg["filter"]
     prior = Prior(init_alt_std_m=fl["init_alt_std_m"], init_vz_std_mps=fl["init_vz_std_mps"],
                   bias_init_std_mps2=cfg["accelerometer"]["bias_init_std_mps2"])
-    free = [k for k in FREE if gate is not None or not k.startswith(("ref_", "scale"))]
+    free = [k for k in FREE if has_reference or not k.startswith(("ref_", "scale"))]
     if starts is None:
-        starts = 1 if coarse is not None else 3
-    cal = C.calibrate(runs, start, free, with_bias=with_bias, prior=prior, refs=refs,
-                      defaults=defaults_p, starts=starts, coarse=coarse,
-                      huber_nis=HUBER_NIS, profile=PROFILED,
-                      bounds={"ref_white_std_m": (REF_WHITE_FLOOR_M,
-                                                  C.BOUNDS["ref_white_std_m"][1], True)})
-    est = dict(cal.estimates)
-    params = cal.params
-    br = None
-    if gate is not None:
-        from .core.runs import vet_delay
-        vet_delay(cal)          # a latency the log cannot tell from none is not applied
-        if "ref_delay_s" in cal.estimates:
-            est["ref_delay_s"] = cal.estimates["ref_delay_s"]
-            params = replace(params, ref_delay_s=cal.params.ref_delay_s)
-        # the reference where it belongs in time (a lagging GPS tilts the slopes on a climb)
-        br = C.scale_bracket(tau, z, np.asarray(gate.t_s, float) - cal.params.ref_delay_s,
-                             gate.alt_m)
-        g = C.guard_scale(est.get("scale"), br)
-        if g is not None:
-            est["scale"] = g
-            params = replace(params, scale=1.0)
+        starts = 1 if fr.coarse is not None else 3
+    return C.calibrate(fr.runs, start, free, with_bias=with_bias, prior=prior, refs=fr.refs,
+                       defaults=defaults, starts=starts, coarse=fr.coarse,
+                       huber_nis=HUBER_NIS, profile=PROFILED,
+                       bounds={"ref_white_std_m": (REF_WHITE_FLOOR_M,
+                                                   C.BOUNDS["ref_white_std_m"][1], True)})
+
+
+@dataclass
+class _Identified:
+    """What fit reports, amended step by step from the calibration: the estimates (NoiseParams
+    name -> ParamEstimate), the NoiseParams used, and the scale bracket (or None)."""
+
+    estimates: dict
+    params: object
+    scale_bracket: tuple | None = None
+
+    def fall_back(self, k: str, default: float, note: str) -> None:
+        """Parameter ``k`` is undetermined: its ``default`` is used, ``note`` says why."""
+        from .core.calibrate import ParamEstimate
+
+        self.estimates[k] = ParamEstimate(default, self.estimates[k].ci95,
+                                          "default (undetermined)", False, note)
+        self.params = replace(self.params, **{k: default})
+
+
+def _vet_delay_and_scale(cal, win: BaroWindow, gate: RefGate | None) -> _Identified:
+    """The calibration's estimates with the reference's delay and the scale vetted: a delay
+    the log cannot tell from none is not applied, a scale outside the slopes of baro on
+    reference and back (the reference where it belongs in time) is replaced by 1."""
+    from .core import calibrate as C
+    from .core.runs import vet_delay
+
+    ident = _Identified(dict(cal.estimates), cal.params)
+    if gate is None:
+        return ident
+    vet_delay(cal)          # a latency the log cannot tell from none is not applied
+    if "ref_delay_s" in cal.estimates:
+        ident.estimates["ref_delay_s"] = cal.estimates["ref_delay_s"]
+        ident.params = replace(ident.params, ref_delay_s=cal.params.ref_delay_s)
+    # the reference where it belongs in time (a lagging GPS tilts the slopes on a climb)
+    ident.scale_bracket = C.scale_bracket(win.tau_s, win.alt_m,
+                                          np.asarray(gate.t_s, float) - cal.params.ref_delay_s,
+                                          gate.alt_m)
+    g = C.guard_scale(ident.estimates.get("scale"), ident.scale_bracket)
+    if g is not None:
+        ident.estimates["scale"] = g
+        ident.params = replace(ident.params, scale=1.0)
+    return ident
+
+
+def _mark_undetermined_gm(ident: _Identified, defaults, duration_s: float) -> None:
+    """The baro's Gauss-Markov parameters fall back to ``defaults`` (in place) on a record
+    shorter than MIN_CORR_TIMES correlation times, and all three when sigma2 or beta is
+    undetermined."""
+    est = ident.estimates
     b = est.get("beta_per_s")
-    dur = float(tau[-1] - tau[0])
+    dur = duration_s
     if b is not None and b.determined and dur * b.value < MIN_CORR_TIMES:
         n_ct = dur * b.value
         for k in ("sigma2_m2", "beta_per_s", "omega_rad_per_s"):
             e = est.get(k)
             if e is None or not e.determined:
                 continue
-            dv = getattr(defaults_p, k)
-            est[k] = C.ParamEstimate(dv, e.ci95, "default (undetermined)", False,
-                                     f"the record spans {n_ct:.1f} correlation times 1/beta "
-                                     f"(< {MIN_CORR_TIMES:g}): the correlated baro error is not "
-                                     f"determined (likelihood's value {e.value:.3g})")
-            params = replace(params, **{k: dv})
+            ident.fall_back(k, getattr(defaults, k),
+                            f"the record spans {n_ct:.1f} correlation times 1/beta "
+                            f"(< {MIN_CORR_TIMES:g}): the correlated baro error is not "
+                            f"determined (likelihood's value {e.value:.3g})")
     # sigma2, beta and omega describe one process: with its variance or its time constant
     # undetermined, the others mean nothing on their own
     gm = ("sigma2_m2", "beta_per_s", "omega_rad_per_s")
@@ -357,37 +435,76 @@ def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int 
     for k in gm:
         e = est.get(k)
         if lost and e is not None and e.determined:
-            dv = getattr(defaults_p, k)
-            est[k] = C.ParamEstimate(dv, e.ci95, "default (undetermined)", False,
-                                     f"{' and '.join(lost)} undetermined: the correlated baro "
-                                     f"error is not determined (likelihood's value {e.value:.3g})")
-            params = replace(params, **{k: dv})
-    # what calibrate held (the bias walk; the scale with no reference) is not fit's result
-    est = {k: e for k, e in est.items() if e.source != "config"}
+            ident.fall_back(k, getattr(defaults, k),
+                            f"{' and '.join(lost)} undetermined: the correlated baro "
+                            f"error is not determined (likelihood's value {e.value:.3g})")
+
+
+def _reference_warnings(gate: RefGate | None) -> list[str]:
+    """What the user needs to know about the reference: none at all, samples dropped."""
     warnings = []
     if gate is None:
         warnings.append("the log has no reference altitude: the noise model comes from the INS "
                         "against the baro alone (the scale factor needs a reference)")
-    else:
-        if gate.n_dropped_accuracy:
-            warnings.append(f"{gate.n_dropped_accuracy} of {gate.n_in} reference samples dropped: "
-                            f"their reported vertical accuracy is worse than {ACC_GATE:g} x the "
-                            f"median {gate.std_median_m:.3g} m")
-        if gate.n_dropped_jump:
-            warnings.append(f"{gate.n_dropped_jump} of {gate.n_in} reference samples dropped as "
-                            f"jumps (> {JUMP_SIGMAS:g} robust std from their neighbours)")
-        rw = est.get("ref_white_std_m")
-        if gate.std_median_m and rw is not None and rw.determined:
-            # the receiver's accuracy weights the samples; their scale is the likelihood's
-            est["ref_white_std_m"] = replace(rw, note=(
-                (rw.note + "; " if rw.note else "") + f"at the median reported vertical accuracy "
-                f"{gate.std_median_m:.3g} m (the receiver's figure x {rw.value / gate.std_median_m:.2f}); "
-                f"each sample weighted by its reported accuracy"))
+        return warnings
+    if gate.n_dropped_accuracy:
+        warnings.append(f"{gate.n_dropped_accuracy} of {gate.n_in} reference samples dropped: "
+                        f"their reported vertical accuracy is worse than {ACC_GATE:g} x the "
+                        f"median {gate.std_median_m:.3g} m")
+    if gate.n_dropped_jump:
+        warnings.append(f"{gate.n_dropped_jump} of {gate.n_in} reference samples dropped as "
+                        f"jumps (> {JUMP_SIGMAS:g} robust std from their neighbours)")
+    return warnings
+
+
+def _note_reported_accuracy(est: dict, gate: RefGate | None) -> None:
+    """With the receiver's accuracy weighting the reference samples, say (in place) that the
+    reference white noise is that of a sample at the median reported accuracy."""
+    rw = est.get("ref_white_std_m")
+    if gate is None or not gate.std_median_m or rw is None or not rw.determined:
+        return
+    # the receiver's accuracy weights the samples; their scale is the likelihood's
+    est["ref_white_std_m"] = replace(rw, note=(
+        (rw.note + "; " if rw.note else "") + f"at the median reported vertical accuracy "
+        f"{gate.std_median_m:.3g} m (the receiver's figure x {rw.value / gate.std_median_m:.2f}); "
+        f"each sample weighted by its reported accuracy"))
+
+
+def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int | None = None,
+                    starts: int | None = None) -> StateSpaceFit:
+    """Identify the noise model from AlignedInputs by the innovation likelihood.
+
+    Parameters
+    ----------
+    ai : AlignedInputs (baro and INS; a reference when the log has one)
+    cfg : full config (its noise values are the fallback of undetermined parameters; its
+        bias random walk is held; filter.model chooses the bias state)
+    start_s, end_s : window on the log's clock, s
+    max_epochs : decimate to at most this many epochs (None: every baro sample)
+    starts : starting points (None: 1 for long logs, which climb first on a sparser subset)
+    """
+    from .core.fuse import noise_params
+
+    fl = cfg["filter"]
+    with_bias = fl["model"] != "paper"
+    win = _select_baro_window(ai, fl, start_s, end_s)
+    f = None if ai.f_down_mps2 is None else np.asarray(ai.f_down_mps2, float)
+    gate = _gated_reference(ai)
+    defaults = noise_params(cfg)
+    start = _start(win.tau_s, win.alt_m, win.t_imu_s, f, gate, defaults)
+    fr = _build_runs(ai, fl, win, f, gate, start, max_epochs)
+    cal = _calibrate(fr, start, defaults, cfg, with_bias, gate is not None, starts)
+    ident = _vet_delay_and_scale(cal, win, gate)
+    _mark_undetermined_gm(ident, defaults, win.duration_s)
+    # what calibrate held (the bias walk; the scale with no reference) is not fit's result
+    est = {k: e for k, e in ident.estimates.items() if e.source != "config"}
+    _note_reported_accuracy(est, gate)
     rr = None
     if gate is not None and len(gate.t_s) > 1:
         rr = 1.0 / float(np.median(np.diff(gate.t_s)))
-    lk = Likelihood(loglik=cal.loglik, n_epochs=n_ep, n_ref=cal.n_ref, duration_s=dur,
-                    baro_rate_hz=1.0 / float(np.median(np.diff(tau))), ref_rate_hz=rr,
+    lk = Likelihood(loglik=cal.loglik, n_epochs=fr.n_epochs, n_ref=cal.n_ref,
+                    duration_s=win.duration_s,
+                    baro_rate_hz=1.0 / float(np.median(np.diff(win.tau_s))), ref_rate_hz=rr,
                     bias_state=with_bias, evaluations=cal.evaluations)
-    return StateSpaceFit(estimates=est, params=params, likelihood=lk, gate=gate,
-                         scale_bracket=br, warnings=warnings)
+    return StateSpaceFit(estimates=est, params=ident.params, likelihood=lk, gate=gate,
+                         scale_bracket=ident.scale_bracket, warnings=_reference_warnings(gate))
