@@ -508,12 +508,6 @@ class ImuSamples:
     noise_body_mps2: np.ndarray
     effects: ImuEffects | None
 
-    def stream(self) -> Stream:
-        acc, gyr = self.acc_mps2, self.gyr_radps
-        return Stream("imu", 0, "sim:IMU", pd.DataFrame({
-            "t_s": self.t_s, "acc_x_mps2": acc[:, 0], "acc_y_mps2": acc[:, 1],
-            "acc_z_mps2": acc[:, 2], "gyr_x_radps": gyr[:, 0], "gyr_y_radps": gyr[:, 1],
-            "gyr_z_radps": gyr[:, 2]}))
 
 
 @dataclass(frozen=True)
@@ -527,10 +521,6 @@ class AttitudeSamples:
     yaw_rad: np.ndarray
     error: AttitudeError | None
 
-    def stream(self) -> Stream:
-        return Stream("attitude", 0, "sim:ATT", pd.DataFrame({
-            "t_s": self.t_s, "roll_rad": self.roll_rad, "pitch_rad": self.pitch_rad,
-            "yaw_rad": self.yaw_rad}))
 
 
 @dataclass(frozen=True)
@@ -551,10 +541,6 @@ class BaroSamples:
     scale_error_m: np.ndarray | None
     ground_pressure_pa: float
 
-    def stream(self) -> Stream:
-        return Stream("baro", 0, "sim:BARO", pd.DataFrame({
-            "t_s": self.t_s, "alt_m": self.alt_m, "pressure_pa": self.pressure_pa,
-            "temperature_c": self.temperature_c}))
 
 
 @dataclass(frozen=True)
@@ -569,13 +555,6 @@ class RefSamples:
     lat_deg: np.ndarray
     lon_deg: np.ndarray
 
-    def stream(self) -> Stream:
-        n, vel = len(self.t_s), self.vel_ned_mps
-        return Stream("ref", 0, "sim:GPS", pd.DataFrame({
-            "t_s": self.t_s, "alt_m": self.alt_m, "vz_mps": -vel[:, 2],
-            "fix": np.full(n, 3, dtype=np.int64), "n_sats": np.full(n, 14, dtype=np.int64),
-            "lat_deg": self.lat_deg, "lon_deg": self.lon_deg,
-            "vn_mps": vel[:, 0], "ve_mps": vel[:, 1]}))
 
 
 def simulate(profile: str = "copter", duration_s: float | None = None, seed: int = 0,
@@ -626,8 +605,7 @@ def simulate(profile: str = "copter", duration_s: float | None = None, seed: int
     att = _simulate_attitude(p, traj, r_att, r_agm)
     baro = _simulate_baro(p, traj, r_gm, r_bw)
     ref = _simulate_reference(p, traj, r_ref, r_rw, r_gv, r_gh)
-    fs = _flight_series(p, [imu.stream(), att.stream(), baro.stream(), ref.stream(),
-                            _truth_stream(p, traj)], baro.ground_pressure_pa)
+    fs = _flight_series(p, imu, att, baro, ref, _truth_table(p, traj))
     ev, eb = imu.true, baro.true
     truth = SimTruth(
         t_imu_s=imu.t_s, alt_imu_m=ev["alt_m"], vz_imu_mps=ev["vz_mps"],
@@ -733,33 +711,49 @@ def _simulate_reference(p: SimParams, traj: tj.Trajectory, r_ref, r_rw, r_gv,
     return RefSamples(t_ref, ref_alt, ref_err, ref_vel, lat, lon)
 
 
-def _truth_stream(p: SimParams, traj: tj.Trajectory) -> Stream:
-    """Step 6: the SIM-like truth stream (altitude, attitude, NED position, velocity and
+def _truth_table(p: SimParams, traj: tj.Trajectory) -> pd.DataFrame:
+    """Step 6: the SIM-like truth (altitude, attitude, NED position, velocity and
     acceleration) at the truth rate."""
     t_tr = sample_times_s(p.t0_s, p.duration_s, p.log.truth_rate_hz)
     et = traj.evaluate(t_tr)
     pos, vel, acc = et["pos_ned_m"], et["vel_ned_mps"], et["acc_ned_mps2"]
-    return Stream("truth", 0, "sim:SIM", pd.DataFrame({
+    return pd.DataFrame({
         "t_s": t_tr, "alt_m": et["alt_m"], "vz_mps": et["vz_mps"],
         "roll_rad": et["roll_rad"], "pitch_rad": et["pitch_rad"], "yaw_rad": et["yaw_rad"],
         "lat_deg": et["lat_deg"], "lon_deg": et["lon_deg"],
         "pn_m": pos[:, 0], "pe_m": pos[:, 1], "pd_m": pos[:, 2],
         "vn_mps": vel[:, 0], "ve_mps": vel[:, 1], "vd_mps": vel[:, 2],
-        "an_mps2": acc[:, 0], "ae_mps2": acc[:, 1], "ad_mps2": acc[:, 2]}))
+        "an_mps2": acc[:, 0], "ae_mps2": acc[:, 1], "ad_mps2": acc[:, 2]})
 
 
-def _flight_series(p: SimParams, streams: list[Stream], ground_pressure_pa: float) -> FlightSeries:
+def _flight_series(p: SimParams, imu: ImuSamples, att: AttitudeSamples, baro: BaroSamples,
+                   ref: RefSamples, truth: pd.DataFrame) -> FlightSeries:
     """The simulated log: its meta (vehicle, firmware, site, ground pressure, profile, seed)
-    and ``streams``, each the primary of its kind."""
+    and the five streams, imu, attitude, baro, ref and truth, each its kind's primary."""
     fs = FlightSeries(format="sim", meta={
         "vehicle": p.profile if p.profile in ("copter", "quadplane") else "plane",
         "firmware": f"baroins-sim {SIM_VERSION} {p.profile}", "lat_deg": p.site.lat_deg,
         "lon_deg": p.site.lon_deg, "home_alt_m": p.site.home_alt_m,
-        "ground_pressure_pa": ground_pressure_pa, "profile": p.profile, "seed": p.seed,
+        "ground_pressure_pa": baro.ground_pressure_pa, "profile": p.profile, "seed": p.seed,
     })
-    for s in streams:
-        fs.add(s)
-    fs.primary = {s.kind: 0 for s in streams}
+    acc, gyr, vel = imu.acc_mps2, imu.gyr_radps, ref.vel_ned_mps
+    fs.add(Stream("imu", 0, "sim:IMU", pd.DataFrame({
+        "t_s": imu.t_s, "acc_x_mps2": acc[:, 0], "acc_y_mps2": acc[:, 1], "acc_z_mps2": acc[:, 2],
+        "gyr_x_radps": gyr[:, 0], "gyr_y_radps": gyr[:, 1], "gyr_z_radps": gyr[:, 2]})))
+    fs.add(Stream("attitude", 0, "sim:ATT", pd.DataFrame({
+        "t_s": att.t_s, "roll_rad": att.roll_rad, "pitch_rad": att.pitch_rad,
+        "yaw_rad": att.yaw_rad})))
+    fs.add(Stream("baro", 0, "sim:BARO", pd.DataFrame({
+        "t_s": baro.t_s, "alt_m": baro.alt_m, "pressure_pa": baro.pressure_pa,
+        "temperature_c": baro.temperature_c})))
+    fs.add(Stream("ref", 0, "sim:GPS", pd.DataFrame({
+        "t_s": ref.t_s, "alt_m": ref.alt_m, "vz_mps": -vel[:, 2],
+        "fix": np.full(len(ref.t_s), 3, dtype=np.int64),
+        "n_sats": np.full(len(ref.t_s), 14, dtype=np.int64),
+        "lat_deg": ref.lat_deg, "lon_deg": ref.lon_deg,
+        "vn_mps": vel[:, 0], "ve_mps": vel[:, 1]})))
+    fs.add(Stream("truth", 0, "sim:SIM", truth))
+    fs.primary = {k: 0 for k in ("imu", "attitude", "baro", "ref", "truth")}
     return fs
 
 
