@@ -419,37 +419,35 @@ MIN_SAMPLES = 100
 MIN_LAGS = 10
 
 
-def fit_error_model(segments, dt_s: float, *, method: str = "acf", max_lag_s: float = 60.0,
-                    first_order: bool = False, both: bool = False,
-                    estimator: str = "unbiased") -> ErrorModelFit:
-    """Fit the Gauss-Markov baro error model to a segmented error series.
+@dataclass(frozen=True)
+class _Record:
+    """The usable error record and the lags fitted on it.
 
-    Parameters
-    ----------
-    segments : list of 1-D arrays, gap-free regularly sampled baro error pieces, m
-    dt_s : float, sample spacing, s
-    method : "acf" | "mle"
-    max_lag_s : float, longest ACF lag fitted, s (clipped to half the longest segment)
-    first_order : bool, use the first-order model (omega = 0) as the chosen fit
-    both : bool, also run the other method (reported as ``other``)
-    estimator : "unbiased" | "biased" ACF estimator
-
-    Raises
-    ------
-    RecordTooShort
-        Fewer than 100 samples, or fewer than 10 lags to fit.
-    ValueError
-        Bad method name.
+    segments : the non-empty segments, float arrays, m
+    n_samples : samples in all of them
+    duration_s : n_samples x dt, s
+    lag_s : the longest lag fitted (the asked one, or half the longest segment), s
+    kmax : lag_s in samples
+    warnings : the lag range's reduction, if any
     """
-    if method not in ("acf", "mle"):
-        raise ValueError(f"method must be 'acf' or 'mle', got {method!r}")
+
+    segments: list
+    n_samples: int
+    duration_s: float
+    lag_s: float
+    kmax: int
+    warnings: list
+
+
+def _usable_record(segments, dt_s: float, max_lag_s: float) -> _Record:
+    """The record's non-empty segments and the lag range they allow (at most half the longest
+    segment); RecordTooShort with fewer than MIN_SAMPLES samples or MIN_LAGS lags."""
     segs = [np.asarray(s, dtype=float) for s in segments if len(s) > 0]
     n = int(sum(len(s) for s in segs))
     warnings = []
     if n < MIN_SAMPLES:
         raise RecordTooShort(f"only {n} usable baro-error samples (need >= {MIN_SAMPLES})")
     longest = max(len(s) for s in segs)
-    duration = n * dt_s
     lag_cap_s = 0.5 * longest * dt_s
     use_lag_s = float(max_lag_s)
     if use_lag_s > lag_cap_s:
@@ -460,70 +458,104 @@ def fit_error_model(segments, dt_s: float, *, method: str = "acf", max_lag_s: fl
     if kmax < MIN_LAGS:
         raise RecordTooShort(f"the longest gap-free segment is {longest * dt_s:.1f} s: only "
                              f"{kmax} lags to fit (need >= {MIN_LAGS})")
-    acv = autocovariance(segs, dt_s, kmax, estimator=estimator)
-    floor_var = 1e-6 * max(float(acv.acov_m2[0]), 1e-12)
+    return _Record(segs, n, n * dt_s, use_lag_s, kmax, warnings)
 
+
+@dataclass(frozen=True)
+class _OrderPair:
+    """One method's fits of both model orders: as reported (GaussMarkovFit) and as the
+    method returned them (AcfFit or MleFit)."""
+
+    second: GaussMarkovFit
+    first: GaussMarkovFit
+    raw_second: AcfFit | MleFit
+    raw_first: AcfFit | MleFit
+
+    def of_order(self, first_order: bool) -> GaussMarkovFit:
+        return self.first if first_order else self.second
+
+    def raw_of_order(self, first_order: bool) -> AcfFit | MleFit:
+        return self.raw_first if first_order else self.raw_second
+
+
+def _acf_fits(acv: Autocovariance, rec: _Record, dt_s: float, floor_var: float) -> _OrderPair:
+    """The ACF fits of both orders; RecordTooShort when one fails."""
     def acf_fit(order1: bool):
         try:
-            f = fit_acf(acv, max_lag_s=use_lag_s, first_order=order1)
+            f = fit_acf(acv, max_lag_s=rec.lag_s, first_order=order1)
         except (ValueError, np.linalg.LinAlgError) as e:
             raise RecordTooShort(f"the autocorrelation fit failed ({e})") from None
         return f
 
     fa2 = acf_fit(False)
     fa1 = acf_fit(True)
-    g_a2 = from_acf(fa2, n, duration, dt_s, floor_var)
-    g_a1 = from_acf(fa1, n, duration, dt_s, floor_var)
+    return _OrderPair(from_acf(fa2, rec.n_samples, rec.duration_s, dt_s, floor_var),
+                      from_acf(fa1, rec.n_samples, rec.duration_s, dt_s, floor_var), fa2, fa1)
 
+
+def _mle_fits(rec: _Record, dt_s: float, acf: _OrderPair, floor_var: float) -> _OrderPair:
+    """The maximum-likelihood fits of both orders, each started from the ACF fit of its
+    order."""
     def mle_fit(order1: bool, fa: AcfFit):
         start = (fa.sigma2_m2, fa.beta_per_s, fa.omega_rad_per_s, max(fa.white_var_m2, floor_var))
-        g = fit_mle(segs, dt_s, start, first_order=order1)
-        out = from_mle(g, duration, dt_s, floor_var)
-        return out, g
+        return fit_mle(rec.segments, dt_s, start, first_order=order1)
 
-    mle2 = mle1 = None
-    m2raw = m1raw = None
-    if method == "mle" or both:
-        mle2, m2raw = mle_fit(False, fa2)
-        mle1, m1raw = mle_fit(True, fa1)
-        for tag, raw in (("second order", m2raw), ("first order", m1raw)):
-            if tag == "first order" and not first_order:
-                continue
-            for note in raw.notes:
-                warnings.append(f"mle ({tag}): {note}")
-        if not m2raw.converged:
-            warnings.append(f"mle: the optimiser did not report convergence ({m2raw.message})")
-    if method == "acf":
-        second, first = g_a2, g_a1
-        other = (mle1 if first_order else mle2) if both else None
-        band = (fa1 if first_order else fa2).model_band_m2
+    m2raw = mle_fit(False, acf.raw_second)
+    m2 = from_mle(m2raw, rec.duration_s, dt_s, floor_var)
+    m1raw = mle_fit(True, acf.raw_first)
+    m1 = from_mle(m1raw, rec.duration_s, dt_s, floor_var)
+    return _OrderPair(m2, m1, m2raw, m1raw)
+
+
+def _mle_warnings(mle: _OrderPair, first_order: bool) -> list[str]:
+    """The MLE's notes on the orders reported, and its optimiser's non-convergence."""
+    warnings = []
+    for tag, raw in (("second order", mle.raw_second), ("first order", mle.raw_first)):
+        if tag == "first order" and not first_order:
+            continue
+        for note in raw.notes:
+            warnings.append(f"mle ({tag}): {note}")
+    if not mle.raw_second.converged:
+        warnings.append(f"mle: the optimiser did not report convergence "
+                        f"({mle.raw_second.message})")
+    return warnings
+
+
+def _compare_orders(method: str, acv: Autocovariance, acf: _OrderPair,
+                    fits: _OrderPair) -> tuple[float, bool]:
+    """(AIC(first) - AIC(second), whether the first order fits as well) for the chosen
+    method's ``fits``.  The ACF fits are compared under one lag covariance, the second-order
+    fit's (NaN for WLS fits: no likelihood), and the first order also fits as well when the
+    omega interval reaches 0."""
+    if method != "acf":
+        d_aic = float(fits.first.quality["aic"] - fits.second.quality["aic"])
+        return d_aic, bool(d_aic < 2.0)
+    fa2, fa1 = acf.raw_second, acf.raw_first
+    if fa2.quality["estimator"] == "gls":
+        # compare the orders under one lag covariance (the second-order fit's)
+        from .acf import gls_chi2
+
+        ref = (fa2.sigma2_m2, fa2.beta_per_s, fa2.omega_rad_per_s, fa2.white_var_m2)
+        try:
+            c2 = gls_chi2(acv, fa2.lag_fit_s, ref, ref[:3])
+            c1 = gls_chi2(acv, fa2.lag_fit_s, ref, (fa1.sigma2_m2, fa1.beta_per_s, 0.0))
+            d_aic = float((c1 + 4.0) - (c2 + 6.0))
+        except np.linalg.LinAlgError:
+            d_aic = float("nan")
     else:
-        second, first = mle2, mle1
-        other = (g_a1 if first_order else g_a2) if both else None
-        band = mle_band(m1raw if first_order else m2raw, acv.lag_s)
-    chosen = first if first_order else second
-    if method == "acf":
-        if fa2.quality["estimator"] == "gls":
-            # compare the orders under one lag covariance (the second-order fit's)
-            from .acf import gls_chi2
+        d_aic = float("nan")     # WLS residuals are correlated: no likelihood to compare
+    # the omega interval reaching 0 says the same without a likelihood
+    lo_om = fits.second.ci["omega_rad_per_s"][0]
+    return d_aic, bool((np.isfinite(d_aic) and d_aic < 2.0) or lo_om <= 0.0)
 
-            ref = (fa2.sigma2_m2, fa2.beta_per_s, fa2.omega_rad_per_s, fa2.white_var_m2)
-            try:
-                c2 = gls_chi2(acv, fa2.lag_fit_s, ref, ref[:3])
-                c1 = gls_chi2(acv, fa2.lag_fit_s, ref, (fa1.sigma2_m2, fa1.beta_per_s, 0.0))
-                d_aic = float((c1 + 4.0) - (c2 + 6.0))
-            except np.linalg.LinAlgError:
-                d_aic = float("nan")
-        else:
-            d_aic = float("nan")     # WLS residuals are correlated: no likelihood to compare
-        # the omega interval reaching 0 says the same without a likelihood
-        lo_om = second.ci["omega_rad_per_s"][0]
-        as_well = bool((np.isfinite(d_aic) and d_aic < 2.0) or lo_om <= 0.0)
-    else:
-        d_aic = float(first.quality["aic"] - second.quality["aic"])
-        as_well = bool(d_aic < 2.0)
 
-    # warnings a user needs
+def _chosen_fit_warnings(chosen: GaussMarkovFit, method: str, rec: _Record, first_order: bool,
+                         as_well: bool, d_aic: float) -> list[str]:
+    """What a user needs to know about the chosen fit: unresolved white noise, a record or
+    lag range short for the correlation time, the first-order model fitting as well, the ACF
+    falling back to weighted least squares."""
+    warnings = []
+    duration, use_lag_s = rec.duration_s, rec.lag_s
     if not chosen.white_resolved:
         warnings.append(f"white noise not resolved (zero-lag excess {chosen.white_var_m2:.3g} m^2, "
                         f"95 % upper bound {chosen.ci['white_noise_std_m'][1]:.3g} m std): the "
@@ -551,9 +583,55 @@ def fit_error_model(segments, dt_s: float, *, method: str = "acf", max_lag_s: fl
             and duration * chosen.beta_per_s >= 20.0):
         warnings.append("acf: generalised least squares failed or fitted worse; weighted least "
                         "squares used")
-    return ErrorModelFit(chosen=chosen, second=second, first=first, other=other,
+    return warnings
+
+
+def fit_error_model(segments, dt_s: float, *, method: str = "acf", max_lag_s: float = 60.0,
+                    first_order: bool = False, both: bool = False,
+                    estimator: str = "unbiased") -> ErrorModelFit:
+    """Fit the Gauss-Markov baro error model to a segmented error series.
+
+    Parameters
+    ----------
+    segments : list of 1-D arrays, gap-free regularly sampled baro error pieces, m
+    dt_s : float, sample spacing, s
+    method : "acf" | "mle"
+    max_lag_s : float, longest ACF lag fitted, s (clipped to half the longest segment)
+    first_order : bool, use the first-order model (omega = 0) as the chosen fit
+    both : bool, also run the other method (reported as ``other``)
+    estimator : "unbiased" | "biased" ACF estimator
+
+    Raises
+    ------
+    RecordTooShort
+        Fewer than 100 samples, or fewer than 10 lags to fit.
+    ValueError
+        Bad method name.
+    """
+    if method not in ("acf", "mle"):
+        raise ValueError(f"method must be 'acf' or 'mle', got {method!r}")
+    rec = _usable_record(segments, dt_s, max_lag_s)
+    warnings = list(rec.warnings)
+    acv = autocovariance(rec.segments, dt_s, rec.kmax, estimator=estimator)
+    floor_var = 1e-6 * max(float(acv.acov_m2[0]), 1e-12)
+    acf = _acf_fits(acv, rec, dt_s, floor_var)
+    mle = None
+    if method == "mle" or both:
+        mle = _mle_fits(rec, dt_s, acf, floor_var)
+        warnings += _mle_warnings(mle, first_order)
+    if method == "acf":
+        fits, alt = acf, mle
+        band = acf.raw_of_order(first_order).model_band_m2
+    else:
+        fits, alt = mle, acf
+        band = mle_band(mle.raw_of_order(first_order), acv.lag_s)
+    chosen = fits.of_order(first_order)
+    other = alt.of_order(first_order) if both else None
+    d_aic, as_well = _compare_orders(method, acv, acf, fits)
+    warnings += _chosen_fit_warnings(chosen, method, rec, first_order, as_well, d_aic)
+    return ErrorModelFit(chosen=chosen, second=fits.second, first=fits.first, other=other,
                          first_order_fits_as_well=as_well, delta_aic=d_aic, acv=acv,
-                         acf_band=band, max_lag_s=use_lag_s, warnings=warnings)
+                         acf_band=band, max_lag_s=rec.lag_s, warnings=warnings)
 
 
 def undetermined_parameters(f) -> list[str]:
