@@ -315,8 +315,16 @@ def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool =
     -------
     AcfFit
     """
-    from scipy.optimize import least_squares
+    lags = _fit_lags(acv, max_lag_s, min_lag_s, max_points)
+    wls = _wls_fit(acv, lags, first_order, start)
+    fit = _gls_refine(acv, lags, wls.theta, first_order, gls)
+    return _acf_result(acv, lags, fit, wls.w, first_order)
 
+
+def _fit_lags(acv: Autocovariance, max_lag_s: float, min_lag_s: float | None,
+              max_points: int) -> np.ndarray:
+    """The lags fitted, in samples: min_lag_s (default one sample) to max_lag_s, at most
+    max_points of them (every s-th lag when the range holds more); ValueError below 4."""
     dt = acv.dt_s
     kmin = 1 if min_lag_s is None else max(1, int(round(min_lag_s / dt)))
     kmax = int(min(np.floor(max_lag_s / dt + 1e-9), len(acv.acov_m2) - 1))
@@ -326,56 +334,97 @@ def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool =
     # lags of a fine-sampled record carry almost the same information, and the GLS cost grows
     # with the cube of the number of lags
     stride = max(1, int(np.ceil((kmax - kmin + 1) / max_points)))
-    lags = np.arange(kmin, kmax + 1, stride)
+    return np.arange(kmin, kmax + 1, stride)
+
+
+def _wls_solve(tau, y, w, start, first_order: bool, scale: float, dt: float) -> tuple:
+    """One weighted least-squares fit of phi(tau) to y (weights w, sigma2 in units of
+    ``scale``) from ``start``: (sigma2, beta, omega)."""
+    from scipy.optimize import least_squares
+
+    sw = np.sqrt(w / w.mean())
+    if first_order:
+        def res(p):
+            return sw * (gm_acf(tau, p[0] * scale, p[1], 0.0) - y) / scale
+
+        def jac(p):
+            J = _jac(tau, p[0] * scale, p[1], 0.0)[:, :2]
+            J[:, 0] *= scale
+            return sw[:, None] * J / scale
+        x0 = [start[0] / scale, start[1]]
+        lb, ub = [0.0, 1e-9], [np.inf, np.inf]
+    else:
+        def res(p):
+            return sw * (gm_acf(tau, p[0] * scale, p[1], p[2]) - y) / scale
+
+        def jac(p):
+            J = _jac(tau, p[0] * scale, p[1], p[2])
+            J[:, 0] *= scale
+            return sw[:, None] * J / scale
+        x0 = [start[0] / scale, start[1], max(start[2], 1e-6)]
+        lb, ub = [0.0, 1e-9, 0.0], [np.inf, np.inf, np.pi / dt]
+    x0 = np.clip(x0, np.array(lb) + 1e-12, ub)
+    sol = least_squares(res, x0, jac=jac, bounds=(lb, ub), method="trf", x_scale="jac",
+                        xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=2000)
+    p = sol.x
+    s2, b = p[0] * scale, p[1]
+    om = 0.0 if first_order else p[2]
+    return s2, b, om
+
+
+@dataclass(frozen=True)
+class _WlsFit:
+    """The weighted least-squares stage: (sigma2, beta, omega) and the weights, 1/m^4."""
+
+    theta: tuple
+    w: np.ndarray
+
+
+def _wls_fit(acv: Autocovariance, lags, first_order: bool, start) -> _WlsFit:
+    """The unweighted fit from ``start`` (default: the coarse grid), reweighted twice with
+    Bartlett's variances at the current fit: a robust start for the GLS."""
+    dt = acv.dt_s
     tau = lags * dt
     y = acv.acov_m2[lags]
     g0 = float(acv.acov_m2[0])
     scale = max(abs(g0), 1e-30)
-
-    def solve(w, start):
-        sw = np.sqrt(w / w.mean())
-        if first_order:
-            def res(p):
-                return sw * (gm_acf(tau, p[0] * scale, p[1], 0.0) - y) / scale
-
-            def jac(p):
-                J = _jac(tau, p[0] * scale, p[1], 0.0)[:, :2]
-                J[:, 0] *= scale
-                return sw[:, None] * J / scale
-            x0 = [start[0] / scale, start[1]]
-            lb, ub = [0.0, 1e-9], [np.inf, np.inf]
-        else:
-            def res(p):
-                return sw * (gm_acf(tau, p[0] * scale, p[1], p[2]) - y) / scale
-
-            def jac(p):
-                J = _jac(tau, p[0] * scale, p[1], p[2])
-                J[:, 0] *= scale
-                return sw[:, None] * J / scale
-            x0 = [start[0] / scale, start[1], max(start[2], 1e-6)]
-            lb, ub = [0.0, 1e-9, 0.0], [np.inf, np.inf, np.pi / dt]
-        x0 = np.clip(x0, np.array(lb) + 1e-12, ub)
-        sol = least_squares(res, x0, jac=jac, bounds=(lb, ub), method="trf", x_scale="jac",
-                            xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=2000)
-        p = sol.x
-        s2, b = p[0] * scale, p[1]
-        om = 0.0 if first_order else p[2]
-        return s2, b, om
-
     w = np.ones_like(y)
     if start is None:
         start = _grid_start(tau, y, w, first_order)
-    s2, b, om = solve(w, start)
+    s2, b, om = _wls_solve(tau, y, w, start, first_order, scale, dt)
     # reweight with Bartlett variances at the unweighted fit (a robust start for the GLS)
     for _ in range(2):
         C = bartlett_cov(s2, b, om, max(g0 - s2, 0.0), dt, lags, acv.pairs, acv.n_samples,
                          acv.estimator)
         w = 1.0 / np.clip(np.diag(C), 1e-300, None)
-        s2, b, om = solve(w, (s2, b, om))
+        s2, b, om = _wls_solve(tau, y, w, (s2, b, om), first_order, scale, dt)
+    return _WlsFit((s2, b, om), w)
+
+
+@dataclass(frozen=True)
+class _GlsFit:
+    """The fit kept: ``method`` "gls" (with ``Lc`` the Cholesky factor of Bartlett's
+    covariance at ``theta``) or "wls" (``Lc`` None), ``theta`` (sigma2, beta, omega)."""
+
+    method: str
+    theta: tuple
+    Lc: np.ndarray | None
+
+
+def _gls_refine(acv: Autocovariance, lags, wls_theta: tuple, first_order: bool,
+                gls) -> _GlsFit:
+    """Generalised least squares from the WLS fit with Bartlett's full lag covariance at the
+    current fit, iterated; the WLS fit stands on a short record (``gls`` "auto"), when the
+    covariance is not positive definite or a solve fails, or when the GLS curve fits
+    visibly worse."""
+    dt = acv.dt_s
+    tau = lags * dt
+    y = acv.acov_m2[lags]
+    g0 = float(acv.acov_m2[0])
     # generalised least squares with Bartlett's full lag covariance at the current fit,
     # iterated: far more efficient than WLS because neighbouring lags are nearly collinear
     nparam = 2 if first_order else 3
-    wls_theta = (s2, b, om)
+    s2, b, om = wls_theta
     # GLS needs Bartlett's covariance to be right, i.e. a record many correlation times long;
     # on short records its near-singular covariance rewards curves with large smooth residuals
     # (an offset is "cheap" when all lags look perfectly correlated): keep WLS there
@@ -399,19 +448,31 @@ def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool =
         theta = new
         if np.all(step[:nparam] < 1e-5):
             break
-    if method == "gls":
-        tss0 = float(np.sum((y - y.mean()) ** 2)) or 1.0
+    if method != "gls":
+        return _GlsFit("wls", wls_theta, None)
+    tss0 = float(np.sum((y - y.mean()) ** 2)) or 1.0
 
-        def r2(p):
-            return 1.0 - float(np.sum((y - gm_acf(tau, *p)) ** 2)) / tss0
-        if r2(theta) < r2(wls_theta) - 0.05:       # visibly worse than WLS: distrust it
-            method = "wls"
-        else:
-            s2, b, om = (float(v) for v in theta)
-            C = bartlett_cov(s2, b, om, max(g0 - s2, 0.0), dt, lags, acv.pairs, acv.n_samples,
-                             acv.estimator)
-            Lc = _chol(C)
+    def r2(p):
+        return 1.0 - float(np.sum((y - gm_acf(tau, *p)) ** 2)) / tss0
+    if r2(theta) < r2(wls_theta) - 0.05:       # visibly worse than WLS: distrust it
+        return _GlsFit("wls", wls_theta, None)
+    s2, b, om = (float(v) for v in theta)
+    C = bartlett_cov(s2, b, om, max(g0 - s2, 0.0), dt, lags, acv.pairs, acv.n_samples,
+                     acv.estimator)
+    return _GlsFit("gls", (s2, b, om), _chol(C))
 
+
+def _acf_result(acv: Autocovariance, lags, fit: _GlsFit, w, first_order: bool) -> AcfFit:
+    """The AcfFit of the fit kept: the parameter covariance ((J' C^-1 J)^-1 for GLS, the
+    sandwich with the weights ``w`` for WLS), the white variance and its standard error,
+    the fit's quality and the 95 % band of the fitted curve."""
+    dt = acv.dt_s
+    tau = lags * dt
+    y = acv.acov_m2[lags]
+    g0 = float(acv.acov_m2[0])
+    method, Lc = fit.method, fit.Lc
+    s2, b, om = fit.theta
+    nparam = 2 if first_order else 3
     r_w = g0 - s2
     all_lags = np.concatenate([[0], lags])
     Call = bartlett_cov(s2, b, om, max(r_w, 0.0), dt, all_lags, acv.pairs, acv.n_samples,
@@ -453,12 +514,17 @@ def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool =
         "aic": float(chi2 + logdet + 2 * nparam),
         "n_lags": int(n),
     }
-    # 95 % band of the fitted curve on all lags of acv (delta method)
-    tau_all = acv.lag_s
-    Jall = _jac(tau_all, s2, b, om)[:, :k]
-    sd = np.sqrt(np.clip(np.einsum("ij,jk,ik->i", Jall, cov_p, Jall), 0.0, None))
-    mid = gm_acf(tau_all, s2, b, om)
-    band = np.vstack([mid - Z95 * sd, mid + Z95 * sd])
     return AcfFit(sigma2_m2=float(s2), beta_per_s=float(b), omega_rad_per_s=float(om),
                   white_var_m2=float(r_w), cov=cov, white_var_se_m2=r_se,
-                  first_order=first_order, lag_fit_s=tau, quality=quality, model_band_m2=band)
+                  first_order=first_order, lag_fit_s=tau, quality=quality,
+                  model_band_m2=_model_band(acv.lag_s, (s2, b, om), cov_p, k))
+
+
+def _model_band(lag_s, theta: tuple, cov_p, k: int) -> np.ndarray:
+    """(2, L+1) 95 % band of the fitted curve at ``lag_s`` (delta method; cov_p the (k, k)
+    covariance of the first k parameters)."""
+    s2, b, om = theta
+    Jall = _jac(lag_s, s2, b, om)[:, :k]
+    sd = np.sqrt(np.clip(np.einsum("ij,jk,ik->i", Jall, cov_p, Jall), 0.0, None))
+    mid = gm_acf(lag_s, s2, b, om)
+    return np.vstack([mid - Z95 * sd, mid + Z95 * sd])
