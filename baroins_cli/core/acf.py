@@ -315,16 +315,27 @@ def fit_acf(acv: Autocovariance, *, max_lag_s: float = 60.0, first_order: bool =
     -------
     AcfFit
     """
-    lags = _fit_lags(acv, max_lag_s, min_lag_s, max_points)
-    wls = _wls_fit(acv, lags, first_order, start)
-    fit = _gls_refine(acv, lags, wls.theta, first_order, gls)
-    return _acf_result(acv, lags, fit, wls.w, first_order)
+    lag_set = _fit_lags(acv, max_lag_s, min_lag_s, max_points)
+    wls = _wls_fit(acv, lag_set, first_order, start)
+    fit = _gls_refine(acv, lag_set, wls.theta, first_order, gls)
+    return _acf_result(acv, lag_set, fit, wls.w, first_order)
+
+
+@dataclass(frozen=True)
+class _LagSet:
+    """The lags fitted: ``k`` in samples, ``tau_s`` in seconds, the sample autocovariance
+    ``y_m2`` there, and ``g0_m2`` at lag 0 (the variance)."""
+
+    k: np.ndarray
+    tau_s: np.ndarray
+    y_m2: np.ndarray
+    g0_m2: float
 
 
 def _fit_lags(acv: Autocovariance, max_lag_s: float, min_lag_s: float | None,
-              max_points: int) -> np.ndarray:
-    """The lags fitted, in samples: min_lag_s (default one sample) to max_lag_s, at most
-    max_points of them (every s-th lag when the range holds more); ValueError below 4."""
+              max_points: int) -> _LagSet:
+    """The lags fitted: min_lag_s (default one sample) to max_lag_s, at most max_points of
+    them (every s-th lag when the range holds more); ValueError below 4."""
     dt = acv.dt_s
     kmin = 1 if min_lag_s is None else max(1, int(round(min_lag_s / dt)))
     kmax = int(min(np.floor(max_lag_s / dt + 1e-9), len(acv.acov_m2) - 1))
@@ -334,7 +345,8 @@ def _fit_lags(acv: Autocovariance, max_lag_s: float, min_lag_s: float | None,
     # lags of a fine-sampled record carry almost the same information, and the GLS cost grows
     # with the cube of the number of lags
     stride = max(1, int(np.ceil((kmax - kmin + 1) / max_points)))
-    return np.arange(kmin, kmax + 1, stride)
+    lags = np.arange(kmin, kmax + 1, stride)
+    return _LagSet(lags, lags * dt, acv.acov_m2[lags], float(acv.acov_m2[0]))
 
 
 def _wls_solve(tau, y, w, start, first_order: bool, scale: float, dt: float) -> tuple:
@@ -380,13 +392,11 @@ class _WlsFit:
     w: np.ndarray
 
 
-def _wls_fit(acv: Autocovariance, lags, first_order: bool, start) -> _WlsFit:
+def _wls_fit(acv: Autocovariance, lag_set: _LagSet, first_order: bool, start) -> _WlsFit:
     """The unweighted fit from ``start`` (default: the coarse grid), reweighted twice with
     Bartlett's variances at the current fit: a robust start for the GLS."""
     dt = acv.dt_s
-    tau = lags * dt
-    y = acv.acov_m2[lags]
-    g0 = float(acv.acov_m2[0])
+    lags, tau, y, g0 = lag_set.k, lag_set.tau_s, lag_set.y_m2, lag_set.g0_m2
     scale = max(abs(g0), 1e-30)
     w = np.ones_like(y)
     if start is None:
@@ -411,16 +421,14 @@ class _GlsFit:
     Lc: np.ndarray | None
 
 
-def _gls_refine(acv: Autocovariance, lags, wls_theta: tuple, first_order: bool,
+def _gls_refine(acv: Autocovariance, lag_set: _LagSet, wls_theta: tuple, first_order: bool,
                 gls) -> _GlsFit:
     """Generalised least squares from the WLS fit with Bartlett's full lag covariance at the
     current fit, iterated; the WLS fit stands on a short record (``gls`` "auto"), when the
     covariance is not positive definite or a solve fails, or when the GLS curve fits
     visibly worse."""
     dt = acv.dt_s
-    tau = lags * dt
-    y = acv.acov_m2[lags]
-    g0 = float(acv.acov_m2[0])
+    lags, tau, y, g0 = lag_set.k, lag_set.tau_s, lag_set.y_m2, lag_set.g0_m2
     # generalised least squares with Bartlett's full lag covariance at the current fit,
     # iterated: far more efficient than WLS because neighbouring lags are nearly collinear
     nparam = 2 if first_order else 3
@@ -462,14 +470,12 @@ def _gls_refine(acv: Autocovariance, lags, wls_theta: tuple, first_order: bool,
     return _GlsFit("gls", (s2, b, om), _chol(C))
 
 
-def _acf_result(acv: Autocovariance, lags, fit: _GlsFit, w, first_order: bool) -> AcfFit:
+def _acf_result(acv: Autocovariance, lag_set: _LagSet, fit: _GlsFit, w, first_order: bool) -> AcfFit:
     """The AcfFit of the fit kept: the parameter covariance ((J' C^-1 J)^-1 for GLS, the
     sandwich with the weights ``w`` for WLS), the white variance and its standard error,
     the fit's quality and the 95 % band of the fitted curve."""
     dt = acv.dt_s
-    tau = lags * dt
-    y = acv.acov_m2[lags]
-    g0 = float(acv.acov_m2[0])
+    lags, tau, y, g0 = lag_set.k, lag_set.tau_s, lag_set.y_m2, lag_set.g0_m2
     method, Lc = fit.method, fit.Lc
     s2, b, om = fit.theta
     nparam = 2 if first_order else 3
