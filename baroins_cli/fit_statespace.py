@@ -416,11 +416,11 @@ def _mark_undetermined_gm(ident: _Identified, defaults, duration_s: float) -> No
     shorter than MIN_CORR_TIMES correlation times, and all three when sigma2 or beta is
     undetermined."""
     est = ident.estimates
+    gm = ("sigma2_m2", "beta_per_s", "omega_rad_per_s")
     b = est.get("beta_per_s")
-    dur = duration_s
-    if b is not None and b.determined and dur * b.value < MIN_CORR_TIMES:
-        n_ct = dur * b.value
-        for k in ("sigma2_m2", "beta_per_s", "omega_rad_per_s"):
+    if b is not None and b.determined and duration_s * b.value < MIN_CORR_TIMES:
+        n_ct = duration_s * b.value
+        for k in gm:
             e = est.get(k)
             if e is None or not e.determined:
                 continue
@@ -430,7 +430,6 @@ def _mark_undetermined_gm(ident: _Identified, defaults, duration_s: float) -> No
                             f"determined (likelihood's value {e.value:.3g})")
     # sigma2, beta and omega describe one process: with its variance or its time constant
     # undetermined, the others mean nothing on their own
-    gm = ("sigma2_m2", "beta_per_s", "omega_rad_per_s")
     lost = [k for k in gm[:2] if k in est and not est[k].determined]
     for k in gm:
         e = est.get(k)
