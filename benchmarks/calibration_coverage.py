@@ -87,11 +87,10 @@ def _z(v: dict) -> float | None:
 
 
 def main(argv=None):
+    from benchmarks.fit_coverage import seed_arguments
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--first-seed", type=int, default=0,
-                    help="seeds FIRST..FIRST+N-1 (an independent set, beside the fixed 0..19)")
-    ap.add_argument("--cases", default=",".join(CASES))
+    seed_arguments(ap, 20, CASES)
     ap.add_argument("--out", default="calibration_coverage.json", help="file in benchmarks/results")
     a = ap.parse_args(argv)
     results = {}

@@ -168,12 +168,17 @@ def table(results: dict) -> str:
     return "\n".join(rows)
 
 
+def seed_arguments(ap, seeds: int, cases: dict) -> None:
+    """--seeds, --first-seed (an independent set beside the fixed 0..N-1) and --cases."""
+    ap.add_argument("--seeds", type=int, default=seeds)
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="seeds FIRST..FIRST+N-1 (an independent set beside the fixed 0..N-1)")
+    ap.add_argument("--cases", default=",".join(cases))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=40)
-    ap.add_argument("--first-seed", type=int, default=0,
-                    help="seeds FIRST..FIRST+N-1 (an independent set; results get a _fromFIRST tag)")
-    ap.add_argument("--cases", default=",".join(CASES))
+    seed_arguments(ap, 40, CASES)
     ap.add_argument("--method", default="mle")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--duration", type=float, default=None, help="override every case's duration, s")
