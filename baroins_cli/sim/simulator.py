@@ -509,7 +509,6 @@ class ImuSamples:
     effects: ImuEffects | None
 
 
-
 @dataclass(frozen=True)
 class AttitudeSamples:
     """The logged attitude (ZYX Euler, rad, yaw wrapped to [-pi, pi)) at ``t_s``, and its
@@ -520,7 +519,6 @@ class AttitudeSamples:
     pitch_rad: np.ndarray
     yaw_rad: np.ndarray
     error: AttitudeError | None
-
 
 
 @dataclass(frozen=True)
@@ -542,7 +540,6 @@ class BaroSamples:
     ground_pressure_pa: float
 
 
-
 @dataclass(frozen=True)
 class RefSamples:
     """The logged reference (GPS-like) at ``t_s``: altitude AMSL and its error, m, NED
@@ -554,7 +551,6 @@ class RefSamples:
     vel_ned_mps: np.ndarray
     lat_deg: np.ndarray
     lon_deg: np.ndarray
-
 
 
 def simulate(profile: str = "copter", duration_s: float | None = None, seed: int = 0,
@@ -659,13 +655,13 @@ def _simulate_attitude(p: SimParams, traj: tj.Trajectory, r_att, r_agm) -> Attit
                                                p.att.gm_tau_s, r_agm)
     roll = ea["roll_rad"] + att_noise[:, 0]
     pitch = ea["pitch_rad"] + att_noise[:, 1]
-    yaw = _wrap_pi(ea["yaw_rad"] + att_noise[:, 2])
+    yaw = tj.wrap_pi(ea["yaw_rad"] + att_noise[:, 2])
     error = None
     if p.att.gm_rad > 0 or p.log.att_delay_s > 0:
         et_att = traj.evaluate(t_att) if p.log.att_delay_s else ea
         error = AttitudeError(t_att, np.column_stack([
             roll - et_att["roll_rad"], pitch - et_att["pitch_rad"],
-            _wrap_pi(yaw - et_att["yaw_rad"])]))
+            tj.wrap_pi(yaw - et_att["yaw_rad"])]))
     return AttitudeSamples(t_att, roll, pitch, yaw, error)
 
 
@@ -780,10 +776,6 @@ def _gauss_markov1(n: int, dt_s: float, sigma: float, tau_s: float, rng) -> np.n
     w = rng.standard_normal((n, 3)) * sigma * np.sqrt(1.0 - phi * phi)
     w[0] = rng.standard_normal(3) * sigma
     return lfilter([1.0], [1.0, -phi], w, axis=0)
-
-
-def _wrap_pi(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 ned_to_latlon = tj.ned_to_latlon

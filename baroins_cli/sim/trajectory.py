@@ -231,6 +231,11 @@ def euler_to_quat(roll, pitch, yaw) -> np.ndarray:
     ], axis=-1)
 
 
+def wrap_pi(a):
+    """Angles wrapped to [-pi, pi), rad."""
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
 def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
@@ -469,7 +474,7 @@ def paper_profile(duration_s: float, lat_deg: float, lon_deg: float = 77.6,
     # the heading at rest: the runway's until the take-off roll is under way, the roll-out's
     # track once it has begun (the track is the heading while moving; the chain only fills the
     # standstills, so the nose does not swing back to the runway heading after landing)
-    h_end = float(np.angle(np.exp(1j * trk[-1])))
+    h_end = float(wrap_pi(trk[-1]))
     yaw = QuinticChain.from_knots([(0.0, heading0_rad), (ground_s + 35.0, heading0_rad),
                                    (td, h_end), (D + 1.0, h_end)])
     return Trajectory(north, east, down, yaw, "aircraft", D, home_alt_m, lat_deg, lon_deg, t0_s)
