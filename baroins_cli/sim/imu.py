@@ -107,6 +107,14 @@ class Vibration:
         return out
 
 
+def logged_white_std_mps2(p) -> float:
+    """Std of the white accelerometer noise on one logged sample, per axis: the density at
+    the sensor's rate when every m-th sample is logged (``instant``), at the log rate otherwise
+    (``average``: N samples' mean has the log rate's std)."""
+    rate = p.log.imu_internal_rate_hz if p.log.imu_mode == "instant" else p.log.imu_rate_hz
+    return p.imu.acc_noise_density * np.sqrt(rate)
+
+
 def internal_factor(p) -> int:
     """N internal samples per logged sample (1 for ``direct``/``instant``)."""
     if p.log.imu_mode != "average":

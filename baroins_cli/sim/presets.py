@@ -119,14 +119,11 @@ def true_noise(p) -> dict:
     throttle 1), ``acc_effective_psd_m2ps3`` = (white var + vibration var) / log rate (a white
     stand-in for the vibration, defined only as such), ``acc_bias_body_mps2``.
     """
+    from .imu import internal_factor, logged_white_std_mps2
+
     fs = p.log.imu_rate_hz
-    if p.log.imu_mode == "instant":
-        std = p.imu.acc_noise_density * np.sqrt(p.log.imu_internal_rate_hz)
-        n = 1
-    else:
-        std = p.imu.acc_noise_density * np.sqrt(fs)
-        from .imu import internal_factor
-        n = internal_factor(p)
+    std = logged_white_std_mps2(p)
+    n = internal_factor(p)           # 1 unless averaged
     r = np.asarray(p.vib.harmonics, dtype=float)
     f_h = p.vib.freq_hz * np.arange(1, len(r) + 1)
     gain = boxcar_gain(f_h, fs, n) if p.log.imu_mode == "average" else np.ones(len(r))

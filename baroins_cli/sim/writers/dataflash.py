@@ -197,9 +197,10 @@ def dataflash_bytes(result) -> bytes:
         VD=tr["vd_mps"].to_numpy(), AN=tr["an_mps2"].to_numpy(), AE=tr["ae_mps2"].to_numpy(),
         AD=tr["ad_mps2"].to_numpy()))))
 
+    from ..imu import logged_white_std_mps2
+
     bias = p.imu.acc_bias_mps2
-    sensor_rate = p.log.imu_internal_rate_hz if p.log.imu_mode == "instant" else p.log.imu_rate_hz
     params = {"SIM_BARO_RND": p.baro.white_m, "SIM_ACC1_BIAS_X": bias[0],
               "SIM_ACC1_BIAS_Y": bias[1], "SIM_ACC1_BIAS_Z": bias[2],
-              "SIM_ACC1_RND": p.imu.acc_noise_density * np.sqrt(sensor_rate)}
+              "SIM_ACC1_RND": logged_white_std_mps2(p)}
     return _header_bytes(result.firmware, params) + interleave(blocks)
