@@ -22,49 +22,60 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
 BIN = Path(sys.executable).parent / "baroins"
 DURATION_S = {"copter": (90, 600), "plane": (300, 1200), "quadplane": (300, 900),
               "paper": (900, 3600)}
 FIT_KEYS = ("sigma2_m2", "beta_per_s", "omega_rad_per_s", "white_noise_std_m")
 
 
-def draw(rng) -> tuple[str, str, dict]:
-    """A profile, a log format and the simulate options of one random flight."""
+#: simulate's flat keyword -> its command-line option
+OPTION = {"profile": "--profile", "seed": "--seed", "duration_s": "--duration",
+          "imu_rate_hz": "--imu-rate", "att_rate_hz": "--att-rate", "baro_rate_hz": "--baro-rate",
+          "baro_sigma_m": "--baro-sigma", "baro_white_m": "--baro-white",
+          "baro_beta_per_s": "--baro-beta", "baro_omega_rad_per_s": "--baro-omega",
+          "acc_noise_density": "--acc-noise-density", "imu_mode": "--imu-mode",
+          "vib_rms_mps2": "--vib-rms"}
+
+
+def draw(rng) -> tuple[str, dict]:
+    """A log format and the flat simulate keywords of one random flight."""
     prof = str(rng.choice(["copter", "plane", "quadplane", "paper", "copter"]))
     fmt = str(rng.choice(["bin", "tlog", "ulg", "csv"]))
     lo, hi = DURATION_S[prof]
-    opt = {"--profile": prof, "--seed": int(rng.integers(1000, 9999)),
-           "--duration": round(float(rng.uniform(lo, hi)))}
+    kw = {"profile": prof, "seed": int(rng.integers(1000, 9999)),
+          "duration_s": round(float(rng.uniform(lo, hi)))}
     if prof != "paper":           # the paper's aircraft keeps its own sensors
-        opt.update({"--imu-rate": int(rng.choice([25, 50, 100, 200, 400])),
-                    "--att-rate": int(rng.choice([10, 25, 50])),
-                    "--baro-rate": int(rng.choice([5, 10, 20, 50])),
-                    "--baro-sigma": round(float(rng.uniform(0.1, 4)), 2),
-                    "--baro-white": round(float(rng.uniform(0.05, 1.0)), 2),
-                    "--baro-beta": round(float(rng.uniform(0.005, 0.2)), 3),
-                    "--baro-omega": round(float(rng.uniform(0.0, 0.5)), 3),
-                    "--acc-noise-density": round(float(10 ** rng.uniform(-2.5, -0.8)), 4)})
+        kw.update({"imu_rate_hz": int(rng.choice([25, 50, 100, 200, 400])),
+                   "att_rate_hz": int(rng.choice([10, 25, 50])),
+                   "baro_rate_hz": int(rng.choice([5, 10, 20, 50])),
+                   "baro_sigma_m": round(float(rng.uniform(0.1, 4)), 2),
+                   "baro_white_m": round(float(rng.uniform(0.05, 1.0)), 2),
+                   "baro_beta_per_s": round(float(rng.uniform(0.005, 0.2)), 3),
+                   "baro_omega_rad_per_s": round(float(rng.uniform(0.0, 0.5)), 3),
+                   "acc_noise_density": round(float(10 ** rng.uniform(-2.5, -0.8)), 4)})
         if rng.random() < 0.5:
-            opt.update({"--imu-mode": str(rng.choice(["instant", "average"])),
-                        "--vib-rms": round(float(rng.uniform(0, 4)), 1)})
-    return prof, fmt, opt
+            kw.update({"imu_mode": str(rng.choice(["instant", "average"])),
+                       "vib_rms_mps2": round(float(rng.uniform(0, 4)), 1)})
+    return fmt, kw
 
 
-def truth_of(opt: dict) -> dict:
-    paper = opt["--profile"] == "paper"
-    sig = float(opt.get("--baro-sigma", 10.0 if paper else 2.0))
-    return {"sigma2_m2": sig ** 2, "beta_per_s": float(opt.get("--baro-beta", 0.04)),
-            "omega_rad_per_s": float(opt.get("--baro-omega", 0.17)),
-            "white_noise_std_m": float(opt.get("--baro-white", 10.0 if paper else 0.5))}
+def truth_of(kw: dict) -> dict:
+    """The baro model the simulator draws for ``kw`` (its profile's defaults filled in)."""
+    from baroins_cli.sim.simulator import default_params
+
+    b = default_params(**kw).baro
+    return {"sigma2_m2": b.sigma_m ** 2, "beta_per_s": b.beta_per_s,
+            "omega_rad_per_s": b.omega_rad_per_s, "white_noise_std_m": b.white_m}
 
 
 def one(i: int, rng, work: Path) -> dict:
     import pandas as pd
 
-    prof, fmt, opt = draw(rng)
+    fmt, kw = draw(rng)
     log = work / f"flight{i}.{fmt}"
     out = work / f"out{i}"
-    args = [str(x) for kv in opt.items() for x in kv]
+    args = [str(x) for k, v in kw.items() for x in (OPTION[k], v)]
     row = {"flight": i, "format": fmt, "options": " ".join(args)}
     sim = subprocess.run([str(BIN), "simulate", "-o", str(log)] + args, capture_output=True,
                          text=True)
@@ -91,7 +102,7 @@ def one(i: int, rng, work: Path) -> dict:
     if fi.returncode == 0:
         par = json.loads(fi.stdout)["parameters"]
         row["fit"] = {}
-        for k, tv in truth_of(opt).items():
+        for k, tv in truth_of(kw).items():
             e = par.get(k)
             if e and e.get("determined") and e.get("ci95"):
                 row["fit"][k] = {"value": e["value"], "true": tv,
