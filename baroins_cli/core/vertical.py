@@ -728,7 +728,8 @@ def loglik(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Po
     r = ref if has_ref else Reference.empty()
     e1, e2, e3 = np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1)
     e2d = np.zeros((1, 1))
-    return float(_KF[(ni, nx)](ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0,
+    kf = _KF[(ni, nx)]
+    return float(kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0,
                      p.accel_psd_m2_per_s3, p.bias_psd_m2_per_s5 if with_bias else 0.0,
                      p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2, p.white_noise_std_m ** 2,
                      p.scale, ep.pivot, r.k, r.dt_s - p.ref_delay_s, r.z_m,
@@ -772,16 +773,17 @@ def run(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Polic
     st = np.zeros(m, np.int8)
     r = Reference.empty()
     Sb = p.bias_psd_m2_per_s5 if with_bias else 0.0
-    _KF[(ni, nx)](ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0,
-                p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2,
-        p.white_noise_std_m ** 2, p.scale, ep.pivot, r.k, r.dt_s, r.z_m, np.zeros(0), 1.0, 0.0,
-        policy.gate_nis, policy.max_reject, policy.huber_nis, True, Xp, Xf, Pp, Pf, K, nu, S, st)
+    kf = _KF[(ni, nx)]
+    kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0,
+       p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2,
+       p.white_noise_std_m ** 2, p.scale, ep.pivot, r.k, r.dt_s, r.z_m, np.zeros(0), 1.0, 0.0,
+       policy.gate_nis, policy.max_reject, policy.huber_nis, True, Xp, Xf, Pp, Pf, K, nu, S, st)
     Xs = Ps = None
     if smooth and m >= 2:
         Xs, Ps = np.empty((m, nx)), np.empty((m, nx, nx))
         sum_hh = np.zeros(1)
         _RTS[(ni, nx)](ep.dt_s, p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s,
-             p.sigma2_m2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh)
+                       p.sigma2_m2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh)
         cov_sum = float(sum_hh[0])
     elif smooth:
         Xs, Ps = Xf.copy(), Pf.copy()
