@@ -77,8 +77,9 @@ def oracle(res) -> dict:
     return out
 
 
-def one(case: str, seed: int, method: str = "mle", duration_s: float | None = None) -> dict:
-    """Simulate one flight, fit it, compare with the truth."""
+def one(case: str, seed: int, method: str = "mle", duration_s: float | None = None,
+        with_oracle: bool = False) -> dict:
+    """Simulate one flight, fit it, compare with the truth (and the oracle's, ``oracle``)."""
     from baroins_cli.pipeline.fit import fit
     from baroins_cli.sim.simulator import simulate
 
@@ -104,7 +105,8 @@ def one(case: str, seed: int, method: str = "mle", duration_s: float | None = No
         out["params"][k] = {"true": tv, "value": e["value"], "ci95": ci,
                             "determined": e["determined"],
                             "hit": bool(ci is not None and ci[0] <= tv <= ci[1])}
-    out["oracle"] = oracle(res)
+    if with_oracle:
+        out["oracle"] = oracle(res)
     return out
 
 
@@ -183,7 +185,7 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--duration", type=float, default=None, help="override every case's duration, s")
     a = ap.parse_args(argv)
-    jobs = [(c, s, a.method, a.duration) for c in a.cases.split(",")
+    jobs = [(c, s, a.method, a.duration, True) for c in a.cases.split(",")
             for s in range(a.first_seed, a.first_seed + a.seeds)]
     t0 = time.perf_counter()
     if a.jobs > 1:
