@@ -270,7 +270,11 @@ def test_scale_is_not_taught_by_the_ins_when_the_reference_drift_is_unknown():
 PRESET_CASES = [("copter_avg400", "uav", 1), ("copter_vibe25", "uav", 2), ("plane_air", "uav", 3),
                 ("quadplane", "uav", 4), ("plane_catapult", "sitl", 5),
                 ("copter_avg400", "sitl", 6),
-                ("quadplane", "sitl", 1)]
+                ("quadplane", "sitl", 1),
+                # a 300-s catapult flight whose baro error the baro's innovations alone (the
+                # GPS left out of the joint refinement) put at sigma2 5.9 m^2 and beta 0.026 /s
+                # (true 4 and 0.04): filter 1.13x, smoother 1.22x
+                ("plane_catapult", "uav", 202)]
 
 
 @pytest.mark.slow

@@ -382,48 +382,67 @@ def _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
 # +-0.6 % band), and a reference's own misfit (its lag, its drift) pulls them from the values
 # that make the baro's innovations consistent
 FULL_REFINE = ("white_noise_std_m", "accel_psd_m2_per_s3")
+# the baro error's size and time constants are refined with them first (and with the
+# reference, its own parameters held, when the identification had one), on many more epochs
+# evenly spread over the log (joint_stride): the subset the identification runs on
+# (core/calibrate.MAX_EPOCHS) holds a fraction of what a long log says about them (on a 2-h
+# aircraft flight omega's interval was 2.3x as wide as the exact likelihood's of the
+# simulator's own baro error), and A identified with them held has the interval of A given
+# them, too narrow where they trade off (the INS's slow drift and the baro error's slow part
+# look alike).  Without the reference a short log's baro alone mistook the slow error's shape
+# (a 300-s catapult flight: beta 0.026 /s for a true 0.04, filter 1.13x the true-parameter one)
+GM_REFINE = ("sigma2_m2", "beta_per_s", "omega_rad_per_s")
+JOINT_EPOCHS = 36000
+JOINT_MIN_EPOCHS = 8000
+JOINT_SPACING = 0.1        # of the baro error's shortest time constant, 1 / max(beta, omega)
 
 
-def _refine_on_all_epochs(cal, runs, with_bias, prior, names=None) -> None:
-    """Newton steps on every epoch of the log for FULL_REFINE (those identified inside their
-    bounds), the others held; the likelihood of the baro's innovations alone, their intervals
-    from its curvature (in place).  About 20 passes over the log (~0.5 s on an hour at 50 Hz)."""
+def joint_stride(total: int, dt_s: float, p: NoiseParams) -> int:
+    """Every how many epochs the joint refinement takes one: no more than JOINT_EPOCHS in all,
+    and fewer where a sample every JOINT_SPACING of the baro error's shortest time constant
+    still leaves JOINT_MIN_EPOCHS (its slow shape is seen as well at that spacing)."""
+    k_max = max(1, int(math.ceil(total / JOINT_EPOCHS)))
+    rate = max(p.beta_per_s, p.omega_rad_per_s, 1e-6)
+    k_time = int(JOINT_SPACING / rate / max(dt_s, 1e-6))
+    k_min_n = max(1, total // JOINT_MIN_EPOCHS)
+    return max(k_max, min(k_time, k_min_n))
+
+
+CHI2_95_HALF = 1.92          # half the 95 % point of chi2(1)
+
+
+def _refine_candidate(e) -> bool:
+    if e.source == "identified":
+        return e.determined and not e.note.startswith("at its")
+    # flat where the reference's share decided, the baro's innovations may pin it
+    return e.source == "default (undetermined)" and e.ci95 is not None
+
+
+def _newton(nll, u, lo, hi, h):
+    """Newton steps from u inside [lo, hi] (a parameter that reaches a bound with the
+    likelihood rising away from it is held there, the others stepped on their own block).
+    Returns (u, f, g, H, at) with the gradient and Hessian at the end and ``at`` the indices
+    held at a bound, or None when the curvature is not positive there."""
     from . import calibrate as C
-    from .vertical import loglik
-
-    est = cal.estimates
-
-    def candidate(e):
-        if e.source == "identified":
-            return e.determined and not e.note.startswith("at its")
-        # flat where the reference's share decided, the baro's innovations may pin it
-        return e.source == "default (undetermined)" and e.ci95 is not None
-    names = [k for k in FULL_REFINE if k in est and candidate(est[k])] if names is None else names
-    if not names:
-        return
-    policy = Policy(huber_nis=C.HUBER_NIS)
-    ok = [r for r in runs if len(r) >= 5]
-
-    def nll(u):
-        p = replace(cal.params, **{k: C._from_u(k, x) for k, x in zip(names, u)})
-        tot = 0.0
-        for r in ok:
-            tot += loglik(r, p, prior, with_bias, policy, None)
-        return -tot if math.isfinite(tot) else math.inf
-
-    n = len(names)
-    u = np.array([C._to_u(k, getattr(cal.params, k)) for k in names])
-    lo = np.array([C._u_bounds(k)[0] for k in names])
-    hi = np.array([C._u_bounds(k)[1] for k in names])
-    h = np.full(n, 0.01)
 
     f0 = nll(u)
     u_start = u.copy()
     g, H = C.central_grad_hess(nll, u, f0, h)
     if not np.all(np.isfinite(H)) or np.any(np.linalg.eigvalsh(H) <= 0):
-        return
+        return None
+    n = len(u)
+
+    def held(u, g):
+        return [j for j in range(n) if (u[j] <= lo[j] + 1e-3 and g[j] > 0)
+                or (u[j] >= hi[j] - 1e-3 and g[j] < 0)]
+    fresh = True          # g is the gradient at u
     for it in range(6):
-        step = np.clip(-np.linalg.solve(H, g), -0.3, 0.3)
+        at = held(u, g)
+        fr = [j for j in range(n) if j not in at]
+        if not fr:
+            break
+        step = np.zeros(n)
+        step[fr] = np.clip(-np.linalg.solve(H[np.ix_(fr, fr)], g[fr]), -0.3, 0.3)
         un = np.clip(u + step, lo, hi)
         fn = nll(un)
         while fn > f0 and np.max(np.abs(un - u)) > 1e-4:
@@ -432,30 +451,138 @@ def _refine_on_all_epochs(cal, runs, with_bias, prior, names=None) -> None:
         if fn > f0:
             break
         u, f0 = un, fn
+        fresh = False
         if np.max(np.abs(step)) < 2e-3:
             break
         g, _ = C.central_grad_hess(nll, u, f0, h, with_hess=False)
-    if np.max(np.abs(u - u_start)) > 0.05:     # moved far: the curvature where it ended
-        _, H = C.central_grad_hess(nll, u, f0, h)
+        fresh = True
+    at_bound = np.any(u <= lo + 1e-3) or np.any(u >= hi - 1e-3)
+    if np.max(np.abs(u - u_start)) > 0.05 or (at_bound and not fresh):
+        # moved far (or ended at a bound): the curvature and gradient where it ended
+        g, H = C.central_grad_hess(nll, u, f0, h)
         if not np.all(np.isfinite(H)) or np.any(np.linalg.eigvalsh(H) <= 0):
+            return None
+    return u, f0, g, H, held(u, g)
+
+
+def _bound_reach(g_j, v_j, lo_j, hi_j, x_j, lower: bool) -> float:
+    """How far from its bound the likelihood lets a parameter held there move (u units): the
+    profile likelihood, quadratic with the slope g_j (the others at their best, so the partial
+    derivative is the profile's) and the curvature 1/v_j (v_j its variance, the others free),
+    rises by 1.92 there."""
+    s = abs(g_j)
+    t = v_j * (-s + math.sqrt(s * s + 2 * CHI2_95_HALF / v_j))
+    return min(x_j + t, hi_j) if lower else max(x_j - t, lo_j)
+
+
+def _refine_on_all_epochs(cal, runs, with_bias, prior, joint_runs=None, joint_refs=None) -> None:
+    """Newton steps on the baro's innovations for FULL_REFINE (those identified inside their
+    bounds) on every epoch of the log, the others held; their intervals from its curvature (in
+    place).  With ``joint_runs`` (the log at joint_stride's epochs, or ``runs`` itself) and
+    their reference samples ``joint_refs`` (or None), GM_REFINE are refined jointly with them
+    there first (the reference's own parameters held), and the intervals of FULL_REFINE on every
+    epoch then widened by what the others' uncertainty adds to theirs on the joint epochs.
+    About 20 passes over the log (~0.5 s on an hour at 50 Hz), and 60 over the joint epochs."""
+    est = cal.estimates
+    names = [k for k in FULL_REFINE if k in est and _refine_candidate(est[k])]
+    gm = [k for k in GM_REFINE if k in est and _refine_candidate(est[k])]
+    inflate = {}
+    if gm and joint_runs is not None:
+        keep = (cal.params, dict(est))
+        every = joint_runs is runs and joint_refs is None
+        where = ("at every epoch" if joint_runs is runs else
+                 f"at {sum(len(r) for r in joint_runs)} epochs over the log")
+        inflate, at = _refine(cal, joint_runs, with_bias, prior, gm + names, {},
+                              (f"refined with the reference {where}" if joint_refs is not None
+                               else f"refined on the baro's innovations {where}"), joint_refs)
+        if any(k in GM_REFINE for k in at):
+            # the baro error's size or a time constant ran to a bound on the baro's own
+            # innovations: the subset's joint estimate (beside the reference) stands
+            cal.params, cal.estimates = keep[0], keep[1]
+            est, inflate = cal.estimates, {}
+        elif every:
             return
-    sd = np.sqrt(np.diag(np.linalg.inv(H)))
-    wide = [k for k, s in zip(names, sd) if math.exp(3.92 * s) > C.FLAT_FACTOR]
+    if names:
+        _refine(cal, runs, with_bias, prior, names, inflate,
+                "refined on the baro's innovations at every epoch")
+
+
+def _refine(cal, runs, with_bias, prior, names, inflate, note, refs=None) -> tuple[dict, list]:
+    """One refinement of ``names`` on ``runs`` (with their reference samples ``refs``, or
+    None; see :func:`_refine_on_all_epochs`); the variances of the parameters in ``inflate``
+    multiplied by its factors, ``note`` appended to theirs.  Returns (per parameter of
+    FULL_REFINE refined, the factor by which its variance with the others free exceeds that
+    with the others held: the next refinement's ``inflate``; the parameters that ended at a
+    bound)."""
+    from . import calibrate as C
+    from .vertical import loglik
+
+    est = cal.estimates
+    if not names:
+        return {}, []
+    policy = Policy(huber_nis=C.HUBER_NIS)
+    ok = [(r, None if refs is None else refs[i]) for i, r in enumerate(runs) if len(r) >= 5]
+
+    def nll(u):
+        # not clipped into the bounds: the difference stencil of a parameter at its bound
+        # reaches past it (all of these are positive scales, in log coordinates)
+        p = replace(cal.params, **{k: math.exp(x) for k, x in zip(names, u)})
+        tot = 0.0
+        for r, ref in ok:
+            tot += loglik(r, p, prior, with_bias, policy, ref)
+        return -tot if math.isfinite(tot) else math.inf
+
+    n = len(names)
+    assert all(C.BOUNDS[k][2] for k in names)
+    u = np.array([C._to_u(k, getattr(cal.params, k)) for k in names])
+    lo = np.array([C._u_bounds(k)[0] for k in names])
+    hi = np.array([C._u_bounds(k)[1] for k in names])
+    res = _newton(nll, u, lo, hi, np.full(n, 0.01))
+    if res is None:
+        return {}, []
+    u, _, g, H, at = res
+    fr = [j for j in range(n) if j not in at]
+    cov_all = np.linalg.inv(H)
+    var = np.full(n, np.nan)
+    if fr:
+        var[fr] = np.diag(np.linalg.inv(H[np.ix_(fr, fr)]))
+    for j, k in enumerate(names):
+        var[j] *= inflate.get(k, 1.0)
+    wide = [k for j, k in enumerate(names) if j in fr and math.exp(3.92 * math.sqrt(var[j]))
+            > C.FLAT_FACTOR]
     if wide:      # still flat: the others alone (and these as they were)
         rest = [k for k in names if k not in wide]
-        if rest:
-            _refine_on_all_epochs(cal, runs, with_bias, prior, rest)
-        return
+        return (_refine(cal, runs, with_bias, prior, rest, inflate, note, refs) if rest
+                else ({}, []))
+    out = {}
+    nf = [j for j, k in enumerate(names) if k in FULL_REFINE and j in fr]
+    if len(nf) < len(fr) and nf:
+        sub = np.diag(np.linalg.inv(H[np.ix_(nf, nf)]))
+        for q, j in enumerate(nf):
+            out[names[j]] = float(var[j] / sub[q])
     used = {}
-    for k, x, s in zip(names, u, sd):
+    for j, k in enumerate(names):
         lo_k, hi_k, _ = C.BOUNDS[k]
-        ci = (max(math.exp(x - 1.96 * s), lo_k), min(math.exp(x + 1.96 * s), hi_k))
+        x = u[j]
         v = C._from_u(k, x)
-        est[k] = C.ParamEstimate(v, ci, "identified", True,
-                                 (est[k].note + "; " if est[k].note else "")
-                                 + "refined on the baro's innovations at every epoch")
+        if j in at:
+            lower = x <= lo[j] + 1e-3
+            reach = C._from_u(k, _bound_reach(g[j], cov_all[j, j] * inflate.get(k, 1.0), lo[j],
+                                              hi[j], x, lower))
+            ci = (lo_k, reach) if lower else (reach, hi_k)
+            why = f"{note}, at its {'lower' if lower else 'upper'} bound"
+        else:
+            s = math.sqrt(var[j])
+            ci = (max(math.exp(x - 1.96 * s), lo_k), min(math.exp(x + 1.96 * s), hi_k))
+            why = note + (" (its interval widened by the baro error's uncertainty)"
+                          if inflate.get(k, 1.0) > 1.0 else "")
+        base = est[k].note.split("; refined on the baro")[0]
+        if base.startswith("refined on the baro"):
+            base = ""
+        est[k] = C.ParamEstimate(v, ci, "identified", True, (base + "; " if base else "") + why)
         used[k] = v
     cal.params = replace(cal.params, **used)
+    return out, [names[j] for j in at]
 
 
 def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bool,
@@ -512,7 +639,18 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
             br = C.scale_bracket(ri.tau, ri.z, t_ref_at, alt_ref) or br
         _vet_scale(cal, br, ri, t_ref_at, alt_ref)
         _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
-        _refine_on_all_epochs(cal, runs, with_bias, prior)
+        k_joint = joint_stride(total, float(np.median(np.diff(ri.tau))) if m > 1 else 1.0,
+                               cal.params)
+        joint_runs = runs if k_joint <= 1 else [
+            r for r in (mk(np.arange(a, b, k_joint)) for a, b in seg.runs) if len(r) >= 5]
+        joint_refs = None
+        if refs is not None:
+            # as on the subset: one sample an epoch where the epochs are decimated (its
+            # latency is the likelihood's, ref_delay_s)
+            joint_refs = [Reference.map_to(r.t_s, t_ref, alt_ref,
+                                           max_per_epoch=1 if k_joint > 1 else None)
+                          for r in joint_runs]
+        _refine_on_all_epochs(cal, runs, with_bias, prior, joint_runs, joint_refs)
         params = cal.params
     ni = 3 if with_bias else 2
     nx = ni + 2
