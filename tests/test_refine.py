@@ -79,3 +79,29 @@ def test_aircraft_flight_intervals_hold_the_truth_and_match_the_exact_likelihood
         olo, ohi = orc[k]["ci95"]
         assert lo <= orc[k]["true"] <= hi, (k, e)
         assert math.log(hi / lo) < 1.2 * math.log(ohi / olo), (k, e, orc[k])
+
+
+def test_short_log_keeps_the_baro_error_of_the_joint_best():
+    """A 155-s copter (10 Hz baro: 1550 epochs, all of them in the identification) whose A the
+    log cannot pin: refined again given A's fallback (0.01), its baro error became sigma2 8.6,
+    beta 0.18 (true 11.6, 0.143; the joint best 14.3, 0.11) and fused 2.05 m against a 3.54 m
+    baro; a log identified on every epoch is now left as the identification found it, and the
+    joint refinement of longer logs holds undetermined parameters at the likelihood's best."""
+    from baroins_cli.pipeline.fuse import fuse
+    from baroins_cli.sim.simulator import simulate
+
+    res = simulate("copter", 155.0, seed=8726, imu_rate_hz=25.0, att_rate_hz=10.0,
+                   baro_rate_hz=10.0, baro_sigma_m=3.41, baro_white_m=0.97,
+                   baro_beta_per_s=0.143, baro_omega_rad_per_s=0.107, acc_noise_density=0.0267)
+    run = fuse(res.series)
+    r = run.result
+    h = np.interp(r.t_s, res.truth.t_imu_s, res.truth.alt_imu_m)
+
+    def rms(e):
+        return float(np.sqrt(np.nanmean((e - np.nanmean(e)) ** 2)))
+    assert rms(r.alt_fused_m - h) < 0.55 * rms(r.alt_baro_m - h)
+    cal = run.summary["calibration"]["parameters"]
+    assert cal["accelerometer.psd_m2_per_s3"]["source"].startswith("default")
+    for k, v in (("sigma2_m2", 3.41 ** 2), ("beta_per_s", 0.143)):
+        lo, hi = cal[f"baro_error.{k}"]["ci95"]
+        assert lo <= v <= hi, (k, cal[f"baro_error.{k}"])

@@ -372,6 +372,7 @@ def _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
             est[k] = C.ParamEstimate(e.value, e.ci95, e.source, e.determined,
                                      (e.note + "; " if e.note else "") + f"given {why}")
     cal.params = c2.params            # the held ones (not in free2) as they were given
+    cal.ml.update({k: v for k, v in c2.ml.items() if k in free2})
     cal.loglik = c2.loglik
     cal.evaluations += c2.evaluations
 
@@ -489,12 +490,20 @@ def _refine_on_all_epochs(cal, runs, with_bias, prior, joint_runs=None, joint_re
     inflate = {}
     if gm and joint_runs is not None:
         keep = (cal.params, dict(est))
+        # the undetermined noise parameters at the likelihood's best, not at their fallbacks:
+        # the baro error is refined where it was identified (along a flat A the two trade off:
+        # a 155-s copter's baro error given A's default 0.01 was sigma2 8.6, beta 0.18 against
+        # the joint best's 14.3, 0.11 and a true 11.6, 0.14); the fallbacks are used after
+        at_ml = {k: cal.ml[k] for k in ("accel_psd_m2_per_s3", "bias_psd_m2_per_s5",
+                                        "white_noise_std_m")
+                 if k in est and k in cal.ml and est[k].source.startswith("default")}
         every = joint_runs is runs and joint_refs is None
         where = ("at every epoch" if joint_runs is runs else
                  f"at {sum(len(r) for r in joint_runs)} epochs over the log")
         inflate, at = _refine(cal, joint_runs, with_bias, prior, gm + names, {},
                               (f"refined with the reference {where}" if joint_refs is not None
-                               else f"refined on the baro's innovations {where}"), joint_refs)
+                               else f"refined on the baro's innovations {where}"), joint_refs,
+                              replace(cal.params, **at_ml))
         if any(k in GM_REFINE for k in at):
             # the baro error's size or a time constant ran to a bound on the baro's own
             # innovations: the subset's joint estimate (beside the reference) stands
@@ -507,10 +516,12 @@ def _refine_on_all_epochs(cal, runs, with_bias, prior, joint_runs=None, joint_re
                 "refined on the baro's innovations at every epoch")
 
 
-def _refine(cal, runs, with_bias, prior, names, inflate, note, refs=None) -> tuple[dict, list]:
+def _refine(cal, runs, with_bias, prior, names, inflate, note, refs=None,
+            base=None) -> tuple[dict, list]:
     """One refinement of ``names`` on ``runs`` (with their reference samples ``refs``, or
-    None; see :func:`_refine_on_all_epochs`); the variances of the parameters in ``inflate``
-    multiplied by its factors, ``note`` appended to theirs.  Returns (per parameter of
+    None; see :func:`_refine_on_all_epochs`), the others at their values in ``base`` (default
+    ``cal.params``) meanwhile; the variances of the parameters in ``inflate`` multiplied by its
+    factors, ``note`` appended to theirs.  Returns (per parameter of
     FULL_REFINE refined, the factor by which its variance with the others free exceeds that
     with the others held: the next refinement's ``inflate``; the parameters that ended at a
     bound)."""
@@ -520,13 +531,14 @@ def _refine(cal, runs, with_bias, prior, names, inflate, note, refs=None) -> tup
     est = cal.estimates
     if not names:
         return {}, []
+    base = cal.params if base is None else base
     policy = Policy(huber_nis=C.HUBER_NIS)
     ok = [(r, None if refs is None else refs[i]) for i, r in enumerate(runs) if len(r) >= 5]
 
     def nll(u):
         # not clipped into the bounds: the difference stencil of a parameter at its bound
         # reaches past it (all of these are positive scales, in log coordinates)
-        p = replace(cal.params, **{k: math.exp(x) for k, x in zip(names, u)})
+        p = replace(base, **{k: math.exp(x) for k, x in zip(names, u)})
         tot = 0.0
         for r, ref in ok:
             tot += loglik(r, p, prior, with_bias, policy, ref)
@@ -552,7 +564,7 @@ def _refine(cal, runs, with_bias, prior, names, inflate, note, refs=None) -> tup
             > C.FLAT_FACTOR]
     if wide:      # still flat: the others alone (and these as they were)
         rest = [k for k in names if k not in wide]
-        return (_refine(cal, runs, with_bias, prior, rest, inflate, note, refs) if rest
+        return (_refine(cal, runs, with_bias, prior, rest, inflate, note, refs, base) if rest
                 else ({}, []))
     out = {}
     nf = [j for j, k in enumerate(names) if k in FULL_REFINE and j in fr]
@@ -641,10 +653,11 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
         k_joint = joint_stride(total, float(np.median(np.diff(ri.tau))) if m > 1 else 1.0,
                                cal.params)
-        joint_runs = runs if k_joint <= 1 else [
+        # (a log identified on every epoch has nothing more to tell)
+        joint_runs = None if d <= 1 else runs if k_joint <= 1 else [
             r for r in (mk(np.arange(a, b, k_joint)) for a, b in seg.runs) if len(r) >= 5]
         joint_refs = None
-        if refs is not None:
+        if refs is not None and joint_runs is not None:
             # as on the subset: one sample an epoch where the epochs are decimated (its
             # latency is the likelihood's, ref_delay_s)
             joint_refs = [Reference.map_to(r.t_s, t_ref, alt_ref,
