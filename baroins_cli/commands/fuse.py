@@ -67,7 +67,8 @@ def command(log, config, outdir, model, no_smooth, no_plots, report, fmt, start_
         check_regular_file(log)
     with Progress("fuse", log, quiet=quiet):
         s = run_fuse(log, cfg, outdir, plots=not no_plots, fmt=fmt, start_s=start_s, end_s=end_s,
-                     compare=compare, report=report, input_format=reader_format(input_format))
+                     compare=compare, report=report, input_format=reader_format(input_format),
+                     read_ahead=True)
     if as_json:
         echo_json(s)
     print_notes(s["input"].get("notes"), verbose=verbose, quiet=quiet, command="fuse")

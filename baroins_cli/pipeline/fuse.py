@@ -65,8 +65,18 @@ def _read(log, cfg, input_format=None):
     return fs, str(p), fs.format
 
 
+def _read_aligned(log, cfg, input_format, start_s, end_s):
+    """(inputs, path, format, damage summary, log metadata) of a log (path or FlightSeries)."""
+    from ..align import align
+
+    fs, path, fmt = _read(log, cfg, input_format)
+    damage = fs.damage.summary()
+    inp = align(fs, cfg, need=("imu", "baro"), start_s=start_s, end_s=end_s)
+    return inp, path, fmt, damage, fs.meta
+
+
 def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=None,
-         smooth=None, compare=False, input_format=None) -> FuseRun:
+         smooth=None, compare=False, input_format=None, read_ahead=False) -> FuseRun:
     """Fuse one log (pure compute, no files written).
 
     Parameters
@@ -79,6 +89,8 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     smooth : bool (overrides filter.smooth)
     compare : also run all three models (``FuseRun.compare``, summary["compare"])
     input_format : force the reader ("dataflash", "tlog", "ulog", "csv"); None: detect
+    read_ahead : a big log is read in a forked child while this process loads numba and
+        scipy (pipeline/readahead.py: a fresh process on Linux only; the command sets it)
 
     Returns
     -------
@@ -90,8 +102,6 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     >>> run = fuse("flight.bin", "configs/uav.toml")          # doctest: +SKIP
     >>> run.summary["scores"]["rms_m"]["fused"]               # doctest: +SKIP
     """
-    from ..align import align
-
     t0 = time.perf_counter()
     ov = {k: dict(v) for k, v in (overrides or {}).items()}
     if model is not None:
@@ -109,13 +119,28 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
             log = read_log("-", ReadOptions.from_config(cfg))
         else:
             check_regular_file(log)          # before the hash thread opens it (a FIFO hangs)
+    meta = None
     if isinstance(log, AlignedInputs):
         inp, path, fmt, damage = log, None, None, ""
     else:
-        digest = InBackground(sha256_or_none, log) if isinstance(log, (str, os.PathLike)) else None
-        fs, path, fmt = _read(log, cfg, input_format)
-        damage = fs.damage.summary()
-        inp = align(fs, cfg, need=("imu", "baro"), start_s=start_s, end_s=end_s)
+        is_path = isinstance(log, (str, os.PathLike))
+        got = ahead = None
+        if read_ahead and is_path:
+            from . import readahead
+
+            if readahead.usable(log):     # before any thread starts: fork copies only this one
+                ahead = readahead.InChild(_read_aligned, log, cfg, input_format, start_s, end_s)
+        digest = InBackground(sha256_or_none, log) if is_path else None
+        if ahead is not None:
+            try:
+                readahead.warm_up(cfg)
+            except Exception:             # noqa: BLE001 - met again (and raised) where needed
+                pass
+            except BaseException:
+                ahead.cancel()
+                raise
+            got = ahead.result()
+        inp, path, fmt, damage, meta = got or _read_aligned(log, cfg, input_format, start_s, end_s)
     t1 = time.perf_counter()
     res = fuse_inputs(inp, cfg)
     t2 = time.perf_counter()
@@ -123,7 +148,7 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
                          timing={"read": t1 - t0, "filter": t2 - t1},
                          sha256=None if digest is None else digest.result())
     from ..report.datum import summary_sections      # datum and clock (report/datum.py)
-    summ = replace(summ, **summary_sections(inp, None if isinstance(log, AlignedInputs) else fs.meta))
+    summ = replace(summ, **summary_sections(inp, meta))
     cmp = None
     if compare:
         cmp = {}
@@ -133,7 +158,7 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     return FuseRun(result=res, inputs=inp, config=cfg, summary=summ, compare=cmp)
 
 def run_fuse(log_path, cfg, outdir, *, plots=True, fmt="csv", start_s=None, end_s=None,
-             compare=False, report=False, input_format=None) -> dict:
+             compare=False, report=False, input_format=None, read_ahead=False) -> dict:
     """Fuse and write fused.csv (or .parquet), covariance, gains, summary.json and plots into
     outdir, atomically (all files staged, then renamed; summary.json last).  Returns the
     summary (identical to summary.json's content)."""
@@ -142,7 +167,7 @@ def run_fuse(log_path, cfg, outdir, *, plots=True, fmt="csv", start_s=None, end_
     t0 = time.perf_counter()
     check_format(fmt)
     run = fuse(log_path, cfg, start_s=start_s, end_s=end_s, compare=compare,
-               input_format=input_format)
+               input_format=input_format, read_ahead=read_ahead)
     t1 = time.perf_counter()
 
     def hook(summ: FuseSummary) -> FuseSummary:

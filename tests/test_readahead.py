@@ -1,0 +1,56 @@
+"""fuse's read in a forked child (pipeline/readahead.py): same outputs, same errors."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from baroins_cli.pipeline import readahead
+
+REPO = Path(__file__).resolve().parents[1]
+linux = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork: Linux only")
+
+
+def _fuse(log, out, ahead, *extra):
+    env = {**os.environ, readahead.ENV: ahead}
+    return subprocess.run([sys.executable, "-m", "baroins_cli", "fuse", str(log), "-o", str(out),
+                           "--no-plots", *extra], cwd=REPO, env=env, capture_output=True,
+                          text=True, timeout=600)
+
+
+@linux
+def test_in_child_value_and_failure():
+    assert readahead.InChild(lambda a, b: {"sum": a + b}, 2, 3).result() == {"sum": 5}
+
+    def boom():
+        raise ValueError("no")
+    assert readahead.InChild(boom).result() is None          # the caller redoes the work
+
+
+@linux
+def test_usable_only_for_a_fresh_process(tmp_path, monkeypatch):
+    p = tmp_path / "x.bin"
+    p.write_bytes(b"\0" * 10)
+    monkeypatch.setenv(readahead.ENV, "0")
+    assert not readahead.usable(p)
+    monkeypatch.setenv(readahead.ENV, "1")
+    monkeypatch.setitem(sys.modules, "numba", sys.modules.get("numba", object()))
+    assert not readahead.usable(p)                           # numba loaded: nothing to overlap
+
+
+@linux
+def test_outputs_and_errors_identical_with_and_without(tmp_path):
+    log = REPO / "sample_logs" / "copter_short.bin"
+    on, off = _fuse(log, tmp_path / "on", "1"), _fuse(log, tmp_path / "off", "0")
+    assert on.returncode == off.returncode == 0, on.stderr + off.stderr
+    for name in ("fused.csv", "covariance.csv", "gains.csv", "calibrated.toml"):
+        assert (tmp_path / "on" / name).read_bytes() == (tmp_path / "off" / name).read_bytes()
+    junk = tmp_path / "junk.bin"
+    junk.write_bytes(os.urandom(50_000))
+    on, off = _fuse(junk, tmp_path / "j1", "1"), _fuse(junk, tmp_path / "j0", "0")
+    assert on.returncode == off.returncode == 3
+    assert on.stderr == off.stderr
+    on = _fuse(log, tmp_path / "w1", "1", "--start", "5000")
+    off = _fuse(log, tmp_path / "w0", "0", "--start", "5000")
+    assert on.returncode == off.returncode != 0 and on.stderr == off.stderr
