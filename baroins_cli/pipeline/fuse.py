@@ -130,7 +130,6 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
 
             if readahead.usable(log):     # before any thread starts: fork copies only this one
                 ahead = readahead.InChild(_read_aligned, log, cfg, input_format, start_s, end_s)
-        digest = InBackground(sha256_or_none, log) if is_path else None
         if ahead is not None:
             try:
                 readahead.warm_up(cfg)
@@ -140,6 +139,9 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
                 ahead.cancel()
                 raise
             got = ahead.result()
+        # the hash (0.15 s of CPU for an hour's log, GIL released) beside the read; with the
+        # read ahead, after it: both cores are busy until then, the filter's set-up is serial
+        digest = InBackground(sha256_or_none, log) if is_path else None
         inp, path, fmt, damage, meta = got or _read_aligned(log, cfg, input_format, start_s, end_s)
     t1 = time.perf_counter()
     res = fuse_inputs(inp, cfg)
