@@ -63,8 +63,9 @@ class FusionResult:
         from .vertical import Status
         return np.asarray(Status.names(), dtype=object)[np.asarray(self.status, np.int64)]
 
-    def columns(self) -> dict:
-        """fused.csv columns in DESIGN.md order."""
+    def columns(self, coded_status: bool = False) -> dict:
+        """fused.csv columns in DESIGN.md order; ``coded_status``: the status column as the
+        CSV writer's codes and labels (report/csvfast.Coded), not one string per row."""
         cols = {"time_s": self.t_s, "alt_fused_m": self.alt_fused_m,
                 "alt_fused_std_m": self.alt_fused_std_m, "alt_filtered_m": self.alt_filtered_m,
                 "alt_filtered_std_m": self.alt_filtered_std_m, "vz_fused_mps": self.vz_fused_mps,
@@ -74,7 +75,12 @@ class FusionResult:
             cols["alt_ref_m"] = self.alt_ref_m
         if self.alt_truth_m is not None:
             cols["alt_truth_m"] = self.alt_truth_m
-        cols["status"] = self.status_names()
+        if coded_status:
+            from ..report.csvfast import Coded
+            from .vertical import Status
+            cols["status"] = Coded(np.asarray(self.status, np.int64), Status.names())
+        else:
+            cols["status"] = self.status_names()
         return cols
 
 

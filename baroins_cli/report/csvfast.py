@@ -52,9 +52,11 @@ def _digits(dig, m, nd, lut):
 
 
 @njit(cache=True, nogil=True)
-def _format_table(cols, is_time, sig, dec, p10, p10u, lut, buf, ends):
+def _format_table(cols, is_time, sig, dec, p10, p10u, lut, buf, ends, bidx, bdata, bstart, blen):
     """Rows of the (k, n) float array ``cols`` as CSV lines into buf; returns the length;
-    ends[r] gets the position of row r's newline.
+    ends[r] gets the position of row r's newline.  Column j with ``bidx[j] = b >= 0`` is
+    text already written: row r's cell is bdata[bstart[b, r]:bstart[b, r] + blen[b, r]]
+    (cols[j] is not read).
 
     One function on purpose: calls between compiled functions pass every array argument as
     a struct, which here cost more than the formatting."""
@@ -66,6 +68,14 @@ def _format_table(cols, is_time, sig, dec, p10, p10u, lut, buf, ends):
             if j:
                 buf[pos] = 44                   # ,
                 pos += 1
+            b = bidx[j]
+            if b >= 0:
+                a = bstart[b, r]
+                ln = blen[b, r]
+                for i in range(ln):
+                    buf[pos + i] = bdata[a + i]
+                pos += ln
+                continue
             x = cols[j, r]
             if x != x:                          # NaN: an empty cell
                 continue
@@ -269,82 +279,110 @@ def _text_block(values) -> tuple[np.ndarray, np.ndarray]:
     return np.frombuffer((b"\n".join(tb.tolist()) + b"\n"), np.uint8), ends
 
 
-@njit(cache=True, nogil=True)
-def _join_rows(data, starts, ends, out):
-    """Line r of out = line r of every block, side by side and comma-separated: block p's
-    line r is data[starts[p, r]:ends[p, r]] (without its newline).  Returns the length."""
-    nb, n = starts.shape
-    k = 0
-    for r in range(n):
-        for p in range(nb):
-            a = starts[p, r]
-            ln = ends[p, r] - a
-            out[k:k + ln] = data[a:a + ln]
-            k += ln
-            out[k] = 44 if p < nb - 1 else 10
-            k += 1
-    return k
+class Coded:
+    """A text column given as integer codes into a few labels (fused.csv's status: the names
+    of the filter's codes), written without making a string per row."""
+
+    def __init__(self, codes, labels):
+        self.codes = np.asarray(codes)
+        self.labels = tuple(labels)
+
+    def __len__(self):
+        return len(self.codes)
+
+    def __getitem__(self, sl):
+        return Coded(self.codes[sl], self.labels)
+
+    def __array__(self, dtype=None, copy=None):
+        out = np.asarray(self.labels, dtype=object)[np.asarray(self.codes, np.int64)]
+        return out if dtype is None else out.astype(dtype)
+
+    @property
+    def ndim(self):
+        return 1
 
 
-def _join_parts(parts: list, n: int) -> np.ndarray:
-    """The lines of several newline-terminated blocks (each with the positions of its
-    newlines) side by side, comma-separated, all in one pass (joining them two at a time
-    rescanned the growing text for its newlines: 0.3 s of fused.csv's 0.5 s on an hour)."""
-    if len(parts) == 1:
-        return parts[0][0]
-    ends = np.empty((len(parts), n), np.int64)
-    off = 0
-    for p, (b, e) in enumerate(parts):
-        if len(e) != n:
-            raise ValueError("every column must have one value per row")
-        ends[p] = e + off
-        off += len(b)
-    if n == 0:
-        return np.zeros(0, np.uint8)
-    starts = np.empty_like(ends)
-    starts[:, 1:] = ends[:, :-1] + 1
-    starts[:, 0] = np.cumsum([0] + [len(b) for b, _ in parts[:-1]])
-    data = np.concatenate([b for b, _ in parts])
-    out = np.empty(len(data), np.uint8)
-    return out[:_join_rows(data, starts, ends, out)]
+def _coded_block(v: Coded) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(bytes, per-row start, per-row length) of a Coded column's cells."""
+    enc = [str(x).encode() for x in v.labels]
+    lens = np.array([len(e) for e in enc], np.int64)
+    first = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
+    codes = np.asarray(v.codes, np.int64)
+    if len(codes) and (codes.min() < 0 or codes.max() >= len(enc)):
+        raise ValueError("a code of a Coded column has no label")
+    return np.frombuffer(b"".join(enc) or b"\0", np.uint8), first[codes], lens[codes]
+
+
+def _lines_cells(block: tuple[np.ndarray, np.ndarray]):
+    """(bytes, per-row start, per-row length) of a newline-terminated block's lines."""
+    data, ends = block
+    starts = np.empty(len(ends), np.int64)
+    if len(ends):
+        starts[0] = 0
+        starts[1:] = ends[:-1] + 1
+    return data, starts, ends - starts
 
 
 def _format(cols: dict) -> tuple[bytes, np.ndarray]:
     """(header line, uint8 array of the rows) of a dict of equal-length 1-D columns: float
-    columns, text columns (numpy strings, e.g. a status word) and datetime64 columns (UTC,
-    written as ISO 8601 with milliseconds and Z, e.g. time_utc) anywhere."""
-    text = [c for c, v in cols.items() if np.asarray(v).dtype.kind in "USOM"]
-    if text:
-        names = list(cols)
-        n = len(next(iter(cols.values())))
-        parts, run = [], {}
-        for c in names:
-            if c in text:
-                if run:
-                    parts.append(_float_lines(run))
-                    run = {}
-                v = np.asarray(cols[c])
-                parts.append(_datetime_block(v) if v.dtype.kind == "M" else _text_block(v))
-            else:
-                run[c] = cols[c]
-        if run:
-            parts.append(_float_lines(run))
-        return (",".join(names) + "\n").encode(), _join_parts(parts, n)
+    columns, text columns (numpy strings, e.g. a status word, or :class:`Coded`) and
+    datetime64 columns (UTC, written as ISO 8601 with milliseconds and Z, e.g. time_utc)
+    anywhere: the text cells made first, then every row in one pass."""
     names = list(cols)
-    return (",".join(names) + "\n").encode(), _float_lines(cols)[0]
+    head = (",".join(names) + "\n").encode()
+    text = [c for c, v in cols.items()
+            if isinstance(v, Coded) or np.asarray(v).dtype.kind in "USOM"]
+    if not text:
+        return head, _float_lines(cols)[0]
+    n = len(cols[names[0]])
+    if any(len(cols[c]) != n for c in names):
+        raise ValueError("every column must have one value per row")
+    cells = []
+    for c in text:
+        v = cols[c]
+        if isinstance(v, Coded):
+            cells.append(_coded_block(v))
+        else:
+            v = np.asarray(v)
+            cells.append(_lines_cells(_datetime_block(v) if v.dtype.kind == "M" else _text_block(v)))
+    off = np.cumsum([0] + [len(d) for d, _, _ in cells[:-1]]).astype(np.int64)
+    bdata = np.concatenate([d for d, _, _ in cells])
+    bstart = np.empty((len(cells), n), np.int64)
+    blen = np.empty((len(cells), n), np.int64)
+    for b, (_, st, ln) in enumerate(cells):
+        bstart[b] = st + off[b]
+        blen[b] = ln
+    bidx = np.full(len(names), -1, np.int64)
+    for b, c in enumerate(text):
+        bidx[names.index(c)] = b
+    floats = {c: (cols[c] if c not in text else None) for c in names}
+    width = int(sum(int(blen[b].max()) + 1 for b in range(len(cells)))) if n else 0
+    return head, _float_lines(floats, (bidx, bdata, bstart, blen, width))[0]
 
 
-def _float_lines(cols: dict) -> tuple[np.ndarray, np.ndarray]:
-    """The rows of float columns as newline-terminated CSV lines, and the newlines' places."""
+def _float_lines(cols: dict, cells=None) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of float columns as newline-terminated CSV lines, and the newlines' places.
+    ``cells``: (bidx, bdata, bstart, blen, width) of text cells already made, their columns
+    None in ``cols`` (see :func:`_format_table`); width: a row's widest text and its commas."""
     names = list(cols)
-    n = len(next(iter(cols.values()))) if names else 0
+    if cells is None:
+        n = len(next(iter(cols.values()))) if names else 0
+        bidx = np.full(len(names), -1, np.int64)
+        bdata, bstart, blen, width = np.zeros(1, np.uint8), np.zeros((0, n), np.int64), \
+            np.zeros((0, n), np.int64), 0
+    else:
+        bidx, bdata, bstart, blen, width = cells
+        n = bstart.shape[1]
     arr = np.empty((len(names), n), np.float64)
     for j, c in enumerate(names):
-        arr[j] = np.asarray(cols[c], dtype=np.float64)
+        if bidx[j] < 0:
+            arr[j] = np.asarray(cols[c], dtype=np.float64)
     is_time = np.array([c in TIME_COLUMNS for c in names], np.bool_)
-    buf = np.empty(max(n * (len(names) * _MAX_CELL + 1), 1), np.uint8)
+    nf = int(np.count_nonzero(bidx < 0))
+    buf = np.empty(max(n * (nf * _MAX_CELL + 1 + width), 1), np.uint8)
     ends = np.empty(n, np.int64)
-    used = _format_table(arr, is_time, SIG_DIGITS, TIME_DECIMALS, _P10, _P10U, _LUT, buf, ends)
+    used = _format_table(arr, is_time, SIG_DIGITS, TIME_DECIMALS, _P10, _P10U, _LUT, buf, ends,
+                         bidx, bdata, bstart, blen)
     return buf[:used], ends
 
 

@@ -172,7 +172,7 @@ def write_data_files(run, stage: Path, fmt: str = "csv", plots: bool = True) -> 
         gains[kc] = res.K[:, i]
     from .datum import extra_columns
 
-    fused = {**res.columns(), **extra_columns(res, run.summary)}
+    fused = {**res.columns(coded_status=fmt == "csv"), **extra_columns(res, run.summary)}
     jobs = [(fused, stage / f"fused.{ext}"), (cov, stage / f"covariance.{ext}"),
             (gains, stage / f"gains.{ext}")]
     # the CSV formatter (and pyarrow) run without the GIL: the three tables in parallel
