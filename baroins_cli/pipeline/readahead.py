@@ -6,8 +6,8 @@ Python code holding the GIL, one core.  Reading and aligning an hour's log is as
 and also holds the GIL much of the time (a thread doing the imports beside the read made the
 hour log 0.5 s slower).  A child process does not share the GIL: it reads and aligns (the
 same code on the same inputs, so the same arrays), the parent loads the compiled code
-meanwhile, then takes the arrays back through a pipe (pickled, ~30 MB for an hour at
-400 Hz, some 30 ms).
+meanwhile, then takes the arrays back from a memory file the child wrote them into (~30 MB
+for an hour at 400 Hz; the arrays stay there, as views).
 
 Only on Linux (fork), in a process that has not loaded numba yet (a fresh command, not
 batch's warmed workers or the tests' in-process runs) and runs no other thread (fork copies
@@ -17,9 +17,11 @@ error is raised exactly as without this module.
 """
 from __future__ import annotations
 
+import mmap
 import os
 import pickle
 import signal
+import struct
 import sys
 import threading
 
@@ -33,7 +35,7 @@ ENV = "BAROINS_READ_AHEAD"
 def usable(log) -> bool:
     """Whether ``log`` (a path) may be read in a forked child from this process."""
     flag = os.environ.get(ENV, "")
-    if flag == "0" or not sys.platform.startswith("linux") or not hasattr(os, "fork"):
+    if flag == "0" or not sys.platform.startswith("linux") or not hasattr(os, "memfd_create"):
         return False
     if "numba" in sys.modules or threading.active_count() > 1:
         return False
@@ -43,11 +45,53 @@ def usable(log) -> bool:
         return False
 
 
+_ALIGN = 64
+_HEAD = struct.Struct("<QQ")      # pickle length, buffer count; then (offset, length) each
+
+
+def _pack(obj, fd: int) -> None:
+    """obj pickled into the memory file fd: a header, the pickle stream, then each array's
+    data (protocol 5, out of band) at a 64-byte aligned offset."""
+    bufs = []
+    data = pickle.dumps(obj, protocol=5, buffer_callback=bufs.append)
+    raws = [memoryview(b.raw()) for b in bufs]
+    pos = _HEAD.size + 16 * len(raws) + len(data)
+    table = []
+    for r in raws:
+        pos = -(-pos // _ALIGN) * _ALIGN
+        table.append((pos, r.nbytes))
+        pos += r.nbytes
+    os.ftruncate(fd, max(pos, 1))
+    with mmap.mmap(fd, max(pos, 1)) as mm:
+        head = _HEAD.pack(len(data), len(raws)) + b"".join(struct.pack("<QQ", *t) for t in table)
+        mm[:len(head)] = head
+        mm[len(head):len(head) + len(data)] = data
+        for (off, n), r in zip(table, raws):
+            mm[off:off + n] = r.cast("B")
+
+
+def _unpack(fd: int):
+    """The object _pack wrote; its arrays are views on the memory file's pages (aligned,
+    writable, no copy)."""
+    size = os.fstat(fd).st_size
+    mm = mmap.mmap(fd, size)
+    view = memoryview(mm)
+    ld, nb = _HEAD.unpack_from(mm, 0)
+    table = [struct.unpack_from("<QQ", mm, _HEAD.size + 16 * i) for i in range(nb)]
+    start = _HEAD.size + 16 * nb
+    return pickle.loads(view[start:start + ld], buffers=[view[o:o + n] for o, n in table])
+
+
 class InChild:
     """``fn(*args)`` in a forked child; :meth:`result` returns its value, or None when the
-    child gave none (the caller then calls fn itself)."""
+    child gave none (the caller then calls fn itself).
+
+    The value comes back through an anonymous memory file the child fills in its own time
+    (a pipe made the parent wait while 30 MB went through it 64 kB at a time, then copy it
+    again into fresh arrays: 80 ms for the hour log); one byte on a pipe says it is there."""
 
     def __init__(self, fn, *args):
+        self._fd = os.memfd_create("baroins-read-ahead", os.MFD_CLOEXEC)
         r, w = os.pipe()
         pid = os.fork()
         if pid == 0:                                   # the child
@@ -55,12 +99,12 @@ class InChild:
             try:
                 os.close(r)
                 try:
-                    out = ("ok", fn(*args))
+                    value = fn(*args)
                 except BaseException:                  # noqa: BLE001 - the parent redoes it
-                    out = ("failed", None)
-                with os.fdopen(w, "wb") as f:
-                    # protocol 4: every array is rebuilt in fresh (aligned) memory
-                    pickle.dump(out, f, protocol=4)
+                    value = None
+                else:
+                    _pack(value, self._fd)
+                    os.write(w, b"1")
                 code = 0
             finally:
                 os._exit(code)                         # no atexit handlers, no stdio flush
@@ -69,13 +113,16 @@ class InChild:
 
     def result(self):
         try:
-            with os.fdopen(self._r, "rb") as f:
-                kind, value = pickle.load(f)
-        except Exception:                              # noqa: BLE001 - the child died
-            kind, value = "failed", None
+            done = os.read(self._r, 1) == b"1"         # b"": the child ended without a value
+            value = _unpack(self._fd) if done else None
+        except Exception:                              # noqa: BLE001 - redone by the caller
+            value = None
         finally:
-            os.waitpid(self._pid, 0)
-        return value if kind == "ok" else None
+            os.close(self._r)
+            os.close(self._fd)
+            # reaped beside the caller: the child is still giving its memory back
+            threading.Thread(target=_reap, args=(self._pid,), daemon=True).start()
+        return value
 
     def cancel(self) -> None:
         """Stop the child (the caller is leaving on an error of its own)."""
@@ -84,10 +131,18 @@ class InChild:
             os.waitpid(self._pid, 0)
         except OSError:
             pass
-        try:
-            os.close(self._r)
-        except OSError:
-            pass
+        for fd in (self._r, self._fd):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+
+def _reap(pid: int) -> None:
+    try:
+        os.waitpid(pid, 0)
+    except OSError:
+        pass
 
 
 def warm_up(cfg) -> None:
