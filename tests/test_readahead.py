@@ -54,3 +54,30 @@ def test_outputs_and_errors_identical_with_and_without(tmp_path):
     on = _fuse(log, tmp_path / "w1", "1", "--start", "5000")
     off = _fuse(log, tmp_path / "w0", "0", "--start", "5000")
     assert on.returncode == off.returncode != 0 and on.stderr == off.stderr
+
+
+@linux
+def test_usable_beside_the_progress_thread_only(tmp_path):
+    """A fresh process: usable alone and beside the command's progress thread (fork_safe),
+    not beside another thread."""
+    code = f"""
+import threading, time
+from baroins_cli.pipeline import readahead
+from baroins_cli.commands._common import Progress
+p = {str(tmp_path / "x.bin")!r}
+open(p, "wb").write(b"0" * 10)
+out = [readahead.usable(p)]
+with Progress("fuse", p, tty=True, compile_note=False):
+    out.append(readahead.usable(p))
+ev = threading.Event()
+t = threading.Thread(target=ev.wait, daemon=True)
+t.start()
+out.append(readahead.usable(p))
+ev.set()
+print(out)
+"""
+    env = {**os.environ, readahead.ENV: "1"}
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[True, True, False]"

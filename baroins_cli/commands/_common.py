@@ -124,6 +124,8 @@ class Progress:
         if self.compile_note and not kernels_compiled():
             self._echo("compiling filter kernels, once (about 10-40 s; later runs start at once)")
         self._thread = threading.Thread(target=self._run, daemon=True)
+        # it only waits (and prints after 2 s): a fork meanwhile is safe (pipeline/readahead)
+        self._thread.fork_safe = True
         self._thread.start()
         return self
 

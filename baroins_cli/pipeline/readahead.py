@@ -11,7 +11,8 @@ for an hour at 400 Hz; the arrays stay there, as views).
 
 Only on Linux (fork), in a process that has not loaded numba yet (a fresh command, not
 batch's warmed workers or the tests' in-process runs) and runs no other thread (fork copies
-only the caller's), and for logs of READ_AHEAD_MIN_BYTES or more.  Whenever the child does
+only the caller's) but ones marked ``fork_safe`` (the command's progress line, which only
+waits then), and for logs of READ_AHEAD_MIN_BYTES or more.  Whenever the child does
 not hand back a result (an error in the log, a crash) the caller does the work itself, so an
 error is raised exactly as without this module.
 """
@@ -37,7 +38,8 @@ def usable(log) -> bool:
     flag = os.environ.get(ENV, "")
     if flag == "0" or not sys.platform.startswith("linux") or not hasattr(os, "memfd_create"):
         return False
-    if "numba" in sys.modules or threading.active_count() > 1:
+    others = [t for t in threading.enumerate() if t is not threading.current_thread()]
+    if "numba" in sys.modules or not all(getattr(t, "fork_safe", False) for t in others):
         return False
     try:
         return flag == "1" or os.path.getsize(log) >= READ_AHEAD_MIN_BYTES
