@@ -81,3 +81,16 @@ print(out)
                        text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[True, True, False]"
+
+
+@linux
+def test_no_fork_here_reads_in_process(monkeypatch):
+    """A machine where fork (or the memory file) fails: fuse reads in-process."""
+    from baroins_cli.pipeline import fuse as pf
+
+    def no_fork():
+        raise OSError(11, "Resource temporarily unavailable")
+    monkeypatch.setattr(readahead.os, "fork", no_fork)
+    monkeypatch.setattr(readahead, "usable", lambda log: True)
+    run = pf.fuse(REPO / "sample_logs" / "copter_short.bin", read_ahead=True)
+    assert run.summary["counts"]["updates"] > 0

@@ -129,7 +129,11 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
             from . import readahead
 
             if readahead.usable(log):     # before any thread starts: fork copies only this one
-                ahead = readahead.InChild(_read_aligned, log, cfg, input_format, start_s, end_s)
+                try:
+                    ahead = readahead.InChild(_read_aligned, log, cfg, input_format, start_s,
+                                              end_s)
+                except OSError:           # no fork or memory file here: read in-process
+                    ahead = None
         if ahead is not None:
             try:
                 readahead.warm_up(cfg)

@@ -94,8 +94,17 @@ class InChild:
 
     def __init__(self, fn, *args):
         self._fd = os.memfd_create("baroins-read-ahead", os.MFD_CLOEXEC)
-        r, w = os.pipe()
-        pid = os.fork()
+        try:
+            r, w = os.pipe()
+        except OSError:
+            os.close(self._fd)
+            raise
+        try:
+            pid = os.fork()
+        except OSError:
+            for fd in (self._fd, r, w):
+                os.close(fd)
+            raise
         if pid == 0:                                   # the child
             code = 1
             try:
