@@ -105,3 +105,21 @@ def test_short_log_keeps_the_baro_error_of_the_joint_best():
     for k, v in (("sigma2_m2", 3.41 ** 2), ("beta_per_s", 0.143)):
         lo, hi = cal[f"baro_error.{k}"]["ci95"]
         assert lo <= v <= hi, (k, cal[f"baro_error.{k}"])
+
+
+@pytest.mark.slow
+def test_bias_walk_bounded_below_its_default_takes_the_likelihoods_best():
+    """A 15-min paper flight (seed 9 of benchmarks/paper_flights.py; constant accelerometer
+    bias) whose log bounds the bias walk to [1.5e-12, 1.5e-9], below the default 1e-8: the
+    default clipped to the interval's top left the smoother 1.25x the true-parameter one
+    (0.967 vs 0.773 m); the likelihood's best inside it gives 0.99x."""
+    from benchmarks.unkind_presets import compare
+    from baroins_cli.pipeline.fuse import fuse
+    from baroins_cli.sim.simulator import simulate
+
+    res = simulate("paper", 900.0, seed=9)
+    r = compare(res)
+    assert r["filter_ok"] and r["smoother_ok"] and r["below_baro"], r
+    e = fuse(res.series).summary["calibration"]["parameters"]["accelerometer.bias_psd_m2_per_s5"]
+    assert e["source"].startswith("default") and e["ci95"][1] < 1e-8
+    assert e["ci95"][0] <= e["value"] < 0.5 * e["ci95"][1], e

@@ -460,11 +460,19 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
                 # the safe side: a correlated baro error the log cannot see is taken no larger
                 # than the likelihood's best (fused then follows the baro at low frequency)
                 dv = min(dv, v)
+            why = None
+            if k == "bias_psd_m2_per_s5" and not ci[0] <= dv <= ci[1]:
+                # a bias walk the log bounds away from the default: its best, not the edge of
+                # what it allows (a 15-min paper flight, constant bias: 1.4e-9 at the interval's
+                # top left the smoother 1.25x the true-parameter one, its best 0.99x); nothing in
+                # the innovations prefers the edge, and the smoother pays for it over the log
+                dv, why = v, f" (the likelihood's best; the default {dv:.3g} is outside it)"
             dv = min(max(dv, ci[0]), ci[1])
+            if why is None:
+                why = "" if dv == getattr(defaults, k) else " (the default clipped into it)"
             est[k] = ParamEstimate(dv, ci, "default (undetermined)", False,
                                    f"the likelihood is flat (95 % interval {ci[0]:.3g}-{ci[1]:.3g}); "
-                                   f"{dv:.3g} is used" + ("" if dv == getattr(defaults, k)
-                                                          else " (the default clipped into it)"))
+                                   f"{dv:.3g} is used" + why)
             used[k] = dv
         elif j in prof:
             a, b = prof[j]
