@@ -140,6 +140,7 @@ def run_local(tasks: list[LogTask], jobs: int, on_outcome: Callable[[LogTask, di
         ex = ProcessPoolExecutor(max_workers=max(1, min(jobs, len(queue))), mp_context=ctx,
                                  initializer=worker_init, initargs=(os.getpid(),))
         futs = {ex.submit(execute_task, t, pipeline): t for t in queue}
+        rank = {f: i for i, f in enumerate(futs)}
         queue = []
         unfinished: list[LogTask] = []
         n_done = 0
@@ -147,7 +148,9 @@ def run_local(tasks: list[LogTask], jobs: int, on_outcome: Callable[[LogTask, di
             pending = set(futs)
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in done:
+                # logs that finished together are reported in the order they were given (a
+                # set's order is not: a loaded machine listed b.csv before a.csv)
+                for f in sorted(done, key=rank.__getitem__):
                     t = futs[f]
                     try:
                         out = f.result()
