@@ -505,10 +505,10 @@ def _refine_on_all_epochs(cal, runs, with_bias, prior, joint_runs=None, joint_re
                                else f"refined on the baro's innovations {where}"), joint_refs,
                               replace(cal.params, **at_ml))
         if any(k in GM_REFINE for k in at):
-            # the baro error's size or a time constant ran to a bound on the baro's own
-            # innovations: the subset's joint estimate (beside the reference) stands
+            # the baro error's size or a time constant ran to a bound in the joint
+            # refinement: the identification's estimate stands
             cal.params, cal.estimates = keep[0], keep[1]
-            est, inflate = cal.estimates, {}
+            inflate = {}
         elif every:
             return
     if names:
@@ -588,10 +588,11 @@ def _refine(cal, runs, with_bias, prior, names, inflate, note, refs=None,
             ci = (max(math.exp(x - 1.96 * s), lo_k), min(math.exp(x + 1.96 * s), hi_k))
             why = note + (" (its interval widened by the baro error's uncertainty)"
                           if inflate.get(k, 1.0) > 1.0 else "")
-        base = est[k].note.split("; refined on the baro")[0]
-        if base.startswith("refined on the baro"):
-            base = ""
-        est[k] = C.ParamEstimate(v, ci, "identified", True, (base + "; " if base else "") + why)
+        earlier = est[k].note.split("; refined on the baro")[0]
+        if earlier.startswith("refined on the baro"):
+            earlier = ""
+        est[k] = C.ParamEstimate(v, ci, "identified", True,
+                                 (earlier + "; " if earlier else "") + why)
         used[k] = v
     cal.params = replace(cal.params, **used)
     return out, [names[j] for j in at]
@@ -631,9 +632,12 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
             ref_note = (f"the reference's height changes disagree with the baro's (slopes "
                         f"{br[0]:.2f}-{br[1]:.2f}, air temperature allows 0.9-1.1): the "
                         f"reference was left out of the identification")
+        def refs_for(rs, stride):
+            # one sample an epoch where the epochs are decimated
+            return [Reference.map_to(r.t_s, t_ref, alt_ref, max_per_epoch=1 if stride > 1
+                                     else None) for r in rs]
         if has_ref:
-            refs = [Reference.map_to(r.t_s, t_ref, alt_ref, max_per_epoch=1 if d > 1 else None)
-                    for r in cal_runs]
+            refs = refs_for(cal_runs, d)
             free += ["ref_white_std_m", "ref_rw_psd_m2_per_s", "ref_delay_s"]
         cal = C.calibrate(cal_runs, params, list(free), with_bias=with_bias, prior=prior,
                           refs=refs, defaults=defaults, starts=3)
@@ -651,18 +655,13 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
             br = C.scale_bracket(ri.tau, ri.z, t_ref_at, alt_ref) or br
         _vet_scale(cal, br, ri, t_ref_at, alt_ref)
         _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
-        k_joint = joint_stride(total, float(np.median(np.diff(ri.tau))) if m > 1 else 1.0,
-                               cal.params)
-        # (a log identified on every epoch has nothing more to tell)
-        joint_runs = None if d <= 1 else runs if k_joint <= 1 else [
-            r for r in (mk(np.arange(a, b, k_joint)) for a, b in seg.runs) if len(r) >= 5]
-        joint_refs = None
-        if refs is not None and joint_runs is not None:
-            # as on the subset: one sample an epoch where the epochs are decimated (its
-            # latency is the likelihood's, ref_delay_s)
-            joint_refs = [Reference.map_to(r.t_s, t_ref, alt_ref,
-                                           max_per_epoch=1 if k_joint > 1 else None)
-                          for r in joint_runs]
+        joint_runs = joint_refs = None
+        if d > 1:          # (a log identified on every epoch has nothing more to tell)
+            k_joint = joint_stride(total, float(np.median(np.diff(ri.tau))), cal.params)
+            joint_runs = runs if k_joint <= 1 else [
+                r for r in (mk(np.arange(a, b, k_joint)) for a, b in seg.runs) if len(r) >= 5]
+            if refs is not None:     # as on the subset (its latency is the likelihood's)
+                joint_refs = refs_for(joint_runs, k_joint)
         _refine_on_all_epochs(cal, runs, with_bias, prior, joint_runs, joint_refs)
         params = cal.params
     ni = 3 if with_bias else 2
