@@ -80,6 +80,7 @@ class AlignedInputs:
     baro_to_amsl_m: float = 0.0
     baro_to_amsl_source: str = "none"
     acc_saturated: np.ndarray | None = None
+    quiet_stretches: list | None = None      # core.rest.QuietStretch: the IMU still there
 
     # baro_to_amsl_m: add it to a baro altitude to get altitude above mean sea level, for the
     # gravity model only (ArduPilot's BARO.Alt is relative to home; gravity falls by about
@@ -213,6 +214,9 @@ def _describe_found(fs: FlightSeries) -> str:
     return ", ".join(k) if k else "no sensor data"
 
 
+_QUIET = [None]   # prototype: the quiet mask of the last _inertial call
+
+
 def _inertial(fs: FlightSeries, inp: Input, max_gap_s: float, notes: list, sources: dict):
     """The inertial source on its own clock: IMU specific force rotated to down (by the
     attitude, else a tilt from the gyro, else the body z axis), or a logged down component,
@@ -240,7 +244,7 @@ def _inertial(fs: FlightSeries, inp: Input, max_gap_s: float, notes: list, sourc
             if not ok.all():
                 notes.append(f"{int((~ok).sum())} IMU samples outside the attitude coverage or in "
                              f"attitude gaps were not used")
-                t, f_down, satc = t[ok], f_down[ok], satc[ok]
+                t, f_down, satc, fx, fy, fz = t[ok], f_down[ok], satc[ok], fx[ok], fy[ok], fz[ok]
             sources["attitude"] = att.origin
         elif all(imu.has(c) for c in ("gyr_x_radps", "gyr_y_radps", "gyr_z_radps")):
             from .core.tilt import down_from_gyro
@@ -261,6 +265,14 @@ def _inertial(fs: FlightSeries, inp: Input, max_gap_s: float, notes: list, sourc
                          "the body z axis (level assumption); expect errors in manoeuvres")
         t_imu = t
         sources["imu"] = imu.origin
+        from .core.rest import quiet_stretches
+
+        gyro = None
+        if all(imu.has(c) for c in ("gyr_x_radps", "gyr_y_radps", "gyr_z_radps")):
+            tg = imu.t_s
+            gyro = np.column_stack([np.interp(t, tg, imu.column(c)) for c in
+                                    ("gyr_x_radps", "gyr_y_radps", "gyr_z_radps")])
+        _QUIET[0] = quiet_stretches(t, np.column_stack([fx, fy, fz]), gyro, max_gap_s)
         acc_sat = satc > 0.5
         if acc_sat.any():
             f_down = _bridge_saturated(t, f_down, acc_sat)
@@ -447,7 +459,7 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
         ins_alt_m=ins_alt, ins_vz_mps=ins_vz, t_ref_s=t_r, alt_ref_m=alt_r, ref_std_m=ref_std,
         t_truth_s=t_t, alt_truth_m=alt_t, vz_truth_mps=vz_t, t_onboard_s=t_o, alt_onboard_m=alt_o,
         gaps=gaps, sources=sources, notes=notes, baro_to_amsl_m=off, baro_to_amsl_source=off_src,
-        acc_saturated=acc_sat,
+        acc_saturated=acc_sat, quiet_stretches=_QUIET[0],
     )
 
 

@@ -269,7 +269,8 @@ def _fuse_selfcal(inp, cfg, mdl, fl, t_imu, tau, zb, f, smoothed):
                    alt_offset_m=float(inp.baro_to_amsl_m),
                    imu_gaps=[(g.start_s, g.end_s) for g in inp.gaps if g.sensor == "imu"],
                    baro_gap_s=gap_threshold(tau, fl.max_gap_s),
-                   r_mult=rmul, saturated=_saturation_mask(inp, t_imu))
+                   r_mult=rmul, saturated=_saturation_mask(inp, t_imu),
+                   quiet_stretches=getattr(inp, "quiet_stretches", None))
     prior = Prior(init_alt_std_m=fl.init_alt_std_m, init_vz_std_mps=fl.init_vz_std_mps,
                   bias_init_std_mps2=cfg.accelerometer.bias_init_std_mps2)
     policy = Policy(gate_nis=gate_threshold(fl.gate_probability), max_reject=2)

@@ -35,17 +35,24 @@ class Segmentation:
     baro_only: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
 
-def segment(tau, imu_gaps, t_imu0, t_imu1, baro_gap_s: float) -> Segmentation:
-    """Split epochs at baro gaps (> baro_gap_s) and at IMU gaps [(start, end), ...]."""
+def segment(tau, imu_gaps, t_imu0, t_imu1, baro_gap_s: float, bridged=()) -> Segmentation:
+    """Split epochs at baro gaps (> baro_gap_s) and at IMU gaps [(start, end), ...], but
+    not at the gaps ``bridged`` (logging gaps at rest, core/rest.py)."""
     m = len(tau)
     has_ins = (tau >= t_imu0) & (tau <= t_imu1)
     brk = np.zeros(m, bool)           # brk[k]: a run cannot continue from k-1 to k
     if m > 1:
         brk[1:] = np.diff(tau) > baro_gap_s
+    bridged = [k for k in bridged if 0 < k < m]
+    # an IMU gap inside a bridged interval does not end the run either
+    imu_gaps = [(a, b) for a, b in imu_gaps
+                if not any(a < tau[k] and b > tau[k - 1] for k in bridged)]
     for a, b in imu_gaps:
         has_ins &= ~((tau > a) & (tau < b))
         if m > 1:
             brk[1:] |= (tau[:-1] < b) & (tau[1:] > a)
+    if bridged:
+        brk[np.asarray(bridged, np.int64)] = False
     # a run starts at an epoch with INS after one without, or at a break; it ends at the next
     # start or the next epoch without INS
     start = has_ins.copy()
@@ -163,6 +170,9 @@ class RunInputs:
     baro_gap_s: float
     r_mult: np.ndarray
     saturated: np.ndarray | None = None
+    quiet_stretches: list | None = None     # core.rest.QuietStretch of the IMU
+    still: np.ndarray | None = None         # int8 per epoch, set by fuse_runs
+    rest_gaps: tuple = ()                   # epochs continuing a run across a gap at rest
 
 
 def build_epochs(ri: RunInputs, idx: np.ndarray, p: NoiseParams) -> Epochs:
@@ -192,8 +202,18 @@ def build_epochs(ri: RunInputs, idx: np.ndarray, p: NoiseParams) -> Epochs:
         if short:
             q += gap_noise(t, short, max(0.5, float(np.std(ri.f_down[sl] + gi))))
     v0, v0_var = initial_speed(t, z, dt, dh, dv, p)
+    still = None
+    if ri.still is not None and ri.still.any():
+        # the interval between two kept epochs is at rest when every interval in it is
+        c = np.concatenate([[0], np.cumsum(1 - ri.still.astype(np.int64))])
+        st = np.zeros(len(idx), np.int8)
+        st[1:] = (c[idx[1:] + 1] - c[idx[:-1] + 1]) == 0
+        still = st
+        if st[1]:
+            v0, v0_var = 0.0, 0.0
     return Epochs(t_s=t, z_m=z, dt_s=dt, dh_m=dh, dv_mps=dv, q_extra=q,
-                  r_mult=np.ascontiguousarray(ri.r_mult[idx]), v0_mps=v0, v0_var=v0_var)
+                  r_mult=np.ascontiguousarray(ri.r_mult[idx]), v0_mps=v0, v0_var=v0_var,
+                  still=still)
 
 
 @dataclass
@@ -605,8 +625,14 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
     from . import calibrate as C
 
     m = len(ri.tau)
-    seg = segment(ri.tau, ri.imu_gaps, ri.t_imu[0], ri.t_imu[-1], ri.baro_gap_s)
     pivot = float(ri.z[0])
+    if ri.quiet_stretches and ri.still is None:
+        import os
+        from .rest import rest_plan
+        if os.environ.get("BAROINS_REST", "1") != "0":
+            plan = rest_plan(ri.tau, ri.z, ri.quiet_stretches, params.white_noise_std_m)
+            ri = replace(ri, still=plan.still, rest_gaps=plan.bridged)
+    seg = segment(ri.tau, ri.imu_gaps, ri.t_imu[0], ri.t_imu[-1], ri.baro_gap_s, ri.rest_gaps)
 
     def mk(idx):
         ep = build_epochs(ri, idx, params)

@@ -308,6 +308,7 @@ def _update(x, P, ph, kg, S, nu, nx):
             P[c, r] = v
 
 
+ZUPT_R_M2PS2 = 1e-4     # zero-velocity pseudo-measurement: (1 cm/s)^2
 _NSLOT = 256      # _kf's table of transitions (a power of 2), probed linearly _NPROBE deep
 _NPROBE = 4
 
@@ -319,7 +320,7 @@ def _kf_kernel(ni: int, nx: int):
     operation for operation (no fast-math), so the results are the same to the bit."""
 
     @njit(cache=True, nogil=True)
-    def _kf(dt, dh, dv, z, qx, rmul, x0, P0, A, Sb, beta, omega, sigma2, R, s, z0,
+    def _kf(dt, dh, dv, z, qx, rmul, still, rz, x0, P0, A, Sb, beta, omega, sigma2, R, s, z0,
             ref_k, ref_dt, ref_z, ref_w, Rr, qrw, gate, max_reject, huber,
             store, Xp, Xf, Pp, Pf, K, NU, S, ST):
         """One pass; returns the innovation log-likelihood (baro and reference updates).
@@ -377,26 +378,44 @@ def _kf_kernel(ni: int, nx: int):
                     Phi = PhiT[slot]
                     Q = QT[slot]
                     dt_last = d
-                # x = Phi x + u
-                for r in range(nx):
-                    acc = 0.0
-                    for c in range(nx):
-                        acc += Phi[r, c] * x[c]
-                    kg[r] = acc
-                for r in range(nx):
-                    x[r] = kg[r]
-                x[0] += dh[k]
-                x[1] += dv[k]
-                # P = Phi P Phi^T + Q (+ extra INS noise), Phi's structure written out
-                _phi_left(P, ni, nx, d, Phi)
-                _phi_right(P, ni, nx, d, Phi)
-                for r in range(nx):
-                    for c in range(nx):
-                        P[r, c] += Q[r, c]
-                P[0, 0] += qx[k, 0]
-                P[0, 1] += qx[k, 1]
-                P[1, 0] += qx[k, 1]
-                P[1, 1] += qx[k, 2]
+                if still[k]:
+                    # at rest: the INS does not move (its states held, no INS process noise but
+                    # the bias walk); the baro error evolves as ever
+                    for r in range(ni, nx):
+                        acc = 0.0
+                        for c in range(ni, nx):
+                            acc += Phi[r, c] * x[c]
+                        kg[r] = acc
+                    for r in range(ni, nx):
+                        x[r] = kg[r]
+                    _phi_left(P, ni, nx, 0.0, Phi)
+                    _phi_right(P, ni, nx, 0.0, Phi)
+                    for r in range(ni, nx):
+                        for c in range(ni, nx):
+                            P[r, c] += Q[r, c]
+                    if ni == 3:
+                        P[2, 2] += Sb * d
+                else:
+                    # x = Phi x + u
+                    for r in range(nx):
+                        acc = 0.0
+                        for c in range(nx):
+                            acc += Phi[r, c] * x[c]
+                        kg[r] = acc
+                    for r in range(nx):
+                        x[r] = kg[r]
+                    x[0] += dh[k]
+                    x[1] += dv[k]
+                    # P = Phi P Phi^T + Q (+ extra INS noise), Phi's structure written out
+                    _phi_left(P, ni, nx, d, Phi)
+                    _phi_right(P, ni, nx, d, Phi)
+                    for r in range(nx):
+                        for c in range(nx):
+                            P[r, c] += Q[r, c]
+                    P[0, 0] += qx[k, 0]
+                    P[0, 1] += qx[k, 1]
+                    P[1, 0] += qx[k, 1]
+                    P[1, 1] += qx[k, 2]
             # ---- baro update: H = [s, 0, (0), 1, 0, (0)]
             pred = z0 + s * (x[0] - z0) + x[ni]
             nu = z[k] - pred
@@ -416,9 +435,13 @@ def _kf_kernel(ni: int, nx: int):
                     # re-anchor: the INS is wrong, not the baro; inflate its variances by what the
                     # run of innovations says, then take the update
                     infl_h = nu * nu
-                    vr = nu / max(run_t, dt[k])
-                    P[0, 0] += infl_h
-                    P[1, 1] += vr * vr
+                    if still[k]:
+                        # at rest the INS is right: the baro has stepped (re-zeroed)
+                        P[ni, ni] += infl_h
+                    else:
+                        vr = nu / max(run_t, dt[k])
+                        P[0, 0] += infl_h
+                        P[1, 1] += vr * vr
                     for r in range(nx):
                         ph[r] = s * P[r, 0] + P[r, ni]
                     Sk = s * ph[0] + ph[ni] + Rk
@@ -451,6 +474,14 @@ def _kf_kernel(ni: int, nx: int):
             elif store:
                 for r in range(nx):
                     K[k, r] = np.nan
+            # ---- zero-velocity update at rest: H = e_v, z = 0
+            if still[k]:
+                for r in range(nx):
+                    ph[r] = P[r, 1]
+                Sz = ph[1] + rz
+                nuz = -x[1]
+                ll += _ll_term(Sz, nuz * nuz / Sz, huber, kappa)
+                _update(x, P, ph, kg, Sz, nuz, nx)
             # ---- reference updates mapped to this epoch: H = [1, d, 0.., 1]
             while ir < nref and ref_k[ir] == k:
                 d = ref_dt[ir]
@@ -480,7 +511,7 @@ def _rts_kernel(ni: int, nx: int):
     """The RTS smoother compiled for one state layout, as :func:`_kf_kernel`."""
 
     @njit(cache=True)
-    def _rts(dt, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh):
+    def _rts(dt, still, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh):
         """Rauch-Tung-Striebel over one run: Xs, Ps from the filter's stored Xp, Xf, Pp, Pf.
 
         sum_hh[0] receives the sum over every pair of epochs (i, j) of the smoothed altitude
@@ -488,6 +519,8 @@ def _rts_kernel(ni: int, nx: int):
         for k < j: U_k = sum_{j >= k} P(k, j) e_h = Ps_k e_h + C_k U_{k+1}."""
         m = Xf.shape[0]
         Phi = np.zeros((nx, nx))
+        PhiS = np.zeros((nx, nx))
+        PhiU = Phi
         tmp = np.zeros(7)
         C = np.zeros((nx, nx))
         B = np.zeros((nx, nx))
@@ -517,12 +550,24 @@ def _rts_kernel(ni: int, nx: int):
                     _transition(d, ni, nx, A, Sb, beta, omega, sigma2, 0.0, Phi2[last], Q, tmp)
                     d2[last] = d
                 Phi = Phi2[last]
+            if still[k + 1]:
+                # at rest the INS block is the identity (kernel _kf)
+                for r in range(nx):
+                    for c in range(nx):
+                        PhiS[r, c] = Phi[r, c]
+                for r in range(ni):
+                    for c in range(nx):
+                        PhiS[r, c] = 1.0 if r == c else 0.0
+                        PhiS[c, r] = 1.0 if r == c else 0.0
+                PhiU = PhiS
+            else:
+                PhiU = Phi
             # B = Pf Phi^T  (n x n);  C = B Pp^{-1}  ->  C^T = Pp^{-1} B^T (Pp symmetric)
             for r in range(nx):
                 for c in range(nx):
                     acc = 0.0
                     for q in range(nx):
-                        acc += Pf[k, r, q] * Phi[c, q]
+                        acc += Pf[k, r, q] * PhiU[c, q]
                     B[r, c] = acc
             # C = B Pp^{-1}: Cholesky of Pp (small, in place of LAPACK's call overhead).  A pivot
             # lost to rounding (a state fixed by the others: omega = 0 makes the two baro states
@@ -632,6 +677,12 @@ class Epochs:
     v0_mps: float = 0.0
     v0_var: float = 0.0
     pivot_m: float | None = None      # baro altitude at which the scale pivots (None: z_m[0])
+    still: np.ndarray | None = None   # (m,) int8: the interval ending at the epoch is at rest
+
+    def still_mask(self) -> np.ndarray:
+        if self.still is None:
+            return np.zeros(len(self.t_s), np.int8)
+        return self.still
 
     def __len__(self):
         return len(self.t_s)
@@ -729,7 +780,8 @@ def loglik(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Po
     e1, e2, e3 = np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1)
     e2d = np.zeros((1, 1))
     kf = _KF[(ni, nx)]
-    return float(kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0,
+    return float(kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, ep.still_mask(),
+                     ZUPT_R_M2PS2, x0, P0,
                      p.accel_psd_m2_per_s3, p.bias_psd_m2_per_s5 if with_bias else 0.0,
                      p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2, p.white_noise_std_m ** 2,
                      p.scale, ep.pivot, r.k, r.dt_s - p.ref_delay_s, r.z_m,
@@ -774,7 +826,8 @@ def run(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Polic
     r = Reference.empty()
     Sb = p.bias_psd_m2_per_s5 if with_bias else 0.0
     kf = _KF[(ni, nx)]
-    kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0,
+    kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, ep.still_mask(), ZUPT_R_M2PS2,
+       x0, P0,
        p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2,
        p.white_noise_std_m ** 2, p.scale, ep.pivot, r.k, r.dt_s, r.z_m, np.zeros(0), 1.0, 0.0,
        policy.gate_nis, policy.max_reject, policy.huber_nis, True, Xp, Xf, Pp, Pf, K, nu, S, st)
@@ -782,7 +835,7 @@ def run(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Polic
     if smooth and m >= 2:
         Xs, Ps = np.empty((m, nx)), np.empty((m, nx, nx))
         sum_hh = np.zeros(1)
-        _RTS[(ni, nx)](ep.dt_s, p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s,
+        _RTS[(ni, nx)](ep.dt_s, ep.still_mask(), p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s,
                        p.sigma2_m2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh)
         cov_sum = float(sum_hh[0])
     elif smooth:
