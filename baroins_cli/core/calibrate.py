@@ -191,6 +191,11 @@ REF_ONLY = ("scale", "ref_white_std_m", "ref_rw_psd_m2_per_s", "ref_delay_s")   
 LIN_SCALE = 50.0     # linear coordinates (the scale factor) in units of 2 %: curvatures alike
 
 
+def _span(lo, edge, hi, at_lo) -> float:
+    """The factor a one-sided interval spans: from the bound to the likelihood's reach."""
+    return (edge / lo) if at_lo else (hi / edge)
+
+
 def _to_u(name, v, B=BOUNDS):
     lo, hi, lg = B[name]
     v = min(max(v, lo), hi)
@@ -441,12 +446,18 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
                                    f"the likelihood is flat over its whole range; the default "
                                    f"{dv:.3g} is used")
             used[k] = dv
-        elif at_lo[j] or at_hi[j]:
+        elif (at_lo[j] or at_hi[j]) and not (lg and _span(lo, edge[j], hi, at_lo[j]) > FLAT_FACTOR):
             side = "lower" if at_lo[j] else "upper"
             ci = (lo, edge[j]) if at_lo[j] else (edge[j], hi)
             est[k] = ParamEstimate(v, ci, "identified", True, f"at its {side} bound")
             used[k] = v
-        elif width > FLAT_FACTOR:
+        elif width > FLAT_FACTOR or at_lo[j] or at_hi[j]:
+            pre = ""
+            if at_lo[j] or at_hi[j]:
+                # at a bound, the log reaching a factor over FLAT_FACTOR from it: undetermined
+                ci = (lo, edge[j]) if at_lo[j] else (edge[j], hi)
+                pre = (f"at its {'lower' if at_lo[j] else 'upper'} bound, but the log allows a "
+                       f"factor {_span(lo, edge[j], hi, at_lo[j]):.3g} from it: ")
             # the log bounds it only loosely: the default if the log allows it, else the
             # nearest value it allows
             dv = getattr(defaults, k)
@@ -471,8 +482,8 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
             if why is None:
                 why = "" if dv == getattr(defaults, k) else " (the default clipped into it)"
             est[k] = ParamEstimate(dv, ci, "default (undetermined)", False,
-                                   f"the likelihood is flat (95 % interval {ci[0]:.3g}-{ci[1]:.3g}); "
-                                   f"{dv:.3g} is used" + why)
+                                   pre + f"the likelihood is flat (95 % interval {ci[0]:.3g}-"
+                                   f"{ci[1]:.3g}); {dv:.3g} is used" + why)
             used[k] = dv
         elif j in prof:
             a, b = prof[j]
@@ -484,7 +495,8 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
             used[k] = v
     # with no correlated baro error to speak of, its time constants mean nothing
     s2 = est.get("sigma2_m2")
-    if s2 is not None and s2.source == "identified" and s2.note.startswith("at its lower"):
+    if s2 is not None and "sigma2_m2" in free and at_lo[free.index("sigma2_m2")] \
+            and used.get("sigma2_m2", s2.value) <= B["sigma2_m2"][0] * (1 + 1e-9):
         for k in ("beta_per_s", "omega_rad_per_s"):
             if k in free:
                 dv = getattr(defaults, k)
@@ -506,7 +518,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
         f_ml = nll(np.array([_to_u(q, keep_ml[q], B) for q in free]))
         if f_def - f_ml > 1.92:
             used[k] = keep_ml[k]
-            est[k] = ParamEstimate(keep_ml[k], e.ci95, "identified", False,
+            est[k] = ParamEstimate(keep_ml[k], e.ci95, "default (undetermined)", False,
                                    f"loosely determined (95 % interval {e.ci95[0]:.3g}-"
                                    f"{e.ci95[1]:.3g}): the maximum-likelihood value is kept, the "
                                    f"default fits the log worse")

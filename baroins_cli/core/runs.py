@@ -35,7 +35,8 @@ class Segmentation:
     baro_only: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
 
-def segment(tau, imu_gaps, t_imu0, t_imu1, baro_gap_s: float, bridged=()) -> Segmentation:
+def segment(tau, imu_gaps, t_imu0, t_imu1, baro_gap_s: float, bridged=(),
+            restarts=()) -> Segmentation:
     """Split epochs at baro gaps (> baro_gap_s) and at IMU gaps [(start, end), ...], but
     not at the gaps ``bridged`` (logging gaps at rest, core/rest.py)."""
     m = len(tau)
@@ -53,6 +54,9 @@ def segment(tau, imu_gaps, t_imu0, t_imu1, baro_gap_s: float, bridged=()) -> Seg
             brk[1:] |= (tau[:-1] < b) & (tau[1:] > a)
     if bridged:
         brk[np.asarray(bridged, np.int64)] = False
+    for k in restarts:                # the output guard restarts the filter there
+        if 0 < k < m:
+            brk[k] = True
     # a run starts at an epoch with INS after one without, or at a break; it ends at the next
     # start or the next epoch without INS
     start = has_ins.copy()
@@ -238,6 +242,8 @@ class FuseOutcome:
     n_runs: int = 0
     tracks: list = field(default_factory=list)
     var_mean_error_m2: float = math.nan   # variance of the fused altitude error's mean over the log
+    mode: str = "inertial"        # "inertial", or "baro-only" where the INS could not be used
+    guard: list = field(default_factory=list)   # what the output guard did (warning lines)
 
     @property
     def nis(self) -> np.ndarray:
@@ -366,7 +372,7 @@ def _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
 
     est = cal.estimates
     s2 = est.get("sigma2_m2")
-    gm_gone = s2 is not None and s2.source == "identified" and s2.note.startswith("at its lower")
+    gm_gone = s2 is not None and s2.value <= C.BOUNDS["sigma2_m2"][0] * (1 + 1e-9)
     shape_default = [k for k in SHAPE if k in free and k in est and not gm_gone
                      and est[k].source.startswith("default")]
     def far(k):
@@ -395,6 +401,72 @@ def _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
     cal.ml.update({k: v for k, v in c2.ml.items() if k in free2})
     cal.loglik = c2.loglik
     cal.evaluations += c2.evaluations
+
+
+#: chi2(3) 95 %: the correlated baro error's three parameters (sigma2, beta, omega)
+SAFE_GM_LR = 7.815
+#: a correlated baro error completing fewer than this many e-folds or radians over the log is
+#: slow: over it, it looks like the INS's own drift (a bias, a random walk)
+SAFE_SLOW_RATE_T = 6.0
+
+
+def _gm_in_doubt(cal, duration_s: float) -> bool:
+    """The correlated baro error as identified is one the log may not tell from INS drift: one
+    of its parameters undetermined or at a bound, or slower than the log."""
+    est = cal.estimates
+    es = [est.get(k) for k in GM_REFINE]
+    if any(e is not None and (e.source != "identified" or not e.determined
+                              or e.note.startswith("at its")) for e in es):
+        return True
+    p = cal.params
+    return max(p.beta_per_s, p.omega_rad_per_s) * duration_s < SAFE_SLOW_RATE_T
+
+
+def _safe_side(cal, cal_runs, refs, free, with_bias, prior, defaults, duration_s,
+               force: bool = False) -> bool:
+    """When the log cannot tell the INS's drift from a slow baro error, the explanation that
+    keeps the fused altitude with the baro at low frequency: no correlated baro error, unless
+    the likelihood rejects that (a likelihood-ratio test, SAFE_GM_LR), in place.  Without it a
+    51-s flight indoors (mocap truth) read its INS drift as a 0.5-m baro error at beta 0.001
+    and the fused altitude followed the INS away from the baro (1.9x the baro's error)."""
+    from . import calibrate as C
+
+    est = cal.estimates
+    floor = C.BOUNDS["sigma2_m2"][0]
+    s2 = est.get("sigma2_m2")
+    if ("sigma2_m2" not in free or s2 is None or s2.source == "config" or cal.loglik is None
+            or s2.value <= floor * (1 + 1e-9) or not (force or _gm_in_doubt(cal, duration_s))):
+        return False
+    free0 = [k for k in free if k not in GM_REFINE and k in est and est[k].source != "config"]
+    p0 = replace(cal.params, sigma2_m2=floor)
+    c0 = C.calibrate(cal_runs, p0, free0, with_bias=with_bias, prior=prior, refs=refs,
+                     defaults=defaults, starts=3)
+    if c0.loglik is None:
+        return False
+    lr = 2.0 * (cal.loglik - c0.loglik)
+    if lr >= SAFE_GM_LR and not force:
+        return False
+    why = (f"the log cannot tell a slow baro error from the INS's drift (likelihood ratio "
+           f"{max(lr, 0.0):.2f} < {SAFE_GM_LR}): none is assumed, the safe side (the fused "
+           f"altitude follows the baro at low frequency)")
+    for k in free0:
+        e = c0.estimates.get(k)
+        if e is not None:
+            est[k] = e
+    est["sigma2_m2"] = C.ParamEstimate(floor, s2.ci95, "default (undetermined)", False, why)
+    for k in SHAPE:
+        e = est.get(k)
+        if e is not None and e.source != "config":
+            dv = getattr(defaults or cal.params, k)
+            est[k] = C.ParamEstimate(dv, None, "default (undetermined)", False,
+                                     "no correlated baro error assumed (see sigma2_m2)")
+            c0.params = replace(c0.params, **{k: dv})
+    cal.params = c0.params
+    cal.ml.update(c0.ml)
+    cal.loglik = c0.loglik
+    cal.evaluations += c0.evaluations
+    cal.message = (cal.message + "; " if cal.message else "") + why
+    return True
 
 
 # the white noise and the accelerometer's set the size of the innovations the fused output
@@ -436,7 +508,8 @@ def _refine_candidate(e) -> bool:
     if e.source == "identified":
         return e.determined and not e.note.startswith("at its")
     # flat where the reference's share decided, the baro's innovations may pin it
-    return e.source == "default (undetermined)" and e.ci95 is not None
+    return (e.source == "default (undetermined)" and e.ci95 is not None
+            and not e.note.startswith("at its"))
 
 
 def _newton(nll, u, lo, hi, h):
@@ -504,9 +577,13 @@ def _refine_on_all_epochs(cal, runs, with_bias, prior, joint_runs=None, joint_re
     there first (the reference's own parameters held), and the intervals of FULL_REFINE on every
     epoch then widened by what the others' uncertainty adds to theirs on the joint epochs.
     About 20 passes over the log (~0.5 s on an hour at 50 Hz), and 60 over the joint epochs."""
+    from . import calibrate as C
+
     est = cal.estimates
     names = [k for k in FULL_REFINE if k in est and _refine_candidate(est[k])]
     gm = [k for k in GM_REFINE if k in est and _refine_candidate(est[k])]
+    if cal.params.sigma2_m2 <= C.BOUNDS["sigma2_m2"][0] * (1 + 1e-9):
+        gm = []          # no correlated baro error: its time constants mean nothing
     inflate = {}
     if gm and joint_runs is not None:
         keep = (cal.params, dict(est))
@@ -582,6 +659,12 @@ def _refine(cal, runs, with_bias, prior, names, inflate, note, refs=None,
         var[j] *= inflate.get(k, 1.0)
     wide = [k for j, k in enumerate(names) if j in fr and math.exp(3.92 * math.sqrt(var[j]))
             > C.FLAT_FACTOR]
+    for j in at:          # held at a bound that the log allows it far from: flat too
+        lower = u[j] <= lo[j] + 1e-3
+        r = _bound_reach(g[j], cov_all[j, j] * inflate.get(names[j], 1.0), lo[j], hi[j], u[j],
+                         lower)
+        if abs(r - u[j]) > math.log(C.FLAT_FACTOR):
+            wide.append(names[j])
     if wide:      # still flat: the others alone (and these as they were)
         rest = [k for k in names if k not in wide]
         return (_refine(cal, runs, with_bias, prior, rest, inflate, note, refs, base) if rest
@@ -681,6 +764,8 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
             br = C.scale_bracket(ri.tau, ri.z, t_ref_at, alt_ref) or br
         _vet_scale(cal, br, ri, t_ref_at, alt_ref)
         _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
+        _safe_side(cal, cal_runs, refs, free, with_bias, prior, defaults,
+                   float(ri.tau[-1] - ri.tau[0]))
         joint_runs = joint_refs = None
         if d > 1:          # (a log identified on every epoch has nothing more to tell)
             k_joint = joint_stride(total, float(np.median(np.diff(ri.tau))), cal.params)
@@ -690,6 +775,64 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
                 joint_refs = refs_for(joint_runs, k_joint)
         _refine_on_all_epochs(cal, runs, with_bias, prior, joint_runs, joint_refs)
         params = cal.params
+    out, tracks, var_mean = _filter_all(ri, seg, runs, params, prior, with_bias, policy, smooth,
+                                        pivot, cal)
+    mode = "inertial"
+    guard = []
+    dep = _departures(out, ri, params, pivot)
+    if dep and cal is not None and _safe_side(cal, cal_runs, refs, free, with_bias, prior,
+                                              defaults, float(ri.tau[-1] - ri.tau[0]), force=True):
+        params = cal.params
+        guard.append(f"the fused altitude left the baro beyond its error model for "
+                     f"{_dep_s(ri.tau, dep):.0f} s: identified again on the safe side (no slow "
+                     f"baro error)")
+        out, tracks, var_mean = _filter_all(ri, seg, runs, params, prior, with_bias, policy,
+                                            smooth, pivot, cal)
+        dep = _departures(out, ri, params, pivot)
+    if dep:
+        seg = segment(ri.tau, ri.imu_gaps, ri.t_imu[0], ri.t_imu[-1], ri.baro_gap_s, ri.rest_gaps,
+                      restarts=[a for a, _ in dep])
+        runs = [mk(np.arange(a, b)) for a, b in seg.runs]
+        guard.append(f"the fused altitude left the baro beyond its error model at "
+                     f"{', '.join(f'{ri.tau[a]:.1f} s' for a, _ in dep[:5])}"
+                     f"{' ...' if len(dep) > 5 else ''} ({_dep_s(ri.tau, dep):.0f} s in all): the "
+                     f"filter restarts from the baro there (status reanchored); the inertial data "
+                     f"cannot be trusted there (check the IMU and attitude: baroins inspect)")
+        out, tracks, var_mean = _filter_all(ri, seg, runs, params, prior, with_bias, policy,
+                                            smooth, pivot, cal, restarts=set(a for a, _ in dep))
+    why = _ins_unusable(cal, out, dep, ri.tau) if cal is not None else None
+    if why:
+        bo = _baro_only(ri, seg, runs, cal, free, with_bias, prior, defaults, refs_all=None)
+        if bo is not None and (_ins_loglik(bo[0], bo[1], with_bias, prior)
+                               >= _ins_loglik(cal, runs, with_bias, prior) - SAFE_GM_LR / 2):
+            cal, bruns = bo
+            params = cal.params
+            mode = "baro-only"
+            guard = [g for g in guard if "restarts from the baro" not in g]
+            guard.append(f"the inertial data cannot be used ({why}): a baro-only smoother "
+                         f"(summary.json mode baro-only); the fused altitude is the baro's, "
+                         f"smoothed; check the IMU and attitude (baroins inspect)")
+            seg = segment(ri.tau, ri.imu_gaps, ri.t_imu[0], ri.t_imu[-1], ri.baro_gap_s,
+                          ri.rest_gaps)
+            runs = bruns
+            out, tracks, var_mean = _filter_all(ri, seg, runs, params, prior, with_bias, policy,
+                                                smooth, pivot, cal)
+    return FuseOutcome(t_s=ri.tau, alt_baro_m=ri.z, alt_fused_m=out["fused"],
+                       alt_fused_std_m=out["fstd"], alt_filtered_m=out["filt"],
+                       alt_filtered_std_m=out["filtstd"], vz_fused_mps=out["vz"],
+                       bias_mps2=out["bias"] if with_bias else None, innovation_m=out["nu"],
+                       S_m2=out["S"], status=out["st"], P_diag=out["P"], K=out["K"],
+                       params=params, calibration=cal, n_runs=len(runs), tracks=tracks,
+                       var_mean_error_m2=float(var_mean) if smooth else math.nan,
+                       mode=mode, guard=guard)
+
+
+def _filter_all(ri, seg, runs, params, prior, with_bias, policy, smooth, pivot, cal,
+                restarts=frozenset()):
+    """Filter (and smooth) every run; the per-epoch arrays over the log (epochs outside the
+    runs get the baro), the run tracks and the variance of the mean error.  ``restarts``: run
+    starts where the output guard restarted the filter (status reanchored, not gap)."""
+    m = len(ri.tau)
     ni = 3 if with_bias else 2
     nx = ni + 2
     out = dict(fused=np.array(ri.z, float), fstd=np.full(m, np.nan), filt=np.array(ri.z, float),
@@ -723,8 +866,8 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         out["nu"][sl] = -tr.innovation_m
         out["S"][sl] = tr.S_m2
         st = tr.status.copy()
-        if a > 0:
-            st[0] = int(Status.GAP)       # the filter restarts here
+        if a > 0:                         # the filter restarts here
+            st[0] = int(Status.REANCHORED if a in restarts else Status.GAP)
         out["st"][sl] = st
         out["P"][sl] = np.diagonal(tr.Pf, axis1=1, axis2=2)
         Kr = tr.K.copy()
@@ -744,10 +887,87 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         out["fstd"] = np.sqrt(out["fstd"] ** 2 + add)
         out["filtstd"] = np.sqrt(out["filtstd"] ** 2 + add)
         var_mean += (sd_s * np.mean(out["fused"] - pivot) / s) ** 2
-    return FuseOutcome(t_s=ri.tau, alt_baro_m=ri.z, alt_fused_m=out["fused"],
-                       alt_fused_std_m=out["fstd"], alt_filtered_m=out["filt"],
-                       alt_filtered_std_m=out["filtstd"], vz_fused_mps=out["vz"],
-                       bias_mps2=out["bias"] if with_bias else None, innovation_m=out["nu"],
-                       S_m2=out["S"], status=out["st"], P_diag=out["P"], K=out["K"],
-                       params=params, calibration=cal, n_runs=len(runs), tracks=tracks,
-                       var_mean_error_m2=float(var_mean) if smooth else math.nan)
+    return out, tracks, var_mean
+
+
+def _departures(out, ri, params, pivot) -> list:
+    """core/guard.py's departures of the fused (and the filtered) altitude from the baro."""
+    from .guard import departures
+
+    zb = pivot + (np.asarray(ri.z, float) - pivot) / params.scale
+    rate = max(params.beta_per_s, params.omega_rad_per_s)
+    s2 = params.sigma2_m2
+    dep = departures(ri.tau, out["fused"], out["fstd"], zb, s2, rate, params.white_noise_std_m)
+    dep += departures(ri.tau, out["filt"], out["filtstd"], zb, s2, rate, params.white_noise_std_m)
+    if not dep:
+        return []
+    dep.sort()
+    merged = [list(dep[0])]
+    for a, b in dep[1:]:
+        if a <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], b)
+        else:
+            merged.append([a, b])
+    return [(a, b) for a, b in merged]
+
+
+def _dep_s(tau, dep) -> float:
+    return float(sum(tau[b - 1] - tau[a] for a, b in dep))
+
+
+#: the INS is unusable when the identified accelerometer noise reaches this share of its bound
+A_UNUSABLE_SHARE = 0.5
+
+
+def _ins_unusable(cal, out, dep, tau) -> str | None:
+    """Why the inertial data cannot be used (A at its upper bound, the innovations' NIS far out
+    of band, the output guard restarting over a quarter of the log), or None."""
+    from . import calibrate as C
+
+    e = cal.estimates.get("accel_psd_m2_per_s3")
+    if e is not None and e.source != "config" and e.value >= A_UNUSABLE_SHARE * C.BOUNDS[
+            "accel_psd_m2_per_s3"][1]:
+        return f"the accelerometer noise the likelihood needs is {e.value:.3g} m^2/s^3, at its bound"
+    nis = out["nu"] ** 2 / out["S"]
+    nis = nis[np.isfinite(nis)]
+    if len(nis) > 30:
+        m = float(np.mean(np.minimum(nis, 100.0)))
+        if m > 3.0:
+            return f"mean NIS {m:.1f}"
+    if dep and _dep_s(tau, dep) > 0.25 * float(tau[-1] - tau[0]):
+        return f"the fused altitude left the baro for {_dep_s(tau, dep):.0f} s"
+    return None
+
+
+def _ins_loglik(cal, runs, with_bias, prior) -> float:
+    """The innovation log-likelihood of the runs with the INS, at cal's parameters."""
+    from . import calibrate as C
+    from .vertical import loglik
+
+    pol = Policy(huber_nis=C.HUBER_NIS)
+    return float(sum(loglik(r, cal.params, prior, with_bias, pol) for r in runs if len(r) >= 5))
+
+
+def _baro_only(ri, seg, runs, cal, free, with_bias, prior, defaults, refs_all=None):
+    """(calibration, runs) of the baro alone: the INS increments zeroed, so that the INS states
+    become a kinematic model (white acceleration of PSD A: the vehicle's own motion) and the
+    filter a smoother of the baro; A and the baro error identified again.  None when nothing
+    can be identified."""
+    from . import calibrate as C
+
+    bruns = [Epochs(**{**ep.__dict__, "dh_m": np.zeros(len(ep)), "dv_mps": np.zeros(len(ep)),
+                       "q_extra": np.zeros((len(ep), 3)), "v0_mps": 0.0, "v0_var": 0.0})
+             for ep in runs]
+    fr = [k for k in free if k in C.CONFIG_KEY and k not in C.REF_ONLY]
+    if not fr:
+        return None
+    p = replace(cal.params, accel_psd_m2_per_s3=1.0)
+    n = sum(len(r) for r in bruns)
+    d = int(math.ceil(n / C.MAX_EPOCHS))
+    sub = bruns if d <= 1 else [Epochs(**{k: (v[i] if isinstance(v, np.ndarray) and len(v) == len(r)
+                                              else v) for k, v in r.__dict__.items()})
+                                for r in bruns for i in [np.arange(0, len(r), d)] if len(i) >= 5]
+    if d > 1:      # the decimated epochs: their intervals are the sum of what they skip
+        sub = [Epochs(**{**r.__dict__, "dt_s": np.diff(r.t_s, prepend=r.t_s[0])}) for r in sub]
+    c = C.calibrate(sub, p, fr, with_bias=with_bias, prior=prior, defaults=defaults, starts=3)
+    return c, bruns

@@ -157,6 +157,7 @@ class FuseSummary(_Section):
     input: InputInfo
     model: str
     smooth: bool
+    mode: str                    # "inertial", or "baro-only" where the INS could not be used
     parameters: dict             # config section -> key -> value used
     calibration: Calibration
     counts: Counts
@@ -341,7 +342,7 @@ def repeat_share(z) -> float:
 
 def warnings_for(res: FusionResult, cons: Consistency, cnt: Counts, calib) -> list[str]:
     """One line per problem a user must know of: what is wrong and what to try."""
-    w = []
+    w = list(getattr(res.track, "guard", None) or [])
     n_upd = max(cnt.updates + cnt.rejected_outliers, 1)
     share = cnt.rejected_outliers / n_upd
     if share > 0.02:
@@ -427,7 +428,8 @@ def build_summary(res: FusionResult, inp, cfg, *, path=None, fmt=None, damage=""
         baroins_version=__version__,
         input=InputInfo(path=None if path is None else str(path), format=fmt, sha256=sha256,
                         sources=dict(inp.sources), damage=damage, notes=list(inp.notes)),
-        model=res.model, smooth=bool(res.smoothed), parameters=params,
+        model=res.model, smooth=bool(res.smoothed),
+        mode=getattr(res.track, "mode", "inertial"), parameters=params,
         calibration=calibration_section(res.calibration, cfg),
         counts=cnt, consistency=cons, uncertainty=uncertainty_check(res),
         warnings=warnings_for(res, cons, cnt, res.calibration),
