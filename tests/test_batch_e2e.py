@@ -120,10 +120,16 @@ def test_real_dev_set(e2e):
     rows = _rows(e2e)
     real_names = [p.name for p in Path(e2e["real"]).rglob("*")
                   if p.is_file() and p.suffix.lower() in (".bin", ".tlog", ".ulg", ".csv")]
-    # 12 logs, and the six SITL logs with simulator truth in truth/ (added 2026-12-16)
-    assert len(real_names) == 18
+    # 12 logs, the six SITL logs with simulator truth in truth/, and realtruth/: four real PX4
+    # flights under motion capture and a real board at rest
+    assert len(real_names) == 23
     assert sum(1 for p in Path(e2e["real"]).rglob("*") if p.parent.name == "truth"
                and p.suffix.lower() == ".bin") == 6
+    realtruth = [p.name for p in Path(e2e["real"]).rglob("*") if p.parent.name == "realtruth"
+                 and p.suffix.lower() in (".bin", ".ulg")]
+    assert len(realtruth) == 5
+    for n in realtruth:        # real hardware: every one fused
+        assert rows[n]["status"] == "ok", rows[n]
     for n in real_names:
         r = rows[n]
         if n.endswith(".ulg") and not _have("baroins_cli.io.ulog"):

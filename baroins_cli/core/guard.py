@@ -57,8 +57,11 @@ def departures(t_s, fused_m, fused_std_m, baro_m, sigma2_m2: float, rate_per_s: 
     sd_f = np.nan_to_num(np.asarray(fused_std_m, float), nan=0.0)
     bound = GUARD_SIGMA * (math.sqrt(max(sigma2_m2, 0.0)) + sd_f + white_std_m / np.sqrt(n)) + 0.01
     out_of = (np.abs(dm) > bound) & (okm > 0.5)
-    tau_c = GUARD_TIMES / rate_per_s if rate_per_s > 0 else GUARD_MAX_S
-    hold = min(max(tau_c, GUARD_MIN_S), GUARD_MAX_S)
+    # a few correlation times of the baro error, where its correlated part is what the bound
+    # allows (a white baro lets no departure last)
+    hold = GUARD_MIN_S
+    if sigma2_m2 > white_std_m ** 2 and rate_per_s > 0:
+        hold = min(max(GUARD_TIMES / rate_per_s, GUARD_MIN_S), GUARD_MAX_S)
     runs = []
     if not out_of.any():
         return runs
