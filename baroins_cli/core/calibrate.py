@@ -467,9 +467,10 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
                                        f"(95 % interval {ci[0]:.3f}-{ci[1]:.3f}): 1 is used")
                 used[k] = 1.0
                 continue
-            if k == "sigma2_m2":
+            if k == "sigma2_m2" or (k == "omega_rad_per_s" and at_lo[j]):
                 # the safe side: a correlated baro error the log cannot see is taken no larger
-                # than the likelihood's best (fused then follows the baro at low frequency)
+                # than the likelihood's best (fused then follows the baro at low frequency);
+                # an oscillation the log bounds near zero is none (the first-order error)
                 dv = min(dv, v)
             why = None
             if k == "bias_psd_m2_per_s5" and not ci[0] <= dv <= ci[1]:
