@@ -861,7 +861,7 @@ def _filter_all(ri, seg, runs, params, prior, with_bias, policy, smooth, pivot, 
         out["vz"][sl] = Xs[:, 1]
         if with_bias:
             out["bias"][sl] = Xs[:, 2]
-        # reported in the error-state convention of DESIGN (core/kalman.py): z = h_ins - h_baro,
+        # reported in the error-state convention of core/kalman.py: z = h_ins - h_baro,
         # so the innovation is INS minus baro and the baro states' gains change sign
         out["nu"][sl] = -tr.innovation_m
         out["S"][sl] = tr.S_m2
