@@ -1,6 +1,6 @@
 """The barometer's own physics: error terms that are functions of what the log records.
 
-The raw static pressure reads (DESIGN.md, config ``[baro_error]``)
+The raw static pressure reads (docs/design.md, config ``[baro_error]``)
 
     p_raw = p_true + thrust_pa * thrust_norm + sum_dir wcf_dir * 0.5 * rho * V_dir^2
 
