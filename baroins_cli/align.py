@@ -81,6 +81,15 @@ class AlignedInputs:
     baro_to_amsl_source: str = "none"
     acc_saturated: np.ndarray | None = None
     quiet_stretches: list | None = None      # core.rest.QuietStretch: the IMU still there
+    t_thrust_s: np.ndarray | None = None
+    thrust_norm: np.ndarray | None = None
+    t_air_s: np.ndarray | None = None
+    air_body_mps: np.ndarray | None = None
+    baro_temp_c: np.ndarray | None = None
+    baro_pressure_pa: np.ndarray | None = None
+    t_state_s: np.ndarray | None = None
+    armed: np.ndarray | None = None
+    landed: np.ndarray | None = None
 
     # baro_to_amsl_m: add it to a baro altitude to get altitude above mean sea level, for the
     # gravity model only (ArduPilot's BARO.Alt is relative to home; gravity falls by about
@@ -454,13 +463,42 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
         lat = 45.0
         notes.append("no latitude in the log: gravity computed at 45 deg (set input.lat_deg)")
 
+    phys = _physics_streams(fs, baro, t_b)
     return AlignedInputs(
+        **phys,
         t_s=t_imu, f_down_mps2=f_down, t_baro_s=t_b, alt_baro_m=alt_b, lat_deg=float(lat),
         ins_alt_m=ins_alt, ins_vz_mps=ins_vz, t_ref_s=t_r, alt_ref_m=alt_r, ref_std_m=ref_std,
         t_truth_s=t_t, alt_truth_m=alt_t, vz_truth_mps=vz_t, t_onboard_s=t_o, alt_onboard_m=alt_o,
         gaps=gaps, sources=sources, notes=notes, baro_to_amsl_m=off, baro_to_amsl_source=off_src,
         acc_saturated=acc_sat, quiet_stretches=_QUIET[0],
     )
+
+
+def _physics_streams(fs, baro, t_b) -> dict:
+    """The inputs of the baro physics terms (prototype: from the streams of kind thrust,
+    airspeed and state, and the baro's own temperature and pressure)."""
+    out = {}
+    th = fs.get("thrust")
+    if th is not None and th.has("thrust_norm") and len(th) >= 2:
+        out["t_thrust_s"], out["thrust_norm"] = th.t_s, th.column("thrust_norm")
+    ar = fs.get("airspeed")
+    if ar is not None and ar.has("airspeed_mps") and len(ar) >= 2:
+        cols = [ar.column(c) if ar.has(c) else np.zeros(len(ar))
+                for c in ("airspeed_mps", "air_vy_mps", "air_vz_mps")]
+        out["t_air_s"], out["air_body_mps"] = ar.t_s, np.column_stack(cols)
+    st = fs.get("state")
+    if st is not None and len(st) >= 1:
+        out["t_state_s"] = st.t_s
+        for c in ("armed", "landed"):
+            if st.has(c):
+                out[c] = st.column(c) > 0.5
+    if baro is not None and t_b is not None and len(t_b):
+        for c, k in (("temperature_c", "baro_temp_c"), ("pressure_pa", "baro_pressure_pa")):
+            if baro.has(c):
+                tt, v = _clean_times(baro.t_s, baro.column(c))
+                if len(tt) >= 2:
+                    out[k] = np.interp(t_b, tt, v)
+    return out
 
 
 def _bridge_saturated(t, f, sat):

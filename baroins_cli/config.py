@@ -70,6 +70,28 @@ class BaroError(_Section):
                                     (1e-4, 1e3))
     scale: float = _key(1.0, "baro height change / true height change (air warmer or colder "
                              "than ISA)", (0.5, 2.0))
+    # the baro's own physics (core/physics.py): the raw static pressure reads p_true +
+    # thrust_pa * thrust_norm + wcf_<dir> * 0.5 * rho * V_dir^2 (+ ground effect, temperature);
+    # signs as ArduPilot's BARO1_THST_SCALE and BARO1_WCF_*
+    thrust_pa: float = _key(0.0, "propwash: static-pressure error at full normalised thrust, Pa",
+                            (-5000.0, 5000.0))
+    wcf_fwd: float = _key(0.0, "static-port error / dynamic pressure, air along +x body (fwd)",
+                          (-5.0, 5.0))
+    wcf_bck: float = _key(0.0, "static-port error / dynamic pressure, air along -x body (bck)",
+                          (-5.0, 5.0))
+    wcf_rgt: float = _key(0.0, "static-port error / dynamic pressure, air along +y body (rgt)",
+                          (-5.0, 5.0))
+    wcf_lft: float = _key(0.0, "static-port error / dynamic pressure, air along -y body (lft)",
+                          (-5.0, 5.0))
+    wcf_up: float = _key(0.0, "static-port error / dynamic pressure, air along -z body (up)",
+                         (-5.0, 5.0))
+    wcf_dn: float = _key(0.0, "static-port error / dynamic pressure, air along +z body (dn)",
+                         (-5.0, 5.0))
+    ground_offset_m: float = _key(0.0, "ground effect: baro altitude offset on the ground, m "
+                                       "(decays as exp(-height / ground_height_m))", (-50.0, 50.0))
+    ground_height_m: float = _key(1.0, "ground effect: its height scale, m", (0.01, 100.0))
+    temp_coef_m_per_c: float = _key(0.0, "baro altitude offset per degC of the baro's own "
+                                         "temperature change, m/degC", (-10.0, 10.0))
 
 
 @dataclass(frozen=True)

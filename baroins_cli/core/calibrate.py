@@ -42,9 +42,25 @@ BOUNDS = {
     "ref_white_std_m": (5e-3, 50.0, True),
     "ref_rw_psd_m2_per_s": (1e-8, 1.0, True),
     "ref_delay_s": (-0.2, 1.0, False),   # the reference's latency
+    # the baro's physics (core/physics.py): linear coefficients of known regressors
+    "thrust_pa": (-2000.0, 2000.0, False),
+    "wcf_fwd": (-2.0, 2.0, False), "wcf_bck": (-2.0, 2.0, False),
+    "wcf_rgt": (-2.0, 2.0, False), "wcf_lft": (-2.0, 2.0, False),
+    "wcf_up": (-2.0, 2.0, False), "wcf_dn": (-2.0, 2.0, False),
+    "ground_offset_m": (-10.0, 10.0, False),
+    "temp_coef_m_per_c": (-2.0, 2.0, False),
 }
+#: linear coordinates: u = value x LIN_U (default LIN_SCALE): a unit of u about a like change of
+#: the likelihood for every parameter (the scale in 2 %, 100 Pa of propwash, 0.1 of a wcf ...)
+LIN_U = {"thrust_pa": 0.01, "ground_offset_m": 5.0, "temp_coef_m_per_c": 20.0,
+         **{f"wcf_{d}": 10.0 for d in ("fwd", "bck", "rgt", "lft", "up", "dn")}}
+#: the physics coefficients: adopted only where the likelihood-ratio test says so
+PHYSICS = tuple(k for k in LIN_U)
+CHI2_1_95 = 3.841
 # linear parameters: undetermined when their 95 % half-width exceeds this
-LIN_FLAT = {"scale": 0.02, "ref_delay_s": 0.05}
+LIN_FLAT = {"scale": 0.02, "ref_delay_s": 0.05, "thrust_pa": 1e9, "ground_offset_m": 1e9,
+            "temp_coef_m_per_c": 1e9, **{f"wcf_{d}": 1e9 for d in ("fwd", "bck", "rgt", "lft",
+                                                                 "up", "dn")}}
 CONFIG_KEY = {   # parameter -> (config section, key)
     "accel_psd_m2_per_s3": ("accelerometer", "psd_m2_per_s3"),
     "bias_psd_m2_per_s5": ("accelerometer", "bias_psd_m2_per_s5"),
@@ -53,6 +69,8 @@ CONFIG_KEY = {   # parameter -> (config section, key)
     "omega_rad_per_s": ("baro_error", "omega_rad_per_s"),
     "white_noise_std_m": ("baro_error", "white_noise_std_m"),
     "scale": ("baro_error", "scale"),
+    **{k: ("baro_error", k) for k in ("thrust_pa", "wcf_fwd", "wcf_bck", "wcf_rgt", "wcf_lft",
+                                      "wcf_up", "wcf_dn", "ground_offset_m", "temp_coef_m_per_c")},
 }
 MAX_EPOCHS = 2000
 BRACKET_TIGHT = 0.005      # baro-reference slopes this close: the scale is known from them
@@ -199,18 +217,19 @@ def _span(lo, edge, hi, at_lo) -> float:
 def _to_u(name, v, B=BOUNDS):
     lo, hi, lg = B[name]
     v = min(max(v, lo), hi)
-    return math.log(v) if lg else v * LIN_SCALE
+    return math.log(v) if lg else v * LIN_U.get(name, LIN_SCALE)
 
 
 def _from_u(name, u, B=BOUNDS):
     lo, hi, lg = B[name]
-    v = math.exp(u) if lg else u / LIN_SCALE
+    v = math.exp(u) if lg else u / LIN_U.get(name, LIN_SCALE)
     return min(max(v, lo), hi)
 
 
 def _u_bounds(name, B=BOUNDS):
     lo, hi, lg = B[name]
-    return (math.log(lo), math.log(hi)) if lg else (lo * LIN_SCALE, hi * LIN_SCALE)
+    s = LIN_U.get(name, LIN_SCALE)
+    return (math.log(lo), math.log(hi)) if lg else (lo * s, hi * s)
 
 
 def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_bias: bool,
@@ -434,9 +453,10 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
             ci = (math.exp(u_hat[j] - hw), math.exp(u_hat[j] + hw))
             width = math.exp(2 * 1.96 * sd[j]) if sd[j] < 50 else math.inf
         else:
-            ci = ((u_hat[j] - 1.96 * sd[j]) / LIN_SCALE, (u_hat[j] + 1.96 * sd[j]) / LIN_SCALE)
+            ls = LIN_U.get(k, LIN_SCALE)
+            ci = ((u_hat[j] - 1.96 * sd[j]) / ls, (u_hat[j] + 1.96 * sd[j]) / ls)
             # a scale known to worse than +-2 % would only add the reference's errors
-            width = 1.0 if 1.96 * sd[j] / LIN_SCALE < LIN_FLAT[k] else math.inf
+            width = 1.0 if 1.96 * sd[j] / ls < LIN_FLAT[k] else math.inf
         ci = (max(ci[0], lo), min(ci[1], hi))
         if (at_lo[j] or at_hi[j]) and (edge[j] in (lo, hi) or k == "scale"):
             # (a scale at its bound: the reference and the baro disagree beyond any weather;

@@ -232,10 +232,14 @@ def noise_params(cfg: Config):
 
     cfg = resolve_config(cfg)
     be, acc = cfg.baro_error, cfg.accelerometer
+    from .physics import KEYS as PHYS
+
     return NoiseParams(accel_psd_m2_per_s3=acc.psd_m2_per_s3,
                        bias_psd_m2_per_s5=acc.bias_psd_m2_per_s5, sigma2_m2=be.sigma2_m2,
                        beta_per_s=be.beta_per_s, omega_rad_per_s=be.omega_rad_per_s,
-                       white_noise_std_m=be.white_noise_std_m, scale=be.scale)
+                       white_noise_std_m=be.white_noise_std_m, scale=be.scale,
+                       ground_height_m=be.ground_height_m,
+                       **{k: getattr(be, k) for k in PHYS})
 
 
 def free_parameters(cfg: Config, with_bias: bool) -> list[str]:
@@ -270,7 +274,8 @@ def _fuse_selfcal(inp, cfg, mdl, fl, t_imu, tau, zb, f, smoothed):
                    imu_gaps=[(g.start_s, g.end_s) for g in inp.gaps if g.sensor == "imu"],
                    baro_gap_s=gap_threshold(tau, fl.max_gap_s),
                    r_mult=rmul, saturated=_saturation_mask(inp, t_imu),
-                   quiet_stretches=getattr(inp, "quiet_stretches", None))
+                   quiet_stretches=getattr(inp, "quiet_stretches", None),
+                   physics=_physics_inputs(inp))
     prior = Prior(init_alt_std_m=fl.init_alt_std_m, init_vz_std_mps=fl.init_vz_std_mps,
                   bias_init_std_mps2=cfg.accelerometer.bias_init_std_mps2)
     policy = Policy(gate_nis=gate_threshold(fl.gate_probability), max_reject=2)
@@ -284,6 +289,17 @@ def _fuse_selfcal(inp, cfg, mdl, fl, t_imu, tau, zb, f, smoothed):
               innovation_m=out.innovation_m, nis=out.nis, status=out.status.astype(np.int16),
               P_diag=out.P_diag, K=out.K, bias_mps2=out.bias_mps2, _outcome=out)
     return ep, out.calibration
+
+
+def _physics_inputs(inp):
+    """core.physics.PhysicsInputs from the AlignedInputs' fields (None for what it lacks)."""
+    from .physics import PhysicsInputs
+
+    g = lambda k: getattr(inp, k, None)          # noqa: E731
+    return PhysicsInputs(t_thrust_s=g("t_thrust_s"), thrust_norm=g("thrust_norm"),
+                         t_air_s=g("t_air_s"), air_body_mps=g("air_body_mps"),
+                         baro_temp_c=g("baro_temp_c"), baro_pressure_pa=g("baro_pressure_pa"),
+                         t_hag_s=g("t_hag_s"), hag_m=g("hag_m"))
 
 
 def _saturation_mask(inp, t_imu):

@@ -34,6 +34,9 @@ KEYS = ("thrust_pa",) + tuple(f"wcf_{d}" for d in WCF_DIRS) + ("ground_offset_m"
 #: dry air's gas constant, J/(kg K); ISA sea-level density, kg/m^3
 R_AIR = 287.05
 RHO_ISA = 1.225
+#: regressors()'s entry holding the height above ground itself (the ground term is not linear
+#: in its height scale: core/vertical.Epochs.baro makes it from this)
+HAG = "_hag_m"
 #: a regressor is worth identifying when it moves the baro by at least this much (m, its std
 #: over the log at the coefficient's typical size, TYPICAL)
 MIN_EXCITATION_M = 0.02
@@ -124,6 +127,7 @@ def regressors(tau, z, lat_deg: float, alt_offset_m: float, inp: PhysicsInputs,
         lv = float(np.nanpercentile(z, 10)) if ground_level_m is None else ground_level_m
         hag = np.maximum(z - lv, 0.0)
     out["ground_offset_m"] = np.exp(-np.maximum(hag, 0.0) / max(ground_height_m, 1e-3))
+    out[HAG] = np.maximum(hag, 0.0)
     return out
 
 

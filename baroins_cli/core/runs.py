@@ -177,6 +177,9 @@ class RunInputs:
     quiet_stretches: list | None = None     # core.rest.QuietStretch of the IMU
     still: np.ndarray | None = None         # int8 per epoch, set by fuse_runs
     rest_gaps: tuple = ()                   # epochs continuing a run across a gap at rest
+    physics: object = None                  # core.physics.PhysicsInputs
+    reg: dict | None = None                 # its regressors on every epoch (fuse_runs)
+    hag_m: np.ndarray | None = None         # height above ground on every epoch
 
 
 def build_epochs(ri: RunInputs, idx: np.ndarray, p: NoiseParams) -> Epochs:
@@ -215,9 +218,11 @@ def build_epochs(ri: RunInputs, idx: np.ndarray, p: NoiseParams) -> Epochs:
         still = st
         if st[1]:
             v0, v0_var = 0.0, 0.0
+    reg = None if not ri.reg else {k: np.ascontiguousarray(u[idx]) for k, u in ri.reg.items()}
+    hag = None if ri.hag_m is None else np.ascontiguousarray(ri.hag_m[idx])
     return Epochs(t_s=t, z_m=z, dt_s=dt, dh_m=dh, dv_mps=dv, q_extra=q,
                   r_mult=np.ascontiguousarray(ri.r_mult[idx]), v0_mps=v0, v0_var=v0_var,
-                  still=still)
+                  still=still, reg=reg, hag_m=hag)
 
 
 @dataclass
@@ -716,6 +721,9 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
             plan = rest_plan(ri.tau, ri.z, ri.quiet_stretches, params.white_noise_std_m)
             ri = replace(ri, still=plan.still, rest_gaps=plan.bridged)
     seg = segment(ri.tau, ri.imu_gaps, ri.t_imu[0], ri.t_imu[-1], ri.baro_gap_s, ri.rest_gaps)
+    free = list(free)
+    if ri.physics is not None and ri.reg is None:
+        ri, free = _with_physics(ri, free, params)
 
     def mk(idx):
         ep = build_epochs(ri, idx, params)
@@ -774,6 +782,7 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
             if refs is not None:     # as on the subset (its latency is the likelihood's)
                 joint_refs = refs_for(joint_runs, k_joint)
         _refine_on_all_epochs(cal, runs, with_bias, prior, joint_runs, joint_refs)
+        _adopt_physics(cal, cal_runs, refs, free, with_bias, prior, defaults)
         params = cal.params
     out, tracks, var_mean = _filter_all(ri, seg, runs, params, prior, with_bias, policy, smooth,
                                         pivot, cal)
@@ -971,3 +980,54 @@ def _baro_only(ri, seg, runs, cal, free, with_bias, prior, defaults, refs_all=No
         sub = [Epochs(**{**r.__dict__, "dt_s": np.diff(r.t_s, prepend=r.t_s[0])}) for r in sub]
     c = C.calibrate(sub, p, fr, with_bias=with_bias, prior=prior, defaults=defaults, starts=3)
     return c, bruns
+
+
+
+def _with_physics(ri: RunInputs, free: list, params):
+    """ri with the physics regressors on every epoch, and ``free`` less the physics
+    coefficients the log does not excite (their regressors too small to see)."""
+    from . import calibrate as C
+    from .physics import excited, regressors
+
+    reg = regressors(ri.tau, ri.z, ri.lat_deg, ri.alt_offset_m, ri.physics,
+                     ground_height_m=params.ground_height_m, max_gap_s=max(ri.baro_gap_s, 1.0))
+    from .physics import HAG
+
+    on = set(excited(reg))
+    if ri.physics.hag_m is None:
+        # the ground effect needs the height above ground: from the baro it is as wrong as the
+        # baro's own error (metres), so only a rangefinder determines it
+        on.discard("ground_offset_m")
+    hag = reg.pop(HAG, None)
+    reg.pop("ground_offset_m", None)       # made from hag with the height scale (Epochs.baro)
+    free = [k for k in free if k not in C.PHYSICS or k in on]
+    return replace(ri, reg=reg or None, hag_m=hag), free
+
+
+def _adopt_physics(cal, cal_runs, refs, free, with_bias, prior, defaults) -> None:
+    """A physics coefficient is adopted only where the likelihood-ratio test says so: the
+    likelihood with it held at 0 (the others identified again) is lower by chi2(1) 95 % or
+    more; else it is 0, its estimate and interval kept in the note (in place)."""
+    from . import calibrate as C
+
+    est = cal.estimates
+    cand = [k for k in C.PHYSICS if k in free and k in est and est[k].source == "identified"]
+    if not cand or cal.loglik is None:
+        return
+    rest = [k for k in free if k in est and est[k].source != "config"]
+    for k in cand:
+        p0 = replace(cal.params, **{k: 0.0})
+        c0 = C.calibrate(cal_runs, p0, [q for q in rest if q != k], with_bias=with_bias,
+                         prior=prior, refs=refs, defaults=defaults, starts=1)
+        lr = 2.0 * (cal.loglik - c0.loglik) if c0.loglik is not None else math.inf
+        e = est[k]
+        if lr >= C.CHI2_1_95:
+            est[k] = C.ParamEstimate(e.value, e.ci95, "identified", True,
+                                     (e.note + "; " if e.note else "") +
+                                     f"adopted: likelihood ratio {lr:.1f} >= {C.CHI2_1_95}")
+            continue
+        est[k] = C.ParamEstimate(0.0, e.ci95, "default (not adopted)", True,
+                                 f"the log's {e.value:.4g} (95 % {e.ci95[0]:.4g}-{e.ci95[1]:.4g}) "
+                                 f"is not adopted: likelihood ratio {max(lr, 0):.2f} < "
+                                 f"{C.CHI2_1_95}" if e.ci95 else "not adopted")
+        cal.params = replace(cal.params, **{k: 0.0})

@@ -218,6 +218,17 @@ class NoiseParams:
     ref_white_std_m: float = 1.0
     ref_rw_psd_m2_per_s: float = 1e-4
     ref_delay_s: float = 0.0
+    # the baro's physics (core/physics.py): coefficients of known regressors of the baro
+    thrust_pa: float = 0.0
+    wcf_fwd: float = 0.0
+    wcf_bck: float = 0.0
+    wcf_rgt: float = 0.0
+    wcf_lft: float = 0.0
+    wcf_up: float = 0.0
+    wcf_dn: float = 0.0
+    ground_offset_m: float = 0.0
+    ground_height_m: float = 1.0
+    temp_coef_m_per_c: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -678,6 +689,22 @@ class Epochs:
     v0_var: float = 0.0
     pivot_m: float | None = None      # baro altitude at which the scale pivots (None: z_m[0])
     still: np.ndarray | None = None   # (m,) int8: the interval ending at the epoch is at rest
+    reg: dict | None = None           # physics regressors (core/physics.py) on the epochs
+    hag_m: np.ndarray | None = None   # height above ground on the epochs (the ground effect)
+
+    def baro(self, p) -> np.ndarray:
+        """The baro altitude with the physics terms of p taken off (z_m itself without them)."""
+        if self.reg is None:
+            return self.z_m
+        corr = None
+        for k, u in self.reg.items():
+            c = getattr(p, k, 0.0)
+            if c:
+                corr = c * u if corr is None else corr + c * u
+        if p.ground_offset_m and self.hag_m is not None:
+            g = p.ground_offset_m * np.exp(-self.hag_m / max(p.ground_height_m, 1e-3))
+            corr = g if corr is None else corr + g
+        return self.z_m if corr is None else self.z_m - corr
 
     def still_mask(self) -> np.ndarray:
         if self.still is None:
@@ -707,7 +734,7 @@ def initial(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, ref_z0: f
     so the altitude error is x1 + n (+ the extra init std), correlated with the baro states."""
     ni = 3 if with_bias else 2
     nx = ni + 2 + (ref_z0 is not None)
-    z0 = float(ep.z_m[0])
+    z0 = float(ep.baro(p)[0])
     zp = ep.pivot
     x = np.zeros(nx)
     x[0] = zp + (z0 - zp) / p.scale
@@ -780,7 +807,7 @@ def loglik(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Po
     e1, e2, e3 = np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1)
     e2d = np.zeros((1, 1))
     kf = _KF[(ni, nx)]
-    return float(kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, ep.still_mask(),
+    return float(kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.baro(p), ep.q_extra, ep.r_mult, ep.still_mask(),
                      ZUPT_R_M2PS2, x0, P0,
                      p.accel_psd_m2_per_s3, p.bias_psd_m2_per_s5 if with_bias else 0.0,
                      p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2, p.white_noise_std_m ** 2,
@@ -826,7 +853,7 @@ def run(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Polic
     r = Reference.empty()
     Sb = p.bias_psd_m2_per_s5 if with_bias else 0.0
     kf = _KF[(ni, nx)]
-    kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, ep.still_mask(), ZUPT_R_M2PS2,
+    kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.baro(p), ep.q_extra, ep.r_mult, ep.still_mask(), ZUPT_R_M2PS2,
        x0, P0,
        p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2,
        p.white_noise_std_m ** 2, p.scale, ep.pivot, r.k, r.dt_s, r.z_m, np.zeros(0), 1.0, 0.0,
