@@ -76,11 +76,16 @@ def test_steady_climb_and_hover_are_not_rest():
     plan = R.rest_plan(tau, z, st, 0.1)
     still = plan.still.astype(bool)
     assert still[1:99].all() and not still[101:499].any() and still[501:599].all()
-    # with the log's own state: ground contact only where it says so
-    ground = np.ones(len(tau), bool)
-    ground[:100] = False
+    # with the log's own state, as positive evidence only: landed on a roof 20 m up (the
+    # state says ground there) is rest; a state that says airborne (a bench board that
+    # reports itself armed) does not veto the first stretch at the log's first level
+    ground = np.zeros(len(tau), bool)
+    ground[100:500] = True
     plan = R.rest_plan(tau, z, st, 0.1, ground=ground)
-    assert not plan.still[:100].any() and plan.still[501:599].all()
+    still = plan.still.astype(bool)
+    assert still[1:99].all() and still[101:499].all() and still[501:599].all()
+    # the climb stays moving whatever the state says
+    assert R.rest_plan(tau, climb, st[:1], 0.1, ground=np.ones(len(tau), bool)).n_still == 0
 
 
 def test_board_at_rest_holds_still_whatever_its_imu_and_baro_do():

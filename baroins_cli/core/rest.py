@@ -121,9 +121,11 @@ def rest_plan(tau, z, stretches, white_std_m: float, ground=None) -> RestPlan:
     """Which epochs are at rest (see the module doc).
 
     tau, z : epoch times and baro altitudes; stretches : quiet_stretches of the IMU; ground :
-    bool per epoch, ground contact from the log's state (landed or disarmed), or None when the
-    log records none: then a stretch counts only when its baro level is within 1 m + 5 white
-    noise std of the log's first or last baro level.  A stretch whose baro moves faster than
+    bool per epoch, True where the log's state says the vehicle is on the ground (landed, or
+    disarmed in a log that records arming), or None.  The state is positive evidence only: a
+    stretch counts when the state says ground over all of it, or else when its baro level is
+    within 1 m + 5 white noise std of the log's first or last baro level (a board on a bench
+    may report itself armed).  A stretch whose baro moves faster than
     MAX_REST_BARO_SPEED_MPS (least-squares slope) is not at rest."""
     tau = np.asarray(tau, float)
     z = np.asarray(z, float)
@@ -141,16 +143,13 @@ def rest_plan(tau, z, stretches, white_std_m: float, ground=None) -> RestPlan:
         if b - a < 3:
             continue
         sel = slice(a, b)
-        if ground is not None:
-            g = np.asarray(ground, bool)[sel]
-            if not g.all():
-                continue
+        on_ground = ground is not None and bool(np.asarray(ground, bool)[sel].all())
         tt = tau[sel] - tau[sel].mean()
         zz = z[sel]
         slope = float(tt @ (zz - zz.mean()) / max(float(tt @ tt), 1e-12))
         if abs(slope) > MAX_REST_BARO_SPEED_MPS:
             continue
-        if ground is None and min(abs(float(np.median(zz)) - lv) for lv in levels) > tol:
+        if not on_ground and min(abs(float(np.median(zz)) - lv) for lv in levels) > tol:
             continue
         still[a + 1:b] = 1          # the intervals inside the stretch
         rests.append((s, a, b))
@@ -161,8 +160,6 @@ def rest_plan(tau, z, stretches, white_std_m: float, ground=None) -> RestPlan:
         between = tau[b1 - 1:a2 + 1]      # from the end of one rest to the start of the next
         logging_gap = len(between) > 1 and float(np.max(np.diff(between))) > 1.0
         limit = MAX_REST_GAP_S if logging_gap else MAX_REST_BUMP_S
-        if ground is not None and a2 > b1 and not np.asarray(ground, bool)[b1:a2].all():
-            continue
         if 0.0 < gap <= limit and same:
             still[b1:a2 + 1] = 1    # the vehicle has not moved in between
             if logging_gap:       # the epochs across it: the run continues from b1-1 .. a2

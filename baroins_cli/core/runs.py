@@ -175,6 +175,7 @@ class RunInputs:
     r_mult: np.ndarray
     saturated: np.ndarray | None = None
     quiet_stretches: list | None = None     # core.rest.QuietStretch of the IMU
+    ground: np.ndarray | None = None        # bool per epoch: the log's state says on the ground
     still: np.ndarray | None = None         # int8 per epoch, set by fuse_runs
     rest_gaps: tuple = ()                   # epochs continuing a run across a gap at rest
     physics: object = None                  # core.physics.PhysicsInputs
@@ -715,11 +716,9 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
     m = len(ri.tau)
     pivot = float(ri.z[0])
     if ri.quiet_stretches and ri.still is None:
-        import os
         from .rest import rest_plan
-        if os.environ.get("BAROINS_REST", "1") != "0":
-            plan = rest_plan(ri.tau, ri.z, ri.quiet_stretches, params.white_noise_std_m)
-            ri = replace(ri, still=plan.still, rest_gaps=plan.bridged)
+        plan = rest_plan(ri.tau, ri.z, ri.quiet_stretches, params.white_noise_std_m, ri.ground)
+        ri = replace(ri, still=plan.still, rest_gaps=plan.bridged)
     seg = segment(ri.tau, ri.imu_gaps, ri.t_imu[0], ri.t_imu[-1], ri.baro_gap_s, ri.rest_gaps)
     free = list(free)
     if ri.physics is not None and ri.reg is None:

@@ -91,6 +91,22 @@ def emit_stream(fs, kind: str, instance: int, origin: str, t_s, cols: dict, keep
     return s
 
 
+def event_stream(fs, instance: int, origin: str, t_s, prefix: str, numbers=None, keep=None):
+    """A stream of kind ``event`` (camera triggers): ``label`` "PREFIX N" with the image or
+    sequence number N of each trigger (its rank from 1 where the log has none), sorted by
+    time; samples outside ``keep`` (implausible times) dropped and counted."""
+    t = np.asarray(t_s, float)
+    if len(t) == 0:
+        return None
+    num = np.arange(1, len(t) + 1) if numbers is None else np.asarray(numbers, float)
+    label = np.array([f"{prefix} {int(v)}" if np.isfinite(v) else prefix for v in num], dtype=str)
+    keep = np.isfinite(t) if keep is None else np.asarray(keep, bool) & np.isfinite(t)
+    o = np.argsort(t, kind="stable")
+    return emit_stream(fs, "event", instance, origin, t[o], {"label": label[o]}, keep[o], [],
+                       "trigger(s) with an implausible time dropped",
+                       "trigger(s) with an implausible time dropped")
+
+
 def read_head(source, n: int = 65536) -> bytes:
     """First n bytes of a path or binary file object (the file position is restored)."""
     if isinstance(source, (str, os.PathLike)):
@@ -137,3 +153,43 @@ HOME_RELATIVE_ORIGINS = ("SIM2",)
 def home_relative(origin: str) -> bool:
     """True when a stream of this origin has altitudes relative to home (not AMSL)."""
     return any(o in origin for o in HOME_RELATIVE_ORIGINS)
+
+
+#: mocap-kind stream origins that are motion capture (the others are external vision, which
+#: may be motion capture sent as vision or a visual-inertial odometry): align asks
+#: :func:`mocap_kind`
+MOCAP_ORIGINS = ("vehicle_mocap_odometry", "ATT_POS_MOCAP", "ODOMETRY (mocap)", "CSV mocap")
+
+
+def mocap_kind(origin: str) -> str:
+    """``"mocap"`` for a motion-capture stream, ``"vision"`` for other external vision."""
+    return "mocap" if any(o in origin for o in MOCAP_ORIGINS) else "vision"
+
+
+#: the firmware parameters that declare a reference's latency: (parameter, to seconds, the
+#: stream origins it applies to).  PX4's EKF2 takes a sample stamped t as measured at
+#: t - EKF2_EV_DELAY (EKF2_GPS_DELAY); ArduPilot's VISO_DELAY_MS, GPS_DELAY_MS likewise
+#: (GPS_DELAY_MS = 0: the driver's own default).
+LATENCY_PARAMS = (
+    ("EKF2_EV_DELAY", 1e-3, ("vehicle_visual_odometry", "vehicle_mocap_odometry",
+                              "estimator_visual_odometry_aligned")),
+    ("VISO_DELAY_MS", 1e-3, ("VISP", "VISO")),
+    ("EKF2_GPS_DELAY", 1e-3, ("vehicle_gps_position", "sensor_gps")),
+    ("GPS_DELAY_MS", 1e-3, ("GPS",)),
+)
+
+
+def declared_latency(origin: str, params: dict | None) -> tuple[float | None, str]:
+    """(seconds, parameter name) the log's parameters declare as the latency of the stream
+    named ``origin``, or (None, "") when they declare none."""
+    for key, scale, origins in LATENCY_PARAMS:
+        if any(origin.startswith(o) for o in origins):
+            v = (params or {}).get(key)
+            try:
+                v = float(v)
+            except (TypeError, ValueError):
+                return None, ""
+            if np.isfinite(v) and v > 0:
+                return round(v * scale, 6), key
+            return None, ""
+    return None, ""

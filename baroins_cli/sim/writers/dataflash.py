@@ -45,6 +45,11 @@ MESSAGES = {
     "SIM2": (70, "Qfffffffff", "TimeUS,PN,PE,PD,VN,VE,VD,AN,AE,AD", "smmmnnnooo", "F000000000"),
 }
 
+#: written only when the flight has camera triggers (simulate --camera-interval)
+CAMERA_MESSAGES = {
+    "CAM": (75, "QBHIHLLeeeccC", "TimeUS,I,Img,GPSTime,GPSWeek,Lat,Lng,Alt,RelAlt,GPSAlt,Roll,Pitch,Yaw",
+            "s#-s-DUmmmddh", "F--C-GGBBBBBB"),
+}
 #: what a flight with the baro's physics also logs (ArduPilot 4.5-4.6 layouts): CTUN as
 #: ArduCopter's (ThO 0..1) or, for the plane and QuadPlane, as ArduPlane's (ThO in percent,
 #: As the equivalent airspeed, E2T = TAS / EAS); ARSP (Airspeed the equivalent airspeed along
@@ -227,6 +232,9 @@ def dataflash_bytes(result) -> bytes:
     if result.truth.air is not None:
         messages = _physics_messages(p)
         blocks += _physics_blocks(result, messages, baro, home)
+    if [s for s in fs.all("event") if len(s)]:          # camera triggers (sim/camera.py)
+        messages = {**messages, **CAMERA_MESSAGES}
+        _camera_blocks(fs, blocks, messages)
     return _header_bytes(result.firmware, params, messages) + interleave(blocks)
 
 
@@ -293,3 +301,22 @@ def _physics_blocks(result, messages: dict, baro, home: float) -> list:
     blocks.append((te, as_rows(pack("EV", len(te), messages, TimeUS=te, Id=np.array(ids)))))
     return blocks
 
+
+def _camera_blocks(fs, blocks, messages) -> None:
+    """CAM records of the flight's camera triggers (sim/camera.py), at the GPS position and
+    the truth altitude of each (``messages`` holds CAMERA_MESSAGES)."""
+    e = [s for s in fs.all("event") if len(s)][0].data
+    te = e["t_s"].to_numpy(dtype=float)
+    ref, tr = fs.get("ref").data, fs.get("truth").data
+    tref, ttr = ref["t_s"].to_numpy(dtype=float), tr["t_s"].to_numpy(dtype=float)
+    gps_s = BOOT_UNIX_S - GPS_EPOCH_UNIX_S + GPS_LEAP_S + te
+    week = np.floor(gps_s / 604800.0)
+    alt = np.interp(te, ttr, tr["alt_m"].to_numpy(dtype=float))
+    t = _us(te)
+    blocks.append((t, as_rows(pack(
+        "CAM", len(t), messages, TimeUS=t, I=0, Img=e["image"].to_numpy(),
+        GPSTime=np.round((gps_s - week * 604800.0) * 1e3), GPSWeek=week,
+        Lat=np.interp(te, tref, ref["lat_deg"].to_numpy(dtype=float)),
+        Lng=np.interp(te, tref, ref["lon_deg"].to_numpy(dtype=float)),
+        Alt=alt, RelAlt=alt - float(alt.min(initial=0.0)), GPSAlt=np.interp(te, tref, ref["alt_m"].to_numpy(dtype=float)),
+        Roll=0.0, Pitch=0.0, Yaw=0.0))))

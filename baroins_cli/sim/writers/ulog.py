@@ -95,6 +95,15 @@ PHYSICS_TOPICS = {
 STATE_PUBLISH_HZ = 1.0
 
 
+#: declared only when the flight has camera triggers (simulate --camera-interval)
+CAMERA_TOPICS = {
+    "camera_capture": [
+        ("uint64_t", "timestamp"), ("uint64_t", "timestamp_utc"), ("double", "lat"),
+        ("double", "lon"), ("float", "alt"), ("float", "ground_distance"), ("float[4]", "q"),
+        ("uint32_t", "seq"), ("int8_t", "result")],
+}
+
+
 def _field_dtype(typ: str, name: str):
     if "[" in typ:
         base, k = typ[:-1].split("[")
@@ -103,7 +112,7 @@ def _field_dtype(typ: str, name: str):
 
 
 def _data_dtype(topic: str) -> np.dtype:
-    fields = TOPICS[topic] if topic in TOPICS else PHYSICS_TOPICS[topic]
+    fields = TOPICS.get(topic) or PHYSICS_TOPICS.get(topic) or CAMERA_TOPICS[topic]
     return np.dtype([("size", "<u2"), ("type", "u1"), ("msg_id", "<u2")]
                     + [_field_dtype(t, n) for t, n in fields])
 
@@ -159,6 +168,9 @@ def ulog_bytes(result) -> bytes:
         topics.update(PHYSICS_TOPICS)
     out = [MAGIC, b"\x01", struct.pack("<Q", t_start)]
     out.append(_msg(b"B", bytes(8) + bytes(8) + bytes(24)))
+    ev = [s for s in fs.all("event") if len(s)]          # camera triggers (sim/camera.py)
+    if ev:
+        topics.update(CAMERA_TOPICS)
     for topic, fields in topics.items():
         spec = topic + ":" + "".join(f"{t} {n};" for t, n in fields)
         out.append(_msg(b"F", spec.encode()))
@@ -224,6 +236,18 @@ def ulog_bytes(result) -> bytes:
         ref_lat=p.site.lat_deg, ref_lon=p.site.lon_deg, ref_alt=p.site.home_alt_m))))
     if result.truth.air is not None:
         blocks += _physics_blocks(result, ids)
+    if ev:                       # camera triggers: PX4's camera_capture (result 1: captured)
+        te = ev[0].data["t_s"].to_numpy(dtype=float)
+        tref = ref["t_s"].to_numpy(dtype=float)
+        t = _us(te)
+        blocks.append((t, as_rows(_data(
+            "camera_capture", ids["camera_capture"], len(t), timestamp=t,
+            timestamp_utc=np.round((BOOT_UNIX_S + te) * 1e6).astype(np.uint64),
+            lat=np.interp(te, tref, ref["lat_deg"].to_numpy(dtype=float)),
+            lon=np.interp(te, tref, ref["lon_deg"].to_numpy(dtype=float)),
+            alt=np.interp(te, tref, ref["alt_m"].to_numpy(dtype=float)),
+            q=np.tile([1.0, 0.0, 0.0, 0.0], (len(t), 1)),
+            seq=ev[0].data["image"].to_numpy().astype(np.uint32), result=1))))
     return b"".join(out) + interleave(blocks)
 
 
