@@ -200,6 +200,9 @@ class Calibration:
     converged: bool = True
     message: str = ""
     ml: dict = field(default_factory=dict)    # name -> the likelihood's joint best (free ones)
+    #: physics coefficient -> (estimate, (lo95, hi95) or None, adopted, likelihood ratio): the
+    #: likelihood's estimate whether adopted or not (runs._adopt_physics)
+    physics: dict = field(default_factory=dict)
 
     def identified(self) -> list[str]:
         return [k for k, e in self.estimates.items() if e.source == "identified"]

@@ -707,6 +707,66 @@ def _refine(cal, runs, with_bias, prior, names, inflate, note, refs=None,
     return out, [names[j] for j in at]
 
 
+def _identify(ri, seg, runs, mk, params, free, with_bias, prior, defaults, t_ref, alt_ref,
+              max_cal_epochs):
+    """The identification of the free parameters on the runs (decimated to at most
+    max_cal_epochs epochs, the reference a measurement where there is one): (calibration,
+    the decimated runs, their references, the free parameters with the reference's)."""
+    from . import calibrate as C
+
+    total = sum(len(r) for r in runs)
+    cap = max_cal_epochs or C.MAX_EPOCHS
+    d = int(math.ceil(total / cap))
+    cal_runs = runs if d <= 1 else [mk(i) for i in (cal_subset(a, b, d) for a, b in seg.runs)
+                                    if len(i) >= 5]
+    refs = None
+    free = list(free)
+    has_ref = t_ref is not None and alt_ref is not None and len(t_ref) >= 10
+    br = C.scale_bracket(ri.tau, ri.z, t_ref, alt_ref) if has_ref else None
+    ref_note = ""
+    if br is not None and (br[1] < 0.9 or br[0] > 1.1):
+        # no plausible scale maps the reference's height changes onto the baro's: the
+        # reference is wrong (or another quantity); it would teach the model its own errors
+        has_ref = False
+        ref_note = (f"the reference's height changes disagree with the baro's (slopes "
+                    f"{br[0]:.2f}-{br[1]:.2f}, air temperature allows 0.9-1.1): the "
+                    f"reference was left out of the identification")
+    def refs_for(rs, stride):
+        # one sample an epoch where the epochs are decimated
+        return [Reference.map_to(r.t_s, t_ref, alt_ref, max_per_epoch=1 if stride > 1
+                                 else None) for r in rs]
+    if has_ref:
+        refs = refs_for(cal_runs, d)
+        free += ["ref_white_std_m", "ref_rw_psd_m2_per_s", "ref_delay_s"]
+    cal = C.calibrate(cal_runs, params, list(free), with_bias=with_bias, prior=prior,
+                      refs=refs, defaults=defaults, starts=3)
+    cal.decimation = d
+    ml = {k: cal.ml.get(k, getattr(cal.params, k)) for k in ("scale", "ref_delay_s")}
+    vet_delay(cal)
+    _scale_with_drifting_reference(cal, cal_runs, refs, with_bias, prior, defaults)
+    if ref_note:
+        cal.message = (cal.message + "; " if cal.message else "") + ref_note
+    t_ref_at = t_ref
+    if has_ref and br is not None and cal.params.ref_delay_s != 0.0:
+        # the reference's samples where they belong in time: a lagging GPS along a climb
+        # tilts the baro/reference slopes by the lag times the climb rate
+        t_ref_at = np.asarray(t_ref, float) - cal.params.ref_delay_s
+        br = C.scale_bracket(ri.tau, ri.z, t_ref_at, alt_ref) or br
+    _vet_scale(cal, br, ri, t_ref_at, alt_ref)
+    _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
+    _safe_side(cal, cal_runs, refs, free, with_bias, prior, defaults,
+               float(ri.tau[-1] - ri.tau[0]))
+    joint_runs = joint_refs = None
+    if d > 1:          # (a log identified on every epoch has nothing more to tell)
+        k_joint = joint_stride(total, float(np.median(np.diff(ri.tau))), cal.params)
+        joint_runs = runs if k_joint <= 1 else [
+            r for r in (mk(np.arange(a, b, k_joint)) for a, b in seg.runs) if len(r) >= 5]
+        if refs is not None:     # as on the subset (its latency is the likelihood's)
+            joint_refs = refs_for(joint_runs, k_joint)
+    _refine_on_all_epochs(cal, runs, with_bias, prior, joint_runs, joint_refs)
+    return cal, cal_runs, refs, free
+
+
 def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bool,
               policy: Policy, smooth: bool, free=(), defaults: NoiseParams | None = None,
               t_ref=None, alt_ref=None, max_cal_epochs: int | None = None) -> FuseOutcome:
@@ -721,67 +781,30 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         ri = replace(ri, still=plan.still, rest_gaps=plan.bridged)
     seg = segment(ri.tau, ri.imu_gaps, ri.t_imu[0], ri.t_imu[-1], ri.baro_gap_s, ri.rest_gaps)
     free = list(free)
+    phys = []
     if ri.physics is not None and ri.reg is None:
         ri, free = _with_physics(ri, free, params)
+        phys = [k for k in free if k in C.PHYSICS]
 
     def mk(idx):
         ep = build_epochs(ri, idx, params)
         return Epochs(**{**ep.__dict__, "pivot_m": pivot})
 
     runs = [mk(np.arange(a, b)) for a, b in seg.runs]
-    cal = None
+    cal = cal_runs = refs = None
     if free and runs:
-        total = sum(len(r) for r in runs)
-        cap = max_cal_epochs or C.MAX_EPOCHS
-        d = int(math.ceil(total / cap))
-        cal_runs = runs if d <= 1 else [mk(i) for i in (cal_subset(a, b, d) for a, b in seg.runs)
-                                        if len(i) >= 5]
-        refs = None
-        free = list(free)
-        has_ref = t_ref is not None and alt_ref is not None and len(t_ref) >= 10
-        br = C.scale_bracket(ri.tau, ri.z, t_ref, alt_ref) if has_ref else None
-        ref_note = ""
-        if br is not None and (br[1] < 0.9 or br[0] > 1.1):
-            # no plausible scale maps the reference's height changes onto the baro's: the
-            # reference is wrong (or another quantity); it would teach the model its own errors
-            has_ref = False
-            ref_note = (f"the reference's height changes disagree with the baro's (slopes "
-                        f"{br[0]:.2f}-{br[1]:.2f}, air temperature allows 0.9-1.1): the "
-                        f"reference was left out of the identification")
-        def refs_for(rs, stride):
-            # one sample an epoch where the epochs are decimated
-            return [Reference.map_to(r.t_s, t_ref, alt_ref, max_per_epoch=1 if stride > 1
-                                     else None) for r in rs]
-        if has_ref:
-            refs = refs_for(cal_runs, d)
-            free += ["ref_white_std_m", "ref_rw_psd_m2_per_s", "ref_delay_s"]
-        cal = C.calibrate(cal_runs, params, list(free), with_bias=with_bias, prior=prior,
-                          refs=refs, defaults=defaults, starts=3)
-        cal.decimation = d
-        ml = {k: cal.ml.get(k, getattr(cal.params, k)) for k in ("scale", "ref_delay_s")}
-        vet_delay(cal)
-        _scale_with_drifting_reference(cal, cal_runs, refs, with_bias, prior, defaults)
-        if ref_note:
-            cal.message = (cal.message + "; " if cal.message else "") + ref_note
-        t_ref_at = t_ref
-        if has_ref and br is not None and cal.params.ref_delay_s != 0.0:
-            # the reference's samples where they belong in time: a lagging GPS along a climb
-            # tilts the baro/reference slopes by the lag times the climb rate
-            t_ref_at = np.asarray(t_ref, float) - cal.params.ref_delay_s
-            br = C.scale_bracket(ri.tau, ri.z, t_ref_at, alt_ref) or br
-        _vet_scale(cal, br, ri, t_ref_at, alt_ref)
-        _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
-        _safe_side(cal, cal_runs, refs, free, with_bias, prior, defaults,
-                   float(ri.tau[-1] - ri.tau[0]))
-        joint_runs = joint_refs = None
-        if d > 1:          # (a log identified on every epoch has nothing more to tell)
-            k_joint = joint_stride(total, float(np.median(np.diff(ri.tau))), cal.params)
-            joint_runs = runs if k_joint <= 1 else [
-                r for r in (mk(np.arange(a, b, k_joint)) for a, b in seg.runs) if len(r) >= 5]
-            if refs is not None:     # as on the subset (its latency is the likelihood's)
-                joint_refs = refs_for(joint_runs, k_joint)
-        _refine_on_all_epochs(cal, runs, with_bias, prior, joint_runs, joint_refs)
-        _adopt_physics(cal, cal_runs, refs, free, with_bias, prior, defaults)
+        cal, cal_runs, refs, free = _identify(ri, seg, runs, mk, params,
+                                              [k for k in free if k not in phys], with_bias,
+                                              prior, defaults, t_ref, alt_ref, max_cal_epochs)
+        if phys:
+            verdict = _physics_test(cal, cal_runs, refs, free, phys, with_bias, prior, defaults)
+            adopted = [k for k in phys if verdict.get(k, (0, 0, False))[2]]
+            if adopted:     # identified again with the adopted coefficients free
+                cal, cal_runs, refs, free = _identify(
+                    ri, seg, runs, mk, replace(cal.params, **{k: verdict[k][0] for k in adopted}),
+                    [k for k in free if k not in C.REF_ONLY or k == "scale"] + adopted,
+                    with_bias, prior, defaults, t_ref, alt_ref, max_cal_epochs)
+            _physics_estimates(cal, verdict)
         params = cal.params
     out, tracks, var_mean = _filter_all(ri, seg, runs, params, prior, with_bias, policy, smooth,
                                         pivot, cal)
@@ -1003,30 +1026,49 @@ def _with_physics(ri: RunInputs, free: list, params):
     return replace(ri, reg=reg or None, hag_m=hag), free
 
 
-def _adopt_physics(cal, cal_runs, refs, free, with_bias, prior, defaults) -> None:
-    """A physics coefficient is adopted only where the likelihood-ratio test says so: the
-    likelihood with it held at 0 (the others identified again) is lower by chi2(1) 95 % or
-    more; else it is 0, its estimate and interval kept in the note (in place)."""
+def _physics_test(cal, cal_runs, refs, free, cand, with_bias, prior, defaults) -> dict:
+    """The likelihood-ratio test of each physics coefficient (in ``cand``) against the model
+    identified without them (``cal``, on ``cal_runs``): the coefficients identified together
+    with the others, then each held at 0 with the others identified again.  Adopted where the
+    ratio reaches chi2(1) 95 %.  Returns coefficient -> (estimate, (lo95, hi95) or None,
+    adopted, likelihood ratio)."""
     from . import calibrate as C
 
-    est = cal.estimates
-    cand = [k for k in C.PHYSICS if k in free and k in est and est[k].source == "identified"]
-    if not cand or cal.loglik is None:
-        return
-    rest = [k for k in free if k in est and est[k].source != "config"]
+    allf = list(free) + list(cand)
+    c1 = C.calibrate(cal_runs, cal.params, allf, with_bias=with_bias, prior=prior, refs=refs,
+                     defaults=defaults, starts=1)
+    out = {}
     for k in cand:
-        p0 = replace(cal.params, **{k: 0.0})
-        c0 = C.calibrate(cal_runs, p0, [q for q in rest if q != k], with_bias=with_bias,
-                         prior=prior, refs=refs, defaults=defaults, starts=1)
-        lr = 2.0 * (cal.loglik - c0.loglik) if c0.loglik is not None else math.inf
-        e = est[k]
-        if lr >= C.CHI2_1_95:
-            est[k] = C.ParamEstimate(e.value, e.ci95, "identified", True,
-                                     (e.note + "; " if e.note else "") +
-                                     f"adopted: likelihood ratio {lr:.1f} >= {C.CHI2_1_95}")
+        e = c1.estimates.get(k)
+        if e is None or c1.loglik is None:
             continue
-        est[k] = C.ParamEstimate(0.0, e.ci95, "default (not adopted)", True,
-                                 f"the log's {e.value:.4g} (95 % {e.ci95[0]:.4g}-{e.ci95[1]:.4g}) "
-                                 f"is not adopted: likelihood ratio {max(lr, 0):.2f} < "
-                                 f"{C.CHI2_1_95}" if e.ci95 else "not adopted")
+        c0 = C.calibrate(cal_runs, replace(c1.params, **{k: 0.0}), [q for q in allf if q != k],
+                         with_bias=with_bias, prior=prior, refs=refs, defaults=defaults,
+                         starts=1)
+        lr = 2.0 * (c1.loglik - c0.loglik) if c0.loglik is not None else math.inf
+        ok = e.source == "identified" and lr >= C.CHI2_1_95
+        out[k] = (float(e.value), e.ci95, bool(ok), float(max(lr, 0.0)))
+    return out
+
+
+def _physics_estimates(cal, verdict: dict) -> None:
+    """The calibration's entries for the physics coefficients tested (in place): adopted
+    ones as identified (their estimate from the final identification), the others held at 0
+    with the log's estimate, interval and likelihood ratio in the note."""
+    from . import calibrate as C
+
+    cal.physics = dict(verdict)
+    for k, (v, ci, ok, lr) in verdict.items():
+        e = cal.estimates.get(k)
+        if ok and e is not None:
+            cal.estimates[k] = C.ParamEstimate(e.value, e.ci95, e.source, e.determined,
+                                               (e.note + "; " if e.note else "") +
+                                               f"adopted: likelihood ratio {lr:.1f} >= "
+                                               f"{C.CHI2_1_95}")
+            cal.physics[k] = (float(e.value), e.ci95 or ci, True, lr)
+            continue
         cal.params = replace(cal.params, **{k: 0.0})
+        cal.estimates[k] = C.ParamEstimate(
+            0.0, ci, "default (not adopted)", True,
+            (f"the log's {v:.4g} (95 % {ci[0]:.4g}-{ci[1]:.4g}) " if ci else
+             f"the log's {v:.4g} ") + f"is not adopted: likelihood ratio {lr:.2f} < {C.CHI2_1_95}")

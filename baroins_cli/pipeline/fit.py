@@ -36,6 +36,8 @@ import os
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from ..align import AlignedInputs
 from ..config import Config
 from ..core.allan import accel_noise
@@ -74,9 +76,37 @@ def _load(log, cfg: Config, start_s, end_s, input_format=None):
 
 def _with_firmware(run, fw: FirmwareInfo):
     """The run with ``run.firmware`` (report/firmware_params.FirmwareInfo) set: the firmware
-    facts ``fit --params`` names its parameters by."""
+    facts ``fit --params`` names its parameters by, and ``run.physics``: the baro physics
+    coefficients (:func:`physics_coefficients`)."""
     run.firmware = fw
+    run.physics, note = physics_coefficients(run.inputs, run.config)
+    if note:
+        run.warnings.append(note)
     return run
+
+
+def physics_coefficients(ai: AlignedInputs, cfg: Config) -> tuple[dict, str]:
+    """The baro physics coefficients of the log: key -> (value, (lo95, hi95), adopted).
+
+    They are identified as fuse identifies them (core/runs.py: the same innovation
+    likelihood as the noise model, the reference a measurement where the log has one), each
+    with its 95 % interval, adopted where the likelihood-ratio test says so.  A coefficient
+    whose input the log lacks (no thrust, no airspeed, no rangefinder) or does not excite is
+    absent.  Returns ({...}, "") or ({}, a warning) when the identification cannot run."""
+    from ..core.fuse import fuse_inputs
+
+    if ai.t_s is None or len(ai.t_s) < 2 or (ai.f_down_mps2 is None and ai.ins_alt_m is None):
+        return {}, ""
+    try:
+        res = fuse_inputs(ai, cfg, model="paper+bias", smooth=False)
+    except InputError as e:
+        return {}, f"baro physics coefficients not identified: {e}"
+    cal = res.calibration
+    out = {}
+    for k, (v, ci, adopted, _lr) in sorted((getattr(cal, "physics", None) or {}).items()):
+        if ci is not None and all(np.isfinite(ci)):
+            out[k] = (float(v), (float(ci[0]), float(ci[1])), bool(adopted))
+    return out, ""
 
 
 def _cfg(config, overrides) -> Config:
