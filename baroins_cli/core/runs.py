@@ -781,10 +781,12 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         ri = replace(ri, still=plan.still, rest_gaps=plan.bridged)
     seg = segment(ri.tau, ri.imu_gaps, ri.t_imu[0], ri.t_imu[-1], ri.baro_gap_s, ri.rest_gaps)
     free = list(free)
-    phys = []
+    phys, idle = [], []
     if ri.physics is not None and ri.reg is None:
+        before = [k for k in free if k in C.PHYSICS]
         ri, free = _with_physics(ri, free, params)
         phys = [k for k in free if k in C.PHYSICS]
+        idle = [k for k in before if k not in phys]
 
     def mk(idx):
         ep = build_epochs(ri, idx, params)
@@ -804,7 +806,9 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
                     ri, seg, runs, mk, replace(cal.params, **{k: verdict[k][0] for k in adopted}),
                     [k for k in free if k not in C.REF_ONLY or k == "scale"] + adopted,
                     with_bias, prior, defaults, t_ref, alt_ref, max_cal_epochs)
-            _physics_estimates(cal, verdict)
+            _physics_estimates(cal, verdict, idle)
+        elif idle:
+            _physics_estimates(cal, {}, idle)
         params = cal.params
     out, tracks, var_mean = _filter_all(ri, seg, runs, params, prior, with_bias, policy, smooth,
                                         pivot, cal)
@@ -1031,10 +1035,17 @@ def _physics_test(cal, cal_runs, refs, free, cand, with_bias, prior, defaults) -
     identified without them (``cal``, on ``cal_runs``): the coefficients identified together
     with the others, then each held at 0 with the others identified again.  Adopted where the
     ratio reaches chi2(1) 95 %.  Returns coefficient -> (estimate, (lo95, hi95) or None,
-    adopted, likelihood ratio)."""
+    adopted, likelihood ratio).
+
+    The test is the baro's innovations against the INS alone, the reference left out: a GPS
+    altitude's own errors follow the flight (its filter's lag along climbs and speed changes,
+    multipath near the ground) and would be taken for the baro's (on ArduPilot SITL logs,
+    whose baro has no such terms, four coefficients passed with the GPS in the test and the
+    fused error doubled; none without it)."""
     from . import calibrate as C
 
-    allf = list(free) + list(cand)
+    allf = [k for k in free if k not in C.REF_ONLY or k == "scale"] + list(cand)
+    refs = None
     c1 = C.calibrate(cal_runs, cal.params, allf, with_bias=with_bias, prior=prior, refs=refs,
                      defaults=defaults, starts=1)
     out = {}
@@ -1051,13 +1062,17 @@ def _physics_test(cal, cal_runs, refs, free, cand, with_bias, prior, defaults) -
     return out
 
 
-def _physics_estimates(cal, verdict: dict) -> None:
+def _physics_estimates(cal, verdict: dict, idle=()) -> None:
     """The calibration's entries for the physics coefficients tested (in place): adopted
     ones as identified (their estimate from the final identification), the others held at 0
     with the log's estimate, interval and likelihood ratio in the note."""
     from . import calibrate as C
 
     cal.physics = dict(verdict)
+    for k in idle:
+        cal.estimates[k] = C.ParamEstimate(0.0, None, "default (not excited)", False,
+                                           "the log does not excite it (its input is missing "
+                                           "or too small to see): 0 is used")
     for k, (v, ci, ok, lr) in verdict.items():
         e = cal.estimates.get(k)
         if ok and e is not None:
