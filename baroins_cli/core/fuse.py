@@ -209,9 +209,19 @@ def _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update):
                          ground_skip=fl.ground_effect_mode == "skip",
                          ground_scale=fl.ground_effect_scale, lat_deg=float(inp.lat_deg),
                          gravity_alt_offset_m=float(inp.baro_to_amsl_m))
-    tr = run_filter(mdl, t_imu, tau, zb, f_down_mps2=f, ins_alt_m=inp.ins_alt_m,
-                    ins_vz_mps=inp.ins_vz_mps, options=opts, allow_update=allow_update,
-                    q_extra=qgap)
+    def run(sl):
+        ti = slice(max(int(np.searchsorted(t_imu, tau[sl.start], "left")) - 1, 0),
+                   int(np.searchsorted(t_imu, tau[sl.stop - 1], "right")) + 1)
+        ff = None if f is None else f[ti]
+        ia = None if inp.ins_alt_m is None else np.asarray(inp.ins_alt_m, float)[ti]
+        iv = None if inp.ins_vz_mps is None else np.asarray(inp.ins_vz_mps, float)[ti]
+        o = opts if sl.start == 0 else replace(opts, v0_mps=0.0)
+        return run_filter(mdl, t_imu[ti], tau[sl], zb[sl], f_down_mps2=ff, ins_alt_m=ia,
+                          ins_vz_mps=iv, options=o,
+                          allow_update=None if allow_update is None else allow_update[sl],
+                          q_extra=None if qgap is None else qgap[sl])
+
+    tr = _loop3_runs(inp, cfg, fl, t_imu, tau, zb, run)
     n = mdl.n_states
     pu = tr.upper()     # P^+ packed: the diagonal is columns 0, n, n + (n - 1), ...
     pdiag = np.empty((len(tau), n))
@@ -224,6 +234,89 @@ def _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update):
               innovation_m=tr.innovation_m, nis=tr.nis, status=st,
               P_diag=pdiag, K=tr.K, bias_mps2=tr.Xf[:, 2] if mdl.with_bias else None)
     return ep, tr
+
+
+#: the loop's output guard restarts it, looks again, at most this many times
+LOOP3_GUARD_ROUNDS = 8
+
+
+def _loop3_runs(inp, cfg, fl, t_imu, tau, zb, run):
+    """The fixed-gain loop run by run: split where the INS or the baro has a gap longer than
+    filter.max_gap_s (the loop restarts from the baro after it, as the self-calibrating
+    filter does: integrating a gap's missing specific force took a loop 350 km away), and
+    restarted from the baro wherever its output leaves the baro beyond the config's own
+    baro-error bound (core/guard.py), ``track.guard`` saying where.  ``run(slice)`` runs
+    core.fusion.run_filter on the epochs of one run."""
+    from .guard import GUARD_MIN_S, departures
+    from .runs import segment
+
+    p = noise_params(cfg)
+    gaps = [(g.start_s, g.end_s) for g in inp.gaps if g.sensor == "imu"]
+    gap_s = gap_threshold(tau, fl.max_gap_s)
+    rate = max(p.beta_per_s, p.omega_rad_per_s)
+    restarts = []
+    for attempt in range(LOOP3_GUARD_ROUNDS + 1):
+        seg = segment(tau, gaps, t_imu[0], t_imu[-1], gap_s, restarts=restarts)
+        if len(seg.runs) == 1 and seg.runs[0] == (0, len(tau)):
+            tr = run(slice(0, len(tau)))
+        else:
+            tr = _joined([(a, b, run(slice(a, b))) for a, b in seg.runs], tau, zb,
+                         p.white_noise_std_m, set(restarts))
+        if attempt == LOOP3_GUARD_ROUNDS:
+            break
+        fused = tr.Xf[:, 0]
+        std = np.sqrt(np.abs(tr.upper()[:, 0]))
+        dep = departures(tau, fused, std, zb, p.sigma2_m2, rate, p.white_noise_std_m)
+        new = []
+        for a, b in dep:     # a departure from a restart: restart again further on in it
+            while a in restarts and a < b:
+                a = int(np.searchsorted(tau, tau[a] + GUARD_MIN_S, "left"))
+            if a < b and a not in restarts:
+                new.append(a)
+        if not new:
+            break
+        restarts = sorted(restarts + new)
+    guard = []
+    if restarts:
+        guard.append(f"the fused altitude left the baro beyond the model's bound at "
+                     f"{', '.join(f'{tau[a]:.1f} s' for a in restarts[:5])}"
+                     f"{' ...' if len(restarts) > 5 else ''}: the loop restarts from the baro "
+                     f"there (status reanchored); check the IMU and attitude (baroins inspect)")
+    object.__setattr__(tr, "guard", tuple(guard))   # (frozen: set once, here)
+    return tr
+
+
+def _joined(parts, tau, zb, white_m: float, restarts=frozenset()):
+    """One FilterTrack over every epoch from the runs' (start, stop, track): epochs in no run
+    (no INS there) are the baro, status gap; a run's first epoch after another's is gap, or
+    reanchored where the output guard restarted it."""
+    from .fusion import FilterTrack
+    from .status import Status
+
+    m = len(tau)
+    t0 = parts[0][2]
+    n = t0.Xf.shape[1]
+    nu = t0.upper().shape[1]
+    Xp = np.full((m, n), np.nan)
+    Xf = np.full((m, n), np.nan)
+    Xp[:, 0] = Xf[:, 0] = zb
+    K = np.full((m, n), np.nan)
+    Pu = np.zeros((m, nu))
+    Pu[:, 0] = white_m ** 2
+    nuv = np.full(m, np.nan)
+    S = np.full(m, np.nan)
+    R = np.full(m, white_m ** 2)
+    st = np.full(m, int(Status.GAP), np.int8)
+    free = np.full(m, np.nan)
+    for i, (a, b, t) in enumerate(parts):
+        Xp[a:b], Xf[a:b], K[a:b], Pu[a:b] = t.Xp, t.Xf, t.K, t.upper()
+        nuv[a:b], S[a:b], R[a:b], st[a:b] = t.innovation_m, t.S_m2, t.R_m2, t.status
+        free[a:b] = t.alt_ins_free_m
+        if a > 0:
+            st[a] = int(Status.REANCHORED if a in restarts else Status.GAP)
+    return FilterTrack(t_s=np.asarray(tau, float), alt_baro_m=np.asarray(zb, float), Xp=Xp,
+                       Xf=Xf, Pp=None, Pf=None, K=K, innovation_m=nuv, S_m2=S, R_m2=R,
+                       status=st, alt_ins_free_m=free, model=t0.model, Pf_upper=Pu)
 
 
 def noise_params(cfg: Config):

@@ -132,6 +132,7 @@ class FilterTrack:
     # at gate resets: valid where status == Status.REANCHORED only; None: no resets recorded
     Pf_upper: np.ndarray | None = field(repr=False, default=None)  # (m, n (n + 1) / 2) P^+
     # packed (pack_upper); None: packed from Pf on demand (see upper())
+    guard: tuple = field(repr=False, default=())   # the output guard's warnings (core/fuse.py)
 
     def upper(self) -> np.ndarray:
         """P^+ packed, (m, n (n + 1) / 2) (pack_upper): what the kernels read."""

@@ -852,6 +852,10 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
             runs = bruns
             out, tracks, var_mean = _filter_all(ri, seg, runs, params, prior, with_bias, policy,
                                                 smooth, pivot, cal)
+        else:
+            guard.append(f"the inertial data are suspect ({why}), but the baro alone explains "
+                         f"the log worse: the fused altitude is kept; check the IMU and attitude "
+                         f"(baroins inspect)")
     return FuseOutcome(t_s=ri.tau, alt_baro_m=ri.z, alt_fused_m=out["fused"],
                        alt_fused_std_m=out["fstd"], alt_filtered_m=out["filt"],
                        alt_filtered_std_m=out["filtstd"], vz_fused_mps=out["vz"],
@@ -952,6 +956,10 @@ def _dep_s(tau, dep) -> float:
 
 #: the INS is unusable when the identified accelerometer noise reaches this share of its bound
 A_UNUSABLE_SHARE = 0.5
+#: an identified A beyond this (m^2/s^3: 0.3 m/s/sqrt(s) of velocity random walk, 5x the
+#: noisiest real log of the dev set, a vibrating 25 Hz copter's 0.06) says the INS disagrees
+#: with the baro: the baro-only model is tried against it
+A_SUSPECT_M2_PER_S3 = 0.3
 
 
 def _ins_unusable(cal, out, dep, tau) -> str | None:
@@ -963,6 +971,9 @@ def _ins_unusable(cal, out, dep, tau) -> str | None:
     if e is not None and e.source != "config" and e.value >= A_UNUSABLE_SHARE * C.BOUNDS[
             "accel_psd_m2_per_s3"][1]:
         return f"the accelerometer noise the likelihood needs is {e.value:.3g} m^2/s^3, at its bound"
+    if e is not None and e.source != "config" and e.value >= A_SUSPECT_M2_PER_S3:
+        return (f"the accelerometer noise the likelihood needs is {e.value:.3g} m^2/s^3, beyond "
+                f"any IMU's: the INS barely constrains the altitude")
     nis = out["nu"] ** 2 / out["S"]
     nis = nis[np.isfinite(nis)]
     if len(nis) > 30:
@@ -1065,7 +1076,10 @@ def _physics_test(cal, cal_runs, refs, free, cand, with_bias, prior, defaults) -
 def _physics_estimates(cal, verdict: dict, idle=()) -> None:
     """The calibration's entries for the physics coefficients tested (in place): adopted
     ones as identified (their estimate from the final identification), the others held at 0
-    with the log's estimate, interval and likelihood ratio in the note."""
+    with the log's estimate, interval and likelihood ratio in the note.  ``cal.physics`` keeps
+    the test's joint estimates and intervals of every coefficient tested (all of them free
+    together: the interval of one includes what its trade with the others allows, where the
+    final identification's is conditional on the ones not adopted being 0)."""
     from . import calibrate as C
 
     cal.physics = dict(verdict)
@@ -1080,7 +1094,6 @@ def _physics_estimates(cal, verdict: dict, idle=()) -> None:
                                                (e.note + "; " if e.note else "") +
                                                f"adopted: likelihood ratio {lr:.1f} >= "
                                                f"{C.CHI2_1_95}")
-            cal.physics[k] = (float(e.value), e.ci95 or ci, True, lr)
             continue
         cal.params = replace(cal.params, **{k: 0.0})
         cal.estimates[k] = C.ParamEstimate(
