@@ -10,7 +10,7 @@ altitude may not leave the baro beyond 5 sigma of the model's baro-error bound f
 a few correlation times, except in a stretch where the run says it restarted (status
 ``reanchored`` or ``gap``).  A refused run (exit 3, its one line) is counted apart.  Prints
 one line per run that breaks the guard and the totals; writes
-benchmarks/results/model_sweep.json.
+model_sweep.json into the results folder.
 """
 from __future__ import annotations
 

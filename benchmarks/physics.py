@@ -10,7 +10,7 @@ Goals (docs/benchmarks.md): filter <= 1.15x and smoother <= 1.25x the true-coeff
 and smoother (median over the seeds, and on every seed for the record); fit's intervals hold
 the truth of every coefficient the simulator sets (thrust_pa, wcf_fwd) on >= 90 % of the
 seeds (>= 18 of 20).  A coefficient fit does not report (the log does not excite it) counts as
-a miss.  Prints one table; writes benchmarks/results/physics.json.
+a miss.  Prints one table; writes physics.json into the results folder.
 """
 from __future__ import annotations
 
