@@ -801,12 +801,19 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         if phys:
             verdict = _physics_test(cal, cal_runs, refs, free, phys, with_bias, prior, defaults)
             adopted = [k for k in phys if verdict.get(k, (0, 0, False))[2]]
+            veto = ""
             if adopted:     # identified again with the adopted coefficients free
+                before = cal, cal_runs, refs, free
                 cal, cal_runs, refs, free = _identify(
                     ri, seg, runs, mk, replace(cal.params, **{k: verdict[k][0] for k in adopted}),
                     [k for k in free if k not in C.REF_ONLY or k == "scale"] + adopted,
                     with_bias, prior, defaults, t_ref, alt_ref, max_cal_epochs)
-            _physics_estimates(cal, verdict, idle)
+                veto = _reference_veto(ri, seg, runs, before[0], cal, prior, with_bias, policy,
+                                       smooth, pivot, t_ref, alt_ref)
+                if veto:
+                    cal, cal_runs, refs, free = before
+                    verdict = {k: (v, ci, False, lr) for k, (v, ci, _, lr) in verdict.items()}
+            _physics_estimates(cal, verdict, idle, veto)
         elif idle:
             _physics_estimates(cal, {}, idle)
         params = cal.params
@@ -1073,7 +1080,35 @@ def _physics_test(cal, cal_runs, refs, free, cand, with_bias, prior, defaults) -
     return out
 
 
-def _physics_estimates(cal, verdict: dict, idle=()) -> None:
+def _reference_veto(ri, seg, runs, cal0, cal1, prior, with_bias, policy, smooth, pivot, t_ref,
+                    alt_ref) -> str:
+    """Why the adopted physics terms are not kept, or "": with a reference, the fused altitude
+    they give may not be farther from it (error std, datums removed) than the one without
+    them.  The likelihood ratio can prefer a term that explains a baro error the INS shows by
+    one it does not (a baro that lags, an accelerometer's scale): the reference, an
+    independent height, vetoes it (a 2014 copter's 24 Pa of 'propwash', likelihood ratio 99,
+    moved the fused altitude 6 % farther from its GPS than the baro is)."""
+    if t_ref is None or alt_ref is None or len(t_ref) < 10:
+        return ""
+    tr = np.asarray(t_ref, float)
+    ar = np.asarray(alt_ref, float)
+
+    def spread(cal):
+        out = _filter_all(ri, seg, runs, cal.params, prior, with_bias, policy, smooth, pivot,
+                          cal)[0]
+        ok = np.isfinite(out["fused"])
+        inside = (tr >= ri.tau[ok][0]) & (tr <= ri.tau[ok][-1]) & np.isfinite(ar)
+        e = np.interp(tr[inside], ri.tau[ok], out["fused"][ok]) - ar[inside]
+        return float(np.std(e)) if len(e) >= 10 else math.nan
+
+    s0, s1 = spread(cal0), spread(cal1)
+    if np.isfinite(s0) and np.isfinite(s1) and s1 > s0:
+        return (f"with it the fused altitude is farther from the reference (error std {s1:.3f} "
+                f"m against {s0:.3f} m without)")
+    return ""
+
+
+def _physics_estimates(cal, verdict: dict, idle=(), veto: str = "") -> None:
     """The calibration's entries for the physics coefficients tested (in place): adopted
     ones as identified (their estimate from the final identification), the others held at 0
     with the log's estimate, interval and likelihood ratio in the note.  ``cal.physics`` keeps
@@ -1096,7 +1131,9 @@ def _physics_estimates(cal, verdict: dict, idle=()) -> None:
                                                f"{C.CHI2_1_95}")
             continue
         cal.params = replace(cal.params, **{k: 0.0})
+        why = (f"likelihood ratio {lr:.2f} >= {C.CHI2_1_95}, but {veto}" if veto and
+               lr >= C.CHI2_1_95 else f"likelihood ratio {lr:.2f} < {C.CHI2_1_95}")
         cal.estimates[k] = C.ParamEstimate(
             0.0, ci, "default (not adopted)", True,
             (f"the log's {v:.4g} (95 % {ci[0]:.4g}-{ci[1]:.4g}) " if ci else
-             f"the log's {v:.4g} ") + f"is not adopted: likelihood ratio {lr:.2f} < {C.CHI2_1_95}")
+             f"the log's {v:.4g} ") + f"is not adopted: {why}")
