@@ -80,6 +80,9 @@ class AlignedInputs:
     baro_to_amsl_m: float = 0.0
     baro_to_amsl_source: str = "none"
     acc_saturated: np.ndarray | None = None
+    #: one line per thing a user must know of the inputs (a stream that ends early: the
+    #: output falls back on the baro there); fuse prints them and summary.json lists them
+    warnings: list[str] = field(default_factory=list)
 
     # baro_to_amsl_m: add it to a baro altitude to get altitude above mean sea level, for the
     # gravity model only (ArduPilot's BARO.Alt is relative to home; gravity falls by about
@@ -417,6 +420,7 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
     gaps = find_gaps("imu", t_imu, max_gap_s) + find_gaps("baro", t_b, gap_threshold(t_b, max_gap_s))
     if "imu" in need and len(t_imu) and len(t_b):
         _check_overlap(t_imu, t_b, name)
+    warnings = _coverage_warnings(t_imu, t_b, fs, sources, max_gap_s)
 
     off, off_src = _baro_to_amsl(t_b, alt_b, t_r, alt_r, sources.get("ref", ""), t_t, alt_t,
                                  sources.get("truth", ""), baro, max_gap_s)
@@ -447,8 +451,36 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
         ins_alt_m=ins_alt, ins_vz_mps=ins_vz, t_ref_s=t_r, alt_ref_m=alt_r, ref_std_m=ref_std,
         t_truth_s=t_t, alt_truth_m=alt_t, vz_truth_mps=vz_t, t_onboard_s=t_o, alt_onboard_m=alt_o,
         gaps=gaps, sources=sources, notes=notes, baro_to_amsl_m=off, baro_to_amsl_source=off_src,
-        acc_saturated=acc_sat,
+        acc_saturated=acc_sat, warnings=warnings,
     )
+
+
+def _coverage_warnings(t_imu, t_b, fs: FlightSeries, sources: dict, max_gap_s: float) -> list:
+    """A line for each end where the inertial data stop before the baro does (a stream that
+    ends early, or starts late): fuse uses the baro alone there (status gap), and says so."""
+    if t_imu is None or len(t_imu) < 2 or t_b is None or len(t_b) < 2:
+        return []
+    # the stream that limits the inertial data: the attitude when it is shorter than the IMU
+    att = fs.get("attitude")
+    imu = fs.get("imu")
+    who = "the inertial data"
+    if "attitude" in sources and att is not None and imu is not None and len(att) and len(imu):
+        ta, ti = att.t_s, imu.t_s
+        if ta[-1] < ti[-1] - max_gap_s or ta[0] > ti[0] + max_gap_s:
+            who = f"the attitude ({att.origin})"
+    elif imu is not None:
+        who = f"the IMU ({imu.origin})"
+    slack = max(max_gap_s, 1.0)
+    s_ = "" if who == "the inertial data" else "s"
+    out = []
+    if t_imu[-1] < t_b[-1] - slack:
+        out.append(f"{who} stop{s_} at {t_imu[-1]:.1f} s but the baro runs to {t_b[-1]:.1f} s: the "
+                   f"last {t_b[-1] - t_imu[-1]:.1f} s are the baro alone (status gap); check "
+                   f"the log's logging settings (baroins inspect)")
+    if t_imu[0] > t_b[0] + slack:
+        out.append(f"{who} start{s_} at {t_imu[0]:.1f} s but the baro at {t_b[0]:.1f} s: the first "
+                   f"{t_imu[0] - t_b[0]:.1f} s are the baro alone (status gap)")
+    return out
 
 
 def _bridge_saturated(t, f, sat):

@@ -13,8 +13,10 @@ kind        columns (units in names)
 imu         acc_x_mps2, acc_y_mps2, acc_z_mps2 -- body FRD specific force (about
             -9.8 on z at rest); optional gyr_x_radps, gyr_y_radps, gyr_z_radps;
             acc_saturated (bool, set by io/screen.py: some axis at its range limit)
-attitude    roll_rad, pitch_rad, yaw_rad -- ZYX Euler, body to NED; optional
-            q_w, q_x, q_y, q_z (body to NED) when the log gives a quaternion
+attitude    roll_rad, pitch_rad -- ZYX Euler, body to NED (any size: io/screen.py wraps
+            them); optional yaw_rad (NaN where unknown: the vertical channel needs roll
+            and pitch only), q_w, q_x, q_y, q_z (body to NED) when the log gives a
+            quaternion
 acc_down    acc_down_mps2 -- specific force along NED down (about -9.8 at rest)
 ins         ins_alt_m (up), optional ins_vz_mps (up) -- external free-inertial INS
 baro        alt_m (up; NaN where only pressure is known and no conversion possible),
@@ -42,7 +44,7 @@ KINDS = ("imu", "attitude", "acc_down", "ins", "baro", "ref", "truth", "onboard"
 
 REQUIRED_COLUMNS = {
     "imu": ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2"),
-    "attitude": ("roll_rad", "pitch_rad", "yaw_rad"),
+    "attitude": ("roll_rad", "pitch_rad"),
     "acc_down": ("acc_down_mps2",),
     "ins": ("ins_alt_m",),
     "baro": ("alt_m",),
@@ -156,10 +158,12 @@ class Damage:
     records_rejected: int = 0       # records decoded but rejected (impossible values, time jumps)
     tail_bytes: int = 0             # a partial record at the end of the file
     notes: list[str] = field(default_factory=list)
+    samples_repaired: int = 0       # kept, their values replaced from their neighbours
 
     @property
     def clean(self) -> bool:
-        return not (self.bytes_skipped or self.records_bad or self.records_rejected or self.notes)
+        return not (self.bytes_skipped or self.records_bad or self.records_rejected
+                    or self.samples_repaired or self.notes)
 
     def summary(self) -> str:
         if self.clean and not self.tail_bytes:
@@ -171,6 +175,8 @@ class Damage:
             parts.append(f"{self.records_bad} corrupt records skipped")
         if self.records_rejected:
             parts.append(f"{self.records_rejected} records rejected")
+        if self.samples_repaired:
+            parts.append(f"{self.samples_repaired} samples repaired")
         if self.tail_bytes:
             parts.append(f"{self.tail_bytes}-byte partial record at end")
         parts.extend(self.notes)

@@ -102,3 +102,38 @@ def csv_with_time(data: bytes, fn) -> bytes:
     for r, v in zip(rows, t2):
         r[j] = repr(float(v))
     return ("\n".join([lines[0]] + [",".join(r) for r in rows]) + "\n").encode()
+
+
+def with_column(result, kind: str, col: str, fn):
+    """A deep copy of the SimResult with ``series[kind][col] = fn(that column)`` (``fn``
+    returning None drops the column)."""
+    r = copy.deepcopy(result)
+    s = r.series.get(kind)
+    df = s.data.copy()
+    v = fn(df[col].to_numpy(dtype=float).copy())
+    if v is None:
+        df = df.drop(columns=[col])
+    else:
+        df[col] = v
+    s.data = df
+    return r
+
+
+def tlog_map(data: bytes, fn) -> bytes:
+    """A clean tlog's records through ``fn(index, message)``: the message (changed or not)
+    to write again, re-packed with its own sequence number and a valid CRC, or None to
+    write the record's bytes unchanged."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    dec = mavlink.MAVLink(None)
+    out = []
+    for k, (ts, pkt) in enumerate(tlog_records(data)):
+        msg = dec.decode(bytearray(pkt))
+        new = fn(k, msg)
+        if new is not None:
+            enc = mavlink.MAVLink(None, srcSystem=msg.get_srcSystem(),
+                                  srcComponent=msg.get_srcComponent())
+            enc.seq = msg.get_seq()
+            pkt = new.pack(enc)
+        out.append(ts + pkt)
+    return b"".join(out)

@@ -226,6 +226,34 @@ def _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update):
     return ep, tr
 
 
+def _baro_outside(ep: dict, tau, zb, ins, cfg) -> dict:
+    """The loop's epoch arrays (on the epochs ``ins``, inside the inertial data) on every
+    epoch: outside it the baro alone, its whole error as the std, status gap (as
+    core/runs.py gives the paper models' epochs without INS)."""
+    from .vertical import Status
+
+    be = cfg.baro_error
+    bstd = math.sqrt(be.sigma2_m2 + be.white_noise_std_m ** 2)
+    out = {}
+    for k, v in ep.items():
+        if v is None or k == "t_s":
+            continue
+        v = np.asarray(v)
+        full = np.full((len(tau),) + v.shape[1:], np.nan if v.dtype.kind == "f" else 0,
+                       dtype=v.dtype if v.dtype.kind != "f" else float)
+        full[ins] = v
+        out[k] = full
+    for k in ("alt_fused_m", "alt_filtered_m"):
+        out[k][~ins] = zb[~ins]
+    for k in ("alt_fused_std_m", "alt_filtered_std_m"):
+        out[k][~ins] = bstd
+    out["alt_baro_m"] = zb
+    out["status"][~ins] = int(Status.GAP)
+    out["t_s"] = tau
+    out.update({k: None for k, v in ep.items() if v is None})
+    return out
+
+
 def noise_params(cfg: Config):
     """core.vertical.NoiseParams from a full config (or what config.resolve_config takes)."""
     from .vertical import NoiseParams
@@ -299,11 +327,14 @@ def _free_ins(inp, t_imu, f, tau, zb, out):
     epochs; NaN once it has left any physical range (|h| > 1e7 m)."""
     if f is None:
         h = np.interp(tau, t_imu, inp.ins_alt_m)
-        return h - h[0] + zb[0]
-    from .vertical import free_ins_at
-    v0 = float(out.vz_fused_mps[0]) if np.isfinite(out.vz_fused_mps[0]) else 0.0
-    h = free_ins_at(t_imu, f, tau, float(zb[0]), v0, float(inp.lat_deg), float(inp.baro_to_amsl_m))
-    h[~(np.abs(h) < 1e7)] = np.nan
+        h = h - h[0] + zb[0]
+    else:
+        from .vertical import free_ins_at
+        v0 = float(out.vz_fused_mps[0]) if np.isfinite(out.vz_fused_mps[0]) else 0.0
+        h = free_ins_at(t_imu, f, tau, float(zb[0]), v0, float(inp.lat_deg),
+                        float(inp.baro_to_amsl_m))
+        h[~(np.abs(h) < 1e7)] = np.nan
+    h[(tau < t_imu[0]) | (tau > t_imu[-1])] = np.nan      # no inertial data there
     return h
 
 
@@ -325,12 +356,15 @@ def fuse_inputs(inp: AlignedInputs, cfg: Config, *, model: str | None = None,
     ok = np.isfinite(tb) & np.isfinite(zb)
     tau = tb[ok] - fl.baro_delay_s
     zb = zb[ok]
-    keep = (tau >= t_imu[0]) & (tau <= t_imu[-1])
+    # epochs outside the inertial data are kept: the baro alone there (status gap), so that
+    # an INS stream that ends early (attitude logging stopped) never truncates the output
+    keep = np.ones(len(tau), bool)
     if len(tau):
         keep[1:] &= np.diff(tau) > 0
     tau, zb = tau[keep], zb[keep]
-    if len(tau) < 2:
-        raise InputError(f"only {len(tau)} baro samples fall inside the inertial data "
+    inside = int(np.count_nonzero((tau >= t_imu[0]) & (tau <= t_imu[-1])))
+    if inside < 2:
+        raise InputError(f"only {inside} baro samples fall inside the inertial data "
                          f"({t_imu[0]:.1f}-{t_imu[-1]:.1f} s, baro delay {fl.baro_delay_s} s); "
                          f"check the log's time base or --start/--end")
     f = None if inp.f_down_mps2 is None else np.asarray(inp.f_down_mps2, float)
@@ -338,7 +372,10 @@ def fuse_inputs(inp: AlignedInputs, cfg: Config, *, model: str | None = None,
         raise InputError("no specific force and no external INS altitude; fuse needs one of them")
     calib = None
     if mdl.spec.fixed_gains:
-        ep, tr = _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update)
+        ins = (tau >= t_imu[0]) & (tau <= t_imu[-1])
+        ep, tr = _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau[ins], zb[ins], f, allow_update)
+        if not ins.all():
+            ep = _baro_outside(ep, tau, zb, ins, cfg)
     else:
         ep, calib = _fuse_selfcal(inp, cfg, mdl, fl, t_imu, tau, zb, f, smoothed)
         tr = ep.pop("_outcome")

@@ -67,6 +67,15 @@ def pressure_to_alt_m(pressure_pa, ground_pressure_pa: float | None = None,
         return ground_temp_k / ISA_LAPSE_K_PER_M * (1.0 - (p / ground_pressure_pa) ** ISA_EXP)
 
 
+def quat_to_euler(qw, qx, qy, qz):
+    """ZYX Euler angles (roll, pitch, yaw) of body->NED quaternions (w, x, y, z), rad."""
+    qw, qx, qy, qz = (np.asarray(q, dtype=np.float64) for q in (qw, qx, qy, qz))
+    roll = np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
+    pitch = np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1.0, 1.0))
+    yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    return roll, pitch, yaw
+
+
 def emit_stream(fs, kind: str, instance: int, origin: str, t_s, cols: dict, keep, notes: list,
                 note_text: str, damage_text: str):
     """Add the kept samples of one source to fs as a Stream; count the dropped ones.

@@ -12,8 +12,10 @@ columns                           stream kind  notes
 acc_x_mps2, acc_y_mps2, acc_z_mps2 imu         body FRD specific force (z about -9.8 at rest)
 gyr_x_radps, gyr_y_radps,          imu         extension: body rates, rad/s
 gyr_z_radps
-roll_rad, pitch_rad, yaw_rad       attitude    ZYX Euler, body to NED
-q_w, q_x, q_y, q_z                 attitude    extension: quaternion body to NED
+roll_rad, pitch_rad, yaw_rad       attitude    ZYX Euler, body to NED; yaw optional, angles of
+                                               any size (io/screen.py wraps them)
+q_w, q_x, q_y, q_z                 attitude    quaternion body to NED; alone, it gives the
+                                               Euler angles
 acc_down_mps2                      acc_down    specific force along NED down
 ins_alt_m, ins_vz_mps              ins         external free-inertial INS (up)
 baro_alt_m, pressure_pa,           baro        ``baro_alt_m`` or ``pressure_pa`` (then the
@@ -53,7 +55,7 @@ import pandas as pd
 
 from ..errors import ConfigError, InputError
 from ..series import Damage, FlightSeries, Stream
-from .common import ReadOptions, pressure_to_alt_m, read_all_bytes, source_name
+from .common import ReadOptions, pressure_to_alt_m, quat_to_euler, read_all_bytes, source_name
 
 #: kind -> [(csv column, stream column)], first entries are the required ones.
 WIDE_COLUMNS: dict[str, list[tuple[str, str]]] = {
@@ -74,7 +76,7 @@ WIDE_COLUMNS: dict[str, list[tuple[str, str]]] = {
 #: columns without which a group is not a usable stream of its kind
 _GROUP_NEEDS = {
     "imu": ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2"),
-    "attitude": ("roll_rad", "pitch_rad", "yaw_rad"),
+    "attitude": (),        # roll_rad and pitch_rad, or q_w..q_z; checked below
     "acc_down": ("acc_down_mps2",),
     "ins": ("ins_alt_m",),
     "baro": (),            # baro_alt_m or pressure_pa, checked below
@@ -82,6 +84,7 @@ _GROUP_NEEDS = {
     "truth": ("truth_alt_m",),
     "onboard": ("onboard_alt_m",),
 }
+QUAT_COLUMNS = ("q_w", "q_x", "q_y", "q_z")
 CANONICAL = ("time_s", "lat_deg") + tuple(c for cols in WIDE_COLUMNS.values() for c, _ in cols)
 _USE_ARROW = True      # write with pyarrow's CSV writer when importable (tests switch it off)
 ECL_TYPES = ("imu", "baro", "gps", "mag", "airspeed", "landed", "range", "flow", "vio")
@@ -299,6 +302,8 @@ def _cut_partial_tail(data: bytes) -> tuple[bytes, int]:
 TIME_JUMP_S = 3600.0
 #: a median time step beyond this (seconds) is not a sensor log's: the unit is wrong
 MAX_MEDIAN_STEP_S = 2.0
+#: more rows than this share with a bad stamp: the file is unsorted (an error), not damaged
+MAX_BAD_STAMP_SHARE = 0.01
 #: fewest rows for which the time unit is judged
 MIN_ROWS_UNIT_CHECK = 50
 
@@ -380,8 +385,8 @@ def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
     if not fs.streams:
         raise InputError(f"{name} has no usable sensor columns (columns: "
                          f"{', '.join(raw.columns[:20])}); give time_s with baro_alt_m or pressure_pa "
-                         f"and acc_x_mps2, acc_y_mps2, acc_z_mps2 with roll_rad, pitch_rad, "
-                         f"yaw_rad (or acc_down_mps2) -- the CSV section of the README -- or map "
+                         f"and acc_x_mps2, acc_y_mps2, acc_z_mps2 with roll_rad, pitch_rad "
+                         f"(or q_w, q_x, q_y, q_z; or acc_down_mps2) -- the CSV section of the README -- or map "
                          f"yours with [csv] columns")
     fs.meta["notes"] = notes
     fs.meta["csv_form"] = "wide"
@@ -464,9 +469,27 @@ def _check_time_order(rows: _Rows, tcol: str, data: bytes, no_final_newline: boo
         raw = raw.iloc[:-1]
         t = t[:-1]
         back = back[:-1]
+    if len(back) and len(t) >= MIN_ROWS_UNIT_CHECK:
+        # one bad stamp costs its row, not the file (io/clock.py: out of order with both
+        # neighbours, or far from them); what is left must be in order, and a file whose
+        # rows are out of order in many places is unsorted, not damaged (a few rows: no
+        # neighbours to judge by)
+        from .clock import time_spikes
+
+        bad = time_spikes(t)
+        if bad.any() and bad.sum() <= max(1, MAX_BAD_STAMP_SHARE * len(t)):
+            lines = ", ".join(str(int(raw.index[i]) + 2) for i in np.flatnonzero(bad)[:5])
+            damage.records_rejected += int(bad.sum())
+            damage.notes.append(f"{int(bad.sum())} row(s) whose time_s is out of order with or "
+                                f"far from its neighbours dropped (line {lines}"
+                                f"{' ...' if bad.sum() > 5 else ''})")
+            keep = np.flatnonzero(~bad)
+            raw, t = raw.iloc[keep], t[keep]
+            back = np.flatnonzero(np.diff(t) < 0)
     if len(back):
         i = int(back[0]) + 1
-        raise InputError(f"{name}: time goes backwards on line {i + 2} ({t[i]:.6g} s after "
+        raise InputError(f"{name}: time goes backwards on line {int(raw.index[i]) + 2} "
+                         f"({t[i]:.6g} s after "
                          f"{t[i - 1]:.6g} s); time_s must be non-decreasing: sort the rows "
                          f"by time")
     return _Rows(raw, t)
@@ -496,9 +519,18 @@ def _wide_stream(kind: str, table: list, cols: dict, t: np.ndarray, notes: list)
         return None
     needs = _GROUP_NEEDS[kind]
     names = {c for c, _ in have}
+    quat_only = False
     if kind == "baro":
         if "baro_alt_m" not in names and "pressure_pa" not in names:
             notes.append("temperature_c without baro_alt_m or pressure_pa: no baro stream")
+            return None
+    elif kind == "attitude":
+        # roll and pitch, or the quaternion (yaw optional: the vertical channel needs no yaw)
+        quat_only = not {"roll_rad", "pitch_rad"} <= names
+        if quat_only and not set(QUAT_COLUMNS) <= names:
+            missing = [n for n in ("roll_rad", "pitch_rad") if n not in names]
+            notes.append(f"attitude columns incomplete (missing {', '.join(missing)}, and no "
+                         f"q_w, q_x, q_y, q_z): ignored")
             return None
     elif not all(n in names for n in needs):
         missing = [n for n in needs if n not in names]
@@ -517,6 +549,9 @@ def _wide_stream(kind: str, table: list, cols: dict, t: np.ndarray, notes: list)
     if kind == "baro" and "alt_m" not in d:
         d["alt_m"] = pressure_to_alt_m(d["pressure_pa"])
         snotes.append("alt_m is the ISA altitude of pressure_pa above the first samples")
+    if quat_only:
+        d["roll_rad"], d["pitch_rad"], d["yaw_rad"] = quat_to_euler(*(d[c] for c in QUAT_COLUMNS))
+        snotes.append("roll_rad, pitch_rad, yaw_rad from the quaternion q_w, q_x, q_y, q_z")
     df = pd.DataFrame(d)
     first_cols = ["t_s"] + [sc for _, sc in table if sc in df]
     return Stream(kind=kind, instance=0, origin=origin, data=df[first_cols], notes=snotes)

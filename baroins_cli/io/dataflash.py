@@ -39,6 +39,8 @@ import numpy as np
 from ..errors import InputError
 from ..series import Damage, FlightSeries, Stream, choose_primary
 from .common import ReadOptions, pressure_to_alt_m, source_name
+from .clock import _median  # noqa: F401  (the exact median the readers share)
+from .clock import time_ok as _clock_time_ok
 
 DEG = np.pi / 180.0
 MAX_INSTANCE = 8
@@ -133,44 +135,9 @@ def _load(source) -> np.ndarray:
 # ----------------------------------------------------------------------------------------
 
 def time_ok(t_s: np.ndarray) -> np.ndarray:
-    """Mask of plausible times: no isolated spikes, non-decreasing, no jump > 1 h.
-
-    A sample is a spike when it is far (more than max(2 s, 20 median intervals)) from both
-    neighbours *and* from the median of the 11 samples around it: a logging pause (a step)
-    passes, one garbage time value does not.  Then samples earlier than a previous kept one
-    are dropped, and at a forward jump > 1 h only the longest piece is kept.
-    """
-    from .dfscan import time_ok_kernel
-
-    t = np.asarray(t_s, dtype=float)
-    allfin = len(t) > 0 and bool(np.isfinite(t.min()) and np.isfinite(t.max()))
-    if allfin:
-        tt = t                       # the usual case: no mask to build
-    else:
-        ok = np.isfinite(t)
-        if not ok.any():
-            return ok
-        tt = t[ok]
-    # the typical interval from every step-th sample (a median over 20 000 is plenty)
-    step = max(1, len(tt) // 20000)
-    d = np.diff(tt[::step])
-    pos = d[d > 0]
-    thr = max(2.0, 20.0 * _median(pos) / step) if len(pos) else 2.0
-    keep = time_ok_kernel(tt, thr, TIME_JUMP_S)
-    if allfin:
-        return keep
-    ok[ok] = keep
-    return ok
-
-
-def _median(x: np.ndarray) -> float:
-    """``np.median(x)`` of a 1-D float array without NaN, bit for bit (``np.median``
-    imports ``numpy.ma``: ~20 ms of a process that only reads a log)."""
-    k = len(x) // 2
-    if len(x) % 2:
-        return float(np.partition(x, k)[k])
-    part = np.partition(x, [k - 1, k])
-    return float((part[k - 1] + part[k]) / 2.0)
+    """Mask of plausible times: one bad stamp costs one sample, then non-decreasing, no jump
+    > 1 h (io/clock.py, the rule every reader shares)."""
+    return _clock_time_ok(t_s, TIME_JUMP_S)
 
 
 # ----------------------------------------------------------------------------------------
@@ -345,9 +312,9 @@ class _Builder:
                 continue
             for key, blk, n in parts:
                 ok = np.ones(n, bool)
-                for j, lim in ((1, 360.0), (2, 360.0), (3, 720.0)):
-                    self._check(ok, blk[j], lim)
-                    blk[j] *= DEG
+                for j in (1, 2):         # roll and pitch needed, of any size (io/screen.py
+                    self._check(ok, blk[j])    # wraps them); yaw optional
+                blk[1:4] *= DEG
                 self._emit("attitude", key or 0, self._origin(msg, key), blk,
                            ["t", "roll_rad", "pitch_rad", "yaw_rad"], ok,
                            notes=["degrees converted to radians"])

@@ -55,7 +55,9 @@ import numpy as np
 
 from ..errors import InputError
 from ..series import Damage, FlightSeries
+from .clock import time_ok, time_spikes
 from .common import ReadOptions, emit_stream, pressure_to_alt_m, read_all_bytes, source_name
+from .common import quat_to_euler as _quat_to_euler
 
 G0_MPS2 = 9.80665
 MG_TO_MPS2 = G0_MPS2 * 1e-3
@@ -227,6 +229,33 @@ class _Records:
         self.good = ok & flags_ok & self.known
         self.bad = self.known & ~(ok & flags_ok)
         self.unknown = ~self.known
+        self.duplicates = self._drop_repeats(v2)
+
+    def _drop_repeats(self, v2: np.ndarray) -> int:
+        """Good records that repeat an earlier one byte for byte in their receive time,
+        source, sequence number, id and CRC (a block of the file written twice) are no
+        longer good; returns how many.  Two packets never share all of these: the receive
+        time alone is a microsecond clock."""
+        a, o = self.a, self.offs
+        idx = np.flatnonzero(self.good)
+        if len(idx) < 2:
+            return 0
+        recv = _gather(a, o[idx], 8).copy().view(">u8").reshape(len(idx))
+        seq = np.where(v2[idx], a[np.minimum(o[idx] + 12, len(a) - 1)], a[o[idx] + 10])
+        keys = (self.crc_stored[idx], seq, self.msgid[idx], self.sysid[idx] * 256
+                + self.compid[idx], recv)
+        order = np.lexsort(keys)
+        same = np.ones(len(idx) - 1, bool)
+        for k in keys:
+            ks = k[order]
+            same &= ks[1:] == ks[:-1]
+        if not same.any():
+            return 0
+        # lexsort is stable: in each run of equal records the first in the file comes first
+        rep = np.zeros(len(idx), bool)
+        rep[order[1:][same]] = True
+        self.good[idx[rep]] = False
+        return int(rep.sum())
 
     def decode(self, msgid: int, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(structured array of the payloads, record indices) of good ``msgid`` records."""
@@ -246,23 +275,6 @@ class _Records:
 # --------------------------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------------------------
-
-def _quat_to_euler(qw, qx, qy, qz):
-    """ZYX Euler angles (roll, pitch, yaw) of body->NED quaternions, rad."""
-    roll = np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
-    pitch = np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1.0, 1.0))
-    yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-    return roll, pitch, yaw
-
-
-def _monotone(t: np.ndarray) -> np.ndarray:
-    """Keep-mask dropping samples earlier than an already-seen sample of the same stream."""
-    keep = np.ones(len(t), dtype=bool)
-    if len(t) > 1:
-        runmax = np.maximum.accumulate(t)
-        keep[1:] = t[1:] >= runmax[:-1]
-    return keep
-
 
 def _enum_name(enum: str, value: int, prefix: str) -> str:
     try:
@@ -331,13 +343,17 @@ def read_tlog(source, options: ReadOptions | None = None) -> FlightSeries:
 
 def _damage(rec: "_Records") -> Damage:
     """What framing and the CRCs found: skipped bytes, bad packets (by message), the tail."""
-    damage = Damage(bytes_skipped=int(rec.skipped), records_bad=int(rec.bad.sum()),
-                    tail_bytes=int(rec.tail))
-    if damage.records_bad:
+    damage = Damage(bytes_skipped=int(rec.skipped),
+                    records_bad=int(rec.bad.sum()) + rec.duplicates, tail_bytes=int(rec.tail))
+    if rec.duplicates:
+        damage.notes.append(f"{rec.duplicates} packets repeat earlier ones byte for byte (a "
+                            f"block of the file written twice): dropped")
+    n_crc = int(rec.bad.sum())
+    if n_crc:
         by_id = Counter(rec.msgid[rec.bad].tolist())
         mm = _mavlink().mavlink_map
         parts = [f"{mm[k].msgname if k in mm else k} x{v}" for k, v in by_id.most_common(5)]
-        damage.notes.append(f"{damage.records_bad} packets failed the CRC (BAD_DATA): "
+        damage.notes.append(f"{n_crc} packets failed the CRC (BAD_DATA): "
                             + ", ".join(parts))
     return damage
 
@@ -439,6 +455,11 @@ class _Clock:
         else:
             pi, pb = np.zeros(0, dtype=np.int64), np.zeros(0)
 
+        # a bad stamp (one 2^32 - 1 ms) is no reboot and no running maximum: out first
+        if len(pb) > 2:
+            spk = time_spikes(pb)
+            if spk.any():
+                pi, pb = pi[~spk], pb[~spk]
         # reboot sessions on the boot clock
         self.session_of = None
         if len(pb) > 1:
@@ -508,9 +529,10 @@ class _Streams:
         sel = self.clock.in_session(idx)
         t = t[sel]
         cols = {k: np.asarray(v, dtype=np.float64)[sel] for k, v in cols.items()}
-        return emit_stream(self.fs, kind, instance, origin, t, cols, _monotone(t), notes,
-                           "sample(s) earlier than an already-seen sample dropped (vehicle "
-                           "clock went back)", "out-of-order sample(s) dropped")
+        return emit_stream(self.fs, kind, instance, origin, t, cols, time_ok(t), notes,
+                           "sample(s) with a bad or out-of-order vehicle time dropped (a "
+                           "stamp far from its neighbours, or the clock going back)",
+                           "sample(s) with a bad or out-of-order time dropped")
 
     def get(self, mid):
         return self.dec.get(mid, (np.zeros(0), np.zeros(0, dtype=np.int64)))

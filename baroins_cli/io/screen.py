@@ -15,8 +15,8 @@ t_s             finite and ``|t| <= 1e11 s`` (every clock a log uses: boot, UNIX
 acc_*_mps2      ``|f| <= 1000 m/s^2`` (about 100 g; no IMU logs beyond +-32 g)
 acc_down_mps2   ``|f| <= 1000 m/s^2``
 gyr_*_radps     ``|w| <= 100 rad/s``
-roll/pitch_rad  ``|a| <= 2 pi`` (loggers write -pi..pi; 2 pi leaves room for wrap)
-yaw_rad         ``|a| <= 4 pi``
+roll/pitch_rad  finite (NaN: the align's business); any size is wrapped into -pi..pi
+yaw_rad         optional: wrapped, and set to NaN (the row kept) where not an angle
 q_w..q_z        each ``|q| <= 1.5`` and the norm within 0.5 .. 1.5
 alt_m, ins_alt  ``|h| <= 50 km`` (baro, ref, truth, onboard, ins)
 pressure_pa     ``100 Pa < p < 200 kPa`` (31 km up .. 10 m under water)
@@ -25,13 +25,33 @@ temperature_c   ``|T| <= 200`` (a bad temperature drops the sample's temperature
 *vz_mps         ``|v| <= 1000 m/s``
 =============== ==================================================================
 
-Non-finite values in an optional column (gyro, temperature, vz) are set to NaN, not dropped;
-a NaN in a required column (acc, attitude, alt) drops the row as before (align does).
+Non-finite values in an optional column (gyro, temperature, vz, yaw) are set to NaN, not
+dropped; a NaN in a required column (acc, roll/pitch, alt) drops the row as before (align does).
+
+Angles: a roll, pitch or yaw of any size is a valid angle (an unwrapped yaw grows by 2 pi a
+turn; a yaw logged in degrees or 0..2 pi is still a yaw, and yaw does not enter the vertical
+channel at all), so angles are wrapped into -pi..pi, never rejected for their size.  Only a
+value beyond ``MAX_ANGLE_RAD`` (1e9 rad, where a double keeps no fraction of a turn worth
+having) or infinite is not an angle: such a roll or pitch drops its row, such a yaw becomes
+NaN.
 
 Baro spikes: a baro sample further from the median of the 11 samples around it than
 ``100 m + 300 m/s x 5 sample intervals`` is dropped (no aircraft this tool serves climbs
 300 m/s; a step -- a real altitude change held for more than 5 samples -- passes).  One bad
 pressure or altitude can thus never reach the filter, whatever its value.
+
+Lone glitches (a Hampel test against the neighbours): an accelerometer sample in range but
+alone far from the samples around it (one -200 m/s^2 in a hover), or an attitude sample alone
+far from its neighbours (one roll of 3 rad), moves the fused altitude by metres.  A sample is
+such a glitch when it lies further than ``max(HAMPEL_K sigma, floor)`` from the median of
+the ``2 HAMPEL_HALF`` samples around it (sigma = 1.4826 x their median absolute deviation;
+floor ``HAMPEL_ACC_MPS2`` = 5 g on each accelerometer axis and on acc_down, ``HAMPEL_DOWN``
+= 0.5 on each component of the attitude's down vector, i.e. about 30 deg) while every one of
+those neighbours lies within half that distance of it: a real impact, launch or landing shows
+in several samples and in the samples around it, and is kept (on the dev set's 26 logs none
+is touched; see docs/robustness.md).  A glitch is replaced from its neighbours (linear
+interpolation; the attitude's roll and pitch unwrapped, a quaternion renormalised), as a
+saturated sample is, and counted (``Damage.samples_repaired`` and a note).
 
 Saturation: on each accelerometer axis, samples exactly equal to the axis's largest
 (smallest) value are flagged when that extreme is beyond 2 g and reached at least 3 times
@@ -59,12 +79,20 @@ SAT_MIN_REPEATS = 3
 SPIKE_BASE_M = 100.0
 SPIKE_RATE_MPS = 300.0
 SPIKE_HALF = 5
+#: beyond this an angle has no useful fraction of a turn left in a double: not an angle
+MAX_ANGLE_RAD = 1e9
+ANGLE_COLS = ("roll_rad", "pitch_rad", "yaw_rad")
+
+#: lone-glitch (Hampel) test: half window, sigmas, floors (see the module docstring)
+HAMPEL_HALF = 5
+HAMPEL_K = 8.0
+HAMPEL_ACC_MPS2 = 5 * 9.80665
+HAMPEL_DOWN = 0.5
 
 ACC_COLS = ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2")
 _REQUIRED_LIMITS = {
     "acc_x_mps2": MAX_ACC_MPS2, "acc_y_mps2": MAX_ACC_MPS2, "acc_z_mps2": MAX_ACC_MPS2,
     "acc_down_mps2": MAX_ACC_MPS2,
-    "roll_rad": 2 * np.pi, "pitch_rad": 2 * np.pi, "yaw_rad": 4 * np.pi,
     "alt_m": MAX_ALT_M, "ins_alt_m": MAX_ALT_M,
 }
 _OPTIONAL_LIMITS = {
@@ -79,12 +107,12 @@ def _abs_ok(v: np.ndarray, limit: float) -> np.ndarray:
         return np.abs(v) <= limit          # False for NaN and inf
 
 
-def screen_stream(s) -> tuple[int, list[str], int]:
-    """Screen one Stream in place; (rows dropped, reasons, samples flagged saturated) -- see
-    the module docstring."""
+def screen_stream(s) -> tuple[int, list[str], int, int]:
+    """Screen one Stream in place; (rows dropped, reasons, samples flagged saturated, lone
+    glitches repaired) -- see the module docstring."""
     n = len(s)
     if n == 0:
-        return 0, [], 0
+        return 0, [], 0, 0
     cols = {c: s.column(c) for c in s.columns if s.is_numeric(c)}
     t = cols.get("t_s")
     bad = np.zeros(n, bool)
@@ -121,6 +149,18 @@ def screen_stream(s) -> tuple[int, list[str], int]:
     if s.kind == "baro" and "alt_m" in cols:
         drop(_baro_spikes(t, cols["alt_m"], bad), "baro spike (far from its neighbours)")
     fixed = {}
+    for c in ANGLE_COLS:
+        if c in cols:
+            v, n_wrapped, not_angle = wrap_angles(cols[c])
+            if not_angle.any():
+                if c == "yaw_rad":
+                    why[f"yaw_rad not an angle (infinite or beyond {MAX_ANGLE_RAD:g} rad) set "
+                        f"to NaN"] = int(not_angle.sum())
+                else:
+                    drop(not_angle, f"{c} not an angle (infinite or beyond "
+                                    f"{MAX_ANGLE_RAD:g} rad)")
+            if n_wrapped or not_angle.any():
+                fixed[c] = v                  # (wrapping is no damage: no note)
     for c, lim in _OPTIONAL_LIMITS.items():
         if c in cols:
             v = cols[c]
@@ -131,6 +171,10 @@ def screen_stream(s) -> tuple[int, list[str], int]:
                 fixed[c] = v
                 why[f"{c} beyond +-{lim:g} set to NaN"] = int(m.sum())
     sat = saturated_mask(cols) if s.kind == "imu" else None
+    n_rep = _repair_glitches(s.kind, cols, fixed, bad, sat)
+    if n_rep:
+        why[f"{n_rep} lone sample(s) far from their neighbours replaced from them "
+            f"(Hampel test)"] = n_rep
     nb = int(bad.sum())
     if nb or fixed or (sat is not None and sat.any()):
         keep = ~bad
@@ -143,9 +187,128 @@ def screen_stream(s) -> tuple[int, list[str], int]:
         if sat is not None and sat.any():
             data["acc_saturated"] = sat[keep] if nb else sat
         s.data = data
-    reasons = [f"{k} ({v})" for k, v in why.items()]
+    reasons = [f"{k} ({v})" if not k[0].isdigit() else k for k, v in why.items()]
     n_sat = 0 if sat is None else int(sat[~bad].sum())
-    return nb, reasons, n_sat
+    return nb, reasons, n_sat, n_rep
+
+
+def lone_glitches(x: np.ndarray, floor: float, skip: np.ndarray | None = None) -> np.ndarray:
+    """Mask of samples of x that are lone glitches by the Hampel test of the module
+    docstring (``floor``: the least distance from the neighbours' median that counts;
+    ``skip``: samples never flagged, nor used as neighbours' evidence).  NaN is never a
+    glitch.  Cost: one pass, plus a median of 10 values per candidate (a sample further than
+    ``floor`` from the mean of its two neighbours: a handful in a whole log)."""
+    x = np.asarray(x, dtype=float)
+    n = len(x)
+    w = 2 * HAMPEL_HALF + 1
+    out = np.zeros(n, bool)
+    if n < w:
+        return out
+    nb = np.empty(n)
+    nb[1:-1] = 0.5 * (x[:-2] + x[2:])
+    nb[0], nb[-1] = x[1], x[-2]
+    with np.errstate(invalid="ignore"):
+        cand = np.flatnonzero(np.abs(x - nb) > floor)
+    if skip is not None and len(cand):
+        cand = cand[~skip[cand]]
+    if len(cand) == 0:
+        return out
+    lo = np.clip(cand - HAMPEL_HALF, 0, n - w)
+    win = x[lo[:, None] + np.arange(w)[None, :]]
+    self_col = cand - lo
+    keep = np.ones(win.shape, bool)
+    keep[np.arange(len(cand)), self_col] = False
+    others = win[keep].reshape(len(cand), w - 1)
+    with np.errstate(invalid="ignore"):
+        med = np.median(others, axis=1)
+        dev_o = np.abs(others - med[:, None])
+        sig = 1.4826 * np.median(dev_o, axis=1)
+        thr = np.maximum(HAMPEL_K * sig, floor)
+        far = np.abs(x[cand] - med) > thr
+        quiet = np.max(dev_o, axis=1) <= 0.5 * thr         # NaN neighbours: not quiet
+    out[cand[far & quiet]] = True
+    return out
+
+
+def _interp_over(t, v, m):
+    """v with the samples m replaced by linear interpolation over the others (in place)."""
+    good = ~m & np.isfinite(v)
+    if good.sum() >= 2:
+        v[m] = np.interp(t[m], t[good], v[good])
+    return v
+
+
+def _repair_glitches(kind, cols, fixed, bad, sat) -> int:
+    """Find the lone glitches of an IMU, acc_down or attitude stream, put the repaired
+    columns in ``fixed`` (column -> array); the number of samples repaired."""
+    t = cols.get("t_s")
+    if t is None or len(t) < 2 * HAMPEL_HALF + 1:
+        return 0
+    if kind in ("imu", "acc_down"):
+        names = ACC_COLS if kind == "imu" else ("acc_down_mps2",)
+        if not all(c in cols for c in names):
+            return 0
+        skip = bad if sat is None else (bad | sat)
+        total = np.zeros(len(t), bool)
+        for c in names:
+            v = fixed.get(c, cols[c])
+            m = lone_glitches(v, HAMPEL_ACC_MPS2, skip)
+            if m.any():
+                fixed[c] = _interp_over(t, np.array(v, dtype=float), m)
+                total |= m
+        return int(total.sum())
+    if kind != "attitude":
+        return 0
+    quat = all(q in cols for q in _QUAT)
+    if not quat and not ("roll_rad" in cols and "pitch_rad" in cols):
+        return 0
+    from ..align import down_vector_body
+
+    att = {c: fixed.get(c, cols[c]) for c in ("roll_rad", "pitch_rad") + _QUAT if c in cols}
+    with np.errstate(invalid="ignore", divide="ignore"):
+        d = down_vector_body(att)
+    m = np.zeros(len(t), bool)
+    for j in range(3):
+        m |= lone_glitches(d[:, j], HAMPEL_DOWN, bad)
+    if not m.any():
+        return 0
+    for c in ("roll_rad", "pitch_rad"):
+        if c in att:
+            v = np.array(att[c], dtype=float)
+            fin = np.isfinite(v)
+            u = v.copy()
+            u[fin] = np.unwrap(v[fin])
+            fixed[c] = _interp_over(t, u, m)
+    if quat:
+        q = np.column_stack([np.array(att[c], dtype=float) for c in _QUAT])
+        # one hemisphere (q and -q are one rotation) before interpolating, then unit norm
+        flip = np.r_[False, np.einsum("ij,ij->i", q[1:], q[:-1]) < 0]
+        sign = np.where(np.cumsum(flip) % 2 == 1, -1.0, 1.0)
+        qs = q * sign[:, None]
+        for j in range(4):
+            _interp_over(t, qs[:, j], m)
+        qs[m] /= np.linalg.norm(qs[m], axis=1)[:, None]
+        qs *= sign[:, None]
+        for j, c in enumerate(_QUAT):
+            fixed[c] = qs[:, j]
+    return int(m.sum())
+
+
+def wrap_angles(a) -> tuple[np.ndarray, int, np.ndarray]:
+    """(angles wrapped into [-pi, pi), how many were outside, mask of values that are no
+    angle: infinite or beyond MAX_ANGLE_RAD, returned as NaN).  NaN stays NaN."""
+    a = np.asarray(a, dtype=float)
+    with np.errstate(invalid="ignore"):
+        mag = np.abs(a)
+        out = mag > np.pi                      # False for NaN
+        if not out.any():
+            return a, 0, np.zeros(len(a), bool)
+        bad = mag > MAX_ANGLE_RAD              # inf too
+        v = a.copy()
+        m = out & ~bad
+        v[m] = np.mod(a[m] + np.pi, 2 * np.pi) - np.pi
+        v[bad] = np.nan
+    return v, int(m.sum()), bad
 
 
 def _native(s, c):
@@ -217,7 +380,7 @@ def screen_series(fs) -> None:
         return
     fs.screened = True
     for s in list(fs.streams):
-        nb, reasons, n_sat = screen_stream(s)
+        nb, reasons, n_sat, n_rep = screen_stream(s)
         if nb:
             fs.damage.records_rejected += nb
         if reasons:
@@ -229,5 +392,6 @@ def screen_series(fs) -> None:
                    f"flagged in acc_saturated")
             s.notes.append(txt)
             fs.damage.notes.append(f"{s.origin}: {txt}")
+        fs.damage.samples_repaired += n_rep
         if len(s) == 0:
             fs.streams.remove(s)

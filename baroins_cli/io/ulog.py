@@ -37,7 +37,9 @@ import numpy as np
 
 from ..errors import InputError
 from ..series import Damage, FlightSeries
+from .clock import time_ok
 from .common import ReadOptions, emit_stream, pressure_to_alt_m, source_name
+from .common import quat_to_euler as _quat_to_euler
 
 TOPICS = ("sensor_combined", "vehicle_attitude", "vehicle_air_data", "sensor_baro",
           "vehicle_gps_position", "sensor_gps", "vehicle_local_position",
@@ -47,38 +49,211 @@ RELATIVE_TIMESTAMP_INVALID = 0x7FFFFFFF
 _RELEASE_TYPE = {0: "dev", 64: "alpha", 128: "beta", 192: "rc", 255: ""}
 
 
-def _quat_to_euler(qw, qx, qy, qz):
-    roll = np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
-    pitch = np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1.0, 1.0))
-    yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-    return roll, pitch, yaw
-
-
 _MSG_TYPES = frozenset(b"BFIMPQARDLCSO")
+_SYNC_MAGIC = b"\x2F\x73\x13\x20\x25\x0C\xBB\x12"
+#: a resynchronisation point is a message followed by this many more that look right
+_RESYNC_CHAIN = 3
+
+
+class _Walk:
+    """One pass over the message headers of a ULog, resynchronising after junk as the
+    DataFlash reader does (io/dfscan.py): a message is accepted when its header is
+    plausible and the next header is too (or the file ends).  Anything else is junk,
+    skipped up to the next point where ``_RESYNC_CHAIN`` plausible messages follow each
+    other.  pyulog then parses the bytes with the junk cut out (pyulog itself can only
+    resynchronise on the sync messages that few logs carry, and otherwise walks junk as
+    messages of random sizes: 100 junk bytes cost the rest of the log).
+
+    Plausible: a known message type and a size that fits; a data message ('D') of a
+    subscribed id, as long as the first of that id ('A' messages subscribe, the first data
+    message of an id fixes its size); sizes and contents checked for the fixed-size types.
+    """
+
+    def __init__(self, buf: bytes):
+        self.buf = buf
+        self.n = len(buf)
+        self.subscribed: set[int] = set()
+        self.size_of: dict[int, int] = {}
+        self.last_ts: int | None = None
+        self.junk: list[tuple[int, int]] = []      # [start, end) byte ranges cut
+        self.tail = 0
+        self.flag_bits_at: int | None = None
+        self.walk()
+
+    def _ok(self, i: int) -> int:
+        """Size of the plausible message at i (its header included), 0 if not plausible,
+        -1 for a message cut by the end of the file."""
+        buf, n = self.buf, self.n
+        if i + 3 > n:
+            return -1 if i < n else 0
+        size = buf[i] | (buf[i + 1] << 8)
+        typ = buf[i + 2]
+        if typ not in _MSG_TYPES or size == 0:
+            return 0
+        if i + 3 + size > n:
+            return -1
+        p = i + 3
+        if typ == 68:                                        # 'D'
+            if size < 10:
+                return 0
+            mid = buf[p] | (buf[p + 1] << 8)
+            if mid not in self.subscribed:
+                return 0
+            known = self.size_of.get(mid)
+            if known is not None and known != size:
+                return 0
+        elif typ == 65:                                      # 'A'
+            name = buf[p + 3:p + size]
+            if size < 4 or not name or not all(32 < c < 127 for c in name):
+                return 0
+        elif typ in (82, 79):                                # 'R', 'O'
+            if size != (3 if typ == 82 else 2):
+                return 0
+        elif typ == 83:                                      # 'S'
+            if buf[p:p + size] != _SYNC_MAGIC:
+                return 0
+        elif typ == 76:                                      # 'L': level '0'..'7', ts
+            if size < 9 or not 48 <= buf[p] <= 55:
+                return 0
+        elif typ == 66:                                      # 'B': the first message only
+            if i != 16 or size < 40:
+                return 0
+        elif typ in (73, 77, 80, 81):                        # 'I', 'M', 'P', 'Q': key length
+            klen = buf[p + (1 if typ in (77, 81) else 0)]
+            if klen == 0 or klen > size:
+                return 0
+        elif typ == 70:                                      # 'F': "name:type field;..."
+            if b":" not in buf[p:p + min(size, 200)]:
+                return 0
+        return 3 + size
+
+    def _accept(self, i: int) -> None:
+        buf = self.buf
+        typ = buf[i + 2]
+        p = i + 3
+        if typ == 68:
+            mid = buf[p] | (buf[p + 1] << 8)
+            size = buf[i] | (buf[i + 1] << 8)
+            self.size_of.setdefault(mid, size)
+            ts = int.from_bytes(buf[p + 2:p + 10], "little")
+            if self.last_ts is None or ts > self.last_ts:
+                self.last_ts = ts
+        elif typ == 65:
+            self.subscribed.add(buf[p + 1] | (buf[p + 2] << 8))
+        elif typ == 66:
+            self.flag_bits_at = i
+
+    def _chain(self, i: int) -> bool:
+        """A message at i followed by _RESYNC_CHAIN - 1 more plausible ones (or the end)."""
+        for _ in range(_RESYNC_CHAIN):
+            if i == self.n:
+                return True
+            k = self._ok(i)
+            if k == 0:
+                return False
+            if k < 0:
+                return True
+            i += k
+        return True
+
+    def _resync(self, i: int) -> int:
+        """The first offset after i where a chain of plausible messages starts (n: none)."""
+        a = np.frombuffer(self.buf, dtype=np.uint8)
+        types = np.frombuffer(bytes(sorted(_MSG_TYPES)), dtype=np.uint8)
+        lo = i + 1
+        while lo < self.n:
+            hi = min(self.n, lo + (1 << 16))
+            cand = lo + np.flatnonzero(np.isin(a[lo + 2:hi + 2], types))
+            for k in cand.tolist():
+                if self._chain(k):
+                    return k
+            lo = hi
+        return self.n
+
+    def walk(self) -> None:
+        i, n = 16, self.n
+        if n < 16:
+            return
+        buf, subscribed, size_of = self.buf, self.subscribed, self.size_of
+        last = -1 if self.last_ts is None else self.last_ts
+        frm = int.from_bytes
+        while i < n:
+            # the fast path: a data message of a known size followed by a whole header
+            if i + 13 <= n and buf[i + 2] == 68:
+                size = buf[i] | (buf[i + 1] << 8)
+                j = i + 3 + size
+                if size_of.get(buf[i + 3] | (buf[i + 4] << 8)) == size and j + 3 <= n \
+                        and buf[j + 2] in _MSG_TYPES:
+                    ts = frm(buf[i + 5:i + 13], "little")
+                    if ts > last:
+                        last = ts
+                    nxt = buf[j + 2]
+                    if nxt != 68 or size_of.get(buf[j + 3] | (buf[j + 4] << 8)) == \
+                            (buf[j] | (buf[j + 1] << 8)):
+                        i = j
+                        continue
+            if last >= 0:
+                self.last_ts = last
+            k = self._ok(i)
+            if k < 0:
+                self.tail = n - i
+                return
+            if k > 0:
+                j = i + k
+                added = None
+                if buf[i + 2] == 65:               # 'A': its id may be the next message's
+                    added = buf[i + 4] | (buf[i + 5] << 8)
+                    if added in subscribed:
+                        added = None
+                    else:
+                        subscribed.add(added)
+                nk = self._ok(j) if j < n else 1
+                if added is not None:
+                    subscribed.discard(added)
+                if nk != 0:
+                    self._accept(i)
+                    last = -1 if self.last_ts is None else self.last_ts
+                    i = j
+                    continue
+                # the next header is junk: this message may be cut by it too
+            j = self._resync(i)
+            self.junk.append((i, j))
+            i = j
+        if last >= 0:
+            self.last_ts = last
+
+    @property
+    def bytes_skipped(self) -> int:
+        return sum(b - a for a, b in self.junk)
+
+    def repaired(self) -> bytes:
+        """The bytes with the junk cut out (the flag bits' appended-data offsets moved)."""
+        if not self.junk:
+            return self.buf
+        parts, pos = [], 0
+        for a, b in self.junk:
+            parts.append(self.buf[pos:a])
+            pos = b
+        parts.append(self.buf[pos:])
+        out = bytearray(b"".join(parts))
+        fb = self.flag_bits_at
+        if fb is not None:
+            for k in range(3):
+                o = fb + 3 + 16 + 8 * k
+                off = int.from_bytes(out[o:o + 8], "little")
+                if off:
+                    cut = sum(b - a for a, b in self.junk if b <= off)
+                    out[o:o + 8] = (off - cut).to_bytes(8, "little")
+        return bytes(out)
 
 
 def _walk_messages(buf: bytes) -> tuple[int | None, int]:
     """(largest timestamp of any data message 'D', all topics; bytes of a message cut short
-    at the end of the file) by walking the message headers.  pyulog skips filtered topics
-    without looking at their timestamps and stops silently at a cut message.  The walk stops
-    at the first thing that is not a ULog message (damage: pyulog resynchronises there)."""
-    if len(buf) < 16:
-        return None, 0
-    i, n, last = 16, len(buf), None
-    frm = int.from_bytes
-    while i + 3 <= n:
-        size = buf[i] | (buf[i + 1] << 8)
-        typ = buf[i + 2]
-        if typ not in _MSG_TYPES:
-            return last, 0
-        if i + 3 + size > n:
-            return last, n - i
-        if typ == 68 and size >= 10:                 # 'D': msg_id u16, timestamp u64
-            ts = frm(buf[i + 5:i + 13], "little")
-            if last is None or ts > last:
-                last = ts
-        i += 3 + size
-    return last, n - i
+    at the end of the file) by walking the message headers (:class:`_Walk`).  pyulog skips
+    filtered topics without looking at their timestamps and stops silently at a cut
+    message."""
+    w = _Walk(buf)
+    return w.last_ts, w.tail
 
 
 class _NoProgress(RuntimeError):
@@ -141,12 +316,19 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
     buf = read_all_bytes(source)           # raises InputError for a missing file
     if not buf:
         raise InputError(f"{name} is empty (0 bytes); give a PX4 .ulg log")
+    walk = _Walk(buf)
+    damage = Damage()
+    if walk.junk:
+        # pyulog parses the bytes with the junk cut out (see _Walk)
+        damage.bytes_skipped += walk.bytes_skipped
+        damage.notes.append(f"resynchronised after junk in {len(walk.junk)} place(s), the "
+                            f"first at byte {walk.junk[0][0]}")
+        buf = walk.repaired()
     # pyulog closes the handle it is given: it gets an in-memory copy, never the caller's
     ulog, printed = _open(buf, name)
-    damage = Damage()
     meta: dict = {}
     fs = FlightSeries(format="ulog", meta=meta, damage=damage)
-    _header(ulog, buf, meta, damage)
+    _header(ulog, walk, meta, damage)
     topics = _topics(ulog, damage)
     if options.wants("imu"):
         _imu(fs, topics)
@@ -174,11 +356,11 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
     return fs
 
 
-def _header(ulog, buf: bytes, meta: dict, damage: Damage) -> None:
+def _header(ulog, walk: _Walk, meta: dict, damage: Damage) -> None:
     """The header's span (extended to the last message when the file is cut short),
     firmware, hardware and vehicle, and what pyulog found damaged (dropouts, corruption)."""
     t0, t1 = ulog.start_timestamp, ulog.last_timestamp
-    t_last, tail = _walk_messages(buf)
+    t_last, tail = walk.last_ts, walk.tail
     if tail and not ulog.file_corruption:
         damage.tail_bytes = tail
         damage.notes.append(f"the file ends inside a message ({tail} bytes): cut short")
@@ -241,17 +423,12 @@ def _add(fs: FlightSeries, kind, instance, origin, t_us, cols: dict, notes=None)
     notes = list(notes or [])
     t = np.asarray(t_us, dtype=np.float64) * 1e-6
     cols = {k: np.asarray(v, dtype=np.float64) for k, v in cols.items()}
-    ok = np.isfinite(t) & (t > 0)
-    keep = ok.copy()
-    if ok.any():
-        idx = np.flatnonzero(ok)
-        tt = t[idx]
-        mono = np.ones(len(tt), dtype=bool)
-        mono[1:] = tt[1:] >= np.maximum.accumulate(tt)[:-1]
-        keep[idx[~mono]] = False
+    keep = np.isfinite(t) & (t > 0)
+    if keep.any():
+        keep[keep] = time_ok(t[keep])      # one bad stamp costs one sample (io/clock.py)
     return emit_stream(fs, kind, instance, origin, t, cols, keep, notes,
-                       "sample(s) with a zero or backward timestamp dropped",
-                       "sample(s) with a zero or backward timestamp dropped")
+                       "sample(s) with a zero, bad or backward timestamp dropped",
+                       "sample(s) with a zero, bad or backward timestamp dropped")
 
 
 def _field(d, nm):

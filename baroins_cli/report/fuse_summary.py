@@ -430,7 +430,8 @@ def build_summary(res: FusionResult, inp, cfg, *, path=None, fmt=None, damage=""
         model=res.model, smooth=bool(res.smoothed), parameters=params,
         calibration=calibration_section(res.calibration, cfg),
         counts=cnt, consistency=cons, uncertainty=uncertainty_check(res),
-        warnings=warnings_for(res, cons, cnt, res.calibration),
+        warnings=list(getattr(inp, "warnings", None) or [])
+        + warnings_for(res, cons, cnt, res.calibration),
         steady_state=steady_state(res), scores=sc, timing_s=dict(timing or {}), **extra)
 
 
