@@ -72,3 +72,32 @@ def test_jump_keeps_the_longest_piece(clean_csv, tmp_path):
     assert np.isfinite(a).all() and run.summary["consistency"]["mean_nis"] is not None
     base = np.interp(run.result.t_s, fs.get("baro").t_s, fs.get("baro").column("alt_m"))
     assert np.max(np.abs(a - base)) < 10.0
+
+
+@pytest.mark.parametrize("scale, words", [(1e-3, "Hz"), (1e-6, "Hz")])
+def test_time_scale_that_squeezes_the_flight_refused(clean_csv, tmp_path, scale, words):
+    """Issue 23: [csv] time_scale = 0.001 on a clock in seconds squeezed an 80-s flight into
+    0.08 s (IMU at 100 kHz) and fused it (RMS 11.6 m where the baro had 2.09 m)."""
+    d, _ = clean_csv
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f"[csv]\ntime_scale = {scale!r}\n")
+    r = CliRunner().invoke(cli, ["fuse", str(d / "clean.csv"), "-c", str(cfg), "-o",
+                                 str(tmp_path / "o"), "--no-plots"])
+    _one_error(r, 3, words, "[csv] time_scale = 1 ", f"(now {scale:g})")
+    assert not (tmp_path / "o").exists()
+
+
+def test_impossible_vertical_speed_refused(clean_csv, tmp_path):
+    """A baro-only CSV at 10 Hz with its clock in ms read as s x 1e-3 x 1e-3: 10 kHz rows
+    (a rate some sensor could have) but the climb at thousands of m/s."""
+    d, b = clean_csv
+    fs = read_log(d / "clean.csv")
+    baro = fs.get("baro")
+    p = tmp_path / "baro.csv"
+    rows = ["time_s,baro_alt_m"] + [f"{float(t) * 1e3!r},{float(h)!r}" for t, h in
+                                    zip(baro.t_s[::2], baro.column("alt_m")[::2])]
+    p.write_text("\n".join(rows) + "\n")
+    with pytest.raises(InputError, match=r"m/s, more than 300 m/s.*time_scale = 0.001 \(now 1e-06\)"):
+        read_log(p, ReadOptions(csv_time_scale=1e-6))
+    fs2 = read_log(p, ReadOptions(csv_time_scale=1e-3))       # the advised one reads it
+    assert len(fs2.get("baro")) == len(rows) - 1

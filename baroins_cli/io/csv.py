@@ -331,6 +331,62 @@ def _check_clock(t: np.ndarray, scale: float, tcol: str, name: str) -> None:
                          f"{fix:g}{now} so that time_s is in seconds")
 
 
+#: a clock that implies a faster sample rate or vertical speed than this is not seconds
+MAX_RATE_HZ = 100_000.0
+MAX_VZ_MPS = 300.0
+
+
+def _suggest_scale(scale: float, factor: float) -> str:
+    """The time_scale that slows the clock by ``factor`` (> 1), as a power of 1000 times
+    the current one: the units a clock is written in (s, ms, us, ns)."""
+    k = max(1, int(np.ceil(np.log10(factor) / 3.0 - 1e-9)))
+    return f"{scale * 1000.0 ** k:g}"
+
+
+def _check_rates(t: np.ndarray, fs: FlightSeries, scale: float, tcol: str, name: str) -> None:
+    """InputError (exit 3) when the clock in seconds implies an impossible sensor: rows more
+    than MAX_RATE_HZ apart (median step), or a baro (else reference) altitude that changes
+    faster than MAX_VZ_MPS between its lowest and highest point (5-sample medians, so that
+    one bad sample cannot decide it).  A ``[csv] time_scale`` of 0.001 on a clock in seconds
+    squeezes a 120 s flight into 0.12 s: 200 kHz, thousands of m/s."""
+    if len(t) < MIN_ROWS_UNIT_CHECK:
+        return
+    d = np.diff(t)
+    pos = d[d > 0]
+    why = factor = None
+    if len(pos):
+        rate = 1.0 / float(np.median(pos))
+        if rate > MAX_RATE_HZ:
+            why, factor = f"samples at {rate:.3g} Hz (more than {MAX_RATE_HZ:g} Hz)", rate / 1e3
+    if why is None:
+        for kind in ("baro", "ref"):
+            st = fs.get(kind)
+            if st is None or len(st) < 10 or not st.has("alt_m"):
+                continue
+            ts, h = st.t_s, st.column("alt_m")
+            ok = np.isfinite(ts) & np.isfinite(h)
+            ts, h = ts[ok], h[ok]
+            if len(h) < 10:
+                continue
+            hm = np.median(np.lib.stride_tricks.sliding_window_view(h, 5), axis=1)
+            tm = ts[2:-2]
+            i, j = int(np.argmin(hm)), int(np.argmax(hm))
+            if tm[i] == tm[j]:
+                continue
+            v = abs(hm[j] - hm[i]) / abs(tm[j] - tm[i])
+            if v > MAX_VZ_MPS:
+                why = (f"a {kind} altitude change of {abs(hm[j] - hm[i]):.3g} m in "
+                       f"{abs(tm[j] - tm[i]):.3g} s ({v:.3g} m/s, more than {MAX_VZ_MPS:g} m/s)")
+                factor = v / 10.0
+            break
+    if why is None:
+        return
+    now = f" (now {scale:g})" if scale != 1.0 else ""
+    raise InputError(f"{name}: time column {tcol!r} in seconds implies {why}: not a flight's "
+                     f"clock; set [csv] time_scale = {_suggest_scale(scale, factor)}{now} so "
+                     f"that time_s is in seconds")
+
+
 def _longest_piece(t: np.ndarray) -> np.ndarray | None:
     """Mask of the longest run of rows without a forward jump > TIME_JUMP_S (None: no jump,
     or fewer than MIN_ROWS_UNIT_CHECK rows: no flight to split)."""
@@ -382,6 +438,7 @@ def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
             stream = _wide_stream(kind, table, cols, t, notes)
             if stream is not None:
                 fs.add(stream)
+    _check_rates(t, fs, float(options.csv_time_scale), tcol, name)
     if not fs.streams:
         raise InputError(f"{name} has no usable sensor columns (columns: "
                          f"{', '.join(raw.columns[:20])}); give time_s with baro_alt_m or pressure_pa "
