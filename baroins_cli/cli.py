@@ -35,10 +35,13 @@ class LazyGroup(click.Group):
     def invoke(self, ctx):
         from .errors import BaroinsError
 
+        from .io.names import display_text
+
         try:
             return super().invoke(ctx)
         except BaroinsError as e:
-            err = click.ClickException(e.message)
+            # one line: a file name's control characters and odd bytes as escapes
+            err = click.ClickException(display_text(e.message))
             err.exit_code = e.exit_code
             raise err from None
         except OSError as e:
@@ -49,8 +52,9 @@ class LazyGroup(click.Group):
                 why = "a file is in the way where a folder is needed"
             else:
                 why = e.strerror or str(e)
-            err = click.ClickException(f"cannot access {where}: {why}; check the path exists, is "
-                                       f"the right kind (file or folder) and is writable")
+            err = click.ClickException(display_text(
+                f"cannot access {where}: {why}; check the path exists, is the right kind (file "
+                f"or folder) and is writable"))
             err.exit_code = 2
             raise err from None
 
@@ -91,6 +95,7 @@ def main(argv=None):
     """
     import sys
 
+    _escaping_streams()
     try:
         cli.main(args=argv, prog_name="baroins")
         code = 0
@@ -108,6 +113,20 @@ def main(argv=None):
     if "numba" not in sys.modules or busy or sys.gettrace() or sys.getprofile():
         sys.exit(code)
     _fast_exit(code)
+
+
+def _escaping_streams() -> None:
+    """stdout and stderr write a file name's bytes that are not UTF-8 as ``\\xNN``
+    (io/names.py) instead of raising UnicodeEncodeError in the middle of a report."""
+    import sys
+
+    from .io.names import ERRORS
+
+    for f in (sys.stdout, sys.stderr):
+        try:
+            f.reconfigure(errors=ERRORS)
+        except (AttributeError, ValueError, OSError):   # not a TextIOWrapper (a test's capture)
+            pass
 
 
 def _fast_exit(code) -> None:

@@ -193,6 +193,13 @@ MODELS = MODEL_NAMES            # the model table's names (core/models.py)
 #: value outside is refused in one line naming the nearest valid value.
 RANGES: dict[str, tuple] = {f"{s}.{f.name}": f.metadata["valid"] for s, c in SECTIONS.items()
                             for f in fields(c) if f.metadata["valid"] is not None}
+#: the noise keys fuse's self-calibration identifies from the log when a config leaves them
+#: out (core/calibrate.py's CONFIG_KEY; bias_psd only with a bias model); ``config show``
+#: writes them commented out, so that a saved file means what the defaults mean
+IDENTIFIED_KEYS = (("accelerometer", "psd_m2_per_s3"), ("accelerometer", "bias_psd_m2_per_s5"),
+                   ("baro_error", "sigma2_m2"), ("baro_error", "beta_per_s"),
+                   ("baro_error", "omega_rad_per_s"), ("baro_error", "white_noise_std_m"),
+                   ("baro_error", "scale"))
 #: a config file larger than this is refused unread
 MAX_CONFIG_BYTES = 1 << 20
 #: longest string accepted in a string key or a csv.columns entry

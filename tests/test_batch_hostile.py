@@ -62,17 +62,17 @@ def test_special_files_and_odd_names(tmp_path):
     doc = json.loads((out / "summary.json").read_text(encoding="utf-8"))
     assert doc["counts"]["skipped"] == 5 and doc["counts"]["ok"] == 3
     csv_text = (out / "summary.csv").read_text(encoding="utf-8")
-    assert "\\udcffname.csv" in csv_text
+    assert "\\xffname.csv" in csv_text
     tree = ET.parse(out / "j.xml").getroot()
     assert tree.get("skipped") == "5" and tree.get("errors") == "0"
     printed = "".join(st.text)
     assert "\x1b" not in printed and "esc\\x1b[31m\\nx.csv" in printed
-    assert "\\udcffname.csv" in printed
+    assert "\\xffname.csv" in printed
     assert printed.count("\n") == len(res.rows) + 1             # one line per log, no breaks
 
 
 def test_terminal_text_escapes():
-    assert terminal_text("a\x1b[2Jb\n\x9b\udcff\u00e9") == "a\\x1b[2Jb\\n\\x9b\\udcff\u00e9"
+    assert terminal_text("a\x1b[2Jb\n\x9b\udcff\u00e9") == "a\\x1b[2Jb\\n\\x9b\\xff\u00e9"
 
 
 def _oserror_pipeline(log_path, cfg, outdir, *, fit=False, plots=False):

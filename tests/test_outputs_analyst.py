@@ -225,7 +225,7 @@ def test_fit_without_output_says_so(sim_logs):
 def test_config_show_every_default_and_file(tmp_path):
     import tomllib
 
-    from baroins_cli.config import SCHEMA, load_config
+    from baroins_cli.config import IDENTIFIED_KEYS, SCHEMA, load_config
 
     r = CliRunner()
     res = r.invoke(cli, ["config", "show"])
@@ -236,11 +236,15 @@ def test_config_show_every_default_and_file(tmp_path):
         for k in keys:
             if base[sec][k] is None:
                 assert f"# {k} =   # unset:" in res.stdout
+            elif (sec, k) in IDENTIFIED_KEYS:    # fuse identifies it: shown commented out
+                assert k not in shown[sec]
+                assert f"# {k} = " in res.stdout and "identified from the log" in res.stdout
             else:
                 assert shown[sec][k] == base[sec][k], (sec, k)
-    # written back and read with -c: the same config
+    # written back and read with -c: the same config, and nothing held that fuse identifies
     (tmp_path / "all.toml").write_text(res.stdout)
     assert load_config(tmp_path / "all.toml") == base
+    assert not set(IDENTIFIED_KEYS) & load_config(tmp_path / "all.toml").user_set
     p = r.invoke(cli, ["config", "show", "-c", str(REPO / "configs" / "paper.toml")])
     assert f"sigma2_m2 = 100.0  # variance of the correlated baro error, m^2 (from " in p.stdout
     j = r.invoke(cli, ["config", "show", "-c", str(REPO / "configs" / "paper.toml"), "--json"])

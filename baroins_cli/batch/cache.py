@@ -33,8 +33,9 @@ OLD_MARK = ".old-"
 def write_text(path, text: str) -> None:
     """Atomic text write (:mod:`baroins_cli.io.atomic`; importing it does not pull in pandas)."""
     from ..io.atomic import atomic_open
+    from ..io.names import ERRORS
 
-    with atomic_open(path, "w", encoding="utf-8", newline="") as f:
+    with atomic_open(path, "w", encoding="utf-8", newline="", errors=ERRORS) as f:
         f.write(text)
 
 

@@ -29,7 +29,9 @@ def _clean(s):
     """Text safe for XML 1.0 (control characters from damaged logs replaced)."""
     if s is None:
         return None
-    s = str(s).encode("utf-8", "backslashreplace").decode("utf-8")   # file-name bytes
+    from ..io.names import display_text
+
+    s = display_text(str(s))           # a name's bytes and control characters as escapes
     return _XML_BAD.sub("\ufffd", s)
 
 

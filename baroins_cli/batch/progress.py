@@ -69,15 +69,8 @@ class Progress:
 
 def terminal_text(s: str) -> str:
     """s safe to print: control characters (ESC, newline, ...) and undecodable file-name
-    bytes written as escapes (``\\x1b``, ``\\n``, ``\\udcff``), so a file name cannot move
-    the cursor, recolour the terminal or break a line."""
-    out = []
-    for ch in s:
-        o = ord(ch)
-        if o < 32 or 0x7F <= o < 0xA0:
-            out.append({"\n": "\\n", "\t": "\\t", "\r": "\\r"}.get(ch, f"\\x{o:02x}"))
-        elif 0xD800 <= o < 0xE000:
-            out.append(f"\\u{o:04x}")
-        else:
-            out.append(ch)
-    return "".join(out)
+    bytes written as escapes (``\\x1b``, ``\\n``, ``\\xff``: io/names.py), so a file name
+    cannot move the cursor, recolour the terminal or break a line."""
+    from ..io.names import display_text
+
+    return display_text(s)

@@ -157,9 +157,11 @@ def status_counts(rows) -> dict:
 
 
 def safe_text(s: str) -> str:
-    """s with undecodable file-name bytes (surrogate escapes) written as ``\\udcff``: text
-    any UTF-8 writer accepts, naming the byte."""
-    return s.encode("utf-8", "backslashreplace").decode("utf-8")
+    """s as one printable line any UTF-8 writer accepts: a file name's bytes that are not
+    UTF-8 as ``\\xNN``, control characters (a CR in a name) as ``\\r``... (io/names.py)."""
+    from ..io.names import display_text
+
+    return display_text(s)
 
 
 def _csv_cell(v):

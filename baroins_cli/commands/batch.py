@@ -56,6 +56,7 @@ def command(paths, outdir, config, jobs, junit, scheduler, force, do_fit, max_rm
     from ..batch.runner import run_batch
     from ..config import load_config
     from ..errors import UsageError
+    from ..io.names import display_path
 
     if max_rms is not None and max_rms <= 0:
         raise UsageError(f"--max-rms must be > 0 metres, got {max_rms}")
@@ -83,6 +84,7 @@ def command(paths, outdir, config, jobs, junit, scheduler, force, do_fit, max_rm
     head = f"interrupted ({res.interrupted}); rerun to resume. " if res.interrupted else ""
     if not quiet:
         click.echo(f"batch: {head}{len(res.rows)} logs: {parts} ({cached} current, not redone); "
-                   f"summary in {res.outdir / 'summary.csv'}, report {res.outdir / 'index.html'}",
+                   f"summary in {display_path(res.outdir / 'summary.csv')}, report "
+                   f"{display_path(res.outdir / 'index.html')}",
                    err=True)
     sys.exit(res.exit_code)

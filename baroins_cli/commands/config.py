@@ -20,19 +20,27 @@ def command():
 
 def render(cfg, path=None) -> str:
     """TOML of the effective config: every key of the schema, its help as a comment, and
-    whether it comes from the file or is the default; unset keys commented out."""
-    from ..config import SCHEMA, _toml_value, defaults
+    whether it comes from the file or is the default; unset keys commented out, and so are
+    the noise keys fuse identifies from the log (config.IDENTIFIED_KEYS) unless the file
+    sets them: saved and passed back with -c, the text means what the defaults mean (set,
+    they would be held as given and nothing identified)."""
+    from ..config import IDENTIFIED_KEYS, SCHEMA, _toml_value, user_set
 
-    base = defaults()
+    given = user_set(cfg)
+    ident = set(IDENTIFIED_KEYS)
     lines = [f"# effective baroins config: {'defaults overridden by ' + str(path) if path else 'built-in defaults'}",
-             "# (TOML: save it, edit it, and pass it with -c)", ""]
+             "# (TOML: save it, edit it, and pass it with -c; the keys commented out with",
+             "# 'identified' are found from each log by fuse: uncomment one to hold it)", ""]
     for sec, keys in SCHEMA.items():
         lines.append(f"[{sec}]")
         for k, (_, _, help_) in keys.items():
             v = getattr(getattr(cfg, sec), k)
-            origin = "default" if v == base[sec][k] else f"from {path}"
+            origin = f"from {path}" if (sec, k) in given else "default"
             if v is None:
                 lines.append(f"# {k} =   # unset: {help_}")
+            elif (sec, k) in ident and (sec, k) not in given:
+                lines.append(f"# {k} = {_toml_value(v)}  # {help_} (identified from the log "
+                             f"by fuse; {_toml_value(v)} is its default)")
             else:
                 lines.append(f"{k} = {_toml_value(v)}  # {help_} ({origin})")
         lines.append("")

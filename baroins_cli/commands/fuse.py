@@ -4,6 +4,7 @@ from pathlib import Path
 import click
 
 from ..core.models import NAMES as MODEL_NAMES
+from ..io.names import display_path
 from ._common import (Progress, echo_json, input_format_option, json_option, print_notes,
                       quiet_option, reader_format, verbose_option)
 
@@ -65,6 +66,8 @@ def command(log, config, outdir, model, no_smooth, no_plots, report, fmt, start_
         from ..io.source import check_regular_file
 
         check_regular_file(log)
+    if config is not None and not quiet:
+        _say_if_nothing_identified(cfg, config)
     with Progress("fuse", log, quiet=quiet):
         s = run_fuse(log, cfg, outdir, plots=not no_plots, fmt=fmt, start_s=start_s, end_s=end_s,
                      compare=compare, report=report, input_format=reader_format(input_format),
@@ -80,14 +83,34 @@ def command(log, config, outdir, model, no_smooth, no_plots, report, fmt, start_
         if cal.get("identified"):
             click.echo(f"calibrated from the log: "
                        f"{', '.join(k.split('.')[-1] for k in cal['identified'])} (see summary.json; "
-                       f"freeze with -c {Path(outdir) / 'calibrated.toml'})", err=True)
+                       f"freeze with -c {display_path(Path(outdir) / 'calibrated.toml')})",
+                       err=True)
         for w in s.get("warnings") or []:
             click.echo(f"warning: {w if isinstance(w, str) else w.get('message', w)}", err=True)
     if quiet or as_json:
         return
     for ln in result_lines(s):
         click.echo(ln)
-    click.echo(f"wrote {outdir}" + (f" (open {Path(outdir) / 'report.html'})" if report else ""))
+    click.echo(f"wrote {display_path(outdir)}"
+               + (f" (open {display_path(Path(outdir) / 'report.html')})" if report else ""))
+
+
+def _say_if_nothing_identified(cfg, path) -> None:
+    """One line when the config sets every noise key the self-calibration would identify
+    (a saved ``config show`` of an old version, a calibrated.toml): nothing is identified
+    from this log, which a user may not mean."""
+    from ..config import IDENTIFIED_KEYS
+    from ..core.models import model_spec
+
+    spec = model_spec(cfg.filter.model)
+    if cfg.filter.calibrate != "auto" or spec.fixed_gains:      # loop3 identifies nothing
+        return
+    bias = spec.with_bias
+    keys = [k for k in IDENTIFIED_KEYS if bias or k[1] != "bias_psd_m2_per_s5"]
+    if all(k in cfg.user_set for k in keys):
+        click.echo(f"nothing identified: {path} sets every noise key ("
+                   f"{', '.join(k for _, k in keys)}); leave out those to identify from this "
+                   f"log", err=True)
 
 
 def process_env() -> None:

@@ -56,14 +56,20 @@ def command(log, as_json, sysid, compid, input_format, quiet, output):
     with Progress("inspect", log, quiet=quiet, compile_note=False):
         fs = read_log(log, ReadOptions(sysid=sysid, compid=compid), fmt=reader_format(input_format))
     d = describe(fs)
-    text = (json.dumps(_finite(d), indent=2, default=float, allow_nan=False) if as_json
-            else render_text(d))
+    if as_json:
+        text = json.dumps(_finite(d), indent=2, default=float, allow_nan=False)
+    else:                  # a file name's control characters and odd bytes as escapes
+        from ..io.names import display_text
+
+        text = "\n".join(display_text(ln) for ln in render_text(d).split("\n"))
     if output is not None:
         from ..io.atomic import write_text
 
         write_text(output, text + "\n")
         if not quiet:
-            click.echo(f"wrote {output}", err=True)
+            from ..io.names import display_path
+
+            click.echo(f"wrote {display_path(output)}", err=True)
     else:
         click.echo(text)
     require_usable_for_something(d)

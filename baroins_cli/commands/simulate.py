@@ -4,6 +4,7 @@ from __future__ import annotations
 import click
 
 from ..io import formats as _formats
+from ..io.names import display_path
 from ._common import echo_json, json_option, quiet_option
 
 
@@ -177,4 +178,4 @@ def command(output, profile, preset, preset_baro, duration_s, seed, no_truth, as
                f"IMU {p.log.imu_rate_hz:g} Hz, baro {p.log.baro_rate_hz:g} Hz "
                f"({time.perf_counter() - t0:.1f} s)")
     for path in paths:
-        click.echo(f"wrote {path}")
+        click.echo(f"wrote {display_path(path)}")

@@ -59,7 +59,11 @@ def atomic_open(path: str | Path, mode: str = "w", **kw):
 
 
 def write_text(path: str | Path, text: str) -> None:
-    with atomic_open(path, "w", encoding="utf-8") as f:
+    """UTF-8 text, atomically; a name's bytes that are not UTF-8 (a surrogate) are written
+    as ``\\xNN`` (io/names.py), never a UnicodeEncodeError."""
+    from .names import ERRORS
+
+    with atomic_open(path, "w", encoding="utf-8", errors=ERRORS) as f:
         f.write(text)
 
 

@@ -150,9 +150,13 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     t1 = time.perf_counter()
     res = fuse_inputs(inp, cfg)
     t2 = time.perf_counter()
-    summ = build_summary(res, inp, cfg, path=path, fmt=fmt, damage=damage,
-                         timing={"read": t1 - t0, "filter": t2 - t1},
-                         sha256=None if digest is None else digest.result())
+    from ..io.names import display_path           # a name's odd bytes as \xNN, one line
+    sha = None if digest is None else digest.result()
+    if sha is None and path is not None:
+        sha = sha256_or_none(path)
+    summ = build_summary(res, inp, cfg, path=None if path is None else display_path(path),
+                         fmt=fmt, damage=damage,
+                         timing={"read": t1 - t0, "filter": t2 - t1}, sha256=sha)
     from ..report.datum import summary_sections      # datum and clock (report/datum.py)
     summ = replace(summ, **summary_sections(inp, meta))
     cmp = None
