@@ -12,7 +12,25 @@ Python API (for notebooks)::
 """
 from __future__ import annotations
 
+import os as _os
+import signal as _signal
+import sys as _sys
+
 from ._version import __version__
+
+
+def interrupted_at_start(signum, frame):      # pragma: no cover - timing
+    """SIGINT while the console script still imports: one line and 130, not a traceback."""
+    _os.write(2, b"Error: interrupted (Ctrl-C) while starting; nothing was done\n")
+    _os._exit(130)
+
+
+# the `baroins` console script only (a library's importer keeps its own Ctrl-C): a Ctrl-C
+# while click and the command's modules import is one line and exit 130; the command
+# (cli.LazyGroup.invoke) hands SIGINT back to Python's KeyboardInterrupt before it runs
+if _os.path.basename(_sys.argv[0] if _sys.argv else "") == "baroins" and \
+        _signal.getsignal(_signal.SIGINT) is _signal.default_int_handler:
+    _signal.signal(_signal.SIGINT, interrupted_at_start)
 
 __all__ = ["__version__", "fuse", "fit", "read_log", "load_config"]
 

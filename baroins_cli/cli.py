@@ -7,8 +7,12 @@ A :class:`~baroins_cli.errors.BaroinsError` becomes one line ``Error: ...`` and 
 from __future__ import annotations
 
 import importlib
+import signal
+import sys
 
 import click
+
+from . import interrupted_at_start
 
 from ._version import __version__
 
@@ -37,6 +41,9 @@ class LazyGroup(click.Group):
 
         from .io.names import display_text
 
+        if signal.getsignal(signal.SIGINT) is interrupted_at_start:
+            # from here on Ctrl-C is a KeyboardInterrupt (batch writes its partial summary)
+            signal.signal(signal.SIGINT, signal.default_int_handler)
         try:
             return super().invoke(ctx)
         except BaroinsError as e:
@@ -44,6 +51,12 @@ class LazyGroup(click.Group):
             err = click.ClickException(display_text(e.message))
             err.exit_code = e.exit_code
             raise err from None
+        except KeyboardInterrupt:
+            # Ctrl-C: 130 (128 + SIGINT) and one line, never "Aborted!" with exit 1 (the
+            # code of a failed check); every output is written whole or not at all
+            click.echo("Error: interrupted (Ctrl-C); no output is half written: run the "
+                       "command again", err=True)
+            raise click.exceptions.Exit(130) from None
         except OSError as e:
             # a file the user named cannot be read or written (a path under a file, a full
             # disk, no permission): one line, not a traceback
@@ -93,8 +106,6 @@ def main(argv=None):
     (unless a non-daemon thread still runs): every output is already complete and renamed
     into place by then.
     """
-    import sys
-
     _escaping_streams()
     try:
         cli.main(args=argv, prog_name="baroins")

@@ -401,30 +401,176 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
     result remembers which keys the file and the overrides set (``user_set``)."""
     cfg = Config()
     if path is not None:
+        from .io.names import display_path
+
         p = Path(path)
+        raw = read_config_bytes(p)
+        text = _decode_config(raw, p)
+        _check_nesting(text, p)
         try:
-            raw = p.read_bytes()
-        except FileNotFoundError:
-            raise ConfigError(f"config file {p} does not exist; give an existing TOML file to -c "
-                              f"(see configs/)") from None
-        except OSError as e:
-            raise ConfigError(f"cannot read config file {p}: {e.strerror}") from None
-        if len(raw) > MAX_CONFIG_BYTES:
-            raise ConfigError(f"config file {p} is {len(raw)} bytes; a baroins config is a few "
-                              f"kB (at most {MAX_CONFIG_BYTES >> 20} MiB): check it is the right "
-                              f"file")
-        try:
-            data = tomllib.loads(raw.decode("utf-8-sig"))     # a BOM (Windows editors) is fine
+            data = tomllib.loads(text)     # a BOM (Windows editors) is fine
         except RecursionError:
-            raise ConfigError(f"config file {p} nests tables or arrays too deeply; a baroins "
-                              f"config has one level of [sections] (see configs/)") from None
+            raise ConfigError(f"config file {display_path(p)} nests tables or arrays too "
+                              f"deeply; a baroins config has one level of [sections] (see "
+                              f"configs/)") from None
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-            raise ConfigError(f"config file {p} is not valid TOML "
+            raise ConfigError(f"config file {display_path(p)} is not valid TOML "
                               f"({str(e)[:ECHO_CHARS]}); fix the line it names") from None
         cfg = merge(cfg, data, origin=str(p))
     if overrides:
         cfg = merge(cfg, overrides, origin="command line")
     return cfg
+
+
+#: a pipe that gives a config (``-c <(...)``) must finish within this
+CONFIG_PIPE_TIMEOUT_S = 10.0
+#: deepest nesting of tables, arrays and dotted keys accepted (a baroins config needs 2:
+#: [section] key, and csv.columns' inline table)
+MAX_CONFIG_DEPTH = 16
+
+
+def read_config_bytes(p: Path) -> bytes:
+    """The bytes of a config file, bounded before anything is parsed: a regular file up to
+    MAX_CONFIG_BYTES (more is refused unread), a pipe or FIFO (``-c <(...)``) up to the same
+    size and within CONFIG_PIPE_TIMEOUT_S; a device (``/dev/zero``: 3 GB read, then a
+    MemoryError), a socket or a folder refused.  ConfigError (exit 2) in one line."""
+    import os
+    import select
+    import stat
+    import time
+
+    from .io.names import display_path
+
+    shown = display_path(p)
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise ConfigError(f"config file {shown} does not exist; give an existing TOML file to "
+                          f"-c (see configs/)") from None
+    except OSError as e:
+        raise ConfigError(f"cannot read config file {shown}: {e.strerror}") from None
+    too_big = (f"config file {shown} is more than {MAX_CONFIG_BYTES >> 20} MiB; a baroins "
+               f"config is a few kB: check it is the right file")
+    if stat.S_ISREG(st.st_mode):
+        if st.st_size > MAX_CONFIG_BYTES:
+            raise ConfigError(too_big)
+        try:
+            with open(p, "rb") as f:
+                raw = f.read(MAX_CONFIG_BYTES + 1)
+        except OSError as e:
+            raise ConfigError(f"cannot read config file {shown}: {e.strerror}") from None
+        if len(raw) > MAX_CONFIG_BYTES:
+            raise ConfigError(too_big)
+        return raw
+    if not stat.S_ISFIFO(st.st_mode):
+        what = ("a folder" if stat.S_ISDIR(st.st_mode) else "a character device"
+                if stat.S_ISCHR(st.st_mode) else "a block device" if stat.S_ISBLK(st.st_mode)
+                else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+        raise ConfigError(f"config file {shown} is {what}, not a file; give a TOML file to -c")
+    # a named pipe or an anonymous one (-c <(cat c.toml)): non-blocking, bounded in size and
+    # time (a FIFO nobody writes used to hang)
+    try:
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError as e:
+        raise ConfigError(f"cannot read config file {shown}: {e.strerror}") from None
+    chunks, n = [], 0
+    deadline = time.monotonic() + CONFIG_PIPE_TIMEOUT_S
+    try:
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise ConfigError(f"config pipe {shown} gave no complete config within "
+                                  f"{CONFIG_PIPE_TIMEOUT_S:g} s; write the config to a file "
+                                  f"and give that to -c")
+            ready, _, _ = select.select([fd], [], [], left)
+            if not ready:
+                continue
+            try:
+                b = os.read(fd, 65536)
+            except BlockingIOError:
+                continue
+            if not b:
+                if n == 0 and time.monotonic() < deadline and _no_writer_yet(fd):
+                    time.sleep(0.05)          # a FIFO whose writer has not opened it yet
+                    continue
+                break
+            chunks.append(b)
+            n += len(b)
+            if n > MAX_CONFIG_BYTES:
+                raise ConfigError(too_big)
+    finally:
+        os.close(fd)
+    return b"".join(chunks)
+
+
+def _no_writer_yet(fd: int) -> bool:
+    """True while a FIFO read end sees EOF only because no writer has opened it yet (Linux
+    reports POLLHUP only after a writer came and went)."""
+    import select
+
+    if not hasattr(select, "poll"):       # pragma: no cover
+        return False
+    po = select.poll()
+    po.register(fd, select.POLLIN)
+    return not any(ev & select.POLLHUP for _, ev in po.poll(0))
+
+
+def _decode_config(raw: bytes, p: Path) -> str:
+    from .io.names import display_path
+
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"config file {display_path(p)} is not UTF-8 text (byte "
+                          f"{e.start}); a config is a TOML text file (see configs/)") from None
+
+
+def _check_nesting(text: str, p: Path) -> None:
+    """ConfigError when tables, arrays or dotted keys nest deeper than MAX_CONFIG_DEPTH,
+    found in one pass before the TOML parser sees the text (a 400 kB nested-table file took
+    130 s of CPU in tomllib before its refusal).  Strings and comments are skipped."""
+    from .io.names import display_path
+
+    depth = worst = 0
+    dots = 0                    # dotted-key components on this line's key, outside strings
+    in_value = False            # after the line's "=": a float's "." is no key
+    i, n = 0, len(text)
+    while i < n:
+        c = text[i]
+        if c in "\"'":
+            q3 = text.startswith(c * 3, i)
+            end = text.find(c * 3 if q3 else c, i + (3 if q3 else 1))
+            while end > 0 and c == '"' and not q3:
+                k = end - 1               # an odd run of backslashes escapes the quote
+                while text[k] == "\\":
+                    k -= 1
+                if (end - 1 - k) % 2 == 0:
+                    break
+                end = text.find(c, end + 1)
+            if end < 0:
+                break           # unterminated: the parser says so
+            i = end + (3 if q3 else 1)
+            continue
+        if c == "#":
+            j = text.find("\n", i)
+            i = n if j < 0 else j
+            continue
+        if c in "[{":
+            depth += 1
+        elif c in "]}":
+            depth = max(0, depth - 1)
+        elif c == "." and not in_value:
+            dots += 1
+        elif c == "=" and depth == 0:
+            in_value = True
+        elif c == "\n":
+            dots, in_value = 0, False
+        worst = max(worst, depth + dots)
+        if worst > MAX_CONFIG_DEPTH:
+            raise ConfigError(f"config file {display_path(p)} nests tables, arrays or dotted "
+                              f"keys more than {MAX_CONFIG_DEPTH} deep; a baroins config has "
+                              f"one level of [sections] (see configs/)")
+        i += 1
 
 
 def resolve_config(config=None, overrides: dict | None = None) -> Config:

@@ -55,7 +55,7 @@ def _cmd(logs: Path, out: Path) -> list[str]:
 def _check_complete_folders(out: Path) -> dict[str, int]:
     """Every log folder has a manifest whose files all exist with the recorded sha256."""
     assert not [p.name for p in out.iterdir()
-                if p.name.startswith(".") and p.name != ".baroins-batch.lock"], "temporary files left"
+                if p.name.startswith(".") and p.name != ".baroins.lock"], "temporary files left"
     mtimes = {}
     for d in sorted(p for p in out.iterdir() if p.is_dir()):
         m = read_manifest(d)

@@ -4,8 +4,26 @@ numba's cache, once for all workers instead of once per worker (~3 s each on a s
 machine with a warm cache, much more when cold).
 
 Any failure is ignored here: a worker then imports (and reports) it itself.
+
+It also quiets the one traceback a worker prints by itself: a worker forked while the batch
+stops (Ctrl-C, SIGTERM) finds its parent's pipes and semaphores gone before it could run
+anything, and multiprocessing printed that ``FileNotFoundError`` / ``EOFError`` under the
+batch's own one-line report.  Any other start-up failure is printed as before (and the
+batch reports the broken pool).
 """
 import importlib
+import sys
+
+_GONE = (FileNotFoundError, EOFError, ConnectionError)
+
+
+def _excepthook(typ, value, tb, _default=sys.excepthook):
+    if issubclass(typ, _GONE):
+        return                 # the batch that forked this worker is stopping: say nothing
+    _default(typ, value, tb)
+
+
+sys.excepthook = _excepthook
 
 MODULES = ("numpy", "pandas", "scipy.linalg", "scipy.stats", "baroins_cli.config",
            "baroins_cli.io", "baroins_cli.align", "baroins_cli.pipeline.fuse",

@@ -149,40 +149,11 @@ def install(tmp: Path, final: Path) -> None:
 
 
 class OutdirLock:
-    """An exclusive lock on OUTDIR (``OUTDIR/.baroins-batch.lock``, ``flock``) so two batches
-    never write, or clean up after, each other in the same folder.  No-op without fcntl."""
+    """An exclusive lock on OUTDIR (io/lock.py, the lock fuse takes too) so two batches, or a
+    batch and a fuse, never write, or clean up after, each other in the same folder."""
 
-    def __init__(self, outdir: Path):
-        self.path = Path(outdir) / ".baroins-batch.lock"
-        self.fd = None
+    def __new__(cls, outdir: Path):
+        from ..io.lock import OutputLock
 
-    def __enter__(self):
-        try:
-            import fcntl
-        except ImportError:  # pragma: no cover - Windows
-            return self
-        from ..errors import UsageError
-
-        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            try:
-                other = os.read(self.fd, 32).decode("ascii", "replace").strip()
-            except OSError:
-                other = "?"
-            os.close(self.fd)
-            self.fd = None
-            raise UsageError(f"another baroins batch (pid {other or '?'}) is writing to "
-                             f"{self.path.parent}; wait for it to finish or give another -o") from None
-        os.ftruncate(self.fd, 0)
-        os.write(self.fd, str(os.getpid()).encode())
-        return self
-
-    def __exit__(self, *exc):
-        if self.fd is not None:
-            import fcntl
-            fcntl.flock(self.fd, fcntl.LOCK_UN)
-            os.close(self.fd)
-            self.fd = None
+        return OutputLock(outdir, "batch", create=False)
         return False

@@ -31,6 +31,7 @@ import multiprocessing as mp
 import os
 import signal
 import sys
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -72,8 +73,32 @@ def mp_context():
     if "forkserver" in methods:
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(PRELOAD)
+        _start_forkserver()
         return ctx
     return mp.get_context("spawn")
+
+
+def _start_forkserver() -> None:
+    """Start multiprocessing's forkserver (and its resource tracker) with SIGINT ignored.
+
+    A terminal's Ctrl-C goes to the whole process group.  The forkserver ignores SIGINT only
+    once its preload imports are done (seconds: numpy, pandas, scipy), and the workers it
+    forks only once they have unpickled their set-up; a Ctrl-C before that printed a
+    KeyboardInterrupt traceback from inside an import (3 of 16 interrupted batches).  An
+    ignored signal stays ignored across fork and exec (multiprocessing does not reset it),
+    and Python then installs no KeyboardInterrupt handler: the helpers and every worker
+    start deaf to Ctrl-C, which only this process handles.  (A Ctrl-C in the few
+    milliseconds of the start itself is lost.)"""
+    from multiprocessing import forkserver
+
+    if threading.current_thread() is not threading.main_thread():
+        forkserver.ensure_running()          # (signal handlers belong to the main thread)
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        forkserver.ensure_running()
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def _isolated_entry(task, pipeline, conn, batch_pid=None):

@@ -68,7 +68,9 @@ def command(log, config, outdir, model, no_smooth, no_plots, report, fmt, start_
         check_regular_file(log)
     if config is not None and not quiet:
         _say_if_nothing_identified(cfg, config)
-    with Progress("fuse", log, quiet=quiet):
+    from ..io.lock import OutputLock
+
+    with OutputLock(outdir, "fuse"), Progress("fuse", log, quiet=quiet):
         s = run_fuse(log, cfg, outdir, plots=not no_plots, fmt=fmt, start_s=start_s, end_s=end_s,
                      compare=compare, report=report, input_format=reader_format(input_format),
                      read_ahead=True)

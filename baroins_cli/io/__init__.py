@@ -86,7 +86,7 @@ def read_log(source, options: ReadOptions | None = None, fmt: str | None = None)
     from .source import open_source
 
     options = options or ReadOptions()
-    src, path, notes = open_source(source)
+    src, path, notes = open_source(source, sniff=not fmt)
     fmt = normalize_format(fmt) if fmt else detect_format(src)
     reader = _formats.by_name(fmt).load_reader()
 

@@ -146,7 +146,7 @@ def _decompress(raw, kind: str, name: str) -> tuple[io.BytesIO, list[str]]:
     return b, notes
 
 
-def open_source(source):
+def open_source(source, sniff: bool = True):
     """(what the readers read, the path to show or None, damage notes).
 
     A path: checked to be a regular file; returned as is unless compressed.  ``"-"``:
@@ -155,13 +155,8 @@ def open_source(source):
     """
     if isinstance(source, (str, os.PathLike)):
         if os.fspath(source) == "-":
-            stdin = getattr(sys.stdin, "buffer", sys.stdin)
-            data = stdin.read()
-            if isinstance(data, str):
-                data = data.encode("utf-8", "surrogateescape")
-            b = io.BytesIO(data)
-            b.name = "<stdin>"
-            return _maybe_decompress(b, "<stdin>", "<stdin>")
+            b = _read_stdin(sniff)
+            return b, "<stdin>", getattr(b, "notes", [])
         check_regular_file(source)
         path = str(source)
         with open(source, "rb") as f:
@@ -174,6 +169,77 @@ def open_source(source):
         return b, path, notes
     name = getattr(source, "name", None)
     return _maybe_decompress(source, str(name) if name else "<stream>", None)
+
+
+#: standard input is read whole, up to this (a decompressed stream has the same cap)
+MAX_STDIN_BYTES = MAX_DECOMPRESSED_BYTES
+#: the first bytes of standard input, enough to tell a log from anything else
+HEAD_BYTES = 65536
+
+
+class _Prefixed(io.RawIOBase):
+    """A stream that gives ``head`` first, then the rest of ``raw`` (read only)."""
+
+    def __init__(self, head: bytes, raw):
+        self.head, self.raw = head, raw
+
+    def readable(self):
+        return True
+
+    def read(self, n=-1):
+        if self.head:
+            out, self.head = (self.head, b"") if n is None or n < 0 or n >= len(self.head) \
+                else (self.head[:n], self.head[n:])
+            return out
+        data = self.raw.read(n)
+        if isinstance(data, str):
+            data = data.encode("utf-8", "surrogateescape")
+        return data
+
+
+def _read_upto(f, n: int) -> bytes:
+    out = bytearray()
+    while len(out) < n:
+        b = f.read(n - len(out))
+        if not b:
+            break
+        out.extend(b if isinstance(b, bytes) else b.encode("utf-8", "surrogateescape"))
+    return bytes(out)
+
+
+def _read_stdin(sniff: bool = True):
+    """Standard input as a BytesIO named ``<stdin>``, bounded before it is parsed: its first
+    64 kB must be a log (or compressed), else it is refused at once (junk piped in was read
+    whole first: 3.2 GB of memory before "not a flight log"); a log is read up to
+    MAX_STDIN_BYTES, a compressed one decompressed up to the same cap.  ``sniff`` False (a
+    format forced with --input-format): no test of the first bytes."""
+    from . import detect_format
+
+    stdin = getattr(sys.stdin, "buffer", sys.stdin)
+    head = _read_upto(stdin, HEAD_BYTES)
+    kind = compression_of(head)
+    if kind is not None:
+        b, notes = _decompress(_Prefixed(head, stdin), kind, "<stdin>")
+        b.notes = notes
+        return b
+    if sniff:
+        probe = io.BytesIO(head)
+        probe.name = "<stdin>"
+        detect_format(probe)              # InputError for what is no log, before the rest
+    out = bytearray(head)
+    step = 1 << 20
+    while True:
+        chunk = _read_upto(stdin, step)
+        if not chunk:
+            break
+        out.extend(chunk)
+        if len(out) > MAX_STDIN_BYTES:
+            raise InputError(f"standard input holds more than {MAX_STDIN_BYTES >> 20} MiB; "
+                             f"give the log as a file (baroins reads such a file from disk, "
+                             f"not into memory)")
+    b = io.BytesIO(bytes(out))
+    b.name = "<stdin>"
+    return b
 
 
 def _maybe_decompress(f, name: str, path):
