@@ -159,6 +159,7 @@ class Damage:
     tail_bytes: int = 0             # a partial record at the end of the file
     notes: list[str] = field(default_factory=list)
     samples_repaired: int = 0       # kept, their values replaced from their neighbours
+    data_end_s: float | None = None  # where the data stop, on the log clock (a file cut short)
 
     @property
     def clean(self) -> bool:
@@ -178,7 +179,9 @@ class Damage:
         if self.samples_repaired:
             parts.append(f"{self.samples_repaired} samples repaired")
         if self.tail_bytes:
-            parts.append(f"{self.tail_bytes}-byte partial record at end")
+            stop = (f": the file is cut short, its data stop at {self.data_end_s:.1f} s"
+                    if self.data_end_s is not None else "")
+            parts.append(f"{self.tail_bytes}-byte partial record at end{stop}")
         parts.extend(self.notes)
         return "; ".join(parts)
 

@@ -132,8 +132,12 @@ def test_fuzz_mutated_ulog_reads_or_input_error(real_logs):
 def test_truncated_ulog_reads_the_part_before_the_cut(real_logs):
     data = (real_logs / TAGGED).read_bytes()
     full = read_ulog(io.BytesIO(data))
-    cut = read_ulog(io.BytesIO(data[: len(data) * 6 // 10 + 20]))
-    assert cut.damage.tail_bytes > 0 and "cut short" in cut.damage.summary()
+    from baroins_cli.io import read_log
+
+    cut = read_log(io.BytesIO(data[: len(data) * 6 // 10 + 20]), fmt="ulog")
+    end = max(s.t_s[-1] for s in cut.streams)
+    assert cut.damage.tail_bytes > 0
+    assert f"the file is cut short, its data stop at {end:.1f} s" in cut.damage.summary()
     assert full.damage.tail_bytes == 0
     a, b = full.get("imu"), cut.get("imu")
     assert 0 < len(b) < len(a)

@@ -57,16 +57,72 @@ def echo_json(doc) -> None:
     click.echo(json.dumps(jsonable(doc), indent=2, allow_nan=False))
 
 
-def kernels_compiled() -> bool:
-    """True when numba's on-disk cache holds the filter kernels (no compile on this run)."""
-    core = Path(__file__).resolve().parents[1] / "core"
-    places = [core / "__pycache__"]
+#: the source files whose numba kernels every fuse of the paper models compiles on its first
+#: run (the filter, smoother and INS increments); relative to the package
+KERNEL_SOURCES = ("core/vertical.py",)
+
+
+def _numba_cache_dirs(src: Path) -> list[Path]:
+    """Where numba keeps the cache of functions in ``src`` (numba/core/caching.py's
+    locators, in its order): NUMBA_CACHE_DIR when set, else the source's __pycache__ and
+    the user-wide cache."""
+    import hashlib
+
+    d = str(src.parent)
+    sub = f"{os.path.basename(d)}_{hashlib.sha1(d.encode()).hexdigest()}"
     if os.environ.get("NUMBA_CACHE_DIR"):
-        places.append(Path(os.environ["NUMBA_CACHE_DIR"]))
-    for p in places:
-        if p.is_dir() and any(p.rglob("_kf_unrolled.*.nbi")):
-            return True
-    return False
+        base = Path(os.environ["NUMBA_CACHE_DIR"])
+        return [base / sub, base / d.lstrip("/")]          # (numba < 0.57: the full path)
+    xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return [src.parent / "__pycache__", Path(xdg) / "numba" / sub]
+
+
+def kernels_compiled(sources=KERNEL_SOURCES) -> bool:
+    """True when numba's on-disk cache holds the kernels of ``sources`` for their current
+    text (no compile on this run).
+
+    numba keeps one index file per compiled function, ``<module>.<function>-<line>.py311.nbi``
+    (:func:`_numba_cache_dirs`), and uses it only when the numba version and the source
+    stamp it records match the running ones (the source's sha256 since numba 0.57, its
+    (mtime, size) before); that is checked here without importing numba.  (It looked for
+    ``_kf_unrolled.*.nbi``, the kernels of loop3, which fuse's paper models never compile:
+    the "compiling" message printed on every run.)"""
+    import hashlib
+    import pickle
+
+    pkg = Path(__file__).resolve().parents[1]
+    try:
+        from importlib.metadata import version
+        numba_version = version("numba")
+    except Exception:  # noqa: BLE001 - no numba: nothing is compiled, nothing to say
+        return True
+    for rel in sources:
+        src = pkg / rel
+        try:
+            st = os.stat(src)
+            digest = hashlib.sha256(src.read_bytes()).digest()
+        except OSError:
+            continue                      # moved: no claim about it
+        stamps = (digest, (st.st_mtime, st.st_size))
+        found = []
+        for place in _numba_cache_dirs(src):
+            if place.is_dir():
+                found = sorted(place.glob(f"{src.stem}.*.nbi"))
+                if found:
+                    break
+        if not found:
+            return False
+        for idx in found:
+            try:
+                with open(idx, "rb") as f:
+                    ver = pickle.load(f)
+                    got, _ = pickle.loads(f.read())
+            except Exception:  # noqa: BLE001 - unreadable: numba recompiles it
+                return False
+            if ver != numba_version or (tuple(got) if isinstance(got, list) else got) \
+                    not in stamps:
+                return False
+    return True
 
 
 def stderr_is_terminal() -> bool:

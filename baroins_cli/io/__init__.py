@@ -109,11 +109,20 @@ def read_log(source, options: ReadOptions | None = None, fmt: str | None = None)
     from .screen import screen_series
 
     screen_series(fs)
+    if fs.damage.tail_bytes and fs.streams:
+        # a file cut short: say where its data stop (the last sample of any stream)
+        ends = [float(np.nanmax(s.t_s)) for s in fs.streams if len(s)]
+        if ends:
+            fs.damage.data_end_s = max(ends)
     if path is not None:
         fs.path = path
         if not fs.all("truth") and options.wants("truth") and src is source:
             _add_sidecar_truth(fs, Path(path))
     return fs
+
+
+#: a truth file beside a log is read only up to this size (an hour at 50 Hz is ~10 MB)
+MAX_SIDECAR_BYTES = 512 << 20
 
 
 def sidecar_truth_path(path: Path) -> Path | None:
@@ -135,6 +144,10 @@ def _add_sidecar_truth(fs: FlightSeries, path: Path) -> None:
     if side is None or path.name.endswith(".truth.csv"):
         return
     try:
+        if side.stat().st_size > MAX_SIDECAR_BYTES:      # bounded before it is parsed
+            fs.damage.notes.append(f"truth file {side.name} is larger than "
+                                   f"{MAX_SIDECAR_BYTES >> 20} MiB; ignored")
+            return
         df = pd.read_csv(side)
     except Exception as e:  # a broken sidecar must not stop the main read
         fs.damage.notes.append(f"truth file {side.name} unreadable ({type(e).__name__}); ignored")

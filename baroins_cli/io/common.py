@@ -119,12 +119,26 @@ def read_head(source, n: int = 65536) -> bytes:
     return data
 
 
+#: a log that a reader holds whole in memory (tlog, ULog, CSV) is refused beyond this size,
+#: before it is read (DataFlash is memory-mapped: no limit)
+MAX_WHOLE_READ_BYTES = 2 << 30
+
+
 def read_all_bytes(source) -> bytes:
-    """Whole content of a path or binary file object."""
+    """Whole content of a path or binary file object (a path: at most MAX_WHOLE_READ_BYTES,
+    InputError beyond)."""
     if isinstance(source, (str, os.PathLike)):
         read_head(source, 0)  # raises the InputError messages
+        size = os.path.getsize(source)
+        if size > MAX_WHOLE_READ_BYTES:
+            from .names import display_path
+
+            raise InputError(f"{display_path(source)} is {size / 2**30:.1f} GiB; this reader "
+                             f"holds a log in memory and takes at most "
+                             f"{MAX_WHOLE_READ_BYTES >> 30} GiB: cut the log into pieces "
+                             f"(or convert it to a DataFlash .bin)")
         with open(source, "rb") as f:
-            return f.read()
+            return f.read(MAX_WHOLE_READ_BYTES + 1)
     pos = source.tell()
     data = source.read()
     source.seek(pos)

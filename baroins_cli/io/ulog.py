@@ -362,8 +362,7 @@ def _header(ulog, walk: _Walk, meta: dict, damage: Damage) -> None:
     t0, t1 = ulog.start_timestamp, ulog.last_timestamp
     t_last, tail = walk.last_ts, walk.tail
     if tail and not ulog.file_corruption:
-        damage.tail_bytes = tail
-        damage.notes.append(f"the file ends inside a message ({tail} bytes): cut short")
+        damage.tail_bytes = tail          # (Damage.summary says where the data stop)
     if t_last is not None and t_last > t1 and not ulog.file_corruption:
         t1 = t_last
     meta["header_start_s"] = float(t0) * 1e-6
