@@ -76,8 +76,11 @@ def command(log, config_path, out_toml, method, start_s, end_s, segment, first_o
                     start_s=start_s, end_s=end_s, both=both, **kw)
     if as_json:
         click.echo(json.dumps(d, indent=2))
-    elif not quiet:
-        click.echo(render_table(d, verbose=verbose))
+    elif not quiet:            # a file name's control characters and odd bytes as escapes
+        from ..io.names import display_text
+
+        click.echo("\n".join(display_text(ln) for ln in
+                             render_table(d, verbose=verbose).split("\n")))
     if out_toml is None and not quiet:
         click.echo("fit: no config written (give -o FILE.toml to write one for `baroins fuse -c`)",
                    err=True)
