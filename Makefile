@@ -25,9 +25,10 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py
 
-# issue 14's must-show fuzz run: 1000 seeded mutants per format through inspect and fuse
-# (about 85 min on 2 cores now that every fuse identifies its noise model; 30 min before);
-# FUZZ_ARGS="-n 100 --seed 3" for a shorter or other run (100 per format: 8 min)
+# issue 14's and issue 23's must-show fuzz run: 1000 seeded byte mutants and 1000 seeded
+# poisoned samples (one value of one column) per format through inspect and fuse (hours of
+# CPU on 2 cores: every fuse identifies its noise model); FUZZ_ARGS="-n 100 --seed 3" for a
+# shorter or other run, "--mode poison" (or bytes) for one kind only
 fuzz: $(STAMP)
 	$(BIN)/python benchmarks/fuzz.py $(FUZZ_ARGS)
 

@@ -1,8 +1,18 @@
-"""Fuzz run of issue 14's must-show list: seeded mutants of every format through ``inspect``
-and ``fuse --no-plots`` (in-process, in parallel workers).
+"""Fuzz run of issue 14's and issue 23's must-show lists: seeded mutants of every format
+through ``inspect`` and ``fuse --no-plots`` (in-process, in parallel workers).
 
-    python benchmarks/fuzz.py                      # 1000 mutants per format, seed 14
+    python benchmarks/fuzz.py                      # 1000 byte + 1000 poison mutants per format
     python benchmarks/fuzz.py -n 200 --seed 3 --jobs 2 --json fuzz.json
+    python benchmarks/fuzz.py -n 50 --mode poison  # issue 23's poisoned samples only
+
+Poisoned samples (issue 23, ``--mode poison``): the sample logs' own simulations
+(sim/samples.py) written again with one value of one column (every numeric column of the
+IMU, attitude, baro and reference streams, their times included) replaced by a seeded
+poison (0, negated, x10, +3/+10/-100 IQR, +-1e6, 1e30, NaN, +-inf; for a time +-0.5 s,
++-100 s, x1000, 1e12 s, 0, the next sample's), with the truth beside it.  Counted:
+tracebacks, hangs, exit codes outside {0, 3}, and exit-0 fuses whose fused RMS against truth
+moves more than 5 % from the clean log's (fuzzing.RMS_TOLERANCE); also reported: how many
+the writer could not write (a NaN time in an integer clock) and how many fuse refused.
 
 Mutants (tests/fuzzing.py): byte mutations (truncation, flipped bits, inserted, deleted or
 junk bytes) of the sample logs; for ULog a third are structural (renamed fields, changed
@@ -34,6 +44,7 @@ HANG_S = 60
 MAX_RSS_MB = 2048
 
 _DATA: dict = {}
+_SIMS: dict = {}          # format -> (SimResult of its sample log, clean fused RMS)
 _WORK = None
 
 
@@ -56,19 +67,41 @@ def _init():
     signal.signal(signal.SIGALRM, _alarm)
 
 
-def _task(fmt: str, seed: int, index: int) -> dict:
+def _ensure_sim(fmt: str) -> None:
+    """The format's sample simulation and its clean fused RMS, once per worker."""
+    from fuzzing import clean_poison_rms, poison_sim
+
+    if fmt not in _SIMS:
+        sim = poison_sim(fmt)
+        _SIMS[fmt] = (sim, clean_poison_rms(sim, fmt, _WORK))
+
+
+def _poison(fmt: str, seed: int, index: int) -> dict:
+    from fuzzing import poison_one
+
+    sim, rms = _SIMS[fmt]
+    return poison_one(sim, fmt, seed, index, _WORK, rms)
+
+
+def _task(fmt: str, seed: int, index: int, mode: str = "bytes") -> dict:
     import resource
 
     from fuzzing import fuzz_one
 
     t0 = time.perf_counter()
+    if mode == "poison":
+        _ensure_sim(fmt)                # the clean run, outside the mutant's time limit
     signal.alarm(HANG_S)
     try:
-        res = fuzz_one(_DATA[fmt], fmt, seed, index, _WORK)
+        res = (_poison(fmt, seed, index) if mode == "poison" else
+               fuzz_one(_DATA[fmt], fmt, seed, index, _WORK))
+        res.setdefault("mode", mode)
     except Hang:
-        res = {"fmt": fmt, "index": index, "problems": [f"hang: over {HANG_S} s"], "hang": True}
+        res = {"fmt": fmt, "index": index, "mode": mode, "problems": [f"hang: over {HANG_S} s"],
+               "hang": True}
     except Exception as e:  # noqa: BLE001 - the harness itself must report, not die
-        res = {"fmt": fmt, "index": index, "problems": [f"harness: {type(e).__name__}: {e}"]}
+        res = {"fmt": fmt, "index": index, "mode": mode,
+               "problems": [f"harness: {type(e).__name__}: {e}"]}
     finally:
         signal.alarm(0)
     res["wall_s"] = time.perf_counter() - t0
@@ -83,9 +116,13 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--formats", default=",".join(LOGS))
     ap.add_argument("--json", default=None, help="write every result here")
+    ap.add_argument("--mode", default="bytes,poison",
+                    help="bytes (issue 14's byte mutations), poison (issue 23's poisoned "
+                         "samples) or both, comma-separated")
     a = ap.parse_args(argv)
     fmts = [f.strip() for f in a.formats.split(",") if f.strip()]
-    tasks = [(f, a.seed, i) for i in range(a.per_format) for f in fmts]
+    modes = [m.strip() for m in a.mode.split(",") if m.strip()]
+    tasks = [(f, a.seed, i, m) for m in modes for i in range(a.per_format) for f in fmts]
     t0 = time.perf_counter()
     results = []
     import multiprocessing as mp
@@ -96,10 +133,22 @@ def main(argv=None) -> int:
             r = fu.result()
             results.append(r)
             if r["problems"]:
-                print(f"  {r['fmt']}#{r['index']}: " + "; ".join(r["problems"])[:300], flush=True)
+                plan = r.get("plan")
+                what = (f" [{plan['kind']}.{plan['col']}[{plan['i']}] {plan['label']}]"
+                        if plan else "")
+                print(f"  {r['mode']} {r['fmt']}#{r['index']}{what}: "
+                      + "; ".join(r["problems"])[:300], flush=True)
             if k % 200 == 0:
                 print(f"{k}/{len(tasks)} runs, {time.perf_counter() - t0:.0f} s", flush=True)
     wall = time.perf_counter() - t0
+    bad = _report_poison([r for r in results if r.get("mode") == "poison"], fmts)
+    results_b = [r for r in results if r.get("mode") != "poison"]
+    if not results_b:
+        if a.json:
+            Path(a.json).write_text(json.dumps(results, indent=1, default=str))
+        print(f"{len(results)} runs, {wall:.0f} s on {a.jobs} workers")
+        return 1 if bad else 0
+    results_all, results = results, results_b
     by = Counter()
     for r in results:
         for p in r["problems"]:
@@ -127,9 +176,41 @@ def main(argv=None) -> int:
     print(f"peak worker RSS {rss:.0f} MB (limit {MAX_RSS_MB}); slowest mutant "
           f"{slowest.get('wall_s', 0):.1f} s ({slowest['fmt']}#{slowest['index']}; limit {HANG_S} s)")
     if a.json:
-        Path(a.json).write_text(json.dumps(results, indent=1))
-    bad = sum(by.values()) + (rss > MAX_RSS_MB)
+        Path(a.json).write_text(json.dumps(results_all, indent=1, default=str))
+    bad += sum(by.values()) + (rss > MAX_RSS_MB)
     return 1 if bad else 0
+
+
+def _report_poison(results: list, fmts: list) -> int:
+    """Issue 23's table for the poisoned-sample runs; the number of must-show failures."""
+    if not results:
+        return 0
+    print(f"\npoisoned samples (issue 23): {len(results)} mutants")
+    print(f"{'format':<10}{'mutants':>8}{'written':>8}{'fuse ok':>8}{'exit 3':>7}{'traceb.':>8}"
+          f"{'hangs':>6}{'rms>5%':>7}{'other':>6}{'worst rms':>10}")
+    bad = 0
+    for f in fmts:
+        rs = [r for r in results if r["fmt"] == f]
+        if not rs:
+            continue
+        tb = sum(any("traceback" in p or p.startswith("harness") for p in r["problems"])
+                 for r in rs)
+        hang = sum(bool(r.get("hang")) for r in rs)
+        rms = sum(any("RMS vs truth" in p for p in r["problems"]) for r in rs)
+        other = sum(bool(r["problems"]) for r in rs) - tb - hang - rms
+        ratios = [r["rms_ratio"] for r in rs if r.get("rms_ratio") is not None]
+        worst = max(ratios, key=lambda x: abs(x - 1.0)) if ratios else float("nan")
+        print(f"{f:<10}{len(rs):>8}{sum(not r.get('unwritable') for r in rs):>8}"
+              f"{sum(r.get('fuse_exit') == 0 for r in rs):>8}"
+              f"{sum(r.get('fuse_exit') == 3 for r in rs):>7}{tb:>8}{hang:>6}{rms:>7}"
+              f"{other:>6}{100 * (worst - 1):>+9.1f}%")
+        bad += tb + hang + rms + other
+    refused = Counter((r["fmt"], r["plan"]["kind"] + "." + r["plan"]["col"])
+                      for r in results if r.get("refused"))
+    if refused:
+        print("refused (exit 3) by stream.column: "
+              + ", ".join(f"{f} {c} {n}" for (f, c), n in sorted(refused.items())))
+    return bad
 
 
 if __name__ == "__main__":

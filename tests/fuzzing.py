@@ -226,3 +226,158 @@ def fuzz_one(data: bytes, fmt: str, seed, index: int, workdir) -> dict:
     shutil.rmtree(out, ignore_errors=True)
     log.unlink()
     return res
+
+
+# ---------------------------------------------------------------------------- poisoned samples
+#: issue 23: one poisoned sample in one column of one stream, in every format
+POISON_KINDS = ("imu", "attitude", "baro", "ref")     # truth is what the RMS is scored on
+#: the sample logs' simulations, by format (sim/samples.py): the same flights as sample_logs/
+POISON_SAMPLES = {"dataflash": "copter_short.bin", "tlog": "copter_mavlink.tlog",
+                  "ulog": "copter_px4.ulg", "csv": "copter_canonical.csv"}
+#: the must-show bound: an exit-0 fuse whose RMS against truth moved more than this is a fail
+RMS_TOLERANCE = 0.05
+
+
+def poison_sim(fmt: str):
+    """The SimResult of the format's sample log (deterministic)."""
+    from baroins_cli.sim.samples import SAMPLES
+    from baroins_cli.sim.simulator import simulate
+
+    kw = dict(SAMPLES[POISON_SAMPLES[fmt]])
+    return simulate(kw.pop("profile"), **kw)
+
+
+def poison_plan(sim, fmt: str, seed, index: int) -> dict:
+    """The index-th seeded poisoning of ``sim``: which stream, column, sample and value."""
+    rng = np.random.default_rng([int(seed), index, 23, {"dataflash": 1, "tlog": 2, "ulog": 3,
+                                                         "csv": 4}[fmt]])
+    kinds = [k for k in POISON_KINDS if sim.series.get(k) is not None]
+    kind = kinds[int(rng.integers(len(kinds)))]
+    s = sim.series.get(kind)
+    cols = [c for c in s.columns if s.is_numeric(c) and s.data[c].dtype.kind == "f"]
+    col = cols[int(rng.integers(len(cols)))]
+    v = s.data[col].to_numpy(dtype=float)
+    i = int(rng.integers(len(v)))
+    fin = v[np.isfinite(v)]
+    spread = float(np.subtract(*np.percentile(fin, [75, 25]))) if len(fin) else 1.0
+    spread = max(spread, 1.0)
+    x = float(v[i])
+    if col == "t_s":
+        choices = [("+0.5 s", x + 0.5), ("-0.5 s", x - 0.5), ("+100 s", x + 100.0),
+                   ("-100 s", x - 100.0), ("x1000", x * 1000.0), ("1e12 s", 1e12),
+                   ("zero", 0.0), ("next", float(v[min(i + 1, len(v) - 1)]) + 1e-6)]
+    else:
+        choices = [("zero", 0.0), ("negated", -x), ("x10", 10.0 * x), ("+3 IQR", x + 3 * spread),
+                   ("+10 IQR", x + 10 * spread), ("-100 IQR", x - 100 * spread),
+                   ("1e6", 1e6), ("-1e6", -1e6), ("1e30", 1e30), ("nan", float("nan")),
+                   ("inf", float("inf")), ("-inf", float("-inf"))]
+    label, value = choices[int(rng.integers(len(choices)))]
+    return {"kind": kind, "col": col, "i": i, "n": len(v), "label": label, "value": value}
+
+
+def poisoned(sim, plan):
+    """A deep copy of sim with the plan's one sample changed."""
+    import copy
+
+    r = copy.deepcopy(sim)
+    s = r.series.get(plan["kind"])
+    df = s.data.copy()
+    v = df[plan["col"]].to_numpy(dtype=float).copy()
+    v[plan["i"]] = plan["value"]
+    df[plan["col"]] = v
+    s.data = df
+    return r
+
+
+def fused_rms(outdir) -> float | None:
+    """summary.json's fused RMS against truth (None when there is none)."""
+    import json
+    from pathlib import Path
+
+    sc = json.loads((Path(outdir) / "summary.json").read_text()).get("scores") or {}
+    rms = (sc.get("rms_m") or {}).get("fused")
+    return None if rms is None or sc.get("against") != "truth" else float(rms)
+
+
+def write_sim_log(sim, fmt: str, path) -> bool:
+    """Write sim as a log (and its truth CSV) at path; False when the writer cannot write
+    the poisoned value (a NaN time in an integer clock, ...)."""
+    import warnings
+
+    from baroins_cli.sim.writers import write_sim
+
+    try:
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")
+            write_sim(sim, path)
+        return True
+    except Exception:  # noqa: BLE001 - the writer's limits, not the reader's
+        return False
+
+
+def poison_one(sim, fmt: str, seed, index: int, workdir, clean_rms: float) -> dict:
+    """inspect and fuse --no-plots over one poisoned log; the verdict per issue 23's list:
+    no traceback, exit 0 or 3 with one Error: line, and an exit-0 fuse's RMS against truth
+    within RMS_TOLERANCE of the clean log's (and issue 14's bounds on alt_fused_m)."""
+    import shutil
+    import time
+    from pathlib import Path
+
+    ext = {"dataflash": ".bin", "tlog": ".tlog", "ulog": ".ulg", "csv": ".csv"}[fmt]
+    wd = Path(workdir)
+    plan = poison_plan(sim, fmt, seed, index)
+    res = {"fmt": fmt, "index": index, "mode": "poison", "problems": [],
+           "plan": {k: (v if not isinstance(v, float) or np.isfinite(v) else str(v))
+                    for k, v in plan.items()}}
+    log = wd / f"p{index}{ext}"
+    if not write_sim_log(poisoned(sim, plan), fmt, log):
+        res["unwritable"] = True
+        return res
+    out = wd / f"po{index}"
+    t0 = time.perf_counter()
+    ins = run_cli(["inspect", log])
+    fu = run_cli(["fuse", log, "-o", out, "--no-plots"])
+    res.update(inspect_exit=ins["exit"], fuse_exit=fu["exit"], fuse_s=time.perf_counter() - t0)
+    for name, r in (("inspect", ins), ("fuse", fu)):
+        if r["traceback"]:
+            res["problems"].append(f"{name}: traceback {r['exception']}")
+        elif r["exit"] not in (0, 3):
+            res["problems"].append(f"{name}: exit {r['exit']}")
+        elif r["exit"] != 0 and len(r["errors"]) != 1:
+            res["problems"].append(f"{name}: {len(r['errors'])} Error: lines")
+    if fu["exit"] == 3:
+        res["refused"] = fu["errors"][:1]
+    if fu["exit"] == 0:
+        try:
+            res["problems"] += [f"fuse: {p}" for p in judge_fused(out)]
+            rms = fused_rms(out)
+            res["rms_ratio"] = None if rms is None else rms / clean_rms
+            if rms is None:
+                res["problems"].append("fuse: no RMS against truth")
+            elif abs(rms / clean_rms - 1.0) > RMS_TOLERANCE:
+                res["problems"].append(f"fuse: RMS vs truth {rms:.4f} m, clean {clean_rms:.4f} m "
+                                       f"({100 * (rms / clean_rms - 1):+.1f} %)")
+        except Exception as e:  # noqa: BLE001 - an unreadable output is a finding
+            res["problems"].append(f"fuse: outputs unreadable ({type(e).__name__}: {e})")
+    shutil.rmtree(out, ignore_errors=True)
+    for p in wd.glob(f"p{index}.*"):
+        p.unlink()
+    return res
+
+
+def clean_poison_rms(sim, fmt: str, workdir) -> float:
+    """The fused RMS against truth of the unpoisoned log, through the same path."""
+    import shutil
+    from pathlib import Path
+
+    ext = {"dataflash": ".bin", "tlog": ".tlog", "ulog": ".ulg", "csv": ".csv"}[fmt]
+    wd = Path(workdir)
+    log = wd / f"clean{ext}"
+    write_sim_log(sim, fmt, log)
+    out = wd / f"clean-{fmt}"
+    r = run_cli(["fuse", log, "-o", out, "--no-plots"])
+    if r["exit"] != 0:
+        raise RuntimeError(f"the clean {fmt} log does not fuse: {r['errors']}")
+    rms = fused_rms(out)
+    shutil.rmtree(out, ignore_errors=True)
+    return rms
