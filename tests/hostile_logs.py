@@ -137,3 +137,25 @@ def tlog_map(data: bytes, fn) -> bytes:
             pkt = new.pack(enc)
         out.append(ts + pkt)
     return b"".join(out)
+
+
+def read_bytes(data: bytes, ext: str):
+    """read_log of a log's bytes (named ``x.<ext>``)."""
+    import io
+
+    from baroins_cli.io import read_log
+
+    b = io.BytesIO(data)
+    b.name = f"x.{ext}"
+    return read_log(b)
+
+
+def one_error(r, code: int, *words) -> str:
+    """The CliRunner result's one ``Error:`` line, after checking the exit code, that it is
+    the only one, that there is no traceback and that it holds every one of ``words``."""
+    assert r.exit_code == code, r.output
+    errs = [ln for ln in r.output.splitlines() if ln.startswith("Error:")]
+    assert len(errs) == 1 and "Traceback" not in r.output, r.output
+    for w in words:
+        assert w in errs[0], errs[0]
+    return errs[0]

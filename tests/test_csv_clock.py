@@ -21,13 +21,7 @@ def clean_csv(tmp_path_factory):
     return d, b
 
 
-def _one_error(r, code, *words):
-    assert r.exit_code == code, r.output
-    errs = [ln for ln in r.output.splitlines() if ln.startswith("Error:")]
-    assert len(errs) == 1 and "Traceback" not in r.output, r.output
-    for w in words:
-        assert w in errs[0], errs[0]
-    return errs[0]
+_one_error = H.one_error
 
 
 @pytest.mark.parametrize("factor, unit, fix", [(1e6, "microseconds", "time_scale = 1e-06"),

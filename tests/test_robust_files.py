@@ -16,7 +16,6 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -38,13 +37,7 @@ def logs(tmp_path_factory):
     return d
 
 
-def _one_error(r, code, *words):
-    assert r.exit_code == code, r.output
-    errs = [ln for ln in r.output.splitlines() if ln.startswith("Error:")]
-    assert len(errs) == 1 and "Traceback" not in r.output, r.output
-    for w in words:
-        assert w in errs[0], errs[0]
-    return errs[0]
+_one_error = H.one_error
 
 
 # ------------------------------------------------------------------ config show, nothing identified

@@ -5,14 +5,11 @@ attitude stream that stops early leaves the rest of the log to the baro (with a 
 Every reproducer is built from a seeded simulation (tests/hostile_logs.py)."""
 from __future__ import annotations
 
-import io
-
 import numpy as np
 import pytest
 
 import hostile_logs as H
 from baroins_cli.align import align
-from baroins_cli.io import read_log
 
 
 @pytest.fixture(scope="module")
@@ -20,10 +17,7 @@ def sim():
     return H.short_sim()
 
 
-def _read(data: bytes, ext: str):
-    b = io.BytesIO(data)
-    b.name = f"x.{ext}"
-    return read_log(b)
+_read = H.read_bytes
 
 
 def _lengths(fs) -> dict:

@@ -4,13 +4,10 @@ replaced from its neighbours and counted; a real impact, launch or landing, whic
 samples show, is kept (no dev-set log loses a sample to it: docs/robustness.md)."""
 from __future__ import annotations
 
-import io
-
 import numpy as np
 import pytest
 
 import hostile_logs as H
-from baroins_cli.io import read_log
 from baroins_cli.io.screen import HAMPEL_ACC_MPS2, lone_glitches
 
 
@@ -45,10 +42,7 @@ def sim():
     return H.short_sim()
 
 
-def _read(data: bytes, ext: str):
-    b = io.BytesIO(data)
-    b.name = f"x.{ext}"
-    return read_log(b)
+_read = H.read_bytes
 
 
 @pytest.mark.parametrize("ext", ["bin", "tlog", "ulg", "csv"])

@@ -35,10 +35,11 @@ value beyond ``MAX_ANGLE_RAD`` (1e9 rad, where a double keeps no fraction of a t
 having) or infinite is not an angle: such a roll or pitch drops its row, such a yaw becomes
 NaN.
 
-Baro spikes: a baro sample further from the median of the 11 samples around it than
-``100 m + 300 m/s x 5 sample intervals`` is dropped (no aircraft this tool serves climbs
-300 m/s; a step -- a real altitude change held for more than 5 samples -- passes).  One bad
-pressure or altitude can thus never reach the filter, whatever its value.
+Baro and reference spikes: a baro or reference (GPS) sample further from the median of the
+11 samples around it than ``100 m + 300 m/s x 5 sample intervals`` is dropped (no aircraft
+this tool serves climbs 300 m/s; a step -- a real altitude change held for more than 5
+samples -- passes).  One bad pressure or altitude can thus never reach the filter, whatever
+its value (smaller reference jumps are the reference-quality gate's).
 
 Lone glitches (a Hampel test against the neighbours): an accelerometer sample in range but
 alone far from the samples around it (one -200 m/s^2 in a hover), or an attitude sample alone
@@ -146,8 +147,10 @@ def screen_stream(s) -> tuple[int, list[str], int, int]:
             nrm = np.sqrt((q * q).sum(axis=1))
             ok = (np.abs(q) <= 1.5).all(axis=1) & (nrm >= 0.5) & (nrm <= 1.5)
         drop(fin & ~ok | np.isinf(q).any(axis=1), "quaternion norm outside 0.5..1.5")
-    if s.kind == "baro" and "alt_m" in cols:
-        drop(_baro_spikes(t, cols["alt_m"], bad), "baro spike (far from its neighbours)")
+    if s.kind in ("baro", "ref") and "alt_m" in cols:
+        # (the reference too: one GPS altitude of 0 or -500 m among 500 m moved the fused
+        # altitude's RMS by +30 .. +200 % through the identification; issue 23's fuzz)
+        drop(_baro_spikes(t, cols["alt_m"], bad), f"{s.kind} spike (far from its neighbours)")
     fixed = {}
     for c in ANGLE_COLS:
         if c in cols:
