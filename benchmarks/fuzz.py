@@ -1,4 +1,4 @@
-"""Fuzz run of issue 14's and issue 23's must-show lists: seeded mutants of every format
+"""The fuzz run of docs/benchmarks.md and docs/robustness.md: seeded mutants of every format
 through ``inspect`` and ``fuse --no-plots`` (in-process, in parallel workers).
 
     python benchmarks/fuzz.py                      # 1000 byte + 1000 poison mutants per format
