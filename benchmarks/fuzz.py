@@ -3,9 +3,9 @@ through ``inspect`` and ``fuse --no-plots`` (in-process, in parallel workers).
 
     python benchmarks/fuzz.py                      # 1000 byte + 1000 poison mutants per format
     python benchmarks/fuzz.py -n 200 --seed 3 --jobs 2 --json fuzz.json
-    python benchmarks/fuzz.py -n 50 --mode poison  # issue 23's poisoned samples only
+    python benchmarks/fuzz.py -n 50 --mode poison  # the poisoned samples only
 
-Poisoned samples (issue 23, ``--mode poison``): the sample logs' own simulations
+Poisoned samples (``--mode poison``, docs/robustness.md): the sample logs' own simulations
 (sim/samples.py) written again with one value of one column (every numeric column of the
 IMU, attitude, baro and reference streams, their times included) replaced by a seeded
 poison (0, negated, x10, +3/+10/-100 IQR, +-1e6, 1e30, NaN, +-inf; for a time +-0.5 s,
@@ -117,8 +117,8 @@ def main(argv=None) -> int:
     ap.add_argument("--formats", default=",".join(LOGS))
     ap.add_argument("--json", default=None, help="write every result here")
     ap.add_argument("--mode", default="bytes,poison",
-                    help="bytes (issue 14's byte mutations), poison (issue 23's poisoned "
-                         "samples) or both, comma-separated")
+                    help="bytes (byte mutations of the sample logs), poison (one sample "
+                         "poisoned in a log) or both, comma-separated")
     a = ap.parse_args(argv)
     fmts = [f.strip() for f in a.formats.split(",") if f.strip()]
     modes = [m.strip() for m in a.mode.split(",") if m.strip()]
@@ -182,10 +182,10 @@ def main(argv=None) -> int:
 
 
 def _report_poison(results: list, fmts: list) -> int:
-    """Issue 23's table for the poisoned-sample runs; the number of must-show failures."""
+    """The table of the poisoned-sample runs; the number of must-show failures."""
     if not results:
         return 0
-    print(f"\npoisoned samples (issue 23): {len(results)} mutants")
+    print(f"\npoisoned samples: {len(results)} mutants")
     print(f"{'format':<10}{'mutants':>8}{'written':>8}{'fuse ok':>8}{'exit 3':>7}{'traceb.':>8}"
           f"{'hangs':>6}{'rms>5%':>7}{'other':>6}{'worst rms':>10}")
     bad = 0

@@ -229,7 +229,7 @@ def fuzz_one(data: bytes, fmt: str, seed, index: int, workdir) -> dict:
 
 
 # ---------------------------------------------------------------------------- poisoned samples
-#: issue 23: one poisoned sample in one column of one stream, in every format
+#: one poisoned sample in one column of one stream, in every format (docs/robustness.md)
 POISON_KINDS = ("imu", "attitude", "baro", "ref")     # truth is what the RMS is scored on
 #: the sample logs' simulations, by format (sim/samples.py): the same flights as sample_logs/
 POISON_SAMPLES = {"dataflash": "copter_short.bin", "tlog": "copter_mavlink.tlog",
@@ -316,9 +316,9 @@ def write_sim_log(sim, fmt: str, path) -> bool:
 
 
 def poison_one(sim, fmt: str, seed, index: int, workdir, clean_rms: float) -> dict:
-    """inspect and fuse --no-plots over one poisoned log; the verdict per issue 23's list:
+    """inspect and fuse --no-plots over one poisoned log; the verdict (docs/robustness.md):
     no traceback, exit 0 or 3 with one Error: line, and an exit-0 fuse's RMS against truth
-    within RMS_TOLERANCE of the clean log's (and issue 14's bounds on alt_fused_m)."""
+    within RMS_TOLERANCE of the clean log's (and judge_fused's bounds on alt_fused_m)."""
     import shutil
     import time
     from pathlib import Path

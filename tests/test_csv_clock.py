@@ -70,7 +70,7 @@ def test_jump_keeps_the_longest_piece(clean_csv, tmp_path):
 
 @pytest.mark.parametrize("scale, words", [(1e-3, "Hz"), (1e-6, "Hz")])
 def test_time_scale_that_squeezes_the_flight_refused(clean_csv, tmp_path, scale, words):
-    """Issue 23: [csv] time_scale = 0.001 on a clock in seconds squeezed an 80-s flight into
+    """Before: [csv] time_scale = 0.001 on a clock in seconds squeezed an 80-s flight into
     0.08 s (IMU at 100 kHz) and fused it (RMS 11.6 m where the baro had 2.09 m)."""
     d, _ = clean_csv
     cfg = tmp_path / "c.toml"

@@ -1,4 +1,4 @@
-"""Issue 23, "files and processes" and "config show": output paths that are not regular
+"""Files and processes, and "config show" (docs/robustness.md): output paths that are not regular
 files, one run per output folder, file names as bytes (non-UTF-8, a CR), the --scheduler
 handshake, bounded reads of configs and standard input, Ctrl-C, a full disk, the compile
 message, a truncated log.  Every reproducer is built from a seeded simulation."""
@@ -48,7 +48,7 @@ def test_identified_keys_are_the_calibrations():
 
 
 def test_saved_config_show_identifies_what_the_defaults_do(tmp_path):
-    """Issue 23: `config show > c.toml; fuse LOG -c c.toml` set every noise key, so the
+    """Before: `config show > c.toml; fuse LOG -c c.toml` set every noise key, so the
     self-calibration identified nothing (RMS 0.558 -> 0.637 m)."""
     from baroins_cli.core.fuse import free_parameters
 
@@ -160,7 +160,7 @@ def test_second_run_into_a_locked_folder_refused_in_one_line(logs, tmp_path):
 
 # ------------------------------------------------------------------ names as bytes
 def test_non_utf8_and_cr_names_escaped_everywhere(logs, tmp_path):
-    """Issue 23: a non-UTF-8 name crashed fuse --report and fit -o (UnicodeEncodeError), batch
+    """Before: a non-UTF-8 name crashed fuse --report and fit -o (UnicodeEncodeError), batch
     said "internal error"; a CR in a name broke batch's summary.csv."""
     import csv
     import xml.etree.ElementTree as ET
@@ -298,7 +298,7 @@ def test_config_from_a_pipe(tmp_path, monkeypatch):
     "a = " + "[" * 100_000 + "]" * 100_000 + "\n",                 # nested arrays
 ])
 def test_deeply_nested_toml_refused_in_one_pass(tmp_path, text):
-    """Issue 23: a 400 kB nested-table TOML took 130 s of CPU before its refusal."""
+    """Before: a 400 kB nested-table TOML took 130 s of CPU before its refusal."""
     p = tmp_path / "n.toml"
     p.write_text(text)
     t0 = time.process_time()
@@ -327,7 +327,7 @@ def test_config_too_big_refused_unread(tmp_path):
 
 
 def test_stdin_that_is_no_log_refused_after_its_first_bytes(logs):
-    """Issue 23: uncompressed stdin had no cap (3.2 GB RSS before "not a flight log")."""
+    """Before: uncompressed stdin had no cap (3.2 GB RSS before "not a flight log")."""
     code = ("import sys, resource; sys.argv = ['baroins', 'inspect', '-'];"
             "from baroins_cli.cli import main\n"
             "try:\n main()\nfinally:\n"
@@ -375,7 +375,7 @@ def _interrupt(cmd, delay_s, cwd):
 
 @pytest.mark.slow
 def test_ctrl_c_exits_130_with_one_line(logs, tmp_path):
-    """Issue 23: Ctrl-C of fuse exited 1 (a failed check's code); SIGINT of batch during
+    """Before: Ctrl-C of fuse exited 1 (a failed check's code); SIGINT of batch during
     worker start-up printed a forkserver traceback in 3 of 16 runs."""
     for i, d in enumerate((1.5, 3.0)):
         code, err = _interrupt(BAROINS + ["fuse", str(logs / "f.bin"), "-o",

@@ -1,4 +1,4 @@
-"""Issue 23's property test: screening keeps every valid sample.
+"""The property test of docs/robustness.md: screening keeps every valid sample.
 
 200 seeded simulated flights, each written in the four formats with unusual but valid
 encodings (yaw unwrapped, in 0..2pi or in degrees, no yaw column, quaternions only in the

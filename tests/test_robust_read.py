@@ -1,4 +1,4 @@
-"""Issue 23, "screening keeps every valid sample": angles of any size, yaw optional,
+"""Screening keeps every valid sample (docs/robustness.md): angles of any size, yaw optional,
 quaternion-only attitude, one bad timestamp costs one sample in every format, the ULog and
 tlog readers resynchronise after junk, a duplicated tlog block is dropped (not a reboot), an
 attitude stream that stops early leaves the rest of the log to the baro (with a warning).
@@ -81,7 +81,7 @@ def test_unwrapped_yaw_kept_in_binary_logs(sim, clean, ext):
 @pytest.mark.parametrize("ext", ["bin", "tlog", "ulg", "csv"])
 @pytest.mark.parametrize("t_bad", [1e12, 1e9])
 def test_one_bad_imu_stamp_costs_one_sample(sim, clean, ext, t_bad):
-    """1e12 s is 1e18 us (issue 23: the next 12 199 samples were dropped as backward).  (The
+    """1e12 s is 1e18 us (before: the next 12 199 samples were dropped as backward).  (The
     DataFlash and CSV writers sort by time: there the stamp ends the file.)"""
     n = len(sim.series.get("imu"))
     r = H.with_value(sim, "imu", "t_s", n // 2, t_bad)

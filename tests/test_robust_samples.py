@@ -1,4 +1,4 @@
-"""Issue 23, "robust to single samples" (the readers' part): a lone accelerometer sample of
+"""Robust to single samples, the readers' part (docs/robustness.md): a lone accelerometer sample of
 -200 m/s^2 in range, or a lone roll of 3 rad, is found by the Hampel test of io/screen.py,
 replaced from its neighbours and counted; a real impact, launch or landing, which several
 samples show, is kept (no dev-set log loses a sample to it: docs/robustness.md)."""
@@ -99,7 +99,7 @@ def test_quaternion_glitch_repaired_as_a_rotation(sim):
     ("csv", "attitude", "roll_rad", 3.0),
 ])
 def test_one_glitch_moves_no_fused_value(sim, ext, kind, col, value):
-    """Issue 23: one -200 m/s^2 sample moved the fused altitude by up to 1.7 m (RMS 0.75 ->
+    """Before: one -200 m/s^2 sample moved the fused altitude by up to 1.7 m (RMS 0.75 ->
     0.92 m), one roll of 3 rad by 0.76 m.  Now no fused value moves by more than 3 sigma of
     its own std, and the RMS against truth by no more than 5 %."""
     from baroins_cli.pipeline.fuse import fuse

@@ -70,7 +70,7 @@ def parse_address(address: str) -> tuple[str, str, int]:
 def check_handshake(host: str, port: int, timeout_s: float = HANDSHAKE_TIMEOUT_S) -> None:
     """UsageError unless a Dask scheduler answers at host:port within timeout_s.
 
-    A Dask comm starts with the server's handshake (distributed/comm/core.py): an 8-byte
+    A Dask comm starts with the server's handshake (distributed's comm module): an 8-byte
     length, then frames (their count and sizes, 8 bytes each) holding a msgpack map with
     ``compression``, ``python`` and ``pickle-protocol``.  An HTTP server or a silent listener
     sends nothing (the timeout), an SSH server its banner: neither is waited for beyond

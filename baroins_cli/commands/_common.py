@@ -63,7 +63,7 @@ KERNEL_SOURCES = ("core/vertical.py",)
 
 
 def _numba_cache_dirs(src: Path) -> list[Path]:
-    """Where numba keeps the cache of functions in ``src`` (numba/core/caching.py's
+    """Where numba keeps the cache of functions in ``src`` (numba's caching module's
     locators, in its order): NUMBA_CACHE_DIR when set, else the source's __pycache__ and
     the user-wide cache."""
     import hashlib

@@ -149,7 +149,7 @@ def screen_stream(s) -> tuple[int, list[str], int, int]:
         drop(fin & ~ok | np.isinf(q).any(axis=1), "quaternion norm outside 0.5..1.5")
     if s.kind in ("baro", "ref") and "alt_m" in cols:
         # (the reference too: one GPS altitude of 0 or -500 m among 500 m moved the fused
-        # altitude's RMS by +30 .. +200 % through the identification; issue 23's fuzz)
+        # altitude's RMS by +30 .. +200 % through the identification: docs/robustness.md)
         drop(_baro_spikes(t, cols["alt_m"], bad), f"{s.kind} spike (far from its neighbours)")
     fixed = {}
     for c in ANGLE_COLS:
