@@ -28,7 +28,8 @@ def interrupted_at_start(signum, frame):      # pragma: no cover - timing
 # the `baroins` console script only (a library's importer keeps its own Ctrl-C): a Ctrl-C
 # while click and the command's modules import is one line and exit 130; the command
 # (cli.LazyGroup.invoke) hands SIGINT back to Python's KeyboardInterrupt before it runs
-if _os.path.basename(_sys.argv[0] if _sys.argv else "") == "baroins" and \
+# ("-m": `python -m baroins_cli`, while runpy still imports the package)
+if (_os.path.basename(_sys.argv[0]) if _sys.argv else "") in ("baroins", "-m") and \
         _signal.getsignal(_signal.SIGINT) is _signal.default_int_handler:
     _signal.signal(_signal.SIGINT, interrupted_at_start)
 

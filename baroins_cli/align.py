@@ -98,7 +98,7 @@ from .config import Config, Input  # noqa: E402
 from .core.interp import gap_threshold, interp_no_bridge, median_dt  # noqa: E402,F401
 from .errors import InputError, UsageError  # noqa: E402
 from .series import FlightSeries, Stream  # noqa: E402
-from .io.common import home_relative  # noqa: E402
+from .io.common import down_vector_body, home_relative  # noqa: E402,F401
 
 _MISSING = {
     "imu": ("inertial data", "an IMU with attitude, acc_down_mps2, or an external INS altitude "
@@ -108,27 +108,6 @@ _MISSING = {
     "ref": ("reference altitude", "a reference altitude (GPS with a 3D fix, RTK, or simulator "
             "truth; ref_alt_m in a CSV)"),
 }
-
-
-def down_vector_body(att) -> np.ndarray:
-    """(n, 3) unit vectors: NED down expressed in the body frame, from an attitude table
-    (a DataFrame or a mapping of column name -> array).
-
-    This is the third row of the body-to-NED rotation matrix, so that
-    f_down = d . f_body.  With ZYX Euler angles: d = [-sin(pitch), sin(roll) cos(pitch),
-    cos(roll) cos(pitch)]; yaw does not enter.  From a quaternion (q_w, q_x, q_y, q_z, body
-    to NED): d = [2(xz - wy), 2(yz + wx), w^2 - x^2 - y^2 + z^2].
-    """
-    if all(c in att for c in ("q_w", "q_x", "q_y", "q_z")):
-        w, x, y, z = (np.asarray(att[c], dtype=float) for c in ("q_w", "q_x", "q_y", "q_z"))
-        n = np.sqrt(w * w + x * x + y * y + z * z)
-        w, x, y, z = w / n, x / n, y / n, z / n
-        d = np.column_stack([2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z])
-        if np.isfinite(d).all() or "roll_rad" not in att:
-            return d
-    r = np.asarray(att["roll_rad"], dtype=float)
-    p = np.asarray(att["pitch_rad"], dtype=float)
-    return np.column_stack([-np.sin(p), np.sin(r) * np.cos(p), np.cos(r) * np.cos(p)])
 
 
 def _clean_times(t: np.ndarray, *cols: np.ndarray):

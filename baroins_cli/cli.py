@@ -114,6 +114,11 @@ def main(argv=None):
         code = e.code
     import threading
 
+    if threading.current_thread() is threading.main_thread():
+        # the command is over (its outputs complete or refused): a Ctrl-C now must not
+        # turn its exit code into a traceback
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
     cal = sys.modules.get("baroins_cli.core.calibrate")
     if cal is not None:
         cal.release_pool()        # its idle workers are not daemons: they would count as busy

@@ -568,8 +568,8 @@ def _check_nesting(text: str, p: Path) -> None:
         worst = max(worst, depth + dots)
         if worst > MAX_CONFIG_DEPTH:
             raise ConfigError(f"config file {display_path(p)} nests tables, arrays or dotted "
-                              f"keys more than {MAX_CONFIG_DEPTH} deep; a baroins config has "
-                              f"one level of [sections] (see configs/)")
+                              f"keys too deeply (more than {MAX_CONFIG_DEPTH} levels); a "
+                              f"baroins config has one level of [sections] (see configs/)")
         i += 1
 
 

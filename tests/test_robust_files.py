@@ -302,7 +302,7 @@ def test_deeply_nested_toml_refused_in_one_pass(tmp_path, text):
     p = tmp_path / "n.toml"
     p.write_text(text)
     t0 = time.process_time()
-    with pytest.raises(ConfigError, match="more than 16 deep"):
+    with pytest.raises(ConfigError, match=r"too deeply \(more than 16 levels\)"):
         load_config(p)
     assert time.process_time() - t0 < 2.0
 
@@ -328,10 +328,14 @@ def test_config_too_big_refused_unread(tmp_path):
 
 def test_stdin_that_is_no_log_refused_after_its_first_bytes(logs):
     """Before: uncompressed stdin had no cap (3.2 GB RSS before "not a flight log")."""
-    code = ("import sys, resource; sys.argv = ['baroins', 'inspect', '-'];"
+    if not Path("/proc/self/status").exists():
+        pytest.skip("needs /proc (the peak memory of this process, VmHWM)")
+    # VmHWM, not ru_maxrss: the latter keeps the forking test process's peak across exec
+    code = ("import sys; sys.argv = ['baroins', 'inspect', '-'];"
             "from baroins_cli.cli import main\n"
             "try:\n main()\nfinally:\n"
-            " print('RSS', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)")
+            " hwm = [ln for ln in open('/proc/self/status') if ln.startswith('VmHWM')][0]\n"
+            " print('RSS', hwm.split()[1], file=sys.stderr)")
     p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
                          stderr=subprocess.PIPE, stdout=subprocess.PIPE, cwd=REPO)
     chunk = b"not a log just text\n" * 50_000           # 1 MB, sent up to 500 times

@@ -76,6 +76,27 @@ def quat_to_euler(qw, qx, qy, qz):
     return roll, pitch, yaw
 
 
+def down_vector_body(att) -> np.ndarray:
+    """(n, 3) unit vectors: NED down expressed in the body frame, from an attitude table
+    (a DataFrame or a mapping of column name -> array).
+
+    This is the third row of the body-to-NED rotation matrix, so that
+    f_down = d . f_body.  With ZYX Euler angles: d = [-sin(pitch), sin(roll) cos(pitch),
+    cos(roll) cos(pitch)]; yaw does not enter.  From a quaternion (q_w, q_x, q_y, q_z, body
+    to NED): d = [2(xz - wy), 2(yz + wx), w^2 - x^2 - y^2 + z^2].
+    """
+    if all(c in att for c in ("q_w", "q_x", "q_y", "q_z")):
+        w, x, y, z = (np.asarray(att[c], dtype=float) for c in ("q_w", "q_x", "q_y", "q_z"))
+        n = np.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / n, x / n, y / n, z / n
+        d = np.column_stack([2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z])
+        if np.isfinite(d).all() or "roll_rad" not in att:
+            return d
+    r = np.asarray(att["roll_rad"], dtype=float)
+    p = np.asarray(att["pitch_rad"], dtype=float)
+    return np.column_stack([-np.sin(p), np.sin(r) * np.cos(p), np.cos(r) * np.cos(p)])
+
+
 def emit_stream(fs, kind: str, instance: int, origin: str, t_s, cols: dict, keep, notes: list,
                 note_text: str, damage_text: str):
     """Add the kept samples of one source to fs as a Stream; count the dropped ones.

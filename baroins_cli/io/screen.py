@@ -49,8 +49,11 @@ the ``2 HAMPEL_HALF`` samples around it (sigma = 1.4826 x their median absolute 
 floor ``HAMPEL_ACC_MPS2`` = 5 g on each accelerometer axis and on acc_down, ``HAMPEL_DOWN``
 = 0.5 on each component of the attitude's down vector, i.e. about 30 deg) while every one of
 those neighbours lies within half that distance of it: a real impact, launch or landing shows
-in several samples and in the samples around it, and is kept (on the dev set's 26 logs none
-is touched; see docs/robustness.md).  A glitch is replaced from its neighbours (linear
+in several samples and in the samples around it, and is kept.  A real impact lasts 20 ms or
+more, so below ``HAMPEL_EVENT_HZ`` (100 Hz) one sample may hold all of it (a 25 Hz log of an
+8 g touchdown); there the accelerometer's floor is also the deviation that would change the
+velocity by ``HAMPEL_DV_MPS`` (3 m/s, more than a landing's) over one sample interval.  On
+the dev set's logs none is touched (docs/robustness.md).  A glitch is replaced from its neighbours (linear
 interpolation; the attitude's roll and pitch unwrapped, a quaternion renormalised), as a
 saturated sample is, and counted (``Damage.samples_repaired`` and a note).
 
@@ -89,6 +92,8 @@ HAMPEL_HALF = 5
 HAMPEL_K = 8.0
 HAMPEL_ACC_MPS2 = 5 * 9.80665
 HAMPEL_DOWN = 0.5
+HAMPEL_EVENT_HZ = 95.0       # (100 Hz, with room for a clock's jitter)
+HAMPEL_DV_MPS = 3.0
 
 ACC_COLS = ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2")
 _REQUIRED_LIMITS = {
@@ -195,11 +200,13 @@ def screen_stream(s) -> tuple[int, list[str], int, int]:
     return nb, reasons, n_sat, n_rep
 
 
-def lone_glitches(x: np.ndarray, floor: float, skip: np.ndarray | None = None) -> np.ndarray:
+def lone_glitches(x: np.ndarray, floor: float, skip: np.ndarray | None = None,
+                  quiet_floor: float | None = None) -> np.ndarray:
     """Mask of samples of x that are lone glitches by the Hampel test of the module
     docstring (``floor``: the least distance from the neighbours' median that counts;
-    ``skip``: samples never flagged, nor used as neighbours' evidence).  NaN is never a
-    glitch.  Cost: one pass, plus a median of 10 values per candidate (a sample further than
+    ``quiet_floor`` (default ``floor``): the neighbours must lie within half of
+    max(HAMPEL_K sigma, quiet_floor) of their median; ``skip``: samples never flagged).
+    NaN is never a glitch.  Cost: one pass, plus a median of 10 values per candidate (a sample further than
     ``floor`` from the mean of its two neighbours: a handful in a whole log)."""
     x = np.asarray(x, dtype=float)
     n = len(x)
@@ -228,7 +235,8 @@ def lone_glitches(x: np.ndarray, floor: float, skip: np.ndarray | None = None) -
         sig = 1.4826 * np.median(dev_o, axis=1)
         thr = np.maximum(HAMPEL_K * sig, floor)
         far = np.abs(x[cand] - med) > thr
-        quiet = np.max(dev_o, axis=1) <= 0.5 * thr         # NaN neighbours: not quiet
+        qthr = thr if quiet_floor is None else np.maximum(HAMPEL_K * sig, quiet_floor)
+        quiet = np.max(dev_o, axis=1) <= 0.5 * qthr        # NaN neighbours: not quiet
     out[cand[far & quiet]] = True
     return out
 
@@ -252,10 +260,16 @@ def _repair_glitches(kind, cols, fixed, bad, sat) -> int:
         if not all(c in cols for c in names):
             return 0
         skip = bad if sat is None else (bad | sat)
+        floor = HAMPEL_ACC_MPS2
+        d = np.diff(t[np.isfinite(t)])
+        d = d[d > 0]
+        if len(d) and float(np.median(d)) > 1.0 / HAMPEL_EVENT_HZ:
+            # a slow log: one sample may hold a whole real impact (module docstring)
+            floor = max(floor, HAMPEL_DV_MPS / float(np.median(d)))
         total = np.zeros(len(t), bool)
         for c in names:
             v = fixed.get(c, cols[c])
-            m = lone_glitches(v, HAMPEL_ACC_MPS2, skip)
+            m = lone_glitches(v, floor, skip, quiet_floor=HAMPEL_ACC_MPS2)
             if m.any():
                 fixed[c] = _interp_over(t, np.array(v, dtype=float), m)
                 total |= m
@@ -265,7 +279,7 @@ def _repair_glitches(kind, cols, fixed, bad, sat) -> int:
     quat = all(q in cols for q in _QUAT)
     if not quat and not ("roll_rad" in cols and "pitch_rad" in cols):
         return 0
-    from ..align import down_vector_body
+    from .common import down_vector_body
 
     att = {c: fixed.get(c, cols[c]) for c in ("roll_rad", "pitch_rad") + _QUAT if c in cols}
     with np.errstate(invalid="ignore", divide="ignore"):
