@@ -386,7 +386,7 @@ def test_ctrl_c_exits_130_with_one_line(logs, tmp_path):
                                           str(tmp_path / f"f{i}"), "--no-plots"], d, REPO)
         if code == 0:
             continue                      # it finished first on a quick machine
-        assert code == 130 and "Traceback" not in err, err
+        assert code == 130 and "Traceback" not in err, (code, err)
         assert [ln for ln in err.splitlines() if ln.startswith("Error:")] == \
             ["Error: interrupted (Ctrl-C); no output is half written: run the command again"]
     for i in range(2):
@@ -395,7 +395,7 @@ def test_ctrl_c_exits_130_with_one_line(logs, tmp_path):
     for i, d in enumerate((1.0, 2.0, 3.0)):
         code, err = _interrupt(BAROINS + ["batch", str(tmp_path / "b"), "-o",
                                           str(tmp_path / f"o{i}"), "--jobs", "2"], d, REPO)
-        assert code == 130, err
+        assert code == 130, (code, err)
         assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
 
 
