@@ -96,14 +96,16 @@ def time_ok(t_s: np.ndarray, jump_s: float = TIME_JUMP_S) -> np.ndarray:
         if not ok.any():
             return ok
         tt = t[ok]
-    lone = lone_stamps(tt)
-    if lone.any():
-        sub = ~lone
-        keep = np.zeros(len(tt), bool)
-        ts = np.ascontiguousarray(tt[sub])
-        keep[sub] = time_ok_kernel(ts, _spike_threshold(ts), jump_s)
-    else:
-        keep = time_ok_kernel(tt, _spike_threshold(tt), jump_s)
+    keep = time_ok_kernel(tt, _spike_threshold(tt), jump_s)
+    if not keep.all():
+        # something fails: the lone stamps first, then the rules again on the rest (a
+        # clean clock, the usual case, costs the one pass of the kernel)
+        lone = lone_stamps(tt)
+        if lone.any():
+            sub = ~lone
+            keep = np.zeros(len(tt), bool)
+            ts = np.ascontiguousarray(tt[sub])
+            keep[sub] = time_ok_kernel(ts, _spike_threshold(ts), jump_s)
     if ok is None:
         return keep
     ok[ok] = keep

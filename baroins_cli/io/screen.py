@@ -214,11 +214,7 @@ def lone_glitches(x: np.ndarray, floor: float, skip: np.ndarray | None = None,
     out = np.zeros(n, bool)
     if n < w:
         return out
-    nb = np.empty(n)
-    nb[1:-1] = 0.5 * (x[:-2] + x[2:])
-    nb[0], nb[-1] = x[1], x[-2]
-    with np.errstate(invalid="ignore"):
-        cand = np.flatnonzero(np.abs(x - nb) > floor)
+    cand = _far_from_both(x, 0.5 * floor)
     if skip is not None and len(cand):
         cand = cand[~skip[cand]]
     if len(cand) == 0:
@@ -241,6 +237,26 @@ def lone_glitches(x: np.ndarray, floor: float, skip: np.ndarray | None = None,
     return out
 
 
+def _far_from_both(x: np.ndarray, d_min: float) -> np.ndarray:
+    """Indices of samples further than d_min from both neighbours (an end: from its one
+    neighbour): the candidates of a lone glitch, which lies beyond the threshold of the
+    neighbours' median while they lie within half of it.  A few passes over x, no
+    temporaries of floats beyond one (an hour at 400 Hz: 1.4 M samples an axis)."""
+    d = np.diff(x)
+    lo, hi = d.min(), d.max()                # NaN when any is: then the full test
+    if -d_min <= lo and hi <= d_min:
+        return np.zeros(0, np.int64)         # no step that large: no candidate (usual)
+    np.abs(d, out=d)
+    with np.errstate(invalid="ignore"):
+        big = d > d_min
+    both = big[:-1] & big[1:]
+    cand = np.flatnonzero(both) + 1
+    ends = [i for i, ok in ((0, big[0]), (len(x) - 1, big[-1])) if ok]
+    return np.concatenate([ends[:1] if ends and ends[0] == 0 else [], cand,
+                           [len(x) - 1] if ends and ends[-1] == len(x) - 1 else []]
+                          ).astype(np.int64)
+
+
 def _interp_over(t, v, m):
     """v with the samples m replaced by linear interpolation over the others (in place)."""
     good = ~m & np.isfinite(v)
@@ -261,11 +277,13 @@ def _repair_glitches(kind, cols, fixed, bad, sat) -> int:
             return 0
         skip = bad if sat is None else (bad | sat)
         floor = HAMPEL_ACC_MPS2
-        d = np.diff(t[np.isfinite(t)])
+        step = max(1, len(t) // 20000)            # the typical interval from a subsample
+        d = np.diff(t[::step])
         d = d[d > 0]
-        if len(d) and float(np.median(d)) > 1.0 / HAMPEL_EVENT_HZ:
+        dt = float(np.median(d)) / step if len(d) else 0.0
+        if dt > 1.0 / HAMPEL_EVENT_HZ:
             # a slow log: one sample may hold a whole real impact (module docstring)
-            floor = max(floor, HAMPEL_DV_MPS / float(np.median(d)))
+            floor = max(floor, HAMPEL_DV_MPS / dt)
         total = np.zeros(len(t), bool)
         for c in names:
             v = fixed.get(c, cols[c])
@@ -282,6 +300,18 @@ def _repair_glitches(kind, cols, fixed, bad, sat) -> int:
     from .common import down_vector_body
 
     att = {c: fixed.get(c, cols[c]) for c in ("roll_rad", "pitch_rad") + _QUAT if c in cols}
+    if "roll_rad" in att and "pitch_rad" in att:
+        # no candidate, no down vector (the usual case, and cheap): a down-vector component
+        # moves by at most |d roll| + |d pitch|, so a lone glitch of HAMPEL_DOWN moves the
+        # angles by at least half of it from both neighbours
+        da = np.zeros(len(t) - 1)
+        for c in ("roll_rad", "pitch_rad"):
+            step = np.diff(np.asarray(att[c], dtype=float))
+            da += np.abs(np.mod(step + np.pi, 2 * np.pi) - np.pi)
+        with np.errstate(invalid="ignore"):
+            big = ~(da <= 0.25 * HAMPEL_DOWN)               # NaN counts as a candidate
+        if not (big[:-1] & big[1:]).any() and not big[0] and not big[-1]:
+            return 0
     with np.errstate(invalid="ignore", divide="ignore"):
         d = down_vector_body(att)
     m = np.zeros(len(t), bool)
