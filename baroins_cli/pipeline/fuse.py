@@ -159,7 +159,7 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
                          fmt=fmt, damage=damage,
                          timing={"read": t1 - t0, "filter": t2 - t1}, sha256=sha)
     from ..report.datum import summary_sections      # datum and clock (report/datum.py)
-    summ = replace(summ, **summary_sections(inp, meta))
+    summ = replace(summ, **summary_sections(inp, meta, res))
     cmp = None
     if compare:
         cmp = {}
