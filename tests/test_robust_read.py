@@ -206,3 +206,41 @@ def test_attitude_that_stops_early_leaves_the_rest_to_the_baro(att40, model):
     assert (st[res.t_s < 39.0] != "gap").all()
     w = [x for x in run.summary["warnings"] if "stops at 40.0 s" in x]
     assert w and "the attitude" in w[0] and "baro alone" in w[0]
+
+
+def _cut(sim, t0, kinds):
+    r = sim
+    for kind in kinds:
+        r = H.with_column(r, kind, "t_s", lambda t: t)
+        s = r.series.get(kind)
+        s.data = s.data[s.data["t_s"] >= t0].reset_index(drop=True)
+    return _read(H.log_bytes(r, "csv"), "csv")
+
+
+def test_baro_epochs_before_the_inertial_data_leave_the_fused_altitude_unchanged(sim):
+    """The IMU and the attitude start 5 s after the baro (a logger that starts its sensors
+    one after the other): the first 5 s are the baro alone, and everywhere else the fused
+    altitude is the one of the same inputs without those baro samples (the scale pivots on
+    the first baro sample with INS, not on the first baro sample: it moved the fused
+    altitude by up to 19 mm on a real ULog whose baro starts 0.06 s before its IMU)."""
+    import dataclasses
+
+    from baroins_cli.core.fuse import fuse_inputs
+
+    t0 = 5.0
+    inp = align(_cut(sim, t0, ("imu", "attitude")))
+    k = inp.t_baro_s >= inp.t_s[0]
+    cut = dataclasses.replace(inp, t_baro_s=inp.t_baro_s[k], alt_baro_m=inp.alt_baro_m[k], **{
+        f: getattr(inp, f)[k] for f in ("baro_temp_c", "baro_pressure_pa")
+        if getattr(inp, f) is not None})
+    late = fuse_inputs(inp, None, model="paper+bias")
+    both = fuse_inputs(cut, None, model="paper+bias")
+    before = late.t_s < both.t_s[0]
+    assert late.t_s[0] < 1.5 and both.t_s[0] >= t0
+    assert before.sum() >= 0.95 * (t0 - late.t_s[0]) * 20      # 20 Hz baro: every epoch kept
+    st = late.status_names()
+    assert set(st[before]) == {"gap"}
+    np.testing.assert_array_equal(late.alt_fused_m[before], late.alt_baro_m[before])
+    rest = ~before
+    np.testing.assert_array_equal(late.t_s[rest], both.t_s)
+    np.testing.assert_allclose(late.alt_fused_m[rest], both.alt_fused_m, rtol=0, atol=1e-9)

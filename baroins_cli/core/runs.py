@@ -606,7 +606,9 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
 
     m = len(ri.tau)
     seg = segment(ri.tau, ri.imu_gaps, ri.t_imu[0], ri.t_imu[-1], ri.baro_gap_s)
-    pivot = float(ri.z[0])
+    # the scale pivots on the first baro sample with INS (baro-only epochs before the inertial
+    # data starts must not move the fused altitude where the INS is)
+    pivot = float(ri.z[seg.runs[0][0]] if seg.runs else ri.z[0])
 
     def mk(idx):
         ep = build_epochs(ri, idx, params)
