@@ -148,6 +148,9 @@ class AlignedInputs:
     t_pos_s: np.ndarray | None = None
     pos_lat_deg: np.ndarray | None = None
     pos_lon_deg: np.ndarray | None = None
+    #: one line per thing a user must know of the inputs (a stream that ends early: the
+    #: output falls back on the baro there); fuse prints them and summary.json lists them
+    warnings: list[str] = field(default_factory=list)
 
     # baro_to_amsl_m: add it to a baro altitude to get altitude above mean sea level, for the
     # gravity model only (ArduPilot's BARO.Alt is relative to home; gravity falls by about
@@ -196,7 +199,7 @@ from .config import Config, Input  # noqa: E402
 from .core.interp import gap_threshold, interp_no_bridge, median_dt  # noqa: E402,F401
 from .errors import InputError, UsageError  # noqa: E402
 from .series import FlightSeries, Stream  # noqa: E402
-from .io.common import home_relative  # noqa: E402
+from .io.common import down_vector_body, home_relative  # noqa: E402,F401
 
 _MISSING = {
     "imu": ("inertial data", "an IMU with attitude, acc_down_mps2, or an external INS altitude "
@@ -206,27 +209,6 @@ _MISSING = {
     "ref": ("reference altitude", "a reference altitude (GPS with a 3D fix, RTK, or simulator "
             "truth; ref_alt_m in a CSV)"),
 }
-
-
-def down_vector_body(att) -> np.ndarray:
-    """(n, 3) unit vectors: NED down expressed in the body frame, from an attitude table
-    (a DataFrame or a mapping of column name -> array).
-
-    This is the third row of the body-to-NED rotation matrix, so that
-    f_down = d . f_body.  With ZYX Euler angles: d = [-sin(pitch), sin(roll) cos(pitch),
-    cos(roll) cos(pitch)]; yaw does not enter.  From a quaternion (q_w, q_x, q_y, q_z, body
-    to NED): d = [2(xz - wy), 2(yz + wx), w^2 - x^2 - y^2 + z^2].
-    """
-    if all(c in att for c in ("q_w", "q_x", "q_y", "q_z")):
-        w, x, y, z = (np.asarray(att[c], dtype=float) for c in ("q_w", "q_x", "q_y", "q_z"))
-        n = np.sqrt(w * w + x * x + y * y + z * z)
-        w, x, y, z = w / n, x / n, y / n, z / n
-        d = np.column_stack([2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z])
-        if np.isfinite(d).all() or "roll_rad" not in att:
-            return d
-    r = np.asarray(att["roll_rad"], dtype=float)
-    p = np.asarray(att["pitch_rad"], dtype=float)
-    return np.column_stack([-np.sin(p), np.sin(r) * np.cos(p), np.cos(r) * np.cos(p)])
 
 
 def _clean_times(t: np.ndarray, *cols: np.ndarray):
@@ -615,6 +597,7 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
     gaps = find_gaps("imu", t_imu, max_gap_s) + find_gaps("baro", t_b, gap_threshold(t_b, max_gap_s))
     if "imu" in need and len(t_imu) and len(t_b):
         _check_overlap(t_imu, t_b, name)
+    warnings = _coverage_warnings(t_imu, t_b, fs, sources, max_gap_s)
 
     ref_amsl = rr.ref is not None and rr.ref.amsl and rr.ref.quality.verdict is None
     truth_amsl = rr.truth is not None and rr.truth.amsl
@@ -656,7 +639,7 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
         ins_alt_m=ins_alt, ins_vz_mps=ins_vz, t_ref_s=t_r, alt_ref_m=alt_r, ref_std_m=std_r,
         t_truth_s=t_t, alt_truth_m=alt_t, vz_truth_mps=vz_t, t_onboard_s=t_o, alt_onboard_m=alt_o,
         gaps=gaps, sources=sources, notes=notes, baro_to_amsl_m=off, baro_to_amsl_source=off_src,
-        acc_saturated=acc_sat, **_events_and_track(fs, start_s, end_s),
+        acc_saturated=acc_sat, warnings=warnings, **_events_and_track(fs, start_s, end_s),
         quiet_stretches=_quiet(fs, inp, t_imu, max_gap_s),
         ref_kind=None if c is None else c.kind, ref_kept=kept, ref_verdict=verdict,
         ref_quality=None if c is None else c.quality.as_dict(),
@@ -736,6 +719,34 @@ def _events_and_track(fs: FlightSeries, start_s, end_s) -> dict:
             & (np.abs(lat) <= 90) & (np.abs(lon) <= 180)
         if m.sum() >= 2:
             out.update(t_pos_s=t[m], pos_lat_deg=lat[m], pos_lon_deg=lon[m])
+    return out
+
+
+def _coverage_warnings(t_imu, t_b, fs: FlightSeries, sources: dict, max_gap_s: float) -> list:
+    """A line for each end where the inertial data stop before the baro does (a stream that
+    ends early, or starts late): fuse uses the baro alone there (status gap), and says so."""
+    if t_imu is None or len(t_imu) < 2 or t_b is None or len(t_b) < 2:
+        return []
+    # the stream that limits the inertial data: the attitude when it is shorter than the IMU
+    att = fs.get("attitude")
+    imu = fs.get("imu")
+    who = "the inertial data"
+    if "attitude" in sources and att is not None and imu is not None and len(att) and len(imu):
+        ta, ti = att.t_s, imu.t_s
+        if ta[-1] < ti[-1] - max_gap_s or ta[0] > ti[0] + max_gap_s:
+            who = f"the attitude ({att.origin})"
+    elif imu is not None:
+        who = f"the IMU ({imu.origin})"
+    slack = max(max_gap_s, 1.0)
+    s_ = "" if who == "the inertial data" else "s"
+    out = []
+    if t_imu[-1] < t_b[-1] - slack:
+        out.append(f"{who} stop{s_} at {t_imu[-1]:.1f} s but the baro runs to {t_b[-1]:.1f} s: the "
+                   f"last {t_b[-1] - t_imu[-1]:.1f} s are the baro alone (status gap); check "
+                   f"the log's logging settings (baroins inspect)")
+    if t_imu[0] > t_b[0] + slack:
+        out.append(f"{who} start{s_} at {t_imu[0]:.1f} s but the baro at {t_b[0]:.1f} s: the first "
+                   f"{t_imu[0] - t_b[0]:.1f} s are the baro alone (status gap)")
     return out
 
 

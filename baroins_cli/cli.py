@@ -7,8 +7,12 @@ A :class:`~baroins_cli.errors.BaroinsError` becomes one line ``Error: ...`` and 
 from __future__ import annotations
 
 import importlib
+import signal
+import sys
 
 import click
+
+from . import interrupted_at_start
 
 from ._version import __version__
 
@@ -35,12 +39,24 @@ class LazyGroup(click.Group):
     def invoke(self, ctx):
         from .errors import BaroinsError
 
+        from .io.names import display_text
+
+        if signal.getsignal(signal.SIGINT) is interrupted_at_start:
+            # from here on Ctrl-C is a KeyboardInterrupt (batch writes its partial summary)
+            signal.signal(signal.SIGINT, signal.default_int_handler)
         try:
             return super().invoke(ctx)
         except BaroinsError as e:
-            err = click.ClickException(e.message)
+            # one line: a file name's control characters and odd bytes as escapes
+            err = click.ClickException(display_text(e.message))
             err.exit_code = e.exit_code
             raise err from None
+        except KeyboardInterrupt:
+            # Ctrl-C: 130 (128 + SIGINT) and one line, never "Aborted!" with exit 1 (the
+            # code of a failed check); every output is written whole or not at all
+            click.echo("Error: interrupted (Ctrl-C); no output is half written: run the "
+                       "command again", err=True)
+            raise click.exceptions.Exit(130) from None
         except OSError as e:
             # a file the user named cannot be read or written (a path under a file, a full
             # disk, no permission): one line, not a traceback
@@ -49,8 +65,9 @@ class LazyGroup(click.Group):
                 why = "a file is in the way where a folder is needed"
             else:
                 why = e.strerror or str(e)
-            err = click.ClickException(f"cannot access {where}: {why}; check the path exists, is "
-                                       f"the right kind (file or folder) and is writable")
+            err = click.ClickException(display_text(
+                f"cannot access {where}: {why}; check the path exists, is the right kind (file "
+                f"or folder) and is writable"))
             err.exit_code = 2
             raise err from None
 
@@ -89,14 +106,18 @@ def main(argv=None):
     (unless a non-daemon thread still runs): every output is already complete and renamed
     into place by then.
     """
-    import sys
-
+    _escaping_streams()
     try:
         cli.main(args=argv, prog_name="baroins")
         code = 0
     except SystemExit as e:
         code = e.code
     import threading
+
+    if threading.current_thread() is threading.main_thread():
+        # the command is over (its outputs complete or refused): a Ctrl-C now must not
+        # turn its exit code into a traceback
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     cal = sys.modules.get("baroins_cli.core.calibrate")
     if cal is not None:
@@ -108,6 +129,20 @@ def main(argv=None):
     if "numba" not in sys.modules or busy or sys.gettrace() or sys.getprofile():
         sys.exit(code)
     _fast_exit(code)
+
+
+def _escaping_streams() -> None:
+    """stdout and stderr write a file name's bytes that are not UTF-8 as ``\\xNN``
+    (io/names.py) instead of raising UnicodeEncodeError in the middle of a report."""
+    import sys
+
+    from .io.names import ERRORS
+
+    for f in (sys.stdout, sys.stderr):
+        try:
+            f.reconfigure(errors=ERRORS)
+        except (AttributeError, ValueError, OSError):   # not a TextIOWrapper (a test's capture)
+            pass
 
 
 def _fast_exit(code) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 import click
 
 from ..io import formats as _formats
+from ..io.names import display_path
 from ._common import echo_json, json_option, quiet_option
 
 
@@ -256,4 +257,4 @@ def command(output, profile, preset, preset_baro, physics, duration_s, seed, no_
         click.echo(f"baro physics: {terms or 'none'} (thrust, airspeed, wind and the "
                    f"armed/landed state logged)")
     for path in paths:
-        click.echo(f"wrote {path}")
+        click.echo(f"wrote {display_path(path)}")

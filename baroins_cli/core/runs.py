@@ -774,12 +774,14 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
     from . import calibrate as C
 
     m = len(ri.tau)
-    pivot = float(ri.z[0])
     if ri.quiet_stretches and ri.still is None:
         from .rest import rest_plan
         plan = rest_plan(ri.tau, ri.z, ri.quiet_stretches, params.white_noise_std_m, ri.ground)
         ri = replace(ri, still=plan.still, rest_gaps=plan.bridged)
     seg = segment(ri.tau, ri.imu_gaps, ri.t_imu[0], ri.t_imu[-1], ri.baro_gap_s, ri.rest_gaps)
+    # the scale pivots on the first baro sample with INS (baro-only epochs before the inertial
+    # data starts must not move the fused altitude where the INS is)
+    pivot = float(ri.z[seg.runs[0][0]] if seg.runs else ri.z[0])
     free = list(free)
     phys, idle = [], []
     if ri.physics is not None and ri.reg is None:
@@ -873,6 +875,41 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
                        mode=mode, guard=guard)
 
 
+#: baro-only epochs within this of a run's first or last epoch take the run's state carried
+#: to them (constant vertical speed), weighed with the baro
+EDGE_S = 5.0
+
+
+def _edges(out, tau, seg, tracks, params, bstd) -> None:
+    """The baro-only epochs just before a run starts or after it ends (the baro logging a
+    moment before the IMU, or after it stops): the run's edge state carried there at constant
+    vertical speed, its variance grown by the accelerometer noise, weighed with the baro
+    (inverse variances; in place).  The filtered altitude takes the filter's last state
+    after a run only: before one, it has seen nothing of it."""
+    run_of = np.full(len(tau), -1)
+    for i, (a, b) in enumerate(seg.runs):
+        run_of[a:b] = i
+    vb = bstd ** 2
+    q = params.accel_psd_m2_per_s3
+    for (a, b), tr in zip(seg.runs, tracks):
+        Xs = tr.Xs if tr.Xs is not None else tr.Xf
+        Ps = tr.Ps if tr.Ps is not None else tr.Pf
+        for side, j, ks in (("before", 0, range(a - 1, -1, -1)), ("after", -1, range(b, len(tau)))):
+            for k in ks:
+                dt = float(tau[k] - tau[a if side == "before" else b - 1])
+                if run_of[k] >= 0 or abs(dt) > EDGE_S:
+                    break
+                for key, skey, X, P in (("fused", "fstd", Xs, Ps), ("filt", "filtstd", tr.Xf, tr.Pf)):
+                    if key == "filt" and side == "before":
+                        continue
+                    xe = X[j, 0] + X[j, 1] * dt
+                    ve = P[j, 0, 0] + 2 * P[j, 0, 1] * dt + P[j, 1, 1] * dt * dt + q * abs(dt) ** 3 / 3
+                    w = (1 / ve) / (1 / ve + 1 / vb)
+                    out[key][k] = w * xe + (1 - w) * out[key][k]
+                    out[skey][k] = math.sqrt(1 / (1 / ve + 1 / vb))
+                out["vz"][k] = Xs[j, 1]
+
+
 def _filter_all(ri, seg, runs, params, prior, with_bias, policy, smooth, pivot, cal,
                 restarts=frozenset()):
     """Filter (and smooth) every run; the per-epoch arrays over the log (epochs outside the
@@ -919,6 +956,7 @@ def _filter_all(ri, seg, runs, params, prior, with_bias, policy, smooth, pivot, 
         Kr = tr.K.copy()
         Kr[:, ni:] *= -1.0
         out["K"][sl] = Kr
+    _edges(out, ri.tau, seg, tracks, params, bstd)
     # an identified scale is known only to its interval: that uncertainty grows with the height
     # above the pivot and is in no filter covariance (the filter takes the scale as given)
     e = cal.estimates.get("scale") if cal is not None else None

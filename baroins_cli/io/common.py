@@ -67,6 +67,36 @@ def pressure_to_alt_m(pressure_pa, ground_pressure_pa: float | None = None,
         return ground_temp_k / ISA_LAPSE_K_PER_M * (1.0 - (p / ground_pressure_pa) ** ISA_EXP)
 
 
+def quat_to_euler(qw, qx, qy, qz):
+    """ZYX Euler angles (roll, pitch, yaw) of body->NED quaternions (w, x, y, z), rad."""
+    qw, qx, qy, qz = (np.asarray(q, dtype=np.float64) for q in (qw, qx, qy, qz))
+    roll = np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
+    pitch = np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1.0, 1.0))
+    yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    return roll, pitch, yaw
+
+
+def down_vector_body(att) -> np.ndarray:
+    """(n, 3) unit vectors: NED down expressed in the body frame, from an attitude table
+    (a DataFrame or a mapping of column name -> array).
+
+    This is the third row of the body-to-NED rotation matrix, so that
+    f_down = d . f_body.  With ZYX Euler angles: d = [-sin(pitch), sin(roll) cos(pitch),
+    cos(roll) cos(pitch)]; yaw does not enter.  From a quaternion (q_w, q_x, q_y, q_z, body
+    to NED): d = [2(xz - wy), 2(yz + wx), w^2 - x^2 - y^2 + z^2].
+    """
+    if all(c in att for c in ("q_w", "q_x", "q_y", "q_z")):
+        w, x, y, z = (np.asarray(att[c], dtype=float) for c in ("q_w", "q_x", "q_y", "q_z"))
+        n = np.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / n, x / n, y / n, z / n
+        d = np.column_stack([2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z])
+        if np.isfinite(d).all() or "roll_rad" not in att:
+            return d
+    r = np.asarray(att["roll_rad"], dtype=float)
+    p = np.asarray(att["pitch_rad"], dtype=float)
+    return np.column_stack([-np.sin(p), np.sin(r) * np.cos(p), np.cos(r) * np.cos(p)])
+
+
 def emit_stream(fs, kind: str, instance: int, origin: str, t_s, cols: dict, keep, notes: list,
                 note_text: str, damage_text: str):
     """Add the kept samples of one source to fs as a Stream; count the dropped ones.
@@ -126,12 +156,26 @@ def read_head(source, n: int = 65536) -> bytes:
     return data
 
 
+#: a log that a reader holds whole in memory (tlog, ULog, CSV) is refused beyond this size,
+#: before it is read (DataFlash is memory-mapped: no limit)
+MAX_WHOLE_READ_BYTES = 2 << 30
+
+
 def read_all_bytes(source) -> bytes:
-    """Whole content of a path or binary file object."""
+    """Whole content of a path or binary file object (a path: at most MAX_WHOLE_READ_BYTES,
+    InputError beyond)."""
     if isinstance(source, (str, os.PathLike)):
         read_head(source, 0)  # raises the InputError messages
+        size = os.path.getsize(source)
+        if size > MAX_WHOLE_READ_BYTES:
+            from .names import display_path
+
+            raise InputError(f"{display_path(source)} is {size / 2**30:.1f} GiB; this reader "
+                             f"holds a log in memory and takes at most "
+                             f"{MAX_WHOLE_READ_BYTES >> 30} GiB: cut the log into pieces "
+                             f"(or convert it to a DataFlash .bin)")
         with open(source, "rb") as f:
-            return f.read()
+            return f.read(MAX_WHOLE_READ_BYTES + 1)
     pos = source.tell()
     data = source.read()
     source.seek(pos)

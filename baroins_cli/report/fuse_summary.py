@@ -482,7 +482,8 @@ def build_summary(res: FusionResult, inp, cfg, *, path=None, fmt=None, damage=""
         mode=getattr(res.track, "mode", "inertial"), parameters=params,
         calibration=calibration_section(res.calibration, cfg),
         counts=cnt, consistency=cons, uncertainty=uncertainty_check(res),
-        warnings=warnings_for(res, cons, cnt, res.calibration) + reference_warnings(inp),
+        warnings=list(getattr(inp, "warnings", None) or [])
+        + warnings_for(res, cons, cnt, res.calibration) + reference_warnings(inp),
         steady_state=steady_state(res), scores=sc, timing_s=dict(timing or {}),
         reference=reference_section(inp, sc), **extra)
 
