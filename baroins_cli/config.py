@@ -221,10 +221,15 @@ RANGES: dict[str, tuple] = {f"{s}.{f.name}": f.metadata["valid"] for s, c in SEC
 #: the noise keys fuse's self-calibration identifies from the log when a config leaves them
 #: out (core/calibrate.py's CONFIG_KEY; bias_psd only with a bias model); ``config show``
 #: writes them commented out, so that a saved file means what the defaults mean
-IDENTIFIED_KEYS = (("accelerometer", "psd_m2_per_s3"), ("accelerometer", "bias_psd_m2_per_s5"),
-                   ("baro_error", "sigma2_m2"), ("baro_error", "beta_per_s"),
-                   ("baro_error", "omega_rad_per_s"), ("baro_error", "white_noise_std_m"),
-                   ("baro_error", "scale"))
+NOISE_KEYS = (("accelerometer", "psd_m2_per_s3"), ("accelerometer", "bias_psd_m2_per_s5"),
+              ("baro_error", "sigma2_m2"), ("baro_error", "beta_per_s"),
+              ("baro_error", "omega_rad_per_s"), ("baro_error", "white_noise_std_m"),
+              ("baro_error", "scale"))
+#: the baro physics coefficients fuse tests where a config leaves them out
+PHYSICS_KEYS = tuple(("baro_error", k) for k in ("thrust_pa", "wcf_fwd", "wcf_bck", "wcf_rgt",
+                                                 "wcf_lft", "wcf_up", "wcf_dn", "ground_offset_m",
+                                                 "temp_coef_m_per_c"))
+IDENTIFIED_KEYS = NOISE_KEYS + PHYSICS_KEYS
 #: a config file larger than this is refused unread
 MAX_CONFIG_BYTES = 1 << 20
 #: longest string accepted in a string key or a csv.columns entry

@@ -64,7 +64,10 @@ def test_saved_config_show_identifies_what_the_defaults_do(tmp_path):
         assert saved.user_set & set(IDENTIFIED_KEYS) == src.user_set & set(IDENTIFIED_KEYS)
         for bias in (False, True):
             assert free_parameters(saved, bias) == free_parameters(src, bias)
-    assert free_parameters(load_config(p), True) == ["scale"]     # paper.toml sets the rest
+    from baroins_cli.core.calibrate import PHYSICS
+
+    # paper.toml sets every noise key: the scale and the baro physics coefficients are left
+    assert sorted(free_parameters(load_config(p), True)) == sorted(["scale", *PHYSICS])
 
 
 def test_fuse_says_when_the_config_sets_every_noise_key(logs, tmp_path):

@@ -201,7 +201,13 @@ def test_attitude_that_stops_early_leaves_the_rest_to_the_baro(att40, model):
     assert after.sum() > 700
     st = res.status_names()
     assert set(st[after]) == {"gap"}
-    np.testing.assert_array_equal(res.alt_fused_m[after], res.alt_baro_m[after])
+    # beyond the last run's edge state (carried EDGE_S seconds at constant speed, weighed with
+    # the baro) the baro itself
+    from baroins_cli.core.runs import EDGE_S
+
+    far = res.t_s > 40.0 + EDGE_S + 0.5
+    np.testing.assert_array_equal(res.alt_fused_m[far], res.alt_baro_m[far])
+    assert np.isfinite(res.alt_fused_m[after]).all()
     assert np.isnan(res.alt_ins_free_m[after]).all()
     assert (st[res.t_s < 39.0] != "gap").all()
     w = [x for x in run.summary["warnings"] if "stops at 40.0 s" in x]
@@ -240,7 +246,12 @@ def test_baro_epochs_before_the_inertial_data_leave_the_fused_altitude_unchanged
     assert before.sum() >= 0.95 * (t0 - late.t_s[0]) * 20      # 20 Hz baro: every epoch kept
     st = late.status_names()
     assert set(st[before]) == {"gap"}
-    np.testing.assert_array_equal(late.alt_fused_m[before], late.alt_baro_m[before])
+    # within EDGE_S of the first INS epoch: the first run's state carried back, weighed with
+    # the baro: closer to the truth than the baro alone there
+    e_f = late.alt_fused_m[before] - late.alt_truth_m[before]
+    e_b = late.alt_baro_m[before] - late.alt_truth_m[before]
+    assert np.isfinite(e_f).all() and np.std(e_f) < np.std(e_b)
+    assert (late.alt_fused_std_m[before] > 0).all()
     rest = ~before
     np.testing.assert_array_equal(late.t_s[rest], both.t_s)
     np.testing.assert_allclose(late.alt_fused_m[rest], both.alt_fused_m, rtol=0, atol=1e-9)

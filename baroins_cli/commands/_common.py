@@ -112,16 +112,23 @@ def kernels_compiled(sources=KERNEL_SOURCES) -> bool:
                     break
         if not found:
             return False
+        # one function's index files by name: an edit that moves a function leaves its old
+        # index (another line number) behind, stale for ever; one valid index per name will do
+        valid = {}
         for idx in found:
+            name = idx.name.rsplit("-", 1)[0]
+            ok = False
             try:
                 with open(idx, "rb") as f:
                     ver = pickle.load(f)
                     got, _ = pickle.loads(f.read())
+                ok = ver == numba_version and (tuple(got) if isinstance(got, list) else got) \
+                    in stamps
             except Exception:  # noqa: BLE001 - unreadable: numba recompiles it
-                return False
-            if ver != numba_version or (tuple(got) if isinstance(got, list) else got) \
-                    not in stamps:
-                return False
+                pass
+            valid[name] = valid.get(name, False) or ok
+        if not all(valid.values()):
+            return False
     return True
 
 

@@ -115,18 +115,20 @@ def _say_if_nothing_identified(cfg, path) -> None:
     """One line when the config sets every noise key the self-calibration would identify
     (a saved ``config show`` of an old version, a calibrated.toml): nothing is identified
     from this log, which a user may not mean."""
-    from ..config import IDENTIFIED_KEYS
+    from ..config import NOISE_KEYS, PHYSICS_KEYS
     from ..core.models import model_spec
 
     spec = model_spec(cfg.filter.model)
     if cfg.filter.calibrate != "auto" or spec.fixed_gains:      # loop3 identifies nothing
         return
     bias = spec.with_bias
-    keys = [k for k in IDENTIFIED_KEYS if bias or k[1] != "bias_psd_m2_per_s5"]
+    keys = [k for k in NOISE_KEYS if bias or k[1] != "bias_psd_m2_per_s5"]
     if all(k in cfg.user_set for k in keys):
+        phys = [k for _, k in PHYSICS_KEYS if ("baro_error", k) not in cfg.user_set]
         click.echo(f"nothing identified: {path} sets every noise key ("
                    f"{', '.join(k for _, k in keys)}); leave out those to identify from this "
-                   f"log", err=True)
+                   f"log" + (" (the baro physics coefficients it leaves out are still tested)"
+                             if phys else ""), err=True)
 
 
 def process_env() -> None:

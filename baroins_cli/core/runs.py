@@ -881,20 +881,27 @@ EDGE_S = 5.0
 
 
 def _edges(out, tau, seg, tracks, params, bstd) -> None:
-    """The baro-only epochs just before a run starts or after it ends (the baro logging a
-    moment before the IMU, or after it stops): the run's edge state carried there at constant
-    vertical speed, its variance grown by the accelerometer noise, weighed with the baro
-    (inverse variances; in place).  The filtered altitude takes the filter's last state
+    """The baro-only epochs just before the first run starts or after the last one ends (the
+    baro logging a moment before the IMU, or after it stops): the run's edge state carried
+    there at constant vertical speed, its variance grown by the accelerometer noise, weighed
+    with the baro (inverse variances; in place).  The filtered altitude takes the filter's last state
     after a run only: before one, it has seen nothing of it."""
+    if not seg.runs:
+        return
     run_of = np.full(len(tau), -1)
     for i, (a, b) in enumerate(seg.runs):
         run_of[a:b] = i
     vb = bstd ** 2
     q = params.accel_psd_m2_per_s3
-    for (a, b), tr in zip(seg.runs, tracks):
+    # the log's own edges only: inside the log, epochs between two runs (an IMU gap) stay the
+    # baro's, as the filter that restarts after them knows nothing of them
+    edges = [(seg.runs[0], tracks[0], "before"), (seg.runs[-1], tracks[-1], "after")]
+    for (a, b), tr, which in edges:
         Xs = tr.Xs if tr.Xs is not None else tr.Xf
         Ps = tr.Ps if tr.Ps is not None else tr.Pf
         for side, j, ks in (("before", 0, range(a - 1, -1, -1)), ("after", -1, range(b, len(tau)))):
+            if side != which:
+                continue
             for k in ks:
                 dt = float(tau[k] - tau[a if side == "before" else b - 1])
                 if run_of[k] >= 0 or abs(dt) > EDGE_S:
