@@ -17,7 +17,9 @@ class Status(IntEnum):
     OK = 0            # measurement update taken (also the first epoch, where the filter starts)
     REJECTED = 1      # innovation outside the gate, or the update switched off by the caller
     REANCHORED = 2    # INS re-anchored to the baro (variances inflated), then updated
-    GAP = 3           # first epoch after a logging gap (the filter restarts) or no INS: the baro (within 5 s of the log's first or last INS epoch weighed with the run's state carried there)
+    GAP = 3           # first epoch after a logging gap (the filter restarts) or no INS: the baro
+    #                   (within 5 s of the log's first or last INS epoch, weighed with the run's
+    #                   state carried there: core/runs.py EDGE_S)
     SKIPPED = 4       # update skipped by request (ground-effect band, mode "skip"); "rejected" in fused.csv
     DEWEIGHTED = 5    # updated with R times the ground-effect scale; "ok" in fused.csv
 
