@@ -42,9 +42,25 @@ BOUNDS = {
     "ref_white_std_m": (5e-3, 50.0, True),
     "ref_rw_psd_m2_per_s": (1e-8, 1.0, True),
     "ref_delay_s": (-0.2, 1.0, False),   # the reference's latency
+    # the baro's physics (core/physics.py): linear coefficients of known regressors
+    "thrust_pa": (-2000.0, 2000.0, False),
+    "wcf_fwd": (-2.0, 2.0, False), "wcf_bck": (-2.0, 2.0, False),
+    "wcf_rgt": (-2.0, 2.0, False), "wcf_lft": (-2.0, 2.0, False),
+    "wcf_up": (-2.0, 2.0, False), "wcf_dn": (-2.0, 2.0, False),
+    "ground_offset_m": (-10.0, 10.0, False),
+    "temp_coef_m_per_c": (-2.0, 2.0, False),
 }
+#: linear coordinates: u = value x LIN_U (default LIN_SCALE): a unit of u about a like change of
+#: the likelihood for every parameter (the scale in 2 %, 100 Pa of propwash, 0.1 of a wcf ...)
+LIN_U = {"thrust_pa": 0.01, "ground_offset_m": 5.0, "temp_coef_m_per_c": 20.0,
+         **{f"wcf_{d}": 10.0 for d in ("fwd", "bck", "rgt", "lft", "up", "dn")}}
+#: the physics coefficients: adopted only where the likelihood-ratio test says so
+PHYSICS = tuple(k for k in LIN_U)
+CHI2_1_95 = 3.841
 # linear parameters: undetermined when their 95 % half-width exceeds this
-LIN_FLAT = {"scale": 0.02, "ref_delay_s": 0.05}
+LIN_FLAT = {"scale": 0.02, "ref_delay_s": 0.05, "thrust_pa": 1e9, "ground_offset_m": 1e9,
+            "temp_coef_m_per_c": 1e9, **{f"wcf_{d}": 1e9 for d in ("fwd", "bck", "rgt", "lft",
+                                                                 "up", "dn")}}
 CONFIG_KEY = {   # parameter -> (config section, key)
     "accel_psd_m2_per_s3": ("accelerometer", "psd_m2_per_s3"),
     "bias_psd_m2_per_s5": ("accelerometer", "bias_psd_m2_per_s5"),
@@ -53,6 +69,8 @@ CONFIG_KEY = {   # parameter -> (config section, key)
     "omega_rad_per_s": ("baro_error", "omega_rad_per_s"),
     "white_noise_std_m": ("baro_error", "white_noise_std_m"),
     "scale": ("baro_error", "scale"),
+    **{k: ("baro_error", k) for k in ("thrust_pa", "wcf_fwd", "wcf_bck", "wcf_rgt", "wcf_lft",
+                                      "wcf_up", "wcf_dn", "ground_offset_m", "temp_coef_m_per_c")},
 }
 MAX_EPOCHS = 2000
 BRACKET_TIGHT = 0.005      # baro-reference slopes this close: the scale is known from them
@@ -182,6 +200,9 @@ class Calibration:
     converged: bool = True
     message: str = ""
     ml: dict = field(default_factory=dict)    # name -> the likelihood's joint best (free ones)
+    #: physics coefficient -> (estimate, (lo95, hi95) or None, adopted, likelihood ratio): the
+    #: likelihood's estimate whether adopted or not (runs._adopt_physics)
+    physics: dict = field(default_factory=dict)
 
     def identified(self) -> list[str]:
         return [k for k, e in self.estimates.items() if e.source == "identified"]
@@ -191,21 +212,27 @@ REF_ONLY = ("scale", "ref_white_std_m", "ref_rw_psd_m2_per_s", "ref_delay_s")   
 LIN_SCALE = 50.0     # linear coordinates (the scale factor) in units of 2 %: curvatures alike
 
 
+def _span(lo, edge, hi, at_lo) -> float:
+    """The factor a one-sided interval spans: from the bound to the likelihood's reach."""
+    return (edge / lo) if at_lo else (hi / edge)
+
+
 def _to_u(name, v, B=BOUNDS):
     lo, hi, lg = B[name]
     v = min(max(v, lo), hi)
-    return math.log(v) if lg else v * LIN_SCALE
+    return math.log(v) if lg else v * LIN_U.get(name, LIN_SCALE)
 
 
 def _from_u(name, u, B=BOUNDS):
     lo, hi, lg = B[name]
-    v = math.exp(u) if lg else u / LIN_SCALE
+    v = math.exp(u) if lg else u / LIN_U.get(name, LIN_SCALE)
     return min(max(v, lo), hi)
 
 
 def _u_bounds(name, B=BOUNDS):
     lo, hi, lg = B[name]
-    return (math.log(lo), math.log(hi)) if lg else (lo * LIN_SCALE, hi * LIN_SCALE)
+    s = LIN_U.get(name, LIN_SCALE)
+    return (math.log(lo), math.log(hi)) if lg else (lo * s, hi * s)
 
 
 def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_bias: bool,
@@ -429,9 +456,10 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
             ci = (math.exp(u_hat[j] - hw), math.exp(u_hat[j] + hw))
             width = math.exp(2 * 1.96 * sd[j]) if sd[j] < 50 else math.inf
         else:
-            ci = ((u_hat[j] - 1.96 * sd[j]) / LIN_SCALE, (u_hat[j] + 1.96 * sd[j]) / LIN_SCALE)
+            ls = LIN_U.get(k, LIN_SCALE)
+            ci = ((u_hat[j] - 1.96 * sd[j]) / ls, (u_hat[j] + 1.96 * sd[j]) / ls)
             # a scale known to worse than +-2 % would only add the reference's errors
-            width = 1.0 if 1.96 * sd[j] / LIN_SCALE < LIN_FLAT[k] else math.inf
+            width = 1.0 if 1.96 * sd[j] / ls < LIN_FLAT[k] else math.inf
         ci = (max(ci[0], lo), min(ci[1], hi))
         if (at_lo[j] or at_hi[j]) and (edge[j] in (lo, hi) or k == "scale"):
             # (a scale at its bound: the reference and the baro disagree beyond any weather;
@@ -441,12 +469,18 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
                                    f"the likelihood is flat over its whole range; the default "
                                    f"{dv:.3g} is used")
             used[k] = dv
-        elif at_lo[j] or at_hi[j]:
+        elif (at_lo[j] or at_hi[j]) and not (lg and _span(lo, edge[j], hi, at_lo[j]) > FLAT_FACTOR):
             side = "lower" if at_lo[j] else "upper"
             ci = (lo, edge[j]) if at_lo[j] else (edge[j], hi)
             est[k] = ParamEstimate(v, ci, "identified", True, f"at its {side} bound")
             used[k] = v
-        elif width > FLAT_FACTOR:
+        elif width > FLAT_FACTOR or at_lo[j] or at_hi[j]:
+            pre = ""
+            if at_lo[j] or at_hi[j]:
+                # at a bound, the log reaching a factor over FLAT_FACTOR from it: undetermined
+                ci = (lo, edge[j]) if at_lo[j] else (edge[j], hi)
+                pre = (f"at its {'lower' if at_lo[j] else 'upper'} bound, but the log allows a "
+                       f"factor {_span(lo, edge[j], hi, at_lo[j]):.3g} from it: ")
             # the log bounds it only loosely: the default if the log allows it, else the
             # nearest value it allows
             dv = getattr(defaults, k)
@@ -456,9 +490,10 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
                                        f"(95 % interval {ci[0]:.3f}-{ci[1]:.3f}): 1 is used")
                 used[k] = 1.0
                 continue
-            if k == "sigma2_m2":
+            if k == "sigma2_m2" or (k == "omega_rad_per_s" and at_lo[j]):
                 # the safe side: a correlated baro error the log cannot see is taken no larger
-                # than the likelihood's best (fused then follows the baro at low frequency)
+                # than the likelihood's best (fused then follows the baro at low frequency);
+                # an oscillation the log bounds near zero is none (the first-order error)
                 dv = min(dv, v)
             why = None
             if k == "bias_psd_m2_per_s5" and not ci[0] <= dv <= ci[1]:
@@ -471,8 +506,8 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
             if why is None:
                 why = "" if dv == getattr(defaults, k) else " (the default clipped into it)"
             est[k] = ParamEstimate(dv, ci, "default (undetermined)", False,
-                                   f"the likelihood is flat (95 % interval {ci[0]:.3g}-{ci[1]:.3g}); "
-                                   f"{dv:.3g} is used" + why)
+                                   pre + f"the likelihood is flat (95 % interval {ci[0]:.3g}-"
+                                   f"{ci[1]:.3g}); {dv:.3g} is used" + why)
             used[k] = dv
         elif j in prof:
             a, b = prof[j]
@@ -484,7 +519,8 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
             used[k] = v
     # with no correlated baro error to speak of, its time constants mean nothing
     s2 = est.get("sigma2_m2")
-    if s2 is not None and s2.source == "identified" and s2.note.startswith("at its lower"):
+    if s2 is not None and "sigma2_m2" in free and at_lo[free.index("sigma2_m2")] \
+            and used.get("sigma2_m2", s2.value) <= B["sigma2_m2"][0] * (1 + 1e-9):
         for k in ("beta_per_s", "omega_rad_per_s"):
             if k in free:
                 dv = getattr(defaults, k)
@@ -506,7 +542,7 @@ def calibrate(runs: list[Epochs], start: NoiseParams, free: list[str], *, with_b
         f_ml = nll(np.array([_to_u(q, keep_ml[q], B) for q in free]))
         if f_def - f_ml > 1.92:
             used[k] = keep_ml[k]
-            est[k] = ParamEstimate(keep_ml[k], e.ci95, "identified", False,
+            est[k] = ParamEstimate(keep_ml[k], e.ci95, "default (undetermined)", False,
                                    f"loosely determined (95 % interval {e.ci95[0]:.3g}-"
                                    f"{e.ci95[1]:.3g}): the maximum-likelihood value is kept, the "
                                    f"default fits the log worse")

@@ -209,9 +209,19 @@ def _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update):
                          ground_skip=fl.ground_effect_mode == "skip",
                          ground_scale=fl.ground_effect_scale, lat_deg=float(inp.lat_deg),
                          gravity_alt_offset_m=float(inp.baro_to_amsl_m))
-    tr = run_filter(mdl, t_imu, tau, zb, f_down_mps2=f, ins_alt_m=inp.ins_alt_m,
-                    ins_vz_mps=inp.ins_vz_mps, options=opts, allow_update=allow_update,
-                    q_extra=qgap)
+    def run(sl):
+        ti = slice(max(int(np.searchsorted(t_imu, tau[sl.start], "left")) - 1, 0),
+                   int(np.searchsorted(t_imu, tau[sl.stop - 1], "right")) + 1)
+        ff = None if f is None else f[ti]
+        ia = None if inp.ins_alt_m is None else np.asarray(inp.ins_alt_m, float)[ti]
+        iv = None if inp.ins_vz_mps is None else np.asarray(inp.ins_vz_mps, float)[ti]
+        o = opts if sl.start == 0 else replace(opts, v0_mps=0.0)
+        return run_filter(mdl, t_imu[ti], tau[sl], zb[sl], f_down_mps2=ff, ins_alt_m=ia,
+                          ins_vz_mps=iv, options=o,
+                          allow_update=None if allow_update is None else allow_update[sl],
+                          q_extra=None if qgap is None else qgap[sl])
+
+    tr = _loop3_runs(inp, cfg, fl, t_imu, tau, zb, run)
     n = mdl.n_states
     pu = tr.upper()     # P^+ packed: the diagonal is columns 0, n, n + (n - 1), ...
     pdiag = np.empty((len(tau), n))
@@ -226,16 +236,131 @@ def _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update):
     return ep, tr
 
 
+#: the loop's output guard restarts it, looks again, at most this many times
+LOOP3_GUARD_ROUNDS = 8
+
+
+def _loop3_runs(inp, cfg, fl, t_imu, tau, zb, run):
+    """The fixed-gain loop run by run: split where the INS or the baro has a gap longer than
+    filter.max_gap_s (the loop restarts from the baro after it, as the self-calibrating
+    filter does: integrating a gap's missing specific force took a loop 350 km away), and
+    restarted from the baro wherever its output leaves the baro beyond the config's own
+    baro-error bound (core/guard.py), ``track.guard`` saying where.  ``run(slice)`` runs
+    core.fusion.run_filter on the epochs of one run."""
+    from .guard import GUARD_MIN_S, departures
+    from .runs import segment
+
+    p = noise_params(cfg)
+    gaps = [(g.start_s, g.end_s) for g in inp.gaps if g.sensor == "imu"]
+    gap_s = gap_threshold(tau, fl.max_gap_s)
+    rate = max(p.beta_per_s, p.omega_rad_per_s)
+    restarts = []
+    for attempt in range(LOOP3_GUARD_ROUNDS + 1):
+        seg = segment(tau, gaps, t_imu[0], t_imu[-1], gap_s, restarts=restarts)
+        if len(seg.runs) == 1 and seg.runs[0] == (0, len(tau)):
+            tr = run(slice(0, len(tau)))
+        else:
+            tr = _joined([(a, b, run(slice(a, b))) for a, b in seg.runs], tau, zb,
+                         p.white_noise_std_m, set(restarts))
+        if attempt == LOOP3_GUARD_ROUNDS:
+            break
+        fused = tr.Xf[:, 0]
+        std = np.sqrt(np.abs(tr.upper()[:, 0]))
+        dep = departures(tau, fused, std, zb, p.sigma2_m2, rate, p.white_noise_std_m)
+        new = []
+        for a, b in dep:     # a departure from a restart: restart again further on in it
+            while a in restarts and a < b:
+                a = int(np.searchsorted(tau, tau[a] + GUARD_MIN_S, "left"))
+            if a < b and a not in restarts:
+                new.append(a)
+        if not new:
+            break
+        restarts = sorted(restarts + new)
+    guard = []
+    if restarts:
+        guard.append(f"the fused altitude left the baro beyond the model's bound at "
+                     f"{', '.join(f'{tau[a]:.1f} s' for a in restarts[:5])}"
+                     f"{' ...' if len(restarts) > 5 else ''}: the loop restarts from the baro "
+                     f"there (status reanchored); check the IMU and attitude (baroins inspect)")
+    object.__setattr__(tr, "guard", tuple(guard))   # (frozen: set once, here)
+    return tr
+
+
+def _joined(parts, tau, zb, white_m: float, restarts=frozenset()):
+    """One FilterTrack over every epoch from the runs' (start, stop, track): epochs in no run
+    (no INS there) are the baro, status gap; a run's first epoch after another's is gap, or
+    reanchored where the output guard restarted it."""
+    from .fusion import FilterTrack
+    from .status import Status
+
+    m = len(tau)
+    t0 = parts[0][2]
+    n = t0.Xf.shape[1]
+    nu = t0.upper().shape[1]
+    Xp = np.full((m, n), np.nan)
+    Xf = np.full((m, n), np.nan)
+    Xp[:, 0] = Xf[:, 0] = zb
+    K = np.full((m, n), np.nan)
+    Pu = np.zeros((m, nu))
+    Pu[:, 0] = white_m ** 2
+    nuv = np.full(m, np.nan)
+    S = np.full(m, np.nan)
+    R = np.full(m, white_m ** 2)
+    st = np.full(m, int(Status.GAP), np.int8)
+    free = np.full(m, np.nan)
+    for i, (a, b, t) in enumerate(parts):
+        Xp[a:b], Xf[a:b], K[a:b], Pu[a:b] = t.Xp, t.Xf, t.K, t.upper()
+        nuv[a:b], S[a:b], R[a:b], st[a:b] = t.innovation_m, t.S_m2, t.R_m2, t.status
+        free[a:b] = t.alt_ins_free_m
+        if a > 0:
+            st[a] = int(Status.REANCHORED if a in restarts else Status.GAP)
+    return FilterTrack(t_s=np.asarray(tau, float), alt_baro_m=np.asarray(zb, float), Xp=Xp,
+                       Xf=Xf, Pp=None, Pf=None, K=K, innovation_m=nuv, S_m2=S, R_m2=R,
+                       status=st, alt_ins_free_m=free, model=t0.model, Pf_upper=Pu)
+
+
+def _baro_outside(ep: dict, tau, zb, ins, cfg) -> dict:
+    """The loop's epoch arrays (on the epochs ``ins``, inside the inertial data) on every
+    epoch: outside it the baro alone, its whole error as the std, status gap (as
+    core/runs.py gives the paper models' epochs without INS)."""
+    from .vertical import Status
+
+    be = cfg.baro_error
+    bstd = math.sqrt(be.sigma2_m2 + be.white_noise_std_m ** 2)
+    out = {}
+    for k, v in ep.items():
+        if v is None or k == "t_s":
+            continue
+        v = np.asarray(v)
+        full = np.full((len(tau),) + v.shape[1:], np.nan if v.dtype.kind == "f" else 0,
+                       dtype=v.dtype if v.dtype.kind != "f" else float)
+        full[ins] = v
+        out[k] = full
+    for k in ("alt_fused_m", "alt_filtered_m"):
+        out[k][~ins] = zb[~ins]
+    for k in ("alt_fused_std_m", "alt_filtered_std_m"):
+        out[k][~ins] = bstd
+    out["alt_baro_m"] = zb
+    out["status"][~ins] = int(Status.GAP)
+    out["t_s"] = tau
+    out.update({k: None for k, v in ep.items() if v is None})
+    return out
+
+
 def noise_params(cfg: Config):
     """core.vertical.NoiseParams from a full config (or what config.resolve_config takes)."""
     from .vertical import NoiseParams
 
     cfg = resolve_config(cfg)
     be, acc = cfg.baro_error, cfg.accelerometer
+    from .physics import KEYS as PHYS
+
     return NoiseParams(accel_psd_m2_per_s3=acc.psd_m2_per_s3,
                        bias_psd_m2_per_s5=acc.bias_psd_m2_per_s5, sigma2_m2=be.sigma2_m2,
                        beta_per_s=be.beta_per_s, omega_rad_per_s=be.omega_rad_per_s,
-                       white_noise_std_m=be.white_noise_std_m, scale=be.scale)
+                       white_noise_std_m=be.white_noise_std_m, scale=be.scale,
+                       ground_height_m=be.ground_height_m,
+                       **{k: getattr(be, k) for k in PHYS})
 
 
 def free_parameters(cfg: Config, with_bias: bool) -> list[str]:
@@ -269,7 +394,10 @@ def _fuse_selfcal(inp, cfg, mdl, fl, t_imu, tau, zb, f, smoothed):
                    alt_offset_m=float(inp.baro_to_amsl_m),
                    imu_gaps=[(g.start_s, g.end_s) for g in inp.gaps if g.sensor == "imu"],
                    baro_gap_s=gap_threshold(tau, fl.max_gap_s),
-                   r_mult=rmul, saturated=_saturation_mask(inp, t_imu))
+                   r_mult=rmul, saturated=_saturation_mask(inp, t_imu),
+                   quiet_stretches=getattr(inp, "quiet_stretches", None),
+                   ground=ground_state(inp, tau),
+                   physics=_physics_inputs(inp))
     prior = Prior(init_alt_std_m=fl.init_alt_std_m, init_vz_std_mps=fl.init_vz_std_mps,
                   bias_init_std_mps2=cfg.accelerometer.bias_init_std_mps2)
     policy = Policy(gate_nis=gate_threshold(fl.gate_probability), max_reject=2)
@@ -287,6 +415,39 @@ def _fuse_selfcal(inp, cfg, mdl, fl, t_imu, tau, zb, f, smoothed):
     return ep, out.calibration
 
 
+def ground_state(inp, tau):
+    """bool per epoch: the log's state says the vehicle is on the ground (landed, or disarmed
+    in a log that shows it armed at least once: a log that never sets the armed flag says
+    nothing by its absence), the last state before each epoch holding; None without a state."""
+    t = getattr(inp, "t_state_s", None)
+    if t is None or len(t) == 0:
+        return None
+    t = np.asarray(t, float)
+    k = np.searchsorted(t, tau, side="right") - 1
+    seen = k >= 0
+    k = np.clip(k, 0, len(t) - 1)
+    out = np.zeros(len(tau), bool)
+    landed = getattr(inp, "landed", None)
+    if landed is not None and len(landed) == len(t):
+        out |= np.asarray(landed, bool)[k]
+    armed = getattr(inp, "armed", None)
+    if armed is not None and len(armed) == len(t) and np.asarray(armed, bool).any():
+        out |= ~np.asarray(armed, bool)[k]
+    out &= seen
+    return out if out.any() else None
+
+
+def _physics_inputs(inp):
+    """core.physics.PhysicsInputs from the AlignedInputs' fields (None for what it lacks)."""
+    from .physics import PhysicsInputs
+
+    g = lambda k: getattr(inp, k, None)          # noqa: E731
+    return PhysicsInputs(t_thrust_s=g("t_thrust_s"), thrust_norm=g("thrust_norm"),
+                         t_air_s=g("t_air_s"), air_body_mps=g("air_body_mps"),
+                         baro_temp_c=g("baro_temp_c"), baro_pressure_pa=g("baro_pressure_pa"),
+                         t_hag_s=g("t_hag_s"), hag_m=g("hag_m"))
+
+
 def _saturation_mask(inp, t_imu):
     """The reader's saturated-sample flags on the IMU clock, if it gives any."""
     sat = getattr(inp, "acc_saturated", None)
@@ -301,11 +462,14 @@ def _free_ins(inp, t_imu, f, tau, zb, out):
     epochs; NaN once it has left any physical range (|h| > 1e7 m)."""
     if f is None:
         h = np.interp(tau, t_imu, inp.ins_alt_m)
-        return h - h[0] + zb[0]
-    from .vertical import free_ins_at
-    v0 = float(out.vz_fused_mps[0]) if np.isfinite(out.vz_fused_mps[0]) else 0.0
-    h = free_ins_at(t_imu, f, tau, float(zb[0]), v0, float(inp.lat_deg), float(inp.baro_to_amsl_m))
-    h[~(np.abs(h) < 1e7)] = np.nan
+        h = h - h[0] + zb[0]
+    else:
+        from .vertical import free_ins_at
+        v0 = float(out.vz_fused_mps[0]) if np.isfinite(out.vz_fused_mps[0]) else 0.0
+        h = free_ins_at(t_imu, f, tau, float(zb[0]), v0, float(inp.lat_deg),
+                        float(inp.baro_to_amsl_m))
+        h[~(np.abs(h) < 1e7)] = np.nan
+    h[(tau < t_imu[0]) | (tau > t_imu[-1])] = np.nan      # no inertial data there
     return h
 
 
@@ -327,12 +491,15 @@ def fuse_inputs(inp: AlignedInputs, cfg: Config, *, model: str | None = None,
     ok = np.isfinite(tb) & np.isfinite(zb)
     tau = tb[ok] - fl.baro_delay_s
     zb = zb[ok]
-    keep = (tau >= t_imu[0]) & (tau <= t_imu[-1])
+    # epochs outside the inertial data are kept: the baro alone there (status gap), so that
+    # an INS stream that ends early (attitude logging stopped) never truncates the output
+    keep = np.ones(len(tau), bool)
     if len(tau):
         keep[1:] &= np.diff(tau) > 0
     tau, zb = tau[keep], zb[keep]
-    if len(tau) < 2:
-        raise InputError(f"only {len(tau)} baro samples fall inside the inertial data "
+    inside = int(np.count_nonzero((tau >= t_imu[0]) & (tau <= t_imu[-1])))
+    if inside < 2:
+        raise InputError(f"only {inside} baro samples fall inside the inertial data "
                          f"({t_imu[0]:.1f}-{t_imu[-1]:.1f} s, baro delay {fl.baro_delay_s} s); "
                          f"check the log's time base or --start/--end")
     f = None if inp.f_down_mps2 is None else np.asarray(inp.f_down_mps2, float)
@@ -340,7 +507,10 @@ def fuse_inputs(inp: AlignedInputs, cfg: Config, *, model: str | None = None,
         raise InputError("no specific force and no external INS altitude; fuse needs one of them")
     calib = None
     if mdl.spec.fixed_gains:
-        ep, tr = _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau, zb, f, allow_update)
+        ins = (tau >= t_imu[0]) & (tau <= t_imu[-1])
+        ep, tr = _fuse_loop3(inp, cfg, mdl, fl, t_imu, tau[ins], zb[ins], f, allow_update)
+        if not ins.all():
+            ep = _baro_outside(ep, tau, zb, ins, cfg)
     else:
         ep, calib = _fuse_selfcal(inp, cfg, mdl, fl, t_imu, tau, zb, f, smoothed)
         tr = ep.pop("_outcome")

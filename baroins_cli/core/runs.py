@@ -35,17 +35,28 @@ class Segmentation:
     baro_only: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
 
-def segment(tau, imu_gaps, t_imu0, t_imu1, baro_gap_s: float) -> Segmentation:
-    """Split epochs at baro gaps (> baro_gap_s) and at IMU gaps [(start, end), ...]."""
+def segment(tau, imu_gaps, t_imu0, t_imu1, baro_gap_s: float, bridged=(),
+            restarts=()) -> Segmentation:
+    """Split epochs at baro gaps (> baro_gap_s) and at IMU gaps [(start, end), ...], but
+    not at the gaps ``bridged`` (logging gaps at rest, core/rest.py)."""
     m = len(tau)
     has_ins = (tau >= t_imu0) & (tau <= t_imu1)
     brk = np.zeros(m, bool)           # brk[k]: a run cannot continue from k-1 to k
     if m > 1:
         brk[1:] = np.diff(tau) > baro_gap_s
+    bridged = [k for k in bridged if 0 < k < m]
+    # an IMU gap inside a bridged interval does not end the run either
+    imu_gaps = [(a, b) for a, b in imu_gaps
+                if not any(a < tau[k] and b > tau[k - 1] for k in bridged)]
     for a, b in imu_gaps:
         has_ins &= ~((tau > a) & (tau < b))
         if m > 1:
             brk[1:] |= (tau[:-1] < b) & (tau[1:] > a)
+    if bridged:
+        brk[np.asarray(bridged, np.int64)] = False
+    for k in restarts:                # the output guard restarts the filter there
+        if 0 < k < m:
+            brk[k] = True
     # a run starts at an epoch with INS after one without, or at a break; it ends at the next
     # start or the next epoch without INS
     start = has_ins.copy()
@@ -163,6 +174,13 @@ class RunInputs:
     baro_gap_s: float
     r_mult: np.ndarray
     saturated: np.ndarray | None = None
+    quiet_stretches: list | None = None     # core.rest.QuietStretch of the IMU
+    ground: np.ndarray | None = None        # bool per epoch: the log's state says on the ground
+    still: np.ndarray | None = None         # int8 per epoch, set by fuse_runs
+    rest_gaps: tuple = ()                   # epochs continuing a run across a gap at rest
+    physics: object = None                  # core.physics.PhysicsInputs
+    reg: dict | None = None                 # its regressors on every epoch (fuse_runs)
+    hag_m: np.ndarray | None = None         # height above ground on every epoch
 
 
 def build_epochs(ri: RunInputs, idx: np.ndarray, p: NoiseParams) -> Epochs:
@@ -192,8 +210,20 @@ def build_epochs(ri: RunInputs, idx: np.ndarray, p: NoiseParams) -> Epochs:
         if short:
             q += gap_noise(t, short, max(0.5, float(np.std(ri.f_down[sl] + gi))))
     v0, v0_var = initial_speed(t, z, dt, dh, dv, p)
+    still = None
+    if ri.still is not None and ri.still.any():
+        # the interval between two kept epochs is at rest when every interval in it is
+        c = np.concatenate([[0], np.cumsum(1 - ri.still.astype(np.int64))])
+        st = np.zeros(len(idx), np.int8)
+        st[1:] = (c[idx[1:] + 1] - c[idx[:-1] + 1]) == 0
+        still = st
+        if st[1]:
+            v0, v0_var = 0.0, 0.0
+    reg = None if not ri.reg else {k: np.ascontiguousarray(u[idx]) for k, u in ri.reg.items()}
+    hag = None if ri.hag_m is None else np.ascontiguousarray(ri.hag_m[idx])
     return Epochs(t_s=t, z_m=z, dt_s=dt, dh_m=dh, dv_mps=dv, q_extra=q,
-                  r_mult=np.ascontiguousarray(ri.r_mult[idx]), v0_mps=v0, v0_var=v0_var)
+                  r_mult=np.ascontiguousarray(ri.r_mult[idx]), v0_mps=v0, v0_var=v0_var,
+                  still=still, reg=reg, hag_m=hag)
 
 
 @dataclass
@@ -218,6 +248,8 @@ class FuseOutcome:
     n_runs: int = 0
     tracks: list = field(default_factory=list)
     var_mean_error_m2: float = math.nan   # variance of the fused altitude error's mean over the log
+    mode: str = "inertial"        # "inertial", or "baro-only" where the INS could not be used
+    guard: list = field(default_factory=list)   # what the output guard did (warning lines)
 
     @property
     def nis(self) -> np.ndarray:
@@ -346,7 +378,7 @@ def _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
 
     est = cal.estimates
     s2 = est.get("sigma2_m2")
-    gm_gone = s2 is not None and s2.source == "identified" and s2.note.startswith("at its lower")
+    gm_gone = s2 is not None and s2.value <= C.BOUNDS["sigma2_m2"][0] * (1 + 1e-9)
     shape_default = [k for k in SHAPE if k in free and k in est and not gm_gone
                      and est[k].source.startswith("default")]
     def far(k):
@@ -375,6 +407,72 @@ def _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
     cal.ml.update({k: v for k, v in c2.ml.items() if k in free2})
     cal.loglik = c2.loglik
     cal.evaluations += c2.evaluations
+
+
+#: chi2(3) 95 %: the correlated baro error's three parameters (sigma2, beta, omega)
+SAFE_GM_LR = 7.815
+#: a correlated baro error completing fewer than this many e-folds or radians over the log is
+#: slow: over it, it looks like the INS's own drift (a bias, a random walk)
+SAFE_SLOW_RATE_T = 6.0
+
+
+def _gm_in_doubt(cal, duration_s: float) -> bool:
+    """The correlated baro error as identified is one the log may not tell from INS drift: one
+    of its parameters undetermined or at a bound, or slower than the log."""
+    est = cal.estimates
+    es = [est.get(k) for k in GM_REFINE]
+    if any(e is not None and (e.source != "identified" or not e.determined
+                              or e.note.startswith("at its")) for e in es):
+        return True
+    p = cal.params
+    return max(p.beta_per_s, p.omega_rad_per_s) * duration_s < SAFE_SLOW_RATE_T
+
+
+def _safe_side(cal, cal_runs, refs, free, with_bias, prior, defaults, duration_s,
+               force: bool = False) -> bool:
+    """When the log cannot tell the INS's drift from a slow baro error, the explanation that
+    keeps the fused altitude with the baro at low frequency: no correlated baro error, unless
+    the likelihood rejects that (a likelihood-ratio test, SAFE_GM_LR), in place.  Without it a
+    51-s flight indoors (mocap truth) read its INS drift as a 0.5-m baro error at beta 0.001
+    and the fused altitude followed the INS away from the baro (1.9x the baro's error)."""
+    from . import calibrate as C
+
+    est = cal.estimates
+    floor = C.BOUNDS["sigma2_m2"][0]
+    s2 = est.get("sigma2_m2")
+    if ("sigma2_m2" not in free or s2 is None or s2.source == "config" or cal.loglik is None
+            or s2.value <= floor * (1 + 1e-9) or not (force or _gm_in_doubt(cal, duration_s))):
+        return False
+    free0 = [k for k in free if k not in GM_REFINE and k in est and est[k].source != "config"]
+    p0 = replace(cal.params, sigma2_m2=floor)
+    c0 = C.calibrate(cal_runs, p0, free0, with_bias=with_bias, prior=prior, refs=refs,
+                     defaults=defaults, starts=3)
+    if c0.loglik is None:
+        return False
+    lr = 2.0 * (cal.loglik - c0.loglik)
+    if lr >= SAFE_GM_LR and not force:
+        return False
+    why = (f"the log cannot tell a slow baro error from the INS's drift (likelihood ratio "
+           f"{max(lr, 0.0):.2f} < {SAFE_GM_LR}): none is assumed, the safe side (the fused "
+           f"altitude follows the baro at low frequency)")
+    for k in free0:
+        e = c0.estimates.get(k)
+        if e is not None:
+            est[k] = e
+    est["sigma2_m2"] = C.ParamEstimate(floor, s2.ci95, "default (undetermined)", False, why)
+    for k in SHAPE:
+        e = est.get(k)
+        if e is not None and e.source != "config":
+            dv = getattr(defaults or cal.params, k)
+            est[k] = C.ParamEstimate(dv, None, "default (undetermined)", False,
+                                     "no correlated baro error assumed (see sigma2_m2)")
+            c0.params = replace(c0.params, **{k: dv})
+    cal.params = c0.params
+    cal.ml.update(c0.ml)
+    cal.loglik = c0.loglik
+    cal.evaluations += c0.evaluations
+    cal.message = (cal.message + "; " if cal.message else "") + why
+    return True
 
 
 # the white noise and the accelerometer's set the size of the innovations the fused output
@@ -416,7 +514,8 @@ def _refine_candidate(e) -> bool:
     if e.source == "identified":
         return e.determined and not e.note.startswith("at its")
     # flat where the reference's share decided, the baro's innovations may pin it
-    return e.source == "default (undetermined)" and e.ci95 is not None
+    return (e.source == "default (undetermined)" and e.ci95 is not None
+            and not e.note.startswith("at its"))
 
 
 def _newton(nll, u, lo, hi, h):
@@ -484,9 +583,13 @@ def _refine_on_all_epochs(cal, runs, with_bias, prior, joint_runs=None, joint_re
     there first (the reference's own parameters held), and the intervals of FULL_REFINE on every
     epoch then widened by what the others' uncertainty adds to theirs on the joint epochs.
     About 20 passes over the log (~0.5 s on an hour at 50 Hz), and 60 over the joint epochs."""
+    from . import calibrate as C
+
     est = cal.estimates
     names = [k for k in FULL_REFINE if k in est and _refine_candidate(est[k])]
     gm = [k for k in GM_REFINE if k in est and _refine_candidate(est[k])]
+    if cal.params.sigma2_m2 <= C.BOUNDS["sigma2_m2"][0] * (1 + 1e-9):
+        gm = []          # no correlated baro error: its time constants mean nothing
     inflate = {}
     if gm and joint_runs is not None:
         keep = (cal.params, dict(est))
@@ -562,6 +665,12 @@ def _refine(cal, runs, with_bias, prior, names, inflate, note, refs=None,
         var[j] *= inflate.get(k, 1.0)
     wide = [k for j, k in enumerate(names) if j in fr and math.exp(3.92 * math.sqrt(var[j]))
             > C.FLAT_FACTOR]
+    for j in at:          # held at a bound that the log allows it far from: flat too
+        lower = u[j] <= lo[j] + 1e-3
+        r = _bound_reach(g[j], cov_all[j, j] * inflate.get(names[j], 1.0), lo[j], hi[j], u[j],
+                         lower)
+        if abs(r - u[j]) > math.log(C.FLAT_FACTOR):
+            wide.append(names[j])
     if wide:      # still flat: the others alone (and these as they were)
         rest = [k for k in names if k not in wide]
         return (_refine(cal, runs, with_bias, prior, rest, inflate, note, refs, base) if rest
@@ -598,6 +707,66 @@ def _refine(cal, runs, with_bias, prior, names, inflate, note, refs=None,
     return out, [names[j] for j in at]
 
 
+def _identify(ri, seg, runs, mk, params, free, with_bias, prior, defaults, t_ref, alt_ref,
+              max_cal_epochs):
+    """The identification of the free parameters on the runs (decimated to at most
+    max_cal_epochs epochs, the reference a measurement where there is one): (calibration,
+    the decimated runs, their references, the free parameters with the reference's)."""
+    from . import calibrate as C
+
+    total = sum(len(r) for r in runs)
+    cap = max_cal_epochs or C.MAX_EPOCHS
+    d = int(math.ceil(total / cap))
+    cal_runs = runs if d <= 1 else [mk(i) for i in (cal_subset(a, b, d) for a, b in seg.runs)
+                                    if len(i) >= 5]
+    refs = None
+    free = list(free)
+    has_ref = t_ref is not None and alt_ref is not None and len(t_ref) >= 10
+    br = C.scale_bracket(ri.tau, ri.z, t_ref, alt_ref) if has_ref else None
+    ref_note = ""
+    if br is not None and (br[1] < 0.9 or br[0] > 1.1):
+        # no plausible scale maps the reference's height changes onto the baro's: the
+        # reference is wrong (or another quantity); it would teach the model its own errors
+        has_ref = False
+        ref_note = (f"the reference's height changes disagree with the baro's (slopes "
+                    f"{br[0]:.2f}-{br[1]:.2f}, air temperature allows 0.9-1.1): the "
+                    f"reference was left out of the identification")
+    def refs_for(rs, stride):
+        # one sample an epoch where the epochs are decimated
+        return [Reference.map_to(r.t_s, t_ref, alt_ref, max_per_epoch=1 if stride > 1
+                                 else None) for r in rs]
+    if has_ref:
+        refs = refs_for(cal_runs, d)
+        free += ["ref_white_std_m", "ref_rw_psd_m2_per_s", "ref_delay_s"]
+    cal = C.calibrate(cal_runs, params, list(free), with_bias=with_bias, prior=prior,
+                      refs=refs, defaults=defaults, starts=3)
+    cal.decimation = d
+    ml = {k: cal.ml.get(k, getattr(cal.params, k)) for k in ("scale", "ref_delay_s")}
+    vet_delay(cal)
+    _scale_with_drifting_reference(cal, cal_runs, refs, with_bias, prior, defaults)
+    if ref_note:
+        cal.message = (cal.message + "; " if cal.message else "") + ref_note
+    t_ref_at = t_ref
+    if has_ref and br is not None and cal.params.ref_delay_s != 0.0:
+        # the reference's samples where they belong in time: a lagging GPS along a climb
+        # tilts the baro/reference slopes by the lag times the climb rate
+        t_ref_at = np.asarray(t_ref, float) - cal.params.ref_delay_s
+        br = C.scale_bracket(ri.tau, ri.z, t_ref_at, alt_ref) or br
+    _vet_scale(cal, br, ri, t_ref_at, alt_ref)
+    _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
+    _safe_side(cal, cal_runs, refs, free, with_bias, prior, defaults,
+               float(ri.tau[-1] - ri.tau[0]))
+    joint_runs = joint_refs = None
+    if d > 1:          # (a log identified on every epoch has nothing more to tell)
+        k_joint = joint_stride(total, float(np.median(np.diff(ri.tau))), cal.params)
+        joint_runs = runs if k_joint <= 1 else [
+            r for r in (mk(np.arange(a, b, k_joint)) for a, b in seg.runs) if len(r) >= 5]
+        if refs is not None:     # as on the subset (its latency is the likelihood's)
+            joint_refs = refs_for(joint_runs, k_joint)
+    _refine_on_all_epochs(cal, runs, with_bias, prior, joint_runs, joint_refs)
+    return cal, cal_runs, refs, free
+
+
 def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bool,
               policy: Policy, smooth: bool, free=(), defaults: NoiseParams | None = None,
               t_ref=None, alt_ref=None, max_cal_epochs: int | None = None) -> FuseOutcome:
@@ -605,65 +774,155 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
     from . import calibrate as C
 
     m = len(ri.tau)
-    seg = segment(ri.tau, ri.imu_gaps, ri.t_imu[0], ri.t_imu[-1], ri.baro_gap_s)
-    pivot = float(ri.z[0])
+    if ri.quiet_stretches and ri.still is None:
+        from .rest import rest_plan
+        plan = rest_plan(ri.tau, ri.z, ri.quiet_stretches, params.white_noise_std_m, ri.ground)
+        ri = replace(ri, still=plan.still, rest_gaps=plan.bridged)
+    seg = segment(ri.tau, ri.imu_gaps, ri.t_imu[0], ri.t_imu[-1], ri.baro_gap_s, ri.rest_gaps)
+    # the scale pivots on the first baro sample with INS (baro-only epochs before the inertial
+    # data starts must not move the fused altitude where the INS is)
+    pivot = float(ri.z[seg.runs[0][0]] if seg.runs else ri.z[0])
+    free = list(free)
+    phys, idle = [], []
+    if ri.physics is not None and ri.reg is None:
+        before = [k for k in free if k in C.PHYSICS]
+        ri, free = _with_physics(ri, free, params)
+        phys = [k for k in free if k in C.PHYSICS]
+        idle = [k for k in before if k not in phys]
 
     def mk(idx):
         ep = build_epochs(ri, idx, params)
         return Epochs(**{**ep.__dict__, "pivot_m": pivot})
 
     runs = [mk(np.arange(a, b)) for a, b in seg.runs]
-    cal = None
+    cal = cal_runs = refs = None
     if free and runs:
-        total = sum(len(r) for r in runs)
-        cap = max_cal_epochs or C.MAX_EPOCHS
-        d = int(math.ceil(total / cap))
-        cal_runs = runs if d <= 1 else [mk(i) for i in (cal_subset(a, b, d) for a, b in seg.runs)
-                                        if len(i) >= 5]
-        refs = None
-        free = list(free)
-        has_ref = t_ref is not None and alt_ref is not None and len(t_ref) >= 10
-        br = C.scale_bracket(ri.tau, ri.z, t_ref, alt_ref) if has_ref else None
-        ref_note = ""
-        if br is not None and (br[1] < 0.9 or br[0] > 1.1):
-            # no plausible scale maps the reference's height changes onto the baro's: the
-            # reference is wrong (or another quantity); it would teach the model its own errors
-            has_ref = False
-            ref_note = (f"the reference's height changes disagree with the baro's (slopes "
-                        f"{br[0]:.2f}-{br[1]:.2f}, air temperature allows 0.9-1.1): the "
-                        f"reference was left out of the identification")
-        def refs_for(rs, stride):
-            # one sample an epoch where the epochs are decimated
-            return [Reference.map_to(r.t_s, t_ref, alt_ref, max_per_epoch=1 if stride > 1
-                                     else None) for r in rs]
-        if has_ref:
-            refs = refs_for(cal_runs, d)
-            free += ["ref_white_std_m", "ref_rw_psd_m2_per_s", "ref_delay_s"]
-        cal = C.calibrate(cal_runs, params, list(free), with_bias=with_bias, prior=prior,
-                          refs=refs, defaults=defaults, starts=3)
-        cal.decimation = d
-        ml = {k: cal.ml.get(k, getattr(cal.params, k)) for k in ("scale", "ref_delay_s")}
-        vet_delay(cal)
-        _scale_with_drifting_reference(cal, cal_runs, refs, with_bias, prior, defaults)
-        if ref_note:
-            cal.message = (cal.message + "; " if cal.message else "") + ref_note
-        t_ref_at = t_ref
-        if has_ref and br is not None and cal.params.ref_delay_s != 0.0:
-            # the reference's samples where they belong in time: a lagging GPS along a climb
-            # tilts the baro/reference slopes by the lag times the climb rate
-            t_ref_at = np.asarray(t_ref, float) - cal.params.ref_delay_s
-            br = C.scale_bracket(ri.tau, ri.z, t_ref_at, alt_ref) or br
-        _vet_scale(cal, br, ri, t_ref_at, alt_ref)
-        _refit_given_held(cal, cal_runs, refs, free, with_bias, prior, defaults, ml)
-        joint_runs = joint_refs = None
-        if d > 1:          # (a log identified on every epoch has nothing more to tell)
-            k_joint = joint_stride(total, float(np.median(np.diff(ri.tau))), cal.params)
-            joint_runs = runs if k_joint <= 1 else [
-                r for r in (mk(np.arange(a, b, k_joint)) for a, b in seg.runs) if len(r) >= 5]
-            if refs is not None:     # as on the subset (its latency is the likelihood's)
-                joint_refs = refs_for(joint_runs, k_joint)
-        _refine_on_all_epochs(cal, runs, with_bias, prior, joint_runs, joint_refs)
+        cal, cal_runs, refs, free = _identify(ri, seg, runs, mk, params,
+                                              [k for k in free if k not in phys], with_bias,
+                                              prior, defaults, t_ref, alt_ref, max_cal_epochs)
+        if phys:
+            verdict = _physics_test(cal, cal_runs, refs, free, phys, with_bias, prior, defaults)
+            adopted = [k for k in phys if verdict.get(k, (0, 0, False))[2]]
+            veto = ""
+            if adopted:     # identified again with the adopted coefficients free
+                before = cal, cal_runs, refs, free
+                cal, cal_runs, refs, free = _identify(
+                    ri, seg, runs, mk, replace(cal.params, **{k: verdict[k][0] for k in adopted}),
+                    [k for k in free if k not in C.REF_ONLY or k == "scale"] + adopted,
+                    with_bias, prior, defaults, t_ref, alt_ref, max_cal_epochs)
+                veto = _reference_veto(ri, seg, runs, before[0], cal, prior, with_bias, policy,
+                                       smooth, pivot, t_ref, alt_ref)
+                if veto:
+                    cal, cal_runs, refs, free = before
+                    verdict = {k: (v, ci, False, lr) for k, (v, ci, _, lr) in verdict.items()}
+            _physics_estimates(cal, verdict, idle, veto)
+        elif idle:
+            _physics_estimates(cal, {}, idle)
         params = cal.params
+    out, tracks, var_mean = _filter_all(ri, seg, runs, params, prior, with_bias, policy, smooth,
+                                        pivot, cal)
+    mode = "inertial"
+    guard = []
+    dep = _departures(out, ri, params, pivot)
+    if dep and cal is not None and _safe_side(cal, cal_runs, refs, free, with_bias, prior,
+                                              defaults, float(ri.tau[-1] - ri.tau[0]), force=True):
+        params = cal.params
+        guard.append(f"the fused altitude left the baro beyond its error model for "
+                     f"{_dep_s(ri.tau, dep):.0f} s: identified again on the safe side (no slow "
+                     f"baro error)")
+        out, tracks, var_mean = _filter_all(ri, seg, runs, params, prior, with_bias, policy,
+                                            smooth, pivot, cal)
+        dep = _departures(out, ri, params, pivot)
+    if dep:
+        seg = segment(ri.tau, ri.imu_gaps, ri.t_imu[0], ri.t_imu[-1], ri.baro_gap_s, ri.rest_gaps,
+                      restarts=[a for a, _ in dep])
+        runs = [mk(np.arange(a, b)) for a, b in seg.runs]
+        guard.append(f"the fused altitude left the baro beyond its error model at "
+                     f"{', '.join(f'{ri.tau[a]:.1f} s' for a, _ in dep[:5])}"
+                     f"{' ...' if len(dep) > 5 else ''} ({_dep_s(ri.tau, dep):.0f} s in all): the "
+                     f"filter restarts from the baro there (status reanchored); the inertial data "
+                     f"cannot be trusted there (check the IMU and attitude: baroins inspect)")
+        out, tracks, var_mean = _filter_all(ri, seg, runs, params, prior, with_bias, policy,
+                                            smooth, pivot, cal, restarts=set(a for a, _ in dep))
+    why = _ins_unusable(cal, out, dep, ri.tau) if cal is not None else None
+    if why:
+        bo = _baro_only(ri, seg, runs, cal, free, with_bias, prior, defaults, refs_all=None)
+        if bo is not None and (_ins_loglik(bo[0], bo[1], with_bias, prior)
+                               >= _ins_loglik(cal, runs, with_bias, prior) - SAFE_GM_LR / 2):
+            cal, bruns = bo
+            params = cal.params
+            mode = "baro-only"
+            guard = [g for g in guard if "restarts from the baro" not in g]
+            guard.append(f"the inertial data cannot be used ({why}): a baro-only smoother "
+                         f"(summary.json mode baro-only); the fused altitude is the baro's, "
+                         f"smoothed; check the IMU and attitude (baroins inspect)")
+            seg = segment(ri.tau, ri.imu_gaps, ri.t_imu[0], ri.t_imu[-1], ri.baro_gap_s,
+                          ri.rest_gaps)
+            runs = bruns
+            out, tracks, var_mean = _filter_all(ri, seg, runs, params, prior, with_bias, policy,
+                                                smooth, pivot, cal)
+        else:
+            guard.append(f"the inertial data are suspect ({why}), but the baro alone explains "
+                         f"the log worse: the fused altitude is kept; check the IMU and attitude "
+                         f"(baroins inspect)")
+    return FuseOutcome(t_s=ri.tau, alt_baro_m=ri.z, alt_fused_m=out["fused"],
+                       alt_fused_std_m=out["fstd"], alt_filtered_m=out["filt"],
+                       alt_filtered_std_m=out["filtstd"], vz_fused_mps=out["vz"],
+                       bias_mps2=out["bias"] if with_bias else None, innovation_m=out["nu"],
+                       S_m2=out["S"], status=out["st"], P_diag=out["P"], K=out["K"],
+                       params=params, calibration=cal, n_runs=len(runs), tracks=tracks,
+                       var_mean_error_m2=float(var_mean) if smooth else math.nan,
+                       mode=mode, guard=guard)
+
+
+#: baro-only epochs within this of a run's first or last epoch take the run's state carried
+#: to them (constant vertical speed), weighed with the baro
+EDGE_S = 5.0
+
+
+def _edges(out, tau, seg, tracks, params, bstd) -> None:
+    """The baro-only epochs just before the first run starts or after the last one ends (the
+    baro logging a moment before the IMU, or after it stops): the run's edge state carried
+    there at constant vertical speed, its variance grown by the accelerometer noise, weighed
+    with the baro (inverse variances; in place).  The filtered altitude takes the filter's last state
+    after a run only: before one, it has seen nothing of it."""
+    if not seg.runs:
+        return
+    run_of = np.full(len(tau), -1)
+    for i, (a, b) in enumerate(seg.runs):
+        run_of[a:b] = i
+    vb = bstd ** 2
+    q = params.accel_psd_m2_per_s3
+    # the log's own edges only: inside the log, epochs between two runs (an IMU gap) stay the
+    # baro's, as the filter that restarts after them knows nothing of them
+    edges = [(seg.runs[0], tracks[0], "before"), (seg.runs[-1], tracks[-1], "after")]
+    for (a, b), tr, which in edges:
+        Xs = tr.Xs if tr.Xs is not None else tr.Xf
+        Ps = tr.Ps if tr.Ps is not None else tr.Pf
+        for side, j, ks in (("before", 0, range(a - 1, -1, -1)), ("after", -1, range(b, len(tau)))):
+            if side != which:
+                continue
+            for k in ks:
+                dt = float(tau[k] - tau[a if side == "before" else b - 1])
+                if run_of[k] >= 0 or abs(dt) > EDGE_S:
+                    break
+                for key, skey, X, P in (("fused", "fstd", Xs, Ps), ("filt", "filtstd", tr.Xf, tr.Pf)):
+                    if key == "filt" and side == "before":
+                        continue
+                    xe = X[j, 0] + X[j, 1] * dt
+                    ve = P[j, 0, 0] + 2 * P[j, 0, 1] * dt + P[j, 1, 1] * dt * dt + q * abs(dt) ** 3 / 3
+                    w = (1 / ve) / (1 / ve + 1 / vb)
+                    out[key][k] = w * xe + (1 - w) * out[key][k]
+                    out[skey][k] = math.sqrt(1 / (1 / ve + 1 / vb))
+                out["vz"][k] = Xs[j, 1]
+
+
+def _filter_all(ri, seg, runs, params, prior, with_bias, policy, smooth, pivot, cal,
+                restarts=frozenset()):
+    """Filter (and smooth) every run; the per-epoch arrays over the log (epochs outside the
+    runs get the baro), the run tracks and the variance of the mean error.  ``restarts``: run
+    starts where the output guard restarted the filter (status reanchored, not gap)."""
+    m = len(ri.tau)
     ni = 3 if with_bias else 2
     nx = ni + 2
     out = dict(fused=np.array(ri.z, float), fstd=np.full(m, np.nan), filt=np.array(ri.z, float),
@@ -697,13 +956,14 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         out["nu"][sl] = -tr.innovation_m
         out["S"][sl] = tr.S_m2
         st = tr.status.copy()
-        if a > 0:
-            st[0] = int(Status.GAP)       # the filter restarts here
+        if a > 0:                         # the filter restarts here
+            st[0] = int(Status.REANCHORED if a in restarts else Status.GAP)
         out["st"][sl] = st
         out["P"][sl] = np.diagonal(tr.Pf, axis1=1, axis2=2)
         Kr = tr.K.copy()
         Kr[:, ni:] *= -1.0
         out["K"][sl] = Kr
+    _edges(out, ri.tau, seg, tracks, params, bstd)
     # an identified scale is known only to its interval: that uncertainty grows with the height
     # above the pivot and is in no filter covariance (the filter takes the scale as given)
     e = cal.estimates.get("scale") if cal is not None else None
@@ -718,10 +978,207 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         out["fstd"] = np.sqrt(out["fstd"] ** 2 + add)
         out["filtstd"] = np.sqrt(out["filtstd"] ** 2 + add)
         var_mean += (sd_s * np.mean(out["fused"] - pivot) / s) ** 2
-    return FuseOutcome(t_s=ri.tau, alt_baro_m=ri.z, alt_fused_m=out["fused"],
-                       alt_fused_std_m=out["fstd"], alt_filtered_m=out["filt"],
-                       alt_filtered_std_m=out["filtstd"], vz_fused_mps=out["vz"],
-                       bias_mps2=out["bias"] if with_bias else None, innovation_m=out["nu"],
-                       S_m2=out["S"], status=out["st"], P_diag=out["P"], K=out["K"],
-                       params=params, calibration=cal, n_runs=len(runs), tracks=tracks,
-                       var_mean_error_m2=float(var_mean) if smooth else math.nan)
+    return out, tracks, var_mean
+
+
+def _departures(out, ri, params, pivot) -> list:
+    """core/guard.py's departures of the fused (and the filtered) altitude from the baro."""
+    from .guard import departures
+
+    zb = pivot + (np.asarray(ri.z, float) - pivot) / params.scale
+    rate = max(params.beta_per_s, params.omega_rad_per_s)
+    s2 = params.sigma2_m2
+    dep = departures(ri.tau, out["fused"], out["fstd"], zb, s2, rate, params.white_noise_std_m)
+    dep += departures(ri.tau, out["filt"], out["filtstd"], zb, s2, rate, params.white_noise_std_m)
+    if not dep:
+        return []
+    dep.sort()
+    merged = [list(dep[0])]
+    for a, b in dep[1:]:
+        if a <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], b)
+        else:
+            merged.append([a, b])
+    return [(a, b) for a, b in merged]
+
+
+def _dep_s(tau, dep) -> float:
+    return float(sum(tau[b - 1] - tau[a] for a, b in dep))
+
+
+#: the INS is unusable when the identified accelerometer noise reaches this share of its bound
+A_UNUSABLE_SHARE = 0.5
+#: an identified A beyond this (m^2/s^3: 0.3 m/s/sqrt(s) of velocity random walk, 5x the
+#: noisiest real log of the dev set, a vibrating 25 Hz copter's 0.06) says the INS disagrees
+#: with the baro: the baro-only model is tried against it
+A_SUSPECT_M2_PER_S3 = 0.3
+
+
+def _ins_unusable(cal, out, dep, tau) -> str | None:
+    """Why the inertial data cannot be used (A at its upper bound, the innovations' NIS far out
+    of band, the output guard restarting over a quarter of the log), or None."""
+    from . import calibrate as C
+
+    e = cal.estimates.get("accel_psd_m2_per_s3")
+    if e is not None and e.source != "config" and e.value >= A_UNUSABLE_SHARE * C.BOUNDS[
+            "accel_psd_m2_per_s3"][1]:
+        return f"the accelerometer noise the likelihood needs is {e.value:.3g} m^2/s^3, at its bound"
+    if e is not None and e.source != "config" and e.value >= A_SUSPECT_M2_PER_S3:
+        return (f"the accelerometer noise the likelihood needs is {e.value:.3g} m^2/s^3, beyond "
+                f"any IMU's: the INS barely constrains the altitude")
+    nis = out["nu"] ** 2 / out["S"]
+    nis = nis[np.isfinite(nis)]
+    if len(nis) > 30:
+        m = float(np.mean(np.minimum(nis, 100.0)))
+        if m > 3.0:
+            return f"mean NIS {m:.1f}"
+    if dep and _dep_s(tau, dep) > 0.25 * float(tau[-1] - tau[0]):
+        return f"the fused altitude left the baro for {_dep_s(tau, dep):.0f} s"
+    return None
+
+
+def _ins_loglik(cal, runs, with_bias, prior) -> float:
+    """The innovation log-likelihood of the runs with the INS, at cal's parameters."""
+    from . import calibrate as C
+    from .vertical import loglik
+
+    pol = Policy(huber_nis=C.HUBER_NIS)
+    return float(sum(loglik(r, cal.params, prior, with_bias, pol) for r in runs if len(r) >= 5))
+
+
+def _baro_only(ri, seg, runs, cal, free, with_bias, prior, defaults, refs_all=None):
+    """(calibration, runs) of the baro alone: the INS increments zeroed, so that the INS states
+    become a kinematic model (white acceleration of PSD A: the vehicle's own motion) and the
+    filter a smoother of the baro; A and the baro error identified again.  None when nothing
+    can be identified."""
+    from . import calibrate as C
+
+    bruns = [Epochs(**{**ep.__dict__, "dh_m": np.zeros(len(ep)), "dv_mps": np.zeros(len(ep)),
+                       "q_extra": np.zeros((len(ep), 3)), "v0_mps": 0.0, "v0_var": 0.0})
+             for ep in runs]
+    fr = [k for k in free if k in C.CONFIG_KEY and k not in C.REF_ONLY]
+    if not fr:
+        return None
+    p = replace(cal.params, accel_psd_m2_per_s3=1.0)
+    n = sum(len(r) for r in bruns)
+    d = int(math.ceil(n / C.MAX_EPOCHS))
+    sub = bruns if d <= 1 else [Epochs(**{k: (v[i] if isinstance(v, np.ndarray) and len(v) == len(r)
+                                              else v) for k, v in r.__dict__.items()})
+                                for r in bruns for i in [np.arange(0, len(r), d)] if len(i) >= 5]
+    if d > 1:      # the decimated epochs: their intervals are the sum of what they skip
+        sub = [Epochs(**{**r.__dict__, "dt_s": np.diff(r.t_s, prepend=r.t_s[0])}) for r in sub]
+    c = C.calibrate(sub, p, fr, with_bias=with_bias, prior=prior, defaults=defaults, starts=3)
+    return c, bruns
+
+
+
+def _with_physics(ri: RunInputs, free: list, params):
+    """ri with the physics regressors on every epoch, and ``free`` less the physics
+    coefficients the log does not excite (their regressors too small to see)."""
+    from . import calibrate as C
+    from .physics import excited, regressors
+
+    reg = regressors(ri.tau, ri.z, ri.lat_deg, ri.alt_offset_m, ri.physics,
+                     ground_height_m=params.ground_height_m, max_gap_s=max(ri.baro_gap_s, 1.0))
+    from .physics import HAG
+
+    on = set(excited(reg))
+    if ri.physics.hag_m is None:
+        # the ground effect needs the height above ground: from the baro it is as wrong as the
+        # baro's own error (metres), so only a rangefinder determines it
+        on.discard("ground_offset_m")
+    hag = reg.pop(HAG, None)
+    reg.pop("ground_offset_m", None)       # made from hag with the height scale (Epochs.baro)
+    free = [k for k in free if k not in C.PHYSICS or k in on]
+    return replace(ri, reg=reg or None, hag_m=hag), free
+
+
+def _physics_test(cal, cal_runs, refs, free, cand, with_bias, prior, defaults) -> dict:
+    """The likelihood-ratio test of each physics coefficient (in ``cand``) against the model
+    identified without them (``cal``, on ``cal_runs``): the coefficients identified together
+    with the others, then each held at 0 with the others identified again.  Adopted where the
+    ratio reaches chi2(1) 95 %.  Returns coefficient -> (estimate, (lo95, hi95) or None,
+    adopted, likelihood ratio).
+
+    The test is the baro's innovations against the INS alone, the reference left out: a GPS
+    altitude's own errors follow the flight (its filter's lag along climbs and speed changes,
+    multipath near the ground) and would be taken for the baro's (on ArduPilot SITL logs,
+    whose baro has no such terms, four coefficients passed with the GPS in the test and the
+    fused error doubled; none without it)."""
+    from . import calibrate as C
+
+    allf = [k for k in free if k not in C.REF_ONLY or k == "scale"] + list(cand)
+    refs = None
+    c1 = C.calibrate(cal_runs, cal.params, allf, with_bias=with_bias, prior=prior, refs=refs,
+                     defaults=defaults, starts=1)
+    out = {}
+    for k in cand:
+        e = c1.estimates.get(k)
+        if e is None or c1.loglik is None:
+            continue
+        c0 = C.calibrate(cal_runs, replace(c1.params, **{k: 0.0}), [q for q in allf if q != k],
+                         with_bias=with_bias, prior=prior, refs=refs, defaults=defaults,
+                         starts=1)
+        lr = 2.0 * (c1.loglik - c0.loglik) if c0.loglik is not None else math.inf
+        ok = e.source == "identified" and lr >= C.CHI2_1_95
+        out[k] = (float(e.value), e.ci95, bool(ok), float(max(lr, 0.0)))
+    return out
+
+
+def _reference_veto(ri, seg, runs, cal0, cal1, prior, with_bias, policy, smooth, pivot, t_ref,
+                    alt_ref) -> str:
+    """Why the adopted physics terms are not kept, or "": with a reference, the fused altitude
+    they give may not be farther from it (error std, datums removed) than the one without
+    them.  The likelihood ratio can prefer a term that explains a baro error the INS shows by
+    one it does not (a baro that lags, an accelerometer's scale): the reference, an
+    independent height, vetoes it (a 2014 copter's 24 Pa of 'propwash', likelihood ratio 99,
+    moved the fused altitude 6 % farther from its GPS than the baro is)."""
+    if t_ref is None or alt_ref is None or len(t_ref) < 10:
+        return ""
+    tr = np.asarray(t_ref, float)
+    ar = np.asarray(alt_ref, float)
+
+    def spread(cal):
+        out = _filter_all(ri, seg, runs, cal.params, prior, with_bias, policy, smooth, pivot,
+                          cal)[0]
+        ok = np.isfinite(out["fused"])
+        inside = (tr >= ri.tau[ok][0]) & (tr <= ri.tau[ok][-1]) & np.isfinite(ar)
+        e = np.interp(tr[inside], ri.tau[ok], out["fused"][ok]) - ar[inside]
+        return float(np.std(e)) if len(e) >= 10 else math.nan
+
+    s0, s1 = spread(cal0), spread(cal1)
+    if np.isfinite(s0) and np.isfinite(s1) and s1 > s0:
+        return (f"with it the fused altitude is farther from the reference (error std {s1:.3f} "
+                f"m against {s0:.3f} m without)")
+    return ""
+
+
+def _physics_estimates(cal, verdict: dict, idle=(), veto: str = "") -> None:
+    """The calibration's entries for the physics coefficients tested (in place): adopted
+    ones as identified (their estimate from the final identification), the others held at 0
+    with the log's estimate, interval and likelihood ratio in the note.  ``cal.physics`` keeps
+    the test's joint estimates and intervals of every coefficient tested (all of them free
+    together: the interval of one includes what its trade with the others allows, where the
+    final identification's is conditional on the ones not adopted being 0)."""
+    from . import calibrate as C
+
+    cal.physics = dict(verdict)
+    for k in idle:
+        cal.estimates[k] = C.ParamEstimate(0.0, None, "default (not excited)", False,
+                                           "the log does not excite it (its input is missing "
+                                           "or too small to see): 0 is used")
+    for k, (v, ci, ok, lr) in verdict.items():
+        e = cal.estimates.get(k)
+        if ok and e is not None:
+            cal.estimates[k] = C.ParamEstimate(e.value, e.ci95, e.source, e.determined,
+                                               (e.note + "; " if e.note else "") +
+                                               f"adopted: likelihood ratio {lr:.1f} >= "
+                                               f"{C.CHI2_1_95}")
+            continue
+        cal.params = replace(cal.params, **{k: 0.0})
+        why = (f"likelihood ratio {lr:.2f} >= {C.CHI2_1_95}, but {veto}" if veto and
+               lr >= C.CHI2_1_95 else f"likelihood ratio {lr:.2f} < {C.CHI2_1_95}")
+        cal.estimates[k] = C.ParamEstimate(
+            0.0, ci, "default (not adopted)", True,
+            (f"the log's {v:.4g} (95 % {ci[0]:.4g}-{ci[1]:.4g}) " if ci else
+             f"the log's {v:.4g} ") + f"is not adopted: {why}")

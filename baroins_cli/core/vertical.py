@@ -218,6 +218,17 @@ class NoiseParams:
     ref_white_std_m: float = 1.0
     ref_rw_psd_m2_per_s: float = 1e-4
     ref_delay_s: float = 0.0
+    # the baro's physics (core/physics.py): coefficients of known regressors of the baro
+    thrust_pa: float = 0.0
+    wcf_fwd: float = 0.0
+    wcf_bck: float = 0.0
+    wcf_rgt: float = 0.0
+    wcf_lft: float = 0.0
+    wcf_up: float = 0.0
+    wcf_dn: float = 0.0
+    ground_offset_m: float = 0.0
+    ground_height_m: float = 1.0
+    temp_coef_m_per_c: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -308,6 +319,7 @@ def _update(x, P, ph, kg, S, nu, nx):
             P[c, r] = v
 
 
+ZUPT_R_M2PS2 = 1e-4     # zero-velocity pseudo-measurement: (1 cm/s)^2
 _NSLOT = 256      # _kf's table of transitions (a power of 2), probed linearly _NPROBE deep
 _NPROBE = 4
 
@@ -319,7 +331,7 @@ def _kf_kernel(ni: int, nx: int):
     operation for operation (no fast-math), so the results are the same to the bit."""
 
     @njit(cache=True, nogil=True)
-    def _kf(dt, dh, dv, z, qx, rmul, x0, P0, A, Sb, beta, omega, sigma2, R, s, z0,
+    def _kf(dt, dh, dv, z, qx, rmul, still, rz, x0, P0, A, Sb, beta, omega, sigma2, R, s, z0,
             ref_k, ref_dt, ref_z, ref_w, Rr, qrw, gate, max_reject, huber,
             store, Xp, Xf, Pp, Pf, K, NU, S, ST):
         """One pass; returns the innovation log-likelihood (baro and reference updates).
@@ -377,26 +389,44 @@ def _kf_kernel(ni: int, nx: int):
                     Phi = PhiT[slot]
                     Q = QT[slot]
                     dt_last = d
-                # x = Phi x + u
-                for r in range(nx):
-                    acc = 0.0
-                    for c in range(nx):
-                        acc += Phi[r, c] * x[c]
-                    kg[r] = acc
-                for r in range(nx):
-                    x[r] = kg[r]
-                x[0] += dh[k]
-                x[1] += dv[k]
-                # P = Phi P Phi^T + Q (+ extra INS noise), Phi's structure written out
-                _phi_left(P, ni, nx, d, Phi)
-                _phi_right(P, ni, nx, d, Phi)
-                for r in range(nx):
-                    for c in range(nx):
-                        P[r, c] += Q[r, c]
-                P[0, 0] += qx[k, 0]
-                P[0, 1] += qx[k, 1]
-                P[1, 0] += qx[k, 1]
-                P[1, 1] += qx[k, 2]
+                if still[k]:
+                    # at rest: the INS does not move (its states held, no INS process noise but
+                    # the bias walk); the baro error evolves as ever
+                    for r in range(ni, nx):
+                        acc = 0.0
+                        for c in range(ni, nx):
+                            acc += Phi[r, c] * x[c]
+                        kg[r] = acc
+                    for r in range(ni, nx):
+                        x[r] = kg[r]
+                    _phi_left(P, ni, nx, 0.0, Phi)
+                    _phi_right(P, ni, nx, 0.0, Phi)
+                    for r in range(ni, nx):
+                        for c in range(ni, nx):
+                            P[r, c] += Q[r, c]
+                    if ni == 3:
+                        P[2, 2] += Sb * d
+                else:
+                    # x = Phi x + u
+                    for r in range(nx):
+                        acc = 0.0
+                        for c in range(nx):
+                            acc += Phi[r, c] * x[c]
+                        kg[r] = acc
+                    for r in range(nx):
+                        x[r] = kg[r]
+                    x[0] += dh[k]
+                    x[1] += dv[k]
+                    # P = Phi P Phi^T + Q (+ extra INS noise), Phi's structure written out
+                    _phi_left(P, ni, nx, d, Phi)
+                    _phi_right(P, ni, nx, d, Phi)
+                    for r in range(nx):
+                        for c in range(nx):
+                            P[r, c] += Q[r, c]
+                    P[0, 0] += qx[k, 0]
+                    P[0, 1] += qx[k, 1]
+                    P[1, 0] += qx[k, 1]
+                    P[1, 1] += qx[k, 2]
             # ---- baro update: H = [s, 0, (0), 1, 0, (0)]
             pred = z0 + s * (x[0] - z0) + x[ni]
             nu = z[k] - pred
@@ -416,9 +446,13 @@ def _kf_kernel(ni: int, nx: int):
                     # re-anchor: the INS is wrong, not the baro; inflate its variances by what the
                     # run of innovations says, then take the update
                     infl_h = nu * nu
-                    vr = nu / max(run_t, dt[k])
-                    P[0, 0] += infl_h
-                    P[1, 1] += vr * vr
+                    if still[k]:
+                        # at rest the INS is right: the baro has stepped (re-zeroed)
+                        P[ni, ni] += infl_h
+                    else:
+                        vr = nu / max(run_t, dt[k])
+                        P[0, 0] += infl_h
+                        P[1, 1] += vr * vr
                     for r in range(nx):
                         ph[r] = s * P[r, 0] + P[r, ni]
                     Sk = s * ph[0] + ph[ni] + Rk
@@ -451,6 +485,14 @@ def _kf_kernel(ni: int, nx: int):
             elif store:
                 for r in range(nx):
                     K[k, r] = np.nan
+            # ---- zero-velocity update at rest: H = e_v, z = 0
+            if still[k]:
+                for r in range(nx):
+                    ph[r] = P[r, 1]
+                Sz = ph[1] + rz
+                nuz = -x[1]
+                ll += _ll_term(Sz, nuz * nuz / Sz, huber, kappa)
+                _update(x, P, ph, kg, Sz, nuz, nx)
             # ---- reference updates mapped to this epoch: H = [1, d, 0.., 1]
             while ir < nref and ref_k[ir] == k:
                 d = ref_dt[ir]
@@ -480,7 +522,7 @@ def _rts_kernel(ni: int, nx: int):
     """The RTS smoother compiled for one state layout, as :func:`_kf_kernel`."""
 
     @njit(cache=True)
-    def _rts(dt, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh):
+    def _rts(dt, still, A, Sb, beta, omega, sigma2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh):
         """Rauch-Tung-Striebel over one run: Xs, Ps from the filter's stored Xp, Xf, Pp, Pf.
 
         sum_hh[0] receives the sum over every pair of epochs (i, j) of the smoothed altitude
@@ -488,6 +530,8 @@ def _rts_kernel(ni: int, nx: int):
         for k < j: U_k = sum_{j >= k} P(k, j) e_h = Ps_k e_h + C_k U_{k+1}."""
         m = Xf.shape[0]
         Phi = np.zeros((nx, nx))
+        PhiS = np.zeros((nx, nx))
+        PhiU = Phi
         tmp = np.zeros(7)
         C = np.zeros((nx, nx))
         B = np.zeros((nx, nx))
@@ -517,12 +561,24 @@ def _rts_kernel(ni: int, nx: int):
                     _transition(d, ni, nx, A, Sb, beta, omega, sigma2, 0.0, Phi2[last], Q, tmp)
                     d2[last] = d
                 Phi = Phi2[last]
+            if still[k + 1]:
+                # at rest the INS block is the identity (kernel _kf)
+                for r in range(nx):
+                    for c in range(nx):
+                        PhiS[r, c] = Phi[r, c]
+                for r in range(ni):
+                    for c in range(nx):
+                        PhiS[r, c] = 1.0 if r == c else 0.0
+                        PhiS[c, r] = 1.0 if r == c else 0.0
+                PhiU = PhiS
+            else:
+                PhiU = Phi
             # B = Pf Phi^T  (n x n);  C = B Pp^{-1}  ->  C^T = Pp^{-1} B^T (Pp symmetric)
             for r in range(nx):
                 for c in range(nx):
                     acc = 0.0
                     for q in range(nx):
-                        acc += Pf[k, r, q] * Phi[c, q]
+                        acc += Pf[k, r, q] * PhiU[c, q]
                     B[r, c] = acc
             # C = B Pp^{-1}: Cholesky of Pp (small, in place of LAPACK's call overhead).  A pivot
             # lost to rounding (a state fixed by the others: omega = 0 makes the two baro states
@@ -632,6 +688,28 @@ class Epochs:
     v0_mps: float = 0.0
     v0_var: float = 0.0
     pivot_m: float | None = None      # baro altitude at which the scale pivots (None: z_m[0])
+    still: np.ndarray | None = None   # (m,) int8: the interval ending at the epoch is at rest
+    reg: dict | None = None           # physics regressors (core/physics.py) on the epochs
+    hag_m: np.ndarray | None = None   # height above ground on the epochs (the ground effect)
+
+    def baro(self, p) -> np.ndarray:
+        """The baro altitude with the physics terms of p taken off (z_m itself without them)."""
+        if self.reg is None:
+            return self.z_m
+        corr = None
+        for k, u in self.reg.items():
+            c = getattr(p, k, 0.0)
+            if c:
+                corr = c * u if corr is None else corr + c * u
+        if p.ground_offset_m and self.hag_m is not None:
+            g = p.ground_offset_m * np.exp(-self.hag_m / max(p.ground_height_m, 1e-3))
+            corr = g if corr is None else corr + g
+        return self.z_m if corr is None else self.z_m - corr
+
+    def still_mask(self) -> np.ndarray:
+        if self.still is None:
+            return np.zeros(len(self.t_s), np.int8)
+        return self.still
 
     def __len__(self):
         return len(self.t_s)
@@ -656,7 +734,7 @@ def initial(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, ref_z0: f
     so the altitude error is x1 + n (+ the extra init std), correlated with the baro states."""
     ni = 3 if with_bias else 2
     nx = ni + 2 + (ref_z0 is not None)
-    z0 = float(ep.z_m[0])
+    z0 = float(ep.baro(p)[0])
     zp = ep.pivot
     x = np.zeros(nx)
     x[0] = zp + (z0 - zp) / p.scale
@@ -729,7 +807,8 @@ def loglik(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Po
     e1, e2, e3 = np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1)
     e2d = np.zeros((1, 1))
     kf = _KF[(ni, nx)]
-    return float(kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0,
+    return float(kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.baro(p), ep.q_extra, ep.r_mult, ep.still_mask(),
+                     ZUPT_R_M2PS2, x0, P0,
                      p.accel_psd_m2_per_s3, p.bias_psd_m2_per_s5 if with_bias else 0.0,
                      p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2, p.white_noise_std_m ** 2,
                      p.scale, ep.pivot, r.k, r.dt_s - p.ref_delay_s, r.z_m,
@@ -774,7 +853,8 @@ def run(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Polic
     r = Reference.empty()
     Sb = p.bias_psd_m2_per_s5 if with_bias else 0.0
     kf = _KF[(ni, nx)]
-    kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.z_m, ep.q_extra, ep.r_mult, x0, P0,
+    kf(ep.dt_s, ep.dh_m, ep.dv_mps, ep.baro(p), ep.q_extra, ep.r_mult, ep.still_mask(), ZUPT_R_M2PS2,
+       x0, P0,
        p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s, p.sigma2_m2,
        p.white_noise_std_m ** 2, p.scale, ep.pivot, r.k, r.dt_s, r.z_m, np.zeros(0), 1.0, 0.0,
        policy.gate_nis, policy.max_reject, policy.huber_nis, True, Xp, Xf, Pp, Pf, K, nu, S, st)
@@ -782,7 +862,7 @@ def run(ep: Epochs, p: NoiseParams, prior: Prior, with_bias: bool, policy: Polic
     if smooth and m >= 2:
         Xs, Ps = np.empty((m, nx)), np.empty((m, nx, nx))
         sum_hh = np.zeros(1)
-        _RTS[(ni, nx)](ep.dt_s, p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s,
+        _RTS[(ni, nx)](ep.dt_s, ep.still_mask(), p.accel_psd_m2_per_s3, Sb, p.beta_per_s, p.omega_rad_per_s,
                        p.sigma2_m2, Xp, Xf, Pp, Pf, Xs, Ps, sum_hh)
         cov_sum = float(sum_hh[0])
     elif smooth:
