@@ -64,3 +64,22 @@ def test_loop3_guard_restarts_where_the_imu_goes_wrong(flight):
     assert "restarts from the baro" in w
     after = res.t_s > 120
     assert np.nanmax(np.abs(res.alt_fused_m[after] - res.alt_baro_m[after])) < 10.0
+
+
+def test_loop3_on_a_board_at_rest_never_breaks_the_guard(real_logs):
+    """A real board at rest whose IMU is far noisier than loop3's fixed gains assume: the
+    loop left the baro for 57 s at a time after eight rounds of restarts (the model sweep of
+    benchmarks/model_sweep.py); what it cannot follow is now the baro's, and it says so."""
+    import sys
+    from pathlib import Path
+
+    log = real_logs / "realtruth" / "ap_bench_stationary_51.BIN"
+    if not log.exists():
+        pytest.skip("realtruth/ap_bench_stationary_51.BIN not in the dev set")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import model_sweep
+
+    row = model_sweep.check(str(log), "loop3", False)
+    assert row["outcome"] == "ok", row["departures"]
+    run = fuse(str(log), overrides={"filter": {"model": "loop3"}})
+    assert any("could not follow the baro" in w for w in run.result.track.guard)

@@ -268,15 +268,43 @@ def _loop3_runs(inp, cfg, fl, t_imu, tau, zb, run):
         std = np.sqrt(np.abs(tr.upper()[:, 0]))
         dep = departures(tau, fused, std, zb, p.sigma2_m2, rate, p.white_noise_std_m)
         new = []
-        for a, b in dep:     # a departure from a restart: restart again further on in it
-            while a in restarts and a < b:
-                a = int(np.searchsorted(tau, tau[a] + GUARD_MIN_S, "left"))
-            if a < b and a not in restarts:
+        for a, b in dep:
+            if a not in restarts:
                 new.append(a)
+                continue
+            # a departure from a restart (the INS stays wrong): restart every GUARD_MIN_S
+            # through it
+            k = a
+            while True:
+                k = int(np.searchsorted(tau, tau[k] + GUARD_MIN_S, "left"))
+                if k >= b:
+                    break
+                if k not in restarts:
+                    new.append(k)
         if not new:
             break
         restarts = sorted(restarts + new)
+    # what still leaves the baro after the last round is the baro's: the loop cannot follow
+    # the baro there (an IMU far noisier than its fixed gains assume)
+    fused = tr.Xf[:, 0]
+    left = departures(tau, fused, np.sqrt(np.abs(tr.upper()[:, 0])), zb, p.sigma2_m2, rate,
+                      p.white_noise_std_m)
+    if left:
+        from .status import Status
+
+        pu = tr.upper()
+        for a, b in left:
+            tr.Xf[a:b, 0] = zb[a:b]
+            pu[a:b, 0] = p.sigma2_m2 + p.white_noise_std_m ** 2
+            tr.status[a:b] = int(Status.REANCHORED)
+        restarts = sorted(set(restarts) | {a for a, _ in left})
     guard = []
+    if left:
+        guard.append(f"the loop could not follow the baro for "
+                     f"{sum(float(tau[b - 1] - tau[a]) for a, b in left):.0f} s (from "
+                     f"{tau[left[0][0]]:.1f} s): the baro is its output there (status "
+                     f"reanchored); the IMU is far noisier than the loop's fixed gains assume "
+                     f"(use the paper models, which identify its noise)")
     if restarts:
         guard.append(f"the fused altitude left the baro beyond the model's bound at "
                      f"{', '.join(f'{tau[a]:.1f} s' for a in restarts[:5])}"
