@@ -29,6 +29,18 @@ MODELS = [(m, s) for m in ("paper", "paper+bias", "loop3") for s in (True, False
 SUFFIXES = (".bin", ".tlog", ".ulg", ".csv", ".gz", ".xz")
 
 
+def _real_logs() -> Path:
+    """The dev set: $BAROINS_REAL_LOGS, else ../shared/real_logs beside the repository, else
+    /work/shared/real_logs (as tests/conftest.py looks for it)."""
+    import os
+
+    for c in ([os.environ["BAROINS_REAL_LOGS"]] if os.environ.get("BAROINS_REAL_LOGS") else []) + [
+            REPO.parent / "shared" / "real_logs", "/work/shared/real_logs"]:
+        if Path(c).is_dir():
+            return Path(c)
+    return REPO.parent / "shared" / "real_logs"
+
+
 def logs_in(dirs) -> list[Path]:
     out = []
     for d in dirs:
@@ -82,7 +94,7 @@ def _mode(summary):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--logs", nargs="*",
-                    default=[str(REPO.parent / "shared" / "real_logs"), str(REPO / "sample_logs")])
+                    default=[str(_real_logs()), str(REPO / "sample_logs")])
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--out", default=str(REPO / "benchmarks" / "results" / "model_sweep.json"))
     a = ap.parse_args(argv)
