@@ -29,6 +29,25 @@ def test_lone_glitch_found_events_of_several_samples_kept():
     assert not lone_glitches(np.full(50, np.nan), 1.0).any()
 
 
+def test_fast_floor_keeps_a_sample_among_lively_neighbours():
+    """At 100 Hz and above the floor is 0.5 g, but the sample must stand 4x further out than
+    its furthest neighbour: a SITL quadplane's transition (a sample 3 g off among neighbours
+    1 g apart) is kept; the same sample in a quiet hover is a glitch."""
+    from baroins_cli.io.screen import HAMPEL_ACC_FAST_MPS2, HAMPEL_FAST_STANDOUT
+
+    lively = np.array([12.37, 12.45, 12.85, 13.3, 5.06, -17.12, 19.57, 19.81, 14.62, 10.04,
+                       2.59, 8.0, 9.0])
+    assert not lone_glitches(lively, HAMPEL_ACC_FAST_MPS2, quiet_floor=HAMPEL_ACC_FAST_MPS2,
+                             standout=HAMPEL_FAST_STANDOUT).any()
+    quiet = np.full(13, -9.8) + np.random.default_rng(2).normal(0, 0.05, 13)
+    quiet[6] = 0.0
+    np.testing.assert_array_equal(np.flatnonzero(lone_glitches(
+        quiet, HAMPEL_ACC_FAST_MPS2, quiet_floor=HAMPEL_ACC_FAST_MPS2,
+        standout=HAMPEL_FAST_STANDOUT)), [6])
+    # the 5 g floor of a slow log leaves it
+    assert not lone_glitches(quiet, HAMPEL_ACC_MPS2).any()
+
+
 def test_step_and_ramp_are_no_glitches():
     t = np.arange(2000) * 0.01
     step = np.where(t < 10, -9.8, -60.0)        # a sustained change (a climb-out, a launch)
@@ -45,12 +64,16 @@ def sim():
 _read = H.read_bytes
 
 
+@pytest.mark.parametrize("value", [-200.0, 0.0, 9.8])
 @pytest.mark.parametrize("ext", ["bin", "tlog", "ulg", "csv"])
-def test_lone_accelerometer_sample_repaired_in_every_format(sim, ext):
+def test_lone_accelerometer_sample_repaired_in_every_format(sim, ext, value):
+    """-200 m/s^2, and at 100 Hz and above a sample 1 g or 2 g off (acc_z 0 or +9.8 in a
+    hover at -9.8: the poison fuzz's samples that moved the fused RMS by 6-14 %)."""
     imu0 = sim.series.get("imu")
     i = len(imu0) // 2
+    assert 1.0 / np.median(np.diff(imu0.t_s)) >= 100.0
     fs0 = _read(H.log_bytes(sim, ext), ext)
-    fs = _read(H.log_bytes(H.with_value(sim, "imu", "acc_z_mps2", i, -200.0), ext), ext)
+    fs = _read(H.log_bytes(H.with_value(sim, "imu", "acc_z_mps2", i, value), ext), ext)
     assert fs.damage.samples_repaired == 1 and "Hampel" in fs.damage.summary()
     a, b = fs.get("imu"), fs0.get("imu")
     assert len(a) == len(b)

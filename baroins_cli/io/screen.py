@@ -52,7 +52,9 @@ those neighbours lies within half that distance of it: a real impact, launch or 
 in several samples and in the samples around it, and is kept.  A real impact lasts 20 ms or
 more, so below ``HAMPEL_EVENT_HZ`` (100 Hz) one sample may hold all of it (a 25 Hz log of an
 8 g touchdown); there the accelerometer's floor is also the deviation that would change the
-velocity by ``HAMPEL_DV_MPS`` (3 m/s, more than a landing's) over one sample interval.  On
+velocity by ``HAMPEL_DV_MPS`` (3 m/s, more than a landing's) over one sample interval.  At
+100 Hz and above the floor is ``HAMPEL_ACC_FAST_MPS2`` (0.5 g) instead, the sample standing
+``HAMPEL_FAST_STANDOUT`` (4) times further from the median than the furthest neighbour.  On
 the dev set's logs none is touched (docs/robustness.md).  A glitch is replaced from its neighbours (linear
 interpolation; the attitude's roll and pitch unwrapped, a quaternion renormalised), as a
 saturated sample is, and counted (``Damage.samples_repaired`` and a note).
@@ -91,6 +93,14 @@ ANGLE_COLS = ("roll_rad", "pitch_rad", "yaw_rad")
 HAMPEL_HALF = 5
 HAMPEL_K = 8.0
 HAMPEL_ACC_MPS2 = 5 * 9.80665
+#: at 100 Hz and above (a real impact spans several samples) the floor of a lone
+#: accelerometer glitch is 0.5 g: one sample 1-2 g off in a quiet hover moved the fused RMS
+#: by 6-14 % (the poison fuzz); it must still be HAMPEL_K sigma of its neighbours' spread away
+#: (0 samples repaired on the dev set, the sample logs and 30 preset flights)
+HAMPEL_ACC_FAST_MPS2 = 0.5 * 9.80665
+#: ... and it must lie this many times further from its neighbours' median than the furthest
+#: of them (a SITL quadplane's transition holds a sample 3 g off among neighbours 1 g apart)
+HAMPEL_FAST_STANDOUT = 4.0
 HAMPEL_DOWN = 0.5
 HAMPEL_EVENT_HZ = 95.0       # (100 Hz, with room for a clock's jitter)
 HAMPEL_DV_MPS = 3.0
@@ -201,11 +211,13 @@ def screen_stream(s) -> tuple[int, list[str], int, int]:
 
 
 def lone_glitches(x: np.ndarray, floor: float, skip: np.ndarray | None = None,
-                  quiet_floor: float | None = None) -> np.ndarray:
+                  quiet_floor: float | None = None, standout: float = 0.0) -> np.ndarray:
     """Mask of samples of x that are lone glitches by the Hampel test of the module
     docstring (``floor``: the least distance from the neighbours' median that counts;
     ``quiet_floor`` (default ``floor``): the neighbours must lie within half of
-    max(HAMPEL_K sigma, quiet_floor) of their median; ``skip``: samples never flagged).
+    max(HAMPEL_K sigma, quiet_floor) of their median; ``standout``: the sample must also lie
+    this many times further from that median than the furthest neighbour; ``skip``: samples
+    never flagged).
     NaN is never a glitch.  Cost: one pass, plus a median of 10 values per candidate (a sample further than
     ``floor`` from the mean of its two neighbours: a handful in a whole log)."""
     x = np.asarray(x, dtype=float)
@@ -233,6 +245,8 @@ def lone_glitches(x: np.ndarray, floor: float, skip: np.ndarray | None = None,
         far = np.abs(x[cand] - med) > thr
         qthr = thr if quiet_floor is None else np.maximum(HAMPEL_K * sig, quiet_floor)
         quiet = np.max(dev_o, axis=1) <= 0.5 * qthr        # NaN neighbours: not quiet
+        if standout > 0:
+            quiet &= np.abs(x[cand] - med) > standout * np.max(dev_o, axis=1)
     out[cand[far & quiet]] = True
     return out
 
@@ -281,13 +295,17 @@ def _repair_glitches(kind, cols, fixed, bad, sat) -> int:
         d = np.diff(t[::step])
         d = d[d > 0]
         dt = float(np.median(d)) / step if len(d) else 0.0
+        quiet_floor, standout = HAMPEL_ACC_MPS2, 0.0
         if dt > 1.0 / HAMPEL_EVENT_HZ:
             # a slow log: one sample may hold a whole real impact (module docstring)
             floor = max(floor, HAMPEL_DV_MPS / dt)
+        elif dt > 0:
+            floor = quiet_floor = HAMPEL_ACC_FAST_MPS2
+            standout = HAMPEL_FAST_STANDOUT
         total = np.zeros(len(t), bool)
         for c in names:
             v = fixed.get(c, cols[c])
-            m = lone_glitches(v, floor, skip, quiet_floor=HAMPEL_ACC_MPS2)
+            m = lone_glitches(v, floor, skip, quiet_floor=quiet_floor, standout=standout)
             if m.any():
                 fixed[c] = _interp_over(t, np.array(v, dtype=float), m)
                 total |= m
