@@ -657,25 +657,30 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
 
 
 def _quiet(fs: FlightSeries, inp: Input, t_imu, max_gap_s: float):
-    """The stretches where the IMU is still (core.rest.quiet_stretches) on the inertial clock,
-    from the raw specific force and the gyro; None without an IMU."""
+    """The stretches where the IMU is still (core.rest.quiet_stretches), from the raw specific
+    force and the gyro, None without an IMU.  A stretch is a time interval: the samples are
+    taken at about 50 Hz (every k-th of a faster IMU: the std of a subsample estimates the
+    same std, and an hour at 400 Hz took 0.9 s at the full rate)."""
     imu = _pick(fs, "imu", inp.imu_instance)
     acc = ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2")
+    gyr = ("gyr_x_radps", "gyr_y_radps", "gyr_z_radps")
     if imu is None or t_imu is None or len(t_imu) < 2 or not all(imu.has(c) for c in acc):
         return None
     from .core.rest import quiet_stretches
 
-    t, *a = _clean_times(imu.t_s, *(imu.column(c) for c in acc))
-    if len(t) < 2:
+    has_g = all(imu.has(c) for c in gyr)
+    t, *cols = _clean_times(imu.t_s, *(imu.column(c) for c in acc + (gyr if has_g else ())))
+    if len(t) < 3:
         return None
-    f = np.column_stack([np.interp(t_imu, t, c) for c in a])
-    gyro = None
-    gyr = ("gyr_x_radps", "gyr_y_radps", "gyr_z_radps")
-    if all(imu.has(c) for c in gyr):
-        tg, *g = _clean_times(imu.t_s, *(imu.column(c) for c in gyr))
-        if len(tg) >= 2:
-            gyro = np.column_stack([np.interp(t_imu, tg, c) for c in g])
-    return quiet_stretches(t_imu, f, gyro, max_gap_s)
+    dt = float(np.median(np.diff(t[: min(len(t), 20001)])))
+    k = max(1, int(round(QUIET_SAMPLE_S / dt))) if dt > 0 else 1
+    f = np.column_stack([c[::k] for c in cols[:3]])
+    gyro = np.column_stack([c[::k] for c in cols[3:]]) if has_g else None
+    return quiet_stretches(t[::k], f, gyro, max(max_gap_s, 1.5 * k * dt))
+
+
+#: the sampling interval of the stillness test (core.rest.quiet_stretches), s
+QUIET_SAMPLE_S = 0.02
 
 
 def _state_window(t, armed, landed, start_s, end_s):

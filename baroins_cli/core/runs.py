@@ -800,6 +800,9 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
         cal, cal_runs, refs, free = _identify(ri, seg, runs, mk, params,
                                               [k for k in free if k not in phys], with_bias,
                                               prior, defaults, t_ref, alt_ref, max_cal_epochs)
+        quiet = {}
+        if phys:
+            phys, quiet = _physics_screen(cal, cal_runs, phys, with_bias, prior)
         if phys:
             verdict = _physics_test(cal, cal_runs, refs, free, phys, with_bias, prior, defaults)
             adopted = [k for k in phys if verdict.get(k, (0, 0, False))[2]]
@@ -815,9 +818,9 @@ def fuse_runs(ri: RunInputs, params: NoiseParams, prior: Prior, *, with_bias: bo
                 if veto:
                     cal, cal_runs, refs, free = before
                     verdict = {k: (v, ci, False, lr) for k, (v, ci, _, lr) in verdict.items()}
-            _physics_estimates(cal, verdict, idle, veto)
-        elif idle:
-            _physics_estimates(cal, {}, idle)
+            _physics_estimates(cal, {**quiet, **verdict}, idle, veto)
+        elif idle or quiet:
+            _physics_estimates(cal, quiet, idle)
         params = cal.params
     out, tracks, var_mean = _filter_all(ri, seg, runs, params, prior, with_bias, policy, smooth,
                                         pivot, cal)
@@ -1091,6 +1094,43 @@ def _with_physics(ri: RunInputs, free: list, params):
     reg.pop("ground_offset_m", None)       # made from hag with the height scale (Epochs.baro)
     free = [k for k in free if k not in C.PHYSICS or k in on]
     return replace(ri, reg=reg or None, hag_m=hag), free
+
+
+#: a physics candidate whose score test (its likelihood ratio freed alone from the model
+#: identified without it, a quadratic from three likelihoods) stays below this goes no further
+SCREEN_LR = 1.0
+
+
+def _physics_screen(cal, cal_runs, cand, with_bias, prior) -> tuple[list, dict]:
+    """(the candidates worth the likelihood-ratio test, {the others: (estimate, (lo95, hi95),
+    False, ratio)}).  Each is freed alone at the model identified without the physics terms:
+    the log-likelihood at 0 and at +-h gives its slope and curvature, the one-step estimate
+    -g/H, its conditional 95 % interval and ratio g^2/(-H).  Three likelihood passes a
+    candidate, where the full test takes a calibration: on an hour's log whose baro has no
+    such terms the full test of seven candidates took 0.5 s of a 3.7-s fuse."""
+    from . import calibrate as C
+
+    def ll(p):
+        return _ins_loglik(C.Calibration(params=p), cal_runs, with_bias, prior)
+
+    l0 = ll(cal.params)
+    keep, quiet = [], {}
+    for k in cand:
+        h = 0.5 / C.LIN_U.get(k, C.LIN_SCALE)       # half a unit of its linear coordinate
+        lp = ll(replace(cal.params, **{k: h}))
+        lm = ll(replace(cal.params, **{k: -h}))
+        g = (lp - lm) / (2 * h)
+        H = (lp - 2 * l0 + lm) / (h * h)
+        if not (np.isfinite(g) and np.isfinite(H)) or H >= 0:
+            keep.append(k)
+            continue
+        lr = g * g / -H
+        if lr >= SCREEN_LR:
+            keep.append(k)
+            continue
+        v, sd = -g / H, 1.0 / math.sqrt(-H)
+        quiet[k] = (float(v), (float(v - 1.96 * sd), float(v + 1.96 * sd)), False, float(lr))
+    return keep, quiet
 
 
 def _physics_test(cal, cal_runs, refs, free, cand, with_bias, prior, defaults) -> dict:
