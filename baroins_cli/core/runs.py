@@ -887,37 +887,33 @@ def _edges(out, tau, seg, tracks, params, bstd) -> None:
     """The baro-only epochs just before the first run starts or after the last one ends (the
     baro logging a moment before the IMU, or after it stops): the run's edge state carried
     there at constant vertical speed, its variance grown by the accelerometer noise, weighed
-    with the baro (inverse variances; in place).  The filtered altitude takes the filter's last state
-    after a run only: before one, it has seen nothing of it."""
+    with the baro (inverse variances; in place).  The filtered altitude takes the filter's last
+    state after a run only: before one, it has seen nothing of it."""
     if not seg.runs:
         return
-    run_of = np.full(len(tau), -1)
-    for i, (a, b) in enumerate(seg.runs):
-        run_of[a:b] = i
     vb = bstd ** 2
     q = params.accel_psd_m2_per_s3
+    a0, b1 = seg.runs[0][0], seg.runs[-1][1]
     # the log's own edges only: inside the log, epochs between two runs (an IMU gap) stay the
-    # baro's, as the filter that restarts after them knows nothing of them
-    edges = [(seg.runs[0], tracks[0], "before"), (seg.runs[-1], tracks[-1], "after")]
-    for (a, b), tr, which in edges:
+    # baro's, as the filter that restarts after them knows nothing of them.  (tracks, the
+    # edge's index in its track, the edge epoch, the baro-only epochs beyond it, causal)
+    sides = ((tracks[0], 0, a0, range(a0 - 1, -1, -1), False),
+             (tracks[-1], -1, b1 - 1, range(b1, len(tau)), True))
+    for tr, j, e, ks, causal in sides:
         Xs = tr.Xs if tr.Xs is not None else tr.Xf
         Ps = tr.Ps if tr.Ps is not None else tr.Pf
-        for side, j, ks in (("before", 0, range(a - 1, -1, -1)), ("after", -1, range(b, len(tau)))):
-            if side != which:
-                continue
-            for k in ks:
-                dt = float(tau[k] - tau[a if side == "before" else b - 1])
-                if run_of[k] >= 0 or abs(dt) > EDGE_S:
-                    break
-                for key, skey, X, P in (("fused", "fstd", Xs, Ps), ("filt", "filtstd", tr.Xf, tr.Pf)):
-                    if key == "filt" and side == "before":
-                        continue
-                    xe = X[j, 0] + X[j, 1] * dt
-                    ve = P[j, 0, 0] + 2 * P[j, 0, 1] * dt + P[j, 1, 1] * dt * dt + q * abs(dt) ** 3 / 3
-                    w = (1 / ve) / (1 / ve + 1 / vb)
-                    out[key][k] = w * xe + (1 - w) * out[key][k]
-                    out[skey][k] = math.sqrt(1 / (1 / ve + 1 / vb))
-                out["vz"][k] = Xs[j, 1]
+        series = [("fused", "fstd", Xs, Ps)] + ([("filt", "filtstd", tr.Xf, tr.Pf)] if causal else [])
+        for k in ks:
+            dt = float(tau[k] - tau[e])
+            if abs(dt) > EDGE_S:
+                break
+            for key, skey, X, P in series:
+                xe = X[j, 0] + X[j, 1] * dt
+                ve = P[j, 0, 0] + 2 * P[j, 0, 1] * dt + P[j, 1, 1] * dt * dt + q * abs(dt) ** 3 / 3
+                w = (1 / ve) / (1 / ve + 1 / vb)
+                out[key][k] = w * xe + (1 - w) * out[key][k]
+                out[skey][k] = math.sqrt(1 / (1 / ve + 1 / vb))
+            out["vz"][k] = Xs[j, 1]
 
 
 def _filter_all(ri, seg, runs, params, prior, with_bias, policy, smooth, pivot, cal,
