@@ -262,11 +262,10 @@ def _loop3_runs(inp, cfg, fl, t_imu, tau, zb, run):
         else:
             tr = _joined([(a, b, run(slice(a, b))) for a, b in seg.runs], tau, zb,
                          p.white_noise_std_m, set(restarts))
+        dep = departures(tau, tr.Xf[:, 0], np.sqrt(np.abs(tr.upper()[:, 0])), zb, p.sigma2_m2,
+                         rate, p.white_noise_std_m)
         if attempt == LOOP3_GUARD_ROUNDS:
             break
-        fused = tr.Xf[:, 0]
-        std = np.sqrt(np.abs(tr.upper()[:, 0]))
-        dep = departures(tau, fused, std, zb, p.sigma2_m2, rate, p.white_noise_std_m)
         new = []
         for a, b in dep:
             if a not in restarts:
@@ -286,9 +285,7 @@ def _loop3_runs(inp, cfg, fl, t_imu, tau, zb, run):
         restarts = sorted(restarts + new)
     # what still leaves the baro after the last round is the baro's: the loop cannot follow
     # the baro there (an IMU far noisier than its fixed gains assume)
-    fused = tr.Xf[:, 0]
-    left = departures(tau, fused, np.sqrt(np.abs(tr.upper()[:, 0])), zb, p.sigma2_m2, rate,
-                      p.white_noise_std_m)
+    left = dep
     if left:
         from .status import Status
 
