@@ -115,7 +115,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=14)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--formats", default=",".join(LOGS))
-    ap.add_argument("--json", default=None, help="write every result here")
+    ap.add_argument("--json", default=None, help="write every result here (and, as they "
+                    "come, one JSON line each into FILE.partial.jsonl)")
     ap.add_argument("--mode", default="bytes,poison",
                     help="bytes (byte mutations of the sample logs), poison (one sample "
                          "poisoned in a log) or both, comma-separated")
@@ -127,11 +128,16 @@ def main(argv=None) -> int:
     results = []
     import multiprocessing as mp
 
+    # every result as it comes, one JSON line each (a run stopped early keeps its counts)
+    partial = open(a.json + ".partial.jsonl", "w") if a.json else None
     with ProcessPoolExecutor(a.jobs, mp_context=mp.get_context("spawn"), initializer=_init) as ex:
         futs = [ex.submit(_task, *t) for t in tasks]
         for k, fu in enumerate(as_completed(futs), 1):
             r = fu.result()
             results.append(r)
+            if partial:
+                partial.write(json.dumps(r, default=str) + "\n")
+                partial.flush()
             if r["problems"]:
                 plan = r.get("plan")
                 what = (f" [{plan['kind']}.{plan['col']}[{plan['i']}] {plan['label']}]"
@@ -141,6 +147,8 @@ def main(argv=None) -> int:
             if k % 200 == 0:
                 print(f"{k}/{len(tasks)} runs, {time.perf_counter() - t0:.0f} s", flush=True)
     wall = time.perf_counter() - t0
+    if partial:
+        partial.close()
     bad = _report_poison([r for r in results if r.get("mode") == "poison"], fmts)
     results_b = [r for r in results if r.get("mode") != "poison"]
     if not results_b:

@@ -102,10 +102,27 @@ HAMPEL_ACC_FAST_MPS2 = 0.5 * 9.80665
 #: of them (a SITL quadplane's transition holds a sample 3 g off among neighbours 1 g apart)
 HAMPEL_FAST_STANDOUT = 4.0
 HAMPEL_DOWN = 0.5
+#: a lone baro or reference altitude this far (and HAMPEL_K sigma) from its neighbours'
+#: median, standing HAMPEL_FAST_STANDOUT times further out than the furthest of them, is
+#: dropped: one +55 m baro sample (a poison the 300 m/s spike rule lets through) moved the
+#: identification and the fused RMS by +7 %
+HAMPEL_BARO_M = 5.0
 HAMPEL_EVENT_HZ = 95.0       # (100 Hz, with room for a clock's jitter)
 HAMPEL_DV_MPS = 3.0
+#: below HAMPEL_EVENT_HZ a sample that the fast rule finds alone is kept only when another
+#: channel of the same IMU sample shows the event too: further than HAMPEL_OTHER_K sigma of
+#: its own neighbours and than its floor (a tumble of log0041 at 25 Hz moved acc_x 4 m/s^2
+#: with acc_y 7 m/s^2; a quadplane's transition at 4 Hz moved every axis and the gyro)
+HAMPEL_OTHER_K = 4.0
+#: ... or when the baro's vertical speed changes across it as its velocity increment says
+#: (a touchdown ends a descent; a glitch changes nothing): line fits of this many seconds of
+#: baro samples each side
+HAMPEL_BARO_WINDOW_S = 1.0
+HAMPEL_OTHER_ACC_MPS2 = 0.05 * 9.80665
+HAMPEL_OTHER_GYR_RADPS = 0.05
 
 ACC_COLS = ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2")
+GYR_COLS = ("gyr_x_radps", "gyr_y_radps", "gyr_z_radps")
 _REQUIRED_LIMITS = {
     "acc_x_mps2": MAX_ACC_MPS2, "acc_y_mps2": MAX_ACC_MPS2, "acc_z_mps2": MAX_ACC_MPS2,
     "acc_down_mps2": MAX_ACC_MPS2,
@@ -123,9 +140,10 @@ def _abs_ok(v: np.ndarray, limit: float) -> np.ndarray:
         return np.abs(v) <= limit          # False for NaN and inf
 
 
-def screen_stream(s) -> tuple[int, list[str], int, int]:
+def screen_stream(s, baro=None) -> tuple[int, list[str], int, int]:
     """Screen one Stream in place; (rows dropped, reasons, samples flagged saturated, lone
-    glitches repaired) -- see the module docstring."""
+    glitches repaired) -- see the module docstring.  ``baro``: (t_s, alt_m) of the log's
+    screened baro, which judges a slow IMU's lone samples (None: they are kept)."""
     n = len(s)
     if n == 0:
         return 0, [], 0, 0
@@ -166,6 +184,7 @@ def screen_stream(s) -> tuple[int, list[str], int, int]:
         # (the reference too: one GPS altitude of 0 or -500 m among 500 m moved the fused
         # altitude's RMS by +30 .. +200 % through the identification: docs/robustness.md)
         drop(_baro_spikes(t, cols["alt_m"], bad), f"{s.kind} spike (far from its neighbours)")
+        drop(_baro_lone(cols["alt_m"], bad), f"{s.kind} lone sample (Hampel test)")
     fixed = {}
     for c in ANGLE_COLS:
         if c in cols:
@@ -189,7 +208,7 @@ def screen_stream(s) -> tuple[int, list[str], int, int]:
                 fixed[c] = v
                 why[f"{c} beyond +-{lim:g} set to NaN"] = int(m.sum())
     sat = saturated_mask(cols) if s.kind == "imu" else None
-    n_rep = _repair_glitches(s.kind, cols, fixed, bad, sat)
+    n_rep = _repair_glitches(s.kind, cols, fixed, bad, sat, baro)
     if n_rep:
         why[f"{n_rep} lone sample(s) far from their neighbours replaced from them "
             f"(Hampel test)"] = n_rep
@@ -271,6 +290,82 @@ def _far_from_both(x: np.ndarray, d_min: float) -> np.ndarray:
                           ).astype(np.int64)
 
 
+def _seen_elsewhere(cols, fixed, col, idx) -> np.ndarray:
+    """Mask (over all samples; True at those of idx) of the samples idx of column col that
+    another accelerometer or gyro axis shows too: further than max(HAMPEL_OTHER_K sigma,
+    its floor) from the median of its own 10 neighbours (sigma = 1.4826 x their median
+    absolute deviation; floors HAMPEL_OTHER_ACC_MPS2, HAMPEL_OTHER_GYR_RADPS)."""
+    n = len(cols[col])
+    out = np.zeros(n, bool)
+    w = 2 * HAMPEL_HALF + 1
+    lo = np.clip(idx - HAMPEL_HALF, 0, n - w)
+    sel = np.ones((len(idx), w), bool)
+    sel[np.arange(len(idx)), idx - lo] = False
+    for c, fl in [(a, HAMPEL_OTHER_ACC_MPS2) for a in ACC_COLS] + \
+                 [(g, HAMPEL_OTHER_GYR_RADPS) for g in GYR_COLS]:
+        if c == col or c not in cols:
+            continue
+        x = np.asarray(fixed.get(c, cols[c]), dtype=float)
+        win = x[lo[:, None] + np.arange(w)[None, :]]
+        others = win[sel].reshape(len(idx), w - 1)
+        with np.errstate(invalid="ignore"):
+            med = np.median(others, axis=1)
+            sig = 1.4826 * np.median(np.abs(others - med[:, None]), axis=1)
+            out[idx[np.abs(x[idx] - med) > np.maximum(HAMPEL_OTHER_K * sig, fl)]] = True
+    return out
+
+
+def _baro_confirms(t, v, idx, dt, baro) -> np.ndarray:
+    """Mask (True at those of idx) of a slow IMU's lone samples idx on column v that the baro
+    confirms as a real event: v carries gravity (its median beyond 0.5 g; else no sample is
+    confirmed), the sample's upward velocity increment p = (v - its neighbours' median) x dt
+    x sign(median) (a specific force along an axis that reads +g at rest is upwards) is one the baro resolves (|p| >= 2 sigma of the baro's speed
+    change, from its white noise and HAMPEL_BARO_WINDOW_S of samples each side, 0.25 s away),
+    and the baro's vertical speed changes across the sample by more than |p|/2 in p's
+    direction.  Without a baro, or without 3 baro samples each side: every sample is kept."""
+    n = len(v)
+    keep = np.zeros(n, bool)
+    if baro is None:
+        keep[idx] = True
+        return keep
+    tb, ab = baro
+    ok = np.isfinite(tb) & np.isfinite(ab)
+    tb, ab = tb[ok], ab[ok]
+    step = max(1, n // 20000)
+    g_med = float(np.nanmedian(v[::step]))
+    if not abs(g_med) > HAMPEL_ACC_FAST_MPS2:
+        return keep                          # a horizontal axis: the baro cannot tell
+    if len(ab) < 2 * HAMPEL_HALF + 1:
+        keep[idx] = True
+        return keep
+    d = np.diff(ab)
+    noise = 1.4826 * float(np.median(np.abs(d - np.median(d)))) / np.sqrt(2.0)
+    w = 2 * HAMPEL_HALF + 1
+    for i in idx:
+        lo = int(np.clip(i - HAMPEL_HALF, 0, n - w))
+        nb = np.delete(v[lo:lo + w], i - lo)
+        p = (v[i] - float(np.median(nb))) * dt * np.sign(g_med)
+        slopes, var = [], 0.0
+        for a, b in ((t[i] - 0.25 - HAMPEL_BARO_WINDOW_S, t[i] - 0.25),
+                     (t[i] + 0.25, t[i] + 0.25 + HAMPEL_BARO_WINDOW_S)):
+            j0, j1 = np.searchsorted(tb, [a, b])
+            tt, aa = tb[j0:j1], ab[j0:j1]
+            if len(tt) < 3:
+                break
+            tc = tt - tt.mean()
+            sxx = float(np.sum(tc * tc))
+            if not sxx > 0:
+                break
+            slopes.append(float(np.sum(tc * (aa - aa.mean()))) / sxx)
+            var += noise * noise / sxx
+        if len(slopes) < 2:
+            keep[i] = True                   # no baro around it: nothing to tell by
+            continue
+        if abs(p) >= 2.0 * np.sqrt(var):
+            keep[i] = (slopes[1] - slopes[0]) * np.sign(p) > 0.5 * abs(p)
+    return keep
+
+
 def _interp_over(t, v, m):
     """v with the samples m replaced by linear interpolation over the others (in place)."""
     good = ~m & np.isfinite(v)
@@ -279,7 +374,7 @@ def _interp_over(t, v, m):
     return v
 
 
-def _repair_glitches(kind, cols, fixed, bad, sat) -> int:
+def _repair_glitches(kind, cols, fixed, bad, sat, baro=None) -> int:
     """Find the lone glitches of an IMU, acc_down or attitude stream, put the repaired
     columns in ``fixed`` (column -> array); the number of samples repaired."""
     t = cols.get("t_s")
@@ -296,7 +391,8 @@ def _repair_glitches(kind, cols, fixed, bad, sat) -> int:
         d = d[d > 0]
         dt = float(np.median(d)) / step if len(d) else 0.0
         quiet_floor, standout = HAMPEL_ACC_MPS2, 0.0
-        if dt > 1.0 / HAMPEL_EVENT_HZ:
+        slow = dt > 1.0 / HAMPEL_EVENT_HZ
+        if slow:
             # a slow log: one sample may hold a whole real impact (module docstring)
             floor = max(floor, HAMPEL_DV_MPS / dt)
         elif dt > 0:
@@ -306,6 +402,17 @@ def _repair_glitches(kind, cols, fixed, bad, sat) -> int:
         for c in names:
             v = fixed.get(c, cols[c])
             m = lone_glitches(v, floor, skip, quiet_floor=quiet_floor, standout=standout)
+            if slow and kind == "imu":
+                # ... or the fast rule's lone sample that no other channel of the IMU shows
+                # (module docstring: a real event shakes the whole body)
+                f = lone_glitches(v, HAMPEL_ACC_FAST_MPS2, skip,
+                                  quiet_floor=HAMPEL_ACC_FAST_MPS2,
+                                  standout=HAMPEL_FAST_STANDOUT)
+                if f.any():
+                    f &= ~_seen_elsewhere(cols, fixed, c, np.flatnonzero(f))
+                if f.any():
+                    f &= ~_baro_confirms(t, v, np.flatnonzero(f), dt, baro)
+                m |= f
             if m.any():
                 fixed[c] = _interp_over(t, np.array(v, dtype=float), m)
                 total |= m
@@ -416,6 +523,29 @@ def _baro_spikes(t, alt, already_bad) -> np.ndarray:
     return out
 
 
+def _baro_lone(alt, already_bad) -> np.ndarray:
+    """Mask of lone baro (reference) samples: the Hampel test of the module docstring with
+    the floor HAMPEL_BARO_M and the standout HAMPEL_FAST_STANDOUT, over the finite samples.
+    The floor is also HAMPEL_K times the stream's own white noise (1.4826 x the median
+    absolute deviation of its steps, / sqrt 2): ten neighbours' spread alone is a poor
+    estimate of a noisy baro's (the paper's 10 m white noise left one sample 17 m off among
+    ten within 4 m on a valid simulated log).  The first and last HAMPEL_HALF samples are
+    never dropped."""
+    out = np.zeros(len(alt), bool)
+    idx = np.flatnonzero(np.isfinite(alt) & ~already_bad)
+    if len(idx) < 2 * HAMPEL_HALF + 1:
+        return out
+    a = alt[idx]
+    d = np.diff(a)
+    noise = 1.4826 * float(np.median(np.abs(d - np.median(d)))) / np.sqrt(2.0)
+    floor = max(HAMPEL_BARO_M, HAMPEL_K * noise)
+    m = lone_glitches(a, floor, quiet_floor=floor, standout=HAMPEL_FAST_STANDOUT)
+    # a sample without neighbours on both sides may begin a real step (a log cut short there)
+    m[:HAMPEL_HALF] = m[-HAMPEL_HALF:] = False
+    out[idx[m]] = True
+    return out
+
+
 def saturated_mask(cols: dict) -> np.ndarray | None:
     """Per-sample True where any accelerometer axis sits at its repeated extreme beyond 2 g."""
     if not all(c in cols for c in ACC_COLS):
@@ -444,8 +574,16 @@ def screen_series(fs) -> None:
     if getattr(fs, "screened", False):
         return
     fs.screened = True
+    # the baro first: its screened samples judge a slow IMU's lone samples (_baro_confirms);
+    # the counts and notes in the streams' order
+    done = {id(s): screen_stream(s) for s in fs.streams if s.kind == "baro"}
+    baro = None
+    b = fs.get("baro")
+    if b is not None and len(b) and b.has("alt_m"):
+        baro = (np.asarray(b.t_s, dtype=float), np.asarray(b.column("alt_m"), dtype=float))
     for s in list(fs.streams):
-        nb, reasons, n_sat, n_rep = screen_stream(s)
+        res = done.get(id(s))
+        nb, reasons, n_sat, n_rep = res if res is not None else screen_stream(s, baro)
         if nb:
             fs.damage.records_rejected += nb
         if reasons:
