@@ -56,12 +56,16 @@ def test_baro_spike_dropped_step_kept():
     t = np.arange(n) * 0.1                  # 10 Hz: threshold 100 + 300 * 5 * 0.1 = 250 m
     alt = np.where(t < 10, 0.0, 30.0)       # a 30 m step (a climb held): kept
     alt[50] = 400.0                          # one sample 400 m off: a spike
-    alt[150] = 240.0                         # 210 m off: below the threshold, kept
+    alt[150] = 240.0                         # 210 m off: below the spike threshold ...
+    from baroins_cli.io.screen import _baro_spikes
+
+    np.testing.assert_array_equal(np.flatnonzero(_baro_spikes(t, alt, np.zeros(n, bool))), [50])
     fs = _fs(Stream("baro", 0, "B", {"t_s": t, "alt_m": alt}))
     screen_series(fs)
     a = fs.get("baro").column("alt_m")
-    assert len(a) == n - 1 and 400.0 not in a and 240.0 in a
-    assert "baro spike" in fs.damage.summary()
+    # ... but alone among quiet neighbours: the lone-sample rule drops it; the step stays
+    assert len(a) == n - 2 and 400.0 not in a and 240.0 not in a and np.sum(a == 30.0) == 99
+    assert "baro spike" in fs.damage.summary() and "baro lone sample" in fs.damage.summary()
 
 
 def test_quaternion_norm():

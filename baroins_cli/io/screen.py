@@ -114,10 +114,12 @@ HAMPEL_DV_MPS = 3.0
 #: its own neighbours and than its floor (a tumble of log0041 at 25 Hz moved acc_x 4 m/s^2
 #: with acc_y 7 m/s^2; a quadplane's transition at 4 Hz moved every axis and the gyro)
 HAMPEL_OTHER_K = 4.0
-#: ... or when the baro's vertical speed changes across it as its velocity increment says
-#: (a touchdown ends a descent; a glitch changes nothing): line fits of this many seconds of
-#: baro samples each side
-HAMPEL_BARO_WINDOW_S = 1.0
+#: ... or when the baro's vertical speed changes at it as its velocity increment says (a
+#: touchdown ends a descent; a glitch changes nothing): the baro samples this many seconds
+#: either side (_baro_confirms)
+HAMPEL_BARO_WINDOW_S = 4.0
+#: ... a change the baro resolves: this many sigmas of its fitted speed change
+HAMPEL_BARO_RESOLVE = 4.0
 HAMPEL_OTHER_ACC_MPS2 = 0.05 * 9.80665
 HAMPEL_OTHER_GYR_RADPS = 0.05
 
@@ -317,52 +319,66 @@ def _seen_elsewhere(cols, fixed, col, idx) -> np.ndarray:
 
 def _baro_confirms(t, v, idx, dt, baro) -> np.ndarray:
     """Mask (True at those of idx) of a slow IMU's lone samples idx on column v that the baro
-    confirms as a real event: v carries gravity (its median beyond 0.5 g; else no sample is
-    confirmed), the sample's upward velocity increment p = (v - its neighbours' median) x dt
-    x sign(median) (a specific force along an axis that reads +g at rest is upwards) is one the baro resolves (|p| >= 2 sigma of the baro's speed
-    change, from its white noise and HAMPEL_BARO_WINDOW_S of samples each side, 0.25 s away),
-    and the baro's vertical speed changes across the sample by more than |p|/2 in p's
-    direction.  Without a baro, or without 3 baro samples each side: every sample is kept."""
+    confirms as a real event (a touchdown ends a descent; a glitch changes nothing).
+
+    v must carry gravity (its median beyond 0.5 g; else no sample is confirmed).  The
+    sample's upward velocity increment is p = (v_i - its neighbours' median) x dt x
+    sign(median) (a specific force along an axis that reads +g at rest is upwards).  Over
+    the baro samples within HAMPEL_BARO_WINDOW_S of it (not the 0.25 s around it: a baro's
+    lag), the baro less the height the other IMU samples give (their specific force along v
+    less |median| as gravity, integrated from the sample) is fitted by a + b tau + c tau^2 +
+    k max(tau, 0), tau = t - t_i: k is the speed change at the sample that the IMU's other
+    samples do not explain (the quadratic takes a slow baro error, a tilt).  Confirmed:
+    |p| >= HAMPEL_BARO_RESOLVE sigma of k (from the baro's white noise, 1.4826 x the median
+    absolute deviation of its steps / sqrt 2) and k beyond |p|/2 in p's direction.  Without
+    a baro, or with fewer than 3 baro samples each side, a sample on the gravity axis is kept
+    (nothing to tell by)."""
     n = len(v)
     keep = np.zeros(n, bool)
-    if baro is None:
-        keep[idx] = True
-        return keep
-    tb, ab = baro
-    ok = np.isfinite(tb) & np.isfinite(ab)
-    tb, ab = tb[ok], ab[ok]
     step = max(1, n // 20000)
     g_med = float(np.nanmedian(v[::step]))
     if not abs(g_med) > HAMPEL_ACC_FAST_MPS2:
         return keep                          # a horizontal axis: the baro cannot tell
-    if len(ab) < 2 * HAMPEL_HALF + 1:
+    tb = ab = None
+    if baro is not None:
+        ok = np.isfinite(baro[0]) & np.isfinite(baro[1])
+        tb, ab = baro[0][ok], baro[1][ok]
+    if tb is None or len(ab) < 2 * HAMPEL_HALF + 1:
         keep[idx] = True
         return keep
+    sg = np.sign(g_med)
     d = np.diff(ab)
     noise = 1.4826 * float(np.median(np.abs(d - np.median(d)))) / np.sqrt(2.0)
     w = 2 * HAMPEL_HALF + 1
+    W = HAMPEL_BARO_WINDOW_S
     for i in idx:
         lo = int(np.clip(i - HAMPEL_HALF, 0, n - w))
-        nb = np.delete(v[lo:lo + w], i - lo)
-        p = (v[i] - float(np.median(nb))) * dt * np.sign(g_med)
-        slopes, var = [], 0.0
-        for a, b in ((t[i] - 0.25 - HAMPEL_BARO_WINDOW_S, t[i] - 0.25),
-                     (t[i] + 0.25, t[i] + 0.25 + HAMPEL_BARO_WINDOW_S)):
-            j0, j1 = np.searchsorted(tb, [a, b])
-            tt, aa = tb[j0:j1], ab[j0:j1]
-            if len(tt) < 3:
-                break
-            tc = tt - tt.mean()
-            sxx = float(np.sum(tc * tc))
-            if not sxx > 0:
-                break
-            slopes.append(float(np.sum(tc * (aa - aa.mean()))) / sxx)
-            var += noise * noise / sxx
-        if len(slopes) < 2:
+        p = (v[i] - float(np.median(np.delete(v[lo:lo + w], i - lo)))) * dt * sg
+        j0, j1 = np.searchsorted(tb, [t[i] - W, t[i] + W])
+        tau = tb[j0:j1] - t[i]
+        sel = np.abs(tau) >= 0.25
+        tau, z = tau[sel], ab[j0:j1][sel]
+        if (tau < 0).sum() < 3 or (tau > 0).sum() < 3:
             keep[i] = True                   # no baro around it: nothing to tell by
             continue
-        if abs(p) >= 2.0 * np.sqrt(var):
-            keep[i] = (slopes[1] - slopes[0]) * np.sign(p) > 0.5 * abs(p)
+        # the other IMU samples' height from the sample on (their increments, this one 0)
+        k0, k1 = np.searchsorted(t, [t[i] - W, t[i] + W])
+        a_up = v[k0:k1] * sg - abs(g_med)
+        a_up[i - k0] = 0.0
+        vel = np.cumsum(a_up) * dt
+        vel -= vel[i - k0]
+        h = np.cumsum(vel) * dt
+        h -= h[i - k0]
+        z = z - np.interp(tau + t[i], t[k0:k1], h)
+        X = np.column_stack([np.ones_like(tau), tau, tau * tau, np.maximum(tau, 0.0)])
+        try:
+            cov = np.linalg.inv(X.T @ X)
+        except np.linalg.LinAlgError:
+            keep[i] = True
+            continue
+        kink = float((cov @ (X.T @ z))[3])
+        if abs(p) >= HAMPEL_BARO_RESOLVE * noise * np.sqrt(cov[3, 3]):
+            keep[i] = kink * np.sign(p) > 0.5 * abs(p)
     return keep
 
 

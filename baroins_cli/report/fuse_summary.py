@@ -27,7 +27,9 @@ SUMMARY_SECTIONS = ("baro_error", "accelerometer", "filter", "input")
 
 @dataclass(frozen=True, eq=False)
 class InputInfo(_Section):
-    """``input``: the log read (path, reader, sha256, which streams, damage, notes)."""
+    """``input``: the log read (path, reader, sha256, which streams, damage, notes), and the
+    baro samples the filter's innovation gate rejected (the baro's outlier rule: counted in
+    ``damage`` too, see :func:`gate_damage`)."""
 
     path: str | None
     format: str | None
@@ -35,6 +37,7 @@ class InputInfo(_Section):
     sources: dict
     damage: str
     notes: list
+    baro_outliers_rejected: int = 0
 
 
 @dataclass(frozen=True, eq=False)
@@ -448,6 +451,29 @@ def warnings_for(res: FusionResult, cons: Consistency, cnt: Counts, calib) -> li
     return w
 
 
+def gate_outliers(res: FusionResult, cfg) -> int:
+    """How many baro updates the filter's innovation gate rejected: epochs of status
+    rejected whose NIS is beyond the gate of ``filter.gate_probability`` (an update switched
+    off by the caller is no outlier; loop3 has no gate: 0)."""
+    from ..core.fuse import gate_threshold
+
+    ep = res.epoch
+    thr = gate_threshold(cfg.filter.gate_probability)
+    st = np.asarray(ep["status"])
+    with np.errstate(invalid="ignore"):
+        return int(np.sum((st == Status.REJECTED) & (np.asarray(ep["nis"], float) > thr)))
+
+
+def gate_damage(damage: str, n: int) -> str:
+    """The log's damage line with the gate's baro outliers counted in it (docs/robustness.md):
+    ``...; 3 baro samples rejected by the filter's innovation gate (outliers)``."""
+    if not n:
+        return damage
+    txt = (f"{n} baro sample{'s' if n != 1 else ''} rejected by the filter's innovation gate "
+           f"(outliers)")
+    return txt if damage in ("", "no damage") else f"{damage}; {txt}"
+
+
 def build_summary(res: FusionResult, inp, cfg, *, path=None, fmt=None, damage="", timing=None,
                   sha256=None) -> FuseSummary:
     """summary.json's content (inp: AlignedInputs, cfg: config.Config).  ``sha256``: the
@@ -462,6 +488,7 @@ def build_summary(res: FusionResult, inp, cfg, *, path=None, fmt=None, damage=""
     used = effective_config(cfg, res.calibration)
     cons = consistency(res)
     cnt = counts(res, inp)
+    n_out = gate_outliers(res, cfg)
     params = {s: getattr(used, s).as_dict() for s in SUMMARY_SECTIONS}
     params["filter"]["model"] = res.model
     params["filter"]["smooth"] = bool(res.smoothed)
@@ -477,7 +504,8 @@ def build_summary(res: FusionResult, inp, cfg, *, path=None, fmt=None, damage=""
     return FuseSummary(
         baroins_version=__version__,
         input=InputInfo(path=None if path is None else str(path), format=fmt, sha256=sha256,
-                        sources=dict(inp.sources), damage=damage, notes=list(inp.notes)),
+                        sources=dict(inp.sources), damage=gate_damage(damage, n_out),
+                        notes=list(inp.notes), baro_outliers_rejected=n_out),
         model=res.model, smooth=bool(res.smoothed),
         mode=getattr(res.track, "mode", "inertial"), parameters=params,
         calibration=calibration_section(res.calibration, cfg),
