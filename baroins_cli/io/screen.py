@@ -54,7 +54,12 @@ more, so below ``HAMPEL_EVENT_HZ`` (100 Hz) one sample may hold all of it (a 25 
 8 g touchdown); there the accelerometer's floor is also the deviation that would change the
 velocity by ``HAMPEL_DV_MPS`` (3 m/s, more than a landing's) over one sample interval.  At
 100 Hz and above the floor is ``HAMPEL_ACC_FAST_MPS2`` (0.5 g) instead, the sample standing
-``HAMPEL_FAST_STANDOUT`` (4) times further from the median than the furthest neighbour.  On
+``HAMPEL_FAST_STANDOUT`` (4) times further from the median than the furthest neighbour.
+Below 100 Hz a sample that this fast rule finds is repaired too, unless the log shows the
+event elsewhere: another accelerometer or gyro axis of the same sample (``_seen_elsewhere``)
+or the baro's vertical speed changing at it by the sample's velocity increment
+(``_baro_confirms``).  A lone baro or reference sample (the same test: floor ``HAMPEL_BARO_M``
+and 8 times the stream's white noise, standout 4, neighbours on both sides) is dropped.  On
 the dev set's logs none is touched (docs/robustness.md).  A glitch is replaced from its neighbours (linear
 interpolation; the attitude's roll and pitch unwrapped, a quaternion renormalised), as a
 saturated sample is, and counted (``Damage.samples_repaired`` and a note).
