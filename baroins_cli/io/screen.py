@@ -368,7 +368,11 @@ def _baro_confirms(t, v, idx, dt, baro) -> np.ndarray:
             continue
         # the other IMU samples' height from the sample on (their increments, this one 0)
         k0, k1 = np.searchsorted(t, [t[i] - W, t[i] + W])
+        if not k0 <= i < k1:                 # (a bad stamp nearby, dropped later)
+            keep[i] = True
+            continue
         a_up = v[k0:k1] * sg - abs(g_med)
+        a_up[~np.isfinite(a_up)] = 0.0       # (a bad row nearby: no increment)
         a_up[i - k0] = 0.0
         vel = np.cumsum(a_up) * dt
         vel -= vel[i - k0]
