@@ -1,5 +1,5 @@
 """One poisoned sample moves nothing, below 100 Hz too, and the baro's outlier rules are
-counted (docs/robustness.md, issue 23's last must-shows).  The reproducers are built from
+counted (docs/robustness.md: the poisoned-sample must-shows).  The reproducers are built from
 ``baroins simulate`` output (the poison fuzz's own cases: tests/fuzzing.py).
 
 - A slow IMU (below 100 Hz): a sample that stands alone in a quiet stretch (the 0.5 g rule of
@@ -233,8 +233,8 @@ def test_gate_damage_line_joins_the_readers():
 @pytest.mark.parametrize("index", [5, 39, 99])
 def test_poison_fuzz_csv_cases_move_the_rms_less_than_5_percent(tmp_path, index):
     """The three CSV cases of the 100-per-format poison fuzz (seed 14) that moved the fused RMS
-    against truth by -11.5 % (#5: acc_z -112 m/s^2), +6.1 % (#39: acc_z 0) and +7.1 % (#99: a
-    baro sample +55 m), through the fuzz's own path: now within 1 %."""
+    against truth by -11.5 % (index 5: acc_z -112 m/s^2), +6.1 % (index 39: acc_z 0) and +7.1 %
+    (index 99: a baro sample +55 m), through the fuzz's own path: now within 1 %."""
     import fuzzing as F
 
     sim = F.poison_sim("csv")

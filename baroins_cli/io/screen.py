@@ -58,7 +58,7 @@ velocity by ``HAMPEL_DV_MPS`` (3 m/s, more than a landing's) over one sample int
 Below 100 Hz a sample that this fast rule finds is repaired too, unless the log shows the
 event elsewhere: another accelerometer or gyro axis of the same sample (``_seen_elsewhere``)
 or the baro's vertical speed changing at it by the sample's velocity increment
-(``_baro_confirms``).  A lone baro or reference sample (the same test: floor ``HAMPEL_BARO_M``
+(``_baro_confirms``).  A lone baro sample (the same test: floor ``HAMPEL_BARO_M``
 and 8 times the stream's white noise, standout 4, neighbours on both sides) is dropped.  On
 the dev set's logs none is touched (docs/robustness.md).  A glitch is replaced from its neighbours (linear
 interpolation; the attitude's roll and pitch unwrapped, a quaternion renormalised), as a
@@ -107,7 +107,7 @@ HAMPEL_ACC_FAST_MPS2 = 0.5 * 9.80665
 #: of them (a SITL quadplane's transition holds a sample 3 g off among neighbours 1 g apart)
 HAMPEL_FAST_STANDOUT = 4.0
 HAMPEL_DOWN = 0.5
-#: a lone baro or reference altitude this far (and HAMPEL_K sigma) from its neighbours'
+#: a lone baro altitude this far (and HAMPEL_K sigma) from its neighbours'
 #: median, standing HAMPEL_FAST_STANDOUT times further out than the furthest of them, is
 #: dropped: one +55 m baro sample (a poison the 300 m/s spike rule lets through) moved the
 #: identification and the fused RMS by +7 %
@@ -191,7 +191,9 @@ def screen_stream(s, baro=None) -> tuple[int, list[str], int, int]:
         # (the reference too: one GPS altitude of 0 or -500 m among 500 m moved the fused
         # altitude's RMS by +30 .. +200 % through the identification: docs/robustness.md)
         drop(_baro_spikes(t, cols["alt_m"], bad), f"{s.kind} spike (far from its neighbours)")
-        drop(_baro_lone(cols["alt_m"], bad), f"{s.kind} lone sample (Hampel test)")
+        if s.kind == "baro":
+            # (a reference's lone samples are its quality gate's: their reported accuracy)
+            drop(_baro_lone(cols["alt_m"], bad), "baro lone sample (Hampel test)")
     fixed = {}
     for c in ANGLE_COLS:
         if c in cols:
@@ -549,7 +551,7 @@ def _baro_spikes(t, alt, already_bad) -> np.ndarray:
 
 
 def _baro_lone(alt, already_bad) -> np.ndarray:
-    """Mask of lone baro (reference) samples: the Hampel test of the module docstring with
+    """Mask of lone baro samples: the Hampel test of the module docstring with
     the floor HAMPEL_BARO_M and the standout HAMPEL_FAST_STANDOUT, over the finite samples.
     The floor is also HAMPEL_K times the stream's own white noise (1.4826 x the median
     absolute deviation of its steps, / sqrt 2): ten neighbours' spread alone is a poor
