@@ -188,8 +188,8 @@ def _preset_names():
 @click.option("--no-truth", is_flag=True, help="Do not write <name>.truth.csv.")
 @json_option
 @quiet_option
-def command(output, profile, preset, preset_baro, physics, duration_s, seed, no_truth, as_json,
-            quiet, camera_interval_s, **opts):
+def command(*, output, profile, preset, preset_baro, physics, duration_s, seed, no_truth, as_json,
+               quiet, camera_interval_s, **opts):
     """Simulate a flight with known truth and write it as a log plus its truth CSV.
 
     The truth CSV (on the baro clock) has time_s, alt_m (true AMSL), vz_mps (up) and the true
