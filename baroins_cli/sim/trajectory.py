@@ -353,8 +353,85 @@ COPTER_MIN_DURATION_S = 80.0
 PAPER_MIN_DURATION_S = 500.0
 
 
+class _Legs:
+    """The copter's knot lists (north, east, altitude above home up, yaw), each leg appended
+    to all four at once."""
+
+    def __init__(self, ground_s: float):
+        self.h = [(0.0, 0.0), (ground_s, 0.0)]          # altitude above home (up)
+        self.n = [(0.0, 0.0), (ground_s, 0.0)]
+        self.e = [(0.0, 0.0), (ground_s, 0.0)]
+        self.yaw = [(0.0, 0.0), (ground_s, 0.0)]
+        self.t = ground_s
+
+    def leg(self, T, dh=0.0, dn=0.0, de=0.0, dyaw=0.0, hold=0.0):
+        t1 = self.t + T
+        self.h.append((t1, self.h[-1][1] + dh))
+        self.n.append((t1, self.n[-1][1] + dn))
+        self.e.append((t1, self.e[-1][1] + de))
+        self.yaw.append((t1, self.yaw[-1][1] + dyaw))
+        self.t = t1
+        if hold > 0:
+            self.leg(hold)
+
+
+#: the copter's manoeuvre block: ~70 s of box legs with simultaneous climbs/descents and yaw
+#: turns
+COPTER_BLOCK = (
+    dict(T=7.0, dn=25.0, hold=2.0),                       # pitch forward/back
+    dict(T=7.0, de=25.0, dh=10.0, hold=2.0),              # roll right, climb
+    dict(T=6.0, dyaw=np.pi / 2, hold=1.0),                # yaw turn in hover
+    dict(T=7.0, dn=-25.0, dh=-15.0, hold=2.0),            # back, descend
+    dict(T=7.0, de=-25.0, dh=5.0, hold=2.0),              # roll left
+    dict(T=5.0, dn=12.0, de=12.0, hold=1.0),              # diagonal dash
+    dict(T=5.0, dn=-12.0, de=-12.0, dyaw=-np.pi / 2, hold=3.0),
+)
+
+
+def _copter_blocks(legs: _Legs, D: float, land_T: float, end_rest: float) -> None:
+    """The manoeuvre block's legs, repeated until the landing has to start; the first two
+    legs (pitch, then roll) always fly."""
+    block = COPTER_BLOCK
+    i = 0
+    while True:
+        b = block[i % len(block)]
+        need = b["T"] + b.get("hold", 0.0)
+        # keep room to fly home (8 s) and land
+        if i >= 2 and legs.t + need + 8.0 + land_T + end_rest > D:
+            break
+        legs.leg(**b)
+        i += 1
+
+
+def _copter_landing(legs: _Legs, D: float, land_T: float, end_rest: float,
+                    touchdown_g: float, touchdown_s: float) -> tuple[list, float]:
+    """Back over home, land (an impact when ``touchdown_g`` > 0), rest to the end: the down
+    knots (with velocities at an impact) and the time of touchdown."""
+    h, n, e = legs.h, legs.n, legs.e
+    remaining = D - end_rest - land_T - legs.t
+    home_T = max(min(remaining - 1.0, 8.0), 4.0)
+    legs.leg(home_T, dn=-n[-1][1], de=-e[-1][1], dh=0.0, hold=max(remaining - home_T, 0.5))
+    land = max(D - end_rest - legs.t, 6.0)
+    vz_knot = {}
+    if touchdown_g > 0:
+        v_td, dh_td = _touchdown_knots(touchdown_g, touchdown_s)
+        legs.leg(land - touchdown_s, dh=dh_td - h[-1][1])
+        vz_knot[len(h) - 1] = -v_td
+        legs.leg(touchdown_s, dh=-h[-1][1])
+    else:
+        legs.leg(land, dh=-h[-1][1])
+    t_td = legs.t
+    if legs.t < D:
+        legs.leg(D - legs.t + 1.0)
+    if vz_knot:
+        down = [(tk, -hk, -vz_knot.get(i, 0.0)) for i, (tk, hk) in enumerate(h)]
+    else:
+        down = [(tk, -hk) for tk, hk in h]
+    return down, t_td
+
+
 def copter_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
-                   home_alt_m: float = 488.0, t0_s: float = 0.0,
+                   home_alt_m: float = 488.0, t0_s: float = 0.0, *,
                    ground_s: float = 25.0, touchdown_g: float = 0.0,
                    touchdown_s: float = 0.05, end_rest_s: float = 5.0) -> Trajectory:
     """Small multirotor: on the ground ``ground_s`` s (>= 20, for noise estimation), take-off
@@ -370,72 +447,20 @@ def copter_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
     D = float(duration_s)
     end_rest = float(end_rest_s)
     land_T = 15.0
-    h = [(0.0, 0.0), (ground_s, 0.0)]          # altitude above home (up)
-    n = [(0.0, 0.0), (ground_s, 0.0)]
-    e = [(0.0, 0.0), (ground_s, 0.0)]
-    yaw = [(0.0, 0.0), (ground_s, 0.0)]
-    t = ground_s
+    legs = _Legs(ground_s)
     # take-off: 0 -> 10 m in 6 s, 2 s hover, -> 25 m in 8 s, 4 s hover
-    def leg(T, dh=0.0, dn=0.0, de=0.0, dyaw=0.0, hold=0.0):
-        nonlocal t
-        t1 = t + T
-        h.append((t1, h[-1][1] + dh))
-        n.append((t1, n[-1][1] + dn))
-        e.append((t1, e[-1][1] + de))
-        yaw.append((t1, yaw[-1][1] + dyaw))
-        t = t1
-        if hold > 0:
-            leg(hold)
-
     if D >= 100.0:
-        leg(6.0, dh=10.0, hold=2.0)
-        leg(8.0, dh=15.0, hold=4.0)
+        legs.leg(6.0, dh=10.0, hold=2.0)
+        legs.leg(8.0, dh=15.0, hold=4.0)
     else:                                     # short flights: one climb to 15 m
-        leg(7.0, dh=15.0, hold=2.0)
-    # the manoeuvre block: ~70 s of box legs with simultaneous climbs/descents and yaw turns
-    block = [
-        dict(T=7.0, dn=25.0, hold=2.0),                       # pitch forward/back
-        dict(T=7.0, de=25.0, dh=10.0, hold=2.0),              # roll right, climb
-        dict(T=6.0, dyaw=np.pi / 2, hold=1.0),                # yaw turn in hover
-        dict(T=7.0, dn=-25.0, dh=-15.0, hold=2.0),            # back, descend
-        dict(T=7.0, de=-25.0, dh=5.0, hold=2.0),              # roll left
-        dict(T=5.0, dn=12.0, de=12.0, hold=1.0),              # diagonal dash
-        dict(T=5.0, dn=-12.0, de=-12.0, dyaw=-np.pi / 2, hold=3.0),
-    ]
-    i = 0
-    while True:
-        b = block[i % len(block)]
-        need = b["T"] + b.get("hold", 0.0)
-        # keep room to fly home (8 s) and land; the first two legs (pitch, then roll) always fly
-        if i >= 2 and t + need + 8.0 + land_T + end_rest > D:
-            break
-        leg(**b)
-        i += 1
-    # back over home, then land
-    remaining = D - end_rest - land_T - t
-    home_T = max(min(remaining - 1.0, 8.0), 4.0)
-    leg(home_T, dn=-n[-1][1], de=-e[-1][1], dh=0.0, hold=max(remaining - home_T, 0.5))
-    land = max(D - end_rest - t, 6.0)
-    vz_knot = {}
-    if touchdown_g > 0:
-        v_td, dh_td = _touchdown_knots(touchdown_g, touchdown_s)
-        leg(land - touchdown_s, dh=dh_td - h[-1][1])
-        vz_knot[len(h) - 1] = -v_td
-        leg(touchdown_s, dh=-h[-1][1])
-    else:
-        leg(land, dh=-h[-1][1])
-    t_td = t
-    if t < D:
-        leg(D - t + 1.0)
-    if vz_knot:
-        down = [(tk, -hk, -vz_knot.get(i, 0.0)) for i, (tk, hk) in enumerate(h)]
-    else:
-        down = [(tk, -hk) for tk, hk in h]
+        legs.leg(7.0, dh=15.0, hold=2.0)
+    _copter_blocks(legs, D, land_T, end_rest)
+    down, t_td = _copter_landing(legs, D, land_T, end_rest, touchdown_g, touchdown_s)
     extra = {}
     if touchdown_g > 0:
         extra["events"] = (("touchdown", t_td - touchdown_s, t_td),)
-    return Trajectory(QuinticChain.from_knots(n), QuinticChain.from_knots(e),
-                      QuinticChain.from_knots(down), QuinticChain.from_knots(yaw),
+    return Trajectory(QuinticChain.from_knots(legs.n), QuinticChain.from_knots(legs.e),
+                      QuinticChain.from_knots(down), QuinticChain.from_knots(legs.yaw),
                       "copter", D, home_alt_m, lat_deg, lon_deg, t0_s,
                       motors_on_s=ground_s - 3.0, motors_off_s=t_td + 1.0, **extra)
 
@@ -446,7 +471,7 @@ COPTER_LEG_SPEEDS_MPS = (4.0, 8.0, 12.0, 6.0, 10.0)
 
 
 def copter_legs_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
-                        home_alt_m: float = 488.0, t0_s: float = 0.0, ground_s: float = 25.0,
+                        home_alt_m: float = 488.0, t0_s: float = 0.0, *, ground_s: float = 25.0,
                         touchdown_g: float = 0.0, touchdown_s: float = 0.05,
                         end_rest_s: float = 5.0, speeds_mps: tuple = COPTER_LEG_SPEEDS_MPS,
                         low_hover_m: float = 0.5, cruise_alt_m: float = 20.0) -> Trajectory:
@@ -524,7 +549,7 @@ def copter_legs_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55
 
 
 def paper_profile(duration_s: float, lat_deg: float, lon_deg: float = 77.6,
-                  home_alt_m: float = 300.0, t0_s: float = 0.0, ground_s: float = 30.0,
+                  home_alt_m: float = 300.0, t0_s: float = 0.0, *, ground_s: float = 30.0,
                   heading0_rad: float = 0.3) -> Trajectory:
     """Aircraft: stationary, take-off roll to 80 m/s, climb to ~3.5 km, an hour-scale cruise
     with altitude steps and turns (coordinated, banked), descent and landing roll-out.
@@ -783,7 +808,7 @@ def _winged_curves(plan, D, heading0_rad):
 
 
 def plane_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
-                  home_alt_m: float = 488.0, t0_s: float = 0.0, air_start: bool = False,
+                  home_alt_m: float = 488.0, t0_s: float = 0.0, *, air_start: bool = False,
                   catapult_g: float = 10.0, touchdown_g: float = 0.0, touchdown_s: float = 0.05,
                   cruise_mps: float = 22.0, heading0_rad: float = 0.3,
                   ground_s: float = 20.0, rest_s: float = 10.0,
@@ -838,7 +863,7 @@ def plane_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
 
 
 def quadplane_profile(duration_s: float, lat_deg: float, lon_deg: float = 8.55,
-                      home_alt_m: float = 488.0, t0_s: float = 0.0, touchdown_g: float = 0.0,
+                      home_alt_m: float = 488.0, t0_s: float = 0.0, *, touchdown_g: float = 0.0,
                       touchdown_s: float = 0.05, cruise_mps: float = 22.0,
                       heading0_rad: float = 0.3, ground_s: float = 20.0,
                       rest_s: float = 8.0) -> Trajectory:
