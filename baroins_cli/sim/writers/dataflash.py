@@ -204,30 +204,8 @@ def dataflash_bytes(result) -> bytes:
         GCrs=np.degrees(np.arctan2(ve, vn)) % 360.0, VZ=-ref["vz_mps"].to_numpy(), Yaw=0.0,
         U=1))))
 
-    tr = fs.get("truth").data
-    t = _us(tr["t_s"])
-    from ..trajectory import euler_to_quat
-    q = euler_to_quat(tr["roll_rad"].to_numpy(), tr["pitch_rad"].to_numpy(),
-                      tr["yaw_rad"].to_numpy())
-    ty = np.degrees(tr["yaw_rad"].to_numpy()) % 360.0
-    ty = np.where(np.round(ty * 100) >= 36000, 0.0, ty)
-    blocks.append((t, as_rows(pack(
-        "SIM", len(t), TimeUS=t, Roll=np.degrees(tr["roll_rad"].to_numpy()),
-        Pitch=np.degrees(tr["pitch_rad"].to_numpy()), Yaw=ty, Alt=tr["alt_m"].to_numpy(),
-        Lat=tr["lat_deg"].to_numpy(), Lng=tr["lon_deg"].to_numpy(),
-        Q1=q[:, 0], Q2=q[:, 1], Q3=q[:, 2], Q4=q[:, 3]))))
-    blocks.append((t, as_rows(pack(
-        "SIM2", len(t), TimeUS=t, PN=tr["pn_m"].to_numpy(), PE=tr["pe_m"].to_numpy(),
-        PD=tr["pd_m"].to_numpy(), VN=tr["vn_mps"].to_numpy(), VE=tr["ve_mps"].to_numpy(),
-        VD=tr["vd_mps"].to_numpy(), AN=tr["an_mps2"].to_numpy(), AE=tr["ae_mps2"].to_numpy(),
-        AD=tr["ad_mps2"].to_numpy()))))
-
-    from ..imu import logged_white_std_mps2
-
-    bias = p.imu.acc_bias_mps2
-    params = {"SIM_BARO_RND": p.baro.white_m, "SIM_ACC1_BIAS_X": bias[0],
-              "SIM_ACC1_BIAS_Y": bias[1], "SIM_ACC1_BIAS_Z": bias[2],
-              "SIM_ACC1_RND": logged_white_std_mps2(p)}
+    blocks += _truth_blocks(fs.get("truth").data)
+    params = _sim_params(p)
     messages = MESSAGES
     if result.truth.air is not None:
         messages = _physics_messages(p)
@@ -236,6 +214,38 @@ def dataflash_bytes(result) -> bytes:
         messages = {**messages, **CAMERA_MESSAGES}
         _camera_blocks(fs, blocks, messages)
     return _header_bytes(result.firmware, params, messages) + interleave(blocks)
+
+
+def _truth_blocks(tr) -> list:
+    """SIM (attitude, AMSL altitude, position) and SIM2 (NED position, velocity,
+    acceleration): the truth."""
+    from ..trajectory import euler_to_quat
+
+    t = _us(tr["t_s"])
+    q = euler_to_quat(tr["roll_rad"].to_numpy(), tr["pitch_rad"].to_numpy(),
+                      tr["yaw_rad"].to_numpy())
+    ty = np.degrees(tr["yaw_rad"].to_numpy()) % 360.0
+    ty = np.where(np.round(ty * 100) >= 36000, 0.0, ty)
+    return [(t, as_rows(pack(
+        "SIM", len(t), TimeUS=t, Roll=np.degrees(tr["roll_rad"].to_numpy()),
+        Pitch=np.degrees(tr["pitch_rad"].to_numpy()), Yaw=ty, Alt=tr["alt_m"].to_numpy(),
+        Lat=tr["lat_deg"].to_numpy(), Lng=tr["lon_deg"].to_numpy(),
+        Q1=q[:, 0], Q2=q[:, 1], Q3=q[:, 2], Q4=q[:, 3]))),
+        (t, as_rows(pack(
+            "SIM2", len(t), TimeUS=t, PN=tr["pn_m"].to_numpy(), PE=tr["pe_m"].to_numpy(),
+            PD=tr["pd_m"].to_numpy(), VN=tr["vn_mps"].to_numpy(), VE=tr["ve_mps"].to_numpy(),
+            VD=tr["vd_mps"].to_numpy(), AN=tr["an_mps2"].to_numpy(), AE=tr["ae_mps2"].to_numpy(),
+            AD=tr["ad_mps2"].to_numpy())))]
+
+
+def _sim_params(p) -> dict:
+    """The SITL parameters of the simulated baro's white noise and accelerometer errors."""
+    from ..imu import logged_white_std_mps2
+
+    bias = p.imu.acc_bias_mps2
+    return {"SIM_BARO_RND": p.baro.white_m, "SIM_ACC1_BIAS_X": bias[0],
+            "SIM_ACC1_BIAS_Y": bias[1], "SIM_ACC1_BIAS_Z": bias[2],
+            "SIM_ACC1_RND": logged_white_std_mps2(p)}
 
 
 def _winged(p) -> bool:

@@ -151,26 +151,31 @@ def _us(t_s) -> np.ndarray:
 
 def ulog_bytes(result) -> bytes:
     """The ULog file of a :class:`~baroins_cli.sim.simulator.SimResult` as bytes."""
-    from ..trajectory import euler_to_quat
-    from .dataflash import BOOT_UNIX_S
-
     fs = result.series
-    p = result.params
-    imu = fs.get("imu").data
-    att = fs.get("attitude").data
-    baro = fs.get("baro").data
-    ref = fs.get("ref").data
-    tr = fs.get("truth").data
     t_start = int(min(_us(s.data["t_s"].iloc[:1])[0] for s in fs.streams))
-
     topics = dict(TOPICS)
     if result.truth.air is not None:
         topics.update(PHYSICS_TOPICS)
-    out = [MAGIC, b"\x01", struct.pack("<Q", t_start)]
-    out.append(_msg(b"B", bytes(8) + bytes(8) + bytes(24)))
     ev = [s for s in fs.all("event") if len(s)]          # camera triggers (sim/camera.py)
     if ev:
         topics.update(CAMERA_TOPICS)
+    out, ids = _definitions(result, topics, t_start)
+    blocks = _sensor_blocks(result, ids)
+    blocks.append(_gps_block(result, ids))
+    blocks.append(_truth_block(result, ids, t_start))
+    if result.truth.air is not None:
+        blocks += _physics_blocks(result, ids)
+    if ev:
+        blocks.append(_camera_block(result, ids, ev[0].data))
+    return b"".join(out) + interleave(blocks)
+
+
+def _definitions(result, topics: dict, t_start: int) -> tuple[list, dict]:
+    """The header, the formats, the info and parameter messages, the subscriptions and the
+    firmware's log line; and each topic's msg_id."""
+    p = result.params
+    out = [MAGIC, b"\x01", struct.pack("<Q", t_start)]
+    out.append(_msg(b"B", bytes(8) + bytes(8) + bytes(24)))
     for topic, fields in topics.items():
         spec = topic + ":" + "".join(f"{t} {n};" for t, n in fields)
         out.append(_msg(b"F", spec.encode()))
@@ -187,7 +192,19 @@ def ulog_bytes(result) -> bytes:
         out.append(_msg(b"A", struct.pack("<BH", 0, i) + topic.encode()))
     fw = result.firmware
     out.append(_msg(b"L", struct.pack("<BQ", ord("6"), t_start) + fw.encode()))
+    return out, ids
 
+
+def _sensor_blocks(result, ids: dict) -> list:
+    """sensor_combined (with PX4's clipping bitfield when the IMU clipped), vehicle_attitude,
+    vehicle_air_data."""
+    from ..trajectory import euler_to_quat
+
+    fs = result.series
+    p = result.params
+    imu = fs.get("imu").data
+    att = fs.get("attitude").data
+    baro = fs.get("baro").data
     blocks = []
     t = _us(imu["t_s"])
     clip = {}
@@ -213,10 +230,19 @@ def ulog_bytes(result) -> bytes:
         baro_device_id=6620172, baro_alt_meter=baro["alt_m"].to_numpy(),
         baro_temp_celcius=baro["temperature_c"].to_numpy(),
         baro_pressure_pa=baro["pressure_pa"].to_numpy(), rho=rho))))
+    return blocks
+
+
+def _gps_block(result, ids: dict):
+    """vehicle_gps_position."""
+    from .dataflash import BOOT_UNIX_S
+
+    p = result.params
+    ref = result.series.get("ref").data
     t = _us(ref["t_s"])
     vn, ve = ref["vn_mps"].to_numpy(), ref["ve_mps"].to_numpy()
     alt_mm = np.round(ref["alt_m"].to_numpy() * 1e3).astype(np.int64)
-    blocks.append((t, as_rows(_data(
+    return (t, as_rows(_data(
         "vehicle_gps_position", ids["vehicle_gps_position"], len(t), timestamp=t,
         time_utc_usec=np.round((BOOT_UNIX_S + ref["t_s"].to_numpy()) * 1e6).astype(np.uint64),
         lat=np.round(ref["lat_deg"].to_numpy() * 1e7), lon=np.round(ref["lon_deg"].to_numpy() * 1e7),
@@ -224,31 +250,40 @@ def ulog_bytes(result) -> bytes:
         eph=max(p.gps.noise_m * 0.7, 0.3), epv=max(p.gps.noise_m, 0.3), hdop=0.8, vdop=1.2,
         vel_m_s=np.hypot(vn, ve), vel_n_m_s=vn, vel_e_m_s=ve, vel_d_m_s=-ref["vz_mps"].to_numpy(),
         cog_rad=np.arctan2(ve, vn), heading=np.nan, fix_type=ref["fix"].to_numpy(),
-        vel_ned_valid=1, satellites_used=ref["n_sats"].to_numpy()))))
+        vel_ned_valid=1, satellites_used=ref["n_sats"].to_numpy())))
+
+
+def _truth_block(result, ids: dict, t_start: int):
+    """vehicle_local_position_groundtruth."""
+    p = result.params
+    tr = result.series.get("truth").data
     t = _us(tr["t_s"])
-    blocks.append((t, as_rows(_data(
+    return (t, as_rows(_data(
         "vehicle_local_position_groundtruth", ids["vehicle_local_position_groundtruth"], len(t),
         timestamp=t, timestamp_sample=t, xy_valid=1, z_valid=1, v_xy_valid=1, v_z_valid=1,
         x=tr["pn_m"].to_numpy(), y=tr["pe_m"].to_numpy(), z=tr["pd_m"].to_numpy(),
         vx=tr["vn_mps"].to_numpy(), vy=tr["ve_mps"].to_numpy(), vz=tr["vd_mps"].to_numpy(),
         ax=tr["an_mps2"].to_numpy(), ay=tr["ae_mps2"].to_numpy(), az=tr["ad_mps2"].to_numpy(),
         heading=tr["yaw_rad"].to_numpy(), xy_global=1, z_global=1, ref_timestamp=t_start,
-        ref_lat=p.site.lat_deg, ref_lon=p.site.lon_deg, ref_alt=p.site.home_alt_m))))
-    if result.truth.air is not None:
-        blocks += _physics_blocks(result, ids)
-    if ev:                       # camera triggers: PX4's camera_capture (result 1: captured)
-        te = ev[0].data["t_s"].to_numpy(dtype=float)
-        tref = ref["t_s"].to_numpy(dtype=float)
-        t = _us(te)
-        blocks.append((t, as_rows(_data(
-            "camera_capture", ids["camera_capture"], len(t), timestamp=t,
-            timestamp_utc=np.round((BOOT_UNIX_S + te) * 1e6).astype(np.uint64),
-            lat=np.interp(te, tref, ref["lat_deg"].to_numpy(dtype=float)),
-            lon=np.interp(te, tref, ref["lon_deg"].to_numpy(dtype=float)),
-            alt=np.interp(te, tref, ref["alt_m"].to_numpy(dtype=float)),
-            q=np.tile([1.0, 0.0, 0.0, 0.0], (len(t), 1)),
-            seq=ev[0].data["image"].to_numpy().astype(np.uint32), result=1))))
-    return b"".join(out) + interleave(blocks)
+        ref_lat=p.site.lat_deg, ref_lon=p.site.lon_deg, ref_alt=p.site.home_alt_m)))
+
+
+def _camera_block(result, ids: dict, ev):
+    """The camera triggers: PX4's camera_capture (result 1: captured)."""
+    from .dataflash import BOOT_UNIX_S
+
+    ref = result.series.get("ref").data
+    te = ev["t_s"].to_numpy(dtype=float)
+    tref = ref["t_s"].to_numpy(dtype=float)
+    t = _us(te)
+    return (t, as_rows(_data(
+        "camera_capture", ids["camera_capture"], len(t), timestamp=t,
+        timestamp_utc=np.round((BOOT_UNIX_S + te) * 1e6).astype(np.uint64),
+        lat=np.interp(te, tref, ref["lat_deg"].to_numpy(dtype=float)),
+        lon=np.interp(te, tref, ref["lon_deg"].to_numpy(dtype=float)),
+        alt=np.interp(te, tref, ref["alt_m"].to_numpy(dtype=float)),
+        q=np.tile([1.0, 0.0, 0.0, 0.0], (len(t), 1)),
+        seq=ev["image"].to_numpy().astype(np.uint32), result=1)))
 
 
 def _state_times(st, t_end_s: float):
