@@ -17,6 +17,7 @@ Bokeh is imported only here (and only when a report is written).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -145,11 +146,22 @@ def _legend_item(label, *renderers):
     return LegendItem(label=label, renderers=list(renderers))
 
 
-def _line(f, t, y, t0, t1, cols, label, color, unit, width=1.2, dash="solid", hover=True):
-    """A min/max-decimated line, with hover (time and value with its unit)."""
+class _Window(NamedTuple):
+    """One segment's window: its slice of the epochs, their times, the shown span [t0, t1],
+    the decimation's column count and the shared x range."""
+    sl: slice
+    t: np.ndarray
+    t0: float
+    t1: float
+    cols: int
+    xr: object
+
+
+def _line(f, w: _Window, y, label, color, unit, *, width=1.2, dash="solid", hover=True):
+    """A min/max-decimated line over the window, with hover (time and value with its unit)."""
     from bokeh.models import ColumnDataSource, HoverTool
 
-    x, v = minmax_decimate(t, y, t0, t1, cols)
+    x, v = minmax_decimate(w.t, y, w.t0, w.t1, w.cols)
     if not len(x):
         return None
     src = ColumnDataSource({"x": _f32(x), "y": _f32(v)})
@@ -182,7 +194,7 @@ def _robust(*series):
 
 def _segment_panels(data: _Data, seg, cols: int, k: int = 1):
     """The panels of one segment, on one shared x range."""
-    from bokeh.models import ColumnDataSource, HoverTool, LinearAxis, Range1d, Span
+    from bokeh.models import Range1d
 
     sl = slice(seg.i0, seg.i1)
     t = data.t[sl]
@@ -191,11 +203,25 @@ def _segment_panels(data: _Data, seg, cols: int, k: int = 1):
         t1 = t0 + 1.0
     xr = Range1d(t0, t1, bounds=(t0 - 0.05 * (t1 - t0), t1 + 0.05 * (t1 - t0)),
                  name=f"x_seg{k}")
-    figs = []
-    # --- altitude
+    w = _Window(sl, t, t0, t1, cols, xr)
+    figs = [_altitude_panel(data, w)]
+    if data.target is not None:
+        figs.append(_error_panel(data, w))
+    figs += [_covariance_panel(data, w), _gain_panel(data, w), _nis_panel(data, w)]
+    for g in figs:
+        _hover(g)
+        _legend_right(g)
+    return figs
+
+
+def _altitude_panel(data: _Data, w: _Window):
+    """Baro, free INS, fused ± 2σ, filtered, the target and the onboard estimate, the events."""
+    from bokeh.models import ColumnDataSource, HoverTool, LinearAxis, Range1d
+
+    sl, t, t0, t1 = w.sl, w.t, w.t0, w.t1
     tgt = None if data.target is None else data.target[sl] - data.target_shift
     lim = _robust(data.baro[sl], data.fused[sl], tgt)
-    f = _figure(xr, f"Altitude {data.datum_word}: baro, free INS, fused ± 2σ, filtered"
+    f = _figure(w.xr, f"Altitude {data.datum_word}: baro, free INS, fused ± 2σ, filtered"
                 + (f", {data.tname}" if tgt is not None else "")
                 + (", onboard estimate" if data.onboard is not None else ""),
                 f"altitude {data.datum_word}, m", height=320)
@@ -203,26 +229,26 @@ def _segment_panels(data: _Data, seg, cols: int, k: int = 1):
         f.y_range = Range1d(*lim)
     _shade(f, data, t0, t1)
     tb, lo, hi = band_decimate(t, data.fused[sl] - 2 * data.sd[sl], data.fused[sl] + 2 * data.sd[sl],
-                               t0, t1, cols)
+                               t0, t1, w.cols)
     f.varea(x=_f32(tb), y1=_f32(lo), y2=_f32(hi), fill_color=C["fused"], fill_alpha=0.2,
             legend_label="fused ± 2σ")
-    _line(f, t, data.baro[sl], t0, t1, cols, "baro", C["baro"], "m", width=0.8)
+    _line(f, w, data.baro[sl], "baro", C["baro"], "m", width=0.8)
     free = data.free[sl]
     left = ""
     if lim is not None:
         off = np.flatnonzero((free < lim[0]) | (free > lim[1]))
         if len(off):
             left = f" (off scale from t = {t[off[0]]:.0f} s)"
-    _line(f, t, free, t0, t1, cols, "free INS" + left, C["free"], "m", width=0.8, dash="dashed")
-    _line(f, t, data.filtered[sl], t0, t1, cols, "filtered (causal)", C["filtered"], "m", width=0.8)
+    _line(f, w, free, "free INS" + left, C["free"], "m", width=0.8, dash="dashed")
+    _line(f, w, data.filtered[sl], "filtered (causal)", C["filtered"], "m", width=0.8)
     if tgt is not None:
         lab = data.tname if data.target_shift == 0 else \
             f"{data.tname} shifted {-data.target_shift:+.1f} m"
-        _line(f, t, tgt, t0, t1, cols, lab, C["target"], "m", width=0.9)
+        _line(f, w, tgt, lab, C["target"], "m", width=0.9)
     if data.onboard is not None:
-        _line(f, t, data.onboard[sl], t0, t1, cols, data.onboard_label, C["onboard"], "m",
+        _line(f, w, data.onboard[sl], data.onboard_label, C["onboard"], "m",
               width=0.9, dash="dotdash")
-    _line(f, t, data.fused[sl], t0, t1, cols, "fused", C["fused"], "m", width=1.4)
+    _line(f, w, data.fused[sl], "fused", C["fused"], "m", width=1.4)
     if data.events is not None:
         te, lab = data.events
         m = (te >= t0) & (te <= t1)
@@ -236,63 +262,80 @@ def _segment_panels(data: _Data, seg, cols: int, k: int = 1):
     if data.utc_offset_s is not None:
         f.add_layout(LinearAxis(formatter=_utc_formatter(data.utc_offset_s),
                                 axis_label="UTC (hh:mm:ss)"), "above")
-    figs.append(f)
-    # --- error against the target (the samples the reference-quality gate kept)
-    if data.target is not None:
-        keep = data.kept[sl] if data.kept is not None else np.ones(len(t), bool)
-        tg = data.target[sl] - data.target_shift
-        e_f = np.where(keep, data.fused[sl] - tg, np.nan)
-        e_b = np.where(keep, data.baro[sl] - tg, np.nan)
-        of, ob = np.nanmean(e_f), np.nanmean(e_b)
-        ok = np.isfinite(e_f)
-        e_f, e_b = e_f - of, e_b - ob
-        cover = float(np.mean(np.abs(e_f[ok]) <= 2 * data.sd[sl][ok])) if ok.any() else float("nan")
-        dropped = int((~keep & np.isfinite(tg)).sum())
-        title = (f"Error against the {data.tname} (mean removed; fused ± 2σ covers "
-                 f"{100 * cover:.1f} % of the error)")
-        if dropped:
-            title += f"; {dropped} epochs the reference gate dropped are left out"
-        f = _figure(xr, title, "altitude error, m")
-        elim = _robust(e_f, e_b)
-        if elim:
-            f.y_range = Range1d(*elim)
-        _shade(f, data, t0, t1)
-        tb, lo, hi = band_decimate(t, -2 * data.sd[sl], 2 * data.sd[sl], t0, t1, cols)
-        f.varea(x=_f32(tb), y1=_f32(lo), y2=_f32(hi), fill_color=C["fused"], fill_alpha=0.2,
-                legend_label="± 2σ of fused")
-        rms = lambda e: float(np.sqrt(np.nanmean(e ** 2))) if np.isfinite(e).any() else float("nan")  # noqa: E731
-        _line(f, t, e_b, t0, t1, cols, f"baro − {data.tname} (RMS {rms(e_b):.2f} m)", C["baro"], "m",
-              width=0.8)
-        _line(f, t, e_f, t0, t1, cols, f"fused − {data.tname} (RMS {rms(e_f):.2f} m)", C["fused"],
-              "m")
-        f.add_layout(Span(location=0, dimension="width", line_color="#666", line_width=0.6))
-        figs.append(f)
-    # --- covariance
+    return f
+
+
+def _error_panel(data: _Data, w: _Window):
+    """The error against the target (the samples the reference-quality gate kept), means
+    removed, with fused's ± 2σ band."""
+    from bokeh.models import Range1d, Span
+
+    sl, t = w.sl, w.t
+    keep = data.kept[sl] if data.kept is not None else np.ones(len(t), bool)
+    tg = data.target[sl] - data.target_shift
+    e_f = np.where(keep, data.fused[sl] - tg, np.nan)
+    e_b = np.where(keep, data.baro[sl] - tg, np.nan)
+    of, ob = np.nanmean(e_f), np.nanmean(e_b)
+    ok = np.isfinite(e_f)
+    e_f, e_b = e_f - of, e_b - ob
+    cover = float(np.mean(np.abs(e_f[ok]) <= 2 * data.sd[sl][ok])) if ok.any() else float("nan")
+    dropped = int((~keep & np.isfinite(tg)).sum())
+    title = (f"Error against the {data.tname} (mean removed; fused ± 2σ covers "
+             f"{100 * cover:.1f} % of the error)")
+    if dropped:
+        title += f"; {dropped} epochs the reference gate dropped are left out"
+    f = _figure(w.xr, title, "altitude error, m")
+    elim = _robust(e_f, e_b)
+    if elim:
+        f.y_range = Range1d(*elim)
+    _shade(f, data, w.t0, w.t1)
+    tb, lo, hi = band_decimate(t, -2 * data.sd[sl], 2 * data.sd[sl], w.t0, w.t1, w.cols)
+    f.varea(x=_f32(tb), y1=_f32(lo), y2=_f32(hi), fill_color=C["fused"], fill_alpha=0.2,
+            legend_label="± 2σ of fused")
+    rms = lambda e: float(np.sqrt(np.nanmean(e ** 2))) if np.isfinite(e).any() else float("nan")  # noqa: E731
+    _line(f, w, e_b, f"baro − {data.tname} (RMS {rms(e_b):.2f} m)", C["baro"], "m", width=0.8)
+    _line(f, w, e_f, f"fused − {data.tname} (RMS {rms(e_f):.2f} m)", C["fused"], "m")
+    f.add_layout(Span(location=0, dimension="width", line_color="#666", line_width=0.6))
+    return f
+
+
+def _covariance_panel(data: _Data, w: _Window):
+    """The diagonal of the filtered covariance P, log scale."""
     from .plots_fuse import STATE_WORDS, _state_of
 
-    f = _figure(xr, "Diagonal of the error covariance P (filtered)", "variance (log scale)",
+    f = _figure(w.xr, "Diagonal of the error covariance P (filtered)", "variance (log scale)",
                 y_axis_type="log")
-    _shade(f, data, t0, t1)
+    _shade(f, data, w.t0, w.t1)
     for i, c in enumerate(data.cov_cols):
-        w = STATE_WORDS.get(_state_of(c, data.state_names))
-        y = data.P[sl, i]
-        _line(f, t, np.where(y > 0, y, np.nan), t0, t1, cols,
-              f"{w[0]}, {w[2]}" if w else c, PALETTE[i % len(PALETTE)], w[2] if w else "")
-    figs.append(f)
-    # --- gains
-    f = _figure(xr, "Kalman gains (at each baro update)", "gain")
-    _shade(f, data, t0, t1)
+        sw = STATE_WORDS.get(_state_of(c, data.state_names))
+        y = data.P[w.sl, i]
+        _line(f, w, np.where(y > 0, y, np.nan),
+              f"{sw[0]}, {sw[2]}" if sw else c, PALETTE[i % len(PALETTE)], sw[2] if sw else "")
+    return f
+
+
+def _gain_panel(data: _Data, w: _Window):
+    """The Kalman gains at each baro update."""
+    from .plots_fuse import STATE_WORDS, _state_of
+
+    f = _figure(w.xr, "Kalman gains (at each baro update)", "gain")
+    _shade(f, data, w.t0, w.t1)
     for i, c in enumerate(data.gain_cols):
-        w = STATE_WORDS.get(_state_of(c, data.state_names))
-        _line(f, t, data.K[sl, i], t0, t1, cols, f"{w[0]}, {w[3]}" if w else c,
-              PALETTE[i % len(PALETTE)], w[3] if w else "")
-    figs.append(f)
-    # --- NIS
-    f = _figure(xr, "Normalised innovation squared (NIS; 1 on average when the model fits, "
-                    "95 % of single values below 3.84)", "NIS")
-    _shade(f, data, t0, t1)
-    _line(f, t, data.nis[sl], t0, t1, cols, "NIS", "#444", "", width=0.7)
-    nis = data.nis[sl]
+        sw = STATE_WORDS.get(_state_of(c, data.state_names))
+        _line(f, w, data.K[w.sl, i], f"{sw[0]}, {sw[3]}" if sw else c,
+              PALETTE[i % len(PALETTE)], sw[3] if sw else "")
+    return f
+
+
+def _nis_panel(data: _Data, w: _Window):
+    """The NIS, its running mean and the lines at 1 and at the χ² 95 % point."""
+    from bokeh.models import Range1d, Span
+
+    f = _figure(w.xr, "Normalised innovation squared (NIS; 1 on average when the model fits, "
+                      "95 % of single values below 3.84)", "NIS")
+    _shade(f, data, w.t0, w.t1)
+    _line(f, w, data.nis[w.sl], "NIS", "#444", "", width=0.7)
+    nis = data.nis[w.sl]
     fin = np.isfinite(nis)
     if fin.sum() > 10:
         k = max(5, int(fin.sum() // 200))
@@ -300,27 +343,29 @@ def _segment_panels(data: _Data, seg, cols: int, k: int = 1):
         cn = np.cumsum(fin)
         lo_i = np.maximum(np.arange(len(nis)) - k, 0)
         mean = (cs - np.r_[0, cs][lo_i]) / np.maximum(cn - np.r_[0, cn][lo_i], 1)
-        _line(f, t, mean, t0, t1, cols, f"running mean of {k} epochs", C["target"], "", width=1.2)
+        _line(f, w, mean, f"running mean of {k} epochs", C["target"], "", width=1.2)
         top = float(np.nanpercentile(nis, 99.5))
         f.y_range = Range1d(0, max(5.0, 1.1 * top))
     for v, lab in ((1.0, "1"), (3.841, "3.84")):
         f.add_layout(Span(location=v, dimension="width", line_color="#999", line_dash="dashed",
                           line_width=0.8))
-    figs.append(f)
-    for g in figs:
-        _hover(g)
-        leg = g.legend[0]
-        leg.click_policy = "hide"
-        leg.label_text_font_size = "8pt"
-        leg.spacing = 0
-        leg.padding = 4
-        leg.label_width = LEGEND_WIDTH
-        leg.glyph_width = 16
-        g.legend.location = "top_left"
-        g.right = [x for x in g.right if x is not leg]    # outside the frame: never over data
-        g.center = [x for x in g.center if x is not leg]
-        g.add_layout(leg, "right")
-    return figs
+    return f
+
+
+def _legend_right(g) -> None:
+    """The panel's legend outside the frame, on the right (never over the data); a click
+    hides a line."""
+    leg = g.legend[0]
+    leg.click_policy = "hide"
+    leg.label_text_font_size = "8pt"
+    leg.spacing = 0
+    leg.padding = 4
+    leg.label_width = LEGEND_WIDTH
+    leg.glyph_width = 16
+    g.legend.location = "top_left"
+    g.right = [x for x in g.right if x is not leg]    # outside the frame: never over data
+    g.center = [x for x in g.center if x is not leg]
+    g.add_layout(leg, "right")
 
 
 def _overview(data: _Data, segs, shown):
