@@ -15,6 +15,7 @@ Plots that tell the truth:
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -272,48 +273,87 @@ def altitude_figure(res, run=None):
     """The matplotlib Figure of :func:`altitude` (``FuseRun.plot()``)."""
     plt = _plt()
     run = run if run is not None else res
-    t = np.asarray(res.t_s, float)
-    s = _dec(len(t))
-    ts = t[s]
-    spans = gap_spans(run, ts)
-    tname, target, kept = error_target(run)
-    off, off_src = _datum_offset(run)
-    amsl = off is not None
-    shift = float(off) if amsl else 0.0
-    datum_word = "above mean sea level" if amsl else "baro datum"
-    n_panels = 4 if target is not None else 3
+    d = _altitude_series(res, run)
+    n_panels = 4 if d.target is not None else 3
     fig, ax = plt.subplots(n_panels, 1, figsize=(13, 3.4 * n_panels))
-    baro = res.alt_baro_m + shift
-    fused = res.alt_fused_m + shift
-    free = res.alt_ins_free_m + shift
-    tgt_plot, toff = None, 0.0
-    if target is not None:
+    _baro_and_free_panel(ax[0], d)
+    _fused_panel(ax[1], d, res)
+    if d.lim:
+        ax[0].set_ylim(*d.lim)
+        ax[1].set_ylim(*d.lim)
+    ax[1].set_title("(b) Baro, INS and baro-INS fused")
+    sp_w = _magnified_panel(ax[2], d, res, run)
+    if d.target is not None:
+        _error_panel(ax[3], d, res)
+    for i, x in enumerate(ax):
+        shade(x, d.spans if i != 2 else sp_w)
+        x.set_xlabel("time since boot (log clock), s")
+        if i < 3:
+            x.set_ylabel(f"altitude {d.datum_word}, m")
+        # outside the axes: never over the data ("best" would scan every point: slow)
+        x.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0)
+        x.grid(alpha=0.3)
+    _utc_axis(ax[0], run)
+    src = f"; AMSL offset {d.shift:+.1f} m from {d.off_src}" if d.amsl else ""
+    fig.suptitle(f"Altitude ({res.model}{', smoothed' if res.smoothed else ''}{src})")
+    fig.subplots_adjust(left=0.07, right=0.71, bottom=0.04, top=0.95, hspace=0.42)
+    return fig
+
+
+def _altitude_series(res, run) -> SimpleNamespace:
+    """What the altitude panels draw, on the plotted datum (AMSL when the run placed the baro
+    there): the times and their decimation, the gaps, baro, free INS, fused, the target and
+    the onboard estimate, the y limits."""
+    d = SimpleNamespace()
+    d.t = np.asarray(res.t_s, float)
+    d.s = _dec(len(d.t))
+    d.ts = d.t[d.s]
+    d.spans = gap_spans(run, d.ts)
+    d.tname, d.target, d.kept = error_target(run)
+    off, d.off_src = _datum_offset(run)
+    d.amsl = off is not None
+    d.shift = float(off) if d.amsl else 0.0
+    d.datum_word = "above mean sea level" if d.amsl else "baro datum"
+    d.baro = res.alt_baro_m + d.shift
+    d.fused = res.alt_fused_m + d.shift
+    d.free = res.alt_ins_free_m + d.shift
+    d.tgt_plot, d.toff, d.lab = None, 0.0, None
+    if d.target is not None:
         # the target on the plotted datum: as logged when it agrees with it (AMSL truth or
         # GPS beside an AMSL-placed baro), else moved by its mean offset, and said so (a
         # truth relative to home beside an AMSL baro, a reference beside a baro-datum plot)
-        toff = float(np.nanmean(target - fused))
-        if abs(toff) < DATUM_TOLERANCE_M:
-            toff = 0.0
-        tgt_plot = target - toff
-    lim = robust_limits(baro[s], fused[s], None if tgt_plot is None else tgt_plot[s])
+        d.toff = float(np.nanmean(d.target - d.fused))
+        if abs(d.toff) < DATUM_TOLERANCE_M:
+            d.toff = 0.0
+        d.tgt_plot = d.target - d.toff
+        d.lab = d.tname if d.toff == 0.0 else f"{d.tname} shifted {-d.toff:+.1f} m to this datum"
+    d.lim = robust_limits(d.baro[d.s], d.fused[d.s],
+                          None if d.tgt_plot is None else d.tgt_plot[d.s])
+    d.onboard, d.ob_lab = _onboard_on_datum(res, run, d.fused)
+    return d
 
-    # (a) baro and free INS
-    ax[0].plot(*broken(ts, baro[s], spans), lw=0.6, label="baro altitude", color=C_BARO)
-    plot_clipped(ax[0], ts, free[s], lim, "free (uncorrected) INS altitude", spans, lw=1.0,
+
+def _baro_and_free_panel(x, d: SimpleNamespace) -> None:
+    """(a) baro and free INS."""
+    s, ts, spans = d.s, d.ts, d.spans
+    x.plot(*broken(ts, d.baro[s], spans), lw=0.6, label="baro altitude", color=C_BARO)
+    plot_clipped(x, ts, d.free[s], d.lim, "free (uncorrected) INS altitude", spans, lw=1.0,
                  color=C_FREE)
-    ax[0].set_title("(a) Baro and free INS")
+    x.set_title("(a) Baro and free INS")
 
-    # (b) + fused and the target on one datum
-    ax[1].plot(*broken(ts, baro[s], spans), lw=0.6, label="baro altitude", color=C_BARO)
-    plot_clipped(ax[1], ts, free[s], lim, "free INS altitude", spans, lw=0.8, color=C_FREE)
-    ax[1].plot(*broken(ts, fused[s], spans), lw=1.0, label="baro-INS fused altitude",
-               color=C_FUSED)
-    if tgt_plot is not None:
-        lab = tname if toff == 0.0 else f"{tname} shifted {-toff:+.1f} m to this datum"
-        ax[1].plot(*broken(ts, tgt_plot[s], spans), lw=0.8, label=lab, color=C_TARGET)
-    onboard, ob_lab = _onboard_on_datum(res, run, fused)
-    if onboard is not None:
-        ax[1].plot(*broken(ts, onboard[s], spans), lw=0.8, ls="-.", label=ob_lab, color=C_ONBOARD)
+
+def _fused_panel(x, d: SimpleNamespace, res) -> None:
+    """(b) (a) and fused and the target on one datum, the rejected and re-anchored baro
+    updates marked."""
+    s, ts, spans, t, baro, lim = d.s, d.ts, d.spans, d.t, d.baro, d.lim
+    x.plot(*broken(ts, baro[s], spans), lw=0.6, label="baro altitude", color=C_BARO)
+    plot_clipped(x, ts, d.free[s], lim, "free INS altitude", spans, lw=0.8, color=C_FREE)
+    x.plot(*broken(ts, d.fused[s], spans), lw=1.0, label="baro-INS fused altitude",
+           color=C_FUSED)
+    if d.tgt_plot is not None:
+        x.plot(*broken(ts, d.tgt_plot[s], spans), lw=0.8, label=d.lab, color=C_TARGET)
+    if d.onboard is not None:
+        x.plot(*broken(ts, d.onboard[s], spans), lw=0.8, ls="-.", label=d.ob_lab, color=C_ONBOARD)
     words = _status_words(res)
     if words is not None and len(words) == len(t):
         for w, mk, col in (("rejected", "x", "red"), ("reanchored", "D", "purple")):
@@ -322,83 +362,73 @@ def altitude_figure(res, run=None):
             every = max(1, n_sel // 1500)          # thousands of markers: a sample of them
             sel = sel[::every]
             if n_sel:
-                ax[1].plot(t[sel], np.clip(baro[sel], *lim) if lim else baro[sel], mk, ms=4,
-                           color=col, ls="none", label=f"baro update {w} ({n_sel}"
-                           + (f", every {every}th shown)" if every > 1 else ")"))
-    if lim:
-        ax[0].set_ylim(*lim)
-        ax[1].set_ylim(*lim)
-    ax[1].set_title("(b) Baro, INS and baro-INS fused")
+                x.plot(t[sel], np.clip(baro[sel], *lim) if lim else baro[sel], mk, ms=4,
+                       color=col, ls="none", label=f"baro update {w} ({n_sel}"
+                       + (f", every {every}th shown)" if every > 1 else ")"))
 
-    # (c) magnified: the middle tenth of the flight
+
+def _magnified_panel(x, d: SimpleNamespace, res, run) -> list:
+    """(c) the middle tenth of the flight, every sample; its gap spans."""
+    t, fused, shift = d.t, d.fused, d.shift
     n = len(t)
     a, b = int(0.45 * n), max(int(0.55 * n), int(0.45 * n) + 2)
     w = slice(a, b, _dec(b - a, MAX_POINTS // 2).step)
     tw = t[w]
     sp_w = [(max(a, tw[0]), min(b, tw[-1])) for a, b in gap_spans(run, tw)
             if b > tw[0] and a < tw[-1]] if len(tw) else []
-    ax[2].plot(tw, baro[w], ".", ms=2, label="baro altitude (samples)", color=C_BARO)
-    ax[2].plot(*broken(tw, fused[w], sp_w), lw=1.2, label="fused altitude (smoothed)"
-               if res.smoothed else "fused altitude", color=C_FUSED)
+    x.plot(tw, d.baro[w], ".", ms=2, label="baro altitude (samples)", color=C_BARO)
+    x.plot(*broken(tw, fused[w], sp_w), lw=1.2, label="fused altitude (smoothed)"
+           if res.smoothed else "fused altitude", color=C_FUSED)
     sd = res.alt_fused_std_m[w]
     tb, lo2 = broken(tw, fused[w] - 2 * sd, sp_w)
-    ax[2].fill_between(tb, lo2, broken(tw, fused[w] + 2 * sd, sp_w)[1], alpha=0.2, color=C_FUSED,
-                       label="fused ± 2σ (its own uncertainty)")
-    ax[2].plot(*broken(tw, res.alt_filtered_m[w] + shift, sp_w), lw=0.8,
-               label="filtered altitude (causal)", color=C_FILT)
-    if tgt_plot is not None:
-        ax[2].plot(*broken(tw, tgt_plot[w], sp_w), lw=0.8, label=lab, color=C_TARGET)
-    if onboard is not None:
-        ax[2].plot(*broken(tw, onboard[w], sp_w), lw=0.8, ls="-.", label=ob_lab, color=C_ONBOARD)
-    ax[2].set_title("(c) Magnified view of (b), middle tenth of the log")
+    x.fill_between(tb, lo2, broken(tw, fused[w] + 2 * sd, sp_w)[1], alpha=0.2, color=C_FUSED,
+                   label="fused ± 2σ (its own uncertainty)")
+    x.plot(*broken(tw, res.alt_filtered_m[w] + shift, sp_w), lw=0.8,
+           label="filtered altitude (causal)", color=C_FILT)
+    if d.tgt_plot is not None:
+        x.plot(*broken(tw, d.tgt_plot[w], sp_w), lw=0.8, label=d.lab, color=C_TARGET)
+    if d.onboard is not None:
+        x.plot(*broken(tw, d.onboard[w], sp_w), lw=0.8, ls="-.", label=d.ob_lab, color=C_ONBOARD)
+    x.set_title("(c) Magnified view of (b), middle tenth of the log")
     if len(tw) > 1:
-        ax[2].set_xlim(tw[0], tw[-1])
+        x.set_xlim(tw[0], tw[-1])
+    return sp_w
 
-    # (d) error panel
-    if target is not None:
-        tg = target if tgt_plot is None else tgt_plot
-        if kept is not None:           # only what the reference-quality gate kept is scored
-            tg = np.where(kept, tg, np.nan)
-        e_f = fused - tg
-        e_b = baro - tg
-        of, ob = float(np.nanmean(e_f)), float(np.nanmean(e_b))
-        e_f, e_b = e_f - of, e_b - ob
-        sd_all = res.alt_fused_std_m
-        ok = np.isfinite(e_f) & np.isfinite(sd_all)
-        cover = float(np.mean(np.abs(e_f[ok]) <= 2 * sd_all[ok])) if ok.any() else float("nan")
-        rms_f = float(np.sqrt(np.nanmean(e_f ** 2)))
-        ratio = float(np.median(sd_all[ok])) / rms_f if ok.any() and rms_f > 0 else float("nan")
-        rms_b = float(np.sqrt(np.nanmean(e_b ** 2)))
-        elim = robust_limits(e_f[s], e_b[s], min_pad=0.5)
-        tb, band = broken(ts, 2 * sd_all[s], spans)
-        ax[3].fill_between(tb, -band, band, color=C_FUSED, alpha=0.2,
-                           label=f"fused ± 2σ (covers {100 * cover:.1f} % of the error; "
-                                 f"σ = {ratio:.2g} × the RMS error)")
-        plot_clipped(ax[3], ts, e_b[s], elim, f"baro − {tname} (RMS {rms_b:.2f} m)", spans,
-                     lw=0.6, color=C_BARO)
-        plot_clipped(ax[3], ts, e_f[s], elim, f"fused − {tname} (RMS {rms_f:.2f} m)", spans,
-                     lw=1.0, color=C_FUSED)
-        if elim:
-            ax[3].set_ylim(*elim)
-        ax[3].axhline(0.0, color="0.4", lw=0.5)
-        gate = "" if kept is None else \
-            f"; {int((~kept).sum())} epochs the reference gate dropped left out"
-        ax[3].set_title(f"(d) Error against the {tname} (mean offsets removed: fused {of:+.2f} m, "
-                        f"baro {ob:+.2f} m{gate})", fontsize=10)
-        ax[3].set_ylabel("altitude error, m")
-    for i, x in enumerate(ax):
-        shade(x, spans if i != 2 else sp_w)
-        x.set_xlabel("time since boot (log clock), s")
-        if i < 3:
-            x.set_ylabel(f"altitude {datum_word}, m")
-        # outside the axes: never over the data ("best" would scan every point: slow)
-        x.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0)
-        x.grid(alpha=0.3)
-    _utc_axis(ax[0], run)
-    src = f"; AMSL offset {shift:+.1f} m from {off_src}" if amsl else ""
-    fig.suptitle(f"Altitude ({res.model}{', smoothed' if res.smoothed else ''}{src})")
-    fig.subplots_adjust(left=0.07, right=0.71, bottom=0.04, top=0.95, hspace=0.42)
-    return fig
+
+def _error_panel(x, d: SimpleNamespace, res) -> None:
+    """(d) the error against the target (what the reference-quality gate kept), means removed,
+    with fused's ± 2σ band and how much of the error it covers."""
+    s, ts, spans, kept, tname = d.s, d.ts, d.spans, d.kept, d.tname
+    tg = d.target if d.tgt_plot is None else d.tgt_plot
+    if kept is not None:           # only what the reference-quality gate kept is scored
+        tg = np.where(kept, tg, np.nan)
+    e_f = d.fused - tg
+    e_b = d.baro - tg
+    of, ob = float(np.nanmean(e_f)), float(np.nanmean(e_b))
+    e_f, e_b = e_f - of, e_b - ob
+    sd_all = res.alt_fused_std_m
+    ok = np.isfinite(e_f) & np.isfinite(sd_all)
+    cover = float(np.mean(np.abs(e_f[ok]) <= 2 * sd_all[ok])) if ok.any() else float("nan")
+    rms_f = float(np.sqrt(np.nanmean(e_f ** 2)))
+    ratio = float(np.median(sd_all[ok])) / rms_f if ok.any() and rms_f > 0 else float("nan")
+    rms_b = float(np.sqrt(np.nanmean(e_b ** 2)))
+    elim = robust_limits(e_f[s], e_b[s], min_pad=0.5)
+    tb, band = broken(ts, 2 * sd_all[s], spans)
+    x.fill_between(tb, -band, band, color=C_FUSED, alpha=0.2,
+                   label=f"fused ± 2σ (covers {100 * cover:.1f} % of the error; "
+                         f"σ = {ratio:.2g} × the RMS error)")
+    plot_clipped(x, ts, e_b[s], elim, f"baro − {tname} (RMS {rms_b:.2f} m)", spans,
+                 lw=0.6, color=C_BARO)
+    plot_clipped(x, ts, e_f[s], elim, f"fused − {tname} (RMS {rms_f:.2f} m)", spans,
+                 lw=1.0, color=C_FUSED)
+    if elim:
+        x.set_ylim(*elim)
+    x.axhline(0.0, color="0.4", lw=0.5)
+    gate = "" if kept is None else \
+        f"; {int((~kept).sum())} epochs the reference gate dropped left out"
+    x.set_title(f"(d) Error against the {tname} (mean offsets removed: fused {of:+.2f} m, "
+                f"baro {ob:+.2f} m{gate})", fontsize=10)
+    x.set_ylabel("altitude error, m")
 
 
 def _stacked(t, Y, names, labels, title: str, path: Path, log: bool, spans) -> None:
