@@ -52,14 +52,17 @@ def _digits(dig, m, nd, lut):
 
 
 @njit(cache=True, nogil=True)
-def _format_table(cols, is_time, sig, dec, p10, p10u, lut, buf, ends, bidx, bdata, bstart, blen):
+def _format_table(cols, is_time, sig, dec, text, buf, ends):
     """Rows of the (k, n) float array ``cols`` as CSV lines into buf; returns the length;
-    ends[r] gets the position of row r's newline.  Column j with ``bidx[j] = b >= 0`` is
-    text already written: row r's cell is bdata[bstart[b, r]:bstart[b, r] + blen[b, r]]
-    (cols[j] is not read).
+    ends[r] gets the position of row r's newline.  Values have ``sig`` significant digits,
+    times ``dec`` decimals.  ``text`` is (bidx, bdata, bstart, blen): column j with
+    ``bidx[j] = b >= 0`` is text already written: row r's cell is
+    bdata[bstart[b, r]:bstart[b, r] + blen[b, r]] (cols[j] is not read).
 
-    One function on purpose: calls between compiled functions pass every array argument as
-    a struct, which here cost more than the formatting."""
+    The cell writers are inlined (``inline="always"``) and read the tables of powers of ten
+    and digit pairs as globals (compile-time constants): calls between compiled functions
+    pass every array argument as a struct, which here cost more than the formatting."""
+    bidx, bdata, bstart, blen = text
     k, n = cols.shape
     dig = np.empty(24, np.uint8)
     pos = 0
@@ -88,104 +91,132 @@ def _format_table(cols, is_time, sig, dec, p10, p10u, lut, buf, ends, bidx, bdat
                 buf[pos + 1] = 110
                 buf[pos + 2] = 102
                 pos += 3
-                continue
-            if is_time[j] and x < 9.0e15:
-                # '%.{dec}f' without trailing zeros; x - floor(x) is exact
-                ip = math.floor(x)
-                fr = np.uint64(np.rint((x - ip) * p10[dec]))
-                ipi = np.uint64(ip)
-                if fr >= p10u[dec]:
-                    fr = fr - p10u[dec]
-                    ipi = ipi + np.uint64(1)
-                nd = 1
-                while nd < 19 and ipi >= p10u[nd]:
-                    nd += 1
-                _digits(dig, ipi, nd, lut)
-                for i in range(nd):
-                    buf[pos + i] = dig[i]
-                pos += nd
-                if fr > np.uint64(0):
-                    _digits(dig, fr, dec, lut)
-                    nf = dec
-                    while dig[nf - 1] == 48:
-                        nf -= 1
-                    buf[pos] = 46
-                    for i in range(nf):
-                        buf[pos + 1 + i] = dig[i]
-                    pos += 1 + nf
-                continue
-            if x == 0.0:
+            elif is_time[j] and x < 9.0e15:
+                pos = _put_fixed(buf, pos, x, dec, dig)
+            elif x == 0.0:
                 buf[pos] = 48
                 pos += 1
-                continue
-            s = sig if not is_time[j] else 17   # %.17g: a time beyond 9e15
-            # m = round(x * 10^(s-1-e)) with s digits; log10 may be off by one: correct
-            e = int(math.floor(math.log10(x)))
-            m = np.uint64(0)
-            for _ in range(3):
-                kk = s - 1 - e
-                if 0 <= kk <= 22:
-                    y = x * p10[kk]
-                elif -22 <= kk < 0:
-                    y = x / p10[-kk]
-                elif kk > 300:                  # subnormal x: 10^kk alone would overflow
-                    y = (x * 1e300) * 10.0 ** (kk - 300)
-                else:
-                    y = x * 10.0 ** kk
-                m = np.uint64(np.rint(y))
-                if m >= p10u[s]:
-                    e += 1
-                elif m < p10u[s - 1]:
-                    e -= 1
-                else:
-                    break
-            if m >= p10u[s]:                    # rounding carried into a new digit
-                m = m // np.uint64(10)
-                e += 1
-            _digits(dig, m, s, lut)
-            nd = s
-            while nd > 1 and dig[nd - 1] == 48:  # %g strips trailing zeros
-                nd -= 1
-            if 0 <= e < s:                      # fixed, point after e + 1 digits
-                ni = e + 1
-                for i in range(ni):
-                    buf[pos + i] = dig[i] if i < nd else 48
-                pos += ni
-                if nd > ni:
-                    buf[pos] = 46
-                    for i in range(ni, nd):
-                        buf[pos + 1 + i - ni] = dig[i]
-                    pos += 1 + nd - ni
-            elif -4 <= e < 0:                   # fixed, 0.000ddd
-                buf[pos] = 48
-                buf[pos + 1] = 46
-                pos += 2
-                for i in range(-e - 1):
-                    buf[pos + i] = 48
-                pos += -e - 1
-                for i in range(nd):
-                    buf[pos + i] = dig[i]
-                pos += nd
-            else:                               # d.ddde+XX
-                buf[pos] = dig[0]
-                pos += 1
-                if nd > 1:
-                    buf[pos] = 46
-                    for i in range(1, nd):
-                        buf[pos + i] = dig[i]
-                    pos += nd
-                buf[pos] = 101
-                buf[pos + 1] = 45 if e < 0 else 43
-                pos += 2
-                ae = -e if e < 0 else e
-                ne = 3 if ae >= 100 else 2
-                _digits(dig, np.uint64(ae), ne, lut)
-                for i in range(ne):
-                    buf[pos + i] = dig[i]
-                pos += ne
+            else:                               # %.17g: a time beyond 9e15
+                pos = _put_general(buf, pos, x, sig if not is_time[j] else 17, dig)
         ends[r] = pos
         buf[pos] = 10
         pos += 1
+    return pos
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _put_fixed(buf, pos, x, dec, dig):
+    """x >= 0 as '%.{dec}f' without trailing zeros at buf[pos]; returns the new position."""
+    p10, p10u, lut = _P10, _P10U, _LUT
+    ip = math.floor(x)                          # x - floor(x) is exact
+    fr = np.uint64(np.rint((x - ip) * p10[dec]))
+    ipi = np.uint64(ip)
+    if fr >= p10u[dec]:
+        fr = fr - p10u[dec]
+        ipi = ipi + np.uint64(1)
+    nd = 1
+    while nd < 19 and ipi >= p10u[nd]:
+        nd += 1
+    _digits(dig, ipi, nd, lut)
+    for i in range(nd):
+        buf[pos + i] = dig[i]
+    pos += nd
+    if fr > np.uint64(0):
+        _digits(dig, fr, dec, lut)
+        nf = dec
+        while dig[nf - 1] == 48:
+            nf -= 1
+        buf[pos] = 46
+        for i in range(nf):
+            buf[pos + 1 + i] = dig[i]
+        pos += 1 + nf
+    return pos
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _mantissa(x, s):
+    """(m, e): x > 0 is m * 10^(e - s + 1) rounded to the s-digit integer m; log10 may be
+    off by one: corrected."""
+    p10, p10u = _P10, _P10U
+    e = int(math.floor(math.log10(x)))
+    m = np.uint64(0)
+    for _ in range(3):
+        kk = s - 1 - e
+        if 0 <= kk <= 22:
+            y = x * p10[kk]
+        elif -22 <= kk < 0:
+            y = x / p10[-kk]
+        elif kk > 300:                  # subnormal x: 10^kk alone would overflow
+            y = (x * 1e300) * 10.0 ** (kk - 300)
+        else:
+            y = x * 10.0 ** kk
+        m = np.uint64(np.rint(y))
+        if m >= p10u[s]:
+            e += 1
+        elif m < p10u[s - 1]:
+            e -= 1
+        else:
+            break
+    if m >= p10u[s]:                    # rounding carried into a new digit
+        m = m // np.uint64(10)
+        e += 1
+    return m, e
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _put_general(buf, pos, x, s, dig):
+    """x > 0 as '%.{s}g' at buf[pos]; returns the new position."""
+    p10, p10u, lut = _P10, _P10U, _LUT
+    m, e = _mantissa(x, s)
+    _digits(dig, m, s, lut)
+    nd = s
+    while nd > 1 and dig[nd - 1] == 48:  # %g strips trailing zeros
+        nd -= 1
+    if 0 <= e < s:                      # fixed, point after e + 1 digits
+        ni = e + 1
+        for i in range(ni):
+            buf[pos + i] = dig[i] if i < nd else 48
+        pos += ni
+        if nd > ni:
+            buf[pos] = 46
+            for i in range(ni, nd):
+                buf[pos + 1 + i - ni] = dig[i]
+            pos += 1 + nd - ni
+    elif -4 <= e < 0:                   # fixed, 0.000ddd
+        buf[pos] = 48
+        buf[pos + 1] = 46
+        pos += 2
+        for i in range(-e - 1):
+            buf[pos + i] = 48
+        pos += -e - 1
+        for i in range(nd):
+            buf[pos + i] = dig[i]
+        pos += nd
+    else:                               # d.ddde+XX
+        pos = _put_exponent_form(buf, pos, dig, nd, e)
+    return pos
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _put_exponent_form(buf, pos, dig, nd, e):
+    """The nd digits in dig as d.ddde+XX (at least two exponent digits) at buf[pos]."""
+    lut = _LUT
+    buf[pos] = dig[0]
+    pos += 1
+    if nd > 1:
+        buf[pos] = 46
+        for i in range(1, nd):
+            buf[pos + i] = dig[i]
+        pos += nd
+    buf[pos] = 101
+    buf[pos + 1] = 45 if e < 0 else 43
+    pos += 2
+    ae = -e if e < 0 else e
+    ne = 3 if ae >= 100 else 2
+    _digits(dig, np.uint64(ae), ne, lut)
+    for i in range(ne):
+        buf[pos + i] = dig[i]
+    pos += ne
     return pos
 
 
@@ -381,8 +412,8 @@ def _float_lines(cols: dict, cells=None) -> tuple[np.ndarray, np.ndarray]:
     nf = int(np.count_nonzero(bidx < 0))
     buf = np.empty(max(n * (nf * _MAX_CELL + 1 + width), 1), np.uint8)
     ends = np.empty(n, np.int64)
-    used = _format_table(arr, is_time, SIG_DIGITS, TIME_DECIMALS, _P10, _P10U, _LUT, buf, ends,
-                         bidx, bdata, bstart, blen)
+    used = _format_table(arr, is_time, SIG_DIGITS, TIME_DECIMALS, (bidx, bdata, bstart, blen),
+                         buf, ends)
     return buf[:used], ends
 
 
