@@ -526,51 +526,60 @@ def _version_text(v: tuple) -> str:
 def _ardupilot(ctx: _Ctx) -> None:
     info, fw = ctx.info, ctx.fw
     inst = info.baro_instance if info.baro_instance is not None else 0
-    n = inst + 1
     if info.baro_instance is None:
         ctx.notes.append("the log does not say which baro instance was fitted: BARO1 assumed")
     if fw.version is None:
         ctx.warnings.append(f"{fw.label()} records no ArduPilot version: parameter names of "
                             f"ArduPilot 4.7 written; check them against your firmware")
-    params = info.params or {}
-    compensated = info.baro_altitude_from_firmware
-    # --- propwash: BARO1_THST_SCALE (AP_Baro.cpp thrust_pressure_correction)
     if "thrust_pa" in ctx.adopted:
-        c = ctx.adopted["thrust_pa"]
-        if fw.vehicle is not None and fw.vehicle not in _AP_THST_VEHICLES:
-            ctx.skip("thrust_pa", f"{fw.label()} is not a Copter, Heli or Plane build: "
-                                  f"BARO1_THST_SCALE is applied only in those")
-        elif ctx.older(_AP_THST_SINCE):
-            ctx.skip("thrust_pa", f"BARO1_THST_SCALE exists from ArduPilot "
-                                  f"{_version_text(_AP_THST_SINCE)} (a build option)")
-        elif inst != 0:
-            ctx.skip("thrust_pa", f"ArduPilot has BARO1_THST_SCALE for the first baro only and "
-                                  f"this fit used BARO{n}; fit the first baro "
-                                  f"(input.baro_instance = 0) for it")
-        elif ctx.known("BARO1_THST_SCALE") is False:
-            ctx.skip("thrust_pa", f"this {fw.label()} build has no BARO1_THST_SCALE "
-                                  f"(AP_BARO_THST_COMP_ENABLED is a build option: "
-                                  f"custom.ardupilot.org)")
-        else:
-            old = float(params.get("BARO1_THST_SCALE", 0.0)) if compensated else 0.0
-            v, ci = _shifted(c, 1.0, old)
-            how = f"thrust_pa {_g(c.value)} Pa" + (_plus_existing(old) if old else "")
-            ctx.add("BARO1_THST_SCALE", v, ci, MAV_PARAM_TYPE_REAL32, how, "Pa",
-                    _AP_THST_RANGE_PA)
-            if old:
-                ctx.warnings.append(f"BARO1_THST_SCALE was {_num(old)} Pa in this log: the value "
-                                    f"written is the log's plus the residual this fit found")
-            if ctx.known("BARO1_THST_SCALE") is None:
-                ctx.notes.append("BARO1_THST_SCALE is in builds with AP_BARO_THST_COMP_ENABLED "
-                                 "only (not the standard ones: custom.ardupilot.org)")
-            src = info.thrust_source
-            ctx.notes.append("BARO1_THST_SCALE multiplies motors->get_throttle_out() (logged "
-                             "as MOTB.ThrOut)" + (f"; this fit's thrust came from {src}"
-                                                  if src else ""))
-            if fw.vehicle == "plane":
-                ctx.notes.append("ArduPlane applies BARO1_THST_SCALE to the QuadPlane lift "
-                                 "motors' throttle only (AP::motors())")
-    # --- static-port error: BARO{n}_WCF_* (AP_Baro_Wind.cpp wind_pressure_correction)
+        _ap_thrust(ctx, inst)
+    _ap_wind(ctx, inst + 1)
+
+
+def _ap_thrust(ctx: _Ctx, inst: int) -> None:
+    """Propwash: BARO1_THST_SCALE (AP_Baro.cpp thrust_pressure_correction)."""
+    info, fw = ctx.info, ctx.fw
+    c = ctx.adopted["thrust_pa"]
+    if fw.vehicle is not None and fw.vehicle not in _AP_THST_VEHICLES:
+        ctx.skip("thrust_pa", f"{fw.label()} is not a Copter, Heli or Plane build: "
+                              f"BARO1_THST_SCALE is applied only in those")
+        return
+    if ctx.older(_AP_THST_SINCE):
+        ctx.skip("thrust_pa", f"BARO1_THST_SCALE exists from ArduPilot "
+                              f"{_version_text(_AP_THST_SINCE)} (a build option)")
+        return
+    if inst != 0:
+        ctx.skip("thrust_pa", f"ArduPilot has BARO1_THST_SCALE for the first baro only and "
+                              f"this fit used BARO{inst + 1}; fit the first baro "
+                              f"(input.baro_instance = 0) for it")
+        return
+    if ctx.known("BARO1_THST_SCALE") is False:
+        ctx.skip("thrust_pa", f"this {fw.label()} build has no BARO1_THST_SCALE "
+                              f"(AP_BARO_THST_COMP_ENABLED is a build option: "
+                              f"custom.ardupilot.org)")
+        return
+    params = info.params or {}
+    old = float(params.get("BARO1_THST_SCALE", 0.0)) if info.baro_altitude_from_firmware else 0.0
+    v, ci = _shifted(c, 1.0, old)
+    how = f"thrust_pa {_g(c.value)} Pa" + (_plus_existing(old) if old else "")
+    ctx.add("BARO1_THST_SCALE", v, ci, MAV_PARAM_TYPE_REAL32, how, "Pa", _AP_THST_RANGE_PA)
+    if old:
+        ctx.warnings.append(f"BARO1_THST_SCALE was {_num(old)} Pa in this log: the value "
+                            f"written is the log's plus the residual this fit found")
+    if ctx.known("BARO1_THST_SCALE") is None:
+        ctx.notes.append("BARO1_THST_SCALE is in builds with AP_BARO_THST_COMP_ENABLED "
+                         "only (not the standard ones: custom.ardupilot.org)")
+    src = info.thrust_source
+    ctx.notes.append("BARO1_THST_SCALE multiplies motors->get_throttle_out() (logged "
+                     "as MOTB.ThrOut)" + (f"; this fit's thrust came from {src}"
+                                          if src else ""))
+    if fw.vehicle == "plane":
+        ctx.notes.append("ArduPlane applies BARO1_THST_SCALE to the QuadPlane lift "
+                         "motors' throttle only (AP::motors())")
+
+
+def _ap_wind(ctx: _Ctx, n: int) -> None:
+    """Static-port error: BARO{n}_WCF_* (AP_Baro_Wind.cpp wind_pressure_correction)."""
     wcf = [(k, s, since) for k, s, since in _AP_WCF if k in ctx.adopted]
     if not wcf:
         return
@@ -581,10 +590,11 @@ def _ardupilot(ctx: _Ctx) -> None:
         return
     if ctx.known(enable) is False:
         for k, _, _ in wcf:
-            ctx.skip(k, f"this {fw.label()} build has no {enable} (no baro wind "
+            ctx.skip(k, f"this {ctx.fw.label()} build has no {enable} (no baro wind "
                         f"compensation: HAL_BARO_WIND_COMP_ENABLED is off in minimised builds)")
         return
-    active = compensated and float(params.get(enable, 0.0)) == 1.0
+    params = ctx.info.params or {}
+    active = ctx.info.baro_altitude_from_firmware and float(params.get(enable, 0.0)) == 1.0
     rows = []
     for k, suffix, since in wcf:
         name = f"BARO{n}_WCF_{suffix}"
@@ -604,10 +614,16 @@ def _ardupilot(ctx: _Ctx) -> None:
     ctx.add(enable, 1.0, None, MAV_PARAM_TYPE_INT8, "turns the wind compensation on")
     for name, v, ci, how in rows:
         ctx.add(name, v, ci, MAV_PARAM_TYPE_REAL32, how, "", _AP_WCF_RANGE)
-    if float(params.get(enable, 0.0)) != 1.0:
+    _ap_wind_notes(ctx, n, {name for name, *_ in rows}, float(params.get(enable, 0.0)) == 1.0,
+                   active)
+
+
+def _ap_wind_notes(ctx: _Ctx, n: int, written: set, enabled: bool, active: bool) -> None:
+    """How to load BARO{n}_WCF_* (shown only once enabled), what stays, when they act."""
+    enable = f"BARO{n}_WCF_ENABLE"
+    if not enabled:
         ctx.notes.append(f"ArduPilot shows BARO{n}_WCF_* only once {enable} is 1: load this "
                          f"file, refresh the parameters (or reboot), load it again")
-        written = {name for name, *_ in rows}
         unset = [s for _, s, since in _AP_WCF
                  if f"BARO{n}_WCF_{s}" not in written and not ctx.older(since)]
         if unset:
@@ -660,57 +676,69 @@ def _px4(ctx: _Ctx) -> None:
         return float(params.get(name, 0.0)) if compensated else 0.0
 
     if prefix is not None:
-        exact = new or not ctx.older(_PX4_PCOEF_EXACT_SINCE)
-        for k, axis in _PX4_XY:
-            if k not in ctx.adopted:
-                continue
-            if not exact and axis.startswith("Y"):
-                ctx.skip(k, "PX4 before v1.9.2 applies EKF2_PCOEF_Y/Z without the 1/2 rho factor "
-                            "(PX4-Autopilot#11235, fixed in v1.9.2)")
-                continue
-            c = ctx.adopted[k]
-            name = prefix + axis
-            old = existing(name)
-            val, ci = _shifted(c, 1.0, old)
-            ctx.add(name, val, ci, MAV_PARAM_TYPE_REAL32,
-                    f"{k} {_g(c.value)}" + (_plus_existing(old) if old else ""), "",
-                    _PX4_PCOEF_RANGE)
-        z = [k for k in ("wcf_up", "wcf_dn") if k in ctx.adopted]
-        if z and not exact:
-            for k in z:
-                ctx.skip(k, "PX4 before v1.9.2 applies EKF2_PCOEF_Y/Z without the 1/2 rho "
-                            "factor (PX4-Autopilot#11235, fixed in v1.9.2)")
-        elif z:
-            _px4_z(ctx, prefix + "Z", existing(prefix + "Z"))
-        if any(p.name.startswith(prefix) for p in ctx.params):
-            vmax = "SENS_BARO_K_VMAX" if new else "EKF2_ASPD_MAX"
-            ctx.notes.append(f"PX4 applies {prefix}* only while EKF2 estimates the wind "
-                             f"(airspeed or drag fusion), to air velocities of up to {vmax} "
-                             f"(20 m/s by default)")
+        _px4_wind(ctx, prefix, new, existing)
     if "thrust_pa" in ctx.adopted:
-        c = ctx.adopted["thrust_pa"]
-        if not new or ctx.known("SENS_BARO_K_T") is False:
-            ctx.skip("thrust_pa", f"{fw.label()} has no thrust compensation parameter "
-                                  f"(SENS_BARO_K_T: PX4 main after v1.18)")
-        else:
-            rho = info.rho_kgpm3
-            if rho is None:
-                rho = ISA_RHO0_KGPM3
-                ctx.warnings.append("the log gives no air density: SENS_BARO_K_T converted "
-                                    "with the ISA sea-level density 1.225 kg/m^3")
-            scale = 1.0 / (rho * PX4_ONE_G_MPS2)
-            old = existing("SENS_BARO_K_T")
-            val, ci = _shifted(c, scale, old)
-            how = (f"thrust_pa {_g(c.value)} Pa / (rho {rho:.4g} kg/m^3 x g)"
-                   + (_plus_existing(old) if old else ""))
-            ctx.add("SENS_BARO_K_T", val, ci, MAV_PARAM_TYPE_REAL32, how, "m", _PX4_KT_RANGE_M)
-            ctx.notes.append("SENS_BARO_K_T multiplies |thrust_z| of vehicle_thrust_setpoint"
-                             + (f"; this fit's thrust came from {info.thrust_source}"
-                                if info.thrust_source else ""))
+        _px4_thrust(ctx, new, existing)
     if compensated and not info.params and ctx.params:
         ctx.warnings.append("this log does not record its SENS_BARO_K_* values and its baro "
                             "altitude already carries them: if they were not 0 in flight, add "
                             "them to the values written")
+
+
+def _px4_wind(ctx: _Ctx, prefix: str, new: bool, existing) -> None:
+    """Static-port error: ``prefix`` X/Y/Z (SENS_BARO_K_* or EKF2_PCOEF_*); ``existing(name)``
+    is the log's value that its baro altitude already carries."""
+    exact = new or not ctx.older(_PX4_PCOEF_EXACT_SINCE)
+    for k, axis in _PX4_XY:
+        if k not in ctx.adopted:
+            continue
+        if not exact and axis.startswith("Y"):
+            ctx.skip(k, "PX4 before v1.9.2 applies EKF2_PCOEF_Y/Z without the 1/2 rho factor "
+                        "(PX4-Autopilot#11235, fixed in v1.9.2)")
+            continue
+        c = ctx.adopted[k]
+        name = prefix + axis
+        old = existing(name)
+        val, ci = _shifted(c, 1.0, old)
+        ctx.add(name, val, ci, MAV_PARAM_TYPE_REAL32,
+                f"{k} {_g(c.value)}" + (_plus_existing(old) if old else ""), "",
+                _PX4_PCOEF_RANGE)
+    z = [k for k in ("wcf_up", "wcf_dn") if k in ctx.adopted]
+    if z and not exact:
+        for k in z:
+            ctx.skip(k, "PX4 before v1.9.2 applies EKF2_PCOEF_Y/Z without the 1/2 rho "
+                        "factor (PX4-Autopilot#11235, fixed in v1.9.2)")
+    elif z:
+        _px4_z(ctx, prefix + "Z", existing(prefix + "Z"))
+    if any(p.name.startswith(prefix) for p in ctx.params):
+        vmax = "SENS_BARO_K_VMAX" if new else "EKF2_ASPD_MAX"
+        ctx.notes.append(f"PX4 applies {prefix}* only while EKF2 estimates the wind "
+                         f"(airspeed or drag fusion), to air velocities of up to {vmax} "
+                         f"(20 m/s by default)")
+
+
+def _px4_thrust(ctx: _Ctx, new: bool, existing) -> None:
+    """Propwash: SENS_BARO_K_T (PX4 main after v1.18), in m: thrust_pa / (rho g)."""
+    info, fw = ctx.info, ctx.fw
+    c = ctx.adopted["thrust_pa"]
+    if not new or ctx.known("SENS_BARO_K_T") is False:
+        ctx.skip("thrust_pa", f"{fw.label()} has no thrust compensation parameter "
+                              f"(SENS_BARO_K_T: PX4 main after v1.18)")
+        return
+    rho = info.rho_kgpm3
+    if rho is None:
+        rho = ISA_RHO0_KGPM3
+        ctx.warnings.append("the log gives no air density: SENS_BARO_K_T converted "
+                            "with the ISA sea-level density 1.225 kg/m^3")
+    scale = 1.0 / (rho * PX4_ONE_G_MPS2)
+    old = existing("SENS_BARO_K_T")
+    val, ci = _shifted(c, scale, old)
+    how = (f"thrust_pa {_g(c.value)} Pa / (rho {rho:.4g} kg/m^3 x g)"
+           + (_plus_existing(old) if old else ""))
+    ctx.add("SENS_BARO_K_T", val, ci, MAV_PARAM_TYPE_REAL32, how, "m", _PX4_KT_RANGE_M)
+    ctx.notes.append("SENS_BARO_K_T multiplies |thrust_z| of vehicle_thrust_setpoint"
+                     + (f"; this fit's thrust came from {info.thrust_source}"
+                        if info.thrust_source else ""))
 
 
 def _px4_z(ctx: _Ctx, name: str, old: float) -> None:

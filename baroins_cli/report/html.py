@@ -334,6 +334,20 @@ def report_html(summary: dict, folder: Path, thumb_svg: str | None = None,
     if lg.get("parameters"):
         body.append("<p>Key parameters of the log: " + ", ".join(
             f"<code>{_e(k)} = {_e(fmt_sig(v))}</code>" for k, v in lg["parameters"].items()) + "</p>")
+    body += _datum_section(s)
+    body += _calibration_section(s.get("calibration"))
+    body += _warnings_section(list(s.get("warnings") or []))
+    body += _damage_section(inp)
+    body += _filter_section(s, status)
+    head, figs = _figures_section(folder, thumb_svg, figures)
+    body += figs
+    body += ["<h2>Parameters</h2>", _kv_table(_flat(s.get("parameters") or {}), "parameters",
+                                               digits=None)]
+    return _page(f"baroins: {name}", "\n".join(_in_order(body)), head)
+
+
+def _datum_section(s: dict) -> list:
+    """Datum and clock: the baro's AMSL offset and its source, the UTC span of the log."""
     d = s.get("datum") or {}
     c = s.get("clock") or {}
     dr = [("baro to AMSL offset, m", d.get("baro_to_amsl_m")), ("offset from", d.get("source")),
@@ -343,9 +357,12 @@ def report_html(summary: dict, folder: Path, thumb_svg: str | None = None,
                ("UTC offset of the log clock, s", fmt_num(c.get("utc_offset_s"), 3))]
     else:
         dr.append(("UTC", "the log has no GPS/UTC time"))
-    body += ["<h2>Datum and clock</h2>", _kv_table(dr)]
-    cal = s.get("calibration")
-    body.append("<h2>Calibration</h2>")
+    return ["<h2>Datum and clock</h2>", _kv_table(dr)]
+
+
+def _calibration_section(cal) -> list:
+    """The identified parameters (or that none were)."""
+    body = ["<h2>Calibration</h2>"]
     if cal and isinstance(cal.get("parameters"), dict) and cal["parameters"]:
         body.append(_calibration_table(cal))
     elif cal and "parameters" not in cal:
@@ -353,20 +370,31 @@ def report_html(summary: dict, folder: Path, thumb_svg: str | None = None,
     else:
         body.append("<p class=\"muted\">No parameters were identified from this log "
                     "(the config's values were used; see Parameters).</p>")
-    warns = list(s.get("warnings") or [])
-    body.append("<h2>Warnings</h2>")
+    return body
+
+
+def _warnings_section(warns: list) -> list:
+    body = ["<h2>Warnings</h2>"]
     if warns:
         body.append("<ul class=\"warn\">" + "".join(
             f"<li>{_e(w if isinstance(w, str) else w.get('message', w) if isinstance(w, dict) else w)}</li>"
             for w in warns) + "</ul>")
     else:
         body.append("<p class=\"muted\">None.</p>")
-    body.append("<h2>Damage and notes</h2>")
-    body.append(_kv_table([("damage", inp.get("damage") or "no damage")]))
+    return body
+
+
+def _damage_section(inp: dict) -> list:
+    body = ["<h2>Damage and notes</h2>", _kv_table([("damage", inp.get("damage") or "no damage")])]
     notes = inp.get("notes") or []
     if notes:
         body.append("<ul>" + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>")
-    body += ["<h2>What the filter did</h2>", _kv_table(_flat(s.get("counts") or {}), "counts")]
+    return body
+
+
+def _filter_section(s: dict, status: dict | None) -> list:
+    """What the filter did: its counts, the output rows' status, the model comparison."""
+    body = ["<h2>What the filter did</h2>", _kv_table(_flat(s.get("counts") or {}), "counts")]
     if status:
         body += ["<p>Status of the output rows (fused.csv <code>status</code>):</p>",
                  _kv_table(list(status.items()), "status")]
@@ -381,7 +409,13 @@ def report_html(summary: dict, folder: Path, thumb_svg: str | None = None,
                      r.get("rejected_outliers")]
             body.append("<tr>" + "".join(_cell(v) for v in cells) + "</tr>")
         body.append("</tbody></table>")
-    body.append("<h2>Figures</h2>")
+    return body
+
+
+def _figures_section(folder: Path, thumb_svg: str | None, figures: tuple | None):
+    """(the page's head, the Figures section): the interactive figures, or the PNGs in
+    ``folder`` inlined (compare.png always)."""
+    body = ["<h2>Figures</h2>"]
     head = ""
     if figures is not None:
         head, fig_html, facts = figures
@@ -402,9 +436,7 @@ def report_html(summary: dict, folder: Path, thumb_svg: str | None = None,
         body.append(f"<figure><img class=\"fig\" alt=\"{_e(cap)}\" "
                     f"src=\"data:image/png;base64,{b64}\"><figcaption>{_e(cap)}"
                     f"</figcaption></figure>")
-    body += ["<h2>Parameters</h2>", _kv_table(_flat(s.get("parameters") or {}), "parameters",
-                                               digits=None)]
-    return _page(f"baroins: {name}", "\n".join(_in_order(body)), head)
+    return head, body
 
 
 def _figures_note(facts: dict) -> str:
