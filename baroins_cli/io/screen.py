@@ -166,6 +166,24 @@ def screen_stream(s) -> tuple[int, list[str], int, int]:
         # (the reference too: one GPS altitude of 0 or -500 m among 500 m moved the fused
         # altitude's RMS by +30 .. +200 % through the identification: docs/robustness.md)
         drop(_baro_spikes(t, cols["alt_m"], bad), f"{s.kind} spike (far from its neighbours)")
+    fixed = _set_nan_or_wrap(cols, drop, why)
+    sat = saturated_mask(cols) if s.kind == "imu" else None
+    n_rep = _repair_glitches(s.kind, cols, fixed, bad, sat)
+    if n_rep:
+        why[f"{n_rep} lone sample(s) far from their neighbours replaced from them "
+            f"(Hampel test)"] = n_rep
+    nb = int(bad.sum())
+    if nb or fixed or (sat is not None and sat.any()):
+        s.data = _screened_data(s, fixed, ~bad if nb else None, sat)
+    reasons = [f"{k} ({v})" if not k[0].isdigit() else k for k, v in why.items()]
+    n_sat = 0 if sat is None else int(sat[~bad].sum())
+    return nb, reasons, n_sat, n_rep
+
+
+def _set_nan_or_wrap(cols: dict, drop, why: dict) -> dict:
+    """The columns changed in place of dropping rows: angles wrapped (a yaw that is not an
+    angle set to NaN; another angle that is not one drops its rows), optional columns beyond
+    their limits set to NaN."""
     fixed = {}
     for c in ANGLE_COLS:
         if c in cols:
@@ -188,26 +206,21 @@ def screen_stream(s) -> tuple[int, list[str], int, int]:
                 v[m] = np.nan
                 fixed[c] = v
                 why[f"{c} beyond +-{lim:g} set to NaN"] = int(m.sum())
-    sat = saturated_mask(cols) if s.kind == "imu" else None
-    n_rep = _repair_glitches(s.kind, cols, fixed, bad, sat)
-    if n_rep:
-        why[f"{n_rep} lone sample(s) far from their neighbours replaced from them "
-            f"(Hampel test)"] = n_rep
-    nb = int(bad.sum())
-    if nb or fixed or (sat is not None and sat.any()):
-        keep = ~bad
-        data = {}
-        for c in s.columns:
-            v = fixed.get(c)
-            if v is None:
-                v = _native(s, c)
-            data[c] = v[keep] if nb else v
-        if sat is not None and sat.any():
-            data["acc_saturated"] = sat[keep] if nb else sat
-        s.data = data
-    reasons = [f"{k} ({v})" if not k[0].isdigit() else k for k, v in why.items()]
-    n_sat = 0 if sat is None else int(sat[~bad].sum())
-    return nb, reasons, n_sat, n_rep
+    return fixed
+
+
+def _screened_data(s, fixed: dict, keep: np.ndarray | None, sat: np.ndarray | None) -> dict:
+    """The stream's columns with the fixed ones replaced, the rows ``keep`` (None: all) and
+    the saturation flags when some sample is saturated."""
+    data = {}
+    for c in s.columns:
+        v = fixed.get(c)
+        if v is None:
+            v = _native(s, c)
+        data[c] = v[keep] if keep is not None else v
+    if sat is not None and sat.any():
+        data["acc_saturated"] = sat[keep] if keep is not None else sat
+    return data
 
 
 def lone_glitches(x: np.ndarray, floor: float, skip: np.ndarray | None = None,
