@@ -128,36 +128,12 @@ def _scan(data, store, out_off, out_type, out_salv):
                     last_end = end
                     continue
                 bad += 1                # a header not followed by the next record's sync
-                if nt >= 0 and lengths[nt] == 0 and nsalv < len(out_salv):
-                    # an FMT cut by junk: keep the length it defines when its name and
-                    # format are intact (the format's size must match the length)
-                    good = True
-                    c = data[pos + 5]
-                    if not ((65 <= c <= 90) or (48 <= c <= 57)):
-                        good = False
-                    ended = False
-                    for q in range(1, 4):
-                        c = data[pos + 5 + q]
-                        if c == 0:
-                            ended = True
-                        elif ended or not ((65 <= c <= 90) or (48 <= c <= 57)
-                                           or (97 <= c <= 122) or c == 95):
-                            good = False
-                    size = 3
-                    nchar = 0
-                    for q in range(16):
-                        c = data[pos + 9 + q]
-                        if c == 0:
-                            break
-                        if _SIZES[c] == 0:
-                            good = False
-                            break
-                        size += _SIZES[c]
-                        nchar += 1
-                    if good and nchar > 0 and size == nl:
-                        lengths[nt] = nl
-                        out_salv[nsalv] = pos
-                        nsalv += 1
+                if nt >= 0 and lengths[nt] == 0 and nsalv < len(out_salv) \
+                        and _fmt_intact(data, pos, nl):
+                    # an FMT cut by junk: keep the length it defines
+                    lengths[nt] = nl
+                    out_salv[nsalv] = pos
+                    nsalv += 1
                 if run_start < 0:
                     run_start = pos
                     if pos == last_end:
@@ -182,6 +158,48 @@ def _scan(data, store, out_off, out_type, out_salv):
         else:
             skipped += tail_pos - run_start
     return nrec, skipped, tail, counts, bad, nsalv
+
+
+def _fmt_intact(data, pos, nl):
+    """Whether the FMT record at pos has an intact name (an upper-case letter or digit, then
+    up to 3 letters, digits or _, NUL-padded) and format (known characters whose sizes, with
+    the header, add up to its length nl)."""
+    good = True
+    c = data[pos + 5]
+    if not ((65 <= c <= 90) or (48 <= c <= 57)):
+        good = False
+    ended = False
+    for q in range(1, 4):
+        c = data[pos + 5 + q]
+        if c == 0:
+            ended = True
+        elif ended or not ((65 <= c <= 90) or (48 <= c <= 57)
+                           or (97 <= c <= 122) or c == 95):
+            good = False
+    size = 3
+    nchar = 0
+    for q in range(16):
+        c = data[pos + 9 + q]
+        if c == 0:
+            break
+        if _SIZES[c] == 0:
+            good = False
+            break
+        size += _SIZES[c]
+        nchar += 1
+    return good and nchar > 0 and size == nl
+
+
+def _compiled_with(f, njit, **helpers):
+    """``f`` compiled by ``njit``, its calls to the kernels ``helpers`` (name -> the Python
+    function) going to their compiled versions: the Python ``f`` keeps calling the Python
+    ones."""
+    import types
+
+    g = dict(f.__globals__, **{name: njit(h) for name, h in helpers.items()})
+    c = types.FunctionType(f.__code__, g, f.__name__, f.__defaults__, f.__closure__)
+    c.__qualname__, c.__module__, c.__doc__ = f.__qualname__, f.__module__, f.__doc__
+    return njit(c)
 
 
 def _gather(data, offs, skip, width):
@@ -324,9 +342,11 @@ def numba_kernels() -> dict | None:
     if not _K and not _NUMBA_BROKEN:
         try:
             from numba import njit
-            k = {name: njit(cache=True, nogil=True)(f) for name, f in (
-                ("scan", _scan), ("gather", _gather), ("extract", _extract),
-                ("time_ok", _time_ok), ("group", _group))}
+            jit = njit(cache=True, nogil=True)
+            k = {name: jit(f) for name, f in (
+                ("gather", _gather), ("extract", _extract), ("time_ok", _time_ok),
+                ("group", _group))}
+            k["scan"] = _compiled_with(_scan, jit, _fmt_intact=_fmt_intact)
             # compile (or load from the cache) now, on a tiny log: FMT + one record
             tiny = np.frombuffer(bytes([0xA3, 0x95, 0x80, 0x81, 4]) + b"\0" * 84
                                  + bytes([0xA3, 0x95, 0x81, 7]), np.uint8)
