@@ -535,15 +535,7 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
             missing("imu")
         t_imu = np.zeros(0)
 
-    # ---- baro
-    baro = _pick(fs, "baro", inp.baro_instance)
-    t_b, alt_b = _series(baro, "alt_m")
-    if t_b is None or len(t_b) < 2:
-        if "baro" in need:
-            missing("baro")
-        t_b, alt_b = np.zeros(0), np.zeros(0)
-    else:
-        sources["baro"] = baro.origin
+    baro, t_b, alt_b = _baro(fs, inp, sources, "baro" in need, missing)
 
     # ---- the physics terms' inputs, the height above ground
     from . import physics_inputs as P
@@ -555,14 +547,90 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
     rr = _references(fs, inp, max_gap_s, sources, t_b, alt_b, hag)
     if (rr.t_r is None or len(rr.t_r) < 2) and "ref" in need:
         missing("ref")
-    t_r, alt_r, std_r, kept = rr.t_r, rr.alt_r, rr.std_r, rr.kept
-    t_t, alt_t, vz_t, t_o, alt_o = rr.t_t, rr.alt_t, rr.vz_t, rr.t_o, rr.alt_o
     t_th, thr = P.thrust(fs, notes, sources)
     t_air, air = P.air_velocity(fs, notes, sources)
     t_st, armed, landed = P.state(fs, sources)
-    t_hag, hag_m = hag.t_hag_s, hag.hag_m
 
     # ---- window
+    g = {"imu": (t_imu, f_down, ins_alt, ins_vz, acc_sat), "baro": (t_b, alt_b),
+         "ref": (rr.t_r, rr.alt_r, rr.std_r, rr.kept), "truth": (rr.t_t, rr.alt_t, rr.vz_t),
+         "onboard": (rr.t_o, rr.alt_o), "thrust": (t_th, thr), "air": (t_air, air),
+         "hag": (hag.t_hag_s, hag.hag_m), "state": (t_st, armed, landed)}
+    if start_s is not None or end_s is not None:
+        g = _window(g, start_s, end_s, need, name)
+    t_imu, f_down = g["imu"][:2]
+    t_b = g["baro"][0]
+
+    gaps = find_gaps("imu", t_imu, max_gap_s) + find_gaps("baro", t_b, gap_threshold(t_b, max_gap_s))
+    if "imu" in need and len(t_imu) and len(t_b):
+        _check_overlap(t_imu, t_b, name)
+    warnings = _coverage_warnings(t_imu, t_b, fs, sources, max_gap_s)
+    ref_amsl = rr.ref is not None and rr.ref.amsl and rr.ref.quality.verdict is None
+    truth_amsl = rr.truth is not None and rr.truth.amsl
+    off, off_src = _amsl_offset(g, ref_amsl, truth_amsl, sources, baro, max_gap_s)
+    _placement_notes(off_src, t_b, t_imu, f_down, notes)
+    lat = _latitude(fs, inp, notes)
+    return AlignedInputs(
+        **{f: v for k, vs in g.items() for f, v in zip(_GROUP_FIELDS[k], vs)}, lat_deg=float(lat),
+        gaps=gaps, sources=sources, notes=notes, baro_to_amsl_m=off, baro_to_amsl_source=off_src,
+        warnings=warnings, **_events_and_track(fs, start_s, end_s),
+        quiet_stretches=_quiet(fs, inp, t_imu, max_gap_s),
+        **_reference_fields(rr, params, notes),
+        ref_amsl=bool(ref_amsl), truth_amsl=bool(truth_amsl),
+        baro_temp_c=P.at_times(baro, "temperature_c", t_b) if len(t_b) else None,
+        baro_pressure_pa=P.at_times(baro, "pressure_pa", t_b) if len(t_b) else None,
+    )
+
+
+def _baro(fs: FlightSeries, inp: Input, sources: dict, needed: bool, missing):
+    """(the baro stream used, its times and altitudes; empty arrays without one, or
+    ``missing("baro")`` when it is needed)."""
+    baro = _pick(fs, "baro", inp.baro_instance)
+    t_b, alt_b = _series(baro, "alt_m")
+    if t_b is None or len(t_b) < 2:
+        if needed:
+            missing("baro")
+        t_b, alt_b = np.zeros(0), np.zeros(0)
+    else:
+        sources["baro"] = baro.origin
+    return baro, t_b, alt_b
+
+
+#: align's series groups (times, values...) -> their AlignedInputs fields
+_GROUP_FIELDS = {
+    "imu": ("t_s", "f_down_mps2", "ins_alt_m", "ins_vz_mps", "acc_saturated"),
+    "baro": ("t_baro_s", "alt_baro_m"),
+    "ref": ("t_ref_s", "alt_ref_m", "ref_std_m", "ref_kept"),
+    "truth": ("t_truth_s", "alt_truth_m", "vz_truth_mps"),
+    "onboard": ("t_onboard_s", "alt_onboard_m"),
+    "thrust": ("t_thrust_s", "thrust_norm"),
+    "air": ("t_air_s", "air_body_mps"),
+    "hag": ("t_hag_s", "hag_m"),
+    "state": ("t_state_s", "armed", "landed"),
+}
+
+
+def _placement_notes(off_src: str, t_b, t_imu, f_down, notes: list) -> None:
+    """Notes on a baro with no AMSL placement and on an IMU too slow for fusion."""
+    if off_src == "none" and len(t_b):
+        notes.append("no absolute altitude (GPS, truth or pressure) to place the baro above sea level: "
+                     "gravity computed with the baro altitude as if it were AMSL")
+    if t_imu is not None and len(t_imu) > 2 and f_down is not None:
+        rate = 1.0 / max(median_dt(t_imu), 1e-9)
+        if rate < 10.0:
+            notes.append(f"IMU at {rate:.1f} Hz: too slow for inertial fusion (want >= 10 Hz, "
+                         f"ideally >= 50); manoeuvres between samples are missed and the fused "
+                         f"altitude may be no better than the baro")
+
+
+def _window(g: dict, start_s, end_s, need, name: str) -> dict:
+    """The series groups of ``g`` (name -> (times, values...)) inside [start_s, end_s] (either
+    may be None); UsageError for an empty window, InputError when it holds no data needed."""
+    if start_s is not None and end_s is not None and end_s <= start_s:
+        raise UsageError(f"--end {end_s:g} is not after --start {start_s:g}; "
+                         f"give a window with end > start")
+    span = _clock_span(g["imu"][0], g["baro"][0])
+
     def win(t, *vals):
         if t is None:
             return (None,) * (1 + len(vals))
@@ -573,58 +641,47 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
             m &= t <= end_s
         return (t[m], *[None if v is None else v[m] for v in vals])
 
-    if start_s is not None or end_s is not None:
-        if start_s is not None and end_s is not None and end_s <= start_s:
-            raise UsageError(f"--end {end_s:g} is not after --start {start_s:g}; "
-                             f"give a window with end > start")
-        span = _clock_span(t_imu, t_b)
-        t_imu, f_down, ins_alt, ins_vz, acc_sat = win(t_imu, f_down, ins_alt, ins_vz, acc_sat)
-        t_b, alt_b = win(t_b, alt_b)
-        t_r, alt_r, std_r, kept = win(t_r, alt_r, std_r, kept)
-        t_t, alt_t, vz_t = win(t_t, alt_t, vz_t)
-        t_o, alt_o = win(t_o, alt_o)
-        t_th, thr = win(t_th, thr)
-        t_air, air = win(t_air, air)
-        t_hag, hag_m = win(t_hag, hag_m)
-        if t_st is not None:
-            t_st, armed, landed = _state_window(t_st, armed, landed, start_s, end_s)
-        if "imu" in need and len(t_imu) < 2 or "baro" in need and len(t_b) < 2:
-            window = " ".join(f"--{n} {v:g}" for n, v in (("start", start_s), ("end", end_s))
-                              if v is not None)
-            raise InputError(f"the window {window} holds no data of {name}; the log's clock runs "
-                             f"{span}: give --start/--end inside it (see baroins inspect)")
+    out = {k: (win(*v) if k != "state" else v) for k, v in g.items()}
+    if out["state"][0] is not None:
+        out["state"] = _state_window(*g["state"], start_s, end_s)
+    if "imu" in need and len(out["imu"][0]) < 2 or "baro" in need and len(out["baro"][0]) < 2:
+        window = " ".join(f"--{n} {v:g}" for n, v in (("start", start_s), ("end", end_s))
+                          if v is not None)
+        raise InputError(f"the window {window} holds no data of {name}; the log's clock runs "
+                         f"{span}: give --start/--end inside it (see baroins inspect)")
+    return out
 
-    gaps = find_gaps("imu", t_imu, max_gap_s) + find_gaps("baro", t_b, gap_threshold(t_b, max_gap_s))
-    if "imu" in need and len(t_imu) and len(t_b):
-        _check_overlap(t_imu, t_b, name)
-    warnings = _coverage_warnings(t_imu, t_b, fs, sources, max_gap_s)
 
-    ref_amsl = rr.ref is not None and rr.ref.amsl and rr.ref.quality.verdict is None
-    truth_amsl = rr.truth is not None and rr.truth.amsl
+def _amsl_offset(g: dict, ref_amsl: bool, truth_amsl: bool, sources: dict, baro,
+                 max_gap_s: float):
+    """(baro to AMSL offset, its source) from the reference's kept samples when it is AMSL,
+    or the AMSL truth (_baro_to_amsl)."""
+    t_b, alt_b = g["baro"]
+    t_r, alt_r, _, kept = g["ref"]
+    t_t, alt_t, _ = g["truth"]
     use = kept if kept is not None else None
-    off, off_src = _baro_to_amsl(
+    return _baro_to_amsl(
         t_b, alt_b, t_r[use] if ref_amsl and use is not None else (t_r if ref_amsl else None),
         alt_r[use] if ref_amsl and use is not None else (alt_r if ref_amsl else None),
         sources.get("ref", ""), t_t if truth_amsl else None, alt_t if truth_amsl else None,
         sources.get("truth", ""), baro, max_gap_s)
-    if off_src == "none" and len(t_b):
-        notes.append("no absolute altitude (GPS, truth or pressure) to place the baro above sea level: "
-                     "gravity computed with the baro altitude as if it were AMSL")
 
-    if t_imu is not None and len(t_imu) > 2 and f_down is not None:
-        rate = 1.0 / max(median_dt(t_imu), 1e-9)
-        if rate < 10.0:
-            notes.append(f"IMU at {rate:.1f} Hz: too slow for inertial fusion (want >= 10 Hz, "
-                         f"ideally >= 50); manoeuvres between samples are missed and the fused "
-                         f"altitude may be no better than the baro")
 
+def _latitude(fs: FlightSeries, inp: Input, notes: list) -> float:
+    """input.lat_deg, else the log's, else 45 deg (said in notes)."""
     lat = fs.meta.get("lat_deg")
     if inp.lat_deg is not None:
         lat = inp.lat_deg
     if lat is None or not np.isfinite(lat):
         lat = 45.0
         notes.append("no latitude in the log: gravity computed at 45 deg (set input.lat_deg)")
+    return lat
 
+
+def _reference_fields(rr: _RefResult, params, notes: list) -> dict:
+    """AlignedInputs' ref_* and onboard_* fields: the reference used, its verdict (said in
+    notes when it is refused), quality, candidates, latency; the onboard estimate's
+    independence of the reference (or of the truth)."""
     from .references import onboard_independence
 
     c = rr.ref
@@ -634,26 +691,14 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
     indep, onote = onboard_independence(params, None if c is None else c.kind)
     if rr.truth is not None and rr.truth is not c and indep:
         indep, onote = onboard_independence(params, rr.truth.kind)
-    return AlignedInputs(
-        t_s=t_imu, f_down_mps2=f_down, t_baro_s=t_b, alt_baro_m=alt_b, lat_deg=float(lat),
-        ins_alt_m=ins_alt, ins_vz_mps=ins_vz, t_ref_s=t_r, alt_ref_m=alt_r, ref_std_m=std_r,
-        t_truth_s=t_t, alt_truth_m=alt_t, vz_truth_mps=vz_t, t_onboard_s=t_o, alt_onboard_m=alt_o,
-        gaps=gaps, sources=sources, notes=notes, baro_to_amsl_m=off, baro_to_amsl_source=off_src,
-        acc_saturated=acc_sat, warnings=warnings, **_events_and_track(fs, start_s, end_s),
-        quiet_stretches=_quiet(fs, inp, t_imu, max_gap_s),
-        ref_kind=None if c is None else c.kind, ref_kept=kept, ref_verdict=verdict,
+    return dict(
+        ref_kind=None if c is None else c.kind, ref_verdict=verdict,
         ref_quality=None if c is None else c.quality.as_dict(),
         ref_candidates=rr.choice.describe() if rr.choice is not None else [],
         ref_choice=rr.choice.how if rr.choice is not None else "",
         ref_latency_declared_s=None if c is None else c.latency_declared_s,
         ref_latency_note="" if c is None else c.latency_note,
-        onboard_independent=bool(indep), onboard_note=onote,
-        ref_amsl=bool(ref_amsl), truth_amsl=bool(truth_amsl),
-        t_thrust_s=t_th, thrust_norm=thr, t_air_s=t_air, air_body_mps=air,
-        baro_temp_c=P.at_times(baro, "temperature_c", t_b) if len(t_b) else None,
-        baro_pressure_pa=P.at_times(baro, "pressure_pa", t_b) if len(t_b) else None,
-        t_state_s=t_st, armed=armed, landed=landed, t_hag_s=t_hag, hag_m=hag_m,
-    )
+        onboard_independent=bool(indep), onboard_note=onote)
 
 
 def _quiet(fs: FlightSeries, inp: Input, t_imu, max_gap_s: float):

@@ -1,6 +1,8 @@
 """What is in a log, and what fit and fuse can use from it (library side of ``baroins inspect``)."""
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from .align import MIN_BARO_SAMPLES, find_gaps
@@ -53,6 +55,51 @@ def _range(v: np.ndarray):
 
 def describe(fs: FlightSeries, max_gap_s: float = 1.0) -> dict:
     """A JSON-able description of a FlightSeries: sources, counts, rates, gaps, ranges, usability."""
+    sources, t0, t1 = _sources(fs, max_gap_s)
+    has = {k: bool(fs.all(k)) for k in KIND_WORDS}
+    has["truth"] = has["truth"] or has["mocap"]        # motion capture / vision: truth-grade
+    u = _needs(has)
+    _overlaps(fs, u)
+    aligned = _align_verdicts(fs, u)
+    refs = _references_section(aligned)
+    if u.can_fit and refs is not None and refs["verdict"]:
+        u.can_fit = False
+        u.fit_problems.append(f"the reference {refs['source']} cannot be used: {refs['verdict']}")
+    for s in fs.streams:
+        if s.kind == "imu" and len(s) and all(
+                np.nanmax(np.abs(s.column(c)), initial=0.0) == 0.0
+                for c in ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2") if s.has(c)):
+            u.warnings.append(f"imu[{s.instance}] {s.origin} reads all zeros (not logged or not "
+                              f"fitted); it is not used")
+    uses = {
+        "fuse": {"usable": bool(u.can_fuse), "missing": u.fuse_missing,
+                 "problems": u.fuse_problems,
+                 "scored_against": "truth" if has["truth"] else (
+                     "reference" if has["ref"] and not (refs and refs["verdict"]) else None)},
+        "fit": {"usable": bool(u.can_fit), "missing": u.fit_missing, "problems": u.fit_problems,
+                "accelerometer_noise": bool(has["imu"] or has["acc_down"])},
+    }
+    dmg = fs.damage
+    return {
+        "path": fs.path, "format": fs.format,
+        "vehicle": fs.meta.get("vehicle"), "firmware": fs.meta.get("firmware"),
+        "duration_s": (t1 - t0) if np.isfinite(t0) and t1 >= t0 else 0.0,
+        "t_start_s": t0 if np.isfinite(t0) else None, "t_end_s": t1 if np.isfinite(t1) else None,
+        "meta": {k: v for k, v in fs.meta.items() if isinstance(v, (str, int, float, bool, type(None)))},
+        "sources": sources,
+        "damage": {"bytes_skipped": dmg.bytes_skipped, "records_bad": dmg.records_bad,
+                   "records_rejected": dmg.records_rejected, "tail_bytes": dmg.tail_bytes,
+                   "notes": list(dmg.notes), "summary": dmg.summary()},
+        "uses": uses,
+        "warnings": u.warnings,
+        "references": refs,
+        "physics_inputs": _physics_section(aligned),
+    }
+
+
+def _sources(fs: FlightSeries, max_gap_s: float) -> tuple[list, float, float]:
+    """(each stream's kind, counts, rate, gaps, column ranges; the log's first and last time
+    (inf, -inf: none))."""
     sources = []
     t0, t1 = np.inf, -np.inf
     for s in fs.streams:
@@ -71,52 +118,65 @@ def describe(fs: FlightSeries, max_gap_s: float = 1.0) -> dict:
             "gaps": [{"start_s": g.start_s, "end_s": g.end_s, "length_s": round(g.length_s, 3)} for g in gaps],
             "ranges": ranges, "primary": primary is s, "notes": list(s.notes),
         })
-    has = {k: bool(fs.all(k)) for k in KIND_WORDS}
-    has["truth"] = has["truth"] or has["mocap"]        # motion capture / vision: truth-grade
+    return sources, t0, t1
+
+
+def _needs(has: dict) -> SimpleNamespace:
+    """What fuse and fit miss among the kinds the log has; the verdicts so far (can_fuse,
+    can_fit), with empty problem and warning lists for the checks that follow."""
     inertial = (has["imu"] and has["attitude"]) or has["acc_down"] or has["ins"]
-    fuse_missing, fit_missing = [], []
+    u = SimpleNamespace(fuse_missing=[], fit_missing=[], fuse_problems=[], fit_problems=[],
+                        warnings=[], inertial=inertial)
     if not inertial:
-        fuse_missing.append("IMU specific force with attitude (or acc_down_mps2 / ins_alt_m in a CSV)"
-                            if not has["imu"] else "attitude (without it specific force is taken as level)")
+        u.fuse_missing.append("IMU specific force with attitude (or acc_down_mps2 / ins_alt_m in a CSV)"
+                              if not has["imu"] else "attitude (without it specific force is taken as level)")
     if not has["baro"]:
-        fuse_missing.append("a barometer (baro altitude or pressure)")
-        fit_missing.append("a barometer (baro altitude or pressure)")
+        u.fuse_missing.append("a barometer (baro altitude or pressure)")
+        u.fit_missing.append("a barometer (baro altitude or pressure)")
     if not (has["ref"] or has["truth"]):
-        fit_missing.append("a reference altitude (GPS 3D fix, RTK or truth)")
-    can_fuse = has["baro"] and (inertial or has["imu"])
-    can_fit = has["baro"] and (has["ref"] or has["truth"])
-    warnings, fuse_problems, fit_problems = [], [], []
+        u.fit_missing.append("a reference altitude (GPS 3D fix, RTK or truth)")
+    u.can_fuse = has["baro"] and (inertial or has["imu"])
+    u.can_fit = has["baro"] and (has["ref"] or has["truth"])
+    return u
+
+
+def _overlaps(fs: FlightSeries, u: SimpleNamespace) -> None:
+    """Enough baro samples over the inertial data (fuse) and over the reference (fit); the
+    inertial rate."""
     baro = fs.get("baro")
     inert = next((fs.get(k) for k in ("imu", "acc_down", "ins") if fs.get(k) is not None
                   and len(fs.get(k))), None)
-    if can_fuse and baro is not None and inert is not None:
+    if u.can_fuse and baro is not None and inert is not None:
         ti = inert.t_s
         n_ov = _overlap_count(baro.t_s, float(ti[0]), float(ti[-1])) if len(ti) else 0
         if n_ov < MIN_BARO_SAMPLES:
-            can_fuse = False
-            fuse_problems.append(f"too short: only {n_ov} baro samples overlap the inertial "
-                                 f"data, need >= {MIN_BARO_SAMPLES} (is the file cut short?)")
+            u.can_fuse = False
+            u.fuse_problems.append(f"too short: only {n_ov} baro samples overlap the inertial "
+                                   f"data, need >= {MIN_BARO_SAMPLES} (is the file cut short?)")
         rate = inert.rate_hz
         if np.isfinite(rate) and rate < LOW_IMU_RATE_HZ:
-            warnings.append(f"the {KIND_WORDS[inert.kind]} runs at {rate:.1f} Hz: too slow for "
-                            f"inertial fusion (>= {LOW_IMU_RATE_HZ:g} Hz wanted); expect the fused "
-                            f"altitude to follow the baro")
+            u.warnings.append(f"the {KIND_WORDS[inert.kind]} runs at {rate:.1f} Hz: too slow for "
+                              f"inertial fusion (>= {LOW_IMU_RATE_HZ:g} Hz wanted); expect the fused "
+                              f"altitude to follow the baro")
     refs = fs.get("truth") if fs.get("truth") is not None else fs.get("ref")
-    if can_fit and baro is not None and refs is not None and len(refs):
+    if u.can_fit and baro is not None and refs is not None and len(refs):
         tr = refs.t_s
         n_ov = _overlap_count(baro.t_s, float(tr[0]), float(tr[-1]))
         if n_ov < MIN_FIT_SAMPLES:
-            can_fit = False
-            fit_problems.append(f"too short: only {n_ov} baro samples overlap the reference, "
-                                f"need >= {MIN_FIT_SAMPLES} (fit wants minutes of flight)")
-    # the verdict comes from the checks fuse and fit apply themselves (align), so inspect
-    # can never call a log usable that they then refuse
+            u.can_fit = False
+            u.fit_problems.append(f"too short: only {n_ov} baro samples overlap the reference, "
+                                  f"need >= {MIN_FIT_SAMPLES} (fit wants minutes of flight)")
+
+
+def _align_verdicts(fs: FlightSeries, u: SimpleNamespace):
+    """The verdict from the checks fuse and fit apply themselves (align), so inspect can never
+    call a log usable that they then refuse; the aligned inputs (None: none)."""
     from .align import align
     from .errors import BaroinsError
 
     aligned = None
-    for cmd, need, ok, problems in (("fuse", ("imu", "baro"), can_fuse, fuse_problems),
-                                    ("fit", ("baro",), can_fit, fit_problems)):
+    for cmd, need, ok, problems in (("fuse", ("imu", "baro"), u.can_fuse, u.fuse_problems),
+                                    ("fit", ("baro",), u.can_fit, u.fit_problems)):
         if not ok:
             continue
         try:
@@ -125,47 +185,15 @@ def describe(fs: FlightSeries, max_gap_s: float = 1.0) -> dict:
         except BaroinsError as e:
             problems.append(e.message)
             if cmd == "fuse":
-                can_fuse = False
+                u.can_fuse = False
             else:
-                can_fit = False
+                u.can_fit = False
     if aligned is None:
         try:
             aligned = align(fs, None, need=())
         except BaroinsError:
             aligned = None
-    refs = _references_section(aligned)
-    if can_fit and refs is not None and refs["verdict"]:
-        can_fit = False
-        fit_problems.append(f"the reference {refs['source']} cannot be used: {refs['verdict']}")
-    for s in fs.streams:
-        if s.kind == "imu" and len(s) and all(
-                np.nanmax(np.abs(s.column(c)), initial=0.0) == 0.0
-                for c in ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2") if s.has(c)):
-            warnings.append(f"imu[{s.instance}] {s.origin} reads all zeros (not logged or not "
-                            f"fitted); it is not used")
-    uses = {
-        "fuse": {"usable": bool(can_fuse), "missing": fuse_missing, "problems": fuse_problems,
-                 "scored_against": "truth" if has["truth"] else (
-                     "reference" if has["ref"] and not (refs and refs["verdict"]) else None)},
-        "fit": {"usable": bool(can_fit), "missing": fit_missing, "problems": fit_problems,
-                "accelerometer_noise": bool(has["imu"] or has["acc_down"])},
-    }
-    dmg = fs.damage
-    return {
-        "path": fs.path, "format": fs.format,
-        "vehicle": fs.meta.get("vehicle"), "firmware": fs.meta.get("firmware"),
-        "duration_s": (t1 - t0) if np.isfinite(t0) and t1 >= t0 else 0.0,
-        "t_start_s": t0 if np.isfinite(t0) else None, "t_end_s": t1 if np.isfinite(t1) else None,
-        "meta": {k: v for k, v in fs.meta.items() if isinstance(v, (str, int, float, bool, type(None)))},
-        "sources": sources,
-        "damage": {"bytes_skipped": dmg.bytes_skipped, "records_bad": dmg.records_bad,
-                   "records_rejected": dmg.records_rejected, "tail_bytes": dmg.tail_bytes,
-                   "notes": list(dmg.notes), "summary": dmg.summary()},
-        "uses": uses,
-        "warnings": warnings,
-        "references": refs,
-        "physics_inputs": _physics_section(aligned),
-    }
+    return aligned
 
 
 def _references_section(ai) -> dict | None:
