@@ -313,10 +313,8 @@ def _run_locked(entries, outdir, cfg, checks, *, jobs, fit, force, plots, junit,
                 pipeline, progress, stream, tty, report=True) -> BatchResult:
     import threading
 
-    from .._version import __version__
-    from .cache import config_key, is_current, sidecar_sha256
-    from .junit import write_junit
-    from .summary import batch_exit_code, make_row, write_summary
+    from .cache import config_key
+    from .summary import make_row
 
     opts = {"fit": bool(fit), "plots": bool(plots), "format": "csv"}
     if not report:                   # the key of a batch with reports is the one it always had
@@ -334,6 +332,53 @@ def _run_locked(entries, outdir, cfg, checks, *, jobs, fit, force, plots, junit,
         e = index[task_or_entry.final_dir] if isinstance(task_or_entry, LogTask) else task_or_entry
         outcomes[e.abs_path] = outcome
         prog.update(make_row(e, outcome, checks))
+
+    tasks, current = _plan(entries, outdir, cfg, cfg_sha, fit=fit, plots=plots, force=force,
+                           report=report)
+
+    client = None
+    if scheduler and tasks:          # fail fast, before any work, when the cluster is unusable
+        from .dask_backend import connect
+        client = connect(scheduler)
+
+    in_main = threading.current_thread() is threading.main_thread()
+    old_int = signal.getsignal(signal.SIGINT) if in_main else None
+    old_term = signal.signal(signal.SIGTERM, _raise_interrupted) if in_main else None
+    interrupted = None
+    prog.start(skipped=sum(1 for _, o in current if o.get("cached")))
+    try:
+        for e, o in current:
+            on_outcome(e, o)
+        if tasks:
+            if scheduler:
+                from .dask_backend import run_dask
+                run_dask(tasks, client, on_outcome, pipeline)
+            else:
+                run_local(tasks, jobs, on_outcome, pipeline)
+    except KeyboardInterrupt:
+        interrupted = "SIGINT"
+    except BatchInterrupted as bi:
+        interrupted = signal.Signals(bi.signum).name
+    finally:
+        if in_main:   # no second interruption while the summary is written
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        prog.close()
+    try:
+        rows, code = _write_summaries(outdir, entries, outcomes, checks, junit, interrupted)
+    finally:
+        if in_main:
+            signal.signal(signal.SIGINT, old_int if old_int is not None else signal.default_int_handler)
+            signal.signal(signal.SIGTERM, old_term if old_term is not None else signal.SIG_DFL)
+    return BatchResult(rows=rows, exit_code=code, interrupted=interrupted, outdir=outdir)
+
+
+def _plan(entries, outdir: Path, cfg, cfg_sha: str, *, fit, plots, force, report):
+    """(the tasks to run, the (entry, outcome) of the logs not to run: skipped, unreadable,
+    or current, from their manifest); the stale temporary folders of an interrupted run
+    removed."""
+    from .._version import __version__
+    from .cache import is_current, sidecar_sha256
 
     tasks: list[LogTask] = []
     current: list = []
@@ -370,48 +415,23 @@ def _run_locked(entries, outdir, cfg, checks, *, jobs, fit, force, plots, junit,
                              config_sha256=cfg_sha, input_sha256=sha, version=__version__,
                              fit=bool(fit), plots=bool(plots), sidecar_sha256=side,
                              report=bool(report)))
+    return tasks, current
 
-    client = None
-    if scheduler and tasks:          # fail fast, before any work, when the cluster is unusable
-        from .dask_backend import connect
-        client = connect(scheduler)
 
-    in_main = threading.current_thread() is threading.main_thread()
-    old_int = signal.getsignal(signal.SIGINT) if in_main else None
-    old_term = signal.signal(signal.SIGTERM, _raise_interrupted) if in_main else None
-    interrupted = None
-    prog.start(skipped=sum(1 for _, o in current if o.get("cached")))
-    try:
-        for e, o in current:
-            on_outcome(e, o)
-        if tasks:
-            if scheduler:
-                from .dask_backend import run_dask
-                run_dask(tasks, client, on_outcome, pipeline)
-            else:
-                run_local(tasks, jobs, on_outcome, pipeline)
-    except KeyboardInterrupt:
-        interrupted = "SIGINT"
-    except BatchInterrupted as bi:
-        interrupted = signal.Signals(bi.signum).name
-    finally:
-        if in_main:   # no second interruption while the summary is written
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
-            signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        prog.close()
-    try:
-        rows = [make_row(e, outcomes.get(e.abs_path), checks) for e in entries]
-        code = batch_exit_code(rows)
-        if interrupted:
-            code = 128 + int(getattr(signal, interrupted))
-        write_summary(outdir, rows, checks=checks, version=__version__, exit_code=code,
-                      interrupted=interrupted)
-        from ..report.html import write_index     # index.html beside summary.csv
-        write_index(outdir, rows)
-        if junit:
-            write_junit(junit, rows, [e.rel for e in entries])
-    finally:
-        if in_main:
-            signal.signal(signal.SIGINT, old_int if old_int is not None else signal.default_int_handler)
-            signal.signal(signal.SIGTERM, old_term if old_term is not None else signal.SIG_DFL)
-    return BatchResult(rows=rows, exit_code=code, interrupted=interrupted, outdir=outdir)
+def _write_summaries(outdir: Path, entries, outcomes: dict, checks, junit, interrupted):
+    """summary.csv/.json, index.html and the JUnit XML; (the rows, the batch's exit code)."""
+    from .._version import __version__
+    from .junit import write_junit
+    from .summary import batch_exit_code, make_row, write_summary
+
+    rows = [make_row(e, outcomes.get(e.abs_path), checks) for e in entries]
+    code = batch_exit_code(rows)
+    if interrupted:
+        code = 128 + int(getattr(signal, interrupted))
+    write_summary(outdir, rows, checks=checks, version=__version__, exit_code=code,
+                  interrupted=interrupted)
+    from ..report.html import write_index     # index.html beside summary.csv
+    write_index(outdir, rows)
+    if junit:
+        write_junit(junit, rows, [e.rel for e in entries])
+    return rows, code
