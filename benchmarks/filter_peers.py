@@ -37,6 +37,7 @@ import statistics
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -184,139 +185,175 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
     filterpy_subset_steps, statsmodels_s, statsmodels_subset_s, epochs, imu_samples,
     check_max_abs_diff_m (filterpy, statsmodels), statsmodels_mode.
     """
+    say = print if verbose else (lambda *a, **k: None)
+    c = _problem(log_path, repeats or (3 if quick else 5), say)
+    _time_ours(c, say)
+    _subset_check(c, subset_share, say)
+    _extrapolate_filterpy(c, say)
+    _time_statsmodels(c, quick, say)
+    return {"ours_s": c.ours_s, "ours_first_call_s": c.first, "ours_runs_s": c.runs,
+            "ours_filter_only_s": c.ours_ext_s, "ours_filter_only_runs_s": c.runs_ext,
+            "ours_best_s": min(c.runs), "ours_filter_only_best_s": min(c.runs_ext),
+            "filterpy_best_s": c.fp_best_s, "filterpy_subset_runs_s": c.fp_runs,
+            "cpu_s": c.cpu_s, "check_filter_only_vs_ours_m": c.d_ext,
+            "filterpy_s": c.fp_s, "filterpy_subset_s": c.fp_sub, "filterpy_subset_steps": c.ms,
+            "statsmodels_s": c.sm_s, "statsmodels_runs_s": c.sm_runs,
+            "statsmodels_subset_s": c.sm_sub, "statsmodels_mode": c.mode,
+            "epochs": c.m, "imu_samples": int(len(c.t_imu)), "model": c.mdl.name,
+            "check_subset_epochs": c.ms,
+            "check_max_abs_diff_m": {"filterpy": c.d_fp, "statsmodels": c.d_sm},
+            "check_max_abs_diff_baro_err_m": {"filterpy": c.d_fp_b, "statsmodels": c.d_sm_b},
+            "per_epoch_us": {"ours": c.ours_s / c.m * 1e6,
+                             "filterpy": c.fp_sub / (c.ms - 1) * 1e6,
+                             "statsmodels": c.sm_s / c.m * 1e6}}
+
+
+def _problem(log_path, reps: int, say) -> SimpleNamespace:
+    """The log read and aligned, the paper model, the epochs and the filter options: the
+    namespace every stage of compare_filters reads and adds its results to."""
     from baroins_cli.core.fusion import FilterOptions
     from baroins_cli.core.fuse import filter_model, gate_threshold
 
-    say = print if verbose else (lambda *a, **k: None)
-    reps = repeats or (3 if quick else 5)
+    c = SimpleNamespace(reps=reps)
     t0 = time.perf_counter()
     inp, cfg = _inputs(log_path)
     say(f"    read + align: {time.perf_counter() - t0:.2f} s", flush=True)
-    mdl = filter_model(cfg, "paper")
-    t_imu, tau, zb = _epochs(inp, cfg)
-    f = np.asarray(inp.f_down_mps2, float)
-    m = len(tau)
-    lat = float(inp.lat_deg)
-    opts = FilterOptions(gate_threshold=gate_threshold(cfg.filter.gate_probability),
-                         lat_deg=lat, ground_alt_m=float(zb[0]))
+    c.mdl = filter_model(cfg, "paper")
+    c.t_imu, c.tau, c.zb = _epochs(inp, cfg)
+    c.f = np.asarray(inp.f_down_mps2, float)
+    c.m = len(c.tau)
+    c.lat = float(inp.lat_deg)
+    c.opts = FilterOptions(gate_threshold=gate_threshold(cfg.filter.gate_probability),
+                           lat_deg=c.lat, ground_alt_m=float(c.zb[0]))
+    return c
 
-    # ---- ours, whole log: first call (numba cache load or compile), then the median
+
+def _time_ours(c: SimpleNamespace, say) -> None:
+    """Ours over the whole log: the first call (numba cache load or compile), then the
+    median; and the filter + smoother only: the INS given at the epochs (the external-INS
+    path of run_filter), i.e. exactly the peers' problem -- 4-state KF on
+    z = h_ins - h_baro + RTS."""
+    from baroins_cli.core.fusion import FilterOptions
+
     c0 = time.perf_counter()
-    _ours(mdl, t_imu, tau, zb, f, opts)
-    first = time.perf_counter() - c0
-    runs, cpu = [], []
-    for _ in range(reps):
-        _timed(lambda: _ours(mdl, t_imu, tau, zb, f, opts), runs, cpu)
-    ours_s = statistics.median(runs)
-    say(f"    ours: first call {first:.3f} s, then median {ours_s * 1e3:.1f} ms over "
-        f"{m} epochs / {len(t_imu)} IMU samples", flush=True)
-
-    # ---- ours, filter + smoother only: the INS given at the epochs (the external-INS path of
-    # run_filter), i.e. exactly the peers' problem -- 4-state KF on z = h_ins - h_baro + RTS
-    ins_all = _ours(mdl, t_imu, tau, zb, f, opts)[0].alt_ins_free_m
-    ext_opts = FilterOptions(gate_threshold=opts.gate_threshold, lat_deg=lat,
-                             ground_alt_m=float(zb[0]))
-    _ours_ext(mdl, tau, zb, ins_all, ext_opts)
-    runs_ext, cpu_ext = [], []
-    for _ in range(reps):
-        _timed(lambda: _ours_ext(mdl, tau, zb, ins_all, ext_opts), runs_ext, cpu_ext)
-    ours_ext_s = statistics.median(runs_ext)
+    _ours(c.mdl, c.t_imu, c.tau, c.zb, c.f, c.opts)
+    c.first = time.perf_counter() - c0
+    c.runs, c.cpu = [], []
+    for _ in range(c.reps):
+        _timed(lambda: _ours(c.mdl, c.t_imu, c.tau, c.zb, c.f, c.opts), c.runs, c.cpu)
+    c.ours_s = statistics.median(c.runs)
+    say(f"    ours: first call {c.first:.3f} s, then median {c.ours_s * 1e3:.1f} ms over "
+        f"{c.m} epochs / {len(c.t_imu)} IMU samples", flush=True)
+    c.ins_all = _ours(c.mdl, c.t_imu, c.tau, c.zb, c.f, c.opts)[0].alt_ins_free_m
+    c.ext_opts = FilterOptions(gate_threshold=c.opts.gate_threshold, lat_deg=c.lat,
+                               ground_alt_m=float(c.zb[0]))
+    _ours_ext(c.mdl, c.tau, c.zb, c.ins_all, c.ext_opts)
+    c.runs_ext, c.cpu_ext = [], []
+    for _ in range(c.reps):
+        _timed(lambda: _ours_ext(c.mdl, c.tau, c.zb, c.ins_all, c.ext_opts), c.runs_ext,
+               c.cpu_ext)
+    c.ours_ext_s = statistics.median(c.runs_ext)
     say(f"    ours, filter + smoother only (INS given at the epochs): median "
-        f"{ours_ext_s * 1e3:.1f} ms", flush=True)
+        f"{c.ours_ext_s * 1e3:.1f} ms", flush=True)
 
-    # ---- the like-for-like subset: constant gravity, no gate (the open-loop equivalence)
-    ms = max(50, int(round(subset_share * m)))
-    sel_imu = t_imu <= tau[ms - 1] + 1.0
-    ti, fi = t_imu[sel_imu], f[sel_imu]
-    ts, zs = tau[:ms], zb[:ms]
-    opts_lin = FilterOptions(g_const_mps2=G_CONST, lat_deg=lat)
-    tr, Xs, _ = _ours(mdl, ti, ts, zs, fi, opts_lin)
+
+def _transition_mats(c: SimpleNamespace, taus):
+    """(Phi, Q) of the model at each epoch of taus (identity and zero at the first)."""
+    disc = _discretizer(c.mdl)
+    n = c.mdl.n_states
+    Phis = np.empty((len(taus), n, n))
+    Qs = np.empty((len(taus), n, n))
+    Phis[0], Qs[0] = np.eye(n), np.zeros((n, n))
+    for k in range(1, len(taus)):
+        Phis[k], Qs[k] = disc(taus[k] - taus[k - 1])
+    return Phis, Qs
+
+
+def _subset_check(c: SimpleNamespace, subset_share: float, say) -> None:
+    """The like-for-like subset (constant gravity, no gate: the open-loop equivalence):
+    FilterPy timed there, interleaved with further runs of ours, and the three smoothed
+    altitudes and baro errors compared."""
+    from baroins_cli.core.fusion import FilterOptions
+
+    ms = c.ms = max(50, int(round(subset_share * c.m)))
+    sel_imu = c.t_imu <= c.tau[ms - 1] + 1.0
+    ti, fi = c.t_imu[sel_imu], c.f[sel_imu]
+    ts, zs = c.tau[:ms], c.zb[:ms]
+    opts_lin = FilterOptions(g_const_mps2=G_CONST, lat_deg=c.lat)
+    tr, Xs, _ = _ours(c.mdl, ti, ts, zs, fi, opts_lin)
     h_free = tr.alt_ins_free_m            # free INS (constant gravity) at the epochs
     z = h_free - zs                       # open-loop measurement h_ins - h_baro
-    disc = _discretizer(mdl)
-    n = mdl.n_states
-
-    def mats(taus):
-        Phis = np.empty((len(taus), n, n))
-        Qs = np.empty((len(taus), n, n))
-        Phis[0], Qs[0] = np.eye(n), np.zeros((n, n))
-        for k in range(1, len(taus)):
-            Phis[k], Qs[k] = disc(taus[k] - taus[k - 1])
-        return Phis, Qs
-
-    Phis, Qs = mats(ts)
-    xs_fp, fp_sub, fp_cpu0 = filterpy_smooth(mdl, ts, z, Phis, Qs)
+    c.Phis, c.Qs = Phis, Qs = _transition_mats(c, ts)
+    xs_fp, fp_sub, fp_cpu0 = filterpy_smooth(c.mdl, ts, z, Phis, Qs)
     # the machine is shared: interleave further runs of ours and FilterPy so both see the
     # same load; report the median and the best (least disturbed) of each, wall and CPU time
-    fp_runs, fp_cpu = [fp_sub], [fp_cpu0]
-    for _ in range(reps - 1):
-        _, w, c = filterpy_smooth(mdl, ts, z, Phis, Qs)
-        fp_runs.append(w)
-        fp_cpu.append(c)
-        _timed(lambda: _ours(mdl, t_imu, tau, zb, f, opts), runs, cpu)
-        _timed(lambda: _ours_ext(mdl, tau, zb, ins_all, ext_opts), runs_ext, cpu_ext)
-    fp_sub = statistics.median(fp_runs)
-    ours_s = statistics.median(runs)
-    ours_ext_s = statistics.median(runs_ext)
-    dts = np.diff(tau)
-    ti_ok = bool(np.ptp(dts) < 1e-9)
-    xs_sm, sm_sub = statsmodels_smooth(mdl, ts, z, Phis, Qs, time_invariant=ti_ok)
+    c.fp_runs, c.fp_cpu = [fp_sub], [fp_cpu0]
+    for _ in range(c.reps - 1):
+        _, w, cp = filterpy_smooth(c.mdl, ts, z, Phis, Qs)
+        c.fp_runs.append(w)
+        c.fp_cpu.append(cp)
+        _timed(lambda: _ours(c.mdl, c.t_imu, c.tau, c.zb, c.f, c.opts), c.runs, c.cpu)
+        _timed(lambda: _ours_ext(c.mdl, c.tau, c.zb, c.ins_all, c.ext_opts), c.runs_ext,
+               c.cpu_ext)
+    c.fp_sub = statistics.median(c.fp_runs)
+    c.ours_s = statistics.median(c.runs)
+    c.ours_ext_s = statistics.median(c.runs_ext)
+    dts = np.diff(c.tau)
+    c.ti_ok = bool(np.ptp(dts) < 1e-9)
+    xs_sm, c.sm_sub = statsmodels_smooth(c.mdl, ts, z, Phis, Qs, time_invariant=c.ti_ok)
     h_ours = Xs[:, 0]
-    _, Xs_ext, _ = _ours_ext(mdl, ts, zs, h_free, FilterOptions(lat_deg=lat))
-    d_ext = float(np.max(np.abs(Xs_ext[:, 0] - h_ours)))
-    d_fp = float(np.max(np.abs((h_free - xs_fp[:, 0]) - h_ours)))
-    d_sm = float(np.max(np.abs((h_free - xs_sm[:, 0]) - h_ours)))
+    _, Xs_ext, _ = _ours_ext(c.mdl, ts, zs, h_free, FilterOptions(lat_deg=c.lat))
+    c.d_ext = float(np.max(np.abs(Xs_ext[:, 0] - h_ours)))
+    c.d_fp = float(np.max(np.abs((h_free - xs_fp[:, 0]) - h_ours)))
+    c.d_sm = float(np.max(np.abs((h_free - xs_sm[:, 0]) - h_ours)))
     # smoothed baro error estimates too (state dh_baro, same sign in both)
-    d_fp_b = float(np.max(np.abs(xs_fp[:, 2] - Xs[:, 2])))
-    d_sm_b = float(np.max(np.abs(xs_sm[:, 2] - Xs[:, 2])))
+    c.d_fp_b = float(np.max(np.abs(xs_fp[:, 2] - Xs[:, 2])))
+    c.d_sm_b = float(np.max(np.abs(xs_sm[:, 2] - Xs[:, 2])))
     say(f"    check on {ms} epochs (constant g, no gate): max |smoothed alt ours - FilterPy| "
-        f"{d_fp:.2e} m, - statsmodels {d_sm:.2e} m; smoothed baro error "
-        f"{d_fp_b:.2e} m, {d_sm_b:.2e} m; ours INS-at-epochs path vs ours {d_ext:.2e} m",
+        f"{c.d_fp:.2e} m, - statsmodels {c.d_sm:.2e} m; smoothed baro error "
+        f"{c.d_fp_b:.2e} m, {c.d_sm_b:.2e} m; ours INS-at-epochs path vs ours {c.d_ext:.2e} m",
         flush=True)
 
-    # ---- FilterPy extrapolated to the whole log
-    fp_s = fp_sub * (m - 1) / (ms - 1)
-    fp_best_s = min(fp_runs) * (m - 1) / (ms - 1)
+
+def _extrapolate_filterpy(c: SimpleNamespace, say) -> None:
+    """FilterPy's subset times extrapolated to the whole log; the CPU times."""
+    m, ms = c.m, c.ms
+    c.fp_s = c.fp_sub * (m - 1) / (ms - 1)
+    c.fp_best_s = min(c.fp_runs) * (m - 1) / (ms - 1)
     scale = (m - 1) / (ms - 1)
-    cpu_s = {"ours": statistics.median(cpu), "ours_filter_only": statistics.median(cpu_ext),
-             "filterpy": statistics.median(fp_cpu) * scale}
+    cpu_s = c.cpu_s = {"ours": statistics.median(c.cpu),
+                       "ours_filter_only": statistics.median(c.cpu_ext),
+                       "filterpy": statistics.median(c.fp_cpu) * scale}
     say(f"    CPU time (median): ours {cpu_s['ours'] * 1e3:.1f} ms, KF + RTS only "
         f"{cpu_s['ours_filter_only'] * 1e3:.1f} ms, FilterPy {cpu_s['filterpy']:.1f} s "
         f"(extrapolated): {cpu_s['filterpy'] / cpu_s['ours']:.0f}x, "
         f"{cpu_s['filterpy'] / cpu_s['ours_filter_only']:.0f}x", flush=True)
-    say(f"    FilterPy: median {fp_sub:.3f} s on {ms} epochs -> {fp_s:.1f} s extrapolated to {m} "
-        f"(best {fp_best_s:.1f} s); ours median {ours_s * 1e3:.1f} ms (best {min(runs) * 1e3:.1f}), "
-        f"KF + RTS only {ours_ext_s * 1e3:.1f} ms (best {min(runs_ext) * 1e3:.1f})", flush=True)
+    say(f"    FilterPy: median {c.fp_sub:.3f} s on {ms} epochs -> {c.fp_s:.1f} s extrapolated to "
+        f"{m} (best {c.fp_best_s:.1f} s); ours median {c.ours_s * 1e3:.1f} ms (best "
+        f"{min(c.runs) * 1e3:.1f}), KF + RTS only {c.ours_ext_s * 1e3:.1f} ms (best "
+        f"{min(c.runs_ext) * 1e3:.1f})", flush=True)
 
-    # ---- statsmodels, whole log (same data: z from our free INS needs the whole-log INS run)
-    tr_all = _ours(mdl, t_imu, tau, zb, f, FilterOptions(g_const_mps2=G_CONST, lat_deg=lat))[0]
-    z_all = tr_all.alt_ins_free_m - zb
-    if ti_ok:
-        Pa, Qa = Phis[:2], Qs[:2]
+
+def _time_statsmodels(c: SimpleNamespace, quick: bool, say) -> None:
+    """statsmodels over the whole log (same data: z from our free INS needs the whole-log
+    INS run)."""
+    from baroins_cli.core.fusion import FilterOptions
+
+    tr_all = _ours(c.mdl, c.t_imu, c.tau, c.zb, c.f,
+                   FilterOptions(g_const_mps2=G_CONST, lat_deg=c.lat))[0]
+    z_all = tr_all.alt_ins_free_m - c.zb
+    if c.ti_ok:
+        Pa, Qa = c.Phis[:2], c.Qs[:2]
     else:
-        Pa, Qa = mats(tau)
-    sm_runs = []
+        Pa, Qa = _transition_mats(c, c.tau)
+    c.sm_runs = []
     for _ in range(1 if quick else 3):
-        _, s = statsmodels_smooth(mdl, tau, z_all, Pa, Qa, time_invariant=ti_ok)
-        sm_runs.append(s)
-    sm_s = statistics.median(sm_runs)
-    mode = "time-invariant at the baro rate" if ti_ok else "time-varying at the baro epochs"
-    say(f"    statsmodels KalmanSmoother ({mode}): {sm_s:.3f} s over {m} epochs", flush=True)
-
-    return {"ours_s": ours_s, "ours_first_call_s": first, "ours_runs_s": runs,
-            "ours_filter_only_s": ours_ext_s, "ours_filter_only_runs_s": runs_ext,
-            "ours_best_s": min(runs), "ours_filter_only_best_s": min(runs_ext),
-            "filterpy_best_s": fp_best_s, "filterpy_subset_runs_s": fp_runs, "cpu_s": cpu_s,
-            "check_filter_only_vs_ours_m": d_ext,
-            "filterpy_s": fp_s, "filterpy_subset_s": fp_sub, "filterpy_subset_steps": ms,
-            "statsmodels_s": sm_s, "statsmodels_runs_s": sm_runs,
-            "statsmodels_subset_s": sm_sub, "statsmodels_mode": mode,
-            "epochs": m, "imu_samples": int(len(t_imu)), "model": mdl.name,
-            "check_subset_epochs": ms,
-            "check_max_abs_diff_m": {"filterpy": d_fp, "statsmodels": d_sm},
-            "check_max_abs_diff_baro_err_m": {"filterpy": d_fp_b, "statsmodels": d_sm_b},
-            "per_epoch_us": {"ours": ours_s / m * 1e6, "filterpy": fp_sub / (ms - 1) * 1e6,
-                             "statsmodels": sm_s / m * 1e6}}
+        _, s = statsmodels_smooth(c.mdl, c.tau, z_all, Pa, Qa, time_invariant=c.ti_ok)
+        c.sm_runs.append(s)
+    c.sm_s = statistics.median(c.sm_runs)
+    c.mode = "time-invariant at the baro rate" if c.ti_ok else "time-varying at the baro epochs"
+    say(f"    statsmodels KalmanSmoother ({c.mode}): {c.sm_s:.3f} s over {c.m} epochs",
+        flush=True)
 
 
 def main(argv=None) -> int:

@@ -106,6 +106,15 @@ def bench_filter(log: Path, quick: bool) -> dict:
     return compare_filters(log, quick=quick)
 
 
+#: side by side: the ratios (peer, ours) and the order each round runs the jobs in
+PAIRS = {"read_vs_pymavlink_types": ("pymavlink_types", "ours_read"),
+         "fuse_vs_pymavlink_all": ("pymavlink_all", "fuse_no_plots"),
+         "fuse_plots_vs_pymavlink_all": ("pymavlink_all", "fuse_plots"),
+         "help_vs_pymavlink_all": ("pymavlink_all", "help")}
+ROUND_ORDER = ["pymavlink_types", "ours_read", "ours_read", "pymavlink_all", "fuse_no_plots",
+               "fuse_plots", "help", "help", "fuse_no_plots", "ours_read"]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="10-minute log, fewer repeats")
@@ -122,12 +131,42 @@ def main(argv=None) -> int:
     size_mb = log.stat().st_size / 1e6
     res: dict = {"log": log.name, "log_mb": round(size_mb, 1), "duration_s": dur,
                  "machine": {"cpus": os.cpu_count(), "python": platform.python_version()}, "times_s": {}}
-    T = res["times_s"]
     res["loadavg_before"] = list(os.getloadavg())
     res["when_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     print(f"log {log.name}: {size_mb:.1f} MB; load average {os.getloadavg()[0]:.1f} on "
           f"{os.cpu_count()} cores", flush=True)
+    per_round = _side_by_side(log, reps, res)
+    f = bench_filter(log, a.quick)
+    res["filter"] = f
+    print(f"  filter+smoother: ours {f['ours_s']:.3f} s with the INS at 400 Hz, "
+          f"{f['ours_filter_only_s']:.3f} s KF + RTS only (first call {f['ours_first_call_s']:.2f} s); "
+          f"FilterPy {f['filterpy_s']:.1f} s (extrapolated from {f['filterpy_subset_steps']} steps); "
+          f"statsmodels {f['statsmodels_s']:.2f} s; same smoothed altitude to "
+          f"{max(f['check_max_abs_diff_m'].values()):.1e} m", flush=True)
+    ratios = _ratios(per_round, f, res["cpu_s"])
+    res["ratios_per_round"] = {k: [round(x, 2) for x in v] for k, v in per_round.items()}
+    res["ratios"] = {k: round(v, 2) for k, v in ratios.items()}
+    res["loadavg_after"] = list(os.getloadavg())
+    res["targets"] = TARGETS
+    print("\nratio (peer / baroins)            measured   goal")
+    for k, v in ratios.items():
+        goal = TARGETS.get(k)
+        flag = "" if goal is None else ("  ok" if v >= goal else "  BELOW GOAL")
+        print(f"  {k:<32}{v:9.1f}x {'' if goal is None else f'{goal:5.0f}x'}{flag}")
+    rss_fuse = res["peak_rss_mb"]["fuse_no_plots"]
+    mem_ok = rss_fuse < 1500
+    print(f"  peak memory of fuse --no-plots  {rss_fuse:7.0f} MB  (goal < 1500 MB){'  ok' if mem_ok else '  ABOVE GOAL'}")
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(json.dumps(res, indent=2))
+    print(f"  load average now {os.getloadavg()[0]:.1f}\nwritten {a.out}")
+    return 0
 
+
+def _side_by_side(log: Path, reps: int, res: dict) -> dict:
+    """The peers and our commands, ``reps`` rounds of ROUND_ORDER: every round runs each peer
+    next to the runs of ours it is compared with, so a load swing on this shared machine hits
+    both; the ratios are per round (returned: name -> one per round), then the median over
+    the rounds.  Into res: times_s, cpu_s, runs_s, peak_rss_mb."""
     bin_ = str(Path(PY).with_name("baroins")) if Path(PY).with_name("baroins").exists() else None
     base = [bin_] if bin_ else [PY, "-m", "baroins_cli"]
     out = DATA / "fuse_out"
@@ -139,29 +178,21 @@ def main(argv=None) -> int:
         "fuse_plots": lambda: cmd(base + ["fuse", str(log), "-o", str(out)]),
         "help": lambda: cmd(base + ["--help"]),
     }
-    # side by side: every round runs each peer next to the runs of ours it is compared with,
-    # so a load swing on this shared machine hits both; the ratios are per round, then the
-    # median over the rounds
-    pairs = {"read_vs_pymavlink_types": ("pymavlink_types", "ours_read"),
-             "fuse_vs_pymavlink_all": ("pymavlink_all", "fuse_no_plots"),
-             "fuse_plots_vs_pymavlink_all": ("pymavlink_all", "fuse_plots"),
-             "help_vs_pymavlink_all": ("pymavlink_all", "help")}
-    order = ["pymavlink_types", "ours_read", "ours_read", "pymavlink_all", "fuse_no_plots",
-             "fuse_plots", "help", "help", "fuse_no_plots", "ours_read"]
     runs: dict = {k: [] for k in jobs}
-    per_round: dict = {k: [] for k in pairs}
+    per_round: dict = {k: [] for k in PAIRS}
     for rnd in range(reps):
         got: dict = {k: [] for k in jobs}
-        for k in order:
+        for k in ROUND_ORDER:
             got[k].append(jobs[k]())
         for k, v in got.items():
             runs[k] += v
-        for name, (peer, ours) in pairs.items():
+        for name, (peer, ours) in PAIRS.items():
             per_round[name].append(statistics.median(r["wall"] for r in got[peer]) /
                                    statistics.median(r["wall"] for r in got[ours]))
         print(f"  round {rnd + 1}/{reps}: " + ", ".join(
             f"{k} {statistics.median(r['wall'] for r in v):.2f} s" for k, v in got.items()) +
             f"; load {os.getloadavg()[0]:.1f}", flush=True)
+    T = res["times_s"]
     for k, v in runs.items():
         T[k] = statistics.median(r["wall"] for r in v)
         res.setdefault("cpu_s", {})[k] = statistics.median(r["cpu"] for r in v)
@@ -176,16 +207,13 @@ def main(argv=None) -> int:
     print(f"  baroins fuse (with plots)       {T['fuse_plots']:8.2f} s  (peak {rss_plots/1e3:.0f} MB)", flush=True)
     print(f"  baroins --help                  {T['help']:8.2f} s", flush=True)
     res["peak_rss_mb"] = {"read": rss_read / 1e3, "fuse_no_plots": rss_fuse / 1e3, "fuse_plots": rss_plots / 1e3}
+    return per_round
 
-    f = bench_filter(log, a.quick)
-    res["filter"] = f
-    print(f"  filter+smoother: ours {f['ours_s']:.3f} s with the INS at 400 Hz, "
-          f"{f['ours_filter_only_s']:.3f} s KF + RTS only (first call {f['ours_first_call_s']:.2f} s); "
-          f"FilterPy {f['filterpy_s']:.1f} s (extrapolated from {f['filterpy_subset_steps']} steps); "
-          f"statsmodels {f['statsmodels_s']:.2f} s; same smoothed altitude to "
-          f"{max(f['check_max_abs_diff_m'].values()):.1e} m", flush=True)
 
-    ratios = {
+def _ratios(per_round: dict, f: dict, cpu: dict) -> dict:
+    """Peer / baroins: the side-by-side ones (median over the rounds), the filter's (wall,
+    best of, CPU) and the CPU ones."""
+    return {
         "read_vs_pymavlink_types": statistics.median(per_round["read_vs_pymavlink_types"]),
         "filter_vs_filterpy": f["filterpy_s"] / f["ours_s"],
         "filter_only_vs_filterpy": f["filterpy_s"] / f["ours_filter_only_s"],
@@ -197,26 +225,9 @@ def main(argv=None) -> int:
         "fuse_vs_pymavlink_all": statistics.median(per_round["fuse_vs_pymavlink_all"]),
         "fuse_plots_vs_pymavlink_all": statistics.median(per_round["fuse_plots_vs_pymavlink_all"]),
         "help_vs_pymavlink_all": statistics.median(per_round["help_vs_pymavlink_all"]),
-        "read_vs_pymavlink_types_cpu": res["cpu_s"]["pymavlink_types"] / res["cpu_s"]["ours_read"],
-        "fuse_vs_pymavlink_all_cpu": res["cpu_s"]["pymavlink_all"] / res["cpu_s"]["fuse_no_plots"],
+        "read_vs_pymavlink_types_cpu": cpu["pymavlink_types"] / cpu["ours_read"],
+        "fuse_vs_pymavlink_all_cpu": cpu["pymavlink_all"] / cpu["fuse_no_plots"],
     }
-    res["ratios_per_round"] = {k: [round(x, 2) for x in v] for k, v in per_round.items()}
-    res["ratios"] = {k: round(v, 2) for k, v in ratios.items()}
-    res["loadavg_after"] = list(os.getloadavg())
-    res["targets"] = TARGETS
-    print("\nratio (peer / baroins)            measured   goal")
-    ok = True
-    for k, v in ratios.items():
-        goal = TARGETS.get(k)
-        flag = "" if goal is None else ("  ok" if v >= goal else "  BELOW GOAL")
-        ok &= goal is None or v >= goal
-        print(f"  {k:<32}{v:9.1f}x {'' if goal is None else f'{goal:5.0f}x'}{flag}")
-    mem_ok = rss_fuse / 1e3 < 1500
-    print(f"  peak memory of fuse --no-plots  {rss_fuse/1e3:7.0f} MB  (goal < 1500 MB){'  ok' if mem_ok else '  ABOVE GOAL'}")
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(json.dumps(res, indent=2))
-    print(f"  load average now {os.getloadavg()[0]:.1f}\nwritten {a.out}")
-    return 0
 
 
 if __name__ == "__main__":
