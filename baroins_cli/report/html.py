@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .segments import dur_short
+from .segments import dur_text
 
 FIGURES = (("altitude.png", "Altitude: baro, free INS, fused, and the error against the "
                             "truth/reference"),
@@ -248,17 +248,6 @@ def status_counts(run) -> dict | None:
     return {str(v): int(k) for v, k in zip(vals, n)}
 
 
-def _dur_text(sec) -> str:
-    if sec is None:
-        return ""
-    sec = float(sec)
-    if sec < 120:
-        return f"{sec:.1f} s"
-    h, rem = divmod(int(round(sec)), 3600)
-    m, s_ = divmod(rem, 60)
-    return (f"{h} h {m:02d} min {s_:02d} s" if h else f"{m} min {s_:02d} s") + f" ({sec:.0f} s)"
-
-
 def _place_text(p) -> str:
     if not p:
         return "unknown (no position fix in the log)"
@@ -279,7 +268,7 @@ def header_rows(s: dict) -> list:
         rows.append(("board", lg["board"]))
     rows += [("date (UTC)", f"{start[:10]} {start[11:19]} to {(c.get('end_utc') or '')[11:19]}"
               if start else "the log has no GPS/UTC time"),
-             ("duration", _dur_text(lg.get("duration_s"))),
+             ("duration", dur_text(lg.get("duration_s"), long=True)),
              ("place", _place_text(lg.get("place"))),
              ("log format", inp.get("format")),
              ("baroins", s.get("baroins_version"))]
@@ -460,7 +449,7 @@ def _figures_note(facts: dict) -> str:
                 "<th>to, s</th><th>duration</th><th>split at</th><th>tab</th></tr></thead><tbody>"]
         for i, sg in enumerate(segs):
             rows.append(f"<tr><td>{_e(sg.label)}</td><td class=\"num\">{sg.t0_s:.1f}</td>"
-                        f"<td class=\"num\">{sg.t1_s:.1f}</td><td>{_e(_dur_text(sg.duration_s))}"
+                        f"<td class=\"num\">{sg.t1_s:.1f}</td><td>{_e(dur_text(sg.duration_s, long=True))}"
                         f"</td><td>{_e(sg.why)}</td><td>{'yes' if i in shown else 'overview only'}"
                         f"</td></tr>")
         rows.append("</tbody></table>")
@@ -649,7 +638,7 @@ def index_html(outdir: Path, rows: list[dict]) -> str:
             elif key == "duration_s":
                 d = facts.get("duration_s")
                 cells.append(f"<td class=\"num\" data-value=\"{'' if d is None else repr(float(d))}\">"
-                             f"{_e(dur_short(d))}</td>")
+                             f"{_e(dur_text(d))}</td>")
             else:
                 cells.append(_cell(v))
         body.append("<tr>" + "".join(cells) + "</tr>")

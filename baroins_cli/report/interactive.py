@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .segments import band_decimate, dur_short, minmax_decimate, split, status_spans
+from .segments import band_decimate, dur_text, minmax_decimate, split, status_spans
 
 #: pixel columns of a segment's panels (about the plot's width at 1400 px)
 COLUMNS = 1400
@@ -159,7 +159,7 @@ class _Window(NamedTuple):
 
 def _line(f, w: _Window, y, label, color, unit, *, width=1.2, dash="solid", hover=True):
     """A min/max-decimated line over the window, with hover (time and value with its unit)."""
-    from bokeh.models import ColumnDataSource, HoverTool
+    from bokeh.models import ColumnDataSource
 
     x, v = minmax_decimate(w.t, y, w.t0, w.t1, w.cols)
     if not len(x):
@@ -429,7 +429,7 @@ def build_layouts(run):
     for k, i in enumerate(shown, start=1):
         s = segs[i]
         figs = _segment_panels(data, s, cols, k)
-        title = f"{s.label}: {s.t0_s:.0f}-{s.t1_s:.0f} s ({dur_short(s.duration_s)})"
+        title = f"{s.label}: {s.t0_s:.0f}-{s.t1_s:.0f} s ({dur_text(s.duration_s)})"
         figs[0].name = f"alt_seg{k}"
         # one toolbar for the segment's panels (they share the time axis)
         tabs.append((title, gridplot([[g] for g in figs], merge_tools=True,

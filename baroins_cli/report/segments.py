@@ -172,13 +172,18 @@ def band_decimate(t, lo, hi, t0: float, t1: float, columns: int):
             np.maximum.reduceat(hi, start))
 
 
-def dur_short(sec) -> str:
-    """A duration for a cell or a tab: "42 s", "12.5 min", "1.52 h"."""
+def dur_text(sec, long: bool = False) -> str:
+    """A duration: for a cell or a tab "42 s", "12.5 min", "1.52 h"; ``long`` (the report's
+    header and segment table) "42.0 s", "3 min 05 s (185 s)", "1 h 02 min 05 s (3725 s)"."""
     if sec is None:
         return ""
     sec = float(sec)
     if sec < 120:
-        return f"{sec:.0f} s"
+        return f"{sec:.1f} s" if long else f"{sec:.0f} s"
+    if long:
+        h, rem = divmod(int(round(sec)), 3600)
+        m, s_ = divmod(rem, 60)
+        return (f"{h} h {m:02d} min {s_:02d} s" if h else f"{m} min {s_:02d} s") + f" ({sec:.0f} s)"
     if sec < 7200:
         return f"{sec / 60:.1f} min"
     return f"{sec / 3600:.2f} h"
