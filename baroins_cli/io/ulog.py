@@ -335,19 +335,12 @@ def read_ulog(source, options: ReadOptions | None = None) -> FlightSeries:
     fs = FlightSeries(format="ulog", meta=meta, damage=damage)
     _header(ulog, walk, meta, damage)
     topics = _topics(ulog, damage)
-    if options.wants("imu"):
-        _imu(fs, topics)
-    if options.wants("attitude"):
-        _attitude(fs, topics)
-    if options.wants("baro"):
-        _baro(fs, topics)
-    _gps(fs, topics, options)
-    if options.wants("onboard"):
-        _onboard(fs, topics)
-    if options.wants("truth"):
-        _truth(fs, topics)
-    if options.wants("event"):
-        _events(fs, topics)
+    # each kind's reader, in this order; the GPS's always runs (it asks options itself)
+    for kind, read in (("imu", _imu), ("attitude", _attitude), ("baro", _baro),
+                       (None, lambda fs_, t: _gps(fs_, t, options)), ("onboard", _onboard),
+                       ("truth", _truth), ("event", _events)):
+        if kind is None or options.wants(kind):
+            read(fs, topics)
     read_extra(fs, topics, ulog, options, _add, _field)
     if "lat_deg" not in meta:
         for d in topics.get("vehicle_local_position", []):
