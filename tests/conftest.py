@@ -28,3 +28,16 @@ def real_logs() -> Path:
     if d is None:
         pytest.skip("real dev-set logs (../shared/real_logs) not present")
     return d
+
+
+def assert_simulate_refuses(tmp_path: Path, args: list, msg: str) -> None:
+    """``baroins simulate -o tmp_path/a.bin ARGS`` exits 2 with ``msg``, no traceback, and
+    writes nothing."""
+    from click.testing import CliRunner
+
+    from baroins_cli.cli import cli
+
+    res = CliRunner().invoke(cli, ["simulate", "-o", str(tmp_path / "a.bin")] + args)
+    assert res.exit_code == 2, res.output
+    assert msg in res.output and "Traceback" not in res.output
+    assert not list(tmp_path.iterdir())

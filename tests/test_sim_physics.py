@@ -13,6 +13,7 @@ import pytest
 from click.testing import CliRunner
 
 from baroins_cli.cli import cli
+from conftest import assert_simulate_refuses
 from baroins_cli.sim import presets, simulate, write_sim
 from baroins_cli.sim.physics import G0_MPS2, R_AIR, WCF_DIRECTIONS
 from baroins_cli.sim.trajectory import wrap_pi
@@ -470,10 +471,7 @@ def test_cli_physics_options(tmp_path):
     (["--ctrl-rate", "0"], "ctrl_rate_hz = 0 is out of range"),
 ])
 def test_cli_bad_physics_options(tmp_path, args, msg):
-    res = CliRunner().invoke(cli, ["simulate", "-o", str(tmp_path / "a.bin")] + args)
-    assert res.exit_code == 2, res.output
-    assert msg in res.output and "Traceback" not in res.output
-    assert not list(tmp_path.iterdir())
+    assert_simulate_refuses(tmp_path, args, msg)
 
 
 @pytest.mark.parametrize("profile,kw", [

@@ -11,6 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from baroins_cli.cli import cli
+from conftest import assert_simulate_refuses
 from baroins_cli.core.gravity import gravity_mps2
 from baroins_cli.sim import presets, simulate, write_sim
 from baroins_cli.sim.trajectory import euler_to_dcm
@@ -406,10 +407,7 @@ def test_cli_preset_and_new_options(tmp_path):
     (["--preset-baro", "sitl"], "--preset-baro needs --preset"),
 ])
 def test_cli_bad_new_options(tmp_path, args, msg):
-    res = CliRunner().invoke(cli, ["simulate", "-o", str(tmp_path / "a.bin")] + args)
-    assert res.exit_code == 2, res.output
-    assert msg in res.output and "Traceback" not in res.output
-    assert not list(tmp_path.iterdir())
+    assert_simulate_refuses(tmp_path, args, msg)
 
 
 def test_true_config_holds_the_simulated_truth():
