@@ -166,7 +166,7 @@ def _mantissa(x, s):
 @njit(cache=True, nogil=True, inline="always")
 def _put_general(buf, pos, x, s, dig):
     """x > 0 as '%.{s}g' at buf[pos]; returns the new position."""
-    p10, p10u, lut = _P10, _P10U, _LUT
+    lut = _LUT
     m, e = _mantissa(x, s)
     _digits(dig, m, s, lut)
     nd = s
