@@ -227,8 +227,9 @@ class _Builder:
         return msg if key is None else f"{msg}[{key}]"
 
     def _emit(self, kind: str, instance: int, origin: str, blk: np.ndarray, out: list[str],
-              ok: np.ndarray, member: np.ndarray | None = None, notes: list[str] | None = None,
-              ints: dict | None = None, floats: dict | None = None) -> None:
+              ok: np.ndarray, *, member: np.ndarray | None = None,
+              notes: list[str] | None = None, ints: dict | None = None,
+              floats: dict | None = None) -> None:
         """Add ``blk[:len(out)]`` (row 0 the time, s) as a stream named ``out``.
 
         Rows not ``ok`` and rows with implausible times are dropped and counted as rejected;
