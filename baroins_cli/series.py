@@ -199,15 +199,11 @@ class Damage:
     def summary(self) -> str:
         if self.clean and not self.tail_bytes:
             return "no damage"
-        parts = []
-        if self.bytes_skipped:
-            parts.append(f"{self.bytes_skipped} junk bytes skipped")
-        if self.records_bad:
-            parts.append(f"{self.records_bad} corrupt records skipped")
-        if self.records_rejected:
-            parts.append(f"{self.records_rejected} records rejected")
-        if self.samples_repaired:
-            parts.append(f"{self.samples_repaired} samples repaired")
+        parts = [f"{n} {what}" for n, what in (
+            (self.bytes_skipped, "junk bytes skipped"),
+            (self.records_bad, "corrupt records skipped"),
+            (self.records_rejected, "records rejected"),
+            (self.samples_repaired, "samples repaired")) if n]
         if self.tail_bytes:
             stop = (f": the file is cut short, its data stop at {self.data_end_s:.1f} s"
                     if self.data_end_s is not None else "")
