@@ -194,6 +194,24 @@ def screen_stream(s, baro=None) -> tuple[int, list[str], int, int]:
         if s.kind == "baro":
             # (a reference's lone samples are its quality gate's: their reported accuracy)
             drop(_baro_lone(cols["alt_m"], bad), "baro lone sample (Hampel test)")
+    fixed = _set_nan_or_wrap(cols, drop, why)
+    sat = saturated_mask(cols) if s.kind == "imu" else None
+    n_rep = _repair_glitches(s.kind, cols, fixed, bad, sat, baro)
+    if n_rep:
+        why[f"{n_rep} lone sample(s) far from their neighbours replaced from them "
+            f"(Hampel test)"] = n_rep
+    nb = int(bad.sum())
+    if nb or fixed or (sat is not None and sat.any()):
+        s.data = _screened_data(s, fixed, ~bad if nb else None, sat)
+    reasons = [f"{k} ({v})" if not k[0].isdigit() else k for k, v in why.items()]
+    n_sat = 0 if sat is None else int(sat[~bad].sum())
+    return nb, reasons, n_sat, n_rep
+
+
+def _set_nan_or_wrap(cols: dict, drop, why: dict) -> dict:
+    """The columns changed in place of dropping rows: angles wrapped (a yaw that is not an
+    angle set to NaN; another angle that is not one drops its rows), optional columns beyond
+    their limits set to NaN."""
     fixed = {}
     for c in ANGLE_COLS:
         if c in cols:
@@ -216,26 +234,21 @@ def screen_stream(s, baro=None) -> tuple[int, list[str], int, int]:
                 v[m] = np.nan
                 fixed[c] = v
                 why[f"{c} beyond +-{lim:g} set to NaN"] = int(m.sum())
-    sat = saturated_mask(cols) if s.kind == "imu" else None
-    n_rep = _repair_glitches(s.kind, cols, fixed, bad, sat, baro)
-    if n_rep:
-        why[f"{n_rep} lone sample(s) far from their neighbours replaced from them "
-            f"(Hampel test)"] = n_rep
-    nb = int(bad.sum())
-    if nb or fixed or (sat is not None and sat.any()):
-        keep = ~bad
-        data = {}
-        for c in s.columns:
-            v = fixed.get(c)
-            if v is None:
-                v = _native(s, c)
-            data[c] = v[keep] if nb else v
-        if sat is not None and sat.any():
-            data["acc_saturated"] = sat[keep] if nb else sat
-        s.data = data
-    reasons = [f"{k} ({v})" if not k[0].isdigit() else k for k, v in why.items()]
-    n_sat = 0 if sat is None else int(sat[~bad].sum())
-    return nb, reasons, n_sat, n_rep
+    return fixed
+
+
+def _screened_data(s, fixed: dict, keep: np.ndarray | None, sat: np.ndarray | None) -> dict:
+    """The stream's columns with the fixed ones replaced, the rows ``keep`` (None: all) and
+    the saturation flags when some sample is saturated."""
+    data = {}
+    for c in s.columns:
+        v = fixed.get(c)
+        if v is None:
+            v = _native(s, c)
+        data[c] = v[keep] if keep is not None else v
+    if sat is not None and sat.any():
+        data["acc_saturated"] = sat[keep] if keep is not None else sat
+    return data
 
 
 def lone_glitches(x: np.ndarray, floor: float, skip: np.ndarray | None = None,
@@ -401,6 +414,47 @@ def _interp_over(t, v, m):
     return v
 
 
+def _repair_acc(kind, t, cols, fixed, bad, sat, baro) -> int:
+    """_repair_glitches of an IMU or acc_down stream: the accelerometer's lone glitches (the
+    floors of the module docstring by the IMU's rate), repaired in ``fixed``; how many."""
+    names = ACC_COLS if kind == "imu" else ("acc_down_mps2",)
+    if not all(c in cols for c in names):
+        return 0
+    skip = bad if sat is None else (bad | sat)
+    floor = HAMPEL_ACC_MPS2
+    step = max(1, len(t) // 20000)            # the typical interval from a subsample
+    d = np.diff(t[::step])
+    d = d[d > 0]
+    dt = float(np.median(d)) / step if len(d) else 0.0
+    quiet_floor, standout = HAMPEL_ACC_MPS2, 0.0
+    slow = dt > 1.0 / HAMPEL_EVENT_HZ
+    if slow:
+        # a slow log: one sample may hold a whole real impact (module docstring)
+        floor = max(floor, HAMPEL_DV_MPS / dt)
+    elif dt > 0:
+        floor = quiet_floor = HAMPEL_ACC_FAST_MPS2
+        standout = HAMPEL_FAST_STANDOUT
+    total = np.zeros(len(t), bool)
+    for c in names:
+        v = fixed.get(c, cols[c])
+        m = lone_glitches(v, floor, skip, quiet_floor=quiet_floor, standout=standout)
+        if slow and kind == "imu":
+            # ... or the fast rule's lone sample that no other channel of the IMU shows
+            # (module docstring: a real event shakes the whole body)
+            f = lone_glitches(v, HAMPEL_ACC_FAST_MPS2, skip,
+                              quiet_floor=HAMPEL_ACC_FAST_MPS2,
+                              standout=HAMPEL_FAST_STANDOUT)
+            if f.any():
+                f &= ~_seen_elsewhere(cols, fixed, c, np.flatnonzero(f))
+            if f.any():
+                f &= ~_baro_confirms(t, v, np.flatnonzero(f), dt, baro)
+            m |= f
+        if m.any():
+            fixed[c] = _interp_over(t, np.array(v, dtype=float), m)
+            total |= m
+    return int(total.sum())
+
+
 def _repair_glitches(kind, cols, fixed, bad, sat, baro=None) -> int:
     """Find the lone glitches of an IMU, acc_down or attitude stream, put the repaired
     columns in ``fixed`` (column -> array); the number of samples repaired."""
@@ -408,42 +462,7 @@ def _repair_glitches(kind, cols, fixed, bad, sat, baro=None) -> int:
     if t is None or len(t) < 2 * HAMPEL_HALF + 1:
         return 0
     if kind in ("imu", "acc_down"):
-        names = ACC_COLS if kind == "imu" else ("acc_down_mps2",)
-        if not all(c in cols for c in names):
-            return 0
-        skip = bad if sat is None else (bad | sat)
-        floor = HAMPEL_ACC_MPS2
-        step = max(1, len(t) // 20000)            # the typical interval from a subsample
-        d = np.diff(t[::step])
-        d = d[d > 0]
-        dt = float(np.median(d)) / step if len(d) else 0.0
-        quiet_floor, standout = HAMPEL_ACC_MPS2, 0.0
-        slow = dt > 1.0 / HAMPEL_EVENT_HZ
-        if slow:
-            # a slow log: one sample may hold a whole real impact (module docstring)
-            floor = max(floor, HAMPEL_DV_MPS / dt)
-        elif dt > 0:
-            floor = quiet_floor = HAMPEL_ACC_FAST_MPS2
-            standout = HAMPEL_FAST_STANDOUT
-        total = np.zeros(len(t), bool)
-        for c in names:
-            v = fixed.get(c, cols[c])
-            m = lone_glitches(v, floor, skip, quiet_floor=quiet_floor, standout=standout)
-            if slow and kind == "imu":
-                # ... or the fast rule's lone sample that no other channel of the IMU shows
-                # (module docstring: a real event shakes the whole body)
-                f = lone_glitches(v, HAMPEL_ACC_FAST_MPS2, skip,
-                                  quiet_floor=HAMPEL_ACC_FAST_MPS2,
-                                  standout=HAMPEL_FAST_STANDOUT)
-                if f.any():
-                    f &= ~_seen_elsewhere(cols, fixed, c, np.flatnonzero(f))
-                if f.any():
-                    f &= ~_baro_confirms(t, v, np.flatnonzero(f), dt, baro)
-                m |= f
-            if m.any():
-                fixed[c] = _interp_over(t, np.array(v, dtype=float), m)
-                total |= m
-        return int(total.sum())
+        return _repair_acc(kind, t, cols, fixed, bad, sat, baro)
     if kind != "attitude":
         return 0
     quat = all(q in cols for q in _QUAT)
