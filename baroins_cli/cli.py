@@ -98,7 +98,7 @@ def main(argv=None):
         code = e.code
     import threading
 
-    cal = sys.modules.get("baroins_cli.core.calibrate")
+    cal = sys.modules.get("baroins_cli.estimate.derivatives")
     if cal is not None:
         cal.release_pool()        # its idle workers are not daemons: they would count as busy
     busy = [t for t in threading.enumerate()

@@ -26,6 +26,7 @@ else:  # pragma: no cover
 
 from .core.models import NAMES as MODEL_NAMES
 from .errors import ConfigError
+from .estimate.params import CONFIG_KEY, default_of   # the noise keys' defaults: the table's
 
 def _key(default: Any, help: str, valid: tuple | None = None):
     """One config key: its default, its help line (``baroins config show``) and, for a number,
@@ -62,14 +63,18 @@ class BaroError(_Section):
     """[baro_error]: phi(tau) = sigma2 * exp(-beta*|tau|) * cos(omega*tau), plus white noise."""
 
     section: ClassVar[str] = "baro_error"
-    sigma2_m2: float = _key(4.0, "variance of the correlated baro error, m^2", (1e-6, 1e6))
-    beta_per_s: float = _key(0.04, "decay rate beta of phi(tau), 1/s", (1e-6, 1e3))
-    omega_rad_per_s: float = _key(0.17, "oscillation omega of phi(tau), rad/s (0: first order)",
+    sigma2_m2: float = _key(default_of("sigma2_m2"),
+                            "variance of the correlated baro error, m^2", (1e-6, 1e6))
+    beta_per_s: float = _key(default_of("beta_per_s"), "decay rate beta of phi(tau), 1/s",
+                             (1e-6, 1e3))
+    omega_rad_per_s: float = _key(default_of("omega_rad_per_s"),
+                                  "oscillation omega of phi(tau), rad/s (0: first order)",
                                   (0.0, 1e3))
-    white_noise_std_m: float = _key(0.5, "white baro noise std, m (the measurement noise R)",
+    white_noise_std_m: float = _key(default_of("white_noise_std_m"),
+                                    "white baro noise std, m (the measurement noise R)",
                                     (1e-4, 1e3))
-    scale: float = _key(1.0, "baro height change / true height change (air warmer or colder "
-                             "than ISA)", (0.5, 2.0))
+    scale: float = _key(default_of("scale"), "baro height change / true height change (air "
+                                             "warmer or colder than ISA)", (0.5, 2.0))
 
 
 @dataclass(frozen=True)
@@ -77,9 +82,11 @@ class Accelerometer(_Section):
     """[accelerometer]: the vertical specific-force noise and the bias random walk."""
 
     section: ClassVar[str] = "accelerometer"
-    psd_m2_per_s3: float = _key(1e-2, "PSD A of the vertical specific-force noise, m^2/s^3",
+    psd_m2_per_s3: float = _key(default_of("accel_psd_m2_per_s3"),
+                                "PSD A of the vertical specific-force noise, m^2/s^3",
                                 (1e-12, 1e3))
-    bias_psd_m2_per_s5: float = _key(1e-8, "random-walk PSD of the accelerometer bias, m^2/s^5",
+    bias_psd_m2_per_s5: float = _key(default_of("bias_psd_m2_per_s5"),
+                                     "random-walk PSD of the accelerometer bias, m^2/s^5",
                                      (0.0, 1e2))
     bias_init_std_mps2: float = _key(0.2, "initial std of the accelerometer bias, m/s^2",
                                      (0.0, 50.0))
@@ -468,8 +475,6 @@ def dump_config(cfg: dict, comments: dict[str, str] | None = None, header: str =
 
 def effective_config(cfg: Config, calib) -> Config:
     """cfg with the identified (or defaulted) noise parameters in place: what the filter used."""
-    from .core.calibrate import CONFIG_KEY
-
     if calib is None:
         return cfg
     used: dict[str, dict[str, float]] = {}

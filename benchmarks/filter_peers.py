@@ -185,14 +185,16 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
     check_max_abs_diff_m (filterpy, statsmodels), statsmodels_mode.
     """
     from baroins_cli.core.fusion import FilterOptions
-    from baroins_cli.core.fuse import filter_model, gate_threshold
+    from baroins_cli.core.stats import gate_threshold
+    from baroins_cli.estimate.feedback import filter_model
+    from baroins_cli.pipeline.settings import fuse_settings
 
     say = print if verbose else (lambda *a, **k: None)
     reps = repeats or (3 if quick else 5)
     t0 = time.perf_counter()
     inp, cfg = _inputs(log_path)
     say(f"    read + align: {time.perf_counter() - t0:.2f} s", flush=True)
-    mdl = filter_model(cfg, "paper")
+    mdl = filter_model(fuse_settings(cfg, "paper"))
     t_imu, tau, zb = _epochs(inp, cfg)
     f = np.asarray(inp.f_down_mps2, float)
     m = len(tau)

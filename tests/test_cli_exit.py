@@ -37,7 +37,7 @@ import sys
 from baroins_cli import cli
 real = cli._fast_exit
 def probe(code):
-    from baroins_cli.core import calibrate
+    from baroins_cli.estimate import derivatives as calibrate
     import os
     print("fast exit, pool", calibrate._POOL, file=sys.stderr, flush=True)
     import numpy
@@ -59,7 +59,7 @@ def _probe(args, **env):
 
 
 def test_fast_exit_taken_after_a_calibrating_fuse(tmp_path):
-    # calibrate.pmap's worker threads are not daemons; main releases them first, else the
+    # derivatives.pmap's worker threads are not daemons; main releases them first, else the
     # run would take the slow interpreter shutdown (0.5 s on the hour log)
     out = tmp_path / "o"
     r = _probe(["fuse", "sample_logs/copter_short.bin", "-o", out, "--no-plots"])

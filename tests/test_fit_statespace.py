@@ -14,7 +14,7 @@ from click.testing import CliRunner
 
 from baroins_cli.cli import cli
 from baroins_cli.config import load_config
-from baroins_cli.fit_statespace import gate_reference
+from baroins_cli.estimate.statespace import gate_reference
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -122,7 +122,8 @@ def test_no_reference_is_exit_3_but_the_likelihood_runs_without_it():
     from baroins_cli.config import defaults
     from baroins_cli.errors import InputError
     from baroins_cli.pipeline.fit import fit
-    from baroins_cli.fit_statespace import fit_state_space
+    from baroins_cli.estimate.statespace import fit_state_space
+    from baroins_cli.pipeline.settings import fit_settings
     from baroins_cli.sim.simulator import simulate
 
     r = simulate("copter", 300.0, seed=4, baro_rate_hz=10.0)
@@ -130,7 +131,7 @@ def test_no_reference_is_exit_3_but_the_likelihood_runs_without_it():
                              alt_ref_m=None)
     with pytest.raises(InputError, match=r"has no reference altitude \(GPS, RTK, truth\): fit needs one"):
         fit(ai, None, method="mle")
-    ss = fit_state_space(ai, defaults())
+    ss = fit_state_space(ai, fit_settings(defaults()))
     assert ss.gate is None and "scale" not in ss.estimates
     assert "ref_white_std_m" not in ss.estimates
     w = ss.estimates["white_noise_std_m"]

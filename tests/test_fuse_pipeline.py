@@ -124,7 +124,11 @@ def test_parquet_without_pyarrow_is_a_clear_usage_error(flight, tmp_path, monkey
 def test_external_ins_altitude_is_corrected_by_the_estimated_error(flight):
     """AlignedInputs with ins_alt_m (CSV): same answer as integrating the specific force."""
     from baroins_cli.core.fusion import run_filter
-    from baroins_cli.core.fuse import filter_model
+    from baroins_cli.estimate.feedback import filter_model as _fm
+    from baroins_cli.pipeline.settings import fuse_settings
+
+    def filter_model(cfg):
+        return _fm(fuse_settings(cfg))
 
     inp = flight.inputs
     cfg = config_for("copter")

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.special import gammaincinv
 
-from baroins_cli.core.fuse import chi2_ppf, gate_threshold
+from baroins_cli.core.stats import chi2_ppf, gate_threshold
 
 
 @pytest.mark.parametrize("dof", [1, 2, 7, 500, 9999, 10000, 180000])

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from baroins_cli.align import Gap
-from baroins_cli.core.vertical import Status
+from baroins_cli.core.status import Status
 from baroins_cli.report.fuse_summary import consistency
-from baroins_cli.core.fuse import fuse_inputs
+from baroins_cli.pipeline.fuse import fuse_aligned as fuse_inputs
 from fuse_truth import config_for, make_flight
 
 DUR = {"copter": 600.0, "paper": 1200.0}
@@ -210,7 +210,11 @@ def test_start_in_motion_does_not_lock_the_gate_out():
     """A window starting in a 4 m/s climb: the INS starts from the baro slope, and even from
     a wrong start (v0 forced to 0) the gate timeout recovers instead of rejecting forever."""
     from baroins_cli.core.fusion import FilterOptions, run_filter
-    from baroins_cli.core.fuse import filter_model, initial_vz_from_baro
+    from baroins_cli.estimate.feedback import filter_model as _fm, initial_vz_from_baro
+    from baroins_cli.pipeline.settings import fuse_settings
+
+    def filter_model(cfg):
+        return _fm(fuse_settings(cfg))
 
     fl = make_flight("copter", 400.0, seed=8, amps=(75.0, 0.0), periods=(120.0, 10.0))
     inp = _window(fl.inputs, 30.0)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy import integrate, stats
 
-from baroins_cli.core.vertical import _ll_term
+from baroins_cli.estimate.engine import _ll_term
 
 
 def _score_log_s(nis, huber, kappa, h=1e-6):

@@ -116,8 +116,8 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 def test_graph_sees_the_package():
     g = import_graph()
     assert len(g) > 60
-    # a function-level import is seen (core/fuse imports the fusion kernels lazily)
-    assert "baroins_cli.core.fusion" in g["baroins_cli.core.fuse"]
+    # a function-level import is seen (estimate/feedback imports the fusion kernels lazily)
+    assert "baroins_cli.core.fusion" in g["baroins_cli.estimate.feedback"]
     # relative imports resolve: runner imports the worker side
     assert "baroins_cli.batch.task" in g["baroins_cli.batch.runner"]
 

@@ -14,7 +14,7 @@ from baroins_cli.core.fusion import FilterOptions, run_filter
 from baroins_cli.core.reference import reference_filter
 from baroins_cli.core.status import Status
 from baroins_cli.core.smoother import rts_smooth, rts_smooth_reference
-from baroins_cli.core.fuse import baro_start_window, initial_vz_from_baro, start_slope
+from baroins_cli.estimate.feedback import baro_start_window, initial_vz_from_baro, start_slope
 
 from test_kalman import _flight, model
 

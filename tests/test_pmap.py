@@ -1,4 +1,4 @@
-"""calibrate.pmap: the likelihood's evaluations two at a time, the serial loop's results in
+"""estimate/derivatives.pmap: the likelihood's evaluations two at a time, the serial loop's results in
 order, and safe in a forked child (batch's forkserver warms up with a fuse, then forks its
 workers: an inherited pool has no threads, and a map on it would wait forever)."""
 from __future__ import annotations
@@ -9,7 +9,7 @@ import os
 import numpy as np
 import pytest
 
-from baroins_cli.core import calibrate as C
+from baroins_cli.estimate import derivatives as C
 
 
 def test_pmap_is_the_serial_loop():

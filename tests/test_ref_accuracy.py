@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from baroins_cli.fit_statespace import ACC_GATE, gate_reference
+from baroins_cli.estimate.statespace import ACC_GATE, gate_reference
 
 from conftest import real_logs_dir
 

@@ -1,4 +1,4 @@
-"""The last stage of fuse's identification (core/runs._refine_on_all_epochs): Newton steps
+"""The last stage of fuse's identification (estimate/steps.refine_on_all_epochs): Newton steps
 inside bounds against closed forms, the reach of a parameter held at its bound against the
 quadratic profile it assumes, and on a simulated 2-h aircraft flight its intervals against the
 simulator's truth and the exact likelihood of the simulator's own baro error."""
@@ -7,18 +7,18 @@ import math
 import numpy as np
 import pytest
 
-from baroins_cli.core import runs as R
+from baroins_cli.estimate import intervals, search
 
 
 def test_bound_reach_is_where_the_quadratic_profile_rises_by_1_92():
     for g, v in ((0.0, 0.3), (0.7, 0.05), (3.0, 2.0), (-1.5, 0.4)):
-        up = R._bound_reach(g, v, -5.0, 5.0, 0.0, lower=True)
+        up = intervals.bound_reach_quadratic(g, v, -5.0, 5.0, 0.0, lower=True)
         t = up - 0.0
         assert abs(abs(g) * t + t * t / (2 * v) - 1.92) < 1e-9
-        down = R._bound_reach(g, v, -5.0, 5.0, 0.0, lower=False)
+        down = intervals.bound_reach_quadratic(g, v, -5.0, 5.0, 0.0, lower=False)
         assert abs(down + t) < 1e-12            # the mirror image
     # no further than the other bound
-    assert R._bound_reach(0.0, 100.0, -1.0, 1.0, 0.0, lower=True) == 1.0
+    assert intervals.bound_reach_quadratic(0.0, 100.0, -1.0, 1.0, 0.0, lower=True) == 1.0
 
 
 def _quadratic(a, H):
@@ -30,7 +30,7 @@ def test_newton_finds_the_optimum_inside_the_bounds():
     H = [[4.0, 1.0, 0.0], [1.0, 2.0, 0.5], [0.0, 0.5, 1.0]]
     a = np.array([0.3, -0.2, 0.1])
     lo, hi = np.full(3, -2.0), np.full(3, 2.0)
-    u, f, g, Hn, at = R._newton(_quadratic(a, H), np.zeros(3), lo, hi, np.full(3, 0.01))
+    u, f, g, Hn, at = search.newton(_quadratic(a, H), np.zeros(3), lo, hi, np.full(3, 0.01))
     np.testing.assert_allclose(u, a, atol=1e-6)
     np.testing.assert_allclose(Hn, H, atol=1e-6)
     assert at == [] and f < 1e-10
@@ -42,13 +42,13 @@ def test_newton_holds_a_parameter_at_its_bound_and_steps_the_others_on_their_blo
     H = np.array([[2.0, 0.8], [0.8, 1.0]])
     a = np.array([-1.0, 0.5])
     lo, hi = np.array([0.0, -3.0]), np.array([3.0, 3.0])
-    u, f, g, Hn, at = R._newton(_quadratic(a, H), np.array([0.5, 0.0]), lo, hi, np.full(2, 0.01))
+    u, f, g, Hn, at = search.newton(_quadratic(a, H), np.array([0.5, 0.0]), lo, hi, np.full(2, 0.01))
     assert at == [0] and u[0] == 0.0
     assert abs(u[1] - (a[1] - H[1, 0] / H[1, 1] * (0.0 - a[0]))) < 1e-6
     assert g[0] > 0 and abs(g[1]) < 1e-6
     # the profile of u0 (u1 re-optimised): slope g0, curvature 1/[H^-1]_00; its 1.92 rise
     v = np.linalg.inv(H)[0, 0]
-    reach = R._bound_reach(g[0], v, lo[0], hi[0], u[0], lower=True)
+    reach = intervals.bound_reach_quadratic(g[0], v, lo[0], hi[0], u[0], lower=True)
     prof = lambda t: 0.5 * (t - a[0]) ** 2 / v
     assert abs(prof(reach) - prof(0.0) - 1.92) < 1e-6
 

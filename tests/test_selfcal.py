@@ -1,5 +1,5 @@
 """Self-calibration and the fault policy (issue 11): the innovation likelihood against a second,
-dense implementation; the total-state filter against the feedback filter of core/fusion.py;
+dense implementation; the total-state filter (estimate/engine.py) against the feedback filter of core/fusion.py;
 identification, gaps, faults, calibrated.toml and the warnings, against simulated truth."""
 import math
 from dataclasses import replace
@@ -7,11 +7,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from baroins_cli.core import vertical as V
+from baroins_cli.estimate import engine as V
+from baroins_cli.estimate.layout import layout_for_bias as L
+from baroins_cli.estimate.params import NoiseParams
 from baroins_cli.core.kalman import FilterModel
 from baroins_cli.core.gauss_markov import GaussMarkov2
 from baroins_cli.pipeline.fuse import fuse
-from baroins_cli.core.fuse import fuse_inputs
+from baroins_cli.pipeline.fuse import fuse_aligned as fuse_inputs
 from fuse_truth import config_for, make_flight
 
 
@@ -37,7 +39,7 @@ def _dense_loglik(ep, p, prior, with_bias, ref=None, smooth=False):
     mdl = _model_of(p, with_bias)
     ni = 3 if with_bias else 2
     has_ref = ref is not None and len(ref)
-    x, P = V.initial(ep, p, prior, with_bias, float(ref.z_m[0]) if has_ref else None)
+    x, P = V.initial(ep, p, prior, L(with_bias), float(ref.z_m[0]) if has_ref else None)
     n = len(x)
     H = np.zeros(n)
     H[0], H[ni] = p.scale, 1.0
@@ -99,7 +101,7 @@ def _epochs(m=300, seed=0, dt=0.1):
                     pivot_m=1.5)
 
 
-P_TEST = V.NoiseParams(accel_psd_m2_per_s3=0.02, bias_psd_m2_per_s5=1e-5, sigma2_m2=2.0,
+P_TEST = NoiseParams(accel_psd_m2_per_s3=0.02, bias_psd_m2_per_s5=1e-5, sigma2_m2=2.0,
                        beta_per_s=0.05, omega_rad_per_s=0.2, white_noise_std_m=0.4, scale=1.04,
                        ref_white_std_m=0.7, ref_rw_psd_m2_per_s=1e-3)
 
@@ -114,7 +116,7 @@ def test_loglik_equals_the_dense_filter(with_bias, with_ref):
         rng = np.random.default_rng(3)
         tr = np.sort(rng.uniform(ep.t_s[0], ep.t_s[-1], 60))
         ref = V.Reference.map_to(ep.t_s, tr, 100.0 + 5.0 * np.sin(tr / 7.0) + rng.normal(0, 0.7, 60))
-    ours = V.loglik(ep, P_TEST, prior, with_bias, V.Policy(), ref)
+    ours = V.loglik(ep, P_TEST, prior, L(with_bias), V.Policy(), ref)
     dense = _dense_loglik(ep, P_TEST, prior, with_bias, ref)
     assert ours == pytest.approx(dense, rel=1e-9, abs=1e-7)
 
@@ -124,15 +126,15 @@ def test_first_order_baro_error_omega_zero():
     limit of small omega."""
     ep = _epochs()
     p0 = replace(P_TEST, omega_rad_per_s=0.0)
-    a = V.loglik(ep, p0, V.Prior(), True, V.Policy())
-    b = V.loglik(ep, replace(P_TEST, omega_rad_per_s=1e-7), V.Prior(), True, V.Policy())
+    a = V.loglik(ep, p0, V.Prior(), L(True), V.Policy())
+    b = V.loglik(ep, replace(P_TEST, omega_rad_per_s=1e-7), V.Prior(), L(True), V.Policy())
     assert math.isfinite(a) and a == pytest.approx(b, rel=1e-9)
 
 
 @pytest.mark.parametrize("with_bias", [False, True])
 def test_smoother_equals_the_dense_rts(with_bias):
     ep = _epochs(m=120, seed=1)
-    tr = V.run(ep, P_TEST, V.Prior(), with_bias, V.Policy(), smooth=True)
+    tr = V.run(ep, P_TEST, V.Prior(), L(with_bias), V.Policy(), smooth=True)
     xs, Ps = _dense_loglik(ep, P_TEST, V.Prior(), with_bias, smooth=True)
     np.testing.assert_allclose(tr.Xs, xs, rtol=1e-8, atol=1e-9)
     np.testing.assert_allclose(tr.Ps, Ps, rtol=1e-7, atol=1e-10)
@@ -145,10 +147,10 @@ def test_sum_of_smoothed_altitude_covariances_equals_the_joint_posterior(with_bi
     the inverse of the batch information matrix (a second method: no recursion at all)."""
     ep = _epochs(m=60, seed=2)
     p = P_TEST
-    tr = V.run(ep, p, V.Prior(), with_bias, V.Policy(), smooth=True)
+    tr = V.run(ep, p, V.Prior(), L(with_bias), V.Policy(), smooth=True)
     mdl = _model_of(p, with_bias)
     ni = 3 if with_bias else 2
-    _, P0 = V.initial(ep, p, V.Prior(), with_bias, None)
+    _, P0 = V.initial(ep, p, V.Prior(), L(with_bias), None)
     n, m = len(P0), len(ep)
     J = np.zeros((n * m, n * m))
     J[:n, :n] += np.linalg.inv(P0)
@@ -175,21 +177,20 @@ def test_total_state_filter_equals_the_feedback_filter(model):
     equals that of the paper's feedback filter (core/fusion.py) up to the gravity linearisation
     (gravity at the baro altitude instead of the INS's own: micrometres)."""
     from baroins_cli.core.fusion import run_filter
-    from baroins_cli.core.fuse import filter_model
+    from baroins_cli.estimate.feedback import filter_model
+    from baroins_cli.pipeline.settings import fuse_settings
 
     fl = make_flight("copter", 200.0, seed=11)
     cfg = config_for("copter", smooth=False, gate_probability=0.0, calibrate="off", model=model)
     r = fuse_inputs(fl.inputs, cfg)
     inp = fl.inputs
     from baroins_cli.core.fusion import FilterOptions
-    from baroins_cli.core.runs import initial_speed
-    from baroins_cli.core.fuse import noise_params
+    from baroins_cli.pipeline.settings import noise_params
 
     ep = r.track.tracks[0]
     # the same start: the initial speed the total-state filter took from the baro
-    e = fuse_inputs.__globals__["_fuse_selfcal"]  # noqa: F841  (documented path)
-    mdl = filter_model(cfg)
-    from baroins_cli.core.runs import RunInputs, build_epochs
+    mdl = filter_model(fuse_settings(cfg))
+    from baroins_cli.estimate.epochs import RunInputs, build_epochs
     ri = RunInputs(tau=inp.t_baro_s, z=inp.alt_baro_m, t_imu=inp.t_s, f_down=inp.f_down_mps2,
                    ins_alt=None, ins_vz=None, lat_deg=inp.lat_deg, alt_offset_m=inp.baro_to_amsl_m,
                    imu_gaps=[], baro_gap_s=1.0, r_mult=np.ones(len(inp.t_baro_s)))
@@ -210,9 +211,9 @@ def test_initial_speed_is_not_read_from_a_noisy_baro_at_rest():
     """The 2-s start slope is taken only when it stands out of the window's own scatter, not
     just out of the guessed model: a parked aircraft's 10 m baro read with a UAV's 0.5 m start
     guess gave a 'significant' 6.3 m/s (the filter then 20 m off for two minutes)."""
-    from baroins_cli.core.runs import initial_speed
+    from baroins_cli.estimate.epochs import initial_speed
 
-    guess = V.NoiseParams(accel_psd_m2_per_s3=2.5e-3, bias_psd_m2_per_s5=1e-8, sigma2_m2=4.0,
+    guess = NoiseParams(accel_psd_m2_per_s3=2.5e-3, bias_psd_m2_per_s5=1e-8, sigma2_m2=4.0,
                           beta_per_s=0.04, omega_rad_per_s=0.17, white_noise_std_m=0.5)
     t = np.arange(0.0, 2.05, 0.1)
     dt = np.diff(t, prepend=t[0])
@@ -435,7 +436,7 @@ def test_slow_residual_std_of_baro_against_reference():
     """Baro = 1.05 x reference + a slow 0.4 m sine (period 200 s) + fast white noise: the std of
     the 10 s averages of baro - 1.05 x reference is the sine's, 0.4 / sqrt(2), within the
     window's attenuation sinc(10/200) and the noise left after averaging."""
-    from baroins_cli.core.calibrate import slow_residual_std
+    from baroins_cli.estimate.steps import slow_residual_std
 
     rng = np.random.default_rng(7)
     t = np.arange(0.0, 2000.0, 0.1)

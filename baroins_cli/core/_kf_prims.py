@@ -19,7 +19,7 @@ __all__ = ["_FASTMATH", "_ins_step", "_phi_q", "njit", "baro_phi", "baro_pinf", 
 
 # The closed forms of gauss_markov.py and kalman.py, compiled.  inline="always" inlines them
 # into each caller's IR, so a kernel compiled with fast-math (these) and one without
-# (core/vertical.py) each keep their own arithmetic: one source, the callers' bits.
+# (estimate/engine.py) each keep their own arithmetic: one source, the callers' bits.
 baro_pinf = njit(inline="always")(_gm.baro_pinf)
 baro_phi = njit(inline="always")(_gm.baro_phi)
 stationary_q = njit(inline="always")(_gm.stationary_q)

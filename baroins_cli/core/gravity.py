@@ -13,6 +13,9 @@ GE_MPS2 = 9.7803253359             # normal gravity at the equator
 K = 0.00193185265241               # Somigliana constant
 E2 = 0.00669437999013              # first eccentricity squared
 M = 0.00344978650684               # omega^2 a^2 b / GM
+#: standard gravity (CGPM 1901; the "g" of accelerometer ranges, mg units and impact
+#: thresholds), once for every module
+G0_MPS2 = 9.80665
 
 
 def _somigliana(lat_deg):

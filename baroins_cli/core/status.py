@@ -1,6 +1,6 @@
 """What the filter did at an epoch: the one enum of status codes.
 
-Both filters write these codes: the self-calibrating one (core/vertical.py) and the
+Both filters write these codes: the self-calibrating one (estimate/engine.py) and the
 generated fast-path kernels (core/_kf_unrolled.py, whose generator, tools/gen_kf_kernels.py,
 writes them in as constants from this enum), and core/reference.py.  fused.csv's
 ``status`` column holds their names (:meth:`Status.names`).  Importing this module costs

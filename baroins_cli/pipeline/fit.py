@@ -3,7 +3,7 @@
 ``--method mle`` (the default; issue 12, benchmarks/fit_coverage.py):
 
     log --read_log--> FlightSeries --align--> AlignedInputs
-        --fit_statespace.fit_state_space--> sigma2, beta, omega, baro white, scale, A, the
+        --estimate.statespace.fit_state_space--> sigma2, beta, omega, baro white, scale, A, the
           reference's own noise: maximum likelihood of the vertical channel's innovations,
           the reference a measurement with its own noise (never interpolated), 95 % intervals,
           undetermined parameters marked and left out of the TOML (a partial model)
@@ -19,7 +19,7 @@
 
 :func:`fit` is pure compute; :func:`run_fit` writes the TOML (atomically) and the plot.
 This module is the orchestration only: the numerics are core/'s (gm_fit, allan) and
-fit_statespace.py's, the results and their TOML, JSON and table report/fit_report.py's.
+estimate/statespace.py's, the results and their TOML, JSON and table report/fit_report.py's.
 Errors are :mod:`baroins_cli.errors` classes (InputError: exit 3).
 """
 from __future__ import annotations
@@ -206,7 +206,8 @@ def _write_toml(run, out_toml):
 
 
 def _fit_mle(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> StateSpaceFitRun:
-    from ..fit_statespace import fit_state_space
+    from ..estimate.statespace import fit_state_space
+    from .settings import fit_settings
 
     ai, info = _load(log, cfg, start_s, end_s, input_format)
     name = info.path or "the log"
@@ -222,7 +223,7 @@ def _fit_mle(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> S
                          f"use a log with a GPS 3D fix or simulator truth, or a CSV with "
                          f"ref_alt_m (without one, `baroins fuse` identifies the noise model "
                          f"from the INS and baro alone)")
-    ss = fit_state_space(ai, cfg, start_s=start_s, end_s=end_s)
+    ss = fit_state_space(ai, fit_settings(cfg), start_s=start_s, end_s=end_s)
     warnings = list(ai.notes) + list(ss.warnings)
     und = [k for k in ss.undetermined() if k in SS_KEYS and not k.startswith("ref_")]
     if und:

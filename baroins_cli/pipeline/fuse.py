@@ -2,8 +2,9 @@
 
 ``fuse(...)`` is pure compute (no files); ``run_fuse(...)`` also writes the DESIGN.md outputs
 atomically.  Both are the contract of pipeline_contract.md (batch and the CLI call them).
-The numerics are core/fuse.py's (``fuse_inputs``), the summary report/fuse_summary.py's,
-the files report/fuse_report.py's.
+The numerics are estimate/fuse.py's (``fuse_inputs``, on the settings pipeline/settings.py
+builds from the config), the summary report/fuse_summary.py's, the files
+report/fuse_report.py's.
 """
 from __future__ import annotations
 
@@ -15,11 +16,12 @@ from pathlib import Path
 from ..align import AlignedInputs
 from ..background import InBackground
 from ..config import Config, resolve_config
-from ..core.fuse import FusionResult, fuse_inputs
 from ..core.models import NAMES as MODEL_NAMES
 from ..errors import InputError
+from ..estimate.fuse import FusionResult, fuse_inputs
 from ..io.digest import sha256_or_none
 from ..report.fuse_summary import FuseSummary, build_summary, compare_table
+from .settings import fuse_settings
 
 
 @dataclass
@@ -148,7 +150,8 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
         digest = InBackground(sha256_or_none, log) if is_path else None
         inp, path, fmt, damage, meta = got or _read_aligned(log, cfg, input_format, start_s, end_s)
     t1 = time.perf_counter()
-    res = fuse_inputs(inp, cfg)
+    settings = fuse_settings(cfg)
+    res = fuse_inputs(inp, settings)
     t2 = time.perf_counter()
     summ = build_summary(res, inp, cfg, path=path, fmt=fmt, damage=damage,
                          timing={"read": t1 - t0, "filter": t2 - t1},
@@ -159,9 +162,16 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     if compare:
         cmp = {}
         for m in MODEL_NAMES:
-            cmp[m] = res if m == res.model else fuse_inputs(inp, cfg, model=m)
+            cmp[m] = res if m == res.model else fuse_inputs(inp, settings.for_model(m))
         summ = replace(summ, compare=compare_table(cmp))
     return FuseRun(result=res, inputs=inp, config=cfg, summary=summ, compare=cmp)
+
+def fuse_aligned(inp, config=None, *, model: str | None = None,
+                 smooth: bool | None = None) -> FusionResult:
+    """The fuse computation alone on aligned inputs (align.AlignedInputs) with a config (a
+    Config, a path or a dict; None: the defaults), ``model`` and ``smooth`` overriding it."""
+    return fuse_inputs(inp, fuse_settings(config, model, smooth))
+
 
 def run_fuse(log_path, cfg, outdir, *, plots=True, fmt="csv", start_s=None, end_s=None,
              compare=False, report=False, input_format=None, read_ahead=False) -> dict:

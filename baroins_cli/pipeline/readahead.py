@@ -157,20 +157,20 @@ def _reap(pid: int) -> None:
 
 
 def warm_up(cfg) -> None:
-    """Load what fuse_inputs will need for cfg's model: numba and the vertical channel's
-    kernels (the first cached kernel loaded installs numba's registries, ~0.3 s), and
-    scipy.optimize when parameters are to be identified.  No state that results depend on."""
-    from ..core.fuse import filter_model, free_parameters
+    """Load what fuse_inputs will need for cfg's model: numba and the engine's kernels (the
+    first cached kernel loaded installs numba's registries, ~0.3 s), and scipy.optimize when
+    parameters are to be identified.  No state that results depend on."""
+    from ..core.models import model_spec
+    from .settings import free_parameters
 
-    mdl = filter_model(cfg, None)
-    if mdl.spec.fixed_gains:
+    if model_spec(cfg.filter.model).fixed_gains:
         return
     import numpy as np
 
-    from ..core import calibrate, runs  # noqa: F401
-    from ..core.vertical import preintegrate
+    from ..estimate import fuse, plans  # noqa: F401
+    from ..estimate.epochs import preintegrate
 
     x = np.arange(2.0)
     preintegrate(x, x, x, x)
-    if free_parameters(cfg, mdl.with_bias):
+    if free_parameters(cfg):
         import scipy.optimize  # noqa: F401

@@ -17,7 +17,7 @@ from ..config import Config, dump_config, non_default
 from ..core.allan import AccelFit
 from ..core.gm_fit import undetermined_parameters
 from .fit_summary import (AccelInfo, AcfSettings, ErrorSeriesInfo, FitInput, FitParam,
-                          FitSummary, GaussMarkovInfo, MleAccel, MleBaroError,
+                          FitSummary, GaussMarkovInfo, Likelihood, MleAccel, MleBaroError,
                           MleFitSummary, MleSettings, ModelOrder, ReferenceGate,
                           fit_summary_from_json)
 
@@ -235,7 +235,7 @@ SS_UNITS = {"ref_white_std_m": "reference white noise std, m",
 
 @dataclass
 class StateSpaceFitRun:
-    """What ``fit --method mle`` found: the state-space fit (fit_statespace.StateSpaceFit),
+    """What ``fit --method mle`` found: the state-space fit (estimate/statespace.StateSpaceFit),
     the Allan figure of a stationary segment beside it, and, with ``both``, the ACF fit."""
 
     ss: object
@@ -250,7 +250,7 @@ class StateSpaceFitRun:
 
     def written(self) -> dict:
         """(section, key) -> value of the determined parameters (what the TOML carries)."""
-        from ..core.calibrate import CONFIG_KEY
+        from ..estimate.params import CONFIG_KEY
 
         out = {}
         for k, e in self.ss.estimates.items():
@@ -262,7 +262,7 @@ class StateSpaceFitRun:
         """Determined parameters, the filter model, and every input-config key that differs
         from the defaults; undetermined parameters are left out (fuse's self-calibration, or
         its defaults, fills them)."""
-        from ..core.calibrate import CONFIG_KEY
+        from ..estimate.params import CONFIG_KEY
 
         out = {"baro_error": {}, "accelerometer": {},
                "filter": {"model": self.config.filter.model,
@@ -311,7 +311,7 @@ class StateSpaceFitRun:
 
     def summary(self) -> MleFitSummary:
         """The typed ``--json`` document (report/fit_summary.py)."""
-        from ..core.calibrate import CONFIG_KEY
+        from ..estimate.params import CONFIG_KEY
 
         ss = self.ss
         params = {}
@@ -330,7 +330,7 @@ class StateSpaceFitRun:
         psd = params.get("accel_psd_m2_per_s3")
         return MleFitSummary(
             baroins_version=__version__, input=self.info, settings=self.settings, method="mle",
-            likelihood=ss.likelihood,
+            likelihood=Likelihood.of(ss.likelihood),
             parameters=params,
             baro_error=MleBaroError(**{k: params[k].value for k in baro},
                                     ci95={k: params[k].ci95 for k in baro}),
@@ -351,7 +351,7 @@ class StateSpaceFitRun:
     def to_toml(self, summary: MleFitSummary | None = None) -> str:
         """fit.toml: the summary's config with each written value's interval beside it (every
         estimate's: the bias PSD, which the document's parameters leave out, too)."""
-        from ..core.calibrate import CONFIG_KEY
+        from ..estimate.params import CONFIG_KEY
 
         s = summary or self.summary()
         comments = {}

@@ -10,12 +10,30 @@ the values as computed (an unbounded interval is inf, which the TOML comments pr
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import ClassVar
 
-from ..fit_statespace import Likelihood
 from ..jsonable import jsonable
 from .sections import ABSENT, CalibratedParam, _Section
+
+
+@dataclass(frozen=True, eq=False)
+class Likelihood(_Section):
+    """``likelihood``: the innovation likelihood's figures (estimate/statespace.Likelihood)."""
+
+    loglik: float | None
+    n_epochs: int
+    n_ref: int
+    duration_s: float
+    baro_rate_hz: float
+    ref_rate_hz: float | None
+    bias_state: bool             # the model has the accelerometer-bias state
+    evaluations: int = 0
+
+    @classmethod
+    def of(cls, lk) -> "Likelihood":
+        """The section of the state-space fit's figures."""
+        return cls(**asdict(lk))
 
 
 @dataclass(frozen=True, eq=False)
@@ -269,7 +287,7 @@ class MleFitSummary(_Written, _Section):
     input: FitInput
     settings: MleSettings
     method: str
-    likelihood: Likelihood               # fit_statespace.StateSpaceFit's, as it is
+    likelihood: Likelihood               # estimate/statespace.StateSpaceFit's figures
     parameters: dict                     # name -> FitParam, in SS_KEYS order
     baro_error: MleBaroError
     undetermined: list

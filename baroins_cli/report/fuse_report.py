@@ -172,7 +172,15 @@ def write_data_files(run, stage: Path, fmt: str = "csv", plots: bool = True) -> 
         gains[kc] = res.K[:, i]
     from .datum import extra_columns
 
-    fused = {**res.columns(coded_status=fmt == "csv"), **extra_columns(res, run.summary)}
+    if fmt == "csv":      # the status as codes and labels: no string made per row
+        from ..core.status import Status
+        from .csvfast import Coded
+
+        status = Coded(np.asarray(res.status, np.int64), Status.names())
+    else:
+        status = res.status_names()
+    fused = {**res.columns(with_status=False), "status": status,
+             **extra_columns(res, run.summary)}
     jobs = [(fused, stage / f"fused.{ext}"), (cov, stage / f"covariance.{ext}"),
             (gains, stage / f"gains.{ext}")]
     # the CSV formatter (and pyarrow) run without the GIL: the three tables in parallel

@@ -16,7 +16,8 @@ from typing import ClassVar
 import numpy as np
 
 from .._version import __version__
-from ..core.fuse import FusionResult, chi2_ppf
+from ..core.stats import chi2_ppf
+from ..estimate.fuse import FusionResult
 from ..core.models import model_spec
 from ..core.status import Status
 from .sections import ABSENT, CalibratedParam, _Section
@@ -39,7 +40,7 @@ class InputInfo(_Section):
 
 @dataclass(frozen=True, eq=False)
 class Optimiser(_Section):
-    """The self-calibration's optimiser figures (core.calibrate.Calibration's bookkeeping),
+    """The self-calibration's optimiser figures (estimate.params.Calibration's bookkeeping),
     written into ``calibration``'s table."""
 
     log_likelihood: float
@@ -52,7 +53,7 @@ class Optimiser(_Section):
 
     @classmethod
     def of(cls, calib) -> "Optimiser":
-        """The figures of a core.calibrate.Calibration."""
+        """The figures of a estimate.params.Calibration."""
         return cls(log_likelihood=calib.loglik, epochs=calib.n_epochs,
                    decimation=calib.decimation, reference_samples=calib.n_ref,
                    evaluations=calib.evaluations, converged=calib.converged,
@@ -315,7 +316,7 @@ def counts(res: FusionResult, inp) -> Counts:
 
 def calibration_section(calib, cfg) -> Calibration:
     """summary.json's calibration: every noise parameter, its value, 95 % interval, source."""
-    from ..core.calibrate import CONFIG_KEY
+    from ..estimate.params import CONFIG_KEY
 
     mode = cfg.filter.calibrate
     if calib is None:

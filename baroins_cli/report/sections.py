@@ -107,7 +107,7 @@ class _Section(Mapping):
 
 @dataclass(frozen=True, eq=False)
 class CalibratedParam(_Section):
-    """One noise parameter estimate (core.calibrate.ParamEstimate): fuse's
+    """One noise parameter estimate (estimate.params.ParamEstimate): fuse's
     ``calibration.parameters``, and with the key it is written to fit's ``parameters``."""
 
     value: float

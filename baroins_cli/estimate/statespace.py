@@ -2,16 +2,16 @@
 innovations, the reference altitude a measurement with its own noise (issue 12).
 
     AlignedInputs --gate_reference--> reference samples kept (jumps dropped, counted)
-        --core.runs.build_epochs--> baro epochs with INS increments (every sample, no
+        --estimate.epochs.build_epochs--> baro epochs with INS increments (every sample, no
           decimation unless asked)
-        --core.calibrate.calibrate--> sigma2, beta, omega, baro white, scale, A (the effective
+        --estimate.plans.fit_plan--> sigma2, beta, omega, baro white, scale, A (the effective
           accelerometer PSD the filter needs), reference white and datum random walk, with
           95 % intervals; undetermined ones marked
 
 Why not baro minus reference.  Interpolating the reference to the baro times turns its white
 noise into a correlated error below the reference interval, which a white + Gauss-Markov fit
 of the difference reads as a larger beta and a smaller white noise.  Here the baro is a
-measurement of h + x1 + white (core/vertical.py), the reference a measurement of h + c + its
+measurement of h + x1 + white (estimate/engine.py), the reference a measurement of h + c + its
 own white at its own times (c a slow datum random walk), and the INS increments tie h between
 them: nothing is interpolated, and the baro's white noise comes out with the reference's share
 apart (``white_split``).  A log with no reference runs the same machinery without it (the INS
@@ -29,35 +29,52 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .report.sections import _Section
+from ..errors import InputError
+from .engine import Prior
+from .epochs import RunInputs, references_for, runs_at, segment
+from .identify import Problem
+from .layout import StateLayout
+from .plans import fit_plan
 
-#: parameters fit identifies (NoiseParams names); the bias random walk is held at the config's
-FREE = ("accel_psd_m2_per_s3", "sigma2_m2", "beta_per_s", "omega_rad_per_s",
-        "white_noise_std_m", "scale", "ref_white_std_m", "ref_rw_psd_m2_per_s", "ref_delay_s")
 #: the coarse climb of a long log runs on about this many epochs, then it is finished on all
 COARSE_EPOCHS = 6000
 #: a reference sample further than this many robust std (and JUMP_MIN_M) from the line through
 #: its neighbours is a jump (multipath, a fix change), dropped
 JUMP_SIGMAS = 8.0
 JUMP_MIN_M = 1.0
-#: a record shorter than this many correlation times 1/beta does not determine the baro's
-#: Gauss-Markov part (sigma2, beta, omega): its likelihood is far from quadratic there, and
-#: intervals from the curvature would not keep their coverage
-MIN_CORR_TIMES = 10.0
 #: a reference sample reporting a vertical accuracy worse than this many times the log's
 #: median (a receiver saying it is degraded: few satellites, multipath) is dropped
 ACC_GATE = 3.0
-#: the likelihood's Huber threshold (NIS): 5 sigma, no bias on Gaussian data (fuse uses 9)
-HUBER_NIS = 25.0
-#: parameters whose 95 % intervals come from the profile likelihood (the others re-optimised at
-#: each trial value), not the curvature: it follows a skewed likelihood (short records, a
-#: correlated error of few correlation times) and costs fit a few dozen evaluations
-PROFILED = ("sigma2_m2", "beta_per_s", "omega_rad_per_s", "white_noise_std_m")
-#: the reference's white noise may go down to 0.1 mm (fuse's floor is 5 mm): a reference that
-#: is the truth held at 5 mm made the model explain the INS's own short-term error by it and
-#: brought A out 25 % low (-5.5 % with this floor on the benchmark's truthref case, 40 seeds;
-#: the rest is the trapezoid integration of white IMU samples: README)
-REF_WHITE_FLOOR_M = 1e-4
+#: fewer baro samples than this in the window: nothing to fit
+MIN_BARO = 20
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """What fit's state-space identification needs from the config (pipeline/settings.py
+    builds it): the model (its state layout), the [filter] keys it reads, the prior's stds and
+    the fallback of undetermined parameters (the config's noise values)."""
+
+    model: str
+    defaults: object
+    prior: Prior = Prior()
+    baro_delay_s: float = 0.0
+    max_gap_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class Likelihood:
+    """The innovation likelihood's figures (``fit --json``'s ``likelihood`` section,
+    report/fit_summary.py)."""
+
+    loglik: float | None
+    n_epochs: int
+    n_ref: int
+    duration_s: float
+    baro_rate_hz: float
+    ref_rate_hz: float | None
+    bias_state: bool             # the model has the accelerometer-bias state
+    evaluations: int = 0
 
 
 @dataclass(frozen=True)
@@ -155,25 +172,11 @@ def _mad(r):
     return float(np.median(np.abs(r - np.median(r))))
 
 
-@dataclass(frozen=True, eq=False)
-class Likelihood(_Section):
-    """The innovation likelihood's figures (``fit --json``'s ``likelihood`` section)."""
-
-    loglik: float | None
-    n_epochs: int
-    n_ref: int
-    duration_s: float
-    baro_rate_hz: float
-    ref_rate_hz: float | None
-    bias_state: bool             # the model has the accelerometer-bias state
-    evaluations: int = 0
-
-
 @dataclass
 class StateSpaceFit:
     """The result of :func:`fit_state_space` (SI units in the names).
 
-    estimates : NoiseParams name -> core.calibrate.ParamEstimate (value, 95 % interval,
+    estimates : NoiseParams name -> estimate.params.ParamEstimate (value, 95 % interval,
         source, determined)
     params : the NoiseParams used (undetermined ones at their fallback)
     likelihood : Likelihood (its value, epochs, reference samples, span, rates, evaluations)
@@ -249,12 +252,9 @@ class BaroWindow:
         return float(self.tau_s[-1] - self.tau_s[0])
 
 
-def _select_baro_window(ai, fl: dict, start_s=None, end_s=None) -> BaroWindow:
+def _select_baro_window(ai, baro_delay_s: float, start_s=None, end_s=None) -> BaroWindow:
     """The baro samples of AlignedInputs ``ai`` inside the IMU's span and [start_s, end_s],
-    shifted by the config's baro delay (``fl``: its filter section); InputError with fewer
-    than 20."""
-    from .errors import InputError
-
+    shifted by the baro delay; InputError with fewer than MIN_BARO."""
     tb = np.asarray(ai.t_baro_s, float)
     zb = np.asarray(ai.alt_baro_m, float)
     t_imu = np.asarray(ai.t_s, float)
@@ -263,12 +263,12 @@ def _select_baro_window(ai, fl: dict, start_s=None, end_s=None) -> BaroWindow:
         ok &= tb >= start_s
     if end_s is not None:
         ok &= tb <= end_s
-    tau = tb[ok] - fl["baro_delay_s"]
+    tau = tb[ok] - baro_delay_s
     z = zb[ok]
     if len(tau) > 1:
         keep = np.r_[True, np.diff(tau) > 0]
         tau, z = tau[keep], z[keep]
-    if len(tau) < 20:
+    if len(tau) < MIN_BARO:
         raise InputError(f"only {len(tau)} baro samples inside the inertial data; fit needs "
                          f"baro and IMU together (check --start/--end or the log's time base)")
     return BaroWindow(tau, z, t_imu)
@@ -287,8 +287,8 @@ def _gated_reference(ai) -> RefGate | None:
 class FitRuns:
     """The likelihood's data: the gap-free runs of baro epochs and their reference samples.
 
-    runs : list of core.vertical.Epochs (every d-th baro sample, d from max_epochs)
-    refs : list of core.vertical.Reference, one per run, or None (no reference)
+    runs : list of estimate/engine.Epochs (every d-th baro sample, d from max_epochs)
+    refs : list of estimate/engine.Reference, one per run, or None (no reference)
     coarse : (runs, refs) of a sparser subset for the first climb of a long log, or None
     n_epochs : epochs in ``runs``
     """
@@ -299,32 +299,24 @@ class FitRuns:
     n_epochs: int
 
 
-def _build_runs(ai, fl: dict, win: BaroWindow, f_down, gate: RefGate | None, start,
+def _build_runs(ai, max_gap_s: float, win: BaroWindow, f_down, gate: RefGate | None, start,
                max_epochs: int | None) -> FitRuns:
-    """Cut the baro window into runs between the logging gaps, build each run's epochs with
-    its INS increments (at the starting values ``start``) and map the reference samples to
-    them; InputError when no run is long enough."""
-    from .core.runs import RunInputs, build_epochs, segment
-    from .core.vertical import Epochs, Reference
-    from .errors import InputError
+    """Cut the baro window into runs between the logging gaps (core/interp.py's gap rule),
+    build each run's epochs with its INS increments (at the starting values ``start``) and map
+    the reference samples to them; InputError when no run is long enough."""
+    from ..core.interp import gap_threshold
 
     tau, z, t_imu = win.tau_s, win.alt_m, win.t_imu_s
     ri = RunInputs(tau=tau, z=z, t_imu=t_imu, f_down=f_down, ins_alt=ai.ins_alt_m,
                    ins_vz=ai.ins_vz_mps, lat_deg=float(ai.lat_deg),
                    alt_offset_m=float(ai.baro_to_amsl_m),
                    imu_gaps=[(g.start_s, g.end_s) for g in ai.gaps if g.sensor == "imu"],
-                   baro_gap_s=max(fl["max_gap_s"], 5.0 * float(np.median(np.diff(tau)))),
-                   r_mult=np.ones(len(tau)))
+                   baro_gap_s=gap_threshold(tau, max_gap_s), r_mult=np.ones(len(tau)))
     seg = segment(ri.tau, ri.imu_gaps, t_imu[0], t_imu[-1], ri.baro_gap_s)
     pivot = float(z[0])
-
-    def mk(idx):
-        ep = build_epochs(ri, idx, start)
-        return Epochs(**{**ep.__dict__, "pivot_m": pivot})
-
     total = sum(b - a for a, b in seg.runs)
     d = 1 if not max_epochs else max(1, int(math.ceil(total / max_epochs)))
-    runs = [mk(np.arange(a, b, d)) for a, b in seg.runs if len(range(a, b, d)) >= 5]
+    runs = runs_at(ri, seg.runs, start, pivot, d, min_len=5)
     if not runs:
         raise InputError("no stretch of baro with the INS around it is long enough to fit "
                          "(logging gaps everywhere?); check the log")
@@ -332,111 +324,16 @@ def _build_runs(ai, fl: dict, win: BaroWindow, f_down, gate: RefGate | None, sta
     def refs_for(rs, one_per_epoch):
         if gate is None:
             return None
-        return [Reference.map_to(r.t_s, gate.t_s, gate.alt_m,
-                                 max_per_epoch=1 if one_per_epoch else None, w=gate.weights)
-                for r in rs]
+        return references_for(rs, gate.t_s, gate.alt_m, one_per_epoch, w=gate.weights)
 
     refs = refs_for(runs, d > 1)
     n_ep = sum(len(r) for r in runs)
     coarse = None
     dc = int(math.ceil(n_ep / COARSE_EPOCHS))
     if dc > 1:
-        c_runs = [mk(np.arange(a, b, d * dc)) for a, b in seg.runs if len(range(a, b, d * dc)) >= 5]
+        c_runs = runs_at(ri, seg.runs, start, pivot, d * dc, min_len=5)
         coarse = (c_runs, refs_for(c_runs, True))
     return FitRuns(runs, refs, coarse, n_ep)
-
-
-def _calibrate(fr: FitRuns, start, defaults, cfg: dict, with_bias: bool,
-               has_reference: bool, starts: int | None):
-    """core.calibrate.calibrate on the runs from ``start``: the FREE parameters (without the
-    reference's and the scale when there is no reference), fit's Huber threshold, profiled
-    intervals and reference white-noise floor; the undetermined ones fall back to
-    ``defaults``."""
-    from .core import calibrate as C
-    from .core.vertical import Prior
-
-    fl = cfg["filter"]
-    prior = Prior(init_alt_std_m=fl["init_alt_std_m"], init_vz_std_mps=fl["init_vz_std_mps"],
-                  bias_init_std_mps2=cfg["accelerometer"]["bias_init_std_mps2"])
-    free = [k for k in FREE if has_reference or not k.startswith(("ref_", "scale"))]
-    if starts is None:
-        starts = 1 if fr.coarse is not None else 3
-    return C.calibrate(fr.runs, start, free, with_bias=with_bias, prior=prior, refs=fr.refs,
-                       defaults=defaults, starts=starts, coarse=fr.coarse,
-                       huber_nis=HUBER_NIS, profile=PROFILED,
-                       bounds={"ref_white_std_m": (REF_WHITE_FLOOR_M,
-                                                   C.BOUNDS["ref_white_std_m"][1], True)})
-
-
-@dataclass
-class _Identified:
-    """What fit reports, amended step by step from the calibration: the estimates (NoiseParams
-    name -> ParamEstimate), the NoiseParams used, and the scale bracket (or None)."""
-
-    estimates: dict
-    params: object
-    scale_bracket: tuple | None = None
-
-    def fall_back(self, k: str, default: float, note: str) -> None:
-        """Parameter ``k`` is undetermined: its ``default`` is used, ``note`` says why."""
-        from .core.calibrate import ParamEstimate
-
-        self.estimates[k] = ParamEstimate(default, self.estimates[k].ci95,
-                                          "default (undetermined)", False, note)
-        self.params = replace(self.params, **{k: default})
-
-
-def _vet_delay_and_scale(cal, win: BaroWindow, gate: RefGate | None) -> _Identified:
-    """The calibration's estimates with the reference's delay and the scale vetted: a delay
-    the log cannot tell from none is not applied, a scale outside the slopes of baro on
-    reference and back (the reference where it belongs in time) is replaced by 1."""
-    from .core import calibrate as C
-    from .core.runs import vet_delay
-
-    ident = _Identified(dict(cal.estimates), cal.params)
-    if gate is None:
-        return ident
-    vet_delay(cal)          # a latency the log cannot tell from none is not applied
-    if "ref_delay_s" in cal.estimates:
-        ident.estimates["ref_delay_s"] = cal.estimates["ref_delay_s"]
-        ident.params = replace(ident.params, ref_delay_s=cal.params.ref_delay_s)
-    # the reference where it belongs in time (a lagging GPS tilts the slopes on a climb)
-    ident.scale_bracket = C.scale_bracket(win.tau_s, win.alt_m,
-                                          np.asarray(gate.t_s, float) - cal.params.ref_delay_s,
-                                          gate.alt_m)
-    g = C.guard_scale(ident.estimates.get("scale"), ident.scale_bracket)
-    if g is not None:
-        ident.estimates["scale"] = g
-        ident.params = replace(ident.params, scale=1.0)
-    return ident
-
-
-def _mark_undetermined_gm(ident: _Identified, defaults, duration_s: float) -> None:
-    """The baro's Gauss-Markov parameters fall back to ``defaults`` (in place) on a record
-    shorter than MIN_CORR_TIMES correlation times, and all three when sigma2 or beta is
-    undetermined."""
-    est = ident.estimates
-    gm = ("sigma2_m2", "beta_per_s", "omega_rad_per_s")
-    b = est.get("beta_per_s")
-    if b is not None and b.determined and duration_s * b.value < MIN_CORR_TIMES:
-        n_ct = duration_s * b.value
-        for k in gm:
-            e = est.get(k)
-            if e is None or not e.determined:
-                continue
-            ident.fall_back(k, getattr(defaults, k),
-                            f"the record spans {n_ct:.1f} correlation times 1/beta "
-                            f"(< {MIN_CORR_TIMES:g}): the correlated baro error is not "
-                            f"determined (likelihood's value {e.value:.3g})")
-    # sigma2, beta and omega describe one process: with its variance or its time constant
-    # undetermined, the others mean nothing on their own
-    lost = [k for k in gm[:2] if k in est and not est[k].determined]
-    for k in gm:
-        e = est.get(k)
-        if lost and e is not None and e.determined:
-            ident.fall_back(k, getattr(defaults, k),
-                            f"{' and '.join(lost)} undetermined: the correlated baro "
-                            f"error is not determined (likelihood's value {e.value:.3g})")
 
 
 def _reference_warnings(gate: RefGate | None) -> list[str]:
@@ -456,54 +353,48 @@ def _reference_warnings(gate: RefGate | None) -> list[str]:
     return warnings
 
 
-def _note_reported_accuracy(est: dict, gate: RefGate | None) -> None:
-    """With the receiver's accuracy weighting the reference samples, say (in place) that the
-    reference white noise is that of a sample at the median reported accuracy."""
-    rw = est.get("ref_white_std_m")
-    if gate is None or not gate.std_median_m or rw is None or not rw.determined:
-        return
-    # the receiver's accuracy weights the samples; their scale is the likelihood's
-    est["ref_white_std_m"] = replace(rw, note=(
-        (rw.note + "; " if rw.note else "") + f"at the median reported vertical accuracy "
-        f"{gate.std_median_m:.3g} m (the receiver's figure x {rw.value / gate.std_median_m:.2f}); "
-        f"each sample weighted by its reported accuracy"))
 
 
-def fit_state_space(ai, cfg: dict, *, start_s=None, end_s=None, max_epochs: int | None = None,
-                    starts: int | None = None) -> StateSpaceFit:
-    """Identify the noise model from AlignedInputs by the innovation likelihood.
+def fit_state_space(ai, settings: FitSettings, *, start_s=None, end_s=None,
+                    max_epochs: int | None = None, starts: int | None = None) -> StateSpaceFit:
+    """Identify the noise model from AlignedInputs by the innovation likelihood (fit's plan,
+    estimate/plans.py).
 
     Parameters
     ----------
     ai : AlignedInputs (baro and INS; a reference when the log has one)
-    cfg : full config (its noise values are the fallback of undetermined parameters; its
-        bias random walk is held; filter.model chooses the bias state)
+    settings : FitSettings (pipeline/settings.py: the model chooses the bias state; the
+        config's noise values are the fallback of undetermined parameters; its bias random
+        walk is held)
     start_s, end_s : window on the log's clock, s
     max_epochs : decimate to at most this many epochs (None: every baro sample)
     starts : starting points (None: 1 for long logs, which climb first on a sparser subset)
     """
-    from .core.fuse import noise_params
-
-    fl = cfg["filter"]
-    with_bias = fl["model"] != "paper"
-    win = _select_baro_window(ai, fl, start_s, end_s)
+    layout = StateLayout.of(settings.model)
+    win = _select_baro_window(ai, settings.baro_delay_s, start_s, end_s)
     f = None if ai.f_down_mps2 is None else np.asarray(ai.f_down_mps2, float)
     gate = _gated_reference(ai)
-    defaults = noise_params(cfg)
+    defaults = settings.defaults
     start = _start(win.tau_s, win.alt_m, win.t_imu_s, f, gate, defaults)
-    fr = _build_runs(ai, fl, win, f, gate, start, max_epochs)
-    cal = _calibrate(fr, start, defaults, cfg, with_bias, gate is not None, starts)
-    ident = _vet_delay_and_scale(cal, win, gate)
-    _mark_undetermined_gm(ident, defaults, win.duration_s)
-    # what calibrate held (the bias walk; the scale with no reference) is not fit's result
-    est = {k: e for k, e in ident.estimates.items() if e.source != "config"}
-    _note_reported_accuracy(est, gate)
+    fr = _build_runs(ai, settings.max_gap_s, win, f, gate, start, max_epochs)
+    if starts is None:
+        starts = 1 if fr.coarse is not None else 3
+    ref = None if gate is None else (win.tau_s, win.alt_m, gate.t_s, gate.alt_m)
+    cal, bracket = fit_plan(Problem(fr.runs, fr.refs, settings.prior, layout), start, defaults,
+                            coarse=fr.coarse, starts=starts, reference=ref,
+                            duration_s=win.duration_s)
+    if gate is not None:
+        from .steps import note_reported_accuracy
+
+        cal = note_reported_accuracy(cal, gate.std_median_m)
+    # what the identification held (the bias walk; the scale with no reference) is not fit's
+    est = {k: e for k, e in cal.estimates.items() if e.source != "config"}
     rr = None
     if gate is not None and len(gate.t_s) > 1:
         rr = 1.0 / float(np.median(np.diff(gate.t_s)))
     lk = Likelihood(loglik=cal.loglik, n_epochs=fr.n_epochs, n_ref=cal.n_ref,
                     duration_s=win.duration_s,
                     baro_rate_hz=1.0 / float(np.median(np.diff(win.tau_s))), ref_rate_hz=rr,
-                    bias_state=with_bias, evaluations=cal.evaluations)
-    return StateSpaceFit(estimates=est, params=ident.params, likelihood=lk, gate=gate,
-                         scale_bracket=ident.scale_bracket, warnings=_reference_warnings(gate))
+                    bias_state=layout.with_bias, evaluations=cal.evaluations)
+    return StateSpaceFit(estimates=est, params=cal.params, likelihood=lk, gate=gate,
+                         scale_bracket=bracket, warnings=_reference_warnings(gate))
