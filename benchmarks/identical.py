@@ -73,7 +73,8 @@ VOLATILE = {"elapsed_s", "version", "created", "created_utc", "timestamp", "runt
 # extra fuse runs: --compare, loop3 causal (the flag is ignored), the paper flight's model
 EXTRA = {
     "copter_short.bin--compare": ("copter_short.bin", ["--compare"]),
-    "copter_short.bin--loop3": ("copter_short.bin", ["--model", "loop3", "--no-smooth"]),
+    "copter_short.bin--loop3--no-smooth": ("copter_short.bin", ["--model", "loop3",
+                                                                "--no-smooth"]),
     "paper_short.bin--paper+bias": ("paper_short.bin", ["--model", "paper+bias", "-c",
                                                         str(ROOT / "configs" / "paper.toml")]),
 }
@@ -106,6 +107,8 @@ def cases() -> list[tuple[str, list[str]]]:
         out.append((f"fit-{log.name}--paper", fit + ["-c", "paper_model.toml"]))
     out.append(("fit-copter_short.bin--both", ["fit", str(SAMPLES / "copter_short.bin"), "-o",
                                                "fit.toml", "--json", "--method", "both"]))
+    names = [name for name, _ in out]
+    assert len(set(names)) == len(names), "two cases write one folder"
     return out
 
 
