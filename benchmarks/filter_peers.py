@@ -6,9 +6,10 @@ The log is read and aligned once (``baroins_cli.io.read_log``, ``baroins_cli.ali
 with the default config; then, on those AlignedInputs:
 
 ours
-    ``core.fusion.run_filter`` (INS mechanisation at the IMU rate + the feedback Kalman filter
-    at the baro rate, the 4-state ``paper`` model, the default gate) and
-    ``core.smoother.rts_smooth`` over the whole log: one warm-up call (numba cache load /
+    ``core.fusion.run_filter`` (INS mechanisation at the IMU rate + the paper's feedback Kalman
+    filter at the baro rate, the 4-state ``paper`` model; the feedback formulation has no gate:
+    the fault policy is the engine's) and ``benchmarks/feedback_smoother.rts_smooth`` over the
+    whole log: one warm-up call (numba cache load /
     compile, reported as ``ours_first_call_s``), then the median of a few runs.  ``ours_s``
     includes the 400 Hz INS integration and the per-step (Phi, Q); the peers get those for
     free.  ``ours_filter_only_s`` is the peers' problem exactly: run_filter's external-INS
@@ -26,7 +27,7 @@ statsmodels
 
 Like for like.  The peers run the *open-loop* linear filter on z_k = h_free(t_k) - h_baro_k
 (the free INS at the epochs, constant gravity), which is exactly equivalent to our feedback
-filter with constant gravity and no gate (tests/test_kalman.py proves the equivalence).  The
+filter with constant gravity (tests/test_kalman.py proves the equivalence).  The
 check runs ours that way on the subset and compares the smoothed altitude
 h_free - dh_ins_smoothed with both peers'; the maximum differences are returned and printed.
 """
@@ -70,7 +71,7 @@ def _epochs(inp, cfg):
 
 def _ours(mdl, t_imu, tau, zb, f, opts):
     from baroins_cli.core.fusion import run_filter
-    from baroins_cli.core.smoother import rts_smooth
+    from benchmarks.feedback_smoother import rts_smooth
 
     tr = run_filter(mdl, t_imu, tau, zb, f_down_mps2=f, options=opts)
     Xs, Ps = rts_smooth(tr)
@@ -87,7 +88,7 @@ def _timed(fn, wall: list, cpu: list):
 def _ours_ext(mdl, tau, zb, ins_alt_at_epochs, opts):
     """Our filter + smoother with the INS altitude given at the epochs (no IMU work)."""
     from baroins_cli.core.fusion import run_filter
-    from baroins_cli.core.smoother import rts_smooth
+    from benchmarks.feedback_smoother import rts_smooth
 
     tr = run_filter(mdl, tau, tau, zb, ins_alt_m=ins_alt_at_epochs,
                     ins_vz_mps=np.zeros(len(tau)), options=opts)
@@ -185,7 +186,6 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
     check_max_abs_diff_m (filterpy, statsmodels), statsmodels_mode.
     """
     from baroins_cli.core.fusion import FilterOptions
-    from baroins_cli.core.stats import gate_threshold
     from baroins_cli.estimate.feedback import filter_model
     from baroins_cli.pipeline.settings import fuse_settings
 
@@ -199,8 +199,7 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
     f = np.asarray(inp.f_down_mps2, float)
     m = len(tau)
     lat = float(inp.lat_deg)
-    opts = FilterOptions(gate_threshold=gate_threshold(cfg.filter.gate_probability),
-                         lat_deg=lat, ground_alt_m=float(zb[0]))
+    opts = FilterOptions(lat_deg=lat)
 
     # ---- ours, whole log: first call (numba cache load or compile), then the median
     c0 = time.perf_counter()
@@ -216,8 +215,7 @@ def compare_filters(log_path, quick: bool = False, subset_share: float = 0.03,
     # ---- ours, filter + smoother only: the INS given at the epochs (the external-INS path of
     # run_filter), i.e. exactly the peers' problem -- 4-state KF on z = h_ins - h_baro + RTS
     ins_all = _ours(mdl, t_imu, tau, zb, f, opts)[0].alt_ins_free_m
-    ext_opts = FilterOptions(gate_threshold=opts.gate_threshold, lat_deg=lat,
-                             ground_alt_m=float(zb[0]))
+    ext_opts = FilterOptions(lat_deg=lat)
     _ours_ext(mdl, tau, zb, ins_all, ext_opts)
     runs_ext, cpu_ext = [], []
     for _ in range(reps):

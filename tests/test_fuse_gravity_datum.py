@@ -8,7 +8,7 @@ flown from a sea-level home and from a 2000 m home must fuse identically well.""
 import pytest
 
 from baroins_cli.config import load_config
-from baroins_cli.core.fusion import gravity_coeffs
+from baroins_cli.core.gravity import gravity_coeffs
 from baroins_cli.core.gravity import gravity_mps2
 from baroins_cli.pipeline.fuse import fuse
 from baroins_cli.sim.simulator import simulate

@@ -208,37 +208,44 @@ def _window(inp, t0):
 
 def test_start_in_motion_does_not_lock_the_gate_out():
     """A window starting in a 4 m/s climb: the INS starts from the baro slope, and even from
-    a wrong start (v0 forced to 0) the gate timeout recovers instead of rejecting forever."""
-    from baroins_cli.core.fusion import FilterOptions, run_filter
-    from baroins_cli.estimate.feedback import filter_model as _fm, initial_vz_from_baro
-    from baroins_cli.pipeline.settings import fuse_settings
+    a wrong start (v0 forced to -10 m/s) the engine's re-anchoring recovers instead of
+    rejecting forever."""
+    from dataclasses import replace
 
-    def filter_model(cfg):
-        return _fm(fuse_settings(cfg))
+    from baroins_cli.estimate import engine as E
+    from baroins_cli.estimate.epochs import RunInputs, build_epochs
+    from baroins_cli.estimate.feedback import filter_model, initial_vz_from_baro
+    from baroins_cli.estimate.layout import StateLayout
+    from baroins_cli.pipeline.settings import fuse_settings
 
     fl = make_flight("copter", 400.0, seed=8, amps=(75.0, 0.0), periods=(120.0, 10.0))
     inp = _window(fl.inputs, 30.0)
     cfg = config_for("copter", init_vz_std_mps=0.5)
     v_true = np.interp(inp.t_baro_s[0], fl.t_s, fl.vz_true_mps)
     assert v_true > 3.5
-    v0, v0_var = initial_vz_from_baro(inp.t_baro_s, inp.alt_baro_m, filter_model(cfg),
-                                      inp.t_s, inp.f_down_mps2, inp.lat_deg)
+    v0, v0_var = initial_vz_from_baro(inp.t_baro_s, inp.alt_baro_m,
+                                      filter_model(fuse_settings(cfg)), inp.t_s,
+                                      inp.f_down_mps2, inp.lat_deg)
     assert abs(v0 - v_true) < 3 * np.sqrt(v0_var) and v0_var < 1.0
     r = fuse_inputs(inp, cfg)
     late = r.t_s > 60
     assert rms((r.alt_fused_m - r.alt_truth_m)[late]) < 1.2
     assert (r.epoch["status"] == 2).mean() < 0.01
-    # forced wrong start (v0 = -10 m/s, 14 m/s off, 0.05 m/s prior): a gate reset recovers it
-    m = filter_model(config_for("copter", init_vz_std_mps=0.05))
-    opts = FilterOptions(gate_threshold=15.1, lat_deg=inp.lat_deg, v0_mps=-10.0)
-    tr = run_filter(m, inp.t_s, inp.t_baro_s, inp.alt_baro_m, f_down_mps2=inp.f_down_mps2,
-                    options=opts)
+    # forced wrong start (v0 = -10 m/s, 14 m/s off, 0.05 m/s prior), fuse's gate and
+    # re-anchoring (estimate/engine.py): the INS is re-anchored to the baro and recovers
+    st = fuse_settings(config_for("copter", init_vz_std_mps=0.05))
+    m = len(inp.t_baro_s)
+    ri = RunInputs(tau=inp.t_baro_s, z=inp.alt_baro_m, t_imu=inp.t_s, f_down=inp.f_down_mps2,
+                   ins_alt=None, ins_vz=None, lat_deg=inp.lat_deg, alt_offset_m=0.0,
+                   imu_gaps=[], baro_gap_s=1.0, r_mult=np.ones(m))
+    ep = replace(build_epochs(ri, np.arange(m), st.params), v0_mps=-10.0, v0_var=0.0)
+    layout = StateLayout.of("paper+bias")
+    policy = E.Policy(gate_nis=15.1, max_reject=st.max_reject)
+    tr = E.run(ep, st.params, st.prior, layout, policy, smooth=False)
+    h_true = np.interp(tr.t_s, fl.t_s, fl.alt_true_m)
     assert 1 <= (tr.status == Status.REANCHORED).sum() <= 3
     assert (tr.status == Status.REJECTED).sum() < 300
-    h_true = np.interp(tr.t_s, fl.t_s, fl.alt_true_m)
     assert rms((tr.Xf[:, 0] - h_true)[tr.t_s > 100]) < 2.5
-    opts_no = FilterOptions(gate_threshold=15.1, lat_deg=inp.lat_deg, v0_mps=-10.0,
-                            gate_timeout_s=np.inf)
-    tr_no = run_filter(m, inp.t_s, inp.t_baro_s, inp.alt_baro_m, f_down_mps2=inp.f_down_mps2,
-                       options=opts_no)
-    assert (tr_no.status == Status.REJECTED).mean() > 0.5   # without the timeout: locked out
+    tr_no = E.run(ep, st.params, st.prior, layout, replace(policy, max_reject=10 ** 9),
+                  smooth=False)
+    assert (tr_no.status == Status.REJECTED).mean() > 0.5   # never re-anchored: locked out

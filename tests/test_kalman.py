@@ -1,6 +1,8 @@
-"""The filter core against known answers: exact discretisation, the plain reference, the DARE,
-positive definiteness over 10^6 steps, the cosh law, and an independent open-loop textbook
-filter + RTS smoother (dense matrices, written here)."""
+"""The paper's feedback formulation (core/fusion.py) against known answers: exact
+discretisation, the plain reference (tests/feedback_reference.py), the DARE, positive
+definiteness over 10^6 steps, the cosh law, and an independent open-loop textbook filter + RTS
+smoother (dense matrices, written here).  The smoother and the P^- recomputation are the
+filter-peer benchmark's (benchmarks/feedback_smoother.py)."""
 import numpy as np
 import pytest
 from scipy.linalg import expm, solve_continuous_lyapunov, solve_discrete_are
@@ -10,8 +12,8 @@ from baroins_cli.core.gauss_markov import GaussMarkov2, van_loan
 from baroins_cli.core.gravity import free_inertial_error_m, gravity_mps2
 from baroins_cli.core.status import Status
 from baroins_cli.core.kalman import FilterModel, baro_stationary_cov, phi_q_closed
-from baroins_cli.core.reference import reference_filter
-from baroins_cli.core.smoother import rts_smooth, rts_smooth_reference
+from benchmarks.feedback_smoother import predicted_cov, rts_smooth
+from feedback_reference import reference_filter, rts_smooth_reference
 
 UAV = dict(baro=GaussMarkov2(4.0, 0.04, 0.17), white_noise_std_m=0.5, accel_psd_m2_per_s3=2.5e-3,
            bias_psd_m2_per_s5=1e-8, bias_init_std_mps2=0.2, init_alt_std_m=1.0,
@@ -82,45 +84,54 @@ def _flight(n_imu=20001, imu_hz=200.0, baro_hz=None, jitter=True, seed=0, bias=0
     return t, f, tb, hb
 
 
+def _some_updates_off(tb, seed=0):
+    """Updates switched off on about 5 % of the epochs, in short runs."""
+    rng = np.random.default_rng(seed)
+    allow = np.ones(len(tb), bool)
+    for k in rng.integers(1, len(tb) - 10, size=max(1, len(tb) // 200)):
+        allow[k:k + 10] = False
+    return allow
+
+
 @pytest.mark.parametrize("name", MODELS)
 def test_fast_path_matches_plain_reference(name):
     t, f, tb, hb = _flight()
     m = model(name)
-    opts = FilterOptions(gate_threshold=15.0, ground_band_m=5.0, ground_alt_m=hb[0],
-                         ground_skip=False, ground_scale=10.0)
-    fast = run_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
-    ref = reference_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
+    allow = _some_updates_off(tb)
+    fast = run_filter(m, t, tb, hb, f_down_mps2=f, allow_update=allow)
+    ref = reference_filter(m, t, tb, hb, f_down_mps2=f, allow_update=allow)
     np.testing.assert_array_equal(fast.status, ref.status)
-    assert (fast.status == Status.REJECTED).sum() >= (1 if name != "loop3" else 0)
-    if name != "loop3":
-        assert (fast.status == Status.DEWEIGHTED).any()
+    assert (fast.status == Status.REJECTED).sum() == (~allow).sum() > 10
     np.testing.assert_allclose(fast.Xf, ref.Xf, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.Xp, ref.Xp, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.Pf, ref.Pf, rtol=1e-9, atol=1e-13)
-    np.testing.assert_allclose(fast.Pp, ref.Pp, rtol=1e-9, atol=1e-13)
+    np.testing.assert_allclose(predicted_cov(fast), ref.Pp, rtol=1e-9, atol=1e-13)
     np.testing.assert_allclose(fast.K, ref.K, rtol=1e-9, atol=1e-13)
     np.testing.assert_allclose(fast.alt_ins_free_m, ref.alt_ins_free_m, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.innovation_m, ref.innovation_m, rtol=0, atol=1e-9)
     if name != "loop3":
         Xs, Ps = rts_smooth(fast)
-        Xr, Pr = rts_smooth_reference(fast)
+        Xr, Pr = rts_smooth_reference(ref)
         np.testing.assert_allclose(Xs, Xr, rtol=0, atol=1e-9)
         np.testing.assert_allclose(Ps, Pr, rtol=1e-8, atol=1e-12)
 
 
-def test_ground_skip_mode_matches_reference_and_skips():
+def test_updates_switched_off_near_the_ground_match_the_reference():
+    """The updates switched off within 5 m of the first baro sample (as a caller's ground
+    band would): no gain there, and P^+ = P^-."""
     t, f, tb, hb = _flight(seed=3)
     m = model("paper")
-    opts = FilterOptions(ground_band_m=5.0, ground_alt_m=hb[0], ground_skip=True)
-    fast = run_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
-    ref = reference_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
+    allow = (hb - hb[0]) >= 5.0
+    allow[0] = True
+    fast = run_filter(m, t, tb, hb, f_down_mps2=f, allow_update=allow)
+    ref = reference_filter(m, t, tb, hb, f_down_mps2=f, allow_update=allow)
     np.testing.assert_array_equal(fast.status, ref.status)
-    assert (fast.status == Status.SKIPPED).sum() > 10 and (fast.status == Status.OK).sum() > 10
+    off = fast.status == Status.REJECTED
+    assert off.sum() > 10 and (fast.status == Status.OK).sum() > 10
     np.testing.assert_allclose(fast.Xf, ref.Xf, rtol=0, atol=1e-9)
-    skipped = fast.status == Status.SKIPPED
-    assert np.isnan(fast.K[skipped]).all()
-    # no update: P^+ = P^-  (Pp is recomputed from Pf by another kernel: to rounding)
-    np.testing.assert_allclose(fast.Pf[skipped], fast.Pp[skipped], rtol=1e-14, atol=0)
+    assert np.isnan(fast.K[off]).all()
+    # no update: P^+ = P^-  (P^- is recomputed from Pf by another kernel: to rounding)
+    np.testing.assert_allclose(fast.Pf[off], predicted_cov(fast)[off], rtol=1e-14, atol=0)
 
 
 def test_epochs_on_imu_samples_free_ins_equals_core_ins():
@@ -146,7 +157,7 @@ def test_steady_state_gain_is_the_dare_solution(name):
     Pm = solve_discrete_are(Phi.T, H.T, Q, np.array([[m.R_m2]]))
     K = (Pm @ H.T / (H @ Pm @ H.T + m.R_m2)).ravel()
     np.testing.assert_allclose(tr.K[-1], K, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(tr.Pp[-1], Pm, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(predicted_cov(tr)[-1], Pm, rtol=1e-6, atol=1e-9)
 
 
 @pytest.mark.parametrize("params,name", [(PAPER, "paper"), (UAV, "paper+bias")],
@@ -175,7 +186,7 @@ def test_P_symmetric_positive_definite_over_a_million_steps(params, name):
     Phi, Q = m.discretize(dt)
     H = m.H()[None, :]
     Pm = solve_discrete_are(Phi.T, H.T, Q, np.array([[m.R_m2]]))
-    np.testing.assert_allclose(last.Pp[-1], Pm, rtol=1e-5, atol=1e-12)
+    np.testing.assert_allclose(predicted_cov(last)[-1], Pm, rtol=1e-5, atol=1e-12)
 
 
 def _with_P0(m, P0):

@@ -1,9 +1,9 @@
-"""The generated scalar kernels (core/_kf_unrolled.py) and the fuse_inputs helpers around them:
-the committed module is the generator's output; every branch against the plain reference
-(core/reference.py) or a second implementation: dt changing mid-log (more distinct dt than
-the (Phi, Q) table holds), IMU-gap process noise, gate resets, both layouts, loop3, P^- not
-stored (recomputed), the diagonal-only smoother, the external-INS path; the output
-interpolation bit for bit against align.interp_no_bridge."""
+"""The generated scalar kernels of the feedback formulation (core/_kf_unrolled.py, and the
+benchmark's smoother, benchmarks/_kf_smoother.py) and loop3's start helpers: the committed
+modules are the generator's output; every branch against the plain reference
+(tests/feedback_reference.py) or a second implementation: dt changing mid-log (more distinct
+dt than the (Phi, Q) table holds), IMU-gap process noise, both layouts, loop3, P^- not stored
+(recomputed), the diagonal-only smoother, the external-INS path."""
 import importlib.util
 from pathlib import Path
 
@@ -11,22 +11,23 @@ import numpy as np
 import pytest
 
 from baroins_cli.core.fusion import FilterOptions, run_filter
-from baroins_cli.core.reference import reference_filter
-from baroins_cli.core.status import Status
-from baroins_cli.core.smoother import rts_smooth, rts_smooth_reference
 from baroins_cli.estimate.feedback import baro_start_window, initial_vz_from_baro, start_slope
+from benchmarks.feedback_smoother import predicted_cov, rts_smooth
+from feedback_reference import reference_filter, rts_smooth_reference
 
 from test_kalman import _flight, model
 
 REPO = Path(__file__).resolve().parents[1]
 
 
-def test_committed_kernels_are_the_generator_output():
+@pytest.mark.parametrize("which,path", [("filter", "baroins_cli/core/_kf_unrolled.py"),
+                                        ("smoother", "benchmarks/_kf_smoother.py")])
+def test_committed_kernels_are_the_generator_output(which, path):
     spec = importlib.util.spec_from_file_location("gen_kf_kernels", REPO / "tools" / "gen_kf_kernels.py")
     gen = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(gen)
-    committed = (REPO / "baroins_cli" / "core" / "_kf_unrolled.py").read_text()
-    assert gen.generate() == committed, "rerun: python tools/gen_kf_kernels.py > baroins_cli/core/_kf_unrolled.py"
+    committed = (REPO / path).read_text()
+    assert gen.generate(which) == committed, f"rerun: python tools/gen_kf_kernels.py {which} > {path}"
 
 
 def _gap_noise(tb, t0, t1, q=0.3):
@@ -46,16 +47,17 @@ def test_gap_noise_and_many_distinct_dt_match_the_reference(name):
     assert len(np.unique(d)) > 16          # more distinct dt than the (Phi, Q) table holds
     qx = _gap_noise(tb, 20.0, 23.0)
     m = model(name)
-    opts = FilterOptions(gate_threshold=15.0)
+    opts = FilterOptions()
     fast = run_filter(m, t, tb, hb, f_down_mps2=f, options=opts, q_extra=qx)
     ref = reference_filter(m, t, tb, hb, f_down_mps2=f, options=opts, q_extra=qx)
     np.testing.assert_array_equal(fast.status, ref.status)
     np.testing.assert_allclose(fast.Xf, ref.Xf, rtol=0, atol=1e-9)
     np.testing.assert_allclose(fast.Pf, ref.Pf, rtol=1e-9, atol=1e-13)
-    np.testing.assert_allclose(fast.Pp, ref.Pp, rtol=1e-9, atol=1e-13)   # recomputed P^-
+    pp = predicted_cov(fast)
+    np.testing.assert_allclose(pp, ref.Pp, rtol=1e-9, atol=1e-13)   # recomputed P^-
     in_gap = (tb > 20.5) & (tb < 23.0)
     plain = run_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
-    assert (fast.Pp[in_gap, 1, 1] > plain.Pp[in_gap, 1, 1] + 0.01).all()
+    assert (pp[in_gap, 1, 1] > predicted_cov(plain)[in_gap, 1, 1] + 0.01).all()
     if name != "loop3":
         Xs, Ps = rts_smooth(fast)
         Xr, Pr = rts_smooth_reference(ref)
@@ -69,9 +71,10 @@ def test_smoother_with_stored_pp_equals_recomputed_and_diag_equals_full(name):
     in the smoother), and cov='diag' against the full covariances' diagonal."""
     t, f, tb, hb = _flight(n_imu=8001, seed=4)
     m = model(name)
-    opts = FilterOptions(gate_threshold=15.0, ground_band_m=5.0, ground_alt_m=hb[0])
-    fast = run_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
-    ref = reference_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
+    allow = (hb - hb[0]) >= 5.0
+    allow[0] = True
+    fast = run_filter(m, t, tb, hb, f_down_mps2=f, allow_update=allow)
+    ref = reference_filter(m, t, tb, hb, f_down_mps2=f, allow_update=allow)
     assert not fast.Pp_stored and ref.Pp_stored
     Xs, Ps = rts_smooth(fast)
     Xr, Pr = rts_smooth(ref)
@@ -88,25 +91,6 @@ def test_smoother_with_stored_pp_equals_recomputed_and_diag_equals_full(name):
     np.testing.assert_array_equal(unpack_upper(Pq, n), Ps)
     with pytest.raises(ValueError, match="cov"):
         rts_smooth(fast, cov="upper")
-
-
-@pytest.mark.parametrize("name", ["paper", "paper+bias"])
-def test_gate_reset_matches_reference_and_keeps_the_smoother_exact(name):
-    """A wrong start (v0 = 40 m/s at rest, tight prior): the gate rejects, times out, resets;
-    the recomputed P^- (both layouts) and the smoother across the resets stay exact."""
-    t, f, tb, hb = _flight(n_imu=8001, seed=9)
-    m = model(name, init_vz_std_mps=0.01)
-    opts = FilterOptions(gate_threshold=15.1, v0_mps=40.0, gate_timeout_s=2.0)
-    fast = run_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
-    ref = reference_filter(m, t, tb, hb, f_down_mps2=f, options=opts)
-    assert (fast.status == Status.REANCHORED).any() and (fast.status == Status.REJECTED).any()
-    np.testing.assert_array_equal(fast.status, ref.status)
-    np.testing.assert_allclose(fast.Xf, ref.Xf, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(fast.Pp, ref.Pp, rtol=1e-9, atol=1e-12)
-    Xs, _ = rts_smooth(fast)
-    for track in (fast, ref):     # the reference smoother on either track (P^- recomputed, stored)
-        Xr, _ = rts_smooth_reference(track)
-        np.testing.assert_allclose(Xs, Xr, rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("name", ["paper", "paper+bias"])

@@ -1,7 +1,11 @@
-"""Generate baroins_cli/core/_kf_unrolled.py: the filter and RTS kernels with every small
-matrix product written out in scalars, one kernel per state layout (4 states / 2 INS, 5 / 3).
+"""Generate the kernels of the paper's feedback formulation with every small matrix product
+written out in scalars, one kernel per state layout (4 states / 2 INS, 5 / 3): the filter
+(baroins_cli/core/_kf_unrolled.py: ``loop3`` runs on it, and the tests hold it to the engine)
+and, for the filter-peer benchmark only, its RTS smoother and P^- recomputation
+(benchmarks/_kf_smoother.py).
 
-    python tools/gen_kf_kernels.py > baroins_cli/core/_kf_unrolled.py
+    python tools/gen_kf_kernels.py filter > baroins_cli/core/_kf_unrolled.py
+    python tools/gen_kf_kernels.py smoother > benchmarks/_kf_smoother.py
 
 Why: generic loops over (nx, nx) arrays (the kernels before these) keep P, Phi, Q, T in small heap
 arrays that LLVM cannot keep in registers (they may alias the outputs), and the loops over the
@@ -10,9 +14,14 @@ of Phi vanish, symmetric products are formed once, and Phi/Q come from a small t
 dt (bitwise: the same dt gives the same (Phi, Q) as computing it again).  The filter's
 arithmetic is that of the loops (same formulas: Joseph form, symmetrised P); the smoother
 factors P^- by LDL^T (no square roots) where the loops used Cholesky, and both recompute P^-
-from P^+ instead of storing it.  The results match the plain reference (core/reference.py) to
+from P^+ instead of storing it.  The results match the plain reference (tests/feedback_reference.py) to
 1e-9 m as before: tests/test_kalman.py and tests/test_kf_kernels.py check it, and the latter
-that the committed module is this generator's output.
+that the committed modules are this generator's output.
+
+Inputs are packed (core/_kf_prims.py): the arrays in a FeedbackInputs / SmootherInputs record,
+the scalars in one parameter vector (``FB_*`` / ``SM_*`` indices), the outputs in a
+FeedbackOutputs record.  The fault policy (gate, re-anchoring, ground effect) is the engine's
+alone (estimate/engine.py); the feedback formulation takes every update the caller allows.
 """
 from __future__ import annotations
 
@@ -113,15 +122,12 @@ def lines_predict(nx, ni, ind):
 
 
 def lines_pm_from_b(nx, ni, out, idx):
-    """P^- = B Phi^T + Q (+ qx, + Preset) with B = Phi P^+ (names pb..), as the filter forms it."""
+    """P^- = B Phi^T + Q (+ qx) with B = Phi P^+ (names pb..), as the filter forms it."""
     return lines_times_phit_plus_q(nx, ni, "pb", out) + [
         "if has_qx:",
         f"    {out}00 += qx[{idx}, 0]",
         f"    {out}01 += qx[{idx}, 1]",
-        f"    {out}11 += qx[{idx}, 2]",
-        f"if status[{idx}] == REANCHORED:",
-        f"    {out}00 += Preset[{idx}, 0]",
-        f"    {out}11 += Preset[{idx}, 1]"]
+        f"    {out}11 += qx[{idx}, 2]"]
 
 
 def lines_hp(nx, ni, ind):
@@ -198,7 +204,7 @@ def lines_table(nx, ni, ind, dtname, with_q):
         f"        nxt_slot = (nxt_slot + 1) % {NSLOT}",
         f"        if nfill < {NSLOT}:",
         "            nfill += 1",
-        f"        _phi_q({dtname}, NX, NI, A, Sb, beta, omega, alpha2, Pinf, PhiT[s], QT[s])",
+        f"        _phi_q({dtname}, NX, NI, (A, Sb, beta, omega, alpha2), Pinf, PhiT[s], QT[s])",
         f"        dts[s] = {dtname}",
     ]
     body += lines_phi_load(nx, ni, "    ")
@@ -210,13 +216,29 @@ def lines_table(nx, ni, ind, dtname, with_q):
 
 FILTER_TEMPLATE = '''
 @njit(cache=True, fastmath=_FASTMATH)
-def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf, R,
-        g0, c1, c2, gconst, gate_thr, ge_band, ge_ground, ge_skip, ge_scale, fixed,
-        k1, k2, k3, P0, v0, qx, has_qx, gate_timeout,
-        Xp, Xf, Preset, Pf, Kout, nu_out, S_out, status, h_free, R_out):
-    """Feedback filter, {nx} states ({ni} INS): see fusion.py and run_filter.  P^- is not stored (the
-    smoother and FilterTrack.Pp recompute it from P^+ of the epoch before); Preset[j] gets the
-    INS variance inflation of a gate reset (status REANCHORED), zeros elsewhere (untouched)."""
+def kf{nx}(inp, par, P0, Pinf, out):
+    """Feedback filter, {nx} states ({ni} INS): see fusion.py and run_filter.  ``inp`` a
+    FeedbackInputs, ``par`` the FB_* vector, ``out`` a FeedbackOutputs.  P^- is not stored
+    (the benchmark's smoother recomputes it from P^+ of the epoch before)."""
+    t_imu, a1, a2, tau, zb, allow, qx = inp
+    Xp, Xf, Pf, Kout, nu_out, S_out, status, h_free, R_out = out
+    ext = par[FB_EXT]
+    A = par[FB_A]
+    Sb = par[FB_SB]
+    beta = par[FB_BETA]
+    omega = par[FB_OMEGA]
+    alpha2 = par[FB_ALPHA2]
+    R = par[FB_R]
+    g0 = par[FB_G0]
+    c1 = par[FB_C1]
+    c2 = par[FB_C2]
+    gconst = par[FB_GCONST]
+    fixed = par[FB_FIXED]
+    k1 = par[FB_K1]
+    k2 = par[FB_K2]
+    k3 = par[FB_K3]
+    v0 = par[FB_V0]
+    has_qx = par[FB_HAS_QX] != 0.0
     NX = {nx}
     NI = {ni}
     n = t_imu.shape[0]
@@ -230,7 +252,6 @@ def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf,
     w = (t_cur - t_imu[i]) / (t_imu[i + 1] - t_imu[i])
     f_cur = a1[i] + (a1[i + 1] - a1[i]) * w
     bhat = 0.0
-    t_acc = tau[0]
     if ext == 0:
         h = zb[0]
         v = v0
@@ -319,45 +340,17 @@ def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf,
 {xp_bias}
         Xp[j, NI] = xm0
         Xp[j, NI + 1] = xm1
-        # ---- update
+        # ---- update (every one the caller allows: the fault policy is the engine's)
         z = h - zb[j]
         nu = z + xm0
 {hp}
         Rj = R
-        st = OK
-        if ge_band > 0.0 and zb[j] - ge_ground < ge_band and fixed == 0:
-            if ge_skip:
-                st = SKIPPED
-            else:
-                Rj = R * ge_scale
-                st = DEWEIGHTED
         S = hp0 - hp{ni} + Rj
-        nis = nu * nu / S
         nu_out[j] = nu
         S_out[j] = S
         R_out[j] = Rj
-        if not allow[j]:
-            st = REJECTED
-        elif st != SKIPPED and fixed == 0 and nis > gate_thr:
-            st = REJECTED
-            if tj - t_acc > gate_timeout:
-                # every update rejected for gate_timeout s: re-inflate the INS variances
-                # (a valid extra process noise, so the smoother stays exact) and take it
-                dtr = tj - t_acc
-                r0 = P0[0, 0] + nu * nu
-                r1 = P0[1, 1] + (nu / dtr) ** 2
-                Preset[j, 0] = r0
-                Preset[j, 1] = r1
-                m00 += r0
-                m11 += r1
-{hp2}
-                S = hp0 - hp{ni} + Rj
-                nis = nu * nu / S
-                S_out[j] = S
-                st = REANCHORED
-        status[j] = st
-        if st == OK or st == DEWEIGHTED or st == REANCHORED:
-            t_acc = tj
+        if allow[j]:
+            status[j] = OK
 {gain}
 {kout}
             # ---- reset (feedback): the INS-group estimates move into the nominal
@@ -371,6 +364,7 @@ def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf,
             xb1 = xm1 + kg{ni1} * nu
 {joseph}
         else:
+            status[j] = REJECTED
             for r in range(NX):
                 Kout[j, r] = np.nan
             xb0 = xm0
@@ -386,12 +380,19 @@ def kf{nx}(ext, t_imu, a1, a2, tau, zb, allow, A, Sb, beta, omega, alpha2, Pinf,
 
 RTS_TEMPLATE = '''
 @njit(cache=True, fastmath=_FASTMATH)
-def rts{nx}(t, Xf, Xp, Pf, Pp, use_pp, qx, has_qx, status, Preset, A, Sb, beta, omega, alpha2,
-         Pinf, Xs, Ps, mode):
-    """RTS smoother, {nx} states ({ni} INS): see smoother.py.  P^-_{{k+1}} is Pp[k + 1] when
-    use_pp, else recomputed as the filter did: Phi P^+_k Phi^T + Q (+ qx, + Preset at gate
-    resets).  mode 0: Ps is (m, n, n); 1: (m, n, 1), the diagonal; 2: (m, n (n + 1) / 2, 1),
-    the upper triangle row by row."""
+def rts{nx}(tr, par, Pinf, Xs, Ps, mode):
+    """RTS smoother, {nx} states ({ni} INS): see feedback_smoother.py.  ``tr`` a
+    SmootherInputs, ``par`` the SM_* vector.  P^-_{{k+1}} is Pp[k + 1] when use_pp, else
+    recomputed as the filter did: Phi P^+_k Phi^T + Q (+ qx).  mode 0: Ps is (m, n, n); 1:
+    (m, n, 1), the diagonal; 2: (m, n (n + 1) / 2, 1), the upper triangle row by row."""
+    t, Xf, Xp, Pf, Pp, qx = tr
+    A = par[SM_A]
+    Sb = par[SM_SB]
+    beta = par[SM_BETA]
+    omega = par[SM_OMEGA]
+    alpha2 = par[SM_ALPHA2]
+    use_pp = par[SM_USE_PP] != 0.0
+    has_qx = par[SM_HAS_QX] != 0.0
     NX = {nx}
     NI = {ni}
     m = t.shape[0]
@@ -434,7 +435,6 @@ def gen_filter(nx, ni):
         predict=_ind(lines_predict(nx, ni, ""), 8),
         xp_bias=_ind(["Xp[j, 2] = bhat"] if ni == 3 else [], 8),
         hp=_ind(lines_hp(nx, ni, ""), 8),
-        hp2=_ind(lines_hp(nx, ni, ""), 16),
         gain=_ind(gain, 12),
         kout=_ind(kout, 12),
         bias_reset=_ind(bias_reset, 12),
@@ -528,8 +528,16 @@ def gen_rts(nx, ni):
 
 PP_TEMPLATE = '''
 @njit(cache=True, fastmath=_FASTMATH)
-def pp{nx}(t, Pf, qx, has_qx, status, Preset, A, Sb, beta, omega, alpha2, Pinf, Pp):
-    """P^- of every epoch from P^+ of the one before, as kf{nx} formed it (FilterTrack.Pp)."""
+def pp{nx}(tr, par, Pinf, Pp):
+    """P^- of every epoch from P^+ of the one before, as kf{nx} formed it (``tr`` a
+    SmootherInputs, its Pp unused; ``par`` the SM_* vector)."""
+    t, _, _, Pf, _, qx = tr
+    A = par[SM_A]
+    Sb = par[SM_SB]
+    beta = par[SM_BETA]
+    omega = par[SM_OMEGA]
+    alpha2 = par[SM_ALPHA2]
+    has_qx = par[SM_HAS_QX] != 0.0
     NX = {nx}
     NI = {ni}
     m = t.shape[0]
@@ -566,32 +574,49 @@ def lines_b(nx, ni):
 
 HEADER = '''"""GENERATED by tools/gen_kf_kernels.py -- do not edit; edit the generator and rerun it.
 
-The filter and RTS kernels with the small matrix products written out in scalars, one kernel
-per state layout: kf4/rts4/pp4 (4 states, 2 INS: ``paper``), kf5/rts5/pp5 (5 states, 3 INS:
-``paper+bias``, ``loop3``).  Called by fusion.run_filter, smoother.rts_smooth and
-fusion.predicted_cov (see those and the generator's docstring).  P^+ ("Pf") is packed: the
-upper triangle row by row, (m, n (n + 1) / 2) -- see fusion.pack_upper.
+The paper's feedback filter with the small matrix products written out in scalars, one kernel
+per state layout: kf4 (4 states, 2 INS: ``paper``), kf5 (5 states, 3 INS: ``paper+bias``,
+``loop3``).  Called by fusion.run_filter (see it and the generator's docstring).  P^+ ("Pf")
+is packed: the upper triangle row by row, (m, n (n + 1) / 2) -- see fusion.pack_upper.
 """
 # flake8: noqa
 import numpy as np
 
-from ._kf_prims import _FASTMATH, _ins_step, _phi_q, njit
+from ._kf_prims import (_FASTMATH, _ins_step, _phi_q, njit, FB_A, FB_ALPHA2, FB_BETA, FB_C1,
+                        FB_C2, FB_EXT, FB_FIXED, FB_G0, FB_GCONST, FB_HAS_QX, FB_K1, FB_K2,
+                        FB_K3, FB_OMEGA, FB_R, FB_SB, FB_V0)
 
 # epoch status codes: core/status.py's Status, written in by the generator (numba compiles
 # module-level ints as constants)
 ''' + "".join(f"{s.name} = {int(s)}\n" for s in Status)
 
+SMOOTHER_HEADER = '''"""GENERATED by tools/gen_kf_kernels.py -- do not edit; edit the generator and rerun it.
 
-def generate() -> str:
-    parts = [HEADER]
-    for nx, ni in LAYOUTS:
-        parts.append(gen_filter(nx, ni))
-    for nx, ni in LAYOUTS:
-        parts.append(gen_rts(nx, ni))
-    for nx, ni in LAYOUTS:
-        parts.append(gen_pp(nx, ni))
+The RTS smoother of the paper's feedback filter (core/_kf_unrolled.py) and its P^-
+recomputation, the small matrix products written out in scalars, one kernel per state layout
+(rts4/pp4, rts5/pp5).  No production path uses them: the filter-peer benchmark does
+(benchmarks/feedback_smoother.py), and the tests hold them to the dense reference.
+"""
+# flake8: noqa
+import numpy as np
+
+from baroins_cli.core._kf_prims import (_FASTMATH, _phi_q, njit, SM_A, SM_ALPHA2, SM_BETA,
+                                        SM_HAS_QX, SM_OMEGA, SM_SB, SM_USE_PP)
+'''
+
+
+def generate(which: str = "filter") -> str:
+    """The source of core/_kf_unrolled.py ("filter") or benchmarks/_kf_smoother.py
+    ("smoother")."""
+    if which == "filter":
+        return "\n".join([HEADER] + [gen_filter(nx, ni) for nx, ni in LAYOUTS])
+    parts = [SMOOTHER_HEADER]
+    parts += [gen_rts(nx, ni) for nx, ni in LAYOUTS]
+    parts += [gen_pp(nx, ni) for nx, ni in LAYOUTS]
     return "\n".join(parts)
 
 
 if __name__ == "__main__":
-    sys.stdout.write(generate())
+    if len(sys.argv) != 2 or sys.argv[1] not in ("filter", "smoother"):
+        sys.exit("usage: python tools/gen_kf_kernels.py filter|smoother")
+    sys.stdout.write(generate(sys.argv[1]))

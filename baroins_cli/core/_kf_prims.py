@@ -8,6 +8,7 @@ generated code imports no module that imports it.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -15,7 +16,55 @@ from . import gauss_markov as _gm, kalman as _kalman
 from ._jit import FASTMATH as _FASTMATH, njit
 
 __all__ = ["_FASTMATH", "_ins_step", "_phi_q", "njit", "baro_phi", "baro_pinf", "stationary_q",
-           "ins_phi_q", "baro_phi_q"]
+           "ins_phi_q", "baro_phi_q", "FeedbackInputs", "FeedbackOutputs", "SmootherInputs"]
+
+
+class FeedbackInputs(NamedTuple):
+    """The feedback filter's per-sample inputs (fusion.run_filter): the IMU clock, the specific
+    force along down (or, external INS, its altitude and speed), the epochs, their baro, the
+    updates allowed, and the extra INS process noise per epoch ((1, 3) zeros: none)."""
+
+    t_imu: np.ndarray
+    a1: np.ndarray
+    a2: np.ndarray
+    tau: np.ndarray
+    zb: np.ndarray
+    allow: np.ndarray
+    qx: np.ndarray
+
+
+class FeedbackOutputs(NamedTuple):
+    """The feedback filter's per-epoch outputs (P^+ packed)."""
+
+    Xp: np.ndarray
+    Xf: np.ndarray
+    Pf: np.ndarray
+    K: np.ndarray
+    nu: np.ndarray
+    S: np.ndarray
+    status: np.ndarray
+    h_free: np.ndarray
+    R: np.ndarray
+
+
+class SmootherInputs(NamedTuple):
+    """A feedback track as its smoother reads it (benchmarks/feedback_smoother.py)."""
+
+    t: np.ndarray
+    Xf: np.ndarray
+    Xp: np.ndarray
+    Pf: np.ndarray
+    Pp: np.ndarray
+    qx: np.ndarray
+
+
+#: the feedback filter's parameter vector: indices
+(FB_EXT, FB_A, FB_SB, FB_BETA, FB_OMEGA, FB_ALPHA2, FB_R, FB_G0, FB_C1, FB_C2, FB_GCONST,
+ FB_FIXED, FB_K1, FB_K2, FB_K3, FB_V0, FB_HAS_QX) = range(17)
+FB_N = 17
+#: the smoother's: indices
+SM_A, SM_SB, SM_BETA, SM_OMEGA, SM_ALPHA2, SM_USE_PP, SM_HAS_QX = range(7)
+SM_N = 7
 
 # The closed forms of gauss_markov.py and kalman.py, compiled.  inline="always" inlines them
 # into each caller's IR, so a kernel compiled with fast-math (these) and one without
@@ -41,9 +90,11 @@ def baro_phi_q(dt, beta, omega, sigma2, out):
 
 
 @njit(cache=True, fastmath=_FASTMATH)
-def _phi_q(dt, nx, ni, A, Sb, beta, omega, a2, Pinf, Phi, Q):
+def _phi_q(dt, nx, ni, model, Pinf, Phi, Q):
     """(Phi, Q) of the error state over dt into Phi, Q (nx, nx): the INS block and the baro
-    block, both in closed form; Pinf is the baro P_inf (kalman.baro_stationary_cov)."""
+    block, both in closed form; ``model`` = (A, Sb, beta, omega, alpha^2), Pinf the baro
+    P_inf (kalman.baro_stationary_cov)."""
+    A, Sb, beta, omega, a2 = model
     ins_phi_q(dt, nx, ni, A, Sb, Phi, Q)
     p00, p01, p10, p11 = baro_phi(dt, beta, omega, a2)
     Phi[ni, ni] = p00

@@ -1,22 +1,25 @@
-"""The fast path: INS mechanisation at the IMU rate + the feedback Kalman filter at the baro rate.
+"""The paper's feedback formulation: INS mechanisation at the IMU rate + the feedback Kalman
+filter at the baro rate.  ``loop3`` runs on it (its fixed gains); the tests hold it to the
+engine's total-state filter (estimate/engine.py), where fuse's Kalman models run.
 
 One numba loop walks the IMU samples and the filter epochs (baro times - baro delay) in
 time order.  Between epochs it integrates the corrected INS (and, alongside, the free INS)
 with the trapezoid rule of :mod:`baroins_cli.core.ins`, splitting IMU steps at the epochs
 (specific force interpolated linearly).  At each epoch it predicts the error state over the
 whole interval with the exact closed-form (Phi, Q) -- the error model is time invariant, so one
-step over the interval equals the product of the IMU-rate steps -- then updates (gated,
-de-weighted, Joseph form) and resets (feedback).  See kalman.py for symbols and timing, and
-:func:`baroins_cli.core.reference.reference_filter` for the plain implementation this one
-matches to 1e-9 m.
+step over the interval equals the product of the IMU-rate steps -- then updates (Joseph form;
+every update the caller allows: the fault policy is the engine's) and resets (feedback).  See
+kalman.py for symbols and timing, and tests/feedback_reference.py for the plain
+implementation this one matches to 1e-9 m.
 
 The loop itself is generated code (core/_kf_unrolled.py, from tools/gen_kf_kernels.py): the
 small matrix products written out in scalars per state layout, (Phi, Q) from a small table
-keyed by dt; P^- is not stored (FilterTrack.Pp recomputes it), P^+ is stored packed.
+keyed by dt, the inputs packed (core/_kf_prims.py); P^- is not stored, P^+ is stored packed.
 
-Outputs are *total-state* estimates (what the smoother works on, see smoother.py):
-X = [h_m, vz_mps, (bias_mps2,) dh_baro_m, dhdot_baro_mps] where h, vz are the estimated true
-altitude and speed and bias is the total estimate of the acceleration bias.
+Outputs are *total-state* estimates (what the benchmark's smoother works on,
+benchmarks/feedback_smoother.py): X = [h_m, vz_mps, (bias_mps2,) dh_baro_m, dhdot_baro_mps]
+where h, vz are the estimated true altitude and speed and bias is the total estimate of the
+acceleration bias.
 """
 from __future__ import annotations
 
@@ -24,46 +27,30 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .gravity import gravity_coeffs  # noqa: F401  (re-exported: vertical, tests)
-from .kalman import FilterModel, baro_stationary_cov
+from .gravity import gravity_coeffs
 from .interp import float_arrays
+from .kalman import FilterModel, baro_stationary_cov
 from .loop3 import loop3_gains
-
-# the kernels' building blocks (also imported by the generated _kf_unrolled, which must not
-# import this module: that was an import cycle)
-from ._kf_prims import _FASTMATH, _ins_step, _phi_q, njit  # noqa: F401
-
-# status codes per epoch: core/status.py's Status (the kernels write them)
 
 
 @dataclass(frozen=True)
 class FilterOptions:
-    """Run options of the filter (from the [filter] config section; units in names).
+    """Run options of the feedback filter (units in names).
 
-    gate_threshold : chi-square threshold on the NIS (np.inf: no gating)
-    ground_band_m, ground_alt_m, ground_skip, ground_scale : ground-effect handling; band 0 off.
-        A baro sample less than ground_band_m above ground_alt_m is de-weighted (R times
-        ground_scale) or skipped.  The test uses the baro sample itself, not the INS: a
-        skipped INS drifts, and testing its altitude could lock the updates out for good.
     g_const_mps2 : hold gravity constant (tests of the open-loop equivalence); None: WGS-84
     lat_deg : latitude of the gravity model
     v0_mps : initial INS vertical speed (internal INS)
     gravity_alt_offset_m : the INS altitude (the baro's datum, e.g. ArduPilot's height above
         home) plus this is the altitude above sea level at which normal gravity is evaluated
-    gate_timeout_s : after this long with every update rejected by the gate, the INS
-        variances are re-inflated by their prior values and the update is taken (a reset;
-        status Status.REANCHORED), so a wrong start or a long disturbance cannot lock the filter out
+
+    The feedback formulation has no fault policy of its own: it takes every update the caller
+    allows (``run_filter``'s ``allow_update``).  The gate, the re-anchoring and the ground
+    effect are the engine's (estimate/engine.py), where fuse's Kalman models run.
     """
 
-    gate_threshold: float = np.inf
-    ground_band_m: float = 0.0
-    ground_alt_m: float = 0.0
-    ground_skip: bool = False
-    ground_scale: float = 10.0
     g_const_mps2: float | None = None
     lat_deg: float = 45.0
     v0_mps: float = 0.0
-    gate_timeout_s: float = 5.0
     gravity_alt_offset_m: float = 0.0
 
 
@@ -86,8 +73,8 @@ def unpack_upper(U: np.ndarray, n: int) -> np.ndarray:
 class _LazyArray:
     """A FilterTrack field that is either given to the constructor (the reference filter gives
     all) or, when None, computed on first access by ``compute(track)`` and kept.  The fast
-    path does not store P^- (the smoother recomputes it in passing) and stores P^+ packed
-    (Pf_upper): an hour at 50 Hz moves 2-3 x 23 MB less memory per run."""
+    path stores P^+ packed (Pf_upper): an hour at 50 Hz moves 2-3 x 23 MB less memory per
+    run."""
 
     def __init__(self, compute):
         self.compute = compute
@@ -116,8 +103,6 @@ class FilterTrack:
     alt_baro_m: np.ndarray   # (m,) the baro samples used
     Xp: np.ndarray           # (m, n) predicted total state (before the update)
     Xf: np.ndarray           # (m, n) filtered total state (after update and reset)
-    Pp: np.ndarray = _LazyArray(lambda tr: predicted_cov(tr))  # (m, n, n) predicted error
-    # covariance; None: recomputed from Pf on first access (see _LazyArray)
     Pf: np.ndarray = _LazyArray(lambda tr: unpack_upper(tr.Pf_upper, tr.Xf.shape[1]))
     # (m, n, n) filtered error covariance; None: unpacked from Pf_upper on first access
     K: np.ndarray            # (m, n) gain (NaN where no update)
@@ -128,8 +113,9 @@ class FilterTrack:
     alt_ins_free_m: np.ndarray  # (m,) free INS altitude at the epochs
     model: FilterModel = field(repr=False, default=None)
     q_extra: np.ndarray | None = field(repr=False, default=None)  # (m, 3) or None, run_filter's
-    P_reset: np.ndarray | None = field(repr=False, default=None)  # (m, 2) INS variance added
-    # at gate resets: valid where status == Status.REANCHORED only; None: no resets recorded
+    Pp: np.ndarray | None = field(repr=False, default=None)   # (m, n, n) predicted error
+    # covariance when the filter stored it (the reference filter does; the fast path does not:
+    # benchmarks/feedback_smoother.predicted_cov recomputes it)
     Pf_upper: np.ndarray | None = field(repr=False, default=None)  # (m, n (n + 1) / 2) P^+
     # packed (pack_upper); None: packed from Pf on demand (see upper())
 
@@ -141,8 +127,8 @@ class FilterTrack:
 
     @property
     def Pp_stored(self) -> bool:
-        """True when Pp is at hand (given, or computed by an earlier access)."""
-        return self.__dict__.get("_Pp") is not None
+        """True when Pp is at hand (given by the filter that made the track)."""
+        return self.Pp is not None
 
     @property
     def nis(self) -> np.ndarray:
@@ -166,7 +152,8 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
     ins_alt_m, ins_vz_mps : (n,) arrays, external INS (used when f_down_mps2 is None);
         ins_vz_mps None: differentiated from ins_alt_m.
     options : FilterOptions
-    allow_update : (m,) bool array or None -- False switches the update off at that epoch.
+    allow_update : (m,) bool array or None -- False switches the update off at that epoch
+        (status REJECTED).
     q_extra : (m, 3) array or None -- extra INS process noise [q_hh m^2, q_hv m^2/s,
         q_vv m^2/s^2] added to P^- at each epoch (IMU gaps).
 
@@ -174,6 +161,9 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
     -------
     FilterTrack
     """
+    from . import _kf_unrolled
+    from ._kf_prims import FeedbackInputs, FeedbackOutputs
+
     t_imu, tau, zb = float_arrays(t_imu_s, t_epoch_s, alt_baro_m, contiguous=True)
     m, nx = len(tau), model.n_states
     if f_down_mps2 is not None:
@@ -188,47 +178,34 @@ def run_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps
     has_qx = q_extra is not None
     qx = (np.zeros((1, 3)) if q_extra is None
           else np.ascontiguousarray(q_extra, dtype=float).reshape(m, 3))
+    out = FeedbackOutputs(Xp=np.empty((m, nx)), Xf=np.empty((m, nx)),
+                          Pf=np.empty((m, nx * (nx + 1) // 2)), K=np.empty((m, nx)),
+                          nu=np.empty(m), S=np.empty(m), status=np.zeros(m, dtype=np.int8),
+                          h_free=np.empty(m), R=np.empty(m))
+    kern = _kf_unrolled.kf5 if nx == 5 else _kf_unrolled.kf4
+    kern(FeedbackInputs(t_imu, a1, a2, tau, zb, allow, qx), _parameters(model, options, ext, has_qx),
+         model.P0(), baro_stationary_cov(model.baro), out)
+    return FilterTrack(t_s=tau, alt_baro_m=zb, Xp=out.Xp, Xf=out.Xf, Pf=None, Pf_upper=out.Pf,
+                       q_extra=qx if has_qx else None, K=out.K, innovation_m=out.nu,
+                       S_m2=out.S, R_m2=out.R, status=out.status, alt_ins_free_m=out.h_free,
+                       model=model)
+
+
+def _parameters(model: FilterModel, options: FilterOptions, ext: int, has_qx: bool):
+    """The kernel's parameter vector (core/_kf_prims.py FB_* indices)."""
+    from . import _kf_prims as K
+
     g0, c1, c2 = gravity_coeffs(options.lat_deg, options.gravity_alt_offset_m)
     gm = model.baro
     fixed = 1 if model.spec.fixed_gains else 0
     k1, k2, k3 = loop3_gains(model.loop3_tau_s) if fixed else (0.0, 0.0, 0.0)
-    out = dict(Xp=np.empty((m, nx)), Xf=np.empty((m, nx)), P_reset=np.empty((m, 2)),
-               Pf=np.empty((m, nx * (nx + 1) // 2)), K=np.empty((m, nx)), nu=np.empty(m), S=np.empty(m),
-               status=np.zeros(m, dtype=np.int8), h_free=np.empty(m), R=np.empty(m))
-    from . import _kf_unrolled
-
-    kern = _kf_unrolled.kf5 if nx == 5 else _kf_unrolled.kf4
-    kern(ext, t_imu, a1, a2, tau, zb, allow, model.accel_psd_m2_per_s3,
-            model.bias_psd_m2_per_s5, gm.beta_per_s, gm.omega_rad_per_s, gm.alpha_per_s ** 2,
-            baro_stationary_cov(gm), model.R_m2, g0, c1, c2,
-            float(options.g_const_mps2 or 0.0), float(options.gate_threshold),
-            float(options.ground_band_m), float(options.ground_alt_m), bool(options.ground_skip),
-            float(options.ground_scale), fixed, k1, k2, k3, model.P0(), float(options.v0_mps), qx,
-            has_qx, float(options.gate_timeout_s),
-            out["Xp"], out["Xf"], out["P_reset"], out["Pf"], out["K"], out["nu"], out["S"],
-            out["status"], out["h_free"], out["R"])
-    return FilterTrack(t_s=tau, alt_baro_m=zb, Xp=out["Xp"], Xf=out["Xf"], Pp=None,
-                       Pf=None, Pf_upper=out["Pf"], q_extra=qx if has_qx else None, P_reset=out["P_reset"], K=out["K"], innovation_m=out["nu"], S_m2=out["S"],
-                       R_m2=out["R"], status=out["status"], alt_ins_free_m=out["h_free"],
-                       model=model)
-
-
-def predicted_cov(track: FilterTrack) -> np.ndarray:
-    """(m, n, n) predicted covariances P^- of a fast-path track, recomputed from its Pf exactly
-    as the filter formed them (what FilterTrack.Pp returns when the filter did not store it)."""
-    from . import _kf_unrolled
-
-    mdl = track.model
-    gm = mdl.baro
-    m, nx = track.Xf.shape
-    Pp = np.empty((m, nx, nx))
-    if m == 0:
-        return Pp
-    has_qx = track.q_extra is not None
-    qx = track.q_extra if has_qx else np.zeros((1, 3))
-    reset = track.P_reset if track.P_reset is not None else np.zeros((m, 2))
-    kern = _kf_unrolled.pp5 if nx == 5 else _kf_unrolled.pp4
-    kern(track.t_s, track.upper(), qx, has_qx, track.status, reset, mdl.accel_psd_m2_per_s3,
-         mdl.bias_psd_m2_per_s5, gm.beta_per_s, gm.omega_rad_per_s, gm.alpha_per_s ** 2,
-         baro_stationary_cov(gm), Pp)
-    return Pp
+    par = np.zeros(K.FB_N)
+    for i, v in ((K.FB_EXT, ext), (K.FB_A, model.accel_psd_m2_per_s3),
+                 (K.FB_SB, model.bias_psd_m2_per_s5), (K.FB_BETA, gm.beta_per_s),
+                 (K.FB_OMEGA, gm.omega_rad_per_s), (K.FB_ALPHA2, gm.alpha_per_s ** 2),
+                 (K.FB_R, model.R_m2), (K.FB_G0, g0), (K.FB_C1, c1), (K.FB_C2, c2),
+                 (K.FB_GCONST, float(options.g_const_mps2 or 0.0)), (K.FB_FIXED, fixed),
+                 (K.FB_K1, k1), (K.FB_K2, k2), (K.FB_K3, k3), (K.FB_V0, float(options.v0_mps)),
+                 (K.FB_HAS_QX, 1.0 if has_qx else 0.0)):
+        par[i] = v
+    return par

@@ -1,5 +1,6 @@
-"""Error-state models of the baro-inertial vertical channel, their exact discretisation, and a
-plain (dense-matrix, loop-per-step) reference filter kept for the tests.
+"""Error-state models of the baro-inertial vertical channel (the paper's feedback formulation,
+core/fusion.py) and their exact discretisation; the dense reference filter the tests hold the
+kernels to is tests/feedback_reference.py.
 
 Symbol table (statsmodels ``Representation`` style; every array float64)
 ==========================================================================
@@ -50,7 +51,7 @@ Measurement: z = h_ins - h_baro = dh_ins - dh_baro - v, H = [1, 0, (0,) -1, 0], 
 Timing (per baro sample k, time t_k = baro time - baro_delay_s):
   1. the INS is integrated from t_{k-1} to t_k at the IMU rate (trapezoid in f);
   2. predict:  x^- = Phi(dt) x^+_{k-1},  P^- = Phi P^+ Phi^T + Q(dt),  dt = t_k - t_{k-1};
-  3. update with z_k (gated, possibly de-weighted), Joseph form;
+  3. update with z_k (every update the caller allows), Joseph form;
   4. reset (paper Fig. 5 feedback): h_ins -= dh_ins^+, v_ins -= dv_ins^+, bias estimate
      -= b_acc^+; those states set to zero.  P is unchanged by the reset (the errors of the
      estimates are unchanged; only their mean moves into the nominal INS trajectory).

@@ -1,8 +1,8 @@
 """What the filter did at an epoch: the one enum of status codes.
 
-Both filters write these codes: the self-calibrating one (estimate/engine.py) and the
-generated fast-path kernels (core/_kf_unrolled.py, whose generator, tools/gen_kf_kernels.py,
-writes them in as constants from this enum), and core/reference.py.  fused.csv's
+The engine (estimate/engine.py, the fault policy's codes) and the feedback formulation's
+generated kernels (core/_kf_unrolled.py, whose generator, tools/gen_kf_kernels.py, writes
+them in as constants from this enum: OK and REJECTED) write these codes.  fused.csv's
 ``status`` column holds their names (:meth:`Status.names`).  Importing this module costs
 nothing (no numpy): the generator and the CLI may.
 """

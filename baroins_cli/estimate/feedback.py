@@ -99,10 +99,7 @@ def fuse_loop3(inp, st, t_imu, tau, zb, f):
         v0, v0_var = initial_vz_from_baro(tau, zb, mdl, t_imu, f, float(inp.lat_deg))
         if v0 != 0.0:
             mdl = replace(mdl, init_vz_std_mps=math.sqrt(mdl.init_vz_std_mps ** 2 + v0_var))
-    opts = FilterOptions(gate_threshold=st.gate_nis, v0_mps=v0,
-                         ground_band_m=st.ground_band_m, ground_alt_m=float(zb[0]),
-                         ground_skip=st.ground_skip, ground_scale=st.ground_scale,
-                         lat_deg=float(inp.lat_deg),
+    opts = FilterOptions(v0_mps=v0, lat_deg=float(inp.lat_deg),
                          gravity_alt_offset_m=float(inp.baro_to_amsl_m))
     tr = run_filter(mdl, t_imu, tau, zb, f_down_mps2=f, ins_alt_m=inp.ins_alt_m,
                     ins_vz_mps=inp.ins_vz_mps, options=opts, q_extra=qgap)

@@ -1,16 +1,17 @@
-"""Plain reference implementation of the feedback filter (dense matrices, Van Loan (Phi, Q) per
-step, one Python loop).  Slow; kept so the tests can hold the fast path
-(:func:`baroins_cli.core.fusion.run_filter`) to it at 1e-9 m.  Same semantics, built
-differently: the INS runs on a merged time grid (IMU samples and epochs, f by np.interp)."""
+"""Plain reference implementations of the paper's feedback filter and its RTS smoother (dense
+matrices, Van Loan (Phi, Q) per step, one Python loop).  Slow; the tests hold the fast path
+(:func:`baroins_cli.core.fusion.run_filter`, benchmarks/feedback_smoother.py) to them at
+1e-9 m.  Same semantics, built differently: the INS runs on a merged time grid (IMU samples
+and epochs, f by np.interp)."""
 from __future__ import annotations
 
 import numpy as np
 
-from .fusion import FilterOptions, FilterTrack
-from .gravity import gravity_mps2
-from .kalman import FilterModel, joseph_update
-from .loop3 import loop3_gains
-from .status import Status
+from baroins_cli.core.fusion import FilterOptions, FilterTrack
+from baroins_cli.core.gravity import gravity_mps2
+from baroins_cli.core.kalman import FilterModel, joseph_update
+from baroins_cli.core.loop3 import loop3_gains
+from baroins_cli.core.status import Status
 
 
 def reference_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_down_mps2,
@@ -43,8 +44,6 @@ def reference_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_do
         vn = v + (-0.5 * (fa + fb) - g_of(hm) - b) * dt
         return h + 0.5 * (v + vn) * dt, vn
 
-    P0 = model.P0()
-    t_acc = tau[0]
     h = hf = zb[0]
     v = vf = options.v0_mps
     bhat = 0.0
@@ -72,37 +71,15 @@ def reference_filter(model: FilterModel, t_imu_s, t_epoch_s, alt_baro_m, *, f_do
         Xp[j] = np.r_[nominal, np.zeros(nx - ni)] + sign * xm
         Pp[j] = Pm
         nu = (h - zb[j]) - H @ xm
-        Rj, st = R, Status.OK
-        loop3 = model.spec.fixed_gains
-        if options.ground_band_m > 0 and zb[j] - options.ground_alt_m < options.ground_band_m \
-                and not loop3:
-            if options.ground_skip:
-                st = Status.SKIPPED
-            else:
-                Rj, st = R * options.ground_scale, Status.DEWEIGHTED
-        S = H @ Pm @ H + Rj
-        nu_all[j], S_all[j], R_all[j] = nu, S, Rj
-        if not allow[j]:
-            st = Status.REJECTED
-        elif st != Status.SKIPPED and not loop3 and nu * nu / S > options.gate_threshold:
-            st = Status.REJECTED
-            if tau[j] - t_acc > options.gate_timeout_s:
-                dtr = tau[j] - t_acc
-                Pm = Pm + np.diag(np.r_[P0[0, 0] + nu ** 2, P0[1, 1] + (nu / dtr) ** 2,
-                                        np.zeros(nx - 2)])
-                Pp[j] = Pm
-                S = H @ Pm @ H + Rj
-                S_all[j] = S
-                st = Status.REANCHORED
-        if st in Status.updated():
-            t_acc = tau[j]
-        status[j] = st
-        if st in Status.updated():
+        S = H @ Pm @ H + R
+        nu_all[j], S_all[j], R_all[j] = nu, S, R
+        status[j] = Status.OK if allow[j] else Status.REJECTED
+        if allow[j]:
             Kfix = None
-            if loop3:
+            if model.spec.fixed_gains:
                 Kfix = np.zeros(nx)
                 Kfix[:3] = k1 * dt, k2 * dt, -k3 * dt
-            x, P, K, _ = joseph_update(xm, Pm, H, Rj, nu, K=Kfix)
+            x, P, K, _ = joseph_update(xm, Pm, H, R, nu, K=Kfix)
             K_all[j] = K
         else:
             x, P = xm, Pm
@@ -130,3 +107,29 @@ def _cached_discretize(model: FilterModel):
             cache[key] = model.discretize(dt)
         return cache[key]
     return disc
+
+
+def rts_smooth_reference(track: FilterTrack) -> tuple[np.ndarray, np.ndarray]:
+    """Plain dense-matrix RTS smoother of a feedback track (Van Loan Phi; the track's P^-,
+    ``track.Pp``, given): smoothed total states Xs (m, n) and covariances Ps (m, n, n).
+
+    Why it is correct with the resets.  The feedback filter keeps a nominal INS trajectory and
+    an error state whose INS part is zeroed after every update; the reset moves the *mean* of
+    the estimate into the nominal trajectory, the estimation *error* is unchanged, so P is.
+    On total-state estimates X = [h, v, (b,) dh_baro, dhdot_baro] (h = h_nom - dh_ins, ...)
+    the errors are e_X = S e_x with S = diag(-1 (INS), 1 (baro)), and RTS applies to X with
+    the gain S C S, C_k = P_{k|k} Phi^T P_{k+1|k}^{-1}:  X_s(k) = X_f(k) + S C_k S (X_s(k+1) -
+    X_p(k+1)), P_s(k) = P_{k|k} + C_k (P_s(k+1) - P_{k+1|k}) C_k^T (Rauch, Tung, Striebel,
+    AIAA J. 3(8), 1965; Brown & Hwang, 3rd ed., sec. 6.3)."""
+    mdl = track.model
+    m, nx = track.Xf.shape
+    disc = _cached_discretize(mdl)
+    S = np.diag([-1.0] * mdl.n_ins + [1.0] * (nx - mdl.n_ins))
+    Xs = track.Xf.copy()
+    Ps = track.Pf.copy()
+    for k in range(m - 2, -1, -1):
+        Phi, _ = disc(track.t_s[k + 1] - track.t_s[k])
+        C = track.Pf[k] @ Phi.T @ np.linalg.inv(track.Pp[k + 1])
+        Xs[k] = track.Xf[k] + S @ C @ S @ (Xs[k + 1] - track.Xp[k + 1])
+        Ps[k] = track.Pf[k] + C @ (Ps[k + 1] - track.Pp[k + 1]) @ C.T
+    return Xs, Ps
