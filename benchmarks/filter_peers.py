@@ -45,7 +45,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-G_CONST = 9.80665
+from baroins_cli.core.gravity import G0_MPS2 as G_CONST  # noqa: E402
 
 
 def _inputs(log_path):

@@ -61,10 +61,6 @@ def command(log, config, outdir, model, no_smooth, no_plots, report, fmt, start_
     if no_smooth:
         overrides["filter"]["smooth"] = False
     cfg = load_config(config, overrides)
-    if log != "-":                 # "-": standard input
-        from ..io.source import check_regular_file
-
-        check_regular_file(log)
     with Progress("fuse", log, quiet=quiet):
         s = run_fuse(log, cfg, outdir, plots=not no_plots, fmt=fmt, start_s=start_s, end_s=end_s,
                      compare=compare, report=report, input_format=reader_format(input_format),

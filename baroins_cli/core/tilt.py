@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import njit
+from .gravity import G0_MPS2
 
 
 @njit(cache=True)
@@ -58,7 +59,7 @@ def _tilt_loop(t, f, w, d0, k, g, gate):
     return out
 
 
-def down_from_gyro(t_s, f_body_mps2, gyr_radps, tau_s: float = 2.0, g_mps2: float = 9.80665,
+def down_from_gyro(t_s, f_body_mps2, gyr_radps, tau_s: float = 2.0, g_mps2: float = G0_MPS2,
                    accel_gate_mps2: float = 2.0) -> np.ndarray:
     """(n, 3) down direction in body axes estimated from gyro + accelerometer.
 

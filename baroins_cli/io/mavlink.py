@@ -53,11 +53,11 @@ from collections import Counter
 
 import numpy as np
 
+from ..core.gravity import G0_MPS2
 from ..errors import InputError
 from ..series import Damage, FlightSeries
 from .common import ReadOptions, emit_stream, pressure_to_alt_m, read_all_bytes, source_name
 
-G0_MPS2 = 9.80665
 MG_TO_MPS2 = G0_MPS2 * 1e-3
 MAV_AUTOPILOT_INVALID = 8
 MAV_TYPE_GCS = 6

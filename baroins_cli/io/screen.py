@@ -44,6 +44,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.gravity import G0_MPS2
+
 MAX_T_S = 1e11
 MAX_ACC_MPS2 = 1000.0
 MAX_GYR_RADPS = 100.0
@@ -52,7 +54,7 @@ MAX_VZ_MPS = 1000.0
 P_MIN_PA, P_MAX_PA = 100.0, 2.0e5
 MAX_TEMP_C = 200.0
 #: a saturated extreme must be beyond this (2 g): at rest a sensor reads 1 g
-SAT_MIN_MPS2 = 2 * 9.80665
+SAT_MIN_MPS2 = 2 * G0_MPS2
 SAT_MIN_REPEATS = 3
 #: baro spike rule: deviation from the 11-sample running median beyond
 #: SPIKE_BASE_M + SPIKE_RATE_MPS * 5 median sample intervals

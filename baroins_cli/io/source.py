@@ -61,6 +61,20 @@ def check_regular_file(path) -> None:
                      f"(copy the data to a file, or pipe it to '-')")
 
 
+class RegularFile(str):
+    """A log path :func:`regular_file` has checked: :func:`open_source` does not check it
+    again (the check is made once on a call path: fuse makes it before its hash thread opens
+    the file, where a FIFO would hang)."""
+
+
+def regular_file(path) -> RegularFile:
+    """``path`` checked by :func:`check_regular_file` (InputError, exit 3, otherwise)."""
+    if isinstance(path, RegularFile):
+        return path
+    check_regular_file(path)
+    return RegularFile(os.fspath(path))
+
+
 def compression_of(head: bytes) -> str | None:
     for magic, name in COMPRESSION:
         if head.startswith(magic):
@@ -149,7 +163,8 @@ def _decompress(raw, kind: str, name: str) -> tuple[io.BytesIO, list[str]]:
 def open_source(source):
     """(what the readers read, the path to show or None, damage notes).
 
-    A path: checked to be a regular file; returned as is unless compressed.  ``"-"``:
+    A path: checked to be a regular file (unless :func:`regular_file` checked it); returned
+    as is unless compressed.  ``"-"``:
     standard input, read whole.  A compressed file (gzip, xz, bzip2): a BytesIO of its
     content named like the file.
     """
@@ -162,7 +177,8 @@ def open_source(source):
             b = io.BytesIO(data)
             b.name = "<stdin>"
             return _maybe_decompress(b, "<stdin>", "<stdin>")
-        check_regular_file(source)
+        if not isinstance(source, RegularFile):
+            check_regular_file(source)
         path = str(source)
         with open(source, "rb") as f:
             head = f.read(8)

@@ -58,13 +58,9 @@ def _read(log, cfg, input_format=None):
 
     if isinstance(log, FlightSeries):
         return log, log.path, log.format
-    p = Path(log)
-    if not p.exists():
-        raise InputError(f"log file {p} does not exist; give the path of a flight log")
-    if p.is_dir():
-        raise InputError(f"{p} is a folder; give the path of one flight log (batch takes folders)")
-    fs = read_log(p, ReadOptions.from_config(cfg), fmt=input_format)
-    return fs, str(p), fs.format
+    # (a path: fuse has checked it is a regular file, io/source.regular_file)
+    fs = read_log(log, ReadOptions.from_config(cfg), fmt=input_format)
+    return fs, str(Path(log)), fs.format
 
 
 def _read_aligned(log, cfg, input_format, start_s, end_s):
@@ -115,12 +111,12 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     if isinstance(log, (str, os.PathLike)):
         from ..io import read_log
         from ..io.common import ReadOptions
-        from ..io.source import check_regular_file
+        from ..io.source import regular_file
 
         if os.fspath(log) == "-":            # standard input: read (and screened) here
             log = read_log("-", ReadOptions.from_config(cfg))
         else:
-            check_regular_file(log)          # before the hash thread opens it (a FIFO hangs)
+            log = regular_file(log)   # the check, once: before the hash thread opens it
     meta = None
     if isinstance(log, AlignedInputs):
         inp, path, fmt, damage = log, None, None, ""

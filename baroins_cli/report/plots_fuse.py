@@ -63,14 +63,19 @@ def _log_labels(ax) -> None:
 # --------------------------------------------------------------------------- helpers
 def gap_spans(run_or_res, t=None) -> list[tuple[float, float]]:
     """Logging gaps to shade: those alignment found (IMU, baro), and any hole in the output
-    rows themselves (more than 5 median intervals and max_gap_s)."""
+    rows themselves (core/interp.py's gap rule: more than 5 median intervals and the run's
+    filter.max_gap_s)."""
+    from ..config import Filter
+    from ..core.interp import gap_threshold
+
     spans = []
     inputs = getattr(run_or_res, "inputs", None)
     for g in getattr(inputs, "gaps", None) or []:
         spans.append((float(g.start_s), float(g.end_s)))
     if t is not None and len(t) > 2:
         dt = np.diff(t)
-        thr = max(1.0, 5.0 * float(np.median(dt)))
+        cfg = getattr(run_or_res, "config", None)
+        thr = gap_threshold(t, cfg.filter.max_gap_s if cfg is not None else Filter().max_gap_s)
         for i in np.flatnonzero(dt > thr):
             spans.append((float(t[i]), float(t[i + 1])))
     spans.sort()

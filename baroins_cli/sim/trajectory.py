@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.gravity import gravity_mps2
+from ..core.gravity import G0_MPS2, gravity_mps2
 
 
 # --------------------------------------------------------------------------------------------
@@ -483,7 +483,7 @@ def paper_profile(duration_s: float, lat_deg: float, lon_deg: float = 77.6,
 # --------------------------------------------------------------------------------------------
 # fixed-wing / QuadPlane: heading + speed paths, sustained turns, catapult, touchdown impact
 # --------------------------------------------------------------------------------------------
-G_STD = 9.80665
+G_STD = G0_MPS2
 PLANE_MIN_DURATION_S = 240.0
 QUADPLANE_MIN_DURATION_S = 240.0
 #: a quintic rest-to-rest move of dy over T (zero rate and zero second derivative at both
