@@ -1,4 +1,6 @@
-"""The package's modules import each other without a cycle (issue 13).
+"""The package's modules import each other without a cycle (issue 13), and the numerical
+layers (core/, estimate/) import nothing above them: no config, align, io, report or commands
+code (issue 24).
 
 The graph is read from the source with ``ast``, not by importing: every ``import`` and
 ``from ... import`` of a ``baroins_cli`` module anywhere in a module counts, including those
@@ -133,3 +135,41 @@ def test_no_import_cycle():
     detail = [" <-> ".join(c) + "\n    " + "\n    ".join(
         f"{a} -> {b}" for a in c for b in sorted(g[a]) if b in c) for c in found]
     assert not found, "import cycles:\n" + "\n".join(detail)
+
+
+#: the layers, top to bottom: a module imports only from its own layer and those below it
+#: (core/ and estimate/ read no config, align nothing, touch no file and write no report:
+#: pipeline/ builds their settings and hands them down)
+NUMERICS = ("baroins_cli.core", "baroins_cli.estimate")
+#: what the numerical layers may import besides themselves
+BELOW_NUMERICS = ("baroins_cli.errors",)
+
+
+def _in(mod: str, pkgs) -> bool:
+    return any(mod == p or mod.startswith(p + ".") for p in pkgs)
+
+
+def test_numerical_layers_import_nothing_above_them():
+    g = import_graph()
+    up = {m: sorted(d for d in deps if not _in(d, NUMERICS + BELOW_NUMERICS))
+          for m, deps in g.items() if _in(m, NUMERICS)}
+    up = {m: d for m, d in up.items() if d}
+    assert not up, "imports up from core/ or estimate/:\n" + "\n".join(
+        f"  {m} -> {', '.join(d)}" for m, d in sorted(up.items()))
+
+
+def test_core_is_below_estimate():
+    """estimate/ builds on core/ (gravity, the model table, the closed forms, the status
+    codes); core/ never reaches up into estimate/."""
+    g = import_graph()
+    bad = {m: sorted(d for d in deps if _in(d, ("baroins_cli.estimate",)))
+           for m, deps in g.items() if _in(m, ("baroins_cli.core",))}
+    assert not {m: d for m, d in bad.items() if d}
+
+
+def test_layer_check_sees_an_upward_import(tmp_path):
+    """The rule's own check on a toy graph: an import from core up into config is found."""
+    g = {"baroins_cli.core.x": {"baroins_cli.config", "baroins_cli.core.y"},
+         "baroins_cli.core.y": {"baroins_cli.errors"}}
+    up = {m: [d for d in deps if not _in(d, NUMERICS + BELOW_NUMERICS)] for m, deps in g.items()}
+    assert up == {"baroins_cli.core.x": ["baroins_cli.config"], "baroins_cli.core.y": []}
