@@ -26,7 +26,8 @@ else:  # pragma: no cover
 
 from .core.models import NAMES as MODEL_NAMES
 from .errors import ConfigError
-from .estimate.params import CONFIG_KEY, default_of   # the noise keys' defaults: the table's
+from .estimate import params as _params
+from .estimate.params import default_of   # the noise keys' defaults: the parameter table's
 
 def _key(default: Any, help: str, valid: tuple | None = None):
     """One config key: its default, its help line (``baroins config show``) and, for a number,
@@ -479,7 +480,7 @@ def effective_config(cfg: Config, calib) -> Config:
         return cfg
     used: dict[str, dict[str, float]] = {}
     for name, e in calib.estimates.items():
-        if name in CONFIG_KEY and e.source != "config":
-            sec, key = CONFIG_KEY[name]
+        if name in _params.CONFIG_KEY and e.source != "config":
+            sec, key = _params.CONFIG_KEY[name]
             used.setdefault(sec, {})[key] = float(e.value)
     return replace(cfg, **{s: replace(getattr(cfg, s), **kv) for s, kv in used.items()})

@@ -24,8 +24,8 @@ def rts4(tr, par, Pinf, Xs, Ps, mode):
     beta = par[SM_BETA]
     omega = par[SM_OMEGA]
     alpha2 = par[SM_ALPHA2]
-    use_pp = par[SM_USE_PP] != 0.0
     has_qx = par[SM_HAS_QX] != 0.0
+    use_pp = par[SM_USE_PP] != 0.0
     NX = 4
     NI = 2
     m = t.shape[0]
@@ -576,8 +576,8 @@ def rts5(tr, par, Pinf, Xs, Ps, mode):
     beta = par[SM_BETA]
     omega = par[SM_OMEGA]
     alpha2 = par[SM_ALPHA2]
-    use_pp = par[SM_USE_PP] != 0.0
     has_qx = par[SM_HAS_QX] != 0.0
+    use_pp = par[SM_USE_PP] != 0.0
     NX = 5
     NI = 3
     m = t.shape[0]

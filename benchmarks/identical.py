@@ -4,6 +4,7 @@
     python benchmarks/identical.py record /tmp/base13     # run every case, keep outputs
     python benchmarks/identical.py check /tmp/base13      # run again into a temp folder, compare
     python benchmarks/identical.py record DIR --code /work/wt/base   # another checkout's code
+    python benchmarks/identical.py check /tmp/base13 --only copter_short   # the cases named so
 
 The cases (``cases()``):
 
@@ -147,10 +148,11 @@ def _which_code(code: Path | None) -> str:
     return out.stdout.strip()
 
 
-def _run_all(dest: Path, jobs: int, code: Path | None) -> dict[str, int]:
+def _run_all(dest: Path, jobs: int, code: Path | None, only: str | None = None) -> dict[str, int]:
     dest.mkdir(parents=True, exist_ok=True)
     print(f"code under test: {_which_code(code)}", file=sys.stderr)
-    todo = [(name, argv, dest / name, code) for name, argv in cases()]
+    todo = [(name, argv, dest / name, code) for name, argv in cases()
+            if only is None or only in name]
     with ThreadPoolExecutor(jobs) as pool:
         res = list(pool.map(lambda a: _run(*a), todo))
     codes = {}
@@ -162,9 +164,9 @@ def _run_all(dest: Path, jobs: int, code: Path | None) -> dict[str, int]:
     return codes
 
 
-def compare(base: Path, new: Path) -> list[str]:
+def compare(base: Path, new: Path, only: str | None = None) -> list[str]:
     diffs = []
-    for d in sorted(p for p in base.iterdir() if p.is_dir()):
+    for d in sorted(p for p in base.iterdir() if p.is_dir() and (only is None or only in p.name)):
         for name in FILES + ("exit_code.txt",):
             a, b = d / name, new / d.name / name
             if not a.exists() and not b.exists():
@@ -185,10 +187,14 @@ def compare(base: Path, new: Path) -> list[str]:
 
 
 def main(argv: list[str]) -> int:
-    code = None
+    code = only = None
     if "--code" in argv:
         i = argv.index("--code")
         code = Path(argv[i + 1]).resolve()
+        argv = argv[:i] + argv[i + 2:]
+    if "--only" in argv:
+        i = argv.index("--only")
+        only = argv[i + 1]
         argv = argv[:i] + argv[i + 2:]
     if len(argv) < 2 or argv[0] not in {"record", "check"}:
         print(__doc__)
@@ -200,9 +206,9 @@ def main(argv: list[str]) -> int:
         print(f"recorded {len([p for p in base.iterdir() if p.is_dir()])} runs in {base}")
         return 0
     with tempfile.TemporaryDirectory(prefix="identical-") as tmp:
-        _run_all(Path(tmp), jobs, code)
-        diffs = compare(base, Path(tmp))
-    n = len([p for p in base.iterdir() if p.is_dir()])
+        _run_all(Path(tmp), jobs, code, only)
+        diffs = compare(base, Path(tmp), only)
+    n = len([p for p in base.iterdir() if p.is_dir() and (only is None or only in p.name)])
     if diffs:
         print("\n".join(diffs))
         print(f"DIFFERENT: {len(diffs)} file(s) over {n} runs")

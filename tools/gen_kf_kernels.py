@@ -386,17 +386,18 @@ def rts{nx}(tr, par, Pinf, Xs, Ps, mode):
     recomputed as the filter did: Phi P^+_k Phi^T + Q (+ qx).  mode 0: Ps is (m, n, n); 1:
     (m, n, 1), the diagonal; 2: (m, n (n + 1) / 2, 1), the upper triangle row by row."""
     t, Xf, Xp, Pf, Pp, qx = tr
-    A = par[SM_A]
-    Sb = par[SM_SB]
-    beta = par[SM_BETA]
-    omega = par[SM_OMEGA]
-    alpha2 = par[SM_ALPHA2]
+{unpack}
     use_pp = par[SM_USE_PP] != 0.0
-    has_qx = par[SM_HAS_QX] != 0.0
     NX = {nx}
     NI = {ni}
     m = t.shape[0]
 '''
+
+
+#: the smoother's and the P^- kernel's parameters, unpacked from the SM_* vector
+SM_UNPACK = [f"{v} = par[SM_{k}]" for v, k in (("A", "A"), ("Sb", "SB"), ("beta", "BETA"),
+                                              ("omega", "OMEGA"), ("alpha2", "ALPHA2"))]
+SM_UNPACK.append("has_qx = par[SM_HAS_QX] != 0.0")
 
 
 def _ind(lines, n):
@@ -522,7 +523,7 @@ def gen_rts(nx, ni):
     body += ["            " + x for x in compute_next]
     body += ["        " + x for x in update]
     body += ["        if k > 0:"] + ["            " + x for x in rotate]
-    head = RTS_TEMPLATE.format(nx=nx, ni=ni)   # the body: below (pipelined)
+    head = RTS_TEMPLATE.format(nx=nx, ni=ni, unpack=_ind(SM_UNPACK, 4))   # the body: below
     return head + "\n".join(body) + "\n"
 
 
@@ -532,12 +533,7 @@ def pp{nx}(tr, par, Pinf, Pp):
     """P^- of every epoch from P^+ of the one before, as kf{nx} formed it (``tr`` a
     SmootherInputs, its Pp unused; ``par`` the SM_* vector)."""
     t, _, _, Pf, _, qx = tr
-    A = par[SM_A]
-    Sb = par[SM_SB]
-    beta = par[SM_BETA]
-    omega = par[SM_OMEGA]
-    alpha2 = par[SM_ALPHA2]
-    has_qx = par[SM_HAS_QX] != 0.0
+{unpack}
     NX = {nx}
     NI = {ni}
     m = t.shape[0]
@@ -557,7 +553,7 @@ def pp{nx}(tr, par, Pinf, Pp):
 def gen_pp(nx, ni):
     init_zero = _zero_phi_q(nx, ni)
     return PP_TEMPLATE.format(
-        nx=nx, ni=ni, init_zero=_ind(init_zero, 4),
+        nx=nx, ni=ni, init_zero=_ind(init_zero, 4), unpack=_ind(SM_UNPACK, 4),
         pp0=_ind([f"Pp[0, {r}, {c}] = Pf[0, {ui(r, c, nx)}]" for r in range(nx)
                   for c in range(nx)], 4),
         table=_ind(lines_table(nx, ni, "", "dtk", True), 8),

@@ -32,7 +32,7 @@ from ._common import echo_json, input_format_option, json_option, reader_format,
 @json_option
 @input_format_option
 @with_formats
-def command(paths, outdir, config, jobs, junit, scheduler, force, do_fit, max_rms,
+def command(paths, *, outdir, config, jobs, junit, scheduler, force, do_fit, max_rms,
             max_rejected_share, nis_band, plots, quiet, as_json, input_format):
     """Run fuse (and fit with --fit) on every log in PATHS, in parallel.
 

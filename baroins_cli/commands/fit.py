@@ -44,8 +44,8 @@ def _parse_window(value):
 @input_format_option
 @quiet_option
 @verbose_option
-def command(log, config_path, out_toml, method, start_s, end_s, segment, first_order, detrend,
-            max_lag_s, stationary, as_json, plot, input_format, quiet, verbose):
+def command(log, *, config_path, out_toml, method, start_s, end_s, segment, first_order,
+            detrend, max_lag_s, stationary, as_json, plot, input_format, quiet, verbose):
     """Estimate the barometer error model (sigma2, beta, omega of the autocorrelation
     phi(tau) = sigma2 exp(-beta|tau|) cos(omega tau), plus white noise), the baro scale factor
     and the accelerometer noise PSD A the filter needs from LOG, ideally with a reference

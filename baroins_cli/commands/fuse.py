@@ -35,8 +35,8 @@ from ._common import (Progress, echo_json, input_format_option, json_option, pri
 @json_option
 @quiet_option
 @verbose_option
-def command(log, config, outdir, model, no_smooth, no_plots, report, fmt, start_s, end_s, compare,
-            input_format, as_json, quiet, verbose):
+def command(log, *, config, outdir, model, no_smooth, no_plots, report, fmt, start_s, end_s,
+            compare, input_format, as_json, quiet, verbose):
     """Run the baro-inertial Kalman filter over LOG and write the fused altitude and reports.
 
     Options given here override the config file.  LOG may be gzip/xz/bzip2 compressed, or -

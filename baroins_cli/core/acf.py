@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-Z95 = 1.959963984540054
+from .stats import Z95
 GLS_MIN_SPAN = 20.0     # record length in correlation times (n dt beta) for the GLS stage
 
 

@@ -130,7 +130,26 @@ def baro_error(t_baro_s, alt_baro_m, t_ref_s, alt_ref_m, *, max_gap_s: float = 1
         notes.append(f"{n_gap} baro samples outside the reference or in its gaps were not used")
     ok &= in_ref
     e = ab - ref_on_baro
-    # baro spacing: cut wherever it is irregular
+    idx, seg, dt = _segments(tb, ok, min_segment, notes)
+    t = tb[idx]
+    err = e[idx]
+    offset = float(err.mean()) if len(err) else 0.0
+    slope = 0.0
+    if detrend and len(err) >= 2:
+        slope, icpt = np.polyfit(t - t.mean(), err, 1)
+        err = err - (icpt + slope * (t - t.mean()))
+        offset = float(icpt)
+        slope = float(slope)
+    else:
+        err = err - offset
+    return ErrorSeries(t_s=t, err_m=err, seg_id=np.asarray(seg, dtype=int), dt_s=dt,
+                       datum_offset_m=offset, trend_m_per_s=slope, notes=notes)
+
+
+def _segments(tb, ok, min_segment: int, notes):
+    """(the usable samples' indices, their segment ids 0..k-1, the baro spacing): a segment
+    ends wherever the baro spacing is irregular or a sample is unusable; segments shorter
+    than min_segment are dropped (noted)."""
     dtb = np.diff(tb)
     pos = dtb[dtb > 0]
     dt = float(np.median(pos)) if len(pos) else float("nan")
@@ -152,19 +171,7 @@ def baro_error(t_baro_s, alt_baro_m, t_ref_s, alt_ref_m, *, max_gap_s: float = 1
         idx, seg = idx[good], seg[good]
         # renumber 0..k-1
         _, seg = np.unique(seg, return_inverse=True)
-    t = tb[idx]
-    err = e[idx]
-    offset = float(err.mean()) if len(err) else 0.0
-    slope = 0.0
-    if detrend and len(err) >= 2:
-        slope, icpt = np.polyfit(t - t.mean(), err, 1)
-        err = err - (icpt + slope * (t - t.mean()))
-        offset = float(icpt)
-        slope = float(slope)
-    else:
-        err = err - offset
-    return ErrorSeries(t_s=t, err_m=err, seg_id=np.asarray(seg, dtype=int), dt_s=dt,
-                       datum_offset_m=offset, trend_m_per_s=slope, notes=notes)
+    return idx, seg, dt
 
 
 # ----------------------------------------------------------------------------- segmentation

@@ -70,12 +70,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .gauss_markov import GaussMarkov2, baro_pinf, van_loan
-from .models import BIAS_STATES, PAPER_STATES, ModelSpec, model_spec  # noqa: F401
-STATE_UNITS = {"dh_ins": "m", "dv_ins": "mps", "b_acc": "mps2", "dh_baro": "m",
-               "dhdot_baro": "mps"}
-# units of P diagonal and of K per state, for column names
-VAR_UNITS = {"m": "m2", "mps": "m2ps2", "mps2": "m2ps4"}
-GAIN_UNITS = {"m": "", "mps": "_per_s", "mps2": "_per_s2"}
+from .models import ModelSpec, column_names, model_spec
 
 
 @dataclass(frozen=True)
@@ -186,12 +181,7 @@ class FilterModel:
 
     def column_names(self) -> tuple[list[str], list[str]]:
         """(covariance.csv names, gains.csv names) of the states, e.g. P_dh_ins_m2, K_dv_ins_per_s."""
-        pc, kc = [], []
-        for s in self.state_names:
-            u = STATE_UNITS[s]
-            pc.append(f"P_{s}_{VAR_UNITS[u]}")
-            kc.append(f"K_{s}{GAIN_UNITS[u]}")
-        return pc, kc
+        return column_names(self.state_names)
 
 
 def ins_phi_q(dt, nx, ni, A, Sb, Phi, Q):

@@ -24,11 +24,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._jit import njit
-
 from ._nb import gm2_discretize
 from .gauss_markov import GaussMarkov2
-
-Z95 = 1.959963984540054
+from .stats import Z95
 
 
 @njit(cache=True)
@@ -175,6 +173,102 @@ def _hessian(f, x, h):
     return H
 
 
+def _stacked(segments, demean: bool):
+    """(the segments end to end, their starts, their ends), the common mean removed."""
+    segs = [np.asarray(s, dtype=float) for s in segments if len(s) > 0]
+    y = np.concatenate(segs)
+    if demean:
+        y = y - y.mean()
+    lens = np.array([len(s) for s in segs], dtype=np.int64)
+    ends = np.cumsum(lens)
+    return y, ends - lens, ends
+
+
+def _start_and_bounds(y, dt_s: float, start, first_order: bool):
+    """(x0, bounds) in log-parameters: the start with non-positive entries replaced by sane
+    values, bounds that keep the optimiser inside physically meaningful values."""
+    n = int(len(y))
+    var_y = float(np.var(y)) if n > 1 else 1.0
+    s2, b, om, r = start
+    s2 = s2 if s2 > 0 else 0.5 * var_y
+    b = b if b > 0 else 0.1
+    r = r if r > 0 else max(0.05 * var_y, 1e-12)
+    om = om if om > 0 else 0.5 * b
+    span = max(n * dt_s, dt_s)
+    if first_order:
+        x0 = np.log([s2, b, r])
+    else:
+        x0 = np.log([s2, b, om, r])
+    lo_b, hi_b = np.log(1e-3 / span), np.log(10.0 / dt_s)
+    bounds = [(np.log(var_y * 1e-8 + 1e-300), np.log(var_y * 1e3 + 1e-300)), (lo_b, hi_b)]
+    if not first_order:
+        bounds.append((np.log(1e-4 / span), np.log(np.pi / dt_s)))
+    bounds.append((np.log(var_y * 1e-10 + 1e-300), np.log(var_y * 1e3 + 1e-300)))
+    x0 = np.clip(x0, [bd[0] for bd in bounds], [bd[1] for bd in bounds])
+    return x0, bounds
+
+
+def _unpack(x, first_order: bool):
+    """(sigma2, beta, omega, white variance) of log-parameters x."""
+    e = np.exp(x)
+    if first_order:
+        return e[0], e[1], 0.0, e[2]
+    return e[0], e[1], e[2], e[3]
+
+
+def _minimise(nll, x0, bounds):
+    """L-BFGS-B, polished with Nelder-Mead when it stopped on a flat patch: (result, x)."""
+    from scipy.optimize import minimize
+
+    sol = minimize(nll, x0, method="L-BFGS-B", bounds=bounds,
+                   options={"maxiter": 400, "ftol": 1e-13, "gtol": 1e-7, "eps": 1e-6})
+    x = sol.x
+    if not sol.success:
+        sol2 = minimize(nll, x, method="Nelder-Mead",
+                        options={"xatol": 1e-7, "fatol": 1e-7, "maxiter": 2000})
+        if sol2.fun <= sol.fun:
+            sol, x = sol2, sol2.x
+    return sol, x
+
+
+def _covariance(H, notes):
+    """The log-parameters' covariance (pinv where the information is singular, noted)."""
+    try:
+        cov_log = np.linalg.inv(H)
+        if not np.all(np.isfinite(cov_log)) or np.any(np.diag(cov_log) <= 0):
+            raise np.linalg.LinAlgError
+    except np.linalg.LinAlgError:
+        cov_log = np.linalg.pinv(H)
+        notes.append("observed information is singular: some parameter is not identified; "
+                     "intervals are unreliable")
+    return cov_log
+
+
+def _intervals(p, x, bounds, se_log, first_order: bool, notes):
+    """(ci, se, at_bound) of each parameter: 95 % intervals in log coordinates, none for one
+    at the edge of the search range or with an unbounded sd."""
+    names = ["sigma2_m2", "beta_per_s"] + ([] if first_order else ["omega_rad_per_s"]) + ["white_var_m2"]
+    at_bound = [nm for i, nm in enumerate(names)
+                if min(x[i] - bounds[i][0], bounds[i][1] - x[i]) < 1e-3]
+    if at_bound:
+        notes.append(f"{', '.join(at_bound)} at the edge of the search range (not identified "
+                     f"by this record): no interval for it")
+    vals = {"sigma2_m2": p[0], "beta_per_s": p[1], "omega_rad_per_s": p[2], "white_var_m2": p[3]}
+    ci, se = {}, {}
+    for i, nm in enumerate(names):
+        v = vals[nm]
+        if nm in at_bound or not np.isfinite(se_log[i]) or se_log[i] > 50:
+            ci[nm] = (0.0, float("nan")) if nm != "beta_per_s" else (float("nan"), float("nan"))
+            se[nm] = float("nan")
+            continue
+        ci[nm] = (float(v * np.exp(-Z95 * se_log[i])), float(v * np.exp(Z95 * se_log[i])))
+        se[nm] = float(v * se_log[i])
+    if first_order:
+        ci["omega_rad_per_s"] = (0.0, 0.0)
+        se["omega_rad_per_s"] = 0.0
+    return ci, se, at_bound
+
+
 def fit_mle(segments, dt_s: float, start: tuple[float, float, float, float], *,
             first_order: bool = False, demean: bool = True) -> MleFit:
     """Maximise the innovations likelihood over log-parameters.
@@ -196,96 +290,30 @@ def fit_mle(segments, dt_s: float, start: tuple[float, float, float, float], *,
     -------
     MleFit
     """
-    from scipy.optimize import minimize
-
-    segs = [np.asarray(s, dtype=float) for s in segments if len(s) > 0]
-    y = np.concatenate(segs)
-    if demean:
-        y = y - y.mean()
-    lens = np.array([len(s) for s in segs], dtype=np.int64)
-    ends = np.cumsum(lens)
-    starts = ends - lens
-    n = int(len(y))
-    var_y = float(np.var(y)) if n > 1 else 1.0
-    s2, b, om, r = start
-    s2 = s2 if s2 > 0 else 0.5 * var_y
-    b = b if b > 0 else 0.1
-    r = r if r > 0 else max(0.05 * var_y, 1e-12)
-    om = om if om > 0 else 0.5 * b
-    # log-params; bounds keep the optimiser inside physically meaningful values
-    span = max(n * dt_s, dt_s)
-    if first_order:
-        x0 = np.log([s2, b, r])
-    else:
-        x0 = np.log([s2, b, om, r])
-    lo_b, hi_b = np.log(1e-3 / span), np.log(10.0 / dt_s)
-    bounds = [(np.log(var_y * 1e-8 + 1e-300), np.log(var_y * 1e3 + 1e-300)), (lo_b, hi_b)]
-    if not first_order:
-        bounds.append((np.log(1e-4 / span), np.log(np.pi / dt_s)))
-    bounds.append((np.log(var_y * 1e-10 + 1e-300), np.log(var_y * 1e3 + 1e-300)))
-    x0 = np.clip(x0, [bd[0] for bd in bounds], [bd[1] for bd in bounds])
+    y, starts, ends = _stacked(segments, demean)
+    x0, bounds = _start_and_bounds(y, dt_s, start, first_order)
     evals = [0]
-
-    def unpack(x):
-        e = np.exp(x)
-        if first_order:
-            return e[0], e[1], 0.0, e[2]
-        return e[0], e[1], e[2], e[3]
 
     def nll(x):
         evals[0] += 1
-        p = unpack(x)
+        p = _unpack(x, first_order)
         try:
             v = -loglik(y, starts, ends, p[0], p[1], p[2], p[3], dt_s)
         except (ValueError, np.linalg.LinAlgError, ZeroDivisionError):
             return 1e300
         return v if np.isfinite(v) else 1e300
 
-    sol = minimize(nll, x0, method="L-BFGS-B", bounds=bounds,
-                   options={"maxiter": 400, "ftol": 1e-13, "gtol": 1e-7, "eps": 1e-6})
-    x = sol.x
-    # polish with Nelder-Mead when L-BFGS-B stopped on a flat patch
-    if not sol.success:
-        sol2 = minimize(nll, x, method="Nelder-Mead",
-                        options={"xatol": 1e-7, "fatol": 1e-7, "maxiter": 2000})
-        if sol2.fun <= sol.fun:
-            sol, x = sol2, sol2.x
+    sol, x = _minimise(nll, x0, bounds)
     f_opt = float(nll(x))
     H = _hessian(nll, x, np.full(len(x), 2e-3))
     notes = []
-    try:
-        cov_log = np.linalg.inv(H)
-        if not np.all(np.isfinite(cov_log)) or np.any(np.diag(cov_log) <= 0):
-            raise np.linalg.LinAlgError
-    except np.linalg.LinAlgError:
-        cov_log = np.linalg.pinv(H)
-        notes.append("observed information is singular: some parameter is not identified; "
-                     "intervals are unreliable")
+    cov_log = _covariance(H, notes)
     se_log = np.sqrt(np.clip(np.diag(cov_log), 0.0, None))
-    p = unpack(x)
-    names_all = ["sigma2_m2", "beta_per_s"] + ([] if first_order else ["omega_rad_per_s"]) + ["white_var_m2"]
-    at_bound = [nm for i, nm in enumerate(names_all)
-                if min(x[i] - bounds[i][0], bounds[i][1] - x[i]) < 1e-3]
-    if at_bound:
-        notes.append(f"{', '.join(at_bound)} at the edge of the search range (not identified "
-                     f"by this record): no interval for it")
-    names = ["sigma2_m2", "beta_per_s"] + ([] if first_order else ["omega_rad_per_s"]) + ["white_var_m2"]
-    vals = {"sigma2_m2": p[0], "beta_per_s": p[1], "omega_rad_per_s": p[2], "white_var_m2": p[3]}
-    ci, se = {}, {}
-    for i, nm in enumerate(names):
-        v = vals[nm]
-        if nm in at_bound or not np.isfinite(se_log[i]) or se_log[i] > 50:
-            ci[nm] = (0.0, float("nan")) if nm != "beta_per_s" else (float("nan"), float("nan"))
-            se[nm] = float("nan")
-            continue
-        ci[nm] = (float(v * np.exp(-Z95 * se_log[i])), float(v * np.exp(Z95 * se_log[i])))
-        se[nm] = float(v * se_log[i])
-    if first_order:
-        ci["omega_rad_per_s"] = (0.0, 0.0)
-        se["omega_rad_per_s"] = 0.0
+    p = _unpack(x, first_order)
+    ci, se, at_bound = _intervals(p, x, bounds, se_log, first_order, notes)
     k = len(x)
     return MleFit(sigma2_m2=float(p[0]), beta_per_s=float(p[1]), omega_rad_per_s=float(p[2]),
                   white_var_m2=float(p[3]), loglik=-f_opt, aic=2 * f_opt + 2 * k,
-                  first_order=first_order, cov_log=cov_log, ci=ci, se=se, n_samples=n,
+                  first_order=first_order, cov_log=cov_log, ci=ci, se=se, n_samples=int(len(y)),
                   n_evals=evals[0], converged=bool(sol.success), message=str(sol.message),
                   notes=notes, at_bound=tuple(at_bound))

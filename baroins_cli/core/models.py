@@ -1,9 +1,10 @@
 """The filter models, in one table: what config validation, ``--model``'s choices, the
-kernel layout, smoothing and ``--compare`` read.
+state layout (estimate/layout.py), smoothing and ``--compare`` read.
 
-Adding a model is one entry in ``MODELS`` (plus whatever new numerics it needs); see
-docs/EXTENDING.md.  This module imports nothing heavy: the command line builds its choices
-from it.
+Adding a model is one entry in ``MODELS`` (plus whatever new numerics it needs); a model
+with a new random-walk state names it in ``walks`` (its PSD a row of the parameter table,
+estimate/params.py) and its unit here: see docs/EXTENDING.md.  This module imports nothing
+heavy: the command line builds its choices from it.
 """
 from __future__ import annotations
 
@@ -12,6 +13,23 @@ from dataclasses import dataclass
 #: error states [altitude, speed, baro error (2)] and with the accelerometer bias
 PAPER_STATES = ("dh_ins", "dv_ins", "dh_baro", "dhdot_baro")
 BIAS_STATES = ("dh_ins", "dv_ins", "b_acc", "dh_baro", "dhdot_baro")
+
+#: the unit of each state (covariance.csv's and gains.csv's column names follow from it)
+STATE_UNITS = {"dh_ins": "m", "dv_ins": "mps", "b_acc": "mps2", "dh_baro": "m",
+               "dhdot_baro": "mps"}
+#: units of a P diagonal and of a gain, by the state's unit
+VAR_UNITS = {"m": "m2", "mps": "m2ps2", "mps2": "m2ps4"}
+GAIN_UNITS = {"m": "", "mps": "_per_s", "mps2": "_per_s2"}
+
+
+@dataclass(frozen=True)
+class Walk:
+    """A random-walk state after the baro error pair (x' = w, PSD the parameter ``psd``):
+    ``on_baro`` -- it adds to the baro measurement (a slow baro offset)."""
+
+    name: str
+    psd: str
+    on_baro: bool = True
 
 
 @dataclass(frozen=True)
@@ -33,6 +51,8 @@ class ModelSpec:
     smoothable : bool
         RTS smoothing applies (``filter.smooth`` is honoured); False: always causal (a
         fixed-gain loop has no covariances to smooth with).
+    walks : tuple of Walk
+        Random-walk states after the baro error pair (the engine's models only).
     """
 
     name: str
@@ -40,10 +60,11 @@ class ModelSpec:
     with_bias: bool
     fixed_gains: bool = False
     smoothable: bool = True
+    walks: tuple = ()
 
     @property
     def states(self) -> tuple[str, ...]:
-        return BIAS_STATES if self.with_bias else PAPER_STATES
+        return (BIAS_STATES if self.with_bias else PAPER_STATES) + tuple(w.name for w in self.walks)
 
     @property
     def n_states(self) -> int:
@@ -68,6 +89,16 @@ MODELS: tuple[ModelSpec, ...] = (
 NAMES: tuple[str, ...] = tuple(m.name for m in MODELS)
 
 _BY_NAME = {m.name: m for m in MODELS}
+
+
+def column_names(states) -> tuple[list[str], list[str]]:
+    """(covariance.csv names, gains.csv names) of the states, e.g. P_dh_ins_m2, K_dv_ins_per_s."""
+    pc, kc = [], []
+    for s in states:
+        u = STATE_UNITS[s]
+        pc.append(f"P_{s}_{VAR_UNITS[u]}")
+        kc.append(f"K_{s}{GAIN_UNITS[u]}")
+    return pc, kc
 
 
 def model_spec(name: str) -> ModelSpec:

@@ -25,3 +25,14 @@ def gate_threshold(p: float) -> float:
     if not (0.0 < p < 1.0):
         return math.inf
     return chi2_ppf(p, 1)
+
+
+#: the normal distribution's 97.5 % point (the 95 % interval's half-width in sd).  Three
+#: roundings of it are in use; each is kept as it is (outputs are compared byte for byte
+#: across refactorings), named here once:
+Z95 = 1.959963984540054      # exact: fit's ACF and error-series MLE intervals (core/)
+Z95_2DP = 1.96               # the identification's intervals (estimate/intervals.py)
+Z95_6DP = 1.959964           # the profile likelihood's signed root at an interval's end
+#: half the 95 % point of chi2(1) (1.96^2 / 2 to two decimals): the likelihood drop at a
+#: 95 % interval's end
+CHI2_95_HALF = 1.92

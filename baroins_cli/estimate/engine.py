@@ -57,10 +57,10 @@ _REANCHORED = int(Status.REANCHORED)
 _SKIPPED = int(Status.SKIPPED)
 _DEWEIGHTED = int(Status.DEWEIGHTED)
 
-#: the parameter vector of a pass (pack_params): indices
+#: the parameter vector of a pass (pack_params): indices; from PAR_Q0 on, the PSD of each
+#: random-walk state in state order (the model's walks, then the reference datum's)
 (PAR_A, PAR_SB, PAR_BETA, PAR_OMEGA, PAR_SIGMA2, PAR_R, PAR_SCALE, PAR_PIVOT, PAR_R_REF,
- PAR_Q_REF, PAR_GATE, PAR_MAX_REJECT, PAR_HUBER) = range(13)
-N_PAR = 13
+ PAR_GATE, PAR_MAX_REJECT, PAR_HUBER, PAR_Q0) = range(13)
 
 
 class EpochArrays(NamedTuple):
@@ -128,7 +128,8 @@ def ground_effect_r_mult(z_m, band_m: float, skip: bool, scale: float) -> np.nda
 # ------------------------------------------------------------------------------ the pass
 @njit(cache=True)
 def _transition(dt, ni, nx, par, Phi, Q, tmp):
-    """(Phi, Q) over dt into Phi, Q: the INS block, the baro pair, the datum's random walk."""
+    """(Phi, Q) over dt into Phi, Q: the INS block, the baro pair, the random walks (the
+    model's, the reference datum's)."""
     A = par[PAR_A]
     ins_phi_q(dt, nx, ni, A, par[PAR_SB], Phi, Q)
     _baro_phi_q(dt, par[PAR_BETA], par[PAR_OMEGA], par[PAR_SIGMA2], tmp)
@@ -140,9 +141,9 @@ def _transition(dt, ni, nx, par, Phi, Q, tmp):
     Q[ni, ni + 1] = tmp[5]
     Q[ni + 1, ni] = tmp[5]
     Q[ni + 1, ni + 1] = tmp[6]
-    if nx > ni + 2:                      # reference datum: a random walk
-        Phi[ni + 2, ni + 2] = 1.0
-        Q[ni + 2, ni + 2] = par[PAR_Q_REF] * dt
+    for j in range(ni + 2, nx):          # the random walks
+        Phi[j, j] = 1.0
+        Q[j, j] = par[PAR_Q0 + j - (ni + 2)] * dt
 
 
 @njit(cache=True, inline="always")
@@ -256,15 +257,21 @@ def _predict(x, P, Phi, Q, ep, k, ni, nx, d, w):
 
 
 @njit(cache=True, inline="always")
-def _baro_ph(P, ph, s, ni, nx):
-    """ph = P H^T of the baro measurement, H = [s, 0, (0), 1, 0, (0)]; returns H P H^T."""
+def _baro_ph(P, ph, s, ni, nx, nbw):
+    """ph = P H^T of the baro measurement, H = [s, 0, (0), 1, 0, (1 on each of the nbw walks
+    on the baro), (0)]; returns H P H^T."""
     for r in range(nx):
         ph[r] = s * P[r, 0] + P[r, ni]
-    return s * ph[0] + ph[ni]
+        for i in range(ni + 2, ni + 2 + nbw):
+            ph[r] += P[r, i]
+    hph = s * ph[0] + ph[ni]
+    for i in range(ni + 2, ni + 2 + nbw):
+        hph += ph[i]
+    return hph
 
 
 @njit(cache=True, inline="always")
-def _baro_innovation(x, P, ep, k, par, ph, gate, ni, nx):
+def _baro_innovation(x, P, ep, k, par, ph, gate, ni, nx, nbw):
     """The baro innovation at epoch k under the fault policy: (nu, S, NIS, status), ph its
     P H^T; ``gate`` holds [outliers in a row, their duration] between epochs.  A re-anchoring
     inflates P before the update (see the module doc)."""
@@ -274,9 +281,11 @@ def _baro_innovation(x, P, ep, k, par, ph, gate, ni, nx):
     rm = ep.rmul[k]
     dtk = ep.dt[k]
     pred = z0 + s * (x[0] - z0) + x[ni]
+    for i in range(ni + 2, ni + 2 + nbw):
+        pred += x[i]
     nu = ep.z[k] - pred
     Rk = R * rm if rm > 0 else R
-    Sk = _baro_ph(P, ph, s, ni, nx) + Rk
+    Sk = _baro_ph(P, ph, s, ni, nx, nbw) + Rk
     nis = nu * nu / Sk
     status = _OK
     if rm < 0:
@@ -290,7 +299,7 @@ def _baro_innovation(x, P, ep, k, par, ph, gate, ni, nx):
             vr = nu / max(gate[1], dtk)
             P[0, 0] += nu * nu
             P[1, 1] += vr * vr
-            Sk = _baro_ph(P, ph, s, ni, nx) + Rk
+            Sk = _baro_ph(P, ph, s, ni, nx, nbw) + Rk
             nis = nu * nu / Sk
             status = _REANCHORED
             gate[0] = 0.0
@@ -338,8 +347,9 @@ def _store(out, k, x, P, prior):
             PP[k, r, c] = P[r, c]
 
 
-def _kf_kernel(ni: int, nx: int):
-    """The pass compiled for one state layout: ni INS states, nx in all (closure constants).
+def _kf_kernel(ni: int, nx: int, nbw: int):
+    """The pass compiled for one state layout: ni INS states, nx in all, nbw random walks on
+    the baro after the baro pair (closure constants).
     With the sizes known numba unrolls the small matrix loops, ~2x faster than one kernel
     taking them as arguments; the arithmetic is that of the generic loops, operation for
     operation (no fast-math), so the results are the same to the bit."""
@@ -372,7 +382,7 @@ def _kf_kernel(ni: int, nx: int):
                     slot = _cached_transition(d, ni, nx, par, keys, PhiT, QT, bits, tmp)
                     dt_last = d
                 _predict(x, P, PhiT[slot], QT[slot], ep, k, ni, nx, d, kg)
-            nu, Sk, nis, status = _baro_innovation(x, P, ep, k, par, ph, gate, ni, nx)
+            nu, Sk, nis, status = _baro_innovation(x, P, ep, k, par, ph, gate, ni, nx, nbw)
             if store:
                 _store(out, k, x, P, True)
                 out.nu[k] = nu if k > 0 else np.nan
@@ -397,11 +407,29 @@ def _kf_kernel(ni: int, nx: int):
     return _kf
 
 
-#: (ni, nx) -> the pass for that layout: no bias / bias, no reference / reference
-_KF = {(ni, nx): _kf_kernel(ni, nx) for ni in (2, 3) for nx in (ni + 2, ni + 3)}
+#: StateLayout.kernel_key -> the pass for that layout (the paper's models, with and without
+#: the reference datum, made at import; others on first use)
+_KF = {(ni, nx, 0): _kf_kernel(ni, nx, 0) for ni in (2, 3) for nx in (ni + 2, ni + 3)}
+
+
+def _kf_for(key):
+    if key not in _KF:
+        _KF[key] = _kf_kernel(*key)
+    return _KF[key]
 
 
 # ------------------------------------------------------------------------------ the smoother
+@njit(cache=True, inline="always")
+def _matmul(A, B, out, nx):
+    """out = A B (nx x nx), each entry summed over q in order."""
+    for r in range(nx):
+        for c in range(nx):
+            acc = 0.0
+            for q in range(nx):
+                acc += A[r, q] * B[q, c]
+            out[r, c] = acc
+
+
 @njit(cache=True, inline="always")
 def _rts_gain(Pf, Pp, Phi, C, work, nx):
     """C = Pf Phi^T Pp^{-1} (``work`` = (B, L, y) scratch).  Pp by a small Cholesky in place of
@@ -410,12 +438,7 @@ def _rts_gain(Pf, Pp, Phi, C, work, nx):
     pseudo-inverse)."""
     B, L, y = work
     # B = Pf Phi^T  (n x n);  C = B Pp^{-1}  ->  C^T = Pp^{-1} B^T (Pp symmetric)
-    for r in range(nx):
-        for c in range(nx):
-            acc = 0.0
-            for q in range(nx):
-                acc += Pf[r, q] * Phi[c, q]
-            B[r, c] = acc
+    _matmul(Pf, Phi.T, B, nx)
     for r in range(nx):
         for c in range(r + 1):
             acc = Pp[r, c]
@@ -465,12 +488,7 @@ def _rts_step(tr, k, C, Xs, Ps, work, nx):
     for r in range(nx):
         for c in range(nx):
             dP[r, c] = Ps[k + 1, r, c] - tr.Pp[k + 1, r, c]
-    for r in range(nx):
-        for c in range(nx):
-            acc = 0.0
-            for q in range(nx):
-                acc += C[r, q] * dP[q, c]
-            B[r, c] = acc
+    _matmul(C, dP, B, nx)
     for r in range(nx):
         for c in range(r, nx):
             acc = tr.Pf[k, r, c]
@@ -543,7 +561,13 @@ def _rts_kernel(ni: int, nx: int):
     return _rts
 
 
-_RTS = {(ni, nx): _rts_kernel(ni, nx) for ni, nx in _KF}
+_RTS = {(ni, nx): _rts_kernel(ni, nx) for ni, nx, _ in _KF}
+
+
+def _rts_for(ni: int, nx: int):
+    if (ni, nx) not in _RTS:
+        _RTS[(ni, nx)] = _rts_kernel(ni, nx)
+    return _RTS[(ni, nx)]
 
 
 # ------------------------------------------------------------------------------ public pieces
@@ -592,18 +616,20 @@ class Epochs:
 
 
 def baro_offset(regressors: dict | None, p) -> np.ndarray | None:
-    """The baro altitude error the parameter table's terms make at each epoch with their values
-    in NoiseParams ``p`` (m), or None when no term applies (no regressors, or all of them
-    at their neutral value)."""
-    from .params import PARAMS
+    """The baro altitude error the parameter table's terms make at each epoch with their rows'
+    values in NoiseParams ``p`` (m), or None when no term applies (no regressors; a term
+    whose rows are all at their neutral value, or whose regressors this log lacks, is left
+    out)."""
+    from . import params as T
 
     if not regressors:
         return None
     off = None
-    for row in PARAMS:
-        if row.term is None or getattr(p, row.name) == row.neutral:
+    for term in T.terms():
+        if not term.available(regressors) or all(getattr(p, r.name) == r.neutral
+                                                 for r in T.rows_of(term)):
             continue
-        t = row.term(regressors, getattr(p, row.name))
+        t = np.asarray(term.offset(regressors, p), float)
         off = t if off is None else off + t
     return off
 
@@ -624,8 +650,8 @@ def initial(ep: Epochs, p, prior: Prior, layout: StateLayout, ref_z0: float | No
     ``layout`` without its reference datum; ``ref_z0`` the first reference sample (the datum
     follows) or None."""
     ni = layout.n_ins
-    nx = ni + 2 + (ref_z0 is not None)
-    z0 = float(ep.z_m[0])
+    nx = len(layout.states) + (ref_z0 is not None)     # (the walks start at 0, known)
+    z0 = float(ep.measured(p)[0])
     zp = ep.pivot
     x = np.zeros(nx)
     x[0] = zp + (z0 - zp) / p.scale
@@ -695,8 +721,10 @@ class Reference:
 def pack_params(p, layout: StateLayout, policy: Policy, pivot: float,
                 with_ref: bool) -> np.ndarray:
     """The parameter vector of a pass (``PAR_*``): NoiseParams ``p`` (the bias walk 0 without
-    the bias state; the reference's noise ones without a reference), the pivot, the policy."""
-    par = np.empty(N_PAR)
+    the bias state; the reference's noise ones without a reference), the pivot, the policy,
+    the walks' PSDs."""
+    walks = layout.walk_psds
+    par = np.empty(PAR_Q0 + len(walks) + 1)
     par[PAR_A] = p.accel_psd_m2_per_s3
     par[PAR_SB] = p.bias_psd_m2_per_s5 if layout.with_bias else 0.0
     par[PAR_BETA] = p.beta_per_s
@@ -706,10 +734,12 @@ def pack_params(p, layout: StateLayout, policy: Policy, pivot: float,
     par[PAR_SCALE] = p.scale
     par[PAR_PIVOT] = pivot
     par[PAR_R_REF] = p.ref_white_std_m ** 2 if with_ref else 1.0
-    par[PAR_Q_REF] = p.ref_rw_psd_m2_per_s if with_ref else 0.0
     par[PAR_GATE] = policy.gate_nis
     par[PAR_MAX_REJECT] = policy.max_reject
     par[PAR_HUBER] = policy.huber_nis
+    for i, name in enumerate(walks):
+        par[PAR_Q0 + i] = getattr(p, name)
+    par[PAR_Q0 + len(walks)] = p.ref_rw_psd_m2_per_s if with_ref else 0.0
     return par
 
 
@@ -732,7 +762,7 @@ def loglik(ep: Epochs, p, prior: Prior, layout: StateLayout, policy: Policy,
     x0, P0 = initial(ep, p, prior, layout, float(ref.z_m[0]) if has_ref else None)
     r = ref if has_ref else Reference.empty()
     par = pack_params(p, layout, policy, ep.pivot, True)
-    kf = _KF[(layout.n_ins, len(x0))]
+    kf = _kf_for(layout.with_reference(has_ref).kernel_key)
     return float(kf(ep.arrays(p), x0, P0, par, r.arrays(p.ref_delay_s), _no_track(), False))
 
 
@@ -766,13 +796,13 @@ def run(ep: Epochs, p, prior: Prior, layout: StateLayout, policy: Policy,
                       np.empty((m, nx, nx)), np.empty((m, nx)), np.empty(m), np.empty(m),
                       np.zeros(m, np.int8))
     par = pack_params(p, layout, policy, ep.pivot, False)
-    key = (layout.n_ins, nx)
-    _KF[key](ep.arrays(p), x0, P0, par, Reference.empty().arrays(0.0), out, True)
+    lay = layout.with_reference(False)
+    _kf_for(lay.kernel_key)(ep.arrays(p), x0, P0, par, Reference.empty().arrays(0.0), out, True)
     Xs = Ps = None
     if smooth and m >= 2:
         Xs, Ps = np.empty((m, nx)), np.empty((m, nx, nx))
         sum_hh = np.zeros(1)
-        _RTS[key](ep.dt_s, par, out, Xs, Ps, sum_hh)
+        _rts_for(lay.n_ins, nx)(ep.dt_s, par, out, Xs, Ps, sum_hh)
         cov_sum = float(sum_hh[0])
     elif smooth:
         Xs, Ps = out.Xf.copy(), out.Pf.copy()

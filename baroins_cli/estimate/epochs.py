@@ -306,6 +306,22 @@ class RunInputs:
     regressors: dict | None = None
 
 
+def regressors_for(inputs, tau, z) -> dict | None:
+    """The baro regressors the parameter table's terms read (estimate/params.Term), built from
+    the aligned inputs on the epochs ``tau`` (baro ``z``): name -> (m,) array; those the log
+    lacks left out; None when no term has any."""
+    from . import params as T
+
+    regs = {}
+    for term in T.terms():
+        for name, build in term.regressors.items():
+            if name not in regs:
+                v = build(inputs, tau, z)
+                if v is not None:
+                    regs[name] = np.asarray(v, float)
+    return regs or None
+
+
 def build_epochs(ri: RunInputs, idx: np.ndarray, p, pivot_m: float | None = None) -> Epochs:
     """The Epochs of the epoch indices idx (increasing, one run), the scale pivoting at
     ``pivot_m`` (None: the run's first baro sample); ``p`` (NoiseParams) for the initial

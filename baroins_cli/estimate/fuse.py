@@ -20,7 +20,7 @@ from ..core.models import model_spec
 from ..core.status import Status
 from ..errors import InputError
 from .engine import Policy, Prior, ground_effect_r_mult, run as run_filter_pass
-from .epochs import RunInputs, free_ins_at, runs_at, segment
+from .epochs import RunInputs, free_ins_at, regressors_for, runs_at, segment
 from .layout import StateLayout
 from .params import NoiseParams
 from .plans import FuseLog, fuse_plan
@@ -66,9 +66,9 @@ class FuseSettings:
 
     def free_for(self, layout: StateLayout) -> list[str]:
         """The parameters to identify that this model has (no bias walk without its state)."""
-        from .params import BIAS_STATE, PARAM
+        from . import params as T
 
-        return [k for k in self.free if layout.with_bias or PARAM[k].needs != BIAS_STATE]
+        return [k for k in self.free if T.in_model(T.PARAM[k], layout)]
 
 
 @dataclass(frozen=True)
@@ -258,7 +258,8 @@ def _fuse_kalman(inp, st: FuseSettings, spec, t_imu, tau, zb, f):
                    baro_gap_s=gap_threshold(tau, st.max_gap_s),
                    r_mult=ground_effect_r_mult(zb, st.ground_band_m, st.ground_skip,
                                                st.ground_scale),
-                   saturated=_saturation_mask(inp, t_imu))
+                   saturated=_saturation_mask(inp, t_imu),
+                   regressors=regressors_for(inp, tau, zb))
     policy = Policy(gate_nis=st.gate_nis, max_reject=st.max_reject)
     out = fuse_runs(ri, st.params, st.prior, layout=layout, policy=policy,
                     smooth=st.smooth and spec.smoothable, free=st.free_for(layout),

@@ -61,6 +61,12 @@ class Problem:
         return self.refs is not None and any(len(r) for r in self.refs)
 
     @property
+    def regressors(self) -> set:
+        """The names of the baro regressors every run carries (the terms' data)."""
+        sets = [set(r.regressors or ()) for r in self.runs]
+        return set.intersection(*sets) if sets else set()
+
+    @property
     def n_epochs(self) -> int:
         return int(sum(len(r) for r in self.runs))
 
@@ -80,16 +86,17 @@ class Problem:
         return tot
 
 
-def model_rows(free, layout, has_ref: bool, bounds: dict | None = None):
+def model_rows(free, layout, has_ref: bool, bounds: dict | None = None, regressors=()):
     """(the rows to identify, the rows asked for) of the names ``free``: those of the table
     (with ``bounds``' (lo, hi, log) replacing a row's), less those the model lacks (the bias
-    walk without the bias state) or the log cannot show (the reference's without one)."""
+    walk without the bias state), the log cannot show (the reference's without one) or whose
+    term's regressors (``regressors``: the names the runs carry) the log lacks."""
     over = bounds or {}
     rows = [replace(T.PARAM[k], lo=over[k][0], hi=over[k][1], log=over[k][2]) if k in over
             else T.PARAM[k] for k in free if k in T.PARAM]
     asked = [r.name for r in rows]
-    rows = [r for r in rows if (has_ref or r.needs != T.REFERENCE)
-            and (layout.with_bias or r.needs != T.BIAS_STATE)]
+    rows = [r for r in rows if T.observable(r, layout, has_ref)
+            and (r.term is None or r.term.available(regressors))]
     return rows, asked
 
 
@@ -98,8 +105,7 @@ def held_estimates(start, defaults, asked, rows, layout) -> dict:
     cannot show, at its default (its row's ``unobservable`` note)."""
     names = {r.name for r in rows}
     held = {p.name: T.ParamEstimate(getattr(start, p.name), None, T.CONFIG, True)
-            for p in T.PARAMS if p.in_config and p.name not in asked
-            and (layout.with_bias or p.needs != T.BIAS_STATE)}
+            for p in T.PARAMS if p.in_config and p.name not in asked and T.in_model(p, layout)}
     for p in T.PARAMS:
         if p.in_config and p.name in asked and p.name not in names and p.needs == T.REFERENCE:
             held[p.name] = T.ParamEstimate(getattr(defaults, p.name), None, T.UNDETERMINED,
@@ -138,7 +144,7 @@ def identify(runs, start, free, *, layout, prior: Prior = Prior(), refs=None,
     """
     defaults = defaults or start
     prob = Problem(runs, refs, prior, layout, huber_nis)
-    rows, asked = model_rows(free, layout, prob.has_ref, bounds)
+    rows, asked = model_rows(free, layout, prob.has_ref, bounds, prob.regressors)
     cal = T.Calibration(params=start, n_epochs=prob.n_epochs, n_ref=prob.n_ref)
     held = held_estimates(start, defaults, asked, rows, layout)
     if not rows or not any(len(r) >= MIN_RUN for r in runs) or prob.n_epochs < MIN_EPOCHS:

@@ -8,14 +8,8 @@ import math
 
 import numpy as np
 
+from ..core.stats import CHI2_95_HALF, Z95_2DP as Z95, Z95_6DP as Z95_ROOT  # noqa: F401
 from .derivatives import central_grad_hess
-
-#: half the 95 % point of chi2(1): the likelihood drop at a 95 % interval's end
-CHI2_95_HALF = 1.92
-#: the normal distribution's 97.5 % point, to two decimals: an interval's half-width in sd
-Z95 = 1.96
-#: the same, to six: the profile likelihood's signed root r = sqrt(2 drop) at an interval's end
-Z95_ROOT = 1.959964
 #: a coordinate this close to its bound (u units) is at it
 AT_BOUND_TOL = 1e-3
 #: curvature steps: 5 % in log coordinates, 0.1 of a linear unit

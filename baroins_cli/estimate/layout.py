@@ -12,7 +12,9 @@ index  name        unit     meaning
                             the INS acceleration is -f_down - g, the truth that minus b
 ni     x1          m        baro error, Gauss-Markov shaping state 1 (baro = truth + x1 + white)
 ni+1   x2          m/s      its second shaping state
-ni+2   c           m        reference datum offset (with a reference only): reference =
+ni+2   (walks)              the model's random-walk states (core/models.py ``walks``), those
+                            on the baro first: baro = truth + x1 + their sum + white
+last   c           m        reference datum offset (with a reference only): reference =
                             h + c + white, c a slow random walk
 =====  ==========  =======  =================================================================
 
@@ -33,21 +35,42 @@ class StateLayout:
 
     states : the model's state names (core/models.py), without the reference datum
     n_ins : INS states (h, v and the bias when there is one)
+    walks : the model's random-walk states (core/models.Walk), after the baro pair
     reference : the reference datum state follows (identification with a reference)
     """
 
     states: tuple
     n_ins: int
+    walks: tuple = ()
     reference: bool = False
+
+    def __post_init__(self):
+        on = [w.on_baro for w in self.walks]
+        if on != sorted(on, reverse=True):
+            raise ValueError("the walks on the baro come first")
 
     @classmethod
     def of(cls, spec: ModelSpec | str, reference: bool = False) -> "StateLayout":
         """The layout of a model (its ModelSpec or its name)."""
         spec = model_spec(spec) if isinstance(spec, str) else spec
-        return cls(tuple(spec.states), spec.n_ins, reference)
+        return cls(tuple(spec.states), spec.n_ins, tuple(spec.walks), reference)
 
     def with_reference(self, reference: bool = True) -> "StateLayout":
-        return StateLayout(self.states, self.n_ins, reference)
+        return StateLayout(self.states, self.n_ins, self.walks, reference)
+
+    def has(self, state: str) -> bool:
+        """The model has this state."""
+        return state in self.states
+
+    @property
+    def n_baro_walks(self) -> int:
+        """Walks that add to the baro measurement (indices ni + 2 on)."""
+        return sum(1 for w in self.walks if w.on_baro)
+
+    @property
+    def walk_psds(self) -> tuple[str, ...]:
+        """The parameters (NoiseParams fields) of the model's walks' PSDs, in state order."""
+        return tuple(w.psd for w in self.walks)
 
     @property
     def ni(self) -> int:
@@ -77,9 +100,9 @@ class StateLayout:
         return self.nx - 1 if self.reference else None
 
     @property
-    def kernel_key(self) -> tuple[int, int]:
-        """(ni, nx): what the compiled passes are specialised on."""
-        return self.n_ins, self.nx
+    def kernel_key(self) -> tuple[int, int, int]:
+        """(ni, nx, walks on the baro): what the compiled passes are specialised on."""
+        return self.n_ins, self.nx, self.n_baro_walks
 
 
 def layout_for_bias(with_bias: bool, reference: bool = False) -> StateLayout:

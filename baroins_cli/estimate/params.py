@@ -30,9 +30,9 @@ NEUTRAL = "neutral"                     # its neutral value (no effect), whateve
 ONE_SIDED = "one-sided"                 # determined: the log shows it is at most / at least that
 UNTRUSTED = "untrusted"                 # the data that teach it disagree beyond physics: default
 
-#: what a parameter needs to be in the model / observable (``Param.needs``)
-BIAS_STATE = "bias state"               # in the model only with the accelerometer-bias state
+#: what a parameter needs (``Param.needs``): a reference, or a state of the model (its name)
 REFERENCE = "reference"                 # observable only with a reference altitude
+BIAS_STATE = "b_acc"                    # in the model only with the accelerometer-bias state
 
 #: refinement phases (``Param.refine``): with the baro error on many epochs, then on all
 JOINT = "joint"
@@ -55,7 +55,8 @@ class Param:
     log : natural-log coordinates (a positive scale); else linear, u = value x u_per_unit
     default : the value when nothing else gives one (the config's default for its key)
     neutral : the value at which it has no effect (a scale of 1, a delay of 0), or None
-    needs : BIAS_STATE or REFERENCE, or None
+    needs : REFERENCE, or the name of the model state it belongs to (BIAS_STATE, a walk's:
+        the row is in the model only with that state), or None
     unobservable : the note of a config key asked for but not observable (needs unmet)
     flat_halfwidth : linear coordinates: undetermined when its 95 % half-width exceeds this
     fallback : the rule for an undetermined value (DEFAULT, DEFAULT_AT_MOST_BEST,
@@ -77,8 +78,8 @@ class Param:
         others given it)
     fit : ``baroins fit`` identifies it
     profile : fit's 95 % interval comes from the profile likelihood
-    term : for a coefficient on the baro measurement, its term: (regressors, value) -> the
-        baro altitude error it makes at each epoch (m); None for the noise model's parameters
+    term : for a coefficient on the baro measurement, its Term (the rows of one term share
+        it); None for the noise model's parameters
     """
 
     name: str
@@ -89,9 +90,9 @@ class Param:
     hi: float
     log: bool
     default: float
-    in_config: bool = True
     neutral: float | None = None
     needs: str | None = None
+    in_config: bool = True
     unobservable: str = ""
     flat_halfwidth: float | None = None
     fallback: str = DEFAULT
@@ -133,13 +134,43 @@ class Param:
         return self.lo * self.u_per_unit, self.hi * self.u_per_unit
 
 
-def linear_term(regressor: str) -> Callable:
-    """The term of a coefficient that multiplies a known regressor of the baro measurement:
-    value x regressors[regressor] (m of baro altitude per unit of the coefficient)."""
-    def term(regressors, value):
-        return value * regressors[regressor]
-    term.regressor = regressor
-    return term
+@dataclass(frozen=True, eq=False)
+class Term:
+    """A known-regressor term of the baro measurement, z = truth + ... + term + white.
+
+    regressors : name -> build(inputs, tau_s, z_m): the regressor on the baro epochs (m,), from
+        the aligned inputs (align.AlignedInputs' fields: thrust, air speed, temperature...), or
+        None when the log lacks what it needs (then the term's rows are not identified and
+        the term is left out)
+    offset : (regressors, p) -> the baro altitude error (m) at each epoch with NoiseParams p
+    """
+
+    regressors: dict
+    offset: Callable
+
+    def available(self, names) -> bool:
+        """Every regressor it reads is among ``names``."""
+        return all(r in names for r in self.regressors)
+
+
+def linear_term(name: str, regressor: str, build: Callable) -> Term:
+    """The term of a coefficient ``name`` that multiplies one known regressor: value x
+    regressor (``build`` makes the regressor, see Term)."""
+    return Term({regressor: build}, lambda regs, p: getattr(p, name) * regs[regressor])
+
+
+def terms(rows=None) -> list[Term]:
+    """The distinct terms of the rows (default: the table's), in the table's order."""
+    out = []
+    for p in (PARAMS if rows is None else rows):
+        if p.term is not None and all(p.term is not t for t in out):
+            out.append(p.term)
+    return out
+
+
+def rows_of(term: Term) -> list[Param]:
+    """The table's rows whose coefficients the term holds."""
+    return [p for p in PARAMS if p.term is term]
 
 
 #: the table, in the order every listing follows (the summary, fit's TOML, the search vector)
@@ -186,19 +217,16 @@ PARAMS: tuple[Param, ...] = (
 )
 
 
-def _by_name(rows) -> MappingProxyType:
-    return MappingProxyType({p.name: p for p in rows})
-
-
-PARAM = _by_name(PARAMS)
-NAMES: tuple[str, ...] = tuple(p.name for p in PARAMS)
-#: parameter -> (config section, key), the config keys only
-CONFIG_KEY = MappingProxyType({p.name: (p.section, p.key) for p in PARAMS if p.in_config})
-
-
-def default_of(name: str) -> float:
-    """The table's default of ``name`` (config.py takes its noise keys' defaults from here)."""
-    return PARAM[name].default
+def derived(rows) -> dict:
+    """What follows from the rows: the module attributes PARAMS, PARAM (name -> row), NAMES,
+    CONFIG_KEY (name -> (section, key), config keys only) and NoiseParams (a test that adds a
+    row sets them all: docs/EXTENDING.md's walk-through)."""
+    rows = tuple(rows)
+    return dict(PARAMS=rows, PARAM=MappingProxyType({p.name: p for p in rows}),
+                NAMES=tuple(p.name for p in rows),
+                CONFIG_KEY=MappingProxyType({p.name: (p.section, p.key) for p in rows
+                                             if p.in_config}),
+                NoiseParams=_noise_params_class(rows))
 
 
 def _noise_params_class(rows):
@@ -211,8 +239,30 @@ def _noise_params_class(rows):
     return cls
 
 
+_D = derived(PARAMS)
+PARAM = _D["PARAM"]
+NAMES: tuple[str, ...] = _D["NAMES"]
+#: parameter -> (config section, key), the config keys only
+CONFIG_KEY = _D["CONFIG_KEY"]
 #: the filter's and the likelihood's parameters: one field per row, its default the row's
-NoiseParams = _noise_params_class(PARAMS)
+NoiseParams = _D["NoiseParams"]
+del _D
+
+
+def in_model(p: Param, layout) -> bool:
+    """The row belongs to the model of ``layout`` (estimate/layout.StateLayout): it needs no
+    state, or one the model has."""
+    return p.needs is None or p.needs == REFERENCE or layout.has(p.needs)
+
+
+def observable(p: Param, layout, has_ref: bool) -> bool:
+    """The row is in the model and the log can show it (a reference where it needs one)."""
+    return in_model(p, layout) and (has_ref or p.needs != REFERENCE)
+
+
+def default_of(name: str) -> float:
+    """The table's default of ``name`` (config.py takes its noise keys' defaults from here)."""
+    return PARAM[name].default
 
 
 @dataclass(frozen=True)
@@ -227,6 +277,21 @@ class ParamEstimate:
     #: "lower" / "upper": identified at that bound of the search (the log shows it is at most /
     #: at least that; its interval one-sided), else None
     bound: str | None = None
+
+
+@dataclass(frozen=True)
+class Likelihood:
+    """The innovation likelihood's figures of a state-space fit (estimate/statespace.py;
+    ``fit --json``'s ``likelihood`` section, report/fit_summary.py)."""
+
+    loglik: float | None
+    n_epochs: int
+    n_ref: int
+    duration_s: float
+    baro_rate_hz: float
+    ref_rate_hz: float | None
+    bias_state: bool             # the model has the accelerometer-bias state
+    evaluations: int = 0
 
 
 #: ParamEstimate.source values

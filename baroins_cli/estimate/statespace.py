@@ -31,9 +31,10 @@ import numpy as np
 
 from ..errors import InputError
 from .engine import Prior
-from .epochs import RunInputs, references_for, runs_at, segment
+from .epochs import RunInputs, references_for, regressors_for, runs_at, segment
 from .identify import Problem
 from .layout import StateLayout
+from .params import Likelihood
 from .plans import fit_plan
 
 #: the coarse climb of a long log runs on about this many epochs, then it is finished on all
@@ -60,21 +61,6 @@ class FitSettings:
     prior: Prior = Prior()
     baro_delay_s: float = 0.0
     max_gap_s: float = 1.0
-
-
-@dataclass(frozen=True)
-class Likelihood:
-    """The innovation likelihood's figures (``fit --json``'s ``likelihood`` section,
-    report/fit_summary.py)."""
-
-    loglik: float | None
-    n_epochs: int
-    n_ref: int
-    duration_s: float
-    baro_rate_hz: float
-    ref_rate_hz: float | None
-    bias_state: bool             # the model has the accelerometer-bias state
-    evaluations: int = 0
 
 
 @dataclass(frozen=True)
@@ -311,7 +297,8 @@ def _build_runs(ai, max_gap_s: float, win: BaroWindow, f_down, gate: RefGate | N
                    ins_vz=ai.ins_vz_mps, lat_deg=float(ai.lat_deg),
                    alt_offset_m=float(ai.baro_to_amsl_m),
                    imu_gaps=[(g.start_s, g.end_s) for g in ai.gaps if g.sensor == "imu"],
-                   baro_gap_s=gap_threshold(tau, max_gap_s), r_mult=np.ones(len(tau)))
+                   baro_gap_s=gap_threshold(tau, max_gap_s), r_mult=np.ones(len(tau)),
+                   regressors=regressors_for(ai, tau, z))
     seg = segment(ri.tau, ri.imu_gaps, t_imu[0], t_imu[-1], ri.baro_gap_s)
     pivot = float(z[0])
     total = sum(b - a for a, b in seg.runs)

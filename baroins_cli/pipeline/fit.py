@@ -97,8 +97,6 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
     InputError (exit 3): no reference altitude, no baro, record too short, empty segment.
     ConfigError / UsageError (exit 2): bad options.
     """
-    from ..core.gm_fit import RecordTooShort, baro_error, fit_error_model, motion_mask
-
     ov = copy.deepcopy(overrides) if overrides else {}
     fo = ov.setdefault("fit", {})
     for k, v in (("method", method), ("segment", segment), ("first_order", first_order),
@@ -110,6 +108,16 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
     if fc.method == "mle":
         return _fit_mle(log, cfg, start_s=start_s, end_s=end_s, both=both,
                         stationary_s=stationary_s, input_format=input_format)
+    return _fit_acf(log, cfg, start_s=start_s, end_s=end_s, both=both,
+                    stationary_s=stationary_s, input_format=input_format)
+
+
+def _fit_acf(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> FitRun:
+    """``--method acf``: the baro error series against the reference, its autocorrelation's
+    fit (and the error series' MLE with ``both``), the Allan figure."""
+    from ..core.gm_fit import RecordTooShort, baro_error, fit_error_model, motion_mask
+
+    fc = cfg.fit
     ai, info = _load(log, cfg, start_s, end_s, input_format)
     name = info.path or "the log"
     if ai.t_ref_s is None or ai.alt_ref_m is None or len(ai.t_ref_s) < 2:

@@ -73,6 +73,51 @@ def _read_aligned(log, cfg, input_format, start_s, end_s):
     return inp, path, fmt, damage, fs.meta
 
 
+def _inputs_of(log, cfg, input_format, start_s, end_s, read_ahead):
+    """(aligned inputs, path, format, damage summary, log metadata, the hash in the
+    background or None) of fuse's ``log``: a path (checked once to be a regular file, read
+    in a forked child with ``read_ahead``), "-", a FlightSeries or AlignedInputs."""
+    if isinstance(log, (str, os.PathLike)):
+        from ..io import read_log
+        from ..io.common import ReadOptions
+        from ..io.source import regular_file
+
+        if os.fspath(log) == "-":            # standard input: read (and screened) here
+            log = read_log("-", ReadOptions.from_config(cfg))
+        else:
+            log = regular_file(log)   # the check, once: before the hash thread opens it
+    if isinstance(log, AlignedInputs):
+        return log, None, None, "", None, None
+    is_path = isinstance(log, (str, os.PathLike))
+    got = _read_ahead(log, cfg, input_format, start_s, end_s) if read_ahead and is_path else None
+    # the hash (0.15 s of CPU for an hour's log, GIL released) beside the read; with the
+    # read ahead, after it: both cores are busy until then, the filter's set-up is serial
+    digest = InBackground(sha256_or_none, log) if is_path else None
+    inp, path, fmt, damage, meta = got or _read_aligned(log, cfg, input_format, start_s, end_s)
+    return inp, path, fmt, damage, meta, digest
+
+
+def _read_ahead(log, cfg, input_format, start_s, end_s):
+    """_read_aligned's result from a forked child while this process loads numba and scipy
+    (pipeline/readahead.py), or None where it cannot run (then the read is in-process)."""
+    from . import readahead
+
+    if not readahead.usable(log):     # before any thread starts: fork copies only this one
+        return None
+    try:
+        ahead = readahead.InChild(_read_aligned, log, cfg, input_format, start_s, end_s)
+    except OSError:           # no fork or memory file here: read in-process
+        return None
+    try:
+        readahead.warm_up(cfg)
+    except Exception:             # noqa: BLE001 - met again (and raised) where needed
+        pass
+    except BaseException:
+        ahead.cancel()
+        raise
+    return ahead.result()
+
+
 def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=None,
          smooth=None, compare=False, input_format=None, read_ahead=False) -> FuseRun:
     """Fuse one log (pure compute, no files written).
@@ -107,44 +152,8 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     if smooth is not None:
         ov.setdefault("filter", {})["smooth"] = bool(smooth)
     cfg = resolve_config(config, ov)     # built and validated once, here (or by the caller)
-    digest = None
-    if isinstance(log, (str, os.PathLike)):
-        from ..io import read_log
-        from ..io.common import ReadOptions
-        from ..io.source import regular_file
-
-        if os.fspath(log) == "-":            # standard input: read (and screened) here
-            log = read_log("-", ReadOptions.from_config(cfg))
-        else:
-            log = regular_file(log)   # the check, once: before the hash thread opens it
-    meta = None
-    if isinstance(log, AlignedInputs):
-        inp, path, fmt, damage = log, None, None, ""
-    else:
-        is_path = isinstance(log, (str, os.PathLike))
-        got = ahead = None
-        if read_ahead and is_path:
-            from . import readahead
-
-            if readahead.usable(log):     # before any thread starts: fork copies only this one
-                try:
-                    ahead = readahead.InChild(_read_aligned, log, cfg, input_format, start_s,
-                                              end_s)
-                except OSError:           # no fork or memory file here: read in-process
-                    ahead = None
-        if ahead is not None:
-            try:
-                readahead.warm_up(cfg)
-            except Exception:             # noqa: BLE001 - met again (and raised) where needed
-                pass
-            except BaseException:
-                ahead.cancel()
-                raise
-            got = ahead.result()
-        # the hash (0.15 s of CPU for an hour's log, GIL released) beside the read; with the
-        # read ahead, after it: both cores are busy until then, the filter's set-up is serial
-        digest = InBackground(sha256_or_none, log) if is_path else None
-        inp, path, fmt, damage, meta = got or _read_aligned(log, cfg, input_format, start_s, end_s)
+    inp, path, fmt, damage, meta, digest = _inputs_of(log, cfg, input_format, start_s, end_s,
+                                                      read_ahead)
     t1 = time.perf_counter()
     settings = fuse_settings(cfg)
     res = fuse_inputs(inp, settings)
@@ -161,6 +170,7 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
             cmp[m] = res if m == res.model else fuse_inputs(inp, settings.for_model(m))
         summ = replace(summ, compare=compare_table(cmp))
     return FuseRun(result=res, inputs=inp, config=cfg, summary=summ, compare=cmp)
+
 
 def fuse_aligned(inp, config=None, *, model: str | None = None,
                  smooth: bool | None = None) -> FusionResult:

@@ -9,25 +9,28 @@ from __future__ import annotations
 
 from ..config import Config, resolve_config
 from ..core.stats import gate_threshold
+from ..estimate import params as T
 from ..estimate.engine import Prior
-from ..estimate.params import PARAMS, NoiseParams
 
 
-def noise_params(cfg) -> NoiseParams:
+def noise_params(cfg):
     """The NoiseParams of a full config (or what config.resolve_config takes): every row of
     the parameter table with a config key at the config's value, the others at the table's."""
     cfg = resolve_config(cfg)
-    return NoiseParams(**{p.name: getattr(getattr(cfg, p.section), p.key)
-                          for p in PARAMS if p.in_config})
+    return T.NoiseParams(**{p.name: getattr(getattr(cfg, p.section), p.key)
+                            for p in T.PARAMS if p.in_config})
 
 
 def free_parameters(cfg: Config) -> tuple[str, ...]:
-    """The noise parameters that self-calibration identifies: those the config leaves out
-    (none with filter.calibrate = "off")."""
+    """The parameters that self-calibration identifies: the config keys it leaves out, and the
+    table's rows that are no config key (the reference's own are added where there is one,
+    estimate/plans.py); none with filter.calibrate = "off"."""
     if cfg.filter.calibrate != "auto":
         return ()
     given = cfg.user_set
-    return tuple(p.name for p in PARAMS if p.in_config and (p.section, p.key) not in given)
+    return tuple(p.name for p in T.PARAMS
+                 if (p.in_config and (p.section, p.key) not in given)
+                 or (not p.in_config and p.needs != T.REFERENCE))
 
 
 def prior(cfg: Config) -> Prior:
@@ -45,7 +48,7 @@ def fuse_settings(cfg, model: str | None = None, smooth: bool | None = None):
     fl = cfg.filter
     return FuseSettings(
         model=model or fl.model, smooth=fl.smooth if smooth is None else bool(smooth),
-        params=noise_params(cfg), defaults=NoiseParams(), free=free_parameters(cfg),
+        params=noise_params(cfg), defaults=T.NoiseParams(), free=free_parameters(cfg),
         prior=prior(cfg), gate_nis=gate_threshold(fl.gate_probability), max_reject=2,
         baro_delay_s=fl.baro_delay_s, max_gap_s=fl.max_gap_s, output_rate_hz=fl.output_rate_hz,
         ground_band_m=fl.ground_effect_band_m, ground_skip=fl.ground_effect_mode == "skip",

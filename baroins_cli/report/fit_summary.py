@@ -13,22 +13,15 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import ClassVar
 
+from ..estimate.params import Likelihood as _LikelihoodFigures
 from ..jsonable import jsonable
 from .sections import ABSENT, CalibratedParam, _Section
 
 
 @dataclass(frozen=True, eq=False)
-class Likelihood(_Section):
-    """``likelihood``: the innovation likelihood's figures (estimate/statespace.Likelihood)."""
-
-    loglik: float | None
-    n_epochs: int
-    n_ref: int
-    duration_s: float
-    baro_rate_hz: float
-    ref_rate_hz: float | None
-    bias_state: bool             # the model has the accelerometer-bias state
-    evaluations: int = 0
+class Likelihood(_Section, _LikelihoodFigures):
+    """``likelihood``: the innovation likelihood's figures (their fields:
+    estimate/params.Likelihood's)."""
 
     @classmethod
     def of(cls, lk) -> "Likelihood":

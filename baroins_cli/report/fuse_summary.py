@@ -316,15 +316,14 @@ def counts(res: FusionResult, inp) -> Counts:
 
 def calibration_section(calib, cfg) -> Calibration:
     """summary.json's calibration: every noise parameter, its value, 95 % interval, source."""
-    from ..estimate.params import CONFIG_KEY
+    from ..estimate.params import CONFIG_KEY, PARAM
 
     mode = cfg.filter.calibrate
     if calib is None:
         return Calibration(mode=mode, identified=[], parameters={})
     params = {}
     for name, e in calib.estimates.items():
-        sec, key = CONFIG_KEY.get(name, ("reference", name))
-        params[f"{sec}.{key}"] = CalibratedParam(value=e.value,
+        params[PARAM[name].config_key] = CalibratedParam(value=e.value,
                                                  ci95=list(e.ci95) if e.ci95 else None,
                                                  source=e.source, determined=bool(e.determined),
                                                  note=e.note)
