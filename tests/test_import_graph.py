@@ -1,6 +1,6 @@
-"""The package's modules import each other without a cycle (issue 13), and the numerical
-layers (core/, estimate/) import nothing above them: no config, align, io, report or commands
-code (issue 24).
+"""The package's modules import each other without a cycle (docs/EXTENDING.md), and the
+numerical layers (core/, estimate/) import nothing above them: no config, align, io, report or
+commands code (docs/architecture.md).
 
 The graph is read from the source with ``ast``, not by importing: every ``import`` and
 ``from ... import`` of a ``baroins_cli`` module anywhere in a module counts, including those

@@ -159,7 +159,7 @@ def test_error_free_imu_integrates_to_truth(profile, duration, rate, tol_m):
 def test_constant_specific_force_error_follows_cosh_law(profile):
     """A constant error dA along down, through the simulator's IMU path (rotated into the body
     by the true attitude, rotated back by the true attitude), makes the free-inertial altitude
-    drift by -dA R/(2g) (cosh(t sqrt(2g/R)) - 1) (DESIGN.md, corrected erratum), within 1 %
+    drift by -dA R/(2g) (cosh(t sqrt(2g/R)) - 1) (docs/design.md, corrected erratum), within 1 %
     over 1500 s.  The closed form linearises gravity about one height (the home altitude);
     the aircraft climbing to ~3 km changes sqrt(2g/R) by ~0.1 %, which costs ~0.04 % here."""
     dA = 1e-4                                                 # ~10 ug
@@ -315,7 +315,7 @@ def test_params_grouped_and_flat_keywords():
     assert p.log.gps_delay_s == 0.2 and p.vib.harmonics == (1.0, 0.3)
     assert p.events.touchdown_g == 5.0 and p.site.lat_deg == 45.0
     assert SimParams.from_flat(**p.flat()) == p
-    assert set(p.flat()) == set(FLAT_KEYWORDS) and len(FLAT_KEYWORDS) == 43
+    assert set(p.flat()) == set(FLAT_KEYWORDS) and len(FLAT_KEYWORDS) == 66
     assert SimParams.from_flat() == SimParams()
     with pytest.raises(TypeError, match="baro_sigma"):
         SimParams.from_flat(baro_sigma=1.0)

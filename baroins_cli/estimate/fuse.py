@@ -111,7 +111,7 @@ class FusionResult:
         return np.asarray(Status.names(), dtype=object)[np.asarray(self.status, np.int64)]
 
     def columns(self, with_status: bool = True) -> dict:
-        """fused.csv columns in DESIGN.md order (the status last; ``with_status`` False leaves
+        """fused.csv columns in docs/design.md order (the status last; ``with_status`` False leaves
         it out: the CSV writer takes it as codes, report/fuse_report.py)."""
         cols = {"time_s": self.t_s, "alt_fused_m": self.alt_fused_m,
                 "alt_fused_std_m": self.alt_fused_std_m, "alt_filtered_m": self.alt_filtered_m,
@@ -231,7 +231,7 @@ def _filter_runs(ri, seg, runs, params, how, pivot) -> tuple[dict, list]:
         out["vz"][sl] = Xs[:, 1]
         if layout.with_bias:
             out["bias"][sl] = Xs[:, layout.b]
-        # reported in the error-state convention of DESIGN (core/kalman.py): z = h_ins - h_baro,
+        # reported in the error-state convention of core/kalman.py: z = h_ins - h_baro,
         # so the innovation is INS minus baro and the baro states' gains change sign
         out["nu"][sl] = -tr.innovation_m
         out["S"][sl] = tr.S_m2
