@@ -13,8 +13,10 @@ kind        columns (units in names)
 imu         acc_x_mps2, acc_y_mps2, acc_z_mps2 -- body FRD specific force (about
             -9.8 on z at rest); optional gyr_x_radps, gyr_y_radps, gyr_z_radps;
             acc_saturated (bool, set by io/screen.py: some axis at its range limit)
-attitude    roll_rad, pitch_rad, yaw_rad -- ZYX Euler, body to NED; optional
-            q_w, q_x, q_y, q_z (body to NED) when the log gives a quaternion
+attitude    roll_rad, pitch_rad -- ZYX Euler, body to NED (any size: io/screen.py wraps
+            them); optional yaw_rad (NaN where unknown: the vertical channel needs roll
+            and pitch only), q_w, q_x, q_y, q_z (body to NED) when the log gives a
+            quaternion
 acc_down    acc_down_mps2 -- specific force along NED down (about -9.8 at rest)
 ins         ins_alt_m (up), optional ins_vz_mps (up) -- external free-inertial INS
 baro        alt_m (up; NaN where only pressure is known and no conversion possible),
@@ -24,7 +26,22 @@ ref         alt_m (up, AMSL or as logged) -- GPS/RTK reference; optional vz_mps 
 truth       alt_m (up), optional vz_mps (up) -- simulator truth (SIM/SIM2, PX4
             groundtruth, sim truth CSV)
 onboard     alt_m (up), optional vz_mps (up) -- the vehicle's own estimate (EKF)
+mocap       alt_m (up) -- motion capture or external vision height in its own frame (NED
+            z negated); optional alt_std_m (its reported accuracy, m)
+range       dist_m -- a downward rangefinder's distance along its axis; optional min_m,
+            max_m (the sensor's valid range), quality (0..100, NaN unknown), orient
+            (MAV_SENSOR_ORIENTATION, 25 = down)
+thrust      thrust_norm -- normalised collective thrust or throttle, 0..1
+airspeed    airspeed_mps -- air-relative speed along body x (an airspeed sensor);
+            optional air_vy_mps, air_vz_mps (body y, z)
+velocity    vn_mps, ve_mps, vd_mps -- ground velocity, NED (the vehicle's estimate or GPS)
+wind        wn_mps, we_mps, optional wd_mps -- the wind estimate (air moving towards), NED
+state       armed, landed -- 1.0 / 0.0 from that time on (NaN: not recorded by this source)
+event       label (text) -- camera triggers and other log events, e.g. "CAM 12"
 =========== =========================================================================
+
+The ``ref`` stream of a GPS also carries ``lat_deg``, ``lon_deg`` (WGS-84 degrees) where the
+log has them: the horizontal track of ``fuse --track``.
 
 Vertical speed is always up-positive; readers convert NED ``VD``/``vz`` by negation.
 """
@@ -38,17 +55,26 @@ import numpy as np
 if TYPE_CHECKING:  # pandas is imported only when a DataFrame is first asked for
     import pandas as pd
 
-KINDS = ("imu", "attitude", "acc_down", "ins", "baro", "ref", "truth", "onboard")
+KINDS = ("imu", "attitude", "acc_down", "ins", "baro", "ref", "truth", "onboard", "mocap",
+         "range", "thrust", "airspeed", "velocity", "wind", "state", "event")
 
 REQUIRED_COLUMNS = {
     "imu": ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2"),
-    "attitude": ("roll_rad", "pitch_rad", "yaw_rad"),
+    "attitude": ("roll_rad", "pitch_rad"),
     "acc_down": ("acc_down_mps2",),
     "ins": ("ins_alt_m",),
     "baro": ("alt_m",),
     "ref": ("alt_m",),
     "truth": ("alt_m",),
     "onboard": ("alt_m",),
+    "mocap": ("alt_m",),
+    "range": ("dist_m",),
+    "thrust": ("thrust_norm",),
+    "airspeed": ("airspeed_mps",),
+    "velocity": ("vn_mps", "ve_mps", "vd_mps"),
+    "wind": ("wn_mps", "we_mps"),
+    "state": (),              # a state held for the whole log is a valid state
+    "event": ("label",),
 }
 
 
@@ -117,6 +143,12 @@ class Stream:
         """True when the stream has column ``name``."""
         return name in self._cols if self._frame is None else name in self._frame
 
+    def text(self, name: str) -> np.ndarray:
+        """Column ``name`` as a numpy array of str (an event's ``label``)."""
+        if self._frame is None:
+            return np.asarray(self._cols[name]).astype(str)
+        return self._frame[name].to_numpy().astype(str)
+
     def column(self, name: str) -> np.ndarray:
         """Column ``name`` as a float numpy array (KeyError when absent)."""
         if self._frame is None:
@@ -156,10 +188,13 @@ class Damage:
     records_rejected: int = 0       # records decoded but rejected (impossible values, time jumps)
     tail_bytes: int = 0             # a partial record at the end of the file
     notes: list[str] = field(default_factory=list)
+    samples_repaired: int = 0       # kept, their values replaced from their neighbours
+    data_end_s: float | None = None  # where the data stop, on the log clock (a file cut short)
 
     @property
     def clean(self) -> bool:
-        return not (self.bytes_skipped or self.records_bad or self.records_rejected or self.notes)
+        return not (self.bytes_skipped or self.records_bad or self.records_rejected
+                    or self.samples_repaired or self.notes)
 
     def summary(self) -> str:
         if self.clean and not self.tail_bytes:
@@ -171,8 +206,12 @@ class Damage:
             parts.append(f"{self.records_bad} corrupt records skipped")
         if self.records_rejected:
             parts.append(f"{self.records_rejected} records rejected")
+        if self.samples_repaired:
+            parts.append(f"{self.samples_repaired} samples repaired")
         if self.tail_bytes:
-            parts.append(f"{self.tail_bytes}-byte partial record at end")
+            stop = (f": the file is cut short, its data stop at {self.data_end_s:.1f} s"
+                    if self.data_end_s is not None else "")
+            parts.append(f"{self.tail_bytes}-byte partial record at end{stop}")
         parts.extend(self.notes)
         return "; ".join(parts)
 

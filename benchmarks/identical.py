@@ -55,6 +55,13 @@ DEV_LOGS = (
     "bin/ap_copter344rc1_pixhawk_nkf1_log0036.bin",
     "tlog/sitl_quadplane310dev_vtol.tlog",
     "ulg/px4_sitl_groundtruth_sample_logging_tagged.ulg",
+    # the paths real hardware takes: rest (ZUPT, bridging), the safe side against a mocap
+    # reference, and the baro-physics coefficients adopted (thrust and temperature; the
+    # static-port terms)
+    "realtruth/ap_bench_stationary_51.BIN",
+    "realtruth/px4_mocap_min_snap_01.ulg",
+    "bin/ap_copter33dev_2014_pxf_gpsflight_218.BIN",
+    "bin/ap_copter367_chibios_dualbaro_log0041.bin",
 )
 #: one sample log per format: every model runs on each
 FORMAT_LOGS = ("copter_short.bin", "copter_mavlink.tlog", "copter_px4.ulg",

@@ -106,7 +106,10 @@ def command(log, *, config_path, out_toml, params, method, start_s, end_s, segme
         rows += firmware_params_rows(d.get("firmware_params") or {})
         if written:
             rows.append(f"wrote params: {written}")
-        click.echo("\n".join(rows))
+        # a file name's control characters and odd bytes as escapes (io/names.py)
+        from ..io.names import display_text
+
+        click.echo("\n".join(display_text(ln) for ln in "\n".join(rows).split("\n")))
     fp = d.get("firmware_params")
     if fp is not None and not fp.get("written") and not quiet:
         click.echo(f"fit: no parameter file written: {fp.get('reason')}", err=True)

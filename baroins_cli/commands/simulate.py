@@ -4,6 +4,7 @@ from __future__ import annotations
 import click
 
 from ..io import formats as _formats
+from ..io.names import display_path
 from ._common import echo_json, json_option, quiet_option
 
 
@@ -181,11 +182,14 @@ def _preset_names():
 @click.option("--log-physics", "log_physics", is_flag=True, default=None,
               help="Log thrust, airspeed, wind and the armed/landed state even with no physics "
                    "term (they are logged whenever one is set).")
+@click.option("--camera-interval", "camera_interval_s", type=float, default=None, metavar="S",
+              help="Log a camera trigger every S seconds in the air (DataFlash CAM, ULog "
+                   "camera_capture, tlog CAMERA_FEEDBACK, CSV camera_image) [none].")
 @click.option("--no-truth", is_flag=True, help="Do not write <name>.truth.csv.")
 @json_option
 @quiet_option
 def command(output, profile, preset, preset_baro, physics, duration_s, seed, no_truth, as_json,
-            quiet, **opts):
+            quiet, camera_interval_s, **opts):
     """Simulate a flight with known truth and write it as a log plus its truth CSV.
 
     The truth CSV (on the baro clock) has time_s, alt_m (true AMSL), vz_mps (up) and the true
@@ -202,6 +206,7 @@ def command(output, profile, preset, preset_baro, physics, duration_s, seed, no_
       baroins simulate -o plane.bin --profile plane --imu-mode average --vib-rms 2
       baroins simulate -o phys.bin --profile copter --physics typical --seed 2
       baroins simulate -o wash.ulg --pattern legs --thrust-pa -120 --wcf-fwd -0.12 --wind 3
+      baroins simulate -o survey.bin --camera-interval 2      # camera triggers (fuse --events)
     """
     import time
 
@@ -226,6 +231,9 @@ def command(output, profile, preset, preset_baro, physics, duration_s, seed, no_
         given = {k: v for k, v in opts.items() if v is not None}
         result = simulate(profile or "copter", duration_s=duration_s, seed=seed,
                           **{**physics_keywords(physics, profile or "copter"), **given})
+    if camera_interval_s is not None:
+        from ..sim.camera import add_camera_triggers
+        add_camera_triggers(result, camera_interval_s)
     paths = write_sim(result, output, truth=not no_truth)
     p = result.params
     if as_json:
@@ -249,4 +257,4 @@ def command(output, profile, preset, preset_baro, physics, duration_s, seed, no_
         click.echo(f"baro physics: {terms or 'none'} (thrust, airspeed, wind and the "
                    f"armed/landed state logged)")
     for path in paths:
-        click.echo(f"wrote {path}")
+        click.echo(f"wrote {display_path(path)}")

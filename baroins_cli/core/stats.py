@@ -36,3 +36,8 @@ Z95_6DP = 1.959964           # the profile likelihood's signed root at an interv
 #: half the 95 % point of chi2(1) (1.96^2 / 2 to two decimals): the likelihood drop at a
 #: 95 % interval's end
 CHI2_95_HALF = 1.92
+#: the 95 % points of chi2(1) and chi2(3) to three decimals: the likelihood-ratio tests' (a
+#: physics coefficient's adoption; the correlated baro error's three parameters on the safe
+#: side)
+CHI2_1_95 = 3.841
+CHI2_3_95 = 7.815

@@ -72,6 +72,7 @@ class EpochArrays(NamedTuple):
     z: np.ndarray
     qx: np.ndarray
     rmul: np.ndarray
+    still: np.ndarray
 
 
 class RefArrays(NamedTuple):
@@ -202,6 +203,8 @@ def _update(x, P, ph, kg, S, nu, nx):
             P[c, r] = v
 
 
+#: the zero-velocity pseudo-measurement at rest: its variance, (1 cm/s)^2
+ZUPT_R_M2PS2 = 1e-4
 _NSLOT = 256      # the pass's table of transitions (a power of 2), probed linearly _NPROBE deep
 _NPROBE = 4
 
@@ -257,6 +260,39 @@ def _predict(x, P, Phi, Q, ep, k, ni, nx, d, w):
 
 
 @njit(cache=True, inline="always")
+def _predict_at_rest(x, P, Phi, Q, ni, nx, d, w, sb):
+    """At rest the INS does not move: its states held, no INS process noise but the bias walk
+    (``sb`` its PSD); the baro error and the walks evolve as ever."""
+    for r in range(ni, nx):
+        acc = 0.0
+        for c in range(ni, nx):
+            acc += Phi[r, c] * x[c]
+        w[r] = acc
+    for r in range(ni, nx):
+        x[r] = w[r]
+    _phi_left(P, ni, nx, 0.0, Phi)
+    _phi_right(P, ni, nx, 0.0, Phi)
+    for r in range(ni, nx):
+        for c in range(ni, nx):
+            P[r, c] += Q[r, c]
+    if ni == 3:
+        P[2, 2] += sb * d
+
+
+@njit(cache=True, inline="always")
+def _zero_velocity(x, P, ph, kg, nx, huber, kappa):
+    """The zero-velocity update at rest (H = e_v, z = 0, R = ZUPT_R_M2PS2): its
+    log-likelihood term."""
+    for r in range(nx):
+        ph[r] = P[r, 1]
+    Sz = ph[1] + ZUPT_R_M2PS2
+    nuz = -x[1]
+    ll = _ll_term(Sz, nuz * nuz / Sz, huber, kappa)
+    _update(x, P, ph, kg, Sz, nuz, nx)
+    return ll
+
+
+@njit(cache=True, inline="always")
 def _baro_ph(P, ph, s, ni, nx, nbw):
     """ph = P H^T of the baro measurement, H = [s, 0, (0), 1, 0, (1 on each of the nbw walks
     on the baro), (0)]; returns H P H^T."""
@@ -296,9 +332,13 @@ def _baro_innovation(x, P, ep, k, par, ph, gate, ni, nx, nbw):
         if gate[0] > par[PAR_MAX_REJECT]:
             # re-anchor: the INS is wrong, not the baro; inflate its variances by what the
             # run of innovations says, then take the update
-            vr = nu / max(gate[1], dtk)
-            P[0, 0] += nu * nu
-            P[1, 1] += vr * vr
+            if ep.still[k]:
+                # at rest the INS is right: the baro has stepped (re-zeroed)
+                P[ni, ni] += nu * nu
+            else:
+                vr = nu / max(gate[1], dtk)
+                P[0, 0] += nu * nu
+                P[1, 1] += vr * vr
             Sk = _baro_ph(P, ph, s, ni, nx, nbw) + Rk
             nis = nu * nu / Sk
             status = _REANCHORED
@@ -381,7 +421,10 @@ def _kf_kernel(ni: int, nx: int, nbw: int):
                 if d != dt_last:
                     slot = _cached_transition(d, ni, nx, par, keys, PhiT, QT, bits, tmp)
                     dt_last = d
-                _predict(x, P, PhiT[slot], QT[slot], ep, k, ni, nx, d, kg)
+                if ep.still[k]:
+                    _predict_at_rest(x, P, PhiT[slot], QT[slot], ni, nx, d, kg, par[PAR_SB])
+                else:
+                    _predict(x, P, PhiT[slot], QT[slot], ep, k, ni, nx, d, kg)
             nu, Sk, nis, status = _baro_innovation(x, P, ep, k, par, ph, gate, ni, nx, nbw)
             if store:
                 _store(out, k, x, P, True)
@@ -399,6 +442,8 @@ def _kf_kernel(ni: int, nx: int, nbw: int):
             elif store:
                 for r in range(nx):
                     out.K[k, r] = np.nan
+            if ep.still[k]:
+                ll += _zero_velocity(x, P, ph, kg, nx, par[PAR_HUBER], kappa)
             ir, ll = _reference_updates(x, P, ref, k, ir, par, (ph, kg), ll, kappa)
             if store:
                 _store(out, k, x, P, False)
@@ -508,11 +553,23 @@ def _rts_step(tr, k, C, Xs, Ps, work, nx):
                 C[r, c] = 0.0
 
 
+@njit(cache=True, inline="always")
+def _rest_transition(Phi, PhiS, ni, nx):
+    """PhiS = Phi with the INS block the identity (the pass's transition at rest)."""
+    for r in range(nx):
+        for c in range(nx):
+            PhiS[r, c] = Phi[r, c]
+    for r in range(ni):
+        for c in range(nx):
+            PhiS[r, c] = 1.0 if r == c else 0.0
+            PhiS[c, r] = 1.0 if r == c else 0.0
+
+
 def _rts_kernel(ni: int, nx: int):
     """The RTS smoother compiled for one state layout, as :func:`_kf_kernel`."""
 
     @njit(cache=True)
-    def _rts(dt, par, tr, Xs, Ps, sum_hh):
+    def _rts(dt, still, par, tr, Xs, Ps, sum_hh):
         """Rauch-Tung-Striebel over one run: Xs, Ps from the filter's stored moments ``tr``
         (TrackArrays).  sum_hh[0] receives the sum over every pair of epochs (i, j) of the
         smoothed altitude errors' covariance (the variance of their mean, times m^2), from
@@ -538,6 +595,7 @@ def _rts_kernel(ni: int, nx: int):
         d2 = np.full(2, -1.0)
         last = 0
         Phi = Phi2[0]
+        PhiS = np.zeros((nx, nx))
         for k in range(m - 2, -1, -1):
             d = dt[k + 1]
             if d != d2[last]:
@@ -546,7 +604,11 @@ def _rts_kernel(ni: int, nx: int):
                     _transition(d, ni, nx, par, Phi2[last], Q, tmp)
                     d2[last] = d
                 Phi = Phi2[last]
-            _rts_gain(tr.Pf[k], tr.Pp[k + 1], Phi, C, gain_work, nx)
+            if still[k + 1]:
+                _rest_transition(Phi, PhiS, ni, nx)
+                _rts_gain(tr.Pf[k], tr.Pp[k + 1], PhiS, C, gain_work, nx)
+            else:
+                _rts_gain(tr.Pf[k], tr.Pp[k + 1], Phi, C, gain_work, nx)
             _rts_step(tr, k, C, Xs, Ps, step_work, nx)
             for r in range(nx):
                 acc = Ps[k, r, 0]
@@ -595,6 +657,7 @@ class Epochs:
     v0_var: float = 0.0
     pivot_m: float | None = None
     regressors: dict | None = None
+    still: np.ndarray | None = None   # (m,) int8: the interval ending at the epoch is at rest
 
     def __len__(self):
         return len(self.t_s)
@@ -606,7 +669,13 @@ class Epochs:
     def arrays(self, p) -> EpochArrays:
         """What a pass reads, with NoiseParams ``p``'s terms taken off the baro."""
         return EpochArrays(self.dt_s, self.dh_m, self.dv_mps, self.measured(p), self.q_extra,
-                           self.r_mult)
+                           self.r_mult, self.still_mask())
+
+    def still_mask(self) -> np.ndarray:
+        """(m,) int8: 1 where the interval ending at the epoch is at rest."""
+        if self.still is None:
+            return np.zeros(len(self.t_s), np.int8)
+        return self.still
 
     def measured(self, p) -> np.ndarray:
         """The baro as the filter sees it: z_m less the terms of the parameter table's physics
@@ -802,7 +871,7 @@ def run(ep: Epochs, p, prior: Prior, layout: StateLayout, policy: Policy,
     if smooth and m >= 2:
         Xs, Ps = np.empty((m, nx)), np.empty((m, nx, nx))
         sum_hh = np.zeros(1)
-        _rts_for(lay.n_ins, nx)(ep.dt_s, par, out, Xs, Ps, sum_hh)
+        _rts_for(lay.n_ins, nx)(ep.dt_s, ep.still_mask(), par, out, Xs, Ps, sum_hh)
         cov_sum = float(sum_hh[0])
     elif smooth:
         Xs, Ps = out.Xf.copy(), out.Pf.copy()

@@ -173,17 +173,29 @@ class Segmentation:
     baro_only: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
 
-def segment(tau, imu_gaps, t_imu0, t_imu1, baro_gap_s: float) -> Segmentation:
-    """Split epochs at baro gaps (> baro_gap_s) and at IMU gaps [(start, end), ...]."""
+def segment(tau, imu_gaps, t_imu0, t_imu1, baro_gap_s: float, bridged=(),
+            restarts=()) -> Segmentation:
+    """Split epochs at baro gaps (> baro_gap_s) and at IMU gaps [(start, end), ...], but
+    not at the gaps ``bridged`` (logging gaps at rest, core/rest.py); a run also starts at
+    each epoch of ``restarts`` (where the output guard restarts the filter)."""
     m = len(tau)
     has_ins = (tau >= t_imu0) & (tau <= t_imu1)
     brk = np.zeros(m, bool)           # brk[k]: a run cannot continue from k-1 to k
     if m > 1:
         brk[1:] = np.diff(tau) > baro_gap_s
+    bridged = [k for k in bridged if 0 < k < m]
+    # an IMU gap inside a bridged interval does not end the run either
+    imu_gaps = [(a, b) for a, b in imu_gaps
+                if not any(a < tau[k] and b > tau[k - 1] for k in bridged)]
     for a, b in imu_gaps:
         has_ins &= ~((tau > a) & (tau < b))
         if m > 1:
             brk[1:] |= (tau[:-1] < b) & (tau[1:] > a)
+    if bridged:
+        brk[np.asarray(bridged, np.int64)] = False
+    for k in restarts:                # the output guard restarts the filter there
+        if 0 < k < m:
+            brk[k] = True
     # a run starts at an epoch with INS after one without, or at a break; it ends at the next
     # start or the next epoch without INS
     start = has_ins.copy()
@@ -304,19 +316,25 @@ class RunInputs:
     #: name -> (m,) known regressors of the baro measurement on ``tau`` (the parameter table's
     #: terms, estimate/params.py), or None
     regressors: dict | None = None
+    quiet_stretches: list | None = None     # core.rest.QuietStretch of the IMU
+    ground: np.ndarray | None = None        # bool per epoch: the log's state says on the ground
+    still: np.ndarray | None = None         # int8 per epoch: at rest (estimate/fuse.py sets it)
+    rest_gaps: tuple = ()                   # epochs continuing a run across a gap at rest
+    measured_height: bool = False           # the log measures the height above ground
 
 
-def regressors_for(inputs, tau, z) -> dict | None:
-    """The baro regressors the parameter table's terms read (estimate/params.Term), built from
-    the aligned inputs on the epochs ``tau`` (baro ``z``): name -> (m,) array; those the log
-    lacks left out; None when no term has any."""
+def regressors_for(src, terms=None) -> dict | None:
+    """The baro regressors the parameter table's terms (default: all of them) read
+    (estimate/params.Term), built from a params.RegressorSource (the aligned inputs on the
+    baro epochs): name -> (m,) array; those the log lacks left out; None when no term has
+    any."""
     from . import params as T
 
     regs = {}
-    for term in T.terms():
+    for term in (T.terms() if terms is None else terms):
         for name, build in term.regressors.items():
             if name not in regs:
-                v = build(inputs, tau, z)
+                v = build(src)
                 if v is not None:
                     regs[name] = np.asarray(v, float)
     return regs or None
@@ -351,10 +369,19 @@ def build_epochs(ri: RunInputs, idx: np.ndarray, p, pivot_m: float | None = None
         if short:
             q += gap_noise(t, short, max(0.5, float(np.std(ri.f_down[sl] + gi))))
     v0, v0_var = initial_speed(t, z, dt, dh, dv, p)
+    still = None
+    if ri.still is not None and ri.still.any():
+        # the interval between two kept epochs is at rest when every interval in it is
+        c = np.concatenate([[0], np.cumsum(1 - ri.still.astype(np.int64))])
+        st = np.zeros(len(idx), np.int8)
+        st[1:] = (c[idx[1:] + 1] - c[idx[:-1] + 1]) == 0
+        still = st
+        if st[1]:
+            v0, v0_var = 0.0, 0.0
     regs = None if ri.regressors is None else {k: v[idx] for k, v in ri.regressors.items()}
     return Epochs(t_s=t, z_m=z, dt_s=dt, dh_m=dh, dv_mps=dv, q_extra=q,
                   r_mult=np.ascontiguousarray(ri.r_mult[idx]), v0_mps=v0, v0_var=v0_var,
-                  pivot_m=pivot_m, regressors=regs)
+                  pivot_m=pivot_m, regressors=regs, still=still)
 
 
 def runs_at(ri: RunInputs, ranges, p, pivot_m: float, stride: int = 1,

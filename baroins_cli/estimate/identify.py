@@ -105,7 +105,8 @@ def held_estimates(start, defaults, asked, rows, layout) -> dict:
     cannot show, at its default (its row's ``unobservable`` note)."""
     names = {r.name for r in rows}
     held = {p.name: T.ParamEstimate(getattr(start, p.name), None, T.CONFIG, True)
-            for p in T.PARAMS if p.in_config and p.name not in asked and T.in_model(p, layout)}
+            for p in T.PARAMS if p.in_config and p.identified and p.name not in asked
+            and T.in_model(p, layout)}
     for p in T.PARAMS:
         if p.in_config and p.name in asked and p.name not in names and p.needs == T.REFERENCE:
             held[p.name] = T.ParamEstimate(getattr(defaults, p.name), None, T.UNDETERMINED,
@@ -227,7 +228,7 @@ def _estimates(climb: _Climb, rows, u_hat, f_hat, defaults, profile) -> tuple[di
         est[row.name] = _classify(row, u_hat[j], sd[j], _side(at_lo[j], at_hi[j]),
                                   edge.get(j), prof.get(j), getattr(defaults, row.name))
         used[row.name] = est[row.name].value
-    _absent_process(est, used, rows, defaults)
+    _absent_process(est, used, rows, defaults, {r.name for j, r in enumerate(rows) if at_lo[j]})
     _adopt_loose(est, used, rows, u_hat, nll)
     return est, used
 
@@ -262,32 +263,45 @@ def _classify(row, u, sd, side, edge, prof, dv) -> T.ParamEstimate:
         return T.ParamEstimate(dv, (lo, hi), T.UNDETERMINED, False,
                                f"the likelihood is flat over its whole range; the default "
                                f"{dv:.3g} is used")
-    if side is not None:
+    if side is not None and not (row.log and _span(row, edge, side) > FLAT_FACTOR):
         ci = (lo, edge) if side == "lower" else (edge, hi)
         return T.ParamEstimate(v, ci, T.IDENTIFIED, True, f"at its {side} bound", bound=side)
-    if width > FLAT_FACTOR:
-        return _fallback(row, v, sd, ci, dv)
+    if width > FLAT_FACTOR or side is not None:
+        pre = ""
+        if side is not None:
+            # at a bound, the log reaching a factor over FLAT_FACTOR from it: undetermined
+            ci = (lo, edge) if side == "lower" else (edge, hi)
+            pre = (f"at its {side} bound, but the log allows a factor "
+                   f"{_span(row, edge, side):.3g} from it: ")
+        e = _fallback(row, v, sd, ci, dv, pre, side)
+        return e if side is None else replace(e, bound=side)
     if prof is not None:
         ci = (max(row.from_u(prof[0]), lo), min(row.from_u(prof[1]), hi))
         return T.ParamEstimate(v, ci, T.IDENTIFIED, True, "profile-likelihood interval")
     return T.ParamEstimate(v, ci, T.IDENTIFIED, True)
 
 
-def _fallback(row, v, sd, ci, dv) -> T.ParamEstimate:
+def _span(row, edge, side) -> float:
+    """The factor a one-sided interval spans: from the bound to the likelihood's reach."""
+    return (edge / row.lo) if side == "lower" else (row.hi / edge)
+
+
+def _fallback(row, v, sd, ci, dv, pre="", side=None) -> T.ParamEstimate:
     """An undetermined row (the log bounds it only loosely): its fallback rule's value -- the
     default if the log allows it, else the nearest value it allows, unless the rule says
-    otherwise."""
+    otherwise (``pre``: the note's beginning; ``side``: the bound it is at, or None)."""
     if row.fallback == T.NEUTRAL:     # no value the log cannot vouch for
         note = row.flat_note.format(pct=100 * Z95 * sd / row.u_per_unit, lo=ci[0], hi=ci[1],
                                     neutral=row.neutral)
         return T.ParamEstimate(row.neutral, ci, T.UNDETERMINED, False, note)
     d0 = dv
-    if row.fallback == T.DEFAULT_AT_MOST_BEST:
+    rule = row.lower_fallback if side == "lower" and row.lower_fallback else row.fallback
+    if rule == T.DEFAULT_AT_MOST_BEST:
         # the safe side: (a correlated baro error the log cannot see is taken no larger than
         # the likelihood's best: fused then follows the baro at low frequency)
         dv = min(dv, v)
     why = None
-    if row.fallback == T.BEST_IF_DEFAULT_EXCLUDED and not ci[0] <= dv <= ci[1]:
+    if rule == T.BEST_IF_DEFAULT_EXCLUDED and not ci[0] <= dv <= ci[1]:
         # the log bounds it away from the default: its best, not the edge of what it allows
         # (a 15-min paper flight, constant bias: a bias walk at the interval's top left the
         # smoother 1.25x the true-parameter one, its best 0.99x)
@@ -296,17 +310,18 @@ def _fallback(row, v, sd, ci, dv) -> T.ParamEstimate:
     if why is None:
         why = "" if dv == d0 else " (the default clipped into it)"
     return T.ParamEstimate(dv, ci, T.UNDETERMINED, False,
-                           f"the likelihood is flat (95 % interval {ci[0]:.3g}-{ci[1]:.3g}); "
-                           f"{dv:.3g} is used" + why)
+                           pre + f"the likelihood is flat (95 % interval {ci[0]:.3g}-"
+                           f"{ci[1]:.3g}); {dv:.3g} is used" + why)
 
 
-def _absent_process(est, used, rows, defaults) -> None:
-    """With no process to speak of (a variance row identified at its lower bound), its shape
-    rows mean nothing: their defaults (in place)."""
+def _absent_process(est, used, rows, defaults, at_lower) -> None:
+    """With no process to speak of (a variance row at its lower bound, ``at_lower``, and used
+    there), its shape rows mean nothing: their defaults (in place)."""
     for row in rows:
         parent = T.PARAM.get(row.shape_of) if row.shape_of else None
         e = est.get(parent.name) if parent is not None else None
-        if e is None or e.source != T.IDENTIFIED or e.bound != "lower":
+        if (e is None or parent.name not in at_lower
+                or used.get(parent.name, e.value) > parent.lo * (1 + 1e-9)):
             continue
         dv = getattr(defaults, row.name)
         est[row.name] = T.ParamEstimate(dv, None, T.UNDETERMINED, False,
@@ -332,7 +347,7 @@ def _adopt_loose(est, used, rows, u_hat, nll) -> None:
         f_ml = nll(np.array([r.to_u(keep_ml[r.name]) for r in rows]))
         if f_def - f_ml > CHI2_95_HALF:
             used[k] = keep_ml[k]
-            est[k] = T.ParamEstimate(keep_ml[k], e.ci95, T.IDENTIFIED, False,
+            est[k] = T.ParamEstimate(keep_ml[k], e.ci95, T.UNDETERMINED, False,
                                      f"loosely determined (95 % interval {e.ci95[0]:.3g}-"
                                      f"{e.ci95[1]:.3g}): the maximum-likelihood value is kept, "
                                      f"the default fits the log worse")

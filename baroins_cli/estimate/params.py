@@ -32,7 +32,15 @@ UNTRUSTED = "untrusted"                 # the data that teach it disagree beyond
 
 #: what a parameter needs (``Param.needs``): a reference, or a state of the model (its name)
 REFERENCE = "reference"                 # observable only with a reference altitude
+MEASURED_HEIGHT = "measured height"     # a physics term determined only with a measured height
+#                                         above ground (a rangefinder): from the baro it is as
+#                                         wrong as the baro's own error
 BIAS_STATE = "b_acc"                    # in the model only with the accelerometer-bias state
+
+#: how an identified value is adopted (``Param.adopt``): as the identification finds it, or only
+#: where the likelihood-ratio test against the model without it says so (estimate/physics.py)
+AS_IDENTIFIED = "as identified"
+LIKELIHOOD_RATIO = "likelihood-ratio test"
 
 #: refinement phases (``Param.refine``): with the baro error on many epochs, then on all
 JOINT = "joint"
@@ -80,6 +88,14 @@ class Param:
     profile : fit's 95 % interval comes from the profile likelihood
     term : for a coefficient on the baro measurement, its Term (the rows of one term share
         it); None for the noise model's parameters
+    identified : False: a config key the filter uses as given, never identified (the ground
+        effect's height scale)
+    lower_fallback : the fallback of a value undetermined at its lower bound, where it differs
+        from ``fallback`` (an oscillation the log bounds near zero is none: DEFAULT_AT_MOST_BEST)
+    adopt : AS_IDENTIFIED, or LIKELIHOOD_RATIO: tested against the model without it first and
+        adopted where the test says so (the baro's physics coefficients, estimate/physics.py)
+    typical : (LIKELIHOOD_RATIO rows) the coefficient's typical size: its term is worth
+        testing where the regressor times this moves the baro by MIN_EXCITATION_M (std)
     """
 
     name: str
@@ -111,6 +127,10 @@ class Param:
     profile: bool = False
     u_per_unit: float = LIN_PER_UNIT
     term: Callable | None = field(default=None, compare=False)
+    identified: bool = True
+    lower_fallback: str | None = None
+    adopt: str = AS_IDENTIFIED
+    typical: float | None = None
 
     @property
     def config_key(self) -> str:
@@ -138,39 +158,101 @@ class Param:
 class Term:
     """A known-regressor term of the baro measurement, z = truth + ... + term + white.
 
-    regressors : name -> build(inputs, tau_s, z_m): the regressor on the baro epochs (m,), from
-        the aligned inputs (align.AlignedInputs' fields: thrust, air speed, temperature...), or
-        None when the log lacks what it needs (then the term's rows are not identified and
-        the term is left out)
+    regressors : name -> build(src): the regressor on the baro epochs (m,) from a
+        :class:`RegressorSource` (the aligned inputs, the epochs, their baro...), or None when
+        the log lacks what it needs (then the term's rows are not identified and the term is
+        left out)
     offset : (regressors, p) -> the baro altitude error (m) at each epoch with NoiseParams p
+    order : its place in the sum of the terms (:func:`terms`; equal ones in the table's order):
+        a floating-point sum depends on its order, and the baro physics terms keep
+        core/physics.py's
     """
 
     regressors: dict
     offset: Callable
+    order: int = 0
 
     def available(self, names) -> bool:
         """Every regressor it reads is among ``names``."""
         return all(r in names for r in self.regressors)
 
 
-def linear_term(name: str, regressor: str, build: Callable) -> Term:
+@dataclass
+class RegressorSource:
+    """What a term's regressors are built from: the aligned inputs (align.AlignedInputs'
+    fields: thrust, air speed, temperature...), the baro epochs ``tau_s`` and their baro
+    ``z_m``, the gravity model's latitude and datum, the longest gap a regressor is
+    interpolated across, and the config's noise values ``params`` (NoiseParams)."""
+
+    inputs: object
+    tau_s: object
+    z_m: object
+    lat_deg: float = 45.0
+    alt_offset_m: float = 0.0
+    max_gap_s: float = 1.0
+    params: object = None
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    def cached(self, key, make):
+        """make() once per source (regressors that share one computation)."""
+        if key not in self._cache:
+            self._cache[key] = make()
+        return self._cache[key]
+
+
+def linear_term(name: str, regressor: str, build: Callable, order: int = 0) -> Term:
     """The term of a coefficient ``name`` that multiplies one known regressor: value x
     regressor (``build`` makes the regressor, see Term)."""
-    return Term({regressor: build}, lambda regs, p: getattr(p, name) * regs[regressor])
+    return Term({regressor: build}, lambda regs, p: getattr(p, name) * regs[regressor], order)
 
 
 def terms(rows=None) -> list[Term]:
-    """The distinct terms of the rows (default: the table's), in the table's order."""
+    """The distinct terms of the rows (default: the table's), by their ``order`` (equal ones in
+    the table's order): the order the baro's offset sums them in."""
     out = []
     for p in (PARAMS if rows is None else rows):
         if p.term is not None and all(p.term is not t for t in out):
             out.append(p.term)
-    return out
+    return sorted(out, key=lambda t: t.order)
 
 
 def rows_of(term: Term) -> list[Param]:
     """The table's rows whose coefficients the term holds."""
     return [p for p in PARAMS if p.term is term]
+
+
+#: the baro's physics coefficients: (name, doc, bound, linear coordinate per unit, typical size)
+_PHYSICS_ROWS = (
+    ("thrust_pa", "propwash: static-pressure error at full normalised thrust, Pa", 2000.0,
+     0.01, 100.0),
+    *((f"wcf_{d}", f"static-port error / dynamic pressure, air along {ax} body ({d})", 2.0,
+       10.0, 0.1) for d, ax in (("fwd", "+x"), ("bck", "-x"), ("rgt", "+y"), ("lft", "-y"),
+                                ("up", "-z"), ("dn", "+z"))),
+    ("ground_offset_m", "ground effect: baro altitude offset on the ground, m", 10.0, 5.0, 0.3),
+    ("temp_coef_m_per_c", "baro altitude offset per degC of the baro's own temperature change, "
+     "m/degC", 2.0, 20.0, 0.05),
+)
+#: a linear coefficient is never undetermined by its interval's width (the likelihood-ratio
+#: test decides it)
+_NO_FLAT = 1e9
+
+
+def _physics_term(name: str) -> Term:
+    """The term of a physics coefficient (core/physics.py's regressor of it; the ground
+    effect's from the height above ground and the ground_height_m row)."""
+    from . import baro_terms as PH
+
+    order = 1 + PH.SUM_ORDER.index(name)
+    if name == "ground_offset_m":
+        return Term({PH.HAG_REGRESSOR: PH.regressor(PH.HAG_REGRESSOR)}, PH.ground_offset, order)
+    return linear_term(name, name, PH.regressor(name), order)
+
+
+def _physics_row(name, doc, bound, u_per_unit, typical) -> Param:
+    return Param(name, "baro_error", name, doc, -bound, bound, False, 0.0, neutral=0.0,
+                 needs=MEASURED_HEIGHT if name == "ground_offset_m" else None,
+                 flat_halfwidth=_NO_FLAT, fit=False, u_per_unit=u_per_unit,
+                 term=_physics_term(name), adopt=LIKELIHOOD_RATIO, typical=typical)
 
 
 #: the table, in the order every listing follows (the summary, fit's TOML, the search vector)
@@ -191,7 +273,8 @@ PARAMS: tuple[Param, ...] = (
           shape_of="sigma2_m2", refine=(JOINT, 1), profile=True),
     Param("omega_rad_per_s", "baro_error", "omega_rad_per_s",
           "oscillation of the correlated baro error, rad/s (0: first order)", 1e-3, 3.0, True,
-          0.17, shape_of="sigma2_m2", refine=(JOINT, 2), profile=True),
+          0.17, shape_of="sigma2_m2", refine=(JOINT, 2), profile=True,
+          lower_fallback=DEFAULT_AT_MOST_BEST),
     Param("white_noise_std_m", "baro_error", "white_noise_std_m",
           "white baro noise std, m (R is its square)", 2e-3, 30.0, True, 0.5,
           grid=(0.05, 0.5, 5.0), refine=(EVERY_EPOCH, 0), hold_at_best=True, profile=True),
@@ -214,6 +297,12 @@ PARAMS: tuple[Param, ...] = (
     Param("ref_delay_s", "reference", "ref_delay_s",
           "the reference's latency, s", -0.2, 1.0, False, 0.0, in_config=False, neutral=0.0,
           needs=REFERENCE, flat_halfwidth=0.05, vetted=True),
+    # the baro's own physics (core/physics.py): coefficients of known regressors, adopted only
+    # where the likelihood-ratio test says so; signs as ArduPilot's BARO1_THST_SCALE/_WCF_*
+    *(_physics_row(k, doc, lo, u, typ) for k, doc, lo, u, typ in _PHYSICS_ROWS),
+    Param("ground_height_m", "baro_error", "ground_height_m",
+          "the ground effect's height scale, m (used as the config gives it)", 0.01, 100.0, True,
+          1.0, identified=False, fit=False),
 )
 
 
@@ -225,7 +314,7 @@ def derived(rows) -> dict:
     return dict(PARAMS=rows, PARAM=MappingProxyType({p.name: p for p in rows}),
                 NAMES=tuple(p.name for p in rows),
                 CONFIG_KEY=MappingProxyType({p.name: (p.section, p.key) for p in rows
-                                             if p.in_config}),
+                                             if p.in_config and p.identified}),
                 NoiseParams=_noise_params_class(rows))
 
 
@@ -252,7 +341,7 @@ del _D
 def in_model(p: Param, layout) -> bool:
     """The row belongs to the model of ``layout`` (estimate/layout.StateLayout): it needs no
     state, or one the model has."""
-    return p.needs is None or p.needs == REFERENCE or layout.has(p.needs)
+    return p.needs in (None, REFERENCE, MEASURED_HEIGHT) or layout.has(p.needs)
 
 
 def observable(p: Param, layout, has_ref: bool) -> bool:
@@ -321,6 +410,9 @@ class Calibration:
     converged: bool = True
     message: str = ""
     ml: dict = field(default_factory=dict)
+    #: physics coefficient -> (estimate, (lo95, hi95) or None, adopted, likelihood ratio): the
+    #: likelihood-ratio test's estimate whether adopted or not (estimate/physics.py)
+    physics: dict = field(default_factory=dict)
 
     def identified(self) -> list[str]:
         return [k for k, e in self.estimates.items() if e.source == IDENTIFIED]

@@ -5,8 +5,10 @@ steps of estimate/steps.py it takes, in order.  Both start from the table's rows
 fuse (:func:`fuse_plan`): the log decimated to about MAX_EPOCHS epochs (estimate/epochs.py
 ``cal_subset``), the reference left out when its height changes disagree with the baro's,
 the reference's own noise identified beside the others; then vet_delay,
-widen_scale_for_drift, vet_scale, refit_given_held and refine_on_all_epochs (the joint
-refinement on many more epochs of a decimated log).
+widen_scale_for_drift, vet_scale, refit_given_held, safe_side (no slow baro error where the
+log cannot tell one from the INS's drift) and refine_on_all_epochs (the joint refinement on
+many more epochs of a decimated log).  estimate/fuse.py then tests the physics coefficients
+(estimate/physics.py) and guards the output.
 
 fit (:func:`fit_plan`): every epoch (a sparser subset for the first climb of a long log),
 fit's Huber threshold, profile-likelihood intervals and reference floor; then vet_delay,
@@ -62,9 +64,21 @@ def _reference_rows() -> list[str]:
     return [p.name for p in T.PARAMS if p.needs == T.REFERENCE and not p.in_config]
 
 
+@dataclass(frozen=True)
+class Identified:
+    """What fuse's plan found: the calibration, the problem it was identified on (the
+    decimated runs and their reference samples) and the rows identified (the reference's
+    with a reference): what the later steps (the safe side, the physics test) reuse."""
+
+    cal: T.Calibration
+    sub: Problem
+    free: list
+
+
 def fuse_plan(log: FuseLog, free, *, layout, prior, defaults,
-              max_epochs: int | None = None) -> T.Calibration:
-    """fuse's identification of the ``free`` parameters (see the module doc)."""
+              max_epochs: int | None = None, start=None) -> Identified:
+    """fuse's identification of the ``free`` parameters (see the module doc), from ``start``
+    (NoiseParams; default the ones the log's epochs were built with)."""
     ri, params = log.ri, log.params
     total = sum(len(r) for r in log.runs)
     d = int(math.ceil(total / (max_epochs or MAX_EPOCHS)))
@@ -87,8 +101,8 @@ def fuse_plan(log: FuseLog, free, *, layout, prior, defaults,
         refs = references_for(cal_runs, t_ref, alt_ref, d > 1)
         free += _reference_rows()
     sub = Problem(cal_runs, refs, prior, layout)
-    cal = identify(cal_runs, params, list(free), layout=layout, prior=prior, refs=refs,
-                   defaults=defaults, starts=3)
+    cal = identify(cal_runs, params if start is None else start, list(free), layout=layout,
+                   prior=prior, refs=refs, defaults=defaults, starts=3)
     cal = replace(cal, decimation=d)
     ml = {k: cal.ml.get(k, getattr(cal.params, k)) for k in (p.name for p in T.PARAMS
                                                             if p.vetted)}
@@ -104,6 +118,7 @@ def fuse_plan(log: FuseLog, free, *, layout, prior, defaults,
         br = S.scale_bracket(ri.tau, ri.z, t_ref_at, alt_ref) or br
     cal = S.vet_scale(cal, br, ri.tau, ri.z, t_ref_at, alt_ref)
     cal = S.refit_given_held(cal, sub, free, defaults, ml)
+    cal, _ = S.safe_side(cal, sub, free, defaults, float(ri.tau[-1] - ri.tau[0]))
     joint, every = None, False
     if d > 1:          # (a log identified on every epoch has nothing more to tell)
         k_joint = joint_stride(total, float(np.median(np.diff(ri.tau))), cal.params)
@@ -114,7 +129,8 @@ def fuse_plan(log: FuseLog, free, *, layout, prior, defaults,
             joint_refs = references_for(joint_runs, t_ref, alt_ref, k_joint > 1)
         joint = Problem(joint_runs, joint_refs, prior, layout)
         every = joint_runs is log.runs and joint_refs is None
-    return S.refine_on_all_epochs(cal, Problem(log.runs, None, prior, layout), joint, every)
+    cal = S.refine_on_all_epochs(cal, Problem(log.runs, None, prior, layout), joint, every)
+    return Identified(cal, sub, free)
 
 
 def fit_plan(prob: Problem, start, defaults, *, coarse=None, starts: int = 3,

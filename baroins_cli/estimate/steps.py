@@ -20,6 +20,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..core.stats import CHI2_3_95
 from . import params as T
 from .identify import FLAT_FACTOR, Problem, identify
 from .intervals import Z95, AT_BOUND_TOL, bound_reach_quadratic
@@ -44,13 +45,18 @@ def _row_names(pred) -> list[str]:
 
 
 def _process_gone(est) -> bool:
-    """A variance row with shape rows (the correlated baro error) identified at its lower
-    bound: no such process in the log."""
+    """A variance row with shape rows (the correlated baro error) at its lower bound: no such
+    process in the log."""
     for p in T.PARAMS:
         e = est.get(p.name)
-        if p.absent and e is not None and e.source == T.IDENTIFIED and e.bound == "lower":
+        if p.absent and e is not None and at_floor(e.value, p):
             return True
     return False
+
+
+def at_floor(v: float, row) -> bool:
+    """v is the row's lower bound (to rounding)."""
+    return v <= row.lo * (1 + 1e-9)
 
 
 # ------------------------------------------------------------------------------ the delay
@@ -256,11 +262,79 @@ def refit_given_held(cal: T.Calibration, prob: Problem, free, defaults, ml) -> T
                    evaluations=cal.evaluations + c2.evaluations)
 
 
+# ------------------------------------------------------------------------------ the safe side
+#: chi2(3) 95 %: the correlated baro error's three rows (its variance and shape rows)
+SAFE_GM_LR = CHI2_3_95
+#: a correlated baro error completing fewer than this many e-folds or radians over the log is
+#: slow: over it, it looks like the INS's own drift (a bias, a random walk)
+SAFE_SLOW_RATE_T = 6.0
+
+
+def _gm_rows() -> list[str]:
+    """The correlated baro error's rows: its variance (``absent``) and its shape rows."""
+    return _row_names(lambda p: p.absent or p.shape_of)
+
+
+def _gm_in_doubt(cal: T.Calibration, duration_s: float) -> bool:
+    """The correlated baro error as identified is one the log may not tell from INS drift: one
+    of its rows undetermined or at a bound, or slower than the log."""
+    es = [cal.estimates.get(k) for k in _gm_rows()]
+    if any(e is not None and (e.source != T.IDENTIFIED or not e.determined
+                              or e.bound is not None) for e in es):
+        return True
+    p = cal.params
+    return max(p.beta_per_s, p.omega_rad_per_s) * duration_s < SAFE_SLOW_RATE_T
+
+
+def safe_side(cal: T.Calibration, prob: Problem, free, defaults, duration_s: float,
+              force: bool = False) -> tuple[T.Calibration, bool]:
+    """When the log cannot tell the INS's drift from a slow baro error, the explanation that
+    keeps the fused altitude with the baro at low frequency: no correlated baro error, unless
+    the likelihood rejects that (a likelihood-ratio test, SAFE_GM_LR; ``force``: whatever it
+    says).  Returns (the calibration, whether it changed).  Without it a 51-s flight indoors
+    (mocap truth) read its INS drift as a 0.5-m baro error at beta 0.001 and the fused
+    altitude followed the INS away from the baro (1.9x the baro's error)."""
+    var = next(p for p in T.PARAMS if p.absent)
+    est = cal.estimates
+    floor = var.lo
+    s2 = est.get(var.name)
+    if (var.name not in free or s2 is None or s2.source == T.CONFIG or cal.loglik is None
+            or at_floor(s2.value, var) or not (force or _gm_in_doubt(cal, duration_s))):
+        return cal, False
+    gm = _gm_rows()
+    free0 = [k for k in free if k not in gm and k in est and est[k].source != T.CONFIG]
+    c0 = identify(prob.runs, replace(cal.params, **{var.name: floor}), free0,
+                  layout=prob.layout, prior=prob.prior, refs=prob.refs, defaults=defaults,
+                  starts=3)
+    if c0.loglik is None:
+        return cal, False
+    lr = 2.0 * (cal.loglik - c0.loglik)
+    if lr >= SAFE_GM_LR and not force:
+        return cal, False
+    why = (f"the log cannot tell a slow baro error from the INS's drift (likelihood ratio "
+           f"{max(lr, 0.0):.2f} < {SAFE_GM_LR}): none is assumed, the safe side (the fused "
+           f"altitude follows the baro at low frequency)")
+    new = {k: c0.estimates[k] for k in free0 if k in c0.estimates}
+    new[var.name] = T.ParamEstimate(floor, s2.ci95, T.UNDETERMINED, False, why)
+    params = c0.params
+    for k in _row_names(lambda p: p.shape_of == var.name):
+        e = est.get(k)
+        if e is not None and e.source != T.CONFIG:
+            dv = getattr(defaults or cal.params, k)
+            new[k] = T.ParamEstimate(dv, None, T.UNDETERMINED, False,
+                                     f"no correlated baro error assumed (see {var.name})")
+            params = replace(params, **{k: dv})
+    ml = {**cal.ml, **c0.ml}
+    out = replace(cal.with_(new), params=params, ml=ml, loglik=c0.loglik,
+                  evaluations=cal.evaluations + c0.evaluations)
+    return out.with_note(why), True
+
+
 def _refine_candidate(e) -> bool:
     if e.source == T.IDENTIFIED:
         return e.determined and e.bound is None
     # flat where the reference's share decided, the baro's innovations may pin it
-    return e.source == T.UNDETERMINED and e.ci95 is not None
+    return e.source == T.UNDETERMINED and e.ci95 is not None and e.bound is None
 
 
 def _refine_rows(est, phase: str) -> list[str]:
@@ -294,6 +368,8 @@ def refine_on_all_epochs(cal: T.Calibration, prob: Problem, joint: Problem | Non
     est = cal.estimates
     names = _refine_rows(est, T.EVERY_EPOCH)
     gm = _refine_rows(est, T.JOINT)
+    if any(p.absent and at_floor(getattr(cal.params, p.name), p) for p in T.PARAMS):
+        gm = []          # no correlated baro error: its time constants mean nothing
     inflate = {}
     if gm and joint is not None:
         # the undetermined noise parameters at the likelihood's best, not at their fallbacks:
@@ -350,6 +426,7 @@ def _refine(cal, prob: Problem, names, inflate, note, base=None):
         return cal, {}, []
     u, _, g, H, at = res
     fr = [j for j in range(n) if j not in at]
+    cov_all = np.linalg.inv(H)
     var = np.full(n, np.nan)
     if fr:
         var[fr] = np.diag(np.linalg.inv(H[np.ix_(fr, fr)]))
@@ -357,6 +434,12 @@ def _refine(cal, prob: Problem, names, inflate, note, base=None):
         var[j] *= inflate.get(k, 1.0)
     wide = [k for j, k in enumerate(names)
             if j in fr and math.exp(2 * Z95 * math.sqrt(var[j])) > FLAT_FACTOR]
+    for j in at:          # held at a bound that the log allows it far from: flat too
+        lower = u[j] <= lo[j] + AT_BOUND_TOL
+        r = bound_reach_quadratic(g[j], cov_all[j, j] * inflate.get(names[j], 1.0), lo[j],
+                                  hi[j], u[j], lower)
+        if abs(r - u[j]) > math.log(FLAT_FACTOR):
+            wide.append(names[j])
     if wide:      # still flat: the others alone (and these as they were)
         rest = [k for k in names if k not in wide]
         return (_refine(cal, prob, rest, inflate, note, base) if rest else (cal, {}, []))
@@ -366,7 +449,7 @@ def _refine(cal, prob: Problem, names, inflate, note, base=None):
         sub = np.diag(np.linalg.inv(H[np.ix_(nf, nf)]))
         for q, j in enumerate(nf):
             out[names[j]] = float(var[j] / sub[q])
-    new = _refined_estimates(cal.estimates, rows, u, g, np.linalg.inv(H), var, (lo, hi, at),
+    new = _refined_estimates(cal.estimates, rows, u, g, cov_all, var, (lo, hi, at),
                              inflate, note)
     return (cal.with_(new, values={k: e.value for k, e in new.items()}), out,
             [names[j] for j in at])

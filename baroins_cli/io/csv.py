@@ -12,8 +12,10 @@ columns                           stream kind  notes
 acc_x_mps2, acc_y_mps2, acc_z_mps2 imu         body FRD specific force (z about -9.8 at rest)
 gyr_x_radps, gyr_y_radps,          imu         extension: body rates, rad/s
 gyr_z_radps
-roll_rad, pitch_rad, yaw_rad       attitude    ZYX Euler, body to NED
-q_w, q_x, q_y, q_z                 attitude    extension: quaternion body to NED
+roll_rad, pitch_rad, yaw_rad       attitude    ZYX Euler, body to NED; yaw optional, angles of
+                                               any size (io/screen.py wraps them)
+q_w, q_x, q_y, q_z                 attitude    quaternion body to NED; alone, it gives the
+                                               Euler angles
 acc_down_mps2                      acc_down    specific force along NED down
 ins_alt_m, ins_vz_mps              ins         external free-inertial INS (up)
 baro_alt_m, pressure_pa,           baro        ``baro_alt_m`` or ``pressure_pa`` (then the
@@ -22,7 +24,14 @@ temperature_c                                  altitude is the ISA altitude abov
 ref_alt_m, ref_vz_mps              ref         reference altitude; ``ref_vz_mps`` extension
 truth_alt_m, truth_vz_mps          truth       extension: simulator truth (up)
 onboard_alt_m, onboard_vz_mps      onboard     extension: the vehicle's own estimate (up)
+camera_image                       event       extension: a camera trigger (its image number)
 lat_deg                            meta        first finite value -> ``meta["lat_deg"]``
+thrust_norm                        thrust      normalised thrust or throttle, 0..1
+airspeed_mps, air_vy_mps,          airspeed    air-relative velocity along body x (y, z)
+air_vz_mps
+mocap_alt_m, mocap_alt_std_m       mocap       extension: motion-capture height (up), its std
+range_m                            range       extension: a downward rangefinder's distance
+armed, landed                      state       extension: 1 / 0 from that row on
 ================================= ============ =============================================
 
 An empty cell is "no sample"; the text ``nan`` is a sample whose value is not a number (the
@@ -53,7 +62,7 @@ import pandas as pd
 
 from ..errors import ConfigError, InputError
 from ..series import Damage, FlightSeries, Stream
-from .common import ReadOptions, pressure_to_alt_m, read_all_bytes, source_name
+from .common import ReadOptions, pressure_to_alt_m, quat_to_euler, read_all_bytes, source_name
 
 #: kind -> [(csv column, stream column)], first entries are the required ones.
 WIDE_COLUMNS: dict[str, list[tuple[str, str]]] = {
@@ -70,18 +79,32 @@ WIDE_COLUMNS: dict[str, list[tuple[str, str]]] = {
             ("ref_alt_std_m", "alt_std_m")],     # optional: reported vertical accuracy, m
     "truth": [("truth_alt_m", "alt_m"), ("truth_vz_mps", "vz_mps")],
     "onboard": [("onboard_alt_m", "alt_m"), ("onboard_vz_mps", "vz_mps")],
+    "thrust": [("thrust_norm", "thrust_norm")],
+    "airspeed": [("airspeed_mps", "airspeed_mps"), ("air_vy_mps", "air_vy_mps"),
+                 ("air_vz_mps", "air_vz_mps")],
+    "mocap": [("mocap_alt_m", "alt_m"), ("mocap_alt_std_m", "alt_std_m")],
+    "range": [("range_m", "dist_m")],
+    "state": [("armed", "armed"), ("landed", "landed")],
+    "event": [("camera_image", "image")],  # extension: a camera trigger, its image number
 }
 #: columns without which a group is not a usable stream of its kind
 _GROUP_NEEDS = {
     "imu": ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2"),
-    "attitude": ("roll_rad", "pitch_rad", "yaw_rad"),
+    "attitude": (),        # roll_rad and pitch_rad, or q_w..q_z; checked below
     "acc_down": ("acc_down_mps2",),
     "ins": ("ins_alt_m",),
     "baro": (),            # baro_alt_m or pressure_pa, checked below
     "ref": ("ref_alt_m",),
     "truth": ("truth_alt_m",),
     "onboard": ("onboard_alt_m",),
+    "thrust": ("thrust_norm",),
+    "airspeed": ("airspeed_mps",),
+    "mocap": ("mocap_alt_m",),
+    "range": ("range_m",),
+    "state": (),            # armed or landed, either alone
+    "event": ("camera_image",),
 }
+QUAT_COLUMNS = ("q_w", "q_x", "q_y", "q_z")
 CANONICAL = ("time_s", "lat_deg") + tuple(c for cols in WIDE_COLUMNS.values() for c, _ in cols)
 _USE_ARROW = True      # write with pyarrow's CSV writer when importable (tests switch it off)
 ECL_TYPES = ("imu", "baro", "gps", "mag", "airspeed", "landed", "range", "flow", "vio")
@@ -299,6 +322,8 @@ def _cut_partial_tail(data: bytes) -> tuple[bytes, int]:
 TIME_JUMP_S = 3600.0
 #: a median time step beyond this (seconds) is not a sensor log's: the unit is wrong
 MAX_MEDIAN_STEP_S = 2.0
+#: more rows than this share with a bad stamp: the file is unsorted (an error), not damaged
+MAX_BAD_STAMP_SHARE = 0.01
 #: fewest rows for which the time unit is judged
 MIN_ROWS_UNIT_CHECK = 50
 
@@ -324,6 +349,62 @@ def _check_clock(t: np.ndarray, scale: float, tcol: str, name: str) -> None:
         raise InputError(f"{name}: time column {tcol!r} steps by a median {med:.6g} per row: "
                          f"this looks like {unit}, not seconds; set [csv] time_scale = "
                          f"{fix:g}{now} so that time_s is in seconds")
+
+
+#: a clock that implies a faster sample rate or vertical speed than this is not seconds
+MAX_RATE_HZ = 100_000.0
+MAX_VZ_MPS = 300.0
+
+
+def _suggest_scale(scale: float, factor: float) -> str:
+    """The time_scale that slows the clock by ``factor`` (> 1), as a power of 1000 times
+    the current one: the units a clock is written in (s, ms, us, ns)."""
+    k = max(1, int(np.ceil(np.log10(factor) / 3.0 - 1e-9)))
+    return f"{scale * 1000.0 ** k:g}"
+
+
+def _check_rates(t: np.ndarray, fs: FlightSeries, scale: float, tcol: str, name: str) -> None:
+    """InputError (exit 3) when the clock in seconds implies an impossible sensor: rows more
+    than MAX_RATE_HZ apart (median step), or a baro (else reference) altitude that changes
+    faster than MAX_VZ_MPS between its lowest and highest point (5-sample medians, so that
+    one bad sample cannot decide it).  A ``[csv] time_scale`` of 0.001 on a clock in seconds
+    squeezes a 120 s flight into 0.12 s: 200 kHz, thousands of m/s."""
+    if len(t) < MIN_ROWS_UNIT_CHECK:
+        return
+    d = np.diff(t)
+    pos = d[d > 0]
+    why = factor = None
+    if len(pos):
+        rate = 1.0 / float(np.median(pos))
+        if rate > MAX_RATE_HZ:
+            why, factor = f"samples at {rate:.3g} Hz (more than {MAX_RATE_HZ:g} Hz)", rate / 1e3
+    if why is None:
+        for kind in ("baro", "ref"):
+            st = fs.get(kind)
+            if st is None or len(st) < 10 or not st.has("alt_m"):
+                continue
+            ts, h = st.t_s, st.column("alt_m")
+            ok = np.isfinite(ts) & np.isfinite(h)
+            ts, h = ts[ok], h[ok]
+            if len(h) < 10:
+                continue
+            hm = np.median(np.lib.stride_tricks.sliding_window_view(h, 5), axis=1)
+            tm = ts[2:-2]
+            i, j = int(np.argmin(hm)), int(np.argmax(hm))
+            if tm[i] == tm[j]:
+                continue
+            v = abs(hm[j] - hm[i]) / abs(tm[j] - tm[i])
+            if v > MAX_VZ_MPS:
+                why = (f"a {kind} altitude change of {abs(hm[j] - hm[i]):.3g} m in "
+                       f"{abs(tm[j] - tm[i]):.3g} s ({v:.3g} m/s, more than {MAX_VZ_MPS:g} m/s)")
+                factor = v / 10.0
+            break
+    if why is None:
+        return
+    now = f" (now {scale:g})" if scale != 1.0 else ""
+    raise InputError(f"{name}: time column {tcol!r} in seconds implies {why}: not a flight's "
+                     f"clock; set [csv] time_scale = {_suggest_scale(scale, factor)}{now} so "
+                     f"that time_s is in seconds")
 
 
 def _longest_piece(t: np.ndarray) -> np.ndarray | None:
@@ -375,13 +456,17 @@ def _read_wide(data: bytes, name: str, options: ReadOptions) -> FlightSeries:
     for kind, table in WIDE_COLUMNS.items():
         if options.wants(kind):
             stream = _wide_stream(kind, table, cols, t, notes)
-            if stream is not None:
+            if stream is not None and kind == "event":      # labelled as a DataFlash CAM
+                from .common import event_stream
+                event_stream(fs, 0, "camera_image", stream.t_s, "CAM", stream.column("image"))
+            elif stream is not None:
                 fs.add(stream)
+    _check_rates(t, fs, float(options.csv_time_scale), tcol, name)
     if not fs.streams:
         raise InputError(f"{name} has no usable sensor columns (columns: "
                          f"{', '.join(raw.columns[:20])}); give time_s with baro_alt_m or pressure_pa "
-                         f"and acc_x_mps2, acc_y_mps2, acc_z_mps2 with roll_rad, pitch_rad, "
-                         f"yaw_rad (or acc_down_mps2) -- the CSV section of the README -- or map "
+                         f"and acc_x_mps2, acc_y_mps2, acc_z_mps2 with roll_rad, pitch_rad "
+                         f"(or q_w, q_x, q_y, q_z; or acc_down_mps2) -- the CSV section of the README -- or map "
                          f"yours with [csv] columns")
     fs.meta["notes"] = notes
     fs.meta["csv_form"] = "wide"
@@ -464,9 +549,27 @@ def _check_time_order(rows: _Rows, tcol: str, data: bytes, no_final_newline: boo
         raw = raw.iloc[:-1]
         t = t[:-1]
         back = back[:-1]
+    if len(back) and len(t) >= MIN_ROWS_UNIT_CHECK:
+        # one bad stamp costs its row, not the file (io/clock.py: out of order with both
+        # neighbours, or far from them); what is left must be in order, and a file whose
+        # rows are out of order in many places is unsorted, not damaged (a few rows: no
+        # neighbours to judge by)
+        from .clock import time_spikes
+
+        bad = time_spikes(t)
+        if bad.any() and bad.sum() <= max(1, MAX_BAD_STAMP_SHARE * len(t)):
+            lines = ", ".join(str(int(raw.index[i]) + 2) for i in np.flatnonzero(bad)[:5])
+            damage.records_rejected += int(bad.sum())
+            damage.notes.append(f"{int(bad.sum())} row(s) whose time_s is out of order with or "
+                                f"far from its neighbours dropped (line {lines}"
+                                f"{' ...' if bad.sum() > 5 else ''})")
+            keep = np.flatnonzero(~bad)
+            raw, t = raw.iloc[keep], t[keep]
+            back = np.flatnonzero(np.diff(t) < 0)
     if len(back):
         i = int(back[0]) + 1
-        raise InputError(f"{name}: time goes backwards on line {i + 2} ({t[i]:.6g} s after "
+        raise InputError(f"{name}: time goes backwards on line {int(raw.index[i]) + 2} "
+                         f"({t[i]:.6g} s after "
                          f"{t[i - 1]:.6g} s); time_s must be non-decreasing: sort the rows "
                          f"by time")
     return _Rows(raw, t)
@@ -496,9 +599,18 @@ def _wide_stream(kind: str, table: list, cols: dict, t: np.ndarray, notes: list)
         return None
     needs = _GROUP_NEEDS[kind]
     names = {c for c, _ in have}
+    quat_only = False
     if kind == "baro":
         if "baro_alt_m" not in names and "pressure_pa" not in names:
             notes.append("temperature_c without baro_alt_m or pressure_pa: no baro stream")
+            return None
+    elif kind == "attitude":
+        # roll and pitch, or the quaternion (yaw optional: the vertical channel needs no yaw)
+        quat_only = not {"roll_rad", "pitch_rad"} <= names
+        if quat_only and not set(QUAT_COLUMNS) <= names:
+            missing = [n for n in ("roll_rad", "pitch_rad") if n not in names]
+            notes.append(f"attitude columns incomplete (missing {', '.join(missing)}, and no "
+                         f"q_w, q_x, q_y, q_z): ignored")
             return None
     elif not all(n in names for n in needs):
         missing = [n for n in needs if n not in names]
@@ -517,6 +629,9 @@ def _wide_stream(kind: str, table: list, cols: dict, t: np.ndarray, notes: list)
     if kind == "baro" and "alt_m" not in d:
         d["alt_m"] = pressure_to_alt_m(d["pressure_pa"])
         snotes.append("alt_m is the ISA altitude of pressure_pa above the first samples")
+    if quat_only:
+        d["roll_rad"], d["pitch_rad"], d["yaw_rad"] = quat_to_euler(*(d[c] for c in QUAT_COLUMNS))
+        snotes.append("roll_rad, pitch_rad, yaw_rad from the quaternion q_w, q_x, q_y, q_z")
     df = pd.DataFrame(d)
     first_cols = ["t_s"] + [sc for _, sc in table if sc in df]
     return Stream(kind=kind, instance=0, origin=origin, data=df[first_cols], notes=snotes)

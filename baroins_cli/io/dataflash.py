@@ -20,6 +20,9 @@ onboard    XKF1 (EKF3) / NKF1 (EKF2) / EKF1: -PD, -VD, cores from the ``C`` fiel
            XKF4/NKF4.PI names.  CTUN.Alt only when there is no EKF at all.
 ========== ===========================================================================
 
+References (VISP/VISO), the rangefinder, thrust, airspeed, velocities, wind and the
+armed/landed state: :mod:`.dataflash_extra`.
+
 Time: ``t_s = TimeUS / 1e6`` or ``TimeMS / 1e3`` (seconds since boot).
 
 Damage handling: the byte scan resynchronises on junk (dfscan: junk bytes in
@@ -39,6 +42,8 @@ import numpy as np
 from ..errors import InputError
 from ..series import Damage, FlightSeries, Stream, choose_primary
 from .common import ReadOptions, pressure_to_alt_m, source_name
+from .clock import _median  # noqa: F401  (the exact median the readers share)
+from .clock import time_ok as _clock_time_ok
 
 DEG = np.pi / 180.0
 MAX_INSTANCE = 8
@@ -133,44 +138,9 @@ def _load(source) -> np.ndarray:
 # ----------------------------------------------------------------------------------------
 
 def time_ok(t_s: np.ndarray) -> np.ndarray:
-    """Mask of plausible times: no isolated spikes, non-decreasing, no jump > 1 h.
-
-    A sample is a spike when it is far (more than max(2 s, 20 median intervals)) from both
-    neighbours *and* from the median of the 11 samples around it: a logging pause (a step)
-    passes, one garbage time value does not.  Then samples earlier than a previous kept one
-    are dropped, and at a forward jump > 1 h only the longest piece is kept.
-    """
-    from .dfscan import time_ok_kernel
-
-    t = np.asarray(t_s, dtype=float)
-    allfin = len(t) > 0 and bool(np.isfinite(t.min()) and np.isfinite(t.max()))
-    if allfin:
-        tt = t                       # the usual case: no mask to build
-    else:
-        ok = np.isfinite(t)
-        if not ok.any():
-            return ok
-        tt = t[ok]
-    # the typical interval from every step-th sample (a median over 20 000 is plenty)
-    step = max(1, len(tt) // 20000)
-    d = np.diff(tt[::step])
-    pos = d[d > 0]
-    thr = max(2.0, 20.0 * _median(pos) / step) if len(pos) else 2.0
-    keep = time_ok_kernel(tt, thr, TIME_JUMP_S)
-    if allfin:
-        return keep
-    ok[ok] = keep
-    return ok
-
-
-def _median(x: np.ndarray) -> float:
-    """``np.median(x)`` of a 1-D float array without NaN, bit for bit (``np.median``
-    imports ``numpy.ma``: ~20 ms of a process that only reads a log)."""
-    k = len(x) // 2
-    if len(x) % 2:
-        return float(np.partition(x, k)[k])
-    part = np.partition(x, [k - 1, k])
-    return float((part[k - 1] + part[k]) / 2.0)
+    """Mask of plausible times: one bad stamp costs one sample, then non-decreasing, no jump
+    > 1 h (io/clock.py, the rule every reader shares)."""
+    return _clock_time_ok(t_s, TIME_JUMP_S)
 
 
 # ----------------------------------------------------------------------------------------
@@ -345,9 +315,9 @@ class _Builder:
                 continue
             for key, blk, n in parts:
                 ok = np.ones(n, bool)
-                for j, lim in ((1, 360.0), (2, 360.0), (3, 720.0)):
-                    self._check(ok, blk[j], lim)
-                    blk[j] *= DEG
+                for j in (1, 2):         # roll and pitch needed, of any size (io/screen.py
+                    self._check(ok, blk[j])    # wraps them); yaw optional
+                blk[1:4] *= DEG
                 self._emit("attitude", key or 0, self._origin(msg, key), blk,
                            ["t", "roll_rad", "pitch_rad", "yaw_rad"], ok,
                            notes=["degrees converted to radians"])
@@ -429,9 +399,11 @@ class _Builder:
                 if vacc is not None:
                     nts.append(f"alt_std_m from {'GPA' if msg == 'GPS' else 'GPA2'}.VAcc "
                                f"(reported vertical accuracy, m)")
+                floats = {} if vacc is None else {"alt_std_m": vacc}
+                if "Lat" in r and "Lng" in r:      # the horizontal track (fuse --track)
+                    floats.update(lat_deg=blk[r["Lat"]], lon_deg=blk[r["Lng"]])
                 self._emit("ref", base + (key or 0), self._origin(msg, key), blk, out, ok,
-                           member=~nofix, notes=nts, ints=ints,
-                           floats=None if vacc is None else {"alt_std_m": vacc})
+                           member=~nofix, notes=nts, ints=ints, floats=floats or None)
 
     def _gps_vacc(self, msg: str, key, t: np.ndarray) -> np.ndarray | None:
         """The receiver's vertical accuracy (GPA.VAcc, m; GPA2 for GPS2, or GPA's instance)
@@ -601,6 +573,18 @@ class _Builder:
         if self.params:
             meta["params"] = dict(self.params)
 
+    def events(self) -> None:
+        """Camera triggers -> kind ``event``: CAM (instance 0: the camera's feedback, or the
+        trigger where no feedback pin is set) and TRIG (instance 1: the trigger command),
+        labelled "CAM 12" with the image number (Img) where the message has one."""
+        from .common import event_stream
+
+        for inst, msg in enumerate(("CAM", "TRIG")):
+            parts, names, _ = self._blocks(msg, ["Img"], [], inst_cols=())
+            for key, blk, n in parts:
+                img = blk[names.index("Img")] if "Img" in names else None
+                event_stream(self.fs, inst, msg, blk[0], msg, img, time_ok(blk[0]))
+
     # -- all -----------------------------------------------------------------------------
     def build(self) -> FlightSeries:
         self.meta()
@@ -625,6 +609,11 @@ class _Builder:
                 self.phantoms = phantoms
         if opt.wants("onboard"):
             self.onboard()
+        if opt.wants("event"):
+            self.events()
+        from .dataflash_extra import read_extra
+
+        read_extra(self)
         if self.phantoms:
             self.damage.notes.append("phantom instances rejected: " + ", ".join(self.phantoms))
         undecodable = sorted({d.problem for nm in self.log.names()

@@ -38,6 +38,9 @@ SIM_STATE (id 108)          truth   0        alt m, -vd (ArduPilot's SIMSTATE 16
                                              altitude and is not used)
 =========================== ======= ======== ===============================================
 
+Motion capture and vision, rangefinders, thrust, airspeed, velocities, wind, the armed/landed
+state and the parameters (PARAM_VALUE): :mod:`.mavlink_extra`.
+
 Clock handling: ``time_usec`` above 1e15 us (after 2001 as UNIX time) is treated as UNIX
 time and moved to the boot clock with SYSTEM_TIME (or, failing that, the receive time).
 Messages without a vehicle time (VFR_HUD, SIM_STATE) get the receive time mapped onto the
@@ -56,7 +59,9 @@ import numpy as np
 from ..core.gravity import G0_MPS2
 from ..errors import InputError
 from ..series import Damage, FlightSeries
+from .clock import time_ok, time_spikes
 from .common import ReadOptions, emit_stream, pressure_to_alt_m, read_all_bytes, source_name
+from .common import quat_to_euler as _quat_to_euler
 
 MG_TO_MPS2 = G0_MPS2 * 1e-3
 MAV_AUTOPILOT_INVALID = 8
@@ -71,6 +76,7 @@ SCALED_IMU, RAW_IMU, SCALED_PRESSURE, ATTITUDE, ATTITUDE_QUATERNION = 26, 27, 29
 LOCAL_POSITION_NED, GLOBAL_POSITION_INT, VFR_HUD, HIGHRES_IMU, SIM_STATE = 32, 33, 74, 105, 108
 SCALED_IMU2, SCALED_IMU3, SCALED_PRESSURE2, SCALED_PRESSURE3 = 116, 129, 137, 143
 AUTOPILOT_VERSION, STATUSTEXT = 148, 253
+CAMERA_TRIGGER, CAMERA_FEEDBACK = 112, 180
 
 META_IDS = (HEARTBEAT, SYSTEM_TIME, AUTOPILOT_VERSION, STATUSTEXT)
 KIND_IDS = {
@@ -80,6 +86,7 @@ KIND_IDS = {
     "ref": (GPS_RAW_INT,),
     "onboard": (GLOBAL_POSITION_INT, LOCAL_POSITION_NED, VFR_HUD),
     "truth": (SIM_STATE,),
+    "event": (CAMERA_FEEDBACK, CAMERA_TRIGGER),
 }
 # ids whose time field is the boot clock in ms / in us
 BOOT_MS_IDS = (SCALED_PRESSURE, SCALED_PRESSURE2, SCALED_PRESSURE3, SCALED_IMU, SCALED_IMU2,
@@ -227,6 +234,33 @@ class _Records:
         self.good = ok & flags_ok & self.known
         self.bad = self.known & ~(ok & flags_ok)
         self.unknown = ~self.known
+        self.duplicates = self._drop_repeats(v2)
+
+    def _drop_repeats(self, v2: np.ndarray) -> int:
+        """Good records that repeat an earlier one byte for byte in their receive time,
+        source, sequence number, id and CRC (a block of the file written twice) are no
+        longer good; returns how many.  Two packets never share all of these: the receive
+        time alone is a microsecond clock."""
+        a, o = self.a, self.offs
+        idx = np.flatnonzero(self.good)
+        if len(idx) < 2:
+            return 0
+        recv = _gather(a, o[idx], 8).copy().view(">u8").reshape(len(idx))
+        seq = np.where(v2[idx], a[np.minimum(o[idx] + 12, len(a) - 1)], a[o[idx] + 10])
+        keys = (self.crc_stored[idx], seq, self.msgid[idx], self.sysid[idx] * 256
+                + self.compid[idx], recv)
+        order = np.lexsort(keys)
+        same = np.ones(len(idx) - 1, bool)
+        for k in keys:
+            ks = k[order]
+            same &= ks[1:] == ks[:-1]
+        if not same.any():
+            return 0
+        # lexsort is stable: in each run of equal records the first in the file comes first
+        rep = np.zeros(len(idx), bool)
+        rep[order[1:][same]] = True
+        self.good[idx[rep]] = False
+        return int(rep.sum())
 
     def decode(self, msgid: int, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(structured array of the payloads, record indices) of good ``msgid`` records."""
@@ -246,23 +280,6 @@ class _Records:
 # --------------------------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------------------------
-
-def _quat_to_euler(qw, qx, qy, qz):
-    """ZYX Euler angles (roll, pitch, yaw) of body->NED quaternions, rad."""
-    roll = np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
-    pitch = np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1.0, 1.0))
-    yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-    return roll, pitch, yaw
-
-
-def _monotone(t: np.ndarray) -> np.ndarray:
-    """Keep-mask dropping samples earlier than an already-seen sample of the same stream."""
-    keep = np.ones(len(t), dtype=bool)
-    if len(t) > 1:
-        runmax = np.maximum.accumulate(t)
-        keep[1:] = t[1:] >= runmax[:-1]
-    return keep
-
 
 def _enum_name(enum: str, value: int, prefix: str) -> str:
     try:
@@ -322,6 +339,11 @@ def read_tlog(source, options: ReadOptions | None = None) -> FlightSeries:
     _onboard(out, options)
     if options.wants("truth"):
         _truth(out)
+    if options.wants("event"):
+        _events(out)
+    from .mavlink_extra import read_extra
+
+    read_extra(rec, vmask, out, options)
     if len(clock.pb):
         meta["boot_start_s"] = float(clock.pb.min())
         meta["boot_end_s"] = float(clock.pb.max())
@@ -331,13 +353,17 @@ def read_tlog(source, options: ReadOptions | None = None) -> FlightSeries:
 
 def _damage(rec: "_Records") -> Damage:
     """What framing and the CRCs found: skipped bytes, bad packets (by message), the tail."""
-    damage = Damage(bytes_skipped=int(rec.skipped), records_bad=int(rec.bad.sum()),
-                    tail_bytes=int(rec.tail))
-    if damage.records_bad:
+    damage = Damage(bytes_skipped=int(rec.skipped),
+                    records_bad=int(rec.bad.sum()) + rec.duplicates, tail_bytes=int(rec.tail))
+    if rec.duplicates:
+        damage.notes.append(f"{rec.duplicates} packets repeat earlier ones byte for byte (a "
+                            f"block of the file written twice): dropped")
+    n_crc = int(rec.bad.sum())
+    if n_crc:
         by_id = Counter(rec.msgid[rec.bad].tolist())
         mm = _mavlink().mavlink_map
         parts = [f"{mm[k].msgname if k in mm else k} x{v}" for k, v in by_id.most_common(5)]
-        damage.notes.append(f"{damage.records_bad} packets failed the CRC (BAD_DATA): "
+        damage.notes.append(f"{n_crc} packets failed the CRC (BAD_DATA): "
                             + ", ".join(parts))
     return damage
 
@@ -439,6 +465,11 @@ class _Clock:
         else:
             pi, pb = np.zeros(0, dtype=np.int64), np.zeros(0)
 
+        # a bad stamp (one 2^32 - 1 ms) is no reboot and no running maximum: out first
+        if len(pb) > 2:
+            spk = time_spikes(pb)
+            if spk.any():
+                pi, pb = pi[~spk], pb[~spk]
         # reboot sessions on the boot clock
         self.session_of = None
         if len(pb) > 1:
@@ -508,9 +539,10 @@ class _Streams:
         sel = self.clock.in_session(idx)
         t = t[sel]
         cols = {k: np.asarray(v, dtype=np.float64)[sel] for k, v in cols.items()}
-        return emit_stream(self.fs, kind, instance, origin, t, cols, _monotone(t), notes,
-                           "sample(s) earlier than an already-seen sample dropped (vehicle "
-                           "clock went back)", "out-of-order sample(s) dropped")
+        return emit_stream(self.fs, kind, instance, origin, t, cols, time_ok(t), notes,
+                           "sample(s) with a bad or out-of-order vehicle time dropped (a "
+                           "stamp far from its neighbours, or the clock going back)",
+                           "sample(s) with a bad or out-of-order time dropped")
 
     def get(self, mid):
         return self.dec.get(mid, (np.zeros(0), np.zeros(0, dtype=np.int64)))
@@ -602,7 +634,8 @@ def _gps(out: _Streams, options: ReadOptions) -> None:
             t = out.clock.usec_time(arr[m], idx[m], "GPS_RAW_INT", notes)
             if options.wants("ref"):
                 cols = {"alt_m": arr["alt"][m] * 1e-3, "fix": fix[m],
-                        "n_sats": arr["satellites_visible"][m]}
+                        "n_sats": arr["satellites_visible"][m],
+                        "lat_deg": arr["lat"][m] * 1e-7, "lon_deg": arr["lon"][m] * 1e-7}
                 if "v_acc" in arr.dtype.names:      # MAVLink 2 extension, mm; 0: not reported
                     va = arr["v_acc"][m].astype(np.float64) * 1e-3
                     va[~(va > 0)] = np.nan
@@ -617,6 +650,27 @@ def _gps(out: _Streams, options: ReadOptions) -> None:
                 meta["lon_deg"] = float(np.median(arr["lon"][m] * 1e-7))
         elif options.wants("ref"):
             meta.setdefault("notes", []).append("GPS_RAW_INT never has a 3D fix: no GPS reference")
+
+
+def _events(out: _Streams) -> None:
+    """Camera triggers -> kind ``event``: CAMERA_FEEDBACK (instance 0: the camera's
+    feedback, img_idx; label "CAM N") and CAMERA_TRIGGER (instance 1: the trigger, seq;
+    "TRIG N"); time_usec is the
+    boot clock or UNIX time (moved onto the boot clock as GPS_RAW_INT's)."""
+    from .common import event_stream
+
+    for inst, (mid, label, num) in enumerate(((CAMERA_FEEDBACK, "CAMERA_FEEDBACK", "img_idx"),
+                                              (CAMERA_TRIGGER, "CAMERA_TRIGGER", "seq"))):
+        arr, idx = out.get(mid)
+        if not len(arr):
+            continue
+        notes: list = []
+        t = out.clock.usec_time(arr, idx, label, notes)
+        sel = out.clock.in_session(idx)
+        t, n = np.asarray(t, float)[sel], arr[num][sel].astype(np.float64)
+        s = event_stream(out.fs, inst, label, t, ("CAM", "TRIG")[inst], n, np.isfinite(t) & (t > 0))
+        if s is not None:
+            s.notes.extend(notes)
 
 
 def _onboard(out: _Streams, options: ReadOptions) -> None:

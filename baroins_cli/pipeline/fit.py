@@ -36,6 +36,8 @@ import os
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from ..align import AlignedInputs
 from ..config import Config
 from ..core.allan import accel_noise
@@ -74,9 +76,37 @@ def _load(log, cfg: Config, start_s, end_s, input_format=None):
 
 def _with_firmware(run, fw: FirmwareInfo):
     """The run with ``run.firmware`` (report/firmware_params.FirmwareInfo) set: the firmware
-    facts ``fit --params`` names its parameters by."""
+    facts ``fit --params`` names its parameters by, and ``run.physics``: the baro physics
+    coefficients (:func:`physics_coefficients`)."""
     run.firmware = fw
+    run.physics, note = physics_coefficients(run.inputs, run.config)
+    if note:
+        run.warnings.append(note)
     return run
+
+
+def physics_coefficients(ai: AlignedInputs, cfg: Config) -> tuple[dict, str]:
+    """The baro physics coefficients of the log: key -> (value, (lo95, hi95), adopted).
+
+    They are identified as fuse identifies them (estimate/physics.py: the same innovation
+    likelihood as the noise model, the reference a measurement where the log has one), each
+    with its 95 % interval, adopted where the likelihood-ratio test says so.  A coefficient
+    whose input the log lacks (no thrust, no airspeed, no rangefinder) or does not excite is
+    absent.  Returns ({...}, "") or ({}, a warning) when the identification cannot run."""
+    from .fuse import fuse_aligned
+
+    if ai.t_s is None or len(ai.t_s) < 2 or (ai.f_down_mps2 is None and ai.ins_alt_m is None):
+        return {}, ""
+    try:
+        res = fuse_aligned(ai, cfg, model="paper+bias", smooth=False)
+    except InputError as e:
+        return {}, f"baro physics coefficients not identified: {e}"
+    cal = res.calibration
+    out = {}
+    for k, (v, ci, adopted, _lr) in sorted((getattr(cal, "physics", None) or {}).items()):
+        if ci is not None and all(np.isfinite(ci)):
+            out[k] = (float(v), (float(ci[0]), float(ci[1])), bool(adopted))
+    return out, ""
 
 
 def _cfg(config, overrides) -> Config:
@@ -138,9 +168,14 @@ def _fit_acf(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> F
     fc = cfg.fit
     ai, info, fw = _load(log, cfg, start_s, end_s, input_format)
     name = info.path or "the log"
+    _refuse_failed_reference(ai, name)
     if ai.t_ref_s is None or ai.alt_ref_m is None or len(ai.t_ref_s) < 2:
         raise InputError(f"{name} has no reference altitude (GPS, RTK, truth): fit needs one; "
                          f"use a log with a GPS 3D fix or simulator truth, or a CSV with ref_alt_m")
+    used = ai.reference() if hasattr(ai, "reference") else None
+    if used is not None:          # the samples the reference-quality gate kept
+        ai = replace(ai, t_ref_s=used.t_s, alt_ref_m=used.alt_m, ref_std_m=used.std_m,
+                     ref_kept=None)
     if ai.t_baro_s is None or len(ai.t_baro_s) < 2:
         raise InputError(f"{name} has no barometer samples: fit needs a baro altitude or pressure")
     warnings = list(ai.notes)
@@ -277,6 +312,17 @@ def _write_toml(run, out_toml):
     return summary, outputs
 
 
+def _refuse_failed_reference(ai, name: str) -> None:
+    """InputError (exit 3) when the log's reference failed the quality gate (align's
+    ``ref_verdict``): fit needs a reference it can trust."""
+    verdict = getattr(ai, "ref_verdict", None)
+    if verdict:
+        src = (ai.sources or {}).get("ref", "its reference")
+        raise InputError(f"{name}: the reference {src} cannot be used: {verdict}; fit needs a "
+                         f"trustworthy reference altitude (choose another with [input] "
+                         f"ref_source, see baroins inspect)")
+
+
 def _fit_mle(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> StateSpaceFitRun:
     from ..estimate.statespace import fit_state_space
     from .settings import fit_settings
@@ -288,6 +334,7 @@ def _fit_mle(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> S
     if ai.t_s is None or len(ai.t_s) < 2 or (ai.f_down_mps2 is None and ai.ins_alt_m is None):
         raise InputError(f"{name} has no inertial data: fit --method mle needs the IMU (or use "
                          f"--method acf, which needs only baro and a reference)")
+    _refuse_failed_reference(ai, name)
     if ai.t_ref_s is None or ai.alt_ref_m is None or len(ai.t_ref_s) < 10:
         # docs/design.md: the reference is needed by fit (fit_state_space could run without it, as
         # fuse's self-calibration does: that is where a log without one goes)

@@ -29,8 +29,8 @@ def free_parameters(cfg: Config) -> tuple[str, ...]:
         return ()
     given = cfg.user_set
     return tuple(p.name for p in T.PARAMS
-                 if (p.in_config and (p.section, p.key) not in given)
-                 or (not p.in_config and p.needs != T.REFERENCE))
+                 if p.identified and ((p.in_config and (p.section, p.key) not in given)
+                                      or (not p.in_config and p.needs != T.REFERENCE)))
 
 
 def prior(cfg: Config) -> Prior:
