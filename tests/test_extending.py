@@ -119,7 +119,8 @@ def doc_block(name: str) -> dict:
                   DOC.read_text(encoding="utf-8"), re.S)
     assert m, f"docs/EXTENDING.md has no block {name!r}"
     ns = {k: getattr(params, k) for k in ("Param", "Term", "linear_term", "NEUTRAL", "DEFAULT",
-                                          "REFERENCE", "BIAS_STATE")}
+                                          "REFERENCE", "BIAS_STATE", "LIKELIHOOD_RATIO")}
+
     ns.update(ModelSpec=models.ModelSpec, Walk=models.Walk, np=np)
     exec(compile(m.group(1), f"{DOC}:{name}", "exec"), ns)
     return ns
@@ -186,7 +187,7 @@ def test_a_coefficient_whose_regressor_the_log_lacks_is_left_out(monkeypatch):
 
     row = doc_block("coefficient")["row"]
     absent = dataclasses.replace(row, term=params.linear_term(
-        row.name, "thrust_norm", lambda inputs, tau_s, z_m: None))
+        row.name, "thrust_norm", lambda src: None))
     inp = _flight_with_reference(80.0, seed=5)
     cfg = config_for("copter", model="paper+bias")
     before = fuse_aligned(inp, cfg)
@@ -194,6 +195,41 @@ def test_a_coefficient_whose_regressor_the_log_lacks_is_left_out(monkeypatch):
     after = fuse_aligned(inp, cfg)
     assert row.name not in after.calibration.estimates
     np.testing.assert_array_equal(after.alt_fused_m, before.alt_fused_m)
+
+
+def test_a_tested_coefficient_is_adopted_by_the_likelihood_ratio_only_where_the_log_earns_it(
+        monkeypatch):
+    """The heater row of docs/EXTENDING.md (adopt=LIKELIHOOD_RATIO, as the baro's physics
+    rows): on a flight whose baro reads 1 m high while the heater is on it is adopted (its
+    ratio beyond 3x chi2(1) 95 %, the estimate within 0.3 m of the truth, the fused error
+    smaller than without the row; a 0.3-m offset hides in the simulated copter's correlated
+    baro error: ratio 0.3); on the same flight without the offset it is not (held at
+    0, the fused altitude that of the table without the row, bit for bit)."""
+    from fuse_truth import config_for
+
+    from baroins_cli.estimate import physics
+    from baroins_cli.pipeline.fuse import fuse_aligned
+
+    tested = doc_block("tested-coefficient")["tested"]
+    cfg = config_for("copter", model="paper+bias")
+    clean = _flight_with_reference(240.0, seed=3)
+    on = np.floor(clean.t_baro_s / 20.0) % 2          # (the config's baro delay is 0)
+    heated = dataclasses.replace(clean, alt_baro_m=clean.alt_baro_m + 1.0 * on)
+    before = fuse_aligned(heated, cfg)
+    plain = fuse_aligned(clean, cfg)
+    _add_rows(monkeypatch, tested)
+    assert physics.tested_rows() == [*physics.tested_rows()[:-1], "heater_m"]
+    after = fuse_aligned(heated, cfg)
+    e = after.calibration.estimates["heater_m"]
+    v, ci, adopted, lr = after.calibration.physics["heater_m"]
+    assert adopted and lr > 3 * 3.841 and "adopted: likelihood ratio" in e.note
+    assert e.source == "identified" and abs(e.value - 1.0) < 0.3
+    assert _rms(after.alt_fused_m - after.alt_truth_m) < _rms(before.alt_fused_m
+                                                              - before.alt_truth_m)
+    none = fuse_aligned(clean, cfg)
+    e0 = none.calibration.estimates["heater_m"]
+    assert e0.value == 0.0 and e0.source == physics.NOT_ADOPTED
+    np.testing.assert_array_equal(none.alt_fused_m, plain.alt_fused_m)
 
 
 @pytest.fixture

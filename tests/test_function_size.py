@@ -38,6 +38,12 @@ PENDING = {
     ("baroins_cli/sim/writers/ulog.py", "ulog_bytes"): "the simulator",
     ("baroins_cli/report/firmware_params.py", "_ardupilot"): "the firmware parameter files",
     ("baroins_cli/report/firmware_params.py", "_px4"): "the firmware parameter files",
+    # brought by main's merge (f087808): the helper "hygiene" splits them on its branch
+    ("baroins_cli/commands/simulate.py", "command"): "hygiene: 11 positional",
+    ("baroins_cli/io/screen.py", "screen_stream"): "hygiene: 85 lines",
+    ("baroins_cli/report/interactive.py", "_line"): "hygiene: 12 positional",
+    ("baroins_cli/report/interactive.py", "_segment_panels"): "hygiene: 141 lines",
+    ("baroins_cli/sim/writers/dataflash.py", "dataflash_bytes"): "hygiene: 81 lines",
 }
 
 

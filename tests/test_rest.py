@@ -1,4 +1,4 @@
-"""Rest detection and the zero-velocity updates (core/rest.py, core/vertical.py), and the output
+"""Rest detection and the zero-velocity updates (core/rest.py, estimate/engine.py), and the output
 guard (core/guard.py): against closed forms and simulated truth."""
 import numpy as np
 import pandas as pd

@@ -59,7 +59,7 @@ def echo_json(doc) -> None:
 
 #: the source files whose numba kernels every fuse of the paper models compiles on its first
 #: run (the filter, smoother and INS increments); relative to the package
-KERNEL_SOURCES = ("core/vertical.py",)
+KERNEL_SOURCES = ("estimate/engine.py",)
 
 
 def _numba_cache_dirs(src: Path) -> list[Path]:

@@ -118,7 +118,7 @@ class FilterTrack:
     # benchmarks/feedback_smoother.predicted_cov recomputes it)
     Pf_upper: np.ndarray | None = field(repr=False, default=None)  # (m, n (n + 1) / 2) P^+
     # packed (pack_upper); None: packed from Pf on demand (see upper())
-    guard: tuple = field(repr=False, default=())   # the output guard's warnings (core/fuse.py)
+    guard: tuple = field(repr=False, default=())   # the output guard's warnings (estimate/feedback.py)
 
     def upper(self) -> np.ndarray:
         """P^+ packed, (m, n (n + 1) / 2) (pack_upper): what the kernels read."""

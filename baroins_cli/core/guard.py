@@ -6,7 +6,7 @@ std plus the baro error's (sigma2 of the correlated part, the white part average
 window).  A departure beyond GUARD_SIGMA of that, held longer than a few correlation times of the
 baro error, is no excursion of the model's: the INS (or the model) has gone wrong there.  The
 caller then identifies again on the safe side, and where that does not help restarts the filter
-from the baro (core/runs.py).
+from the baro (estimate/fuse.py).
 """
 from __future__ import annotations
 

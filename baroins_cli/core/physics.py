@@ -13,9 +13,9 @@ A pressure error dp is a baro altitude error of -dp / (rho g) (the hydrostatic l
                      + temp_coef_m_per_c * (T_baro - T_baro at the first sample).
 
 Each term is a coefficient times a known regressor on the baro epochs (metres per unit of the
-coefficient): :func:`regressors` builds them; the identification (core/calibrate.py) treats the
+coefficient): :func:`regressors` builds them; the identification (estimate/physics.py) treats the
 coefficients as parameters of the innovation likelihood (the baro measurement corrected by
-sum_j c_j u_j), and core/vertical.py's filter then sees the corrected baro.  Signs as ArduPilot's
+sum_j c_j u_j), and estimate/engine.py's filter then sees the corrected baro.  Signs as ArduPilot's
 ``BARO1_THST_SCALE`` / ``BARO1_WCF_*``: a negative coefficient when the baro height rises with
 thrust / with speed.
 """

@@ -1,7 +1,7 @@
 """Rest detection: the stretches of a log in which the vehicle does not move.
 
 At rest the inertial channel is known exactly (no motion), whatever the IMU reads, so the filter
-holds the INS there and adds a zero-velocity update (core/vertical.py): the baro's own drift on
+holds the INS there and adds a zero-velocity update (estimate/engine.py): the baro's own drift on
 the ground before and after a flight becomes observable, and a board on a bench holds still.
 
 An IMU cannot tell rest from uniform motion (a steady climb reads like rest), nor, in a

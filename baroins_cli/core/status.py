@@ -19,7 +19,7 @@ class Status(IntEnum):
     REANCHORED = 2    # INS re-anchored to the baro (variances inflated), then updated
     GAP = 3           # first epoch after a logging gap (the filter restarts) or no INS: the baro
     #                   (within 5 s of the log's first or last INS epoch, weighed with the run's
-    #                   state carried there: core/runs.py EDGE_S)
+    #                   state carried there: estimate/fuse.py EDGE_S)
     SKIPPED = 4       # update skipped by request (ground-effect band, mode "skip"); "rejected" in fused.csv
     DEWEIGHTED = 5    # updated with R times the ground-effect scale; "ok" in fused.csv
 
