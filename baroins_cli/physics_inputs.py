@@ -78,12 +78,9 @@ def _increasing(t, *cols):
 def _latest(t, v):
     """Finite samples sorted by time, the last of those at the same time kept (a state
     changed twice at one time is in its second state)."""
-    t = np.asarray(t, float)
-    v = np.asarray(v, float)
-    ok = np.isfinite(t) & np.isfinite(v)
-    t, v = t[ok], v[ok]
-    o = np.argsort(t, kind="stable")
-    t, v = t[o], v[o]
+    from .core.interp import finite_by_time
+
+    t, v = finite_by_time(t, v)
     keep = np.r_[np.diff(t) > 0, True] if len(t) else np.zeros(0, bool)
     return t[keep], v[keep]
 

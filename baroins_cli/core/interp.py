@@ -22,6 +22,17 @@ def float_arrays(*arrays, contiguous: bool = False) -> tuple:
     return tuple(conv(a, dtype=float) for a in arrays)
 
 
+def finite_by_time(t, v) -> tuple[np.ndarray, np.ndarray]:
+    """The samples (t, v) where both are finite, sorted by time (stable: equal times keep
+    their order)."""
+    t = np.asarray(t, float)
+    v = np.asarray(v, float)
+    ok = np.isfinite(t) & np.isfinite(v)
+    t, v = t[ok], v[ok]
+    o = np.argsort(t, kind="stable")
+    return t[o], v[o]
+
+
 def median_dt(t) -> float:
     """Median sample interval of an increasing clock, seconds (0 for fewer than 2 samples)."""
     if t is None or len(t) < 2:

@@ -564,8 +564,9 @@ def _fuse_kalman(inp, st: FuseSettings, spec, t_imu, tau, zb, f):
     where the config leaves it out (estimate/plans.py)."""
     layout = StateLayout.of(spec)
     gap_s = gap_threshold(tau, st.max_gap_s)
-    src = T.RegressorSource(inp, tau, zb, float(inp.lat_deg), float(inp.baro_to_amsl_m),
-                            max(gap_s, 1.0), st.params)
+    src = T.RegressorSource(inp, tau, zb, lat_deg=float(inp.lat_deg),
+                            alt_offset_m=float(inp.baro_to_amsl_m), max_gap_s=max(gap_s, 1.0),
+                            params=st.params)
     ri = RunInputs(tau=tau, z=zb, t_imu=t_imu, f_down=f, ins_alt=inp.ins_alt_m,
                    ins_vz=inp.ins_vz_mps, lat_deg=float(inp.lat_deg),
                    alt_offset_m=float(inp.baro_to_amsl_m),

@@ -187,11 +187,13 @@ class RegressorSource:
     inputs: object
     tau_s: object
     z_m: object
+    _cache: dict = field(default_factory=dict, repr=False)
+    #: the gravity model's (core/physics.py: rho g turns a pressure into a height)
     lat_deg: float = 45.0
     alt_offset_m: float = 0.0
+    #: (s) a regressor is not interpolated across a gap longer than this
     max_gap_s: float = 1.0
     params: object = None
-    _cache: dict = field(default_factory=dict, repr=False)
 
     def cached(self, key, make):
         """make() once per source (regressors that share one computation)."""

@@ -313,8 +313,9 @@ def _build_runs(ai, max_gap_s: float, win: BaroWindow, f_down, gate: RefGate | N
                    alt_offset_m=float(ai.baro_to_amsl_m),
                    imu_gaps=[(g.start_s, g.end_s) for g in ai.gaps if g.sensor == "imu"],
                    baro_gap_s=gap_threshold(tau, max_gap_s), r_mult=np.ones(len(tau)),
-                   regressors=regressors_for(RegressorSource(ai, tau, z, float(ai.lat_deg),
-                                                             float(ai.baro_to_amsl_m))))
+                   regressors=regressors_for(RegressorSource(
+                       ai, tau, z, lat_deg=float(ai.lat_deg),
+                       alt_offset_m=float(ai.baro_to_amsl_m))))
     seg = segment(ri.tau, ri.imu_gaps, t_imu[0], t_imu[-1], ri.baro_gap_s)
     pivot = float(z[0])
     total = sum(b - a for a, b in seg.runs)

@@ -104,12 +104,9 @@ def slow_residual_std(t_s, z_m, t_ref_s, z_ref_m, slope: float,
                       window_s: float = SLOW_WINDOW_S) -> float:
     """Std of baro minus ``slope`` x reference (offset removed), averaged over ``window_s``: the
     slow disagreement (baro error, reference drift) that can tilt the baro-reference slopes."""
-    t_ref = np.asarray(t_ref_s, float)
-    z_ref = np.asarray(z_ref_m, float)
-    ok = np.isfinite(t_ref) & np.isfinite(z_ref)
-    t_ref, z_ref = t_ref[ok], z_ref[ok]
-    o = np.argsort(t_ref, kind="stable")
-    t_ref, z_ref = t_ref[o], z_ref[o]
+    from ..core.interp import finite_by_time
+
+    t_ref, z_ref = finite_by_time(t_ref_s, z_ref_m)
     t = np.asarray(t_s, float)
     sel = (t >= t_ref[0]) & (t <= t_ref[-1])
     if sel.sum() < 10:
