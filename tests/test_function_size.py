@@ -1,13 +1,12 @@
-"""No function of the package (or of tools/) is over MAX_LINES lines or takes over MAX_POSITIONAL
-positional arguments, outside generated code (docs/architecture.md): measured on the source with ``ast``
+"""No function of the package (or of tools/ and benchmarks/) is over MAX_LINES lines or takes over MAX_POSITIONAL
+positional arguments, outside generated code: measured on the source with ``ast``
 (a function's lines run from its ``def`` to its last statement, its docstring included, its
 decorators not: a click command's options are declarations; ``self`` / ``cls`` of a method not counted; keyword-only and ``*args`` /
 ``**kwargs`` are not positional).
 
-``PENDING`` lists the functions over a limit in modules that other branches were editing when
-the limits were set (the readers' robustness, the report, the simulator, the references: align,
-inspect, io, report, sim, batch): each is to be split once those branches are merged.  The list can only shrink: a function that is fixed, or
-gone, must leave it (the test says so), and any other function over a limit fails.
+``PENDING`` lists the functions allowed over a limit for now (none: the estimation code, moved
+into estimate/, is split too).  The list can only shrink: a function that is fixed, or gone,
+must leave it (the test says so), and any other function over a limit fails.
 """
 from __future__ import annotations
 
@@ -20,31 +19,9 @@ ROOT = Path(baroins_cli.__file__).resolve().parents[1]
 MAX_LINES = 80
 MAX_POSITIONAL = 10
 #: generated modules (their generator is measured instead)
-GENERATED = {"baroins_cli/core/_kf_unrolled.py"}
+GENERATED = {"baroins_cli/core/_kf_unrolled.py", "benchmarks/_kf_smoother.py"}
 #: (path, function) -> why it is allowed for now
-PENDING = {
-    ("baroins_cli/report/csvfast.py", "_format_table"): "the report: 135 lines, 13 args",
-    ("baroins_cli/report/plots_fuse.py", "altitude_figure"): "the report",
-    ("baroins_cli/report/html.py", "report_html"): "the report",
-    ("baroins_cli/align.py", "align"): "the references, the readers",
-    ("baroins_cli/inspect.py", "describe"): "the readers, the references",
-    ("baroins_cli/io/dfscan.py", "_scan"): "the readers: a numba kernel",
-    ("baroins_cli/batch/runner.py", "_run_locked"): "the readers' robustness: locks, scheduler",
-    ("baroins_cli/sim/writers/tlog.py", "tlog_bytes"): "the simulator",
-    ("baroins_cli/sim/trajectory.py", "copter_profile"): "the simulator",
-    ("baroins_cli/sim/trajectory.py", "plane_profile"): "the simulator: 14 args",
-    ("baroins_cli/sim/trajectory.py", "copter_legs_profile"): "the simulator: 12 args",
-    ("baroins_cli/sim/trajectory.py", "quadplane_profile"): "the simulator: 11 args",
-    ("baroins_cli/sim/writers/ulog.py", "ulog_bytes"): "the simulator",
-    ("baroins_cli/report/firmware_params.py", "_ardupilot"): "the firmware parameter files",
-    ("baroins_cli/report/firmware_params.py", "_px4"): "the firmware parameter files",
-    # brought by main's merge (f087808): the helper "hygiene" splits them on its branch
-    ("baroins_cli/commands/simulate.py", "command"): "hygiene: 11 positional",
-    ("baroins_cli/io/screen.py", "screen_stream"): "hygiene: 85 lines",
-    ("baroins_cli/report/interactive.py", "_line"): "hygiene: 12 positional",
-    ("baroins_cli/report/interactive.py", "_segment_panels"): "hygiene: 141 lines",
-    ("baroins_cli/sim/writers/dataflash.py", "dataflash_bytes"): "hygiene: 81 lines",
-}
+PENDING: dict = {}
 
 
 def measure(source: str) -> list[tuple[str, int, int, int]]:
@@ -71,16 +48,18 @@ def measure(source: str) -> list[tuple[str, int, int, int]]:
 
 
 def _sources():
-    for base in ("baroins_cli", "tools"):
+    for base in ("baroins_cli", "tools", "benchmarks"):
         for p in sorted((ROOT / base).rglob("*.py")):
             rel = p.relative_to(ROOT).as_posix()
             if rel not in GENERATED:
                 yield rel, p.read_text(encoding="utf-8")
 
 
-def over_limits() -> dict[tuple[str, str], str]:
+def over_limits(sources=None) -> dict[tuple[str, str], str]:
+    """(path, function) -> what is over, for every function over a limit in ``sources``
+    ((path, text) pairs; default: the package, tools/ and benchmarks/)."""
     out = {}
-    for rel, src in _sources():
+    for rel, src in (_sources() if sources is None else sources):
         for name, line, n, pos in measure(src):
             if n > MAX_LINES or pos > MAX_POSITIONAL:
                 out[(rel, name)] = f"{rel}:{line} {name}: {n} lines, {pos} positional"
@@ -95,6 +74,18 @@ def test_measure_counts_lines_and_positional_arguments():
     assert got["f"] == (4, 3, 3)          # def to return; a, b, c (not d, *args, **kw)
     assert got["C.m"] == (9, 4, 1)        # self not counted
     assert got["C.m.inner"] == (10, 2, 1)
+
+
+def test_over_limits_flags_a_long_function_and_many_positional_arguments():
+    body = "".join(f"    x{i} = {i}\n" for i in range(MAX_LINES - 1))     # def + 79 lines = 80
+    ok = "def fine(a, b, c, d, e, f, g, h, i, j, *, k, l):\n" + body
+    long = "def long():\n" + body + "    return x0\n"                      # 81 lines
+    wide = "def wide(a, b, c, d, e, f, g, h, i, j, k):\n    return a\n"         # 11 positional
+    method = "class C:\n    def m(self, a, b, c, d, e, f, g, h, i, j):\n        return a\n"
+    found = over_limits([("toy.py", ok + "\n" + long + "\n" + wide + "\n" + method)])
+    assert sorted(found) == [("toy.py", "long"), ("toy.py", "wide")]
+    assert found[("toy.py", "long")].endswith("long: 81 lines, 0 positional")
+    assert found[("toy.py", "wide")].endswith("wide: 2 lines, 11 positional")
 
 
 def test_no_function_over_the_limits():

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .segments import dur_short
+from .segments import dur_text
 
 FIGURES = (("altitude.png", "Altitude: baro, free INS, fused, and the error against the "
                             "truth/reference"),
@@ -248,17 +248,6 @@ def status_counts(run) -> dict | None:
     return {str(v): int(k) for v, k in zip(vals, n)}
 
 
-def _dur_text(sec) -> str:
-    if sec is None:
-        return ""
-    sec = float(sec)
-    if sec < 120:
-        return f"{sec:.1f} s"
-    h, rem = divmod(int(round(sec)), 3600)
-    m, s_ = divmod(rem, 60)
-    return (f"{h} h {m:02d} min {s_:02d} s" if h else f"{m} min {s_:02d} s") + f" ({sec:.0f} s)"
-
-
 def _place_text(p) -> str:
     if not p:
         return "unknown (no position fix in the log)"
@@ -279,7 +268,7 @@ def header_rows(s: dict) -> list:
         rows.append(("board", lg["board"]))
     rows += [("date (UTC)", f"{start[:10]} {start[11:19]} to {(c.get('end_utc') or '')[11:19]}"
               if start else "the log has no GPS/UTC time"),
-             ("duration", _dur_text(lg.get("duration_s"))),
+             ("duration", dur_text(lg.get("duration_s"), long=True)),
              ("place", _place_text(lg.get("place"))),
              ("log format", inp.get("format")),
              ("baroins", s.get("baroins_version"))]
@@ -334,6 +323,20 @@ def report_html(summary: dict, folder: Path, thumb_svg: str | None = None,
     if lg.get("parameters"):
         body.append("<p>Key parameters of the log: " + ", ".join(
             f"<code>{_e(k)} = {_e(fmt_sig(v))}</code>" for k, v in lg["parameters"].items()) + "</p>")
+    body += _datum_section(s)
+    body += _calibration_section(s.get("calibration"))
+    body += _warnings_section(list(s.get("warnings") or []))
+    body += _damage_section(inp)
+    body += _filter_section(s, status)
+    head, figs = _figures_section(folder, thumb_svg, figures)
+    body += figs
+    body += ["<h2>Parameters</h2>", _kv_table(_flat(s.get("parameters") or {}), "parameters",
+                                               digits=None)]
+    return _page(f"baroins: {name}", "\n".join(_in_order(body)), head)
+
+
+def _datum_section(s: dict) -> list:
+    """Datum and clock: the baro's AMSL offset and its source, the UTC span of the log."""
     d = s.get("datum") or {}
     c = s.get("clock") or {}
     dr = [("baro to AMSL offset, m", d.get("baro_to_amsl_m")), ("offset from", d.get("source")),
@@ -343,9 +346,12 @@ def report_html(summary: dict, folder: Path, thumb_svg: str | None = None,
                ("UTC offset of the log clock, s", fmt_num(c.get("utc_offset_s"), 3))]
     else:
         dr.append(("UTC", "the log has no GPS/UTC time"))
-    body += ["<h2>Datum and clock</h2>", _kv_table(dr)]
-    cal = s.get("calibration")
-    body.append("<h2>Calibration</h2>")
+    return ["<h2>Datum and clock</h2>", _kv_table(dr)]
+
+
+def _calibration_section(cal) -> list:
+    """The identified parameters (or that none were)."""
+    body = ["<h2>Calibration</h2>"]
     if cal and isinstance(cal.get("parameters"), dict) and cal["parameters"]:
         body.append(_calibration_table(cal))
     elif cal and "parameters" not in cal:
@@ -353,20 +359,31 @@ def report_html(summary: dict, folder: Path, thumb_svg: str | None = None,
     else:
         body.append("<p class=\"muted\">No parameters were identified from this log "
                     "(the config's values were used; see Parameters).</p>")
-    warns = list(s.get("warnings") or [])
-    body.append("<h2>Warnings</h2>")
+    return body
+
+
+def _warnings_section(warns: list) -> list:
+    body = ["<h2>Warnings</h2>"]
     if warns:
         body.append("<ul class=\"warn\">" + "".join(
             f"<li>{_e(w if isinstance(w, str) else w.get('message', w) if isinstance(w, dict) else w)}</li>"
             for w in warns) + "</ul>")
     else:
         body.append("<p class=\"muted\">None.</p>")
-    body.append("<h2>Damage and notes</h2>")
-    body.append(_kv_table([("damage", inp.get("damage") or "no damage")]))
+    return body
+
+
+def _damage_section(inp: dict) -> list:
+    body = ["<h2>Damage and notes</h2>", _kv_table([("damage", inp.get("damage") or "no damage")])]
     notes = inp.get("notes") or []
     if notes:
         body.append("<ul>" + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>")
-    body += ["<h2>What the filter did</h2>", _kv_table(_flat(s.get("counts") or {}), "counts")]
+    return body
+
+
+def _filter_section(s: dict, status: dict | None) -> list:
+    """What the filter did: its counts, the output rows' status, the model comparison."""
+    body = ["<h2>What the filter did</h2>", _kv_table(_flat(s.get("counts") or {}), "counts")]
     if status:
         body += ["<p>Status of the output rows (fused.csv <code>status</code>):</p>",
                  _kv_table(list(status.items()), "status")]
@@ -381,7 +398,13 @@ def report_html(summary: dict, folder: Path, thumb_svg: str | None = None,
                      r.get("rejected_outliers")]
             body.append("<tr>" + "".join(_cell(v) for v in cells) + "</tr>")
         body.append("</tbody></table>")
-    body.append("<h2>Figures</h2>")
+    return body
+
+
+def _figures_section(folder: Path, thumb_svg: str | None, figures: tuple | None):
+    """(the page's head, the Figures section): the interactive figures, or the PNGs in
+    ``folder`` inlined (compare.png always)."""
+    body = ["<h2>Figures</h2>"]
     head = ""
     if figures is not None:
         head, fig_html, facts = figures
@@ -402,9 +425,7 @@ def report_html(summary: dict, folder: Path, thumb_svg: str | None = None,
         body.append(f"<figure><img class=\"fig\" alt=\"{_e(cap)}\" "
                     f"src=\"data:image/png;base64,{b64}\"><figcaption>{_e(cap)}"
                     f"</figcaption></figure>")
-    body += ["<h2>Parameters</h2>", _kv_table(_flat(s.get("parameters") or {}), "parameters",
-                                               digits=None)]
-    return _page(f"baroins: {name}", "\n".join(_in_order(body)), head)
+    return head, body
 
 
 def _figures_note(facts: dict) -> str:
@@ -428,7 +449,7 @@ def _figures_note(facts: dict) -> str:
                 "<th>to, s</th><th>duration</th><th>split at</th><th>tab</th></tr></thead><tbody>"]
         for i, sg in enumerate(segs):
             rows.append(f"<tr><td>{_e(sg.label)}</td><td class=\"num\">{sg.t0_s:.1f}</td>"
-                        f"<td class=\"num\">{sg.t1_s:.1f}</td><td>{_e(_dur_text(sg.duration_s))}"
+                        f"<td class=\"num\">{sg.t1_s:.1f}</td><td>{_e(dur_text(sg.duration_s, long=True))}"
                         f"</td><td>{_e(sg.why)}</td><td>{'yes' if i in shown else 'overview only'}"
                         f"</td></tr>")
         rows.append("</tbody></table>")
@@ -617,7 +638,7 @@ def index_html(outdir: Path, rows: list[dict]) -> str:
             elif key == "duration_s":
                 d = facts.get("duration_s")
                 cells.append(f"<td class=\"num\" data-value=\"{'' if d is None else repr(float(d))}\">"
-                             f"{_e(dur_short(d))}</td>")
+                             f"{_e(dur_text(d))}</td>")
             else:
                 cells.append(_cell(v))
         body.append("<tr>" + "".join(cells) + "</tr>")
