@@ -435,6 +435,16 @@ def test_compile_check_reads_numba_index_files(tmp_path):
     assert kernels_compiled([str(src)]) is False
     write(version("numba"), hashlib.sha256(b"old text").digest())   # the source changed
     assert kernels_compiled([str(src)]) is False
+    # a function an older version defined: its index (stale for ever) is not a compile to come
+    write(version("numba"), hashlib.sha256(src.read_bytes()).digest())
+    gone = tmp_path / "__pycache__" / "kern.g_removed-7.py311.nbi"
+    with open(gone, "wb") as f:
+        pickle.dump(version("numba"), f)
+        f.write(pickle.dumps((hashlib.sha256(b"old text").digest(), {})))
+    assert kernels_compiled([str(src)]) is True
+    src.write_text("def f():\n    return 1\n\n\ndef g_removed():\n    return 2\n")
+    write(version("numba"), hashlib.sha256(src.read_bytes()).digest())      # f current
+    assert kernels_compiled([str(src)]) is False          # g defined again: it will compile
 
 
 def test_compile_check_true_once_fuse_ran(logs):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import sys
 import threading
 import time
@@ -113,10 +114,16 @@ def kernels_compiled(sources=KERNEL_SOURCES) -> bool:
         if not found:
             return False
         # one function's index files by name: an edit that moves a function leaves its old
-        # index (another line number) behind, stale for ever; one valid index per name will do
+        # index (another line number) behind, stale for ever; one valid index per name will
+        # do.  An index of a function the source no longer defines is left over from an older
+        # version (never used again): it says nothing about this one
+        defined = set(re.findall(r"^[ \t]*def[ \t]+(\w+)", src.read_text(errors="replace"),
+                                 re.M))
         valid = {}
         for idx in found:
             name = idx.name.rsplit("-", 1)[0]
+            if name[len(src.stem) + 1:].rsplit(".", 1)[-1] not in defined:
+                continue
             ok = False
             try:
                 with open(idx, "rb") as f:
