@@ -119,7 +119,7 @@ def main(argv=None):
         # turn its exit code into a traceback
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
-    cal = sys.modules.get("baroins_cli.core.calibrate")
+    cal = sys.modules.get("baroins_cli.estimate.derivatives")
     if cal is not None:
         cal.release_pool()        # its idle workers are not daemons: they would count as busy
     busy = [t for t in threading.enumerate()

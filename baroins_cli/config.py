@@ -26,6 +26,8 @@ else:  # pragma: no cover
 
 from .core.models import NAMES as MODEL_NAMES
 from .errors import ConfigError
+from .estimate import params as _params
+from .estimate.params import default_of   # the noise keys' defaults: the parameter table's
 
 def _key(default: Any, help: str, valid: tuple | None = None):
     """One config key: its default, its help line (``baroins config show``) and, for a number,
@@ -62,35 +64,39 @@ class BaroError(_Section):
     """[baro_error]: phi(tau) = sigma2 * exp(-beta*|tau|) * cos(omega*tau), plus white noise."""
 
     section: ClassVar[str] = "baro_error"
-    sigma2_m2: float = _key(4.0, "variance of the correlated baro error, m^2", (1e-6, 1e6))
-    beta_per_s: float = _key(0.04, "decay rate beta of phi(tau), 1/s", (1e-6, 1e3))
-    omega_rad_per_s: float = _key(0.17, "oscillation omega of phi(tau), rad/s (0: first order)",
+    sigma2_m2: float = _key(default_of("sigma2_m2"),
+                            "variance of the correlated baro error, m^2", (1e-6, 1e6))
+    beta_per_s: float = _key(default_of("beta_per_s"), "decay rate beta of phi(tau), 1/s",
+                             (1e-6, 1e3))
+    omega_rad_per_s: float = _key(default_of("omega_rad_per_s"),
+                                  "oscillation omega of phi(tau), rad/s (0: first order)",
                                   (0.0, 1e3))
-    white_noise_std_m: float = _key(0.5, "white baro noise std, m (the measurement noise R)",
+    white_noise_std_m: float = _key(default_of("white_noise_std_m"),
+                                    "white baro noise std, m (the measurement noise R)",
                                     (1e-4, 1e3))
-    scale: float = _key(1.0, "baro height change / true height change (air warmer or colder "
-                             "than ISA)", (0.5, 2.0))
+    scale: float = _key(default_of("scale"), "baro height change / true height change (air "
+                                             "warmer or colder than ISA)", (0.5, 2.0))
     # the baro's own physics (core/physics.py): the raw static pressure reads p_true +
     # thrust_pa * thrust_norm + wcf_<dir> * 0.5 * rho * V_dir^2 (+ ground effect, temperature);
     # signs as ArduPilot's BARO1_THST_SCALE and BARO1_WCF_*
-    thrust_pa: float = _key(0.0, "propwash: static-pressure error at full normalised thrust, Pa",
+    thrust_pa: float = _key(default_of("thrust_pa"), "propwash: static-pressure error at full normalised thrust, Pa",
                             (-5000.0, 5000.0))
-    wcf_fwd: float = _key(0.0, "static-port error / dynamic pressure, air along +x body (fwd)",
+    wcf_fwd: float = _key(default_of("wcf_fwd"), "static-port error / dynamic pressure, air along +x body (fwd)",
                           (-5.0, 5.0))
-    wcf_bck: float = _key(0.0, "static-port error / dynamic pressure, air along -x body (bck)",
+    wcf_bck: float = _key(default_of("wcf_bck"), "static-port error / dynamic pressure, air along -x body (bck)",
                           (-5.0, 5.0))
-    wcf_rgt: float = _key(0.0, "static-port error / dynamic pressure, air along +y body (rgt)",
+    wcf_rgt: float = _key(default_of("wcf_rgt"), "static-port error / dynamic pressure, air along +y body (rgt)",
                           (-5.0, 5.0))
-    wcf_lft: float = _key(0.0, "static-port error / dynamic pressure, air along -y body (lft)",
+    wcf_lft: float = _key(default_of("wcf_lft"), "static-port error / dynamic pressure, air along -y body (lft)",
                           (-5.0, 5.0))
-    wcf_up: float = _key(0.0, "static-port error / dynamic pressure, air along -z body (up)",
+    wcf_up: float = _key(default_of("wcf_up"), "static-port error / dynamic pressure, air along -z body (up)",
                          (-5.0, 5.0))
-    wcf_dn: float = _key(0.0, "static-port error / dynamic pressure, air along +z body (dn)",
+    wcf_dn: float = _key(default_of("wcf_dn"), "static-port error / dynamic pressure, air along +z body (dn)",
                          (-5.0, 5.0))
-    ground_offset_m: float = _key(0.0, "ground effect: baro altitude offset on the ground, m "
+    ground_offset_m: float = _key(default_of("ground_offset_m"), "ground effect: baro altitude offset on the ground, m "
                                        "(decays as exp(-height / ground_height_m))", (-50.0, 50.0))
-    ground_height_m: float = _key(1.0, "ground effect: its height scale, m", (0.01, 100.0))
-    temp_coef_m_per_c: float = _key(0.0, "baro altitude offset per degC of the baro's own "
+    ground_height_m: float = _key(default_of("ground_height_m"), "ground effect: its height scale, m", (0.01, 100.0))
+    temp_coef_m_per_c: float = _key(default_of("temp_coef_m_per_c"), "baro altitude offset per degC of the baro's own "
                                          "temperature change, m/degC", (-10.0, 10.0))
 
 
@@ -99,9 +105,11 @@ class Accelerometer(_Section):
     """[accelerometer]: the vertical specific-force noise and the bias random walk."""
 
     section: ClassVar[str] = "accelerometer"
-    psd_m2_per_s3: float = _key(1e-2, "PSD A of the vertical specific-force noise, m^2/s^3",
+    psd_m2_per_s3: float = _key(default_of("accel_psd_m2_per_s3"),
+                                "PSD A of the vertical specific-force noise, m^2/s^3",
                                 (1e-12, 1e3))
-    bias_psd_m2_per_s5: float = _key(1e-8, "random-walk PSD of the accelerometer bias, m^2/s^5",
+    bias_psd_m2_per_s5: float = _key(default_of("bias_psd_m2_per_s5"),
+                                     "random-walk PSD of the accelerometer bias, m^2/s^5",
                                      (0.0, 1e2))
     bias_init_std_mps2: float = _key(0.2, "initial std of the accelerometer bias, m/s^2",
                                      (0.0, 50.0))
@@ -219,16 +227,14 @@ MODELS = MODEL_NAMES            # the model table's names (core/models.py)
 RANGES: dict[str, tuple] = {f"{s}.{f.name}": f.metadata["valid"] for s, c in SECTIONS.items()
                             for f in fields(c) if f.metadata["valid"] is not None}
 #: the noise keys fuse's self-calibration identifies from the log when a config leaves them
-#: out (core/calibrate.py's CONFIG_KEY; bias_psd only with a bias model); ``config show``
-#: writes them commented out, so that a saved file means what the defaults mean
-NOISE_KEYS = (("accelerometer", "psd_m2_per_s3"), ("accelerometer", "bias_psd_m2_per_s5"),
-              ("baro_error", "sigma2_m2"), ("baro_error", "beta_per_s"),
-              ("baro_error", "omega_rad_per_s"), ("baro_error", "white_noise_std_m"),
-              ("baro_error", "scale"))
+#: out (the parameter table's config rows, estimate/params.py; bias_psd only with a bias
+#: model); ``config show`` writes them commented out, so that a saved file means what the
+#: defaults mean
+NOISE_KEYS = tuple((p.section, p.key) for p in _params.PARAMS
+                   if p.in_config and p.identified and p.adopt == _params.AS_IDENTIFIED)
 #: the baro physics coefficients fuse tests where a config leaves them out
-PHYSICS_KEYS = tuple(("baro_error", k) for k in ("thrust_pa", "wcf_fwd", "wcf_bck", "wcf_rgt",
-                                                 "wcf_lft", "wcf_up", "wcf_dn", "ground_offset_m",
-                                                 "temp_coef_m_per_c"))
+PHYSICS_KEYS = tuple((p.section, p.key) for p in _params.PARAMS
+                     if p.in_config and p.adopt == _params.LIKELIHOOD_RATIO)
 IDENTIFIED_KEYS = NOISE_KEYS + PHYSICS_KEYS
 #: a config file larger than this is refused unread
 MAX_CONFIG_BYTES = 1 << 20
@@ -651,13 +657,11 @@ def dump_config(cfg: dict, comments: dict[str, str] | None = None, header: str =
 
 def effective_config(cfg: Config, calib) -> Config:
     """cfg with the identified (or defaulted) noise parameters in place: what the filter used."""
-    from .core.calibrate import CONFIG_KEY
-
     if calib is None:
         return cfg
     used: dict[str, dict[str, float]] = {}
     for name, e in calib.estimates.items():
-        if name in CONFIG_KEY and e.source != "config":
-            sec, key = CONFIG_KEY[name]
+        if name in _params.CONFIG_KEY and e.source != "config":
+            sec, key = _params.CONFIG_KEY[name]
             used.setdefault(sec, {})[key] = float(e.value)
     return replace(cfg, **{s: replace(getattr(cfg, s), **kv) for s, kv in used.items()})

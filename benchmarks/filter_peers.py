@@ -6,9 +6,10 @@ The log is read and aligned once (``baroins_cli.io.read_log``, ``baroins_cli.ali
 with the default config; then, on those AlignedInputs:
 
 ours
-    ``core.fusion.run_filter`` (INS mechanisation at the IMU rate + the feedback Kalman filter
-    at the baro rate, the 4-state ``paper`` model, the default gate) and
-    ``core.smoother.rts_smooth`` over the whole log: one warm-up call (numba cache load /
+    ``core.fusion.run_filter`` (INS mechanisation at the IMU rate + the paper's feedback Kalman
+    filter at the baro rate, the 4-state ``paper`` model; the feedback formulation has no gate:
+    the fault policy is the engine's) and ``benchmarks/feedback_smoother.rts_smooth`` over the
+    whole log: one warm-up call (numba cache load /
     compile, reported as ``ours_first_call_s``), then the median of a few runs.  ``ours_s``
     includes the 400 Hz INS integration and the per-step (Phi, Q); the peers get those for
     free.  ``ours_filter_only_s`` is the peers' problem exactly: run_filter's external-INS
@@ -26,7 +27,7 @@ statsmodels
 
 Like for like.  The peers run the *open-loop* linear filter on z_k = h_free(t_k) - h_baro_k
 (the free INS at the epochs, constant gravity), which is exactly equivalent to our feedback
-filter with constant gravity and no gate (tests/test_kalman.py proves the equivalence).  The
+filter with constant gravity (tests/test_kalman.py proves the equivalence).  The
 check runs ours that way on the subset and compares the smoothed altitude
 h_free - dh_ins_smoothed with both peers'; the maximum differences are returned and printed.
 """
@@ -45,7 +46,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-G_CONST = 9.80665
+from baroins_cli.core.gravity import G0_MPS2 as G_CONST  # noqa: E402
 
 
 def _inputs(log_path):
@@ -71,7 +72,7 @@ def _epochs(inp, cfg):
 
 def _ours(mdl, t_imu, tau, zb, f, opts):
     from baroins_cli.core.fusion import run_filter
-    from baroins_cli.core.smoother import rts_smooth
+    from benchmarks.feedback_smoother import rts_smooth
 
     tr = run_filter(mdl, t_imu, tau, zb, f_down_mps2=f, options=opts)
     Xs, Ps = rts_smooth(tr)
@@ -88,7 +89,7 @@ def _timed(fn, wall: list, cpu: list):
 def _ours_ext(mdl, tau, zb, ins_alt_at_epochs, opts):
     """Our filter + smoother with the INS altitude given at the epochs (no IMU work)."""
     from baroins_cli.core.fusion import run_filter
-    from baroins_cli.core.smoother import rts_smooth
+    from benchmarks.feedback_smoother import rts_smooth
 
     tr = run_filter(mdl, tau, tau, zb, ins_alt_m=ins_alt_at_epochs,
                     ins_vz_mps=np.zeros(len(tau)), options=opts)
@@ -212,19 +213,19 @@ def _problem(log_path, reps: int, say) -> SimpleNamespace:
     """The log read and aligned, the paper model, the epochs and the filter options: the
     namespace every stage of compare_filters reads and adds its results to."""
     from baroins_cli.core.fusion import FilterOptions
-    from baroins_cli.core.fuse import filter_model, gate_threshold
+    from baroins_cli.estimate.feedback import filter_model
+    from baroins_cli.pipeline.settings import fuse_settings
 
     c = SimpleNamespace(reps=reps)
     t0 = time.perf_counter()
     inp, cfg = _inputs(log_path)
     say(f"    read + align: {time.perf_counter() - t0:.2f} s", flush=True)
-    c.mdl = filter_model(cfg, "paper")
+    c.mdl = filter_model(fuse_settings(cfg, "paper"))
     c.t_imu, c.tau, c.zb = _epochs(inp, cfg)
     c.f = np.asarray(inp.f_down_mps2, float)
     c.m = len(c.tau)
     c.lat = float(inp.lat_deg)
-    c.opts = FilterOptions(gate_threshold=gate_threshold(cfg.filter.gate_probability),
-                           lat_deg=c.lat, ground_alt_m=float(c.zb[0]))
+    c.opts = FilterOptions(lat_deg=c.lat)
     return c
 
 
@@ -245,8 +246,7 @@ def _time_ours(c: SimpleNamespace, say) -> None:
     say(f"    ours: first call {c.first:.3f} s, then median {c.ours_s * 1e3:.1f} ms over "
         f"{c.m} epochs / {len(c.t_imu)} IMU samples", flush=True)
     c.ins_all = _ours(c.mdl, c.t_imu, c.tau, c.zb, c.f, c.opts)[0].alt_ins_free_m
-    c.ext_opts = FilterOptions(gate_threshold=c.opts.gate_threshold, lat_deg=c.lat,
-                               ground_alt_m=float(c.zb[0]))
+    c.ext_opts = FilterOptions(lat_deg=c.lat)
     _ours_ext(c.mdl, c.tau, c.zb, c.ins_all, c.ext_opts)
     c.runs_ext, c.cpu_ext = [], []
     for _ in range(c.reps):

@@ -56,7 +56,7 @@ def logs_in(dirs) -> list[Path]:
 
 
 def check(log: str, model: str, smooth: bool) -> dict:
-    from baroins_cli.core.fuse import noise_params
+    from baroins_cli.pipeline.settings import noise_params
     from baroins_cli.core.guard import departures
     from baroins_cli.errors import BaroinsError
     from baroins_cli.pipeline.fuse import fuse

@@ -7,8 +7,8 @@ Makefile, the workflows and ``.ci/run``, and every tracked Markdown page.  Cited
   relative to the page, as GitHub resolves it;
 - names ending in ``.md``, ``.py`` or ``.toml`` (``docs/design.md``, ``core/kalman.py``,
   ``pyproject.toml``) and relative paths (``../x``, ``./x``): a path resolves from the
-  citing file's folder, from the repository root, from the package (``core/fuse.py`` is
-  ``baroins_cli/core/fuse.py``) or as the tail of a tracked path; a bare name as any
+  citing file's folder, from the repository root, from the package (``core/fusion.py`` is
+  ``baroins_cli/core/fusion.py``) or as the tail of a tracked path; a bare name as any
   tracked file's name;
 - paths under a top-level folder (``benchmarks/results/fit_coverage.txt``, ``docs/``), any
   extension; a dotted module path (``benchmarks/fit_coverage.oracle``) is its ``.py``;
@@ -236,7 +236,7 @@ def test_no_issue_numbers_as_references():
     ("see docs/design.md", "baroins_cli/x.py", []),
     ("see DESIGN.md", "baroins_cli/x.py", ["DESIGN.md"]),
     ("the contract of pipeline_contract.md", "baroins_cli/x.py", ["pipeline_contract.md"]),
-    ("numerics in core/fuse.py and io/screen.py", "baroins_cli/pipeline/fuse.py", []),
+    ("numerics in core/fusion.py and io/screen.py", "baroins_cli/pipeline/fuse.py", []),
     ("the generator tools/gen_kf_kernels.py", "tests/x.py", []),
     ("see ../shared/tools/truth_scoreboard.py", "README.md", ["../shared/tools/truth_scoreboard.py"]),
     ("logs in ../shared/real_logs/truth", "benchmarks/x.py", []),

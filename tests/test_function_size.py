@@ -4,10 +4,9 @@ positional arguments, outside generated code: measured on the source with ``ast`
 decorators not: a click command's options are declarations; ``self`` / ``cls`` of a method not counted; keyword-only and ``*args`` /
 ``**kwargs`` are not positional).
 
-``PENDING`` lists the functions over a limit in the estimation code (core/, pipeline/), which
-another branch is moving into one package and splitting as it goes.  The list can only shrink: a
-function that is fixed, or gone, must leave it (the test says so), and any other function over a
-limit fails.
+``PENDING`` lists the functions allowed over a limit for now (none: the estimation code, moved
+into estimate/, is split too).  The list can only shrink: a function that is fixed, or gone,
+must leave it (the test says so), and any other function over a limit fails.
 """
 from __future__ import annotations
 
@@ -20,29 +19,9 @@ ROOT = Path(baroins_cli.__file__).resolve().parents[1]
 MAX_LINES = 80
 MAX_POSITIONAL = 10
 #: generated modules (their generator is measured instead)
-GENERATED = {"baroins_cli/core/_kf_unrolled.py"}
-#: (path, function) -> why it is allowed for now: only the estimation code (core/, estimate/,
-#: pipeline/, config.py), which the estimation package's branch splits as it moves it
-PENDING = {
-    ("baroins_cli/core/_kf_prims.py", "_phi_q"): "the estimation package: 11 args",
-    ("baroins_cli/core/calibrate.py", "calibrate"): "the estimation package",
-    ("baroins_cli/core/calibrate.py", "_profile_intervals"): "the estimation package",
-    ("baroins_cli/core/gm_fit.py", "baro_error"): "the estimation package",
-    ("baroins_cli/core/mle.py", "fit_mle"): "the estimation package",
-    ("baroins_cli/core/reference.py", "reference_filter"): "the estimation package",
-    ("baroins_cli/core/runs.py", "_refine"): "the estimation package",
-    ("baroins_cli/core/runs.py", "_identify"): "the estimation package: 12 args",
-    ("baroins_cli/core/runs.py", "fuse_runs"): "the estimation package",
-    ("baroins_cli/core/runs.py", "_filter_all"): "the estimation package: 11 args",
-    ("baroins_cli/core/runs.py", "_reference_veto"): "the estimation package: 12 args",
-    ("baroins_cli/core/vertical.py", "_transition"): "the filter engine: 12 args",
-    ("baroins_cli/core/vertical.py", "_kf_kernel"): "the filter engine",
-    ("baroins_cli/core/vertical.py", "_kf_kernel._kf"): "the filter engine: 36 args",
-    ("baroins_cli/core/vertical.py", "_rts_kernel"): "the filter engine",
-    ("baroins_cli/core/vertical.py", "_rts_kernel._rts"): "the filter engine: 14 args",
-    ("baroins_cli/pipeline/fit.py", "fit"): "the estimation package",
-    ("baroins_cli/pipeline/fuse.py", "fuse"): "the estimation package",
-}
+GENERATED = {"baroins_cli/core/_kf_unrolled.py", "benchmarks/_kf_smoother.py"}
+#: (path, function) -> why it is allowed for now
+PENDING: dict = {}
 
 
 def measure(source: str) -> list[tuple[str, int, int, int]]:

@@ -1,4 +1,4 @@
-"""Rest detection and the zero-velocity updates (core/rest.py, core/vertical.py), and the output
+"""Rest detection and the zero-velocity updates (core/rest.py, estimate/engine.py), and the output
 guard (core/guard.py): against closed forms and simulated truth."""
 import numpy as np
 import pandas as pd
@@ -7,7 +7,7 @@ import pytest
 from baroins_cli.align import align
 from baroins_cli.core import rest as R
 from baroins_cli.core.guard import departures
-from baroins_cli.core.fuse import fuse_inputs
+from baroins_cli.pipeline.fuse import fuse_aligned as fuse_inputs
 from baroins_cli.series import FlightSeries, Stream
 
 G = 9.80665

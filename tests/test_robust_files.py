@@ -42,7 +42,7 @@ _one_error = H.one_error
 
 # ------------------------------------------------------------------ config show, nothing identified
 def test_identified_keys_are_the_calibrations():
-    from baroins_cli.core.calibrate import CONFIG_KEY
+    from baroins_cli.estimate.params import CONFIG_KEY
 
     assert set(IDENTIFIED_KEYS) == set(CONFIG_KEY.values())
 
@@ -50,7 +50,12 @@ def test_identified_keys_are_the_calibrations():
 def test_saved_config_show_identifies_what_the_defaults_do(tmp_path):
     """Before: `config show > c.toml; fuse LOG -c c.toml` set every noise key, so the
     self-calibration identified nothing (RMS 0.558 -> 0.637 m)."""
-    from baroins_cli.core.fuse import free_parameters
+    from baroins_cli.estimate.layout import layout_for_bias
+    from baroins_cli.estimate.params import PARAM, in_model
+    from baroins_cli.pipeline.settings import free_parameters as _free
+
+    def free_parameters(cfg, bias):       # the rows a model with(out) the bias state takes
+        return [k for k in _free(cfg) if in_model(PARAM[k], layout_for_bias(bias))]
 
     base = load_config()
     for args in ([], ["-c", str(REPO / "configs" / "paper.toml")]):
@@ -64,7 +69,9 @@ def test_saved_config_show_identifies_what_the_defaults_do(tmp_path):
         assert saved.user_set & set(IDENTIFIED_KEYS) == src.user_set & set(IDENTIFIED_KEYS)
         for bias in (False, True):
             assert free_parameters(saved, bias) == free_parameters(src, bias)
-    from baroins_cli.core.calibrate import PHYSICS
+    from baroins_cli.estimate.physics import tested_rows
+
+    PHYSICS = tested_rows()
 
     # paper.toml sets every noise key: the scale and the baro physics coefficients are left
     assert sorted(free_parameters(load_config(p), True)) == sorted(["scale", *PHYSICS])
@@ -428,6 +435,16 @@ def test_compile_check_reads_numba_index_files(tmp_path):
     assert kernels_compiled([str(src)]) is False
     write(version("numba"), hashlib.sha256(b"old text").digest())   # the source changed
     assert kernels_compiled([str(src)]) is False
+    # a function an older version defined: its index (stale for ever) is not a compile to come
+    write(version("numba"), hashlib.sha256(src.read_bytes()).digest())
+    gone = tmp_path / "__pycache__" / "kern.g_removed-7.py311.nbi"
+    with open(gone, "wb") as f:
+        pickle.dump(version("numba"), f)
+        f.write(pickle.dumps((hashlib.sha256(b"old text").digest(), {})))
+    assert kernels_compiled([str(src)]) is True
+    src.write_text("def f():\n    return 1\n\n\ndef g_removed():\n    return 2\n")
+    write(version("numba"), hashlib.sha256(src.read_bytes()).digest())      # f current
+    assert kernels_compiled([str(src)]) is False          # g defined again: it will compile
 
 
 def test_compile_check_true_once_fuse_ran(logs):

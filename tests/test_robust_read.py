@@ -203,7 +203,7 @@ def test_attitude_that_stops_early_leaves_the_rest_to_the_baro(att40, model):
     assert set(st[after]) == {"gap"}
     # beyond the last run's edge state (carried EDGE_S seconds at constant speed, weighed with
     # the baro) the baro itself
-    from baroins_cli.core.runs import EDGE_S
+    from baroins_cli.estimate.fuse import EDGE_S
 
     far = res.t_s > 40.0 + EDGE_S + 0.5
     np.testing.assert_array_equal(res.alt_fused_m[far], res.alt_baro_m[far])
@@ -231,7 +231,7 @@ def test_baro_epochs_before_the_inertial_data_leave_the_fused_altitude_unchanged
     altitude by up to 19 mm on a real ULog whose baro starts 0.06 s before its IMU)."""
     import dataclasses
 
-    from baroins_cli.core.fuse import fuse_inputs
+    from baroins_cli.pipeline.fuse import fuse_aligned as fuse_inputs
 
     t0 = 5.0
     inp = align(_cut(sim, t0, ("imu", "attitude")))

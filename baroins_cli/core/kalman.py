@@ -1,5 +1,6 @@
-"""Error-state models of the baro-inertial vertical channel, their exact discretisation, and a
-plain (dense-matrix, loop-per-step) reference filter kept for the tests.
+"""Error-state models of the baro-inertial vertical channel (the paper's feedback formulation,
+core/fusion.py) and their exact discretisation; the dense reference filter the tests hold the
+kernels to is tests/feedback_reference.py.
 
 Symbol table (statsmodels ``Representation`` style; every array float64)
 ==========================================================================
@@ -50,7 +51,7 @@ Measurement: z = h_ins - h_baro = dh_ins - dh_baro - v, H = [1, 0, (0,) -1, 0], 
 Timing (per baro sample k, time t_k = baro time - baro_delay_s):
   1. the INS is integrated from t_{k-1} to t_k at the IMU rate (trapezoid in f);
   2. predict:  x^- = Phi(dt) x^+_{k-1},  P^- = Phi P^+ Phi^T + Q(dt),  dt = t_k - t_{k-1};
-  3. update with z_k (gated, possibly de-weighted), Joseph form;
+  3. update with z_k (every update the caller allows), Joseph form;
   4. reset (paper Fig. 5 feedback): h_ins -= dh_ins^+, v_ins -= dv_ins^+, bias estimate
      -= b_acc^+; those states set to zero.  P is unchanged by the reset (the errors of the
      estimates are unchanged; only their mean moves into the nominal INS trajectory).
@@ -69,12 +70,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .gauss_markov import GaussMarkov2, baro_pinf, van_loan
-from .models import BIAS_STATES, PAPER_STATES, ModelSpec, model_spec  # noqa: F401
-STATE_UNITS = {"dh_ins": "m", "dv_ins": "mps", "b_acc": "mps2", "dh_baro": "m",
-               "dhdot_baro": "mps"}
-# units of P diagonal and of K per state, for column names
-VAR_UNITS = {"m": "m2", "mps": "m2ps2", "mps2": "m2ps4"}
-GAIN_UNITS = {"m": "", "mps": "_per_s", "mps2": "_per_s2"}
+from .models import ModelSpec, column_names, model_spec
 
 
 @dataclass(frozen=True)
@@ -185,12 +181,7 @@ class FilterModel:
 
     def column_names(self) -> tuple[list[str], list[str]]:
         """(covariance.csv names, gains.csv names) of the states, e.g. P_dh_ins_m2, K_dv_ins_per_s."""
-        pc, kc = [], []
-        for s in self.state_names:
-            u = STATE_UNITS[s]
-            pc.append(f"P_{s}_{VAR_UNITS[u]}")
-            kc.append(f"K_{s}{GAIN_UNITS[u]}")
-        return pc, kc
+        return column_names(self.state_names)
 
 
 def ins_phi_q(dt, nx, ni, A, Sb, Phi, Q):

@@ -1,8 +1,8 @@
 """What the filter did at an epoch: the one enum of status codes.
 
-Both filters write these codes: the self-calibrating one (core/vertical.py) and the
-generated fast-path kernels (core/_kf_unrolled.py, whose generator, tools/gen_kf_kernels.py,
-writes them in as constants from this enum), and core/reference.py.  fused.csv's
+The engine (estimate/engine.py, the fault policy's codes) and the feedback formulation's
+generated kernels (core/_kf_unrolled.py, whose generator, tools/gen_kf_kernels.py, writes
+them in as constants from this enum: OK and REJECTED) write these codes.  fused.csv's
 ``status`` column holds their names (:meth:`Status.names`).  Importing this module costs
 nothing (no numpy): the generator and the CLI may.
 """
@@ -19,7 +19,7 @@ class Status(IntEnum):
     REANCHORED = 2    # INS re-anchored to the baro (variances inflated), then updated
     GAP = 3           # first epoch after a logging gap (the filter restarts) or no INS: the baro
     #                   (within 5 s of the log's first or last INS epoch, weighed with the run's
-    #                   state carried there: core/runs.py EDGE_S)
+    #                   state carried there: estimate/fuse.py EDGE_S)
     SKIPPED = 4       # update skipped by request (ground-effect band, mode "skip"); "rejected" in fused.csv
     DEWEIGHTED = 5    # updated with R times the ground-effect scale; "ok" in fused.csv
 

@@ -3,7 +3,7 @@
 ``--method mle`` (the default; docs/method.md, benchmarks/fit_coverage.py):
 
     log --read_log--> FlightSeries --align--> AlignedInputs
-        --fit_statespace.fit_state_space--> sigma2, beta, omega, baro white, scale, A, the
+        --estimate.statespace.fit_state_space--> sigma2, beta, omega, baro white, scale, A, the
           reference's own noise: maximum likelihood of the vertical channel's innovations,
           the reference a measurement with its own noise (never interpolated), 95 % intervals,
           undetermined parameters marked and left out of the TOML (a partial model)
@@ -26,7 +26,7 @@
 
 :func:`fit` is pure compute; :func:`run_fit` writes the TOML (atomically) and the plot.
 This module is the orchestration only: the numerics are core/'s (gm_fit, allan) and
-fit_statespace.py's, the results and their TOML, JSON and table report/fit_report.py's.
+estimate/statespace.py's, the results and their TOML, JSON and table report/fit_report.py's.
 Errors are :mod:`baroins_cli.errors` classes (InputError: exit 3).
 """
 from __future__ import annotations
@@ -88,17 +88,17 @@ def _with_firmware(run, fw: FirmwareInfo):
 def physics_coefficients(ai: AlignedInputs, cfg: Config) -> tuple[dict, str]:
     """The baro physics coefficients of the log: key -> (value, (lo95, hi95), adopted).
 
-    They are identified as fuse identifies them (core/runs.py: the same innovation
+    They are identified as fuse identifies them (estimate/physics.py: the same innovation
     likelihood as the noise model, the reference a measurement where the log has one), each
     with its 95 % interval, adopted where the likelihood-ratio test says so.  A coefficient
     whose input the log lacks (no thrust, no airspeed, no rangefinder) or does not excite is
     absent.  Returns ({...}, "") or ({}, a warning) when the identification cannot run."""
-    from ..core.fuse import fuse_inputs
+    from .fuse import fuse_aligned
 
     if ai.t_s is None or len(ai.t_s) < 2 or (ai.f_down_mps2 is None and ai.ins_alt_m is None):
         return {}, ""
     try:
-        res = fuse_inputs(ai, cfg, model="paper+bias", smooth=False)
+        res = fuse_aligned(ai, cfg, model="paper+bias", smooth=False)
     except InputError as e:
         return {}, f"baro physics coefficients not identified: {e}"
     cal = res.calibration
@@ -145,8 +145,6 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
     InputError (exit 3): no reference altitude, no baro, record too short, empty segment.
     ConfigError / UsageError (exit 2): bad options.
     """
-    from ..core.gm_fit import RecordTooShort, baro_error, fit_error_model, motion_mask
-
     ov = copy.deepcopy(overrides) if overrides else {}
     fo = ov.setdefault("fit", {})
     for k, v in (("method", method), ("segment", segment), ("first_order", first_order),
@@ -158,6 +156,16 @@ def fit(log, config=None, *, method: str | None = None, start_s: float | None = 
     if fc.method == "mle":
         return _fit_mle(log, cfg, start_s=start_s, end_s=end_s, both=both,
                         stationary_s=stationary_s, input_format=input_format)
+    return _fit_acf(log, cfg, start_s=start_s, end_s=end_s, both=both,
+                    stationary_s=stationary_s, input_format=input_format)
+
+
+def _fit_acf(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> FitRun:
+    """``--method acf``: the baro error series against the reference, its autocorrelation's
+    fit (and the error series' MLE with ``both``), the Allan figure."""
+    from ..core.gm_fit import RecordTooShort, baro_error, fit_error_model, motion_mask
+
+    fc = cfg.fit
     ai, info, fw = _load(log, cfg, start_s, end_s, input_format)
     name = info.path or "the log"
     _refuse_failed_reference(ai, name)
@@ -316,7 +324,8 @@ def _refuse_failed_reference(ai, name: str) -> None:
 
 
 def _fit_mle(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> StateSpaceFitRun:
-    from ..fit_statespace import fit_state_space
+    from ..estimate.statespace import fit_state_space
+    from .settings import fit_settings
 
     ai, info, fw = _load(log, cfg, start_s, end_s, input_format)
     name = info.path or "the log"
@@ -333,7 +342,7 @@ def _fit_mle(log, cfg, *, start_s, end_s, both, stationary_s, input_format) -> S
                          f"use a log with a GPS 3D fix or simulator truth, or a CSV with "
                          f"ref_alt_m (without one, `baroins fuse` identifies the noise model "
                          f"from the INS and baro alone)")
-    ss = fit_state_space(ai, cfg, start_s=start_s, end_s=end_s)
+    ss = fit_state_space(ai, fit_settings(cfg), start_s=start_s, end_s=end_s)
     warnings = list(ai.notes) + list(ss.warnings)
     und = [k for k in ss.undetermined() if k in SS_KEYS and not k.startswith("ref_")]
     if und:

@@ -1,9 +1,10 @@
 """fuse's orchestration: read the log, align it, run the filter, build the summary, write.
 
-``fuse(...)`` is pure compute (no files); ``run_fuse(...)`` also writes the docs/design.md outputs
-atomically.  Both are the contract of docs/pipeline.md (batch and the CLI call them).
-The numerics are core/fuse.py's (``fuse_inputs``), the summary report/fuse_summary.py's,
-the files report/fuse_report.py's.
+``fuse(...)`` is pure compute (no files); ``run_fuse(...)`` also writes the docs/design.md
+outputs atomically.  Both are the contract of docs/pipeline.md (batch and the CLI call them).
+The numerics are estimate/fuse.py's (``fuse_inputs``, on the settings pipeline/settings.py
+builds from the config), the summary report/fuse_summary.py's, the files
+report/fuse_report.py's.
 """
 from __future__ import annotations
 
@@ -15,11 +16,12 @@ from pathlib import Path
 from ..align import AlignedInputs
 from ..background import InBackground
 from ..config import Config, resolve_config
-from ..core.fuse import FusionResult, fuse_inputs
 from ..core.models import NAMES as MODEL_NAMES
 from ..errors import InputError
+from ..estimate.fuse import FusionResult, fuse_inputs
 from ..io.digest import sha256_or_none
 from ..report.fuse_summary import FuseSummary, build_summary, compare_table
+from .settings import fuse_settings
 
 
 @dataclass
@@ -57,13 +59,9 @@ def _read(log, cfg, input_format=None):
 
     if isinstance(log, FlightSeries):
         return log, log.path, log.format
-    p = Path(log)
-    if not p.exists():
-        raise InputError(f"log file {p} does not exist; give the path of a flight log")
-    if p.is_dir():
-        raise InputError(f"{p} is a folder; give the path of one flight log (batch takes folders)")
-    fs = read_log(p, ReadOptions.from_config(cfg), fmt=input_format)
-    return fs, str(p), fs.format
+    # (a path: fuse has checked it is a regular file, io/source.regular_file)
+    fs = read_log(log, ReadOptions.from_config(cfg), fmt=input_format)
+    return fs, str(Path(log)), fs.format
 
 
 def _read_aligned(log, cfg, input_format, start_s, end_s):
@@ -74,6 +72,51 @@ def _read_aligned(log, cfg, input_format, start_s, end_s):
     damage = fs.damage.summary()
     inp = align(fs, cfg, need=("imu", "baro"), start_s=start_s, end_s=end_s)
     return inp, path, fmt, damage, fs.meta
+
+
+def _inputs_of(log, cfg, input_format, start_s, end_s, read_ahead):
+    """(aligned inputs, path, format, damage summary, log metadata, the hash in the
+    background or None) of fuse's ``log``: a path (checked once to be a regular file, read
+    in a forked child with ``read_ahead``), "-", a FlightSeries or AlignedInputs."""
+    if isinstance(log, (str, os.PathLike)):
+        from ..io import read_log
+        from ..io.common import ReadOptions
+        from ..io.source import regular_file
+
+        if os.fspath(log) == "-":            # standard input: read (and screened) here
+            log = read_log("-", ReadOptions.from_config(cfg))
+        else:
+            log = regular_file(log)   # the check, once: before the hash thread opens it
+    if isinstance(log, AlignedInputs):
+        return log, None, None, "", None, None
+    is_path = isinstance(log, (str, os.PathLike))
+    got = _read_ahead(log, cfg, input_format, start_s, end_s) if read_ahead and is_path else None
+    # the hash (0.15 s of CPU for an hour's log, GIL released) beside the read; with the
+    # read ahead, after it: both cores are busy until then, the filter's set-up is serial
+    digest = InBackground(sha256_or_none, log) if is_path else None
+    inp, path, fmt, damage, meta = got or _read_aligned(log, cfg, input_format, start_s, end_s)
+    return inp, path, fmt, damage, meta, digest
+
+
+def _read_ahead(log, cfg, input_format, start_s, end_s):
+    """_read_aligned's result from a forked child while this process loads numba and scipy
+    (pipeline/readahead.py), or None where it cannot run (then the read is in-process)."""
+    from . import readahead
+
+    if not readahead.usable(log):     # before any thread starts: fork copies only this one
+        return None
+    try:
+        ahead = readahead.InChild(_read_aligned, log, cfg, input_format, start_s, end_s)
+    except OSError:           # no fork or memory file here: read in-process
+        return None
+    try:
+        readahead.warm_up(cfg)
+    except Exception:             # noqa: BLE001 - met again (and raised) where needed
+        pass
+    except BaseException:
+        ahead.cancel()
+        raise
+    return ahead.result()
 
 
 def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=None,
@@ -110,46 +153,11 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     if smooth is not None:
         ov.setdefault("filter", {})["smooth"] = bool(smooth)
     cfg = resolve_config(config, ov)     # built and validated once, here (or by the caller)
-    digest = None
-    if isinstance(log, (str, os.PathLike)):
-        from ..io import read_log
-        from ..io.common import ReadOptions
-        from ..io.source import check_regular_file
-
-        if os.fspath(log) == "-":            # standard input: read (and screened) here
-            log = read_log("-", ReadOptions.from_config(cfg))
-        else:
-            check_regular_file(log)          # before the hash thread opens it (a FIFO hangs)
-    meta = None
-    if isinstance(log, AlignedInputs):
-        inp, path, fmt, damage = log, None, None, ""
-    else:
-        is_path = isinstance(log, (str, os.PathLike))
-        got = ahead = None
-        if read_ahead and is_path:
-            from . import readahead
-
-            if readahead.usable(log):     # before any thread starts: fork copies only this one
-                try:
-                    ahead = readahead.InChild(_read_aligned, log, cfg, input_format, start_s,
-                                              end_s)
-                except OSError:           # no fork or memory file here: read in-process
-                    ahead = None
-        if ahead is not None:
-            try:
-                readahead.warm_up(cfg)
-            except Exception:             # noqa: BLE001 - met again (and raised) where needed
-                pass
-            except BaseException:
-                ahead.cancel()
-                raise
-            got = ahead.result()
-        # the hash (0.15 s of CPU for an hour's log, GIL released) beside the read; with the
-        # read ahead, after it: both cores are busy until then, the filter's set-up is serial
-        digest = InBackground(sha256_or_none, log) if is_path else None
-        inp, path, fmt, damage, meta = got or _read_aligned(log, cfg, input_format, start_s, end_s)
+    inp, path, fmt, damage, meta, digest = _inputs_of(log, cfg, input_format, start_s, end_s,
+                                                      read_ahead)
     t1 = time.perf_counter()
-    res = fuse_inputs(inp, cfg)
+    settings = fuse_settings(cfg)
+    res = fuse_inputs(inp, settings)
     t2 = time.perf_counter()
     from ..io.names import display_path           # a name's odd bytes as \xNN, one line
     sha = None if digest is None else digest.result()
@@ -164,9 +172,17 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     if compare:
         cmp = {}
         for m in MODEL_NAMES:
-            cmp[m] = res if m == res.model else fuse_inputs(inp, cfg, model=m)
+            cmp[m] = res if m == res.model else fuse_inputs(inp, settings.for_model(m))
         summ = replace(summ, compare=compare_table(cmp))
     return FuseRun(result=res, inputs=inp, config=cfg, summary=summ, compare=cmp)
+
+
+def fuse_aligned(inp, config=None, *, model: str | None = None,
+                 smooth: bool | None = None) -> FusionResult:
+    """The fuse computation alone on aligned inputs (align.AlignedInputs) with a config (a
+    Config, a path or a dict; None: the defaults), ``model`` and ``smooth`` overriding it."""
+    return fuse_inputs(inp, fuse_settings(config, model, smooth))
+
 
 def run_fuse(log_path, cfg, outdir, *, plots=True, fmt="csv", start_s=None, end_s=None,
              compare=False, report=False, input_format=None, read_ahead=False,

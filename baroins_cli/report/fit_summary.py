@@ -10,12 +10,23 @@ the values as computed (an unbounded interval is inf, which the TOML comments pr
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import ClassVar
 
-from ..fit_statespace import Likelihood
+from ..estimate.params import Likelihood as _LikelihoodFigures
 from ..jsonable import jsonable
 from .sections import ABSENT, CalibratedParam, _Section
+
+
+@dataclass(frozen=True, eq=False)
+class Likelihood(_Section, _LikelihoodFigures):
+    """``likelihood``: the innovation likelihood's figures (their fields:
+    estimate/params.Likelihood's)."""
+
+    @classmethod
+    def of(cls, lk) -> "Likelihood":
+        """The section of the state-space fit's figures."""
+        return cls(**asdict(lk))
 
 
 @dataclass(frozen=True, eq=False)
@@ -269,7 +280,7 @@ class MleFitSummary(_Written, _Section):
     input: FitInput
     settings: MleSettings
     method: str
-    likelihood: Likelihood               # fit_statespace.StateSpaceFit's, as it is
+    likelihood: Likelihood               # estimate/statespace.StateSpaceFit's figures
     parameters: dict                     # name -> FitParam, in SS_KEYS order
     baro_error: MleBaroError
     undetermined: list

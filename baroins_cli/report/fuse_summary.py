@@ -16,7 +16,8 @@ from typing import ClassVar
 import numpy as np
 
 from .._version import __version__
-from ..core.fuse import FusionResult, chi2_ppf
+from ..core.stats import chi2_ppf
+from ..estimate.fuse import FusionResult
 from ..core.models import model_spec
 from ..core.status import Status
 from .sections import ABSENT, CalibratedParam, _Section
@@ -42,7 +43,7 @@ class InputInfo(_Section):
 
 @dataclass(frozen=True, eq=False)
 class Optimiser(_Section):
-    """The self-calibration's optimiser figures (core.calibrate.Calibration's bookkeeping),
+    """The self-calibration's optimiser figures (estimate.params.Calibration's bookkeeping),
     written into ``calibration``'s table."""
 
     log_likelihood: float
@@ -55,7 +56,7 @@ class Optimiser(_Section):
 
     @classmethod
     def of(cls, calib) -> "Optimiser":
-        """The figures of a core.calibrate.Calibration."""
+        """The figures of a estimate.params.Calibration."""
         return cls(log_likelihood=calib.loglik, epochs=calib.n_epochs,
                    decimation=calib.decimation, reference_samples=calib.n_ref,
                    evaluations=calib.evaluations, converged=calib.converged,
@@ -369,15 +370,14 @@ def counts(res: FusionResult, inp) -> Counts:
 
 def calibration_section(calib, cfg) -> Calibration:
     """summary.json's calibration: every noise parameter, its value, 95 % interval, source."""
-    from ..core.calibrate import CONFIG_KEY
+    from ..estimate.params import CONFIG_KEY, PARAM
 
     mode = cfg.filter.calibrate
     if calib is None:
         return Calibration(mode=mode, identified=[], parameters={})
     params = {}
     for name, e in calib.estimates.items():
-        sec, key = CONFIG_KEY.get(name, ("reference", name))
-        params[f"{sec}.{key}"] = CalibratedParam(value=e.value,
+        params[PARAM[name].config_key] = CalibratedParam(value=e.value,
                                                  ci95=list(e.ci95) if e.ci95 else None,
                                                  source=e.source, determined=bool(e.determined),
                                                  note=e.note)
