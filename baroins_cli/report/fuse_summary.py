@@ -455,7 +455,7 @@ def gate_outliers(res: FusionResult, cfg) -> int:
     """How many baro updates the filter's innovation gate rejected: epochs of status
     rejected whose NIS is beyond the gate of ``filter.gate_probability`` (an update switched
     off by the caller is no outlier; loop3 has no gate: 0)."""
-    from ..core.fuse import gate_threshold
+    from ..core.stats import gate_threshold
 
     ep = res.epoch
     thr = gate_threshold(cfg.filter.gate_probability)
