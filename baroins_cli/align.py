@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .core.physics import PhysicsInputs
+
 
 @dataclass
 class Gap:
@@ -25,7 +27,7 @@ class Gap:
 
 
 @dataclass
-class AlignedInputs:
+class AlignedInputs(PhysicsInputs):
     """What fuse and fit consume.  All times on the log's clock, seconds; altitudes up, metres.
 
     t_s, f_down_mps2
@@ -132,17 +134,9 @@ class AlignedInputs:
     onboard_note: str = ""
     ref_amsl: bool | None = None
     truth_amsl: bool | None = None
-    t_thrust_s: np.ndarray | None = None
-    thrust_norm: np.ndarray | None = None
-    t_air_s: np.ndarray | None = None
-    air_body_mps: np.ndarray | None = None
-    baro_temp_c: np.ndarray | None = None
-    baro_pressure_pa: np.ndarray | None = None
     t_state_s: np.ndarray | None = None
     armed: np.ndarray | None = None
     landed: np.ndarray | None = None
-    t_hag_s: np.ndarray | None = None
-    hag_m: np.ndarray | None = None
     t_event_s: np.ndarray | None = None
     event_label: np.ndarray | None = None
     t_pos_s: np.ndarray | None = None

@@ -44,9 +44,10 @@ TYPICAL = {"thrust_pa": 100.0, "ground_offset_m": 0.3, "temp_coef_m_per_c": 0.05
            **{f"wcf_{d}": 0.1 for d in WCF_DIRS}}
 
 
-@dataclass(frozen=True)
+@dataclass(kw_only=True)
 class PhysicsInputs:
     """What the physics terms are functions of, each on its own clock (None: not in the log).
+    align.AlignedInputs is one (it adds the rest of the aligned log).
 
     thrust_norm: normalised thrust 0..1; air_body_mps: (n, 3) air-relative velocity in body FRD
     axes; baro_temp_c / baro_pressure_pa: on the baro epochs; hag_m: height above ground."""
