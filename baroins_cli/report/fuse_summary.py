@@ -451,19 +451,6 @@ def warnings_for(res: FusionResult, cons: Consistency, cnt: Counts, calib) -> li
     return w
 
 
-def gate_outliers(res: FusionResult, cfg) -> int:
-    """How many baro updates the filter's innovation gate rejected: epochs of status
-    rejected whose NIS is beyond the gate of ``filter.gate_probability`` (an update switched
-    off by the caller is no outlier; loop3 has no gate: 0)."""
-    from ..core.stats import gate_threshold
-
-    ep = res.epoch
-    thr = gate_threshold(cfg.filter.gate_probability)
-    st = np.asarray(ep["status"])
-    with np.errstate(invalid="ignore"):
-        return int(np.sum((st == Status.REJECTED) & (np.asarray(ep["nis"], float) > thr)))
-
-
 def gate_damage(damage: str, n: int) -> str:
     """The log's damage line with the gate's baro outliers counted in it (docs/robustness.md):
     ``...; 3 baro samples rejected by the filter's innovation gate (outliers)``."""
@@ -488,7 +475,7 @@ def build_summary(res: FusionResult, inp, cfg, *, path=None, fmt=None, damage=""
     used = effective_config(cfg, res.calibration)
     cons = consistency(res)
     cnt = counts(res, inp)
-    n_out = gate_outliers(res, cfg)
+    n_out = cnt.rejected_outliers      # the engine's gate decided them (status rejected)
     params = {s: getattr(used, s).as_dict() for s in SUMMARY_SECTIONS}
     params["filter"]["model"] = res.model
     params["filter"]["smooth"] = bool(res.smoothed)
