@@ -101,7 +101,8 @@ def kernels_compiled(sources=KERNEL_SOURCES) -> bool:
         src = pkg / rel
         try:
             st = os.stat(src)
-            digest = hashlib.sha256(src.read_bytes()).digest()
+            text = src.read_bytes()
+            digest = hashlib.sha256(text).digest()
         except OSError:
             continue                      # moved: no claim about it
         stamps = (digest, (st.st_mtime, st.st_size))
@@ -117,12 +118,11 @@ def kernels_compiled(sources=KERNEL_SOURCES) -> bool:
         # index (another line number) behind, stale for ever; one valid index per name will
         # do.  An index of a function the source no longer defines is left over from an older
         # version (never used again): it says nothing about this one
-        defined = set(re.findall(r"^[ \t]*def[ \t]+(\w+)", src.read_text(errors="replace"),
-                                 re.M))
+        defined = set(re.findall(rb"^[ \t]*def[ \t]+(\w+)", text, re.M))
         valid = {}
         for idx in found:
             name = idx.name.rsplit("-", 1)[0]
-            if name[len(src.stem) + 1:].rsplit(".", 1)[-1] not in defined:
+            if name[len(src.stem) + 1:].rsplit(".", 1)[-1].encode() not in defined:
                 continue
             ok = False
             try:
