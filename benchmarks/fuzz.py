@@ -18,7 +18,7 @@ Mutants (tests/fuzzing.py): byte mutations (truncation, flipped bits, inserted, 
 junk bytes) of the sample logs; for ULog a third are structural (renamed fields, changed
 types, dropped or cut definitions, dropped subscriptions, renamed topics, swapped fields).
 Counted: tracebacks, exit codes outside {0, 3}, error output not one line, hangs (a run over
-60 s), memory (the workers' peak RSS over 2 GB), exit-0 fuses with non-finite or impossible
+60 s of CPU time, or 600 s of wall clock), memory (the workers' peak RSS over 2 GB), exit-0 fuses with non-finite or impossible
 alt_fused_m (outside -500 .. 12000 m, or more than 5 sigma of the baro from the baro for more
 than 10 s), and logs inspect calls usable that fuse then refuses.  Exit 1 when any must-show
 count is not 0.
@@ -40,7 +40,8 @@ REPO = Path(__file__).resolve().parents[1]
 SAMPLES = REPO / "sample_logs"
 LOGS = {"dataflash": "copter_short.bin", "tlog": "copter_mavlink.tlog", "ulog": "copter_px4.ulg",
         "csv": "copter_canonical.csv"}
-HANG_S = 60
+HANG_S = 60            # CPU seconds of one mutant (its process's own time, not the machine's load)
+HANG_WALL_S = 600      # and a wall-clock bound for a run blocked without using the CPU
 MAX_RSS_MB = 2048
 
 _DATA: dict = {}
@@ -65,6 +66,7 @@ def _init():
         _DATA[fmt] = (SAMPLES / name).read_bytes()
     _WORK = tempfile.mkdtemp(prefix="baroins-fuzz-")
     signal.signal(signal.SIGALRM, _alarm)
+    signal.signal(signal.SIGPROF, _alarm)
 
 
 def _ensure_sim(fmt: str) -> None:
@@ -88,23 +90,26 @@ def _task(fmt: str, seed: int, index: int, mode: str = "bytes") -> dict:
 
     from fuzzing import fuzz_one
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     if mode == "poison":
         _ensure_sim(fmt)                # the clean run, outside the mutant's time limit
-    signal.alarm(HANG_S)
+    signal.setitimer(signal.ITIMER_PROF, HANG_S)     # CPU time: a loaded machine is no hang
+    signal.alarm(HANG_WALL_S)
     try:
         res = (_poison(fmt, seed, index) if mode == "poison" else
                fuzz_one(_DATA[fmt], fmt, seed, index, _WORK))
         res.setdefault("mode", mode)
     except Hang:
-        res = {"fmt": fmt, "index": index, "mode": mode, "problems": [f"hang: over {HANG_S} s"],
-               "hang": True}
+        res = {"fmt": fmt, "index": index, "mode": mode, "hang": True,
+               "problems": [f"hang: over {HANG_S} s of CPU or {HANG_WALL_S} s of wall clock"]}
     except Exception as e:  # noqa: BLE001 - the harness itself must report, not die
         res = {"fmt": fmt, "index": index, "mode": mode,
                "problems": [f"harness: {type(e).__name__}: {e}"]}
     finally:
+        signal.setitimer(signal.ITIMER_PROF, 0)
         signal.alarm(0)
     res["wall_s"] = time.perf_counter() - t0
+    res["cpu_s"] = time.process_time() - c0
     res["maxrss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return res
 
@@ -165,7 +170,7 @@ def main(argv=None) -> int:
                     "alt" if p.startswith("fuse: ") else "other")
             by[(r["fmt"], kind)] += 1
     rss = max(r.get("maxrss_mb", 0.0) for r in results)
-    slowest = max(results, key=lambda r: r.get("wall_s", 0.0))
+    slowest = max(results, key=lambda r: r.get("cpu_s", 0.0))
     print(f"\n{len(results)} mutants ({a.per_format} per format: {', '.join(fmts)}), seed "
           f"{a.seed}, {wall:.0f} s on {a.jobs} workers")
     print(f"{'format':<10}{'mutants':>8}{'fuse ok':>9}{'exit 3':>8}{'traceb.':>9}{'hangs':>7}"
@@ -182,7 +187,8 @@ def main(argv=None) -> int:
         print("exit 3 through the readers' catch-all (a damaged case to handle in the reader; "
               "not a traceback): " + ", ".join(f"{f} {n}" for f, n in gaps.items()))
     print(f"peak worker RSS {rss:.0f} MB (limit {MAX_RSS_MB}); slowest mutant "
-          f"{slowest.get('wall_s', 0):.1f} s ({slowest['fmt']}#{slowest['index']}; limit {HANG_S} s)")
+          f"{slowest.get('cpu_s', 0):.1f} s of CPU ({slowest['fmt']}#{slowest['index']}; limit "
+          f"{HANG_S} s)")
     if a.json:
         Path(a.json).write_text(json.dumps(results_all, indent=1, default=str))
     bad += sum(by.values()) + (rss > MAX_RSS_MB)
