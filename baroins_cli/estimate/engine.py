@@ -40,7 +40,7 @@ Status codes: core/status.py's ``Status``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -210,15 +210,23 @@ _NPROBE = 4
 
 
 @njit(cache=True, inline="always")
-def _cached_transition(d, ni, nx, par, keys, PhiT, QT, bits, tmp):
-    """The slot of the table that holds (Phi, Q) over d, computed there if it is new.  The
-    table is keyed by d's bits (``bits``: a float64 and its int64 view): a log's baro intervals
-    take a few distinct values (a subset's a few hundred) but change at every other epoch, and
-    the closed forms cost more than the rest of the step."""
-    fb = bits[0]
-    ib = bits[1]
-    fb[0] = d
-    b = ib[0]
+def _transition_table(nx):
+    """An empty table of transitions for :func:`_cached_transition`: (keys, Phi's, Q's, a
+    float64 and its int64 view, work)."""
+    fbits = np.empty(1)
+    return (np.full(_NSLOT, np.nan), np.empty((_NSLOT, nx, nx)), np.empty((_NSLOT, nx, nx)),
+            fbits, fbits.view(np.int64), np.zeros(7))
+
+
+@njit(cache=True, inline="always")
+def _cached_transition(d, ni, nx, par, table):
+    """The slot of the table (:func:`_transition_table`) that holds (Phi, Q) over d, computed
+    there if it is new.  The table is keyed by d's bits: a log's baro intervals take a few
+    distinct values (a subset's a few hundred) but change at every other epoch, and the closed
+    forms cost more than the rest of the step."""
+    keys, PhiT, QT, fbits, ibits, tmp = table
+    fbits[0] = d
+    b = ibits[0]
     b ^= b >> 29                # fold every bit of dt into the slot
     b ^= b >> 13
     b ^= b >> 7
@@ -236,8 +244,10 @@ def _cached_transition(d, ni, nx, par, keys, PhiT, QT, bits, tmp):
 
 
 @njit(cache=True, inline="always")
-def _predict(x, P, Phi, Q, ep, k, ni, nx, d, w):
-    """x <- Phi x + (dh, dv);  P <- Phi P Phi^T + Q + the epoch's extra INS noise."""
+def _predict(x, P, Phi, Q, inc, ni, nx, d, w):
+    """x <- Phi x + (dh, dv);  P <- Phi P Phi^T + Q + the epoch's extra INS noise;
+    ``inc`` = (dh, dv, q_hh, q_hv, q_vv) of the epoch (scalars: see _baro_innovation)."""
+    dh, dv, q00, q01, q11 = inc
     for r in range(nx):
         acc = 0.0
         for c in range(nx):
@@ -245,18 +255,17 @@ def _predict(x, P, Phi, Q, ep, k, ni, nx, d, w):
         w[r] = acc
     for r in range(nx):
         x[r] = w[r]
-    x[0] += ep.dh[k]
-    x[1] += ep.dv[k]
+    x[0] += dh
+    x[1] += dv
     _phi_left(P, ni, nx, d, Phi)
     _phi_right(P, ni, nx, d, Phi)
     for r in range(nx):
         for c in range(nx):
             P[r, c] += Q[r, c]
-    qx = ep.qx
-    P[0, 0] += qx[k, 0]
-    P[0, 1] += qx[k, 1]
-    P[1, 0] += qx[k, 1]
-    P[1, 1] += qx[k, 2]
+    P[0, 0] += q00
+    P[0, 1] += q01
+    P[1, 0] += q01
+    P[1, 1] += q11
 
 
 @njit(cache=True, inline="always")
@@ -298,72 +307,74 @@ def _baro_ph(P, ph, s, ni, nx, nbw):
     on the baro), (0)]; returns H P H^T."""
     for r in range(nx):
         ph[r] = s * P[r, 0] + P[r, ni]
-        for i in range(ni + 2, ni + 2 + nbw):
-            ph[r] += P[r, i]
+    if nbw > 0:             # (a constant: the loops of a layout without walks compile away)
+        for r in range(nx):
+            for i in range(ni + 2, ni + 2 + nbw):
+                ph[r] += P[r, i]
     hph = s * ph[0] + ph[ni]
-    for i in range(ni + 2, ni + 2 + nbw):
-        hph += ph[i]
+    if nbw > 0:
+        for i in range(ni + 2, ni + 2 + nbw):
+            hph += ph[i]
     return hph
 
 
 @njit(cache=True, inline="always")
-def _baro_innovation(x, P, ep, k, par, ph, gate, ni, nx, nbw):
-    """The baro innovation at epoch k under the fault policy: (nu, S, NIS, status), ph its
-    P H^T; ``gate`` holds [outliers in a row, their duration] between epochs.  A re-anchoring
-    inflates P before the update (see the module doc)."""
-    s = par[PAR_SCALE]
-    z0 = par[PAR_PIVOT]
-    R = par[PAR_R]
-    rm = ep.rmul[k]
-    dtk = ep.dt[k]
+def _baro_innovation(x, P, ph, meas, pol, run, ni, nx, nbw):
+    """The baro innovation under the fault policy: (nu, S, NIS, status, run), ph its P H^T.
+    ``meas`` = (z, R multiplier, dt, at rest, k) of the epoch; ``pol`` = (scale, pivot, R, gate
+    NIS, outliers in a row before re-anchoring); ``run`` = (outliers in a row, their duration),
+    carried between epochs.  A re-anchoring inflates P before the update (see the module doc).
+    Scalars in tuples, not ``par``: an array element would be read again after every store
+    into P (an array that may alias it), ~1.5x the pass's time."""
+    z, rm, dtk, still, k = meas
+    s, z0, R, gate_nis, max_reject = pol
+    nrej, run_t = run
     pred = z0 + s * (x[0] - z0) + x[ni]
-    for i in range(ni + 2, ni + 2 + nbw):
-        pred += x[i]
-    nu = ep.z[k] - pred
+    if nbw > 0:
+        for i in range(ni + 2, ni + 2 + nbw):
+            pred += x[i]
+    nu = z - pred
     Rk = R * rm if rm > 0 else R
     Sk = _baro_ph(P, ph, s, ni, nx, nbw) + Rk
     nis = nu * nu / Sk
     status = _OK
     if rm < 0:
         status = _SKIPPED
-    elif k > 0 and nis > par[PAR_GATE] and rm <= 1.0:
-        gate[0] += 1.0
-        gate[1] += dtk
-        if gate[0] > par[PAR_MAX_REJECT]:
+    elif k > 0 and nis > gate_nis and rm <= 1.0:
+        nrej += 1.0
+        run_t += dtk
+        if nrej > max_reject:
             # re-anchor: the INS is wrong, not the baro; inflate its variances by what the
             # run of innovations says, then take the update
-            if ep.still[k]:
+            if still:
                 # at rest the INS is right: the baro has stepped (re-zeroed)
                 P[ni, ni] += nu * nu
             else:
-                vr = nu / max(gate[1], dtk)
+                vr = nu / max(run_t, dtk)
                 P[0, 0] += nu * nu
                 P[1, 1] += vr * vr
             Sk = _baro_ph(P, ph, s, ni, nx, nbw) + Rk
             nis = nu * nu / Sk
             status = _REANCHORED
-            gate[0] = 0.0
-            gate[1] = 0.0
+            nrej = 0.0
+            run_t = 0.0
         else:
             status = _REJECTED
     else:
-        gate[0] = 0.0
-        gate[1] = 0.0
+        nrej = 0.0
+        run_t = 0.0
         if rm > 1.0:
             status = _DEWEIGHTED
-    return nu, Sk, nis, status
+    return nu, Sk, nis, status, (nrej, run_t)
 
 
 @njit(cache=True, inline="always")
-def _reference_updates(x, P, ref, k, ir, par, work, ll, kappa):
+def _reference_updates(x, P, ref, k, ir, rpar, ph, kg, ll, nx):
     """The reference samples mapped to epoch k (from index ir on), each an update with
     H = [1, d, 0.., 1] (d: its time after the epoch): returns (next ir, ll with their terms).
-    ``work`` = (ph, kg)."""
-    ph, kg = work
-    nx = len(x)
+    ``rpar`` = (R of the reference, Huber NIS, kappa)."""
+    Rr, huber, kappa = rpar
     ic = nx - 1
-    huber = par[PAR_HUBER]
-    Rr = par[PAR_R_REF]
     while ir < len(ref.k) and ref.k[ir] == k:
         d = ref.dt[ir]
         for r in range(nx):
@@ -377,10 +388,8 @@ def _reference_updates(x, P, ref, k, ir, par, work, ll, kappa):
 
 
 @njit(cache=True, inline="always")
-def _store(out, k, x, P, prior):
-    """The epoch's moments into the outputs: predicted (``prior``) or filtered."""
-    X, PP = (out.Xp, out.Pp) if prior else (out.Xf, out.Pf)
-    nx = len(x)
+def _store(X, PP, k, x, P, nx):
+    """The epoch's moments into the outputs (X, PP: predicted or filtered)."""
     for r in range(nx):
         X[k, r] = x[r]
         for c in range(nx):
@@ -401,52 +410,58 @@ def _kf_kernel(ni: int, nx: int, nbw: int):
         with ``store`` writes every epoch's moments into ``out`` (TrackArrays)."""
         x = x0.copy()
         P = P0.copy()
-        keys = np.full(_NSLOT, np.nan)
-        PhiT = np.empty((_NSLOT, nx, nx))
-        QT = np.empty((_NSLOT, nx, nx))
-        fbits = np.empty(1)
-        bits = (fbits, fbits.view(np.int64))
-        tmp = np.zeros(7)
+        table = _transition_table(nx)
         ph = np.zeros(nx)
         kg = np.zeros(nx)
-        gate = np.zeros(2)
+        # the parameters as scalars, once (see _baro_innovation)
+        sb = par[PAR_SB]
+        pol = (par[PAR_SCALE], par[PAR_PIVOT], par[PAR_R], par[PAR_GATE], par[PAR_MAX_REJECT])
+        huber = par[PAR_HUBER]
+        kappa = math.erf(math.sqrt(0.5 * huber))   # 1 with no Huber (huber = inf)
+        rpar = (par[PAR_R_REF], huber, kappa)
+        dt, dh, dv, z, qx, rmul, still = ep
+        Xp, Xf, Pp, Pf, K, NU, S, ST = out
+        run = (0.0, 0.0)
         ll = 0.0
-        kappa = math.erf(math.sqrt(0.5 * par[PAR_HUBER]))   # 1 with no Huber (huber = inf)
         dt_last = -1.0
-        slot = 0
+        Phi, Q = table[1][0], table[2][0]
         ir = 0
-        for k in range(len(ep.z)):
+        for k in range(len(z)):
             if k > 0:
-                d = ep.dt[k]
+                d = dt[k]
                 if d != dt_last:
-                    slot = _cached_transition(d, ni, nx, par, keys, PhiT, QT, bits, tmp)
+                    slot = _cached_transition(d, ni, nx, par, table)
+                    Phi, Q = table[1][slot], table[2][slot]
                     dt_last = d
-                if ep.still[k]:
-                    _predict_at_rest(x, P, PhiT[slot], QT[slot], ni, nx, d, kg, par[PAR_SB])
+                if still[k]:
+                    _predict_at_rest(x, P, Phi, Q, ni, nx, d, kg, sb)
                 else:
-                    _predict(x, P, PhiT[slot], QT[slot], ep, k, ni, nx, d, kg)
-            nu, Sk, nis, status = _baro_innovation(x, P, ep, k, par, ph, gate, ni, nx, nbw)
+                    _predict(x, P, Phi, Q, (dh[k], dv[k], qx[k, 0], qx[k, 1], qx[k, 2]), ni, nx,
+                             d, kg)
+            nu, Sk, nis, status, run = _baro_innovation(
+                x, P, ph, (z[k], rmul[k], dt[k], still[k], k), pol, run, ni, nx, nbw)
             if store:
-                _store(out, k, x, P, True)
-                out.nu[k] = nu if k > 0 else np.nan
-                out.S[k] = Sk
-                out.status[k] = status
+                _store(Xp, Pp, k, x, P, nx)
+                NU[k] = nu if k > 0 else np.nan
+                S[k] = Sk
+                ST[k] = status
             if k > 0 and status != _REJECTED and status != _SKIPPED:
                 # ok, reanchored, de-weighted: update (none at k = 0: the prior is that of the
                 # first baro sample itself)
-                ll += _ll_term(Sk, nis, par[PAR_HUBER], kappa)
+                ll += _ll_term(Sk, nis, huber, kappa)
                 _update(x, P, ph, kg, Sk, nu, nx)
                 if store:
                     for r in range(nx):
-                        out.K[k, r] = kg[r]
+                        K[k, r] = kg[r]
             elif store:
                 for r in range(nx):
-                    out.K[k, r] = np.nan
-            if ep.still[k]:
-                ll += _zero_velocity(x, P, ph, kg, nx, par[PAR_HUBER], kappa)
-            ir, ll = _reference_updates(x, P, ref, k, ir, par, (ph, kg), ll, kappa)
+                    K[k, r] = np.nan
+            if still[k]:
+                ll += _zero_velocity(x, P, ph, kg, nx, huber, kappa)
+            if ir < len(ref.k) and ref.k[ir] == k:
+                ir, ll = _reference_updates(x, P, ref, k, ir, rpar, ph, kg, ll, nx)
             if store:
-                _store(out, k, x, P, False)
+                _store(Xf, Pf, k, x, P, nx)
         return ll
 
     return _kf
@@ -658,6 +673,9 @@ class Epochs:
     pivot_m: float | None = None
     regressors: dict | None = None
     still: np.ndarray | None = None   # (m,) int8: the interval ending at the epoch is at rest
+    #: what the passes ask for again at every pass (the no-rest mask, the terms this log's
+    #: regressors serve); not a field a copy carries over
+    _memo: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __len__(self):
         return len(self.t_s)
@@ -666,37 +684,50 @@ class Epochs:
     def pivot(self) -> float:
         return float(self.z_m[0]) if self.pivot_m is None else float(self.pivot_m)
 
-    def arrays(self, p) -> EpochArrays:
-        """What a pass reads, with NoiseParams ``p``'s terms taken off the baro."""
-        return EpochArrays(self.dt_s, self.dh_m, self.dv_mps, self.measured(p), self.q_extra,
+    def arrays(self, p, measured: np.ndarray | None = None) -> EpochArrays:
+        """What a pass reads, with NoiseParams ``p``'s terms taken off the baro (``measured``:
+        that baro, when the caller has it already)."""
+        return EpochArrays(self.dt_s, self.dh_m, self.dv_mps,
+                           self.measured(p) if measured is None else measured, self.q_extra,
                            self.r_mult, self.still_mask())
 
     def still_mask(self) -> np.ndarray:
         """(m,) int8: 1 where the interval ending at the epoch is at rest."""
         if self.still is None:
-            return np.zeros(len(self.t_s), np.int8)
+            if self._memo.get("still") is None:
+                self._memo["still"] = np.zeros(len(self.t_s), np.int8)
+            return self._memo["still"]
         return self.still
 
     def measured(self, p) -> np.ndarray:
         """The baro as the filter sees it: z_m less the terms of the parameter table's physics
         coefficients (estimate/params.py) at their values in ``p``."""
-        off = baro_offset(self.regressors, p)
+        if not self.regressors:
+            return self.z_m
+        if "terms" not in self._memo:
+            self._memo["terms"] = available_terms(self.regressors)
+        off = baro_offset(self.regressors, p, self._memo["terms"])
         return self.z_m if off is None else self.z_m - off
 
 
-def baro_offset(regressors: dict | None, p) -> np.ndarray | None:
+def available_terms(regressors: dict) -> tuple:
+    """(term, its rows) of the parameter table's terms whose regressors are all in
+    ``regressors``, in the order the offset sums them."""
+    from . import params as T
+
+    return tuple((t, tuple(T.rows_of(t))) for t in T.terms() if t.available(regressors))
+
+
+def baro_offset(regressors: dict | None, p, terms: tuple | None = None) -> np.ndarray | None:
     """The baro altitude error the parameter table's terms make at each epoch with their rows'
     values in NoiseParams ``p`` (m), or None when no term applies (no regressors; a term
     whose rows are all at their neutral value, or whose regressors this log lacks, is left
-    out)."""
-    from . import params as T
-
+    out).  ``terms``: :func:`available_terms` of ``regressors``, when the caller has it."""
     if not regressors:
         return None
     off = None
-    for term in T.terms():
-        if not term.available(regressors) or all(getattr(p, r.name) == r.neutral
-                                                 for r in T.rows_of(term)):
+    for term, rows in (available_terms(regressors) if terms is None else terms):
+        if all(getattr(p, r.name) == r.neutral for r in rows):
             continue
         t = np.asarray(term.offset(regressors, p), float)
         off = t if off is None else off + t
@@ -713,14 +744,15 @@ class Prior:
     ref_datum_std_m: float = 1e3
 
 
-def initial(ep: Epochs, p, prior: Prior, layout: StateLayout, ref_z0: float | None):
+def initial(ep: Epochs, p, prior: Prior, layout: StateLayout, ref_z0: float | None,
+            measured: np.ndarray | None = None):
     """(x0, P0) at the first epoch: h from the first baro sample (z0 = h + x1 + n at s's pivot),
     so the altitude error is x1 + n (+ the extra init std), correlated with the baro states.
     ``layout`` without its reference datum; ``ref_z0`` the first reference sample (the datum
-    follows) or None."""
+    follows) or None; ``measured``: ep.measured(p), when the caller has it."""
     ni = layout.n_ins
     nx = len(layout.states) + (ref_z0 is not None)     # (the walks start at 0, known)
-    z0 = float(ep.measured(p)[0])
+    z0 = float((ep.measured(p) if measured is None else measured)[0])
     zp = ep.pivot
     x = np.zeros(nx)
     x[0] = zp + (z0 - zp) / p.scale
@@ -828,11 +860,12 @@ def loglik(ep: Epochs, p, prior: Prior, layout: StateLayout, policy: Policy,
            ref: Reference | None = None) -> float:
     """Innovation log-likelihood of one run (baro, and reference when given)."""
     has_ref = ref is not None and len(ref) > 0
-    x0, P0 = initial(ep, p, prior, layout, float(ref.z_m[0]) if has_ref else None)
+    z = ep.measured(p)
+    x0, P0 = initial(ep, p, prior, layout, float(ref.z_m[0]) if has_ref else None, z)
     r = ref if has_ref else Reference.empty()
     par = pack_params(p, layout, policy, ep.pivot, True)
     kf = _kf_for(layout.with_reference(has_ref).kernel_key)
-    return float(kf(ep.arrays(p), x0, P0, par, r.arrays(p.ref_delay_s), _no_track(), False))
+    return float(kf(ep.arrays(p, z), x0, P0, par, r.arrays(p.ref_delay_s), _no_track(), False))
 
 
 @dataclass(frozen=True)
@@ -858,7 +891,8 @@ class RunTrack:
 def run(ep: Epochs, p, prior: Prior, layout: StateLayout, policy: Policy,
         smooth: bool = True) -> RunTrack:
     """Filter one run (no reference) and, with smooth, the RTS smoother over it."""
-    x0, P0 = initial(ep, p, prior, layout, None)
+    z = ep.measured(p)
+    x0, P0 = initial(ep, p, prior, layout, None, z)
     nx = len(x0)
     m = len(ep)
     out = TrackArrays(np.empty((m, nx)), np.empty((m, nx)), np.empty((m, nx, nx)),
@@ -866,7 +900,8 @@ def run(ep: Epochs, p, prior: Prior, layout: StateLayout, policy: Policy,
                       np.zeros(m, np.int8))
     par = pack_params(p, layout, policy, ep.pivot, False)
     lay = layout.with_reference(False)
-    _kf_for(lay.kernel_key)(ep.arrays(p), x0, P0, par, Reference.empty().arrays(0.0), out, True)
+    _kf_for(lay.kernel_key)(ep.arrays(p, z), x0, P0, par, Reference.empty().arrays(0.0), out,
+                            True)
     Xs = Ps = None
     if smooth and m >= 2:
         Xs, Ps = np.empty((m, nx)), np.empty((m, nx, nx))

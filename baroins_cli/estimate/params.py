@@ -211,8 +211,14 @@ def linear_term(name: str, regressor: str, build: Callable, order: int = 0) -> T
 def terms(rows=None) -> list[Term]:
     """The distinct terms of the rows (default: the table's), by their ``order`` (equal ones in
     the table's order): the order the baro's offset sums them in."""
+    if rows is None:
+        return list(_table_terms()[1])
+    return _terms_of(rows)
+
+
+def _terms_of(rows) -> list[Term]:
     out = []
-    for p in (PARAMS if rows is None else rows):
+    for p in rows:
         if p.term is not None and all(p.term is not t for t in out):
             out.append(p.term)
     return sorted(out, key=lambda t: t.order)
@@ -220,7 +226,20 @@ def terms(rows=None) -> list[Term]:
 
 def rows_of(term: Term) -> list[Param]:
     """The table's rows whose coefficients the term holds."""
-    return [p for p in PARAMS if p.term is term]
+    return list(_table_terms()[2].get(id(term), ()))
+
+
+#: (the PARAMS they were made from, its terms, id(term) -> its rows): the likelihood asks for
+#: them at every pass; made again when PARAMS is another table (a test's added row)
+_TERMS: tuple = (None, (), {})
+
+
+def _table_terms() -> tuple:
+    global _TERMS
+    if _TERMS[0] is not PARAMS:
+        ts = tuple(_terms_of(PARAMS))
+        _TERMS = (PARAMS, ts, {id(t): tuple(p for p in PARAMS if p.term is t) for t in ts})
+    return _TERMS
 
 
 #: the baro's physics coefficients: (name, doc, bound, linear coordinate per unit, typical size)
