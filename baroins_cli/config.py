@@ -38,6 +38,14 @@ def _key(default: Any, help: str, valid: tuple | None = None):
     return field(default=default, metadata=meta)
 
 
+def _row_key(name: str):
+    """A config key that is a row of the parameter table (estimate/params.py): its default,
+    help line and valid range are the row's (``default``, ``doc``, and ``config_range`` or,
+    where the row gives none, its bounds)."""
+    row = _params.PARAM[name]
+    return _key(row.default, row.doc, row.config_range or (row.lo, row.hi))
+
+
 class _Section:
     """A config section: a frozen dataclass whose fields are the section's keys.  A section
     object is valid by construction (``__post_init__`` checks every value's range); build a
@@ -78,26 +86,18 @@ class BaroError(_Section):
                                              "warmer or colder than ISA)", (0.5, 2.0))
     # the baro's own physics (core/physics.py): the raw static pressure reads p_true +
     # thrust_pa * thrust_norm + wcf_<dir> * 0.5 * rho * V_dir^2 (+ ground effect, temperature);
-    # signs as ArduPilot's BARO1_THST_SCALE and BARO1_WCF_*
-    thrust_pa: float = _key(default_of("thrust_pa"), "propwash: static-pressure error at full normalised thrust, Pa",
-                            (-5000.0, 5000.0))
-    wcf_fwd: float = _key(default_of("wcf_fwd"), "static-port error / dynamic pressure, air along +x body (fwd)",
-                          (-5.0, 5.0))
-    wcf_bck: float = _key(default_of("wcf_bck"), "static-port error / dynamic pressure, air along -x body (bck)",
-                          (-5.0, 5.0))
-    wcf_rgt: float = _key(default_of("wcf_rgt"), "static-port error / dynamic pressure, air along +y body (rgt)",
-                          (-5.0, 5.0))
-    wcf_lft: float = _key(default_of("wcf_lft"), "static-port error / dynamic pressure, air along -y body (lft)",
-                          (-5.0, 5.0))
-    wcf_up: float = _key(default_of("wcf_up"), "static-port error / dynamic pressure, air along -z body (up)",
-                         (-5.0, 5.0))
-    wcf_dn: float = _key(default_of("wcf_dn"), "static-port error / dynamic pressure, air along +z body (dn)",
-                         (-5.0, 5.0))
-    ground_offset_m: float = _key(default_of("ground_offset_m"), "ground effect: baro altitude offset on the ground, m "
-                                       "(decays as exp(-height / ground_height_m))", (-50.0, 50.0))
-    ground_height_m: float = _key(default_of("ground_height_m"), "ground effect: its height scale, m", (0.01, 100.0))
-    temp_coef_m_per_c: float = _key(default_of("temp_coef_m_per_c"), "baro altitude offset per degC of the baro's own "
-                                         "temperature change, m/degC", (-10.0, 10.0))
+    # signs as ArduPilot's BARO1_THST_SCALE and BARO1_WCF_*; each key's help line, default and
+    # valid range are its row's in the parameter table
+    thrust_pa: float = _row_key("thrust_pa")
+    wcf_fwd: float = _row_key("wcf_fwd")
+    wcf_bck: float = _row_key("wcf_bck")
+    wcf_rgt: float = _row_key("wcf_rgt")
+    wcf_lft: float = _row_key("wcf_lft")
+    wcf_up: float = _row_key("wcf_up")
+    wcf_dn: float = _row_key("wcf_dn")
+    ground_offset_m: float = _row_key("ground_offset_m")
+    ground_height_m: float = _row_key("ground_height_m")
+    temp_coef_m_per_c: float = _row_key("temp_coef_m_per_c")
 
 
 @dataclass(frozen=True)

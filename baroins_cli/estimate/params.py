@@ -96,6 +96,9 @@ class Param:
         adopted where the test says so (the baro's physics coefficients, estimate/physics.py)
     typical : (LIKELIHOOD_RATIO rows) the coefficient's typical size: its term is worth
         testing where the regressor times this moves the baro by MIN_EXCITATION_M (std)
+    config_range : a config key declared from its row (config.py ``_row_key``): the key's
+        valid closed interval (config.RANGES), where it is not (lo, hi); ``doc`` is then its
+        help line and ``default`` its default
     """
 
     name: str
@@ -131,6 +134,7 @@ class Param:
     lower_fallback: str | None = None
     adopt: str = AS_IDENTIFIED
     typical: float | None = None
+    config_range: tuple | None = None
 
     @property
     def config_key(self) -> str:
@@ -242,16 +246,19 @@ def _table_terms() -> tuple:
     return _TERMS
 
 
-#: the baro's physics coefficients: (name, doc, bound, linear coordinate per unit, typical size)
+#: the baro's physics coefficients: (name, doc, bound, linear coordinate per unit, typical size,
+#: the config key's bound): the search's bounds are +-bound, the config's valid range
+#: +-(the config key's bound), wider (a config may hold what no search would reach)
 _PHYSICS_ROWS = (
     ("thrust_pa", "propwash: static-pressure error at full normalised thrust, Pa", 2000.0,
-     0.01, 100.0),
+     0.01, 100.0, 5000.0),
     *((f"wcf_{d}", f"static-port error / dynamic pressure, air along {ax} body ({d})", 2.0,
-       10.0, 0.1) for d, ax in (("fwd", "+x"), ("bck", "-x"), ("rgt", "+y"), ("lft", "-y"),
-                                ("up", "-z"), ("dn", "+z"))),
-    ("ground_offset_m", "ground effect: baro altitude offset on the ground, m", 10.0, 5.0, 0.3),
+       10.0, 0.1, 5.0) for d, ax in (("fwd", "+x"), ("bck", "-x"), ("rgt", "+y"), ("lft", "-y"),
+                                     ("up", "-z"), ("dn", "+z"))),
+    ("ground_offset_m", "ground effect: baro altitude offset on the ground, m (decays as "
+     "exp(-height / ground_height_m))", 10.0, 5.0, 0.3, 50.0),
     ("temp_coef_m_per_c", "baro altitude offset per degC of the baro's own temperature change, "
-     "m/degC", 2.0, 20.0, 0.05),
+     "m/degC", 2.0, 20.0, 0.05, 10.0),
 )
 #: a linear coefficient is never undetermined by its interval's width (the likelihood-ratio
 #: test decides it)
@@ -269,11 +276,12 @@ def _physics_term(name: str) -> Term:
     return linear_term(name, name, PH.regressor(name), order)
 
 
-def _physics_row(name, doc, bound, u_per_unit, typical) -> Param:
+def _physics_row(name, doc, bound, u_per_unit, typical, config_bound) -> Param:
     return Param(name, "baro_error", name, doc, -bound, bound, False, 0.0, neutral=0.0,
                  needs=MEASURED_HEIGHT if name == "ground_offset_m" else None,
                  flat_halfwidth=_NO_FLAT, fit=False, u_per_unit=u_per_unit,
-                 term=_physics_term(name), adopt=LIKELIHOOD_RATIO, typical=typical)
+                 term=_physics_term(name), adopt=LIKELIHOOD_RATIO, typical=typical,
+                 config_range=(-config_bound, config_bound))
 
 
 #: the table, in the order every listing follows (the summary, fit's TOML, the search vector)
@@ -320,10 +328,11 @@ PARAMS: tuple[Param, ...] = (
           needs=REFERENCE, flat_halfwidth=0.05, vetted=True),
     # the baro's own physics (core/physics.py): coefficients of known regressors, adopted only
     # where the likelihood-ratio test says so; signs as ArduPilot's BARO1_THST_SCALE/_WCF_*
-    *(_physics_row(k, doc, lo, u, typ) for k, doc, lo, u, typ in _PHYSICS_ROWS),
+    *(_physics_row(*row) for row in _PHYSICS_ROWS),
+    # (identified=False: the filter uses it as the config gives it)
     Param("ground_height_m", "baro_error", "ground_height_m",
-          "the ground effect's height scale, m (used as the config gives it)", 0.01, 100.0, True,
-          1.0, identified=False, fit=False),
+          "ground effect: its height scale, m", 0.01, 100.0, True, 1.0, identified=False,
+          fit=False),
 )
 
 
