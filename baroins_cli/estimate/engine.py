@@ -307,14 +307,11 @@ def _baro_ph(P, ph, s, ni, nx, nbw):
     on the baro), (0)]; returns H P H^T."""
     for r in range(nx):
         ph[r] = s * P[r, 0] + P[r, ni]
-    if nbw > 0:             # (a constant: the loops of a layout without walks compile away)
-        for r in range(nx):
-            for i in range(ni + 2, ni + 2 + nbw):
-                ph[r] += P[r, i]
-    hph = s * ph[0] + ph[ni]
-    if nbw > 0:
         for i in range(ni + 2, ni + 2 + nbw):
-            hph += ph[i]
+            ph[r] += P[r, i]
+    hph = s * ph[0] + ph[ni]
+    for i in range(ni + 2, ni + 2 + nbw):
+        hph += ph[i]
     return hph
 
 
@@ -330,9 +327,8 @@ def _baro_innovation(x, P, ph, meas, pol, run, ni, nx, nbw):
     s, z0, R, gate_nis, max_reject = pol
     nrej, run_t = run
     pred = z0 + s * (x[0] - z0) + x[ni]
-    if nbw > 0:
-        for i in range(ni + 2, ni + 2 + nbw):
-            pred += x[i]
+    for i in range(ni + 2, ni + 2 + nbw):
+        pred += x[i]
     nu = z - pred
     Rk = R * rm if rm > 0 else R
     Sk = _baro_ph(P, ph, s, ni, nx, nbw) + Rk
@@ -458,8 +454,7 @@ def _kf_kernel(ni: int, nx: int, nbw: int):
                     K[k, r] = np.nan
             if still[k]:
                 ll += _zero_velocity(x, P, ph, kg, nx, huber, kappa)
-            if ir < len(ref.k) and ref.k[ir] == k:
-                ir, ll = _reference_updates(x, P, ref, k, ir, rpar, ph, kg, ll, nx)
+            ir, ll = _reference_updates(x, P, ref, k, ir, rpar, ph, kg, ll, nx)
             if store:
                 _store(Xf, Pf, k, x, P, nx)
         return ll
@@ -718,15 +713,13 @@ def available_terms(regressors: dict) -> tuple:
     return tuple((t, tuple(T.rows_of(t))) for t in T.terms() if t.available(regressors))
 
 
-def baro_offset(regressors: dict | None, p, terms: tuple | None = None) -> np.ndarray | None:
+def baro_offset(regressors: dict, p, terms: tuple) -> np.ndarray | None:
     """The baro altitude error the parameter table's terms make at each epoch with their rows'
-    values in NoiseParams ``p`` (m), or None when no term applies (no regressors; a term
-    whose rows are all at their neutral value, or whose regressors this log lacks, is left
-    out).  ``terms``: :func:`available_terms` of ``regressors``, when the caller has it."""
-    if not regressors:
-        return None
+    values in NoiseParams ``p`` (m), or None when no term applies (``terms``:
+    :func:`available_terms` of ``regressors``; a term whose rows are all at their neutral
+    value is left out)."""
     off = None
-    for term, rows in (available_terms(regressors) if terms is None else terms):
+    for term, rows in terms:
         if all(getattr(p, r.name) == r.neutral for r in rows):
             continue
         t = np.asarray(term.offset(regressors, p), float)

@@ -416,8 +416,8 @@ def _decimated(ep: Epochs, d: int) -> Epochs:
     """Every d-th epoch of a run of the baro alone (its intervals the sum of what it skips)."""
     i = np.arange(0, len(ep), d)
     n = len(ep)
-    kw = {f.name: (v[i] if isinstance(v, np.ndarray) and len(v) == n else v)
-          for f in fields(ep) if f.init for v in (getattr(ep, f.name),)}
+    kw = {f.name: getattr(ep, f.name) for f in fields(ep) if f.init}   # (not the memo)
+    kw = {k: (v[i] if isinstance(v, np.ndarray) and len(v) == n else v) for k, v in kw.items()}
     if ep.regressors:
         kw["regressors"] = {k: v[i] for k, v in ep.regressors.items()}
     kw["dt_s"] = np.diff(kw["t_s"], prepend=kw["t_s"][0])
