@@ -132,6 +132,37 @@ def test_slow_imu_event_on_two_channels_kept():
     assert screen_stream(both)[3] == 0
 
 
+@pytest.mark.parametrize("case, other", [
+    (494, "gyr_z_radps"),    # acc_z 1 g off; gyr_z vibrates
+    (969, "acc_x_mps2"),     # acc_z's sign flipped (2 g off); acc_x 1 m/s^2 off
+])
+def test_slow_imu_vibration_on_another_channel_is_no_event(case, other):
+    """The full poison fuzz's two failures (seed 14, csv #494 and #969): one acc_z sample of
+    the CSV sample's 50 Hz IMU, 1 g (#494) or 2 g (#969) off, was kept as an event because
+    another channel stood beyond its 4 sigma: gyr_z 0.123 rad/s (vibration), or acc_x 1.03
+    m/s^2, 1/19 of the sample's own deviation.  The fused RMS moved by -8.7 % and +13.4 %.
+    The other channel must now show a real knock (a gyro 0.2 rad/s, an accelerometer axis
+    1/4 of the deviation): the sample is repaired; the two-channel event above is kept."""
+    from fuzzing import poison_plan, poison_sim, poisoned
+    from baroins_cli.io.screen import _seen_elsewhere, screen_stream
+    from baroins_cli.series import Stream
+
+    sim = poison_sim("csv")
+    plan = poison_plan(sim, "csv", 14, case)
+    assert (plan["kind"], plan["col"]) == ("imu", "acc_z_mps2")
+    i = plan["i"]
+    fs = poisoned(sim, plan).series
+    imu, baro = fs.get("imu"), fs.get("baro")
+    cols = {c: np.asarray(imu.column(c), float) for c in imu.data.columns if c != "t_s"}
+    x = cols[other]
+    others = np.delete(x[i - 5:i + 6], 5)
+    med = np.median(others)
+    assert abs(x[i] - med) > 4 * 1.4826 * np.median(np.abs(others - med))
+    assert not _seen_elsewhere(cols, {}, "acc_z_mps2", np.array([i]))[i]
+    st = Stream("imu", 0, "IMU", {"t_s": np.asarray(imu.t_s), **cols})
+    assert screen_stream(st, (np.asarray(baro.t_s), np.asarray(baro.column("alt_m"))))[3] == 1
+
+
 def test_baro_lone_sample_dropped_noise_kept():
     """A lone baro sample 55 m (+3 IQR) or 8 m off among quiet neighbours is dropped (one
     row); a baro with 10 m of white noise (the paper's aircraft) keeps a sample 17 m off, its

@@ -128,7 +128,17 @@ HAMPEL_BARO_WINDOW_S = 4.0
 #: ... a change the baro resolves: this many sigmas of its fitted speed change
 HAMPEL_BARO_RESOLVE = 4.0
 HAMPEL_OTHER_ACC_MPS2 = 0.05 * 9.80665
-HAMPEL_OTHER_GYR_RADPS = 0.05
+#: ... and, on another accelerometer axis, at least this share of the sample's own deviation
+HAMPEL_OTHER_SHARE = 0.25
+#: ... on a gyro axis, at least this (11.5 deg/s).  A vibrating airframe's gyro passes 4 sigma
+#: of its 10 neighbours often enough to pass for an event; a real knock turns it faster.  In
+#: the poison fuzz (seed 14) a 50 Hz IMU's acc_z sample 1 g off was kept because gyr_z stood
+#: 0.123 rad/s out, 1.3x its 4 sigma (csv #494, RMS -8.7 %), and one 2 g off because acc_x
+#: stood 1.03 m/s^2 out, 1/19 of the sample's deviation (csv #969, +13.4 %).  The real
+#: events of the slow logs show more: 25 Hz plane touchdowns 1.05-1.32 rad/s, a copter's
+#: 0.28, a tlog quadplane's 0.67-0.69 rad/s (and acc_y 1/5 of acc_z), log0041's crash acc_x
+#: +14.0 m/s^2 with acc_y -11.4 (docs/robustness.md)
+HAMPEL_OTHER_GYR_RADPS = 0.2
 
 ACC_COLS = ("acc_x_mps2", "acc_y_mps2", "acc_z_mps2")
 GYR_COLS = ("gyr_x_radps", "gyr_y_radps", "gyr_z_radps")
@@ -318,13 +328,17 @@ def _seen_elsewhere(cols, fixed, col, idx) -> np.ndarray:
     """Mask (over all samples; True at those of idx) of the samples idx of column col that
     another accelerometer or gyro axis shows too: further than max(HAMPEL_OTHER_K sigma,
     its floor) from the median of its own 10 neighbours (sigma = 1.4826 x their median
-    absolute deviation; floors HAMPEL_OTHER_ACC_MPS2, HAMPEL_OTHER_GYR_RADPS)."""
+    absolute deviation; floors HAMPEL_OTHER_ACC_MPS2, HAMPEL_OTHER_GYR_RADPS) and, an
+    accelerometer axis, by HAMPEL_OTHER_SHARE of the sample's own deviation or more."""
     n = len(cols[col])
     out = np.zeros(n, bool)
     w = 2 * HAMPEL_HALF + 1
     lo = np.clip(idx - HAMPEL_HALF, 0, n - w)
     sel = np.ones((len(idx), w), bool)
     sel[np.arange(len(idx)), idx - lo] = False
+    v = np.asarray(fixed.get(col, cols[col]), dtype=float)
+    own = np.abs(v[idx] - np.median(v[lo[:, None] + np.arange(w)[None, :]][sel]
+                                    .reshape(len(idx), w - 1), axis=1))
     for c, fl in [(a, HAMPEL_OTHER_ACC_MPS2) for a in ACC_COLS] + \
                  [(g, HAMPEL_OTHER_GYR_RADPS) for g in GYR_COLS]:
         if c == col or c not in cols:
@@ -335,7 +349,11 @@ def _seen_elsewhere(cols, fixed, col, idx) -> np.ndarray:
         with np.errstate(invalid="ignore"):
             med = np.median(others, axis=1)
             sig = 1.4826 * np.median(np.abs(others - med[:, None]), axis=1)
-            out[idx[np.abs(x[idx] - med) > np.maximum(HAMPEL_OTHER_K * sig, fl)]] = True
+            dev = np.abs(x[idx] - med)
+            far = dev > np.maximum(HAMPEL_OTHER_K * sig, fl)
+            if c in ACC_COLS:
+                far &= dev >= HAMPEL_OTHER_SHARE * own
+            out[idx[far]] = True
     return out
 
 
