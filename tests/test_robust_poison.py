@@ -137,8 +137,8 @@ def test_slow_imu_event_on_two_channels_kept():
     (969, "acc_x_mps2"),     # acc_z's sign flipped (2 g off); acc_x 1 m/s^2 off
 ])
 def test_slow_imu_vibration_on_another_channel_is_no_event(case, other):
-    """The full poison fuzz's two failures (seed 14, csv #494 and #969): one acc_z sample of
-    the CSV sample's 50 Hz IMU, 1 g (#494) or 2 g (#969) off, was kept as an event because
+    """The full poison fuzz's two failures (seed 14, CSV runs 494 and 969): one acc_z sample of
+    the CSV sample's 50 Hz IMU, 1 g (494) or 2 g (969) off, was kept as an event because
     another channel stood beyond its 4 sigma: gyr_z 0.123 rad/s (vibration), or acc_x 1.03
     m/s^2, 1/19 of the sample's own deviation.  The fused RMS moved by -8.7 % and +13.4 %.
     The other channel must now show a real knock (a gyro 0.2 rad/s, an accelerometer axis

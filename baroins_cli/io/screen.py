@@ -133,8 +133,8 @@ HAMPEL_OTHER_SHARE = 0.25
 #: ... on a gyro axis, at least this (11.5 deg/s).  A vibrating airframe's gyro passes 4 sigma
 #: of its 10 neighbours often enough to pass for an event; a real knock turns it faster.  In
 #: the poison fuzz (seed 14) a 50 Hz IMU's acc_z sample 1 g off was kept because gyr_z stood
-#: 0.123 rad/s out, 1.3x its 4 sigma (csv #494, RMS -8.7 %), and one 2 g off because acc_x
-#: stood 1.03 m/s^2 out, 1/19 of the sample's deviation (csv #969, +13.4 %).  The real
+#: 0.123 rad/s out, 1.3x its 4 sigma (CSV run 494, RMS -8.7 %), and one 2 g off because acc_x
+#: stood 1.03 m/s^2 out, 1/19 of the sample's deviation (CSV run 969, +13.4 %).  The real
 #: events of the slow logs show more: 25 Hz plane touchdowns 1.05-1.32 rad/s, a copter's
 #: 0.28, a tlog quadplane's 0.67-0.69 rad/s (and acc_y 1/5 of acc_z), log0041's crash acc_x
 #: +14.0 m/s^2 with acc_y -11.4 (docs/robustness.md)
