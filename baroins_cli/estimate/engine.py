@@ -778,6 +778,9 @@ class Reference:
     dt_s: np.ndarray
     z_m: np.ndarray
     w: np.ndarray | None = None
+    #: the last pass's arrays (delay -> RefArrays): the delay changes only with the latency
+    #: parameter, and a pass's arrays cost 0.25 ms a pass on an hour log's GPS
+    _memo: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @classmethod
     def empty(cls):
@@ -807,9 +810,13 @@ class Reference:
         return len(self.k)
 
     def arrays(self, delay_s: float) -> RefArrays:
-        """What a pass reads, the samples ``delay_s`` late."""
-        return RefArrays(self.k, self.dt_s - delay_s, self.z_m,
-                         np.ones(len(self.k)) if self.w is None else self.w)
+        """What a pass reads, the samples ``delay_s`` late (the kernel does not write them)."""
+        got = self._memo.get("arrays")
+        if got is None or got[0] != delay_s:
+            got = (delay_s, RefArrays(self.k, self.dt_s - delay_s, self.z_m,
+                                      np.ones(len(self.k)) if self.w is None else self.w))
+            self._memo["arrays"] = got
+        return got[1]
 
 
 def pack_params(p, layout: StateLayout, policy: Policy, pivot: float,
