@@ -94,3 +94,34 @@ def test_no_fork_here_reads_in_process(monkeypatch):
     monkeypatch.setattr(readahead, "usable", lambda log: True)
     run = pf.fuse(REPO / "sample_logs" / "copter_short.bin", read_ahead=True)
     assert run.summary["counts"]["updates"] > 0
+
+
+@linux
+def test_the_fuse_command_reads_ahead_before_numba_loads(tmp_path):
+    """`baroins fuse` in a fresh process reaches the read with numba not loaded yet, so the
+    read runs in the child while this process loads numba (nothing the command imports at
+    module level may bring the engine in).  It did not: pipeline/settings and
+    report/fuse_summary imported estimate/ (and numba) for a type and a record, the read-ahead
+    never ran, and the hour log's fuse took 15 % longer in wall-clock time."""
+    code = f"""
+import sys
+from baroins_cli.pipeline import readahead
+seen = []
+real = readahead.usable
+def usable(log):
+    seen.append((real(log), "numba" in sys.modules))
+    return seen[-1][0]
+readahead.usable = usable
+from baroins_cli.cli import cli
+try:
+    cli(["fuse", {str(REPO / "sample_logs" / "copter_short.bin")!r}, "-o",
+         {str(tmp_path / "out")!r}, "--no-plots", "-q"])
+except SystemExit as e:
+    assert e.code == 0, e.code
+print(seen)
+"""
+    env = {**os.environ, readahead.ENV: "1"}
+    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == "[(True, False)]"

@@ -12,16 +12,19 @@ import os
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..align import AlignedInputs
 from ..background import InBackground
 from ..config import Config, resolve_config
 from ..core.models import NAMES as MODEL_NAMES
 from ..errors import InputError
-from ..estimate.fuse import FusionResult, fuse_inputs
 from ..io.digest import sha256_or_none
 from ..report.fuse_summary import FuseSummary, build_summary, compare_table
 from .settings import fuse_settings
+
+if TYPE_CHECKING:
+    from ..estimate.fuse import FusionResult
 
 
 @dataclass
@@ -156,6 +159,7 @@ def fuse(log, config=None, *, overrides=None, start_s=None, end_s=None, model=No
     inp, path, fmt, damage, meta, digest = _inputs_of(log, cfg, input_format, start_s, end_s,
                                                       read_ahead)
     t1 = time.perf_counter()
+    from ..estimate.fuse import fuse_inputs   # numba: not before the read-ahead's fork
     settings = fuse_settings(cfg)
     res = fuse_inputs(inp, settings)
     t2 = time.perf_counter()
@@ -181,6 +185,8 @@ def fuse_aligned(inp, config=None, *, model: str | None = None,
                  smooth: bool | None = None) -> FusionResult:
     """The fuse computation alone on aligned inputs (align.AlignedInputs) with a config (a
     Config, a path or a dict; None: the defaults), ``model`` and ``smooth`` overriding it."""
+    from ..estimate.fuse import fuse_inputs
+
     return fuse_inputs(inp, fuse_settings(config, model, smooth))
 
 

@@ -7,10 +7,14 @@ model's part of both.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from ..config import Config, resolve_config
 from ..core.stats import gate_threshold
 from ..estimate import params as T
-from ..estimate.engine import Prior
+
+if TYPE_CHECKING:
+    from ..estimate.engine import Prior
 
 
 def noise_params(cfg):
@@ -35,6 +39,8 @@ def free_parameters(cfg: Config) -> tuple[str, ...]:
 
 def prior(cfg: Config) -> Prior:
     """The initial stds of the filter ([filter] init_*, the accelerometer bias's)."""
+    from ..estimate.engine import Prior   # numba: not at import (pipeline/readahead.py)
+
     fl = cfg.filter
     return Prior(init_alt_std_m=fl.init_alt_std_m, init_vz_std_mps=fl.init_vz_std_mps,
                  bias_init_std_mps2=cfg.accelerometer.bias_init_std_mps2)

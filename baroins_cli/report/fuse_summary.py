@@ -11,13 +11,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
 from .._version import __version__
 from ..core.stats import chi2_ppf
-from ..estimate.fuse import FusionResult
+
+if TYPE_CHECKING:     # numba comes with it: not at import (pipeline/readahead.py)
+    from ..estimate.fuse import FusionResult
 from ..core.models import model_spec
 from ..core.status import Status
 from .sections import ABSENT, CalibratedParam, _Section
