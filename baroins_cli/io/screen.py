@@ -324,6 +324,14 @@ def _far_from_both(x: np.ndarray, d_min: float) -> np.ndarray:
                           ).astype(np.int64)
 
 
+def _neighbours(cols, fixed, c, lo, sel):
+    """Column c (repaired where it was already) and the neighbours of each sample: the
+    window starting at lo less the sample itself (``sel``: (samples, window) mask)."""
+    x = np.asarray(fixed.get(c, cols[c]), dtype=float)
+    w = sel.shape[1]
+    return x, x[lo[:, None] + np.arange(w)[None, :]][sel].reshape(len(lo), w - 1)
+
+
 def _seen_elsewhere(cols, fixed, col, idx) -> np.ndarray:
     """Mask (over all samples; True at those of idx) of the samples idx of column col that
     another accelerometer or gyro axis shows too: further than max(HAMPEL_OTHER_K sigma,
@@ -336,16 +344,14 @@ def _seen_elsewhere(cols, fixed, col, idx) -> np.ndarray:
     lo = np.clip(idx - HAMPEL_HALF, 0, n - w)
     sel = np.ones((len(idx), w), bool)
     sel[np.arange(len(idx)), idx - lo] = False
-    v = np.asarray(fixed.get(col, cols[col]), dtype=float)
-    own = np.abs(v[idx] - np.median(v[lo[:, None] + np.arange(w)[None, :]][sel]
-                                    .reshape(len(idx), w - 1), axis=1))
+    v, nb = _neighbours(cols, fixed, col, lo, sel)
+    with np.errstate(invalid="ignore"):
+        own = np.abs(v[idx] - np.median(nb, axis=1))
     for c, fl in [(a, HAMPEL_OTHER_ACC_MPS2) for a in ACC_COLS] + \
                  [(g, HAMPEL_OTHER_GYR_RADPS) for g in GYR_COLS]:
         if c == col or c not in cols:
             continue
-        x = np.asarray(fixed.get(c, cols[c]), dtype=float)
-        win = x[lo[:, None] + np.arange(w)[None, :]]
-        others = win[sel].reshape(len(idx), w - 1)
+        x, others = _neighbours(cols, fixed, c, lo, sel)
         with np.errstate(invalid="ignore"):
             med = np.median(others, axis=1)
             sig = 1.4826 * np.median(np.abs(others - med[:, None]), axis=1)
