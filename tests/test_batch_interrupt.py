@@ -23,6 +23,7 @@ from baroins_cli.batch.cache import file_sha256, read_manifest
 
 from baroins_cli.batch.runner import run_batch
 
+from child_signals import sigint_default
 from test_batch_helpers import csv_pipeline, make_csv_log
 
 REPO = Path(__file__).resolve().parents[1]
@@ -76,11 +77,8 @@ def test_interrupt_then_resume(tmp_path, sig):
         make_csv_log(logs / f"f{i:02d}.csv", seed=300 + i, duration_s=60)
     out = tmp_path / "out"
     env = dict(os.environ, BAROINS_TEST_SLEEP_S="0.25", PYTHONPATH=str(REPO))
-    # SIGINT as in a terminal's foreground job: a CI runner's background shell may start the
-    # suite with SIGINT ignored, which every child inherits
     proc = subprocess.Popen(_cmd(logs, out), cwd=REPO, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                            stderr=subprocess.PIPE, text=True, preexec_fn=sigint_default)
     seen = []
     t_end = time.monotonic() + 120
     for line in proc.stderr:                 # not a terminal: one plain line per finished log

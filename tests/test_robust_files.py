@@ -20,6 +20,7 @@ import pytest
 from click.testing import CliRunner
 
 import hostile_logs as H
+from child_signals import sigint_default
 from baroins_cli.cli import cli
 from baroins_cli.config import IDENTIFIED_KEYS, load_config
 from baroins_cli.errors import ConfigError, InputError, UsageError
@@ -378,17 +379,9 @@ def test_stdin_capped(monkeypatch):
 
 
 # ------------------------------------------------------------------ Ctrl-C
-def _sigint_default():
-    """In the child: SIGINT handled as in a terminal's foreground job.  A shell that starts a
-    job in the background without job control (``cmd &`` in a script, as a CI runner may)
-    starts it with SIGINT ignored, and every process below inherits that: Ctrl-C is then not
-    a test of anything."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 def _interrupt(cmd, delay_s, cwd):
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=cwd,
-                         start_new_session=True, preexec_fn=_sigint_default)
+                         start_new_session=True, preexec_fn=sigint_default)
     time.sleep(delay_s)
     os.killpg(p.pid, signal.SIGINT)              # as a terminal does: the whole group
     out, err = p.communicate(timeout=120)
