@@ -17,12 +17,12 @@ import numpy as np
 
 from .._version import __version__
 from ..core.stats import chi2_ppf
-
-if TYPE_CHECKING:     # numba comes with it: not at import (pipeline/readahead.py)
-    from ..estimate.fuse import FusionResult
 from ..core.models import model_spec
 from ..core.status import Status
 from .sections import ABSENT, CalibratedParam, _Section
+
+if TYPE_CHECKING:     # numba comes with it: not at import (pipeline/readahead.py)
+    from ..estimate.fuse import FusionResult
 
 #: the config sections summary.json's ``parameters`` holds (what the filter used)
 SUMMARY_SECTIONS = ("baro_error", "accelerometer", "filter", "input")
