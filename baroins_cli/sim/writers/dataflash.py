@@ -12,9 +12,12 @@ GPS.Alt centimetres AMSL ('e'), VZ m/s *down*; SIM.Alt true AMSL metres, SIM2.PD
 """
 from __future__ import annotations
 
+import shlex
+
 import numpy as np
 
 from ._pack import as_rows, interleave
+from ._tables import read_sections
 
 HEAD = (0xA3, 0x95)
 
@@ -23,56 +26,43 @@ _NP = {"b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4", "f"
        "E": "<u4", "L": "<i4", "M": "u1", "q": "<i8", "Q": "<u8"}
 _SCALE = {"c": 100.0, "C": 100.0, "e": 100.0, "E": 100.0, "L": 1e7}
 
-# name: (id, format, columns, units, mults)
-MESSAGES = {
-    "FMT": (128, "BBnNZ", "Type,Length,Name,Format,Columns", None, None),
-    "UNIT": (177, "QbZ", "TimeUS,Id,Label", "s--", "F--"),
-    "MULT": (178, "Qbd", "TimeUS,Id,Mult", "s--", "F--"),
-    "FMTU": (179, "QBNN", "TimeUS,FmtType,UnitIds,MultIds", "s---", "F---"),
-    "PARM": (64, "QNff", "TimeUS,Name,Value,Default", "s---", "F---"),
-    "MSG": (91, "QZ", "TimeUS,Message", "s-", "F-"),
-    "IMU": (65, "QBffffffIIfBBHH",
-            "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz",
-            "s#EEEooo--O--zz", "F-000000-----00"),
-    "ATT": (66, "QccccCCCCB", "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw,ErrRP,ErrYaw,AEKF",
-            "sddddhhdh-", "FBBBBBBBB-"),
-    "BARO": (67, "QBfffcfIffB", "TimeUS,I,Alt,AltAMSL,Press,Temp,CRt,SMS,Offset,GndTemp,Health",
-             "s#mmPOnsmO-", "F-00-B0C?0-"),
-    "GPS": (68, "QBBIHBcLLeffffB", "TimeUS,I,Status,GMS,GWk,NSats,HDop,Lat,Lng,Alt,Spd,GCrs,VZ,Yaw,U",
-            "s#-s-S-DUmnhnh-", "F--C-0BGGB000--"),
-    "SIM": (69, "QccCfLLffff", "TimeUS,Roll,Pitch,Yaw,Alt,Lat,Lng,Q1,Q2,Q3,Q4",
-            "sddhmDU????", "FBBB0GG????"),
-    "SIM2": (70, "Qfffffffff", "TimeUS,PN,PE,PD,VN,VE,VD,AN,AE,AD", "smmmnnnooo", "F000000000"),
-}
 
-#: written only when the flight has camera triggers (simulate --camera-interval)
-CAMERA_MESSAGES = {
-    "CAM": (75, "QBHIHLLeeeccC", "TimeUS,I,Img,GPSTime,GPSWeek,Lat,Lng,Alt,RelAlt,GPSAlt,Roll,Pitch,Yaw",
-            "s#-s-DUmmmddh", "F--C-GGBBBBBB"),
-}
-#: what a flight with the baro's physics also logs (ArduPilot 4.5-4.6 layouts): CTUN as
-#: ArduCopter's (ThO 0..1) or, for the plane and QuadPlane, as ArduPlane's (ThO in percent,
-#: As the equivalent airspeed, E2T = TAS / EAS); ARSP (Airspeed the equivalent airspeed along
-#: body x, a pitot: 0 for reverse flow; DiffPress the dynamic pressure of that, Pa); XKF2
-#: (VWN/VWE the wind, m/s: the NED velocity of the air); EV (LogEvent ids, below)
-PHYSICS_MESSAGES = {
-    "CTUN": (71, "Qffffffefffhh", "TimeUS,ThI,ABst,ThO,ThH,DAlt,Alt,BAlt,DSAlt,SAlt,TAlt,DCRt,CRt",
-             "s----mmmmmmnn", "F----00B000BB"),
-    "ARSP": (72, "QBffcffBBffB", "TimeUS,I,Airspeed,DiffPress,Temp,RawPress,Offset,U,H,Hp,TR,Pri",
-             "s#nPOPP-----", "F-00B00-----"),
-    "XKF2": (73, "QBccccchhhhhhfff", "TimeUS,C,AX,AY,AZ,VWN,VWE,MN,ME,MD,MX,MY,MZ,IDX,IDY,IS",
-             "s#---nnGGGGGGoor", "F----BBCCCCCC000"),
-    "EV": (74, "QB", "TimeUS,Id", "s-", "F-"),
-}
-PLANE_CTUN = (71, "QccccffffBffi", "TimeUS,NavRoll,Roll,NavPitch,Pitch,ThO,RdO,ThD,As,AsT,SAs,E2T,GU",
-              "sdddd---n-n-n", "FBBBB---000-B")
+def _message(row: list[str]) -> tuple:
+    """``(id, format, columns, units, mults)`` of a row ``name id format columns [units mults]``
+    (units and mults None where the row has none)."""
+    name, mid, fmt, cols, *units_mults = row
+    units, mults = units_mults or (None, None)
+    if len(cols.split(",")) != len(fmt) or (
+            units is not None and not len(units) == len(mults) == len(fmt)):
+        raise ValueError(f"{name}: its format, columns, units and mults are of different lengths")
+    return int(mid), fmt, cols, units, mults
+
+
+def _tables(filename: str = "dataflash_messages.txt") -> dict:
+    """The sections of the message table: ``{name: (id, format, columns, units, mults)}`` each,
+    but [units] ``{id: label}`` and [mults] ``{id: multiplier}``."""
+    tables = {}
+    for section, lines in read_sections(filename).items():
+        rows = [shlex.split(line) for line in lines]
+        if section == "units":
+            tables[section] = {uid: label for uid, label in rows}
+        elif section == "mults":
+            tables[section] = {mid: float(mult) for mid, mult in rows}
+        else:
+            tables[section] = {row[0]: _message(row) for row in rows}
+    return tables
+
+
+#: the message tables of dataflash_messages.txt (its comments tell their conventions):
+#: MESSAGES every log's, name: (id, format, columns, units, mults); PHYSICS_MESSAGES what a
+#: flight with the baro's physics also logs, with PLANE_CTUN for the plane and the QuadPlane;
+#: CAMERA_MESSAGES written only when the flight has camera triggers; the UNIT and MULT tables
+_TABLES = _tables()
+MESSAGES, PHYSICS_MESSAGES = _TABLES["core"], _TABLES["physics"]
+PLANE_CTUN, CAMERA_MESSAGES = _TABLES["plane"]["CTUN"], _TABLES["camera"]
+UNITS, MULTS = _TABLES["units"], _TABLES["mults"]
 #: ArduPilot's LogEvent ids (AP_Logger.h)
 EV_ARMED, EV_DISARMED, EV_LAND_COMPLETE, EV_NOT_LANDED = 10, 11, 18, 28
-
-UNITS = {"-": "", "#": "instance", "s": "s", "m": "m", "n": "m/s", "o": "m/s/s", "E": "rad/s",
-         "d": "deg", "h": "degheading", "D": "deglatitude", "U": "deglongitude", "P": "Pa",
-         "O": "degC", "S": "satellites", "z": "Hz", "?": "UNKNOWN"}
-MULTS = {"-": 0.0, "?": 1.0, "0": 1.0, "B": 1e-2, "C": 1e-3, "F": 1e-6, "G": 1e-7}
 
 # GPS time of the simulated boot: 2026-01-01T00:00:00Z (GPS = UTC + 18 s)
 BOOT_UNIX_S = 1767225600.0
