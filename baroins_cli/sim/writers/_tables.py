@@ -1,8 +1,8 @@
 """The writers' message and topic tables, data files beside this module.
 
-``dataflash_messages.txt`` (DataFlash rows like ArduPilot's LogStructure): ``[name]`` starts a
-section, a line whose first character is ``#`` is a comment, a line that begins with white space
-continues the line above.
+``dataflash_messages.txt`` (DataFlash rows like ArduPilot's LogStructure) and ``ulog_topics.txt``
+(ULog format definitions) share one layout: ``[name]`` starts a section, a line whose first
+character is ``#`` is a comment, a line that begins with white space continues the line above.
 """
 from __future__ import annotations
 

@@ -19,6 +19,7 @@ import struct
 import numpy as np
 
 from ._pack import as_rows, interleave
+from ._tables import read_sections
 
 MAGIC = b"ULog\x01\x12\x35"
 
@@ -26,82 +27,27 @@ _NP = {"int8_t": "i1", "uint8_t": "u1", "int16_t": "<i2", "uint16_t": "<u2",
        "int32_t": "<i4", "uint32_t": "<u4", "int64_t": "<i8", "uint64_t": "<u8",
        "float": "<f4", "double": "<f8", "bool": "u1", "char": "S1"}
 
-TOPICS = {
-    "sensor_combined": [
-        ("uint64_t", "timestamp"), ("float[3]", "gyro_rad"), ("uint32_t", "gyro_integral_dt"),
-        ("int32_t", "accelerometer_timestamp_relative"), ("float[3]", "accelerometer_m_s2"),
-        ("uint32_t", "accelerometer_integral_dt"), ("uint8_t", "accelerometer_clipping"),
-        ("uint8_t", "gyro_clipping"), ("uint8_t", "accel_calibration_count"),
-        ("uint8_t", "gyro_calibration_count")],
-    "vehicle_attitude": [
-        ("uint64_t", "timestamp"), ("uint64_t", "timestamp_sample"), ("float[4]", "q"),
-        ("float[4]", "delta_q_reset"), ("uint8_t", "quat_reset_counter")],
-    "vehicle_air_data": [
-        ("uint64_t", "timestamp"), ("uint64_t", "timestamp_sample"), ("uint32_t", "baro_device_id"),
-        ("float", "baro_alt_meter"), ("float", "baro_temp_celcius"), ("float", "baro_pressure_pa"),
-        ("float", "rho"), ("uint8_t", "calibration_count")],
-    "vehicle_gps_position": [
-        ("uint64_t", "timestamp"), ("uint64_t", "time_utc_usec"), ("int32_t", "lat"),
-        ("int32_t", "lon"), ("int32_t", "alt"), ("int32_t", "alt_ellipsoid"),
-        ("float", "s_variance_m_s"), ("float", "c_variance_rad"), ("float", "eph"),
-        ("float", "epv"), ("float", "hdop"), ("float", "vdop"), ("int32_t", "noise_per_ms"),
-        ("int32_t", "jamming_indicator"), ("float", "vel_m_s"), ("float", "vel_n_m_s"),
-        ("float", "vel_e_m_s"), ("float", "vel_d_m_s"), ("float", "cog_rad"),
-        ("int32_t", "timestamp_time_relative"), ("float", "heading"), ("float", "heading_offset"),
-        ("uint8_t", "fix_type"), ("uint8_t", "jamming_state"), ("bool", "vel_ned_valid"),
-        ("uint8_t", "satellites_used")],
-    "vehicle_local_position_groundtruth": [
-        ("uint64_t", "timestamp"), ("uint64_t", "timestamp_sample"), ("bool", "xy_valid"),
-        ("bool", "z_valid"), ("bool", "v_xy_valid"), ("bool", "v_z_valid"), ("float", "x"),
-        ("float", "y"), ("float", "z"), ("float", "vx"), ("float", "vy"), ("float", "vz"),
-        ("float", "ax"), ("float", "ay"), ("float", "az"), ("float", "heading"),
-        ("bool", "xy_global"), ("bool", "z_global"), ("uint64_t", "ref_timestamp"),
-        ("double", "ref_lat"), ("double", "ref_lon"), ("float", "ref_alt")],
-}
 
-#: the topics a flight with the baro's physics also logs (PX4's names and conventions):
-#: vehicle_thrust_setpoint (xyz normalised, body FRD: a multirotor's collective thrust on z,
-#: negative up; a plane's throttle on x), airspeed_validated (the pitot's airspeeds along body
-#: x, and |ground velocity - wind|), wind (the NED velocity of the air), vehicle_land_detected
-#: and actuator_armed (published at 1 Hz and at every change)
-PHYSICS_TOPICS = {
-    "vehicle_thrust_setpoint": [
-        ("uint64_t", "timestamp"), ("uint64_t", "timestamp_sample"), ("float[3]", "xyz")],
-    "airspeed_validated": [
-        ("uint64_t", "timestamp"), ("float", "indicated_airspeed_m_s"),
-        ("float", "calibrated_airspeed_m_s"), ("float", "true_airspeed_m_s"),
-        ("float", "calibrated_ground_minus_wind_m_s"), ("float", "true_ground_minus_wind_m_s"),
-        ("bool", "airspeed_sensor_measurement_valid"), ("int8_t", "selected_airspeed_index"),
-        ("float", "airspeed_derivative_filtered"), ("float", "throttle_filtered"),
-        ("float", "pitch_filtered")],
-    "wind": [
-        ("uint64_t", "timestamp"), ("uint64_t", "timestamp_sample"), ("float", "windspeed_north"),
-        ("float", "windspeed_east"), ("float", "variance_north"), ("float", "variance_east"),
-        ("float", "tas_innov"), ("float", "tas_innov_var"), ("float", "beta_innov"),
-        ("float", "beta_innov_var")],
-    "vehicle_land_detected": [
-        ("uint64_t", "timestamp"), ("float", "alt_max"), ("bool", "freefall"),
-        ("bool", "ground_contact"), ("bool", "maybe_landed"), ("bool", "landed"),
-        ("bool", "in_ground_effect"), ("bool", "in_descend"), ("bool", "has_low_throttle"),
-        ("bool", "vertical_movement"), ("bool", "horizontal_movement"),
-        ("bool", "rotational_movement"), ("bool", "close_to_ground_or_skipped_check"),
-        ("bool", "at_rest")],
-    "actuator_armed": [
-        ("uint64_t", "timestamp"), ("bool", "armed"), ("bool", "prearmed"),
-        ("bool", "ready_to_arm"), ("bool", "lockdown"), ("bool", "manual_lockdown"),
-        ("bool", "force_failsafe"), ("bool", "in_esc_calibration_mode")],
-}
-#: the state topics' periodic rate, Hz
+def _definition(spec: str) -> tuple[str, list[tuple[str, str]]]:
+    """``topic, [(type, field), ...]`` of a ULog format definition ``topic:type field;...``."""
+    topic, fields = spec.split(":", 1)
+    return topic.strip(), [tuple(f.split()) for f in fields.split(";") if f.strip()]
+
+
+def _topics(filename: str = "ulog_topics.txt") -> dict:
+    """The sections of the topic table: ``{topic: [(type, field), ...]}`` each."""
+    return {section: dict(_definition(spec) for spec in specs)
+            for section, specs in read_sections(filename).items()}
+
+
+#: the topics of ulog_topics.txt (its comments tell their conventions): TOPICS every log's,
+#: PHYSICS_TOPICS what a flight with the baro's physics also logs, CAMERA_TOPICS declared only
+#: when the flight has camera triggers
+_SECTIONS = _topics()
+TOPICS, PHYSICS_TOPICS = _SECTIONS["flight"], _SECTIONS["physics"]
+CAMERA_TOPICS = _SECTIONS["camera"]
+#: the state topics' periodic rate (vehicle_land_detected, actuator_armed), Hz
 STATE_PUBLISH_HZ = 1.0
-
-
-#: declared only when the flight has camera triggers (simulate --camera-interval)
-CAMERA_TOPICS = {
-    "camera_capture": [
-        ("uint64_t", "timestamp"), ("uint64_t", "timestamp_utc"), ("double", "lat"),
-        ("double", "lon"), ("float", "alt"), ("float", "ground_distance"), ("float[4]", "q"),
-        ("uint32_t", "seq"), ("int8_t", "result")],
-}
 
 
 def _field_dtype(typ: str, name: str):
