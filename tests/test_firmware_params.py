@@ -31,7 +31,7 @@ from baroins_cli.align import AlignedInputs
 from baroins_cli.cli import cli
 from baroins_cli.errors import InputError, UsageError
 from baroins_cli.io.common import ISA_EXP, ISA_LAPSE_K_PER_M, ISA_P0_PA, ISA_T0_K
-from baroins_cli.report.firmware_params import (FirmwareInfo, build_firmware_params,
+from baroins_cli.report.firmware_params import (BaroInfo, FirmwareInfo, build_firmware_params,
                                                 firmware_params, parse_firmware, physics_rows,
                                                 physics_json)
 
@@ -133,10 +133,11 @@ def flight(n=4000, seed=0, vmax=15.0):
 
 TRUTH = {"thrust_pa": -118.0, "wcf_fwd": -0.12, "wcf_bck": -0.07, "wcf_rgt": 0.05,
          "wcf_lft": -0.03, "wcf_up": -0.21, "wcf_dn": 0.09}
-AP47 = FirmwareInfo(firmware="ArduCopter V4.7.0 (a1b2c3d4)", baro_instance=0,
-                    baro_origin="BARO[0]", params={"BARO1_THST_SCALE": 0.0, "BARO1_WCF_ENABLE": 0,
+AP47 = FirmwareInfo(firmware="ArduCopter V4.7.0 (a1b2c3d4)",
+                    baro=BaroInfo(origin="BARO[0]", instance=0, altitude_from_firmware=True),
+                    params={"BARO1_THST_SCALE": 0.0, "BARO1_WCF_ENABLE": 0,
                                                    "SYSID_THISMAV": 1},
-                    baro_altitude_from_firmware=True, sysid=1, log_format="dataflash")
+                    sysid=1, log_format="dataflash")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -166,7 +167,7 @@ def test_ardupilot_second_baro_gets_its_own_instance_and_no_thrust_scale():
     v, thr = flight(seed=1)
     c = {k: TRUTH[k] for k in KEYS6}
     p_raw = 96000.0 + our_pressure_error(c, thr, v)
-    info = FirmwareInfo(firmware="ArduPlane V4.6.2 (deadbeef)", baro_instance=1)
+    info = FirmwareInfo(firmware="ArduPlane V4.6.2 (deadbeef)", baro=BaroInfo(instance=1))
     res = build_firmware_params(coeffs(dict(c, thrust_pa=-50.0)), info, "ardupilot")
     params = load_mission_planner(res.text)
     assert all(k.startswith("BARO2_WCF_") for k in params), params
@@ -179,12 +180,12 @@ def test_ardupilot_thrust_scale_only_for_the_first_baro_and_from_4_7():
     r46 = build_firmware_params(c, "ArduCopter V4.6.3 (00aa8206)", "ardupilot")
     assert "BARO1_THST_SCALE" not in load_mission_planner(r46.text)
     assert any("BARO1_THST_SCALE exists from ArduPilot 4.7" in x for x in r46.not_written)
-    inst2 = FirmwareInfo(firmware="ArduCopter V4.7.0", baro_instance=1)
+    inst2 = FirmwareInfo(firmware="ArduCopter V4.7.0", baro=BaroInfo(instance=1))
     r = build_firmware_params(c, inst2, "ardupilot")
     assert "BARO2_WCF_FWD" in load_mission_planner(r.text)
     assert any("first baro only" in x for x in r.not_written)
     # a 4.7 build whose recorded parameters lack it: the build option is off
-    no_opt = FirmwareInfo(firmware="ArduCopter V4.7.0", baro_instance=0,
+    no_opt = FirmwareInfo(firmware="ArduCopter V4.7.0", baro=BaroInfo(instance=0),
                           params={"BARO1_WCF_ENABLE": 0})
     r = build_firmware_params(c, no_opt, "ardupilot")
     assert any("AP_BARO_THST_COMP_ENABLED" in x for x in r.not_written)
@@ -225,8 +226,8 @@ def test_ardupilot_existing_compensation_is_added_to_the_residual():
                                        "BARO1_WCF_UP": resid_coeffs["wcf_dn"],
                                        "BARO1_THST_SCALE": resid_coeffs["thrust_pa"]},
                                 0, thr, v) - p_true).max() < 1e-6
-    info = FirmwareInfo(firmware="ArduCopter V4.7.0", baro_instance=0, params=old,
-                        baro_altitude_from_firmware=True)
+    info = FirmwareInfo(firmware="ArduCopter V4.7.0", params=old,
+                        baro=BaroInfo(instance=0, altitude_from_firmware=True))
     res = build_firmware_params(coeffs(resid_coeffs), info, "ardupilot")
     params = load_mission_planner(res.text)
     assert np.abs(ap_corrected(p_raw, params, 0, thr, v) - p_true).max() < 1e-6
@@ -251,8 +252,8 @@ def test_mission_planner_file_format():
 # PX4
 
 def px4_info(version, **kw):
-    return FirmwareInfo(firmware=f"PX4 v{version} (2e8918da)", baro_origin="vehicle_air_data[0]",
-                        baro_altitude_from_firmware=True, rho_kgpm3=RHO, **kw)
+    baro = BaroInfo(origin="vehicle_air_data[0]", altitude_from_firmware=True, rho_kgpm3=RHO)
+    return FirmwareInfo(firmware=f"PX4 v{version} (2e8918da)", baro=baro, **kw)
 
 
 def test_px4_ekf2_pcoef_cancel_the_simulated_error():
@@ -331,7 +332,7 @@ def test_px4_thrust_coefficient_in_metres():
     assert lo * RHO * G == pytest.approx(c["thrust_pa"][1][0], rel=1e-6)
     p_true = ISA_P0_PA * (1 - ISA_LAPSE_K_PER_M * 300 / ISA_T0_K) ** (1 / ISA_EXP)  # 300 m
     rho = p_true / (287.05 * ISA_T0_K * (p_true / ISA_P0_PA) ** ISA_EXP)
-    res = build_firmware_params(c, FirmwareInfo(firmware="PX4 v1.19.0", rho_kgpm3=rho), "px4")
+    res = build_firmware_params(c, FirmwareInfo(firmware="PX4 v1.19.0", baro=BaroInfo(rho_kgpm3=rho)), "px4")
     k_t = load_qgc(res.text)["SENS_BARO_K_T"][0]
     err = -118.0 * thr
     h_cor = isa_alt_m(p_true + err) + k_t * np.abs(thr)
@@ -541,9 +542,9 @@ def test_firmware_info_from_real_logs(real_logs):
         pytest.skip(f"{path.name} not in this dev set")
     _, _, fw = _load(str(path), cfg, None, None)
     assert fw.firmware.startswith("ArduCopter V4.7.0-dev")
-    assert fw.baro_instance == 0 and fw.baro_altitude_from_firmware and fw.sysid == 1
+    assert fw.baro.instance == 0 and fw.baro.altitude_from_firmware and fw.sysid == 1
     assert "BARO1_WCF_ENABLE" in fw.params and "BARO1_THST_SCALE" not in fw.params
-    assert 1.0 < fw.rho_kgpm3 < 1.3
+    assert 1.0 < fw.baro.rho_kgpm3 < 1.3
     # SITL's build has no thrust compensation: the one-line exit 3
     with pytest.raises(InputError, match="AP_BARO_THST_COMP_ENABLED"):
         build_firmware_params(coeffs({"thrust_pa": -100.0}), fw, "ardupilot")
@@ -552,7 +553,7 @@ def test_firmware_info_from_real_logs(real_logs):
     if path.exists():
         _, _, fw = _load(str(path), cfg, None, None)
         assert (fw.firmware, fw.autopilot, fw.sysid) == ("ArduSub V4.1.0", "ardupilotmega", 1)
-        assert fw.baro_origin == "SCALED_PRESSURE" and not fw.baro_altitude_from_firmware
+        assert fw.baro.origin == "SCALED_PRESSURE" and not fw.baro.altitude_from_firmware
         res = build_firmware_params(coeffs({"thrust_pa": -100.0, "wcf_fwd": -0.1}), fw,
                                     "ardupilot")
         assert [p.name for p in res.params] == ["BARO1_WCF_ENABLE", "BARO1_WCF_FWD"]

@@ -100,6 +100,25 @@ _GIT_RE = re.compile(r"\(([0-9a-fA-F]{6,40})\)")
 # what the log says about its firmware
 
 @dataclass(frozen=True)
+class BaroInfo:
+    """The baro stream a fit used, as the firmware knows it (all optional).
+
+    origin : its stream ("BARO[0]", "vehicle_air_data[0]")
+    instance : the firmware's index of it (0 = BARO1); None: unknown
+    altitude_from_firmware : its altitude is the firmware's own (DataFlash BARO.Alt, ULog
+        vehicle_air_data), computed after any compensation the firmware applies there
+    rho_kgpm3 : median air density at it, kg/m^3 (its pressure and temperature, ISA where
+        unknown); rho_source says how it was found
+    """
+
+    origin: str | None = None
+    instance: int | None = None
+    altitude_from_firmware: bool = False
+    rho_kgpm3: float | None = None
+    rho_source: str | None = None
+
+
+@dataclass(frozen=True)
 class FirmwareInfo:
     """What a log records about the firmware that flew it (all optional).
 
@@ -107,30 +126,21 @@ class FirmwareInfo:
     autopilot : meta["autopilot"] of a tlog ("ardupilotmega", "px4"), for a bare version
     vehicle : meta["vehicle"]
     params : the parameters the log records (DataFlash PARM), name -> value; None: not recorded
-    baro_instance : the firmware's index of the baro fit used (0 = BARO1); None: unknown
-    baro_origin : its stream ("BARO[0]", "vehicle_air_data[0]")
-    baro_altitude_from_firmware : the baro altitude is the firmware's own (DataFlash BARO.Alt,
-        ULog vehicle_air_data), computed after any compensation the firmware applies there
     sysid : the vehicle's MAVLink system id (QGroundControl refuses a file of another id)
-    rho_kgpm3 : median air density at the baro, kg/m^3 (its pressure and temperature, ISA
-        where unknown); rho_source says how it was found
     thrust_source : the stream thrust_norm came from, when the log has one
     log_path, log_format : the log
+    baro : the baro stream the fit used (:class:`BaroInfo`)
     """
 
     firmware: str | None = None
     autopilot: str | None = None
     vehicle: str | None = None
     params: Mapping | None = None
-    baro_instance: int | None = None
-    baro_origin: str | None = None
-    baro_altitude_from_firmware: bool = False
     sysid: int | None = None
-    rho_kgpm3: float | None = None
-    rho_source: str | None = None
     thrust_source: str | None = None
     log_path: str | None = None
     log_format: str | None = None
+    baro: BaroInfo = BaroInfo()
 
 
 def _isa_density(alt_amsl_m: float) -> float:
@@ -203,11 +213,10 @@ def firmware_info(fs: "FlightSeries | None", ai: "AlignedInputs | None") -> Firm
     return FirmwareInfo(
         firmware=meta.get("firmware"), autopilot=meta.get("autopilot"),
         vehicle=meta.get("vehicle"), params=params,
-        baro_instance=stream.instance if stream is not None else None,
-        baro_origin=origin, baro_altitude_from_firmware=from_fw,
-        sysid=int(sysid) if good_id else None,
-        rho_kgpm3=rho, rho_source=rho_src, thrust_source=sources.get("thrust"),
-        log_path=fs.path if fs is not None else None, log_format=fmt)
+        sysid=int(sysid) if good_id else None, thrust_source=sources.get("thrust"),
+        log_path=fs.path if fs is not None else None, log_format=fmt,
+        baro=BaroInfo(origin=origin, instance=stream.instance if stream is not None else None,
+                      altitude_from_firmware=from_fw, rho_kgpm3=rho, rho_source=rho_src))
 
 
 @dataclass(frozen=True)
@@ -525,8 +534,8 @@ def _version_text(v: tuple) -> str:
 
 def _ardupilot(ctx: _Ctx) -> None:
     info, fw = ctx.info, ctx.fw
-    inst = info.baro_instance if info.baro_instance is not None else 0
-    if info.baro_instance is None:
+    inst = info.baro.instance if info.baro.instance is not None else 0
+    if info.baro.instance is None:
         ctx.notes.append("the log does not say which baro instance was fitted: BARO1 assumed")
     if fw.version is None:
         ctx.warnings.append(f"{fw.label()} records no ArduPilot version: parameter names of "
@@ -559,7 +568,7 @@ def _ap_thrust(ctx: _Ctx, inst: int) -> None:
                               f"custom.ardupilot.org)")
         return
     params = info.params or {}
-    old = float(params.get("BARO1_THST_SCALE", 0.0)) if info.baro_altitude_from_firmware else 0.0
+    old = float(params.get("BARO1_THST_SCALE", 0.0)) if info.baro.altitude_from_firmware else 0.0
     v, ci = _shifted(c, 1.0, old)
     how = f"thrust_pa {_g(c.value)} Pa" + (_plus_existing(old) if old else "")
     ctx.add("BARO1_THST_SCALE", v, ci, MAV_PARAM_TYPE_REAL32, how, "Pa", _AP_THST_RANGE_PA)
@@ -594,7 +603,7 @@ def _ap_wind(ctx: _Ctx, n: int) -> None:
                         f"compensation: HAL_BARO_WIND_COMP_ENABLED is off in minimised builds)")
         return
     params = ctx.info.params or {}
-    active = ctx.info.baro_altitude_from_firmware and float(params.get(enable, 0.0)) == 1.0
+    active = ctx.info.baro.altitude_from_firmware and float(params.get(enable, 0.0)) == 1.0
     rows = []
     for k, suffix, since in wcf:
         name = f"BARO{n}_WCF_{suffix}"
@@ -670,7 +679,7 @@ def _px4(ctx: _Ctx) -> None:
     params = info.params or {}
     # vehicle_air_data.baro_alt_meter carries SENS_BARO_K_* (applied in the sensors module);
     # EKF2_PCOEF_* are applied inside EKF2, after vehicle_air_data is logged
-    compensated = new and info.baro_altitude_from_firmware
+    compensated = new and info.baro.altitude_from_firmware
 
     def existing(name):
         return float(params.get(name, 0.0)) if compensated else 0.0
@@ -725,7 +734,7 @@ def _px4_thrust(ctx: _Ctx, new: bool, existing) -> None:
         ctx.skip("thrust_pa", f"{fw.label()} has no thrust compensation parameter "
                               f"(SENS_BARO_K_T: PX4 main after v1.18)")
         return
-    rho = info.rho_kgpm3
+    rho = info.baro.rho_kgpm3
     if rho is None:
         rho = ISA_RHO0_KGPM3
         ctx.warnings.append("the log gives no air density: SENS_BARO_K_T converted "
@@ -789,7 +798,7 @@ def _head(res: FirmwareParams, info: FirmwareInfo) -> list[str]:
     lines = [f"baroins {__version__} fit --params {res.target}: baro compensation for "
              f"{res.firmware.label()}",
              f"from {src}" + (f" ({info.log_format})" if info.log_format else "")
-             + (f", baro {info.baro_origin}" if info.baro_origin else "")]
+             + (f", baro {info.baro.origin}" if info.baro.origin else "")]
     lines += [f"note: {n}" for n in res.notes]
     lines += [f"warning: {w}" for w in res.warnings]
     return lines
