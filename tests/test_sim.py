@@ -321,3 +321,28 @@ def test_params_grouped_and_flat_keywords():
         SimParams.from_flat(baro_sigma=1.0)
     with pytest.raises(AttributeError):
         p.baro_sigma
+
+
+def test_parameter_table_is_the_one_source():
+    """sim/parameters.toml holds every flat keyword (its group, default and option): the
+    fields, the bounds and simulate's options all come from it."""
+    from baroins_cli.commands.simulate import command
+    from baroins_cli.sim.parameters import PARAMETERS
+    from baroins_cli.sim.simulator import _GROUPS, FLAT_KEYWORDS, SimParams, default_params
+
+    prefixes = {"": "", **{g: prefix for g, (_, prefix) in _GROUPS.items()}}
+    assert FLAT_KEYWORDS == {k: (p.group, k[len(prefixes[p.group]):])
+                             for k, p in PARAMETERS.items()}
+    assert SimParams().flat() == {k: p.default for k, p in PARAMETERS.items()}
+    options = {o.name: o for o in command.params}
+    for k, p in PARAMETERS.items():
+        if p.flag:
+            assert options[k].opts == [p.flag] and options[k].help == p.option_help()
+    assert options["wind_mps"].help == "Mean wind, m/s [0]."
+    assert options["vib_rms_mps2"].help.endswith("[0: none].")
+    with pytest.raises(UsageError, match=r"^--wind 50 is out of range; give 0 to 40 m/s$"):
+        default_params(wind_mps=50.0)
+    with pytest.raises(UsageError, match=r"^wind_mps = -1 must be a finite number >= 0$"):
+        default_params(wind_mps=-1.0)
+    with pytest.raises(UsageError, match=r"^--thrust-hover 0 is out of range; give 0.05 to 1$"):
+        default_params(thrust_hover=0.0)

@@ -45,39 +45,50 @@ from ..core.gauss_markov import GaussMarkov2
 from ..errors import UsageError
 from ..series import FlightSeries, Stream
 from . import trajectory as tj
+from .parameters import PARAMETERS, parameter_fields
 from .sensors import (gauss_markov2_fast, isa_pressure_pa, isa_standard_pressure_pa,
                       isa_temperature_c, random_walk)
 
 SIM_VERSION = "V0.1"
-PROFILES = ("copter", "paper", "plane", "quadplane")
-PATTERNS = ("default", "legs")
+PROFILES = PARAMETERS["profile"].choices
+PATTERNS = PARAMETERS["pattern"].choices
 #: the profiles' own rest before the take-off and after the landing, s
 REST_DEFAULTS_S = {"copter": (25.0, 5.0), "plane": (20.0, 10.0), "quadplane": (20.0, 8.0)}
 #: the plane's speeds on the legs pattern, m/s (cruise 22)
 PLANE_LEG_SPEEDS_MPS = (16.0, 22.0, 28.0, 19.0, 25.0)
 #: accepted spellings of a profile
 PROFILE_ALIASES = {"aircraft": "plane", "fixedwing": "plane", "fixed-wing": "plane"}
-IMU_MODES = ("direct", "instant", "average")
+IMU_MODES = PARAMETERS["imu_mode"].choices
 
 
-def _group(cls, prefix: str = ""):
-    """A SimParams field holding one group of parameters (default: the group's defaults);
-    ``prefix`` + a group field's name is that parameter's flat keyword."""
-    return field(default_factory=cls, metadata={"prefix": prefix})
+def _group(cls):
+    """A SimParams field holding one group of parameters (default: the group's defaults); the
+    group's prefix + a field's name is that parameter's flat keyword."""
+    return field(default_factory=cls, metadata={"prefix": cls.PREFIX})
+
+
+def _check_range(value: float, lo: float, hi: float, option: str, unit: str) -> None:
+    if not (np.isfinite(value) and lo <= value <= hi):
+        raise UsageError(f"{option} {value:g} is out of range; give {lo:g} to {hi:g}{unit}")
 
 
 class _Group:
-    """A group of SimParams: ``check(prefix)`` raises UsageError for a value out of its range,
-    naming the flat keyword (``prefix`` + the field's name) or the simulate option."""
+    """A group of SimParams whose fields are the group's entries of ``parameters.toml``
+    (``parameter_fields``): ``check(prefix)`` raises UsageError for a value out of its range,
+    naming the flat keyword (``prefix`` + the field's name) or the simulate option: first the
+    table's non-negative values, then its plain ranges, then the group's other rules."""
 
-    #: the fields that must be finite and >= 0
-    NON_NEGATIVE: ClassVar[tuple] = ()
+    #: field name -> its Parameter (set by ``parameter_fields``)
+    PARAMETERS: ClassVar[dict] = {}
 
     def check(self, prefix: str) -> None:
-        for name in self.NON_NEGATIVE:
+        for name, p in self.PARAMETERS.items():
             v = getattr(self, name)
-            if not (np.isfinite(v) and v >= 0):
+            if p.non_negative and not (np.isfinite(v) and v >= 0):
                 raise UsageError(f"{prefix}{name} = {v:g} must be a finite number >= 0")
+        for name, p in self.PARAMETERS.items():
+            if p.range is not None:
+                _check_range(getattr(self, name), *p.range, p.flag, f" {p.unit}" if p.unit else "")
         self.check_rules(prefix)
 
     def check_rules(self, prefix: str) -> None:
@@ -89,20 +100,16 @@ def _check_positive(v: float, message: str) -> None:
         raise UsageError(message)
 
 
-@dataclass(frozen=True)
+@parameter_fields("site")
 class Site(_Group):
     """Where the flight starts: home latitude/longitude (WGS-84) and altitude AMSL."""
-
-    lat_deg: float = 45.0
-    lon_deg: float = 8.55
-    home_alt_m: float = 488.0
 
     def check_rules(self, prefix: str) -> None:
         if not (-90.0 < self.lat_deg < 90.0):
             raise UsageError(f"--lat {self.lat_deg:g} must be between -90 and 90 degrees")
 
 
-@dataclass(frozen=True)
+@parameter_fields("log")
 class LogSampling(_Group):
     """How each stream is logged: its rate, Hz, how the IMU's samples are made, and the
     delays of the time stamps, s.
@@ -112,24 +119,12 @@ class LogSampling(_Group):
     mean over each logging interval of the internal samples: delta-velocity / dt).
     ``att_delay_s``: the logged attitude is the truth that long ago; ``gps_delay_s``: a fix
     stamped t is the position at t - gps_delay_s (receivers: 0.1-0.3 s).  ``ctrl_rate_hz``: the
-    thrust, airspeed and wind records.
+    thrust, airspeed and wind records (CTUN, ARSP, XKF2; VFR_HUD, WIND; ULog topics), when the
+    flight logs them (``SimParams.logs_physics``).
     """
 
-    NON_NEGATIVE = ("att_delay_s", "gps_delay_s")
-    RATES = ("imu_rate_hz", "att_rate_hz", "baro_rate_hz", "gps_rate_hz", "truth_rate_hz",
-             "ctrl_rate_hz")
-    imu_rate_hz: float = 200.0
-    att_rate_hz: float = 50.0
-    baro_rate_hz: float = 20.0
-    gps_rate_hz: float = 5.0
-    truth_rate_hz: float = 50.0
-    #: thrust, airspeed and wind records (CTUN, ARSP, XKF2; VFR_HUD, WIND; ULog topics), when
-    #: the flight logs them (``SimParams.logs_physics``)
-    ctrl_rate_hz: float = 10.0
-    imu_mode: str = "direct"
-    imu_internal_rate_hz: float = 1000.0
-    att_delay_s: float = 0.0
-    gps_delay_s: float = 0.0
+    RATES: ClassVar[tuple] = ("imu_rate_hz", "att_rate_hz", "baro_rate_hz", "gps_rate_hz",
+                              "truth_rate_hz", "ctrl_rate_hz")
 
     def check_rules(self, prefix: str) -> None:
         for name in self.RATES:
@@ -147,7 +142,7 @@ class LogSampling(_Group):
                              f"be between the IMU log rate ({self.imu_rate_hz:g} Hz) and 20000 Hz")
 
 
-@dataclass(frozen=True)
+@parameter_fields("imu")
 class ImuErrors(_Group):
     """The accelerometer's and gyro's errors.
 
@@ -155,13 +150,6 @@ class ImuErrors(_Group):
     A = density^2, m^2/s^3); ``const_acc_error_mps2`` along NED down; ``acc_range_g`` the
     range it clips at (0: no clipping), e.g. 16 for +-16 g.
     """
-
-    NON_NEGATIVE = ("acc_noise_density", "gyro_noise_density", "acc_range_g")
-    acc_bias_mps2: tuple = (0.02, -0.015, 0.04)
-    acc_noise_density: float = 0.05
-    gyro_noise_density: float = 0.005
-    const_acc_error_mps2: float = 0.0
-    acc_range_g: float = 0.0
 
     def check_rules(self, prefix: str) -> None:
         if len(self.acc_bias_mps2) != 3:
@@ -171,18 +159,11 @@ class ImuErrors(_Group):
                              f"sensor's range, e.g. 16 (0 = no clipping)")
 
 
-@dataclass(frozen=True)
+@parameter_fields("vib", prefix="vib_")
 class Vibration(_Group):
     """Motor vibration (body frame): RMS on z at throttle 1 (0: none), the x/y ratio, the
     first harmonic's frequency at throttle 1 and its throttle exponent, the harmonics'
     relative amplitudes."""
-
-    NON_NEGATIVE = ("rms_mps2", "xy_ratio", "freq_hz", "freq_exp")
-    rms_mps2: float = 0.0
-    xy_ratio: float = 0.5
-    freq_hz: float = 110.0
-    freq_exp: float = 0.5
-    harmonics: tuple = (1.0, 0.5)
 
     def check_rules(self, prefix: str) -> None:
         h = self.harmonics
@@ -190,32 +171,20 @@ class Vibration(_Group):
             raise UsageError("--vib-harmonics needs relative amplitudes >= 0, e.g. 1,0.5")
 
 
-@dataclass(frozen=True)
+@parameter_fields("att", prefix="att_")
 class AttitudeErrors(_Group):
     """The logged attitude's errors: white noise and a first-order Gauss-Markov error (std
     rad per axis, time constant s)."""
-
-    NON_NEGATIVE = ("noise_rad", "gm_rad")
-    noise_rad: float = 0.002
-    gm_rad: float = 0.0
-    gm_tau_s: float = 30.0
 
     def check_rules(self, prefix: str) -> None:
         _check_positive(self.gm_tau_s, f"{prefix}gm_tau_s = {self.gm_tau_s:g} must be > 0 s")
 
 
-@dataclass(frozen=True)
+@parameter_fields("baro", prefix="baro_")
 class BaroErrors(_Group):
     """The baro's errors: a second-order Gauss-Markov error (std ``sigma_m``, so sigma2 =
     sigma_m^2; beta, omega), white noise (std) and a scale error (indicated - home = scale
     (true - home) + errors)."""
-
-    NON_NEGATIVE = ("sigma_m", "white_m")
-    sigma_m: float = 2.0
-    beta_per_s: float = 0.04
-    omega_rad_per_s: float = 0.17
-    white_m: float = 0.5
-    scale: float = 1.0
 
     def check_rules(self, prefix: str) -> None:
         _check_positive(self.beta_per_s, f"--baro-beta {self.beta_per_s:g} must be > 0 (1/s)")
@@ -226,25 +195,13 @@ class BaroErrors(_Group):
                              f"(1 = a standard atmosphere)")
 
 
-@dataclass(frozen=True)
+@parameter_fields("gps", prefix="gps_")
 class GpsErrors(_Group):
     """The reference's (GPS-like) errors: white noise and random-walk intensity of the
     altitude, velocity and horizontal (north, east) white noise."""
 
-    NON_NEGATIVE = ("noise_m", "rw_m_per_sqrt_s", "vel_noise_mps", "hnoise_m")
-    noise_m: float = 0.8
-    rw_m_per_sqrt_s: float = 0.02
-    vel_noise_mps: float = 0.1
-    hnoise_m: float = 0.0
 
-
-
-def _check_range(value: float, lo: float, hi: float, option: str, unit: str) -> None:
-    if not (np.isfinite(value) and lo <= value <= hi):
-        raise UsageError(f"{option} {value:g} is out of range; give {lo:g} to {hi:g}{unit}")
-
-
-@dataclass(frozen=True)
+@parameter_fields("physics")
 class BaroPhysics(_Group):
     """The baro's own physics (``physics.py``; docs/design.md ``[baro_error]``, the config's own
     names and signs): propwash ``thrust_pa`` (Pa at full normalised thrust), the static-port
@@ -255,19 +212,6 @@ class BaroPhysics(_Group):
     that temperature's warming since power-on (``temp_rise_c`` over ``temp_tau_s``).  All 0:
     none."""
 
-    thrust_pa: float = 0.0
-    wcf_fwd: float = 0.0
-    wcf_bck: float = 0.0
-    wcf_rgt: float = 0.0
-    wcf_lft: float = 0.0
-    wcf_up: float = 0.0
-    wcf_dn: float = 0.0
-    ground_offset_m: float = 0.0
-    ground_height_m: float = 1.0
-    temp_coef_m_per_c: float = 0.0
-    temp_rise_c: float = 0.0
-    temp_tau_s: float = 300.0
-
     #: the error terms (the warming alone changes only the logged temperature)
     COEFFICIENTS: ClassVar[tuple] = ("thrust_pa", "wcf_fwd", "wcf_bck", "wcf_rgt", "wcf_lft",
                                      "wcf_up", "wcf_dn", "ground_offset_m", "temp_coef_m_per_c")
@@ -277,19 +221,8 @@ class BaroPhysics(_Group):
         """Any error term or the warming is set."""
         return any(getattr(self, k) for k in self.COEFFICIENTS) or self.temp_rise_c != 0
 
-    def check_rules(self, prefix: str) -> None:
-        _check_range(self.thrust_pa, -2000.0, 2000.0, "--thrust-pa", " Pa")
-        for d in ("fwd", "bck", "rgt", "lft", "up", "dn"):
-            _check_range(getattr(self, "wcf_" + d), -1.0, 1.0, f"--wcf-{d}",
-                         " (static-pressure error / dynamic pressure)")
-        _check_range(self.ground_offset_m, -10.0, 10.0, "--ground-offset-m", " m")
-        _check_range(self.ground_height_m, 0.05, 20.0, "--ground-height-m", " m")
-        _check_range(self.temp_coef_m_per_c, -5.0, 5.0, "--temp-coef", " m per deg C")
-        _check_range(self.temp_rise_c, -40.0, 60.0, "--temp-rise", " deg C")
-        _check_range(self.temp_tau_s, 1.0, 36000.0, "--temp-tau", " s")
 
-
-@dataclass(frozen=True)
+@parameter_fields("air")
 class Air(_Group):
     """The air and what the vehicle does in it: a mean wind of ``wind_mps`` blowing from
     ``wind_from_deg`` (clockwise from north) with gusts of std ``wind_gust_mps`` per horizontal
@@ -298,43 +231,19 @@ class Air(_Group):
     0: none); ``thrust_hover`` the normalised thrust at hover (copter) or cruise (plane) that
     the logged thrust_norm is scaled to."""
 
-    NON_NEGATIVE = ("wind_mps", "wind_gust_mps", "drag_per_m")
-    wind_mps: float = 0.0
-    wind_from_deg: float = 0.0
-    wind_gust_mps: float = 0.0
-    wind_gust_tau_s: float = 20.0
-    drag_per_m: float = 0.0
-    thrust_hover: float = 0.4
-
     @property
     def active(self) -> bool:
         """Wind, gusts or drag are set."""
         return bool(self.wind_mps or self.wind_gust_mps or self.drag_per_m)
 
-    def check_rules(self, prefix: str) -> None:
-        _check_range(self.wind_mps, 0.0, 40.0, "--wind", " m/s")
-        _check_range(self.wind_from_deg, -360.0, 360.0, "--wind-from", " deg")
-        _check_range(self.wind_gust_mps, 0.0, 15.0, "--wind-gust", " m/s")
-        _check_range(self.wind_gust_tau_s, 1.0, 3600.0, "--wind-gust-tau", " s")
-        _check_range(self.drag_per_m, 0.0, 1.0, "--drag", " 1/m")
-        _check_range(self.thrust_hover, 0.05, 1.0, "--thrust-hover", "")
 
-@dataclass(frozen=True)
+@parameter_fields("events")
 class Events(_Group):
     """What happens at the ends of a flight: the landing impact (peak deceleration g, 0: a
     soft landing; duration s); the plane profile's catapult (peak forward acceleration, g),
     or a start mid-flight instead; the time at rest (disarmed, landed, the IMU still) before
-    the take-off and after the landing."""
-
-    NON_NEGATIVE = ("touchdown_g",)
-    touchdown_g: float = 0.0
-    touchdown_s: float = 0.05
-    catapult_g: float = 10.0
-    air_start: bool = False
-    #: time at rest on the ground before the take-off and after the landing, s (None: the
-    #: profile's own, copter 25 / 5, plane 20 / 10, quadplane 20 / 8)
-    rest_before_s: float | None = None
-    rest_after_s: float | None = None
+    the take-off and after the landing, ``rest_before_s`` and ``rest_after_s`` (None: the
+    profile's own, copter 25 / 5, plane 20 / 10, quadplane 20 / 8)."""
 
     def check_rules(self, prefix: str) -> None:
         for name, lo in (("rest_before_s", 5.0), ("rest_after_s", 3.0)):
@@ -350,7 +259,7 @@ class Events(_Group):
                              f"and 50 g")
 
 
-@dataclass(frozen=True)
+@parameter_fields("")
 class SimParams:
     """Everything that defines a simulated flight (units in names), by what it describes.
 
@@ -360,25 +269,21 @@ class SimParams:
     (``p.baro_sigma_m`` is ``p.baro.sigma_m``).  Every realism option (the vibration, clipping,
     touchdown, attitude error and delay, baro scale, GPS horizontal noise and latency) is off
     by default, so the flights without them are unchanged byte for byte.
+
+    Its own fields (``profile``, ``duration_s``, ``seed``, ``t0_s``, ``true_lat_gravity``,
+    ``pattern``, ``log_physics``) and every group's come from ``parameters.toml``, with their
+    defaults, ranges and help.  ``pattern``: "default" (the profile's flight) or "legs"
+    (copter and plane: hover and cruise legs at several speeds,
+    ``trajectory.copter_legs_profile`` / ``plane_profile(speeds_mps=...)``).
     """
 
-    profile: str = "copter"
-    duration_s: float = 300.0
-    seed: int = 0
-    t0_s: float = 1.0
-    true_lat_gravity: bool = False
-    #: "default" (the profile's flight) or "legs" (copter and plane: hover and cruise legs at
-    #: several speeds, ``trajectory.copter_legs_profile`` / ``plane_profile(speeds_mps=...)``)
-    pattern: str = "default"
-    #: log thrust, airspeed, wind and the armed/landed state even with no physics term set
-    log_physics: bool = False
     site: Site = _group(Site)
     log: LogSampling = _group(LogSampling)
     imu: ImuErrors = _group(ImuErrors)
-    vib: Vibration = _group(Vibration, "vib_")
-    att: AttitudeErrors = _group(AttitudeErrors, "att_")
-    baro: BaroErrors = _group(BaroErrors, "baro_")
-    gps: GpsErrors = _group(GpsErrors, "gps_")
+    vib: Vibration = _group(Vibration)
+    att: AttitudeErrors = _group(AttitudeErrors)
+    baro: BaroErrors = _group(BaroErrors)
+    gps: GpsErrors = _group(GpsErrors)
     events: Events = _group(Events)
     physics: BaroPhysics = _group(BaroPhysics)
     air: Air = _group(Air)
