@@ -95,9 +95,9 @@ class AlignedInputs(PhysicsInputs):
         camera_capture/camera_trigger, MAVLink CAMERA_FEEDBACK/CAMERA_TRIGGER), sorted by
         time, with their labels ("CAM 12"), or None.  The camera's confirmed captures when
         the log has them, else the trigger commands.
-    t_pos_s, pos_lat_deg, pos_lon_deg
-        The GPS's horizontal position (WGS-84 degrees) at its fixes, or None (the track of
-        ``fuse --track``).
+    track
+        The GPS's horizontal position at its fixes (PositionTrack: t_s, lat_deg, lon_deg,
+        WGS-84 degrees), or None (the track of ``fuse --track``).
     """
 
     t_s: np.ndarray
@@ -139,9 +139,7 @@ class AlignedInputs(PhysicsInputs):
     landed: np.ndarray | None = None
     t_event_s: np.ndarray | None = None
     event_label: np.ndarray | None = None
-    t_pos_s: np.ndarray | None = None
-    pos_lat_deg: np.ndarray | None = None
-    pos_lon_deg: np.ndarray | None = None
+    track: PositionTrack | None = None
     #: one line per thing a user must know of the inputs (a stream that ends early: the
     #: output falls back on the baro there); fuse prints them and summary.json lists them
     warnings: list[str] = field(default_factory=list)
@@ -184,6 +182,16 @@ class UsedReference:
     t_s: np.ndarray
     alt_m: np.ndarray
     std_m: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class PositionTrack:
+    """The GPS's horizontal position at its fixes (AlignedInputs.track): times (s, the log's
+    clock) and WGS-84 latitude and longitude (degrees), at least two fixes."""
+
+    t_s: np.ndarray
+    lat_deg: np.ndarray
+    lon_deg: np.ndarray
 
 
 # --------------------------------------------------------------------------------------------
@@ -762,7 +770,7 @@ def _events_and_track(fs: FlightSeries, start_s, end_s) -> dict:
         m = inside(t) & np.isfinite(lat) & np.isfinite(lon) & ((lat != 0) | (lon != 0)) \
             & (np.abs(lat) <= 90) & (np.abs(lon) <= 180)
         if m.sum() >= 2:
-            out.update(t_pos_s=t[m], pos_lat_deg=lat[m], pos_lon_deg=lon[m])
+            out["track"] = PositionTrack(t[m], lat[m], lon[m])
     return out
 
 

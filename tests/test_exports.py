@@ -56,8 +56,8 @@ def test_camera_triggers_read_in_every_format(survey, ext):
     np.testing.assert_allclose(inp.t_event_s, trig, atol=1e-6)     # us clocks
     assert list(inp.event_label) == [f"CAM {k}" for k in range(1, len(trig) + 1)]
     if ext != "csv":                    # the CSV carries no horizontal track
-        assert inp.t_pos_s is not None and len(inp.t_pos_s) > 100
-        assert np.ptp(inp.pos_lat_deg) > 0 and np.ptp(inp.pos_lon_deg) > 0
+        assert inp.track is not None and len(inp.track.t_s) > 100
+        assert np.ptp(inp.track.lat_deg) > 0 and np.ptp(inp.track.lon_deg) > 0
 
 
 def test_events_csv_is_the_fused_altitude_at_each_trigger(survey, tmp_path):

@@ -106,14 +106,20 @@ def event_rows(run) -> tuple[np.ndarray, np.ndarray]:
     return t[o], lab[o]
 
 
+def _track(inp):
+    """The inputs' GPS track (align.PositionTrack) when it has at least two fixes, else None."""
+    trk = getattr(inp, "track", None)
+    return trk if trk is not None and len(trk.t_s) >= 2 else None
+
+
 def _position(inp, t):
-    tp = getattr(inp, "t_pos_s", None)
-    if tp is None or len(tp) < 2:
+    trk = _track(inp)
+    if trk is None:
         return None, None
-    tp = np.asarray(tp, float)
+    tp = np.asarray(trk.t_s, float)
     inside = (t >= tp[0]) & (t <= tp[-1])
-    lat = np.where(inside, np.interp(t, tp, inp.pos_lat_deg), np.nan)
-    lon = np.where(inside, np.interp(t, tp, inp.pos_lon_deg), np.nan)
+    lat = np.where(inside, np.interp(t, tp, trk.lat_deg), np.nan)
+    lon = np.where(inside, np.interp(t, tp, trk.lon_deg), np.nan)
     return lat, lon
 
 
@@ -160,12 +166,12 @@ def track_points(run):
     from .segments import split
 
     res, inp = run.result, run.inputs
-    tp = getattr(inp, "t_pos_s", None)
-    if tp is None or len(tp) < 2 or len(res.t_s) < 2:
+    trk = _track(inp)
+    if trk is None or len(res.t_s) < 2:
         return [], "absolute"
     off, _ = _datum(run.summary)
     max_gap = float(run.config.filter.max_gap_s) if getattr(run, "config", None) else 1.0
-    tp = np.asarray(tp, float)
+    tp = np.asarray(trk.t_s, float)
     i0, i1, w, note = _bracket(res.t_s, tp, max_gap)
     alt = _interp(res.alt_fused_m, i0, i1, w, note != "") + (off if off is not None else 0.0)
     segs = split(res.t_s, max_gap, getattr(inp, "gaps", None) or (),
@@ -175,8 +181,8 @@ def track_points(run):
     for s in segs:
         m = (tp >= s.t0_s) & (tp <= s.t1_s) & np.isfinite(alt)
         if m.sum() >= 2:
-            out.append((s.label, tp[m], np.asarray(inp.pos_lat_deg)[m],
-                        np.asarray(inp.pos_lon_deg)[m], alt[m]))
+            out.append((s.label, tp[m], np.asarray(trk.lat_deg)[m],
+                        np.asarray(trk.lon_deg)[m], alt[m]))
     return out, ("absolute" if off is not None else "relative")
 
 
@@ -266,8 +272,7 @@ def write_exports(run, folder: Path, *, events: bool = False, track: str | None 
         write_csv_tables([(events_table(run, units), folder / "events.csv")])
         names.append("events.csv")
     if track:
-        tp = getattr(run.inputs, "t_pos_s", None)
-        if tp is None or len(tp) < 2:
+        if _track(run.inputs) is None:
             raise InputError("--track needs the GPS's horizontal position (lat/lon), which this "
                              "log does not have; drop --track")
         text = kml_text(run) if track == "kml" else gpx_text(run)
