@@ -90,10 +90,10 @@ class AlignedInputs(PhysicsInputs):
         pressure (Pa) on t_baro_s, the armed/landed state from each time on, the height above
         ground from a downward rangefinder (tilt-corrected, in range).  None when the log
         lacks them.
-    t_event_s, event_label
+    events
         Camera triggers and other log events (kind ``event``: ArduPilot CAM/TRIG, PX4
-        camera_capture/camera_trigger, MAVLink CAMERA_FEEDBACK/CAMERA_TRIGGER), sorted by
-        time, with their labels ("CAM 12"), or None.  The camera's confirmed captures when
+        camera_capture/camera_trigger, MAVLink CAMERA_FEEDBACK/CAMERA_TRIGGER): an EventSeries
+        (t_s sorted by time, label: "CAM 12"), or None.  The camera's confirmed captures when
         the log has them, else the trigger commands.
     track
         The GPS's horizontal position at its fixes (PositionTrack: t_s, lat_deg, lon_deg,
@@ -137,8 +137,7 @@ class AlignedInputs(PhysicsInputs):
     t_state_s: np.ndarray | None = None
     armed: np.ndarray | None = None
     landed: np.ndarray | None = None
-    t_event_s: np.ndarray | None = None
-    event_label: np.ndarray | None = None
+    events: EventSeries | None = None
     track: PositionTrack | None = None
     #: one line per thing a user must know of the inputs (a stream that ends early: the
     #: output falls back on the baro there); fuse prints them and summary.json lists them
@@ -192,6 +191,15 @@ class PositionTrack:
     t_s: np.ndarray
     lat_deg: np.ndarray
     lon_deg: np.ndarray
+
+
+@dataclass(frozen=True)
+class EventSeries:
+    """The log's camera triggers / events (AlignedInputs.events): their times (s, the log's
+    clock, sorted) and labels (str array, "CAM 12")."""
+
+    t_s: np.ndarray
+    label: np.ndarray
 
 
 # --------------------------------------------------------------------------------------------
@@ -760,8 +768,7 @@ def _events_and_track(fs: FlightSeries, start_s, end_s) -> dict:
         t = np.asarray(s.t_s, float)
         m = inside(t)
         if m.any():
-            out["t_event_s"] = t[m]
-            out["event_label"] = s.text("label")[m]
+            out["events"] = EventSeries(t[m], s.text("label")[m])
     ref = fs.get("ref")
     if ref is not None and ref.has("lat_deg") and ref.has("lon_deg"):
         t = np.asarray(ref.t_s, float)

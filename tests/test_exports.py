@@ -53,8 +53,8 @@ def test_camera_triggers_read_in_every_format(survey, ext):
     r, trig, paths = survey
     inp = align(read_log(paths[ext]), None, need=("imu", "baro"))
     assert len(trig) == int((trig[-1] - trig[0]) / INTERVAL_S) + 1 >= 10
-    np.testing.assert_allclose(inp.t_event_s, trig, atol=1e-6)     # us clocks
-    assert list(inp.event_label) == [f"CAM {k}" for k in range(1, len(trig) + 1)]
+    np.testing.assert_allclose(inp.events.t_s, trig, atol=1e-6)     # us clocks
+    assert list(inp.events.label) == [f"CAM {k}" for k in range(1, len(trig) + 1)]
     if ext != "csv":                    # the CSV carries no horizontal track
         assert inp.track is not None and len(inp.track.t_s) > 100
         assert np.ptp(inp.track.lat_deg) > 0 and np.ptp(inp.track.lon_deg) > 0

@@ -1,8 +1,8 @@
 """The analyst's exports of ``fuse``: ``events.csv`` (``--events``), the 3-D track
 (``--track kml|gpx``) and the altitudes in feet (``--units ft``).
 
-- ``events.csv``: one row per camera trigger or log event (``AlignedInputs.t_event_s,
-  event_label``; and, where the log records the vehicle's state, ``armed``, ``disarmed``,
+- ``events.csv``: one row per camera trigger or log event (``AlignedInputs.events``: its
+  ``t_s``, ``label``; and, where the log records the vehicle's state, ``armed``, ``disarmed``,
   ``took off``, ``landed``): ``time_s``, ``time_utc`` (when the log has UTC), ``label``,
   ``alt_fused_m``, ``alt_fused_std_m``, ``alt_fused_amsl_m`` (when the log has an absolute
   datum), ``vz_fused_mps``, ``lat_deg``, ``lon_deg`` (the GPS position at that time, when the
@@ -83,11 +83,10 @@ def event_rows(run) -> tuple[np.ndarray, np.ndarray]:
     """(times, labels) of the log's events: camera triggers, then the state changes."""
     inp = run.inputs
     ts, labs = [], []
-    te = getattr(inp, "t_event_s", None)
-    if te is not None and len(te):
-        ts.append(np.asarray(te, float))
-        lab = getattr(inp, "event_label", None)
-        labs.append(np.asarray(lab if lab is not None else ["event"] * len(te)).astype(object))
+    ev = getattr(inp, "events", None)
+    if ev is not None and len(ev.t_s):
+        ts.append(np.asarray(ev.t_s, float))
+        labs.append(np.asarray(ev.label).astype(object))
     tst = getattr(inp, "t_state_s", None)
     if tst is not None and len(tst) > 1:
         for name, on, off in (("armed", "armed", "disarmed"), ("landed", "landed", "took off")):

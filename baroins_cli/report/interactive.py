@@ -89,11 +89,9 @@ class _Data:
         c = (summ.get("clock") or {}) if summ else {}
         self.utc_offset_s = c.get("utc_offset_s")
         self.events = None
-        te = getattr(inp, "t_event_s", None)
-        if te is not None and len(te):
-            lab = getattr(inp, "event_label", None)
-            self.events = (np.asarray(te, float),
-                           np.asarray(lab if lab is not None else ["event"] * len(te)).astype(str))
+        ev = getattr(inp, "events", None)
+        if ev is not None and len(ev.t_s):
+            self.events = (np.asarray(ev.t_s, float), np.asarray(ev.label).astype(str))
         cfg = getattr(run, "config", None)
         self.max_gap_s = float(cfg.filter.max_gap_s) if cfg is not None else 1.0
         self.segments = split(self.t, self.max_gap_s, getattr(inp, "gaps", None) or (),
