@@ -84,12 +84,12 @@ class AlignedInputs(PhysicsInputs):
         (they can place the fused altitude there: report/datum.py); None: not known (inputs
         built without the alignment).
     t_thrust_s, thrust_norm; t_air_s, air_body_mps; baro_temp_c, baro_pressure_pa;
-    t_state_s, armed, landed; t_hag_s, hag_m
+    state; t_hag_s, hag_m
         The inputs of the baro's physics terms (physics_inputs.py): thrust 0..1, the (n, 3)
         air-relative velocity in body FRD axes (m/s), the baro's own temperature (deg C) and
-        pressure (Pa) on t_baro_s, the armed/landed state from each time on, the height above
-        ground from a downward rangefinder (tilt-corrected, in range).  None when the log
-        lacks them.
+        pressure (Pa) on t_baro_s, the armed/landed state from each time on (a StateSeries:
+        t_s, armed, landed), the height above ground from a downward rangefinder
+        (tilt-corrected, in range).  None when the log lacks them.
     events
         Camera triggers and other log events (kind ``event``: ArduPilot CAM/TRIG, PX4
         camera_capture/camera_trigger, MAVLink CAMERA_FEEDBACK/CAMERA_TRIGGER): an EventSeries
@@ -134,9 +134,7 @@ class AlignedInputs(PhysicsInputs):
     onboard_note: str = ""
     ref_amsl: bool | None = None
     truth_amsl: bool | None = None
-    t_state_s: np.ndarray | None = None
-    armed: np.ndarray | None = None
-    landed: np.ndarray | None = None
+    state: StateSeries | None = None
     events: EventSeries | None = None
     track: PositionTrack | None = None
     #: one line per thing a user must know of the inputs (a stream that ends early: the
@@ -200,6 +198,16 @@ class EventSeries:
 
     t_s: np.ndarray
     label: np.ndarray
+
+
+@dataclass(frozen=True)
+class StateSeries:
+    """The vehicle's state (AlignedInputs.state): from each time t_s (s, the log's clock) on,
+    bool armed and landed; either None when the log never records it (not both)."""
+
+    t_s: np.ndarray
+    armed: np.ndarray | None
+    landed: np.ndarray | None
 
 
 # --------------------------------------------------------------------------------------------
@@ -581,7 +589,8 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
     _placement_notes(off_src, t_b, t_imu, f_down, notes)
     lat = _latitude(fs, inp, notes)
     return AlignedInputs(
-        **{f: v for k, vs in g.items() for f, v in zip(_GROUP_FIELDS[k], vs)}, lat_deg=float(lat),
+        **{f: v for k, vs in g.items() if k in _GROUP_FIELDS for f, v in zip(_GROUP_FIELDS[k], vs)},
+        state=_record(StateSeries, g["state"]), lat_deg=float(lat),
         gaps=gaps, sources=sources, notes=notes, baro_to_amsl_m=off, baro_to_amsl_source=off_src,
         warnings=warnings, **_events_and_track(fs, start_s, end_s),
         quiet_stretches=_quiet(fs, inp, t_imu, max_gap_s),
@@ -606,7 +615,8 @@ def _baro(fs: FlightSeries, inp: Input, sources: dict, needed: bool, missing):
     return baro, t_b, alt_b
 
 
-#: align's series groups (times, values...) -> their AlignedInputs fields
+#: align's series groups (times, values...) -> their AlignedInputs fields (the others are
+#: records: "state", ...)
 _GROUP_FIELDS = {
     "imu": ("t_s", "f_down_mps2", "ins_alt_m", "ins_vz_mps", "acc_saturated"),
     "baro": ("t_baro_s", "alt_baro_m"),
@@ -616,8 +626,13 @@ _GROUP_FIELDS = {
     "thrust": ("t_thrust_s", "thrust_norm"),
     "air": ("t_air_s", "air_body_mps"),
     "hag": ("t_hag_s", "hag_m"),
-    "state": ("t_state_s", "armed", "landed"),
 }
+
+
+def _record(cls, cols: tuple, **kw):
+    """``cls(*cols, **kw)``: a series group (times, values...) as its record, None when the
+    log has no such series (its times are None)."""
+    return None if cols[0] is None else cls(*cols, **kw)
 
 
 def _placement_notes(off_src: str, t_b, t_imu, f_down, notes: list) -> None:

@@ -234,10 +234,10 @@ def _physics_section(ai) -> dict | None:
         if d is not None:
             d["source"] = src.get(name)
             out[key] = d
-    if ai.t_state_s is not None:
-        st = {"samples": int(len(ai.t_state_s))}
+    if ai.state is not None:
+        st = {"samples": int(len(ai.state.t_s))}
         for col in ("armed", "landed"):
-            v = getattr(ai, col)
+            v = getattr(ai.state, col)
             if v is not None:
                 st[col] = {"source": src.get(f"state_{col}"), "changes": int(np.count_nonzero(
                     np.diff(v.astype(int)))), "share_true": float(np.mean(v))}

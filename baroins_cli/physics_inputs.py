@@ -18,8 +18,9 @@ t_air_s, air_body_mps   (n, 3) air-relative velocity in body FRD axes, m/s: the 
                         stream or 0
 baro_temp_c,            the chosen baro's own temperature and pressure on t_baro_s (NaN where
 baro_pressure_pa        a sample has none)
-t_state_s, armed,       the vehicle's state from that time on (every source merged, each held
-landed                  until the next); None for a state the log never records
+state                   the vehicle's state from that time on (align.StateSeries: t_s, armed,
+                        landed; every source merged, each held until the next); None for a
+                        state the log never records
 t_hag_s, hag_m          height above ground from a downward rangefinder: distance x the
                         cosine of the tilt (the attitude's down vector), only where in range
                         (min/max distance, signal quality) and tilted less than 45 deg

@@ -192,7 +192,7 @@ def test_dataflash_vision_range_thrust_airspeed_state():
     # the rangefinder: sample 7 invalid (Stat 2), sample 0 before the attitude's first (no
     # tilt to correct with): 38 of 40
     assert len(ai.t_hag_s) == 38 and 1.000001 not in ai.t_hag_s and 1.700001 not in ai.t_hag_s
-    np.testing.assert_array_equal(ai.t_state_s, st.t_s)
+    np.testing.assert_array_equal(ai.state.t_s, st.t_s)
 
 
 # --------------------------------------------------------------------------- tlog
@@ -259,7 +259,7 @@ def test_tlog_mocap_range_thrust_wind_state_and_params(tmp_path):
     ai = align(fs)
     assert ai.ref_kind == "mocap"
     assert ai.onboard_independent is False and "EK3_SRC1_POSZ = 6" in ai.onboard_note
-    assert ai.landed is not None and ai.armed is not None and ai.t_hag_s is not None
+    assert ai.state.landed is not None and ai.state.armed is not None and ai.t_hag_s is not None
 
 
 # --------------------------------------------------------------------------- CSV
@@ -279,8 +279,8 @@ def test_csv_physics_columns_round_trip(tmp_path):
     np.testing.assert_allclose(ai.air_body_mps[:, 0], 10 + 0.01 * np.arange(n))
     np.testing.assert_allclose(ai.air_body_mps[:, 1:], np.tile([0.5, -0.2], (n, 1)))
     np.testing.assert_allclose(ai.baro_temp_c, 20 + 0.01 * np.arange(n))
-    np.testing.assert_array_equal(ai.armed, np.arange(n) >= 50)
-    np.testing.assert_array_equal(ai.landed, np.arange(n) < 60)
+    np.testing.assert_array_equal(ai.state.armed, np.arange(n) >= 50)
+    np.testing.assert_array_equal(ai.state.landed, np.arange(n) < 60)
     from baroins_cli.io.csv import write_csv
 
     buf = io.BytesIO()
@@ -288,7 +288,7 @@ def test_csv_physics_columns_round_trip(tmp_path):
     back = align(read_log(io.BytesIO(buf.getvalue()), fmt="csv"))
     np.testing.assert_array_equal(back.thrust_norm, ai.thrust_norm)
     np.testing.assert_array_equal(back.air_body_mps, ai.air_body_mps)
-    np.testing.assert_array_equal(back.landed, ai.landed)
+    np.testing.assert_array_equal(back.state.landed, ai.state.landed)
 
 
 def test_equivalent_airspeed_to_true_and_the_pitot_sees_air_from_ahead_only():
@@ -349,7 +349,7 @@ def test_the_simulators_physics_inputs_read_back_in_every_format(physics_logs, e
     temp = np.interp(ai.t_baro_s, tt, tr.baro_temp_c)
     assert np.nanmax(np.abs(ai.baro_temp_c - temp)) <= 0.0051
     for col in ("armed", "landed"):
-        v = getattr(ai, col)
-        k = np.clip(np.searchsorted(ai.t_state_s, tt, side="right") - 1, 0, None)
-        ok = tt >= ai.t_state_s[0]
+        v = getattr(ai.state, col)
+        k = np.clip(np.searchsorted(ai.state.t_s, tt, side="right") - 1, 0, None)
+        ok = tt >= ai.state.t_s[0]
         assert np.mean(v[k][ok] == (tr[col].to_numpy()[ok] > 0.5)) > 0.995, col

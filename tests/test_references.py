@@ -327,7 +327,7 @@ def test_px4_mocap_topic_read_as_its_own_sample_times(real_logs):
     assert ai.ref_latency_declared_s == pytest.approx(0.175)     # EKF2_EV_DELAY, not applied
     np.testing.assert_array_equal(ai.t_ref_s, m.t_s)
     assert ai.onboard_independent is False and "EKF2_HGT_MODE = 3" in ai.onboard_note
-    assert ai.t_thrust_s is not None and ai.armed is not None and ai.landed is not None
+    assert ai.t_thrust_s is not None and ai.state.armed is not None and ai.state.landed is not None
 
 
 def test_fuse_on_a_real_mocap_flight_scores_against_the_motion_capture(real_logs, tmp_path):

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from baroins_cli.align import Gap
+from baroins_cli.align import Gap, StateSeries
 from baroins_cli.report.segments import band_decimate, minmax_decimate, split, status_spans
 
 
@@ -35,20 +35,20 @@ def test_split_at_alignment_gaps_between_epochs():
 
 
 def test_split_at_arming_and_landing():
-    """A synthetic state stream (AlignedInputs.t_state_s, armed, landed): disarmed on the
-    ground 0-10 s, armed on the ground 10-20 s, flying 20-80 s, landed 80-90 s, disarmed."""
+    """A synthetic state stream (AlignedInputs.state): disarmed on the ground 0-10 s, armed
+    on the ground 10-20 s, flying 20-80 s, landed 80-90 s, disarmed."""
     t = np.arange(0, 100, 0.5)
     t_state = np.array([0.0, 10.0, 20.0, 80.0, 90.0])
     armed = np.array([False, True, True, True, False])
     landed = np.array([True, True, False, True, True])
-    segs = split(t, 1.0, (), t_state, armed, landed)
+    segs = split(t, 1.0, (), StateSeries(t_state, armed, landed))
     assert [s.label for s in segs] == ["disarmed", "on ground", "flight 1", "on ground", "disarmed"]
     assert [s.t0_s for s in segs] == [0.0, 10.0, 20.0, 80.0, 90.0]
     assert [s.why for s in segs] == ["start", "armed", "took off", "landed", "disarmed"]
     # two flights with a gap inside the second: the gap splits it too
     t = np.concatenate([np.arange(0, 50, 0.5), np.arange(60, 120, 0.5)])
-    segs = split(t, 1.0, (), np.array([0.0, 30.0, 35.0]), np.array([True, True, True]),
-                 np.array([False, True, False]))
+    segs = split(t, 1.0, (), StateSeries(np.array([0.0, 30.0, 35.0]), np.array([True, True, True]),
+                                         np.array([False, True, False])))
     assert [s.label for s in segs] == ["flight 1", "on ground", "flight 2", "flight 3"]
     assert segs[3].why.startswith("gap 10.5 s")
 

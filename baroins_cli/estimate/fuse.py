@@ -597,18 +597,18 @@ def ground_state(inp, tau):
     """bool per epoch: the log's state says the vehicle is on the ground (landed, or disarmed
     in a log that shows it armed at least once: a log that never sets the armed flag says
     nothing by its absence), the last state before each epoch holding; None without a state."""
-    t = getattr(inp, "t_state_s", None)
-    if t is None or len(t) == 0:
+    st = getattr(inp, "state", None)
+    if st is None or len(st.t_s) == 0:
         return None
-    t = np.asarray(t, float)
+    t = np.asarray(st.t_s, float)
     k = np.searchsorted(t, tau, side="right") - 1
     seen = k >= 0
     k = np.clip(k, 0, len(t) - 1)
     out = np.zeros(len(tau), bool)
-    landed = getattr(inp, "landed", None)
+    landed = st.landed
     if landed is not None and len(landed) == len(t):
         out |= np.asarray(landed, bool)[k]
-    armed = getattr(inp, "armed", None)
+    armed = st.armed
     if armed is not None and len(armed) == len(t) and np.asarray(armed, bool).any():
         out |= ~np.asarray(armed, bool)[k]
     out &= seen

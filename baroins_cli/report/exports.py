@@ -87,15 +87,15 @@ def event_rows(run) -> tuple[np.ndarray, np.ndarray]:
     if ev is not None and len(ev.t_s):
         ts.append(np.asarray(ev.t_s, float))
         labs.append(np.asarray(ev.label).astype(object))
-    tst = getattr(inp, "t_state_s", None)
-    if tst is not None and len(tst) > 1:
+    st = getattr(inp, "state", None)
+    if st is not None and len(st.t_s) > 1:
         for name, on, off in (("armed", "armed", "disarmed"), ("landed", "landed", "took off")):
-            v = getattr(inp, name, None)
+            v = getattr(st, name)
             if v is None:
                 continue
             v = np.asarray(v, bool)
             j = np.flatnonzero(v[1:] != v[:-1]) + 1
-            ts.append(np.asarray(tst, float)[j])
+            ts.append(np.asarray(st.t_s, float)[j])
             labs.append(np.where(v[j], on, off).astype(object))
     if not ts:
         return np.zeros(0), np.zeros(0, dtype=object)
@@ -173,9 +173,7 @@ def track_points(run):
     tp = np.asarray(trk.t_s, float)
     i0, i1, w, note = _bracket(res.t_s, tp, max_gap)
     alt = _interp(res.alt_fused_m, i0, i1, w, note != "") + (off if off is not None else 0.0)
-    segs = split(res.t_s, max_gap, getattr(inp, "gaps", None) or (),
-                 getattr(inp, "t_state_s", None), getattr(inp, "armed", None),
-                 getattr(inp, "landed", None))
+    segs = split(res.t_s, max_gap, getattr(inp, "gaps", None) or (), getattr(inp, "state", None))
     out = []
     for s in segs:
         m = (tp >= s.t0_s) & (tp <= s.t1_s) & np.isfinite(alt)

@@ -95,8 +95,7 @@ class _Data:
         cfg = getattr(run, "config", None)
         self.max_gap_s = float(cfg.filter.max_gap_s) if cfg is not None else 1.0
         self.segments = split(self.t, self.max_gap_s, getattr(inp, "gaps", None) or (),
-                              getattr(inp, "t_state_s", None), getattr(inp, "armed", None),
-                              getattr(inp, "landed", None))
+                              getattr(inp, "state", None))
         self.spans = status_spans(self.t, self.words) if self.words is not None else {}
 
 

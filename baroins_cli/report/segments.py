@@ -1,6 +1,6 @@
 """Flight segments of a log for the report: the log split at logging gaps longer than
 ``filter.max_gap_s`` and, where the log records the vehicle's state
-(``AlignedInputs.t_state_s, armed, landed``), at arming, disarming, take-off and landing.
+(``AlignedInputs.state``), at arming, disarming, take-off and landing.
 
 numpy only (no plotting): report/interactive.py draws one tab per segment, the tests check
 the splits against logs built to have them.
@@ -34,14 +34,13 @@ def _state_at(t, t_state, values):
     return np.asarray(values, bool)[np.clip(idx, 0, len(values) - 1)]
 
 
-def split(t_s, max_gap_s: float, gaps=(), t_state_s=None, armed=None, landed=None,
-          min_rows: int = 2) -> list[Segment]:
+def split(t_s, max_gap_s: float, gaps=(), state=None, min_rows: int = 2) -> list[Segment]:
     """The segments of the output epochs ``t_s`` (sorted seconds).
 
     Split where consecutive epochs are more than ``max_gap_s`` apart, where a logging gap of
     ``gaps`` (align.Gap: ``start_s``, ``end_s``) longer than ``max_gap_s`` lies between two
-    epochs, and, when the state is given (``t_state_s`` with bool ``armed`` and/or ``landed``
-    from that time on), where the armed or landed state changes.  A piece of fewer than
+    epochs, and, when the state is given (align.StateSeries: ``t_s`` with bool ``armed``
+    and/or ``landed`` from that time on), where the armed or landed state changes.  A piece of fewer than
     ``min_rows`` epochs between two state changes is joined to the piece before it (a
     state that flickers); one that gaps cut off stays a segment of its own.  Labels: with a state, "flight N"
     for an armed, not-landed piece and "on ground" / "disarmed" for the others; without one,
@@ -63,10 +62,12 @@ def split(t_s, max_gap_s: float, gaps=(), t_state_s=None, armed=None, landed=Non
         i = int(np.searchsorted(t, 0.5 * (a + b)))
         if 0 < i < n and i not in cuts:
             cuts[i] = f"gap {b - a:.1f} s"
-    have_state = t_state_s is not None and len(t_state_s) and (armed is not None or landed is not None)
+    armed = None if state is None else state.armed
+    landed = None if state is None else state.landed
+    have_state = state is not None and len(state.t_s) and (armed is not None or landed is not None)
     if have_state:
-        arm = _state_at(t, t_state_s, armed) if armed is not None else np.ones(n, bool)
-        land = _state_at(t, t_state_s, landed) if landed is not None else np.zeros(n, bool)
+        arm = _state_at(t, state.t_s, armed) if armed is not None else np.ones(n, bool)
+        land = _state_at(t, state.t_s, landed) if landed is not None else np.zeros(n, bool)
         for i in np.flatnonzero((arm[1:] != arm[:-1]) | (land[1:] != land[:-1])):
             j = int(i) + 1
             what = ("armed" if arm[j] else "disarmed") if arm[j] != arm[j - 1] else \
