@@ -43,8 +43,10 @@ class AlignedInputs(PhysicsInputs):
     ref_std_m
         The reference's own reported vertical accuracy on t_ref_s (GPS VAcc / v_acc / epv,
         CSV ref_alt_std_m; NaN where a sample has none), or None when the log reports none.
-    t_truth_s, alt_truth_m, vz_truth_mps
-        Simulator truth, or None (vz may be None alone).
+    truth
+        The truth (simulator, else motion capture or external vision that passes the gate): a
+        TruthSeries (t_s, alt_m, vz_mps: None alone where the log has no truth speed; amsl),
+        or None.
     t_onboard_s, alt_onboard_m
         The vehicle's own estimate (EKF), or None.
     acc_saturated
@@ -79,10 +81,10 @@ class AlignedInputs(PhysicsInputs):
     onboard_independent, onboard_note
         False, with the reason, when the onboard EKF used the reference's source for its
         height (EKF2_HGT_MODE / EKF2_HGT_REF = vision, EK3_SRC1_POSZ = ExternalNav...).
-    ref_amsl, truth_amsl
-        True when the reference (a usable one) / the truth are altitudes above mean sea level
-        (they can place the fused altitude there: report/datum.py); None: not known (inputs
-        built without the alignment).
+    ref_amsl
+        True when the reference (a usable one) is altitudes above mean sea level (it can place
+        the fused altitude there: report/datum.py; the truth's own: truth.amsl); None: not
+        known (inputs built without the alignment).
     t_thrust_s, thrust_norm; t_air_s, air_body_mps; baro_temp_c, baro_pressure_pa;
     state; t_hag_s, hag_m
         The inputs of the baro's physics terms (physics_inputs.py): thrust 0..1, the (n, 3)
@@ -110,9 +112,6 @@ class AlignedInputs(PhysicsInputs):
     t_ref_s: np.ndarray | None = None
     alt_ref_m: np.ndarray | None = None
     ref_std_m: np.ndarray | None = None
-    t_truth_s: np.ndarray | None = None
-    alt_truth_m: np.ndarray | None = None
-    vz_truth_mps: np.ndarray | None = None
     t_onboard_s: np.ndarray | None = None
     alt_onboard_m: np.ndarray | None = None
     gaps: list[Gap] = field(default_factory=list)
@@ -133,7 +132,7 @@ class AlignedInputs(PhysicsInputs):
     onboard_independent: bool = True
     onboard_note: str = ""
     ref_amsl: bool | None = None
-    truth_amsl: bool | None = None
+    truth: TruthSeries | None = None
     state: StateSeries | None = None
     events: EventSeries | None = None
     track: PositionTrack | None = None
@@ -198,6 +197,18 @@ class EventSeries:
 
     t_s: np.ndarray
     label: np.ndarray
+
+
+@dataclass(frozen=True)
+class TruthSeries:
+    """The truth (AlignedInputs.truth): times (s, the log's clock), altitude (m, up), vertical
+    speed (m/s, up; None when the log has none), and whether the altitude is above mean sea
+    level (None: not known, a truth built without the alignment)."""
+
+    t_s: np.ndarray
+    alt_m: np.ndarray
+    vz_mps: np.ndarray | None = None
+    amsl: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -589,13 +600,12 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
     _placement_notes(off_src, t_b, t_imu, f_down, notes)
     lat = _latitude(fs, inp, notes)
     return AlignedInputs(
-        **{f: v for k, vs in g.items() if k in _GROUP_FIELDS for f, v in zip(_GROUP_FIELDS[k], vs)},
-        state=_record(StateSeries, g["state"]), lat_deg=float(lat),
+        **_group_fields(g, truth_amsl), lat_deg=float(lat),
         gaps=gaps, sources=sources, notes=notes, baro_to_amsl_m=off, baro_to_amsl_source=off_src,
         warnings=warnings, **_events_and_track(fs, start_s, end_s),
         quiet_stretches=_quiet(fs, inp, t_imu, max_gap_s),
         **_reference_fields(rr, params, notes),
-        ref_amsl=bool(ref_amsl), truth_amsl=bool(truth_amsl),
+        ref_amsl=bool(ref_amsl),
         baro_temp_c=P.at_times(baro, "temperature_c", t_b) if len(t_b) else None,
         baro_pressure_pa=P.at_times(baro, "pressure_pa", t_b) if len(t_b) else None,
     )
@@ -616,17 +626,25 @@ def _baro(fs: FlightSeries, inp: Input, sources: dict, needed: bool, missing):
 
 
 #: align's series groups (times, values...) -> their AlignedInputs fields (the others are
-#: records: "state", ...)
+#: records: _group_fields)
 _GROUP_FIELDS = {
     "imu": ("t_s", "f_down_mps2", "ins_alt_m", "ins_vz_mps", "acc_saturated"),
     "baro": ("t_baro_s", "alt_baro_m"),
     "ref": ("t_ref_s", "alt_ref_m", "ref_std_m", "ref_kept"),
-    "truth": ("t_truth_s", "alt_truth_m", "vz_truth_mps"),
     "onboard": ("t_onboard_s", "alt_onboard_m"),
     "thrust": ("t_thrust_s", "thrust_norm"),
     "air": ("t_air_s", "air_body_mps"),
     "hag": ("t_hag_s", "hag_m"),
 }
+
+
+def _group_fields(g: dict, truth_amsl: bool) -> dict:
+    """AlignedInputs' fields of the series groups ``g``: the arrays of _GROUP_FIELDS and the
+    records (state, truth: None where the log has no such series)."""
+    out = {f: v for k, names in _GROUP_FIELDS.items() for f, v in zip(names, g[k])}
+    out.update(state=_record(StateSeries, g["state"]),
+               truth=_record(TruthSeries, g["truth"], amsl=bool(truth_amsl)))
+    return out
 
 
 def _record(cls, cols: tuple, **kw):

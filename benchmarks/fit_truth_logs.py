@@ -23,8 +23,8 @@ DEFAULT_DIR = REPO.parent / "shared" / "real_logs" / "truth"
 
 
 def slope_against_truth(ai) -> float:
-    zt = np.interp(ai.t_baro_s, ai.t_truth_s, ai.alt_truth_m)
-    sel = (ai.t_baro_s >= ai.t_truth_s[0]) & (ai.t_baro_s <= ai.t_truth_s[-1])
+    zt = np.interp(ai.t_baro_s, ai.truth.t_s, ai.truth.alt_m)
+    sel = (ai.t_baro_s >= ai.truth.t_s[0]) & (ai.t_baro_s <= ai.truth.t_s[-1])
     x = zt[sel] - zt[sel].mean()
     y = ai.alt_baro_m[sel] - ai.alt_baro_m[sel].mean()
     return float(x @ y / (x @ x))

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baroins_cli.align import AlignedInputs
+from baroins_cli.align import AlignedInputs, TruthSeries
 from baroins_cli.core.gauss_markov import GaussMarkov2, simulate
 from baroins_cli.core.gravity import gravity_mps2
 
@@ -54,7 +54,7 @@ def make_flight(profile="copter", duration_s=600.0, seed=0, acc_bias_mps2=0.0, l
     gm = GaussMarkov2(p["sigma2"], p["beta"], p["omega"])
     err = simulate(gm, len(ib), step * dt, rng)[:, 0] + p["white"] * rng.standard_normal(len(ib))
     inputs = AlignedInputs(t_s=t, f_down_mps2=f, t_baro_s=t[ib], alt_baro_m=h[ib] + err,
-                           lat_deg=lat_deg, t_truth_s=t, alt_truth_m=h, vz_truth_mps=v,
+                           lat_deg=lat_deg, truth=TruthSeries(t, h, v),
                            sources={"imu": "test", "baro": "test", "truth": "test"})
     return Flight(inputs, t, h, v, p)
 

@@ -1,6 +1,7 @@
 """fuse's library API, output files and CLI (docs/pipeline.md, docs/design.md outputs)."""
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -56,7 +57,7 @@ def test_api_contract_and_summary_schema(flight):
 
 def test_scores_remove_a_datum_offset(flight):
     inp = flight.inputs
-    shifted = type(inp)(**{**inp.__dict__, "alt_truth_m": inp.alt_truth_m + 123.0})
+    shifted = replace(inp, truth=replace(inp.truth, alt_m=inp.truth.alt_m + 123.0))
     a = fuse(inp, config_for("copter")).summary["scores"]
     b = fuse(shifted, config_for("copter")).summary["scores"]
     # target - fused (the sign of datum.baro_to_amsl_m: add it to the fused altitude)

@@ -196,14 +196,14 @@ def test_gaps_predict_without_invented_updates():
 
 
 def _window(inp, t0):
-    from baroins_cli.align import AlignedInputs
+    from baroins_cli.align import AlignedInputs, TruthSeries
 
     a = inp.t_s >= t0
     b = inp.t_baro_s >= t0
-    c = inp.t_truth_s >= t0
+    c = inp.truth.t_s >= t0
     return AlignedInputs(t_s=inp.t_s[a], f_down_mps2=inp.f_down_mps2[a], t_baro_s=inp.t_baro_s[b],
                          alt_baro_m=inp.alt_baro_m[b], lat_deg=inp.lat_deg,
-                         t_truth_s=inp.t_truth_s[c], alt_truth_m=inp.alt_truth_m[c])
+                         truth=TruthSeries(inp.truth.t_s[c], inp.truth.alt_m[c]))
 
 
 def test_start_in_motion_does_not_lock_the_gate_out():

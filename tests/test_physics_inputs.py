@@ -188,7 +188,7 @@ def test_dataflash_vision_range_thrust_airspeed_state():
     np.testing.assert_array_equal(st.column("landed"), [1, 1, 1, 0, 1, 1])
     ai = align(fs)
     assert ai.ref_kind == "vision" and ai.sources["ref"] == "VISP"
-    assert ai.sources["truth"] == "VISP" and not ai.truth_amsl
+    assert ai.sources["truth"] == "VISP" and not ai.truth.amsl
     # the rangefinder: sample 7 invalid (Stat 2), sample 0 before the attitude's first (no
     # tilt to correct with): 38 of 40
     assert len(ai.t_hag_s) == 38 and 1.000001 not in ai.t_hag_s and 1.700001 not in ai.t_hag_s

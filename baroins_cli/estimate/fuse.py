@@ -706,7 +706,7 @@ def fuse_inputs(inp, settings: FuseSettings) -> FusionResult:
         cov_columns=tuple(pc), gain_columns=tuple(kc),
         alt_ref_m=side(*(inp.reference_scored() if hasattr(inp, "reference_scored")
                          else (inp.t_ref_s, inp.alt_ref_m))),
-        alt_truth_m=side(inp.t_truth_s, inp.alt_truth_m),
+        alt_truth_m=None if inp.truth is None else side(inp.truth.t_s, inp.truth.alt_m),
         alt_onboard_m=side(inp.t_onboard_s, inp.alt_onboard_m), bias_mps2=rows["bias_mps2"],
         epoch=ep, track=tr, calibration=calib)
 

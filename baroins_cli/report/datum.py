@@ -49,7 +49,8 @@ def iso_utc(unix_s) -> np.ndarray:
 def _is_amsl(inp, role: str) -> bool:
     """Whether the truth / the reference of ``inp`` is above mean sea level: the alignment's
     flag, else (inputs built by hand) whether the alignment placed the baro with it."""
-    flag = getattr(inp, f"{role}_amsl", None)
+    flag = (getattr(getattr(inp, "truth", None), "amsl", None) if role == "truth"
+            else getattr(inp, "ref_amsl", None))
     if flag is not None:
         return bool(flag)
     src = getattr(inp, "baro_to_amsl_source", "none") or "none"
