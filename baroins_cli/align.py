@@ -47,8 +47,8 @@ class AlignedInputs(PhysicsInputs):
         The truth (simulator, else motion capture or external vision that passes the gate): a
         TruthSeries (t_s, alt_m, vz_mps: None alone where the log has no truth speed; amsl),
         or None.
-    t_onboard_s, alt_onboard_m
-        The vehicle's own estimate (EKF), or None.
+    onboard
+        The vehicle's own altitude estimate (EKF): an OnboardSeries (t_s, alt_m), or None.
     acc_saturated
         Boolean mask on t_s (or None when no sample is saturated): True where some
         accelerometer axis sat at its range limit (io.screen: the axis's repeated extreme
@@ -112,8 +112,11 @@ class AlignedInputs(PhysicsInputs):
     t_ref_s: np.ndarray | None = None
     alt_ref_m: np.ndarray | None = None
     ref_std_m: np.ndarray | None = None
-    t_onboard_s: np.ndarray | None = None
-    alt_onboard_m: np.ndarray | None = None
+    truth: TruthSeries | None = None
+    onboard: OnboardSeries | None = None
+    state: StateSeries | None = None
+    events: EventSeries | None = None
+    track: PositionTrack | None = None
     gaps: list[Gap] = field(default_factory=list)
     sources: dict = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
@@ -132,10 +135,6 @@ class AlignedInputs(PhysicsInputs):
     onboard_independent: bool = True
     onboard_note: str = ""
     ref_amsl: bool | None = None
-    truth: TruthSeries | None = None
-    state: StateSeries | None = None
-    events: EventSeries | None = None
-    track: PositionTrack | None = None
     #: one line per thing a user must know of the inputs (a stream that ends early: the
     #: output falls back on the baro there); fuse prints them and summary.json lists them
     warnings: list[str] = field(default_factory=list)
@@ -209,6 +208,15 @@ class TruthSeries:
     alt_m: np.ndarray
     vz_mps: np.ndarray | None = None
     amsl: bool | None = None
+
+
+@dataclass(frozen=True)
+class OnboardSeries:
+    """The vehicle's own altitude estimate (AlignedInputs.onboard): times (s, the log's
+    clock) and altitude (m, up, on the EKF's own datum)."""
+
+    t_s: np.ndarray
+    alt_m: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -462,17 +470,12 @@ def _candidates(fs: FlightSeries, hag) -> list:
 
 @dataclass
 class _RefResult:
-    """What _references found (align's working set)."""
+    """What _references found (align's working set): align's series groups ``ref`` (times,
+    altitudes, std, kept), ``truth`` (times, altitudes, vz) and ``onboard`` (times,
+    altitudes), None throughout where the log has no such series; the candidates used."""
 
-    t_r: np.ndarray | None = None
-    alt_r: np.ndarray | None = None
-    std_r: np.ndarray | None = None
-    kept: np.ndarray | None = None
-    t_t: np.ndarray | None = None
-    alt_t: np.ndarray | None = None
-    vz_t: np.ndarray | None = None
-    t_o: np.ndarray | None = None
-    alt_o: np.ndarray | None = None
+    groups: dict = field(default_factory=lambda: {"ref": (None,) * 4, "truth": (None,) * 3,
+                                                  "onboard": (None,) * 2})
     ref: object = None            # references.Candidate used
     truth: object = None          # the candidate used as truth
     choice: object = None
@@ -493,9 +496,9 @@ def _references(fs: FlightSeries, inp: Input, max_gap_s: float, sources: dict, t
     c = ch.used
     if c is not None:
         out.ref = c
-        out.t_r, out.alt_r, out.std_r = c.t_s, c.alt_m, c.std_m
-        out.kept = (c.quality.kept.copy() if c.quality.verdict is None
-                    else np.zeros(len(c.t_s), bool))
+        kept = (c.quality.kept.copy() if c.quality.verdict is None
+                else np.zeros(len(c.t_s), bool))
+        out.groups["ref"] = (c.t_s, c.alt_m, c.std_m, kept)
         sources["ref"] = c.origin + (" (truth)" if c.kind == "truth" else "")
     sim = next((x for x in cands if x.kind == "truth"), None)
     grade = [x for x in cands if x.kind in TRUTH_GRADE and x.quality.verdict is None
@@ -505,14 +508,15 @@ def _references(fs: FlightSeries, inp: Input, max_gap_s: float, sources: dict, t
     if tc is not None:
         keep = tc.quality.kept if tc.kind != "truth" else np.ones(len(tc.t_s), bool)
         out.truth = tc
-        out.t_t, out.alt_t = tc.t_s[keep], tc.alt_m[keep]
+        t_t, vz_t = tc.t_s[keep], None
         sources["truth"] = tc.origin
         truth = _truth_stream(fs) if tc.kind == "truth" else None
         if truth is not None and truth.has("vz_mps"):
-            out.vz_t = interp_no_bridge(out.t_t, truth.t_s, truth.column("vz_mps"), max_gap_s)
+            vz_t = interp_no_bridge(t_t, truth.t_s, truth.column("vz_mps"), max_gap_s)
+        out.groups["truth"] = (t_t, tc.alt_m[keep], vz_t)
     ob = fs.get("onboard")
-    out.t_o, out.alt_o = _series(ob, "alt_m")
-    if out.t_o is not None:
+    out.groups["onboard"] = _series(ob, "alt_m")
+    if out.groups["onboard"][0] is not None:
         sources["onboard"] = ob.origin
     return out
 
@@ -574,7 +578,8 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
 
     # ---- reference, truth, onboard
     rr = _references(fs, inp, max_gap_s, sources, t_b, alt_b, hag)
-    if (rr.t_r is None or len(rr.t_r) < 2) and "ref" in need:
+    t_r = rr.groups["ref"][0]
+    if (t_r is None or len(t_r) < 2) and "ref" in need:
         missing("ref")
     t_th, thr = P.thrust(fs, notes, sources)
     t_air, air = P.air_velocity(fs, notes, sources)
@@ -582,8 +587,7 @@ def align(fs: FlightSeries, cfg: Config | None = None, *, need=("imu", "baro"),
 
     # ---- window
     g = {"imu": (t_imu, f_down, ins_alt, ins_vz, acc_sat), "baro": (t_b, alt_b),
-         "ref": (rr.t_r, rr.alt_r, rr.std_r, rr.kept), "truth": (rr.t_t, rr.alt_t, rr.vz_t),
-         "onboard": (rr.t_o, rr.alt_o), "thrust": (t_th, thr), "air": (t_air, air),
+         **rr.groups, "thrust": (t_th, thr), "air": (t_air, air),
          "hag": (hag.t_hag_s, hag.hag_m), "state": (t_st, armed, landed)}
     if start_s is not None or end_s is not None:
         g = _window(g, start_s, end_s, need, name)
@@ -631,7 +635,6 @@ _GROUP_FIELDS = {
     "imu": ("t_s", "f_down_mps2", "ins_alt_m", "ins_vz_mps", "acc_saturated"),
     "baro": ("t_baro_s", "alt_baro_m"),
     "ref": ("t_ref_s", "alt_ref_m", "ref_std_m", "ref_kept"),
-    "onboard": ("t_onboard_s", "alt_onboard_m"),
     "thrust": ("t_thrust_s", "thrust_norm"),
     "air": ("t_air_s", "air_body_mps"),
     "hag": ("t_hag_s", "hag_m"),
@@ -640,10 +643,11 @@ _GROUP_FIELDS = {
 
 def _group_fields(g: dict, truth_amsl: bool) -> dict:
     """AlignedInputs' fields of the series groups ``g``: the arrays of _GROUP_FIELDS and the
-    records (state, truth: None where the log has no such series)."""
+    records (state, truth, onboard: None where the log has no such series)."""
     out = {f: v for k, names in _GROUP_FIELDS.items() for f, v in zip(names, g[k])}
     out.update(state=_record(StateSeries, g["state"]),
-               truth=_record(TruthSeries, g["truth"], amsl=bool(truth_amsl)))
+               truth=_record(TruthSeries, g["truth"], amsl=bool(truth_amsl)),
+               onboard=_record(OnboardSeries, g["onboard"]))
     return out
 
 

@@ -707,7 +707,8 @@ def fuse_inputs(inp, settings: FuseSettings) -> FusionResult:
         alt_ref_m=side(*(inp.reference_scored() if hasattr(inp, "reference_scored")
                          else (inp.t_ref_s, inp.alt_ref_m))),
         alt_truth_m=None if inp.truth is None else side(inp.truth.t_s, inp.truth.alt_m),
-        alt_onboard_m=side(inp.t_onboard_s, inp.alt_onboard_m), bias_mps2=rows["bias_mps2"],
+        alt_onboard_m=None if inp.onboard is None else side(inp.onboard.t_s, inp.onboard.alt_m),
+        bias_mps2=rows["bias_mps2"],
         epoch=ep, track=tr, calibration=calib)
 
 
