@@ -339,6 +339,16 @@ def test_parameter_table_is_the_one_source():
         if p.flag:
             assert options[k].opts == [p.flag] and options[k].help == p.option_help()
     assert options["wind_mps"].help == "Mean wind, m/s [0]."
+    assert options["imu_rate_hz"].help == "IMU rate, Hz [copter 200, paper 100]."
+    # each profile's own values (the paper's aircraft: navigation-grade IMU, 10 m baro) from
+    # the table's `profiles`, the others at the copter's
+    paper = default_params("paper")
+    assert (paper.duration_s, paper.log.imu_rate_hz, paper.imu.acc_noise_density,
+            paper.imu.acc_bias_mps2, paper.baro.sigma_m, paper.site.lon_deg) == (
+        3600.0, 100.0, 5e-4, (3e-4, -2e-4, 5e-4), 10.0, 77.6)
+    plane, quad = default_params("plane"), default_params("quadplane")
+    assert (plane.duration_s, quad.duration_s) == (1800.0, 900.0)
+    assert plane.flat() == {**SimParams().flat(), "profile": "plane", "duration_s": 1800.0}
     assert options["vib_rms_mps2"].help.endswith("[0: none].")
     with pytest.raises(UsageError, match=r"^--wind 50 is out of range; give 0 to 40 m/s$"):
         default_params(wind_mps=50.0)

@@ -8,7 +8,7 @@ command line reads it to build ``simulate --help``.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 
 try:
@@ -37,6 +37,8 @@ class Parameter:
     range: tuple | None = None
     default_text: str | None = None
     zero_means: str | None = None
+    #: profile -> its own value, where it is not ``default`` (the default profile's)
+    profiles: dict = field(default_factory=dict)
 
     @property
     def annotation(self) -> str:
@@ -46,8 +48,12 @@ class Parameter:
 
     def option_help(self) -> str:
         """The help of its ``simulate`` option: the help, then (but for a flag) the default in
-        brackets: ``default_text``, or the default itself (``0: none`` with ``zero_means``)."""
+        brackets: ``default_text``, or each profile's value (``copter 200, paper 100``), or the
+        default itself (``0: none`` with ``zero_means``)."""
         shown = self.default_text
+        if shown is None and self.profiles:
+            own = {PARAMETERS["profile"].default: self.default, **self.profiles}
+            shown = ", ".join(f"{name} {format_value(v)}" for name, v in own.items())
         if shown is None and self.kind != "flag" and self.default is not None:
             shown = format_value(self.default)
             if self.zero_means is not None:
@@ -87,7 +93,7 @@ def _coerce(keyword: str, kind: str, value, choices: tuple):
 def _parameter(keyword: str, entry: dict) -> Parameter:
     entry = dict(entry)
     unknown = set(entry) - {"group", "type", "default", "flag", "unit", "non_negative", "range",
-                            "help", "choices", "default_text", "zero_means"}
+                            "help", "choices", "default_text", "zero_means", "profiles"}
     if unknown or entry.get("type") not in _ANNOTATIONS:
         raise ValueError(f"parameters.toml: {keyword}: unknown keys {sorted(unknown)} or type "
                          f"{entry.get('type')!r}")
@@ -98,14 +104,21 @@ def _parameter(keyword: str, entry: dict) -> Parameter:
     bounds = entry.pop("range", None)
     if bounds is not None and not (len(bounds) == 2 and entry.get("flag")):
         raise ValueError(f"parameters.toml: {keyword}: range is [lo, hi] and needs a flag")
-    return Parameter(keyword=keyword, kind=kind, choices=choices,
+    profiles = {name: _coerce(keyword, kind, v, choices)
+                for name, v in entry.pop("profiles", {}).items()}
+    return Parameter(keyword=keyword, kind=kind, choices=choices, profiles=profiles,
                      default=_coerce(keyword, kind, entry.pop("default", None), choices),
                      range=None if bounds is None else tuple(float(x) for x in bounds), **entry)
 
 
 def _load() -> dict[str, Parameter]:
     text = resources.files(__package__).joinpath("parameters.toml").read_text(encoding="utf-8")
-    return {k: _parameter(k, v) for k, v in tomllib.loads(text).items()}
+    table = {k: _parameter(k, v) for k, v in tomllib.loads(text).items()}
+    for p in table.values():
+        unknown = set(p.profiles) - set(table["profile"].choices)
+        if unknown:
+            raise ValueError(f"parameters.toml: {p.keyword}: no profile {sorted(unknown)}")
+    return table
 
 
 #: flat keyword -> its Parameter, in the order of ``simulate --help``

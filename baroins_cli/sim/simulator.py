@@ -364,20 +364,11 @@ for _group_name, (_cls, _prefix) in _GROUPS.items():
     FLAT_KEYWORDS.update({_prefix + f.name: (_group_name, f.name) for f in dataclasses.fields(_cls)})
 
 
-PROFILE_DEFAULTS = {
-    # small UAV: MEMS IMU (matches configs/uav.toml: sigma2 = 4, white 0.5 m, A = 2.5e-3)
-    "copter": {},
-    # aircraft of the paper: beta 0.04, omega 0.17, sigma 10 m, 10 m white; navigation-grade
-    # accelerometer (A = 2.5e-7 m^2/s^3, i.e. 5e-4 m/s^2/sqrt(Hz)) with a 50 ug bias.
-    "paper": dict(duration_s=3600.0, imu_rate_hz=100.0, att_rate_hz=25.0, baro_rate_hz=10.0,
-                  gps_rate_hz=1.0, truth_rate_hz=10.0, lat_deg=13.0, lon_deg=77.6,
-                  home_alt_m=300.0, acc_bias_mps2=(3e-4, -2e-4, 5e-4), acc_noise_density=5e-4,
-                  gyro_noise_density=1e-4, att_noise_rad=2e-4, baro_sigma_m=10.0,
-                  baro_white_m=10.0, gps_noise_m=5.0, gps_rw_m_per_sqrt_s=0.05),
-    # small fixed-wing UAV (catapult, turns) and QuadPlane: the copter's sensors
-    "plane": dict(duration_s=1800.0),
-    "quadplane": dict(duration_s=900.0),
-}
+#: each profile's own values where they are not the defaults (the copter's: a small UAV's MEMS
+#: IMU, matching configs/uav.toml: sigma2 = 4, white 0.5 m, A = 2.5e-3), flat keywords: the
+#: ``profiles`` of parameters.toml
+PROFILE_DEFAULTS = {name: {k: p.profiles[name] for k, p in PARAMETERS.items() if name in p.profiles}
+                    for name in PROFILES}
 
 
 def default_params(profile: str = "copter", **overrides) -> SimParams:
