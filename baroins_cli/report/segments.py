@@ -40,11 +40,11 @@ def split(t_s, max_gap_s: float, gaps=(), state=None, min_rows: int = 2) -> list
     Split where consecutive epochs are more than ``max_gap_s`` apart, where a logging gap of
     ``gaps`` (align.Gap: ``start_s``, ``end_s``) longer than ``max_gap_s`` lies between two
     epochs, and, when the state is given (align.StateSeries: ``t_s`` with bool ``armed``
-    and/or ``landed`` from that time on), where the armed or landed state changes.  A piece of fewer than
-    ``min_rows`` epochs between two state changes is joined to the piece before it (a
-    state that flickers); one that gaps cut off stays a segment of its own.  Labels: with a state, "flight N"
-    for an armed, not-landed piece and "on ground" / "disarmed" for the others; without one,
-    "segment N" (just "whole log" when nothing splits it).
+    and/or ``landed`` from that time on), where the armed or landed state changes.  A piece
+    of fewer than ``min_rows`` epochs between two state changes is joined to the piece before
+    it (a state that flickers); one that gaps cut off stays a segment of its own.  Labels:
+    with a state, "flight N" for an armed, not-landed piece and "on ground" / "disarmed" for
+    the others; without one, "segment N" (just "whole log" when nothing splits it).
     """
     t = np.asarray(t_s, float)
     n = len(t)
